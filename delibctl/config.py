@@ -1,0 +1,302 @@
+"""Every setting of the study in one place, with its default and why.
+
+The defaults are the paper's numbers where it gives them (section IV, Figures 8 and 9) and a
+stated choice where it does not (see docs/decisions.md). A config is a tree of frozen
+dataclasses; :func:`from_mapping` builds one from a TOML-shaped mapping and names the exact key
+that is wrong when something is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping, get_type_hints
+
+
+class ConfigError(ValueError):
+    """A setting is missing, misspelt, of the wrong type or out of range (message names the key)."""
+
+
+@dataclass(frozen=True, slots=True)
+class WorldConfig:
+    """The simulated field, ball and goalie (paper section IV; SI units)."""
+
+    field_width: float = 4.0  # m, the short side (x); the goal sits on the y = 0 wall
+    field_length: float = 5.0  # m (y)
+    wall_radius: float = 0.05  # m; thick segments outside the edge so an 8 m/s ball cannot tunnel
+    goal_width: float = 1.6  # m, goal area width, centred on the short side
+    goal_depth: float = 0.30  # m, how far the goal area reaches into the field
+    players: int = 10
+    player_radius: float = 0.09  # m (a robot-soccer player's body)
+    player_clearance: float = 0.10  # m, least gap between players, ball start and goalie
+    player_goal_margin: float = 0.60  # m, players keep out of this band in front of the goal area
+    ball_radius: float = 0.0215  # m, robot-soccer ball
+    ball_mass: float = 0.046  # kg
+    restitution: float = 0.9  # ball against walls, players and goalie
+    start_distance: float = 4.0  # m from the goal area's front edge
+    start_margin: float = 0.5  # m, least distance of the ball start from a side wall
+    speed_min: float = 6.0  # m/s
+    speed_max: float = 8.0  # m/s
+    aim_widen: float = 1.0  # m; heading aims at a point of the goal mouth widened by this each side
+    rolling_deceleration: float = 0.5  # m/s^2, constant rolling resistance (SSL simulators)
+    stop_speed: float = 0.01  # m/s; below this the ball has stopped
+    robot_radius: float = 0.10  # m (20 cm diameter)
+    robot_max_speed: float = 2.0  # m/s
+    robot_max_acceleration: float = 4.0  # m/s^2
+    robot_mass: float = 100.0  # kg; a motor-held base: a ball bounce barely moves it
+    guard_offset: float = 0.05  # m, guard position's gap in front of the goal area
+    defence_band: float = 1.5  # m in front of the goal area where the goalie meets the ball
+    plan_spacing: float = 0.05  # m between candidate meeting points along a predicted path
+    dt: float = 0.001  # s, physics step
+    control_period: float = 0.010  # s, sequencing-layer tick (a multiple of dt)
+    time_limit: float = 20.0  # s, safety net; a trial this long is recorded as "timeout"
+
+    def validate(self, where: str) -> None:
+        _positive(self, where, exclude={"players"})
+        if self.players < 0:
+            raise ConfigError(f"{where}.players: must be >= 0, got {self.players}")
+        if not 0.0 < self.restitution <= 1.0:
+            raise ConfigError(f"{where}.restitution: must be in (0, 1], got {self.restitution}")
+        if self.speed_min > self.speed_max:
+            raise ConfigError(f"{where}.speed_min: must not exceed speed_max ({self.speed_max})")
+        if self.goal_width >= self.field_width:
+            raise ConfigError(f"{where}.goal_width: must be smaller than field_width")
+        if self.goal_depth + self.start_distance + self.ball_radius >= self.field_length:
+            raise ConfigError(f"{where}.start_distance: the ball would start outside the field")
+        if self.dt > 0.002:
+            raise ConfigError(f"{where}.dt: at most 0.002 s, or an 8 m/s ball can tunnel")
+        steps = self.control_period / self.dt
+        if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            raise ConfigError(f"{where}.control_period: must be a whole multiple of dt")
+
+
+@dataclass(frozen=True, slots=True)
+class PerceptionConfig:
+    """Bin edges of the five features of Figure 9 (72 problem classes)."""
+
+    distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
+    speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (ours)
+    lookahead: float = 0.2  # s of travel checked for an impending collision (one cycle)
+
+    def validate(self, where: str) -> None:
+        for name in ("distance_edges", "speed_edges"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise ConfigError(f"{where}.{name}: need two increasing positive edges")
+        _positive(self, where, exclude={"distance_edges", "speed_edges"})
+
+
+@dataclass(frozen=True, slots=True)
+class ProcessConfig:
+    """The three predictors and Figure 8's time model."""
+
+    cycle_period: float = 0.2  # s between deliberations (paper: 200 ms)
+    overhead_ms: float = 10.0  # unavoidable overhead per deliberation (paper)
+    ms_per_element: float = 0.1  # per knowledge element examined (paper)
+    qualitative_elements: int = 100  # paper: ~100
+    quantitative_elements: int = 300  # paper: ~300
+    max_chain: int = 3  # collisions a chain may reason through (Figure 8: 1, 2 or 3)
+    horizon: float = 3.0  # s of ball motion each process predicts ahead
+    # "budget": a deliberation given t ms uses all t ms (Figure 8 read as an allotment);
+    # "used": it is charged only for the links it actually reasoned through (at least one).
+    time_model: str = "budget"
+    # Qualitative sign calculus: a component is "0" when smaller than this share of the vector.
+    sign_deadband: float = 0.2
+
+    def validate(self, where: str) -> None:
+        _positive(self, where, exclude={"time_model", "overhead_ms"})
+        if self.overhead_ms < 0:
+            raise ConfigError(f"{where}.overhead_ms: must be >= 0")
+        if self.time_model not in ("budget", "used"):
+            raise ConfigError(f"{where}.time_model: 'budget' or 'used', got {self.time_model!r}")
+        if self.max_chain > 5:
+            raise ConfigError(f"{where}.max_chain: at most 5, got {self.max_chain}")
+        if not 0 < self.sign_deadband < 0.7:
+            raise ConfigError(f"{where}.sign_deadband: must be in (0, 0.7)")
+
+
+@dataclass(frozen=True, slots=True)
+class KnowledgeConfig:
+    """How the predictors' knowledge is acquired from collisions observed in the simulator."""
+
+    seed: int = 12345  # knowledge is a fixed asset of the robot, not redrawn per study
+    speed_min: float = 0.5  # m/s, throw speeds while observing collisions
+    speed_max: float = 8.0
+
+    def validate(self, where: str) -> None:
+        if self.seed < 0:
+            raise ConfigError(f"{where}.seed: must be >= 0")
+        if not 0 < self.speed_min <= self.speed_max:
+            raise ConfigError(f"{where}.speed_min: need 0 < speed_min <= speed_max")
+
+
+@dataclass(frozen=True, slots=True)
+class LearningConfig:
+    """Section III's recency-weighted profile update and experiment 2's selection rule."""
+
+    alpha: float = 0.1  # Q <- Q + alpha (e - Q); the first sample sets Q
+    tolerance: float = 0.10  # m; "as good as the best" = within the goalie's radius
+    epsilon: float = 0.0  # exploration rate of the coordinated selector when it learns
+    min_count: int = 1  # samples an arm needs in a class before that class's Q is trusted
+
+    def validate(self, where: str) -> None:
+        if not (math.isfinite(self.alpha) and 0.0 < self.alpha <= 1.0):
+            raise ConfigError(f"{where}.alpha: must be in (0, 1], got {self.alpha}")
+        if not (math.isfinite(self.tolerance) and self.tolerance >= 0):
+            raise ConfigError(f"{where}.tolerance: must be >= 0, got {self.tolerance}")
+        if not (math.isfinite(self.epsilon) and 0.0 <= self.epsilon <= 1.0):
+            raise ConfigError(f"{where}.epsilon: must be in [0, 1], got {self.epsilon}")
+        if self.min_count < 1:
+            raise ConfigError(f"{where}.min_count: must be >= 1")
+
+
+@dataclass(frozen=True, slots=True)
+class ExperimentConfig:
+    """The paper's two experiments (section IV.B and IV.C)."""
+
+    seed: int = 1
+    train_trials: int = 180  # per process (experiment 1)
+    block_trials: int = 30  # RMS checkpoint every this many trials (Figure 10)
+    runs: int = 20  # experiment 2
+    trials: int = 100  # per run
+    selectors: tuple[str, ...] = (
+        "coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect",
+    )
+
+    def validate(self, where: str) -> None:
+        for name in ("train_trials", "block_trials", "runs", "trials"):
+            value = getattr(self, name)
+            if value < 1 or value > 1_000_000:
+                raise ConfigError(f"{where}.{name}: must be in 1..1000000, got {value}")
+        if self.seed < 0:
+            raise ConfigError(f"{where}.seed: must be >= 0, got {self.seed}")
+        from delibctl.coordination.selectors import SELECTOR_NAMES
+
+        for name in self.selectors:
+            if name not in SELECTOR_NAMES:
+                raise ConfigError(
+                    f"{where}.selectors: unknown selector {name!r} "
+                    f"(choose from {', '.join(SELECTOR_NAMES)})"
+                )
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    world: WorldConfig = field(default_factory=WorldConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    processes: ProcessConfig = field(default_factory=ProcessConfig)
+    knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+
+    def validate(self) -> "Config":
+        for f in fields(self):
+            getattr(self, f.name).validate(f.name)
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: _section_dict(getattr(self, f.name)) for f in fields(self)}
+
+    def replace(self, section: str, **changes: Any) -> "Config":
+        """A copy with some settings of one section changed, validated."""
+        return from_mapping(_merge(self.to_dict(), {section: changes}))
+
+
+def _section_dict(section: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in fields(section):
+        value = getattr(section, f.name)
+        out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key].update(value)
+        else:
+            out[key] = value
+    return out
+
+
+def _positive(section: Any, where: str, exclude: set[str]) -> None:
+    for f in fields(section):
+        if f.name in exclude:
+            continue
+        value = getattr(section, f.name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"{where}.{f.name}: must be a positive number, got {value}")
+
+
+def _coerce(where: str, hint: Any, value: Any) -> Any:
+    """Check one TOML value against the field's type; ints are accepted where floats are."""
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected a whole number, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    origin = getattr(hint, "__origin__", None)
+    if origin is tuple:
+        args = hint.__args__
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(f"{where}[{i}]", args[0], v) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_coerce(f"{where}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    raise ConfigError(f"{where}: unsupported setting type")  # pragma: no cover
+
+
+def from_mapping(data: Mapping[str, Any]) -> Config:
+    """Build and validate a Config; unknown sections or keys are errors naming the key."""
+    sections: dict[str, Any] = {}
+    known = {f.name: f for f in fields(Config)}
+    for name in data:
+        if name not in known:
+            raise ConfigError(f"{name}: unknown section (known: {', '.join(known)})")
+    for name, f in known.items():
+        cls = f.default_factory()  # type: ignore[misc]
+        raw = data.get(name, {})
+        if not isinstance(raw, Mapping):
+            raise ConfigError(f"{name}: expected a table of settings")
+        hints = get_type_hints(type(cls))
+        values: dict[str, Any] = {}
+        for key, value in raw.items():
+            if key not in hints:
+                raise ConfigError(f"{name}.{key}: unknown setting")
+            values[key] = _coerce(f"{name}.{key}", hints[key], value)
+        sections[name] = dataclasses.replace(cls, **values)
+    return Config(**sections).validate()
+
+
+def load(path: Path) -> Config:
+    """Read a TOML config file; every problem becomes a one-line ConfigError."""
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, not a config file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return from_mapping(data)
+
+
+DEFAULT = Config()

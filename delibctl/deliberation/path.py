@@ -1,0 +1,153 @@
+"""Predicted ball paths: straight legs under constant rolling deceleration, joined at collisions.
+
+Every predictor reasons the same way between collisions (the ball rolls straight and slows at
+the known rate); they differ only in what they believe happens *at* a collision. A chain
+reasons through at most ``links`` collisions: at the next one it can predict no further, so
+its prediction for any later time is that contact point (Figure 6's "no further prediction").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+
+from delibctl.world.scene import Scene
+
+Vec = tuple[float, float]
+
+# What a predictor believes a collision does: (incoming velocity, normal, kind) -> outgoing.
+Response = Callable[[Vec, Vec, str], Vec]
+
+
+def travel(speed: float, decel: float, t: float) -> float:
+    """Distance rolled in time ``t`` from ``speed`` (stopping at zero)."""
+    if t <= 0:
+        return 0.0
+    stop = speed / decel
+    if t >= stop:
+        return speed * speed / (2 * decel)
+    return speed * t - 0.5 * decel * t * t
+
+
+def time_to(speed: float, decel: float, distance: float) -> float:
+    """Time to roll ``distance`` from ``speed``; infinite if the ball stops first."""
+    disc = speed * speed - 2 * decel * distance
+    if disc < 0:
+        return math.inf
+    return (speed - math.sqrt(disc)) / decel
+
+
+@dataclass(frozen=True, slots=True)
+class Leg:
+    """Straight motion from ``start`` at time ``t0`` (relative to the observation)."""
+
+    start: Vec
+    direction: Vec
+    speed: float
+    t0: float
+    length: float
+    duration: float
+    end: str  # "wall", "player", "goal", "stop" or "horizon"
+
+    @property
+    def finish(self) -> Vec:
+        return (self.start[0] + self.direction[0] * self.length, self.start[1] + self.direction[1] * self.length)
+
+    def at(self, t: float, decel: float) -> Vec:
+        s = min(travel(self.speed, decel, t - self.t0), self.length)
+        return (self.start[0] + self.direction[0] * s, self.start[1] + self.direction[1] * s)
+
+
+@dataclass(frozen=True, slots=True)
+class Chain:
+    """A predicted path: legs[i] is the motion after i collisions."""
+
+    legs: tuple[Leg, ...]
+    decel: float
+
+    @property
+    def collisions(self) -> int:
+        """Collisions reasoned through (contacts the chain continued past)."""
+        return len(self.legs) - 1
+
+    @property
+    def reaches_goal(self) -> bool:
+        return self.legs[-1].end == "goal"
+
+    @property
+    def truncated(self) -> bool:
+        """Whether the chain stopped at a collision it could not reason through."""
+        return self.legs[-1].end in ("wall", "player")
+
+    def prefix(self, links: int) -> "Chain":
+        """The chain a predictor allowed only ``links`` collisions would have produced."""
+        return Chain(self.legs[: links + 1], self.decel)
+
+    def position(self, t: float) -> Vec:
+        """Predicted ball centre ``t`` seconds after the observation."""
+        for leg in self.legs:
+            if t < leg.t0 + leg.duration:
+                return leg.at(t, self.decel)
+        return self.legs[-1].finish
+
+    @property
+    def goal_time(self) -> float | None:
+        """When the predicted path enters the goal area, or None if it does not."""
+        last = self.legs[-1]
+        return last.t0 + last.duration if last.end == "goal" else None
+
+    def samples(self, spacing: float) -> Iterator[tuple[float, float, float]]:
+        """(t, x, y) every ``spacing`` metres along the path, for the interception planner."""
+        for leg in self.legs:
+            if leg.length <= 0:
+                continue
+            n = max(1, int(leg.length / spacing))
+            for i in range(n + 1):
+                s = leg.length * i / n
+                t = time_to(leg.speed, self.decel, s)
+                if not math.isfinite(t):
+                    t = leg.speed / self.decel
+                yield (leg.t0 + t, leg.start[0] + leg.direction[0] * s, leg.start[1] + leg.direction[1] * s)
+
+    def points(self) -> tuple[Vec, ...]:
+        return (self.legs[0].start,) + tuple(leg.finish for leg in self.legs)
+
+
+def predict_chain(
+    scene: Scene,
+    position: Vec,
+    velocity: Vec,
+    links: int,
+    respond: Response,
+    decel: float,
+    horizon: float,
+    stop_speed: float,
+) -> Chain:
+    """Roll the ball forward, reasoning through up to ``links`` collisions with ``respond``."""
+    legs: list[Leg] = []
+    pos, vel, t0 = position, velocity, 0.0
+    while True:
+        speed = math.hypot(*vel)
+        if speed < stop_speed:
+            legs.append(Leg(pos, (0.0, 0.0), 0.0, t0, 0.0, math.inf, "stop"))
+            break
+        direction = (vel[0] / speed, vel[1] / speed)
+        remaining = horizon - t0
+        reach = travel(speed, decel, remaining)
+        hit = scene.first_hit(pos, direction, reach)
+        if hit is None:
+            stops = speed / decel <= remaining
+            end = "stop" if stops else "horizon"
+            legs.append(Leg(pos, direction, speed, t0, reach, speed / decel if stops else remaining, end))
+            break
+        duration = time_to(speed, decel, hit.distance)
+        legs.append(Leg(pos, direction, speed, t0, hit.distance, duration, hit.kind))
+        if hit.kind == "goal" or len(legs) > links:
+            break
+        v_hit = math.sqrt(max(speed * speed - 2 * decel * hit.distance, 0.0))
+        vel = respond((direction[0] * v_hit, direction[1] * v_hit), hit.normal, hit.kind)
+        # Start the next leg a hair off the surface so the cast does not re-find this contact.
+        pos = (hit.centre[0] + hit.normal[0] * 1e-6, hit.centre[1] + hit.normal[1] * 1e-6)
+        t0 += duration
+    return Chain(tuple(legs), decel)

@@ -1,0 +1,261 @@
+"""The goalie world in pymunk 7 (paper section IV, Figure 5).
+
+What runs per physics step is only ``space.step``: rolling resistance and the goalie's
+acceleration limit are constraints solved inside the engine (pymunk's "top-down friction"
+pivot joints), trial ends are collision callbacks, and the sequencing layer acts at the coarser
+``control_period``. Nothing is recorded per step unless a trajectory is asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import pymunk
+
+from delibctl.config import WorldConfig
+from delibctl.world.layout import Scenario, goal_rect, guard_position
+
+Vec = tuple[float, float]
+
+# Collision categories (bit masks) and collision types.
+WALL, PLAYER, ROBOT, BALL, GOAL = 1, 2, 4, 8, 16
+KIND = {WALL: "wall", PLAYER: "player", ROBOT: "robot", GOAL: "goal"}
+# What a ball-path ray cast may meet: the goalie is not an obstacle to its own predictions.
+OBSTACLES = WALL | PLAYER | GOAL
+
+OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the goalie perceives at one instant (exact state: the paper models no sensor noise)."""
+
+    t: float
+    ball_position: Vec
+    ball_velocity: Vec
+    robot_position: Vec
+    robot_velocity: Vec
+
+
+@dataclass(frozen=True, slots=True)
+class CollisionEvent:
+    """One ball collision: what it hit, the contact normal (out of the obstacle), velocities."""
+
+    step: int
+    kind: str
+    normal: Vec
+    velocity_before: Vec
+    velocity_after: Vec
+
+
+class World:
+    """One trial's physics: a ball, ten static players, walls, a goal area and the goalie.
+
+    >>> from delibctl.world.layout import Scenario
+    >>> w = World(WorldConfig(), Scenario(0, (), (2.0, 4.3), (0.0, -7.0)))
+    >>> w.advance(100) and w.observe().ball_position[1] < 4.3
+    True
+    """
+
+    def __init__(
+        self,
+        cfg: WorldConfig,
+        scenario: Scenario,
+        *,
+        with_robot: bool = True,
+        end_on_touch: bool = True,
+        robot_start: Vec | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.scenario = scenario
+        self.dt = cfg.dt
+        self.steps = 0
+        self.limit_steps = int(round(cfg.time_limit / cfg.dt))
+        self.outcome: str | None = None
+        self._ended: list[str] = []  # set by callbacks; a list so the step loop tests it cheaply
+        self._events: list[list[Any]] = []
+        self._open: dict[int, int] = {}
+        self.end_on_touch = end_on_touch
+
+        space = pymunk.Space()
+        space.collision_slop = 0.0005  # the default 0.1 is 10 cm in metres
+        space.iterations = 10
+        self.space = space
+        static = space.static_body
+        self._add_walls(static)
+        self._add_goal(static)
+        for p in scenario.players:
+            shape = pymunk.Circle(static, cfg.player_radius, p)
+            self._material(shape, PLAYER, BALL)
+            space.add(shape)
+
+        moment = pymunk.moment_for_circle(cfg.ball_mass, 0, cfg.ball_radius)
+        self.ball = pymunk.Body(cfg.ball_mass, moment)
+        self.ball.position = scenario.ball_position
+        self.ball.velocity = scenario.ball_velocity
+        ball_shape = pymunk.Circle(self.ball, cfg.ball_radius)
+        ball_shape.elasticity = cfg.restitution
+        ball_shape.friction = 0.0  # no spin, so rebound angles are the mirror law's
+        ball_shape.collision_type = BALL
+        ball_shape.filter = pymunk.ShapeFilter(categories=BALL, mask=WALL | PLAYER | ROBOT | GOAL)
+        # Rolling resistance: a velocity-only pivot to the ground whose force is capped at
+        # m * deceleration decelerates the ball at a constant rate and stops it (in C, per step).
+        rolling = pymunk.PivotJoint(static, self.ball, (0, 0), (0, 0))
+        rolling.max_bias = 0.0
+        rolling.max_force = cfg.ball_mass * cfg.rolling_deceleration
+        space.add(self.ball, ball_shape, rolling)
+
+        self.robot: pymunk.Body | None = None
+        if with_robot:
+            self._add_robot(static, robot_start or guard_position(cfg))
+
+        for kind in (WALL, PLAYER, ROBOT):
+            space.on_collision(BALL, kind, begin=self._on_begin, post_solve=self._on_post_solve)
+        space.on_collision(BALL, GOAL, begin=self._on_goal)
+
+    # -- construction -------------------------------------------------------------------
+    def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
+        shape.elasticity = 1.0  # restitution is the product: ball 0.9 x 1.0
+        shape.friction = 0.0
+        shape.collision_type = category
+        shape.filter = pymunk.ShapeFilter(categories=category, mask=mask)
+
+    def _add_walls(self, static: pymunk.Body) -> None:
+        w, l, r = self.cfg.field_width, self.cfg.field_length, self.cfg.wall_radius
+        # Thick segments centred one radius outside each edge: their surface is the field edge.
+        corners = [(-r, -r), (w + r, -r), (w + r, l + r), (-r, l + r)]
+        for a, b in zip(corners, corners[1:] + corners[:1]):
+            seg = pymunk.Segment(static, a, b, r)
+            self._material(seg, WALL, BALL)
+            self.space.add(seg)
+
+    def _add_goal(self, static: pymunk.Body) -> None:
+        x0, y0, x1, y1 = goal_rect(self.cfg)
+        box = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+        box.sensor = True
+        self._material(box, GOAL, BALL)
+        self.space.add(box)
+
+    def _add_robot(self, static: pymunk.Body, start: Vec) -> None:
+        cfg = self.cfg
+        robot = pymunk.Body(cfg.robot_mass, math.inf)
+        robot.position = start
+        shape = pymunk.Circle(robot, cfg.robot_radius)
+        self._material(shape, ROBOT, BALL)
+        # The drive: a kinematic setpoint body and a velocity-only pivot whose force is capped
+        # at m * a_max, so the engine enforces the acceleration limit every step.
+        drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        drive.position = start
+        joint = pymunk.PivotJoint(drive, robot, (0, 0), (0, 0))
+        joint.max_bias = 0.0
+        joint.max_force = cfg.robot_mass * cfg.robot_max_acceleration
+        self.space.add(robot, shape, drive, joint)
+        self.robot, self._drive = robot, drive
+
+    # -- callbacks ----------------------------------------------------------------------
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        other = arbiter.shapes[1]
+        n = arbiter.normal  # from the ball towards the obstacle
+        v = self.ball.velocity
+        self._open[id(other)] = len(self._events)
+        kind = KIND[other.collision_type]
+        self._events.append([self.steps, kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
+        if kind == "robot" and self.end_on_touch and not self._ended:
+            self._ended.append("intercepted")
+
+    def _on_post_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        index = self._open.get(id(arbiter.shapes[1]))
+        if index is not None:
+            v = self.ball.velocity
+            self._events[index][4] = (v.x, v.y)
+
+    def _on_goal(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        self._events.append([self.steps, "goal", (0.0, 1.0), tuple(self.ball.velocity), tuple(self.ball.velocity)])
+        if not self._ended:
+            self._ended.append("goal")
+
+    # -- stepping -----------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.steps * self.dt
+
+    @property
+    def done(self) -> bool:
+        return self.outcome is not None
+
+    def advance(self, n: int) -> int:
+        """Step up to ``n`` physics steps, stopping at the step the trial ends; returns steps run."""
+        if self.outcome is not None:
+            return 0
+        n = min(n, self.limit_steps - self.steps)
+        step, dt, ended = self.space.step, self.dt, self._ended
+        ran = n
+        for i in range(n):
+            step(dt)
+            if ended:
+                ran = i + 1
+                break
+        self._finish_advance(ran)
+        return ran
+
+    def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
+        """As :meth:`advance`, appending (t, ball x, y, vx, vy, robot x, y, vx, vy) every step."""
+        if self.outcome is not None:
+            return 0
+        n = min(n, self.limit_steps - self.steps)
+        ball, robot = self.ball, self.robot
+        ran = n
+        for i in range(n):
+            self.space.step(self.dt)
+            bp, bv = ball.position, ball.velocity
+            if robot is not None:
+                rp, rv = robot.position, robot.velocity
+                rows.append(((self.steps + i + 1) * self.dt, bp.x, bp.y, bv.x, bv.y, rp.x, rp.y, rv.x, rv.y))
+            else:
+                rows.append(((self.steps + i + 1) * self.dt, bp.x, bp.y, bv.x, bv.y, math.nan, math.nan, 0.0, 0.0))
+            if self._ended:
+                ran = i + 1
+                break
+        self._finish_advance(ran)
+        return ran
+
+    def _finish_advance(self, ran: int) -> None:
+        self.steps += ran
+        if self._ended:
+            self.outcome = self._ended[0]
+        elif self.ball.velocity.length < self.cfg.stop_speed:
+            self.outcome = "stopped"
+        elif self.steps >= self.limit_steps:
+            self.outcome = "timeout"
+
+    # -- the goalie's interface ---------------------------------------------------------
+    def observe(self) -> Observation:
+        bp, bv = self.ball.position, self.ball.velocity
+        if self.robot is None:
+            rp, rv = guard_position(self.cfg), (0.0, 0.0)
+        else:
+            p, v = self.robot.position, self.robot.velocity
+            rp, rv = (p.x, p.y), (v.x, v.y)
+        return Observation(self.t, (bp.x, bp.y), (bv.x, bv.y), rp, rv)
+
+    def drive(self, velocity: Vec) -> None:
+        """Set the goalie's velocity setpoint (the sequencing layer's only handle)."""
+        if self._drive_velocity != velocity and self.robot is not None:
+            self._drive.velocity = velocity
+            self._drive_velocity = velocity
+
+    _drive_velocity: Vec = (0.0, 0.0)
+
+    def ball_state(self) -> tuple[Vec, Vec]:
+        p, v = self.ball.position, self.ball.velocity
+        return (p.x, p.y), (v.x, v.y)
+
+    @property
+    def events(self) -> tuple[CollisionEvent, ...]:
+        return tuple(CollisionEvent(s, k, n, vb, va) for s, k, n, vb, va in self._events)
+
+    @property
+    def event_count(self) -> int:
+        return len(self._events)
