@@ -190,7 +190,7 @@ def _deliberate(
         path = ForecastPath(truth, obs.t)
         d = Deliberation(
             "perfect", 0.0, path.position(cfg.processes.cycle_period), (), 0, 0.0, plan, path,
-            (time.perf_counter() - started) * 1000.0,
+            conclusive=True, wall_ms=(time.perf_counter() - started) * 1000.0,
         )
         return Choice("perfect", 0.0, "perfect"), d, [d]
     if isinstance(selector, OracleSelector):

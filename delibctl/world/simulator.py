@@ -77,6 +77,7 @@ class World:
         self._ended: list[str] = []  # set by callbacks; a list so the step loop tests it cheaply
         self._events: list[list[Any]] = []
         self._open: dict[int, int] = {}
+        self._substep = 0  # index of the running step within an advance call (for event steps)
         self.end_on_touch = end_on_touch
 
         space = pymunk.Space()
@@ -161,7 +162,7 @@ class World:
         v = self.ball.velocity
         self._open[id(other)] = len(self._events)
         kind = KIND[other.collision_type]
-        self._events.append([self.steps, kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
+        self._events.append([self.steps + self._substep, kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
         if kind == "robot" and self.end_on_touch and not self._ended:
             self._ended.append("intercepted")
 
@@ -172,7 +173,8 @@ class World:
             self._events[index][4] = (v.x, v.y)
 
     def _on_goal(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        self._events.append([self.steps, "goal", (0.0, 1.0), tuple(self.ball.velocity), tuple(self.ball.velocity)])
+        v = tuple(self.ball.velocity)
+        self._events.append([self.steps + self._substep, "goal", (0.0, 1.0), v, v])
         if not self._ended:
             self._ended.append("goal")
 
@@ -193,6 +195,7 @@ class World:
         step, dt, ended = self.space.step, self.dt, self._ended
         ran = n
         for i in range(n):
+            self._substep = i
             step(dt)
             if ended:
                 ran = i + 1
@@ -208,6 +211,7 @@ class World:
         ball, robot = self.ball, self.robot
         ran = n
         for i in range(n):
+            self._substep = i
             self.space.step(self.dt)
             bp, bv = ball.position, ball.velocity
             if robot is not None:
@@ -222,6 +226,7 @@ class World:
         return ran
 
     def _finish_advance(self, ran: int) -> None:
+        self._substep = 0
         self.steps += ran
         if self._ended:
             self.outcome = self._ended[0]

@@ -1,0 +1,66 @@
+"""The ``delibctl`` command line: one module per command group, joined here (Typer style)."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from delibctl import __version__
+from delibctl.cli import db as db_cmd
+from delibctl.cli import profiles as profiles_cmd
+from delibctl.cli import runs as runs_cmd
+from delibctl.cli.experiment_cmds import evaluate, train
+from delibctl.cli.simulate import simulate
+
+app = typer.Typer(
+    name="delibctl",
+    help=(
+        "Deliberative coordination for a goalie robot (after Ulam, 'The Coordination of "
+        "Deliberative Reasoning in a Mobile Robot'). Every 200 ms the goalie classifies what it "
+        "sees into one of 72 problem classes, picks one of three ball predictors (binary, "
+        "qualitative, quantitative) and a time budget, and learns from the prediction's error "
+        "the process profiles Q(class, process, budget) it uses to choose. Experience is kept in "
+        "a SQLite store (./delibctl.db unless --db or DELIBCTL_DB says otherwise)."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"delibctl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_callback(
+    ctx: typer.Context,
+    db: Optional[str] = typer.Option(
+        None, "--db", envvar="DELIBCTL_DB",
+        help="Experience store: a SQLite file path or any SQLAlchemy URL (default ./delibctl.db).",
+    ),
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
+) -> None:
+    ctx.obj = {"db": db}
+
+
+app.command(help=simulate.__doc__)(simulate)
+app.command()(train)
+app.command()(evaluate)
+app.add_typer(profiles_cmd.app, name="profiles")
+app.add_typer(runs_cmd.app, name="runs")
+app.add_typer(db_cmd.app, name="db")
+
+try:  # reproduce and report arrive with the experiments issue
+    from delibctl.cli.reproduce import register as _register_reproduce
+
+    _register_reproduce(app)
+except ImportError:  # pragma: no cover
+    pass
+
+
+def main() -> None:
+    app()

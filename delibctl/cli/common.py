@@ -1,0 +1,138 @@
+"""What every command shares: one-line errors, the config, output paths, progress.
+
+Heavy modules (pymunk, sqlalchemy, matplotlib, scipy) are imported inside the commands that
+use them, so ``delibctl --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn
+
+import typer
+
+if TYPE_CHECKING:
+    from delibctl.config import Config
+
+EXIT_USAGE = 2  # bad input: the same code typer uses for its own parameter errors
+EXIT_FAILED = 1  # the command ran and found a problem (e.g. db check)
+
+
+def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+@contextlib.contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn the errors a user can cause into one line on stderr and exit code 2."""
+    from delibctl.config import ConfigError
+
+    try:
+        from delibctl.store.storage import StoreError
+    except ImportError:  # pragma: no cover
+        StoreError = ConfigError  # type: ignore[misc,assignment]
+    try:
+        yield
+    except (ConfigError, StoreError, ValueError) as exc:
+        fail(str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        raise typer.Exit(130) from None
+
+
+def load_config(path: Path | None, **overrides: dict[str, Any]) -> "Config":
+    """The config file (or the built-in paper defaults) with command-line overrides applied."""
+    from delibctl import config as cfgmod
+
+    cfg = cfgmod.load(path) if path is not None else cfgmod.DEFAULT
+    data = cfg.to_dict()
+    changed = False
+    for section, values in overrides.items():
+        for key, value in values.items():
+            if value is not None:
+                data[section][key] = value
+                changed = True
+    return cfgmod.from_mapping(data) if changed else cfg
+
+
+def check_output_path(path: Path | None, suffixes: tuple[str, ...] | None = None) -> None:
+    """Fail before any work if ``path`` cannot be written."""
+    if path is None:
+        return
+    if suffixes and path.suffix.lower() not in suffixes:
+        fail(f"{path}: must end in {' or '.join(suffixes)}")
+    if path.is_dir():
+        fail(f"{path}: is a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        fail(f"{path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        fail(f"{path}: not writable")
+
+
+def check_number(name: str, value: float | None, *, low: float | None = None, high: float | None = None,
+                 low_open: bool = False) -> None:
+    if value is None:
+        return
+    if not math.isfinite(value):
+        fail(f"{name}: must be a finite number, got {value}")
+    if low is not None and (value < low or (low_open and value == low)):
+        fail(f"{name}: must be {'>' if low_open else '>='} {low:g}, got {value:g}")
+    if high is not None and value > high:
+        fail(f"{name}: must be <= {high:g}, got {value:g}")
+
+
+def print_json(data: Any) -> None:
+    typer.echo(json.dumps(data, indent=2, sort_keys=True, default=_jsonable))
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+class Progress:
+    """A rich progress bar on a terminal, plain lines otherwise, nothing with ``--json``."""
+
+    def __init__(self, total: int, label: str, quiet: bool = False) -> None:
+        self.total, self.label, self.quiet = total, label, quiet
+        self.done = self.success = 0
+        self._bar: Any = None
+        self._task: Any = None
+        self._tty = sys.stderr.isatty() and not quiet
+        self._every = max(1, total // 10)
+
+    def __enter__(self) -> "Progress":
+        if self._tty:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress, TextColumn, TimeRemainingColumn
+
+            self._bar = RichProgress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                TextColumn("success {task.fields[success]}"), TimeRemainingColumn(), transient=False,
+            )
+            self._bar.__enter__()
+            self._task = self._bar.add_task(self.label, total=self.total, success="-")
+        return self
+
+    def advance(self, intercepted: bool) -> None:
+        self.done += 1
+        self.success += intercepted
+        share = f"{100 * self.success / self.done:.0f}%"
+        if self._bar is not None:
+            self._bar.update(self._task, advance=1, success=share)
+        elif not self.quiet and (self.done % self._every == 0 or self.done == self.total):
+            typer.echo(f"{self.label}: {self.done}/{self.total} trials, success {share}", err=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(None, None, None)

@@ -1,0 +1,166 @@
+"""``delibctl profiles``: inspect, export, import and reset learnt process profiles."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from delibctl.cli.common import check_output_path, fail, print_json, user_errors
+from delibctl.cli.store_access import open_store
+
+app = typer.Typer(help="Process profiles Q(class, process, budget): the expected prediction error (m) learnt per arm.", no_args_is_help=True)
+
+FEATURE_VALUES = {
+    "distance": ("short", "medium", "far"),
+    "speed": ("slow", "medium", "fast"),
+    "wall": ("wall", "no-wall"),
+    "object": ("object", "no-object"),
+    "direction": ("towards", "away"),
+}
+
+
+@app.command("list")
+def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json")) -> None:
+    """List the profile sets with their entry and sample counts."""
+    with user_errors():
+        rows = open_store(ctx, write=False).profile_set_names()
+    if as_json:
+        print_json([{"name": n, "entries": e, "samples": s} for n, e, s in rows])
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="profile sets")
+    for col in ("name", "entries", "samples"):
+        table.add_column(col)
+    for n, e, s in rows:
+        table.add_row(n, str(e), str(s))
+    Console().print(table)
+
+
+def _parse_feature(spec: str) -> tuple[str, str]:
+    if "=" not in spec:
+        fail(f"--feature: expected NAME=VALUE (e.g. speed=fast), got {spec!r}")
+    key, value = spec.split("=", 1)
+    if key not in FEATURE_VALUES:
+        fail(f"--feature: unknown feature {key!r} (choose from {', '.join(FEATURE_VALUES)})")
+    if value not in FEATURE_VALUES[key]:
+        fail(f"--feature: {key} is one of {', '.join(FEATURE_VALUES[key])}, got {value!r}")
+    return key, value
+
+
+@app.command()
+def show(
+    ctx: typer.Context,
+    name: str = typer.Argument(..., help="Profile set."),
+    problem_class: Optional[int] = typer.Option(None, "--class", help="Only this problem class (0..71)."),
+    feature: list[str] = typer.Option([], "--feature", help="Only classes with this feature value, e.g. speed=fast (repeatable)."),
+    process: Optional[str] = typer.Option(None, "--process", help="Only this process."),
+    budget: Optional[float] = typer.Option(None, "--budget", help="Only this budget (ms)."),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Show a profile set as a table: class, process, budget, Q (expected error, m), samples."""
+    from delibctl.perception import CLASS_COUNT, ProblemClass
+
+    if problem_class is not None and not 0 <= problem_class < CLASS_COUNT:
+        fail(f"--class: must be in 0..{CLASS_COUNT - 1}, got {problem_class}")
+    if process is not None and process not in ("binary", "qualitative", "quantitative"):
+        fail(f"--process: unknown process {process!r}")
+    wanted = [_parse_feature(f) for f in feature]
+    with user_errors():
+        table = open_store(ctx, write=False).load_profiles(name)
+    rows = []
+    for (c, d, t), p in table:
+        values = ProblemClass.from_index(c).values
+        if problem_class is not None and c != problem_class:
+            continue
+        if process is not None and d != process:
+            continue
+        if budget is not None and abs(t - budget) > 1e-9:
+            continue
+        if any(values[k] != v for k, v in wanted):
+            continue
+        rows.append((c, ProblemClass.from_index(c).label, d, t, p.q, p.count))
+    if as_json:
+        print_json([{"problem_class": c, "label": lab, "process": d, "budget_ms": t, "q_error_m": q, "count": n}
+                    for c, lab, d, t, q, n in rows])
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    out = Table(title=f"profile set {name}: Q = expected prediction error (m), lower is better")
+    for col in ("class", "features", "process", "budget (ms)", "Q error (m)", "samples"):
+        out.add_column(col)
+    for c, lab, d, t, q, n in rows:
+        out.add_row(str(c), lab, d, f"{t:g}", f"{q:.4f}", str(n))
+    Console().print(out)
+    if not rows:
+        typer.echo("no entries match", err=True)
+
+
+@app.command()
+def export(
+    ctx: typer.Context,
+    name: str = typer.Argument(..., help="Profile set."),
+    fmt: str = typer.Option("json", "--format", help="json or csv."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="File to write (default: standard output)."),
+) -> None:
+    """Export a profile set losslessly (no timestamps or row ids: identical studies export identically)."""
+    if fmt not in ("json", "csv"):
+        fail(f"--format: json or csv, got {fmt!r}")
+    check_output_path(output)
+    with user_errors():
+        from delibctl.store.export import profiles_to_csv, profiles_to_json
+
+        table = open_store(ctx, write=False).load_profiles(name)
+        text = (profiles_to_json if fmt == "json" else profiles_to_csv)(name, table)
+    if output is None:
+        typer.echo(text, nl=False)
+    else:
+        output.write_text(text, encoding="utf-8")
+
+
+@app.command("import")
+def import_(
+    ctx: typer.Context,
+    file: Path = typer.Argument(..., help="A file written by `profiles export` (json or csv)."),
+    name: Optional[str] = typer.Option(None, "--name", help="Set to import into (default: the name in the file)."),
+    replace: bool = typer.Option(False, "--replace", help="Overwrite an existing set of that name."),
+) -> None:
+    """Import an exported profile set; the result is exactly the set that was exported."""
+    if file.is_dir():
+        fail(f"{file}: is a directory")
+    if not file.exists():
+        fail(f"{file}: no such file")
+    with user_errors():
+        from delibctl.store.export import profiles_from_text
+
+        try:
+            text = file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{file}: cannot read ({exc.__class__.__name__})") from None
+        file_name, table = profiles_from_text(text)
+        target = name or file_name
+        store = open_store(ctx, write=True)
+        if target in {n for n, *_ in store.profile_set_names()} and not replace:
+            raise ValueError(f"profile set {target!r} exists: pass --replace to overwrite it")
+        store.replace_profiles(target, table)
+    typer.echo(f"imported {len(table)} entries into profile set {target!r}")
+
+
+@app.command()
+def reset(
+    ctx: typer.Context,
+    name: str = typer.Argument(..., help="Profile set."),
+    yes: bool = typer.Option(False, "--yes", help="Do not ask for confirmation."),
+) -> None:
+    """Forget a profile set's Q and counts (runs and samples stay in the store)."""
+    with user_errors():
+        store = open_store(ctx, write=True)
+        store.load_profiles(name)  # unknown set -> clear error before asking
+        if not yes and not typer.confirm(f"reset profile set {name!r}?", default=False):
+            fail("not reset", code=1)
+        store.reset_profiles(name)
+    typer.echo(f"profile set {name!r} reset")

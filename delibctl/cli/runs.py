@@ -1,0 +1,58 @@
+"""``delibctl runs``: what has been run, with its status and results."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import typer
+
+from delibctl.cli.common import print_json, user_errors
+from delibctl.cli.store_access import open_store
+
+app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
+
+
+def _info(run: object) -> dict:  # type: ignore[type-arg]
+    data = dataclasses.asdict(run) if dataclasses.is_dataclass(run) else dict(vars(run))  # type: ignore[arg-type]
+    data.pop("config", None)
+    return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in data.items()}
+
+
+@app.command("list")
+def list_runs(ctx: typer.Context, as_json: bool = typer.Option(False, "--json")) -> None:
+    """All runs, newest last; a run whose process died shows as interrupted."""
+    with user_errors():
+        store = open_store(ctx, write=False)
+        runs = store.list_runs()
+    if as_json:
+        print_json([_info(r) for r in runs])
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="runs")
+    for col in ("id", "name", "kind", "selector", "status", "trials", "intercepted"):
+        table.add_column(col)
+    for r in runs:
+        info = _info(r)
+        table.add_row(str(info.get("id")), str(info.get("name")), str(info.get("kind")), str(info.get("selector")),
+                      str(info.get("status")), f"{info.get('trials_done', '?')}/{info.get('trials_planned', '?')}",
+                      str(info.get("intercepted", "?")))
+    Console().print(table)
+
+
+@app.command()
+def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id."), as_json: bool = typer.Option(False, "--json")) -> None:
+    """One run in full, with its configuration."""
+    with user_errors():
+        info = open_store(ctx, write=False).get_run(run)
+    data = _info(info)
+    if dataclasses.is_dataclass(info):
+        data["config"] = getattr(info, "config", None)
+    if as_json:
+        print_json(data)
+        return
+    from rich.console import Console
+    from rich.pretty import Pretty
+
+    Console().print(Pretty(data))

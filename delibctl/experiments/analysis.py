@@ -1,0 +1,168 @@
+"""The paper's measures from stored rows (pure: rows in, numbers out).
+
+Experiment 1 (Figure 10): after block b of ``block`` trials, the RMS between the snapshot
+Q(C, d, t) taken at the block's end and the errors e of the block's own samples of arm (d, t):
+``sqrt(mean((Q_b(C_s, d, t) - e_s)^2))`` over those samples. Its floor is the RMS of the same
+errors about their class means in that block: no per-class constant can do better.
+
+Experiment 2 (Figures 11, 12): per selector, interception success per run and modelled
+reasoning time per 100 trials, with t-based 95% intervals over the runs (scipy.stats), and
+paired t-tests against the coordinator (runs share their scenes across selectors).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from delibctl.coordination.profiles import ProfileTable
+
+Key = tuple[int, str, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Interval:
+    mean: float
+    low: float
+    high: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"mean": self.mean, "low": self.low, "high": self.high}
+
+
+def mean_interval(values: Sequence[float], confidence: float = 0.95) -> Interval:
+    """Mean with a Student-t confidence interval (a single value: a zero-width interval)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    m = float(x.mean()) if len(x) else math.nan
+    if len(x) < 2 or float(x.std(ddof=1)) == 0.0:
+        return Interval(m, m, m)
+    low, high = stats.t.interval(confidence, len(x) - 1, loc=m, scale=stats.sem(x))
+    return Interval(m, float(low), float(high))
+
+
+def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided p-value of a paired t-test (nan when it is undefined)."""
+    from scipy import stats
+
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(x) < 2 or len(x) != len(y) or np.all(x - y == 0):
+        return 1.0 if len(x) == len(y) and len(x) >= 2 else math.nan
+    return float(stats.ttest_rel(x, y).pvalue)
+
+
+@dataclass(frozen=True, slots=True)
+class TrialRow:
+    run_index: int
+    trial_index: int
+    seed: int
+    outcome: str
+    modelled_ms: float
+
+
+@dataclass(frozen=True, slots=True)
+class SelectorSummary:
+    selector: str
+    runs: int
+    trials: int
+    success: Interval  # % of trials intercepted, over runs
+    reasoning_ms: Interval  # modelled reasoning time per 100 trials, over runs
+    goals: int
+    intercepted: int
+    physical_share: float  # failures that even the perfect goalie failed on the same scene
+    per_run_success: tuple[float, ...]
+    per_run_ms: tuple[float, ...]
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "selector": self.selector, "runs": self.runs, "trials": self.trials,
+            "success_pct": self.success.as_dict(), "reasoning_ms_per_100": self.reasoning_ms.as_dict(),
+            "goals_conceded": self.goals, "intercepted": self.intercepted,
+            "physical_limit_share_of_failures": self.physical_share,
+        }
+
+
+def summarise(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> dict[str, SelectorSummary]:
+    perfect_failed: set[int] = {
+        r.seed for r in rows_by_selector.get("perfect", ()) if r.outcome != "intercepted"
+    }
+    have_perfect = "perfect" in rows_by_selector
+    out: dict[str, SelectorSummary] = {}
+    for selector, rows in rows_by_selector.items():
+        by_run: dict[int, list[TrialRow]] = defaultdict(list)
+        for r in rows:
+            by_run[r.run_index].append(r)
+        runs = sorted(by_run)
+        success = [100.0 * sum(r.outcome == "intercepted" for r in by_run[k]) / len(by_run[k]) for k in runs]
+        ms = [100.0 * sum(r.modelled_ms for r in by_run[k]) / len(by_run[k]) for k in runs]
+        flat = [r for k in runs for r in by_run[k]]
+        failures = [r for r in flat if r.outcome != "intercepted"]
+        share = (sum(r.seed in perfect_failed for r in failures) / len(failures)) if (failures and have_perfect) else math.nan
+        out[selector] = SelectorSummary(
+            selector, len(runs), len(flat), mean_interval(success), mean_interval(ms),
+            sum(r.outcome == "goal" for r in flat), sum(r.outcome == "intercepted" for r in flat),
+            share, tuple(success), tuple(ms),
+        )
+    return out
+
+
+def comparisons(summary: Mapping[str, SelectorSummary], against: str = "coordinated") -> dict[str, dict[str, float]]:
+    """Paired t-tests of ``against`` vs every other selector, on success and reasoning time."""
+    if against not in summary:
+        return {}
+    base = summary[against]
+    out: dict[str, dict[str, float]] = {}
+    for name, s in summary.items():
+        if name == against:
+            continue
+        out[name] = {
+            "success_diff_pct": base.success.mean - s.success.mean,
+            "success_p": paired_test(base.per_run_success, s.per_run_success),
+            "time_ratio": base.reasoning_ms.mean / s.reasoning_ms.mean if s.reasoning_ms.mean else math.nan,
+            "time_p": paired_test(base.per_run_ms, s.per_run_ms),
+        }
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class BlockRMS:
+    process: str
+    budget_ms: float
+    block: int  # 1-based
+    trials_done: int
+    rms: float
+    floor: float
+    samples: int
+
+
+def experiment1_rms(
+    samples: Iterable[tuple[str, int, int, str, float, float]],
+    snapshots: Mapping[tuple[str, int], ProfileTable],
+    block: int,
+) -> list[BlockRMS]:
+    """Figure 10. ``samples``: (run process, trial index, class, process, budget, error);
+    ``snapshots``: (run process, trials done) -> the profiles at that checkpoint."""
+    groups: dict[tuple[str, int, str, float], list[tuple[int, float]]] = defaultdict(list)
+    for run_process, trial, c, d, t, e in samples:
+        groups[(run_process, trial // block + 1, d, t)].append((c, e))
+    out: list[BlockRMS] = []
+    for (run_process, b, d, t), rows in sorted(groups.items()):
+        snap = snapshots.get((run_process, b * block))
+        if snap is None:
+            continue  # an unfinished block has no checkpoint
+        q = np.array([snap.get((c, d, t)).q for c, _ in rows])
+        e = np.array([err for _, err in rows])
+        ok = np.isfinite(q)
+        by_class: dict[int, list[float]] = defaultdict(list)
+        for c, err in rows:
+            by_class[c].append(err)
+        means = {c: float(np.mean(v)) for c, v in by_class.items()}
+        floor = float(np.sqrt(np.mean([(err - means[c]) ** 2 for c, err in rows])))
+        rms = float(np.sqrt(np.mean((q[ok] - e[ok]) ** 2))) if ok.any() else math.nan
+        out.append(BlockRMS(d, t, b, b * block, rms, floor, len(rows)))
+    return out

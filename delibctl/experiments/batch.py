@@ -1,0 +1,148 @@
+"""A batch of runs recorded in the experience store: what ``train`` and ``evaluate`` do.
+
+A batch (a study in the store) is a list of run plans with the config and the profile set they
+use. Each finished trial is committed with its samples and the profile updates it caused in
+one transaction, so a kill loses at most the trials still in progress, and ``--resume``
+recomputes exactly those (trial seeds derive from the run seed and the trial index).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from delibctl import __version__
+from delibctl.config import Config, from_mapping
+from delibctl.coordination.profiles import ProfileTable
+from delibctl.coordination.selectors import SelectionRule
+from delibctl.experiments.executor import Executor
+from delibctl.experiments.runs import RunPlan, execute
+from delibctl.trial import TrialResult
+
+FORMAT = "delibctl-batch/1"
+
+
+@dataclass(frozen=True, slots=True)
+class Batch:
+    name: str
+    kind: str  # "train" or "evaluate" (or "reproduce-..." phases)
+    cfg: Config
+    plans: tuple[RunPlan, ...]
+    profile_set: str | None
+    learn: bool  # whether the batch writes to the profile set
+
+    def run_name(self, i: int) -> str:
+        return self.name if len(self.plans) == 1 else f"{self.name}/{i + 1:02d}-{self.plans[i].selector}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "kind": self.kind,
+            "config": self.cfg.to_dict(),
+            "profile_set": self.profile_set,
+            "learn": self.learn,
+            "plans": [
+                {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "rule"},
+                 "rule": dataclasses.asdict(p.rule)}
+                for p in self.plans
+            ],
+        }
+
+    @staticmethod
+    def from_dict(name: str, data: dict[str, Any]) -> "Batch":
+        if data.get("format") != FORMAT:
+            raise ValueError(f"{name}: not a batch this delibctl can resume")
+        plans = tuple(
+            RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=SelectionRule(**p["rule"]))
+            for p in data["plans"]
+        )
+        return Batch(name, data["kind"], from_mapping(data["config"]), plans, data["profile_set"], data["learn"])
+
+
+@dataclass
+class BatchOutcome:
+    run_ids: list[int]
+    results: dict[int, list[TrialResult]]  # run id -> the trials run now (not the resumed ones)
+    physics_steps: int = 0
+    elapsed_s: float = 0.0
+
+
+def run_batch(
+    store: Any,
+    batch: Batch,
+    executor: Executor,
+    *,
+    resume: bool = False,
+    on_trial: Callable[[TrialResult], None] = lambda r: None,
+    block_trials: int | None = None,
+) -> BatchOutcome:
+    """Run (or finish) every run of the batch, committing each trial as it completes."""
+    started = time.perf_counter()
+    if resume:
+        study = store.get_study(batch.name)
+    else:
+        study = store.create_study(batch.name, batch.to_dict(), batch.cfg.experiment.seed)
+    profiles = ProfileTable()
+    if batch.profile_set is not None:
+        store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)
+    outcome = BatchOutcome([], {})
+    for i, plan in enumerate(batch.plans):
+        name = batch.run_name(i)
+        run = store.find_run(name)
+        if run is None:
+            run_id = store.create_run(
+                name=name, kind=batch.kind, selector=plan.selector,
+                process=plan.selector if batch.kind == "train" else None,
+                profile_set=batch.profile_set, learn=batch.learn, config=batch.to_dict(),
+                seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=study.name,
+            )
+            done: set[int] = set()
+        else:
+            run_id = run.id
+            if run.status == "completed":
+                outcome.run_ids.append(run_id)
+                continue
+            done = store.done_trial_indices(run_id)
+            store.set_run_status(run_id, "running")
+        outcome.run_ids.append(run_id)
+        # Profiles are read at the start of each run: a training run continues from the set.
+        profiles = store.load_profiles(batch.profile_set) if batch.profile_set else ProfileTable()
+        todo = [k for k in range(plan.trials) if k not in done]
+        writes = batch.learn and batch.profile_set is not None
+        block = block_trials if (writes and block_trials) else None
+        if block and done and len(done) % block == 0 and not store.has_snapshot(run_id, len(done)):
+            store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
+        results: list[TrialResult] = []
+        try:
+            count = len(done)
+            for index, result in execute(plan, batch.cfg, profiles, todo, executor):
+                store.save_trials(
+                    run_id, [(index, result)],
+                    batch.profile_set if writes else None,
+                    profiles if writes else None,
+                    batch.cfg.learning.alpha if writes else None,
+                )
+                count += 1
+                outcome.physics_steps += result.steps + result.extra_steps
+                if block and count % block == 0:
+                    store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
+                results.append(result)
+                on_trial(result)
+        except KeyboardInterrupt:
+            store.set_run_status(run_id, "interrupted")
+            raise
+        except BaseException:
+            store.set_run_status(run_id, "failed")
+            raise
+        store.set_run_status(run_id, "completed")
+        outcome.results[run_id] = results
+    store.set_study_status(batch.name, "completed")
+    outcome.elapsed_s = time.perf_counter() - started
+    return outcome
+
+
+def package_version() -> str:
+    return __version__

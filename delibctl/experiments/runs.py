@@ -1,0 +1,137 @@
+"""Runs of trials: what train and evaluate execute, in trial order, on any executor.
+
+A run is a plan (who selects, which seed stream, how many trials) plus the profiles it reads.
+Trial ``i`` of a run is drawn from ``seeding.trial_seed(seed, stream, i)``, so a resumed run
+recomputes exactly the trials an uninterrupted one would have. Training streams are 0;
+evaluation run ``r`` uses stream ``r + 1``, so evaluating never replays a training scene.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+from delibctl import seeding
+from delibctl.config import Config
+from delibctl.coordination.profiles import Arm, ProfileTable
+from delibctl.coordination.selectors import (
+    SELECTOR_NAMES,
+    Coordinator,
+    FixedSelector,
+    OracleSelector,
+    PerfectSelector,
+    RandomSelector,
+    SelectionRule,
+    Selector,
+)
+from delibctl.deliberation import PROCESS_NAMES, DeliberativeProcess, build_processes
+from delibctl.experiments.executor import Executor, SerialExecutor
+from delibctl.trial import TrialResult, run_trial
+
+TRAIN_STREAM = 0
+
+
+def evaluate_stream(run: int) -> int:
+    return run + 1
+
+
+@dataclass(frozen=True, slots=True)
+class RunPlan:
+    kind: str  # "train" or "evaluate"
+    selector: str
+    seed: int
+    stream: int
+    trials: int
+    budget_ms: float | None = None  # fixed selectors: None = the process's largest budget
+    learn: bool = False  # evaluate --learn: the coordinator learns as it goes
+    rule: SelectionRule = field(default_factory=SelectionRule)
+
+    @property
+    def score_all_budgets(self) -> bool:
+        # Training learns Q for every budget of its process: the deeper chain contains them.
+        return self.kind == "train"
+
+    @property
+    def independent_trials(self) -> bool:
+        """Whether trials can run in any order (actions do not depend on what is learnt)."""
+        return not (self.learn and self.selector == "coordinated")
+
+    def seed_of(self, index: int) -> int:
+        return seeding.trial_seed(self.seed, self.stream, index)
+
+
+def all_arms(processes: dict[str, DeliberativeProcess]) -> tuple[Arm, ...]:
+    return tuple((name, b) for name, p in processes.items() for b in p.budgets_ms)
+
+
+def make_selector(
+    plan: RunPlan, cfg: Config, processes: dict[str, DeliberativeProcess], profiles: ProfileTable
+) -> Selector:
+    name = plan.selector
+    if name not in SELECTOR_NAMES:
+        raise ValueError(f"unknown selector {name!r} (choose from {', '.join(SELECTOR_NAMES)})")
+    arms = all_arms(processes)
+    if name in PROCESS_NAMES:
+        budget = processes[name].budgets_ms[-1] if plan.budget_ms is None else plan.budget_ms
+        processes[name].links_for(budget)  # a budget the process does not have is an error
+        return FixedSelector(name, budget)
+    if name == "random":
+        return RandomSelector(arms)
+    if name == "oracle":
+        return OracleSelector(arms)
+    if name == "perfect":
+        return PerfectSelector()
+    quantitative = processes["quantitative"]
+    return Coordinator(
+        profiles,
+        arms,
+        plan.rule,
+        min_count=cfg.learning.min_count,
+        epsilon=cfg.learning.epsilon if plan.learn else 0.0,
+        default=("quantitative", quantitative.budgets_ms[-1]),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class _Job:
+    cfg: Config
+    plan: RunPlan
+    profiles: dict  # type: ignore[type-arg]  # ProfileTable entries (picklable)
+
+
+def _run_one(job: _Job, index: int) -> TrialResult:
+    processes = build_processes(job.cfg)
+    selector = make_selector(job.plan, job.cfg, processes, ProfileTable(job.profiles))
+    return run_trial(job.cfg, job.plan.seed_of(index), selector, processes, score_all_budgets=job.plan.score_all_budgets)
+
+
+def execute(
+    plan: RunPlan,
+    cfg: Config,
+    profiles: ProfileTable,
+    indices: Iterable[int],
+    executor: Executor | None = None,
+) -> Iterator[tuple[int, TrialResult]]:
+    """Run the plan's trials ``indices`` in order, yielding each result as it is ready.
+
+    ``profiles`` is what the selector reads. When the run learns, it is updated in place, in
+    trial and cycle order, exactly as if the trials had run one after another.
+    """
+    indices = list(indices)
+    alpha = cfg.learning.alpha
+    if not plan.independent_trials:
+        # A learning coordinator acts on what it has just learnt: strictly sequential.
+        processes = build_processes(cfg)
+        selector = make_selector(plan, cfg, processes, profiles)
+        for i in indices:
+            result = run_trial(cfg, plan.seed_of(i), selector, processes, learner=(profiles, alpha))
+            yield i, result
+        return
+    job = _Job(cfg, plan, profiles.entries())
+    pool = executor or SerialExecutor()
+    for i, result in zip(indices, pool.map_ordered(_run_one, job, indices)):
+        if plan.kind == "train" or plan.learn:
+            profiles.learn_all(
+                ((s.problem_class, s.process, s.budget_ms, s.error) for s in result.samples), alpha
+            )
+        yield i, result

@@ -1,0 +1,217 @@
+"""The report folder: the paper's Figures 10-12 with this study's numbers, figures beyond the
+paper, report.md and report.html (figures embedded). Reads the store, never a cache.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+FIGSIZE = (6.4, 4.0)
+DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels
+
+FIGURES = {
+    "figure10_rms.png": "Figure 10: RMS between learnt Q and actual error per 30-trial block (dashed: floor)",
+    "figure11_success.png": "Figure 11: interception success with 95% CI",
+    "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
+    "tradeoff.png": "Beyond the paper: success versus reasoning time per selector",
+    "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
+    "example_trial.png": "Beyond the paper: one coordinated trial",
+}
+
+
+def _plt():  # type: ignore[no-untyped-def]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def build_report(store: Any, study: str, out: Path) -> dict[str, Any]:
+    from delibctl.experiments.study import exp2_name, study_summary
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = study_summary(store, study)
+    plt = _plt()
+    _fig10(plt, summary, out / "figure10_rms.png")
+    _bars(plt, summary, "success_pct", "success (% intercepted)", out / "figure11_success.png")
+    _bars(plt, summary, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", out / "figure12_reasoning_time.png")
+    _tradeoff(plt, summary, out / "tradeoff.png")
+    choices = store.choice_counts(exp2_name(study, "coordinated")) if store.find_study(exp2_name(study, "coordinated")) else []
+    _heatmap(plt, choices, out / "choices_heatmap.png")
+    _example(store, study, out / "example_trial.png")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
+    md = _markdown(summary)
+    (out / "report.md").write_text(md, encoding="utf-8")
+    (out / "report.html").write_text(_html(summary, out), encoding="utf-8")
+    return summary
+
+
+def _save(plt, fig, path: Path) -> None:  # type: ignore[no-untyped-def]
+    fig.savefig(path, format="png", dpi=DPI)
+    plt.close(fig)
+
+
+def _fig10(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
+    import math
+
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
+    for b in summary["experiment1"]:
+        per.setdefault(b["process"], {}).setdefault(b["trials_done"], []).append((b["rms"], b["floor"], b["samples"]))
+    for i, (proc, blocks) in enumerate(sorted(per.items())):
+        xs = sorted(blocks)
+        rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
+        floor = [math.sqrt(sum(f * f * n for _, f, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
+        line = ax.plot(xs, rms, marker="o", label=proc)[0]
+        ax.plot(xs, floor, ls="--", color=line.get_color(), alpha=0.6)
+    ax.set_xlabel("training trials")
+    ax.set_ylabel("RMS (m)")
+    ax.legend()
+    ax.set_title("Experiment 1: learnt Q vs actual error")
+    fig.tight_layout()
+    _save(plt, fig, path)
+
+
+def _bars(plt, summary: dict[str, Any], key: str, label: str, path: Path) -> None:  # type: ignore[no-untyped-def]
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    names = list(summary["experiment2"])
+    means = [summary["experiment2"][n][key]["mean"] for n in names]
+    low = [m - summary["experiment2"][n][key]["low"] for n, m in zip(names, means)]
+    high = [summary["experiment2"][n][key]["high"] - m for n, m in zip(names, means)]
+    ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
+    ax.set_ylabel(label)
+    ax.tick_params(axis="x", labelrotation=30)
+    fig.tight_layout()
+    _save(plt, fig, path)
+
+
+def _tradeoff(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    for name, s in summary["experiment2"].items():
+        x, y = s["reasoning_ms_per_100"], s["success_pct"]
+        ax.errorbar(x["mean"], y["mean"], xerr=[[x["mean"] - x["low"]], [x["high"] - x["mean"]]],
+                    yerr=[[y["mean"] - y["low"]], [y["high"] - y["mean"]]], fmt="o", capsize=3)
+        ax.annotate(name, (x["mean"], y["mean"]), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
+    ax.set_ylabel("success (%)")
+    ax.set_title("success vs reasoning time")
+    fig.tight_layout()
+    _save(plt, fig, path)
+
+
+def _heatmap(plt, choices: list[tuple[int, str, float, int]], path: Path) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
+    from delibctl.perception import CLASS_COUNT
+
+    arms = sorted({(d, t) for _, d, t, _ in choices}, key=lambda a: (a[1], a[0])) or [("none", 0.0)]
+    grid = np.zeros((len(arms), CLASS_COUNT))
+    for c, d, t, n in choices:
+        grid[arms.index((d, t)), c] += n
+    totals = grid.sum(axis=0, keepdims=True)
+    share = np.divide(grid, totals, out=np.zeros_like(grid), where=totals > 0)
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1)
+    ax.set_yticks(range(len(arms)), [f"{d} {t:g}ms" for d, t in arms], fontsize=7)
+    ax.set_xlabel("problem class (0-71)")
+    ax.set_title("coordinator's choice per class (share of cycles)")
+    fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    _save(plt, fig, path)
+
+
+def _example(store: Any, study: str, path: Path) -> None:
+    """Replay the first stored coordinated trial from its seed and the stored profiles."""
+    from delibctl.deliberation import build_processes
+    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.runs import make_selector
+    from delibctl.experiments.study import exp1_name, exp2_name
+    from delibctl.report.render import render_png
+    from delibctl.trial import run_trial
+
+    name = exp2_name(study, "coordinated")
+    if store.find_study(name) is None:
+        name = exp1_name(study)
+    info = store.get_study(name)
+    batch = Batch.from_dict(info.name, info.config)
+    plan = batch.plans[0]
+    processes = build_processes(batch.cfg)
+    profiles = store.load_profiles(study)
+    selector = make_selector(plan, batch.cfg, processes, profiles)
+    result = run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
+    render_png(batch.cfg.world, result, path)
+    # render_png draws at its own size; redraw to the report's size for uniformity
+    _resize(path)
+
+
+def _resize(path: Path) -> None:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        im.convert("RGB").resize((int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))).save(path, format="PNG")
+
+
+def _markdown(summary: dict[str, Any]) -> str:
+    lines = [f"# delibctl study `{summary['study']}`", "",
+             f"delibctl {summary['version']}. Numbers from this project's store; the paper's in the last column.", "",
+             "## Experiment 2 (Figures 11 and 12)", "",
+             "| selector | success % (95% CI) | reasoning ms / 100 trials (95% CI) | goals conceded | physical-limit share of failures |",
+             "|---|---|---|---|---|"]
+    for name, s in summary["experiment2"].items():
+        sp, rt = s["success_pct"], s["reasoning_ms_per_100"]
+        share = s["physical_limit_share_of_failures"]
+        lines.append(f"| {name} | {sp['mean']:.1f} ({sp['low']:.1f}-{sp['high']:.1f}) | {rt['mean']:,.0f} "
+                     f"({rt['low']:,.0f}-{rt['high']:,.0f}) | {s['goals_conceded']} | "
+                     f"{'-' if share != share else f'{100 * share:.0f}%'} |")
+    lines += ["", "## The paper's claims", "", "| claim | paper | holds here | evidence |", "|---|---|---|---|"]
+    for c in summary["claims"]:
+        lines.append(f"| {c['claim']} | yes | {'yes' if c['holds'] else 'no'} | {c['evidence']} |")
+    lines += ["", "Paper: coordinated 70% success, not significantly better than always-quantitative, with "
+              "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
+              "due to the robot's physical limits.", "", "## Experiment 1 (Figure 10)", "",
+              "RMS over the block's own samples of each arm, against the Q snapshot at the block's end; "
+              "floor = RMS of those errors about their class means.", "",
+              "| process | budget ms | trials | RMS (m) | floor (m) | samples |", "|---|---|---|---|---|---|"]
+    for b in summary["experiment1"]:
+        lines.append(f"| {b['process']} | {b['budget_ms']:g} | {b['trials_done']} | {b['rms']:.4f} | {b['floor']:.4f} | {b['samples']} |")
+    lines += ["", "## Figures", ""]
+    for fname, caption in FIGURES.items():
+        lines.append(f"![{caption}]({fname})")
+        lines.append("")
+    lines += ["## Config", "", "```json", json.dumps(summary["config"], indent=2, sort_keys=True), "```", ""]
+    return "\n".join(lines)
+
+
+def _html(summary: dict[str, Any], out: Path) -> str:
+    md = _markdown(summary)
+    body: list[str] = []
+    in_table = False
+    for line in md.splitlines():
+        if line.startswith("|"):
+            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+            if set("".join(cells)) <= set("-"):
+                continue
+            if not in_table:
+                body.append("<table border=1 cellspacing=0 cellpadding=3>")
+                in_table = True
+            body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            body.append("</table>")
+            in_table = False
+        if line.startswith("!["):
+            caption, fname = line[2:].split("](")
+            data = base64.b64encode((out / fname.rstrip(")")).read_bytes()).decode()
+            body.append(f"<figure><img src='data:image/png;base64,{data}'><figcaption>{html.escape(caption)}</figcaption></figure>")
+        elif line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            body.append(f"<h{level}>{html.escape(line.lstrip('# '))}</h{level}>")
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    return "<!doctype html><html><head><meta charset='utf-8'><title>delibctl report</title></head><body>" + "\n".join(body) + "</body></html>"

@@ -1,0 +1,59 @@
+"""The config: examples/paper.toml is the built-in default; bad values name their key."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from delibctl.config import DEFAULT, ConfigError, from_mapping, load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_example_config_is_the_default():
+    assert load(ROOT / "examples" / "paper.toml") == DEFAULT
+
+
+def test_paper_numbers_are_the_defaults():
+    w = DEFAULT.world
+    assert (w.field_width, w.field_length, w.players, w.restitution) == (4.0, 5.0, 10, 0.9)
+    assert (w.robot_radius * 2, w.robot_max_speed, w.robot_max_acceleration) == (0.2, 2.0, 4.0)
+    assert (w.speed_min, w.speed_max, w.start_distance) == (6.0, 8.0, 4.0)
+    assert DEFAULT.processes.cycle_period == 0.2
+    assert DEFAULT.perception.distance_edges == (1.0, 2.0)
+    e = DEFAULT.experiment
+    assert (e.train_trials, e.block_trials, e.runs, e.trials) == (180, 30, 20, 100)
+
+
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"learning": {"alpha": 0.0}}, "learning.alpha"),
+        ({"learning": {"alpha": 1.5}}, "learning.alpha"),
+        ({"world": {"restitution": "high"}}, "world.restitution"),
+        ({"world": {"colour": 1}}, "world.colour"),
+        ({"wrold": {}}, "wrold"),
+        ({"experiment": {"runs": 0}}, "experiment.runs"),
+        ({"experiment": {"selectors": ["coordinated", "psychic"]}}, "experiment.selectors"),
+        ({"world": {"dt": 0.01}}, "world.dt"),
+        ({"perception": {"speed_edges": [5.0, 2.0]}}, "perception.speed_edges"),
+        ({"processes": {"time_model": "guess"}}, "processes.time_model"),
+    ],
+)
+def test_bad_values_name_their_key(data, key):
+    with pytest.raises(ConfigError) as info:
+        from_mapping(data)
+    assert str(info.value).startswith(key)
+
+
+def test_toml_syntax_error_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[world\nfield_width = 4\n")
+    with pytest.raises(ConfigError) as info:
+        load(bad)
+    assert "not valid TOML" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_round_trip_through_dict():
+    assert from_mapping(DEFAULT.to_dict()) == DEFAULT
+    assert tomllib.loads((ROOT / "examples" / "paper.toml").read_text())["world"]["players"] == 10
