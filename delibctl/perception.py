@@ -14,7 +14,7 @@ from delibctl.config import PerceptionConfig, WorldConfig
 from delibctl.deliberation.path import travel
 from delibctl.world.layout import goal_rect
 from delibctl.world.scene import Scene
-from delibctl.world.simulator import PLAYER, WALL, Observation
+from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation
 
 DISTANCE = ("short", "medium", "far")
 SPEED = ("slow", "medium", "fast")
@@ -83,6 +83,9 @@ class Preprocessor:
         if speed > 0:
             reach = travel(speed, self.world.rolling_deceleration, self.cfg.lookahead)
             direction = (vx / speed, vy / speed)
+            goal = self.scene.first_hit((bx, by), direction, reach, GOAL)
+            if goal is not None:
+                reach = goal.distance  # the trial ends in the goal area: nothing behind it is met
             wall = self.scene.first_hit((bx, by), direction, reach, WALL) is not None
             obj = self.scene.first_hit((bx, by), direction, reach, PLAYER) is not None
         gx, gy = self.goal_centre

@@ -1,0 +1,447 @@
+"""The simulated world of section IV: field, ball, players, goalie, and the trial loop's physics.
+
+Each test states one claim of the paper (or of docs/decisions.md) about the world and measures
+it from what the simulator actually did (per-step trajectories), not from what it says it did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delibctl import seeding
+from delibctl.config import DEFAULT
+from delibctl.coordination.profiles import ProfileTable
+from delibctl.coordination.selectors import (
+    Coordinator,
+    FixedSelector,
+    OracleSelector,
+    PerfectSelector,
+    RandomSelector,
+    SelectionRule,
+)
+from delibctl.deliberation import build_processes
+from delibctl.trial import TrialResult, run_trial
+from delibctl.world.forecast import forecast
+from delibctl.world.layout import Scenario, draw_scenario, goal_rect, guard_position, place_players
+from delibctl.world.simulator import OUTCOMES, World
+
+CFG = DEFAULT
+W = CFG.world
+ROOT = Path(__file__).resolve().parents[1]
+
+# Trajectory columns (World.advance_recording / run_trial(record_trajectory=True)).
+T, BX, BY, BVX, BVY, RX, RY, RVX, RVY = range(9)
+
+
+@pytest.fixture(scope="module")
+def processes():
+    return build_processes(CFG)
+
+
+@pytest.fixture(scope="module")
+def arms(processes):
+    return tuple((name, b) for name, p in processes.items() for b in p.budgets_ms)
+
+
+def selectors(arms):
+    """One of every kind of selector the study runs (stateless, so trials are independent)."""
+    table = ProfileTable()
+    for i, (d, t) in enumerate(arms):
+        table.learn(0, d, t, 0.05 * (i + 1), 0.1)
+    return [
+        FixedSelector("quantitative", 100.0),
+        FixedSelector("binary", 10.0),
+        RandomSelector(arms),
+        PerfectSelector(),
+        OracleSelector(arms),
+        Coordinator(table, arms, SelectionRule(), default=("quantitative", 100.0)),
+    ]
+
+
+def record(world: World, max_steps: int) -> np.ndarray:
+    rows: list[tuple[float, ...]] = []
+    while not world.done and len(rows) < max_steps:
+        world.advance_recording(min(100, max_steps - len(rows)), rows)
+    return np.array(rows)
+
+
+def without_wall_time(result: TrialResult) -> TrialResult:
+    """The result with real compute times zeroed: everything else must be reproducible."""
+    return dataclasses.replace(
+        result,
+        cycles=tuple(dataclasses.replace(c, wall_ms=0.0) for c in result.cycles),
+        samples=tuple(dataclasses.replace(s, wall_ms=0.0) for s in result.samples),
+    )
+
+
+# -- restitution (section IV: "a coefficient of restitution of 0.9") --------------------------
+
+
+def bounce_ratio(rows: np.ndarray, normal: tuple[float, float]) -> tuple[float, int]:
+    """Outgoing / incoming normal speed of the ball's first bounce, read off the trajectory."""
+    vn = rows[:, BVX] * normal[0] + rows[:, BVY] * normal[1]
+    assert vn[0] < 0, "the ball must start moving into the obstacle"
+    flip = int(np.argmax(vn > 0))
+    assert flip > 0, "no bounce recorded"
+    return float(vn[flip] / -vn[flip - 1]), flip
+
+
+HEAD_ON = {
+    # name: (scenario, normal out of the obstacle, what it is, World keyword arguments)
+    "far wall": (Scenario(0, (), (2.0, 4.0), (0.0, 7.0)), (0.0, -1.0), "wall", {}),
+    "side wall": (Scenario(0, (), (3.0, 2.5), (6.5, 0.0)), (-1.0, 0.0), "wall", {}),
+    "player": (Scenario(0, ((2.0, 3.0),), (2.0, 4.5), (0.0, -7.5)), (0.0, 1.0), "player", {}),
+    # The goalie rests at its guard position (2.0, 0.45); the touch must not end the trial.
+    "goalie": (Scenario(0, (), (2.0, 2.5), (0.0, -7.0)), (0.0, 1.0), "robot", {"end_on_touch": False}),
+}
+
+
+@pytest.mark.parametrize("name", list(HEAD_ON))
+def test_restitution_is_0_9_head_on(name):
+    scenario, normal, kind, kwargs = HEAD_ON[name]
+    world = World(W, scenario, **kwargs)
+    rows = record(world, 1500)
+    ratio, flip = bounce_ratio(rows, normal)
+    assert W.restitution == 0.9
+    assert ratio == pytest.approx(0.9, rel=0.01), f"{name}: rebound ratio {ratio:.4f}"
+    # The bounce is straight back: no sideways velocity appears.
+    tangent = (-normal[1], normal[0])
+    vt = rows[flip, BVX] * tangent[0] + rows[flip, BVY] * tangent[1]
+    assert abs(vt) < 1e-9
+    # The world's own collision record agrees with the trajectory, including the step.
+    event = world.events[0]
+    assert event.kind == kind
+    assert event.step == flip
+    assert event.normal == pytest.approx(normal, abs=1e-9)
+    assert event.velocity_before == pytest.approx(tuple(rows[flip - 1, BVX:BVY + 1]), abs=1e-12)
+    assert event.velocity_after == pytest.approx(tuple(rows[flip, BVX:BVY + 1]), abs=1e-12)
+
+
+def test_resting_goalie_is_not_moved_away_by_a_bounce():
+    scenario, _, _, kwargs = HEAD_ON["goalie"]
+    world = World(W, scenario, **kwargs)
+    rows = record(world, 1500)
+    assert world.outcome != "intercepted"  # end_on_touch=False: the touch does not end the trial
+    guard = guard_position(W)
+    moved = np.hypot(rows[:, RX] - guard[0], rows[:, RY] - guard[1]).max()
+    assert moved < 1e-4  # a 100 kg motor-held base barely notices a 46 g ball
+
+
+def test_touching_the_goalie_ends_the_trial_as_intercepted():
+    scenario = HEAD_ON["goalie"][0]
+    world = World(W, scenario)
+    rows = record(world, 1500)
+    assert world.outcome == "intercepted"
+    (event,) = world.events
+    assert event.kind == "robot" and event.step == len(rows) - 1  # ended on the contact step
+
+
+# -- no tunnelling ---------------------------------------------------------------------------
+
+
+def random_throw(rng: np.random.Generator, speed: float) -> Scenario:
+    """A ball thrown anywhere, in any direction, at ``speed``, among randomly placed players."""
+    start = (float(rng.uniform(0.3, W.field_width - 0.3)), float(rng.uniform(0.6, W.field_length - 0.3)))
+    if rng.random() < 0.25:  # straight at a corner: the hardest case for a thin wall
+        cx, cy = (W.field_width if rng.random() < 0.5 else 0.0), W.field_length
+        heading = math.atan2(cy - start[1], cx - start[0])
+    else:
+        heading = float(rng.uniform(-math.pi, math.pi))
+    players = place_players(W, rng, start)
+    return Scenario(-1, players, start, (speed * math.cos(heading), speed * math.sin(heading)))
+
+
+def check_no_tunnelling(trials: int, seed: int) -> None:
+    rng = seeding.rng(seed, 99)
+    collisions = 0
+    for _ in range(trials):
+        world = World(W, random_throw(rng, W.speed_max), with_robot=False)
+        rows = record(world, 4000)
+        collisions += sum(e.kind == "wall" for e in world.events)
+        x, y = rows[:, BX], rows[:, BY]
+        assert x.min() >= 0.0 and x.max() <= W.field_width, (x.min(), x.max())
+        assert y.min() >= 0.0 and y.max() <= W.field_length, (y.min(), y.max())
+        # Penetration is at most a small fraction of the ball's radius.
+        r = W.ball_radius
+        assert x.min() > r / 2 and x.max() < W.field_width - r / 2
+        assert y.min() > r / 2 and y.max() < W.field_length - r / 2
+    assert collisions > trials  # the throws really did hit walls, many times
+
+
+def test_no_tunnelling_at_8_m_per_s():
+    check_no_tunnelling(120, seed=3)
+
+
+@pytest.mark.slow
+def test_no_tunnelling_at_8_m_per_s_many():
+    check_no_tunnelling(2000, seed=4)
+
+
+# -- the goalie's limits ---------------------------------------------------------------------
+
+
+def test_goalie_respects_speed_and_acceleration_limits_and_stays_on_the_field(processes, arms):
+    dt = W.dt
+    r = W.robot_radius
+    moved = 0
+    for selector in selectors(arms):
+        for i in range(8):
+            result = run_trial(CFG, 100 + i, selector, processes, record_trajectory=True)
+            rows = np.array(result.trajectory)
+            assert len(rows) == result.steps
+            assert np.allclose(rows[:, T], dt * np.arange(1, len(rows) + 1), rtol=0, atol=1e-9)
+            # The step the ball strikes the goalie carries the ball's impulse, not the drive's:
+            # it is the trial's last step (touching ends the trial) and is left out.
+            touch = [e.step for e in result.events if e.kind == "robot"]
+            if touch:
+                assert touch[0] == len(rows) - 1 and result.outcome == "intercepted"
+                rows = rows[: touch[0]]
+            v = rows[:, RVX:RVY + 1]
+            speed = np.hypot(v[:, 0], v[:, 1])
+            dv = np.diff(np.vstack([[0.0, 0.0], v]), axis=0)  # starts at rest
+            accel = np.hypot(dv[:, 0], dv[:, 1]) / dt
+            assert speed.max() <= W.robot_max_speed + 1e-9, (selector.name, speed.max())
+            assert accel.max() <= W.robot_max_acceleration + 1e-6, (selector.name, accel.max())
+            # On the field: the centre never closer to an edge than the body's radius (up to the
+            # sub-millimetre overshoot of a 10 ms control tick), and never in the goal area.
+            x, y = rows[:, RX], rows[:, RY]
+            slack = 0.002
+            assert x.min() >= r - slack and x.max() <= W.field_width - r + slack
+            assert y.min() >= W.goal_depth + r - slack and y.max() <= W.field_length - r + slack
+            moved += speed.max() > 1.0
+    assert moved >= 10  # the goalie did run at speed in many of these trials
+
+
+# -- reproducibility -------------------------------------------------------------------------
+
+
+def test_same_seed_gives_identical_trajectory_and_result(processes, arms):
+    for selector in selectors(arms):
+        seed = seeding.trial_seed(7, 0, 3)
+        a = run_trial(CFG, seed, selector, processes, record_trajectory=True)
+        b = run_trial(CFG, seed, selector, processes, record_trajectory=True)
+        assert a.trajectory == b.trajectory  # bit-identical floats
+        assert without_wall_time(a) == without_wall_time(b)
+        assert a.scenario == b.scenario
+
+
+def test_different_seeds_give_different_trials(processes):
+    selector = FixedSelector("quantitative", 100.0)
+    a = run_trial(CFG, seeding.trial_seed(7, 0, 0), selector, processes)
+    b = run_trial(CFG, seeding.trial_seed(7, 0, 1), selector, processes)
+    assert a.scenario != b.scenario
+
+
+def test_trial_seeds_are_distinct_per_run_and_trial():
+    seeds = {seeding.trial_seed(1, run, trial) for run in range(5) for trial in range(200)}
+    assert len(seeds) == 1000
+    assert all(0 <= s < 2**63 for s in seeds)
+    assert seeding.trial_seed(1, 2, 3) == seeding.trial_seed(1, 2, 3)
+    assert seeding.trial_seed(1, 2, 3) != seeding.trial_seed(2, 2, 3)
+
+
+def _digest(result: TrialResult) -> str:
+    return hashlib.sha256(repr((result.outcome, result.steps, result.trajectory)).encode()).hexdigest()
+
+
+REPLAY = """
+import sys, hashlib
+from delibctl.config import DEFAULT
+from delibctl.coordination.selectors import RandomSelector
+from delibctl.deliberation import build_processes
+from delibctl.trial import run_trial
+from delibctl import seeding
+procs = build_processes(DEFAULT)
+arms = tuple((n, b) for n, p in procs.items() for b in p.budgets_ms)
+r = run_trial(DEFAULT, seeding.trial_seed(11, 2, int(sys.argv[1])), RandomSelector(arms), procs,
+              record_trajectory=True)
+print(hashlib.sha256(repr((r.outcome, r.steps, r.trajectory)).encode()).hexdigest())
+"""
+
+
+def test_trial_i_of_a_run_replays_alone(processes, arms):
+    """Trial i of run 2 depends on nothing but its seed: not on the trials before it, nor on
+    the process it runs in."""
+    selector = RandomSelector(arms)  # draws its choices from the trial's own stream
+    run = [run_trial(CFG, seeding.trial_seed(11, 2, i), selector, processes, record_trajectory=True)
+           for i in range(6)]
+    fresh = build_processes(CFG)
+    alone = run_trial(CFG, seeding.trial_seed(11, 2, 4), RandomSelector(arms), fresh, record_trajectory=True)
+    assert without_wall_time(alone) == without_wall_time(run[4])
+    out = subprocess.run(
+        [sys.executable, "-c", REPLAY, "4"], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120,
+        env={"PYTHONPATH": str(ROOT), "PYTHONHASHSEED": "12345", "PATH": ""},
+    )
+    assert out.stdout.strip() == _digest(run[4])
+
+
+# -- the scene -------------------------------------------------------------------------------
+
+
+def _rect_distance(p: tuple[float, float], rect: tuple[float, float, float, float]) -> float:
+    x0, y0, x1, y1 = rect
+    dx = max(x0 - p[0], 0.0, p[0] - x1)
+    dy = max(y0 - p[1], 0.0, p[1] - y1)
+    return math.hypot(dx, dy)
+
+
+def test_scenarios_keep_players_apart_and_clear_of_goal_goalie_and_ball():
+    r, gap = W.player_radius, W.player_clearance
+    guard = guard_position(W)
+    goal = goal_rect(W)
+    for i in range(400):
+        seed = seeding.trial_seed(5, 0, i)
+        s = draw_scenario(W, seed, seeding.rng(seed, 0))
+        assert len(s.players) == W.players
+        for j, p in enumerate(s.players):
+            assert r + gap <= p[0] <= W.field_width - r - gap
+            assert r < p[1] <= W.field_length - r - gap
+            assert _rect_distance(p, goal) >= r + W.player_goal_margin - 1e-12
+            assert math.dist(p, guard) >= r + W.robot_radius + gap
+            assert math.dist(p, s.ball_position) >= r + W.ball_radius + gap
+            for q in s.players[j + 1:]:
+                assert math.dist(p, q) >= 2 * r + gap
+        # The ball starts 4 m in front of the goal area, clear of the side walls, kicked at
+        # 6..8 m/s towards the (widened) goal mouth.
+        (x0, y0), (vx, vy) = s.ball_position, s.ball_velocity
+        assert y0 - goal[3] == pytest.approx(W.start_distance, abs=1e-12)
+        assert W.start_margin <= x0 <= W.field_width - W.start_margin
+        assert W.speed_min <= s.ball_speed <= W.speed_max
+        assert vy < 0
+        aim_x = x0 + vx * (goal[3] - y0) / vy
+        assert goal[0] - W.aim_widen - 1e-9 <= aim_x <= goal[2] + W.aim_widen + 1e-9
+
+
+def test_scenario_is_a_function_of_the_seed():
+    a = draw_scenario(W, 9, seeding.rng(9, 0))
+    b = draw_scenario(W, 9, seeding.rng(9, 0))
+    c = draw_scenario(W, 10, seeding.rng(10, 0))
+    assert a == b and a != c
+
+
+def test_an_overfull_field_is_refused():
+    crowded = dataclasses.replace(W, players=400)
+    with pytest.raises(ValueError, match="too full"):
+        place_players(crowded, seeding.rng(0), (2.0, 4.3))
+
+
+# -- rolling and the end of a trial ----------------------------------------------------------
+
+
+def test_a_rolling_ball_decelerates_uniformly_and_stops():
+    v0 = 1.2
+    world = World(W, Scenario(0, (), (0.5, 2.5), (v0, 0.0)), with_robot=False)
+    rows: list[tuple[float, ...]] = []
+    while not world.done:
+        world.advance_recording(1, rows)
+    arr = np.array(rows)
+    assert world.outcome == "stopped"
+    # Constant deceleration a: v(t) = v0 - a t, so it stops at (v0 - stop_speed) / a ...
+    a = W.rolling_deceleration
+    assert world.t == pytest.approx((v0 - W.stop_speed) / a, abs=2 * W.dt)
+    dv = -np.diff(arr[:, BVX]) / W.dt
+    assert np.allclose(dv, a, rtol=1e-6)
+    # ... having rolled v0^2 / 2a (less the last stop_speed^2 / 2a) in a straight line.
+    assert arr[-1, BX] - 0.5 == pytest.approx((v0**2 - W.stop_speed**2) / (2 * a), abs=1e-3)
+    assert np.all(arr[:, BY] == 2.5)
+    assert world.advance(10) == 0  # a finished world does not step on
+
+
+def test_every_trial_ends_with_one_of_the_outcomes(processes, arms):
+    seen = set()
+    for selector in selectors(arms):
+        for i in range(10):
+            result = run_trial(CFG, seeding.trial_seed(21, 0, i), selector, processes)
+            assert result.outcome in OUTCOMES
+            assert result.outcome != "timeout"  # rolling resistance stops every ball well in time
+            assert result.duration_s == pytest.approx(result.steps * W.dt)
+            assert result.duration_s <= W.time_limit
+            last = result.events[-1] if result.events else None
+            if result.outcome == "intercepted":
+                assert last is not None and last.kind == "robot"
+            elif result.outcome == "goal":
+                assert last is not None and last.kind == "goal"
+            else:
+                assert all(e.kind != "robot" for e in result.events)
+            # Every cycle was scored, the last one at the end of the trial.
+            assert result.cycles and result.cycles[0].t == 0.0
+            assert len(result.cycles) == math.ceil(result.steps / round(CFG.processes.cycle_period / W.dt))
+            seen.add(result.outcome)
+    assert {"intercepted", "goal", "stopped"} <= seen
+
+
+def test_stopped_outcome_means_the_ball_stopped():
+    selector = FixedSelector("binary", 10.0)
+    processes = build_processes(CFG)
+    found = 0
+    for i in range(40):
+        seed = seeding.trial_seed(22, 0, i)
+        result = run_trial(CFG, seed, selector, processes, record_trajectory=True)
+        if result.outcome == "stopped":
+            last = result.trajectory[-1]
+            assert math.hypot(last[BVX], last[BVY]) < W.stop_speed
+            found += 1
+    assert found > 0
+
+
+def test_time_limit_gives_timeout():
+    cfg = CFG.replace("world", time_limit=0.5)
+    world = World(cfg.world, Scenario(0, (), (0.5, 2.5), (3.0, 0.0)), with_robot=False)
+    while not world.done:
+        world.advance(37)
+    assert world.outcome == "timeout" and world.steps == 500
+
+
+# -- the forecast is the truth ---------------------------------------------------------------
+
+
+def test_robot_free_forecast_equals_the_trials_ball_path(processes, arms):
+    tick = round(W.control_period / W.dt)
+    compared = 0
+    for selector in selectors(arms)[:3]:
+        for i in range(10):
+            result = run_trial(CFG, seeding.trial_seed(31, 0, i), selector, processes, record_trajectory=True)
+            assert result.scenario is not None
+            truth = forecast(W, result.scenario)
+            rows = result.trajectory
+            assert truth.positions[0] == result.scenario.ball_position
+            for k in range(1, len(truth.positions)):
+                if k * tick > len(rows):
+                    break
+                row = rows[k * tick - 1]
+                assert row[T] == pytest.approx(k * truth.tick)
+                assert math.dist(truth.positions[k], (row[BX], row[BY])) < 1e-9
+                compared += 1
+            if result.outcome != "intercepted":
+                # Untouched by the goalie, the trial ends as and when the forecast does.
+                assert (truth.outcome, truth.steps) == (result.outcome, result.steps)
+            else:
+                assert truth.steps >= result.steps
+    assert compared > 1000
+
+
+def test_forecast_lookups():
+    truth = forecast(W, Scenario(0, (), (2.0, 4.3), (0.0, -1.0)))
+    assert truth.outcome == "stopped" and truth.goal_time is None
+    assert truth.at(-1.0) == truth.positions[0]
+    assert truth.at(1e6) == truth.positions[-1]
+    assert truth.at(0.5) == truth.positions[50]
+    first = next(truth.samples(0.5))
+    assert first[0] == pytest.approx(0.01) and first[1:] == truth.positions[51]
+    goal = forecast(W, Scenario(0, (), (2.0, 4.3), (0.0, -7.0)))
+    assert goal.outcome == "goal" and goal.goal_time == goal.end_time > 0
+
+
+def test_perfect_goalie_records_its_real_compute_time(processes):
+    """Regression: the perfect arm's Deliberation got its wall time in the ``conclusive`` slot."""
+    result = run_trial(CFG, seeding.trial_seed(8, 0, 0), PerfectSelector(), processes)
+    assert result.samples and all(s.wall_ms > 0 and s.modelled_ms == 0.0 for s in result.samples)
+    assert {c.source for c in result.cycles} == {"perfect"}
