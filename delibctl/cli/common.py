@@ -66,10 +66,10 @@ def check_output_path(path: Path | None, suffixes: tuple[str, ...] | None = None
     """Fail before any work if ``path`` cannot be written."""
     if path is None:
         return
-    if suffixes and path.suffix.lower() not in suffixes:
-        fail(f"{path}: must end in {' or '.join(suffixes)}")
     if path.is_dir():
         fail(f"{path}: is a directory")
+    if suffixes and path.suffix.lower() not in suffixes:
+        fail(f"{path}: must end in {' or '.join(suffixes)}")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         fail(f"{path}: directory {parent} does not exist")
