@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.experiments.analysis import (
     TrialRow,
     comparisons,
@@ -61,10 +60,11 @@ def test_comparisons_report_time_ratio_and_difference():
     assert c["success_diff_pct"] == pytest.approx(100 - 200 / 3)
 
 
-def test_experiment1_rms_against_block_snapshot_and_floor():
-    snap = ProfileTable({(0, "binary", 10.0): ProcessProfile(1.0, 2)})
-    samples = [("binary", 0, 0, "binary", 10.0, 0.0), ("binary", 1, 0, "binary", 10.0, 2.0)]
-    (b,) = experiment1_rms(samples, {("binary", 2): snap}, block=2)
-    assert b.rms == pytest.approx(1.0)  # |1 - 0| and |1 - 2|
-    assert b.floor == pytest.approx(1.0)  # errors 0 and 2 about their mean 1
-    assert b.block == 1 and b.trials_done == 2
+def test_experiment1_rms_is_prequential_with_a_floor():
+    # class 0, binary 10 ms: errors 0, 2, 1 in trials 0, 1, 2; alpha 0.5; blocks of 2 trials.
+    samples = [(0, 0, "binary", 10.0, 0.0), (1, 0, "binary", 10.0, 2.0), (2, 0, "binary", 10.0, 1.0)]
+    first, second = experiment1_rms(samples, alpha=0.5, block=2)
+    # The first sample has no Q yet (not scored); the second meets Q = 0: |0 - 2| = 2.
+    assert (first.block, first.samples, first.rms, first.floor) == (1, 1, 2.0, 0.0)
+    # Q after (0, 2) with alpha 0.5 is 1.0; the third sample's error is 1: RMS 0.
+    assert (second.block, second.trials_done, second.rms) == (2, 4, 0.0)

@@ -154,11 +154,11 @@ def evaluate(
                 RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule)
                 for r in range(runs)
             )
+            if selector == "coordinated" and not learn:
+                # Reading first: a missing store or set is an error that writes nothing.
+                if profiles not in {n for n, *_ in open_store(ctx, write=False).profile_set_names()}:
+                    raise ValueError(f"no profile set named {profiles!r}: run `delibctl train --profiles {profiles}` first")
             store = open_store(ctx, write=True)
-            if selector == "coordinated" or learn:
-                if profiles not in {n for n, *_ in store.profile_set_names()}:
-                    if not learn:
-                        raise ValueError(f"no profile set named {profiles!r}: run `delibctl train --profiles {profiles}` first")
             batch = Batch(_unique_name(store, name or f"evaluate-{selector}-s{seed}"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)
         _run(store, batch, workers, as_json, resume is not None)
@@ -171,8 +171,8 @@ def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: 
     total = sum(p.trials for p in batch.plans)
     if resume:
         total -= sum(len(store.done_trial_indices(r.id)) for r in (store.find_run(batch.run_name(i)) for i in range(len(batch.plans))) if r)
-    with Progress(max(total, 1), batch.name, quiet=as_json) as progress:
-        outcome = run_batch(store, batch, make_executor(workers), resume=resume,
+    with make_executor(workers) as executor, Progress(max(total, 1), batch.name, quiet=as_json) as progress:
+        outcome = run_batch(store, batch, executor, resume=resume,
                             on_trial=lambda r: progress.advance(r.intercepted),
                             block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None)
     summary = store.batch_summary(batch.name)

@@ -70,7 +70,7 @@ def reproduce(
         started = time.perf_counter()
         steps = 0
         total = sum(p.trials for b in plan for p in b.plans)
-        with Progress(total, study, quiet=as_json) as progress:
+        with executor, Progress(total, study, quiet=as_json) as progress:
             for batch in plan:
                 again = resume and store.find_study(batch.name) is not None
                 out = run_batch(store, batch, executor, resume=again,

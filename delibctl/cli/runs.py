@@ -37,7 +37,7 @@ def list_runs(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
         info = _info(r)
         table.add_row(str(info.get("id")), str(info.get("name")), str(info.get("kind")), str(info.get("selector")),
                       str(info.get("status")), f"{info.get('trials_done', '?')}/{info.get('trials_planned', '?')}",
-                      str(info.get("intercepted", "?")))
+                      str(info.get("interceptions", "?")))
     Console().print(table)
 
 

@@ -1,8 +1,8 @@
 """The paper's measures from stored rows (pure: rows in, numbers out).
 
-Experiment 1 (Figure 10): after block b of ``block`` trials, the RMS between the snapshot
-Q(C, d, t) taken at the block's end and the errors e of the block's own samples of arm (d, t):
-``sqrt(mean((Q_b(C_s, d, t) - e_s)^2))`` over those samples. Its floor is the RMS of the same
+Experiment 1 (Figure 10): for block b of ``block`` trials, the RMS between each sample's error
+and the Q(C, d, t) the robot held for it just before learning from it (prequential: what it
+would have predicted), over the block's samples of arm (d, t). Its floor is the RMS of the same
 errors about their class means in that block: no per-class constant can do better.
 
 Experiment 2 (Figures 11, 12): per selector, interception success per run and modelled
@@ -137,32 +137,34 @@ class BlockRMS:
     trials_done: int
     rms: float
     floor: float
-    samples: int
+    samples: int  # samples scored (those whose arm already had a Q in their class)
 
 
 def experiment1_rms(
-    samples: Iterable[tuple[str, int, int, str, float, float]],
-    snapshots: Mapping[tuple[str, int], ProfileTable],
-    block: int,
+    samples: Iterable[tuple[int, int, str, float, float]], alpha: float, block: int
 ) -> list[BlockRMS]:
-    """Figure 10. ``samples``: (run process, trial index, class, process, budget, error);
-    ``snapshots``: (run process, trials done) -> the profiles at that checkpoint."""
-    groups: dict[tuple[str, int, str, float], list[tuple[int, float]]] = defaultdict(list)
-    for run_process, trial, c, d, t, e in samples:
-        groups[(run_process, trial // block + 1, d, t)].append((c, e))
+    """Figure 10, scored prequentially.
+
+    ``samples`` are (trial index, class, process, budget, error) in the order they were learnt.
+    Each is compared with the Q its arm had in its class just *before* learning from it: the
+    estimate the robot would have chosen with. A sample whose arm had no Q yet in its class is
+    not scored. Per (process, budget, block of ``block`` trials): the RMS of (Q - e), and the
+    floor, the RMS of those errors about their class means in the block.
+    """
+    table = ProfileTable()
+    groups: dict[tuple[str, float, int], list[tuple[int, float, float]]] = defaultdict(list)
+    for trial, c, d, t, e in samples:
+        q = table.get((c, d, t)).q
+        if math.isfinite(q):
+            groups[(d, t, trial // block + 1)].append((c, q, e))
+        table.learn(c, d, t, e, alpha)
     out: list[BlockRMS] = []
-    for (run_process, b, d, t), rows in sorted(groups.items()):
-        snap = snapshots.get((run_process, b * block))
-        if snap is None:
-            continue  # an unfinished block has no checkpoint
-        q = np.array([snap.get((c, d, t)).q for c, _ in rows])
-        e = np.array([err for _, err in rows])
-        ok = np.isfinite(q)
+    for (d, t, b), rows in sorted(groups.items()):
         by_class: dict[int, list[float]] = defaultdict(list)
-        for c, err in rows:
-            by_class[c].append(err)
+        for c, _, e in rows:
+            by_class[c].append(e)
         means = {c: float(np.mean(v)) for c, v in by_class.items()}
-        floor = float(np.sqrt(np.mean([(err - means[c]) ** 2 for c, err in rows])))
-        rms = float(np.sqrt(np.mean((q[ok] - e[ok]) ** 2))) if ok.any() else math.nan
+        rms = float(np.sqrt(np.mean([(q - e) ** 2 for _, q, e in rows])))
+        floor = float(np.sqrt(np.mean([(e - means[c]) ** 2 for c, _, e in rows])))
         out.append(BlockRMS(d, t, b, b * block, rms, floor, len(rows)))
     return out

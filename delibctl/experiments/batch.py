@@ -46,7 +46,7 @@ class Batch:
             "learn": self.learn,
             "plans": [
                 {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "rule"},
-                 "rule": dataclasses.asdict(p.rule)}
+                 "rule": _rule_dict(p.rule)}
                 for p in self.plans
             ],
         }
@@ -56,10 +56,22 @@ class Batch:
         if data.get("format") != FORMAT:
             raise ValueError(f"{name}: not a batch this delibctl can resume")
         plans = tuple(
-            RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=SelectionRule(**p["rule"]))
+            RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=_rule_from(p["rule"]))
             for p in data["plans"]
         )
         return Batch(name, data["kind"], from_mapping(data["config"]), plans, data["profile_set"], data["learn"])
+
+
+def _rule_dict(rule: SelectionRule) -> dict[str, Any]:
+    data = dataclasses.asdict(rule)
+    if data["deadline_ms"] == float("inf"):
+        data["deadline_ms"] = None  # JSON has no infinity: "no deadline"
+    return data
+
+
+def _rule_from(data: dict[str, Any]) -> SelectionRule:
+    deadline = data.get("deadline_ms")
+    return SelectionRule(**{**data, "deadline_ms": float("inf") if deadline is None else deadline})
 
 
 @dataclass
@@ -82,9 +94,9 @@ def run_batch(
     """Run (or finish) every run of the batch, committing each trial as it completes."""
     started = time.perf_counter()
     if resume:
-        study = store.get_study(batch.name)
+        store.get_study(batch.name)  # an unknown name is a clear error
     else:
-        study = store.create_study(batch.name, batch.to_dict(), batch.cfg.experiment.seed)
+        store.create_study(name=batch.name, config=batch.to_dict(), seed=batch.cfg.experiment.seed)
     profiles = ProfileTable()
     if batch.profile_set is not None:
         store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)
@@ -97,7 +109,7 @@ def run_batch(
                 name=name, kind=batch.kind, selector=plan.selector,
                 process=plan.selector if batch.kind == "train" else None,
                 profile_set=batch.profile_set, learn=batch.learn, config=batch.to_dict(),
-                seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=study.name,
+                seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
             )
             done: set[int] = set()
         else:

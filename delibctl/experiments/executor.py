@@ -26,6 +26,12 @@ class Executor:
     def close(self) -> None:
         pass
 
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 class SerialExecutor(Executor):
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
@@ -33,30 +39,26 @@ class SerialExecutor(Executor):
             yield fn(job, item)
 
 
-_worker_state: dict[str, Any] = {}
-
-
-def _init(fn: Callable[[Any, Any], Any], job: Any) -> None:
-    _worker_state["fn"], _worker_state["job"] = fn, job
-
-
-def _call(item: Any) -> Any:
-    return _worker_state["fn"](_worker_state["job"], item)
+def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
+    fn, job, item = task
+    return fn(job, item)
 
 
 class PoolExecutor(Executor):
-    """A process pool; the job (config, plan, profiles) is sent once per map, not per item."""
+    """A process pool kept for the executor's life, so a study pays its start-up once."""
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        self._ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self._pool: Any = ctx.Pool(workers)
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
-        items = list(items)
-        if not items:
-            return
-        with self._ctx.Pool(self.workers, initializer=_init, initargs=(fn, job)) as pool:
-            yield from pool.imap(_call, items, chunksize=1)
+        # The job (config, plan, profiles: a few kB) travels with each item; imap keeps order.
+        yield from self._pool.imap(_call, ((fn, job, item) for item in items), chunksize=1)
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
 
 
 def default_workers() -> int:

@@ -8,6 +8,7 @@ evaluation run ``r`` uses stream ``r + 1``, so evaluating never replays a traini
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
@@ -99,8 +100,14 @@ class _Job:
     profiles: dict  # type: ignore[type-arg]  # ProfileTable entries (picklable)
 
 
+@functools.lru_cache(maxsize=4)
+def _processes(cfg: Config) -> dict[str, DeliberativeProcess]:
+    """Each worker builds the predictors (and acquires their knowledge) once per config."""
+    return build_processes(cfg)
+
+
 def _run_one(job: _Job, index: int) -> TrialResult:
-    processes = build_processes(job.cfg)
+    processes = _processes(job.cfg)
     selector = make_selector(job.plan, job.cfg, processes, ProfileTable(job.profiles))
     return run_trial(job.cfg, job.plan.seed_of(index), selector, processes, score_all_budgets=job.plan.score_all_budgets)
 
@@ -121,7 +128,7 @@ def execute(
     alpha = cfg.learning.alpha
     if not plan.independent_trials:
         # A learning coordinator acts on what it has just learnt: strictly sequential.
-        processes = build_processes(cfg)
+        processes = _processes(cfg)
         selector = make_selector(plan, cfg, processes, profiles)
         for i in indices:
             result = run_trial(cfg, plan.seed_of(i), selector, processes, learner=(profiles, alpha))

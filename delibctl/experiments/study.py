@@ -59,7 +59,7 @@ def study_summary(store: Any, study: str) -> dict[str, Any]:
     info = store.get_study(exp1_name(study))
     first = Batch.from_dict(info.name, info.config)
     cfg = first.cfg
-    rms = experiment1_rms(store.train_samples(exp1_name(study)), store.snapshot_map(study), cfg.experiment.block_trials)
+    rms = experiment1_rms(store.train_samples(exp1_name(study)), cfg.learning.alpha, cfg.experiment.block_trials)
     rows: dict[str, list[TrialRow]] = {}
     for selector in cfg.experiment.selectors:
         if store.find_study(exp2_name(study, selector)) is not None:
