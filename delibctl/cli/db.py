@@ -17,4 +17,4 @@ def upgrade(ctx: typer.Context) -> None:
 
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
         backup = do_upgrade(url)
-    typer.echo(f"upgraded {url}" + (f" (backup: {backup})" if backup else ""))
+    typer.echo(f"upgraded {url} (backup: {backup})" if backup else f"{url} is already at this version's schema")

@@ -14,7 +14,7 @@ app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their sta
 
 def _info(run: object) -> dict:  # type: ignore[type-arg]
     data = dataclasses.asdict(run) if dataclasses.is_dataclass(run) else dict(vars(run))  # type: ignore[arg-type]
-    data.pop("config", None)
+    data.pop("config_json", None)
     return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in data.items()}
 
 
@@ -48,7 +48,7 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
         info = open_store(ctx, write=False).get_run(run)
     data = _info(info)
     if dataclasses.is_dataclass(info):
-        data["config"] = getattr(info, "config", None)
+        data["config"] = info.config  # type: ignore[attr-defined]
     if as_json:
         print_json(data)
         return

@@ -63,7 +63,7 @@ def study_summary(store: Any, study: str) -> dict[str, Any]:
     rows: dict[str, list[TrialRow]] = {}
     for selector in cfg.experiment.selectors:
         if store.find_study(exp2_name(study, selector)) is not None:
-            rows[selector] = store.trial_rows(exp2_name(study, selector))
+            rows[selector] = [TrialRow(*r) for r in store.trial_rows(exp2_name(study, selector))]
     summary = summarise(rows)
     comps = comparisons(summary)
     out: dict[str, Any] = {

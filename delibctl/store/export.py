@@ -1,0 +1,173 @@
+"""Profile sets as text: JSON or CSV, lossless and deterministic (pure functions, no I/O).
+
+Floats are written as ``repr(float)``, the shortest text that reads back as the same double, so
+export -> import -> export is byte-identical. Rows are sorted by (class, process, budget) and
+nothing volatile (timestamps, row ids) is written, so two exports of one set diff cleanly.
+
+JSON::
+
+    {"format": "delibctl-profiles/1", "name": "default",
+     "columns": ["problem_class", "process", "budget_ms", "q", "count"],
+     "rows": [
+      [0, "binary", 10.0, 0.0123, 4],
+      ...
+     ]}
+
+CSV: an optional ``# profile_set=NAME`` line, then a header of the five columns, then one row
+per entry.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from typing import Any
+
+from delibctl.coordination.profiles import Key, ProcessProfile, ProfileTable
+
+FORMAT = "delibctl-profiles/1"
+COLUMNS = ("problem_class", "process", "budget_ms", "q", "count")
+_NAME_PREFIX = "# profile_set="
+
+
+def _check_name(name: str) -> str:
+    if not name or any(ch in name for ch in "\r\n\x00"):
+        raise ValueError(f"a profile set name must be non-empty and on one line, got {name!r}")
+    return name
+
+
+def _finite_q(c: int, d: str, t: float, p: ProcessProfile) -> float:
+    if not math.isfinite(p.q):
+        raise ValueError(f"profile ({c}, {d}, {t!r}) has no finite q ({p.q!r}): not exportable")
+    return float(p.q)
+
+
+def profiles_to_json(name: str, profiles: ProfileTable) -> str:
+    head = json.dumps({"format": FORMAT, "name": _check_name(name), "columns": list(COLUMNS)})
+    rows = [json.dumps([c, d, float(t), _finite_q(c, d, t, p), p.count]) for (c, d, t), p in profiles]
+    body = ",\n".join(" " + r for r in rows)
+    return head[:-1] + ',\n "rows": [\n' + body + ("\n" if rows else "") + " ]}\n"
+
+
+def profiles_to_csv(name: str, profiles: ProfileTable) -> str:
+    out = io.StringIO()
+    out.write(_NAME_PREFIX + _check_name(name) + "\n")
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for (c, d, t), p in profiles:
+        w.writerow([c, d, repr(float(t)), repr(_finite_q(c, d, t, p)), p.count])
+    return out.getvalue()
+
+
+def profiles_from_text(text: str) -> tuple[str | None, ProfileTable]:
+    """(set name or None if the file names none, table) from an export in either format.
+
+    Malformed input raises ValueError naming the line (CSV) or row (JSON) and the field.
+    """
+    if text.lstrip().startswith("{"):
+        return _from_json(text)
+    return _from_csv(text)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _int(value: Any, where: str, field: str) -> int:
+    if isinstance(value, str):
+        try:
+            value = int(value.strip())
+        except ValueError:
+            raise ValueError(f"{where}: {field}: expected a whole number, got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{where}: {field}: expected a whole number, got {value!r}")
+    if value < 0:
+        raise ValueError(f"{where}: {field}: must be >= 0, got {value}")
+    return value
+
+
+def _float(value: Any, where: str, field: str) -> float:
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            raise ValueError(f"{where}: {field}: expected a number, got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where}: {field}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: {field}: must be finite, got {value!r}")
+    return value
+
+
+def _entry(values: list[Any], where: str, out: dict[Key, ProcessProfile]) -> None:
+    if len(values) != len(COLUMNS):
+        raise ValueError(f"{where}: expected {len(COLUMNS)} fields ({', '.join(COLUMNS)}), got {len(values)}")
+    c = _int(values[0], where, "problem_class")
+    d = values[1]
+    if not isinstance(d, str) or not d.strip():
+        raise ValueError(f"{where}: process: expected a process name, got {d!r}")
+    d = d.strip()
+    t = _float(values[2], where, "budget_ms")
+    if t < 0:
+        raise ValueError(f"{where}: budget_ms: must be >= 0, got {t!r}")
+    q = _float(values[3], where, "q")
+    n = _int(values[4], where, "count")
+    if (c, d, t) in out:
+        raise ValueError(f"{where}: duplicate entry for ({c}, {d}, {t!r})")
+    out[(c, d, t)] = ProcessProfile(q, n)
+
+
+def _reject_constant(token: str) -> float:
+    raise ValueError(f"{token} is not allowed in a profile file")
+
+
+def _from_json(text: str) -> tuple[str | None, ProfileTable]:
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"line {exc.lineno}: not valid JSON ({exc.msg})") from None
+    except ValueError as exc:
+        raise ValueError(f"q: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError("not a delibctl profile file (expected a JSON object)")
+    if data.get("format") != FORMAT:
+        raise ValueError(f"format: expected {FORMAT!r}, got {data.get('format')!r}")
+    name = data.get("name")
+    if name is not None and (not isinstance(name, str) or not name):
+        raise ValueError(f"name: expected a non-empty string, got {name!r}")
+    columns = data.get("columns", list(COLUMNS))
+    if columns != list(COLUMNS):
+        raise ValueError(f"columns: expected {list(COLUMNS)}, got {columns!r}")
+    rows = data.get("rows")
+    if not isinstance(rows, list):
+        raise ValueError("rows: expected a list of rows")
+    out: dict[Key, ProcessProfile] = {}
+    for i, row in enumerate(rows, 1):
+        if not isinstance(row, list):
+            raise ValueError(f"row {i}: expected a list of {len(COLUMNS)} values, got {row!r}")
+        _entry(row, f"row {i}", out)
+    return name, ProfileTable(out)
+
+
+def _from_csv(text: str) -> tuple[str | None, ProfileTable]:
+    lines = text.splitlines()
+    name: str | None = None
+    start = 0
+    while start < len(lines) and (lines[start].startswith("#") or not lines[start].strip()):
+        if lines[start].startswith(_NAME_PREFIX):
+            name = lines[start][len(_NAME_PREFIX) :].strip() or None
+        start += 1
+    if start == len(lines):
+        raise ValueError("no header line (expected: " + ",".join(COLUMNS) + ")")
+    reader = csv.reader(lines[start:])
+    header = [h.strip() for h in next(reader)]
+    if header != list(COLUMNS):
+        raise ValueError(f"line {start + 1}: header must be {','.join(COLUMNS)}, got {','.join(header)}")
+    out: dict[Key, ProcessProfile] = {}
+    for row in reader:
+        if not row or all(not v.strip() for v in row):
+            continue
+        _entry(row, f"line {start + reader.line_num}", out)
+    return name, ProfileTable(out)

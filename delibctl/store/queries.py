@@ -1,0 +1,158 @@
+"""Studies (named batches of runs) and the aggregate queries reports need.
+
+Kept apart from the core storage so the schema's basic operations stay small; mixed into
+:class:`delibctl.store.storage.Store`, whose sessions it uses. Aggregation happens in SQL.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import case, func, select, update
+
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
+
+
+@dataclass(frozen=True, slots=True)
+class StudyInfo:
+    id: int
+    name: str
+    config_json: str
+    seed: int
+    status: str
+    created_at: datetime
+
+    @property
+    def config(self) -> dict[str, Any]:
+        value: dict[str, Any] = json.loads(self.config_json)
+        return value
+
+
+class StudyQueries:
+    """Methods of the store for studies and reports (uses ``_read`` / ``_write`` sessions)."""
+
+    _read: Any
+    _write: Any
+
+    def find_study(self, name: str) -> StudyInfo | None:
+        with self._read() as s:
+            row = s.scalar(select(Study).where(Study.name == name))
+            return None if row is None else StudyInfo(row.id, row.name, row.config_json, row.seed, row.status, row.created_at)
+
+    def get_study(self, name: str) -> StudyInfo:
+        from delibctl.store.storage import StoreError
+
+        info = self.find_study(name)
+        if info is None:
+            raise StoreError(f"no batch or study named {name!r} in this store")
+        return info
+
+    def set_study_status(self, name: str, status: str) -> None:
+        with self._write() as s:
+            s.execute(update(Study).where(Study.name == name).values(status=status))
+
+    def latest_study_with_suffix(self, suffix: str) -> str | None:
+        with self._read() as s:
+            name: str | None = s.scalar(
+                select(Study.name).where(Study.name.like(f"%{suffix}")).order_by(Study.id.desc()).limit(1)
+            )
+            return name
+
+    def find_run(self, name: str) -> Any:
+        with self._read() as s:
+            run_id = s.scalar(select(Run.id).where(Run.name == name))
+        return None if run_id is None else self.get_run(run_id)  # type: ignore[attr-defined]
+
+    def has_snapshot(self, run_id: int, trials_done: int) -> bool:
+        with self._read() as s:
+            return (
+                s.scalar(
+                    select(func.count(ProfileSnapshot.id)).where(
+                        ProfileSnapshot.run_id == run_id, ProfileSnapshot.trials_done == trials_done
+                    )
+                )
+                or 0
+            ) > 0
+
+    def batch_summary(self, study: str) -> dict[str, Any]:
+        """Per run of the batch: trials, interceptions, goals and modelled time (SQL aggregates)."""
+        with self._read() as s:
+            rows = s.execute(
+                select(
+                    Run.name, Run.selector, Run.status,
+                    func.count(Trial.id),
+                    func.coalesce(func.sum(case((Trial.outcome == "intercepted", 1), else_=0)), 0),
+                    func.coalesce(func.sum(case((Trial.outcome == "goal", 1), else_=0)), 0),
+                    func.coalesce(func.sum(Trial.modelled_ms), 0.0),
+                    func.coalesce(func.sum(Trial.steps + Trial.extra_steps), 0),
+                )
+                .join(Study, Study.id == Run.study_id)
+                .outerjoin(Trial, Trial.run_id == Run.id)
+                .where(Study.name == study)
+                .group_by(Run.id)
+                .order_by(Run.id)
+            ).all()
+        runs = [
+            {"name": n, "selector": sel, "status": st, "trials": t, "intercepted": i, "goals": g,
+             "modelled_ms": float(ms), "physics_steps": int(steps)}
+            for n, sel, st, t, i, g, ms, steps in rows
+        ]
+        return {"batch": study, "runs": runs}
+
+    def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float]]:
+        """(run index, trial index, seed, outcome, modelled ms) of every trial of a batch."""
+        with self._read() as s:
+            rows = s.execute(
+                select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms)
+                .join(Run, Run.id == Trial.run_id)
+                .join(Study, Study.id == Run.study_id)
+                .where(Study.name == study)
+                .order_by(Run.run_index, Trial.trial_index)
+            ).all()
+        return [tuple(r) for r in rows]  # type: ignore[misc]
+
+    def train_samples(self, study: str) -> list[tuple[int, int, str, float, float]]:
+        """(trial index, class, process, budget, error) of a training batch, in learning order."""
+        with self._read() as s:
+            rows = s.execute(
+                select(Trial.trial_index, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
+                .join(Trial, Trial.id == Sample.trial_id)
+                .join(Run, Run.id == Trial.run_id)
+                .join(Study, Study.id == Run.study_id)
+                .where(Study.name == study)
+                .order_by(Sample.id)
+            ).all()
+        return [tuple(r) for r in rows]  # type: ignore[misc]
+
+    def snapshot_map(self, profile_set: str) -> dict[tuple[str, int], ProfileTable]:
+        """(training run's process, trials done) -> the set's profiles at that checkpoint."""
+        with self._read() as s:
+            rows = s.execute(
+                select(Run.process, ProfileSnapshot.trials_done, SnapshotEntry.problem_class, SnapshotEntry.process,
+                       SnapshotEntry.budget_ms, SnapshotEntry.q, SnapshotEntry.count)
+                .join(ProfileSnapshot, ProfileSnapshot.id == SnapshotEntry.snapshot_id)
+                .join(ProfileSet, ProfileSet.id == ProfileSnapshot.set_id)
+                .join(Run, Run.id == ProfileSnapshot.run_id)
+                .where(ProfileSet.name == profile_set)
+            ).all()
+        tables: dict[tuple[str, int], dict[tuple[int, str, float], ProcessProfile]] = {}
+        for rp, done, c, d, t, q, n in rows:
+            tables.setdefault((rp, done), {})[(c, d, t)] = ProcessProfile(q, n)
+        return {k: ProfileTable(v) for k, v in tables.items()}
+
+    def choice_counts(self, study: str) -> list[tuple[int, str, float, int]]:
+        """How often each (class, process, budget) acted in a batch's runs."""
+        with self._read() as s:
+            rows = s.execute(
+                select(Sample.problem_class, Sample.process, Sample.budget_ms, func.count(Sample.id))
+                .join(Trial, Trial.id == Sample.trial_id)
+                .join(Run, Run.id == Trial.run_id)
+                .join(Study, Study.id == Run.study_id)
+                .where(Study.name == study, Sample.acted.is_(True))
+                .group_by(Sample.problem_class, Sample.process, Sample.budget_ms)
+            ).all()
+        return [tuple(r) for r in rows]  # type: ignore[misc]

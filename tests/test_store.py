@@ -1,0 +1,677 @@
+"""The store against real SQLite files: schema revisions, settings, atomic writes, exact floats."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import multiprocessing
+import re
+import sqlite3
+import struct
+from pathlib import Path
+from typing import Any
+
+import pytest
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from sqlalchemy import create_engine, event, insert
+
+from delibctl.config import DEFAULT
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.deliberation.knowledge import Case, Knowledge
+from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
+from delibctl.store.export import profiles_from_text, profiles_to_csv, profiles_to_json
+from delibctl.store.models import Trial, metadata
+from delibctl.trial import CycleRecord, Sample, TrialResult
+
+PROCESSES = ("binary", "qualitative", "quantitative")
+
+
+# --------------------------------------------------------------------------- builders
+
+
+def url_of(path: Path) -> str:
+    return f"sqlite:///{path}"
+
+
+def make_trial(
+    seed: int,
+    n: int = 5,
+    *,
+    outcome: str = "intercepted",
+    floats: tuple[float, float, float, float] | None = None,
+) -> TrialResult:
+    """A TrialResult with ``n`` cycles and two samples per cycle (no simulation)."""
+    samples: list[Sample] = []
+    cycles: list[CycleRecord] = []
+    for k in range(n):
+        cls = (seed + k) % 72
+        proc = PROCESSES[k % 3]
+        for j, budget in enumerate((20.0, 40.0)):
+            error, modelled, wall, _ = floats or (0.01 * (k + 1) + j / 3, budget, 0.1 + k / 7, 0.0)
+            samples.append(Sample(k, cls, proc, budget, error, modelled, wall, k % 4 == 0, j == 1))
+        cycles.append(
+            CycleRecord(
+                k, 0.2 * k, cls, proc, 40.0, "coordinated", (1.0, 2.0), (1.1, 2.1), 0.1, 40.0, 0.5, 0, True
+            )
+        )
+    duration = floats[3] if floats else 0.2 * n + 0.013
+    return TrialResult(
+        seed=seed,
+        outcome=outcome,
+        duration_s=duration,
+        steps=200 * n,
+        extra_steps=0,
+        modelled_ms=sum(s.modelled_ms for s in samples if s.acted),
+        cycles=tuple(cycles),
+        samples=tuple(samples),
+    )
+
+
+def learnt_table(n: int = 600) -> ProfileTable:
+    table = ProfileTable()
+    for i in range(n):
+        table.learn(
+            i % 72, PROCESSES[i % 3], (10.0, 20.0, 30.0)[(i // 3) % 3], ((i * 7919) % 1000) / 997, 0.1
+        )
+    return table
+
+
+def new_run(store: Store, name: str = "t1", **kw: object) -> int:
+    args: dict[str, object] = {
+        "name": name,
+        "kind": "train",
+        "selector": "random",
+        "process": "binary",
+        "profile_set": "default",
+        "learn": True,
+        "config": DEFAULT.to_dict(),
+        "seed": 1,
+        "run_index": 0,
+        "trials_planned": 10,
+    }
+    args.update(kw)
+    return store.create_run(**args)  # type: ignore[arg-type]
+
+
+def at_revision(path: Path, revision: str) -> None:
+    """A database built by running the migrations only up to ``revision``."""
+    engine = create_engine(url_of(path))
+    with engine.begin() as conn:
+        cfg = storage._alembic_config()
+        cfg.attributes["connection"] = conn
+        command.upgrade(cfg, revision)
+    engine.dispose()
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def one_line(exc: pytest.ExceptionInfo[StoreError]) -> str:
+    msg = str(exc.value)
+    assert "\n" not in msg
+    return msg
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> Path:
+    return tmp_path / "d.db"
+
+
+@pytest.fixture
+def store(db: Path):  # type: ignore[no-untyped-def]
+    s = Store.open(url_of(db), create=True)
+    yield s
+    s.close()
+
+
+# --------------------------------------------------------------------------- URLs
+
+
+def test_resolve_url(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.delenv("DELIBCTL_DB", raising=False)
+    assert resolve_url(None) == "sqlite:///./delibctl.db"
+    monkeypatch.setenv("DELIBCTL_DB", str(tmp_path / "env.db"))
+    assert resolve_url(None) == f"sqlite:///{tmp_path / 'env.db'}"
+    assert resolve_url("x/y.db") == "sqlite:///x/y.db"
+    assert resolve_url("postgresql://u@h/db") == "postgresql://u@h/db"
+    monkeypatch.setenv("DELIBCTL_DB", "sqlite:////abs/e.db")
+    assert resolve_url(None) == "sqlite:////abs/e.db"
+
+
+# --------------------------------------------------------------------------- schema and settings
+
+
+def test_fresh_database_is_at_head(db: Path) -> None:
+    with Store.open(url_of(db), create=True) as s:
+        assert s.revision == head_revision() == "0002"
+    con = sqlite3.connect(db)
+    tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    con.close()
+    assert "delibctl_schema_version" in tables and "alembic_version" not in tables
+    assert {
+        "studies",
+        "runs",
+        "trials",
+        "samples",
+        "profile_sets",
+        "profiles",
+        "profile_snapshots",
+        "snapshot_entries",
+        "knowledge",
+    } <= tables
+
+
+def _schema(path: Path) -> dict[str, object]:
+    con = sqlite3.connect(path)
+    out: dict[str, object] = {}
+    for (table,) in con.execute(
+        "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%' "
+        "AND name != 'delibctl_schema_version'"
+    ):
+        sql = con.execute("SELECT sql FROM sqlite_master WHERE name=?", (table,)).fetchone()[0]
+        indexes = sorted(
+            (name, unique, tuple(r[2] for r in con.execute(f"PRAGMA index_info('{name}')")))
+            for _, name, unique, *_ in con.execute(f"PRAGMA index_list('{table}')")
+        )
+        out[table] = (
+            con.execute(f"PRAGMA table_info('{table}')").fetchall(),
+            indexes,
+            sorted(con.execute(f"PRAGMA foreign_key_list('{table}')").fetchall()),
+            sorted(re.findall(r"CONSTRAINT (\w+)", sql)),
+        )
+    con.close()
+    return out
+
+
+def test_migrations_build_exactly_the_models_schema(tmp_path: Path) -> None:
+    Store.open(url_of(tmp_path / "migrated.db"), create=True).close()
+    engine = create_engine(url_of(tmp_path / "created.db"))
+    metadata.create_all(engine)
+    engine.dispose()
+    assert _schema(tmp_path / "migrated.db") == _schema(tmp_path / "created.db")
+    engine = create_engine(url_of(tmp_path / "migrated.db"))
+    with engine.connect() as conn:
+        ctx = MigrationContext.configure(
+            conn, opts={"compare_type": True, "version_table": "delibctl_schema_version"}
+        )
+        assert compare_metadata(ctx, metadata) == []
+    engine.dispose()
+
+
+def test_sqlite_settings_are_set_on_every_connection(store: Store) -> None:
+    assert store.sqlite_settings() == {
+        "journal_mode": "wal",
+        "busy_timeout": 10000,
+        "foreign_keys": 1,
+        "synchronous": 1,
+    }
+    # ... and foreign keys are enforced, not merely reported.
+    with pytest.raises(StoreError, match="FOREIGN KEY"), store._write() as s:
+        s.execute(
+            insert(Trial),
+            [
+                {
+                    "run_id": 999,
+                    "trial_index": 0,
+                    "seed": 1,
+                    "outcome": "x",
+                    "duration_s": 1.0,
+                    "steps": 1,
+                    "extra_steps": 0,
+                    "modelled_ms": 0.0,
+                    "cycles": 0,
+                }
+            ],
+        )
+
+
+def test_writes_take_the_lock_up_front_and_reads_do_not(store: Store) -> None:
+    seen: list[str] = []
+    event.listen(store._engine, "before_cursor_execute", lambda c, cur, stmt, *a: seen.append(stmt))
+    new_run(store)
+    assert seen[0] == "BEGIN IMMEDIATE"
+    seen.clear()
+    store.list_runs()
+    assert seen[0] == "BEGIN"
+
+
+def test_busy_database_is_a_clear_error(db: Path) -> None:
+    store = Store.open(url_of(db), create=True, busy_timeout_ms=50)
+    other = sqlite3.connect(db, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        assert store.list_runs() == []  # WAL: reading does not wait for the writer
+        with pytest.raises(StoreError) as exc:
+            new_run(store)
+        assert one_line(exc) == "database is busy (another delibctl is writing); retry"
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+        store.close()
+
+
+def _writer(path: str, name: str, start: Any) -> None:
+    start.wait()
+    with Store.open(url_of(Path(path)), create=True) as s:  # both may find the file missing
+        run = new_run(s, name)
+        for k in range(0, 40, 2):
+            s.save_trials(
+                run,
+                [(k, make_trial(k, 10)), (k + 1, make_trial(k + 1, 10))],
+                "shared",
+                learnt_table(k + 5),
+                0.1,
+            )
+        s.set_run_status(run, "completed")
+
+
+def test_two_processes_writing_at_once_queue_instead_of_failing(db: Path) -> None:
+    ctx = multiprocessing.get_context("fork")
+    start = ctx.Barrier(2)
+    procs = [ctx.Process(target=_writer, args=(str(db), f"w{i}", start)) for i in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+    assert [p.exitcode for p in procs] == [0, 0]
+    with Store.open(url_of(db), create=False) as s:
+        assert sorted((r.name, r.trials_done, r.status) for r in s.list_runs()) == [
+            ("w0", 40, "completed"),
+            ("w1", 40, "completed"),
+        ]
+        assert len(s.samples_for_runs([r.id for r in s.list_runs()])) == 80 * 20
+        assert s.load_profiles("shared") == learnt_table(43)  # the last batch written, whole
+    con = sqlite3.connect(db)
+    assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    con.close()
+
+
+# --------------------------------------------------------------------------- runs and trials
+
+
+def test_save_trials_and_read_back(store: Store) -> None:
+    run = new_run(store, seed=2**63 - 1)
+    trials = [(0, make_trial(2**63 - 1, 4)), (1, make_trial(7, 3, outcome="goal")), (2, make_trial(8, 0))]
+    table = learnt_table(50)
+    store.save_trials(run, trials, "default", table, 0.1)
+
+    assert store.done_trial_indices(run) == {0, 1, 2}
+    info = store.get_run("t1")
+    assert info == store.get_run(run) == store.get_run(str(run))
+    assert (info.trials_done, info.interceptions, info.status, info.seed) == (3, 2, "running", 2**63 - 1)
+    assert info.config == DEFAULT.to_dict()
+    assert info.package_version and info.heartbeat_at is not None and info.created_at.tzinfo is not None
+    assert [r.name for r in store.list_runs()] == ["t1"]
+
+    rows = store.trials_for_runs([run])
+    assert [(r.trial_index, r.seed, r.outcome, r.cycles, r.steps) for r in rows] == [
+        (i, t.seed, t.outcome, len(t.cycles), t.steps) for i, t in trials
+    ]
+    assert [r.duration_s for r in rows] == [t.duration_s for _, t in trials]
+    samples = store.samples_for_runs([run])
+    expected = [(i, x) for i, t in trials for x in t.samples]
+    assert len(samples) == len(expected) == 14
+    for got, (i, x) in zip(samples, expected):
+        assert (
+            int(got["trial_index"]),
+            int(got["cycle"]),
+            int(got["problem_class"]),
+            str(got["process"]),
+            float(got["budget_ms"]),
+            float(got["error"]),
+            bool(got["acted"]),
+        ) == (i, x.cycle, x.problem_class, x.process, x.budget_ms, x.error, x.acted)
+    assert len(store.samples_for_runs([run], acted_only=True)) == 7
+    assert len(store.samples_for_runs([])) == 0 and store.trials_for_runs([]) == []
+    assert store.load_profiles("default") == table
+    assert store.profile_set_names() == [("default", len(table), 50)]
+
+
+def test_duplicate_trial_index_is_refused_with_nothing_written(store: Store) -> None:
+    run = new_run(store)
+    first = learnt_table(30)
+    store.save_trials(run, [(0, make_trial(1)), (1, make_trial(2))], "default", first, 0.1)
+    before = (store.trials_for_runs([run]), len(store.samples_for_runs([run])))
+
+    with pytest.raises(StoreError) as exc:
+        store.save_trials(run, [(2, make_trial(3)), (1, make_trial(2))], "default", learnt_table(90), 0.1)
+    assert "trial 1" in one_line(exc)
+    with pytest.raises(StoreError, match="given twice"):
+        store.save_trials(run, [(5, make_trial(3)), (5, make_trial(3))], None, None, None)
+
+    assert (store.trials_for_runs([run]), len(store.samples_for_runs([run]))) == before
+    assert store.done_trial_indices(run) == {0, 1}
+    assert store.load_profiles("default") == first  # the refused call's profiles were not stored
+
+
+def test_run_names_are_unique_and_unknown_runs_are_errors(store: Store) -> None:
+    new_run(store, "a")
+    with pytest.raises(StoreError, match="'a' already exists"):
+        new_run(store, "a")
+    with pytest.raises(StoreError, match="no run named 'zz'"):
+        store.get_run("zz")
+    with pytest.raises(StoreError, match="no study named 'nope'"):
+        new_run(store, "b", study="nope")
+    study = store.create_study(name="s", config=DEFAULT.to_dict(), seed=3)
+    assert study > 0
+    new_run(store, "c", study="s", run_index=4)
+    assert [(r.name, r.study, r.run_index) for r in store.list_runs(study="s")] == [("c", "s", 4)]
+    with pytest.raises(StoreError, match="no run with id 999"):
+        store.save_trials(999, [(0, make_trial(1))], None, None, None)
+
+
+def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:
+    old, fresh = new_run(store, "old"), new_run(store, "fresh")
+    store.set_run_status(fresh, "completed")
+    new_run(store, "alive")
+    con = sqlite3.connect(db)
+    con.execute(
+        "UPDATE runs SET heartbeat_at = '2000-01-01 00:00:00.000000' WHERE id IN (?, ?)", (old, fresh)
+    )
+    con.commit()
+    con.close()
+    assert store.mark_stale_runs(60.0) == ["old"]  # 'fresh' is completed, 'alive' beats
+    assert [(r.name, r.status) for r in store.list_runs()] == [
+        ("old", "interrupted"),
+        ("fresh", "completed"),
+        ("alive", "running"),
+    ]
+    store.heartbeat(old)
+    with pytest.raises(ValueError):
+        store.set_run_status(old, "done")
+
+
+# --------------------------------------------------------------------------- exact floats
+
+finite = st.floats(allow_nan=False, allow_infinity=False)
+anyfloat = st.floats(allow_nan=False)  # +-inf round-trip too
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(error=anyfloat, modelled=anyfloat, wall=anyfloat, duration=anyfloat, q=finite, budget=finite)
+def test_every_float_round_trips_exactly(
+    store: Store,
+    db: Path,
+    error: float,
+    modelled: float,
+    wall: float,
+    duration: float,
+    q: float,
+    budget: float,
+) -> None:
+    # SQLite stores -0.0 as 0.0 (see test_negative_zero_is_stored_as_zero); every other value exactly.
+    error, modelled, wall, duration, q, budget = (
+        x + 0.0 for x in (error, modelled, wall, duration, q, budget)
+    )
+    run = new_run(store, f"f{next(_names)}", config={"x": q, "y": [budget]})
+    trial = make_trial(5, 1, floats=(error, modelled, wall, duration))
+    table = ProfileTable({(3, "binary", budget): ProcessProfile(q, 2)})
+    store.save_trials(run, [(0, trial)], f"set{run}", table, 0.1)
+    store.snapshot_profiles(f"set{run}", "after 1", run, 1, table)
+
+    (row,) = store.trials_for_runs([run])
+    got = store.samples_for_runs([run])
+    assert bits(row.duration_s) == bits(duration) and bits(row.modelled_ms) == bits(trial.modelled_ms)
+    assert [bits(float(x)) for x in got["error"]] == [bits(error)] * 2
+    ((key, entry),) = list(store.load_profiles(f"set{run}"))
+    assert bits(key[2]) == bits(budget) and bits(entry.q) == bits(q)
+    ((_, _, snap),) = store.load_snapshots(f"set{run}")
+    assert snap == table and bits(next(iter(snap))[1].q) == bits(q)
+    info = store.get_run(run)
+    assert bits(info.config["x"]) == bits(q) and bits(info.config["y"][0]) == bits(budget)
+    con = sqlite3.connect(db)
+    stored = con.execute(
+        "SELECT s.modelled_ms, s.wall_ms, s.reward FROM samples s JOIN trials t ON s.trial_id = t.id WHERE t.run_id = ?",
+        (run,),
+    ).fetchall()
+    con.close()
+    assert {tuple(map(bits, r[:2])) for r in stored} == {(bits(modelled), bits(wall))}
+    assert {r[2] for r in stored} == {-error}
+
+
+_names = itertools.count()
+
+
+def test_negative_zero_is_stored_as_zero(store: Store) -> None:
+    """A documented SQLite limit: REAL -0.0 comes back as 0.0 (equal under ==)."""
+    run = new_run(store)
+    store.save_trials(run, [(0, make_trial(1, 1, floats=(-0.0, 1.0, 1.0, 1.0)))], None, None, None)
+    assert [float(x) for x in store.samples_for_runs([run])["error"]] == [0.0, 0.0]
+
+
+def test_nan_is_refused(store: Store) -> None:
+    run = new_run(store)
+    with pytest.raises(StoreError, match="NaN"):
+        store.save_trials(run, [(0, make_trial(1, 1, floats=(math.nan, 1.0, 1.0, 1.0)))], None, None, None)
+    assert store.done_trial_indices(run) == set()
+    with pytest.raises(StoreError, match="q=nan"):
+        store.replace_profiles("p", ProfileTable({(0, "binary", 1.0): ProcessProfile(math.nan, 0)}))
+
+
+# --------------------------------------------------------------------------- profiles
+
+
+def test_profile_export_reset_import_is_exact(store: Store) -> None:
+    run = new_run(store)
+    table = learnt_table()
+    store.save_trials(run, [(0, make_trial(1))], "default", table, 0.1)
+    stored = store.load_profiles("default")
+    as_json, as_csv = profiles_to_json("default", stored), profiles_to_csv("default", stored)
+
+    store.reset_profiles("default")
+    assert len(store.load_profiles("default")) == 0
+    assert store.trials_for_runs([run])  # runs and samples stay
+
+    for text in (as_json, as_csv):
+        name, imported = profiles_from_text(text)
+        assert name == "default" and imported == table
+        store.replace_profiles(name, imported)
+        again = store.load_profiles("default")
+        assert again == table
+        assert profiles_to_json("default", again) == as_json
+        assert profiles_to_csv("default", again) == as_csv
+
+
+def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
+    table = ProfileTable(
+        {(1, "qualitative", 20.0): ProcessProfile(0.1, 1), (0, "binary", 10.0): ProcessProfile(0.2, 3)}
+    )
+    csv_text = profiles_to_csv("s", table)
+    assert (
+        csv_text
+        == "# profile_set=s\nproblem_class,process,budget_ms,q,count\n0,binary,10.0,0.2,3\n1,qualitative,20.0,0.1,1\n"
+    )
+    assert profiles_from_text(csv_text.split("\n", 1)[1]) == (None, table)  # the name line is optional
+    header = "problem_class,process,budget_ms,q,count\n"
+    bad = {
+        header + "0,binary,10.0,nan,3\n": "line 2: q: must be finite",
+        header + "0,binary,10.0,0.1,3\n0,binary,10.0,inf,1\n": "line 3: q: must be finite",
+        header + "x,binary,10.0,0.1,3\n": "line 2: problem_class",
+        header + "0,binary,10.0,0.1\n": "line 2: expected 5 fields",
+        header + "0,binary,10.0,0.1,3\n0,binary,10.0,0.1,3\n": "line 3: duplicate",
+        header + "0,binary,10.0,0.1,-1\n": "line 2: count",
+        "problem_class,process,q\n": "line 1: header",
+        '{"format": "delibctl-profiles/1", "rows": [[0, "binary", 10.0, Infinity, 1]]}': "q:",
+        '{"format": "delibctl-profiles/1", "rows": [[0, "binary", 10.0, NaN, 1]]}': "q:",
+        '{"format": "delibctl-profiles/1", "rows": [[0, "binary", "ten", 0.1, 1]]}': "row 1: budget_ms",
+        '{"format": "delibctl-profiles/1", "rows": [[0, "binary", 10.0, 1e999, 1]]}': "row 1: q: must be finite",
+        '{"format": "other", "rows": []}': "format",
+        '{"format": "delibctl-profiles/1", "rows": [\n[0, 1,]': "line 2: not valid JSON",
+    }
+    for text, message in bad.items():
+        with pytest.raises(ValueError, match=re.escape(message)):
+            profiles_from_text(text)
+    with pytest.raises(ValueError, match="finite"):
+        profiles_to_json("s", ProfileTable({(0, "binary", 1.0): ProcessProfile(math.inf, 1)}))
+
+
+def test_profile_sets_and_snapshots(store: Store) -> None:
+    with pytest.raises(StoreError) as exc:
+        store.load_profiles("x")
+    assert one_line(exc) == "no profile set named 'x' (have: none)"
+    store.ensure_profile_set("b", 0.1)
+    store.ensure_profile_set("a", None)
+    with pytest.raises(StoreError, match=re.escape("no profile set named 'x' (have: a, b)")):
+        store.load_profiles("x")
+    run = new_run(store)
+    t1, t2 = learnt_table(20), learnt_table(200)
+    store.snapshot_profiles("a", "block 1", run, 30, t1)
+    store.snapshot_profiles("a", "block 2", None, 60, t2)
+    assert store.load_snapshots("a") == [("block 1", 30, t1), ("block 2", 60, t2)]
+    assert store.profile_set_names() == [("a", 0, 0), ("b", 0, 0)]
+    store.reset_profiles("a")
+    assert store.load_snapshots("a") == []
+
+
+def test_knowledge_is_stored_once(store: Store) -> None:
+    k = Knowledge(
+        (
+            Case((1.0, 2.0), (0.0, 1.0), (0.9, -1.8), "wall"),
+            Case((0.1, 0.2), (1.0, 0.0), (-0.1, 0.2), "player"),
+        ),
+        1,
+        2,
+        77,
+    )
+    digest = store.save_knowledge(k)
+    assert store.save_knowledge(k) == digest and len(digest) == 64
+    assert store.load_knowledge(77) == k and store.load_knowledge(77, digest=digest) == k
+    assert store.load_knowledge(78) is None and store.load_knowledge(77, digest="0" * 64) is None
+
+
+# --------------------------------------------------------------------------- revisions and upgrade
+
+
+def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
+    at_revision(db, "0001")
+    con = sqlite3.connect(db)
+    con.execute(
+        "INSERT INTO runs (name, kind, selector, learn, config_json, seed, run_index, trials_planned, "
+        "package_version, status, created_at, updated_at) VALUES ('old', 'train', 'random', 1, '{}', 9, 0, 3, "
+        "'0.0.1', 'completed', '2024-01-01 00:00:00.000000', '2024-01-01 00:00:00.000000')"
+    )
+    con.execute(
+        "INSERT INTO trials (run_id, trial_index, seed, outcome, duration_s, steps, extra_steps, modelled_ms, cycles) "
+        "VALUES (1, 0, 42, 'intercepted', 1.25, 1250, 0, 80.0, 6)"
+    )
+    con.execute(
+        "INSERT INTO samples (trial_id, cycle, problem_class, process, budget_ms, error, reward, modelled_ms, "
+        "wall_ms, exploration, acted) VALUES (1, 0, 5, 'binary', 20.0, 0.1, -0.1, 20.0, 0.3, 0, 1)"
+    )
+    con.commit()
+    con.close()
+
+    for create in (False, True):
+        with pytest.raises(StoreError) as exc:
+            Store.open(url_of(db), create=create)
+        assert (
+            one_line(exc)
+            == "database is at schema revision 0001, this delibctl needs 0002: run `delibctl db upgrade`"
+        )
+
+    backup = upgrade(url_of(db))
+    assert backup is not None and backup.exists()
+    assert re.fullmatch(r"d\.db\.bak-0001-\d{8}T\d{6}Z", backup.name)
+    con = sqlite3.connect(backup)
+    assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    assert con.execute("SELECT version_num FROM delibctl_schema_version").fetchall() == [("0001",)]
+    assert con.execute("SELECT count(*) FROM samples").fetchone() == (1,)
+    con.close()
+
+    with Store.open(url_of(db), create=False) as s:
+        assert s.revision == "0002"
+        info = s.get_run("old")
+        assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
+            "completed",
+            None,
+            1,
+            1,
+        )
+        assert float(s.samples_for_runs([info.id])["error"][0]) == 0.1
+        assert s.mark_stale_runs(1.0) == []  # a completed run is never stale
+    con = sqlite3.connect(db)
+    assert "ix_samples_problem_class_process_budget_ms" in {
+        r[1] for r in con.execute("PRAGMA index_list('samples')")
+    }
+    con.close()
+    assert upgrade(url_of(db)) is None  # already at head: nothing to do, no second backup
+    assert len(list(db.parent.glob("d.db.bak-*"))) == 1
+
+
+def test_newer_unknown_revision_is_refused(db: Path) -> None:
+    Store.open(url_of(db), create=True).close()
+    con = sqlite3.connect(db)
+    con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
+    con.commit()
+    con.close()
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0002): upgrade delibctl"
+    for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
+        with pytest.raises(StoreError) as exc:
+            attempt()
+        assert one_line(exc) == message
+    assert list(db.parent.glob("d.db.bak-*")) == []
+
+
+# --------------------------------------------------------------------------- files that are not databases
+
+
+def test_missing_file_is_not_created_by_reading(tmp_path: Path) -> None:
+    path = tmp_path / "none.db"
+    with pytest.raises(StoreError) as exc:
+        Store.open(url_of(path), create=False)
+    assert one_line(exc) == f"no database at {path} (run a command that writes, e.g. `delibctl train`, first)"
+    with pytest.raises(StoreError, match="no database at"):
+        upgrade(url_of(path))
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(StoreError, match="does not exist"):
+        Store.open(url_of(tmp_path / "no" / "dir.db"), create=True)
+
+
+def test_text_file_directory_and_foreign_sqlite_are_refused(tmp_path: Path) -> None:
+    text = tmp_path / "notes.db"
+    text.write_text("these are my notes\n" * 20)
+    for create in (False, True):
+        with pytest.raises(StoreError) as exc:
+            Store.open(url_of(text), create=create)
+        assert one_line(exc).startswith(f"{text} is not a delibctl database (")
+    assert text.read_text() == "these are my notes\n" * 20
+    with pytest.raises(StoreError, match="is a directory"):
+        Store.open(url_of(tmp_path), create=True)
+    other = tmp_path / "other.db"
+    con = sqlite3.connect(other)
+    con.execute("CREATE TABLE t (x)")
+    con.commit()
+    con.close()
+    with pytest.raises(StoreError, match="not a delibctl database \\(no delibctl_schema_version table\\)"):
+        Store.open(url_of(other), create=True)
+
+
+@pytest.mark.parametrize("keep", [0.5, 0.999, 60 / 100_000])
+def test_truncated_file_is_refused(tmp_path: Path, keep: float) -> None:
+    db = tmp_path / "t.db"
+    with Store.open(url_of(db), create=True) as s:
+        run = new_run(s)
+        s.save_trials(run, [(i, make_trial(i, 20)) for i in range(40)], "default", learnt_table(), 0.1)
+    assert not Path(f"{db}-wal").exists()  # closing checkpointed the WAL into the file
+    size = db.stat().st_size
+    with db.open("r+b") as f:
+        f.truncate(max(1, int(size * keep)))
+    with pytest.raises(StoreError) as exc, Store.open(url_of(db), create=False) as s:
+        s.samples_for_runs([run])
+    assert f"{db} is not a delibctl database" in one_line(exc)
+
+
+def test_read_only_database_reads_but_refuses_writes(db: Path) -> None:
+    with Store.open(url_of(db), create=True) as s:
+        new_run(s)
+    # A read-only open (as a read-only file would be; tests may run as root, where chmod is moot).
+    with Store.open(f"sqlite:///file:{db}?mode=ro&uri=true", create=False) as s:
+        assert [r.name for r in s.list_runs()] == ["t1"]
+        with pytest.raises(StoreError) as exc:
+            new_run(s, "t2")
+        assert one_line(exc).startswith(f"{db} is read-only: cannot write to it")
