@@ -162,6 +162,7 @@ class ExperimentConfig:
     seed: int = 1
     train_trials: int = 180  # per process (experiment 1)
     block_trials: int = 30  # RMS checkpoint every this many trials (Figure 10)
+    validation_trials: int = 30  # held-out trials per process that Figure 10 is scored on
     runs: int = 20  # experiment 2
     trials: int = 100  # per run
     selectors: tuple[str, ...] = (
@@ -169,7 +170,7 @@ class ExperimentConfig:
     )
 
     def validate(self, where: str) -> None:
-        for name in ("train_trials", "block_trials", "runs", "trials"):
+        for name in ("train_trials", "block_trials", "validation_trials", "runs", "trials"):
             value = getattr(self, name)
             if value < 1 or value > 1_000_000:
                 raise ConfigError(f"{where}.{name}: must be in 1..1000000, got {value}")

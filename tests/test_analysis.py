@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.experiments.analysis import (
     TrialRow,
     comparisons,
@@ -60,11 +61,13 @@ def test_comparisons_report_time_ratio_and_difference():
     assert c["success_diff_pct"] == pytest.approx(100 - 200 / 3)
 
 
-def test_experiment1_rms_is_prequential_with_a_floor():
-    # class 0, binary 10 ms: errors 0, 2, 1 in trials 0, 1, 2; alpha 0.5; blocks of 2 trials.
-    samples = [(0, 0, "binary", 10.0, 0.0), (1, 0, "binary", 10.0, 2.0), (2, 0, "binary", 10.0, 1.0)]
-    first, second = experiment1_rms(samples, alpha=0.5, block=2)
-    # The first sample has no Q yet (not scored); the second meets Q = 0: |0 - 2| = 2.
-    assert (first.block, first.samples, first.rms, first.floor) == (1, 1, 2.0, 0.0)
-    # Q after (0, 2) with alpha 0.5 is 1.0; the third sample's error is 1: RMS 0.
-    assert (second.block, second.trials_done, second.rms) == (2, 4, 0.0)
+def test_experiment1_rms_on_held_out_errors_with_a_floor():
+    validation = [(0, "binary", 10.0, 0.0), (0, "binary", 10.0, 2.0), (1, "binary", 10.0, 4.0)]
+    early = ProfileTable({(0, "binary", 10.0): ProcessProfile(3.0, 1)})  # class 1 unseen: pooled 3.0
+    late = ProfileTable({(0, "binary", 10.0): ProcessProfile(1.0, 9), (1, "binary", 10.0): ProcessProfile(4.0, 3)})
+    first, second = experiment1_rms(validation, {("binary", 30): early, ("binary", 60): late})
+    assert first.block == 1 and first.trials_done == 30
+    assert first.rms == pytest.approx(math.sqrt((9 + 1 + 1) / 3))
+    assert second.block == 2 and second.rms == pytest.approx(math.sqrt((1 + 1 + 0) / 3))
+    # floor: class 0 errors 0 and 2 about 1, class 1 exactly its mean
+    assert first.floor == second.floor == pytest.approx(math.sqrt(2 / 3))

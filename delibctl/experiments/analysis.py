@@ -1,9 +1,10 @@
 """The paper's measures from stored rows (pure: rows in, numbers out).
 
-Experiment 1 (Figure 10): for block b of ``block`` trials, the RMS between each sample's error
-and the Q(C, d, t) the robot held for it just before learning from it (prequential: what it
-would have predicted), over the block's samples of arm (d, t). Its floor is the RMS of the same
-errors about their class means in that block: no per-class constant can do better.
+Experiment 1 (Figure 10): after every block of training trials, the RMS between the snapshot
+Q(C, d, t) and the errors of held-out validation trials of the same process (every budget
+scored, never learnt from), over those samples of arm (d, t); the floor beside it is the RMS of
+the same errors about their class means, which no per-class estimate can beat. Scoring every
+checkpoint on the same held-out errors means the curve moves only because Q does.
 
 Experiment 2 (Figures 11, 12): per selector, interception success per run and modelled
 reasoning time per 100 trials, with t-based 95% intervals over the runs (scipy.stats), and
@@ -137,34 +138,46 @@ class BlockRMS:
     trials_done: int
     rms: float
     floor: float
-    samples: int  # samples scored (those whose arm already had a Q in their class)
+    samples: int  # validation samples scored
 
 
 def experiment1_rms(
-    samples: Iterable[tuple[int, int, str, float, float]], alpha: float, block: int
+    validation: Iterable[tuple[int, str, float, float]],
+    snapshots: Mapping[tuple[str, int], ProfileTable],
 ) -> list[BlockRMS]:
-    """Figure 10, scored prequentially.
+    """Figure 10 on held-out errors.
 
-    ``samples`` are (trial index, class, process, budget, error) in the order they were learnt.
-    Each is compared with the Q its arm had in its class just *before* learning from it: the
-    estimate the robot would have chosen with. A sample whose arm had no Q yet in its class is
-    not scored. Per (process, budget, block of ``block`` trials): the RMS of (Q - e), and the
-    floor, the RMS of those errors about their class means in the block.
+    ``validation``: (class, process, budget, error) of trials the profiles never learnt from;
+    ``snapshots``: (training run's process, trials done) -> profiles at that checkpoint. For
+    each checkpoint and arm: the RMS of (Q(C_s, d, t) - e_s) over the arm's validation samples,
+    with Q the class's own or, for a class the arm had not met, its pooled Q over classes (the
+    coordinator's fallback). The floor, the same for every checkpoint, is the RMS of those
+    errors about their class means: no per-class estimate can do better.
     """
-    table = ProfileTable()
-    groups: dict[tuple[str, float, int], list[tuple[int, float, float]]] = defaultdict(list)
-    for trial, c, d, t, e in samples:
-        q = table.get((c, d, t)).q
-        if math.isfinite(q):
-            groups[(d, t, trial // block + 1)].append((c, q, e))
-        table.learn(c, d, t, e, alpha)
-    out: list[BlockRMS] = []
-    for (d, t, b), rows in sorted(groups.items()):
+    by_arm: dict[tuple[str, float], list[tuple[int, float]]] = defaultdict(list)
+    for c, d, t, e in validation:
+        by_arm[(d, t)].append((c, e))
+    floors: dict[tuple[str, float], float] = {}
+    for arm, rows in by_arm.items():
         by_class: dict[int, list[float]] = defaultdict(list)
-        for c, _, e in rows:
+        for c, e in rows:
             by_class[c].append(e)
         means = {c: float(np.mean(v)) for c, v in by_class.items()}
-        rms = float(np.sqrt(np.mean([(q - e) ** 2 for _, q, e in rows])))
-        floor = float(np.sqrt(np.mean([(e - means[c]) ** 2 for c, _, e in rows])))
-        out.append(BlockRMS(d, t, b, b * block, rms, floor, len(rows)))
+        floors[arm] = float(np.sqrt(np.mean([(e - means[c]) ** 2 for c, e in rows])))
+    checkpoints = sorted(snapshots, key=lambda k: (k[0], k[1]))
+    out: list[BlockRMS] = []
+    for run_process, done in checkpoints:
+        table = snapshots[(run_process, done)]
+        block = 1 + sum(1 for p, k in checkpoints if p == run_process and k < done)
+        for (d, t), rows in sorted(by_arm.items()):
+            if d != run_process:
+                continue
+            sq = []
+            for c, e in rows:
+                own = table.get((c, d, t))
+                q = own.q if own.count else table.pooled((d, t)).q
+                if math.isfinite(q):
+                    sq.append((q - e) ** 2)
+            rms = float(np.sqrt(np.mean(sq))) if sq else math.nan
+            out.append(BlockRMS(d, t, block, done, rms, floors[(d, t)], len(sq)))
     return out

@@ -30,6 +30,7 @@ from delibctl.experiments.executor import Executor, SerialExecutor
 from delibctl.trial import TrialResult, run_trial
 
 TRAIN_STREAM = 0
+VALIDATION_STREAM = 1_000_000  # held-out training-like trials, beyond any evaluation run
 
 
 def evaluate_stream(run: int) -> int:

@@ -17,10 +17,10 @@ from delibctl.config import Config
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.experiments.analysis import TrialRow, comparisons, experiment1_rms, summarise
 from delibctl.experiments.batch import Batch
-from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream
+from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
 PROCESSES = ("binary", "qualitative", "quantitative")
-QUICK = {"train_trials": 12, "block_trials": 6, "runs": 2, "trials": 5}
+QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
 
 # The paper's figures, for side-by-side comparison (section V).
 PAPER = {
@@ -35,6 +35,10 @@ def exp1_name(study: str) -> str:
     return f"{study}:exp1"
 
 
+def validation_name(study: str) -> str:
+    return f"{study}:exp1-validation"
+
+
 def exp2_name(study: str, selector: str) -> str:
     return f"{study}:exp2:{selector}"
 
@@ -43,6 +47,9 @@ def batches(study: str, cfg: Config) -> list[Batch]:
     e = cfg.experiment
     train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESSES)
     out = [Batch(exp1_name(study), "train", cfg, train, study, True)]
+    # Held-out trials of each process, every budget scored, never learnt from (Figure 10).
+    held = tuple(RunPlan("train", p, e.seed, VALIDATION_STREAM, e.validation_trials) for p in PROCESSES)
+    out.append(Batch(validation_name(study), "validate", cfg, held, None, False))
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     for selector in e.selectors:
         plans = tuple(RunPlan("evaluate", selector, e.seed, evaluate_stream(r), e.trials, None, False, rule) for r in range(e.runs))
@@ -59,7 +66,9 @@ def study_summary(store: Any, study: str) -> dict[str, Any]:
     info = store.get_study(exp1_name(study))
     first = Batch.from_dict(info.name, info.config)
     cfg = first.cfg
-    rms = experiment1_rms(store.train_samples(exp1_name(study)), cfg.learning.alpha, cfg.experiment.block_trials)
+    rms = experiment1_rms(
+        [r[1:] for r in store.train_samples(validation_name(study))], store.snapshot_map(study)
+    )
     rows: dict[str, list[TrialRow]] = {}
     for selector in cfg.experiment.selectors:
         if store.find_study(exp2_name(study, selector)) is not None:
