@@ -75,7 +75,7 @@ class SelectorSummary:
     reasoning_ms: Interval  # modelled reasoning time per 100 trials, over runs
     goals: int
     intercepted: int
-    physical_share: float  # failures that even the perfect goalie failed on the same scene
+    physical_share: float  # failures on scenes where even the perfect goalie conceded a goal
     per_run_success: tuple[float, ...]
     per_run_ms: tuple[float, ...]
 
@@ -89,9 +89,8 @@ class SelectorSummary:
 
 
 def summarise(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> dict[str, SelectorSummary]:
-    perfect_failed: set[int] = {
-        r.seed for r in rows_by_selector.get("perfect", ()) if r.outcome != "intercepted"
-    }
+    # The paper's "physical limits": failures on scenes where even perfect foresight conceded.
+    perfect_failed: set[int] = {r.seed for r in rows_by_selector.get("perfect", ()) if r.outcome == "goal"}
     have_perfect = "perfect" in rows_by_selector
     out: dict[str, SelectorSummary] = {}
     for selector, rows in rows_by_selector.items():

@@ -1,0 +1,144 @@
+"""train, evaluate, profiles and runs through the CLI, against a real SQLite store."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.cli.app import app
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    db = str(tmp_path_factory.mktemp("store") / "t.db")
+    result = runner.invoke(app, ["--db", db, "train", "--process", "all", "--trials", "4", "--profiles", "p",
+                                 "--seed", "3", "--workers", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    return db, json.loads(result.output)
+
+
+def run(db, *args):
+    return runner.invoke(app, ["--db", db, *args])
+
+
+def test_train_all_trains_each_process_and_learns_every_budget(trained):
+    db, summary = trained
+    assert [r["selector"] for r in summary["runs"]] == ["binary", "qualitative", "quantitative"]
+    assert all(r["trials"] == 4 and r["status"] == "completed" for r in summary["runs"])
+    shown = json.loads(run(db, "profiles", "show", "p", "--json").output)
+    arms = {(e["process"], e["budget_ms"]) for e in shown}
+    assert arms == {("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
+                    ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)}
+    assert all(e["count"] >= 1 and e["q_error_m"] >= 0 for e in shown)
+
+
+def test_profiles_show_filters(trained):
+    db, _ = trained
+    rows = json.loads(run(db, "profiles", "show", "p", "--process", "binary", "--feature", "speed=fast", "--json").output)
+    assert rows and all(e["process"] == "binary" and "/fast/" in e["label"] for e in rows)
+    bad = run(db, "profiles", "show", "p", "--feature", "speed=warp")
+    assert bad.exit_code == 2 and "speed is one of" in bad.output
+
+
+def test_evaluate_reads_profiles_without_changing_them(trained):
+    db, _ = trained
+    before = run(db, "profiles", "export", "p").output
+    result = run(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "3",
+                 "--workers", "1", "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert len(data["runs"]) == 2 and data["physics_steps"] > 0
+    assert run(db, "profiles", "export", "p").output == before
+
+
+def test_evaluate_learn_changes_profiles(trained):
+    db, _ = trained
+    before = run(db, "profiles", "export", "p").output
+    result = run(db, "evaluate", "--selector", "quantitative", "--profiles", "p", "--runs", "1", "--trials", "2",
+                 "--learn", "--workers", "1", "--json")
+    assert result.exit_code == 0, result.output
+    assert run(db, "profiles", "export", "p").output != before
+
+
+def test_export_reset_import_round_trip(trained, tmp_path):
+    db, _ = trained
+    for fmt in ("json", "csv"):
+        out = tmp_path / f"p.{fmt}"
+        assert run(db, "profiles", "export", "p", "--format", fmt, "-o", str(out)).exit_code == 0
+        exported = out.read_text()
+        assert run(db, "profiles", "import", str(out), "--name", f"copy-{fmt}").exit_code == 0
+        again = run(db, "profiles", "export", f"copy-{fmt}", "--format", fmt).output
+        assert again.replace(f"copy-{fmt}", "p") == exported
+    # reset asks first; "no" keeps the set
+    kept = runner.invoke(app, ["--db", db, "profiles", "reset", "copy-json"], input="n\n")
+    assert kept.exit_code != 0
+    assert json.loads(run(db, "profiles", "show", "copy-json", "--json").output)
+    assert run(db, "profiles", "reset", "copy-json", "--yes").exit_code == 0
+    assert json.loads(run(db, "profiles", "show", "copy-json", "--json").output) == []
+    # import into an existing name needs --replace
+    refused = run(db, "profiles", "import", str(tmp_path / "p.json"), "--name", "copy-json")
+    assert refused.exit_code == 2 and "--replace" in refused.output
+    assert run(db, "profiles", "import", str(tmp_path / "p.json"), "--name", "copy-json", "--replace").exit_code == 0
+
+
+def test_profiles_export_holds_no_timestamps_or_ids(trained):
+    db, _ = trained
+    text = run(db, "profiles", "export", "p", "--format", "json").output
+    data = json.loads(text)
+    assert "created_at" not in text and "updated_at" not in text and '"id"' not in text
+    assert data
+
+
+def test_runs_list_and_show(trained):
+    db, _ = trained
+    runs = json.loads(run(db, "runs", "list", "--json").output)
+    assert runs and {"name", "status", "kind", "selector"} <= set(runs[0])
+    shown = json.loads(run(db, "runs", "show", runs[0]["name"], "--json").output)
+    assert shown["config"]["config"]["experiment"]["seed"] == 3
+    missing = run(db, "runs", "show", "no-such-run")
+    assert missing.exit_code == 2 and missing.output.startswith("error:")
+
+
+def test_reading_commands_never_create_a_database(tmp_path):
+    db = tmp_path / "none.db"
+    for args in (["profiles", "list"], ["runs", "list"], ["profiles", "show", "x"], ["report"]):
+        result = run(str(db), *args)
+        assert result.exit_code == 2 and "no database" in result.output
+    assert not db.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["train", "--trials", "0"], "--trials"),
+        (["train", "--alpha", "0"], "--alpha"),
+        (["train", "--alpha", "1.5"], "--alpha"),
+        (["train", "--process", "psychic"], "unknown process"),
+        (["evaluate", "--selector", "psychic"], "unknown selector"),
+        (["evaluate", "--selector", "coordinated", "--profiles", "never-trained"], "no database"),
+        (["evaluate", "--selector", "binary", "--budget", "70"], "no 70 ms budget"),
+        (["evaluate", "--rule", "deadline"], "--deadline-ms"),
+    ],
+)
+def test_bad_arguments_write_nothing(tmp_path, args, message):
+    db = tmp_path / "fresh.db"
+    result = run(str(db), *args)
+    assert result.exit_code == 2
+    assert message in result.output and "Traceback" not in result.output
+    assert not db.exists()
+
+
+def test_not_a_database(tmp_path):
+    bogus = tmp_path / "notes.db"
+    bogus.write_text("hello, I am not SQLite\n")
+    result = run(str(bogus), "profiles", "list")
+    assert result.exit_code == 2 and "not a delibctl database" in result.output
+    assert bogus.read_text() == "hello, I am not SQLite\n"
+
+
+def test_evaluate_unknown_profile_set_in_existing_store(trained):
+    db, _ = trained
+    result = run(db, "evaluate", "--selector", "coordinated", "--profiles", "never-trained", "--runs", "1", "--trials", "1")
+    assert result.exit_code == 2 and "no profile set named 'never-trained'" in result.output

@@ -1,0 +1,76 @@
+"""`reproduce --quick` end to end in a real process, and the report drawn from its store."""
+
+import json
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.cli.app import app
+from delibctl.report.build import DPI, FIGSIZE, FIGURES
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def delibctl(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "delibctl", *args], capture_output=True, text=True, env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    db = str(tmp_path_factory.mktemp("study") / "s.db")
+    proc = delibctl("--db", db, "reproduce", "--quick", "--seed", "5", "--workers", "1", "--json")
+    assert proc.returncode == 0, proc.stderr
+    return db, json.loads(proc.stdout)
+
+
+def test_reproduce_quick_summarises_every_selector(study):
+    _, summary = study
+    assert summary["study"] == "quick-s5"
+    assert set(summary["experiment2"]) == {"coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect"}
+    for s in summary["experiment2"].values():
+        assert s["runs"] == 2 and s["trials"] == 10
+        assert s["success_pct"]["low"] <= s["success_pct"]["mean"] <= s["success_pct"]["high"]
+        assert "goals_conceded" in s and "reasoning_ms_per_100" in s
+    assert summary["experiment2"]["perfect"]["reasoning_ms_per_100"]["mean"] == 0
+    assert summary["physics_steps"] > 0
+    assert {c["claim"] for c in summary["claims"]} >= {"coordinated beats always-binary"}
+
+
+def test_same_seed_same_numbers_and_no_silent_mixing(study, tmp_path):
+    db, summary = study
+    again = delibctl("--db", str(tmp_path / "other.db"), "reproduce", "--quick", "--seed", "5", "--workers", "1", "--json")
+    assert again.returncode == 0, again.stderr
+    other = json.loads(again.stdout)
+    assert other["experiment2"] == summary["experiment2"]
+    reused = delibctl("--db", db, "reproduce", "--quick", "--seed", "5", "--workers", "1")
+    assert reused.returncode == 2 and "exists: pass --resume" in reused.stderr
+    resumed = delibctl("--db", db, "reproduce", "--quick", "--seed", "5", "--resume", "--workers", "1", "--json")
+    assert resumed.returncode == 0 and json.loads(resumed.stdout)["experiment2"] == summary["experiment2"]
+
+
+def test_report_writes_valid_pngs_of_the_expected_size(study, tmp_path):
+    db, _ = study
+    out = tmp_path / "rep"
+    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    for name in FIGURES:
+        head = (out / name).read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert struct.unpack(">II", head[16:24]) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI)), name
+    md = (out / "report.md").read_text()
+    assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(FIGURES)
+
+
+def test_report_on_unknown_study_is_one_line(study, tmp_path):
+    db, _ = study
+    result = runner.invoke(app, ["--db", db, "report", "--study", "nope", "-o", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "no study named 'nope'" in result.output
