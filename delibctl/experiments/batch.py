@@ -18,6 +18,7 @@ from delibctl import __version__
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import SelectionRule
+from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import RunPlan, execute
 from delibctl.trial import TrialResult
@@ -97,6 +98,9 @@ def run_batch(
         store.get_study(batch.name)  # an unknown name is a clear error
     else:
         store.create_study(name=batch.name, config=batch.to_dict(), seed=batch.cfg.experiment.seed)
+    # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest).
+    cfg = batch.cfg
+    store.save_knowledge(acquire(cfg.world, cfg.processes, cfg.knowledge))
     profiles = ProfileTable()
     if batch.profile_set is not None:
         store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)
