@@ -92,27 +92,30 @@ def claims(summary: dict, comps: dict, rms: list) -> list[dict[str, Any]]:  # ty
     """The paper's claims and whether this study's numbers support them."""
     out: list[dict[str, Any]] = []
 
-    def add(claim: str, holds: bool | None, evidence: str) -> None:
-        out.append({"claim": claim, "holds": holds, "evidence": evidence})
+    def add(claim: str, holds: bool | None, evidence: str, paper: str = "") -> None:
+        out.append({"claim": claim, "holds": holds, "evidence": evidence, "paper": paper})
 
     c = comps
     if "quantitative" in c:
         q = c["quantitative"]
         add("coordinated is not significantly worse than always-quantitative in success",
             bool(q["success_diff_pct"] >= 0 or not q["success_p"] < 0.05),
-            f"difference {q['success_diff_pct']:+.1f} points, paired t-test p = {q['success_p']:.3g}")
+            f"difference {q['success_diff_pct']:+.1f} points, paired t-test p = {q['success_p']:.3g}",
+            "70% vs quantitative, difference not significant")
         add("coordinated uses at most 60% of always-quantitative's reasoning time (paper: about half)",
-            bool(q["time_ratio"] <= 0.6), f"ratio {q['time_ratio']:.2f}, p = {q['time_p']:.3g}")
+            bool(q["time_ratio"] <= 0.6), f"ratio {q['time_ratio']:.2f}, p = {q['time_p']:.3g}",
+            "almost half (Figure 12)")
     for control in ("binary", "random"):
         if control in c:
             d = c[control]
             add(f"coordinated beats always-{control}" if control == "binary" else "coordinated beats random selection",
-                bool(d["success_diff_pct"] > 0), f"difference {d['success_diff_pct']:+.1f} points, p = {d['success_p']:.3g}")
+                bool(d["success_diff_pct"] > 0), f"difference {d['success_diff_pct']:+.1f} points, p = {d['success_p']:.3g}",
+                "coordinated highest (Figure 11)")
     if "coordinated" in summary:
         s = summary["coordinated"].success.mean
         best = max(summary.items(), key=lambda kv: kv[1].success.mean if kv[0] not in ("perfect", "oracle") else -1)[0]
         add("coordinated has the highest success of the paper's selectors (paper: 70%)",
-            best == "coordinated", f"coordinated {s:.1f}%, highest control-or-coordinated: {best}")
+            best == "coordinated", f"coordinated {s:.1f}%, highest control-or-coordinated: {best}", "70%")
     by_process: dict[str, dict[int, tuple[float, int]]] = {}
     for b in rms:
         if math.isfinite(b.rms):
@@ -125,5 +128,5 @@ def claims(summary: dict, comps: dict, rms: list) -> list[dict[str, Any]]:  # ty
             r0 = math.sqrt(blocks[first][0] / blocks[first][1])
             r1 = math.sqrt(blocks[last][0] / blocks[last][1])
             add(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
-                r1 < r0, f"{r0:.3f} m -> {r1:.3f} m")
+                r1 < r0, f"{r0:.3f} m -> {r1:.3f} m", "converges to between 1 and 2 (Figure 10)")
     return out

@@ -159,7 +159,8 @@ def _resize(path: Path) -> None:
 
 def _markdown(summary: dict[str, Any]) -> str:
     lines = [f"# delibctl study `{summary['study']}`", "",
-             f"delibctl {summary['version']}. Numbers from this project's store; the paper's in the last column.", "",
+             f"delibctl {summary['version']}. This project's numbers, read from its experience store, beside the "
+             "paper's (Ulam, section V).", "",
              "## Experiment 2 (Figures 11 and 12)", "",
              "| selector | success % (95% CI) | reasoning ms / 100 trials (95% CI) | goals conceded | physical-limit share of failures |",
              "|---|---|---|---|---|"]
@@ -169,18 +170,34 @@ def _markdown(summary: dict[str, Any]) -> str:
         lines.append(f"| {name} | {sp['mean']:.1f} ({sp['low']:.1f}-{sp['high']:.1f}) | {rt['mean']:,.0f} "
                      f"({rt['low']:,.0f}-{rt['high']:,.0f}) | {s['goals_conceded']} | "
                      f"{'-' if share != share else f'{100 * share:.0f}%'} |")
-    lines += ["", "## The paper's claims", "", "| claim | paper | holds here | evidence |", "|---|---|---|---|"]
+    lines += ["", "## The paper's claims", "", "| claim | paper | holds here | our evidence |", "|---|---|---|---|"]
     for c in summary["claims"]:
-        lines.append(f"| {c['claim']} | yes | {'yes' if c['holds'] else 'no'} | {c['evidence']} |")
+        lines.append(f"| {c['claim']} | {c.get('paper', '')} | {'yes' if c['holds'] else 'no'} | {c['evidence']} |")
     lines += ["", "Paper: coordinated 70% success, not significantly better than always-quantitative, with "
               "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
               "due to the robot's physical limits.", "", "## Experiment 1 (Figure 10)", "",
-              "RMS over the block's own samples of each arm, against the Q snapshot at the block's end; "
-              "floor = RMS of those errors about their class means.", "",
+              "After every block of training trials, the profile snapshot Q(C, d, t) is scored against the "
+              "errors of held-out validation trials of the same process (every budget scored, never learnt "
+              "from): RMS of (Q - e) over those samples. The floor is the RMS of the same errors about "
+              "their class means, which no per-class estimate can beat; errors are in metres (the paper's "
+              "unit is not stated).", "",
               "| process | budget ms | trials | RMS (m) | floor (m) | samples |", "|---|---|---|---|---|---|"]
     for b in summary["experiment1"]:
         lines.append(f"| {b['process']} | {b['budget_ms']:g} | {b['trials_done']} | {b['rms']:.4f} | {b['floor']:.4f} | {b['samples']} |")
-    lines += ["", "## Figures", ""]
+    lines += ["", "## Why these numbers differ from the paper's", "",
+              "- Success is lower than the paper's 70% for every selector because in this world even a goalie "
+              "with perfect foresight intercepts only the share shown for `perfect`: many kicks stop or "
+              "are deflected away, and fast direct shots outrun a 2 m/s goalie.",
+              "- The impending-collision features look 0.5 s ahead, not one cycle: with one cycle the class "
+              "only flags collisions that spoil the current 200 ms prediction, the coordinator picks binary "
+              "up to a collision that changes the interception plan, and it lost to always-quantitative "
+              "(see docs/decisions.md, where the measurements are).",
+              "- The coordinator's tolerance is 0.02 m: looser tolerances admitted cheap arms whose 200 ms "
+              "error is small but whose plans are worse.",
+              "- The oracle is the virtual best by the paper's quality measure (least 200 ms error), not by "
+              "success; a cheap arm exact for one cycle can plan worse, so the oracle is not a ceiling "
+              "on success. `perfect` is.", ""]
+    lines += ["## Figures", ""]
     for fname, caption in FIGURES.items():
         lines.append(f"![{caption}]({fname})")
         lines.append("")
