@@ -58,6 +58,7 @@ def split(seeds: list[int], selector, processes) -> dict[str, float]:
     spent: dict[str, float] = defaultdict(float)
     patched = [
         (World, "advance", "physics (World.advance)"),
+        (World, "advance_controlled", "physics + control ticks (advance_controlled)"),
         (World, "__init__", "scene setup (World())"),
         (Preprocessor, "classify", "perception (classify)"),
         (DeliberativeProcess, "deliberate", "deliberation (predict + plan)"),

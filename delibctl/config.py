@@ -16,6 +16,10 @@ from pathlib import Path
 from typing import Any, Mapping, get_type_hints
 
 
+MAX_SEED = 2**63 - 1  # seeds are stored as signed 64-bit integers
+MAX_SETTING = 1e6  # no positive setting is sensible beyond this; larger values are typos or overflow
+
+
 class ConfigError(ValueError):
     """A setting is missing, misspelt, of the wrong type or out of range (message names the key)."""
 
@@ -56,8 +60,8 @@ class WorldConfig:
 
     def validate(self, where: str) -> None:
         _positive(self, where, exclude={"players"})
-        if self.players < 0:
-            raise ConfigError(f"{where}.players: must be >= 0, got {self.players}")
+        if not 0 <= self.players <= 1000:
+            raise ConfigError(f"{where}.players: must be in 0..1000, got {self.players}")
         if not 0.0 < self.restitution <= 1.0:
             raise ConfigError(f"{where}.restitution: must be in (0, 1], got {self.restitution}")
         if self.speed_min > self.speed_max:
@@ -65,9 +69,16 @@ class WorldConfig:
         if self.goal_width >= self.field_width:
             raise ConfigError(f"{where}.goal_width: must be smaller than field_width")
         if self.goal_depth + self.start_distance + self.ball_radius >= self.field_length:
-            raise ConfigError(f"{where}.start_distance: the ball would start outside the field")
+            raise ConfigError(
+                f"{where}.start_distance: the ball would start outside the field "
+                "(goal_depth + start_distance + ball_radius must be less than field_length)"
+            )
         if self.dt > 0.002:
             raise ConfigError(f"{where}.dt: at most 0.002 s, or an 8 m/s ball can tunnel")
+        if self.dt < 1e-5:
+            raise ConfigError(f"{where}.dt: at least 1e-05 s (a trial would take forever), got {self.dt}")
+        if self.time_limit > 3600:
+            raise ConfigError(f"{where}.time_limit: at most 3600 s of simulated time per trial, got {self.time_limit}")
         steps = self.control_period / self.dt
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
             raise ConfigError(f"{where}.control_period: must be a whole multiple of dt")
@@ -110,8 +121,8 @@ class ProcessConfig:
 
     def validate(self, where: str) -> None:
         _positive(self, where, exclude={"time_model", "overhead_ms"})
-        if self.overhead_ms < 0:
-            raise ConfigError(f"{where}.overhead_ms: must be >= 0")
+        if not (math.isfinite(self.overhead_ms) and 0 <= self.overhead_ms <= MAX_SETTING):
+            raise ConfigError(f"{where}.overhead_ms: must be a number in 0..{MAX_SETTING:g}, got {self.overhead_ms}")
         if self.time_model not in ("budget", "used"):
             raise ConfigError(f"{where}.time_model: 'budget' or 'used', got {self.time_model!r}")
         if self.max_chain > 5:
@@ -129,10 +140,12 @@ class KnowledgeConfig:
     speed_max: float = 8.0
 
     def validate(self, where: str) -> None:
-        if self.seed < 0:
-            raise ConfigError(f"{where}.seed: must be >= 0")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"{where}.seed: must be in 0..{MAX_SEED}, got {self.seed}")
         if not 0 < self.speed_min <= self.speed_max:
             raise ConfigError(f"{where}.speed_min: need 0 < speed_min <= speed_max")
+        if not self.speed_max <= 100:
+            raise ConfigError(f"{where}.speed_max: at most 100 m/s, got {self.speed_max}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,8 +187,8 @@ class ExperimentConfig:
             value = getattr(self, name)
             if value < 1 or value > 1_000_000:
                 raise ConfigError(f"{where}.{name}: must be in 1..1000000, got {value}")
-        if self.seed < 0:
-            raise ConfigError(f"{where}.seed: must be >= 0, got {self.seed}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"{where}.seed: must be in 0..{MAX_SEED}, got {self.seed}")
         from delibctl.coordination.selectors import SELECTOR_NAMES
 
         for name in self.selectors:
@@ -198,6 +211,8 @@ class Config:
     def validate(self) -> "Config":
         for f in fields(self):
             getattr(self, f.name).validate(f.name)
+        if round(self.processes.cycle_period / self.world.dt) < 1:  # a cycle of no steps never ends
+            raise ConfigError(f"processes.cycle_period: must be at least world.dt ({self.world.dt} s)")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -234,6 +249,8 @@ def _positive(section: Any, where: str, exclude: set[str]) -> None:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             if not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"{where}.{f.name}: must be a positive number, got {value}")
+            if value > MAX_SETTING:
+                raise ConfigError(f"{where}.{f.name}: at most {MAX_SETTING:g}, got {value}")
 
 
 def _coerce(where: str, hint: Any, value: Any) -> Any:
@@ -299,7 +316,10 @@ def load(path: Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    return from_mapping(data)
+    try:
+        return from_mapping(data)
+    except ConfigError as exc:  # say which file as well as which key
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 DEFAULT = Config()

@@ -29,6 +29,10 @@ class PlanReport:
     ball_time: float
     reached_at: float | None
 
+    def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
+        # Constructor arguments: cheaper to pickle than the dataclass default (docs/performance.md).
+        return (PlanReport, (self.target, self.adopted_at, self.ball_time, self.reached_at))
+
 
 class Sequencer:
     def __init__(self, cfg: WorldConfig) -> None:
@@ -42,6 +46,11 @@ class Sequencer:
         r = cfg.robot_radius
         self._x = (r, cfg.field_width - r)
         self._y = (cfg.goal_depth + r, cfg.field_length - r)
+        # Constants of tick(), which runs every control period (see docs/performance.md).
+        self._period = cfg.control_period
+        self._reach = cfg.robot_radius / 2
+        self._two_a = 2 * cfg.robot_max_acceleration
+        self._vmax = cfg.robot_max_speed
 
     def submit(self, plan: InterceptionPlan | None, effective_at: float, conclusive: bool = True) -> None:
         """A new deliberation's outcome; it replaces the current plan at ``effective_at``.
@@ -63,30 +72,58 @@ class Sequencer:
 
     def tick(self, t: float, position: Vec) -> Vec:
         """The velocity setpoint for the next control period."""
-        if self._pending is not None and t >= self._pending[0] - 1e-9:
+        pending = self._pending
+        if pending is not None and t >= pending[0] - 1e-9:
             self._close()
-            self.plan = self._pending[1]
+            self.plan = pending[1]
             self._pending = None
             self._adopted_at, self._reached_at = t, None
-        if self.plan is not None and t > self.plan.ball_time + self.cfg.control_period:
+        plan = self.plan
+        if plan is not None and t > plan.ball_time + self._period:
             self._close()  # monitoring: the moment has passed, the plan is spent
-            self.plan = None
-        target = self.plan.target if self.plan is not None else self.guard
-        tx = min(max(target[0], self._x[0]), self._x[1])
-        ty = min(max(target[1], self._y[0]), self._y[1])
+            self.plan = plan = None
+        # The arithmetic of this method is kept operation for operation (bit-identical setpoints);
+        # only lookups are hoisted: it runs every control tick.
+        tx, ty = plan.target if plan is not None else self.guard
+        x0, x1 = self._x
+        y0, y1 = self._y
+        if x0 > tx:
+            tx = x0
+        if x1 < tx:
+            tx = x1
+        if y0 > ty:
+            ty = y0
+        if y1 < ty:
+            ty = y1
         px, py = position
         dx, dy = tx - px, ty - py
         d = math.hypot(dx, dy)
-        if self.plan is not None and self._reached_at is None and d < self.cfg.robot_radius / 2:
+        if plan is not None and self._reached_at is None and d < self._reach:
             self._reached_at = t
-        a, vmax = self.cfg.robot_max_acceleration, self.cfg.robot_max_speed
         if d < 1e-4:
             return (0.0, 0.0)
-        speed = min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
+        two_a = self._two_a
+        speed = BRAKE_MARGIN * math.sqrt(two_a * d)
+        if speed > self._vmax:
+            speed = self._vmax
         vx, vy = dx / d * speed, dy / d * speed
         # Never command more speed towards an edge than can be shed before reaching it.
-        vx = _edge_cap(vx, px, self._x, a)
-        vy = _edge_cap(vy, py, self._y, a)
+        if vx > 0:
+            cap = BRAKE_MARGIN * math.sqrt(two_a * (x1 - px if x1 - px > 0.0 else 0.0))
+            if cap < vx:
+                vx = cap
+        elif vx < 0:
+            cap = -BRAKE_MARGIN * math.sqrt(two_a * (px - x0 if px - x0 > 0.0 else 0.0))
+            if cap > vx:
+                vx = cap
+        if vy > 0:
+            cap = BRAKE_MARGIN * math.sqrt(two_a * (y1 - py if y1 - py > 0.0 else 0.0))
+            if cap < vy:
+                vy = cap
+        elif vy < 0:
+            cap = -BRAKE_MARGIN * math.sqrt(two_a * (py - y0 if py - y0 > 0.0 else 0.0))
+            if cap > vy:
+                vy = cap
         return (vx, vy)
 
 

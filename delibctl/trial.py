@@ -10,8 +10,9 @@ that moment. Pure: values in, a :class:`TrialResult` out.
 from __future__ import annotations
 
 import math
+import operator
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -49,6 +50,11 @@ class Sample:
     def reward(self) -> float:
         return -self.error
 
+    def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
+        # Pickled as constructor arguments: several times cheaper than the dataclass default
+        # (a worker sends every trial's samples to the parent, see docs/performance.md).
+        return (Sample, _SAMPLE_FIELDS(self))
+
 
 @dataclass(frozen=True, slots=True)
 class CycleRecord:
@@ -65,6 +71,9 @@ class CycleRecord:
     wall_ms: float
     collisions: int
     planned: bool
+
+    def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
+        return (CycleRecord, _CYCLE_FIELDS(self))
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +94,19 @@ class TrialResult:
     @property
     def intercepted(self) -> bool:
         return self.outcome == "intercepted"
+
+    def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
+        return (TrialResult, _RESULT_FIELDS(self))
+
+
+def _getter(cls: type) -> operator.attrgetter:  # type: ignore[type-arg]
+    """All of a dataclass's fields, in order, as one tuple (a C-level getter)."""
+    return operator.attrgetter(*(f.name for f in fields(cls)))
+
+
+_SAMPLE_FIELDS = _getter(Sample)
+_CYCLE_FIELDS = _getter(CycleRecord)
+_RESULT_FIELDS = _getter(TrialResult)
 
 
 def run_trial(
@@ -129,16 +151,21 @@ def run_trial(
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
 
-        end = world.steps + cycle_steps
-        while world.steps < end and not world.done:
-            p = robot.position
-            world.drive(seq.tick(world.t, (p.x, p.y)))
-            advance(min(tick_steps, end - world.steps))
+        if record_trajectory:
+            end = world.steps + cycle_steps
+            while world.steps < end and not world.done:
+                p = robot.position
+                world.drive(seq.tick(world.t, (p.x, p.y)))
+                advance(min(tick_steps, end - world.steps))
+        else:
+            # The same tick loop inside the world: only space.step runs between control ticks.
+            world.advance_controlled(cycle_steps, tick_steps, seq.tick)
 
         actual, _ = world.ball_state()
         elapsed = world.t - obs.t
         for d in scored:
-            error = prediction_error(d.trajectory.position(elapsed), actual)
+            predicted = d.trajectory.position(elapsed)
+            error = prediction_error(predicted, actual)
             acted = d is acting
             sample = Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted)
             samples.append(sample)
@@ -148,7 +175,7 @@ def run_trial(
                 cycles.append(
                     CycleRecord(
                         k, obs.t, cls, d.process, d.budget_ms, choice.source,
-                        d.trajectory.position(elapsed), actual, error, d.modelled_ms, d.wall_ms,
+                        predicted, actual, error, d.modelled_ms, d.wall_ms,
                         d.collisions, d.plan is not None,
                     )
                 )

@@ -8,6 +8,7 @@ import multiprocessing
 import re
 import sqlite3
 import struct
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -148,7 +149,7 @@ def test_resolve_url(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
 
 def test_fresh_database_is_at_head(db: Path) -> None:
     with Store.open(url_of(db), create=True) as s:
-        assert s.revision == head_revision() == "0002"
+        assert s.revision == head_revision() == "0003"
     con = sqlite3.connect(db)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     con.close()
@@ -389,7 +390,8 @@ def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:
 # --------------------------------------------------------------------------- exact floats
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
-anyfloat = st.floats(allow_nan=False)  # +-inf round-trip too
+# Every finite double round-trips; NaN and +-inf are refused before they are stored (below).
+anyfloat = finite
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -453,6 +455,18 @@ def test_nan_is_refused(store: Store) -> None:
         store.replace_profiles("p", ProfileTable({(0, "binary", 1.0): ProcessProfile(math.nan, 0)}))
 
 
+@pytest.mark.parametrize("slot", range(4))
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan])
+def test_non_finite_trial_numbers_are_refused_with_nothing_written(store: Store, slot: int, bad: float) -> None:
+    run = new_run(store)
+    floats = [0.1, 20.0, 0.3, 1.0]
+    floats[slot] = bad
+    with pytest.raises(StoreError) as exc:
+        store.save_trials(run, [(0, make_trial(1, 3, floats=tuple(floats)))], "p", learnt_table(10), 0.1)  # type: ignore[arg-type]
+    assert "refusing to store a NaN or infinite number" in one_line(exc)
+    assert store.done_trial_indices(run) == set() and store.profile_set_names() == []
+
+
 # --------------------------------------------------------------------------- profiles
 
 
@@ -475,6 +489,32 @@ def test_profile_export_reset_import_is_exact(store: Store) -> None:
         assert again == table
         assert profiles_to_json("default", again) == as_json
         assert profiles_to_csv("default", again) == as_csv
+
+
+_names_ok = st.text(min_size=1, max_size=12).filter(
+    lambda n: n.strip() != "" and not any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in n)
+)  # what the CLI accepts as a name
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    entries=st.dictionaries(
+        st.tuples(st.integers(0, 71), st.sampled_from(PROCESSES), finite.filter(lambda b: b >= 0).map(lambda b: b + 0.0)),
+        st.tuples(finite.map(lambda q: q + 0.0), st.integers(0, 2**62)),
+        max_size=12,
+    ),
+    name=_names_ok,
+)
+def test_export_import_is_lossless_for_any_finite_table(store: Store, entries: dict, name: str) -> None:  # type: ignore[type-arg]
+    """Any table of finite numbers, any legal name: export -> import (-> store -> export) is exact."""
+    table = ProfileTable({k: ProcessProfile(q, n) for k, (q, n) in entries.items()})
+    for export in (profiles_to_json, profiles_to_csv):
+        text = export(name, table)
+        got_name, got = profiles_from_text(text)
+        assert got_name == name and got == table
+        assert [bits(p.q) for _, p in got] == [bits(p.q) for _, p in table]
+        store.replace_profiles(name, got)
+        assert export(name, store.load_profiles(name)) == text
 
 
 def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
@@ -571,7 +611,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
             Store.open(url_of(db), create=create)
         assert (
             one_line(exc)
-            == "database is at schema revision 0001, this delibctl needs 0002: run `delibctl db upgrade`"
+            == "database is at schema revision 0001, this delibctl needs 0003: run `delibctl db upgrade`"
         )
 
     backup = upgrade(url_of(db))
@@ -584,7 +624,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     con.close()
 
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0002"
+        assert s.revision == "0003"
         info = s.get_run("old")
         assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
             "completed",
@@ -609,7 +649,7 @@ def test_newer_unknown_revision_is_refused(db: Path) -> None:
     con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
     con.commit()
     con.close()
-    message = "database schema revision 0099 is newer than this delibctl knows (head 0002): upgrade delibctl"
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0003): upgrade delibctl"
     for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
         with pytest.raises(StoreError) as exc:
             attempt()

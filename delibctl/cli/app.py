@@ -8,6 +8,7 @@ import typer
 
 from delibctl import __version__
 from delibctl.cli import db as db_cmd
+from delibctl.cli.common import OneLineErrors
 from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
 from delibctl.cli.experiment_cmds import evaluate, train
@@ -26,6 +27,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=OneLineErrors,
 )
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
+import typer.core
 
 if TYPE_CHECKING:
     from delibctl.config import Config
@@ -38,13 +39,52 @@ def user_errors() -> Iterator[None]:
         from delibctl.store.storage import StoreError
     except ImportError:  # pragma: no cover
         StoreError = ConfigError  # type: ignore[misc,assignment]
+    import sqlite3
+
+    from sqlalchemy.exc import SQLAlchemyError
+
     try:
         yield
     except (ConfigError, StoreError, ValueError) as exc:
         fail(str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__)
+    except (SQLAlchemyError, sqlite3.Error) as exc:  # the store translates these; a safety net
+        text = str(getattr(exc, "orig", None) or exc).splitlines()
+        fail(f"database error ({text[0] if text else exc.__class__.__name__})")
+    except OSError as exc:  # a file the command reads or writes
+        where = f"{exc.filename}: " if exc.filename else ""
+        fail(f"{where}{exc.strerror or exc.__class__.__name__}")
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         raise typer.Exit(130) from None
+
+
+class OneLineErrors(typer.core.TyperGroup):
+    """The root command group: typer's own usage errors (a wrong type, an unknown option or
+    command) become one ``error:`` line on stderr with exit code 2, like every other bad input,
+    instead of a boxed panel."""
+
+    def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
+        try:  # typer >= 0.20 carries its own copy of click
+            from typer._click import exceptions as cx
+        except ImportError:  # pragma: no cover
+            from click import exceptions as cx  # type: ignore[no-redef]
+
+        if not standalone_mode:
+            return super().main(*args, standalone_mode=False, **kwargs)
+        try:
+            code = super().main(*args, standalone_mode=False, **kwargs)
+        except cx.NoArgsIsHelpError as exc:
+            exc.show()  # no arguments: the help text, as usual
+            sys.exit(exc.exit_code)
+        except cx.ClickException as exc:
+            hint = f" (see `{exc.ctx.command_path} --help`)" if getattr(exc, "ctx", None) is not None else ""
+            lines = exc.format_message().splitlines()
+            typer.echo(f"error: {lines[0] if lines else exc.__class__.__name__}{hint}", err=True)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            typer.echo("error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
 
 
 def load_config(path: Path | None, **overrides: dict[str, Any]) -> "Config":
@@ -75,6 +115,15 @@ def check_output_path(path: Path | None, suffixes: tuple[str, ...] | None = None
         fail(f"{path}: directory {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         fail(f"{path}: not writable")
+    # Permissions are not the whole story (root may write anywhere, yet not under /proc): try.
+    existed = path.exists()
+    try:
+        with path.open("a"):
+            pass
+    except OSError as exc:
+        fail(f"{path}: not writable ({exc.strerror or exc.__class__.__name__})")
+    if not existed:
+        path.unlink(missing_ok=True)
 
 
 def check_number(name: str, value: float | None, *, low: float | None = None, high: float | None = None,

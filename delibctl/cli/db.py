@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import typer
 
-from delibctl.cli.common import user_errors
+from delibctl.cli.common import EXIT_FAILED, fail, print_json, user_errors
 
-app = typer.Typer(help="The experience store's schema: upgrade it after installing a newer delibctl.", no_args_is_help=True)
+app = typer.Typer(
+    help=(
+        "The experience store's schema and health. `upgrade` brings an older store to this "
+        "delibctl's schema (a backup copy is made first); `check` verifies the file and the "
+        "project's invariants. Downgrades are refused: to go back, restore the backup that "
+        "`upgrade` made (<file>.bak-<revision>-<UTC time>)."
+    ),
+    no_args_is_help=True,
+)
 
 
 @app.command()
@@ -18,3 +26,40 @@ def upgrade(ctx: typer.Context) -> None:
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
         backup = do_upgrade(url)
     typer.echo(f"upgraded {url} (backup: {backup})" if backup else f"{url} is already at this version's schema")
+
+
+@app.command()
+def check(ctx: typer.Context, as_json: bool = typer.Option(False, "--json", help="Print the findings as JSON.")) -> None:
+    """Verify the store: SQLite's integrity check, whole trials, finite numbers, profiles = replay of samples.
+
+    Exit code 0 when everything holds, 1 with one `error:` line per violation otherwise. What is
+    checked is listed in delibctl/store/check.py and docs/fault-suite.md. Reads only.
+    """
+    with user_errors():
+        from delibctl.store.check import check_database
+        from delibctl.store.storage import resolve_url
+
+        report = check_database(resolve_url((ctx.find_root().obj or {}).get("db")))
+    if as_json:
+        print_json(report.as_dict())
+    else:
+        for note in report.notes:
+            typer.echo(f"note: {note}")
+        if report.ok:
+            c = report.counts
+            typer.echo(
+                f"ok: {report.where}: integrity_check ok; {c.get('runs', 0)} runs, {c.get('trials', 0)} trials, "
+                f"{c.get('samples', 0)} samples whole; {len(report.checked_sets)} of {c.get('profile_sets', 0)} "
+                "profile sets equal a replay of their samples"
+            )
+    for violation in report.violations:
+        typer.echo(f"error: {violation}", err=True)
+    if not report.ok:
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+def downgrade(ctx: typer.Context) -> None:
+    """Refused: delibctl never downgrades a store; restore the backup `db upgrade` made instead."""
+    fail("downgrades are not supported: restore the backup `delibctl db upgrade` made "
+         "(<file>.bak-<revision>-<UTC time>) with an older delibctl")

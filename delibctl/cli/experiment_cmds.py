@@ -20,9 +20,14 @@ _JSON = typer.Option(False, "--json", help="Print a machine-readable summary ins
 
 
 def _check_name(option: str, name: Optional[str]) -> None:
+    """Names are free text (quotes, spaces, unicode, SQL are fine: they are bound, never spliced
+    into SQL) but one line of visible text: control characters and line breaks are refused."""
+    import unicodedata
+
     if name is None:
         return
-    if not name.strip() or len(name) > 200 or any(ord(ch) < 32 for ch in name):
+    if (not name.strip() or len(name) > 200
+            or any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name)):
         fail(f"{option}: must be 1-200 printable characters, got {name!r}")
 
 
@@ -74,7 +79,7 @@ def train(
         from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
 
         if resume is not None:
-            store = open_store(ctx, write=True)
+            store = open_store(ctx, write=False)  # resuming needs a store: never create one
             batch = Batch.from_dict(resume, store.get_study(resume).config)
         else:
             cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
@@ -139,7 +144,7 @@ def evaluate(
         from delibctl.experiments.runs import RunPlan, evaluate_stream
 
         if resume is not None:
-            store = open_store(ctx, write=True)
+            store = open_store(ctx, write=False)  # resuming needs a store: never create one
             batch = Batch.from_dict(resume, store.get_study(resume).config)
         else:
             cfg = load_config(config, learning={"tolerance": tolerance}, experiment={"seed": seed})

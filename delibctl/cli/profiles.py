@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from delibctl.cli.common import check_output_path, fail, print_json, user_errors
+from delibctl.cli.common import check_number, check_output_path, fail, print_json, user_errors
 from delibctl.cli.store_access import open_store
 
 app = typer.Typer(help="Process profiles Q(class, process, budget): the expected prediction error (m) learnt per arm.", no_args_is_help=True)
@@ -68,6 +68,7 @@ def show(
         fail(f"--class: must be in 0..{CLASS_COUNT - 1}, got {problem_class}")
     if process is not None and process not in ("binary", "qualitative", "quantitative"):
         fail(f"--process: unknown process {process!r}")
+    check_number("--budget", budget, low=0)
     wanted = [_parse_feature(f) for f in feature]
     with user_errors():
         table = open_store(ctx, write=False).load_profiles(name)
@@ -119,7 +120,8 @@ def export(
     if output is None:
         typer.echo(text, nl=False)
     else:
-        output.write_text(text, encoding="utf-8")
+        with user_errors():  # e.g. a path under /proc: writable by the checks, not in fact
+            output.write_text(text, encoding="utf-8")
 
 
 @app.command("import")
@@ -143,6 +145,11 @@ def import_(
             raise ValueError(f"{file}: cannot read ({exc.__class__.__name__})") from None
         file_name, table = profiles_from_text(text)
         target = name or file_name
+        if target is None:
+            raise ValueError(f"{file}: names no profile set: pass --name")
+        from delibctl.cli.experiment_cmds import _check_name
+
+        _check_name("--name" if name else f"{file}: name", target)
         store = open_store(ctx, write=True)
         if target in {n for n, *_ in store.profile_set_names()} and not replace:
             raise ValueError(f"profile set {target!r} exists: pass --replace to overwrite it")
@@ -158,7 +165,7 @@ def reset(
 ) -> None:
     """Forget a profile set's Q and counts (runs and samples stay in the store)."""
     with user_errors():
-        store = open_store(ctx, write=True)
+        store = open_store(ctx, write=False)  # a missing store has nothing to reset: do not create one
         store.load_profiles(name)  # unknown set -> clear error before asking
         if not yes and not typer.confirm(f"reset profile set {name!r}?", default=False):
             fail("not reset", code=1)

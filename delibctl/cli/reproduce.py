@@ -54,7 +54,7 @@ def reproduce(
         if overrides:
             cfg = cfg.replace("experiment", **overrides)
         study = name or f"{'quick' if quick else 'paper'}-s{cfg.experiment.seed}"
-        store = open_store(ctx, write=True)
+        store = open_store(ctx, write=not resume)  # resuming needs a store: never create one
         exists = store.find_study(st.exp1_name(study)) is not None
         if exists and not resume:
             raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")

@@ -7,7 +7,7 @@ import dataclasses
 import typer
 
 from delibctl.cli.common import print_json, user_errors
-from delibctl.cli.store_access import open_store
+from delibctl.cli.store_access import mark_stale_runs, open_store
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -20,9 +20,14 @@ def _info(run: object) -> dict:  # type: ignore[type-arg]
 
 @app.command("list")
 def list_runs(ctx: typer.Context, as_json: bool = typer.Option(False, "--json")) -> None:
-    """All runs, newest last; a run whose process died shows as interrupted."""
+    """All runs, newest last; a run whose process died shows as interrupted.
+
+    A run still marked running whose heartbeat (every committed trial) is older than
+    $DELIBCTL_STALE_S seconds (default 120) is marked interrupted first; `--resume` finishes it.
+    """
     with user_errors():
         store = open_store(ctx, write=False)
+        mark_stale_runs(store)  # a killed run shows as interrupted, not running forever
         runs = store.list_runs()
     if as_json:
         print_json([_info(r) for r in runs])
@@ -45,7 +50,9 @@ def list_runs(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
 def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id."), as_json: bool = typer.Option(False, "--json")) -> None:
     """One run in full, with its configuration."""
     with user_errors():
-        info = open_store(ctx, write=False).get_run(run)
+        store = open_store(ctx, write=False)
+        mark_stale_runs(store)
+        info = store.get_run(run)
     data = _info(info)
     if dataclasses.is_dataclass(info):
         data["config"] = info.config  # type: ignore[attr-defined]

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import os
 from typing import Any
 
 import typer
+
+STALE_ENV = "DELIBCTL_STALE_S"
+STALE_DEFAULT_S = 120.0
 
 
 def open_store(ctx: typer.Context, *, write: bool) -> Any:
@@ -13,3 +18,33 @@ def open_store(ctx: typer.Context, *, write: bool) -> Any:
 
     db = (ctx.find_root().obj or {}).get("db")
     return Store.open(resolve_url(db), create=write)
+
+
+def stale_after_s() -> float:
+    """Seconds without a heartbeat after which a 'running' run is taken as dead ($DELIBCTL_STALE_S)."""
+    raw = os.environ.get(STALE_ENV, "").strip()
+    if not raw:
+        return STALE_DEFAULT_S
+    try:
+        value = float(raw)
+    except ValueError:
+        raise ValueError(f"{STALE_ENV}: expected a number of seconds, got {raw!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"{STALE_ENV}: must be a finite number of seconds >= 0, got {raw!r}")
+    return value
+
+
+def mark_stale_runs(store: Any) -> list[str]:
+    """Mark runs whose process died (heartbeat older than the threshold) as interrupted.
+
+    Best effort: a store that cannot be written now (read-only, or busy past the timeout) is
+    shown as it is rather than not at all.
+    """
+    from delibctl.store.storage import StoreError
+
+    max_age = stale_after_s()
+    try:
+        names: list[str] = store.mark_stale_runs(max_age)
+    except StoreError:
+        return []
+    return names

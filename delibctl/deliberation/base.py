@@ -74,6 +74,13 @@ class DeliberativeProcess:
         return tuple(self.time_for(n) for n in self.links)
 
     def links_for(self, budget_ms: float) -> int:
+        cache = self.__dict__.setdefault("_links_cache", {})
+        n = cache.get(budget_ms)
+        if n is None:
+            n = cache[budget_ms] = self._links_for(budget_ms)
+        return n
+
+    def _links_for(self, budget_ms: float) -> int:
         for n, b in zip(self.links, self.budgets_ms):
             if abs(b - budget_ms) < 1e-6:
                 return n
@@ -118,7 +125,10 @@ class DeliberativeProcess:
     def _conclude(self, chain: Chain, obs: Observation, budget_ms: float, wall_ms: float) -> Deliberation:
         charged = self.charged_ms(budget_ms, chain)
         goal_time = chain.goal_time
-        plan = plan_interception(chain.samples(self.world.plan_spacing), goal_time, obs, self.world, charged / 1000.0)
+        plan = None
+        if goal_time is not None:  # no goal, no plan: the path is not even sampled
+            samples = chain.samples_in(self.world.plan_spacing, defence_box(self.world))
+            plan = plan_interception(samples, goal_time, obs, self.world, charged / 1000.0)
         return Deliberation(
             process=self.name,
             budget_ms=budget_ms,
@@ -140,6 +150,12 @@ def reach_time(distance: float, vmax: float, amax: float) -> float:
     return distance / vmax + vmax / amax
 
 
+def defence_box(w: WorldConfig) -> tuple[float, float, float, float]:
+    """(x_lo, x_hi, y_lo, y_hi): where the goalie's centre may meet the ball (the defence band)."""
+    r = w.robot_radius
+    return (r, w.field_width - r, w.goal_depth + r, w.goal_depth + w.defence_band)
+
+
 def plan_interception(
     samples: Iterable[tuple[float, float, float]],
     goal_time: float | None,
@@ -157,9 +173,7 @@ def plan_interception(
     """
     if goal_time is None:
         return None
-    r = w.robot_radius
-    x_lo, x_hi = r, w.field_width - r
-    y_lo, y_hi = w.goal_depth + r, w.goal_depth + w.defence_band
+    x_lo, x_hi, y_lo, y_hi = defence_box(w)
     rx, ry = obs.robot_position
     vmax, amax = w.robot_max_speed, w.robot_max_acceleration
     last: tuple[float, float, float] | None = None

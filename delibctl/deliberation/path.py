@@ -82,6 +82,8 @@ class Chain:
 
     def prefix(self, links: int) -> "Chain":
         """The chain a predictor allowed only ``links`` collisions would have produced."""
+        if links + 1 >= len(self.legs):
+            return self  # immutable: the whole chain is its own prefix
         return Chain(self.legs[: links + 1], self.decel)
 
     def position(self, t: float) -> Vec:
@@ -110,8 +112,58 @@ class Chain:
                     t = leg.speed / self.decel
                 yield (leg.t0 + t, leg.start[0] + leg.direction[0] * s, leg.start[1] + leg.direction[1] * s)
 
+    def samples_in(
+        self, spacing: float, box: tuple[float, float, float, float]
+    ) -> Iterator[tuple[float, float, float]]:
+        """The :meth:`samples` inside ``box`` = (x_lo, x_hi, y_lo, y_hi), bounds included.
+
+        The same points with the same values in the same order; the ones outside are never
+        computed (only the defence band matters to the planner, a small part of the path).
+        """
+        x_lo, x_hi, y_lo, y_hi = box
+        decel = self.decel
+        for leg in self.legs:
+            length = leg.length
+            if length <= 0:
+                continue
+            n = max(1, int(length / spacing))
+            (sx, sy), (dx, dy) = leg.start, leg.direction
+            i0, i1 = _index_range(sy, dy, y_lo, y_hi, n, length)
+            j0, j1 = _index_range(sx, dx, x_lo, x_hi, n, length)
+            for i in range(max(i0, j0), min(i1, j1) + 1):
+                s = length * i / n
+                y = sy + dy * s
+                if not y_lo <= y <= y_hi:
+                    continue
+                x = sx + dx * s
+                if not x_lo <= x <= x_hi:
+                    continue
+                t = time_to(leg.speed, decel, s)
+                if not math.isfinite(t):
+                    t = leg.speed / decel
+                yield (leg.t0 + t, x, y)
+
     def points(self) -> tuple[Vec, ...]:
         return (self.legs[0].start,) + tuple(leg.finish for leg in self.legs)
+
+
+def _index_range(p0: float, dp: float, lo: float, hi: float, n: int, length: float) -> tuple[int, int]:
+    """Sample indices i in 0..n whose point p0 + dp * (length * i / n) may lie in [lo, hi].
+
+    A superset (one index of margin each side, far more than rounding can move a point), so
+    the caller's exact test decides; (0, -1) when no index can.
+    """
+    if dp == 0.0:
+        return (0, n) if lo - 1e-9 <= p0 <= hi + 1e-9 else (0, -1)
+    a = (lo - p0) / dp * n / length
+    b = (hi - p0) / dp * n / length
+    if a > b:
+        a, b = b, a
+    if b < -1.0 or a > n + 1.0:
+        return (0, -1)
+    i0 = 0 if a < 1.0 else int(a) - 1
+    i1 = n if b > n - 2.0 else int(b) + 2
+    return (i0, i1)
 
 
 def predict_chain(

@@ -31,13 +31,23 @@ class QuantitativeProcess(DeliberativeProcess):
         self._e_normal = np.clip(-rn / np.where(np.abs(vn) > 1e-9, vn, -1e-9), 0.0, 1.2)
         small = np.abs(vt) < 0.05 * np.linalg.norm(v, axis=1)
         self._e_tangent = np.where(small, 1.0, np.clip(rt / np.where(small, 1.0, vt), 0.0, 1.2))
+        # The query below works on feature columns (contiguous) and plain-float ratio lists:
+        # half the numpy calls of a row-wise ((F - q) ** 2).sum(axis=1), the same sums in the
+        # same order (bit-identical distances), and no numpy scalars per collision.
+        self._columns = tuple(np.ascontiguousarray(self._features[:, j]) for j in range(4))
+        self._normal_ratio: list[float] = self._e_normal.tolist()
+        self._tangent_ratio: list[float] = self._e_tangent.tolist()
 
     def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
-        q = np.array([velocity[0] / SPEED_SCALE, velocity[1] / SPEED_SCALE, normal[0], normal[1]])
-        i = int(np.argmin(((self._features - q) ** 2).sum(axis=1)))
+        fvx, fvy, fnx, fny = self._columns
+        d = (fvx - velocity[0] / SPEED_SCALE) ** 2
+        d += (fvy - velocity[1] / SPEED_SCALE) ** 2
+        d += (fnx - normal[0]) ** 2
+        d += (fny - normal[1]) ** 2
+        i = int(d.argmin())
         nx, ny = normal
         tx, ty = -ny, nx
         vn = velocity[0] * nx + velocity[1] * ny
         vt = velocity[0] * tx + velocity[1] * ty
-        on, ot = -float(self._e_normal[i]) * vn, float(self._e_tangent[i]) * vt
+        on, ot = -self._normal_ratio[i] * vn, self._tangent_ratio[i] * vt
         return (on * nx + ot * tx, on * ny + ot * ty)

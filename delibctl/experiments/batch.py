@@ -9,6 +9,8 @@ recomputes exactly those (trial seeds derive from the run seed and the trial ind
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,10 +22,15 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
-from delibctl.experiments.runs import RunPlan, execute
+from delibctl.experiments.runs import RunPlan, execute, prefetch
 from delibctl.trial import TrialResult
 
 FORMAT = "delibctl-batch/1"
+# Finished trials are committed together at most this often (seconds): a hard kill loses at
+# most the trials in progress and those finished in the last COMMIT_SECONDS.
+COMMIT_SECONDS = 0.25
+# With this set to 1, every committed trial is said on stderr as "saved run=<id> trial=<index>".
+REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,7 +85,8 @@ def _rule_from(data: dict[str, Any]) -> SelectionRule:
 @dataclass
 class BatchOutcome:
     run_ids: list[int]
-    results: dict[int, list[TrialResult]]  # run id -> the trials run now (not the resumed ones)
+    # run id -> the trials run now (not the resumed ones); empty lists unless keep_results
+    results: dict[int, list[TrialResult]]
     physics_steps: int = 0
     elapsed_s: float = 0.0
 
@@ -91,9 +99,18 @@ def run_batch(
     resume: bool = False,
     on_trial: Callable[[TrialResult], None] = lambda r: None,
     block_trials: int | None = None,
+    commit_seconds: float = COMMIT_SECONDS,
+    keep_results: bool = False,
 ) -> BatchOutcome:
-    """Run (or finish) every run of the batch, committing each trial as it completes."""
+    """Run (or finish) every run of the batch, committing finished trials as they complete.
+
+    Trials finished within ``commit_seconds`` of the last commit are committed together
+    (0: each on its own); ``on_trial`` is called for each once it is committed. An interrupt or
+    error commits every finished trial first. ``keep_results``: also return the TrialResults
+    (kept in memory: only for small batches).
+    """
     started = time.perf_counter()
+    report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
     if resume:
         store.get_study(batch.name)  # an unknown name is a clear error
     else:
@@ -105,6 +122,10 @@ def run_batch(
     if batch.profile_set is not None:
         store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)
     outcome = BatchOutcome([], {})
+    # On a pool, the trials of every run go out as one stream, so the workers stay busy across
+    # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
+    todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
+    streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor)
     for i, plan in enumerate(batch.plans):
         name = batch.run_name(i)
         run = store.find_run(name)
@@ -132,25 +153,53 @@ def run_batch(
         if block and done and len(done) % block == 0 and not store.has_snapshot(run_id, len(done)):
             store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
         results: list[TrialResult] = []
-        try:
-            count = len(done)
-            for index, result in execute(plan, batch.cfg, profiles, todo, executor):
+        # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
+        # transaction with the profiles as they stand after the last of them (a transaction
+        # costs milliseconds of SQLAlchemy, a trial ~10 ms): see docs/performance.md.
+        ready: list[tuple[int, TrialResult]] = []
+        last_commit = time.perf_counter()
+        consistent = profiles  # the profiles as they stood when the last trial finished
+
+        def commit(table: ProfileTable) -> None:
+            nonlocal last_commit
+            if ready:
                 store.save_trials(
-                    run_id, [(index, result)],
+                    run_id, ready,
                     batch.profile_set if writes else None,
-                    profiles if writes else None,
+                    table if writes else None,
                     batch.cfg.learning.alpha if writes else None,
                 )
+                for index, result in ready:
+                    if report_saved:  # the fault suite's evidence of what was committed (tests/faultlib.py)
+                        print(f"saved run={run_id} trial={index}", file=sys.stderr, flush=True)
+                    on_trial(result)
+                ready.clear()
+            last_commit = time.perf_counter()
+
+        try:
+            count = len(done)
+            if streams is not None and todo != todos[i]:  # the store changed under us (another writer)
+                raise RuntimeError(f"run {name}: its stored trials changed while the batch started")
+            for index, result in execute(plan, batch.cfg, profiles, todo, executor, streams[i] if streams else None):
+                ready.append((index, result))
+                if writes:  # an interrupt may land mid-learning (of the next trial): keep a copy
+                    consistent = profiles.copy()
                 count += 1
                 outcome.physics_steps += result.steps + result.extra_steps
+                if keep_results:
+                    results.append(result)
                 if block and count % block == 0:
+                    commit(profiles)  # a snapshot follows the trials it covers
                     store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
-                results.append(result)
-                on_trial(result)
+                elif time.perf_counter() - last_commit >= commit_seconds:
+                    commit(profiles)
+            commit(profiles)
         except KeyboardInterrupt:
+            _commit_finished(lambda: commit(consistent))  # an interrupt loses only trials in progress
             store.set_run_status(run_id, "interrupted")
             raise
         except BaseException:
+            _commit_finished(lambda: commit(consistent))
             store.set_run_status(run_id, "failed")
             raise
         store.set_run_status(run_id, "completed")
@@ -158,6 +207,25 @@ def run_batch(
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
+
+
+def _todo(store: Any, batch: Batch, i: int, plan: RunPlan) -> list[int]:
+    """The trial indices run ``i`` of the batch still has to run (all of them for a new run)."""
+    run = store.find_run(batch.run_name(i))
+    if run is None:
+        return list(range(plan.trials))
+    if run.status == "completed":
+        return []
+    done = store.done_trial_indices(run.id)
+    return [k for k in range(plan.trials) if k not in done]
+
+
+def _commit_finished(commit: Callable[[], None]) -> None:
+    """Commit what finished before an interrupt or error; a failing store must not hide it."""
+    try:
+        commit()
+    except Exception:  # the original exception is what the caller reports
+        pass
 
 
 def package_version() -> str:

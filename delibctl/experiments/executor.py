@@ -7,8 +7,11 @@ a serial one. A distributed engine can take the pool's place behind the same met
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing as mp
 import os
+import pickle
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
@@ -44,6 +47,19 @@ def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
     return fn(job, item)
 
 
+_JOBS: dict[tuple[int, int], Any] = {}  # in a worker: the job of the map it is serving
+
+
+def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, list[Any]]) -> list[Any]:
+    """Run one chunk of items in a worker; the job is unpickled once per map, not per item."""
+    fn, token, payload, items = task
+    job = _JOBS.get(token)
+    if job is None:
+        _JOBS.clear()
+        job = _JOBS[token] = pickle.loads(payload)
+    return [fn(job, item) for item in items]
+
+
 class PoolExecutor(Executor):
     """A process pool kept for the executor's life, so a study pays its start-up once."""
 
@@ -53,12 +69,54 @@ class PoolExecutor(Executor):
         self._pool: Any = ctx.Pool(workers)
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
-        # The job (config, plan, profiles: a few kB) travels with each item; imap keeps order.
-        yield from self._pool.imap(_call, ((fn, job, item) for item in items), chunksize=1)
+        # Items go out in chunks, at most ``window`` chunks in flight (so results never pile up
+        # in memory faster than the parent takes them); the job (config, plan, profiles: tens of
+        # kB for a coordinator) is pickled once per map and unpickled once per worker.
+        items = list(items)
+        if not items:
+            return
+        chunks = make_chunks(items, self.workers)
+        token = (os.getpid(), next(_TOKENS))
+        payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+        pending: deque[Any] = deque()
+        todo = iter(chunks)
+        window = 4 * self.workers
+        for chunk in itertools.islice(todo, window):
+            pending.append(self._pool.apply_async(_call_chunk, ((fn, token, payload, chunk),)))
+        while pending:
+            results = pending.popleft().get()
+            chunk = next(todo, None)
+            if chunk is not None:
+                pending.append(self._pool.apply_async(_call_chunk, ((fn, token, payload, chunk),)))
+            yield from results
 
     def close(self) -> None:
         self._pool.terminate()
         self._pool.join()
+
+
+_TOKENS = itertools.count()
+
+
+def chunk_size(remaining: int, workers: int) -> int:
+    """Items in the next task: at most 4, shrinking to 1 as the map nears its end.
+
+    Guided scheduling: a quarter of each worker's share of what remains, so early tasks are
+    big enough that the per-task overhead (a message each way, some pickling) is negligible
+    and the last ones are single trials, which keeps both workers busy up to a run's end
+    (trials take from a few to ~60 ms).
+    """
+    return max(1, min(4, remaining // (4 * max(1, workers))))
+
+
+def make_chunks(items: list[T], workers: int) -> list[list[T]]:
+    chunks: list[list[T]] = []
+    k = 0
+    while k < len(items):
+        size = chunk_size(len(items) - k, workers)
+        chunks.append(items[k : k + size])
+        k += size
+    return chunks
 
 
 def default_workers() -> int:

@@ -9,7 +9,8 @@ evaluation run ``r`` uses stream ``r + 1``, so evaluating never replays a traini
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterable, Iterator
+import itertools
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 from delibctl import seeding
@@ -26,6 +27,7 @@ from delibctl.coordination.selectors import (
     Selector,
 )
 from delibctl.deliberation import PROCESS_NAMES, DeliberativeProcess, build_processes
+from delibctl.deliberation.knowledge import Knowledge, acquire
 from delibctl.experiments.executor import Executor, SerialExecutor
 from delibctl.trial import TrialResult, run_trial
 
@@ -99,6 +101,9 @@ class _Job:
     cfg: Config
     plan: RunPlan
     profiles: dict  # type: ignore[type-arg]  # ProfileTable entries (picklable)
+    # The predictors' knowledge, acquired once by the parent: a worker builds its processes
+    # from it instead of re-observing collisions for a second or two at its first trial.
+    knowledge: Knowledge | None = None
 
 
 @functools.lru_cache(maxsize=4)
@@ -107,10 +112,53 @@ def _processes(cfg: Config) -> dict[str, DeliberativeProcess]:
     return build_processes(cfg)
 
 
+_BUILT: dict[Config, dict[str, DeliberativeProcess]] = {}
+
+
+def _job_processes(job: _Job) -> dict[str, DeliberativeProcess]:
+    processes = _BUILT.get(job.cfg)
+    if processes is None:
+        if len(_BUILT) >= 4:
+            _BUILT.clear()
+        processes = _BUILT[job.cfg] = build_processes(job.cfg, job.knowledge) if job.knowledge else _processes(job.cfg)
+    return processes
+
+
 def _run_one(job: _Job, index: int) -> TrialResult:
-    processes = _processes(job.cfg)
+    processes = _job_processes(job)
     selector = make_selector(job.plan, job.cfg, processes, ProfileTable(job.profiles))
     return run_trial(job.cfg, job.plan.seed_of(index), selector, processes, score_all_budgets=job.plan.score_all_budgets)
+
+
+@dataclass(frozen=True, slots=True)
+class _BatchJob:
+    cfg: Config
+    plans: tuple[RunPlan, ...]
+    knowledge: Knowledge | None
+
+
+def _run_in_batch(job: _BatchJob, item: tuple[int, int]) -> TrialResult:
+    k, index = item
+    return _run_one(_Job(job.cfg, job.plans[k], {}, job.knowledge), index)
+
+
+def prefetch(
+    cfg: Config, plans: Sequence[tuple[RunPlan, Sequence[int]]], executor: Executor
+) -> list[Iterator[TrialResult]] | None:
+    """Every plan's trials as one ordered stream on the pool: per plan, an iterator of its results.
+
+    Runs of a batch then follow each other without the pool draining between them (the
+    parent's bookkeeping between runs and each run's last trial otherwise leave workers idle).
+    Only for a pool, and only when no trial depends on profiles: a coordinator reads them
+    (and a learning one changes them), so such batches return None and run plan by plan.
+    Consume the iterators in order, each to its end.
+    """
+    if executor.workers <= 1 or any(p.selector == "coordinated" or not p.independent_trials for p, _ in plans):
+        return None
+    job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge))
+    items = [(k, i) for k, (_, todo) in enumerate(plans) for i in todo]
+    stream = executor.map_ordered(_run_in_batch, job, items)
+    return [itertools.islice(stream, len(todo)) for _, todo in plans]
 
 
 def execute(
@@ -119,11 +167,13 @@ def execute(
     profiles: ProfileTable,
     indices: Iterable[int],
     executor: Executor | None = None,
+    results: Iterator[TrialResult] | None = None,
 ) -> Iterator[tuple[int, TrialResult]]:
     """Run the plan's trials ``indices`` in order, yielding each result as it is ready.
 
     ``profiles`` is what the selector reads. When the run learns, it is updated in place, in
-    trial and cycle order, exactly as if the trials had run one after another.
+    trial and cycle order, exactly as if the trials had run one after another. ``results``:
+    the trials' results already under way (from :func:`prefetch`), in ``indices`` order.
     """
     indices = list(indices)
     alpha = cfg.learning.alpha
@@ -135,9 +185,13 @@ def execute(
             result = run_trial(cfg, plan.seed_of(i), selector, processes, learner=(profiles, alpha))
             yield i, result
         return
-    job = _Job(cfg, plan, profiles.entries())
     pool = executor or SerialExecutor()
-    for i, result in zip(indices, pool.map_ordered(_run_one, job, indices)):
+    if results is None:
+        knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge) if pool.workers > 1 else None
+        # Only a coordinator reads profiles: other jobs travel without them.
+        job = _Job(cfg, plan, profiles.entries() if plan.selector == "coordinated" else {}, knowledge)
+        results = pool.map_ordered(_run_one, job, indices)
+    for i, result in zip(indices, results):
         if plan.kind == "train" or plan.learn:
             profiles.learn_all(
                 ((s.problem_class, s.process, s.budget_ms, s.error) for s in result.samples), alpha

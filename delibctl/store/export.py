@@ -157,7 +157,7 @@ def _from_csv(text: str) -> tuple[str | None, ProfileTable]:
     start = 0
     while start < len(lines) and (lines[start].startswith("#") or not lines[start].strip()):
         if lines[start].startswith(_NAME_PREFIX):
-            name = lines[start][len(_NAME_PREFIX) :].strip() or None
+            name = lines[start][len(_NAME_PREFIX) :] or None  # exactly as written: names may have spaces
         start += 1
     if start == len(lines):
         raise ValueError("no header line (expected: " + ",".join(COLUMNS) + ")")

@@ -14,6 +14,7 @@ is built by running the migrations (``upgrade head``); an older one is refused u
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import math
@@ -126,7 +127,10 @@ def resolve_url(db: str | None) -> str:
 
 def sqlite_path(url: str) -> Path | None:
     """The file of a SQLite URL (``file:`` URIs included); None for memory or another database."""
-    u = make_url(url)
+    try:
+        u = make_url(url)
+    except sa_exc.ArgumentError:
+        raise StoreError(f"not a database URL or file path: {url!r}") from None
     if u.get_backend_name() != "sqlite":
         return None
     database = u.database or ""
@@ -223,12 +227,30 @@ def _table_names(conn: Connection) -> set[str]:
 # --------------------------------------------------------------------------- engines and errors
 
 
+def _create_engine(u: Any) -> Engine:
+    """create_engine, with a missing driver or an unknown URL scheme said in one line."""
+    try:
+        return create_engine(u)
+    except sa_exc.NoSuchModuleError:
+        raise StoreError(f"unknown kind of database {u.drivername!r} in {u.render_as_string(hide_password=True)}") from None
+    except ImportError as exc:
+        raise StoreError(
+            f"cannot use the {u.get_backend_name()} database {u.render_as_string(hide_password=True)}: "
+            f"its driver is not installed ({exc})"
+        ) from None
+
+
+def _ours_or_empty(cur: Any) -> bool:
+    names = {r[0] for r in cur.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    return not names or VERSION_TABLE in names
+
+
 def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
+    memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
     u = make_url(url)
     if u.get_backend_name() != "sqlite":
-        return create_engine(u)
-    memory = sqlite_path(url) is None
-    engine = create_engine(u)
+        return _create_engine(u)
+    engine = _create_engine(u)
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_conn: Any, _record: Any) -> None:
@@ -238,7 +260,10 @@ def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
         try:
             cur.execute(f"PRAGMA busy_timeout = {int(busy_timeout_ms)}")  # first: the rest may wait
             cur.execute("PRAGMA foreign_keys = ON")
-            if not memory and str(cur.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal":
+            if (not memory and str(cur.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal"
+                    and _ours_or_empty(cur)):
+                # (Another program's SQLite file is left as it is: opening it only to refuse it
+                # must not rewrite its header.)
                 try:
                     cur.execute("PRAGMA journal_mode = WAL")
                 except sqlite3.OperationalError as exc:
@@ -368,19 +393,29 @@ def _backup(path: Path, revision: str, busy_timeout_ms: int) -> Path:
     while target.exists():  # two upgrades within a second: never overwrite a backup
         target = Path(f"{path}.bak-{revision}-{stamp}-{n}")
         n += 1
+    # Written under a temporary name and renamed once complete and on disk, so a backup that
+    # exists is whole: a kill mid-copy leaves only a ``.partial`` file, removed by the next
+    # upgrade (which holds the write lock, so no other upgrade is writing one).
+    for stale in path.parent.glob(glob.escape(path.name) + ".bak-*.partial*"):  # and its -journal
+        stale.unlink(missing_ok=True)
+    partial = Path(f"{target}.partial")
     try:
         source = sqlite3.connect(path, timeout=busy_timeout_ms / 1000)
         try:
-            dest = sqlite3.connect(target)
+            dest = sqlite3.connect(partial)
             try:
                 source.backup(dest)
             finally:
                 dest.close()
         finally:
             source.close()
-    except sqlite3.Error as exc:
-        target.unlink(missing_ok=True)
-        raise StoreError(f"cannot back up {path} to {target} ({exc}); nothing was upgraded") from None
+        with partial.open("rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(partial, target)
+    except (sqlite3.Error, OSError) as exc:
+        partial.unlink(missing_ok=True)
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise StoreError(f"cannot back up {path} to {target} ({reason}); nothing was upgraded") from None
     return target
 
 
@@ -592,7 +627,8 @@ class Store(StudyQueries):
             if isinstance(name_or_id, str):
                 row = s.execute(q.where(Run.name == name_or_id)).first()
             if row is None and (isinstance(name_or_id, int) or name_or_id.isdigit()):
-                row = s.execute(q.where(Run.id == int(name_or_id))).first()
+                if _INT64[0] <= int(name_or_id) <= _INT64[1]:  # a bigger number is no row id
+                    row = s.execute(q.where(Run.id == int(name_or_id))).first()
             if row is None:
                 raise StoreError(f"no run named {name_or_id!r} (see `delibctl runs list`)")
             return _run_info(*row)
@@ -635,12 +671,21 @@ class Store(StudyQueries):
         Returns their names. A run from before heartbeats existed (revision 0001) is judged by
         its last update.
         """
-        cutoff = _now() - timedelta(seconds=max_age_s)
+        if not (math.isfinite(max_age_s) and max_age_s >= 0):
+            raise ValueError(f"stale-run age must be a finite number of seconds >= 0, got {max_age_s}")
+        try:
+            cutoff = _now() - timedelta(seconds=max_age_s)
+        except OverflowError:  # older than any datetime: nothing can be that stale
+            return []
         beat = func.coalesce(Run.heartbeat_at, Run.updated_at)
+        stale = select(Run.name).where(Run.status == "running", beat < cutoff).order_by(Run.id)
+        # Look first without the write lock: listing runs while a batch writes should not queue
+        # behind it (or need a writable file) when nothing is stale.
+        with self._read() as s:
+            if s.scalar(stale.limit(1)) is None:
+                return []
         with self._write() as s:
-            names = list(
-                s.scalars(select(Run.name).where(Run.status == "running", beat < cutoff).order_by(Run.id))
-            )
+            names = list(s.scalars(stale))
             if names:
                 s.execute(
                     update(Run).where(Run.name.in_(names)).values(status="interrupted", updated_at=_now())
@@ -661,8 +706,10 @@ class Store(StudyQueries):
 
         One transaction: either every trial, sample and profile row of the call is stored, or
         none is. A trial index the run already has (or one given twice) is refused with nothing
-        written, so a resumed run can never store a trial twice. ``profiles``, if given, become the
-        stored rows of ``profile_set`` (created with ``alpha`` if new).
+        written, so a resumed run can never store a trial twice. So is a trial holding a NaN or
+        infinite number (its duration, modelled time, or any sample's error, budget or times).
+        ``profiles``, if given, become the stored rows of ``profile_set`` (created with ``alpha``
+        if new).
         """
         if profiles is not None and profile_set is None:
             raise ValueError("save_trials: profiles given without a profile_set name")
@@ -670,6 +717,8 @@ class Store(StudyQueries):
         if len(set(indices)) != len(indices):
             twice = sorted({i for i in indices if indices.count(i) > 1})
             raise StoreError(f"trial index {', '.join(map(str, twice))} given twice in one batch")
+        for i, r in batch:
+            _check_finite(i, r)
         profile_rows = _profile_rows(profiles) if profiles is not None else None
         with self._write() as s:
             if s.scalar(select(Run.id).where(Run.id == run_id)) is None:
@@ -718,7 +767,11 @@ class Store(StudyQueries):
                 assert profile_set is not None
                 set_id = _ensure_set(s, profile_set, alpha)
                 _replace_entries(s, set_id, profile_rows)
-            s.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now()))
+            # The heartbeat; a run marked stale (interrupted) while in fact alive is running again.
+            alive = case((Run.status == "interrupted", "running"), else_=Run.status)
+            s.execute(
+                update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now(), status=alive)
+            )
 
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
         ids = list(run_ids)
@@ -812,7 +865,10 @@ class Store(StudyQueries):
             return ProfileTable({(c, d, t): ProcessProfile(q, n) for c, d, t, q, n in rows})
 
     def reset_profiles(self, name: str) -> None:
-        """Forget what the set has learnt (entries and snapshots); runs and samples stay."""
+        """Forget what the set has learnt (entries and snapshots); runs and samples stay.
+
+        A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
+        set's entries must be a replay of."""
         with self._write() as s:
             set_id = _set_id(s, name)
             snaps = select(ProfileSnapshot.id).where(ProfileSnapshot.set_id == set_id)
@@ -820,12 +876,15 @@ class Store(StudyQueries):
             s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.set_id == set_id))
             s.execute(delete(Profile).where(Profile.set_id == set_id))
             s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=_now()))
+            _mark_start(s, set_id, "(reset)", [])
 
     def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
         """Make the set's entries exactly ``profiles`` (creating the set if needed): import."""
         rows = _profile_rows(profiles)
         with self._write() as s:
-            _replace_entries(s, _ensure_set(s, name, alpha), rows)
+            set_id = _ensure_set(s, name, alpha)
+            _replace_entries(s, set_id, rows)
+            _mark_start(s, set_id, "(import)", rows)
 
     def snapshot_profiles(
         self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable
@@ -853,7 +912,7 @@ class Store(StudyQueries):
             snaps = list(
                 s.execute(
                     select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
-                    .where(ProfileSnapshot.set_id == set_id)
+                    .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done >= 0)  # no markers
                     .order_by(ProfileSnapshot.id)
                 )
             )
@@ -924,6 +983,24 @@ def _config_json(config: Mapping[str, Any]) -> str:
         raise StoreError(f"cannot store the configuration as JSON ({exc})") from None
 
 
+def _check_finite(index: int, r: TrialResult) -> None:
+    """Refuse a trial with a NaN or infinite number (NaN would be stored as NULL, inf as inf).
+
+    One sum first (any NaN or inf makes it non-finite), the field by field search only then.
+    """
+    total = r.duration_s + r.modelled_ms + sum(x.error + x.budget_ms + x.modelled_ms + x.wall_ms for x in r.samples)
+    if math.isfinite(total):
+        return
+    fields = [("duration_s", r.duration_s), ("modelled_ms", r.modelled_ms)] + [
+        (f"sample {k} {name}", getattr(x, name))
+        for k, x in enumerate(r.samples)
+        for name in ("error", "budget_ms", "modelled_ms", "wall_ms")
+    ]
+    for name, value in fields:
+        if not math.isfinite(value):
+            raise StoreError(f"trial {index}: {name} is {value!r}: refusing to store a NaN or infinite number")
+
+
 def _trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:
     return {
         "run_id": run_id,
@@ -978,6 +1055,23 @@ def _replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> Non
     s.execute(delete(Profile).where(Profile.set_id == set_id))
     if rows:
         s.execute(insert(Profile.__table__), [{"set_id": set_id, **r} for r in rows])
+
+
+def _mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]]) -> None:
+    """Record that the set starts afresh here (a reset, or an import of ``rows``).
+
+    A *start marker* is a snapshot with no run and a negative ``trials_done``: ``-1 - w``, where
+    ``w`` is the highest sample id stored at that moment, so the set's entries from then on must
+    be ``rows`` plus a replay of the samples after ``w`` of the runs that learn into it (checked
+    by `db check`, delibctl/store/check.py). Markers are left out of :meth:`Store.load_snapshots`
+    and of the reports (they belong to no run).
+    """
+    watermark = s.scalar(select(func.max(Sample.id))) or 0
+    snap = ProfileSnapshot(set_id=set_id, run_id=None, label=label, trials_done=-1 - watermark, created_at=_now())
+    s.add(snap)
+    s.flush()
+    if rows:
+        s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
 
 
 def _run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:

@@ -47,15 +47,25 @@ class Scene:
         sx, sy = start
         dx, dy = direction
         end = (sx + dx * distance, sy + dy * distance)
-        best: pymunk.SegmentQueryInfo | None = None
-        for info in self._space.segment_query(start, end, self._radius, self._filters[mask]):
-            n = info.normal
-            if n.x * dx + n.y * dy >= 0.0:
-                continue  # touching but moving away, or grazing
-            if best is None or info.alpha < best.alpha:
-                best = info
+        shape_filter = self._filters[mask]
+        # Fast path: the engine's nearest hit (one query, one result object). It is the answer
+        # unless the ball is leaving that contact; only then are all hits listed and filtered.
+        # Both walk the same tree in the same order and keep the first least alpha, so the
+        # result is the same hit either way.
+        best: pymunk.SegmentQueryInfo | None = self._space.segment_query_first(start, end, self._radius, shape_filter)
         if best is None:
             return None
+        n = best.normal
+        if n.x * dx + n.y * dy >= 0.0:
+            best = None
+            for info in self._space.segment_query(start, end, self._radius, shape_filter):
+                n = info.normal
+                if n.x * dx + n.y * dy >= 0.0:
+                    continue  # touching but moving away, or grazing
+                if best is None or info.alpha < best.alpha:
+                    best = info
+            if best is None:
+                return None
         a = best.alpha * distance
         n = best.normal
         return Hit(a, (sx + dx * a, sy + dy * a), (n.x, n.y), KIND[best.shape.collision_type])

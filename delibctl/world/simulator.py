@@ -9,6 +9,7 @@ pivot joints), trial ends are collision callbacks, and the sequencing layer acts
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +27,16 @@ KIND = {WALL: "wall", PLAYER: "player", ROBOT: "robot", GOAL: "goal"}
 OBSTACLES = WALL | PLAYER | GOAL
 
 OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
+
+_FILTERS: dict[tuple[int, int], pymunk.ShapeFilter] = {}
+
+
+def _filter(category: int, mask: int) -> pymunk.ShapeFilter:
+    """Shape filters are immutable values: one per (category, mask) for the process."""
+    f = _FILTERS.get((category, mask))
+    if f is None:
+        f = _FILTERS[(category, mask)] = pymunk.ShapeFilter(categories=category, mask=mask)
+    return f
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +59,10 @@ class CollisionEvent:
     normal: Vec
     velocity_before: Vec
     velocity_after: Vec
+
+    def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
+        # Constructor arguments: cheaper to pickle than the dataclass default (docs/performance.md).
+        return (CollisionEvent, (self.step, self.kind, self.normal, self.velocity_before, self.velocity_after))
 
 
 class World:
@@ -85,12 +100,16 @@ class World:
         space.iterations = 10
         self.space = space
         static = space.static_body
+        # Everything is added in one space.add call at the end (pymunk adds the bodies first,
+        # then shapes and constraints in the order given: the same engine state, hash ids and
+        # solver order as adding them one by one, for a fraction of the Python calls).
+        self._adding: list[Any] = []
         self._add_walls(static)
         self._add_goal(static)
         for p in scenario.players:
             shape = pymunk.Circle(static, cfg.player_radius, p)
             self._material(shape, PLAYER, BALL)
-            space.add(shape)
+            self._adding.append(shape)
 
         moment = pymunk.moment_for_circle(cfg.ball_mass, 0, cfg.ball_radius)
         self.ball = pymunk.Body(cfg.ball_mass, moment)
@@ -98,19 +117,21 @@ class World:
         self.ball.velocity = scenario.ball_velocity
         ball_shape = pymunk.Circle(self.ball, cfg.ball_radius)
         ball_shape.elasticity = cfg.restitution
-        ball_shape.friction = 0.0  # no spin, so rebound angles are the mirror law's
+        # friction: pymunk's default 0.0 (no spin, so rebound angles are the mirror law's)
         ball_shape.collision_type = BALL
-        ball_shape.filter = pymunk.ShapeFilter(categories=BALL, mask=WALL | PLAYER | ROBOT | GOAL)
+        ball_shape.filter = _filter(BALL, WALL | PLAYER | ROBOT | GOAL)
         # Rolling resistance: a velocity-only pivot to the ground whose force is capped at
         # m * deceleration decelerates the ball at a constant rate and stops it (in C, per step).
         rolling = pymunk.PivotJoint(static, self.ball, (0, 0), (0, 0))
         rolling.max_bias = 0.0
         rolling.max_force = cfg.ball_mass * cfg.rolling_deceleration
-        space.add(self.ball, ball_shape, rolling)
+        self._adding += (self.ball, ball_shape, rolling)
 
         self.robot: pymunk.Body | None = None
         if with_robot:
             self._add_robot(static, robot_start or guard_position(cfg))
+        space.add(*self._adding)
+        del self._adding
 
         for kind in (WALL, PLAYER, ROBOT):
             space.on_collision(BALL, kind, begin=self._on_begin, post_solve=self._on_post_solve)
@@ -119,9 +140,10 @@ class World:
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
         shape.elasticity = 1.0  # restitution is the product: ball 0.9 x 1.0
-        shape.friction = 0.0
+        # friction stays pymunk's default 0.0 (frictionless: the mirror law); not set, since
+        # every attribute write on a pymunk shape is a Python-level call, once per shape per trial.
         shape.collision_type = category
-        shape.filter = pymunk.ShapeFilter(categories=category, mask=mask)
+        shape.filter = _filter(category, mask)
 
     def _add_walls(self, static: pymunk.Body) -> None:
         w, l, r = self.cfg.field_width, self.cfg.field_length, self.cfg.wall_radius
@@ -130,14 +152,14 @@ class World:
         for a, b in zip(corners, corners[1:] + corners[:1]):
             seg = pymunk.Segment(static, a, b, r)
             self._material(seg, WALL, BALL)
-            self.space.add(seg)
+            self._adding.append(seg)
 
     def _add_goal(self, static: pymunk.Body) -> None:
         x0, y0, x1, y1 = goal_rect(self.cfg)
         box = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
         box.sensor = True
         self._material(box, GOAL, BALL)
-        self.space.add(box)
+        self._adding.append(box)
 
     def _add_robot(self, static: pymunk.Body, start: Vec) -> None:
         cfg = self.cfg
@@ -152,7 +174,7 @@ class World:
         joint = pymunk.PivotJoint(drive, robot, (0, 0), (0, 0))
         joint.max_bias = 0.0
         joint.max_force = cfg.robot_mass * cfg.robot_max_acceleration
-        self.space.add(robot, shape, drive, joint)
+        self._adding += (robot, shape, drive, joint)
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
@@ -230,10 +252,64 @@ class World:
         self.steps += ran
         if self._ended:
             self.outcome = self._ended[0]
-        elif self.ball.velocity.length < self.cfg.stop_speed:
-            self.outcome = "stopped"
-        elif self.steps >= self.limit_steps:
-            self.outcome = "timeout"
+        else:
+            v = self.ball.velocity
+            if math.sqrt(v.x**2 + v.y**2) < self.cfg.stop_speed:  # Vec2d.length, inlined
+                self.outcome = "stopped"
+            elif self.steps >= self.limit_steps:
+                self.outcome = "timeout"
+
+    def advance_controlled(self, n: int, tick_steps: int, control: Callable[[float, Vec], Vec]) -> int:
+        """Step up to ``n`` physics steps under the sequencing layer; returns the steps run.
+
+        Every ``tick_steps`` steps (counted from this call) the goalie's velocity setpoint
+        becomes ``control(t, robot position)``; between ticks only ``space.step`` runs. Exactly
+        what a loop of ``drive(control(...))`` and ``advance(tick_steps)`` does, in one call:
+        the per-tick bookkeeping is what the trial loop pays on top of the engine.
+        """
+        robot = self.robot
+        if self.outcome is not None or robot is None:
+            return 0 if self.outcome is not None else self.advance(n)
+        drive = self._drive
+        step, dt, ended, ball = self.space.step, self.dt, self._ended, self.ball
+        stop, limit = self.cfg.stop_speed, self.limit_steps
+        sqrt = math.sqrt
+        setpoint = self._drive_velocity
+        start = steps = self.steps
+        end = steps + n
+        last = min(end, limit)  # no tick runs past the call's end or the trial's time limit
+        try:
+            while steps < end:
+                # A Vec2d is an (x, y) tuple: handed over as it is (the same two floats).
+                velocity = control(steps * dt, robot.position)
+                if setpoint != velocity:
+                    drive.velocity = velocity
+                    setpoint = velocity
+                k = tick_steps if steps + tick_steps <= last else last - steps
+                ran = k
+                if k > 0:
+                    # The loop variable is the attribute the collision callbacks read.
+                    for self._substep in range(k):
+                        step(dt)
+                        if ended:
+                            ran = self._substep + 1
+                            break
+                    self._substep = 0
+                steps += ran
+                self.steps = steps
+                if ended:
+                    self.outcome = ended[0]
+                    break
+                vx, vy = ball.velocity
+                if sqrt(vx**2 + vy**2) < stop:
+                    self.outcome = "stopped"
+                    break
+                if steps >= limit:
+                    self.outcome = "timeout"
+                    break
+        finally:
+            self._drive_velocity = setpoint
+        return steps - start
 
     # -- the goalie's interface ---------------------------------------------------------
     def observe(self) -> Observation:

@@ -1,0 +1,93 @@
+"""A fingerprint of stored results, to prove an optimisation changed nothing.
+
+Runs a fixed set of small batches through the CLI into a fresh database and hashes every stored
+trial, sample, profile and snapshot entry (all columns but row ids and ``wall_ms``, the real
+compute time, which differs run to run). Run it before and after a change: the digests must be
+identical.
+
+    python benchmarks/results_hash.py [--workers 1] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sqlite3
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+# (label, CLI arguments after --db)
+BATCHES: tuple[tuple[str, list[str]], ...] = (
+    ("evaluate-quantitative", ["evaluate", "--selector", "quantitative", "--runs", "1", "--trials", "30", "--seed", "1"]),
+    ("train", ["train", "--process", "all", "--trials", "12", "--profiles", "p", "--seed", "1", "--config", "{blocks}"]),
+    ("evaluate-coordinated", ["evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "10", "--seed", "1"]),
+    ("evaluate-random", ["evaluate", "--selector", "random", "--runs", "1", "--trials", "10", "--seed", "2"]),
+    ("evaluate-oracle", ["evaluate", "--selector", "oracle", "--runs", "1", "--trials", "6", "--seed", "3"]),
+    ("evaluate-perfect", ["evaluate", "--selector", "perfect", "--runs", "1", "--trials", "6", "--seed", "3"]),
+    ("evaluate-learn", ["evaluate", "--selector", "coordinated", "--profiles", "p", "--learn", "--runs", "1", "--trials", "8", "--seed", "4"]),
+)
+
+QUERIES = {
+    "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
+              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
+    "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
+               "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
+               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
+    "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
+                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
+    "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
+                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
+}
+
+
+def digest_rows(rows: list[tuple]) -> str:  # type: ignore[type-arg]
+    h = hashlib.sha256()
+    for row in rows:
+        h.update(repr(row).encode())  # repr of floats is exact
+    return h.hexdigest()
+
+
+def fingerprint(db: Path, workers: int) -> dict[str, str]:
+    from typer.testing import CliRunner
+
+    from delibctl.cli.app import app
+
+    runner = CliRunner()
+    blocks = db.parent / "blocks.toml"  # a profile snapshot every 6 trials, so snapshots are hashed too
+    blocks.write_text("[experiment]\nblock_trials = 6\n", encoding="utf-8")
+    for label, args in BATCHES:
+        args = [a.replace("{blocks}", str(blocks)) for a in args]
+        res = runner.invoke(app, ["--db", str(db), *args, "--workers", str(workers), "--json"])
+        if res.exit_code != 0:
+            raise SystemExit(f"{label} failed: {res.output}\n{res.exception!r}")
+    con = sqlite3.connect(db)
+    try:
+        out = {name: digest_rows(con.execute(sql).fetchall()) for name, sql in QUERIES.items()}
+        out["counts"] = json.dumps({name: con.execute(f"SELECT count(*) FROM {name}").fetchone()[0]
+                                    for name in ("trials", "samples", "profiles", "snapshot_entries")})
+    finally:
+        con.close()
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        fp = fingerprint(Path(d) / "hash.db", args.workers)
+    if args.json:
+        print(json.dumps(fp, indent=2, sort_keys=True))
+        return
+    for k, v in fp.items():
+        print(f"{k:<10} {v}")
+    print(f"{'all':<10} {hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,627 @@
+"""delibctl's performance targets, each measured beside its baseline in one run (issue 6).
+
+Every figure is a ratio against a baseline measured in the same process (or, for start-up and
+memory, the same kind of fresh process), interleaved, best of the repeats, so a noisy shared
+machine moves both sides together. Prints a table: figure, measured, baseline, ratio, target,
+met. These are benchmarks, not tests: nothing fails on speed.
+
+    python benchmarks/run.py            # the full pass (about 15 minutes on 2 cores)
+    python benchmarks/run.py --quick    # every figure at a small scale (about 2 minutes)
+    python benchmarks/run.py --only trial,store --json out.json
+    python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
+
+Sections (``--only``): trial, study, parallel, store, scale, memory, startup.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import shutil
+import sqlite3
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+SECTIONS = ("trial", "study", "parallel", "store", "scale", "memory", "startup")
+
+
+@dataclass
+class Row:
+    figure: str
+    measured: str
+    baseline: str
+    ratio: float | None
+    target: str
+    met: bool | None
+    note: str = ""
+
+
+ROWS: list[Row] = []
+
+
+def add(figure: str, measured: str, baseline: str, ratio: float | None, target: str, met: bool | None,
+        note: str = "") -> None:
+    ROWS.append(Row(figure, measured, baseline, ratio, target, met, note))
+    mark = {True: "met", False: "NOT MET", None: "-"}[met]
+    r = "-" if ratio is None else f"{ratio:.2f}"
+    print(f"  -> {figure}: {measured} vs {baseline}: {r} (target {target}) {mark}" + (f"  [{note}]" if note else ""),
+          flush=True)
+
+
+# --------------------------------------------------------------------------- shared helpers
+
+
+def invoke(args: list[str]) -> tuple[float, Any]:
+    """Run a delibctl command in this process; (wall seconds, parsed --json output or text)."""
+    from typer.testing import CliRunner
+
+    from delibctl.cli.app import app
+
+    runner = CliRunner()
+    started = time.perf_counter()
+    result = runner.invoke(app, args)
+    wall = time.perf_counter() - started
+    if result.exit_code != 0:
+        raise SystemExit(f"delibctl {' '.join(args)} failed ({result.exit_code}): {result.output}\n{result.exception!r}")
+    try:
+        return wall, json.loads(result.output)
+    except json.JSONDecodeError:
+        return wall, result.output
+
+
+def fresh_store(folder: Path, name: str) -> Path:
+    """An empty database at the schema head (built outside any timing)."""
+    from delibctl.store import Store
+
+    path = folder / name
+    for extra in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+        extra.unlink(missing_ok=True)
+    Store.open(f"sqlite:///{path}", create=True).close()
+    return path
+
+
+def stored_trials(db: Path) -> list[tuple[int, int, int]]:
+    """(seed, steps, extra_steps) of every trial in the database."""
+    con = sqlite3.connect(db)
+    try:
+        return [tuple(r) for r in con.execute("SELECT seed, steps, extra_steps FROM trials ORDER BY id")]  # type: ignore[misc]
+    finally:
+        con.close()
+
+
+def bare_engine_seconds(trials: Iterable[tuple[int, int, int]]) -> float:
+    """Bare ``space.step`` of each trial's scene for the trial's number of steps.
+
+    The World of the trial's seed (goalie parked at its guard position) stepped ``steps`` times,
+    and for oracle/perfect trials the robot-free World stepped ``extra_steps`` times (their
+    forecast). Only the stepping is timed, not building the worlds.
+    """
+    from delibctl import seeding
+    from delibctl.config import DEFAULT
+    from delibctl.world.layout import draw_scenario
+    from delibctl.world.simulator import World
+
+    w = DEFAULT.world
+    dt = w.dt
+    total = 0.0
+    for seed, steps, extra in trials:
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+        for n, robot in ((steps, True), (extra, False)):
+            if n <= 0:
+                continue
+            step = World(w, scenario, with_robot=robot).space.step
+            started = time.perf_counter()
+            for _ in range(n):
+                step(dt)
+            total += time.perf_counter() - started
+    return total
+
+
+def warm_up() -> None:
+    """Import everything and acquire the predictors' knowledge once (start-up, not measured)."""
+    from delibctl.config import DEFAULT
+    from delibctl.experiments.runs import _processes
+
+    _processes(DEFAULT)
+
+
+# --------------------------------------------------------------------------- 1. trial loop
+
+
+def bench_trial(folder: Path, trials: int, repeats: int) -> None:
+    print(f"[trial] evaluate --selector quantitative, {trials} trials, best of {repeats}", flush=True)
+    warm_up()
+    best_eval = best_bare = float("inf")
+    steps = 0
+    reported_ok = True
+    for rep in range(repeats):
+        db = fresh_store(folder, "trial.db")
+        wall, out = invoke(["--db", str(db), "evaluate", "--selector", "quantitative", "--runs", "1", "--trials",
+                            str(trials), "--seed", "1", "--workers", "1", "--json"])
+        rows = stored_trials(db)
+        stored = sum(s + e for _, s, e in rows)
+        reported_ok &= out["physics_steps"] == stored and len(rows) == trials
+        steps = stored
+        bare = bare_engine_seconds(rows)
+        best_eval, best_bare = min(best_eval, wall), min(best_bare, bare)
+        print(f"    repeat {rep + 1}: evaluate {wall:.3f} s, bare space.step {bare:.3f} s ({wall / bare:.2f})", flush=True)
+    ratio = best_eval / best_bare
+    add("evaluate (quantitative, stored) / bare space.step", f"{best_eval:.2f} s", f"{best_bare:.2f} s", ratio,
+        "<= 2.0", ratio <= 2.0, f"{trials} trials, {steps:,} steps, {best_bare / steps * 1e6:.2f} us/step bare")
+    add("evaluate --json physics_steps = stored steps", "yes" if reported_ok else "NO", "-", None, "equal", reported_ok)
+
+
+# --------------------------------------------------------------------------- 2/3. study and parallel
+
+
+def study_config(folder: Path, scale: dict[str, int] | None) -> list[str]:
+    """reproduce arguments for a scaled study (None: the default config, the whole study)."""
+    if scale is None:
+        return []
+    cfg = folder / "study.toml"
+    cfg.write_text(
+        "[experiment]\n" + "".join(f"{k} = {v}\n" for k, v in scale.items()), encoding="utf-8"
+    )
+    return ["--config", str(cfg)]
+
+
+STUDY_PROBE = r"""
+import json, resource, sys, time
+from typer.testing import CliRunner
+from delibctl.cli.app import app
+import delibctl.experiments.study, delibctl.store.storage, scipy.stats  # start-up: imports, not timed
+
+def cpu(who):
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+c0 = cpu(resource.RUSAGE_SELF)
+t0 = time.perf_counter()
+result = CliRunner().invoke(app, json.loads(sys.argv[1]))
+wall = time.perf_counter() - t0
+assert result.exit_code == 0, result.output
+print(json.dumps({"wall": wall, "parent_cpu": cpu(resource.RUSAGE_SELF) - c0,
+                  "workers_cpu": cpu(resource.RUSAGE_CHILDREN), "out": json.loads(result.output)}))
+"""
+
+
+def machine_busy_seconds() -> float:
+    """CPU seconds all processes on the machine have used since boot (/proc/stat), or nan."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    except OSError:
+        return float("nan")
+    ticks = [int(x) for x in fields]
+    idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)
+    return (sum(ticks[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class StudyRun:
+    wall: float  # the command, timed inside its interpreter (start-up excluded)
+    steps: int
+    parent_cpu: float
+    workers_cpu: float
+    foreign_cores: float  # other processes' average CPU use during the run
+    db: Path
+    steps_match: bool  # the reported physics_steps equal the stored trials' steps
+
+
+def run_study(folder: Path, args: list[str], workers: int, tag: str) -> StudyRun:
+    """reproduce in a fresh interpreter, with its own and its workers' CPU time."""
+    db = fresh_store(folder, f"study-{tag}.db")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = ["--db", str(db), "reproduce", *args, "--workers", str(workers), "--json"]
+    busy0, t0 = machine_busy_seconds(), time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", STUDY_PROBE, json.dumps(cmd)], capture_output=True, text=True,
+                          env=env, cwd=ROOT, check=False)
+    busy1, elapsed = machine_busy_seconds(), time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"reproduce failed: {proc.stderr[-2000:]}")
+    data = json.loads(proc.stdout.strip().splitlines()[-1])
+    rows = stored_trials(db)
+    stored = sum(s + e for _, s, e in rows)
+    if data["out"]["physics_steps"] != stored:
+        print(f"    WARNING: reproduce reported {data['out']['physics_steps']} physics steps, the store holds {stored}")
+    ours = data["parent_cpu"] + data["workers_cpu"]
+    foreign = max(0.0, (busy1 - busy0 - ours) / elapsed) if elapsed > 0 else float("nan")
+    return StudyRun(data["wall"], data["out"]["physics_steps"], data["parent_cpu"], data["workers_cpu"], foreign, db,
+                    data["out"]["physics_steps"] == stored)
+
+
+def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parallel: bool, serial: bool) -> None:
+    args = study_config(folder, scale)
+    label = "the default config (whole study)" if scale is None else ", ".join(f"{k}={v}" for k, v in scale.items())
+    print(f"[study] reproduce, {label}; best of {repeats}", flush=True)
+    best: dict[int, StudyRun | None] = {1: None, 2: None}
+    best_bare = float("inf")
+    trials = 0
+    for rep in range(repeats):
+        if serial:
+            r1 = run_study(folder, args, 1, "w1")
+            rows = stored_trials(r1.db)
+            trials = len(rows)
+            bare = bare_engine_seconds(rows)
+            best_bare = min(best_bare, bare)
+            if best[1] is None or r1.wall < best[1].wall:
+                best[1] = r1
+            print(f"    repeat {rep + 1}: reproduce --workers 1 {r1.wall:.2f} s, bare {bare:.2f} s ({r1.wall / bare:.2f}), "
+                  f"{trials} trials, {r1.steps:,} steps; other processes used {r1.foreign_cores:.2f} cores", flush=True)
+        if parallel:
+            r2 = run_study(folder, args, 2, "w2")
+            if best[2] is None or r2.wall < best[2].wall:
+                best[2] = r2
+            print(f"    repeat {rep + 1}: reproduce --workers 2 {r2.wall:.2f} s (parent {r2.parent_cpu:.1f} s CPU, "
+                  f"workers {r2.workers_cpu:.1f} s CPU); other processes used {r2.foreign_cores:.2f} cores", flush=True)
+    scale_note = "whole study" if scale is None else "scaled: " + label
+    s1, s2 = best[1], best[2]
+    if s1 is not None:
+        ratio = s1.wall / best_bare
+        add("reproduce --workers 1 / bare space.step of its steps", f"{s1.wall:.1f} s", f"{best_bare:.1f} s", ratio,
+            "<= 2.5", ratio <= 2.5, f"{scale_note}; {trials} trials, {s1.steps:,} steps")
+        add("reproduce --json physics_steps = stored steps", "yes" if s1.steps_match else "NO", "-", None, "equal",
+            s1.steps_match)
+    if s1 is not None and s2 is not None:
+        speedup = s1.wall / s2.wall
+        cpu_growth = (s2.parent_cpu + s2.workers_cpu) / (s1.parent_cpu + s1.workers_cpu)
+        add("reproduce speed-up, --workers 2 vs 1", f"{s2.wall:.1f} s", f"{s1.wall:.1f} s", speedup, ">= 1.7x",
+            speedup >= 1.7,
+            f"{scale_note}; {os.cpu_count()} cores, other processes busy on {s2.foreign_cores:.2f} of them during "
+            f"the parallel run; parent {s2.parent_cpu:.1f} s CPU, workers {s2.workers_cpu:.1f} s CPU, "
+            f"total CPU x{cpu_growth:.2f} of the serial run's")
+
+
+# --------------------------------------------------------------------------- 4. store
+
+
+def bench_store_rate(folder: Path, trials: int, repeats: int) -> None:
+    import bench_store as bs
+
+    print(f"[store] samples per second: Store.save_trials vs raw sqlite3.executemany, {trials} trials, best of {repeats}",
+          flush=True)
+    rows = bs.make_trials(trials, 60)
+    n = sum(len(r.samples) for _, r in rows)
+    best = {"raw": float("inf"), "store": float("inf")}
+    for _ in range(repeats):
+        for key, fn in (("raw", bs.bench_raw), ("store", bs.bench_store)):
+            with tempfile.TemporaryDirectory(dir=folder) as d:
+                best[key] = min(best[key], fn(Path(d), rows, 10))
+    share = best["raw"] / best["store"]
+    add("Store.save_trials samples/s / raw executemany", f"{n / best['store']:,.0f}/s", f"{n / best['raw']:,.0f}/s",
+        share, ">= 0.50", share >= 0.5, f"{n:,} samples, 10 trials per transaction")
+
+
+def bench_persistence(folder: Path, trials: int, repeats: int) -> None:
+    from delibctl.config import DEFAULT
+    from delibctl.coordination.profiles import ProfileTable
+    from delibctl.experiments.batch import Batch, run_batch
+    from delibctl.experiments.executor import SerialExecutor
+    from delibctl.experiments.runs import RunPlan, evaluate_stream, execute
+    from delibctl.store import Store
+
+    print(f"[store] persistence: run_batch into SQLite vs the same trials without a store, {trials} trials, "
+          f"best of {repeats}", flush=True)
+    warm_up()
+    plan = RunPlan("evaluate", "quantitative", 1, evaluate_stream(0), trials)
+    best = {"with": float("inf"), "without": float("inf")}
+    for rep in range(repeats):
+        db = fresh_store(folder, "persist.db")
+        store = Store.open(f"sqlite:///{db}", create=False)
+        started = time.perf_counter()
+        run_batch(store, Batch(f"persist-{rep}", "evaluate", DEFAULT, (plan,), None, False), SerialExecutor())
+        best["with"] = min(best["with"], time.perf_counter() - started)
+        store.close()
+        started = time.perf_counter()
+        for _ in execute(plan, DEFAULT, ProfileTable(), range(trials), SerialExecutor()):
+            pass
+        best["without"] = min(best["without"], time.perf_counter() - started)
+    extra = best["with"] / best["without"] - 1.0
+    add("persistence cost of evaluate (with store / without - 1)", f"{best['with']:.2f} s", f"{best['without']:.2f} s",
+        extra, "<= 0.10", extra <= 0.10, f"{trials} trials, one worker")
+
+
+# --------------------------------------------------------------------------- 5. scale
+
+
+def build_scale_db(folder: Path, samples: int) -> tuple[Path, str]:
+    """A store with a real (quick) study and ``samples`` samples in all, the rest synthetic.
+
+    The reported study's evaluation batches are filled out to the paper's size (20 runs x 100
+    trials per selector); the remaining samples belong to another, synthetic study of 140 runs,
+    so the commands must find their rows among many others.
+    """
+    from delibctl.config import DEFAULT
+    from delibctl.store import Store
+
+    db = fresh_store(folder, "scale.db")
+    study = "bench"
+    invoke(["--db", str(db), "reproduce", "--quick", "--name", study, "--workers", "1", "--json"])
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    shutil.copy(db, folder / "small.db")  # the same study before the store grows: the baseline
+    arms = [("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
+            ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)]
+    outcomes = ("intercepted", "goal", "stopped")
+    rnd = random.Random(6)
+    store = Store.open(f"sqlite:///{db}", create=False)
+    con = sqlite3.connect(db, isolation_level=None)  # autocommit; fill() runs one transaction
+    con.execute("PRAGMA journal_mode = WAL")
+    con.execute("PRAGMA synchronous = OFF")
+    have = con.execute("SELECT count(*) FROM samples").fetchone()[0]
+    cycles = 20
+
+    def fill(run_id: int, first: int, count: int) -> int:
+        nonlocal have
+        con.execute("BEGIN")
+        trial_rows = [(run_id, first + i, rnd.getrandbits(62), rnd.choice(outcomes), 4.0, 4000, 0, 1200.0, cycles)
+                      for i in range(count)]
+        con.executemany("INSERT INTO trials (run_id, trial_index, seed, outcome, duration_s, steps, extra_steps, "
+                        "modelled_ms, cycles) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", trial_rows)
+        ids = [r[0] for r in con.execute("SELECT id FROM trials WHERE run_id = ? AND trial_index >= ? ORDER BY trial_index",
+                                         (run_id, first))]
+        rows = []
+        for tid in ids:
+            for k in range(cycles):
+                d, t = arms[rnd.randrange(7)]
+                e = rnd.random() * 0.5
+                rows.append((tid, k, rnd.randrange(72), d, t, e, -e, t, 0.05, 0, 1))
+        con.executemany("INSERT INTO samples (trial_id, cycle, problem_class, process, budget_ms, error, reward, "
+                        "modelled_ms, wall_ms, exploration, acted) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
+        con.execute("COMMIT")
+        have += len(rows)
+        return len(rows)
+
+    # 1. the reported study's evaluation batches at the paper's size
+    runs = con.execute("SELECT r.id, r.name, s.name, r.selector FROM runs r JOIN studies s ON s.id = r.study_id "
+                       "WHERE s.name LIKE ?", (f"{study}:exp2:%",)).fetchall()
+    by_batch: dict[str, list[tuple[int, str, str]]] = {}
+    for rid, name, batch, selector in runs:
+        by_batch.setdefault(batch, []).append((rid, name, selector))
+    for batch, members in by_batch.items():
+        selector = members[0][2]
+        for r in range(20):
+            if r < len(members):
+                rid = members[r][0]
+                done = con.execute("SELECT count(*) FROM trials WHERE run_id = ?", (rid,)).fetchone()[0]
+            else:
+                rid = store.create_run(name=f"{batch}/{r + 1:02d}-{selector}", kind="evaluate", selector=selector,
+                                       process=None, profile_set=None, learn=False, config=DEFAULT.to_dict(), seed=1,
+                                       run_index=r + 1, trials_planned=100, study=batch)
+                done = 0
+            fill(rid, done, 100 - done)
+    # 2. another study holding the rest
+    other = "synthetic-other"
+    store.create_study(name=other, config={"synthetic": True}, seed=0)
+    per_run = max(1, (samples - have) // (140 * cycles) + 1)
+    k = 0
+    while have < samples:
+        rid = store.create_run(name=f"{other}/{k + 1:03d}", kind="evaluate", selector=arms[k % 7][0], process=None,
+                               profile_set=None, learn=False, config={"synthetic": True}, seed=0, run_index=k,
+                               trials_planned=per_run, study=other)
+        fill(rid, 0, min(per_run, (samples - have) // cycles + 1))
+        k += 1
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    store.close()
+    return db, study
+
+
+TIMED_CMD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import delibctl.cli.app
+from typer.testing import CliRunner
+for name in sys.argv[2].split(","):
+    if name:
+        __import__(name)
+t1 = time.perf_counter()
+result = CliRunner().invoke(delibctl.cli.app.app, json.loads(sys.argv[1]))
+t2 = time.perf_counter()
+print(json.dumps({"imports": t1 - t0, "work": t2 - t1, "exit": result.exit_code, "out": result.output[-300:]}))
+"""
+
+
+def timed_command(args: list[str], imports: list[str]) -> dict[str, Any]:
+    """The command in a fresh interpreter: its imports (start-up) and then its work, timed apart."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", TIMED_CMD, json.dumps(args), ",".join(imports)],
+                          capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"timed command failed: {proc.stderr}")
+    data: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    if data["exit"] != 0:
+        raise SystemExit(f"delibctl {' '.join(args)} failed: {data['out']}")
+    return data
+
+
+def bench_scale(folder: Path, samples: int, repeats: int) -> None:
+    print(f"[scale] building a store with {samples:,} samples", flush=True)
+    started = time.perf_counter()
+    db, study = build_scale_db(folder, samples)
+    con = sqlite3.connect(db)
+    counts = {t: con.execute(f"SELECT count(*) FROM {t}").fetchone()[0] for t in ("samples", "trials", "runs")}
+    con.close()
+    print(f"    built in {time.perf_counter() - started:.1f} s: {counts}", flush=True)
+    store_mods = ["delibctl.store.storage", "rich.console", "rich.table"]
+    report_mods = store_mods + ["matplotlib.pyplot", "scipy.stats", "PIL.Image", "delibctl.report.build",
+                                "delibctl.experiments.study", "delibctl.trial", "delibctl.report.render"]
+    out = folder / "report"
+    small = folder / "small.db"
+    con = sqlite3.connect(small)
+    small_samples = con.execute("SELECT count(*) FROM samples").fetchone()[0]
+    con.close()
+    commands = [
+        ("profiles show", ["profiles", "show", study], store_mods),
+        ("runs list", ["runs", "list"], store_mods),
+        ("report", ["report", "--study", study, "-o", str(out)], report_mods),
+    ]
+    for label, args, mods in commands:
+        best: dict[str, dict[str, float]] = {}
+        for which, path in (("big", db), ("small", small)):
+            best[which] = {"work": float("inf"), "imports": float("inf")}
+            for _ in range(repeats):
+                data = timed_command(["--db", str(path), *args], mods)
+                best[which] = {k: min(best[which][k], data[k]) for k in best[which]}
+        big, base = best["big"]["work"], best["small"]["work"]
+        add(f"{label} at {counts['samples']:,} samples: work beyond start-up", f"{big:.2f} s",
+            f"{base:.2f} s", big / base, "< 1 s", big < 1.0,
+            f"baseline: the same command on the store before it grew ({small_samples:,} samples); start-up "
+            f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, {counts['trials']:,} trials")
+
+
+# --------------------------------------------------------------------------- 6. memory
+
+
+MEMORY_PROBE = r"""
+import json, resource, sys, tempfile, time
+from typer.testing import CliRunner
+from delibctl.cli.app import app
+trials = int(sys.argv[1])
+with tempfile.TemporaryDirectory() as d:
+    t = time.perf_counter()
+    r = CliRunner().invoke(app, ["--db", d + "/m.db", "evaluate", "--selector", "quantitative", "--runs", "1",
+                                 "--trials", str(trials), "--workers", "1", "--json"])
+    assert r.exit_code == 0, r.output
+    print(json.dumps({"maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                      "seconds": time.perf_counter() - t}))
+"""
+
+
+def bench_memory(small: int, large: int) -> None:
+    print(f"[memory] peak RSS of evaluate, {small:,} vs {large:,} trials (fresh interpreters, one worker)", flush=True)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    peak = {}
+    for n in (small, large):
+        proc = subprocess.run([sys.executable, "-c", MEMORY_PROBE, str(n)], capture_output=True, text=True, env=env,
+                              cwd=ROOT, check=False)
+        if proc.returncode != 0:
+            raise SystemExit(f"memory probe failed: {proc.stderr}")
+        data = json.loads(proc.stdout.strip().splitlines()[-1])
+        peak[n] = data["maxrss_kb"] / 1024
+        print(f"    {n:,} trials: peak {peak[n]:.1f} MB in {data['seconds']:.1f} s", flush=True)
+    growth = peak[large] / peak[small]
+    add(f"evaluate peak memory, {large:,} / {small:,} trials", f"{peak[large]:.1f} MB", f"{peak[small]:.1f} MB", growth,
+        "<= 1.10", growth <= 1.10)
+
+
+# --------------------------------------------------------------------------- 7. start-up
+
+
+def bench_startup(repeats: int) -> None:
+    print(f"[startup] delibctl --help vs python -c 'import typer', median of {repeats}, interleaved", flush=True)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("TYPER_USE_RICH", None)
+    cmds = {
+        "help": [sys.executable, "-m", "delibctl", "--help"],
+        "typer": [sys.executable, "-c", "import typer"],
+    }
+    times: dict[str, list[float]] = {k: [] for k in cmds}
+    for _ in range(repeats):
+        for key, cmd in cmds.items():
+            started = time.perf_counter()
+            subprocess.run(cmd, stdout=subprocess.DEVNULL, env=env, cwd=ROOT, check=True)
+            times[key].append(time.perf_counter() - started)
+    help_t, typer_t = statistics.median(times["help"]), statistics.median(times["typer"])
+    ratio = help_t / typer_t
+    add("delibctl --help / python -c 'import typer'", f"{help_t * 1000:.0f} ms", f"{typer_t * 1000:.0f} ms", ratio,
+        "<= 2.0", ratio <= 2.0)
+    heavy = [m for m in ("numpy", "pymunk", "sqlalchemy", "alembic", "matplotlib", "scipy")
+             if m in loaded_modules(["-m", "delibctl", "--help"], env)]
+    add("heavy modules loaded by --help", ", ".join(heavy) or "none", "-", None, "none", not heavy)
+
+
+def loaded_modules(args: list[str], env: dict[str, str]) -> set[str]:
+    proc = subprocess.run([sys.executable, "-X", "importtime", *args], capture_output=True, text=True, env=env,
+                          cwd=ROOT, check=True)
+    return {line.split("|")[-1].strip().split(".")[0] for line in proc.stderr.splitlines() if "|" in line}
+
+
+# --------------------------------------------------------------------------- main
+
+
+def machine() -> str:
+    import numpy
+    import pymunk
+    import sqlalchemy
+
+    return (f"{os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()}, pymunk {pymunk.version}, "
+            f"numpy {numpy.__version__}, SQLAlchemy {sqlalchemy.__version__}, SQLite {sqlite3.sqlite_version}")
+
+
+def print_table() -> None:
+    print()
+    print(f"{'figure':<58} {'measured':>14} {'baseline':>18} {'ratio':>7} {'target':>9}  met")
+    for r in ROWS:
+        ratio = "-" if r.ratio is None else f"{r.ratio:.2f}"
+        met = {True: "yes", False: "NO", None: "-"}[r.met]
+        print(f"{r.figure:<58} {r.measured:>14} {r.baseline:>18} {ratio:>7} {r.target:>9}  {met}")
+        if r.note:
+            print(f"{'':<4}{r.note}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small scale: every figure in about two minutes")
+    ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections ({', '.join(SECTIONS)})")
+    ap.add_argument("--full-study", action="store_true", help="study/parallel: the default config's whole reproduce")
+    ap.add_argument("--repeats", type=int, default=None, help="override the repeats of every section")
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
+    args = ap.parse_args()
+    wanted = [s.strip() for s in args.only.split(",") if s.strip()]
+    unknown = set(wanted) - set(SECTIONS)
+    if unknown:
+        ap.error(f"unknown sections: {', '.join(sorted(unknown))}")
+    q = args.quick
+
+    def reps(full: int, quick: int) -> int:
+        return args.repeats if args.repeats is not None else (quick if q else full)
+
+    print(f"machine: {machine()}")
+    print(f"scale: {'quick' if q else 'full'}\n", flush=True)
+    folder = Path(tempfile.mkdtemp(prefix="delibctl-bench-"))
+    study_scale = None if args.full_study else (
+        {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 8} if q else
+        {"train_trials": 60, "block_trials": 30, "validation_trials": 10, "runs": 4, "trials": 40})
+    started = time.perf_counter()
+    try:
+        sections: dict[str, Callable[[], None]] = {
+            "trial": lambda: bench_trial(folder, 60 if q else 300, reps(3, 2)),
+            "study": lambda: bench_study(folder, study_scale, reps(2, 1) if not args.full_study else 1,
+                                         parallel="parallel" in wanted, serial=True),
+            "parallel": lambda: None if "study" in wanted else bench_study(
+                folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
+            "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
+                              bench_persistence(folder, 60 if q else 300, reps(3, 2))),
+            "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(2, 1)),
+            "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
+            "startup": lambda: bench_startup(reps(15, 7)),
+        }
+        for name in SECTIONS:
+            if name in wanted:
+                sections[name]()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    print_table()
+    print(f"\n{machine()}; {time.perf_counter() - started:.0f} s in all")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"machine": machine(), "quick": q,
+                                         "rows": [r.__dict__ for r in ROWS]}, indent=2), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()

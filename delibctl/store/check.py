@@ -1,0 +1,336 @@
+"""``delibctl db check``: SQLite's own integrity check, then delibctl's invariants.
+
+What is checked, in order (a failing step stops the ones that need it):
+
+1. **The file.** It is an SQLite file of whole pages (:func:`storage._check_sqlite_file`),
+   ``PRAGMA integrity_check`` says ``ok`` and ``PRAGMA foreign_key_check`` finds no orphan row.
+2. **The schema** is this delibctl's head revision (an older one needs ``db upgrade`` first).
+3. **Numbers.** No NaN (stored as NULL) or infinity in any float column of trials, samples,
+   profiles, snapshot entries or profile sets; every sample's reward is minus its error and its
+   error is not negative.
+4. **Whole trials.** Each trial's samples cover its cycles ``0 .. cycles-1``, exactly one of
+   them acted in each cycle, and there are ``cycles x scored budgets`` of them: a training or
+   validation run scores every budget of its process each cycle (1 for binary, ``max_chain``
+   for the others, from the run's stored config), any other run one arm per cycle.
+5. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
+6. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
+   counts) what the paper's rule gives when the samples of the runs that learn into it
+   (``learn`` true, ``profile_set`` its name) are replayed in insertion order (``Sample.id``),
+   each with its run's alpha (from the run's config; else the set's; else 0.1), starting from
+   the set's last *start marker*: ``profiles reset`` and ``profiles import`` leave one (with the
+   imported entries and the highest sample id then stored), so only later samples count; a set
+   never reset or imported starts empty. Two runs learning into one set at the same time lose
+   each other's updates, and that shows here as a violation. A set reset or imported while a
+   run was learning into it (that run has samples on both sides of the marker) is reported as
+   *not checked* instead. Sets reset or imported by a delibctl older than this check have no
+   marker and are replayed from empty.
+
+Snapshots are only checked for numbers (3). Reads only: nothing is written, except what
+SQLite itself does when opening a database (rolling back a crashed writer's journal).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from collections import Counter
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from sqlalchemy import case, func, select
+
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
+
+_MAX_DOUBLE = "1.7976931348623157e308"
+_FLOAT_COLUMNS = {
+    "trials": ("duration_s", "modelled_ms"),
+    "samples": ("budget_ms", "error", "reward", "modelled_ms", "wall_ms"),
+    "profiles": ("budget_ms", "q"),
+    "snapshot_entries": ("budget_ms", "q"),
+}
+_EXAMPLES = 3  # ids named per violation
+
+
+@dataclass
+class CheckReport:
+    where: str
+    violations: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    checked_sets: list[str] = field(default_factory=list)
+    skipped_sets: list[str] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "database": self.where, "ok": self.ok, "violations": self.violations, "notes": self.notes,
+            "checked_sets": self.checked_sets, "skipped_sets": self.skipped_sets, "counts": self.counts,
+        }
+
+
+def check_database(url: str) -> CheckReport:
+    """Check the database at ``url``; a missing file or a directory is a StoreError (nothing to check)."""
+    from delibctl.store.storage import Store, StoreError, _check_sqlite_file, sqlite_path
+
+    path = sqlite_path(url)
+    report = CheckReport(str(path) if path is not None else url)
+    if path is not None:
+        if path.is_dir():
+            raise StoreError(f"{path} is a directory, not a delibctl database")
+        if not path.exists():
+            raise StoreError(f"no database at {path} (nothing to check)")
+        try:
+            _check_sqlite_file(path)
+        except StoreError as exc:
+            report.violations.append(str(exc))
+            return report
+        if not _sqlite_checks(path, report):
+            return report
+    else:
+        report.notes.append("not an SQLite file: integrity_check skipped")
+    try:
+        store = Store.open(url, create=False)
+    except StoreError as exc:
+        report.violations.append(str(exc))
+        return report
+    try:
+        with store._read() as s:
+            _numbers(s, report)
+            _trials(s, report)
+            _runs(s, report)
+            _profiles(s, report)
+    except StoreError as exc:
+        report.violations.append(str(exc))
+    finally:
+        store.close()
+    return report
+
+
+def _sqlite_checks(path: Any, report: CheckReport) -> bool:
+    try:
+        con = sqlite3.connect(str(path), timeout=10)
+    except sqlite3.Error as exc:
+        report.violations.append(f"cannot open {path} ({exc})")
+        return False
+    try:
+        rows = [r[0] for r in con.execute("PRAGMA integrity_check(20)")]
+        if rows != ["ok"]:
+            report.violations.extend(f"integrity_check: {r}" for r in rows)
+            return False
+        orphans = Counter((t, parent) for t, _rowid, parent, _fk in con.execute("PRAGMA foreign_key_check"))
+        for (table, parent), n in sorted(orphans.items()):
+            report.violations.append(f"{table}: {n} row(s) refer to a missing {parent} row")
+        return True
+    except sqlite3.DatabaseError as exc:
+        report.violations.append(f"{path} is not a delibctl database ({exc})")
+        return False
+    finally:
+        con.close()
+
+
+def _ids(rows: Iterable[Any]) -> str:
+    ids = [str(r[0]) for r in rows]
+    more = "" if len(ids) <= _EXAMPLES else ", ..."
+    return ", ".join(ids[:_EXAMPLES]) + more
+
+
+def _numbers(s: Any, report: CheckReport) -> None:
+    conn = s.connection()
+    for table, columns in _FLOAT_COLUMNS.items():
+        key = "snapshot_id" if table == "snapshot_entries" else "id"
+        for col in columns:
+            rows = conn.exec_driver_sql(
+                f"SELECT {key} FROM {table} WHERE {col} IS NULL OR abs({col}) > {_MAX_DOUBLE} ORDER BY {key}"
+            ).fetchall()
+            if rows:
+                report.violations.append(
+                    f"{table}.{col}: {len(rows)} NaN or infinite value(s) ({key} {_ids(rows)})"
+                )
+    rows = conn.exec_driver_sql(
+        f"SELECT id FROM profile_sets WHERE alpha IS NOT NULL AND abs(alpha) > {_MAX_DOUBLE}"
+    ).fetchall()
+    if rows:
+        report.violations.append(f"profile_sets.alpha: {len(rows)} infinite value(s) (id {_ids(rows)})")
+    rows = conn.exec_driver_sql("SELECT id FROM samples WHERE error < 0 ORDER BY id").fetchall()
+    if rows:
+        report.violations.append(f"samples.error: {len(rows)} negative prediction error(s) (id {_ids(rows)})")
+    rows = conn.exec_driver_sql("SELECT id FROM samples WHERE reward != -error ORDER BY id").fetchall()
+    if rows:
+        report.violations.append(f"samples.reward: {len(rows)} reward(s) that are not minus the error (id {_ids(rows)})")
+
+
+def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> int | None:
+    """Samples per cycle a run's trials must have; None when the stored config cannot say."""
+    if run_kind not in ("train", "validate"):
+        return 1
+    try:
+        from delibctl.config import from_mapping
+        from delibctl.deliberation.base import DeliberativeProcess
+        from delibctl.deliberation.binary import BinaryProcess
+
+        data = json.loads(config_json)
+        cfg = from_mapping(data.get("config", data) if isinstance(data, dict) else {})
+    except (ValueError, TypeError, AttributeError):
+        return None
+    if process == "binary":
+        return len(BinaryProcess(cfg.world, cfg.processes).links)
+    if process in ("qualitative", "quantitative"):
+        return len(DeliberativeProcess(cfg.world, cfg.processes).links)
+    return None
+
+
+def _trials(s: Any, report: CheckReport) -> None:
+    per_cycle: dict[int, int | None] = {}
+    runs = s.execute(select(Run.id, Run.kind, Run.process, Run.selector, Run.config_json)).all()
+    for rid, kind, process, selector, config_json in runs:
+        per_cycle[rid] = _scored_per_cycle(kind, process or selector, config_json)
+    stats = (
+        select(
+            Sample.trial_id,
+            func.count(Sample.id).label("n"),
+            func.count(func.distinct(Sample.cycle)).label("distinct"),
+            func.min(Sample.cycle).label("lo"),
+            func.max(Sample.cycle).label("hi"),
+            func.sum(case((Sample.acted.is_(True), 1), else_=0)).label("acted"),
+        )
+        .group_by(Sample.trial_id)
+        .subquery()
+    )
+    rows = s.execute(
+        select(Trial.id, Trial.run_id, Trial.trial_index, Trial.cycles,
+               func.coalesce(stats.c.n, 0), func.coalesce(stats.c.distinct, 0),
+               stats.c.lo, stats.c.hi, func.coalesce(stats.c.acted, 0))
+        .outerjoin(stats, stats.c.trial_id == Trial.id)
+        .order_by(Trial.id)
+    ).all()
+    report.counts["trials"] = len(rows)
+    report.counts["samples"] = int(sum(r[4] for r in rows))
+    bad: dict[str, list[str]] = {}
+    for tid, rid, index, cycles, n, distinct, lo, hi, acted in rows:
+        k = per_cycle.get(rid)
+        where = f"run {rid} trial {index}"
+        if cycles < 0:
+            bad.setdefault("a negative cycle count", []).append(where)
+            continue
+        if k is not None and n != cycles * k:
+            bad.setdefault(f"samples != cycles x {k} scored budget(s)", []).append(f"{where} ({n} for {cycles} cycles)")
+        elif k is None and cycles and n % cycles:
+            bad.setdefault("samples not a whole number per cycle", []).append(f"{where} ({n} for {cycles} cycles)")
+        if distinct != cycles or (cycles and (lo != 0 or hi != cycles - 1)):
+            bad.setdefault("samples do not cover cycles 0..cycles-1", []).append(where)
+        if acted != cycles:
+            bad.setdefault("not exactly one acting sample per cycle", []).append(f"{where} ({acted} for {cycles} cycles)")
+    for reason, wheres in bad.items():
+        more = "" if len(wheres) <= _EXAMPLES else f", ... ({len(wheres)} trials)"
+        report.violations.append(f"trials: {reason}: {', '.join(wheres[:_EXAMPLES])}{more}")
+
+
+def _runs(s: Any, report: CheckReport) -> None:
+    rows = s.execute(
+        select(Run.id, Run.name, Run.status, Run.trials_planned,
+               func.count(Trial.id), func.min(Trial.trial_index), func.max(Trial.trial_index))
+        .outerjoin(Trial, Trial.run_id == Run.id)
+        .group_by(Run.id)
+        .order_by(Run.id)
+    ).all()
+    report.counts["runs"] = len(rows)
+    for rid, name, status, planned, done, lo, hi in rows:
+        if done and (lo < 0 or hi >= planned):
+            report.violations.append(f"run {name!r}: trial index outside 0..{planned - 1} (have {lo}..{hi})")
+        if status == "completed" and done != planned:
+            report.violations.append(f"run {name!r}: completed with {done} of its {planned} trials")
+        if status == "running":
+            report.notes.append(f"run {name!r} is marked running (a live process, or one that died: see `runs list`)")
+
+
+def _alpha_of(config_json: str, set_alpha: float | None) -> float:
+    try:
+        data = json.loads(config_json)
+        cfg = data.get("config", data)
+        value = cfg["learning"]["alpha"]
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            return float(value)
+    except (ValueError, TypeError, KeyError, AttributeError):
+        pass
+    return set_alpha if set_alpha is not None and math.isfinite(set_alpha) else 0.1
+
+
+def _profiles(s: Any, report: CheckReport) -> None:
+    sets = s.execute(select(ProfileSet.id, ProfileSet.name, ProfileSet.alpha).order_by(ProfileSet.name)).all()
+    for set_id, name, set_alpha in sets:
+        stored = {
+            (c, d, t): (q, n)
+            for c, d, t, q, n in s.execute(
+                select(Profile.problem_class, Profile.process, Profile.budget_ms, Profile.q, Profile.count)
+                .where(Profile.set_id == set_id)
+            )
+        }
+        # Where the set last started afresh: its latest reset or import marker, else empty.
+        base = ProfileTable()
+        watermark, origin = 0, "it was created"
+        marker = s.execute(
+            select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
+            .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done < 0)
+            .order_by(ProfileSnapshot.id.desc()).limit(1)
+        ).first()
+        if marker is not None:
+            watermark, origin = -1 - marker.trials_done, f"its last {marker.label.strip('()')}"
+            base = ProfileTable({
+                (c, d, t): ProcessProfile(q, n)
+                for c, d, t, q, n in s.execute(
+                    select(SnapshotEntry.problem_class, SnapshotEntry.process, SnapshotEntry.budget_ms,
+                           SnapshotEntry.q, SnapshotEntry.count).where(SnapshotEntry.snapshot_id == marker.id)
+                )
+            })
+        runs = dict(
+            s.execute(select(Run.id, Run.config_json).where(Run.learn.is_(True), Run.profile_set == name)).all()
+        )
+        alphas = {rid: _alpha_of(cfg, set_alpha) for rid, cfg in runs.items()}
+        if runs:
+            straddling = s.scalars(
+                select(Trial.run_id).join(Sample, Sample.trial_id == Trial.id)
+                .where(Trial.run_id.in_(list(runs)))
+                .group_by(Trial.run_id)
+                .having(func.min(Sample.id) <= watermark, func.max(Sample.id) > watermark)
+            ).all()
+            if straddling:
+                report.skipped_sets.append(name)
+                report.notes.append(
+                    f"profile set {name!r} not checked: {origin} happened while run {straddling[0]} was learning into it"
+                )
+                continue
+        replay = base.copy()
+        try:
+            if runs:
+                q = (
+                    select(Trial.run_id, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
+                    .join(Trial, Trial.id == Sample.trial_id)
+                    .where(Trial.run_id.in_(list(runs)), Sample.id > watermark)
+                    .order_by(Sample.id)
+                )
+                for rid, c, d, t, e in s.execute(q):
+                    replay.learn(c, d, t, e, alphas[rid])
+        except ValueError as exc:
+            report.violations.append(f"profile set {name!r}: its samples cannot be replayed ({exc})")
+            continue
+        want = {k: (p.q, p.count) for k, p in replay}
+        wrong = sorted(k for k in set(stored) | set(want) if stored.get(k) != want.get(k))
+        if wrong:
+            c, d, t = wrong[0]
+            got, exp = stored.get(wrong[0]), want.get(wrong[0])
+            show = lambda v: "none" if v is None else f"Q {v[0]!r} after {v[1]} samples"  # noqa: E731
+            report.violations.append(
+                f"profile set {name!r}: {len(wrong)} entr{'y differs' if len(wrong) == 1 else 'ies differ'} from a replay of "
+                f"its runs' samples since {origin} (first: class {c} {d} {t:g} ms: stored {show(got)}, "
+                f"replay {show(exp)})"
+            )
+        else:
+            report.checked_sets.append(name)
+    report.counts["profile_sets"] = len(sets)
+    report.counts["profile_sets_checked"] = len(report.checked_sets)

@@ -1,0 +1,221 @@
+"""The fast paths of issue 6 compute exactly what the straightforward code they replaced did.
+
+Each optimisation in docs/performance.md keeps results bit-identical; these tests hold each one
+against a reference written the plain way (the code as it was), on many random inputs.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import random
+
+import numpy as np
+import pytest
+
+from delibctl import seeding
+from delibctl.config import DEFAULT
+from delibctl.coordination.selectors import FixedSelector
+from delibctl.deliberation import build_processes
+from delibctl.deliberation.base import InterceptionPlan, defence_box
+from delibctl.deliberation.qualitative import signs
+from delibctl.sequencing import BRAKE_MARGIN, Sequencer
+from delibctl.trial import run_trial
+from delibctl.world.layout import draw_scenario
+from delibctl.world.scene import Hit, Scene
+from delibctl.world.simulator import KIND, OBSTACLES, Observation, World
+
+W = DEFAULT.world
+
+
+@pytest.fixture(scope="module")
+def processes():
+    return build_processes(DEFAULT)
+
+
+def random_rays(n: int, seed: int):
+    rnd = random.Random(seed)
+    for _ in range(n):
+        a = rnd.uniform(-math.pi, math.pi)
+        yield (rnd.uniform(0.05, 3.95), rnd.uniform(0.05, 4.95)), (math.cos(a), math.sin(a)), rnd.uniform(0.0, 25.0)
+
+
+def scenes(n: int):
+    for k in range(n):
+        world = World(W, draw_scenario(W, k, seeding.rng(k, 0)))
+        yield world, Scene(world.space, W.ball_radius)
+
+
+def reference_first_hit(scene: Scene, start, direction, distance, mask=OBSTACLES):
+    """Scene.first_hit as it was: every hit listed, the leaving ones skipped, the least alpha."""
+    if distance <= 0:
+        return None
+    sx, sy = start
+    dx, dy = direction
+    end = (sx + dx * distance, sy + dy * distance)
+    best = None
+    for info in scene._space.segment_query(start, end, scene._radius, scene._filters[mask]):
+        n = info.normal
+        if n.x * dx + n.y * dy >= 0.0:
+            continue
+        if best is None or info.alpha < best.alpha:
+            best = info
+    if best is None:
+        return None
+    a = best.alpha * distance
+    return Hit(a, (sx + dx * a, sy + dy * a), (best.normal.x, best.normal.y), KIND[best.shape.collision_type])
+
+
+def test_first_hit_equals_the_full_scan():
+    checked = 0
+    for _, scene in scenes(20):
+        for start, direction, distance in random_rays(200, checked):
+            for mask in scene._filters:
+                assert scene.first_hit(start, direction, distance, mask) == reference_first_hit(
+                    scene, start, direction, distance, mask)
+                checked += 1
+        # starting on a surface and leaving it: the fast path must fall back to the full scan
+        hit = scene.first_hit((2.0, 2.5), (0.0, -1.0), 10.0, OBSTACLES)
+        if hit is not None:
+            back = hit.normal  # away from the obstacle the ball is touching
+            assert scene.first_hit(hit.centre, back, 5.0) == reference_first_hit(scene, hit.centre, back, 5.0)
+    assert checked > 10_000
+
+
+def test_chain_samples_in_box_equal_the_filtered_samples(processes):
+    box = defence_box(W)
+    x0, x1, y0, y1 = box
+    rnd = random.Random(3)
+    for world, scene in scenes(30):
+        for _ in range(4):
+            a, speed = rnd.uniform(-math.pi, math.pi), rnd.uniform(0.3, 8.0)
+            obs = Observation(0.0, (rnd.uniform(0.1, 3.9), rnd.uniform(0.35, 4.9)),
+                              (speed * math.cos(a), speed * math.sin(a)), (2.0, 0.45), (0.0, 0.0))
+            for proc in processes.values():
+                chain = proc.chain(scene, obs, max(proc.links))
+                for spacing in (0.05, 0.013, 0.7):
+                    want = [s for s in chain.samples(spacing) if y0 <= s[2] <= y1 and x0 <= s[1] <= x1]
+                    assert list(chain.samples_in(spacing, box)) == want
+
+
+def reference_qualitative(proc, velocity, normal):
+    """QualitativeProcess.respond as it was: the sign calculus in numpy, every query."""
+    key = signs(np.array([[*velocity], [*normal]]), proc._deadband).reshape(4)
+    distance = (proc._keys != key).sum(axis=1)
+    match = np.flatnonzero(distance == distance.min())
+    outcomes = proc._outcomes[match]
+    uniq, first, counts = np.unique(outcomes, axis=0, return_index=True, return_counts=True)
+    best = max(range(len(uniq)), key=lambda i: (counts[i], -first[i]))
+    sx, sy = int(uniq[best][0]), int(uniq[best][1])
+    ratio = float(proc._ratio[match][(outcomes == uniq[best]).all(axis=1)].mean())
+    vx, vy = abs(velocity[0]) * sx, abs(velocity[1]) * sy
+    norm = math.hypot(vx, vy)
+    speed = math.hypot(*velocity) * ratio
+    if norm < 1e-12:
+        return (0.0, 0.0)
+    return (vx / norm * speed, vy / norm * speed)
+
+
+def reference_quantitative(proc, velocity, normal):
+    """QuantitativeProcess.respond as it was: row-wise squared distances in numpy."""
+    q = np.array([velocity[0] / 8.0, velocity[1] / 8.0, normal[0], normal[1]])
+    i = int(np.argmin(((proc._features - q) ** 2).sum(axis=1)))
+    nx, ny = normal
+    tx, ty = -ny, nx
+    vn = velocity[0] * nx + velocity[1] * ny
+    vt = velocity[0] * tx + velocity[1] * ty
+    on, ot = -float(proc._e_normal[i]) * vn, float(proc._e_tangent[i]) * vt
+    return (on * nx + ot * tx, on * ny + ot * ty)
+
+
+def queries(n: int, seed: int):
+    rnd = random.Random(seed)
+    edge = [0.0, -0.0, 1e-300, 0.2, -0.2, 1.0, -1.0, 5.0, 0.19999999999999998]
+    for _ in range(n):
+        if rnd.random() < 0.3:
+            yield (rnd.choice(edge) * rnd.choice((1, 3, 7)), rnd.choice(edge)), (rnd.choice(edge), rnd.choice(edge))
+        else:
+            a, b, s = rnd.uniform(-math.pi, math.pi), rnd.uniform(-math.pi, math.pi), rnd.uniform(0.0, 8.0)
+            yield (s * math.cos(a), s * math.sin(a)), (math.cos(b), math.sin(b))
+
+
+def test_qualitative_memo_answers_as_the_sign_calculus(processes):
+    proc = processes["qualitative"]
+    for velocity, normal in queries(5000, 1):
+        assert proc._key(velocity, normal) == tuple(
+            int(x) for x in signs(np.array([[*velocity], [*normal]]), proc._deadband).reshape(4))
+        assert proc.respond(velocity, normal, "wall") == reference_qualitative(proc, velocity, normal)
+
+
+def test_quantitative_columns_find_the_same_case(processes):
+    proc = processes["quantitative"]
+    for velocity, normal in queries(5000, 2):
+        assert proc.respond(velocity, normal, "wall") == reference_quantitative(proc, velocity, normal)
+
+
+def reference_tick(seq: Sequencer, t, position):
+    """Sequencer.tick's setpoint law as it was (min/max and a helper per edge)."""
+    def cap(v, p, bounds, a):
+        if v > 0:
+            return min(v, BRAKE_MARGIN * math.sqrt(2 * a * max(bounds[1] - p, 0.0)))
+        if v < 0:
+            return max(v, -BRAKE_MARGIN * math.sqrt(2 * a * max(p - bounds[0], 0.0)))
+        return v
+
+    target = seq.plan.target if seq.plan is not None else seq.guard
+    tx = min(max(target[0], seq._x[0]), seq._x[1])
+    ty = min(max(target[1], seq._y[0]), seq._y[1])
+    px, py = position
+    dx, dy = tx - px, ty - py
+    d = math.hypot(dx, dy)
+    a, vmax = seq.cfg.robot_max_acceleration, seq.cfg.robot_max_speed
+    if d < 1e-4:
+        return (0.0, 0.0)
+    speed = min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
+    vx, vy = dx / d * speed, dy / d * speed
+    return (cap(vx, px, seq._x, a), cap(vy, py, seq._y, a))
+
+
+def test_tick_setpoints_equal_the_plain_law():
+    rnd = random.Random(4)
+    for _ in range(20_000):
+        seq = Sequencer(W)
+        if rnd.random() < 0.8:
+            target = (rnd.uniform(-0.5, 4.5), rnd.uniform(-0.5, 5.5)) if rnd.random() < 0.9 else (2.0, 0.45)
+            seq.plan = InterceptionPlan(target, 100.0)
+        position = (rnd.uniform(0.0, 4.0), rnd.uniform(0.0, 5.0))
+        if rnd.random() < 0.05:
+            position = seq.plan.target if seq.plan is not None else seq.guard
+        want = reference_tick(seq, 1.0, position)
+        assert seq.tick(1.0, position) == want
+
+
+def test_controlled_advance_equals_the_tick_loop(processes):
+    """World.advance_controlled against drive() + advance(tick) per tick, on whole trials."""
+    tick = int(round(W.control_period / W.dt))
+    for seed in range(12):
+        scenario = draw_scenario(W, seed, seeding.rng(seed, 0))
+        fast, slow = World(W, scenario), World(W, scenario)
+        seq_fast, seq_slow = Sequencer(W), Sequencer(W)
+        plan = InterceptionPlan((1.0 + seed * 0.2, 0.6), 1.0 + seed * 0.1)
+        for s in (seq_fast, seq_slow):
+            s.submit(plan, 0.05)
+        while not fast.done:
+            fast.advance_controlled(200, tick, seq_fast.tick)
+            end = slow.steps + 200
+            while slow.steps < end and not slow.done:
+                p = slow.robot.position
+                slow.drive(seq_slow.tick(slow.t, (p.x, p.y)))
+                slow.advance(min(tick, end - slow.steps))
+            assert (fast.steps, fast.outcome, fast.ball_state()) == (slow.steps, slow.outcome, slow.ball_state())
+            assert tuple(fast.robot.position) == tuple(slow.robot.position)
+        assert slow.done and fast.events == slow.events
+
+
+def test_trial_results_survive_pickling(processes):
+    for i in range(5):
+        result = run_trial(DEFAULT, seeding.trial_seed(1, 1, i), FixedSelector("quantitative", 100.0), processes,
+                           score_all_budgets=True)
+        back = pickle.loads(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+        assert back == result and back.scenario == result.scenario
+        assert type(back.samples[0]) is type(result.samples[0]) and back.samples[0].reward == result.samples[0].reward

@@ -1,0 +1,426 @@
+"""Crash safety, stale runs, concurrent writers and upgrades, with real delibctl processes.
+
+The default run kills a handful of processes; ``pytest -m slow`` kills many more (see
+docs/fault-suite.md for the counts of the last full run). Set ``DELIBCTL_FAULT_REPORT=path``
+to have the counts added to a JSON file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import subprocess
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from faultlib import (
+    Proc,
+    Scenario,
+    Tally,
+    at_revision,
+    check_after_kill,
+    cli_env,
+    command,
+    copy_db,
+    crash_and_resume,
+    fill_revision_0001,
+    integrity,
+    record,
+    results,
+    revision,
+    run_cli,
+    stored_trials,
+    table_digest,
+    url_of,
+    wait_for,
+)
+
+from delibctl.store import head_revision
+from delibctl.store.check import check_database
+
+SEED = int(os.environ.get("DELIBCTL_FAULT_SEED", "20240605"))
+
+TRAIN = Scenario(
+    "train",
+    ["train", "--process", "all", "--trials", "4", "--profiles", "fault-p", "--seed", "2", "--name", "ft",
+     "--workers", "1", "--json"],
+    ["train", "--resume", "ft", "--workers", "1", "--json"],
+    study="ft", profile_sets=("fault-p",), trials=12,
+)
+EVALUATE = Scenario(
+    "evaluate --learn",
+    ["evaluate", "--selector", "coordinated", "--learn", "--profiles", "fault-e", "--runs", "2", "--trials", "4",
+     "--seed", "3", "--name", "fe", "--workers", "1", "--json"],
+    ["evaluate", "--resume", "fe", "--workers", "1", "--json"],
+    study="fe", profile_sets=("fault-e",), trials=8,
+)
+EVALUATE_RANDOM = Scenario(
+    "evaluate random",
+    ["evaluate", "--selector", "random", "--runs", "3", "--trials", "3", "--seed", "4", "--name", "fr",
+     "--workers", "1", "--json"],
+    ["evaluate", "--resume", "fr", "--workers", "1", "--json"],
+    study="fr", trials=9,
+)
+REPRODUCE = Scenario(
+    "reproduce --quick",
+    ["reproduce", "--quick", "--seed", "4", "--name", "fq", "--workers", "1", "--json"],
+    ["reproduce", "--quick", "--seed", "4", "--name", "fq", "--resume", "--workers", "1", "--json"],
+    study="fq:exp1", profile_sets=("fq",), trials=118,
+)
+
+
+# --------------------------------------------------------------------------- references
+
+
+class References:
+    """Uninterrupted runs of each scenario, started in the background when first asked for."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.procs: dict[str, tuple[Path, subprocess.Popen[str]]] = {}
+
+    def start(self, scenario: Scenario) -> Callable[[], Path]:
+        if scenario.label not in self.procs:
+            db = self.root / f"ref-{len(self.procs)}.db"
+            popen = subprocess.Popen(command(db, *scenario.fresh), stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE, text=True, env=cli_env(), cwd=self.root)
+            self.procs[scenario.label] = (db, popen)
+
+        def wait() -> Path:
+            db, popen = self.procs[scenario.label]
+            _, err = popen.communicate(timeout=600)
+            assert popen.returncode == 0, err
+            return db
+
+        return wait
+
+
+@pytest.fixture(scope="session")
+def references(tmp_path_factory: pytest.TempPathFactory) -> References:
+    return References(tmp_path_factory.mktemp("references"))
+
+
+def crash_suite(tmp_path: Path, references: References, scenario: Scenario, kills: int, seed: int) -> None:
+    reference = references.start(scenario)
+    rng = random.Random(seed)
+    tally = crash_and_resume(tmp_path / "crash.db", scenario, kills, rng, reference)
+    print(f"\n{scenario.label}:", *tally.log, sep="\n  ")
+    record(kills_survived=tally.kills if not tally.problems else 0, kills=tally.kills,
+           trials_reported_saved=tally.reported_saved, samples_lost=tally.samples_lost,
+           files_corrupted=tally.corrupted, resumed_to_identical=tally.completions if not tally.problems else 0,
+           **{f"kills_{m.replace(' ', '_').replace('-', '_')}": n for m, n in tally.modes.items()})
+    assert not tally.problems, "\n".join(tally.problems)
+    assert tally.kills >= kills and tally.corrupted == 0 and tally.samples_lost == 0
+
+
+# --------------------------------------------------------------------------- kills
+
+
+def test_train_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
+    crash_suite(tmp_path, references, TRAIN, 4, SEED)
+
+
+def test_evaluate_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
+    crash_suite(tmp_path, references, EVALUATE, 3, SEED + 1)
+
+
+def test_reproduce_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
+    crash_suite(tmp_path, references, REPRODUCE, 2, SEED + 2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "scenario, kills", [(TRAIN, 20), (EVALUATE, 12), (EVALUATE_RANDOM, 8), (REPRODUCE, 8)], ids=lambda x: getattr(x, "label", x)
+)
+def test_many_kills(tmp_path: Path, references: References, scenario: Scenario, kills: int) -> None:
+    crash_suite(tmp_path, references, scenario, kills, SEED + 100 + kills)
+
+
+# --------------------------------------------------------------------------- db upgrade under kills
+
+
+@pytest.fixture(scope="session")
+def revision_0001(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, int], float]:
+    """A revision-0001 store big enough that an upgrade takes a while, and one timed upgrade."""
+    root = tmp_path_factory.mktemp("rev1")
+    pristine = root / "rev1.db"
+    at_revision(pristine, "0001")
+    counts = fill_revision_0001(pristine, trials=2500, cycles=60)
+    timed = root / "timed.db"
+    copy_db(pristine, timed)
+    started = time.monotonic()
+    done = run_cli(timed, "db", "upgrade")
+    elapsed = time.monotonic() - started
+    assert done.returncode == 0, done.stderr
+    assert revision(timed) == head_revision() and table_digest(timed) == table_digest(pristine)
+    report = check_database(url_of(timed))
+    assert report.ok and report.checked_sets == ["old"], report.violations
+    return pristine, counts, elapsed
+
+
+def upgrade_kills(tmp_path: Path, revision_0001: tuple[Path, dict[str, int], float], kills: int, seed: int) -> None:
+    pristine, _, elapsed = revision_0001
+    want = table_digest(pristine)
+    rng = random.Random(seed)
+    problems: list[str] = []
+    landed = corrupted = 0
+    for i in range(kills):
+        work = tmp_path / f"up{i}.db"
+        copy_db(pristine, work)
+        proc = Proc(work, ["db", "upgrade"])
+        mode = ("any moment", "during the backup", "during the migration")[i % 3]
+        if mode == "any moment":
+            time.sleep(rng.uniform(0.0, elapsed))
+        elif mode == "during the backup":
+            wait_for(lambda: any(work.parent.glob(work.name + ".bak-*.partial")) or not proc.alive(), 30)
+            time.sleep(rng.uniform(0.0, 0.03))
+        else:
+            wait_for(lambda: any(p for p in work.parent.glob(work.name + ".bak-*") if ".partial" not in p.name)
+                     or not proc.alive(), 30)
+            time.sleep(rng.uniform(0.0, 0.2))
+        if not proc.kill():
+            continue
+        landed += 1
+        state = integrity(work)
+        if state != "ok":
+            corrupted += 1
+            problems.append(f"kill {i} ({mode}): integrity_check: {state}")
+            continue
+        # Every revision runs in the one transaction: the store is at 0001 or at head, nothing between.
+        if revision(work) not in ("0001", head_revision()) or table_digest(work) != want:
+            problems.append(f"kill {i} ({mode}): at revision {revision(work)}, data kept: {table_digest(work) == want}")
+        for backup in work.parent.glob(work.name + ".bak-*"):
+            if ".partial" in backup.name:
+                continue  # never renamed into place: not a backup
+            if integrity(backup) != "ok" or revision(backup) != "0001" or table_digest(backup) != want:
+                corrupted += 1
+                problems.append(f"kill {i} ({mode}): backup {backup.name} is not the whole revision-0001 store")
+        again = run_cli(work, "db", "upgrade")
+        if again.returncode != 0 or revision(work) != head_revision() or table_digest(work) != want:
+            problems.append(f"kill {i} ({mode}): the upgrade after the kill: {again.returncode} {again.stderr.strip()}")
+        report = check_database(url_of(work))
+        if not report.ok:
+            problems.append(f"kill {i} ({mode}): db check after upgrading: {report.violations}")
+        if list(work.parent.glob(work.name + ".bak-*.partial*")):
+            problems.append(f"kill {i} ({mode}): a .partial backup was left after a finished upgrade")
+        for f in work.parent.glob(work.name + "*"):
+            f.unlink()
+    record(kills_survived=landed if not problems else 0, kills=landed, upgrade_kills=landed,
+           files_corrupted=corrupted)
+    assert not problems, "\n".join(problems)
+    assert landed >= kills // 2, f"only {landed} of {kills} kills landed before the upgrade finished"
+
+
+def test_db_upgrade_survives_kills(tmp_path: Path, revision_0001: tuple[Path, dict[str, int], float]) -> None:
+    upgrade_kills(tmp_path, revision_0001, 3, SEED + 3)
+
+
+@pytest.mark.slow
+def test_db_upgrade_survives_many_kills(tmp_path: Path, revision_0001: tuple[Path, dict[str, int], float]) -> None:
+    upgrade_kills(tmp_path, revision_0001, 15, SEED + 4)
+
+
+# --------------------------------------------------------------------------- stale runs
+
+
+def runs_by_name(db: Path, stale_s: str | None) -> dict[str, str]:
+    env = cli_env() if stale_s is None else cli_env(DELIBCTL_STALE_S=stale_s)
+    listed = run_cli(db, "runs", "list", "--json", env=env)
+    assert listed.returncode == 0, listed.stderr
+    return {r["name"]: r["status"] for r in json.loads(listed.stdout)}
+
+
+def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path: Path) -> None:
+    db = tmp_path / "stale.db"
+    proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"])
+    assert proc.wait_saved(1, 120), proc.stderr
+    assert proc.kill()
+    tally = Tally()
+    check_after_kill(db, proc, Scenario("stale", [], [], "st", ("s",)), tally)
+    assert not tally.problems, tally.problems
+    assert runs_by_name(db, None) == {"st": "running"}  # the default 120 s have not passed
+    shown = run_cli(db, "runs", "show", "st", "--json", env=cli_env(DELIBCTL_STALE_S="0.5"))
+    assert shown.returncode == 0 and json.loads(shown.stdout)["status"] in ("running", "interrupted")
+    time.sleep(0.6)
+    assert runs_by_name(db, "0.5") == {"st": "interrupted"}
+    bad = run_cli(db, "runs", "list", env=cli_env(DELIBCTL_STALE_S="soon"))
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        "error: DELIBCTL_STALE_S: expected a number of seconds, got 'soon'"]
+    resumed = run_cli(db, "train", "--resume", "st", "--workers", "1", "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    assert runs_by_name(db, "0") == {"st": "completed"}
+    assert stored_trials(db) == {1: [0, 1, 2, 3]}
+    assert check_database(url_of(db)).checked_sets == ["s"]
+    record(kills_survived=1, kills=1)
+
+
+def test_a_live_run_marked_stale_is_running_again_at_its_next_commit(tmp_path: Path) -> None:
+    from delibctl.config import DEFAULT
+    from delibctl.store import Store
+    from delibctl.trial import CycleRecord, Sample, TrialResult
+
+    with Store.open(url_of(tmp_path / "live.db"), create=True) as store:
+        run = store.create_run(name="r", kind="evaluate", selector="random", process=None, profile_set=None,
+                               learn=False, config=DEFAULT.to_dict(), seed=1, run_index=1, trials_planned=2)
+        assert store.mark_stale_runs(0.0) == ["r"] and store.get_run("r").status == "interrupted"
+        cycle = CycleRecord(0, 0.0, 3, "binary", 10.0, "random", (0.0, 0.0), (0.0, 0.0), 0.1, 10.0, 0.1, 0, False)
+        trial = TrialResult(seed=5, outcome="goal", duration_s=0.2, steps=200, extra_steps=0, modelled_ms=10.0,
+                            cycles=(cycle,), samples=(Sample(0, 3, "binary", 10.0, 0.1, 10.0, 0.1, False, True),))
+        store.save_trials(run, [(0, trial)], None, None, None)
+        assert store.get_run("r").status == "running"
+        with pytest.raises(ValueError):
+            store.mark_stale_runs(float("nan"))
+        assert store.mark_stale_runs(1e308) == []
+
+
+# --------------------------------------------------------------------------- concurrency
+
+
+def writers_and_readers(db: Path, make_writers: Callable[[int, float], list[list[str]]], readers: list[list[str]],
+                        rounds: int = 4, scale: float = 1.0) -> tuple[list[Proc], list[str]]:
+    """Start writers all at once; while any writes, run every reader (each a real process, all at
+    once). If a reader outlived the writers, another round follows with writers made longer (by
+    ``scale``, from the trial rate and reader times measured), until each reader has run while a
+    writer wrote."""
+    every: list[Proc] = []
+    problems: list[str] = []
+    overlapped: Counter[int] = Counter()
+    for round_ in range(rounds):
+        procs = [Proc(db, args) for args in make_writers(round_, scale)]
+        every += procs
+        wait_for(lambda: any(p.saved for p in procs) or not any(p.alive() for p in procs), 120, every=0.005)
+        first = time.monotonic()
+        slowest = 0.0
+        while any(p.alive() for p in procs):
+            t0 = time.monotonic()
+            started = [(i, subprocess.Popen(command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                            text=True, env=cli_env(), cwd=db.parent)) for i, args in enumerate(readers)]
+            for i, reader in started:
+                _, err = reader.communicate(timeout=120)
+                if reader.returncode != 0:
+                    problems.append(f"reader {readers[i]} while writing: exit {reader.returncode}: {err.strip()}")
+                if any(p.alive() for p in procs):  # a writer was still writing when the reader ended
+                    overlapped[i] += 1
+            slowest = max(slowest, time.monotonic() - t0)
+        lasted = max(max((p.saved_at[-1] for p in procs if p.saved_at), default=first) - first, 0.05)
+        for p in procs:
+            p.wait()
+            if p.popen.returncode != 0:
+                lines = p.stderr.strip().splitlines()
+                if not (lines and lines[-1].startswith("error: database is busy") and "Traceback" not in p.stderr):
+                    problems.append(f"writer {p.args}: exit {p.popen.returncode}: {p.stderr[-1500:]}")
+        if all(overlapped[i] for i in range(len(readers))):
+            break
+        print(f"round {round_}: scale {scale:.1f}, writers lasted {lasted:.2f} s after the first commit, slowest reader round {slowest:.2f} s, overlapped {dict(overlapped)}")
+        scale *= min(50.0, max(2.0, 1.5 * (slowest + 0.5) / lasted))
+    for i, args in enumerate(readers):
+        if not overlapped[i]:
+            problems.append(f"reader {args} never ran while a writer was writing ({rounds} rounds)")
+    record(reader_runs_during_writes=sum(overlapped.values()))
+    return every, problems
+
+
+def _learns_into(args: list[str]) -> str | None:
+    return args[args.index("--profiles") + 1] if args[0] == "train" or "--learn" in args else None
+
+
+def check_writers(db: Path, procs: list[Proc]) -> list[str]:
+    problems: list[str] = []
+    state = integrity(db)
+    if state != "ok":
+        record(files_corrupted=1)
+        return [f"integrity_check: {state}"]
+    report = check_database(url_of(db))
+    problems += [f"db check: {v}" for v in report.violations]
+    stored = stored_trials(db)
+    lost = 0
+    for p in procs:
+        missing = [(r, t) for r, t in p.saved if t not in stored.get(r, [])]
+        lost += len(missing)
+        if missing:
+            problems.append(f"writer {p.args}: reported saved but not stored: {missing}")
+        dupes = len(p.saved) - len(set(p.saved))
+        if dupes:
+            problems.append(f"writer {p.args}: {dupes} trials reported saved twice")
+        target = _learns_into(p.args)
+        if p.popen.returncode == 0 and target is not None and target not in report.checked_sets:
+            problems.append(f"profile set {target!r} is not a replay of its samples")
+    res = results(db)
+    for name, run in res["runs"].items():
+        if run["status"] == "completed" and [t[0] for t in run["trials"]] != list(range(len(run["trials"]))):
+            problems.append(f"run {name!r}: trials {[t[0] for t in run['trials']]}")
+    record(samples_lost=lost)
+    return problems
+
+
+def test_two_writers_race_to_create_one_new_file(tmp_path: Path) -> None:
+    db = tmp_path / "new.db"  # does not exist: both writers build the schema at once, one waits
+    writers = [
+        ["train", "--process", "binary", "--trials", "6", "--profiles", "na", "--name", "na", "--workers", "1"],
+        ["train", "--process", "quantitative", "--trials", "4", "--profiles", "nb", "--name", "nb", "--workers", "1"],
+    ]
+    procs = [Proc(db, args) for args in writers]
+    for p in procs:
+        assert p.wait() == 0, p.stderr
+    problems = check_writers(db, procs)
+    record(concurrent_writers=len(procs), concurrent_writer_tests=1)
+    assert not problems, "\n".join(problems)
+    assert {n: len(r["trials"]) for n, r in results(db)["runs"].items()} == {"na": 6, "nb": 4}
+    assert check_database(url_of(db)).checked_sets == ["na", "nb"]
+
+
+def test_two_trains_write_one_file_while_report_and_profiles_read(tmp_path: Path, references: References) -> None:
+    db = tmp_path / "busy.db"
+    copy_db(references.start(REPRODUCE)(), db)  # a store with a finished quick study to report on
+    sizes: list[tuple[int, int]] = []
+
+    def writers(r: int, scale: float) -> list[list[str]]:
+        sizes.append((round(60 * scale), round(40 * scale)))
+        a, b = sizes[-1]
+        return [
+            ["train", "--process", "binary", "--trials", str(a), "--profiles", f"wa{r}", "--name", f"wa{r}", "--workers", "1"],
+            ["train", "--process", "quantitative", "--trials", str(b), "--profiles", f"wb{r}", "--name", f"wb{r}",
+             "--workers", "1"],
+        ]
+
+    readers = [["report", "--study", "fq", "-o", str(tmp_path / "rep")], ["profiles", "show", "wa0", "--json"],
+               ["runs", "list", "--json"], ["db", "check"]]
+    # Scale 16: about 10 s of writing on a 2-core machine at the time of writing, longer than
+    # `report` takes beside it; a faster machine gets a second round sized from the first.
+    procs, problems = writers_and_readers(db, writers, readers, scale=16.0)
+    problems += check_writers(db, procs)
+    record(concurrent_writers=len(procs), concurrent_writer_tests=1)
+    assert not problems, "\n".join(problems)
+    assert all(p.popen.returncode == 0 for p in procs), "with a 10 s busy timeout every writer should finish"
+    res = results(db)
+    for r, size in enumerate(sizes):
+        assert (len(res["runs"][f"wa{r}"]["trials"]), len(res["runs"][f"wb{r}"]["trials"])) == size
+    assert (tmp_path / "rep" / "report.md").exists()
+
+
+@pytest.mark.slow
+def test_four_writers_at_once_lose_nothing(tmp_path: Path, references: References) -> None:
+    db = tmp_path / "four.db"
+    writers = [
+        ["train", "--process", p, "--trials", "400", "--profiles", f"w{i}", "--name", f"w{i}", "--workers", "1"]
+        for i, p in enumerate(("binary", "qualitative", "quantitative", "binary"))
+    ]
+    procs, problems = writers_and_readers(db, lambda r, scale: writers if r == 0 else [],
+                                          [["runs", "list", "--json"], ["profiles", "show", "w0", "--json"]], rounds=1)
+    problems += check_writers(db, procs)
+    # Each writer's results equal the same command run alone.
+    solo = tmp_path / "solo.db"
+    for args in writers:
+        done = run_cli(solo, *args)
+        assert done.returncode == 0, done.stderr
+    got, want = results(db), results(solo)
+    for p, name in zip(procs, ("w0", "w1", "w2", "w3")):
+        if p.popen.returncode == 0 and got["runs"][name] != want["runs"][name]:
+            problems.append(f"writer {name}: results differ from the same batch run alone")
+    record(concurrent_writers=len(writers), concurrent_writer_tests=1)
+    assert not problems, "\n".join(problems)

@@ -1,0 +1,123 @@
+"""Parallel runs store exactly what serial runs store, sample for sample.
+
+Trials run in worker processes (``--workers N``) come back in trial order and only the parent
+writes the store, so a batch run with any number of workers, committed in any grouping, must
+leave identical trials, samples, profiles and profile snapshots (everything but row ids, wall
+clock times and timestamps).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.cli.app import app
+from delibctl.experiments.executor import PoolExecutor, SerialExecutor, chunk_size, make_chunks
+
+runner = CliRunner()
+
+QUERIES = {
+    "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
+              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
+    "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
+               "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
+               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
+    "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
+                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
+    "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
+                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
+    "runs": "SELECT name, kind, selector, status, trials_planned FROM runs ORDER BY name",
+}
+
+
+def stored(db: Path) -> dict[str, list[tuple]]:  # type: ignore[type-arg]
+    con = sqlite3.connect(db)
+    try:
+        return {name: con.execute(sql).fetchall() for name, sql in QUERIES.items()}
+    finally:
+        con.close()
+
+
+def run_all(db: Path, workers: int, config: Path) -> list[dict]:  # type: ignore[type-arg]
+    """A small train (with profile snapshots) and evaluations that read, learn and forecast."""
+    commands = [
+        ["train", "--process", "all", "--trials", "6", "--profiles", "p", "--seed", "2", "--config", str(config)],
+        ["evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "5", "--seed", "2"],
+        ["evaluate", "--selector", "random", "--runs", "1", "--trials", "6", "--seed", "3"],
+        ["evaluate", "--selector", "oracle", "--runs", "1", "--trials", "3", "--seed", "4"],
+        ["evaluate", "--selector", "coordinated", "--profiles", "p", "--learn", "--runs", "1", "--trials", "3",
+         "--seed", "5"],
+    ]
+    outputs = []
+    for args in commands:
+        result = runner.invoke(app, ["--db", str(db), *args, "--workers", str(workers), "--json"])
+        assert result.exit_code == 0, result.output
+        outputs.append(json.loads(result.output))
+    return outputs
+
+
+@pytest.fixture(scope="module")
+def two_stores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list, list]:  # type: ignore[type-arg]
+    folder = tmp_path_factory.mktemp("parallel")
+    config = folder / "blocks.toml"
+    config.write_text("[experiment]\nblock_trials = 3\n", encoding="utf-8")  # snapshots too
+    serial, parallel = folder / "serial.db", folder / "parallel.db"
+    out1 = run_all(serial, 1, config)
+    out2 = run_all(parallel, 2, config)
+    return serial, parallel, out1, out2
+
+
+@pytest.mark.parametrize("table", list(QUERIES))
+def test_workers_2_store_exactly_what_workers_1_store(two_stores, table: str) -> None:
+    serial, parallel, _, _ = two_stores
+    a, b = stored(serial)[table], stored(parallel)[table]
+    assert a, f"nothing stored in {table}"
+    assert a == b
+
+
+def test_summaries_and_physics_steps_agree(two_stores) -> None:
+    _, _, out1, out2 = two_stores
+    for s1, s2 in zip(out1, out2):
+        assert s1["physics_steps"] == s2["physics_steps"] > 0
+        assert [{k: v for k, v in r.items()} for r in s1["runs"]] == [{k: v for k, v in r.items()} for r in s2["runs"]]
+
+
+def _square(job: int, item: int) -> tuple[int, int]:
+    return (item, item * item + job)
+
+
+def test_pool_returns_results_in_order_in_chunks() -> None:
+    items = list(range(203))  # chunks of 4 shrinking to 1, a window's worth in flight
+    assert chunk_size(len(items), 2) == 4 and chunk_size(7, 2) == 1
+    chunks = make_chunks(items, 2)
+    assert [i for c in chunks for i in c] == items and len(chunks[0]) == 4 and len(chunks[-1]) == 1
+    with PoolExecutor(2) as pool:
+        got = list(pool.map_ordered(_square, 7, items))
+        assert got == list(SerialExecutor().map_ordered(_square, 7, items))
+        assert list(pool.map_ordered(_square, 1, [])) == []
+        assert list(pool.map_ordered(_square, 2, [5])) == [(5, 27)]  # a second job on the same pool
+
+
+def test_grouped_commits_store_what_single_commits_store(tmp_path: Path) -> None:
+    """Committing finished trials together (the default) or one by one stores the same rows."""
+    from delibctl.config import DEFAULT
+    from delibctl.experiments.batch import Batch, run_batch
+    from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
+    from delibctl.store import Store
+
+    cfg = DEFAULT.replace("experiment", block_trials=2)
+    plans = tuple(RunPlan("train", p, 9, TRAIN_STREAM, 5) for p in ("binary", "quantitative"))
+    dbs = []
+    for seconds in (0.0, 3600.0):
+        db = tmp_path / f"commit-{seconds:g}.db"
+        saved: list[int] = []
+        with Store.open(f"sqlite:///{db}", create=True) as store:
+            run_batch(store, Batch("b", "train", cfg, plans, "p", True), SerialExecutor(), block_trials=2,
+                      commit_seconds=seconds, on_trial=lambda r: saved.append(r.seed))
+        assert len(saved) == 10  # every trial reported once it is committed
+        dbs.append(db)
+    assert stored(dbs[0]) == stored(dbs[1])
