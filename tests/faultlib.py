@@ -89,7 +89,7 @@ def command(db: Path, *args: str) -> list[str]:
 def run_cli(db: Path, *args: str, timeout: float = 600, env: dict[str, str] | None = None,
             cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(command(db, *args), capture_output=True, text=True, timeout=timeout,
-                          env=env or cli_env(), cwd=cwd or db.parent)
+                          env=env or cli_env(), cwd=cwd or db.parent, check=False)
 
 
 class Proc:

@@ -12,7 +12,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
 import sqlite3
 from collections.abc import Callable
 from dataclasses import fields
@@ -20,11 +19,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from faultlib import record
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
-
-from faultlib import record
 
 from delibctl.cli.app import app
 from delibctl.config import DEFAULT, MAX_SETTING, ConfigError, from_mapping
@@ -431,7 +429,7 @@ def _non_finite(text: str) -> bool:
 def test_numeric_options_refuse_in_one_line(tmp_path: Path, spec: tuple[list[str], str, bool], text: str) -> None:
     """Any text for any numeric option: accepted, or refused in one line; never a traceback; a
     non-finite number never gets past the option's own check; nothing is written."""
-    before, option, is_float = spec
+    before, option, _is_float = spec
     db = tmp_path / "no" / "folder" / "x.db"  # valid values fail here, having done nothing
     result = invoke("--db", str(db), *before, f"{option}={text}")
     record(bad_inputs=1)

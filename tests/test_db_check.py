@@ -10,9 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
-
 from faultlib import at_revision, record, table_digest
+from typer.testing import CliRunner
 
 from delibctl.cli.app import app
 from delibctl.store import head_revision, storage

@@ -17,7 +17,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-
 from faultlib import (
     Proc,
     Scenario,
@@ -177,11 +176,11 @@ def upgrade_kills(tmp_path: Path, revision_0001: tuple[Path, dict[str, int], flo
         if mode == "any moment":
             time.sleep(rng.uniform(0.0, elapsed))
         elif mode == "during the backup":
-            wait_for(lambda: any(work.parent.glob(work.name + ".bak-*.partial")) or not proc.alive(), 30)
+            wait_for(lambda w=work, pr=proc: any(w.parent.glob(w.name + ".bak-*.partial")) or not pr.alive(), 30)
             time.sleep(rng.uniform(0.0, 0.03))
         else:
-            wait_for(lambda: any(p for p in work.parent.glob(work.name + ".bak-*") if ".partial" not in p.name)
-                     or not proc.alive(), 30)
+            wait_for(lambda w=work, pr=proc: any(".partial" not in b.name for b in w.parent.glob(w.name + ".bak-*"))
+                     or not pr.alive(), 30)
             time.sleep(rng.uniform(0.0, 0.2))
         if not proc.kill():
             continue
@@ -293,7 +292,7 @@ def writers_and_readers(db: Path, make_writers: Callable[[int, float], list[list
     for round_ in range(rounds):
         procs = [Proc(db, args) for args in make_writers(round_, scale)]
         every += procs
-        wait_for(lambda: any(p.saved for p in procs) or not any(p.alive() for p in procs), 120, every=0.005)
+        wait_for(lambda ps=procs: any(p.saved for p in ps) or not any(p.alive() for p in ps), 120, every=0.005)
         first = time.monotonic()
         slowest = 0.0
         while any(p.alive() for p in procs):

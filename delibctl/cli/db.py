@@ -21,7 +21,8 @@ app = typer.Typer(
 def upgrade(ctx: typer.Context) -> None:
     """Bring the database to this version's schema (a backup copy is made first)."""
     with user_errors():
-        from delibctl.store.storage import resolve_url, upgrade as do_upgrade
+        from delibctl.store.storage import resolve_url
+        from delibctl.store.storage import upgrade as do_upgrade
 
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
         backup = do_upgrade(url)

@@ -324,7 +324,7 @@ def _profiles(s: Any, report: CheckReport) -> None:
         if wrong:
             c, d, t = wrong[0]
             got, exp = stored.get(wrong[0]), want.get(wrong[0])
-            show = lambda v: "none" if v is None else f"Q {v[0]!r} after {v[1]} samples"  # noqa: E731
+            show = lambda v: "none" if v is None else f"Q {v[0]!r} after {v[1]} samples"
             report.violations.append(
                 f"profile set {name!r}: {len(wrong)} entr{'y differs' if len(wrong) == 1 else 'ies differ'} from a replay of "
                 f"its runs' samples since {origin} (first: class {c} {d} {t:g} ms: stored {show(got)}, "
