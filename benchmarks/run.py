@@ -250,6 +250,7 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
     best: dict[int, StudyRun | None] = {1: None, 2: None}
     best_bare = float("inf")
     trials = 0
+    pairs: list[float] = []  # per repeat: serial wall / parallel wall (the machine drifts)
     for rep in range(repeats):
         if serial:
             r1 = run_study(folder, args, 1, "w1")
@@ -265,6 +266,8 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
             r2 = run_study(folder, args, 2, "w2")
             if best[2] is None or r2.wall < best[2].wall:
                 best[2] = r2
+            if serial:
+                pairs.append(r1.wall / r2.wall)
             print(f"    repeat {rep + 1}: reproduce --workers 2 {r2.wall:.2f} s (parent {r2.parent_cpu:.1f} s CPU, "
                   f"workers {r2.workers_cpu:.1f} s CPU); other processes used {r2.foreign_cores:.2f} cores", flush=True)
     scale_note = "whole study" if scale is None else "scaled: " + label
@@ -280,7 +283,8 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
         cpu_growth = (s2.parent_cpu + s2.workers_cpu) / (s1.parent_cpu + s1.workers_cpu)
         add("reproduce speed-up, --workers 2 vs 1", f"{s2.wall:.1f} s", f"{s1.wall:.1f} s", speedup, ">= 1.7x",
             speedup >= 1.7,
-            f"{scale_note}; {os.cpu_count()} cores, other processes busy on {s2.foreign_cores:.2f} of them during "
+            f"{scale_note}; {os.cpu_count()} cores; per repeat {', '.join(f'{p:.2f}' for p in pairs)}; other "
+            f"processes busy on {s2.foreign_cores:.2f} of them during "
             f"the parallel run; parent {s2.parent_cpu:.1f} s CPU, workers {s2.workers_cpu:.1f} s CPU, "
             f"total CPU x{cpu_growth:.2f} of the serial run's")
 
