@@ -111,13 +111,16 @@ def run_batch(
     """
     started = time.perf_counter()
     report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
+    # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
+    # and name it in the batch so a reader can load it instead of acquiring it again.
+    cfg = batch.cfg
+    digest = store.save_knowledge(acquire(cfg.world, cfg.processes, cfg.knowledge))
     if resume:
         store.get_study(batch.name)  # an unknown name is a clear error
     else:
-        store.create_study(name=batch.name, config=batch.to_dict(), seed=batch.cfg.experiment.seed)
-    # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest).
-    cfg = batch.cfg
-    store.save_knowledge(acquire(cfg.world, cfg.processes, cfg.knowledge))
+        store.create_study(
+            name=batch.name, config={**batch.to_dict(), "knowledge_digest": digest}, seed=cfg.experiment.seed
+        )
     profiles = ProfileTable()
     if batch.profile_set is not None:
         store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)

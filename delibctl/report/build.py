@@ -141,7 +141,9 @@ def _example(store: Any, study: str, path: Path) -> None:
     info = store.get_study(name)
     batch = Batch.from_dict(info.name, info.config)
     plan = batch.plans[0]
-    processes = build_processes(batch.cfg)
+    digest = info.config.get("knowledge_digest")
+    stored = store.load_knowledge(batch.cfg.knowledge.seed, digest=digest) if digest else None
+    processes = build_processes(batch.cfg, stored)  # None: acquire it again (older batches)
     profiles = store.load_profiles(study)
     selector = make_selector(plan, batch.cfg, processes, profiles)
     result = run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
