@@ -79,8 +79,7 @@ def train(
         from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
 
         if resume is not None:
-            store = open_store(ctx, write=False)  # resuming needs a store: never create one
-            batch = Batch.from_dict(resume, store.get_study(resume).config)
+            store, batch = _resumed(ctx, resume)
         else:
             cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
             chosen = PROCESSES if process == "all" else (process,)
@@ -144,8 +143,7 @@ def evaluate(
         from delibctl.experiments.runs import RunPlan, evaluate_stream
 
         if resume is not None:
-            store = open_store(ctx, write=False)  # resuming needs a store: never create one
-            batch = Batch.from_dict(resume, store.get_study(resume).config)
+            store, batch = _resumed(ctx, resume)
         else:
             cfg = load_config(config, learning={"tolerance": tolerance}, experiment={"seed": seed})
             if budget is not None:
@@ -167,6 +165,14 @@ def evaluate(
             batch = Batch(_unique_name(store, name or f"evaluate-{selector}-s{seed}"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)
         _run(store, batch, workers, as_json, resume is not None)
+
+
+def _resumed(ctx: typer.Context, name: str) -> tuple[Any, Any]:
+    """The store and the stored batch to finish; resuming needs a store: never create one."""
+    from delibctl.experiments.batch import Batch
+
+    store = open_store(ctx, write=False)
+    return store, Batch.from_dict(name, store.get_study(name).config)
 
 
 def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: bool) -> None:
