@@ -125,11 +125,3 @@ class Sequencer:
             if cap > vy:
                 vy = cap
         return (vx, vy)
-
-
-def _edge_cap(v: float, p: float, bounds: tuple[float, float], a: float) -> float:
-    if v > 0:
-        return min(v, BRAKE_MARGIN * math.sqrt(2 * a * max(bounds[1] - p, 0.0)))
-    if v < 0:
-        return max(v, -BRAKE_MARGIN * math.sqrt(2 * a * max(p - bounds[0], 0.0)))
-    return v

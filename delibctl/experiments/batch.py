@@ -16,7 +16,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from delibctl import __version__
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import SelectionRule
@@ -229,7 +228,3 @@ def _commit_finished(commit: Callable[[], None]) -> None:
         commit()
     except Exception:  # the original exception is what the caller reports
         pass
-
-
-def package_version() -> str:
-    return __version__
