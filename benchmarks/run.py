@@ -430,24 +430,45 @@ import json, sys, time
 t0 = time.perf_counter()
 import delibctl.cli.app
 from typer.testing import CliRunner
-for name in sys.argv[2].split(","):
-    if name:
+for name in json.loads(sys.argv[2]):
+    try:
         __import__(name)
+    except Exception:  # a module only its parent may import; it loads with the command instead
+        pass
 t1 = time.perf_counter()
 result = CliRunner().invoke(delibctl.cli.app.app, json.loads(sys.argv[1]))
 t2 = time.perf_counter()
 print(json.dumps({"imports": t1 - t0, "work": t2 - t1, "exit": result.exit_code, "out": result.output[-300:]}))
 """
 
+LOADED_BY_CMD = r"""
+import json, sys
+import delibctl.cli.app
+from typer.testing import CliRunner
+before = set(sys.modules)
+result = CliRunner().invoke(delibctl.cli.app.app, json.loads(sys.argv[1]))
+print(json.dumps([m for m in sys.modules if m not in before]))
+"""
+
+
+def _python(code: str, *args: str) -> str:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env, cwd=ROOT,
+                          check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"timed command failed: {proc.stderr}")
+    return proc.stdout.strip().splitlines()[-1]
+
+
+def modules_loaded_by(args: list[str]) -> list[str]:
+    """Every module the command imports, in load order (its start-up, however lazily it loads)."""
+    loaded: list[str] = json.loads(_python(LOADED_BY_CMD, json.dumps(args)))
+    return loaded
+
 
 def timed_command(args: list[str], imports: list[str]) -> dict[str, Any]:
     """The command in a fresh interpreter: its imports (start-up) and then its work, timed apart."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-c", TIMED_CMD, json.dumps(args), ",".join(imports)],
-                          capture_output=True, text=True, env=env, cwd=ROOT, check=False)
-    if proc.returncode != 0:
-        raise SystemExit(f"timed command failed: {proc.stderr}")
-    data: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    data: dict[str, Any] = json.loads(_python(TIMED_CMD, json.dumps(args), json.dumps(imports)))
     if data["exit"] != 0:
         raise SystemExit(f"delibctl {' '.join(args)} failed: {data['out']}")
     return data
@@ -461,20 +482,19 @@ def bench_scale(folder: Path, samples: int, repeats: int) -> None:
     counts = {t: con.execute(f"SELECT count(*) FROM {t}").fetchone()[0] for t in ("samples", "trials", "runs")}
     con.close()
     print(f"    built in {time.perf_counter() - started:.1f} s: {counts}", flush=True)
-    store_mods = ["delibctl.store.storage", "rich.console", "rich.table"]
-    report_mods = store_mods + ["matplotlib.pyplot", "scipy.stats", "PIL.Image", "delibctl.report.build",
-                                "delibctl.experiments.study", "delibctl.trial", "delibctl.report.render"]
     out = folder / "report"
     small = folder / "small.db"
     con = sqlite3.connect(small)
     small_samples = con.execute("SELECT count(*) FROM samples").fetchone()[0]
     con.close()
     commands = [
-        ("profiles show", ["profiles", "show", study], store_mods),
-        ("runs list", ["runs", "list"], store_mods),
-        ("report", ["report", "--study", study, "-o", str(out)], report_mods),
+        ("profiles show", ["profiles", "show", study]),
+        ("runs list", ["runs", "list"]),
+        ("report", ["report", "--study", study, "-o", str(out)]),
     ]
-    for label, args, mods in commands:
+    for label, args in commands:
+        # Start-up is every import the command makes, found by running it once on the small store.
+        mods = modules_loaded_by(["--db", str(small), *args])
         best: dict[str, dict[str, float]] = {}
         for which, path in (("big", db), ("small", small)):
             best[which] = {"work": float("inf"), "imports": float("inf")}

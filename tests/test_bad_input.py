@@ -237,6 +237,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("trajectory under /proc", "missing", ["simulate", "--trajectory", "/proc/x.csv"], "not writable", 2),
     ("render to .bmp", "missing", ["simulate", "--render", "$TMP/x.bmp"], "must end in .png or .gif", 2),
     ("report into a file", "good", ["report", "-o", "$TMP/syntax.toml"], "exists and is not a directory", 2),
+    ("report with no workers", "good", ["report", "--workers", "0", "-o", "$TMP/r"], "--workers: must be in 1..256", 2),
     ("import a directory", "good", ["profiles", "import", "$TMP"], "is a directory", 2),
     ("import a missing file", "good", ["profiles", "import", "$TMP/none.json"], "no such file", 2),
     ("import NaN", "good", ["profiles", "import", "$TMP/prof.json"], "NaN is not allowed", 2),
@@ -412,6 +413,7 @@ NUMERIC_OPTIONS = [
     (["reproduce", "--quick"], "--seed", False), (["reproduce", "--quick"], "--alpha", True),
     (["reproduce", "--quick"], "--tolerance", True), (["reproduce", "--quick"], "--runs", False),
     (["reproduce", "--quick"], "--train-trials", False), (["reproduce", "--quick"], "--workers", False),
+    (["report"], "--workers", False),
     (["profiles", "show", "p"], "--class", False), (["profiles", "show", "p"], "--budget", True),
     (["simulate", "--process", "binary"], "--budget", True), (["simulate", "--process", "binary", "--budget", "7"], "--seed", False),
 ]

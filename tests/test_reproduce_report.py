@@ -74,3 +74,16 @@ def test_report_on_unknown_study_is_one_line(study, tmp_path):
     db, _ = study
     result = runner.invoke(app, ["--db", db, "report", "--study", "nope", "-o", str(tmp_path / "r")])
     assert result.exit_code == 2 and "no study named 'nope'" in result.output
+
+
+def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):
+    """The figures are drawn in worker processes; the files must not depend on how many."""
+    db, _ = study
+    folders = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out), "--workers", workers])
+        assert result.exit_code == 0, result.output
+        folders[workers] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    assert set(folders["1"]) == set(FIGURES) | {"report.md", "report.html", "summary.json"}
+    assert folders["1"] == folders["2"]

@@ -8,6 +8,8 @@ import multiprocessing
 import re
 import sqlite3
 import struct
+import subprocess
+import sys
 import unicodedata
 from pathlib import Path
 from typing import Any
@@ -145,6 +147,27 @@ def test_resolve_url(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- schema and settings
+
+
+def test_head_revision_constant_is_alembics_head() -> None:
+    """Stores at head are recognised without alembic, by this constant: it must name the newest
+    migration, or every store would be refused (or an old one taken for current)."""
+    assert storage.HEAD_REVISION == storage._scripts().get_current_head()
+
+
+def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
+    with Store.open(url_of(db), create=True):
+        pass
+    code = (
+        "import sys\n"
+        "from delibctl.store import Store\n"
+        f"s = Store.open({url_of(db)!r}, create=False)\n"
+        "s.close()\n"
+        "print(any(m == 'alembic' or m.startswith('alembic.') for m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
+
 
 
 def test_fresh_database_is_at_head(db: Path) -> None:

@@ -25,6 +25,22 @@ EXIT_USAGE = 2  # bad input: the same code typer uses for its own parameter erro
 EXIT_FAILED = 1  # the command ran and found a problem (e.g. db check)
 
 
+def settle_imports(*modules: str) -> None:
+    """Import a command's heavy modules now and exempt what they built from garbage collection.
+
+    matplotlib, scipy and SQLAlchemy leave several hundred thousand long-lived objects; the
+    first full collection afterwards (triggered by whatever allocates next, e.g. reading
+    10,000 rows) would walk all of them, which cost ``report`` 0.1-0.2 s per run.
+    ``gc.freeze`` moves them to the permanent generation; nothing of ours is among them.
+    """
+    import gc
+    import importlib
+
+    for name in modules:
+        importlib.import_module(name)
+    gc.freeze()
+
+
 def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code)

@@ -8,7 +8,7 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, load_config, print_json, user_errors
+from delibctl.cli.common import Progress, fail, load_config, print_json, settle_imports, user_errors
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import open_store
 
@@ -83,7 +83,7 @@ def reproduce(
         if report_dir is not None:
             from delibctl.report.build import build_report
 
-            build_report(store, study, report_dir)
+            build_report(store, study, report_dir, workers)
     if as_json:
         print_json({k: summary[k] for k in ("study", "experiment2", "comparisons", "claims", "physics_steps", "elapsed_s")})
         return
@@ -120,14 +120,17 @@ def report(
     study: Optional[str] = typer.Option(None, "--study", help="Study to report (default: the most recent)."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON too."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing the figures (default: the number of cores)."),
 ) -> None:
     """Write the study's figures (PNG), report.md and report.html from the store."""
     if out.exists() and not out.is_dir():
         fail(f"--out: {out} exists and is not a directory")
+    _check_workers(workers)
     with user_errors():
         from delibctl.experiments import study as st
-        from delibctl.report.build import build_report
+        from delibctl.report.build import FIGURE_MODULES, build_report
 
+        settle_imports(*FIGURE_MODULES)
         store = open_store(ctx, write=False)
         if study is None:
             study = store.latest_study_with_suffix(":exp1")
@@ -140,7 +143,7 @@ def report(
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
-        summary = build_report(store, study, out)
+        summary = build_report(store, study, out, workers)
     if as_json:
         print_json({k: summary[k] for k in ("study", "experiment2", "comparisons", "claims")})
         return

@@ -63,10 +63,10 @@ def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, l
 class PoolExecutor(Executor):
     """A process pool kept for the executor's life, so a study pays its start-up once."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, initializer: Callable[[], None] | None = None) -> None:
         self.workers = workers
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        self._pool: Any = ctx.Pool(workers)
+        self._pool: Any = ctx.Pool(workers, initializer)
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         # Items go out in chunks, at most ``window`` chunks in flight (so results never pile up
@@ -123,6 +123,8 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-def make_executor(workers: int | None) -> Executor:
+def make_executor(workers: int | None, initializer: Callable[[], None] | None = None) -> Executor:
+    """Serial for one worker, else a pool; ``initializer`` runs once in each pool worker as it
+    starts (while the parent goes on), e.g. to load what every task will need."""
     n = default_workers() if workers is None else workers
-    return SerialExecutor() if n <= 1 else PoolExecutor(n)
+    return SerialExecutor() if n <= 1 else PoolExecutor(n, initializer)

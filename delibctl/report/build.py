@@ -7,8 +7,16 @@ from __future__ import annotations
 import base64
 import html
 import json
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from delibctl.config import WorldConfig
+    from delibctl.trial import TrialResult
+
+# What drawing the figures imports (the report command loads them before it reads the store).
+FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patches", "scipy.stats")
 
 FIGSIZE = (6.4, 4.0)
 DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels
@@ -23,28 +31,48 @@ FIGURES = {
 }
 
 
-def _plt():  # type: ignore[no-untyped-def]
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+# The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
+PLAIN = (0.12, 0.12, 0.97, 0.92)
+ROTATED_TICKS = (0.15, 0.22, 0.97, 0.97)
+HEATMAP = (0.2, 0.12, 1.0, 0.92)
 
 
-def build_report(store: Any, study: str, out: Path) -> dict[str, Any]:
+def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
+    from delibctl.report.render import new_figure
+
+    return new_figure(FIGSIZE, margins)
+
+
+@dataclass(frozen=True)
+class FigureData:
+    """Everything the figures show, read from the store before any is drawn (so drawing needs
+    no database and can run in worker processes)."""
+
+    summary: dict[str, Any]
+    choices: list[tuple[int, str, float, int]]
+    world: WorldConfig
+    example: TrialResult
+    out: Path
+
+
+def build_report(store: Any, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
+    """Write the report folder; ``workers`` processes draw the figures (default: the cores)."""
+    from delibctl.experiments.executor import default_workers, make_executor
     from delibctl.experiments.study import exp2_name, study_summary
 
     out.mkdir(parents=True, exist_ok=True)
-    summary = study_summary(store, study)
-    plt = _plt()
-    _fig10(plt, summary, out / "figure10_rms.png")
-    _bars(plt, summary, "success_pct", "success (% intercepted)", out / "figure11_success.png")
-    _bars(plt, summary, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", out / "figure12_reasoning_time.png")
-    _tradeoff(plt, summary, out / "tradeoff.png")
-    choices = store.choice_counts(exp2_name(study, "coordinated")) if store.find_study(exp2_name(study, "coordinated")) else []
-    _heatmap(plt, choices, out / "choices_heatmap.png")
-    _example(store, study, out / "example_trial.png")
+    # Six independent figures of ~0.1 s each are most of a report's time: they are drawn in
+    # worker processes, started first so that each loads its fonts while this one reads the
+    # store, and given the slowest figures first so that the workers finish together.
+    n = min(len(FIGURES), default_workers() if workers is None else workers)
+    with make_executor(n, initializer=_warm_up) as executor:
+        summary = study_summary(store, study)
+        coordinated = exp2_name(study, "coordinated")
+        choices = store.choice_counts(coordinated) if store.find_study(coordinated) else []
+        world, example = _example_trial(store, study)
+        data = FigureData(summary, choices, world, example, out)
+        for _ in executor.map_ordered(draw_figure, data, SLOWEST_FIRST):
+            pass
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     md = _markdown(summary)
     (out / "report.md").write_text(md, encoding="utf-8")
@@ -52,15 +80,52 @@ def build_report(store: Any, study: str, out: Path) -> dict[str, Any]:
     return summary
 
 
-def _save(plt, fig, path: Path) -> None:  # type: ignore[no-untyped-def]
+# Drawing times measured on this project's machine: heatmap, trade-off and trial ~0.13-0.15 s,
+# Figure 10 ~0.09 s, the bar charts ~0.07 s.
+SLOWEST_FIRST = ("choices_heatmap.png", "tradeoff.png", "example_trial.png", "figure10_rms.png",
+                 "figure11_success.png", "figure12_reasoning_time.png")
+
+
+def _warm_up() -> None:
+    """Draw a throwaway figure: the first drawing in a process loads fonts and caches (~0.08 s)."""
+    import io
+
+    fig, ax = _figure(PLAIN)
+    ax.set_title("warm-up")
+    ax.plot([0, 1], [0, 1], "o-")
+    fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+
+
+def draw_figure(data: FigureData, name: str) -> str:
+    """Draw the figure ``name`` (a key of FIGURES) into ``data.out``; returns its file name."""
+    path = data.out / name
+    if name == "figure10_rms.png":
+        _fig10(data.summary, path)
+    elif name == "figure11_success.png":
+        _bars(data.summary, "success_pct", "success (% intercepted)", path)
+    elif name == "figure12_reasoning_time.png":
+        _bars(data.summary, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path)
+    elif name == "tradeoff.png":
+        _tradeoff(data.summary, path)
+    elif name == "choices_heatmap.png":
+        _heatmap(data.choices, path)
+    elif name == "example_trial.png":
+        from delibctl.report.render import render_png
+
+        render_png(data.world, data.example, path, FIGSIZE)  # the report's size; the field keeps its aspect
+    else:
+        raise ValueError(f"no figure named {name!r}")
+    return name
+
+
+def _save(fig, path: Path) -> None:  # type: ignore[no-untyped-def]
     fig.savefig(path, format="png", dpi=DPI)
-    plt.close(fig)
 
 
-def _fig10(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
+def _fig10(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
     import math
 
-    fig, ax = plt.subplots(figsize=FIGSIZE)
+    fig, ax = _figure(PLAIN)
     per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
     for b in summary["experiment1"]:
         per.setdefault(b["process"], {}).setdefault(b["trials_done"], []).append((b["rms"], b["floor"], b["samples"]))
@@ -74,12 +139,11 @@ def _fig10(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore[no
     ax.set_ylabel("RMS (m)")
     ax.legend()
     ax.set_title("Experiment 1: learnt Q vs actual error")
-    fig.tight_layout()
-    _save(plt, fig, path)
+    _save(fig, path)
 
 
-def _bars(plt, summary: dict[str, Any], key: str, label: str, path: Path) -> None:  # type: ignore[no-untyped-def]
-    fig, ax = plt.subplots(figsize=FIGSIZE)
+def _bars(summary: dict[str, Any], key: str, label: str, path: Path) -> None:  # type: ignore[no-untyped-def]
+    fig, ax = _figure(ROTATED_TICKS)
     names = list(summary["experiment2"])
     means = [summary["experiment2"][n][key]["mean"] for n in names]
     low = [m - summary["experiment2"][n][key]["low"] for n, m in zip(names, means)]
@@ -87,12 +151,11 @@ def _bars(plt, summary: dict[str, Any], key: str, label: str, path: Path) -> Non
     ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
     ax.set_ylabel(label)
     ax.tick_params(axis="x", labelrotation=30)
-    fig.tight_layout()
-    _save(plt, fig, path)
+    _save(fig, path)
 
 
-def _tradeoff(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
-    fig, ax = plt.subplots(figsize=FIGSIZE)
+def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
+    fig, ax = _figure(PLAIN)
     for name, s in summary["experiment2"].items():
         x, y = s["reasoning_ms_per_100"], s["success_pct"]
         ax.errorbar(x["mean"], y["mean"], xerr=[[x["mean"] - x["low"]], [x["high"] - x["mean"]]],
@@ -101,11 +164,10 @@ def _tradeoff(plt, summary: dict[str, Any], path: Path) -> None:  # type: ignore
     ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
     ax.set_ylabel("success (%)")
     ax.set_title("success vs reasoning time")
-    fig.tight_layout()
-    _save(plt, fig, path)
+    _save(fig, path)
 
 
-def _heatmap(plt, choices: list[tuple[int, str, float, int]], path: Path) -> None:  # type: ignore[no-untyped-def]
+def _heatmap(choices: list[tuple[int, str, float, int]], path: Path) -> None:  # type: ignore[no-untyped-def]
     import numpy as np
 
     from delibctl.perception import CLASS_COUNT
@@ -116,23 +178,21 @@ def _heatmap(plt, choices: list[tuple[int, str, float, int]], path: Path) -> Non
         grid[arms.index((d, t)), c] += n
     totals = grid.sum(axis=0, keepdims=True)
     share = np.divide(grid, totals, out=np.zeros_like(grid), where=totals > 0)
-    fig, ax = plt.subplots(figsize=FIGSIZE)
+    fig, ax = _figure(HEATMAP)
     im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1)
     ax.set_yticks(range(len(arms)), [f"{d} {t:g}ms" for d, t in arms], fontsize=7)
     ax.set_xlabel("problem class (0-71)")
     ax.set_title("coordinator's choice per class (share of cycles)")
     fig.colorbar(im, ax=ax)
-    fig.tight_layout()
-    _save(plt, fig, path)
+    _save(fig, path)
 
 
-def _example(store: Any, study: str, path: Path) -> None:
+def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult]:
     """Replay the first stored coordinated trial from its seed and the stored profiles."""
     from delibctl.deliberation import build_processes
     from delibctl.experiments.batch import Batch
     from delibctl.experiments.runs import make_selector
     from delibctl.experiments.study import exp1_name, exp2_name
-    from delibctl.report.render import render_png
     from delibctl.trial import run_trial
 
     name = exp2_name(study, "coordinated")
@@ -146,17 +206,7 @@ def _example(store: Any, study: str, path: Path) -> None:
     processes = build_processes(batch.cfg, stored)  # None: acquire it again (older batches)
     profiles = store.load_profiles(study)
     selector = make_selector(plan, batch.cfg, processes, profiles)
-    result = run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
-    render_png(batch.cfg.world, result, path)
-    # render_png draws at its own size; redraw to the report's size for uniformity
-    _resize(path)
-
-
-def _resize(path: Path) -> None:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        im.convert("RGB").resize((int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))).save(path, format="PNG")
+    return batch.cfg.world, run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
 
 
 def _markdown(summary: dict[str, Any]) -> str:

@@ -11,14 +11,31 @@ from delibctl.trial import TrialResult
 from delibctl.world.layout import goal_rect
 
 
-def _figure(cfg: WorldConfig, result: TrialResult):  # type: ignore[no-untyped-def]
-    import matplotlib
+TRIAL_FIGSIZE = (4.8, 6.0)  # inches at 100 dpi: the field is portrait (4 m x 5 m)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
+    """A figure and its one axes on a headless Agg canvas, without pyplot.
+
+    ``margins`` are the axes' (left, bottom, right, top) as fractions of the figure. Fixed
+    margins instead of ``tight_layout``: our figures have fixed sizes and labels, and measuring
+    every text box to place them cost a third of each figure's drawing time.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=100)
+    FigureCanvasAgg(fig)
+    left, bottom, right, top = margins
+    fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
+    return fig, fig.add_subplot()
+
+
+def _figure(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, float]):  # type: ignore[no-untyped-def]
     from matplotlib.patches import Circle, Rectangle
 
-    fig, ax = plt.subplots(figsize=(4.8, 6.0), dpi=100)
+    wide = figsize[0] > figsize[1]
+    fig, ax = new_figure(figsize, (0.06, 0.07, 0.62, 0.94) if wide else (0.09, 0.07, 0.98, 0.94))
     ax.set_xlim(-0.1, cfg.field_width + 0.1)
     ax.set_ylim(-0.1, cfg.field_length + 0.1)
     ax.set_aspect("equal")
@@ -28,13 +45,14 @@ def _figure(cfg: WorldConfig, result: TrialResult):  # type: ignore[no-untyped-d
     if result.scenario is not None:
         for p in result.scenario.players:
             ax.add_patch(Circle(p, cfg.player_radius, color="tab:red"))
-    return fig, ax, plt
+    return fig, ax
 
 
-def render_png(cfg: WorldConfig, result: TrialResult, path: Path) -> None:
+def render_png(cfg: WorldConfig, result: TrialResult, path: Path, figsize: tuple[float, float] = TRIAL_FIGSIZE) -> None:
+    """The trial as a PNG of ``figsize`` inches at 100 dpi; the field keeps its aspect."""
     from matplotlib.patches import Circle
 
-    fig, ax, plt = _figure(cfg, result)
+    fig, ax = _figure(cfg, result, figsize)
     rows = result.trajectory
     if rows:
         ax.plot([r[1] for r in rows], [r[2] for r in rows], color="tab:blue", lw=1, label="ball")
@@ -44,17 +62,18 @@ def render_png(cfg: WorldConfig, result: TrialResult, path: Path) -> None:
         ax.plot([c.predicted[0]], [c.predicted[1]], "x", color="tab:purple", ms=5)
     ax.plot([], [], "x", color="tab:purple", label="predictions (cycle end)")
     ax.set_title(f"trial {result.seed}: {result.outcome}, {len(result.cycles)} cycles", fontsize=9)
-    ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
+    if figsize[0] > figsize[1]:  # landscape (the report): the legend beside the field, not on it
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+    else:
+        ax.legend(loc="upper right", fontsize=7)
     fig.savefig(path, format="png")
-    plt.close(fig)
 
 
 def render_gif(cfg: WorldConfig, result: TrialResult, path: Path, fps: int = 25) -> None:
     from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.patches import Circle
 
-    fig, ax, plt = _figure(cfg, result)
+    fig, ax = _figure(cfg, result, TRIAL_FIGSIZE)
     rows = result.trajectory
     stride = max(1, int(round(1.0 / (fps * cfg.dt))))
     frames = rows[::stride] or rows
@@ -73,4 +92,3 @@ def render_gif(cfg: WorldConfig, result: TrialResult, path: Path, fps: int = 25)
 
     anim = FuncAnimation(fig, draw, frames=len(frames), blit=True)
     anim.save(str(path), writer=PillowWriter(fps=fps))
-    plt.close(fig)

@@ -26,14 +26,9 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from importlib.resources import files
 from pathlib import Path
-from typing import Any, Self
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
-from alembic import command
-from alembic.config import Config as AlembicConfig
-from alembic.runtime.migration import MigrationContext
-from alembic.script import ScriptDirectory
-from alembic.util.exc import CommandError
 from sqlalchemy import Connection, Engine, case, create_engine, delete, event, func, insert, select, update
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
@@ -56,6 +51,10 @@ from delibctl.store.models import (
 )
 from delibctl.store.queries import StudyQueries
 from delibctl.trial import TrialResult
+
+if TYPE_CHECKING:
+    from alembic.config import Config as AlembicConfig
+    from alembic.script import ScriptDirectory
 
 ENV_VAR = "DELIBCTL_DB"
 DEFAULT_URL = "sqlite:///./delibctl.db"
@@ -181,23 +180,34 @@ def _migrations_dir() -> Path:
         raise StoreError("delibctl is installed without its migrations (reinstall it)") from None
 
 
+# The newest revision in migrations/versions. Opening a store at head reads its version row
+# and compares it with this, so ordinary commands never import alembic (half a second of
+# start-up); alembic is loaded only to create, upgrade or explain a store not at head.
+# tests/test_store.py keeps it equal to alembic's own head.
+HEAD_REVISION = "0003"
+
+
 def _alembic_config() -> AlembicConfig:
+    from alembic.config import Config as AlembicConfig
+
     cfg = AlembicConfig()
     cfg.set_main_option("script_location", str(_migrations_dir()).replace("%", "%%"))
     return cfg
 
 
 def _scripts() -> ScriptDirectory:
+    from alembic.script import ScriptDirectory
+
     return ScriptDirectory.from_config(_alembic_config())
 
 
 def head_revision() -> str:
-    head = _scripts().get_current_head()
-    assert head is not None, "delibctl ships no migrations"
-    return head
+    return HEAD_REVISION
 
 
 def _is_known(revision: str) -> bool:
+    from alembic.util.exc import CommandError
+
     try:
         return _scripts().get_revision(revision) is not None
     except CommandError:
@@ -205,14 +215,19 @@ def _is_known(revision: str) -> bool:
 
 
 def _migrate(conn: Connection, target: str) -> None:
+    from alembic import command
+
     cfg = _alembic_config()
     cfg.attributes["connection"] = conn
     command.upgrade(cfg, target)
 
 
 def _current_revision(conn: Connection) -> str | None:
-    ctx = MigrationContext.configure(conn, opts={"version_table": VERSION_TABLE})
-    return ctx.get_current_revision()
+    """The revision recorded in the version table (alembic keeps one row per head; ours is linear)."""
+    rows = [r[0] for r in conn.exec_driver_sql(f"SELECT version_num FROM {VERSION_TABLE}")]
+    if len(rows) > 1:
+        raise StoreError(f"schema revisions {', '.join(sorted(rows))} are all recorded as current: not a delibctl database")
+    return rows[0] if rows else None
 
 
 def _table_names(conn: Connection) -> set[str]:
