@@ -102,6 +102,22 @@ def test_pool_returns_results_in_order_in_chunks() -> None:
         assert list(pool.map_ordered(_square, 2, [5])) == [(5, 27)]  # a second job on the same pool
 
 
+def _fails(job: int, item: int) -> int:
+    raise ValueError(f"task {item} of job {job} failed")
+
+
+def test_submit_runs_tasks_and_raises_what_they_raise() -> None:
+    """submit: tasks started now, results taken later in any order; a failure reaches the
+    caller of result() with its own exception, in a pool as in this process."""
+    for executor in (SerialExecutor(), PoolExecutor(2)):
+        with executor:
+            pending = [executor.submit(_square, 3, i) for i in range(5)]
+            assert [p.result() for p in reversed(pending)] == [(i, i * i + 3) for i in reversed(range(5))]
+            failed = executor.submit(_fails, 1, 9)
+            with pytest.raises(ValueError, match="task 9 of job 1 failed"):
+                failed.result()
+
+
 def test_grouped_commits_store_what_single_commits_store(tmp_path: Path) -> None:
     """Committing finished trials together (the default) or one by one stores the same rows."""
     from delibctl.config import DEFAULT

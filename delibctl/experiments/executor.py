@@ -2,7 +2,8 @@
 
 One small interface, ``map_ordered(fn, job, items)``: results come back in the order of
 ``items`` whatever order they finish in, so a parallel run is sample-for-sample identical to
-a serial one. A distributed engine can take the pool's place behind the same method.
+a serial one; and ``submit(fn, job, item)`` for one task started now whose result is taken
+later. A distributed engine can take the pool's place behind the same methods.
 """
 
 from __future__ import annotations
@@ -13,17 +14,30 @@ import os
 import pickle
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 J = TypeVar("J")
 T = TypeVar("T")
 R = TypeVar("R")
 
 
+class Pending(Generic[R]):
+    """A submitted task; ``result()`` waits for it (and raises what the task raised)."""
+
+    def __init__(self, get: Callable[[], R]) -> None:
+        self._get = get
+
+    def result(self) -> R:
+        return self._get()
+
+
 class Executor:
     workers = 1
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
+        raise NotImplementedError
+
+    def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -40,6 +54,18 @@ class SerialExecutor(Executor):
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         for item in items:
             yield fn(job, item)
+
+    def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
+        try:
+            value = fn(job, item)  # at once: there is nobody else to run it
+        except Exception as exc:  # raised by result(), as a pool's task would be
+            error = exc
+
+            def fail() -> R:
+                raise error
+
+            return Pending(fail)
+        return Pending(lambda: value)
 
 
 def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
@@ -63,10 +89,10 @@ def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, l
 class PoolExecutor(Executor):
     """A process pool kept for the executor's life, so a study pays its start-up once."""
 
-    def __init__(self, workers: int, initializer: Callable[[], None] | None = None) -> None:
+    def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        self._pool: Any = ctx.Pool(workers, initializer)
+        self._pool: Any = ctx.Pool(workers)
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         # Items go out in chunks, at most ``window`` chunks in flight (so results never pile up
@@ -89,6 +115,9 @@ class PoolExecutor(Executor):
             if chunk is not None:
                 pending.append(self._pool.apply_async(_call_chunk, ((fn, token, payload, chunk),)))
             yield from results
+
+    def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
+        return Pending(self._pool.apply_async(_call, ((fn, job, item),)).get)
 
     def close(self) -> None:
         self._pool.terminate()
@@ -123,8 +152,6 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-def make_executor(workers: int | None, initializer: Callable[[], None] | None = None) -> Executor:
-    """Serial for one worker, else a pool; ``initializer`` runs once in each pool worker as it
-    starts (while the parent goes on), e.g. to load what every task will need."""
+def make_executor(workers: int | None) -> Executor:
     n = default_workers() if workers is None else workers
-    return SerialExecutor() if n <= 1 else PoolExecutor(n, initializer)
+    return SerialExecutor() if n <= 1 else PoolExecutor(n)

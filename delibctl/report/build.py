@@ -7,7 +7,6 @@ from __future__ import annotations
 import base64
 import html
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -43,36 +42,27 @@ def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-unty
     return new_figure(FIGSIZE, margins)
 
 
-@dataclass(frozen=True)
-class FigureData:
-    """Everything the figures show, read from the store before any is drawn (so drawing needs
-    no database and can run in worker processes)."""
-
-    summary: dict[str, Any]
-    choices: list[tuple[int, str, float, int]]
-    world: WorldConfig
-    example: TrialResult
-    out: Path
-
-
 def build_report(store: Any, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
     """Write the report folder; ``workers`` processes draw the figures (default: the cores)."""
     from delibctl.experiments.executor import default_workers, make_executor
     from delibctl.experiments.study import exp2_name, study_summary
 
     out.mkdir(parents=True, exist_ok=True)
-    # Six independent figures of ~0.1 s each are most of a report's time: they are drawn in
-    # worker processes, started first so that each loads its fonts while this one reads the
-    # store, and given the slowest figures first so that the workers finish together.
+    # Six independent figures of ~0.1 s each are most of a report's time, so they are drawn
+    # in worker processes: the two that need no summary are handed out while this process
+    # computes it, then the rest, slowest first so that the workers finish together. (Warming
+    # the workers up while the store was read was tried: on two cores it only slowed the reads.)
     n = min(len(FIGURES), default_workers() if workers is None else workers)
-    with make_executor(n, initializer=_warm_up) as executor:
-        summary = study_summary(store, study)
+    with make_executor(n) as executor:
         coordinated = exp2_name(study, "coordinated")
         choices = store.choice_counts(coordinated) if store.find_study(coordinated) else []
-        world, example = _example_trial(store, study)
-        data = FigureData(summary, choices, world, example, out)
-        for _ in executor.map_ordered(draw_figure, data, SLOWEST_FIRST):
-            pass
+        tasks = [executor.submit(draw_figure, out, ("choices_heatmap.png", choices)),
+                 executor.submit(draw_figure, out, ("example_trial.png", _example_trial(store, study)))]
+        summary = study_summary(store, study)
+        tasks += [executor.submit(draw_figure, out, (name, summary)) for name in
+                  ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png")]
+        drawn = {task.result() for task in tasks}
+    assert drawn == set(FIGURES), drawn
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     md = _markdown(summary)
     (out / "report.md").write_text(md, encoding="utf-8")
@@ -80,39 +70,29 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     return summary
 
 
-# Drawing times measured on this project's machine: heatmap, trade-off and trial ~0.13-0.15 s,
-# Figure 10 ~0.09 s, the bar charts ~0.07 s.
-SLOWEST_FIRST = ("choices_heatmap.png", "tradeoff.png", "example_trial.png", "figure10_rms.png",
-                 "figure11_success.png", "figure12_reasoning_time.png")
+def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
+    """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
 
-
-def _warm_up() -> None:
-    """Draw a throwaway figure: the first drawing in a process loads fonts and caches (~0.08 s)."""
-    import io
-
-    fig, ax = _figure(PLAIN)
-    ax.set_title("warm-up")
-    ax.plot([0, 1], [0, 1], "o-")
-    fig.savefig(io.BytesIO(), format="png", dpi=DPI)
-
-
-def draw_figure(data: FigureData, name: str) -> str:
-    """Draw the figure ``name`` (a key of FIGURES) into ``data.out``; returns its file name."""
-    path = data.out / name
+    What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
+    for the heatmap, (world config, trial result) for the example trial.
+    """
+    name, data = figure
+    path = out / name
     if name == "figure10_rms.png":
-        _fig10(data.summary, path)
+        _fig10(data, path)
     elif name == "figure11_success.png":
-        _bars(data.summary, "success_pct", "success (% intercepted)", path)
+        _bars(data, "success_pct", "success (% intercepted)", path)
     elif name == "figure12_reasoning_time.png":
-        _bars(data.summary, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path)
+        _bars(data, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path)
     elif name == "tradeoff.png":
-        _tradeoff(data.summary, path)
+        _tradeoff(data, path)
     elif name == "choices_heatmap.png":
-        _heatmap(data.choices, path)
+        _heatmap(data, path)
     elif name == "example_trial.png":
         from delibctl.report.render import render_png
 
-        render_png(data.world, data.example, path, FIGSIZE)  # the report's size; the field keeps its aspect
+        world, result = data
+        render_png(world, result, path, FIGSIZE)  # the report's size; the field keeps its aspect
     else:
         raise ValueError(f"no figure named {name!r}")
     return name
@@ -155,12 +135,24 @@ def _bars(summary: dict[str, Any], key: str, label: str, path: Path) -> None:  #
 
 
 def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
     fig, ax = _figure(PLAIN)
-    for name, s in summary["experiment2"].items():
-        x, y = s["reasoning_ms_per_100"], s["success_pct"]
-        ax.errorbar(x["mean"], y["mean"], xerr=[[x["mean"] - x["low"]], [x["high"] - x["mean"]]],
-                    yerr=[[y["mean"] - y["low"]], [y["high"] - y["mean"]]], fmt="o", capsize=3)
-        ax.annotate(name, (x["mean"], y["mean"]), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    names = list(summary["experiment2"])
+    x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
+    y = np.array([[s["success_pct"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
+    colors = [f"C{i % 10}" for i in range(len(names))]
+    # One errorbar call for every selector (its bars take a colour each), not one per selector:
+    # a call builds half a dozen artists, and drawing them was half this figure's time.
+    ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
+                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0)
+    ax.scatter(x[:, 0], y[:, 0], c=colors, zorder=3)
+    for name, xm, ym in zip(names, x[:, 0], y[:, 0]):
+        ax.annotate(name, (xm, ym), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    # A short study's intervals reach past what can be (with 2 runs, t is 12.7): keep the axes
+    # to reasoning time >= 0 and success in 0-100%.
+    ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
+    ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
     ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
     ax.set_ylabel("success (%)")
     ax.set_title("success vs reasoning time")
