@@ -492,6 +492,10 @@ def bench_scale(folder: Path, samples: int, repeats: int) -> None:
         ("runs list", ["runs", "list"]),
         ("report", ["report", "--study", study, "-o", str(out)]),
     ]
+    # These targets are absolute seconds on a shared host whose speed drifts: say how fast it
+    # was, as bare space.step of the stored study's scenes (1.0 us per step when quiet).
+    sample = stored_trials(small)
+    host_us = 1e6 * bare_engine_seconds(sample) / max(1, sum(st + ex for _, st, ex in sample))
     for label, args in commands:
         # Start-up is every import the command makes, found by running it once on the small store.
         mods = modules_loaded_by(["--db", str(small), *args])
@@ -505,7 +509,8 @@ def bench_scale(folder: Path, samples: int, repeats: int) -> None:
         add(f"{label} at {counts['samples']:,} samples: work beyond start-up", f"{big:.2f} s",
             f"{base:.2f} s", big / base, "< 1 s", big < 1.0,
             f"baseline: the same command on the store before it grew ({small_samples:,} samples); start-up "
-            f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, {counts['trials']:,} trials")
+            f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, {counts['trials']:,} trials; "
+            f"host speed: {host_us:.2f} us per bare step")
 
 
 # --------------------------------------------------------------------------- 6. memory
@@ -631,7 +636,7 @@ def main() -> None:
                 folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
             "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
-            "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(2, 1)),
+            "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(3, 1)),
             "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
             "startup": lambda: bench_startup(reps(15, 7)),
         }
