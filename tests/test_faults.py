@@ -34,6 +34,7 @@ from faultlib import (
     revision,
     run_cli,
     stored_trials,
+    study_exists,
     table_digest,
     url_of,
     wait_for,
@@ -225,6 +226,45 @@ def test_db_upgrade_survives_many_kills(tmp_path: Path, revision_0001: tuple[Pat
 
 
 # --------------------------------------------------------------------------- stale runs
+
+
+def test_a_profile_set_has_one_learner_at_a_time(tmp_path: Path) -> None:
+    """A second learner into a set another live process is learning into would lose one of
+    them's updates: it is refused in one line with nothing written; readers and other sets
+    are not held up; once the first process is dead (stale heartbeat) the set is free again."""
+    db = tmp_path / "one.db"
+    first = Proc(db, ["train", "--process", "binary", "--trials", "100000", "--profiles", "shared", "--name", "a",
+                      "--workers", "1"])
+    try:
+        assert first.wait_saved(1, 120), first.stderr
+        before = table_digest(db)
+        for args in (["train", "--process", "quantitative", "--trials", "2", "--profiles", "shared", "--name", "b"],
+                     ["evaluate", "--selector", "coordinated", "--learn", "--profiles", "shared", "--runs", "1",
+                      "--trials", "2", "--name", "c"]):
+            second = run_cli(db, *args, "--workers", "1")
+            assert second.returncode == 2, second.stderr
+            assert second.stderr.strip().splitlines() == [
+                "error: profile set 'shared' is being learnt into by run 'a' "
+                + second.stderr.split("by run 'a' ", 1)[1].strip()]
+            assert "wait for it, or learn into another set" in second.stderr
+        assert not study_exists(db, "b") and not study_exists(db, "c")
+        after = table_digest(db)  # the first learner goes on writing its run, trials and profiles
+        assert [after[t] for t in ("studies", "knowledge")] == [before[t] for t in ("studies", "knowledge")]
+        assert set(runs_by_name(db, None)) == {"a"}
+        reader = run_cli(db, "evaluate", "--selector", "coordinated", "--profiles", "shared", "--runs", "1",
+                         "--trials", "2", "--name", "r", "--workers", "1")
+        other = run_cli(db, "train", "--process", "binary", "--trials", "2", "--profiles", "other", "--name", "o",
+                        "--workers", "1")
+        assert reader.returncode == 0 and other.returncode == 0, reader.stderr + other.stderr
+        assert first.alive()
+        assert first.kill()
+    finally:
+        first.kill()
+    time.sleep(0.6)
+    taken = run_cli(db, "train", "--process", "binary", "--trials", "2", "--profiles", "shared", "--name", "b",
+                    "--workers", "1", env=cli_env(DELIBCTL_STALE_S="0.5"))
+    assert taken.returncode == 0, taken.stderr
+    record(kills_survived=1, kills=1)
 
 
 def runs_by_name(db: Path, stale_s: str | None) -> dict[str, str]:

@@ -84,12 +84,13 @@ def learnt_table(n: int = 600) -> ProfileTable:
 
 
 def new_run(store: Store, name: str = "t1", **kw: object) -> int:
+    """A learning run; each learns into a set of its own (a set has one live learner at a time)."""
     args: dict[str, object] = {
         "name": name,
         "kind": "train",
         "selector": "random",
         "process": "binary",
-        "profile_set": "default",
+        "profile_set": f"set-{name}",
         "learn": True,
         "config": DEFAULT.to_dict(),
         "seed": 1,
@@ -387,6 +388,26 @@ def test_run_names_are_unique_and_unknown_runs_are_errors(store: Store) -> None:
     assert [(r.name, r.study, r.run_index) for r in store.list_runs(study="s")] == [("c", "s", 4)]
     with pytest.raises(StoreError, match="no run with id 999"):
         store.save_trials(999, [(0, make_trial(1))], None, None, None)
+
+
+def test_one_live_learner_per_profile_set(store: Store) -> None:
+    """create_run and a resume (status back to running) refuse a second live learner of a set,
+    in the same write transaction as the change, so two processes cannot both pass."""
+    a = new_run(store, "a", profile_set="s")
+    with pytest.raises(StoreError, match=r"profile set 's' is being learnt into by run 'a' \(last heard from 0 s ago\)"):
+        new_run(store, "b", profile_set="s")
+    with pytest.raises(StoreError, match="being learnt into by run 'a'"):
+        store.check_no_other_learner("s", "another batch")
+    new_run(store, "reader", profile_set="s", learn=False)  # reading the set is not learning
+    new_run(store, "elsewhere", profile_set="t")
+    assert [r.name for r in store.list_runs()] == ["a", "reader", "elsewhere"]  # nothing half-made
+    store.set_run_status(a, "interrupted")  # its process stopped: the set is free
+    b = new_run(store, "b", profile_set="s")
+    with pytest.raises(StoreError, match="being learnt into by run 'b'"):
+        store.set_run_status(a, "running")  # resuming a while b learns
+    store.set_run_status(b, "running")  # b itself goes on
+    store.stale_after_s = 0.0  # b's heartbeat counts as dead at once
+    store.set_run_status(a, "running")
 
 
 def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:

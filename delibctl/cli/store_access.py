@@ -9,7 +9,6 @@ from typing import Any
 import typer
 
 STALE_ENV = "DELIBCTL_STALE_S"
-STALE_DEFAULT_S = 120.0
 
 
 def open_store(ctx: typer.Context, *, write: bool) -> Any:
@@ -17,14 +16,19 @@ def open_store(ctx: typer.Context, *, write: bool) -> Any:
     from delibctl.store.storage import Store, resolve_url
 
     db = (ctx.find_root().obj or {}).get("db")
-    return Store.open(resolve_url(db), create=write)
+    max_age = stale_after_s()  # a bad $DELIBCTL_STALE_S fails before anything is opened
+    store = Store.open(resolve_url(db), create=write)
+    store.stale_after_s = max_age  # how old a heartbeat may be before its run is taken as dead
+    return store
 
 
 def stale_after_s() -> float:
     """Seconds without a heartbeat after which a 'running' run is taken as dead ($DELIBCTL_STALE_S)."""
+    from delibctl.store.storage import STALE_AFTER_S
+
     raw = os.environ.get(STALE_ENV, "").strip()
     if not raw:
-        return STALE_DEFAULT_S
+        return STALE_AFTER_S
     try:
         value = float(raw)
     except ValueError:

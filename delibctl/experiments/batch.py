@@ -110,6 +110,8 @@ def run_batch(
     """
     started = time.perf_counter()
     report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
+    if batch.learn and batch.profile_set is not None:
+        store.check_no_other_learner(batch.profile_set, batch.name)  # before anything is written
     # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
     # and name it in the batch so a reader can load it instead of acquiring it again.
     cfg = batch.cfg

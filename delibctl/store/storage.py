@@ -60,6 +60,9 @@ ENV_VAR = "DELIBCTL_DB"
 DEFAULT_URL = "sqlite:///./delibctl.db"
 VERSION_TABLE = "delibctl_schema_version"
 BUSY_TIMEOUT_MS = 10_000
+# A 'running' run whose heartbeat is older than this is taken as dead (its process was
+# killed): shown as interrupted, and no longer holding its profile set ($DELIBCTL_STALE_S).
+STALE_AFTER_S = 120.0
 _WRITE = "delibctl_write"  # connection execution option: begin with BEGIN IMMEDIATE
 _INT64 = (-(2**63), 2**63 - 1)
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -453,6 +456,7 @@ class Store(StudyQueries):
         self.url = url
         self.path = path
         self._where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+        self.stale_after_s = STALE_AFTER_S
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -594,6 +598,8 @@ class Store(StudyQueries):
                 study_id = s.scalar(select(Study.id).where(Study.name == study))
                 if study_id is None:
                     raise StoreError(f"no study named {study!r}")
+            if learn and profile_set is not None:
+                self._refuse_second_learner(s, profile_set, None)
             t = _now()
             run = Run(
                 name=name,
@@ -658,10 +664,43 @@ class Store(StudyQueries):
                 q = q.where(Study.name == study)
             return [_run_info(*row) for row in s.execute(q)]
 
+    def check_no_other_learner(self, profile_set: str, batch: str) -> None:
+        """Refuse (StoreError) while a live run of another batch learns into ``profile_set``.
+
+        Two learners of one set would each update the profiles they loaded and the last commit
+        would win, silently dropping the other's updates; so a set has one learner at a time.
+        A run holds its set while it is 'running' and its heartbeat is younger than
+        ``stale_after_s`` (the runs of ``batch`` itself are the ones a resume takes over).
+        Checked again, atomically, when a learning run is created or resumed.
+        """
+        with self._read() as s:
+            self._refuse_second_learner(s, profile_set, None, batch)
+
+    def _refuse_second_learner(self, s: Session, profile_set: str, run_id: int | None, batch: str | None = None) -> None:
+        beat = func.coalesce(Run.heartbeat_at, Run.updated_at)
+        q = select(Run.name, beat).where(Run.profile_set == profile_set, Run.learn.is_(True), Run.status == "running")
+        if run_id is not None:
+            q = q.where(Run.id != run_id)
+        if batch is not None:
+            ours = select(Study.id).where(Study.name == batch).scalar_subquery()
+            q = q.where(func.coalesce(Run.study_id, -1) != func.coalesce(ours, -2))
+        now = _now()
+        for name, last in s.execute(q.order_by(Run.id)):
+            age = (now - last).total_seconds() if last is not None else math.inf
+            if age < self.stale_after_s:
+                raise StoreError(
+                    f"profile set {profile_set!r} is being learnt into by run {name!r} (last heard from "
+                    f"{max(age, 0.0):.0f} s ago): wait for it, or learn into another set"
+                )
+
     def set_run_status(self, run_id: int, status: str) -> None:
         if status not in RUN_STATUSES:
             raise ValueError(f"run status must be one of {', '.join(RUN_STATUSES)}, got {status!r}")
         with self._write() as s:
+            if status == "running":  # resuming: a learning run takes its set back only if free
+                row = s.execute(select(Run.profile_set, Run.learn).where(Run.id == run_id)).first()
+                if row is not None and row.learn and row.profile_set is not None:
+                    self._refuse_second_learner(s, row.profile_set, run_id)
             t = _now()
             done = s.execute(
                 update(Run).where(Run.id == run_id).values(status=status, updated_at=t, heartbeat_at=t)
