@@ -7,6 +7,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -53,6 +54,8 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     # computes it, then the rest, slowest first so that the workers finish together. (Warming
     # the workers up while the store was read was tried: on two cores it only slowed the reads.)
     n = min(len(FIGURES), default_workers() if workers is None else workers)
+    if workers is None and "fork" not in multiprocessing.get_all_start_methods():
+        n = 1  # a spawned worker imports matplotlib afresh (~1 s): more than it would save
     with make_executor(n) as executor:
         coordinated = exp2_name(study, "coordinated")
         choices = store.choice_counts(coordinated) if store.find_study(coordinated) else []
