@@ -452,7 +452,7 @@ def compare_with_reference(db: Path, ref: Path, scenario: Scenario) -> tuple[lis
 
 
 def at_revision(path: Path, revision: str) -> None:
-    """A database built by running the migrations only up to ``revision`` (as tests/test_store.py)."""
+    """A database built by running the migrations only up to ``revision``."""
     from alembic import command as alembic_command
     from sqlalchemy import create_engine
 

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
+from faultlib import at_revision
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import create_engine, event, insert
@@ -99,16 +99,6 @@ def new_run(store: Store, name: str = "t1", **kw: object) -> int:
     }
     args.update(kw)
     return store.create_run(**args)  # type: ignore[arg-type]
-
-
-def at_revision(path: Path, revision: str) -> None:
-    """A database built by running the migrations only up to ``revision``."""
-    engine = create_engine(url_of(path))
-    with engine.begin() as conn:
-        cfg = storage._alembic_config()
-        cfg.attributes["connection"] = conn
-        command.upgrade(cfg, revision)
-    engine.dispose()
 
 
 def bits(x: float) -> bytes:
