@@ -142,3 +142,35 @@ def test_evaluate_unknown_profile_set_in_existing_store(trained):
     db, _ = trained
     result = run(db, "evaluate", "--selector", "coordinated", "--profiles", "never-trained", "--runs", "1", "--trials", "1")
     assert result.exit_code == 2 and "no profile set named 'never-trained'" in result.output
+
+
+def test_runs_list_filters_by_study_kind_and_status(tmp_path):
+    """--study takes a batch or a study (its STUDY:... batches, and not a name that merely
+    starts the same, nor LIKE wildcards); --kind and --status narrow it; bad values are one line."""
+    db = str(tmp_path / "f.db")
+    for args in (["train", "--process", "binary", "--trials", "2", "--profiles", "p", "--name", "s_1"],
+                 ["evaluate", "--selector", "binary", "--runs", "2", "--trials", "2", "--name", "s_1:exp2:binary"],
+                 ["evaluate", "--selector", "binary", "--runs", "1", "--trials", "2", "--name", "s_10"],
+                 ["evaluate", "--selector", "binary", "--runs", "1", "--trials", "2", "--name", "sx1:e"]):
+        assert run(db, *args, "--workers", "1").exit_code == 0
+
+    def names(*args):
+        result = run(db, "runs", "list", "--json", *args)
+        assert result.exit_code == 0, result.output
+        return [r["name"] for r in json.loads(result.output)]
+
+    assert names("--study", "s_1") == ["s_1", "s_1:exp2:binary/01-binary", "s_1:exp2:binary/02-binary"]
+    assert names("--study", "s_1:exp2:binary") == ["s_1:exp2:binary/01-binary", "s_1:exp2:binary/02-binary"]
+    assert names("--study", "s_1", "--kind", "train") == ["s_1"]
+    assert names("--kind", "evaluate", "--status", "completed") == [
+        "s_1:exp2:binary/01-binary", "s_1:exp2:binary/02-binary", "s_10", "sx1:e"]
+    assert names("--status", "running") == []
+    assert names("--study", "s_10", "--kind", "train") == []  # the batch exists: an empty list
+    table = run(db, "runs", "list", "--study", "s_10")
+    assert table.exit_code == 0 and "s_10" in table.output and "s_1:exp2" not in table.output
+    for args, message in ((["--study", "s_"], "no batch or study named 's_'"),
+                          (["--kind", "simulate"], "--kind: unknown kind 'simulate'"),
+                          (["--status", "done"], "--status: unknown status 'done'")):
+        bad = run(db, "runs", "list", *args)
+        assert bad.exit_code == 2 and bad.output.strip().splitlines() == [bad.output.strip()]
+        assert message in bad.output

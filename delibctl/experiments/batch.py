@@ -30,12 +30,15 @@ FORMAT = "delibctl-batch/1"
 COMMIT_SECONDS = 0.25
 # With this set to 1, every committed trial is said on stderr as "saved run=<id> trial=<index>".
 REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
+# What a batch (and each of its runs) is: learning, held-out scoring (experiment 1's
+# validation), or evaluating a selector.
+BATCH_KINDS = ("train", "validate", "evaluate")
 
 
 @dataclass(frozen=True, slots=True)
 class Batch:
     name: str
-    kind: str  # "train" or "evaluate" (or "reproduce-..." phases)
+    kind: str  # one of BATCH_KINDS
     cfg: Config
     plans: tuple[RunPlan, ...]
     profile_set: str | None

@@ -654,14 +654,23 @@ class Store(StudyQueries):
                 raise StoreError(f"no run named {name_or_id!r} (see `delibctl runs list`)")
             return _run_info(*row)
 
-    def list_runs(self, *, kind: str | None = None, study: str | None = None) -> list[RunInfo]:
-        """Every run (optionally of one kind / study), oldest first, with trial counts."""
+    def list_runs(
+        self, *, kind: str | None = None, study: str | None = None, status: str | None = None, parts: bool = False
+    ) -> list[RunInfo]:
+        """Every run, oldest first, with trial counts; optionally only those of one kind, one
+        status, or one batch (``study``; with ``parts``, also the batches ``<study>:...`` a
+        study made)."""
         with self._read() as s:
             q = self._run_query()
             if kind is not None:
                 q = q.where(Run.kind == kind)
+            if status is not None:
+                q = q.where(Run.status == status)
             if study is not None:
-                q = q.where(Study.name == study)
+                mine = Study.name == study
+                if parts:
+                    mine = mine | Study.name.startswith(f"{study}:", autoescape=True)
+                q = q.where(mine)
             return [_run_info(*row) for row in s.execute(q)]
 
     def check_no_other_learner(self, profile_set: str, batch: str) -> None:
