@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import sqlite3
 import sys
 import tempfile
 from pathlib import Path
@@ -31,24 +30,8 @@ BATCHES: tuple[tuple[str, list[str]], ...] = (
     ("evaluate-learn", ["evaluate", "--selector", "coordinated", "--profiles", "p", "--learn", "--runs", "1", "--trials", "8", "--seed", "4"]),
 )
 
-QUERIES = {
-    "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
-              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
-    "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
-               "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
-               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
-    "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
-                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
-    "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
-                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
-}
-
-
-def digest_rows(rows: list[tuple]) -> str:  # type: ignore[type-arg]
-    h = hashlib.sha256()
-    for row in rows:
-        h.update(repr(row).encode())  # repr of floats is exact
-    return h.hexdigest()
+# The tables this script has always digested (delibctl.store.fingerprint also has the runs).
+TABLES = ("trials", "samples", "profiles", "snapshots")
 
 
 def fingerprint(db: Path, workers: int) -> dict[str, str]:
@@ -64,13 +47,14 @@ def fingerprint(db: Path, workers: int) -> dict[str, str]:
         res = runner.invoke(app, ["--db", str(db), *args, "--workers", str(workers), "--json"])
         if res.exit_code != 0:
             raise SystemExit(f"{label} failed: {res.output}\n{res.exception!r}")
-    con = sqlite3.connect(db)
-    try:
-        out = {name: digest_rows(con.execute(sql).fetchall()) for name, sql in QUERIES.items()}
-        out["counts"] = json.dumps({name: con.execute(f"SELECT count(*) FROM {name}").fetchone()[0]
-                                    for name in ("trials", "samples", "profiles", "snapshot_entries")})
-    finally:
-        con.close()
+    from delibctl.store import Store
+    from delibctl.store.fingerprint import digest_rows
+
+    with Store.open(f"sqlite:///{db}", create=False) as store:
+        results = store.stored_results()
+    out = {name: digest_rows(results[name]) for name in TABLES}
+    out["counts"] = json.dumps({"trials": len(results["trials"]), "samples": len(results["samples"]),
+                                "profiles": len(results["profiles"]), "snapshot_entries": len(results["snapshots"])})
     return out
 
 

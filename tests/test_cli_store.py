@@ -174,3 +174,26 @@ def test_runs_list_filters_by_study_kind_and_status(tmp_path):
         bad = run(db, "runs", "list", *args)
         assert bad.exit_code == 2 and bad.output.strip().splitlines() == [bad.output.strip()]
         assert message in bad.output
+
+
+def test_db_fingerprint_matches_equal_stores_and_tells_different_ones(tmp_path):
+    """Two stores built by the same commands hold the same results (whatever the workers):
+    equal digests; one more trial changes the trials, samples and runs digests, not the others."""
+    dbs = [str(tmp_path / f"{k}.db") for k in ("a", "b", "c")]
+    for db, workers, trials in ((dbs[0], "1", "3"), (dbs[1], "2", "3"), (dbs[2], "1", "4")):
+        done = run(db, "evaluate", "--selector", "quantitative", "--runs", "1", "--trials", trials, "--name", "e",
+                   "--workers", workers)
+        assert done.exit_code == 0, done.output
+    prints = []
+    for db in dbs:
+        result = run(db, "db", "fingerprint", "--json")
+        assert result.exit_code == 0, result.output
+        prints.append(json.loads(result.output))
+    assert prints[0] == prints[1]
+    assert prints[0]["tables"]["trials"]["rows"] == 3 and prints[2]["tables"]["trials"]["rows"] == 4
+    changed = {t for t in prints[0]["tables"] if prints[0]["tables"][t] != prints[2]["tables"][t]}
+    assert changed == {"trials", "samples", "runs"} and prints[0]["sha256"] != prints[2]["sha256"]
+    text = run(dbs[0], "db", "fingerprint")
+    assert text.exit_code == 0 and prints[0]["sha256"] in text.output
+    missing = run(str(tmp_path / "none.db"), "db", "fingerprint")
+    assert missing.exit_code == 2 and missing.output.startswith("error: no database at")

@@ -9,7 +9,6 @@ clock times and timestamps).
 from __future__ import annotations
 
 import json
-import sqlite3
 from pathlib import Path
 
 import pytest
@@ -17,29 +16,14 @@ from typer.testing import CliRunner
 
 from delibctl.cli.app import app
 from delibctl.experiments.executor import PoolExecutor, SerialExecutor, chunk_size, make_chunks
+from delibctl.store import Store
+from delibctl.store.fingerprint import RESULT_QUERIES
 
 runner = CliRunner()
 
-QUERIES = {
-    "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
-              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
-    "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
-               "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
-               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
-    "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
-                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
-    "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
-                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
-    "runs": "SELECT name, kind, selector, status, trials_planned FROM runs ORDER BY name",
-}
-
-
 def stored(db: Path) -> dict[str, list[tuple]]:  # type: ignore[type-arg]
-    con = sqlite3.connect(db)
-    try:
-        return {name: con.execute(sql).fetchall() for name, sql in QUERIES.items()}
-    finally:
-        con.close()
+    with Store.open(f"sqlite:///{db}", create=False) as store:
+        return store.stored_results()
 
 
 def run_all(db: Path, workers: int, config: Path) -> list[dict]:  # type: ignore[type-arg]
@@ -71,7 +55,7 @@ def two_stores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, li
     return serial, parallel, out1, out2
 
 
-@pytest.mark.parametrize("table", list(QUERIES))
+@pytest.mark.parametrize("table", list(RESULT_QUERIES))
 def test_workers_2_store_exactly_what_workers_1_store(two_stores, table: str) -> None:
     serial, parallel, _, _ = two_stores
     a, b = stored(serial)[table], stored(parallel)[table]

@@ -11,7 +11,8 @@ app = typer.Typer(
         "The experience store's schema and health. `upgrade` brings an older store to this "
         "delibctl's schema (a backup copy is made first); `check` verifies the file and the "
         "project's invariants. Downgrades are refused: to go back, restore the backup that "
-        "`upgrade` made (<file>.bak-<revision>-<UTC time>)."
+        "`upgrade` made (<file>.bak-<revision>-<UTC time>). `fingerprint` digests the results, to "
+        "compare two stores."
     ),
     no_args_is_help=True,
 )
@@ -57,6 +58,27 @@ def check(ctx: typer.Context, as_json: bool = typer.Option(False, "--json", help
         typer.echo(f"error: {violation}", err=True)
     if not report.ok:
         raise typer.Exit(EXIT_FAILED)
+
+
+@app.command()
+def fingerprint(ctx: typer.Context, as_json: bool = typer.Option(False, "--json", help="Print the digests as JSON.")) -> None:
+    """Digests of the stored results, to compare stores: equal when they hold the same results.
+
+    Every trial, sample, profile, snapshot entry and run by names and values, without row ids,
+    timestamps or wall-clock compute times: two stores built by the same commands and seeds
+    match, whatever the workers or the machine. Reads only.
+    """
+    with user_errors():
+        from delibctl.cli.store_access import open_store
+        from delibctl.store.fingerprint import fingerprint as digest
+
+        found = digest(open_store(ctx, write=False).stored_results())
+    if as_json:
+        print_json(found)
+        return
+    for name, table in found["tables"].items():
+        typer.echo(f"{name:<10} {table['rows']:>9} rows  {table['sha256']}")
+    typer.echo(f"{'all':<10} {'':>14}  {found['sha256']}")
 
 
 @app.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})

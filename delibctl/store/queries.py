@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import case, func, select, update
+from sqlalchemy import case, func, select, text, update
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
@@ -156,3 +156,10 @@ class StudyQueries:
                 .group_by(Sample.problem_class, Sample.process, Sample.budget_ms)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
+
+    def stored_results(self) -> dict[str, list[tuple[Any, ...]]]:
+        """Every result row by table, as :mod:`delibctl.store.fingerprint` defines them."""
+        from delibctl.store.fingerprint import RESULT_QUERIES
+
+        with self._read() as s:
+            return {name: [tuple(r) for r in s.execute(text(sql))] for name, sql in RESULT_QUERIES.items()}

@@ -1,0 +1,44 @@
+"""A store's results without what differs from one run of the same commands to the next.
+
+Every trial, sample, profile, profile snapshot entry and run, by names and values: no row
+ids, no timestamps, no wall-clock compute times (``wall_ms``), no package version. Two stores
+built by the same commands from the same seeds hold the same results, sample for sample,
+whatever the number of workers and whichever machine: ``delibctl db fingerprint`` prints their
+digests to compare, the parallel tests compare the rows, and benchmarks/results_hash.py
+checks that an optimisation changed nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+RESULT_QUERIES = {
+    "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
+              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
+    "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
+               "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
+               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
+    "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
+                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
+    "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
+                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
+    "runs": "SELECT name, kind, selector, status, trials_planned FROM runs ORDER BY name",
+}
+
+
+def digest_rows(rows: Sequence[Sequence[Any]]) -> str:
+    """SHA-256 of the rows in order (the repr of a float is exact, so equal digests mean equal bits)."""
+    h = hashlib.sha256()
+    for row in rows:
+        h.update(repr(tuple(row)).encode())
+    return h.hexdigest()
+
+
+def fingerprint(results: Mapping[str, Sequence[Sequence[Any]]]) -> dict[str, Any]:
+    """Per table its row count and digest, and one digest of them all."""
+    tables = {name: {"rows": len(rows), "sha256": digest_rows(rows)} for name, rows in results.items()}
+    every = hashlib.sha256(json.dumps(tables, sort_keys=True).encode()).hexdigest()
+    return {"tables": tables, "sha256": every}
