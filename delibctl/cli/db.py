@@ -66,7 +66,7 @@ def fingerprint(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"
 
     Every trial, sample, profile, snapshot entry and run by names and values, without row ids,
     timestamps or wall-clock compute times: two stores built by the same commands and seeds
-    match, whatever the workers or the machine. Reads only.
+    with the same installation match, whatever the number of workers. Reads only.
     """
     with user_errors():
         from delibctl.cli.store_access import open_store

@@ -3,7 +3,8 @@
 Every trial, sample, profile, profile snapshot entry and run, by names and values: no row
 ids, no timestamps, no wall-clock compute times (``wall_ms``), no package version. Two stores
 built by the same commands from the same seeds hold the same results, sample for sample,
-whatever the number of workers and whichever machine: ``delibctl db fingerprint`` prints their
+whatever the number of workers (on another machine, a different build of pymunk or numpy may
+round differently, and the digests then tell you so): ``delibctl db fingerprint`` prints their
 digests to compare, the parallel tests compare the rows, and benchmarks/results_hash.py
 checks that an optimisation changed nothing.
 """
