@@ -72,7 +72,8 @@ def fingerprint(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"
         from delibctl.cli.store_access import open_store
         from delibctl.store.fingerprint import fingerprint as digest
 
-        found = digest(open_store(ctx, write=False).stored_results())
+        with open_store(ctx, write=False) as store:
+            found = digest(store.stored_results())
     if as_json:
         print_json(found)
         return

@@ -327,6 +327,19 @@ def _now() -> datetime:
     return datetime.now(UTC).replace(tzinfo=None)  # stored naive, always UTC
 
 
+# When a run last said it was alive: its heartbeat, or for a run from before heartbeats
+# existed (revision 0001) its last update.
+_LAST_HEARD = func.coalesce(Run.heartbeat_at, Run.updated_at)
+
+
+def _stale_cutoff(max_age_s: float) -> datetime:
+    """Runs last heard from before this are taken as dead."""
+    try:
+        return _now() - timedelta(seconds=max_age_s)
+    except OverflowError:  # older than any datetime: nothing can be that stale
+        return datetime.min
+
+
 def _aware(t: datetime | None) -> datetime | None:
     return None if t is None else t.replace(tzinfo=UTC)
 
@@ -686,21 +699,21 @@ class Store(StudyQueries):
             self._refuse_second_learner(s, profile_set, None, batch)
 
     def _refuse_second_learner(self, s: Session, profile_set: str, run_id: int | None, batch: str | None = None) -> None:
-        beat = func.coalesce(Run.heartbeat_at, Run.updated_at)
-        q = select(Run.name, beat).where(Run.profile_set == profile_set, Run.learn.is_(True), Run.status == "running")
+        # Live: running, and heard from since the cutoff (the same test that marks runs stale).
+        q = select(Run.name, _LAST_HEARD).where(Run.profile_set == profile_set, Run.learn.is_(True),
+                                                Run.status == "running", _LAST_HEARD >= _stale_cutoff(self.stale_after_s))
         if run_id is not None:
             q = q.where(Run.id != run_id)
         if batch is not None:
             ours = select(Study.id).where(Study.name == batch).scalar_subquery()
             q = q.where(func.coalesce(Run.study_id, -1) != func.coalesce(ours, -2))
-        now = _now()
-        for name, last in s.execute(q.order_by(Run.id)):
-            age = (now - last).total_seconds() if last is not None else math.inf
-            if age < self.stale_after_s:
-                raise StoreError(
-                    f"profile set {profile_set!r} is being learnt into by run {name!r} (last heard from "
-                    f"{max(age, 0.0):.0f} s ago): wait for it, or learn into another set"
-                )
+        live = s.execute(q.order_by(Run.id).limit(1)).first()
+        if live is not None:
+            age = max((_now() - live[1]).total_seconds(), 0.0)
+            raise StoreError(
+                f"profile set {profile_set!r} is being learnt into by run {live[0]!r} (last heard from "
+                f"{age:.0f} s ago): wait for it, or learn into another set"
+            )
 
     def set_run_status(self, run_id: int, status: str) -> None:
         if status not in RUN_STATUSES:
@@ -736,12 +749,7 @@ class Store(StudyQueries):
         """
         if not (math.isfinite(max_age_s) and max_age_s >= 0):
             raise ValueError(f"stale-run age must be a finite number of seconds >= 0, got {max_age_s}")
-        try:
-            cutoff = _now() - timedelta(seconds=max_age_s)
-        except OverflowError:  # older than any datetime: nothing can be that stale
-            return []
-        beat = func.coalesce(Run.heartbeat_at, Run.updated_at)
-        stale = select(Run.name).where(Run.status == "running", beat < cutoff).order_by(Run.id)
+        stale = select(Run.name).where(Run.status == "running", _LAST_HEARD < _stale_cutoff(max_age_s)).order_by(Run.id)
         # Look first without the write lock: listing runs while a batch writes should not queue
         # behind it (or need a writable file) when nothing is stale.
         with self._read() as s:
