@@ -86,6 +86,14 @@ class TrialResult:
     modelled_ms: float  # total modelled reasoning time of the arms that acted
     cycles: tuple[CycleRecord, ...]
     samples: tuple[Sample, ...]
+    # The ball touched the goalie (an interception only if no goal followed within
+    # world.confirm_s of the touch: ``outcome`` says which).
+    touched: bool = False
+    # Scene facts from the robot-free path (world/ceiling.py): whether the ball would have
+    # entered the goal with no goalie, and whether any admissible goalie motion could touch
+    # it before the trial ends (the reachability ceiling). None where not computed.
+    goal_bound: bool | None = None
+    reachable: bool | None = None
     plans: tuple[PlanReport, ...] = ()
     events: tuple[CollisionEvent, ...] = ()
     trajectory: tuple[tuple[float, ...], ...] = ()
