@@ -54,6 +54,9 @@ class WorldConfig:
     guard_offset: float = 0.05  # m, guard position's gap in front of the goal area
     defence_band: float = 1.5  # m in front of the goal area where the goalie meets the ball
     plan_spacing: float = 0.05  # m between candidate meeting points along a predicted path
+    # s after the goalie first touches the ball in which a goal still counts as conceded: a
+    # touch is an interception only if the ball does not enter the goal within this time.
+    confirm_s: float = 0.5
     dt: float = 0.001  # s, physics step
     control_period: float = 0.010  # s, sequencing-layer tick (a multiple of dt)
     time_limit: float = 20.0  # s, safety net; a trial this long is recorded as "timeout"
@@ -118,9 +121,18 @@ class ProcessConfig:
     time_model: str = "budget"
     # Qualitative sign calculus: a component is "0" when smaller than this share of the vector.
     sign_deadband: float = 0.2
+    # How the quantitative process adapts its matched element's stored outcome to the query
+    # (docs/decisions.md, "knowledge"): "rotate-scale" turns it by the angle between the two
+    # contact normals and scales it by the ratio of the incoming speeds; "scale" only scales;
+    # "none" uses the stored outcome as it is.
+    case_adaptation: str = "rotate-scale"
 
     def validate(self, where: str) -> None:
-        _positive(self, where, exclude={"time_model", "overhead_ms"})
+        _positive(self, where, exclude={"time_model", "overhead_ms", "case_adaptation"})
+        if self.case_adaptation not in CASE_ADAPTATIONS:
+            raise ConfigError(
+                f"{where}.case_adaptation: one of {', '.join(CASE_ADAPTATIONS)}, got {self.case_adaptation!r}"
+            )
         if not (math.isfinite(self.overhead_ms) and 0 <= self.overhead_ms <= MAX_SETTING):
             raise ConfigError(f"{where}.overhead_ms: must be a number in 0..{MAX_SETTING:g}, got {self.overhead_ms}")
         if self.time_model not in ("budget", "used"):
@@ -129,6 +141,51 @@ class ProcessConfig:
             raise ConfigError(f"{where}.max_chain: at most 5, got {self.max_chain}")
         if not 0 < self.sign_deadband < 0.7:
             raise ConfigError(f"{where}.sign_deadband: must be in (0, 0.7)")
+
+
+CASE_ADAPTATIONS = ("rotate-scale", "scale", "none")
+MEASURES = ("horizon", "cycle")
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationConfig:
+    """What a cycle's prediction is scored on (Figure 3's evaluation box; docs/decisions.md).
+
+    "cycle" is the paper's literal measure: the distance between the predicted and the actual
+    ball position at the end of the 200 ms cycle. "horizon" is the mean of that distance at
+    every ``sample_period`` over the next ``horizon_s`` seconds, the part of the prediction the
+    interception plan is made from; it is scored once that time has passed, or when the trial
+    (or the goalie's touch) ends the window early.
+    """
+
+    measure: str = "horizon"
+    horizon_s: float = 1.0
+    sample_period: float = 0.05
+
+    def validate(self, where: str) -> None:
+        if self.measure not in MEASURES:
+            raise ConfigError(f"{where}.measure: one of {', '.join(MEASURES)}, got {self.measure!r}")
+        _positive(self, where, exclude={"measure"})
+        if self.sample_period > self.horizon_s:
+            raise ConfigError(f"{where}.sample_period: must not exceed horizon_s ({self.horizon_s})")
+
+
+@dataclass(frozen=True, slots=True)
+class TuningConfig:
+    """The seeds every measured constant is chosen on (docs/decisions.md, "tuning").
+
+    Claims are reported on study seeds that are not among these; `delibctl tune` re-runs the
+    choice on them and prints its table.
+    """
+
+    seeds: tuple[int, ...] = (9001, 9002, 9003)
+
+    def validate(self, where: str) -> None:
+        if not self.seeds:
+            raise ConfigError(f"{where}.seeds: need at least one tuning seed")
+        for s in self.seeds:
+            if not 0 <= s <= MAX_SEED:
+                raise ConfigError(f"{where}.seeds: each must be in 0..{MAX_SEED}, got {s}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,7 +263,9 @@ class Config:
     processes: ProcessConfig = field(default_factory=ProcessConfig)
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
     learning: LearningConfig = field(default_factory=LearningConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    tuning: TuningConfig = field(default_factory=TuningConfig)
 
     def validate(self) -> "Config":
         for f in fields(self):

@@ -1,9 +1,11 @@
 """The sequencing layer (Figure 3): realise plans under the goalie's limits and monitor them.
 
 A plan handed down by the deliberative layer takes effect only once its modelled compute time
-has passed in simulated time; until then the goalie keeps executing the previous one. Without a
-plan it returns to its guard position. Each control tick it sets a velocity setpoint that
-brakes in time for the target and for the field's edges; the engine caps the acceleration.
+has passed in simulated time; until then the goalie keeps executing the previous one. A plan is
+held until the ball has passed its point. Without a plan the goalie shadows the ball: it stands
+on the line from the ball to the goal (the behavioural layer's reactive fallback). Each control
+tick it sets a velocity setpoint that brakes in time for the target (unless the plan says the
+ball gets there first) and for the edges of its box; the engine caps the acceleration.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
 from delibctl.deliberation.base import InterceptionPlan
-from delibctl.world.layout import guard_position
+from delibctl.world.layout import contact_radius, goal_rect, goalie_box, guard_position
 
 Vec = tuple[float, float]
 
@@ -42,13 +44,18 @@ class Sequencer:
         self._pending: tuple[float, InterceptionPlan | None] | None = None
         self._adopted_at = 0.0
         self._reached_at: float | None = None
+        self._gap = math.inf  # ball-to-target distance at the last tick (has the ball passed?)
         self.reports: list[PlanReport] = []
-        r = cfg.robot_radius
-        self._x = (r, cfg.field_width - r)
-        self._y = (cfg.goal_depth + r, cfg.field_length - r)
+        x0, x1, y0, y1 = goalie_box(cfg)
+        self._x = (x0, x1)
+        self._y = (y0, y1)
+        gx0, _, gx1, gy = goal_rect(cfg)
+        self._goal = ((gx0 + gx1) / 2, gy)
+        self._mouth = (gx0, gx1)
         # Constants of tick(), which runs every control period (see docs/performance.md).
         self._period = cfg.control_period
         self._reach = cfg.robot_radius / 2
+        self._contact = contact_radius(cfg)
         self._two_a = 2 * cfg.robot_max_acceleration
         self._vmax = cfg.robot_max_speed
 
@@ -56,7 +63,8 @@ class Sequencer:
         """A new deliberation's outcome; it replaces the current plan at ``effective_at``.
 
         An inconclusive deliberation without a plan (its prediction stopped at a collision it
-        could not reason through) says nothing about the goal, so the current plan stays.
+        could not reason through) says nothing about the goal, so the current plan stays (and
+        with none, the goalie keeps shadowing the ball).
         """
         if plan is None and not conclusive:
             return
@@ -70,21 +78,41 @@ class Sequencer:
         self._close()
         self.plan = None
 
-    def tick(self, t: float, position: Vec) -> Vec:
-        """The velocity setpoint for the next control period."""
+    def shadow(self, ball: Vec) -> Vec:
+        """The behavioural layer's fallback: stand on the line from the ball to the goal's centre.
+
+        The point of that line at the guard position's depth (the goalie covers the straight
+        shot from where the ball is now), kept within the goal mouth's width.
+        """
+        bx, by = ball
+        gx, gy = self._goal
+        line = self.guard[1]
+        if by > line + 1e-9:
+            x = bx + (gx - bx) * (by - line) / (by - gy)
+        else:
+            x = bx
+        lo, hi = self._mouth
+        return (lo if x < lo else (hi if x > hi else x), line)
+
+    def tick(self, t: float, position: Vec, ball: Vec) -> Vec:
+        """The velocity setpoint for the next control period, given the goalie's and ball's positions."""
         pending = self._pending
         if pending is not None and t >= pending[0] - 1e-9:
             self._close()
             self.plan = pending[1]
             self._pending = None
-            self._adopted_at, self._reached_at = t, None
+            self._adopted_at, self._reached_at, self._gap = t, None, math.inf
         plan = self.plan
-        if plan is not None and t > plan.ball_time + self._period:
-            self._close()  # monitoring: the moment has passed, the plan is spent
-            self.plan = plan = None
-        # The arithmetic of this method is kept operation for operation (bit-identical setpoints);
-        # only lookups are hoisted: it runs every control tick.
-        tx, ty = plan.target if plan is not None else self.guard
+        if plan is not None:
+            # Monitoring: hold the point until the ball has passed it (its moment is over and
+            # the ball is moving away from the point, out of touch), then the plan is spent.
+            gap = math.hypot(ball[0] - plan.target[0], ball[1] - plan.target[1])
+            if t > plan.ball_time and gap > self._gap and gap > self._contact:
+                self._close()
+                self.plan = plan = None
+            else:
+                self._gap = gap
+        tx, ty = plan.target if plan is not None else self.shadow(ball)
         x0, x1 = self._x
         y0, y1 = self._y
         if x0 > tx:
@@ -103,9 +131,12 @@ class Sequencer:
         if d < 1e-4:
             return (0.0, 0.0)
         two_a = self._two_a
-        speed = BRAKE_MARGIN * math.sqrt(two_a * d)
-        if speed > self._vmax:
-            speed = self._vmax
+        if plan is not None and plan.rush:
+            speed = self._vmax  # the ball gets there first: no braking for the target
+        else:
+            speed = BRAKE_MARGIN * math.sqrt(two_a * d)
+            if speed > self._vmax:
+                speed = self._vmax
         vx, vy = dx / d * speed, dy / d * speed
         # Never command more speed towards an edge than can be shed before reaching it.
         if vx > 0:

@@ -2,9 +2,11 @@
 
 Every cycle (200 ms): the preprocessor classifies what the goalie sees; the selector picks a
 (process, budget); the process predicts and maybe plans; the plan reaches the sequencing layer
-once its modelled compute time has passed; at the cycle's end the prediction is scored
-against where the ball actually is. A cycle cut short by the end of the trial is scored at
-that moment. Pure: values in, a :class:`TrialResult` out.
+once its modelled compute time has passed; once the evaluation's window has passed (the
+cycle's end, or ``evaluation.horizon_s`` later) the prediction is scored against where the
+ball actually was. A window cut short by the end of the trial (or the goalie's touch) is
+scored on what happened of it. A touch is an interception only if no goal follows within
+``world.confirm_s``. Pure: values in, a :class:`TrialResult` out.
 """
 
 from __future__ import annotations
@@ -16,14 +18,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from delibctl import seeding
+from delibctl import evaluation, seeding
 from delibctl.config import Config
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import Choice, OracleSelector, PerfectSelector, Selector
 from delibctl.deliberation.base import Deliberation, DeliberativeProcess, plan_interception
-from delibctl.evaluation import prediction_error
 from delibctl.perception import Preprocessor
 from delibctl.sequencing import PlanReport, Sequencer
+from delibctl.world import ceiling
 from delibctl.world.forecast import Forecast, ForecastPath, forecast
 from delibctl.world.layout import Scenario, draw_scenario
 from delibctl.world.scene import Scene
@@ -130,8 +132,9 @@ def run_trial(
     """Run the trial drawn from ``seed``.
 
     ``score_all_budgets``: also score every shallower budget of the acting process (training:
-    the deeper chain contains them). ``learner``: (profiles, alpha) to learn from each cycle as
-    it ends, so a learning coordinator acts on what it has just learnt.
+    the deeper chain contains them). ``learner``: (profiles, alpha) to learn from each
+    prediction as soon as its score is known, so a learning coordinator acts on what it has
+    learnt so far (with the "horizon" measure that is ``horizon_s`` after the prediction).
     """
     w = cfg.world
     scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
@@ -141,15 +144,48 @@ def run_trial(
     pre = Preprocessor(cfg.perception, w, scene)
     seq = Sequencer(w)
     truth: Forecast | None = forecast(w, scenario) if selector.needs_truth else None
-    cycle_steps = int(round(cfg.processes.cycle_period / w.dt))
+    period = cfg.processes.cycle_period
+    wait = evaluation.window(cfg.evaluation, period)
+    cycle_steps = int(round(period / w.dt))
     tick_steps = int(round(w.control_period / w.dt))
+    tick = w.control_period
     robot = world.robot
     assert robot is not None
     rows: list[tuple[float, ...]] = []
+    track: list[Vec] = []  # the ball's position at every control tick: track[i] at i * tick
     advance = (lambda n: world.advance_recording(n, rows)) if record_trajectory else world.advance
+
+    def actual(t: float) -> Vec:
+        i = int(round(t / tick))
+        if i < len(track):
+            return track[i]
+        return world.ball_state()[0]  # now: the tick at this instant is not recorded yet
 
     cycles: list[CycleRecord] = []
     samples: list[Sample] = []
+    # Predictions whose score is not known yet, in cycle order (the evaluation's window).
+    pending: list[_Pending] = []
+
+    def score(item: _Pending, available: float) -> None:
+        k, obs, cls, choice, acting, scored = item
+        at = evaluation.offsets(cfg.evaluation, period, available)
+        shift = lambda dt: actual(obs.t + dt)  # noqa: E731
+        for d in scored:
+            error = evaluation.score(d.trajectory, at, shift)
+            acted = d is acting
+            samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted))
+            if learner is not None:
+                learner[0].learn(cls, d.process, d.budget_ms, error, learner[1])
+            if acted:
+                end = min(period, available)
+                cycles.append(
+                    CycleRecord(
+                        k, obs.t, cls, d.process, d.budget_ms, choice.source,
+                        d.trajectory.position(end), shift(end), error, d.modelled_ms, d.wall_ms,
+                        d.collisions, d.plan is not None,
+                    )
+                )
+
     modelled_total = 0.0
     k = 0
     while not world.done:
@@ -158,37 +194,43 @@ def run_trial(
         choice, acting, scored = _deliberate(cfg, selector, processes, scene, obs, cls, truth, choice_rng, score_all_budgets)
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
+        pending.append((k, obs, cls, choice, acting, scored))
 
         if record_trajectory:
             end = world.steps + cycle_steps
             while world.steps < end and not world.done:
-                p = robot.position
-                world.drive(seq.tick(world.t, (p.x, p.y)))
+                world.mark(track)
+                p, b = robot.position, world.ball.position
+                world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y)))
                 advance(min(tick_steps, end - world.steps))
         else:
             # The same tick loop inside the world: only space.step runs between control ticks.
-            world.advance_controlled(cycle_steps, tick_steps, seq.tick)
-
-        actual, _ = world.ball_state()
-        elapsed = world.t - obs.t
-        for d in scored:
-            predicted = d.trajectory.position(elapsed)
-            error = prediction_error(predicted, actual)
-            acted = d is acting
-            sample = Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted)
-            samples.append(sample)
-            if learner is not None:
-                learner[0].learn(cls, d.process, d.budget_ms, error, learner[1])
-            if acted:
-                cycles.append(
-                    CycleRecord(
-                        k, obs.t, cls, d.process, d.budget_ms, choice.source,
-                        predicted, actual, error, d.modelled_ms, d.wall_ms,
-                        d.collisions, d.plan is not None,
-                    )
-                )
+            world.advance_controlled(cycle_steps, tick_steps, seq.tick, track)
+        if not world.done:
+            now = world.t
+            while pending and pending[0][1].t + wait <= now + 1e-9:
+                score(pending.pop(0), wait)
         k += 1
+    # The trial ended (or the goalie touched the ball, after which its path is the goalie's
+    # doing): what is still waiting is scored on the part of its window that happened.
+    end_t = world.t
+    for item in pending:
+        score(item, end_t - item[1].t)
+    touched = world.outcome == "intercepted"
+    path_end = world.ball_state()[0]
+    if touched:  # an interception only if no goal follows within confirm_s of the touch
+        world.confirm(int(round(w.confirm_s / w.dt)), advance)
     seq.finish()
+    # Scene facts, from the robot-free path: the trial's own until the touch, which before any
+    # touch is exactly the robot-free one; after a touch, the forecast.
+    if touched:
+        truth = truth if truth is not None else forecast(w, scenario)
+        goal_bound, reachable = truth.outcome == "goal", True
+    elif truth is not None:
+        goal_bound, reachable = truth.outcome == "goal", ceiling.reachable(truth.positions, truth.tick, w)
+    else:
+        goal_bound = world.outcome == "goal"
+        reachable = ceiling.reachable([*track, path_end], tick, w)
     return TrialResult(
         seed=seed,
         outcome=world.outcome or "timeout",
@@ -198,11 +240,18 @@ def run_trial(
         modelled_ms=modelled_total,
         cycles=tuple(cycles),
         samples=tuple(samples),
+        touched=touched,
+        goal_bound=goal_bound,
+        reachable=reachable,
         plans=tuple(seq.reports),
         events=world.events,
         trajectory=tuple(rows),
         scenario=scenario,
     )
+
+
+# (cycle, observation, class, choice, the deliberation that acted, the deliberations to score)
+_Pending = tuple[int, Observation, int, Choice, Deliberation, list[Deliberation]]
 
 
 def _deliberate(
@@ -220,8 +269,7 @@ def _deliberate(
     if isinstance(selector, PerfectSelector):
         assert truth is not None
         started = time.perf_counter()
-        goal = truth.goal_time
-        plan = plan_interception(truth.samples(obs.t), None if goal is None else goal - obs.t, obs, cfg.world, 0.0)
+        plan = plan_interception(truth.samples(obs.t), obs, cfg.world, 0.0)
         path = ForecastPath(truth, obs.t)
         d = Deliberation(
             "perfect", 0.0, path.position(cfg.processes.cycle_period), (), 0, 0.0, plan, path,
@@ -230,13 +278,15 @@ def _deliberate(
         return Choice("perfect", 0.0, "perfect"), d, [d]
     if isinstance(selector, OracleSelector):
         assert truth is not None
-        # Virtual best: every arm, scored in hindsight against the true ball position.
-        target = truth.at(obs.t + cfg.processes.cycle_period)
+        # Virtual best on the evaluation measure: every arm scored in hindsight against the
+        # true path, on the same instants its own score will use; ties to the cheaper arm.
+        at = evaluation.offsets(cfg.evaluation, cfg.processes.cycle_period, truth.end_time - obs.t)
+        future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
         best: Deliberation | None = None
         best_key = (math.inf, math.inf)
         for name, proc in processes.items():
             for d in proc.deliberate_all(scene, obs).values():
-                key = (round(prediction_error(d.predicted, target), 9), d.modelled_ms)
+                key = (round(evaluation.score(d.trajectory, at, future), 9), d.modelled_ms)
                 if key < best_key:
                     best, best_key = d, key
         assert best is not None

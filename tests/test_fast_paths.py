@@ -17,7 +17,7 @@ from delibctl import seeding
 from delibctl.config import DEFAULT
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import build_processes
-from delibctl.deliberation.base import InterceptionPlan, defence_box
+from delibctl.deliberation.base import InterceptionPlan, meeting_box
 from delibctl.deliberation.qualitative import signs
 from delibctl.sequencing import BRAKE_MARGIN, Sequencer
 from delibctl.trial import run_trial
@@ -83,7 +83,7 @@ def test_first_hit_equals_the_full_scan():
 
 
 def test_chain_samples_in_box_equal_the_filtered_samples(processes):
-    box = defence_box(W)
+    box = meeting_box(W)
     x0, x1, y0, y1 = box
     rnd = random.Random(3)
     for world, scene in scenes(30):
@@ -117,15 +117,23 @@ def reference_qualitative(proc, velocity, normal):
 
 
 def reference_quantitative(proc, velocity, normal):
-    """QuantitativeProcess.respond as it was: row-wise squared distances in numpy."""
+    """QuantitativeProcess.respond written plainly: row-wise distances, the matched outcome
+    turned from its normal onto the query's and scaled by the speed ratio."""
+    cases = proc_cases(proc)
+    v, n, r = cases
     q = np.array([velocity[0] / 8.0, velocity[1] / 8.0, normal[0], normal[1]])
-    i = int(np.argmin(((proc._features - q) ** 2).sum(axis=1)))
-    nx, ny = normal
-    tx, ty = -ny, nx
-    vn = velocity[0] * nx + velocity[1] * ny
-    vt = velocity[0] * tx + velocity[1] * ty
-    on, ot = -float(proc._e_normal[i]) * vn, float(proc._e_tangent[i]) * vt
-    return (on * nx + ot * tx, on * ny + ot * ty)
+    i = int(np.argmin(((np.concatenate([v / 8.0, n], axis=1) - q) ** 2).sum(axis=1)))
+    angle = math.atan2(normal[1], normal[0]) - math.atan2(n[i, 1], n[i, 0])
+    c, s = math.cos(angle), math.sin(angle)
+    scale = math.hypot(*velocity) / max(math.hypot(*v[i]), 1e-12)
+    ox, oy = r[i]
+    return ((c * ox - s * oy) * scale, (s * ox + c * oy) * scale)
+
+
+def proc_cases(proc):
+    from delibctl.deliberation.knowledge import acquire, as_arrays
+
+    return as_arrays(acquire(DEFAULT.world, DEFAULT.processes, DEFAULT.knowledge).quantitative_cases)
 
 
 def queries(n: int, seed: int):
@@ -150,11 +158,13 @@ def test_qualitative_memo_answers_as_the_sign_calculus(processes):
 def test_quantitative_columns_find_the_same_case(processes):
     proc = processes["quantitative"]
     for velocity, normal in queries(5000, 2):
-        assert proc.respond(velocity, normal, "wall") == reference_quantitative(proc, velocity, normal)
+        if math.hypot(*normal) < 1e-6:
+            continue  # a contact normal is a unit vector; the plain angle of a zero one is arbitrary
+        assert proc.respond(velocity, normal, "wall") == pytest.approx(reference_quantitative(proc, velocity, normal), abs=1e-9)
 
 
-def reference_tick(seq: Sequencer, t, position):
-    """Sequencer.tick's setpoint law as it was (min/max and a helper per edge)."""
+def reference_tick(seq: Sequencer, t, position, ball):
+    """Sequencer.tick's setpoint law written plainly (min/max and a helper per edge)."""
     def cap(v, p, bounds, a):
         if v > 0:
             return min(v, BRAKE_MARGIN * math.sqrt(2 * a * max(bounds[1] - p, 0.0)))
@@ -162,7 +172,7 @@ def reference_tick(seq: Sequencer, t, position):
             return max(v, -BRAKE_MARGIN * math.sqrt(2 * a * max(p - bounds[0], 0.0)))
         return v
 
-    target = seq.plan.target if seq.plan is not None else seq.guard
+    target = seq.plan.target if seq.plan is not None else seq.shadow(ball)
     tx = min(max(target[0], seq._x[0]), seq._x[1])
     ty = min(max(target[1], seq._y[0]), seq._y[1])
     px, py = position
@@ -171,7 +181,8 @@ def reference_tick(seq: Sequencer, t, position):
     a, vmax = seq.cfg.robot_max_acceleration, seq.cfg.robot_max_speed
     if d < 1e-4:
         return (0.0, 0.0)
-    speed = min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
+    rush = seq.plan is not None and seq.plan.rush
+    speed = vmax if rush else min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
     vx, vy = dx / d * speed, dy / d * speed
     return (cap(vx, px, seq._x, a), cap(vy, py, seq._y, a))
 
@@ -182,12 +193,13 @@ def test_tick_setpoints_equal_the_plain_law():
         seq = Sequencer(W)
         if rnd.random() < 0.8:
             target = (rnd.uniform(-0.5, 4.5), rnd.uniform(-0.5, 5.5)) if rnd.random() < 0.9 else (2.0, 0.45)
-            seq.plan = InterceptionPlan(target, 100.0)
+            seq.plan = InterceptionPlan(target, 100.0, rush=rnd.random() < 0.3)
         position = (rnd.uniform(0.0, 4.0), rnd.uniform(0.0, 5.0))
+        ball = (rnd.uniform(0.0, 4.0), rnd.uniform(0.0, 5.0))
         if rnd.random() < 0.05:
-            position = seq.plan.target if seq.plan is not None else seq.guard
-        want = reference_tick(seq, 1.0, position)
-        assert seq.tick(1.0, position) == want
+            position = seq.plan.target if seq.plan is not None else seq.shadow(ball)
+        want = reference_tick(seq, 1.0, position, ball)
+        assert seq.tick(1.0, position, ball) == want
 
 
 def test_controlled_advance_equals_the_tick_loop(processes):
@@ -200,13 +212,17 @@ def test_controlled_advance_equals_the_tick_loop(processes):
         plan = InterceptionPlan((1.0 + seed * 0.2, 0.6), 1.0 + seed * 0.1)
         for s in (seq_fast, seq_slow):
             s.submit(plan, 0.05)
+        track_fast: list = []
+        track_slow: list = []
         while not fast.done:
-            fast.advance_controlled(200, tick, seq_fast.tick)
+            fast.advance_controlled(200, tick, seq_fast.tick, track_fast)
             end = slow.steps + 200
             while slow.steps < end and not slow.done:
-                p = slow.robot.position
-                slow.drive(seq_slow.tick(slow.t, (p.x, p.y)))
+                slow.mark(track_slow)
+                p, b = slow.robot.position, slow.ball.position
+                slow.drive(seq_slow.tick(slow.t, (p.x, p.y), (b.x, b.y)))
                 slow.advance(min(tick, end - slow.steps))
+            assert track_fast == track_slow
             assert (fast.steps, fast.outcome, fast.ball_state()) == (slow.steps, slow.outcome, slow.ball_state())
             assert tuple(fast.robot.position) == tuple(slow.robot.position)
         assert slow.done and fast.events == slow.events

@@ -16,6 +16,7 @@ from typing import Protocol
 
 from delibctl.config import ProcessConfig, WorldConfig
 from delibctl.deliberation.path import Chain, predict_chain
+from delibctl.world.layout import contact_radius, goalie_box
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation
 
@@ -24,10 +25,15 @@ Vec = tuple[float, float]
 
 @dataclass(frozen=True, slots=True)
 class InterceptionPlan:
-    """Go to ``target`` and be there by ``ball_time`` (absolute simulated seconds)."""
+    """Go to ``target`` and be there by ``ball_time`` (absolute simulated seconds).
+
+    ``rush``: the ball gets there first wherever the goalie meets it, so the sequencing layer
+    drives at full speed without braking for the target.
+    """
 
     target: Vec
     ball_time: float
+    rush: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,11 +130,14 @@ class DeliberativeProcess:
 
     def _conclude(self, chain: Chain, obs: Observation, budget_ms: float, wall_ms: float) -> Deliberation:
         charged = self.charged_ms(budget_ms, chain)
-        goal_time = chain.goal_time
         plan = None
-        if goal_time is not None:  # no goal, no plan: the path is not even sampled
-            samples = chain.samples_in(self.world.plan_spacing, defence_box(self.world))
-            plan = plan_interception(samples, goal_time, obs, self.world, charged / 1000.0)
+        conclusive = not chain.truncated
+        # A chain stopped at a collision it could not reason through makes no plan (Figure 6's
+        # "no further prediction"); a conclusive one plans wherever its path crosses the
+        # goalie's region, whether or not it then reaches the goal.
+        if conclusive:
+            samples = chain.samples_in(self.world.plan_spacing, meeting_box(self.world))
+            plan = plan_interception(samples, obs, self.world, charged / 1000.0)
         return Deliberation(
             process=self.name,
             budget_ms=budget_ms,
@@ -138,51 +147,91 @@ class DeliberativeProcess:
             modelled_ms=charged,
             plan=plan,
             trajectory=chain,
-            conclusive=not chain.truncated,
+            conclusive=conclusive,
             wall_ms=wall_ms,
         )
 
 
-def reach_time(distance: float, vmax: float, amax: float) -> float:
-    """Least time for the goalie to cover ``distance`` from rest (trapezoidal speed profile)."""
+def meeting_box(w: WorldConfig) -> tuple[float, float, float, float]:
+    """Where the ball's centre may be for the goalie, inside its box, to touch it."""
+    x_lo, x_hi, y_lo, y_hi = goalie_box(w)
+    c = contact_radius(w)
+    return (x_lo - c, x_hi + c, y_lo - c, y_hi + c)
+
+
+def reach_time_from_rest(distance: float, vmax: float, amax: float) -> float:
+    """Least time to cover ``distance`` from rest and stop there (trapezoidal speed profile)."""
     if distance <= vmax * vmax / amax:
         return 2.0 * math.sqrt(distance / amax)
     return distance / vmax + vmax / amax
 
 
-def defence_box(w: WorldConfig) -> tuple[float, float, float, float]:
-    """(x_lo, x_hi, y_lo, y_hi): where the goalie's centre may meet the ball (the defence band)."""
-    r = w.robot_radius
-    return (r, w.field_width - r, w.goal_depth + r, w.goal_depth + w.defence_band)
+def reach_time(distance: float, v_along: float, v_across: float, vmax: float, amax: float) -> float:
+    """Time for the goalie to reach a point ``distance`` away and stop, from its current velocity.
+
+    ``v_along`` is its speed towards the point (negative: away), ``v_across`` the component
+    across that line, which must be shed too. The along-line motion is the exact 1-D bang-bang
+    profile from ``v_along``; shedding ``v_across`` runs alongside it (the larger of the two
+    times): an approximation of the 2-D minimum time, exact when ``v_across`` is zero.
+    """
+    a = amax
+    if v_along < 0.0:  # stop first, then cover the extra distance from rest
+        t_along = -v_along / a + reach_time_from_rest(distance + v_along * v_along / (2 * a), vmax, a)
+    else:
+        v0 = min(v_along, vmax)
+        stopping = v0 * v0 / (2 * a)
+        if stopping >= distance:  # overshoots: stop, then come back
+            t_along = v0 / a + reach_time_from_rest(stopping - distance, vmax, a)
+        else:
+            peak = math.sqrt((2 * a * distance + v0 * v0) / 2)
+            if peak <= vmax:
+                t_along = (2 * peak - v0) / a
+            else:
+                cruise = distance - (vmax * vmax - v0 * v0) / (2 * a) - vmax * vmax / (2 * a)
+                t_along = (vmax - v0) / a + vmax / a + cruise / vmax
+    return max(t_along, abs(v_across) / a)
 
 
 def plan_interception(
     samples: Iterable[tuple[float, float, float]],
-    goal_time: float | None,
     obs: Observation,
     w: WorldConfig,
     delay: float,
 ) -> InterceptionPlan | None:
-    """Where to meet a ball whose predicted path reaches the goal area (section IV.A).
+    """Where to meet the ball along its predicted path (section IV.A's interception plan).
 
-    ``samples`` are (t, x, y) points of the predicted path, ``t`` seconds after ``obs``;
-    ``goal_time`` is when it enters the goal area (None: it does not, so no plan). The target
-    is the first point inside the defence band in front of the goal that the goalie can reach
-    before the ball once the plan takes effect (after ``delay`` s); failing that, the last
-    point of the path just outside the goal area.
+    ``samples`` are (t, x, y) points of the predicted path, ``t`` seconds after ``obs``, inside
+    :func:`meeting_box`. The goalie stands at the point clamped into its box and touches the
+    ball once within the contact radius of it, so it needs to cover the distance less what the
+    contact radius leaves. The target is the first point it can reach, from its current
+    position and velocity, once the plan takes effect (after ``delay`` s) before the ball;
+    failing that, the point it misses by the least time, to be rushed at without braking.
+    None when the path never passes where the goalie may touch it.
     """
-    if goal_time is None:
-        return None
-    x_lo, x_hi, y_lo, y_hi = defence_box(w)
+    x_lo, x_hi, y_lo, y_hi = goalie_box(w)
     rx, ry = obs.robot_position
+    vx, vy = obs.robot_velocity
     vmax, amax = w.robot_max_speed, w.robot_max_acceleration
-    last: tuple[float, float, float] | None = None
+    contact = contact_radius(w)
+    best: tuple[float, float, float, float] | None = None  # (lateness, t, x, y)
     for t, x, y in samples:
-        if not (y_lo <= y <= y_hi and x_lo <= x <= x_hi):
-            continue
-        last = (t, x, y)
-        if delay + reach_time(math.hypot(x - rx, y - ry), vmax, amax) <= t:
-            return InterceptionPlan((x, y), obs.t + t)
-    if last is None:
-        return None  # the path never passes where the goalie may stand
-    return InterceptionPlan((last[1], last[2]), obs.t + last[0])
+        gx = x_lo if x < x_lo else (x_hi if x > x_hi else x)
+        gy = y_lo if y < y_lo else (y_hi if y > y_hi else y)
+        slack = contact - math.hypot(x - gx, y - gy)
+        if slack < 0.0:
+            continue  # out of touch from anywhere the goalie may stand
+        dx, dy = gx - rx, gy - ry
+        d = math.hypot(dx, dy)
+        if d > 1e-9:
+            along, across = (vx * dx + vy * dy) / d, (vy * dx - vx * dy) / d
+        else:
+            along, across = 0.0, 0.0
+        need = max(0.0, d - slack)
+        lateness = delay + reach_time(need, along, across, vmax, amax) - t
+        if lateness <= 0.0:
+            return InterceptionPlan((gx, gy), obs.t + t)
+        if best is None or lateness < best[0]:
+            best = (lateness, t, gx, gy)
+    if best is None:
+        return None
+    return InterceptionPlan((best[2], best[3]), obs.t + best[1], rush=True)

@@ -1,11 +1,18 @@
 """The quantitative process: numeric collision cases, nearest match (Figure 7).
 
-Each of its ~300 elements is an observed collision (vx, vy), (nx, ny) -> (vx', vy'). A query
-examines every element, takes the nearest (velocity in units of 8 m/s, normal as is) and
-applies that collision's normal and tangential velocity ratios in the current contact frame.
+Each of its ~300 elements is an observed collision (vx, vy), (nx, ny) -> (vx', vy'), as in the
+paper's example (2.0, -10.0), (-0.71, 0.71) -> (-7.7, -2.1). A query examines every element
+and takes the nearest (velocity in units of 8 m/s, normal as is); the prediction through the
+collision is that element's *stored outcome*, adapted to the query in the documented way of
+``processes.case_adaptation`` (default "rotate-scale": turned by the angle from the element's
+contact normal to the query's, and scaled by the ratio of the incoming speeds). No reflection
+law is worked out in the query's contact frame: how close the nearest element is decides how
+accurate the prediction is, so fewer elements predict worse (docs/decisions.md, "knowledge").
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -24,30 +31,38 @@ class QuantitativeProcess(DeliberativeProcess):
         cases = knowledge.quantitative_cases
         self.elements = len(cases)
         v, n, r = as_arrays(cases)
-        self._features = np.concatenate([v / SPEED_SCALE, n], axis=1)
-        t = np.stack([-n[:, 1], n[:, 0]], axis=1)
-        vn, vt = (v * n).sum(1), (v * t).sum(1)
-        rn, rt = (r * n).sum(1), (r * t).sum(1)
-        self._e_normal = np.clip(-rn / np.where(np.abs(vn) > 1e-9, vn, -1e-9), 0.0, 1.2)
-        small = np.abs(vt) < 0.05 * np.linalg.norm(v, axis=1)
-        self._e_tangent = np.where(small, 1.0, np.clip(rt / np.where(small, 1.0, vt), 0.0, 1.2))
-        # The query below works on feature columns (contiguous) and plain-float ratio lists:
-        # half the numpy calls of a row-wise ((F - q) ** 2).sum(axis=1), the same sums in the
-        # same order (bit-identical distances), and no numpy scalars per collision.
-        self._columns = tuple(np.ascontiguousarray(self._features[:, j]) for j in range(4))
-        self._normal_ratio: list[float] = self._e_normal.tolist()
-        self._tangent_ratio: list[float] = self._e_tangent.tolist()
+        features = np.concatenate([v / SPEED_SCALE, n], axis=1)
+        # Feature columns (contiguous) and plain-float lists: the query below makes a handful
+        # of numpy calls and no numpy scalars per collision.
+        self._columns = tuple(np.ascontiguousarray(features[:, j]) for j in range(4))
+        self._outcomes: list[tuple[float, float]] = [(float(x), float(y)) for x, y in r]
+        self._normals: list[tuple[float, float]] = [(float(x), float(y)) for x, y in n]
+        self._speeds: list[float] = [max(math.hypot(float(x), float(y)), 1e-12) for x, y in v]
+        self._adaptation = processes.case_adaptation
 
-    def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
+    def match(self, velocity: Vec, normal: Vec) -> int:
+        """Index of the element nearest to the query (every element is examined)."""
         fvx, fvy, fnx, fny = self._columns
         d = (fvx - velocity[0] / SPEED_SCALE) ** 2
         d += (fvy - velocity[1] / SPEED_SCALE) ** 2
         d += (fnx - normal[0]) ** 2
         d += (fny - normal[1]) ** 2
-        i = int(d.argmin())
-        nx, ny = normal
-        tx, ty = -ny, nx
-        vn = velocity[0] * nx + velocity[1] * ny
-        vt = velocity[0] * tx + velocity[1] * ty
-        on, ot = -self._normal_ratio[i] * vn, self._tangent_ratio[i] * vt
-        return (on * nx + ot * tx, on * ny + ot * ty)
+        return int(d.argmin())
+
+    def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
+        i = self.match(velocity, normal)
+        ox, oy = self._outcomes[i]
+        mode = self._adaptation
+        if mode == "none":
+            return (ox, oy)
+        scale = math.hypot(velocity[0], velocity[1]) / self._speeds[i]
+        if mode == "rotate-scale":
+            # Turn the stored outcome by the angle from the element's normal to the query's.
+            ex, ey = self._normals[i]
+            nx, ny = normal
+            c, s = ex * nx + ey * ny, ex * ny - ey * nx
+            norm = math.hypot(c, s)
+            if norm > 1e-12:
+                c, s = c / norm, s / norm
+                ox, oy = c * ox - s * oy, s * ox + c * oy
+        return (ox * scale, oy * scale)

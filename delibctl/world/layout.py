@@ -44,6 +44,17 @@ def guard_position(cfg: WorldConfig) -> Vec:
     return (cfg.field_width / 2, cfg.goal_depth + cfg.robot_radius + cfg.guard_offset)
 
 
+def contact_radius(w: WorldConfig) -> float:
+    """Centre distance at which the goalie touches the ball."""
+    return w.robot_radius + w.ball_radius
+
+
+def goalie_box(w: WorldConfig) -> tuple[float, float, float, float]:
+    """(x_lo, x_hi, y_lo, y_hi): where the goalie's centre may be (the defence band, clamped)."""
+    r = w.robot_radius
+    return (r, w.field_width - r, w.goal_depth + r, w.goal_depth + w.defence_band)
+
+
 def draw_scenario(cfg: WorldConfig, seed: int, rng: np.random.Generator) -> Scenario:
     """Draw the ball kick and then place players clear of everything (rejection sampling)."""
     y0 = cfg.goal_depth + cfg.start_distance

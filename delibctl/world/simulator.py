@@ -259,12 +259,15 @@ class World:
             elif self.steps >= self.limit_steps:
                 self.outcome = "timeout"
 
-    def advance_controlled(self, n: int, tick_steps: int, control: Callable[[float, Vec], Vec]) -> int:
+    def advance_controlled(
+        self, n: int, tick_steps: int, control: Callable[[float, Vec, Vec], Vec], track: list[Vec]
+    ) -> int:
         """Step up to ``n`` physics steps under the sequencing layer; returns the steps run.
 
-        Every ``tick_steps`` steps (counted from this call) the goalie's velocity setpoint
-        becomes ``control(t, robot position)``; between ticks only ``space.step`` runs. Exactly
-        what a loop of ``drive(control(...))`` and ``advance(tick_steps)`` does, in one call:
+        Every ``tick_steps`` steps (counted from this call) the ball's position is appended to
+        ``track`` and the goalie's velocity setpoint becomes ``control(t, robot position, ball
+        position)``; between ticks only ``space.step`` runs. Exactly what a loop of
+        :meth:`mark`, ``drive(control(...))`` and ``advance(tick_steps)`` does, in one call:
         the per-tick bookkeeping is what the trial loop pays on top of the engine.
         """
         robot = self.robot
@@ -281,7 +284,9 @@ class World:
         try:
             while steps < end:
                 # A Vec2d is an (x, y) tuple: handed over as it is (the same two floats).
-                velocity = control(steps * dt, robot.position)
+                bp = ball.position
+                track.append(bp)
+                velocity = control(steps * dt, robot.position, bp)
                 if setpoint != velocity:
                     drive.velocity = velocity
                     setpoint = velocity
@@ -312,6 +317,30 @@ class World:
         return steps - start
 
     # -- the goalie's interface ---------------------------------------------------------
+    def mark(self, track: list[Vec]) -> None:
+        """Append the ball's position now to ``track`` (what :meth:`advance_controlled` does per tick)."""
+        track.append(self.ball.position)
+
+    def confirm(self, steps: int, advance: Callable[[int], int] | None = None) -> str:
+        """After the goalie's first touch: run ``steps`` more steps, the goalie told to stop.
+
+        A touch is an interception only if the ball does not then enter the goal within the
+        window (a deflection into the goal is a goal conceded); returns the final outcome.
+        """
+        if self.outcome != "intercepted":
+            return self.outcome or "timeout"
+        self.outcome = None
+        self._ended.clear()
+        self.end_on_touch = False
+        self.drive((0.0, 0.0))
+        end = self.steps + steps
+        step = advance or self.advance
+        while self.outcome is None and self.steps < end:
+            step(end - self.steps)
+        if self.outcome != "goal":
+            self.outcome = "intercepted"  # the ball stopped, or the window passed: it was stopped
+        return self.outcome
+
     def observe(self) -> Observation:
         bp, bv = self.ball.position, self.ball.velocity
         if self.robot is None:
