@@ -1,0 +1,102 @@
+"""``delibctl tune``: re-run the choice of the measured constants on the tuning seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+
+from delibctl.cli.common import Progress, fail, load_config, print_json, user_errors
+from delibctl.cli.experiment_cmds import _check_workers
+
+
+def _parse_param(text: str) -> tuple[str, list[Any]]:
+    """KEY=V1,V2,... with KEY a section.setting; values typed like the setting's default."""
+    from delibctl.config import DEFAULT
+
+    key, sep, values = text.partition("=")
+    section, dot, name = key.partition(".")
+    if not sep or not dot or not values:
+        raise ValueError(f"--param {text!r}: expected SECTION.SETTING=V1,V2,...")
+    if not hasattr(DEFAULT, section) or name not in DEFAULT.to_dict().get(section, {}):
+        raise ValueError(f"--param {text!r}: unknown setting {key}")
+    default = getattr(getattr(DEFAULT, section), name)
+    out: list[Any] = []
+    for raw in values.split(","):
+        raw = raw.strip()
+        try:
+            if isinstance(default, bool):
+                raise ValueError
+            value: Any = int(raw) if isinstance(default, int) else float(raw) if isinstance(default, float) else raw
+        except ValueError:
+            raise ValueError(f"--param {key}: {raw!r} is not a valid value for this setting") from None
+        out.append(value)
+    return key, out
+
+
+def tune(
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the built-in paper defaults)."),
+    param: Optional[list[str]] = typer.Option(
+        None, "--param", help="SECTION.SETTING=V1,V2,... to try (repeatable; default: every measured constant)."
+    ),
+    train_trials: int = typer.Option(90, "--train-trials", help="Training trials per process per tuning seed."),
+    runs: int = typer.Option(3, "--runs", help="Evaluation runs per tuning seed."),
+    trials: int = typer.Option(100, "--trials", help="Trials per evaluation run."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the table and the choice as JSON."),
+) -> None:
+    """Choose the measured constants on the config's tuning seeds and print the table.
+
+    One setting at a time (the others at the config's values), every tuning seed trains the
+    three processes and evaluates the coordinator; the value with the most interceptions wins,
+    values within 1 point of it count as tied and the cheapest in reasoning time among them is
+    chosen. Nothing is written to the store. The seeds claims are reported on are never used.
+    """
+    for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
+        if not 1 <= value <= 1_000_000:
+            fail(f"{option}: must be in 1..1000000, got {value}")
+    _check_workers(workers)
+    with user_errors():
+        from delibctl.experiments import tuning
+        from delibctl.experiments.executor import make_executor
+
+        cfg = load_config(config)
+        grid = dict(_parse_param(p) for p in param) if param else dict(tuning.DEFAULT_GRID)
+        for key, values in grid.items():
+            for v in values:
+                tuning.with_setting(cfg, key, v)  # a bad value is a one-line error before any work
+        seeds = cfg.tuning.seeds
+        per_seed = 3 * train_trials + runs * trials
+        total = sum(len(v) for v in grid.values()) * len(seeds) * per_seed
+        with make_executor(workers) as executor, Progress(total, "tune", quiet=as_json) as progress:
+            rows = tuning.tune(cfg, grid, seeds, executor, train_trials=train_trials, runs=runs, trials=trials,
+                               on_trial=lambda: progress.advance(False))
+        table = tuning.summary(rows)
+        chosen = tuning.choose(rows)
+    current = {k: getattr(getattr(cfg, k.split(".")[0]), k.split(".")[1]) for k in grid}
+    if as_json:
+        print_json({"seeds": list(seeds), "train_trials": train_trials, "runs": runs, "trials": trials,
+                    "table": [{**e, "per_seed": {str(s): p for s, p in e["per_seed"].items()}} for e in table],
+                    "chosen": chosen, "config": current})
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"tuning seeds {', '.join(map(str, seeds))}: coordinated interceptions %")
+    for col in ("setting", "value", *(f"seed {s}" for s in seeds), "mean %", "reasoning ms/100", "chosen"):
+        t.add_column(col, overflow="fold")
+    for e in table:
+        mark = "<- chosen" if chosen[e["key"]] == e["value"] else ""
+        if current[e["key"]] == e["value"]:
+            mark = (mark + " (config)").strip()
+        t.add_row(e["key"], str(e["value"]), *(f"{e['per_seed'][s]:.1f}" for s in seeds),
+                  f"{e['interceptions_pct']:.1f}", f"{e['reasoning_ms_per_100']:,.0f}", mark)
+    Console().print(t)
+    for key, value in chosen.items():
+        same = "= the config's value" if current[key] == value else f"(the config has {current[key]})"
+        typer.echo(f"chosen {key} = {value} {same}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(tune)

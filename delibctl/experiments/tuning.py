@@ -1,0 +1,130 @@
+"""Choosing the measured constants on tuning seeds, never on the seeds claims are tested on.
+
+For each setting of the grid, one at a time with every other at the config's value, and each
+tuning seed (``tuning.seeds``): experiment 1 trains the three processes (``train_trials``
+each, the seed's training stream) and the coordinator is evaluated on ``runs`` x ``trials``
+of the seed's evaluation streams. The choice rule, stated before looking: the value with the
+highest mean interceptions over the tuning seeds; values within ``tie_points`` of it count as
+tied and the one with the least reasoning time among them wins (cost is the paper's other
+axis). Nothing is written to the store: a tuning is a measurement, printed with its table
+(docs/decisions.md keeps the table the defaults were chosen from). Pure: values in, rows out.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from delibctl.config import Config
+from delibctl.coordination.profiles import ProfileTable
+from delibctl.coordination.selectors import SelectionRule
+from delibctl.experiments.executor import Executor
+from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute
+
+PROCESSES = ("binary", "qualitative", "quantitative")
+
+# The constants chosen by measuring, and the values tried (docs/decisions.md, "tuning").
+DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
+    "evaluation.measure": ("cycle", "horizon"),
+    "evaluation.horizon_s": (0.5, 1.0, 2.0),
+    "perception.lookahead": (0.2, 0.5, 1.0),
+    "learning.tolerance": (0.0, 0.01, 0.02, 0.05, 0.1),
+}
+TIE_POINTS = 1.0  # interceptions % within which two values count as equally good
+
+
+@dataclass(frozen=True, slots=True)
+class TuneRow:
+    key: str  # "section.setting"
+    value: Any
+    seed: int
+    interceptions_pct: float
+    reasoning_ms_per_100: float
+    trials: int
+
+
+def with_setting(cfg: Config, key: str, value: Any) -> Config:
+    section, _, name = key.partition(".")
+    return cfg.replace(section, **{name: value})
+
+
+def _training_key(cfg: Config) -> Config:
+    """What the trained profiles depend on: everything but the selection rule's tolerance."""
+    return cfg.replace("learning", tolerance=0.0)
+
+
+def tune(
+    cfg: Config,
+    grid: Mapping[str, Sequence[Any]],
+    seeds: Sequence[int],
+    executor: Executor,
+    *,
+    train_trials: int,
+    runs: int,
+    trials: int,
+    on_trial: Callable[[], None] = lambda: None,
+) -> list[TuneRow]:
+    """One row per (setting, value, tuning seed)."""
+    trained: dict[tuple[Config, int], ProfileTable] = {}
+    rows: list[TuneRow] = []
+    for key, values in grid.items():
+        for value in values:
+            c = with_setting(cfg, key, value)
+            for seed in seeds:
+                tk = (_training_key(c), seed)
+                if tk not in trained:
+                    profiles = ProfileTable()
+                    for process in PROCESSES:
+                        plan = RunPlan("train", process, seed, TRAIN_STREAM, train_trials)
+                        for _ in execute(plan, c, profiles, range(train_trials), executor):
+                            on_trial()
+                    trained[tk] = profiles
+                rule = SelectionRule("tolerance", c.learning.tolerance)
+                hits = total = 0
+                ms = 0.0
+                for r in range(runs):
+                    plan = RunPlan("evaluate", "coordinated", seed, evaluate_stream(r), trials, None, False, rule)
+                    for _, result in execute(plan, c, trained[tk], range(trials), executor):
+                        hits += result.intercepted
+                        ms += result.modelled_ms
+                        total += 1
+                        on_trial()
+                rows.append(TuneRow(key, value, seed, 100.0 * hits / total, 100.0 * ms / total, total))
+    return rows
+
+
+def choose(rows: Sequence[TuneRow], tie_points: float = TIE_POINTS) -> dict[str, Any]:
+    """The chosen value of every setting in ``rows`` (the rule in the module docstring)."""
+    by_key: dict[str, dict[Any, list[TuneRow]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_key[r.key][r.value].append(r)
+    chosen: dict[str, Any] = {}
+    for key, by_value in by_key.items():
+        means = {
+            v: (sum(r.interceptions_pct for r in rs) / len(rs), sum(r.reasoning_ms_per_100 for r in rs) / len(rs))
+            for v, rs in by_value.items()
+        }
+        best = max(m[0] for m in means.values())
+        tied = [v for v, m in means.items() if m[0] >= best - tie_points]
+        chosen[key] = min(tied, key=lambda v: means[v][1])
+    return chosen
+
+
+def summary(rows: Sequence[TuneRow]) -> list[dict[str, Any]]:
+    """Per (setting, value): the mean over tuning seeds and each seed's interceptions."""
+    out: dict[tuple[str, Any], dict[str, Any]] = {}
+    for r in rows:
+        entry = out.setdefault((r.key, r.value), {"key": r.key, "value": r.value, "per_seed": {}, "ms": []})
+        entry["per_seed"][r.seed] = r.interceptions_pct
+        entry["ms"].append(r.reasoning_ms_per_100)
+    result = []
+    for entry in out.values():
+        pcts = list(entry["per_seed"].values())
+        result.append({
+            "key": entry["key"], "value": entry["value"], "per_seed": entry["per_seed"],
+            "interceptions_pct": sum(pcts) / len(pcts),
+            "reasoning_ms_per_100": sum(entry["ms"]) / len(entry["ms"]),
+        })
+    return result
