@@ -128,8 +128,10 @@ def run_trial(
     score_all_budgets: bool = False,
     learner: tuple[ProfileTable, float] | None = None,
     record_trajectory: bool = False,
+    scenario: Scenario | None = None,
 ) -> TrialResult:
-    """Run the trial drawn from ``seed``.
+    """Run the trial drawn from ``seed`` (or, given ``scenario``, that scene; its seed still
+    drives the trial's other draws).
 
     ``score_all_budgets``: also score every shallower budget of the acting process (training:
     the deeper chain contains them). ``learner``: (profiles, alpha) to learn from each
@@ -137,7 +139,8 @@ def run_trial(
     learnt so far (with the "horizon" measure that is ``horizon_s`` after the prediction).
     """
     w = cfg.world
-    scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+    if scenario is None:
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
     choice_rng = seeding.rng(seed, 1)
     world = World(w, scenario)
     scene = Scene(world.space, w.ball_radius)
