@@ -14,18 +14,26 @@ from delibctl import seeding
 from delibctl.config import DEFAULT, KnowledgeConfig
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import PROCESS_NAMES, build_processes
-from delibctl.deliberation.base import Deliberation, plan_interception, reach_time
+from delibctl.deliberation.base import (
+    Deliberation,
+    meeting_box,
+    plan_interception,
+    reach_time,
+    reach_time_from_rest,
+)
 from delibctl.deliberation.knowledge import Knowledge, acquire
 from delibctl.deliberation.path import time_to, travel
+from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.perception import ProblemClass
 from delibctl.trial import run_trial
-from delibctl.world.layout import Scenario, goal_rect
+from delibctl.world.layout import Scenario, contact_radius, goal_rect, goalie_box
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
 
 CFG = DEFAULT
 W = CFG.world
 P = CFG.processes
+CONTACT = contact_radius(W)
 
 
 @pytest.fixture(scope="module")
@@ -195,13 +203,22 @@ def test_binary_never_reasons_through_a_collision(processes):
     assert d.collisions == 0 and d.plan is None and not d.conclusive
     assert d.predicted == pytest.approx((2.0, contact_y), abs=1e-4)
     assert d.trajectory.position(5.0) == pytest.approx((2.0, contact_y), abs=1e-4)
-    # The other two reason through it and predict the rebound where the world puts it.
+    # The other two reason through it and predict the rebound near where the world puts it.
     actual = true_position(world.scenario, P.cycle_period)
     assert math.dist(d.predicted, actual) > 0.5
-    for name in ("qualitative", "quantitative"):
-        e = processes[name].deliberate(scene, obs, processes[name].budgets_ms[0])
-        assert e.collisions == 1
-        assert math.dist(e.predicted, actual) < 0.02, name
+    rebound = contact_y - actual[1]  # how far the ball has rolled back since the bounce
+    assert rebound > 0.5
+    # Head on, the sign calculus is exact up to its mean speed ratio: about a centimetre.
+    e = processes["qualitative"].deliberate(scene, obs, processes["qualitative"].budgets_ms[0])
+    assert e.collisions == 1
+    assert math.dist(e.predicted, actual) < 0.02
+    # The quantitative process replays its nearest element's outcome (approximate knowledge,
+    # about 15% relative velocity error at 300 elements): off by a share of the rebound, still
+    # far closer than binary.
+    e = processes["quantitative"].deliberate(scene, obs, processes["quantitative"].budgets_ms[0])
+    assert e.collisions == 1
+    assert math.dist(e.predicted, actual) < 0.2 * rebound
+    assert math.dist(e.predicted, actual) < 0.2 * math.dist(d.predicted, actual)
 
 
 def test_path_to_goal_is_found_and_timed(processes):
@@ -211,33 +228,136 @@ def test_path_to_goal_is_found_and_timed(processes):
     while not robot_free.done:
         robot_free.advance(1)
     assert robot_free.outcome == "goal"
+    x_lo, x_hi, y_lo, y_hi = goalie_box(W)
+    assert obs.robot_velocity == (0.0, 0.0)
     for proc in processes.values():
         d = proc.deliberate(scene, obs, proc.budgets_ms[-1])
         assert d.trajectory.goal_time == pytest.approx(robot_free.t, abs=2 * W.dt)  # type: ignore[attr-defined]
-        assert d.plan is not None and d.conclusive
-        # The goalie meets the ball inside the defence band, in time (after thinking).
-        _, ty = d.plan.target
-        assert W.goal_depth + W.robot_radius <= ty <= W.goal_depth + W.defence_band
-        reach = reach_time(math.dist(d.plan.target, obs.robot_position), W.robot_max_speed, W.robot_max_acceleration)
-        assert d.modelled_ms / 1000 + reach <= d.plan.ball_time - obs.t + 1e-9
+        assert d.plan is not None and d.conclusive and not d.plan.rush
+        # The goalie stands inside its box, where the ball passes within touch ...
+        tx, ty = d.plan.target
+        assert x_lo <= tx <= x_hi and y_lo <= ty <= y_hi
+        t = d.plan.ball_time - obs.t
+        slack = CONTACT - math.dist(d.trajectory.position(t), d.plan.target)
+        assert slack >= -1e-9
+        # ... and the real ball (no collision on the way: every process predicts it) does too.
+        assert math.dist(true_position(scenario, t), d.plan.target) <= CONTACT + 1e-3
+        # It gets within touch in time (after thinking), from rest.
+        need = max(0.0, math.dist(d.plan.target, obs.robot_position) - slack)
+        reach = reach_time(need, 0.0, 0.0, W.robot_max_speed, W.robot_max_acceleration)
+        assert d.modelled_ms / 1000 + reach <= t + 1e-9
+        # It is the first such point of the path: at every earlier sample the ball is out of
+        # touch or gets there first.
+        for ts, x, y in d.trajectory.samples_in(W.plan_spacing, meeting_box(W)):
+            if ts >= t - 1e-12:
+                break
+            gx, gy = min(max(x, x_lo), x_hi), min(max(y, y_lo), y_hi)
+            s = CONTACT - math.hypot(x - gx, y - gy)
+            if s >= 0:
+                late = reach_time(max(0.0, math.dist((gx, gy), obs.robot_position) - s), 0.0, 0.0,
+                                  W.robot_max_speed, W.robot_max_acceleration)
+                assert d.modelled_ms / 1000 + late > ts
 
 
-def test_no_plan_without_a_goal():
+def test_plans_wherever_the_path_comes_within_touch_of_the_goalie_box():
+    """Not only goal-bound paths: any path passing within the contact radius of the box."""
     obs = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (0.0, 0.0))
-    assert plan_interception([(0.1, 2.0, 1.0)], None, obs, W, 0.0) is None
-    # A path that never enters the band where the goalie may stand gives no plan either.
-    assert plan_interception([(0.1, 0.01, 1.0)], 0.5, obs, W, 0.0) is None
-    # Too late to get there first: the last point of the band, as a best effort.
-    late = plan_interception([(0.01, 0.5, 1.0), (0.02, 0.5, 0.9)], 0.03, obs, W, 0.0)
-    assert late is not None and late.target == (0.5, 0.9) and late.ball_time == pytest.approx(0.02)
-
-
-def test_reach_time_is_the_trapezoidal_profile():
+    x_lo, x_hi, y_lo, y_hi = goalie_box(W)
+    # A path through the box that never reaches the goal still gets a plan, at its first point.
+    plan = plan_interception([(1.0, 2.0, 1.0), (1.1, 2.3, 1.0)], obs, W, 0.0)
+    assert plan is not None and plan.target == (2.0, 1.0) and plan.ball_time == 1.0 and not plan.rush
+    # A path outside the box but within touch of its edge: the goalie stands on the edge.
+    plan = plan_interception([(1.0, x_lo - 0.09, 1.0)], obs, W, 0.0)
+    assert plan is not None and plan.target == (x_lo, 1.0)
+    plan = plan_interception([(1.0, 2.0, y_hi + CONTACT - 0.01)], obs, W, 0.0)
+    assert plan is not None and plan.target == (2.0, y_hi)
+    # Out of touch from anywhere in the box: no plan.
+    assert plan_interception([(1.0, 2.0, y_hi + CONTACT + 0.01)], obs, W, 0.0) is None
+    assert plan_interception([(1.0, x_hi + CONTACT + 0.01, 1.0)], obs, W, 0.0) is None
+    assert plan_interception([], obs, W, 0.0) is None
+    # The contact radius counts: a point the goalie's centre cannot reach in time but whose
+    # touch it can.
     vmax, amax = W.robot_max_speed, W.robot_max_acceleration
-    assert reach_time(0.0, vmax, amax) == 0.0
-    assert reach_time(0.25, vmax, amax) == pytest.approx(0.5)  # accelerate, then brake
-    assert reach_time(1.0, vmax, amax) == pytest.approx(1.0)  # just touches 2 m/s
-    assert reach_time(3.0, vmax, amax) == pytest.approx(2.0)  # 1 m ramps + 2 m cruising
+    near = (0.5, 2.0 + 0.30, 0.45)  # along the guard line; 0.5 s from rest covers 0.25 m
+    assert reach_time_from_rest(0.30, vmax, amax) > 0.5
+    assert reach_time_from_rest(0.30 - CONTACT, vmax, amax) <= 0.5
+    far = (0.5, 2.0 + 0.45, 0.45)
+    assert reach_time_from_rest(0.45 - CONTACT, vmax, amax) > 0.5
+    plan = plan_interception([near], obs, W, 0.0)
+    assert plan is not None and not plan.rush and plan.target == (2.3, 0.45) and plan.ball_time == 0.5
+    plan = plan_interception([far], obs, W, 0.0)
+    assert plan is not None and plan.rush
+    # The first point in time wins, not the nearest.
+    plan = plan_interception([near, (0.6, 2.0, 0.45)], obs, W, 0.0)
+    assert plan is not None and plan.target == (2.3, 0.45)
+    # Too late everywhere: the point it misses by the least time, to be rushed at.
+    late = plan_interception([(0.01, 0.5, 1.0), (0.02, 0.5, 0.9)], obs, W, 0.0)
+    assert late is not None and late.rush
+    assert late.target == (0.5, 0.9) and late.ball_time == pytest.approx(0.02)
+    # (the least late, not the last: here the ball runs away from the goalie)
+    late = plan_interception([(0.01, 2.3, 0.45), (0.02, 3.5, 0.45)], obs, W, 0.0)
+    assert late is not None and late.rush and late.target == (2.3, 0.45)
+    # The thinking delay counts against the goalie too.
+    assert not plan_interception([near], obs, W, 0.0).rush
+    assert plan_interception([near], obs, W, 0.2).rush
+
+
+def test_plans_account_for_the_goalies_current_velocity():
+    point = (1.0, 3.0, 0.45)  # 1 m along the guard line, 1 s away: 0.8785 m to cover
+    need = 1.0 - CONTACT
+    vmax, amax = W.robot_max_speed, W.robot_max_acceleration
+    assert reach_time_from_rest(need, vmax, amax) < 1.0
+    at_rest = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (0.0, 0.0))
+    assert not plan_interception([point], at_rest, W, 0.0).rush
+    # Running the other way at full speed it must stop first: too late.
+    away = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (-2.0, 0.0))
+    assert reach_time(need, -2.0, 0.0, vmax, amax) > 1.0
+    assert plan_interception([point], away, W, 0.0).rush
+    # Already running towards it: in time for a point it could not reach from rest.
+    sooner = (0.7, 3.0, 0.45)
+    assert reach_time_from_rest(need, vmax, amax) > 0.7
+    towards = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (2.0, 0.0))
+    assert not plan_interception([sooner], towards, W, 0.0).rush
+    assert plan_interception([sooner], at_rest, W, 0.0).rush
+
+
+def test_an_inconclusive_chain_makes_no_plan(processes):
+    # Across the goalie's box towards a side wall: binary's path crosses the box but stops,
+    # unresolved, at the wall, so it plans nothing; the others reason through and plan.
+    _, scene, obs = scene_and_obs(Scenario(0, (), (2.0, 1.0), (-2.5, 0.0)))
+    d = processes["binary"].deliberate(scene, obs, 10.0)
+    assert not d.conclusive and d.plan is None
+    assert next(iter(d.trajectory.samples_in(W.plan_spacing, meeting_box(W))), None) is not None
+    for name in ("qualitative", "quantitative"):
+        e = processes[name].deliberate(scene, obs, processes[name].budgets_ms[-1])
+        assert e.conclusive and e.plan is not None, name
+
+
+def test_reach_time_is_the_bang_bang_profile_from_the_current_velocity():
+    vmax, amax = W.robot_max_speed, W.robot_max_acceleration
+    # From rest: the trapezoid.
+    assert reach_time_from_rest(0.0, vmax, amax) == 0.0
+    assert reach_time_from_rest(0.25, vmax, amax) == pytest.approx(0.5)  # accelerate, then brake
+    assert reach_time_from_rest(1.0, vmax, amax) == pytest.approx(1.0)  # just touches 2 m/s
+    assert reach_time_from_rest(3.0, vmax, amax) == pytest.approx(2.0)  # 1 m ramps + 2 m cruising
+    for d in (0.0, 0.1, 0.25, 1.0, 3.0):
+        assert reach_time(d, 0.0, 0.0, vmax, amax) == pytest.approx(reach_time_from_rest(d, vmax, amax))
+    # Moving towards the point: sooner.
+    assert reach_time(1.0, 2.0, 0.0, vmax, amax) == pytest.approx(0.75)  # 0.25 s cruise, 0.5 s brake
+    assert reach_time(0.25, 1.0, 0.0, vmax, amax) == pytest.approx((2 * math.sqrt(1.5) - 1.0) / 4)
+    # Too fast to stop there: brake past it (0.5 m), come back 0.25 m.
+    assert reach_time(0.25, 2.0, 0.0, vmax, amax) == pytest.approx(0.5 + 0.5)
+    # Moving away: stop (0.5 s, 0.5 m further), then 0.75 m from rest.
+    assert reach_time(0.25, -2.0, 0.0, vmax, amax) == pytest.approx(0.5 + 2 * math.sqrt(0.75 / 4))
+    # Velocity across the line has to be shed as well.
+    assert reach_time(0.0, 0.0, 2.0, vmax, amax) == pytest.approx(0.5)
+    assert reach_time(0.0, 0.0, -2.0, vmax, amax) == pytest.approx(0.5)
+    assert reach_time(3.0, 0.0, 1.0, vmax, amax) == pytest.approx(2.0)
+    # Monotone in the distance, whatever the velocity.
+    # (Not when already moving towards it: a nearer point may need a stop and a way back.)
+    for va, vc in ((0.0, 0.0), (-1.5, 0.0), (0.0, 1.0), (-1.0, 1.0)):
+        times = [reach_time(0.1 * k, va, vc, vmax, amax) for k in range(40)]
+        assert all(b >= a - 1e-12 for a, b in itertools.pairwise(times)), (va, vc)
 
 
 def test_deeper_chains_contain_shallower_ones(processes):
@@ -256,37 +376,108 @@ def test_deeper_chains_contain_shallower_ones(processes):
 # -- accuracy: the paper's premise -----------------------------------------------------------
 
 
-def collect(processes, name: str, trials: int, seed: int):
+MEASURES = ("cycle", "horizon")
+
+
+def collect(cfg, processes, name: str, trials: int, seed: int):
+    """(free, collision, cut short) cycle errors of ``name`` at its largest budget.
+
+    free / collision: whole-window cycles without / with an impending collision in their
+    class; cut short: free cycles whose window the trial's end (or the goalie's first touch,
+    after which the ball's path is the goalie's doing) cut short.
+    """
     budget = max(processes[name].budgets_ms)
-    free, collision = [], []
+    free, collision, cut = [], [], []
     for i in range(trials):
-        result = run_trial(CFG, seeding.trial_seed(seed, 0, i), FixedSelector(name, budget), processes)
+        result = run_trial(cfg, seeding.trial_seed(seed, 0, i), FixedSelector(name, budget), processes)
+        touch = next((e.step for e in result.events if e.kind == "robot"), None)
+        end = result.duration_s if touch is None else (touch + 1) * W.dt
+        window = cfg.processes.cycle_period if cfg.evaluation.measure == "cycle" else cfg.evaluation.horizon_s
         for c in result.cycles:
             pc = ProblemClass.from_index(c.problem_class)
-            (collision if pc.wall or pc.object else free).append(c.error)
-    return np.array(free), np.array(collision)
+            if pc.wall or pc.object:
+                collision.append(c.error)
+            else:
+                (free if c.t + window <= end + 1e-9 else cut).append(c.error)
+    return np.array(free), np.array(collision), np.array(cut)
 
 
 @pytest.fixture(scope="module")
 def errors(processes):
-    return {name: collect(processes, name, 40, seed=41) for name in PROCESS_NAMES}
+    """Per measure ("cycle": the paper's, at the 200 ms cycle end; "horizon": over the next 1 s)."""
+    return {
+        m: {
+            name: collect(CFG.replace("evaluation", measure=m), processes, name, 40, seed=41)
+            for name in PROCESS_NAMES
+        }
+        for m in MEASURES
+    }
 
 
 def test_error_is_near_zero_without_a_collision_ahead(errors):
-    """Between collisions every process knows the ball's motion: it rolls straight and slows."""
-    for name, (free, _) in errors.items():
-        assert len(free) > 300
+    """Between collisions every process knows the ball's motion: it rolls straight and slows.
+    Scored where the paper scores it, at the end of the cycle (a 1 s horizon often reaches past
+    the class's lookahead to a collision)."""
+    for name, (free, _, _) in errors["cycle"].items():
+        assert len(free) > 250
         assert free.mean() < 1e-3, name
-        assert free.max() < 0.01, name  # a cycle cut short at the goal mouth or the goalie
+        assert free.max() < 0.01, name
+
+
+def test_a_cycle_cut_short_is_scored_where_the_ball_is_when_the_trial_ends(errors):
+    """The last cycle, cut short at the goal mouth or the goalie, is scored at that moment: a
+    prediction with no collision ahead is as good there as anywhere (the touch step itself may
+    already carry a little of the goalie's impulse)."""
+    for name, (_, _, cut) in errors["cycle"].items():
+        assert len(cut) > 20
+        assert cut.max() < 0.01, (name, np.sort(cut)[-5:])
 
 
 def test_more_knowledge_predicts_collisions_better(errors):
-    """Over cycles with an impending wall or object collision: quantitative < qualitative < binary."""
-    coll = {name: e[1] for name, e in errors.items()}
-    assert all(len(v) > 200 for v in coll.values())
-    q, ql, b = coll["quantitative"].mean(), coll["qualitative"].mean(), coll["binary"].mean()
-    assert q < ql < b, (q, ql, b)
-    assert q < 0.5 * ql and ql < 0.5 * b
+    """Over cycles with an impending wall or object collision: quantitative < qualitative < binary,
+    on either measure. Quantitative knowledge is approximate (its nearest element's outcome, about
+    15% velocity error at 300 elements), so its lead over the sign calculus is smaller than
+    qualitative's over binary."""
+    for measure in MEASURES:
+        coll = {name: e[1] for name, e in errors[measure].items()}
+        assert all(len(v) > 200 for v in coll.values())
+        q, ql, b = coll["quantitative"].mean(), coll["qualitative"].mean(), coll["binary"].mean()
+        assert q < ql < b, (measure, q, ql, b)
+        assert ql < 0.5 * b, (measure, ql, b)
+
+
+def test_more_quantitative_elements_predict_collisions_better(knowledge, errors):
+    """The same process with the first 100 of its 300 elements predicts worse: how near the
+    nearest element is decides how accurate the prediction is."""
+    few = build_processes(CFG, dataclasses.replace(knowledge, quantitative_elements=100))
+    assert few["quantitative"].elements == 100
+    for measure in MEASURES:
+        cfg = CFG.replace("evaluation", measure=measure)
+        fewer = collect(cfg, few, "quantitative", 40, seed=41)[1]
+        more = errors[measure]["quantitative"][1]
+        assert len(fewer) > 200
+        assert more.mean() < 0.8 * fewer.mean(), (measure, more.mean(), fewer.mean())
+
+
+def test_quantitative_collision_response_error_falls_with_more_elements(knowledge):
+    """On collisions it has never seen (another knowledge seed's), the stored-outcome prediction
+    is off by about 15% of the outgoing velocity at 300 elements, and by more with fewer."""
+    held_out = acquire(W, P, KnowledgeConfig(seed=CFG.knowledge.seed + 1)).quantitative_cases
+    assert not set(held_out) & set(knowledge.quantitative_cases)
+    relative = {}
+    for n in (30, 100, 300):
+        proc = QuantitativeProcess(W, P, dataclasses.replace(knowledge, quantitative_elements=n))
+        assert proc.elements == n
+        relative[n] = float(np.mean([
+            math.dist(proc.respond(c.velocity, c.normal, c.kind), c.result) / math.hypot(*c.result)
+            for c in held_out
+        ]))
+    assert relative[300] < 0.25, relative
+    assert relative[300] < 0.8 * relative[100] and relative[100] < 0.8 * relative[30], relative
+    # An element it has stored is answered with that element's own outcome.
+    proc = QuantitativeProcess(W, P, knowledge)
+    for c in knowledge.quantitative_cases[:50]:
+        assert proc.respond(c.velocity, c.normal, c.kind) == pytest.approx(c.result, abs=1e-9)
 
 
 def test_larger_budgets_are_no_worse_on_the_same_cycles(processes):

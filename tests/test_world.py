@@ -29,8 +29,17 @@ from delibctl.coordination.selectors import (
 )
 from delibctl.deliberation import build_processes
 from delibctl.trial import TrialResult, run_trial
+from delibctl.world import ceiling
 from delibctl.world.forecast import forecast
-from delibctl.world.layout import Scenario, draw_scenario, goal_rect, guard_position, place_players
+from delibctl.world.layout import (
+    Scenario,
+    contact_radius,
+    draw_scenario,
+    goal_rect,
+    goalie_box,
+    guard_position,
+    place_players,
+)
 from delibctl.world.simulator import OUTCOMES, World
 
 CFG = DEFAULT
@@ -39,6 +48,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Trajectory columns (World.advance_recording / run_trial(record_trajectory=True)).
 T, BX, BY, BVX, BVY, RX, RY, RVX, RVY = range(9)
+CONFIRM_STEPS = round(W.confirm_s / W.dt)
+
+
+def first_touch(result: TrialResult) -> int | None:
+    """The step of the ball's first contact with the goalie (None: never touched)."""
+    return next((e.step for e in result.events if e.kind == "robot"), None)
 
 
 @pytest.fixture(scope="module")
@@ -144,6 +159,65 @@ def test_touching_the_goalie_ends_the_trial_as_intercepted():
     assert event.kind == "robot" and event.step == len(rows) - 1  # ended on the contact step
 
 
+def test_a_touch_is_confirmed_only_if_no_goal_follows_within_the_window():
+    # Head on: the ball bounces back up the field; the window passes without a goal.
+    world = World(W, HEAD_ON["goalie"][0])
+    rows = record(world, 1500)
+    touch = len(rows)
+    assert world.outcome == "intercepted"
+    assert world.confirm(CONFIRM_STEPS) == "intercepted"
+    assert world.steps == touch + CONFIRM_STEPS  # the whole window ran
+    assert all(e.kind != "goal" for e in world.events)
+    # A glancing touch that deflects the ball into the goal is a goal conceded.
+    world = World(W, Scenario(0, (), (2.115, 1.5), (0.0, -3.0)))
+    rows = record(world, 1500)
+    touch = len(rows)
+    assert world.outcome == "intercepted" and world.events[-1].kind == "robot"
+    assert world.confirm(CONFIRM_STEPS) == "goal"
+    kinds = [e.kind for e in world.events]
+    assert kinds[0] == "robot" and kinds[-1] == "goal"
+    goal_step = world.events[-1].step
+    assert touch <= goal_step < touch + CONFIRM_STEPS and world.steps == goal_step + 1
+    # The same deflection with a window that closes before the ball gets there: intercepted.
+    world = World(W, Scenario(0, (), (2.115, 1.5), (0.0, -3.0)))
+    record(world, 1500)
+    short = (goal_step - touch) // 2
+    assert world.confirm(short) == "intercepted" and world.steps == touch + short
+    assert all(e.kind != "goal" for e in world.events)
+    # Confirming what was not a touch changes nothing.
+    world = World(W, Scenario(0, (), (2.0, 4.3), (0.0, -1.0)))
+    record(world, 20000)
+    assert world.outcome == "stopped" and world.confirm(CONFIRM_STEPS) == "stopped"
+
+
+def test_mark_and_the_controlled_advance_track_the_ball_at_every_tick():
+    tick = round(W.control_period / W.dt)
+    scenario = Scenario(0, (), (1.0, 4.0), (1.0, -6.0))
+    fast, slow = World(W, scenario), World(W, scenario)
+    seen: list = []
+    track_fast: list = []
+    track_slow: list = []
+    rows: list = []
+
+    def control(t, robot, ball):
+        seen.append((t, tuple(ball)))
+        return (0.5, 0.0)
+
+    fast.advance_controlled(300, tick, control, track_fast)
+    while slow.steps < 300:
+        slow.mark(track_slow)
+        slow.drive((0.5, 0.0))
+        slow.advance_recording(tick, rows)
+    assert len(track_fast) == len(track_slow) == 300 // tick
+    assert [tuple(p) for p in track_fast] == [tuple(p) for p in track_slow]
+    assert track_slow[0] == scenario.ball_position
+    # track[i] is the ball at i * tick, and control saw that same position at that time.
+    for i in range(1, len(track_slow)):
+        assert tuple(track_slow[i]) == (rows[i * tick - 1][BX], rows[i * tick - 1][BY])
+    assert [t for t, _ in seen] == pytest.approx([i * W.control_period for i in range(len(seen))])
+    assert [b for _, b in seen] == [tuple(p) for p in track_fast]
+
+
 # -- no tunnelling ---------------------------------------------------------------------------
 
 
@@ -188,36 +262,83 @@ def test_no_tunnelling_at_8_m_per_s_many():
 # -- the goalie's limits ---------------------------------------------------------------------
 
 
-def test_goalie_respects_speed_and_acceleration_limits_and_stays_on_the_field(processes, arms):
+@pytest.fixture(scope="module")
+def goalie_trials(processes, arms):
+    """(selector name, result with its per-step trajectory) for 8 trials of every selector."""
+    return [
+        (selector.name, run_trial(CFG, 100 + i, selector, processes, record_trajectory=True))
+        for selector in selectors(arms)
+        for i in range(8)
+    ]
+
+
+def test_goalie_respects_speed_and_acceleration_limits_and_stays_on_the_field(goalie_trials):
     dt = W.dt
     r = W.robot_radius
-    moved = 0
-    for selector in selectors(arms):
-        for i in range(8):
-            result = run_trial(CFG, 100 + i, selector, processes, record_trajectory=True)
-            rows = np.array(result.trajectory)
-            assert len(rows) == result.steps
-            assert np.allclose(rows[:, T], dt * np.arange(1, len(rows) + 1), rtol=0, atol=1e-9)
-            # The step the ball strikes the goalie carries the ball's impulse, not the drive's:
-            # it is the trial's last step (touching ends the trial) and is left out.
-            touch = [e.step for e in result.events if e.kind == "robot"]
-            if touch:
-                assert touch[0] == len(rows) - 1 and result.outcome == "intercepted"
-                rows = rows[: touch[0]]
-            v = rows[:, RVX:RVY + 1]
-            speed = np.hypot(v[:, 0], v[:, 1])
-            dv = np.diff(np.vstack([[0.0, 0.0], v]), axis=0)  # starts at rest
-            accel = np.hypot(dv[:, 0], dv[:, 1]) / dt
-            assert speed.max() <= W.robot_max_speed + 1e-9, (selector.name, speed.max())
-            assert accel.max() <= W.robot_max_acceleration + 1e-6, (selector.name, accel.max())
-            # On the field: the centre never closer to an edge than the body's radius (up to the
-            # sub-millimetre overshoot of a 10 ms control tick), and never in the goal area.
-            x, y = rows[:, RX], rows[:, RY]
-            slack = 0.002
-            assert x.min() >= r - slack and x.max() <= W.field_width - r + slack
-            assert y.min() >= W.goal_depth + r - slack and y.max() <= W.field_length - r + slack
-            moved += speed.max() > 1.0
+    moved = touched = 0
+    for name, result in goalie_trials:
+        rows = np.array(result.trajectory)
+        assert len(rows) == result.steps
+        assert np.allclose(rows[:, T], dt * np.arange(1, len(rows) + 1), rtol=0, atol=1e-9)
+        # After the first touch the trial runs on for the confirmation window (the goalie told
+        # to stop), unless a goal or the ball's stop ends it sooner.
+        touch = first_touch(result)
+        if touch is not None:
+            assert result.touched
+            assert len(rows) - 1 <= touch + CONFIRM_STEPS
+            if result.outcome == "intercepted" and all(e.kind != "goal" for e in result.events):
+                stopped = math.hypot(rows[-1, BVX], rows[-1, BVY]) < W.stop_speed
+                assert stopped or len(rows) - 1 == touch + CONFIRM_STEPS
+        v = rows[:, RVX:RVY + 1]
+        speed = np.hypot(v[:, 0], v[:, 1])
+        dv = np.diff(np.vstack([[0.0, 0.0], v]), axis=0)  # starts at rest
+        accel = np.hypot(dv[:, 0], dv[:, 1]) / dt
+        # A step in which the ball strikes the goalie carries the ball's impulse, not the
+        # drive's: steps that end with the two in contact are left out of the acceleration.
+        gap = np.hypot(rows[:, BX] - rows[:, RX], rows[:, BY] - rows[:, RY])
+        free = gap > contact_radius(W) + 1e-3
+        if touch is not None:
+            assert not free[touch]
+        assert speed.max() <= W.robot_max_speed + 1e-9, (name, speed.max())
+        assert accel[free].max() <= W.robot_max_acceleration + 1e-6, (name, accel[free].max())
+        # On the field: the centre never closer to an edge than the body's radius (up to the
+        # sub-millimetre overshoot of a 10 ms control tick), and the body never in the goal
+        # area, the confirmation window included (the box it is meant to keep to: below).
+        x, y = rows[:, RX], rows[:, RY]
+        slack = 0.002
+        assert x.min() >= r - slack and x.max() <= W.field_width - r + slack
+        assert y.min() >= r - slack and y.max() <= W.field_length - r + slack
+        gx0, gy0, gx1, gy1 = goal_rect(W)
+        into_goal = np.hypot(np.maximum.reduce([gx0 - x, np.zeros_like(x), x - gx1]),
+                             np.maximum.reduce([gy0 - y, np.zeros_like(y), y - gy1]))
+        assert into_goal.min() >= r - slack, (name, into_goal.min())
+        moved += speed.max() > 1.0
+        touched += touch is not None
     assert moved >= 10  # the goalie did run at speed in many of these trials
+    assert touched >= 5  # and the confirmation window was exercised
+
+
+def test_goalie_stays_in_its_box(goalie_trials):
+    """The sequencing layer confines the goalie to ``goalie_box``: the defence band in front of
+    the goal area, a radius from the side walls (up to the sub-millimetre overshoot of a 10 ms
+    control tick)."""
+    x_lo, x_hi, y_lo, y_hi = goalie_box(W)
+    r = W.robot_radius
+    assert (x_lo, x_hi, y_lo, y_hi) == (r, W.field_width - r, W.goal_depth + r, W.goal_depth + W.defence_band)
+    slack = 0.002
+    near_top = 0
+    outside = []
+    for name, result in goalie_trials:
+        rows = np.array(result.trajectory)
+        x, y = rows[:, RX], rows[:, RY]
+        near_top += y.max() > y_hi - 0.05
+        inside = x.min() >= x_lo - slack and x.max() <= x_hi + slack
+        inside = inside and y.min() >= y_lo - slack and y.max() <= y_hi + slack
+        if not inside:
+            outside.append((name, result.seed, round(float(x.min()), 4), round(float(x.max()), 4),
+                            round(float(y.min()), 4), round(float(y.max()), 4)))
+    assert near_top >= 3  # the goalie did work at the band's far edge
+    assert not outside, outside
 
 
 # -- reproducibility -------------------------------------------------------------------------
@@ -365,15 +486,31 @@ def test_every_trial_ends_with_one_of_the_outcomes(processes, arms):
             assert result.duration_s == pytest.approx(result.steps * W.dt)
             assert result.duration_s <= W.time_limit
             last = result.events[-1] if result.events else None
+            touch = first_touch(result)
+            assert result.touched == (touch is not None)
+            goals = [e.step for e in result.events if e.kind == "goal"]
             if result.outcome == "intercepted":
-                assert last is not None and last.kind == "robot"
+                # Touched, and no goal within the window after the touch (the trial lasts up
+                # to that long after it).
+                assert touch is not None and not goals
+                assert result.steps <= touch + 1 + CONFIRM_STEPS
             elif result.outcome == "goal":
-                assert last is not None and last.kind == "goal"
+                assert last is not None and last.kind == "goal" and len(goals) == 1
+                if touch is not None:  # a touch deflected in: conceded within the window
+                    assert touch < goals[0] < touch + 1 + CONFIRM_STEPS
             else:
-                assert all(e.kind != "robot" for e in result.events)
-            # Every cycle was scored, the last one at the end of the trial.
+                assert touch is None
+            # The scene facts are filled in; a touched ball was reachable, and an untouched
+            # trial's ball path is the robot-free one, so it was goal-bound iff it went in.
+            assert result.goal_bound is not None and result.reachable is not None
+            if touch is not None:
+                assert result.reachable
+            else:
+                assert result.goal_bound == (result.outcome == "goal")
+            # Every cycle up to the first touch (or the end) was scored, none after it.
+            scored = result.steps if touch is None else touch + 1
             assert result.cycles and result.cycles[0].t == 0.0
-            assert len(result.cycles) == math.ceil(result.steps / round(CFG.processes.cycle_period / W.dt))
+            assert len(result.cycles) == math.ceil(scored / round(CFG.processes.cycle_period / W.dt))
             seen.add(result.outcome)
     assert {"intercepted", "goal", "stopped"} <= seen
 
@@ -405,27 +542,38 @@ def test_time_limit_gives_timeout():
 
 def test_robot_free_forecast_equals_the_trials_ball_path(processes, arms):
     tick = round(W.control_period / W.dt)
-    compared = 0
+    compared = diverged = 0
     for selector in selectors(arms)[:3]:
         for i in range(10):
             result = run_trial(CFG, seeding.trial_seed(31, 0, i), selector, processes, record_trajectory=True)
             assert result.scenario is not None
             truth = forecast(W, result.scenario)
             rows = result.trajectory
+            touch = first_touch(result)
+            # The goalie first changes the ball's path on the step it touches it.
+            until = len(rows) if touch is None else touch
             assert truth.positions[0] == result.scenario.ball_position
             for k in range(1, len(truth.positions)):
-                if k * tick > len(rows):
+                if k * tick > until:
                     break
                 row = rows[k * tick - 1]
                 assert row[T] == pytest.approx(k * truth.tick)
                 assert math.dist(truth.positions[k], (row[BX], row[BY])) < 1e-9
                 compared += 1
-            if result.outcome != "intercepted":
+            # The scene facts are the robot-free path's.
+            assert result.goal_bound == (truth.outcome == "goal")
+            if touch is None:
                 # Untouched by the goalie, the trial ends as and when the forecast does.
                 assert (truth.outcome, truth.steps) == (result.outcome, result.steps)
+                assert result.reachable == ceiling.reachable(truth.positions, truth.tick, W)
             else:
-                assert truth.steps >= result.steps
+                assert truth.steps > touch
+                assert result.reachable and ceiling.reachable(truth.positions, truth.tick, W)
+                if any(math.dist(truth.positions[k], (rows[k * tick - 1][BX], rows[k * tick - 1][BY])) > 1e-6
+                       for k in range(1, min(len(truth.positions), len(rows) // tick + 1))):
+                    diverged += 1
     assert compared > 1000
+    assert diverged > 0  # and after a touch the two do part
 
 
 def test_forecast_lookups():
