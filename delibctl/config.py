@@ -93,9 +93,10 @@ class PerceptionConfig:
 
     distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
     speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (ours)
-    # s of travel checked for an impending collision: half a second, not one cycle, so the class
-    # flags the collisions that change the interception plan (docs/decisions.md, "lookahead").
-    lookahead: float = 0.5
+    # s of travel checked for an impending collision: chosen on the tuning seeds
+    # (docs/decisions.md, "tuning"); longer than a cycle, so the class flags the collisions
+    # that change the interception plan.
+    lookahead: float = 1.0
 
     def validate(self, where: str) -> None:
         for name in ("distance_edges", "speed_edges"):
@@ -210,7 +211,7 @@ class LearningConfig:
     """Section III's recency-weighted profile update and experiment 2's selection rule."""
 
     alpha: float = 0.1  # Q <- Q + alpha (e - Q); the first sample sets Q
-    tolerance: float = 0.02  # m; "as good as the best" = within about a ball radius
+    tolerance: float = 0.05  # m; "as good as the best" (chosen on the tuning seeds)
     epsilon: float = 0.0  # exploration rate of the coordinated selector when it learns
     min_count: int = 1  # samples an arm needs in a class before that class's Q is trusted
 

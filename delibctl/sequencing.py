@@ -94,8 +94,15 @@ class Sequencer:
         lo, hi = self._mouth
         return (lo if x < lo else (hi if x > hi else x), line)
 
-    def tick(self, t: float, position: Vec, ball: Vec) -> Vec:
-        """The velocity setpoint for the next control period, given the goalie's and ball's positions."""
+    def tick(self, t: float, position: Vec, ball: Vec, velocity: Vec | None = None) -> Vec:
+        """The velocity setpoint for the next control period.
+
+        ``position`` and ``velocity`` are the goalie's, ``ball`` the ball's position. With the
+        goalie's velocity known, braking for an edge of its box takes the whole acceleration:
+        while the goalie moves towards an edge faster than it could shed before reaching it,
+        the other axis keeps its current speed (the engine caps the acceleration of the
+        velocity as a whole, so a change on the other axis would take a share of the braking).
+        """
         pending = self._pending
         if pending is not None and t >= pending[0] - 1e-9:
             self._close()
@@ -139,20 +146,26 @@ class Sequencer:
                 speed = self._vmax
         vx, vy = dx / d * speed, dy / d * speed
         # Never command more speed towards an edge than can be shed before reaching it.
-        if vx > 0:
-            cap = BRAKE_MARGIN * math.sqrt(two_a * (x1 - px if x1 - px > 0.0 else 0.0))
-            if cap < vx:
-                vx = cap
-        elif vx < 0:
-            cap = -BRAKE_MARGIN * math.sqrt(two_a * (px - x0 if px - x0 > 0.0 else 0.0))
-            if cap > vx:
-                vx = cap
-        if vy > 0:
-            cap = BRAKE_MARGIN * math.sqrt(two_a * (y1 - py if y1 - py > 0.0 else 0.0))
-            if cap < vy:
-                vy = cap
-        elif vy < 0:
-            cap = -BRAKE_MARGIN * math.sqrt(two_a * (py - y0 if py - y0 > 0.0 else 0.0))
-            if cap > vy:
-                vy = cap
+        right = BRAKE_MARGIN * math.sqrt(two_a * (x1 - px if x1 - px > 0.0 else 0.0))
+        left = -BRAKE_MARGIN * math.sqrt(two_a * (px - x0 if px - x0 > 0.0 else 0.0))
+        up = BRAKE_MARGIN * math.sqrt(two_a * (y1 - py if y1 - py > 0.0 else 0.0))
+        down = -BRAKE_MARGIN * math.sqrt(two_a * (py - y0 if py - y0 > 0.0 else 0.0))
+        if vx > right:
+            vx = right
+        elif vx < left:
+            vx = left
+        if vy > up:
+            vy = up
+        elif vy < down:
+            vy = down
+        if velocity is not None:
+            # The goalie itself moving faster towards an edge than it could shed: that axis
+            # takes the whole acceleration, the other keeps its current speed.
+            ux, uy = velocity
+            brake_x = ux > right or ux < left
+            brake_y = uy > up or uy < down
+            if brake_y and not brake_x:
+                vx = ux
+            elif brake_x and not brake_y:
+                vy = uy
         return (vx, vy)

@@ -159,10 +159,9 @@ def run_trial(
     advance = (lambda n: world.advance_recording(n, rows)) if record_trajectory else world.advance
 
     def actual(t: float) -> Vec:
-        i = int(round(t / tick))
-        if i < len(track):
-            return track[i]
-        return world.ball_state()[0]  # now: the tick at this instant is not recorded yet
+        if t >= world.t - 1e-9:  # now (the trial's end, or the tick not recorded yet)
+            return world.ball_state()[0]
+        return track[int(round(t / tick))]
 
     cycles: list[CycleRecord] = []
     samples: list[Sample] = []
@@ -203,8 +202,8 @@ def run_trial(
             end = world.steps + cycle_steps
             while world.steps < end and not world.done:
                 world.mark(track)
-                p, b = robot.position, world.ball.position
-                world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y)))
+                p, b, v = robot.position, world.ball.position, robot.velocity
+                world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
                 advance(min(tick_steps, end - world.steps))
         else:
             # The same tick loop inside the world: only space.step runs between control ticks.

@@ -419,7 +419,7 @@ def test_error_is_near_zero_without_a_collision_ahead(errors):
     Scored where the paper scores it, at the end of the cycle (a 1 s horizon often reaches past
     the class's lookahead to a collision)."""
     for name, (free, _, _) in errors["cycle"].items():
-        assert len(free) > 250
+        assert len(free) > 120  # enough collision-free cycles (how many depends on the lookahead)
         assert free.mean() < 1e-3, name
         assert free.max() < 0.01, name
 

@@ -163,7 +163,7 @@ def test_quantitative_columns_find_the_same_case(processes):
         assert proc.respond(velocity, normal, "wall") == pytest.approx(reference_quantitative(proc, velocity, normal), abs=1e-9)
 
 
-def reference_tick(seq: Sequencer, t, position, ball):
+def reference_tick(seq: Sequencer, t, position, ball, velocity=None):
     """Sequencer.tick's setpoint law written plainly (min/max and a helper per edge)."""
     def cap(v, p, bounds, a):
         if v > 0:
@@ -183,8 +183,16 @@ def reference_tick(seq: Sequencer, t, position, ball):
         return (0.0, 0.0)
     rush = seq.plan is not None and seq.plan.rush
     speed = vmax if rush else min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
-    vx, vy = dx / d * speed, dy / d * speed
-    return (cap(vx, px, seq._x, a), cap(vy, py, seq._y, a))
+    vx, vy = cap(dx / d * speed, px, seq._x, a), cap(dy / d * speed, py, seq._y, a)
+    if velocity is not None:
+        # the goalie faster towards an edge than it could shed: that axis brakes alone
+        bx = cap(velocity[0], px, seq._x, a) != velocity[0]
+        by = cap(velocity[1], py, seq._y, a) != velocity[1]
+        if bx and not by:
+            vy = velocity[1]
+        elif by and not bx:
+            vx = velocity[0]
+    return (vx, vy)
 
 
 def test_tick_setpoints_equal_the_plain_law():
@@ -198,8 +206,9 @@ def test_tick_setpoints_equal_the_plain_law():
         ball = (rnd.uniform(0.0, 4.0), rnd.uniform(0.0, 5.0))
         if rnd.random() < 0.05:
             position = seq.plan.target if seq.plan is not None else seq.shadow(ball)
-        want = reference_tick(seq, 1.0, position, ball)
-        assert seq.tick(1.0, position, ball) == want
+        velocity = None if rnd.random() < 0.3 else (rnd.uniform(-2.0, 2.0), rnd.uniform(-2.0, 2.0))
+        want = reference_tick(seq, 1.0, position, ball, velocity)
+        assert seq.tick(1.0, position, ball, velocity) == want
 
 
 def test_controlled_advance_equals_the_tick_loop(processes):
@@ -219,8 +228,8 @@ def test_controlled_advance_equals_the_tick_loop(processes):
             end = slow.steps + 200
             while slow.steps < end and not slow.done:
                 slow.mark(track_slow)
-                p, b = slow.robot.position, slow.ball.position
-                slow.drive(seq_slow.tick(slow.t, (p.x, p.y), (b.x, b.y)))
+                p, b, v = slow.robot.position, slow.ball.position, slow.robot.velocity
+                slow.drive(seq_slow.tick(slow.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
                 slow.advance(min(tick, end - slow.steps))
             assert track_fast == track_slow
             assert (fast.steps, fast.outcome, fast.ball_state()) == (slow.steps, slow.outcome, slow.ball_state())

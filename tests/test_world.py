@@ -199,7 +199,7 @@ def test_mark_and_the_controlled_advance_track_the_ball_at_every_tick():
     track_slow: list = []
     rows: list = []
 
-    def control(t, robot, ball):
+    def control(t, robot, ball, velocity):
         seen.append((t, tuple(ball)))
         return (0.5, 0.0)
 

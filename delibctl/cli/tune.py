@@ -12,7 +12,8 @@ from delibctl.cli.experiment_cmds import _check_workers
 
 
 def _parse_param(text: str) -> tuple[str, list[Any]]:
-    """KEY=V1,V2,... with KEY a section.setting; values typed like the setting's default."""
+    """KEY=V1,V2,... with KEY a section.setting; values typed like the setting's default
+    (a pair of bin edges is written LOW:HIGH)."""
     from delibctl.config import DEFAULT
 
     key, sep, values = text.partition("=")
@@ -28,7 +29,10 @@ def _parse_param(text: str) -> tuple[str, list[Any]]:
         try:
             if isinstance(default, bool):
                 raise ValueError
-            value: Any = int(raw) if isinstance(default, int) else float(raw) if isinstance(default, float) else raw
+            if isinstance(default, tuple):  # bin edges: LOW:HIGH
+                value: Any = tuple(float(x) for x in raw.split(":"))
+            else:
+                value = int(raw) if isinstance(default, int) else float(raw) if isinstance(default, float) else raw
         except ValueError:
             raise ValueError(f"--param {key}: {raw!r} is not a valid value for this setting") from None
         out.append(value)
@@ -38,7 +42,7 @@ def _parse_param(text: str) -> tuple[str, list[Any]]:
 def tune(
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the built-in paper defaults)."),
     param: Optional[list[str]] = typer.Option(
-        None, "--param", help="SECTION.SETTING=V1,V2,... to try (repeatable; default: every measured constant)."
+        None, "--param", help="SECTION.SETTING=V1,V2,... to try, edges as LOW:HIGH (repeatable; default: every measured constant)."
     ),
     train_trials: int = typer.Option(90, "--train-trials", help="Training trials per process per tuning seed."),
     runs: int = typer.Option(3, "--runs", help="Evaluation runs per tuning seed."),
@@ -50,8 +54,8 @@ def tune(
 
     One setting at a time (the others at the config's values), every tuning seed trains the
     three processes and evaluates the coordinator; the value with the most interceptions wins,
-    values within 1 point of it count as tied and the cheapest in reasoning time among them is
-    chosen. Nothing is written to the store. The seeds claims are reported on are never used.
+    values within one standard error of it count as tied and the cheapest in reasoning time
+    among them is chosen. Nothing is written to the store. The seeds claims are reported on are never used.
     """
     for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
         if not 1 <= value <= 1_000_000:
@@ -90,7 +94,7 @@ def tune(
         mark = "<- chosen" if chosen[e["key"]] == e["value"] else ""
         if current[e["key"]] == e["value"]:
             mark = (mark + " (config)").strip()
-        t.add_row(e["key"], str(e["value"]), *(f"{e['per_seed'][s]:.1f}" for s in seeds),
+        t.add_row(e["key"], ":".join(map(str, e["value"])) if isinstance(e["value"], tuple) else str(e["value"]), *(f"{e['per_seed'][s]:.1f}" for s in seeds),
                   f"{e['interceptions_pct']:.1f}", f"{e['reasoning_ms_per_100']:,.0f}", mark)
     Console().print(t)
     for key, value in chosen.items():

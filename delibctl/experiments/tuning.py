@@ -4,9 +4,10 @@ For each setting of the grid, one at a time with every other at the config's val
 tuning seed (``tuning.seeds``): experiment 1 trains the three processes (``train_trials``
 each, the seed's training stream) and the coordinator is evaluated on ``runs`` x ``trials``
 of the seed's evaluation streams. The choice rule, stated before looking: the value with the
-highest mean interceptions over the tuning seeds; values within ``tie_points`` of it count as
-tied and the one with the least reasoning time among them wins (cost is the paper's other
-axis). Nothing is written to the store: a tuning is a measurement, printed with its table
+highest mean interceptions over the tuning seeds; values within one standard error of it (the
+binomial standard error of the best value's interception share over all its tuning trials)
+are indistinguishable from it on this much data, and the one with the least reasoning time
+among them wins (cost is the paper's other axis). Nothing is written to the store: a tuning is a measurement, printed with its table
 (docs/decisions.md keeps the table the defaults were chosen from). Pure: values in, rows out.
 """
 
@@ -31,8 +32,9 @@ DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
     "evaluation.horizon_s": (0.5, 1.0, 2.0),
     "perception.lookahead": (0.2, 0.5, 1.0),
     "learning.tolerance": (0.0, 0.01, 0.02, 0.05, 0.1),
+    "learning.alpha": (0.05, 0.1, 0.3),
+    "perception.speed_edges": ((1.0, 3.0), (2.0, 5.0), (3.0, 6.5)),
 }
-TIE_POINTS = 1.0  # interceptions % within which two values count as equally good
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,7 +97,7 @@ def tune(
     return rows
 
 
-def choose(rows: Sequence[TuneRow], tie_points: float = TIE_POINTS) -> dict[str, Any]:
+def choose(rows: Sequence[TuneRow]) -> dict[str, Any]:
     """The chosen value of every setting in ``rows`` (the rule in the module docstring)."""
     by_key: dict[str, dict[Any, list[TuneRow]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
@@ -106,10 +108,19 @@ def choose(rows: Sequence[TuneRow], tie_points: float = TIE_POINTS) -> dict[str,
             v: (sum(r.interceptions_pct for r in rs) / len(rs), sum(r.reasoning_ms_per_100 for r in rs) / len(rs))
             for v, rs in by_value.items()
         }
-        best = max(m[0] for m in means.values())
-        tied = [v for v, m in means.items() if m[0] >= best - tie_points]
-        chosen[key] = min(tied, key=lambda v: means[v][1])
+        top = max(means, key=lambda v: means[v][0])
+        chosen[key] = min(
+            (v for v, m in means.items() if m[0] >= means[top][0] - standard_error(by_value[top])),
+            key=lambda v: means[v][1],
+        )
     return chosen
+
+
+def standard_error(rows: Sequence[TuneRow]) -> float:
+    """Binomial standard error (percentage points) of the interception share over ``rows``' trials."""
+    n = sum(r.trials for r in rows)
+    p = sum(r.interceptions_pct * r.trials for r in rows) / (100.0 * n)
+    return 100.0 * (p * (1.0 - p) / n) ** 0.5
 
 
 def summary(rows: Sequence[TuneRow]) -> list[dict[str, Any]]:

@@ -260,13 +260,13 @@ class World:
                 self.outcome = "timeout"
 
     def advance_controlled(
-        self, n: int, tick_steps: int, control: Callable[[float, Vec, Vec], Vec], track: list[Vec]
+        self, n: int, tick_steps: int, control: Callable[[float, Vec, Vec, Vec], Vec], track: list[Vec]
     ) -> int:
         """Step up to ``n`` physics steps under the sequencing layer; returns the steps run.
 
         Every ``tick_steps`` steps (counted from this call) the ball's position is appended to
         ``track`` and the goalie's velocity setpoint becomes ``control(t, robot position, ball
-        position)``; between ticks only ``space.step`` runs. Exactly what a loop of
+        position, robot velocity)``; between ticks only ``space.step`` runs. Exactly what a loop of
         :meth:`mark`, ``drive(control(...))`` and ``advance(tick_steps)`` does, in one call:
         the per-tick bookkeeping is what the trial loop pays on top of the engine.
         """
@@ -286,7 +286,7 @@ class World:
                 # A Vec2d is an (x, y) tuple: handed over as it is (the same two floats).
                 bp = ball.position
                 track.append(bp)
-                velocity = control(steps * dt, robot.position, bp)
+                velocity = control(steps * dt, robot.position, bp, robot.velocity)
                 if setpoint != velocity:
                     drive.velocity = velocity
                     setpoint = velocity
