@@ -40,6 +40,7 @@ from faultlib import (
     wait_for,
 )
 
+from delibctl.experiments.batch import HOLD_AFTER_ENV
 from delibctl.store import head_revision
 from delibctl.store.check import check_database
 
@@ -276,12 +277,16 @@ def runs_by_name(db: Path, stale_s: str | None) -> dict[str, str]:
 
 def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path: Path) -> None:
     db = tmp_path / "stale.db"
-    proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"])
-    assert proc.wait_saved(1, 120), proc.stderr
+    # The batch holds after 2 of its 4 trials until it is killed (the test hook): waiting for
+    # the "saved" lines alone raced the batch's end, and a kill after it found 'completed'.
+    proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"],
+                env=cli_env(**{HOLD_AFTER_ENV: "2"}))
+    assert proc.wait_saved(2, 120), proc.stderr
     assert proc.kill()
     tally = Tally()
     check_after_kill(db, proc, Scenario("stale", [], [], "st", ("s",)), tally)
     assert not tally.problems, tally.problems
+    assert stored_trials(db) == {1: [0, 1]}
     assert runs_by_name(db, None) == {"st": "running"}  # the default 120 s have not passed
     shown = run_cli(db, "runs", "show", "st", "--json", env=cli_env(DELIBCTL_STALE_S="0.5"))
     assert shown.returncode == 0 and json.loads(shown.stdout)["status"] in ("running", "interrupted")
@@ -296,6 +301,19 @@ def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path
     assert stored_trials(db) == {1: [0, 1, 2, 3]}
     assert check_database(url_of(db)).checked_sets == ["s"]
     record(kills_survived=1, kills=1)
+
+
+def test_the_hold_hook_is_off_unless_set_and_says_a_bad_value(monkeypatch: pytest.MonkeyPatch) -> None:
+    from delibctl.experiments.batch import _hold_after
+
+    monkeypatch.delenv(HOLD_AFTER_ENV, raising=False)
+    assert _hold_after() is None
+    monkeypatch.setenv(HOLD_AFTER_ENV, " 3 ")
+    assert _hold_after() == 3
+    for bad in ("0", "-1", "soon", "2.5"):
+        monkeypatch.setenv(HOLD_AFTER_ENV, bad)
+        with pytest.raises(ValueError, match=f"^{HOLD_AFTER_ENV}: expected a number of trials >= 1, got '"):
+            _hold_after()
 
 
 def test_a_live_run_marked_stale_is_running_again_at_its_next_commit(tmp_path: Path) -> None:

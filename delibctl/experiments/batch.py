@@ -30,6 +30,13 @@ FORMAT = "delibctl-batch/1"
 COMMIT_SECONDS = 0.25
 # With this set to 1, every committed trial is said on stderr as "saved run=<id> trial=<index>".
 REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
+# A test hook (tests/test_faults.py): with this set to N, the process stops once it has
+# committed N trials of the batch and waits there to be killed, so that a test's kill lands
+# mid-batch however fast the machine is (waiting for "saved" lines alone races the batch's
+# end). Each trial then commits on its own, so "after N" is exact. Unset: no effect.
+HOLD_AFTER_ENV = "DELIBCTL_TEST_HOLD_AFTER"
+# A held process nobody killed gives up after this long (a failed run), never lingers for good.
+HOLD_SECONDS = 600.0
 # What a batch (and each of its runs) is: learning, held-out scoring (experiment 1's
 # validation), or evaluating a selector.
 BATCH_KINDS = ("train", "validate", "evaluate")
@@ -113,6 +120,10 @@ def run_batch(
     """
     started = time.perf_counter()
     report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
+    hold_after = _hold_after()
+    if hold_after is not None:
+        commit_seconds = 0.0
+    committed = 0  # trials of the batch committed by this call (counted only for the hook)
     if batch.learn and batch.profile_set is not None:
         store.check_no_other_learner(batch.profile_set, batch.name)  # before anything is written
     # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
@@ -168,7 +179,7 @@ def run_batch(
         consistent = profiles  # the profiles as they stood when the last trial finished
 
         def commit(table: ProfileTable) -> None:
-            nonlocal last_commit
+            nonlocal last_commit, committed
             if ready:
                 store.save_trials(
                     run_id, ready,
@@ -180,7 +191,11 @@ def run_batch(
                     if report_saved:  # the fault suite's evidence of what was committed (tests/faultlib.py)
                         print(f"saved run={run_id} trial={index}", file=sys.stderr, flush=True)
                     on_trial(result)
+                if hold_after is not None:
+                    committed += len(ready)
                 ready.clear()
+                if hold_after is not None and committed >= hold_after:
+                    _hold(committed)
             last_commit = time.perf_counter()
 
         try:
@@ -214,6 +229,27 @@ def run_batch(
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
+
+
+def _hold_after() -> int | None:
+    """The test hook's N ($DELIBCTL_TEST_HOLD_AFTER), or None when it is unset."""
+    raw = os.environ.get(HOLD_AFTER_ENV, "").strip()
+    if not raw:
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{HOLD_AFTER_ENV}: expected a number of trials >= 1, got {raw!r}")
+    return value
+
+
+def _hold(committed: int) -> None:
+    """The test hook's stop: wait to be killed (and fail the run if nobody does)."""
+    print(f"held after {committed} committed trials ({HOLD_AFTER_ENV})", file=sys.stderr, flush=True)
+    time.sleep(HOLD_SECONDS)
+    raise RuntimeError(f"{HOLD_AFTER_ENV}: held {HOLD_SECONDS:g} s and was not killed")
 
 
 def _todo(store: Any, batch: Batch, i: int, plan: RunPlan) -> list[int]:
