@@ -175,6 +175,9 @@ class ExperimentConfig:
     seed: int = 1
     train_trials: int = 180  # per process (experiment 1)
     block_trials: int = 30  # RMS checkpoint every this many trials (Figure 10)
+    # Checkpoints before the first block, so Figure 10 shows Q converging rather than converged
+    # (by 30 trials it has); spaced about x3 apart. See docs/decisions.md.
+    early_checkpoints: tuple[int, ...] = (1, 3, 10)
     validation_trials: int = 30  # held-out trials per process that Figure 10 is scored on
     runs: int = 20  # experiment 2
     trials: int = 100  # per run
@@ -189,6 +192,12 @@ class ExperimentConfig:
                 raise ConfigError(f"{where}.{name}: must be in 1..1000000, got {value}")
         if not 0 <= self.seed <= MAX_SEED:
             raise ConfigError(f"{where}.seed: must be in 0..{MAX_SEED}, got {self.seed}")
+        early = list(self.early_checkpoints)
+        if any(k < 1 or k >= self.train_trials for k in early) or early != sorted(set(early)):
+            raise ConfigError(
+                f"{where}.early_checkpoints: must be increasing whole numbers in 1..{self.train_trials - 1} "
+                f"(below train_trials), got {early}"
+            )
         from delibctl.coordination.selectors import SELECTOR_NAMES
 
         for name in self.selectors:

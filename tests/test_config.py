@@ -23,6 +23,7 @@ def test_paper_numbers_are_the_defaults():
     assert DEFAULT.perception.distance_edges == (1.0, 2.0)
     e = DEFAULT.experiment
     assert (e.train_trials, e.block_trials, e.runs, e.trials) == (180, 30, 20, 100)
+    assert e.early_checkpoints == (1, 3, 10)  # a choice, not the paper's (docs/decisions.md)
 
 
 @pytest.mark.parametrize(
@@ -35,6 +36,12 @@ def test_paper_numbers_are_the_defaults():
         ({"wrold": {}}, "wrold"),
         ({"experiment": {"runs": 0}}, "experiment.runs"),
         ({"experiment": {"selectors": ["coordinated", "psychic"]}}, "experiment.selectors"),
+        ({"experiment": {"early_checkpoints": [3, 1]}}, "experiment.early_checkpoints"),
+        ({"experiment": {"early_checkpoints": [1, 1]}}, "experiment.early_checkpoints"),
+        ({"experiment": {"early_checkpoints": [0, 3]}}, "experiment.early_checkpoints"),
+        ({"experiment": {"early_checkpoints": [1, 180]}}, "experiment.early_checkpoints"),
+        ({"experiment": {"train_trials": 10}}, "experiment.early_checkpoints"),
+        ({"experiment": {"early_checkpoints": [1.5]}}, "experiment.early_checkpoints[0]"),
         ({"world": {"dt": 0.01}}, "world.dt"),
         ({"perception": {"speed_edges": [5.0, 2.0]}}, "perception.speed_edges"),
         ({"processes": {"time_model": "guess"}}, "processes.time_model"),
@@ -44,6 +51,11 @@ def test_bad_values_name_their_key(data, key):
     with pytest.raises(ConfigError) as info:
         from_mapping(data)
     assert str(info.value).startswith(key)
+
+
+def test_no_early_checkpoints_is_allowed():
+    cfg = from_mapping({"experiment": {"early_checkpoints": [], "train_trials": 1}})
+    assert cfg.experiment.early_checkpoints == ()
 
 
 def test_toml_syntax_error_is_one_line(tmp_path):
