@@ -71,3 +71,12 @@ def test_experiment1_rms_on_held_out_errors_with_a_floor():
     assert second.block == 2 and second.rms == pytest.approx(math.sqrt((1 + 1 + 0) / 3))
     # floor: class 0 errors 0 and 2 about 1, class 1 exactly its mean
     assert first.floor == second.floor == pytest.approx(math.sqrt(2 / 3))
+
+
+def test_experiment1_checkpoints_are_numbered_in_order_of_trials_done_per_process():
+    """Early checkpoints (1, 3 trials) and blocks (30) are checkpoints 1, 2, 3 of their run."""
+    validation = [(0, "binary", 10.0, 1.0), (0, "quantitative", 100.0, 0.5)]
+    table = ProfileTable({(0, "binary", 10.0): ProcessProfile(1.0, 1), (0, "quantitative", 100.0): ProcessProfile(0.5, 1)})
+    snaps = {("binary", 30): table, ("binary", 1): table, ("binary", 3): table, ("quantitative", 30): table}
+    got = [(b.process, b.block, b.trials_done) for b in experiment1_rms(validation, snaps)]
+    assert got == [("binary", 1, 1), ("binary", 2, 3), ("binary", 3, 30), ("quantitative", 1, 30)]

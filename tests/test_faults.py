@@ -25,6 +25,7 @@ from faultlib import (
     check_after_kill,
     cli_env,
     command,
+    compare_with_reference,
     copy_db,
     crash_and_resume,
     fill_revision_0001,
@@ -132,6 +133,35 @@ def test_evaluate_survives_kills_and_resumes_to_identical(tmp_path: Path, refere
 
 def test_reproduce_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
     crash_suite(tmp_path, references, REPRODUCE, 2, SEED + 2)
+
+
+def test_resume_between_and_at_checkpoints_takes_the_uninterrupted_snapshots(tmp_path: Path) -> None:
+    """Killed between checkpoints, and after a checkpoint's trials were committed but before its
+    snapshot (the test hook holds inside that commit), a resumed run ends with the very
+    snapshots of an uninterrupted one: early checkpoints 1, 3, 10 and blocks of 6, in 12 trials."""
+    config = tmp_path / "checkpoints.toml"
+    config.write_text("[experiment]\nblock_trials = 6\nearly_checkpoints = [1, 3, 10]\n", encoding="utf-8")
+    fresh = ["train", "--process", "binary", "--trials", "12", "--profiles", "cp", "--name", "cp", "--config",
+             str(config), "--workers", "1", "--json"]
+    scenario = Scenario("checkpoints", fresh, ["train", "--resume", "cp", "--workers", "1", "--json"], "cp", ("cp",))
+    ref = tmp_path / "ref.db"
+    done = run_cli(ref, *fresh)
+    assert done.returncode == 0, done.stderr
+    want = sorted({row[2] for row in results(ref)["snapshots"]})
+    assert want == [1, 3, 6, 10, 12]
+    db = tmp_path / "cut.db"
+    # (trials this process commits before it is held and killed, what the store then holds)
+    for more, stored, snapped in ((2, 2, [1]), (1, 3, [1]), (3, 6, [1, 3]), (2, 8, [1, 3, 6])):
+        proc = Proc(db, scenario.args(db), env=cli_env(**{HOLD_AFTER_ENV: str(more)}))
+        assert proc.wait_saved(more, 120), proc.stderr
+        assert proc.kill()
+        assert stored_trials(db) == {1: list(range(stored))}
+        assert sorted({row[2] for row in results(db)["snapshots"]}) == snapped
+    finish = run_cli(db, *scenario.resume)
+    assert finish.returncode == 0, finish.stderr
+    problems, lost = compare_with_reference(db, ref, scenario)
+    assert not problems and not lost, problems
+    record(kills_survived=4, kills=4, resumed_to_identical=1)
 
 
 @pytest.mark.slow

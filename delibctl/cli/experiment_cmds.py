@@ -62,7 +62,8 @@ def train(
 
     Every cycle the chosen process predicts with its deepest chain and every budget it has is
     scored (the deeper chains contain the shallower ones), so Q is learnt for each
-    (class, process, budget). A snapshot of the profiles is kept every 30 trials.
+    (class, process, budget). A snapshot of the profiles is kept after 1, 3 and 10 trials, then
+    every 30 (experiment.early_checkpoints, block_trials).
     """
     if process not in PROCESSES + ("all",):
         fail(f"--process: unknown process {process!r} (choose from {', '.join(PROCESSES)}, all)")
@@ -185,7 +186,8 @@ def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: 
     with make_executor(workers) as executor, Progress(max(total, 1), batch.name, quiet=as_json) as progress:
         outcome = run_batch(store, batch, executor, resume=resume,
                             on_trial=lambda r: progress.advance(r.intercepted),
-                            block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None)
+                            block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None,
+                            early_checkpoints=batch.cfg.experiment.early_checkpoints)
     summary = store.batch_summary(batch.name)
     summary["physics_steps"] = outcome.physics_steps
     summary["elapsed_s"] = round(outcome.elapsed_s, 3)

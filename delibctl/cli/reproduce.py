@@ -31,9 +31,10 @@ def reproduce(
 ) -> None:
     """Re-run the paper's two experiments and print its figures with this project's numbers.
 
-    Experiment 1 trains each predictor in turn (180 trials, a profile snapshot every 30);
-    experiment 2 runs every selector for 20 runs x 100 trials on the same scenes. Everything is
-    recorded in the store under the study's name; `delibctl report` draws the figures.
+    Experiment 1 trains each predictor in turn (180 trials, a profile snapshot after 1, 3 and
+    10 trials, then every 30); experiment 2 runs every selector for 20 runs x 100 trials on the
+    same scenes. Everything is recorded in the store under the study's name; `delibctl report`
+    draws the figures.
     """
     if seed is not None and seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
@@ -50,7 +51,10 @@ def reproduce(
         cfg = load_config(config, experiment={"seed": seed}, learning={"alpha": alpha, "tolerance": tolerance})
         if quick:
             cfg = st.quick(cfg)
-        overrides = {k: v for k, v in (("runs", runs), ("trials", trials), ("train_trials", train_trials)) if v is not None}
+        given = (("runs", runs), ("trials", trials), ("train_trials", train_trials))
+        overrides: dict[str, Any] = {k: v for k, v in given if v is not None}
+        if train_trials is not None:  # a shorter training keeps the early checkpoints it reaches
+            overrides["early_checkpoints"] = [k for k in cfg.experiment.early_checkpoints if k < train_trials]
         if overrides:
             cfg = cfg.replace("experiment", **overrides)
         study = name or f"{'quick' if quick else 'paper'}-s{cfg.experiment.seed}"
@@ -75,7 +79,8 @@ def reproduce(
                 again = resume and store.find_study(batch.name) is not None
                 out = run_batch(store, batch, executor, resume=again,
                                 on_trial=lambda r: progress.advance(r.intercepted),
-                                block_trials=cfg.experiment.block_trials if batch.kind == "train" else None)
+                                block_trials=cfg.experiment.block_trials if batch.kind == "train" else None,
+                                early_checkpoints=cfg.experiment.early_checkpoints)
                 steps += out.physics_steps
         summary = st.study_summary(store, study)
         summary["physics_steps"] = steps

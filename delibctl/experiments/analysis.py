@@ -1,10 +1,11 @@
 """The paper's measures from stored rows (pure: rows in, numbers out).
 
-Experiment 1 (Figure 10): after every block of training trials, the RMS between the snapshot
-Q(C, d, t) and the errors of held-out validation trials of the same process (every budget
-scored, never learnt from), over those samples of arm (d, t); the floor beside it is the RMS of
-the same errors about their class means, which no per-class estimate can beat. Scoring every
-checkpoint on the same held-out errors means the curve moves only because Q does.
+Experiment 1 (Figure 10): at every checkpoint of training (a few early, then every block), the
+RMS between the snapshot Q(C, d, t) and the errors of held-out validation trials of the same
+process (every budget scored, never learnt from), over those samples of arm (d, t); the floor
+beside it is the RMS of the same errors about their class means, which no per-class estimate
+can beat. Scoring every checkpoint on the same held-out errors means the curve moves only
+because Q does.
 
 Experiment 2 (Figures 11, 12): per selector, interception success per run and modelled
 reasoning time per 100 trials, with t-based 95% intervals over the runs (scipy.stats), and
@@ -133,8 +134,8 @@ def comparisons(summary: Mapping[str, SelectorSummary], against: str = "coordina
 class BlockRMS:
     process: str
     budget_ms: float
-    block: int  # 1-based
-    trials_done: int
+    block: int  # the checkpoint's number in its run, 1-based (early checkpoints count too)
+    trials_done: int  # training trials before the snapshot: Figure 10's x axis
     rms: float
     floor: float
     samples: int  # validation samples scored

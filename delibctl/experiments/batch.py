@@ -12,7 +12,7 @@ import dataclasses
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,6 +108,7 @@ def run_batch(
     resume: bool = False,
     on_trial: Callable[[TrialResult], None] = lambda r: None,
     block_trials: int | None = None,
+    early_checkpoints: Collection[int] = (),
     commit_seconds: float = COMMIT_SECONDS,
     keep_results: bool = False,
 ) -> BatchOutcome:
@@ -116,7 +117,8 @@ def run_batch(
     Trials finished within ``commit_seconds`` of the last commit are committed together
     (0: each on its own); ``on_trial`` is called for each once it is committed. An interrupt or
     error commits every finished trial first. ``keep_results``: also return the TrialResults
-    (kept in memory: only for small batches).
+    (kept in memory: only for small batches). A run that learns snapshots its profiles after
+    each of ``early_checkpoints`` trials and every ``block_trials`` (see :func:`is_checkpoint`).
     """
     started = time.perf_counter()
     report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
@@ -168,7 +170,10 @@ def run_batch(
         todo = [k for k in range(plan.trials) if k not in done]
         writes = batch.learn and batch.profile_set is not None
         block = block_trials if (writes and block_trials) else None
-        if block and done and len(done) % block == 0 and not store.has_snapshot(run_id, len(done)):
+        # A kill between a checkpoint's commit and its snapshot: take the snapshot now (the
+        # profiles loaded are the set as it stood after those trials).
+        if (block and done and is_checkpoint(len(done), block, early_checkpoints)
+                and not store.has_snapshot(run_id, len(done))):
             store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
         results: list[TrialResult] = []
         # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
@@ -210,7 +215,7 @@ def run_batch(
                 outcome.physics_steps += result.steps + result.extra_steps
                 if keep_results:
                     results.append(result)
-                if block and count % block == 0:
+                if block and is_checkpoint(count, block, early_checkpoints):
                     commit(profiles)  # a snapshot follows the trials it covers
                     store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
                 elif time.perf_counter() - last_commit >= commit_seconds:
@@ -229,6 +234,12 @@ def run_batch(
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
+
+
+def is_checkpoint(trials_done: int, block_trials: int, early: Collection[int]) -> bool:
+    """Whether a learning run snapshots its profiles after ``trials_done`` trials: after each
+    early checkpoint (Figure 10 sees Q before it has converged), then every block."""
+    return trials_done % block_trials == 0 or trials_done in early
 
 
 def _hold_after() -> int | None:
