@@ -22,7 +22,7 @@ FIGSIZE = (6.4, 4.0)
 DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels
 
 FIGURES = {
-    "figure10_rms.png": "Figure 10: RMS between learnt Q and actual error per 30-trial block (dashed: floor)",
+    "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint (dashed: floor)",
     "figure11_success.png": "Figure 11: interception success with 95% CI",
     "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
     "tradeoff.png": "Beyond the paper: success versus reasoning time per selector",
@@ -35,6 +35,7 @@ FIGURES = {
 PLAIN = (0.12, 0.12, 0.97, 0.92)
 ROTATED_TICKS = (0.15, 0.22, 0.97, 0.97)
 HEATMAP = (0.2, 0.12, 1.0, 0.92)
+TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.85)  # a row of legend between the title and the axes
 
 
 def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
@@ -108,20 +109,40 @@ def _save(fig, path: Path) -> None:  # type: ignore[no-untyped-def]
 def _fig10(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
     import math
 
-    fig, ax = _figure(PLAIN)
+    from matplotlib.lines import Line2D
+
+    fig, ax = _figure(TITLE_AND_LEGEND)
     per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
     for b in summary["experiment1"]:
-        per.setdefault(b["process"], {}).setdefault(b["trials_done"], []).append((b["rms"], b["floor"], b["samples"]))
-    for i, (proc, blocks) in enumerate(sorted(per.items())):
+        if b["samples"]:  # an arm with nothing scored has no RMS to pool
+            at = per.setdefault(b["process"], {}).setdefault(b["trials_done"], [])
+            at.append((b["rms"], b["floor"], b["samples"]))
+    handles = []
+    for proc, blocks in sorted(per.items()):
         xs = sorted(blocks)
         rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
         floor = [math.sqrt(sum(f * f * n for _, f, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
         line = ax.plot(xs, rms, marker="o", label=proc)[0]
         ax.plot(xs, floor, ls="--", color=line.get_color(), alpha=0.6)
-    ax.set_xlabel("training trials")
+        handles.append(line)
+    handles.append(Line2D([], [], ls="--", color="grey", label="floor (RMS about class means)"))
+    # A log axis: the early checkpoints (1, 3, 10 trials), where Q is still moving, get as much
+    # room as the blocks after them; ticks are the checkpoints themselves, thinned where close.
+    checkpoints = sorted({x for blocks in per.values() for x in blocks})
+    if checkpoints and checkpoints[0] > 0:
+        ax.set_xscale("log")
+        ticks = [checkpoints[-1]]  # the end of training keeps its label
+        for x in reversed(checkpoints[:-1]):
+            if math.log10(ticks[0] / x) >= 0.1:
+                ticks.insert(0, x)
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.minorticks_off()
+    ax.set_xlabel("training trials done (log scale)")
     ax.set_ylabel("RMS (m)")
-    ax.legend()
-    ax.set_title("Experiment 1: learnt Q vs actual error")
+    # Above the axes, not on them: any corner of the plot may hold a curve.
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=8,
+              frameon=False, handlelength=2.5)
+    ax.set_title("Experiment 1: learnt Q vs held-out error", pad=22)
     _save(fig, path)
 
 
