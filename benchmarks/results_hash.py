@@ -41,7 +41,9 @@ def fingerprint(db: Path, workers: int) -> dict[str, str]:
 
     runner = CliRunner()
     blocks = db.parent / "blocks.toml"  # a profile snapshot every 6 trials, so snapshots are hashed too
-    blocks.write_text("[experiment]\nblock_trials = 6\n", encoding="utf-8")
+    # Without the early checkpoints (added later): the digest stays the one recorded in
+    # docs/performance.md, so an optimisation is still checked against it.
+    blocks.write_text("[experiment]\nblock_trials = 6\nearly_checkpoints = []\n", encoding="utf-8")
     for label, args in BATCHES:
         args = [a.replace("{blocks}", str(blocks)) for a in args]
         res = runner.invoke(app, ["--db", str(db), *args, "--workers", str(workers), "--json"])
