@@ -69,3 +69,17 @@ def test_toml_syntax_error_is_one_line(tmp_path):
 def test_round_trip_through_dict():
     assert from_mapping(DEFAULT.to_dict()) == DEFAULT
     assert tomllib.loads((ROOT / "examples" / "paper.toml").read_text())["world"]["players"] == 10
+
+
+def test_a_batch_stored_before_early_checkpoints_resumes_without_them():
+    """Its resume takes the snapshots it would have taken, and a short training stays valid."""
+    from delibctl.experiments.batch import Batch
+
+    old = DEFAULT.to_dict()
+    del old["experiment"]["early_checkpoints"]
+    old["experiment"]["train_trials"] = 5
+    batch = Batch.from_dict("old", {"format": "delibctl-batch/1", "kind": "train", "config": old, "plans": [],
+                                    "profile_set": "p", "learn": True})
+    assert batch.cfg.experiment.early_checkpoints == () and batch.cfg.experiment.train_trials == 5
+    new = Batch("new", "train", DEFAULT, (), "p", True)
+    assert Batch.from_dict("new", new.to_dict()).cfg == DEFAULT

@@ -76,7 +76,11 @@ class Batch:
             RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=_rule_from(p["rule"]))
             for p in data["plans"]
         )
-        return Batch(name, data["kind"], from_mapping(data["config"]), plans, data["profile_set"], data["learn"])
+        config = data["config"]
+        experiment = config.get("experiment", {})
+        if "early_checkpoints" not in experiment:  # a batch from before early checkpoints took none
+            config = {**config, "experiment": {**experiment, "early_checkpoints": []}}
+        return Batch(name, data["kind"], from_mapping(config), plans, data["profile_set"], data["learn"])
 
 
 def _rule_dict(rule: SelectionRule) -> dict[str, Any]:
