@@ -25,6 +25,7 @@ from faultlib import (
     check_after_kill,
     cli_env,
     command,
+    compare_with_reference,
     copy_db,
     crash_and_resume,
     fill_revision_0001,
@@ -40,6 +41,7 @@ from faultlib import (
     wait_for,
 )
 
+from delibctl.experiments.batch import HOLD_AFTER_ENV
 from delibctl.store import head_revision
 from delibctl.store.check import check_database
 
@@ -131,6 +133,35 @@ def test_evaluate_survives_kills_and_resumes_to_identical(tmp_path: Path, refere
 
 def test_reproduce_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
     crash_suite(tmp_path, references, REPRODUCE, 2, SEED + 2)
+
+
+def test_resume_between_and_at_checkpoints_takes_the_uninterrupted_snapshots(tmp_path: Path) -> None:
+    """Killed between checkpoints, and after a checkpoint's trials were committed but before its
+    snapshot (the test hook holds inside that commit), a resumed run ends with the very
+    snapshots of an uninterrupted one: early checkpoints 1, 3, 10 and blocks of 6, in 12 trials."""
+    config = tmp_path / "checkpoints.toml"
+    config.write_text("[experiment]\nblock_trials = 6\nearly_checkpoints = [1, 3, 10]\n", encoding="utf-8")
+    fresh = ["train", "--process", "binary", "--trials", "12", "--profiles", "cp", "--name", "cp", "--config",
+             str(config), "--workers", "1", "--json"]
+    scenario = Scenario("checkpoints", fresh, ["train", "--resume", "cp", "--workers", "1", "--json"], "cp", ("cp",))
+    ref = tmp_path / "ref.db"
+    done = run_cli(ref, *fresh)
+    assert done.returncode == 0, done.stderr
+    want = sorted({row[2] for row in results(ref)["snapshots"]})
+    assert want == [1, 3, 6, 10, 12]
+    db = tmp_path / "cut.db"
+    # (trials this process commits before it is held and killed, what the store then holds)
+    for more, stored, snapped in ((2, 2, [1]), (1, 3, [1]), (3, 6, [1, 3]), (2, 8, [1, 3, 6])):
+        proc = Proc(db, scenario.args(db), env=cli_env(**{HOLD_AFTER_ENV: str(more)}))
+        assert proc.wait_saved(more, 120), proc.stderr
+        assert proc.kill()
+        assert stored_trials(db) == {1: list(range(stored))}
+        assert sorted({row[2] for row in results(db)["snapshots"]}) == snapped
+    finish = run_cli(db, *scenario.resume)
+    assert finish.returncode == 0, finish.stderr
+    problems, lost = compare_with_reference(db, ref, scenario)
+    assert not problems and not lost, problems
+    record(kills_survived=4, kills=4, resumed_to_identical=1)
 
 
 @pytest.mark.slow
@@ -276,12 +307,16 @@ def runs_by_name(db: Path, stale_s: str | None) -> dict[str, str]:
 
 def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path: Path) -> None:
     db = tmp_path / "stale.db"
-    proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"])
-    assert proc.wait_saved(1, 120), proc.stderr
+    # The batch holds after 2 of its 4 trials until it is killed (the test hook): waiting for
+    # the "saved" lines alone raced the batch's end, and a kill after it found 'completed'.
+    proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"],
+                env=cli_env(**{HOLD_AFTER_ENV: "2"}))
+    assert proc.wait_saved(2, 120), proc.stderr
     assert proc.kill()
     tally = Tally()
     check_after_kill(db, proc, Scenario("stale", [], [], "st", ("s",)), tally)
     assert not tally.problems, tally.problems
+    assert stored_trials(db) == {1: [0, 1]}
     assert runs_by_name(db, None) == {"st": "running"}  # the default 120 s have not passed
     shown = run_cli(db, "runs", "show", "st", "--json", env=cli_env(DELIBCTL_STALE_S="0.5"))
     assert shown.returncode == 0 and json.loads(shown.stdout)["status"] in ("running", "interrupted")
@@ -296,6 +331,19 @@ def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path
     assert stored_trials(db) == {1: [0, 1, 2, 3]}
     assert check_database(url_of(db)).checked_sets == ["s"]
     record(kills_survived=1, kills=1)
+
+
+def test_the_hold_hook_is_off_unless_set_and_says_a_bad_value(monkeypatch: pytest.MonkeyPatch) -> None:
+    from delibctl.experiments.batch import _hold_after
+
+    monkeypatch.delenv(HOLD_AFTER_ENV, raising=False)
+    assert _hold_after() is None
+    monkeypatch.setenv(HOLD_AFTER_ENV, " 3 ")
+    assert _hold_after() == 3
+    for bad in ("0", "-1", "soon", "2.5"):
+        monkeypatch.setenv(HOLD_AFTER_ENV, bad)
+        with pytest.raises(ValueError, match=f"^{HOLD_AFTER_ENV}: expected a number of trials >= 1, got '"):
+            _hold_after()
 
 
 def test_a_live_run_marked_stale_is_running_again_at_its_next_commit(tmp_path: Path) -> None:

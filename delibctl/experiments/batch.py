@@ -12,7 +12,7 @@ import dataclasses
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +30,13 @@ FORMAT = "delibctl-batch/1"
 COMMIT_SECONDS = 0.25
 # With this set to 1, every committed trial is said on stderr as "saved run=<id> trial=<index>".
 REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
+# A test hook (tests/test_faults.py): with this set to N, the process stops once it has
+# committed N trials of the batch and waits there to be killed, so that a test's kill lands
+# mid-batch however fast the machine is (waiting for "saved" lines alone races the batch's
+# end). Each trial then commits on its own, so "after N" is exact. Unset: no effect.
+HOLD_AFTER_ENV = "DELIBCTL_TEST_HOLD_AFTER"
+# A held process nobody killed gives up after this long (a failed run), never lingers for good.
+HOLD_SECONDS = 600.0
 # What a batch (and each of its runs) is: learning, held-out scoring (experiment 1's
 # validation), or evaluating a selector.
 BATCH_KINDS = ("train", "validate", "evaluate")
@@ -69,7 +76,11 @@ class Batch:
             RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=_rule_from(p["rule"]))
             for p in data["plans"]
         )
-        return Batch(name, data["kind"], from_mapping(data["config"]), plans, data["profile_set"], data["learn"])
+        config = data["config"]
+        experiment = config.get("experiment", {})
+        if "early_checkpoints" not in experiment:  # a batch from before early checkpoints took none
+            config = {**config, "experiment": {**experiment, "early_checkpoints": []}}
+        return Batch(name, data["kind"], from_mapping(config), plans, data["profile_set"], data["learn"])
 
 
 def _rule_dict(rule: SelectionRule) -> dict[str, Any]:
@@ -101,6 +112,7 @@ def run_batch(
     resume: bool = False,
     on_trial: Callable[[TrialResult], None] = lambda r: None,
     block_trials: int | None = None,
+    early_checkpoints: Collection[int] = (),
     commit_seconds: float = COMMIT_SECONDS,
     keep_results: bool = False,
 ) -> BatchOutcome:
@@ -109,10 +121,15 @@ def run_batch(
     Trials finished within ``commit_seconds`` of the last commit are committed together
     (0: each on its own); ``on_trial`` is called for each once it is committed. An interrupt or
     error commits every finished trial first. ``keep_results``: also return the TrialResults
-    (kept in memory: only for small batches).
+    (kept in memory: only for small batches). A run that learns snapshots its profiles after
+    each of ``early_checkpoints`` trials and every ``block_trials`` (see :func:`is_checkpoint`).
     """
     started = time.perf_counter()
     report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
+    hold_after = _hold_after()
+    if hold_after is not None:
+        commit_seconds = 0.0
+    committed = 0  # trials of the batch committed by this call (counted only for the hook)
     if batch.learn and batch.profile_set is not None:
         store.check_no_other_learner(batch.profile_set, batch.name)  # before anything is written
     # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
@@ -157,7 +174,10 @@ def run_batch(
         todo = [k for k in range(plan.trials) if k not in done]
         writes = batch.learn and batch.profile_set is not None
         block = block_trials if (writes and block_trials) else None
-        if block and done and len(done) % block == 0 and not store.has_snapshot(run_id, len(done)):
+        # A kill between a checkpoint's commit and its snapshot: take the snapshot now (the
+        # profiles loaded are the set as it stood after those trials).
+        if (block and done and is_checkpoint(len(done), block, early_checkpoints)
+                and not store.has_snapshot(run_id, len(done))):
             store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
         results: list[TrialResult] = []
         # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
@@ -168,7 +188,7 @@ def run_batch(
         consistent = profiles  # the profiles as they stood when the last trial finished
 
         def commit(table: ProfileTable) -> None:
-            nonlocal last_commit
+            nonlocal last_commit, committed
             if ready:
                 store.save_trials(
                     run_id, ready,
@@ -180,7 +200,11 @@ def run_batch(
                     if report_saved:  # the fault suite's evidence of what was committed (tests/faultlib.py)
                         print(f"saved run={run_id} trial={index}", file=sys.stderr, flush=True)
                     on_trial(result)
+                if hold_after is not None:
+                    committed += len(ready)
                 ready.clear()
+                if hold_after is not None and committed >= hold_after:
+                    _hold(committed)
             last_commit = time.perf_counter()
 
         try:
@@ -195,7 +219,7 @@ def run_batch(
                 outcome.physics_steps += result.steps + result.extra_steps
                 if keep_results:
                     results.append(result)
-                if block and count % block == 0:
+                if block and is_checkpoint(count, block, early_checkpoints):
                     commit(profiles)  # a snapshot follows the trials it covers
                     store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
                 elif time.perf_counter() - last_commit >= commit_seconds:
@@ -214,6 +238,33 @@ def run_batch(
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
+
+
+def is_checkpoint(trials_done: int, block_trials: int, early: Collection[int]) -> bool:
+    """Whether a learning run snapshots its profiles after ``trials_done`` trials: after each
+    early checkpoint (Figure 10 sees Q before it has converged), then every block."""
+    return trials_done % block_trials == 0 or trials_done in early
+
+
+def _hold_after() -> int | None:
+    """The test hook's N ($DELIBCTL_TEST_HOLD_AFTER), or None when it is unset."""
+    raw = os.environ.get(HOLD_AFTER_ENV, "").strip()
+    if not raw:
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{HOLD_AFTER_ENV}: expected a number of trials >= 1, got {raw!r}")
+    return value
+
+
+def _hold(committed: int) -> None:
+    """The test hook's stop: wait to be killed (and fail the run if nobody does)."""
+    print(f"held after {committed} committed trials ({HOLD_AFTER_ENV})", file=sys.stderr, flush=True)
+    time.sleep(HOLD_SECONDS)
+    raise RuntimeError(f"{HOLD_AFTER_ENV}: held {HOLD_SECONDS:g} s and was not killed")
 
 
 def _todo(store: Any, batch: Batch, i: int, plan: RunPlan) -> list[int]:
