@@ -92,7 +92,7 @@ class PerceptionConfig:
     """Bin edges of the five features of Figure 9 (72 problem classes)."""
 
     distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
-    speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (ours)
+    speed_edges: tuple[float, float] = (1.0, 3.0)  # m/s: slow < 1 <= medium < 3 <= fast (tuned)
     # s of travel checked for an impending collision: chosen on the tuning seeds
     # (docs/decisions.md, "tuning"); longer than a cycle, so the class flags the collisions
     # that change the interception plan.
@@ -160,7 +160,7 @@ class EvaluationConfig:
     """
 
     measure: str = "horizon"
-    horizon_s: float = 1.0
+    horizon_s: float = 2.0
     sample_period: float = 0.05
 
     def validate(self, where: str) -> None:
@@ -210,8 +210,8 @@ class KnowledgeConfig:
 class LearningConfig:
     """Section III's recency-weighted profile update and experiment 2's selection rule."""
 
-    alpha: float = 0.1  # Q <- Q + alpha (e - Q); the first sample sets Q
-    tolerance: float = 0.05  # m; "as good as the best" (chosen on the tuning seeds)
+    alpha: float = 0.3  # Q <- Q + alpha (e - Q); the first sample sets Q (tuned)
+    tolerance: float = 0.1  # m; "as good as the best" (chosen on the tuning seeds)
     epsilon: float = 0.0  # exploration rate of the coordinated selector when it learns
     min_count: int = 1  # samples an arm needs in a class before that class's Q is trusted
 

@@ -37,7 +37,7 @@ class SelectionRule:
     """Which section III rule the coordinator applies, with its parameter."""
 
     name: str = "tolerance"
-    tolerance: float = 0.05  # m, for "tolerance" (LearningConfig.tolerance sets it in runs)
+    tolerance: float = 0.1  # m, for "tolerance" (LearningConfig.tolerance sets it in runs)
     deadline_ms: float = float("inf")  # for "deadline"
     quality: float = 0.0  # m of expected error, for "quality"
 
