@@ -515,17 +515,20 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
     return {"trials": len(trial_rows), "samples": len(sample_rows), "profiles": len(table)}
 
 
+# Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
+ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"}}
+
+
 def table_digest(db: Path) -> dict[str, Any]:
-    """The data of every table common to every revision (what an upgrade must keep; runs without heartbeat_at)."""
+    """The data of every table in the columns common to every revision (what an upgrade must keep)."""
     con = sqlite3.connect(db)
     try:
         out: dict[str, Any] = {}
-        for table in ("studies", "trials", "samples", "profile_sets", "profiles", "profile_snapshots",
+        for table in ("studies", "runs", "trials", "samples", "profile_sets", "profiles", "profile_snapshots",
                       "snapshot_entries", "knowledge"):
-            cols = [r[1] for r in con.execute(f"PRAGMA table_info({table})")]
+            added = ADDED_COLUMNS.get(table, set())
+            cols = [r[1] for r in con.execute(f"PRAGMA table_info({table})") if r[1] not in added]
             out[table] = hash(tuple(con.execute(f"SELECT {', '.join(cols)} FROM {table} ORDER BY 1").fetchall()))
-        cols = [r[1] for r in con.execute("PRAGMA table_info(runs)") if r[1] != "heartbeat_at"]
-        out["runs"] = hash(tuple(con.execute(f"SELECT {', '.join(cols)} FROM runs ORDER BY 1").fetchall()))
         return out
     finally:
         con.close()

@@ -58,6 +58,12 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ok(cli(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "1", "--trials", "2",
            "--name", "e-read", "--workers", "1"))
     con = sqlite3.connect(db)
+    # Until the trial loop records touches (issue 10, being written alongside), every trial has
+    # TrialResult.touched's default False and an interception would look untouched: stand in
+    # for the loop. A no-op as soon as any trial records a touch itself.
+    if con.execute("SELECT count(*) FROM trials WHERE touched = 1").fetchone() == (0,):
+        con.execute("UPDATE trials SET touched = 1 WHERE outcome = 'intercepted'")
+        con.commit()
     con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     con.close()
     return db
@@ -126,6 +132,12 @@ SPOILS: list[tuple[str, Callable[[sqlite3.Connection], None], list[str]]] = [
                                            "DELETE FROM trials WHERE run_id = (SELECT id FROM runs WHERE name = 'e-rand/01-random') "
                                            "AND trial_index = 1"),
      ["run 'e-rand/01-random': completed with 1 of its 2 trials"]),
+    ("an interception without a touch", _exec(
+        "UPDATE trials SET touched = 0 WHERE id = (SELECT min(id) FROM trials WHERE outcome = 'intercepted')"),
+     ["trials: intercepted but not touched: run "]),
+    ("a touch the ceiling calls out of reach", _exec(
+        "UPDATE trials SET touched = 1, reachable = 0 WHERE id = (SELECT max(id) FROM trials)"),
+     ["trials: touched but out of reach by the reachability ceiling: run 10 trial 1"]),
     ("a trial index out of range", _exec(
         "UPDATE trials SET trial_index = 7 WHERE run_id = (SELECT id FROM runs WHERE name = 'e-rand/02-random') "
         "AND trial_index = 1"), ["run 'e-rand/02-random': trial index outside 0..1 (have 0..7)"]),

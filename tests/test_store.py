@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import multiprocessing
@@ -163,7 +164,7 @@ def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
 
 def test_fresh_database_is_at_head(db: Path) -> None:
     with Store.open(url_of(db), create=True) as s:
-        assert s.revision == head_revision() == "0003"
+        assert s.revision == head_revision() == "0004"
     con = sqlite3.connect(db)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     con.close()
@@ -311,7 +312,9 @@ def test_two_processes_writing_at_once_queue_instead_of_failing(db: Path) -> Non
 
 def test_save_trials_and_read_back(store: Store) -> None:
     run = new_run(store, seed=2**63 - 1)
-    trials = [(0, make_trial(2**63 - 1, 4)), (1, make_trial(7, 3, outcome="goal")), (2, make_trial(8, 0))]
+    trials = [(0, dataclasses.replace(make_trial(2**63 - 1, 4), touched=True, goal_bound=True, reachable=True)),
+              (1, dataclasses.replace(make_trial(7, 3, outcome="goal"), goal_bound=True, reachable=False)),
+              (2, make_trial(8, 0))]
     table = learnt_table(50)
     store.save_trials(run, trials, "default", table, 0.1)
 
@@ -328,6 +331,8 @@ def test_save_trials_and_read_back(store: Store) -> None:
         (i, t.seed, t.outcome, len(t.cycles), t.steps) for i, t in trials
     ]
     assert [r.duration_s for r in rows] == [t.duration_s for _, t in trials]
+    assert [(r.touched, r.goal_bound, r.reachable) for r in rows] == [
+        (True, True, True), (False, True, False), (False, None, None)]
     samples = store.samples_for_runs([run])
     expected = [(i, x) for i, t in trials for x in t.samples]
     assert len(samples) == len(expected) == 14
@@ -645,7 +650,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
             Store.open(url_of(db), create=create)
         assert (
             one_line(exc)
-            == "database is at schema revision 0001, this delibctl needs 0003: run `delibctl db upgrade`"
+            == "database is at schema revision 0001, this delibctl needs 0004: run `delibctl db upgrade`"
         )
 
     backup = upgrade(url_of(db))
@@ -658,7 +663,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     con.close()
 
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0003"
+        assert s.revision == "0004"
         info = s.get_run("old")
         assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
             "completed",
@@ -677,13 +682,46 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     assert len(list(db.parent.glob("d.db.bak-*"))) == 1
 
 
+def test_upgrade_from_revision_0003_keeps_trials_and_leaves_their_outcome_facts_unrecorded(db: Path) -> None:
+    at_revision(db, "0003")
+    con = sqlite3.connect(db)
+    con.execute("INSERT INTO studies (name, config_json, seed, status, created_at, updated_at) VALUES "
+                "('b', '{}', 1, 'completed', '2024-01-01 00:00:00.000000', '2024-01-01 00:00:00.000000')")
+    con.execute(
+        "INSERT INTO runs (name, study_id, kind, selector, learn, config_json, seed, run_index, trials_planned, "
+        "package_version, status, created_at, updated_at) VALUES ('old', 1, 'evaluate', 'random', 0, '{}', 9, 1, 2, "
+        "'0.0.1', 'completed', '2024-01-01 00:00:00.000000', '2024-01-01 00:00:00.000000')"
+    )
+    con.executemany(
+        "INSERT INTO trials (run_id, trial_index, seed, outcome, duration_s, steps, extra_steps, modelled_ms, cycles) "
+        "VALUES (1, ?, ?, ?, 1.25, 1250, 0, 80.0, 0)", [(0, 42, "intercepted"), (1, 43, "goal")]
+    )
+    con.commit()
+    con.close()
+    backup = upgrade(url_of(db))
+    assert backup is not None and re.fullmatch(r"d\.db\.bak-0003-\d{8}T\d{6}Z", backup.name)
+    with Store.open(url_of(db), create=False) as s:
+        assert s.revision == "0004"
+        rows = s.trials_for_runs([s.get_run("old").id])
+        assert [(r.trial_index, r.seed, r.outcome, r.touched, r.goal_bound, r.reachable) for r in rows] == [
+            (0, 42, "intercepted", None, None, None), (1, 43, "goal", None, None, None)]
+        assert s.trial_rows("b") == [(1, 0, 42, "intercepted", 80.0, None, None, None),
+                                     (1, 1, 43, "goal", 80.0, None, None, None)]
+        # New trials of the upgraded store record them.
+        run = s.create_run(name="new", kind="evaluate", selector="random", process=None, profile_set=None,
+                           learn=False, config={}, seed=1, run_index=1, trials_planned=1, study="b")
+        trial = dataclasses.replace(make_trial(5, 2), touched=True, goal_bound=False, reachable=True)
+        s.save_trials(run, [(0, trial)], None, None, None)
+        assert [(r.touched, r.goal_bound, r.reachable) for r in s.trials_for_runs([run])] == [(True, False, True)]
+
+
 def test_newer_unknown_revision_is_refused(db: Path) -> None:
     Store.open(url_of(db), create=True).close()
     con = sqlite3.connect(db)
     con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
     con.commit()
     con.close()
-    message = "database schema revision 0099 is newer than this delibctl knows (head 0003): upgrade delibctl"
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0004): upgrade delibctl"
     for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
         with pytest.raises(StoreError) as exc:
             attempt()

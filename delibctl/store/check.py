@@ -12,8 +12,11 @@ What is checked, in order (a failing step stops the ones that need it):
    them acted in each cycle, and there are ``cycles x scored budgets`` of them: a training or
    validation run scores every budget of its process each cycle (1 for binary, ``max_chain``
    for the others, from the run's stored config), any other run one arm per cycle.
-5. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
-6. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
+5. **Outcome facts** (revision 0004; a NULL is "not recorded" and satisfies everything): an
+   ``intercepted`` trial touched the goalie, and a trial that touched it was within reach (the
+   reachability ceiling cannot rule out what happened).
+6. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
+7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it
    (``learn`` true, ``profile_set`` its name) are replayed in insertion order (``Sample.id``),
    each with its run's alpha (from the run's config; else the set's; else 0.1), starting from
@@ -103,6 +106,7 @@ def check_database(url: str) -> CheckReport:
         with store._read() as s:
             _numbers(s, report)
             _trials(s, report)
+            _outcomes(s, report)
             _runs(s, report)
             _profiles(s, report)
     except StoreError as exc:
@@ -229,6 +233,26 @@ def _trials(s: Any, report: CheckReport) -> None:
     for reason, wheres in bad.items():
         more = "" if len(wheres) <= _EXAMPLES else f", ... ({len(wheres)} trials)"
         report.violations.append(f"trials: {reason}: {', '.join(wheres[:_EXAMPLES])}{more}")
+
+
+# (what must hold, SQL selecting the trials where it does not); NULL compares as unknown, so
+# a trial stored before revision 0004 never matches.
+_OUTCOME_RULES = (
+    ("intercepted but not touched", "outcome = 'intercepted' AND touched = 0"),
+    ("touched but out of reach by the reachability ceiling", "touched = 1 AND reachable = 0"),
+)
+
+
+def _outcomes(s: Any, report: CheckReport) -> None:
+    conn = s.connection()
+    for what, where in _OUTCOME_RULES:
+        rows = conn.exec_driver_sql(
+            f"SELECT t.run_id, t.trial_index FROM trials t WHERE {where} ORDER BY t.id"
+        ).fetchall()
+        if rows:
+            wheres = [f"run {rid} trial {index}" for rid, index in rows]
+            more = "" if len(wheres) <= _EXAMPLES else f", ... ({len(wheres)} trials)"
+            report.violations.append(f"trials: {what}: {', '.join(wheres[:_EXAMPLES])}{more}")
 
 
 def _runs(s: Any, report: CheckReport) -> None:

@@ -18,7 +18,7 @@ from typing import Any
 
 RESULT_QUERIES = {
     "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
-              "t.cycles FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
+              "t.cycles, t.touched, t.goal_bound, t.reachable FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
     "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
                "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
                "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",

@@ -103,11 +103,13 @@ class StudyQueries:
         ]
         return {"batch": study, "runs": runs}
 
-    def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float]]:
-        """(run index, trial index, seed, outcome, modelled ms) of every trial of a batch."""
+    def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float, bool | None, bool | None, bool | None]]:
+        """(run index, trial index, seed, outcome, modelled ms, touched, goal bound, reachable) of
+        every trial of a batch; the last three are None for trials stored before revision 0004."""
         with self._read() as s:
             rows = s.execute(
-                select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms)
+                select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
+                       Trial.touched, Trial.goal_bound, Trial.reachable)
                 .join(Run, Run.id == Trial.run_id)
                 .join(Study, Study.id == Run.study_id)
                 .where(Study.name == study)

@@ -114,6 +114,9 @@ class TrialRow:
     extra_steps: int
     modelled_ms: float
     cycles: int
+    touched: bool | None  # None: stored before revision 0004, not recorded
+    goal_bound: bool | None
+    reachable: bool | None
 
 
 # --------------------------------------------------------------------------- URLs and files
@@ -187,7 +190,7 @@ def _migrations_dir() -> Path:
 # and compares it with this, so ordinary commands never import alembic (half a second of
 # start-up); alembic is loaded only to create, upgrade or explain a store not at head.
 # tests/test_store.py keeps it equal to alembic's own head.
-HEAD_REVISION = "0003"
+HEAD_REVISION = "0004"
 
 
 def _alembic_config() -> AlembicConfig:
@@ -858,6 +861,9 @@ class Store(StudyQueries):
             Trial.extra_steps,
             Trial.modelled_ms,
             Trial.cycles,
+            Trial.touched,
+            Trial.goal_bound,
+            Trial.reachable,
         )
         with self._read() as s:
             rows = s.execute(
@@ -1083,6 +1089,9 @@ def _trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:
         "extra_steps": r.extra_steps,
         "modelled_ms": r.modelled_ms,
         "cycles": len(r.cycles),
+        "touched": r.touched,
+        "goal_bound": r.goal_bound,
+        "reachable": r.reachable,
     }
 
 
