@@ -181,8 +181,13 @@ class ExperimentConfig:
     selectors: tuple[str, ...] = (
         "coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect",
     )
+    # Independent studies, each trained and evaluated from its own seed derived from ``seed``
+    # (seeding.replicate_seed); 1 is the one study seeded ``seed`` itself.
+    replicates: int = 1
 
     def validate(self, where: str) -> None:
+        if not 1 <= self.replicates <= 1000:
+            raise ConfigError(f"{where}.replicates: must be in 1..1000, got {self.replicates}")
         for name in ("train_trials", "block_trials", "validation_trials", "runs", "trials"):
             value = getattr(self, name)
             if value < 1 or value > 1_000_000:

@@ -11,6 +11,7 @@ import numpy as np
 # Spawn-key roots keep the streams of different purposes apart.
 TRIALS = 0
 KNOWLEDGE = 1
+REPLICATES = 2
 
 
 def trial_sequence(seed: int, run: int, trial: int) -> np.random.SeedSequence:
@@ -18,9 +19,25 @@ def trial_sequence(seed: int, run: int, trial: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed, spawn_key=(TRIALS, run, trial))
 
 
+def _seed63(seq: np.random.SeedSequence) -> int:
+    """A 63-bit integer drawn from ``seq`` (stored as a signed 64-bit integer)."""
+    return int(seq.generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
 def trial_seed(seed: int, run: int, trial: int) -> int:
     """A 63-bit integer naming the trial's stream (stored with the trial, replayable)."""
-    return int(trial_sequence(seed, run, trial).generate_state(2, np.uint64)[0] >> np.uint64(1))
+    return _seed63(trial_sequence(seed, run, trial))
+
+
+def replicate_seed(seed: int, replicate: int) -> int:
+    """The study seed of replicate ``replicate`` (1, 2, ...) of a group of studies seeded ``seed``.
+
+    Its own spawn-key root, so a replicate's training and evaluation streams (all derived from
+    this seed) share nothing with the group seed's own study or with one another.
+    """
+    if replicate < 1:
+        raise ValueError(f"replicates are numbered from 1, got {replicate}")
+    return _seed63(np.random.SeedSequence(seed, spawn_key=(REPLICATES, replicate)))
 
 
 def rng(seed: int | np.random.SeedSequence, *key: int) -> np.random.Generator:

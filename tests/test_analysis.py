@@ -7,14 +7,21 @@ import pytest
 from scipy import stats
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl import seeding
 from delibctl.experiments.analysis import (
+    PERCENT,
     TrialRow,
+    beats_verdict,
     comparisons,
     experiment1_rms,
     mean_interval,
+    not_worse_verdict,
+    one_sided_paired_test,
     paired_test,
+    reachability_ceiling,
     summarise,
 )
+from delibctl.experiments.study import claims
 
 
 def test_mean_interval_matches_scipy_t_interval():
@@ -38,17 +45,62 @@ def test_paired_test_matches_scipy():
     assert paired_test(a, a) == 1.0
 
 
-def test_summary_success_time_goals_and_physical_share():
-    rows = {
-        "quantitative": [TrialRow(r, i, 10 * r + i, "intercepted" if i % 2 else "goal", 500.0) for r in range(2) for i in range(4)],
-        "perfect": [TrialRow(r, i, 10 * r + i, "intercepted" if i != 0 else "goal", 0.0) for r in range(2) for i in range(4)],
-    }
+def test_intervals_are_clipped_to_what_can_happen():
+    # Two runs: t(0.975, 1) = 12.7, so the raw interval of 90% and 100% reaches past 100%.
+    iv = mean_interval([90.0, 100.0], bounds=PERCENT)
+    raw = stats.t.interval(0.95, 1, loc=95.0, scale=stats.sem([90.0, 100.0]))
+    assert raw[1] > 100 and raw[0] < 90
+    assert (iv.mean, iv.low, iv.high) == (95.0, pytest.approx(raw[0]), 100.0)
+    times = mean_interval([0.0, 10.0], bounds=(0.0, math.inf))
+    assert times.low == 0.0 and times.high == pytest.approx(5.0 + 12.7062 * 5.0, rel=1e-4)
+    assert mean_interval([42.0], bounds=PERCENT) == mean_interval([42.0])  # one run: zero width
+    assert mean_interval([42.0]).low == mean_interval([42.0]).high == 42.0
+
+
+def _row(run, i, outcome, ms=0.0, *, touched=None, goal_bound=None, reachable=None, replicate=0):
+    return TrialRow(run, i, 100 * run + i, outcome, ms, touched, goal_bound, reachable, replicate)
+
+
+def test_summary_outcome_measures():
+    # Run 0: 4 trials, run 1: 4 trials. Goal-bound trials: 0, 1 of each run.
+    spec = [  # (outcome, goal_bound, reachable)
+        [("intercepted", True, True), ("goal", True, True), ("intercepted", False, True), ("stopped", False, False)],
+        [("goal", True, False), ("goal", True, True), ("intercepted", False, True), ("stopped", False, False)],
+    ]
+    rows = {"quantitative": [_row(r, i, o, 500.0, touched=o == "intercepted", goal_bound=g, reachable=reach)
+                             for r, run in enumerate(spec) for i, (o, g, reach) in enumerate(run)]}
     s = summarise(rows)["quantitative"]
-    assert s.success.mean == 50.0
+    assert s.interceptions.mean == 37.5 and s.per_run_interceptions == {(0, 0): 50.0, (0, 1): 25.0}
     assert s.reasoning_ms.mean == 50_000.0  # 500 ms x 100 trials
-    assert s.goals == 4
-    # failures on seeds 0, 2, 10, 12; perfect failed on 0 and 10 -> half are physical limits
-    assert s.physical_share == 0.5
+    assert s.goals == 3 and s.goals_per_100.mean == 37.5
+    # goal-bound: run 0 intercepted 1 of 2, run 1 none of 2
+    assert s.goal_bound_trials == 4 and s.goal_bound_interceptions.mean == 25.0
+    # failures: goal(r), stopped(u), goal(u), goal(r), stopped(u): 3 of 5 out of reach
+    assert s.failures == 5 and s.out_of_reach_share == pytest.approx(3 / 5)
+    assert s.as_dict()["out_of_reach_share_of_failures"] == pytest.approx(0.6)
+    assert "physical_limit_share_of_failures" not in s.as_dict()
+    ceiling = reachability_ceiling(rows)
+    assert ceiling.source == "quantitative" and ceiling.per_run == {(0, 0): 75.0, (0, 1): 50.0}
+
+
+def test_facts_the_store_did_not_record_are_not_invented():
+    rows = {"perfect": [_row(r, i, "goal" if i else "intercepted") for r in range(2) for i in range(3)],
+            "binary": [_row(r, i, "goal", reachable=True, goal_bound=True) for r in range(2) for i in range(3)]}
+    s = summarise(rows)
+    assert s["perfect"].goal_bound_interceptions is None and s["perfect"].goal_bound_trials is None
+    assert s["perfect"].out_of_reach_share is None and s["perfect"].failures == 4
+    d = s["perfect"].as_dict()
+    assert d["goal_bound_interceptions_pct"] is None and d["out_of_reach_share_of_failures"] is None
+    assert s["binary"].out_of_reach_share == 0.0  # recorded: every failure was within reach
+    # perfect does not record reachability: the ceiling is read from the next selector that does
+    assert reachability_ceiling(rows).source == "binary"
+    assert reachability_ceiling({"perfect": rows["perfect"]}) is None
+
+
+def test_runs_are_keyed_by_replicate_and_run():
+    rows = {"random": [_row(r, 0, "intercepted", replicate=k) for k in (1, 2) for r in range(2)]}
+    s = summarise(rows)["random"]
+    assert s.runs == 4 and set(s.per_run_interceptions) == {(1, 0), (1, 1), (2, 0), (2, 1)}
 
 
 def test_comparisons_report_time_ratio_and_difference():
@@ -58,7 +110,108 @@ def test_comparisons_report_time_ratio_and_difference():
     }
     c = comparisons(summarise(rows))["quantitative"]
     assert c["time_ratio"] == pytest.approx(0.25)
-    assert c["success_diff_pct"] == pytest.approx(100 - 200 / 3)
+    assert c["interceptions_diff_pct"] == pytest.approx(100 - 200 / 3)
+
+
+def test_one_sided_paired_test_matches_scipy_with_a_ratio_and_a_margin():
+    a, b = [50.0, 61.0, 58.0, 70.0], [48.0, 55.0, 60.0, 62.0]
+    assert one_sided_paired_test(a, b, "greater") == pytest.approx(stats.ttest_rel(a, b, alternative="greater").pvalue)
+    half = [x * 0.5 for x in b]
+    assert one_sided_paired_test(a, b, "less", ratio=0.5) == pytest.approx(
+        stats.ttest_rel(a, half, alternative="less").pvalue)
+    minus5 = [x - 5.0 for x in b]
+    assert one_sided_paired_test(a, b, "less", margin=-5.0) == pytest.approx(
+        stats.ttest_rel(a, minus5, alternative="less").pvalue)
+    assert math.isnan(one_sided_paired_test([1.0], [0.0], "greater"))
+    assert one_sided_paired_test([3.0, 4.0], [1.0, 2.0], "greater") == 0.0  # no spread, on the claimed side
+    assert one_sided_paired_test([1.0, 2.0], [1.0, 2.0], "greater") == 1.0  # no spread, a tie
+    with pytest.raises(ValueError):
+        one_sided_paired_test(a, b, "two-sided")
+
+
+def test_verdicts():
+    assert beats_verdict(0.01, 3.0) == "holds"
+    assert beats_verdict(0.3, 3.0) == "higher, not significant"
+    assert beats_verdict(0.7, -3.0) == "fails"
+    assert beats_verdict(1.0, 0.0) == "fails"
+    assert beats_verdict(math.nan, 3.0).startswith("not tested")
+    assert not_worse_verdict(0.2) == "holds"
+    assert not_worse_verdict(0.01) == "fails (significantly worse)"
+
+
+WIN = [70.0, 72.0, 68.0, 75.0, 71.0, 69.0]
+BASE = [50.0, 55.0, 49.0, 52.0, 54.0, 51.0]
+
+
+def _selector(name, per_run, ms=100.0):
+    return [_row(r, i, "intercepted" if i < round(v) else "goal", ms) for r, v in enumerate(per_run) for i in range(100)]
+
+
+def _claims(**per_run):
+    ms = per_run.pop("ms", {})
+    rows = {n: _selector(n, v, ms.get(n, 100.0)) for n, v in per_run.items()}
+    return {c["claim"]: c for c in claims(summarise(rows), reachability_ceiling(rows), [])}
+
+
+def test_claims_a_clear_win_a_tie_a_significant_loss_and_a_non_significant_gain():
+    noisy = [53.0, 50.0, 60.0, 46.0, 56.0, 52.0]  # 1 point above BASE on average, with spread
+    got = _claims(coordinated=WIN, binary=BASE, random=WIN, quantitative=[v + 10 for v in WIN])
+    win, tie = got["coordinated beats always-binary"], got["coordinated beats random selection"]
+    assert (win["verdict"], win["holds"], win["estimate"]) == ("holds", True, pytest.approx(19.0))
+    assert win["p"] < 0.001 and win["unit"] == "points"
+    assert (tie["verdict"], tie["holds"], tie["estimate"]) == ("fails", False, 0.0)
+    loss = got["coordinated is not significantly worse than always-quantitative in interceptions"]
+    assert (loss["verdict"], loss["holds"]) == ("fails (significantly worse)", False) and loss["p"] < 0.05
+    highest = got["coordinated has the highest interceptions of the paper's selectors"]
+    assert highest["verdict"] == "fails (quantitative is higher)" and highest["holds"] is False
+    gain = _claims(coordinated=noisy, binary=BASE)["coordinated beats always-binary"]
+    assert gain["verdict"] == "higher, not significant" and gain["holds"] is False
+    assert gain["estimate"] > 0 and gain["p"] >= 0.05
+    assert gain["p"] == pytest.approx(stats.ttest_rel(noisy, BASE, alternative="greater").pvalue)
+    lead = _claims(coordinated=noisy, binary=BASE, random=BASE)["coordinated has the highest interceptions of the paper's selectors"]
+    assert lead["verdict"] == "highest, not significant"
+    assert _claims(coordinated=WIN, binary=BASE)["coordinated has the highest interceptions of the paper's selectors"][
+        "verdict"] == "holds"
+
+
+def test_claim_on_reasoning_time_and_on_perfect():
+    q_ms = [1000.0 + 50 * k for k in range(6)]
+    rows = {"coordinated": [_row(r, 0, "intercepted", 0.4 * q) for r, q in enumerate(q_ms)],
+            "quantitative": [_row(r, 0, "intercepted", q) for r, q in enumerate(q_ms)]}
+    time = {c["claim"]: c for c in claims(summarise(rows), None, [])}[
+        "coordinated's reasoning time is at most 50% of always-quantitative's"]
+    assert time["verdict"] == "holds" and time["estimate"] == pytest.approx(0.4)
+    near = [0.5 * q + (30 if r % 2 else -40) for r, q in enumerate(q_ms)]  # ratio just under 0.5, noisy
+    rows["coordinated"] = [_row(r, 0, "intercepted", m) for r, m in enumerate(near)]
+    time = {c["claim"]: c for c in claims(summarise(rows), None, [])}[
+        "coordinated's reasoning time is at most 50% of always-quantitative's"]
+    assert time["estimate"] < 0.5 and time["p"] >= 0.05 and time["verdict"] == "at most 50%, not significant"
+    # Perfect against the ceiling: reachable on 80 of 100 trials per run, perfect intercepts ~78.
+    perfect = [78.0, 77.0, 79.0, 78.0, 76.0, 80.0]
+    rows = {"coordinated": _selector("c", [v * 0.95 for v in perfect]),
+            "perfect": [_row(r, i, "intercepted" if i < v else "goal", reachable=i < 80)
+                        for r, v in enumerate(perfect) for i in range(100)]}
+    got = {c["claim"]: c for c in claims(summarise(rows), reachability_ceiling(rows), [])}
+    within = got["perfect is within 5 points of the reachability ceiling"]
+    assert within["verdict"] == "holds" and within["estimate"] == pytest.approx(-2.0)
+    assert got["coordinated reaches at least 90% of perfect's interceptions"]["verdict"] == "holds"
+    far = {"perfect": [_row(r, i, "intercepted" if i < v - 20 else "goal", reachable=i < 80)
+                       for r, v in enumerate(perfect) for i in range(100)]}
+    got = {c["claim"]: c for c in claims(summarise(far), reachability_ceiling(far), [])}
+    assert got["perfect is within 5 points of the reachability ceiling"]["verdict"] == "fails (significantly worse)"
+    unrecorded = {"perfect": _selector("p", perfect)}
+    got = {c["claim"]: c for c in claims(summarise(unrecorded), reachability_ceiling(unrecorded), [])}
+    assert got["perfect is within 5 points of the reachability ceiling"]["holds"] is None
+
+
+def test_replicate_seeds_are_their_own_streams():
+    seeds = [seeding.replicate_seed(1, k) for k in (1, 2, 3)]
+    assert len(set(seeds)) == 3 and all(0 <= s < 2**63 for s in seeds)
+    assert seeds == [seeding.replicate_seed(1, k) for k in (1, 2, 3)]  # deterministic
+    assert seeding.replicate_seed(2, 1) not in seeds
+    assert 1 not in seeds  # replicate 1 is not the group seed's own study
+    with pytest.raises(ValueError):
+        seeding.replicate_seed(1, 0)
 
 
 def test_experiment1_rms_on_held_out_errors_with_a_floor():

@@ -2,6 +2,7 @@
 
 import json
 import os
+import sqlite3
 import struct
 import subprocess
 import sys
@@ -36,11 +37,16 @@ def test_reproduce_quick_summarises_every_selector(study):
     assert set(summary["experiment2"]) == {"coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect"}
     for s in summary["experiment2"].values():
         assert s["runs"] == 2 and s["trials"] == 10
-        assert s["success_pct"]["low"] <= s["success_pct"]["mean"] <= s["success_pct"]["high"]
-        assert "goals_conceded" in s and "reasoning_ms_per_100" in s
+        iv = s["interceptions_pct"]
+        assert 0 <= iv["low"] <= iv["mean"] <= iv["high"] <= 100  # clipped to what can happen
+        assert s["reasoning_ms_per_100"]["low"] >= 0
+        assert "goals_conceded" in s and "goals_per_100" in s and "out_of_reach_share_of_failures" in s
     assert summary["experiment2"]["perfect"]["reasoning_ms_per_100"]["mean"] == 0
     assert summary["physics_steps"] > 0
     assert {c["claim"] for c in summary["claims"]} >= {"coordinated beats always-binary"}
+    for c in summary["claims"]:
+        assert {"holds", "verdict", "p", "estimate"} <= set(c) and isinstance(c["verdict"], str)
+    assert "replicates" not in summary  # one study
 
 
 def test_same_seed_same_numbers_and_no_silent_mixing(study, tmp_path):
@@ -66,6 +72,7 @@ def test_report_writes_valid_pngs_of_the_expected_size(study, tmp_path):
         assert struct.unpack(">II", head[16:24]) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI)), name
     md = (out / "report.md").read_text()
     assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
+    assert "| reachability ceiling |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
 
@@ -87,3 +94,55 @@ def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):
         folders[workers] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
     assert set(folders["1"]) == set(FIGURES) | {"report.md", "report.html", "summary.json"}
     assert folders["1"] == folders["2"]
+
+
+def latest_reported(db: str, out) -> str:
+    result = runner.invoke(app, ["--db", db, "report", "-o", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)["study"]
+
+
+def test_replicates_run_independent_studies_pooled_and_resumable(tmp_path):
+    db = str(tmp_path / "r.db")
+    small = ("--quick", "--runs", "2", "--trials", "2", "--train-trials", "6", "--workers", "1", "--json")
+    args = ("--db", db, "reproduce", "--seed", "5", *small)
+    done = delibctl(*args, "--replicates", "2")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["study"] == "quick-s5" and [r["study"] for r in summary["replicates"]] == ["quick-s5-r1", "quick-s5-r2"]
+    first, second = summary["replicates"]
+    assert first["experiment2"] != second["experiment2"]  # their own scenes
+    # Pooled: every selector's runs of both replicates, and the claims tested on all of them.
+    assert all(s["runs"] == 4 and s["trials"] == 8 for s in summary["experiment2"].values())
+    assert any("4 paired runs" in c["evidence"] for c in summary["claims"])
+    assert latest_reported(db, tmp_path / "l1") == "quick-s5"  # the group, not its last member
+    # A replicate is exactly the study of its derived seed.
+    from delibctl import seeding
+
+    alone = delibctl("--db", db, "reproduce", "--seed", str(seeding.replicate_seed(5, 2)), "--name", "alone", *small)
+    assert alone.returncode == 0, alone.stderr
+    assert json.loads(alone.stdout)["experiment2"] == second["experiment2"]
+    assert latest_reported(db, tmp_path / "l2") == "alone"
+    again = delibctl(*args, "--replicates", "2")
+    assert again.returncode == 2 and "exists: pass --resume" in again.stderr
+    wrong = delibctl(*args, "--replicates", "3", "--resume")
+    assert wrong.returncode == 2 and "was started with 2" in wrong.stderr
+    # An interrupted group: its second replicate never started.
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA foreign_keys = ON")
+    for table in ("runs", "studies", "profile_sets"):
+        con.execute(f"DELETE FROM {table} WHERE name LIKE 'quick-s5-r2%'")
+    con.commit()
+    con.close()
+    partial = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(tmp_path / "partial")])
+    assert partial.exit_code == 0, partial.output
+    assert "Not run yet (finish with `delibctl reproduce --resume`): quick-s5-r2." in (tmp_path / "partial" / "report.md").read_text()
+    resumed = delibctl(*args, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["experiment2"] == summary["experiment2"]
+    out = tmp_path / "rep"
+    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    md = (out / "report.md").read_text()
+    assert "### Replicate 1: `quick-s5-r1`" in md and "### Replicate 2: `quick-s5-r2`" in md
+    assert "### All replicates pooled" in md and "all replicates pooled" in result.stdout

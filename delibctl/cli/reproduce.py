@@ -19,7 +19,8 @@ def reproduce(
     seed: Optional[int] = typer.Option(None, "--seed", help="Study seed (overrides the config's experiment.seed)."),
     quick: bool = typer.Option(False, "--quick", help="A handful of trials (12 per process, 2 runs x 5 trials) to try it out."),
     name: Optional[str] = typer.Option(None, "--name", help="Study name (default: paper-s<seed>, or quick-s<seed> with --quick)."),
-    resume: bool = typer.Option(False, "--resume", help="Finish a study of that name that was interrupted."),
+    resume: bool = typer.Option(False, "--resume", help="Finish a study (or group of replicates) of that name that was interrupted."),
+    replicates: Optional[int] = typer.Option(None, "--replicates", help="Independent studies NAME-r1..rK, each with its own seeds derived from --seed, tested pooled (overrides experiment.replicates; 1: one study)."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Override learning.alpha."),
     tolerance: Optional[float] = typer.Option(None, "--tolerance", help="Override learning.tolerance (m)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Override experiment.runs."),
@@ -33,21 +34,26 @@ def reproduce(
 
     Experiment 1 trains each predictor in turn (180 trials, a profile snapshot every 30);
     experiment 2 runs every selector for 20 runs x 100 trials on the same scenes. Everything is
-    recorded in the store under the study's name; `delibctl report` draws the figures.
+    recorded in the store under the study's name; `delibctl report` draws the figures. With
+    --replicates K, K such studies are run from seeds derived from the study seed and the
+    claims are tested on all their paired runs.
     """
     if seed is not None and seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
     for option, value in (("--runs", runs), ("--trials", trials), ("--train-trials", train_trials)):
         if value is not None and not 1 <= value <= 1_000_000:
             fail(f"{option}: must be in 1..1000000, got {value}")
+    if replicates is not None and not 1 <= replicates <= 1000:
+        fail(f"--replicates: must be in 1..1000, got {replicates}")
     _check_name("--name", name)
     _check_workers(workers)
     with user_errors():
         from delibctl.experiments import study as st
-        from delibctl.experiments.batch import run_batch
+        from delibctl.experiments.batch import Batch, run_batch
         from delibctl.experiments.executor import make_executor
 
-        cfg = load_config(config, experiment={"seed": seed}, learning={"alpha": alpha, "tolerance": tolerance})
+        cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
+                          learning={"alpha": alpha, "tolerance": tolerance})
         if quick:
             cfg = st.quick(cfg)
         overrides = {k: v for k, v in (("runs", runs), ("trials", trials), ("train_trials", train_trials)) if v is not None}
@@ -55,28 +61,46 @@ def reproduce(
             cfg = cfg.replace("experiment", **overrides)
         study = name or f"{'quick' if quick else 'paper'}-s{cfg.experiment.seed}"
         store = open_store(ctx, write=not resume)  # resuming needs a store: never create one
-        exists = store.find_study(st.exp1_name(study)) is not None
-        if exists and not resume:
+        group = st.find_group(store, study)
+        single = store.find_study(st.exp1_name(study)) is not None
+        if (group is not None or single) and not resume:
             raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")
-        if resume and not exists:
+        if resume and group is None and not single:
             raise ValueError(f"no study named {study!r} to resume")
-        if resume:
-            stored = store.get_study(st.exp1_name(study))
-            from delibctl.experiments.batch import Batch
-
-            cfg = Batch.from_dict(stored.name, stored.config).cfg
-        plan = st.batches(study, cfg)
+        if resume:  # the stored plan decides; a --replicates that contradicts it is a mistake
+            if group is not None:
+                cfg = group.cfg
+            else:
+                stored = store.get_study(st.exp1_name(study))
+                cfg = Batch.from_dict(stored.name, stored.config).cfg
+            if replicates is not None and replicates != cfg.experiment.replicates:
+                raise ValueError(f"--replicates: study {study!r} was started with {cfg.experiment.replicates}, not {replicates}")
+        # What to run: the one study, or every replicate of a group (recorded before any of them).
+        if cfg.experiment.replicates == 1:
+            members = [(study, cfg)]
+        else:
+            if group is None:
+                group = st.Group.plan(study, cfg)
+                for member, _ in group.members:
+                    if store.find_study(st.exp1_name(member)) is not None:
+                        raise ValueError(f"study {member!r} exists: choose another --name for this group")
+                store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
+            members = [(member, group.member_config(member_seed)) for member, member_seed in group.members]
+        plans = [(member, member_cfg, st.batches(member, member_cfg)) for member, member_cfg in members]
         executor = make_executor(workers)
         started = time.perf_counter()
         steps = 0
-        total = sum(p.trials for b in plan for p in b.plans)
+        total = sum(p.trials for _, _, plan in plans for b in plan for p in b.plans)
         with executor, Progress(total, study, quiet=as_json) as progress:
-            for batch in plan:
-                again = resume and store.find_study(batch.name) is not None
-                out = run_batch(store, batch, executor, resume=again,
-                                on_trial=lambda r: progress.advance(r.intercepted),
-                                block_trials=cfg.experiment.block_trials if batch.kind == "train" else None)
-                steps += out.physics_steps
+            for _member, member_cfg, plan in plans:
+                for batch in plan:
+                    again = resume and store.find_study(batch.name) is not None
+                    out = run_batch(store, batch, executor, resume=again,
+                                    on_trial=lambda r: progress.advance(r.intercepted),
+                                    block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None)
+                    steps += out.physics_steps
+        if group is not None:
+            store.set_study_status(study, "completed")
         summary = st.study_summary(store, study)
         summary["physics_steps"] = steps
         summary["elapsed_s"] = round(time.perf_counter() - started, 2)
@@ -85,39 +109,46 @@ def reproduce(
 
             build_report(store, study, report_dir, workers)
     if as_json:
-        print_json({k: summary[k] for k in ("study", "experiment2", "comparisons", "claims", "physics_steps", "elapsed_s")})
+        print_json({k: summary[k] for k in JSON_KEYS + ("physics_steps", "elapsed_s") if k in summary})
         return
     print_summary(summary)
     typer.echo(f"study {study!r} recorded; `delibctl report --study {study}` writes the figures")
+
+
+# What --json prints of a summary (``replicates`` only for a group).
+JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates")
 
 
 def print_summary(summary: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from delibctl.report.build import CLAIM_COLUMNS, EXPERIMENT2_COLUMNS, claim_cells, experiment2_rows
+
     console = Console()
-    t = Table(title=f"experiment 2 ({summary['study']}): paper vs this project")
-    for col in ("selector", "success % (95% CI)", "reasoning ms / 100 trials (95% CI)", "goals", "physical-limit share of failures"):
-        t.add_column(col)
-    for name, s in summary["experiment2"].items():
-        sp, rt = s["success_pct"], s["reasoning_ms_per_100"]
-        share = s["physical_limit_share_of_failures"]
-        t.add_row(name, f"{sp['mean']:.1f} ({sp['low']:.1f}-{sp['high']:.1f})",
-                  f"{rt['mean']:,.0f} ({rt['low']:,.0f}-{rt['high']:,.0f})", str(s["goals_conceded"]),
-                  "-" if share != share else f"{100 * share:.0f}%")
-    console.print(t)
-    c = Table(title="the paper's claims")
-    c.add_column("claim")
-    c.add_column("holds here")
-    c.add_column("evidence")
+    tables = [(f"experiment 2 ({r['study']}, replicate {k})", r) for k, r in enumerate(summary.get("replicates", ()), 1)]
+    pooled = f"experiment 2 ({summary['study']}{', all replicates pooled' if 'replicates' in summary else ''})"
+    tables.append((pooled, summary))
+    for title, part in tables:
+        t = Table(title=title)
+        for col in EXPERIMENT2_COLUMNS:
+            t.add_column(col)
+        for row in experiment2_rows(part):
+            t.add_row(*row)
+        console.print(t)
+    c = Table(title="the paper's claims" + (" (all replicates' paired runs pooled)" if "replicates" in summary else ""))
+    shown = [i for i, col in enumerate(CLAIM_COLUMNS) if col != "paper"]  # the report has the paper's side
+    for i in shown:
+        c.add_column(CLAIM_COLUMNS[i])
     for claim in summary["claims"]:
-        c.add_row(claim["claim"], {True: "yes", False: "NO", None: "?"}[claim["holds"]], claim["evidence"])
+        cells = claim_cells(claim)
+        c.add_row(*(cells[i] for i in shown))
     console.print(c)
 
 
 def report(
     ctx: typer.Context,
-    study: Optional[str] = typer.Option(None, "--study", help="Study to report (default: the most recent)."),
+    study: Optional[str] = typer.Option(None, "--study", help="Study or group of replicates to report (default: the most recent)."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON too."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing the figures (default: the number of cores)."),
@@ -131,21 +162,20 @@ def report(
         from delibctl.report.build import FIGURE_MODULES, build_report
 
         settle_imports(*FIGURE_MODULES)
-        store = open_store(ctx, write=False)
-        if study is None:
-            study = store.latest_study_with_suffix(":exp1")
+        with open_store(ctx, write=False) as store:
             if study is None:
-                raise ValueError("no study in this store: run `delibctl reproduce` first")
-            study = study[: -len(":exp1")]
-        elif store.find_study(st.exp1_name(study)) is None:
-            raise ValueError(f"no study named {study!r} in this store")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
-        summary = build_report(store, study, out, workers)
+                study = st.latest(store)
+                if study is None:
+                    raise ValueError("no study in this store: run `delibctl reproduce` first")
+            elif st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
+                raise ValueError(f"no study named {study!r} in this store")
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
+            summary = build_report(store, study, out, workers)
     if as_json:
-        print_json({k: summary[k] for k in ("study", "experiment2", "comparisons", "claims")})
+        print_json({k: summary[k] for k in JSON_KEYS if k in summary})
         return
     print_summary(summary)
     typer.echo(f"report written to {out}/report.md and {out}/report.html")

@@ -6,16 +6,20 @@ scored, never learnt from), over those samples of arm (d, t); the floor beside i
 the same errors about their class means, which no per-class estimate can beat. Scoring every
 checkpoint on the same held-out errors means the curve moves only because Q does.
 
-Experiment 2 (Figures 11, 12): per selector, interception success per run and modelled
-reasoning time per 100 trials, with t-based 95% intervals over the runs (scipy.stats), and
-paired t-tests against the coordinator (runs share their scenes across selectors).
+Experiment 2 (Figures 11, 12): per selector and run, interceptions (the paper's measure),
+interceptions of the goal-bound trials, goals conceded and modelled reasoning time per 100
+trials, each with a t-based 95% interval over the runs (scipy.stats) clipped to what can happen;
+the share of failures the reachability ceiling says were out of reach; and the ceiling itself
+(% of trials some admissible goalie motion could have touched). Runs share their scenes across
+selectors, so comparisons are paired by run (and replicate). A measure that needs a fact the
+store did not record (trials from before revision 0004) is None: "not recorded", never guessed.
 """
 
 from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +27,12 @@ import numpy as np
 from delibctl.coordination.profiles import ProfileTable
 
 Key = tuple[int, str, float]
+RunKey = tuple[int, int]  # (replicate, run index): the unit experiment 2 pairs and averages over
+PerRun = Mapping[RunKey, float]
+
+PERCENT = (0.0, 100.0)  # what a percentage can be
+NON_NEGATIVE = (0.0, math.inf)  # what a time or a count can be
+SIGNIFICANCE = 0.05  # the level of every test behind a claim
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,8 +45,16 @@ class Interval:
         return {"mean": self.mean, "low": self.low, "high": self.high}
 
 
-def mean_interval(values: Sequence[float], confidence: float = 0.95) -> Interval:
-    """Mean with a Student-t confidence interval (a single value: a zero-width interval)."""
+def mean_interval(
+    values: Sequence[float], confidence: float = 0.95, bounds: tuple[float, float] = (-math.inf, math.inf)
+) -> Interval:
+    """Mean with a Student-t confidence interval, its ends clipped to ``bounds``.
+
+    A single value (or values all equal) gives a zero-width interval. Clipping: with few runs
+    the t interval of a share near 0% or 100% reaches past what can happen (with 2 runs, t is
+    12.7); an end beyond ``bounds`` is moved to the bound, so an interval never claims an
+    impossible value. The mean is never clipped (it lies within ``bounds`` if the values do).
+    """
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
@@ -44,7 +62,8 @@ def mean_interval(values: Sequence[float], confidence: float = 0.95) -> Interval
     if len(x) < 2 or float(x.std(ddof=1)) == 0.0:
         return Interval(m, m, m)
     low, high = stats.t.interval(confidence, len(x) - 1, loc=m, scale=stats.sem(x))
-    return Interval(m, float(low), float(high))
+    lo, hi = bounds
+    return Interval(m, float(min(max(low, lo), hi)), float(max(min(high, hi), lo)))
 
 
 def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
@@ -57,6 +76,40 @@ def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
     return float(stats.ttest_rel(x, y).pvalue)
 
 
+def one_sided_paired_test(
+    a: Sequence[float], b: Sequence[float], alternative: str, *, ratio: float = 1.0, margin: float = 0.0
+) -> float:
+    """p-value of the one-sided paired t-test that mean(a - ratio*b - margin) is ``alternative``
+    ('greater' or 'less') than 0; nan with fewer than 2 pairs.
+
+    ``ratio`` and ``margin`` put the claim's threshold into the test: "c at most half of q" is
+    a - 0.5*b < 0, "within 5 points" is a - b + 5 > 0. Differences all equal (no spread: the
+    t statistic is undefined) are taken at face value: p = 0 if they lie strictly on the
+    alternative's side, else 1.
+    """
+    from scipy import stats
+
+    if alternative not in ("greater", "less"):
+        raise ValueError(f"alternative must be 'greater' or 'less', got {alternative!r}")
+    x = np.asarray(a, dtype=float)
+    y = ratio * np.asarray(b, dtype=float) + margin
+    if len(x) != len(y):
+        raise ValueError(f"paired test of {len(x)} against {len(y)} values")
+    if len(x) < 2:
+        return math.nan
+    d = x - y
+    if float(np.ptp(d)) == 0.0:
+        side = d[0] > 0 if alternative == "greater" else d[0] < 0
+        return 0.0 if side else 1.0
+    return float(stats.ttest_rel(x, y, alternative=alternative).pvalue)
+
+
+def paired(a: PerRun, b: PerRun) -> tuple[list[float], list[float]]:
+    """The values of ``a`` and ``b`` on the runs both have (and neither left undefined), in run order."""
+    keys = sorted(k for k in set(a) & set(b) if math.isfinite(a[k]) and math.isfinite(b[k]))
+    return [a[k] for k in keys], [b[k] for k in keys]
+
+
 @dataclass(frozen=True, slots=True)
 class TrialRow:
     run_index: int
@@ -64,6 +117,19 @@ class TrialRow:
     seed: int
     outcome: str
     modelled_ms: float
+    # None: the store did not record it (a trial from before revision 0004).
+    touched: bool | None = None
+    goal_bound: bool | None = None
+    reachable: bool | None = None
+    replicate: int = 0  # which replicate study of a group the trial belongs to
+
+    @property
+    def intercepted(self) -> bool:
+        return self.outcome == "intercepted"
+
+    @property
+    def run_key(self) -> RunKey:
+        return (self.replicate, self.run_index)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,48 +137,112 @@ class SelectorSummary:
     selector: str
     runs: int
     trials: int
-    success: Interval  # % of trials intercepted, over runs
-    reasoning_ms: Interval  # modelled reasoning time per 100 trials, over runs
+    interceptions: Interval  # % of trials intercepted, over runs (the paper's measure)
+    # % of goal-bound trials intercepted, over the runs that had any; None: not recorded
+    goal_bound_interceptions: Interval | None
+    goal_bound_trials: int | None
     goals: int
+    goals_per_100: Interval
+    reasoning_ms: Interval  # modelled reasoning time per 100 trials, over runs
     intercepted: int
-    physical_share: float  # failures on scenes where even the perfect goalie conceded a goal
-    per_run_success: tuple[float, ...]
-    per_run_ms: tuple[float, ...]
+    failures: int  # trials not intercepted
+    # Of the failures, the share the reachability ceiling says no goalie could have reached
+    # (pooled over runs); None: not recorded, or no failures (``failures`` tells which).
+    out_of_reach_share: float | None
+    per_run_interceptions: PerRun
+    per_run_ms: PerRun
 
     def as_dict(self) -> dict[str, object]:
+        gb = self.goal_bound_interceptions
         return {
             "selector": self.selector, "runs": self.runs, "trials": self.trials,
-            "success_pct": self.success.as_dict(), "reasoning_ms_per_100": self.reasoning_ms.as_dict(),
-            "goals_conceded": self.goals, "intercepted": self.intercepted,
-            "physical_limit_share_of_failures": self.physical_share,
+            "interceptions_pct": self.interceptions.as_dict(),
+            "goal_bound_interceptions_pct": None if gb is None else gb.as_dict(),
+            "goal_bound_trials": self.goal_bound_trials,
+            "goals_conceded": self.goals, "goals_per_100": self.goals_per_100.as_dict(),
+            "reasoning_ms_per_100": self.reasoning_ms.as_dict(),
+            "intercepted": self.intercepted, "failures": self.failures,
+            "out_of_reach_share_of_failures": self.out_of_reach_share,
         }
 
 
+@dataclass(frozen=True, slots=True)
+class Ceiling:
+    """The reachability ceiling: % of trials some admissible goalie motion could have touched."""
+
+    source: str  # the selector whose rows it was read from (a scene property: any would do)
+    runs: int
+    reachable: Interval
+    per_run: PerRun
+
+    def as_dict(self) -> dict[str, object]:
+        return {"source": self.source, "runs": self.runs, "reachable_pct": self.reachable.as_dict()}
+
+
+def _by_run(rows: Iterable[TrialRow]) -> dict[RunKey, list[TrialRow]]:
+    out: dict[RunKey, list[TrialRow]] = defaultdict(list)
+    for r in rows:
+        out[r.run_key].append(r)
+    return dict(sorted(out.items()))
+
+
+def _per_run(by_run: Mapping[RunKey, list[TrialRow]], value: Callable[[list[TrialRow]], float]) -> dict[RunKey, float]:
+    return {k: value(v) for k, v in by_run.items()}
+
+
+def _pct(rows: Sequence[TrialRow], hit: Callable[[TrialRow], bool]) -> float:
+    return 100.0 * sum(map(hit, rows)) / len(rows) if rows else math.nan
+
+
+def _finite(values: Iterable[float]) -> list[float]:
+    return [v for v in values if math.isfinite(v)]
+
+
 def summarise(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> dict[str, SelectorSummary]:
-    # The paper's "physical limits": failures on scenes where even perfect foresight conceded.
-    perfect_failed: set[int] = {r.seed for r in rows_by_selector.get("perfect", ()) if r.outcome == "goal"}
-    have_perfect = "perfect" in rows_by_selector
+    """Every selector's experiment-2 measures, with intervals over its runs (and replicates)."""
     out: dict[str, SelectorSummary] = {}
     for selector, rows in rows_by_selector.items():
-        by_run: dict[int, list[TrialRow]] = defaultdict(list)
-        for r in rows:
-            by_run[r.run_index].append(r)
-        runs = sorted(by_run)
-        success = [100.0 * sum(r.outcome == "intercepted" for r in by_run[k]) / len(by_run[k]) for k in runs]
-        ms = [100.0 * sum(r.modelled_ms for r in by_run[k]) / len(by_run[k]) for k in runs]
-        flat = [r for k in runs for r in by_run[k]]
-        failures = [r for r in flat if r.outcome != "intercepted"]
-        share = (sum(r.seed in perfect_failed for r in failures) / len(failures)) if (failures and have_perfect) else math.nan
+        by_run = _by_run(rows)
+        flat = [r for v in by_run.values() for r in v]
+        interceptions = _per_run(by_run, lambda v: _pct(v, lambda r: r.intercepted))
+        ms = _per_run(by_run, lambda v: 100.0 * sum(r.modelled_ms for r in v) / len(v))
+        goals = _per_run(by_run, lambda v: _pct(v, lambda r: r.outcome == "goal"))
+        gb_interval: Interval | None = None
+        gb_trials: int | None = None
+        if all(r.goal_bound is not None for r in flat):
+            gb_trials = sum(bool(r.goal_bound) for r in flat)
+            # A run without goal-bound trials has no such rate: it is left out, not counted as 0.
+            gb = _finite(_pct([r for r in v if r.goal_bound], lambda r: r.intercepted) for v in by_run.values())
+            gb_interval = mean_interval(gb, bounds=PERCENT) if gb else None
+        failures = [r for r in flat if not r.intercepted]
+        share: float | None = None
+        if failures and all(r.reachable is not None for r in failures):
+            share = sum(r.reachable is False for r in failures) / len(failures)
         out[selector] = SelectorSummary(
-            selector, len(runs), len(flat), mean_interval(success), mean_interval(ms),
-            sum(r.outcome == "goal" for r in flat), sum(r.outcome == "intercepted" for r in flat),
-            share, tuple(success), tuple(ms),
+            selector, len(by_run), len(flat),
+            mean_interval(list(interceptions.values()), bounds=PERCENT),
+            gb_interval, gb_trials,
+            sum(r.outcome == "goal" for r in flat), mean_interval(list(goals.values()), bounds=PERCENT),
+            mean_interval(list(ms.values()), bounds=NON_NEGATIVE),
+            len(flat) - len(failures), len(failures), share, interceptions, ms,
         )
     return out
 
 
+def reachability_ceiling(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> Ceiling | None:
+    """% of trials per run that the ceiling says were reachable, read from ``perfect``'s rows if
+    recorded there, else from the first selector whose rows record it; None if none does."""
+    order = sorted(rows_by_selector, key=lambda name: name != "perfect")  # perfect first, else as given
+    for name in order:
+        rows = list(rows_by_selector[name])
+        if rows and all(r.reachable is not None for r in rows):
+            per_run = _per_run(_by_run(rows), lambda v: _pct(v, lambda r: bool(r.reachable)))
+            return Ceiling(name, len(per_run), mean_interval(list(per_run.values()), bounds=PERCENT), per_run)
+    return None
+
+
 def comparisons(summary: Mapping[str, SelectorSummary], against: str = "coordinated") -> dict[str, dict[str, float]]:
-    """Paired t-tests of ``against`` vs every other selector, on success and reasoning time."""
+    """Two-sided paired t-tests of ``against`` vs every other selector, on interceptions and reasoning time."""
     if against not in summary:
         return {}
     base = summary[against]
@@ -121,12 +251,37 @@ def comparisons(summary: Mapping[str, SelectorSummary], against: str = "coordina
         if name == against:
             continue
         out[name] = {
-            "success_diff_pct": base.success.mean - s.success.mean,
-            "success_p": paired_test(base.per_run_success, s.per_run_success),
+            "interceptions_diff_pct": base.interceptions.mean - s.interceptions.mean,
+            "interceptions_p": paired_test(*paired(base.per_run_interceptions, s.per_run_interceptions)),
             "time_ratio": base.reasoning_ms.mean / s.reasoning_ms.mean if s.reasoning_ms.mean else math.nan,
-            "time_p": paired_test(base.per_run_ms, s.per_run_ms),
+            "time_p": paired_test(*paired(base.per_run_ms, s.per_run_ms)),
         }
     return out
+
+
+# --------------------------------------------------------------------------- verdicts
+
+# The verdict of a claim is one of these strings (plus "not tested" when fewer than two paired
+# runs exist); ``holds`` is True exactly when the verdict is HOLDS.
+HOLDS = "holds"
+NOT_TESTED = "not tested (fewer than 2 paired runs)"
+
+
+def beats_verdict(p: float, estimate: float) -> str:
+    """"a beats b": the one-sided paired test at 5%; else say whether the point estimate at
+    least points the claimed way (``estimate`` > 0 means it does)."""
+    if not math.isfinite(p):
+        return NOT_TESTED
+    if p < SIGNIFICANCE:
+        return HOLDS
+    return "higher, not significant" if estimate > 0 else "fails"
+
+
+def not_worse_verdict(p_worse: float) -> str:
+    """"a is not worse than b": holds unless the one-sided paired test of worse is significant at 5%."""
+    if not math.isfinite(p_worse):
+        return NOT_TESTED
+    return "fails (significantly worse)" if p_worse < SIGNIFICANCE else HOLDS
 
 
 @dataclass(frozen=True, slots=True)

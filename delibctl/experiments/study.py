@@ -4,30 +4,55 @@ A study named S keeps its profile set under the name S, its training batch as ``
 one evaluation batch per selector as ``S:exp2:<selector>``. Every selector's run r plays the
 same scenes (common random numbers), so differences are paired. :func:`study_summary` reads
 only the store.
+
+A *group* of K replicates (``experiment.replicates`` > 1) is K such studies ``S-r1 .. S-rK``,
+replicate k seeded ``seeding.replicate_seed(seed, k)``, recorded by one row of the studies
+table named S whose config is ``{"format": "delibctl-replicates/1", ...}`` listing them. Its
+summary has each replicate's tables and claims, and the tables and claims of all their paired
+runs pooled.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Any
 
-from delibctl import __version__
-from delibctl.config import Config
+from delibctl import __version__, seeding
+from delibctl.config import Config, from_mapping
 from delibctl.coordination.selectors import SelectionRule
-from delibctl.experiments.analysis import TrialRow, comparisons, experiment1_rms, summarise
+from delibctl.experiments.analysis import (
+    HOLDS,
+    NOT_TESTED,
+    BlockRMS,
+    Ceiling,
+    SelectorSummary,
+    TrialRow,
+    beats_verdict,
+    comparisons,
+    experiment1_rms,
+    not_worse_verdict,
+    one_sided_paired_test,
+    paired,
+    reachability_ceiling,
+    summarise,
+)
 from delibctl.experiments.batch import Batch
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
 PROCESSES = ("binary", "qualitative", "quantitative")
 QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
+# The selectors the paper compares (the oracle and perfect are this project's references).
+PAPER_SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random")
+GROUP_FORMAT = "delibctl-replicates/1"
 
 # The paper's figures, for side-by-side comparison (section V).
 PAPER = {
-    "coordinated_success_pct": 70.0,
+    "coordinated_interceptions_pct": 70.0,
     "coordinated_time_share_of_quantitative": 0.5,
     "rms_converges_to": "between 1 and 2",
-    "physical_limit_share_of_failures": 0.20,
+    "physical_limit_share_of_failures": 0.20,  # the paper's own term and figure
 }
 
 
@@ -61,61 +86,210 @@ def quick(cfg: Config) -> Config:
     return cfg.replace("experiment", **QUICK)
 
 
-def study_summary(store: Any, study: str) -> dict[str, Any]:
-    """Everything the report shows, computed from the store."""
+@dataclass(frozen=True, slots=True)
+class Group:
+    """K replicate studies of one config, each seeded from the group's seed."""
+
+    name: str
+    cfg: Config  # the group's config; a member's differs only in its seed (and replicates = 1)
+    members: tuple[tuple[str, int], ...]  # (study name, study seed), replicate 1 first
+
+    @staticmethod
+    def plan(name: str, cfg: Config) -> "Group":
+        e = cfg.experiment
+        return Group(name, cfg, tuple((replicate_name(name, k), seeding.replicate_seed(e.seed, k))
+                                      for k in range(1, e.replicates + 1)))
+
+    def member_config(self, seed: int) -> Config:
+        return self.cfg.replace("experiment", seed=seed, replicates=1)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": GROUP_FORMAT, "config": self.cfg.to_dict(),
+                "members": [{"study": n, "seed": s} for n, s in self.members]}
+
+    @staticmethod
+    def from_dict(name: str, data: dict[str, Any]) -> "Group":
+        if data.get("format") != GROUP_FORMAT:
+            raise ValueError(f"{name}: not a group of replicate studies")
+        return Group(name, from_mapping(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
+
+
+def replicate_name(group: str, k: int) -> str:
+    return f"{group}-r{k}"
+
+
+def find_group(store: Any, name: str) -> Group | None:
+    """The group of replicates stored under ``name``, if that is what ``name`` is."""
+    info = store.find_study(name)
+    if info is None or info.config.get("format") != GROUP_FORMAT:
+        return None
+    return Group.from_dict(name, info.config)
+
+
+def latest(store: Any) -> str | None:
+    """The most recently started group, or study that is no group's member; None if neither."""
+    groups = [(info.id, Group.from_dict(info.name, info.config)) for info in store.studies_of_format(GROUP_FORMAT)]
+    members = {m for _, g in groups for m, _ in g.members}
+    candidates = [(gid, g.name) for gid, g in groups]
+    candidates += [(sid, name) for sid, name in store.studies_with_suffix(":exp1")
+                   if name.removesuffix(":exp1") not in members]
+    if not candidates:
+        return None
+    sid, name = max(candidates)
+    return name.removesuffix(":exp1")
+
+
+def _study_rows(store: Any, study: str, replicate: int) -> tuple[Config, list[BlockRMS], dict[str, list[TrialRow]]]:
+    """One study's config, Figure 10 blocks and experiment-2 rows (tagged with ``replicate``)."""
     info = store.get_study(exp1_name(study))
-    first = Batch.from_dict(info.name, info.config)
-    cfg = first.cfg
+    cfg = Batch.from_dict(info.name, info.config).cfg
     rms = experiment1_rms(
         [r[1:] for r in store.train_samples(validation_name(study))], store.snapshot_map(study)
     )
     rows: dict[str, list[TrialRow]] = {}
     for selector in cfg.experiment.selectors:
         if store.find_study(exp2_name(study, selector)) is not None:
-            rows[selector] = [TrialRow(*r) for r in store.trial_rows(exp2_name(study, selector))]
+            rows[selector] = [TrialRow(*r, replicate=replicate) for r in store.trial_rows(exp2_name(study, selector))]
+    return cfg, rms, rows
+
+
+def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, Any]:
     summary = summarise(rows)
-    comps = comparisons(summary)
-    out: dict[str, Any] = {
-        "study": study,
-        "version": __version__,
-        "config": cfg.to_dict(),
-        "experiment1": [dataclasses.asdict(b) for b in rms],
+    ceiling = reachability_ceiling(rows)
+    return {
         "experiment2": {k: v.as_dict() for k, v in summary.items()},
-        "comparisons": comps,
-        "paper": PAPER,
+        "ceiling": None if ceiling is None else ceiling.as_dict(),
+        "comparisons": comparisons(summary),
+        "claims": claims(summary, ceiling, rms),
     }
-    out["claims"] = claims(summary, comps, rms)
-    return out
 
 
-def claims(summary: dict, comps: dict, rms: list) -> list[dict[str, Any]]:  # type: ignore[type-arg]
-    """The paper's claims and whether this study's numbers support them."""
+def study_summary(store: Any, study: str) -> dict[str, Any]:
+    """Everything the report shows, computed from the store: of one study, or of a group."""
+    group = find_group(store, study)
+    if group is None:
+        cfg, rms, rows = _study_rows(store, study, 0)
+        return {"study": study, "version": __version__, "config": cfg.to_dict(),
+                "experiment1": [dataclasses.asdict(b) for b in rms], **_tables(rows, rms), "paper": PAPER}
+    replicates: list[dict[str, Any]] = []
+    pooled_rows: dict[str, list[TrialRow]] = {}
+    pooled_rms: list[BlockRMS] = []
+    exp1: list[dict[str, Any]] = []
+    missing = []
+    for k, (member, seed) in enumerate(group.members, 1):
+        if store.find_study(exp1_name(member)) is None:
+            missing.append(member)  # an interrupted group: `reproduce --resume` finishes it
+            continue
+        _, rms, rows = _study_rows(store, member, k)
+        replicates.append({"study": member, "seed": seed, **_tables(rows, rms)})
+        for selector, r in rows.items():
+            pooled_rows.setdefault(selector, []).extend(r)
+        pooled_rms += rms
+        exp1 += [{**dataclasses.asdict(b), "study": member} for b in rms]
+    return {"study": study, "version": __version__, "config": group.cfg.to_dict(),
+            "group": {"format": GROUP_FORMAT, "members": [{"study": n, "seed": s} for n, s in group.members],
+                      "missing": missing},
+            "replicates": replicates, "experiment1": exp1, **_tables(pooled_rows, pooled_rms), "paper": PAPER}
+
+
+def _claim(claim: str, verdict: str, p: float | None, estimate: float | None, unit: str, evidence: str,
+           paper: str) -> dict[str, Any]:
+    """One claim's record; ``unit`` says what ``estimate`` is ("points", "ratio" or "m")."""
+    finite = lambda v: None if v is None or not math.isfinite(v) else v  # JSON has no NaN
+    return {"claim": claim, "holds": None if verdict.startswith(("not tested", "not recorded")) else verdict == HOLDS,
+            "verdict": verdict, "p": finite(p), "estimate": finite(estimate), "unit": unit, "evidence": evidence,
+            "paper": paper}
+
+
+def _vs(a: str, x: list[float], b: str, y: list[float], fmt: str = ".1f", unit: str = "%") -> str:
+    """"a 61.0% vs b 55.0%, 20 paired runs": the means the test compared."""
+    mean = lambda v: sum(v) / len(v) if v else math.nan
+    return f"{a} {mean(x):{fmt}}{unit} vs {b} {mean(y):{fmt}}{unit}, {len(x)} paired run{'s' if len(x) != 1 else ''}"
+
+
+def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: list[BlockRMS]) -> list[dict[str, Any]]:
+    """The paper's claims, each tested on this study's paired runs (all replicates' when pooled).
+
+    "a beats b": the one-sided paired t-test of a > b at 5%; if not significant, "higher, not
+    significant" when the point estimate is a > b, else "fails". "a is not worse than b" holds
+    unless the one-sided test of a < b is significant at 5%. Thresholds (half the time, 90% of
+    perfect, 5 points) enter the tests as a ratio or margin: see analysis.one_sided_paired_test.
+    """
     out: list[dict[str, Any]] = []
+    s = summary
+    c = s.get("coordinated")
 
-    def add(claim: str, holds: bool | None, evidence: str, paper: str = "") -> None:
-        out.append({"claim": claim, "holds": holds, "evidence": evidence, "paper": paper})
+    def interceptions(a: SelectorSummary, b: SelectorSummary) -> tuple[list[float], list[float]]:
+        return paired(a.per_run_interceptions, b.per_run_interceptions)
 
-    c = comps
-    if "quantitative" in c:
-        q = c["quantitative"]
-        add("coordinated is not significantly worse than always-quantitative in success",
-            bool(q["success_diff_pct"] >= 0 or not q["success_p"] < 0.05),
-            f"difference {q['success_diff_pct']:+.1f} points, paired t-test p = {q['success_p']:.3g}",
-            "70% vs quantitative, difference not significant")
-        add("coordinated uses at most 60% of always-quantitative's reasoning time (paper: about half)",
-            bool(q["time_ratio"] <= 0.6), f"ratio {q['time_ratio']:.2f}, p = {q['time_p']:.3g}",
-            "almost half (Figure 12)")
-    for control in ("binary", "random"):
-        if control in c:
-            d = c[control]
-            add(f"coordinated beats always-{control}" if control == "binary" else "coordinated beats random selection",
-                bool(d["success_diff_pct"] > 0), f"difference {d['success_diff_pct']:+.1f} points, p = {d['success_p']:.3g}",
-                "coordinated highest (Figure 11)")
-    if "coordinated" in summary:
-        s = summary["coordinated"].success.mean
-        best = max(summary.items(), key=lambda kv: kv[1].success.mean if kv[0] not in ("perfect", "oracle") else -1)[0]
-        add("coordinated has the highest success of the paper's selectors (paper: 70%)",
-            best == "coordinated", f"coordinated {s:.1f}%, highest control-or-coordinated: {best}", "70%")
+    if c is not None and "quantitative" in s:
+        q = s["quantitative"]
+        x, y = interceptions(c, q)
+        d = _mean_diff(x, y)
+        p = one_sided_paired_test(x, y, "less")
+        out.append(_claim("coordinated is not significantly worse than always-quantitative in interceptions",
+                          not_worse_verdict(p), p, d, "points",
+                          f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative",
+                          "70% vs quantitative, difference not significant"))
+    for control, text in (("binary", "coordinated beats always-binary"), ("random", "coordinated beats random selection")):
+        if c is not None and control in s:
+            x, y = interceptions(c, s[control])
+            d = _mean_diff(x, y)
+            p = one_sided_paired_test(x, y, "greater")
+            out.append(_claim(text, beats_verdict(p, d), p, d, "points",
+                              f"{_vs('coordinated', x, control, y)}; tested: coordinated > {control}",
+                              "coordinated highest (Figure 11)"))
+    if c is not None and "quantitative" in s:
+        x, y = paired(c.per_run_ms, s["quantitative"].per_run_ms)
+        ratio = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
+        p = one_sided_paired_test(x, y, "less", ratio=0.5)
+        if not math.isfinite(p):
+            verdict = NOT_TESTED
+        elif p < 0.05:
+            verdict = HOLDS
+        else:
+            verdict = "at most 50%, not significant" if ratio <= 0.5 else "fails"
+        out.append(_claim("coordinated's reasoning time is at most 50% of always-quantitative's", verdict, p, ratio, "ratio",
+                          f"{_vs('coordinated', x, 'quantitative', y, ',.0f', ' ms / 100 trials')}; "
+                          "tested: coordinated < 0.5 x quantitative", "almost half (Figure 12)"))
+    if c is not None and "perfect" in s:
+        x, y = interceptions(c, s["perfect"])
+        share = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
+        p = one_sided_paired_test(x, y, "less", ratio=0.9)
+        out.append(_claim("coordinated reaches at least 90% of perfect's interceptions", not_worse_verdict(p), p, share, "ratio",
+                          f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect",
+                          "(not in the paper: how close to perfect prediction)"))
+    if "perfect" in s:
+        text = "perfect is within 5 points of the reachability ceiling"
+        paper = "(not in the paper: how much our planner leaves on the table)"
+        if ceiling is None:
+            out.append(_claim(text, "not recorded (no reachability in the store)", None, None, "points",
+                              "the trials do not record whether the ball was reachable", paper))
+        else:
+            x, y = paired(s["perfect"].per_run_interceptions, ceiling.per_run)
+            d = _mean_diff(x, y)
+            p = one_sided_paired_test(x, y, "less", margin=-5.0)
+            out.append(_claim(text, not_worse_verdict(p), p, d, "points",
+                              f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points", paper))
+    ranked = sorted((n for n in PAPER_SELECTORS if n in s), key=lambda n: -s[n].interceptions.mean)
+    if c is not None and len(ranked) >= 2:
+        text = "coordinated has the highest interceptions of the paper's selectors"
+        if ranked[0] != "coordinated":
+            best = ranked[0]
+            d = c.interceptions.mean - s[best].interceptions.mean
+            out.append(_claim(text, f"fails ({best} is higher)", None, d, "points",
+                              f"coordinated {c.interceptions.mean:.1f}%, {best} {s[best].interceptions.mean:.1f}%", "70%"))
+        else:
+            runner_up = ranked[1]
+            x, y = interceptions(c, s[runner_up])
+            d = _mean_diff(x, y)
+            p = one_sided_paired_test(x, y, "greater")
+            verdict = beats_verdict(p, d)
+            if verdict not in (HOLDS, NOT_TESTED):
+                verdict = "highest, not significant" if d > 0 else f"fails (tied with {runner_up})"
+            out.append(_claim(text, verdict, p, d, "points",
+                              f"{_vs('coordinated', x, runner_up, y)} (the runner-up); tested: coordinated > {runner_up}",
+                              "70%"))
     by_process: dict[str, dict[int, tuple[float, int]]] = {}
     for b in rms:
         if math.isfinite(b.rms):
@@ -127,6 +301,12 @@ def claims(summary: dict, comps: dict, rms: list) -> list[dict[str, Any]]:  # ty
             first, last = min(blocks), max(blocks)
             r0 = math.sqrt(blocks[first][0] / blocks[first][1])
             r1 = math.sqrt(blocks[last][0] / blocks[last][1])
-            add(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
-                r1 < r0, f"{r0:.3f} m -> {r1:.3f} m", "converges to between 1 and 2 (Figure 10)")
+            out.append(_claim(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
+                              HOLDS if r1 < r0 else "fails", None, r1 - r0, "m", f"{r0:.3f} m -> {r1:.3f} m",
+                              "converges to between 1 and 2 (Figure 10)"))
     return out
+
+
+def _mean_diff(x: list[float], y: list[float]) -> float:
+    return (sum(x) - sum(y)) / len(x) if x else math.nan
+

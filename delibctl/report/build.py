@@ -23,9 +23,9 @@ DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels
 
 FIGURES = {
     "figure10_rms.png": "Figure 10: RMS between learnt Q and actual error per 30-trial block (dashed: floor)",
-    "figure11_success.png": "Figure 11: interception success with 95% CI",
+    "figure11_success.png": "Figure 11: interceptions (% of trials) with 95% CI; dashed: the reachability ceiling",
     "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
-    "tradeoff.png": "Beyond the paper: success versus reasoning time per selector",
+    "tradeoff.png": "Beyond the paper: interceptions versus reasoning time per selector",
     "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
     "example_trial.png": "Beyond the paper: one coordinated trial",
 }
@@ -44,11 +44,14 @@ def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-unty
 
 
 def build_report(store: Any, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
-    """Write the report folder; ``workers`` processes draw the figures (default: the cores)."""
+    """Write the report folder of a study or a group of replicates; ``workers`` processes draw
+    the figures (default: the cores). A group's figures show its replicates pooled."""
     from delibctl.experiments.executor import default_workers, make_executor
-    from delibctl.experiments.study import exp2_name, study_summary
+    from delibctl.experiments.study import exp2_name, find_group, study_summary
 
     out.mkdir(parents=True, exist_ok=True)
+    group = find_group(store, study)
+    members = [study] if group is None else [m for m, _ in group.members if store.find_study(exp2_name(m, "coordinated"))]
     # Six independent figures of ~0.1 s each are most of a report's time, so they are drawn
     # in worker processes: the two that need no summary are handed out while this process
     # computes it, then the rest, slowest first so that the workers finish together. (Warming
@@ -57,10 +60,10 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     if workers is None and "fork" not in multiprocessing.get_all_start_methods():
         n = 1  # a spawned worker imports matplotlib afresh (~1 s): more than it would save
     with make_executor(n) as executor:
-        coordinated = exp2_name(study, "coordinated")
-        choices = store.choice_counts(coordinated) if store.find_study(coordinated) else []
+        choices = _pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
+        example = members[0] if members else group.members[0][0]  # type: ignore[union-attr]
         tasks = [executor.submit(draw_figure, out, ("choices_heatmap.png", choices)),
-                 executor.submit(draw_figure, out, ("example_trial.png", _example_trial(store, study)))]
+                 executor.submit(draw_figure, out, ("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
         tasks += [executor.submit(draw_figure, out, (name, summary)) for name in
                   ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png")]
@@ -71,6 +74,16 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     (out / "report.md").write_text(md, encoding="utf-8")
     (out / "report.html").write_text(_html(summary, out), encoding="utf-8")
     return summary
+
+
+def _pooled_choices(store: Any, batches: list[str]) -> list[tuple[int, str, float, int]]:
+    """How often each (class, process, budget) acted, summed over the batches that exist."""
+    total: dict[tuple[int, str, float], int] = {}
+    for name in batches:
+        if store.find_study(name) is not None:
+            for c, d, t, k in store.choice_counts(name):
+                total[(c, d, t)] = total.get((c, d, t), 0) + k
+    return [(c, d, t, k) for (c, d, t), k in sorted(total.items())]
 
 
 def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
@@ -84,9 +97,9 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     if name == "figure10_rms.png":
         _fig10(data, path)
     elif name == "figure11_success.png":
-        _bars(data, "success_pct", "success (% intercepted)", path)
+        _bars(data, "interceptions_pct", "interceptions (% of trials)", path, (0.0, 100.0))
     elif name == "figure12_reasoning_time.png":
-        _bars(data, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path)
+        _bars(data, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path, (0.0, None))
     elif name == "tradeoff.png":
         _tradeoff(data, path)
     elif name == "choices_heatmap.png":
@@ -125,13 +138,24 @@ def _fig10(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-unty
     _save(fig, path)
 
 
-def _bars(summary: dict[str, Any], key: str, label: str, path: Path) -> None:  # type: ignore[no-untyped-def]
+def _bars(summary: dict[str, Any], key: str, label: str, path: Path,  # type: ignore[no-untyped-def]
+          limits: tuple[float, float | None]) -> None:
+    """Means with their 95% intervals; the axis kept to ``limits`` (what the measure can be:
+    the intervals are clipped to it already, so no bar or whisker is cut)."""
     fig, ax = _figure(ROTATED_TICKS)
     names = list(summary["experiment2"])
     means = [summary["experiment2"][n][key]["mean"] for n in names]
     low = [m - summary["experiment2"][n][key]["low"] for n, m in zip(names, means)]
     high = [summary["experiment2"][n][key]["high"] - m for n, m in zip(names, means)]
     ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
+    ceiling = summary.get("ceiling")
+    if key == "interceptions_pct" and ceiling is not None:
+        level = ceiling["reachable_pct"]["mean"]
+        ax.axhline(level, ls="--", color="tab:red", lw=1)
+        ax.annotate(f"reachability ceiling {level:.0f}%", (0.01, level), xycoords=("axes fraction", "data"),
+                    textcoords="offset points", xytext=(0, 3), fontsize=8, color="tab:red")
+    bottom, top = limits
+    ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
     ax.set_ylabel(label)
     ax.tick_params(axis="x", labelrotation=30)
     _save(fig, path)
@@ -143,7 +167,7 @@ def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-u
     fig, ax = _figure(PLAIN)
     names = list(summary["experiment2"])
     x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
-    y = np.array([[s["success_pct"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
+    y = np.array([[s["interceptions_pct"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
     colors = [f"C{i % 10}" for i in range(len(names))]
     # One errorbar call for every selector (its bars take a colour each), not one per selector:
     # a call builds half a dozen artists, and drawing them was half this figure's time.
@@ -152,13 +176,12 @@ def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-u
     ax.scatter(x[:, 0], y[:, 0], c=colors, zorder=3)
     for name, xm, ym in zip(names, x[:, 0], y[:, 0]):
         ax.annotate(name, (xm, ym), textcoords="offset points", xytext=(5, 5), fontsize=8)
-    # A short study's intervals reach past what can be (with 2 runs, t is 12.7): keep the axes
-    # to reasoning time >= 0 and success in 0-100%.
+    # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
     ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
     ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
     ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
-    ax.set_ylabel("success (%)")
-    ax.set_title("success vs reasoning time")
+    ax.set_ylabel("interceptions (% of trials)")
+    ax.set_title("interceptions vs reasoning time")
     _save(fig, path)
 
 
@@ -204,46 +227,134 @@ def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult]:
     return batch.cfg.world, run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
 
 
+# The experiment-2 table and the claims table, as the report and `reproduce` show them.
+EXPERIMENT2_COLUMNS = ("selector", "interceptions % (95% CI)", "goal-bound interceptions % (95% CI)",
+                       "reasoning ms / 100 trials (95% CI)", "goals conceded (per 100 trials)",
+                       "failures out of reach")
+CLAIM_COLUMNS = ("claim", "paper", "verdict", "estimate", "p", "evidence")
+
+
+def _interval(iv: dict[str, float], fmt: str = ".1f") -> str:
+    return f"{iv['mean']:{fmt}} ({iv['low']:{fmt}}-{iv['high']:{fmt}})"
+
+
+def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
+    """One row of EXPERIMENT2_COLUMNS per selector of a summary (or of one replicate's part),
+    and the reachability ceiling's row after perfect's (else last)."""
+    rows: list[tuple[str, ...]] = []
+    for name, s in part["experiment2"].items():
+        gb = s["goal_bound_interceptions_pct"]
+        if s["goal_bound_trials"] is None:
+            gb_text = "not recorded"
+        elif gb is None:
+            gb_text = "no goal-bound trials"
+        else:
+            gb_text = f"{_interval(gb)} of {s['goal_bound_trials']}"
+        share = s["out_of_reach_share_of_failures"]
+        if s["failures"] == 0:
+            share_text = "no failures"
+        elif share is None:
+            share_text = "not recorded"
+        else:
+            share_text = f"{100 * share:.0f}% of {s['failures']}"
+        rows.append((name, _interval(s["interceptions_pct"]), gb_text, _interval(s["reasoning_ms_per_100"], ",.0f"),
+                     f"{s['goals_conceded']} ({s['goals_per_100']['mean']:.1f})", share_text))
+    ceiling = part.get("ceiling")
+    row = ("reachability ceiling", "not recorded" if ceiling is None else
+           f"{_interval(ceiling['reachable_pct'])} reachable", "", "", "", "")
+    names = [r[0] for r in rows]
+    rows.insert(names.index("perfect") + 1 if "perfect" in names else len(rows), row)
+    return rows
+
+
+def claim_cells(claim: dict[str, Any]) -> tuple[str, ...]:
+    """A claim as CLAIM_COLUMNS' cells."""
+    e, unit = claim.get("estimate"), claim.get("unit", "")
+    if e is None:
+        estimate = "-"
+    elif unit == "points":
+        estimate = f"{e:+.1f} points"
+    elif unit == "ratio":
+        estimate = f"{e:.2f}x"
+    else:
+        estimate = f"{e:+.3f} {unit}"
+    p = claim.get("p")
+    return (claim["claim"], claim.get("paper", ""), claim["verdict"], estimate, "-" if p is None else f"{p:.3g}",
+            claim["evidence"])
+
+
+def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)] + [
+        "| " + " | ".join(c.replace("|", "/") for c in r) + " |" for r in rows]
+
+
 def _markdown(summary: dict[str, Any]) -> str:
+    group = "replicates" in summary
     lines = [f"# delibctl study `{summary['study']}`", "",
              f"delibctl {summary['version']}. This project's numbers, read from its experience store, beside the "
-             "paper's (Ulam, section V).", "",
-             "## Experiment 2 (Figures 11 and 12)", "",
-             "| selector | success % (95% CI) | reasoning ms / 100 trials (95% CI) | goals conceded | physical-limit share of failures |",
-             "|---|---|---|---|---|"]
-    for name, s in summary["experiment2"].items():
-        sp, rt = s["success_pct"], s["reasoning_ms_per_100"]
-        share = s["physical_limit_share_of_failures"]
-        lines.append(f"| {name} | {sp['mean']:.1f} ({sp['low']:.1f}-{sp['high']:.1f}) | {rt['mean']:,.0f} "
-                     f"({rt['low']:,.0f}-{rt['high']:,.0f}) | {s['goals_conceded']} | "
-                     f"{'-' if share != share else f'{100 * share:.0f}%'} |")
-    lines += ["", "## The paper's claims", "", "| claim | paper | holds here | our evidence |", "|---|---|---|---|"]
-    for c in summary["claims"]:
-        lines.append(f"| {c['claim']} | {c.get('paper', '')} | {'yes' if c['holds'] else 'no'} | {c['evidence']} |")
-    lines += ["", "Paper: coordinated 70% success, not significantly better than always-quantitative, with "
+             "paper's (Ulam, section V).", ""]
+    if group:
+        members = ", ".join(f"`{m['study']}` (seed {m['seed']})" for m in summary["group"]["members"])
+        lines += [f"A group of {len(summary['group']['members'])} replicate studies, each trained and evaluated "
+                  f"from its own seed derived from the group's: {members}. Each replicate's table comes first; "
+                  "the pooled table and the claims use every paired run of every replicate.", ""]
+        if summary["group"]["missing"]:
+            lines += [f"Not run yet (finish with `delibctl reproduce --resume`): "
+                      f"{', '.join(summary['group']['missing'])}.", ""]
+    lines += ["## Experiment 2 (Figures 11 and 12)", "",
+              "Interceptions are the paper's measure (the ball touched the goalie and no goal followed). "
+              "Goal-bound interceptions count only the trials whose ball would have entered the goal with no "
+              "goalie (per run, over the runs that had any). Failures out of reach: the share of the trials not "
+              "intercepted that the reachability ceiling says no admissible goalie motion could have touched. "
+              "The reachability ceiling row is the share of trials some admissible motion could have touched: "
+              "a property of the scenes, which every selector shares. Intervals are Student-t 95% intervals over "
+              "runs, clipped to what can happen (0-100%, time >= 0). \"not recorded\": the stored trials do not "
+              "carry that fact (stored before schema revision 0004, or by a trial loop that did not compute it).",
+              ""]
+    for k, part in enumerate(summary.get("replicates", ()), 1):
+        lines += [f"### Replicate {k}: `{part['study']}` (seed {part['seed']})", ""]
+        lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
+    if group:
+        lines += ["### All replicates pooled", ""]
+    lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += ["", "## The paper's claims", "",
+              "Each claim is a one-sided paired t-test over the runs (all replicates' runs pooled, for a group) at "
+              "5%. *Beats*: holds if significant; otherwise \"higher, not significant\" when the estimate points "
+              "the claimed way, else \"fails\". *Not worse*: holds unless significantly worse. Estimates are "
+              "differences in points or ratios of means.", ""]
+    lines += _md_table(CLAIM_COLUMNS, [claim_cells(c) for c in summary["claims"]])
+    if group:
+        for k, part in enumerate(summary["replicates"], 1):
+            lines += ["", f"### Claims on replicate {k} alone (`{part['study']}`)", ""]
+            lines += _md_table(CLAIM_COLUMNS, [claim_cells(c) for c in part["claims"]])
+    lines += ["", "Paper: coordinated 70% interceptions, not significantly better than always-quantitative, with "
               "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
-              "due to the robot's physical limits.", "", "## Experiment 1 (Figure 10)", "",
+              "put down to the robot's physical limits (here: the failures out of reach).", "",
+              "## Experiment 1 (Figure 10)", "",
               "After every block of training trials, the profile snapshot Q(C, d, t) is scored against the "
               "errors of held-out validation trials of the same process (every budget scored, never learnt "
               "from): RMS of (Q - e) over those samples. The floor is the RMS of the same errors about "
               "their class means, which no per-class estimate can beat; errors are in metres (the paper's "
-              "unit is not stated).", "",
-              "| process | budget ms | trials | RMS (m) | floor (m) | samples |", "|---|---|---|---|---|---|"]
-    for b in summary["experiment1"]:
-        lines.append(f"| {b['process']} | {b['budget_ms']:g} | {b['trials_done']} | {b['rms']:.4f} | {b['floor']:.4f} | {b['samples']} |")
+              "unit is not stated)." + (" A group's figure pools every replicate's validation samples." if group else ""),
+              ""]
+    columns = (("study",) if group else ()) + ("process", "budget ms", "trials", "RMS (m)", "floor (m)", "samples")
+    lines += _md_table(columns, [
+        ((b["study"],) if group else ()) + (b["process"], f"{b['budget_ms']:g}", str(b["trials_done"]),
+                                            f"{b['rms']:.4f}", f"{b['floor']:.4f}", str(b["samples"]))
+        for b in summary["experiment1"]])
     lines += ["", "## Why these numbers differ from the paper's", "",
-              "- Success is lower than the paper's 70% for every selector because in this world even a goalie "
-              "with perfect foresight intercepts only the share shown for `perfect`: many kicks stop or "
-              "are deflected away, and fast direct shots outrun a 2 m/s goalie.",
+              "- Interceptions are lower than the paper's 70% for every selector because in this world many "
+              "kicks cannot be reached at all: the reachability ceiling row is the share some admissible goalie "
+              "motion could have touched, and fast direct shots outrun a 2 m/s goalie.",
               "- The impending-collision features look 0.5 s ahead, not one cycle: with one cycle the class "
               "only flags collisions that spoil the current 200 ms prediction, the coordinator picks binary "
               "up to a collision that changes the interception plan, and it lost to always-quantitative "
               "(see docs/decisions.md, where the measurements are).",
               "- The coordinator's tolerance is 0.02 m: looser tolerances admitted cheap arms whose 200 ms "
               "error is small but whose plans are worse.",
-              "- The oracle is the virtual best by the paper's quality measure (least 200 ms error), not by "
-              "success; a cheap arm exact for one cycle can plan worse, so the oracle is not a ceiling "
-              "on success. `perfect` is.", ""]
+              "- The oracle is the virtual best on the paper's evaluation measure (least 200 ms prediction error), "
+              "not on interceptions: a cheap arm exact for one cycle can plan worse. `perfect` is perfect "
+              "prediction with our planner, not a ceiling either: the reachability ceiling is the only one.", ""]
     lines += ["## Figures", ""]
     for fname, caption in FIGURES.items():
         lines.append(f"![{caption}]({fname})")

@@ -55,12 +55,23 @@ class StudyQueries:
         with self._write() as s:
             s.execute(update(Study).where(Study.name == name).values(status=status))
 
-    def latest_study_with_suffix(self, suffix: str) -> str | None:
+    def studies_with_suffix(self, suffix: str) -> list[tuple[int, str]]:
+        """(id, name) of every study whose name ends in ``suffix``, oldest first."""
         with self._read() as s:
-            name: str | None = s.scalar(
-                select(Study.name).where(Study.name.like(f"%{suffix}")).order_by(Study.id.desc()).limit(1)
-            )
-            return name
+            rows = s.execute(
+                select(Study.id, Study.name).where(Study.name.endswith(suffix, autoescape=True)).order_by(Study.id)
+            ).all()
+        return [(int(i), str(n)) for i, n in rows]
+
+    def studies_of_format(self, fmt: str) -> list[StudyInfo]:
+        """Every study whose config JSON says ``"format": fmt``, oldest first."""
+        with self._read() as s:
+            rows = s.scalars(
+                select(Study).where(Study.config_json.contains(json.dumps(fmt), autoescape=True)).order_by(Study.id)
+            ).all()
+            infos = [StudyInfo(r.id, r.name, r.config_json, r.seed, r.status, r.created_at) for r in rows]
+        # The text search only narrows; the parsed format decides.
+        return [i for i in infos if i.config.get("format") == fmt]
 
     def find_run(self, name: str) -> Any:
         with self._read() as s:
