@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -125,14 +126,15 @@ def print_summary(summary: dict[str, Any]) -> None:
 
     from delibctl.report.build import CLAIM_COLUMNS, EXPERIMENT2_COLUMNS, claim_cells, experiment2_rows
 
-    console = Console()
+    # Not a terminal (a log, a pipe): rich would wrap to 80 columns and cut the selectors' names.
+    console = Console(width=None if sys.stdout.isatty() else 150)
     tables = [(f"experiment 2 ({r['study']}, replicate {k})", r) for k, r in enumerate(summary.get("replicates", ()), 1)]
     pooled = f"experiment 2 ({summary['study']}{', all replicates pooled' if 'replicates' in summary else ''})"
     tables.append((pooled, summary))
     for title, part in tables:
         t = Table(title=title)
         for col in EXPERIMENT2_COLUMNS:
-            t.add_column(col)
+            t.add_column(col, no_wrap=col == "selector")
         for row in experiment2_rows(part):
             t.add_row(*row)
         console.print(t)

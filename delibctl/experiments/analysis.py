@@ -17,9 +17,11 @@ store did not record (trials from before revision 0004) is None: "not recorded",
 
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,7 +75,17 @@ def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if len(x) < 2 or len(x) != len(y) or np.all(x - y == 0):
         return 1.0 if len(x) == len(y) and len(x) >= 2 else math.nan
-    return float(stats.ttest_rel(x, y).pvalue)
+    with _quiet():
+        return float(stats.ttest_rel(x, y).pvalue)
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """scipy warns of precision loss when the differences are nearly equal (a few runs of a
+    quick study); its p-value is still the one to report, and a warning on stderr misleads."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 def one_sided_paired_test(
@@ -101,7 +113,8 @@ def one_sided_paired_test(
     if float(np.ptp(d)) == 0.0:
         side = d[0] > 0 if alternative == "greater" else d[0] < 0
         return 0.0 if side else 1.0
-    return float(stats.ttest_rel(x, y, alternative=alternative).pvalue)
+    with _quiet():
+        return float(stats.ttest_rel(x, y, alternative=alternative).pvalue)
 
 
 def paired(a: PerRun, b: PerRun) -> tuple[list[float], list[float]]:

@@ -229,7 +229,8 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         p = one_sided_paired_test(x, y, "less")
         out.append(_claim("coordinated is not significantly worse than always-quantitative in interceptions",
                           not_worse_verdict(p), p, d, "points",
-                          f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative",
+                          f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative"
+                          + _short(d < 0, p),
                           "70% vs quantitative, difference not significant"))
     for control, text in (("binary", "coordinated beats always-binary"), ("random", "coordinated beats random selection")):
         if c is not None and control in s:
@@ -257,7 +258,8 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         share = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
         p = one_sided_paired_test(x, y, "less", ratio=0.9)
         out.append(_claim("coordinated reaches at least 90% of perfect's interceptions", not_worse_verdict(p), p, share, "ratio",
-                          f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect",
+                          f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect"
+                          + _short(share < 0.9, p),
                           "(not in the paper: how close to perfect prediction)"))
     if "perfect" in s:
         text = "perfect is within 5 points of the reachability ceiling"
@@ -270,7 +272,8 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
             d = _mean_diff(x, y)
             p = one_sided_paired_test(x, y, "less", margin=-5.0)
             out.append(_claim(text, not_worse_verdict(p), p, d, "points",
-                              f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points", paper))
+                              f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points"
+                              + _short(d < -5, p), paper))
     ranked = sorted((n for n in PAPER_SELECTORS if n in s), key=lambda n: -s[n].interceptions.mean)
     if c is not None and len(ranked) >= 2:
         text = "coordinated has the highest interceptions of the paper's selectors"
@@ -305,6 +308,12 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
                               HOLDS if r1 < r0 else "fails", None, r1 - r0, "m", f"{r0:.3f} m -> {r1:.3f} m",
                               "converges to between 1 and 2 (Figure 10)"))
     return out
+
+
+def _short(below: bool, p: float) -> str:
+    """What a "not worse" verdict of holds means when the estimate itself falls short."""
+    return "; the estimate falls short, not significantly (holds for want of evidence against)" if (
+        below and math.isfinite(p) and p >= 0.05) else ""
 
 
 def _mean_diff(x: list[float], y: list[float]) -> float:

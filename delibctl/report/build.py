@@ -34,6 +34,7 @@ FIGURES = {
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
 ROTATED_TICKS = (0.15, 0.22, 0.97, 0.97)
+BARS = (0.17, 0.22, 0.97, 0.91)  # rotated ticks, tick labels up to 1,000,000 and a title
 HEATMAP = (0.2, 0.12, 1.0, 0.92)
 
 
@@ -99,7 +100,7 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     elif name == "figure11_success.png":
         _bars(data, "interceptions_pct", "interceptions (% of trials)", path, (0.0, 100.0))
     elif name == "figure12_reasoning_time.png":
-        _bars(data, "reasoning_ms_per_100", "modelled reasoning time per 100 trials (ms)", path, (0.0, None))
+        _bars(data, "reasoning_ms_per_100", "modelled reasoning ms per 100 trials", path, (0.0, None))
     elif name == "tradeoff.png":
         _tradeoff(data, path)
     elif name == "choices_heatmap.png":
@@ -142,7 +143,9 @@ def _bars(summary: dict[str, Any], key: str, label: str, path: Path,  # type: ig
           limits: tuple[float, float | None]) -> None:
     """Means with their 95% intervals; the axis kept to ``limits`` (what the measure can be:
     the intervals are clipped to it already, so no bar or whisker is cut)."""
-    fig, ax = _figure(ROTATED_TICKS)
+    from matplotlib.ticker import FuncFormatter
+
+    fig, ax = _figure(BARS)
     names = list(summary["experiment2"])
     means = [summary["experiment2"][n][key]["mean"] for n in names]
     low = [m - summary["experiment2"][n][key]["low"] for n, m in zip(names, means)]
@@ -153,10 +156,14 @@ def _bars(summary: dict[str, Any], key: str, label: str, path: Path,  # type: ig
         level = ceiling["reachable_pct"]["mean"]
         ax.axhline(level, ls="--", color="tab:red", lw=1)
         ax.annotate(f"reachability ceiling {level:.0f}%", (0.01, level), xycoords=("axes fraction", "data"),
-                    textcoords="offset points", xytext=(0, 3), fontsize=8, color="tab:red")
+                    textcoords="offset points", xytext=(0, 3), fontsize=8, color="tab:red", zorder=4,
+                    bbox={"facecolor": "white", "edgecolor": "none", "pad": 1})
     bottom, top = limits
     ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
     ax.set_ylabel(label)
+    runs = max((s["runs"] for s in summary["experiment2"].values()), default=0)
+    ax.set_title(f"mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=10)
     ax.tick_params(axis="x", labelrotation=30)
     _save(fig, path)
 
@@ -174,8 +181,15 @@ def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-u
     ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
                 yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0)
     ax.scatter(x[:, 0], y[:, 0], c=colors, zorder=3)
-    for name, xm, ym in zip(names, x[:, 0], y[:, 0]):
-        ax.annotate(name, (xm, ym), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    # Selectors close together would print their names over one another: cycle the labels
+    # above, below and further above their points, in order along the time axis.
+    order = np.argsort(x[:, 0], kind="stable")
+    for rank, i in enumerate(order):
+        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset points",
+                    xytext=(5, (5, -12, 17)[rank % 3]), fontsize=8)
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
     # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
     ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
     ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
@@ -228,9 +242,8 @@ def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult]:
 
 
 # The experiment-2 table and the claims table, as the report and `reproduce` show them.
-EXPERIMENT2_COLUMNS = ("selector", "interceptions % (95% CI)", "goal-bound interceptions % (95% CI)",
-                       "reasoning ms / 100 trials (95% CI)", "goals conceded (per 100 trials)",
-                       "failures out of reach")
+EXPERIMENT2_COLUMNS = ("selector", "interceptions % (95% CI)", "goal-bound intercepted % (95% CI)",
+                       "reasoning ms / 100 trials (95% CI)", "goals (per 100 trials)", "failures out of reach")
 CLAIM_COLUMNS = ("claim", "paper", "verdict", "estimate", "p", "evidence")
 
 
@@ -279,8 +292,8 @@ def claim_cells(claim: dict[str, Any]) -> tuple[str, ...]:
     else:
         estimate = f"{e:+.3f} {unit}"
     p = claim.get("p")
-    return (claim["claim"], claim.get("paper", ""), claim["verdict"], estimate, "-" if p is None else f"{p:.3g}",
-            claim["evidence"])
+    p_text = "-" if p is None else "< 0.001" if p < 0.001 else f"{p:.3g}"
+    return (claim["claim"], claim.get("paper", ""), claim["verdict"], estimate, p_text, claim["evidence"])
 
 
 def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
