@@ -2,9 +2,10 @@
 
 ``coordinated`` applies a section III rule to learned profiles; ``binary``, ``qualitative`` and
 ``quantitative`` always use one process (at its largest budget unless told); ``random`` picks a
-process and then one of its budgets uniformly; ``oracle`` is the virtual best (in hindsight,
-the arm with the least actual error each cycle); ``perfect`` knows the true ball path at no
-cost, the physical ceiling of the task.
+process and then one of its budgets uniformly; ``oracle`` is the virtual best on the evaluation
+measure (in hindsight, the arm with the least actual error each cycle); ``perfect`` knows the
+true ball path at no cost: perfect prediction with our planner (not a ceiling: the reachability
+ceiling, docs/decisions.md, is the one bound on interceptions).
 """
 
 from __future__ import annotations
