@@ -112,7 +112,8 @@ def evaluate(
 
     The coordinated selector picks, each cycle, the cheapest (process, budget) whose learnt
     expected error is within --tolerance of the class's best; the others are the paper's
-    controls and two ceilings (oracle: the best arm in hindsight; perfect: the true path).
+    controls and two references (oracle: the best arm in hindsight on the evaluation measure;
+    perfect: the true path with our planner).
     """
     if selector not in SELECTORS:
         fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(SELECTORS)})")
