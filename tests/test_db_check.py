@@ -58,12 +58,6 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ok(cli(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "1", "--trials", "2",
            "--name", "e-read", "--workers", "1"))
     con = sqlite3.connect(db)
-    # Until the trial loop records touches (issue 10, being written alongside), every trial has
-    # TrialResult.touched's default False and an interception would look untouched: stand in
-    # for the loop. A no-op as soon as any trial records a touch itself.
-    if con.execute("SELECT count(*) FROM trials WHERE touched = 1").fetchone() == (0,):
-        con.execute("UPDATE trials SET touched = 1 WHERE outcome = 'intercepted'")
-        con.commit()
     con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     con.close()
     return db
@@ -133,7 +127,7 @@ SPOILS: list[tuple[str, Callable[[sqlite3.Connection], None], list[str]]] = [
                                            "AND trial_index = 1"),
      ["run 'e-rand/01-random': completed with 1 of its 2 trials"]),
     ("an interception without a touch", _exec(
-        "UPDATE trials SET touched = 0 WHERE id = (SELECT min(id) FROM trials WHERE outcome = 'intercepted')"),
+        "UPDATE trials SET touched = 0, reachable = 1 WHERE id = (SELECT min(id) FROM trials WHERE outcome = 'intercepted')"),
      ["trials: intercepted but not touched: run "]),
     ("a touch the ceiling calls out of reach", _exec(
         "UPDATE trials SET touched = 1, reachable = 0 WHERE id = (SELECT max(id) FROM trials)"),

@@ -14,7 +14,10 @@ What is checked, in order (a failing step stops the ones that need it):
    for the others, from the run's stored config), any other run one arm per cycle.
 5. **Outcome facts** (revision 0004; a NULL is "not recorded" and satisfies everything): an
    ``intercepted`` trial touched the goalie, and a trial that touched it was within reach (the
-   reachability ceiling cannot rule out what happened).
+   reachability ceiling cannot rule out what happened). The first is checked on trials that
+   record a scene fact (goal-bound or reachable): ``touched`` is a plain flag whose default is
+   False, so on a trial stored by a trial loop that computed none of these facts it says
+   nothing.
 6. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
 7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it
@@ -238,7 +241,8 @@ def _trials(s: Any, report: CheckReport) -> None:
 # (what must hold, SQL selecting the trials where it does not); NULL compares as unknown, so
 # a trial stored before revision 0004 never matches.
 _OUTCOME_RULES = (
-    ("intercepted but not touched", "outcome = 'intercepted' AND touched = 0"),
+    ("intercepted but not touched",
+     "outcome = 'intercepted' AND touched = 0 AND (goal_bound IS NOT NULL OR reachable IS NOT NULL)"),
     ("touched but out of reach by the reachability ceiling", "touched = 1 AND reachable = 0"),
 )
 
