@@ -13,6 +13,7 @@ from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
 from delibctl.cli.experiment_cmds import evaluate, train
 from delibctl.cli.simulate import simulate
+from delibctl.cli import robustness as robustness_cmd
 from delibctl.cli import tune as tune_cmd
 
 app = typer.Typer(
@@ -57,6 +58,7 @@ app.add_typer(profiles_cmd.app, name="profiles")
 app.add_typer(runs_cmd.app, name="runs")
 app.add_typer(db_cmd.app, name="db")
 tune_cmd.register(app)
+robustness_cmd.register(app)
 
 try:  # reproduce and report arrive with the experiments issue
     from delibctl.cli.reproduce import register as _register_reproduce

@@ -50,7 +50,7 @@ def reproduce(
     _check_workers(workers)
     with user_errors():
         from delibctl.experiments import study as st
-        from delibctl.experiments.batch import Batch, run_batch
+        from delibctl.experiments.batch import Batch
         from delibctl.experiments.executor import make_executor
 
         cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
@@ -79,33 +79,11 @@ def reproduce(
                 cfg = Batch.from_dict(stored.name, stored.config).cfg
             if replicates is not None and replicates != cfg.experiment.replicates:
                 raise ValueError(f"--replicates: study {study!r} was started with {cfg.experiment.replicates}, not {replicates}")
-        # What to run: the one study, or every replicate of a group (recorded before any of them).
-        if cfg.experiment.replicates == 1:
-            members = [(study, cfg)]
-        else:
-            if group is None:
-                group = st.Group.plan(study, cfg)
-                for member, _ in group.members:
-                    if store.find_study(st.exp1_name(member)) is not None:
-                        raise ValueError(f"study {member!r} exists: choose another --name for this group")
-                store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
-            members = [(member, group.member_config(member_seed)) for member, member_seed in group.members]
-        plans = [(member, member_cfg, st.batches(member, member_cfg)) for member, member_cfg in members]
         executor = make_executor(workers)
         started = time.perf_counter()
-        steps = 0
-        total = sum(p.trials for _, _, plan in plans for b in plan for p in b.plans)
-        with executor, Progress(total, study, quiet=as_json) as progress:
-            for _member, member_cfg, plan in plans:
-                for batch in plan:
-                    again = resume and store.find_study(batch.name) is not None
-                    out = run_batch(store, batch, executor, resume=again,
-                                    on_trial=lambda r: progress.advance(r.intercepted),
-                                    block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
-                                    early_checkpoints=member_cfg.experiment.early_checkpoints)
-                    steps += out.physics_steps
-        if group is not None:
-            store.set_study_status(study, "completed")
+        with executor:
+            steps = st.run_study(store, study, cfg, executor, group, resume=resume,
+                                 progress=lambda total: Progress(total, study, quiet=as_json))
         summary = st.study_summary(store, study)
         summary["physics_steps"] = steps
         summary["elapsed_s"] = round(time.perf_counter() - started, 2)

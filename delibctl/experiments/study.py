@@ -14,9 +14,12 @@ runs pooled.
 
 from __future__ import annotations
 
+import contextlib
+
 import dataclasses
 import math
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 from delibctl import __version__, seeding
@@ -38,7 +41,7 @@ from delibctl.experiments.analysis import (
     reachability_ceiling,
     summarise,
 )
-from delibctl.experiments.batch import Batch
+from delibctl.experiments.batch import Batch, run_batch
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
 PROCESSES = ("binary", "qualitative", "quantitative")
@@ -127,12 +130,18 @@ def find_group(store: Any, name: str) -> Group | None:
 
 
 def latest(store: Any) -> str | None:
-    """The most recently started group, or study that is no group's member; None if neither."""
+    """The most recently started group, or study that is no group's member; None if neither.
+
+    A robustness variant (``<study>~<variant>``, experiments/robustness.py) belongs to its study
+    and is never the latest in its own right.
+    """
+    from delibctl.experiments.robustness import is_variant
+
     groups = [(info.id, Group.from_dict(info.name, info.config)) for info in store.studies_of_format(GROUP_FORMAT)]
     members = {m for _, g in groups for m, _ in g.members}
-    candidates = [(gid, g.name) for gid, g in groups]
+    candidates = [(gid, g.name) for gid, g in groups if not is_variant(g.name)]
     candidates += [(sid, name) for sid, name in store.studies_with_suffix(":exp1")
-                   if name.removesuffix(":exp1") not in members]
+                   if name.removesuffix(":exp1") not in members and not is_variant(name.removesuffix(":exp1"))]
     if not candidates:
         return None
     sid, name = max(candidates)
@@ -164,8 +173,21 @@ def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, A
     }
 
 
-def study_summary(store: Any, study: str) -> dict[str, Any]:
-    """Everything the report shows, computed from the store: of one study, or of a group."""
+def study_summary(store: Any, study: str, robustness: bool = True) -> dict[str, Any]:
+    """Everything the report shows, computed from the store: of one study, or of a group.
+
+    ``robustness``: also the table of the study's variants recorded in the store
+    (experiments/robustness.py), under the key ``robustness`` (None when there are none).
+    """
+    summary = _summary(store, study)
+    if robustness:
+        from delibctl.experiments import robustness as rb
+
+        summary["robustness"] = rb.table(store, study, _summary, summary)
+    return summary
+
+
+def _summary(store: Any, study: str) -> dict[str, Any]:
     group = find_group(store, study)
     if group is None:
         cfg, rms, rows = _study_rows(store, study, 0)
@@ -319,3 +341,47 @@ def _short(below: bool, p: float) -> str:
 def _mean_diff(x: list[float], y: list[float]) -> float:
     return (sum(x) - sum(y)) / len(x) if x else math.nan
 
+
+
+def run_study(
+    store: Any,
+    study: str,
+    cfg: Config,
+    executor: Any,
+    group: "Group | None" = None,
+    *,
+    resume: bool = False,
+    progress: Callable[[int], Any] | None = None,
+) -> int:
+    """Run (or finish) the study ``study``, or every replicate of its group; the physics steps run.
+
+    ``group``: the stored group when resuming one. A new group (``experiment.replicates`` > 1)
+    is recorded before any of its members runs. ``progress(total)`` makes a context manager
+    with ``advance(intercepted)`` (the CLI's progress bar).
+    """
+    # What to run: the one study, or every replicate of a group (recorded before any of them).
+    if cfg.experiment.replicates == 1:
+        members = [(study, cfg)]
+    else:
+        if group is None:
+            group = Group.plan(study, cfg)
+            for member, _ in group.members:
+                if store.find_study(exp1_name(member)) is not None:
+                    raise ValueError(f"study {member!r} exists: choose another --name for this group")
+            store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
+        members = [(member, group.member_config(member_seed)) for member, member_seed in group.members]
+    plans = [(member_cfg, batches(member, member_cfg)) for member, member_cfg in members]
+    total = sum(p.trials for _, plan in plans for b in plan for p in b.plans)
+    steps = 0
+    with (progress(total) if progress is not None else contextlib.nullcontext()) as bar:
+        for member_cfg, plan in plans:
+            for batch in plan:
+                again = resume and store.find_study(batch.name) is not None
+                out = run_batch(store, batch, executor, resume=again,
+                                on_trial=(lambda r: bar.advance(r.intercepted)) if bar is not None else (lambda r: None),
+                                block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
+                                early_checkpoints=member_cfg.experiment.early_checkpoints)
+                steps += out.physics_steps
+    if group is not None:
+        store.set_study_status(study, "completed")
+    return steps

@@ -376,19 +376,32 @@ def _markdown(summary: dict[str, Any]) -> str:
         ((b["study"],) if group else ()) + (b["process"], f"{b['budget_ms']:g}", str(b["trials_done"]),
                                             f"{b['rms']:.4f}", f"{b['floor']:.4f}", str(b["samples"]))
         for b in summary["experiment1"]])
+    c = summary["config"]
     lines += ["", "## Why these numbers differ from the paper's", "",
-              "- Interceptions are lower than the paper's 70% for every selector because in this world many "
-              "kicks cannot be reached at all: the reachability ceiling row is the share some admissible goalie "
-              "motion could have touched, and fast direct shots outrun a 2 m/s goalie.",
-              "- The impending-collision features look 0.5 s ahead, not one cycle: with one cycle the class "
-              "only flags collisions that spoil the current 200 ms prediction, the coordinator picks binary "
-              "up to a collision that changes the interception plan, and it lost to always-quantitative "
-              "(see docs/decisions.md, where the measurements are).",
-              "- The coordinator's tolerance is 0.02 m: looser tolerances admitted cheap arms whose 200 ms "
-              "error is small but whose plans are worse.",
-              "- The oracle is the virtual best on the paper's evaluation measure (least 200 ms prediction error), "
-              "not on interceptions: a cheap arm exact for one cycle can plan worse. `perfect` is perfect "
-              "prediction with our planner, not a ceiling either: the reachability ceiling is the only one.", ""]
+              "- Interceptions are lower than the paper's 70% for every selector: in this world some kicks "
+              "cannot be reached at all (the reachability ceiling row), and the predictors' knowledge is "
+              "approximate (each collision is predicted from the nearest stored element's outcome, as in the "
+              "paper's Figure 7), so even the most accurate process misses what perfect prediction catches.",
+              f"- Predictions are scored on the mean error over the next {c['evaluation']['horizon_s']:g} s "
+              f"(`evaluation.measure = \"{c['evaluation']['measure']}\"`), the stretch the interception plan is "
+              "made from, not only at the 200 ms cycle's end: at the cycle's end most arms predict the same "
+              "straight leg, and profiles learnt on it cannot tell a good plan from a bad one.",
+              f"- The impending-collision features look {c['perception']['lookahead']:g} s ahead and the coordinator "
+              f"takes the cheapest arm within {c['learning']['tolerance']:g} m of the best: both chosen on the tuning "
+              f"seeds {', '.join(map(str, c.get('tuning', {}).get('seeds', [])))}, never on the seeds reported here "
+              "(docs/decisions.md has the table).",
+              "- The oracle is the virtual best on the evaluation measure (least error in hindsight, on the measure "
+              "the coordinator optimises), not on interceptions. `perfect` is perfect prediction with our planner, "
+              "not a ceiling either: the reachability ceiling is the only one.", ""]
+    robust = summary.get("robustness")
+    if robust:
+        lines += ["## Robustness: which claims hold under other choices", "",
+                  "Each column changes one setting and re-runs the study (`delibctl robustness`), with the same "
+                  "study seed, so its replicates play the same scenes; its claims are tested the same way. "
+                  "Columns with fewer runs than this study have less power: a \"not significant\" there is weaker "
+                  "evidence.", ""]
+        lines += _md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
+        lines += [""]
     lines += ["## Figures", ""]
     for fname, caption in FIGURES.items():
         lines.append(f"![{caption}]({fname})")

@@ -1,0 +1,96 @@
+"""``delibctl robustness``: re-run a study under each variant and say which claims still hold."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from delibctl.cli.common import Progress, fail, print_json, user_errors
+from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.store_access import open_store
+
+
+def robustness(
+    ctx: typer.Context,
+    study: Optional[str] = typer.Option(None, "--study", help="Study or group of replicates (default: the most recent)."),
+    variant: Optional[list[str]] = typer.Option(None, "--variant", help="Variant to run (repeatable; default: all of them)."),
+    runs: Optional[int] = typer.Option(None, "--runs", help="Evaluation runs per replicate of each variant (default: the study's)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
+) -> None:
+    """Run the study again under each variant (time model, evaluation measure, tolerance x0.5 and
+    x2, lookahead x0.5 and x2), as studies named STUDY~VARIANT with the same seeds, and print
+    which claims hold under each. Variants already recorded are not run again; an interrupted
+    one is finished. `delibctl report` shows the table too."""
+    from delibctl.experiments import robustness as rb
+
+    keys = [v.key for v in rb.VARIANTS]
+    for key in variant or ():
+        if key not in keys:
+            fail(f"--variant: unknown variant {key!r} (choose from {', '.join(keys)})")
+    if runs is not None and not 1 <= runs <= 1_000_000:
+        fail(f"--runs: must be in 1..1000000, got {runs}")
+    _check_workers(workers)
+    with user_errors():
+        from delibctl.experiments import study as st
+        from delibctl.experiments.batch import Batch
+        from delibctl.experiments.executor import make_executor
+
+        with open_store(ctx, write=True) as store:
+            if study is None:
+                study = st.latest(store)
+                if study is None:
+                    raise ValueError("no study in this store: run `delibctl reproduce` first")
+            group = st.find_group(store, study)
+            if group is not None:
+                cfg = group.cfg
+            elif store.find_study(st.exp1_name(study)) is not None:
+                stored = store.get_study(st.exp1_name(study))
+                cfg = Batch.from_dict(stored.name, stored.config).cfg
+            else:
+                raise ValueError(f"no study named {study!r} in this store")
+            chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
+            with make_executor(workers) as executor:
+                for v in chosen:
+                    name = rb.variant_name(study, v)
+                    vgroup = st.find_group(store, name)
+                    single = store.find_study(st.exp1_name(name)) is not None
+                    if vgroup is not None and store.get_study(name).status == "completed":
+                        continue
+                    if vgroup is None and single and _completed(store, name):
+                        continue
+                    vcfg = vgroup.cfg if vgroup is not None else rb.variant_config(cfg, v, runs)
+                    if single and vgroup is None:
+                        vcfg = Batch.from_dict(st.exp1_name(name), store.get_study(st.exp1_name(name)).config).cfg
+                    st.run_study(store, name, vcfg, executor, vgroup, resume=vgroup is not None or single,
+                                 progress=lambda total, name=name: Progress(total, name, quiet=as_json))
+            summary = st.study_summary(store, study)
+    table = summary["robustness"]
+    if as_json:
+        print_json(table)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"robustness of {study}'s claims")
+    for col in ("claim", *table["columns"]):
+        t.add_column(col, overflow="fold")
+    for row in table["rows"]:
+        t.add_row(row["claim"], *row["verdicts"])
+    Console(width=200).print(t)
+
+
+def _completed(store, name: str) -> bool:  # type: ignore[no-untyped-def]
+    """Whether every batch of the single study ``name`` finished."""
+    from delibctl.experiments import study as st
+
+    info = store.find_study(st.exp1_name(name))
+    return info is not None and info.status == "completed" and all(
+        (s := store.find_study(st.exp2_name(name, sel))) is not None and s.status == "completed"
+        for sel in st.Batch.from_dict(info.name, info.config).cfg.experiment.selectors
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(robustness)

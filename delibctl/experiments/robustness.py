@@ -1,0 +1,102 @@
+"""Robustness: which of the paper's claims hold when a choice the result may depend on changes.
+
+A *variant* of a study changes one setting: the time model (budget vs used), the evaluation
+measure, the selection tolerance (x0.5, x2) or the collision lookahead (x0.5, x2). Each variant
+is run as its own study (or group of replicates) named ``<study>~<variant>``, with the same
+study seed, so its replicates play the same scenes as the study's; its claims are tested the
+same way. The table says, per claim, the verdict under the study and under every variant
+recorded in the store. Pure except :func:`table`, which reads summaries through the store.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from delibctl.config import Config
+
+# The selectors the claims compare (the oracle is a reference no claim reads).
+CLAIM_SELECTORS = ("coordinated", "binary", "quantitative", "random", "qualitative", "perfect")
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    key: str  # the name suffix: <study>~<key>
+    label: str
+    change: Callable[[Config], Config]
+
+
+def _scaled(section: str, name: str, factor: float) -> Callable[[Config], Config]:
+    def change(cfg: Config) -> Config:
+        return cfg.replace(section, **{name: getattr(getattr(cfg, section), name) * factor})
+
+    return change
+
+
+def _set(section: str, name: str, value: Any) -> Callable[[Config], Config]:
+    return lambda cfg: cfg.replace(section, **{name: value})
+
+
+VARIANTS: tuple[Variant, ...] = (
+    Variant("time_model=used", "time model: used", _set("processes", "time_model", "used")),
+    Variant("measure=cycle", "measure: cycle end", _set("evaluation", "measure", "cycle")),
+    Variant("tolerance*0.5", "tolerance x0.5", _scaled("learning", "tolerance", 0.5)),
+    Variant("tolerance*2", "tolerance x2", _scaled("learning", "tolerance", 2.0)),
+    Variant("lookahead*0.5", "lookahead x0.5", _scaled("perception", "lookahead", 0.5)),
+    Variant("lookahead*2", "lookahead x2", _scaled("perception", "lookahead", 2.0)),
+)
+
+
+def variant_name(study: str, variant: Variant) -> str:
+    return f"{study}~{variant.key}"
+
+
+def is_variant(study: str) -> bool:
+    """Whether ``study`` is named as some study's variant."""
+    return any(study.endswith(f"~{v.key}") for v in VARIANTS)
+
+
+def variant_config(cfg: Config, variant: Variant, runs: int | None = None) -> Config:
+    """The study's config with the variant's change, only the claims' selectors, ``runs`` if given."""
+    changed = variant.change(cfg)
+    experiment: dict[str, Any] = {"selectors": [s for s in changed.experiment.selectors if s in CLAIM_SELECTORS]}
+    if runs is not None:
+        experiment["runs"] = runs
+    return changed.replace("experiment", **experiment)
+
+
+def verdicts(claims: list[dict[str, Any]]) -> dict[str, str]:
+    return {c["claim"]: c.get("verdict", "-") for c in claims}
+
+
+def robustness_table(base: dict[str, Any], variants: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """{"columns": [labels], "rows": [{"claim", "verdicts": [one per column]}]}: the study first.
+
+    ``base`` and each of ``variants`` (label -> summary) are study summaries.
+    """
+    columns = [_label("this study", base), *(_label(label, v) for label, v in variants.items())]
+    per = [verdicts(base["claims"]), *(verdicts(v["claims"]) for v in variants.values())]
+    rows = [{"claim": claim, "verdicts": [p.get(claim, "-") for p in per]} for claim in per[0]]
+    return {"columns": columns, "rows": rows}
+
+
+def _label(label: str, summary: dict[str, Any]) -> str:
+    runs = summary["experiment2"].get("coordinated", {}).get("runs")
+    return label if runs is None else f"{label} ({runs} runs)"
+
+
+def table(store: Any, study: str, summarise: Callable[[Any, str], dict[str, Any]], base: dict[str, Any]) -> dict[str, Any] | None:
+    """The robustness table of ``study`` from the variants recorded in the store (None: none are)."""
+    from delibctl.experiments import study as st
+
+    found: dict[str, dict[str, Any]] = {}
+    for v in VARIANTS:
+        name = variant_name(study, v)
+        group = st.find_group(store, name)
+        if group is None and store.find_study(st.exp1_name(name)) is None:
+            continue
+        if group is not None and store.get_study(name).status != "completed":
+            continue  # an interrupted variant: `delibctl robustness` finishes it
+        found[v.label] = summarise(store, name)
+    return robustness_table(base, found) if found else None
