@@ -95,11 +95,14 @@ def reproduce(
         print_json({k: summary[k] for k in JSON_KEYS + ("physics_steps", "elapsed_s") if k in summary})
         return
     print_summary(summary)
+    if summary.get("tuning_seeds_used"):
+        typer.echo(f"warning: seed {', '.join(map(str, summary['tuning_seeds_used']))} is a tuning seed (tuning.seeds): "
+                   "these claims are not tested on held-out seeds", err=True)
     typer.echo(f"study {study!r} recorded; `delibctl report --study {study}` writes the figures")
 
 
 # What --json prints of a summary (``replicates`` only for a group).
-JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates")
+JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates", "robustness", "tuning_seeds_used")
 
 
 def print_summary(summary: dict[str, Any]) -> None:

@@ -180,6 +180,10 @@ def study_summary(store: Any, study: str, robustness: bool = True) -> dict[str, 
     (experiments/robustness.py), under the key ``robustness`` (None when there are none).
     """
     summary = _summary(store, study)
+    # Claims are meant for seeds the constants were not chosen on (docs/decisions.md, "tuning").
+    cfg = from_mapping(summary["config"])
+    seeds = [m["seed"] for m in summary["group"]["members"]] if "group" in summary else [cfg.experiment.seed]
+    summary["tuning_seeds_used"] = sorted(set(seeds) & set(cfg.tuning.seeds))
     if robustness:
         from delibctl.experiments import robustness as rb
 

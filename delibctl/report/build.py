@@ -335,6 +335,9 @@ def _markdown(summary: dict[str, Any]) -> str:
         if summary["group"]["missing"]:
             lines += [f"Not run yet (finish with `delibctl reproduce --resume`): "
                       f"{', '.join(summary['group']['missing'])}.", ""]
+    if summary.get("tuning_seeds_used"):
+        lines += [f"**Warning:** seed {', '.join(map(str, summary['tuning_seeds_used']))} is one of the config's tuning "
+                  "seeds, on which its constants were chosen: the claims below are not tested on held-out seeds.", ""]
     lines += ["## Experiment 2 (Figures 11 and 12)", "",
               "Interceptions are the paper's measure (the ball touched the goalie and no goal followed). "
               "Goal-bound interceptions count only the trials whose ball would have entered the goal with no "
