@@ -1,0 +1,69 @@
+"""Robustness: a study re-run under each variant, and the table of which claims hold under each."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.cli.app import app
+from delibctl.config import DEFAULT
+from delibctl.experiments import robustness as rb
+
+runner = CliRunner()
+
+
+def test_each_variant_changes_one_setting_and_keeps_the_seeds():
+    base = DEFAULT.to_dict()
+    for v in rb.VARIANTS:
+        cfg = rb.variant_config(DEFAULT, v, runs=3)
+        changed = {(s, k) for s, section in cfg.to_dict().items() for k, val in section.items() if base[s][k] != val}
+        assert changed - {("experiment", "runs"), ("experiment", "selectors")} != set(), v.key
+        assert len(changed - {("experiment", "runs"), ("experiment", "selectors")}) == 1, (v.key, changed)
+        assert cfg.experiment.seed == DEFAULT.experiment.seed and cfg.experiment.runs == 3
+        assert "oracle" not in cfg.experiment.selectors and "coordinated" in cfg.experiment.selectors
+    scaled = {v.key: rb.variant_config(DEFAULT, v) for v in rb.VARIANTS}
+    assert scaled["tolerance*2"].learning.tolerance == 2 * DEFAULT.learning.tolerance
+    assert scaled["lookahead*0.5"].perception.lookahead == 0.5 * DEFAULT.perception.lookahead
+    assert scaled["time_model=used"].processes.time_model == "used"
+
+
+def test_the_table_puts_the_study_first_and_a_claim_missing_from_a_variant_as_a_dash():
+    def summary(runs, verdicts):
+        return {"experiment2": {"coordinated": {"runs": runs}},
+                "claims": [{"claim": c, "verdict": v} for c, v in verdicts.items()]}
+
+    t = rb.robustness_table(summary(100, {"a": "holds", "b": "fails"}), {"x": summary(25, {"a": "fails"})})
+    assert t["columns"] == ["this study (100 runs)", "x (25 runs)"]
+    assert t["rows"] == [{"claim": "a", "verdicts": ["holds", "fails"]}, {"claim": "b", "verdicts": ["fails", "-"]}]
+
+
+@pytest.fixture(scope="module")
+def db(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("robust") / "r.db")
+    result = runner.invoke(app, ["--db", path, "reproduce", "--quick", "--workers", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    return path
+
+
+def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path):
+    args = ["--db", db, "robustness", "--variant", "tolerance*2", "--runs", "1", "--workers", "1", "--json"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    table = json.loads(first.stdout)
+    assert table["columns"] == ["this study (2 runs)", "tolerance x2 (1 runs)"]
+    assert all(len(r["verdicts"]) == 2 for r in table["rows"]) and len(table["rows"]) >= 7
+    again = runner.invoke(app, args)  # recorded: not run again, same table
+    assert again.exit_code == 0 and json.loads(again.stdout) == table
+    listed = runner.invoke(app, ["--db", db, "runs", "list", "--json"])
+    names = {r["name"] for r in json.loads(listed.stdout)}
+    assert sum(n.startswith("quick-s1~tolerance*2:exp2:coordinated") for n in names) == 1
+    report = runner.invoke(app, ["--db", db, "report", "-o", str(tmp_path / "rep"), "--workers", "1"])
+    assert report.exit_code == 0, report.output
+    assert "## Robustness" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def test_robustness_refuses_an_unknown_variant(db):
+    result = runner.invoke(app, ["--db", db, "robustness", "--variant", "nope"])
+    assert result.exit_code == 2 and result.output.startswith("error: --variant: unknown variant")
