@@ -54,6 +54,10 @@ class WorldConfig:
     guard_offset: float = 0.05  # m, guard position's gap in front of the goal area
     defence_band: float = 1.5  # m in front of the goal area where the goalie meets the ball
     plan_spacing: float = 0.05  # m between candidate meeting points along a predicted path
+    # Where the goalie meets the ball: this share of the contact radius on the goal's side of
+    # the ball's predicted centre, so the ball strikes its front and rebounds away from the goal
+    # rather than glancing off a flank into it (chosen on the tuning seeds, docs/decisions.md).
+    plan_offset: float = 0.5
     # s after the goalie first touches the ball in which a goal still counts as conceded: a
     # touch is an interception only if the ball does not enter the goal within this time.
     confirm_s: float = 0.5
@@ -62,7 +66,9 @@ class WorldConfig:
     time_limit: float = 20.0  # s, safety net; a trial this long is recorded as "timeout"
 
     def validate(self, where: str) -> None:
-        _positive(self, where, exclude={"players"})
+        _positive(self, where, exclude={"players", "plan_offset"})
+        if not (math.isfinite(self.plan_offset) and 0.0 <= self.plan_offset <= 1.0):
+            raise ConfigError(f"{where}.plan_offset: must be in [0, 1], got {self.plan_offset}")
         if not 0 <= self.players <= 1000:
             raise ConfigError(f"{where}.players: must be in 0..1000, got {self.players}")
         if not 0.0 < self.restitution <= 1.0:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from delibctl.config import PerceptionConfig, WorldConfig
 from delibctl.deliberation.path import travel
-from delibctl.world.layout import goal_rect
+from delibctl.world.layout import goal_centre
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation
 
@@ -72,8 +72,7 @@ class Preprocessor:
         self.cfg = perception
         self.world = world
         self.scene = scene
-        x0, _, x1, y1 = goal_rect(world)
-        self.goal_centre = ((x0 + x1) / 2, y1)
+        self.goal_centre = goal_centre(world)
 
     def classify(self, obs: Observation) -> ProblemClass:
         (bx, by), (vx, vy) = obs.ball_position, obs.ball_velocity

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
 from delibctl.deliberation.base import InterceptionPlan
-from delibctl.world.layout import contact_radius, goal_rect, goalie_box, guard_position
+from delibctl.world.layout import contact_radius, goal_centre, goal_rect, goalie_box, guard_position
 
 Vec = tuple[float, float]
 
@@ -49,8 +49,8 @@ class Sequencer:
         x0, x1, y0, y1 = goalie_box(cfg)
         self._x = (x0, x1)
         self._y = (y0, y1)
-        gx0, _, gx1, gy = goal_rect(cfg)
-        self._goal = ((gx0 + gx1) / 2, gy)
+        gx0, _, gx1, _ = goal_rect(cfg)
+        self._goal = goal_centre(cfg)
         self._mouth = (gx0, gx1)
         # Constants of tick(), which runs every control period (see docs/performance.md).
         self._period = cfg.control_period
@@ -73,6 +73,14 @@ class Sequencer:
     def _close(self) -> None:
         if self.plan is not None:
             self.reports.append(PlanReport(self.plan.target, self._adopted_at, self.plan.ball_time, self._reached_at))
+
+    def hold(self, point: Vec) -> None:
+        """Stand at ``point`` from now on (after the touch: the goalie stops where it met the
+        ball, braking for the edges of its box as ever)."""
+        self._close()
+        self._pending = None
+        self.plan = InterceptionPlan(point, math.inf)
+        self._adopted_at, self._reached_at, self._gap = 0.0, None, math.inf
 
     def finish(self) -> None:
         self._close()

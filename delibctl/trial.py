@@ -221,7 +221,20 @@ def run_trial(
     touched = world.outcome == "intercepted"
     path_end = world.ball_state()[0]
     if touched:  # an interception only if no goal follows within confirm_s of the touch
-        world.confirm(int(round(w.confirm_s / w.dt)), advance)
+        seq.hold(world.observe().robot_position)
+        if record_trajectory:
+            def run(n: int) -> int:
+                start = world.steps
+                while world.steps < start + n and not world.done:
+                    p, b, v = robot.position, world.ball.position, robot.velocity
+                    world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
+                    advance(min(tick_steps, start + n - world.steps))
+                return world.steps - start
+        else:
+            def run(n: int) -> int:
+                return world.advance_controlled(n, tick_steps, seq.tick, track)
+        world.confirm(int(round(w.confirm_s / w.dt)), run)
+        seq.plan = None  # the hold is no plan of the deliberative layer's: not reported
     seq.finish()
     # Scene facts, from the robot-free path: the trial's own until the touch, which before any
     # touch is exactly the robot-free one; after a touch, the forecast.

@@ -26,7 +26,7 @@ from delibctl.deliberation.path import time_to, travel
 from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.perception import ProblemClass
 from delibctl.trial import run_trial
-from delibctl.world.layout import Scenario, contact_radius, goal_rect, goalie_box
+from delibctl.world.layout import Scenario, contact_radius, goal_centre, goal_rect, goalie_box
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
 
@@ -259,22 +259,28 @@ def test_path_to_goal_is_found_and_timed(processes):
                 assert d.modelled_ms / 1000 + late > ts
 
 
+def plan_interception_at(samples, obs, w, delay):
+    """The planner with the goalie meeting the ball's centre itself (``plan_offset`` 0): the
+    geometry of touch and timing, apart from where on its body the goalie takes the ball."""
+    return plan_interception(samples, obs, dataclasses.replace(w, plan_offset=0.0), delay)
+
+
 def test_plans_wherever_the_path_comes_within_touch_of_the_goalie_box():
     """Not only goal-bound paths: any path passing within the contact radius of the box."""
     obs = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (0.0, 0.0))
     x_lo, x_hi, y_lo, y_hi = goalie_box(W)
     # A path through the box that never reaches the goal still gets a plan, at its first point.
-    plan = plan_interception([(1.0, 2.0, 1.0), (1.1, 2.3, 1.0)], obs, W, 0.0)
+    plan = plan_interception_at([(1.0, 2.0, 1.0), (1.1, 2.3, 1.0)], obs, W, 0.0)
     assert plan is not None and plan.target == (2.0, 1.0) and plan.ball_time == 1.0 and not plan.rush
     # A path outside the box but within touch of its edge: the goalie stands on the edge.
-    plan = plan_interception([(1.0, x_lo - 0.09, 1.0)], obs, W, 0.0)
+    plan = plan_interception_at([(1.0, x_lo - 0.09, 1.0)], obs, W, 0.0)
     assert plan is not None and plan.target == (x_lo, 1.0)
-    plan = plan_interception([(1.0, 2.0, y_hi + CONTACT - 0.01)], obs, W, 0.0)
+    plan = plan_interception_at([(1.0, 2.0, y_hi + CONTACT - 0.01)], obs, W, 0.0)
     assert plan is not None and plan.target == (2.0, y_hi)
     # Out of touch from anywhere in the box: no plan.
-    assert plan_interception([(1.0, 2.0, y_hi + CONTACT + 0.01)], obs, W, 0.0) is None
-    assert plan_interception([(1.0, x_hi + CONTACT + 0.01, 1.0)], obs, W, 0.0) is None
-    assert plan_interception([], obs, W, 0.0) is None
+    assert plan_interception_at([(1.0, 2.0, y_hi + CONTACT + 0.01)], obs, W, 0.0) is None
+    assert plan_interception_at([(1.0, x_hi + CONTACT + 0.01, 1.0)], obs, W, 0.0) is None
+    assert plan_interception_at([], obs, W, 0.0) is None
     # The contact radius counts: a point the goalie's centre cannot reach in time but whose
     # touch it can.
     vmax, amax = W.robot_max_speed, W.robot_max_acceleration
@@ -283,23 +289,23 @@ def test_plans_wherever_the_path_comes_within_touch_of_the_goalie_box():
     assert reach_time_from_rest(0.30 - CONTACT, vmax, amax) <= 0.5
     far = (0.5, 2.0 + 0.45, 0.45)
     assert reach_time_from_rest(0.45 - CONTACT, vmax, amax) > 0.5
-    plan = plan_interception([near], obs, W, 0.0)
+    plan = plan_interception_at([near], obs, W, 0.0)
     assert plan is not None and not plan.rush and plan.target == (2.3, 0.45) and plan.ball_time == 0.5
-    plan = plan_interception([far], obs, W, 0.0)
+    plan = plan_interception_at([far], obs, W, 0.0)
     assert plan is not None and plan.rush
     # The first point in time wins, not the nearest.
-    plan = plan_interception([near, (0.6, 2.0, 0.45)], obs, W, 0.0)
+    plan = plan_interception_at([near, (0.6, 2.0, 0.45)], obs, W, 0.0)
     assert plan is not None and plan.target == (2.3, 0.45)
     # Too late everywhere: the point it misses by the least time, to be rushed at.
-    late = plan_interception([(0.01, 0.5, 1.0), (0.02, 0.5, 0.9)], obs, W, 0.0)
+    late = plan_interception_at([(0.01, 0.5, 1.0), (0.02, 0.5, 0.9)], obs, W, 0.0)
     assert late is not None and late.rush
     assert late.target == (0.5, 0.9) and late.ball_time == pytest.approx(0.02)
     # (the least late, not the last: here the ball runs away from the goalie)
-    late = plan_interception([(0.01, 2.3, 0.45), (0.02, 3.5, 0.45)], obs, W, 0.0)
+    late = plan_interception_at([(0.01, 2.3, 0.45), (0.02, 3.5, 0.45)], obs, W, 0.0)
     assert late is not None and late.rush and late.target == (2.3, 0.45)
     # The thinking delay counts against the goalie too.
-    assert not plan_interception([near], obs, W, 0.0).rush
-    assert plan_interception([near], obs, W, 0.2).rush
+    assert not plan_interception_at([near], obs, W, 0.0).rush
+    assert plan_interception_at([near], obs, W, 0.2).rush
 
 
 def test_plans_account_for_the_goalies_current_velocity():
@@ -308,17 +314,34 @@ def test_plans_account_for_the_goalies_current_velocity():
     vmax, amax = W.robot_max_speed, W.robot_max_acceleration
     assert reach_time_from_rest(need, vmax, amax) < 1.0
     at_rest = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (0.0, 0.0))
-    assert not plan_interception([point], at_rest, W, 0.0).rush
+    assert not plan_interception_at([point], at_rest, W, 0.0).rush
     # Running the other way at full speed it must stop first: too late.
     away = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (-2.0, 0.0))
     assert reach_time(need, -2.0, 0.0, vmax, amax) > 1.0
-    assert plan_interception([point], away, W, 0.0).rush
+    assert plan_interception_at([point], away, W, 0.0).rush
     # Already running towards it: in time for a point it could not reach from rest.
     sooner = (0.7, 3.0, 0.45)
     assert reach_time_from_rest(need, vmax, amax) > 0.7
     towards = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (2.0, 0.0))
-    assert not plan_interception([sooner], towards, W, 0.0).rush
-    assert plan_interception([sooner], at_rest, W, 0.0).rush
+    assert not plan_interception_at([sooner], towards, W, 0.0).rush
+    assert plan_interception_at([sooner], at_rest, W, 0.0).rush
+
+
+def test_the_goalie_meets_the_ball_on_the_goal_side_of_its_centre():
+    """plan_offset: the target is that share of the contact radius from the ball's predicted
+    centre towards the goal's centre, so the ball strikes the goalie's front; the touch that
+    leaves still counts for timing."""
+    obs = Observation(0.0, (2.0, 3.0), (0.0, -1.0), (2.0, 0.45), (0.0, 0.0))
+    gx, gy = goal_centre(W)
+    point = (1.0, 2.6, 1.2)
+    plan = plan_interception([point], obs, W, 0.0)
+    ux, uy = gx - point[1], gy - point[2]
+    norm = math.hypot(ux, uy)
+    want = (point[1] + ux / norm * W.plan_offset * CONTACT, point[2] + uy / norm * W.plan_offset * CONTACT)
+    assert W.plan_offset > 0 and plan is not None and plan.target == pytest.approx(want)
+    assert math.dist(plan.target, point[1:]) == pytest.approx(W.plan_offset * CONTACT)
+    assert plan_interception_at([point], obs, W, 0.0).target == point[1:]
+
 
 
 def test_an_inconclusive_chain_makes_no_plan(processes):

@@ -16,7 +16,7 @@ from typing import Protocol
 
 from delibctl.config import ProcessConfig, WorldConfig
 from delibctl.deliberation.path import Chain, predict_chain
-from delibctl.world.layout import contact_radius, goalie_box
+from delibctl.world.layout import contact_radius, goal_centre, goalie_box
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation
 
@@ -201,8 +201,9 @@ def plan_interception(
     """Where to meet the ball along its predicted path (section IV.A's interception plan).
 
     ``samples`` are (t, x, y) points of the predicted path, ``t`` seconds after ``obs``, inside
-    :func:`meeting_box`. The goalie stands at the point clamped into its box and touches the
-    ball once within the contact radius of it, so it needs to cover the distance less what the
+    :func:`meeting_box`. The goalie stands ``world.plan_offset`` of the contact radius from the
+    point towards the goal's centre (so the ball strikes its front), clamped into its box, and
+    touches the ball once within the contact radius of it, so it needs to cover the distance less what the
     contact radius leaves. The target is the first point it can reach, from its current
     position and velocity, once the plan takes effect (after ``delay`` s) before the ball;
     failing that, the point it misses by the least time, to be rushed at without braking.
@@ -213,10 +214,19 @@ def plan_interception(
     vx, vy = obs.robot_velocity
     vmax, amax = w.robot_max_speed, w.robot_max_acceleration
     contact = contact_radius(w)
+    cx, cy = goal_centre(w)
+    offset = w.plan_offset * contact
     best: tuple[float, float, float, float] | None = None  # (lateness, t, x, y)
     for t, x, y in samples:
-        gx = x_lo if x < x_lo else (x_hi if x > x_hi else x)
-        gy = y_lo if y < y_lo else (y_hi if y > y_hi else y)
+        # Stand on the goal's side of the ball's centre, so it strikes the goalie's front.
+        ux, uy = cx - x, cy - y
+        norm = math.hypot(ux, uy)
+        if norm > 1e-9:
+            gx, gy = x + ux / norm * offset, y + uy / norm * offset
+        else:
+            gx, gy = x, y
+        gx = x_lo if gx < x_lo else (x_hi if gx > x_hi else gx)
+        gy = y_lo if gy < y_lo else (y_hi if gy > y_hi else gy)
         slack = contact - math.hypot(x - gx, y - gy)
         if slack < 0.0:
             continue  # out of touch from anywhere the goalie may stand

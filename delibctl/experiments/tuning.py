@@ -34,6 +34,7 @@ DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
     "learning.tolerance": (0.0, 0.01, 0.02, 0.05, 0.1),
     "learning.alpha": (0.05, 0.1, 0.3),
     "perception.speed_edges": ((1.0, 3.0), (2.0, 5.0), (3.0, 6.5)),
+    "world.plan_offset": (0.0, 0.25, 0.5, 0.75),
 }
 
 

@@ -44,6 +44,12 @@ def guard_position(cfg: WorldConfig) -> Vec:
     return (cfg.field_width / 2, cfg.goal_depth + cfg.robot_radius + cfg.guard_offset)
 
 
+def goal_centre(cfg: WorldConfig) -> Vec:
+    """The middle of the goal area's front edge (the goal mouth)."""
+    x0, _, x1, y1 = goal_rect(cfg)
+    return ((x0 + x1) / 2, y1)
+
+
 def contact_radius(w: WorldConfig) -> float:
     """Centre distance at which the goalie touches the ball."""
     return w.robot_radius + w.ball_radius

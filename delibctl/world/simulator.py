@@ -321,22 +321,25 @@ class World:
         """Append the ball's position now to ``track`` (what :meth:`advance_controlled` does per tick)."""
         track.append(self.ball.position)
 
-    def confirm(self, steps: int, advance: Callable[[int], int] | None = None) -> str:
-        """After the goalie's first touch: run ``steps`` more steps, the goalie told to stop.
+    def confirm(self, steps: int, run: Callable[[int], int] | None = None) -> str:
+        """After the goalie's first touch: run ``steps`` more steps; returns the final outcome.
 
         A touch is an interception only if the ball does not then enter the goal within the
-        window (a deflection into the goal is a goal conceded); returns the final outcome.
+        window (a deflection into the goal is a goal conceded). ``run(n)`` steps the world up to
+        ``n`` steps under the caller's control (the sequencing layer holding the goalie where
+        it touched the ball); without it the goalie is simply told to stop.
         """
         if self.outcome != "intercepted":
             return self.outcome or "timeout"
         self.outcome = None
         self._ended.clear()
         self.end_on_touch = False
-        self.drive((0.0, 0.0))
+        if run is None:
+            self.drive((0.0, 0.0))
+            run = self.advance
         end = self.steps + steps
-        step = advance or self.advance
         while self.outcome is None and self.steps < end:
-            step(end - self.steps)
+            run(end - self.steps)
         if self.outcome != "goal":
             self.outcome = "intercepted"  # the ball stopped, or the window passed: it was stopped
         return self.outcome
