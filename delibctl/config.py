@@ -57,7 +57,7 @@ class WorldConfig:
     # Where the goalie meets the ball: this share of the contact radius on the goal's side of
     # the ball's predicted centre, so the ball strikes its front and rebounds away from the goal
     # rather than glancing off a flank into it (chosen on the tuning seeds, docs/decisions.md).
-    plan_offset: float = 0.5
+    plan_offset: float = 0.75
     # s after the goalie first touches the ball in which a goal still counts as conceded: a
     # touch is an interception only if the ball does not enter the goal within this time.
     confirm_s: float = 0.5
@@ -98,7 +98,7 @@ class PerceptionConfig:
     """Bin edges of the five features of Figure 9 (72 problem classes)."""
 
     distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
-    speed_edges: tuple[float, float] = (1.0, 3.0)  # m/s: slow < 1 <= medium < 3 <= fast (tuned)
+    speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (tuned)
     # s of travel checked for an impending collision: chosen on the tuning seeds
     # (docs/decisions.md, "tuning"); longer than a cycle, so the class flags the collisions
     # that change the interception plan.

@@ -53,7 +53,6 @@ class Sequencer:
         self._goal = goal_centre(cfg)
         self._mouth = (gx0, gx1)
         # Constants of tick(), which runs every control period (see docs/performance.md).
-        self._period = cfg.control_period
         self._reach = cfg.robot_radius / 2
         self._contact = contact_radius(cfg)
         self._two_a = 2 * cfg.robot_max_acceleration
@@ -146,8 +145,8 @@ class Sequencer:
         if d < 1e-4:
             return (0.0, 0.0)
         two_a = self._two_a
-        if plan is not None and plan.rush:
-            speed = self._vmax  # the ball gets there first: no braking for the target
+        if plan is not None and plan.rush and self._reached_at is None:
+            speed = self._vmax  # the ball gets there first: no braking for the target until there
         else:
             speed = BRAKE_MARGIN * math.sqrt(two_a * d)
             if speed > self._vmax:

@@ -159,9 +159,10 @@ def run_trial(
     advance = (lambda n: world.advance_recording(n, rows)) if record_trajectory else world.advance
 
     def actual(t: float) -> Vec:
-        if t >= world.t - 1e-9:  # now (the trial's end, or the tick not recorded yet)
+        i = int(round(t / tick))
+        if t >= world.t - 1e-9 or i >= len(track):  # now (the trial's end, or this tick's yet to come)
             return world.ball_state()[0]
-        return track[int(round(t / tick))]
+        return track[i]
 
     cycles: list[CycleRecord] = []
     samples: list[Sample] = []
@@ -236,12 +237,11 @@ def run_trial(
         world.confirm(int(round(w.confirm_s / w.dt)), run)
         seq.plan = None  # the hold is no plan of the deliberative layer's: not reported
     seq.finish()
-    # Scene facts, from the robot-free path: the trial's own until the touch, which before any
-    # touch is exactly the robot-free one; after a touch, the forecast.
-    if touched:
+    # Scene facts, from the robot-free path: the forecast after a touch (or where the selector
+    # has it anyway); without a touch the trial's own path, which then is the robot-free one.
+    # A touched trial's ceiling is computed too, not assumed: db check holds the bound to it.
+    if touched or truth is not None:
         truth = truth if truth is not None else forecast(w, scenario)
-        goal_bound, reachable = truth.outcome == "goal", True
-    elif truth is not None:
         goal_bound, reachable = truth.outcome == "goal", ceiling.reachable(truth.positions, truth.tick, w)
     else:
         goal_bound = world.outcome == "goal"

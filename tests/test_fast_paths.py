@@ -181,7 +181,7 @@ def reference_tick(seq: Sequencer, t, position, ball, velocity=None):
     a, vmax = seq.cfg.robot_max_acceleration, seq.cfg.robot_max_speed
     if d < 1e-4:
         return (0.0, 0.0)
-    rush = seq.plan is not None and seq.plan.rush
+    rush = seq.plan is not None and seq.plan.rush and d >= seq._reach  # no rushing once there
     speed = vmax if rush else min(vmax, BRAKE_MARGIN * math.sqrt(2 * a * d))
     vx, vy = cap(dx / d * speed, px, seq._x, a), cap(dy / d * speed, py, seq._y, a)
     if velocity is not None:

@@ -82,13 +82,13 @@ def test_distance_bins_at_1_and_2_metres(distance, expected):
     assert pc.distance == expected
 
 
-@pytest.mark.parametrize("speed, expected", [(0.0, 0), (0.99, 0), (1.0, 1), (2.99, 1), (3.0, 2), (8.0, 2)])
+@pytest.mark.parametrize("speed, expected", [(0.0, 0), (1.99, 0), (2.0, 1), (4.99, 1), (5.0, 2), (8.0, 2)])
 def test_speed_bins(speed, expected):
-    """slow < 1 m/s <= medium < 3 m/s <= fast (the edges chosen on the tuning seeds)."""
+    """slow < 2 m/s <= medium < 5 m/s <= fast (the edges chosen on the tuning seeds)."""
     lo, hi = PERC.speed_edges
     pre = preprocessor()
     pc = pre.classify(obs((2.0, 2.5), (speed, 0.0)))
-    assert (lo, hi) == (1.0, 3.0)
+    assert (lo, hi) == (2.0, 5.0)
     assert pc.speed == expected
 
 

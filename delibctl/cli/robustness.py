@@ -54,12 +54,10 @@ def robustness(
             with make_executor(workers) as executor:
                 for v in chosen:
                     name = rb.variant_name(study, v)
+                    if rb.completed(store, name):
+                        continue
                     vgroup = st.find_group(store, name)
                     single = store.find_study(st.exp1_name(name)) is not None
-                    if vgroup is not None and store.get_study(name).status == "completed":
-                        continue
-                    if vgroup is None and single and _completed(store, name):
-                        continue
                     vcfg = vgroup.cfg if vgroup is not None else rb.variant_config(cfg, v, runs)
                     if single and vgroup is None:
                         vcfg = Batch.from_dict(st.exp1_name(name), store.get_study(st.exp1_name(name)).config).cfg
@@ -79,17 +77,6 @@ def robustness(
     for row in table["rows"]:
         t.add_row(row["claim"], *row["verdicts"])
     Console(width=200).print(t)
-
-
-def _completed(store, name: str) -> bool:  # type: ignore[no-untyped-def]
-    """Whether every batch of the single study ``name`` finished."""
-    from delibctl.experiments import study as st
-
-    info = store.find_study(st.exp1_name(name))
-    return info is not None and info.status == "completed" and all(
-        (s := store.find_study(st.exp2_name(name, sel))) is not None and s.status == "completed"
-        for sel in st.Batch.from_dict(info.name, info.config).cfg.experiment.selectors
-    )
 
 
 def register(app: typer.Typer) -> None:

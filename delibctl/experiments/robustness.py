@@ -93,10 +93,21 @@ def table(store: Any, study: str, summarise: Callable[[Any, str], dict[str, Any]
     found: dict[str, dict[str, Any]] = {}
     for v in VARIANTS:
         name = variant_name(study, v)
-        group = st.find_group(store, name)
-        if group is None and store.find_study(st.exp1_name(name)) is None:
-            continue
-        if group is not None and store.get_study(name).status != "completed":
-            continue  # an interrupted variant: `delibctl robustness` finishes it
-        found[v.label] = summarise(store, name)
+        if completed(store, name):  # an interrupted variant is left out: `delibctl robustness` finishes it
+            found[v.label] = summarise(store, name)
     return robustness_table(base, found) if found else None
+
+
+def completed(store: Any, name: str) -> bool:
+    """Whether the study or group ``name`` is recorded and finished (every batch of it)."""
+    from delibctl.experiments import study as st
+    from delibctl.experiments.batch import Batch
+
+    if st.find_group(store, name) is not None:
+        return bool(store.get_study(name).status == "completed")
+    info = store.find_study(st.exp1_name(name))
+    if info is None or info.status != "completed":
+        return False
+    selectors = Batch.from_dict(info.name, info.config).cfg.experiment.selectors
+    return all((s := store.find_study(st.exp2_name(name, sel))) is not None and s.status == "completed"
+               for sel in selectors)
