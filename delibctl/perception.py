@@ -1,8 +1,8 @@
 """The preprocessor: percepts -> the five problem features of Figure 9 -> one of 72 classes.
 
 Impending collisions are swept-circle ray casts along the ball's velocity over the distance it
-rolls in ``lookahead`` seconds (0.5 s by default: far enough to flag a collision before it
-changes where the goalie must be, see docs/decisions.md).
+rolls in ``lookahead`` seconds (1.0 s by default, chosen on the tuning seeds: far enough to
+flag a collision before it changes where the goalie must be, see docs/decisions.md).
 """
 
 from __future__ import annotations

@@ -60,6 +60,9 @@ class Sample:
 
 @dataclass(frozen=True, slots=True)
 class CycleRecord:
+    """One cycle of the acting arm. ``predicted`` and ``actual`` are the ball at the cycle's end
+    (or the trial's, if sooner); ``error`` is the evaluation measure's (over its whole window)."""
+
     cycle: int
     t: float
     problem_class: int
@@ -84,7 +87,7 @@ class TrialResult:
     outcome: str
     duration_s: float
     steps: int  # physics steps of the trial itself
-    extra_steps: int  # physics steps of the robot-free forecast (oracle, perfect), else 0
+    extra_steps: int  # physics steps of the robot-free forecast (oracle, perfect, touched trials), else 0
     modelled_ms: float  # total modelled reasoning time of the arms that acted
     cycles: tuple[CycleRecord, ...]
     samples: tuple[Sample, ...]
@@ -222,7 +225,7 @@ def run_trial(
     touched = world.outcome == "intercepted"
     path_end = world.ball_state()[0]
     if touched:  # an interception only if no goal follows within confirm_s of the touch
-        seq.hold(world.observe().robot_position)
+        seq.hold((robot.position.x, robot.position.y))
         if record_trajectory:
             def run(n: int) -> int:
                 start = world.steps

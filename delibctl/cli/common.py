@@ -183,7 +183,7 @@ class Progress:
 
             self._bar = RichProgress(
                 TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                TextColumn("success {task.fields[success]}"), TimeRemainingColumn(), transient=False,
+                TextColumn("intercepted {task.fields[success]}"), TimeRemainingColumn(), transient=False,
             )
             self._bar.__enter__()
             self._task = self._bar.add_task(self.label, total=self.total, success="-")
@@ -196,7 +196,7 @@ class Progress:
         if self._bar is not None:
             self._bar.update(self._task, advance=1, success=share)
         elif not self.quiet and (self.done % self._every == 0 or self.done == self.total):
-            typer.echo(f"{self.label}: {self.done}/{self.total} trials, success {share}", err=True)
+            typer.echo(f"{self.label}: {self.done}/{self.total} trials, intercepted {share}", err=True)
 
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:

@@ -51,7 +51,7 @@ def train(
     trials: int = typer.Option(180, "--trials", help="Trials per process (paper: 180)."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(1, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
-    alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default 0.1)."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default: the config's learning.alpha)."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>-s<seed>)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name): only its missing trials run."),
     config: Optional[Path] = _CONFIG,
@@ -99,7 +99,7 @@ def evaluate(
     seed: int = typer.Option(1, "--seed", help="Study seed."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Budget in ms for a fixed-process selector (default: its largest)."),
     rule: str = typer.Option("tolerance", "--rule", help="Coordinator rule: tolerance (cheapest within --tolerance of the best; experiment 2), best, deadline or quality."),
-    tolerance: Optional[float] = typer.Option(None, "--tolerance", help="m of expected error an arm may be behind the best and still count as best (default 0.02)."),
+    tolerance: Optional[float] = typer.Option(None, "--tolerance", help="m of expected error an arm may be behind the best and still count as best (default: the config's learning.tolerance)."),
     deadline_ms: Optional[float] = typer.Option(None, "--deadline-ms", help="For --rule deadline: the best arm whose budget is at most this."),
     quality: Optional[float] = typer.Option(None, "--quality", help="For --rule quality: the fastest arm whose expected error is at most this many metres."),
     learn: bool = typer.Option(False, "--learn", help="Also learn into the profile set (default: profiles are only read)."),
@@ -199,7 +199,7 @@ def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: 
     from rich.table import Table
 
     table = Table(title=f"{batch.kind} batch {batch.name}")
-    for col in ("run", "selector", "trials", "intercepted", "goals", "success %", "reasoning ms / 100 trials"):
+    for col in ("run", "selector", "trials", "intercepted", "goals", "interceptions %", "reasoning ms / 100 trials"):
         table.add_column(col)
     for run in summary["runs"]:
         n = max(run["trials"], 1)

@@ -200,8 +200,8 @@ def plan_interception(
 ) -> InterceptionPlan | None:
     """Where to meet the ball along its predicted path (section IV.A's interception plan).
 
-    ``samples`` are (t, x, y) points of the predicted path, ``t`` seconds after ``obs``, inside
-    :func:`meeting_box`. The goalie stands ``world.plan_offset`` of the contact radius from the
+    ``samples`` are (t, x, y) points of the predicted path, ``t`` seconds after ``obs`` (those
+    outside :func:`meeting_box` are skipped: no goalie in its box can touch the ball there). The goalie stands ``world.plan_offset`` of the contact radius from the
     point towards the goal's centre (so the ball strikes its front), clamped into its box, and
     touches the ball once within the contact radius of it, so it needs to cover the distance less what the
     contact radius leaves. The target is the first point it can reach, from its current

@@ -21,10 +21,10 @@ from typing import Any
 from delibctl.config import Config
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import SelectionRule
+from delibctl.deliberation import PROCESS_NAMES
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute
 
-PROCESSES = ("binary", "qualitative", "quantitative")
 
 # The constants chosen by measuring, and the values tried (docs/decisions.md, "tuning").
 DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
@@ -79,7 +79,7 @@ def tune(
                 tk = (_training_key(c), seed)
                 if tk not in trained:
                     profiles = ProfileTable()
-                    for process in PROCESSES:
+                    for process in PROCESS_NAMES:
                         plan = RunPlan("train", process, seed, TRAIN_STREAM, train_trials)
                         for _ in execute(plan, c, profiles, range(train_trials), executor):
                             on_trial()

@@ -368,7 +368,8 @@ def _markdown(summary: dict[str, Any]) -> str:
               "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
               "put down to the robot's physical limits (here: the failures out of reach).", "",
               "## Experiment 1 (Figure 10)", "",
-              "After every block of training trials, the profile snapshot Q(C, d, t) is scored against the "
+              "After 1, 3 and 10 training trials (`experiment.early_checkpoints`) and then every block of "
+              "training trials, the profile snapshot Q(C, d, t) is scored against the "
               "errors of held-out validation trials of the same process (every budget scored, never learnt "
               "from): RMS of (Q - e) over those samples. The floor is the RMS of the same errors about "
               "their class means, which no per-class estimate can beat; errors are in metres (the paper's "
@@ -381,18 +382,21 @@ def _markdown(summary: dict[str, Any]) -> str:
         for b in summary["experiment1"]])
     c = summary["config"]
     lines += ["", "## Why these numbers differ from the paper's", "",
-              "- Interceptions are lower than the paper's 70% for every selector: in this world some kicks "
-              "cannot be reached at all (the reachability ceiling row), and the predictors' knowledge is "
-              "approximate (each collision is predicted from the nearest stored element's outcome, as in the "
-              "paper's Figure 7), so even the most accurate process misses what perfect prediction catches.",
-              f"- Predictions are scored on the mean error over the next {c['evaluation']['horizon_s']:g} s "
-              f"(`evaluation.measure = \"{c['evaluation']['measure']}\"`), the stretch the interception plan is "
-              "made from, not only at the 200 ms cycle's end: at the cycle's end most arms predict the same "
-              "straight leg, and profiles learnt on it cannot tell a good plan from a bad one.",
+              "- Some kicks cannot be reached at all (the reachability ceiling row), and the predictors' "
+              "knowledge is approximate (each collision is predicted from the nearest stored element's outcome, "
+              "as in the paper's Figure 7), so even the most accurate process misses what perfect prediction "
+              "catches.",
+              (f"- Predictions are scored on the mean error over the next {c['evaluation']['horizon_s']:g} s "
+               "(`evaluation.measure = \"horizon\"`), the stretch the interception plan is made from, not only "
+               "at the 200 ms cycle's end: at the cycle's end most arms predict the same straight leg, and "
+               "profiles learnt on it cannot tell a good plan from a bad one."
+               if c["evaluation"]["measure"] == "horizon" else
+               "- Predictions are scored at the 200 ms cycle's end (`evaluation.measure = \"cycle\"`), the "
+               "paper's literal measure."),
               f"- The impending-collision features look {c['perception']['lookahead']:g} s ahead and the coordinator "
-              f"takes the cheapest arm within {c['learning']['tolerance']:g} m of the best: both chosen on the tuning "
-              f"seeds {', '.join(map(str, c.get('tuning', {}).get('seeds', [])))}, never on the seeds reported here "
-              "(docs/decisions.md has the table).",
+              f"takes the cheapest arm within {c['learning']['tolerance']:g} m of the best. The defaults of both "
+              f"were chosen on the tuning seeds {', '.join(map(str, c.get('tuning', {}).get('seeds', [])))} "
+              "(docs/decisions.md has the table); a config or option that changes them says so itself.",
               "- The oracle is the virtual best on the evaluation measure (least error in hindsight, on the measure "
               "the coordinator optimises), not on interceptions. `perfect` is perfect prediction with our planner, "
               "not a ceiling either: the reachability ceiling is the only one.", ""]
