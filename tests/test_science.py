@@ -174,10 +174,22 @@ def test_the_quantitative_process_is_less_accurate_with_fewer_elements():
     assert paper > 0.02  # approximate knowledge: not the exact reflection law
 
 
-def test_a_touch_followed_by_a_goal_is_not_an_interception(processes):
-    """A ball that deflects off the goalie into the goal within confirm_s is a goal conceded."""
-    for r in batch("binary", processes, 60):
-        if r.touched and r.outcome == "goal":
-            assert not r.intercepted
-        if r.intercepted:
-            assert r.touched
+def test_a_touch_followed_by_a_goal_is_not_an_interception(results):
+    """A ball that deflects off the goalie into the goal within confirm_s is a goal conceded;
+    one that does not is an interception, whatever happens after the window."""
+    w = DEFAULT.world
+    window = int(round(w.confirm_s / w.dt))
+    deflected = 0
+    for rs in results.values():
+        for r in rs:
+            touches = [e.step for e in r.events if e.kind == "robot"]
+            goals = [e.step for e in r.events if e.kind == "goal"]
+            assert r.touched == bool(touches)
+            if not touches:
+                continue
+            if goals:  # the trial ends at the goal: it can only come within the window
+                assert goals[0] - touches[0] <= window and r.outcome == "goal"
+                deflected += 1
+            else:
+                assert r.outcome == "intercepted"
+    assert deflected >= 1  # the rule was exercised on real trials of the fixed batch
