@@ -67,3 +67,32 @@ def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path):
 def test_robustness_refuses_an_unknown_variant(db):
     result = runner.invoke(app, ["--db", db, "robustness", "--variant", "nope"])
     assert result.exit_code == 2 and result.output.startswith("error: --variant: unknown variant")
+
+
+def test_a_batch_from_before_issue_10_is_read_but_not_resumed(tmp_path):
+    """Its trials came from another trial loop: continuing it would mix two sciences."""
+    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.study import batches, quick
+
+    cfg = quick(DEFAULT)
+    batch = batches("old", cfg)[0]
+    data = batch.to_dict()
+    del data["config"]["evaluation"]  # what a batch stored before issue 10 looks like
+    old = Batch.from_dict("old:exp1", data)
+    assert old.legacy and not Batch.from_dict("new:exp1", batch.to_dict()).legacy
+    db = str(tmp_path / "o.db")
+    assert runner.invoke(app, ["--db", db, "reproduce", "--quick", "--name", "old", "--workers", "1"]).exit_code == 0
+    import sqlite3
+
+    con = sqlite3.connect(db)
+    (text,) = con.execute("select config_json from studies where name = 'old:exp1'").fetchone()
+    stored = json.loads(text)
+    del stored["config"]["evaluation"]
+    con.execute("update studies set config_json = ?, status = 'interrupted' where name = 'old:exp1'", (json.dumps(stored),))
+    con.commit()
+    con.close()
+    result = runner.invoke(app, ["--db", db, "reproduce", "--name", "old", "--resume", "--workers", "1"])
+    assert result.exit_code != 0 and "before its science changed" in result.output
+    report = runner.invoke(app, ["--db", db, "report", "--study", "old", "-o", str(tmp_path / "rep"), "--workers", "1"])
+    assert report.exit_code == 0, report.output
+    assert "from before its science changed" in (tmp_path / "rep" / "report.md").read_text()

@@ -102,7 +102,7 @@ def reproduce(
 
 
 # What --json prints of a summary (``replicates`` only for a group).
-JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates", "robustness", "tuning_seeds_used")
+JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates", "robustness", "tuning_seeds_used", "legacy")
 
 
 def print_summary(summary: dict[str, Any]) -> None:

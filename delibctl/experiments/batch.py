@@ -50,6 +50,9 @@ class Batch:
     plans: tuple[RunPlan, ...]
     profile_set: str | None
     learn: bool  # whether the batch writes to the profile set
+    # Recorded by a delibctl from before issue 10's science (its config has no evaluation
+    # section): its trials came from another trial loop, so it can be read but not resumed.
+    legacy: bool = False
 
     def run_name(self, i: int) -> str:
         return self.name if len(self.plans) == 1 else f"{self.name}/{i + 1:02d}-{self.plans[i].selector}"
@@ -77,10 +80,11 @@ class Batch:
             for p in data["plans"]
         )
         config = data["config"]
+        legacy = "evaluation" not in config
         experiment = config.get("experiment", {})
         if "early_checkpoints" not in experiment:  # a batch from before early checkpoints took none
             config = {**config, "experiment": {**experiment, "early_checkpoints": []}}
-        return Batch(name, data["kind"], from_mapping(config), plans, data["profile_set"], data["learn"])
+        return Batch(name, data["kind"], from_mapping(config), plans, data["profile_set"], data["learn"], legacy)
 
 
 def _rule_dict(rule: SelectionRule) -> dict[str, Any]:
@@ -137,7 +141,12 @@ def run_batch(
     cfg = batch.cfg
     digest = store.save_knowledge(acquire(cfg.world, cfg.processes, cfg.knowledge))
     if resume:
-        store.get_study(batch.name)  # an unknown name is a clear error
+        stored = store.get_study(batch.name)  # an unknown name is a clear error
+        if batch.legacy or Batch.from_dict(batch.name, stored.config).legacy:
+            raise ValueError(
+                f"{batch.name}: recorded by a delibctl from before its science changed (issue 10); "
+                "its trials cannot be continued by this version: start a new batch"
+            )
     else:
         store.create_study(
             name=batch.name, config={**batch.to_dict(), "knowledge_digest": digest}, seed=cfg.experiment.seed

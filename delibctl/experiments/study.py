@@ -184,6 +184,9 @@ def study_summary(store: Any, study: str, robustness: bool = True) -> dict[str, 
     cfg = from_mapping(summary["config"])
     seeds = [m["seed"] for m in summary["group"]["members"]] if "group" in summary else [cfg.experiment.seed]
     summary["tuning_seeds_used"] = sorted(set(seeds) & set(cfg.tuning.seeds))
+    names = [m["study"] for m in summary["group"]["members"]] if "group" in summary else [study]
+    infos = [store.find_study(exp1_name(n)) for n in names]
+    summary["legacy"] = any(Batch.from_dict(i.name, i.config).legacy for i in infos if i is not None)
     if robustness:
         from delibctl.experiments import robustness as rb
 

@@ -335,6 +335,10 @@ def _markdown(summary: dict[str, Any]) -> str:
         if summary["group"]["missing"]:
             lines += [f"Not run yet (finish with `delibctl reproduce --resume`): "
                       f"{', '.join(summary['group']['missing'])}.", ""]
+    if summary.get("legacy"):
+        lines += ["**Warning:** this study was recorded by a delibctl from before its science changed (issue 10: "
+                  "exact-law knowledge, the cycle-end measure, no confirmation window, no ceiling); its config is "
+                  "shown with today's defaults for the settings it did not have.", ""]
     if summary.get("tuning_seeds_used"):
         lines += [f"**Warning:** seed {', '.join(map(str, summary['tuning_seeds_used']))} is one of the config's tuning "
                   "seeds, on which its constants were chosen: the claims below are not tested on held-out seeds.", ""]
