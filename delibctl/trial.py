@@ -159,7 +159,19 @@ def run_trial(
     assert robot is not None
     rows: list[tuple[float, ...]] = []
     track: list[Vec] = []  # the ball's position at every control tick: track[i] at i * tick
-    advance = (lambda n: world.advance_recording(n, rows)) if record_trajectory else world.advance
+
+    def run(n: int) -> int:
+        """Up to ``n`` steps under the sequencing layer, recording the ball at every tick."""
+        if not record_trajectory:
+            # The tick loop inside the world: only space.step runs between control ticks.
+            return world.advance_controlled(n, tick_steps, seq.tick, track)
+        start = world.steps
+        while world.steps < start + n and not world.done:  # the same loop, every step recorded
+            world.mark(track)
+            p, b, v = robot.position, world.ball.position, robot.velocity
+            world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
+            world.advance_recording(min(tick_steps, start + n - world.steps), rows)
+        return world.steps - start
 
     def actual(t: float) -> Vec:
         i = int(round(t / tick))
@@ -202,16 +214,7 @@ def run_trial(
         modelled_total += acting.modelled_ms
         pending.append((k, obs, cls, choice, acting, scored))
 
-        if record_trajectory:
-            end = world.steps + cycle_steps
-            while world.steps < end and not world.done:
-                world.mark(track)
-                p, b, v = robot.position, world.ball.position, robot.velocity
-                world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
-                advance(min(tick_steps, end - world.steps))
-        else:
-            # The same tick loop inside the world: only space.step runs between control ticks.
-            world.advance_controlled(cycle_steps, tick_steps, seq.tick, track)
+        run(cycle_steps)
         if not world.done:
             now = world.t
             while pending and pending[0][1].t + wait <= now + 1e-9:
@@ -226,17 +229,6 @@ def run_trial(
     path_end = world.ball_state()[0]
     if touched:  # an interception only if no goal follows within confirm_s of the touch
         seq.hold((robot.position.x, robot.position.y))
-        if record_trajectory:
-            def run(n: int) -> int:
-                start = world.steps
-                while world.steps < start + n and not world.done:
-                    p, b, v = robot.position, world.ball.position, robot.velocity
-                    world.drive(seq.tick(world.t, (p.x, p.y), (b.x, b.y), (v.x, v.y)))
-                    advance(min(tick_steps, start + n - world.steps))
-                return world.steps - start
-        else:
-            def run(n: int) -> int:
-                return world.advance_controlled(n, tick_steps, seq.tick, track)
         world.confirm(int(round(w.confirm_s / w.dt)), run)
         seq.plan = None  # the hold is no plan of the deliberative layer's: not reported
     seq.finish()
