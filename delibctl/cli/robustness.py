@@ -37,6 +37,8 @@ def robustness(
         from delibctl.experiments.batch import Batch
         from delibctl.experiments.executor import make_executor
 
+        with open_store(ctx, write=False):  # a missing store is an error, not a new empty one
+            pass
         with open_store(ctx, write=True) as store:
             if study is None:
                 study = st.latest(store)
