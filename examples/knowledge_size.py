@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 from pathlib import Path
 
-import numpy as np
 
 from delibctl.config import DEFAULT
-from delibctl.deliberation.knowledge import acquire, as_arrays
+from delibctl.deliberation.knowledge import acquire, mean_relative_error
 from delibctl.deliberation.qualitative import QualitativeProcess
 from delibctl.deliberation.quantitative import QuantitativeProcess
 
@@ -34,16 +32,12 @@ def errors() -> dict[str, list[float]]:
     kb = acquire(w, big, know)
     held = acquire(w, dataclasses.replace(procs, quantitative_elements=HELD_OUT, qualitative_elements=1),
                    dataclasses.replace(know, seed=HELD_OUT_SEED))
-    v, n, r = as_arrays(held.cases)
     out: dict[str, list[float]] = {"quantitative": [], "qualitative": []}
     for size in SIZES:
         sized = dataclasses.replace(kb, qualitative_elements=size, quantitative_elements=size)
         cfg = dataclasses.replace(procs, quantitative_elements=size, qualitative_elements=size)
         for name, cls in (("quantitative", QuantitativeProcess), ("qualitative", QualitativeProcess)):
-            proc = cls(w, cfg, sized)
-            e = [math.dist(proc.respond(tuple(vi), tuple(ni), "wall"), tuple(ri)) / float(np.linalg.norm(ri))
-                 for vi, ni, ri in zip(v, n, r)]
-            out[name].append(float(np.mean(e)))
+            out[name].append(mean_relative_error(cls(w, cfg, sized).respond, held.cases))
     return out
 
 

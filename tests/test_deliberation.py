@@ -21,7 +21,7 @@ from delibctl.deliberation.base import (
     reach_time,
     reach_time_from_rest,
 )
-from delibctl.deliberation.knowledge import Knowledge, acquire
+from delibctl.deliberation.knowledge import Knowledge, acquire, mean_relative_error
 from delibctl.deliberation.path import time_to, travel
 from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.perception import ProblemClass
@@ -491,11 +491,8 @@ def test_quantitative_collision_response_error_falls_with_more_elements(knowledg
     for n in (30, 100, 300):
         proc = QuantitativeProcess(W, P, dataclasses.replace(knowledge, quantitative_elements=n))
         assert proc.elements == n
-        relative[n] = float(np.mean([
-            math.dist(proc.respond(c.velocity, c.normal, c.kind), c.result) / math.hypot(*c.result)
-            for c in held_out
-        ]))
-    assert relative[300] < 0.25, relative
+        relative[n] = mean_relative_error(proc.respond, held_out)
+    assert 0.02 < relative[300] < 0.25, relative  # approximate knowledge, not the exact reflection law
     assert relative[300] < 0.8 * relative[100] and relative[100] < 0.8 * relative[30], relative
     # An element it has stored is answered with that element's own outcome.
     proc = QuantitativeProcess(W, P, knowledge)

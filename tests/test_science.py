@@ -6,23 +6,19 @@ are what the claim says (an order), not a fit to today's counts.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 
 import numpy as np
 import pytest
 
-from delibctl import evaluation, seeding
+from delibctl import evaluation
 from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.deliberation import build_processes
-from delibctl.deliberation.knowledge import acquire, as_arrays
-from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.experiments.runs import RunPlan, make_selector
 from delibctl.trial import run_trial
 from delibctl.world import ceiling
 from delibctl.world.forecast import forecast
-from delibctl.world.layout import Scenario, draw_scenario, guard_position
+from delibctl.world.layout import Scenario, guard_position
 
 BATCH = 150  # trials of the fixed batch (seed 2024, evaluation stream 1)
 
@@ -152,26 +148,6 @@ def test_a_straight_shot_at_the_goalie_is_intercepted(processes, process):
     sel = make_selector(plan, DEFAULT, processes, ProfileTable())
     r = run_trial(DEFAULT, 1, sel, processes, scenario=shot)
     assert r.outcome == "intercepted" and r.touched and r.goal_bound and r.reachable
-
-
-def _velocity_errors(n_elements: int) -> float:
-    """Mean relative velocity error through held-out observed collisions."""
-    cfg = DEFAULT
-    procs = dataclasses.replace(cfg.processes, quantitative_elements=n_elements, qualitative_elements=min(100, n_elements))
-    kb = acquire(cfg.world, procs, cfg.knowledge)
-    proc = QuantitativeProcess(cfg.world, procs, kb)
-    held = acquire(cfg.world, dataclasses.replace(cfg.processes, quantitative_elements=200),
-                   dataclasses.replace(cfg.knowledge, seed=777))
-    v, n, r = as_arrays(held.cases)
-    errors = [math.dist(proc.respond(tuple(vi), tuple(ni), "wall"), tuple(ri)) / np.linalg.norm(ri)
-              for vi, ni, ri in zip(v, n, r)]
-    return float(np.mean(errors))
-
-
-def test_the_quantitative_process_is_less_accurate_with_fewer_elements():
-    few, paper, many = _velocity_errors(30), _velocity_errors(300), _velocity_errors(1000)
-    assert few > paper > many
-    assert paper > 0.02  # approximate knowledge: not the exact reflection law
 
 
 def test_a_touch_followed_by_a_goal_is_not_an_interception(results):

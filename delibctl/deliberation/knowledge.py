@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,6 +111,13 @@ def acquire(world: WorldConfig, processes: ProcessConfig, knowledge: KnowledgeCo
     return Knowledge(
         tuple(cases[:need]), processes.qualitative_elements, processes.quantitative_elements, knowledge.seed
     )
+
+
+def mean_relative_error(respond: Callable[[Vec, Vec, str], Vec], cases: Iterable[Case]) -> float:
+    """How far ``respond`` is from what really happened at observed collisions, on average, as a
+    share of the real outgoing speed (the knowledge-size figure of docs/decisions.md)."""
+    errors = [math.dist(respond(c.velocity, c.normal, c.kind), c.result) / math.hypot(*c.result) for c in cases]
+    return float(np.mean(errors))
 
 
 def as_arrays(cases: tuple[Case, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

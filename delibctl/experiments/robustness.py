@@ -88,7 +88,6 @@ def _label(label: str, summary: dict[str, Any]) -> str:
 
 def table(store: Any, study: str, summarise: Callable[[Any, str], dict[str, Any]], base: dict[str, Any]) -> dict[str, Any] | None:
     """The robustness table of ``study`` from the variants recorded in the store (None: none are)."""
-    from delibctl.experiments import study as st
 
     found: dict[str, dict[str, Any]] = {}
     for v in VARIANTS:
