@@ -38,7 +38,7 @@ def test_tuning_trains_once_per_config_and_scores_every_value_on_every_seed():
     grid = {"learning.tolerance": (0.02, 0.1), "perception.lookahead": (0.5,)}
     count = []
     out = tuning.tune(cfg, grid, (9001, 9002), SerialExecutor(), train_trials=2, runs=1, trials=2,
-                      on_trial=lambda: count.append(1))
+                      on_trial=count.append)
     assert [(r.key, r.value, r.seed) for r in out] == [
         ("learning.tolerance", 0.02, 9001), ("learning.tolerance", 0.02, 9002),
         ("learning.tolerance", 0.1, 9001), ("learning.tolerance", 0.1, 9002),
@@ -49,6 +49,7 @@ def test_tuning_trains_once_per_config_and_scores_every_value_on_every_seed():
     # changes the classes, so it trains again: 3 trainings x 2 seeds x 3 processes x 2 trials,
     # plus 3 values x 2 seeds x 2 evaluation trials.
     assert len(count) == 3 * 2 * 3 * 2 + 3 * 2 * 2 - 2 * 3 * 2
+    assert len(count) == tuning.trials_needed(cfg, grid, (9001, 9002), train_trials=2, runs=1, trials=2)
 
 
 def test_the_default_config_names_tuning_seeds_apart_from_the_study_seed():

@@ -71,11 +71,10 @@ def tune(
             for v in values:
                 tuning.with_setting(cfg, key, v)  # a bad value is a one-line error before any work
         seeds = cfg.tuning.seeds
-        per_seed = 3 * train_trials + runs * trials
-        total = sum(len(v) for v in grid.values()) * len(seeds) * per_seed
+        total = tuning.trials_needed(cfg, grid, seeds, train_trials=train_trials, runs=runs, trials=trials)
         with make_executor(workers) as executor, Progress(total, "tune", quiet=as_json) as progress:
             rows = tuning.tune(cfg, grid, seeds, executor, train_trials=train_trials, runs=runs, trials=trials,
-                               on_trial=lambda: progress.advance(False))
+                               on_trial=progress.advance)
         table = tuning.summary(rows)
         chosen = tuning.choose(rows)
     current = {k: getattr(getattr(cfg, k.split(".")[0]), k.split(".")[1]) for k in grid}

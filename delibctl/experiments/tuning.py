@@ -67,9 +67,9 @@ def tune(
     train_trials: int,
     runs: int,
     trials: int,
-    on_trial: Callable[[], None] = lambda: None,
+    on_trial: Callable[[bool], None] = lambda intercepted: None,
 ) -> list[TuneRow]:
-    """One row per (setting, value, tuning seed)."""
+    """One row per (setting, value, tuning seed); ``on_trial(intercepted)`` after every trial."""
     trained: dict[tuple[Config, int], ProfileTable] = {}
     rows: list[TuneRow] = []
     for key, values in grid.items():
@@ -81,8 +81,8 @@ def tune(
                     profiles = ProfileTable()
                     for process in PROCESS_NAMES:
                         plan = RunPlan("train", process, seed, TRAIN_STREAM, train_trials)
-                        for _ in execute(plan, c, profiles, range(train_trials), executor):
-                            on_trial()
+                        for _, result in execute(plan, c, profiles, range(train_trials), executor):
+                            on_trial(result.intercepted)
                     trained[tk] = profiles
                 rule = SelectionRule("tolerance", c.learning.tolerance)
                 hits = total = 0
@@ -93,9 +93,17 @@ def tune(
                         hits += result.intercepted
                         ms += result.modelled_ms
                         total += 1
-                        on_trial()
+                        on_trial(result.intercepted)
                 rows.append(TuneRow(key, value, seed, 100.0 * hits / total, 100.0 * ms / total, total))
     return rows
+
+
+def trials_needed(cfg: Config, grid: Mapping[str, Sequence[Any]], seeds: Sequence[int], *,
+                  train_trials: int, runs: int, trials: int) -> int:
+    """How many trials :func:`tune` runs (trainings shared between values are counted once)."""
+    values = [with_setting(cfg, key, v) for key, vs in grid.items() for v in vs]
+    trainings = len({_training_key(c) for c in values})
+    return len(seeds) * (trainings * len(PROCESS_NAMES) * train_trials + len(values) * runs * trials)
 
 
 def choose(rows: Sequence[TuneRow]) -> dict[str, Any]:
