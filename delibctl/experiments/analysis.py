@@ -96,7 +96,8 @@ def one_sided_paired_test(
     ('greater' or 'less') than 0; nan with fewer than 2 pairs.
 
     ``ratio`` and ``margin`` put the claim's threshold into the test: "c at most half of q" is
-    a - 0.5*b < 0, "within 5 points" is a - b + 5 > 0. Differences all equal (no spread: the
+    a - 0.5*b < 0; "perfect within 5 points of the ceiling", a "not worse" claim, is refuted
+    when perfect - ceiling + 5 < 0 is significant (``margin=-5``, alternative 'less'). Differences all equal (no spread: the
     t statistic is undefined) are taken at face value: p = 0 if they lie strictly on the
     alternative's side, else 1.
     """
