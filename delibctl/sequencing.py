@@ -78,8 +78,7 @@ class Sequencer:
         ball, braking for the edges of its box as ever)."""
         self._close()
         self._pending = None
-        self.plan = InterceptionPlan(point, math.inf)
-        self._adopted_at, self._reached_at, self._gap = 0.0, None, math.inf
+        self.plan = InterceptionPlan(point, math.inf)  # never spent: its moment never passes
 
     def finish(self) -> None:
         self._close()
@@ -152,11 +151,15 @@ class Sequencer:
             if speed > self._vmax:
                 speed = self._vmax
         vx, vy = dx / d * speed, dy / d * speed
-        # Never command more speed towards an edge than can be shed before reaching it.
-        right = BRAKE_MARGIN * math.sqrt(two_a * (x1 - px if x1 - px > 0.0 else 0.0))
-        left = -BRAKE_MARGIN * math.sqrt(two_a * (px - x0 if px - x0 > 0.0 else 0.0))
-        up = BRAKE_MARGIN * math.sqrt(two_a * (y1 - py if y1 - py > 0.0 else 0.0))
-        down = -BRAKE_MARGIN * math.sqrt(two_a * (py - y0 if py - y0 > 0.0 else 0.0))
+        # Never command more speed towards an edge than can be shed before reaching it. Only
+        # the edges the command or the goalie's own motion head for are worked out (the others
+        # can never bind: a cap of +-inf); this runs every control tick.
+        ux, uy = velocity if velocity is not None else (0.0, 0.0)
+        inf = math.inf
+        right = BRAKE_MARGIN * math.sqrt(two_a * (x1 - px if x1 - px > 0.0 else 0.0)) if vx > 0 or ux > 0 else inf
+        left = -BRAKE_MARGIN * math.sqrt(two_a * (px - x0 if px - x0 > 0.0 else 0.0)) if vx < 0 or ux < 0 else -inf
+        up = BRAKE_MARGIN * math.sqrt(two_a * (y1 - py if y1 - py > 0.0 else 0.0)) if vy > 0 or uy > 0 else inf
+        down = -BRAKE_MARGIN * math.sqrt(two_a * (py - y0 if py - y0 > 0.0 else 0.0)) if vy < 0 or uy < 0 else -inf
         if vx > right:
             vx = right
         elif vx < left:
@@ -168,7 +171,6 @@ class Sequencer:
         if velocity is not None:
             # The goalie itself moving faster towards an edge than it could shed: that axis
             # takes the whole acceleration, the other keeps its current speed.
-            ux, uy = velocity
             brake_x = ux > right or ux < left
             brake_y = uy > up or uy < down
             if brake_y and not brake_x:
