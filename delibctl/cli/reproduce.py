@@ -50,7 +50,6 @@ def reproduce(
     _check_workers(workers)
     with user_errors():
         from delibctl.experiments import study as st
-        from delibctl.experiments.batch import Batch
         from delibctl.experiments.executor import make_executor
 
         cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
@@ -72,11 +71,7 @@ def reproduce(
         if resume and group is None and not single:
             raise ValueError(f"no study named {study!r} to resume")
         if resume:  # the stored plan decides; a --replicates that contradicts it is a mistake
-            if group is not None:
-                cfg = group.cfg
-            else:
-                stored = store.get_study(st.exp1_name(study))
-                cfg = Batch.from_dict(stored.name, stored.config).cfg
+            cfg = st.stored_config(store, study) or cfg
             if replicates is not None and replicates != cfg.experiment.replicates:
                 raise ValueError(f"--replicates: study {study!r} was started with {cfg.experiment.replicates}, not {replicates}")
         executor = make_executor(workers)

@@ -34,7 +34,6 @@ def robustness(
     _check_workers(workers)
     with user_errors():
         from delibctl.experiments import study as st
-        from delibctl.experiments.batch import Batch
         from delibctl.experiments.executor import make_executor
 
         with open_store(ctx, write=False):  # a missing store is an error, not a new empty one
@@ -44,13 +43,8 @@ def robustness(
                 study = st.latest(store)
                 if study is None:
                     raise ValueError("no study in this store: run `delibctl reproduce` first")
-            group = st.find_group(store, study)
-            if group is not None:
-                cfg = group.cfg
-            elif store.find_study(st.exp1_name(study)) is not None:
-                stored = store.get_study(st.exp1_name(study))
-                cfg = Batch.from_dict(stored.name, stored.config).cfg
-            else:
+            cfg = st.stored_config(store, study)
+            if cfg is None:
                 raise ValueError(f"no study named {study!r} in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
             with make_executor(workers) as executor:
@@ -58,12 +52,9 @@ def robustness(
                     name = rb.variant_name(study, v)
                     if rb.completed(store, name):
                         continue
-                    vgroup = st.find_group(store, name)
-                    single = store.find_study(st.exp1_name(name)) is not None
-                    vcfg = vgroup.cfg if vgroup is not None else rb.variant_config(cfg, v, runs)
-                    if single and vgroup is None:
-                        vcfg = Batch.from_dict(st.exp1_name(name), store.get_study(st.exp1_name(name)).config).cfg
-                    st.run_study(store, name, vcfg, executor, vgroup, resume=vgroup is not None or single,
+                    started = st.stored_config(store, name)  # an interrupted variant: finish it as started
+                    st.run_study(store, name, started or rb.variant_config(cfg, v, runs), executor,
+                                 st.find_group(store, name), resume=started is not None,
                                  progress=lambda total, name=name: Progress(total, name, quiet=as_json))
             summary = st.study_summary(store, study)
     table = summary["robustness"]

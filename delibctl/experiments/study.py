@@ -25,6 +25,7 @@ from typing import Any
 from delibctl import __version__, seeding
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.selectors import SelectionRule
+from delibctl.deliberation import PROCESS_NAMES
 from delibctl.experiments.analysis import (
     HOLDS,
     NOT_TESTED,
@@ -44,7 +45,6 @@ from delibctl.experiments.analysis import (
 from delibctl.experiments.batch import Batch, run_batch
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
-PROCESSES = ("binary", "qualitative", "quantitative")
 QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
 # The selectors the paper compares (the oracle and perfect are this project's references).
 PAPER_SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random")
@@ -73,10 +73,10 @@ def exp2_name(study: str, selector: str) -> str:
 
 def batches(study: str, cfg: Config) -> list[Batch]:
     e = cfg.experiment
-    train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESSES)
+    train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESS_NAMES)
     out = [Batch(exp1_name(study), "train", cfg, train, study, True)]
     # Held-out trials of each process, every budget scored, never learnt from (Figure 10).
-    held = tuple(RunPlan("train", p, e.seed, VALIDATION_STREAM, e.validation_trials) for p in PROCESSES)
+    held = tuple(RunPlan("train", p, e.seed, VALIDATION_STREAM, e.validation_trials) for p in PROCESS_NAMES)
     out.append(Batch(validation_name(study), "validate", cfg, held, None, False))
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     for selector in e.selectors:
@@ -115,6 +115,15 @@ class Group:
         if data.get("format") != GROUP_FORMAT:
             raise ValueError(f"{name}: not a group of replicate studies")
         return Group(name, from_mapping(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
+
+
+def stored_config(store: Any, study: str) -> Config | None:
+    """The config the study (or group of replicates) ``study`` was started with; None if none is stored."""
+    group = find_group(store, study)
+    if group is not None:
+        return group.cfg
+    info = store.find_study(exp1_name(study))
+    return None if info is None else Batch.from_dict(info.name, info.config).cfg
 
 
 def replicate_name(group: str, k: int) -> str:
