@@ -8,7 +8,7 @@ import typer
 
 from delibctl import __version__
 from delibctl.cli import db as db_cmd
-from delibctl.cli.common import OneLineErrors
+from delibctl.cli.common import OneLineErrors, click_module
 from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
 from delibctl.cli.experiment_cmds import evaluate, train
@@ -29,6 +29,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help, the same in a terminal, a pipe and a test
     cls=OneLineErrors,
 )
 
@@ -39,16 +40,17 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
+DB_HELP = "Experience store: a SQLite file path or any SQLAlchemy URL (default ./delibctl.db, or $DELIBCTL_DB)."
+
+
 @app.callback()
 def main_callback(
     ctx: typer.Context,
-    db: Optional[str] = typer.Option(
-        None, "--db", envvar="DELIBCTL_DB",
-        help="Experience store: a SQLite file path or any SQLAlchemy URL (default ./delibctl.db).",
-    ),
+    db: Optional[str] = typer.Option(None, "--db", envvar="DELIBCTL_DB", metavar="PATH_OR_URL", help=DB_HELP),
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
 ) -> None:
-    ctx.obj = {"db": db}
+    given = ctx.get_parameter_source("db") == click_module("core").ParameterSource.COMMANDLINE
+    ctx.obj = {"db": db, "db_given": given}
 
 
 app.command(help=simulate.__doc__)(simulate)
@@ -66,6 +68,35 @@ try:  # reproduce and report arrive with the experiments issue
     _register_reproduce(app)
 except ImportError:  # pragma: no cover
     pass
+
+
+def _subcommand_db(ctx: typer.Context, value: Optional[str]) -> None:
+    """``--db`` given after the subcommand: the same store as before it (which wins over
+    $DELIBCTL_DB); two different stores named on one command line are a mistake."""
+    if value is None:
+        return
+    root = ctx.find_root()
+    obj = root.obj if isinstance(root.obj, dict) else {}
+    if obj.get("db_given") and obj.get("db") != value:
+        raise typer.BadParameter(f"two stores named: --db {obj['db']} before the subcommand, --db {value} after it")
+    root.obj = {**obj, "db": value, "db_given": True}
+
+
+def _db_parameter() -> object:
+    """The click parameter of a subcommand's ``--db`` (built by typer, as every other option)."""
+    probe = typer.Typer()
+
+    @probe.command()
+    def _probe(db: Optional[str] = typer.Option(None, "--db", metavar="PATH_OR_URL", help=DB_HELP,
+                                                  callback=_subcommand_db)) -> None:  # pragma: no cover
+        pass
+
+    param = typer.main.get_command(probe).params[0]
+    param.expose_value = False  # the commands read the store from the root context, not an argument
+    return param
+
+
+OneLineErrors.shared_parameters = (_db_parameter,)
 
 
 def main() -> None:

@@ -74,16 +74,39 @@ def user_errors() -> Iterator[None]:
         raise typer.Exit(130) from None
 
 
+def click_module(name: str) -> Any:
+    """``click.<name>`` as typer uses it (typer >= 0.20 carries its own copy of click)."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"typer._click.{name}")
+    except ImportError:  # pragma: no cover
+        return importlib.import_module(f"click.{name}")
+
+
 class OneLineErrors(typer.core.TyperGroup):
     """The root command group: typer's own usage errors (a wrong type, an unknown option or
     command) become one ``error:`` line on stderr with exit code 2, like every other bad input,
-    instead of a boxed panel."""
+    instead of a boxed panel. The root's options listed in ``shared_parameters`` (factories of
+    click parameters) are also accepted after any subcommand: ``delibctl runs list --db x.db``."""
+
+    shared_parameters: tuple[Any, ...] = ()
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        shared = [make() for make in self.shared_parameters]
+        stack = list(self.commands.values())
+        while stack:
+            command = stack.pop()
+            stack.extend(getattr(command, "commands", {}).values())
+            names = {n for p in command.params for n in getattr(p, "opts", ())}
+            command.params.extend(p for p in shared if not names & set(p.opts))
+            for param in command.params:
+                name_metavar(param)
+
 
     def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
-        try:  # typer >= 0.20 carries its own copy of click
-            from typer._click import exceptions as cx
-        except ImportError:  # pragma: no cover
-            from click import exceptions as cx  # type: ignore[no-redef]
+        cx = click_module("exceptions")
 
         if not standalone_mode:
             return super().main(*args, standalone_mode=False, **kwargs)
@@ -101,6 +124,55 @@ class OneLineErrors(typer.core.TyperGroup):
             typer.echo("error: aborted", err=True)
             sys.exit(1)
         sys.exit(code if isinstance(code, int) else 0)
+
+
+class PlainArgument(typer.core.TyperArgument):
+    """An argument shown as ``NAME`` in usage and help, not typer's ``{name}`` and ``<str>``."""
+
+    def display_type(self, ctx: Any) -> str:
+        return ""
+
+    def _usage_display_name(self) -> str:
+        name = self.display_name_raw if self.required else f"[{self.display_name_raw}]"
+        return name + ("..." if self.nargs != 1 else "")
+
+
+# What help shows after an option: the word a user types there (`--trials N`), not typer's
+# `<int>`. By option name first, then by the option's type; an explicit metavar= wins.
+METAVARS = {
+    "--name": "NAME", "--profiles": "NAME", "--study": "NAME", "--resume": "NAME",
+    "--process": "PROCESS", "--selector": "SELECTOR", "--rule": "RULE", "--format": "FORMAT",
+    "--variant": "KEY", "--param": "SECTION.KEY=V1,V2", "--feature": "FEATURE=VALUE", "--class": "CLASS",
+    "--budget": "MS", "--deadline-ms": "MS", "--quality": "METRES", "--tolerance": "METRES", "--alpha": "RATE",
+    "--kind": "KIND", "--status": "STATUS", "--limit": "N",
+}
+TYPE_METAVARS = {"int": "N", "float": "X", "Path": "PATH", "str": "TEXT"}
+JSON_HELP = "Print machine-readable JSON instead of tables."
+
+
+def name_metavar(param: Any) -> None:
+    """Give an option without its own metavar the one METAVARS (or its type) says, an argument
+    its name in capitals, a --json flag without help the common one."""
+    kind = getattr(param, "param_type_name", "")
+    if kind == "argument":
+        if param.metavar is None:
+            param.metavar = param.name.upper()
+        if isinstance(param, typer.core.TyperArgument):
+            param.__class__ = PlainArgument
+        return
+    if kind != "option":
+        return
+    if "--json" in param.opts and not param.help:
+        param.help = JSON_HELP
+    if param.metavar is not None or getattr(param, "is_flag", False):
+        return
+    named = next((METAVARS[o] for o in param.opts if o in METAVARS), None)
+    if named is None:
+        annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+        text = getattr(annotation, "__name__", None) or str(annotation)
+        named = next((v for k, v in TYPE_METAVARS.items() if k in text), None)
+    if named is not None:
+        param.metavar = named
 
 
 def load_config(path: Path | None, **overrides: dict[str, Any]) -> "Config":
