@@ -190,6 +190,52 @@ def load_config(path: Path | None, **overrides: dict[str, Any]) -> "Config":
     return cfgmod.from_mapping(data) if changed else cfg
 
 
+def given(ctx: typer.Context, param: str) -> bool:
+    """Whether the user set ``param`` (on the command line or through its environment variable)."""
+    source = ctx.get_parameter_source(param)
+    core = click_module("core")
+    return source in (core.ParameterSource.COMMANDLINE, core.ParameterSource.ENVIRONMENT)
+
+
+def option_name(param: str) -> str:
+    return "--" + param.replace("_", "-")
+
+
+def refuse_changed(ctx: typer.Context, what: str, stored: dict[str, Any], values: dict[str, Any]) -> None:
+    """``--resume``: an option the user gave that differs from what ``what`` was started with
+    is refused, naming the stored value (rather than silently resuming the stored plan)."""
+    for param, was in stored.items():
+        if given(ctx, param) and values[param] != was:
+            fail(f"{option_name(param)}: {what} was started with {_shown(was)}, not {_shown(values[param])} "
+                 "(leave the option out to resume it as it was)")
+
+
+def refuse_given(ctx: typer.Context, params: dict[str, str]) -> None:
+    """Options that do not apply (param -> why not) are refused, not silently ignored."""
+    for param, why in params.items():
+        if given(ctx, param):
+            fail(f"{option_name(param)}: {why}")
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (tuple, list)):
+        return ",".join(map(str, value))
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def config_difference(a: "Config", b: "Config") -> str | None:
+    """The first setting (``section.key: a vs b``) in which two configs differ; None if equal."""
+    da, db = a.to_dict(), b.to_dict()
+    for section in sorted(set(da) | set(db)):
+        sa, sb = da.get(section, {}), db.get(section, {})
+        for key in sorted(set(sa) | set(sb)):
+            if sa.get(key) != sb.get(key):
+                return f"{section}.{key}: {sa.get(key)!r} vs {sb.get(key)!r}"
+    return None
+
+
 def check_output_path(path: Path | None, suffixes: tuple[str, ...] | None = None) -> None:
     """Fail before any work if ``path`` cannot be written."""
     if path is None:

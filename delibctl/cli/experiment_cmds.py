@@ -7,7 +7,18 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, check_number, fail, load_config, print_json, user_errors
+from delibctl.cli.common import (
+    Progress,
+    check_number,
+    config_difference,
+    fail,
+    given,
+    load_config,
+    print_json,
+    refuse_changed,
+    refuse_given,
+    user_errors,
+)
 from delibctl.cli.store_access import open_store
 
 PROCESSES = ("binary", "qualitative", "quantitative")
@@ -36,13 +47,25 @@ def _check_workers(workers: Optional[int]) -> None:
         fail(f"--workers: must be in 1..256, got {workers}")
 
 
-def _unique_name(store: Any, base: str) -> str:
-    if store.find_study(base) is None:
-        return base
-    k = 2
-    while store.find_study(f"{base}-{k}") is not None:
-        k += 1
-    return f"{base}-{k}"
+def new_batch_name(store: Any, name: str, command: str) -> str:
+    """A new batch's name, refused if the store has one of that name (every command handles a
+    clash this way): finishing it is --resume, another batch is --name."""
+    info = store.find_study(name)
+    if info is None:
+        return name
+    runs = store.list_runs(study=name)
+    unfinished = any(r.status != "completed" for r in runs)
+    hint = f"`delibctl {command} --resume {name}` finishes it, or " if unfinished else ""
+    raise ValueError(f"a batch named {name!r} exists: {hint}pass --name for a new one")
+
+
+def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overrides: dict[str, Any]) -> None:
+    """--config with --resume: refused unless it is the config the batch was started with."""
+    if not given(ctx, "config"):
+        return
+    difference = config_difference(batch.cfg, load_config(config, **overrides))
+    if difference is not None:
+        fail(f"--config: batch {batch.name!r} was started with another config ({difference}; stored vs given)")
 
 
 def train(
@@ -80,13 +103,22 @@ def train(
         from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
 
         if resume is not None:
-            store, batch = _resumed(ctx, resume)
+            refuse_given(ctx, {"name": "not with --resume (the batch keeps its name)"})
+            store, batch = _resumed(ctx, resume, "train")
+            plan = batch.plans[0]
+            refuse_changed(ctx, f"batch {resume!r}", {
+                "process": "all" if len(batch.plans) > 1 else plan.selector, "trials": plan.trials,
+                "seed": plan.seed, "profiles": batch.profile_set, "alpha": batch.cfg.learning.alpha,
+            }, {"process": process, "trials": trials, "seed": seed, "profiles": profiles, "alpha": alpha})
+            _same_config(ctx, config, batch, learning={"alpha": alpha},
+                         experiment={"seed": plan.seed})
         else:
             cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
             chosen = PROCESSES if process == "all" else (process,)
             plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
             store = open_store(ctx, write=True)
-            batch = Batch(_unique_name(store, name or f"train-{process}-s{seed}"), "train", cfg, plans, profiles, True)
+            batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
+                          profiles, True)
         _run(store, batch, workers, as_json, resume is not None)
 
 
@@ -133,7 +165,19 @@ def evaluate(
         fail("--rule deadline needs --deadline-ms")
     if rule == "quality" and quality is None:
         fail("--rule quality needs --quality")
-    if budget is not None and selector not in PROCESSES:
+    if selector != "coordinated" and resume is None:
+        not_coordinated = "only for the coordinated selector"
+        refuse_given(ctx, {"rule": not_coordinated, "tolerance": not_coordinated,
+                           "deadline_ms": not_coordinated, "quality": not_coordinated})
+        if not learn:
+            refuse_given(ctx, {"profiles": "only for the coordinated selector, or with --learn"})
+    if rule != "deadline":
+        refuse_given(ctx, {"deadline_ms": "only with --rule deadline"})
+    if rule != "quality":
+        refuse_given(ctx, {"quality": "only with --rule quality"})
+    if rule != "tolerance":
+        refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
+    if budget is not None and selector not in PROCESSES and resume is None:  # resuming: the stored selector's
         fail(f"--budget: only for a fixed-process selector ({', '.join(PROCESSES)})")
     _check_name("--profiles", profiles)
     _check_name("--name", name)
@@ -145,7 +189,22 @@ def evaluate(
         from delibctl.experiments.runs import RunPlan, evaluate_stream
 
         if resume is not None:
-            store, batch = _resumed(ctx, resume)
+            refuse_given(ctx, {"name": "not with --resume (the batch keeps its name)"})
+            store, batch = _resumed(ctx, resume, "evaluate")
+            plan = batch.plans[0]
+            stored_budget = plan.budget_ms
+            if given(ctx, "budget") and stored_budget is None and plan.selector in PROCESSES:
+                stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
+            refuse_changed(ctx, f"batch {resume!r}", {
+                "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
+                "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
+                "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
+                "quality": plan.rule.quality, "learn": plan.learn,
+            }, {"selector": selector, "runs": runs, "trials": trials, "seed": seed, "profiles": profiles,
+                "budget": budget, "rule": rule, "tolerance": tolerance, "deadline_ms": deadline_ms,
+                "quality": quality, "learn": learn})
+            _same_config(ctx, config, batch, learning={"tolerance": tolerance},
+                         experiment={"seed": plan.seed})
         else:
             cfg = load_config(config, learning={"tolerance": tolerance}, experiment={"seed": seed})
             if budget is not None:
@@ -164,17 +223,27 @@ def evaluate(
                 if profiles not in {n for n, *_ in open_store(ctx, write=False).profile_set_names()}:
                     raise ValueError(f"no profile set named {profiles!r}: run `delibctl train --profiles {profiles}` first")
             store = open_store(ctx, write=True)
-            batch = Batch(_unique_name(store, name or f"evaluate-{selector}-s{seed}"), "evaluate", cfg, plans,
+            batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)
         _run(store, batch, workers, as_json, resume is not None)
 
 
-def _resumed(ctx: typer.Context, name: str) -> tuple[Any, Any]:
-    """The store and the stored batch to finish; resuming needs a store: never create one."""
+def _resumed(ctx: typer.Context, name: str, kind: str) -> tuple[Any, Any]:
+    """The store and the stored batch to finish (made by the command ``kind``); resuming needs
+    a store: never create one. A batch of a study is finished by ``reproduce --resume``."""
     from delibctl.experiments.batch import Batch
+    from delibctl.experiments.study import exp1_name, find_group
 
     store = open_store(ctx, write=False)
-    return store, Batch.from_dict(name, store.get_study(name).config)
+    data = store.get_study(name).config
+    study = name.split(":")[0]
+    if find_group(store, study) is not None or (study != name and store.find_study(exp1_name(study)) is not None):
+        raise ValueError(f"{name!r} is part of the study {study!r}: `delibctl reproduce --name {study} --resume` finishes it")
+    batch = Batch.from_dict(name, data)
+    if batch.kind != kind:
+        article = "an" if batch.kind[0] in "aeiou" else "a"
+        raise ValueError(f"{name!r} is {article} {batch.kind} batch: `delibctl {batch.kind} --resume {name}` finishes it")
+    return store, batch
 
 
 def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: bool) -> None:

@@ -9,7 +9,17 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, load_config, print_json, settle_imports, user_errors
+from delibctl.cli.common import (
+    Progress,
+    config_difference,
+    fail,
+    given,
+    load_config,
+    print_json,
+    refuse_changed,
+    settle_imports,
+    user_errors,
+)
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import open_store
 
@@ -70,10 +80,10 @@ def reproduce(
             raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")
         if resume and group is None and not single:
             raise ValueError(f"no study named {study!r} to resume")
-        if resume:  # the stored plan decides; a --replicates that contradicts it is a mistake
-            cfg = st.stored_config(store, study) or cfg
-            if replicates is not None and replicates != cfg.experiment.replicates:
-                raise ValueError(f"--replicates: study {study!r} was started with {cfg.experiment.replicates}, not {replicates}")
+        if resume:  # the stored plan decides; an option that contradicts it is a mistake
+            stored = st.stored_config(store, study) or cfg
+            _same_as_stored(ctx, study, stored, cfg)
+            cfg = stored
         executor = make_executor(workers)
         started = time.perf_counter()
         with executor:
@@ -94,6 +104,29 @@ def reproduce(
         typer.echo(f"warning: seed {', '.join(map(str, summary['tuning_seeds_used']))} is a tuning seed (tuning.seeds): "
                    "these claims are not tested on held-out seeds", err=True)
     typer.echo(f"study {study!r} recorded; `delibctl report --study {study}` writes the figures")
+
+
+# reproduce's options and the settings they set (section, key).
+_SETTINGS = {"alpha": ("learning", "alpha"), "tolerance": ("learning", "tolerance"), "runs": ("experiment", "runs"),
+             "trials": ("experiment", "trials"), "train_trials": ("experiment", "train_trials"),
+             "replicates": ("experiment", "replicates")}
+
+
+def _same_as_stored(ctx: typer.Context, study: str, stored: Any, asked: Any) -> None:
+    """``reproduce --resume``: the options and config given must be what the study was started
+    with (the stored plan is what is finished); a difference is refused, naming it."""
+    was, now = stored.to_dict(), asked.to_dict()
+    refuse_changed(ctx, f"study {study!r}", {p: was[s][k] for p, (s, k) in _SETTINGS.items()},
+                   {p: now[s][k] for p, (s, k) in _SETTINGS.items()})
+    if given(ctx, "config") or given(ctx, "quick"):
+        from delibctl.config import from_mapping
+
+        # The seed names the study and the replicates were compared above: the rest must match.
+        now["experiment"].update(seed=was["experiment"]["seed"], replicates=was["experiment"]["replicates"])
+        difference = config_difference(stored, from_mapping(now))
+        if difference is not None:
+            option = "--config" if given(ctx, "config") else "--quick"
+            fail(f"{option}: study {study!r} was started with another config ({difference}; stored vs given)")
 
 
 # What --json prints of a summary (``replicates`` only for a group).
