@@ -217,7 +217,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("unknown set to reset", "good", ["profiles", "reset", "nope", "--yes"], "no profile set named 'nope'", 2),
     ("unknown run", "good", ["runs", "show", "nope"], "no run named 'nope'", 2),
     ("unknown batch to resume", "good", ["train", "--resume", "nope"], "no batch or study named 'nope'", 2),
-    ("unknown study to report", "good", ["report", "--study", "nope", "-o", "$TMP/r"], "no study named 'nope'", 2),
+    ("unknown study to report", "good", ["report", "--study", "nope", "-o", "$TMP/r"], "nothing named 'nope' to report", 2),
     ("study to resume, no store", "missing", ["reproduce", "--quick", "--resume"], "no database at", 2),
     ("batch to resume, no store", "missing", ["evaluate", "--resume", "nope"], "no database at", 2),
     ("reset, no store", "missing", ["profiles", "reset", "p", "--yes"], "no database at", 2),

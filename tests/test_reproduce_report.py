@@ -80,7 +80,7 @@ def test_report_writes_valid_pngs_of_the_expected_size(study, tmp_path):
 def test_report_on_unknown_study_is_one_line(study, tmp_path):
     db, _ = study
     result = runner.invoke(app, ["--db", db, "report", "--study", "nope", "-o", str(tmp_path / "r")])
-    assert result.exit_code == 2 and "no study named 'nope'" in result.output
+    assert result.exit_code == 2 and "nothing named 'nope' to report" in result.output
 
 
 def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):

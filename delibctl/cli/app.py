@@ -11,6 +11,7 @@ from delibctl.cli import db as db_cmd
 from delibctl.cli.common import OneLineErrors, click_module
 from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
+from delibctl.cli import studies as studies_cmd
 from delibctl.cli.experiment_cmds import evaluate, train
 from delibctl.cli.simulate import simulate
 from delibctl.cli import robustness as robustness_cmd
@@ -58,6 +59,7 @@ app.command()(train)
 app.command()(evaluate)
 app.add_typer(profiles_cmd.app, name="profiles")
 app.add_typer(runs_cmd.app, name="runs")
+app.add_typer(studies_cmd.app, name="studies")
 app.add_typer(db_cmd.app, name="db")
 tune_cmd.register(app)
 robustness_cmd.register(app)

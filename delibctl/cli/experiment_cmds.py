@@ -261,19 +261,27 @@ def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: 
     summary = store.batch_summary(batch.name)
     summary["physics_steps"] = outcome.physics_steps
     summary["elapsed_s"] = round(outcome.elapsed_s, 3)
+    if batch.kind == "evaluate":  # the selector's measures over its runs, as `report` computes them
+        from delibctl.experiments.subjects import evaluate_summary
+
+        measures = evaluate_summary(store, batch.name)
+        summary["experiment2"], summary["ceiling"] = measures["experiment2"], measures["ceiling"]
     if as_json:
         print_json(summary)
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    table = Table(title=f"{batch.kind} batch {batch.name}")
-    for col in ("run", "selector", "trials", "intercepted", "goals", "interceptions %", "reasoning ms / 100 trials"):
-        table.add_column(col)
-    for run in summary["runs"]:
-        n = max(run["trials"], 1)
-        table.add_row(run["name"], run["selector"], str(run["trials"]), str(run["intercepted"]), str(run["goals"]),
-                      f"{100 * run['intercepted'] / n:.1f}", f"{100 * run['modelled_ms'] / n:,.0f}")
-    Console().print(table)
+    # The run's name carries its selector (train-all-s1/02-qualitative); a count is its %.
+    show_table(f"{batch.kind} batch {batch.name}",
+               ("run", "trials", "goals", "intercepted %", "reasoning ms / 100 trials"),
+               [(run["name"], str(run["trials"]), str(run["goals"]),
+                 f"{100 * run['intercepted'] / max(run['trials'], 1):.1f}",
+                 f"{100 * run['modelled_ms'] / max(run['trials'], 1):,.0f}") for run in summary["runs"]])
+    if batch.kind == "evaluate":
+        from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows
+
+        show_table(f"{batch.name}: mean and 95% interval over {len(summary['runs'])} runs", EXPERIMENT2_COLUMNS,
+                   experiment2_rows(measures))
+        typer.echo(f"`delibctl report --study {batch.name}` writes its figures; give --study twice to compare batches")
     if batch.profile_set and batch.learn:
         typer.echo(f"profiles learnt into set {batch.profile_set!r}: see `delibctl profiles show {batch.profile_set}`")

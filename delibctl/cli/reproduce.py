@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -134,66 +133,108 @@ JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replic
 
 
 def print_summary(summary: dict[str, Any]) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
+    from delibctl.cli.tables import show_table
     from delibctl.report.build import CLAIM_COLUMNS, EXPERIMENT2_COLUMNS, claim_cells, experiment2_rows
 
-    # Not a terminal (a log, a pipe): rich would wrap to 80 columns and cut the selectors' names.
-    console = Console(width=None if sys.stdout.isatty() else 150)
     tables = [(f"experiment 2 ({r['study']}, replicate {k})", r) for k, r in enumerate(summary.get("replicates", ()), 1)]
     pooled = f"experiment 2 ({summary['study']}{', all replicates pooled' if 'replicates' in summary else ''})"
     tables.append((pooled, summary))
     for title, part in tables:
-        t = Table(title=title)
-        for col in EXPERIMENT2_COLUMNS:
-            t.add_column(col, no_wrap=col == "selector")
-        for row in experiment2_rows(part):
-            t.add_row(*row)
-        console.print(t)
-    c = Table(title="the paper's claims" + (" (all replicates' paired runs pooled)" if "replicates" in summary else ""))
+        show_table(title, EXPERIMENT2_COLUMNS, experiment2_rows(part))
     shown = [i for i, col in enumerate(CLAIM_COLUMNS) if col != "paper"]  # the report has the paper's side
-    for i in shown:
-        c.add_column(CLAIM_COLUMNS[i])
-    for claim in summary["claims"]:
-        cells = claim_cells(claim)
-        c.add_row(*(cells[i] for i in shown))
-    console.print(c)
+    show_table("the paper's claims" + (" (all replicates' paired runs pooled)" if "replicates" in summary else ""),
+               [CLAIM_COLUMNS[i] for i in shown], [[claim_cells(c)[i] for i in shown] for c in summary["claims"]])
 
 
 def report(
     ctx: typer.Context,
-    study: Optional[str] = typer.Option(None, "--study", help="Study or group of replicates to report (default: the most recent)."),
+    study: Optional[list[str]] = typer.Option(
+        None, "--study", metavar="NAME",
+        help="What to report: a reproduce study or group, or a train or evaluate batch (default: the most recent). "
+             "Given twice or more: a comparison of them side by side."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
-    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON too."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing the figures (default: the number of cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing a study's figures (default: the number of cores)."),
 ) -> None:
-    """Write the study's figures (PNG), report.md and report.html from the store."""
+    """Write figures (PNG), report.md and report.html of anything stored, or a comparison.
+
+    A study gets the paper's Figures 10-12 and its claims; an evaluate batch its selector's
+    measures over its runs; a train batch its training table and learning curve; several
+    subjects their tables side by side with tests between them, paired where they played the
+    same scenes, and the figures overlaid.
+    """
     if out.exists() and not out.is_dir():
         fail(f"--out: {out} exists and is not a directory")
+    names = list(study or [])
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        fail(f"--study: {repeated[0]!r} given more than once")
     _check_workers(workers)
     with user_errors():
-        from delibctl.experiments import study as st
-        from delibctl.report.build import FIGURE_MODULES, build_report
+        from delibctl.experiments import subjects as sj
+        from delibctl.report.build import FIGURE_MODULES
 
         settle_imports(*FIGURE_MODULES)
         with open_store(ctx, write=False) as store:
-            if study is None:
-                study = st.latest(store)
-                if study is None:
-                    raise ValueError("no study in this store: run `delibctl reproduce` first")
-            elif st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
-                raise ValueError(f"no study named {study!r} in this store")
+            if names:
+                chosen = [sj.resolve(store, n) for n in names]
+            else:
+                newest = sj.latest(store)
+                if newest is None:
+                    raise ValueError("nothing to report in this store: run `delibctl train`, `delibctl evaluate` "
+                                     "or `delibctl reproduce` first")
+                chosen = [newest]
             try:
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
-            summary = build_report(store, study, out, workers)
+            summary = _write_report(store, chosen, out, workers)
+    _print_report(summary, as_json)
+    if not as_json:
+        typer.echo(f"report written to {out}/report.md and {out}/report.html")
+
+
+def _write_report(store: Any, chosen: list[Any], out: Path, workers: Optional[int]) -> dict[str, Any]:
+    from delibctl.experiments import subjects as sj
+    from delibctl.report import subjects as rs
+    from delibctl.report.build import build_report
+
+    if len(chosen) > 1:
+        comparison = sj.compare(store, chosen)
+        rs.build_comparison_report(comparison, out)
+        return comparison
+    subject = chosen[0]
+    if subject.kind in ("study", "group"):
+        return {"kind": subject.kind, **build_report(store, subject.name, out, workers)}
+    summary = sj.summary(store, subject)
+    if subject.kind == "evaluate":
+        rs.build_evaluate_report(store, summary, out)
+    else:
+        rs.build_train_report(summary, out)
+    return summary
+
+
+def _print_report(summary: dict[str, Any], as_json: bool) -> None:
+    from delibctl.cli.tables import show_table
+    from delibctl.report import subjects as rs
+    from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows
+
+    kind = summary["kind"]
     if as_json:
-        print_json({k: summary[k] for k in JSON_KEYS if k in summary})
+        if kind in ("study", "group"):
+            print_json({k: summary[k] for k in ("kind", *JSON_KEYS) if k in summary})
+        else:
+            print_json({k: v for k, v in summary.items() if k != "parts"})
         return
-    print_summary(summary)
-    typer.echo(f"report written to {out}/report.md and {out}/report.html")
+    if kind in ("study", "group"):
+        print_summary(summary)
+    elif kind == "evaluate":
+        show_table(f"evaluate batch {summary['study']}", EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    elif kind == "train":
+        show_table(f"train batch {summary['study']}", rs.TRAIN_COLUMNS, rs.train_rows(summary))
+    else:
+        show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
+        show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.test_rows(summary))
 
 
 def register(app: typer.Typer) -> None:

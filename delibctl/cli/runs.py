@@ -19,18 +19,33 @@ def _info(run: object) -> dict:  # type: ignore[type-arg]
     return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in data.items()}
 
 
+DEFAULT_LIMIT = 30
+
+
+def newest(items: list, n: Optional[int]) -> list:  # type: ignore[type-arg]
+    """The newest ``n`` items (all for None or 0), oldest first."""
+    return items if not n else items[-n:]
+
+
+def hidden_note(hidden: int, what: str) -> None:
+    if hidden > 0:
+        typer.echo(f"{hidden} older {what} not shown (--limit 0 shows all)", err=True)
+
+
 @app.command("list")
 def list_runs(
     ctx: typer.Context,
     study: Optional[str] = typer.Option(None, "--study", help="Only this batch's runs, or a study's (its batches STUDY:...)."),
     kind: Optional[str] = typer.Option(None, "--kind", help="Only runs of this kind: train, validate or evaluate."),
     status: Optional[str] = typer.Option(None, "--status", help="Only runs with this status: running, completed, interrupted or failed."),
+    limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N runs; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """All runs, newest last; a run whose process died shows as interrupted.
+    """Runs, newest last; a run whose process died shows as interrupted.
 
     A run still marked running whose heartbeat (every committed trial) is older than
     $DELIBCTL_STALE_S seconds (default 120) is marked interrupted first; `--resume` finishes it.
+    `delibctl studies list` shows one line per study or batch instead.
     """
     from delibctl.experiments.batch import BATCH_KINDS
     from delibctl.store.models import RUN_STATUSES
@@ -39,32 +54,34 @@ def list_runs(
         fail(f"--kind: unknown kind {kind!r} (choose from {', '.join(BATCH_KINDS)})")
     if status is not None and status not in RUN_STATUSES:
         fail(f"--status: unknown status {status!r} (choose from {', '.join(RUN_STATUSES)})")
+    if limit is not None and limit < 0:
+        fail(f"--limit: must be >= 0, got {limit}")
     with user_errors():
         store = open_store(ctx, write=False)
         mark_stale_runs(store)  # a killed run shows as interrupted, not running forever
         runs = store.list_runs(kind=kind, study=study, status=status, parts=True)
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
             raise ValueError(f"no batch or study named {study!r} in this store")
+    shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
     if as_json:
-        print_json([_info(r) for r in runs])
+        print_json([_info(r) for r in shown])
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    table = Table(title="runs")
-    for col in ("id", "name", "kind", "selector", "status", "trials", "intercepted"):
-        table.add_column(col)
-    for r in runs:
-        info = _info(r)
-        table.add_row(str(info.get("id")), str(info.get("name")), str(info.get("kind")), str(info.get("selector")),
-                      str(info.get("status")), f"{info.get('trials_done', '?')}/{info.get('trials_planned', '?')}",
-                      str(info.get("interceptions", "?")))
-    Console().print(table)
+    # Grouped by batch, a run named by its part of the batch's name: fits 80 columns uncut.
+    batches: dict[str, list] = {}  # type: ignore[type-arg]
+    for r in shown:
+        batches.setdefault(r.study or "-", []).append(r)
+    for batch, members in batches.items():
+        show_table(f"{members[0].kind} batch {batch}", ("id", "run", "status", "trials", "intercepted %"), [
+            (str(r.id), r.name.removeprefix(f"{batch}/") or r.name, r.status, f"{r.trials_done}/{r.trials_planned}",
+             f"{100 * r.interceptions / r.trials_done:.1f}" if r.trials_done else "-") for r in members])
+    hidden_note(len(runs) - len(shown), "runs")
 
 
 @app.command()
 def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id."), as_json: bool = typer.Option(False, "--json")) -> None:
-    """One run in full, with its configuration."""
+    """One run: what it is, its progress and the settings it ran with (--json: everything)."""
     with user_errors():
         store = open_store(ctx, write=False)
         mark_stale_runs(store)
@@ -75,7 +92,34 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
     if as_json:
         print_json(data)
         return
-    from rich.console import Console
-    from rich.pretty import Pretty
+    typer.echo("\n".join(run_lines(data)))
 
-    Console().print(Pretty(data))
+
+def run_lines(data: dict) -> list[str]:  # type: ignore[type-arg]
+    """A run as a reader wants it: one fact a line; of its config, what differs from the defaults."""
+    from delibctl.config import DEFAULT
+
+    done, planned = data.get("trials_done", 0), data.get("trials_planned", 0)
+    pct = f" ({100 * data.get('interceptions', 0) / done:.1f}% intercepted)" if done else ""
+    lines = [
+        f"run {data['name']} (id {data['id']})",
+        f"  batch          {data.get('study') or '-'}",
+        f"  kind           {data['kind']}",
+        f"  selector       {data['selector']}" + (f" (process {data['process']})" if data.get("process") else ""),
+        f"  status         {data['status']}",
+        f"  trials         {done} of {planned}{pct}",
+        f"  seed           {data['seed']} (stream {data['run_index']})",
+        f"  profile set    {data.get('profile_set') or '-'}" + (" (learns into it)" if data.get("learn") else ""),
+        f"  started        {data.get('created_at')}",
+        f"  last update    {data.get('updated_at')}",
+        f"  delibctl       {data.get('package_version')}",
+    ]
+    config = data.get("config") or {}
+    settings = config.get("config", config)  # a batch's config holds the settings under "config"
+    default = DEFAULT.to_dict()
+    changed = [f"{sec}.{key} = {value!r}" for sec, values in sorted(settings.items()) if isinstance(values, dict)
+               for key, value in sorted(values.items()) if default.get(sec, {}).get(key, value) != value]
+    lines.append("  settings       " + ("the defaults" if not changed else f"{len(changed)} differ from the defaults:"))
+    lines += [f"    {c}" for c in changed]
+    lines.append("  (everything: delibctl runs show --json)")
+    return lines

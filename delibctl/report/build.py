@@ -422,7 +422,11 @@ def _markdown(summary: dict[str, Any]) -> str:
 
 
 def _html(summary: dict[str, Any], out: Path) -> str:
-    md = _markdown(summary)
+    return html_page(_markdown(summary), out)
+
+
+def html_page(md: str, out: Path) -> str:
+    """A report's Markdown as one self-contained HTML page (the figures in ``out`` embedded)."""
     body: list[str] = []
     in_table = False
     for line in md.splitlines():

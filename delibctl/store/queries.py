@@ -63,6 +63,12 @@ class StudyQueries:
             ).all()
         return [(int(i), str(n)) for i, n in rows]
 
+    def list_studies(self) -> list[StudyInfo]:
+        """Every study (batch, group) of the store, oldest first."""
+        with self._read() as s:
+            rows = s.scalars(select(Study).order_by(Study.id)).all()
+            return [StudyInfo(r.id, r.name, r.config_json, r.seed, r.status, r.created_at) for r in rows]
+
     def studies_of_format(self, fmt: str) -> list[StudyInfo]:
         """Every study whose config JSON says ``"format": fmt``, oldest first."""
         with self._read() as s:

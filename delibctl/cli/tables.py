@@ -1,0 +1,99 @@
+"""Tables on the terminal that are readable at any width, in a pipe and in a log.
+
+A table is drawn as columns when every column can be as wide as its longest word; cells then
+wrap at spaces and no number or name is ever cut. When even that does not fit (80 columns, a
+table of many columns), it is drawn one block per row instead: the row's first cell, then
+``column: value`` lines. The width is the terminal's, or $COLUMNS, or 80 when the output is
+not a terminal (what a pipe or a log shows without wrapping).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import typer
+
+NON_TTY_WIDTH = 80
+
+
+def output_width(err: bool = False) -> int:
+    stream = sys.stderr if err else sys.stdout
+    raw = os.environ.get("COLUMNS", "").strip()
+    if raw.isdigit() and int(raw) >= 20:
+        return int(raw)
+    if stream.isatty():
+        return shutil.get_terminal_size((NON_TTY_WIDTH, 24)).columns
+    return NON_TTY_WIDTH
+
+
+def _longest_word(text: str) -> int:
+    return max((len(w) for w in text.split()), default=0)
+
+
+def _needs(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> list[int]:
+    """Each column's least width without cutting a word: its longest word, header included."""
+    return [max([_longest_word(c)] + [_longest_word(r[i]) for r in rows]) for i, c in enumerate(columns)]
+
+
+def fits(columns: Sequence[str], rows: Sequence[Sequence[str]], width: int) -> bool:
+    """Whether the table fits ``width`` with every column as wide as its longest word (rich's
+    table without its outer edge: one space of padding each side of a cell, a rule between)."""
+    return sum(_needs(columns, rows)) + 3 * len(columns) - 1 <= width
+
+
+def widths(columns: Sequence[str], rows: Sequence[Sequence[str]], width: int) -> list[int]:
+    """Each column's width: its longest word, plus a share of the room left in proportion to
+    how much wider its longest cell (or header) is; never more than that cell needs."""
+    need = _needs(columns, rows)
+    natural = [max([len(c)] + [len(r[i]) for r in rows]) for i, c in enumerate(columns)]
+    room = width - (sum(need) + 3 * len(columns) - 1)
+    want = [n - m for n, m in zip(natural, need)]
+    if room >= sum(want):
+        return natural
+    out = [m + (room * w) // max(1, sum(want)) for m, w in zip(need, want)]
+    return out
+
+
+def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], caption: str | None,
+           width: int) -> Any:
+    from rich.table import Table
+
+    # No outer edge: two columns more for the cells at 80 columns. Widths are set here, each
+    # at least its column's longest word, so rich wraps at spaces and never folds a number.
+    table = Table(title=title, caption=caption, show_edge=False)
+    for col, w in zip(columns, widths(columns, rows, width)):
+        table.add_column(col, overflow="fold", width=w)
+    for row in rows:
+        table.add_row(*row)
+    return table
+
+
+def show_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]], *, err: bool = False,
+               width: int | None = None, caption: str | None = None) -> None:
+    """Print ``rows`` (strings, one per column) under ``title``, as columns or as blocks."""
+    rows = [tuple(map(str, r)) for r in rows]
+    width = output_width(err) if width is None else width
+    if fits(columns, rows, width):
+        from rich.console import Console
+
+        Console(width=width, stderr=err, highlight=False, soft_wrap=False).print(_table(title, columns, rows, caption, width))
+        return
+    import textwrap
+
+    lines = [title, "-" * min(len(title), width)]
+    label = min(max((len(c) for c in columns[1:]), default=0), width // 2)
+    for row in rows:
+        lines.append(row[0] if row else "")
+        for col, cell in zip(columns[1:], row[1:]):
+            if cell:  # wrapped at spaces only: a number or a name is never split
+                head = f"  {col.ljust(label)}  "
+                body = textwrap.wrap(cell, max(20, width - len(head)), break_long_words=False, break_on_hyphens=False)
+                lines.append(head + body[0])
+                lines += [" " * len(head) + more for more in body[1:]]
+    if caption:
+        lines.append(caption)
+    typer.echo("\n".join(lines), err=err)

@@ -1,0 +1,324 @@
+"""The report folder of one's own batches (train, evaluate) and of several subjects side by
+side (``report --study A --study B``): figures, report.md, report.html and summary.json.
+
+A reproduce study's own report is ``build.build_report``; this module covers the rest, with
+the same tables (``experiment2_rows``) and the same HTML page.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from delibctl.report.build import (
+    EXPERIMENT2_COLUMNS,
+    FIGSIZE,
+    _md_table,
+    _save,
+    draw_figure,
+    experiment2_rows,
+    html_page,
+)
+
+# Room for a legend right of the axes: legends never sit on data.
+LEGEND_RIGHT = (0.1, 0.13, 0.7, 0.9)
+BARS_LEGEND_RIGHT = (0.1, 0.25, 0.7, 0.9)
+MARKERS = "osD^vP*X"
+
+
+def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
+    from delibctl.report.render import new_figure
+
+    return new_figure(FIGSIZE, margins)
+
+
+def _too_little(ax: Any, what: str) -> None:
+    """A figure without data says so, in the figure."""
+    ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, fontsize=10, wrap=True)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _pct(iv: dict[str, float] | None) -> str:
+    if iv is None or not math.isfinite(iv["mean"]):
+        return "-"
+    return f"{iv['mean']:.1f} ({iv['low']:.1f}-{iv['high']:.1f})"
+
+
+def _p(p: float | None) -> str:
+    if p is None or not math.isfinite(p):
+        return "not tested"
+    return "< 0.001" if p < 0.001 else f"{p:.3g}"
+
+
+def test_verdict(p: float | None) -> str:
+    """What a two-sided test at 5% says of a difference (no direction was claimed in advance)."""
+    if p is None or not math.isfinite(p):
+        return "not tested (fewer than 2 runs a side)"
+    return "differs (p < 0.05)" if p < 0.05 else "no significant difference"
+
+
+# --------------------------------------------------------------------------- figures
+
+def draw_runs(summary: dict[str, Any], path: Path) -> None:
+    """An evaluate batch: interceptions per run, with the mean and its 95% interval."""
+    fig, ax = _figure((0.12, 0.13, 0.97, 0.9))
+    runs = summary["per_run"]
+    if not runs:
+        _too_little(ax, "no trial recorded yet")
+    else:
+        iv = summary["experiment2"][summary["selector"]]["interceptions_pct"]
+        ax.bar([str(r["run"]) for r in runs], [r["interceptions_pct"] for r in runs], color="tab:blue")
+        ax.axhline(iv["mean"], color="black", lw=1)
+        ax.axhspan(iv["low"], iv["high"], color="grey", alpha=0.25, lw=0)
+        ax.set_ylim(0, 100)
+        ax.set_xlabel("run")
+        ax.set_ylabel("interceptions (% of trials)")
+        if len(runs) > 20:
+            ax.set_xticks(ax.get_xticks()[:: math.ceil(len(runs) / 20)])
+    ax.set_title(f"{summary['selector']}: interceptions per run (line: mean, band: 95% CI)", fontsize=9)
+    _save(fig, path)
+
+
+def draw_learning_curve(curves: dict[str, list[dict[str, Any]]], path: Path) -> None:
+    """Mean prediction error per arm through training; one line style per subject."""
+    fig, ax = _figure(LEGEND_RIGHT)
+    styles = ("-", "--", ":", "-.")
+    colours: dict[str, str] = {}
+    drawn = 0
+    for k, (name, curve) in enumerate(curves.items()):
+        arms = sorted({(c["process"], c["budget_ms"]) for c in curve})
+        for process, budget in arms:
+            points = [c for c in curve if (c["process"], c["budget_ms"]) == (process, budget)]
+            colour = colours.setdefault(f"{process}{budget}", f"C{len(colours) % 10}")
+            label = f"{process} {budget:g} ms" + (f" ({name})" if len(curves) > 1 else "")
+            ax.plot([c["trials_done"] for c in points], [c["mean_error_m"] for c in points], marker="o", ms=3,
+                    ls=styles[k % len(styles)], color=colour, label=label)
+            drawn += 1
+    if not drawn:
+        _too_little(ax, "no training sample recorded yet")
+    else:
+        ax.set_xlabel("training trials done")
+        ax.set_ylabel("mean prediction error (m)")
+        ax.set_ylim(bottom=0)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6, frameon=False)
+    ax.set_title("training: each arm's error as experience accrues", fontsize=9)
+    _save(fig, path)
+
+
+def draw_comparison_bars(comparison: dict[str, Any], key: str, label: str, path: Path) -> None:
+    """Every selector's mean and 95% interval, one bar per subject side by side."""
+    import numpy as np
+
+    fig, ax = _figure(BARS_LEGEND_RIGHT)
+    rows = comparison["experiment2"]
+    subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
+    selectors = list(dict.fromkeys(r["selector"] for r in rows))
+    if not rows:
+        _too_little(ax, "none of these has experiment-2 trials (train batches only)")
+    else:
+        width = 0.8 / len(subjects)
+        x = np.arange(len(selectors))
+        for k, name in enumerate(subjects):
+            got = {r["selector"]: r[key] for r in rows if r["subject"] == name}
+            xs = [x[i] + (k - (len(subjects) - 1) / 2) * width for i, s in enumerate(selectors) if s in got]
+            ivs = [got[s] for s in selectors if s in got]
+            ax.bar(xs, [iv["mean"] for iv in ivs], width * 0.95, color=f"C{k % 10}", label=name,
+                   yerr=[[iv["mean"] - iv["low"] for iv in ivs], [iv["high"] - iv["mean"] for iv in ivs]], capsize=2)
+        ax.set_xticks(x, selectors, rotation=30, ha="right")
+        ax.set_ylabel(label)
+        if key == "interceptions_pct":
+            ax.set_ylim(0, 100)
+        else:
+            ax.set_ylim(bottom=0)
+            from matplotlib.ticker import FuncFormatter
+
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+    ax.set_title("mean and 95% interval over runs", fontsize=9)
+    _save(fig, path)
+
+
+def draw_comparison_tradeoff(comparison: dict[str, Any], path: Path) -> None:
+    """Interceptions against reasoning time: colour is the selector, marker the subject."""
+    from matplotlib.lines import Line2D
+
+    fig, ax = _figure(LEGEND_RIGHT)
+    rows = comparison["experiment2"]
+    subjects = [s["name"] for s in comparison["subjects"]]
+    selectors = list(dict.fromkeys(r["selector"] for r in rows))
+    if not rows:
+        _too_little(ax, "none of these has experiment-2 trials (train batches only)")
+    else:
+        for r in rows:
+            x, y = r["reasoning_ms_per_100"], r["interceptions_pct"]
+            colour = f"C{selectors.index(r['selector']) % 10}"
+            ax.errorbar([x["mean"]], [y["mean"]], xerr=[[x["mean"] - x["low"]], [x["high"] - x["mean"]]],
+                        yerr=[[y["mean"] - y["low"]], [y["high"] - y["mean"]]], fmt=MARKERS[subjects.index(r["subject"]) % 8],
+                        color=colour, ecolor=colour, elinewidth=0.8, ms=6)
+        handles = [Line2D([], [], ls="", marker="o", color=f"C{i % 10}", label=s) for i, s in enumerate(selectors)]
+        handles += [Line2D([], [], ls="", marker=MARKERS[i % 8], color="grey", label=s) for i, s in enumerate(subjects)]
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+        from matplotlib.ticker import FuncFormatter
+
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
+        ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
+        ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
+        ax.set_xlabel("modelled reasoning ms per 100 trials")
+        ax.set_ylabel("interceptions (% of trials)")
+    ax.set_title("interceptions vs reasoning time (95% intervals)", fontsize=9)
+    _save(fig, path)
+
+
+def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
+    """Figure 10 of every study compared, overlaid: RMS pooled over budgets per process."""
+    fig, ax = _figure(LEGEND_RIGHT)
+    styles = ("-", "--", ":", "-.")
+    drawn = 0
+    for k, (name, blocks) in enumerate(comparison["experiment1"].items()):
+        per: dict[str, dict[int, list[tuple[float, int]]]] = {}
+        for b in blocks:
+            if b["samples"]:
+                per.setdefault(b["process"], {}).setdefault(b["trials_done"], []).append((b["rms"], b["samples"]))
+        for i, (process, at) in enumerate(sorted(per.items())):
+            xs = sorted(at)
+            ys = [math.sqrt(sum(r * r * n for r, n in at[x]) / sum(n for _, n in at[x])) for x in xs]
+            ax.plot(xs, ys, marker="o", ms=3, ls=styles[k % len(styles)], color=f"C{i}", label=f"{process} ({name})")
+            drawn += 1
+    if not drawn:
+        _too_little(ax, "no checkpoint scored yet")
+    else:
+        ax.set_xlabel("training trials done")
+        ax.set_ylabel("RMS of Q against held-out error (m)")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6, frameon=False)
+    ax.set_title("experiment 1 compared (Figure 10)", fontsize=9)
+    _save(fig, path)
+
+
+# --------------------------------------------------------------------------- report folders
+
+def _write(out: Path, summary: dict[str, Any], md: str) -> None:
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
+    (out / "report.md").write_text(md, encoding="utf-8")
+    (out / "report.html").write_text(html_page(md, out), encoding="utf-8")
+
+
+def _figures_md(figures: dict[str, str]) -> list[str]:
+    lines = ["## Figures", ""]
+    for name, caption in figures.items():
+        lines += [f"![{caption}]({name})", ""]
+    return lines
+
+
+def _config_md(config: dict[str, Any]) -> list[str]:
+    return ["## Config", "", "```json", json.dumps(config, indent=2, sort_keys=True), "```", ""]
+
+
+def build_evaluate_report(store: Any, summary: dict[str, Any], out: Path) -> None:
+    from delibctl.report.build import _pooled_choices
+
+    figures = {"runs.png": f"interceptions per run of {summary['selector']}"}
+    draw_runs(summary, out / "runs.png")
+    if summary["selector"] == "coordinated":
+        figures["choices_heatmap.png"] = "which arm the coordinator chose per problem class"
+        draw_figure(out, ("choices_heatmap.png", _pooled_choices(store, [summary["study"]])))
+    rule = summary.get("rule")
+    lines = [f"# delibctl evaluate batch `{summary['study']}`", "",
+             f"delibctl {summary['version']}. Selector `{summary['selector']}`, "
+             f"{len(summary['per_run'])} of {summary['runs_planned']} runs recorded, {summary['trials_per_run']} trials "
+             f"each, study seed {summary['config']['experiment']['seed']}."
+             + (f" Profile set `{summary['profile_set']}`" + (" (learnt into)" if summary["learn"] else " (read only)") + "."
+                if summary["profile_set"] else "")
+             + (f" Rule `{rule['name']}` (tolerance {rule['tolerance']:g} m)." if rule else ""), "",
+             "Means over runs with t-based 95% intervals clipped to what can happen.", ""]
+    lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += ["", "## Runs", ""]
+    lines += _md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
+    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
+    _write(out, summary, "\n".join(lines))
+
+
+TRAIN_COLUMNS = ("process", "trials", "interceptions % (exact 95% CI)", "goals", "reasoning ms / 100 trials")
+
+
+def train_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
+    return [(t["process"], f"{t['trials']} of {t['planned']}", _pct(t["interceptions_pct"]), str(t["goals"]),
+             "-" if not math.isfinite(t["reasoning_ms_per_100"]) else f"{t['reasoning_ms_per_100']:,.0f}")
+            for t in summary["training"]]
+
+
+def build_train_report(summary: dict[str, Any], out: Path) -> None:
+    figures = {"learning_curve.png": "each arm's mean prediction error through training"}
+    draw_learning_curve({summary["study"]: summary["learning_curve"]}, out / "learning_curve.png")
+    lines = [f"# delibctl train batch `{summary['study']}`", "",
+             f"delibctl {summary['version']}. Learnt into profile set `{summary['profile_set']}` "
+             f"(`delibctl profiles show {summary['profile_set']}`), study seed {summary['config']['experiment']['seed']}. "
+             "A training run is one run per process, so its interval is over trials (exact binomial), not runs.", ""]
+    lines += _md_table(TRAIN_COLUMNS, train_rows(summary))
+    lines += ["", "## Learning curve", "",
+              "Mean error of each arm's predictions (every budget is scored each cycle) in six equal stretches of "
+              "training: the experience each Q is learnt from. Held-out scoring (Figure 10) needs the validation "
+              "trials a reproduce study runs.", ""]
+    lines += _md_table(("process", "budget ms", "trials done", "mean error (m)", "samples"), [
+        (c["process"], f"{c['budget_ms']:g}", str(c["trials_done"]), f"{c['mean_error_m']:.4f}", str(c["samples"]))
+        for c in summary["learning_curve"]])
+    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
+    _write(out, summary, "\n".join(lines))
+
+
+COMPARISON_COLUMNS = ("subject: selector", *EXPERIMENT2_COLUMNS[1:])
+TEST_COLUMNS = ("a vs b", "interceptions a - b (points)", "p", "reasoning time a / b", "p (time)", "test", "verdict")
+
+
+def comparison_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
+    rows: list[tuple[str, ...]] = []
+    for part in comparison["subjects"]:
+        mine = {r["selector"]: r for r in comparison["experiment2"] if r["subject"] == part["name"]}
+        if mine:
+            for row in experiment2_rows({"experiment2": mine, "ceiling": comparison["ceilings"].get(part["name"])}):
+                rows.append((f"{part['name']}: {row[0]}", *row[1:]))
+    return rows
+
+
+def test_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
+    out = []
+    for t in comparison["tests"]:
+        ci = t.get("interceptions_diff_ci")
+        diff = f"{t['interceptions_diff_pct']:+.1f}" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")
+        ratio = "-" if not math.isfinite(t["time_ratio"]) else f"{t['time_ratio']:.2f}x"
+        out.append((f"{t['a']}: {t['a_selector']} vs {t['b']}: {t['b_selector']}", diff, _p(t["interceptions_p"]),
+                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs", test_verdict(t["interceptions_p"])))
+    return out
+
+
+def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
+    figures = {"comparison_interceptions.png": "interceptions per selector, subjects side by side (95% CI)",
+               "comparison_reasoning_time.png": "modelled reasoning time per 100 trials, subjects side by side (95% CI)",
+               "comparison_tradeoff.png": "interceptions vs reasoning time, every subject's selectors"}
+    draw_comparison_bars(comparison, "interceptions_pct", "interceptions (% of trials)", out / "comparison_interceptions.png")
+    draw_comparison_bars(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials", out / "comparison_reasoning_time.png")
+    draw_comparison_tradeoff(comparison, out / "comparison_tradeoff.png")
+    if comparison["experiment1"]:
+        figures["comparison_rms.png"] = "experiment 1 (Figure 10) of the studies, overlaid"
+        draw_comparison_rms(comparison, out / "comparison_rms.png")
+    if comparison["learning_curves"]:
+        figures["learning_curve.png"] = "the train batches' learning curves, overlaid"
+        draw_learning_curve(comparison["learning_curves"], out / "learning_curve.png")
+    names = ", ".join(f"`{s['name']}` ({s['kind']}, seed {s['seed']})" for s in comparison["subjects"])
+    lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
+             "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
+    lines += _md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
+    lines += ["", "## Tests", "",
+              "Each selector both subjects ran is compared with itself (two evaluate batches of different selectors "
+              "with each other). Two-sided tests at 5% (no direction was claimed in advance): a paired t-test over "
+              "the runs that played the same scenes (the same trial seeds), else Welch's unpaired t-test. The "
+              "interval of the difference is given for paired runs.", ""]
+    lines += _md_table(TEST_COLUMNS, test_rows(comparison))
+    trains = [p for p in comparison["parts"].values() if p["kind"] == "train"]
+    if trains:
+        lines += ["", "## Training", ""]
+        lines += _md_table(("subject", *TRAIN_COLUMNS), [(p["study"], *row) for p in trains for row in train_rows(p)])
+    lines += [""] + _figures_md(figures)
+    _write(out, comparison, "\n".join(lines))
