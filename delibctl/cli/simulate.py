@@ -8,22 +8,25 @@ from typing import Optional
 
 import typer
 
-from delibctl.cli.common import check_number, check_output_path, fail, load_config, print_json, user_errors
+from delibctl.cli.common import check_number, check_output_path, fail, given, load_config, print_json, user_errors
 
 PROCESSES = ("binary", "qualitative", "quantitative")
 
 
 def simulate(
+    ctx: typer.Context,
     seed: int = typer.Option(0, "--seed", help="Trial seed: the same seed replays the identical trial."),
     process: str = typer.Option("quantitative", "--process", help="Ball predictor: binary, qualitative or quantitative."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Time budget in ms (binary 10; qualitative 20/30/40; quantitative 40/70/100). Default: the largest."),
+    selector: Optional[str] = typer.Option(None, "--selector", help="Who chooses the predictor each cycle: coordinated (needs --profiles), random, oracle, perfect, or a process name (the same as --process)."),
+    profiles: Optional[str] = typer.Option(None, "--profiles", help="Profile set the coordinated selector reads (see `delibctl profiles list`)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print the trial as JSON instead of a table."),
     trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every physics step to this CSV."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write every ball collision to this CSV."),
     render: Optional[Path] = typer.Option(None, "--render", help="Draw the trial to a .png (or animate it to a .gif)."),
 ) -> None:
-    """Run one trial with a fixed predictor and print its outcome and every 200 ms cycle.
+    """Run one trial and print its outcome and every 200 ms cycle.
 
     Each cycle the goalie classifies the situation (one of 72 problem classes), runs the
     predictor for its time budget, acts on the plan once that time has passed, and scores the
@@ -31,22 +34,44 @@ def simulate(
     """
     if seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
+    from delibctl.experiments.runs import SELECTOR_NAMES
+
     if process not in PROCESSES:
         fail(f"--process: unknown process {process!r} (choose from {', '.join(PROCESSES)})")
+    if selector is not None and selector not in SELECTOR_NAMES:
+        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(SELECTOR_NAMES)})")
+    if selector is not None and given(ctx, "process"):
+        fail("--process: not with --selector (give the process as the selector)")
+    chosen_selector = selector or process
+    if budget is not None and chosen_selector not in PROCESSES:
+        fail(f"--budget: only for a fixed-process selector ({', '.join(PROCESSES)})")
+    if chosen_selector == "coordinated" and profiles is None:
+        fail("--selector coordinated needs --profiles NAME (see `delibctl profiles list`)")
+    if profiles is not None and chosen_selector != "coordinated":
+        fail("--profiles: only for --selector coordinated")
     check_number("--budget", budget, low=0, low_open=True)
     check_output_path(trajectory, (".csv",))
     check_output_path(events, (".csv",))
     check_output_path(render, (".png", ".gif"))
     with user_errors():
         cfg = load_config(config)
-        from delibctl.coordination.selectors import FixedSelector
+        from delibctl.coordination.profiles import ProfileTable
+        from delibctl.coordination.selectors import SelectionRule
         from delibctl.deliberation import build_processes
+        from delibctl.experiments.runs import RunPlan, make_selector
         from delibctl.trial import run_trial
 
+        table = ProfileTable()
+        if profiles is not None:
+            from delibctl.cli.store_access import open_store
+
+            with open_store(ctx, write=False) as store:
+                if profiles not in {n for n, *_ in store.profile_set_names()}:
+                    raise ValueError(f"no profile set named {profiles!r} in this store (see `delibctl profiles list`)")
+                table = store.load_profiles(profiles)
         processes = build_processes(cfg)
-        chosen = processes[process].budgets_ms[-1] if budget is None else budget
-        processes[process].links_for(chosen)
-        result = run_trial(cfg, seed, FixedSelector(process, chosen), processes,
+        plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
+        result = run_trial(cfg, seed, make_selector(plan, cfg, processes, table), processes,
                            record_trajectory=trajectory is not None or render is not None)
     if trajectory is not None:
         with trajectory.open("w", newline="") as fh:
@@ -95,19 +120,17 @@ def _label(index: int) -> str:
 
 
 def _print_table(result) -> None:  # type: ignore[no-untyped-def]
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import fits, output_width, show_table
 
-    table = Table(title=f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s")
-    for col in ("cycle", "t (s)", "problem class", "process", "budget (ms)", "error (m)", "modelled (ms)", "wall (ms)", "plan"):
-        table.add_column(col, justify="right" if col not in ("problem class", "process") else "left")
-    for c in result.cycles:
-        table.add_row(
-            str(c.cycle), f"{c.t:.1f}", f"{c.problem_class:2d} {_label(c.problem_class)}", c.process,
-            f"{c.budget_ms:g}", f"{c.error:.3f}", f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}",
-            "yes" if c.planned else "-",
-        )
-    console = Console()
-    console.print(table)
-    console.print(f"outcome: [bold]{result.outcome}[/bold]; cycles {len(result.cycles)}; "
-                  f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")
+    columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
+    rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
+             f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
+    labelled = [[*r[:2], f"{r[2]} {_label(int(r[2]))}", *r[3:]] for r in rows]
+    wide = fits(columns, labelled, output_width())
+    show_table(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns,
+               labelled if wide else rows)
+    if not wide:  # the classes' labels below the table, where they do not squeeze it
+        seen = sorted({c.problem_class for c in result.cycles})
+        typer.echo("\n".join(["classes:", *(f"  {k:2d} {_label(k)}" for k in seen)]))
+    typer.echo(f"outcome: {result.outcome}; cycles {len(result.cycles)}; "
+               f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")

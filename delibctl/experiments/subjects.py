@@ -22,6 +22,7 @@ from delibctl.experiments import study as st
 from delibctl.experiments.analysis import (
     RunKey,
     TrialRow,
+    _quiet,
     mean_interval,
     paired_test,
     reachability_ceiling,
@@ -216,7 +217,8 @@ def _welch(a: Sequence[float], b: Sequence[float]) -> float:
         return math.nan
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return 1.0 if a[0] == b[0] else 0.0
-    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    with _quiet():
+        return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
 
 
 def compare_rows(a: Sequence[TrialRow], b: Sequence[TrialRow]) -> dict[str, Any]:

@@ -72,7 +72,7 @@ def draw_runs(summary: dict[str, Any], path: Path) -> None:
         iv = summary["experiment2"][summary["selector"]]["interceptions_pct"]
         ax.bar([str(r["run"]) for r in runs], [r["interceptions_pct"] for r in runs], color="tab:blue")
         ax.axhline(iv["mean"], color="black", lw=1)
-        ax.axhspan(iv["low"], iv["high"], color="grey", alpha=0.25, lw=0)
+        ax.axhspan(iv["low"], iv["high"], color="grey", alpha=0.25, lw=0, zorder=0)
         ax.set_ylim(0, 100)
         ax.set_xlabel("run")
         ax.set_ylabel("interceptions (% of trials)")
@@ -103,7 +103,7 @@ def draw_learning_curve(curves: dict[str, list[dict[str, Any]]], path: Path) -> 
         ax.set_xlabel("training trials done")
         ax.set_ylabel("mean prediction error (m)")
         ax.set_ylim(bottom=0)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6, frameon=False)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
     ax.set_title("training: each arm's error as experience accrues", fontsize=9)
     _save(fig, path)
 
@@ -192,7 +192,7 @@ def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("RMS of Q against held-out error (m)")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6, frameon=False)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
     ax.set_title("experiment 1 compared (Figure 10)", fontsize=9)
     _save(fig, path)
 
