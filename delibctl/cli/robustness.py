@@ -61,15 +61,10 @@ def robustness(
     if as_json:
         print_json(table)
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    t = Table(title=f"robustness of {study}'s claims")
-    for col in ("claim", *table["columns"]):
-        t.add_column(col, overflow="fold")
-    for row in table["rows"]:
-        t.add_row(row["claim"], *row["verdicts"])
-    Console(width=200).print(t)
+    show_table(f"robustness of {study}'s claims", ("claim", *table["columns"]),
+               [(row["claim"], *row["verdicts"]) for row in table["rows"]])
 
 
 def register(app: typer.Typer) -> None:

@@ -83,19 +83,18 @@ def tune(
                     "table": [{**e, "per_seed": {str(s): p for s, p in e["per_seed"].items()}} for e in table],
                     "chosen": chosen, "config": current})
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    t = Table(title=f"tuning seeds {', '.join(map(str, seeds))}: coordinated interceptions %")
-    for col in ("setting", "value", *(f"seed {s}" for s in seeds), "mean %", "reasoning ms/100", "chosen"):
-        t.add_column(col, overflow="fold")
+    rows = []
     for e in table:
         mark = "<- chosen" if chosen[e["key"]] == e["value"] else ""
         if current[e["key"]] == e["value"]:
             mark = (mark + " (config)").strip()
-        t.add_row(e["key"], ":".join(map(str, e["value"])) if isinstance(e["value"], tuple) else str(e["value"]), *(f"{e['per_seed'][s]:.1f}" for s in seeds),
-                  f"{e['interceptions_pct']:.1f}", f"{e['reasoning_ms_per_100']:,.0f}", mark)
-    Console().print(t)
+        rows.append((e["key"], ":".join(map(str, e["value"])) if isinstance(e["value"], tuple) else str(e["value"]),
+                     *(f"{e['per_seed'][s]:.1f}" for s in seeds), f"{e['interceptions_pct']:.1f}",
+                     f"{e['reasoning_ms_per_100']:,.0f}", mark))
+    show_table(f"tuning seeds {', '.join(map(str, seeds))}: coordinated interceptions %",
+               ("setting", "value", *(f"seed {s}" for s in seeds), "mean %", "reasoning ms/100", "chosen"), rows)
     for key, value in chosen.items():
         same = "= the config's value" if current[key] == value else f"(the config has {current[key]})"
         typer.echo(f"chosen {key} = {value} {same}")
