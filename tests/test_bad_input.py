@@ -133,12 +133,33 @@ def _proc_file(tmp: Path, good: Path) -> Path:
     return Path("/proc/version")
 
 
+def _learning(tmp: Path, good: Path) -> Path:
+    """A good store in which run 'live' is learning into set 'p' (heartbeat now; the cases run
+    with DELIBCTL_STALE_S=3600, so it is live however slow the machine)."""
+    from delibctl.store import Store
+
+    db = _good(tmp, good)
+    with Store.open(f"sqlite:///{db}", create=False) as store:
+        store.create_run(name="live", kind="train", selector="binary", process="binary", profile_set="p", learn=True,
+                         config=DEFAULT.to_dict(), seed=1, run_index=0, trials_planned=100)
+    return db
+
+
+def _no_sets(tmp: Path, good: Path) -> Path:
+    from delibctl.store import Store
+
+    Store.open(f"sqlite:///{tmp / 'store.db'}", create=True).close()
+    return tmp / "store.db"
+
+
 STORES: dict[str, Callable[[Path, Path], Path]] = {
     "good": _good, "text": _text, "truncated": _truncated, "foreign": _foreign, "newer": _newer,
     "missing": _missing, "dir": _dir, "no-folder": _no_folder, "proc": _proc, "proc-file": _proc_file,
+    "learning": _learning, "no-sets": _no_sets,
 }
 STORE_LABELS = {
-    "good": "a good store", "text": "a text file", "truncated": "a store cut at half its size",
+    "good": "a good store", "learning": "a good store, run 'live' learning into set p",
+    "no-sets": "a store with no profile sets", "text": "a text file", "truncated": "a store cut at half its size",
     "foreign": "another program's SQLite file", "newer": "a store of a newer delibctl (revision 9999)",
     "missing": "no file", "dir": "a directory", "no-folder": "a path under a missing folder",
     "proc": "a path under /proc", "proc-file": "/proc/version",
@@ -215,6 +236,12 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("unknown set to evaluate", "good", ["evaluate", "--profiles", "nope"], "no profile set named 'nope'", 2),
     ("unknown set to export", "good", ["profiles", "export", "nope"], "no profile set named 'nope'", 2),
     ("unknown set to reset", "good", ["profiles", "reset", "nope", "--yes"], "no profile set named 'nope'", 2),
+    ("unknown set, none in the store", "no-sets", ["profiles", "show", "nope"], "this store has no profile sets yet", 2),
+    ("reset a set being learnt into", "learning", ["profiles", "reset", "p", "--yes"],
+     "cannot reset profile set 'p': run 'live' is learning into it", 2),
+    ("import over a set being learnt into", "learning", ["profiles", "import", "$TMP/prof-noname.csv", "--name", "p",
+                                                         "--replace"],
+     "cannot import into profile set 'p': run 'live' is learning into it", 2),
     ("unknown run", "good", ["runs", "show", "nope"], "no run named 'nope'", 2),
     ("unknown batch to resume", "good", ["train", "--resume", "nope"], "no batch or study named 'nope'", 2),
     ("unknown study to report", "good", ["report", "--study", "nope", "-o", "$TMP/r"], "no study named 'nope'", 2),
@@ -289,7 +316,9 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("URL without its driver", "missing", ["--db", "postgresql://u:secret@127.0.0.1:1/x", "runs", "list"],
      "its driver is not installed", 2),
 ]
-ENV = {"stale age not a number": {"DELIBCTL_STALE_S": "soon"}}
+ENV = {"stale age not a number": {"DELIBCTL_STALE_S": "soon"},
+       "reset a set being learnt into": {"DELIBCTL_STALE_S": "3600"},
+       "import over a set being learnt into": {"DELIBCTL_STALE_S": "3600"}}
 
 
 def _expand(args: list[str], db: Path, tmp: Path) -> list[str]:

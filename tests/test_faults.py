@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import subprocess
 import time
 from collections import Counter
@@ -28,6 +29,7 @@ from faultlib import (
     compare_with_reference,
     copy_db,
     crash_and_resume,
+    export_profiles,
     fill_revision_0001,
     integrity,
     record,
@@ -295,6 +297,50 @@ def test_a_profile_set_has_one_learner_at_a_time(tmp_path: Path) -> None:
     taken = run_cli(db, "train", "--process", "binary", "--trials", "2", "--profiles", "shared", "--name", "b",
                     "--workers", "1", env=cli_env(DELIBCTL_STALE_S="0.5"))
     assert taken.returncode == 0, taken.stderr
+    record(kills_survived=1, kills=1)
+
+
+def test_a_set_being_learnt_into_is_not_reset_or_imported_over(tmp_path: Path) -> None:
+    """`profiles reset` and `profiles import --replace` of a set a live run is learning into
+    would be undone by the learner's next commit (it writes the set as it learnt it): both are
+    refused in one line that names the run, the set unchanged; once the learner is dead and
+    stale, both go through."""
+    from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+    from delibctl.store.export import profiles_to_json
+
+    db = tmp_path / "busy.db"
+    other = tmp_path / "other.json"
+    other.write_text(profiles_to_json("other", ProfileTable({(0, "binary", 10.0): ProcessProfile(0.5, 1)})))
+    # Held after 2 committed trials until killed (the test hook), so it is mid-run however fast
+    # the machine; the commands below take it as live for an hour after its last heartbeat.
+    first = Proc(db, ["train", "--process", "binary", "--trials", "100", "--profiles", "shared", "--name", "a",
+                      "--workers", "1"], env=cli_env(**{HOLD_AFTER_ENV: "2"}))
+    live = cli_env(DELIBCTL_STALE_S="3600")
+    try:
+        assert first.wait_saved(2, 120), first.stderr
+        before = export_profiles(db, "shared")
+        for args, action in ((["profiles", "reset", "shared", "--yes"], "reset"),
+                             (["profiles", "import", str(other), "--name", "shared", "--replace"], "import into")):
+            refused = run_cli(db, *args, env=live)
+            assert refused.returncode == 2 and refused.stdout == "", refused.stdout + refused.stderr
+            lines = refused.stderr.strip().splitlines()
+            assert len(lines) == 1 and re.fullmatch(
+                rf"error: cannot {action} profile set 'shared': run 'a' is learning into it \(last heard from \d+ s "
+                rf"ago\) and its next commit would undo the {action.split()[0]}; wait for it to finish, or if its "
+                r"process died, retry in \d+ s, when it counts as stale \(no heartbeat for 3600 s, "
+                r"\$DELIBCTL_STALE_S\)", lines[0]), lines
+        assert export_profiles(db, "shared") == before
+        assert first.alive()
+        assert first.kill()
+    finally:
+        first.kill()
+    dead = cli_env(DELIBCTL_STALE_S="0")  # any heartbeat is stale: the killed learner holds nothing
+    reset = run_cli(db, "profiles", "reset", "shared", "--yes", env=dead)
+    assert reset.returncode == 0 and reset.stdout.strip() == "profile set 'shared' reset", reset.stderr
+    assert json.loads(run_cli(db, "profiles", "show", "shared", "--json", env=dead).stdout) == []
+    imported = run_cli(db, "profiles", "import", str(other), "--name", "shared", "--replace", env=dead)
+    assert imported.returncode == 0, imported.stderr
+    assert len(json.loads(run_cli(db, "profiles", "show", "shared", "--json", env=dead).stdout)) == 1
     record(kills_survived=1, kills=1)
 
 

@@ -405,6 +405,51 @@ def test_one_live_learner_per_profile_set(store: Store) -> None:
     store.set_run_status(a, "running")
 
 
+def test_a_set_being_learnt_into_is_neither_reset_nor_imported_over(store: Store) -> None:
+    """The learner's next commit writes the whole set as it learnt it, so a reset or an import
+    during a live run would be silently undone: both are refused, naming the run, with nothing
+    changed; a reader of the set does not hold it, and a stale learner frees it."""
+    learnt = learnt_table()
+    a = new_run(store, "a", profile_set="s")
+    store.save_trials(a, [(0, make_trial(1))], "s", learnt, 0.1)
+    new_run(store, "reader", profile_set="r", learn=False)
+    store.ensure_profile_set("r", None)
+    store.reset_profiles("r")  # only read: free
+    for action, call in (("reset", lambda: store.reset_profiles("s")),
+                         ("import into", lambda: store.replace_profiles("s", learnt_table(7))),
+                         ("reset", lambda: store.check_not_learnt_into("s", "reset"))):
+        with pytest.raises(StoreError) as exc:
+            call()
+        assert re.fullmatch(
+            rf"cannot {action} profile set 's': run 'a' is learning into it \(last heard from \d+ s ago\) and its "
+            rf"next commit would undo the {action.split()[0]}; wait for it to finish, or if its process died, retry "
+            r"in \d+ s, when it counts as stale \(no heartbeat for 120 s, \$DELIBCTL_STALE_S\)", one_line(exc))
+    assert store.load_profiles("s") == learnt
+    store.stale_after_s = 0.0  # a's heartbeat counts as dead at once: the set is free
+    store.reset_profiles("s")
+    assert len(store.load_profiles("s")) == 0
+    store.stale_after_s = 120.0
+    store.set_run_status(a, "completed")
+    store.replace_profiles("s", learnt)
+    assert store.load_profiles("s") == learnt
+
+
+def test_a_missing_set_is_said_with_the_sets_there_are(store: Store) -> None:
+    from delibctl.store.storage import no_profile_set
+
+    assert str(no_profile_set("nope", [])) == (
+        "no profile set named 'nope' (this store has no profile sets yet; train one with `delibctl train --profiles nope`)")
+    assert str(no_profile_set("it's", ["default", "paper-s1", "semi;colon,comma", " padded "])) == (
+        "no profile set named \"it's\" (sets in this store: default, paper-s1, 'semi;colon,comma', ' padded '; "
+        "train one with `delibctl train --profiles 'it'\"'\"'s'`)")
+    many = str(no_profile_set("x", [f"s{k:02d}" for k in range(13)]))
+    assert "s00, s01, s02, s03, s04, s05, s06, s07, s08, s09, and 3 more (`delibctl profiles list`);" in many
+    with pytest.raises(StoreError, match=re.escape(str(no_profile_set("x", [])))):
+        store.require_profile_set("x")
+    store.ensure_profile_set("y", None)
+    store.require_profile_set("y")
+
+
 def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:
     old, fresh = new_run(store, "old"), new_run(store, "fresh")
     store.set_run_status(fresh, "completed")
@@ -592,10 +637,12 @@ def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
 def test_profile_sets_and_snapshots(store: Store) -> None:
     with pytest.raises(StoreError) as exc:
         store.load_profiles("x")
-    assert one_line(exc) == "no profile set named 'x' (have: none)"
+    assert one_line(exc) == (
+        "no profile set named 'x' (this store has no profile sets yet; train one with `delibctl train --profiles x`)")
     store.ensure_profile_set("b", 0.1)
     store.ensure_profile_set("a", None)
-    with pytest.raises(StoreError, match=re.escape("no profile set named 'x' (have: a, b)")):
+    with pytest.raises(StoreError, match=re.escape(
+            "no profile set named 'x' (sets in this store: a, b; train one with `delibctl train --profiles x`)")):
         store.load_profiles("x")
     run = new_run(store)
     t1, t2 = learnt_table(20), learnt_table(200)

@@ -161,8 +161,7 @@ def evaluate(
             )
             if selector == "coordinated" and not learn:
                 # Reading first: a missing store or set is an error that writes nothing.
-                if profiles not in {n for n, *_ in open_store(ctx, write=False).profile_set_names()}:
-                    raise ValueError(f"no profile set named {profiles!r}: run `delibctl train --profiles {profiles}` first")
+                open_store(ctx, write=False).require_profile_set(profiles)
             store = open_store(ctx, write=True)
             batch = Batch(_unique_name(store, name or f"evaluate-{selector}-s{seed}"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)

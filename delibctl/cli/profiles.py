@@ -166,7 +166,8 @@ def reset(
     """Forget a profile set's Q and counts (runs and samples stay in the store)."""
     with user_errors():
         store = open_store(ctx, write=False)  # a missing store has nothing to reset: do not create one
-        store.load_profiles(name)  # unknown set -> clear error before asking
+        store.require_profile_set(name)  # unknown set, or one being learnt into: say so before asking
+        store.check_not_learnt_into(name, "reset")
         if not yes and not typer.confirm(f"reset profile set {name!r}?", default=False):
             fail("not reset", code=1)
         store.reset_profiles(name)

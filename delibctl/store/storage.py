@@ -19,6 +19,8 @@ import hashlib
 import json
 import math
 import os
+import re
+import shlex
 import sqlite3
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -701,7 +703,11 @@ class Store(StudyQueries):
         with self._read() as s:
             self._refuse_second_learner(s, profile_set, None, batch)
 
-    def _refuse_second_learner(self, s: Session, profile_set: str, run_id: int | None, batch: str | None = None) -> None:
+    def _live_learner(
+        self, s: Session, profile_set: str, run_id: int | None = None, batch: str | None = None
+    ) -> tuple[str, float] | None:
+        """(name, seconds since last heard from) of a live run learning into the set, if any,
+        leaving out run ``run_id`` and the runs of ``batch``."""
         # Live: running, and heard from since the cutoff (the same test that marks runs stale).
         q = select(Run.name, _LAST_HEARD).where(Run.profile_set == profile_set, Run.learn.is_(True),
                                                 Run.status == "running", _LAST_HEARD >= _stale_cutoff(self.stale_after_s))
@@ -711,12 +717,38 @@ class Store(StudyQueries):
             ours = select(Study.id).where(Study.name == batch).scalar_subquery()
             q = q.where(func.coalesce(Run.study_id, -1) != func.coalesce(ours, -2))
         live = s.execute(q.order_by(Run.id).limit(1)).first()
+        if live is None:
+            return None
+        return live[0], max((_now() - live[1]).total_seconds(), 0.0)
+
+    def _refuse_second_learner(self, s: Session, profile_set: str, run_id: int | None, batch: str | None = None) -> None:
+        live = self._live_learner(s, profile_set, run_id, batch)
         if live is not None:
-            age = max((_now() - live[1]).total_seconds(), 0.0)
             raise StoreError(
                 f"profile set {profile_set!r} is being learnt into by run {live[0]!r} (last heard from "
-                f"{age:.0f} s ago): wait for it, or learn into another set"
+                f"{live[1]:.0f} s ago): wait for it, or learn into another set"
             )
+
+    def _refuse_while_learnt(self, s: Session, profile_set: str, action: str) -> None:
+        """A reset or import of a set a live run learns into would be undone, silently, by that
+        run's next commit (it writes the whole set as it has learnt it): refuse it instead."""
+        live = self._live_learner(s, profile_set)
+        if live is None:
+            return
+        run, age = live
+        left = max(self.stale_after_s - age, 0.0)
+        raise StoreError(
+            f"cannot {action} profile set {profile_set!r}: run {run!r} is learning into it (last heard from "
+            f"{age:.0f} s ago) and its next commit would undo the {action.split()[0]}; wait for it to finish, "
+            f"or if its process died, retry in {left:.0f} s, when it counts as stale "
+            f"(no heartbeat for {self.stale_after_s:g} s, $DELIBCTL_STALE_S)"
+        )
+
+    def check_not_learnt_into(self, profile_set: str, action: str) -> None:
+        """Refuse (StoreError) ``action`` ("reset", "import into") while a live run learns into
+        the set; checked again, atomically, by :meth:`reset_profiles` and :meth:`replace_profiles`."""
+        with self._read() as s:
+            self._refuse_while_learnt(s, profile_set, action)
 
     def set_run_status(self, run_id: int, status: str) -> None:
         if status not in RUN_STATUSES:
@@ -931,6 +963,11 @@ class Store(StudyQueries):
         with self._read() as s:
             return [(n, int(e), int(c)) for n, e, c in s.execute(q)]
 
+    def require_profile_set(self, name: str) -> None:
+        """Refuse (StoreError, naming the sets there are) a set this store does not have."""
+        with self._read() as s:
+            _set_id(s, name)
+
     def load_profiles(self, name: str) -> ProfileTable:
         with self._read() as s:
             set_id = _set_id(s, name)
@@ -945,9 +982,10 @@ class Store(StudyQueries):
         """Forget what the set has learnt (entries and snapshots); runs and samples stay.
 
         A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
-        set's entries must be a replay of."""
+        set's entries must be a replay of. Refused while a live run learns into the set."""
         with self._write() as s:
             set_id = _set_id(s, name)
+            self._refuse_while_learnt(s, name, "reset")
             snaps = select(ProfileSnapshot.id).where(ProfileSnapshot.set_id == set_id)
             s.execute(delete(SnapshotEntry).where(SnapshotEntry.snapshot_id.in_(snaps)))
             s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.set_id == set_id))
@@ -956,9 +994,11 @@ class Store(StudyQueries):
             _mark_start(s, set_id, "(reset)", [])
 
     def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
-        """Make the set's entries exactly ``profiles`` (creating the set if needed): import."""
+        """Make the set's entries exactly ``profiles`` (creating the set if needed): import.
+        Refused while a live run learns into the set."""
         rows = _profile_rows(profiles)
         with self._write() as s:
+            self._refuse_while_learnt(s, name, "import into")
             set_id = _ensure_set(s, name, alpha)
             _replace_entries(s, set_id, rows)
             _mark_start(s, set_id, "(import)", rows)
@@ -1108,9 +1148,24 @@ def _profile_rows(profiles: ProfileTable) -> list[dict[str, Any]]:
 def _set_id(s: Session, name: str) -> int:
     set_id = s.scalar(select(ProfileSet.id).where(ProfileSet.name == name))
     if set_id is None:
-        have = list(s.scalars(select(ProfileSet.name).order_by(ProfileSet.name)))
-        raise StoreError(f"no profile set named {name!r} (have: {', '.join(have) if have else 'none'})")
+        raise no_profile_set(name, list(s.scalars(select(ProfileSet.name).order_by(ProfileSet.name))))
     return set_id
+
+
+_PLAIN_NAME = re.compile(r"[\w.:@+-]+")
+_SETS_SHOWN = 10
+
+
+def no_profile_set(name: str, have: Sequence[str]) -> StoreError:
+    """The one message for a profile set that is not there: the sets there are, and how to
+    make this one (every command that needs a set says the same)."""
+    shown = [n if _PLAIN_NAME.fullmatch(n) else repr(n) for n in have[:_SETS_SHOWN]]
+    if len(have) > _SETS_SHOWN:
+        shown.append(f"and {len(have) - _SETS_SHOWN} more (`delibctl profiles list`)")
+    where = f"sets in this store: {', '.join(shown)}" if have else "this store has no profile sets yet"
+    return StoreError(
+        f"no profile set named {name!r} ({where}; train one with `delibctl train --profiles {shlex.quote(name)}`)"
+    )
 
 
 def _ensure_set(s: Session, name: str, alpha: float | None) -> int:
