@@ -185,6 +185,9 @@ def _files(tmp: Path) -> None:
     (tmp / "prof-ctrl.json").write_text('{"format": "delibctl-profiles/1", "name": "bad\\tname", "rows": []}\n')
     (tmp / "prof-noname.csv").write_text("problem_class,process,budget_ms,q,count\n0,binary,10.0,0.1,4\n")
     (tmp / "prof-garbage.json").write_text("{not json")
+    (tmp / "prof-stale.csv").write_text("problem_class,process,budget_ms,q,count\n0,binary,10.0,0.1,4\n")
+    (tmp / "prof-stale.csv.json").write_text(
+        '{"format": "delibctl-profiles-csv/1", "name": "x", "rows": 1, "csv_sha256": "' + "0" * 64 + '"}\n')
 
 
 # (what, store kind, command line with $DB $TMP placeholders, expected part of the message, exit code)
@@ -276,6 +279,9 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("import control-char name", "good", ["profiles", "import", "$TMP/prof-ctrl.json"], "must be 1-200 printable", 2),
     ("import nameless file", "good", ["profiles", "import", "$TMP/prof-noname.csv"], "names no profile set", 2),
     ("import garbage", "good", ["profiles", "import", "$TMP/prof-garbage.json"], "not valid JSON", 2),
+    ("import with another CSV's sidecar", "good", ["profiles", "import", "$TMP/prof-stale.csv"],
+     "was written for another version of the CSV", 2),
+    ("import a CSV's sidecar", "good", ["profiles", "import", "$TMP/prof-stale.csv.json"], "the sidecar of a CSV", 2),
     ("import binary", "good", ["profiles", "import", "$TMP/binary.toml"], "cannot read", 2),
     ("import over a set", "good", ["profiles", "import", "$TMP/prof-noname.csv", "--name", "p"], "pass --replace", 2),
     ("config syntax error", "missing", ["train", "--config", "$TMP/syntax.toml"], "not valid TOML", 2),

@@ -27,7 +27,13 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.deliberation.knowledge import Case, Knowledge
 from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
-from delibctl.store.export import profiles_from_text, profiles_to_csv, profiles_to_json
+from delibctl.store.export import (
+    csv_sidecar,
+    name_from_sidecar,
+    profiles_from_text,
+    profiles_to_csv,
+    profiles_to_json,
+)
 from delibctl.store.models import Trial, metadata
 from delibctl.trial import CycleRecord, Sample, TrialResult
 
@@ -559,7 +565,7 @@ def test_profile_export_reset_import_is_exact(store: Store) -> None:
     table = learnt_table()
     store.save_trials(run, [(0, make_trial(1))], "default", table, 0.1)
     stored = store.load_profiles("default")
-    as_json, as_csv = profiles_to_json("default", stored), profiles_to_csv("default", stored)
+    as_json, as_csv = profiles_to_json("default", stored), profiles_to_csv(stored)
 
     store.reset_profiles("default")
     assert len(store.load_profiles("default")) == 0
@@ -567,12 +573,12 @@ def test_profile_export_reset_import_is_exact(store: Store) -> None:
 
     for text in (as_json, as_csv):
         name, imported = profiles_from_text(text)
-        assert name == "default" and imported == table
-        store.replace_profiles(name, imported)
+        assert name == ("default" if text is as_json else None) and imported == table  # a CSV's name is its sidecar's
+        store.replace_profiles("default", imported)
         again = store.load_profiles("default")
         assert again == table
         assert profiles_to_json("default", again) == as_json
-        assert profiles_to_csv("default", again) == as_csv
+        assert profiles_to_csv(again) == as_csv
 
 
 _names_ok = st.text(min_size=1, max_size=12).filter(
@@ -592,25 +598,25 @@ _names_ok = st.text(min_size=1, max_size=12).filter(
 def test_export_import_is_lossless_for_any_finite_table(store: Store, entries: dict, name: str) -> None:  # type: ignore[type-arg]
     """Any table of finite numbers, any legal name: export -> import (-> store -> export) is exact."""
     table = ProfileTable({k: ProcessProfile(q, n) for k, (q, n) in entries.items()})
-    for export in (profiles_to_json, profiles_to_csv):
+    for export in (profiles_to_json, lambda _name, t: profiles_to_csv(t)):
         text = export(name, table)
         got_name, got = profiles_from_text(text)
-        assert got_name == name and got == table
+        assert got_name == (name if export is profiles_to_json else None) and got == table
         assert [bits(p.q) for _, p in got] == [bits(p.q) for _, p in table]
         store.replace_profiles(name, got)
         assert export(name, store.load_profiles(name)) == text
+    csv_text = profiles_to_csv(table)
+    assert name_from_sidecar(csv_sidecar(name, csv_text), csv_text) == name
 
 
 def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
     table = ProfileTable(
         {(1, "qualitative", 20.0): ProcessProfile(0.1, 1), (0, "binary", 10.0): ProcessProfile(0.2, 3)}
     )
-    csv_text = profiles_to_csv("s", table)
-    assert (
-        csv_text
-        == "# profile_set=s\nproblem_class,process,budget_ms,q,count\n0,binary,10.0,0.2,3\n1,qualitative,20.0,0.1,1\n"
-    )
-    assert profiles_from_text(csv_text.split("\n", 1)[1]) == (None, table)  # the name line is optional
+    csv_text = profiles_to_csv(table)
+    assert csv_text == "problem_class,process,budget_ms,q,count\n0,binary,10.0,0.2,3\n1,qualitative,20.0,0.1,1\n"
+    assert profiles_from_text(csv_text) == (None, table)
+    assert profiles_from_text("# profile_set=s\n" + csv_text) == ("s", table)  # as delibctl wrote it before issue 11
     header = "problem_class,process,budget_ms,q,count\n"
     bad = {
         header + "0,binary,10.0,nan,3\n": "line 2: q: must be finite",

@@ -101,27 +101,59 @@ def show(
         typer.echo("no entries match", err=True)
 
 
+def sidecar_of(csv_file: Path) -> Path:
+    """Where a CSV export's metadata (the set's name) is written: ``p.csv`` -> ``p.csv.json``."""
+    from delibctl.store.export import SIDECAR_SUFFIX
+
+    return csv_file.with_name(csv_file.name + SIDECAR_SUFFIX)
+
+
 @app.command()
 def export(
     ctx: typer.Context,
     name: str = typer.Argument(..., help="Profile set."),
-    fmt: str = typer.Option("json", "--format", help="json or csv."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="File to write (default: standard output)."),
+    fmt: str = typer.Option("json", "--format", help="json, or csv: plain CSV (header, then rows); with -o F the set's name goes to F.json beside it."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="File to write (default: standard output; a CSV there carries no name: import it with --name)."),
 ) -> None:
     """Export a profile set losslessly (no timestamps or row ids: identical studies export identically)."""
     if fmt not in ("json", "csv"):
         fail(f"--format: json or csv, got {fmt!r}")
     check_output_path(output)
+    sidecar = sidecar_of(output) if fmt == "csv" and output is not None else None
+    check_output_path(sidecar)
     with user_errors():
-        from delibctl.store.export import profiles_to_csv, profiles_to_json
+        from delibctl.store.export import csv_sidecar, profiles_to_csv, profiles_to_json
 
         table = open_store(ctx, write=False).load_profiles(name)
-        text = (profiles_to_json if fmt == "json" else profiles_to_csv)(name, table)
+        text = profiles_to_json(name, table) if fmt == "json" else profiles_to_csv(table)
+        meta = csv_sidecar(name, text) if sidecar is not None else None
     if output is None:
         typer.echo(text, nl=False)
-    else:
-        with user_errors():  # e.g. a path under /proc: writable by the checks, not in fact
-            output.write_text(text, encoding="utf-8")
+        return
+    with user_errors():  # e.g. a path under /proc: writable by the checks, not in fact
+        output.write_text(text, encoding="utf-8")
+        if sidecar is not None and meta is not None:
+            sidecar.write_text(meta, encoding="utf-8")
+
+
+def _read_text(file: Path) -> str:
+    try:
+        return file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{file}: cannot read ({exc.__class__.__name__})") from None
+
+
+def _name_in_sidecar(file: Path, text: str) -> str | None:
+    """The set name in the CSV's sidecar, None if it has none; a wrong sidecar is an error."""
+    from delibctl.store.export import name_from_sidecar
+
+    sidecar = sidecar_of(file)
+    if not sidecar.is_file():
+        return None
+    try:
+        return name_from_sidecar(_read_text(sidecar), text)
+    except ValueError as exc:
+        raise ValueError(f"{sidecar}: {exc}: pass --name to import {file} as it is") from None
 
 
 @app.command("import")
@@ -131,7 +163,11 @@ def import_(
     name: Optional[str] = typer.Option(None, "--name", help="Set to import into (default: the name in the file)."),
     replace: bool = typer.Option(False, "--replace", help="Overwrite an existing set of that name."),
 ) -> None:
-    """Import an exported profile set; the result is exactly the set that was exported."""
+    """Import an exported profile set; the result is exactly the set that was exported.
+
+    A CSV takes its set's name from its sidecar (FILE.json, written by `export --format csv
+    -o FILE`) unless --name is given; without either it is refused.
+    """
     if file.is_dir():
         fail(f"{file}: is a directory")
     if not file.exists():
@@ -139,14 +175,13 @@ def import_(
     with user_errors():
         from delibctl.store.export import profiles_from_text
 
-        try:
-            text = file.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{file}: cannot read ({exc.__class__.__name__})") from None
+        text = _read_text(file)
         file_name, table = profiles_from_text(text)
-        target = name or file_name
+        is_csv = not text.lstrip().startswith("{")
+        target = name or file_name or (_name_in_sidecar(file, text) if is_csv else None)
         if target is None:
-            raise ValueError(f"{file}: names no profile set: pass --name")
+            missing = f" and has no sidecar {sidecar_of(file)}" if is_csv else ""
+            raise ValueError(f"{file}: names no profile set{missing}: pass --name")
         from delibctl.cli.experiment_cmds import _check_name
 
         _check_name("--name" if name else f"{file}: name", target)

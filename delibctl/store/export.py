@@ -13,13 +13,18 @@ JSON::
       ...
      ]}
 
-CSV: an optional ``# profile_set=NAME`` line, then a header of the five columns, then one row
-per entry.
+CSV: plain CSV that any reader takes as it is (``csv``, pandas, a spreadsheet): a header of the
+five columns, then one row per entry. The set's name, which a table has no place for, goes in a
+JSON *sidecar* written beside the file (``p.csv`` -> ``p.csv.json``, see :func:`csv_sidecar`),
+with the CSV's digest so a sidecar left over from another export is never taken for this one's.
+A CSV read without its sidecar names no set. (delibctl before issue 11 put the name in a first
+``# profile_set=NAME`` line; such files are still read.)
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -28,8 +33,10 @@ from typing import Any
 from delibctl.coordination.profiles import Key, ProcessProfile, ProfileTable
 
 FORMAT = "delibctl-profiles/1"
+SIDECAR_FORMAT = "delibctl-profiles-csv/1"
+SIDECAR_SUFFIX = ".json"  # appended to the CSV's whole file name
 COLUMNS = ("problem_class", "process", "budget_ms", "q", "count")
-_NAME_PREFIX = "# profile_set="
+_NAME_PREFIX = "# profile_set="  # the name line of CSVs from before issue 11 (read, never written)
 
 
 def _check_name(name: str) -> str:
@@ -51,14 +58,42 @@ def profiles_to_json(name: str, profiles: ProfileTable) -> str:
     return head[:-1] + ',\n "rows": [\n' + body + ("\n" if rows else "") + " ]}\n"
 
 
-def profiles_to_csv(name: str, profiles: ProfileTable) -> str:
+def profiles_to_csv(profiles: ProfileTable) -> str:
+    """The table as plain CSV: the header, then one row per entry (the name goes in the sidecar)."""
     out = io.StringIO()
-    out.write(_NAME_PREFIX + _check_name(name) + "\n")
     w = csv.writer(out, lineterminator="\n")
     w.writerow(COLUMNS)
     for (c, d, t), p in profiles:
         w.writerow([c, d, repr(float(t)), repr(_finite_q(c, d, t, p)), p.count])
     return out.getvalue()
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def csv_sidecar(name: str, csv_text: str) -> str:
+    """The JSON written beside a CSV export: what the CSV cannot hold (the set's name), and the
+    CSV's digest and row count, which tie the sidecar to that very file."""
+    meta = {"format": SIDECAR_FORMAT, "name": _check_name(name), "columns": list(COLUMNS),
+            "rows": max(sum(1 for _ in csv.reader(io.StringIO(csv_text))) - 1, 0), "csv_sha256": _digest(csv_text)}
+    return json.dumps(meta, ensure_ascii=False, indent=1) + "\n"
+
+
+def name_from_sidecar(sidecar_text: str, csv_text: str) -> str:
+    """The set name a sidecar gives its CSV; ValueError if it is not a sidecar or not this CSV's."""
+    try:
+        meta = json.loads(sidecar_text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(meta, dict) or meta.get("format") != SIDECAR_FORMAT:
+        raise ValueError(f"not a delibctl CSV sidecar (format {SIDECAR_FORMAT!r})")
+    name = meta.get("name")
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name: expected a non-empty string, got {name!r}")
+    if meta.get("csv_sha256") != _digest(csv_text):
+        raise ValueError("was written for another version of the CSV (its digest differs)")
+    return name
 
 
 def profiles_from_text(text: str) -> tuple[str | None, ProfileTable]:
@@ -132,6 +167,8 @@ def _from_json(text: str) -> tuple[str | None, ProfileTable]:
         raise ValueError(f"q: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError("not a delibctl profile file (expected a JSON object)")
+    if data.get("format") == SIDECAR_FORMAT:
+        raise ValueError("the sidecar of a CSV export, not the profiles: import the CSV it was written beside")
     if data.get("format") != FORMAT:
         raise ValueError(f"format: expected {FORMAT!r}, got {data.get('format')!r}")
     name = data.get("name")
