@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
+from importlib.resources import files
 from pathlib import Path
 from typing import Any, Mapping, get_type_hints
 
@@ -403,3 +405,68 @@ def load(path: Path) -> Config:
 
 
 DEFAULT = Config()
+
+# The installed copy of DEFAULT as a file to start from (`delibctl config path`); it is
+# to_toml(DEFAULT, PAPER_HEADER) byte for byte, and so is examples/paper.toml (tests/test_config.py).
+SHIPPED = "data/paper.toml"
+PAPER_HEADER = """\
+# The paper's study (Ulam, section IV) with this project's choices where it is silent.
+# Every value here is the built-in default (docs/decisions.md says why): `delibctl config show`
+# prints them, and `--config FILE` reads a copy you edit. Units: metres, seconds, kilograms,
+# milliseconds where a name says _ms.
+"""
+
+
+def shipped_path() -> Path:
+    """Where the installed package keeps its copy of the default config."""
+    return Path(str(files("delibctl").joinpath(SHIPPED)))
+
+
+def to_toml(cfg: Config, header: str = "") -> str:
+    """The config as TOML that :func:`load` reads back as ``cfg`` exactly (``header``: comment
+    lines put first). One ``[section]`` per part, every setting written out."""
+    parts = [header] if header else []
+    for name, values in cfg.to_dict().items():
+        lines = [f"[{_toml_key(name)}]"] + [f"{_toml_key(k)} = {toml_value(v)}" for k, v in values.items()]
+        parts.append("\n".join(lines) + "\n")
+    return "\n".join(parts)
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else toml_value(key)
+
+
+def toml_value(value: Any) -> str:
+    """One TOML value for the types a config holds: bool, int, float (as ``repr``, the shortest
+    text that reads back as the same double; ``inf`` and ``nan`` are TOML's too), str, and
+    lists or tuples of these.
+
+    >>> toml_value((0.1, 2.0, 1e-05)), toml_value(['say "hi"']), toml_value(3)
+    ('[0.1, 2.0, 1e-05]', '["say \\\\"hi\\\\""]', '3')
+    """
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        out = []
+        for ch in value:
+            code = ord(ch)
+            if ch in _TOML_ESCAPES:
+                out.append(_TOML_ESCAPES[ch])
+            elif code < 0x20 or code == 0x7F:  # control characters: TOML wants them escaped
+                out.append(f"\\u{code:04x}")
+            elif 0xD800 <= code <= 0xDFFF:
+                raise ValueError(f"cannot write a lone surrogate (U+{code:04X}) in TOML")
+            else:
+                out.append(ch)
+        return '"' + "".join(out) + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for a {type(value).__name__}")

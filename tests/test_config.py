@@ -1,17 +1,131 @@
-"""The config: examples/paper.toml is the built-in default; bad values name their key."""
+"""The config: the shipped file and examples/paper.toml are the built-in default, written out;
+`config show` prints TOML that reads back as the very config; bad values name their key."""
 
+import doctest
+import math
+import struct
 import tomllib
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
 
-from delibctl.config import DEFAULT, ConfigError, from_mapping, load
+from delibctl import config as config_module
+from delibctl.cli.app import app
+from delibctl.config import (
+    DEFAULT,
+    PAPER_HEADER,
+    ConfigError,
+    from_mapping,
+    load,
+    shipped_path,
+    to_toml,
+    toml_value,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
 
 
-def test_example_config_is_the_default():
-    assert load(ROOT / "examples" / "paper.toml") == DEFAULT
+def test_the_shipped_config_and_the_example_are_the_default_written_out():
+    shipped, example = shipped_path(), ROOT / "examples" / "paper.toml"
+    assert shipped == ROOT / "delibctl" / "data" / "paper.toml"  # inside the package: found wherever it is installed
+    assert load(shipped) == DEFAULT and load(example) == DEFAULT
+    assert shipped.read_text(encoding="utf-8") == example.read_text(encoding="utf-8") == to_toml(DEFAULT, PAPER_HEADER)
+
+
+def test_config_show_prints_the_defaults_and_they_read_back_exactly(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing is looked up relative to a checkout
+    shown = runner.invoke(app, ["config", "show"])
+    assert shown.exit_code == 0, shown.output
+    assert shown.stdout == shipped_path().read_text(encoding="utf-8")
+    mine = tmp_path / "mine.toml"
+    mine.write_text(shown.stdout, encoding="utf-8")
+    assert load(mine) == DEFAULT
+    where = runner.invoke(app, ["config", "path"])
+    assert where.exit_code == 0 and Path(where.stdout.strip()) == shipped_path()
+
+
+def test_config_show_of_a_file_fills_in_the_defaults(tmp_path):
+    part = tmp_path / "part.toml"
+    part.write_text("[learning]\nalpha = 0.1\n\n[experiment]\nearly_checkpoints = []\nselectors = ['binary']\n")
+    shown = runner.invoke(app, ["config", "show", "--config", str(part)])
+    assert shown.exit_code == 0, shown.output
+    full = tomllib.loads(shown.stdout)
+    assert from_mapping(full) == load(part) and full["learning"]["alpha"] == 0.1
+    assert {k: set(v) for k, v in full.items()} == {k: set(v) for k, v in DEFAULT.to_dict().items()}  # every setting
+    bad = runner.invoke(app, ["config", "show", "--config", str(tmp_path / "none.toml")])
+    assert bad.exit_code == 2 and bad.stderr.strip() == f"error: {tmp_path / 'none.toml'}: no such config file"
+
+
+def test_a_copy_of_config_show_trains_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text(runner.invoke(app, ["config", "show"]).stdout, encoding="utf-8")
+    trained = runner.invoke(app, ["--db", "s.db", "train", "--config", "mine.toml", "--process", "binary", "--trials",
+                                  "1", "--workers", "1", "--json"])
+    assert trained.exit_code == 0, trained.output
+
+
+SETTINGS = [(s.name, f.name) for s in fields(DEFAULT) for f in fields(getattr(DEFAULT, s.name))]
+
+
+def _near(value):
+    """Values of a setting's type around its default (most of them valid, few of them round)."""
+    if isinstance(value, float):
+        return st.floats(min_value=value / 2, max_value=value * 2 if value else 1.0)
+    if isinstance(value, int):
+        return st.integers(value // 2, value * 2 + 1)
+    if value and isinstance(value[0] if isinstance(value, tuple) else None, float):
+        return st.floats(0.5, 2.0).map(lambda f: [v * f for v in value])
+    return st.just(list(value) if isinstance(value, tuple) else value)
+
+
+_configs = st.lists(st.sampled_from(SETTINGS), min_size=1, max_size=6).flatmap(
+    lambda keys: st.tuples(*[st.tuples(st.just(k), _near(getattr(getattr(DEFAULT, k[0]), k[1]))) for k in keys]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(changes=_configs)
+def test_any_valid_config_round_trips_through_its_toml(changes):
+    """Every config from_mapping accepts is written so that it reads back equal, floats bit for bit."""
+    data: dict = {}
+    for (section, key), value in changes:
+        data.setdefault(section, {})[key] = value
+    try:
+        cfg = from_mapping(data)
+    except ConfigError:
+        return
+    assert from_mapping(tomllib.loads(to_toml(cfg))) == cfg
+
+
+def bits(x: float) -> int:
+    return int(struct.unpack("<q", struct.pack("<d", x))[0])
+
+
+@settings(max_examples=500, deadline=None)
+@given(x=st.floats(), text=st.text(), n=st.integers(-(2**63), 2**63 - 1), flag=st.booleans())
+def test_toml_values_read_back_exactly(x, text, n, flag):
+    """Any double (repr; inf and nan are TOML's), any text (quotes, escapes, control characters,
+    unicode), any 64-bit integer, booleans, and lists of them."""
+    got = tomllib.loads(f"x = {toml_value(x)}\ns = {toml_value(text)}\nn = {toml_value(n)}\nb = {toml_value(flag)}\n"
+                        f"l = {toml_value((x, x))}\nt = {toml_value([text, 'a'])}\n")
+    assert (math.isnan(got["x"]) and math.isnan(x)) or bits(got["x"]) == bits(x)
+    assert (got["s"], got["n"], got["b"], got["t"]) == (text, n, flag, [text, "a"])
+    assert type(got["n"]) is int and type(got["x"]) is float
+
+
+def test_toml_writer_refuses_what_toml_cannot_hold():
+    with pytest.raises(ValueError, match="lone surrogate"):
+        toml_value("\ud800")
+    with pytest.raises(TypeError):
+        toml_value({"a": 1})
+
+
+def test_config_docstring_examples():
+    assert doctest.testmod(config_module).failed == 0
 
 
 def test_paper_numbers_are_the_defaults():
@@ -68,7 +182,7 @@ def test_toml_syntax_error_is_one_line(tmp_path):
 
 def test_round_trip_through_dict():
     assert from_mapping(DEFAULT.to_dict()) == DEFAULT
-    assert tomllib.loads((ROOT / "examples" / "paper.toml").read_text())["world"]["players"] == 10
+    assert tomllib.loads(shipped_path().read_text())["world"]["players"] == 10
 
 
 def test_a_batch_stored_before_early_checkpoints_resumes_without_them():

@@ -7,6 +7,7 @@ from typing import Optional
 import typer
 
 from delibctl import __version__
+from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd
 from delibctl.cli.common import OneLineErrors
 from delibctl.cli import profiles as profiles_cmd
@@ -57,6 +58,7 @@ app.command()(evaluate)
 app.add_typer(profiles_cmd.app, name="profiles")
 app.add_typer(runs_cmd.app, name="runs")
 app.add_typer(db_cmd.app, name="db")
+app.add_typer(config_cmd.app, name="config")
 tune_cmd.register(app)
 robustness_cmd.register(app)
 

@@ -14,7 +14,7 @@ PROCESSES = ("binary", "qualitative", "quantitative")
 SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect")
 RULES = ("tolerance", "best", "deadline", "quality")
 
-_CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings, as in examples/paper.toml).")
+_CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them).")
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the number of cores). Results are identical for any number.")
 _JSON = typer.Option(False, "--json", help="Print a machine-readable summary instead of tables and progress.")
 
