@@ -14,11 +14,11 @@ app = typer.Typer(
 )
 
 
+_CONFIG = typer.Option(None, "--config", help="A config file: print it with every setting it leaves out at its default.")
+
+
 @app.command()
-def show(
-    config: Path | None = typer.Option(
-        None, "--config", help="A config file: print it with every setting it leaves out at its default."),
-) -> None:
+def show(config: Path | None = _CONFIG) -> None:
     """Print the effective config as TOML (without --config: the built-in defaults, the paper's
     study); what it prints reads back, with --config, as exactly that config."""
     from delibctl import config as cfgmod
