@@ -27,7 +27,13 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.deliberation.knowledge import Case, Knowledge
 from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
-from delibctl.store.export import profiles_from_text, profiles_to_csv, profiles_to_json
+from delibctl.store.export import (
+    csv_sidecar,
+    name_from_sidecar,
+    profiles_from_text,
+    profiles_to_csv,
+    profiles_to_json,
+)
 from delibctl.store.models import Trial, metadata
 from delibctl.trial import CycleRecord, Sample, TrialResult
 
@@ -405,6 +411,51 @@ def test_one_live_learner_per_profile_set(store: Store) -> None:
     store.set_run_status(a, "running")
 
 
+def test_a_set_being_learnt_into_is_neither_reset_nor_imported_over(store: Store) -> None:
+    """The learner's next commit writes the whole set as it learnt it, so a reset or an import
+    during a live run would be silently undone: both are refused, naming the run, with nothing
+    changed; a reader of the set does not hold it, and a stale learner frees it."""
+    learnt = learnt_table()
+    a = new_run(store, "a", profile_set="s")
+    store.save_trials(a, [(0, make_trial(1))], "s", learnt, 0.1)
+    new_run(store, "reader", profile_set="r", learn=False)
+    store.ensure_profile_set("r", None)
+    store.reset_profiles("r")  # only read: free
+    for action, call in (("reset", lambda: store.reset_profiles("s")),
+                         ("import into", lambda: store.replace_profiles("s", learnt_table(7))),
+                         ("reset", lambda: store.check_not_learnt_into("s", "reset"))):
+        with pytest.raises(StoreError) as exc:
+            call()
+        assert re.fullmatch(
+            rf"cannot {action} profile set 's': run 'a' is learning into it \(last heard from \d+ s ago\) and its "
+            rf"next commit would undo the {action.split()[0]}; wait for it to finish, or if its process died, retry "
+            r"in \d+ s, when it counts as stale \(no heartbeat for 120 s, \$DELIBCTL_STALE_S\)", one_line(exc))
+    assert store.load_profiles("s") == learnt
+    store.stale_after_s = 0.0  # a's heartbeat counts as dead at once: the set is free
+    store.reset_profiles("s")
+    assert len(store.load_profiles("s")) == 0
+    store.stale_after_s = 120.0
+    store.set_run_status(a, "completed")
+    store.replace_profiles("s", learnt)
+    assert store.load_profiles("s") == learnt
+
+
+def test_a_missing_set_is_said_with_the_sets_there_are(store: Store) -> None:
+    from delibctl.store.storage import no_profile_set
+
+    assert str(no_profile_set("nope", [])) == (
+        "no profile set named 'nope' (this store has no profile sets yet; train one with `delibctl train --profiles nope`)")
+    assert str(no_profile_set("it's", ["default", "paper-s1", "semi;colon,comma", " padded "])) == (
+        "no profile set named \"it's\" (sets in this store: default, paper-s1, 'semi;colon,comma', ' padded '; "
+        "train one with `delibctl train --profiles 'it'\"'\"'s'`)")
+    many = str(no_profile_set("x", [f"s{k:02d}" for k in range(13)]))
+    assert "s00, s01, s02, s03, s04, s05, s06, s07, s08, s09, and 3 more (`delibctl profiles list`);" in many
+    with pytest.raises(StoreError, match=re.escape(str(no_profile_set("x", [])))):
+        store.require_profile_set("x")
+    store.ensure_profile_set("y", None)
+    store.require_profile_set("y")
+
+
 def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:
     old, fresh = new_run(store, "old"), new_run(store, "fresh")
     store.set_run_status(fresh, "completed")
@@ -514,7 +565,7 @@ def test_profile_export_reset_import_is_exact(store: Store) -> None:
     table = learnt_table()
     store.save_trials(run, [(0, make_trial(1))], "default", table, 0.1)
     stored = store.load_profiles("default")
-    as_json, as_csv = profiles_to_json("default", stored), profiles_to_csv("default", stored)
+    as_json, as_csv = profiles_to_json("default", stored), profiles_to_csv(stored)
 
     store.reset_profiles("default")
     assert len(store.load_profiles("default")) == 0
@@ -522,12 +573,12 @@ def test_profile_export_reset_import_is_exact(store: Store) -> None:
 
     for text in (as_json, as_csv):
         name, imported = profiles_from_text(text)
-        assert name == "default" and imported == table
-        store.replace_profiles(name, imported)
+        assert name == ("default" if text is as_json else None) and imported == table  # a CSV's name is its sidecar's
+        store.replace_profiles("default", imported)
         again = store.load_profiles("default")
         assert again == table
         assert profiles_to_json("default", again) == as_json
-        assert profiles_to_csv("default", again) == as_csv
+        assert profiles_to_csv(again) == as_csv
 
 
 _names_ok = st.text(min_size=1, max_size=12).filter(
@@ -547,25 +598,25 @@ _names_ok = st.text(min_size=1, max_size=12).filter(
 def test_export_import_is_lossless_for_any_finite_table(store: Store, entries: dict, name: str) -> None:  # type: ignore[type-arg]
     """Any table of finite numbers, any legal name: export -> import (-> store -> export) is exact."""
     table = ProfileTable({k: ProcessProfile(q, n) for k, (q, n) in entries.items()})
-    for export in (profiles_to_json, profiles_to_csv):
+    for export in (profiles_to_json, lambda _name, t: profiles_to_csv(t)):
         text = export(name, table)
         got_name, got = profiles_from_text(text)
-        assert got_name == name and got == table
+        assert got_name == (name if export is profiles_to_json else None) and got == table
         assert [bits(p.q) for _, p in got] == [bits(p.q) for _, p in table]
         store.replace_profiles(name, got)
         assert export(name, store.load_profiles(name)) == text
+    csv_text = profiles_to_csv(table)
+    assert name_from_sidecar(csv_sidecar(name, csv_text), csv_text) == name
 
 
 def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
     table = ProfileTable(
         {(1, "qualitative", 20.0): ProcessProfile(0.1, 1), (0, "binary", 10.0): ProcessProfile(0.2, 3)}
     )
-    csv_text = profiles_to_csv("s", table)
-    assert (
-        csv_text
-        == "# profile_set=s\nproblem_class,process,budget_ms,q,count\n0,binary,10.0,0.2,3\n1,qualitative,20.0,0.1,1\n"
-    )
-    assert profiles_from_text(csv_text.split("\n", 1)[1]) == (None, table)  # the name line is optional
+    csv_text = profiles_to_csv(table)
+    assert csv_text == "problem_class,process,budget_ms,q,count\n0,binary,10.0,0.2,3\n1,qualitative,20.0,0.1,1\n"
+    assert profiles_from_text(csv_text) == (None, table)
+    assert profiles_from_text("# profile_set=s\n" + csv_text) == ("s", table)  # as delibctl wrote it before issue 11
     header = "problem_class,process,budget_ms,q,count\n"
     bad = {
         header + "0,binary,10.0,nan,3\n": "line 2: q: must be finite",
@@ -592,10 +643,12 @@ def test_export_is_sorted_and_import_rejects_bad_rows() -> None:
 def test_profile_sets_and_snapshots(store: Store) -> None:
     with pytest.raises(StoreError) as exc:
         store.load_profiles("x")
-    assert one_line(exc) == "no profile set named 'x' (have: none)"
+    assert one_line(exc) == (
+        "no profile set named 'x' (this store has no profile sets yet; train one with `delibctl train --profiles x`)")
     store.ensure_profile_set("b", 0.1)
     store.ensure_profile_set("a", None)
-    with pytest.raises(StoreError, match=re.escape("no profile set named 'x' (have: a, b)")):
+    with pytest.raises(StoreError, match=re.escape(
+            "no profile set named 'x' (sets in this store: a, b; train one with `delibctl train --profiles x`)")):
         store.load_profiles("x")
     run = new_run(store)
     t1, t2 = learnt_table(20), learnt_table(200)

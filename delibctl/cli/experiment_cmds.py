@@ -25,7 +25,7 @@ PROCESSES = ("binary", "qualitative", "quantitative")
 SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect")
 RULES = ("tolerance", "best", "deadline", "quality")
 
-_CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings, as in examples/paper.toml).")
+_CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them).")
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the number of cores). Results are identical for any number.")
 _JSON = typer.Option(False, "--json", help="Print a machine-readable summary instead of tables and progress.")
 
@@ -220,8 +220,7 @@ def evaluate(
             )
             if selector == "coordinated" and not learn:
                 # Reading first: a missing store or set is an error that writes nothing.
-                if profiles not in {n for n, *_ in open_store(ctx, write=False).profile_set_names()}:
-                    raise ValueError(f"no profile set named {profiles!r}: run `delibctl train --profiles {profiles}` first")
+                open_store(ctx, write=False).require_profile_set(profiles)
             store = open_store(ctx, write=True)
             batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)
