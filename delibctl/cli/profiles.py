@@ -29,15 +29,9 @@ def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
     if as_json:
         print_json([{"name": n, "entries": e, "samples": s} for n, e, s in rows])
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    table = Table(title="profile sets")
-    for col in ("name", "entries", "samples"):
-        table.add_column(col)
-    for n, e, s in rows:
-        table.add_row(n, str(e), str(s))
-    Console().print(table)
+    show_table("profile sets", ("name", "entries", "samples"), [(n, str(e), str(s)) for n, e, s in rows])
 
 
 def _parse_feature(spec: str) -> tuple[str, str]:
@@ -88,15 +82,11 @@ def show(
         print_json([{"problem_class": c, "label": lab, "process": d, "budget_ms": t, "q_error_m": q, "count": n}
                     for c, lab, d, t, q, n in rows])
         return
-    from rich.console import Console
-    from rich.table import Table
+    from delibctl.cli.tables import show_table
 
-    out = Table(title=f"profile set {name}: Q = expected prediction error (m), lower is better")
-    for col in ("class", "features", "process", "budget (ms)", "Q error (m)", "samples"):
-        out.add_column(col)
-    for c, lab, d, t, q, n in rows:
-        out.add_row(str(c), lab, d, f"{t:g}", f"{q:.4f}", str(n))
-    Console().print(out)
+    show_table(f"profile set {name}: Q = expected prediction error (m), lower is better",
+               ("class", "features", "process", "budget ms", "Q error (m)", "samples"),
+               [(str(c), lab, d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows])
     if not rows:
         typer.echo("no entries match", err=True)
 

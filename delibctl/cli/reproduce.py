@@ -25,7 +25,7 @@ from delibctl.cli.store_access import open_store
 
 def reproduce(
     ctx: typer.Context,
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: examples/paper.toml's values, built in)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Study seed (overrides the config's experiment.seed)."),
     quick: bool = typer.Option(False, "--quick", help="A handful of trials (12 per process, 2 runs x 5 trials) to try it out."),
     name: Optional[str] = typer.Option(None, "--name", help="Study name (default: paper-s<seed>, or quick-s<seed> with --quick)."),

@@ -66,8 +66,7 @@ def simulate(
             from delibctl.cli.store_access import open_store
 
             with open_store(ctx, write=False) as store:
-                if profiles not in {n for n, *_ in store.profile_set_names()}:
-                    raise ValueError(f"no profile set named {profiles!r} in this store (see `delibctl profiles list`)")
+                store.require_profile_set(profiles)
                 table = store.load_profiles(profiles)
         processes = build_processes(cfg)
         plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
