@@ -1,0 +1,42 @@
+"""The README's examples run, in order, on a fresh store (issue 11: the README chains)."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.cli.app import app
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _block(heading: str) -> list[str]:
+    text = README.read_text(encoding="utf-8")
+    section = text.split(f"## {heading}\n", 1)[1]
+    block = re.search(r"```bash\n(.*?)```", section, re.S)
+    assert block is not None, f"no bash block under {heading!r}"
+    return [line for line in block.group(1).splitlines() if line.strip() and not line.startswith("#")]
+
+
+def test_your_own_loop_runs_in_order_on_a_fresh_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    env = {"DELIBCTL_DB": str(tmp_path / "fresh.db")}
+    lines = _block("Your own loop")
+    assert lines[0].startswith("delibctl train")
+    for line in lines:
+        command, _, target = line.partition(" > ")
+        words = shlex.split(command)
+        assert words[0] == "delibctl", line
+        result = runner.invoke(app, words[1:], env=env)
+        assert result.exit_code == 0, (line, result.output)
+        if target:
+            Path(target.strip()).write_text(result.stdout, encoding="utf-8")
+    for made in ("report-coordinated/report.html", "report-vs/comparison_interceptions.png", "trial.png", "mine.toml"):
+        assert (tmp_path / made).stat().st_size > 0, made
+    vs = (tmp_path / "report-vs" / "report.md").read_text(encoding="utf-8")
+    assert "paired t (same scenes)" in vs  # both evaluations played seed 1's scenes
