@@ -61,6 +61,18 @@ class ProblemClass:
         return "/".join(self.values.values())
 
 
+def class_label(index: int) -> str:
+    """A class's short name for figures: its five features in Figure 9's order, an absent
+    collision shown as a dash so that the impending ones stand out.
+
+    >>> class_label(ProblemClass(2, 2, True, False, True).index)
+    'far·fast·wall·—·towards'
+    """
+    pc = ProblemClass.from_index(index)
+    return "·".join((DISTANCE[pc.distance], SPEED[pc.speed], "wall" if pc.wall else "—",
+                     "object" if pc.object else "—", "towards" if pc.towards_goal else "away"))
+
+
 def _bin(value: float, edges: tuple[float, float]) -> int:
     return 0 if value < edges[0] else (1 if value < edges[1] else 2)
 

@@ -11,7 +11,15 @@ from hypothesis import strategies as st
 from delibctl import seeding
 from delibctl.config import DEFAULT
 from delibctl.deliberation.path import travel
-from delibctl.perception import CLASS_COUNT, DISTANCE, FEATURES, SPEED, Preprocessor, ProblemClass
+from delibctl.perception import (
+    CLASS_COUNT,
+    DISTANCE,
+    FEATURES,
+    SPEED,
+    Preprocessor,
+    ProblemClass,
+    class_label,
+)
 from delibctl.world.layout import Scenario, place_players
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
@@ -66,6 +74,12 @@ def test_label_names_every_feature():
     }
     assert pc.label == "short/fast/wall/no-object/towards"
     assert DISTANCE == ("short", "medium", "far") and SPEED == ("slow", "medium", "fast")
+
+
+def test_class_label_names_every_feature_with_a_dash_for_no_collision():
+    assert class_label(ProblemClass(2, 2, True, False, True).index) == "far·fast·wall·—·towards"
+    assert class_label(ProblemClass(0, 0, False, True, False).index) == "short·slow·—·object·away"
+    assert len({class_label(i) for i in range(CLASS_COUNT)}) == CLASS_COUNT
 
 
 # -- the bins --------------------------------------------------------------------------------
