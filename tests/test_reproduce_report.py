@@ -61,20 +61,41 @@ def test_same_seed_same_numbers_and_no_silent_mixing(study, tmp_path):
     assert resumed.returncode == 0 and json.loads(resumed.stdout)["experiment2"] == summary["experiment2"]
 
 
-def test_report_writes_valid_pngs_of_the_expected_size(study, tmp_path):
+@pytest.fixture(scope="module")
+def report(study, tmp_path_factory):
     db, _ = study
-    out = tmp_path / "rep"
+    out = tmp_path_factory.mktemp("report") / "rep"
     result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out)])
     assert result.exit_code == 0, result.output
+    return out
+
+
+def test_report_writes_valid_pngs_of_the_expected_size(report):
+    out = report
     for name in FIGURES:
         head = (out / name).read_bytes()[:24]
         assert head[:8] == b"\x89PNG\r\n\x1a\n", name
-        assert struct.unpack(">II", head[16:24]) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI)), name
+        width, height = struct.unpack(">II", head[16:24])
+        assert width == int(FIGSIZE[0] * DPI), name
+        # The heatmap grows a row per problem class met, so that every class's name is legible.
+        assert height == int(FIGSIZE[1] * DPI) or name == "choices_heatmap.png" and height > FIGSIZE[1] * DPI, name
     md = (out / "report.md").read_text()
     assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
     assert "| reachability ceiling |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
+
+
+def test_the_report_figures_of_a_real_study_draw_nothing_beyond_their_canvas(report):
+    from figure_checks import assert_legends_off_the_data, assert_nothing_clipped
+
+    from delibctl.report.figures import make_figure
+
+    summary = json.loads((report / "summary.json").read_text())
+    for name in ("figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png", "tradeoff.png"):
+        fig = make_figure(name, summary)
+        assert_nothing_clipped(fig)
+        assert_legends_off_the_data(fig)
 
 
 def test_report_on_unknown_study_is_one_line(study, tmp_path):

@@ -11,6 +11,8 @@ import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure
+
 if TYPE_CHECKING:
     from delibctl.config import WorldConfig
     from delibctl.trial import TrialResult
@@ -18,31 +20,9 @@ if TYPE_CHECKING:
 # What drawing the figures imports (the report command loads them before it reads the store).
 FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patches", "scipy.stats")
 
-FIGSIZE = (6.4, 4.0)
-DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels
-
-FIGURES = {
-    "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint (dashed: floor)",
-    "figure11_success.png": "Figure 11: interceptions (% of trials) with 95% CI; dashed: the reachability ceiling",
-    "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
-    "tradeoff.png": "Beyond the paper: interceptions versus reasoning time per selector",
-    "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
-    "example_trial.png": "Beyond the paper: one coordinated trial",
-}
-
-
-# The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
-PLAIN = (0.12, 0.12, 0.97, 0.92)
-ROTATED_TICKS = (0.15, 0.22, 0.97, 0.97)
-BARS = (0.17, 0.22, 0.97, 0.91)  # rotated ticks, tick labels up to 1,000,000 and a title
-HEATMAP = (0.2, 0.12, 1.0, 0.92)
-TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.85)  # a row of legend between the title and the axes
-
-
-def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
-    from delibctl.report.render import new_figure
-
-    return new_figure(FIGSIZE, margins)
+# The figures are drawn in figures.py; their names, size and drawing are still read from here.
+__all__ = ["DPI", "FIGSIZE", "FIGURES", "FIGURE_MODULES", "build_report", "claim_cells", "draw_figure",
+           "experiment2_rows"]
 
 
 def build_report(store: Any, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
@@ -88,160 +68,9 @@ def _pooled_choices(store: Any, batches: list[str]) -> list[tuple[int, str, floa
     return [(c, d, t, k) for (c, d, t), k in sorted(total.items())]
 
 
-def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
-    """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
-
-    What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
-    for the heatmap, (world config, trial result) for the example trial.
-    """
-    name, data = figure
-    path = out / name
-    if name == "figure10_rms.png":
-        _fig10(data, path)
-    elif name == "figure11_success.png":
-        _bars(data, "interceptions_pct", "interceptions (% of trials)", path, (0.0, 100.0))
-    elif name == "figure12_reasoning_time.png":
-        _bars(data, "reasoning_ms_per_100", "modelled reasoning ms per 100 trials", path, (0.0, None))
-    elif name == "tradeoff.png":
-        _tradeoff(data, path)
-    elif name == "choices_heatmap.png":
-        _heatmap(data, path)
-    elif name == "example_trial.png":
-        from delibctl.report.render import render_png
-
-        world, result = data
-        render_png(world, result, path, FIGSIZE)  # the report's size; the field keeps its aspect
-    else:
-        raise ValueError(f"no figure named {name!r}")
-    return name
-
-
-def _save(fig, path: Path) -> None:  # type: ignore[no-untyped-def]
-    fig.savefig(path, format="png", dpi=DPI)
-
-
-def _fig10(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
-    import math
-
-    from matplotlib.lines import Line2D
-
-    fig, ax = _figure(TITLE_AND_LEGEND)
-    per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
-    for b in summary["experiment1"]:
-        if b["samples"]:  # an arm with nothing scored has no RMS to pool
-            at = per.setdefault(b["process"], {}).setdefault(b["trials_done"], [])
-            at.append((b["rms"], b["floor"], b["samples"]))
-    handles = []
-    for proc, blocks in sorted(per.items()):
-        xs = sorted(blocks)
-        rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
-        floor = [math.sqrt(sum(f * f * n for _, f, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
-        line = ax.plot(xs, rms, marker="o", label=proc)[0]
-        ax.plot(xs, floor, ls="--", color=line.get_color(), alpha=0.6)
-        handles.append(line)
-    handles.append(Line2D([], [], ls="--", color="grey", label="floor (RMS about class means)"))
-    # A log axis: the early checkpoints (1, 3, 10 trials), where Q is still moving, get as much
-    # room as the blocks after them; ticks are the checkpoints themselves, thinned where close.
-    checkpoints = sorted({x for blocks in per.values() for x in blocks})
-    if checkpoints and checkpoints[0] > 0:
-        ax.set_xscale("log")
-        ticks = [checkpoints[-1]]  # the end of training keeps its label
-        for x in reversed(checkpoints[:-1]):
-            if math.log10(ticks[0] / x) >= 0.1:
-                ticks.insert(0, x)
-        ax.set_xticks(ticks, [str(t) for t in ticks])
-        ax.minorticks_off()
-    ax.set_xlabel("training trials done (log scale)")
-    ax.set_ylabel("RMS (m)")
-    # Above the axes, not on them: any corner of the plot may hold a curve.
-    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=8,
-              frameon=False, handlelength=2.5)
-    ax.set_title("Experiment 1: learnt Q vs held-out error", pad=22)
-    _save(fig, path)
-
-
-def _bars(summary: dict[str, Any], key: str, label: str, path: Path,  # type: ignore[no-untyped-def]
-          limits: tuple[float, float | None]) -> None:
-    """Means with their 95% intervals; the axis kept to ``limits`` (what the measure can be:
-    the intervals are clipped to it already, so no bar or whisker is cut)."""
-    from matplotlib.ticker import FuncFormatter
-
-    fig, ax = _figure(BARS)
-    names = list(summary["experiment2"])
-    means = [summary["experiment2"][n][key]["mean"] for n in names]
-    low = [m - summary["experiment2"][n][key]["low"] for n, m in zip(names, means)]
-    high = [summary["experiment2"][n][key]["high"] - m for n, m in zip(names, means)]
-    ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
-    ceiling = summary.get("ceiling")
-    if key == "interceptions_pct" and ceiling is not None:
-        level = ceiling["reachable_pct"]["mean"]
-        ax.axhline(level, ls="--", color="tab:red", lw=1)
-        ax.annotate(f"reachability ceiling {level:.0f}%", (0.01, level), xycoords=("axes fraction", "data"),
-                    textcoords="offset points", xytext=(0, 3), fontsize=8, color="tab:red", zorder=4,
-                    bbox={"facecolor": "white", "edgecolor": "none", "pad": 1})
-    bottom, top = limits
-    ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
-    ax.set_ylabel(label)
-    runs = max((s["runs"] for s in summary["experiment2"].values()), default=0)
-    ax.set_title(f"mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=10)
-    ax.tick_params(axis="x", labelrotation=30)
-    _save(fig, path)
-
-
-def _tradeoff(summary: dict[str, Any], path: Path) -> None:  # type: ignore[no-untyped-def]
-    import numpy as np
-
-    fig, ax = _figure(PLAIN)
-    names = list(summary["experiment2"])
-    x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
-    y = np.array([[s["interceptions_pct"][k] for k in ("mean", "low", "high")] for s in summary["experiment2"].values()])
-    colors = [f"C{i % 10}" for i in range(len(names))]
-    # One errorbar call for every selector (its bars take a colour each), not one per selector:
-    # a call builds half a dozen artists, and drawing them was half this figure's time.
-    ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
-                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0)
-    ax.scatter(x[:, 0], y[:, 0], c=colors, zorder=3)
-    # Selectors close together would print their names over one another: cycle the labels
-    # above, below and further above their points, in order along the time axis.
-    order = np.argsort(x[:, 0], kind="stable")
-    for rank, i in enumerate(order):
-        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset points",
-                    xytext=(5, (5, -12, 17)[rank % 3]), fontsize=8)
-    from matplotlib.ticker import FuncFormatter
-
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
-    # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
-    ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
-    ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
-    ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
-    ax.set_ylabel("interceptions (% of trials)")
-    ax.set_title("interceptions vs reasoning time")
-    _save(fig, path)
-
-
-def _heatmap(choices: list[tuple[int, str, float, int]], path: Path) -> None:  # type: ignore[no-untyped-def]
-    import numpy as np
-
-    from delibctl.perception import CLASS_COUNT
-
-    arms = sorted({(d, t) for _, d, t, _ in choices}, key=lambda a: (a[1], a[0])) or [("none", 0.0)]
-    grid = np.zeros((len(arms), CLASS_COUNT))
-    for c, d, t, n in choices:
-        grid[arms.index((d, t)), c] += n
-    totals = grid.sum(axis=0, keepdims=True)
-    share = np.divide(grid, totals, out=np.zeros_like(grid), where=totals > 0)
-    fig, ax = _figure(HEATMAP)
-    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1)
-    ax.set_yticks(range(len(arms)), [f"{d} {t:g}ms" for d, t in arms], fontsize=7)
-    ax.set_xlabel("problem class (0-71)")
-    ax.set_title("coordinator's choice per class (share of cycles)")
-    fig.colorbar(im, ax=ax)
-    _save(fig, path)
-
-
-def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult]:
-    """Replay the first stored coordinated trial from its seed and the stored profiles."""
+def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult, str]:
+    """Replay the first stored coordinated trial from its seed and the stored profiles; the
+    title names it as the store does (its run, as `delibctl runs show` takes it, and index)."""
     from delibctl.deliberation import build_processes
     from delibctl.experiments.batch import Batch
     from delibctl.experiments.runs import make_selector
@@ -259,7 +88,8 @@ def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult]:
     processes = build_processes(batch.cfg, stored)  # None: acquire it again (older batches)
     profiles = store.load_profiles(study)
     selector = make_selector(plan, batch.cfg, processes, profiles)
-    return batch.cfg.world, run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
+    result = run_trial(batch.cfg, plan.seed_of(0), selector, processes, record_trajectory=True)
+    return batch.cfg.world, result, f"{batch.run_name(0)} · trial 0"
 
 
 # The experiment-2 table and the claims table, as the report and `reproduce` show them.

@@ -1,0 +1,325 @@
+"""The report's figures, from values to a matplotlib Figure (Agg, no pyplot): the paper's
+Figures 10-12 with this study's numbers, and the figures beyond the paper. Nothing here
+reads the store; a figure with too little data to show says so in its middle.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+FIGSIZE = (6.4, 4.0)
+DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels, but the heatmap, which grows with its rows
+
+FIGURES = {
+    "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint "
+                        "(dashed: each process's floor)",
+    "figure11_success.png": "Figure 11: interceptions (% of trials) with 95% CI; dashed: the reachability ceiling",
+    "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
+    "tradeoff.png": "Beyond the paper: interceptions versus reasoning time per selector",
+    "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
+    "example_trial.png": "Beyond the paper: one coordinated trial",
+}
+
+# The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
+PLAIN = (0.12, 0.12, 0.97, 0.92)
+BARS = (0.17, 0.22, 0.97, 0.91)  # rotated ticks, tick labels up to 1,000,000 and a title
+BARS_AND_LEGEND = (0.17, 0.22, 0.97, 0.85)  # the same with a row of legend under the title
+TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
+
+# The heatmap: one row per problem class that occurred, tall enough for its 7-point label.
+HEATMAP_ROW_IN = 0.14
+HEATMAP_MARGINS_IN = (2.65, 0.8, 0.6, 1.25)  # left (class labels), bottom (colour bar), right (counts), top
+
+
+def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
+    """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
+
+    What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
+    for the heatmap, (world config, trial result[, title]) for the example trial.
+    """
+    name, data = figure
+    make_figure(name, data).savefig(out / name, format="png", dpi=DPI)
+    return name
+
+
+def make_figure(name: str, data: Any) -> Figure:
+    """The figure ``name`` of FIGURES drawn from ``data`` (as :func:`draw_figure` takes it)."""
+    if name == "figure10_rms.png":
+        return _fig10(data)
+    if name == "figure11_success.png":
+        return _bars(data, "interceptions_pct", "interceptions (% of trials)", (0.0, 100.0))
+    if name == "figure12_reasoning_time.png":
+        return _bars(data, "reasoning_ms_per_100", "modelled reasoning ms per 100 trials", (0.0, None))
+    if name == "tradeoff.png":
+        return _tradeoff(data)
+    if name == "choices_heatmap.png":
+        return _heatmap(data)
+    if name == "example_trial.png":
+        from delibctl.report.render import trial_figure
+
+        world, result, *title = data
+        return trial_figure(world, result, FIGSIZE, *title)  # the report's size; the field keeps its aspect
+    raise ValueError(f"no figure named {name!r}")
+
+
+def _figure(margins: tuple[float, float, float, float]) -> tuple[Figure, Axes]:
+    from delibctl.report.render import new_figure
+
+    return new_figure(FIGSIZE, margins)
+
+
+def say_empty(ax: Axes, why: str) -> None:
+    """An empty plot would look like a bug: the axes say, in their middle, what is missing."""
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.text(0.5, 0.5, why, transform=ax.transAxes, ha="center", va="center", fontsize=10, color="dimgrey",
+            multialignment="center")
+
+
+def _evaluated(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The experiment-2 selectors with at least one run (a batch just begun has none)."""
+    return {n: s for n, s in summary["experiment2"].items() if s["runs"]}
+
+
+NO_SELECTOR = "no selector evaluated yet:\nfinish experiment 2 (delibctl reproduce --resume)"
+
+
+def first_checkpoint(summary: dict[str, Any]) -> int:
+    """Training trials before Figure 10's first checkpoint (an early one, else the first block)."""
+    e = summary["config"]["experiment"]
+    return min([*e.get("early_checkpoints", ()), e["block_trials"]])
+
+
+def _fig10(summary: dict[str, Any]) -> Figure:
+    fig, ax = _figure(TITLE_AND_LEGEND)
+    ax.set_title("Experiment 1: learnt Q vs held-out error", pad=34)
+    ax.set_xlabel("training trials done (log scale)")
+    ax.set_ylabel("RMS (m)")
+    per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
+    for b in summary["experiment1"]:
+        if b["samples"]:  # an arm with nothing scored has no RMS to pool
+            at = per.setdefault(b["process"], {}).setdefault(b["trials_done"], [])
+            at.append((b["rms"], b["floor"], b["samples"]))
+    if not per:
+        first, trained = first_checkpoint(summary), summary["config"]["experiment"]["train_trials"]
+        say_empty(ax, f"no checkpoint scored yet:\ntrain for at least {first} trial{'s' * (first != 1)} "
+                      f"(this study trained {trained})" if trained < first else
+                      "no checkpoint scored yet:\nthe held-out validation trials are not recorded\n"
+                      "(finish with delibctl reproduce --resume)")
+        return fig
+    handles = []
+    for proc, blocks in sorted(per.items()):
+        xs = sorted(blocks)
+        rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
+        floor = [math.sqrt(sum(f * f * n for _, f, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
+        line = ax.plot(xs, rms, marker="o", label=f"{proc}: RMS")[0]
+        # A dash marks each checkpoint's floor, so a floor of one checkpoint is seen too.
+        dashed = ax.plot(xs, floor, ls="--", marker="_", ms=10, color=line.get_color(), alpha=0.7,
+                         label=f"{proc}: floor")[0]
+        handles += [line, dashed]
+    # A log axis: the early checkpoints (1, 3, 10 trials), where Q is still moving, get as much
+    # room as the blocks after them; ticks are the checkpoints themselves, thinned where close.
+    checkpoints = sorted({x for blocks in per.values() for x in blocks})
+    if checkpoints[0] > 0:
+        ax.set_xscale("log")
+        ticks = [checkpoints[-1]]  # the end of training keeps its label
+        for x in reversed(checkpoints[:-1]):
+            if math.log10(ticks[0] / x) >= 0.1:
+                ticks.insert(0, x)
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.minorticks_off()
+        if len(checkpoints) == 1:  # one x: keep the points off the axes' edges
+            ax.set_xlim(checkpoints[0] / 2, checkpoints[0] * 2)
+    else:
+        ax.set_xlabel("training trials done")
+    # Above the axes, not on them: any corner of the plot may hold a curve. One column per
+    # process (the legend fills column by column), its RMS over its floor.
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(per), fontsize=8,
+              frameon=False, handlelength=2.5)
+    return fig
+
+
+def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, float | None]) -> Figure:
+    """Means with their 95% intervals; the axis kept to ``limits`` (what the measure can be:
+    the intervals are clipped to it already, so no bar or whisker is cut)."""
+    from matplotlib.ticker import FuncFormatter
+
+    selectors = _evaluated(summary)
+    ceiling = summary.get("ceiling") if key == "interceptions_pct" and selectors else None
+    fig, ax = _figure(BARS if ceiling is None else BARS_AND_LEGEND)
+    ax.set_ylabel(label)
+    if not selectors:
+        say_empty(ax, NO_SELECTOR)
+        return fig
+    runs = max(s["runs"] for s in selectors.values())
+    ax.set_title(f"mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=10,
+                 pad=6 if ceiling is None else 20)
+    names = list(selectors)
+    means = [selectors[n][key]["mean"] for n in names]
+    low = [m - selectors[n][key]["low"] for n, m in zip(names, means)]
+    high = [selectors[n][key]["high"] - m for n, m in zip(names, means)]
+    ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
+    if ceiling is not None:
+        level = ceiling["reachable_pct"]["mean"]
+        ax.axhline(level, ls="--", color="tab:red", lw=1, label=f"reachability ceiling ({level:.0f}%)")
+        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, frameon=False)
+    bottom, top = limits
+    ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
+    ax.tick_params(axis="x", labelrotation=30)
+    return fig
+
+
+def _tradeoff(summary: dict[str, Any]) -> Figure:
+    import numpy as np
+    from matplotlib.ticker import FuncFormatter
+
+    fig, ax = _figure(PLAIN)
+    ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
+    ax.set_ylabel("interceptions (% of trials)")
+    ax.set_title("interceptions vs reasoning time")
+    selectors = _evaluated(summary)
+    if not selectors:
+        say_empty(ax, NO_SELECTOR)
+        return fig
+    names = list(selectors)
+    x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
+    y = np.array([[s["interceptions_pct"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
+    colors = [f"C{i % 10}" for i in range(len(names))]
+    # One errorbar call for every selector (its bars take a colour each), not one per selector:
+    # a call builds half a dozen artists, and drawing them was half this figure's time.
+    ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
+                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0)
+    ax.scatter(x[:, 0], y[:, 0], c=colors, s=POINT_AREA, zorder=3)
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
+    # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
+    ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
+    ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
+    _label_points(ax, names, colors, x, y)
+    return fig
+
+
+POINT_AREA = 36.0  # points², scatter's default: a disc 6 pt (8 px) across
+LABEL_SIZE = 8
+
+
+def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any) -> None:
+    """Name each point beside it, each name clear of the others, of every point and (where
+    there is room) of the error bars, and inside the axes: placed on the names' measured
+    sizes (delibctl.report.layout); where they do not fit, the axes grow and they are placed
+    again. A name set away from its point gets a thin line to it."""
+    import numpy as np
+
+    from delibctl.report import layout
+
+    fig = ax.get_figure()
+    assert fig is not None
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    sizes = []
+    for n in names:  # a text's size does not depend on where it is
+        probe = ax.text(0, 0, n, fontsize=LABEL_SIZE)
+        e = probe.get_window_extent(renderer)
+        sizes.append((e.width + 2, e.height))
+        probe.remove()
+    radius = math.sqrt(POINT_AREA) / 2 * fig.dpi / 72 + 1.5  # a point's disc, with an edge
+    order = sorted(range(len(names)), key=lambda i: (x[i, 0], -y[i, 0]))  # along the time axis
+    boxes = None
+    for _ in range(6):
+        at, lo, hi = (ax.transData.transform(np.column_stack([x[:, k], y[:, k]])) for k in range(3))
+        hard = [(px - radius, py - radius, px + radius, py + radius) for px, py in at]
+        soft = [(lo[i, 0], at[i, 1] - 1, hi[i, 0], at[i, 1] + 1) for i in range(len(names))]
+        soft += [(at[i, 0] - 1, lo[i, 1], at[i, 0] + 1, hi[i, 1]) for i in range(len(names))]
+        x0, y0, x1, y1 = ax.bbox.extents
+        boxes = layout.place_labels([(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order],
+                                    (x0 + 2, y0 + 2, x1 - 2, y1 - 2), hard, soft)
+        if boxes is not None:
+            break
+        _widen(ax, 0.12)
+    if boxes is None:  # no room even so: a legend names the colours instead
+        ax.legend(handles=[_dot(c, n) for c, n in zip(colors, names)], loc="upper left", bbox_to_anchor=(1.0, 1.0),
+                  fontsize=LABEL_SIZE)
+        return
+    for i, (bx0, by0, bx1, by1) in zip(order, boxes):
+        px, py = at[i]
+        # The nearest the box comes to its point: beyond a few pixels, a line says whose it is.
+        gap = math.hypot(max(bx0 - px, 0, px - bx1), max(by0 - py, 0, py - by1))
+        arrow = {"arrowstyle": "-", "color": colors[i], "lw": 0.6, "shrinkA": 0, "shrinkB": radius * 72 / fig.dpi}
+        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset pixels",
+                    xytext=((bx0 + bx1) / 2 - px, (by0 + by1) / 2 - py), ha="center", va="center",
+                    fontsize=LABEL_SIZE, zorder=4, arrowprops=arrow if gap > 10 else None,
+                    bbox={"boxstyle": "square,pad=0", "facecolor": "white", "edgecolor": "none", "alpha": 0.6})
+
+
+def _dot(color: str, label: str) -> Any:
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], ls="", marker="o", color=color, label=label)
+
+
+def _widen(ax: Axes, share: float) -> None:
+    """Grow the axes' limits by ``share`` of their span on every side that can grow (time
+    stays >= 0, interceptions within 0-100%)."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    dx, dy = (x1 - x0) * share, (y1 - y0) * share
+    ax.set_xlim(max(x0 - dx, 0.0), x1 + dx)
+    ax.set_ylim(max(y0 - dy, 0.0), min(y1 + dy, 100.0))
+
+
+def _columns(cells: list[str], widths: list[int]) -> str:
+    return " ".join(c.ljust(w) for c, w in zip(cells, widths))  # one width: the labels are right-aligned
+
+
+def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
+    """Rows: the problem classes the coordinator met, by their features; columns: the arms it
+    could choose; each cell the share of the class's cycles on which that arm acted."""
+    import numpy as np
+
+    from delibctl.perception import CLASS_COUNT, FEATURES, class_label
+    from delibctl.report.render import new_figure
+
+    title = "coordinator's choice per problem class"
+    classes = sorted({c for c, *_ in choices})
+    if not classes:
+        fig, ax = _figure(PLAIN)
+        ax.set_title(title)
+        say_empty(ax, "no coordinated cycle recorded yet:\nrun experiment 2's coordinated selector")
+        return fig
+    arms = sorted({(d, t) for _, d, t, _ in choices}, key=lambda a: (a[1], a[0]))
+    grid = np.zeros((len(classes), len(arms)))
+    for c, d, t, n in choices:
+        grid[classes.index(c), arms.index((d, t))] += n
+    totals = grid.sum(axis=1)
+    share = grid / totals[:, None]
+    left, bottom, right, top = HEATMAP_MARGINS_IN
+    width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
+    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
+    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
+    # The labels as a table: monospaced, each feature in its own column under its name.
+    rows = [class_label(c).split("·") for c in classes]
+    widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(FEATURES)]
+    ax.set_yticks(range(len(classes)), [_columns(r, widths) for r in rows], fontsize=7, family="monospace")
+    ax.annotate(_columns(list(FEATURES), widths), (0, 1), xycoords="axes fraction", textcoords="offset points",
+                xytext=(-ax.yaxis.get_major_ticks()[0].get_pad(), 4), ha="right", va="bottom", fontsize=7,
+                family="monospace", fontweight="bold")
+    ax.set_ylabel(f"problem class ({len(classes)} of {CLASS_COUNT} met)", fontsize=8)
+    ax.set_xticks(range(len(arms)), [f"{d} {t:g} ms" for d, t in arms], fontsize=7, rotation=60, ha="left",
+                  rotation_mode="anchor")
+    ax.xaxis.tick_top()
+    ax.tick_params(length=0)
+    # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
+    counts = ax.secondary_yaxis("right")
+    counts.set_yticks(range(len(classes)), [f"{int(n):,}" for n in totals], fontsize=7)
+    counts.tick_params(length=0)
+    counts.set_ylabel("cycles", fontsize=8)
+    ax.set_title(title, fontsize=10, pad=8)
+    bar = fig.add_axes((left / width, 0.42 / height, 1 - (left + right) / width, 0.12 / height))
+    fig.colorbar(im, cax=bar, orientation="horizontal")
+    bar.tick_params(labelsize=7)
+    bar.set_xlabel("share of the class's cycles", fontsize=8)
+    return fig

@@ -1,0 +1,309 @@
+"""The report's figures read as figures: nothing clipped, legends naming every line and never
+on the data, labels that do not overlap, class names instead of numbers, and a figure with
+too little data that says so. Drawn from hand-made summaries (no store, no study run)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from figure_checks import (
+    assert_disjoint,
+    assert_legends_off_the_data,
+    assert_nothing_clipped,
+    box,
+    extents,
+    legend_labels,
+    legends,
+    text_box,
+)
+from matplotlib.text import Annotation, Text
+
+from delibctl.config import DEFAULT
+from delibctl.coordination.selectors import FixedSelector
+from delibctl.deliberation import build_processes
+from delibctl.perception import CLASS_COUNT, FEATURES, class_label
+from delibctl.report import layout
+from delibctl.report.figures import FIGSIZE, FIGURES, POINT_AREA, make_figure
+from delibctl.report.render import trial_animation, trial_figure
+from delibctl.trial import run_trial
+
+# -- hand-made summaries ---------------------------------------------------------------------
+
+
+def interval(mean: float, low: float, high: float) -> dict[str, float]:
+    return {"mean": mean, "low": low, "high": high}
+
+
+def selector(ms: tuple[float, float, float], pct: tuple[float, float, float], runs: int = 20) -> dict:
+    return {"reasoning_ms_per_100": interval(*ms), "interceptions_pct": interval(*pct), "runs": runs}
+
+
+# Experiment 2 as the full study measured it: four selectors within a few points and ms.
+FULL = {
+    "coordinated": selector((47185, 45272, 49098), (66.6, 64.5, 68.7)),
+    "binary": selector((19500, 19000, 20000), (59.1, 57.0, 61.3)),
+    "quantitative": selector((160100, 153000, 167000), (61.4, 59.3, 63.5)),
+    "random": selector((59800, 58900, 60700), (67.4, 65.5, 69.2)),
+    "qualitative": selector((58600, 57700, 59500), (70.0, 68.3, 71.7)),
+    "oracle": selector((57800, 56900, 58700), (70.6, 68.6, 72.6)),
+    "perfect": selector((0, 0, 0), (88.4, 86.9, 89.9)),
+}
+# And as a quick study does, over two runs: intervals across the whole axes, points in a heap.
+QUICK = {
+    "coordinated": selector((45300, 0, 252411), (70, 0, 100), 2),
+    "binary": selector((19500, 0, 99549), (60, 0, 100), 2),
+    "quantitative": selector((192000, 0, 1030610), (60, 0, 100), 2),
+    "random": selector((54600, 0, 349384), (80, 0, 100), 2),
+    "qualitative": selector((62400, 0, 306359), (80, 0, 100), 2),
+    "oracle": selector((65100, 0, 310330), (70, 0, 100), 2),
+    "perfect": selector((0, 0, 0), (90, 0, 100), 2),
+}
+
+
+def checkpoints(done: list[int]) -> list[dict]:
+    rows = []
+    for process, start, floor in (("binary", 1.4, 0.48), ("qualitative", 0.9, 0.5), ("quantitative", 0.9, 0.52)):
+        for k, n in enumerate(done):
+            rms = floor + (start - floor) / (1 + k)
+            rows.append({"process": process, "budget_ms": 10.0, "trials_done": n, "rms": rms, "floor": floor,
+                         "samples": 130})
+    return rows
+
+
+def summary(experiment2=FULL, experiment1=None, train_trials=180, early=(1, 3, 10), block=30) -> dict:
+    return {
+        "experiment1": checkpoints([1, 3, 10, 30, 60, 90, 120, 150, 180]) if experiment1 is None else experiment1,
+        "experiment2": experiment2,
+        "ceiling": {"reachable_pct": interval(94.7, 93.4, 96.0)},
+        "config": {"experiment": {"train_trials": train_trials, "early_checkpoints": list(early),
+                                  "block_trials": block}},
+    }
+
+
+def choices(classes) -> list[tuple[int, str, float, int]]:
+    arms = [("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
+            ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)]
+    out = []
+    for c in classes:
+        d, t = arms[c % len(arms)]
+        out.append((c, d, t, 1 + 37 * c))
+        if c % 5 == 0:  # some classes share their cycles between two arms
+            out.append((c, *arms[(c + 3) % len(arms)], 11))
+    return sorted(out)
+
+
+@pytest.fixture(scope="module")
+def trial():
+    cfg = DEFAULT
+    processes = build_processes(cfg)
+    result = run_trial(cfg, 3, FixedSelector("quantitative", 100.0), processes, record_trajectory=True)
+    return cfg.world, result
+
+
+def every_figure(trial, experiment2=FULL):
+    """(name, data) for each figure of the report, on full-study-like data."""
+    data = {"choices_heatmap.png": choices(range(0, CLASS_COUNT, 2)),
+            "example_trial.png": (*trial, "paper-s1:exp2:coordinated/01-coordinated · trial 0")}
+    return [(name, data.get(name, summary(experiment2))) for name in FIGURES]
+
+
+# -- every figure ----------------------------------------------------------------------------
+
+
+def test_no_figure_draws_anything_beyond_its_canvas_or_a_legend_on_its_data(trial):
+    for name, data in every_figure(trial):
+        fig = make_figure(name, data)
+        assert_nothing_clipped(fig)
+        assert_legends_off_the_data(fig)
+    for name, data in every_figure(trial, QUICK):  # intervals across the axes, points in a heap
+        if isinstance(data, dict):
+            fig = make_figure(name, data)
+            assert_nothing_clipped(fig)
+            assert_legends_off_the_data(fig)
+
+
+def test_figures_keep_the_reports_width_and_height_but_the_heatmap_grows(trial):
+    for name, data in every_figure(trial):
+        size = tuple(make_figure(name, data).get_size_inches())
+        assert size[0] == FIGSIZE[0] and (size[1] == FIGSIZE[1] or name == "choices_heatmap.png" and size[1] > FIGSIZE[1])
+
+
+def test_every_empty_figure_says_what_is_missing():
+    empty = {
+        "figure10_rms.png": (summary(experiment1=[], train_trials=2, early=(), block=6), "train for at least 6 trials"),
+        "figure11_success.png": (summary(experiment2={}), "no selector evaluated yet"),
+        "figure12_reasoning_time.png": (summary(experiment2={}), "no selector evaluated yet"),
+        "tradeoff.png": (summary(experiment2={"random": selector((0, 0, 0), (0, 0, 0), runs=0)}),
+                         "no selector evaluated yet"),
+        "choices_heatmap.png": ([], "no coordinated cycle recorded yet"),
+    }
+    assert set(empty) == set(FIGURES) - {"example_trial.png"}  # a trial always has a picture
+    for name, (data, why) in empty.items():
+        fig = make_figure(name, data)
+        said = [t.get_text() for t in fig.findobj(Text) if why in t.get_text()]
+        assert said, name
+        assert_nothing_clipped(fig)
+
+
+def test_figure10_without_validation_trials_says_so_not_to_train_longer():
+    fig = make_figure("figure10_rms.png", summary(experiment1=[]))
+    assert any("validation trials are not recorded" in t.get_text() for t in fig.findobj(Text))
+
+
+# -- Figure 10 -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("done", [[1, 3, 10, 30, 60, 90, 120, 150, 180], [1]], ids=["full", "one checkpoint"])
+def test_figure10_legend_names_every_line_each_floor_dashed_in_its_process_colour(done):
+    fig = make_figure("figure10_rms.png", summary(experiment1=checkpoints(done)))
+    ax = fig.axes[0]
+    (legend,) = legends(fig)
+    assert sorted(legend_labels(legend)) == sorted(line.get_label() for line in ax.lines)
+    by_label = {line.get_label(): line for line in ax.lines}
+    for process in ("binary", "qualitative", "quantitative"):
+        rms, floor = by_label[f"{process}: RMS"], by_label[f"{process}: floor"]
+        assert floor.get_linestyle() == "--" and floor.get_color() == rms.get_color()
+        assert floor.get_marker() not in (None, "", "None")  # one checkpoint's floor is seen too
+    assert_legends_off_the_data(fig)
+
+
+# -- Figure 11 -------------------------------------------------------------------------------
+
+
+def test_figure11_ceiling_is_a_legend_entry_off_the_bars():
+    fig = make_figure("figure11_success.png", summary())
+    ax = fig.axes[0]
+    (legend,) = legends(fig)
+    named = [line.get_label() for line in ax.lines if not line.get_label().startswith("_")]
+    assert named == legend_labels(legend) == ["reachability ceiling (95%)"]
+    assert_legends_off_the_data(fig)
+
+
+# -- the trade-off ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("experiment2", [FULL, QUICK], ids=["full", "quick"])
+def test_tradeoff_names_each_point_clear_of_every_other_name_and_point(experiment2):
+    fig = make_figure("tradeoff.png", summary(experiment2))
+    renderer = extents(fig)
+    ax = fig.axes[0]
+    names = {a.get_text(): text_box(a, renderer) for a in ax.texts if isinstance(a, Annotation)}
+    assert set(names) == set(experiment2)
+    assert_disjoint(names)
+    radius = math.sqrt(POINT_AREA) / 2 * fig.dpi / 72
+    for sel, s in experiment2.items():
+        px, py = ax.transData.transform((s["reasoning_ms_per_100"]["mean"], s["interceptions_pct"]["mean"]))
+        point = (px - radius, py - radius, px + radius, py + radius)
+        assert all(not layout.overlaps(point, b) for b in names.values()), f"a name covers {sel}'s point"
+        assert layout.inside(names[sel], box(ax.bbox)), sel
+    assert_nothing_clipped(fig)
+
+
+def test_tradeoff_grows_its_axes_for_a_name_at_the_edge():
+    crowded = {f"s{k}": selector((100000, 100000, 100000), (50, 50, 50)) for k in range(3)}
+    crowded["edge"] = selector((200000, 200000, 200000), (100, 100, 100))
+    fig = make_figure("tradeoff.png", summary(crowded))
+    renderer = extents(fig)
+    ax = fig.axes[0]
+    assert ax.get_ylim()[1] <= 100 and ax.get_xlim()[0] >= 0  # what can be, still
+    names = {a.get_text(): text_box(a, renderer) for a in ax.texts if isinstance(a, Annotation)}
+    assert set(names) == set(crowded)
+    assert_disjoint(names)
+    assert all(layout.inside(b, box(ax.bbox)) for b in names.values())
+
+
+def test_labels_are_placed_apart_inside_their_bounds_or_refused():
+    anchors = [(50.0, 50.0)] * 4 + [(95.0, 50.0)]
+    sizes = [(30.0, 10.0)] * 5
+    hard = [(a[0] - 4, a[1] - 4, a[0] + 4, a[1] + 4) for a in anchors]
+    boxes = layout.place_labels(anchors, sizes, (0, 0, 100, 100), hard)
+    assert boxes is not None
+    for i, b in enumerate(boxes):
+        assert layout.inside(b, (0, 0, 100, 100))
+        assert not any(layout.overlaps(b, h) for h in hard)
+        assert not any(layout.overlaps(b, o) for o in boxes[i + 1:])
+    assert layout.place_labels(anchors, [(90.0, 60.0)] * 5, (0, 0, 100, 100), hard) is None
+
+
+def test_a_label_steps_off_an_error_bar_when_a_near_place_is_clear():
+    bar = (0.0, 49.0, 100.0, 51.0)  # a horizontal bar through the point
+    (b,) = layout.place_labels([(50.0, 50.0)], [(20.0, 8.0)], (0, 0, 100, 100), soft=[bar])
+    assert not layout.overlaps(b, bar)
+
+
+# -- the heatmap -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("classes", [range(CLASS_COUNT), [0, 17, 71]], ids=["all 72", "three"])
+def test_heatmap_rows_are_the_classes_met_named_by_their_features_and_legible(classes):
+    fig = make_figure("choices_heatmap.png", choices(classes))
+    renderer = extents(fig)
+    ax = fig.axes[0]
+    labels = [t for t in ax.get_yticklabels() if t.get_text()]
+    assert [t.get_text().split() for t in labels] == [class_label(c).split("·") for c in classes]
+    assert all(t.get_fontsize() >= 7 for t in labels)
+    assert_disjoint({t.get_text(): text_box(t, renderer) for t in labels})
+    header = [t.get_text().split() for t in ax.texts]
+    assert list(FEATURES) in header  # the columns are named
+    widths = {round(text_box(t, renderer)[2] - text_box(t, renderer)[0]) for t in labels}
+    assert len(widths) == 1  # one width: the features line up in columns
+    assert_nothing_clipped(fig)
+
+
+# -- one trial -------------------------------------------------------------------------------
+
+
+def test_the_example_trial_is_titled_by_its_run_and_index_and_its_legend_names_everything(trial):
+    title = "paper-s1:exp2:coordinated/01-coordinated · trial 0"
+    fig = make_figure("example_trial.png", (*trial, title))
+    ax = fig.axes[0]
+    assert ax.get_title(loc="left").startswith(title + ": ")
+    assert str(trial[1].seed) not in ax.get_title(loc="left")
+    (legend,) = legends(fig)
+    assert set(legend_labels(legend)) == {"goal area", "players", "ball", "goalie", "predictions (cycle end)"}
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
+def test_a_simulated_trial_is_named_by_its_seed_and_keeps_its_legend_off_the_field(trial):
+    fig = trial_figure(*trial)
+    assert fig.axes[0].get_title(loc="left").startswith(f"trial seed {trial[1].seed}: ")
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
+def test_each_animation_frame_shows_its_time_and_the_predictions_made_by_then(trial):
+    world, result = trial
+    fig, draw, frames = trial_animation(world, result)
+    (legend,) = legends(fig)
+    assert set(legend_labels(legend)) == {"goal area", "players", "ball", "ball's path", "goalie",
+                                          "predictions (cycle end)"}
+    shown = []
+    step = max(1, frames // 6)
+    for i in range(0, frames, step):
+        *_, predicted, clock = draw(i)
+        t = result.trajectory[i * round(1 / (25 * world.dt))][0]
+        assert clock.get_text() == f"t = {t:.2f} s"
+        made = sum(c.t + c.budget_ms / 1000 <= t + 1e-9 for c in result.cycles)
+        assert len(predicted.get_xdata()) == made
+        shown.append(made)
+    assert shown == sorted(shown) and shown[-1] > 0
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
+def test_render_gif_writes_one_frame_per_25th_of_a_second(trial, tmp_path):
+    from PIL import Image
+
+    from delibctl.report.render import render_gif
+
+    world, result = trial
+    short = dataclasses.replace(result, trajectory=result.trajectory[:400])  # 0.4 s: 10 frames
+    render_gif(world, short, tmp_path / "t.gif")
+    with Image.open(tmp_path / "t.gif") as gif:
+        assert gif.n_frames == 10 and gif.size == (480, 600)
+        first = gif.convert("RGB").tobytes()
+        gif.seek(9)
+        assert gif.convert("RGB").tobytes() != first  # the ball moved, the clock ticked
