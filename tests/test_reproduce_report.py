@@ -6,6 +6,7 @@ import sqlite3
 import struct
 import subprocess
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -84,6 +85,57 @@ def test_report_writes_valid_pngs_of_the_expected_size(report):
     assert "| reachability ceiling |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
+
+
+class Page(HTMLParser):
+    """The report page's elements with their parents, and the text outside <code> and <pre>."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stack: list[str] = []
+        self.seen: list[tuple[str, tuple[str, ...], dict]] = []
+        self.loose_text: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.seen.append((tag, tuple(self.stack), dict(attrs)))
+        if tag not in ("img", "meta", "br", "hr"):  # HTML's void elements here: they never close
+            self.stack.append(tag)
+
+    def handle_startendtag(self, tag, attrs):
+        self.seen.append((tag, tuple(self.stack), dict(attrs)))
+
+    def handle_endtag(self, tag):
+        assert self.stack and self.stack[-1] == tag, (tag, self.stack)
+        self.stack.pop()
+
+    def handle_data(self, data):
+        if not {"code", "pre", "style"} & set(self.stack):
+            self.loose_text.append(data)
+
+    def parents(self, tag: str) -> list[tuple[str, ...]]:
+        return [parents for t, parents, _ in self.seen if t == tag]
+
+
+def test_report_html_is_the_markdown_converted_with_every_figure_inside(report):
+    text = (report / "report.html").read_text()
+    for line in text.splitlines():
+        assert not line.startswith(("- ", "| ", "#")), line  # no Markdown left as it was
+    page = Page()
+    page.feed(text)
+    page.close()
+    assert page.stack == []  # every element closed
+    assert "`" not in "".join(page.loose_text)  # code spans became <code>
+    assert "**" not in "".join(page.loose_text)
+    assert page.parents("li") and all(p[-1] == "ul" for p in page.parents("li"))
+    assert len(page.parents("table")) >= 3 and page.parents("th") and page.parents("td")
+    assert any(p[-1] == "pre" for p in page.parents("code"))  # the config block
+    assert any(p[-1] != "pre" for p in page.parents("code"))  # and inline code
+    images = [attrs for tag, _, attrs in page.seen if tag == "img"]
+    assert len(images) == len(FIGURES)
+    assert all(a["src"].startswith("data:image/png;base64,") for a in images)
+    assert {a["alt"] for a in images} == set(FIGURES.values())
+    assert page.parents("h1") and page.parents("h2")
+    assert "src='" not in text and 'src="data:' in text and "http" not in text.split("<body>")[0]
 
 
 def test_the_report_figures_of_a_real_study_draw_nothing_beyond_their_canvas(report):

@@ -4,14 +4,13 @@ paper, report.md and report.html (figures embedded). Reads the store, never a ca
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure
+from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
     from delibctl.config import WorldConfig
@@ -54,7 +53,7 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     md = _markdown(summary)
     (out / "report.md").write_text(md, encoding="utf-8")
-    (out / "report.html").write_text(_html(summary, out), encoding="utf-8")
+    (out / "report.html").write_text(markdown_html(md, out, f"delibctl study {summary['study']}"), encoding="utf-8")
     return summary
 
 
@@ -249,32 +248,3 @@ def _markdown(summary: dict[str, Any]) -> str:
         lines.append("")
     lines += ["## Config", "", "```json", json.dumps(summary["config"], indent=2, sort_keys=True), "```", ""]
     return "\n".join(lines)
-
-
-def _html(summary: dict[str, Any], out: Path) -> str:
-    md = _markdown(summary)
-    body: list[str] = []
-    in_table = False
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= set("-"):
-                continue
-            if not in_table:
-                body.append("<table border=1 cellspacing=0 cellpadding=3>")
-                in_table = True
-            body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if line.startswith("!["):
-            caption, fname = line[2:].split("](")
-            data = base64.b64encode((out / fname.rstrip(")")).read_bytes()).decode()
-            body.append(f"<figure><img src='data:image/png;base64,{data}'><figcaption>{html.escape(caption)}</figcaption></figure>")
-        elif line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            body.append(f"<h{level}>{html.escape(line.lstrip('# '))}</h{level}>")
-        elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    return "<!doctype html><html><head><meta charset='utf-8'><title>delibctl report</title></head><body>" + "\n".join(body) + "</body></html>"

@@ -1,0 +1,56 @@
+"""report.html: report.md converted by markdown-it-py (CommonMark with tables), its figures
+embedded as data URIs so that the page is one self-contained file.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import mimetypes
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+# Small and plain: the tables are the report's substance, so they get borders and room.
+CSS = """
+body { font-family: system-ui, sans-serif; max-width: 72em; margin: 2em auto; padding: 0 1em; line-height: 1.45;
+       color: #222; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
+th { background: #eee; }
+tbody tr:nth-child(even) { background: #f8f8f8; }
+code { background: #f2f2f2; padding: 0 0.2em; border-radius: 3px; }
+pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; }
+pre code { background: none; padding: 0; }
+img { max-width: 100%; height: auto; display: block; margin-top: 1em; }
+.caption { display: block; font-size: 0.9em; color: #555; margin: 0.3em 0 1.5em; }
+"""
+
+
+def markdown_html(md: str, folder: Path, title: str) -> str:
+    """The page of ``md``, whose images are files in ``folder`` (read and embedded here; a
+    missing one is an error, not a broken picture). Raw HTML in ``md`` is shown as text:
+    study names and config values are the user's, never markup."""
+    from markdown_it import MarkdownIt
+
+    parser = MarkdownIt("commonmark", {"html": False}).enable("table")
+    parser.add_render_rule("image", _figure)
+    body = parser.render(md, {"folder": folder})
+    return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>\n"
+            f"<style>{CSS}</style></head>\n<body>\n{body}</body></html>\n")
+
+
+def data_uri(path: Path) -> str:
+    kind = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+    return f"data:{kind};base64,{base64.b64encode(path.read_bytes()).decode()}"
+
+
+def _figure(self: Any, tokens: Sequence[Any], idx: int, options: Any, env: dict[str, Any]) -> str:
+    """An image as the picture itself (a data URI) with its alt text as a caption under it."""
+    token = tokens[idx]
+    path = env["folder"] / str(token.attrGet("src"))
+    if not path.is_file():
+        raise ValueError(f"report figure {path} is missing")
+    token.attrSet("src", data_uri(path))
+    caption = self.renderInlineAsText(token.children or [], options, env)
+    return f"{self.image(tokens, idx, options, env)}<span class=\"caption\">{html.escape(caption)}</span>"
