@@ -241,14 +241,29 @@ def test_heatmap_rows_are_the_classes_met_named_by_their_features_and_legible(cl
     fig = make_figure("choices_heatmap.png", choices(classes))
     renderer = extents(fig)
     ax = fig.axes[0]
-    labels = [t for t in ax.get_yticklabels() if t.get_text()]
-    assert [t.get_text().split() for t in labels] == [class_label(c).split("·") for c in classes]
-    assert all(t.get_fontsize() >= 7 for t in labels)
-    assert_disjoint({t.get_text(): text_box(t, renderer) for t in labels})
-    header = [t.get_text().split() for t in ax.texts]
-    assert list(FEATURES) in header  # the columns are named
-    widths = {round(text_box(t, renderer)[2] - text_box(t, renderer)[0]) for t in labels}
-    assert len(widths) == 1  # one width: the features line up in columns
+    rows = [t for t in ax.texts if t.get_gid() == "class"]
+    assert [t.get_text().split() for t in rows] == [class_label(c).split("·") for c in classes]
+    assert all(t.get_fontsize() >= 7 for t in rows)
+    # Each name beside its own row, level with it.
+    for k, t in enumerate(rows):
+        y0, y1 = text_box(t, renderer)[1::2]
+        row_lo, row_hi = sorted(ax.transData.transform([(0, k + 0.5), (0, k - 0.5)])[:, 1])
+        assert row_lo <= (y0 + y1) / 2 <= row_hi and abs((y0 + y1) / 2 - (row_lo + row_hi) / 2) < 2
+    (header,) = [t for t in ax.texts if t.get_gid() == "features"]
+    assert header.get_text().split() == list(FEATURES)  # the columns are named
+    widths = {round(text_box(t, renderer)[2] - text_box(t, renderer)[0]) for t in [*rows, header]}
+    assert len(widths) == 1  # one width: the features line up in columns under their names
+    cycles = [t.get_text() for t in ax.texts if t.get_gid() == "cycles"]
+    assert cycles == [f"{sum(n for c2, *_, n in choices(classes) if c2 == c):,}" for c in classes]
+    every = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
+    level = [t for t in every if t.get_rotation() == 0]  # a rotated text's box is not its glyphs'
+    assert_disjoint({f"{k}: {t.get_text()}": text_box(t, renderer) for k, t in enumerate(level)})
+    # The arms' slanted names: parallel lines further apart than a line of text is high.
+    arms = [t for t in ax.get_xticklabels() if t.get_text()]
+    if len(arms) > 1:
+        angle = math.radians(arms[0].get_rotation())
+        spacing = abs(ax.transData.transform((1, 0))[0] - ax.transData.transform((0, 0))[0])
+        assert spacing * math.sin(angle) > 1.2 * arms[0].get_fontsize() * fig.dpi / 72
     assert_nothing_clipped(fig)
 
 

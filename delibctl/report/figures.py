@@ -279,6 +279,7 @@ def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
     """Rows: the problem classes the coordinator met, by their features; columns: the arms it
     could choose; each cell the share of the class's cycles on which that arm acted."""
     import numpy as np
+    from matplotlib.transforms import blended_transform_factory
 
     from delibctl.perception import CLASS_COUNT, FEATURES, class_label
     from delibctl.report.render import new_figure
@@ -300,23 +301,29 @@ def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
     width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
     fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
     im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
-    # The labels as a table: monospaced, each feature in its own column under its name.
+    # The labels as a table: monospaced, each feature in its own column under its name. Texts
+    # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
     rows = [class_label(c).split("·") for c in classes]
     widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(FEATURES)]
-    ax.set_yticks(range(len(classes)), [_columns(r, widths) for r in rows], fontsize=7, family="monospace")
-    ax.annotate(_columns(list(FEATURES), widths), (0, 1), xycoords="axes fraction", textcoords="offset points",
-                xytext=(-ax.yaxis.get_major_ticks()[0].get_pad(), 4), ha="right", va="bottom", fontsize=7,
-                family="monospace", fontweight="bold")
-    ax.set_ylabel(f"problem class ({len(classes)} of {CLASS_COUNT} met)", fontsize=8)
+    ax.set_yticks([])
+    beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
+    pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
+    for k, (row, n) in enumerate(zip(rows, totals)):
+        ax.text(-pad, k, _columns(row, widths), transform=beside, ha="right", va="center", fontsize=7,
+                family="monospace", gid="class")
+        # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
+        ax.text(1 + pad, k, f"{int(n):,}", transform=beside, ha="left", va="center", fontsize=7, gid="cycles")
+    ax.text(-pad, 1, _columns(list(FEATURES), widths), transform=ax.transAxes, ha="right", va="bottom",
+            fontsize=7, family="monospace", fontweight="bold", gid="features")
+    middle = 0.5 * (1 + (bottom - top) / height)  # of the axes, in figure heights
+    fig.text(0.1 / width, middle, f"problem class ({len(classes)} of {CLASS_COUNT} met)", rotation=90, ha="left",
+             va="center", fontsize=8)
+    fig.text(1 - right / width + 40 / (width * fig.dpi), middle, "cycles", rotation=90, ha="left", va="center",
+             fontsize=8)  # 40 px right of the axes: past counts of up to 7 characters
     ax.set_xticks(range(len(arms)), [f"{d} {t:g} ms" for d, t in arms], fontsize=7, rotation=60, ha="left",
                   rotation_mode="anchor")
     ax.xaxis.tick_top()
     ax.tick_params(length=0)
-    # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
-    counts = ax.secondary_yaxis("right")
-    counts.set_yticks(range(len(classes)), [f"{int(n):,}" for n in totals], fontsize=7)
-    counts.tick_params(length=0)
-    counts.set_ylabel("cycles", fontsize=8)
     ax.set_title(title, fontsize=10, pad=8)
     bar = fig.add_axes((left / width, 0.42 / height, 1 - (left + right) / width, 0.12 / height))
     fig.colorbar(im, cax=bar, orientation="horizontal")
