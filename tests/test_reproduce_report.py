@@ -6,6 +6,7 @@ import sqlite3
 import struct
 import subprocess
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -61,20 +62,92 @@ def test_same_seed_same_numbers_and_no_silent_mixing(study, tmp_path):
     assert resumed.returncode == 0 and json.loads(resumed.stdout)["experiment2"] == summary["experiment2"]
 
 
-def test_report_writes_valid_pngs_of_the_expected_size(study, tmp_path):
+@pytest.fixture(scope="module")
+def report(study, tmp_path_factory):
     db, _ = study
-    out = tmp_path / "rep"
+    out = tmp_path_factory.mktemp("report") / "rep"
     result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out)])
     assert result.exit_code == 0, result.output
+    return out
+
+
+def test_report_writes_valid_pngs_of_the_expected_size(report):
+    out = report
     for name in FIGURES:
         head = (out / name).read_bytes()[:24]
         assert head[:8] == b"\x89PNG\r\n\x1a\n", name
-        assert struct.unpack(">II", head[16:24]) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI)), name
+        width, height = struct.unpack(">II", head[16:24])
+        assert width == int(FIGSIZE[0] * DPI), name
+        # The heatmap grows a row per problem class met, so that every class's name is legible.
+        assert height == int(FIGSIZE[1] * DPI) or name == "choices_heatmap.png" and height > FIGSIZE[1] * DPI, name
     md = (out / "report.md").read_text()
     assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
     assert "| reachability ceiling |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
+
+
+class Page(HTMLParser):
+    """The report page's elements with their parents, and the text outside <code> and <pre>."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stack: list[str] = []
+        self.seen: list[tuple[str, tuple[str, ...], dict]] = []
+        self.loose_text: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.seen.append((tag, tuple(self.stack), dict(attrs)))
+        if tag not in ("img", "meta", "br", "hr"):  # HTML's void elements here: they never close
+            self.stack.append(tag)
+
+    def handle_startendtag(self, tag, attrs):
+        self.seen.append((tag, tuple(self.stack), dict(attrs)))
+
+    def handle_endtag(self, tag):
+        assert self.stack and self.stack[-1] == tag, (tag, self.stack)
+        self.stack.pop()
+
+    def handle_data(self, data):
+        if not {"code", "pre", "style"} & set(self.stack):
+            self.loose_text.append(data)
+
+    def parents(self, tag: str) -> list[tuple[str, ...]]:
+        return [parents for t, parents, _ in self.seen if t == tag]
+
+
+def test_report_html_is_the_markdown_converted_with_every_figure_inside(report):
+    text = (report / "report.html").read_text()
+    for line in text.splitlines():
+        assert not line.startswith(("- ", "| ", "#")), line  # no Markdown left as it was
+    page = Page()
+    page.feed(text)
+    page.close()
+    assert page.stack == []  # every element closed
+    assert "`" not in "".join(page.loose_text)  # code spans became <code>
+    assert "**" not in "".join(page.loose_text)
+    assert page.parents("li") and all(p[-1] == "ul" for p in page.parents("li"))
+    assert len(page.parents("table")) >= 3 and page.parents("th") and page.parents("td")
+    assert any(p[-1] == "pre" for p in page.parents("code"))  # the config block
+    assert any(p[-1] != "pre" for p in page.parents("code"))  # and inline code
+    images = [attrs for tag, _, attrs in page.seen if tag == "img"]
+    assert len(images) == len(FIGURES)
+    assert all(a["src"].startswith("data:image/png;base64,") for a in images)
+    assert {a["alt"] for a in images} == set(FIGURES.values())
+    assert page.parents("h1") and page.parents("h2")
+    assert "src='" not in text and 'src="data:' in text and "http" not in text.split("<body>")[0]
+
+
+def test_the_report_figures_of_a_real_study_draw_nothing_beyond_their_canvas(report):
+    from figure_checks import assert_legends_off_the_data, assert_nothing_clipped
+
+    from delibctl.report.figures import make_figure
+
+    summary = json.loads((report / "summary.json").read_text())
+    for name in ("figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png", "tradeoff.png"):
+        fig = make_figure(name, summary)
+        assert_nothing_clipped(fig)
+        assert_legends_off_the_data(fig)
 
 
 def test_report_on_unknown_study_is_one_line(study, tmp_path):

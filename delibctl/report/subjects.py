@@ -12,15 +12,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from delibctl.report.build import (
-    EXPERIMENT2_COLUMNS,
-    FIGSIZE,
-    _md_table,
-    _save,
-    draw_figure,
-    experiment2_rows,
-    html_page,
-)
+from delibctl.report.build import EXPERIMENT2_COLUMNS, _md_table, experiment2_rows
+from delibctl.report.figures import DPI, FIGSIZE, draw_figure, say_empty
+from delibctl.report.page import markdown_html
 
 # Room for a legend right of the axes: legends never sit on data.
 LEGEND_RIGHT = (0.1, 0.13, 0.7, 0.9)
@@ -34,11 +28,8 @@ def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-unty
     return new_figure(FIGSIZE, margins)
 
 
-def _too_little(ax: Any, what: str) -> None:
-    """A figure without data says so, in the figure."""
-    ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, fontsize=10, wrap=True)
-    ax.set_xticks([])
-    ax.set_yticks([])
+def _save(fig: Any, path: Path) -> None:
+    fig.savefig(path, format="png", dpi=DPI)
 
 
 def _pct(iv: dict[str, float] | None) -> str:
@@ -67,7 +58,7 @@ def draw_runs(summary: dict[str, Any], path: Path) -> None:
     fig, ax = _figure((0.12, 0.13, 0.97, 0.9))
     runs = summary["per_run"]
     if not runs:
-        _too_little(ax, "no trial recorded yet")
+        say_empty(ax, "no trial recorded yet")
     else:
         iv = summary["experiment2"][summary["selector"]]["interceptions_pct"]
         ax.bar([str(r["run"]) for r in runs], [r["interceptions_pct"] for r in runs], color="tab:blue")
@@ -98,7 +89,7 @@ def draw_learning_curve(curves: dict[str, list[dict[str, Any]]], path: Path) -> 
                     ls=styles[k % len(styles)], color=colour, label=label)
             drawn += 1
     if not drawn:
-        _too_little(ax, "no training sample recorded yet")
+        say_empty(ax, "no training sample recorded yet")
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("mean prediction error (m)")
@@ -117,7 +108,7 @@ def draw_comparison_bars(comparison: dict[str, Any], key: str, label: str, path:
     subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
     selectors = list(dict.fromkeys(r["selector"] for r in rows))
     if not rows:
-        _too_little(ax, "none of these has experiment-2 trials (train batches only)")
+        say_empty(ax, "none of these has experiment-2 trials (train batches only)")
     else:
         width = 0.8 / len(subjects)
         x = np.arange(len(selectors))
@@ -150,7 +141,7 @@ def draw_comparison_tradeoff(comparison: dict[str, Any], path: Path) -> None:
     subjects = [s["name"] for s in comparison["subjects"]]
     selectors = list(dict.fromkeys(r["selector"] for r in rows))
     if not rows:
-        _too_little(ax, "none of these has experiment-2 trials (train batches only)")
+        say_empty(ax, "none of these has experiment-2 trials (train batches only)")
     else:
         for r in rows:
             x, y = r["reasoning_ms_per_100"], r["interceptions_pct"]
@@ -188,7 +179,7 @@ def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
             ax.plot(xs, ys, marker="o", ms=3, ls=styles[k % len(styles)], color=f"C{i}", label=f"{process} ({name})")
             drawn += 1
     if not drawn:
-        _too_little(ax, "no checkpoint scored yet")
+        say_empty(ax, "no checkpoint scored yet")
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("RMS of Q against held-out error (m)")
@@ -199,10 +190,10 @@ def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
 
 # --------------------------------------------------------------------------- report folders
 
-def _write(out: Path, summary: dict[str, Any], md: str) -> None:
+def _write(out: Path, summary: dict[str, Any], md: str, title: str) -> None:
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     (out / "report.md").write_text(md, encoding="utf-8")
-    (out / "report.html").write_text(html_page(md, out), encoding="utf-8")
+    (out / "report.html").write_text(markdown_html(md, out, title), encoding="utf-8")
 
 
 def _figures_md(figures: dict[str, str]) -> list[str]:
@@ -237,7 +228,7 @@ def build_evaluate_report(store: Any, summary: dict[str, Any], out: Path) -> Non
     lines += ["", "## Runs", ""]
     lines += _md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
     lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines))
+    _write(out, summary, "\n".join(lines), f"delibctl evaluate batch {summary['study']}")
 
 
 TRAIN_COLUMNS = ("process", "trials", "interceptions % (exact 95% CI)", "goals", "reasoning ms / 100 trials")
@@ -265,7 +256,7 @@ def build_train_report(summary: dict[str, Any], out: Path) -> None:
         (c["process"], f"{c['budget_ms']:g}", str(c["trials_done"]), f"{c['mean_error_m']:.4f}", str(c["samples"]))
         for c in summary["learning_curve"]])
     lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines))
+    _write(out, summary, "\n".join(lines), f"delibctl train batch {summary['study']}")
 
 
 COMPARISON_COLUMNS = ("subject: selector", *EXPERIMENT2_COLUMNS[1:])
@@ -321,4 +312,4 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
         lines += ["", "## Training", ""]
         lines += _md_table(("subject", *TRAIN_COLUMNS), [(p["study"], *row) for p in trains for row in train_rows(p)])
     lines += [""] + _figures_md(figures)
-    _write(out, comparison, "\n".join(lines))
+    _write(out, comparison, "\n".join(lines), "delibctl comparison")
