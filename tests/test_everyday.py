@@ -326,3 +326,38 @@ def test_simulate_runs_the_coordinated_selector_from_a_stored_set(own: str) -> N
                           (["--selector", "coordinated", "--profiles", "nope"], "no profile set named 'nope'")):
         bad = runner.invoke(app, ["--db", own, "simulate", *args])
         assert bad.exit_code == 2 and message in bad.output, bad.output
+
+
+def test_batch_and_comparison_figures_keep_legends_off_the_data_and_nothing_clipped(own: str) -> None:
+    import figure_checks as fc
+
+    from delibctl.experiments import subjects as sj
+    from delibctl.report import subjects as rs
+    from delibctl.store.storage import Store, resolve_url
+
+    with Store.open(resolve_url(own), create=False) as store:
+        names = ["evaluate-coordinated-s1", "evaluate-quantitative-s1", "evaluate-binary-s7", "train-all-s1"]
+        comparison = sj.compare(store, [sj.resolve(store, n) for n in names])
+        evaluate = sj.summary(store, sj.resolve(store, names[0]))
+    # Long subject names are what push a legend off the canvas: make them longer still.
+    long = {n: f"a-much-longer-name-for-{n}" for n in names}
+    comparison["subjects"] = [{**s, "name": long[s["name"]]} for s in comparison["subjects"]]
+    comparison["experiment2"] = [{**r, "subject": long[r["subject"]]} for r in comparison["experiment2"]]
+    comparison["learning_curves"] = {long[k]: v for k, v in comparison["learning_curves"].items()}
+    figures = {
+        "runs": rs.runs_figure(evaluate),
+        "learning": rs.learning_curve_figure(comparison["learning_curves"]),
+        "bars": rs.comparison_bars_figure(comparison, "interceptions_pct", "interceptions (% of trials)"),
+        "time": rs.comparison_bars_figure(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials"),
+        "tradeoff": rs.comparison_tradeoff_figure(comparison),
+        "empty": rs.comparison_tradeoff_figure({"experiment2": [], "subjects": []}),
+    }
+    for name, fig in figures.items():
+        fc.assert_nothing_clipped(fig)
+        fc.assert_legends_off_the_data(fig)
+    # Every subject and selector is named in the legends that need them.
+    labels = [t for lg in fc.legends(figures["tradeoff"]) for t in fc.legend_labels(lg)]
+    assert set(long.values()) - {long["train-all-s1"]} <= set(labels)
+    assert {"coordinated", "quantitative", "binary"} <= set(labels)
+    texts = [t.get_text() for t in figures["empty"].axes[0].texts]
+    assert any("train batches only" in t for t in texts)

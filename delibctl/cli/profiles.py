@@ -84,9 +84,13 @@ def show(
         return
     from delibctl.cli.tables import show_table
 
+    from delibctl.perception import class_label
+
+    # The short label (far·fast·wall·—·towards) keeps the table within 80 columns; --json has both.
     show_table(f"profile set {name}: Q = expected prediction error (m), lower is better",
                ("class", "features", "process", "budget ms", "Q error (m)", "samples"),
-               [(str(c), lab, d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows])
+               [(str(c), class_label(c), d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows],
+               caption="features: distance·speed·wall·object·direction (—: no impending collision)")
     if not rows:
         typer.echo("no entries match", err=True)
 

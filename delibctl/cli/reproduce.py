@@ -234,7 +234,7 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
         show_table(f"train batch {summary['study']}", rs.TRAIN_COLUMNS, rs.train_rows(summary))
     else:
         show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
-        show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.test_rows(summary))
+        show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
 
 
 def register(app: typer.Typer) -> None:

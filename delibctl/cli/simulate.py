@@ -124,7 +124,9 @@ def _print_table(result) -> None:  # type: ignore[no-untyped-def]
     columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
     rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
              f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
-    labelled = [[*r[:2], f"{r[2]} {_label(int(r[2]))}", *r[3:]] for r in rows]
+    from delibctl.perception import class_label
+
+    labelled = [[*r[:2], f"{r[2]} {class_label(int(r[2]))}", *r[3:]] for r in rows]
     wide = fits(columns, labelled, output_width())
     show_table(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns,
                labelled if wide else rows)

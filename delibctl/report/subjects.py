@@ -17,8 +17,8 @@ from delibctl.report.figures import DPI, FIGSIZE, draw_figure, say_empty
 from delibctl.report.page import markdown_html
 
 # Room for a legend right of the axes: legends never sit on data.
-LEGEND_RIGHT = (0.1, 0.13, 0.7, 0.9)
-BARS_LEGEND_RIGHT = (0.1, 0.25, 0.7, 0.9)
+LEGEND_RIGHT = (0.1, 0.13, 0.97, 0.9)
+BARS_LEGEND_RIGHT = (0.1, 0.25, 0.97, 0.9)
 MARKERS = "osD^vP*X"
 
 
@@ -30,6 +30,30 @@ def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-unty
 
 def _save(fig: Any, path: Path) -> None:
     fig.savefig(path, format="png", dpi=DPI)
+
+
+def legend_beside(fig: Any, ax: Any, **kwargs: Any) -> None:
+    """The legend right of the axes, never on the data (``fit`` then makes room for it)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False, borderaxespad=0.0, **kwargs)
+
+
+def fit(fig: Any, ax: Any, pad_px: float = 3.0) -> Any:
+    """Move the axes' edges in until everything drawn around them (tick labels, axis labels,
+    title, a legend beside them) lies on the canvas: measured on the drawn figure, so long
+    subject names or large numbers are never cut. Returns ``fig``."""
+    for _ in range(3):  # a legend anchored to the axes moves with them: settle in a few steps
+        fig.canvas.draw()
+        tight = ax.get_tightbbox(fig.canvas.get_renderer())
+        w, h = fig.bbox.width, fig.bbox.height
+        over = (max(0.0, pad_px - tight.x0), max(0.0, pad_px - tight.y0),
+                max(0.0, tight.x1 - (w - pad_px)), max(0.0, tight.y1 - (h - pad_px)))
+        if not any(over):
+            break
+        pos = ax.get_position()
+        x0, y0 = pos.x0 + over[0] / w, pos.y0 + over[1] / h
+        x1, y1 = pos.x1 - over[2] / w, pos.y1 - over[3] / h
+        ax.set_position([x0, y0, max(0.05, x1 - x0), max(0.05, y1 - y0)])
+    return fig
 
 
 def _pct(iv: dict[str, float] | None) -> str:
@@ -44,7 +68,7 @@ def _p(p: float | None) -> str:
     return "< 0.001" if p < 0.001 else f"{p:.3g}"
 
 
-def test_verdict(p: float | None) -> str:
+def verdict_of(p: float | None) -> str:
     """What a two-sided test at 5% says of a difference (no direction was claimed in advance)."""
     if p is None or not math.isfinite(p):
         return "not tested (fewer than 2 runs a side)"
@@ -53,7 +77,7 @@ def test_verdict(p: float | None) -> str:
 
 # --------------------------------------------------------------------------- figures
 
-def draw_runs(summary: dict[str, Any], path: Path) -> None:
+def runs_figure(summary: dict[str, Any]) -> Any:
     """An evaluate batch: interceptions per run, with the mean and its 95% interval."""
     fig, ax = _figure((0.12, 0.13, 0.97, 0.9))
     runs = summary["per_run"]
@@ -70,10 +94,10 @@ def draw_runs(summary: dict[str, Any], path: Path) -> None:
         if len(runs) > 20:
             ax.set_xticks(ax.get_xticks()[:: math.ceil(len(runs) / 20)])
     ax.set_title(f"{summary['selector']}: interceptions per run (line: mean, band: 95% CI)", fontsize=9)
-    _save(fig, path)
+    return fit(fig, ax)
 
 
-def draw_learning_curve(curves: dict[str, list[dict[str, Any]]], path: Path) -> None:
+def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
     """Mean prediction error per arm through training; one line style per subject."""
     fig, ax = _figure(LEGEND_RIGHT)
     styles = ("-", "--", ":", "-.")
@@ -94,12 +118,12 @@ def draw_learning_curve(curves: dict[str, list[dict[str, Any]]], path: Path) -> 
         ax.set_xlabel("training trials done")
         ax.set_ylabel("mean prediction error (m)")
         ax.set_ylim(bottom=0)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+        legend_beside(fig, ax)
     ax.set_title("training: each arm's error as experience accrues", fontsize=9)
-    _save(fig, path)
+    return fit(fig, ax)
 
 
-def draw_comparison_bars(comparison: dict[str, Any], key: str, label: str, path: Path) -> None:
+def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> Any:
     """Every selector's mean and 95% interval, one bar per subject side by side."""
     import numpy as np
 
@@ -127,18 +151,18 @@ def draw_comparison_bars(comparison: dict[str, Any], key: str, label: str, path:
             from matplotlib.ticker import FuncFormatter
 
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+        legend_beside(fig, ax)
     ax.set_title("mean and 95% interval over runs", fontsize=9)
-    _save(fig, path)
+    return fit(fig, ax)
 
 
-def draw_comparison_tradeoff(comparison: dict[str, Any], path: Path) -> None:
+def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
     """Interceptions against reasoning time: colour is the selector, marker the subject."""
     from matplotlib.lines import Line2D
 
     fig, ax = _figure(LEGEND_RIGHT)
     rows = comparison["experiment2"]
-    subjects = [s["name"] for s in comparison["subjects"]]
+    subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
     selectors = list(dict.fromkeys(r["selector"] for r in rows))
     if not rows:
         say_empty(ax, "none of these has experiment-2 trials (train batches only)")
@@ -151,7 +175,7 @@ def draw_comparison_tradeoff(comparison: dict[str, Any], path: Path) -> None:
                         color=colour, ecolor=colour, elinewidth=0.8, ms=6)
         handles = [Line2D([], [], ls="", marker="o", color=f"C{i % 10}", label=s) for i, s in enumerate(selectors)]
         handles += [Line2D([], [], ls="", marker=MARKERS[i % 8], color="grey", label=s) for i, s in enumerate(subjects)]
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+        legend_beside(fig, ax, handles=handles)
         from matplotlib.ticker import FuncFormatter
 
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
@@ -160,10 +184,10 @@ def draw_comparison_tradeoff(comparison: dict[str, Any], path: Path) -> None:
         ax.set_xlabel("modelled reasoning ms per 100 trials")
         ax.set_ylabel("interceptions (% of trials)")
     ax.set_title("interceptions vs reasoning time (95% intervals)", fontsize=9)
-    _save(fig, path)
+    return fit(fig, ax)
 
 
-def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
+def comparison_rms_figure(comparison: dict[str, Any]) -> Any:
     """Figure 10 of every study compared, overlaid: RMS pooled over budgets per process."""
     fig, ax = _figure(LEGEND_RIGHT)
     styles = ("-", "--", ":", "-.")
@@ -183,9 +207,9 @@ def draw_comparison_rms(comparison: dict[str, Any], path: Path) -> None:
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("RMS of Q against held-out error (m)")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
+        legend_beside(fig, ax)
     ax.set_title("experiment 1 compared (Figure 10)", fontsize=9)
-    _save(fig, path)
+    return fit(fig, ax)
 
 
 # --------------------------------------------------------------------------- report folders
@@ -211,7 +235,7 @@ def build_evaluate_report(store: Any, summary: dict[str, Any], out: Path) -> Non
     from delibctl.report.build import _pooled_choices
 
     figures = {"runs.png": f"interceptions per run of {summary['selector']}"}
-    draw_runs(summary, out / "runs.png")
+    _save(runs_figure(summary), out / "runs.png")
     if summary["selector"] == "coordinated":
         figures["choices_heatmap.png"] = "which arm the coordinator chose per problem class"
         draw_figure(out, ("choices_heatmap.png", _pooled_choices(store, [summary["study"]])))
@@ -242,7 +266,7 @@ def train_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
 
 def build_train_report(summary: dict[str, Any], out: Path) -> None:
     figures = {"learning_curve.png": "each arm's mean prediction error through training"}
-    draw_learning_curve({summary["study"]: summary["learning_curve"]}, out / "learning_curve.png")
+    _save(learning_curve_figure({summary["study"]: summary["learning_curve"]}), out / "learning_curve.png")
     lines = [f"# delibctl train batch `{summary['study']}`", "",
              f"delibctl {summary['version']}. Learnt into profile set `{summary['profile_set']}` "
              f"(`delibctl profiles show {summary['profile_set']}`), study seed {summary['config']['experiment']['seed']}. "
@@ -273,14 +297,14 @@ def comparison_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     return rows
 
 
-def test_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
+def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     out = []
     for t in comparison["tests"]:
         ci = t.get("interceptions_diff_ci")
         diff = f"{t['interceptions_diff_pct']:+.1f}" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")
         ratio = "-" if not math.isfinite(t["time_ratio"]) else f"{t['time_ratio']:.2f}x"
         out.append((f"{t['a']}: {t['a_selector']} vs {t['b']}: {t['b_selector']}", diff, _p(t["interceptions_p"]),
-                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs", test_verdict(t["interceptions_p"])))
+                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs", verdict_of(t["interceptions_p"])))
     return out
 
 
@@ -288,15 +312,17 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     figures = {"comparison_interceptions.png": "interceptions per selector, subjects side by side (95% CI)",
                "comparison_reasoning_time.png": "modelled reasoning time per 100 trials, subjects side by side (95% CI)",
                "comparison_tradeoff.png": "interceptions vs reasoning time, every subject's selectors"}
-    draw_comparison_bars(comparison, "interceptions_pct", "interceptions (% of trials)", out / "comparison_interceptions.png")
-    draw_comparison_bars(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials", out / "comparison_reasoning_time.png")
-    draw_comparison_tradeoff(comparison, out / "comparison_tradeoff.png")
+    _save(comparison_bars_figure(comparison, "interceptions_pct", "interceptions (% of trials)"),
+          out / "comparison_interceptions.png")
+    _save(comparison_bars_figure(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials"),
+          out / "comparison_reasoning_time.png")
+    _save(comparison_tradeoff_figure(comparison), out / "comparison_tradeoff.png")
     if comparison["experiment1"]:
         figures["comparison_rms.png"] = "experiment 1 (Figure 10) of the studies, overlaid"
-        draw_comparison_rms(comparison, out / "comparison_rms.png")
+        _save(comparison_rms_figure(comparison), out / "comparison_rms.png")
     if comparison["learning_curves"]:
         figures["learning_curve.png"] = "the train batches' learning curves, overlaid"
-        draw_learning_curve(comparison["learning_curves"], out / "learning_curve.png")
+        _save(learning_curve_figure(comparison["learning_curves"]), out / "learning_curve.png")
     names = ", ".join(f"`{s['name']}` ({s['kind']}, seed {s['seed']})" for s in comparison["subjects"])
     lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
              "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
@@ -306,7 +332,7 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
               "with each other). Two-sided tests at 5% (no direction was claimed in advance): a paired t-test over "
               "the runs that played the same scenes (the same trial seeds), else Welch's unpaired t-test. The "
               "interval of the difference is given for paired runs.", ""]
-    lines += _md_table(TEST_COLUMNS, test_rows(comparison))
+    lines += _md_table(TEST_COLUMNS, tests_rows(comparison))
     trains = [p for p in comparison["parts"].values() if p["kind"] == "train"]
     if trains:
         lines += ["", "## Training", ""]
