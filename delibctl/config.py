@@ -269,14 +269,12 @@ class ExperimentConfig:
                 f"{where}.early_checkpoints: must be increasing whole numbers in 1..{self.train_trials - 1} "
                 f"(below train_trials), got {early}"
             )
-        from delibctl.coordination.selectors import SELECTOR_NAMES
+        from delibctl.registry import selector_names
 
+        known = selector_names()
         for name in self.selectors:
-            if name not in SELECTOR_NAMES:
-                raise ConfigError(
-                    f"{where}.selectors: unknown selector {name!r} "
-                    f"(choose from {', '.join(SELECTOR_NAMES)})"
-                )
+            if name not in known:
+                raise ConfigError(f"{where}.selectors: unknown selector {name!r} (choose from {', '.join(known)})")
 
 
 @dataclass(frozen=True, slots=True)

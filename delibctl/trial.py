@@ -21,7 +21,7 @@ import numpy as np
 from delibctl import evaluation, seeding
 from delibctl.config import Config
 from delibctl.coordination.profiles import ProfileTable
-from delibctl.coordination.selectors import Choice, OracleSelector, PerfectSelector, Selector
+from delibctl.coordination.selectors import Choice, Feedback, Selector
 from delibctl.deliberation.base import Deliberation, DeliberativeProcess, plan_interception
 from delibctl.perception import Preprocessor
 from delibctl.sequencing import PlanReport, Sequencer
@@ -195,6 +195,7 @@ def run_trial(
             if learner is not None:
                 learner[0].learn(cls, d.process, d.budget_ms, error, learner[1])
             if acted:
+                selector.observe(Feedback(k, obs.t, cls, d.process, d.budget_ms, error, d.modelled_ms, choice.exploration))
                 end = min(period, available)
                 cycles.append(
                     CycleRecord(
@@ -209,7 +210,8 @@ def run_trial(
     while not world.done:
         obs = world.observe()
         cls = pre.classify(obs).index
-        choice, acting, scored = _deliberate(cfg, selector, processes, scene, obs, cls, truth, choice_rng, score_all_budgets)
+        choice, acting, scored = selector.deliberate(
+            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets))
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
         pending.append((k, obs, cls, choice, acting, scored))
@@ -264,47 +266,56 @@ def run_trial(
 _Pending = tuple[int, Observation, int, Choice, Deliberation, list[Deliberation]]
 
 
-def _deliberate(
-    cfg: Config,
-    selector: Selector,
-    processes: dict[str, DeliberativeProcess],
-    scene: Scene,
-    obs: Observation,
-    cls: int,
-    truth: Forecast | None,
-    rng: np.random.Generator,
-    score_all_budgets: bool,
-) -> tuple[Choice, Deliberation, list[Deliberation]]:
-    """(choice, the deliberation that acts, the deliberations to score)."""
-    if isinstance(selector, PerfectSelector):
-        assert truth is not None
+@dataclass(slots=True)
+class Cycle:
+    """One cycle as a selector's ``deliberate`` sees it: the class, its random stream, and the
+    means to run a choice, or (for a selector that ``needs_truth``) to use the true path."""
+
+    cfg: Config
+    processes: dict[str, DeliberativeProcess]
+    scene: Scene
+    obs: Observation
+    problem_class: int
+    truth: Forecast | None
+    rng: np.random.Generator
+    score_all_budgets: bool
+
+    def run(self, choice: Choice) -> tuple[Choice, Deliberation, list[Deliberation]]:
+        """The chosen process deliberates for the chosen budget (and, in training, every budget
+        its deeper chain contains is scored too)."""
+        proc = self.processes[choice.process]
+        if self.score_all_budgets:
+            all_budgets = proc.deliberate_all(self.scene, self.obs)
+            return choice, all_budgets[choice.budget_ms], list(all_budgets.values())
+        d = proc.deliberate(self.scene, self.obs, choice.budget_ms)
+        return choice, d, [d]
+
+    def perfect(self) -> tuple[Choice, Deliberation, list[Deliberation]]:
+        """Prediction from the true future path at no cost."""
+        truth, obs = self.truth, self.obs
+        assert truth is not None, "a selector that uses the truth must say needs_truth"
         started = time.perf_counter()
-        plan = plan_interception(truth.samples(obs.t), obs, cfg.world, 0.0)
+        plan = plan_interception(truth.samples(obs.t), obs, self.cfg.world, 0.0)
         path = ForecastPath(truth, obs.t)
         d = Deliberation(
-            "perfect", 0.0, path.position(cfg.processes.cycle_period), (), 0, 0.0, plan, path,
+            "perfect", 0.0, path.position(self.cfg.processes.cycle_period), (), 0, 0.0, plan, path,
             conclusive=True, wall_ms=(time.perf_counter() - started) * 1000.0,
         )
         return Choice("perfect", 0.0, "perfect"), d, [d]
-    if isinstance(selector, OracleSelector):
-        assert truth is not None
-        # Virtual best on the evaluation measure: every arm scored in hindsight against the
-        # true path, on the same instants its own score will use; ties to the cheaper arm.
-        at = evaluation.offsets(cfg.evaluation, cfg.processes.cycle_period, truth.end_time - obs.t)
+
+    def hindsight_best(self) -> tuple[Choice, Deliberation, list[Deliberation]]:
+        """The virtual best on the evaluation measure: every arm scored in hindsight against
+        the true path, on the same instants its own score will use; ties to the cheaper arm."""
+        truth, obs = self.truth, self.obs
+        assert truth is not None, "a selector that uses the truth must say needs_truth"
+        at = evaluation.offsets(self.cfg.evaluation, self.cfg.processes.cycle_period, truth.end_time - obs.t)
         future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
         best: Deliberation | None = None
         best_key = (math.inf, math.inf)
-        for name, proc in processes.items():
-            for d in proc.deliberate_all(scene, obs).values():
+        for proc in self.processes.values():
+            for d in proc.deliberate_all(self.scene, obs).values():
                 key = (round(evaluation.score(d.trajectory, at, future), 9), d.modelled_ms)
                 if key < best_key:
                     best, best_key = d, key
         assert best is not None
         return Choice(best.process, best.budget_ms, "oracle"), best, [best]
-    choice = selector.choose(cls, rng)
-    proc = processes[choice.process]
-    if score_all_budgets:
-        all_budgets = proc.deliberate_all(scene, obs)
-        return choice, all_budgets[choice.budget_ms], list(all_budgets.values())
-    d = proc.deliberate(scene, obs, choice.budget_ms)
-    return choice, d, [d]

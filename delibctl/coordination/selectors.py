@@ -10,14 +10,19 @@ ceiling, docs/decisions.md, is the one bound on interceptions).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from delibctl.coordination import rules
 from delibctl.coordination.profiles import Arm, ProfileTable
+from delibctl.registry import selector_names
 
-SELECTOR_NAMES = ("coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect")
+if TYPE_CHECKING:
+    from delibctl.config import LearningConfig
+
+SELECTOR_NAMES = selector_names()  # as installed when imported; registry.selector_names() is current
 RULES = ("tolerance", "best", "deadline", "quality")
 
 
@@ -43,15 +48,85 @@ class SelectionRule:
     quality: float = 0.0  # m of expected error, for "quality"
 
 
+@dataclass(frozen=True, slots=True)
+class Feedback:
+    """What a selector is told of a choice once its prediction has been scored (the evaluation
+    measure's error, in m): enough for a selector that learns as it goes."""
+
+    cycle: int
+    t: float  # s into the trial, when the choice was made
+    problem_class: int
+    process: str
+    budget_ms: float
+    error: float
+    modelled_ms: float
+    exploration: bool
+
+
+@dataclass(frozen=True)
+class SelectorContext:
+    """What a selector is built from (``Selector.build``): its registered name, the arms it may
+    choose among (every budget of every process in use), the rule and learning settings, the
+    profiles it may read, and a fixed budget if one was asked for."""
+
+    name: str
+    arms: tuple[Arm, ...]
+    rule: SelectionRule = field(default_factory=SelectionRule)
+    learning: "LearningConfig | None" = None
+    profiles: ProfileTable = field(default_factory=ProfileTable)
+    learn: bool = False
+    budget_ms: float | None = None
+
+
 class Selector:
+    """Chooses a (process, budget) each cycle; told the outcome of each choice by ``observe``.
+
+    Class attributes say what is special about a selector, so the tool never asks its name:
+    ``needs_truth`` (the trial computes the robot-free forecast for it), ``reads_profiles``
+    (it is given a profile set), ``fixed`` (it stands for one process: a training run),
+    ``learns_online`` (its choices depend on earlier trials' feedback, so a run's trials run
+    one after another in one process).
+    """
+
     name = ""
-    needs_truth = False  # oracle and perfect need the robot-free forecast of the trial
+    needs_truth = False
+    reads_profiles = False
+    fixed = False
+    learns_online = False
+
+    @classmethod
+    def build(cls, context: SelectorContext) -> "Selector":
+        return cls()
 
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         raise NotImplementedError
 
+    def observe(self, feedback: Feedback) -> None:
+        """The scored outcome of a choice this selector made (by default, ignored)."""
+
+    def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
+        """One cycle: (the choice, the deliberation that acts, the deliberations to score).
+        ``cycle`` (trial.Cycle) runs a process for a choice; a selector that needs more than a
+        choice (the oracle, perfect) overrides this."""
+        return cycle.run(self.choose(cycle.problem_class, cycle.rng))
+
 
 class FixedSelector(Selector):
+    """Always one process (a registered process's name is a selector of this kind)."""
+
+    fixed = True
+
+    @classmethod
+    def build(cls, context: SelectorContext) -> "Selector":
+        budgets = [t for d, t in context.arms if d == context.name]
+        if not budgets:
+            raise ValueError(f"process {context.name!r} is not among the processes in use")
+        budget = budgets[-1] if context.budget_ms is None else context.budget_ms
+        if not any(abs(b - budget) < 1e-6 for b in budgets):
+            raise ValueError(f"{context.name} has no {budget:g} ms budget (its budgets: "
+                             f"{', '.join(f'{b:g}' for b in budgets)} ms)")
+        return cls(context.name, budget)
+
     def __init__(self, process: str, budget_ms: float) -> None:
         self.name = process
         self._choice = Choice(process, budget_ms, "fixed")
@@ -62,6 +137,10 @@ class FixedSelector(Selector):
 
 class RandomSelector(Selector):
     name = "random"
+
+    @classmethod
+    def build(cls, context: SelectorContext) -> "Selector":
+        return cls(context.arms)
 
     def __init__(self, arms: tuple[Arm, ...]) -> None:
         self._by_process: dict[str, list[float]] = {}
@@ -76,20 +155,31 @@ class RandomSelector(Selector):
 
 
 class OracleSelector(Selector):
-    """Marker: the trial loop scores every arm against the truth and takes the best."""
+    """The virtual best on the evaluation measure: every arm scored in hindsight against the
+    true path, the best one acts (ties to the cheaper arm)."""
 
     name = "oracle"
     needs_truth = True
 
+    @classmethod
+    def build(cls, context: SelectorContext) -> "Selector":
+        return cls(context.arms)
+
     def __init__(self, arms: tuple[Arm, ...]) -> None:
         self.arms = arms
 
+    def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
+        return cycle.hindsight_best()
+
 
 class PerfectSelector(Selector):
-    """Marker: the trial loop predicts from the true future path at zero cost."""
+    """Predicts from the true future path at zero cost: perfect prediction with our planner."""
 
     name = "perfect"
     needs_truth = True
+
+    def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
+        return cycle.perfect()
 
 
 class Coordinator(Selector):
@@ -102,6 +192,16 @@ class Coordinator(Selector):
     """
 
     name = "coordinated"
+    reads_profiles = True
+
+    @classmethod
+    def build(cls, context: SelectorContext) -> "Selector":
+        learning = context.learning
+        quantitative = [a for a in context.arms if a[0] == "quantitative"]
+        return cls(context.profiles, context.arms, context.rule,
+                   min_count=learning.min_count if learning else 1,
+                   epsilon=learning.epsilon if (learning and context.learn) else 0.0,
+                   default=quantitative[-1] if quantitative else context.arms[-1])
 
     def __init__(
         self,

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from delibctl.config import Config
 from delibctl.deliberation.base import Deliberation, DeliberativeProcess, InterceptionPlan
-from delibctl.deliberation.binary import BinaryProcess
 from delibctl.deliberation.knowledge import Knowledge, acquire
-from delibctl.deliberation.qualitative import QualitativeProcess
-from delibctl.deliberation.quantitative import QuantitativeProcess
+from delibctl.registry import PROCESSES
 
-PROCESS_NAMES = ("binary", "qualitative", "quantitative")
+# The paper's three, in order of cost; every process the tool knows is ``PROCESSES.names()``.
+PROCESS_NAMES = PROCESSES.builtin_names()
 
 __all__ = [
     "PROCESS_NAMES", "Deliberation", "DeliberativeProcess", "InterceptionPlan", "Knowledge",
@@ -17,11 +16,18 @@ __all__ = [
 ]
 
 
-def build_processes(cfg: Config, knowledge: Knowledge | None = None) -> dict[str, DeliberativeProcess]:
-    """The three processes, in order of cost, with knowledge acquired for ``cfg`` if not given."""
-    kb = knowledge if knowledge is not None else acquire(cfg.world, cfg.processes, cfg.knowledge)
-    return {
-        "binary": BinaryProcess(cfg.world, cfg.processes),
-        "qualitative": QualitativeProcess(cfg.world, cfg.processes, kb),
-        "quantitative": QuantitativeProcess(cfg.world, cfg.processes, kb),
-    }
+def build_processes(cfg: Config, knowledge: Knowledge | None = None,
+                    names: tuple[str, ...] | None = None) -> dict[str, DeliberativeProcess]:
+    """The processes ``names`` (default: the paper's three, in order of cost), each built by its
+    registered class, with the collision knowledge acquired for ``cfg`` if one needs it and
+    it was not given."""
+    classes = {name: PROCESSES.load(name) for name in (PROCESS_NAMES if names is None else names)}
+    kb = knowledge
+    if kb is None and any(c.needs_knowledge for c in classes.values()):
+        kb = acquire(cfg.world, cfg.processes, cfg.knowledge)
+    out: dict[str, DeliberativeProcess] = {}
+    for name, cls in classes.items():
+        process = cls.build(cfg, kb)
+        process.name = name  # the registered name is the one stored and shown
+        out[name] = process
+    return out

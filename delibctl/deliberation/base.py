@@ -12,12 +12,16 @@ import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from delibctl.config import ProcessConfig, WorldConfig
 from delibctl.deliberation.path import Chain, predict_chain
 from delibctl.world.layout import contact_radius, goal_centre, goalie_box
 from delibctl.world.scene import Scene
+
+if TYPE_CHECKING:
+    from delibctl.config import Config
+    from delibctl.deliberation.knowledge import Knowledge
 from delibctl.world.simulator import Observation
 
 Vec = tuple[float, float]
@@ -65,6 +69,14 @@ class DeliberativeProcess:
 
     name: str = ""
     elements: int = 0
+    # Whether the process predicts from the collision knowledge (acquired only if one does).
+    needs_knowledge: bool = False
+
+    @classmethod
+    def build(cls, cfg: "Config", knowledge: "Knowledge | None") -> "DeliberativeProcess":
+        """The process for ``cfg`` (the registry builds every process this way; a process
+        with ``needs_knowledge`` is given the acquired knowledge)."""
+        return cls(cfg.world, cfg.processes, knowledge) if cls.needs_knowledge else cls(cfg.world, cfg.processes)  # type: ignore[call-arg]
 
     def __init__(self, world: WorldConfig, processes: ProcessConfig) -> None:
         self.world = world

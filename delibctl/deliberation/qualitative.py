@@ -28,6 +28,7 @@ def signs(v: np.ndarray, deadband: float) -> np.ndarray:
 
 class QualitativeProcess(DeliberativeProcess):
     name = "qualitative"
+    needs_knowledge = True
 
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
         super().__init__(world, processes)

@@ -25,6 +25,7 @@ SPEED_SCALE = 8.0  # m/s: makes velocity and normal distances comparable when ma
 
 class QuantitativeProcess(DeliberativeProcess):
     name = "quantitative"
+    needs_knowledge = True
 
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
         super().__init__(world, processes)

@@ -16,20 +16,14 @@ from dataclasses import dataclass, field
 from delibctl import seeding
 from delibctl.config import Config
 from delibctl.coordination.profiles import Arm, ProfileTable
-from delibctl.coordination.selectors import (
-    SELECTOR_NAMES,
-    Coordinator,
-    FixedSelector,
-    OracleSelector,
-    PerfectSelector,
-    RandomSelector,
-    SelectionRule,
-    Selector,
-)
+from delibctl.coordination.selectors import SELECTOR_NAMES, SelectionRule, Selector, SelectorContext
 from delibctl.deliberation import PROCESS_NAMES, DeliberativeProcess, build_processes
 from delibctl.deliberation.knowledge import Knowledge, acquire
 from delibctl.experiments.executor import Executor, SerialExecutor
+from delibctl.registry import PROCESSES, check_selector, selector_class
 from delibctl.trial import TrialResult, run_trial
+
+__all__ = ["SELECTOR_NAMES", "RunPlan", "all_arms", "execute", "make_selector", "plan_processes", "prefetch"]
 
 TRAIN_STREAM = 0
 VALIDATION_STREAM = 1_000_000  # held-out training-like trials, beyond any evaluation run
@@ -56,9 +50,19 @@ class RunPlan:
         return self.kind == "train"
 
     @property
+    def selector_class(self) -> type[Selector]:
+        cls: type[Selector] = selector_class(self.selector)
+        return cls
+
+    @property
+    def reads_profiles(self) -> bool:
+        return self.selector_class.reads_profiles
+
+    @property
     def independent_trials(self) -> bool:
-        """Whether trials can run in any order (actions do not depend on what is learnt)."""
-        return not (self.learn and self.selector == "coordinated")
+        """Whether trials can run in any order (actions do not depend on what came before)."""
+        cls = self.selector_class
+        return not ((self.learn and cls.reads_profiles) or cls.learns_online)
 
     def seed_of(self, index: int) -> int:
         return seeding.trial_seed(self.seed, self.stream, index)
@@ -68,32 +72,20 @@ def all_arms(processes: dict[str, DeliberativeProcess]) -> tuple[Arm, ...]:
     return tuple((name, b) for name, p in processes.items() for b in p.budgets_ms)
 
 
+def plan_processes(plan: RunPlan) -> tuple[str, ...]:
+    """The processes a run uses: the paper's three, and its own if it trains or runs another."""
+    return PROCESS_NAMES if plan.selector in PROCESS_NAMES or plan.selector not in PROCESSES else (
+        *PROCESS_NAMES, plan.selector)
+
+
 def make_selector(
     plan: RunPlan, cfg: Config, processes: dict[str, DeliberativeProcess], profiles: ProfileTable
 ) -> Selector:
-    name = plan.selector
-    if name not in SELECTOR_NAMES:
-        raise ValueError(f"unknown selector {name!r} (choose from {', '.join(SELECTOR_NAMES)})")
-    arms = all_arms(processes)
-    if name in PROCESS_NAMES:
-        budget = processes[name].budgets_ms[-1] if plan.budget_ms is None else plan.budget_ms
-        processes[name].links_for(budget)  # a budget the process does not have is an error
-        return FixedSelector(name, budget)
-    if name == "random":
-        return RandomSelector(arms)
-    if name == "oracle":
-        return OracleSelector(arms)
-    if name == "perfect":
-        return PerfectSelector()
-    quantitative = processes["quantitative"]
-    return Coordinator(
-        profiles,
-        arms,
-        plan.rule,
-        min_count=cfg.learning.min_count,
-        epsilon=cfg.learning.epsilon if plan.learn else 0.0,
-        default=("quantitative", quantitative.budgets_ms[-1]),
-    )
+    """The plan's selector, built by its registered class from what it may use."""
+    check_selector(plan.selector)
+    context = SelectorContext(plan.selector, all_arms(processes), plan.rule, cfg.learning, profiles, plan.learn,
+                              plan.budget_ms)
+    return plan.selector_class.build(context)
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,20 +99,22 @@ class _Job:
 
 
 @functools.lru_cache(maxsize=4)
-def _processes(cfg: Config) -> dict[str, DeliberativeProcess]:
+def _processes(cfg: Config, names: tuple[str, ...] = PROCESS_NAMES) -> dict[str, DeliberativeProcess]:
     """Each worker builds the predictors (and acquires their knowledge) once per config."""
-    return build_processes(cfg)
+    return build_processes(cfg, names=names)
 
 
-_BUILT: dict[Config, dict[str, DeliberativeProcess]] = {}
+_BUILT: dict[tuple[Config, tuple[str, ...]], dict[str, DeliberativeProcess]] = {}
 
 
 def _job_processes(job: _Job) -> dict[str, DeliberativeProcess]:
-    processes = _BUILT.get(job.cfg)
+    names = plan_processes(job.plan)
+    processes = _BUILT.get((job.cfg, names))
     if processes is None:
         if len(_BUILT) >= 4:
             _BUILT.clear()
-        processes = _BUILT[job.cfg] = build_processes(job.cfg, job.knowledge) if job.knowledge else _processes(job.cfg)
+        processes = _BUILT[(job.cfg, names)] = (
+            build_processes(job.cfg, job.knowledge, names) if job.knowledge else _processes(job.cfg, names))
     return processes
 
 
@@ -153,7 +147,7 @@ def prefetch(
     (and a learning one changes them), so such batches return None and run plan by plan.
     Consume the iterators in order, each to its end.
     """
-    if executor.workers <= 1 or any(p.selector == "coordinated" or not p.independent_trials for p, _ in plans):
+    if executor.workers <= 1 or any(p.reads_profiles or not p.independent_trials for p, _ in plans):
         return None
     job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge))
     items = [(k, i) for k, (_, todo) in enumerate(plans) for i in todo]
@@ -179,7 +173,7 @@ def execute(
     alpha = cfg.learning.alpha
     if not plan.independent_trials:
         # A learning coordinator acts on what it has just learnt: strictly sequential.
-        processes = _processes(cfg)
+        processes = _processes(cfg, plan_processes(plan))
         selector = make_selector(plan, cfg, processes, profiles)
         for i in indices:
             result = run_trial(cfg, plan.seed_of(i), selector, processes, learner=(profiles, alpha))
@@ -189,7 +183,7 @@ def execute(
     if results is None:
         knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge) if pool.workers > 1 else None
         # Only a coordinator reads profiles: other jobs travel without them.
-        job = _Job(cfg, plan, profiles.entries() if plan.selector == "coordinated" else {}, knowledge)
+        job = _Job(cfg, plan, profiles.entries() if plan.reads_profiles else {}, knowledge)
         results = pool.map_ordered(_run_one, job, indices)
     for i, result in zip(indices, results):
         if plan.kind == "train" or plan.learn:
