@@ -132,6 +132,9 @@ SELECTORS = Registry("selector", SELECTOR_GROUP, {
 })
 FIXED = "delibctl.coordination.selectors:FixedSelector"
 
+# The coordinator's selection rules (section III); coordination.rules implements each.
+RULE_NAMES = ("tolerance", "best", "deadline", "quality")
+
 
 def process_names() -> tuple[str, ...]:
     return PROCESSES.names()

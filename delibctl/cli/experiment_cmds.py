@@ -21,9 +21,20 @@ from delibctl.cli.common import (
 )
 from delibctl.cli.store_access import open_store
 
-PROCESSES = ("binary", "qualitative", "quantitative")
-SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect")
-RULES = ("tolerance", "best", "deadline", "quality")
+from delibctl.registry import RULE_NAMES as RULES
+from delibctl.registry import PROCESSES, choices_help, process_names, selector_class, selector_names
+
+
+def _fixed(selector: str) -> bool:
+    return bool(selector_class(selector).fixed)
+
+
+def _reads_profiles(selector: str) -> bool:
+    return bool(selector_class(selector).reads_profiles)
+
+
+def _fixed_names() -> str:
+    return ", ".join(n for n in selector_names() if _fixed(n))
 
 _CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them).")
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the number of cores). Results are identical for any number.")
@@ -70,7 +81,7 @@ def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overr
 
 def train(
     ctx: typer.Context,
-    process: str = typer.Option("all", "--process", help="binary, qualitative, quantitative, or all (each in turn, as experiment 1 does)."),
+    process: str = typer.Option("all", "--process", help=f"{choices_help(process_names)}, or all (the paper's three in turn, as experiment 1 does)."),
     trials: int = typer.Option(180, "--trials", help="Trials per process (paper: 180)."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(1, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
@@ -88,8 +99,8 @@ def train(
     (class, process, budget). A snapshot of the profiles is kept after 1, 3 and 10 trials, then
     every 30 (experiment.early_checkpoints, block_trials).
     """
-    if process not in PROCESSES + ("all",):
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(PROCESSES)}, all)")
+    if process != "all" and process not in process_names():
+        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())}, all)")
     if not 1 <= trials <= 1_000_000:
         fail(f"--trials: must be in 1..1000000, got {trials}")
     if seed < 0:
@@ -114,7 +125,7 @@ def train(
                          experiment={"seed": plan.seed})
         else:
             cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
-            chosen = PROCESSES if process == "all" else (process,)
+            chosen = PROCESSES.builtin_names() if process == "all" else (process,)
             plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
             store = open_store(ctx, write=True)
             batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
@@ -124,7 +135,7 @@ def train(
 
 def evaluate(
     ctx: typer.Context,
-    selector: str = typer.Option("coordinated", "--selector", help="coordinated, binary, qualitative, quantitative, random, oracle or perfect."),
+    selector: str = typer.Option("coordinated", "--selector", help=f"{choices_help(selector_names)}."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set the coordinated selector reads."),
     runs: int = typer.Option(20, "--runs", help="Runs (paper: 20)."),
     trials: int = typer.Option(100, "--trials", help="Trials per run (paper: 100)."),
@@ -148,8 +159,8 @@ def evaluate(
     controls and two references (oracle: the best arm in hindsight on the evaluation measure;
     perfect: the true path with our planner).
     """
-    if selector not in SELECTORS:
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(SELECTORS)})")
+    if selector not in selector_names():
+        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
     if rule not in RULES:
         fail(f"--rule: unknown rule {rule!r} (choose from {', '.join(RULES)})")
     for option, value in (("--runs", runs), ("--trials", trials)):
@@ -165,7 +176,7 @@ def evaluate(
         fail("--rule deadline needs --deadline-ms")
     if rule == "quality" and quality is None:
         fail("--rule quality needs --quality")
-    if selector != "coordinated" and resume is None:
+    if selector != "coordinated" and resume is None:  # the rule options are the coordinator's
         not_coordinated = "only for the coordinated selector"
         refuse_given(ctx, {"rule": not_coordinated, "tolerance": not_coordinated,
                            "deadline_ms": not_coordinated, "quality": not_coordinated})
@@ -177,8 +188,8 @@ def evaluate(
         refuse_given(ctx, {"quality": "only with --rule quality"})
     if rule != "tolerance":
         refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
-    if budget is not None and selector not in PROCESSES and resume is None:  # resuming: the stored selector's
-        fail(f"--budget: only for a fixed-process selector ({', '.join(PROCESSES)})")
+    if budget is not None and not _fixed(selector) and resume is None:  # resuming: the stored selector's
+        fail(f"--budget: only for a fixed-process selector ({_fixed_names()})")
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)
@@ -193,7 +204,7 @@ def evaluate(
             store, batch = _resumed(ctx, resume, "evaluate")
             plan = batch.plans[0]
             stored_budget = plan.budget_ms
-            if given(ctx, "budget") and stored_budget is None and plan.selector in PROCESSES:
+            if given(ctx, "budget") and stored_budget is None and _fixed(plan.selector):
                 stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
             refuse_changed(ctx, f"batch {resume!r}", {
                 "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
@@ -218,12 +229,12 @@ def evaluate(
                 RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule)
                 for r in range(runs)
             )
-            if selector == "coordinated" and not learn:
+            if _reads_profiles(selector) and not learn:
                 # Reading first: a missing store or set is an error that writes nothing.
                 open_store(ctx, write=False).require_profile_set(profiles)
             store = open_store(ctx, write=True)
             batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
-                          profiles if (selector == "coordinated" or learn) else None, learn)
+                          profiles if (_reads_profiles(selector) or learn) else None, learn)
         _run(store, batch, workers, as_json, resume is not None)
 
 

@@ -60,8 +60,10 @@ def show(
 
     if problem_class is not None and not 0 <= problem_class < CLASS_COUNT:
         fail(f"--class: must be in 0..{CLASS_COUNT - 1}, got {problem_class}")
-    if process is not None and process not in ("binary", "qualitative", "quantitative"):
-        fail(f"--process: unknown process {process!r}")
+    from delibctl.registry import process_names
+
+    if process is not None and process not in process_names():
+        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
     check_number("--budget", budget, low=0)
     wanted = [_parse_feature(f) for f in feature]
     with user_errors():

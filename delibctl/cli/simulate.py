@@ -10,15 +10,15 @@ import typer
 
 from delibctl.cli.common import check_number, check_output_path, fail, given, load_config, print_json, user_errors
 
-PROCESSES = ("binary", "qualitative", "quantitative")
+from delibctl.registry import choices_help, process_names, selector_class, selector_names
 
 
 def simulate(
     ctx: typer.Context,
     seed: int = typer.Option(0, "--seed", help="Trial seed: the same seed replays the identical trial."),
-    process: str = typer.Option("quantitative", "--process", help="Ball predictor: binary, qualitative or quantitative."),
+    process: str = typer.Option("quantitative", "--process", help=f"Ball predictor: {choices_help(process_names)}."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Time budget in ms (binary 10; qualitative 20/30/40; quantitative 40/70/100). Default: the largest."),
-    selector: Optional[str] = typer.Option(None, "--selector", help="Who chooses the predictor each cycle: coordinated (needs --profiles), random, oracle, perfect, or a process name (the same as --process)."),
+    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {choices_help(selector_names)} (coordinated needs --profiles; a process name is the same as --process)."),
     profiles: Optional[str] = typer.Option(None, "--profiles", help="Profile set the coordinated selector reads (see `delibctl profiles list`)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print the trial as JSON instead of a table."),
@@ -34,21 +34,21 @@ def simulate(
     """
     if seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
-    from delibctl.experiments.runs import SELECTOR_NAMES
-
-    if process not in PROCESSES:
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(PROCESSES)})")
-    if selector is not None and selector not in SELECTOR_NAMES:
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(SELECTOR_NAMES)})")
+    if process not in process_names():
+        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
+    if selector is not None and selector not in selector_names():
+        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
     if selector is not None and given(ctx, "process"):
         fail("--process: not with --selector (give the process as the selector)")
     chosen_selector = selector or process
-    if budget is not None and chosen_selector not in PROCESSES:
-        fail(f"--budget: only for a fixed-process selector ({', '.join(PROCESSES)})")
-    if chosen_selector == "coordinated" and profiles is None:
-        fail("--selector coordinated needs --profiles NAME (see `delibctl profiles list`)")
-    if profiles is not None and chosen_selector != "coordinated":
-        fail("--profiles: only for --selector coordinated")
+    kind = selector_class(chosen_selector)
+    if budget is not None and not kind.fixed:
+        fixed = ", ".join(n for n in selector_names() if selector_class(n).fixed)
+        fail(f"--budget: only for a fixed-process selector ({fixed})")
+    if kind.reads_profiles and profiles is None:
+        fail(f"--selector {chosen_selector} needs --profiles NAME (see `delibctl profiles list`)")
+    if profiles is not None and not kind.reads_profiles:
+        fail(f"--profiles: only for a selector that reads profiles (such as coordinated), not {chosen_selector}")
     check_number("--budget", budget, low=0, low_open=True)
     check_output_path(trajectory, (".csv",))
     check_output_path(events, (".csv",))
@@ -58,7 +58,7 @@ def simulate(
         from delibctl.coordination.profiles import ProfileTable
         from delibctl.coordination.selectors import SelectionRule
         from delibctl.deliberation import build_processes
-        from delibctl.experiments.runs import RunPlan, make_selector
+        from delibctl.experiments.runs import RunPlan, make_selector, plan_processes
         from delibctl.trial import run_trial
 
         table = ProfileTable()
@@ -68,8 +68,8 @@ def simulate(
             with open_store(ctx, write=False) as store:
                 store.require_profile_set(profiles)
                 table = store.load_profiles(profiles)
-        processes = build_processes(cfg)
         plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
+        processes = build_processes(cfg, names=plan_processes(plan))
         result = run_trial(cfg, seed, make_selector(plan, cfg, processes, table), processes,
                            record_trajectory=trajectory is not None or render is not None)
     if trajectory is not None:

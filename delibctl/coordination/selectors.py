@@ -17,13 +17,13 @@ import numpy as np
 
 from delibctl.coordination import rules
 from delibctl.coordination.profiles import Arm, ProfileTable
-from delibctl.registry import selector_names
+from delibctl.registry import RULE_NAMES, selector_names
 
 if TYPE_CHECKING:
     from delibctl.config import LearningConfig
 
 SELECTOR_NAMES = selector_names()  # as installed when imported; registry.selector_names() is current
-RULES = ("tolerance", "best", "deadline", "quality")
+RULES = RULE_NAMES
 
 
 @dataclass(frozen=True, slots=True)

@@ -172,11 +172,13 @@ def execute(
     indices = list(indices)
     alpha = cfg.learning.alpha
     if not plan.independent_trials:
-        # A learning coordinator acts on what it has just learnt: strictly sequential.
+        # A learning coordinator acts on what it has just learnt, a selector that learns online
+        # on what it was told: strictly sequential, one selector for the whole run.
         processes = _processes(cfg, plan_processes(plan))
         selector = make_selector(plan, cfg, processes, profiles)
         for i in indices:
-            result = run_trial(cfg, plan.seed_of(i), selector, processes, learner=(profiles, alpha))
+            result = run_trial(cfg, plan.seed_of(i), selector, processes,
+                               learner=(profiles, alpha) if plan.learn or plan.kind == "train" else None)
             yield i, result
         return
     pool = executor or SerialExecutor()

@@ -26,6 +26,7 @@ from delibctl import __version__, seeding
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation import PROCESS_NAMES
+from delibctl.registry import selector_class
 from delibctl.experiments.analysis import (
     HOLDS,
     NOT_TESTED,
@@ -47,7 +48,7 @@ from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, 
 
 QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
 # The selectors the paper compares (the oracle and perfect are this project's references).
-PAPER_SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random")
+PAPER_SELECTORS = ("coordinated", *PROCESS_NAMES, "random")  # the paper's five (section V)
 GROUP_FORMAT = "delibctl-replicates/1"
 
 # The paper's figures, for side-by-side comparison (section V).
@@ -81,7 +82,7 @@ def batches(study: str, cfg: Config) -> list[Batch]:
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     for selector in e.selectors:
         plans = tuple(RunPlan("evaluate", selector, e.seed, evaluate_stream(r), e.trials, None, False, rule) for r in range(e.runs))
-        out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans, study if selector == "coordinated" else None, False))
+        out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans, study if selector_class(selector).reads_profiles else None, False))
     return out
 
 

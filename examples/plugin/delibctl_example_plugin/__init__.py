@@ -1,0 +1,1 @@
+"""An example delibctl plugin: ``specular`` (a predictor) and ``greedy`` (a learning selector)."""

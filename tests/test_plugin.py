@@ -1,0 +1,85 @@
+"""examples/plugin: a predictor and a learning selector from outside the package, registered by
+entry points, used through the CLI (issue 12)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PLUGIN = Path(__file__).resolve().parents[1] / "examples" / "plugin"
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The plugin installed (with its entry points) into a folder of its own, put on the path
+    of the commands below: the test environment itself is left as it was."""
+    import shutil
+
+    target = tmp_path_factory.mktemp("plugin-site")
+    source = tmp_path_factory.mktemp("plugin-build") / "plugin"
+    # A copy: building writes build/ and *.egg-info beside the sources, never into the checkout.
+    shutil.copytree(PLUGIN, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    result = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "--no-index",
+         "--target", str(target), str(source)],
+        capture_output=True, text=True, cwd=source, timeout=300,
+    )
+    if result.returncode != 0:
+        pytest.fail(f"installing examples/plugin failed: {result.stderr[-2000:]}")
+    return target
+
+
+def cli(site: Path, db: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, "-m", "delibctl", "--db", str(db), *args], capture_output=True, text=True,
+                          env=env, timeout=600)
+
+
+def test_the_plugins_names_are_offered_and_run_through_the_cli(site: Path, tmp_path: Path) -> None:
+    db = tmp_path / "p.db"
+    helped = cli(site, db, "train", "--help")
+    assert "specular" in helped.stdout
+    trained = cli(site, db, "train", "--process", "specular", "--trials", "3", "--profiles", "mine", "--workers", "1",
+                  "--json")
+    assert trained.returncode == 0, trained.stderr
+    runs = json.loads(trained.stdout)["runs"]
+    assert [r["selector"] for r in runs] == ["specular"] and runs[0]["trials"] == 3
+    shown = json.loads(cli(site, db, "profiles", "show", "mine", "--process", "specular", "--json").stdout)
+    # Every budget of the new process was learnt: 10 ms overhead + 20 elements x 0.1 ms per collision.
+    assert {e["budget_ms"] for e in shown} == {12.0, 14.0, 16.0}
+    evaluated = cli(site, db, "evaluate", "--selector", "greedy", "--runs", "2", "--trials", "3", "--workers", "2",
+                    "--json")
+    assert evaluated.returncode == 0, evaluated.stderr
+    assert [r["selector"] for r in json.loads(evaluated.stdout)["runs"]] == ["greedy", "greedy"]
+    sim = json.loads(cli(site, db, "simulate", "--seed", "3", "--selector", "greedy", "--json").stdout)
+    sources = [c["process"] for c in sim["cycles"]]
+    # The greedy selector tries each arm in a class first, then learns from its feedback.
+    assert len(set(sources)) > 1
+
+
+def test_the_greedy_selector_learns_from_feedback() -> None:
+    sys.path.insert(0, str(PLUGIN))
+    try:
+        import numpy as np
+
+        from delibctl.coordination.selectors import Feedback, SelectorContext
+        from delibctl_example_plugin.greedy import GreedySelector
+    finally:
+        sys.path.remove(str(PLUGIN))
+    arms = (("binary", 10.0), ("qualitative", 20.0))
+    greedy = GreedySelector.build(SelectorContext("greedy", arms))
+    rng = np.random.default_rng(0)
+    first = greedy.choose(5, rng)
+    assert first.arm == arms[0] and first.source == "untried"
+    assert greedy.choose(5, rng).arm == arms[1]  # the other arm next, before any feedback
+    greedy.observe(Feedback(0, 0.0, 5, "binary", 10.0, 2.0, 10.0, False))
+    greedy.observe(Feedback(1, 0.2, 5, "qualitative", 20.0, 0.5, 20.0, False))
+    picks = [greedy.choose(5, rng) for _ in range(200)]
+    exploit = [c for c in picks if not c.exploration]
+    assert exploit and all(c.arm == arms[1] for c in exploit)  # the lower mean error wins
+    assert 0 < sum(c.exploration for c in picks) < 60
