@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 from delibctl.config import PerceptionConfig, WorldConfig
-from delibctl.deliberation.path import travel
 from delibctl.world.layout import goal_centre
+from delibctl.world.rolling import travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation
 

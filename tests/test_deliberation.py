@@ -22,11 +22,11 @@ from delibctl.deliberation.base import (
     reach_time_from_rest,
 )
 from delibctl.deliberation.knowledge import Knowledge, acquire, mean_relative_error
-from delibctl.deliberation.path import time_to, travel
 from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.perception import ProblemClass
 from delibctl.trial import run_trial
 from delibctl.world.layout import Scenario, contact_radius, goal_centre, goal_rect, goalie_box
+from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
 

@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from delibctl import seeding
 from delibctl.config import DEFAULT
-from delibctl.deliberation.path import travel
 from delibctl.perception import (
     CLASS_COUNT,
     DISTANCE,
@@ -21,6 +20,7 @@ from delibctl.perception import (
     class_label,
 )
 from delibctl.world.layout import Scenario, place_players
+from delibctl.world.rolling import travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
 

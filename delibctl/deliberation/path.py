@@ -9,33 +9,16 @@ its prediction for any later time is that contact point (Figure 6's "no further 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
+from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 
 Vec = tuple[float, float]
 
 # What a predictor believes a collision does: (incoming velocity, normal, kind) -> outgoing.
 Response = Callable[[Vec, Vec, str], Vec]
-
-
-def travel(speed: float, decel: float, t: float) -> float:
-    """Distance rolled in time ``t`` from ``speed`` (stopping at zero)."""
-    if t <= 0:
-        return 0.0
-    stop = speed / decel
-    if t >= stop:
-        return speed * speed / (2 * decel)
-    return speed * t - 0.5 * decel * t * t
-
-
-def time_to(speed: float, decel: float, distance: float) -> float:
-    """Time to roll ``distance`` from ``speed``; infinite if the ball stops first."""
-    disc = speed * speed - 2 * decel * distance
-    if disc < 0:
-        return math.inf
-    return (speed - math.sqrt(disc)) / decel
 
 
 @dataclass(frozen=True, slots=True)
