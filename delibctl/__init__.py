@@ -6,3 +6,20 @@ process profiles Q(class, process, budget).
 """
 
 __version__ = "0.1.0"
+
+
+# The Python API (docs/api.md), loaded on first use so that `import delibctl` stays light.
+_API = ("open_store", "load_config", "studies", "runs", "trials", "samples", "profiles", "run_trial", "train",
+        "evaluate", "register_process", "register_selector", "process_names", "selector_names")
+
+
+def __getattr__(name: str) -> object:
+    if name in _API:
+        from delibctl import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'delibctl' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])
