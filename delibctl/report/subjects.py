@@ -123,16 +123,24 @@ def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
     return fit(fig, ax)
 
 
+NO_EXPERIMENT2 = "none of these has experiment-2 trials (train batches only)"
+
+
+def _plotted(comparison: dict[str, Any]) -> tuple[list[dict[str, Any]], list[str], list[str]]:
+    """A comparison's experiment-2 rows, the subjects that have any, and their selectors."""
+    rows = comparison["experiment2"]
+    subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
+    return rows, subjects, list(dict.fromkeys(r["selector"] for r in rows))
+
+
 def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> Any:
     """Every selector's mean and 95% interval, one bar per subject side by side."""
     import numpy as np
 
     fig, ax = _figure(BARS_LEGEND_RIGHT)
-    rows = comparison["experiment2"]
-    subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
-    selectors = list(dict.fromkeys(r["selector"] for r in rows))
+    rows, subjects, selectors = _plotted(comparison)
     if not rows:
-        say_empty(ax, "none of these has experiment-2 trials (train batches only)")
+        say_empty(ax, NO_EXPERIMENT2)
     else:
         width = 0.8 / len(subjects)
         x = np.arange(len(selectors))
@@ -161,11 +169,9 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
     from matplotlib.lines import Line2D
 
     fig, ax = _figure(LEGEND_RIGHT)
-    rows = comparison["experiment2"]
-    subjects = [s["name"] for s in comparison["subjects"] if any(r["subject"] == s["name"] for r in rows)]
-    selectors = list(dict.fromkeys(r["selector"] for r in rows))
+    rows, subjects, selectors = _plotted(comparison)
     if not rows:
-        say_empty(ax, "none of these has experiment-2 trials (train batches only)")
+        say_empty(ax, NO_EXPERIMENT2)
     else:
         for r in rows:
             x, y = r["reasoning_ms_per_100"], r["interceptions_pct"]
