@@ -4,16 +4,26 @@ One small interface, ``map_ordered(fn, job, items)``: results come back in the o
 ``items`` whatever order they finish in, so a parallel run is sample-for-sample identical to
 a serial one; and ``submit(fn, job, item)`` for one task started now whose result is taken
 later. A distributed engine can take the pool's place behind the same methods.
+
+Signals are the parent's business: a pool's workers ignore Ctrl-C (SIGINT, which a terminal
+sends to the whole process group) and any SIGTERM but the parent's own when it closes the
+pool, so an interrupted command commits what finished, marks its run and stops its workers,
+and no worker dies half-way through a message on the pool's pipes or prints a traceback.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import itertools
 import multiprocessing as mp
+import multiprocessing.queues
 import os
 import pickle
+import signal
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from types import FrameType
 from typing import Any, Generic, TypeVar
 
 J = TypeVar("J")
@@ -86,13 +96,74 @@ def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, l
     return [fn(job, item) for item in items]
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_CLOSING: Any = None  # in a worker: the parent's flag, set once it is closing the pool
+_PUT_CODE = multiprocessing.queues.SimpleQueue.put.__code__
+
+
+@contextlib.contextmanager
+def _stop_signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM held pending in this thread for the block (then delivered)."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover  (Windows)
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def _quiet_worker(closing: Any) -> None:
+    """A worker's first act: leave SIGINT and SIGTERM to the parent (see the module's doc).
+
+    The worker starts with both blocked (it was forked while the parent held them), so none
+    can land before this has run.
+    """
+    global _CLOSING
+    _CLOSING = closing
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.signal(signal.SIGTERM, _on_sigterm)
+        signal.signal(signal.SIGALRM, _on_sigterm)  # the second look of a deferred stop
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    if not _CLOSING.value:
+        return  # not the parent's (e.g. SIGTERM to the whole group): the parent decides
+    if _in_pipe_io(frame):
+        # Leaving mid-message would leave half a message on a pipe the parent's threads still
+        # read (they would wait for its end forever): look again in 5 ms.
+        signal.setitimer(signal.ITIMER_REAL, 0.005)
+        return
+    os._exit(128 + signal.SIGTERM)  # quietly: nothing flushed, nothing printed
+
+
+def _in_pipe_io(frame: FrameType | None) -> bool:
+    """Whether the worker is sending or receiving on the pool's pipes (or holds its send lock)."""
+    while frame is not None:
+        if frame.f_code is _PUT_CODE or frame.f_globals.get("__name__") == "multiprocessing.connection":
+            return True
+        frame = frame.f_back
+    return False
+
+
 class PoolExecutor(Executor):
     """A process pool kept for the executor's life, so a study pays its start-up once."""
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        self._pool: Any = ctx.Pool(workers)
+        self._closing = ctx.RawValue("b", 0)  # shared, lock-free: read in a signal handler
+        self._pool: Any = None
+        # Made with the stop signals blocked: the workers inherit the mask (see _quiet_worker)
+        # and so do the pool's threads, which fork any replacement worker. A pool left open
+        # (its owner interrupted before its ``with``) is still closed, by us, at exit: the
+        # pool's own finalizer would wait for workers that ignore its SIGTERM.
+        with _stop_signals_blocked():
+            self._pool = ctx.Pool(workers, _quiet_worker, (self._closing,))
+            atexit.register(self.close)
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         # Items go out in chunks, at most ``window`` chunks in flight (so results never pile up
@@ -120,8 +191,14 @@ class PoolExecutor(Executor):
         return Pending(self._pool.apply_async(_call, ((fn, job, item),)).get)
 
     def close(self) -> None:
-        self._pool.terminate()
-        self._pool.join()
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        atexit.unregister(self.close)
+        self._closing.value = 1  # from now on the workers obey SIGTERM, which terminate sends
+        with _stop_signals_blocked():  # a signal now would leave the pool half stopped
+            pool.terminate()
+            pool.join()
 
 
 _TOKENS = itertools.count()
