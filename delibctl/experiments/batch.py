@@ -159,91 +159,96 @@ def run_batch(
     # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
     streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor)
-    for i, plan in enumerate(batch.plans):
-        name = batch.run_name(i)
-        run = store.find_run(name)
-        if run is None:
-            run_id = store.create_run(
-                name=name, kind=batch.kind, selector=plan.selector,
-                process=plan.selector if batch.kind == "train" else None,
-                profile_set=batch.profile_set, learn=batch.learn, config=batch.to_dict(),
-                seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
-            )
-            done: set[int] = set()
-        else:
-            run_id = run.id
-            if run.status == "completed":
-                outcome.run_ids.append(run_id)
-                continue
-            done = store.done_trial_indices(run_id)
-            store.set_run_status(run_id, "running")
-        outcome.run_ids.append(run_id)
-        # Profiles are read at the start of each run: a training run continues from the set.
-        profiles = store.load_profiles(batch.profile_set) if batch.profile_set else ProfileTable()
-        todo = [k for k in range(plan.trials) if k not in done]
-        writes = batch.learn and batch.profile_set is not None
-        block = block_trials if (writes and block_trials) else None
-        # A kill between a checkpoint's commit and its snapshot: take the snapshot now (the
-        # profiles loaded are the set as it stood after those trials).
-        if (block and done and is_checkpoint(len(done), block, early_checkpoints)
-                and not store.has_snapshot(run_id, len(done))):
-            store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
-        results: list[TrialResult] = []
-        # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
-        # transaction with the profiles as they stand after the last of them (a transaction
-        # costs milliseconds of SQLAlchemy, a trial ~10 ms): see docs/performance.md.
-        ready: list[tuple[int, TrialResult]] = []
-        last_commit = time.perf_counter()
-        consistent = profiles  # the profiles as they stood when the last trial finished
-
-        def commit(table: ProfileTable) -> None:
-            nonlocal last_commit, committed
-            if ready:
-                store.save_trials(
-                    run_id, ready,
-                    batch.profile_set if writes else None,
-                    table if writes else None,
-                    batch.cfg.learning.alpha if writes else None,
+    try:
+        for i, plan in enumerate(batch.plans):
+            name = batch.run_name(i)
+            run = store.find_run(name)
+            if run is None:
+                run_id = store.create_run(
+                    name=name, kind=batch.kind, selector=plan.selector,
+                    process=plan.selector if batch.kind == "train" else None,
+                    profile_set=batch.profile_set, learn=batch.learn, config=batch.to_dict(),
+                    seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
                 )
-                for index, result in ready:
-                    if report_saved:  # the fault suite's evidence of what was committed (tests/faultlib.py)
-                        print(f"saved run={run_id} trial={index}", file=sys.stderr, flush=True)
-                    on_trial(result)
-                if hold_after is not None:
-                    committed += len(ready)
-                ready.clear()
-                if hold_after is not None and committed >= hold_after:
-                    _hold(committed)
+                done: set[int] = set()
+            else:
+                run_id = run.id
+                if run.status == "completed":
+                    outcome.run_ids.append(run_id)
+                    continue
+                done = store.done_trial_indices(run_id)
+                store.set_run_status(run_id, "running")
+            outcome.run_ids.append(run_id)
+            # Profiles are read at the start of each run: a training run continues from the set.
+            profiles = store.load_profiles(batch.profile_set) if batch.profile_set else ProfileTable()
+            todo = [k for k in range(plan.trials) if k not in done]
+            writes = batch.learn and batch.profile_set is not None
+            block = block_trials if (writes and block_trials) else None
+            # A kill between a checkpoint's commit and its snapshot: take the snapshot now (the
+            # profiles loaded are the set as it stood after those trials).
+            if (block and done and is_checkpoint(len(done), block, early_checkpoints)
+                    and not store.has_snapshot(run_id, len(done))):
+                store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
+            results: list[TrialResult] = []
+            # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
+            # transaction with the profiles as they stand after the last of them (a transaction
+            # costs milliseconds of SQLAlchemy, a trial ~10 ms): see docs/performance.md.
+            ready: list[tuple[int, TrialResult]] = []
             last_commit = time.perf_counter()
+            consistent = profiles  # the profiles as they stood when the last trial finished
 
-        try:
-            count = len(done)
-            if streams is not None and todo != todos[i]:  # the store changed under us (another writer)
-                raise RuntimeError(f"run {name}: its stored trials changed while the batch started")
-            for index, result in execute(plan, batch.cfg, profiles, todo, executor, streams[i] if streams else None):
-                ready.append((index, result))
-                if writes:  # an interrupt may land mid-learning (of the next trial): keep a copy
-                    consistent = profiles.copy()
-                count += 1
-                outcome.physics_steps += result.steps + result.extra_steps
-                if keep_results:
-                    results.append(result)
-                if block and is_checkpoint(count, block, early_checkpoints):
-                    commit(profiles)  # a snapshot follows the trials it covers
-                    store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
-                elif time.perf_counter() - last_commit >= commit_seconds:
-                    commit(profiles)
-            commit(profiles)
-        except KeyboardInterrupt:
-            _commit_finished(lambda: commit(consistent))  # an interrupt loses only trials in progress
-            store.set_run_status(run_id, "interrupted")
-            raise
-        except BaseException:
-            _commit_finished(lambda: commit(consistent))
-            store.set_run_status(run_id, "failed")
-            raise
-        store.set_run_status(run_id, "completed")
-        outcome.results[run_id] = results
+            def commit(table: ProfileTable) -> None:
+                nonlocal last_commit, committed
+                if ready:
+                    store.save_trials(
+                        run_id, ready,
+                        batch.profile_set if writes else None,
+                        table if writes else None,
+                        batch.cfg.learning.alpha if writes else None,
+                    )
+                    for index, result in ready:
+                        if report_saved:  # the fault suite's evidence of what was committed (tests/faultlib.py)
+                            print(f"saved run={run_id} trial={index}", file=sys.stderr, flush=True)
+                        on_trial(result)
+                    if hold_after is not None:
+                        committed += len(ready)
+                    ready.clear()
+                    if hold_after is not None and committed >= hold_after:
+                        _hold(committed)
+                last_commit = time.perf_counter()
+
+            try:
+                count = len(done)
+                if streams is not None and todo != todos[i]:  # the store changed under us (another writer)
+                    raise RuntimeError(f"run {name}: its stored trials changed while the batch started")
+                for index, result in execute(plan, batch.cfg, profiles, todo, executor, streams[i] if streams else None):
+                    ready.append((index, result))
+                    if writes:  # an interrupt may land mid-learning (of the next trial): keep a copy
+                        consistent = profiles.copy()
+                    count += 1
+                    outcome.physics_steps += result.steps + result.extra_steps
+                    if keep_results:
+                        results.append(result)
+                    if block and is_checkpoint(count, block, early_checkpoints):
+                        commit(profiles)  # a snapshot follows the trials it covers
+                        store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
+                    elif time.perf_counter() - last_commit >= commit_seconds:
+                        commit(profiles)
+                commit(profiles)
+            except KeyboardInterrupt:
+                _best_effort(lambda: commit(consistent))  # an interrupt loses only trials in progress
+                raise
+            except BaseException:
+                _best_effort(lambda: commit(consistent))
+                store.set_run_status(run_id, "failed")
+                raise
+            store.set_run_status(run_id, "completed")
+            outcome.results[run_id] = results
+    except KeyboardInterrupt:
+        # Said in the store at once (not left to the stale-run timeout), whatever the moment:
+        # also between a run's creation and its first trial, or as it is being completed.
+        _best_effort(lambda: _mark_interrupted(store, batch))
+        raise
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
@@ -287,9 +292,21 @@ def _todo(store: Any, batch: Batch, i: int, plan: RunPlan) -> list[int]:
     return [k for k in range(plan.trials) if k not in done]
 
 
-def _commit_finished(commit: Callable[[], None]) -> None:
-    """Commit what finished before an interrupt or error; a failing store must not hide it."""
+def _best_effort(write: Callable[[], None]) -> None:
+    """Write what an interrupt or error leaves (the finished trials, a status); a failing store
+    must not hide the interrupt or error."""
     try:
-        commit()
+        write()
     except Exception:  # the original exception is what the caller reports
         pass
+
+
+def _mark_interrupted(store: Any, batch: Batch) -> None:
+    """The batch's runs still 'running' become 'interrupted' (one process runs a batch)."""
+    for run in store.list_runs(study=batch.name, status="running"):
+        store.set_run_status(run.id, "interrupted")
+
+
+def trials_saved(store: Any, batch: Batch) -> tuple[int, int]:
+    """(trials the store holds, trials planned) of the batch: what an interrupt leaves to ``--resume``."""
+    return sum(run.trials_done for run in store.list_runs(study=batch.name)), sum(p.trials for p in batch.plans)
