@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from typing import Optional
 
 import typer
@@ -69,4 +70,10 @@ except ImportError:  # pragma: no cover
 
 
 def main() -> None:
+    # Around the command (whose SIGINT and SIGTERM common.stop_signals turns into one line and
+    # 128 + N): a Ctrl-C while the command line is parsed or the process exits is moot and
+    # passed over, and SIGTERM ends the process at once, as by default; neither prints a
+    # traceback. A SIGINT ignored from the start (a script's background job) stays ignored.
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda _signum, _frame: None)
     app()

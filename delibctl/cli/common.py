@@ -10,9 +10,12 @@ import contextlib
 import json
 import math
 import os
+import signal
 import sys
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
@@ -46,9 +49,79 @@ def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
     raise typer.Exit(code)
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM, raised in the main thread wherever it is (see :func:`stop_signals`).
+
+    A KeyboardInterrupt, so that what a Ctrl-C does on its way out (run_batch commits the
+    finished trials and marks its run interrupted, an executor stops its workers) happens for
+    SIGTERM too.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
 @contextlib.contextmanager
-def user_errors() -> Iterator[None]:
-    """Turn the errors a user can cause into one line on stderr and exit code 2."""
+def stop_signals() -> Iterator[None]:
+    """For the block, SIGINT and SIGTERM raise :class:`Interrupted`.
+
+    Only the first: later ones (a second Ctrl-C) are ignored, so the cleanup the first starts
+    (a commit, a run's status, stopping the workers: moments) runs to its end and the command
+    still says one line. Once a signal has come the handlers stay, for the process is on its
+    way out; otherwise the previous ones are restored. A signal ignored when the block starts
+    stays ignored (a shell starts a script's background jobs with SIGINT ignored, so that a
+    Ctrl-C meant for the foreground passes them by). Outside the main thread, a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        if not received:
+            received.append(signum)
+            raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) is not signal.SIG_IGN}
+    try:
+        yield
+    finally:
+        if not received:
+            for s, h in previous.items():
+                signal.signal(s, signal.SIG_DFL if h is None else h)
+
+
+def stopped(exc: KeyboardInterrupt, line: str = "interrupted") -> NoReturn:
+    """The one place a signal becomes its line on stderr and exit code 128 + N (130 for
+    SIGINT, 143 for SIGTERM, as a shell reports a process the signal ended)."""
+    typer.echo(line, err=True)
+    raise typer.Exit(128 + getattr(exc, "signum", signal.SIGINT)) from None
+
+
+class OnInterrupt:
+    """What a command says when a signal stops it, yielded by :func:`user_errors`.
+
+    ``say``, set once the command knows what it writes, returns the line: what is saved and
+    the command that resumes it. It is called after the cleanup; if it fails (a store that
+    cannot be read now), the line is plain ``interrupted``.
+    """
+
+    def __init__(self) -> None:
+        self.say: Callable[[], str] | None = None
+
+    def line(self) -> str:
+        try:
+            return self.say() if self.say is not None else "interrupted"
+        except Exception:  # noqa: BLE001  (whatever it was, the line must still be said)
+            return "interrupted"
+
+
+@contextlib.contextmanager
+def user_errors() -> Iterator[OnInterrupt]:
+    """Turn the errors a user can cause into one line on stderr and exit code 2, and a signal
+    into the line the command set on the :class:`OnInterrupt` yielded (see :func:`stopped`)."""
     from delibctl.config import ConfigError
 
     try:
@@ -59,8 +132,9 @@ def user_errors() -> Iterator[None]:
 
     from sqlalchemy.exc import SQLAlchemyError
 
+    on_interrupt = OnInterrupt()
     try:
-        yield
+        yield on_interrupt
     except (ConfigError, StoreError, ValueError) as exc:
         fail(str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__)
     except (SQLAlchemyError, sqlite3.Error) as exc:  # the store translates these; a safety net
@@ -69,9 +143,8 @@ def user_errors() -> Iterator[None]:
     except OSError as exc:  # a file the command reads or writes
         where = f"{exc.filename}: " if exc.filename else ""
         fail(f"{where}{exc.strerror or exc.__class__.__name__}")
-    except KeyboardInterrupt:
-        typer.echo("interrupted", err=True)
-        raise typer.Exit(130) from None
+    except KeyboardInterrupt as exc:
+        stopped(exc, on_interrupt.line())
 
 
 class OneLineErrors(typer.core.TyperGroup):
@@ -101,6 +174,14 @@ class OneLineErrors(typer.core.TyperGroup):
             typer.echo("error: aborted", err=True)
             sys.exit(1)
         sys.exit(code if isinstance(code, int) else 0)
+
+    def invoke(self, ctx: Any) -> Any:
+        """The command, parsed and run, with SIGINT and SIGTERM each ending it in one line."""
+        with stop_signals():
+            try:
+                return super().invoke(ctx)
+            except KeyboardInterrupt as exc:  # a signal outside any command's user_errors
+                stopped(exc)
 
 
 def load_config(path: Path | None, **overrides: dict[str, Any]) -> "Config":
