@@ -21,13 +21,27 @@ app = typer.Typer(
 @app.command()
 def upgrade(ctx: typer.Context) -> None:
     """Bring the database to this version's schema (a backup copy is made first)."""
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.store.storage import resolve_url
         from delibctl.store.storage import upgrade as do_upgrade
 
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
+        on_interrupt.say = lambda: _interrupted_upgrade(ctx, url)
         backup = do_upgrade(url)
     typer.echo(f"upgraded {url} (backup: {backup})" if backup else f"{url} is already at this version's schema")
+
+
+def _interrupted_upgrade(ctx: typer.Context, url: str) -> str:
+    """The line of a ``db upgrade`` a signal stopped: where the store is (the upgrade is one
+    transaction: all of it or none)."""
+    from delibctl.cli.store_access import command_line
+    from delibctl.store.storage import head_revision, stored_revision
+
+    revision = stored_revision(url)
+    if revision == head_revision():
+        return f"interrupted: the upgrade had finished (the store is at revision {revision})"
+    return (f"interrupted: nothing was upgraded (the store is still at revision {revision}); "
+            f"upgrade with: {command_line(ctx, 'db', 'upgrade')}")
 
 
 @app.command()

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Optional
 
 import typer
 
 from delibctl.cli.common import Progress, check_number, fail, load_config, print_json, user_errors
-from delibctl.cli.store_access import open_store
+from delibctl.cli.store_access import command_line, open_store
 
 PROCESSES = ("binary", "qualitative", "quantitative")
 SELECTORS = ("coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect")
@@ -75,7 +76,7 @@ def train(
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments.batch import Batch
         from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
 
@@ -87,6 +88,7 @@ def train(
             plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
             store = open_store(ctx, write=True)
             batch = Batch(_unique_name(store, name or f"train-{process}-s{seed}"), "train", cfg, plans, profiles, True)
+        on_interrupt.say = _interrupted_batch(ctx, store, batch)
         _run(store, batch, workers, as_json, resume is not None)
 
 
@@ -138,7 +140,7 @@ def evaluate(
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.coordination.selectors import SelectionRule
         from delibctl.deliberation import build_processes
         from delibctl.experiments.batch import Batch
@@ -166,7 +168,23 @@ def evaluate(
             store = open_store(ctx, write=True)
             batch = Batch(_unique_name(store, name or f"evaluate-{selector}-s{seed}"), "evaluate", cfg, plans,
                           profiles if (selector == "coordinated" or learn) else None, learn)
+        on_interrupt.say = _interrupted_batch(ctx, store, batch)
         _run(store, batch, workers, as_json, resume is not None)
+
+
+def _interrupted_batch(ctx: typer.Context, store: Any, batch: Any) -> Callable[[], str]:
+    """The line of a ``train`` or ``evaluate`` a signal stopped: what is saved, how to resume."""
+
+    def line() -> str:
+        from delibctl.experiments.batch import trials_saved
+
+        if store.find_study(batch.name) is None:
+            return f"interrupted: nothing was saved (batch {batch.name!r} had not started); run the command again"
+        saved, planned = trials_saved(store, batch)
+        return (f"interrupted: {saved} of {planned} trials of batch {batch.name!r} are saved; "
+                f"resume with: {command_line(ctx, batch.kind, '--resume', batch.name)}")
+
+    return line
 
 
 def _resumed(ctx: typer.Context, name: str) -> tuple[Any, Any]:

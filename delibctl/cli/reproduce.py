@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Optional
 
@@ -11,7 +12,7 @@ import typer
 
 from delibctl.cli.common import Progress, fail, load_config, print_json, settle_imports, user_errors
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
-from delibctl.cli.store_access import open_store
+from delibctl.cli.store_access import command_line, open_store
 
 
 def reproduce(
@@ -48,7 +49,7 @@ def reproduce(
         fail(f"--replicates: must be in 1..1000, got {replicates}")
     _check_name("--name", name)
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor
 
@@ -74,6 +75,7 @@ def reproduce(
             cfg = st.stored_config(store, study) or cfg
             if replicates is not None and replicates != cfg.experiment.replicates:
                 raise ValueError(f"--replicates: study {study!r} was started with {cfg.experiment.replicates}, not {replicates}")
+        on_interrupt.say = _interrupted_study(ctx, store, study, cfg, report_dir)
         executor = make_executor(workers)
         started = time.perf_counter()
         with executor:
@@ -94,6 +96,22 @@ def reproduce(
         typer.echo(f"warning: seed {', '.join(map(str, summary['tuning_seeds_used']))} is a tuning seed (tuning.seeds): "
                    "these claims are not tested on held-out seeds", err=True)
     typer.echo(f"study {study!r} recorded; `delibctl report --study {study}` writes the figures")
+
+
+def _interrupted_study(ctx: typer.Context, store: Any, study: str, cfg: Any, report_dir: Path | None) -> Callable[[], str]:
+    """The line of a ``reproduce`` a signal stopped: what is saved, how to resume."""
+
+    def line() -> str:
+        from delibctl.experiments import study as st
+
+        if st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
+            return f"interrupted: nothing was saved (study {study!r} had not started); run the command again"
+        saved, planned = st.trials_saved(store, study, cfg)
+        report = ("--report", str(report_dir)) if report_dir is not None else ()
+        return (f"interrupted: {saved} of {planned} trials of study {study!r} are saved; "
+                f"resume with: {command_line(ctx, 'reproduce', '--name', study, '--resume', *report)}")
+
+    return line
 
 
 # What --json prints of a summary (``replicates`` only for a group).
@@ -139,7 +157,7 @@ def report(
     if out.exists() and not out.is_dir():
         fail(f"--out: {out} exists and is not a directory")
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.report.build import FIGURE_MODULES, build_report
 
@@ -151,6 +169,8 @@ def report(
                     raise ValueError("no study in this store: run `delibctl reproduce` first")
             elif st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
                 raise ValueError(f"no study named {study!r} in this store")
+            on_interrupt.say = lambda: (f"interrupted: the report in {out} is not finished; write it with: "
+                                        f"{command_line(ctx, 'report', '--study', study, '--out', str(out))}")
             try:
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
 from delibctl.cli.common import Progress, fail, print_json, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
-from delibctl.cli.store_access import open_store
+from delibctl.cli.store_access import command_line, open_store
 
 
 def robustness(
@@ -32,7 +32,7 @@ def robustness(
     if runs is not None and not 1 <= runs <= 1_000_000:
         fail(f"--runs: must be in 1..1000000, got {runs}")
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor
 
@@ -47,6 +47,17 @@ def robustness(
             if cfg is None:
                 raise ValueError(f"no study named {study!r} in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
+
+            def interrupted(store: Any = store, study: str = study, cfg: Any = cfg) -> str:
+                counts = [st.trials_saved(store, rb.variant_name(study, v),
+                                          st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
+                          for v in chosen]
+                again = ["robustness", "--study", study, *(a for v in variant or () for a in ("--variant", v)),
+                         *(("--runs", str(runs)) if runs is not None else ())]
+                return (f"interrupted: {sum(c[0] for c in counts)} of {sum(c[1] for c in counts)} trials of the variants "
+                        f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
+
+            on_interrupt.say = interrupted
             with make_executor(workers) as executor:
                 for v in chosen:
                     name = rb.variant_name(study, v)

@@ -22,6 +22,14 @@ def open_store(ctx: typer.Context, *, write: bool) -> Any:
     return store
 
 
+def command_line(ctx: typer.Context, *args: str) -> str:
+    """``delibctl [--db DB] ARGS``: a command on the store this one uses, to paste in this shell."""
+    import shlex
+
+    db = (ctx.find_root().obj or {}).get("db")
+    return shlex.join(["delibctl", *(("--db", db) if db else ()), *args])
+
+
 def stale_after_s() -> float:
     """Seconds without a heartbeat after which a 'running' run is taken as dead ($DELIBCTL_STALE_S)."""
     from delibctl.store.storage import STALE_AFTER_S

@@ -61,9 +61,11 @@ def tune(
         if not 1 <= value <= 1_000_000:
             fail(f"{option}: must be in 1..1000000, got {value}")
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import tuning
         from delibctl.experiments.executor import make_executor
+
+        on_interrupt.say = lambda: "interrupted: nothing was saved (tune writes nothing) and its table was not printed"
 
         cfg = load_config(config)
         grid = dict(_parse_param(p) for p in param) if param else dict(tuning.DEFAULT_GRID)

@@ -43,6 +43,7 @@ from delibctl.experiments.analysis import (
     summarise,
 )
 from delibctl.experiments.batch import Batch, run_batch
+from delibctl.experiments.batch import trials_saved as batch_trials_saved
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
 QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
@@ -359,6 +360,22 @@ def _mean_diff(x: list[float], y: list[float]) -> float:
 
 
 
+def members(study: str, cfg: Config, group: Group | None = None) -> list[tuple[str, Config]]:
+    """(name, config) of the studies ``study`` is: itself, or each replicate of its group
+    (``group`` as stored, else as ``cfg`` plans it)."""
+    if cfg.experiment.replicates == 1:
+        return [(study, cfg)]
+    group = group or Group.plan(study, cfg)
+    return [(member, group.member_config(member_seed)) for member, member_seed in group.members]
+
+
+def trials_saved(store: Any, study: str, cfg: Config) -> tuple[int, int]:
+    """(trials the store holds, trials planned) of the study or of every replicate of its group."""
+    counts = [batch_trials_saved(store, b) for member, member_cfg in members(study, cfg, find_group(store, study))
+              for b in batches(member, member_cfg)]
+    return sum(saved for saved, _ in counts), sum(planned for _, planned in counts)
+
+
 def run_study(
     store: Any,
     study: str,
@@ -376,17 +393,13 @@ def run_study(
     with ``advance(intercepted)`` (the CLI's progress bar).
     """
     # What to run: the one study, or every replicate of a group (recorded before any of them).
-    if cfg.experiment.replicates == 1:
-        members = [(study, cfg)]
-    else:
-        if group is None:
-            group = Group.plan(study, cfg)
-            for member, _ in group.members:
-                if store.find_study(exp1_name(member)) is not None:
-                    raise ValueError(f"study {member!r} exists: choose another --name for this group")
-            store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
-        members = [(member, group.member_config(member_seed)) for member, member_seed in group.members]
-    plans = [(member_cfg, batches(member, member_cfg)) for member, member_cfg in members]
+    if cfg.experiment.replicates > 1 and group is None:
+        group = Group.plan(study, cfg)
+        for member, _ in group.members:
+            if store.find_study(exp1_name(member)) is not None:
+                raise ValueError(f"study {member!r} exists: choose another --name for this group")
+        store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
+    plans = [(member_cfg, batches(member, member_cfg)) for member, member_cfg in members(study, cfg, group)]
     total = sum(p.trials for _, plan in plans for b in plan for p in b.plans)
     steps = 0
     with (progress(total) if progress is not None else contextlib.nullcontext()) as bar:

@@ -413,6 +413,21 @@ def upgrade(url: str) -> Path | None:
         engine.dispose()
 
 
+def stored_revision(url: str) -> str | None:
+    """The schema revision the database records, read as it is (None: no database, or none recorded)."""
+    path = sqlite_path(url)
+    if path is not None and not path.is_file():
+        return None
+    engine = _make_engine(url, BUSY_TIMEOUT_MS)
+    try:
+        with engine.connect() as conn:
+            return _current_revision(conn) if VERSION_TABLE in _table_names(conn) else None
+    except sa_exc.DBAPIError as exc:
+        raise _translate(exc, str(path) if path is not None else url) from None
+    finally:
+        engine.dispose()
+
+
 def _backup(path: Path, revision: str, busy_timeout_ms: int) -> Path:
     """Copy the database with the sqlite3 backup API (a consistent copy, WAL content included).
 
