@@ -17,6 +17,13 @@ the finished store with an uninterrupted run of the same command: ``profiles exp
 byte, each run's sorted (trial_index, seed, outcome, modelled_ms) and all its samples except
 the wall-clock time, the profile snapshots, and every status ``completed``.
 
+SIGINT and SIGTERM (:func:`interrupt_and_resume`) are sent at deterministic points instead: the
+test hook ``DELIBCTL_TEST_HOLD_AFTER=N`` holds the process once it has committed N trials, and
+the signal goes to its process group (a terminal's Ctrl-C, systemd) or to it alone. Beyond the
+checks above: exit code 128 + N, exactly one line on stderr (no traceback), no process of its
+group left, every unfinished run ``interrupted`` at once, and the resume command the line
+prints is what is run next; the last time, verbatim, to the end.
+
 Counts (kills survived, writers, bad inputs, samples lost, files corrupted) are kept in
 :data:`COUNTS` and, when ``DELIBCTL_FAULT_REPORT=path`` is set, added to that JSON file.
 """
@@ -27,6 +34,7 @@ import json
 import os
 import random
 import re
+import shlex
 import shutil
 import signal
 import sqlite3
@@ -42,6 +50,7 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 SAVED = re.compile(r"^saved run=(\d+) trial=(\d+)$")
+HELD = re.compile(r"^held (after \d+ committed trials|at \w+) \(DELIBCTL_TEST_HOLD_\w+\)$")  # the test hooks' stops
 REPORT_ENV = "DELIBCTL_FAULT_REPORT"
 COUNTS: Counter[str] = Counter()
 
@@ -105,8 +114,10 @@ class Proc:
         self.saved: list[tuple[int, int]] = []
         self.saved_at: list[float] = []
         self.err_lines: list[str] = []
+        self.all_err: list[str] = []  # every line, the hooks' too
         self.out_chunks: list[str] = []
         self.killed = False
+        self.held = False
         self._cond = threading.Condition()
         self._threads = [
             threading.Thread(target=self._read_err, daemon=True),
@@ -120,10 +131,13 @@ class Proc:
         for line in self.popen.stderr:
             line = line.rstrip("\n")
             with self._cond:
+                self.all_err.append(line)
                 m = SAVED.match(line)
                 if m:
                     self.saved.append((int(m.group(1)), int(m.group(2))))
                     self.saved_at.append(time.monotonic())
+                elif HELD.match(line):
+                    self.held = True
                 else:
                     self.err_lines.append(line)
                 self._cond.notify_all()
@@ -147,6 +161,34 @@ class Proc:
                     return False
                 self._cond.wait(min(left, 0.05))
             return True
+
+    def wait_held(self, timeout: float) -> bool:
+        """Until a test hook holds the process (True) or it ends / times out (False)."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not self.held:
+                if self.popen.poll() is not None and not self._threads[0].is_alive():
+                    return False
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(min(left, 0.05))
+            return True
+
+    def signal(self, signum: int, *, group: bool) -> None:
+        """Send ``signum`` to the process's group (as a terminal's Ctrl-C does) or to it alone."""
+        if group:
+            os.killpg(self.popen.pid, signum)
+        else:
+            os.kill(self.popen.pid, signum)
+
+    def group_left(self) -> bool:
+        """Whether any process of its group (a worker) is still there after it ended."""
+        try:
+            os.killpg(self.popen.pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -415,6 +457,109 @@ def crash_and_resume(db: Path, scenario: Scenario, kills: int, rng: random.Rando
         for f in [db, *db.parent.glob(db.name + "-*")]:
             f.unlink(missing_ok=True)
     tally.fail(f"{scenario.label}: only {tally.kills} of {kills} kills landed in {attempts} attempts")
+    return tally
+
+
+# --------------------------------------------------------------------------- SIGINT and SIGTERM
+
+HOLD_ENV = "DELIBCTL_TEST_HOLD_AFTER"  # experiments/batch.py's test hook
+LINE = re.compile(r"^interrupted: (\d+) of (\d+) trials of (?:batch|study) .+ are saved; resume with: (delibctl .+)$")
+NEVER_STALE = {"DELIBCTL_STALE_S": "1000000000"}  # statuses seen are never the stale-run timeout's
+
+
+@dataclass(frozen=True)
+class Stop:
+    """A signal at a deterministic point: once the process has committed ``after`` trials of a
+    batch (the test hook holds it there), to its process group or to it alone."""
+
+    signum: int
+    after: int
+    group: bool = True
+
+    def __str__(self) -> str:
+        return f"{signal.Signals(self.signum).name} to its {'group' if self.group else 'process'} after {self.after}"
+
+
+def with_workers(args: Sequence[str], workers: int) -> list[str]:
+    out = list(args)
+    out[out.index("--workers") + 1] = str(workers)
+    return out
+
+
+def statuses(db: Path) -> dict[str, str]:
+    return {name: r["status"] for name, r in results(db)["runs"].items()}
+
+
+def check_after_signal(db: Path, proc: Proc, scenario: Scenario, stop: Stop, tally: Tally) -> list[str] | None:
+    """What must hold once a signalled delibctl has exited; returns the resume command it printed
+    (as words after ``delibctl``), or None when something is wrong (said in ``tally``)."""
+    where = f"{scenario.label}, {stop}"
+    code = proc.popen.returncode
+    before = len(tally.problems)
+    problems = []
+    if code != 128 + stop.signum:
+        problems.append(f"exit code {code}, not {128 + stop.signum}")
+    if any("Traceback" in line for line in proc.all_err):
+        problems.append("a traceback on stderr")
+    if len(proc.err_lines) != 1:
+        problems.append(f"{len(proc.err_lines)} lines on stderr, not one")
+    if proc.group_left():
+        problems.append("a process of its group outlived it")
+    found = statuses(db)
+    if sorted(found.values()).count("interrupted") != 1 or set(found.values()) - {"completed", "interrupted"}:
+        problems.append(f"run statuses {found}: one interrupted, the others completed, expected")
+    check_after_kill(db, proc, scenario, tally)
+    m = LINE.match(proc.err_lines[-1]) if proc.err_lines else None
+    stored = sum(len(v) for v in stored_trials(db).values())
+    if m is None:
+        problems.append(f"stderr {proc.err_lines!r} is not the interrupt's line")
+    elif (int(m.group(1)), int(m.group(2))) != (stored, scenario.trials):
+        problems.append(f"the line says {m.group(1)} of {m.group(2)} trials saved; {stored} of {scenario.trials} are")
+    words = shlex.split(m.group(3)) if m else []
+    if m and words[:3] != ["delibctl", "--db", str(db)]:
+        problems.append(f"the resume command {m.group(3)!r} does not name the store")
+    for p in problems:
+        tally.fail(f"{where}: {p}: {proc.stderr[-1500:]}")
+    tally.log.append(f"{stop}: exit {code}, {stored} trials stored, {proc.err_lines[-1] if proc.err_lines else ''}")
+    return words[3:] if len(tally.problems) == before else None
+
+
+def interrupt_and_resume(db: Path, scenario: Scenario, stops: Sequence[Stop], reference: Callable[[], Path], *,
+                         workers: int) -> Tally:
+    """Start ``scenario`` with ``workers`` and stop it with each of ``stops`` in turn, each time
+    checking the store and what the process said and running next the resume command it
+    printed; then run the last one verbatim and compare the store with ``reference()``."""
+    tally = Tally()
+    args = with_workers(scenario.fresh, workers)
+    resume: list[str] | None = None
+    for stop in stops:
+        proc = Proc(db, args, env=cli_env(**{HOLD_ENV: str(stop.after)}))
+        if not proc.wait_held(300):
+            proc.wait()
+            tally.fail(f"{scenario.label}, {stop}: never held (exit {proc.popen.returncode}): {proc.stderr[-1500:]}")
+            return tally
+        proc.signal(stop.signum, group=stop.group)
+        proc.wait()
+        tally.kills += 1
+        tally.modes[signal.Signals(stop.signum).name] += 1
+        resume = check_after_signal(db, proc, scenario, stop, tally)
+        if resume is None:
+            return tally
+        if stop is stops[0]:  # what a user sees: `runs list`, which marks stale runs first
+            listed = run_cli(db, "runs", "list", "--json", env=cli_env(**NEVER_STALE))
+            if listed.returncode != 0 or {r["name"]: r["status"] for r in json.loads(listed.stdout)} != statuses(db):
+                tally.fail(f"{scenario.label}, {stop}: `runs list` shows {listed.stdout or listed.stderr}")
+        args = [*resume, "--workers", str(workers), "--json"]  # the printed command, quiet
+    assert resume is not None
+    done = run_cli(db, *resume)  # verbatim: `delibctl --db DB ...` as printed
+    if done.returncode != 0:
+        tally.fail(f"{scenario.label}: the printed resume command exited {done.returncode}: {done.stderr[-1500:]}")
+        return tally
+    problems, lost = compare_with_reference(db, reference(), scenario)
+    tally.problems.extend(problems)
+    tally.samples_lost += lost
+    tally.completions += 1
+    tally.log.append("the printed command finished it, identical to the uninterrupted run")
     return tally
 
 

@@ -1,8 +1,8 @@
 """Crash safety, stale runs, concurrent writers and upgrades, with real delibctl processes.
 
-The default run kills a handful of processes; ``pytest -m slow`` kills many more (see
-docs/fault-suite.md for the counts of the last full run). Set ``DELIBCTL_FAULT_REPORT=path``
-to have the counts added to a JSON file.
+The default run kills a handful of processes and stops a few with SIGINT and SIGTERM;
+``pytest -m slow`` does many more (see docs/fault-suite.md for the counts of the last full run).
+Set ``DELIBCTL_FAULT_REPORT=path`` to have the counts added to a JSON file.
 """
 
 from __future__ import annotations
@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import os
 import random
+import shlex
+import signal
 import subprocess
 import time
 from collections import Counter
@@ -20,6 +22,7 @@ import pytest
 from faultlib import (
     Proc,
     Scenario,
+    Stop,
     Tally,
     at_revision,
     check_after_kill,
@@ -30,6 +33,7 @@ from faultlib import (
     crash_and_resume,
     fill_revision_0001,
     integrity,
+    interrupt_and_resume,
     record,
     results,
     revision,
@@ -44,6 +48,7 @@ from faultlib import (
 from delibctl.experiments.batch import HOLD_AFTER_ENV
 from delibctl.store import head_revision
 from delibctl.store.check import check_database
+from delibctl.store.storage import HOLD_UPGRADE_ENV
 
 SEED = int(os.environ.get("DELIBCTL_FAULT_SEED", "20240605"))
 
@@ -172,6 +177,99 @@ def test_many_kills(tmp_path: Path, references: References, scenario: Scenario, 
     crash_suite(tmp_path, references, scenario, kills, SEED + 100 + kills)
 
 
+# --------------------------------------------------------------------------- SIGINT and SIGTERM
+
+INT, TERM = signal.SIGINT, signal.SIGTERM
+# Train's 12 trials (3 runs of 4): after the first (a checkpoint's trials committed, its
+# snapshot not yet taken); across a run's end; after the very last, before its run is marked
+# completed (the line then says 12 of 12, and the printed command completes it).
+TRAIN_STOPS = {1: [Stop(INT, 2), Stop(TERM, 10)],
+               2: [Stop(INT, 1), Stop(TERM, 5, group=False), Stop(TERM, 6)]}
+# The slow variants: every scenario, both worker counts, each signal to the group and alone.
+MANY_STOPS = [
+    (TRAIN, [Stop(TERM, 1, group=False), Stop(INT, 2, group=False), Stop(TERM, 3), Stop(INT, 6)]),
+    (EVALUATE, [Stop(INT, 2), Stop(TERM, 3, group=False), Stop(TERM, 3)]),
+    (EVALUATE_RANDOM, [Stop(TERM, 2), Stop(INT, 4, group=False), Stop(TERM, 3, group=False)]),
+    # exp1 part-way and at its last trial, the validation batch likewise, the coordinator's runs
+    (REPRODUCE, [Stop(INT, 10), Stop(TERM, 26), Stop(INT, 5, group=False), Stop(TERM, 7, group=False), Stop(INT, 10)]),
+]
+
+
+def signal_suite(tmp_path: Path, references: References, scenario: Scenario, stops: list[Stop], workers: int) -> None:
+    tally = interrupt_and_resume(tmp_path / "signals.db", scenario, stops, references.start(scenario), workers=workers)
+    print(f"\n{scenario.label}, --workers {workers}:", *tally.log, sep="\n  ")
+    ok = not tally.problems
+    record(signal_stops=tally.kills if ok else 0, signal_stops_tried=tally.kills,
+           **{f"signal_stops_{name}": n if ok else 0 for name, n in tally.modes.items()},
+           **{f"signal_stops_workers_{workers}": tally.kills if ok else 0},
+           trials_reported_saved=tally.reported_saved, samples_lost=tally.samples_lost,
+           files_corrupted=tally.corrupted, resumed_to_identical=tally.completions if ok else 0)
+    assert ok, "\n".join(tally.problems)
+    assert tally.kills == len(stops) and tally.completions == 1
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_train_stopped_by_sigint_and_sigterm_says_so_and_resumes_to_identical(
+        tmp_path: Path, references: References, workers: int) -> None:
+    """Ctrl-C or SIGTERM, to the process or its group, with or without a pool: exit 130 / 143,
+    one line saying what is saved and how to resume, no traceback, no worker left, the run
+    interrupted at once; the printed command finishes the batch as if never interrupted."""
+    signal_suite(tmp_path, references, TRAIN, TRAIN_STOPS[workers], workers)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("scenario, stops", MANY_STOPS, ids=lambda x: getattr(x, "label", None))
+def test_many_signals(tmp_path: Path, references: References, scenario: Scenario, stops: list[Stop],
+                      workers: int) -> None:
+    signal_suite(tmp_path, references, scenario, stops, workers)
+
+
+def test_what_report_tune_and_robustness_say_when_interrupted(tmp_path: Path, references: References,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """Commands with nothing to resume say what was not written; robustness how to finish its
+    variants; a signal outside a command's own handling is still one line and 128 + N."""
+    from typer.testing import CliRunner
+
+    from delibctl.cli.app import app
+    from delibctl.cli.common import Interrupted
+
+    def interrupt(signum: int) -> Callable[..., None]:
+        def stop(*_args: object, **_kwargs: object) -> None:
+            raise Interrupted(signum)
+
+        return stop
+
+    db = tmp_path / "done.db"
+    copy_db(references.start(REPRODUCE)(), db)
+    out = tmp_path / "rep"
+    runner = CliRunner()
+    monkeypatch.setattr("delibctl.cli.reproduce.settle_imports", lambda *m: None)
+    monkeypatch.setattr("delibctl.report.build.build_report", interrupt(TERM))
+    done = runner.invoke(app, ["--db", str(db), "report", "--study", "fq", "-o", str(out)])
+    assert done.exit_code == 143 and done.stderr.splitlines() == [
+        f"interrupted: the report in {out} is not finished; write it with: delibctl --db {db} report --study fq --out {out}"
+    ], done.output
+    monkeypatch.setattr("delibctl.report.build.build_report", lambda *a: {})
+    monkeypatch.setattr("delibctl.cli.reproduce.print_summary", interrupt(INT))  # after user_errors
+    done = runner.invoke(app, ["--db", str(db), "report", "--study", "fq", "-o", str(out)])
+    assert done.exit_code == 130 and done.stderr.splitlines() == ["interrupted"], done.output
+    monkeypatch.setattr("delibctl.experiments.tuning.tune", interrupt(INT))
+    done = runner.invoke(app, ["tune", "--param", "learning.tolerance=0.1,0.2", "--workers", "1"])
+    assert done.exit_code == 130 and done.stderr.splitlines() == [
+        "interrupted: nothing was saved (tune writes nothing) and its table was not printed"], done.output
+    monkeypatch.setattr("delibctl.experiments.study.run_study", interrupt(TERM))
+    done = runner.invoke(app, ["--db", str(db), "robustness", "--study", "fq", "--variant", "tolerance*2",
+                               "--runs", "1", "--workers", "1"])
+    line = done.stderr.splitlines()
+    assert done.exit_code == 143 and len(line) == 1, done.output
+    said, command = line[0].split("; resume with: ")
+    assert said.startswith("interrupted: 0 of ") and said.endswith(" trials of the variants of study 'fq' are saved")
+    assert shlex.split(command) == ["delibctl", "--db", str(db), "robustness", "--study", "fq", "--variant",
+                                    "tolerance*2", "--runs", "1"]
+    record(signal_messages_checked=4)
+
+
 # --------------------------------------------------------------------------- db upgrade under kills
 
 
@@ -254,6 +352,35 @@ def test_db_upgrade_survives_kills(tmp_path: Path, revision_0001: tuple[Path, di
 @pytest.mark.slow
 def test_db_upgrade_survives_many_kills(tmp_path: Path, revision_0001: tuple[Path, dict[str, int], float]) -> None:
     upgrade_kills(tmp_path, revision_0001, 15, SEED + 4)
+
+
+@pytest.mark.parametrize("signum, point, group", [(INT, "backup", True), (TERM, "migrated", False)],
+                         ids=["SIGINT-after-the-backup", "SIGTERM-after-the-migrations"])
+def test_db_upgrade_stopped_by_a_signal_upgrades_nothing_and_says_so(
+        tmp_path: Path, revision_0001: tuple[Path, dict[str, int], float], signum: int, point: str, group: bool) -> None:
+    """Held (the test hook) once its backup is written, or once every migration has run but not
+    committed: the store stays at revision 0001 with every row, the backup is whole, and the
+    command the line prints upgrades it."""
+    pristine, _, _ = revision_0001
+    want = table_digest(pristine)
+    work = tmp_path / "stop.db"
+    copy_db(pristine, work)
+    proc = Proc(work, ["db", "upgrade"], env=cli_env(**{HOLD_UPGRADE_ENV: point}))
+    assert proc.wait_held(120), proc.stderr
+    proc.signal(signum, group=group)
+    assert proc.wait() == 128 + signum, proc.stderr
+    assert not any("Traceback" in line for line in proc.all_err)
+    assert proc.err_lines == [
+        f"interrupted: nothing was upgraded (the store is still at revision 0001); upgrade with: delibctl --db {work} db upgrade"
+    ]
+    assert integrity(work) == "ok" and revision(work) == "0001" and table_digest(work) == want
+    backups = list(work.parent.glob(work.name + ".bak-*"))
+    assert len(backups) == 1 and ".partial" not in backups[0].name
+    assert revision(backups[0]) == "0001" and table_digest(backups[0]) == want
+    again = run_cli(work, *shlex.split(proc.err_lines[0].split("upgrade with: ")[1])[3:])
+    assert again.returncode == 0, again.stderr
+    assert revision(work) == head_revision() and table_digest(work) == want and check_database(url_of(work)).ok
+    record(upgrade_signals=1, **{f"upgrade_signals_{signal.Signals(signum).name}": 1})
 
 
 # --------------------------------------------------------------------------- stale runs

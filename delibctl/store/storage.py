@@ -20,6 +20,8 @@ import json
 import math
 import os
 import sqlite3
+import sys
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -405,12 +407,29 @@ def upgrade(url: str) -> Path | None:
                 if current is None or not _is_known(current):
                     raise _schema_problem(where, tables, current, head)
                 backup = _backup(path, current, BUSY_TIMEOUT_MS) if path is not None else None
+                _test_hold("backup")
                 _migrate(conn, "head")
+                _test_hold("migrated")
             return backup
     except sa_exc.DBAPIError as exc:
         raise _translate(exc, where) from None
     finally:
         engine.dispose()
+
+
+# A test hook (tests/test_faults.py), like experiments/batch.py's DELIBCTL_TEST_HOLD_AFTER: set
+# to "backup" or "migrated", `db upgrade` stops there (its backup written; every migration run,
+# not yet committed) and waits to be signalled, so that a test's signal lands there however
+# fast the machine is. Unset: no effect.
+HOLD_UPGRADE_ENV = "DELIBCTL_TEST_HOLD_UPGRADE"
+
+
+def _test_hold(point: str) -> None:
+    if os.environ.get(HOLD_UPGRADE_ENV) != point:
+        return
+    print(f"held at {point} ({HOLD_UPGRADE_ENV})", file=sys.stderr, flush=True)
+    time.sleep(600.0)
+    raise StoreError(f"{HOLD_UPGRADE_ENV}: held 600 s and was not signalled")
 
 
 def stored_revision(url: str) -> str | None:
