@@ -169,8 +169,8 @@ def report(
                     raise ValueError("no study in this store: run `delibctl reproduce` first")
             elif st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
                 raise ValueError(f"no study named {study!r} in this store")
-            on_interrupt.say = lambda: (f"interrupted: the report in {out} is not finished; write it with: "
-                                        f"{command_line(ctx, 'report', '--study', study, '--out', str(out))}")
+            again = command_line(ctx, "report", "--study", study, "--out", str(out))
+            on_interrupt.say = lambda: f"interrupted: the report in {out} is not finished; write it with: {again}"
             try:
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
