@@ -9,13 +9,15 @@ clock times and timestamps).
 from __future__ import annotations
 
 import json
+import os
+import signal
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
-from delibctl.experiments.executor import PoolExecutor, SerialExecutor, chunk_size, make_chunks
+from delibctl.experiments.executor import PoolClosed, PoolExecutor, SerialExecutor, chunk_size, make_chunks
 from delibctl.store import Store
 from delibctl.store.fingerprint import RESULT_QUERIES
 
@@ -100,6 +102,28 @@ def test_submit_runs_tasks_and_raises_what_they_raise() -> None:
             failed = executor.submit(_fails, 1, 9)
             with pytest.raises(ValueError, match="task 9 of job 1 failed"):
                 failed.result()
+
+
+def test_pool_workers_leave_sigint_and_sigterm_to_the_parent() -> None:
+    """A Ctrl-C reaches the whole process group, a SIGTERM may too: the workers ignore both
+    (a worker dying on its own could take the pool's locks with it) and go on working; they
+    are gone once the pool is closed, mid-map too, and a task it never finished says so."""
+    with PoolExecutor(2) as pool:
+        assert list(pool.map_ordered(_square, 0, range(8))) == [(i, i * i) for i in range(8)]
+        workers = list(pool._pool._pool)
+        for worker in workers:
+            os.kill(worker.pid, signal.SIGINT)
+            os.kill(worker.pid, signal.SIGTERM)
+        assert list(pool.map_ordered(_square, 1, range(64))) == [(i, i * i + 1) for i in range(64)]
+        assert pool._pool._pool == workers and all(w.exitcode is None for w in workers)
+        stream = pool.map_ordered(_square, 2, range(400))
+        assert next(stream) == (0, 2)
+        late = pool.submit(_square, 3, 5)
+    assert all(w.exitcode is not None for w in workers)
+    try:
+        assert late.result() == (5, 28)
+    except PoolClosed:
+        pass  # closed before a worker took it: said, not waited for
 
 
 def test_grouped_commits_store_what_single_commits_store(tmp_path: Path) -> None:

@@ -277,7 +277,11 @@ def _hold_after() -> int | None:
 def _hold(committed: int) -> None:
     """The test hook's stop: wait to be killed (and fail the run if nobody does)."""
     print(f"held after {committed} committed trials ({HOLD_AFTER_ENV})", file=sys.stderr, flush=True)
-    time.sleep(HOLD_SECONDS)
+    until = time.monotonic() + HOLD_SECONDS
+    while time.monotonic() < until:
+        # In short sleeps: a signal that lands just before one starts is acted on at the next
+        # (CPython runs handlers between bytecodes), not after the whole hold.
+        time.sleep(0.1)
     raise RuntimeError(f"{HOLD_AFTER_ENV}: held {HOLD_SECONDS:g} s and was not killed")
 
 

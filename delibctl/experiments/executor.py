@@ -5,10 +5,10 @@ One small interface, ``map_ordered(fn, job, items)``: results come back in the o
 a serial one; and ``submit(fn, job, item)`` for one task started now whose result is taken
 later. A distributed engine can take the pool's place behind the same methods.
 
-Signals are the parent's business: a pool's workers ignore Ctrl-C (SIGINT, which a terminal
-sends to the whole process group) and any SIGTERM but the parent's own when it closes the
-pool, so an interrupted command commits what finished, marks its run and stops its workers,
-and no worker dies half-way through a message on the pool's pipes or prints a traceback.
+Signals are the parent's business: a pool's workers ignore SIGINT (a terminal's Ctrl-C goes to
+the whole process group) and SIGTERM, so an interrupted command commits what finished, marks
+its run and then stops its workers, none of which dies half-way through a message on the
+pool's pipes or prints a traceback (see "stopping" below).
 """
 
 from __future__ import annotations
@@ -17,13 +17,14 @@ import atexit
 import contextlib
 import itertools
 import multiprocessing as mp
-import multiprocessing.queues
 import os
 import pickle
 import signal
+import threading
+import time
+import weakref
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from types import FrameType
 from typing import Any, Generic, TypeVar
 
 J = TypeVar("J")
@@ -78,7 +79,21 @@ class SerialExecutor(Executor):
         return Pending(lambda: value)
 
 
+class PoolClosed(Exception):
+    """What a task says that a pool's worker had not finished when its executor was closed."""
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_CLOSING: Any = None  # in a worker: the parent's flag, set once it is closing the pool
+
+
+def _closing() -> bool:
+    return _CLOSING is not None and bool(_CLOSING.value)
+
+
 def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
+    if _closing():
+        raise PoolClosed
     fn, job, item = task
     return fn(job, item)
 
@@ -93,12 +108,28 @@ def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, l
     if job is None:
         _JOBS.clear()
         job = _JOBS[token] = pickle.loads(payload)
-    return [fn(job, item) for item in items]
+    results = []
+    for item in items:
+        if _closing():  # the rest of the chunk is no longer wanted
+            raise PoolClosed
+        results.append(fn(job, item))
+    return results
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_CLOSING: Any = None  # in a worker: the parent's flag, set once it is closing the pool
-_PUT_CODE = multiprocessing.queues.SimpleQueue.put.__code__
+# ----------------------------------------------------------------------------- stopping
+#
+# multiprocessing.Pool cannot survive a worker that dies on its own: one that dies holding the
+# pool's queue locks, or half-way through a message, leaves Pool.terminate waiting for ever
+# (and a signal handler in a worker can miss a signal that lands just before it blocks). So a
+# worker ignores SIGINT and SIGTERM altogether, a Ctrl-C of the whole process group included,
+# and the parent stops its pool without a signal: (1) it sets the shared flag, and every task
+# not yet finished returns PoolClosed at its next item (a trial at most); (2) it waits for them
+# all; (3) the pool, idle, is closed: each worker leaves at the end-of-work message the pool
+# sends it. A worker that is not gone GRACE_S later (stuck: it never should be) is killed, and
+# if (2) gave up (a worker killed from outside never returns its task) so are all of them.
+
+DRAIN_S = 10.0
+GRACE_S = 5.0
 
 
 @contextlib.contextmanager
@@ -115,38 +146,30 @@ def _stop_signals_blocked() -> Iterator[None]:
 
 
 def _quiet_worker(closing: Any) -> None:
-    """A worker's first act: leave SIGINT and SIGTERM to the parent (see the module's doc).
+    """A worker's first act: ignore SIGINT and SIGTERM, which are the parent's to act on.
 
     The worker starts with both blocked (it was forked while the parent held them), so none
     can land before this has run.
     """
     global _CLOSING
     _CLOSING = closing
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.signal(signal.SIGTERM, _on_sigterm)
-        signal.signal(signal.SIGALRM, _on_sigterm)  # the second look of a deferred stop
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    if not _CLOSING.value:
-        return  # not the parent's (e.g. SIGTERM to the whole group): the parent decides
-    if _in_pipe_io(frame):
-        # Leaving mid-message would leave half a message on a pipe the parent's threads still
-        # read (they would wait for its end forever): look again in 5 ms.
-        signal.setitimer(signal.ITIMER_REAL, 0.005)
-        return
-    os._exit(128 + signal.SIGTERM)  # quietly: nothing flushed, nothing printed
+def _watchdog(pool: Any, closed: threading.Event) -> None:
+    """Kill the pool's workers still there GRACE_S after it began to close."""
+    if not closed.wait(GRACE_S):
+        _kill_workers(pool)
 
 
-def _in_pipe_io(frame: FrameType | None) -> bool:
-    """Whether the worker is sending or receiving on the pool's pipes (or holds its send lock)."""
-    while frame is not None:
-        if frame.f_code is _PUT_CODE or frame.f_globals.get("__name__") == "multiprocessing.connection":
-            return True
-        frame = frame.f_back
-    return False
+def _kill_workers(pool: Any) -> None:
+    for worker in list(pool._pool):  # the pool's workers (multiprocessing keeps them there)
+        if worker.exitcode is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(worker.pid, signal.SIGKILL)
 
 
 class PoolExecutor(Executor):
@@ -155,15 +178,21 @@ class PoolExecutor(Executor):
     def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        self._closing = ctx.RawValue("b", 0)  # shared, lock-free: read in a signal handler
+        self._closing = ctx.RawValue("b", 0)  # shared with the workers, read between items
+        self._unfinished: weakref.WeakSet[Any] = weakref.WeakSet()  # tasks sent out (see close)
         self._pool: Any = None
         # Made with the stop signals blocked: the workers inherit the mask (see _quiet_worker)
         # and so do the pool's threads, which fork any replacement worker. A pool left open
         # (its owner interrupted before its ``with``) is still closed, by us, at exit: the
-        # pool's own finalizer would wait for workers that ignore its SIGTERM.
+        # pool's own finalizer would SIGTERM the workers, which ignore it, and wait for ever.
         with _stop_signals_blocked():
             self._pool = ctx.Pool(workers, _quiet_worker, (self._closing,))
             atexit.register(self.close)
+
+    def _send(self, fn: Callable[[Any], Any], task: Any) -> Any:
+        result = self._pool.apply_async(fn, (task,))
+        self._unfinished.add(result)
+        return result
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         # Items go out in chunks, at most ``window`` chunks in flight (so results never pile up
@@ -179,26 +208,45 @@ class PoolExecutor(Executor):
         todo = iter(chunks)
         window = 4 * self.workers
         for chunk in itertools.islice(todo, window):
-            pending.append(self._pool.apply_async(_call_chunk, ((fn, token, payload, chunk),)))
+            pending.append(self._send(_call_chunk, (fn, token, payload, chunk)))
         while pending:
             results = pending.popleft().get()
             chunk = next(todo, None)
             if chunk is not None:
-                pending.append(self._pool.apply_async(_call_chunk, ((fn, token, payload, chunk),)))
+                pending.append(self._send(_call_chunk, (fn, token, payload, chunk)))
             yield from results
 
     def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
-        return Pending(self._pool.apply_async(_call, ((fn, job, item),)).get)
+        return Pending(self._send(_call, (fn, job, item)).get)
 
     def close(self) -> None:
         pool, self._pool = self._pool, None
         if pool is None:
             return
         atexit.unregister(self.close)
-        self._closing.value = 1  # from now on the workers obey SIGTERM, which terminate sends
         with _stop_signals_blocked():  # a signal now would leave the pool half stopped
-            pool.terminate()
-            pool.join()
+            self._closing.value = 1  # (1)
+            until = time.monotonic() + DRAIN_S
+            for result in list(self._unfinished):  # (2)
+                result.wait(max(0.0, until - time.monotonic()))
+            if not all(result.ready() for result in list(self._unfinished)):
+                # A worker killed from outside never returned its task, and may have taken the
+                # pool's locks with it: kill the others, give multiprocessing's terminate
+                # GRACE_S and otherwise leave the pool be (its threads are daemons).
+                _kill_workers(pool)
+                stopper = threading.Thread(target=pool.terminate, daemon=True)
+                stopper.start()
+                stopper.join(GRACE_S)
+                return
+            closed = threading.Event()
+            watchdog = threading.Thread(target=_watchdog, args=(pool, closed), daemon=True)
+            watchdog.start()
+            try:
+                pool.close()  # (3)
+                pool.join()
+            finally:
+                closed.set()
+                watchdog.join()
 
 
 _TOKENS = itertools.count()

@@ -428,7 +428,9 @@ def _test_hold(point: str) -> None:
     if os.environ.get(HOLD_UPGRADE_ENV) != point:
         return
     print(f"held at {point} ({HOLD_UPGRADE_ENV})", file=sys.stderr, flush=True)
-    time.sleep(600.0)
+    until = time.monotonic() + 600.0
+    while time.monotonic() < until:
+        time.sleep(0.1)  # in short sleeps, as batch._hold does
     raise StoreError(f"{HOLD_UPGRADE_ENV}: held 600 s and was not signalled")
 
 
