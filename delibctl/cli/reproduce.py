@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Optional
 
@@ -20,7 +21,7 @@ from delibctl.cli.common import (
     user_errors,
 )
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
-from delibctl.cli.store_access import open_store
+from delibctl.cli.store_access import command_line, open_store
 
 
 def reproduce(
@@ -57,7 +58,7 @@ def reproduce(
         fail(f"--replicates: must be in 1..1000, got {replicates}")
     _check_name("--name", name)
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor
 
@@ -83,6 +84,7 @@ def reproduce(
             stored = st.stored_config(store, study) or cfg
             _same_as_stored(ctx, study, stored, cfg)
             cfg = stored
+        on_interrupt.say = _interrupted_study(ctx, store, study, cfg, report_dir)
         executor = make_executor(workers)
         started = time.perf_counter()
         with executor:
@@ -128,6 +130,22 @@ def _same_as_stored(ctx: typer.Context, study: str, stored: Any, asked: Any) -> 
             fail(f"{option}: study {study!r} was started with another config ({difference}; stored vs given)")
 
 
+def _interrupted_study(ctx: typer.Context, store: Any, study: str, cfg: Any, report_dir: Path | None) -> Callable[[], str]:
+    """The line of a ``reproduce`` a signal stopped: what is saved, how to resume."""
+
+    def line() -> str:
+        from delibctl.experiments import study as st
+
+        if st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
+            return f"interrupted: nothing was saved (study {study!r} had not started); run the command again"
+        saved, planned = st.trials_saved(store, study, cfg)
+        report = ("--report", str(report_dir)) if report_dir is not None else ()
+        return (f"interrupted: {saved} of {planned} trials of study {study!r} are saved; "
+                f"resume with: {command_line(ctx, 'reproduce', '--name', study, '--resume', *report)}")
+
+    return line
+
+
 # What --json prints of a summary (``replicates`` only for a group).
 JSON_KEYS = ("study", "experiment2", "ceiling", "comparisons", "claims", "replicates", "robustness", "tuning_seeds_used", "legacy")
 
@@ -170,7 +188,7 @@ def report(
     if repeated:
         fail(f"--study: {repeated[0]!r} given more than once")
     _check_workers(workers)
-    with user_errors():
+    with user_errors() as on_interrupt:
         from delibctl.experiments import subjects as sj
         from delibctl.report.build import FIGURE_MODULES
 
@@ -184,6 +202,8 @@ def report(
                     raise ValueError("nothing to report in this store: run `delibctl train`, `delibctl evaluate` "
                                      "or `delibctl reproduce` first")
                 chosen = [newest]
+            again = command_line(ctx, "report", *(a for c in chosen for a in ("--study", c.name)), "--out", str(out))
+            on_interrupt.say = lambda: f"interrupted: the report in {out} is not finished; write it with: {again}"
             try:
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
