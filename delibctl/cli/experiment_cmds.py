@@ -299,10 +299,10 @@ def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: 
         return
     from delibctl.cli.tables import show_table
 
-    # The run's name carries its selector (train-all-s1/02-qualitative); a count is its %.
+    # A run named by its part of the batch's name (02-qualitative: it carries the selector).
     show_table(f"{batch.kind} batch {batch.name}",
                ("run", "trials", "goals", "intercepted %", "reasoning ms / 100 trials"),
-               [(run["name"], str(run["trials"]), str(run["goals"]),
+               [(run["name"].removeprefix(f"{batch.name}/"), str(run["trials"]), str(run["goals"]),
                  f"{100 * run['intercepted'] / max(run['trials'], 1):.1f}",
                  f"{100 * run['modelled_ms'] / max(run['trials'], 1):,.0f}") for run in summary["runs"]])
     if batch.kind == "evaluate":

@@ -290,7 +290,7 @@ def build_train_report(summary: dict[str, Any], out: Path) -> None:
 
 
 COMPARISON_COLUMNS = ("subject: selector", *EXPERIMENT2_COLUMNS[1:])
-TEST_COLUMNS = ("a vs b", "interceptions a - b (points)", "p", "reasoning time a / b", "p (time)", "test", "verdict")
+TEST_COLUMNS = ("a vs b", "interceptions a - b (points)", "p", "reasoning time a / b", "p (time)", "test", "verdicts")
 
 
 def comparison_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -310,7 +310,8 @@ def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
         diff = f"{t['interceptions_diff_pct']:+.1f}" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")
         ratio = "-" if not math.isfinite(t["time_ratio"]) else f"{t['time_ratio']:.2f}x"
         out.append((f"{t['a']}: {t['a_selector']} vs {t['b']}: {t['b_selector']}", diff, _p(t["interceptions_p"]),
-                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs", verdict_of(t["interceptions_p"])))
+                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs",
+                    f"interceptions: {verdict_of(t['interceptions_p'])}; time: {verdict_of(t['time_p'])}"))
     return out
 
 
