@@ -355,6 +355,10 @@ def test_batch_and_comparison_figures_keep_legends_off_the_data_and_nothing_clip
     for name, fig in figures.items():
         fc.assert_nothing_clipped(fig)
         fc.assert_legends_off_the_data(fig)
+        renderer = fc.extents(fig)
+        for axis in (fig.axes[0].xaxis, fig.axes[0].yaxis):  # tick labels never run into each other
+            ticks = [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()]
+            fc.assert_disjoint({f"{name} {t.get_text()} #{i}": fc.text_box(t, renderer) for i, t in enumerate(ticks)})
     # Every subject and selector is named in the legends that need them.
     labels = [t for lg in fc.legends(figures["tradeoff"]) for t in fc.legend_labels(lg)]
     assert set(long.values()) - {long["train-all-s1"]} <= set(labels)

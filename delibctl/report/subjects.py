@@ -184,7 +184,10 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
         legend_beside(fig, ax, handles=handles)
         from matplotlib.ticker import FuncFormatter
 
+        from matplotlib.ticker import MaxNLocator
+
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
+        ax.xaxis.set_major_locator(MaxNLocator(4))  # numbers like 160,000 need the room
         ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
         ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
         ax.set_xlabel("modelled reasoning ms per 100 trials")
