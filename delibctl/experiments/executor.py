@@ -84,6 +84,10 @@ class PoolClosed(Exception):
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Held while a pool is made or closed, so that no handler can raise half-way through: the stop
+# signals, and SIGALRM, with which the CLI raises again an interrupt Python dropped
+# (cli/common.py, stop_signals).
+_HELD = (*STOP_SIGNALS, *((signal.SIGALRM,) if hasattr(signal, "SIGALRM") else ()))
 _CLOSING: Any = None  # in a worker: the parent's flag, set once it is closing the pool
 
 
@@ -133,12 +137,12 @@ GRACE_S = 5.0
 
 
 @contextlib.contextmanager
-def _stop_signals_blocked() -> Iterator[None]:
-    """SIGINT and SIGTERM held pending in this thread for the block (then delivered)."""
+def _signals_held() -> Iterator[None]:
+    """The signals of _HELD held pending in this thread for the block (then delivered)."""
     if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover  (Windows)
         yield
         return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
     try:
         yield
     finally:
@@ -156,7 +160,7 @@ def _quiet_worker(closing: Any) -> None:
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
 
 
 def _watchdog(pool: Any, closed: threading.Event) -> None:
@@ -185,7 +189,7 @@ class PoolExecutor(Executor):
         # and so do the pool's threads, which fork any replacement worker. A pool left open
         # (its owner interrupted before its ``with``) is still closed, by us, at exit: the
         # pool's own finalizer would SIGTERM the workers, which ignore it, and wait for ever.
-        with _stop_signals_blocked():
+        with _signals_held():
             self._pool = ctx.Pool(workers, _quiet_worker, (self._closing,))
             atexit.register(self.close)
 
@@ -224,7 +228,7 @@ class PoolExecutor(Executor):
         if pool is None:
             return
         atexit.unregister(self.close)
-        with _stop_signals_blocked():  # a signal now would leave the pool half stopped
+        with _signals_held():  # a signal now would leave the pool half stopped
             self._closing.value = 1  # (1)
             until = time.monotonic() + DRAIN_S
             for result in list(self._unfinished):  # (2)
