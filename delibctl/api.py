@@ -13,10 +13,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl.config import DEFAULT, Config
 from delibctl.registry import PROCESSES, SELECTORS, process_names, selector_names
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 __all__ = [
     "DEFAULT", "Config", "load_config", "open_store", "studies", "runs", "trials", "samples", "profiles",
@@ -31,11 +34,11 @@ def load_config(path: str | Path | None = None) -> Config:
     return cfgmod.DEFAULT if path is None else cfgmod.load(Path(path))
 
 
-def open_store(url: str | Path = "delibctl.db", *, create: bool = False) -> Any:
+def open_store(url: str | Path = "delibctl.db", *, create: bool = False) -> ExperienceStore:
     """The experience store at a SQLite path or any SQLAlchemy URL (``create``: make it if missing)."""
-    from delibctl.store.storage import Store, resolve_url
+    from delibctl.store import open_store as open_url, resolve_url
 
-    return Store.open(resolve_url(str(url)), create=create)
+    return open_url(resolve_url(str(url)), create=create)
 
 
 def _frame(records: list[dict[str, Any]], as_frame: bool, columns: Sequence[str]) -> Any:
@@ -48,7 +51,7 @@ def _frame(records: list[dict[str, Any]], as_frame: bool, columns: Sequence[str]
     return pd.DataFrame.from_records(records, columns=list(columns))
 
 
-def studies(store: Any, *, as_frame: bool = False) -> Any:
+def studies(store: ExperienceStore, *, as_frame: bool = False) -> Any:
     """What `delibctl studies list` shows: studies, groups, train and evaluate batches."""
     from delibctl.experiments.subjects import listing
 
@@ -56,7 +59,7 @@ def studies(store: Any, *, as_frame: bool = False) -> Any:
     return _frame(records, as_frame, ("name", "kind", "order", "created", "status"))
 
 
-def runs(store: Any, batch: str | None = None, *, as_frame: bool = False) -> Any:
+def runs(store: ExperienceStore, batch: str | None = None, *, as_frame: bool = False) -> Any:
     """Every run (of ``batch`` and, for a study, of its batches), oldest first."""
     records = []
     for r in store.list_runs(study=batch, parts=True):
@@ -67,7 +70,7 @@ def runs(store: Any, batch: str | None = None, *, as_frame: bool = False) -> Any
     return _frame(records, as_frame, columns)
 
 
-def _run_ids(store: Any, batch: str) -> dict[int, Any]:
+def _run_ids(store: ExperienceStore, batch: str) -> dict[int, Any]:
     found = {r.id: r for r in store.list_runs(study=batch, parts=True)}
     if not found:
         store.get_study(batch)  # the store's one error for a name it does not have
@@ -78,7 +81,7 @@ TRIAL_COLUMNS = ("run", "selector", "trial_index", "seed", "outcome", "duration_
                  "modelled_ms", "cycles", "touched", "goal_bound", "reachable")
 
 
-def trials(store: Any, batch: str, *, as_frame: bool = False) -> Any:
+def trials(store: ExperienceStore, batch: str, *, as_frame: bool = False) -> Any:
     """One record per trial of a batch (or of every batch of a study)."""
     by_id = _run_ids(store, batch)
     records = []
@@ -92,7 +95,7 @@ def trials(store: Any, batch: str, *, as_frame: bool = False) -> Any:
 SAMPLE_COLUMNS = ("run", "trial_index", "cycle", "problem_class", "process", "budget_ms", "error", "acted")
 
 
-def samples(store: Any, batch: str, *, acted_only: bool = False, as_frame: bool = False) -> Any:
+def samples(store: ExperienceStore, batch: str, *, acted_only: bool = False, as_frame: bool = False) -> Any:
     """Every scored prediction (class, process, budget, error) of a batch's trials; ``acted``
     marks the one the goalie acted on each cycle (training scores every budget)."""
     by_id = _run_ids(store, batch)
@@ -107,7 +110,7 @@ def samples(store: Any, batch: str, *, acted_only: bool = False, as_frame: bool 
 PROFILE_COLUMNS = ("problem_class", "label", "process", "budget_ms", "q", "count")
 
 
-def profiles(store: Any, name: str, *, as_frame: bool = False) -> Any:
+def profiles(store: ExperienceStore, name: str, *, as_frame: bool = False) -> Any:
     """A profile set: Q (expected error, m) and sample count per (class, process, budget)."""
     from delibctl.perception import class_label
 
@@ -148,7 +151,7 @@ def run_trial(seed: int, selector: str = "quantitative", *, config: Config = DEF
                       record_trajectory=record_trajectory)
 
 
-def _run(store: Any, batch: Any, workers: int | None) -> dict[str, Any]:
+def _run(store: ExperienceStore, batch: Any, workers: int | None) -> dict[str, Any]:
     from delibctl.experiments.batch import run_batch
     from delibctl.experiments.executor import make_executor
 
@@ -160,7 +163,7 @@ def _run(store: Any, batch: Any, workers: int | None) -> dict[str, Any]:
     return summary
 
 
-def train(store: Any, process: str, *, trials: int = 180, profiles: str = "default", seed: int = 1,
+def train(store: ExperienceStore, process: str, *, trials: int = 180, profiles: str = "default", seed: int = 1,
           name: str | None = None, config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl train`` for one process (built-in or registered): learn into ``profiles``."""
     from delibctl.experiments.batch import Batch
@@ -175,7 +178,7 @@ def train(store: Any, process: str, *, trials: int = 180, profiles: str = "defau
     return _run(store, Batch(name, "train", cfg, (plan,), profiles, True), workers)
 
 
-def evaluate(store: Any, selector: str, *, runs: int = 20, trials: int = 100, seed: int = 1,
+def evaluate(store: ExperienceStore, selector: str, *, runs: int = 20, trials: int = 100, seed: int = 1,
              profiles: str | None = None, learn: bool = False, name: str | None = None,
              config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl evaluate`` for any selector (built-in or registered); ``report`` reads it."""

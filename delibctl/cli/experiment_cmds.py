@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
@@ -24,6 +24,9 @@ from delibctl.cli.store_access import command_line, open_store
 
 from delibctl.registry import RULE_NAMES as RULES
 from delibctl.registry import PROCESSES, choices_help, process_names, selector_class, selector_names
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 
 def _fixed(selector: str) -> bool:
@@ -59,7 +62,7 @@ def _check_workers(workers: Optional[int]) -> None:
         fail(f"--workers: must be in 1..256, got {workers}")
 
 
-def new_batch_name(store: Any, name: str, command: str) -> str:
+def new_batch_name(store: ExperienceStore, name: str, command: str) -> str:
     """A new batch's name, refused if the store has one of that name (every command handles a
     clash this way): finishing it is --resume, another batch is --name."""
     info = store.find_study(name)
@@ -241,7 +244,7 @@ def evaluate(
         _run(store, batch, workers, as_json, resume is not None)
 
 
-def _interrupted_batch(ctx: typer.Context, store: Any, batch: Any) -> Callable[[], str]:
+def _interrupted_batch(ctx: typer.Context, store: ExperienceStore, batch: Any) -> Callable[[], str]:
     """The line of a ``train`` or ``evaluate`` a signal stopped: what is saved, how to resume."""
 
     def line() -> str:
@@ -274,7 +277,7 @@ def _resumed(ctx: typer.Context, name: str, kind: str) -> tuple[Any, Any]:
     return store, batch
 
 
-def _run(store: Any, batch: Any, workers: Optional[int], as_json: bool, resume: bool) -> None:
+def _run(store: ExperienceStore, batch: Any, workers: Optional[int], as_json: bool, resume: bool) -> None:
     from delibctl.experiments.batch import run_batch
     from delibctl.experiments.executor import make_executor
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
@@ -22,6 +22,9 @@ from delibctl.cli.common import (
 )
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import command_line, open_store
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 
 def reproduce(
@@ -130,7 +133,7 @@ def _same_as_stored(ctx: typer.Context, study: str, stored: Any, asked: Any) -> 
             fail(f"{option}: study {study!r} was started with another config ({difference}; stored vs given)")
 
 
-def _interrupted_study(ctx: typer.Context, store: Any, study: str, cfg: Any, report_dir: Path | None) -> Callable[[], str]:
+def _interrupted_study(ctx: typer.Context, store: ExperienceStore, study: str, cfg: Any, report_dir: Path | None) -> Callable[[], str]:
     """The line of a ``reproduce`` a signal stopped: what is saved, how to resume."""
 
     def line() -> str:
@@ -214,7 +217,7 @@ def report(
         typer.echo(f"report written to {out}/report.md and {out}/report.html")
 
 
-def _write_report(store: Any, chosen: list[Any], out: Path, workers: Optional[int]) -> dict[str, Any]:
+def _write_report(store: ExperienceStore, chosen: list[Any], out: Path, workers: Optional[int]) -> dict[str, Any]:
     from delibctl.experiments import subjects as sj
     from delibctl.report import subjects as rs
     from delibctl.report.build import build_report

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
 from delibctl.cli.common import Progress, fail, print_json, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
 from delibctl.cli.store_access import command_line, open_store
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 
 def robustness(
@@ -48,7 +51,7 @@ def robustness(
                 raise ValueError(f"no study named {study!r} in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
 
-            def interrupted(store: Any = store, study: str = study, cfg: Any = cfg) -> str:
+            def interrupted(store: ExperienceStore = store, study: str = study, cfg: Any = cfg) -> str:
                 counts = [st.trials_saved(store, rb.variant_name(study, v),
                                           st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
                           for v in chosen]

@@ -4,20 +4,23 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import TYPE_CHECKING
 
 import typer
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 STALE_ENV = "DELIBCTL_STALE_S"
 
 
-def open_store(ctx: typer.Context, *, write: bool) -> Any:
+def open_store(ctx: typer.Context, *, write: bool) -> ExperienceStore:
     """The store named by --db / DELIBCTL_DB; reading commands never create a database."""
-    from delibctl.store.storage import Store, resolve_url
+    from delibctl.store import open_store as open_url, resolve_url
 
     db = (ctx.find_root().obj or {}).get("db")
     max_age = stale_after_s()  # a bad $DELIBCTL_STALE_S fails before anything is opened
-    store = Store.open(resolve_url(db), create=write)
+    store = open_url(resolve_url(db), create=write)
     store.stale_after_s = max_age  # how old a heartbeat may be before its run is taken as dead
     return store
 
@@ -46,7 +49,7 @@ def stale_after_s() -> float:
     return value
 
 
-def mark_stale_runs(store: Any) -> list[str]:
+def mark_stale_runs(store: ExperienceStore) -> list[str]:
     """Mark runs whose process died (heartbeat older than the threshold) as interrupted.
 
     Best effort: a store that cannot be written now (read-only, or busy past the timeout) is
@@ -56,7 +59,7 @@ def mark_stale_runs(store: Any) -> list[str]:
 
     max_age = stale_after_s()
     try:
-        names: list[str] = store.mark_stale_runs(max_age)
+        names = store.mark_stale_runs(max_age)
     except StoreError:
         return []
     return names

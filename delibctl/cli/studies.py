@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
@@ -10,10 +10,13 @@ from delibctl.cli.common import fail, print_json, user_errors
 from delibctl.cli.runs import DEFAULT_LIMIT, hidden_note, newest
 from delibctl.cli.store_access import open_store
 
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
+
 app = typer.Typer(help="Studies, groups of replicates and one's own train/evaluate batches.", no_args_is_help=True)
 
 
-def _contents(store: Any, subject: Any) -> str:
+def _contents(store: ExperienceStore, subject: Any) -> str:
     """What a subject holds, in a few words (from its stored plan)."""
     from delibctl.experiments import study as st
     from delibctl.experiments.batch import Batch

@@ -14,7 +14,7 @@ import sys
 import time
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.profiles import ProfileTable
@@ -23,6 +23,9 @@ from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import RunPlan, execute, prefetch
 from delibctl.trial import TrialResult
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 FORMAT = "delibctl-batch/1"
 # Finished trials are committed together at most this often (seconds): a hard kill loses at
@@ -109,7 +112,7 @@ class BatchOutcome:
 
 
 def run_batch(
-    store: Any,
+    store: ExperienceStore,
     batch: Batch,
     executor: Executor,
     *,
@@ -285,7 +288,7 @@ def _hold(committed: int) -> None:
     raise RuntimeError(f"{HOLD_AFTER_ENV}: held {HOLD_SECONDS:g} s and was not killed")
 
 
-def _todo(store: Any, batch: Batch, i: int, plan: RunPlan) -> list[int]:
+def _todo(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan) -> list[int]:
     """The trial indices run ``i`` of the batch still has to run (all of them for a new run)."""
     run = store.find_run(batch.run_name(i))
     if run is None:
@@ -305,12 +308,12 @@ def _best_effort(write: Callable[[], None]) -> None:
         pass
 
 
-def _mark_interrupted(store: Any, batch: Batch) -> None:
+def _mark_interrupted(store: ExperienceStore, batch: Batch) -> None:
     """The batch's runs still 'running' become 'interrupted' (one process runs a batch)."""
     for run in store.list_runs(study=batch.name, status="running"):
         store.set_run_status(run.id, "interrupted")
 
 
-def trials_saved(store: Any, batch: Batch) -> tuple[int, int]:
+def trials_saved(store: ExperienceStore, batch: Batch) -> tuple[int, int]:
     """(trials the store holds, trials planned) of the batch: what an interrupt leaves to ``--resume``."""
     return sum(run.trials_done for run in store.list_runs(study=batch.name)), sum(p.trials for p in batch.plans)

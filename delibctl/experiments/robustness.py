@@ -12,9 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl.config import Config
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 # The selectors the claims compare (the oracle is a reference no claim reads).
 CLAIM_SELECTORS = ("coordinated", "binary", "quantitative", "random", "qualitative", "perfect")
@@ -86,7 +89,7 @@ def _label(label: str, summary: dict[str, Any]) -> str:
     return label if runs is None else f"{label} ({runs} runs)"
 
 
-def table(store: Any, study: str, summarise: Callable[[Any, str], dict[str, Any]], base: dict[str, Any]) -> dict[str, Any] | None:
+def table(store: ExperienceStore, study: str, summarise: Callable[[Any, str], dict[str, Any]], base: dict[str, Any]) -> dict[str, Any] | None:
     """The robustness table of ``study`` from the variants recorded in the store (None: none are)."""
 
     found: dict[str, dict[str, Any]] = {}
@@ -97,7 +100,7 @@ def table(store: Any, study: str, summarise: Callable[[Any, str], dict[str, Any]
     return robustness_table(base, found) if found else None
 
 
-def completed(store: Any, name: str) -> bool:
+def completed(store: ExperienceStore, name: str) -> bool:
     """Whether the study or group ``name`` is recorded and finished (every batch of it)."""
     from delibctl.experiments import study as st
     from delibctl.experiments.batch import Batch

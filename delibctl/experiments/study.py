@@ -20,7 +20,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl import __version__, seeding
 from delibctl.config import Config, from_mapping
@@ -46,6 +46,9 @@ from delibctl.experiments.analysis import (
 from delibctl.experiments.batch import Batch, run_batch
 from delibctl.experiments.batch import trials_saved as batch_trials_saved
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 5}
 # The selectors the paper compares (the oracle and perfect are this project's references).
@@ -119,7 +122,7 @@ class Group:
         return Group(name, from_mapping(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
 
 
-def stored_config(store: Any, study: str) -> Config | None:
+def stored_config(store: ExperienceStore, study: str) -> Config | None:
     """The config the study (or group of replicates) ``study`` was started with; None if none is stored."""
     group = find_group(store, study)
     if group is not None:
@@ -132,7 +135,7 @@ def replicate_name(group: str, k: int) -> str:
     return f"{group}-r{k}"
 
 
-def find_group(store: Any, name: str) -> Group | None:
+def find_group(store: ExperienceStore, name: str) -> Group | None:
     """The group of replicates stored under ``name``, if that is what ``name`` is."""
     info = store.find_study(name)
     if info is None or info.config.get("format") != GROUP_FORMAT:
@@ -140,7 +143,7 @@ def find_group(store: Any, name: str) -> Group | None:
     return Group.from_dict(name, info.config)
 
 
-def latest(store: Any) -> str | None:
+def latest(store: ExperienceStore) -> str | None:
     """The most recently started group, or study that is no group's member; None if neither.
 
     A robustness variant (``<study>~<variant>``, experiments/robustness.py) belongs to its study
@@ -159,7 +162,7 @@ def latest(store: Any) -> str | None:
     return name.removesuffix(":exp1")
 
 
-def _study_rows(store: Any, study: str, replicate: int) -> tuple[Config, list[BlockRMS], dict[str, list[TrialRow]]]:
+def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Config, list[BlockRMS], dict[str, list[TrialRow]]]:
     """One study's config, Figure 10 blocks and experiment-2 rows (tagged with ``replicate``)."""
     info = store.get_study(exp1_name(study))
     cfg = Batch.from_dict(info.name, info.config).cfg
@@ -184,7 +187,7 @@ def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, A
     }
 
 
-def study_summary(store: Any, study: str, robustness: bool = True) -> dict[str, Any]:
+def study_summary(store: ExperienceStore, study: str, robustness: bool = True) -> dict[str, Any]:
     """Everything the report shows, computed from the store: of one study, or of a group.
 
     ``robustness``: also the table of the study's variants recorded in the store
@@ -205,7 +208,7 @@ def study_summary(store: Any, study: str, robustness: bool = True) -> dict[str, 
     return summary
 
 
-def _summary(store: Any, study: str) -> dict[str, Any]:
+def _summary(store: ExperienceStore, study: str) -> dict[str, Any]:
     group = find_group(store, study)
     if group is None:
         cfg, rms, rows = _study_rows(store, study, 0)
@@ -370,7 +373,7 @@ def members(study: str, cfg: Config, group: Group | None = None) -> list[tuple[s
     return [(member, group.member_config(member_seed)) for member, member_seed in group.members]
 
 
-def trials_saved(store: Any, study: str, cfg: Config) -> tuple[int, int]:
+def trials_saved(store: ExperienceStore, study: str, cfg: Config) -> tuple[int, int]:
     """(trials the store holds, trials planned) of the study or of every replicate of its group."""
     counts = [batch_trials_saved(store, b) for member, member_cfg in members(study, cfg, find_group(store, study))
               for b in batches(member, member_cfg)]
@@ -378,7 +381,7 @@ def trials_saved(store: Any, study: str, cfg: Config) -> tuple[int, int]:
 
 
 def run_study(
-    store: Any,
+    store: ExperienceStore,
     study: str,
     cfg: Config,
     executor: Any,

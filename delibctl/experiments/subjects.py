@@ -13,7 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import combinations
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from delibctl.experiments.analysis import (
 from delibctl.experiments.batch import FORMAT as BATCH_FORMAT
 from delibctl.experiments.batch import Batch
 
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
+
 # What a subject can be; a batch of a study (``STUDY:exp1``...) is reported with its study.
 KINDS = ("study", "group", "train", "evaluate")
 
@@ -44,7 +47,7 @@ class Subject:
     status: str = ""
 
 
-def _part_of_study(store: Any, name: str) -> str | None:
+def _part_of_study(store: ExperienceStore, name: str) -> str | None:
     """The study a batch ``STUDY:...`` belongs to, if it does."""
     head = name.split(":")[0]
     if head != name and (store.find_study(st.exp1_name(head)) is not None or st.find_group(store, head) is not None):
@@ -52,7 +55,7 @@ def _part_of_study(store: Any, name: str) -> str | None:
     return None
 
 
-def listing(store: Any) -> list[Subject]:
+def listing(store: ExperienceStore) -> list[Subject]:
     """Every subject in the store, oldest first: groups, studies that are no group's member,
     and train/evaluate batches of one's own."""
     infos = store.list_studies()
@@ -75,7 +78,7 @@ def listing(store: Any) -> list[Subject]:
     return out
 
 
-def resolve(store: Any, name: str) -> Subject:
+def resolve(store: ExperienceStore, name: str) -> Subject:
     """The subject called ``name``; a clear error when there is none (or it is a study's part)."""
     for subject in listing(store):
         if subject.name == name:
@@ -88,7 +91,7 @@ def resolve(store: Any, name: str) -> Subject:
     raise ValueError(f"nothing named {name!r} to report in this store{hint}")
 
 
-def latest(store: Any) -> Subject | None:
+def latest(store: ExperienceStore) -> Subject | None:
     """The subject made most recently (a robustness variant counts as its study's, not its own)."""
     from delibctl.experiments.robustness import is_variant
 
@@ -98,16 +101,16 @@ def latest(store: Any) -> Subject | None:
 
 # --------------------------------------------------------------------------- one subject
 
-def _batch(store: Any, name: str) -> Batch:
+def _batch(store: ExperienceStore, name: str) -> Batch:
     info = store.get_study(name)
     return Batch.from_dict(info.name, info.config)
 
 
-def _rows(store: Any, name: str, replicate: int = 0) -> list[TrialRow]:
+def _rows(store: ExperienceStore, name: str, replicate: int = 0) -> list[TrialRow]:
     return [TrialRow(*r, replicate=replicate) for r in store.trial_rows(name)]
 
 
-def selector_rows(store: Any, subject: Subject) -> dict[str, list[TrialRow]]:
+def selector_rows(store: ExperienceStore, subject: Subject) -> dict[str, list[TrialRow]]:
     """The experiment-2 trial rows of a study or group (every selector), or of an evaluate batch."""
     if subject.kind == "evaluate":
         return {_batch(store, subject.name).plans[0].selector: _rows(store, subject.name)}
@@ -126,7 +129,7 @@ def selector_rows(store: Any, subject: Subject) -> dict[str, list[TrialRow]]:
     return out
 
 
-def evaluate_summary(store: Any, name: str) -> dict[str, Any]:
+def evaluate_summary(store: ExperienceStore, name: str) -> dict[str, Any]:
     """An evaluate batch: its selector's measures over its runs, the ceiling, the runs."""
     batch = _batch(store, name)
     plan = batch.plans[0]
@@ -176,7 +179,7 @@ def learning_curve(samples: Sequence[tuple[int, int, str, float, float]], blocks
     return out
 
 
-def train_summary(store: Any, name: str) -> dict[str, Any]:
+def train_summary(store: ExperienceStore, name: str) -> dict[str, Any]:
     """A train batch: per process its trials, interceptions (exact interval over trials) and
     reasoning time, and the learning curve of every arm."""
     batch = _batch(store, name)
@@ -192,7 +195,7 @@ def train_summary(store: Any, name: str) -> dict[str, Any]:
             "learning_curve": learning_curve(store.train_samples(name))}
 
 
-def summary(store: Any, subject: Subject) -> dict[str, Any]:
+def summary(store: ExperienceStore, subject: Subject) -> dict[str, Any]:
     if subject.kind == "evaluate":
         return evaluate_summary(store, subject.name)
     if subject.kind == "train":
@@ -245,7 +248,7 @@ def compare_rows(a: Sequence[TrialRow], b: Sequence[TrialRow]) -> dict[str, Any]
     return out
 
 
-def compare(store: Any, subjects: Sequence[Subject]) -> dict[str, Any]:
+def compare(store: ExperienceStore, subjects: Sequence[Subject]) -> dict[str, Any]:
     """Several subjects side by side: their rows, the tests between them, their training curves.
 
     Between two subjects, each selector both ran is compared with itself; two evaluate batches

@@ -13,6 +13,7 @@ from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
     from delibctl.config import WorldConfig
     from delibctl.trial import TrialResult
 
@@ -24,7 +25,7 @@ __all__ = ["DPI", "FIGSIZE", "FIGURES", "FIGURE_MODULES", "build_report", "claim
            "experiment2_rows"]
 
 
-def build_report(store: Any, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
+def build_report(store: ExperienceStore, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
     """Write the report folder of a study or a group of replicates; ``workers`` processes draw
     the figures (default: the cores). A group's figures show its replicates pooled."""
     from delibctl.experiments.executor import default_workers, make_executor
@@ -57,7 +58,7 @@ def build_report(store: Any, study: str, out: Path, workers: int | None = None) 
     return summary
 
 
-def _pooled_choices(store: Any, batches: list[str]) -> list[tuple[int, str, float, int]]:
+def _pooled_choices(store: ExperienceStore, batches: list[str]) -> list[tuple[int, str, float, int]]:
     """How often each (class, process, budget) acted, summed over the batches that exist."""
     total: dict[tuple[int, str, float], int] = {}
     for name in batches:
@@ -67,7 +68,7 @@ def _pooled_choices(store: Any, batches: list[str]) -> list[tuple[int, str, floa
     return [(c, d, t, k) for (c, d, t), k in sorted(total.items())]
 
 
-def _example_trial(store: Any, study: str) -> tuple[WorldConfig, TrialResult, str]:
+def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, TrialResult, str]:
     """Replay the first stored coordinated trial from its seed and the stored profiles; the
     title names it as the store does (its run, as `delibctl runs show` takes it, and index)."""
     from delibctl.deliberation import build_processes

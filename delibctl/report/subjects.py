@@ -10,11 +10,14 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl.report.build import EXPERIMENT2_COLUMNS, _md_table, experiment2_rows
 from delibctl.report.figures import DPI, FIGSIZE, draw_figure, say_empty
 from delibctl.report.page import markdown_html
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
 
 # Room for a legend right of the axes: legends never sit on data.
 LEGEND_RIGHT = (0.1, 0.13, 0.97, 0.9)
@@ -237,7 +240,7 @@ def _config_md(config: dict[str, Any]) -> list[str]:
     return ["## Config", "", "```json", json.dumps(config, indent=2, sort_keys=True), "```", ""]
 
 
-def build_evaluate_report(store: Any, summary: dict[str, Any], out: Path) -> None:
+def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: Path) -> None:
     from delibctl.report.build import _pooled_choices
 
     figures = {"runs.png": f"interceptions per run of {summary['selector']}"}

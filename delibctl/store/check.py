@@ -2,7 +2,7 @@
 
 What is checked, in order (a failing step stops the ones that need it):
 
-1. **The file.** It is an SQLite file of whole pages (:func:`storage._check_sqlite_file`),
+1. **The file.** It is an SQLite file of whole pages (:func:`engine._check_sqlite_file`),
    ``PRAGMA integrity_check`` says ``ok`` and ``PRAGMA foreign_key_check`` finds no orphan row.
 2. **The schema** is this delibctl's head revision (an older one needs ``db upgrade`` first).
 3. **Numbers.** No NaN (stored as NULL) or infinity in any float column of trials, samples,
@@ -82,7 +82,9 @@ class CheckReport:
 
 def check_database(url: str) -> CheckReport:
     """Check the database at ``url``; a missing file or a directory is a StoreError (nothing to check)."""
-    from delibctl.store.storage import Store, StoreError, _check_sqlite_file, sqlite_path
+    from delibctl.store.engine import _check_sqlite_file, sqlite_path
+    from delibctl.store.errors import StoreError
+    from delibctl.store.sqlstore import Store
 
     path = sqlite_path(url)
     report = CheckReport(str(path) if path is not None else url)

@@ -1,35 +1,20 @@
 """Studies (named batches of runs) and the aggregate queries reports need.
 
 Kept apart from the core storage so the schema's basic operations stay small; mixed into
-:class:`delibctl.store.storage.Store`, whose sessions it uses. Aggregation happens in SQL.
+:class:`delibctl.store.sqlstore.Store`, whose sessions it uses. Aggregation happens in SQL.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
-from datetime import datetime
 from typing import Any
 
 from sqlalchemy import case, func, select, text, update
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.store.errors import StoreError
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
-
-
-@dataclass(frozen=True, slots=True)
-class StudyInfo:
-    id: int
-    name: str
-    config_json: str
-    seed: int
-    status: str
-    created_at: datetime
-
-    @property
-    def config(self) -> dict[str, Any]:
-        value: dict[str, Any] = json.loads(self.config_json)
-        return value
+from delibctl.store.records import RunInfo, StudyInfo
 
 
 class StudyQueries:
@@ -44,8 +29,6 @@ class StudyQueries:
             return None if row is None else StudyInfo(row.id, row.name, row.config_json, row.seed, row.status, row.created_at)
 
     def get_study(self, name: str) -> StudyInfo:
-        from delibctl.store.storage import StoreError
-
         info = self.find_study(name)
         if info is None:
             raise StoreError(f"no batch or study named {name!r} in this store")
@@ -79,7 +62,7 @@ class StudyQueries:
         # The text search only narrows; the parsed format decides.
         return [i for i in infos if i.config.get("format") == fmt]
 
-    def find_run(self, name: str) -> Any:
+    def find_run(self, name: str) -> RunInfo | None:
         with self._read() as s:
             run_id = s.scalar(select(Run.id).where(Run.name == name))
         return None if run_id is None else self.get_run(run_id)  # type: ignore[attr-defined]

@@ -1,0 +1,132 @@
+"""URLs, file checks and engines: which database a URL names, and a connection set up for it.
+
+On SQLite every connection runs in WAL mode (readers never wait for the writer), waits up to a
+busy timeout for the lock, enforces foreign keys, and writes in ``BEGIN IMMEDIATE``
+transactions: the write lock is taken up front, so two delibctl processes writing at once queue
+instead of one failing half-way through with a lock upgrade error.
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Connection, Engine, create_engine, event
+from sqlalchemy import exc as sa_exc
+from sqlalchemy.engine import make_url
+
+from delibctl.store.errors import StoreError
+
+ENV_VAR = "DELIBCTL_DB"
+DEFAULT_URL = "sqlite:///./delibctl.db"
+VERSION_TABLE = "delibctl_schema_version"
+BUSY_TIMEOUT_MS = 10_000
+WRITE = "delibctl_write"  # connection execution option: begin with BEGIN IMMEDIATE
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def resolve_url(db: str | None) -> str:
+    """``db`` if given, else ``$DELIBCTL_DB``, else ``./delibctl.db``; a plain path is a SQLite file."""
+    value = db if db else os.environ.get(ENV_VAR) or DEFAULT_URL
+    if "://" in value:
+        return value
+    return "sqlite:///" + str(Path(value).expanduser())
+
+
+def sqlite_path(url: str) -> Path | None:
+    """The file of a SQLite URL (``file:`` URIs included); None for memory or another database."""
+    try:
+        u = make_url(url)
+    except sa_exc.ArgumentError:
+        raise StoreError(f"not a database URL or file path: {url!r}") from None
+    if u.get_backend_name() != "sqlite":
+        return None
+    database = u.database or ""
+    if u.query.get("uri") in ("true", "1") and database.startswith("file:"):
+        # file://host/path: only the local form is meaningful
+        database = database.removeprefix("file:").removeprefix("//")
+    if database in ("", ":memory:") or "mode=memory" in url:
+        return None
+    return Path(database)
+
+
+def _check_sqlite_file(path: Path) -> None:
+    """Refuse what SQLite would only notice later (or never): not SQLite at all, or cut short."""
+    where = str(path)
+    try:
+        size = path.stat().st_size
+        if size == 0:
+            return  # an empty file is an empty SQLite database
+        with path.open("rb") as f:
+            header = f.read(100)
+    except OSError as exc:
+        raise StoreError(f"cannot read {where} ({exc.strerror or exc.__class__.__name__})") from None
+    if len(header) < 100 or not header.startswith(_SQLITE_MAGIC):
+        raise StoreError(f"{where} is not a delibctl database (not an SQLite file)")
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    counter_valid = header[24:28] == header[92:96]
+    wal = Path(f"{path}-wal")
+    wal_busy = wal.exists() and wal.stat().st_size > 0
+    # With a live WAL the main file may legitimately lag; otherwise it holds every page whole.
+    if not wal_busy and page_size and (size % page_size or (counter_valid and size < pages * page_size)):
+        raise StoreError(f"{where} is not a delibctl database (truncated: {size} bytes)")
+
+
+
+def _create_engine(u: Any) -> Engine:
+    """create_engine, with a missing driver or an unknown URL scheme said in one line."""
+    try:
+        return create_engine(u)
+    except sa_exc.NoSuchModuleError:
+        raise StoreError(f"unknown kind of database {u.drivername!r} in {u.render_as_string(hide_password=True)}") from None
+    except ImportError as exc:
+        raise StoreError(
+            f"cannot use the {u.get_backend_name()} database {u.render_as_string(hide_password=True)}: "
+            f"its driver is not installed ({exc})"
+        ) from None
+
+
+def _ours_or_empty(cur: Any) -> bool:
+    names = {r[0] for r in cur.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    return not names or VERSION_TABLE in names
+
+
+def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
+    memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
+    u = make_url(url)
+    if u.get_backend_name() != "sqlite":
+        return _create_engine(u)
+    engine = _create_engine(u)
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn: Any, _record: Any) -> None:
+        # SQLAlchemy's documented recipe: stop sqlite3 emitting BEGIN itself, emit our own.
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        try:
+            cur.execute(f"PRAGMA busy_timeout = {int(busy_timeout_ms)}")  # first: the rest may wait
+            cur.execute("PRAGMA foreign_keys = ON")
+            if (not memory and str(cur.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal"
+                    and _ours_or_empty(cur)):
+                # (Another program's SQLite file is left as it is: opening it only to refuse it
+                # must not rewrite its header.)
+                try:
+                    cur.execute("PRAGMA journal_mode = WAL")
+                except sqlite3.OperationalError as exc:
+                    # A read-only file stays readable in its own journal mode; writes will say so.
+                    if not getattr(exc, "sqlite_errorname", "").startswith("SQLITE_READONLY"):
+                        raise
+            cur.execute("PRAGMA synchronous = NORMAL")
+        finally:
+            cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Connection) -> None:
+        immediate = conn.get_execution_options().get(WRITE, False)
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+
+    return engine

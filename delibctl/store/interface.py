@@ -1,0 +1,215 @@
+"""What an experience store promises its callers (after Optuna's ``BaseStorage`` and MLflow's
+``AbstractStore``): the methods experiments, reports, the CLI and the Python API use.
+
+A store is opened from a URL by :func:`delibctl.store.open_store`, which picks the
+implementation by the URL's scheme; today :class:`delibctl.store.sqlstore.Store` (SQLAlchemy)
+serves both ``sqlite`` and ``postgresql+psycopg``. Every method is one transaction: it either
+happens whole or not at all. Every database problem (busy, read-only, full, corrupt, a
+constraint refused) is raised as a one-line :class:`~delibctl.store.errors.StoreError`; so is
+every named thing that is not there, unless the method says it returns None.
+
+The one-learner rule: a profile set has at most one *live* learning run (status 'running',
+heartbeat younger than :attr:`ExperienceStore.stale_after_s`); a second learner, a reset and
+an import are refused while one learns into the set, and the check and the write that follows
+it are one atomic step (see docs/store.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, Self
+
+from delibctl.store.records import RunInfo, StudyInfo, TrialRow
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from delibctl.coordination.profiles import ProfileTable
+    from delibctl.deliberation.knowledge import Knowledge
+    from delibctl.trial import TrialResult
+
+__all__ = ["ExperienceStore", "RunInfo", "StudyInfo", "TrialRow"]
+
+
+class ExperienceStore(Protocol):
+    """The experience store: studies, runs, trials and samples, profile sets, knowledge."""
+
+    url: str
+    path: Path | None  # the SQLite file, or None (memory, or a server database)
+    stale_after_s: float  # seconds without a heartbeat after which a running run is dead
+
+    # ----------------------------------------------------------------- lifecycle
+
+    def close(self) -> None:
+        """Give back every connection; the store is not used after."""
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(self, *_exc: object) -> None: ...
+
+    @property
+    def revision(self) -> str | None:
+        """The schema revision the database records."""
+
+    def sqlite_settings(self) -> dict[str, object]:
+        """SQLite's connection settings (journal mode, busy timeout, ...); {} on other databases."""
+
+    # ----------------------------------------------------------------- studies
+
+    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int) -> int:
+        """A new study (a named group of runs); returns its id. StoreError: the name is taken,
+        the config is not JSON, or the seed does not fit in 64 bits."""
+
+    def find_study(self, name: str) -> StudyInfo | None:
+        """The study of that name, or None."""
+
+    def get_study(self, name: str) -> StudyInfo:
+        """The study of that name; StoreError if there is none."""
+
+    def set_study_status(self, name: str, status: str) -> None:
+        """Set the study's status (no study of that name: nothing happens)."""
+
+    def list_studies(self) -> list[StudyInfo]:
+        """Every study, oldest first."""
+
+    def studies_with_suffix(self, suffix: str) -> list[tuple[int, str]]:
+        """(id, name) of every study whose name ends in ``suffix``, oldest first."""
+
+    def studies_of_format(self, fmt: str) -> list[StudyInfo]:
+        """Every study whose config says ``"format": fmt``, oldest first."""
+
+    # ----------------------------------------------------------------- runs
+
+    def create_run(
+        self,
+        *,
+        name: str,
+        kind: str,
+        selector: str,
+        process: str | None,
+        profile_set: str | None,
+        learn: bool,
+        config: Mapping[str, Any],
+        seed: int,
+        run_index: int,
+        trials_planned: int,
+        study: str | None = None,
+    ) -> int:
+        """A new run, status 'running', heartbeat now; returns its id. StoreError: an empty or
+        taken name, an unknown ``study``, or (``learn``) a live run already learning into
+        ``profile_set`` (checked atomically with the insert)."""
+
+    def get_run(self, name_or_id: str | int) -> RunInfo:
+        """The run of that name, else (a number) of that id; StoreError if there is none."""
+
+    def find_run(self, name: str) -> RunInfo | None:
+        """The run of that name, or None."""
+
+    def list_runs(
+        self, *, kind: str | None = None, study: str | None = None, status: str | None = None, parts: bool = False
+    ) -> list[RunInfo]:
+        """Every run, oldest first, optionally of one kind, status or batch (``parts``: and the
+        batches ``<study>:...`` of a study)."""
+
+    def set_run_status(self, run_id: int, status: str) -> None:
+        """Set the run's status (ValueError: not one of RUN_STATUSES). StoreError: no such run,
+        or (back to 'running') a learning run whose set another live run has taken."""
+
+    def heartbeat(self, run_id: int) -> None:
+        """Say the run is alive; StoreError if there is no such run."""
+
+    def mark_stale_runs(self, max_age_s: float) -> list[str]:
+        """Running runs not heard from for ``max_age_s`` become 'interrupted'; returns their names."""
+
+    def done_trial_indices(self, run_id: int) -> set[int]:
+        """The trial indices the run has stored."""
+
+    def has_snapshot(self, run_id: int, trials_done: int) -> bool:
+        """Whether the run stored a profile snapshot after ``trials_done`` trials."""
+
+    # ----------------------------------------------------------------- the one-learner rule
+
+    def check_no_other_learner(self, profile_set: str, batch: str) -> None:
+        """StoreError while a live run of another batch than ``batch`` learns into the set."""
+
+    def check_not_learnt_into(self, profile_set: str, action: str) -> None:
+        """StoreError ("cannot <action> ...") while a live run learns into the set."""
+
+    # ----------------------------------------------------------------- trials and samples
+
+    def save_trials(
+        self,
+        run_id: int,
+        batch: Sequence[tuple[int, TrialResult]],
+        profile_set: str | None,
+        profiles: ProfileTable | None,
+        alpha: float | None,
+    ) -> None:
+        """Store the trials with their samples and (if given) the set's learnt profiles, all or
+        nothing. StoreError: no such run, a trial index stored already or given twice, a NaN or
+        infinite number. ValueError: ``profiles`` without ``profile_set``."""
+
+    def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
+        """The runs' trials in (run, trial index) order."""
+
+    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
+        """The runs' samples as a numpy structured array in (run, trial, cycle) order: run_id,
+        trial_index, cycle, problem_class, process, budget_ms, error, acted."""
+
+    def batch_summary(self, study: str) -> dict[str, Any]:
+        """Per run of the batch: trials, interceptions, goals and modelled time."""
+
+    def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float, bool | None, bool | None, bool | None]]:
+        """(run index, trial index, seed, outcome, modelled ms, touched, goal bound, reachable)
+        of every trial of a batch; the last three None for trials stored before revision 0004."""
+
+    def train_samples(self, study: str) -> list[tuple[int, int, str, float, float]]:
+        """(trial index, class, process, budget, error) of a training batch, in learning order."""
+
+    def choice_counts(self, study: str) -> list[tuple[int, str, float, int]]:
+        """How often each (class, process, budget) acted in a batch's runs."""
+
+    def stored_results(self) -> dict[str, list[tuple[Any, ...]]]:
+        """Every result row by table, as :mod:`delibctl.store.fingerprint` defines them."""
+
+    # ----------------------------------------------------------------- profile sets
+
+    def ensure_profile_set(self, name: str, alpha: float | None) -> int:
+        """The set's id, creating it (with ``alpha``) if missing; never two sets of one name."""
+
+    def require_profile_set(self, name: str) -> None:
+        """StoreError (naming the sets there are) if the store has no set of that name."""
+
+    def profile_set_names(self) -> list[tuple[str, int, int]]:
+        """(name, entries, samples learnt) of every profile set, by name."""
+
+    def load_profiles(self, name: str) -> ProfileTable:
+        """The set's profiles; StoreError if there is no such set."""
+
+    def reset_profiles(self, name: str) -> None:
+        """Forget what the set learnt (runs and samples stay). StoreError: no such set, or a
+        live run learns into it."""
+
+    def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
+        """Make the set's entries exactly ``profiles`` (an import; the set is created if
+        missing). StoreError: a live run learns into it, or a profile is NaN or negative."""
+
+    def snapshot_profiles(
+        self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable
+    ) -> int:
+        """Keep a copy of the set after ``trials_done`` trials; returns its id. StoreError: no such set."""
+
+    def load_snapshots(self, name: str) -> list[tuple[str, int, ProfileTable]]:
+        """(label, trials done, profiles) of every snapshot of the set, in the order taken."""
+
+    def snapshot_map(self, profile_set: str) -> dict[tuple[str, int], ProfileTable]:
+        """(training run's process, trials done) -> the set's profiles at that checkpoint."""
+
+    # ----------------------------------------------------------------- knowledge
+
+    def save_knowledge(self, knowledge: Knowledge) -> str:
+        """Store a knowledge base once (by the sha256 of its JSON); returns that digest."""
+
+    def load_knowledge(self, seed: int, *, digest: str | None = None) -> Knowledge | None:
+        """The newest knowledge of that seed (or of that digest), or None. StoreError: unreadable."""

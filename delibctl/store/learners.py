@@ -1,0 +1,86 @@
+"""The one-learner rule: a profile set has at most one live learning run.
+
+Two learners of one set would each update the profiles they loaded and the last commit would
+win, silently dropping the other's updates; a reset or an import of a set a live run learns
+into would be undone, just as silently, by that run's next commit (it writes the whole set as
+it has learnt it). So each is refused while a live run (status 'running', heard from within
+``stale_after_s``) learns into the set.
+
+The check and the write it guards must be one atomic step on any SQL database, so every write
+transaction that checks first locks the set's row with :func:`lock_set`, then checks, then
+writes. On PostgreSQL that is ``SELECT ... FOR UPDATE``: a second transaction checking the same
+set waits at the lock until the first has committed, and then sees its run. On SQLite
+SQLAlchemy emits no ``FOR UPDATE`` (SQLite has no row locks); there the write transaction's
+``BEGIN IMMEDIATE`` already serialises every writer, which is the same guarantee.
+"""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from delibctl.store.errors import StoreError
+from delibctl.store.models import ProfileSet, Run, Study
+from delibctl.store.rows import LAST_HEARD, _ensure_set, _now, _stale_cutoff
+
+
+def lock_set(s: Session, name: str, *, create: bool) -> int | None:
+    """Lock the set's row until the transaction ends; its id, or None if there is no such set.
+
+    A set that does not exist yet has no row to lock. Where writers are not serialised already
+    (not SQLite), ``create`` makes the row first (alpha unknown: the first save of learnt
+    profiles records it), so that two learners of a new set still meet at one lock; on SQLite
+    nothing is created early, so what a store holds does not change.
+    """
+    locked = select(ProfileSet.id).where(ProfileSet.name == name).with_for_update()
+    set_id = s.scalar(locked)
+    if set_id is None and create and s.get_bind().dialect.name != "sqlite":
+        _ensure_set(s, name, None)
+        set_id = s.scalar(locked)
+    return set_id
+
+
+def live_learner(
+    s: Session, profile_set: str, stale_after_s: float, run_id: int | None = None, batch: str | None = None
+) -> tuple[str, float] | None:
+    """(name, seconds since last heard from) of a live run learning into the set, if any,
+    leaving out run ``run_id`` and the runs of ``batch``."""
+    # Live: running, and heard from since the cutoff (the same test that marks runs stale).
+    q = select(Run.name, LAST_HEARD).where(Run.profile_set == profile_set, Run.learn.is_(True),
+                                           Run.status == "running", LAST_HEARD >= _stale_cutoff(stale_after_s))
+    if run_id is not None:
+        q = q.where(Run.id != run_id)
+    if batch is not None:
+        ours = select(Study.id).where(Study.name == batch).scalar_subquery()
+        q = q.where(func.coalesce(Run.study_id, -1) != func.coalesce(ours, -2))
+    live = s.execute(q.order_by(Run.id).limit(1)).first()
+    if live is None:
+        return None
+    return live[0], max((_now() - live[1]).total_seconds(), 0.0)
+
+
+def refuse_second_learner(
+    s: Session, profile_set: str, stale_after_s: float, *, run_id: int | None = None, batch: str | None = None
+) -> None:
+    """StoreError if a live run (other than ``run_id``, not of ``batch``) learns into the set."""
+    live = live_learner(s, profile_set, stale_after_s, run_id, batch)
+    if live is not None:
+        raise StoreError(
+            f"profile set {profile_set!r} is being learnt into by run {live[0]!r} (last heard from "
+            f"{live[1]:.0f} s ago): wait for it, or learn into another set"
+        )
+
+
+def refuse_while_learnt(s: Session, profile_set: str, stale_after_s: float, action: str) -> None:
+    """StoreError ("cannot <action> ...") if a live run learns into the set."""
+    live = live_learner(s, profile_set, stale_after_s)
+    if live is None:
+        return
+    run, age = live
+    left = max(stale_after_s - age, 0.0)
+    raise StoreError(
+        f"cannot {action} profile set {profile_set!r}: run {run!r} is learning into it (last heard from "
+        f"{age:.0f} s ago) and its next commit would undo the {action.split()[0]}; wait for it to finish, "
+        f"or if its process died, retry in {left:.0f} s, when it counts as stale "
+        f"(no heartbeat for {stale_after_s:g} s, $DELIBCTL_STALE_S)"
+    )

@@ -1,0 +1,662 @@
+"""The SQL store: the one place delibctl reads and writes its database (after Optuna's RDBStorage).
+
+A :class:`Store` owns an engine and hands out short sessions, one transaction per public call;
+it implements :class:`delibctl.store.interface.ExperienceStore` on any database SQLAlchemy
+speaks (SQLite and PostgreSQL today). Every database problem leaves here as a one-line
+:class:`StoreError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Self
+
+import numpy as np
+from sqlalchemy import Engine, case, delete, func, insert, select, update
+from sqlalchemy import exc as sa_exc
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session, sessionmaker
+
+from delibctl import __version__
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.deliberation.knowledge import Knowledge
+from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
+from delibctl.store.errors import StoreError, _translate
+from delibctl.store.models import (
+    RUN_STATUSES,
+    KnowledgeRow,
+    Profile,
+    ProfileSet,
+    ProfileSnapshot,
+    Run,
+    Sample,
+    SnapshotEntry,
+    Study,
+    Trial,
+)
+from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
+from delibctl.store.queries import StudyQueries
+from delibctl.store.records import RunInfo, TrialRow
+from delibctl.store.rows import (
+    INT64,
+    LAST_HEARD,
+    _check_finite,
+    _config_json,
+    _ensure_set,
+    _int64,
+    _mark_start,
+    _now,
+    _profile_rows,
+    _replace_entries,
+    _run_info,
+    _set_id,
+    _stale_cutoff,
+    _trial_row,
+)
+from delibctl.store.versions import _current_revision, _migrate, _schema_problem, _table_names, head_revision
+from delibctl.trial import TrialResult
+
+# A 'running' run whose heartbeat is older than this is taken as dead (its process was
+# killed): shown as interrupted, and no longer holding its profile set ($DELIBCTL_STALE_S).
+STALE_AFTER_S = 120.0
+
+
+class Store(StudyQueries):
+    """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
+
+    Study and report queries (``find_study``, ``batch_summary``, ...) come from
+    :class:`delibctl.store.queries.StudyQueries`, which runs on this class's sessions.
+
+    One Store per process (and per thread): open a new one in each worker rather than sharing
+    one across ``fork``.
+    """
+
+    def __init__(self, engine: Engine, url: str, path: Path | None) -> None:
+        self._engine = engine
+        self._sessions = sessionmaker(engine, expire_on_commit=False)
+        self.url = url
+        self.path = path
+        self._where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+        self.stale_after_s = STALE_AFTER_S
+
+    # ----------------------------------------------------------------- lifecycle
+
+    @classmethod
+    def open(cls, url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> Store:
+        """Open the database at ``url``, which must be at this delibctl's schema head.
+
+        ``create``: the caller writes, so a missing SQLite file is created at head. Without it a
+        missing file is an error and nothing is created on disk.
+        """
+        path = sqlite_path(url)
+        if path is not None:
+            if path.is_dir():
+                raise StoreError(f"{path} is a directory, not a delibctl database")
+            if not path.exists():
+                if not create:
+                    raise StoreError(
+                        f"no database at {path} (run a command that writes, e.g. `delibctl train`, first)"
+                    )
+                if not path.parent.is_dir():
+                    raise StoreError(
+                        f"cannot create a database at {path}: folder {path.parent} does not exist"
+                    )
+            else:
+                _check_sqlite_file(path)
+        store = cls(_make_engine(url, busy_timeout_ms), url, path)
+        try:
+            store._check_schema(create)
+        except BaseException:
+            store.close()
+            raise
+        return store
+
+    def close(self) -> None:
+        """Return every connection (SQLite then checkpoints and removes its WAL file)."""
+        self._engine.dispose()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def _check_schema(self, create: bool) -> None:
+        head = head_revision()
+        with self._errors(), self._engine.connect() as conn:
+            with conn.begin():
+                tables = _table_names(conn)
+                current = _current_revision(conn) if VERSION_TABLE in tables else None
+            if current == head:
+                return
+            if VERSION_TABLE in tables or tables or not create:
+                raise _schema_problem(self._where, tables, current, head)
+            # Fresh: build it by running every migration, so there is one way to make a schema.
+            conn.execution_options(**{WRITE: True})
+            with conn.begin():
+                if VERSION_TABLE not in _table_names(conn):  # nobody built it while we waited
+                    _migrate(conn, "head")
+
+    @contextmanager
+    def _errors(self) -> Iterator[None]:
+        try:
+            yield
+        except sa_exc.DBAPIError as exc:
+            raise _translate(exc, self._where) from None
+
+    @contextmanager
+    def _write(self) -> Iterator[Session]:
+        """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back."""
+        with self._errors(), self._sessions.begin() as session:
+            session.connection(execution_options={WRITE: True})
+            yield session
+
+    @contextmanager
+    def _read(self) -> Iterator[Session]:
+        with self._errors(), self._sessions.begin() as session:
+            yield session
+
+    @property
+    def revision(self) -> str | None:
+        with self._errors(), self._engine.connect() as conn:
+            return _current_revision(conn)
+
+    def sqlite_settings(self) -> dict[str, object]:
+        """The connection settings SQLite reports (journal mode, busy timeout, ...), for `db info`."""
+        with self._errors(), self._engine.connect() as conn:
+            if conn.dialect.name != "sqlite":
+                return {}
+            return {
+                name: conn.exec_driver_sql(f"PRAGMA {name}").scalar()
+                for name in ("journal_mode", "busy_timeout", "foreign_keys", "synchronous")
+            }
+
+    # ----------------------------------------------------------------- studies and runs
+
+    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int) -> int:
+        """A named group of runs (issue 4); duplicate names are refused."""
+        config_json = _config_json(config)
+        with self._write() as s:
+            if s.scalar(select(Study.id).where(Study.name == name)) is not None:
+                raise StoreError(f"a study named {name!r} already exists")
+            t = _now()
+            study = Study(
+                name=name,
+                config_json=config_json,
+                seed=_int64(seed, "seed"),
+                status="running",
+                created_at=t,
+                updated_at=t,
+            )
+            s.add(study)
+            s.flush()
+            return study.id
+
+    def create_run(
+        self,
+        *,
+        name: str,
+        kind: str,
+        selector: str,
+        process: str | None,
+        profile_set: str | None,
+        learn: bool,
+        config: Mapping[str, Any],
+        seed: int,
+        run_index: int,
+        trials_planned: int,
+        study: str | None = None,
+    ) -> int:
+        """Record a new run (status 'running', heartbeat now) and return its id."""
+        if not name:
+            raise StoreError("a run needs a name")
+        config_json = _config_json(config)
+        with self._write() as s:
+            if s.scalar(select(Run.id).where(Run.name == name)) is not None:
+                raise StoreError(f"a run named {name!r} already exists (choose another name)")
+            study_id = None
+            if study is not None:
+                study_id = s.scalar(select(Study.id).where(Study.name == study))
+                if study_id is None:
+                    raise StoreError(f"no study named {study!r}")
+            if learn and profile_set is not None:
+                lock_set(s, profile_set, create=True)  # first: see learners.py
+                refuse_second_learner(s, profile_set, self.stale_after_s)
+            t = _now()
+            run = Run(
+                name=name,
+                study_id=study_id,
+                kind=kind,
+                selector=selector,
+                process=process,
+                profile_set=profile_set,
+                learn=learn,
+                config_json=config_json,
+                seed=_int64(seed, "seed"),
+                run_index=run_index,
+                trials_planned=trials_planned,
+                package_version=__version__,
+                status="running",
+                created_at=t,
+                updated_at=t,
+                heartbeat_at=t,
+            )
+            s.add(run)
+            s.flush()
+            return run.id
+
+    def _run_query(self) -> Any:
+        trials = (
+            select(
+                Trial.run_id.label("run_id"),
+                func.count(Trial.id).label("done"),
+                func.coalesce(func.sum(case((Trial.outcome == "intercepted", 1), else_=0)), 0).label("hits"),
+            )
+            .group_by(Trial.run_id)
+            .subquery()
+        )
+        return (
+            select(Run, Study.name, func.coalesce(trials.c.done, 0), func.coalesce(trials.c.hits, 0))
+            .outerjoin(Study, Study.id == Run.study_id)
+            .outerjoin(trials, trials.c.run_id == Run.id)
+            .order_by(Run.id)
+        )
+
+    def get_run(self, name_or_id: str | int) -> RunInfo:
+        """The run of that name, or else (for a number) of that id."""
+        with self._read() as s:
+            q = self._run_query()
+            row = None
+            if isinstance(name_or_id, str):
+                row = s.execute(q.where(Run.name == name_or_id)).first()
+            if row is None and (isinstance(name_or_id, int) or name_or_id.isdigit()):
+                if INT64[0] <= int(name_or_id) <= INT64[1]:  # a bigger number is no row id
+                    row = s.execute(q.where(Run.id == int(name_or_id))).first()
+            if row is None:
+                raise StoreError(f"no run named {name_or_id!r} (see `delibctl runs list`)")
+            return _run_info(*row)
+
+    def list_runs(
+        self, *, kind: str | None = None, study: str | None = None, status: str | None = None, parts: bool = False
+    ) -> list[RunInfo]:
+        """Every run, oldest first, with trial counts; optionally only those of one kind, one
+        status, or one batch (``study``; with ``parts``, also the batches ``<study>:...`` a
+        study made)."""
+        with self._read() as s:
+            q = self._run_query()
+            if kind is not None:
+                q = q.where(Run.kind == kind)
+            if status is not None:
+                q = q.where(Run.status == status)
+            if study is not None:
+                mine = Study.name == study
+                if parts:
+                    mine = mine | Study.name.startswith(f"{study}:", autoescape=True)
+                q = q.where(mine)
+            return [_run_info(*row) for row in s.execute(q)]
+
+    def check_no_other_learner(self, profile_set: str, batch: str) -> None:
+        """Refuse (StoreError) while a live run of another batch learns into ``profile_set``.
+
+        Two learners of one set would each update the profiles they loaded and the last commit
+        would win, silently dropping the other's updates; so a set has one learner at a time.
+        A run holds its set while it is 'running' and its heartbeat is younger than
+        ``stale_after_s`` (the runs of ``batch`` itself are the ones a resume takes over).
+        Checked again, atomically, when a learning run is created or resumed.
+        """
+        with self._read() as s:
+            refuse_second_learner(s, profile_set, self.stale_after_s, batch=batch)
+
+    def check_not_learnt_into(self, profile_set: str, action: str) -> None:
+        """Refuse (StoreError) ``action`` ("reset", "import into") while a live run learns into
+        the set; checked again, atomically, by :meth:`reset_profiles` and :meth:`replace_profiles`."""
+        with self._read() as s:
+            refuse_while_learnt(s, profile_set, self.stale_after_s, action)
+
+    def set_run_status(self, run_id: int, status: str) -> None:
+        if status not in RUN_STATUSES:
+            raise ValueError(f"run status must be one of {', '.join(RUN_STATUSES)}, got {status!r}")
+        with self._write() as s:
+            if status == "running":  # resuming: a learning run takes its set back only if free
+                row = s.execute(select(Run.profile_set, Run.learn).where(Run.id == run_id)).first()
+                if row is not None and row.learn and row.profile_set is not None:
+                    lock_set(s, row.profile_set, create=True)
+                    refuse_second_learner(s, row.profile_set, self.stale_after_s, run_id=run_id)
+            t = _now()
+            done = s.execute(
+                update(Run).where(Run.id == run_id).values(status=status, updated_at=t, heartbeat_at=t)
+            )
+            if done.rowcount == 0:  # type: ignore[attr-defined]
+                raise StoreError(f"no run with id {run_id}")
+
+    def heartbeat(self, run_id: int) -> None:
+        """Say the run is alive (a crashed run's heartbeat goes stale, see :meth:`mark_stale_runs`)."""
+        with self._write() as s:
+            done = s.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=_now()))
+            if done.rowcount == 0:  # type: ignore[attr-defined]
+                raise StoreError(f"no run with id {run_id}")
+
+    def done_trial_indices(self, run_id: int) -> set[int]:
+        with self._read() as s:
+            return set(s.scalars(select(Trial.trial_index).where(Trial.run_id == run_id)))
+
+    def mark_stale_runs(self, max_age_s: float) -> list[str]:
+        """Runs still 'running' whose heartbeat is older than ``max_age_s`` become 'interrupted'.
+
+        Returns their names. A run from before heartbeats existed (revision 0001) is judged by
+        its last update.
+        """
+        if not (math.isfinite(max_age_s) and max_age_s >= 0):
+            raise ValueError(f"stale-run age must be a finite number of seconds >= 0, got {max_age_s}")
+        stale = select(Run.name).where(Run.status == "running", LAST_HEARD < _stale_cutoff(max_age_s)).order_by(Run.id)
+        # Look first without the write lock: listing runs while a batch writes should not queue
+        # behind it (or need a writable file) when nothing is stale.
+        with self._read() as s:
+            if s.scalar(stale.limit(1)) is None:
+                return []
+        with self._write() as s:
+            names = list(s.scalars(stale))
+            if names:
+                s.execute(
+                    update(Run).where(Run.name.in_(names)).values(status="interrupted", updated_at=_now())
+                )
+            return names
+
+    # ----------------------------------------------------------------- trials and samples
+
+    def save_trials(
+        self,
+        run_id: int,
+        batch: Sequence[tuple[int, TrialResult]],
+        profile_set: str | None,
+        profiles: ProfileTable | None,
+        alpha: float | None,
+    ) -> None:
+        """Store trials (index, result) with all their samples, and the learnt profiles, atomically.
+
+        One transaction: either every trial, sample and profile row of the call is stored, or
+        none is. A trial index the run already has (or one given twice) is refused with nothing
+        written, so a resumed run can never store a trial twice. So is a trial holding a NaN or
+        infinite number (its duration, modelled time, or any sample's error, budget or times).
+        ``profiles``, if given, become the stored rows of ``profile_set`` (created with ``alpha``
+        if new).
+        """
+        if profiles is not None and profile_set is None:
+            raise ValueError("save_trials: profiles given without a profile_set name")
+        indices = [i for i, _ in batch]
+        if len(set(indices)) != len(indices):
+            twice = sorted({i for i in indices if indices.count(i) > 1})
+            raise StoreError(f"trial index {', '.join(map(str, twice))} given twice in one batch")
+        for i, r in batch:
+            _check_finite(i, r)
+        profile_rows = _profile_rows(profiles) if profiles is not None else None
+        with self._write() as s:
+            if s.scalar(select(Run.id).where(Run.id == run_id)) is None:
+                raise StoreError(f"no run with id {run_id}")
+            if indices:
+                stored = sorted(
+                    s.scalars(
+                        select(Trial.trial_index).where(
+                            Trial.run_id == run_id, Trial.trial_index.in_(indices)
+                        )
+                    )
+                )
+                if stored:
+                    raise StoreError(
+                        f"run {run_id} already has trial {', '.join(map(str, stored))} stored; "
+                        "refusing to store it twice"
+                    )
+                trial_ids = list(
+                    s.scalars(
+                        insert(Trial).returning(Trial.id, sort_by_parameter_order=True),
+                        [_trial_row(run_id, i, r) for i, r in batch],
+                    )
+                )
+                samples = [
+                    {
+                        "trial_id": tid,
+                        "cycle": x.cycle,
+                        "problem_class": x.problem_class,
+                        "process": x.process,
+                        "budget_ms": x.budget_ms,
+                        "error": x.error,
+                        "reward": -x.error,
+                        "modelled_ms": x.modelled_ms,
+                        "wall_ms": x.wall_ms,
+                        "exploration": x.exploration,
+                        "acted": x.acted,
+                    }
+                    for tid, (_, r) in zip(trial_ids, batch)
+                    for x in r.samples
+                ]
+                if samples:
+                    # A Core insert of the table (one executemany) rather than the ORM entity's
+                    # bulk path: same SQL, half the Python per row (benchmarks/bench_store.py).
+                    s.execute(insert(Sample.__table__), samples)
+            if profile_rows is not None:
+                assert profile_set is not None
+                set_id = _ensure_set(s, profile_set, alpha)
+                _replace_entries(s, set_id, profile_rows)
+            # The heartbeat; a run marked stale (interrupted) while in fact alive is running again.
+            alive = case((Run.status == "interrupted", "running"), else_=Run.status)
+            s.execute(
+                update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now(), status=alive)
+            )
+
+    def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
+        ids = list(run_ids)
+        if not ids:
+            return []
+        cols = (
+            Trial.run_id,
+            Trial.trial_index,
+            Trial.seed,
+            Trial.outcome,
+            Trial.duration_s,
+            Trial.steps,
+            Trial.extra_steps,
+            Trial.modelled_ms,
+            Trial.cycles,
+            Trial.touched,
+            Trial.goal_bound,
+            Trial.reachable,
+        )
+        with self._read() as s:
+            rows = s.execute(
+                select(*cols).where(Trial.run_id.in_(ids)).order_by(Trial.run_id, Trial.trial_index)
+            )
+            return [TrialRow(*row) for row in rows]
+
+    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
+        """The runs' samples as a numpy structured array, in (run, trial, cycle) order.
+
+        Fields: run_id, trial_index, cycle, problem_class, process, budget_ms, error, acted.
+        """
+        ids = list(run_ids)
+        rows: list[tuple[Any, ...]] = []
+        if ids:
+            q = (
+                select(
+                    Trial.run_id,
+                    Trial.trial_index,
+                    Sample.cycle,
+                    Sample.problem_class,
+                    Sample.process,
+                    Sample.budget_ms,
+                    Sample.error,
+                    Sample.acted,
+                )
+                .join(Trial, Trial.id == Sample.trial_id)
+                .where(Trial.run_id.in_(ids))
+                .order_by(Trial.run_id, Trial.trial_index, Sample.cycle, Sample.id)
+            )
+            if acted_only:
+                q = q.where(Sample.acted.is_(True))
+            with self._read() as s:
+                rows = [tuple(r) for r in s.execute(q)]
+        width = max((len(r[4]) for r in rows), default=1)
+        dtype = np.dtype(
+            [
+                ("run_id", "i8"),
+                ("trial_index", "i8"),
+                ("cycle", "i4"),
+                ("problem_class", "i4"),
+                ("process", f"U{width}"),
+                ("budget_ms", "f8"),
+                ("error", "f8"),
+                ("acted", "?"),
+            ]
+        )
+        return np.array(rows, dtype=dtype)
+
+    # ----------------------------------------------------------------- profiles
+
+    def ensure_profile_set(self, name: str, alpha: float | None) -> int:
+        """The set's id, creating it (with ``alpha``) if it does not exist yet."""
+        with self._write() as s:
+            return _ensure_set(s, name, alpha)
+
+    def profile_set_names(self) -> list[tuple[str, int, int]]:
+        """(name, entries, samples learnt) of every profile set, by name."""
+        q = (
+            select(ProfileSet.name, func.count(Profile.id), func.coalesce(func.sum(Profile.count), 0))
+            .outerjoin(Profile, Profile.set_id == ProfileSet.id)
+            .group_by(ProfileSet.id)
+            .order_by(ProfileSet.name)
+        )
+        with self._read() as s:
+            return [(n, int(e), int(c)) for n, e, c in s.execute(q)]
+
+    def require_profile_set(self, name: str) -> None:
+        """Refuse (StoreError, naming the sets there are) a set this store does not have."""
+        with self._read() as s:
+            _set_id(s, name)
+
+    def load_profiles(self, name: str) -> ProfileTable:
+        with self._read() as s:
+            set_id = _set_id(s, name)
+            rows = s.execute(
+                select(
+                    Profile.problem_class, Profile.process, Profile.budget_ms, Profile.q, Profile.count
+                ).where(Profile.set_id == set_id)
+            )
+            return ProfileTable({(c, d, t): ProcessProfile(q, n) for c, d, t, q, n in rows})
+
+    def reset_profiles(self, name: str) -> None:
+        """Forget what the set has learnt (entries and snapshots); runs and samples stay.
+
+        A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
+        set's entries must be a replay of. Refused while a live run learns into the set."""
+        with self._write() as s:
+            set_id = lock_set(s, name, create=False)
+            if set_id is None:
+                set_id = _set_id(s, name)  # raises, naming the sets there are
+            refuse_while_learnt(s, name, self.stale_after_s, "reset")
+            snaps = select(ProfileSnapshot.id).where(ProfileSnapshot.set_id == set_id)
+            s.execute(delete(SnapshotEntry).where(SnapshotEntry.snapshot_id.in_(snaps)))
+            s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.set_id == set_id))
+            s.execute(delete(Profile).where(Profile.set_id == set_id))
+            s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=_now()))
+            _mark_start(s, set_id, "(reset)", [])
+
+    def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
+        """Make the set's entries exactly ``profiles`` (creating the set if needed): import.
+        Refused while a live run learns into the set."""
+        rows = _profile_rows(profiles)
+        with self._write() as s:
+            lock_set(s, name, create=True)
+            refuse_while_learnt(s, name, self.stale_after_s, "import into")
+            set_id = _ensure_set(s, name, alpha)
+            _replace_entries(s, set_id, rows)
+            _mark_start(s, set_id, "(import)", rows)
+
+    def snapshot_profiles(
+        self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable
+    ) -> int:
+        """Keep a copy of the set as it stands after ``trials_done`` trials; returns its id."""
+        rows = _profile_rows(profiles)
+        with self._write() as s:
+            snap = ProfileSnapshot(
+                set_id=_set_id(s, name),
+                run_id=run_id,
+                label=label,
+                trials_done=trials_done,
+                created_at=_now(),
+            )
+            s.add(snap)
+            s.flush()
+            if rows:
+                s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
+            return snap.id
+
+    def load_snapshots(self, name: str) -> list[tuple[str, int, ProfileTable]]:
+        """(label, trials_done, profiles) of every snapshot of the set, in the order taken."""
+        with self._read() as s:
+            set_id = _set_id(s, name)
+            snaps = list(
+                s.execute(
+                    select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
+                    .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done >= 0)  # no markers
+                    .order_by(ProfileSnapshot.id)
+                )
+            )
+            tables: dict[int, dict[tuple[int, str, float], ProcessProfile]] = {sid: {} for sid, _, _ in snaps}
+            rows = s.execute(
+                select(
+                    SnapshotEntry.snapshot_id,
+                    SnapshotEntry.problem_class,
+                    SnapshotEntry.process,
+                    SnapshotEntry.budget_ms,
+                    SnapshotEntry.q,
+                    SnapshotEntry.count,
+                ).where(SnapshotEntry.snapshot_id.in_([sid for sid, _, _ in snaps]))
+            )
+            for sid, c, d, t, q, n in rows:
+                tables[sid][(c, d, t)] = ProcessProfile(q, n)
+            return [(label, done, ProfileTable(tables[sid])) for sid, label, done in snaps]
+
+    # ----------------------------------------------------------------- knowledge
+
+    def save_knowledge(self, knowledge: Knowledge) -> str:
+        """Store a knowledge base once (by the sha256 of its JSON); returns that digest."""
+        text = knowledge.to_json()
+        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        with self._write() as s:
+            if s.scalar(select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)) is None:
+                s.add(
+                    KnowledgeRow(
+                        seed=_int64(knowledge.seed, "knowledge seed"),
+                        digest=digest,
+                        json=text,
+                        created_at=_now(),
+                    )
+                )
+        return digest
+
+    def load_knowledge(self, seed: int, *, digest: str | None = None) -> Knowledge | None:
+        """The most recently stored knowledge of that seed (or the one with that digest), if any.
+
+        Knowledge also depends on the world and process settings; a caller that may have changed
+        them should keep and pass the digest.
+        """
+        q = (
+            select(KnowledgeRow.json)
+            .where(KnowledgeRow.seed == seed)
+            .order_by(KnowledgeRow.id.desc())
+            .limit(1)
+        )
+        if digest is not None:
+            q = q.where(KnowledgeRow.digest == digest)
+        with self._read() as s:
+            text = s.scalar(q)
+        if text is None:
+            return None
+        try:
+            return Knowledge.from_json(text)
+        except ValueError as exc:
+            raise StoreError(f"stored knowledge of seed {seed} is unreadable ({exc})") from None
+
