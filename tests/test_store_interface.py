@@ -74,9 +74,9 @@ def test_creating_a_set_another_writer_just_created_reads_theirs_and_makes_no_se
 
 
 def test_the_store_modules_do_not_import_each_other_in_a_cycle() -> None:
-    """queries, rows, learners, engine, versions and errors never import the SQL store or the
+    """queries, profilesets, rows, learners, engine, versions and errors never import the SQL store or the
     re-exporting storage module; so no import of one is left to run time to break a cycle."""
-    for name in ("errors", "records", "engine", "versions", "rows", "learners", "queries", "interface"):
+    for name in ("errors", "records", "engine", "versions", "rows", "learners", "queries", "profilesets", "interface"):
         tree = ast.parse((STORE / f"{name}.py").read_text(encoding="utf-8"))
         imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert not imported & {"delibctl.store.storage", "delibctl.store.sqlstore"}, name

@@ -8,7 +8,6 @@ speaks (SQLite and PostgreSQL today). Every database problem leaves here as a on
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -16,29 +15,18 @@ from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
-from sqlalchemy import Engine, case, delete, func, insert, select, update
+from sqlalchemy import Engine, case, func, insert, select, update
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl import __version__
-from delibctl.coordination.profiles import ProcessProfile, ProfileTable
-from delibctl.deliberation.knowledge import Knowledge
+from delibctl.coordination.profiles import ProfileTable
 from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
 from delibctl.store.errors import StoreError, _translate
-from delibctl.store.models import (
-    RUN_STATUSES,
-    KnowledgeRow,
-    Profile,
-    ProfileSet,
-    ProfileSnapshot,
-    Run,
-    Sample,
-    SnapshotEntry,
-    Study,
-    Trial,
-)
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
+from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
+from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
 from delibctl.store.records import RunInfo, TrialRow
 from delibctl.store.rows import (
@@ -48,12 +36,10 @@ from delibctl.store.rows import (
     _config_json,
     _ensure_set,
     _int64,
-    _mark_start,
     _now,
     _profile_rows,
     _replace_entries,
     _run_info,
-    _set_id,
     _stale_cutoff,
     _trial_row,
 )
@@ -65,11 +51,13 @@ from delibctl.trial import TrialResult
 STALE_AFTER_S = 120.0
 
 
-class Store(StudyQueries):
+class Store(StudyQueries, ProfileSets):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
 
-    Study and report queries (``find_study``, ``batch_summary``, ...) come from
-    :class:`delibctl.store.queries.StudyQueries`, which runs on this class's sessions.
+    Implements :class:`delibctl.store.interface.ExperienceStore`. Study and report queries
+    (``find_study``, ``batch_summary``, ...) come from :class:`delibctl.store.queries.StudyQueries`
+    and profile sets and knowledge from :class:`delibctl.store.profilesets.ProfileSets`, both
+    running on this class's sessions.
 
     One Store per process (and per thread): open a new one in each worker rather than sharing
     one across ``fork``.
@@ -512,151 +500,3 @@ class Store(StudyQueries):
             ]
         )
         return np.array(rows, dtype=dtype)
-
-    # ----------------------------------------------------------------- profiles
-
-    def ensure_profile_set(self, name: str, alpha: float | None) -> int:
-        """The set's id, creating it (with ``alpha``) if it does not exist yet."""
-        with self._write() as s:
-            return _ensure_set(s, name, alpha)
-
-    def profile_set_names(self) -> list[tuple[str, int, int]]:
-        """(name, entries, samples learnt) of every profile set, by name."""
-        q = (
-            select(ProfileSet.name, func.count(Profile.id), func.coalesce(func.sum(Profile.count), 0))
-            .outerjoin(Profile, Profile.set_id == ProfileSet.id)
-            .group_by(ProfileSet.id)
-            .order_by(ProfileSet.name)
-        )
-        with self._read() as s:
-            return [(n, int(e), int(c)) for n, e, c in s.execute(q)]
-
-    def require_profile_set(self, name: str) -> None:
-        """Refuse (StoreError, naming the sets there are) a set this store does not have."""
-        with self._read() as s:
-            _set_id(s, name)
-
-    def load_profiles(self, name: str) -> ProfileTable:
-        with self._read() as s:
-            set_id = _set_id(s, name)
-            rows = s.execute(
-                select(
-                    Profile.problem_class, Profile.process, Profile.budget_ms, Profile.q, Profile.count
-                ).where(Profile.set_id == set_id)
-            )
-            return ProfileTable({(c, d, t): ProcessProfile(q, n) for c, d, t, q, n in rows})
-
-    def reset_profiles(self, name: str) -> None:
-        """Forget what the set has learnt (entries and snapshots); runs and samples stay.
-
-        A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
-        set's entries must be a replay of. Refused while a live run learns into the set."""
-        with self._write() as s:
-            set_id = lock_set(s, name, create=False)
-            if set_id is None:
-                set_id = _set_id(s, name)  # raises, naming the sets there are
-            refuse_while_learnt(s, name, self.stale_after_s, "reset")
-            snaps = select(ProfileSnapshot.id).where(ProfileSnapshot.set_id == set_id)
-            s.execute(delete(SnapshotEntry).where(SnapshotEntry.snapshot_id.in_(snaps)))
-            s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.set_id == set_id))
-            s.execute(delete(Profile).where(Profile.set_id == set_id))
-            s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=_now()))
-            _mark_start(s, set_id, "(reset)", [])
-
-    def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
-        """Make the set's entries exactly ``profiles`` (creating the set if needed): import.
-        Refused while a live run learns into the set."""
-        rows = _profile_rows(profiles)
-        with self._write() as s:
-            lock_set(s, name, create=True)
-            refuse_while_learnt(s, name, self.stale_after_s, "import into")
-            set_id = _ensure_set(s, name, alpha)
-            _replace_entries(s, set_id, rows)
-            _mark_start(s, set_id, "(import)", rows)
-
-    def snapshot_profiles(
-        self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable
-    ) -> int:
-        """Keep a copy of the set as it stands after ``trials_done`` trials; returns its id."""
-        rows = _profile_rows(profiles)
-        with self._write() as s:
-            snap = ProfileSnapshot(
-                set_id=_set_id(s, name),
-                run_id=run_id,
-                label=label,
-                trials_done=trials_done,
-                created_at=_now(),
-            )
-            s.add(snap)
-            s.flush()
-            if rows:
-                s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
-            return snap.id
-
-    def load_snapshots(self, name: str) -> list[tuple[str, int, ProfileTable]]:
-        """(label, trials_done, profiles) of every snapshot of the set, in the order taken."""
-        with self._read() as s:
-            set_id = _set_id(s, name)
-            snaps = list(
-                s.execute(
-                    select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
-                    .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done >= 0)  # no markers
-                    .order_by(ProfileSnapshot.id)
-                )
-            )
-            tables: dict[int, dict[tuple[int, str, float], ProcessProfile]] = {sid: {} for sid, _, _ in snaps}
-            rows = s.execute(
-                select(
-                    SnapshotEntry.snapshot_id,
-                    SnapshotEntry.problem_class,
-                    SnapshotEntry.process,
-                    SnapshotEntry.budget_ms,
-                    SnapshotEntry.q,
-                    SnapshotEntry.count,
-                ).where(SnapshotEntry.snapshot_id.in_([sid for sid, _, _ in snaps]))
-            )
-            for sid, c, d, t, q, n in rows:
-                tables[sid][(c, d, t)] = ProcessProfile(q, n)
-            return [(label, done, ProfileTable(tables[sid])) for sid, label, done in snaps]
-
-    # ----------------------------------------------------------------- knowledge
-
-    def save_knowledge(self, knowledge: Knowledge) -> str:
-        """Store a knowledge base once (by the sha256 of its JSON); returns that digest."""
-        text = knowledge.to_json()
-        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
-        with self._write() as s:
-            if s.scalar(select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)) is None:
-                s.add(
-                    KnowledgeRow(
-                        seed=_int64(knowledge.seed, "knowledge seed"),
-                        digest=digest,
-                        json=text,
-                        created_at=_now(),
-                    )
-                )
-        return digest
-
-    def load_knowledge(self, seed: int, *, digest: str | None = None) -> Knowledge | None:
-        """The most recently stored knowledge of that seed (or the one with that digest), if any.
-
-        Knowledge also depends on the world and process settings; a caller that may have changed
-        them should keep and pass the digest.
-        """
-        q = (
-            select(KnowledgeRow.json)
-            .where(KnowledgeRow.seed == seed)
-            .order_by(KnowledgeRow.id.desc())
-            .limit(1)
-        )
-        if digest is not None:
-            q = q.where(KnowledgeRow.digest == digest)
-        with self._read() as s:
-            text = s.scalar(q)
-        if text is None:
-            return None
-        try:
-            return Knowledge.from_json(text)
-        except ValueError as exc:
-            raise StoreError(f"stored knowledge of seed {seed} is unreadable ({exc})") from None
-
