@@ -101,6 +101,15 @@ def run_cli(db: Path, *args: str, timeout: float = 600, env: dict[str, str] | No
                           env=env or cli_env(), cwd=cwd or db.parent, check=False)
 
 
+def _as_from_a_terminal() -> None:
+    """In the child, before delibctl starts: SIGINT and SIGTERM at their defaults, as a command
+    typed at a terminal has them. A test run started in the background of a non-interactive
+    shell (a CI script's `cmd &`, nohup) inherits SIGINT ignored, which delibctl rightly keeps
+    ignored: the tests' SIGINT stops would then never land, and the test would hang."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class Proc:
     """A delibctl process whose stderr is read as it comes: the trials it says it saved, and when."""
 
@@ -109,7 +118,7 @@ class Proc:
         self.started = time.monotonic()
         self.popen = subprocess.Popen(
             command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env=env or cli_env(), cwd=db.parent, start_new_session=True,
+            env=env or cli_env(), cwd=db.parent, start_new_session=True, preexec_fn=_as_from_a_terminal,
         )
         self.saved: list[tuple[int, int]] = []
         self.saved_at: list[float] = []
