@@ -154,6 +154,11 @@ def selector_class(name: str) -> Any:
     return SELECTORS.load(name)
 
 
+def fixed_selector_names() -> tuple[str, ...]:
+    """The selectors that stand for one process (those a --budget applies to)."""
+    return tuple(n for n in selector_names() if selector_class(n).fixed)
+
+
 def check_selector(name: str, option: str | None = None) -> str:
     if name not in selector_names():
         where = f"{option}: " if option else ""

@@ -158,11 +158,11 @@ class Proc:
         for chunk in self.popen.stdout:
             self.out_chunks.append(chunk)
 
-    def wait_saved(self, n: int, timeout: float) -> bool:
-        """Until the process has reported ``n`` saved trials (True) or ended / timed out (False)."""
+    def _wait_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Until ``done()`` (True), or the process has ended and said all it will, or timeout (False)."""
         deadline = time.monotonic() + timeout
         with self._cond:
-            while len(self.saved) < n:
+            while not done():
                 if self.popen.poll() is not None and not self._threads[0].is_alive():
                     return False
                 left = deadline - time.monotonic()
@@ -171,18 +171,13 @@ class Proc:
                 self._cond.wait(min(left, 0.05))
             return True
 
+    def wait_saved(self, n: int, timeout: float) -> bool:
+        """Until the process has reported ``n`` saved trials (True) or ended / timed out (False)."""
+        return self._wait_until(lambda: len(self.saved) >= n, timeout)
+
     def wait_held(self, timeout: float) -> bool:
         """Until a test hook holds the process (True) or it ends / times out (False)."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while not self.held:
-                if self.popen.poll() is not None and not self._threads[0].is_alive():
-                    return False
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return False
-                self._cond.wait(min(left, 0.05))
-            return True
+        return self._wait_until(lambda: self.held, timeout)
 
     def signal(self, signum: int, *, group: bool) -> None:
         """Send ``signum`` to the process's group (as a terminal's Ctrl-C does) or to it alone."""

@@ -23,7 +23,14 @@ from delibctl.cli.common import (
 from delibctl.cli.store_access import command_line, open_store
 
 from delibctl.registry import RULE_NAMES as RULES
-from delibctl.registry import PROCESSES, choices_help, process_names, selector_class, selector_names
+from delibctl.registry import (
+    PROCESSES,
+    choices_help,
+    fixed_selector_names,
+    process_names,
+    selector_class,
+    selector_names,
+)
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -35,10 +42,6 @@ def _fixed(selector: str) -> bool:
 
 def _reads_profiles(selector: str) -> bool:
     return bool(selector_class(selector).reads_profiles)
-
-
-def _fixed_names() -> str:
-    return ", ".join(n for n in selector_names() if _fixed(n))
 
 _CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them).")
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the number of cores). Results are identical for any number.")
@@ -194,7 +197,7 @@ def evaluate(
     if rule != "tolerance":
         refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
     if budget is not None and not _fixed(selector) and resume is None:  # resuming: the stored selector's
-        fail(f"--budget: only for a fixed-process selector ({_fixed_names()})")
+        fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)

@@ -10,7 +10,7 @@ import typer
 
 from delibctl.cli.common import check_number, check_output_path, fail, given, load_config, print_json, user_errors
 
-from delibctl.registry import choices_help, process_names, selector_class, selector_names
+from delibctl.registry import choices_help, fixed_selector_names, process_names, selector_class, selector_names
 
 
 def simulate(
@@ -43,8 +43,7 @@ def simulate(
     chosen_selector = selector or process
     kind = selector_class(chosen_selector)
     if budget is not None and not kind.fixed:
-        fixed = ", ".join(n for n in selector_names() if selector_class(n).fixed)
-        fail(f"--budget: only for a fixed-process selector ({fixed})")
+        fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
     if kind.reads_profiles and profiles is None:
         fail(f"--selector {chosen_selector} needs --profiles NAME (see `delibctl profiles list`)")
     if profiles is not None and not kind.reads_profiles:

@@ -16,14 +16,14 @@ from dataclasses import dataclass, field
 from delibctl import seeding
 from delibctl.config import Config
 from delibctl.coordination.profiles import Arm, ProfileTable
-from delibctl.coordination.selectors import SELECTOR_NAMES, SelectionRule, Selector, SelectorContext
+from delibctl.coordination.selectors import SelectionRule, Selector, SelectorContext
 from delibctl.deliberation import PROCESS_NAMES, DeliberativeProcess, build_processes
 from delibctl.deliberation.knowledge import Knowledge, acquire
 from delibctl.experiments.executor import Executor, SerialExecutor
 from delibctl.registry import PROCESSES, check_selector, selector_class
 from delibctl.trial import TrialResult, run_trial
 
-__all__ = ["SELECTOR_NAMES", "RunPlan", "all_arms", "execute", "make_selector", "plan_processes", "prefetch"]
+__all__ = ["RunPlan", "all_arms", "execute", "make_selector", "plan_processes", "prefetch"]
 
 TRAIN_STREAM = 0
 VALIDATION_STREAM = 1_000_000  # held-out training-like trials, beyond any evaluation run
