@@ -13,13 +13,18 @@ class StoreError(Exception):
         super().__init__(" ".join(message.split()))
 
 
+class StoreBusy(StoreError):
+    """Another connection holds the lock for longer than the busy timeout (or SQLite refused
+    at once, without its busy handler: it does so around a new file's switch to WAL)."""
+
+
 
 def _translate(exc: sa_exc.DBAPIError, where: str) -> StoreError:
     orig = exc.orig
     name = str(getattr(orig, "sqlite_errorname", ""))
     text = str(orig).splitlines()[0] if str(orig) else orig.__class__.__name__
     if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")) or "database is locked" in text:
-        return StoreError("database is busy (another delibctl is writing); retry")
+        return StoreBusy("database is busy (another delibctl is writing); retry")
     if name.startswith("SQLITE_READONLY"):
         return StoreError(
             f"{where} is read-only: cannot write to it (check the permissions of the file and its folder)"

@@ -9,6 +9,7 @@ speaks (SQLite and PostgreSQL today). Every database problem leaves here as a on
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -23,7 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from delibctl import __version__
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
-from delibctl.store.errors import StoreError, _translate
+from delibctl.store.errors import StoreBusy, StoreError, _translate
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
@@ -97,7 +98,18 @@ class Store(StudyQueries, ProfileSets):
                 _check_sqlite_file(path)
         store = cls(_make_engine(url, busy_timeout_ms), url, path)
         try:
-            store._check_schema(create)
+            # Two processes opening a new file at once: SQLite may refuse one at once, without
+            # waiting (around the file's switch to WAL), so the wait is done here, within the
+            # same busy timeout every other statement gets.
+            deadline = time.monotonic() + busy_timeout_ms / 1000.0
+            while True:
+                try:
+                    store._check_schema(create)
+                    break
+                except StoreBusy:
+                    if time.monotonic() >= deadline:
+                        raise
+                    time.sleep(0.02)
         except BaseException:
             store.close()
             raise
