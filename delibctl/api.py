@@ -16,15 +16,26 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.config import DEFAULT, Config
-from delibctl.registry import PROCESSES, SELECTORS, process_names, selector_names
+from delibctl.registry import FEATURES, PROCESSES, SELECTORS, process_names, selector_names
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
 __all__ = [
     "DEFAULT", "Config", "load_config", "open_store", "studies", "runs", "trials", "samples", "profiles",
-    "run_trial", "train", "evaluate", "register_process", "register_selector", "process_names", "selector_names",
+    "run_trial", "train", "evaluate", "register_process", "register_selector", "register_feature", "process_names",
+    "selector_names", "feature_names", "StoreError",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # StoreError lives with the store's SQL code: imported when asked for, so that importing
+    # the API loads no database code (a notebook that only plans runs never pays for it).
+    if name == "StoreError":
+        from delibctl.store.errors import StoreError
+
+        return StoreError
+    raise AttributeError(f"module 'delibctl.api' has no attribute {name!r}")
 
 
 def load_config(path: str | Path | None = None) -> Config:
@@ -112,10 +123,11 @@ PROFILE_COLUMNS = ("problem_class", "label", "process", "budget_ms", "q", "count
 
 def profiles(store: ExperienceStore, name: str, *, as_frame: bool = False) -> Any:
     """A profile set: Q (expected error, m) and sample count per (class, process, budget)."""
-    from delibctl.perception import class_label
+    from delibctl.perception.layout import recorded_layout
 
     store.require_profile_set(name)
-    records = [{"problem_class": c, "label": class_label(c), "process": d, "budget_ms": t, "q": p.q, "count": p.count}
+    layout = recorded_layout(store.profile_provenance(name).layout)  # the layout it was learnt under
+    records = [{"problem_class": c, "label": layout.short_label(c) if c < layout.count else "?", "process": d, "budget_ms": t, "q": p.q, "count": p.count}
                for (c, d, t), p in store.load_profiles(name)]
     return _frame(records, as_frame, PROFILE_COLUMNS)
 
@@ -129,6 +141,16 @@ def register_process(name: str, entry_point: Any, *, replace: bool = False) -> N
 def register_selector(name: str, entry_point: Any, *, replace: bool = False) -> None:
     """Make a selector known by ``name`` (a subclass of coordination.selectors.Selector)."""
     SELECTORS.register(name, entry_point, replace=replace)
+
+
+def register_feature(name: str, entry_point: Any, *, replace: bool = False) -> None:
+    """Make a problem feature known by ``name`` (a subclass of perception.features.ProblemFeature),
+    for ``perception.features`` to name."""
+    FEATURES.register(name, entry_point, replace=replace)
+
+
+def feature_names() -> tuple[str, ...]:
+    return FEATURES.names()
 
 
 def run_trial(seed: int, selector: str = "quantitative", *, config: Config = DEFAULT, profiles: Any = None,

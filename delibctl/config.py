@@ -97,8 +97,11 @@ class WorldConfig:
 
 @dataclass(frozen=True, slots=True)
 class PerceptionConfig:
-    """Bin edges of the five features of Figure 9 (72 problem classes)."""
+    """The problem features (registry.FEATURES, in this order) and the built-ins' bin edges.
 
+    The paper's five features of Figure 9 make 72 problem classes."""
+
+    features: tuple[str, ...] = ("distance", "speed", "wall", "object", "direction")
     distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
     speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (tuned)
     # s of travel checked for an impending collision: chosen on the tuning seeds
@@ -111,7 +114,14 @@ class PerceptionConfig:
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
                 raise ConfigError(f"{where}.{name}: need two increasing positive edges")
-        _positive(self, where, exclude={"distance_edges", "speed_edges"})
+        if not self.features or len(set(self.features)) != len(self.features):
+            raise ConfigError(f"{where}.features: need one or more features, each once, got {list(self.features)}")
+        from delibctl.registry import FEATURES  # names only: loads no feature
+
+        for name in self.features:
+            if name not in FEATURES.builtin_names() and name not in FEATURES:
+                raise ConfigError(f"{where}.features: unknown feature {name!r} (choose from {', '.join(FEATURES.names())})")
+        _positive(self, where, exclude={"distance_edges", "speed_edges", "features"})
 
 
 @dataclass(frozen=True, slots=True)

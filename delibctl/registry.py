@@ -3,7 +3,7 @@
 A name maps to ``"module:attribute"`` (Gymnasium's ``register(id, entry_point=...)``), loaded
 only when asked for, so importing this module imports nothing heavy. The built-ins register
 here exactly as a third party does; a third party registers through the entry-point groups
-``delibctl.processes`` and ``delibctl.selectors`` of its own package::
+``delibctl.processes``, ``delibctl.selectors`` and ``delibctl.features`` of its own package::
 
     [project.entry-points."delibctl.processes"]
     noisy = "my_pkg.noisy:NoisyProcess"
@@ -26,6 +26,7 @@ from typing import Any
 
 PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
+FEATURE_GROUP = "delibctl.features"
 
 
 class RegistryError(ValueError):
@@ -131,6 +132,17 @@ SELECTORS = Registry("selector", SELECTOR_GROUP, {
     "perfect": "delibctl.coordination.selectors:PerfectSelector",
 })
 FIXED = "delibctl.coordination.selectors:FixedSelector"
+
+# The problem features the preprocessor can measure (Figure 9); ``perception.features`` picks
+# which, in which order (perception.layout). A feature class is built by
+# ``cls.build(perception, world)`` (see perception.features.ProblemFeature).
+FEATURES = Registry("feature", FEATURE_GROUP, {
+    "distance": "delibctl.perception.features:Distance",
+    "speed": "delibctl.perception.features:Speed",
+    "wall": "delibctl.perception.features:WallCollision",
+    "object": "delibctl.perception.features:ObjectCollision",
+    "direction": "delibctl.perception.features:Direction",
+})
 
 # The coordinator's selection rules (section III); coordination.rules implements each.
 RULE_NAMES = ("tolerance", "best", "deadline", "quality")

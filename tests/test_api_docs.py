@@ -16,7 +16,7 @@ def _blocks() -> list[str]:
 
 def test_the_api_page_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("pandas", reason="docs/api.md uses DataFrames (the test extra installs pandas)")
-    from delibctl.registry import PROCESSES, SELECTORS
+    from delibctl.registry import FEATURES, PROCESSES, SELECTORS
 
     monkeypatch.chdir(tmp_path)
     blocks = _blocks()
@@ -25,9 +25,10 @@ def test_the_api_page_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     try:
         for k, block in enumerate(blocks):
             exec(compile(block, f"docs/api.md block {k + 1}", "exec"), namespace)  # noqa: S102
-    finally:  # the page registers a process and a selector: leave the registry as it was
+    finally:  # the page registers a process, a selector and a feature: leave the registry as it was
         PROCESSES.unregister("stopper")
         SELECTORS.unregister("cheapest")
+        FEATURES.unregister("side")
     assert (tmp_path / "notebook.db").exists()
 
 

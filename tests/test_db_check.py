@@ -242,6 +242,14 @@ def test_upgrade_from_every_past_revision_keeps_everything(store: Path, tmp_path
     report = check_database(f"sqlite:///{old}")
     assert report.ok, report.violations
     assert sorted(report.checked_sets) == ["imp", "p", "r"]
+    # Revision 0005 records each learnt set's provenance from the first run that learnt into
+    # it: exactly what those runs record in a store made at head.
+    provenance = "SELECT name, layout_json, knowledge_digest FROM profile_sets WHERE name IN ('p', 'r') ORDER BY name"
+    src, new = sqlite3.connect(store), sqlite3.connect(old)
+    made, upgraded = src.execute(provenance).fetchall(), new.execute(provenance).fetchall()
+    src.close()
+    new.close()
+    assert upgraded == made and all(layout and digest for _, layout, digest in made)
     ok(cli(old, "runs", "list"))
     again = cli(old, "db", "upgrade")
     ok(again)

@@ -23,7 +23,7 @@ from delibctl.deliberation.base import (
 )
 from delibctl.deliberation.knowledge import Knowledge, acquire, mean_relative_error
 from delibctl.deliberation.quantitative import QuantitativeProcess
-from delibctl.perception import ProblemClass
+from delibctl.perception import PAPER_LAYOUT
 from delibctl.trial import run_trial
 from delibctl.world.layout import Scenario, contact_radius, goal_centre, goal_rect, goalie_box
 from delibctl.world.rolling import time_to, travel
@@ -417,8 +417,8 @@ def collect(cfg, processes, name: str, trials: int, seed: int):
         end = result.duration_s if touch is None else (touch + 1) * W.dt
         window = cfg.processes.cycle_period if cfg.evaluation.measure == "cycle" else cfg.evaluation.horizon_s
         for c in result.cycles:
-            pc = ProblemClass.from_index(c.problem_class)
-            if pc.wall or pc.object:
+            pc = PAPER_LAYOUT.problem_class(c.problem_class)
+            if pc["wall"] or pc["object"]:
                 collision.append(c.error)
             else:
                 (free if c.t + window <= end + 1e-9 else cut).append(c.error)
@@ -508,8 +508,8 @@ def test_larger_budgets_are_no_worse_on_the_same_cycles(processes):
             seed = seeding.trial_seed(42, 0, i)
             result = run_trial(CFG, seed, FixedSelector(name, budgets[-1]), processes, score_all_budgets=True)
             for s in result.samples:
-                pc = ProblemClass.from_index(s.problem_class)
-                if pc.wall or pc.object:
+                pc = PAPER_LAYOUT.problem_class(s.problem_class)
+                if pc["wall"] or pc["object"]:
                     by_budget[s.budget_ms].append(s.error)
         means = [float(np.mean(by_budget[b])) for b in budgets]
         assert len({len(v) for v in by_budget.values()}) == 1  # the very same cycles

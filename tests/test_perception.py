@@ -14,6 +14,7 @@ from delibctl.perception import (
     CLASS_COUNT,
     DISTANCE,
     FEATURES,
+    PAPER_LAYOUT,
     SPEED,
     Preprocessor,
     ProblemClass,
@@ -45,30 +46,30 @@ def test_there_are_72_classes_and_index_round_trips():
     assert FEATURES == ("distance", "speed", "wall", "object", "direction")
     seen = set()
     for i in range(CLASS_COUNT):
-        pc = ProblemClass.from_index(i)
+        pc = PAPER_LAYOUT.problem_class(i)
         assert pc.index == i
-        seen.add((pc.distance, pc.speed, pc.wall, pc.object, pc.towards_goal))
+        seen.add(pc.bins)
     assert len(seen) == 72
-    assert len({ProblemClass.from_index(i).label for i in range(72)}) == 72
+    assert len({PAPER_LAYOUT.problem_class(i).label for i in range(72)}) == 72
 
 
 @given(
     st.integers(0, 2), st.integers(0, 2), st.booleans(), st.booleans(), st.booleans(),
 )
 def test_from_index_inverts_index(distance, speed, wall, obj, towards):
-    pc = ProblemClass(distance, speed, wall, obj, towards)
+    pc = ProblemClass(PAPER_LAYOUT, (distance, speed, int(wall), int(obj), int(towards)))
     assert 0 <= pc.index < 72
-    assert ProblemClass.from_index(pc.index) == pc
+    assert PAPER_LAYOUT.problem_class(pc.index) == pc
 
 
 @pytest.mark.parametrize("bad", [-1, 72, 1000])
 def test_out_of_range_index_is_refused(bad):
     with pytest.raises(ValueError, match="0..71"):
-        ProblemClass.from_index(bad)
+        PAPER_LAYOUT.problem_class(bad)
 
 
 def test_label_names_every_feature():
-    pc = ProblemClass(0, 2, True, False, True)
+    pc = ProblemClass(PAPER_LAYOUT, (0, 2, 1, 0, 1))
     assert pc.values == {
         "distance": "short", "speed": "fast", "wall": "wall", "object": "no-object", "direction": "towards",
     }
@@ -77,8 +78,8 @@ def test_label_names_every_feature():
 
 
 def test_class_label_names_every_feature_with_a_dash_for_no_collision():
-    assert class_label(ProblemClass(2, 2, True, False, True).index) == "far·fast·wall·—·towards"
-    assert class_label(ProblemClass(0, 0, False, True, False).index) == "short·slow·—·object·away"
+    assert class_label(PAPER_LAYOUT.index((2, 2, 1, 0, 1))) == "far·fast·wall·—·towards"
+    assert class_label(PAPER_LAYOUT.index((0, 0, 0, 1, 0))) == "short·slow·—·object·away"
     assert len({class_label(i) for i in range(CLASS_COUNT)}) == CLASS_COUNT
 
 
@@ -93,7 +94,7 @@ def test_distance_bins_at_1_and_2_metres(distance, expected):
     assert PERC.distance_edges == (1.0, 2.0)
     pre = preprocessor()
     pc = pre.classify(obs((0.5 + distance, 2.5), (0.0, 0.1), robot=(0.5, 2.5)))
-    assert pc.distance == expected
+    assert pc["distance"] == expected
 
 
 @pytest.mark.parametrize("speed, expected", [(0.0, 0), (1.99, 0), (2.0, 1), (4.99, 1), (5.0, 2), (8.0, 2)])
@@ -103,7 +104,7 @@ def test_speed_bins(speed, expected):
     pre = preprocessor()
     pc = pre.classify(obs((2.0, 2.5), (speed, 0.0)))
     assert (lo, hi) == (2.0, 5.0)
-    assert pc.speed == expected
+    assert pc["speed"] == expected
 
 
 # -- impending collisions and direction ------------------------------------------------------
@@ -118,34 +119,34 @@ def test_impending_wall_is_within_the_lookahead_travel():
     far = pre.classify(obs((edge - reach - 0.01, 2.5), (speed, 0.0)))
     away = pre.classify(obs((edge - 0.05, 2.5), (-speed, 0.0)))
     touching_leaving = pre.classify(obs((edge, 2.5), (-speed, 0.0)))
-    assert near.wall and not far.wall and not away.wall and not touching_leaving.wall
-    assert not (near.object or far.object or away.object)
+    assert near["wall"] and not far["wall"] and not away["wall"] and not touching_leaving["wall"]
+    assert not (near["object"] or far["object"] or away["object"])
 
 
 def test_impending_object_is_a_player_not_a_wall_nor_the_goal():
     player = (2.0, 2.0)
     pre = preprocessor((player,))
     ahead = pre.classify(obs((2.0, 2.5), (0.0, -3.0)))
-    assert ahead.object and not ahead.wall
+    assert ahead["object"] and not ahead["wall"]
     grazing = pre.classify(obs((2.0 + W.player_radius + W.ball_radius - 0.002, 2.5), (0.0, -3.0)))
     missing = pre.classify(obs((2.0 + W.player_radius + W.ball_radius + 0.002, 2.5), (0.0, -3.0)))
-    assert grazing.object and not missing.object
+    assert grazing["object"] and not missing["object"]
     # Rolling into the goal area is neither a wall nor an object collision.
     goal = preprocessor().classify(obs((2.0, 0.6), (0.0, -3.0), robot=(3.0, 2.0)))
-    assert not goal.wall and not goal.object and goal.towards_goal
+    assert not goal["wall"] and not goal["object"] and goal["direction"]
 
 
 def test_a_ball_at_rest_has_no_impending_collision():
     pc = preprocessor(((2.0, 2.3),)).classify(obs((2.0, 2.5), (0.0, 0.0)))
-    assert (pc.speed, pc.wall, pc.object, pc.towards_goal) == (0, False, False, False)
+    assert (pc["speed"], pc["wall"], pc["object"], pc["direction"]) == (0, False, False, False)
 
 
 def test_direction_is_towards_the_goal_mouth():
     pre = preprocessor()
-    assert pre.classify(obs((3.0, 3.0), (-1.0, -1.0))).towards_goal
-    assert not pre.classify(obs((3.0, 3.0), (1.0, 1.0))).towards_goal
-    assert pre.classify(obs((1.0, 3.0), (0.0, -1.0))).towards_goal  # closing in, if not aimed
-    assert not pre.classify(obs((1.0, 3.0), (-1.0, 0.2))).towards_goal
+    assert pre.classify(obs((3.0, 3.0), (-1.0, -1.0)))["direction"]
+    assert not pre.classify(obs((3.0, 3.0), (1.0, 1.0)))["direction"]
+    assert pre.classify(obs((1.0, 3.0), (0.0, -1.0)))["direction"]  # closing in, if not aimed
+    assert not pre.classify(obs((1.0, 3.0), (-1.0, 0.2)))["direction"]
 
 
 def test_impending_collision_features_agree_with_the_world():
@@ -168,8 +169,8 @@ def test_impending_collision_features_agree_with_the_world():
             continue  # ended in the goal area: nothing to compare
         total += 1
         if first is None:
-            agree += not pc.wall and not pc.object
+            agree += not pc["wall"] and not pc["object"]
         else:  # the first thing it meets must have been foreseen
-            agree += pc.wall if first == "wall" else pc.object
+            agree += pc["wall"] if first == "wall" else pc["object"]
     assert total > 100
     assert agree / total >= 0.98, (agree, total)  # grazing contacts aside, always

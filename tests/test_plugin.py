@@ -62,6 +62,27 @@ def test_the_plugins_names_are_offered_and_run_through_the_cli(site: Path, tmp_p
     assert len(set(sources)) > 1
 
 
+def test_the_plugins_feature_makes_a_layout_its_profiles_record(site: Path, tmp_path: Path) -> None:
+    """A third-party feature (entry point ``delibctl.features``) in ``perception.features``
+    doubles the classes; the set learnt under it is refused under the paper's layout."""
+    db = tmp_path / "f.db"
+    config = tmp_path / "side.toml"
+    config.write_text('[perception]\nfeatures = ["distance", "speed", "wall", "object", "direction", "side"]\n')
+    trained = cli(site, db, "train", "--process", "binary", "--trials", "3", "--profiles", "sided", "--workers", "1",
+                  "--config", str(config), "--json")
+    assert trained.returncode == 0, trained.stderr
+    shown = json.loads(cli(site, db, "profiles", "show", "sided", "--json").stdout)
+    assert shown and all(e["label"].endswith(("/left", "/right")) for e in shown)
+    assert all(0 <= e["problem_class"] < 144 for e in shown)
+    refused = cli(site, db, "evaluate", "--selector", "coordinated", "--profiles", "sided", "--runs", "1",
+                  "--trials", "1", "--workers", "1")
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines() == [
+        "error: profile set 'sided' was learnt under another class layout: features distance, speed, wall, object, "
+        "direction, side there, distance, speed, wall, object, direction here: use another set (--profiles NAME) or "
+        "the settings it was learnt under"]
+
+
 def test_the_greedy_selector_learns_from_feedback() -> None:
     sys.path.insert(0, str(PLUGIN))
     try:

@@ -23,7 +23,7 @@ from matplotlib.text import Annotation, Text
 from delibctl.config import DEFAULT
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import build_processes
-from delibctl.perception import CLASS_COUNT, FEATURES, class_label
+from delibctl.perception import CLASS_COUNT, FEATURES, PAPER_LAYOUT, class_label
 from delibctl.report import layout
 from delibctl.report.figures import FIGSIZE, FIGURES, POINT_AREA, make_figure
 from delibctl.report.render import trial_animation, trial_figure
@@ -82,7 +82,12 @@ def summary(experiment2=FULL, experiment1=None, train_trials=180, early=(1, 3, 1
     }
 
 
-def choices(classes) -> list[tuple[int, str, float, int]]:
+def choices(classes, layout=PAPER_LAYOUT):
+    """The heatmap's data: choice counts of the classes (and the layout naming them)."""
+    return choice_counts(classes), layout
+
+
+def choice_counts(classes) -> list[tuple[int, str, float, int]]:
     arms = [("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
             ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)]
     out = []
@@ -137,7 +142,7 @@ def test_every_empty_figure_says_what_is_missing():
         "figure12_reasoning_time.png": (summary(experiment2={}), "no selector evaluated yet"),
         "tradeoff.png": (summary(experiment2={"random": selector((0, 0, 0), (0, 0, 0), runs=0)}),
                          "no selector evaluated yet"),
-        "choices_heatmap.png": ([], "no coordinated cycle recorded yet"),
+        "choices_heatmap.png": (([], PAPER_LAYOUT), "no coordinated cycle recorded yet"),
     }
     assert set(empty) == set(FIGURES) - {"example_trial.png"}  # a trial always has a picture
     for name, (data, why) in empty.items():
@@ -254,7 +259,7 @@ def test_heatmap_rows_are_the_classes_met_named_by_their_features_and_legible(cl
     widths = {round(text_box(t, renderer)[2] - text_box(t, renderer)[0]) for t in [*rows, header]}
     assert len(widths) == 1  # one width: the features line up in columns under their names
     cycles = [t.get_text() for t in ax.texts if t.get_gid() == "cycles"]
-    assert cycles == [f"{sum(n for c2, *_, n in choices(classes) if c2 == c):,}" for c in classes]
+    assert cycles == [f"{sum(n for c2, *_, n in choice_counts(classes) if c2 == c):,}" for c in classes]
     every = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
     level = [t for t in every if t.get_rotation() == 0]  # a rotated text's box is not its glyphs'
     assert_disjoint({f"{k}: {t.get_text()}": text_box(t, renderer) for k, t in enumerate(level)})

@@ -25,9 +25,10 @@ from sqlalchemy import create_engine, event, insert
 
 from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.coordination.provenance import Provenance
 from delibctl.deliberation.knowledge import Case, Knowledge
 from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
-from delibctl.store.export import (
+from delibctl.coordination.export import (
     csv_sidecar,
     name_from_sidecar,
     profiles_from_text,
@@ -170,7 +171,7 @@ def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
 
 def test_fresh_database_is_at_head(db: Path) -> None:
     with Store.open(url_of(db), create=True) as s:
-        assert s.revision == head_revision() == "0004"
+        assert s.revision == head_revision() == "0005"
     con = sqlite3.connect(db)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     con.close()
@@ -419,7 +420,7 @@ def test_a_set_being_learnt_into_is_neither_reset_nor_imported_over(store: Store
     a = new_run(store, "a", profile_set="s")
     store.save_trials(a, [(0, make_trial(1))], "s", learnt, 0.1)
     new_run(store, "reader", profile_set="r", learn=False)
-    store.ensure_profile_set("r", None)
+    store.ensure_profile_set("r")
     store.reset_profiles("r")  # only read: free
     for action, call in (("reset", lambda: store.reset_profiles("s")),
                          ("import into", lambda: store.replace_profiles("s", learnt_table(7))),
@@ -452,7 +453,7 @@ def test_a_missing_set_is_said_with_the_sets_there_are(store: Store) -> None:
     assert "s00, s01, s02, s03, s04, s05, s06, s07, s08, s09, and 3 more (`delibctl profiles list`);" in many
     with pytest.raises(StoreError, match=re.escape(str(no_profile_set("x", [])))):
         store.require_profile_set("x")
-    store.ensure_profile_set("y", None)
+    store.ensure_profile_set("y")
     store.require_profile_set("y")
 
 
@@ -645,8 +646,8 @@ def test_profile_sets_and_snapshots(store: Store) -> None:
         store.load_profiles("x")
     assert one_line(exc) == (
         "no profile set named 'x' (this store has no profile sets yet; train one with `delibctl train --profiles x`)")
-    store.ensure_profile_set("b", 0.1)
-    store.ensure_profile_set("a", None)
+    store.ensure_profile_set("b", Provenance(alpha=0.1), learning=True)
+    store.ensure_profile_set("a")
     with pytest.raises(StoreError, match=re.escape(
             "no profile set named 'x' (sets in this store: a, b; train one with `delibctl train --profiles x`)")):
         store.load_profiles("x")
@@ -703,7 +704,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
             Store.open(url_of(db), create=create)
         assert (
             one_line(exc)
-            == "database is at schema revision 0001, this delibctl needs 0004: run `delibctl db upgrade`"
+            == "database is at schema revision 0001, this delibctl needs 0005: run `delibctl db upgrade`"
         )
 
     backup = upgrade(url_of(db))
@@ -716,7 +717,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     con.close()
 
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0004"
+        assert s.revision == "0005"
         info = s.get_run("old")
         assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
             "completed",
@@ -754,7 +755,7 @@ def test_upgrade_from_revision_0003_keeps_trials_and_leaves_their_outcome_facts_
     backup = upgrade(url_of(db))
     assert backup is not None and re.fullmatch(r"d\.db\.bak-0003-\d{8}T\d{6}Z", backup.name)
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0004"
+        assert s.revision == "0005"
         rows = s.trials_for_runs([s.get_run("old").id])
         assert [(r.trial_index, r.seed, r.outcome, r.touched, r.goal_bound, r.reachable) for r in rows] == [
             (0, 42, "intercepted", None, None, None), (1, 43, "goal", None, None, None)]
@@ -774,7 +775,7 @@ def test_newer_unknown_revision_is_refused(db: Path) -> None:
     con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
     con.commit()
     con.close()
-    message = "database schema revision 0099 is newer than this delibctl knows (head 0004): upgrade delibctl"
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0005): upgrade delibctl"
     for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
         with pytest.raises(StoreError) as exc:
             attempt()

@@ -14,6 +14,7 @@ import pytest
 from sqlalchemy import select
 from sqlalchemy.dialects import postgresql, sqlite
 
+from delibctl.coordination.provenance import Provenance
 from delibctl.store import StoreError, open_store, resolve_url
 from delibctl.store.interface import ExperienceStore
 from delibctl.store.models import ProfileSet
@@ -57,7 +58,7 @@ def test_the_set_row_is_locked_for_update_on_postgresql_and_sqlite_needs_no_lock
 
 def test_creating_a_set_another_writer_just_created_reads_theirs_and_makes_no_second_row(tmp_path: Path) -> None:
     with Store.open(resolve_url(str(tmp_path / "a.db")), create=True) as store:
-        theirs = store.ensure_profile_set("s", 0.25)
+        theirs = store.ensure_profile_set("s", Provenance(alpha=0.25), learning=True)
         with store._write() as s:
             real = s.execute
             calls = 0

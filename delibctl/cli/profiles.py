@@ -3,23 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import typer
 
 from delibctl.cli.common import check_number, check_output_path, fail, print_json, user_errors
 from delibctl.cli.store_access import open_store
 
+if TYPE_CHECKING:
+    from delibctl.coordination.provenance import Provenance
+    from delibctl.perception.layout import ClassLayout
+
 app = typer.Typer(help="Process profiles Q(class, process, budget): the expected prediction error (m) learnt per arm.", no_args_is_help=True)
-
-FEATURE_VALUES = {
-    "distance": ("short", "medium", "far"),
-    "speed": ("slow", "medium", "fast"),
-    "wall": ("wall", "no-wall"),
-    "object": ("object", "no-object"),
-    "direction": ("towards", "away"),
-}
-
 
 @app.command("list")
 def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json")) -> None:
@@ -34,14 +29,16 @@ def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
     show_table("profile sets", ("name", "entries", "samples"), [(n, str(e), str(s)) for n, e, s in rows])
 
 
-def _parse_feature(spec: str) -> tuple[str, str]:
+def _parse_feature(spec: str, layout: ClassLayout) -> tuple[str, str]:
+    """NAME=VALUE of one of the set's features (its layout's names and bins)."""
     if "=" not in spec:
         fail(f"--feature: expected NAME=VALUE (e.g. speed=fast), got {spec!r}")
     key, value = spec.split("=", 1)
-    if key not in FEATURE_VALUES:
-        fail(f"--feature: unknown feature {key!r} (choose from {', '.join(FEATURE_VALUES)})")
-    if value not in FEATURE_VALUES[key]:
-        fail(f"--feature: {key} is one of {', '.join(FEATURE_VALUES[key])}, got {value!r}")
+    if key not in layout.names:
+        fail(f"--feature: unknown feature {key!r} (this set's: {', '.join(layout.names)})")
+    values = layout.features[layout.names.index(key)].values
+    if value not in values:
+        fail(f"--feature: {key} is one of {', '.join(values)}, got {value!r}")
     return key, value
 
 
@@ -49,57 +46,59 @@ def _parse_feature(spec: str) -> tuple[str, str]:
 def show(
     ctx: typer.Context,
     name: str = typer.Argument(..., help="Profile set."),
-    problem_class: Optional[int] = typer.Option(None, "--class", help="Only this problem class (0..71)."),
+    problem_class: Optional[int] = typer.Option(None, "--class", help="Only this problem class (0..71 in the paper's layout)."),
     feature: list[str] = typer.Option([], "--feature", help="Only classes with this feature value, e.g. speed=fast (repeatable)."),
     process: Optional[str] = typer.Option(None, "--process", help="Only this process."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Only this budget (ms)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Show a profile set as a table: class, process, budget, Q (expected error, m), samples."""
-    from delibctl.perception import CLASS_COUNT, ProblemClass
+    """Show a profile set as a table: class, process, budget, Q (expected error, m), samples.
 
-    if problem_class is not None and not 0 <= problem_class < CLASS_COUNT:
-        fail(f"--class: must be in 0..{CLASS_COUNT - 1}, got {problem_class}")
+    Classes are named by the layout the set was learnt under (its provenance)."""
+    from delibctl.perception.layout import recorded_layout
     from delibctl.registry import process_names
 
     if process is not None and process not in process_names():
         fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
     check_number("--budget", budget, low=0)
-    wanted = [_parse_feature(f) for f in feature]
     with user_errors():
-        table = open_store(ctx, write=False).load_profiles(name)
+        store = open_store(ctx, write=False)
+        table = store.load_profiles(name)
+        layout = recorded_layout(store.profile_provenance(name).layout)
+    if problem_class is not None and not 0 <= problem_class < layout.count:
+        fail(f"--class: must be in 0..{layout.count - 1}, got {problem_class}")
+    wanted = [_parse_feature(f, layout) for f in feature]
     rows = []
     for (c, d, t), p in table:
-        values = ProblemClass.from_index(c).values
         if problem_class is not None and c != problem_class:
             continue
         if process is not None and d != process:
             continue
         if budget is not None and abs(t - budget) > 1e-9:
             continue
-        if any(values[k] != v for k, v in wanted):
+        values = layout.values(c) if c < layout.count else {}
+        if any(values.get(k) != v for k, v in wanted):
             continue
-        rows.append((c, ProblemClass.from_index(c).label, d, t, p.q, p.count))
+        rows.append((c, layout.label(c) if c < layout.count else "?", d, t, p.q, p.count))
     if as_json:
         print_json([{"problem_class": c, "label": lab, "process": d, "budget_ms": t, "q_error_m": q, "count": n}
                     for c, lab, d, t, q, n in rows])
         return
     from delibctl.cli.tables import show_table
 
-    from delibctl.perception import class_label
-
     # The short label (far·fast·wall·—·towards) keeps the table within 80 columns; --json has both.
     show_table(f"profile set {name}: Q = expected prediction error (m), lower is better",
                ("class", "features", "process", "budget ms", "Q error (m)", "samples"),
-               [(str(c), class_label(c), d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows],
-               caption="features: distance·speed·wall·object·direction (—: no impending collision)")
+               [(str(c), layout.short_label(c) if c < layout.count else "?", d, f"{t:g}", f"{q:.4f}", str(n))
+                for c, lab, d, t, q, n in rows],
+               caption=f"features: {'·'.join(layout.names)} (—: no impending collision)")
     if not rows:
         typer.echo("no entries match", err=True)
 
 
 def sidecar_of(csv_file: Path) -> Path:
     """Where a CSV export's metadata (the set's name) is written: ``p.csv`` -> ``p.csv.json``."""
-    from delibctl.store.export import SIDECAR_SUFFIX
+    from delibctl.coordination.export import SIDECAR_SUFFIX
 
     return csv_file.with_name(csv_file.name + SIDECAR_SUFFIX)
 
@@ -118,11 +117,13 @@ def export(
     sidecar = sidecar_of(output) if fmt == "csv" and output is not None else None
     check_output_path(sidecar)
     with user_errors():
-        from delibctl.store.export import csv_sidecar, profiles_to_csv, profiles_to_json
+        from delibctl.coordination.export import csv_sidecar, profiles_to_csv, profiles_to_json
 
-        table = open_store(ctx, write=False).load_profiles(name)
-        text = profiles_to_json(name, table) if fmt == "json" else profiles_to_csv(table)
-        meta = csv_sidecar(name, text) if sidecar is not None else None
+        store = open_store(ctx, write=False)
+        table = store.load_profiles(name)
+        provenance = store.profile_provenance(name)
+        text = profiles_to_json(name, table, provenance) if fmt == "json" else profiles_to_csv(table)
+        meta = csv_sidecar(name, text, provenance) if sidecar is not None else None
     if output is None:
         typer.echo(text, nl=False)
         return
@@ -139,17 +140,29 @@ def _read_text(file: Path) -> str:
         raise ValueError(f"{file}: cannot read ({exc.__class__.__name__})") from None
 
 
-def _name_in_sidecar(file: Path, text: str) -> str | None:
-    """The set name in the CSV's sidecar, None if it has none; a wrong sidecar is an error."""
-    from delibctl.store.export import name_from_sidecar
+def _sidecar_says(file: Path, text: str) -> tuple[str | None, Provenance]:
+    """The set name and provenance in the CSV's sidecar (None and nothing recorded if it has
+    no sidecar); a wrong sidecar is an error."""
+    from delibctl.coordination.export import name_from_sidecar, provenance_from_sidecar
+    from delibctl.coordination.provenance import Provenance
 
     sidecar = sidecar_of(file)
     if not sidecar.is_file():
-        return None
+        return None, Provenance()
     try:
-        return name_from_sidecar(_read_text(sidecar), text)
+        meta = _read_text(sidecar)
+        return name_from_sidecar(meta, text), provenance_from_sidecar(meta, text)
     except ValueError as exc:
         raise ValueError(f"{sidecar}: {exc}: pass --name to import {file} as it is") from None
+
+
+def _sidecar_provenance_if_valid(file: Path, text: str) -> Provenance:
+    try:
+        return _sidecar_says(file, text)[1]
+    except ValueError:  # a sidecar of another CSV: --name imports the CSV as it is
+        from delibctl.coordination.provenance import Provenance
+
+        return Provenance()
 
 
 @app.command("import")
@@ -169,12 +182,18 @@ def import_(
     if not file.exists():
         fail(f"{file}: no such file")
     with user_errors():
-        from delibctl.store.export import profiles_from_text
+        from delibctl.coordination.export import profiles_from_text, provenance_from_text
 
         text = _read_text(file)
         file_name, table = profiles_from_text(text)
         is_csv = not text.lstrip().startswith("{")
-        target = name or file_name or (_name_in_sidecar(file, text) if is_csv else None)
+        if is_csv and name:  # the CSV as it is; its sidecar, if it is this CSV's, still says how it was learnt
+            sidecar_name, provenance = None, _sidecar_provenance_if_valid(file, text)
+        elif is_csv:
+            sidecar_name, provenance = _sidecar_says(file, text)
+        else:
+            sidecar_name, provenance = None, provenance_from_text(text)
+        target = name or file_name or sidecar_name
         if target is None:
             missing = f" and has no sidecar {sidecar_of(file)}" if is_csv else ""
             raise ValueError(f"{file}: names no profile set{missing}: pass --name")
@@ -184,7 +203,7 @@ def import_(
         store = open_store(ctx, write=True)
         if target in {n for n, *_ in store.profile_set_names()} and not replace:
             raise ValueError(f"profile set {target!r} exists: pass --replace to overwrite it")
-        store.replace_profiles(target, table)
+        store.replace_profiles(target, table, provenance)
     typer.echo(f"imported {len(table)} entries into profile set {target!r}")
 
 

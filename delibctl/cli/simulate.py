@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import typer
+
+if TYPE_CHECKING:
+    from delibctl.perception.layout import ClassLayout
 
 from delibctl.cli.common import check_number, check_output_path, fail, given, load_config, print_json, user_errors
 
@@ -64,8 +67,15 @@ def simulate(
         if profiles is not None:
             from delibctl.cli.store_access import open_store
 
+            from delibctl.coordination.provenance import Provenance, difference
+            from delibctl.perception.layout import layout_of
+
             with open_store(ctx, write=False) as store:
                 store.require_profile_set(profiles)
+                here = Provenance.of(layout_of(cfg.perception, cfg.world).describe(), None, None)
+                why = difference(store.profile_provenance(profiles), here, learning=False)
+                if why is not None:
+                    raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
                 table = store.load_profiles(profiles)
         plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
         processes = build_processes(cfg, names=plan_processes(plan))
@@ -86,13 +96,16 @@ def simulate(
         from delibctl.report.render import render_gif, render_png
 
         (render_gif if render.suffix.lower() == ".gif" else render_png)(cfg.world, result, render)
+    from delibctl.perception.layout import layout_of
+
+    layout = layout_of(cfg.perception, cfg.world)
     if as_json:
-        print_json(trial_summary(result))
+        print_json(trial_summary(result, layout))
         return
-    _print_table(result)
+    _print_table(result, layout)
 
 
-def trial_summary(result) -> dict:  # type: ignore[no-untyped-def]
+def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyped-def]
     return {
         "seed": result.seed,
         "outcome": result.outcome,
@@ -102,7 +115,7 @@ def trial_summary(result) -> dict:  # type: ignore[no-untyped-def]
         "cycles": [
             {
                 "cycle": c.cycle, "t": c.t, "problem_class": c.problem_class,
-                "class_label": _label(c.problem_class), "process": c.process, "budget_ms": c.budget_ms,
+                "class_label": layout.label(c.problem_class), "process": c.process, "budget_ms": c.budget_ms,
                 "error_m": c.error, "modelled_ms": c.modelled_ms, "wall_ms": c.wall_ms,
                 "collisions": c.collisions, "planned": c.planned,
             }
@@ -111,26 +124,18 @@ def trial_summary(result) -> dict:  # type: ignore[no-untyped-def]
     }
 
 
-def _label(index: int) -> str:
-    from delibctl.perception import ProblemClass
-
-    return ProblemClass.from_index(index).label
-
-
-def _print_table(result) -> None:  # type: ignore[no-untyped-def]
+def _print_table(result, layout: ClassLayout) -> None:  # type: ignore[no-untyped-def]
     from delibctl.cli.tables import fits, output_width, show_table
 
     columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
     rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
              f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
-    from delibctl.perception import class_label
-
-    labelled = [[*r[:2], f"{r[2]} {class_label(int(r[2]))}", *r[3:]] for r in rows]
+    labelled = [[*r[:2], f"{r[2]} {layout.short_label(int(r[2]))}", *r[3:]] for r in rows]
     wide = fits(columns, labelled, output_width())
     show_table(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns,
                labelled if wide else rows)
     if not wide:  # the classes' labels below the table, where they do not squeeze it
         seen = sorted({c.problem_class for c in result.cycles})
-        typer.echo("\n".join(["classes:", *(f"  {k:2d} {_label(k)}" for k in seen)]))
+        typer.echo("\n".join(["classes:", *(f"  {k:2d} {layout.label(k)}" for k in seen)]))
     typer.echo(f"outcome: {result.outcome}; cycles {len(result.cycles)}; "
                f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")

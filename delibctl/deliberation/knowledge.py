@@ -59,6 +59,13 @@ class Knowledge:
             separators=(",", ":"),
         )
 
+    def digest(self) -> str:
+        """The sha256 of :meth:`to_json`: what names this knowledge in the store and in a
+        profile set's provenance."""
+        import hashlib
+
+        return hashlib.sha256(self.to_json().encode("utf-8")).hexdigest()
+
     @staticmethod
     def from_json(text: str) -> "Knowledge":
         try:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.coordination.provenance import Provenance
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
@@ -142,7 +143,12 @@ def run_batch(
     # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
     # and name it in the batch so a reader can load it instead of acquiring it again.
     cfg = batch.cfg
-    digest = store.save_knowledge(acquire(cfg.world, cfg.processes, cfg.knowledge))
+    knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge)
+    if batch.profile_set is not None:
+        # Before anything else is written: a set learnt under another layout (or, to learn
+        # into, other knowledge or alpha) is refused here (coordination.provenance).
+        store.ensure_profile_set(batch.profile_set, provenance_of(cfg, knowledge.digest()), learning=batch.learn)
+    digest = store.save_knowledge(knowledge)
     if resume:
         stored = store.get_study(batch.name)  # an unknown name is a clear error
         if batch.legacy or Batch.from_dict(batch.name, stored.config).legacy:
@@ -155,8 +161,6 @@ def run_batch(
             name=batch.name, config={**batch.to_dict(), "knowledge_digest": digest}, seed=cfg.experiment.seed
         )
     profiles = ProfileTable()
-    if batch.profile_set is not None:
-        store.ensure_profile_set(batch.profile_set, batch.cfg.learning.alpha)
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
     # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
@@ -255,6 +259,13 @@ def run_batch(
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
     return outcome
+
+
+def provenance_of(cfg: Config, knowledge_digest: str) -> Provenance:
+    """What a run of ``cfg`` learns under: its class layout, its knowledge, its alpha."""
+    from delibctl.perception.layout import layout_of
+
+    return Provenance.of(layout_of(cfg.perception, cfg.world).describe(), knowledge_digest, cfg.learning.alpha)
 
 
 def is_checkpoint(trials_done: int, block_trials: int, early: Collection[int]) -> bool:

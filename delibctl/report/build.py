@@ -13,8 +13,9 @@ from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
-    from delibctl.store.interface import ExperienceStore
     from delibctl.config import WorldConfig
+    from delibctl.perception.layout import ClassLayout
+    from delibctl.store.interface import ExperienceStore
     from delibctl.trial import TrialResult
 
 # What drawing the figures imports (the report command loads them before it reads the store).
@@ -58,14 +59,27 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
     return summary
 
 
-def _pooled_choices(store: ExperienceStore, batches: list[str]) -> list[tuple[int, str, float, int]]:
-    """How often each (class, process, budget) acted, summed over the batches that exist."""
+def _pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tuple[int, str, float, int]], ClassLayout]:
+    """How often each (class, process, budget) acted, summed over the batches that exist, and
+    the class layout they were classified under (the first batch's; a study's share one)."""
+    from delibctl.experiments.batch import Batch
+    from delibctl.perception import PAPER_LAYOUT
+    from delibctl.perception.layout import layout_of
+
     total: dict[tuple[int, str, float], int] = {}
+    layout = None
     for name in batches:
-        if store.find_study(name) is not None:
+        info = store.find_study(name)
+        if info is not None:
+            if layout is None:
+                try:
+                    cfg = Batch.from_dict(name, info.config).cfg
+                    layout = layout_of(cfg.perception, cfg.world)
+                except ValueError:  # not a batch this version reads: the paper's layout names it
+                    pass
             for c, d, t, k in store.choice_counts(name):
                 total[(c, d, t)] = total.get((c, d, t), 0) + k
-    return [(c, d, t, k) for (c, d, t), k in sorted(total.items())]
+    return [(c, d, t, k) for (c, d, t), k in sorted(total.items())], layout or PAPER_LAYOUT
 
 
 def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, TrialResult, str]:

@@ -13,6 +13,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from delibctl.perception.layout import ClassLayout
+
 FIGSIZE = (6.4, 4.0)
 DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels, but the heatmap, which grows with its rows
 
@@ -41,7 +43,7 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
 
     What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
-    for the heatmap, (world config, trial result[, title]) for the example trial.
+    and the class layout for the heatmap, (world config, trial result[, title]) for the example trial.
     """
     name, data = figure
     make_figure(name, data).savefig(out / name, format="png", dpi=DPI)
@@ -275,14 +277,16 @@ def _columns(cells: list[str], widths: list[int]) -> str:
     return " ".join(c.ljust(w) for c, w in zip(cells, widths))  # one width: the labels are right-aligned
 
 
-def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
-    """Rows: the problem classes the coordinator met, by their features; columns: the arms it
-    could choose; each cell the share of the class's cycles on which that arm acted."""
+def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Figure:
+    """Rows: the problem classes the coordinator met, named by the features of the layout they
+    were classified under; columns: the arms it could choose; each cell the share of the
+    class's cycles on which that arm acted."""
     import numpy as np
     from matplotlib.transforms import blended_transform_factory
 
-    from delibctl.perception import CLASS_COUNT, FEATURES, class_label
     from delibctl.report.render import new_figure
+
+    choices, layout = data
 
     title = "coordinator's choice per problem class"
     classes = sorted({c for c, *_ in choices})
@@ -303,8 +307,8 @@ def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
     im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
     # The labels as a table: monospaced, each feature in its own column under its name. Texts
     # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
-    rows = [class_label(c).split("·") for c in classes]
-    widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(FEATURES)]
+    rows = [layout.short_label(c).split("·") for c in classes]
+    widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(layout.names)]
     ax.set_yticks([])
     beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
     pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
@@ -313,10 +317,10 @@ def _heatmap(choices: list[tuple[int, str, float, int]]) -> Figure:
                 family="monospace", gid="class")
         # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
         ax.text(1 + pad, k, f"{int(n):,}", transform=beside, ha="left", va="center", fontsize=7, gid="cycles")
-    ax.text(-pad, 1, _columns(list(FEATURES), widths), transform=ax.transAxes, ha="right", va="bottom",
+    ax.text(-pad, 1, _columns(list(layout.names), widths), transform=ax.transAxes, ha="right", va="bottom",
             fontsize=7, family="monospace", fontweight="bold", gid="features")
     middle = 0.5 * (1 + (bottom - top) / height)  # of the axes, in figure heights
-    fig.text(0.1 / width, middle, f"problem class ({len(classes)} of {CLASS_COUNT} met)", rotation=90, ha="left",
+    fig.text(0.1 / width, middle, f"problem class ({len(classes)} of {layout.count} met)", rotation=90, ha="left",
              va="center", fontsize=8)
     fig.text(1 - right / width + 40 / (width * fig.dpi), middle, "cycles", rotation=90, ha="left", va="center",
              fontsize=8)  # 40 px right of the axes: past counts of up to 7 characters

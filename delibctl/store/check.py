@@ -22,7 +22,7 @@ What is checked, in order (a failing step stops the ones that need it):
 7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it
    (``learn`` true, ``profile_set`` its name) are replayed in insertion order (``Sample.id``),
-   each with its run's alpha (from the run's config; else the set's; else 0.1), starting from
+   each with its run's alpha (from the run's config; else the set's; else the config default), starting from
    the set's last *start marker*: ``profiles reset`` and ``profiles import`` leave one (with the
    imported entries and the highest sample id then stored), so only later samples count; a set
    never reset or imported starts empty. Two runs learning into one set at the same time lose
@@ -288,7 +288,11 @@ def _alpha_of(config_json: str, set_alpha: float | None) -> float:
             return float(value)
     except (ValueError, TypeError, KeyError, AttributeError):
         pass
-    return set_alpha if set_alpha is not None and math.isfinite(set_alpha) else 0.1
+    if set_alpha is not None and math.isfinite(set_alpha):
+        return set_alpha
+    from delibctl.config import LearningConfig
+
+    return LearningConfig().alpha  # the one default, where neither the run nor the set says
 
 
 def _profiles(s: Any, report: CheckReport) -> None:

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from delibctl.coordination.profiles import ProfileTable
+    from delibctl.coordination.provenance import Provenance
     from delibctl.deliberation.knowledge import Knowledge
     from delibctl.trial import TrialResult
 
@@ -175,8 +176,14 @@ class ExperienceStore(Protocol):
 
     # ----------------------------------------------------------------- profile sets
 
-    def ensure_profile_set(self, name: str, alpha: float | None) -> int:
-        """The set's id, creating it (with ``alpha``) if missing; never two sets of one name."""
+    def ensure_profile_set(self, name: str, provenance: Provenance | None = None, *, learning: bool = False) -> int:
+        """The set's id, creating it (recording ``provenance``) if missing; never two sets of
+        one name. StoreError if the set's recorded provenance differs from ``provenance`` in a
+        way the use cannot accept (coordination.provenance.difference); a ``learning`` use
+        records the fields the set had not recorded."""
+
+    def profile_provenance(self, name: str) -> Provenance:
+        """What the set records it was learnt under (fields None: not recorded). StoreError: no such set."""
 
     def require_profile_set(self, name: str) -> None:
         """StoreError (naming the sets there are) if the store has no set of that name."""
@@ -191,9 +198,10 @@ class ExperienceStore(Protocol):
         """Forget what the set learnt (runs and samples stay). StoreError: no such set, or a
         live run learns into it."""
 
-    def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
+    def replace_profiles(self, name: str, profiles: ProfileTable, provenance: Provenance | None = None) -> None:
         """Make the set's entries exactly ``profiles`` (an import; the set is created if
-        missing). StoreError: a live run learns into it, or a profile is NaN or negative."""
+        missing), recording ``provenance`` as the set's (replacing what it recorded).
+        StoreError: a live run learns into it, or a profile is NaN or negative."""
 
     def snapshot_profiles(
         self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable

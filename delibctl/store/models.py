@@ -142,6 +142,10 @@ class ProfileSet(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
     alpha: Mapped[float | None] = mapped_column(Double)  # unknown for an imported set
+    # Provenance (revision 0005, coordination.provenance): the class layout's JSON and the
+    # knowledge digest the set was learnt under; NULL where it was never recorded.
+    layout_json: Mapped[str | None] = mapped_column(Text)
+    knowledge_digest: Mapped[str | None] = mapped_column(String(64))
 
 
 class Profile(Base):

@@ -6,17 +6,17 @@ sessions it uses (as :class:`delibctl.store.queries.StudyQueries` is).
 
 from __future__ import annotations
 
-import hashlib
 from typing import Any
 
 from sqlalchemy import delete, func, insert, select, update
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.coordination.provenance import Provenance
 from delibctl.deliberation.knowledge import Knowledge
 from delibctl.store.errors import StoreError
 from delibctl.store.learners import lock_set, refuse_while_learnt
 from delibctl.store.models import KnowledgeRow, Profile, ProfileSet, ProfileSnapshot, SnapshotEntry
-from delibctl.store.rows import _ensure_set, _int64, _mark_start, _now, _profile_rows, _replace_entries, _set_id
+from delibctl.store.rows import _ensure_set_with, _int64, _provenance, _mark_start, _now, _profile_rows, _replace_entries, _set_id
 
 
 class ProfileSets:
@@ -28,10 +28,20 @@ class ProfileSets:
 
     # ----------------------------------------------------------------- profiles
 
-    def ensure_profile_set(self, name: str, alpha: float | None) -> int:
-        """The set's id, creating it (with ``alpha``) if it does not exist yet."""
+    def ensure_profile_set(self, name: str, provenance: Provenance | None = None, *, learning: bool = False) -> int:
+        """The set's id, creating it (recording ``provenance``) if it does not exist yet;
+        refused (StoreError) if the set was learnt under something this use cannot accept."""
         with self._write() as s:
-            return _ensure_set(s, name, alpha)
+            return _ensure_set_with(s, name, provenance or Provenance(), learning=learning)
+
+    def profile_provenance(self, name: str) -> Provenance:
+        with self._read() as s:
+            row = s.execute(
+                select(ProfileSet.layout_json, ProfileSet.knowledge_digest, ProfileSet.alpha).where(
+                    ProfileSet.id == _set_id(s, name)
+                )
+            ).one()
+        return _provenance(*row)
 
     def profile_set_names(self) -> list[tuple[str, int, int]]:
         """(name, entries, samples learnt) of every profile set, by name."""
@@ -76,14 +86,18 @@ class ProfileSets:
             s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=_now()))
             _mark_start(s, set_id, "(reset)", [])
 
-    def replace_profiles(self, name: str, profiles: ProfileTable, alpha: float | None = None) -> None:
+    def replace_profiles(self, name: str, profiles: ProfileTable, provenance: Provenance | None = None) -> None:
         """Make the set's entries exactly ``profiles`` (creating the set if needed): import.
         Refused while a live run learns into the set."""
         rows = _profile_rows(profiles)
         with self._write() as s:
             lock_set(s, name, create=True)
             refuse_while_learnt(s, name, self.stale_after_s, "import into")
-            set_id = _ensure_set(s, name, alpha)
+            set_id = _ensure_set_with(s, name, Provenance(), learning=False)
+            # An import is what its file says it is: its provenance replaces the set's.
+            p = provenance or Provenance()
+            s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(
+                layout_json=p.layout_json(), knowledge_digest=p.knowledge, alpha=p.alpha))
             _replace_entries(s, set_id, rows)
             _mark_start(s, set_id, "(import)", rows)
 
@@ -137,7 +151,7 @@ class ProfileSets:
     def save_knowledge(self, knowledge: Knowledge) -> str:
         """Store a knowledge base once (by the sha256 of its JSON); returns that digest."""
         text = knowledge.to_json()
-        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        digest = knowledge.digest()
         with self._write() as s:
             if s.scalar(select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)) is None:
                 s.add(

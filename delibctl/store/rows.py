@@ -15,6 +15,7 @@ from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session
 
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.coordination.provenance import Provenance, difference
 from delibctl.store.errors import StoreError
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry
 from delibctl.store.records import RunInfo
@@ -126,17 +127,27 @@ def no_profile_set(name: str, have: Sequence[str]) -> StoreError:
 
 
 def _ensure_set(s: Session, name: str, alpha: float | None) -> int:
-    """The set's id, creating it if missing; its ``updated_at`` (and an unknown alpha) set.
+    """The set's id, creating it if missing; its ``updated_at`` (and an unknown alpha) set."""
+    return _ensure_set_with(s, name, Provenance(alpha=alpha), learning=alpha is not None)
+
+
+def _ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: bool) -> int:
+    """The set's id, creating it (recording ``wanted``) if missing, else checking ``wanted``
+    against what it records (StoreError naming the difference) and, when ``learning``,
+    recording the fields it had not; its ``updated_at`` set.
 
     Two transactions creating one set at once never make two: the name is unique
     (models.ProfileSet), and the one whose insert is refused reads the other's row instead.
     (On SQLite ``BEGIN IMMEDIATE`` serialises writers, so the refusal cannot happen there.)
     """
-    query = select(ProfileSet.id, ProfileSet.alpha).where(ProfileSet.name == name)
+    query = select(ProfileSet.id, ProfileSet.layout_json, ProfileSet.knowledge_digest, ProfileSet.alpha).where(
+        ProfileSet.name == name
+    )
     row = s.execute(query).first()
     t = _now()
     if row is None:
-        ps = ProfileSet(name=name, alpha=alpha, created_at=t, updated_at=t)
+        ps = ProfileSet(name=name, alpha=wanted.alpha, layout_json=wanted.layout_json(),
+                        knowledge_digest=wanted.knowledge, created_at=t, updated_at=t)
         try:
             with s.begin_nested():  # a savepoint: a refused insert leaves the transaction usable
                 s.add(ps)
@@ -146,12 +157,28 @@ def _ensure_set(s: Session, name: str, alpha: float | None) -> int:
             row = s.execute(query).first()
             if row is None:
                 raise
-    set_id, stored_alpha = row
+    set_id, layout_json, knowledge, alpha = row
+    stored = _provenance(layout_json, knowledge, alpha)
+    why = difference(stored, wanted, learning=learning)
+    if why is not None:
+        raise StoreError(
+            f"profile set {name!r} was {why}: use another set (--profiles NAME) or the settings it was learnt under"
+        )
     values: dict[str, Any] = {"updated_at": t}
-    if stored_alpha is None and alpha is not None:
-        values["alpha"] = alpha  # an imported set learns its alpha when training resumes
+    if learning:  # a set imported without provenance records what it is first learnt under
+        filled = stored.filled(wanted)
+        if filled != stored:
+            values.update(layout_json=filled.layout_json(), knowledge_digest=filled.knowledge, alpha=filled.alpha)
     s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(**values))
     return set_id
+
+
+def _provenance(layout_json: str | None, knowledge: str | None, alpha: float | None) -> Provenance:
+    try:
+        layout = Provenance.parse_layout(layout_json)
+    except ValueError:
+        raise StoreError("a profile set's recorded class layout is unreadable (run `delibctl db check`)") from None
+    return Provenance(layout, knowledge, alpha)
 
 
 def _replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> None:

@@ -7,6 +7,7 @@ nothing volatile (timestamps, row ids) is written, so two exports of one set dif
 JSON::
 
     {"format": "delibctl-profiles/1", "name": "default",
+     "provenance": {"class_layout": [...], "knowledge_digest": "...", "alpha": 0.1},
      "columns": ["problem_class", "process", "budget_ms", "q", "count"],
      "rows": [
       [0, "binary", 10.0, 0.0123, 4],
@@ -19,6 +20,11 @@ JSON *sidecar* written beside the file (``p.csv`` -> ``p.csv.json``, see :func:`
 with the CSV's digest so a sidecar left over from another export is never taken for this one's.
 A CSV read without its sidecar names no set. (delibctl before issue 11 put the name in a first
 ``# profile_set=NAME`` line; such files are still read.)
+
+The set's provenance (coordination.provenance: the class layout, knowledge and alpha it was
+learnt under) goes in the JSON's ``provenance`` and in the CSV's sidecar; an import records it,
+so the imported set is refused under another layout just as the exported one was. A file
+without it (delibctl before issue 12) imports as a set whose provenance is not recorded.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import math
 from typing import Any
 
 from delibctl.coordination.profiles import Key, ProcessProfile, ProfileTable
+from delibctl.coordination.provenance import Provenance
 
 FORMAT = "delibctl-profiles/1"
 SIDECAR_FORMAT = "delibctl-profiles-csv/1"
@@ -51,8 +58,11 @@ def _finite_q(c: int, d: str, t: float, p: ProcessProfile) -> float:
     return float(p.q)
 
 
-def profiles_to_json(name: str, profiles: ProfileTable) -> str:
-    head = json.dumps({"format": FORMAT, "name": _check_name(name), "columns": list(COLUMNS)})
+def profiles_to_json(name: str, profiles: ProfileTable, provenance: Provenance | None = None) -> str:
+    meta: dict[str, Any] = {"format": FORMAT, "name": _check_name(name)}
+    if provenance is not None:
+        meta["provenance"] = provenance.to_dict()
+    head = json.dumps({**meta, "columns": list(COLUMNS)}, sort_keys=False)
     rows = [json.dumps([c, d, float(t), _finite_q(c, d, t, p), p.count]) for (c, d, t), p in profiles]
     body = ",\n".join(" " + r for r in rows)
     return head[:-1] + ',\n "rows": [\n' + body + ("\n" if rows else "") + " ]}\n"
@@ -72,16 +82,42 @@ def _digest(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def csv_sidecar(name: str, csv_text: str) -> str:
-    """The JSON written beside a CSV export: what the CSV cannot hold (the set's name), and the
-    CSV's digest and row count, which tie the sidecar to that very file."""
-    meta = {"format": SIDECAR_FORMAT, "name": _check_name(name), "columns": list(COLUMNS),
-            "rows": max(sum(1 for _ in csv.reader(io.StringIO(csv_text))) - 1, 0), "csv_sha256": _digest(csv_text)}
+def csv_sidecar(name: str, csv_text: str, provenance: Provenance | None = None) -> str:
+    """The JSON written beside a CSV export: what the CSV cannot hold (the set's name and
+    provenance), and the CSV's digest and row count, which tie the sidecar to that very file."""
+    meta: dict[str, Any] = {"format": SIDECAR_FORMAT, "name": _check_name(name), "columns": list(COLUMNS),
+                            "rows": max(sum(1 for _ in csv.reader(io.StringIO(csv_text))) - 1, 0),
+                            "csv_sha256": _digest(csv_text)}
+    if provenance is not None:
+        meta["provenance"] = provenance.to_dict()
     return json.dumps(meta, ensure_ascii=False, indent=1) + "\n"
 
 
 def name_from_sidecar(sidecar_text: str, csv_text: str) -> str:
     """The set name a sidecar gives its CSV; ValueError if it is not a sidecar or not this CSV's."""
+    return _sidecar(sidecar_text, csv_text)["name"]
+
+
+def provenance_from_sidecar(sidecar_text: str, csv_text: str) -> Provenance:
+    """The provenance a sidecar records for its CSV (nothing recorded: all fields None)."""
+    return _provenance_in(_sidecar(sidecar_text, csv_text), "sidecar")
+
+
+def provenance_from_text(text: str) -> Provenance:
+    """The provenance an export records (a CSV records none in itself: see its sidecar)."""
+    if not text.lstrip().startswith("{"):
+        return Provenance()
+    return _provenance_in(json.loads(text), "provenance")
+
+
+def _provenance_in(meta: dict[str, Any], where: str) -> Provenance:
+    try:
+        return Provenance.from_dict(meta.get("provenance"))
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ValueError(f"{where}: provenance is malformed ({exc})") from None
+
+
+def _sidecar(sidecar_text: str, csv_text: str) -> dict[str, Any]:
     try:
         meta = json.loads(sidecar_text)
     except json.JSONDecodeError as exc:
@@ -93,7 +129,7 @@ def name_from_sidecar(sidecar_text: str, csv_text: str) -> str:
         raise ValueError(f"name: expected a non-empty string, got {name!r}")
     if meta.get("csv_sha256") != _digest(csv_text):
         raise ValueError("was written for another version of the CSV (its digest differs)")
-    return name
+    return meta
 
 
 def profiles_from_text(text: str) -> tuple[str | None, ProfileTable]:

@@ -1,0 +1,171 @@
+"""The problem features (Figure 9): what the preprocessor measures of a percept, each in bins.
+
+A feature is a class registered under its name in :data:`delibctl.registry.FEATURES` (the
+built-ins below exactly as a plugin's, through the entry-point group ``delibctl.features``).
+It is built from the perception and world settings by ``cls.build(perception, world)``; its
+``values`` name its bins in order, ``measure(percept)`` says which bin a percept falls in, and
+``settings()`` is what fixes those bins (edges, lookahead): the part of a profile set's
+provenance that would silently change the meaning of a class if it changed.
+
+Impending collisions are swept-circle ray casts along the ball's velocity over the distance it
+rolls in ``lookahead`` seconds (1.0 s by default, chosen on the tuning seeds: far enough to
+flag a collision before it changes where the goalie must be, see docs/decisions.md). The casts
+are made once per percept, by whichever feature asks first (:class:`Percept`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+from delibctl.config import PerceptionConfig, WorldConfig
+from delibctl.world.layout import goal_centre
+from delibctl.world.rolling import travel
+from delibctl.world.scene import Scene
+from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation
+
+
+class Percept:
+    """One observation as the features see it: the ball's motion, the robot, and (computed on
+    first use) which kinds of obstacle the ball meets within the lookahead."""
+
+    __slots__ = ("obs", "speed", "_scene", "_world", "_lookahead", "_hits")
+
+    def __init__(self, obs: Observation, scene: Scene, world: WorldConfig, lookahead: float) -> None:
+        self.obs = obs
+        self.speed = math.hypot(*obs.ball_velocity)
+        self._scene, self._world, self._lookahead = scene, world, lookahead
+        self._hits: dict[int, bool] | None = None
+
+    def impending(self, kind: int) -> bool:
+        """Whether the ball rolling on meets an obstacle of ``kind`` (WALL, PLAYER) first of all
+        within the lookahead; the goal area ends the trial, so nothing behind it is met."""
+        if self._hits is None:
+            self._hits = {WALL: False, PLAYER: False}
+            if self.speed > 0:
+                (bx, by), (vx, vy) = self.obs.ball_position, self.obs.ball_velocity
+                reach = travel(self.speed, self._world.rolling_deceleration, self._lookahead)
+                direction = (vx / self.speed, vy / self.speed)
+                goal = self._scene.first_hit((bx, by), direction, reach, GOAL)
+                if goal is not None:
+                    reach = goal.distance
+                for k in (WALL, PLAYER):
+                    self._hits[k] = self._scene.first_hit((bx, by), direction, reach, k) is not None
+        return self._hits.get(kind, False)
+
+
+class ProblemFeature:
+    """A feature: its bins' names, and which bin a percept is in. Subclass and register."""
+
+    values: ClassVar[tuple[str, ...]]
+    # Each bin's name in a figure's class label (default: ``values``); a dash marks an absent
+    # collision so that the impending ones stand out.
+    short: ClassVar[tuple[str, ...] | None] = None
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "ProblemFeature":
+        return cls()
+
+    def settings(self) -> dict[str, Any]:
+        """What fixes the bins besides their names (JSON values); part of the provenance."""
+        return {}
+
+    def measure(self, percept: Percept) -> int:
+        raise NotImplementedError
+
+
+def _bin(value: float, edges: tuple[float, ...]) -> int:
+    return sum(1 for e in edges if value >= e)
+
+
+class Distance(ProblemFeature):
+    """Ball to robot: short < 1 m <= medium < 2 m <= far (the paper's edges)."""
+
+    values = ("short", "medium", "far")
+
+    def __init__(self, edges: tuple[float, float]) -> None:
+        self.edges = edges
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Distance":
+        return cls(perception.distance_edges)
+
+    def settings(self) -> dict[str, Any]:
+        return {"edges_m": list(self.edges)}
+
+    def measure(self, percept: Percept) -> int:
+        (bx, by), (rx, ry) = percept.obs.ball_position, percept.obs.robot_position
+        return _bin(math.hypot(bx - rx, by - ry), self.edges)
+
+
+class Speed(ProblemFeature):
+    """The ball's speed: slow < 2 m/s <= medium < 5 m/s <= fast (edges chosen on the tuning seeds)."""
+
+    values = ("slow", "medium", "fast")
+
+    def __init__(self, edges: tuple[float, float]) -> None:
+        self.edges = edges
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Speed":
+        return cls(perception.speed_edges)
+
+    def settings(self) -> dict[str, Any]:
+        return {"edges_m_per_s": list(self.edges)}
+
+    def measure(self, percept: Percept) -> int:
+        return _bin(percept.speed, self.edges)
+
+
+class _Impending(ProblemFeature):
+    kind: ClassVar[int]
+
+    def __init__(self, lookahead: float) -> None:
+        self.lookahead = lookahead
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "_Impending":
+        return cls(perception.lookahead)
+
+    def settings(self) -> dict[str, Any]:
+        return {"lookahead_s": self.lookahead}
+
+    def measure(self, percept: Percept) -> int:
+        return int(percept.impending(self.kind))
+
+
+class WallCollision(_Impending):
+    """An impending collision with a wall."""
+
+    values = ("no-wall", "wall")
+    short = ("—", "wall")
+    kind = WALL
+
+
+class ObjectCollision(_Impending):
+    """An impending collision with an object (another player)."""
+
+    values = ("no-object", "object")
+    short = ("—", "object")
+    kind = PLAYER
+
+
+class Direction(ProblemFeature):
+    """Whether the ball is moving towards the goal mouth's centre (closing in, if not aimed)."""
+
+    values = ("away", "towards")
+
+    def __init__(self, goal: tuple[float, float]) -> None:
+        self.goal = goal
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Direction":
+        return cls(goal_centre(world))
+
+    def settings(self) -> dict[str, Any]:
+        return {"goal_centre_m": list(self.goal)}
+
+    def measure(self, percept: Percept) -> int:
+        (bx, by), (vx, vy) = percept.obs.ball_position, percept.obs.ball_velocity
+        gx, gy = self.goal
+        return int(vx * (gx - bx) + vy * (gy - by) > 0)
