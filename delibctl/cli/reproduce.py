@@ -171,7 +171,7 @@ def report(
     ctx: typer.Context,
     study: Optional[list[str]] = typer.Option(
         None, "--study", metavar="NAME",
-        help="What to report: a reproduce study or group, or a train or evaluate batch (default: the most recent). "
+        help="What to report: a reproduce study or group, a sweep, or a train or evaluate batch (default: the most recent). "
              "Given twice or more: a comparison of them side by side."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
@@ -227,6 +227,12 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path, workers:
         rs.build_comparison_report(comparison, out)
         return comparison
     subject = chosen[0]
+    if subject.kind == "sweep":
+        from delibctl.report.sweep import build_sweep_report
+
+        summary = sj.summary(store, subject)
+        build_sweep_report(summary, out)
+        return summary
     if subject.kind in ("study", "group"):
         return {"kind": subject.kind, **build_report(store, subject.name, out, workers)}
     summary = sj.summary(store, subject)
@@ -255,6 +261,10 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
         show_table(f"evaluate batch {summary['study']}", EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     elif kind == "train":
         show_table(f"train batch {summary['study']}", rs.TRAIN_COLUMNS, rs.train_rows(summary))
+    elif kind == "sweep":
+        from delibctl.report.sweep import SWEEP_COLUMNS, sweep_rows
+
+        show_table(f"sweep {summary['sweep']}", SWEEP_COLUMNS, sweep_rows(summary))
     else:
         show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
         show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))

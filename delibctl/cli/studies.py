@@ -24,6 +24,11 @@ def _contents(store: ExperienceStore, subject: Any) -> str:
     if subject.kind == "group":
         group = st.find_group(store, subject.name)
         return f"{len(group.members)} replicates" if group is not None else ""
+    if subject.kind == "sweep":
+        from delibctl.experiments.sweep import find_sweep
+
+        sweep = find_sweep(store, subject.name)
+        return "" if sweep is None else f"{len(sweep.points)} points of " + " x ".join(k for k, _ in sweep.grid)
     name = st.exp1_name(subject.name) if subject.kind == "study" else subject.name
     batch = Batch.from_dict(name, store.get_study(name).config)
     e = batch.cfg.experiment
@@ -38,7 +43,7 @@ def _contents(store: ExperienceStore, subject: Any) -> str:
 @app.command("list")
 def list_studies(
     ctx: typer.Context,
-    kind: Optional[str] = typer.Option(None, "--kind", help="Only this kind: study, group, train or evaluate."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="Only this kind: study, group, train, evaluate or sweep."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:

@@ -30,12 +30,13 @@ from delibctl.experiments.analysis import (
 )
 from delibctl.experiments.batch import FORMAT as BATCH_FORMAT
 from delibctl.experiments.batch import Batch
+from delibctl.experiments.sweep import find_sweep, is_sweep, sweep_summary
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
 # What a subject can be; a batch of a study (``STUDY:exp1``...) is reported with its study.
-KINDS = ("study", "group", "train", "evaluate")
+KINDS = ("study", "group", "train", "evaluate", "sweep")
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +68,8 @@ def listing(store: ExperienceStore) -> list[Subject]:
         when = info.created_at.isoformat(timespec="seconds") if info.created_at else ""
         if info.config.get("format") == st.GROUP_FORMAT:
             out.append(Subject(info.name, "group", info.id, when, info.status))
+        elif is_sweep(info.config):
+            out.append(Subject(info.name, "sweep", info.id, when, info.status))
         elif info.name.endswith(":exp1"):
             study = info.name.removesuffix(":exp1")
             if study not in members:
@@ -95,7 +98,10 @@ def latest(store: ExperienceStore) -> Subject | None:
     """The subject made most recently (a robustness variant counts as its study's, not its own)."""
     from delibctl.experiments.robustness import is_variant
 
-    subjects = [s for s in listing(store) if not is_variant(s.name)]
+    everything = listing(store)
+    points = {p["study"] for s in everything if s.kind == "sweep"
+              for p in store.get_study(s.name).config.get("points", [])}  # a sweep's point counts as the sweep
+    subjects = [s for s in everything if not is_variant(s.name) and s.name not in points]
     return max(subjects, key=lambda s: s.order) if subjects else None
 
 
@@ -200,6 +206,10 @@ def summary(store: ExperienceStore, subject: Subject) -> dict[str, Any]:
         return evaluate_summary(store, subject.name)
     if subject.kind == "train":
         return train_summary(store, subject.name)
+    if subject.kind == "sweep":
+        sweep = find_sweep(store, subject.name)
+        assert sweep is not None
+        return sweep_summary(store, sweep)
     return {"kind": subject.kind, **st.study_summary(store, subject.name)}
 
 
