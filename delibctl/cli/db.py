@@ -12,7 +12,8 @@ app = typer.Typer(
         "delibctl's schema (a backup copy is made first); `check` verifies the file and the "
         "project's invariants. Downgrades are refused: to go back, restore the backup that "
         "`upgrade` made (<file>.bak-<revision>-<UTC time>). `fingerprint` digests the results, to "
-        "compare two stores."
+        "compare two stores. `merge` copies the studies of another store (e.g. one computed on a "
+        "cluster node's local disk) into this one."
     ),
     no_args_is_help=True,
 )
@@ -94,6 +95,42 @@ def fingerprint(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"
     for name, table in found["tables"].items():
         typer.echo(f"{name:<10} {table['rows']:>9} rows  {table['sha256']}")
     typer.echo(f"{'all':<10} {'':>14}  {found['sha256']}")
+
+
+@app.command()
+def merge(
+    ctx: typer.Context,
+    source: str = typer.Argument(..., metavar="SOURCE", help="The store to copy from: a SQLite path or a SQLAlchemy URL (opened read-only)."),
+    prefix: str = typer.Option("", "--prefix", help="Put P in front of every copied study, run and profile-set name, so none can clash."),
+    as_json: bool = typer.Option(False, "--json", help="Print what was merged as JSON."),
+) -> None:
+    """Copy every study of SOURCE (batches, reproduce studies, replicate groups) with its runs,
+    trials, samples, profile sets and knowledge into this store, in one transaction.
+
+    A study already here with identical content is skipped, so merging again adds nothing; a
+    name here with other content is refused (use --prefix). SOURCE is never written.
+    """
+    if prefix and (len(prefix) > 100 or not prefix.isprintable()):
+        fail(f"--prefix: must be 1-100 printable characters, got {prefix!r}")
+    with user_errors():
+        from delibctl.cli.store_access import open_store
+        from delibctl.store.merge import open_source
+        from delibctl.store.storage import resolve_url
+
+        target = resolve_url((ctx.find_root().obj or {}).get("db"))
+        # The source first: a bad one is refused before the target is opened (or created).
+        with open_source(resolve_url(source), target) as src, open_store(ctx, write=True) as store:
+            report = store.merge_from(src, prefix=prefix)
+    if as_json:
+        print_json(report.as_dict())
+        return
+    c = report.counts
+    copied = (f"merged {len(report.copied)} studies ({c.get('runs', 0)} runs, {c.get('trials', 0)} trials, "
+              f"{c.get('samples', 0)} samples, {c.get('profile_sets', 0)} profile sets)")
+    typer.echo(f"{copied} from {report.source} into {report.target}"
+               + (f" with prefix {prefix!r}" if prefix else "") + f"; skipped {len(report.skipped)} (already here)")
+    for what in report.left_out:
+        typer.echo(f"note: not copied (no study refers to it): {what}")
 
 
 @app.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})

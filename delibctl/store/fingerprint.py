@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 RESULT_QUERIES = {
@@ -43,3 +43,27 @@ def fingerprint(results: Mapping[str, Sequence[Sequence[Any]]]) -> dict[str, Any
     tables = {name: {"rows": len(rows), "sha256": digest_rows(rows)} for name, rows in results.items()}
     every = hashlib.sha256(json.dumps(tables, sort_keys=True).encode()).hexdigest()
     return {"tables": tables, "sha256": every}
+
+
+def study_rows(
+    results: Mapping[str, Sequence[Sequence[Any]]], runs: Collection[str], sets: Collection[str] = ()
+) -> dict[str, list[tuple[Any, ...]]]:
+    """The rows of :meth:`stored_results` that belong to some runs (a study's) and profile sets.
+
+    What ``db merge`` promises is checked with this: a merged study's rows in the target equal
+    its rows in the source (whatever else either store holds). Every table's rows name their
+    run or set first (a snapshot by its label, ``<run>@N``); a start marker (``(reset)``,
+    ``(import)``) names neither and its ``trials_done`` is a row id, so markers are left out
+    (`db check` verifies them: profiles = replay of samples from the last marker).
+    """
+    runs, sets = set(runs), set(sets)
+    out: dict[str, list[tuple[Any, ...]]] = {}
+    for table, rows in results.items():
+        if table == "profiles":
+            keep = [tuple(r) for r in rows if r[0] in sets]
+        elif table == "snapshots":
+            keep = [tuple(r) for r in rows if r[1] >= 0 and str(r[0]).rpartition("@")[0] in runs]
+        else:
+            keep = [tuple(r) for r in rows if r[0] in runs]
+        out[table] = keep
+    return out

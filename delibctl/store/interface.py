@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 
     from delibctl.coordination.profiles import ProfileTable
     from delibctl.deliberation.knowledge import Knowledge
+    from delibctl.store.merge import MergeReport
     from delibctl.trial import TrialResult
 
 __all__ = ["ExperienceStore", "RunInfo", "StudyInfo", "TrialRow"]
@@ -172,6 +173,13 @@ class ExperienceStore(Protocol):
 
     def stored_results(self) -> dict[str, list[tuple[Any, ...]]]:
         """Every result row by table, as :mod:`delibctl.store.fingerprint` defines them."""
+
+    def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
+        """Copy every study of ``source`` (opened read-only by :func:`delibctl.store.merge.open_source`)
+        with what it refers to, in one transaction; ``prefix`` goes in front of every copied
+        name. Studies already here with identical content are skipped. StoreError
+        (:class:`~delibctl.store.mergeplan.MergeRefused`), nothing written: a name clash, a set
+        a live run here learns into, a source still being written."""
 
     # ----------------------------------------------------------------- profile sets
 

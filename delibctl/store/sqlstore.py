@@ -447,6 +447,12 @@ class Store(StudyQueries, ProfileSets):
                 update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now(), status=alive)
             )
 
+    def merge_from(self, source: Any, *, prefix: str = "") -> Any:
+        """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
+        from delibctl.store.merge import merge_into
+
+        return merge_into(self, source, prefix)
+
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
         ids = list(run_ids)
         if not ids:
