@@ -260,7 +260,7 @@ def study_digests(c: Content, rename: Rename) -> dict[int, str]:
 
 
 def set_digests(c: Content, rename: Rename) -> dict[int, str]:
-    """Profile set id -> digest of its alpha, entries and snapshots (markers by label and
+    """Profile set id -> digest of its provenance, entries and snapshots (markers by label and
     entries only: their watermark is a row id, which differs from store to store)."""
     entries_of: dict[int, list[tuple[Any, ...]]] = {}
     for e in c.entries:
@@ -268,7 +268,7 @@ def set_digests(c: Content, rename: Rename) -> dict[int, str]:
     out = {}
     for ps in c.sets:
         d = _Digest()
-        d.add(ps["alpha"])
+        d.add(ps["alpha"], ps["layout_json"], ps["knowledge_digest"])  # the provenance is part of the set
         for p in sorted(tuple(p[k] for k in _ENTRY) for p in c.profiles if p["set_id"] == ps["id"]):
             d.add(*p)
         for snap in (x for x in c.snapshots if x["set_id"] == ps["id"]):
