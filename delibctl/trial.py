@@ -47,6 +47,9 @@ class Sample:
     wall_ms: float
     exploration: bool
     acted: bool  # this arm's plan drove the goalie (training also scores shallower budgets)
+    # The probability the selector chose this arm (acting samples); None for an arm scored
+    # without acting (a shallower budget in training, every other arm with score_all_arms).
+    propensity: float | None = None
 
     @property
     def reward(self) -> float:
@@ -129,6 +132,7 @@ def run_trial(
     processes: dict[str, DeliberativeProcess],
     *,
     score_all_budgets: bool = False,
+    score_all_arms: bool = False,
     learner: tuple[ProfileTable, float] | None = None,
     record_trajectory: bool = False,
     scenario: Scenario | None = None,
@@ -137,7 +141,9 @@ def run_trial(
     drives the trial's other draws).
 
     ``score_all_budgets``: also score every shallower budget of the acting process (training:
-    the deeper chain contains them). ``learner``: (profiles, alpha) to learn from each
+    the deeper chain contains them). ``score_all_arms``: score every arm of every process each
+    cycle, the acting one as usual (full information: ASlib export, off-policy evaluation's
+    direct method); only the acting arm drives the goalie or is told to the selector. ``learner``: (profiles, alpha) to learn from each
     prediction as soon as its score is known, so a learning coordinator acts on what it has
     learnt so far (with the "horizon" measure that is ``horizon_s`` after the prediction).
     """
@@ -191,7 +197,8 @@ def run_trial(
         for d in scored:
             error = evaluation.score(d.trajectory, at, shift)
             acted = d is acting
-            samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted))
+            samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted,
+                                  choice.propensity if acted else None))
             if learner is not None:
                 learner[0].learn(cls, d.process, d.budget_ms, error, learner[1])
             if acted:
@@ -211,7 +218,7 @@ def run_trial(
         obs = world.observe()
         cls = pre.classify(obs).index
         choice, acting, scored = selector.deliberate(
-            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets))
+            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets, score_all_arms))
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
         pending.append((k, obs, cls, choice, acting, scored))
@@ -279,11 +286,16 @@ class Cycle:
     truth: Forecast | None
     rng: np.random.Generator
     score_all_budgets: bool
+    score_all_arms: bool = False
 
     def run(self, choice: Choice) -> tuple[Choice, Deliberation, list[Deliberation]]:
         """The chosen process deliberates for the chosen budget (and, in training, every budget
-        its deeper chain contains is scored too)."""
+        its deeper chain contains is scored too; with ``score_all_arms`` every arm is)."""
         proc = self.processes[choice.process]
+        if self.score_all_arms:
+            every = [d for p in self.processes.values() for d in p.deliberate_all(self.scene, self.obs).values()]
+            acting = next(d for d in every if d.process == choice.process and d.budget_ms == choice.budget_ms)
+            return choice, acting, every
         if self.score_all_budgets:
             all_budgets = proc.deliberate_all(self.scene, self.obs)
             return choice, all_budgets[choice.budget_ms], list(all_budgets.values())

@@ -666,7 +666,8 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
 ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"},
-                 "profile_sets": {"layout_json", "knowledge_digest"}}  # revision 0005: filled by the upgrade
+                 "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
+                 "samples": {"propensity"}}
 
 
 def table_digest(db: Path) -> dict[str, Any]:

@@ -295,6 +295,19 @@ def test_exploration():
 # -- the controls ----------------------------------------------------------------------------
 
 
+def test_the_coordinators_propensities_are_its_epsilon_greedy_probabilities():
+    profiles = ProfileTable({(0, "binary", 10.0): ProcessProfile(0.9, 5), (0, "quantitative", 100.0): ProcessProfile(0.1, 5)})
+    arms = (("binary", 10.0), ("quantitative", 100.0))
+    coordinator = Coordinator(profiles, arms, SelectionRule("best"), epsilon=0.2, default=arms[-1])
+    g = rng()
+    picks = [coordinator.choose(0, g) for _ in range(4000)]
+    for arm, p in ((arms[1], 0.8 + 0.2 / 2), (arms[0], 0.2 / 2)):
+        share = sum(c.arm == arm for c in picks) / len(picks)
+        assert share == pytest.approx(p, abs=0.02)
+        assert {round(c.propensity, 12) for c in picks if c.arm == arm} == {round(p, 12)}
+    assert Coordinator(profiles, arms, SelectionRule("best"), default=arms[-1]).choose(0, g).propensity == 1.0
+
+
 def test_fixed_and_random_selectors():
     assert FixedSelector("qualitative", 30.0).choose(5, rng()) == Choice("qualitative", 30.0, "fixed")
     g = rng()
@@ -306,8 +319,10 @@ def test_fixed_and_random_selectors():
     # A process first, uniformly; then one of its budgets.
     for name in ("binary", "qualitative", "quantitative"):
         assert by_process[name] / 6000 == pytest.approx(1 / 3, abs=0.03)
-    assert picks[Choice("binary", 10.0, "random")] / 6000 == pytest.approx(1 / 3, abs=0.03)
-    assert picks[Choice("qualitative", 20.0, "random")] / 6000 == pytest.approx(1 / 9, abs=0.02)
+    assert picks[Choice("binary", 10.0, "random", propensity=1 / 3)] / 6000 == pytest.approx(1 / 3, abs=0.03)
+    assert picks[Choice("qualitative", 20.0, "random", propensity=1 / 9)] / 6000 == pytest.approx(1 / 9, abs=0.02)
+    # Each choice says the probability it had: what off-policy evaluation weighs by.
+    assert sum(c.propensity for c in picks) == pytest.approx(1.0)
     assert set(SELECTOR_NAMES) >= {"coordinated", "binary", "qualitative", "quantitative", "random", "oracle", "perfect"}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import sqlite3
@@ -51,6 +52,14 @@ def _source(root: Path, seed: int) -> Path:
     ok(cli(db, "train", "--trials", "2", "--seed", str(seed), "--workers", "1"))
     ok(cli(db, "evaluate", "--runs", "1", "--trials", "2", "--seed", str(seed), "--workers", "1"))
     ok(cli(db, "reproduce", "--quick", "--seed", str(seed), "--name", "study", "--workers", "1"))
+    # The commands ran in this process: a store they left to the garbage collector would
+    # checkpoint its WAL into the file whenever it is collected (during a later test, changing
+    # the bytes that test holds unchanged). Collect them now and checkpoint, so the file is
+    # whole and only the merge could change it.
+    gc.collect()
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
     return db
 
 

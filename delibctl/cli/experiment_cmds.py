@@ -154,6 +154,7 @@ def evaluate(
     deadline_ms: Optional[float] = typer.Option(None, "--deadline-ms", help="For --rule deadline: the best arm whose budget is at most this."),
     quality: Optional[float] = typer.Option(None, "--quality", help="For --rule quality: the fastest arm whose expected error is at most this many metres."),
     learn: bool = typer.Option(False, "--learn", help="Also learn into the profile set (default: profiles are only read)."),
+    score_all_arms: bool = typer.Option(False, "--score-all-arms", help="Also score every other arm each cycle (not acting): the full information `aslib export` and `ope`'s direct method use."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this evaluation batch (default: evaluate-<selector>-s<seed>)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name)."),
     config: Optional[Path] = _CONFIG,
@@ -190,6 +191,8 @@ def evaluate(
                            "deadline_ms": not_coordinated, "quality": not_coordinated})
         if not learn:
             refuse_given(ctx, {"profiles": "only for the coordinated selector, or with --learn"})
+    if learn and score_all_arms:
+        fail("--score-all-arms: not with --learn (learning is from the arm that acted)")
     if rule != "deadline":
         refuse_given(ctx, {"deadline_ms": "only with --rule deadline"})
     if rule != "quality":
@@ -218,10 +221,10 @@ def evaluate(
                 "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
                 "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
                 "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
-                "quality": plan.rule.quality, "learn": plan.learn,
+                "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
             }, {"selector": selector, "runs": runs, "trials": trials, "seed": seed, "profiles": profiles,
                 "budget": budget, "rule": rule, "tolerance": tolerance, "deadline_ms": deadline_ms,
-                "quality": quality, "learn": learn})
+                "quality": quality, "learn": learn, "score_all_arms": score_all_arms})
             _same_config(ctx, config, batch, learning={"tolerance": tolerance},
                          experiment={"seed": plan.seed})
         else:
@@ -234,7 +237,7 @@ def evaluate(
                 0.0 if quality is None else quality,
             )
             plans = tuple(
-                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule)
+                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms)
                 for r in range(runs)
             )
             if _reads_profiles(selector) and not learn:

@@ -10,7 +10,7 @@ ceiling, docs/decisions.md, is the one bound on interceptions).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -32,6 +32,9 @@ class Choice:
     budget_ms: float
     source: str  # where the choice came from: fixed, class, pooled, default, random, explore, ...
     exploration: bool = False
+    # The probability with which the selector chose this arm this cycle (1: a deterministic
+    # rule); stored with the acting sample, what off-policy evaluation weighs by.
+    propensity: float = 1.0
 
     @property
     def arm(self) -> Arm:
@@ -151,7 +154,8 @@ class RandomSelector(Selector):
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         d = self._processes[int(rng.integers(len(self._processes)))]
         budgets = self._by_process[d]
-        return Choice(d, budgets[int(rng.integers(len(budgets)))], "random")
+        return Choice(d, budgets[int(rng.integers(len(budgets)))], "random",
+                      propensity=1.0 / (len(self._processes) * len(budgets)))
 
 
 class OracleSelector(Selector):
@@ -236,7 +240,16 @@ class Coordinator(Selector):
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         if self.epsilon > 0 and rng.random() < self.epsilon:
             d, t = self.arms[int(rng.integers(len(self.arms)))]
-            return Choice(d, t, "explore", exploration=True)
+            greedy = self.greedy(problem_class)
+            p = self.epsilon / len(self.arms) + (1 - self.epsilon) * ((d, t) == greedy.arm)
+            return Choice(d, t, "explore", exploration=True, propensity=p)
+        greedy = self.greedy(problem_class)
+        if self.epsilon > 0:  # the greedy arm is also drawn when exploring, with chance epsilon / arms
+            greedy = replace(greedy, propensity=1 - self.epsilon + self.epsilon / len(self.arms))
+        return greedy
+
+    def greedy(self, problem_class: int) -> Choice:
+        """The rule's choice from the profiles (no exploration)."""
         table, source = self.table(problem_class)
         if not table:
             return Choice(*self.default, "default")

@@ -43,6 +43,8 @@ class RunPlan:
     budget_ms: float | None = None  # fixed selectors: None = the process's largest budget
     learn: bool = False  # evaluate --learn: the coordinator learns as it goes
     rule: SelectionRule = field(default_factory=SelectionRule)
+    # evaluate --score-all-arms: every arm is scored every cycle (trial.run_trial)
+    score_all_arms: bool = False
 
     @property
     def score_all_budgets(self) -> bool:
@@ -121,7 +123,8 @@ def _job_processes(job: _Job) -> dict[str, DeliberativeProcess]:
 def _run_one(job: _Job, index: int) -> TrialResult:
     processes = _job_processes(job)
     selector = make_selector(job.plan, job.cfg, processes, ProfileTable(job.profiles))
-    return run_trial(job.cfg, job.plan.seed_of(index), selector, processes, score_all_budgets=job.plan.score_all_budgets)
+    return run_trial(job.cfg, job.plan.seed_of(index), selector, processes, score_all_budgets=job.plan.score_all_budgets,
+                     score_all_arms=job.plan.score_all_arms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,7 +180,7 @@ def execute(
         processes = _processes(cfg, plan_processes(plan))
         selector = make_selector(plan, cfg, processes, profiles)
         for i in indices:
-            result = run_trial(cfg, plan.seed_of(i), selector, processes,
+            result = run_trial(cfg, plan.seed_of(i), selector, processes, score_all_arms=plan.score_all_arms,
                                learner=(profiles, alpha) if plan.learn or plan.kind == "train" else None)
             yield i, result
         return

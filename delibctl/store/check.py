@@ -11,7 +11,9 @@ What is checked, in order (a failing step stops the ones that need it):
 4. **Whole trials.** Each trial's samples cover its cycles ``0 .. cycles-1``, exactly one of
    them acted in each cycle, and there are ``cycles x scored budgets`` of them: a training or
    validation run scores every budget of its process each cycle (1 for binary, ``max_chain``
-   for the others, from the run's stored config), any other run one arm per cycle.
+   for the others, from the run's stored config), a run with ``score_all_arms`` every arm of
+   the three, any other run one arm per cycle. An acting sample's propensity (revision 0006;
+   NULL: not recorded) is in (0, 1]; a sample that did not act has none.
 5. **Outcome facts** (revision 0004; a NULL is "not recorded" and satisfies everything): an
    ``intercepted`` trial touched the goalie, and a trial that touched it was within reach (the
    reachability ceiling cannot rule out what happened). The first is checked on trials that
@@ -172,21 +174,36 @@ def _numbers(s: Any, report: CheckReport) -> None:
     rows = conn.exec_driver_sql("SELECT id FROM samples WHERE reward != -error ORDER BY id").fetchall()
     if rows:
         report.violations.append(f"samples.reward: {len(rows)} reward(s) that are not minus the error (id {_ids(rows)})")
+    rows = conn.exec_driver_sql(
+        "SELECT id FROM samples WHERE propensity IS NOT NULL AND (NOT acted OR NOT (propensity > 0 AND propensity <= 1)) "
+        "ORDER BY id").fetchall()
+    if rows:
+        report.violations.append(f"samples.propensity: {len(rows)} outside (0, 1] or on a sample that did not act "
+                                 f"(id {_ids(rows)})")
 
 
 def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> int | None:
     """Samples per cycle a run's trials must have; None when the stored config cannot say."""
-    if run_kind not in ("train", "validate"):
+    try:
+        data = json.loads(config_json)
+    except ValueError:
+        return None
+    plans = data.get("plans") if isinstance(data, dict) else None
+    all_arms = bool(plans) and isinstance(plans[0], dict) and bool(plans[0].get("score_all_arms"))
+    if run_kind not in ("train", "validate") and not all_arms:
         return 1
     try:
         from delibctl.config import from_mapping
         from delibctl.deliberation.base import DeliberativeProcess
         from delibctl.deliberation.binary import BinaryProcess
 
-        data = json.loads(config_json)
         cfg = from_mapping(data.get("config", data) if isinstance(data, dict) else {})
     except (ValueError, TypeError, AttributeError):
         return None
+    if all_arms:  # every arm of the paper's three processes, each cycle (evaluate --score-all-arms)
+        if process not in ("coordinated", "random", "binary", "qualitative", "quantitative"):
+            return None  # a plugin's selector may run a plugin's process too: not counted here
+        return len(BinaryProcess(cfg.world, cfg.processes).links) + 2 * len(DeliberativeProcess(cfg.world, cfg.processes).links)
     if process == "binary":
         return len(BinaryProcess(cfg.world, cfg.processes).links)
     if process in ("qualitative", "quantitative"):

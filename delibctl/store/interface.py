@@ -157,7 +157,8 @@ class ExperienceStore(Protocol):
 
     def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
         """The runs' samples as a numpy structured array in (run, trial, cycle) order: run_id,
-        trial_index, cycle, problem_class, process, budget_ms, error, acted."""
+        trial_index, cycle, problem_class, process, budget_ms, error, acted, modelled_ms,
+        propensity (NaN where not recorded)."""
 
     def batch_summary(self, study: str) -> dict[str, Any]:
         """Per run of the batch: trials, interceptions, goals and modelled time."""

@@ -57,7 +57,7 @@ _RUN_CONTENT = ("kind", "selector", "process", "profile_set", "learn", "config_j
 _TRIAL_CONTENT = ("trial_index", "seed", "outcome", "duration_s", "steps", "extra_steps", "modelled_ms", "cycles",
                   "touched", "goal_bound", "reachable")
 _SAMPLE_CONTENT = ("cycle", "problem_class", "process", "budget_ms", "error", "reward", "modelled_ms", "exploration",
-                   "acted")
+                   "acted", "propensity")
 _ENTRY = ("problem_class", "process", "budget_ms", "q", "count")
 
 

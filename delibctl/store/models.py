@@ -132,6 +132,9 @@ class Sample(Base):
     wall_ms: Mapped[float] = mapped_column(Double)
     exploration: Mapped[bool] = mapped_column(Boolean)
     acted: Mapped[bool] = mapped_column(Boolean)
+    # Revision 0006: the probability the selector chose this arm (acting samples; NULL for an
+    # arm scored without acting, and for samples stored before the revision: not recorded).
+    propensity: Mapped[float | None] = mapped_column(Double)
 
 
 class ProfileSet(Base):

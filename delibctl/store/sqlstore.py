@@ -429,6 +429,7 @@ class Store(StudyQueries, ProfileSets):
                         "wall_ms": x.wall_ms,
                         "exploration": x.exploration,
                         "acted": x.acted,
+                        "propensity": x.propensity,
                     }
                     for tid, (_, r) in zip(trial_ids, batch)
                     for x in r.samples
@@ -480,7 +481,8 @@ class Store(StudyQueries, ProfileSets):
     def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
         """The runs' samples as a numpy structured array, in (run, trial, cycle) order.
 
-        Fields: run_id, trial_index, cycle, problem_class, process, budget_ms, error, acted.
+        Fields: run_id, trial_index, cycle, problem_class, process, budget_ms, error, acted,
+        modelled_ms, propensity (NaN where not recorded).
         """
         ids = list(run_ids)
         rows: list[tuple[Any, ...]] = []
@@ -495,6 +497,8 @@ class Store(StudyQueries, ProfileSets):
                     Sample.budget_ms,
                     Sample.error,
                     Sample.acted,
+                    Sample.modelled_ms,
+                    Sample.propensity,
                 )
                 .join(Trial, Trial.id == Sample.trial_id)
                 .where(Trial.run_id.in_(ids))
@@ -503,7 +507,7 @@ class Store(StudyQueries, ProfileSets):
             if acted_only:
                 q = q.where(Sample.acted.is_(True))
             with self._read() as s:
-                rows = [tuple(r) for r in s.execute(q)]
+                rows = [(*r[:9], math.nan if r[9] is None else r[9]) for r in s.execute(q)]
         width = max((len(r[4]) for r in rows), default=1)
         dtype = np.dtype(
             [
@@ -515,6 +519,8 @@ class Store(StudyQueries, ProfileSets):
                 ("budget_ms", "f8"),
                 ("error", "f8"),
                 ("acted", "?"),
+                ("modelled_ms", "f8"),
+                ("propensity", "f8"),
             ]
         )
         return np.array(rows, dtype=dtype)
