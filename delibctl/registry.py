@@ -130,6 +130,13 @@ SELECTORS = Registry("selector", SELECTOR_GROUP, {
     "random": "delibctl.coordination.selectors:RandomSelector",
     "oracle": "delibctl.coordination.selectors:OracleSelector",
     "perfect": "delibctl.coordination.selectors:PerfectSelector",
+    # Online coordination policies (issue 14): learn from their own feedback as they act.
+    "epsilon-greedy": "delibctl.coordination.policies:EpsilonGreedy",
+    "ucb1": "delibctl.coordination.policies:UCB1",
+    "discounted-ucb": "delibctl.coordination.policies:DiscountedUCB",
+    "sliding-ucb": "delibctl.coordination.policies:SlidingUCB",
+    "softmax": "delibctl.coordination.policies:Softmax",
+    "thompson": "delibctl.coordination.policies:Thompson",
 })
 FIXED = "delibctl.coordination.selectors:FixedSelector"
 

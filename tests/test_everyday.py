@@ -99,7 +99,7 @@ REFUSALS = [
     (["evaluate", "--resume", "evaluate-binary-s1", "--runs", "4"], "--runs: batch 'evaluate-binary-s1' was started with 1, not 4"),
     (["evaluate", "--selector", "binary", "--rule", "best"], "--rule: only for the coordinated selector"),
     (["evaluate", "--selector", "random", "--tolerance", "0.2"], "--tolerance: only for the coordinated selector"),
-    (["evaluate", "--selector", "binary", "--profiles", "default"], "--profiles: only for the coordinated selector, or with --learn"),
+    (["evaluate", "--selector", "binary", "--profiles", "default"], "--profiles: only for a selector that reads profiles (coordinated, an online policy), or with --learn"),
     (["evaluate", "--selector", "coordinated", "--quality", "0.2"], "--quality: only with --rule quality"),
     (["evaluate", "--selector", "coordinated", "--rule", "best", "--tolerance", "0.2"], "--tolerance: only with --rule tolerance"),
     (["evaluate", "--selector", "coordinated", "--deadline-ms", "50"], "--deadline-ms: only with --rule deadline"),

@@ -154,6 +154,7 @@ def evaluate(
     deadline_ms: Optional[float] = typer.Option(None, "--deadline-ms", help="For --rule deadline: the best arm whose budget is at most this."),
     quality: Optional[float] = typer.Option(None, "--quality", help="For --rule quality: the fastest arm whose expected error is at most this many metres."),
     learn: bool = typer.Option(False, "--learn", help="Also learn into the profile set (default: profiles are only read)."),
+    param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A parameter of an online policy (repeatable), e.g. --param epsilon=0.2 for epsilon-greedy; see docs/cli.md."),
     score_all_arms: bool = typer.Option(False, "--score-all-arms", help="Also score every other arm each cycle (not acting): the full information `aslib export` and `ope`'s direct method use."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this evaluation batch (default: evaluate-<selector>-s<seed>)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name)."),
@@ -189,10 +190,12 @@ def evaluate(
         not_coordinated = "only for the coordinated selector"
         refuse_given(ctx, {"rule": not_coordinated, "tolerance": not_coordinated,
                            "deadline_ms": not_coordinated, "quality": not_coordinated})
-        if not learn:
-            refuse_given(ctx, {"profiles": "only for the coordinated selector, or with --learn"})
+        if not learn and not _reads_profiles(selector):
+            refuse_given(ctx, {"profiles": "only for a selector that reads profiles (coordinated, an online "
+                                           "policy), or with --learn"})
     if learn and score_all_arms:
         fail("--score-all-arms: not with --learn (learning is from the arm that acted)")
+    params = parse_params(selector, param) if resume is None else ()
     if rule != "deadline":
         refuse_given(ctx, {"deadline_ms": "only with --rule deadline"})
     if rule != "quality":
@@ -222,9 +225,10 @@ def evaluate(
                 "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
                 "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
                 "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
+                "param": [f"{k}={v}" for k, v in plan.params],
             }, {"selector": selector, "runs": runs, "trials": trials, "seed": seed, "profiles": profiles,
                 "budget": budget, "rule": rule, "tolerance": tolerance, "deadline_ms": deadline_ms,
-                "quality": quality, "learn": learn, "score_all_arms": score_all_arms})
+                "quality": quality, "learn": learn, "score_all_arms": score_all_arms, "param": param})
             _same_config(ctx, config, batch, learning={"tolerance": tolerance},
                          experiment={"seed": plan.seed})
         else:
@@ -237,7 +241,7 @@ def evaluate(
                 0.0 if quality is None else quality,
             )
             plans = tuple(
-                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms)
+                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms, params)
                 for r in range(runs)
             )
             if _reads_profiles(selector) and not learn:
@@ -248,6 +252,31 @@ def evaluate(
                           profiles if (_reads_profiles(selector) or learn) else None, learn)
         on_interrupt.say = _interrupted_batch(ctx, store, batch)
         _run(store, batch, workers, as_json, resume is not None)
+
+
+def parse_params(selector: str, given: list[str]) -> tuple[tuple[str, str], ...]:
+    """``--param KEY=VALUE`` for a selector that takes parameters, checked before anything runs."""
+    from delibctl.registry import selector_class
+
+    if not given:
+        return ()
+    cls = selector_class(selector)
+    if not cls.takes_params:
+        fail(f"--param: only for a selector that takes parameters (an online policy), not {selector}")
+    pairs = []
+    for spec in given:
+        key, sep, value = spec.partition("=")
+        if not sep or not key.strip():
+            fail(f"--param: expected KEY=VALUE, got {spec!r}")
+        pairs.append((key.strip(), value.strip()))
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        fail(f"--param: {next(k for k in keys if keys.count(k) > 1)!r} given twice")
+    try:
+        cls.check_params(selector, dict(pairs))
+    except ValueError as exc:
+        fail(str(exc))
+    return tuple(pairs)
 
 
 def _interrupted_batch(ctx: typer.Context, store: ExperienceStore, batch: Any) -> Callable[[], str]:

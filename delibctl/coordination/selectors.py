@@ -79,6 +79,7 @@ class SelectorContext:
     profiles: ProfileTable = field(default_factory=ProfileTable)
     learn: bool = False
     budget_ms: float | None = None
+    params: tuple[tuple[str, str], ...] = ()  # --param KEY=VALUE, for a selector that takes_params
 
 
 class Selector:
@@ -96,6 +97,7 @@ class Selector:
     reads_profiles = False
     fixed = False
     learns_online = False
+    takes_params = False  # it reads SelectorContext.params (--param KEY=VALUE)
 
     @classmethod
     def build(cls, context: SelectorContext) -> "Selector":
@@ -106,6 +108,12 @@ class Selector:
 
     def observe(self, feedback: Feedback) -> None:
         """The scored outcome of a choice this selector made (by default, ignored)."""
+
+    def probabilities(self, problem_class: int) -> dict[Arm, float]:
+        """The probability of each arm in this class as the selector stands now (off-policy
+        evaluation's target policy). A selector that cannot say (it needs the true path, or
+        its choices depend on more than the class) raises NotImplementedError."""
+        raise NotImplementedError(f"selector {self.name!r} does not say its choice probabilities")
 
     def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
         """One cycle: (the choice, the deliberation that acts, the deliberations to score).
@@ -137,6 +145,9 @@ class FixedSelector(Selector):
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         return self._choice
 
+    def probabilities(self, problem_class: int) -> dict[Arm, float]:
+        return {self._choice.arm: 1.0}
+
 
 class RandomSelector(Selector):
     name = "random"
@@ -156,6 +167,9 @@ class RandomSelector(Selector):
         budgets = self._by_process[d]
         return Choice(d, budgets[int(rng.integers(len(budgets)))], "random",
                       propensity=1.0 / (len(self._processes) * len(budgets)))
+
+    def probabilities(self, problem_class: int) -> dict[Arm, float]:
+        return {(d, t): 1.0 / (len(self._processes) * len(ts)) for d, ts in self._by_process.items() for t in ts}
 
 
 class OracleSelector(Selector):
@@ -247,6 +261,12 @@ class Coordinator(Selector):
         if self.epsilon > 0:  # the greedy arm is also drawn when exploring, with chance epsilon / arms
             greedy = replace(greedy, propensity=1 - self.epsilon + self.epsilon / len(self.arms))
         return greedy
+
+    def probabilities(self, problem_class: int) -> dict[Arm, float]:
+        out = {a: self.epsilon / len(self.arms) for a in self.arms} if self.epsilon > 0 else {}
+        arm = self.greedy(problem_class).arm
+        out[arm] = out.get(arm, 0.0) + 1.0 - self.epsilon
+        return out
 
     def greedy(self, problem_class: int) -> Choice:
         """The rule's choice from the profiles (no exploration)."""

@@ -80,7 +80,8 @@ class Batch:
         if data.get("format") != FORMAT:
             raise ValueError(f"{name}: not a batch this delibctl can resume")
         plans = tuple(
-            RunPlan(**{k: v for k, v in p.items() if k != "rule"}, rule=_rule_from(p["rule"]))
+            RunPlan(**{k: v for k, v in p.items() if k not in ("rule", "params")}, rule=_rule_from(p["rule"]),
+                    params=tuple((str(k), str(v)) for k, v in p.get("params", ())))
             for p in data["plans"]
         )
         config = data["config"]
@@ -165,7 +166,9 @@ def run_batch(
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
     # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
-    streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor)
+    reads = batch.profile_set is not None and not batch.learn
+    streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor,
+                       store.load_profiles(batch.profile_set) if reads else None)
     try:
         for i, plan in enumerate(batch.plans):
             name = batch.run_name(i)

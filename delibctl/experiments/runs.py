@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import itertools
 from collections.abc import Iterable, Iterator, Sequence
+from typing import Any
 from dataclasses import dataclass, field
 
 from delibctl import seeding
@@ -45,6 +46,7 @@ class RunPlan:
     rule: SelectionRule = field(default_factory=SelectionRule)
     # evaluate --score-all-arms: every arm is scored every cycle (trial.run_trial)
     score_all_arms: bool = False
+    params: tuple[tuple[str, str], ...] = ()  # evaluate --param KEY=VALUE (a policy's parameters)
 
     @property
     def score_all_budgets(self) -> bool:
@@ -86,7 +88,7 @@ def make_selector(
     """The plan's selector, built by its registered class from what it may use."""
     check_selector(plan.selector)
     context = SelectorContext(plan.selector, all_arms(processes), plan.rule, cfg.learning, profiles, plan.learn,
-                              plan.budget_ms)
+                              plan.budget_ms, plan.params)
     return plan.selector_class.build(context)
 
 
@@ -140,7 +142,8 @@ def _run_in_batch(job: _BatchJob, item: tuple[int, int]) -> TrialResult:
 
 
 def prefetch(
-    cfg: Config, plans: Sequence[tuple[RunPlan, Sequence[int]]], executor: Executor
+    cfg: Config, plans: Sequence[tuple[RunPlan, Sequence[int]]], executor: Executor,
+    profiles: ProfileTable | None = None,
 ) -> list[Iterator[TrialResult]] | None:
     """Every plan's trials as one ordered stream on the pool: per plan, an iterator of its results.
 
@@ -148,14 +151,36 @@ def prefetch(
     parent's bookkeeping between runs and each run's last trial otherwise leave workers idle).
     Only for a pool, and only when no trial depends on profiles: a coordinator reads them
     (and a learning one changes them), so such batches return None and run plan by plan.
-    Consume the iterators in order, each to its end.
+    A selector that learns online from its own feedback (and writes no profiles) runs each
+    run's trials in order, so each run is one task, the runs side by side; ``profiles`` is
+    then the set it reads (the batch does not change it). Consume the iterators in order, each
+    to its end.
     """
-    if executor.workers <= 1 or any(p.reads_profiles or not p.independent_trials for p, _ in plans):
+    if executor.workers <= 1:
+        return None
+    if all(p.selector_class.learns_online and not p.learn and p.kind == "evaluate" for p, _ in plans):
+        knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge)
+        entries = (profiles or ProfileTable()).entries()
+        pending = [executor.submit(_run_sequence, _Job(cfg, plan, entries, knowledge), list(todo)) for plan, todo in plans]
+        return [_results_of(p) for p in pending]
+    if any(p.reads_profiles or not p.independent_trials for p, _ in plans):
         return None
     job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge))
     items = [(k, i) for k, (_, todo) in enumerate(plans) for i in todo]
     stream = executor.map_ordered(_run_in_batch, job, items)
     return [itertools.islice(stream, len(todo)) for _, todo in plans]
+
+
+def _run_sequence(job: _Job, indices: list[int]) -> list[TrialResult]:
+    """One run of a selector that learns online, its trials in order (in a worker)."""
+    processes = _job_processes(job)
+    selector = make_selector(job.plan, job.cfg, processes, ProfileTable(job.profiles))
+    return [run_trial(job.cfg, job.plan.seed_of(i), selector, processes, score_all_arms=job.plan.score_all_arms)
+            for i in indices]
+
+
+def _results_of(pending: Any) -> Iterator[TrialResult]:
+    yield from pending.result()
 
 
 def execute(
@@ -174,7 +199,7 @@ def execute(
     """
     indices = list(indices)
     alpha = cfg.learning.alpha
-    if not plan.independent_trials:
+    if not plan.independent_trials and results is None:
         # A learning coordinator acts on what it has just learnt, a selector that learns online
         # on what it was told: strictly sequential, one selector for the whole run.
         processes = _processes(cfg, plan_processes(plan))

@@ -170,10 +170,18 @@ def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Con
         [r[1:] for r in store.train_samples(validation_name(study))], store.snapshot_map(study)
     )
     rows: dict[str, list[TrialRow]] = {}
-    for selector in cfg.experiment.selectors:
+    for selector in (*cfg.experiment.selectors, *added_selectors(store, study, cfg)):
         if store.find_study(exp2_name(study, selector)) is not None:
             rows[selector] = [TrialRow(*r, replicate=replicate) for r in store.trial_rows(exp2_name(study, selector))]
     return cfg, rms, rows
+
+
+def added_selectors(store: ExperienceStore, study: str, cfg: Config) -> list[str]:
+    """Selectors evaluated on the study's scenes after it was run (``delibctl policies``):
+    batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
+    head = exp2_name(study, "")
+    return [i.name[len(head):] for i in store.list_studies()
+            if i.name.startswith(head) and i.name[len(head):] not in cfg.experiment.selectors]
 
 
 def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, Any]:
