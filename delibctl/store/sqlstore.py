@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Self
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 from sqlalchemy import Engine, case, func, insert, select, update
@@ -45,6 +45,10 @@ from delibctl.store.rows import (
     _trial_row,
 )
 from delibctl.store.versions import _current_revision, _migrate, _schema_problem, _table_names, head_revision
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
+    from delibctl.store.merge import MergeReport
 from delibctl.trial import TrialResult
 
 # A 'running' run whose heartbeat is older than this is taken as dead (its process was
@@ -448,7 +452,7 @@ class Store(StudyQueries, ProfileSets):
                 update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now(), status=alive)
             )
 
-    def merge_from(self, source: Any, *, prefix: str = "") -> Any:
+    def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
         from delibctl.store.merge import merge_into
 
