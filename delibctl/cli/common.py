@@ -350,6 +350,51 @@ def refuse_given(ctx: typer.Context, params: dict[str, str]) -> None:
             fail(f"{option_name(param)}: {why}")
 
 
+# --executor and --scheduler, on every command that takes --workers.
+EXECUTOR_HELP = ("Where the trials run: local (this machine's processes) or dask (a dask.distributed cluster: "
+                 "a LocalCluster of --workers processes, or the one at --scheduler). Results are identical.")
+SCHEDULER_ENV = "DELIBCTL_SCHEDULER"
+SCHEDULER_HELP = ("With --executor dask: join the running dask scheduler at this address (tcp://HOST:PORT) "
+                  "instead of starting a LocalCluster.")
+
+
+def executor_option() -> Any:
+    return typer.Option("local", "--executor", metavar="EXECUTOR", help=EXECUTOR_HELP)
+
+
+def scheduler_option() -> Any:
+    return typer.Option(None, "--scheduler", envvar=SCHEDULER_ENV, metavar="ADDRESS", help=SCHEDULER_HELP)
+
+
+def check_executor(ctx: typer.Context, executor: str, scheduler: str | None) -> str | None:
+    """Refuse a bad --executor or --scheduler before any work; the scheduler address to use.
+
+    --scheduler on the command line without --executor dask is refused; $DELIBCTL_SCHEDULER is
+    only read by dask (a shell that exports it can still run a command locally). dask must
+    be installed: without the extra, one line saying how to get it.
+    """
+    from delibctl.experiments.executor import EXECUTORS
+
+    if executor not in EXECUTORS:
+        fail(f"--executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    from_line = ctx.get_parameter_source("scheduler") == click_module("core").ParameterSource.COMMANDLINE
+    if executor != "dask":
+        if from_line:
+            fail("--scheduler: only with --executor dask")
+        return None
+    if scheduler is not None:
+        if not scheduler.strip():
+            fail("--scheduler: an empty address (tcp://HOST:PORT)")
+        refuse_given(ctx, {"workers": "not with --scheduler (the cluster's workers run the trials)"})
+    from delibctl.experiments.dask_executor import DaskUnavailable, require_distributed
+
+    try:
+        require_distributed()
+    except DaskUnavailable as exc:
+        fail(str(exc))
+    return scheduler
+
+
 def _shown(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:g}"

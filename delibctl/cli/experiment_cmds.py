@@ -10,14 +10,17 @@ import typer
 
 from delibctl.cli.common import (
     Progress,
+    check_executor,
     check_number,
     config_difference,
+    executor_option,
     fail,
     given,
     load_config,
     print_json,
     refuse_changed,
     refuse_given,
+    scheduler_option,
     user_errors,
 )
 from delibctl.cli.store_access import command_line, open_store
@@ -45,6 +48,8 @@ def _reads_profiles(selector: str) -> bool:
 
 _CONFIG = typer.Option(None, "--config", help="TOML config (default: the paper's settings; `delibctl config show` prints them).")
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the number of cores). Results are identical for any number.")
+_EXECUTOR = executor_option()
+_SCHEDULER = scheduler_option()
 _JSON = typer.Option(False, "--json", help="Print a machine-readable summary instead of tables and progress.")
 
 
@@ -97,6 +102,8 @@ def train(
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name): only its missing trials run."),
     config: Optional[Path] = _CONFIG,
     workers: Optional[int] = _WORKERS,
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
     as_json: bool = _JSON,
 ) -> None:
     """Experiment 1: learn process profiles by using one predictor at a time.
@@ -116,6 +123,7 @@ def train(
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments.batch import Batch
         from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
@@ -138,7 +146,7 @@ def train(
             batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
                           profiles, True)
         on_interrupt.say = _interrupted_batch(ctx, store, batch)
-        _run(store, batch, workers, as_json, resume is not None)
+        _run(store, batch, (workers, executor, scheduler), as_json, resume is not None)
 
 
 def evaluate(
@@ -158,6 +166,8 @@ def evaluate(
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name)."),
     config: Optional[Path] = _CONFIG,
     workers: Optional[int] = _WORKERS,
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
     as_json: bool = _JSON,
 ) -> None:
     """Experiment 2: run a selector for runs x trials and record every trial and sample.
@@ -201,6 +211,7 @@ def evaluate(
     _check_name("--profiles", profiles)
     _check_name("--name", name)
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.coordination.selectors import SelectionRule
         from delibctl.deliberation import build_processes
@@ -244,7 +255,7 @@ def evaluate(
             batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
                           profiles if (_reads_profiles(selector) or learn) else None, learn)
         on_interrupt.say = _interrupted_batch(ctx, store, batch)
-        _run(store, batch, workers, as_json, resume is not None)
+        _run(store, batch, (workers, executor, scheduler), as_json, resume is not None)
 
 
 def _interrupted_batch(ctx: typer.Context, store: ExperienceStore, batch: Any) -> Callable[[], str]:
@@ -280,14 +291,16 @@ def _resumed(ctx: typer.Context, name: str, kind: str) -> tuple[Any, Any]:
     return store, batch
 
 
-def _run(store: ExperienceStore, batch: Any, workers: Optional[int], as_json: bool, resume: bool) -> None:
+def _run(store: ExperienceStore, batch: Any, where: tuple[Optional[int], str, Optional[str]], as_json: bool,
+         resume: bool) -> None:
+    """Run the batch on the executor ``where`` says (workers, executor, scheduler: make_executor's)."""
     from delibctl.experiments.batch import run_batch
     from delibctl.experiments.executor import make_executor
 
     total = sum(p.trials for p in batch.plans)
     if resume:
         total -= sum(len(store.done_trial_indices(r.id)) for r in (store.find_run(batch.run_name(i)) for i in range(len(batch.plans))) if r)
-    with make_executor(workers) as executor, Progress(max(total, 1), batch.name, quiet=as_json) as progress:
+    with make_executor(*where) as executor, Progress(max(total, 1), batch.name, quiet=as_json) as progress:
         outcome = run_batch(store, batch, executor, resume=resume,
                             on_trial=lambda r: progress.advance(r.intercepted),
                             block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None,

@@ -11,12 +11,15 @@ import typer
 
 from delibctl.cli.common import (
     Progress,
+    check_executor,
     config_difference,
+    executor_option,
     fail,
     given,
     load_config,
     print_json,
     refuse_changed,
+    scheduler_option,
     settle_imports,
     user_errors,
 )
@@ -41,6 +44,8 @@ def reproduce(
     trials: Optional[int] = typer.Option(None, "--trials", help="Override experiment.trials (per run)."),
     train_trials: Optional[int] = typer.Option(None, "--train-trials", help="Override experiment.train_trials (per process)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    executor: str = executor_option(),
+    scheduler: Optional[str] = scheduler_option(),
     report_dir: Optional[Path] = typer.Option(None, "--report", help="Also write the report folder here."),
     as_json: bool = typer.Option(False, "--json", help="Print the study's summary as JSON."),
 ) -> None:
@@ -61,6 +66,7 @@ def reproduce(
         fail(f"--replicates: must be in 1..1000, got {replicates}")
     _check_name("--name", name)
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor
@@ -88,10 +94,10 @@ def reproduce(
             _same_as_stored(ctx, study, stored, cfg)
             cfg = stored
         on_interrupt.say = _interrupted_study(ctx, store, study, cfg, report_dir)
-        executor = make_executor(workers)
+        pool = make_executor(workers, executor, scheduler)
         started = time.perf_counter()
-        with executor:
-            steps = st.run_study(store, study, cfg, executor, group, resume=resume,
+        with pool:
+            steps = st.run_study(store, study, cfg, pool, group, resume=resume,
                                  progress=lambda total: Progress(total, study, quiet=as_json))
         summary = st.study_summary(store, study)
         summary["physics_steps"] = steps
@@ -99,7 +105,7 @@ def reproduce(
         if report_dir is not None:
             from delibctl.report.build import build_report
 
-            build_report(store, study, report_dir, workers)
+            build_report(store, study, report_dir, workers, executor, scheduler)
     if as_json:
         print_json({k: summary[k] for k in JSON_KEYS + ("physics_steps", "elapsed_s") if k in summary})
         return
@@ -176,6 +182,8 @@ def report(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing a study's figures (default: the number of cores)."),
+    executor: str = executor_option(),
+    scheduler: Optional[str] = scheduler_option(),
 ) -> None:
     """Write figures (PNG), report.md and report.html of anything stored, or a comparison.
 
@@ -191,6 +199,7 @@ def report(
     if repeated:
         fail(f"--study: {repeated[0]!r} given more than once")
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import subjects as sj
         from delibctl.report.build import FIGURE_MODULES
@@ -211,13 +220,15 @@ def report(
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
-            summary = _write_report(store, chosen, out, workers)
+            summary = _write_report(store, chosen, out, (workers, executor, scheduler))
     _print_report(summary, as_json)
     if not as_json:
         typer.echo(f"report written to {out}/report.md and {out}/report.html")
 
 
-def _write_report(store: ExperienceStore, chosen: list[Any], out: Path, workers: Optional[int]) -> dict[str, Any]:
+def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,
+                  where: tuple[Optional[int], str, Optional[str]]) -> dict[str, Any]:
+    """``where``: the figures' executor (workers, executor, scheduler), for a study's report."""
     from delibctl.experiments import subjects as sj
     from delibctl.report import subjects as rs
     from delibctl.report.build import build_report
@@ -228,7 +239,7 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path, workers:
         return comparison
     subject = chosen[0]
     if subject.kind in ("study", "group"):
-        return {"kind": subject.kind, **build_report(store, subject.name, out, workers)}
+        return {"kind": subject.kind, **build_report(store, subject.name, out, *where)}
     summary = sj.summary(store, subject)
     if subject.kind == "evaluate":
         rs.build_evaluate_report(store, summary, out)

@@ -3,7 +3,8 @@
 One small interface, ``map_ordered(fn, job, items)``: results come back in the order of
 ``items`` whatever order they finish in, so a parallel run is sample-for-sample identical to
 a serial one; and ``submit(fn, job, item)`` for one task started now whose result is taken
-later. A distributed engine can take the pool's place behind the same methods.
+later. A distributed engine takes the pool's place behind the same methods (dask_executor.py;
+:func:`make_executor` chooses).
 
 Signals are the parent's business: a pool's workers ignore SIGINT (a terminal's Ctrl-C goes to
 the whole process group) and SIGTERM, so an interrupted command commits what finished, marks
@@ -281,6 +282,20 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-def make_executor(workers: int | None) -> Executor:
+EXECUTORS = ("local", "dask")  # what --executor takes
+
+
+def make_executor(workers: int | None, executor: str = "local", scheduler: str | None = None) -> Executor:
+    """The one place that chooses where trials run: ``local`` is this process (one worker) or a
+    pool of ``workers`` processes; ``dask`` a LocalCluster of ``workers`` processes or, given a
+    ``scheduler`` address, the cluster there (its workers, whatever ``workers`` says)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"--executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    if scheduler is not None and executor != "dask":
+        raise ValueError("--scheduler: only with --executor dask")
     n = default_workers() if workers is None else workers
+    if executor == "dask":
+        from delibctl.experiments.dask_executor import DaskExecutor  # dask only when asked for
+
+        return DaskExecutor(n, scheduler)
     return SerialExecutor() if n <= 1 else PoolExecutor(n)

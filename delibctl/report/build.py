@@ -9,7 +9,7 @@ import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure
+from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure, figure_png
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -25,10 +25,12 @@ __all__ = ["DPI", "FIGSIZE", "FIGURES", "FIGURE_MODULES", "build_report", "claim
            "experiment2_rows"]
 
 
-def build_report(store: ExperienceStore, study: str, out: Path, workers: int | None = None) -> dict[str, Any]:
+def build_report(store: ExperienceStore, study: str, out: Path, workers: int | None = None,
+                 executor: str = "local", scheduler: str | None = None) -> dict[str, Any]:
     """Write the report folder of a study or a group of replicates; ``workers`` processes draw
-    the figures (default: the cores). A group's figures show its replicates pooled."""
-    from delibctl.experiments.executor import default_workers, make_executor
+    the figures (default: the cores), on ``executor`` (make_executor's). A group's figures show
+    its replicates pooled."""
+    from delibctl.experiments.executor import Pending, default_workers, make_executor
     from delibctl.experiments.study import exp2_name, find_group, study_summary
 
     out.mkdir(parents=True, exist_ok=True)
@@ -39,23 +41,37 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
     # computes it, then the rest, slowest first so that the workers finish together. (Warming
     # the workers up while the store was read was tried: on two cores it only slowed the reads.)
     n = min(len(FIGURES), default_workers() if workers is None else workers)
-    if workers is None and "fork" not in multiprocessing.get_all_start_methods():
+    if workers is None and executor == "local" and "fork" not in multiprocessing.get_all_start_methods():
         n = 1  # a spawned worker imports matplotlib afresh (~1 s): more than it would save
-    with make_executor(n) as executor:
+    # A dask worker may be on another machine: it returns the PNG, which this process writes.
+    remote = executor != "local"
+    with make_executor(n, executor, scheduler) as pool:
+
+        def draw(figure: tuple[str, Any]) -> Pending[Any]:
+            return pool.submit(figure_png, None, figure) if remote else pool.submit(draw_figure, out, figure)
+
         choices = _pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
         example = members[0] if members else group.members[0][0]  # type: ignore[union-attr]
-        tasks = [executor.submit(draw_figure, out, ("choices_heatmap.png", choices)),
-                 executor.submit(draw_figure, out, ("example_trial.png", _example_trial(store, example)))]
+        tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
-        tasks += [executor.submit(draw_figure, out, (name, summary)) for name in
+        tasks += [draw((name, summary)) for name in
                   ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png")]
-        drawn = {task.result() for task in tasks}
+        drawn = {_written(out, task.result()) for task in tasks}
     assert drawn == set(FIGURES), drawn
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     md = _markdown(summary)
     (out / "report.md").write_text(md, encoding="utf-8")
     (out / "report.html").write_text(markdown_html(md, out, f"delibctl study {summary['study']}"), encoding="utf-8")
     return summary
+
+
+def _written(out: Path, drawn: str | tuple[str, bytes]) -> str:
+    """A figure task's name; a PNG it returned (from a dask worker) is written into ``out`` first."""
+    if isinstance(drawn, str):
+        return drawn
+    name, png = drawn
+    (out / name).write_bytes(png)
+    return name
 
 
 def _pooled_choices(store: ExperienceStore, batches: list[str]) -> list[tuple[int, str, float, int]]:

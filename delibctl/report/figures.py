@@ -5,6 +5,7 @@ reads the store; a figure with too little data to show says so in its middle.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,6 +47,15 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     name, data = figure
     make_figure(name, data).savefig(out / name, format="png", dpi=DPI)
     return name
+
+
+def figure_png(_: None, figure: tuple[str, Any]) -> tuple[str, bytes]:
+    """One figure as :func:`draw_figure` takes it, returned as PNG bytes for the caller to write:
+    on a dask cluster the worker drawing it may be on another machine than the report folder."""
+    name, data = figure
+    buffer = io.BytesIO()
+    make_figure(name, data).savefig(buffer, format="png", dpi=DPI)
+    return name, buffer.getvalue()
 
 
 def make_figure(name: str, data: Any) -> Figure:

@@ -1,0 +1,148 @@
+"""Trials on a dask.distributed cluster: a LocalCluster of our own, or one joined by address.
+
+The same interface as the local pool (executor.py): ``map_ordered`` sends the items in the
+pool's chunks (``make_chunks``), at most ``4 * workers`` chunks in flight, and yields the
+results in the order of the items, so a study run on dask stores exactly what the pool stores;
+only the parent writes the store. The map's job (config, plan, profiles, knowledge) is one task
+of its own that every chunk depends on: dask ships it once to each worker that needs it and,
+as it is a task and not scattered data, recomputes it if the worker holding it is lost.
+
+A worker that dies (killed, out of memory, its machine gone) costs nothing but time: the
+scheduler hands the tasks it held to the others (a LocalCluster's nanny also starts a new
+worker), and since a trial depends only on its seed, the redone chunk's results are the same.
+
+Imported only when ``--executor dask`` is chosen: ``import delibctl`` never imports dask.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import pickle
+from multiprocessing import resource_tracker
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, TypeVar
+
+from delibctl.experiments.executor import Executor, Pending, _signals_held, make_chunks
+
+J = TypeVar("J")
+T = TypeVar("T")
+R = TypeVar("R")
+
+EXTRA_MISSING = "--executor dask: needs the dask extra: pip install 'delibctl[dask]'"
+CONNECT_S = 5.0  # an unreachable scheduler is an error after this long, not a hang
+CLOSE_S = 10.0  # a LocalCluster's workers are killed if they have not left by then
+KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
+
+
+class DaskUnavailable(ValueError):
+    """dask.distributed is not installed, or the cluster cannot be reached (one line)."""
+
+
+def require_distributed() -> Any:
+    """The ``distributed`` module, or :class:`DaskUnavailable` naming the extra to install."""
+    try:
+        import distributed
+    except ImportError:
+        raise DaskUnavailable(EXTRA_MISSING) from None
+    return distributed
+
+
+def _load_job(payload: bytes) -> Any:
+    return pickle.loads(payload)
+
+
+def _run_chunk(fn: Callable[[Any, Any], Any], job: Any, items: list[Any]) -> list[Any]:
+    return [fn(job, item) for item in items]
+
+
+class DaskExecutor(Executor):
+    """Trials on dask: ``scheduler`` None starts a LocalCluster of ``workers`` processes (one
+    thread each: a trial holds the GIL throughout), else the cluster at that address is joined
+    and its workers' threads are the executor's ``workers``."""
+
+    def __init__(self, workers: int, scheduler: str | None = None) -> None:
+        distributed = require_distributed()
+        self._cluster: Any = None
+        self._client: Any = None
+        self._tokens = itertools.count()
+        # Made with the stop signals blocked, as the pool is: the threads dask starts here (its
+        # event loop's) inherit the mask, so a SIGINT or SIGTERM is taken by the main thread at
+        # once; and so do a LocalCluster's worker processes (the mask survives their exec),
+        # which never see a terminal's Ctrl-C to the process group. The parent stops them:
+        # the nanny asks each to leave and kills it after CLOSE_S. multiprocessing's resource
+        # tracker is started first: starting it unblocks both signals in the thread that does.
+        resource_tracker.ensure_running()
+        with _signals_held():
+            try:
+                if scheduler is None:
+                    self._cluster = distributed.LocalCluster(
+                        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, silence_logs=logging.ERROR,
+                    )
+                    self._client = distributed.Client(self._cluster, set_as_default=False)
+                else:
+                    self._client = _join(distributed, scheduler)
+            except BaseException:
+                self._close()
+                raise
+        self.workers = workers if scheduler is None else max(1, sum(self._client.nthreads().values()))
+
+    def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
+        items = list(items)
+        if not items:
+            return
+        client = self._client
+        token = f"{os.getpid()}-{next(self._tokens)}"
+        payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+        shared = client.submit(_load_job, payload, key=f"delibctl-job-{token}", pure=False)
+        chunks = enumerate(make_chunks(items, self.workers))
+        pending: deque[Any] = deque()
+
+        def send(k: int, chunk: list[T]) -> None:
+            pending.append(client.submit(_run_chunk, fn, shared, chunk, key=f"{KEY_PREFIX}-{token}-{k}", pure=False))
+
+        try:
+            for k, chunk in itertools.islice(chunks, 4 * self.workers):
+                send(k, chunk)
+            while pending:
+                results = pending.popleft().result()
+                nxt = next(chunks, None)
+                if nxt is not None:
+                    send(*nxt)
+                yield from results
+        finally:  # done, or abandoned (an error, an interrupt): nothing of this map is still wanted
+            if self._client is not None:  # (an abandoned map may be collected after close)
+                client.cancel([*pending, shared])
+
+    def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
+        return Pending(self._client.submit(fn, job, item, pure=False).result)
+
+    def close(self) -> None:
+        with _signals_held():  # a signal now would leave the cluster half stopped
+            self._close()
+
+    def _close(self) -> None:
+        client, cluster, self._client, self._cluster = self._client, self._cluster, None, None
+        if client is not None:
+            client.close(timeout=CLOSE_S)
+        if cluster is not None:
+            cluster.close(timeout=CLOSE_S)
+
+
+def _join(distributed: Any, address: str) -> Any:
+    """A client of the scheduler at ``address`` that has a worker, or one line saying why not."""
+    try:
+        client = distributed.Client(address, timeout=CONNECT_S, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        # ValueError: an address dask cannot parse; OSError/TimeoutError: nobody answers there.
+        reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        raise DaskUnavailable(f"--scheduler: cannot reach a dask scheduler at {address} ({reason})") from None
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_S)
+    except (OSError, TimeoutError):
+        client.close()
+        raise DaskUnavailable(f"--scheduler: the dask scheduler at {address} has no workers") from None
+    return client
