@@ -130,6 +130,12 @@ class DaskExecutor(Executor):
             client.close(timeout=CLOSE_S)
         if cluster is not None:
             cluster.close(timeout=CLOSE_S)
+            # The resource tracker the workers' start needed would outlive us by a moment (it
+            # leaves when our end of its pipe closes, at exit) and no one might reap it: stop it
+            # now. (Private in CPython 3.11-3.13, hence the care; the next spawn restarts it.)
+            stop = getattr(resource_tracker._resource_tracker, "_stop", None)
+            if stop is not None:
+                stop()
 
 
 def _join(distributed: Any, address: str) -> Any:
