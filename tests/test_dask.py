@@ -163,7 +163,6 @@ def test_the_local_cluster_redoes_the_chunk_of_a_killed_worker_in_order(tmp_path
     assert marker.exists()
 
 
-@pytest.mark.slow
 def test_reproduce_quick_on_dask_stores_what_the_pool_stores(tmp_path: Path) -> None:
     prints = []
     for where in (("--executor", "local"), ("--executor", "dask")):
