@@ -175,6 +175,17 @@ def test_reproduce_quick_on_dask_stores_what_the_pool_stores(tmp_path: Path) -> 
 # --------------------------------------------------------------------------- bad input
 
 
+def test_help_and_a_local_run_never_import_dask(tmp_path: Path) -> None:
+    code = ("import sys\n"
+            "from delibctl.cli.app import main\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "print('distributed' in sys.modules, 'dask' in sys.modules)")
+    for args in (["--help"], ["--db", str(tmp_path / "l.db"), *EVALUATES[1], "--workers", "2"]):
+        done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=cli_env(),
+                              check=False)
+        assert done.stdout.strip().splitlines()[-1] == "False False", done.stderr
+
+
 runner = CliRunner()
 
 
