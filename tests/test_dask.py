@@ -28,7 +28,7 @@ pytest.importorskip("distributed", reason="the dask extra (pip install 'delibctl
 
 from delibctl.cli.app import app  # noqa: E402
 from delibctl.experiments.batch import HOLD_AFTER_ENV  # noqa: E402
-from delibctl.experiments.dask_executor import EXTRA_MISSING, DaskExecutor  # noqa: E402
+from delibctl.experiments.dask_executor import EXTRA_MISSING, DaskExecutor, DaskUnavailable  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 TRAIN = ["train", "--process", "all", "--trials", "5", "--profiles", "p", "--seed", "2", "--json"]
@@ -161,6 +161,17 @@ def test_the_local_cluster_redoes_the_chunk_of_a_killed_worker_in_order(tmp_path
     with DaskExecutor(2) as executor:
         assert list(executor.map_ordered(_square_dying_once, str(marker), range(40))) == [i * i for i in range(40)]
     assert marker.exists()
+
+
+def _kill_the_worker(job: None, item: int) -> int:
+    os.kill(os.getpid(), signal.SIGKILL)
+    return item
+
+
+def test_a_task_that_kills_every_worker_is_one_error_not_a_hang() -> None:
+    """dask retries a lost worker's task on another, but not for ever (allowed-failures)."""
+    with DaskExecutor(2) as executor, pytest.raises(DaskUnavailable, match="workers kept dying"):
+        list(executor.map_ordered(_kill_the_worker, None, range(3)))
 
 
 def test_reproduce_quick_on_dask_stores_what_the_pool_stores(tmp_path: Path) -> None:

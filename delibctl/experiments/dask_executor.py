@@ -38,7 +38,8 @@ KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
 
 
 class DaskUnavailable(ValueError):
-    """dask.distributed is not installed, or the cluster cannot be reached (one line)."""
+    """dask.distributed is not installed, the cluster cannot be reached, or it gave up on a
+    task (one line)."""
 
 
 def require_distributed() -> Any:
@@ -65,6 +66,7 @@ class DaskExecutor(Executor):
 
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         distributed = require_distributed()
+        self._killed_worker: type[Exception] = distributed.KilledWorker
         self._cluster: Any = None
         self._client: Any = None
         self._tokens = itertools.count()
@@ -108,7 +110,7 @@ class DaskExecutor(Executor):
             for k, chunk in itertools.islice(chunks, 4 * self.workers):
                 send(k, chunk)
             while pending:
-                results = pending.popleft().result()
+                results = self._result(pending.popleft())
                 nxt = next(chunks, None)
                 if nxt is not None:
                     send(*nxt)
@@ -118,7 +120,18 @@ class DaskExecutor(Executor):
                 client.cancel([*pending, shared])
 
     def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
-        return Pending(self._client.submit(fn, job, item, pure=False).result)
+        future = self._client.submit(fn, job, item, pure=False)
+        return Pending(lambda: self._result(future))
+
+    def _result(self, future: Any) -> Any:
+        """The task's result; what it raised is raised here, as from the pool. A task whose
+        workers kept dying (dask gives up after distributed.scheduler.allowed-failures, 3 by
+        default) is one line, not dask's traceback: a trial that kills every worker it runs on
+        (out of memory, say) is not survived by running it again."""
+        try:
+            return future.result()
+        except self._killed_worker as exc:
+            raise DaskUnavailable(f"dask gave up on a task whose workers kept dying ({exc})") from None
 
     def close(self) -> None:
         with _signals_held():  # a signal now would leave the cluster half stopped
