@@ -7,7 +7,7 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, print_json, user_errors
+from delibctl.cli.common import Progress, check_executor, executor_option, fail, print_json, scheduler_option, user_errors
 from delibctl.cli.experiment_cmds import _check_workers, parse_params
 from delibctl.cli.store_access import command_line, open_store
 
@@ -18,6 +18,8 @@ def policies(
     policy: list[str] = typer.Option([], "--policy", metavar="NAME", help="An online policy (repeatable; default: all of them)."),
     param: list[str] = typer.Option([], "--param", metavar="POLICY.KEY=VALUE", help="A policy's parameter, e.g. ucb1.c=0.05 (repeatable)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    executor: str = executor_option(),
+    scheduler: Optional[str] = scheduler_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
 ) -> None:
     """Evaluate online policies (epsilon-greedy, UCB1, discounted and sliding-window UCB,
@@ -40,6 +42,7 @@ def policies(
         by_policy.setdefault(head, []).append(rest)
     params = {name: parse_params(name, specs) for name, specs in by_policy.items()}
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments.batch import run_batch, trials_saved
         from delibctl.experiments.executor import make_executor
@@ -62,7 +65,7 @@ def policies(
 
         on_interrupt.say = said
         left = sum(p - s for s, p in (trials_saved(store, b) for b in batches))
-        with make_executor(workers) as executor, Progress(max(left, 1), f"policies {study}", quiet=as_json) as bar:
+        with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), f"policies {study}", quiet=as_json) as bar:
             for batch in batches:
                 run_batch(store, batch, executor, resume=store.find_study(batch.name) is not None,
                           on_trial=lambda r: bar.advance(r.intercepted))

@@ -8,7 +8,17 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, given, load_config, print_json, user_errors
+from delibctl.cli.common import (
+    Progress,
+    check_executor,
+    executor_option,
+    fail,
+    given,
+    load_config,
+    print_json,
+    scheduler_option,
+    user_errors,
+)
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import command_line, open_store
 
@@ -29,6 +39,8 @@ def sweep(
     seed: Optional[int] = typer.Option(None, "--seed", help="Study seed of every point (overrides experiment.seed)."),
     resume: bool = typer.Option(False, "--resume", help="Finish the sweep of that name: the points not yet run, and any interrupted."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    executor: str = executor_option(),
+    scheduler: Optional[str] = scheduler_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the sweep's summary as JSON."),
 ) -> None:
     """Run the paper's study at every point of a grid of settings; `report --study NAME` draws them.
@@ -38,6 +50,7 @@ def sweep(
     """
     _check_name("NAME", name)
     _check_workers(workers)
+    scheduler = check_executor(ctx, executor, scheduler)
     if seed is not None and seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
     if replicates is not None and not 1 <= replicates <= 1000:
@@ -73,7 +86,7 @@ def sweep(
             store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed)
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sum(planned - saved for saved, planned in (_saved(store, p) for p in plan.points))
-        with make_executor(workers) as executor, Progress(max(left, 1), name, quiet=as_json) as bar:
+        with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), name, quiet=as_json) as bar:
             for point in plan.points:
                 group = st.find_group(store, point.name)
                 started = group is not None or store.find_study(st.exp1_name(point.name)) is not None
