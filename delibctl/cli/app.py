@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from delibctl import __version__
+from delibctl.cli import aslib as aslib_cmd
 from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd
 from delibctl.cli.common import OneLineErrors, click_module
@@ -65,6 +66,7 @@ app.add_typer(runs_cmd.app, name="runs")
 app.add_typer(studies_cmd.app, name="studies")
 app.add_typer(db_cmd.app, name="db")
 app.add_typer(config_cmd.app, name="config")
+app.add_typer(aslib_cmd.app, name="aslib")
 tune_cmd.register(app)
 robustness_cmd.register(app)
 sweep_cmd.register(app)

@@ -1,0 +1,243 @@
+"""An ASlib scenario as numpy arrays: parsed from the files' text, read in one function.
+
+Only what ``aslib evaluate`` needs is parsed: description.txt, algorithm_runs.arff,
+feature_values.arff and cv.arff. feature_runstatus.arff and feature_costs.arff are not read
+(a failed feature step shows as missing values in feature_values.arff anyway; feature costs are
+not charged, see docs/aslib.md).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REQUIRED_FILES = ("description.txt", "algorithm_runs.arff", "feature_values.arff", "cv.arff")
+PERFORMANCE_TYPES = ("runtime", "solution_quality")
+# The run statuses ASlib allows in algorithm_runs.arff; only "ok" is a successful run.
+RUN_STATUSES = ("ok", "timeout", "memout", "not_applicable", "crash", "other")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: dict[str, Any]
+    measures: tuple[str, ...]
+    maximize: tuple[bool, ...]
+    performance_types: tuple[str, ...]
+    cutoff_time: float | None  # algorithm_cutoff_time; None where the scenario says '?'
+    instances: tuple[str, ...]
+    algorithms: tuple[str, ...]
+    features: tuple[str, ...]
+    # (instances, features), repetitions averaged; NaN where a value is missing
+    feature_values: np.ndarray
+    # One row per line of algorithm_runs.arff: instance and algorithm (indices), the value of
+    # every measure (NaN for '?') and whether the run's status is "ok".
+    run_instance: np.ndarray
+    run_algorithm: np.ndarray
+    run_values: np.ndarray  # (rows, measures)
+    run_ok: np.ndarray
+    # cv.arff: CV repetition -> fold of every instance (aligned with ``instances``)
+    folds: dict[int, np.ndarray]
+
+    def measure_index(self, name: str | None) -> int:
+        if name is None:
+            return 0
+        if name not in self.measures:
+            raise ValueError(f"unknown performance measure {name!r} (this scenario's: {', '.join(self.measures)})")
+        return self.measures.index(name)
+
+
+def read_scenario(directory: Path) -> Scenario:
+    """The scenario in ``directory``: the only function here that touches files."""
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: no such directory" if not directory.exists() else f"{directory}: not a directory")
+    texts: dict[str, str] = {}
+    for name in REQUIRED_FILES:
+        path = directory / name
+        if not path.is_file():
+            raise ValueError(f"{path}: missing (an ASlib scenario needs {', '.join(REQUIRED_FILES)})")
+        try:
+            texts[name] = path.read_text(encoding="utf-8", errors="replace")
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
+    return parse_scenario(texts, directory.name)
+
+
+def _yaml(text: str) -> dict[str, Any]:
+    import yaml
+
+    # ASlib writes an unknown value as '?', some scenarios unquoted, which YAML reads as a
+    # mapping key: quote a bare '?' value before parsing.
+    text = re.sub(r"^(\s*[^#\s][^:]*:)[ \t]*\?[ \t]*$", r"\1 '?'", text, flags=re.MULTILINE)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"description.txt: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ValueError("description.txt: not a YAML mapping")
+    return data
+
+
+def _listed(data: dict[str, Any], key: str) -> list[Any]:
+    value = data.get(key)
+    if value is None:
+        raise ValueError(f"description.txt: no {key}")
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
+def _number(value: Any) -> float | None:
+    if value is None or value == "?":
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"description.txt: algorithm_cutoff_time: expected a number or '?', got {value!r}") from None
+
+
+def _truth(value: Any, key: str) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("true", "yes", "1"):
+        return True
+    if text in ("false", "no", "0"):
+        return False
+    raise ValueError(f"description.txt: {key}: expected true or false, got {value!r}")
+
+
+def parse_description(text: str) -> tuple[dict[str, Any], tuple[str, ...], tuple[bool, ...], tuple[str, ...], float | None]:
+    data = _yaml(text)
+    measures = tuple(str(m) for m in _listed(data, "performance_measures"))
+    maximize = tuple(_truth(v, "maximize") for v in _listed(data, "maximize"))
+    types = tuple(str(t) for t in _listed(data, "performance_type"))
+    if not measures:
+        raise ValueError("description.txt: performance_measures is empty")
+    # One maximize / performance_type for all measures is how some scenarios say "the same".
+    if len(maximize) == 1:
+        maximize *= len(measures)
+    if len(types) == 1:
+        types *= len(measures)
+    if len(maximize) != len(measures) or len(types) != len(measures):
+        raise ValueError("description.txt: maximize and performance_type must have one entry per performance measure")
+    for t in types:
+        if t not in PERFORMANCE_TYPES:
+            raise ValueError(f"description.txt: unknown performance_type {t!r} (runtime or solution_quality)")
+    return data, measures, maximize, types, _number(data.get("algorithm_cutoff_time"))
+
+
+def parse_arff(text: str, file: str) -> tuple[list[str], list[Any], list[list[Any]]]:
+    """(lower-cased column names, column types, rows) of an ARFF file; '?' is None."""
+    import arff
+
+    try:
+        parsed = arff.loads(text)
+    except (arff.ArffException, ValueError, IndexError, TypeError) as exc:
+        raise ValueError(f"{file}: malformed ARFF ({str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__})") from None
+    names = [str(n).lower() for n, _ in parsed["attributes"]]
+    return names, [t for _, t in parsed["attributes"]], parsed["data"]
+
+
+def _column(names: list[str], wanted: str, file: str) -> int:
+    try:
+        return names.index(wanted.lower())
+    except ValueError:
+        raise ValueError(f"{file}: no column {wanted!r}") from None
+
+
+def _float(value: Any, file: str, column: str) -> float:
+    if value is None:
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{file}: {column}: not a number: {value!r}") from None
+
+
+def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
+    """A scenario from the text of its files (keyed by file name, as REQUIRED_FILES)."""
+    description, measures, maximize, types, cutoff = parse_description(texts["description.txt"])
+    if "runtime" in types and cutoff is None:
+        raise ValueError("description.txt: a runtime scenario needs a numeric algorithm_cutoff_time (PAR10)")
+
+    file = "algorithm_runs.arff"
+    names, _, rows = parse_arff(texts[file], file)
+    i_inst, i_alg = _column(names, "instance_id", file), _column(names, "algorithm", file)
+    i_status = _column(names, "runstatus", file)
+    i_measures = []
+    for m in measures:
+        if m.lower() not in names:
+            raise ValueError(f"{file}: no column for performance measure {m!r} named in description.txt")
+        i_measures.append(names.index(m.lower()))
+    if not rows:
+        raise ValueError(f"{file}: no algorithm runs")
+    instances: dict[str, int] = {}
+    algorithms: dict[str, int] = {}
+    run_instance = np.empty(len(rows), dtype=np.int64)
+    run_algorithm = np.empty(len(rows), dtype=np.int64)
+    run_values = np.empty((len(rows), len(measures)))
+    run_ok = np.empty(len(rows), dtype=bool)
+    for r, row in enumerate(rows):
+        if row[i_inst] is None or row[i_alg] is None:
+            raise ValueError(f"{file}: row {r + 1}: missing instance_id or algorithm")
+        run_instance[r] = instances.setdefault(str(row[i_inst]), len(instances))
+        run_algorithm[r] = algorithms.setdefault(str(row[i_alg]), len(algorithms))
+        for j, i in enumerate(i_measures):
+            run_values[r, j] = _float(row[i], file, measures[j])
+        status = row[i_status]
+        if status is not None and str(status) not in RUN_STATUSES:
+            raise ValueError(f"{file}: row {r + 1}: unknown runstatus {status!r} ({', '.join(RUN_STATUSES)})")
+        run_ok[r] = status == "ok"
+
+    file = "feature_values.arff"
+    names, _, rows = parse_arff(texts[file], file)
+    i_inst = _column(names, "instance_id", file)
+    skip = {i_inst, names.index("repetition")} if "repetition" in names else {i_inst}
+    feature_columns = [i for i in range(len(names)) if i not in skip]
+    features = tuple(names[i] for i in feature_columns)
+    sums = np.zeros((len(instances), len(features)))
+    counts = np.zeros((len(instances), len(features)))
+    for row in rows:
+        k = instances.get(str(row[i_inst]))
+        if k is None:  # features of an instance no algorithm ran on: nothing to select for
+            continue
+        values = np.array([_float(row[i], file, names[i]) for i in feature_columns])
+        known = ~np.isnan(values)
+        sums[k, known] += values[known]
+        counts[k, known] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        feature_values = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+    file = "cv.arff"
+    names, _, rows = parse_arff(texts[file], file)
+    i_inst, i_fold = _column(names, "instance_id", file), _column(names, "fold", file)
+    i_rep = names.index("repetition") if "repetition" in names else None
+    folds: dict[int, np.ndarray] = {}
+    for r, row in enumerate(rows):
+        k = instances.get(str(row[i_inst]))
+        if k is None:
+            raise ValueError(f"{file}: row {r + 1}: instance {row[i_inst]!r} has no algorithm runs")
+        rep = 1 if i_rep is None or row[i_rep] is None else int(_float(row[i_rep], file, "repetition"))
+        fold = _float(row[i_fold], file, "fold")
+        if not np.isfinite(fold):
+            raise ValueError(f"{file}: row {r + 1}: missing fold")
+        folds.setdefault(rep, np.full(len(instances), -1, dtype=np.int64))[k] = int(fold)
+    if not folds:
+        raise ValueError(f"{file}: no folds")
+    inverse = {v: k for k, v in instances.items()}
+    for rep, assigned in folds.items():
+        if (assigned < 0).any():
+            first = inverse[int(np.flatnonzero(assigned < 0)[0])]
+            raise ValueError(f"{file}: repetition {rep}: instance {first!r} is in no fold")
+        if len(np.unique(assigned)) < 2:
+            raise ValueError(f"{file}: repetition {rep}: needs at least two folds")
+
+    return Scenario(
+        name=str(description.get("scenario_id") or name), description=description, measures=measures,
+        maximize=maximize, performance_types=types, cutoff_time=cutoff,
+        instances=tuple(instances), algorithms=tuple(algorithms), features=features, feature_values=feature_values,
+        run_instance=run_instance, run_algorithm=run_algorithm, run_values=run_values, run_ok=run_ok, folds=folds,
+    )
