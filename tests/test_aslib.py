@@ -1,0 +1,295 @@
+"""ASlib out and in (issue 14, items 5 and 6): `aslib export` writes a scenario `aslib evaluate`
+and liac-arff read back; `aslib evaluate` on hand-made runtime and quality scenarios."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import arff
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from delibctl.aslib.scenario import read_scenario
+from delibctl.aslib.select import Classes, Profiles, evaluate, loss_matrix, select
+from delibctl.cli.app import app
+
+runner = CliRunner()
+FILES = ("description.txt", "algorithm_runs.arff", "feature_values.arff", "feature_runstatus.arff",
+         "feature_costs.arff", "cv.arff", "readme.txt")
+
+
+def cli(*args: str):  # type: ignore[no-untyped-def]
+    return runner.invoke(app, list(args))
+
+
+def ok(*args: str):  # type: ignore[no-untyped-def]
+    result = cli(*args)
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def one_line_error(result, *words: str) -> None:  # type: ignore[no-untyped-def]
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+# ------------------------------------------------------------------ export, read back
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    base = tmp_path_factory.mktemp("aslib")
+    db = str(base / "s.db")
+    ok("--db", db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
+    ok("--db", db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "3", "--trials", "3",
+       "--score-all-arms", "--name", "all", "--workers", "1")
+    ok("--db", db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "1", "--trials", "2",
+       "--name", "plain", "--workers", "1")
+    ok("--db", db, "aslib", "export", "all", str(base / "sc"))
+    return base / "s.db", base / "sc"
+
+
+def _arff(path: Path) -> dict:  # type: ignore[type-arg]
+    data = arff.loads(path.read_text(encoding="utf-8"))
+    assert all(v is not None for row in data["data"] for v in row), f"{path.name} has a missing value"
+    return data
+
+
+def test_export_writes_a_complete_scenario_of_the_batch(exported: tuple[Path, Path]) -> None:
+    db, sc = exported
+    assert sorted(p.name for p in sc.iterdir()) == sorted(FILES)
+    desc = yaml.safe_load((sc / "description.txt").read_text())
+    for key in ("scenario_id", "performance_measures", "maximize", "performance_type", "algorithm_cutoff_time",
+                "algorithm_cutoff_memory", "features_cutoff_time", "features_cutoff_memory", "features_deterministic",
+                "features_stochastic", "algorithms_deterministic", "algorithms_stochastic", "number_of_feature_steps",
+                "default_steps", "feature_steps", "metainfo_algorithms"):
+        assert key in desc, key
+    assert desc["performance_measures"] == ["prediction_error", "modelled_time"]
+    assert desc["maximize"] == [False, False] and desc["performance_type"] == ["solution_quality"] * 2
+
+    runs = _arff(sc / "algorithm_runs.arff")
+    assert [n for n, _ in runs["attributes"]] == ["instance_id", "repetition", "algorithm", "prediction_error",
+                                                  "modelled_time", "runstatus"]
+    instances = sorted({r[0] for r in runs["data"]})
+    algorithms = sorted({r[2] for r in runs["data"]})
+    assert sorted(desc["metainfo_algorithms"]) == algorithms == sorted(desc["algorithms_deterministic"])
+    assert len(algorithms) == 7 and "quantitative@100ms" in algorithms
+    pairs = [(r[0], r[2]) for r in runs["data"]]
+    assert len(pairs) == len(set(pairs)) == len(instances) * len(algorithms)  # every instance x algorithm, once
+    assert {r[5] for r in runs["data"]} == {"ok"}
+
+    # The rows are the store's samples: as many, with the same errors.
+    import sqlite3
+
+    con = sqlite3.connect(db)
+    n, total = con.execute("SELECT count(*), sum(s.error) FROM samples s JOIN trials t ON t.id = s.trial_id "
+                           "JOIN runs r ON r.id = t.run_id WHERE r.name LIKE 'all%'").fetchone()
+    con.close()
+    assert n == len(runs["data"]) and sum(r[3] for r in runs["data"]) == pytest.approx(total, rel=1e-12)
+
+    features = _arff(sc / "feature_values.arff")
+    assert [n for n, _ in features["attributes"]][2:] == ["distance", "speed", "wall", "object", "direction"]
+    assert sorted(r[0] for r in features["data"]) == instances
+    sizes = (3, 3, 2, 4, 2)  # the paper's bins per feature
+    assert all(0 <= v < s for r in features["data"] for v, s in zip(r[2:], sizes))
+    for name in ("feature_runstatus.arff", "feature_costs.arff"):
+        assert sorted(r[0] for r in _arff(sc / name)["data"]) == instances
+
+    cv = _arff(sc / "cv.arff")
+    assert sorted(r[0] for r in cv["data"]) == instances  # every instance, in one fold each
+    fold_of_trial: dict[str, set[int]] = {}
+    for iid, _, fold in cv["data"]:
+        fold_of_trial.setdefault(iid.rsplit("-c", 1)[0], set()).add(int(fold))
+    assert len(fold_of_trial) == 9 and all(len(f) == 1 for f in fold_of_trial.values())  # a trial stays in its fold
+    assert {f for fs in fold_of_trial.values() for f in fs} == set(range(1, 10))  # 9 trials: 9 folds
+    assert "--score-all-arms" in (sc / "readme.txt").read_text()
+
+
+def test_evaluate_reads_an_exported_scenario_back(exported: tuple[Path, Path]) -> None:
+    _, sc = exported
+    out = json.loads(ok("aslib", "evaluate", str(sc), "--json").stdout)
+    assert out["instances"] == len(read_scenario(sc).instances) and out["algorithms"] == 7
+    assert out["measure"] == "prediction_error" and out["maximize"] is False and out["par10"] is False
+    assert out["vbs"] <= out["sbs"] and out["vbs"] <= out["selector_score"] and out["vbs"] <= out["sbs_overall"]
+    if out["sbs"] > out["vbs"]:
+        assert out["gap_closed"] == pytest.approx((out["sbs"] - out["selector_score"]) / (out["sbs"] - out["vbs"]))
+    text = ok("aslib", "evaluate", str(sc)).stdout
+    for word in ("VBS", "SBS", "selector best", "gap closed"):
+        assert word in text
+    cheap = json.loads(ok("aslib", "evaluate", str(sc), "--json", "--measure", "modelled_time").stdout)
+    assert cheap["vbs"] == pytest.approx(10.0) and cheap["sbs_overall_algorithm"] == "binary@10ms"
+
+
+def test_export_refuses_what_is_not_a_full_information_batch(exported: tuple[Path, Path], tmp_path: Path) -> None:
+    db, sc = exported
+    one_line_error(cli("--db", str(db), "aslib", "export", "plain", str(tmp_path / "x")), "--score-all-arms")
+    one_line_error(cli("--db", str(db), "aslib", "export", "nosuch", str(tmp_path / "x")), "nosuch")
+    assert not (tmp_path / "x").exists()
+    one_line_error(cli("--db", str(db), "aslib", "export", "all", str(sc)), "--replace")
+    ok("--db", str(db), "aslib", "export", "all", str(sc), "--replace")
+    one_line_error(cli("--db", str(db), "aslib", "export", "all", str(tmp_path / "no" / "dir")), "does not exist")
+
+
+# ------------------------------------------------------------------ hand-made scenarios
+
+
+def write(directory: Path, description: str, runs: str, features: str, cv: str) -> Path:
+    directory.mkdir()
+    for name, text in (("description.txt", description), ("algorithm_runs.arff", runs),
+                       ("feature_values.arff", features), ("cv.arff", cv)):
+        (directory / name).write_text(text)
+    return directory
+
+
+RUNTIME = """scenario_id: TINY
+performance_measures:
+  - runtime
+maximize:
+  - false
+performance_type:
+  - runtime
+algorithm_cutoff_time: 10
+algorithm_cutoff_memory: '?'
+features_cutoff_time: 10
+features_cutoff_memory: '?'
+metainfo_algorithms:
+  A: {configuration: '', deterministic: true}
+  B: {configuration: '', deterministic: true}
+"""
+RUNS_HEADER = """@RELATION ALGORITHM_RUNS_TINY
+@ATTRIBUTE instance_id STRING
+@ATTRIBUTE repetition NUMERIC
+@ATTRIBUTE algorithm STRING
+@ATTRIBUTE runtime NUMERIC
+@ATTRIBUTE runstatus {ok, timeout, memout, not_applicable, crash, other}
+@DATA
+"""
+CV_HEADER = "@RELATION CV\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE fold NUMERIC\n@DATA\n"
+
+
+def perfect_feature_scenario(tmp_path: Path) -> Path:
+    """40 instances; feature f1 (0/1) decides the best solver (A solves f1 = 0 in 1 s and times out
+    on f1 = 1, B the reverse in 2 s); f2 is noise."""
+    runs, feats, cv = [], [], []
+    for i in range(40):
+        f1, f2 = i % 2, (i // 2) % 3
+        a, b = ("1.0,ok", "10.0,timeout") if f1 == 0 else ("10.0,timeout", "2.0,ok")
+        runs += [f"i{i},1,A,{a}", f"i{i},1,B,{b}"]
+        feats.append(f"i{i},1,{f2 * 7.5},{f1}")
+        cv.append(f"i{i},1,{(i // 2) % 10 + 1}")  # each fold two of each kind: balanced training folds
+    features = ("@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n"
+                "@ATTRIBUTE f2 NUMERIC\n@ATTRIBUTE f1 NUMERIC\n@DATA\n")
+    return write(tmp_path / "perfect", RUNTIME, RUNS_HEADER + "\n".join(runs) + "\n", features + "\n".join(feats) + "\n",
+                 CV_HEADER + "\n".join(cv) + "\n")
+
+
+def test_a_feature_that_decides_the_solver_closes_the_gap(tmp_path: Path) -> None:
+    out = json.loads(ok("aslib", "evaluate", str(perfect_feature_scenario(tmp_path)), "--json").stdout)
+    assert out["par10"] is True
+    assert out["vbs"] == pytest.approx(1.5)  # half the instances in 1 s, half in 2 s
+    assert out["sbs"] == pytest.approx((1.0 + 100.0) / 2) and out["sbs_overall"] == pytest.approx(50.5)
+    assert out["gap_closed"] >= 0.9 and out["selector_score"] == pytest.approx(1.5)
+    assert all(used[0] == "f1" for used in out["features_used"])  # the informative feature ranks first
+    sbs = json.loads(ok("aslib", "evaluate", str(tmp_path / "perfect"), "--json", "--selector", "sbs").stdout)
+    assert sbs["gap_closed"] == pytest.approx(0.0)
+
+
+def test_par10_with_timeouts_and_repetitions_is_exact(tmp_path: Path) -> None:
+    runs = RUNS_HEADER + "\n".join([
+        "i1,1,A,3.0,ok", "i1,2,A,5.0,ok",  # A on i1: (3 + 5) / 2 = 4
+        "i1,1,B,12.0,ok",  # over the cutoff though "ok": 10 x 10 = 100
+        "i2,1,A,10.0,timeout",  # 100
+        "i2,1,B,2.0,ok", "i2,2,B,?,memout",  # (2 + 100) / 2 = 51
+    ]) + "\n"
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n@DATA\ni1,1,0\ni2,1,1\n"
+    sc = read_scenario(write(tmp_path / "par10", RUNTIME, runs, features, CV_HEADER + "i1,1,1\ni2,1,2\n"))
+    np.testing.assert_allclose(loss_matrix(sc, 0), [[4.0, 100.0], [100.0, 51.0]])
+    result = evaluate(sc)
+    assert result.vbs == pytest.approx(27.5)
+    assert (result.sbs_overall_name, result.sbs_overall) == ("A", pytest.approx(52.0))
+    # Each fold trains on the other instance alone, whose best is the wrong solver here.
+    assert result.sbs == pytest.approx(100.0) and result.selector == pytest.approx(100.0)
+    assert result.gap_closed == pytest.approx(0.0)
+
+
+QUALITY = """scenario_id: QMAX
+performance_measures: [quality]
+maximize: [true]
+performance_type: [solution_quality]
+algorithm_cutoff_time: ?
+algorithm_cutoff_memory: ?
+features_cutoff_time: ?
+features_cutoff_memory: ?
+"""
+
+
+def test_a_maximised_quality_scenario_is_scored_the_right_way_up(tmp_path: Path) -> None:
+    """P is good (quality 9) on small x and poor (1) on large x; Q steady at 5 on both."""
+    runs, feats, cv = [], [], []
+    for i in range(30):
+        x = float(i)
+        p = 9.0 if i < 15 else 1.0
+        runs += [f"i{i},1,P,{p},ok", f"i{i},1,Q,5.0,ok"]
+        feats.append(f"i{i},1,{x}")
+        cv.append(f"i{i},1,{i % 10 + 1}")
+    header = RUNS_HEADER.replace("runtime NUMERIC", "quality NUMERIC")
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n@DATA\n"
+    directory = write(tmp_path / "qmax", QUALITY, header + "\n".join(runs) + "\n", features + "\n".join(feats) + "\n",
+                      CV_HEADER + "\n".join(cv) + "\n")
+    out = json.loads(ok("aslib", "evaluate", str(directory), "--json", "--bins", "2").stdout)
+    assert out["maximize"] is True and out["par10"] is False
+    assert out["vbs"] == pytest.approx(7.0)  # 9 on the first half, 5 on the second
+    assert out["sbs_overall"] == pytest.approx(5.0) and out["sbs_overall_algorithm"] == "P"  # tie: the first
+    assert out["selector_score"] <= out["vbs"] + 1e-12
+    assert out["gap_closed"] >= 0.9
+    assert "higher is better" in ok("aslib", "evaluate", str(directory)).stdout.replace("\n", " ")
+
+
+def test_tolerance_takes_the_cheapest_algorithm_close_enough_to_the_best() -> None:
+    classes = Classes((), (), ())
+    profiles = Profiles(classes, np.array([[0.30, 0.25, 0.20]]), np.array([0.30, 0.25, 0.20]))
+    cost = np.array([[10.0, 40.0, 100.0]])
+    cls = np.zeros(1, dtype=np.int64)
+    assert select(profiles, cls, "best")[0] == 2
+    assert select(profiles, cls, "tolerance", cost=cost, tolerance=0.06)[0] == 1
+    assert select(profiles, cls, "tolerance", cost=cost, tolerance=0.1)[0] == 0
+    assert select(profiles, cls, "tolerance", cost=cost, tolerance=0.0)[0] == 2
+
+
+def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
+    good = perfect_feature_scenario(tmp_path)
+    one_line_error(cli("aslib", "evaluate", str(tmp_path / "nothing")), "no such directory")
+    (tmp_path / "file").write_text("x")
+    one_line_error(cli("aslib", "evaluate", str(tmp_path / "file")), "not a directory")
+
+    def variant(name: str, **files: str | None) -> str:
+        directory = tmp_path / name
+        directory.mkdir()
+        for f in good.iterdir():
+            text = files.get(f.name, f.read_text())
+            if text is not None:
+                (directory / f.name).write_text(text)
+        return str(directory)
+
+    one_line_error(cli("aslib", "evaluate", variant("nocv", **{"cv.arff": None})), "cv.arff", "missing")
+    one_line_error(cli("aslib", "evaluate", variant("garbled", **{"algorithm_runs.arff": "@RELATION x\n@DATA\n1,2\n@FOO"})),
+                   "algorithm_runs.arff", "malformed ARFF")
+    renamed = (good / "description.txt").read_text().replace("  - runtime\nmaximize", "  - PAR1\nmaximize")
+    one_line_error(cli("aslib", "evaluate", variant("measure", **{"description.txt": renamed})), "PAR1")
+    kind = (good / "description.txt").read_text().replace("performance_type:\n  - runtime", "performance_type:\n  - speed")
+    one_line_error(cli("aslib", "evaluate", variant("kind", **{"description.txt": kind})), "performance_type")
+    no_cutoff = (good / "description.txt").read_text().replace("algorithm_cutoff_time: 10", "algorithm_cutoff_time: '?'")
+    one_line_error(cli("aslib", "evaluate", variant("cutoff", **{"description.txt": no_cutoff})), "cutoff")
+    one_line_error(cli("aslib", "evaluate", variant("yaml", **{"description.txt": "a: [b\n"})), "YAML")
+    short_cv = "\n".join((good / "cv.arff").read_text().splitlines()[:-1]) + "\n"
+    one_line_error(cli("aslib", "evaluate", variant("cvgap", **{"cv.arff": short_cv})), "in no fold")
+    one_line_error(cli("aslib", "evaluate", str(good), "--measure", "memory"), "unknown performance measure")
+    one_line_error(cli("aslib", "evaluate", str(good), "--bins", "1"), "--bins")
+    one_line_error(cli("aslib", "evaluate", str(good), "--selector", "magic"), "--selector")
+    one_line_error(cli("aslib", "evaluate", str(good), "--selector", "tolerance"), "second performance measure")
