@@ -200,6 +200,28 @@ def test_a_feature_that_decides_the_solver_closes_the_gap(tmp_path: Path) -> Non
     assert sbs["gap_closed"] == pytest.approx(0.0)
 
 
+def test_the_layout_of_published_scenarios_is_read(tmp_path: Path) -> None:
+    """As aslib_data writes them: spaces in the runstatus header, a quoted '?', empty keys,
+    feature steps with provides/requires, capitalised feature names, missing feature values."""
+    directory = perfect_feature_scenario(tmp_path)
+    desc = RUNTIME.replace("algorithm_cutoff_memory: '?'", 'algorithm_cutoff_memory: "?"') + (
+        "algorithms_stochastic: \nfeatures_stochastic: \nnumber_of_feature_steps: 2\nfeature_steps:\n"
+        "    Pre:\n      provides:\n        - f1\n    Basic:\n      requires: \n        - Pre\n"
+        "      provides:\n        - F2\ndefault_steps: \n    - Pre\n")
+    (directory / "description.txt").write_text(desc)
+    runs = (directory / "algorithm_runs.arff").read_text()
+    (directory / "algorithm_runs.arff").write_text(
+        runs.replace("{ok, timeout, memout, not_applicable, crash, other}", "{ok , timeout , memout , not_applicable , crash , other}"))
+    lines = (directory / "feature_values.arff").read_text().replace("@ATTRIBUTE f2", "@ATTRIBUTE F2").splitlines()
+    lines = [line.replace(f",{line.split(',')[2]},", ",?,", 1) if line.startswith("i") and int(line.split(",")[0][1:]) % 4 == 0
+             else line for line in lines]
+    (directory / "feature_values.arff").write_text("\n".join(lines) + "\n")
+    sc = read_scenario(directory)
+    assert sc.features == ("F2", "f1") and np.isnan(sc.feature_values[0, 0]) and not np.isnan(sc.feature_values[1, 0])
+    out = json.loads(ok("aslib", "evaluate", str(directory), "--json").stdout)
+    assert out["gap_closed"] >= 0.9
+
+
 def test_par10_with_timeouts_and_repetitions_is_exact(tmp_path: Path) -> None:
     runs = RUNS_HEADER + "\n".join([
         "i1,1,A,3.0,ok", "i1,2,A,5.0,ok",  # A on i1: (3 + 5) / 2 = 4

@@ -130,22 +130,28 @@ def parse_description(text: str) -> tuple[dict[str, Any], tuple[str, ...], tuple
 
 
 def parse_arff(text: str, file: str) -> tuple[list[str], list[Any], list[list[Any]]]:
-    """(lower-cased column names, column types, rows) of an ARFF file; '?' is None."""
+    """(column names, column types, rows) of an ARFF file; '?' is None."""
     import arff
 
     try:
         parsed = arff.loads(text)
     except (arff.ArffException, ValueError, IndexError, TypeError) as exc:
         raise ValueError(f"{file}: malformed ARFF ({str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__})") from None
-    names = [str(n).lower() for n, _ in parsed["attributes"]]
+    names = [str(n) for n, _ in parsed["attributes"]]
     return names, [t for _, t in parsed["attributes"]], parsed["data"]
 
 
+def _find(names: list[str], wanted: str) -> int | None:
+    """A column by name, ignoring case (scenarios differ in how they capitalise)."""
+    lowered = [n.lower() for n in names]
+    return lowered.index(wanted.lower()) if wanted.lower() in lowered else None
+
+
 def _column(names: list[str], wanted: str, file: str) -> int:
-    try:
-        return names.index(wanted.lower())
-    except ValueError:
-        raise ValueError(f"{file}: no column {wanted!r}") from None
+    found = _find(names, wanted)
+    if found is None:
+        raise ValueError(f"{file}: no column {wanted!r}")
+    return found
 
 
 def _float(value: Any, file: str, column: str) -> float:
@@ -169,9 +175,10 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
     i_status = _column(names, "runstatus", file)
     i_measures = []
     for m in measures:
-        if m.lower() not in names:
+        found = _find(names, m)
+        if found is None:
             raise ValueError(f"{file}: no column for performance measure {m!r} named in description.txt")
-        i_measures.append(names.index(m.lower()))
+        i_measures.append(found)
     if not rows:
         raise ValueError(f"{file}: no algorithm runs")
     instances: dict[str, int] = {}
@@ -195,7 +202,8 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
     file = "feature_values.arff"
     names, _, rows = parse_arff(texts[file], file)
     i_inst = _column(names, "instance_id", file)
-    skip = {i_inst, names.index("repetition")} if "repetition" in names else {i_inst}
+    i_rep = _find(names, "repetition")
+    skip = {i_inst} if i_rep is None else {i_inst, i_rep}
     feature_columns = [i for i in range(len(names)) if i not in skip]
     features = tuple(names[i] for i in feature_columns)
     sums = np.zeros((len(instances), len(features)))
@@ -214,7 +222,7 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
     file = "cv.arff"
     names, _, rows = parse_arff(texts[file], file)
     i_inst, i_fold = _column(names, "instance_id", file), _column(names, "fold", file)
-    i_rep = names.index("repetition") if "repetition" in names else None
+    i_rep = _find(names, "repetition")
     folds: dict[int, np.ndarray] = {}
     for r, row in enumerate(rows):
         k = instances.get(str(row[i_inst]))

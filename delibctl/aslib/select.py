@@ -162,7 +162,7 @@ def select(profiles: Profiles, cls: np.ndarray, rule: str, *, cost: np.ndarray |
     if rule == "sbs":
         return np.full(len(cls), int(np.argmin(profiles.pooled)))
     if rule == "best":
-        order = np.lexsort((np.broadcast_to(profiles.pooled, q.shape), q), axis=1) if q.size else q
+        order = np.lexsort((np.broadcast_to(profiles.pooled, q.shape), q), axis=1)  # q first, then pooled
         return order[:, 0].astype(np.int64)
     if rule == "tolerance":
         if cost is None:

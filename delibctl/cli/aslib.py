@@ -51,7 +51,7 @@ Read it back: delibctl aslib evaluate DIR
 def export(
     ctx: typer.Context,
     batch: str = typer.Argument(..., help="An evaluate batch run with --score-all-arms."),
-    directory: Path = typer.Argument(..., help="Scenario directory to write (created if missing)."),
+    directory: Path = typer.Argument(..., metavar="DIR", help="Scenario directory to write (created if missing)."),
     replace: bool = typer.Option(False, "--replace", help="Overwrite the scenario files of an existing directory."),
 ) -> None:
     """Write the batch as an ASlib scenario: instance = a cycle, algorithm = an arm, measures =
@@ -74,8 +74,8 @@ def export(
         study = store.get_study(batch)
         try:
             plan = Batch.from_dict(batch, study.config)
-        except (KeyError, TypeError):
-            raise ValueError(f"{batch}: not an evaluate batch") from None
+        except (KeyError, TypeError, ValueError):  # a reproduce study, a replicate group, ...
+            raise ValueError(f"{batch}: not an evaluate batch (see `delibctl studies list`)") from None
         if plan.kind != "evaluate":
             raise ValueError(f"{batch}: a {plan.kind} batch, not an evaluate batch: {SCORE_ALL_ARMS_HINT}")
         if not all(p.score_all_arms for p in plan.plans):
@@ -101,7 +101,7 @@ def _shown(value: float | None) -> str:
 
 @app.command()
 def evaluate(
-    directory: Path = typer.Argument(..., help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
+    directory: Path = typer.Argument(..., metavar="DIR", help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
     bins: int = typer.Option(3, "--bins", metavar="K", help="Equal-frequency bins per feature."),
     selector: str = typer.Option("best", "--selector", help="best (lowest learnt mean per class, pooled fallback), tolerance (the paper's: cheapest within --tolerance of the best, the cost being the second measure) or sbs."),
     measure: Optional[str] = typer.Option(None, "--measure", metavar="NAME", help="Performance measure (default: the scenario's first)."),
