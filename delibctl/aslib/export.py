@@ -30,7 +30,7 @@ def arm_name(process: str, budget_ms: float) -> str:
 
 @dataclass(frozen=True)
 class Exported:
-    files: dict[str, str]  # file name -> text
+    files: dict[str, str]  # file name -> text (readme.txt aside: the command writes it, knowing the batch)
     instances: int
     algorithms: int
     folds: int
@@ -91,7 +91,7 @@ def fold_of_groups(groups: Sequence[object], folds: int = FOLDS) -> dict[object,
 
 
 def build(name: str, samples: np.ndarray, run_index: Mapping[int, int], seeds: Mapping[tuple[int, int], int],
-          layout: ClassLayout, readme: str) -> Exported:
+          layout: ClassLayout) -> Exported:
     """The scenario's files from a batch's samples (``samples_for_runs``), its runs' indices in
     the batch (run id -> index), each trial's seed ((run id, trial index) -> seed: cycles of one
     scene share a fold) and the layout its classes are numbered in."""
@@ -145,7 +145,6 @@ def build(name: str, samples: np.ndarray, run_index: Mapping[int, int], seeds: M
             f"CV_{name}",
             [("instance_id", "STRING"), ("repetition", "NUMERIC"), ("fold", "NUMERIC")],
             [[i, 1, fold[g]] for i, g in zip(ids, groups)]),
-        "readme.txt": readme,
     }
     return Exported(files, len(ids), len(algorithms), len(set(fold.values())))
 

@@ -85,7 +85,7 @@ def export(
         index_to_id = {r.run_index: r.id for r in runs}
         seeds = {(index_to_id[ri], ti): seed for ri, ti, seed, *_ in store.trial_rows(batch)}
         layout = layout_of(plan.cfg.perception, plan.cfg.world)
-        draft = build(batch, samples, {r.id: r.run_index for r in runs}, seeds, layout, "")
+        draft = build(batch, samples, {r.id: r.run_index for r in runs}, seeds, layout)
         readme = _readme(batch, study.seed, len(runs), max((p.trials for p in plan.plans), default=0),
                          draft.instances, draft.algorithms, draft.folds)
         directory.mkdir(exist_ok=True)
