@@ -57,9 +57,13 @@ def key_figure(summary: dict[str, Any], key: str, measure: str, label: str) -> A
             continue
         combo = tuple(p["overrides"][k] for k in others)
         lines.setdefault(combo, []).append((xs[values.index(p["overrides"][key])], iv))
+    span = (max(xs) - min(xs)) if len(xs) > 1 else 1.0
     for i, (combo, pts) in enumerate(sorted(lines.items(), key=lambda kv: repr(kv[0]))):
         pts.sort(key=lambda t: t[0])
-        x = [t[0] for t in pts]
+        # Lines side by side at each value (a dodge of 1.5% of the axis), so that equal means
+        # and their intervals do not hide one another.
+        dodge = (i - (len(lines) - 1) / 2) * 0.015 * span
+        x = [t[0] + dodge for t in pts]
         y = [t[1]["mean"] for t in pts]
         err = [[t[1]["mean"] - t[1]["low"] for t in pts], [t[1]["high"] - t[1]["mean"] for t in pts]]
         name = ", ".join(f"{k.split('.')[1]}={v}" for k, v in zip(others, combo)) or "all points"
@@ -68,8 +72,7 @@ def key_figure(summary: dict[str, Any], key: str, measure: str, label: str) -> A
         from delibctl.report.figures import say_empty
 
         say_empty(ax, "no point of the sweep is recorded yet")
-    if ticks is not None:
-        ax.set_xticks(xs, ticks)
+    ax.set_xticks(xs, ticks if ticks is not None else [f"{v:g}" for v in xs])  # the swept values, nothing between
     ax.set_xlabel(key)
     ax.set_ylabel(label)
     ax.set_title(f"{summary['selector']}: {label} against {key}", fontsize=10)
