@@ -12,6 +12,7 @@ import numpy as np
 TRIALS = 0
 KNOWLEDGE = 1
 REPLICATES = 2
+SENSITIVITY = 3
 
 
 def trial_sequence(seed: int, run: int, trial: int) -> np.random.SeedSequence:
@@ -51,3 +52,16 @@ def rng(seed: int | np.random.SeedSequence, *key: int) -> np.random.Generator:
 
 def knowledge_rng(seed: int) -> np.random.Generator:
     return rng(seed, KNOWLEDGE)
+
+
+def degradation_rng(seed: int, axis: int, level: float) -> np.random.Generator:
+    """The stream that degrades a profile set at ``level`` on degradation axis ``axis`` (0 noise,
+    1 missing) for a sensitivity study seeded ``seed``: its own spawn-key root, and the level's
+    exact IEEE-754 bits as part of the key (not a rounded copy), so no two levels share a draw
+    and a rerun draws the same degraded table."""
+    import struct
+
+    if level < 0 or level != level:
+        raise ValueError(f"a degradation level is a non-negative number, got {level}")
+    bits = int.from_bytes(struct.pack(">d", float(level)), "big")
+    return rng(seed, SENSITIVITY, axis, bits)
