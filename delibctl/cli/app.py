@@ -17,6 +17,7 @@ from delibctl.cli import studies as studies_cmd
 from delibctl.cli.experiment_cmds import evaluate, train
 from delibctl.cli.simulate import simulate
 from delibctl.cli import robustness as robustness_cmd
+from delibctl.cli import sensitivity as sensitivity_cmd
 from delibctl.cli import sweep as sweep_cmd
 from delibctl.cli import tune as tune_cmd
 
@@ -68,6 +69,7 @@ app.add_typer(config_cmd.app, name="config")
 tune_cmd.register(app)
 robustness_cmd.register(app)
 sweep_cmd.register(app)
+sensitivity_cmd.register(app)
 
 try:  # reproduce and report arrive with the experiments issue
     from delibctl.cli.reproduce import register as _register_reproduce
