@@ -171,7 +171,7 @@ def report(
     ctx: typer.Context,
     study: Optional[list[str]] = typer.Option(
         None, "--study", metavar="NAME",
-        help="What to report: a reproduce study or group, a sweep, or a train or evaluate batch (default: the most recent). "
+        help="What to report: a reproduce study or group, a sweep, a sensitivity study, or a train or evaluate batch (default: the most recent). "
              "Given twice or more: a comparison of them side by side."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
@@ -233,6 +233,12 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path, workers:
         summary = sj.summary(store, subject)
         build_sweep_report(summary, out)
         return summary
+    if subject.kind == "sensitivity":
+        from delibctl.report.sensitivity import build_sensitivity_report
+
+        summary = sj.summary(store, subject)
+        build_sensitivity_report(summary, out)
+        return summary
     if subject.kind in ("study", "group"):
         return {"kind": subject.kind, **build_report(store, subject.name, out, workers)}
     summary = sj.summary(store, subject)
@@ -265,6 +271,10 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
         from delibctl.report.sweep import SWEEP_COLUMNS, sweep_rows
 
         show_table(f"sweep {summary['sweep']}", SWEEP_COLUMNS, sweep_rows(summary))
+    elif kind == "sensitivity":
+        from delibctl.report.sensitivity import SENSITIVITY_COLUMNS, sensitivity_rows
+
+        show_table(f"sensitivity {summary['sensitivity']}", SENSITIVITY_COLUMNS, sensitivity_rows(summary))
     else:
         show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
         show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))

@@ -29,6 +29,12 @@ def _contents(store: ExperienceStore, subject: Any) -> str:
 
         sweep = find_sweep(store, subject.name)
         return "" if sweep is None else f"{len(sweep.points)} points of " + " x ".join(k for k, _ in sweep.grid)
+    if subject.kind == "sensitivity":
+        from delibctl.experiments.sensitivity import find_sensitivity
+
+        plan = find_sensitivity(store, subject.name)
+        return "" if plan is None else (f"{len(plan.levels)} levels of {plan.profiles!r} x {plan.runs} runs x "
+                                        f"{plan.trials} trials, seed {plan.seed}")
     name = st.exp1_name(subject.name) if subject.kind == "study" else subject.name
     batch = Batch.from_dict(name, store.get_study(name).config)
     e = batch.cfg.experiment
@@ -43,7 +49,7 @@ def _contents(store: ExperienceStore, subject: Any) -> str:
 @app.command("list")
 def list_studies(
     ctx: typer.Context,
-    kind: Optional[str] = typer.Option(None, "--kind", help="Only this kind: study, group, train, evaluate or sweep."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="Only this kind: study, group, train, evaluate, sweep or sensitivity."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:

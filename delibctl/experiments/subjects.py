@@ -30,13 +30,14 @@ from delibctl.experiments.analysis import (
 )
 from delibctl.experiments.batch import FORMAT as BATCH_FORMAT
 from delibctl.experiments.batch import Batch
+from delibctl.experiments.sensitivity import find_sensitivity, is_sensitivity, sensitivity_summary
 from delibctl.experiments.sweep import find_sweep, is_sweep, sweep_summary
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
 # What a subject can be; a batch of a study (``STUDY:exp1``...) is reported with its study.
-KINDS = ("study", "group", "train", "evaluate", "sweep")
+KINDS = ("study", "group", "train", "evaluate", "sweep", "sensitivity")
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +71,8 @@ def listing(store: ExperienceStore) -> list[Subject]:
             out.append(Subject(info.name, "group", info.id, when, info.status))
         elif is_sweep(info.config):
             out.append(Subject(info.name, "sweep", info.id, when, info.status))
+        elif is_sensitivity(info.config):
+            out.append(Subject(info.name, "sensitivity", info.id, when, info.status))
         elif info.name.endswith(":exp1"):
             study = info.name.removesuffix(":exp1")
             if study not in members:
@@ -101,6 +104,9 @@ def latest(store: ExperienceStore) -> Subject | None:
     everything = listing(store)
     points = {p["study"] for s in everything if s.kind == "sweep"
               for p in store.get_study(s.name).config.get("points", [])}  # a sweep's point counts as the sweep
+    # and a sensitivity study's level batches count as the study
+    points |= {lv["batch"] for s in everything if s.kind == "sensitivity"
+               for lv in store.get_study(s.name).config.get("levels", [])}
     subjects = [s for s in everything if not is_variant(s.name) and s.name not in points]
     return max(subjects, key=lambda s: s.order) if subjects else None
 
@@ -210,6 +216,10 @@ def summary(store: ExperienceStore, subject: Subject) -> dict[str, Any]:
         sweep = find_sweep(store, subject.name)
         assert sweep is not None
         return sweep_summary(store, sweep)
+    if subject.kind == "sensitivity":
+        plan = find_sensitivity(store, subject.name)
+        assert plan is not None
+        return sensitivity_summary(store, plan)
     return {"kind": subject.kind, **st.study_summary(store, subject.name)}
 
 
