@@ -105,13 +105,17 @@ def _same_as_stored(ctx: typer.Context, plan: Sensitivity, profiles: str, noise:
     if profiles != plan.profiles:
         fail(f"--profiles: sensitivity study {plan.name!r} was started with {plan.profiles!r}, not {profiles!r}")
     refuse_changed(ctx, f"sensitivity study {plan.name!r}",
-                   {"noise": list(plan.noise), "missing": list(plan.missing), "runs": plan.runs,
+                   {"noise": _levels(plan.noise), "missing": _levels(plan.missing), "runs": plan.runs,
                     "trials": plan.trials, "seed": plan.seed},
-                   {"noise": list(noise), "missing": list(missing), "runs": runs, "trials": trials, "seed": seed})
+                   {"noise": _levels(noise), "missing": _levels(missing), "runs": runs, "trials": trials, "seed": seed})
     if given(ctx, "config"):
         difference = config_difference(plan.cfg, cfg)
         if difference is not None:
             fail(f"--config: sensitivity study {plan.name!r} was started with another config ({difference}; stored vs given)")
+
+
+def _levels(values: tuple[float, ...]) -> str:
+    return ",".join(f"{v:g}" for v in values)
 
 
 def _interrupted(ctx: typer.Context, store: ExperienceStore, plan: Sensitivity) -> Any:
