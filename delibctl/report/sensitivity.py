@@ -13,6 +13,7 @@ from delibctl.report.subjects import _config_md, _figures_md, _p, _pct, _save, _
 
 SENSITIVITY_COLUMNS = ("degradation", "profile entries", "runs", "interceptions % (95% CI)",
                        "reasoning ms / 100 trials (95% CI)", "vs level 0: interceptions", "vs level 0: time")
+AXIS_TITLES = {"noise": "noise on every Q", "missing": "class entries removed"}
 AXIS_LABELS = {"noise": "noise on Q: standard deviation (m)", "missing": "class entries removed (fraction)"}
 
 
@@ -86,7 +87,7 @@ def axis_figure(summary: dict[str, Any], axis: str) -> Any:
         ax.set_xlabel(AXIS_LABELS[axis], fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
-    fig.suptitle(f"{summary['selector']} on profiles {summary['profile_set']!r} with {axis} "
+    fig.suptitle(f"{summary['selector']} on profiles {summary['profile_set']!r}, {AXIS_TITLES[axis]} "
                  f"(95% CI over runs; * differs from level 0)", fontsize=9)
     fit(fig, right)
     return fit(fig, left)
