@@ -161,6 +161,7 @@ def test_the_report_draws_both_figures_and_the_table(store: Path, tmp_path: Path
 
     for axis in ("noise", "missing"):
         assert_nothing_clipped(axis_figure(summary, axis))
+        assert_nothing_clipped(axis_figure({**summary, "profile_set": "a long profile set name " * 4}, axis))
 
 
 def test_the_store_checks_ok(store: Path) -> None:

@@ -88,7 +88,7 @@ def axis_figure(summary: dict[str, Any], axis: str) -> Any:
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
     fig.suptitle(f"{summary['selector']} on profiles {summary['profile_set']!r}, {AXIS_TITLES[axis]} "
-                 f"(95% CI over runs; * differs from level 0)", fontsize=9)
+                 f"(95% CI over runs; * differs from level 0)", fontsize=9, wrap=True)  # a long set name wraps
     fit(fig, right)
     return fit(fig, left)
 
