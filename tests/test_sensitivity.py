@@ -214,3 +214,31 @@ def test_no_store_is_created_by_a_refused_command(tmp_path: Path) -> None:
     for args in (("--profiles", "p"), ("--profiles", "p", "--noise", "x")):
         assert cli(db, "sensitivity", *args).exit_code == 2
     assert not db.exists()
+
+
+def test_an_interrupted_study_resumes_to_what_an_uninterrupted_one_records(store: Path, tmp_path: Path) -> None:
+    from delibctl.cli.common import load_config
+    from delibctl.experiments import sensitivity as sv
+    from delibctl.experiments.executor import make_executor
+
+    db = tmp_path / "r.db"
+    ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
+    seen = []
+
+    def stop_after_five(_result: object) -> None:
+        seen.append(_result)
+        if len(seen) == 5:  # mid-way through the second level's batch
+            raise KeyboardInterrupt
+
+    with open_store(resolve_url(str(db)), create=False) as s:
+        original = s.load_profiles("p")
+        plan = sv.Sensitivity(NAME, "p", load_config(None, experiment={"seed": 1}), 2, 2, (0.0, 0.5), (0.5,),
+                              sv.table_digest(original))
+        with make_executor(1) as executor, pytest.raises(KeyboardInterrupt):
+            sv.run_sensitivity(s, plan, original, executor, on_trial=stop_after_five)
+        assert 0 < sv.trials_left(s, plan) < 12
+    ok(db, "sensitivity", "--profiles", "p", "--resume")
+    trials = ("SELECT s.name, r.run_index, t.trial_index, t.seed, t.outcome, t.modelled_ms FROM trials t "
+              "JOIN runs r ON r.id = t.run_id JOIN studies s ON s.id = r.study_id WHERE s.name LIKE 'sensitivity%' "
+              "ORDER BY s.name, r.run_index, t.trial_index")
+    assert rows(db, trials) == rows(store, trials) and len(rows(db, trials)) == 12
