@@ -164,6 +164,13 @@ def test_the_report_draws_both_figures_and_the_table(store: Path, tmp_path: Path
         assert_nothing_clipped(axis_figure({**summary, "profile_set": "a long profile set name " * 4}, axis))
 
 
+def test_a_report_without_study_and_studies_list_show_the_study_not_its_levels(store: Path, tmp_path: Path) -> None:
+    shown = json.loads(ok(store, "report", "--out", str(tmp_path / "latest"), "--json").output)
+    assert shown["kind"] == "sensitivity" and shown["study"] == NAME
+    listed = json.loads(ok(store, "studies", "list", "--kind", "sensitivity", "--json").output)
+    assert [s["name"] for s in listed] == [NAME] and "3 levels of 'p' x 2 runs x 2 trials" in listed[0]["contents"]
+
+
 def test_the_store_checks_ok(store: Path) -> None:
     assert check_database(resolve_url(str(store))).ok
     assert ok(store, "db", "check").output.startswith("ok:")
