@@ -177,7 +177,7 @@ def report(
     ctx: typer.Context,
     study: Optional[list[str]] = typer.Option(
         None, "--study", metavar="NAME",
-        help="What to report: a reproduce study or group, a sweep, or a train or evaluate batch (default: the most recent). "
+        help="What to report: a reproduce study or group, a sweep, a sensitivity study, or a train or evaluate batch (default: the most recent). "
              "Given twice or more: a comparison of them side by side."),
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
@@ -244,6 +244,12 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,
         summary = sj.summary(store, subject)
         build_sweep_report(summary, out)
         return summary
+    if subject.kind == "sensitivity":
+        from delibctl.report.sensitivity import build_sensitivity_report
+
+        summary = sj.summary(store, subject)
+        build_sensitivity_report(summary, out)
+        return summary
     if subject.kind in ("study", "group"):
         return {"kind": subject.kind, **build_report(store, subject.name, out, *where)}
     summary = sj.summary(store, subject)
@@ -276,6 +282,10 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
         from delibctl.report.sweep import SWEEP_COLUMNS, sweep_rows
 
         show_table(f"sweep {summary['sweep']}", SWEEP_COLUMNS, sweep_rows(summary))
+    elif kind == "sensitivity":
+        from delibctl.report.sensitivity import SENSITIVITY_COLUMNS, sensitivity_rows
+
+        show_table(f"sensitivity {summary['sensitivity']}", SENSITIVITY_COLUMNS, sensitivity_rows(summary))
     else:
         show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
         show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
