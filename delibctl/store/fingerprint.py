@@ -16,18 +16,43 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-RESULT_QUERIES = {
+# Every text sort key is written ``key{C}``: nothing on SQLite (whose BINARY collation orders
+# by code point), ``COLLATE "C"`` on PostgreSQL (whose default collation follows the server's
+# locale, e.g. ignoring case and punctuation), so both list the rows in one order.
+_QUERIES = {
     "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
-              "t.cycles, t.touched, t.goal_bound, t.reachable FROM trials t JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index",
+              "t.cycles, t.touched, t.goal_bound, t.reachable FROM trials t JOIN runs r ON r.id = t.run_id "
+              "ORDER BY r.name{C}, t.trial_index",
     "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
                "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
-               "JOIN runs r ON r.id = t.run_id ORDER BY r.name, t.trial_index, s.id",
+               "JOIN runs r ON r.id = t.run_id ORDER BY r.name{C}, t.trial_index, s.id",
     "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
-                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY 1, 2, 3, 4",
+                "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY ps.name{C}, p.problem_class, p.process{C}, p.budget_ms",
     "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
-                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id ORDER BY 1, 2, 3, 4, 5",
-    "runs": "SELECT name, kind, selector, status, trials_planned FROM runs ORDER BY name",
+                 "FROM snapshot_entries e JOIN profile_snapshots ps ON ps.id = e.snapshot_id "
+                 "ORDER BY ps.label{C}, ps.trials_done, e.problem_class, e.process{C}, e.budget_ms",
+    "runs": "SELECT name, kind, selector, status, trials_planned FROM runs ORDER BY name{C}",
 }
+
+
+def result_queries(dialect: str) -> dict[str, str]:
+    """The result queries, by table, in the SQL of ``dialect`` (a SQLAlchemy dialect name)."""
+    collate = ' COLLATE "C"' if dialect == "postgresql" else ""
+    return {name: sql.format(C=collate) for name, sql in _QUERIES.items()}
+
+
+RESULT_QUERIES = result_queries("sqlite")
+
+
+def canonical(value: Any) -> Any:
+    """One value as every database gives it back: a boolean as SQLite's 0 or 1 (PostgreSQL
+    returns True/False), -0.0 as 0.0 (SQLite stores it so; PostgreSQL keeps the sign), so
+    equal results digest equally on either. A no-op on what SQLite returns."""
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, float):
+        return value + 0.0  # -0.0 + 0.0 == +0.0; every other float unchanged
+    return value
 
 
 def digest_rows(rows: Sequence[Sequence[Any]]) -> str:

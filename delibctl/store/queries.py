@@ -161,7 +161,8 @@ class StudyQueries:
 
     def stored_results(self) -> dict[str, list[tuple[Any, ...]]]:
         """Every result row by table, as :mod:`delibctl.store.fingerprint` defines them."""
-        from delibctl.store.fingerprint import RESULT_QUERIES
+        from delibctl.store.fingerprint import canonical, result_queries
 
         with self._read() as s:
-            return {name: [tuple(r) for r in s.execute(text(sql))] for name, sql in RESULT_QUERIES.items()}
+            queries = result_queries(s.get_bind().dialect.name)
+            return {name: [tuple(map(canonical, r)) for r in s.execute(text(sql))] for name, sql in queries.items()}
