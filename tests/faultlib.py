@@ -24,6 +24,10 @@ checks above: exit code 128 + N, exactly one line on stderr (no traceback), no p
 group left, every unfinished run ``interrupted`` at once, and the resume command the line
 prints is what is run next; the last time, verbatim, to the end.
 
+A store is a SQLite file (a Path) or a PostgreSQL database (its URL, a str; tests/conftest.py
+makes a fresh one per test): the readers below work on either, and what only a file has (the
+integrity check, the WAL file a kill "in a commit" watches) is skipped for a server database.
+
 Counts (kills survived, writers, bad inputs, samples lost, files corrupted) are kept in
 :data:`COUNTS` and, when ``DELIBCTL_FAULT_REPORT=path`` is set, added to that JSON file.
 """
@@ -49,6 +53,7 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
+DB = Path | str  # a SQLite file, or the URL of a server database
 SAVED = re.compile(r"^saved run=(\d+) trial=(\d+)$")
 HELD = re.compile(r"^held (after \d+ committed trials|at \w+) \(DELIBCTL_TEST_HOLD_\w+\)$")  # the test hooks' stops
 REPORT_ENV = "DELIBCTL_FAULT_REPORT"
@@ -91,14 +96,18 @@ def cli_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def command(db: Path, *args: str) -> list[str]:
+def command(db: DB, *args: str) -> list[str]:
     return [sys.executable, "-m", "delibctl", "--db", str(db), *args]
 
 
-def run_cli(db: Path, *args: str, timeout: float = 600, env: dict[str, str] | None = None,
+def _cwd(db: DB) -> Path | None:
+    return db.parent if isinstance(db, Path) else None
+
+
+def run_cli(db: DB, *args: str, timeout: float = 600, env: dict[str, str] | None = None,
             cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(command(db, *args), capture_output=True, text=True, timeout=timeout,
-                          env=env or cli_env(), cwd=cwd or db.parent, check=False)
+                          env=env or cli_env(), cwd=cwd or _cwd(db), check=False)
 
 
 def _as_from_a_terminal() -> None:
@@ -113,12 +122,12 @@ def _as_from_a_terminal() -> None:
 class Proc:
     """A delibctl process whose stderr is read as it comes: the trials it says it saved, and when."""
 
-    def __init__(self, db: Path, args: Sequence[str], *, env: dict[str, str] | None = None) -> None:
+    def __init__(self, db: DB, args: Sequence[str], *, env: dict[str, str] | None = None) -> None:
         self.args = list(args)
         self.started = time.monotonic()
         self.popen = subprocess.Popen(
             command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env=env or cli_env(), cwd=db.parent, start_new_session=True, preexec_fn=_as_from_a_terminal,
+            env=env or cli_env(), cwd=_cwd(db), start_new_session=True, preexec_fn=_as_from_a_terminal,
         )
         self.saved: list[tuple[int, int]] = []
         self.saved_at: list[float] = []
@@ -236,11 +245,53 @@ class Proc:
 # --------------------------------------------------------------------------- reading a store
 
 
-def url_of(db: Path) -> str:
-    return f"sqlite:///{db}"
+def url_of(db: DB) -> str:
+    return f"sqlite:///{db}" if isinstance(db, Path) else db
 
 
-def has_tables(db: Path) -> bool:
+def _server_rows(url: str, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+    """``sql`` (with ``?`` placeholders, as sqlite3 takes them) on a server database."""
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.pool import NullPool
+
+    for k in range(len(params)):
+        sql = sql.replace("?", f":p{k}", 1)
+    engine = create_engine(url, poolclass=NullPool)  # no connection left open after the test
+    try:
+        with engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(sql), {f"p{k}": v for k, v in enumerate(params)})]
+    finally:
+        engine.dispose()
+
+
+def rows(db: DB, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+    """The rows of a query on either kind of store (sqlite3 for a file, as before)."""
+    if not isinstance(db, Path):
+        return _server_rows(db, sql, params)
+    con = sqlite3.connect(db)
+    try:
+        return con.execute(sql, tuple(params)).fetchall()
+    finally:
+        con.close()
+
+
+def reset_server(url: str) -> None:
+    """Empty a server database (a fresh store, as deleting the file is for SQLite)."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.pool import NullPool
+
+    engine = create_engine(url, poolclass=NullPool)
+    try:
+        with engine.begin() as conn:
+            conn.exec_driver_sql("DROP SCHEMA public CASCADE")
+            conn.exec_driver_sql("CREATE SCHEMA public")
+    finally:
+        engine.dispose()
+
+
+def has_tables(db: DB) -> bool:
+    if not isinstance(db, Path):
+        return bool(rows(db, "SELECT count(*) FROM information_schema.tables WHERE table_schema = 'public'")[0][0])
     if not db.exists():
         return False
     con = sqlite3.connect(db)
@@ -250,7 +301,9 @@ def has_tables(db: Path) -> bool:
         con.close()
 
 
-def integrity(db: Path) -> str:
+def integrity(db: DB) -> str:
+    if not isinstance(db, Path):
+        return "ok"  # a server keeps its own pages: no file to check
     con = sqlite3.connect(db)
     try:
         return "; ".join(r[0] for r in con.execute("PRAGMA integrity_check"))
@@ -260,55 +313,51 @@ def integrity(db: Path) -> str:
         con.close()
 
 
-def study_exists(db: Path, name: str) -> bool:
+def study_exists(db: DB, name: str) -> bool:
     if not has_tables(db):
         return False
-    con = sqlite3.connect(db)
     try:
-        return con.execute("SELECT count(*) FROM studies WHERE name = ?", (name,)).fetchone()[0] > 0
-    except sqlite3.OperationalError:  # schema not built yet
-        return False
-    finally:
-        con.close()
+        return rows(db, "SELECT count(*) FROM studies WHERE name = ?", (name,))[0][0] > 0
+    except Exception as exc:  # schema not built yet (sqlite3's or the server's "no such table")
+        if "studies" in str(exc):
+            return False
+        raise
 
 
-def stored_trials(db: Path) -> dict[int, list[int]]:
+def stored_trials(db: DB) -> dict[int, list[int]]:
     """run id -> its stored trial indices, sorted."""
-    con = sqlite3.connect(db)
-    try:
-        out: dict[int, list[int]] = {}
-        for run_id, index in con.execute("SELECT run_id, trial_index FROM trials ORDER BY run_id, trial_index"):
-            out.setdefault(run_id, []).append(index)
-        return out
-    finally:
-        con.close()
+    out: dict[int, list[int]] = {}
+    for run_id, index in rows(db, "SELECT run_id, trial_index FROM trials ORDER BY run_id, trial_index"):
+        out.setdefault(run_id, []).append(index)
+    return out
 
 
-def results(db: Path) -> dict[str, Any]:
-    """Everything a run computed, by run name, without row ids, timestamps or wall-clock times."""
-    con = sqlite3.connect(db)
-    try:
-        runs = {}
-        for run_id, name, status in con.execute("SELECT id, name, status FROM runs ORDER BY id"):
-            trials = sorted(con.execute(
-                "SELECT trial_index, seed, outcome, modelled_ms, duration_s, steps, extra_steps, cycles "
-                "FROM trials WHERE run_id = ?", (run_id,)).fetchall())
-            samples = con.execute(
-                "SELECT t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
-                "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
-                "WHERE t.run_id = ? ORDER BY t.trial_index, s.id", (run_id,)).fetchall()
-            runs[name] = {"status": status, "trials": trials, "samples": samples}
-        snaps = con.execute(
-            "SELECT p.name, n.label, n.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
-            "FROM snapshot_entries e JOIN profile_snapshots n ON n.id = e.snapshot_id "
-            "JOIN profile_sets p ON p.id = n.set_id ORDER BY 1, 2, 3, 4, 5, 6").fetchall()
-        studies = dict(con.execute("SELECT name, status FROM studies").fetchall())
-        return {"runs": runs, "snapshots": snaps, "studies": studies}
-    finally:
-        con.close()
+def results(db: DB) -> dict[str, Any]:
+    """Everything a run computed, by run name, without row ids, timestamps or wall-clock times.
+
+    (Compared across kinds of store, a PostgreSQL boolean True equals SQLite's 1 and -0.0
+    equals 0.0, so the rows compare equal as Python values.)"""
+    runs = {}
+    for run_id, name, status in rows(db, "SELECT id, name, status FROM runs ORDER BY id"):
+        trials = sorted(rows(db,
+            "SELECT trial_index, seed, outcome, modelled_ms, duration_s, steps, extra_steps, cycles "
+            "FROM trials WHERE run_id = ?", (run_id,)))
+        samples = rows(db,
+            "SELECT t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
+            "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
+            "WHERE t.run_id = ? ORDER BY t.trial_index, s.id", (run_id,))
+        runs[name] = {"status": status, "trials": trials, "samples": samples}
+    # Sorted here, not by ORDER BY: Python's order of strings is SQLite's (code points), and
+    # a server's collation may differ.
+    snaps = sorted(rows(db,
+        "SELECT p.name, n.label, n.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
+        "FROM snapshot_entries e JOIN profile_snapshots n ON n.id = e.snapshot_id "
+        "JOIN profile_sets p ON p.id = n.set_id"))
+    studies = dict(rows(db, "SELECT name, status FROM studies"))
+    return {"runs": runs, "snapshots": snaps, "studies": studies}
 
 
-def export_profiles(db: Path, name: str) -> bytes:
+def export_profiles(db: DB, name: str) -> bytes:
     """``delibctl profiles export NAME --format json``, in process (the same code as the CLI)."""
     from typer.testing import CliRunner
 
@@ -337,7 +386,7 @@ class Scenario:
     profile_sets: tuple[str, ...] = ()  # sets its runs learn into (db check must replay them)
     trials: int = 10  # about how many trials it commits in all
 
-    def args(self, db: Path) -> list[str]:
+    def args(self, db: DB) -> list[str]:
         return self.resume if study_exists(db, self.study) else self.fresh
 
 
@@ -358,7 +407,7 @@ class Tally:
         self.problems.append(message)
 
 
-def check_after_kill(db: Path, proc: Proc, scenario: Scenario, tally: Tally) -> None:
+def check_after_kill(db: DB, proc: Proc, scenario: Scenario, tally: Tally) -> None:
     """What must hold whenever a delibctl process has just died."""
     if not has_tables(db):
         if proc.saved:
@@ -390,7 +439,7 @@ def check_after_kill(db: Path, proc: Proc, scenario: Scenario, tally: Tally) -> 
     tally.trials_checked += report.counts.get("trials", 0)
 
 
-def _wal_state(db: Path) -> tuple[int, int]:
+def _wal_state(db: DB) -> tuple[int, int]:
     try:
         st = os.stat(f"{db}-wal")
     except FileNotFoundError:
@@ -398,14 +447,16 @@ def _wal_state(db: Path) -> tuple[int, int]:
     return (st.st_size, st.st_mtime_ns)
 
 
-def kill_somewhere(proc: Proc, db: Path, rng: random.Random, remaining: int, startup_s: float) -> str:
+def kill_somewhere(proc: Proc, db: DB, rng: random.Random, remaining: int, startup_s: float) -> str:
     """Kill ``proc`` at a random point; returns how the point was chosen.
 
     * ``start-up``: a random delay from the start (imports, schema creation, the first trial);
     * ``between commits``: a random fraction of a trial after its k-th commit (k up to the
       trials left, so some kills land after the last commit, before the run is marked done);
     * ``in a commit``: after its k-th commit, the moment the WAL file next changes (the next
-      transaction's pages being written), polled every 0.2 ms.
+      transaction's pages being written), polled every 0.2 ms. A server database has no WAL
+      file to watch: there the kill comes a random fraction of 1/20 of a trial after the
+      commit, where the next transaction is being sent.
     """
     u = rng.random()
     if u < 0.2:
@@ -418,6 +469,8 @@ def kill_somewhere(proc: Proc, db: Path, rng: random.Random, remaining: int, sta
             return mode  # it finished (or failed) first
         if mode == "between commits":
             time.sleep(rng.uniform(0.0, 1.5 * proc.trial_interval()))
+        elif not isinstance(db, Path):
+            time.sleep(rng.uniform(0.0, proc.trial_interval() / 20))
         else:
             before = _wal_state(db)
             wait_for(lambda: _wal_state(db) != before or not proc.alive(), 30, every=0.0002)
@@ -425,7 +478,7 @@ def kill_somewhere(proc: Proc, db: Path, rng: random.Random, remaining: int, sta
     return mode
 
 
-def crash_and_resume(db: Path, scenario: Scenario, kills: int, rng: random.Random,
+def crash_and_resume(db: DB, scenario: Scenario, kills: int, rng: random.Random,
                      reference: Callable[[], Path], *, startup_s: float = 2.5) -> Tally:
     """Start / resume ``scenario`` and kill it until ``kills`` kills have happened, checking the
     store after each one; every time it gets to finish, the store is compared with the
@@ -458,6 +511,9 @@ def crash_and_resume(db: Path, scenario: Scenario, kills: int, rng: random.Rando
         tally.log.append(f"finished and identical to the uninterrupted run ({proc.args[:2]})")
         if last:
             return tally
+        if not isinstance(db, Path):
+            reset_server(db)
+            continue
         for f in [db, *db.parent.glob(db.name + "-*")]:
             f.unlink(missing_ok=True)
     tally.fail(f"{scenario.label}: only {tally.kills} of {kills} kills landed in {attempts} attempts")
@@ -490,11 +546,11 @@ def with_workers(args: Sequence[str], workers: int) -> list[str]:
     return out
 
 
-def statuses(db: Path) -> dict[str, str]:
+def statuses(db: DB) -> dict[str, str]:
     return {name: r["status"] for name, r in results(db)["runs"].items()}
 
 
-def check_after_signal(db: Path, proc: Proc, scenario: Scenario, stop: Stop, tally: Tally) -> list[str] | None:
+def check_after_signal(db: DB, proc: Proc, scenario: Scenario, stop: Stop, tally: Tally) -> list[str] | None:
     """What must hold once a signalled delibctl has exited; returns the resume command it printed
     (as words after ``delibctl``), or None when something is wrong (said in ``tally``)."""
     where = f"{scenario.label}, {stop}"
@@ -528,7 +584,7 @@ def check_after_signal(db: Path, proc: Proc, scenario: Scenario, stop: Stop, tal
     return words[3:] if len(tally.problems) == before else None
 
 
-def interrupt_and_resume(db: Path, scenario: Scenario, stops: Sequence[Stop], reference: Callable[[], Path], *,
+def interrupt_and_resume(db: DB, scenario: Scenario, stops: Sequence[Stop], reference: Callable[[], Path], *,
                          workers: int) -> Tally:
     """Start ``scenario`` with ``workers`` and stop it with each of ``stops`` in turn, each time
     checking the store and what the process said and running next the resume command it
@@ -567,7 +623,7 @@ def interrupt_and_resume(db: Path, scenario: Scenario, stops: Sequence[Stop], re
     return tally
 
 
-def compare_with_reference(db: Path, ref: Path, scenario: Scenario) -> tuple[list[str], int]:
+def compare_with_reference(db: DB, ref: Path, scenario: Scenario) -> tuple[list[str], int]:
     """(differences, samples lost) between a killed-and-resumed store and an uninterrupted one."""
     problems: list[str] = []
     got, want = results(db), results(ref)
@@ -668,28 +724,27 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"}}
 
 
-def table_digest(db: Path) -> dict[str, Any]:
+def _columns(db: DB, table: str) -> list[str]:
+    if isinstance(db, Path):
+        return [r[1] for r in rows(db, f"PRAGMA table_info({table})")]
+    return [r[0] for r in rows(db, "SELECT column_name FROM information_schema.columns WHERE table_schema = 'public' "
+                                   "AND table_name = ? ORDER BY ordinal_position", (table,))]
+
+
+def table_digest(db: DB) -> dict[str, Any]:
     """The data of every table in the columns common to every revision (what an upgrade must keep)."""
-    con = sqlite3.connect(db)
-    try:
-        out: dict[str, Any] = {}
-        for table in ("studies", "runs", "trials", "samples", "profile_sets", "profiles", "profile_snapshots",
-                      "snapshot_entries", "knowledge"):
-            added = ADDED_COLUMNS.get(table, set())
-            cols = [r[1] for r in con.execute(f"PRAGMA table_info({table})") if r[1] not in added]
-            out[table] = hash(tuple(con.execute(f"SELECT {', '.join(cols)} FROM {table} ORDER BY 1").fetchall()))
-        return out
-    finally:
-        con.close()
+    out: dict[str, Any] = {}
+    for table in ("studies", "runs", "trials", "samples", "profile_sets", "profiles", "profile_snapshots",
+                  "snapshot_entries", "knowledge"):
+        added = ADDED_COLUMNS.get(table, set())
+        cols = [c for c in _columns(db, table) if c not in added]
+        out[table] = hash(tuple(rows(db, f"SELECT {', '.join(cols)} FROM {table} ORDER BY 1")))
+    return out
 
 
-def revision(db: Path) -> str | None:
-    con = sqlite3.connect(db)
-    try:
-        row = con.execute("SELECT version_num FROM delibctl_schema_version").fetchone()
-        return None if row is None else row[0]
-    finally:
-        con.close()
+def revision(db: DB) -> str | None:
+    found = rows(db, "SELECT version_num FROM delibctl_schema_version")
+    return found[0][0] if found else None
 
 
 def copy_db(src: Path, dst: Path) -> None:

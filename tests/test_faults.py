@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 from faultlib import (
+    DB,
     Proc,
     Scenario,
     Stop,
@@ -114,10 +115,12 @@ def references(tmp_path_factory: pytest.TempPathFactory) -> References:
     return References(tmp_path_factory.mktemp("references"))
 
 
-def crash_suite(tmp_path: Path, references: References, scenario: Scenario, kills: int, seed: int) -> None:
+def crash_suite(db: DB, references: References, scenario: Scenario, kills: int, seed: int) -> None:
+    """Kill ``scenario`` ``kills`` times in the store ``db`` (a SQLite file or a PostgreSQL
+    database: conftest.py's ``db_target``), resuming each time; the end equals the reference."""
     reference = references.start(scenario)
     rng = random.Random(seed)
-    tally = crash_and_resume(tmp_path / "crash.db", scenario, kills, rng, reference)
+    tally = crash_and_resume(db, scenario, kills, rng, reference)
     print(f"\n{scenario.label}:", *tally.log, sep="\n  ")
     record(kills_survived=tally.kills if not tally.problems else 0, kills=tally.kills,
            trials_reported_saved=tally.reported_saved, samples_lost=tally.samples_lost,
@@ -130,16 +133,16 @@ def crash_suite(tmp_path: Path, references: References, scenario: Scenario, kill
 # --------------------------------------------------------------------------- kills
 
 
-def test_train_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
-    crash_suite(tmp_path, references, TRAIN, 4, SEED)
+def test_train_survives_kills_and_resumes_to_identical(db_target: DB, references: References) -> None:
+    crash_suite(db_target, references, TRAIN, 4, SEED)
 
 
-def test_evaluate_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
-    crash_suite(tmp_path, references, EVALUATE, 3, SEED + 1)
+def test_evaluate_survives_kills_and_resumes_to_identical(db_target: DB, references: References) -> None:
+    crash_suite(db_target, references, EVALUATE, 3, SEED + 1)
 
 
-def test_reproduce_survives_kills_and_resumes_to_identical(tmp_path: Path, references: References) -> None:
-    crash_suite(tmp_path, references, REPRODUCE, 2, SEED + 2)
+def test_reproduce_survives_kills_and_resumes_to_identical(db_target: DB, references: References) -> None:
+    crash_suite(db_target, references, REPRODUCE, 2, SEED + 2)
 
 
 def test_resume_between_and_at_checkpoints_takes_the_uninterrupted_snapshots(tmp_path: Path) -> None:
@@ -388,11 +391,12 @@ def test_db_upgrade_stopped_by_a_signal_upgrades_nothing_and_says_so(
 # --------------------------------------------------------------------------- stale runs
 
 
-def test_a_profile_set_has_one_learner_at_a_time(tmp_path: Path) -> None:
+def test_a_profile_set_has_one_learner_at_a_time(db_target: DB) -> None:
     """A second learner into a set another live process is learning into would lose one of
     them's updates: it is refused in one line with nothing written; readers and other sets
-    are not held up; once the first process is dead (stale heartbeat) the set is free again."""
-    db = tmp_path / "one.db"
+    are not held up; once the first process is dead (stale heartbeat) the set is free again.
+    On PostgreSQL the processes are two machines' worth of writers to one server."""
+    db = db_target
     first = Proc(db, ["train", "--process", "binary", "--trials", "100000", "--profiles", "shared", "--name", "a",
                       "--workers", "1"])
     try:
@@ -471,15 +475,15 @@ def test_a_set_being_learnt_into_is_not_reset_or_imported_over(tmp_path: Path) -
     record(kills_survived=1, kills=1)
 
 
-def runs_by_name(db: Path, stale_s: str | None) -> dict[str, str]:
+def runs_by_name(db: DB, stale_s: str | None) -> dict[str, str]:
     env = cli_env() if stale_s is None else cli_env(DELIBCTL_STALE_S=stale_s)
     listed = run_cli(db, "runs", "list", "--json", env=env)
     assert listed.returncode == 0, listed.stderr
     return {r["name"]: r["status"] for r in json.loads(listed.stdout)}
 
 
-def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(tmp_path: Path) -> None:
-    db = tmp_path / "stale.db"
+def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(db_target: DB) -> None:
+    db = db_target
     # The batch holds after 2 of its 4 trials until it is killed (the test hook): waiting for
     # the "saved" lines alone raced the batch's end, and a kill after it found 'completed'.
     proc = Proc(db, ["train", "--process", "binary", "--trials", "4", "--profiles", "s", "--name", "st", "--workers", "1"],
@@ -519,12 +523,12 @@ def test_the_hold_hook_is_off_unless_set_and_says_a_bad_value(monkeypatch: pytes
             _hold_after()
 
 
-def test_a_live_run_marked_stale_is_running_again_at_its_next_commit(tmp_path: Path) -> None:
+def test_a_live_run_marked_stale_is_running_again_at_its_next_commit(store_url: str) -> None:
     from delibctl.config import DEFAULT
     from delibctl.store import Store
     from delibctl.trial import CycleRecord, Sample, TrialResult
 
-    with Store.open(url_of(tmp_path / "live.db"), create=True) as store:
+    with Store.open(store_url, create=True) as store:
         run = store.create_run(name="r", kind="evaluate", selector="random", process=None, profile_set=None,
                                learn=False, config=DEFAULT.to_dict(), seed=1, run_index=1, trials_planned=2)
         assert store.mark_stale_runs(0.0) == ["r"] and store.get_run("r").status == "interrupted"
@@ -589,7 +593,7 @@ def _learns_into(args: list[str]) -> str | None:
     return args[args.index("--profiles") + 1] if args[0] == "train" or "--learn" in args else None
 
 
-def check_writers(db: Path, procs: list[Proc]) -> list[str]:
+def check_writers(db: DB, procs: list[Proc]) -> list[str]:
     problems: list[str] = []
     state = integrity(db)
     if state != "ok":
@@ -618,8 +622,10 @@ def check_writers(db: Path, procs: list[Proc]) -> list[str]:
     return problems
 
 
-def test_two_writers_race_to_create_one_new_file(tmp_path: Path) -> None:
-    db = tmp_path / "new.db"  # does not exist: both writers build the schema at once, one waits
+def test_two_writers_race_to_create_one_new_file(db_target: DB) -> None:
+    # No store yet (no file; an empty database): both writers build the schema at once, one
+    # waits. On PostgreSQL: two machines' first commands against one new server database.
+    db = db_target
     writers = [
         ["train", "--process", "binary", "--trials", "6", "--profiles", "na", "--name", "na", "--workers", "1"],
         ["train", "--process", "quantitative", "--trials", "4", "--profiles", "nb", "--name", "nb", "--workers", "1"],

@@ -124,10 +124,27 @@ def db(tmp_path: Path) -> Path:
 
 
 @pytest.fixture
-def store(db: Path):  # type: ignore[no-untyped-def]
+def sqlite_store(db: Path):  # type: ignore[no-untyped-def]
     s = Store.open(url_of(db), create=True)
     yield s
     s.close()
+
+
+@pytest.fixture
+def store(store_url: str):  # type: ignore[no-untyped-def]
+    """A fresh store on each database delibctl supports (conftest.py: SQLite, PostgreSQL)."""
+    s = Store.open(store_url, create=True)
+    yield s
+    s.close()
+
+
+def execute(store: Store, sql: str, **params: Any) -> list[tuple[Any, ...]]:
+    """Raw SQL on the store's own database, whichever it is (to set up or look behind the API)."""
+    from sqlalchemy import text
+
+    with store._engine.begin() as conn:
+        result = conn.execute(text(sql), params)
+        return [tuple(r) for r in result] if result.returns_rows else []
 
 
 # --------------------------------------------------------------------------- URLs
@@ -225,7 +242,8 @@ def test_migrations_build_exactly_the_models_schema(tmp_path: Path) -> None:
     engine.dispose()
 
 
-def test_sqlite_settings_are_set_on_every_connection(store: Store) -> None:
+def test_sqlite_settings_are_set_on_every_connection(sqlite_store: Store) -> None:
+    store = sqlite_store
     assert store.sqlite_settings() == {
         "journal_mode": "wal",
         "busy_timeout": 10000,
@@ -252,7 +270,8 @@ def test_sqlite_settings_are_set_on_every_connection(store: Store) -> None:
         )
 
 
-def test_writes_take_the_lock_up_front_and_reads_do_not(store: Store) -> None:
+def test_writes_take_the_lock_up_front_and_reads_do_not(sqlite_store: Store) -> None:
+    store = sqlite_store
     seen: list[str] = []
     event.listen(store._engine, "before_cursor_execute", lambda c, cur, stmt, *a: seen.append(stmt))
     new_run(store)
@@ -277,9 +296,9 @@ def test_busy_database_is_a_clear_error(db: Path) -> None:
         store.close()
 
 
-def _writer(path: str, name: str, start: Any) -> None:
+def _writer(url: str, name: str, start: Any) -> None:
     start.wait()
-    with Store.open(url_of(Path(path)), create=True) as s:  # both may find the file missing
+    with Store.open(url, create=True) as s:  # both may find the store missing (a new file, an empty database)
         run = new_run(s, name)
         for k in range(0, 40, 2):
             s.save_trials(
@@ -292,25 +311,29 @@ def _writer(path: str, name: str, start: Any) -> None:
         s.set_run_status(run, "completed")
 
 
-def test_two_processes_writing_at_once_queue_instead_of_failing(db: Path) -> None:
+def test_two_processes_writing_at_once_queue_instead_of_failing(store_url: str) -> None:
+    """Two machines' worth of writers: on SQLite they queue at the file's lock, on PostgreSQL
+    the second building a fresh schema waits for the first's, then both write at once."""
     ctx = multiprocessing.get_context("fork")
     start = ctx.Barrier(2)
-    procs = [ctx.Process(target=_writer, args=(str(db), f"w{i}", start)) for i in range(2)]
+    procs = [ctx.Process(target=_writer, args=(store_url, f"w{i}", start)) for i in range(2)]
     for p in procs:
         p.start()
     for p in procs:
         p.join(60)
     assert [p.exitcode for p in procs] == [0, 0]
-    with Store.open(url_of(db), create=False) as s:
+    with Store.open(store_url, create=False) as s:
         assert sorted((r.name, r.trials_done, r.status) for r in s.list_runs()) == [
             ("w0", 40, "completed"),
             ("w1", 40, "completed"),
         ]
         assert len(s.samples_for_runs([r.id for r in s.list_runs()])) == 80 * 20
         assert s.load_profiles("shared") == learnt_table(43)  # the last batch written, whole
-    con = sqlite3.connect(db)
-    assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
-    con.close()
+    path = storage.sqlite_path(store_url)
+    if path is not None:
+        con = sqlite3.connect(path)
+        assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+        con.close()
 
 
 # --------------------------------------------------------------------------- runs and trials
@@ -456,16 +479,11 @@ def test_a_missing_set_is_said_with_the_sets_there_are(store: Store) -> None:
     store.require_profile_set("y")
 
 
-def test_status_heartbeat_and_stale_runs(store: Store, db: Path) -> None:
+def test_status_heartbeat_and_stale_runs(store: Store) -> None:
     old, fresh = new_run(store, "old"), new_run(store, "fresh")
     store.set_run_status(fresh, "completed")
     new_run(store, "alive")
-    con = sqlite3.connect(db)
-    con.execute(
-        "UPDATE runs SET heartbeat_at = '2000-01-01 00:00:00.000000' WHERE id IN (?, ?)", (old, fresh)
-    )
-    con.commit()
-    con.close()
+    execute(store, "UPDATE runs SET heartbeat_at = '2000-01-01 00:00:00.000000' WHERE id IN (:a, :b)", a=old, b=fresh)
     assert store.mark_stale_runs(60.0) == ["old"]  # 'fresh' is completed, 'alive' beats
     assert [(r.name, r.status) for r in store.list_runs()] == [
         ("old", "interrupted"),
@@ -488,7 +506,6 @@ anyfloat = finite
 @given(error=anyfloat, modelled=anyfloat, wall=anyfloat, duration=anyfloat, q=finite, budget=finite)
 def test_every_float_round_trips_exactly(
     store: Store,
-    db: Path,
     error: float,
     modelled: float,
     wall: float,
@@ -516,12 +533,11 @@ def test_every_float_round_trips_exactly(
     assert snap == table and bits(next(iter(snap))[1].q) == bits(q)
     info = store.get_run(run)
     assert bits(info.config["x"]) == bits(q) and bits(info.config["y"][0]) == bits(budget)
-    con = sqlite3.connect(db)
-    stored = con.execute(
-        "SELECT s.modelled_ms, s.wall_ms, s.reward FROM samples s JOIN trials t ON s.trial_id = t.id WHERE t.run_id = ?",
-        (run,),
-    ).fetchall()
-    con.close()
+    stored = execute(
+        store,
+        "SELECT s.modelled_ms, s.wall_ms, s.reward FROM samples s JOIN trials t ON s.trial_id = t.id WHERE t.run_id = :r",
+        r=run,
+    )
     assert {tuple(map(bits, r[:2])) for r in stored} == {(bits(modelled), bits(wall))}
     assert {r[2] for r in stored} == {-error}
 

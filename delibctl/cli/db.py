@@ -25,10 +25,23 @@ def upgrade(ctx: typer.Context) -> None:
         from delibctl.store.storage import resolve_url
         from delibctl.store.storage import upgrade as do_upgrade
 
+        from delibctl.store.storage import sqlite_path, stored_revision
+        from sqlalchemy.engine import make_url
+
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
         on_interrupt.say = lambda: _interrupted_upgrade(ctx, url)
+        shown = url if sqlite_path(url) is not None else make_url(url).render_as_string(hide_password=True)
+        before = stored_revision(url) if sqlite_path(url) is None else None
         backup = do_upgrade(url)
-    typer.echo(f"upgraded {url} (backup: {backup})" if backup else f"{url} is already at this version's schema")
+    if backup is not None:
+        typer.echo(f"upgraded {shown} (backup: {backup})")
+    elif sqlite_path(url) is None and before != stored_revision(url):
+        # A server database is not a file to copy; alembic's PostgreSQL DDL is transactional,
+        # so the upgrade committed whole or (interrupted, failed) left the store as it was.
+        typer.echo(f"upgraded {shown} from revision {before} (no file backup of a server database: "
+                   "the upgrade ran as one transaction; back it up with the server's tools, e.g. pg_dump)")
+    else:
+        typer.echo(f"{shown} is already at this version's schema")
 
 
 def _interrupted_upgrade(ctx: typer.Context, url: str) -> str:
@@ -64,7 +77,7 @@ def check(ctx: typer.Context, as_json: bool = typer.Option(False, "--json", help
         if report.ok:
             c = report.counts
             typer.echo(
-                f"ok: {report.where}: integrity_check ok; {c.get('runs', 0)} runs, {c.get('trials', 0)} trials, "
+                f"ok: {report.where}: {'integrity_check ok; ' if report.file_checked else ''}{c.get('runs', 0)} runs, {c.get('trials', 0)} trials, "
                 f"{c.get('samples', 0)} samples whole; {len(report.checked_sets)} of {c.get('profile_sets', 0)} "
                 "profile sets equal a replay of their samples"
             )

@@ -31,6 +31,9 @@ What is checked, in order (a failing step stops the ones that need it):
    *not checked* instead. Sets reset or imported by a delibctl older than this check have no
    marker and are replayed from empty.
 
+On PostgreSQL step 1 is the server's (it has no file to check and always enforces foreign
+keys); steps 2-7 are the same SQL on either database.
+
 Snapshots are only checked for numbers (3). Reads only: nothing is written, except what
 SQLite itself does when opening a database (rolling back a crashed writer's journal).
 """
@@ -46,6 +49,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sqlalchemy import case, func, select
+from sqlalchemy.engine import make_url
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
@@ -68,6 +72,7 @@ class CheckReport:
     checked_sets: list[str] = field(default_factory=list)
     skipped_sets: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
+    file_checked: bool = False  # SQLite's integrity_check ran (and passed): not on a server database
 
     @property
     def ok(self) -> bool:
@@ -87,7 +92,7 @@ def check_database(url: str) -> CheckReport:
     from delibctl.store.sqlstore import Store
 
     path = sqlite_path(url)
-    report = CheckReport(str(path) if path is not None else url)
+    report = CheckReport(str(path) if path is not None else make_url(url).render_as_string(hide_password=True))
     if path is not None:
         if path.is_dir():
             raise StoreError(f"{path} is a directory, not a delibctl database")
@@ -100,8 +105,10 @@ def check_database(url: str) -> CheckReport:
             return report
         if not _sqlite_checks(path, report):
             return report
+        report.file_checked = True
     else:
-        report.notes.append("not an SQLite file: integrity_check skipped")
+        # A server database has no file to check; its foreign keys are always enforced.
+        report.notes.append("not an SQLite file: integrity_check skipped (the server keeps its own pages)")
     try:
         store = Store.open(url, create=False)
     except StoreError as exc:
@@ -241,11 +248,12 @@ def _trials(s: Any, report: CheckReport) -> None:
 
 
 # (what must hold, SQL selecting the trials where it does not); NULL compares as unknown, so
-# a trial stored before revision 0004 never matches.
+# a trial stored before revision 0004 never matches. The flags are tested as booleans, not
+# compared with 0 or 1: PostgreSQL has no boolean = integer operator, SQLite reads either.
 _OUTCOME_RULES = (
     ("intercepted but not touched",
-     "outcome = 'intercepted' AND touched = 0 AND (goal_bound IS NOT NULL OR reachable IS NOT NULL)"),
-    ("touched but out of reach by the reachability ceiling", "touched = 1 AND reachable = 0"),
+     "outcome = 'intercepted' AND NOT touched AND (goal_bound IS NOT NULL OR reachable IS NOT NULL)"),
+    ("touched but out of reach by the reachability ceiling", "touched AND NOT reachable"),
 )
 
 

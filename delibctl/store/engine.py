@@ -90,6 +90,21 @@ def _create_engine(u: Any) -> Engine:
         ) from None
 
 
+# pg_advisory_xact_lock key of schema changes (an arbitrary constant: "delibctl" in ASCII).
+_SCHEMA_LOCK_KEY = 0x64656C6962637463
+
+
+def lock_schema(conn: Connection) -> None:
+    """Serialise schema changes (building a fresh store, `db upgrade`) until the transaction ends.
+
+    On SQLite the write transaction's BEGIN IMMEDIATE already does. PostgreSQL takes no lock on
+    a table that does not exist yet, so two processes building one fresh database would both
+    run the migrations and one would fail half-way; a transaction-level advisory lock makes the
+    second wait, and then see the first's schema and build nothing."""
+    if conn.dialect.name == "postgresql":
+        conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({_SCHEMA_LOCK_KEY})")
+
+
 def _ours_or_empty(cur: Any) -> bool:
     names = {r[0] for r in cur.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     return not names or VERSION_TABLE in names

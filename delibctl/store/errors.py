@@ -3,6 +3,8 @@ the store as one line a user can act on)."""
 
 from __future__ import annotations
 
+import re
+
 from sqlalchemy import exc as sa_exc
 
 
@@ -19,8 +21,64 @@ class StoreBusy(StoreError):
 
 
 
+# PostgreSQL's SQLSTATEs (its errcodes appendix) that a user can act on, by what they mean.
+_PG_BUSY = ("40001", "40P01", "55P03")  # serialization failure, deadlock, lock not available
+_PG_AUTH = ("28000", "28P01")  # invalid authorization, invalid password
+_PG_NO_DATABASE = "3D000"
+_PG_LOST = ("57P01", "57P02", "57P03", "08000", "08003", "08006")  # shut down, connection lost
+
+
+def _server(where: str) -> str:
+    return f"the PostgreSQL server of {where}"
+
+
+def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
+    """A psycopg error in one line, or None for one said the common way below.
+
+    Connection failures carry no SQLSTATE (libpq refuses before the server answers), so they
+    are told apart by libpq's own words."""
+    state = str(getattr(orig, "sqlstate", "") or "")
+    text = " ".join(str(orig).split())
+    low = text.lower()
+    if state in _PG_BUSY:
+        return StoreBusy("database is busy (another delibctl is writing); retry")
+    if state == _PG_NO_DATABASE or ("database" in low and "does not exist" in low):
+        named = re.search(r'database "([^"]+)" does not exist', text)
+        db = named.group(1) if named else "NAME"
+        return StoreError(f"database {db!r} does not exist on {_server(where)}: create it first "
+                          f"(createdb {db}, or CREATE DATABASE)")
+    if state in _PG_AUTH or "authentication failed" in low or "no password supplied" in low or (
+        "role" in low and "does not exist" in low
+    ):
+        return StoreError(f"{_server(where)} refused the user or password in the URL ({_after_failed(text)})")
+    if "connection refused" in low or "could not connect" in low or "timeout expired" in low:
+        return StoreError(f"cannot connect to {_server(where)}: is it running, on that host and port? ({_after_failed(text)})")
+    if "could not translate host name" in low or "name or service not known" in low:
+        return StoreError(f"cannot connect to {_server(where)}: unknown host ({_after_failed(text)})")
+    if state in _PG_LOST or "server closed the connection" in low or "consuming input failed" in low:
+        return StoreError(f"lost the connection to {_server(where)} ({_after_failed(text)}); what was committed is kept: resume")
+    if state == "42501":
+        return StoreError(f"{where}: permission denied ({text}); the user needs to own the schema or be granted it")
+    if state == "53100":
+        return StoreError(f"cannot write to {where}: the server's disk is full")
+    if state == "23505":
+        return StoreError(f"refusing to store a duplicate ({text})")
+    if state == "23502":
+        return StoreError(f"cannot store a missing or NaN value ({text})")
+    return None
+
+
+def _after_failed(text: str) -> str:
+    """libpq's reason without its 'connection to server at ..., port N failed:' preamble."""
+    return text.rsplit(" failed: ", 1)[-1].removeprefix("FATAL: ").strip()
+
+
 def _translate(exc: sa_exc.DBAPIError, where: str) -> StoreError:
     orig = exc.orig
+    if type(orig).__module__.split(".")[0] == "psycopg":
+        said = _translate_postgres(orig, where)
+        if said is not None:
+            return said
     name = str(getattr(orig, "sqlite_errorname", ""))
     text = str(orig).splitlines()[0] if str(orig) else orig.__class__.__name__
     if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")) or "database is locked" in text:

@@ -23,7 +23,15 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl import __version__
 from delibctl.coordination.profiles import ProfileTable
-from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
+from delibctl.store.engine import (
+    BUSY_TIMEOUT_MS,
+    VERSION_TABLE,
+    WRITE,
+    _check_sqlite_file,
+    _make_engine,
+    lock_schema,
+    sqlite_path,
+)
 from delibctl.store.errors import StoreBusy, StoreError, _translate
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
@@ -138,6 +146,7 @@ class Store(StudyQueries, ProfileSets):
             # Fresh: build it by running every migration, so there is one way to make a schema.
             conn.execution_options(**{WRITE: True})
             with conn.begin():
+                lock_schema(conn)
                 if VERSION_TABLE not in _table_names(conn):  # nobody built it while we waited
                     _migrate(conn, "head")
 

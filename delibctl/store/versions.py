@@ -21,7 +21,15 @@ from sqlalchemy import Connection
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 
-from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
+from delibctl.store.engine import (
+    BUSY_TIMEOUT_MS,
+    VERSION_TABLE,
+    WRITE,
+    _check_sqlite_file,
+    _make_engine,
+    lock_schema,
+    sqlite_path,
+)
 from delibctl.store.errors import StoreError, _translate
 
 if TYPE_CHECKING:
@@ -130,7 +138,9 @@ def upgrade(url: str) -> Path | None:
     A SQLite file is first copied with the sqlite3 backup API to
     ``<file>.bak-<revision>-<UTC timestamp>`` (taken while holding the write lock, so the copy is
     exactly what was migrated). Returns None when there was nothing to do (already at head) or
-    nothing to copy (not a SQLite file). Downgrades are not supported: a database newer than this
+    nothing to copy: a PostgreSQL database gets no file backup (back it up with the server's
+    tools, e.g. pg_dump); its upgrade is instead one transaction, as alembic's PostgreSQL DDL
+    is transactional, so an upgrade that fails or is interrupted leaves it as it was. Downgrades are not supported: a database newer than this
     delibctl is refused, and going back means restoring a backup.
     """
     path = sqlite_path(url)
@@ -147,6 +157,7 @@ def upgrade(url: str) -> Path | None:
         with engine.connect() as conn:
             conn.execution_options(**{WRITE: True})
             with conn.begin():
+                lock_schema(conn)  # two upgrades of one server database: the second waits, then finds head
                 tables = _table_names(conn)
                 current = _current_revision(conn) if VERSION_TABLE in tables else None
                 if current == head:

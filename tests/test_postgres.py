@@ -1,0 +1,226 @@
+"""The store on a real PostgreSQL server: schema, upgrade, the set lock, errors, fingerprints.
+
+What both kinds of store must do alike is in the parametrised tests (test_store.py,
+test_faults.py, over conftest.py's ``store_url`` and ``db_target``); these are what only a
+server has: a schema built by the same revisions in PostgreSQL's DDL, an upgrade with no file
+to back up, row locks that two processes really meet at, and connection failures. Skipped,
+with a reason naming $DELIBCTL_TEST_POSTGRES, when no server is given.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from conftest import POSTGRES_ENV, postgres_server
+from faultlib import Proc, at_revision, cli_env, rows, run_cli
+from sqlalchemy import create_engine
+from sqlalchemy.engine import make_url
+from sqlalchemy.pool import NullPool
+
+from delibctl.config import DEFAULT
+from delibctl.store import Store, StoreError, head_revision, open_store
+from delibctl.store.check import check_database
+from delibctl.store.models import metadata
+
+ONE_LEARNER = "error: profile set 'shared' is being learnt into by run "
+
+
+def _ok(done: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
+    assert done.returncode == 0, done.stderr
+    return done
+
+
+def test_the_revisions_build_exactly_the_models_schema_on_postgresql(postgres_url: str) -> None:
+    Store.open(postgres_url, create=True).close()
+    engine = create_engine(postgres_url, poolclass=NullPool)
+    with engine.connect() as conn:
+        ctx = MigrationContext.configure(conn, opts={"compare_type": True, "version_table": "delibctl_schema_version"})
+        assert compare_metadata(ctx, metadata) == []
+        assert conn.exec_driver_sql("SELECT version_num FROM delibctl_schema_version").scalar() == head_revision()
+    engine.dispose()
+
+
+def test_db_upgrade_on_postgresql_keeps_the_data_makes_no_file_backup_and_says_so(
+    postgres_url: str, tmp_path: Path
+) -> None:
+    at_revision(postgres_url, "0003")  # type: ignore[arg-type]  # faultlib takes a URL too
+    engine = create_engine(postgres_url, poolclass=NullPool)
+    with engine.begin() as conn:
+        conn.exec_driver_sql(
+            "INSERT INTO runs (name, kind, selector, learn, config_json, seed, run_index, trials_planned, "
+            "package_version, status, created_at, updated_at) VALUES ('old', 'evaluate', 'random', false, '{}', 9, "
+            "0, 1, '0.0.1', 'completed', '2024-01-01 00:00:00', '2024-01-01 00:00:00')")
+        conn.exec_driver_sql(
+            "INSERT INTO trials (run_id, trial_index, seed, outcome, duration_s, steps, extra_steps, modelled_ms, "
+            "cycles) VALUES (1, 0, 42, 'goal', 1.25, 1250, 0, 80.0, 0)")
+    engine.dispose()
+    refused = run_cli(postgres_url, "runs", "list", cwd=tmp_path)  # type: ignore[arg-type]
+    assert refused.returncode == 2 and refused.stderr.strip().splitlines() == [
+        f"error: database is at schema revision 0003, this delibctl needs {head_revision()}: run `delibctl db upgrade`"]
+    shown = make_url(postgres_url).render_as_string(hide_password=True)
+    done = _ok(run_cli(postgres_url, "db", "upgrade", cwd=tmp_path))  # type: ignore[arg-type]
+    assert done.stdout.strip() == (
+        f"upgraded {shown} from revision 0003 (no file backup of a server database: the upgrade ran as one "
+        "transaction; back it up with the server's tools, e.g. pg_dump)")
+    assert list(tmp_path.iterdir()) == []  # nothing written beside it
+    with Store.open(postgres_url, create=False) as s:
+        assert s.revision == head_revision()
+        (row,) = s.trials_for_runs([s.get_run("old").id])
+        assert (row.seed, row.outcome, row.touched, row.goal_bound, row.reachable) == (42, "goal", None, None, None)
+    again = _ok(run_cli(postgres_url, "db", "upgrade", cwd=tmp_path))  # type: ignore[arg-type]
+    assert again.stdout.strip() == f"{shown} is already at this version's schema"
+
+
+def _backends_waiting_on_a_lock(url: str) -> int:
+    return int(rows(url, "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() "
+                         "AND wait_event_type = 'Lock'")[0][0])
+
+
+@pytest.mark.parametrize("set_exists", [True, False], ids=["existing set", "new set"])
+def test_a_second_learner_waits_at_the_set_lock_and_is_then_refused(postgres_url: str, set_exists: bool) -> None:
+    """The check-then-create of a learning run is atomic on PostgreSQL: while another
+    transaction holds the set (its row locked FOR UPDATE, or for a new set its uncommitted
+    insert), a second create_run waits at that lock (seen in pg_stat_activity, not guessed by
+    a sleep), and once the first commits it sees the first's run and is refused."""
+    with Store.open(postgres_url, create=True) as first, Store.open(postgres_url, create=True) as second:
+        if set_exists:
+            first.ensure_profile_set("shared", 0.1)
+        args: dict[str, Any] = dict(kind="train", selector="random", process="binary", profile_set="shared",
+                                    learn=True, config=DEFAULT.to_dict(), seed=1, run_index=0, trials_planned=5)
+        outcome: list[BaseException | int] = []
+        with first._write() as s:  # the first learner's transaction, held open
+            from delibctl.store.learners import lock_set
+
+            lock_set(s, "shared", create=True)
+            s.connection().exec_driver_sql(
+                "INSERT INTO runs (name, kind, selector, process, profile_set, learn, config_json, seed, run_index, "
+                "trials_planned, package_version, status, created_at, updated_at, heartbeat_at) VALUES ('a', "
+                "'train', 'random', 'binary', 'shared', true, '{}', 1, 0, 5, 'x', 'running', "
+                "timezone('UTC', now()), timezone('UTC', now()), timezone('UTC', now()))")
+
+            def create() -> None:
+                try:
+                    outcome.append(second.create_run(name="b", **args))
+                except BaseException as exc:  # noqa: BLE001 - handed to the test thread
+                    outcome.append(exc)
+
+            worker = threading.Thread(target=create)
+            worker.start()
+            deadline = time.monotonic() + 30
+            while _backends_waiting_on_a_lock(postgres_url) == 0 and time.monotonic() < deadline:
+                assert worker.is_alive(), outcome  # it must wait, not pass
+                time.sleep(0.01)
+            assert _backends_waiting_on_a_lock(postgres_url) == 1 and not outcome
+        worker.join(30)
+        (got,) = outcome
+        assert isinstance(got, StoreError), got
+        assert str(got).startswith("profile set 'shared' is being learnt into by run 'a'")
+        assert [r.name for r in second.list_runs()] == ["a"]
+        assert [n for n, _, _ in second.profile_set_names()] == ["shared"]  # one set row, not two
+
+
+def test_two_trains_into_the_same_new_set_at_once_one_is_refused(postgres_url: str) -> None:
+    """Two machines start learning into one new set of one server at the same moment: exactly
+    one holds it and the other is refused in the one-learner line (neither could finish first:
+    both have far more trials than the test waits for)."""
+    procs = [Proc(postgres_url, ["train", "--process", "binary", "--trials", "100000", "--profiles", "shared",
+                                 "--name", name, "--workers", "1"]) for name in ("a", "b")]
+    try:
+        deadline = time.monotonic() + 120
+        while all(p.alive() for p in procs) and time.monotonic() < deadline:
+            procs[0].wait_saved(1, 0.05)
+        refused = [p for p in procs if not p.alive()]
+        assert len(refused) == 1, [p.stderr for p in procs]
+        (loser,) = refused
+        (winner,) = [p for p in procs if p is not loser]
+        assert loser.wait() == 2
+        lines = loser.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(ONE_LEARNER + f"'{winner.args[8]}'"), lines
+        assert "wait for it, or learn into another set" in lines[0]
+        assert winner.wait_saved(1, 120), winner.stderr
+    finally:
+        for p in procs:
+            p.kill()
+    names = [r[0] for r in rows(postgres_url, "SELECT name FROM runs")]
+    assert names == [winner.args[8]]
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "delibctl", *args], capture_output=True, text=True,
+                          env=cli_env(), timeout=120, check=False)
+
+
+def test_server_problems_are_one_line_errors_naming_them(postgres_url: str) -> None:
+    server = make_url(postgres_server())
+    with socket_free_port() as port:
+        down = server.set(port=port, database="x").render_as_string(hide_password=False)
+    cases = [
+        (down, "cannot connect to the PostgreSQL server of "),
+        (server.set(database="no_such_db_here").render_as_string(hide_password=False),
+         "database 'no_such_db_here' does not exist on the PostgreSQL server of "),
+        (server.set(username="nobody_here", password="pw").render_as_string(hide_password=False),
+         "the PostgreSQL server of "),
+    ]
+    for url, start in cases:
+        for args in (["runs", "list"], ["train", "--trials", "1"], ["db", "check"], ["db", "upgrade"],
+                     ["db", "fingerprint"]):
+            done = _cli("--db", url, *args)
+            lines = done.stderr.strip().splitlines()
+            assert done.returncode != 0 and len(lines) == 1 and "Traceback" not in done.stderr, (args, done.stderr)
+            assert lines[0].startswith("error: " + start), (args, lines)
+            assert ":pw@" not in lines[0]  # a password is never printed
+    assert "refused the user or password in the URL" in _cli("--db", cases[2][0], "runs", "list").stderr
+    with pytest.raises(StoreError, match="^cannot connect to the PostgreSQL server of .*: is it running"):
+        open_store(down, create=True)
+
+
+class socket_free_port:
+    """A loopback port nothing listens on (held bound, not listening, while in use)."""
+
+    def __enter__(self) -> int:
+        import socket
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        return int(self.sock.getsockname()[1])
+
+    def __exit__(self, *_exc: object) -> None:
+        self.sock.close()
+
+
+def test_the_same_work_on_sqlite_and_postgresql_has_equal_fingerprints(postgres_url: str, tmp_path: Path) -> None:
+    commands = [
+        ["train", "--process", "all", "--trials", "3", "--profiles", "p", "--seed", "2"],
+        ["evaluate", "--selector", "coordinated", "--profiles", "p", "--learn", "--runs", "2", "--trials", "2",
+         "--seed", "3"],
+        ["evaluate", "--selector", "random", "--runs", "1", "--trials", "3", "--seed", "4"],
+    ]
+    sqlite = tmp_path / "same.db"
+    prints = []
+    for db in (sqlite, postgres_url):
+        for args in commands:
+            _ok(run_cli(db, *args, "--workers", "2", "--json", cwd=tmp_path))
+        prints.append(json.loads(_ok(run_cli(db, "db", "fingerprint", "--json", cwd=tmp_path)).stdout))
+        report = check_database(str(db) if isinstance(db, str) else f"sqlite:///{db}")
+        assert report.ok and report.checked_sets == ["p"], report.violations
+    assert prints[0]["tables"]["samples"]["rows"] > 0
+    assert prints[0] == prints[1]
+
+
+def test_without_a_server_the_postgresql_tests_skip_naming_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(POSTGRES_ENV, raising=False)
+    with pytest.raises(pytest.skip.Exception, match=POSTGRES_ENV):
+        postgres_server()
+    with socket_free_port() as port:
+        monkeypatch.setenv(POSTGRES_ENV, f"postgresql+psycopg://postgres@127.0.0.1:{port}/postgres")
+        with pytest.raises(pytest.skip.Exception, match=f"the PostgreSQL server of {POSTGRES_ENV} is unreachable"):
+            postgres_server()
