@@ -88,9 +88,9 @@ def _backends_waiting_on_a_lock(url: str) -> int:
 @pytest.mark.parametrize("set_exists", [True, False], ids=["existing set", "new set"])
 def test_a_second_learner_waits_at_the_set_lock_and_is_then_refused(postgres_url: str, set_exists: bool) -> None:
     """The check-then-create of a learning run is atomic on PostgreSQL: while another
-    transaction holds the set (its row locked FOR UPDATE, or for a new set its uncommitted
-    insert), a second create_run waits at that lock (seen in pg_stat_activity, not guessed by
-    a sleep), and once the first commits it sees the first's run and is refused."""
+    transaction holds the set (its advisory lock, and its row FOR UPDATE if it has one), a
+    second create_run waits at that lock (seen in pg_stat_activity, not guessed by a sleep),
+    and once the first commits it sees the first's run and is refused."""
     with Store.open(postgres_url, create=True) as first, Store.open(postgres_url, create=True) as second:
         if set_exists:
             first.ensure_profile_set("shared", 0.1)
@@ -100,7 +100,7 @@ def test_a_second_learner_waits_at_the_set_lock_and_is_then_refused(postgres_url
         with first._write() as s:  # the first learner's transaction, held open
             from delibctl.store.learners import lock_set
 
-            lock_set(s, "shared", create=True)
+            lock_set(s, "shared")
             s.connection().exec_driver_sql(
                 "INSERT INTO runs (name, kind, selector, process, profile_set, learn, config_json, seed, run_index, "
                 "trials_planned, package_version, status, created_at, updated_at, heartbeat_at) VALUES ('a', "
@@ -125,7 +125,8 @@ def test_a_second_learner_waits_at_the_set_lock_and_is_then_refused(postgres_url
         assert isinstance(got, StoreError), got
         assert str(got).startswith("profile set 'shared' is being learnt into by run 'a'")
         assert [r.name for r in second.list_runs()] == ["a"]
-        assert [n for n, _, _ in second.profile_set_names()] == ["shared"]  # one set row, not two
+        # Nothing made early: a new set gets its row when learnt profiles are first saved.
+        assert [n for n, _, _ in second.profile_set_names()] == (["shared"] if set_exists else [])
 
 
 def test_two_trains_into_the_same_new_set_at_once_one_is_refused(postgres_url: str) -> None:

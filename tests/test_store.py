@@ -612,7 +612,12 @@ _names_ok = st.text(min_size=1, max_size=12).filter(
     name=_names_ok,
 )
 def test_export_import_is_lossless_for_any_finite_table(store: Store, entries: dict, name: str) -> None:  # type: ignore[type-arg]
-    """Any table of finite numbers, any legal name: export -> import (-> store -> export) is exact."""
+    """Any table of finite numbers, any legal name: export -> import (-> store -> export) is exact.
+
+    The counts column is an INTEGER: 64-bit on SQLite, 32-bit on PostgreSQL (a BIGINT would
+    need a schema revision), so there they are drawn below 2**31 and one above is refused."""
+    if store._engine.dialect.name == "postgresql":
+        entries = {k: (q, n % 2**31) for k, (q, n) in entries.items()}
     table = ProfileTable({k: ProcessProfile(q, n) for k, (q, n) in entries.items()})
     for export in (profiles_to_json, lambda _name, t: profiles_to_csv(t)):
         text = export(name, table)
@@ -623,6 +628,18 @@ def test_export_import_is_lossless_for_any_finite_table(store: Store, entries: d
         assert export(name, store.load_profiles(name)) == text
     csv_text = profiles_to_csv(table)
     assert name_from_sidecar(csv_sidecar(name, csv_text), csv_text) == name
+
+
+def test_a_count_beyond_the_column_is_refused_in_one_line(store: Store) -> None:
+    """What each database's INTEGER holds (64-bit on SQLite, 32-bit on PostgreSQL) is stored,
+    and one more is a one-line error with nothing written."""
+    big = 2**63 - 1 if store._engine.dialect.name == "sqlite" else 2**31 - 1
+    store.replace_profiles("p", ProfileTable({(0, "binary", 1.0): ProcessProfile(0.5, big)}))
+    assert store.load_profiles("p").get((0, "binary", 1.0)).count == big
+    with pytest.raises(StoreError) as exc:
+        store.replace_profiles("p", ProfileTable({(0, "binary", 1.0): ProcessProfile(0.5, big + 1)}))
+    assert re.search(r"too large for its column|does not fit in a signed 64-bit integer", one_line(exc))
+    assert store.load_profiles("p").get((0, "binary", 1.0)).count == big
 
 
 def test_export_is_sorted_and_import_rejects_bad_rows() -> None:

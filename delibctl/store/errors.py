@@ -61,6 +61,8 @@ def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
         return StoreError(f"{where}: permission denied ({text}); the user needs to own the schema or be granted it")
     if state == "53100":
         return StoreError(f"cannot write to {where}: the server's disk is full")
+    if state == "22003":  # numeric_value_out_of_range: e.g. a count beyond a 32-bit INTEGER column
+        return StoreError(f"refusing to store a number too large for its column ({text})")
     if state == "23505":
         return StoreError(f"refusing to store a duplicate ({text})")
     if state == "23502":

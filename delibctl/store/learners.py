@@ -7,37 +7,38 @@ it has learnt it). So each is refused while a live run (status 'running', heard 
 ``stale_after_s``) learns into the set.
 
 The check and the write it guards must be one atomic step on any SQL database, so every write
-transaction that checks first locks the set's row with :func:`lock_set`, then checks, then
-writes. On PostgreSQL that is ``SELECT ... FOR UPDATE``: a second transaction checking the same
-set waits at the lock until the first has committed, and then sees its run. On SQLite
-SQLAlchemy emits no ``FOR UPDATE`` (SQLite has no row locks); there the write transaction's
-``BEGIN IMMEDIATE`` already serialises every writer, which is the same guarantee.
+transaction that checks first locks the set with :func:`lock_set`, then checks, then writes.
+On SQLite the write transaction's ``BEGIN IMMEDIATE`` already serialises every writer
+(SQLAlchemy emits no ``FOR UPDATE`` there: SQLite has no row locks). On PostgreSQL the
+transaction takes an advisory lock on the set's name (``pg_advisory_xact_lock``), which a set
+not created yet has too, and then locks the set's row ``FOR UPDATE``: a second transaction
+checking the same set waits at the lock until the first has committed, and then (READ
+COMMITTED: each statement sees what was committed before it) sees the first's run. Nothing
+is created early, so the stores of the same work hold the same rows on either database.
 """
 
 from __future__ import annotations
 
-from sqlalchemy import func, select
+import hashlib
+
+from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from delibctl.store.errors import StoreError
 from delibctl.store.models import ProfileSet, Run, Study
-from delibctl.store.rows import LAST_HEARD, _ensure_set, _now, _stale_cutoff
+from delibctl.store.rows import LAST_HEARD, _now, _stale_cutoff
 
 
-def lock_set(s: Session, name: str, *, create: bool) -> int | None:
-    """Lock the set's row until the transaction ends; its id, or None if there is no such set.
+def _set_lock_key(name: str) -> int:
+    """The set's advisory-lock key: a signed 64-bit digest of its name, the same in every process."""
+    return int.from_bytes(hashlib.blake2b(b"delibctl-set:" + name.encode(), digest_size=8).digest(), "big", signed=True)
 
-    A set that does not exist yet has no row to lock. Where writers are not serialised already
-    (not SQLite), ``create`` makes the row first (alpha unknown: the first save of learnt
-    profiles records it), so that two learners of a new set still meet at one lock; on SQLite
-    nothing is created early, so what a store holds does not change.
-    """
-    locked = select(ProfileSet.id).where(ProfileSet.name == name).with_for_update()
-    set_id = s.scalar(locked)
-    if set_id is None and create and s.get_bind().dialect.name != "sqlite":
-        _ensure_set(s, name, None)
-        set_id = s.scalar(locked)
-    return set_id
+
+def lock_set(s: Session, name: str) -> int | None:
+    """Lock the set until the transaction ends (see above); its id, or None if there is no such set."""
+    if s.get_bind().dialect.name == "postgresql":
+        s.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _set_lock_key(name)})
+    return s.scalar(select(ProfileSet.id).where(ProfileSet.name == name).with_for_update())
 
 
 def live_learner(

@@ -65,7 +65,7 @@ class ProfileSets:
         A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
         set's entries must be a replay of. Refused while a live run learns into the set."""
         with self._write() as s:
-            set_id = lock_set(s, name, create=False)
+            set_id = lock_set(s, name)
             if set_id is None:
                 set_id = _set_id(s, name)  # raises, naming the sets there are
             refuse_while_learnt(s, name, self.stale_after_s, "reset")
@@ -81,7 +81,7 @@ class ProfileSets:
         Refused while a live run learns into the set."""
         rows = _profile_rows(profiles)
         with self._write() as s:
-            lock_set(s, name, create=True)
+            lock_set(s, name)
             refuse_while_learnt(s, name, self.stale_after_s, "import into")
             set_id = _ensure_set(s, name, alpha)
             _replace_entries(s, set_id, rows)

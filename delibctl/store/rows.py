@@ -98,7 +98,9 @@ def _profile_rows(profiles: ProfileTable) -> list[dict[str, Any]]:
         # NaN would be stored as NULL and inf is no expected error: neither is a profile.
         if not math.isfinite(p.q) or p.count < 0:
             raise StoreError(f"cannot store profile ({c}, {d}, {t:g} ms): q={p.q!r}, count={p.count}")
-        rows.append({"problem_class": c, "process": d, "budget_ms": t, "q": p.q, "count": p.count})
+        # (sqlite3 would raise a bare OverflowError beyond 64 bits; PostgreSQL's INTEGER is 32.)
+        count = _int64(p.count, f"the count of profile ({c}, {d}, {t:g} ms)")
+        rows.append({"problem_class": c, "process": d, "budget_ms": t, "q": p.q, "count": count})
     return rows
 
 

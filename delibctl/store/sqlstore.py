@@ -233,7 +233,7 @@ class Store(StudyQueries, ProfileSets):
                 if study_id is None:
                     raise StoreError(f"no study named {study!r}")
             if learn and profile_set is not None:
-                lock_set(s, profile_set, create=True)  # first: see learners.py
+                lock_set(s, profile_set)  # first: see learners.py
                 refuse_second_learner(s, profile_set, self.stale_after_s)
             t = _now()
             run = Run(
@@ -333,7 +333,7 @@ class Store(StudyQueries, ProfileSets):
             if status == "running":  # resuming: a learning run takes its set back only if free
                 row = s.execute(select(Run.profile_set, Run.learn).where(Run.id == run_id)).first()
                 if row is not None and row.learn and row.profile_set is not None:
-                    lock_set(s, row.profile_set, create=True)
+                    lock_set(s, row.profile_set)
                     refuse_second_learner(s, row.profile_set, self.stale_after_s, run_id=run_id)
             t = _now()
             done = s.execute(

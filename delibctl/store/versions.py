@@ -202,7 +202,7 @@ def stored_revision(url: str) -> str | None:
         with engine.connect() as conn:
             return _current_revision(conn) if VERSION_TABLE in _table_names(conn) else None
     except sa_exc.DBAPIError as exc:
-        raise _translate(exc, str(path) if path is not None else url) from None
+        raise _translate(exc, str(path) if path is not None else make_url(url).render_as_string(hide_password=True)) from None
     finally:
         engine.dispose()
 
