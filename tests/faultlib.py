@@ -470,6 +470,7 @@ def kill_somewhere(proc: Proc, db: DB, rng: random.Random, remaining: int, start
         if mode == "between commits":
             time.sleep(rng.uniform(0.0, 1.5 * proc.trial_interval()))
         elif not isinstance(db, Path):
+            mode = "just after a commit"
             time.sleep(rng.uniform(0.0, proc.trial_interval() / 20))
         else:
             before = _wal_state(db)

@@ -225,3 +225,48 @@ def test_without_a_server_the_postgresql_tests_skip_naming_the_variable(monkeypa
         monkeypatch.setenv(POSTGRES_ENV, f"postgresql+psycopg://postgres@127.0.0.1:{port}/postgres")
         with pytest.raises(pytest.skip.Exception, match=f"the PostgreSQL server of {POSTGRES_ENV} is unreachable"):
             postgres_server()
+
+
+def test_the_readmes_postgresql_commands_run_on_a_fresh_database(postgres_url: str, tmp_path: Path) -> None:
+    """README, "A shared store (PostgreSQL)": its delibctl lines, in order, against a new database
+    (the install, createdb and export lines are what the fixture did)."""
+    import re
+    import shlex
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text.split("## A shared store (PostgreSQL)\n", 1)[1]
+    block = re.search(r"```bash\n(.*?)```", section, re.S)
+    assert block is not None
+    lines = block.group(1).splitlines()
+    assert any(line.startswith("export DELIBCTL_DB=postgresql+psycopg://") for line in lines)
+    commands = [shlex.split(line) for line in lines if line.startswith("delibctl ")]
+    assert [c[1] for c in commands] == ["reproduce", "db", "db"]
+    for words in commands:
+        _ok(subprocess.run([sys.executable, "-m", "delibctl", *words[1:]], capture_output=True, text=True,
+                           env=cli_env(DELIBCTL_DB=postgres_url), cwd=tmp_path, timeout=600, check=False))
+    assert rows(postgres_url, "SELECT count(*) FROM trials")[0][0] == 118  # reproduce --quick's
+
+
+def test_a_user_without_write_access_reads_and_is_refused_writes_in_one_line(postgres_url: str) -> None:
+    import uuid
+
+    _ok(run_cli(postgres_url, "train", "--process", "binary", "--trials", "1", "--workers", "1"))
+    role = f"delibctl_reader_{uuid.uuid4().hex[:8]}"  # roles are the cluster's: a unique one, dropped after
+    engine = create_engine(postgres_url, poolclass=NullPool, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.exec_driver_sql(f"CREATE ROLE {role} LOGIN")
+        conn.exec_driver_sql(f"GRANT SELECT ON ALL TABLES IN SCHEMA public TO {role}")
+    try:
+        reader = make_url(postgres_url).set(username=role).render_as_string(hide_password=False)
+        for args in (["db", "fingerprint"], ["db", "check"], ["profiles", "list"]):
+            _ok(run_cli(reader, *args))
+        refused = run_cli(reader, "train", "--process", "binary", "--trials", "1", "--profiles", "x", "--name", "new",
+                          "--workers", "1")
+        lines = refused.stderr.strip().splitlines()
+        assert refused.returncode == 2 and len(lines) == 1 and "Traceback" not in refused.stderr
+        assert "permission denied" in lines[0] and "grant the user access to delibctl's tables" in lines[0]
+    finally:
+        with engine.connect() as conn:
+            conn.exec_driver_sql(f"DROP OWNED BY {role}")
+            conn.exec_driver_sql(f"DROP ROLE {role}")
+        engine.dispose()

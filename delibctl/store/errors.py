@@ -58,7 +58,8 @@ def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
     if state in _PG_LOST or "server closed the connection" in low or "consuming input failed" in low:
         return StoreError(f"lost the connection to {_server(where)} ({_after_failed(text)}); what was committed is kept: resume")
     if state == "42501":
-        return StoreError(f"{where}: permission denied ({text}); the user needs to own the schema or be granted it")
+        return StoreError(f"{where}: permission denied ({text}): grant the user access to delibctl's tables "
+                          "(docs/scale-out.md, PostgreSQL)")
     if state == "53100":
         return StoreError(f"cannot write to {where}: the server's disk is full")
     if state == "22003":  # numeric_value_out_of_range: e.g. a count beyond a 32-bit INTEGER column
