@@ -270,3 +270,21 @@ def test_a_user_without_write_access_reads_and_is_refused_writes_in_one_line(pos
             conn.exec_driver_sql(f"DROP OWNED BY {role}")
             conn.exec_driver_sql(f"DROP ROLE {role}")
         engine.dispose()
+
+
+def test_a_lock_held_longer_than_the_busy_timeout_is_a_clear_error(postgres_url: str) -> None:
+    """As on SQLite, waiting for another writer is bounded by the busy timeout (lock_timeout)."""
+    with Store.open(postgres_url, create=True) as holder, \
+            Store.open(postgres_url, create=False, busy_timeout_ms=50) as waiter:
+        holder.ensure_profile_set("shared", 0.1)
+        with holder._write() as s:
+            from delibctl.store.learners import lock_set
+
+            lock_set(s, "shared")
+            with pytest.raises(StoreError) as exc:
+                waiter.create_run(name="b", kind="train", selector="random", process="binary", profile_set="shared",
+                                  learn=True, config={}, seed=1, run_index=0, trials_planned=1)
+            assert str(exc.value) == "database is busy (another delibctl is writing); retry"
+        assert waiter.list_runs() == []
+        waiter.create_run(name="b", kind="train", selector="random", process="binary", profile_set="shared",
+                          learn=True, config={}, seed=1, run_index=0, trials_planned=1)  # free again

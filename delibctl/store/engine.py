@@ -1,5 +1,9 @@
 """URLs, file checks and engines: which database a URL names, and a connection set up for it.
 
+On PostgreSQL a connection gives up connecting, and waiting for a lock, after the busy
+timeout (libpq's ``connect_timeout``, the server's ``lock_timeout``) unless the URL says
+otherwise; the server's MVCC needs nothing else set.
+
 On SQLite every connection runs in WAL mode (readers never wait for the writer), waits up to a
 busy timeout for the lock, enforces foreign keys, and writes in ``BEGIN IMMEDIATE``
 transactions: the write lock is taken up front, so two delibctl processes writing at once queue
@@ -77,10 +81,25 @@ def _check_sqlite_file(path: Path) -> None:
 
 
 
-def _create_engine(u: Any) -> Engine:
+def _postgres_connect_args(u: Any, busy_timeout_ms: int) -> dict[str, Any]:
+    """libpq settings of a PostgreSQL connection, unless the URL sets them itself.
+
+    A host that drops packets would otherwise leave a command hanging at connect for ever, and
+    a lock held by a hung client would hold every writer of that set for ever; as on SQLite,
+    waiting is bounded by the busy timeout, after which the command says the database is
+    busy (or cannot be reached) in one line."""
+    args: dict[str, Any] = {}
+    if "connect_timeout" not in u.query:
+        args["connect_timeout"] = max(1, busy_timeout_ms // 1000)
+    if "options" not in u.query:
+        args["options"] = f"-c lock_timeout={int(busy_timeout_ms)}"
+    return args
+
+
+def _create_engine(u: Any, connect_args: dict[str, Any] | None = None) -> Engine:
     """create_engine, with a missing driver or an unknown URL scheme said in one line."""
     try:
-        return create_engine(u)
+        return create_engine(u, connect_args=connect_args or {})
     except sa_exc.NoSuchModuleError:
         raise StoreError(f"unknown kind of database {u.drivername!r} in {u.render_as_string(hide_password=True)}") from None
     except ImportError as exc:
@@ -113,6 +132,8 @@ def _ours_or_empty(cur: Any) -> bool:
 def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
     memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
     u = make_url(url)
+    if u.get_backend_name() == "postgresql":
+        return _create_engine(u, _postgres_connect_args(u, busy_timeout_ms))
     if u.get_backend_name() != "sqlite":
         return _create_engine(u)
     engine = _create_engine(u)

@@ -55,6 +55,8 @@ def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
         return StoreError(f"cannot connect to {_server(where)}: is it running, on that host and port? ({_after_failed(text)})")
     if "could not translate host name" in low or "name or service not known" in low:
         return StoreError(f"cannot connect to {_server(where)}: unknown host ({_after_failed(text)})")
+    if low.startswith("connection failed"):  # libpq's words for any other failure to connect
+        return StoreError(f"cannot connect to {_server(where)} ({_after_failed(text)})")
     if state in _PG_LOST or "server closed the connection" in low or "consuming input failed" in low:
         return StoreError(f"lost the connection to {_server(where)} ({_after_failed(text)}); what was committed is kept: resume")
     if state == "42501":
