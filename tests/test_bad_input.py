@@ -319,8 +319,12 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("upgrade a missing store", "missing", ["db", "upgrade"], "no database at", 2),
     ("check a missing store", "missing", ["db", "check"], "no database at", 2),
     ("URL of an unknown kind", "missing", ["--db", "nonsense://x", "runs", "list"], "unknown kind of database 'nonsense'", 2),
-    ("URL without its driver", "missing", ["--db", "postgresql://u:secret@127.0.0.1:1/x", "runs", "list"],
+    # pg8000: a PostgreSQL driver delibctl does not install (psycopg, which a bare postgresql://
+    # URL means on SQLAlchemy 2.1, is in the test extra).
+    ("URL without its driver", "missing", ["--db", "postgresql+pg8000://u:secret@127.0.0.1:1/x", "runs", "list"],
      "its driver is not installed", 2),
+    ("PostgreSQL server not running", "missing", ["--db", "postgresql+psycopg://u:secret@127.0.0.1:1/x", "runs", "list"],
+     "cannot connect to the PostgreSQL server of postgresql+psycopg://u:***@127.0.0.1:1/x: is it running", 2),
 ]
 ENV = {"stale age not a number": {"DELIBCTL_STALE_S": "soon"},
        "reset a set being learnt into": {"DELIBCTL_STALE_S": "3600"},
