@@ -42,14 +42,13 @@ def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
     low = text.lower()
     if state in _PG_BUSY:
         return StoreBusy("database is busy (another delibctl is writing); retry")
-    if state == _PG_NO_DATABASE or ("database" in low and "does not exist" in low):
-        named = re.search(r'database "([^"]+)" does not exist', text)
+    named = re.search(r'database "([^"]+)" does not exist', text)
+    if state == _PG_NO_DATABASE or named:
         db = named.group(1) if named else "NAME"
         return StoreError(f"database {db!r} does not exist on {_server(where)}: create it first "
                           f"(createdb {db}, or CREATE DATABASE)")
-    if state in _PG_AUTH or "authentication failed" in low or "no password supplied" in low or (
-        "role" in low and "does not exist" in low
-    ):
+    if (state in _PG_AUTH or "authentication failed" in low or "no password supplied" in low
+            or re.search(r'role "[^"]*" does not exist', text)):
         return StoreError(f"{_server(where)} refused the user or password in the URL ({_after_failed(text)})")
     if "connection refused" in low or "could not connect" in low or "timeout expired" in low:
         return StoreError(f"cannot connect to {_server(where)}: is it running, on that host and port? ({_after_failed(text)})")
