@@ -23,7 +23,15 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl import __version__
 from delibctl.coordination.profiles import ProfileTable
-from delibctl.store.engine import BUSY_TIMEOUT_MS, VERSION_TABLE, WRITE, _check_sqlite_file, _make_engine, sqlite_path
+from delibctl.store.engine import (
+    BUSY_TIMEOUT_MS,
+    VERSION_TABLE,
+    WRITE,
+    _check_sqlite_file,
+    _make_engine,
+    lock_schema,
+    sqlite_path,
+)
 from delibctl.store.errors import StoreBusy, StoreError, _translate
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
@@ -142,6 +150,7 @@ class Store(StudyQueries, ProfileSets):
             # Fresh: build it by running every migration, so there is one way to make a schema.
             conn.execution_options(**{WRITE: True})
             with conn.begin():
+                lock_schema(conn)
                 if VERSION_TABLE not in _table_names(conn):  # nobody built it while we waited
                     _migrate(conn, "head")
 
@@ -228,7 +237,7 @@ class Store(StudyQueries, ProfileSets):
                 if study_id is None:
                     raise StoreError(f"no study named {study!r}")
             if learn and profile_set is not None:
-                lock_set(s, profile_set, create=True)  # first: see learners.py
+                lock_set(s, profile_set)  # first: see learners.py
                 refuse_second_learner(s, profile_set, self.stale_after_s)
             t = _now()
             run = Run(
@@ -328,7 +337,7 @@ class Store(StudyQueries, ProfileSets):
             if status == "running":  # resuming: a learning run takes its set back only if free
                 row = s.execute(select(Run.profile_set, Run.learn).where(Run.id == run_id)).first()
                 if row is not None and row.learn and row.profile_set is not None:
-                    lock_set(s, row.profile_set, create=True)
+                    lock_set(s, row.profile_set)
                     refuse_second_learner(s, row.profile_set, self.stale_after_s, run_id=run_id)
             t = _now()
             done = s.execute(
