@@ -26,6 +26,7 @@ from sqlalchemy import create_engine
 from sqlalchemy.engine import make_url
 from sqlalchemy.pool import NullPool
 
+from delibctl.coordination.provenance import Provenance
 from delibctl.config import DEFAULT
 from delibctl.store import Store, StoreError, head_revision, open_store
 from delibctl.store.check import check_database
@@ -93,7 +94,7 @@ def test_a_second_learner_waits_at_the_set_lock_and_is_then_refused(postgres_url
     and once the first commits it sees the first's run and is refused."""
     with Store.open(postgres_url, create=True) as first, Store.open(postgres_url, create=True) as second:
         if set_exists:
-            first.ensure_profile_set("shared", 0.1)
+            first.ensure_profile_set("shared", Provenance(alpha=0.1), learning=True)
         args: dict[str, Any] = dict(kind="train", selector="random", process="binary", profile_set="shared",
                                     learn=True, config=DEFAULT.to_dict(), seed=1, run_index=0, trials_planned=5)
         outcome: list[BaseException | int] = []
@@ -276,7 +277,7 @@ def test_a_lock_held_longer_than_the_busy_timeout_is_a_clear_error(postgres_url:
     """As on SQLite, waiting for another writer is bounded by the busy timeout (lock_timeout)."""
     with Store.open(postgres_url, create=True) as holder, \
             Store.open(postgres_url, create=False, busy_timeout_ms=50) as waiter:
-        holder.ensure_profile_set("shared", 0.1)
+        holder.ensure_profile_set("shared", Provenance(alpha=0.1), learning=True)
         with holder._write() as s:
             from delibctl.store.learners import lock_set
 

@@ -387,7 +387,7 @@ def _target_facts(t: Session, studies: Sequence[StudyFacts], sets: Sequence[SetF
     set_digest = {r["name"]: set_by_id[r["id"]] for r in target_sets.sets}
     live = {}
     for name in names:
-        lock_set(t, name, create=False)  # the one-learner rule's lock (learners.py), then the check
+        lock_set(t, name)  # the one-learner rule's lock (learners.py), then the check
         found = live_learner(t, name, stale_after_s)
         if found is not None:
             live[name] = found[0]
