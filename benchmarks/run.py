@@ -10,7 +10,7 @@ met. These are benchmarks, not tests: nothing fails on speed.
     python benchmarks/run.py --only trial,store --json out.json
     python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
 
-Sections (``--only``): trial, study, parallel, store, scale, memory, startup.
+Sections (``--only``): trial, study, parallel, store, scale, memory, startup, policies.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-SECTIONS = ("trial", "study", "parallel", "store", "scale", "memory", "startup")
+SECTIONS = ("trial", "study", "parallel", "store", "scale", "memory", "startup", "policies")
 
 
 @dataclass
@@ -336,6 +336,29 @@ def bench_persistence(folder: Path, trials: int, repeats: int) -> None:
     extra = best["with"] / best["without"] - 1.0
     add("persistence cost of evaluate (with store / without - 1)", f"{best['with']:.2f} s", f"{best['without']:.2f} s",
         extra, "<= 0.10", extra <= 0.10, f"{trials} trials, one worker")
+
+
+# --------------------------------------------------------------------------- 4b. online policies
+
+
+def bench_policies(folder: Path, trials: int, repeats: int) -> None:
+    """An online policy's evaluate against the greedy coordinator's on the same scenes and profiles:
+    what learning from feedback, the utility and the propensities add to a run (one worker)."""
+    print(f"[policies] evaluate --selector POLICY vs coordinated, {trials} trials, best of {repeats}", flush=True)
+    warm_up()
+    db = fresh_store(folder, "policies.db")
+    invoke(["--db", str(db), "train", "--trials", "30", "--profiles", "p", "--workers", "1", "--json"])
+    policies = ("epsilon-greedy", "ucb1", "discounted-ucb", "sliding-ucb", "softmax", "thompson")
+    best = {name: float("inf") for name in ("coordinated", *policies)}
+    for rep in range(repeats):
+        for name in best:  # interleaved: a noisy host moves every side together
+            wall, _ = invoke(["--db", str(db), "evaluate", "--selector", name, "--profiles", "p", "--runs", "1",
+                              "--trials", str(trials), "--name", f"{name}-{rep}", "--workers", "1", "--json"])
+            best[name] = min(best[name], wall)
+    for name in policies:
+        extra = best[name] / best["coordinated"] - 1.0
+        add(f"evaluate {name} / coordinated - 1", f"{best[name]:.2f} s", f"{best['coordinated']:.2f} s", extra,
+            "<= 0.10", extra <= 0.10, f"{trials} trials, the same scenes and profiles, one worker")
 
 
 # --------------------------------------------------------------------------- 5. scale
@@ -639,6 +662,7 @@ def main() -> None:
             "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(3, 1)),
             "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
             "startup": lambda: bench_startup(reps(15, 7)),
+            "policies": lambda: bench_policies(folder, 40 if q else 200, reps(3, 2)),
         }
         for name in SECTIONS:
             if name in wanted:

@@ -593,3 +593,33 @@ def test_perfect_goalie_records_its_real_compute_time(processes):
     result = run_trial(CFG, seeding.trial_seed(8, 0, 0), PerfectSelector(), processes)
     assert result.samples and all(s.wall_ms > 0 and s.modelled_ms == 0.0 for s in result.samples)
     assert {c.source for c in result.cycles} == {"perfect"}
+
+
+def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
+    """World steps with the engine's own call (simulator.engine_step): every step's ball and
+    goalie state and every collision event equal pymunk's Space.step's, scene for scene."""
+    from delibctl import seeding
+    from delibctl.config import DEFAULT
+    from delibctl.world.layout import draw_scenario
+    from delibctl.world.simulator import World, engine_step
+
+    w = DEFAULT.world
+    for seed in range(12):
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+        fast, slow = World(w, scenario), World(w, scenario)
+        assert fast._step is not fast.space.step  # the direct call is in use with this pymunk
+        slow._step = slow.space.step
+        for _ in range(2500):
+            fast._step(w.dt)
+            slow._step(w.dt)
+            assert (fast.ball.position, fast.ball.velocity, fast.robot.position, fast.robot.velocity) == (
+                slow.ball.position, slow.ball.velocity, slow.robot.position, slow.robot.velocity)
+        assert fast._events == slow._events
+    # Something queued during a step (here: a post-step callback) is done as pymunk's step does it.
+    world = World(w, draw_scenario(w, 0, seeding.rng(0, 0)))
+    step = engine_step(world.space)
+    step(w.dt)
+    ran = []
+    world.space.add_post_step_callback(lambda space, key: ran.append(key), "k")
+    step(w.dt)
+    assert ran == ["k"] and not world.space._post_step_callbacks

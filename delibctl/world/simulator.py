@@ -28,6 +28,61 @@ OBSTACLES = WALL | PLAYER | GOAL
 
 OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
 
+
+def engine_step(space: pymunk.Space) -> Callable[[float], None]:
+    """``space.step`` without pymunk's Python around the engine's own step, where that Python
+    has nothing to do; the same C call, so the same world, bit for bit.
+
+    pymunk's ``Space.step`` checks newly added bodies' masses, locks the space so that
+    callbacks defer adds and removes, calls ``cpSpaceStep``, then adds, removes and runs post-step
+    callbacks queued during the step: about two thirds of a step's time on this field (cProfile,
+    docs/performance.md). This world queues nothing (its callbacks only record events), so each
+    step here is the engine's call inside the same lock; any time something is queued (the
+    first step after bodies were added; anything a future callback queues) it is pymunk's full
+    step. Falls back to ``space.step`` entirely if this pymunk lacks the attributes relied on.
+    """
+    try:
+        from pymunk._chipmunk import lib
+
+        c_step, handle = lib.cpSpaceStep, space._space
+        queued = (space._bodies_to_check, space._add_later, space._remove_later, space._post_step_callbacks)
+        removed = space._removed_shapes
+        space._locked  # noqa: B018  (the lock this relies on)
+    except (ImportError, AttributeError):  # another pymunk: its own step, as ever
+        return space.step
+    checks, adds, removes, posts = queued
+    full = space.step
+
+    def step(dt: float) -> None:
+        if checks or adds or removes or posts or removed:
+            full(dt)
+            return
+        space._locked = True
+        try:
+            c_step(handle, dt)
+        finally:
+            space._locked = False
+        if adds or removes or posts or removed:  # queued by a callback during the step
+            _after_step(space)
+
+    return step
+
+
+def _after_step(space: pymunk.Space) -> None:
+    """What pymunk's step does after the engine's (adds, removes, post-step callbacks)."""
+    space._removed_shapes.clear()
+    space.add(*space._add_later)
+    space._add_later.clear()
+    done = set()
+    while space._remove_later:
+        item, _ = space._remove_later.popitem()
+        if item not in done:
+            done.add(item)
+            space._remove(item)
+    for key in space._post_step_callbacks:
+        space._post_step_callbacks[key](space)
+    space._post_step_callbacks.clear()
+
 _FILTERS: dict[tuple[int, int], pymunk.ShapeFilter] = {}
 
 
@@ -136,6 +191,7 @@ class World:
         for kind in (WALL, PLAYER, ROBOT):
             space.on_collision(BALL, kind, begin=self._on_begin, post_solve=self._on_post_solve)
         space.on_collision(BALL, GOAL, begin=self._on_goal)
+        self._step = engine_step(space)
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -214,7 +270,7 @@ class World:
         if self.outcome is not None:
             return 0
         n = min(n, self.limit_steps - self.steps)
-        step, dt, ended = self.space.step, self.dt, self._ended
+        step, dt, ended = self._step, self.dt, self._ended
         ran = n
         for i in range(n):
             self._substep = i
@@ -234,7 +290,7 @@ class World:
         ran = n
         for i in range(n):
             self._substep = i
-            self.space.step(self.dt)
+            self._step(self.dt)
             bp, bv = ball.position, ball.velocity
             if robot is not None:
                 rp, rv = robot.position, robot.velocity
@@ -274,7 +330,7 @@ class World:
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
         drive = self._drive
-        step, dt, ended, ball = self.space.step, self.dt, self._ended, self.ball
+        step, dt, ended, ball = self._step, self.dt, self._ended, self.ball
         stop, limit = self.cfg.stop_speed, self.limit_steps
         sqrt = math.sqrt
         setpoint = self._drive_velocity
