@@ -103,8 +103,10 @@ def stored_trials(db: Path) -> list[tuple[int, int, int]]:
         con.close()
 
 
-def bare_engine_seconds(trials: Iterable[tuple[int, int, int]]) -> float:
-    """Bare ``space.step`` of each trial's scene for the trial's number of steps.
+def bare_engine_seconds(trials: Iterable[tuple[int, int, int]], direct: bool = False) -> float:
+    """Bare ``space.step`` of each trial's scene for the trial's number of steps (``direct``:
+    the engine's own step as the World calls it, simulator.engine_step, without pymunk's
+    Python wrapper: the stricter baseline).
 
     The World of the trial's seed (goalie parked at its guard position) stepped ``steps`` times,
     and for oracle/perfect trials the robot-free World stepped ``extra_steps`` times (their
@@ -113,7 +115,7 @@ def bare_engine_seconds(trials: Iterable[tuple[int, int, int]]) -> float:
     from delibctl import seeding
     from delibctl.config import DEFAULT
     from delibctl.world.layout import draw_scenario
-    from delibctl.world.simulator import World
+    from delibctl.world.simulator import World, engine_step
 
     w = DEFAULT.world
     dt = w.dt
@@ -123,7 +125,9 @@ def bare_engine_seconds(trials: Iterable[tuple[int, int, int]]) -> float:
         for n, robot in ((steps, True), (extra, False)):
             if n <= 0:
                 continue
-            step = World(w, scenario, with_robot=robot).space.step
+            space = World(w, scenario, with_robot=robot).space
+            step = engine_step(space) if direct else space.step
+            step(dt)  # the first step checks the new bodies (pymunk's full step either way)
             started = time.perf_counter()
             for _ in range(n):
                 step(dt)
@@ -145,7 +149,7 @@ def warm_up() -> None:
 def bench_trial(folder: Path, trials: int, repeats: int) -> None:
     print(f"[trial] evaluate --selector quantitative, {trials} trials, best of {repeats}", flush=True)
     warm_up()
-    best_eval = best_bare = float("inf")
+    best_eval = best_bare = best_direct = float("inf")
     steps = 0
     reported_ok = True
     for rep in range(repeats):
@@ -157,11 +161,16 @@ def bench_trial(folder: Path, trials: int, repeats: int) -> None:
         reported_ok &= out["physics_steps"] == stored and len(rows) == trials
         steps = stored
         bare = bare_engine_seconds(rows)
-        best_eval, best_bare = min(best_eval, wall), min(best_bare, bare)
-        print(f"    repeat {rep + 1}: evaluate {wall:.3f} s, bare space.step {bare:.3f} s ({wall / bare:.2f})", flush=True)
+        direct = bare_engine_seconds(rows, direct=True)
+        best_eval, best_bare, best_direct = min(best_eval, wall), min(best_bare, bare), min(best_direct, direct)
+        print(f"    repeat {rep + 1}: evaluate {wall:.3f} s, bare space.step {bare:.3f} s ({wall / bare:.2f}), "
+              f"bare engine step {direct:.3f} s ({wall / direct:.2f})", flush=True)
     ratio = best_eval / best_bare
     add("evaluate (quantitative, stored) / bare space.step", f"{best_eval:.2f} s", f"{best_bare:.2f} s", ratio,
-        "<= 2.0", ratio <= 2.0, f"{trials} trials, {steps:,} steps, {best_bare / steps * 1e6:.2f} us/step bare")
+        "<= 1.5", ratio <= 1.5, f"{trials} trials, {steps:,} steps, {best_bare / steps * 1e6:.2f} us/step bare")
+    ratio = best_eval / best_direct
+    add("evaluate / bare engine step (cpSpaceStep, no wrapper)", f"{best_eval:.2f} s", f"{best_direct:.2f} s", ratio,
+        "-", None, f"{best_direct / steps * 1e6:.2f} us/step: what the world itself calls; not the issue's baseline")
     add("evaluate --json physics_steps = stored steps", "yes" if reported_ok else "NO", "-", None, "equal", reported_ok)
 
 

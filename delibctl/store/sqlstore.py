@@ -57,6 +57,16 @@ from delibctl.store.versions import _current_revision, _migrate, _schema_problem
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
     from delibctl.store.merge import MergeReport
+
+SAMPLE_COLUMNS = ("trial_id", "cycle", "problem_class", "process", "budget_ms", "error", "reward", "modelled_ms",
+                  "wall_ms", "exploration", "acted", "propensity")
+
+
+def _sample_insert(paramstyle: str) -> str:
+    """The samples' INSERT in the driver's own parameter style (sqlite3: ?, psycopg: %s)."""
+    mark = "?" if paramstyle == "qmark" else "%s"
+    return (f"INSERT INTO samples ({', '.join(SAMPLE_COLUMNS)}) "
+            f"VALUES ({', '.join(mark for _ in SAMPLE_COLUMNS)})")
 from delibctl.trial import TrialResult
 
 # A 'running' run whose heartbeat is older than this is taken as dead (its process was
@@ -430,27 +440,16 @@ class Store(StudyQueries, ProfileSets):
                     )
                 )
                 samples = [
-                    {
-                        "trial_id": tid,
-                        "cycle": x.cycle,
-                        "problem_class": x.problem_class,
-                        "process": x.process,
-                        "budget_ms": x.budget_ms,
-                        "error": x.error,
-                        "reward": -x.error,
-                        "modelled_ms": x.modelled_ms,
-                        "wall_ms": x.wall_ms,
-                        "exploration": x.exploration,
-                        "acted": x.acted,
-                        "propensity": x.propensity,
-                    }
+                    (tid, x.cycle, x.problem_class, x.process, x.budget_ms, x.error, -x.error, x.modelled_ms,
+                     x.wall_ms, x.exploration, x.acted, x.propensity)
                     for tid, (_, r) in zip(trial_ids, batch)
                     for x in r.samples
                 ]
                 if samples:
-                    # A Core insert of the table (one executemany) rather than the ORM entity's
-                    # bulk path: same SQL, half the Python per row (benchmarks/bench_store.py).
-                    s.execute(insert(Sample.__table__), samples)
+                    # The DBAPI's own executemany of plain tuples (SAMPLE_COLUMNS' order), past
+                    # SQLAlchemy's per-row dict handling: the rows are the same values either
+                    # way (benchmarks/bench_store.py; docs/performance.md).
+                    s.connection().exec_driver_sql(_sample_insert(s.get_bind().dialect.paramstyle), samples)
             if profile_rows is not None:
                 assert profile_set is not None
                 set_id = _ensure_set(s, profile_set, alpha)
