@@ -184,7 +184,11 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     bottom, top = limits
     ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
-    ax.tick_params(axis="x", labelrotation=30)
+    if len(ax.get_xticks()) > 8:  # many selectors (online policies added): slanted further, each ending at its bar
+        for label in ax.get_xticklabels():
+            label.set(rotation=40, ha="right", rotation_mode="anchor", fontsize=8)
+    else:
+        ax.tick_params(axis="x", labelrotation=30)
     return fig
 
 
