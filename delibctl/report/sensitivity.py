@@ -87,8 +87,10 @@ def axis_figure(summary: dict[str, Any], axis: str) -> Any:
         ax.set_xlabel(AXIS_LABELS[axis], fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
-    fig.suptitle(f"{summary['selector']} on profiles {summary['profile_set']!r}, {AXIS_TITLES[axis]} "
-                 f"(95% CI over runs; * differs from level 0)", fontsize=9, wrap=True)  # a long set name wraps
+    # Two lines, the second fixed: what was degraded, then how to read it (one line ran off the
+    # canvas with an ordinary set name; wrap=True still breaks a very long name).
+    fig.suptitle(f"{summary['selector']} on profiles {summary['profile_set']!r}, {AXIS_TITLES[axis]}\n"
+                 "95% CI over runs; * differs from level 0", fontsize=9, wrap=True)
     fit(fig, right)
     return fit(fig, left)
 
