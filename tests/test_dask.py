@@ -174,6 +174,7 @@ def test_a_task_that_kills_every_worker_is_one_error_not_a_hang() -> None:
         list(executor.map_ordered(_kill_the_worker, None, range(3)))
 
 
+@pytest.mark.slow  # ~8 s; train and evaluate on a LocalCluster (default suite) check the same equality
 def test_reproduce_quick_on_dask_stores_what_the_pool_stores(tmp_path: Path) -> None:
     prints = []
     for where in (("--executor", "local"), ("--executor", "dask")):
@@ -243,7 +244,10 @@ def test_scheduler_from_the_environment_is_ignored_by_the_local_executor(tmp_pat
 # --------------------------------------------------------------------------- interrupts
 
 
-@pytest.mark.parametrize("signum, group", [(signal.SIGINT, True), (signal.SIGTERM, False)])
+@pytest.mark.parametrize("signum, group", [
+    (signal.SIGINT, True),
+    pytest.param(signal.SIGTERM, False, marks=pytest.mark.slow),  # the same path as SIGINT's; ~4 s
+])
 def test_an_interrupt_on_dask_says_one_line_and_leaves_no_process(tmp_path: Path, signum: int, group: bool) -> None:
     """Held after 3 committed trials (the fault suite's hook), then Ctrl-C to the process group
     (the LocalCluster's workers included) or SIGTERM to delibctl alone: exit 128 + N, the

@@ -141,6 +141,9 @@ def test_evaluate_survives_kills_and_resumes_to_identical(db_target: DB, referen
     crash_suite(db_target, references, EVALUATE, 3, SEED + 1)
 
 
+# On PostgreSQL the train and evaluate kills run by default; reproduce's (the same batches
+# in sequence, ~6 s) in the slow suite.
+@pytest.mark.parametrize("db_target", ["sqlite", pytest.param("postgres", marks=pytest.mark.slow)], indirect=True)
 def test_reproduce_survives_kills_and_resumes_to_identical(db_target: DB, references: References) -> None:
     crash_suite(db_target, references, REPRODUCE, 2, SEED + 2)
 
@@ -482,6 +485,7 @@ def runs_by_name(db: DB, stale_s: str | None) -> dict[str, str]:
     return {r["name"]: r["status"] for r in json.loads(listed.stdout)}
 
 
+@pytest.mark.parametrize("db_target", ["sqlite", pytest.param("postgres", marks=pytest.mark.slow)], indirect=True)
 def test_killed_run_shows_interrupted_once_stale_and_resume_finishes_it(db_target: DB) -> None:
     db = db_target
     # The batch holds after 2 of its 4 trials until it is killed (the test hook): waiting for
