@@ -315,7 +315,7 @@ def bench_store_rate(folder: Path, trials: int, repeats: int) -> None:
                 best[key] = min(best[key], fn(Path(d), rows, 10))
     share = best["raw"] / best["store"]
     add("Store.save_trials samples/s / raw executemany", f"{n / best['store']:,.0f}/s", f"{n / best['raw']:,.0f}/s",
-        share, ">= 0.50", share >= 0.5, f"{n:,} samples, 10 trials per transaction")
+        share, ">= 0.70", share >= 0.7, f"{n:,} samples, 10 trials per transaction")
 
 
 def bench_persistence(folder: Path, trials: int, repeats: int) -> None:

@@ -615,6 +615,26 @@ def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
             assert (fast.ball.position, fast.ball.velocity, fast.robot.position, fast.robot.velocity) == (
                 slow.ball.position, slow.ball.velocity, slow.robot.position, slow.robot.velocity)
         assert fast._events == slow._events
+    # Many steps in one call (World.advance, advance_controlled): the same as pymunk's step one by one.
+    for seed in range(12, 24):
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+        fast, slow = World(w, scenario), World(w, scenario)
+        slow._step = slow.space.step
+
+        def one_by_one(n, dt, ended, world=slow):  # type: ignore[no-untyped-def]
+            for i in range(n):
+                world._substep = i
+                world.space.step(dt)
+                if ended:
+                    return i + 1
+            return n
+
+        slow._steps = one_by_one
+        while not fast.done:
+            assert fast.advance(97) == slow.advance(97)
+            assert (fast.ball.position, fast.ball.velocity, fast.steps, fast.outcome) == (
+                slow.ball.position, slow.ball.velocity, slow.steps, slow.outcome)
+        assert slow.done and fast._events == slow._events
     # Something queued during a step (here: a post-step callback) is done as pymunk's step does it.
     world = World(w, draw_scenario(w, 0, seeding.rng(0, 0)))
     step = engine_step(world.space)

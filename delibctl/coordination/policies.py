@@ -371,7 +371,10 @@ class Thompson(OnlinePolicy):
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         # The choice is one posterior draw; its propensity the share of further draws that pick
         # the same arm (a Monte Carlo estimate: Thompson's probabilities have no closed form).
-        k = int(self._draw(problem_class, rng, 1)[0])
-        probs, _ = self.policy(problem_class, rng)
+        # All drawn at once, from one reading of the statistics.
+        draws = max(1, int(self.params["draws"]))
+        picks = self._draw(problem_class, rng, 1 + draws)
+        k = int(picks[0])
+        share = float(np.count_nonzero(picks[1:] == k)) / draws
         d, t = self.arms[k]
-        return Choice(d, t, "thompson", propensity=max(float(probs[k]), 1.0 / (1 + self.params["draws"])))
+        return Choice(d, t, "thompson", propensity=max(share, 1.0 / (1 + draws)))

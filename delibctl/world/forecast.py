@@ -57,8 +57,6 @@ class ForecastPath:
 def forecast(cfg: WorldConfig, scenario: Scenario) -> Forecast:
     sim = World(cfg, scenario, with_robot=False)
     tick_steps = int(round(cfg.control_period / cfg.dt))
-    positions = [scenario.ball_position]
-    while not sim.done:
-        sim.advance(tick_steps)
-        positions.append(sim.ball_state()[0])
+    positions: list[Vec] = [scenario.ball_position]
+    sim.advance_tracking(tick_steps, positions)
     return Forecast(cfg.control_period, tuple(positions), sim.outcome or "timeout", sim.t, sim.steps, sim.event_count)

@@ -68,6 +68,58 @@ def engine_step(space: pymunk.Space) -> Callable[[float], None]:
     return step
 
 
+def engine_steps(space: pymunk.Space, owner: Any) -> Callable[[int, float, list[str]], int]:
+    """``run(n, dt, ended)``: up to ``n`` steps as :func:`engine_step` takes them, stopping after
+    the step at which ``ended`` (the world's list of trial ends) becomes non-empty; returns the
+    steps run. ``owner._substep`` is the step's index in the call (what the collision callbacks
+    read). In one call because a Python call per step, and the lock set and cleared around
+    each, cost a third of the engine's own step: the lock is held across the steps instead,
+    released, and pymunk's after-step work done, whenever a step queued something."""
+    step = engine_step(space)
+    if step == space.step:  # another pymunk: its own step, one call each
+        def slow(n: int, dt: float, ended: list[str]) -> int:
+            for i in range(n):
+                owner._substep = i
+                step(dt)
+                if ended:
+                    return i + 1
+            return n
+
+        return slow
+    from pymunk._chipmunk import lib
+
+    c_step, handle = lib.cpSpaceStep, space._space
+    checks, adds, removes, posts = (space._bodies_to_check, space._add_later, space._remove_later,
+                                    space._post_step_callbacks)
+    removed = space._removed_shapes
+
+    def run(n: int, dt: float, ended: list[str]) -> int:
+        i = 0
+        while i < n:
+            if checks or adds or removes or posts or removed:  # pymunk's full step for this one
+                owner._substep = i
+                step(dt)
+                i += 1
+            else:
+                space._locked = True
+                try:
+                    while i < n:
+                        owner._substep = i
+                        c_step(handle, dt)
+                        i += 1
+                        if ended or adds or removes or posts or removed:
+                            break
+                finally:
+                    space._locked = False
+                if adds or removes or posts or removed:  # queued during the last step
+                    _after_step(space)
+            if ended:
+                return i
+        return n
+
+    return run
+
+
 def _after_step(space: pymunk.Space) -> None:
     """What pymunk's step does after the engine's (adds, removes, post-step callbacks)."""
     space._removed_shapes.clear()
@@ -192,6 +244,7 @@ class World:
             space.on_collision(BALL, kind, begin=self._on_begin, post_solve=self._on_post_solve)
         space.on_collision(BALL, GOAL, begin=self._on_goal)
         self._step = engine_step(space)
+        self._steps = engine_steps(space, self)
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -270,16 +323,19 @@ class World:
         if self.outcome is not None:
             return 0
         n = min(n, self.limit_steps - self.steps)
-        step, dt, ended = self._step, self.dt, self._ended
-        ran = n
-        for i in range(n):
-            self._substep = i
-            step(dt)
-            if ended:
-                ran = i + 1
-                break
+        ran = self._steps(n, self.dt, self._ended) if n > 0 else 0
         self._finish_advance(ran)
         return ran
+
+    def advance_tracking(self, tick_steps: int, positions: list[Vec]) -> None:
+        """Step until the trial ends, appending the ball's position after every ``tick_steps``
+        steps (and after the last): what a loop of ``advance(tick_steps)`` and
+        ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick)."""
+        run, dt, ended, ball = self._steps, self.dt, self._ended, self.ball
+        while self.outcome is None:
+            n = min(tick_steps, self.limit_steps - self.steps)
+            self._finish_advance(run(n, dt, ended) if n > 0 else 0)
+            positions.append(ball.position)  # a Vec2d is an (x, y) tuple
 
     def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
         """As :meth:`advance`, appending (t, ball x, y, vx, vy, robot x, y, vx, vy) every step."""
@@ -330,7 +386,7 @@ class World:
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
         drive = self._drive
-        step, dt, ended, ball = self._step, self.dt, self._ended, self.ball
+        run, dt, ended, ball = self._steps, self.dt, self._ended, self.ball
         stop, limit = self.cfg.stop_speed, self.limit_steps
         sqrt = math.sqrt
         setpoint = self._drive_velocity
@@ -347,14 +403,9 @@ class World:
                     drive.velocity = velocity
                     setpoint = velocity
                 k = tick_steps if steps + tick_steps <= last else last - steps
-                ran = k
+                ran = 0
                 if k > 0:
-                    # The loop variable is the attribute the collision callbacks read.
-                    for self._substep in range(k):
-                        step(dt)
-                        if ended:
-                            ran = self._substep + 1
-                            break
+                    ran = run(k, dt, ended)
                     self._substep = 0
                 steps += ran
                 self.steps = steps
