@@ -75,6 +75,10 @@ def key_figure(summary: dict[str, Any], key: str, measure: str, label: str) -> A
     ax.set_xticks(xs, ticks if ticks is not None else [f"{v:g}" for v in xs])  # the swept values, nothing between
     ax.set_xlabel(key)
     ax.set_ylabel(label)
+    if measure != "interceptions_pct":  # 70,000 rather than 70000, as the study's figures write it
+        from matplotlib.ticker import FuncFormatter
+
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
     ax.set_title(f"{summary['selector']}: {label} against {key}", fontsize=10)
     if others and lines:
         legend_beside(fig, ax, title=", ".join(k.split(".")[1] for k in others), title_fontsize=7)
