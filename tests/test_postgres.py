@@ -289,3 +289,42 @@ def test_a_lock_held_longer_than_the_busy_timeout_is_a_clear_error(postgres_url:
         assert waiter.list_runs() == []
         waiter.create_run(name="b", kind="train", selector="random", process="binary", profile_set="shared",
                           learn=True, config={}, seed=1, run_index=0, trials_planned=1)  # free again
+
+
+def test_two_writers_storing_the_same_knowledge_at_once_store_it_once(postgres_url: str) -> None:
+    """save_knowledge checks, then inserts: on PostgreSQL another process may insert the same
+    knowledge in between (seen once in a clean-clone CI run as a unique-constraint error). Made
+    deterministic: the second writer's check says "missing", and the first writer stores it
+    right then; the second's insert is refused and dropped, and the knowledge is stored once."""
+    import contextlib
+
+    import sqlalchemy as sa
+
+    from delibctl.deliberation.knowledge import Knowledge
+    from delibctl.store.models import KnowledgeRow
+
+    knowledge = Knowledge((), 1, 1, 7)
+    with Store.open(postgres_url, create=True) as a, Store.open(postgres_url, create=False) as b:
+        real = b._write
+
+        @contextlib.contextmanager
+        def racing():  # type: ignore[no-untyped-def]
+            with real() as s:
+                check = s.scalar
+                calls = 0
+
+                def first_check_misses(*args: Any, **kw: Any) -> Any:
+                    nonlocal calls
+                    calls += 1
+                    if calls == 1:
+                        a.save_knowledge(knowledge)  # the other writer, between check and insert
+                        return None
+                    return check(*args, **kw)
+
+                s.scalar = first_check_misses  # type: ignore[method-assign]
+                yield s
+
+        b._write = racing  # type: ignore[method-assign]
+        assert b.save_knowledge(knowledge) == knowledge.digest()
+        with a._read() as s:
+            assert s.scalar(sa.select(sa.func.count()).select_from(KnowledgeRow)) == 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy import exc as sa_exc
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.coordination.provenance import Provenance
@@ -152,16 +153,21 @@ class ProfileSets:
         """Store a knowledge base once (by the sha256 of its JSON); returns that digest."""
         text = knowledge.to_json()
         digest = knowledge.digest()
+        exists = select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)
         with self._write() as s:
-            if s.scalar(select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)) is None:
-                s.add(
-                    KnowledgeRow(
-                        seed=_int64(knowledge.seed, "knowledge seed"),
-                        digest=digest,
-                        json=text,
-                        created_at=_now(),
-                    )
-                )
+            if s.scalar(exists) is None:
+                row = KnowledgeRow(seed=_int64(knowledge.seed, "knowledge seed"), digest=digest, json=text,
+                                   created_at=_now())
+                try:
+                    # A savepoint: where writers are not serialised (PostgreSQL), another process
+                    # may store the same knowledge between the check and the insert; its row is
+                    # this one (content-addressed), so the refused insert is simply dropped.
+                    with s.begin_nested():
+                        s.add(row)
+                        s.flush()
+                except sa_exc.IntegrityError:
+                    if s.scalar(exists) is None:
+                        raise
         return digest
 
     def load_knowledge(self, seed: int, *, digest: str | None = None) -> Knowledge | None:
