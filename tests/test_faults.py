@@ -182,7 +182,7 @@ def test_resume_between_and_at_checkpoints_takes_the_uninterrupted_snapshots(tmp
     "scenario, kills", [(TRAIN, 20), (EVALUATE, 12), (EVALUATE_RANDOM, 8), (REPRODUCE, 8)], ids=lambda x: getattr(x, "label", x)
 )
 def test_many_kills(tmp_path: Path, references: References, scenario: Scenario, kills: int) -> None:
-    crash_suite(tmp_path, references, scenario, kills, SEED + 100 + kills)
+    crash_suite(tmp_path / "store.db", references, scenario, kills, SEED + 100 + kills)
 
 
 # --------------------------------------------------------------------------- SIGINT and SIGTERM
