@@ -168,7 +168,7 @@ def run_batch(
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
     reads = batch.profile_set is not None and not batch.learn
     streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor,
-                       store.load_profiles(batch.profile_set) if reads else None)
+                       (lambda: store.load_profiles(batch.profile_set)) if reads else None)
     try:
         for i, plan in enumerate(batch.plans):
             name = batch.run_name(i)

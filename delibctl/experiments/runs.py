@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 from dataclasses import dataclass, field
 
@@ -143,7 +143,7 @@ def _run_in_batch(job: _BatchJob, item: tuple[int, int]) -> TrialResult:
 
 def prefetch(
     cfg: Config, plans: Sequence[tuple[RunPlan, Sequence[int]]], executor: Executor,
-    profiles: ProfileTable | None = None,
+    profiles: Callable[[], ProfileTable] | None = None,
 ) -> list[Iterator[TrialResult]] | None:
     """Every plan's trials as one ordered stream on the pool: per plan, an iterator of its results.
 
@@ -152,15 +152,15 @@ def prefetch(
     Only for a pool, and only when no trial depends on profiles: a coordinator reads them
     (and a learning one changes them), so such batches return None and run plan by plan.
     A selector that learns online from its own feedback (and writes no profiles) runs each
-    run's trials in order, so each run is one task, the runs side by side; ``profiles`` is
-    then the set it reads (the batch does not change it). Consume the iterators in order, each
+    run's trials in order, so each run is one task, the runs side by side; ``profiles`` then
+    reads the set it uses (the batch does not change it; read only in that case). Consume the iterators in order, each
     to its end.
     """
     if executor.workers <= 1:
         return None
     if all(p.selector_class.learns_online and not p.learn and p.kind == "evaluate" for p, _ in plans):
         knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge)
-        entries = (profiles or ProfileTable()).entries()
+        entries = (profiles() if profiles is not None else ProfileTable()).entries()
         pending = [executor.submit(_run_sequence, _Job(cfg, plan, entries, knowledge), list(todo)) for plan, todo in plans]
         return [_results_of(p) for p in pending]
     if any(p.reads_profiles or not p.independent_trials for p, _ in plans):

@@ -180,8 +180,9 @@ def added_selectors(store: ExperienceStore, study: str, cfg: Config) -> list[str
     """Selectors evaluated on the study's scenes after it was run (``delibctl policies``):
     batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
     head = exp2_name(study, "")
-    return [i.name[len(head):] for i in store.list_studies()
-            if i.name.startswith(head) and i.name[len(head):] not in cfg.experiment.selectors]
+    # Names only (one indexed query), not every study's config: a summary asks once per member.
+    return [name[len(head):] for _, name in store.studies_with_prefix(head)
+            if name[len(head):] not in cfg.experiment.selectors]
 
 
 def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, Any]:

@@ -78,6 +78,9 @@ class ExperienceStore(Protocol):
     def studies_with_suffix(self, suffix: str) -> list[tuple[int, str]]:
         """(id, name) of every study whose name ends in ``suffix``, oldest first."""
 
+    def studies_with_prefix(self, prefix: str) -> list[tuple[int, str]]:
+        """(id, name) of every study whose name starts with ``prefix``, oldest first."""
+
     def studies_of_format(self, fmt: str) -> list[StudyInfo]:
         """Every study whose config says ``"format": fmt``, oldest first."""
 

@@ -46,6 +46,14 @@ class StudyQueries:
             ).all()
         return [(int(i), str(n)) for i, n in rows]
 
+    def studies_with_prefix(self, prefix: str) -> list[tuple[int, str]]:
+        """(id, name) of every study whose name starts with ``prefix``, oldest first."""
+        with self._read() as s:
+            rows = s.execute(
+                select(Study.id, Study.name).where(Study.name.startswith(prefix, autoescape=True)).order_by(Study.id)
+            ).all()
+        return [(int(i), str(n)) for i, n in rows]
+
     def list_studies(self) -> list[StudyInfo]:
         """Every study (batch, group) of the store, oldest first."""
         with self._read() as s:
