@@ -16,7 +16,7 @@ beside it is its negative, for readers who think of bandits as maximising.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from delibctl.config import EvaluationConfig
 from delibctl.deliberation.base import PredictedPath
@@ -48,8 +48,16 @@ def offsets(cfg: EvaluationConfig, cycle_period: float, available: float) -> tup
 
 def score(path: PredictedPath, at: tuple[float, ...], actual: Callable[[float], Vec]) -> float:
     """Mean distance between ``path`` and the truth at the offsets ``at`` (s after the prediction)."""
+    return mean_distance(path, at, [actual(dt) for dt in at])
+
+
+def mean_distance(path: PredictedPath, at: tuple[float, ...], truth: Sequence[Vec]) -> float:
+    """:func:`score` with the truth at ``at`` already looked up (``truth[i]`` at ``at[i]``): a
+    cycle's truth is shared by every prediction scored on it."""
+    many = getattr(path, "positions", None)  # a chain's batch form; a plain PredictedPath one by one
+    predicted = many(at) if many is not None else [path.position(dt) for dt in at]
     total = 0.0
-    for dt in at:
-        p, a = path.position(dt), actual(dt)
-        total += math.hypot(p[0] - a[0], p[1] - a[1])
+    hypot = math.hypot
+    for p, a in zip(predicted, truth):
+        total += hypot(p[0] - a[0], p[1] - a[1])
     return total / len(at)

@@ -185,6 +185,16 @@ def run_trial(
             return world.ball_state()[0]
         return track[i]
 
+    def actual_at(t0: float, at: tuple[float, ...]) -> list[Vec]:
+        """``actual(t0 + dt)`` for each ``dt`` in ``at``: the same points, looked up in one call."""
+        now, ticks = world.t - 1e-9, len(track)
+        out = []
+        for dt in at:
+            t = t0 + dt
+            i = int(round(t / tick))
+            out.append(world.ball_state()[0] if t >= now or i >= ticks else track[i])
+        return out
+
     cycles: list[CycleRecord] = []
     samples: list[Sample] = []
     # Predictions whose score is not known yet, in cycle order (the evaluation's window).
@@ -194,8 +204,9 @@ def run_trial(
         k, obs, cls, choice, acting, scored = item
         at = evaluation.offsets(cfg.evaluation, period, available)
         shift = lambda dt: actual(obs.t + dt)  # noqa: E731
+        truth_at = actual_at(obs.t, at)
         for d in scored:
-            error = evaluation.score(d.trajectory, at, shift)
+            error = evaluation.mean_distance(d.trajectory, at, truth_at)
             acted = d is acting
             samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted,
                                   choice.propensity if acted else None))

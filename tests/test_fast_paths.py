@@ -98,6 +98,31 @@ def test_chain_samples_in_box_equal_the_filtered_samples(processes):
                     assert list(chain.samples_in(spacing, box)) == want
 
 
+def test_chain_positions_equal_position_one_by_one(processes):
+    """Chain.positions (evaluation's batch form) against position() at each time, and the
+    batch score against the score written plainly, on random predictions of every process."""
+    from delibctl import evaluation
+
+    rnd = random.Random(5)
+    at = tuple(k * 0.05 for k in range(1, 41))
+    for world, scene in scenes(30):
+        for _ in range(4):
+            a, speed = rnd.uniform(-math.pi, math.pi), rnd.uniform(0.0, 8.0)
+            obs = Observation(0.0, (rnd.uniform(0.1, 3.9), rnd.uniform(0.35, 4.9)),
+                              (speed * math.cos(a), speed * math.sin(a)), (2.0, 0.45), (0.0, 0.0))
+            for proc in processes.values():
+                for links in proc.links:
+                    chain = proc.chain(scene, obs, links)
+                    ts = tuple(sorted(rnd.uniform(-0.1, 6.0) for _ in range(30))) + at + (math.inf,)
+                    ts = tuple(sorted(ts))
+                    assert chain.positions(ts) == [chain.position(t) for t in ts]
+                    truth = [(rnd.uniform(0, 4), rnd.uniform(0, 5)) for _ in at]
+                    plain = sum(math.hypot(chain.position(t)[0] - x, chain.position(t)[1] - y)
+                                for t, (x, y) in zip(at, truth)) / len(at)
+                    assert evaluation.mean_distance(chain, at, truth) == plain
+                    assert evaluation.score(chain, at, lambda t, truth=truth: truth[at.index(t)]) == plain
+
+
 def reference_qualitative(proc, velocity, normal):
     """QualitativeProcess.respond as it was: the sign calculus in numpy, every query."""
     key = signs(np.array([[*velocity], [*normal]]), proc._deadband).reshape(4)

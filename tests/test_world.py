@@ -630,6 +630,8 @@ def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
             return n
 
         slow._steps = one_by_one
+        # ... and counting the steps itself (the fast world reads the engine's step stamp).
+        slow._event_step = lambda world=slow: world.steps + world._substep  # type: ignore[misc]
         while not fast.done:
             assert fast.advance(97) == slow.advance(97)
             assert (fast.ball.position, fast.ball.velocity, fast.steps, fast.outcome) == (
@@ -643,3 +645,48 @@ def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
     world.space.add_post_step_callback(lambda space, key: ran.append(key), "k")
     step(w.dt)
     assert ran == ["k"] and not world.space._post_step_callbacks
+
+
+def test_what_a_collision_callback_queues_is_done_after_its_step_as_pymunks_step_does():
+    """A callback that queues a post-step callback (none of the world's do, but one may): the
+    many-step loop pauses after that step for pymunk's after-step work, as Space.step would
+    (each post-step callback notes the step it ran after)."""
+    from delibctl import seeding
+    from delibctl.config import DEFAULT
+    from delibctl.world.layout import draw_scenario
+    from delibctl.world.simulator import World
+
+    w = DEFAULT.world
+
+    class Noting(World):
+        def _on_begin(self, arbiter, space, data):  # type: ignore[no-untyped-def]
+            super()._on_begin(arbiter, space, data)
+            space.add_post_step_callback(lambda s, key: self.after.append((key, self._event_step())),
+                                         len(self._events))
+
+    seen = 0
+    for seed in range(6):
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+        fast, slow = Noting(w, scenario), Noting(w, scenario)
+        fast.after, slow.after = [], []  # type: ignore[attr-defined]
+        steps_at: list[list[int]] = [[], []]
+        for world, at in ((fast, steps_at[0]), (slow, steps_at[1])):
+            if world is slow:
+                world._steps = lambda n, dt, ended, world=world: _one_by_one(world, n, dt, ended)  # type: ignore[misc]
+            while not world.done:
+                world.advance(50)
+                at.append(len(world.after))  # type: ignore[attr-defined]
+        assert fast._events == slow._events and fast.after == slow.after  # type: ignore[attr-defined]
+        assert steps_at[0] == steps_at[1]  # each done by the end of the same advance
+        assert not fast._queued and not fast.space._post_step_callbacks
+        seen += len(fast.after)  # type: ignore[attr-defined]
+    assert seen > 0  # the scenes had collisions
+
+
+def _one_by_one(world, n, dt, ended):  # type: ignore[no-untyped-def]
+    for i in range(n):
+        world._substep = i
+        world.space.step(dt)
+        if ended:
+            return i + 1
+    return n

@@ -76,6 +76,32 @@ class Chain:
                 return leg.at(t, self.decel)
         return self.legs[-1].finish
 
+    def positions(self, ts: tuple[float, ...]) -> list[Vec]:
+        """:meth:`position` at each of the increasing times ``ts``, the same values, walking the
+        legs once (evaluation scores every prediction at 40 instants of its horizon)."""
+        legs, decel = self.legs, self.decel
+        last = len(legs) - 1
+        j, leg = 0, legs[0]
+        end = leg.t0 + leg.duration
+        out: list[Vec] = []
+        for t in ts:
+            # The first leg that has not ended by t, as position() finds it: leg ends increase
+            # along a chain, so it never lies before the one found for an earlier t.
+            while not t < end:
+                if j == last:
+                    break
+                j += 1
+                leg = legs[j]
+                end = leg.t0 + leg.duration
+            if t < end:
+                s = travel(leg.speed, decel, t - leg.t0)
+                if s > leg.length:  # min(s, length) as Leg.at takes it, without the call
+                    s = leg.length
+                out.append((leg.start[0] + leg.direction[0] * s, leg.start[1] + leg.direction[1] * s))
+            else:
+                out.append(legs[-1].finish)
+        return out
+
     @property
     def goal_time(self) -> float | None:
         """When the predicted path enters the goal area, or None if it does not."""

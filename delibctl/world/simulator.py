@@ -28,6 +28,32 @@ OBSTACLES = WALL | PLAYER | GOAL
 
 OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
 
+try:  # the engine's own functions, which pymunk's properties and Space.step call (see engine_step)
+    from pymunk._chipmunk import lib as _lib  # type: ignore[import-not-found]
+except ImportError:  # another pymunk: its Python API throughout
+    _lib = None
+
+# A body's position and velocity as the step loops read them, per control tick: the engine's
+# getter and the struct's two floats, without pymunk's property building a Vec2d (a third of
+# the cost; docs/performance.md). ``_handle(body)`` is what the functions take.
+if _lib is not None:
+    _position, _velocity, _set_velocity = _lib.cpBodyGetPosition, _lib.cpBodyGetVelocity, _lib.cpBodySetVelocity
+
+    def _handle(body: pymunk.Body) -> Any:
+        return body._body
+else:
+    def _position(body: Any) -> Any:
+        return body.position
+
+    def _velocity(body: Any) -> Any:
+        return body.velocity
+
+    def _set_velocity(body: Any, velocity: Vec) -> None:
+        body.velocity = velocity
+
+    def _handle(body: pymunk.Body) -> Any:
+        return body
+
 
 def engine_step(space: pymunk.Space) -> Callable[[float], None]:
     """``space.step`` without pymunk's Python around the engine's own step, where that Python
@@ -68,13 +94,18 @@ def engine_step(space: pymunk.Space) -> Callable[[float], None]:
     return step
 
 
-def engine_steps(space: pymunk.Space, owner: Any) -> Callable[[int, float, list[str]], int]:
+def engine_steps(space: pymunk.Space, owner: Any, queued: list[bool]) -> Callable[[int, float, list[str]], int]:
     """``run(n, dt, ended)``: up to ``n`` steps as :func:`engine_step` takes them, stopping after
     the step at which ``ended`` (the world's list of trial ends) becomes non-empty; returns the
-    steps run. ``owner._substep`` is the step's index in the call (what the collision callbacks
-    read). In one call because a Python call per step, and the lock set and cleared around
-    each, cost a third of the engine's own step: the lock is held across the steps instead,
-    released, and pymunk's after-step work done, whenever a step queued something."""
+    steps run. In one call because a Python call per step, and the lock set and cleared around
+    each, cost a third of the engine's own step: the lock is held across the steps instead.
+
+    Between steps only two lists are tested: ``ended``, and ``queued``, to which the world's
+    collision callbacks (the only Python that runs inside a step: see ``World._guarded``)
+    append when they leave an add, remove or post-step callback queued; the steps then pause
+    for pymunk's after-step work, as its own step would do it. Without the engine's call (another
+    pymunk) every step is pymunk's, and ``owner._substep`` gives the step's index in the call.
+    """
     step = engine_step(space)
     if step == space.step:  # another pymunk: its own step, one call each
         def slow(n: int, dt: float, ended: list[str]) -> int:
@@ -97,21 +128,21 @@ def engine_steps(space: pymunk.Space, owner: Any) -> Callable[[int, float, list[
         i = 0
         while i < n:
             if checks or adds or removes or posts or removed:  # pymunk's full step for this one
-                owner._substep = i
                 step(dt)
                 i += 1
+                queued.clear()  # what it queued, it has done
             else:
                 space._locked = True
                 try:
-                    while i < n:
-                        owner._substep = i
+                    first = i + 1
+                    for i in range(first, n + 1):  # i: the steps done once this one is
                         c_step(handle, dt)
-                        i += 1
-                        if ended or adds or removes or posts or removed:
+                        if ended or queued:
                             break
                 finally:
                     space._locked = False
-                if adds or removes or posts or removed:  # queued during the last step
+                if queued:  # a callback queued something during the last step
+                    queued.clear()
                     _after_step(space)
             if ended:
                 return i
@@ -199,7 +230,8 @@ class World:
         self._ended: list[str] = []  # set by callbacks; a list so the step loop tests it cheaply
         self._events: list[list[Any]] = []
         self._open: dict[int, int] = {}
-        self._substep = 0  # index of the running step within an advance call (for event steps)
+        self._substep = 0  # index of the running step within an advance call (another pymunk's event steps)
+        self._queued: list[bool] = []  # a callback left something queued in the space (engine_steps)
         self.end_on_touch = end_on_touch
 
         space = pymunk.Space()
@@ -241,10 +273,12 @@ class World:
         del self._adding
 
         for kind in (WALL, PLAYER, ROBOT):
-            space.on_collision(BALL, kind, begin=self._on_begin, post_solve=self._on_post_solve)
-        space.on_collision(BALL, GOAL, begin=self._on_goal)
+            space.on_collision(BALL, kind, begin=self._guarded(self._on_begin),
+                               post_solve=self._guarded(self._on_post_solve))
+        space.on_collision(BALL, GOAL, begin=self._guarded(self._on_goal))
         self._step = engine_step(space)
-        self._steps = engine_steps(space, self)
+        self._steps = engine_steps(space, self, self._queued)
+        self._event_step = self._step_counter()
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -287,13 +321,37 @@ class World:
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
+    def _guarded(self, handler: Callable[[pymunk.Arbiter, pymunk.Space, Any], None]) -> Callable[..., None]:
+        """``handler``, telling the step loop when it leaves an add, remove or post-step
+        callback queued (engine_steps tests one list between steps instead of four queues)."""
+        space, queued = self.space, self._queued
+        queues = (space._add_later, space._remove_later, space._post_step_callbacks, space._removed_shapes)
+
+        def call(arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+            handler(arbiter, space, data)
+            if any(queues):
+                queued.append(True)
+
+        return call
+
+    def _step_counter(self) -> Callable[[], int]:
+        """The index (from the trial's start) of the step running now, as the callbacks see it.
+
+        The engine counts its steps (its timestamp, raised at the start of each), so the step
+        loop need not write the index down at every step; with another pymunk it is the
+        world's count plus the loop's ``_substep``."""
+        if _lib is None:
+            return lambda: self.steps + self._substep
+        stamp, handle = _lib.cpSpaceGetTimestamp, self.space._space
+        first = stamp(handle) + 1  # the stamp during the first step
+        return lambda: stamp(handle) - first
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         other = arbiter.shapes[1]
         n = arbiter.normal  # from the ball towards the obstacle
         v = self.ball.velocity
         self._open[id(other)] = len(self._events)
         kind = KIND[other.collision_type]
-        self._events.append([self.steps + self._substep, kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
+        self._events.append([self._event_step(), kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
         if kind == "robot" and self.end_on_touch and not self._ended:
             self._ended.append("intercepted")
 
@@ -305,7 +363,7 @@ class World:
 
     def _on_goal(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         v = tuple(self.ball.velocity)
-        self._events.append([self.steps + self._substep, "goal", (0.0, 1.0), v, v])
+        self._events.append([self._event_step(), "goal", (0.0, 1.0), v, v])
         if not self._ended:
             self._ended.append("goal")
 
@@ -331,11 +389,13 @@ class World:
         """Step until the trial ends, appending the ball's position after every ``tick_steps``
         steps (and after the last): what a loop of ``advance(tick_steps)`` and
         ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick)."""
-        run, dt, ended, ball = self._steps, self.dt, self._ended, self.ball
+        run, dt, ended = self._steps, self.dt, self._ended
+        getp, ball = _position, _handle(self.ball)
         while self.outcome is None:
             n = min(tick_steps, self.limit_steps - self.steps)
             self._finish_advance(run(n, dt, ended) if n > 0 else 0)
-            positions.append(ball.position)  # a Vec2d is an (x, y) tuple
+            p = getp(ball)
+            positions.append((p.x, p.y))
 
     def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
         """As :meth:`advance`, appending (t, ball x, y, vx, vy, robot x, y, vx, vy) every step."""
@@ -365,7 +425,7 @@ class World:
         if self._ended:
             self.outcome = self._ended[0]
         else:
-            v = self.ball.velocity
+            v = _velocity(_handle(self.ball))
             if math.sqrt(v.x**2 + v.y**2) < self.cfg.stop_speed:  # Vec2d.length, inlined
                 self.outcome = "stopped"
             elif self.steps >= self.limit_steps:
@@ -385,8 +445,9 @@ class World:
         robot = self.robot
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
-        drive = self._drive
-        run, dt, ended, ball = self._steps, self.dt, self._ended, self.ball
+        run, dt, ended = self._steps, self.dt, self._ended
+        getp, getv, setv = _position, _velocity, _set_velocity
+        ball, body, drive = _handle(self.ball), _handle(robot), _handle(self._drive)
         stop, limit = self.cfg.stop_speed, self.limit_steps
         sqrt = math.sqrt
         setpoint = self._drive_velocity
@@ -395,25 +456,24 @@ class World:
         last = min(end, limit)  # no tick runs past the call's end or the trial's time limit
         try:
             while steps < end:
-                # A Vec2d is an (x, y) tuple: handed over as it is (the same two floats).
-                bp = ball.position
+                p, r, u = getp(ball), getp(body), getv(body)
+                bp = (p.x, p.y)
                 track.append(bp)
-                velocity = control(steps * dt, robot.position, bp, robot.velocity)
+                velocity = control(steps * dt, (r.x, r.y), bp, (u.x, u.y))
                 if setpoint != velocity:
-                    drive.velocity = velocity
+                    setv(drive, velocity)
                     setpoint = velocity
                 k = tick_steps if steps + tick_steps <= last else last - steps
                 ran = 0
                 if k > 0:
                     ran = run(k, dt, ended)
-                    self._substep = 0
                 steps += ran
                 self.steps = steps
                 if ended:
                     self.outcome = ended[0]
                     break
-                vx, vy = ball.velocity
-                if sqrt(vx**2 + vy**2) < stop:
+                v = getv(ball)
+                if sqrt(v.x**2 + v.y**2) < stop:
                     self.outcome = "stopped"
                     break
                 if steps >= limit:
@@ -426,7 +486,8 @@ class World:
     # -- the goalie's interface ---------------------------------------------------------
     def mark(self, track: list[Vec]) -> None:
         """Append the ball's position now to ``track`` (what :meth:`advance_controlled` does per tick)."""
-        track.append(self.ball.position)
+        p = _position(_handle(self.ball))
+        track.append((p.x, p.y))
 
     def confirm(self, steps: int, run: Callable[[int], int] | None = None) -> str:
         """After the goalie's first touch: run ``steps`` more steps; returns the final outcome.
