@@ -28,6 +28,39 @@ EXIT_USAGE = 2  # bad input: the same code typer uses for its own parameter erro
 EXIT_FAILED = 1  # the command ran and found a problem (e.g. db check)
 
 
+# Help texts name the registered processes and selectors, plugins included. Finding the plugins
+# reads every installed package's entry points (importlib.metadata: about a third of what
+# `delibctl --help` costs beyond typer), so an option's help holds one of these markers and the
+# root group writes the names in only for the command being run or asked for help
+# (OneLineErrors.resolve_command); `delibctl --help` and `--version` never look for plugins.
+PROCESS_CHOICES = "{registry_processes}"
+SELECTOR_CHOICES = "{registry_selectors}"
+
+
+def _registry_names() -> dict[str, Callable[[], tuple[str, ...]]]:
+    from delibctl.registry import process_names, selector_names
+
+    return {PROCESS_CHOICES: process_names, SELECTOR_CHOICES: selector_names}
+
+
+def expand_choices(command: Any) -> None:
+    """Write the registry's names into the help of ``command``'s options (and its subcommands')."""
+    from delibctl.registry import choices_help
+
+    names = _registry_names()
+    stack = [command]
+    while stack:
+        cmd = stack.pop()
+        stack.extend(getattr(cmd, "commands", {}).values())
+        for param in cmd.params:
+            text = getattr(param, "help", None)
+            if text and "{registry_" in text:
+                for marker, listed in names.items():
+                    if marker in text:
+                        text = text.replace(marker, choices_help(listed))
+                param.help = text
+
+
 def settle_imports(*modules: str) -> None:
     """Import a command's heavy modules now and exempt what they built from garbage collection.
 
@@ -229,6 +262,12 @@ class OneLineErrors(typer.core.TyperGroup):
             for param in command.params:
                 name_metavar(param)
 
+
+    def resolve_command(self, ctx: Any, args: list[str]) -> Any:
+        name, command, rest = super().resolve_command(ctx, args)
+        if command is not None:
+            expand_choices(command)
+        return name, command, rest
 
     def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
         cx = click_module("exceptions")

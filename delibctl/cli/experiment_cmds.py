@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.common import (
+    PROCESS_CHOICES,
+    SELECTOR_CHOICES,
     Progress,
     check_executor,
     check_number,
@@ -28,7 +30,6 @@ from delibctl.cli.store_access import command_line, open_store
 from delibctl.registry import RULE_NAMES as RULES
 from delibctl.registry import (
     PROCESSES,
-    choices_help,
     fixed_selector_names,
     process_names,
     selector_class,
@@ -93,7 +94,7 @@ def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overr
 
 def train(
     ctx: typer.Context,
-    process: str = typer.Option("all", "--process", help=f"{choices_help(process_names)}, or all (the paper's three in turn, as experiment 1 does)."),
+    process: str = typer.Option("all", "--process", help=f"{PROCESS_CHOICES}, or all (the paper's three in turn, as experiment 1 does)."),
     trials: int = typer.Option(180, "--trials", help="Trials per process (paper: 180)."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(1, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
@@ -151,7 +152,7 @@ def train(
 
 def evaluate(
     ctx: typer.Context,
-    selector: str = typer.Option("coordinated", "--selector", help=f"{choices_help(selector_names)}."),
+    selector: str = typer.Option("coordinated", "--selector", help=f"{SELECTOR_CHOICES}."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set the coordinated selector reads."),
     runs: int = typer.Option(20, "--runs", help="Runs (paper: 20)."),
     trials: int = typer.Option(100, "--trials", help="Trials per run (paper: 100)."),

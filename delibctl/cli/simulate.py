@@ -11,17 +11,17 @@ import typer
 if TYPE_CHECKING:
     from delibctl.perception.layout import ClassLayout
 
-from delibctl.cli.common import check_number, check_output_path, fail, given, load_config, print_json, user_errors
+from delibctl.cli.common import PROCESS_CHOICES, SELECTOR_CHOICES, check_number, check_output_path, fail, given, load_config, print_json, user_errors
 
-from delibctl.registry import choices_help, fixed_selector_names, process_names, selector_class, selector_names
+from delibctl.registry import fixed_selector_names, process_names, selector_class, selector_names
 
 
 def simulate(
     ctx: typer.Context,
     seed: int = typer.Option(0, "--seed", help="Trial seed: the same seed replays the identical trial."),
-    process: str = typer.Option("quantitative", "--process", help=f"Ball predictor: {choices_help(process_names)}."),
+    process: str = typer.Option("quantitative", "--process", help=f"Ball predictor: {PROCESS_CHOICES}."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Time budget in ms (binary 10; qualitative 20/30/40; quantitative 40/70/100). Default: the largest."),
-    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {choices_help(selector_names)} (coordinated needs --profiles; a process name is the same as --process)."),
+    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {SELECTOR_CHOICES} (coordinated needs --profiles; a process name is the same as --process)."),
     profiles: Optional[str] = typer.Option(None, "--profiles", help="Profile set the coordinated selector reads (see `delibctl profiles list`)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print the trial as JSON instead of a table."),
