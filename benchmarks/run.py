@@ -10,7 +10,7 @@ met. These are benchmarks, not tests: nothing fails on speed.
     python benchmarks/run.py --only trial,store --json out.json
     python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
 
-Sections (``--only``): trial, study, parallel, store, scale, memory, startup, policies.
+Sections (``--only``): trial, study, parallel, dask, store, scale, memory, startup, policies.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-SECTIONS = ("trial", "study", "parallel", "store", "scale", "memory", "startup", "policies")
+SECTIONS = ("trial", "study", "parallel", "dask", "store", "scale", "memory", "startup", "policies")
 
 
 @dataclass
@@ -230,11 +230,13 @@ class StudyRun:
     steps_match: bool  # the reported physics_steps equal the stored trials' steps
 
 
-def run_study(folder: Path, args: list[str], workers: int, tag: str) -> StudyRun:
-    """reproduce in a fresh interpreter, with its own and its workers' CPU time."""
+def run_study(folder: Path, args: list[str], workers: int, tag: str, executor: str = "local") -> StudyRun:
+    """reproduce in a fresh interpreter, with its own and its workers' CPU time (a dask
+    cluster's workers are the command's grandchildren: their CPU time is counted only if they
+    were waited for, so compare dask runs by wall time)."""
     db = fresh_store(folder, f"study-{tag}.db")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = ["--db", str(db), "reproduce", *args, "--workers", str(workers), "--json"]
+    cmd = ["--db", str(db), "reproduce", *args, "--workers", str(workers), "--executor", executor, "--json"]
     busy0, t0 = machine_busy_seconds(), time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", STUDY_PROBE, json.dumps(cmd)], capture_output=True, text=True,
                           env=env, cwd=ROOT, check=False)
@@ -287,15 +289,60 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
             "<= 2.5", ratio <= 2.5, f"{scale_note}; {trials} trials, {s1.steps:,} steps")
         add("reproduce --json physics_steps = stored steps", "yes" if s1.steps_match else "NO", "-", None, "equal",
             s1.steps_match)
+    prints = {n: store_fingerprint(r.db) for n, r in best.items() if r is not None}
+    if prints:
+        same = len(set(prints.values())) == 1
+        add("reproduce db fingerprint" + (" (--workers 1 = 2)" if len(prints) > 1 else ""),
+            next(iter(prints.values()))[:12] + "…", "-", None, "unchanged", same if len(prints) > 1 else None,
+            f"{scale_note}; compare with the code before a change (benchmarks/results_hash.py, `delibctl db fingerprint`)")
     if s1 is not None and s2 is not None:
         speedup = s1.wall / s2.wall
         cpu_growth = (s2.parent_cpu + s2.workers_cpu) / (s1.parent_cpu + s1.workers_cpu)
-        add("reproduce speed-up, --workers 2 vs 1", f"{s2.wall:.1f} s", f"{s1.wall:.1f} s", speedup, ">= 1.7x",
-            speedup >= 1.7,
+        add("reproduce speed-up, --workers 2 vs 1", f"{s2.wall:.1f} s", f"{s1.wall:.1f} s", speedup, ">= 1.8x",
+            speedup >= 1.8,
             f"{scale_note}; {os.cpu_count()} cores; per repeat {', '.join(f'{p:.2f}' for p in pairs)}; other "
             f"processes busy on {s2.foreign_cores:.2f} of them during "
             f"the parallel run; parent {s2.parent_cpu:.1f} s CPU, workers {s2.workers_cpu:.1f} s CPU, "
             f"total CPU x{cpu_growth:.2f} of the serial run's")
+
+
+def store_fingerprint(db: Path) -> str:
+    """``delibctl db fingerprint``'s digest of a SQLite store's results."""
+    from delibctl.store import Store
+    from delibctl.store.fingerprint import fingerprint
+
+    with Store.open(f"sqlite:///{db}", create=False) as store:
+        return str(fingerprint(store.stored_results())["sha256"])
+
+
+def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers: int = 2) -> None:
+    """reproduce on dask (the command's own LocalCluster, started and stopped inside the timed
+    command) against the local pool, the same workers, alternating; the stored results equal."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        add("reproduce --executor dask / local pool", "skipped", "-", None, "<= 1.10", None,
+            "dask is not installed (pip install 'delibctl[dask]')")
+        return
+    args = study_config(folder, scale)
+    label = "the default config (whole study)" if scale is None else ", ".join(f"{k}={v}" for k, v in scale.items())
+    print(f"[dask] reproduce --workers {workers}, local pool vs --executor dask, {label}; {repeats} pairs", flush=True)
+    walls: dict[str, list[float]] = {"local": [], "dask": []}
+    prints: set[str] = set()
+    for rep in range(repeats):
+        for executor in ("local", "dask"):
+            run = run_study(folder, args, workers, f"{executor}{rep}", executor)
+            walls[executor].append(run.wall)
+            prints.add(store_fingerprint(run.db))
+            print(f"    pair {rep + 1}: {executor} {run.wall:.2f} s; other processes used {run.foreign_cores:.2f} cores",
+                  flush=True)
+    local, dask = min(walls["local"]), min(walls["dask"])
+    ratio = dask / local
+    pairs = ", ".join(f"{d / lo:.2f}" for lo, d in zip(walls["local"], walls["dask"]))
+    add(f"reproduce --executor dask / local pool, {workers} workers", f"{dask:.1f} s", f"{local:.1f} s", ratio,
+        "<= 1.10", ratio <= 1.10,
+        f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start and "
+        f"stop inside the time); per pair {pairs}; stored results equal: {'yes' if len(prints) == 1 else 'NO'}")
 
 
 # --------------------------------------------------------------------------- 4. store
@@ -624,8 +671,22 @@ def machine() -> str:
             f"numpy {numpy.__version__}, SQLAlchemy {sqlalchemy.__version__}, SQLite {sqlite3.sqlite_version}")
 
 
+def host_speed() -> float:
+    """Microseconds per bare ``space.step`` of the paper's field now (a fixed set of scenes, about
+    a second): how fast this shared host was when the table was measured, before and after."""
+    from delibctl import seeding
+
+    trials = [(seeding.trial_seed(1, 0, k), 4000, 0) for k in range(50)]
+    return 1e6 * min(bare_engine_seconds(trials) for _ in range(3)) / sum(s for _, s, _ in trials)
+
+
+HOST: list[float] = []  # host_speed() at the start and the end of the run
+
+
 def print_table() -> None:
     print()
+    if HOST:
+        print("host: bare space.step " + " -> ".join(f"{u:.2f}" for u in HOST) + " us per step (start -> end)")
     print(f"{'figure':<58} {'measured':>14} {'baseline':>18} {'ratio':>7} {'target':>9}  met")
     for r in ROWS:
         ratio = "-" if r.ratio is None else f"{r.ratio:.2f}"
@@ -659,6 +720,7 @@ def main() -> None:
         {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 8} if q else
         {"train_trials": 60, "block_trials": 30, "validation_trials": 10, "runs": 4, "trials": 40})
     started = time.perf_counter()
+    HOST.append(host_speed())
     try:
         sections: dict[str, Callable[[], None]] = {
             "trial": lambda: bench_trial(folder, 60 if q else 300, reps(3, 2)),
@@ -666,6 +728,7 @@ def main() -> None:
                                          parallel="parallel" in wanted, serial=True),
             "parallel": lambda: None if "study" in wanted else bench_study(
                 folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
+            "dask": lambda: bench_dask(folder, study_scale, reps(2, 1) if not args.full_study else 1),
             "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
             "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(3, 1)),
@@ -678,10 +741,11 @@ def main() -> None:
                 sections[name]()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+    HOST.append(host_speed())
     print_table()
     print(f"\n{machine()}; {time.perf_counter() - started:.0f} s in all")
     if args.json is not None:
-        args.json.write_text(json.dumps({"machine": machine(), "quick": q,
+        args.json.write_text(json.dumps({"machine": machine(), "quick": q, "host_us_per_step": HOST,
                                          "rows": [r.__dict__ for r in ROWS]}, indent=2), encoding="utf-8")
 
 
