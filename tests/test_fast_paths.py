@@ -262,6 +262,26 @@ def test_controlled_advance_equals_the_tick_loop(processes):
         assert slow.done and fast.events == slow.events
 
 
+def test_tracking_advance_equals_the_plain_loop():
+    """World.advance_tracking (the forecast's loop) against advance(tick) and ball_state() per
+    tick, robot-free as the forecast runs it: the same positions, steps, outcome and events."""
+    tick = int(round(W.control_period / W.dt))
+    outcomes = set()
+    for seed in range(16):
+        scenario = draw_scenario(W, seed, seeding.rng(seed, 0))
+        fast, slow = World(W, scenario, with_robot=False), World(W, scenario, with_robot=False)
+        track_fast: list = [scenario.ball_position]
+        track_slow: list = [scenario.ball_position]
+        fast.advance_tracking(tick, track_fast)
+        while not slow.done:
+            slow.advance(tick)
+            track_slow.append(slow.ball_state()[0])
+        assert track_fast == track_slow
+        assert (fast.steps, fast.outcome, fast.events) == (slow.steps, slow.outcome, slow.events)
+        outcomes.add(fast.outcome)
+    assert len(outcomes) > 1  # the scenes end in more than one way
+
+
 def test_trial_results_survive_pickling(processes):
     for i in range(5):
         result = run_trial(DEFAULT, seeding.trial_seed(1, 1, i), FixedSelector("quantitative", 100.0), processes,

@@ -388,14 +388,28 @@ class World:
     def advance_tracking(self, tick_steps: int, positions: list[Vec]) -> None:
         """Step until the trial ends, appending the ball's position after every ``tick_steps``
         steps (and after the last): what a loop of ``advance(tick_steps)`` and
-        ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick)."""
+        ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick, for
+        nearly half of a trial's ticks: so the end tests of :meth:`_finish_advance` are inline)."""
         run, dt, ended = self._steps, self.dt, self._ended
-        getp, ball = _position, _handle(self.ball)
-        while self.outcome is None:
-            n = min(tick_steps, self.limit_steps - self.steps)
-            self._finish_advance(run(n, dt, ended) if n > 0 else 0)
+        getp, getv, ball = _position, _velocity, _handle(self.ball)
+        stop, limit, sqrt = self.cfg.stop_speed, self.limit_steps, math.sqrt
+        steps, outcome = self.steps, self.outcome
+        while outcome is None:
+            n = tick_steps if steps + tick_steps <= limit else limit - steps
+            if n > 0:
+                steps += run(n, dt, ended)
+                self.steps = steps  # (another pymunk's callbacks count from it)
             p = getp(ball)
             positions.append((p.x, p.y))
+            if ended:
+                outcome = ended[0]
+            else:
+                v = getv(ball)
+                if sqrt(v.x**2 + v.y**2) < stop:
+                    outcome = "stopped"
+                elif steps >= limit:
+                    outcome = "timeout"
+        self.steps, self.outcome, self._substep = steps, outcome, 0
 
     def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
         """As :meth:`advance`, appending (t, ball x, y, vx, vy, robot x, y, vx, vy) every step."""
