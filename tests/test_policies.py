@@ -152,3 +152,38 @@ def test_policies_run_on_a_studys_scenes_paired_and_identically_for_any_workers(
                        (["--policy", "ucb1", "--param", "ucb1.nope=1"], "ucb1 has no parameter 'nope'")):
         bad = runner.invoke(app, ["--db", str(db), "policies", "--study", "s", *args])
         assert bad.exit_code == 2 and said in bad.stderr, (args, bad.output)
+
+
+def test_the_plain_float_choice_helpers_answer_as_numpy_did() -> None:
+    """_one_hot and _argmax (issue 15: plain floats for seven arms) against the numpy forms they
+    replaced, on random values with ties, infinities and near-one maxima."""
+    from delibctl.coordination.policies import _argmax, _one_hot
+
+    rng = np.random.default_rng(15)
+    for _ in range(3000):
+        k = int(rng.integers(1, 9))
+        values = rng.choice([-np.inf, -1.0, 0.0, 0.5, 0.5 + 1e-13, 2.0], size=k) if rng.random() < 0.4 else rng.normal(size=k)
+        tau = rng.choice([10.0, 20.0, 40.0], size=k) if rng.random() < 0.5 else rng.uniform(0, 100, size=k)
+        best = np.flatnonzero(values >= values.max() - 1e-12)
+        assert _argmax(values, tau) == int(best[np.argmin(tau[best])])
+        p = rng.dirichlet(np.ones(k)) if rng.random() < 0.5 else np.eye(k)[0] * (1.0 - rng.choice([0.0, 1e-9, 1e-6, 1e-4]))
+        assert _one_hot(p) == bool(np.isclose(p.max(), 1.0))
+
+
+def test_the_arm_drawn_and_the_posterior_draws_are_numpys_own() -> None:
+    """_choice against Generator.choice(p=...) and Thompson's scaled standard normals against
+    Generator.normal(loc, scale, size): the same values and the same generator state after."""
+    from delibctl.coordination.policies import _choice
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        k = int(rng.integers(1, 9))
+        p = rng.dirichlet(np.ones(k) * rng.choice([0.1, 1.0, 10.0]))
+        seed = int(rng.integers(1 << 32))
+        ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        assert _choice(ours, p) == int(theirs.choice(k, p=p))
+        assert ours.random() == theirs.random()
+        loc, scale = rng.normal(size=k), rng.uniform(0, 2, size=k)
+        drawn = loc + scale * ours.standard_normal((5, k))
+        assert np.array_equal(drawn, theirs.normal(loc, scale, size=(5, k)))
+        assert ours.random() == theirs.random()

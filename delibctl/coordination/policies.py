@@ -148,21 +148,19 @@ class OnlinePolicy(Selector):
         """Per arm: (mean error, mean modelled ms, weighted count) with the pooled fallback; an
         arm known nowhere has count 0 and the mean of the known arms (so it is tried)."""
         own = self.stats(problem_class)
-        m = np.empty(len(self.arms))
-        tau = np.empty(len(self.arms))
-        n = np.empty(len(self.arms))
+        # Rows of plain floats, made arrays once (writing an array's elements one by one costs
+        # more than the lists): this runs every cycle.
+        rows: list[tuple[float, float, float]] = []
         for i, ((d, t), s) in enumerate(zip(self.arms, own)):
-            if s.n > 0:
-                m[i], tau[i], n[i] = s.m, s.tau, s.n
-                continue
             pooled = self._pooled[i]
-            prior = self._profiles.pooled((d, t))
-            if pooled.n > 0:
-                m[i], tau[i], n[i] = pooled.m, pooled.tau, 0.0
-            elif prior.count:
-                m[i], tau[i], n[i] = prior.q, t, 0.0
+            if s.n > 0:
+                rows.append((s.m, s.tau, s.n))
+            elif pooled.n > 0:
+                rows.append((pooled.m, pooled.tau, 0.0))
             else:
-                m[i], tau[i], n[i] = math.nan, t, 0.0
+                prior = self._profiles.pooled((d, t))
+                rows.append((prior.q if prior.count else math.nan, t, 0.0))
+        m, tau, n = (np.array(column, dtype=float) for column in zip(*rows))
         if np.isnan(m).any():
             known = m[~np.isnan(m)]
             m[np.isnan(m)] = known.mean() if known.size else 0.0
@@ -184,7 +182,7 @@ class OnlinePolicy(Selector):
     # -- choosing ---------------------------------------------------------------------------
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         probs, source = self.policy(problem_class, rng)
-        k = int(rng.choice(len(self.arms), p=probs)) if not _one_hot(probs) else int(np.argmax(probs))
+        k = _choice(rng, probs) if not _one_hot(probs) else int(np.argmax(probs))
         d, t = self.arms[k]
         return Choice(d, t, source, exploration=source == "explore", propensity=float(probs[k]))
 
@@ -198,14 +196,29 @@ class OnlinePolicy(Selector):
         return {a: float(p) for a, p in zip(self.arms, probs) if p > 0}
 
 
+def _choice(rng: np.random.Generator, p: np.ndarray) -> int:
+    """``rng.choice(len(p), p=p)`` as numpy's Generator draws it (one uniform, searched in the
+    normalised cumulative sum), without the validation of ``p`` that costs two thirds of the call:
+    the same arm and the same generator state after (tests/test_policies.py holds it to numpy)."""
+    cdf = p.cumsum()
+    cdf /= cdf[-1]
+    return int(cdf.searchsorted(rng.random(), side="right"))
+
+
 def _one_hot(p: np.ndarray) -> bool:
-    return bool(np.isclose(p.max(), 1.0))
+    """``np.isclose(p.max(), 1.0)``, its default tolerances written out (numpy's isclose costs
+    20 us a call, a tenth of a policy's work per cycle)."""
+    return abs(float(p.max()) - 1.0) <= 1e-08 + 1e-05 * 1.0
 
 
 def _argmax(values: np.ndarray, tau: np.ndarray) -> int:
-    """The best value; ties to the cheaper arm (as the coordinator's rules break them)."""
-    best = np.flatnonzero(values >= values.max() - 1e-12)
-    return int(best[np.argmin(tau[best])])
+    """The best value; ties to the cheaper arm (as the coordinator's rules break them), the
+    first of equally cheap ones. In plain floats: seven arms are too few for numpy to pay."""
+    v = values.tolist()
+    bar = float(values.max()) - 1e-12
+    best = [i for i, x in enumerate(v) if x >= bar]
+    cost = tau.tolist()
+    return min(best, key=cost.__getitem__)
 
 
 def _greedy(values: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -299,6 +312,7 @@ class SlidingUCB(UCB1):
         super().__init__(*args, **kwargs)
         self._recent: dict[int, deque[tuple[int, float, float]]] = {}
         self._seed: dict[int, list[_Stats]] = {}
+        self._window_stats: dict[int, list[_Stats]] = {}  # the window's, until it moves
 
     def stats(self, problem_class: int) -> list[_Stats]:
         if problem_class not in self._seed:
@@ -306,15 +320,19 @@ class SlidingUCB(UCB1):
         window = self._recent.get(problem_class)
         if not window:
             return self._seed[problem_class]
-        out = [_Stats() for _ in self.arms]
-        for i, error, ms in window:
-            out[i].add(error, ms)
+        out = self._window_stats.get(problem_class)
+        if out is None:  # summed afresh from the window (a running sum would round otherwise)
+            out = [_Stats() for _ in self.arms]
+            for i, error, ms in window:
+                out[i].add(error, ms)
+            self._window_stats[problem_class] = out
         return out
 
     def learn(self, own: list[_Stats], i: int, feedback: Feedback) -> None:
         size = max(1, int(self.params["window"]))
         self._recent.setdefault(feedback.problem_class, deque(maxlen=size)).append(
             (i, feedback.error, feedback.modelled_ms))
+        self._window_stats.pop(feedback.problem_class, None)
 
 
 class Softmax(OnlinePolicy):
@@ -359,7 +377,9 @@ class Thompson(OnlinePolicy):
         m, tau, n = self.estimates(problem_class)
         own = self.stats(problem_class)
         sigma = np.array([max(math.sqrt(s.var), self.params["sigma0"]) for s in own])
-        mu = rng.normal(m, sigma / np.sqrt(np.maximum(n, 1.0)), size=(k, len(self.arms)))
+        # rng.normal(m, scale, size=(k, arms)) draws loc + scale * z, z standard normal in row
+        # order: the same numbers, drawn here without its broadcasting (half its cost).
+        mu = m + (sigma / np.sqrt(np.maximum(n, 1.0))) * rng.standard_normal((k, len(self.arms)))
         values = -(mu + self.lam * tau)
         return np.argmax(values, axis=1)
 
