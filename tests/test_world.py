@@ -620,16 +620,7 @@ def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
         scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
         fast, slow = World(w, scenario), World(w, scenario)
         slow._step = slow.space.step
-
-        def one_by_one(n, dt, ended, world=slow):  # type: ignore[no-untyped-def]
-            for i in range(n):
-                world._substep = i
-                world.space.step(dt)
-                if ended:
-                    return i + 1
-            return n
-
-        slow._steps = one_by_one
+        slow._steps = lambda n, dt, ended, world=slow: _one_by_one(world, n, dt, ended)  # type: ignore[misc]
         # ... and counting the steps itself (the fast world reads the engine's step stamp).
         slow._event_step = lambda world=slow: world.steps + world._substep  # type: ignore[misc]
         while not fast.done:
@@ -684,6 +675,7 @@ def test_what_a_collision_callback_queues_is_done_after_its_step_as_pymunks_step
 
 
 def _one_by_one(world, n, dt, ended):  # type: ignore[no-untyped-def]
+    """pymunk's own step, one call per step, the step's index where the callbacks read it."""
     for i in range(n):
         world._substep = i
         world.space.step(dt)
