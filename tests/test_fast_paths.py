@@ -46,6 +46,16 @@ def scenes(n: int):
         yield world, Scene(world.space, W.ball_radius)
 
 
+def observations(rnd: random.Random, n: int, slowest: float):
+    """Four random observations (the ball anywhere, at ``slowest`` to 8 m/s) in each of ``n``
+    scenes: (scene, observation)."""
+    for _world, scene in scenes(n):
+        for _ in range(4):
+            a, speed = rnd.uniform(-math.pi, math.pi), rnd.uniform(slowest, 8.0)
+            yield scene, Observation(0.0, (rnd.uniform(0.1, 3.9), rnd.uniform(0.35, 4.9)),
+                                     (speed * math.cos(a), speed * math.sin(a)), (2.0, 0.45), (0.0, 0.0))
+
+
 def reference_first_hit(scene: Scene, start, direction, distance, mask=OBSTACLES):
     """Scene.first_hit as it was: every hit listed, the leaving ones skipped, the least alpha."""
     if distance <= 0:
@@ -85,17 +95,12 @@ def test_first_hit_equals_the_full_scan():
 def test_chain_samples_in_box_equal_the_filtered_samples(processes):
     box = meeting_box(W)
     x0, x1, y0, y1 = box
-    rnd = random.Random(3)
-    for world, scene in scenes(30):
-        for _ in range(4):
-            a, speed = rnd.uniform(-math.pi, math.pi), rnd.uniform(0.3, 8.0)
-            obs = Observation(0.0, (rnd.uniform(0.1, 3.9), rnd.uniform(0.35, 4.9)),
-                              (speed * math.cos(a), speed * math.sin(a)), (2.0, 0.45), (0.0, 0.0))
-            for proc in processes.values():
-                chain = proc.chain(scene, obs, max(proc.links))
-                for spacing in (0.05, 0.013, 0.7):
-                    want = [s for s in chain.samples(spacing) if y0 <= s[2] <= y1 and x0 <= s[1] <= x1]
-                    assert list(chain.samples_in(spacing, box)) == want
+    for scene, obs in observations(random.Random(3), 30, 0.3):
+        for proc in processes.values():
+            chain = proc.chain(scene, obs, max(proc.links))
+            for spacing in (0.05, 0.013, 0.7):
+                want = [s for s in chain.samples(spacing) if y0 <= s[2] <= y1 and x0 <= s[1] <= x1]
+                assert list(chain.samples_in(spacing, box)) == want
 
 
 def test_chain_positions_equal_position_one_by_one(processes):
@@ -105,22 +110,18 @@ def test_chain_positions_equal_position_one_by_one(processes):
 
     rnd = random.Random(5)
     at = tuple(k * 0.05 for k in range(1, 41))
-    for world, scene in scenes(30):
-        for _ in range(4):
-            a, speed = rnd.uniform(-math.pi, math.pi), rnd.uniform(0.0, 8.0)
-            obs = Observation(0.0, (rnd.uniform(0.1, 3.9), rnd.uniform(0.35, 4.9)),
-                              (speed * math.cos(a), speed * math.sin(a)), (2.0, 0.45), (0.0, 0.0))
-            for proc in processes.values():
-                for links in proc.links:
-                    chain = proc.chain(scene, obs, links)
-                    ts = tuple(sorted(rnd.uniform(-0.1, 6.0) for _ in range(30))) + at + (math.inf,)
-                    ts = tuple(sorted(ts))
-                    assert chain.positions(ts) == [chain.position(t) for t in ts]
-                    truth = [(rnd.uniform(0, 4), rnd.uniform(0, 5)) for _ in at]
-                    plain = sum(math.hypot(chain.position(t)[0] - x, chain.position(t)[1] - y)
-                                for t, (x, y) in zip(at, truth)) / len(at)
-                    assert evaluation.mean_distance(chain, at, truth) == plain
-                    assert evaluation.score(chain, at, lambda t, truth=truth: truth[at.index(t)]) == plain
+    for scene, obs in observations(rnd, 30, 0.0):
+        for proc in processes.values():
+            for links in proc.links:
+                chain = proc.chain(scene, obs, links)
+                ts = tuple(sorted(rnd.uniform(-0.1, 6.0) for _ in range(30))) + at + (math.inf,)
+                ts = tuple(sorted(ts))
+                assert chain.positions(ts) == [chain.position(t) for t in ts]
+                truth = [(rnd.uniform(0, 4), rnd.uniform(0, 5)) for _ in at]
+                plain = sum(math.hypot(chain.position(t)[0] - x, chain.position(t)[1] - y)
+                            for t, (x, y) in zip(at, truth)) / len(at)
+                assert evaluation.mean_distance(chain, at, truth) == plain
+                assert evaluation.score(chain, at, lambda t, truth=truth: truth[at.index(t)]) == plain
 
 
 def reference_qualitative(proc, velocity, normal):
