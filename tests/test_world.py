@@ -682,3 +682,42 @@ def _one_by_one(world, n, dt, ended):  # type: ignore[no-untyped-def]
         if ended:
             return i + 1
     return n
+
+
+FALLBACK_PROBE = r"""
+import pickle, sys
+from dataclasses import replace
+import pymunk  # loads the engine; from here on our modules cannot reach it
+if sys.argv[1] == "without":
+    sys.modules["pymunk._chipmunk"] = None  # an import of it now raises ImportError
+from delibctl import seeding
+from delibctl.config import DEFAULT
+from delibctl.coordination.selectors import FixedSelector
+from delibctl.deliberation import build_processes
+from delibctl.trial import run_trial
+from delibctl.world import simulator
+assert (simulator._lib is None) == (sys.argv[1] == "without")
+processes = build_processes(DEFAULT)
+results = [run_trial(DEFAULT, seeding.trial_seed(3, 0, k), FixedSelector("quantitative", 100.0), processes)
+           for k in range(4)]
+def timeless(records):  # wall-clock compute times differ from run to run; the rest may not
+    return [replace(x, wall_ms=0.0) for x in records]
+sys.stdout.buffer.write(pickle.dumps([(r.outcome, r.steps, r.extra_steps, timeless(r.samples), timeless(r.cycles))
+                                      for r in results]))
+"""
+
+
+def test_without_the_engines_own_functions_the_world_runs_pymunks_api_to_the_same_results():
+    """Another pymunk (no pymunk._chipmunk to reach): every step is Space.step, every read a
+    property, the steps counted by the loop; the trials come out exactly as with the engine's."""
+    import pickle
+    import subprocess
+    import sys
+
+    out = {}
+    for mode in ("with", "without"):
+        done = subprocess.run([sys.executable, "-c", FALLBACK_PROBE, mode], capture_output=True, check=False)
+        assert done.returncode == 0, done.stderr.decode()[-2000:]
+        out[mode] = pickle.loads(done.stdout)
+    assert out["with"] == out["without"]
+    assert any(outcome == "intercepted" for outcome, *_ in out["with"])
