@@ -9,6 +9,7 @@ met. These are benchmarks, not tests: nothing fails on speed.
     python benchmarks/run.py --quick    # every figure at a small scale (about 2 minutes)
     python benchmarks/run.py --only trial,store --json out.json
     python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
+    python benchmarks/run.py --only store --postgres postgresql+psycopg://USER@HOST:PORT/DB  # also PostgreSQL
 
 Sections (``--only``): trial, study, parallel, store, scale, memory, startup, policies.
 """
@@ -316,6 +317,28 @@ def bench_store_rate(folder: Path, trials: int, repeats: int) -> None:
     share = best["raw"] / best["store"]
     add("Store.save_trials samples/s / raw executemany", f"{n / best['store']:,.0f}/s", f"{n / best['raw']:,.0f}/s",
         share, ">= 0.70", share >= 0.7, f"{n:,} samples, 10 trials per transaction")
+
+
+def bench_store_rate_postgres(server: str | None, trials: int, repeats: int) -> None:
+    """The same rows on PostgreSQL: Store.save_trials against raw psycopg executemany and COPY."""
+    import bench_store as bs
+
+    figures = ("PG: Store.save_trials samples/s / raw executemany", "PG: Store.save_trials samples/s / raw COPY")
+    if server is None:
+        for figure in figures:
+            add(figure, "-", "-", None, ">= 0.70", None, bs.NO_POSTGRES)
+        return
+    print(f"[store] PostgreSQL samples per second: Store.save_trials vs raw psycopg executemany and COPY, {trials} "
+          f"trials, best of {repeats}", flush=True)
+    rows = bs.make_trials(trials, 60)
+    n = sum(len(r.samples) for _, r in rows)
+    best = bs.best_of_pg(server, rows, 10, repeats)
+    store = best["Store.save_trials (PG)"]
+    settings = bs.pg_settings(server)
+    for figure, raw in zip(figures, ("raw psycopg executemany", "raw psycopg COPY (binary)")):
+        share = best[raw] / store
+        add(figure, f"{n / store:,.0f}/s", f"{n / best[raw]:,.0f}/s", share, ">= 0.70", share >= 0.7,
+            f"{n:,} samples, 10 trials per transaction; {settings}")
 
 
 def bench_persistence(folder: Path, trials: int, repeats: int) -> None:
@@ -642,12 +665,17 @@ def main() -> None:
     ap.add_argument("--full-study", action="store_true", help="study/parallel: the default config's whole reproduce")
     ap.add_argument("--repeats", type=int, default=None, help="override the repeats of every section")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
+    ap.add_argument("--postgres", default=None, metavar="URL",
+                    help="store: also measure writes on this PostgreSQL server (default $DELIBCTL_TEST_POSTGRES)")
     args = ap.parse_args()
     wanted = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = set(wanted) - set(SECTIONS)
     if unknown:
         ap.error(f"unknown sections: {', '.join(sorted(unknown))}")
     q = args.quick
+    import bench_store
+
+    postgres = bench_store.postgres_server(args.postgres)
 
     def reps(full: int, quick: int) -> int:
         return args.repeats if args.repeats is not None else (quick if q else full)
@@ -667,6 +695,7 @@ def main() -> None:
             "parallel": lambda: None if "study" in wanted else bench_study(
                 folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
             "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
+                              bench_store_rate_postgres(postgres, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
             "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(3, 1)),
             "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
