@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl import __version__
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.store.bulk import insert_samples
 from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
     VERSION_TABLE,
@@ -58,15 +59,6 @@ if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
     from delibctl.store.merge import MergeReport
 
-SAMPLE_COLUMNS = ("trial_id", "cycle", "problem_class", "process", "budget_ms", "error", "reward", "modelled_ms",
-                  "wall_ms", "exploration", "acted", "propensity")
-
-
-def _sample_insert(paramstyle: str) -> str:
-    """The samples' INSERT in the driver's own parameter style (sqlite3: ?, psycopg: %s)."""
-    mark = "?" if paramstyle == "qmark" else "%s"
-    return (f"INSERT INTO samples ({', '.join(SAMPLE_COLUMNS)}) "
-            f"VALUES ({', '.join(mark for _ in SAMPLE_COLUMNS)})")
 from delibctl.trial import TrialResult
 
 # A 'running' run whose heartbeat is older than this is taken as dead (its process was
@@ -418,11 +410,14 @@ class Store(StudyQueries, ProfileSets):
             _check_finite(i, r)
         profile_rows = _profile_rows(profiles) if profiles is not None else None
         with self._write() as s:
-            if s.scalar(select(Run.id).where(Run.id == run_id)) is None:
+            # Core statements on the session's connection: the ORM's per-statement work is most
+            # of a batch's cost outside the rows themselves (docs/performance.md).
+            conn = s.connection()
+            if conn.scalar(select(Run.id).where(Run.id == run_id)) is None:
                 raise StoreError(f"no run with id {run_id}")
             if indices:
                 stored = sorted(
-                    s.scalars(
+                    conn.scalars(
                         select(Trial.trial_index).where(
                             Trial.run_id == run_id, Trial.trial_index.in_(indices)
                         )
@@ -434,7 +429,7 @@ class Store(StudyQueries, ProfileSets):
                         "refusing to store it twice"
                     )
                 trial_ids = list(
-                    s.scalars(
+                    conn.scalars(
                         insert(Trial).returning(Trial.id, sort_by_parameter_order=True),
                         [_trial_row(run_id, i, r) for i, r in batch],
                     )
@@ -446,18 +441,19 @@ class Store(StudyQueries, ProfileSets):
                     for x in r.samples
                 ]
                 if samples:
-                    # The DBAPI's own executemany of plain tuples (SAMPLE_COLUMNS' order), past
-                    # SQLAlchemy's per-row dict handling: the rows are the same values either
-                    # way (benchmarks/bench_store.py; docs/performance.md).
-                    s.connection().exec_driver_sql(_sample_insert(s.get_bind().dialect.paramstyle), samples)
+                    # Plain tuples (SAMPLE_COLUMNS' order) past SQLAlchemy's per-row dicts:
+                    # executemany on SQLite, COPY on PostgreSQL (bulk.py).
+                    insert_samples(conn, samples)
             if profile_rows is not None:
                 assert profile_set is not None
                 set_id = _ensure_set(s, profile_set, alpha)
                 _replace_entries(s, set_id, profile_rows)
             # The heartbeat; a run marked stale (interrupted) while in fact alive is running again.
             alive = case((Run.status == "interrupted", "running"), else_=Run.status)
-            s.execute(
-                update(Run).where(Run.id == run_id).values(heartbeat_at=_now(), updated_at=_now(), status=alive)
+            conn.execute(
+                update(Run)
+                .where(Run.id == run_id)
+                .values(heartbeat_at=_now(), updated_at=_now(), status=alive)
             )
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
