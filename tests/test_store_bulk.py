@@ -4,6 +4,7 @@ in the same order and under the same ids. Skipped without a PostgreSQL server (c
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 from pathlib import Path
 from typing import Any
@@ -109,8 +110,8 @@ def test_a_copy_the_server_refuses_is_one_line_and_writes_nothing(postgres_url: 
                                learn=False, config=DEFAULT.to_dict(), seed=1, run_index=0, trials_planned=3)
         good = edge_trial(0, 5)
         bad = edge_trial(1, 5)
-        bad = TrialResult(**{f: getattr(bad, f) for f in TrialResult.__dataclass_fields__} | {
-            "samples": (*bad.samples[:3], Sample(9, 0, "p" * 41, 20.0, 0.5, 1.0, 1.0, False, True, 1.0))})
+        bad = dataclasses.replace(
+            bad, samples=(*bad.samples[:3], Sample(9, 0, "p" * 41, 20.0, 0.5, 1.0, 1.0, False, True, 1.0)))
         with pytest.raises(StoreError) as exc:
             store.save_trials(run, [(0, good), (1, bad)], None, None, None)
         assert len(str(exc.value).splitlines()) == 1 and "character varying(40)" in str(exc.value)
