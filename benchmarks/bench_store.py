@@ -311,9 +311,11 @@ def main() -> None:
     pg = best_of_pg(server, trials, args.batch, args.repeat)
     print(f"\n{pg_settings(server)}")
     store = pg["Store.save_trials (PG)"]
-    print(f"{'method':<28}{'seconds':>9}{'samples/s':>12}{'store/s ÷':>12}")
+    print(f"{'method':<28}{'seconds':>9}{'samples/s':>12}{'store / it':>12}  target >= 0.70")
     for name, t in pg.items():
-        print(f"{name:<28}{t:>9.3f}{n / t:>12,.0f}{t / store:>12.2f}")
+        share = t / store  # the store's samples/s over this method's
+        met = "" if name.startswith("Store") else ("  met" if share >= 0.7 else "  NOT MET")
+        print(f"{name:<28}{t:>9.3f}{n / t:>12,.0f}{share:>12.2f}{met}")
 
 
 if __name__ == "__main__":
