@@ -5,7 +5,10 @@ in the same order and under the same ids. Skipped without a PostgreSQL server (c
 from __future__ import annotations
 
 import dataclasses
+import logging
 import struct
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -118,3 +121,43 @@ def test_a_copy_the_server_refuses_is_one_line_and_writes_nothing(postgres_url: 
         assert store.done_trial_indices(run) == set() and rows(store, SAMPLE_SQL) == []
         store.save_trials(run, [(0, good)], None, None, None)
         assert store.done_trial_indices(run) == {0} and len(rows(store, SAMPLE_SQL)) == 5
+
+
+def test_a_connection_lost_mid_copy_is_one_line_writes_nothing_and_the_store_writes_on(
+    postgres_url: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The server ends the connection while the samples stream in (pg_terminate_backend, as a
+    restart would): one line that says so, nothing of the call stored, no second line logged by
+    psycopg about the COPY it could not end, and the next call gets a new connection."""
+    from sqlalchemy import create_engine
+
+    trials = [(k, edge_trial(k, 2000)) for k in range(40)]  # 80,000 samples: a COPY of a good second
+    with Store.open(postgres_url, create=True) as store:
+        run = store.create_run(name="r", kind="evaluate", selector="random", process=None, profile_set=None,
+                               learn=False, config=DEFAULT.to_dict(), seed=1, run_index=0, trials_planned=40)
+        killer = create_engine(postgres_url, isolation_level="AUTOCOMMIT")
+        killed: list[int] = []
+
+        def kill() -> None:
+            with killer.connect() as conn:
+                deadline = time.monotonic() + 60
+                while not killed and time.monotonic() < deadline:
+                    killed.extend(pid for (pid,) in conn.exec_driver_sql(
+                        "SELECT pid FROM pg_stat_activity WHERE datname = current_database() AND "
+                        "state = 'active' AND query LIKE 'COPY samples%%' AND pg_terminate_backend(pid)"))
+                    time.sleep(0.002)
+
+        thread = threading.Thread(target=kill)
+        thread.start()
+        try:
+            with caplog.at_level(logging.WARNING, logger="psycopg"), pytest.raises(StoreError) as exc:
+                store.save_trials(run, trials, None, None, None)
+        finally:
+            thread.join()
+            killer.dispose()
+        assert killed, "the COPY ended before it could be interrupted"
+        assert len(str(exc.value).splitlines()) == 1 and str(exc.value).startswith("lost the connection to")
+        assert [r.getMessage() for r in caplog.records if r.name.startswith("psycopg")] == []
+        assert store.done_trial_indices(run) == set()
+        store.save_trials(run, trials[:1], None, None, None)
+        assert store.done_trial_indices(run) == {0} and len(rows(store, SAMPLE_SQL)) == 2000
