@@ -1,8 +1,8 @@
 """Bulk writes of samples: the bulk of every trial's rows, in each database's fastest way.
 
 SQLite: the DBAPI's own ``executemany`` of plain tuples, past SQLAlchemy's per-row dict
-handling. PostgreSQL: ``COPY samples FROM STDIN`` in binary format, several times faster than
-psycopg's ``executemany`` (benchmarks/bench_store.py; docs/performance.md, "PostgreSQL
+handling. PostgreSQL: ``COPY samples FROM STDIN`` in binary format, two to three times faster
+than psycopg's ``executemany`` (benchmarks/bench_store.py; docs/performance.md, "PostgreSQL
 writes"). Binary COPY sends every float as its 8 IEEE bytes, so -0.0 and every finite double
 arrive bit for bit, NULL stays NULL, and the rows get their ids in the order they are sent,
 as the INSERTs gave them. Both run in the caller's transaction, on its connection.
