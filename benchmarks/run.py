@@ -9,6 +9,7 @@ met. These are benchmarks, not tests: nothing fails on speed.
     python benchmarks/run.py --quick    # every figure at a small scale (about 2 minutes)
     python benchmarks/run.py --only trial,store --json out.json
     python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
+    python benchmarks/run.py --only scale --postgres postgresql+psycopg://USER@HOST:PORT/DB
 
 Sections (``--only``): trial, study, parallel, store, scale, memory, startup, policies.
 """
@@ -373,58 +374,137 @@ def bench_policies(folder: Path, trials: int, repeats: int) -> None:
 # --------------------------------------------------------------------------- 5. scale
 
 
-def build_scale_db(folder: Path, samples: int) -> tuple[Path, str]:
-    """A store with a real (quick) study and ``samples`` samples in all, the rest synthetic.
+class _Filler:
+    """The synthetic fill's raw connection: sqlite3 executemany, or psycopg COPY on PostgreSQL
+    (the store's own inserts would take hours at 10^7 samples; the rows are the same)."""
+
+    def __init__(self, url: str) -> None:
+        from sqlalchemy.engine import make_url
+
+        u = make_url(url)
+        self.postgres = u.get_backend_name() == "postgresql"
+        if self.postgres:
+            import psycopg
+
+            self.con: Any = psycopg.connect(u.set(drivername="postgresql").render_as_string(hide_password=False),
+                                            autocommit=True)
+        else:
+            self.con = sqlite3.connect(u.database, isolation_level=None)  # autocommit; fill() runs one transaction
+            self.con.execute("PRAGMA journal_mode = WAL")
+            self.con.execute("PRAGMA synchronous = OFF")
+
+    def query(self, sql: str, params: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+        if self.postgres:
+            sql = sql.replace("?", "%s")
+        return [tuple(r) for r in self.con.execute(sql, params).fetchall()]
+
+    def insert(self, table: str, columns: tuple[str, ...], rows: list[tuple[Any, ...]]) -> None:
+        if self.postgres:
+            with self.con.cursor() as cur, cur.copy(f"COPY {table} ({', '.join(columns)}) FROM STDIN") as copy:
+                for row in rows:
+                    copy.write_row(row)
+        else:
+            self.con.executemany(f"INSERT INTO {table} ({', '.join(columns)}) VALUES "
+                                 f"({', '.join('?' for _ in columns)})", rows)
+
+    def begin(self) -> None:
+        self.con.execute("BEGIN")
+
+    def commit(self) -> None:
+        self.con.execute("COMMIT")
+
+    def size_bytes(self) -> int:
+        if self.postgres:
+            return int(self.query("SELECT pg_database_size(current_database())")[0][0])
+        return int(self.query("PRAGMA page_count")[0][0]) * int(self.query("PRAGMA page_size")[0][0])
+
+    def close(self) -> None:
+        if self.postgres:
+            # What autovacuum does to a store grown over time: statistics, and the visibility
+            # map that lets PostgreSQL answer from an index alone.
+            self.con.execute("VACUUM ANALYZE")
+        else:
+            self.con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        self.con.close()
+
+
+def _postgres_database(server: str, name: str, template: str | None = None) -> str:
+    """A new database ``name`` on the server (dropped first if there), as a URL; a copy of
+    ``template`` if given."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.engine import make_url
+
+    admin = create_engine(server, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        if template:  # a copy needs the template idle: the in-process command's pool may still hold it
+            conn.exec_driver_sql("SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                                 f"WHERE datname = '{template}' AND pid <> pg_backend_pid()")
+        conn.exec_driver_sql(f'CREATE DATABASE "{name}"' + (f' TEMPLATE "{template}"' if template else ""))
+    admin.dispose()
+    return make_url(server).set(database=name).render_as_string(hide_password=False)
+
+
+def build_scale_db(folder: Path, samples: int, postgres: str | None = None) -> tuple[str, str, str]:
+    """A store with a real (quick) study and ``samples`` samples in all, the rest synthetic:
+    (its --db, the same study's store before it grew, the study's name). On SQLite files in
+    ``folder``; with ``postgres`` (a server URL) databases delibctl_scale_small/_big there.
 
     The reported study's evaluation batches are filled out to the paper's size (20 runs x 100
     trials per selector); the remaining samples belong to another, synthetic study of 140 runs,
-    so the commands must find their rows among many others.
+    so the commands must find their rows among many others. The fill draws the same rows on
+    either database.
     """
     from delibctl.config import DEFAULT
     from delibctl.store import Store
 
-    db = fresh_store(folder, "scale.db")
     study = "bench"
-    invoke(["--db", str(db), "reproduce", "--quick", "--name", study, "--workers", "1", "--json"])
-    con = sqlite3.connect(db)
-    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-    con.close()
-    shutil.copy(db, folder / "small.db")  # the same study before the store grows: the baseline
+    if postgres is None:
+        small = str(fresh_store(folder, "small.db"))
+    else:
+        small = _postgres_database(postgres, "delibctl_scale_small")
+    invoke(["--db", small, "reproduce", "--quick", "--name", study, "--workers", "1", "--json"])
+    if postgres is None:
+        con = sqlite3.connect(small)
+        con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        con.close()
+        db = str(folder / "scale.db")
+        shutil.copy(small, db)  # the same study before the store grows: the baseline
+    else:
+        db = _postgres_database(postgres, "delibctl_scale_big", template="delibctl_scale_small")
     arms = [("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
             ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)]
     outcomes = ("intercepted", "goal", "stopped")
     rnd = random.Random(6)
-    store = Store.open(f"sqlite:///{db}", create=False)
-    con = sqlite3.connect(db, isolation_level=None)  # autocommit; fill() runs one transaction
-    con.execute("PRAGMA journal_mode = WAL")
-    con.execute("PRAGMA synchronous = OFF")
-    have = con.execute("SELECT count(*) FROM samples").fetchone()[0]
+    store = Store.open(db if postgres else f"sqlite:///{db}", create=False)
+    con = _Filler(db if postgres else f"sqlite:///{db}")
+    have = con.query("SELECT count(*) FROM samples")[0][0]
     cycles = 20
 
     def fill(run_id: int, first: int, count: int) -> int:
         nonlocal have
-        con.execute("BEGIN")
-        trial_rows = [(run_id, first + i, rnd.getrandbits(62), rnd.choice(outcomes), 4.0, 4000, 0, 1200.0, cycles)
-                      for i in range(count)]
-        con.executemany("INSERT INTO trials (run_id, trial_index, seed, outcome, duration_s, steps, extra_steps, "
-                        "modelled_ms, cycles) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", trial_rows)
-        ids = [r[0] for r in con.execute("SELECT id FROM trials WHERE run_id = ? AND trial_index >= ? ORDER BY trial_index",
-                                         (run_id, first))]
+        con.begin()
+        con.insert("trials", ("run_id", "trial_index", "seed", "outcome", "duration_s", "steps", "extra_steps",
+                              "modelled_ms", "cycles"),
+                   [(run_id, first + i, rnd.getrandbits(62), rnd.choice(outcomes), 4.0, 4000, 0, 1200.0, cycles)
+                    for i in range(count)])
+        ids = [r[0] for r in con.query("SELECT id FROM trials WHERE run_id = ? AND trial_index >= ? "
+                                       "ORDER BY trial_index", (run_id, first))]
         rows = []
         for tid in ids:
             for k in range(cycles):
                 d, t = arms[rnd.randrange(7)]
                 e = rnd.random() * 0.5
-                rows.append((tid, k, rnd.randrange(72), d, t, e, -e, t, 0.05, 0, 1))
-        con.executemany("INSERT INTO samples (trial_id, cycle, problem_class, process, budget_ms, error, reward, "
-                        "modelled_ms, wall_ms, exploration, acted) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
-        con.execute("COMMIT")
+                rows.append((tid, k, rnd.randrange(72), d, t, e, -e, t, 0.05, False, True))
+        con.insert("samples", ("trial_id", "cycle", "problem_class", "process", "budget_ms", "error", "reward",
+                               "modelled_ms", "wall_ms", "exploration", "acted"), rows)
+        con.commit()
         have += len(rows)
         return len(rows)
 
     # 1. the reported study's evaluation batches at the paper's size
-    runs = con.execute("SELECT r.id, r.name, s.name, r.selector FROM runs r JOIN studies s ON s.id = r.study_id "
-                       "WHERE s.name LIKE ?", (f"{study}:exp2:%",)).fetchall()
+    runs = con.query("SELECT r.id, r.name, s.name, r.selector FROM runs r JOIN studies s ON s.id = r.study_id "
+                     "WHERE s.name LIKE ? ORDER BY r.id", (f"{study}:exp2:%",))
     by_batch: dict[str, list[tuple[int, str, str]]] = {}
     for rid, name, batch, selector in runs:
         by_batch.setdefault(batch, []).append((rid, name, selector))
@@ -433,7 +513,7 @@ def build_scale_db(folder: Path, samples: int) -> tuple[Path, str]:
         for r in range(20):
             if r < len(members):
                 rid = members[r][0]
-                done = con.execute("SELECT count(*) FROM trials WHERE run_id = ?", (rid,)).fetchone()[0]
+                done = con.query("SELECT count(*) FROM trials WHERE run_id = ?", (rid,))[0][0]
             else:
                 rid = store.create_run(name=f"{batch}/{r + 1:02d}-{selector}", kind="evaluate", selector=selector,
                                        process=None, profile_set=None, learn=False, config=DEFAULT.to_dict(), seed=1,
@@ -451,10 +531,9 @@ def build_scale_db(folder: Path, samples: int) -> tuple[Path, str]:
                                trials_planned=per_run, study=other)
         fill(rid, 0, min(per_run, (samples - have) // cycles + 1))
         k += 1
-    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     con.close()
     store.close()
-    return db, study
+    return db, small, study
 
 
 TIMED_CMD = r"""
@@ -506,43 +585,55 @@ def timed_command(args: list[str], imports: list[str]) -> dict[str, Any]:
     return data
 
 
-def bench_scale(folder: Path, samples: int, repeats: int) -> None:
-    print(f"[scale] building a store with {samples:,} samples", flush=True)
-    started = time.perf_counter()
-    db, study = build_scale_db(folder, samples)
-    con = sqlite3.connect(db)
-    counts = {t: con.execute(f"SELECT count(*) FROM {t}").fetchone()[0] for t in ("samples", "trials", "runs")}
-    con.close()
-    print(f"    built in {time.perf_counter() - started:.1f} s: {counts}", flush=True)
-    out = folder / "report"
-    small = folder / "small.db"
-    con = sqlite3.connect(small)
-    small_samples = con.execute("SELECT count(*) FROM samples").fetchone()[0]
-    con.close()
-    commands = [
-        ("profiles show", ["profiles", "show", study]),
-        ("runs list", ["runs", "list"]),
-        ("report", ["report", "--study", study, "-o", str(out)]),
-    ]
+def bench_scale(folder: Path, samples: int, repeats: int, postgres: str | None) -> None:
     # These targets are absolute seconds on a shared host whose speed drifts: say how fast it
-    # was, as bare space.step of the stored study's scenes (1.0 us per step when quiet).
-    sample = stored_trials(small)
-    host_us = 1e6 * bare_engine_seconds(sample) / max(1, sum(st + ex for _, st, ex in sample))
-    for label, args in commands:
-        # Start-up is every import the command makes, found by running it once on the small store.
-        mods = modules_loaded_by(["--db", str(small), *args])
-        best: dict[str, dict[str, float]] = {}
-        for which, path in (("big", db), ("small", small)):
-            best[which] = {"work": float("inf"), "imports": float("inf")}
-            for _ in range(repeats):
-                data = timed_command(["--db", str(path), *args], mods)
-                best[which] = {k: min(best[which][k], data[k]) for k in best[which]}
-        big, base = best["big"]["work"], best["small"]["work"]
-        add(f"{label} at {counts['samples']:,} samples: work beyond start-up", f"{big:.2f} s",
-            f"{base:.2f} s", big / base, "< 1 s", big < 1.0,
-            f"baseline: the same command on the store before it grew ({small_samples:,} samples); start-up "
-            f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, {counts['trials']:,} trials; "
-            f"host speed: {host_us:.2f} us per bare step")
+    # was, as bare space.step of a stored study's scenes (1.0 us per step when quiet).
+    host_us: float | None = None
+    for backend in ("sqlite", "postgres"):
+        if backend == "postgres" and postgres is None:
+            add("scale on PostgreSQL", "skipped", "-", None, "< 1 s", None,
+                "skipped: no PostgreSQL (set DELIBCTL_TEST_POSTGRES or --postgres)")
+            continue
+        print(f"[scale] building a {backend} store with {samples:,} samples", flush=True)
+        started = time.perf_counter()
+        db, small, study = build_scale_db(folder, samples, postgres if backend == "postgres" else None)
+        built = time.perf_counter() - started
+        url = db if backend == "postgres" else f"sqlite:///{db}"
+        con = _Filler(url)
+        counts = {t: con.query(f"SELECT count(*) FROM {t}")[0][0] for t in ("samples", "trials", "runs")}
+        size = con.size_bytes()
+        con.con.close()
+        con = _Filler(small if backend == "postgres" else f"sqlite:///{small}")
+        small_samples = con.query("SELECT count(*) FROM samples")[0][0]
+        con.con.close()
+        print(f"    built in {built:.1f} s: {counts}, {size / 2**30:.2f} GiB", flush=True)
+        if host_us is None:
+            sample = stored_trials(Path(small))
+            host_us = 1e6 * bare_engine_seconds(sample) / max(1, sum(st + ex for _, st, ex in sample))
+            print(f"    host speed: {host_us:.2f} us per bare step", flush=True)
+        out = folder / "report"
+        commands = [
+            ("profiles show", ["profiles", "show", study]),
+            ("runs list", ["runs", "list"]),
+            ("studies list", ["studies", "list"]),
+            ("report", ["report", "--study", study, "-o", str(out)]),
+        ]
+        for label, args in commands:
+            # Start-up is every import the command makes, found by running it once on the small store.
+            mods = modules_loaded_by(["--db", small, *args])
+            best: dict[str, dict[str, float]] = {}
+            for which, path in (("big", db), ("small", small)):
+                best[which] = {"work": float("inf"), "imports": float("inf")}
+                for _ in range(repeats):
+                    data = timed_command(["--db", path, *args], mods)
+                    best[which] = {k: min(best[which][k], data[k]) for k in best[which]}
+            big, base = best["big"]["work"], best["small"]["work"]
+            add(f"{label} at {counts['samples']:,} samples ({backend}): work beyond start-up", f"{big:.2f} s",
+                f"{base:.2f} s", big / base, "< 1 s", big < 1.0,
+                f"baseline: the same command on the store before it grew ({small_samples:,} samples); start-up "
+                f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, "
+                f"{counts['trials']:,} trials, {size / 2**30:.2f} GiB, built in {built:.0f} s; "
+                f"host speed: {host_us:.2f} us per bare step")
 
 
 # --------------------------------------------------------------------------- 6. memory
@@ -642,6 +733,11 @@ def main() -> None:
     ap.add_argument("--full-study", action="store_true", help="study/parallel: the default config's whole reproduce")
     ap.add_argument("--repeats", type=int, default=None, help="override the repeats of every section")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="scale: samples in the grown store (default 10^7; 10^5 with --quick)")
+    ap.add_argument("--postgres", default=os.environ.get("DELIBCTL_TEST_POSTGRES") or None, metavar="URL",
+                    help="scale: also on this PostgreSQL server (a SQLAlchemy URL of a database the user may run "
+                         "CREATE DATABASE from; default $DELIBCTL_TEST_POSTGRES)")
     args = ap.parse_args()
     wanted = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = set(wanted) - set(SECTIONS)
@@ -668,7 +764,8 @@ def main() -> None:
                 folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
             "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
-            "scale": lambda: bench_scale(folder, 100_000 if q else 1_000_000, reps(3, 1)),
+            "scale": lambda: bench_scale(folder, args.samples or (100_000 if q else 10_000_000), reps(3, 1),
+                                         args.postgres),
             "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
             "startup": lambda: bench_startup(reps(15, 7)),
             "policies": lambda: bench_policies(folder, 40 if q else 200, reps(3, 2)),

@@ -10,11 +10,24 @@ import json
 from typing import Any
 
 from sqlalchemy import case, func, select, text, update
+from sqlalchemy.orm import Session
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreError
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
 from delibctl.store.records import RunInfo, StudyInfo
+
+
+def _batch_run_ids(s: Session, study: str) -> list[int]:
+    """The ids of a batch's runs, for the queries over its trials and samples to filter on.
+
+    Given the ids, PostgreSQL plans from each run's own trial count and reads only the batch's
+    rows through the (run_id, trial_index) index; joined to the batch's name it plans from the
+    average run instead, and with one big batch elsewhere in the store walks every trial
+    (issue 15, benchmarks/run.py "scale": 0.2 s a query at 10^7 samples). SQLite reads the same
+    rows either way.
+    """
+    return list(s.scalars(select(Run.id).join(Study, Study.id == Run.study_id).where(Study.name == study)))
 
 
 class StudyQueries:
@@ -89,6 +102,7 @@ class StudyQueries:
     def batch_summary(self, study: str) -> dict[str, Any]:
         """Per run of the batch: trials, interceptions, goals and modelled time (SQL aggregates)."""
         with self._read() as s:
+            ids = _batch_run_ids(s, study)
             rows = s.execute(
                 select(
                     Run.name, Run.selector, Run.status,
@@ -98,9 +112,8 @@ class StudyQueries:
                     func.coalesce(func.sum(Trial.modelled_ms), 0.0),
                     func.coalesce(func.sum(Trial.steps + Trial.extra_steps), 0),
                 )
-                .join(Study, Study.id == Run.study_id)
-                .outerjoin(Trial, Trial.run_id == Run.id)
-                .where(Study.name == study)
+                .outerjoin(Trial, (Trial.run_id == Run.id) & Trial.run_id.in_(ids))
+                .where(Run.id.in_(ids))
                 .group_by(Run.id)
                 .order_by(Run.id)
             ).all()
@@ -119,8 +132,7 @@ class StudyQueries:
                 select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
                        Trial.touched, Trial.goal_bound, Trial.reachable)
                 .join(Run, Run.id == Trial.run_id)
-                .join(Study, Study.id == Run.study_id)
-                .where(Study.name == study)
+                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
                 .order_by(Run.run_index, Trial.trial_index)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -131,9 +143,7 @@ class StudyQueries:
             rows = s.execute(
                 select(Trial.trial_index, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
                 .join(Trial, Trial.id == Sample.trial_id)
-                .join(Run, Run.id == Trial.run_id)
-                .join(Study, Study.id == Run.study_id)
-                .where(Study.name == study)
+                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
                 .order_by(Sample.id)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -160,9 +170,7 @@ class StudyQueries:
             rows = s.execute(
                 select(Sample.problem_class, Sample.process, Sample.budget_ms, func.count(Sample.id))
                 .join(Trial, Trial.id == Sample.trial_id)
-                .join(Run, Run.id == Trial.run_id)
-                .join(Study, Study.id == Run.study_id)
-                .where(Study.name == study, Sample.acted.is_(True))
+                .where(Trial.run_id.in_(_batch_run_ids(s, study)), Sample.acted.is_(True))
                 .group_by(Sample.problem_class, Sample.process, Sample.budget_ms)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
