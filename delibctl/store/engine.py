@@ -1,8 +1,8 @@
 """URLs, file checks and engines: which database a URL names, and a connection set up for it.
 
 On PostgreSQL a connection gives up connecting, and waiting for a lock, after the busy
-timeout (libpq's ``connect_timeout``, the server's ``lock_timeout``) unless the URL says
-otherwise; the server's MVCC needs nothing else set.
+timeout (libpq's ``connect_timeout``, the server's ``lock_timeout``), and plans without JIT
+compilation, unless the URL says otherwise; the server's MVCC needs nothing else set.
 
 On SQLite every connection runs in WAL mode (readers never wait for the writer), waits up to a
 busy timeout for the lock, enforces foreign keys, and writes in ``BEGIN IMMEDIATE``
@@ -92,7 +92,9 @@ def _postgres_connect_args(u: Any, busy_timeout_ms: int) -> dict[str, Any]:
     if "connect_timeout" not in u.query:
         args["connect_timeout"] = max(1, busy_timeout_ms // 1000)
     if "options" not in u.query:
-        args["options"] = f"-c lock_timeout={int(busy_timeout_ms)}"
+        # jit=off: delibctl's queries read a batch's rows through indexes; a plan costed over
+        # a big store's averages switched JIT on and spent ~0.1 s compiling it (issue 15).
+        args["options"] = f"-c lock_timeout={int(busy_timeout_ms)} -c jit=off"
     return args
 
 

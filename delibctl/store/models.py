@@ -92,7 +92,11 @@ class Run(Base):
 
 class Trial(Base):
     __tablename__ = "trials"
-    __table_args__ = (UniqueConstraint("run_id", "trial_index"),)
+    __table_args__ = (
+        UniqueConstraint("run_id", "trial_index"),
+        # Revision 0007: `runs list` counts each run's trials and interceptions from the index alone.
+        Index("ix_trials_run_id_outcome", "run_id", "outcome"),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
