@@ -415,6 +415,40 @@ def test_run_names_are_unique_and_unknown_runs_are_errors(store: Store) -> None:
         store.save_trials(999, [(0, make_trial(1))], None, None, None)
 
 
+def test_a_batchs_queries_read_its_own_runs_rows_and_no_other_batchs(store: Store) -> None:
+    """The report's queries over a batch (its runs' ids first, then their rows: issue 15) give
+    the batch's trials, samples and per-run sums, whatever another batch beside it holds; a run
+    with no trials yet is summed as zeros, a batch of that name that does not exist as empty."""
+    store.create_study(name="a", config={}, seed=1)
+    store.create_study(name="b", config={}, seed=2)
+    kw: dict[str, object] = {"kind": "evaluate", "process": None, "profile_set": None, "learn": False, "config": {},
+                             "seed": 1, "trials_planned": 3}
+    a1 = store.create_run(name="a/1", selector="coordinated", run_index=1, study="a", **kw)  # type: ignore[arg-type]
+    b1 = store.create_run(name="b/1", selector="random", run_index=1, study="b", **kw)  # type: ignore[arg-type]
+    store.create_run(name="a/2", selector="coordinated", run_index=2, study="a", **kw)  # type: ignore[arg-type]
+    mine = [(0, make_trial(10, 3)), (1, make_trial(11, 2, outcome="goal"))]
+    store.save_trials(a1, mine, None, None, None)
+    store.save_trials(b1, [(i, make_trial(50 + i, 4)) for i in range(5)], None, None, None)
+    assert store.batch_summary("a")["runs"] == [
+        {"name": "a/1", "selector": "coordinated", "status": "running", "trials": 2, "intercepted": 1, "goals": 1,
+         "modelled_ms": sum(r.modelled_ms for _, r in mine), "physics_steps": sum(r.steps for _, r in mine)},
+        {"name": "a/2", "selector": "coordinated", "status": "running", "trials": 0, "intercepted": 0, "goals": 0,
+         "modelled_ms": 0.0, "physics_steps": 0}]
+    assert store.trial_rows("a") == [(1, i, r.seed, r.outcome, r.modelled_ms, r.touched, r.goal_bound, r.reachable)
+                                     for i, r in mine]
+    assert store.train_samples("a") == [(i, x.problem_class, x.process, x.budget_ms, x.error)
+                                        for i, r in mine for x in r.samples]
+    acted: dict[tuple[int, str, float], int] = {}
+    for _, r in mine:
+        for x in r.samples:
+            if x.acted:
+                acted[(x.problem_class, x.process, x.budget_ms)] = acted.get((x.problem_class, x.process, x.budget_ms), 0) + 1
+    assert sorted(store.choice_counts("a")) == sorted((c, d, t, n) for (c, d, t), n in acted.items())
+    for read in (store.trial_rows, store.train_samples, store.choice_counts):
+        assert read("nope") == []
+    assert store.batch_summary("nope") == {"batch": "nope", "runs": []}
+
+
 def test_one_live_learner_per_profile_set(store: Store) -> None:
     """create_run and a resume (status back to running) refuse a second live learner of a set,
     in the same write transaction as the change, so two processes cannot both pass."""
