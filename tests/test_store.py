@@ -188,7 +188,7 @@ def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
 
 def test_fresh_database_is_at_head(db: Path) -> None:
     with Store.open(url_of(db), create=True) as s:
-        assert s.revision == head_revision() == "0006"
+        assert s.revision == head_revision() == "0007"
     con = sqlite3.connect(db)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     con.close()
@@ -413,6 +413,40 @@ def test_run_names_are_unique_and_unknown_runs_are_errors(store: Store) -> None:
     assert [(r.name, r.study, r.run_index) for r in store.list_runs(study="s")] == [("c", "s", 4)]
     with pytest.raises(StoreError, match="no run with id 999"):
         store.save_trials(999, [(0, make_trial(1))], None, None, None)
+
+
+def test_a_batchs_queries_read_its_own_runs_rows_and_no_other_batchs(store: Store) -> None:
+    """The report's queries over a batch (its runs' ids first, then their rows: issue 15) give
+    the batch's trials, samples and per-run sums, whatever another batch beside it holds; a run
+    with no trials yet is summed as zeros, a batch of that name that does not exist as empty."""
+    store.create_study(name="a", config={}, seed=1)
+    store.create_study(name="b", config={}, seed=2)
+    kw: dict[str, object] = {"kind": "evaluate", "process": None, "profile_set": None, "learn": False, "config": {},
+                             "seed": 1, "trials_planned": 3}
+    a1 = store.create_run(name="a/1", selector="coordinated", run_index=1, study="a", **kw)  # type: ignore[arg-type]
+    b1 = store.create_run(name="b/1", selector="random", run_index=1, study="b", **kw)  # type: ignore[arg-type]
+    store.create_run(name="a/2", selector="coordinated", run_index=2, study="a", **kw)  # type: ignore[arg-type]
+    mine = [(0, make_trial(10, 3)), (1, make_trial(11, 2, outcome="goal"))]
+    store.save_trials(a1, mine, None, None, None)
+    store.save_trials(b1, [(i, make_trial(50 + i, 4)) for i in range(5)], None, None, None)
+    assert store.batch_summary("a")["runs"] == [
+        {"name": "a/1", "selector": "coordinated", "status": "running", "trials": 2, "intercepted": 1, "goals": 1,
+         "modelled_ms": sum(r.modelled_ms for _, r in mine), "physics_steps": sum(r.steps for _, r in mine)},
+        {"name": "a/2", "selector": "coordinated", "status": "running", "trials": 0, "intercepted": 0, "goals": 0,
+         "modelled_ms": 0.0, "physics_steps": 0}]
+    assert store.trial_rows("a") == [(1, i, r.seed, r.outcome, r.modelled_ms, r.touched, r.goal_bound, r.reachable)
+                                     for i, r in mine]
+    assert store.train_samples("a") == [(i, x.problem_class, x.process, x.budget_ms, x.error)
+                                        for i, r in mine for x in r.samples]
+    acted: dict[tuple[int, str, float], int] = {}
+    for _, r in mine:
+        for x in r.samples:
+            if x.acted:
+                acted[(x.problem_class, x.process, x.budget_ms)] = acted.get((x.problem_class, x.process, x.budget_ms), 0) + 1
+    assert sorted(store.choice_counts("a")) == sorted((c, d, t, n) for (c, d, t), n in acted.items())
+    for read in (store.trial_rows, store.train_samples, store.choice_counts):
+        assert read("nope") == []
+    assert store.batch_summary("nope") == {"batch": "nope", "runs": []}
 
 
 def test_one_live_learner_per_profile_set(store: Store) -> None:
@@ -737,7 +771,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
             Store.open(url_of(db), create=create)
         assert (
             one_line(exc)
-            == "database is at schema revision 0001, this delibctl needs 0006: run `delibctl db upgrade`"
+            == "database is at schema revision 0001, this delibctl needs 0007: run `delibctl db upgrade`"
         )
 
     backup = upgrade(url_of(db))
@@ -750,7 +784,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     con.close()
 
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0006"
+        assert s.revision == "0007"
         info = s.get_run("old")
         assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
             "completed",
@@ -788,7 +822,7 @@ def test_upgrade_from_revision_0003_keeps_trials_and_leaves_their_outcome_facts_
     backup = upgrade(url_of(db))
     assert backup is not None and re.fullmatch(r"d\.db\.bak-0003-\d{8}T\d{6}Z", backup.name)
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0006"
+        assert s.revision == "0007"
         rows = s.trials_for_runs([s.get_run("old").id])
         assert [(r.trial_index, r.seed, r.outcome, r.touched, r.goal_bound, r.reachable) for r in rows] == [
             (0, 42, "intercepted", None, None, None), (1, 43, "goal", None, None, None)]
@@ -808,7 +842,7 @@ def test_newer_unknown_revision_is_refused(db: Path) -> None:
     con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
     con.commit()
     con.close()
-    message = "database schema revision 0099 is newer than this delibctl knows (head 0006): upgrade delibctl"
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0007): upgrade delibctl"
     for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
         with pytest.raises(StoreError) as exc:
             attempt()
