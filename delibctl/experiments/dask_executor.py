@@ -35,6 +35,14 @@ EXTRA_MISSING = "--executor dask: needs the dask extra: pip install 'delibctl[da
 CONNECT_S = 5.0  # an unreachable scheduler is an error after this long, not a hang
 CLOSE_S = 10.0  # a LocalCluster's workers are killed if they have not left by then
 KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
+# A LocalCluster's scheduler, nannies and client run in our parent, on the very cores the trials
+# run on, and every task costs them (update_graph, the result's gather) and the worker's event
+# loop CPU: fewer, bigger tasks than the pool's, still shrinking to single trials at a map's end
+# (docs/performance.md measures it).
+LARGEST_CHUNK = 16
+# The cluster we start runs without the workers' statistical profiler: it samples the trial's
+# stack every 10 ms, holding the GIL, for a dashboard we do not open.
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 class DaskUnavailable(ValueError):
@@ -64,6 +72,9 @@ class DaskExecutor(Executor):
     thread each: a trial holds the GIL throughout), else the cluster at that address is joined
     and its workers' threads are the executor's ``workers``."""
 
+    largest_chunk = LARGEST_CHUNK
+    local_config = LOCAL_CONFIG
+
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         distributed = require_distributed()
         self._killed_worker: type[Exception] = distributed.KilledWorker
@@ -80,10 +91,13 @@ class DaskExecutor(Executor):
         with _signals_held():
             try:
                 if scheduler is None:
-                    self._cluster = distributed.LocalCluster(
-                        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.ERROR,
-                    )
+                    import dask
+
+                    with dask.config.set(self.local_config):  # the nannies pass it to the workers
+                        self._cluster = distributed.LocalCluster(
+                            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address=None, silence_logs=logging.ERROR,
+                        )
                     self._client = distributed.Client(self._cluster, set_as_default=False)
                 else:
                     self._client = _join(distributed, scheduler)
@@ -100,7 +114,7 @@ class DaskExecutor(Executor):
         token = f"{os.getpid()}-{next(self._tokens)}"
         payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
         shared = client.submit(_load_job, payload, key=f"delibctl-job-{token}", pure=False)
-        chunks = enumerate(make_chunks(items, self.workers))
+        chunks = enumerate(make_chunks(items, self.workers, self.largest_chunk))
         pending: deque[Any] = deque()
 
         def send(k: int, chunk: list[T]) -> None:

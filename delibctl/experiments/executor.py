@@ -257,22 +257,25 @@ class PoolExecutor(Executor):
 _TOKENS = itertools.count()
 
 
-def chunk_size(remaining: int, workers: int) -> int:
-    """Items in the next task: at most 4, shrinking to 1 as the map nears its end.
+LARGEST_CHUNK = 4  # the pool's: a task costs a message each way on a pipe, ~0.1 ms
+
+
+def chunk_size(remaining: int, workers: int, largest: int = LARGEST_CHUNK) -> int:
+    """Items in the next task: at most ``largest``, shrinking to 1 as the map nears its end.
 
     Guided scheduling: a quarter of each worker's share of what remains, so early tasks are
     big enough that the per-task overhead (a message each way, some pickling) is negligible
     and the last ones are single trials, which keeps both workers busy up to a run's end
     (trials take from a few to ~60 ms).
     """
-    return max(1, min(4, remaining // (4 * max(1, workers))))
+    return max(1, min(largest, remaining // (4 * max(1, workers))))
 
 
-def make_chunks(items: list[T], workers: int) -> list[list[T]]:
+def make_chunks(items: list[T], workers: int, largest: int = LARGEST_CHUNK) -> list[list[T]]:
     chunks: list[list[T]] = []
     k = 0
     while k < len(items):
-        size = chunk_size(len(items) - k, workers)
+        size = chunk_size(len(items) - k, workers, largest)
         chunks.append(items[k : k + size])
         k += size
     return chunks
