@@ -81,14 +81,19 @@ def new_run(folder: Path, name: str) -> tuple[Path, Store, int]:
     return path, store, run
 
 
-def bench_store(folder: Path, trials: Trials, batch: int) -> float:
-    _, store, run = new_run(folder, "store.db")
+def timed_saves(store: Store, run: int, trials: Trials, batch: int) -> float:
+    """Seconds for ``Store.save_trials`` of ``trials``, ``batch`` to a transaction; closes the store."""
     started = time.perf_counter()
     for k in range(0, len(trials), batch):
         store.save_trials(run, trials[k : k + batch], None, None, None)
     elapsed = time.perf_counter() - started
     store.close()
     return elapsed
+
+
+def bench_store(folder: Path, trials: Trials, batch: int) -> float:
+    _, store, run = new_run(folder, "store.db")
+    return timed_saves(store, run, trials, batch)
 
 
 def bench_store_training(folder: Path, trials: Trials, _batch: int) -> float:
@@ -183,12 +188,7 @@ def bench_store_pg(server: str, trials: Trials, batch: int) -> float:
         run = pg_run(url)
         store = Store.open(url, create=False)
         store.save_trials(run, [], None, None, None)  # connect outside the timing, as the raw sides do
-        started = time.perf_counter()
-        for k in range(0, len(trials), batch):
-            store.save_trials(run, trials[k : k + batch], None, None, None)
-        elapsed = time.perf_counter() - started
-        store.close()
-    return elapsed
+        return timed_saves(store, run, trials, batch)
 
 
 def _raw_pg(server: str, trials: Trials, batch: int, write_samples: Callable[[Any, list[tuple[Any, ...]]], None]) -> float:
