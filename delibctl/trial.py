@@ -185,16 +185,6 @@ def run_trial(
             return world.ball_state()[0]
         return track[i]
 
-    def actual_at(t0: float, at: tuple[float, ...]) -> list[Vec]:
-        """``actual(t0 + dt)`` for each ``dt`` in ``at``: the same points, looked up in one call."""
-        now, ticks = world.t - 1e-9, len(track)
-        out = []
-        for dt in at:
-            t = t0 + dt
-            i = int(round(t / tick))
-            out.append(world.ball_state()[0] if t >= now or i >= ticks else track[i])
-        return out
-
     cycles: list[CycleRecord] = []
     samples: list[Sample] = []
     # Predictions whose score is not known yet, in cycle order (the evaluation's window).
@@ -203,8 +193,7 @@ def run_trial(
     def score(item: _Pending, available: float) -> None:
         k, obs, cls, choice, acting, scored = item
         at = evaluation.offsets(cfg.evaluation, period, available)
-        shift = lambda dt: actual(obs.t + dt)  # noqa: E731
-        truth_at = actual_at(obs.t, at)
+        truth_at = [actual(obs.t + dt) for dt in at]  # once, for every prediction scored on this cycle
         for d in scored:
             error = evaluation.mean_distance(d.trajectory, at, truth_at)
             acted = d is acting
@@ -218,7 +207,7 @@ def run_trial(
                 cycles.append(
                     CycleRecord(
                         k, obs.t, cls, d.process, d.budget_ms, choice.source,
-                        d.trajectory.position(end), shift(end), error, d.modelled_ms, d.wall_ms,
+                        d.trajectory.position(end), actual(obs.t + end), error, d.modelled_ms, d.wall_ms,
                         d.collisions, d.plan is not None,
                     )
                 )

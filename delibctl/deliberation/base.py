@@ -57,6 +57,10 @@ class Deliberation:
 
 
 class PredictedPath(Protocol):
+    """Where a prediction puts the ball ``t`` s after it was made. A path may also have
+    ``positions(ts)``, the same points for increasing ``ts`` in one call (``Chain`` has it);
+    evaluation.mean_distance uses it when present."""
+
     def position(self, t: float) -> Vec: ...
 
 
