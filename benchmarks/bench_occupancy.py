@@ -1,0 +1,123 @@
+"""Where a parallel ``reproduce`` loses time: how many of the pool's workers are busy, moment by moment.
+
+Runs ``delibctl reproduce --workers N`` (the local pool) in a fresh interpreter whose workers
+log every task they run (start, end, the task thread's CPU time, items), then prints:
+
+* the command's wall time (start-up imports excluded, as in ``run.py``'s study section), the
+  parent's CPU and the workers' CPU (user + sys);
+* for k = 0..N, the seconds during which exactly k workers were running a task;
+* the gaps a worker spent between two of its tasks (sending a result, taking the next task, and
+  waiting for a core while the parent ran), their number, mean and total;
+* the workers' task time against their task threads' CPU time: what they lost to other
+  processes on the same cores while running a trial.
+
+On a machine with as many cores as workers this tells a pool that waits for work (long gaps at
+a map's end, or a parent too slow to send tasks) from one that is simply out of CPU (gaps
+at every task, all short, adding up to about half the parent's CPU). Linux (the pool forks
+its workers, which inherit the logging); the stored results are those of an ordinary run.
+
+    python benchmarks/bench_occupancy.py [--workers 2] [-- REPRODUCE_ARGS]   (default: the whole default study)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PROBE = r"""
+import json, os, resource, sys, time
+import delibctl.experiments.executor as executor
+from typer.testing import CliRunner
+from delibctl.cli.app import app
+import delibctl.experiments.study, delibctl.store.storage, scipy.stats  # start-up: imports, not timed
+
+LOG = sys.argv[2]
+
+def logged(original, kind):
+    def run(task):
+        t0, c0 = time.monotonic(), time.thread_time()
+        try:
+            return original(task)
+        finally:
+            with open(f"{LOG}/{os.getpid()}", "a") as f:
+                f.write(f"{t0} {time.monotonic()} {time.thread_time() - c0} {kind}\n")
+    # Pickled by name, as the original: the pool sends tasks by reference to the module's
+    # attribute, which (here, and in the forked workers) is this wrapper.
+    run.__module__, run.__qualname__ = original.__module__, original.__qualname__
+    return run
+
+executor._call_chunk = logged(executor._call_chunk, "chunk")  # looked up when each task is sent
+executor._call = logged(executor._call, "one")
+
+def cpu(who):
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+c0 = cpu(resource.RUSAGE_SELF)
+t0 = time.monotonic()
+result = CliRunner().invoke(app, json.loads(sys.argv[1]))
+t1 = time.monotonic()
+assert result.exit_code == 0, (result.output, repr(result.exception))
+print(json.dumps({"start": t0, "end": t1, "parent_cpu": cpu(resource.RUSAGE_SELF) - c0,
+                  "workers_cpu": cpu(resource.RUSAGE_CHILDREN)}))
+"""
+
+
+def occupancy(tasks: dict[str, list[tuple[float, float]]], start: float, end: float, workers: int) -> list[float]:
+    """Seconds of [start, end] during which exactly k workers ran a task, k = 0..workers."""
+    events = sorted([(a, 1) for spans in tasks.values() for a, _ in spans]
+                    + [(b, -1) for spans in tasks.values() for _, b in spans])
+    seconds = [0.0] * (workers + 1)
+    busy, before = 0, start
+    for t, step in events:
+        seconds[min(busy, workers)] += max(0.0, t - before)
+        busy, before = busy + step, t
+    seconds[0] += max(0.0, end - before)
+    return seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("study", nargs="*", default=[], help="reproduce's arguments (default: none, the whole study)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as root:
+        log = Path(root) / "tasks"
+        log.mkdir()
+        cmd = ["--db", str(Path(root) / "store.db"), "reproduce", *args.study, "--workers", str(args.workers), "--json"]
+        done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(cmd), str(log)], capture_output=True,
+                              text=True, cwd=ROOT, check=False)
+        if done.returncode != 0:
+            raise SystemExit(f"reproduce failed: {done.stderr[-2000:]}")
+        run = json.loads(done.stdout.strip().splitlines()[-1])
+        rows = {f.name: [line.split() for line in f.read_text().splitlines()] for f in log.iterdir()}
+    spans = {pid: sorted((float(a), float(b)) for a, b, _, _ in r) for pid, r in rows.items()}
+    thread_cpu = sum(float(c) for r in rows.values() for _, _, c, _ in r)
+    start, end = run["start"], run["end"]
+    wall = end - start
+    busy = sum(b - a for s in spans.values() for a, b in s)
+    gaps = [s[k + 1][0] - s[k][1] for s in spans.values() for k in range(len(s) - 1)]
+    seconds = occupancy(spans, start, end, args.workers)
+    print(f"reproduce {' '.join(args.study) or '(the whole default study)'} --workers {args.workers}: "
+          f"{wall:.1f} s; parent {run['parent_cpu']:.1f} s CPU, workers {run['workers_cpu']:.1f} s CPU")
+    print("workers running a task: " + ", ".join(f"{k}: {s:.1f} s ({s / wall:.1%})" for k, s in enumerate(seconds)))
+    first = min(s[0][0] for s in spans.values()) - start
+    last = end - max(s[-1][1] for s in spans.values())
+    print(f"before the first task {first:.1f} s, after the last {last:.1f} s")
+    if gaps:
+        print(f"gaps between a worker's tasks: {len(gaps)}, mean {1000 * statistics.fmean(gaps):.2f} ms, "
+              f"median {1000 * statistics.median(gaps):.2f} ms, longest {1000 * max(gaps):.0f} ms, "
+              f"total {sum(gaps):.1f} s")
+    print(f"workers' tasks: {sum(len(s) for s in spans.values())} tasks, {busy:.1f} s running, "
+          f"{thread_cpu:.1f} s of their threads' CPU ({thread_cpu / busy:.1%} of the time on a core)")
+
+
+if __name__ == "__main__":
+    main()
