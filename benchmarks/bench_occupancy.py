@@ -30,13 +30,14 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from run import STUDY_PROBE
+
+# run.py's study probe (imports untimed, the command's wall and CPU), its workers' tasks logged.
 PROBE = r"""
-import json, os, resource, sys, time
+import os, sys, time
 import delibctl.experiments.executor as executor
-from typer.testing import CliRunner
-from delibctl.cli.app import app
-import delibctl.experiments.study, delibctl.store.storage, scipy.stats  # start-up: imports, not timed
 
 LOG = sys.argv[2]
 
@@ -55,19 +56,7 @@ def logged(original, kind):
 
 executor._call_chunk = logged(executor._call_chunk, "chunk")  # looked up when each task is sent
 executor._call = logged(executor._call, "one")
-
-def cpu(who):
-    r = resource.getrusage(who)
-    return r.ru_utime + r.ru_stime
-
-c0 = cpu(resource.RUSAGE_SELF)
-t0 = time.monotonic()
-result = CliRunner().invoke(app, json.loads(sys.argv[1]))
-t1 = time.monotonic()
-assert result.exit_code == 0, (result.output, repr(result.exception))
-print(json.dumps({"start": t0, "end": t1, "parent_cpu": cpu(resource.RUSAGE_SELF) - c0,
-                  "workers_cpu": cpu(resource.RUSAGE_CHILDREN)}))
-"""
+""" + STUDY_PROBE
 
 
 def occupancy(tasks: dict[str, list[tuple[float, float]]], start: float, end: float, workers: int) -> list[float]:

@@ -200,11 +200,11 @@ def cpu(who):
     return r.ru_utime + r.ru_stime
 
 c0 = cpu(resource.RUSAGE_SELF)
-t0 = time.perf_counter()
+t0 = time.monotonic()  # the clock every process shares (bench_occupancy.py's workers log on it)
 result = CliRunner().invoke(app, json.loads(sys.argv[1]))
-wall = time.perf_counter() - t0
-assert result.exit_code == 0, result.output
-print(json.dumps({"wall": wall, "parent_cpu": cpu(resource.RUSAGE_SELF) - c0,
+t1 = time.monotonic()
+assert result.exit_code == 0, (result.output, repr(result.exception))
+print(json.dumps({"wall": t1 - t0, "start": t0, "end": t1, "parent_cpu": cpu(resource.RUSAGE_SELF) - c0,
                   "workers_cpu": cpu(resource.RUSAGE_CHILDREN), "out": json.loads(result.output)}))
 """
 
