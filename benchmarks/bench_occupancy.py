@@ -41,21 +41,21 @@ import delibctl.experiments.executor as executor
 
 LOG = sys.argv[2]
 
-def logged(original, kind):
+def logged(original):
     def run(task):
         t0, c0 = time.monotonic(), time.thread_time()
         try:
             return original(task)
         finally:
             with open(f"{LOG}/{os.getpid()}", "a") as f:
-                f.write(f"{t0} {time.monotonic()} {time.thread_time() - c0} {kind}\n")
+                f.write(f"{t0} {time.monotonic()} {time.thread_time() - c0}\n")
     # Pickled by name, as the original: the pool sends tasks by reference to the module's
     # attribute, which (here, and in the forked workers) is this wrapper.
     run.__module__, run.__qualname__ = original.__module__, original.__qualname__
     return run
 
-executor._call_chunk = logged(executor._call_chunk, "chunk")  # looked up when each task is sent
-executor._call = logged(executor._call, "one")
+executor._call_chunk = logged(executor._call_chunk)  # looked up when each task is sent
+executor._call = logged(executor._call)
 """ + STUDY_PROBE
 
 
@@ -87,8 +87,8 @@ def main() -> None:
             raise SystemExit(f"reproduce failed: {done.stderr[-2000:]}")
         run = json.loads(done.stdout.strip().splitlines()[-1])
         rows = {f.name: [line.split() for line in f.read_text().splitlines()] for f in log.iterdir()}
-    spans = {pid: sorted((float(a), float(b)) for a, b, _, _ in r) for pid, r in rows.items()}
-    thread_cpu = sum(float(c) for r in rows.values() for _, _, c, _ in r)
+    spans = {pid: sorted((float(a), float(b)) for a, b, _ in r) for pid, r in rows.items()}
+    thread_cpu = sum(float(c) for r in rows.values() for _, _, c in r)
     start, end = run["start"], run["end"]
     wall = end - start
     busy = sum(b - a for s in spans.values() for a, b in s)
