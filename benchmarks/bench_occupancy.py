@@ -23,16 +23,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from run import STUDY_PROBE
+from run import ROOT, STUDY_PROBE  # (this script's folder is on sys.path when it is run)
 
 # run.py's study probe (imports untimed, the command's wall and CPU), its workers' tasks logged.
 PROBE = r"""
@@ -81,8 +79,9 @@ def main() -> None:
         log = Path(root) / "tasks"
         log.mkdir()
         cmd = ["--db", str(Path(root) / "store.db"), "reproduce", *args.study, "--workers", str(args.workers), "--json"]
+        # The checkout's delibctl, as run.py's study section times it.
         done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(cmd), str(log)], capture_output=True,
-                              text=True, cwd=ROOT, check=False)
+                              text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=False)
         if done.returncode != 0:
             raise SystemExit(f"reproduce failed: {done.stderr[-2000:]}")
         run = json.loads(done.stdout.strip().splitlines()[-1])
