@@ -199,6 +199,8 @@ def cpu(who):
     r = resource.getrusage(who)
     return r.ru_utime + r.ru_stime
 
+if len(sys.argv) > 2:  # a start time on the shared clock: two runs timed side by side start together
+    time.sleep(max(0.0, float(sys.argv[2]) - time.monotonic()))
 c0 = cpu(resource.RUSAGE_SELF)
 t0 = time.monotonic()  # the clock every process shares (bench_occupancy.py's workers log on it)
 result = CliRunner().invoke(app, json.loads(sys.argv[1]))
@@ -229,30 +231,55 @@ class StudyRun:
     foreign_cores: float  # other processes' average CPU use during the run
     db: Path
     steps_match: bool  # the reported physics_steps equal the stored trials' steps
+    start: float = 0.0  # the timed part, on the shared monotonic clock
+    end: float = 0.0
 
 
 def run_study(folder: Path, args: list[str], workers: int, tag: str, executor: str = "local") -> StudyRun:
     """reproduce in a fresh interpreter, with its own and its workers' CPU time (a dask
     cluster's workers are the command's grandchildren: their CPU time is counted only if they
     were waited for, so compare dask runs by wall time)."""
-    db = fresh_store(folder, f"study-{tag}.db")
+    return run_studies(folder, args, [(workers, tag)], executor)[0]
+
+
+def run_studies(folder: Path, args: list[str], runs: list[tuple[int, str]], executor: str = "local") -> list[StudyRun]:
+    """Several reproduces at once, one fresh interpreter and store each, ``runs`` (workers, tag).
+
+    Their timed parts start together (a start time on the shared clock, past every
+    interpreter's imports): two serial runs side by side measure what two busy cores of this
+    host give the very work a pool divides (bench_study)."""
+    dbs = [fresh_store(folder, f"study-{tag}.db") for _, tag in runs]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = ["--db", str(db), "reproduce", *args, "--workers", str(workers), "--executor", executor, "--json"]
+    start_at = [] if len(runs) == 1 else [str(time.monotonic() + PAIR_LEAD_S)]
     busy0, t0 = machine_busy_seconds(), time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", STUDY_PROBE, json.dumps(cmd)], capture_output=True, text=True,
-                          env=env, cwd=ROOT, check=False)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", STUDY_PROBE, json.dumps(["--db", str(db), "reproduce", *args, "--workers",
+                                                            str(workers), "--executor", executor, "--json"]),
+             *start_at],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        for (workers, _), db in zip(runs, dbs)
+    ]
+    outputs = [proc.communicate() for proc in procs]
     busy1, elapsed = machine_busy_seconds(), time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise SystemExit(f"reproduce failed: {proc.stderr[-2000:]}")
-    data = json.loads(proc.stdout.strip().splitlines()[-1])
-    rows = stored_trials(db)
-    stored = sum(s + e for _, s, e in rows)
-    if data["out"]["physics_steps"] != stored:
-        print(f"    WARNING: reproduce reported {data['out']['physics_steps']} physics steps, the store holds {stored}")
-    ours = data["parent_cpu"] + data["workers_cpu"]
+    datas = []
+    for proc, (out, err) in zip(procs, outputs):
+        if proc.returncode != 0:
+            raise SystemExit(f"reproduce failed: {err[-2000:]}")
+        datas.append(json.loads(out.strip().splitlines()[-1]))
+    ours = sum(d["parent_cpu"] + d["workers_cpu"] for d in datas)
     foreign = max(0.0, (busy1 - busy0 - ours) / elapsed) if elapsed > 0 else float("nan")
-    return StudyRun(data["wall"], data["out"]["physics_steps"], data["parent_cpu"], data["workers_cpu"], foreign, db,
-                    data["out"]["physics_steps"] == stored)
+    results = []
+    for data, db in zip(datas, dbs):
+        stored = sum(s + e for _, s, e in stored_trials(db))
+        if data["out"]["physics_steps"] != stored:
+            print(f"    WARNING: reproduce reported {data['out']['physics_steps']} physics steps, the store holds {stored}")
+        results.append(StudyRun(data["wall"], data["out"]["physics_steps"], data["parent_cpu"], data["workers_cpu"],
+                                foreign, db, data["out"]["physics_steps"] == stored, data["start"], data["end"]))
+    return results
+
+
+PAIR_LEAD_S = 6.0  # time for both interpreters' imports (1.5-3 s each on this host, side by side)
 
 
 def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parallel: bool, serial: bool) -> None:
@@ -263,6 +290,7 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
     best_bare = float("inf")
     trials = 0
     pairs: list[float] = []  # per repeat: serial wall / parallel wall (the machine drifts)
+    best_pair: list[StudyRun] = []
     for rep in range(repeats):
         if serial:
             r1 = run_study(folder, args, 1, "w1")
@@ -282,6 +310,15 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
                 pairs.append(r1.wall / r2.wall)
             print(f"    repeat {rep + 1}: reproduce --workers 2 {r2.wall:.2f} s (parent {r2.parent_cpu:.1f} s CPU, "
                   f"workers {r2.workers_cpu:.1f} s CPU); other processes used {r2.foreign_cores:.2f} cores", flush=True)
+        if parallel and serial:
+            # The same serial command twice at once, each in its own process and store: what two
+            # busy cores of this host give the very work the pool divides, with no pool at all.
+            duo = run_studies(folder, args, [(1, "pair-a"), (1, "pair-b")])
+            if not best_pair or max(r.wall for r in duo) < max(r.wall for r in best_pair):
+                best_pair = duo
+            print(f"    repeat {rep + 1}: two reproduce --workers 1 at once {duo[0].wall:.2f} s and {duo[1].wall:.2f} s "
+                  f"({sum(r.parent_cpu for r in duo):.1f} s CPU in all); other processes used "
+                  f"{duo[0].foreign_cores:.2f} cores", flush=True)
     scale_note = "whole study" if scale is None else "scaled: " + label
     s1, s2 = best[1], best[2]
     if s1 is not None:
@@ -305,6 +342,15 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
             f"processes busy on {s2.foreign_cores:.2f} of them during "
             f"the parallel run; parent {s2.parent_cpu:.1f} s CPU, workers {s2.workers_cpu:.1f} s CPU, "
             f"total CPU x{cpu_growth:.2f} of the serial run's")
+    if s1 is not None and best_pair:
+        both = max(r.wall for r in best_pair)
+        rate = 2 * s1.wall / both
+        pair_cpu = sum(r.parent_cpu + r.workers_cpu for r in best_pair) / (2 * (s1.parent_cpu + s1.workers_cpu))
+        overlap = (min(r.end for r in best_pair) - max(r.start for r in best_pair)) / both
+        pool = f"; the pool's speed-up is {speedup / rate:.0%} of it" if s2 is not None else ""
+        add("two --workers 1 at once: 2 x one alone / their wall", f"{both:.1f} s", f"{s1.wall:.1f} s", rate, "-",
+            None, f"{scale_note}; no pool: what this host's two busy cores give the same work; each used "
+            f"x{pair_cpu:.2f} of the lone run's CPU; side by side {overlap:.0%} of the time{pool}")
 
 
 def store_fingerprint(db: Path) -> str:
