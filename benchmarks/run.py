@@ -190,7 +190,7 @@ def study_config(folder: Path, scale: dict[str, int] | None) -> list[str]:
 
 
 STUDY_PROBE = r"""
-import json, resource, sys, time
+import json, os, resource, sys, time
 from typer.testing import CliRunner
 from delibctl.cli.app import app
 import delibctl.experiments.study, delibctl.store.storage, scipy.stats  # start-up: imports, not timed
@@ -199,8 +199,8 @@ def cpu(who):
     r = resource.getrusage(who)
     return r.ru_utime + r.ru_stime
 
-if len(sys.argv) > 2:  # a start time on the shared clock: two runs timed side by side start together
-    time.sleep(max(0.0, float(sys.argv[2]) - time.monotonic()))
+if "BENCH_START_AT" in os.environ:  # on the shared clock: two runs timed side by side start together
+    time.sleep(max(0.0, float(os.environ["BENCH_START_AT"]) - time.monotonic()))
 c0 = cpu(resource.RUSAGE_SELF)
 t0 = time.monotonic()  # the clock every process shares (bench_occupancy.py's workers log on it)
 result = CliRunner().invoke(app, json.loads(sys.argv[1]))
@@ -250,13 +250,13 @@ def run_studies(folder: Path, args: list[str], runs: list[tuple[int, str]], exec
     host give the very work a pool divides (bench_study)."""
     dbs = [fresh_store(folder, f"study-{tag}.db") for _, tag in runs]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    start_at = [] if len(runs) == 1 else [str(time.monotonic() + PAIR_LEAD_S)]
+    if len(runs) > 1:
+        env["BENCH_START_AT"] = str(time.monotonic() + PAIR_LEAD_S)
     busy0, t0 = machine_busy_seconds(), time.perf_counter()
     procs = [
         subprocess.Popen(
             [sys.executable, "-c", STUDY_PROBE, json.dumps(["--db", str(db), "reproduce", *args, "--workers",
-                                                            str(workers), "--executor", executor, "--json"]),
-             *start_at],
+                                                            str(workers), "--executor", executor, "--json"])],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
         for (workers, _), db in zip(runs, dbs)
     ]
