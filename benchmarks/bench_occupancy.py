@@ -6,6 +6,8 @@ log every task they run (start, end, the task thread's CPU time, items), then pr
 * the command's wall time (start-up imports excluded, as in ``run.py``'s study section), the
   parent's CPU and the workers' CPU (user + sys);
 * for k = 0..N, the seconds during which exactly k workers were running a task;
+* the stretches, between the first task and the last, during which no worker ran a task (the
+  pool drained at a run's or a batch's end);
 * the gaps a worker spent between two of its tasks (sending a result, taking the next task, and
   waiting for a core while the parent ran), their number, mean and total;
 * the workers' task time against their task threads' CPU time: what they lost to other
@@ -70,6 +72,18 @@ def occupancy(tasks: dict[str, list[tuple[float, float]]], start: float, end: fl
     return seconds
 
 
+def idle_stretches(tasks: dict[str, list[tuple[float, float]]]) -> list[float]:
+    """The stretches between the first task and the last during which no worker ran one (the
+    pool drained: a run's or a batch's end, or the parent busy before it sends more work)."""
+    spans = sorted(span for s in tasks.values() for span in s)
+    out, reach = [], spans[0][1] if spans else 0.0
+    for a, b in spans[1:]:
+        if a > reach:
+            out.append(a - reach)
+        reach = max(reach, b)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
@@ -103,6 +117,11 @@ def main() -> None:
         print(f"gaps between a worker's tasks: {len(gaps)}, mean {1000 * statistics.fmean(gaps):.2f} ms, "
               f"median {1000 * statistics.median(gaps):.2f} ms, longest {1000 * max(gaps):.0f} ms, "
               f"total {sum(gaps):.1f} s")
+    idle = sorted(idle_stretches(spans), reverse=True)
+    if idle:
+        print(f"no worker busy between the first task and the last: {len(idle)} stretches, "
+              f"{sum(idle):.2f} s; {sum(1 for d in idle if d >= 0.005)} of 5 ms or more, the longest "
+              + ", ".join(f"{1000 * d:.0f}" for d in idle[:5]) + " ms")
     print(f"workers' tasks: {sum(len(s) for s in spans.values())} tasks, {busy:.1f} s running, "
           f"{thread_cpu:.1f} s of their threads' CPU ({thread_cpu / busy:.1%} of the time on a core)")
 

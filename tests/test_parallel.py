@@ -11,13 +11,22 @@ from __future__ import annotations
 import json
 import os
 import signal
+from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
-from delibctl.experiments.executor import PoolClosed, PoolExecutor, SerialExecutor, chunk_size, make_chunks
+from delibctl.experiments.executor import (
+    LARGEST_CHUNK,
+    PoolClosed,
+    PoolExecutor,
+    SerialExecutor,
+    chunk_size,
+    make_chunks,
+)
 from delibctl.store import Store
 from delibctl.store.fingerprint import RESULT_QUERIES
 
@@ -77,10 +86,10 @@ def _square(job: int, item: int) -> tuple[int, int]:
 
 
 def test_pool_returns_results_in_order_in_chunks() -> None:
-    items = list(range(203))  # chunks of 4 shrinking to 1, a window's worth in flight
-    assert chunk_size(len(items), 2) == 4 and chunk_size(7, 2) == 1
+    items = list(range(203))  # chunks of LARGEST_CHUNK shrinking to 1, a window's worth in flight
+    assert chunk_size(len(items), 2) == LARGEST_CHUNK and chunk_size(7, 2) == 1
     chunks = make_chunks(items, 2)
-    assert [i for c in chunks for i in c] == items and len(chunks[0]) == 4 and len(chunks[-1]) == 1
+    assert [i for c in chunks for i in c] == items and len(chunks[0]) == LARGEST_CHUNK and len(chunks[-1]) == 1
     bigger = make_chunks(items, 2, largest=16)  # dask's: fewer tasks, the same order and tail
     assert [i for c in bigger for i in c] == items and len(bigger[0]) == 16 and len(bigger[-1]) == 1
     assert len(bigger) < len(chunks)
@@ -148,3 +157,44 @@ def test_grouped_commits_store_what_single_commits_store(tmp_path: Path) -> None
         assert len(saved) == 10  # every trial reported once it is committed
         dbs.append(db)
     assert stored(dbs[0]) == stored(dbs[1])
+
+
+def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> None:
+    """Coordinated runs that read a profile set (and do not learn) are independent trials: on
+    a pool every run of the batch goes out in one ordered stream (no drain at each run's end),
+    each run reading the set as it stood when the batch began, with the results a serial run
+    gets; a coordinator that learns as it goes is left run by run."""
+    from delibctl.config import DEFAULT
+    from delibctl.coordination.profiles import ProfileTable
+    from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute, prefetch
+    from delibctl.trial import TrialResult
+
+    table = ProfileTable()
+    for process in ("binary", "quantitative"):
+        train = RunPlan("train", process, 2, TRAIN_STREAM, 2)
+        for _ in execute(train, DEFAULT, table, range(2)):
+            pass
+    assert table.entries(), "training learnt nothing"
+    reads = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(r), 2) for r in range(2)]
+
+    def acted(run: Iterable[TrialResult]) -> list[tuple]:  # type: ignore[type-arg]
+        # What each trial did, without the measured wall times.
+        return [(r.seed, r.outcome, r.steps, [(c.problem_class, c.process, c.budget_ms, c.predicted, c.error)
+                                              for c in r.cycles], [replace(x, wall_ms=0.0) for x in r.samples])
+                for r in run]
+
+    serial = [acted(r for _, r in execute(p, DEFAULT, table, range(2))) for p in reads]
+    loads: list[int] = []
+
+    def profiles() -> ProfileTable:
+        loads.append(1)
+        return table
+
+    with PoolExecutor(2) as pool:
+        streams = prefetch(DEFAULT, [(p, range(2)) for p in reads], pool, profiles)
+        assert streams is not None and len(streams) == 2
+        assert [acted(s) for s in streams] == serial
+        assert loads == [1]  # the set is read once, for every run of the batch
+        learning = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(0), 2, learn=True)]
+        assert prefetch(DEFAULT, [(p, range(2)) for p in learning], pool, profiles) is None
+        assert prefetch(DEFAULT, [(p, range(2)) for p in reads], pool, None) is None  # no set to read

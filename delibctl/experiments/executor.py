@@ -257,7 +257,11 @@ class PoolExecutor(Executor):
 _TOKENS = itertools.count()
 
 
-LARGEST_CHUNK = 4  # the pool's: a task costs a message each way on a pipe, ~0.1 ms
+# The pool's. A task costs a message each way and the worker's gap between two tasks: 1.8-2.7 ms
+# median on this project's 2-core machine, the result's pickling included. Chunks of 8 rather
+# than 4 kept both workers busy 94.0-94.6% of a whole default study against 92.9-93.4%
+# (docs/performance.md); a chunk's finished trials are what an interrupt can discard.
+LARGEST_CHUNK = 8
 
 
 def chunk_size(remaining: int, workers: int, largest: int = LARGEST_CHUNK) -> int:

@@ -134,11 +134,13 @@ class _BatchJob:
     cfg: Config
     plans: tuple[RunPlan, ...]
     knowledge: Knowledge | None
+    profiles: dict = field(default_factory=dict)  # type: ignore[type-arg]  # read by the plans that read profiles
 
 
 def _run_in_batch(job: _BatchJob, item: tuple[int, int]) -> TrialResult:
     k, index = item
-    return _run_one(_Job(job.cfg, job.plans[k], {}, job.knowledge), index)
+    plan = job.plans[k]
+    return _run_one(_Job(job.cfg, plan, job.profiles if plan.reads_profiles else {}, job.knowledge), index)
 
 
 def prefetch(
@@ -149,12 +151,13 @@ def prefetch(
 
     Runs of a batch then follow each other without the pool draining between them (the
     parent's bookkeeping between runs and each run's last trial otherwise leave workers idle).
-    Only for a pool, and only when no trial depends on profiles: a coordinator reads them
-    (and a learning one changes them), so such batches return None and run plan by plan.
-    A selector that learns online from its own feedback (and writes no profiles) runs each
-    run's trials in order, so each run is one task, the runs side by side; ``profiles`` then
-    reads the set it uses (the batch does not change it; read only in that case). Consume the iterators in order, each
-    to its end.
+    Only for a pool, and only when every trial is independent of the others: a coordinator
+    that learns as it goes acts on what its last trial taught it, so such a batch returns None
+    and runs plan by plan. A coordinator that only reads profiles gets the set ``profiles``
+    reads once, for every run of the batch (which does not change it). A selector that learns
+    online from its own feedback (and writes no profiles) runs each run's trials in order, so
+    each run is one task, the runs side by side, with the set read the same way. Consume the
+    iterators in order, each to its end.
     """
     if executor.workers <= 1:
         return None
@@ -163,9 +166,13 @@ def prefetch(
         entries = (profiles() if profiles is not None else ProfileTable()).entries()
         pending = [executor.submit(_run_sequence, _Job(cfg, plan, entries, knowledge), list(todo)) for plan, todo in plans]
         return [_results_of(p) for p in pending]
-    if any(p.reads_profiles or not p.independent_trials for p, _ in plans):
+    if any(not p.independent_trials for p, _ in plans):
         return None
-    job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge))
+    reads = any(p.reads_profiles for p, _ in plans)
+    if reads and profiles is None:
+        return None
+    entries = profiles().entries() if reads and profiles is not None else {}
+    job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge), entries)
     items = [(k, i) for k, (_, todo) in enumerate(plans) for i in todo]
     stream = executor.map_ordered(_run_in_batch, job, items)
     return [itertools.islice(stream, len(todo)) for _, todo in plans]
