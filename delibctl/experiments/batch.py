@@ -166,9 +166,12 @@ def run_batch(
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
     # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
+    # A batch that only reads its profile set reads it once, as it starts, for all its runs
+    # (serial or on a pool alike: a writer elsewhere cannot give its runs different sets).
     reads = batch.profile_set is not None and not batch.learn
+    read_once = store.load_profiles(batch.profile_set) if reads and batch.profile_set is not None else None
     streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor,
-                       (lambda: store.load_profiles(batch.profile_set)) if reads else None)
+                       (lambda: read_once) if read_once is not None else None)
     try:
         for i, plan in enumerate(batch.plans):
             name = batch.run_name(i)
@@ -189,8 +192,11 @@ def run_batch(
                 done = store.done_trial_indices(run_id)
                 store.set_run_status(run_id, "running")
             outcome.run_ids.append(run_id)
-            # Profiles are read at the start of each run: a training run continues from the set.
-            profiles = store.load_profiles(batch.profile_set) if batch.profile_set else ProfileTable()
+            # A learning run reads the set at its start: it continues from what the last run left.
+            if read_once is not None:
+                profiles = read_once
+            else:
+                profiles = store.load_profiles(batch.profile_set) if batch.profile_set else ProfileTable()
             todo = [k for k in range(plan.trials) if k not in done]
             writes = batch.learn and batch.profile_set is not None
             block = block_trials if (writes and block_trials) else None
