@@ -164,7 +164,7 @@ def run_batch(
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
-    # the runs' boundaries (None: run by run, e.g. a coordinator reading the profiles).
+    # the runs' boundaries (None: run by run, e.g. a coordinator that learns as it goes).
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
     # A batch that only reads its profile set reads it once, as it starts, for all its runs
     # (serial or on a pool alike: a writer elsewhere cannot give its runs different sets).
