@@ -11,11 +11,10 @@ from __future__ import annotations
 import json
 import os
 import signal
-from collections.abc import Iterable
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from test_world import without_wall_time  # (the tests' folder is on sys.path, as for faultlib)
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -167,7 +166,6 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
     from delibctl.config import DEFAULT
     from delibctl.coordination.profiles import ProfileTable
     from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute, prefetch
-    from delibctl.trial import TrialResult
 
     table = ProfileTable()
     for process in ("binary", "quantitative"):
@@ -177,13 +175,7 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
     assert table.entries(), "training learnt nothing"
     reads = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(r), 2) for r in range(2)]
 
-    def acted(run: Iterable[TrialResult]) -> list[tuple]:  # type: ignore[type-arg]
-        # What each trial did, without the measured wall times.
-        return [(r.seed, r.outcome, r.steps, [(c.problem_class, c.process, c.budget_ms, c.predicted, c.error)
-                                              for c in r.cycles], [replace(x, wall_ms=0.0) for x in r.samples])
-                for r in run]
-
-    serial = [acted(r for _, r in execute(p, DEFAULT, table, range(2))) for p in reads]
+    serial = [[without_wall_time(r) for _, r in execute(p, DEFAULT, table, range(2))] for p in reads]
     loads: list[int] = []
 
     def profiles() -> ProfileTable:
@@ -193,7 +185,7 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
     with PoolExecutor(2) as pool:
         streams = prefetch(DEFAULT, [(p, range(2)) for p in reads], pool, profiles)
         assert streams is not None and len(streams) == 2
-        assert [acted(s) for s in streams] == serial
+        assert [[without_wall_time(r) for r in s] for s in streams] == serial
         assert loads == [1]  # the set is read once, for every run of the batch
         learning = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(0), 2, learn=True)]
         assert prefetch(DEFAULT, [(p, range(2)) for p in learning], pool, profiles) is None

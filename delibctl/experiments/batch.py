@@ -168,8 +168,7 @@ def run_batch(
     todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
     # A batch that only reads its profile set reads it once, as it starts, for all its runs
     # (serial or on a pool alike: a writer elsewhere cannot give its runs different sets).
-    reads = batch.profile_set is not None and not batch.learn
-    read_once = store.load_profiles(batch.profile_set) if reads and batch.profile_set is not None else None
+    read_once = store.load_profiles(batch.profile_set) if batch.profile_set is not None and not batch.learn else None
     streams = prefetch(batch.cfg, list(zip(batch.plans, todos)), executor,
                        (lambda: read_once) if read_once is not None else None)
     try:

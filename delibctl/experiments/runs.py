@@ -168,10 +168,11 @@ def prefetch(
         return [_results_of(p) for p in pending]
     if any(not p.independent_trials for p, _ in plans):
         return None
-    reads = any(p.reads_profiles for p, _ in plans)
-    if reads and profiles is None:
-        return None
-    entries = profiles().entries() if reads and profiles is not None else {}
+    entries = {}
+    if any(p.reads_profiles for p, _ in plans):
+        if profiles is None:
+            return None
+        entries = profiles().entries()
     job = _BatchJob(cfg, tuple(p for p, _ in plans), acquire(cfg.world, cfg.processes, cfg.knowledge), entries)
     items = [(k, i) for k, (_, todo) in enumerate(plans) for i in todo]
     stream = executor.map_ordered(_run_in_batch, job, items)
