@@ -2,13 +2,17 @@
 
 Every figure is a ratio against a baseline measured in the same process (or, for start-up and
 memory, the same kind of fresh process), interleaved, best of the repeats, so a noisy shared
-machine moves both sides together. Prints a table: figure, measured, baseline, ratio, target,
-met. These are benchmarks, not tests: nothing fails on speed.
+machine moves both sides together. The whole-study rows (study, parallel, dask), minutes a run,
+alternate their order between repeats and report geometric means instead: a host that drifts
+during the quarter of an hour they take would otherwise favour whichever side ran second.
+Prints a table: figure, measured, baseline, ratio, target, met. These are benchmarks, not
+tests: nothing fails on speed.
 
     python benchmarks/run.py            # the full pass (about 15 minutes on 2 cores)
     python benchmarks/run.py --quick    # every figure at a small scale (about 2 minutes)
     python benchmarks/run.py --only trial,store --json out.json
     python benchmarks/run.py --only study --full-study   # the default config's whole reproduce
+    python benchmarks/run.py --only study,parallel,dask --full-study --repeats 2   # ABBA, ~40 minutes
     python benchmarks/run.py --only store,scale --postgres postgresql+psycopg://USER@HOST:PORT/DB  # also PostgreSQL
 
 Sections (``--only``): trial, study, parallel, dask, store, scale, memory, startup, policies.
@@ -283,74 +287,102 @@ PAIR_LEAD_S = 6.0  # time for both interpreters' imports (1.5-3 s each on this h
 
 
 def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parallel: bool, serial: bool) -> None:
+    """The whole study serially, on a pool of two, and as two serial runs side by side.
+
+    The host's speed drifts by tens of percent within a quarter of an hour, so a ratio of two
+    runs taken one after the other carries the drift: the order alternates between repeats
+    (serial, pool, pair; then pair, pool, serial), each kind then sits at the same mean position,
+    and every figure is a geometric mean over the repeats, which cancels a steady drift. With
+    one repeat the serial run goes first and the row says so.
+    """
     args = study_config(folder, scale)
     label = "the default config (whole study)" if scale is None else ", ".join(f"{k}={v}" for k, v in scale.items())
-    print(f"[study] reproduce, {label}; best of {repeats}", flush=True)
-    best: dict[int, StudyRun | None] = {1: None, 2: None}
-    best_bare = float("inf")
+    print(f"[study] reproduce, {label}; {repeats} repeat{'s' if repeats > 1 else ''}, the order alternating",
+          flush=True)
+    serials: list[StudyRun] = []
+    pools: list[StudyRun] = []
+    duos: list[list[StudyRun]] = []
+    bares: list[float] = []
     trials = 0
-    pairs: list[float] = []  # per repeat: serial wall / parallel wall (the machine drifts)
-    best_pair: list[StudyRun] = []
+    speedups: list[float] = []  # per repeat: serial wall / pool wall
     for rep in range(repeats):
-        if serial:
-            r1 = run_study(folder, args, 1, "w1")
-            rows = stored_trials(r1.db)
-            trials = len(rows)
-            bare = bare_engine_seconds(rows)
-            best_bare = min(best_bare, bare)
-            if best[1] is None or r1.wall < best[1].wall:
-                best[1] = r1
-            print(f"    repeat {rep + 1}: reproduce --workers 1 {r1.wall:.2f} s, bare {bare:.2f} s ({r1.wall / bare:.2f}), "
-                  f"{trials} trials, {r1.steps:,} steps; other processes used {r1.foreign_cores:.2f} cores", flush=True)
-        if parallel:
-            r2 = run_study(folder, args, 2, "w2")
-            if best[2] is None or r2.wall < best[2].wall:
-                best[2] = r2
-            if serial:
-                pairs.append(r1.wall / r2.wall)
-            print(f"    repeat {rep + 1}: reproduce --workers 2 {r2.wall:.2f} s (parent {r2.parent_cpu:.1f} s CPU, "
-                  f"workers {r2.workers_cpu:.1f} s CPU); other processes used {r2.foreign_cores:.2f} cores", flush=True)
-        if parallel and serial:
-            # The same serial command twice at once, each in its own process and store: what two
-            # busy cores of this host give the very work the pool divides, with no pool at all.
-            duo = run_studies(folder, args, [(1, "pair-a"), (1, "pair-b")])
-            if not best_pair or max(r.wall for r in duo) < max(r.wall for r in best_pair):
-                best_pair = duo
-            print(f"    repeat {rep + 1}: two reproduce --workers 1 at once {duo[0].wall:.2f} s and {duo[1].wall:.2f} s "
-                  f"({sum(r.parent_cpu for r in duo):.1f} s CPU in all); other processes used "
-                  f"{duo[0].foreign_cores:.2f} cores", flush=True)
+        order = ["serial", "pool", "pair"]
+        if rep % 2:
+            order.reverse()
+        for kind in order:
+            if kind == "serial" and serial:
+                r1 = run_study(folder, args, 1, f"w1-{rep}")
+                rows = stored_trials(r1.db)
+                trials = len(rows)
+                bare = bare_engine_seconds(rows)
+                serials.append(r1)
+                bares.append(bare)
+                print(f"    repeat {rep + 1}: reproduce --workers 1 {r1.wall:.2f} s, bare {bare:.2f} s "
+                      f"({r1.wall / bare:.2f}), {trials} trials, {r1.steps:,} steps; other processes used "
+                      f"{r1.foreign_cores:.2f} cores", flush=True)
+            elif kind == "pool" and parallel:
+                r2 = run_study(folder, args, 2, f"w2-{rep}")
+                pools.append(r2)
+                print(f"    repeat {rep + 1}: reproduce --workers 2 {r2.wall:.2f} s (parent {r2.parent_cpu:.1f} s CPU, "
+                      f"workers {r2.workers_cpu:.1f} s CPU); other processes used {r2.foreign_cores:.2f} cores",
+                      flush=True)
+            elif kind == "pair" and parallel and serial:
+                # The same serial command twice at once, each in its own process and store: what
+                # two busy cores of this host give the very work the pool divides, with no pool.
+                duo = run_studies(folder, args, [(1, f"pair-a-{rep}"), (1, f"pair-b-{rep}")])
+                duos.append(duo)
+                print(f"    repeat {rep + 1}: two reproduce --workers 1 at once {duo[0].wall:.2f} s and "
+                      f"{duo[1].wall:.2f} s ({sum(r.parent_cpu for r in duo):.1f} s CPU in all); other processes "
+                      f"used {duo[0].foreign_cores:.2f} cores", flush=True)
+        if serials and pools and len(serials) == len(pools):
+            speedups.append(serials[-1].wall / pools[-1].wall)
     scale_note = "whole study" if scale is None else "scaled: " + label
-    s1, s2 = best[1], best[2]
-    if s1 is not None:
-        ratio = s1.wall / best_bare
-        add("reproduce --workers 1 / bare space.step of its steps", f"{s1.wall:.1f} s", f"{best_bare:.1f} s", ratio,
-            "<= 2.5", ratio <= 2.5, f"{scale_note}; {trials} trials, {s1.steps:,} steps")
-        add("reproduce --json physics_steps = stored steps", "yes" if s1.steps_match else "NO", "-", None, "equal",
-            s1.steps_match)
-    prints = {n: store_fingerprint(r.db) for n, r in best.items() if r is not None}
+    how = (f"geometric means of {repeats} repeats in alternating order" if repeats > 1
+           else "one repeat, the serial run first (a drifting host biases it)")
+    serial_wall = gmean(r.wall for r in serials) if serials else None
+    if serial_wall is not None:
+        bare_wall = gmean(bares)
+        ratio = serial_wall / bare_wall
+        add("reproduce --workers 1 / bare space.step of its steps", f"{serial_wall:.1f} s", f"{bare_wall:.1f} s",
+            ratio, "<= 2.5", ratio <= 2.5, f"{scale_note}; {trials} trials, {serials[0].steps:,} steps; {how}")
+        add("reproduce --json physics_steps = stored steps",
+            "yes" if all(r.steps_match for r in serials + pools) else "NO", "-", None, "equal",
+            all(r.steps_match for r in serials + pools))
+    prints = {store_fingerprint(r.db) for r in serials + pools}
     if prints:
-        same = len(set(prints.values())) == 1
-        add("reproduce db fingerprint" + (" (--workers 1 = 2)" if len(prints) > 1 else ""),
-            next(iter(prints.values()))[:12] + "…", "-", None, "unchanged", same if len(prints) > 1 else None,
-            f"{scale_note}; compare with the code before a change (benchmarks/results_hash.py, `delibctl db fingerprint`)")
-    if s1 is not None and s2 is not None:
-        speedup = s1.wall / s2.wall
-        cpu_growth = (s2.parent_cpu + s2.workers_cpu) / (s1.parent_cpu + s1.workers_cpu)
-        add("reproduce speed-up, --workers 2 vs 1", f"{s2.wall:.1f} s", f"{s1.wall:.1f} s", speedup, ">= 1.8x",
+        same = len(prints) == 1
+        add("reproduce db fingerprint" + (" (--workers 1 = 2)" if serials and pools else ""),
+            next(iter(prints))[:12] + "…" if same else f"{len(prints)} different", "-", None, "unchanged", same if serials and pools else None,
+            f"{scale_note}; every run of the section; compare with the code before a change "
+            "(benchmarks/results_hash.py, `delibctl db fingerprint`)")
+    speedup = None
+    if serials and pools:
+        pool_wall = gmean(r.wall for r in pools)
+        speedup = serial_wall / pool_wall  # type: ignore[operator]
+        cpu_growth = gmean(r.parent_cpu + r.workers_cpu for r in pools) / gmean(
+            r.parent_cpu + r.workers_cpu for r in serials)
+        add("reproduce speed-up, --workers 2 vs 1", f"{pool_wall:.1f} s", f"{serial_wall:.1f} s", speedup, ">= 1.8x",
             speedup >= 1.8,
-            f"{scale_note}; {os.cpu_count()} cores; per repeat {', '.join(f'{p:.2f}' for p in pairs)}; other "
-            f"processes busy on {s2.foreign_cores:.2f} of them during "
-            f"the parallel run; parent {s2.parent_cpu:.1f} s CPU, workers {s2.workers_cpu:.1f} s CPU, "
-            f"total CPU x{cpu_growth:.2f} of the serial run's")
-    if s1 is not None and best_pair:
-        both = max(r.wall for r in best_pair)
-        rate = 2 * s1.wall / both
-        pair_cpu = sum(r.parent_cpu + r.workers_cpu for r in best_pair) / (2 * (s1.parent_cpu + s1.workers_cpu))
-        overlap = (min(r.end for r in best_pair) - max(r.start for r in best_pair)) / both
-        pool = f"; the pool's speed-up is {speedup / rate:.0%} of it" if s2 is not None else ""
-        add("two --workers 1 at once: 2 x one alone / their wall", f"{both:.1f} s", f"{s1.wall:.1f} s", rate, "-",
+            f"{scale_note}; {os.cpu_count()} cores; {how}; per repeat {', '.join(f'{p:.2f}' for p in speedups)}; "
+            f"other processes busy on {max(r.foreign_cores for r in pools):.2f} of them at most during the "
+            f"parallel runs; parent {gmean(r.parent_cpu for r in pools):.1f} s CPU, workers "
+            f"{gmean(r.workers_cpu for r in pools):.1f} s CPU, total CPU x{cpu_growth:.2f} of the serial run's")
+    if serials and duos:
+        both = gmean(max(r.wall for r in duo) for duo in duos)
+        rate = 2 * serial_wall / both  # type: ignore[operator]
+        pair_cpu = gmean(sum(r.parent_cpu + r.workers_cpu for r in duo) for duo in duos) / (
+            2 * gmean(r.parent_cpu + r.workers_cpu for r in serials))
+        overlap = statistics.fmean(
+            (min(r.end for r in duo) - max(r.start for r in duo)) / max(r.wall for r in duo) for duo in duos)
+        pool = f"; the pool's speed-up is {speedup / rate:.0%} of it" if speedup is not None else ""
+        add("two --workers 1 at once: 2 x one alone / their wall", f"{both:.1f} s", f"{serial_wall:.1f} s", rate, "-",
             None, f"{scale_note}; no pool: what this host's two busy cores give the same work; each used "
-            f"x{pair_cpu:.2f} of the lone run's CPU; side by side {overlap:.0%} of the time{pool}")
+            f"x{pair_cpu:.2f} of the lone run's CPU; side by side {overlap:.0%} of the time{pool}; {how}")
+
+
+def gmean(values: Iterable[float]) -> float:
+    """The geometric mean: for ratios of runs in alternating order, what cancels a steady drift."""
+    return statistics.geometric_mean(list(values))
 
 
 def store_fingerprint(db: Path) -> str:
@@ -377,19 +409,23 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
     walls: dict[str, list[float]] = {"local": [], "dask": []}
     prints: set[str] = set()
     for rep in range(repeats):
-        for executor in ("local", "dask"):
+        # Local first, then dask first (as bench_study): a steady drift cancels in the means.
+        for executor in ("local", "dask") if rep % 2 == 0 else ("dask", "local"):
             run = run_study(folder, args, workers, f"{executor}{rep}", executor)
             walls[executor].append(run.wall)
             prints.add(store_fingerprint(run.db))
             print(f"    pair {rep + 1}: {executor} {run.wall:.2f} s; other processes used {run.foreign_cores:.2f} cores",
                   flush=True)
-    local, dask = min(walls["local"]), min(walls["dask"])
+    local, dask = gmean(walls["local"]), gmean(walls["dask"])
     ratio = dask / local
     pairs = ", ".join(f"{d / lo:.2f}" for lo, d in zip(walls["local"], walls["dask"]))
+    how = (f"geometric means of {repeats} pairs in alternating order" if repeats > 1
+           else "one pair, the local run first (a drifting host biases it)")
     add(f"reproduce --executor dask / local pool, {workers} workers", f"{dask:.1f} s", f"{local:.1f} s", ratio,
         "<= 1.10", ratio <= 1.10,
         f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start and "
-        f"stop inside the time); per pair {pairs}; stored results equal: {'yes' if len(prints) == 1 else 'NO'}")
+        f"stop inside the time); {how}; per pair {pairs}; stored results equal: "
+        f"{'yes' if len(prints) == 1 else 'NO'}")
 
 
 # --------------------------------------------------------------------------- 4. store
@@ -930,16 +966,18 @@ def main() -> None:
     study_scale = None if args.full_study else (
         {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 2, "trials": 8} if q else
         {"train_trials": 60, "block_trials": 30, "validation_trials": 10, "runs": 4, "trials": 40})
+    # The whole study takes minutes a run: one repeat unless asked (--repeats 2 alternates the order).
+    whole_study_reps = reps(2, 1) if not args.full_study else (args.repeats or 1)
     started = time.perf_counter()
     HOST.append(host_speed())
     try:
         sections: dict[str, Callable[[], None]] = {
             "trial": lambda: bench_trial(folder, 60 if q else 300, reps(3, 2)),
-            "study": lambda: bench_study(folder, study_scale, reps(2, 1) if not args.full_study else 1,
+            "study": lambda: bench_study(folder, study_scale, whole_study_reps,
                                          parallel="parallel" in wanted, serial=True),
             "parallel": lambda: None if "study" in wanted else bench_study(
-                folder, study_scale, reps(2, 1) if not args.full_study else 1, parallel=True, serial=True),
-            "dask": lambda: bench_dask(folder, study_scale, reps(2, 1) if not args.full_study else 1),
+                folder, study_scale, whole_study_reps, parallel=True, serial=True),
+            "dask": lambda: bench_dask(folder, study_scale, whole_study_reps),
             "store": lambda: (bench_store_rate(folder, 100 if q else 400, reps(3, 2)),
                               bench_store_rate_postgres(postgres, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
