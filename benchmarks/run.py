@@ -21,6 +21,7 @@ Sections (``--only``): trial, study, parallel, dask, store, scale, memory, start
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -403,6 +404,7 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
         add("reproduce --executor dask / local pool", "skipped", "-", None, "<= 1.10", None,
             "dask is not installed (pip install 'delibctl[dask]')")
         return
+    bench_idle_cluster(workers)
     args = study_config(folder, scale)
     label = "the default config (whole study)" if scale is None else ", ".join(f"{k}={v}" for k, v in scale.items())
     print(f"[dask] reproduce --workers {workers}, local pool vs --executor dask, {label}; {repeats} pairs", flush=True)
@@ -426,6 +428,46 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
         f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start and "
         f"stop inside the time); {how}; per pair {pairs}; stored results equal: "
         f"{'yes' if len(prints) == 1 else 'NO'}")
+
+
+IDLE_S = 10.0  # how long the idle cluster is watched
+DASK_DEFAULTS: dict[str, object] = {"distributed.worker.profile.enabled": True}  # dask's own settings throughout
+
+
+def bench_idle_cluster(workers: int) -> None:
+    """The CPU our own LocalCluster burns with nothing to do (its servers' periodic callbacks),
+    with its settings and with dask's defaults: on a machine whose cores all run trials, that is
+    taken from them whatever the work."""
+    import psutil  # type: ignore[import-untyped]  # dask's dependency
+
+    from delibctl.experiments.dask_executor import DaskExecutor
+
+    def idle_cores(executor_class: type[DaskExecutor]) -> float:
+        with executor_class(workers):
+            time.sleep(2.0)  # started, and past the workers' own start-up
+            me = psutil.Process()
+
+            def cpu() -> float:
+                total = 0.0
+                for proc in [me, *me.children(recursive=True)]:
+                    with contextlib.suppress(psutil.Error):
+                        times = proc.cpu_times()
+                        total += times.user + times.system
+                return total
+
+            c0, t0 = cpu(), time.monotonic()
+            time.sleep(IDLE_S)
+            return (cpu() - c0) / (time.monotonic() - t0)
+
+    class DaskDefaults(DaskExecutor):
+        local_config = DASK_DEFAULTS
+
+    print(f"[dask] an idle LocalCluster of {workers} workers, {IDLE_S:g} s, ours vs dask's defaults", flush=True)
+    ours, defaults = idle_cores(DaskExecutor), idle_cores(DaskDefaults)
+    add(f"idle LocalCluster of {workers} workers: cores of CPU, ours / dask's defaults", f"{ours:.3f}",
+        f"{defaults:.3f}", ours / defaults if defaults > 0 else None, "-", None,
+        f"scheduler, nannies, client and workers with no task, {IDLE_S:g} s; what it takes from trials on "
+        f"{os.cpu_count()} cores: {ours / (os.cpu_count() or 1):.1%} against {defaults / (os.cpu_count() or 1):.1%}")
 
 
 # --------------------------------------------------------------------------- 4. store
@@ -509,7 +551,7 @@ class _Timed:
     def __init__(self, cls: type) -> None:
         self.cls, self.seconds, self._saved = cls, 0.0, {}
 
-    def __enter__(self) -> "_Timed":
+    def __enter__(self) -> _Timed:
         for name in ("choose", "observe"):
             original = getattr(self.cls, name)
             self._saved[name] = self.cls.__dict__.get(name)

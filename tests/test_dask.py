@@ -18,6 +18,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -28,7 +29,7 @@ pytest.importorskip("distributed", reason="the dask extra (pip install 'delibctl
 
 from delibctl.cli.app import app  # noqa: E402
 from delibctl.experiments.batch import HOLD_AFTER_ENV  # noqa: E402
-from delibctl.experiments.dask_executor import EXTRA_MISSING, DaskExecutor, DaskUnavailable  # noqa: E402
+from delibctl.experiments.dask_executor import EXTRA_MISSING, LOCAL_CONFIG, DaskExecutor, DaskUnavailable  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 TRAIN = ["train", "--process", "all", "--trials", "5", "--profiles", "p", "--seed", "2", "--json"]
@@ -161,6 +162,35 @@ def test_the_local_cluster_redoes_the_chunk_of_a_killed_worker_in_order(tmp_path
     with DaskExecutor(2) as executor:
         assert list(executor.map_ordered(_square_dying_once, str(marker), range(40))) == [i * i for i in range(40)]
     assert marker.exists()
+
+
+# The periodic callbacks our LocalCluster slows (idle with dask's defaults, a 2-worker cluster
+# burnt 5% of this 2-core machine: benchmarks/run.py), in milliseconds.
+SLOWED = {"tick": "distributed.admin.tick.interval", "monitor": "distributed.admin.system-monitor.interval",
+          "memory_monitor": "distributed.worker.memory.monitor-interval"}
+
+
+def _callback_ms(dask_worker: Any) -> dict[str, float]:
+    return {name: dask_worker.periodic_callbacks[name].callback_time for name in SLOWED}
+
+
+def test_our_local_cluster_wakes_its_servers_at_its_own_intervals() -> None:
+    """In the scheduler and the nannies (our process) and in the workers themselves, which get
+    the settings through their nannies: dask's defaults are 20, 500 and 100 ms."""
+    from dask.utils import parse_timedelta
+
+    expected = {name: 1000 * parse_timedelta(str(LOCAL_CONFIG[key])) for name, key in SLOWED.items()}
+    assert expected == {"tick": 1000, "monitor": 5000, "memory_monitor": 1000}
+    executor = DaskExecutor(2)
+    with executor:
+        cluster = executor._cluster
+        in_parent = [cluster.scheduler, *cluster.workers.values()]
+        for server in in_parent:
+            wanted = ("tick", "monitor", "memory_monitor") if server is not cluster.scheduler else ("tick", "monitor")
+            assert {n: server.periodic_callbacks[n].callback_time for n in wanted} == {n: expected[n] for n in wanted}
+        in_workers = executor._client.run(_callback_ms)
+    assert len(in_workers) == 2
+    assert all(times == expected for times in in_workers.values())
 
 
 def _kill_the_worker(job: None, item: int) -> int:

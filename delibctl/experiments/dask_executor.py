@@ -41,8 +41,20 @@ KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
 # (docs/performance.md measures it).
 LARGEST_CHUNK = 16
 # The cluster we start runs without the workers' statistical profiler: it samples the trial's
-# stack every 10 ms, holding the GIL, for a dashboard we do not open.
-LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
+# stack every 10 ms, holding the GIL, for a dashboard we do not open. Its five servers (the
+# scheduler and two nannies in our parent, the workers) also wake on their own: the event loop's
+# latency tick every 20 ms, the system monitor (CPU, memory, network, disk for the dashboard)
+# every 500 ms, the memory monitor every 100 ms. Idle, a 2-worker cluster with dask's defaults
+# burnt 0.107 of a core, 5% of this 2-core machine and all of it out of the trials'; with the
+# tick at 1 s, the system monitor at 5 s and the memory monitor at 1 s, 0.019
+# (benchmarks/run.py's dask section measures both). Only diagnostics slow down, and the memory
+# limits act within a second instead of a tenth (a trial needs tens of MB).
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 class DaskUnavailable(ValueError):
