@@ -340,8 +340,8 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
     scale_note = "whole study" if scale is None else "scaled: " + label
     how = (f"geometric means of {repeats} repeats in alternating order" if repeats > 1
            else "one repeat, the serial run first (a drifting host biases it)")
-    serial_wall = gmean(r.wall for r in serials) if serials else None
-    if serial_wall is not None:
+    serial_wall = gmean(r.wall for r in serials) if serials else float("nan")
+    if serials:
         bare_wall = gmean(bares)
         ratio = serial_wall / bare_wall
         add("reproduce --workers 1 / bare space.step of its steps", f"{serial_wall:.1f} s", f"{bare_wall:.1f} s",
@@ -352,14 +352,16 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
     prints = {store_fingerprint(r.db) for r in serials + pools}
     if prints:
         same = len(prints) == 1
-        add("reproduce db fingerprint" + (" (--workers 1 = 2)" if serials and pools else ""),
-            next(iter(prints))[:12] + "…" if same else f"{len(prints)} different", "-", None, "unchanged", same if serials and pools else None,
+        both_kinds = bool(serials and pools)
+        add("reproduce db fingerprint" + (" (--workers 1 = 2)" if both_kinds else ""),
+            next(iter(prints))[:12] + "…" if same else f"{len(prints)} different", "-", None, "unchanged",
+            same if both_kinds else None,
             f"{scale_note}; every run of the section; compare with the code before a change "
             "(benchmarks/results_hash.py, `delibctl db fingerprint`)")
     speedup = None
     if serials and pools:
         pool_wall = gmean(r.wall for r in pools)
-        speedup = serial_wall / pool_wall  # type: ignore[operator]
+        speedup = serial_wall / pool_wall
         cpu_growth = gmean(r.parent_cpu + r.workers_cpu for r in pools) / gmean(
             r.parent_cpu + r.workers_cpu for r in serials)
         add("reproduce speed-up, --workers 2 vs 1", f"{pool_wall:.1f} s", f"{serial_wall:.1f} s", speedup, ">= 1.8x",
@@ -370,7 +372,7 @@ def bench_study(folder: Path, scale: dict[str, int] | None, repeats: int, parall
             f"{gmean(r.workers_cpu for r in pools):.1f} s CPU, total CPU x{cpu_growth:.2f} of the serial run's")
     if serials and duos:
         both = gmean(max(r.wall for r in duo) for duo in duos)
-        rate = 2 * serial_wall / both  # type: ignore[operator]
+        rate = 2 * serial_wall / both
         pair_cpu = gmean(sum(r.parent_cpu + r.workers_cpu for r in duo) for duo in duos) / (
             2 * gmean(r.parent_cpu + r.workers_cpu for r in serials))
         overlap = statistics.fmean(
