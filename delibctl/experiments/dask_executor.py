@@ -48,7 +48,7 @@ LARGEST_CHUNK = 16
 # burnt 0.107 of a core, 5% of this 2-core machine and all of it out of the trials'; with the
 # tick at 1 s, the system monitor at 5 s and the memory monitor at 1 s, 0.019
 # (benchmarks/run.py's dask section measures both). Only diagnostics slow down, and the memory
-# limits act within a second instead of a tenth (a trial needs tens of MB).
+# limits act within a second instead of a tenth (a whole evaluate peaks near 150 MB of RSS).
 LOCAL_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
