@@ -29,7 +29,13 @@ pytest.importorskip("distributed", reason="the dask extra (pip install 'delibctl
 
 from delibctl.cli.app import app  # noqa: E402
 from delibctl.experiments.batch import HOLD_AFTER_ENV  # noqa: E402
-from delibctl.experiments.dask_executor import EXTRA_MISSING, LOCAL_CONFIG, DaskExecutor, DaskUnavailable  # noqa: E402
+from delibctl.experiments.dask_executor import (  # noqa: E402
+    EXTRA_MISSING,
+    KEY_PREFIX,
+    LOCAL_CONFIG,
+    DaskExecutor,
+    DaskUnavailable,
+)
 
 HERE = Path(__file__).resolve().parent
 TRAIN = ["train", "--process", "all", "--trials", "5", "--profiles", "p", "--seed", "2", "--json"]
@@ -162,6 +168,31 @@ def test_the_local_cluster_redoes_the_chunk_of_a_killed_worker_in_order(tmp_path
     with DaskExecutor(2) as executor:
         assert list(executor.map_ordered(_square_dying_once, str(marker), range(40))) == [i * i for i in range(40)]
     assert marker.exists()
+
+
+def _burn(job: float, item: int) -> tuple[int, int]:
+    end = time.thread_time() + job
+    while time.thread_time() < end:
+        pass
+    return os.getpid(), item
+
+
+def _dependencies_of_our_chunks(dask_scheduler: Any) -> list[int]:
+    return [len(ts.dependencies) for key, ts in dask_scheduler.tasks.items() if str(key).startswith(KEY_PREFIX)]
+
+
+def test_a_maps_chunks_wait_on_no_other_task_and_every_worker_runs_some() -> None:
+    """dask places a task where the data it depends on is: chunks that depended on one task
+    holding the map's job all went to the worker that held it, the other idle (up to 0.8 s at a
+    time in a study). Every chunk carries the job instead, so none has a dependency."""
+    with DaskExecutor(2) as executor:
+        results = executor.map_ordered(_burn, 0.01, range(80))
+        first = next(results)
+        waiting_on = executor._client.run_on_scheduler(_dependencies_of_our_chunks)
+        rest = list(results)
+    assert waiting_on and set(waiting_on) == {0}
+    assert [item for _, item in [first, *rest]] == list(range(80))
+    assert len({pid for pid, _ in [first, *rest]}) == 2
 
 
 # The periodic callbacks our LocalCluster slows (idle with dask's defaults, a 2-worker cluster

@@ -89,9 +89,9 @@ def test_pool_returns_results_in_order_in_chunks() -> None:
     assert chunk_size(len(items), 2) == LARGEST_CHUNK and chunk_size(7, 2) == 1
     chunks = make_chunks(items, 2)
     assert [i for c in chunks for i in c] == items and len(chunks[0]) == LARGEST_CHUNK and len(chunks[-1]) == 1
-    bigger = make_chunks(items, 2, largest=16)  # dask's: fewer tasks, the same order and tail
-    assert [i for c in bigger for i in c] == items and len(bigger[0]) == 16 and len(bigger[-1]) == 1
-    assert len(bigger) < len(chunks)
+    bigger = make_chunks(items, 2, largest=64, split=2)  # dask's: fewer tasks, the same order and tail
+    assert [i for c in bigger for i in c] == items and len(bigger[0]) == 203 // 4 and len(bigger[-1]) == 1
+    assert len(bigger) < len(make_chunks(items, 2, largest=64)) < len(chunks)
     with PoolExecutor(2) as pool:
         got = list(pool.map_ordered(_square, 7, items))
         assert got == list(SerialExecutor().map_ordered(_square, 7, items))

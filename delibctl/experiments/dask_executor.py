@@ -1,11 +1,14 @@
 """Trials on a dask.distributed cluster: a LocalCluster of our own, or one joined by address.
 
-The same interface as the local pool (executor.py): ``map_ordered`` sends the items in the
-pool's chunks (``make_chunks``), at most ``4 * workers`` chunks in flight, and yields the
-results in the order of the items, so a study run on dask stores exactly what the pool stores;
-only the parent writes the store. The map's job (config, plan, profiles, knowledge) is one task
-of its own that every chunk depends on: dask ships it once to each worker that needs it and,
-as it is a task and not scattered data, recomputes it if the worker holding it is lost.
+The same interface as the local pool (executor.py): ``map_ordered`` sends the items in chunks
+(``make_chunks``, bigger than the pool's), at most ``4 * workers`` chunks in flight, and yields
+the results in the order of the items, so a study run on dask stores exactly what the pool
+stores; only the parent writes the store. Every chunk carries the map's job (config, plan,
+profiles, knowledge: 23-40 kB pickled, once per map), which a worker unpickles at its first
+chunk of the map, as the pool's do. No chunk depends on another task: dask places a task where
+its dependencies are, and while the job was a task of its own, the chunks queued on the one
+worker holding it, the other idle for up to 0.8 s at a time (docs/performance.md, evening of
+2026-12-21). Nor on scattered data, which a worker that joins or is lost would not have.
 
 A worker that dies (killed, out of memory, its machine gone) costs nothing but time: the
 scheduler hands the tasks it held to the others (a LocalCluster's nanny also starts a new
@@ -25,7 +28,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
-from delibctl.experiments.executor import Executor, Pending, _signals_held, make_chunks
+from delibctl.experiments.executor import Executor, Pending, _signals_held, job_of, make_chunks
 
 J = TypeVar("J")
 T = TypeVar("T")
@@ -37,9 +40,13 @@ CLOSE_S = 10.0  # a LocalCluster's workers are killed if they have not left by t
 KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
 # A LocalCluster's scheduler, nannies and client run in our parent, on the very cores the trials
 # run on, and every task costs them (update_graph, the result's gather) and the worker's event
-# loop CPU: fewer, bigger tasks than the pool's, still shrinking to single trials at a map's end
-# (docs/performance.md measures it).
-LARGEST_CHUNK = 16
+# loop CPU: ~20 ms of CPU a task in all on this project's 2-core machine, against the pool's ~2.
+# So fewer, bigger tasks than the pool's: up to 64 trials, each taking half a worker's share of
+# what remains (the pool: a quarter), still shrinking to single trials at a map's end. On the
+# whole default study that is ~360 tasks instead of ~1130 with chunks of 16, and the workers'
+# time spent waiting for a CPU halves (docs/performance.md, 2026-12-21 evening).
+LARGEST_CHUNK = 64
+SPLIT = 2
 # The cluster we start runs without the workers' statistical profiler: it samples the trial's
 # stack every 10 ms, holding the GIL, for a dashboard we do not open. Its five servers (the
 # scheduler and two nannies in our parent, the workers) also wake on their own: the event loop's
@@ -71,11 +78,8 @@ def require_distributed() -> Any:
     return distributed
 
 
-def _load_job(payload: bytes) -> Any:
-    return pickle.loads(payload)
-
-
-def _run_chunk(fn: Callable[[Any, Any], Any], job: Any, items: list[Any]) -> list[Any]:
+def _run_chunk(fn: Callable[[Any, Any], Any], token: str, payload: bytes, items: list[Any]) -> list[Any]:
+    job = job_of(token, payload)
     return [fn(job, item) for item in items]
 
 
@@ -85,6 +89,7 @@ class DaskExecutor(Executor):
     and its workers' threads are the executor's ``workers``."""
 
     largest_chunk = LARGEST_CHUNK
+    split = SPLIT
     local_config = LOCAL_CONFIG
 
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
@@ -125,12 +130,12 @@ class DaskExecutor(Executor):
         client = self._client
         token = f"{os.getpid()}-{next(self._tokens)}"
         payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
-        shared = client.submit(_load_job, payload, key=f"delibctl-job-{token}", pure=False)
-        chunks = enumerate(make_chunks(items, self.workers, self.largest_chunk))
+        chunks = enumerate(make_chunks(items, self.workers, self.largest_chunk, self.split))
         pending: deque[Any] = deque()
 
         def send(k: int, chunk: list[T]) -> None:
-            pending.append(client.submit(_run_chunk, fn, shared, chunk, key=f"{KEY_PREFIX}-{token}-{k}", pure=False))
+            key = f"{KEY_PREFIX}-{token}-{k}"
+            pending.append(client.submit(_run_chunk, fn, token, payload, chunk, key=key, pure=False))
 
         try:
             for k, chunk in itertools.islice(chunks, 4 * self.workers):
@@ -143,7 +148,7 @@ class DaskExecutor(Executor):
                 yield from results
         finally:  # done, or abandoned (an error, an interrupt): nothing of this map is still wanted
             if self._client is not None:  # (an abandoned map may be collected after close)
-                client.cancel([*pending, shared])
+                client.cancel(list(pending))
 
     def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
         future = self._client.submit(fn, job, item, pure=False)

@@ -103,16 +103,24 @@ def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
     return fn(job, item)
 
 
-_JOBS: dict[tuple[int, int], Any] = {}  # in a worker: the job of the map it is serving
+_JOBS: dict[Any, Any] = {}  # in a worker: the job of the map it is serving, by the map's token
+
+
+def job_of(token: Any, payload: bytes) -> Any:
+    """The map's job in a worker: unpickled at the worker's first chunk of the map, then kept
+    until a chunk of another map arrives (every chunk carries the pickled job, so any worker can
+    run any chunk)."""
+    job = _JOBS.get(token)
+    if job is None:
+        _JOBS.clear()
+        job = _JOBS[token] = pickle.loads(payload)
+    return job
 
 
 def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, list[Any]]) -> list[Any]:
     """Run one chunk of items in a worker; the job is unpickled once per map, not per item."""
     fn, token, payload, items = task
-    job = _JOBS.get(token)
-    if job is None:
-        _JOBS.clear()
-        job = _JOBS[token] = pickle.loads(payload)
+    job = job_of(token, payload)
     results = []
     for item in items:
         if _closing():  # the rest of the chunk is no longer wanted
@@ -264,22 +272,27 @@ _TOKENS = itertools.count()
 LARGEST_CHUNK = 8
 
 
-def chunk_size(remaining: int, workers: int, largest: int = LARGEST_CHUNK) -> int:
+# Guided scheduling hands each task 1/SPLIT of a worker's share of what remains.
+SPLIT = 4
+
+
+def chunk_size(remaining: int, workers: int, largest: int = LARGEST_CHUNK, split: int = SPLIT) -> int:
     """Items in the next task: at most ``largest``, shrinking to 1 as the map nears its end.
 
-    Guided scheduling: a quarter of each worker's share of what remains, so early tasks are
-    big enough that the per-task overhead (a message each way, some pickling) is negligible
-    and the last ones are single trials, which keeps both workers busy up to a run's end
-    (trials take from a few to ~60 ms).
+    Guided scheduling: ``1/split`` of each worker's share of what remains (a quarter for the
+    pool), so early tasks are big enough that the per-task overhead (a message each way, some
+    pickling) is negligible and the last ones are single trials, which keeps both workers busy
+    up to a run's end (trials take from a few to ~60 ms). A smaller ``split`` makes fewer,
+    bigger tasks on the way to the end.
     """
-    return max(1, min(largest, remaining // (4 * max(1, workers))))
+    return max(1, min(largest, remaining // (split * max(1, workers))))
 
 
-def make_chunks(items: list[T], workers: int, largest: int = LARGEST_CHUNK) -> list[list[T]]:
+def make_chunks(items: list[T], workers: int, largest: int = LARGEST_CHUNK, split: int = SPLIT) -> list[list[T]]:
     chunks: list[list[T]] = []
     k = 0
     while k < len(items):
-        size = chunk_size(len(items) - k, workers, largest)
+        size = chunk_size(len(items) - k, workers, largest, split)
         chunks.append(items[k : k + size])
         k += size
     return chunks
