@@ -43,8 +43,8 @@ KEY_PREFIX = "delibctl-trials"  # the chunks' task keys (what a dashboard shows)
 # loop CPU: ~20 ms of CPU a task in all on this project's 2-core machine, against the pool's ~2.
 # So fewer, bigger tasks than the pool's: up to 64 trials, each taking half a worker's share of
 # what remains (the pool: a quarter), still shrinking to single trials at a map's end. On the
-# whole default study that is ~360 tasks instead of ~1130 with chunks of 16, and the workers'
-# time spent waiting for a CPU halves (docs/performance.md, 2026-12-21 evening).
+# whole default study that is 371 tasks instead of 1,131 with chunks of 16, and the workers'
+# wait for a core falls by ~40% (docs/performance.md, evening of 2026-12-21).
 LARGEST_CHUNK = 64
 SPLIT = 2
 # The cluster we start runs without the workers' statistical profiler: it samples the trial's
