@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import itertools
 import logging
-import os
 import pickle
+import uuid
 from multiprocessing import resource_tracker
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -97,7 +97,11 @@ class DaskExecutor(Executor):
         self._killed_worker: type[Exception] = distributed.KilledWorker
         self._cluster: Any = None
         self._client: Any = None
-        self._tokens = itertools.count()
+        # A map's token names its tasks and the job a worker keeps: unique across every client
+        # of a shared cluster (process ids repeat across machines), so no worker runs a chunk
+        # with another map's job.
+        self._id = uuid.uuid4().hex[:12]
+        self._maps = itertools.count()
         # Made with the stop signals blocked, as the pool is: the threads dask starts here (its
         # event loop's) inherit the mask, so a SIGINT or SIGTERM is taken by the main thread at
         # once; and so do a LocalCluster's worker processes (the mask survives their exec),
@@ -128,7 +132,7 @@ class DaskExecutor(Executor):
         if not items:
             return
         client = self._client
-        token = f"{os.getpid()}-{next(self._tokens)}"
+        token = f"{self._id}-{next(self._maps)}"
         payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
         chunks = enumerate(make_chunks(items, self.workers, self.largest_chunk, self.split))
         pending: deque[Any] = deque()
