@@ -28,58 +28,11 @@ the stored results are those of an ordinary run.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-from run import ROOT, STUDY_PROBE  # (this script's folder is on sys.path when it is run)
-
-# The workers' side: every task's start, end, thread CPU and wait for a core, to LOG/<pid>.
-LOGGING = r"""
-import os, threading, time
-
-def waited() -> float:  # seconds this thread has spent runnable but waiting for a core (Linux; else 0)
-    try:
-        with open(f"/proc/self/task/{threading.get_native_id()}/schedstat") as f:
-            return int(f.read().split()[1]) / 1e9
-    except (OSError, IndexError, ValueError):
-        return 0.0
-
-def logged(original, log):
-    def run(*args):
-        t0, c0, w0 = time.monotonic(), time.thread_time(), waited()
-        try:
-            return original(*args)
-        finally:
-            with open(f"{log}/{os.getpid()}", "a") as f:
-                f.write(f"{t0} {time.monotonic()} {time.thread_time() - c0} {waited() - w0}\n")
-    # Pickled by name, as the original: a task is sent as a reference to the module's
-    # attribute, which (here, and in the workers) is this wrapper.
-    run.__module__, run.__qualname__ = original.__module__, original.__qualname__
-    return run
-"""
-
-# run.py's study probe (imports untimed, the command's wall and CPU), the pool's tasks logged.
-PROBE = LOGGING + r"""
-import sys
-import delibctl.experiments.executor as executor
-
-executor._call_chunk = logged(executor._call_chunk, sys.argv[2])  # looked up when each task is sent
-executor._call = logged(executor._call, sys.argv[2])
-""" + STUDY_PROBE
-
-# dask's workers are spawned, not forked: each runs this at its start (distributed.worker.preload).
-DASK_PRELOAD = LOGGING + r"""
-import delibctl.experiments.dask_executor as dask_executor
-
-if not hasattr(dask_executor._run_chunk, "logged"):  # dask may run a worker's preload more than once
-    dask_executor._run_chunk = logged(dask_executor._run_chunk, os.environ["DELIBCTL_OCCUPANCY_LOG"])
-    dask_executor._run_chunk.logged = True
-"""
+from run import run_study, task_log  # (this script's folder is on sys.path when it is run)
 
 
 def occupancy(tasks: dict[str, list[tuple[float, float]]], start: float, end: float, workers: int) -> list[float]:
@@ -114,33 +67,21 @@ def main() -> None:
     parser.add_argument("study", nargs="*", default=[], help="reproduce's arguments (default: none, the whole study)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as root:
-        log = Path(root) / "tasks"
-        log.mkdir()
-        cmd = ["--db", str(Path(root) / "store.db"), "reproduce", *args.study, "--workers", str(args.workers),
-               "--executor", args.executor, "--json"]
-        # The checkout's delibctl, as run.py's study section times it.
-        env = {**os.environ, "PYTHONPATH": str(ROOT), "DELIBCTL_OCCUPANCY_LOG": str(log)}
-        if args.executor == "dask":
-            preload = Path(root) / "occupancy_preload.py"
-            preload.write_text(DASK_PRELOAD)
-            env["DASK_DISTRIBUTED__WORKER__PRELOAD"] = json.dumps([str(preload)])
-        done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(cmd), str(log)], capture_output=True,
-                              text=True, cwd=ROOT, env=env, check=False)
-        if done.returncode != 0:
-            raise SystemExit(f"reproduce failed: {done.stderr[-2000:]}")
-        run = json.loads(done.stdout.strip().splitlines()[-1])
-        rows = {f.name: [line.split() for line in f.read_text().splitlines()] for f in log.iterdir()}
-    spans = {pid: sorted((float(a), float(b)) for a, b, _, _ in r) for pid, r in rows.items()}
-    thread_cpu = sum(float(c) for r in rows.values() for _, _, c, _ in r)
-    waited = sum(float(w) for r in rows.values() for _, _, _, w in r)
-    start, end = run["start"], run["end"]
-    wall = end - start
+        # The checkout's delibctl, as run.py's study section times it; the workers log their tasks.
+        run = run_study(Path(root), args.study, args.workers, "occupancy", args.executor, log_tasks=True)
+        assert run.log is not None
+        rows = task_log(run.log)
+    spans = {pid: sorted((a, b) for a, b, _, _ in r) for pid, r in rows.items()}
+    thread_cpu = run.task_cpu
+    waited = sum(w for r in rows.values() for _, _, _, w in r)
+    start, end = run.start, run.end
+    wall = run.wall
     busy = sum(b - a for s in spans.values() for a, b in s)
     gaps = [s[k + 1][0] - s[k][1] for s in spans.values() for k in range(len(s) - 1)]
     seconds = occupancy(spans, start, end, args.workers)
     print(f"reproduce {' '.join(args.study) or '(the whole default study)'} --workers {args.workers} "
           f"--executor {args.executor}: "
-          f"{wall:.1f} s; parent {run['parent_cpu']:.1f} s CPU, workers {run['workers_cpu']:.1f} s CPU")
+          f"{wall:.1f} s; parent {run.parent_cpu:.1f} s CPU, workers {run.workers_cpu:.1f} s CPU")
     print("workers running a task: " + ", ".join(f"{k}: {s:.1f} s ({s / wall:.1%})" for k, s in enumerate(seconds)))
     first = min(s[0][0] for s in spans.values()) - start
     last = end - max(s[-1][1] for s in spans.values())

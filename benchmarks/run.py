@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import platform
 import random
@@ -216,6 +217,58 @@ print(json.dumps({"wall": t1 - t0, "start": t0, "end": t1, "parent_cpu": cpu(res
 """
 
 
+# A logged run (bench_occupancy.py's view, bench_dask's host-corrected ratio): the workers append
+# every task's start, end, task thread's CPU and, on Linux, its wait for a core (/proc's
+# schedstat) to $DELIBCTL_OCCUPANCY_LOG/<pid>, on the monotonic clock the probe times on.
+TASK_LOGGING = r"""
+import os, threading, time
+
+def waited() -> float:  # seconds this thread has spent runnable but waiting for a core (Linux; else 0)
+    try:
+        with open(f"/proc/self/task/{threading.get_native_id()}/schedstat") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+def logged(original):
+    log = os.environ["DELIBCTL_OCCUPANCY_LOG"]
+    def run(*args):
+        t0, c0, w0 = time.monotonic(), time.thread_time(), waited()
+        try:
+            return original(*args)
+        finally:
+            with open(f"{log}/{os.getpid()}", "a") as f:
+                f.write(f"{t0} {time.monotonic()} {time.thread_time() - c0} {waited() - w0}\n")
+    # Pickled by name, as the original: a task is sent as a reference to the module's
+    # attribute, which (here, and in the workers) is this wrapper.
+    run.__module__, run.__qualname__ = original.__module__, original.__qualname__
+    return run
+"""
+
+# The study probe with the pool's tasks logged (its workers fork after the wrappers are in place).
+LOGGED_PROBE = TASK_LOGGING + r"""
+import delibctl.experiments.executor as executor
+
+executor._call_chunk = logged(executor._call_chunk)  # looked up when each task is sent
+executor._call = logged(executor._call)
+""" + STUDY_PROBE
+
+# dask's workers are spawned, not forked: each runs this at its start (distributed.worker.preload).
+DASK_PRELOAD = TASK_LOGGING + r"""
+import delibctl.experiments.dask_executor as dask_executor
+
+if not hasattr(dask_executor._run_chunk, "logged"):  # dask may run a worker's preload more than once
+    dask_executor._run_chunk = logged(dask_executor._run_chunk)
+    dask_executor._run_chunk.logged = True
+"""
+
+
+def task_log(log: Path) -> dict[str, list[tuple[float, float, float, float]]]:
+    """A logged run's tasks by worker pid: (start, end, thread CPU, wait for a core) each."""
+    return {f.name: [tuple(float(x) for x in line.split()) for line in f.read_text().splitlines()]  # type: ignore[misc]
+            for f in log.iterdir()}
+
+
 def machine_busy_seconds() -> float:
     """CPU seconds all processes on the machine have used since boot (/proc/stat), or nan."""
     try:
@@ -238,32 +291,49 @@ class StudyRun:
     steps_match: bool  # the reported physics_steps equal the stored trials' steps
     start: float = 0.0  # the timed part, on the shared monotonic clock
     end: float = 0.0
+    log: Path | None = None  # a logged run's task log (task_log)
+    task_cpu: float = float("nan")  # a logged run's task threads' CPU: the trials' own, on this host
 
 
-def run_study(folder: Path, args: list[str], workers: int, tag: str, executor: str = "local") -> StudyRun:
+def run_study(folder: Path, args: list[str], workers: int, tag: str, executor: str = "local",
+              log_tasks: bool = False) -> StudyRun:
     """reproduce in a fresh interpreter, with its own and its workers' CPU time (a dask
     cluster's workers are the command's grandchildren: their CPU time is counted only if they
-    were waited for, so compare dask runs by wall time)."""
-    return run_studies(folder, args, [(workers, tag)], executor)[0]
+    were waited for, so compare dask runs by wall time, or by their logged task threads' CPU)."""
+    return run_studies(folder, args, [(workers, tag)], executor, log_tasks)[0]
 
 
-def run_studies(folder: Path, args: list[str], runs: list[tuple[int, str]], executor: str = "local") -> list[StudyRun]:
+def run_studies(folder: Path, args: list[str], runs: list[tuple[int, str]], executor: str = "local",
+                log_tasks: bool = False) -> list[StudyRun]:
     """Several reproduces at once, one fresh interpreter and store each, ``runs`` (workers, tag).
 
     Their timed parts start together (a start time on the shared clock, past every
     interpreter's imports): two serial runs side by side measure what two busy cores of this
-    host give the very work a pool divides (bench_study)."""
+    host give the very work a pool divides (bench_study). ``log_tasks``: the workers log every
+    task (TASK_LOGGING; one line a task, appended after it ends) to ``folder/tasks-<tag>``."""
     dbs = [fresh_store(folder, f"study-{tag}.db") for _, tag in runs]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     if len(runs) > 1:
         env["BENCH_START_AT"] = str(time.monotonic() + PAIR_LEAD_S)
+    logs: list[Path | None] = [None] * len(runs)
+    if log_tasks:
+        logs = [folder / f"tasks-{tag}" for _, tag in runs]
+        for log in logs:
+            shutil.rmtree(log, ignore_errors=True)
+            log.mkdir(parents=True)
+        if executor == "dask":
+            preload = folder / "task_log_preload.py"
+            preload.write_text(DASK_PRELOAD, encoding="utf-8")
+            env["DASK_DISTRIBUTED__WORKER__PRELOAD"] = json.dumps([str(preload)])
     busy0, t0 = machine_busy_seconds(), time.perf_counter()
     procs = [
         subprocess.Popen(
-            [sys.executable, "-c", STUDY_PROBE, json.dumps(["--db", str(db), "reproduce", *args, "--workers",
-                                                            str(workers), "--executor", executor, "--json"])],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
-        for (workers, _), db in zip(runs, dbs)
+            [sys.executable, "-c", LOGGED_PROBE if log else STUDY_PROBE,
+             json.dumps(["--db", str(db), "reproduce", *args, "--workers", str(workers), "--executor", executor,
+                         "--json"])],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            env={**env, "DELIBCTL_OCCUPANCY_LOG": str(log)} if log else env)
+        for (workers, _), db, log in zip(runs, dbs, logs)
     ]
     outputs = [proc.communicate() for proc in procs]
     busy1, elapsed = machine_busy_seconds(), time.perf_counter() - t0
@@ -275,12 +345,14 @@ def run_studies(folder: Path, args: list[str], runs: list[tuple[int, str]], exec
     ours = sum(d["parent_cpu"] + d["workers_cpu"] for d in datas)
     foreign = max(0.0, (busy1 - busy0 - ours) / elapsed) if elapsed > 0 else float("nan")
     results = []
-    for data, db in zip(datas, dbs):
+    for data, db, log in zip(datas, dbs, logs):
         stored = sum(s + e for _, s, e in stored_trials(db))
         if data["out"]["physics_steps"] != stored:
             print(f"    WARNING: reproduce reported {data['out']['physics_steps']} physics steps, the store holds {stored}")
+        task_cpu = sum(c for tasks in task_log(log).values() for _, _, c, _ in tasks) if log else float("nan")
         results.append(StudyRun(data["wall"], data["out"]["physics_steps"], data["parent_cpu"], data["workers_cpu"],
-                                foreign, db, data["out"]["physics_steps"] == stored, data["start"], data["end"]))
+                                foreign, db, data["out"]["physics_steps"] == stored, data["start"], data["end"],
+                                log, task_cpu))
     return results
 
 
@@ -397,9 +469,45 @@ def store_fingerprint(db: Path) -> str:
         return str(fingerprint(store.stored_results())["sha256"])
 
 
+def ratio_bound(ratios: list[float]) -> tuple[float, float]:
+    """The geometric mean of paired ratios and its one-sided 95% upper confidence bound (Student's
+    t on the log ratios; nan with fewer than two pairs): "within 10%" is a claim about the bound."""
+    from scipy import stats
+
+    logs = [math.log(r) for r in ratios]
+    mean = statistics.fmean(logs)
+    if len(logs) < 2:
+        return math.exp(mean), float("nan")
+    half = float(stats.t.ppf(0.95, len(logs) - 1)) * statistics.stdev(logs) / math.sqrt(len(logs))
+    return math.exp(mean), math.exp(mean + half)
+
+
+def within(gm: float, upper: float, target: float) -> tuple[bool, str]:
+    """met only when the upper bound is within the target; the words for what the pairs say."""
+    if upper <= target:
+        return True, f"within {target:.2f}, significant (one-sided 95% upper bound {upper:.2f})"
+    if math.isnan(upper):
+        return False, "one pair: no bound"
+    if gm <= target:
+        return False, f"below {target:.2f}, not significant (one-sided 95% upper bound {upper:.2f})"
+    return False, f"above {target:.2f} (one-sided 95% upper bound {upper:.2f})"
+
+
 def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers: int = 2) -> None:
     """reproduce on dask (the command's own LocalCluster, started and stopped inside the timed
-    command) against the local pool, the same workers, alternating; the stored results equal."""
+    command) against the local pool, the same workers, alternating; the stored results equal.
+
+    Two rows. The walls' ratio, and the same ratio host-corrected: this host's speed moves by
+    tens of percent within the minutes a pair takes (the walls' log ratio had a standard
+    deviation of 0.17 a pair over ten pairs of the whole study), and a slower host makes the same trials take more CPU as well as more wall. So every
+    run logs its task threads' CPU (TASK_LOGGING), the trials' own cost at that moment, and the
+    corrected ratio is (wall / task CPU, dask) over (wall / task CPU, pool): the share of the
+    workers' cores each executor kept on trials. What an executor costs on the cores (the
+    servers' and the parent's CPU, gaps, a map's tail, the cluster's start and stop) stays in
+    it; the trials' own CPU, which is the same work in both, leaves. Trials that ran on less CPU
+    under dask's spawned workers than under the pool's forked ones (seen, not explained) count
+    against dask here. The target is met when the corrected ratio's one-sided 95% upper bound is
+    within 1.10."""
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -410,26 +518,39 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
     args = study_config(folder, scale)
     label = "the default config (whole study)" if scale is None else ", ".join(f"{k}={v}" for k, v in scale.items())
     print(f"[dask] reproduce --workers {workers}, local pool vs --executor dask, {label}; {repeats} pairs", flush=True)
-    walls: dict[str, list[float]] = {"local": [], "dask": []}
+    runs: dict[str, list[StudyRun]] = {"local": [], "dask": []}
     prints: set[str] = set()
     for rep in range(repeats):
         # Local first, then dask first (as bench_study): a steady drift cancels in the means.
         for executor in ("local", "dask") if rep % 2 == 0 else ("dask", "local"):
-            run = run_study(folder, args, workers, f"{executor}{rep}", executor)
-            walls[executor].append(run.wall)
+            run = run_study(folder, args, workers, f"{executor}{rep}", executor, log_tasks=True)
+            runs[executor].append(run)
             prints.add(store_fingerprint(run.db))
-            print(f"    pair {rep + 1}: {executor} {run.wall:.2f} s; other processes used {run.foreign_cores:.2f} cores",
-                  flush=True)
-    local, dask = gmean(walls["local"]), gmean(walls["dask"])
-    ratio = dask / local
-    pairs = ", ".join(f"{d / lo:.2f}" for lo, d in zip(walls["local"], walls["dask"]))
+            print(f"    pair {rep + 1}: {executor} {run.wall:.2f} s, task threads {run.task_cpu:.1f} s of CPU "
+                  f"({run.task_cpu / (workers * run.wall):.1%} of {workers} cores); other processes used "
+                  f"{run.foreign_cores:.2f} cores", flush=True)
+    pairs = list(zip(runs["local"], runs["dask"]))
+    raw = [d.wall / lo.wall for lo, d in pairs]
+    corrected = [(d.wall / d.task_cpu) / (lo.wall / lo.task_cpu) for lo, d in pairs]
     how = (f"geometric means of {repeats} pairs in alternating order" if repeats > 1
            else "one pair, the local run first (a drifting host biases it)")
-    add(f"reproduce --executor dask / local pool, {workers} workers", f"{dask:.1f} s", f"{local:.1f} s", ratio,
-        "<= 1.10", ratio <= 1.10,
-        f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start and "
-        f"stop inside the time); {how}; per pair {pairs}; stored results equal: "
-        f"{'yes' if len(prints) == 1 else 'NO'}")
+    where = (f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start "
+             f"and stop inside the time); {how}; stored results equal: {'yes' if len(prints) == 1 else 'NO'}")
+    gm, upper = ratio_bound(raw)
+    met, says = within(gm, upper, 1.10)
+    add(f"reproduce --executor dask / local pool, {workers} workers: walls",
+        f"{gmean(r.wall for r in runs['dask']):.1f} s", f"{gmean(r.wall for r in runs['local']):.1f} s", gm,
+        "<= 1.10", met, f"{where}; {says}; per pair " + ", ".join(f"{r:.2f}" for r in raw))
+    # The corrected walls: each run's wall at the runs' mean trial CPU.
+    cpu = gmean(r.task_cpu for rs in runs.values() for r in rs)
+    gm, upper = ratio_bound(corrected)
+    met, says = within(gm, upper, 1.10)
+    add(f"reproduce --executor dask / local pool, {workers} workers: host-corrected",
+        f"{gmean(r.wall * cpu / r.task_cpu for r in runs['dask']):.1f} s",
+        f"{gmean(r.wall * cpu / r.task_cpu for r in runs['local']):.1f} s", gm, "<= 1.10", met,
+        f"each run's wall over its task threads' CPU (trials' CPU: pool "
+        f"{gmean(r.task_cpu for r in runs['local']):.1f} s, dask {gmean(r.task_cpu for r in runs['dask']):.1f} s); "
+        f"{says}; per pair " + ", ".join(f"{r:.3f}" for r in corrected))
 
 
 IDLE_S = 10.0  # how long the idle cluster is watched
