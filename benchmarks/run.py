@@ -535,7 +535,8 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
     how = (f"geometric means of {repeats} pairs in alternating order" if repeats > 1
            else "one pair, the local run first (a drifting host biases it)")
     where = (f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start "
-             f"and stop inside the time); {how}; stored results equal: {'yes' if len(prints) == 1 else 'NO'}")
+             f"and stop inside the time); {how}; stored results equal: {'yes' if len(prints) == 1 else 'NO'} (db fingerprint "
+             f"{', '.join(sorted(f[:12] + '…' for f in prints))})")
     gm, upper = ratio_bound(raw)
     met, says = within(gm, upper, 1.10)
     add(f"reproduce --executor dask / local pool, {workers} workers: walls",
