@@ -470,16 +470,14 @@ def store_fingerprint(db: Path) -> str:
 
 
 def ratio_bound(ratios: list[float]) -> tuple[float, float]:
-    """The geometric mean of paired ratios and its one-sided 95% upper confidence bound (Student's
-    t on the log ratios; nan with fewer than two pairs): "within 10%" is a claim about the bound."""
-    from scipy import stats
+    """The geometric mean of paired ratios and its one-sided 95% upper confidence bound (the
+    upper end of the two-sided 90% t-interval of the log ratios; nan with fewer than two
+    pairs): "within 10%" is a claim about the bound."""
+    from delibctl.experiments.analysis import mean_interval
 
     logs = [math.log(r) for r in ratios]
-    mean = statistics.fmean(logs)
-    if len(logs) < 2:
-        return math.exp(mean), float("nan")
-    half = float(stats.t.ppf(0.95, len(logs) - 1)) * statistics.stdev(logs) / math.sqrt(len(logs))
-    return math.exp(mean), math.exp(mean + half)
+    interval = mean_interval(logs, confidence=0.90)
+    return math.exp(interval.mean), math.exp(interval.high) if len(logs) >= 2 else float("nan")
 
 
 def within(gm: float, upper: float, target: float) -> tuple[bool, str]:

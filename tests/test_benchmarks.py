@@ -1,0 +1,53 @@
+"""The benchmark's verdict on a "within" target (benchmarks/run.py): met only on the bound.
+
+The benchmarks are not tests (nothing fails on speed), but the words a row prints are a claim:
+a ratio whose point is under the target and whose one-sided 95% bound is not must say "not
+significant", never "met".
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+RUN_PY = Path(__file__).resolve().parents[1] / "benchmarks" / "run.py"
+
+
+@pytest.fixture(scope="module")
+def bench() -> object:
+    spec = importlib.util.spec_from_file_location("bench_run", RUN_PY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_run"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_bound_is_the_one_sided_95_percent_t_bound_of_the_log_ratios(bench: object) -> None:
+    from scipy import stats
+
+    ratios = [0.80, 1.19, 1.21, 1.34, 1.00, 0.84, 1.12, 1.31, 1.03, 1.03]  # the evening's ten pairs
+    gm, upper = bench.ratio_bound(ratios)  # type: ignore[attr-defined]
+    logs = [math.log(r) for r in ratios]
+    mean = sum(logs) / len(logs)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in logs) / (len(logs) - 1))
+    assert gm == pytest.approx(math.exp(mean))
+    assert upper == pytest.approx(math.exp(mean + stats.t.ppf(0.95, len(logs) - 1) * sd / math.sqrt(len(logs))))
+    assert gm == pytest.approx(1.073, abs=5e-4) and upper == pytest.approx(1.186, abs=5e-4)
+    assert math.isnan(bench.ratio_bound([0.9])[1])  # type: ignore[attr-defined]
+
+
+def test_a_within_target_is_met_only_when_its_bound_is_within(bench: object) -> None:
+    within = bench.within  # type: ignore[attr-defined]
+    met, says = within(1.07, 1.19, 1.10)
+    assert not met and "not significant" in says
+    met, says = within(0.97, 1.02, 1.10)
+    assert met and "significant" in says and "not" not in says
+    met, says = within(1.15, 1.30, 1.10)
+    assert not met and says.startswith("above")
+    met, says = within(0.9, float("nan"), 1.10)
+    assert not met and "no bound" in says
