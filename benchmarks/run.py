@@ -477,7 +477,8 @@ def ratio_bound(ratios: list[float]) -> tuple[float, float]:
 
     logs = [math.log(r) for r in ratios]
     interval = mean_interval(logs, confidence=0.90)
-    return math.exp(interval.mean), math.exp(interval.high) if len(logs) >= 2 else float("nan")
+    upper = math.exp(interval.high) if len(logs) >= 2 else float("nan")  # (one value: a zero-width interval)
+    return math.exp(interval.mean), upper
 
 
 def within(gm: float, upper: float, target: float) -> tuple[bool, str]:
@@ -497,15 +498,15 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
 
     Two rows. The walls' ratio, and the same ratio host-corrected: this host's speed moves by
     tens of percent within the minutes a pair takes (the walls' log ratio had a standard
-    deviation of 0.17 a pair over ten pairs of the whole study), and a slower host makes the same trials take more CPU as well as more wall. So every
-    run logs its task threads' CPU (TASK_LOGGING), the trials' own cost at that moment, and the
-    corrected ratio is (wall / task CPU, dask) over (wall / task CPU, pool): the share of the
-    workers' cores each executor kept on trials. What an executor costs on the cores (the
-    servers' and the parent's CPU, gaps, a map's tail, the cluster's start and stop) stays in
-    it; the trials' own CPU, which is the same work in both, leaves. Trials that ran on less CPU
-    under dask's spawned workers than under the pool's forked ones (seen, not explained) count
-    against dask here. The target is met when the corrected ratio's one-sided 95% upper bound is
-    within 1.10."""
+    deviation of 0.17 a pair over ten pairs of the whole study), and a slower host makes the
+    same trials take more CPU as well as more wall. So every run logs its task threads' CPU
+    (TASK_LOGGING), the trials' own cost at that moment, and the corrected ratio is (wall /
+    task CPU, dask) over (wall / task CPU, pool): the share of the workers' cores each executor
+    kept on trials. What an executor costs on the cores (the servers' and the parent's CPU,
+    gaps, a map's tail, the cluster's start and stop) stays in it; the trials' own CPU, the same
+    work in both, leaves. Trials that ran on less CPU under dask's spawned workers than under
+    the pool's forked ones (seen, not significant, not explained) count against dask here.
+    Each row is met only when its one-sided 95% upper bound is within 1.10 (``within``)."""
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -533,8 +534,8 @@ def bench_dask(folder: Path, scale: dict[str, int] | None, repeats: int, workers
     how = (f"geometric means of {repeats} pairs in alternating order" if repeats > 1
            else "one pair, the local run first (a drifting host biases it)")
     where = (f"{'whole study' if scale is None else 'scaled: ' + label}; the command's own LocalCluster (its start "
-             f"and stop inside the time); {how}; stored results equal: {'yes' if len(prints) == 1 else 'NO'} (db fingerprint "
-             f"{', '.join(sorted(f[:12] + '…' for f in prints))})")
+             f"and stop inside the time); {how}; stored results equal: {'yes' if len(prints) == 1 else 'NO'} "
+             f"(db fingerprint {', '.join(sorted(f[:12] + '…' for f in prints))})")
     gm, upper = ratio_bound(raw)
     met, says = within(gm, upper, 1.10)
     add(f"reproduce --executor dask / local pool, {workers} workers: walls",
