@@ -19,11 +19,18 @@ RUN_PY = Path(__file__).resolve().parents[1] / "benchmarks" / "run.py"
 
 @pytest.fixture(scope="module")
 def bench() -> object:
+    """benchmarks/run.py as a module; the folders it puts on sys.path as it loads are taken off
+    again, so no later test imports a benchmark script by accident."""
+    path = list(sys.path)
     spec = importlib.util.spec_from_file_location("bench_run", RUN_PY)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_run"] = module
-    spec.loader.exec_module(module)
+    sys.modules["bench_run"] = module  # (its dataclasses look their module up while it loads)
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path[:] = path
+        del sys.modules["bench_run"]
     return module
 
 
