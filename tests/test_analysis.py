@@ -13,7 +13,9 @@ from delibctl.experiments.analysis import (
     TrialRow,
     beats_verdict,
     comparisons,
+    MIN_RUNS,
     experiment1_rms,
+    holds_of,
     mean_interval,
     not_worse_verdict,
     one_sided_paired_test,
@@ -130,13 +132,27 @@ def test_one_sided_paired_test_matches_scipy_with_a_ratio_and_a_margin():
 
 
 def test_verdicts():
-    assert beats_verdict(0.01, 3.0) == "holds"
-    assert beats_verdict(0.3, 3.0) == "higher, not significant"
-    assert beats_verdict(0.7, -3.0) == "fails"
-    assert beats_verdict(1.0, 0.0) == "fails"
-    assert beats_verdict(math.nan, 3.0).startswith("not tested")
-    assert not_worse_verdict(0.2) == "holds"
-    assert not_worse_verdict(0.01) == "fails (significantly worse)"
+    assert beats_verdict(0.01, 3.0, 20) == "holds"
+    assert beats_verdict(0.3, 3.0, 20) == "higher, not significant"
+    assert beats_verdict(0.3, 3.0, 20, not_significant="highest, not significant") == "highest, not significant"
+    assert beats_verdict(0.7, -3.0, 20) == "fails"
+    assert beats_verdict(1.0, 0.0, 20) == "fails"
+    assert beats_verdict(math.nan, 3.0, 20).startswith("not tested")
+    assert not_worse_verdict(0.2, False, 20) == "holds"  # on the claimed side, not significantly worse
+    assert not_worse_verdict(0.2, True, 20) == "not rejected (20 runs)"  # short of it, not significantly
+    assert not_worse_verdict(0.01, True, 20) == "fails (significantly worse)"
+    assert not_worse_verdict(0.2, False, MIN_RUNS) == "holds"
+
+
+def test_too_few_runs_are_never_a_verdict_that_holds():
+    """Below MIN_RUNS paired runs no test is judged, whatever its p-value: not even a clear one."""
+    assert MIN_RUNS == 5
+    for runs in range(MIN_RUNS):
+        assert beats_verdict(0.001, 3.0, runs) == f"too few runs ({runs})"
+        assert not_worse_verdict(0.3, True, runs) == f"too few runs ({runs})"
+        assert not_worse_verdict(0.001, True, runs) == f"too few runs ({runs})"
+    assert holds_of("too few runs (2)") is None and holds_of("not tested (fewer than 2 paired runs)") is None
+    assert holds_of("not rejected (20 runs)") is False and holds_of("holds") is True
 
 
 WIN = [70.0, 72.0, 68.0, 75.0, 71.0, 69.0]
@@ -202,6 +218,44 @@ def test_claim_on_reasoning_time_and_on_perfect():
     unrecorded = {"perfect": _selector("p", perfect)}
     got = {c["claim"]: c for c in claims(summarise(unrecorded), reachability_ceiling(unrecorded), [])}
     assert got["perfect is within 5 points of the reachability ceiling"]["holds"] is None
+
+
+def test_a_not_worse_claim_on_two_runs_says_too_few_runs():
+    """``reproduce --quick``'s case: 2 runs, coordinated at 0.78 of perfect against a 0.9
+    threshold, not significantly (p 0.09): the claim was "holds" for want of evidence against."""
+    got = _claims(coordinated=[66.0, 82.0], perfect=[90.0, 100.0], quantitative=[66.0, 82.0], binary=[60.0, 70.0])
+    near = got["coordinated reaches at least 90% of perfect's interceptions"]
+    assert near["estimate"] == pytest.approx(148 / 190) and near["p"] == pytest.approx(
+        stats.ttest_rel([66.0, 82.0], [81.0, 90.0], alternative="less").pvalue) and near["p"] >= 0.05
+    assert (near["verdict"], near["holds"]) == ("too few runs (2)", None)
+    assert "falls short" in near["evidence"] and "holds" not in near["evidence"]
+    # Every claim on the runs says so, whichever way its estimate points.
+    for claim in ("coordinated is not significantly worse than always-quantitative in interceptions",
+                  "coordinated beats always-binary", "coordinated has the highest interceptions of the paper's selectors"):
+        assert (got[claim]["verdict"], got[claim]["holds"]) == ("too few runs (2)", None), claim
+    behind = _claims(coordinated=[66.0, 82.0], quantitative=[90.0, 100.0])
+    assert behind["coordinated has the highest interceptions of the paper's selectors"]["verdict"] == "too few runs (2)"
+    ms = [_row(r, 0, "intercepted", 400.0) for r in range(2)]
+    time = {c["claim"]: c for c in claims(summarise({"coordinated": ms, "quantitative": [
+        _row(r, 0, "intercepted", 1000.0) for r in range(2)]}), None, [])}
+    assert time["coordinated's reasoning time is at most 50% of always-quantitative's"]["verdict"] == "too few runs (2)"
+
+
+def test_a_not_worse_claim_short_of_its_mark_is_not_rejected_not_held():
+    """20 runs, coordinated 0.5 points below quantitative, p 0.35: no evidence against the claim,
+    and none for it either."""
+    quantitative = [60.0] * 20
+    coordinated = [60.0 + (5 if r % 2 else -6) for r in range(20)]
+    got = _claims(coordinated=coordinated, quantitative=quantitative)[
+        "coordinated is not significantly worse than always-quantitative in interceptions"]
+    assert got["estimate"] == pytest.approx(-0.5) and got["p"] == pytest.approx(
+        stats.ttest_rel(coordinated, quantitative, alternative="less").pvalue) and 0.05 <= got["p"] < 0.5
+    assert (got["verdict"], got["holds"]) == ("not rejected (20 runs)", False)
+    assert "falls short of the claim, not significantly" in got["evidence"]
+    # The same spread on the claimed side holds.
+    above = _claims(coordinated=[60.0 + (6 if r % 2 else -5) for r in range(20)], quantitative=quantitative)[
+        "coordinated is not significantly worse than always-quantitative in interceptions"]
+    assert (above["verdict"], above["holds"]) == ("holds", True) and "falls short" not in above["evidence"]
 
 
 def test_replicate_seeds_are_their_own_streams():

@@ -276,27 +276,59 @@ def comparisons(summary: Mapping[str, SelectorSummary], against: str = "coordina
 
 # --------------------------------------------------------------------------- verdicts
 
-# The verdict of a claim is one of these strings (plus "not tested" when fewer than two paired
-# runs exist); ``holds`` is True exactly when the verdict is HOLDS.
+# The verdict of a claim is one of these strings, or "too few runs (n)" when it was tested on
+# fewer than MIN_RUNS paired runs, or "not rejected (n runs)" for a "not worse" claim whose
+# estimate falls short without being significantly worse; ``holds`` is True exactly when the
+# verdict is HOLDS, and None (not tested) for the verdicts ``tested`` says are untested.
 HOLDS = "holds"
 NOT_TESTED = "not tested (fewer than 2 paired runs)"
+# Fewer paired runs than this and a claim is not judged at all: a one-sided paired t-test at 5%
+# on 2-4 runs (t critical 6.3 to 2.4) has almost no power against the differences of a few points
+# that separate runs of 100 trials, so "not significant" there says nothing, and a "not worse"
+# claim would "hold" merely because nothing could reject it (`reproduce --quick`'s 2 runs).
+MIN_RUNS = 5
+# Verdicts that start so were not tested (``holds`` None), whatever follows.
+UNTESTED = ("not tested", "not recorded", "too few runs")
 
 
-def beats_verdict(p: float, estimate: float) -> str:
-    """"a beats b": the one-sided paired test at 5%; else say whether the point estimate at
-    least points the claimed way (``estimate`` > 0 means it does)."""
+def too_few_runs(runs: int) -> str:
+    return f"too few runs ({runs})"
+
+
+def tested(verdict: str) -> bool:
+    return not verdict.startswith(UNTESTED)
+
+
+def holds_of(verdict: str) -> bool | None:
+    """A claim's ``holds`` field: True only for HOLDS, None when it was not tested."""
+    return verdict == HOLDS if tested(verdict) else None
+
+
+def beats_verdict(p: float, estimate: float, runs: int, not_significant: str = "higher, not significant") -> str:
+    """"a beats b" on ``runs`` paired runs: the one-sided paired test at 5%; else say whether
+    the point estimate at least points the claimed way (``estimate`` > 0 means it does:
+    ``not_significant``, else "fails")."""
+    if runs < MIN_RUNS:
+        return too_few_runs(runs)
     if not math.isfinite(p):
         return NOT_TESTED
     if p < SIGNIFICANCE:
         return HOLDS
-    return "higher, not significant" if estimate > 0 else "fails"
+    return not_significant if estimate > 0 else "fails"
 
 
-def not_worse_verdict(p_worse: float) -> str:
-    """"a is not worse than b": holds unless the one-sided paired test of worse is significant at 5%."""
+def not_worse_verdict(p_worse: float, falls_short: bool, runs: int) -> str:
+    """"a is not worse than b" on ``runs`` paired runs: fails if the one-sided paired test of
+    worse is significant at 5%; else holds if the estimate is on the claimed side, and if it
+    ``falls_short`` (below the claim's threshold, not significantly) is only "not rejected":
+    no evidence against it is not evidence for it."""
+    if runs < MIN_RUNS:
+        return too_few_runs(runs)
     if not math.isfinite(p_worse):
         return NOT_TESTED
-    return "fails (significantly worse)" if p_worse < SIGNIFICANCE else HOLDS
+    if p_worse < SIGNIFICANCE:
+        return "fails (significantly worse)"
+    return f"not rejected ({runs} runs)" if falls_short else HOLDS
 
 
 @dataclass(frozen=True, slots=True)

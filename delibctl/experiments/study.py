@@ -29,7 +29,8 @@ from delibctl.deliberation import PROCESS_NAMES
 from delibctl.registry import selector_class
 from delibctl.experiments.analysis import (
     HOLDS,
-    NOT_TESTED,
+    MIN_RUNS,
+    SIGNIFICANCE,
     BlockRMS,
     Ceiling,
     SelectorSummary,
@@ -37,11 +38,13 @@ from delibctl.experiments.analysis import (
     beats_verdict,
     comparisons,
     experiment1_rms,
+    holds_of,
     not_worse_verdict,
     one_sided_paired_test,
     paired,
     reachability_ceiling,
     summarise,
+    too_few_runs,
 )
 from delibctl.experiments.batch import Batch, run_batch
 from delibctl.experiments.batch import trials_saved as batch_trials_saved
@@ -248,7 +251,7 @@ def _claim(claim: str, verdict: str, p: float | None, estimate: float | None, un
            paper: str) -> dict[str, Any]:
     """One claim's record; ``unit`` says what ``estimate`` is ("points", "ratio" or "m")."""
     finite = lambda v: None if v is None or not math.isfinite(v) else v  # JSON has no NaN
-    return {"claim": claim, "holds": None if verdict.startswith(("not tested", "not recorded")) else verdict == HOLDS,
+    return {"claim": claim, "holds": holds_of(verdict),
             "verdict": verdict, "p": finite(p), "estimate": finite(estimate), "unit": unit, "evidence": evidence,
             "paper": paper}
 
@@ -262,10 +265,13 @@ def _vs(a: str, x: list[float], b: str, y: list[float], fmt: str = ".1f", unit: 
 def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: list[BlockRMS]) -> list[dict[str, Any]]:
     """The paper's claims, each tested on this study's paired runs (all replicates' when pooled).
 
+    On fewer than analysis.MIN_RUNS paired runs a claim is "too few runs (n)", untested. Else
     "a beats b": the one-sided paired t-test of a > b at 5%; if not significant, "higher, not
-    significant" when the point estimate is a > b, else "fails". "a is not worse than b" holds
-    unless the one-sided test of a < b is significant at 5%. Thresholds (half the time, 90% of
-    perfect, 5 points) enter the tests as a ratio or margin: see analysis.one_sided_paired_test.
+    significant" when the point estimate is a > b, else "fails". "a is not worse than b" fails
+    if the one-sided test of a < b is significant at 5%, holds if not and the estimate is on the
+    claimed side, and is "not rejected (n runs)" if the estimate falls short, not significantly.
+    Thresholds (half the time, 90% of perfect, 5 points) enter the tests as a ratio or margin:
+    see analysis.one_sided_paired_test.
     """
     out: list[dict[str, Any]] = []
     s = summary
@@ -280,7 +286,7 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         d = _mean_diff(x, y)
         p = one_sided_paired_test(x, y, "less")
         out.append(_claim("coordinated is not significantly worse than always-quantitative in interceptions",
-                          not_worse_verdict(p), p, d, "points",
+                          not_worse_verdict(p, d < 0, len(x)), p, d, "points",
                           f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative"
                           + _short(d < 0, p),
                           "70% vs quantitative, difference not significant"))
@@ -289,19 +295,16 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
             x, y = interceptions(c, s[control])
             d = _mean_diff(x, y)
             p = one_sided_paired_test(x, y, "greater")
-            out.append(_claim(text, beats_verdict(p, d), p, d, "points",
+            out.append(_claim(text, beats_verdict(p, d, len(x)), p, d, "points",
                               f"{_vs('coordinated', x, control, y)}; tested: coordinated > {control}",
                               "coordinated highest (Figure 11)"))
     if c is not None and "quantitative" in s:
         x, y = paired(c.per_run_ms, s["quantitative"].per_run_ms)
         ratio = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
         p = one_sided_paired_test(x, y, "less", ratio=0.5)
-        if not math.isfinite(p):
-            verdict = NOT_TESTED
-        elif p < 0.05:
-            verdict = HOLDS
-        else:
-            verdict = "at most 50%, not significant" if ratio <= 0.5 else "fails"
+        # A "beats" claim in form (c below half of q); a ratio of exactly 0.5 points the claimed way.
+        verdict = beats_verdict(p, 1.0 if ratio <= 0.5 else -1.0, len(x),
+                                not_significant="at most 50%, not significant")
         out.append(_claim("coordinated's reasoning time is at most 50% of always-quantitative's", verdict, p, ratio, "ratio",
                           f"{_vs('coordinated', x, 'quantitative', y, ',.0f', ' ms / 100 trials')}; "
                           "tested: coordinated < 0.5 x quantitative", "almost half (Figure 12)"))
@@ -309,7 +312,8 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         x, y = interceptions(c, s["perfect"])
         share = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
         p = one_sided_paired_test(x, y, "less", ratio=0.9)
-        out.append(_claim("coordinated reaches at least 90% of perfect's interceptions", not_worse_verdict(p), p, share, "ratio",
+        out.append(_claim("coordinated reaches at least 90% of perfect's interceptions",
+                          not_worse_verdict(p, share < 0.9, len(x)), p, share, "ratio",
                           f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect"
                           + _short(share < 0.9, p),
                           "(not in the paper: how close to perfect prediction)"))
@@ -323,7 +327,7 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
             x, y = paired(s["perfect"].per_run_interceptions, ceiling.per_run)
             d = _mean_diff(x, y)
             p = one_sided_paired_test(x, y, "less", margin=-5.0)
-            out.append(_claim(text, not_worse_verdict(p), p, d, "points",
+            out.append(_claim(text, not_worse_verdict(p, d < -5, len(x)), p, d, "points",
                               f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points"
                               + _short(d < -5, p), paper))
     ranked = sorted((n for n in PAPER_SELECTORS if n in s), key=lambda n: -s[n].interceptions.mean)
@@ -332,16 +336,19 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         if ranked[0] != "coordinated":
             best = ranked[0]
             d = c.interceptions.mean - s[best].interceptions.mean
-            out.append(_claim(text, f"fails ({best} is higher)", None, d, "points",
+            # A ranking on too few runs is no more evidence of failure than of success.
+            runs = len(paired(c.per_run_interceptions, s[best].per_run_interceptions)[0])
+            verdict = f"fails ({best} is higher)" if runs >= MIN_RUNS else too_few_runs(runs)
+            out.append(_claim(text, verdict, None, d, "points",
                               f"coordinated {c.interceptions.mean:.1f}%, {best} {s[best].interceptions.mean:.1f}%", "70%"))
         else:
             runner_up = ranked[1]
             x, y = interceptions(c, s[runner_up])
             d = _mean_diff(x, y)
             p = one_sided_paired_test(x, y, "greater")
-            verdict = beats_verdict(p, d)
-            if verdict not in (HOLDS, NOT_TESTED):
-                verdict = "highest, not significant" if d > 0 else f"fails (tied with {runner_up})"
+            verdict = beats_verdict(p, d, len(x), not_significant="highest, not significant")
+            if verdict == "fails":
+                verdict = f"fails (tied with {runner_up})"
             out.append(_claim(text, verdict, p, d, "points",
                               f"{_vs('coordinated', x, runner_up, y)} (the runner-up); tested: coordinated > {runner_up}",
                               "70%"))
@@ -363,9 +370,9 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
 
 
 def _short(below: bool, p: float) -> str:
-    """What a "not worse" verdict of holds means when the estimate itself falls short."""
-    return "; the estimate falls short, not significantly (holds for want of evidence against)" if (
-        below and math.isfinite(p) and p >= 0.05) else ""
+    """Why a "not worse" claim is only "not rejected": its estimate falls short, not significantly."""
+    return "; the estimate falls short of the claim, not significantly" if (
+        below and math.isfinite(p) and p >= SIGNIFICANCE) else ""
 
 
 def _mean_diff(x: list[float], y: list[float]) -> float:
