@@ -183,6 +183,8 @@ def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str
 
 
 def _markdown(summary: dict[str, Any]) -> str:
+    from delibctl.experiments.analysis import MIN_RUNS
+
     group = "replicates" in summary
     lines = [f"# delibctl study `{summary['study']}`", "",
              f"delibctl {summary['version']}. This project's numbers, read from its experience store, beside the "
@@ -220,8 +222,11 @@ def _markdown(summary: dict[str, Any]) -> str:
     lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     lines += ["", "## The paper's claims", "",
               "Each claim is a one-sided paired t-test over the runs (all replicates' runs pooled, for a group) at "
-              "5%. *Beats*: holds if significant; otherwise \"higher, not significant\" when the estimate points "
-              "the claimed way, else \"fails\". *Not worse*: holds unless significantly worse. Estimates are "
+              f"5%, and only on {MIN_RUNS} paired runs or more: fewer say \"too few runs (n)\", untested (too "
+              "little power to mean anything). *Beats*: holds if significant; otherwise \"higher, not "
+              "significant\" when the estimate points the claimed way, else \"fails\". *Not worse*: fails if "
+              "significantly worse; else holds when the estimate is on the claimed side, and is \"not rejected "
+              "(n runs)\" when it falls short: no evidence against is not evidence for. Estimates are "
               "differences in points or ratios of means.", ""]
     lines += _md_table(CLAIM_COLUMNS, [claim_cells(c) for c in summary["claims"]])
     if group:
