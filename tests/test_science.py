@@ -139,15 +139,47 @@ def test_an_inverted_oracle_is_caught(processes, monkeypatch):
     assert max(worst_violation(DEFAULT, r, processes) for r in runs) > 0.01
 
 
-@pytest.mark.parametrize("process", ["binary", "qualitative", "quantitative"])
-def test_a_straight_shot_at_the_goalie_is_intercepted(processes, process):
+def off_centre_shot() -> Scenario:
+    """A 6.5 m/s straight shot from the middle of the kick line at the goal mouth 0.6 m off its
+    centre, no players: it crosses the guard line 0.58 m from the guard position, and the shadow
+    point (on the line from the ball to the goal's centre) swings out to it only as the ball
+    arrives, too late. A plan sends the goalie to the path itself. No collision is ahead, so
+    every process's chain is conclusive and plans (binary's too). Its neighbours (6.25-6.75 m/s,
+    0.55-0.65 m off centre) are intercepted by every process as well: not a knife edge."""
     w = DEFAULT.world
-    gx, gy = guard_position(w)
-    shot = Scenario(0, (), (gx + 0.3, 4.3), (-0.3 / 4.3 * 7.0, -7.0))
-    plan = RunPlan("evaluate", process, 1, 1, 1)
-    sel = make_selector(plan, DEFAULT, processes, ProfileTable())
-    r = run_trial(DEFAULT, 1, sel, processes, scenario=shot)
+    gx, _ = guard_position(w)
+    start, aim, speed = (gx, w.goal_depth + w.start_distance), (gx + 0.6, w.goal_depth), 6.5
+    dx, dy = aim[0] - start[0], aim[1] - start[1]
+    n = float(np.hypot(dx, dy))
+    return Scenario(0, (), start, (dx / n * speed, dy / n * speed))
+
+
+SHOOTERS = ["binary", "qualitative", "quantitative", "perfect"]
+
+
+def shoot(processes, selector: str):
+    sel = make_selector(RunPlan("evaluate", selector, 1, 1, 1), DEFAULT, processes, ProfileTable())
+    return run_trial(DEFAULT, 1, sel, processes, scenario=off_centre_shot())
+
+
+@pytest.mark.parametrize("selector", SHOOTERS)
+def test_a_straight_shot_away_from_the_goalie_is_intercepted_by_its_plan(processes, selector):
+    r = shoot(processes, selector)
     assert r.outcome == "intercepted" and r.touched and r.goal_bound and r.reachable
+    assert r.plans  # the goalie acted on a plan (the test below: without one it concedes)
+
+
+@pytest.mark.parametrize("selector", SHOOTERS)
+def test_without_plans_the_same_shot_is_a_goal(processes, selector, monkeypatch):
+    """Proof the test above tests planning: with every interception plan None (the processes'
+    and perfect's), the sequencing layer's shadowing alone concedes the shot."""
+    import delibctl.deliberation.base as base
+    import delibctl.trial as trial
+
+    monkeypatch.setattr(base, "plan_interception", lambda *args, **kwargs: None)
+    monkeypatch.setattr(trial, "plan_interception", lambda *args, **kwargs: None)
+    r = shoot(processes, selector)
+    assert r.outcome == "goal" and not r.touched and not r.plans
 
 
 def test_a_touch_followed_by_a_goal_is_not_an_interception(results):
