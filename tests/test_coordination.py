@@ -170,12 +170,6 @@ def test_cheapest_near_best():
         rules.cheapest_near_best({}, 0.1)
 
 
-def test_finite_drops_unknown_arms():
-    assert rules.finite({("binary", 10.0): math.nan, ("qualitative", 20.0): 0.2, ("x", 1.0): math.inf}) == {
-        ("qualitative", 20.0): 0.2
-    }
-
-
 @given(st.dictionaries(st.sampled_from(ARMS), errors, min_size=1), st.floats(0.0, 1.0), st.floats(0.0, 200.0))
 def test_rules_pick_from_the_table_and_honour_their_bounds(table, tolerance, deadline):
     best = min(table.values())

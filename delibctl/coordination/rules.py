@@ -6,7 +6,6 @@ to the process order given by the caller (binary, qualitative, quantitative).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 from delibctl.coordination.profiles import Arm
@@ -40,7 +39,3 @@ def cheapest_near_best(table: Table, tolerance: float) -> Arm:
     arm whose Q is within ``tolerance`` metres of the class's best."""
     best = min(table.values())
     return min((a for a, q in table.items() if q <= best + tolerance + 1e-12), key=lambda a: (a[1], table[a], a[0]))
-
-
-def finite(table: Table) -> dict[Arm, float]:
-    return {a: q for a, q in table.items() if math.isfinite(q)}
