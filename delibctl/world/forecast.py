@@ -26,6 +26,9 @@ class Forecast:
     end_time: float
     steps: int  # physics steps the forecast took
     collisions: int
+    # (first step, last step) of each contact that can turn the ball (World.contacts): between
+    # them the path is straight, which the reachability ceiling uses (world/ceiling.py).
+    contacts: tuple[tuple[int, int], ...]
 
     def at(self, t: float) -> Vec:
         i = min(max(int(round(t / self.tick)), 0), len(self.positions) - 1)
@@ -59,4 +62,5 @@ def forecast(cfg: WorldConfig, scenario: Scenario) -> Forecast:
     tick_steps = int(round(cfg.control_period / cfg.dt))
     positions: list[Vec] = [scenario.ball_position]
     sim.advance_tracking(tick_steps, positions)
-    return Forecast(cfg.control_period, tuple(positions), sim.outcome or "timeout", sim.t, sim.steps, sim.event_count)
+    return Forecast(cfg.control_period, tuple(positions), sim.outcome or "timeout", sim.t, sim.steps,
+                    sim.event_count, sim.contacts)

@@ -351,7 +351,9 @@ class World:
         v = self.ball.velocity
         self._open[id(other)] = len(self._events)
         kind = KIND[other.collision_type]
-        self._events.append([self._event_step(), kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y)])
+        step = self._event_step()
+        # The last entry is the contact's last step, which post_solve moves on (see contacts).
+        self._events.append([step, kind, (-n.x, -n.y), (v.x, v.y), (v.x, v.y), step])
         if kind == "robot" and self.end_on_touch and not self._ended:
             self._ended.append("intercepted")
 
@@ -359,11 +361,14 @@ class World:
         index = self._open.get(id(arbiter.shapes[1]))
         if index is not None:
             v = self.ball.velocity
-            self._events[index][4] = (v.x, v.y)
+            event = self._events[index]
+            event[4] = (v.x, v.y)
+            event[5] = self._event_step()  # post_solve runs on every step of a contact
 
     def _on_goal(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         v = tuple(self.ball.velocity)
-        self._events.append([self._event_step(), "goal", (0.0, 1.0), v, v])
+        step = self._event_step()
+        self._events.append([step, "goal", (0.0, 1.0), v, v, step])
         if not self._ended:
             self._ended.append("goal")
 
@@ -549,7 +554,15 @@ class World:
 
     @property
     def events(self) -> tuple[CollisionEvent, ...]:
-        return tuple(CollisionEvent(s, k, n, vb, va) for s, k, n, vb, va in self._events)
+        return tuple(CollisionEvent(s, k, n, vb, va) for s, k, n, vb, va, _ in self._events)
+
+    @property
+    def contacts(self) -> tuple[tuple[int, int], ...]:
+        """(first step, last step) of every contact that can turn the ball, in the order they
+        began (the goal area is a sensor: not one). Only these turn the ball's path (and the
+        rolling joint's settling just after them): world/ceiling.py relies on it. The last step
+        is the last on which the engine solved the contact (post_solve runs on each)."""
+        return tuple((e[0], e[5]) for e in self._events if e[1] != "goal")
 
     @property
     def event_count(self) -> int:
