@@ -244,12 +244,14 @@ def run_trial(
     # Scene facts, from the robot-free path: the forecast after a touch (or where the selector
     # has it anyway); without a touch the trial's own path, which then is the robot-free one.
     # A touched trial's ceiling is computed too, not assumed: db check holds the bound to it.
+    # The path's contacts (where it may bend) and end time keep the ceiling tight.
     if touched or truth is not None:
         truth = truth if truth is not None else forecast(w, scenario)
-        goal_bound, reachable = truth.outcome == "goal", ceiling.reachable(truth.positions, truth.tick, w)
+        goal_bound = truth.outcome == "goal"
+        reachable = ceiling.reachable(truth.positions, truth.tick, w, truth.contacts, truth.end_time)
     else:
         goal_bound = world.outcome == "goal"
-        reachable = ceiling.reachable([*track, path_end], tick, w)
+        reachable = ceiling.reachable([*track, path_end], tick, w, world.contacts, world.t)
     return TrialResult(
         seed=seed,
         outcome=world.outcome or "timeout",

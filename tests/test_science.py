@@ -70,7 +70,7 @@ def test_the_reachability_ceiling_bounds_every_touch(results, processes):
     for rs in (results["perfect"], results["binary"]):
         for r in rs:
             truth = forecast(w, r.scenario)
-            bound = ceiling.reachable(truth.positions, truth.tick, w)
+            bound = ceiling.reachable(truth.positions, truth.tick, w, truth.contacts, truth.end_time)
             assert r.reachable == bound or r.touched  # touched trials are marked reachable directly
             if r.touched:
                 assert bound, f"trial {r.seed} touched a ball the ceiling calls out of reach"

@@ -30,7 +30,7 @@ from delibctl.coordination.selectors import (
 from delibctl.deliberation import build_processes
 from delibctl.trial import TrialResult, run_trial
 from delibctl.world import ceiling
-from delibctl.world.forecast import forecast
+from delibctl.world.forecast import Forecast, forecast
 from delibctl.world.layout import (
     Scenario,
     contact_radius,
@@ -49,6 +49,11 @@ ROOT = Path(__file__).resolve().parents[1]
 # Trajectory columns (World.advance_recording / run_trial(record_trajectory=True)).
 T, BX, BY, BVX, BVY, RX, RY, RVX, RVY = range(9)
 CONFIRM_STEPS = round(W.confirm_s / W.dt)
+
+
+def truth_reachable(truth: Forecast) -> bool:
+    """The reachability ceiling of a robot-free path, as the trial computes it."""
+    return ceiling.reachable(truth.positions, truth.tick, W, truth.contacts, truth.end_time)
 
 
 def first_touch(result: TrialResult) -> int | None:
@@ -565,10 +570,10 @@ def test_robot_free_forecast_equals_the_trials_ball_path(processes, arms):
             if touch is None:
                 # Untouched by the goalie, the trial ends as and when the forecast does.
                 assert (truth.outcome, truth.steps) == (result.outcome, result.steps)
-                assert result.reachable == ceiling.reachable(truth.positions, truth.tick, W)
+                assert result.reachable == truth_reachable(truth)
             else:
                 assert truth.steps > touch
-                assert result.reachable and ceiling.reachable(truth.positions, truth.tick, W)
+                assert result.reachable and truth_reachable(truth)
                 if any(math.dist(truth.positions[k], (rows[k * tick - 1][BX], rows[k * tick - 1][BY])) > 1e-6
                        for k in range(1, min(len(truth.positions), len(rows) // tick + 1))):
                     diverged += 1
