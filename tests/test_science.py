@@ -10,15 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from delibctl import evaluation
-from delibctl.config import DEFAULT
+from delibctl import evaluation, seeding
+from delibctl.config import DEFAULT, WorldConfig
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.deliberation import build_processes
 from delibctl.experiments.runs import RunPlan, make_selector
 from delibctl.trial import run_trial
 from delibctl.world import ceiling
 from delibctl.world.forecast import forecast
-from delibctl.world.layout import Scenario, guard_position
+from delibctl.world.layout import Scenario, draw_scenario, goalie_box, guard_position
+from delibctl.world.simulator import World
 
 BATCH = 150  # trials of the fixed batch (seed 2024, evaluation stream 1)
 
@@ -86,6 +87,164 @@ def test_ceiling_calls_a_ball_far_from_the_goalie_out_of_reach_and_a_shot_at_it_
     assert not ceiling.reachable(far, w.control_period, w)
     at_goalie = [(gx, 4.3 - 0.07 * i) for i in range(60)]  # 7 m/s straight at the guard position
     assert ceiling.reachable(at_goalie, w.control_period, w)
+
+
+# -- the ceiling is the exact reachable set: an independent check at every physics step ---------
+
+
+def touchable_at_some_step(w: WorldConfig, scenario: Scenario) -> bool:
+    """Independently of world/ceiling.py: step the robot-free world 1 ms at a time (with its own
+    end rule) and ask, at each step, whether some point of the goalie's box (docs/decisions.md)
+    is within ``D(t)`` of the guard position and within the contact radius of the ball."""
+    world = World(w, scenario, with_robot=False)
+    rows: list[tuple[float, ...]] = []
+    while not world.done:
+        world.advance_recording(round(w.control_period / w.dt), rows)
+    t, ball = np.array([r[0] for r in rows]), np.array([(r[1], r[2]) for r in rows])
+    vmax, amax = w.robot_max_speed, w.robot_max_acceleration
+    reach = np.where(t <= vmax / amax, amax * t * t / 2, vmax * t - vmax * vmax / (2 * amax))
+    guard = np.broadcast_to(np.array(guard_position(w)), ball.shape)
+    contact = np.full(len(t), w.robot_radius + w.ball_radius)
+    box = (w.robot_radius, w.field_width - w.robot_radius, w.goal_depth + w.robot_radius,
+           w.goal_depth + w.defence_band)
+    return bool(box_and_discs_share_a_point(box, (guard, reach), (ball, contact)).any())
+
+
+Disc = tuple[np.ndarray, np.ndarray]  # centres (n, 2) and radii (n,): one disc per instant
+
+
+def box_and_discs_share_a_point(box, first: Disc, second: Disc, tol: float = 1e-9) -> np.ndarray:
+    """Per instant, whether the box and the two discs have a common point.
+
+    If they do, the leftmost point of what they share is a box corner, a disc's leftmost point,
+    a crossing of the two circles or a crossing of a circle with an edge's line (where the
+    leftmost part is a piece of the box's left edge, its lowest end, again one of these): so
+    they do iff one of those candidates lies in all three."""
+    x_lo, x_hi, y_lo, y_hi = box
+    candidates = [np.broadcast_to(np.array(corner), first[0].shape)
+                  for corner in ((x_lo, y_lo), (x_lo, y_hi), (x_hi, y_lo), (x_hi, y_hi))]
+    for centre, r in (first, second):
+        candidates.append(centre - np.stack([r, 0 * r], axis=1))
+        for axis, line in ((0, x_lo), (0, x_hi), (1, y_lo), (1, y_hi)):
+            half = np.sqrt(np.maximum(r * r - (line - centre[:, axis]) ** 2, 0.0))
+            for sign in (-1.0, 1.0):
+                q = np.empty_like(centre)
+                q[:, axis], q[:, 1 - axis] = line, centre[:, 1 - axis] + sign * half
+                candidates.append(q)
+    candidates += circle_crossings(first, second)
+    shared = np.zeros(len(first[1]), dtype=bool)
+    for q in candidates:
+        shared |= ((q[:, 0] >= x_lo - tol) & (q[:, 0] <= x_hi + tol) & (q[:, 1] >= y_lo - tol)
+                   & (q[:, 1] <= y_hi + tol) & (np.hypot(*(q - first[0]).T) <= first[1] + tol)
+                   & (np.hypot(*(q - second[0]).T) <= second[1] + tol))
+    return shared
+
+
+def circle_crossings(first: Disc, second: Disc) -> list[np.ndarray]:
+    """The two points where the circles cross (where they do not: two points of the chord's line)."""
+    (c1, r1), (c2, r2) = first, second
+    apart = c2 - c1
+    d = np.maximum(np.hypot(apart[:, 0], apart[:, 1]), 1e-12)
+    along = (r1**2 - r2**2 + d**2) / (2 * d)  # from the first centre to the chord
+    half = np.sqrt(np.maximum(r1**2 - along**2, 0.0))
+    u = apart / d[:, None]
+    normal = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    return [c1 + along[:, None] * u + sign * half[:, None] * normal for sign in (-1.0, 1.0)]
+
+
+CEILING_BATCH = 200  # robot-free scenes of the fixed batch's seeds (seed 2024, evaluation stream 1)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """(forecast, touchable at some 1 ms step) of each scene of the ceiling's batch."""
+    w = DEFAULT.world
+    out = []
+    for i in range(CEILING_BATCH):
+        seed = seeding.trial_seed(2024, 1, i)
+        scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
+        out.append((forecast(w, scenario), touchable_at_some_step(w, scenario)))
+    return out
+
+
+def ceiling_against_the_1ms_check(scenes, *, with_contacts: bool = True) -> tuple[int, int]:
+    """(trials the 1 ms check finds touchable that the ceiling calls out of reach, how many more
+    trials the ceiling calls reachable than the 1 ms check)."""
+    w = DEFAULT.world
+    missed = over = 0
+    for truth, touchable in scenes:
+        if with_contacts:
+            bound = ceiling.reachable(truth.positions, truth.tick, w, truth.contacts, truth.end_time)
+        else:
+            bound = ceiling.reachable(truth.positions, truth.tick, w)
+        missed += touchable and not bound
+        over += bound and not touchable
+    return missed, over
+
+
+def test_the_ceiling_is_the_exact_reachable_set_to_within_half_a_point(scenes):
+    """Sound: no trial the 1 ms check finds touchable is called out of reach (with the path's
+    contacts, as trials compute it, or without them, where any interval may hold a bounce).
+    Tight: with the contacts, the ceiling calls at most 0.5% of the trials reachable beyond
+    the 1 ms check's."""
+    missed, over = ceiling_against_the_1ms_check(scenes)
+    assert missed == 0
+    assert over <= 0.005 * len(scenes)
+    assert ceiling_against_the_1ms_check(scenes, with_contacts=False)[0] == 0
+    # The batch has both kinds of scene, so neither claim holds vacuously.
+    touchable = sum(t for _, t in scenes)
+    assert 0 < touchable < len(scenes)
+
+
+def test_a_loosened_ceiling_is_caught(scenes, monkeypatch):
+    """The tightness check above fails for a ceiling 0.5 m more generous in contact radius."""
+    real = ceiling.contact_radius
+    monkeypatch.setattr(ceiling, "contact_radius", lambda w: real(w) + 0.5)
+    missed, over = ceiling_against_the_1ms_check(scenes)
+    assert missed == 0 and over > 0.005 * len(scenes)
+
+
+def test_the_ceilings_distance_to_the_reachable_set_is_exact():
+    """ceiling.segment_distance against brute force: the distance from a segment to the box
+    cut by the reach disc, the least over dense samples of both, is never below it, and above
+    it by no more than the samples' spacing."""
+    w = DEFAULT.world
+    box, guard = goalie_box(w), np.array(guard_position(w))
+    rng = np.random.default_rng(7)
+    on_segment = np.linspace(0.0, 1.0, 201)[:, None]
+    for case in range(60):
+        radius = rng.uniform(0.0, 0.4) if case % 2 else rng.uniform(0.4, 3.0)
+        a = np.array([rng.uniform(-0.5, 4.5), rng.uniform(0.0, 2.5)])
+        b = a + (rng.normal(0.0, 0.05, 2) if case % 3 else 0.0)  # short, or a single point
+        exact = ceiling.segment_distance(a[None], b[None], np.array([radius]), box, tuple(guard))[0]
+        sampled = a + on_segment * (b - a)
+        if in_reach_region(sampled, box, guard, radius).any():
+            brute = 0.0
+        else:  # outside: the nearest point of the region is on its boundary
+            boundary = reach_region_boundary(box, guard, radius)
+            brute = np.sqrt(((sampled[:, None, :] - boundary[None, :, :]) ** 2).sum(axis=2)).min()
+        assert exact <= brute + 1e-9
+        assert brute <= exact + 2e-3  # the samples: at most 1 mm apart, at most 0.5 mm along the segment
+
+
+def in_reach_region(points: np.ndarray, box, guard: np.ndarray, radius: float, tol: float = 0.0) -> np.ndarray:
+    x_lo, x_hi, y_lo, y_hi = box
+    return ((points[:, 0] >= x_lo - tol) & (points[:, 0] <= x_hi + tol) & (points[:, 1] >= y_lo - tol)
+            & (points[:, 1] <= y_hi + tol) & (np.hypot(*(points - guard).T) <= radius + tol))
+
+
+def reach_region_boundary(box, guard: np.ndarray, radius: float) -> np.ndarray:
+    """Points of the boundary of ``box ∩ disc(guard, radius)`` (the box's edges inside the disc,
+    the circle inside the box) at most 1 mm apart, and the guard position (the whole region
+    when the radius is 0)."""
+    x_lo, x_hi, y_lo, y_hi = box
+    angle = np.linspace(0.0, 2 * np.pi, max(int(2 * np.pi * radius / 1e-3), 8))
+    circle = guard + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    u = np.linspace(0.0, 1.0, 4000)
+    edges = [np.stack([x_lo + u * (x_hi - x_lo), np.full_like(u, y)], axis=1) for y in (y_lo, y_hi)]
+    edges += [np.stack([np.full_like(u, x), y_lo + u * (y_hi - y_lo)], axis=1) for x in (x_lo, x_hi)]
+    points = np.vstack([circle, *edges, guard[None]])
+    return points[in_reach_region(points, box, guard, radius, tol=1e-12)]
 
 
 def test_the_oracle_is_the_virtual_best_on_the_evaluation_measure(processes):
