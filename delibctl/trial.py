@@ -98,8 +98,9 @@ class TrialResult:
     # world.confirm_s of the touch: ``outcome`` says which).
     touched: bool = False
     # Scene facts from the robot-free path (world/ceiling.py): whether the ball would have
-    # entered the goal with no goalie, and whether any admissible goalie motion could touch
-    # it before the trial ends (the reachability ceiling). None where not computed.
+    # entered the goal with no goalie, and whether the reachability ceiling leaves it in reach
+    # (False proves no admissible goalie motion could touch it before the trial ends; True
+    # proves nothing). None where not computed.
     goal_bound: bool | None = None
     reachable: bool | None = None
     plans: tuple[PlanReport, ...] = ()

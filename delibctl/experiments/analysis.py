@@ -10,8 +10,9 @@ because Q does.
 Experiment 2 (Figures 11, 12): per selector and run, interceptions (the paper's measure),
 interceptions of the goal-bound trials, goals conceded and modelled reasoning time per 100
 trials, each with a t-based 95% interval over the runs (scipy.stats) clipped to what can happen;
-the share of failures the reachability ceiling says were out of reach; and the ceiling itself
-(% of trials some admissible goalie motion could have touched). Runs share their scenes across
+the share of failures the reachability ceiling proves were out of reach; and the ceiling itself
+(% of trials it does not prove out of reach: an upper bound on what any goalie could touch).
+Runs share their scenes across
 selectors, so comparisons are paired by run (and replicate). A measure that needs a fact the
 store did not record (trials from before revision 0004) is None: "not recorded", never guessed.
 """
@@ -161,7 +162,7 @@ class SelectorSummary:
     reasoning_ms: Interval  # modelled reasoning time per 100 trials, over runs
     intercepted: int
     failures: int  # trials not intercepted
-    # Of the failures, the share the reachability ceiling says no goalie could have reached
+    # Of the failures, the share the reachability ceiling proves no goalie could have reached
     # (pooled over runs); None: not recorded, or no failures (``failures`` tells which).
     out_of_reach_share: float | None
     per_run_interceptions: PerRun
@@ -183,7 +184,8 @@ class SelectorSummary:
 
 @dataclass(frozen=True, slots=True)
 class Ceiling:
-    """The reachability ceiling: % of trials some admissible goalie motion could have touched."""
+    """The reachability ceiling: % of trials not proven out of reach (world/ceiling.py), an upper
+    bound on the trials any admissible goalie motion could touch."""
 
     source: str  # the selector whose rows it was read from (a scene property: any would do)
     runs: int
@@ -245,8 +247,8 @@ def summarise(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> dict[str, S
 
 
 def reachability_ceiling(rows_by_selector: Mapping[str, Iterable[TrialRow]]) -> Ceiling | None:
-    """% of trials per run that the ceiling says were reachable, read from ``perfect``'s rows if
-    recorded there, else from the first selector whose rows record it; None if none does."""
+    """% of trials per run that the ceiling does not prove out of reach, read from ``perfect``'s
+    rows if recorded there, else from the first selector whose rows record it; None if none does."""
     order = sorted(rows_by_selector, key=lambda name: name != "perfect")  # perfect first, else as given
     for name in order:
         rows = list(rows_by_selector[name])

@@ -318,7 +318,7 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
         paper = "(not in the paper: how much our planner leaves on the table)"
         if ceiling is None:
             out.append(_claim(text, "not recorded (no reachability in the store)", None, None, "points",
-                              "the trials do not record whether the ball was reachable", paper))
+                              "the trials do not record whether the ball was proven out of reach", paper))
         else:
             x, y = paired(s["perfect"].per_run_interceptions, ceiling.per_run)
             d = _mean_diff(x, y)

@@ -205,12 +205,14 @@ def _markdown(summary: dict[str, Any]) -> str:
     lines += ["## Experiment 2 (Figures 11 and 12)", "",
               "Interceptions are the paper's measure (the ball touched the goalie and no goal followed). "
               "Goal-bound interceptions count only the trials whose ball would have entered the goal with no "
-              "goalie (per run, over the runs that had any). Failures out of reach: the share of the trials not "
-              "intercepted that the reachability ceiling says no admissible goalie motion could have touched. "
-              "The reachability ceiling row is the share of trials some admissible motion could have touched: "
-              "a property of the scenes, which every selector shares. Intervals are Student-t 95% intervals over "
-              "runs, clipped to what can happen (0-100%, time >= 0). \"not recorded\": the stored trials do not "
-              "carry that fact (stored before schema revision 0004, or by a trial loop that did not compute it).",
+              "goalie (per run, over the runs that had any). Failures out of reach: the share of the trials "
+              "not intercepted that the reachability ceiling proves no admissible goalie motion could have "
+              "touched. The reachability ceiling row is an upper bound: the share of trials not proven out "
+              "of reach (no admissible goalie motion could have touched the others; a trial it counts is not "
+              "proven touchable, let alone interceptable), a property of the scenes, which every selector "
+              "shares. Intervals are Student-t 95% intervals over runs, clipped to what can happen (0-100%, "
+              "time >= 0). \"not recorded\": the stored trials do not carry that fact (stored before schema "
+              "revision 0004, or by a trial loop that did not compute it).",
               ""]
     for k, part in enumerate(summary.get("replicates", ()), 1):
         lines += [f"### Replicate {k}: `{part['study']}` (seed {part['seed']})", ""]

@@ -15,11 +15,11 @@ What is checked, in order (a failing step stops the ones that need it):
    the three, any other run one arm per cycle. An acting sample's propensity (revision 0006;
    NULL: not recorded) is in (0, 1]; a sample that did not act has none.
 5. **Outcome facts** (revision 0004; a NULL is "not recorded" and satisfies everything): an
-   ``intercepted`` trial touched the goalie, and a trial that touched it was within reach (the
-   reachability ceiling cannot rule out what happened). The first is checked on trials that
-   record a scene fact (goal-bound or reachable): ``touched`` is a plain flag whose default is
-   False, so on a trial stored by a trial loop that computed none of these facts it says
-   nothing.
+   ``intercepted`` trial touched the goalie, and a trial that touched it is not out of reach (the
+   reachability ceiling proves out of reach only what no goalie could touch). The first is
+   checked on trials that record a scene fact (goal-bound or reachable): ``touched`` is a plain
+   flag whose default is False, so on a trial stored by a trial loop that computed none of these
+   facts it says nothing.
 6. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
 7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it

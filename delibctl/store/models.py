@@ -109,8 +109,9 @@ class Trial(Base):
     modelled_ms: Mapped[float] = mapped_column(Double)
     cycles: Mapped[int] = mapped_column(Integer)  # how many cycles (the records are not kept)
     # Revision 0004 (NULL on trials stored before it: not recorded, never guessed): the ball
-    # touched the goalie; with no goalie it would have entered the goal; some admissible goalie
-    # motion could have touched it before the trial ended (the reachability ceiling).
+    # touched the goalie; with no goalie it would have entered the goal; the reachability
+    # ceiling does not prove it out of reach (False: no admissible goalie motion could have
+    # touched it before the trial ended).
     touched: Mapped[bool | None] = mapped_column(Boolean)
     goal_bound: Mapped[bool | None] = mapped_column(Boolean)
     reachable: Mapped[bool | None] = mapped_column(Boolean)
