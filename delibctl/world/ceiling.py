@@ -96,15 +96,15 @@ def reachable(
     if end_time is not None:  # the last interval ends with the trial
         span[-1] = min(max(end_time - start[-1], 0.0), tick)
     reach = max_travels(start + span, w.robot_max_speed, w.robot_max_acceleration)
-    bent = _bent(n, tick, w, contacts)
-    margin = contact_radius(w) + EPS + bend_margin(np.hypot(bx - ax, by - ay), bent, span, w)
     box, guard = goalie_box(w), guard_position(w)
     # In passes, for speed; the answer is the last pass's. A sample whose nearest box point is
     # in reach at its own instant settles it (most reachable trials). Else each segment against
     # the reach at its end, exactly, on the intervals a cheap necessary condition leaves: none
     # within the margin proves the trial out of reach.
-    if _sample_in_reach(bx, by, reach, margin, box, guard):
+    if _sample_in_reach(bx, by, reach, contact_radius(w), box, guard):
         return True
+    bent = _bent(n, tick, w, contacts)
+    margin = contact_radius(w) + EPS + bend_margin(np.hypot(bx - ax, by - ay), bent, span, w)
     near = np.flatnonzero(_near(ax, ay, bx, by, reach, margin, box, guard))
     gap = _segment_distance(ax[near], ay[near], bx[near], by[near], reach[near], box, guard)
     hit = near[gap <= margin[near]]
@@ -187,13 +187,14 @@ def bend_margin(displacement: np.ndarray, bent: np.ndarray, span: np.ndarray, w:
     return np.where(bent, slack, 0.0)
 
 
-def _sample_in_reach(x: np.ndarray, y: np.ndarray, reach: np.ndarray, margin: np.ndarray, box: Box,
+def _sample_in_reach(x: np.ndarray, y: np.ndarray, reach: np.ndarray, contact: float, box: Box,
                      guard: Vec) -> bool:
     """A sufficient condition: some interval's end sample has its nearest box point within
-    reach (that point is in ``R``) and within ``margin`` of the sample."""
+    reach (that point is in ``R``) and within the contact radius of the sample (a touch there
+    and then was possible)."""
     x_lo, x_hi, y_lo, y_hi = box
-    qx, qy = np.clip(x, x_lo, x_hi), np.clip(y, y_lo, y_hi)
-    hit = (np.hypot(x - qx, y - qy) <= margin) & (np.hypot(qx - guard[0], qy - guard[1]) <= reach)
+    qx, qy = np.minimum(np.maximum(x, x_lo), x_hi), np.minimum(np.maximum(y, y_lo), y_hi)
+    hit = (np.hypot(x - qx, y - qy) <= contact) & (np.hypot(qx - guard[0], qy - guard[1]) <= reach)
     return bool(hit.any())
 
 
