@@ -98,8 +98,9 @@ class TrialResult:
     # world.confirm_s of the touch: ``outcome`` says which).
     touched: bool = False
     # Scene facts from the robot-free path (world/ceiling.py): whether the ball would have
-    # entered the goal with no goalie, and whether any admissible goalie motion could touch
-    # it before the trial ends (the reachability ceiling). None where not computed.
+    # entered the goal with no goalie, and whether the reachability ceiling leaves it in reach
+    # (False proves no admissible goalie motion could touch it before the trial ends; True
+    # proves nothing). None where not computed.
     goal_bound: bool | None = None
     reachable: bool | None = None
     plans: tuple[PlanReport, ...] = ()
@@ -244,12 +245,14 @@ def run_trial(
     # Scene facts, from the robot-free path: the forecast after a touch (or where the selector
     # has it anyway); without a touch the trial's own path, which then is the robot-free one.
     # A touched trial's ceiling is computed too, not assumed: db check holds the bound to it.
+    # The path's contacts (where it may bend) and end time keep the ceiling tight.
     if touched or truth is not None:
         truth = truth if truth is not None else forecast(w, scenario)
-        goal_bound, reachable = truth.outcome == "goal", ceiling.reachable(truth.positions, truth.tick, w)
+        goal_bound = truth.outcome == "goal"
+        reachable = ceiling.reachable(truth.positions, truth.tick, w, truth.contacts, truth.end_time)
     else:
         goal_bound = world.outcome == "goal"
-        reachable = ceiling.reachable([*track, path_end], tick, w)
+        reachable = ceiling.reachable([*track, path_end], tick, w, world.contacts, world.t)
     return TrialResult(
         seed=seed,
         outcome=world.outcome or "timeout",
