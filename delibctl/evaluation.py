@@ -5,7 +5,11 @@ IV.B), taken where ``evaluation.measure`` says (docs/decisions.md, "evaluation m
 
 - ``cycle``: the paper's literal measure, at the end of the 200 ms cycle;
 - ``horizon``: the mean distance at every ``sample_period`` over the next ``horizon_s`` seconds,
-  the stretch of the prediction the interception plan is made from.
+  the stretch of the prediction the interception plan is made from;
+- ``plan``: not the prediction but what it made the goalie do (section III: "the evaluation
+  may be based on the success of the plan"): the distance by which the actual ball passes the
+  point the goalie heads for, once the goalie can be there (the arm's modelled delay plus its
+  travel from its observed state), less the contact radius, floored at 0 (:func:`plan_miss`).
 
 A window that the trial (or the goalie's touch, after which the ball's path is the goalie's
 doing) cuts short is scored on the instants it has; one with none at the moment it ended.
@@ -18,8 +22,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from delibctl.config import EvaluationConfig
-from delibctl.deliberation.base import PredictedPath
+import numpy as np
+
+from delibctl.config import EvaluationConfig, WorldConfig
+from delibctl.deliberation.base import PredictedPath, meeting_box, meetings
+from delibctl.sequencing import BRAKE_MARGIN
+from delibctl.world.layout import contact_radius
 
 Vec = tuple[float, float]
 
@@ -61,3 +69,77 @@ def mean_distance(path: PredictedPath, at: tuple[float, ...], truth: Sequence[Ve
     for p, a in zip(predicted, truth):
         total += hypot(p[0] - a[0], p[1] - a[1])
     return total / len(at)
+
+
+def path_rows(points: Sequence[Vec], tick: float) -> np.ndarray:
+    """Rows (s after the first point, x, y) of ball positions ``tick`` s apart: :func:`plan_miss`'s path."""
+    rows = np.empty((len(points), 3))
+    rows[:, 0] = np.arange(len(points)) * tick
+    rows[:, 1:] = points
+    return rows
+
+
+def plan_miss(
+    held: Vec, intent: tuple[Vec, float], robot: tuple[Vec, Vec], path: np.ndarray, w: WorldConfig
+) -> float:
+    """The ``plan`` measure of one arm (m): by how much the goalie, doing what this arm made it
+    do, misses the actual ball over the window.
+
+    The goalie starts from its observed (position, velocity) ``robot``. Until the arm's plan
+    takes effect (``intent`` = (target, start s after the observation)) it keeps heading for
+    ``held``, the target in force, so a long deliberation costs what the delay really costs
+    (nothing, if the plan in force was right); from then on it heads for the arm's target,
+    under the sequencing layer's speed and braking and the drive's acceleration limit
+    (:func:`_drive`, a kinematic model of the engine's capped joint). The score is the least
+    distance between the goalie and the ball over the window, less the contact radius, floored
+    at 0: 0 when the plan (or the fallback the arm left in force) would have touched the ball.
+
+    ``path`` holds rows (s after the observation, x, y) of the actual ball at every control
+    tick over the window. A ball that never comes where a goalie in its box could touch it
+    scores 0 for every arm: there was nothing to intercept, and no arm is to blame.
+    """
+    x_lo, x_hi, y_lo, y_hi = meeting_box(w)
+    ts, xs, ys = path[:, 0], path[:, 1], path[:, 2]
+    inside = np.flatnonzero((xs >= x_lo) & (xs <= x_hi) & (ys >= y_lo) & (ys <= y_hi))
+    if not len(inside):
+        return 0.0
+    contact, vmax, amax = contact_radius(w), w.robot_max_speed, w.robot_max_acceleration
+    (px, py), (vx, vy) = robot
+    (tx, ty), start = intent
+    hx, hy = held
+    best = math.inf
+    last = int(inside[-1])  # after the ball's last visit to where it can be touched, nothing changes
+    tick_inside = set(inside.tolist())
+    for k in range(last + 1):
+        if k in tick_inside:
+            gap = math.hypot(px - xs[k], py - ys[k])
+            if gap < best:
+                best = gap
+                if best <= contact:
+                    return 0.0
+        if k < last:
+            gx, gy = (hx, hy) if ts[k] < start - 1e-9 else (tx, ty)
+            px, py, vx, vy = _drive(px, py, vx, vy, gx, gy, ts[k + 1] - ts[k], vmax, amax)
+    return best - contact
+
+
+def _drive(px: float, py: float, vx: float, vy: float, tx: float, ty: float, dt: float,
+           vmax: float, amax: float) -> tuple[float, float, float, float]:
+    """The goalie's state ``dt`` s later heading for (tx, ty): the sequencing layer's setpoint
+    (top speed, braking in time for the target: sequencing.BRAKE_MARGIN) reached under the
+    acceleration limit, as the engine's capped drive joint does."""
+    dx, dy = tx - px, ty - py
+    d = math.hypot(dx, dy)
+    if d < 1e-4:
+        sx = sy = 0.0
+    else:
+        speed = min(vmax, BRAKE_MARGIN * math.sqrt(2 * amax * d))
+        sx, sy = dx / d * speed, dy / d * speed
+    ex, ey = sx - vx, sy - vy
+    gap = math.hypot(ex, ey)
+    tau = gap / amax  # time to reach the setpoint
+    if tau >= dt:  # accelerating the whole tick
+        f = amax * dt / gap
+        nx, ny = vx + ex * f, vy + ey * f
+        return px + (vx + nx) / 2 * dt, py + (vy + ny) / 2 * dt, nx, ny
+    return (px + (vx + sx) / 2 * tau + sx * (dt - tau), py + (vy + sy) / 2 * tau + sy * (dt - tau), sx, sy)

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
-from delibctl.deliberation.base import InterceptionPlan
+from delibctl.deliberation.base import Deliberation, InterceptionPlan
 from delibctl.world.layout import contact_radius, goal_centre, goal_rect, goalie_box, guard_position
 
 Vec = tuple[float, float]
@@ -34,6 +34,16 @@ class PlanReport:
     def __reduce__(self) -> tuple[type, tuple]:  # type: ignore[type-arg]
         # Constructor arguments: cheaper to pickle than the dataclass default (docs/performance.md).
         return (PlanReport, (self.target, self.adopted_at, self.ball_time, self.reached_at))
+
+
+@dataclass(frozen=True, slots=True)
+class Intent:
+    """Where the goalie would head if a deliberation were handed down now, and from when (s
+    after the observation): its plan once its modelled time has passed, or the fallback the
+    sequencing layer puts in its place (what the ``plan`` evaluation measure scores)."""
+
+    target: Vec
+    start: float
 
 
 class Sequencer:
@@ -68,6 +78,33 @@ class Sequencer:
         if plan is None and not conclusive:
             return
         self._pending = (effective_at, plan)
+
+    def intent(self, d: Deliberation, t: float, ball: Vec) -> Intent:
+        """What :meth:`submit` would make of ``d`` (deliberated at ``t``, the ball at ``ball``).
+
+        A plan is followed once its modelled time has passed. An inconclusive deliberation
+        leaves the plan in force (or the one waiting to take effect); with none, and for a
+        conclusive deliberation with no plan, the goalie shadows the ball, here from where the
+        ball is at ``t``.
+        """
+        delay = d.modelled_ms / 1000.0
+        if d.plan is not None:
+            return Intent(d.plan.target, delay)
+        if not d.conclusive:
+            if self._pending is not None and self._pending[1] is not None:
+                return Intent(self._pending[1].target, max(0.0, self._pending[0] - t))
+            if self._pending is None and self.plan is not None:
+                return Intent(self.plan.target, 0.0)
+            delay = 0.0 if self._pending is None else max(0.0, self._pending[0] - t)
+        return Intent(self._clamp(self.shadow(ball)), delay)
+
+    def held(self, ball: Vec) -> Vec:
+        """Where the goalie is heading now: the plan in force, or its shadow of ``ball``."""
+        return self.plan.target if self.plan is not None else self._clamp(self.shadow(ball))
+
+    def _clamp(self, point: Vec) -> Vec:
+        (x0, x1), (y0, y1) = self._x, self._y
+        return (min(max(point[0], x0), x1), min(max(point[1], y0), y1))
 
     def _close(self) -> None:
         if self.plan is not None:

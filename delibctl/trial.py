@@ -15,6 +15,7 @@ import math
 import operator
 import time
 from dataclasses import dataclass, field, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.selectors import Choice, Feedback, Selector
 from delibctl.deliberation.base import Deliberation, DeliberativeProcess, plan_interception
 from delibctl.perception import Preprocessor
-from delibctl.sequencing import PlanReport, Sequencer
+from delibctl.sequencing import Intent, PlanReport, Sequencer
 from delibctl.world import ceiling
 from delibctl.world.forecast import Forecast, ForecastPath, forecast
 from delibctl.world.layout import Scenario, draw_scenario
@@ -191,12 +192,29 @@ def run_trial(
     # Predictions whose score is not known yet, in cycle order (the evaluation's window).
     pending: list[_Pending] = []
 
+    plan_measure = cfg.evaluation.measure == "plan"
+
+    def ball_path(t0: float, available: float) -> np.ndarray:
+        """Rows (s after ``t0``, x, y) of the actual ball from ``t0`` over ``available`` s, at
+        every control tick: the trial's own path, or the robot-free one where it has it (the
+        goalie's touch ends the trial's)."""
+        if truth is not None:
+            return evaluation.path_rows(truth.window(t0, available), tick)
+        i0 = int(round(t0 / tick))
+        return evaluation.path_rows([actual(i * tick) for i in range(i0, i0 + int(available / tick + 1e-9) + 1)], tick)
+
     def score(item: _Pending, available: float) -> None:
-        k, obs, cls, choice, acting, scored = item
-        at = evaluation.offsets(cfg.evaluation, period, available)
-        truth_at = [actual(obs.t + dt) for dt in at]  # once, for every prediction scored on this cycle
-        for d in scored:
-            error = evaluation.mean_distance(d.trajectory, at, truth_at)
+        k, obs, cls, choice, acting, scored, held, intents = item
+        if plan_measure:
+            path = ball_path(obs.t, available)
+            robot = (obs.robot_position, obs.robot_velocity)
+            assert held is not None
+            errors = [evaluation.plan_miss(held, (i.target, i.start), robot, path, w) for i in intents]
+        else:
+            at = evaluation.offsets(cfg.evaluation, period, available)
+            truth_at = [actual(obs.t + dt) for dt in at]  # once, for every prediction scored on this cycle
+            errors = [evaluation.mean_distance(d.trajectory, at, truth_at) for d in scored]
+        for d, error in zip(scored, errors):
             acted = d is acting
             samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted,
                                   choice.propensity if acted else None))
@@ -219,23 +237,32 @@ def run_trial(
         obs = world.observe()
         cls = pre.classify(obs).index
         choice, acting, scored = selector.deliberate(
-            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets, score_all_arms))
+            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets, score_all_arms, seq))
+        # What each scored arm would have made the goalie do, fixed now (before the acting arm
+        # changes the plan in force): what the plan measure scores.
+        intents = [seq.intent(d, obs.t, obs.ball_position) for d in scored] if plan_measure else []
+        held = seq.held(obs.ball_position) if plan_measure else None
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
-        pending.append((k, obs, cls, choice, acting, scored))
+        pending.append(_Pending(k, obs, cls, choice, acting, scored, held, intents))
 
         run(cycle_steps)
         if not world.done:
             now = world.t
-            while pending and pending[0][1].t + wait <= now + 1e-9:
+            while pending and pending[0].obs.t + wait <= now + 1e-9:
                 score(pending.pop(0), wait)
         k += 1
     # The trial ended (or the goalie touched the ball, after which its path is the goalie's
-    # doing): what is still waiting is scored on the part of its window that happened.
+    # doing): what is still waiting is scored on the part of its window that happened. The
+    # plan measure asks where the ball would have gone had no goalie touched it: the robot-free
+    # path after a touch.
     end_t = world.t
-    for item in pending:
-        score(item, end_t - item[1].t)
     touched = world.outcome == "intercepted"
+    if plan_measure and touched and truth is None and pending:
+        truth = forecast(w, scenario)
+    for item in pending:
+        horizon = truth.end_time if (plan_measure and truth is not None) else end_t
+        score(item, min(wait, horizon - item.obs.t))
     path_end = world.ball_state()[0]
     if touched:  # an interception only if no goal follows within confirm_s of the touch
         seq.hold((robot.position.x, robot.position.y))
@@ -272,8 +299,17 @@ def run_trial(
     )
 
 
-# (cycle, observation, class, choice, the deliberation that acted, the deliberations to score)
-_Pending = tuple[int, Observation, int, Choice, Deliberation, list[Deliberation]]
+class _Pending(NamedTuple):
+    """A cycle's deliberations waiting for their score (the evaluation's window)."""
+
+    cycle: int
+    obs: Observation
+    problem_class: int
+    choice: Choice
+    acting: Deliberation
+    scored: list[Deliberation]
+    held: Vec | None  # the plan measure's: where the goalie was heading when they were made
+    intents: list[Intent]  # the plan measure's: what each scored arm would make the goalie do
 
 
 @dataclass(slots=True)
@@ -290,6 +326,7 @@ class Cycle:
     rng: np.random.Generator
     score_all_budgets: bool
     score_all_arms: bool = False
+    sequencer: Sequencer | None = None  # the plan measure's fallbacks (the plan in force)
 
     def run(self, choice: Choice) -> tuple[Choice, Deliberation, list[Deliberation]]:
         """The chosen process deliberates for the chosen budget (and, in training, every budget
@@ -321,15 +358,30 @@ class Cycle:
     def hindsight_best(self) -> tuple[Choice, Deliberation, list[Deliberation]]:
         """The virtual best on the evaluation measure: every arm scored in hindsight against
         the true path, on the same instants its own score will use; ties to the cheaper arm."""
-        truth, obs = self.truth, self.obs
+        truth, obs, cfg = self.truth, self.obs, self.cfg
         assert truth is not None, "a selector that uses the truth must say needs_truth"
-        at = evaluation.offsets(self.cfg.evaluation, self.cfg.processes.cycle_period, truth.end_time - obs.t)
-        future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
+        available = truth.end_time - obs.t
+        if cfg.evaluation.measure == "plan":
+            assert self.sequencer is not None, "the plan measure needs the sequencing layer's state"
+            seq = self.sequencer
+            path = evaluation.path_rows(truth.window(obs.t, min(cfg.evaluation.horizon_s, available)), truth.tick)
+            robot = (obs.robot_position, obs.robot_velocity)
+            held = seq.held(obs.ball_position)
+
+            def measure(d: Deliberation) -> float:
+                i = seq.intent(d, obs.t, obs.ball_position)
+                return evaluation.plan_miss(held, (i.target, i.start), robot, path, cfg.world)
+        else:
+            at = evaluation.offsets(cfg.evaluation, cfg.processes.cycle_period, available)
+            future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
+
+            def measure(d: Deliberation) -> float:
+                return evaluation.score(d.trajectory, at, future)
         best: Deliberation | None = None
         best_key = (math.inf, math.inf)
         for proc in self.processes.values():
             for d in proc.deliberate_all(self.scene, obs).values():
-                key = (round(evaluation.score(d.trajectory, at, future), 9), d.modelled_ms)
+                key = (round(measure(d), 9), d.modelled_ms)
                 if key < best_key:
                     best, best_key = d, key
         assert best is not None

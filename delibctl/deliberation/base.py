@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -85,11 +85,33 @@ class DeliberativeProcess:
     def __init__(self, world: WorldConfig, processes: ProcessConfig) -> None:
         self.world = world
         self.cfg = processes
-        self.links: tuple[int, ...] = tuple(range(1, processes.max_chain + 1))
+        self.links: tuple[int, ...] = self.links_of(processes)
 
-    # Figure 8: 10 ms overhead + 0.1 ms per element examined, once per collision in the chain.
+    @classmethod
+    def links_of(cls, processes: ProcessConfig) -> tuple[int, ...]:
+        """The collisions each budget allows, shallowest first (Figure 8: 1, 2 or 3)."""
+        return tuple(range(1, processes.max_chain + 1))
+
+    @classmethod
+    def budgets_of(cls, processes: ProcessConfig) -> tuple[float, ...]:
+        """The budgets (ms) a process of this class offers under ``processes``, without building
+        one (its knowledge is not needed to know what it costs)."""
+        return tuple(cls.cost(processes, n) for n in cls.links_of(processes))
+
+    @classmethod
+    def elements_of(cls, processes: ProcessConfig) -> int:
+        """Knowledge elements examined per collision under ``processes`` (a process whose
+        knowledge size is a setting says so here)."""
+        return cls.elements
+
+    @classmethod
+    def cost(cls, processes: ProcessConfig, links: int, elements: int | None = None) -> float:
+        """Figure 8: 10 ms overhead + 0.1 ms per element examined, once per collision in the chain."""
+        n = cls.elements_of(processes) if elements is None else elements
+        return round(processes.overhead_ms + processes.ms_per_element * n * links, 9)
+
     def time_for(self, links: int) -> float:
-        return round(self.cfg.overhead_ms + self.cfg.ms_per_element * self.elements * links, 9)
+        return self.cost(self.cfg, links, self.elements)
 
     @property
     def budgets_ms(self) -> tuple[float, ...]:
@@ -225,14 +247,35 @@ def plan_interception(
     failing that, the point it misses by the least time, to be rushed at without braking.
     None when the path never passes where the goalie may touch it.
     """
+    best: tuple[float, float, float, float] | None = None  # (lateness, t, x, y)
+    for lateness, t, gx, gy in meetings(samples, obs.robot_position, obs.robot_velocity, w, delay):
+        if lateness <= 0.0:
+            return InterceptionPlan((gx, gy), obs.t + t)
+        if best is None or lateness < best[0]:
+            best = (lateness, t, gx, gy)
+    if best is None:
+        return None
+    return InterceptionPlan((best[2], best[3]), obs.t + best[1], rush=True)
+
+
+def meetings(
+    samples: Iterable[tuple[float, float, float]], position: Vec, velocity: Vec, w: WorldConfig, delay: float
+) -> Iterator[tuple[float, float, float, float]]:
+    """(lateness, t, x, y) of every point of a path where the goalie could meet the ball.
+
+    For each sample (t, ball x, y) the goalie could touch from its box, where it would stand
+    (``world.plan_offset`` of the contact radius on the goal's side of the ball, clamped into
+    its box) and how late it would be there (s; <= 0: in time) starting ``delay`` s from now at
+    ``position`` and ``velocity``. The planner's geometry, shared with the ``plan`` evaluation
+    measure (evaluation.plan_miss).
+    """
     x_lo, x_hi, y_lo, y_hi = goalie_box(w)
-    rx, ry = obs.robot_position
-    vx, vy = obs.robot_velocity
+    rx, ry = position
+    vx, vy = velocity
     vmax, amax = w.robot_max_speed, w.robot_max_acceleration
     contact = contact_radius(w)
     cx, cy = goal_centre(w)
     offset = w.plan_offset * contact
-    best: tuple[float, float, float, float] | None = None  # (lateness, t, x, y)
     for t, x, y in samples:
         # Stand on the goal's side of the ball's centre, so it strikes the goalie's front.
         ux, uy = cx - x, cy - y
@@ -253,11 +296,4 @@ def plan_interception(
         else:
             along, across = 0.0, 0.0
         need = max(0.0, d - slack)
-        lateness = delay + reach_time(need, along, across, vmax, amax) - t
-        if lateness <= 0.0:
-            return InterceptionPlan((gx, gy), obs.t + t)
-        if best is None or lateness < best[0]:
-            best = (lateness, t, gx, gy)
-    if best is None:
-        return None
-    return InterceptionPlan((best[2], best[3]), obs.t + best[1], rush=True)
+        yield delay + reach_time(need, along, across, vmax, amax) - t, t, gx, gy

@@ -38,6 +38,13 @@ class Forecast:
     def goal_time(self) -> float | None:
         return self.end_time if self.outcome == "goal" else None
 
+    def window(self, t0: float, duration: float) -> list[Vec]:
+        """The recorded positions from ``t0`` (rounded to a tick) over ``duration`` s, the last
+        position repeated past the end."""
+        i0 = int(round(t0 / self.tick))
+        last = len(self.positions) - 1
+        return [self.positions[min(i, last)] for i in range(i0, i0 + int(duration / self.tick + 1e-9) + 1)]
+
     def samples(self, t0: float) -> Iterator[tuple[float, float, float]]:
         """(t - t0, x, y) for every recorded instant after ``t0``."""
         start = int(t0 / self.tick) + 1
