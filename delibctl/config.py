@@ -108,9 +108,12 @@ class PerceptionConfig:
     # (docs/decisions.md, "tuning"); longer than a cycle, so the class flags the collisions
     # that change the interception plan.
     lookahead: float = 1.0
+    # s until the ball's straight path reaches the goalie's meeting box: soon < 0.4 <= later <
+    # 1.0 <= not soon (the arrival feature, issue 26; used only if listed in ``features``).
+    arrival_edges: tuple[float, float] = (0.4, 1.0)
 
     def validate(self, where: str) -> None:
-        for name in ("distance_edges", "speed_edges"):
+        for name in ("distance_edges", "speed_edges", "arrival_edges"):
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
                 raise ConfigError(f"{where}.{name}: need two increasing positive edges")
@@ -121,7 +124,7 @@ class PerceptionConfig:
         for name in self.features:
             if name not in FEATURES.builtin_names() and name not in FEATURES:
                 raise ConfigError(f"{where}.features: unknown feature {name!r} (choose from {', '.join(FEATURES.names())})")
-        _positive(self, where, exclude={"distance_edges", "speed_edges", "features"})
+        _positive(self, where, exclude={"distance_edges", "speed_edges", "arrival_edges", "features"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,7 +166,7 @@ class ProcessConfig:
 
 
 CASE_ADAPTATIONS = ("rotate-scale", "scale", "none")
-MEASURES = ("horizon", "cycle")
+MEASURES = ("horizon", "cycle", "plan")
 
 
 @dataclass(frozen=True, slots=True)
@@ -260,6 +263,10 @@ class ExperimentConfig:
     selectors: tuple[str, ...] = (
         "coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect",
     )
+    # Also evaluate every always-(process, budget) arm the coordinator chooses among (issue 26):
+    # the single best of them (SBS) and the per-trial best in hindsight (VBS) are the
+    # algorithm-selection field's yardsticks for the coordinator (docs/decisions.md).
+    fixed_arms: bool = True
     # Independent studies, each trained and evaluated from its own seed derived from ``seed``
     # (seeding.replicate_seed); 1 is the one study seeded ``seed`` itself.
     replicates: int = 1
@@ -345,6 +352,10 @@ def _positive(section: Any, where: str, exclude: set[str]) -> None:
 
 def _coerce(where: str, hint: Any, value: Any) -> Any:
     """Check one TOML value against the field's type; ints are accepted where floats are."""
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")

@@ -22,6 +22,7 @@ from delibctl.experiments.analysis import (
     paired_test,
     reachability_ceiling,
     summarise,
+    virtual_best,
 )
 from delibctl.experiments.study import claims
 
@@ -287,3 +288,51 @@ def test_experiment1_checkpoints_are_numbered_in_order_of_trials_done_per_proces
     snaps = {("binary", 30): table, ("binary", 1): table, ("binary", 3): table, ("quantitative", 30): table}
     got = [(b.process, b.block, b.trials_done) for b in experiment1_rms(validation, snaps)]
     assert got == [("binary", 1, 1), ("binary", 2, 3), ("binary", 3, 30), ("quantitative", 1, 30)]
+
+
+def _arm(hits_per_run):
+    """Rows of an arm whose trial i of run r is intercepted exactly when i is in hits_per_run[r]."""
+    return [_row(r, i, "intercepted" if i in hits else "goal") for r, hits in enumerate(hits_per_run) for i in range(10)]
+
+
+def test_the_virtual_best_intercepts_a_trial_if_any_arm_did_and_the_sbs_is_the_best_arm_on_average():
+    runs = 6
+    a = _arm([{0, 1, 2, 3, 4}] * runs)  # 50% every run
+    b = _arm([{3, 4, 5, 6}] * runs)  # 40%, partly other trials
+    c = _arm([set()] * runs)
+    vb = virtual_best({"a": a, "b": b, "c": c, "coordinated": a}, ["a", "b", "c", "missing"])
+    assert vb.arms == ("a", "b", "c") and vb.sbs == "a"
+    assert vb.sbs_pct.mean == pytest.approx(50.0)
+    assert vb.vbs_pct.mean == pytest.approx(70.0)  # trials 0-6 of 10
+    assert vb.gap_closed(60.0) == pytest.approx(0.5) and vb.gap_closed(50.0) == 0.0
+    assert virtual_best({"a": a}, ["a", "b"]) is None  # one arm: no selection to speak of
+    # A run's VBS counts only the trials every arm played (an unfinished arm is not a miss).
+    short = [r for r in b if r.trial_index < 5]
+    assert virtual_best({"a": a, "b": short}, ["a", "b"]).vbs_pct.mean == pytest.approx(100.0)
+
+
+def test_the_coordinator_is_tested_against_the_sbs_and_the_share_of_the_gap_it_closes():
+    runs = 8
+    sbs = _arm([{0, 1, 2, 3, 4}] * runs)  # 50%
+    other = _arm([{5, 6, 7, 8, 9}] * runs)  # 50%: together every trial (VBS 100%)
+    rows = {"sbs": sbs, "other": other}
+
+    def got(coordinated_hits):
+        rows["coordinated"] = _arm(coordinated_hits)
+        vb = virtual_best(rows, ["sbs", "other"])
+        return {c["claim"].split(" (")[0]: c for c in claims(summarise(rows), None, [], vb)}
+
+    ahead = got([{0, 1, 2, 3, 4, 5, 6, 7} if r % 2 else {0, 1, 2, 3, 4, 5, 6} for r in range(runs)])  # 75%
+    beats = ahead["coordinated beats the single best fixed arm"]
+    assert (beats["verdict"], beats["estimate"]) == ("holds", pytest.approx(25.0))
+    gap = next(c for k, c in ahead.items() if k.startswith("coordinated closes at least 20%"))
+    assert gap["verdict"] == "holds" and gap["estimate"] == pytest.approx(0.5) and gap["unit"] == "share"
+    # 55%: ahead of the SBS but by less than 20% of the 50-point gap (60% would be needed).
+    short = got([{0, 1, 2, 3, 4, 5} if r % 2 else {0, 1, 2, 3, 4} for r in range(runs)])
+    gap = next(c for k, c in short.items() if k.startswith("coordinated closes at least 20%"))
+    assert gap["estimate"] == pytest.approx(0.1) and gap["verdict"] == "fails"
+    assert short["coordinated beats the single best fixed arm"]["verdict"] == "holds"
+    behind = got([{0, 1, 2, 3} for _ in range(runs)])  # 40%, every run
+    assert behind["coordinated is not significantly worse than the single best fixed arm"]["verdict"] == (
+        "fails (significantly worse)")
+    assert behind["coordinated beats the single best fixed arm"]["verdict"] == "fails"

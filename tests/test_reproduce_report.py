@@ -35,7 +35,14 @@ def study(tmp_path_factory):
 def test_reproduce_quick_summarises_every_selector(study):
     _, summary = study
     assert summary["study"] == "quick-s5"
-    assert set(summary["experiment2"]) == {"coordinated", "binary", "quantitative", "random", "qualitative", "oracle", "perfect"}
+    arms = {"qualitative@20ms", "qualitative@30ms", "quantitative@40ms", "quantitative@70ms"}  # beside the controls
+    assert set(summary["experiment2"]) == {"coordinated", "binary", "quantitative", "random", "qualitative", "oracle",
+                                           "perfect", *arms}
+    vb = summary["virtual_best"]  # the single best and the virtual best of the seven fixed arms
+    assert set(vb["arms"]) == {"binary", "qualitative", "quantitative", *arms} and vb["sbs"] in vb["arms"]
+    assert vb["arm_budgets"]["quantitative"] == ["quantitative", 100.0]  # the paper's control: its largest budget
+    best = max(summary["experiment2"][a]["interceptions_pct"]["mean"] for a in vb["arms"])
+    assert vb["sbs_pct"]["mean"] == best <= vb["vbs_pct"]["mean"]
     for s in summary["experiment2"].values():
         assert s["runs"] == 2 and s["trials"] == 10
         iv = s["interceptions_pct"]
@@ -82,7 +89,7 @@ def test_report_writes_valid_pngs_of_the_expected_size(report):
         assert height == int(FIGSIZE[1] * DPI) or name == "choices_heatmap.png" and height > FIGSIZE[1] * DPI, name
     md = (out / "report.md").read_text()
     assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
-    assert "| reachability ceiling |" in md and "physical-limit share" not in md
+    assert "| reachability ceiling (upper bound) |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
 

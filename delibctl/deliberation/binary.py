@@ -6,7 +6,7 @@ path it can predict no further (its prediction stays at that contact) and makes 
 
 from __future__ import annotations
 
-from delibctl.config import ProcessConfig, WorldConfig
+from delibctl.config import ProcessConfig
 from delibctl.deliberation.base import DeliberativeProcess, Vec
 
 
@@ -14,9 +14,9 @@ class BinaryProcess(DeliberativeProcess):
     name = "binary"
     elements = 0
 
-    def __init__(self, world: WorldConfig, processes: ProcessConfig) -> None:
-        super().__init__(world, processes)
-        self.links = (0,)  # Figure 8: 10 ms, overhead only
+    @classmethod
+    def links_of(cls, processes: ProcessConfig) -> tuple[int, ...]:
+        return (0,)  # Figure 8: 10 ms, overhead only
 
     def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:  # pragma: no cover
         raise AssertionError("the binary process never reasons through a collision")

@@ -30,6 +30,10 @@ class QualitativeProcess(DeliberativeProcess):
     name = "qualitative"
     needs_knowledge = True
 
+    @classmethod
+    def elements_of(cls, processes: ProcessConfig) -> int:
+        return processes.qualitative_elements
+
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
         super().__init__(world, processes)
         cases = knowledge.qualitative_cases

@@ -27,6 +27,10 @@ class QuantitativeProcess(DeliberativeProcess):
     name = "quantitative"
     needs_knowledge = True
 
+    @classmethod
+    def elements_of(cls, processes: ProcessConfig) -> int:
+        return processes.quantitative_elements
+
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
         super().__init__(world, processes)
         cases = knowledge.quantitative_cases

@@ -196,6 +196,57 @@ class Ceiling:
         return {"source": self.source, "runs": self.runs, "reachable_pct": self.reachable.as_dict()}
 
 
+@dataclass(frozen=True, slots=True)
+class VirtualBest:
+    """The algorithm-selection field's yardsticks over the always-(process, budget) arms (ASlib;
+    issue 26), on interceptions, over the same scenes as every selector.
+
+    ``sbs`` is the single best arm: the one with the highest mean interceptions over these runs,
+    chosen in hindsight on them (so a test against it is, if anything, biased in its favour).
+    The virtual best (``vbs``) intercepts a trial if any arm did: the best arm per trial, in
+    hindsight, a bound no selector of these arms reaches on every scene.
+    """
+
+    arms: tuple[str, ...]
+    sbs: str
+    sbs_pct: Interval
+    vbs_pct: Interval
+    per_run_sbs: PerRun
+    per_run_vbs: PerRun
+
+    def gap_closed(self, mean_pct: float) -> float:
+        """The share of the SBS -> VBS gap a selector intercepting ``mean_pct`` closes."""
+        gap = self.vbs_pct.mean - self.sbs_pct.mean
+        return (mean_pct - self.sbs_pct.mean) / gap if gap > 0 else math.nan
+
+    def as_dict(self) -> dict[str, object]:
+        return {"arms": list(self.arms), "sbs": self.sbs, "sbs_pct": self.sbs_pct.as_dict(),
+                "vbs_pct": self.vbs_pct.as_dict(), "runs": len(self.per_run_vbs)}
+
+
+def virtual_best(rows_by_selector: Mapping[str, Iterable[TrialRow]], arms: Sequence[str]) -> VirtualBest | None:
+    """SBS and VBS over the ``arms`` (selector labels) that have rows; None with fewer than two.
+
+    A run's VBS is taken over the trials every arm played in it (an unfinished arm's missing
+    trials are left out, not counted as misses)."""
+    present = [a for a in arms if a in rows_by_selector]
+    rows = {a: list(rows_by_selector[a]) for a in present}
+    present = [a for a in present if rows[a]]
+    if len(present) < 2:
+        return None
+    hits = {a: {(r.run_key, r.trial_index): r.intercepted for r in rows[a]} for a in present}
+    common = set.intersection(*(set(h) for h in hits.values()))
+    by_run: dict[RunKey, list[bool]] = defaultdict(list)
+    for key in sorted(common):
+        by_run[key[0]].append(any(hits[a][key] for a in present))
+    per_run_vbs = {k: 100.0 * sum(v) / len(v) for k, v in sorted(by_run.items())}
+    summary = summarise({a: rows[a] for a in present})
+    sbs = max(present, key=lambda a: (summary[a].interceptions.mean, -present.index(a)))
+    return VirtualBest(tuple(present), sbs, summary[sbs].interceptions,
+                       mean_interval(list(per_run_vbs.values()), bounds=PERCENT),
+                       summary[sbs].per_run_interceptions, per_run_vbs)
+
+
 def _by_run(rows: Iterable[TrialRow]) -> dict[RunKey, list[TrialRow]]:
     out: dict[RunKey, list[TrialRow]] = defaultdict(list)
     for r in rows:

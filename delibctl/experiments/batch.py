@@ -86,10 +86,18 @@ class Batch:
         )
         config = data["config"]
         legacy = "evaluation" not in config
-        experiment = config.get("experiment", {})
-        if "early_checkpoints" not in experiment:  # a batch from before early checkpoints took none
-            config = {**config, "experiment": {**experiment, "early_checkpoints": []}}
-        return Batch(name, data["kind"], from_mapping(config), plans, data["profile_set"], data["learn"], legacy)
+        return Batch(name, data["kind"], stored_config(config), plans, data["profile_set"], data["learn"], legacy)
+
+
+def stored_config(config: dict[str, Any]) -> Config:
+    """A config as stored with a batch or group: settings added since it was stored take the
+    value that reproduces what it ran, not today's default."""
+    experiment = config.get("experiment", {})
+    if "early_checkpoints" not in experiment:  # a batch from before early checkpoints took none
+        experiment = {**experiment, "early_checkpoints": []}
+    if "fixed_arms" not in experiment:  # a study from before issue 26 evaluated no extra arms
+        experiment = {**experiment, "fixed_arms": False}
+    return from_mapping({**config, "experiment": experiment})
 
 
 def _rule_dict(rule: SelectionRule) -> dict[str, Any]:

@@ -110,6 +110,6 @@ def completed(store: ExperienceStore, name: str) -> bool:
     info = store.find_study(st.exp1_name(name))
     if info is None or info.status != "completed":
         return False
-    selectors = Batch.from_dict(info.name, info.config).cfg.experiment.selectors
+    selectors = st.evaluated(Batch.from_dict(info.name, info.config).cfg)
     return all((s := store.find_study(st.exp2_name(name, sel))) is not None and s.status == "completed"
                for sel in selectors)

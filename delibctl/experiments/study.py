@@ -26,7 +26,7 @@ from delibctl import __version__, seeding
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation import PROCESS_NAMES
-from delibctl.registry import selector_class
+from delibctl.registry import PROCESSES, selector_class
 from delibctl.experiments.analysis import (
     HOLDS,
     MIN_RUNS,
@@ -45,8 +45,11 @@ from delibctl.experiments.analysis import (
     reachability_ceiling,
     summarise,
     too_few_runs,
+    VirtualBest,
+    virtual_best,
 )
 from delibctl.experiments.batch import Batch, run_batch
+from delibctl.experiments.batch import stored_config as stored_batch_config
 from delibctl.experiments.batch import trials_saved as batch_trials_saved
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
 
@@ -79,6 +82,36 @@ def exp2_name(study: str, selector: str) -> str:
     return f"{study}:exp2:{selector}"
 
 
+@dataclass(frozen=True, slots=True)
+class FixedArm:
+    """An always-(process, budget) selector of experiment 2 (issue 26): one arm the coordinator
+    chooses among, evaluated alone. ``label`` names it in tables and its batch: the process's
+    own name at its largest budget where the config evaluates that control anyway (the paper's
+    always-binary, -qualitative, -quantitative), else ``process@<budget>ms``."""
+
+    label: str
+    process: str
+    budget_ms: float
+
+
+def fixed_arms(cfg: Config) -> tuple[FixedArm, ...]:
+    """Every arm of the paper's processes, cheapest process first, shallowest budget first."""
+    out = []
+    for name in PROCESS_NAMES:
+        budgets = PROCESSES.load(name).budgets_of(cfg.processes)
+        for b in budgets:
+            control = b == budgets[-1] and name in cfg.experiment.selectors
+            out.append(FixedArm(name if control else f"{name}@{b:g}ms", name, b))
+    return tuple(out)
+
+
+def evaluated(cfg: Config) -> tuple[str, ...]:
+    """Every experiment-2 selector a study of ``cfg`` evaluates, by its table label: the
+    config's selectors, then (with ``experiment.fixed_arms``) the arms they do not cover."""
+    extra = [a.label for a in fixed_arms(cfg) if a.label not in cfg.experiment.selectors] if cfg.experiment.fixed_arms else []
+    return (*cfg.experiment.selectors, *extra)
+
+
 def batches(study: str, cfg: Config) -> list[Batch]:
     e = cfg.experiment
     train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESS_NAMES)
@@ -90,6 +123,12 @@ def batches(study: str, cfg: Config) -> list[Batch]:
     for selector in e.selectors:
         plans = tuple(RunPlan("evaluate", selector, e.seed, evaluate_stream(r), e.trials, None, False, rule) for r in range(e.runs))
         out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans, study if selector_class(selector).reads_profiles else None, False))
+    if e.fixed_arms:
+        for arm in fixed_arms(cfg):
+            if arm.label not in e.selectors:
+                plans = tuple(RunPlan("evaluate", arm.process, e.seed, evaluate_stream(r), e.trials, arm.budget_ms)
+                              for r in range(e.runs))
+                out.append(Batch(exp2_name(study, arm.label), "evaluate", cfg, plans, None, False))
     return out
 
 
@@ -122,7 +161,7 @@ class Group:
     def from_dict(name: str, data: dict[str, Any]) -> "Group":
         if data.get("format") != GROUP_FORMAT:
             raise ValueError(f"{name}: not a group of replicate studies")
-        return Group(name, from_mapping(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
+        return Group(name, stored_batch_config(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
 
 
 def stored_config(store: ExperienceStore, study: str) -> Config | None:
@@ -173,7 +212,7 @@ def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Con
         [r[1:] for r in store.train_samples(validation_name(study))], store.snapshot_map(study)
     )
     rows: dict[str, list[TrialRow]] = {}
-    for selector in (*cfg.experiment.selectors, *added_selectors(store, study, cfg)):
+    for selector in (*evaluated(cfg), *added_selectors(store, study, cfg)):
         if store.find_study(exp2_name(study, selector)) is not None:
             rows[selector] = [TrialRow(*r, replicate=replicate) for r in store.trial_rows(exp2_name(study, selector))]
     return cfg, rms, rows
@@ -184,19 +223,32 @@ def added_selectors(store: ExperienceStore, study: str, cfg: Config) -> list[str
     batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
     head = exp2_name(study, "")
     # Names only (one indexed query), not every study's config: a summary asks once per member.
-    return [name[len(head):] for _, name in store.studies_with_prefix(head)
-            if name[len(head):] not in cfg.experiment.selectors]
+    known = evaluated(cfg)
+    return [name[len(head):] for _, name in store.studies_with_prefix(head) if name[len(head):] not in known]
 
 
-def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS]) -> dict[str, Any]:
+def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS], cfg: Config) -> dict[str, Any]:
     summary = summarise(rows)
     ceiling = reachability_ceiling(rows)
+    arms = fixed_arms(cfg)
+    vb = virtual_best(rows, [a.label for a in arms])
+    vb_dict: dict[str, Any] | None = None
+    if vb is not None:
+        vb_dict = vb.as_dict()
+        vb_dict["arm_budgets"] = {a.label: [a.process, a.budget_ms] for a in arms if a.label in vb.arms}
+        if "coordinated" in summary:
+            vb_dict["coordinated_gap_closed"] = _finite(vb.gap_closed(summary["coordinated"].interceptions.mean))
     return {
         "experiment2": {k: v.as_dict() for k, v in summary.items()},
         "ceiling": None if ceiling is None else ceiling.as_dict(),
+        "virtual_best": vb_dict,
         "comparisons": comparisons(summary),
-        "claims": claims(summary, ceiling, rms),
+        "claims": claims(summary, ceiling, rms, vb),
     }
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else v
 
 
 def study_summary(store: ExperienceStore, study: str, robustness: bool = True) -> dict[str, Any]:
@@ -225,7 +277,7 @@ def _summary(store: ExperienceStore, study: str) -> dict[str, Any]:
     if group is None:
         cfg, rms, rows = _study_rows(store, study, 0)
         return {"study": study, "version": __version__, "config": cfg.to_dict(),
-                "experiment1": [dataclasses.asdict(b) for b in rms], **_tables(rows, rms), "paper": PAPER}
+                "experiment1": [dataclasses.asdict(b) for b in rms], **_tables(rows, rms, cfg), "paper": PAPER}
     replicates: list[dict[str, Any]] = []
     pooled_rows: dict[str, list[TrialRow]] = {}
     pooled_rms: list[BlockRMS] = []
@@ -236,7 +288,7 @@ def _summary(store: ExperienceStore, study: str) -> dict[str, Any]:
             missing.append(member)  # an interrupted group: `reproduce --resume` finishes it
             continue
         _, rms, rows = _study_rows(store, member, k)
-        replicates.append({"study": member, "seed": seed, **_tables(rows, rms)})
+        replicates.append({"study": member, "seed": seed, **_tables(rows, rms, group.cfg)})
         for selector, r in rows.items():
             pooled_rows.setdefault(selector, []).extend(r)
         pooled_rms += rms
@@ -244,13 +296,13 @@ def _summary(store: ExperienceStore, study: str) -> dict[str, Any]:
     return {"study": study, "version": __version__, "config": group.cfg.to_dict(),
             "group": {"format": GROUP_FORMAT, "members": [{"study": n, "seed": s} for n, s in group.members],
                       "missing": missing},
-            "replicates": replicates, "experiment1": exp1, **_tables(pooled_rows, pooled_rms), "paper": PAPER}
+            "replicates": replicates, "experiment1": exp1, **_tables(pooled_rows, pooled_rms, group.cfg), "paper": PAPER}
 
 
 def _claim(claim: str, verdict: str, p: float | None, estimate: float | None, unit: str, evidence: str,
            paper: str) -> dict[str, Any]:
     """One claim's record; ``unit`` says what ``estimate`` is ("points", "ratio" or "m")."""
-    finite = lambda v: None if v is None or not math.isfinite(v) else v  # JSON has no NaN
+    finite = _finite  # JSON has no NaN
     return {"claim": claim, "holds": holds_of(verdict),
             "verdict": verdict, "p": finite(p), "estimate": finite(estimate), "unit": unit, "evidence": evidence,
             "paper": paper}
@@ -262,7 +314,8 @@ def _vs(a: str, x: list[float], b: str, y: list[float], fmt: str = ".1f", unit: 
     return f"{a} {mean(x):{fmt}}{unit} vs {b} {mean(y):{fmt}}{unit}, {len(x)} paired run{'s' if len(x) != 1 else ''}"
 
 
-def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: list[BlockRMS]) -> list[dict[str, Any]]:
+def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: list[BlockRMS],
+           vb: VirtualBest | None = None) -> list[dict[str, Any]]:
     """The paper's claims, each tested on this study's paired runs (all replicates' when pooled).
 
     On fewer than analysis.MIN_RUNS paired runs a claim is "too few runs (n)", untested. Else
@@ -298,6 +351,8 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
             out.append(_claim(text, beats_verdict(p, d, len(x)), p, d, "points",
                               f"{_vs('coordinated', x, control, y)}; tested: coordinated > {control}",
                               "coordinated highest (Figure 11)"))
+    if c is not None and vb is not None:
+        out += _virtual_best_claims(c, vb)
     if c is not None and "quantitative" in s:
         x, y = paired(c.per_run_ms, s["quantitative"].per_run_ms)
         ratio = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
@@ -366,6 +421,39 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
             out.append(_claim(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
                               HOLDS if r1 < r0 else "fails", None, r1 - r0, "m", f"{r0:.3f} m -> {r1:.3f} m",
                               "converges to between 1 and 2 (Figure 10)"))
+    return out
+
+
+GAP_SHARE = 0.2  # issue 26's target: the coordinator closes at least this share of the SBS -> VBS gap
+
+
+def _virtual_best_claims(c: SelectorSummary, vb: VirtualBest) -> list[dict[str, Any]]:
+    """The coordinator against the single best fixed arm and the virtual best (issue 26)."""
+    out = []
+    sbs = f"the single best fixed arm ({vb.sbs}, chosen in hindsight from {len(vb.arms)} arms on these scenes)"
+    paper = "(not in the paper: the algorithm-selection field's yardsticks, ASlib)"
+    x, y = paired(c.per_run_interceptions, vb.per_run_sbs)
+    d = _mean_diff(x, y)
+    p = one_sided_paired_test(x, y, "greater")
+    out.append(_claim(f"coordinated beats {sbs}", beats_verdict(p, d, len(x)), p, d, "points",
+                      f"{_vs('coordinated', x, vb.sbs, y)}; tested: coordinated > {vb.sbs}", paper))
+    p = one_sided_paired_test(x, y, "less")
+    out.append(_claim(f"coordinated is not significantly worse than {sbs}", not_worse_verdict(p, d < 0, len(x)),
+                      p, d, "points", f"{_vs('coordinated', x, vb.sbs, y)}; tested: coordinated < {vb.sbs}", paper))
+    # Per run r the claim is c_r > sbs_r + share (vbs_r - sbs_r): the share enters the test as
+    # the paired value it is measured against.
+    keys = sorted(set(c.per_run_interceptions) & set(vb.per_run_sbs) & set(vb.per_run_vbs))
+    cx = [c.per_run_interceptions[k] for k in keys]
+    mark = [vb.per_run_sbs[k] + GAP_SHARE * (vb.per_run_vbs[k] - vb.per_run_sbs[k]) for k in keys]
+    closed = vb.gap_closed(sum(cx) / len(cx)) if cx else math.nan
+    p = one_sided_paired_test(cx, mark, "greater")
+    out.append(_claim(f"coordinated closes at least {GAP_SHARE:.0%} of the gap from the single best fixed arm to the "
+                      "virtual best", beats_verdict(p, closed - GAP_SHARE if math.isfinite(closed) else -1.0, len(cx),
+                                                   not_significant=f"at least {GAP_SHARE:.0%}, not significant"),
+                      p, closed, "share",
+                      f"SBS {vb.sbs} {vb.sbs_pct.mean:.1f}%, VBS {vb.vbs_pct.mean:.1f}%, coordinated "
+                      f"{sum(cx) / len(cx) if cx else math.nan:.1f}%, {len(cx)} paired runs; tested: coordinated > "
+                      f"SBS + {GAP_SHARE:g} x (VBS - SBS)", paper))
     return out
 
 

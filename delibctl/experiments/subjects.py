@@ -135,7 +135,7 @@ def selector_rows(store: ExperienceStore, subject: Subject) -> dict[str, list[Tr
         info = store.find_study(st.exp1_name(member))
         if info is None:
             continue  # an unfinished group's missing replicate
-        for selector in Batch.from_dict(info.name, info.config).cfg.experiment.selectors:
+        for selector in st.evaluated(Batch.from_dict(info.name, info.config).cfg):
             if store.find_study(st.exp2_name(member, selector)) is not None:
                 out.setdefault(selector, []).extend(_rows(store, st.exp2_name(member, selector), k))
     return out
