@@ -149,6 +149,7 @@ FEATURES = Registry("feature", FEATURE_GROUP, {
     "wall": "delibctl.perception.features:WallCollision",
     "object": "delibctl.perception.features:ObjectCollision",
     "direction": "delibctl.perception.features:Direction",
+    "arrival": "delibctl.perception.features:Arrival",
 })
 
 # The coordinator's selection rules (section III); coordination.rules implements each.

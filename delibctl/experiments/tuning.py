@@ -26,15 +26,24 @@ from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute
 
 
-# The constants chosen by measuring, and the values tried (docs/decisions.md, "tuning").
+PAPER_FEATURES = ("distance", "speed", "wall", "object", "direction")
+
+# The constants chosen by measuring, and the values tried (docs/decisions.md, "tuning"). A key
+# "a+b" sets two settings together (its values are pairs): the tolerance is in the measure's
+# units, so each measure is tried with tolerances of its own scale.
 DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
-    "evaluation.measure": ("cycle", "horizon"),
-    "evaluation.horizon_s": (0.5, 1.0, 2.0),
-    "perception.lookahead": (0.2, 0.5, 1.0),
-    "learning.tolerance": (0.0, 0.01, 0.02, 0.05, 0.1),
+    "evaluation.measure+learning.tolerance": (
+        ("cycle", 0.1), ("horizon", 0.05), ("horizon", 0.1), ("horizon", 0.2),
+        ("plan", 0.0), ("plan", 0.01), ("plan", 0.02), ("plan", 0.05),
+    ),
+    "evaluation.horizon_s": (1.0, 2.0, 3.0),
+    "perception.lookahead": (0.5, 1.0, 1.5),
     "learning.alpha": (0.05, 0.1, 0.3),
+    "learning.min_count": (1, 5),
     "perception.speed_edges": ((1.0, 3.0), (2.0, 5.0), (3.0, 6.5)),
-    "world.plan_offset": (0.0, 0.25, 0.5, 0.75),
+    "perception.features": (PAPER_FEATURES, (*PAPER_FEATURES, "arrival")),
+    "processes.max_chain": (3, 4, 5),
+    "world.plan_offset": (0.5, 0.75, 1.0),
 }
 
 
@@ -49,13 +58,27 @@ class TuneRow:
 
 
 def with_setting(cfg: Config, key: str, value: Any) -> Config:
-    section, _, name = key.partition(".")
-    return cfg.replace(section, **{name: value})
+    """``cfg`` with ``key`` ("section.setting", or "a+b" for two at once, ``value`` a pair) set."""
+    keys = key.split("+")
+    values = value if len(keys) > 1 else (value,)
+    if len(values) != len(keys):
+        raise ValueError(f"{key}: needs {len(keys)} values, got {value!r}")
+    for k, v in zip(keys, values):
+        section, _, name = k.partition(".")
+        cfg = cfg.replace(section, **{name: v})
+    return cfg
+
+
+def current_value(cfg: Config, key: str) -> Any:
+    """The config's value of ``key`` (a pair for "a+b")."""
+    values = tuple(getattr(getattr(cfg, k.split(".")[0]), k.split(".")[1]) for k in key.split("+"))
+    return values if len(values) > 1 else values[0]
 
 
 def _training_key(cfg: Config) -> Config:
-    """What the trained profiles depend on: everything but the selection rule's tolerance."""
-    return cfg.replace("learning", tolerance=0.0)
+    """What the trained profiles depend on: everything but how the coordinator selects from
+    them (the rule's tolerance, how many samples it trusts)."""
+    return cfg.replace("learning", tolerance=0.0, min_count=1)
 
 
 def tune(

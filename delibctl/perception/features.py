@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 
 from delibctl.config import PerceptionConfig, WorldConfig
 from delibctl.world.layout import goal_centre
-from delibctl.world.rolling import travel
+from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation
 
@@ -148,6 +148,52 @@ class ObjectCollision(_Impending):
     values = ("no-object", "object")
     short = ("—", "object")
     kind = PLAYER
+
+
+class Arrival(ProblemFeature):
+    """How soon the ball, rolling straight on, comes where the goalie could touch it (issue 26:
+    when the delay of a deliberation matters): soon < edges[0] s <= later < edges[1] s <= not
+    (never, or beyond the second edge). Straight-line, like the impending collisions: a
+    collision on the way is the wall and object features' business."""
+
+    values = ("soon", "later", "not-soon")
+    short = ("soon", "later", "—")
+
+    def __init__(self, edges: tuple[float, float], box: tuple[float, float, float, float], decel: float) -> None:
+        self.edges, self.box, self.decel = edges, box, decel
+
+    @classmethod
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Arrival":
+        from delibctl.deliberation.base import meeting_box
+
+        return cls(perception.arrival_edges, meeting_box(world), world.rolling_deceleration)
+
+    def settings(self) -> dict[str, Any]:
+        return {"edges_s": list(self.edges), "box_m": list(self.box)}
+
+    def measure(self, percept: Percept) -> int:
+        t = self.time(percept)
+        return _bin(t, self.edges)
+
+    def time(self, percept: Percept) -> float:
+        """Seconds until the ball's straight path enters the goalie's meeting box (inf: never)."""
+        (bx, by), (vx, vy) = percept.obs.ball_position, percept.obs.ball_velocity
+        speed = percept.speed
+        if speed <= 0:
+            return math.inf
+        x_lo, x_hi, y_lo, y_hi = self.box
+        ux, uy = vx / speed, vy / speed
+        lo, hi = 0.0, math.inf
+        for p, u, a, b in ((bx, ux, x_lo, x_hi), (by, uy, y_lo, y_hi)):
+            if abs(u) < 1e-12:
+                if not a <= p <= b:
+                    return math.inf
+                continue
+            s0, s1 = (a - p) / u, (b - p) / u
+            lo, hi = max(lo, min(s0, s1)), min(hi, max(s0, s1))
+        if lo > hi:
+            return math.inf
+        return time_to(speed, self.decel, lo)
 
 
 class Direction(ProblemFeature):
