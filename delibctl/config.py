@@ -235,6 +235,10 @@ class LearningConfig:
     tolerance: float = 0.1  # m; "as good as the best" (chosen on the tuning seeds)
     epsilon: float = 0.0  # exploration rate of the coordinated selector when it learns
     min_count: int = 1  # samples an arm needs in a class before that class's Q is trusted
+    # Experiment 1 scores every arm on every cycle, not only the training process's budgets, so
+    # every arm's Q is learnt on the same situations (issue 26; the paper trains each process on
+    # its own, which makes arms of different processes be judged on different scenes).
+    from_all_arms: bool = False
 
     def validate(self, where: str) -> None:
         if not (math.isfinite(self.alpha) and 0.0 < self.alpha <= 1.0):

@@ -150,6 +150,8 @@ def run_trial(
     learnt so far (with the "horizon" measure that is ``horizon_s`` after the prediction).
     """
     w = cfg.world
+    # Training may learn every arm from every cycle (learning.from_all_arms), not only its budgets.
+    score_all_arms = score_all_arms or (score_all_budgets and cfg.learning.from_all_arms)
     if scenario is None:
         scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
     choice_rng = seeding.rng(seed, 1)
@@ -379,10 +381,11 @@ class Cycle:
                 return evaluation.score(d.trajectory, at, future)
         best: Deliberation | None = None
         best_key = (math.inf, math.inf)
-        for proc in self.processes.values():
-            for d in proc.deliberate_all(self.scene, obs).values():
-                key = (round(measure(d), 9), d.modelled_ms)
-                if key < best_key:
-                    best, best_key = d, key
+        every = [d for proc in self.processes.values() for d in proc.deliberate_all(self.scene, obs).values()]
+        for d in every:
+            key = (round(measure(d), 9), d.modelled_ms)
+            if key < best_key:
+                best, best_key = d, key
         assert best is not None
-        return Choice(best.process, best.budget_ms, "oracle"), best, [best]
+        # With score_all_arms every arm is scored as usual beside the one that acts.
+        return Choice(best.process, best.budget_ms, "oracle"), best, every if self.score_all_arms else [best]

@@ -14,7 +14,9 @@ from delibctl import evaluation, seeding
 from delibctl.config import DEFAULT, WorldConfig
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.deliberation import build_processes
-from delibctl.experiments.runs import RunPlan, make_selector
+from delibctl.coordination.selectors import SelectionRule
+from delibctl.deliberation import PROCESS_NAMES
+from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, all_arms, execute, make_selector
 from delibctl.trial import run_trial
 from delibctl.world import ceiling
 from delibctl.world.forecast import forecast
@@ -29,10 +31,24 @@ def processes():
     return build_processes(DEFAULT)
 
 
-def batch(selector: str, processes, n: int = BATCH, cfg=DEFAULT):
-    plan = RunPlan("evaluate", selector, 2024, 1, n)
-    sel = make_selector(plan, cfg, processes, ProfileTable())
+def batch(selector: str, processes, n: int = BATCH, cfg=DEFAULT, profiles=None, budget_ms=None):
+    plan = RunPlan("evaluate", selector, 2024, 1, n, budget_ms, rule=SelectionRule("tolerance", cfg.learning.tolerance))
+    sel = make_selector(plan, cfg, processes, profiles if profiles is not None else ProfileTable())
     return [run_trial(cfg, plan.seed_of(i), sel, processes) for i in range(n)]
+
+
+TRAINING = 60  # trials per process of the fixed training batch (seed 2024's training stream)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    """The profiles experiment 1 learns from a fixed training batch under the default config."""
+    profiles = ProfileTable()
+    for process in PROCESS_NAMES:
+        plan = RunPlan("train", process, 2024, TRAIN_STREAM, TRAINING)
+        for _ in execute(plan, DEFAULT, profiles, range(TRAINING)):
+            pass
+    return profiles
 
 
 @pytest.fixture(scope="module")
@@ -247,9 +263,14 @@ def reach_region_boundary(box, guard: np.ndarray, radius: float) -> np.ndarray:
     return points[in_reach_region(points, box, guard, radius, tol=1e-12)]
 
 
+HORIZON = DEFAULT.replace("evaluation", measure="horizon")
+PLAN = DEFAULT.replace("evaluation", measure="plan")
+
+
 def test_the_oracle_is_the_virtual_best_on_the_evaluation_measure(processes):
-    """Each cycle the oracle's arm has the least error, on the measure, of every arm."""
-    cfg = DEFAULT
+    """Each cycle the oracle's arm has the least error, on the measure, of every arm (the
+    horizon measure, re-derived here from a robot-free world; the plan measure below)."""
+    cfg = HORIZON
     plan = RunPlan("evaluate", "oracle", 2024, 1, 6)
     sel = make_selector(plan, cfg, processes, ProfileTable())
     checked = 0
@@ -292,10 +313,50 @@ def test_an_inverted_oracle_is_caught(processes, monkeypatch):
     real = trial.evaluation.score
     monkeypatch.setattr(trial.evaluation, "score", lambda path, at, actual: -real(path, at, actual))
     plan = RunPlan("evaluate", "oracle", 2024, 1, 3)
-    sel = make_selector(plan, DEFAULT, processes, ProfileTable())
-    runs = [run_trial(DEFAULT, plan.seed_of(i), sel, processes) for i in range(3)]
+    sel = make_selector(plan, HORIZON, processes, ProfileTable())
+    runs = [run_trial(HORIZON, plan.seed_of(i), sel, processes) for i in range(3)]
     monkeypatch.setattr(trial.evaluation, "score", real)
-    assert max(worst_violation(DEFAULT, r, processes) for r in runs) > 0.01
+    assert max(worst_violation(HORIZON, r, processes) for r in runs) > 0.01
+
+
+def plan_oracle_violation(processes, n: int = 6) -> tuple[float, int]:
+    """Under the plan measure, with every arm scored beside the oracle's (score_all_arms): how
+    much worse than the cycle's best arm the oracle's arm scored, at most, and the cycles seen.
+    The trial scores every arm once its window has passed, on the same path and with the same
+    plan in force the oracle judged by."""
+    plan = RunPlan("evaluate", "oracle", 2024, 1, n, score_all_arms=True)
+    sel = make_selector(plan, PLAN, processes, ProfileTable())
+    worst, cycles = 0.0, 0
+    for i in range(n):
+        r = run_trial(PLAN, plan.seed_of(i), sel, processes, score_all_arms=True)
+        by_cycle: dict[int, list] = {}
+        for s in r.samples:
+            by_cycle.setdefault(s.cycle, []).append(s)
+        for samples in by_cycle.values():
+            acting = next(s for s in samples if s.acted)
+            worst = max(worst, acting.error - min(s.error for s in samples))
+        cycles += len(by_cycle)
+    return worst, cycles
+
+
+def test_under_the_plan_measure_the_oracle_is_the_virtual_best_on_it(processes):
+    worst, cycles = plan_oracle_violation(processes)
+    assert worst <= 1e-9 and cycles > 20
+
+
+def test_a_wrong_plan_oracle_is_caught(processes, monkeypatch):
+    """The check above fails for an "oracle" that always takes the cheapest arm."""
+    import delibctl.trial as trial
+    from delibctl.coordination.selectors import Choice
+
+    def cheapest(self):
+        every = [d for p in self.processes.values() for d in p.deliberate_all(self.scene, self.obs).values()]
+        d = min(every, key=lambda d: d.modelled_ms)
+        return Choice(d.process, d.budget_ms, "oracle"), d, every
+
+    monkeypatch.setattr(trial.Cycle, "hindsight_best", cheapest)
+    worst, _ = plan_oracle_violation(processes, 3)
+    assert worst > 0.01
 
 
 def off_centre_shot() -> Scenario:
@@ -360,3 +421,31 @@ def test_a_touch_followed_by_a_goal_is_not_an_interception(results):
             else:
                 assert r.outcome == "intercepted"
     assert deflected >= 1  # the rule was exercised on real trials of the fixed batch
+
+
+def test_the_coordinator_beats_always_binary_on_a_fixed_batch(processes, trained, results):
+    """The paper's second control: the coordinator, choosing from the learnt profiles, intercepts
+    clearly more than always choosing the fastest process (by 5 points or more)."""
+    coordinated = batch("coordinated", processes, profiles=trained)
+    assert interceptions(coordinated) >= interceptions(results["binary"]) + BATCH // 20
+
+
+@pytest.fixture(scope="module")
+def arm_interceptions(processes):
+    """Every fixed arm's interceptions on the fixed batch."""
+    return {arm: interceptions(batch(arm[0], processes, budget_ms=arm[1])) for arm in all_arms(processes)}
+
+
+def spearman(x: list[float], y: list[float]) -> float:
+    from scipy import stats
+
+    return float(stats.spearmanr(x, y).statistic)
+
+
+def test_the_profiles_rank_the_arms_as_their_interceptions_do(trained, arm_interceptions):
+    """What the coordinator learns must point where the task rewards: over the seven arms, the
+    order of the learnt Q (pooled over classes, less is better) follows the order of their
+    interceptions on the same scenes (Spearman's rank correlation at least 0.5)."""
+    arms = list(arm_interceptions)
+    q = [trained.pooled(a).q for a in arms]
+    assert spearman([-v for v in q], [arm_interceptions[a] for a in arms]) >= 0.5

@@ -9,7 +9,7 @@ import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure, figure_png
+from delibctl.report.figures import DPI, FIGSIZE, FIGURES, arm_label, draw_figure, figure_png, selector_order
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -139,7 +139,7 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
     vb = part.get("virtual_best")
     arms = list((vb or {}).get("arm_budgets", {}))
     # The selectors first, then the fixed arms in order of cost (with the yardsticks they make).
-    order = [n for n in part["experiment2"] if n not in arms] + [n for n in arms if n in part["experiment2"]]
+    order = selector_order(part)
     for name in order:
         s = part["experiment2"][name]
         gb = s["goal_bound_interceptions_pct"]
@@ -156,7 +156,7 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
             share_text = "not recorded"
         else:
             share_text = f"{100 * share:.0f}% of {s['failures']}"
-        rows.append((arm_label(name, vb), _interval(s["interceptions_pct"]), gb_text,
+        rows.append((arm_label(name, part), _interval(s["interceptions_pct"]), gb_text,
                      _interval(s["reasoning_ms_per_100"], ",.0f"),
                      f"{s['goals_conceded']} ({s['goals_per_100']['mean']:.1f})", share_text))
     ceiling = part.get("ceiling")
@@ -165,7 +165,7 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
     names = [r[0] for r in rows]
     rows.insert(names.index("perfect") + 1 if "perfect" in names else len(order) - len(arms), row)
     if vb is not None:
-        rows += [(f"single best fixed arm (SBS, hindsight): {arm_label(vb['sbs'], vb)}", _interval(vb["sbs_pct"]),
+        rows += [(f"single best fixed arm (SBS, hindsight): {arm_label(vb['sbs'], part)}", _interval(vb["sbs_pct"]),
                   "", "", "", ""),
                  (f"virtual best of the {len(vb['arms'])} fixed arms (VBS: per trial, hindsight)",
                   _interval(vb["vbs_pct"]), "", "", "", "")]
@@ -173,14 +173,6 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
         if closed is not None:
             rows.append(("coordinated: share of the SBS -> VBS gap closed", f"{closed:.3f}", "", "", "", ""))
     return rows
-
-
-def arm_label(name: str, vb: dict[str, Any] | None) -> str:
-    """A selector's name in a table; a fixed arm named for its process says its budget."""
-    budgets = (vb or {}).get("arm_budgets", {})
-    if name in budgets and "@" not in name:
-        return f"{name} ({budgets[name][1]:g} ms)"
-    return name
 
 
 def claim_cells(claim: dict[str, Any]) -> tuple[str, ...]:

@@ -22,7 +22,9 @@ DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels, but the heatmap, 
 FIGURES = {
     "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint "
                         "(dashed: each process's floor)",
-    "figure11_success.png": "Figure 11: interceptions (% of trials) with 95% CI; dashed: the reachability ceiling",
+    "figure11_success.png": "Figure 11: interceptions (% of trials) with 95% CI; the coordinator in orange, the "
+                            "fixed arms in blue (hatched: the single best), dashed: the reachability ceiling (an "
+                            "upper bound), dotted: the virtual best of the fixed arms (per trial, in hindsight)",
     "figure12_reasoning_time.png": "Figure 12: modelled reasoning time per 100 trials with 95% CI",
     "tradeoff.png": "Beyond the paper: interceptions versus reasoning time per selector",
     "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
@@ -31,8 +33,8 @@ FIGURES = {
 
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
-BARS = (0.17, 0.22, 0.97, 0.91)  # rotated ticks, tick labels up to 1,000,000 and a title
-BARS_AND_LEGEND = (0.17, 0.22, 0.97, 0.85)  # the same with a row of legend under the title
+BARS = (0.17, 0.27, 0.97, 0.91)  # rotated ticks ("quantitative (100 ms)"), tick labels up to 1,000,000 and a title
+BARS_AND_LEGEND = (0.17, 0.27, 0.97, 0.85)  # the same with a row of legend under the title
 TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
 
 # The heatmap: one row per problem class that occurred, tall enough for its 7-point label.
@@ -95,8 +97,27 @@ def say_empty(ax: Axes, why: str) -> None:
 
 
 def _evaluated(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """The experiment-2 selectors with at least one run (a batch just begun has none)."""
-    return {n: s for n, s in summary["experiment2"].items() if s["runs"]}
+    """The experiment-2 selectors with at least one run (a batch just begun has none): the
+    selectors first, then the fixed arms in order of cost (selector_order)."""
+    e2 = summary["experiment2"]
+    return {n: e2[n] for n in selector_order(summary) if e2[n]["runs"]}
+
+
+def selector_order(part: dict[str, Any]) -> list[str]:
+    """A summary's experiment-2 selectors as tables and figures show them: the selectors in the
+    summary's order, then the fixed arms (issue 26) cheapest process first, shallowest first."""
+    arms = list((part.get("virtual_best") or {}).get("arm_budgets", {}))
+    e2 = part["experiment2"]
+    return [n for n in e2 if n not in arms] + [n for n in arms if n in e2]
+
+
+def arm_label(name: str, part: dict[str, Any]) -> str:
+    """A selector's name in a table or figure; a fixed arm named for its process (the paper's
+    controls, at their largest budget) says its budget."""
+    budgets = (part.get("virtual_best") or {}).get("arm_budgets", {})
+    if name in budgets and "@" not in name:
+        return f"{name} ({budgets[name][1]:g} ms)"
+    return name
 
 
 NO_SELECTOR = "no selector evaluated yet:\nfinish experiment 2 (delibctl reproduce --resume)"
@@ -176,11 +197,20 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     means = [selectors[n][key]["mean"] for n in names]
     low = [m - selectors[n][key]["low"] for n, m in zip(names, means)]
     high = [selectors[n][key]["high"] - m for n, m in zip(names, means)]
-    ax.bar(names, means, yerr=[low, high], capsize=4, color="tab:blue")
+    vb = summary.get("virtual_best") or {}
+    arms = set(vb.get("arm_budgets", {}))
+    # The coordinator stands out; the fixed arms share a colour; the other selectors are grey.
+    colours = ["tab:orange" if n == "coordinated" else "tab:blue" if n in arms else "tab:grey" for n in names]
+    bars = ax.bar([arm_label(n, summary) for n in names], means, yerr=[low, high], capsize=4, color=colours)
+    if vb.get("sbs") in names:
+        bars[names.index(vb["sbs"])].set_hatch("//")  # the single best fixed arm
     if ceiling is not None:
         level = ceiling["reachable_pct"]["mean"]
         ax.axhline(level, ls="--", color="tab:red", lw=1, label=f"reachability ceiling ({level:.0f}%)")
-        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, frameon=False)
+        if vb:
+            level = vb["vbs_pct"]["mean"]
+            ax.axhline(level, ls=":", color="tab:blue", lw=1.2, label=f"virtual best of the fixed arms ({level:.0f}%)")
+        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, frameon=False, ncol=2)
     bottom, top = limits
     ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6

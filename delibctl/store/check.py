@@ -201,20 +201,19 @@ def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> i
         return 1
     try:
         from delibctl.config import from_mapping
-        from delibctl.deliberation.base import DeliberativeProcess
-        from delibctl.deliberation.binary import BinaryProcess
+        from delibctl.deliberation import PROCESS_NAMES
+        from delibctl.registry import PROCESSES
 
         cfg = from_mapping(data.get("config", data) if isinstance(data, dict) else {})
     except (ValueError, TypeError, AttributeError):
         return None
-    if all_arms:  # every arm of the paper's three processes, each cycle (evaluate --score-all-arms)
-        if process not in ("coordinated", "random", "binary", "qualitative", "quantitative"):
+    # A training run may score every arm too (learning.from_all_arms).
+    if all_arms or cfg.learning.from_all_arms:  # every arm of the paper's three processes, each cycle
+        if process not in ("coordinated", "random", *PROCESS_NAMES):
             return None  # a plugin's selector may run a plugin's process too: not counted here
-        return len(BinaryProcess(cfg.world, cfg.processes).links) + 2 * len(DeliberativeProcess(cfg.world, cfg.processes).links)
-    if process == "binary":
-        return len(BinaryProcess(cfg.world, cfg.processes).links)
-    if process in ("qualitative", "quantitative"):
-        return len(DeliberativeProcess(cfg.world, cfg.processes).links)
+        return sum(len(PROCESSES.load(name).links_of(cfg.processes)) for name in PROCESS_NAMES)
+    if process in PROCESS_NAMES:
+        return len(PROCESSES.load(process).links_of(cfg.processes))
     return None
 
 
