@@ -139,14 +139,18 @@ class ProcessConfig:
     max_chain: int = 3  # collisions a chain may reason through (Figure 8: 1, 2 or 3)
     horizon: float = 3.0  # s of ball motion each process predicts ahead
     # "budget": a deliberation given t ms uses all t ms (Figure 8 read as an allotment);
-    # "used": it is charged only for the links it actually reasoned through (at least one).
+    # "used": it is charged only for the links it actually reasoned through (at least one);
+    # "free": it is charged 0 ms (its plan takes effect at once; the budget still fixes the
+    # chain's depth): a reference for `delibctl decompose`, not a time model anyone would claim.
     time_model: str = "budget"
     # Qualitative sign calculus: a component is "0" when smaller than this share of the vector.
     sign_deadband: float = 0.2
     # How the quantitative process adapts its matched element's stored outcome to the query
     # (docs/decisions.md, "knowledge"): "rotate-scale" turns it by the angle between the two
     # contact normals and scales it by the ratio of the incoming speeds; "scale" only scales;
-    # "none" uses the stored outcome as it is.
+    # "none" uses the stored outcome as it is; "exact" ignores the outcome and applies the exact
+    # law of a static frictionless obstacle (a reference for `delibctl decompose`; its elements
+    # are still examined, so its cost is Figure 8's as before).
     case_adaptation: str = "rotate-scale"
 
     def validate(self, where: str) -> None:
@@ -157,15 +161,16 @@ class ProcessConfig:
             )
         if not (math.isfinite(self.overhead_ms) and 0 <= self.overhead_ms <= MAX_SETTING):
             raise ConfigError(f"{where}.overhead_ms: must be a number in 0..{MAX_SETTING:g}, got {self.overhead_ms}")
-        if self.time_model not in ("budget", "used"):
-            raise ConfigError(f"{where}.time_model: 'budget' or 'used', got {self.time_model!r}")
+        if self.time_model not in TIME_MODELS:
+            raise ConfigError(f"{where}.time_model: one of {', '.join(TIME_MODELS)}, got {self.time_model!r}")
         if self.max_chain > 5:
             raise ConfigError(f"{where}.max_chain: at most 5, got {self.max_chain}")
         if not 0 < self.sign_deadband < 0.7:
             raise ConfigError(f"{where}.sign_deadband: must be in (0, 0.7)")
 
 
-CASE_ADAPTATIONS = ("rotate-scale", "scale", "none")
+CASE_ADAPTATIONS = ("rotate-scale", "scale", "none", "exact")
+TIME_MODELS = ("budget", "used", "free")
 MEASURES = ("horizon", "cycle", "plan")
 
 

@@ -119,6 +119,25 @@ def test_used_time_model_charges_only_the_links_reasoned_through(knowledge):
         assert d.modelled_ms <= budget
 
 
+def test_the_free_time_model_charges_nothing_and_keeps_the_budgets_depth(knowledge):
+    """The decomposition's reference: no delay and no reasoning time, the same chains."""
+    charged = build_processes(CFG, knowledge)
+    free = build_processes(CFG.replace("processes", time_model="free"), knowledge)
+    assert free["quantitative"].budgets_ms == (40.0, 70.0, 100.0)  # the budgets still say the depth
+    box = meeting_box(W)
+    for scenario in (Scenario(0, (), (2.0, 4.3), (0.0, 7.0)), Scenario(0, (), (3.5, 4.5), (4.0, 3.0)),
+                     Scenario(0, ((2.0, 2.0),), (2.0, 4.3), (0.3, -7.0))):
+        _, scene, obs = scene_and_obs(scenario)
+        for name in PROCESS_NAMES:
+            a, b = charged[name].deliberate_all(scene, obs), free[name].deliberate_all(scene, obs)
+            for budget, d in b.items():
+                assert d.modelled_ms == 0.0 and d.budget_ms == budget
+                assert (d.collisions, d.path, d.conclusive) == (a[budget].collisions, a[budget].path, a[budget].conclusive)
+                # Its plan is made as if it took effect at once (no delay before the goalie moves).
+                if d.conclusive:
+                    assert d.plan == plan_interception(d.trajectory.samples_in(W.plan_spacing, box), obs, W, 0.0)
+
+
 # -- knowledge acquisition -------------------------------------------------------------------
 
 
@@ -140,6 +159,26 @@ def test_knowledge_is_what_the_world_does(knowledge):
         vout = c.result[0] * n[0] + c.result[1] * n[1]
         assert vin > 0
         assert vout / vin == pytest.approx(W.restitution, rel=0.01)
+
+
+def test_the_exact_law_is_what_the_simulator_does_at_walls_and_players(knowledge):
+    """case_adaptation = "exact" predicts a collision's outcome by the law of a static,
+    frictionless obstacle; against every stored collision of each kind it is within 1% of the
+    outgoing speed, bar at most one in a hundred (a corner, where two walls act in one step)."""
+    cfg = CFG.replace("processes", case_adaptation="exact")
+    exact = QuantitativeProcess(cfg.world, cfg.processes, knowledge)
+    assert exact.elements == 300 and exact.budgets_ms == (40.0, 70.0, 100.0)  # its cost is Figure 8's as before
+    for kind in ("wall", "player"):
+        cases = [c for c in knowledge.cases if c.kind == kind]
+        errors = sorted(math.dist(exact.respond(c.velocity, c.normal, kind), c.result) / math.hypot(*c.result)
+                        for c in cases)
+        assert len(cases) >= 50, kind
+        assert errors[len(errors) // 2] < 1e-3, kind  # typically exact to the engine's step
+        assert sum(e > 0.01 for e in errors) <= len(errors) / 100, (kind, errors[-3:])
+    # The stored outcome it replaces is further off (the nearest element is another collision).
+    stored = QuantitativeProcess(CFG.world, CFG.processes, knowledge)
+    held_out = acquire.__wrapped__(W, dataclasses.replace(P, quantitative_elements=400), KnowledgeConfig(seed=999)).cases
+    assert mean_relative_error(exact.respond, held_out) < 0.01 < mean_relative_error(stored.respond, held_out)
 
 
 def test_knowledge_round_trips_through_json_with_identical_predictions(knowledge, processes):

@@ -137,8 +137,14 @@ class DeliberativeProcess:
         raise NotImplementedError
 
     def charged_ms(self, budget_ms: float, chain: Chain) -> float:
-        if self.cfg.time_model == "budget":
+        """The modelled reasoning time of a deliberation (``processes.time_model``): what
+        delays its plan and what the time measures count. The chain's depth is the budget's
+        under every model."""
+        model = self.cfg.time_model
+        if model == "budget":
             return budget_ms
+        if model == "free":  # the decomposition's reference: prediction without delay
+            return 0.0
         return self.time_for(max(1, min(chain.collisions, self.links_for(budget_ms))) if self.elements else 0)
 
     def chain(self, scene: Scene, obs: Observation, links: int) -> Chain:

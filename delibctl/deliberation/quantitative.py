@@ -8,6 +8,8 @@ collision is that element's *stored outcome*, adapted to the query in the docume
 contact normal to the query's, and scaled by the ratio of the incoming speeds). No reflection
 law is worked out in the query's contact frame: how close the nearest element is decides how
 accurate the prediction is, so fewer elements predict worse (docs/decisions.md, "knowledge").
+The one exception is "exact", a reference for ``delibctl decompose``: the exact law of a static,
+frictionless obstacle instead of the stored outcome (the elements are still examined).
 """
 
 from __future__ import annotations
@@ -56,8 +58,12 @@ class QuantitativeProcess(DeliberativeProcess):
 
     def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
         i = self.match(velocity, normal)
-        ox, oy = self._outcomes[i]
         mode = self._adaptation
+        if mode == "exact":
+            # The match above is still made: the process examines its elements as Figure 8
+            # charges it (and spends the wall time it would), only the outcome is the law's.
+            return exact_response(velocity, normal, self.world.restitution)
+        ox, oy = self._outcomes[i]
         if mode == "none":
             return (ox, oy)
         scale = math.hypot(velocity[0], velocity[1]) / self._speeds[i]
@@ -71,3 +77,15 @@ class QuantitativeProcess(DeliberativeProcess):
                 c, s = c / norm, s / norm
                 ox, oy = c * ox - s * oy, s * ox + c * oy
         return (ox * scale, oy * scale)
+
+
+def exact_response(velocity: Vec, normal: Vec, restitution: float) -> Vec:
+    """The ball off a static, frictionless obstacle: the tangential component is kept and the
+    normal one reversed, scaled by ``restitution`` (``normal`` points out of the obstacle).
+    What the simulator does at a wall or a player (pymunk, friction 0, the obstacle's
+    elasticity 1); a ball not moving into the obstacle is left as it is."""
+    vx, vy = velocity
+    nx, ny = normal
+    into = min(vx * nx + vy * ny, 0.0)
+    k = (1.0 + restitution) * into
+    return (vx - k * nx, vy - k * ny)
