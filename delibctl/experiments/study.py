@@ -251,11 +251,15 @@ def _finite(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else v
 
 
-def study_summary(store: ExperienceStore, study: str, robustness: bool = True) -> dict[str, Any]:
+def study_summary(store: ExperienceStore, study: str, robustness: bool = True,
+                  decomposition: bool = True) -> dict[str, Any]:
     """Everything the report shows, computed from the store: of one study, or of a group.
 
     ``robustness``: also the table of the study's variants recorded in the store
     (experiments/robustness.py), under the key ``robustness`` (None when there are none).
+    ``decomposition``: also where perfect prediction's lead over always-quantitative comes
+    from (experiments/decomposition.py), under the key ``decomposition`` (None when the store
+    has no finished decomposition of the study).
     """
     summary = _summary(store, study)
     # Claims are meant for seeds the constants were not chosen on (docs/decisions.md, "tuning").
@@ -269,6 +273,10 @@ def study_summary(store: ExperienceStore, study: str, robustness: bool = True) -
         from delibctl.experiments import robustness as rb
 
         summary["robustness"] = rb.table(store, study, _summary, summary)
+    if decomposition:
+        from delibctl.experiments import decomposition as dc
+
+        summary["decomposition"] = dc.table(store, study)
     return summary
 
 
