@@ -11,6 +11,7 @@ from delibctl import __version__
 from delibctl.cli import aslib as aslib_cmd
 from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd
+from delibctl.cli import decompose as decompose_cmd
 from delibctl.cli.common import OneLineErrors, click_module
 from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
@@ -72,6 +73,7 @@ app.add_typer(config_cmd.app, name="config")
 app.add_typer(aslib_cmd.app, name="aslib")
 tune_cmd.register(app)
 robustness_cmd.register(app)
+decompose_cmd.register(app)
 sweep_cmd.register(app)
 policies_cmd.register(app)
 ope_cmd.register(app)

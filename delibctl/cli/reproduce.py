@@ -156,7 +156,8 @@ def _interrupted_study(ctx: typer.Context, store: ExperienceStore, study: str, c
 
 
 # What --json prints of a summary (``replicates`` only for a group).
-JSON_KEYS = ("study", "experiment2", "ceiling", "virtual_best", "comparisons", "claims", "replicates", "robustness", "tuning_seeds_used", "legacy")
+JSON_KEYS = ("study", "experiment2", "ceiling", "virtual_best", "comparisons", "claims", "replicates", "robustness", "decomposition",
+             "tuning_seeds_used", "legacy")
 
 
 def print_summary(summary: dict[str, Any]) -> None:

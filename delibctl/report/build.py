@@ -194,9 +194,34 @@ def claim_cells(claim: dict[str, Any]) -> tuple[str, ...]:
         estimate = f"{e:.2f}x"
     else:
         estimate = f"{e:+.3f} {unit}"
-    p = claim.get("p")
-    p_text = "-" if p is None else "< 0.001" if p < 0.001 else f"{p:.3g}"
-    return (claim["claim"], claim.get("paper", ""), claim["verdict"], estimate, p_text, claim["evidence"])
+    return (claim["claim"], claim.get("paper", ""), claim["verdict"], estimate, _p_text(claim.get("p")),
+            claim["evidence"])
+
+
+# Where perfect prediction's lead comes from (`delibctl decompose`), as the report and the command show it.
+DECOMPOSITION_COLUMNS = ("step", "interceptions % (95% CI)", "vs the step before: points (95% CI)", "p")
+
+
+def _points(iv: dict[str, float]) -> str:
+    return f"{iv['mean']:+.1f} ({iv['low']:+.1f} to {iv['high']:+.1f})"
+
+
+def _p_text(p: float | None) -> str:
+    return "-" if p is None else "< 0.001" if p < 0.001 else f"{p:.3g}"
+
+
+def decomposition_rows(table: dict[str, Any]) -> list[tuple[str, ...]]:
+    """One row of DECOMPOSITION_COLUMNS per step, then the total (perfect minus quantitative)."""
+    rows = []
+    for i, step in enumerate(table["steps"]):
+        inc = step["increment"]
+        change = f" ({step['change']})" if step["change"] else ""
+        text = "" if inc is None else (f"{inc['label']}: " if inc["label"] != step["label"] else "") + _points(inc["points"])
+        rows.append((f"{i}. {step['label']}{change}", _interval(step["interceptions_pct"]), text,
+                     "" if inc is None else _p_text(inc["p"])))
+    total = table["total"]
+    rows.append(("perfect minus quantitative (the sum of the steps)", "", _points(total["points"]), _p_text(total["p"])))
+    return rows
 
 
 def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:

@@ -1,0 +1,70 @@
+"""``delibctl decompose``: where perfect prediction's lead over always-quantitative comes from."""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import typer
+
+from delibctl.cli.common import Progress, fail, print_json, user_errors
+from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.store_access import command_line, open_store
+
+
+def decompose(
+    ctx: typer.Context,
+    study: str = typer.Option(..., "--study", metavar="NAME",
+                              help="A reproduce study or group of replicates with always-quantitative and perfect evaluated."),
+    runs: Optional[int] = typer.Option(None, "--runs", help="Evaluation runs per replicate of each step (default: the study's; "
+                                                             "the first R of its runs)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the decomposition as JSON."),
+) -> None:
+    """Take perfect prediction's lead over always-quantitative (100 ms, the paper's control)
+    apart on a study's experiment-2 scenes: + no delay (time model "free"), + the exact
+    collision law, + chains of 5 collisions, and the rest; each step paired run for run with
+    the one before. The three steps in between are recorded as STUDY:decomposition:KEY
+    batches; rerun to finish an interrupted decomposition. `delibctl report` shows it too."""
+    if runs is not None and not 1 <= runs <= 1_000_000:
+        fail(f"--runs: must be in 1..1000000, got {runs}")
+    _check_workers(workers)
+    with user_errors() as on_interrupt:
+        from delibctl.experiments import decomposition as dc
+        from delibctl.experiments.batch import run_batch, trials_saved
+        from delibctl.experiments.executor import make_executor
+        from delibctl.experiments.study import study_summary
+
+        with open_store(ctx, write=False) as store:  # a missing store is an error, not a new empty one
+            dc.plan(store, study, runs)  # bad input is refused before anything is written
+        with open_store(ctx, write=True) as store:
+            batches = [b for b in dc.plan(store, study, runs) if not dc.finished(store, b)]
+            again = command_line(ctx, "decompose", "--study", study, *(("--runs", str(runs)) if runs is not None else ()))
+
+            def said() -> str:
+                counts = [trials_saved(store, b) for b in batches]
+                return (f"interrupted: {sum(s for s, _ in counts)} of {sum(p for _, p in counts)} trials of the "
+                        f"decomposition of study {study!r} are saved; finish with: {again}")
+
+            on_interrupt.say = said
+            left = sum(p - s for s, p in (trials_saved(store, b) for b in batches))
+            if batches:
+                with make_executor(workers) as executor, \
+                        Progress(max(left, 1), f"decompose {study}", quiet=as_json) as bar:
+                    for batch in batches:
+                        run_batch(store, batch, executor, resume=store.find_study(batch.name) is not None,
+                                  on_trial=lambda r: bar.advance(r.intercepted))
+            summary = study_summary(store, study, robustness=False)
+    table: dict[str, Any] = summary["decomposition"]
+    if as_json:
+        print_json(table)
+        return
+    from delibctl.cli.tables import show_table
+    from delibctl.report.build import DECOMPOSITION_COLUMNS, decomposition_rows
+
+    show_table(f"where perfect prediction's lead comes from on {study}'s scenes "
+               f"({table['runs']} paired runs)", DECOMPOSITION_COLUMNS, decomposition_rows(table))
+    typer.echo(f"recorded; `delibctl report --study {study}` shows it")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(decompose)
