@@ -127,30 +127,34 @@ def _own_batch(store: ExperienceStore, study: str, member: str, cfg: Config, sel
 def plan(store: ExperienceStore, study: str, runs: int | None = None) -> list[Batch]:
     """The batches ``decompose`` runs or finishes: steps 1-3 of every member of the study.
 
-    A step already stored is returned as it was started (resumed as it began); ``runs`` that
-    differs from a stored step's is refused, as is more runs than the study played.
+    A step already stored is returned as it was started, and the steps not yet started take
+    its runs (an interrupted decomposition is finished as it began); ``runs`` that differs from
+    a stored step's is refused, as is more runs than the study played.
     """
     cfg = stored_config(store, study)
     if cfg is None:
         raise ValueError(f"no study named {study!r} (see `delibctl studies list`)")
-    out: list[Batch] = []
+    controls: list[tuple[str, Batch]] = []
     for member, _ in _member_names(store, study, cfg):
-        control = _own_batch(store, study, member, cfg, "quantitative")
+        controls.append((member, _own_batch(store, study, member, cfg, "quantitative")))
         _own_batch(store, study, member, cfg, "perfect")
+    started: dict[str, Batch] = {}
+    for member, _ in controls:
+        for step in RERUN:
+            info = store.find_study(batch_name(member, step))
+            if info is not None:
+                started[info.name] = Batch.from_dict(info.name, info.config)
+    for name, batch in started.items():
+        if runs is not None and runs != len(batch.plans):
+            raise ValueError(f"--runs: {name!r} was started with --runs {len(batch.plans)}: leave --runs out "
+                             f"(or give {len(batch.plans)}) to finish it")
+        runs = len(batch.plans)
+    out: list[Batch] = []
+    for member, control in controls:
         if runs is not None and runs > len(control.plans):
             raise ValueError(f"--runs: study {member!r} played {len(control.plans)} evaluation runs; "
                              f"at most {len(control.plans)} can be paired with them")
-        for step in RERUN:
-            name = batch_name(member, step)
-            info = store.find_study(name)
-            if info is None:
-                out.append(step_batch(member, step, control, runs))
-                continue
-            stored = Batch.from_dict(info.name, info.config)
-            if runs is not None and runs != len(stored.plans):
-                raise ValueError(f"--runs: {name!r} was started with --runs {len(stored.plans)}: leave --runs out "
-                                 f"(or give {len(stored.plans)}) to finish it")
-            out.append(stored)
+        out += [started.get(batch_name(member, step)) or step_batch(member, step, control, runs) for step in RERUN]
     return out
 
 
