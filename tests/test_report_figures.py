@@ -219,6 +219,56 @@ def test_tradeoff_grows_its_axes_for_a_name_at_the_edge():
     assert all(layout.inside(b, box(ax.bbox)) for b in names.values())
 
 
+# -- the decomposition's waterfall ------------------------------------------------------------
+
+
+def decomposition(levels: list[float], half_width: float, runs: int = 100) -> dict:
+    """A summary with a decomposition of these five levels (quantitative ... perfect)."""
+    from delibctl.experiments.decomposition import REST, STEPS
+
+    steps = []
+    for i, (step, level) in enumerate(zip(STEPS, levels)):
+        inc = None
+        if i:
+            d = level - levels[i - 1]
+            inc = {"label": REST if step.own else step.label, "p": 0.01,
+                   "points": interval(d, max(d - half_width, -100), min(d + half_width, 100))}
+        steps.append({"key": step.key, "label": step.label, "own": step.own, "change": None, "settings": None,
+                      "selector": step.selector, "increment": inc,
+                      "interceptions_pct": interval(level, max(level - half_width, 0), min(level + half_width, 100))})
+    return {**summary(), "decomposition": {"runs": runs, "trials": 100 * runs, "steps": steps,
+                                           "total": {"points": interval(levels[-1] - levels[0], 0, 0), "p": 0.0}}}
+
+
+@pytest.mark.parametrize("levels, half_width, runs", [([62.0, 68.4, 71.0, 78.7, 87.7], 1.5, 100),
+                                                      ([60.0, 70.0, 65.0, 80.0, 90.0], 100.0, 2)],
+                         ids=["full", "quick, a step down"])
+def test_the_waterfall_shows_each_step_as_a_bar_from_the_level_before(levels, half_width, runs):
+    from delibctl.report.figures import DECOMPOSITION_FIGURE
+
+    fig = make_figure(DECOMPOSITION_FIGURE[0], decomposition(levels, half_width, runs))
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+    ax = fig.axes[0]
+    bars = sorted(ax.patches, key=lambda b: b.get_x())
+    assert len(bars) == 6  # quantitative, three steps, the rest, perfect
+    assert bars[0].get_y() == 0 and bars[0].get_height() == pytest.approx(levels[0])
+    assert bars[-1].get_y() == 0 and bars[-1].get_height() == pytest.approx(levels[-1])
+    for bar, before, after in zip(bars[1:5], levels, levels[1:]):  # each floats from the level before
+        assert (bar.get_y(), bar.get_y() + bar.get_height()) == pytest.approx((before, after))
+    ticks = [t.get_text() for t in ax.get_xticklabels()]
+    assert ticks[4].startswith("the rest") and ticks[0].endswith(f"{levels[0]:.1f}%")
+    assert ax.get_ylim() == (0.0, 100.0)
+
+
+def test_the_waterfall_without_a_decomposition_says_how_to_make_one():
+    from delibctl.report.figures import DECOMPOSITION_FIGURE
+
+    fig = make_figure(DECOMPOSITION_FIGURE[0], {**summary(), "decomposition": None})
+    assert any("delibctl decompose" in t.get_text() for t in fig.findobj(Text))
+    assert_nothing_clipped(fig)
+
+
 def test_labels_are_placed_apart_inside_their_bounds_or_refused():
     anchors = [(50.0, 50.0)] * 4 + [(95.0, 50.0)]
     sizes = [(30.0, 10.0)] * 5

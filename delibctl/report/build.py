@@ -9,7 +9,7 @@ import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.figures import DPI, FIGSIZE, FIGURES, draw_figure, figure_png
+from delibctl.report.figures import DECOMPOSITION_FIGURE, DPI, FIGSIZE, FIGURES, draw_figure, figure_png
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -55,10 +55,11 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
         example = members[0] if members else group.members[0][0]  # type: ignore[union-attr]
         tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
+        extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
         tasks += [draw((name, summary)) for name in
-                  ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png")]
+                  ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png", *extra)]
         drawn = {_written(out, task.result()) for task in tasks}
-    assert drawn == set(FIGURES), drawn
+    assert drawn == {*FIGURES, *extra}, drawn
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     md = _markdown(summary)
     (out / "report.md").write_text(md, encoding="utf-8")
@@ -224,6 +225,31 @@ def decomposition_rows(table: dict[str, Any]) -> list[tuple[str, ...]]:
     return rows
 
 
+def _decomposition_section(table: dict[str, Any], group: bool) -> list[str]:
+    """"Where perfect prediction's lead comes from": the table of `delibctl decompose` and its figure."""
+    runs = table["runs"]
+    lines = ["## Where perfect prediction's lead comes from", "",
+             "Always-quantitative at 100 ms (the paper's control) and perfect prediction differ in three ways at "
+             "once: perfect's plan takes effect with no delay, it knows exactly what a collision does, and it sees "
+             "the ball's path through every collision. `delibctl decompose` adds them to always-quantitative one "
+             "at a time, on this study's own experiment-2 scenes (the same trial seeds run for run): a "
+             "deliberation charged 0 ms (`processes.time_model = \"free\"`; the budget still fixes the chain's "
+             "depth), the exact law of a static frictionless obstacle instead of the matched element's stored "
+             "outcome (`processes.case_adaptation = \"exact\"`), and chains of up to 5 collisions "
+             "(`processes.max_chain = 5`) at the largest budget. These are references that say how much each "
+             "difference is worth, not a robot anyone would build. \"The rest\" is what perfect's true path "
+             "knows beyond that chain (collisions past the fifth and motion past `processes.horizon` among it).",
+             "",
+             f"Each increment is the paired difference from the row before over the {runs} run"
+             f"{'s' if runs != 1 else ''} every step played" + (" (all replicates' pooled)" if group else "")
+             + ", with its Student-t 95% interval and two-sided paired t-test; every row is taken over those runs, "
+             "so the increments add up to perfect minus quantitative (a --runs smaller than the study's makes the "
+             "quantitative and perfect rows differ from the experiment-2 table's).", ""]
+    lines += _md_table(DECOMPOSITION_COLUMNS, decomposition_rows(table))
+    name, caption = DECOMPOSITION_FIGURE
+    return lines + ["", f"![{caption}]({name})", ""]
+
+
 def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)] + [
         "| " + " | ".join(c.replace("|", "/") for c in r) + " |" for r in rows]
@@ -327,6 +353,8 @@ def _markdown(summary: dict[str, Any]) -> str:
                   "evidence.", ""]
         lines += _md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
         lines += [""]
+    if summary.get("decomposition"):
+        lines += _decomposition_section(summary["decomposition"], group)
     lines += ["## Figures", ""]
     for fname, caption in FIGURES.items():
         lines.append(f"![{caption}]({fname})")

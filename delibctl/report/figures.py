@@ -28,6 +28,9 @@ FIGURES = {
     "choices_heatmap.png": "Beyond the paper: which arm the coordinator chose per problem class",
     "example_trial.png": "Beyond the paper: one coordinated trial",
 }
+# Drawn only for a study whose summary has a decomposition (`delibctl decompose`), in its section.
+DECOMPOSITION_FIGURE = ("decomposition.png", "Where perfect prediction's lead over always-quantitative comes from: "
+                                             "each step's paired increment with its 95% interval")
 
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
@@ -72,6 +75,8 @@ def make_figure(name: str, data: Any) -> Figure:
         return _tradeoff(data)
     if name == "choices_heatmap.png":
         return _heatmap(data)
+    if name == DECOMPOSITION_FIGURE[0]:
+        return _waterfall(data)
     if name == "example_trial.png":
         from delibctl.report.render import trial_figure
 
@@ -189,6 +194,51 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
             label.set(rotation=40, ha="right", rotation_mode="anchor", fontsize=8)
     else:
         ax.tick_params(axis="x", labelrotation=30)
+    return fig
+
+
+# The waterfall's x labels: short enough to sit level under their bars (the value goes below).
+STEP_TICKS = {"quantitative": "quantitative", "no-delay": "+ no delay", "exact-law": "+ exact law",
+              "chains-5": "+ chains of 5", "perfect": "perfect"}
+
+
+def _waterfall(summary: dict[str, Any]) -> Figure:
+    """The decomposition as a waterfall: always-quantitative's level, each step's increment
+    floating from the level before (green up, red down), the rest likewise, perfect's level.
+    Whiskers: a level's 95% interval over runs, an increment's paired 95% interval at its end.
+    Each bar's value is in its x label, where it never meets a whisker or a connector."""
+    table = summary.get("decomposition")
+    fig, ax = _figure(BARS)
+    ax.set_ylabel("interceptions (% of trials)")
+    if not table or not table["runs"]:
+        say_empty(ax, "no decomposition recorded yet:\nrun delibctl decompose --study NAME")
+        return fig
+    steps = table["steps"]
+    runs = table["runs"]
+    ax.set_title(f"mean over {runs} paired run{'s' if runs != 1 else ''}; whiskers: 95% intervals", fontsize=10, pad=6)
+    # (label, bottom, height, interval's low and high): a level, or an increment from a level.
+    bars: list[tuple[str, float, float, float, float, str]] = []
+    for step in steps:
+        iv, inc = step["interceptions_pct"], step["increment"]
+        if inc is not None:
+            d = inc["points"]
+            start = iv["mean"] - d["mean"]
+            name = "the rest" if step["own"] else STEP_TICKS.get(step["key"], step["key"])
+            bars.append((f"{name}\n{d['mean']:+.1f}", start, d["mean"], start + d["low"], start + d["high"],
+                         "tab:green" if d["mean"] >= 0 else "tab:red"))
+        if step["own"]:  # a level of the study's own batch: a whole bar from 0
+            bars.append((f"{STEP_TICKS.get(step['key'], step['key'])}\n{iv['mean']:.1f}%", 0.0, iv["mean"],
+                         iv["low"], iv["high"], "tab:blue"))
+    xs = list(range(len(bars)))
+    ax.bar(xs, [b[2] for b in bars], bottom=[b[1] for b in bars], width=0.6, color=[b[5] for b in bars])
+    ends = [b[1] + b[2] for b in bars]
+    ax.errorbar(xs, ends, yerr=[[e - b[3] for e, b in zip(ends, bars)], [b[4] - e for e, b in zip(ends, bars)]],
+                fmt="none", ecolor="black", capsize=3, lw=1)
+    for x, level in zip(xs[:-1], ends[:-1]):  # a thin line carries each level over to the next bar
+        ax.plot([x + 0.3, x + 0.7], [level, level], color="dimgrey", lw=0.8)
+    ax.set_xticks(xs, [b[0] for b in bars], fontsize=8)
+    ax.set_ylim(0.0, 100.0)
+    ax.set_xlim(-0.6, len(bars) - 0.4)
     return fig
 
 
