@@ -37,6 +37,7 @@ PLAIN = (0.12, 0.12, 0.97, 0.92)
 BARS = (0.17, 0.22, 0.97, 0.91)  # rotated ticks, tick labels up to 1,000,000 and a title
 BARS_AND_LEGEND = (0.17, 0.22, 0.97, 0.85)  # the same with a row of legend under the title
 TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
+WATERFALL = (0.12, 0.15, 0.97, 0.91)  # two lines of level tick labels (a name, a value) and a title
 
 # The heatmap: one row per problem class that occurred, tall enough for its 7-point label.
 HEATMAP_ROW_IN = 0.14
@@ -208,7 +209,7 @@ def _waterfall(summary: dict[str, Any]) -> Figure:
     Whiskers: a level's 95% interval over runs, an increment's paired 95% interval at its end.
     Each bar's value is in its x label, where it never meets a whisker or a connector."""
     table = summary.get("decomposition")
-    fig, ax = _figure(BARS)
+    fig, ax = _figure(WATERFALL)
     ax.set_ylabel("interceptions (% of trials)")
     if not table or not table["runs"]:
         say_empty(ax, "no decomposition recorded yet:\nrun delibctl decompose --study NAME")
