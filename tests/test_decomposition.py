@@ -4,6 +4,7 @@ of 5) run on the study's own scenes, paired run for run, adding up to the whole 
 
 from __future__ import annotations
 
+import itertools
 import json
 import sqlite3
 from pathlib import Path
@@ -111,7 +112,7 @@ def test_the_increments_add_up_to_perfect_minus_quantitative_on_the_runs_every_s
     levels = [s["interceptions_pct"]["mean"] for s in table["steps"]]
     assert levels == pytest.approx([100 / 3, 50.0, 200 / 3, 500 / 6, 100.0])  # runs 1 and 2 only
     increments = [s["increment"]["points"]["mean"] for s in table["steps"][1:]]
-    assert increments == pytest.approx([b - a for a, b in zip(levels, levels[1:])])
+    assert increments == pytest.approx([b - a for a, b in itertools.pairwise(levels)])
     assert sum(increments) == pytest.approx(table["total"]["points"]["mean"], abs=1e-9)
     assert table["total"]["points"]["mean"] == pytest.approx(levels[-1] - levels[0], abs=1e-9)
     assert table["steps"][-1]["increment"]["label"] == dc.REST and table["steps"][0]["increment"] is None
@@ -157,6 +158,7 @@ def test_decompose_again_runs_nothing_and_prints_the_table(decomposed):
     again = invoke(db, "decompose", "--study", GROUP, "--workers", "1")
     assert again.exit_code == 0, again.output
     assert "decompose g:" not in again.stderr  # no progress: nothing left to run
+    assert f"({table['runs']} paired runs)" in again.stdout
     for line in ("+ no delay", "+ the exact collision law", "+ chains of 5 collisions", "the rest:",
                  "perfect minus quantitative"):
         assert line in again.stdout, line

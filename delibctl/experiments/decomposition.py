@@ -56,7 +56,7 @@ class Step:
             cfg = cfg.replace(section, **{key: value})
         return cfg
 
-    def change(self, before: "Step | None" = None) -> str:
+    def change(self, before: Step | None = None) -> str:
         """The settings (those not already ``before``'s) as a reader types them:
         ``processes.time_model = "free"``; "" for none."""
         from delibctl.config import toml_value

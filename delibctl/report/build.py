@@ -213,7 +213,7 @@ def _p_text(p: float | None) -> str:
 
 def decomposition_rows(table: dict[str, Any]) -> list[tuple[str, ...]]:
     """One row of DECOMPOSITION_COLUMNS per step, then the total (perfect minus quantitative)."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for i, step in enumerate(table["steps"]):
         inc = step["increment"]
         change = f" ({step['change']})" if step["change"] else ""

@@ -29,8 +29,8 @@ FIGURES = {
     "example_trial.png": "Beyond the paper: one coordinated trial",
 }
 # Drawn only for a study whose summary has a decomposition (`delibctl decompose`), in its section.
-DECOMPOSITION_FIGURE = ("decomposition.png", "Where perfect prediction's lead over always-quantitative comes from: "
-                                             "each step's paired increment with its 95% interval")
+DECOMPOSITION_FIGURE = ("decomposition.png", ("Where perfect prediction's lead over always-quantitative comes from: "
+                                              "each step's paired increment with its 95% interval"))
 
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
