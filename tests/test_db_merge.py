@@ -70,6 +70,11 @@ def sources(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return _source(root, 1), _source(root, 2)
 
 
+# What a source holds: a train batch, an evaluate batch and a quick study's batches (training,
+# validation, its seven selectors and the four fixed arms that are not the paper's controls).
+STUDIES = 2 + 2 + 7 + 4
+
+
 def studies_of(db: Path) -> dict[str, tuple[list[str], set[str]]]:
     """Study name -> (its run names, the profile sets its runs name), read through the store API."""
     with Store.open(f"sqlite:///{db}", create=False) as store:
@@ -86,7 +91,7 @@ def test_merge_into_an_empty_store_gives_the_sources_fingerprint(sources, tmp_pa
     target = tmp_path / "t.db"
     out = cli(target, "db", "merge", str(src))
     ok(out)
-    assert "merged 11 studies" in out.stdout and "skipped 0 (already here)" in out.stdout
+    assert f"merged {STUDIES} studies" in out.stdout and "skipped 0 (already here)" in out.stdout
     assert fingerprint(results(target)) == fingerprint(results(src))
     assert sha(src) == before  # the source file is never written
     report = check_database(f"sqlite:///{target}")
@@ -102,10 +107,10 @@ def test_a_second_merge_adds_nothing(sources, tmp_path: Path) -> None:
     again = cli(target, "db", "merge", str(src), "--json")
     ok(again)
     data = json.loads(again.stdout)
-    assert data["copied"] == [] and len(data["skipped"]) == 11 and data["counts"] == {}
+    assert data["copied"] == [] and len(data["skipped"]) == STUDIES and data["counts"] == {}
     out = cli(target, "db", "merge", str(src))
     ok(out)
-    assert "merged 0 studies" in out.stdout and "skipped 11 (already here)" in out.stdout
+    assert "merged 0 studies" in out.stdout and f"skipped {STUDIES} (already here)" in out.stdout
     assert fingerprint(results(target)) == first
 
 
@@ -140,7 +145,7 @@ def test_a_clash_is_refused_and_a_prefix_merges_a_working_store(sources, tmp_pat
     # And merging the same source under the same prefix again adds nothing.
     again = cli(target, "db", "merge", str(src2), "--prefix", "B/")
     ok(again)
-    assert "skipped 11 (already here)" in again.stdout
+    assert f"skipped {STUDIES} (already here)" in again.stdout
 
 
 def _unprefixed(table: str, row: tuple) -> tuple:
