@@ -59,7 +59,7 @@ class WorldConfig:
     # Where the goalie meets the ball: this share of the contact radius on the goal's side of
     # the ball's predicted centre, so the ball strikes its front and rebounds away from the goal
     # rather than glancing off a flank into it (chosen on the tuning seeds, docs/decisions.md).
-    plan_offset: float = 0.75
+    plan_offset: float = 0.5
     # s after the goalie first touches the ball in which a goal still counts as conceded: a
     # touch is an interception only if the ball does not enter the goal within this time.
     confirm_s: float = 0.5
@@ -101,7 +101,8 @@ class PerceptionConfig:
 
     The paper's five features of Figure 9 make 72 problem classes."""
 
-    features: tuple[str, ...] = ("distance", "speed", "wall", "object", "direction")
+    # The paper's five (72 classes) and the arrival feature (issue 26; chosen on the tuning seeds).
+    features: tuple[str, ...] = ("distance", "speed", "wall", "object", "direction", "arrival")
     distance_edges: tuple[float, float] = (1.0, 2.0)  # m: short < 1 <= medium < 2 <= far (paper)
     speed_edges: tuple[float, float] = (2.0, 5.0)  # m/s: slow < 2 <= medium < 5 <= fast (tuned)
     # s of travel checked for an impending collision: chosen on the tuning seeds
@@ -136,7 +137,9 @@ class ProcessConfig:
     ms_per_element: float = 0.1  # per knowledge element examined (paper)
     qualitative_elements: int = 100  # paper: ~100
     quantitative_elements: int = 300  # paper: ~300
-    max_chain: int = 3  # collisions a chain may reason through (Figure 8: 1, 2 or 3)
+    # Collisions a chain may reason through: Figure 8 has 1, 2 or 3; a fourth link (qualitative
+    # 50 ms, quantitative 130 ms) was chosen on the tuning seeds (issue 26, docs/decisions.md).
+    max_chain: int = 4
     horizon: float = 3.0  # s of ball motion each process predicts ahead
     # "budget": a deliberation given t ms uses all t ms (Figure 8 read as an allotment);
     # "used": it is charged only for the links it actually reasoned through (at least one);
@@ -185,7 +188,7 @@ class EvaluationConfig:
     (or the goalie's touch) ends the window early.
     """
 
-    measure: str = "horizon"
+    measure: str = "plan"
     horizon_s: float = 2.0
     sample_period: float = 0.05
 
@@ -236,10 +239,10 @@ class KnowledgeConfig:
 class LearningConfig:
     """Section III's recency-weighted profile update and experiment 2's selection rule."""
 
-    alpha: float = 0.3  # Q <- Q + alpha (e - Q); the first sample sets Q (tuned)
-    tolerance: float = 0.1  # m; "as good as the best" (chosen on the tuning seeds)
+    alpha: float = 0.1  # Q <- Q + alpha (e - Q); the first sample sets Q (tuned)
+    tolerance: float = 0.05  # m of the measure; "as good as the best" (chosen on the tuning seeds)
     epsilon: float = 0.0  # exploration rate of the coordinated selector when it learns
-    min_count: int = 1  # samples an arm needs in a class before that class's Q is trusted
+    min_count: int = 5  # samples an arm needs in a class before that class's Q is trusted (tuned)
     # Experiment 1 scores every arm on every cycle, not only the training process's budgets, so
     # every arm's Q is learnt on the same situations (issue 26; the paper trains each process on
     # its own, which makes arms of different processes be judged on different scenes).

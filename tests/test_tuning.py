@@ -25,12 +25,20 @@ def test_a_clear_winner_is_chosen_whatever_it_costs():
     assert choose(r) == {"learning.tolerance": 0.0}
 
 
-def test_values_within_one_standard_error_are_tied_and_the_cheapest_wins():
+def test_the_highest_mean_wins_even_by_less_than_a_standard_error():
+    """Since tuning pass 6: a cheaper value behind by less than one standard error no longer wins
+    (taken for every setting at once, such ties compounded into a loss; docs/decisions.md)."""
     r = rows("learning.tolerance", {0.0: ([66.0, 66.4], 90_000.0), 0.1: ([65.6, 66.0], 40_000.0),
                                      0.2: ([60.0, 60.0], 10_000.0)})
     se = standard_error([x for x in r if x.value == 0.0])
-    assert 0.9 < se < 1.2  # binomial, 2,000 trials near 66%
-    assert choose(r) == {"learning.tolerance": 0.1}  # 0.4 points behind: tied; 6 points: not
+    assert 0.9 < se < 1.2  # binomial, 2,000 trials near 66%: 0.4 points behind is well inside it
+    assert choose(r) == {"learning.tolerance": 0.0}
+
+
+def test_an_exact_tie_keeps_the_configs_value_then_goes_to_the_cheaper():
+    r = rows("learning.min_count", {1: ([66.0, 66.0], 40_000.0), 5: ([66.0, 66.0], 45_000.0)})
+    assert choose(r, {"learning.min_count": 5}) == {"learning.min_count": 5}
+    assert choose(r) == {"learning.min_count": 1}
 
 
 def test_tuning_trains_once_per_config_and_scores_every_value_on_every_seed():

@@ -66,9 +66,9 @@ def tune(
     """Choose the measured constants on the config's tuning seeds and print the table.
 
     One setting at a time (the others at the config's values), every tuning seed trains the
-    three processes and evaluates the coordinator; the value with the most interceptions wins,
-    values within one standard error of it count as tied and the cheapest in reasoning time
-    among them is chosen. Nothing is written to the store. The seeds claims are reported on are never used.
+    three processes and evaluates the coordinator; the value with the most interceptions wins
+    (an exact tie keeps the config's value). Nothing is written to the store. The seeds claims
+    are reported on are never used.
     """
     for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
         if value is not None and not 1 <= value <= 1_000_000:
@@ -92,8 +92,8 @@ def tune(
             rows = tuning.tune(cfg, grid, seeds, executor, train_trials=train_trials, runs=runs, trials=trials,
                                on_trial=progress.advance)
         table = tuning.summary(rows)
-        chosen = tuning.choose(rows)
-    current = {k: tuning.current_value(cfg, k) for k in grid}
+        current = {k: tuning.current_value(cfg, k) for k in grid}
+        chosen = tuning.choose(rows, current)
     if as_json:
         print_json({"seeds": list(seeds), "train_trials": train_trials, "runs": runs, "trials": trials,
                     "table": [{**e, "per_seed": {str(s): p for s, p in e["per_seed"].items()}} for e in table],

@@ -11,7 +11,7 @@ ceiling, docs/decisions.md, is the one bound on interceptions).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -19,8 +19,7 @@ from delibctl.coordination import rules
 from delibctl.coordination.profiles import Arm, ProfileTable
 from delibctl.registry import RULE_NAMES, selector_names
 
-if TYPE_CHECKING:
-    from delibctl.config import LearningConfig
+from delibctl.config import LearningConfig
 
 SELECTOR_NAMES = selector_names()  # as installed when imported; registry.selector_names() is current
 RULES = RULE_NAMES
@@ -46,7 +45,7 @@ class SelectionRule:
     """Which section III rule the coordinator applies, with its parameter."""
 
     name: str = "tolerance"
-    tolerance: float = 0.1  # m, for "tolerance" (LearningConfig.tolerance sets it in runs)
+    tolerance: float = LearningConfig().tolerance  # for "tolerance": the config's default (one home)
     deadline_ms: float = float("inf")  # for "deadline"
     quality: float = 0.0  # m of expected error, for "quality"
 

@@ -3,11 +3,10 @@
 For each setting of the grid, one at a time with every other at the config's value, and each
 tuning seed (``tuning.seeds``): experiment 1 trains the three processes (``train_trials``
 each, the seed's training stream) and the coordinator is evaluated on ``runs`` x ``trials``
-of the seed's evaluation streams. The choice rule, stated before looking: the value with the
-highest mean interceptions over the tuning seeds; values within one standard error of it (the
-binomial standard error of the best value's interception share over all its tuning trials)
-are indistinguishable from it on this much data, and the one with the least reasoning time
-among them wins (cost is the paper's other axis). Nothing is written to the store: a tuning is a measurement, printed with its table
+of the seed's evaluation streams. The choice rule: the value with the highest mean
+interceptions over the tuning seeds (an exact tie to the config's value, then to the cheaper);
+:func:`standard_error` says how far apart two values must be to tell them apart on this much
+data, and the table prints it (docs/decisions.md keeps the earlier rule and why it changed). Nothing is written to the store: a tuning is a measurement, printed with its table
 (docs/decisions.md keeps the table the defaults were chosen from). Pure: values in, rows out.
 """
 
@@ -129,8 +128,14 @@ def trials_needed(cfg: Config, grid: Mapping[str, Sequence[Any]], seeds: Sequenc
     return len(seeds) * (trainings * len(PROCESS_NAMES) * train_trials + len(values) * runs * trials)
 
 
-def choose(rows: Sequence[TuneRow]) -> dict[str, Any]:
-    """The chosen value of every setting in ``rows`` (the rule in the module docstring)."""
+def choose(rows: Sequence[TuneRow], current: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The chosen value of every setting in ``rows``: the highest mean interceptions over the
+    tuning seeds; an exact tie goes to the config's value (``current``), then to the cheaper.
+
+    (Until tuning pass 6 the rule took the cheapest of the values within one standard error of
+    the best; pass 6's joint check showed that, applied to every setting at once, those cheaper
+    ties compound into a loss bigger than any one of them: docs/decisions.md, "tuning".)
+    """
     by_key: dict[str, dict[Any, list[TuneRow]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
         by_key[r.key][r.value].append(r)
@@ -140,11 +145,8 @@ def choose(rows: Sequence[TuneRow]) -> dict[str, Any]:
             v: (sum(r.interceptions_pct for r in rs) / len(rs), sum(r.reasoning_ms_per_100 for r in rs) / len(rs))
             for v, rs in by_value.items()
         }
-        top = max(means, key=lambda v: means[v][0])
-        chosen[key] = min(
-            (v for v, m in means.items() if m[0] >= means[top][0] - standard_error(by_value[top])),
-            key=lambda v: means[v][1],
-        )
+        here = (current or {}).get(key)
+        chosen[key] = max(means, key=lambda v: (round(means[v][0], 9), v == here, -means[v][1]))
     return chosen
 
 
