@@ -9,6 +9,8 @@ from pathlib import Path
 import arff
 import numpy as np
 import pytest
+
+from delibctl.config import DEFAULT
 import yaml
 from typer.testing import CliRunner
 
@@ -79,7 +81,7 @@ def test_export_writes_a_complete_scenario_of_the_batch(exported: tuple[Path, Pa
     instances = sorted({r[0] for r in runs["data"]})
     algorithms = sorted({r[2] for r in runs["data"]})
     assert sorted(desc["metainfo_algorithms"]) == algorithms == sorted(desc["algorithms_deterministic"])
-    assert len(algorithms) == 7 and "quantitative@100ms" in algorithms
+    assert len(algorithms) == ARMS and "quantitative@100ms" in algorithms
     pairs = [(r[0], r[2]) for r in runs["data"]]
     assert len(pairs) == len(set(pairs)) == len(instances) * len(algorithms)  # every instance x algorithm, once
     assert {r[5] for r in runs["data"]} == {"ok"}
@@ -94,9 +96,9 @@ def test_export_writes_a_complete_scenario_of_the_batch(exported: tuple[Path, Pa
     assert n == len(runs["data"]) and sum(r[3] for r in runs["data"]) == pytest.approx(total, rel=1e-12)
 
     features = _arff(sc / "feature_values.arff")
-    assert [n for n, _ in features["attributes"]][2:] == ["distance", "speed", "wall", "object", "direction"]
+    assert [n for n, _ in features["attributes"]][2:] == list(DEFAULT.perception.features)
     assert sorted(r[0] for r in features["data"]) == instances
-    sizes = (3, 3, 2, 4, 2)  # the paper's bins per feature
+    sizes = (3, 3, 2, 4, 2, 3)  # the bins per feature (the paper's five, then arrival's)
     assert all(0 <= v < s for r in features["data"] for v, s in zip(r[2:], sizes))
     for name in ("feature_runstatus.arff", "feature_costs.arff"):
         assert sorted(r[0] for r in _arff(sc / name)["data"]) == instances
@@ -111,10 +113,13 @@ def test_export_writes_a_complete_scenario_of_the_batch(exported: tuple[Path, Pa
     assert "--score-all-arms" in (sc / "readme.txt").read_text()
 
 
+ARMS = 1 + 2 * DEFAULT.processes.max_chain  # binary's one budget, each chain depth of the other two
+
+
 def test_evaluate_reads_an_exported_scenario_back(exported: tuple[Path, Path]) -> None:
     _, sc = exported
     out = json.loads(ok("aslib", "evaluate", str(sc), "--json").stdout)
-    assert out["instances"] == len(read_scenario(sc).instances) and out["algorithms"] == 7
+    assert out["instances"] == len(read_scenario(sc).instances) and out["algorithms"] == ARMS
     assert out["measure"] == "prediction_error" and out["maximize"] is False and out["par10"] is False
     assert out["vbs"] <= out["sbs"] and out["vbs"] <= out["selector_score"] and out["vbs"] <= out["sbs_overall"]
     if out["sbs"] > out["vbs"]:

@@ -29,8 +29,11 @@ def test_train_all_trains_each_process_and_learns_every_budget(trained):
     assert all(r["trials"] == 4 and r["status"] == "completed" for r in summary["runs"])
     shown = json.loads(run(db, "profiles", "show", "p", "--json").output)
     arms = {(e["process"], e["budget_ms"]) for e in shown}
+    # Every budget of every process: binary's 10 ms, qualitative's and quantitative's chains of
+    # 1 to max_chain collisions (Figure 8's rates; the default has four links).
     assert arms == {("binary", 10.0), ("qualitative", 20.0), ("qualitative", 30.0), ("qualitative", 40.0),
-                    ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0)}
+                    ("qualitative", 50.0), ("quantitative", 40.0), ("quantitative", 70.0), ("quantitative", 100.0),
+                    ("quantitative", 130.0)}
     assert all(e["count"] >= 1 and e["q_error_m"] >= 0 for e in shown)
 
 

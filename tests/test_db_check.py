@@ -10,6 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
+from delibctl.config import DEFAULT
 from faultlib import at_revision, record, table_digest
 from typer.testing import CliRunner
 
@@ -84,18 +86,20 @@ def _exec(*sql: str) -> Callable[[sqlite3.Connection], None]:
     return run
 
 
+# A qualitative training trial scores every budget of its process each cycle (max_chain of them).
+SCORED = f"samples != cycles x {DEFAULT.processes.max_chain}"
 TRAIN_TRIAL = "(SELECT t.id FROM trials t JOIN runs r ON r.id = t.run_id WHERE r.name = 't1/02-qualitative' AND t.trial_index = 1)"
 P_SET = "(SELECT id FROM profile_sets WHERE name = 'p')"
 SPOILS: list[tuple[str, Callable[[sqlite3.Connection], None], list[str]]] = [
     ("a sample lost", _exec(f"DELETE FROM samples WHERE id = (SELECT max(id) FROM samples WHERE trial_id = {TRAIN_TRIAL})"),
-     ["samples != cycles x 3 scored budget(s): run 2 trial 1", "profile set 'p': 1 entry differs"]),
+     [f"{SCORED} scored budget(s): run 2 trial 1", "profile set 'p': 1 entry differs"]),
     ("a sample duplicated", _exec(
         "INSERT INTO samples (trial_id, cycle, problem_class, process, budget_ms, error, reward, modelled_ms, wall_ms, "
         f"exploration, acted) SELECT trial_id, cycle, problem_class, process, budget_ms, error, reward, modelled_ms, "
         f"wall_ms, exploration, acted FROM samples WHERE trial_id = {TRAIN_TRIAL} AND acted = 1 LIMIT 1"),
-     ["samples != cycles x 3", "not exactly one acting sample per cycle", "profile set 'p'"]),
+     [SCORED, "not exactly one acting sample per cycle", "profile set 'p'"]),
     ("a trial's cycle count wrong", _exec(f"UPDATE trials SET cycles = cycles + 1 WHERE id = {TRAIN_TRIAL}"),
-     ["samples != cycles x 3", "samples do not cover cycles"]),
+     [SCORED, "samples do not cover cycles"]),
     ("an acting flag lost", _exec(f"UPDATE samples SET acted = 0 WHERE trial_id = {TRAIN_TRIAL} AND acted = 1"),
      ["not exactly one acting sample per cycle"]),
     ("a Q off by 1e-15", _exec(f"UPDATE profiles SET q = q + 1e-15 WHERE id = (SELECT min(id) FROM profiles WHERE set_id = {P_SET})"),

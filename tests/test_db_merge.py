@@ -9,6 +9,8 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+
+from delibctl.config import DEFAULT
 from faultlib import at_revision
 from typer.testing import CliRunner
 
@@ -71,8 +73,9 @@ def sources(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 # What a source holds: a train batch, an evaluate batch and a quick study's batches (training,
-# validation, its seven selectors and the four fixed arms that are not the paper's controls).
-STUDIES = 2 + 2 + 7 + 4
+# validation, its seven selectors and the fixed arms that are not the paper's controls: every
+# budget of qualitative and quantitative but their largest).
+STUDIES = 2 + 2 + 7 + 2 * (DEFAULT.processes.max_chain - 1)
 
 
 def studies_of(db: Path) -> dict[str, tuple[list[str], set[str]]]:

@@ -1,5 +1,5 @@
-"""Where perfect prediction's lead comes from (issue 26, item 5): always-quantitative at 100 ms
-and perfect prediction, with the steps between them (no delay, the exact collision law, chains
+"""Where perfect prediction's lead comes from (issue 26, item 5): always-quantitative (its largest
+budget) and perfect prediction, with the steps between them (no delay, the exact collision law, chains
 of 5) run on the study's own scenes, paired run for run, adding up to the whole lead."""
 
 from __future__ import annotations
@@ -88,9 +88,10 @@ def test_each_step_adds_one_setting_to_the_step_before():
         before = now
     free, exact, deep = (s.config(DEFAULT).processes for s in dc.RERUN)
     assert (free.time_model, exact.case_adaptation, deep.max_chain) == ("free", "exact", 5)
-    # Each re-run step is quantitative at its largest budget: 3 links, then 5.
-    assert [quantitative.budgets_of(p)[-1] for p in (free, exact, deep)] == [100.0, 100.0, 160.0]
-    assert [quantitative.links_of(p)[-1] for p in (free, exact, deep)] == [3, 3, 5]
+    # Each re-run step is quantitative at its largest budget: the config's links, then 5.
+    largest, links = quantitative.budgets_of(DEFAULT.processes)[-1], DEFAULT.processes.max_chain
+    assert [quantitative.budgets_of(p)[-1] for p in (free, exact, deep)] == [largest, largest, 160.0]
+    assert [quantitative.links_of(p)[-1] for p in (free, exact, deep)] == [links, links, 5]
     assert [s.key for s in dc.STEPS if s.own] == ["quantitative", "perfect"]  # the study's own batches
 
 

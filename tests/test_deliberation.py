@@ -12,6 +12,7 @@ import pytest
 
 from delibctl import seeding
 from delibctl.config import DEFAULT, KnowledgeConfig
+from delibctl.perception import PAPER_FEATURES
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import PROCESS_NAMES, build_processes
 from delibctl.deliberation.base import (
@@ -30,7 +31,12 @@ from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World
 
-CFG = DEFAULT
+# The deliberative layer as the paper has it: Figure 8's arm set (chains of 1, 2 or 3
+# collisions), its 72 classes, and predictions scored by their error over the horizon. The default
+# config differs in all three (issue 26's tuning: a fourth link, the arrival feature, the plan
+# measure): test_the_default_offers_a_fourth_link_at_figure_8s_rate.
+CFG = (DEFAULT.replace("processes", max_chain=3).replace("perception", features=list(PAPER_FEATURES))
+       .replace("evaluation", measure="horizon"))
 W = CFG.world
 P = CFG.processes
 CONTACT = contact_radius(W)
@@ -77,6 +83,14 @@ def test_modelled_times_are_figure_8(processes):
     assert processes["binary"].links_for(10.0) == 0
     with pytest.raises(ValueError, match="no 50 ms budget"):
         processes["quantitative"].links_for(50.0)
+
+
+def test_the_default_offers_a_fourth_link_at_figure_8s_rate(knowledge):
+    default = build_processes(DEFAULT, knowledge)
+    assert DEFAULT.processes.max_chain == 4
+    assert default["qualitative"].budgets_ms == (20.0, 30.0, 40.0, 50.0)
+    assert default["quantitative"].budgets_ms == (40.0, 70.0, 100.0, 130.0)
+    assert default["binary"].budgets_ms == (10.0,)
 
 
 def test_knowledge_bases_have_100_and_300_elements(knowledge, processes):

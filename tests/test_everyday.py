@@ -9,6 +9,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from delibctl.config import DEFAULT
 from delibctl.cli.app import app
 
 runner = CliRunner()
@@ -88,7 +89,8 @@ REFUSALS = [
     (["train", "--resume", "train-binary-s1", "--profiles", "other"],
      "--profiles: batch 'train-binary-s1' was started with 'default', not 'other'"),
     (["train", "--resume", "train-binary-s1", "--process", "all"], "--process: batch 'train-binary-s1' was started with 'binary'"),
-    (["train", "--resume", "train-binary-s1", "--alpha", "0.5"], "--alpha: batch 'train-binary-s1' was started with 0.3, not 0.5"),
+    (["train", "--resume", "train-binary-s1", "--alpha", "0.5"],
+     f"--alpha: batch 'train-binary-s1' was started with {DEFAULT.learning.alpha:g}, not 0.5"),
     (["train", "--resume", "train-binary-s1", "--name", "x"], "--name: not with --resume"),
     (["evaluate", "--resume", "train-binary-s1"], "'train-binary-s1' is a train batch: `delibctl train --resume"),
     (["train", "--resume", "evaluate-binary-s1"], "'evaluate-binary-s1' is an evaluate batch"),
@@ -131,8 +133,10 @@ def test_reproduce_resume_refuses_options_the_study_was_not_started_with(tmp_pat
     other.write_text("[learning]\nalpha = 0.4\n", encoding="utf-8")
     for args, message in (
         (["--runs", "3"], "--runs: study 'quick-s1' was started with 1, not 3"),
-        (["--runs", "1", "--tolerance", "0.3"], "--tolerance: study 'quick-s1' was started with 0.1, not 0.3"),
-        (["--runs", "1", "--trials", "1", "--train-trials", "2", "--config", str(other)], "--config: study 'quick-s1' was started with another config (learning.alpha: 0.3 vs 0.4"),
+        (["--runs", "1", "--tolerance", "0.3"],
+         f"--tolerance: study 'quick-s1' was started with {DEFAULT.learning.tolerance:g}, not 0.3"),
+        (["--runs", "1", "--trials", "1", "--train-trials", "2", "--config", str(other)],
+         f"--config: study 'quick-s1' was started with another config (learning.alpha: {DEFAULT.learning.alpha:g} vs 0.4"),
         (["--name", "quick-s1", "--replicates", "2"], "--replicates: study 'quick-s1' was started with 1, not 2"),
     ):
         result = runner.invoke(app, ["--db", db, "reproduce", "--quick", "--resume", *args])
@@ -224,7 +228,7 @@ def test_report_of_a_train_batch_has_its_training_and_learning_curve(own: str, t
     assert all(0 <= t["interceptions_pct"]["low"] <= t["interceptions_pct"]["mean"] <= t["interceptions_pct"]["high"] <= 100
                for t in data["training"])
     arms = {(c["process"], c["budget_ms"]) for c in data["learning_curve"]}
-    assert len(arms) == 7 and (tmp_path / "learning_curve.png").exists()
+    assert len(arms) == 1 + 2 * DEFAULT.processes.max_chain and (tmp_path / "learning_curve.png").exists()
 
 
 def test_report_of_an_evaluate_batch_matches_evaluates_own_summary(own: str, tmp_path) -> None:

@@ -50,8 +50,9 @@ def test_the_plugins_names_are_offered_and_run_through_the_cli(site: Path, tmp_p
     runs = json.loads(trained.stdout)["runs"]
     assert [r["selector"] for r in runs] == ["specular"] and runs[0]["trials"] == 3
     shown = json.loads(cli(site, db, "profiles", "show", "mine", "--process", "specular", "--json").stdout)
-    # Every budget of the new process was learnt: 10 ms overhead + 20 elements x 0.1 ms per collision.
-    assert {e["budget_ms"] for e in shown} == {12.0, 14.0, 16.0}
+    # Every budget of the new process was learnt: 10 ms overhead + 20 elements x 0.1 ms per
+    # collision, for chains of 1 to max_chain (4 by default) collisions.
+    assert {e["budget_ms"] for e in shown} == {12.0, 14.0, 16.0, 18.0}
     evaluated = cli(site, db, "evaluate", "--selector", "greedy", "--runs", "2", "--trials", "3", "--workers", "2",
                     "--json")
     assert evaluated.returncode == 0, evaluated.stderr
@@ -64,7 +65,7 @@ def test_the_plugins_names_are_offered_and_run_through_the_cli(site: Path, tmp_p
 
 def test_the_plugins_feature_makes_a_layout_its_profiles_record(site: Path, tmp_path: Path) -> None:
     """A third-party feature (entry point ``delibctl.features``) in ``perception.features``
-    doubles the classes; the set learnt under it is refused under the paper's layout."""
+    doubles the paper's classes; the set learnt under it is refused under the default layout."""
     db = tmp_path / "f.db"
     config = tmp_path / "side.toml"
     config.write_text('[perception]\nfeatures = ["distance", "speed", "wall", "object", "direction", "side"]\n')
@@ -79,8 +80,8 @@ def test_the_plugins_feature_makes_a_layout_its_profiles_record(site: Path, tmp_
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines() == [
         "error: profile set 'sided' was learnt under another class layout: features distance, speed, wall, object, "
-        "direction, side there, distance, speed, wall, object, direction here: use another set (--profiles NAME) or "
-        "the settings it was learnt under"]
+        "direction, side there, distance, speed, wall, object, direction, arrival here: use another set "
+        "(--profiles NAME) or the settings it was learnt under"]
 
 
 def test_the_greedy_selector_learns_from_feedback() -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
+from delibctl.config import DEFAULT
 from delibctl.store.check import check_database
 
 runner = CliRunner()
@@ -46,7 +47,8 @@ def test_scoring_every_arm_changes_nothing_the_goalie_did_and_adds_every_arm(tmp
     per_cycle = rows(db, "SELECT count(*), count(DISTINCT s.process || s.budget_ms), sum(s.acted) FROM samples s "
                          "JOIN trials t ON t.id = s.trial_id JOIN runs r ON r.id = t.run_id WHERE r.name LIKE 'all%' "
                          "GROUP BY t.id, s.cycle")
-    assert per_cycle and set(per_cycle) == {(7, 7, 1)}  # binary's 1 budget, 3 each for the others
+    arms = 1 + 2 * DEFAULT.processes.max_chain  # binary's 1 budget, max_chain each for the others
+    assert per_cycle and set(per_cycle) == {(arms, arms, 1)}
     assert check_database(f"sqlite:///{db}").ok
 
 
@@ -56,7 +58,7 @@ def test_acting_samples_record_the_probability_of_their_arm(tmp_path: Path) -> N
     got = rows(db, "SELECT process, propensity, acted FROM samples")
     assert got and all(acted for _, _, acted in got)
     for process, p, _ in got:  # a process first, uniformly; then one of its budgets
-        assert p == (1 / 3 if process == "binary" else 1 / 9)
+        assert p == (1 / 3 if process == "binary" else 1 / (3 * DEFAULT.processes.max_chain))
     cli(db, "train", "--process", "qualitative", "--trials", "1", "--profiles", "q", "--workers", "1")
     trained = rows(db, "SELECT acted, propensity FROM samples s JOIN trials t ON t.id = s.trial_id "
                        "JOIN runs r ON r.id = t.run_id WHERE r.kind = 'train'")

@@ -15,6 +15,8 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.provenance import Provenance, difference
 from delibctl.perception import PAPER_LAYOUT, layout_of
 
+DEFAULT_LAYOUT = layout_of(DEFAULT.perception, DEFAULT.world)  # what a set learnt under the defaults records
+
 runner = CliRunner()
 PAPER = Provenance.of(PAPER_LAYOUT.describe(), "k" * 64, 0.3)
 
@@ -46,7 +48,7 @@ def counts(db: Path) -> tuple[int, ...]:
 
 
 def test_a_layout_difference_is_named_by_feature_and_setting() -> None:
-    speed = DEFAULT.perception.__class__(speed_edges=(2.5, 5.0))
+    speed = DEFAULT.perception.__class__(features=PAPER_LAYOUT.names, speed_edges=(2.5, 5.0))
     other = Provenance.of(layout_of(speed, DEFAULT.world).describe(), PAPER.knowledge, PAPER.alpha)
     assert difference(PAPER, other, learning=False) == (
         "learnt under another class layout: feature 'speed': edges_m_per_s [2.0, 5.0] there, [2.5, 5.0] here")
@@ -89,7 +91,7 @@ def test_a_set_records_what_it_was_learnt_under(trained: Path) -> None:
 
     with open_store(resolve_url(str(trained)), create=False) as store:
         got = store.profile_provenance("p")
-    assert got.layout == tuple(PAPER_LAYOUT.describe()) and got.alpha == DEFAULT.learning.alpha
+    assert got.layout == tuple(DEFAULT_LAYOUT.describe()) and got.alpha == DEFAULT.learning.alpha
     assert got.knowledge is not None and len(got.knowledge) == 64
 
 
@@ -116,10 +118,10 @@ def test_another_layout_is_refused_for_training_and_evaluating_and_nothing_is_wr
 
 
 def test_another_alpha_or_knowledge_is_refused_for_learning_only(trained: Path, tmp_path: Path) -> None:
-    alpha = config(tmp_path, "alpha.toml", "[learning]\nalpha = 0.1\n")
+    alpha = config(tmp_path, "alpha.toml", "[learning]\nalpha = 0.3\n")
     refused = cli(trained, "train", "--process", "binary", "--trials", "1", "--profiles", "p", "--name", "t2",
                   "--workers", "1", "--config", alpha)
-    assert refused.exit_code == 2 and "learnt with learning.alpha = 0.3 (here 0.1)" in refused.stderr
+    assert refused.exit_code == 2 and f"learnt with learning.alpha = {DEFAULT.learning.alpha:g} (here 0.3)" in refused.stderr
     ok(cli(trained, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "1", "--trials", "1",
            "--workers", "1", "--config", alpha, "--json"))  # selecting reads Q, not how it was averaged
     knowledge = config(tmp_path, "knowledge.toml", "[knowledge]\nseed = 777\n")
@@ -131,7 +133,7 @@ def test_another_alpha_or_knowledge_is_refused_for_learning_only(trained: Path, 
 def test_export_and_import_carry_the_provenance(trained: Path, tmp_path: Path) -> None:
     out = tmp_path / "p.json"
     ok(cli(trained, "profiles", "export", "p", "-o", str(out)))
-    assert json.loads(out.read_text())["provenance"]["class_layout"] == PAPER_LAYOUT.describe()
+    assert json.loads(out.read_text())["provenance"]["class_layout"] == DEFAULT_LAYOUT.describe()
     csv_out = tmp_path / "p.csv"
     ok(cli(trained, "profiles", "export", "p", "--format", "csv", "-o", str(csv_out)))
     bins = config(tmp_path, "bins.toml", "[perception]\ndistance_edges = [0.5, 2.0]\n")

@@ -35,12 +35,15 @@ def study(tmp_path_factory):
 def test_reproduce_quick_summarises_every_selector(study):
     _, summary = study
     assert summary["study"] == "quick-s5"
-    arms = {"qualitative@20ms", "qualitative@30ms", "quantitative@40ms", "quantitative@70ms"}  # beside the controls
+    # Beside the controls (each process at its largest budget): every shallower budget of the
+    # default four links.
+    arms = {"qualitative@20ms", "qualitative@30ms", "qualitative@40ms", "quantitative@40ms", "quantitative@70ms",
+            "quantitative@100ms"}
     assert set(summary["experiment2"]) == {"coordinated", "binary", "quantitative", "random", "qualitative", "oracle",
                                            "perfect", *arms}
     vb = summary["virtual_best"]  # the single best and the virtual best of the seven fixed arms
     assert set(vb["arms"]) == {"binary", "qualitative", "quantitative", *arms} and vb["sbs"] in vb["arms"]
-    assert vb["arm_budgets"]["quantitative"] == ["quantitative", 100.0]  # the paper's control: its largest budget
+    assert vb["arm_budgets"]["quantitative"] == ["quantitative", 130.0]  # the paper's control: its largest budget
     best = max(summary["experiment2"][a]["interceptions_pct"]["mean"] for a in vb["arms"])
     assert vb["sbs_pct"]["mean"] == best <= vb["vbs_pct"]["mean"]
     for s in summary["experiment2"].values():

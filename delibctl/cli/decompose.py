@@ -20,7 +20,7 @@ def decompose(
     workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
     as_json: bool = typer.Option(False, "--json", help="Print the decomposition as JSON."),
 ) -> None:
-    """Take perfect prediction's lead over always-quantitative (100 ms, the paper's control)
+    """Take perfect prediction's lead over always-quantitative (its largest budget, the paper's control)
     apart on a study's experiment-2 scenes: + no delay (time model "free"), + the exact
     collision law, + chains of 5 collisions, and the rest; each step paired run for run with
     the one before. The three steps in between are recorded as STUDY:decomposition:KEY

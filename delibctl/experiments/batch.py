@@ -97,6 +97,11 @@ def stored_config(config: dict[str, Any]) -> Config:
         experiment = {**experiment, "early_checkpoints": []}
     if "fixed_arms" not in experiment:  # a study from before issue 26 evaluated no extra arms
         experiment = {**experiment, "fixed_arms": False}
+    perception = config.get("perception", {})
+    if "features" not in perception:  # from before the features were a setting: the paper's five
+        from delibctl.perception import PAPER_FEATURES
+
+        config = {**config, "perception": {**perception, "features": list(PAPER_FEATURES)}}
     return from_mapping({**config, "experiment": experiment})
 
 

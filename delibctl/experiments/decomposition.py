@@ -1,6 +1,7 @@
 """Where perfect prediction's lead comes from: ``delibctl decompose --study S`` (issue 26).
 
-Always-quantitative at 100 ms (the paper's control) and perfect prediction differ in three
+Always-quantitative (the paper's control: quantitative at its largest budget, 130 ms with the
+default four links, 100 ms with Figure 8's three) and perfect prediction differ in three
 ways at once: perfect's plan takes effect with no delay, it knows exactly what a collision
 does, and it sees the ball's path through every collision. The decomposition takes them away
 one at a time, on the study's own experiment-2 scenes:
@@ -71,7 +72,7 @@ EXACT_LAW: Setting = ("processes", "case_adaptation", "exact")
 CHAINS_5: Setting = ("processes", "max_chain", 5)
 
 STEPS: tuple[Step, ...] = (
-    Step("quantitative", "quantitative, 100 ms (the paper's control)", (), "quantitative", own=True),
+    Step("quantitative", "always-quantitative, its largest budget (the paper's control)", (), "quantitative", own=True),
     Step("no-delay", "+ no delay", (NO_DELAY,), "quantitative"),
     Step("exact-law", "+ the exact collision law", (NO_DELAY, EXACT_LAW), "quantitative"),
     Step("chains-5", "+ chains of 5 collisions", (NO_DELAY, EXACT_LAW, CHAINS_5), "quantitative"),

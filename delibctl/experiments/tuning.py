@@ -23,9 +23,8 @@ from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation import PROCESS_NAMES
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, evaluate_stream, execute
+from delibctl.perception import PAPER_FEATURES
 
-
-PAPER_FEATURES = ("distance", "speed", "wall", "object", "direction")
 
 # The constants chosen by measuring, and the values tried (docs/decisions.md, "tuning"). A key
 # "a+b" sets two settings together (its values are pairs): the tolerance is in the measure's

@@ -1,7 +1,8 @@
 """The preprocessor (Figure 3): percepts -> problem features (Figure 9) -> a problem class.
 
 The features and their order are a setting (``perception.features``), each a registered class
-(:mod:`delibctl.perception.features`); the paper's five make 72 classes (:data:`PAPER_LAYOUT`).
+(:mod:`delibctl.perception.features`); the paper's five make 72 classes (:data:`PAPER_LAYOUT`),
+the default adds the arrival feature (issue 26): 216.
 """
 
 from __future__ import annotations
@@ -13,12 +14,14 @@ from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation
 
 __all__ = [
-    "CLASS_COUNT", "FEATURES", "PAPER_LAYOUT", "ClassLayout", "Percept", "Preprocessor", "ProblemClass",
+    "CLASS_COUNT", "FEATURES", "PAPER_FEATURES", "PAPER_LAYOUT", "ClassLayout", "Percept", "Preprocessor", "ProblemClass",
     "ProblemFeature", "class_label", "layout_of",
 ]
 
-# The paper's layout (the default settings): distance, speed, wall, object, direction.
-PAPER_LAYOUT = layout_of(PerceptionConfig(), WorldConfig())
+# The paper's layout (Figure 9): distance, speed, wall, object, direction, at the default bins;
+# what a profile set recorded before layouts were recorded was learnt under.
+PAPER_FEATURES = ("distance", "speed", "wall", "object", "direction")
+PAPER_LAYOUT = layout_of(PerceptionConfig(features=PAPER_FEATURES), WorldConfig())
 FEATURES = PAPER_LAYOUT.names
 CLASS_COUNT = PAPER_LAYOUT.count
 DISTANCE = Distance.values

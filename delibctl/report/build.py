@@ -223,7 +223,7 @@ def _decomposition_section(table: dict[str, Any], group: bool) -> list[str]:
     """"Where perfect prediction's lead comes from": the table of `delibctl decompose` and its figure."""
     runs = table["runs"]
     lines = ["## Where perfect prediction's lead comes from", "",
-             "Always-quantitative at 100 ms (the paper's control) and perfect prediction differ in three ways at "
+             "Always-quantitative at its largest budget (the paper's control) and perfect prediction differ in three ways at "
              "once: perfect's plan takes effect with no delay, it knows exactly what a collision does, and it sees "
              "the ball's path through every collision. `delibctl decompose` adds them to always-quantitative one "
              "at a time, on this study's own experiment-2 scenes (the same trial seeds run for run): a "
