@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from delibctl.config import EvaluationConfig, WorldConfig
-from delibctl.deliberation.base import PredictedPath, meeting_box, meetings
+from delibctl.deliberation.base import PredictedPath, meeting_box
 from delibctl.sequencing import BRAKE_MARGIN
 from delibctl.world.layout import contact_radius
 

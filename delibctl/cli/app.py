@@ -30,9 +30,9 @@ app = typer.Typer(
     help=(
         "Deliberative coordination for a goalie robot (after Ulam, 'The Coordination of "
         "Deliberative Reasoning in a Mobile Robot'). Every 200 ms the goalie classifies what it "
-        "sees into one of 72 problem classes, picks one of three ball predictors (binary, "
-        "qualitative, quantitative) and a time budget, and learns from the prediction's error "
-        "the process profiles Q(class, process, budget) it uses to choose. Experience is kept in "
+        "sees into one of 216 problem classes, picks one of three ball predictors (binary, "
+        "qualitative, quantitative) and a time budget, and learns from how far its plan misses "
+        "the ball the process profiles Q(class, process, budget) it uses to choose. Experience is kept in "
         "a SQLite store (./delibctl.db unless --db or DELIBCTL_DB says otherwise)."
     ),
     no_args_is_help=True,

@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from delibctl.coordination.provenance import Provenance
     from delibctl.perception.layout import ClassLayout
 
-app = typer.Typer(help="Process profiles Q(class, process, budget): the expected prediction error (m) learnt per arm.", no_args_is_help=True)
+app = typer.Typer(help="Process profiles Q(class, process, budget): the expected error (m, on the evaluation measure) learnt per arm.", no_args_is_help=True)
 
 @app.command("list")
 def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json")) -> None:
@@ -87,7 +87,7 @@ def show(
     from delibctl.cli.tables import show_table
 
     # The short label (far·fast·wall·—·towards) keeps the table within 80 columns; --json has both.
-    show_table(f"profile set {name}: Q = expected prediction error (m), lower is better",
+    show_table(f"profile set {name}: Q = expected error (m, the evaluation measure), lower is better",
                ("class", "features", "process", "budget ms", "Q error (m)", "samples"),
                [(str(c), layout.short_label(c) if c < layout.count else "?", d, f"{t:g}", f"{q:.4f}", str(n))
                 for c, lab, d, t, q, n in rows],

@@ -31,9 +31,10 @@ def simulate(
 ) -> None:
     """Run one trial and print its outcome and every 200 ms cycle.
 
-    Each cycle the goalie classifies the situation (one of 72 problem classes), runs the
-    predictor for its time budget, acts on the plan once that time has passed, and scores the
-    prediction against where the ball really is at the cycle's end.
+    Each cycle the goalie classifies the situation (one of 216 problem classes by default), runs
+    the predictor for its time budget, acts on the plan once that time has passed, and scores
+    the arm by the evaluation measure (by default, how far the goalie doing what it planned
+    misses the ball).
     """
     if seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")

@@ -1,7 +1,9 @@
 """Process profiles Q(C, d, t) and the paper's recency-weighted learning rule (section III).
 
-Q holds the *expected prediction error in metres* of process d on problem class C given t ms:
-lower is better, everywhere it is shown. The first sample of an arm sets Q to that error (an
+Q holds the *expected error in metres* of process d on problem class C given t ms, on the
+evaluation measure (by default how far the goalie, doing what the arm made it do, misses the
+ball; the prediction's own error under the horizon and cycle measures): lower is better,
+everywhere it is shown. The first sample of an arm sets Q to that error (an
 unbiased start); later ones move it by Q <- Q + alpha (e - Q).
 """
 

@@ -15,11 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from delibctl.config import LearningConfig
 from delibctl.coordination import rules
 from delibctl.coordination.profiles import Arm, ProfileTable
 from delibctl.registry import RULE_NAMES, selector_names
-
-from delibctl.config import LearningConfig
 
 SELECTOR_NAMES = selector_names()  # as installed when imported; registry.selector_names() is current
 RULES = RULE_NAMES
@@ -74,7 +73,7 @@ class SelectorContext:
     name: str
     arms: tuple[Arm, ...]
     rule: SelectionRule = field(default_factory=SelectionRule)
-    learning: "LearningConfig | None" = None
+    learning: LearningConfig | None = None
     profiles: ProfileTable = field(default_factory=ProfileTable)
     learn: bool = False
     budget_ms: float | None = None
@@ -99,7 +98,7 @@ class Selector:
     takes_params = False  # it reads SelectorContext.params (--param KEY=VALUE)
 
     @classmethod
-    def build(cls, context: SelectorContext) -> "Selector":
+    def build(cls, context: SelectorContext) -> Selector:
         return cls()
 
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
@@ -127,7 +126,7 @@ class FixedSelector(Selector):
     fixed = True
 
     @classmethod
-    def build(cls, context: SelectorContext) -> "Selector":
+    def build(cls, context: SelectorContext) -> Selector:
         budgets = [t for d, t in context.arms if d == context.name]
         if not budgets:
             raise ValueError(f"process {context.name!r} is not among the processes in use")
@@ -152,7 +151,7 @@ class RandomSelector(Selector):
     name = "random"
 
     @classmethod
-    def build(cls, context: SelectorContext) -> "Selector":
+    def build(cls, context: SelectorContext) -> Selector:
         return cls(context.arms)
 
     def __init__(self, arms: tuple[Arm, ...]) -> None:
@@ -179,7 +178,7 @@ class OracleSelector(Selector):
     needs_truth = True
 
     @classmethod
-    def build(cls, context: SelectorContext) -> "Selector":
+    def build(cls, context: SelectorContext) -> Selector:
         return cls(context.arms)
 
     def __init__(self, arms: tuple[Arm, ...]) -> None:
@@ -212,7 +211,7 @@ class Coordinator(Selector):
     reads_profiles = True
 
     @classmethod
-    def build(cls, context: SelectorContext) -> "Selector":
+    def build(cls, context: SelectorContext) -> Selector:
         learning = context.learning
         quantitative = [a for a in context.arms if a[0] == "quantitative"]
         return cls(context.profiles, context.arms, context.rule,

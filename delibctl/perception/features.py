@@ -63,7 +63,7 @@ class ProblemFeature:
     short: ClassVar[tuple[str, ...] | None] = None
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "ProblemFeature":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> ProblemFeature:
         return cls()
 
     def settings(self) -> dict[str, Any]:
@@ -87,7 +87,7 @@ class Distance(ProblemFeature):
         self.edges = edges
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Distance":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> Distance:
         return cls(perception.distance_edges)
 
     def settings(self) -> dict[str, Any]:
@@ -107,7 +107,7 @@ class Speed(ProblemFeature):
         self.edges = edges
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Speed":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> Speed:
         return cls(perception.speed_edges)
 
     def settings(self) -> dict[str, Any]:
@@ -124,7 +124,7 @@ class _Impending(ProblemFeature):
         self.lookahead = lookahead
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "_Impending":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> _Impending:
         return cls(perception.lookahead)
 
     def settings(self) -> dict[str, Any]:
@@ -163,7 +163,7 @@ class Arrival(ProblemFeature):
         self.edges, self.box, self.decel = edges, box, decel
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Arrival":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> Arrival:
         from delibctl.deliberation.base import meeting_box
 
         return cls(perception.arrival_edges, meeting_box(world), world.rolling_deceleration)
@@ -205,7 +205,7 @@ class Direction(ProblemFeature):
         self.goal = goal
 
     @classmethod
-    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> "Direction":
+    def build(cls, perception: PerceptionConfig, world: WorldConfig) -> Direction:
         return cls(goal_centre(world))
 
     def settings(self) -> dict[str, Any]:

@@ -10,7 +10,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.report.figures import (
-    DECOMPOSITION_FIGURE, DPI, FIGSIZE, FIGURES, arm_label, draw_figure, figure_png, selector_order,
+    DECOMPOSITION_FIGURE,
+    DPI,
+    FIGSIZE,
+    FIGURES,
+    arm_label,
+    draw_figure,
+    figure_png,
+    selector_order,
 )
 from delibctl.report.page import markdown_html
 
