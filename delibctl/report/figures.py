@@ -396,14 +396,16 @@ def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Fig
         grid[classes.index(c), arms.index((d, t))] += n
     totals = grid.sum(axis=1)
     share = grid / totals[:, None]
-    left, bottom, right, top = HEATMAP_MARGINS_IN
-    width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
-    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
-    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
     # The labels as a table: monospaced, each feature in its own column under its name. Texts
     # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
     rows = [layout.short_label(c).split("·") for c in classes]
     widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(layout.names)]
+    left, bottom, right, top = HEATMAP_MARGINS_IN
+    # Room for the label table: a 7-point monospaced character is 0.06 in wide; the axis title beside.
+    left = max(left, 0.35 + 0.06 * (sum(widths) + len(widths) - 1))
+    width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
+    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
+    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
     ax.set_yticks([])
     beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
     pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
