@@ -6,7 +6,8 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, print_json, user_errors
+from delibctl.cli.batches import run_batches
+from delibctl.cli.common import fail, print_json, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
 from delibctl.cli.store_access import command_line, open_store
 
@@ -30,7 +31,6 @@ def decompose(
     _check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import decomposition as dc
-        from delibctl.experiments.batch import run_batch, trials_saved
         from delibctl.experiments.executor import make_executor
         from delibctl.experiments.study import study_summary
 
@@ -39,20 +39,10 @@ def decompose(
         with open_store(ctx, write=True) as store:
             batches = [b for b in dc.plan(store, study, runs) if not dc.finished(store, b)]
             again = command_line(ctx, "decompose", "--study", study, *(("--runs", str(runs)) if runs is not None else ()))
-
-            def said() -> str:
-                counts = [trials_saved(store, b) for b in batches]
-                return (f"interrupted: {sum(s for s, _ in counts)} of {sum(p for _, p in counts)} trials of the "
-                        f"decomposition of study {study!r} are saved; finish with: {again}")
-
-            on_interrupt.say = said
-            left = sum(p - s for s, p in (trials_saved(store, b) for b in batches))
             if batches:
-                with make_executor(workers) as executor, \
-                        Progress(max(left, 1), f"decompose {study}", quiet=as_json) as bar:
-                    for batch in batches:
-                        run_batch(store, batch, executor, resume=store.find_study(batch.name) is not None,
-                                  on_trial=lambda r: bar.advance(r.intercepted))
+                with make_executor(workers) as executor:
+                    run_batches(store, batches, executor, f"decompose {study}", again, on_interrupt, quiet=as_json,
+                                what=f" of the decomposition of study {study!r}")
             summary = study_summary(store, study, robustness=False)
     table: dict[str, Any] = summary["decomposition"]
     if as_json:

@@ -7,7 +7,15 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, check_executor, executor_option, fail, print_json, scheduler_option, user_errors
+from delibctl.cli.batches import run_batches
+from delibctl.cli.common import (
+    check_executor,
+    executor_option,
+    fail,
+    print_json,
+    scheduler_option,
+    user_errors,
+)
 from delibctl.cli.experiment_cmds import _check_workers, parse_params
 from delibctl.cli.store_access import command_line, open_store
 
@@ -44,7 +52,7 @@ def policies(
     _check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
-        from delibctl.experiments.batch import run_batch, trials_saved
+
         from delibctl.experiments.executor import make_executor
         from delibctl.experiments.online import policy_batches, stored_params
 
@@ -58,17 +66,8 @@ def policies(
         store = open_store(ctx, write=True)
         again = command_line(ctx, "policies", "--study", study, *(a for p in chosen for a in ("--policy", p)), *param)
 
-        def said() -> str:
-            counts = [trials_saved(store, b) for b in batches]
-            return (f"interrupted: {sum(s for s, _ in counts)} of {sum(p for _, p in counts)} trials are saved; "
-                    f"finish with: {again}")
-
-        on_interrupt.say = said
-        left = sum(p - s for s, p in (trials_saved(store, b) for b in batches))
-        with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), f"policies {study}", quiet=as_json) as bar:
-            for batch in batches:
-                run_batch(store, batch, executor, resume=store.find_study(batch.name) is not None,
-                          on_trial=lambda r: bar.advance(r.intercepted))
+        with make_executor(workers, executor, scheduler) as executor:
+            run_batches(store, batches, executor, f"policies {study}", again, on_interrupt, quiet=as_json)
         from delibctl.experiments.study import study_summary
 
         summary = study_summary(store, study, robustness=False)
