@@ -245,7 +245,10 @@ def test_the_readmes_postgresql_commands_run_on_a_fresh_database(postgres_url: s
     for words in commands:
         _ok(subprocess.run([sys.executable, "-m", "delibctl", *words[1:]], capture_output=True, text=True,
                            env=cli_env(DELIBCTL_DB=postgres_url), cwd=tmp_path, timeout=600, check=False))
-    assert rows(postgres_url, "SELECT count(*) FROM trials")[0][0] == 118  # reproduce --quick's
+    from delibctl.experiments import study as st
+
+    planned = sum(plan.trials for batch in st.batches("quick", st.quick(DEFAULT)) for plan in batch.plans)
+    assert rows(postgres_url, "SELECT count(*) FROM trials")[0][0] == planned  # every trial reproduce --quick plans
 
 
 def test_a_user_without_write_access_reads_and_is_refused_writes_in_one_line(postgres_url: str) -> None:

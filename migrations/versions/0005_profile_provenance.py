@@ -58,7 +58,14 @@ def _layout(run_config: str) -> str | None:
 
     try:
         data: Any = json.loads(run_config)
-        cfg = from_mapping(data["config"] if "config" in data and "format" in data else data)
+        data = data["config"] if "config" in data and "format" in data else data
+        # Every store before this revision classified by the paper's five features: a config
+        # that names none is read as them, not as whatever the defaults are today (issue 26
+        # added the arrival feature to the defaults).
+        perception = data.get("perception", {})
+        if "features" not in perception:
+            data = {**data, "perception": {**perception, "features": ["distance", "speed", "wall", "object", "direction"]}}
+        cfg = from_mapping(data)
         return json.dumps(layout_of(cfg.perception, cfg.world).describe(), sort_keys=True)
     except Exception:  # unreadable by this version: not recorded, never guessed
         return None
