@@ -18,13 +18,13 @@ from test_world import without_wall_time  # (the tests' folder is on sys.path, a
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
+from delibctl.experiments.execution import chunk_size, make_chunks
 from delibctl.experiments.executor import (
     LARGEST_CHUNK,
+    SPLIT,
     PoolClosed,
     PoolExecutor,
     SerialExecutor,
-    chunk_size,
-    make_chunks,
 )
 from delibctl.store import Store
 from delibctl.store.fingerprint import RESULT_QUERIES
@@ -86,12 +86,13 @@ def _square(job: int, item: int) -> tuple[int, int]:
 
 def test_pool_returns_results_in_order_in_chunks() -> None:
     items = list(range(203))  # chunks of LARGEST_CHUNK shrinking to 1, a window's worth in flight
-    assert chunk_size(len(items), 2) == LARGEST_CHUNK and chunk_size(7, 2) == 1
-    chunks = make_chunks(items, 2)
+    assert chunk_size(len(items), 2, LARGEST_CHUNK, SPLIT) == LARGEST_CHUNK
+    assert chunk_size(7, 2, LARGEST_CHUNK, SPLIT) == 1
+    chunks = make_chunks(items, 2, LARGEST_CHUNK, SPLIT)
     assert [i for c in chunks for i in c] == items and len(chunks[0]) == LARGEST_CHUNK and len(chunks[-1]) == 1
     bigger = make_chunks(items, 2, largest=64, split=2)  # dask's: fewer tasks, the same order and tail
     assert [i for c in bigger for i in c] == items and len(bigger[0]) == 203 // 4 and len(bigger[-1]) == 1
-    assert len(bigger) < len(make_chunks(items, 2, largest=64)) < len(chunks)
+    assert len(bigger) < len(make_chunks(items, 2, largest=64, split=SPLIT)) < len(chunks)
     with PoolExecutor(2) as pool:
         got = list(pool.map_ordered(_square, 7, items))
         assert got == list(SerialExecutor().map_ordered(_square, 7, items))

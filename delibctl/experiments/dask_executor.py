@@ -1,13 +1,13 @@
 """Trials on a dask.distributed cluster: a LocalCluster of our own, or one joined by address.
 
-The same interface as the local pool (executor.py): ``map_ordered`` sends the items in chunks
-(``make_chunks``, bigger than the pool's), at most ``4 * workers`` chunks in flight, and yields
-the results in the order of the items, so a study run on dask stores exactly what the pool
-stores; only the parent writes the store. Every chunk carries the map's job (config, plan,
-profiles, knowledge: 23-40 kB pickled, once per map), which a worker unpickles at its first
-chunk of the map, as the pool's do. No chunk depends on another task: dask places a task where
-its dependencies are, and while the job was a task of its own, the chunks queued on the one
-worker holding it, the other idle for up to 0.8 s at a time (docs/performance.md, evening of
+The same interface as the local pool (execution.py's, which both import): ``map_ordered`` sends
+the items in chunks (``make_chunks``, bigger than the pool's), at most ``4 * workers`` chunks in
+flight, and yields the results in the order of the items, so a study run on dask stores exactly
+what the pool stores; only the parent writes the store. Every chunk carries the map's job
+(config, plan, profiles, knowledge: 23-40 kB pickled, once per map), which a worker unpickles
+at its first chunk of the map, as the pool's do. No chunk depends on another task: dask places
+a task where its dependencies are, and while the job was a task of its own, the chunks queued
+on the one worker holding it, the other idle for up to 0.8 s at a time (docs/performance.md, evening of
 2026-12-21). Nor on scattered data, which a worker that joins or is lost would not have.
 
 A worker that dies (killed, out of memory, its machine gone) costs nothing but time: the
@@ -28,7 +28,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
-from delibctl.experiments.executor import Executor, Pending, _signals_held, job_of, make_chunks
+from delibctl.experiments.execution import Executor, Pending, job_of, make_chunks, signals_held
 
 J = TypeVar("J")
 T = TypeVar("T")
@@ -109,7 +109,7 @@ class DaskExecutor(Executor):
         # the nanny asks each to leave and kills it after CLOSE_S. multiprocessing's resource
         # tracker is started first: starting it unblocks both signals in the thread that does.
         resource_tracker.ensure_running()
-        with _signals_held():
+        with signals_held():
             try:
                 if scheduler is None:
                     import dask
@@ -169,7 +169,7 @@ class DaskExecutor(Executor):
             raise DaskUnavailable(f"dask gave up on a task whose workers kept dying ({exc})") from None
 
     def close(self) -> None:
-        with _signals_held():  # a signal now would leave the cluster half stopped
+        with signals_held():  # a signal now would leave the cluster half stopped
             self._close()
 
     def _close(self) -> None:

@@ -1,9 +1,7 @@
 """Where trials run: in this process or in a pool of worker processes.
 
-One small interface, ``map_ordered(fn, job, items)``: results come back in the order of
-``items`` whatever order they finish in, so a parallel run is sample-for-sample identical to
-a serial one; and ``submit(fn, job, item)`` for one task started now whose result is taken
-later. A distributed engine takes the pool's place behind the same methods (dask_executor.py;
+The interface (``map_ordered``, ``submit``) and what every executor shares are in execution.py.
+A distributed engine takes the pool's place behind the same methods (dask_executor.py;
 :func:`make_executor` chooses).
 
 Signals are the parent's business: a pool's workers ignore SIGINT (a terminal's Ctrl-C goes to
@@ -26,40 +24,24 @@ import time
 import weakref
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from typing import Any, Generic, TypeVar
+from typing import Any, TypeVar
+
+from delibctl.experiments.execution import (
+    HELD_SIGNALS,
+    STOP_SIGNALS,
+    Executor,
+    Pending,
+    job_of,
+    make_chunks,
+    signals_held,
+)
+
+__all__ = ["EXECUTORS", "Executor", "Pending", "PoolClosed", "PoolExecutor", "SerialExecutor", "default_workers",
+           "make_executor"]
 
 J = TypeVar("J")
 T = TypeVar("T")
 R = TypeVar("R")
-
-
-class Pending(Generic[R]):
-    """A submitted task; ``result()`` waits for it (and raises what the task raised)."""
-
-    def __init__(self, get: Callable[[], R]) -> None:
-        self._get = get
-
-    def result(self) -> R:
-        return self._get()
-
-
-class Executor:
-    workers = 1
-
-    def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
-        raise NotImplementedError
-
-    def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:
-        raise NotImplementedError
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self) -> "Executor":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class SerialExecutor(Executor):
@@ -84,11 +66,6 @@ class PoolClosed(Exception):
     """What a task says that a pool's worker had not finished when its executor was closed."""
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-# Held while a pool is made or closed, so that no handler can raise half-way through: the stop
-# signals, and SIGALRM, with which the CLI raises again an interrupt Python dropped
-# (cli/common.py, stop_signals).
-_HELD = (*STOP_SIGNALS, *((signal.SIGALRM,) if hasattr(signal, "SIGALRM") else ()))
 _CLOSING: Any = None  # in a worker: the parent's flag, set once it is closing the pool
 
 
@@ -101,20 +78,6 @@ def _call(task: tuple[Callable[[Any, Any], Any], Any, Any]) -> Any:
         raise PoolClosed
     fn, job, item = task
     return fn(job, item)
-
-
-_JOBS: dict[Any, Any] = {}  # in a worker: the job of the map it is serving, by the map's token
-
-
-def job_of(token: Any, payload: bytes) -> Any:
-    """The map's job in a worker: unpickled at the worker's first chunk of the map, then kept
-    until a chunk of another map arrives (every chunk carries the pickled job, so any worker can
-    run any chunk)."""
-    job = _JOBS.get(token)
-    if job is None:
-        _JOBS.clear()
-        job = _JOBS[token] = pickle.loads(payload)
-    return job
 
 
 def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, list[Any]]) -> list[Any]:
@@ -145,19 +108,6 @@ DRAIN_S = 10.0
 GRACE_S = 5.0
 
 
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """The signals of _HELD held pending in this thread for the block (then delivered)."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover  (Windows)
-        yield
-        return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
-
-
 def _quiet_worker(closing: Any) -> None:
     """A worker's first act: ignore SIGINT and SIGTERM, which are the parent's to act on.
 
@@ -169,7 +119,7 @@ def _quiet_worker(closing: Any) -> None:
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)
 
 
 def _watchdog(pool: Any, closed: threading.Event) -> None:
@@ -185,8 +135,20 @@ def _kill_workers(pool: Any) -> None:
                 os.kill(worker.pid, signal.SIGKILL)
 
 
+# The pool's. A task costs a message each way and the worker's gap between two tasks: 1.8-2.7 ms
+# median on this project's 2-core machine, the result's pickling included. Chunks of 8 rather
+# than 4 kept both workers busy 94.0-94.6% of a whole default study against 92.9-93.4%
+# (docs/performance.md); a chunk's finished trials are what an interrupt can discard.
+LARGEST_CHUNK = 8
+# Guided scheduling hands each task 1/SPLIT of a worker's share of what remains.
+SPLIT = 4
+
+
 class PoolExecutor(Executor):
     """A process pool kept for the executor's life, so a study pays its start-up once."""
+
+    largest_chunk = LARGEST_CHUNK
+    split = SPLIT
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
@@ -198,7 +160,7 @@ class PoolExecutor(Executor):
         # and so do the pool's threads, which fork any replacement worker. A pool left open
         # (its owner interrupted before its ``with``) is still closed, by us, at exit: the
         # pool's own finalizer would SIGTERM the workers, which ignore it, and wait for ever.
-        with _signals_held():
+        with signals_held():
             self._pool = ctx.Pool(workers, _quiet_worker, (self._closing,))
             atexit.register(self.close)
 
@@ -214,7 +176,7 @@ class PoolExecutor(Executor):
         items = list(items)
         if not items:
             return
-        chunks = make_chunks(items, self.workers)
+        chunks = make_chunks(items, self.workers, self.largest_chunk, self.split)
         token = (os.getpid(), next(_TOKENS))
         payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
         pending: deque[Any] = deque()
@@ -237,7 +199,7 @@ class PoolExecutor(Executor):
         if pool is None:
             return
         atexit.unregister(self.close)
-        with _signals_held():  # a signal now would leave the pool half stopped
+        with signals_held():  # a signal now would leave the pool half stopped
             self._closing.value = 1  # (1)
             until = time.monotonic() + DRAIN_S
             for result in list(self._unfinished):  # (2)
@@ -263,39 +225,6 @@ class PoolExecutor(Executor):
 
 
 _TOKENS = itertools.count()
-
-
-# The pool's. A task costs a message each way and the worker's gap between two tasks: 1.8-2.7 ms
-# median on this project's 2-core machine, the result's pickling included. Chunks of 8 rather
-# than 4 kept both workers busy 94.0-94.6% of a whole default study against 92.9-93.4%
-# (docs/performance.md); a chunk's finished trials are what an interrupt can discard.
-LARGEST_CHUNK = 8
-
-
-# Guided scheduling hands each task 1/SPLIT of a worker's share of what remains.
-SPLIT = 4
-
-
-def chunk_size(remaining: int, workers: int, largest: int = LARGEST_CHUNK, split: int = SPLIT) -> int:
-    """Items in the next task: at most ``largest``, shrinking to 1 as the map nears its end.
-
-    Guided scheduling: ``1/split`` of each worker's share of what remains (a quarter for the
-    pool), so early tasks are big enough that the per-task overhead (a message each way, some
-    pickling) is negligible and the last ones are single trials, which keeps both workers busy
-    up to a run's end (trials take from a few to ~60 ms). A smaller ``split`` makes fewer,
-    bigger tasks on the way to the end.
-    """
-    return max(1, min(largest, remaining // (split * max(1, workers))))
-
-
-def make_chunks(items: list[T], workers: int, largest: int = LARGEST_CHUNK, split: int = SPLIT) -> list[list[T]]:
-    chunks: list[list[T]] = []
-    k = 0
-    while k < len(items):
-        size = chunk_size(len(items) - k, workers, largest, split)
-        chunks.append(items[k : k + size])
-        k += size
-    return chunks
 
 
 def default_workers() -> int:
