@@ -100,6 +100,42 @@ def test_pool_returns_results_in_order_in_chunks() -> None:
         assert list(pool.map_ordered(_square, 2, [5])) == [(5, 27)]  # a second job on the same pool
 
 
+def imports_of(module: str) -> set[str]:
+    """The modules a module's source imports, at its top or in a function."""
+    import ast
+    import importlib.util
+
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    found = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    return found | {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+
+
+def test_executors_are_chosen_by_name_and_the_pool_never_imports_dask() -> None:
+    """The executor is found through its registered name (executor.EXECUTORS), so the local
+    pool's module imports neither dask's module nor dask; one worker is this process."""
+    import subprocess
+    import sys
+
+    from delibctl.experiments.executor import EXECUTORS, executor_class, make_executor
+
+    assert EXECUTORS.names()[:2] == ("local", "dask")
+    assert executor_class("local") is PoolExecutor and not PoolExecutor.takes_scheduler
+    assert isinstance(make_executor(1), SerialExecutor)
+    with pytest.raises(ValueError, match=r"^--executor: unknown executor 'foo' \(choose from local, dask"):
+        make_executor(2, "foo")
+    with pytest.raises(ValueError, match="^--scheduler: only with --executor dask$"):
+        make_executor(2, "local", "tcp://127.0.0.1:1")
+    assert not [m for m in imports_of("delibctl.experiments.executor") if "dask" in m]
+    assert "delibctl.experiments.executor" not in imports_of("delibctl.experiments.dask_executor")
+    assert not [m for m in imports_of("delibctl.experiments.execution") if m.startswith("delibctl")]
+    probe = ("import sys, delibctl.experiments.executor as e; e.make_executor(1);"
+             "print(sorted(m for m in sys.modules if 'dask' in m or m == 'distributed'))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
 def _fails(job: int, item: int) -> int:
     raise ValueError(f"task {item} of job {job} failed")
 

@@ -409,27 +409,28 @@ def check_executor(ctx: typer.Context, executor: str, scheduler: str | None) -> 
     """Refuse a bad --executor or --scheduler before any work; the scheduler address to use.
 
     --scheduler on the command line without --executor dask is refused; $DELIBCTL_SCHEDULER is
-    only read by dask (a shell that exports it can still run a command locally). dask must
-    be installed: without the extra, one line saying how to get it.
+    only read by an executor that takes a scheduler (dask: a shell that exports it can still run a
+    command locally). The executor must be able to run here (dask installed): otherwise one line
+    saying how to get it.
     """
-    from delibctl.experiments.executor import EXECUTORS
+    from delibctl.experiments.executor import executor_class, scheduler_executors
 
-    if executor not in EXECUTORS:
-        fail(f"--executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    try:
+        cls = executor_class(executor)  # what the executor can do is said by its class, not its name
+    except ValueError as exc:
+        fail(str(exc))
     from_line = ctx.get_parameter_source("scheduler") == click_module("core").ParameterSource.COMMANDLINE
-    if executor != "dask":
+    if not cls.takes_scheduler:
         if from_line:
-            fail("--scheduler: only with --executor dask")
+            fail(f"--scheduler: only with --executor {scheduler_executors()}")
         return None
     if scheduler is not None:
         if not scheduler.strip():
             fail("--scheduler: an empty address (tcp://HOST:PORT)")
         refuse_given(ctx, {"workers": "not with --scheduler (the cluster's workers run the trials)"})
-    from delibctl.experiments.dask_executor import DaskUnavailable, require_distributed
-
     try:
-        require_distributed()
-    except DaskUnavailable as exc:
+        cls.check_available()
+    except ValueError as exc:
         fail(str(exc))
     return scheduler
 

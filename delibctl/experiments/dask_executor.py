@@ -14,7 +14,8 @@ A worker that dies (killed, out of memory, its machine gone) costs nothing but t
 scheduler hands the tasks it held to the others (a LocalCluster's nanny also starts a new
 worker), and since a trial depends only on its seed, the redone chunk's results are the same.
 
-Imported only when ``--executor dask`` is chosen: ``import delibctl`` never imports dask.
+Imported only when ``--executor dask`` is chosen (executor.EXECUTORS names it, and loads it only
+then): ``import delibctl`` never imports dask, nor this module.
 """
 
 from __future__ import annotations
@@ -91,6 +92,15 @@ class DaskExecutor(Executor):
     largest_chunk = LARGEST_CHUNK
     split = SPLIT
     local_config = LOCAL_CONFIG
+    takes_scheduler = True
+
+    @classmethod
+    def check_available(cls) -> None:
+        require_distributed()
+
+    @classmethod
+    def start(cls, workers: int, scheduler: str | None = None) -> Executor:
+        return cls(workers, scheduler)
 
     def __init__(self, workers: int, scheduler: str | None = None) -> None:
         distributed = require_distributed()

@@ -17,7 +17,7 @@ import contextlib
 import pickle
 import signal
 from collections.abc import Callable, Iterable, Iterator
-from typing import Any, Generic, TypeVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 J = TypeVar("J")
 T = TypeVar("T")
@@ -35,9 +35,22 @@ class Pending(Generic[R]):
 
 
 class Executor:
-    """Where trials run."""
+    """Where trials run. A registered executor (executor.EXECUTORS) is built by :meth:`start`;
+    what is special about one is said by its class attributes, never by its name."""
 
     workers = 1
+    # Whether it can join a running cluster at an address (--scheduler), rather than start its own.
+    takes_scheduler: ClassVar[bool] = False
+
+    @classmethod
+    def check_available(cls) -> None:
+        """Raise a one-line ValueError if this executor cannot run here (a missing extra, say):
+        called before any work, so a command refuses at once rather than half-way through."""
+
+    @classmethod
+    def start(cls, workers: int, scheduler: str | None = None) -> Executor:
+        """The executor for ``workers`` workers (and ``scheduler``, if it takes one)."""
+        raise NotImplementedError
 
     def map_ordered(self, fn: Callable[[J, T], R], job: J, items: Iterable[T]) -> Iterator[R]:
         raise NotImplementedError

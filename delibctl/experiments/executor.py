@@ -1,8 +1,9 @@
-"""Where trials run: in this process or in a pool of worker processes.
+"""Where trials run: in this process or in a pool of worker processes; and which executor runs them.
 
 The interface (``map_ordered``, ``submit``) and what every executor shares are in execution.py.
-A distributed engine takes the pool's place behind the same methods (dask_executor.py;
-:func:`make_executor` chooses).
+A distributed engine takes the pool's place behind the same methods (dask_executor.py):
+:func:`make_executor` chooses by name, through :data:`EXECUTORS`, which loads an executor's
+module only when it is asked for, so this module never imports dask_executor.py (nor it this).
 
 Signals are the parent's business: a pool's workers ignore SIGINT (a terminal's Ctrl-C goes to
 the whole process group) and SIGTERM, so an interrupted command commits what finished, marks
@@ -35,9 +36,10 @@ from delibctl.experiments.execution import (
     make_chunks,
     signals_held,
 )
+from delibctl.registry import Registry
 
 __all__ = ["EXECUTORS", "Executor", "Pending", "PoolClosed", "PoolExecutor", "SerialExecutor", "default_workers",
-           "make_executor"]
+           "make_executor", "scheduler_executors"]
 
 J = TypeVar("J")
 T = TypeVar("T")
@@ -145,10 +147,16 @@ SPLIT = 4
 
 
 class PoolExecutor(Executor):
-    """A process pool kept for the executor's life, so a study pays its start-up once."""
+    """A process pool kept for the executor's life, so a study pays its start-up once: the
+    ``local`` executor (one worker is this process, no pool)."""
 
     largest_chunk = LARGEST_CHUNK
     split = SPLIT
+
+    @classmethod
+    def start(cls, workers: int, scheduler: str | None = None) -> Executor:
+        # A pool of one would only add a message each way to every trial.
+        return SerialExecutor() if workers <= 1 else cls(workers)
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
@@ -231,20 +239,31 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-EXECUTORS = ("local", "dask")  # what --executor takes
+# What --executor takes: a name to "module:Class" (an Executor subclass), loaded only when it is
+# asked for (dask's module, and dask, only by ``--executor dask``); a third party registers its
+# own through the entry-point group ``delibctl.executors``, as for processes (registry.py).
+EXECUTORS = Registry("executor", "delibctl.executors", {
+    "local": "delibctl.experiments.executor:PoolExecutor",
+    "dask": "delibctl.experiments.dask_executor:DaskExecutor",
+})
+
+
+def executor_class(name: str, option: str | None = "--executor") -> type[Executor]:
+    """The executor registered as ``name``; the one-line RegistryError (a ValueError) if none is."""
+    cls: type[Executor] = EXECUTORS.load(EXECUTORS.check(name, option))
+    return cls
+
+
+def scheduler_executors() -> str:
+    """``a or b``: the executors that take --scheduler (for the error that says so)."""
+    return " or ".join(n for n in EXECUTORS.names() if EXECUTORS.load(n).takes_scheduler)
 
 
 def make_executor(workers: int | None, executor: str = "local", scheduler: str | None = None) -> Executor:
     """The one place that chooses where trials run: ``local`` is this process (one worker) or a
     pool of ``workers`` processes; ``dask`` a LocalCluster of ``workers`` processes or, given a
     ``scheduler`` address, the cluster there (its workers, whatever ``workers`` says)."""
-    if executor not in EXECUTORS:
-        raise ValueError(f"--executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
-    if scheduler is not None and executor != "dask":
-        raise ValueError("--scheduler: only with --executor dask")
-    n = default_workers() if workers is None else workers
-    if executor == "dask":
-        from delibctl.experiments.dask_executor import DaskExecutor  # dask only when asked for
-
-        return DaskExecutor(n, scheduler)
-    return SerialExecutor() if n <= 1 else PoolExecutor(n)
+    cls = executor_class(executor)
+    if scheduler is not None and not cls.takes_scheduler:
+        raise ValueError(f"--scheduler: only with --executor {scheduler_executors()}")
+    return cls.start(default_workers() if workers is None else workers, scheduler)
