@@ -145,9 +145,9 @@ def bare_engine_seconds(trials: Iterable[tuple[int, int, int]], direct: bool = F
 def warm_up() -> None:
     """Import everything and acquire the predictors' knowledge once (start-up, not measured)."""
     from delibctl.config import DEFAULT
-    from delibctl.experiments.runs import _processes
+    from delibctl.experiments.runs import built_processes
 
-    _processes(DEFAULT)
+    built_processes(DEFAULT)
 
 
 # --------------------------------------------------------------------------- 1. trial loop

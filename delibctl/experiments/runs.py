@@ -8,7 +8,6 @@ evaluation run ``r`` uses stream ``r + 1``, so evaluating never replays a traini
 
 from __future__ import annotations
 
-import functools
 import itertools
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
@@ -24,7 +23,7 @@ from delibctl.experiments.executor import Executor, SerialExecutor
 from delibctl.registry import PROCESSES, check_selector, selector_class
 from delibctl.trial import TrialResult, run_trial
 
-__all__ = ["RunPlan", "all_arms", "execute", "make_selector", "plan_processes", "prefetch"]
+__all__ = ["RunPlan", "all_arms", "built_processes", "execute", "make_selector", "plan_processes", "prefetch"]
 
 TRAIN_STREAM = 0
 VALIDATION_STREAM = 1_000_000  # held-out training-like trials, beyond any evaluation run
@@ -102,24 +101,29 @@ class _Job:
     knowledge: Knowledge | None = None
 
 
-@functools.lru_cache(maxsize=4)
-def _processes(cfg: Config, names: tuple[str, ...] = PROCESS_NAMES) -> dict[str, DeliberativeProcess]:
-    """Each worker builds the predictors (and acquires their knowledge) once per config."""
-    return build_processes(cfg, names=names)
-
-
+# The predictors each process (the parent, a worker) has built, by config and names: building
+# them costs the collision knowledge (a second or two to observe, unless the parent sent it),
+# so a process builds them once per config. A few configs at most: a study has one, tune a few.
 _BUILT: dict[tuple[Config, tuple[str, ...]], dict[str, DeliberativeProcess]] = {}
+KEEP_BUILT = 4
+
+
+def built_processes(cfg: Config, names: tuple[str, ...] = PROCESS_NAMES,
+                    knowledge: Knowledge | None = None) -> dict[str, DeliberativeProcess]:
+    """The processes ``names`` for ``cfg``, built at this process's first asking and kept: from
+    ``knowledge`` when it is given (what the parent acquired and sent with a job), else
+    acquiring it. Knowledge depends only on the config, so either way they are the same."""
+    key = (cfg, names)
+    processes = _BUILT.get(key)
+    if processes is None:
+        if len(_BUILT) >= KEEP_BUILT:
+            _BUILT.clear()
+        processes = _BUILT[key] = build_processes(cfg, knowledge, names)
+    return processes
 
 
 def _job_processes(job: _Job) -> dict[str, DeliberativeProcess]:
-    names = plan_processes(job.plan)
-    processes = _BUILT.get((job.cfg, names))
-    if processes is None:
-        if len(_BUILT) >= 4:
-            _BUILT.clear()
-        processes = _BUILT[(job.cfg, names)] = (
-            build_processes(job.cfg, job.knowledge, names) if job.knowledge else _processes(job.cfg, names))
-    return processes
+    return built_processes(job.cfg, plan_processes(job.plan), job.knowledge)
 
 
 def _run_one(job: _Job, index: int) -> TrialResult:
@@ -210,7 +214,7 @@ def execute(
     if not plan.independent_trials and results is None:
         # A learning coordinator acts on what it has just learnt, a selector that learns online
         # on what it was told: strictly sequential, one selector for the whole run.
-        processes = _processes(cfg, plan_processes(plan))
+        processes = built_processes(cfg, plan_processes(plan))
         selector = make_selector(plan, cfg, processes, profiles)
         for i in indices:
             result = run_trial(cfg, plan.seed_of(i), selector, processes, score_all_arms=plan.score_all_arms,
