@@ -104,6 +104,24 @@ def test_ope_puts_the_estimates_beside_the_selectors_own_run_on_the_same_scenes(
     assert sorted(p.name for p in (tmp_path / "r").glob("*.png")) == ["ope_error_m.png", "ope_utility.png"]
     again = cli(logged, "ope", "--log", "log", "--selector", "ucb1", "--profiles", "p", "--json")
     assert again.exit_code == 0 and json.loads(again.stdout) == {**got}  # the stored run is reused, not rerun
+    shown = runner.invoke(app, ["--db", str(logged), "ope", "--log", "log", "--selector", "ucb1", "--profiles", "p"],
+                          env={"COLUMNS": "300"})  # wide enough that no cell wraps
+    assert shown.exit_code == 0, shown.output
+    report = (tmp_path / "r" / "report.md").read_text(encoding="utf-8")
+    for row in ("SNIPW", "full information", "on-policy run (log~ucb1)"):  # the same rows, printed and reported
+        assert row in shown.stdout and row in report
+
+
+def test_the_ope_report_and_the_cli_do_not_import_each_other() -> None:
+    """The table's rows live in the report; the command imports them, never the other way."""
+    import ast
+
+    import delibctl.report.ope as report
+
+    tree = ast.parse(Path(report.__file__).read_text(encoding="utf-8"))
+    imported = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not [m for m in imported if m.startswith("delibctl.cli")]
 
 
 def test_ope_refuses_what_it_cannot_estimate(logged: Path) -> None:

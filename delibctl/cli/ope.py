@@ -4,7 +4,6 @@ beside the selector's own run on the same scenes."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any, Optional
 
@@ -122,28 +121,9 @@ def _on_policy(ctx: typer.Context, store: Any, batch: Any, log: str, selector: s
     return {"batch": name, **(op.on_policy(own, lam) if own is not None else {})}
 
 
-COLUMNS = ("estimate", "error (m) [95% CI]", "reasoning ms per cycle [95% CI]", "utility [95% CI]")
-
-
-def _cell(iv: dict[str, float], fmt: str) -> str:
-    if not math.isfinite(iv["mean"]):
-        return "-"
-    return f"{iv['mean']:{fmt}} [{iv['low']:{fmt}}, {iv['high']:{fmt}}]"
-
-
-def rows(result: dict[str, Any]) -> list[tuple[str, ...]]:
-    names = [n for n in ("IPW", "SNIPW", "DR", "full information") if n in result["error_m"]]
-    out = [(n, _cell(result["error_m"][n], ".4f"), _cell(result["modelled_ms"][n], ".1f"), _cell(result["utility"][n], ".4f"))
-           for n in names]
-    own = result.get("on_policy")
-    if own and "error_m" in own:
-        out.append((f"on-policy run ({own['batch']})", _cell(own["error_m"], ".4f"), _cell(own["modelled_ms"], ".1f"),
-                    _cell(own["utility"], ".4f")))
-    return out
-
-
 def _print(result: dict[str, Any]) -> None:
     from delibctl.cli.tables import show_table
+    from delibctl.report.ope import COLUMNS, rows  # the table's rows, the same as the report's
 
     show_table(f"{result['selector']} estimated from {result['log']} (logged by {result['logged_by']}; "
                f"{result['cycles']} cycles, {result['trials']} trials, effective sample size "

@@ -1,4 +1,7 @@
-"""The report of an off-policy evaluation: the estimates beside the on-policy run."""
+"""The report of an off-policy evaluation: the estimates beside the on-policy run.
+
+Its table's rows are also what ``delibctl ope`` prints (cli/ope.py imports them from here).
+"""
 
 from __future__ import annotations
 
@@ -6,15 +9,39 @@ import math
 from pathlib import Path
 from typing import Any
 
+from delibctl.experiments.ope import ESTIMATORS
 from delibctl.report.build import _md_table
 from delibctl.report.subjects import _figures_md, _save, _write, fit
 
 MEASURE_LABELS = {"error_m": "prediction error per cycle (m)", "modelled_ms": "modelled reasoning ms per cycle",
                   "utility": "utility per cycle"}
+# The estimates a result may hold, in the order shown: the estimators, then the exact value where
+# the log scored every arm (experiments/ope.py's evaluate).
+ESTIMATES = (*ESTIMATORS, "full information")
+COLUMNS = ("estimate", "error (m) [95% CI]", "reasoning ms per cycle [95% CI]", "utility [95% CI]")
+
+
+def _cell(iv: dict[str, float], fmt: str) -> str:
+    if not math.isfinite(iv["mean"]):
+        return "-"
+    return f"{iv['mean']:{fmt}} [{iv['low']:{fmt}}, {iv['high']:{fmt}}]"
+
+
+def rows(result: dict[str, Any]) -> list[tuple[str, ...]]:
+    """One row of COLUMNS per estimate the result holds, then the on-policy run's if it was run."""
+    names = [n for n in ESTIMATES if n in result["error_m"]]
+    out: list[tuple[str, ...]] = [
+        (n, _cell(result["error_m"][n], ".4f"), _cell(result["modelled_ms"][n], ".1f"), _cell(result["utility"][n], ".4f"))
+        for n in names]
+    own = result.get("on_policy")
+    if own and "error_m" in own:
+        out.append((f"on-policy run ({own['batch']})", _cell(own["error_m"], ".4f"), _cell(own["modelled_ms"], ".1f"),
+                    _cell(own["utility"], ".4f")))
+    return out
 
 
 def _points(result: dict[str, Any], measure: str) -> list[tuple[str, dict[str, float]]]:
-    out = [(n, result[measure][n]) for n in ("IPW", "SNIPW", "DR", "full information") if n in result[measure]]
+    out = [(n, result[measure][n]) for n in ESTIMATES if n in result[measure]]
     own = result.get("on_policy")
     if own and measure in own:
         out.append(("on-policy run", own[measure]))
@@ -40,8 +67,6 @@ def ope_figure(result: dict[str, Any], measure: str) -> Any:
 
 
 def build_ope_report(result: dict[str, Any], out: Path) -> None:
-    from delibctl.cli.ope import COLUMNS, rows
-
     figures = {}
     for measure in ("error_m", "utility"):
         name = f"ope_{measure}.png"
