@@ -19,6 +19,7 @@ from delibctl.store import merge as merge_mod
 from delibctl.store.check import check_database
 from delibctl.store.fingerprint import fingerprint, study_rows
 from delibctl.store.mergeplan import MergeRefused, SetFacts, StudyFacts, TargetFacts, plan_merge
+from delibctl.store.mergesource import open_source
 from delibctl.store.sqlstore import Store
 
 runner = CliRunner()
@@ -198,7 +199,7 @@ def test_a_failure_mid_merge_writes_nothing(sources, tmp_path: Path, monkeypatch
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(merge_mod, "_copy_samples", copy_then_fail)
-    with Store.open(f"sqlite:///{target}", create=False) as store, merge_mod.open_source(
+    with Store.open(f"sqlite:///{target}", create=False) as store, open_source(
             f"sqlite:///{src2}", f"sqlite:///{target}") as source:
         with pytest.raises(RuntimeError, match="disk on fire"):
             store.merge_from(source, prefix="B/")

@@ -74,13 +74,37 @@ def test_creating_a_set_another_writer_just_created_reads_theirs_and_makes_no_se
         assert [n for n, _, _ in store.profile_set_names()] == ["s"]
 
 
+def _store_imports() -> dict[str, set[str]]:
+    """Each module of delibctl/store -> the modules of delibctl/store it imports: at the top, in
+    a function (at run time) or for the type checker alike, since each is a dependence."""
+    modules = {p.stem: p for p in STORE.glob("*.py") if p.stem != "__init__"}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        targets: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                targets |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+            elif isinstance(node, ast.Import):
+                targets |= {a.name for a in node.names}
+        graph[name] = {t.rpartition(".")[2] for t in targets if t.startswith("delibctl.store.")} & set(modules) - {name}
+    return graph
+
+
 def test_the_store_modules_do_not_import_each_other_in_a_cycle() -> None:
-    """queries, profilesets, rows, learners, engine, versions and errors never import the SQL store or the
-    re-exporting storage module; so no import of one is left to run time to break a cycle."""
-    for name in ("errors", "records", "engine", "versions", "rows", "learners", "queries", "profilesets", "interface"):
-        tree = ast.parse((STORE / f"{name}.py").read_text(encoding="utf-8"))
-        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
-        assert not imported & {"delibctl.store.storage", "delibctl.store.sqlstore"}, name
+    """No module of the store imports one that imports it back, not even at run time or for the
+    type checker: the interface needs only the records, which need nothing of the store's."""
+    graph = _store_imports()
+    assert graph["interface"] <= {"records"} and graph["records"] == set()
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        return any(n == goal or (n not in seen and reaches(n, goal, seen | {n})) for n in graph[start])
+
+    assert [m for m in sorted(graph) if reaches(m, m, {m})] == []
+    # queries, profilesets, rows, learners, engine, versions and errors never import the SQL
+    # store or the re-exporting storage module.
+    for name in ("errors", "records", "engine", "versions", "rows", "learners", "queries", "profilesets", "interface",
+                 "merge"):
+        assert not graph[name] & {"storage", "sqlstore"}, name
 
 
 def test_callers_typed_against_the_interface_import_no_database_code() -> None:

@@ -127,7 +127,7 @@ def merge(
         fail(f"--prefix: must be 1-100 printable characters, got {prefix!r}")
     with user_errors():
         from delibctl.cli.store_access import open_store
-        from delibctl.store.merge import open_source
+        from delibctl.store.mergesource import open_source
         from delibctl.store.storage import resolve_url
 
         target = resolve_url((ctx.find_root().obj or {}).get("db"))

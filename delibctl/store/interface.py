@@ -20,7 +20,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, Self
 
-from delibctl.store.records import RunInfo, StudyInfo, TrialRow
+# Only records: the promise depends on no implementation module (which import it back).
+from delibctl.store.records import MergeReport, RunInfo, StudyInfo, TrialRow
 
 if TYPE_CHECKING:
     import numpy as np
@@ -28,10 +29,9 @@ if TYPE_CHECKING:
     from delibctl.coordination.profiles import ProfileTable
     from delibctl.coordination.provenance import Provenance
     from delibctl.deliberation.knowledge import Knowledge
-    from delibctl.store.merge import MergeReport
     from delibctl.trial import TrialResult
 
-__all__ = ["ExperienceStore", "RunInfo", "StudyInfo", "TrialRow"]
+__all__ = ["ExperienceStore", "MergeReport", "RunInfo", "StudyInfo", "TrialRow"]
 
 
 class ExperienceStore(Protocol):
@@ -180,7 +180,7 @@ class ExperienceStore(Protocol):
         """Every result row by table, as :mod:`delibctl.store.fingerprint` defines them."""
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
-        """Copy every study of ``source`` (opened read-only by :func:`delibctl.store.merge.open_source`)
+        """Copy every study of ``source`` (opened read-only by :func:`delibctl.store.mergesource.open_source`)
         with what it refers to, in one transaction; ``prefix`` goes in front of every copied
         name. Studies already here with identical content are skipped. StoreError
         (:class:`~delibctl.store.mergeplan.MergeRefused`), nothing written: a name clash, a set

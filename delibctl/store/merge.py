@@ -1,7 +1,7 @@
 """``delibctl db merge``: copy the studies of another store into this one, in one transaction.
 
-The source is opened read-only (a SQLite file through ``mode=ro``: never created, never
-written, not even switched to WAL). Its studies, with their runs, trials, samples, the profile
+The source is opened read-only by :func:`delibctl.store.mergesource.open_source` (a SQLite
+file through ``mode=ro``: never created, never written, not even switched to WAL). Its studies, with their runs, trials, samples, the profile
 sets they refer to (entries, snapshots, start markers) and the knowledge their batches name,
 are read, digested, planned (:mod:`delibctl.store.mergeplan`: copy, skip or refuse) and written
 into the target in one write transaction: a failure anywhere leaves the target as it was.
@@ -23,17 +23,14 @@ from __future__ import annotations
 
 import bisect
 import hashlib
-import os
-from collections.abc import Collection, Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from collections.abc import Collection, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from sqlalchemy import Table, func, insert, select
-from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 
-from delibctl.store.engine import _check_sqlite_file, sqlite_path
 from delibctl.store.errors import StoreError
 from delibctl.store.learners import live_learner, lock_set
 from delibctl.store.mergeplan import MergeRefused, Rename, SetFacts, StudyFacts, TargetFacts, plan_merge
@@ -48,6 +45,7 @@ from delibctl.store.models import (
     Study,
     Trial,
 )
+from delibctl.store.records import MergeReport
 from delibctl.store.rows import LAST_HEARD, _now, _stale_cutoff
 
 # The columns that make a row's content (what the digests cover): no ids, timestamps, wall
@@ -59,79 +57,6 @@ _TRIAL_CONTENT = ("trial_index", "seed", "outcome", "duration_s", "steps", "extr
 _SAMPLE_CONTENT = ("cycle", "problem_class", "process", "budget_ms", "error", "reward", "modelled_ms", "exploration",
                    "acted", "propensity")
 _ENTRY = ("problem_class", "process", "budget_ms", "q", "count")
-
-
-@dataclass
-class MergeReport:
-    """What a merge did (or, refused, would not do)."""
-
-    source: str
-    target: str
-    prefix: str
-    copied: list[str] = field(default_factory=list)  # study names as stored in the target
-    skipped: list[str] = field(default_factory=list)  # already there with identical content
-    counts: dict[str, int] = field(default_factory=dict)  # rows written, by table
-    left_out: list[str] = field(default_factory=list)  # what no study refers to, so not copied
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-# --------------------------------------------------------------------------- the source
-
-
-def read_only_url(url: str) -> str:
-    """``url`` opened so that nothing can be written: a SQLite file through ``mode=ro``."""
-    path = sqlite_path(url)
-    if path is None:
-        return url  # a server database: the merge only reads it (SELECTs in read transactions)
-    return "sqlite:///file:" + str(path.resolve()) + "?mode=ro&uri=true"
-
-
-def _same_database(a: str, b: str) -> bool:
-    pa, pb = sqlite_path(a), sqlite_path(b)
-    if pa is not None and pb is not None:
-        if pa.exists() and pb.exists():
-            return os.path.samefile(pa, pb)
-        return pa.resolve() == pb.resolve()
-    if pa is None and pb is None:
-        return make_url(a).render_as_string(hide_password=False) == make_url(b).render_as_string(hide_password=False)
-    return False
-
-
-@contextmanager
-def open_source(url: str, target_url: str) -> Iterator[Any]:
-    """The source store, read-only; StoreError in one line for a source that cannot be merged
-    (missing, not a delibctl store, at an older schema revision, or the target itself)."""
-    from delibctl.store.sqlstore import Store
-    from delibctl.store.versions import _is_known, head_revision, stored_revision
-
-    path = sqlite_path(url)
-    where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
-    if path is not None:
-        if path.is_dir():
-            raise StoreError(f"source {where} is a directory, not a delibctl store")
-        if not path.exists():
-            raise StoreError(f"no store at {where} (nothing to merge)")
-        _check_sqlite_file(path)  # not SQLite, or cut short: said before SQLite opens it
-    if _same_database(url, target_url):
-        raise StoreError(f"the source {where} is the target store itself: nothing to merge")
-    ro = read_only_url(url)
-    revision = stored_revision(ro)
-    if revision is not None and revision != head_revision() and _is_known(revision):
-        quoted = str(path) if path is not None else where
-        raise StoreError(
-            f"the source {where} is at schema revision {revision}, this delibctl needs {head_revision()}: "
-            f"upgrade the source first with `delibctl --db {quoted} db upgrade`"
-        )
-    try:
-        store = Store.open(ro, create=False)
-    except StoreError as exc:
-        raise StoreError(f"source: {exc}") from None
-    try:
-        yield store
-    finally:
-        store.close()
 
 
 # --------------------------------------------------------------------------- reading rows
@@ -300,12 +225,23 @@ def _facts(c: Content, rename: Rename) -> tuple[list[StudyFacts], list[SetFacts]
 # --------------------------------------------------------------------------- the merge
 
 
-def merge_into(target: Any, source: Any, prefix: str = "") -> MergeReport:
-    """Copy ``source``'s studies into ``target`` (both :class:`Store`), all in one transaction."""
-    from delibctl.store.sqlstore import Store
+class SqlSide(Protocol):
+    """What a merge needs of either store: sessions on its database, and how to name it.
 
-    if not isinstance(target, Store) or not isinstance(source, Store):
-        raise StoreError("db merge works between SQL stores (SQLite or PostgreSQL)")
+    :class:`delibctl.store.sqlstore.Store` is one; it is not imported here, because it
+    imports this module to merge (a cycle otherwise), and it checks that both sides are SQL
+    stores before calling :func:`merge_into`."""
+
+    _where: str
+    stale_after_s: float
+
+    def _read(self) -> AbstractContextManager[Session]: ...
+
+    def _write(self) -> AbstractContextManager[Session]: ...
+
+
+def merge_into(target: SqlSide, source: SqlSide, prefix: str = "") -> MergeReport:
+    """Copy ``source``'s studies into ``target``, all in one transaction."""
     rename = Rename(prefix)
     report = MergeReport(source._where, target._where, prefix)
     with source._read() as s:
@@ -507,5 +443,4 @@ def _copy_snapshots(t: Session, c: Content, sets: list[dict[str, Any]], run_ids:
     return len(ids)
 
 
-__all__ = ["MergeRefused", "MergeReport", "merge_into", "open_source", "read_content", "read_only_url",
-           "set_digests", "study_digests"]
+__all__ = ["MergeRefused", "MergeReport", "SqlSide", "merge_into", "read_content", "set_digests", "study_digests"]

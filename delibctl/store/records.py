@@ -1,9 +1,15 @@
-"""What the store hands back: plain frozen records of runs, studies and trials, no sessions."""
+"""What the store hands back: plain records of runs, studies, trials and merges, no sessions.
+
+Both sides of the store's seam use these: :mod:`~delibctl.store.interface` names them in what it
+promises and the implementations (:mod:`~delibctl.store.sqlstore`, :mod:`~delibctl.store.merge`)
+build them, so they live here, importing nothing of the store's: the promise then depends on
+no implementation module.
+"""
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from typing import Any
 
@@ -65,3 +71,19 @@ class StudyInfo:
     def config(self) -> dict[str, Any]:
         value: dict[str, Any] = json.loads(self.config_json)
         return value
+
+
+@dataclass
+class MergeReport:
+    """What a merge did (or, refused, would not do)."""
+
+    source: str
+    target: str
+    prefix: str
+    copied: list[str] = field(default_factory=list)  # study names as stored in the target
+    skipped: list[str] = field(default_factory=list)  # already there with identical content
+    counts: dict[str, int] = field(default_factory=dict)  # rows written, by table
+    left_out: list[str] = field(default_factory=list)  # what no study refers to, so not copied
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)

@@ -38,7 +38,7 @@ from delibctl.store.learners import lock_set, refuse_second_learner, refuse_whil
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
-from delibctl.store.records import RunInfo, TrialRow
+from delibctl.store.records import MergeReport, RunInfo, TrialRow
 from delibctl.store.rows import (
     INT64,
     LAST_HEARD,
@@ -57,7 +57,6 @@ from delibctl.store.versions import _current_revision, _migrate, _schema_problem
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
-    from delibctl.store.merge import MergeReport
 
 from delibctl.trial import TrialResult
 
@@ -458,8 +457,12 @@ class Store(StudyQueries, ProfileSets):
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
+        # Imported here, not at the top: only a merge needs its 500 lines (merge.py imports
+        # nothing of this module's, so either order of import is sound).
         from delibctl.store.merge import merge_into
 
+        if not isinstance(source, Store):
+            raise StoreError("db merge works between SQL stores (SQLite or PostgreSQL)")
         return merge_into(self, source, prefix)
 
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
