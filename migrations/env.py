@@ -10,9 +10,10 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import Connection, create_engine
 
+# The version table's name is the store's (engine.VERSION_TABLE): a store reads the revision
+# from the table the migrations write, so the name is defined once, there.
+from delibctl.store.engine import VERSION_TABLE
 from delibctl.store.models import metadata
-
-VERSION_TABLE = "delibctl_schema_version"
 
 
 def _run(connection: Connection) -> None:

@@ -25,7 +25,7 @@ from delibctl.store.errors import StoreError
 
 ENV_VAR = "DELIBCTL_DB"
 DEFAULT_URL = "sqlite:///./delibctl.db"
-VERSION_TABLE = "delibctl_schema_version"
+VERSION_TABLE = "delibctl_schema_version"  # alembic's version table (migrations/env.py imports it)
 BUSY_TIMEOUT_MS = 10_000
 WRITE = "delibctl_write"  # connection execution option: begin with BEGIN IMMEDIATE
 _SQLITE_MAGIC = b"SQLite format 3\x00"
