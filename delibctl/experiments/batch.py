@@ -12,7 +12,7 @@ import dataclasses
 import os
 import sys
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -23,10 +23,12 @@ from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.runs import RunPlan, execute, prefetch
+from delibctl.experiments.scored import scored_per_plan
 from delibctl.trial import TrialResult
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
+    from delibctl.store.records import ScoredArms
 
 FORMAT = "delibctl-batch/1"
 # Finished trials are committed together at most this often (seconds): a hard kill loses at
@@ -61,26 +63,34 @@ class Batch:
     def run_name(self, i: int) -> str:
         return self.name if len(self.plans) == 1 else f"{self.name}/{i + 1:02d}-{self.plans[i].selector}"
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, scored: Sequence[ScoredArms] | None = None) -> dict[str, Any]:
+        """The batch as stored. ``scored``: what each plan's trials score per cycle, recorded in
+        its plan (run_batch gives it, from the processes it builds; ``db check`` reads it)."""
+        plans = [
+            {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "rule"},
+             "rule": _rule_dict(p.rule)}
+            for p in self.plans
+        ]
+        if scored is not None:
+            plans = [{**p, a.KEY: a.as_dict()} for p, a in zip(plans, scored, strict=True)]
         return {
             "format": FORMAT,
             "kind": self.kind,
             "config": self.cfg.to_dict(),
             "profile_set": self.profile_set,
             "learn": self.learn,
-            "plans": [
-                {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "rule"},
-                 "rule": _rule_dict(p.rule)}
-                for p in self.plans
-            ],
+            "plans": plans,
         }
 
     @staticmethod
     def from_dict(name: str, data: dict[str, Any]) -> "Batch":
         if data.get("format") != FORMAT:
             raise ValueError(f"{name}: not a batch this delibctl can resume")
+        # Only the plan's own fields: what a stored plan records beside them (the arms its
+        # trials score, ScoredArms) is a fact about its runs, not part of the plan.
+        fields = {f.name for f in dataclasses.fields(RunPlan)} - {"rule", "params"}
         plans = tuple(
-            RunPlan(**{k: v for k, v in p.items() if k not in ("rule", "params")}, rule=_rule_from(p["rule"]),
+            RunPlan(**{k: v for k, v in p.items() if k in fields}, rule=_rule_from(p["rule"]),
                     params=tuple((str(k), str(v)) for k, v in p.get("params", ())))
             for p in data["plans"]
         )
@@ -170,10 +180,13 @@ def run_batch(
                 f"{batch.name}: recorded by a delibctl from before its science changed (issue 10); "
                 "its trials cannot be continued by this version: start a new batch"
             )
-    else:
-        store.create_study(
-            name=batch.name, config={**batch.to_dict(), "knowledge_digest": digest}, seed=cfg.experiment.seed
-        )
+    # What each run's trials score per cycle, from the processes they build (a plugin's too):
+    # recorded in every stored plan, and each run says which plan it is, for `db check`.
+    from delibctl.store.records import PLAN_INDEX  # here: the store's package imports SQLAlchemy
+
+    record = batch.to_dict(scored_per_plan(cfg, batch.plans, knowledge))
+    if not resume:
+        store.create_study(name=batch.name, config={**record, "knowledge_digest": digest}, seed=cfg.experiment.seed)
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
@@ -192,7 +205,7 @@ def run_batch(
                 run_id = store.create_run(
                     name=name, kind=batch.kind, selector=plan.selector,
                     process=plan.selector if batch.kind == "train" else None,
-                    profile_set=batch.profile_set, learn=batch.learn, config=batch.to_dict(),
+                    profile_set=batch.profile_set, learn=batch.learn, config={**record, PLAN_INDEX: i},
                     seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
                 )
                 done: set[int] = set()

@@ -1,4 +1,5 @@
-"""What the store hands back: plain records of runs, studies, trials and merges, no sessions.
+"""What the store hands back: plain records of runs, studies, trials and merges, no sessions;
+and what a batch records of its runs for ``db check`` to read (:class:`ScoredArms`).
 
 Both sides of the store's seam use these: :mod:`~delibctl.store.interface` names them in what it
 promises and the implementations (:mod:`~delibctl.store.sqlstore`, :mod:`~delibctl.store.merge`)
@@ -9,9 +10,13 @@ no implementation module.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
-from typing import Any
+from typing import Any, ClassVar
+
+# A run's config (its batch's record) says which of the batch's ``plans`` the run is, by index.
+PLAN_INDEX = "plan_index"
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,3 +92,42 @@ class MergeReport:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@dataclass(frozen=True, slots=True)
+class ScoredArms:
+    """What each cycle of a run's trials scores, one sample per arm: fixed by the run's plan and
+    the processes built for it, so recorded in the stored plan (key :attr:`KEY`) when its batch
+    is created, and read back by ``db check`` instead of building the predictors again.
+
+    ``arms``: the (process, budget in ms) of each sample a cycle scores; None when a cycle
+    scores only the arm that acts (the selector's choice, made as the cycle runs)."""
+
+    per_cycle: int
+    arms: tuple[tuple[str, float], ...] | None = None
+
+    KEY: ClassVar[str] = "scored"
+
+    def __post_init__(self) -> None:
+        if self.per_cycle < 1 or (self.arms is not None and len(self.arms) != self.per_cycle):
+            raise ValueError(f"{self.per_cycle} sample(s) a cycle for arms {self.arms}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"per_cycle": self.per_cycle, "arms": None if self.arms is None else [[d, t] for d, t in self.arms]}
+
+    @staticmethod
+    def from_dict(value: object) -> ScoredArms:
+        """The record as stored; ValueError for anything else (a spoilt or foreign record)."""
+        if not isinstance(value, Mapping):
+            raise ValueError(f"not a record of scored arms: {value!r}")
+        n, arms = value.get("per_cycle"), value.get("arms")
+        if not isinstance(n, int) or isinstance(n, bool):
+            raise ValueError(f"per_cycle: not a count: {n!r}")
+        if arms is None:
+            return ScoredArms(n)
+        if not isinstance(arms, list) or not all(
+            isinstance(a, list) and len(a) == 2 and isinstance(a[0], str)
+            and isinstance(a[1], (int, float)) and not isinstance(a[1], bool) for a in arms
+        ):
+            raise ValueError(f"arms: not a list of [process, budget_ms]: {arms!r}")
+        return ScoredArms(n, tuple((d, float(t)) for d, t in arms))
