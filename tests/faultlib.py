@@ -8,7 +8,7 @@ after the k-th commit), then reopens the file and checks:
 
 * ``PRAGMA integrity_check`` is ``ok`` (else the file counts as corrupted);
 * every trial the process reported as saved is stored whole, and so is every other stored trial
-  (``delibctl.store.check``: samples = cycles x scored budgets, one acting sample per cycle,
+  (``delibctl.store.check``: samples = cycles x scored arms, one acting sample per cycle,
   profiles equal to a replay of the samples, no NaN/inf) - nothing half-written;
 * each run's stored trials are a prefix 0..k-1 (trials commit in order).
 

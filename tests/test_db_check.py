@@ -16,6 +16,9 @@ from faultlib import at_revision, record, table_digest
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
+from delibctl.deliberation import PROCESS_NAMES
+from delibctl.deliberation.base import DeliberativeProcess, Vec
+from delibctl.registry import PROCESSES
 from delibctl.store import head_revision, storage
 from delibctl.store.check import check_database
 
@@ -87,12 +90,12 @@ def _exec(*sql: str) -> Callable[[sqlite3.Connection], None]:
 
 
 # A qualitative training trial scores every budget of its process each cycle (max_chain of them).
-SCORED = f"samples != cycles x {DEFAULT.processes.max_chain}"
+SCORED = f"samples != cycles x {DEFAULT.processes.max_chain} scored arm(s)"
 TRAIN_TRIAL = "(SELECT t.id FROM trials t JOIN runs r ON r.id = t.run_id WHERE r.name = 't1/02-qualitative' AND t.trial_index = 1)"
 P_SET = "(SELECT id FROM profile_sets WHERE name = 'p')"
 SPOILS: list[tuple[str, Callable[[sqlite3.Connection], None], list[str]]] = [
     ("a sample lost", _exec(f"DELETE FROM samples WHERE id = (SELECT max(id) FROM samples WHERE trial_id = {TRAIN_TRIAL})"),
-     [f"{SCORED} scored budget(s): run 2 trial 1", "profile set 'p': 1 entry differs"]),
+     [f"{SCORED}: run 2 trial 1", "profile set 'p': 1 entry differs"]),
     ("a sample duplicated", _exec(
         "INSERT INTO samples (trial_id, cycle, problem_class, process, budget_ms, error, reward, modelled_ms, wall_ms, "
         f"exploration, acted) SELECT trial_id, cycle, problem_class, process, budget_ms, error, reward, modelled_ms, "
@@ -158,6 +161,156 @@ def test_a_spoilt_store_fails_with_a_reason_per_violation(
         assert any(reason in line for line in lines), (reason, lines)
     assert "Traceback" not in result.output
     record(db_check_spoils=1)
+
+
+# --------------------------------------------------------------------------- a plugin's process
+
+
+class Mirror(DeliberativeProcess):
+    """A plugin's predictor (as examples/plugin's specular): every collision a mirror reflection."""
+
+    name = "mirror"
+    elements = 25  # budgets of 12.5, 15, ... ms: none of the paper's processes has them
+
+    def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
+        along = velocity[0] * normal[0] + velocity[1] * normal[1]
+        return (velocity[0] - 2 * along * normal[0], velocity[1] - 2 * along * normal[1])
+
+
+MIRROR_ARMS = [["mirror", b] for b in Mirror.budgets_of(DEFAULT.processes)]
+EVERY_ARM = sum(len(PROCESSES.load(n).budgets_of(DEFAULT.processes)) for n in PROCESS_NAMES) + len(MIRROR_ARMS)
+
+
+@pytest.fixture(scope="module")
+def plugin_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A plugin's process, registered as a notebook does, trained (every budget a cycle), trained
+    from every arm (learning.from_all_arms) and evaluated scoring every arm; then the registry
+    forgets it, so `db check` knows of it only what the batches recorded."""
+    root = tmp_path_factory.mktemp("plugin-check")
+    db = root / "m.db"
+    every = root / "every.toml"
+    every.write_text("[learning]\nfrom_all_arms = true\n", encoding="utf-8")
+    PROCESSES.register("mirror", Mirror)
+    try:
+        ok(cli(db, "train", "--process", "mirror", "--trials", "2", "--profiles", "m", "--name", "t-m",
+               "--workers", "1"))
+        ok(cli(db, "train", "--process", "mirror", "--trials", "1", "--profiles", "m-every", "--name", "t-every",
+               "--config", str(every), "--workers", "1"))
+        ok(cli(db, "evaluate", "--selector", "mirror", "--score-all-arms", "--runs", "1", "--trials", "1",
+               "--name", "e-every", "--workers", "1"))
+    finally:
+        PROCESSES.unregister("mirror")
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    return db
+
+
+def _recorded(db: Path, run: str) -> dict[str, object]:
+    con = sqlite3.connect(db)
+    (config,) = con.execute("SELECT config_json FROM runs WHERE name = ?", (run,)).fetchone()
+    con.close()
+    data = json.loads(config)
+    scored: dict[str, object] = data["plans"][data["plan_index"]]["scored"]
+    return scored
+
+
+def test_a_plugins_runs_are_checked_against_the_arms_their_batches_recorded(plugin_store: Path) -> None:
+    assert "mirror" not in PROCESSES  # checked without the plugin: from the record alone
+    assert _recorded(plugin_store, "t-m") == {"per_cycle": len(MIRROR_ARMS), "arms": MIRROR_ARMS}
+    every = _recorded(plugin_store, "t-every")
+    assert every["per_cycle"] == EVERY_ARM and MIRROR_ARMS[0] in every["arms"]  # type: ignore[operator]
+    assert _recorded(plugin_store, "e-every") == every  # score_all_arms: every arm of the processes built
+    report = check_database(f"sqlite:///{plugin_store}")
+    assert report.ok, report.violations
+    assert report.counts["trials"] == 4 and sorted(report.checked_sets) == ["m", "m-every"]
+
+
+def _trial(run: str, index: int) -> str:
+    return (f"(SELECT t.id FROM trials t JOIN runs r ON r.id = t.run_id WHERE r.name = '{run}' "
+            f"AND t.trial_index = {index})")
+
+
+def _sample(run: str, index: int, pick: str = "max", only: str = "1") -> str:
+    """The id of the first or last sample (``pick`` min or max) of a trial, of those ``only`` allows."""
+    return f"(SELECT {pick}(id) FROM samples WHERE trial_id = {_trial(run, index)} AND {only})"
+
+
+def _spoil(db: Path, spoil: str | Callable[[sqlite3.Connection], None]) -> None:
+    con = sqlite3.connect(db, isolation_level=None)
+    (_exec(spoil) if isinstance(spoil, str) else spoil)(con)
+    con.close()
+
+
+PLUGIN_SPOILS: list[tuple[str, Callable[[sqlite3.Connection], None], list[str]]] = [
+    ("a plugin's sample lost", _exec(f"DELETE FROM samples WHERE id = {_sample('t-m', 1)}"),
+     [f"samples != cycles x {len(MIRROR_ARMS)} scored arm(s): run 1 trial 1"]),
+    ("a plugin's sample given another budget",
+     _exec(f"UPDATE samples SET budget_ms = 99.0 WHERE id = {_sample('t-m', 0, only='NOT acted')}"),
+     ["samples are not cycles x each recorded arm: run 1 trial 0 (mirror "]),
+    ("an every-arm training sample lost",
+     _exec(f"DELETE FROM samples WHERE id = {_sample('t-every', 0, 'min', 'NOT acted')}"),
+     [f"samples != cycles x {EVERY_ARM} scored arm(s): run 2 trial 0", "samples are not cycles x each recorded arm"]),
+    ("an every-arm evaluation sample lost",
+     _exec(f"DELETE FROM samples WHERE id = {_sample('e-every', 0, 'min', 'NOT acted')}"),
+     [f"samples != cycles x {EVERY_ARM} scored arm(s): run 3 trial 0"]),
+]
+
+
+@pytest.mark.parametrize("what, spoil, reasons", PLUGIN_SPOILS, ids=[s[0] for s in PLUGIN_SPOILS])
+def test_a_plugins_spoilt_samples_are_caught(
+    plugin_store: Path, tmp_path: Path, what: str, spoil: Callable[[sqlite3.Connection], None], reasons: list[str]
+) -> None:
+    db = copy(plugin_store, tmp_path / "spoilt.db")
+    _spoil(db, spoil)
+    lines = check_database(f"sqlite:///{db}").violations
+    for reason in reasons:
+        assert any(reason in line for line in lines), (reason, lines)
+    record(db_check_spoils=1)
+
+
+def test_a_spoilt_record_is_a_violation(plugin_store: Path, tmp_path: Path) -> None:
+    db = copy(plugin_store, tmp_path / "record.db")
+    con = sqlite3.connect(db)
+    (config,) = con.execute("SELECT config_json FROM runs WHERE name = 't-m'").fetchone()
+    spoilt = json.dumps({**json.loads(config), "plan_index": 5})
+    con.execute("UPDATE runs SET config_json = ? WHERE name = 't-m'", (spoilt,))
+    con.commit()
+    con.close()
+    assert check_database(f"sqlite:///{db}").violations == [
+        "run 1: its record of the arms scored per cycle is unreadable (plan_index 5 names no stored plan)"]
+
+
+def _unrecorded(src: Path, dst: Path) -> Path:
+    """A copy of ``src`` as a delibctl from before batches recorded their scored arms wrote it."""
+    db = copy(src, dst)
+    con = sqlite3.connect(db)
+    for table in ("runs", "studies"):
+        for rid, config in con.execute(f"SELECT id, config_json FROM {table}").fetchall():
+            data = json.loads(config)
+            data.pop("plan_index", None)
+            for plan in data.get("plans", ()):
+                plan.pop("scored", None)
+            con.execute(f"UPDATE {table} SET config_json = ? WHERE id = ?", (json.dumps(data), rid))
+    con.commit()
+    con.close()
+    return db
+
+
+def test_a_store_from_before_the_record_is_counted_from_its_config(
+    store: Path, plugin_store: Path, tmp_path: Path
+) -> None:
+    """The paper's processes are counted from the stored config, as before; a plugin's process,
+    which that count never knew, only as whole cycles."""
+    old = _unrecorded(store, tmp_path / "old.db")
+    assert check_database(f"sqlite:///{old}").ok
+    _spoil(old, f"DELETE FROM samples WHERE id = {_sample('t1/02-qualitative', 1)}")
+    assert any(f"{SCORED}: run 2 trial 1" in v for v in check_database(f"sqlite:///{old}").violations)
+    old_plugin = _unrecorded(plugin_store, tmp_path / "old-plugin.db")
+    assert check_database(f"sqlite:///{old_plugin}").ok
+    _spoil(old_plugin, f"DELETE FROM samples WHERE id = {_sample('t-m', 1)}")
+    assert any("samples not a whole number per cycle: run 1 trial 1" in v
+               for v in check_database(f"sqlite:///{old_plugin}").violations)
 
 
 def test_damaged_pages_fail_the_integrity_check(store: Path, tmp_path: Path) -> None:

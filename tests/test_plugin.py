@@ -57,6 +57,13 @@ def test_the_plugins_names_are_offered_and_run_through_the_cli(site: Path, tmp_p
                     "--json")
     assert evaluated.returncode == 0, evaluated.stderr
     assert [r["selector"] for r in json.loads(evaluated.stdout)["runs"]] == ["greedy", "greedy"]
+    # db check counts the plugin's samples from what its batches recorded: where the plugin is
+    # installed, and where it is not.
+    checked = cli(site, db, "db", "check", "--json")
+    assert checked.returncode == 0 and json.loads(checked.stdout)["ok"], checked.stdout + checked.stderr
+    elsewhere = subprocess.run([sys.executable, "-m", "delibctl", "--db", str(db), "db", "check"], capture_output=True,
+                               text=True, timeout=600)
+    assert elsewhere.returncode == 0, elsewhere.stderr
     sim = json.loads(cli(site, db, "simulate", "--seed", "3", "--selector", "greedy", "--json").stdout)
     sources = [c["process"] for c in sim["cycles"]]
     # The greedy selector tries each arm in a class first, then learns from its feedback.

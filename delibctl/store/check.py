@@ -9,11 +9,16 @@ What is checked, in order (a failing step stops the ones that need it):
    profiles, snapshot entries or profile sets; every sample's reward is minus its error and its
    error is not negative.
 4. **Whole trials.** Each trial's samples cover its cycles ``0 .. cycles-1``, exactly one of
-   them acted in each cycle, and there are ``cycles x scored budgets`` of them: a training or
-   validation run scores every budget of its process each cycle (1 for binary, ``max_chain``
-   for the others, from the run's stored config), a run with ``score_all_arms`` every arm of
-   the three, any other run one arm per cycle. An acting sample's propensity (revision 0006;
-   NULL: not recorded) is in (0, 1]; a sample that did not act has none.
+   them acted in each cycle, and there are ``cycles x scored arms`` of them, as the run's batch
+   recorded when it was created (its plan's :class:`~delibctl.store.records.ScoredArms`,
+   from the processes the run built, a plugin's included); where the record names the arms,
+   each of them has ``cycles`` samples and no other arm has any. A training or validation run
+   scores every budget of its process each cycle (every arm of every process with
+   ``learning.from_all_arms``), a run with ``score_all_arms`` every arm, any other run the one
+   arm that acts. A run stored before the record existed is counted from its stored config as
+   delibctl then did (the paper's processes only; a plugin's is only checked for whole
+   cycles). An acting sample's propensity (revision 0006; NULL: not recorded) is in (0, 1];
+   a sample that did not act has none.
 5. **Outcome facts** (revision 0004; a NULL is "not recorded" and satisfies everything): an
    ``intercepted`` trial touched the goalie, and a trial that touched it is not out of reach (the
    reachability ceiling proves out of reach only what no goalie could touch). The first is
@@ -55,6 +60,7 @@ from sqlalchemy.engine import make_url
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
+from delibctl.store.records import PLAN_INDEX, ScoredArms
 
 _MAX_DOUBLE = "1.7976931348623157e308"
 _FLOAT_COLUMNS = {
@@ -189,8 +195,26 @@ def _numbers(s: Any, report: CheckReport) -> None:
                                  f"(id {_ids(rows)})")
 
 
+def _recorded_arms(config_json: str) -> ScoredArms | None:
+    """What the run's batch recorded its trials score per cycle (its plan's ScoredArms); None
+    for a run stored before the record existed. ValueError: a record there but unreadable."""
+    try:
+        data = json.loads(config_json)
+    except ValueError:
+        return None
+    if not isinstance(data, dict) or PLAN_INDEX not in data:
+        return None
+    index, plans = data[PLAN_INDEX], data.get("plans")
+    if (not isinstance(index, int) or not isinstance(plans, list) or not 0 <= index < len(plans)
+            or not isinstance(plans[index], dict)):
+        raise ValueError(f"{PLAN_INDEX} {index!r} names no stored plan")
+    return ScoredArms.from_dict(plans[index].get(ScoredArms.KEY))
+
+
 def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> int | None:
-    """Samples per cycle a run's trials must have; None when the stored config cannot say."""
+    """Samples per cycle a run's trials must have, worked out from the stored config as delibctl
+    did before batches recorded it: only for runs stored before then (their plans carry no
+    ScoredArms). None when the stored config cannot say (a plugin's process)."""
     try:
         data = json.loads(config_json)
     except ValueError:
@@ -217,11 +241,47 @@ def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> i
     return None
 
 
+def _scored(s: Any, report: CheckReport) -> dict[int, ScoredArms | int | None]:
+    """Per run: the recorded ScoredArms, else (a run stored before the record) the count worked
+    out from its config, else None (then whole cycles are all that is checked)."""
+    out: dict[int, ScoredArms | int | None] = {}
+    for rid, kind, process, selector, config_json in s.execute(
+        select(Run.id, Run.kind, Run.process, Run.selector, Run.config_json).order_by(Run.id)
+    ):
+        try:
+            recorded = _recorded_arms(config_json)
+        except ValueError as exc:
+            report.violations.append(f"run {rid}: its record of the arms scored per cycle is unreadable ({exc})")
+            out[rid] = None
+            continue
+        out[rid] = recorded if recorded is not None else _scored_per_cycle(kind, process or selector, config_json)
+    return out
+
+
+def _arm_counts(s: Any, trial_ids: set[int]) -> dict[int, Counter[tuple[str, float]]]:
+    """Per trial of ``trial_ids``: how many samples each (process, budget) has."""
+    out: dict[int, Counter[tuple[str, float]]] = {}
+    if not trial_ids:
+        return out
+    q = (select(Sample.trial_id, Sample.process, Sample.budget_ms, func.count(Sample.id))
+         .group_by(Sample.trial_id, Sample.process, Sample.budget_ms))
+    for tid, process, budget, n in s.execute(q):
+        if tid in trial_ids:  # filtered here: an IN list of every trial would outgrow SQL's limits
+            out.setdefault(tid, Counter())[(process, budget)] = n
+    return out
+
+
+def _wrong_arm(arms: tuple[tuple[str, float], ...], counts: Counter[tuple[str, float]], cycles: int) -> str | None:
+    """The first arm whose samples are not ``cycles`` (a recorded arm) or none (any other)."""
+    want = dict.fromkeys(arms, cycles)
+    for arm in sorted(set(want) | set(counts)):
+        if counts.get(arm, 0) != want.get(arm, 0):
+            return f"{arm[0]} {arm[1]:g} ms: {counts.get(arm, 0)} for {cycles} cycles"
+    return None
+
+
 def _trials(s: Any, report: CheckReport) -> None:
-    per_cycle: dict[int, int | None] = {}
-    runs = s.execute(select(Run.id, Run.kind, Run.process, Run.selector, Run.config_json)).all()
-    for rid, kind, process, selector, config_json in runs:
-        per_cycle[rid] = _scored_per_cycle(kind, process or selector, config_json)
+    scored = _scored(s, report)
     stats = (
         select(
             Sample.trial_id,
@@ -243,17 +303,24 @@ def _trials(s: Any, report: CheckReport) -> None:
     ).all()
     report.counts["trials"] = len(rows)
     report.counts["samples"] = int(sum(r[4] for r in rows))
+    named = {rid for rid, rec in scored.items() if isinstance(rec, ScoredArms) and rec.arms is not None}
+    arm_counts = _arm_counts(s, {r[0] for r in rows if r[1] in named})
     bad: dict[str, list[str]] = {}
     for tid, rid, index, cycles, n, distinct, lo, hi, acted in rows:
-        k = per_cycle.get(rid)
+        rec = scored.get(rid)
+        k = rec.per_cycle if isinstance(rec, ScoredArms) else rec
         where = f"run {rid} trial {index}"
         if cycles < 0:
             bad.setdefault("a negative cycle count", []).append(where)
             continue
         if k is not None and n != cycles * k:
-            bad.setdefault(f"samples != cycles x {k} scored budget(s)", []).append(f"{where} ({n} for {cycles} cycles)")
+            bad.setdefault(f"samples != cycles x {k} scored arm(s)", []).append(f"{where} ({n} for {cycles} cycles)")
         elif k is None and cycles and n % cycles:
             bad.setdefault("samples not a whole number per cycle", []).append(f"{where} ({n} for {cycles} cycles)")
+        if isinstance(rec, ScoredArms) and rec.arms is not None:
+            wrong = _wrong_arm(rec.arms, arm_counts.get(tid, Counter()), cycles)
+            if wrong is not None:
+                bad.setdefault("samples are not cycles x each recorded arm", []).append(f"{where} ({wrong})")
         if distinct != cycles or (cycles and (lo != 0 or hi != cycles - 1)):
             bad.setdefault("samples do not cover cycles 0..cycles-1", []).append(where)
         if acted != cycles:
