@@ -184,8 +184,9 @@ EVERY_ARM = sum(len(PROCESSES.load(n).budgets_of(DEFAULT.processes)) for n in PR
 @pytest.fixture(scope="module")
 def plugin_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A plugin's process, registered as a notebook does, trained (every budget a cycle), trained
-    from every arm (learning.from_all_arms) and evaluated scoring every arm; then the registry
-    forgets it, so `db check` knows of it only what the batches recorded."""
+    from every arm (learning.from_all_arms) and evaluated scoring every arm, and the perfect
+    selector asked to score every arm; then the registry forgets the plugin, so `db check`
+    knows of it only what the batches recorded."""
     root = tmp_path_factory.mktemp("plugin-check")
     db = root / "m.db"
     every = root / "every.toml"
@@ -198,6 +199,9 @@ def plugin_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
                "--config", str(every), "--workers", "1"))
         ok(cli(db, "evaluate", "--selector", "mirror", "--score-all-arms", "--runs", "1", "--trials", "1",
                "--name", "e-every", "--workers", "1"))
+        # The perfect selector makes its own prediction: the one it scores, whatever is asked.
+        ok(cli(db, "evaluate", "--selector", "perfect", "--score-all-arms", "--runs", "1", "--trials", "1",
+               "--name", "e-perfect", "--workers", "1"))
     finally:
         PROCESSES.unregister("mirror")
     con = sqlite3.connect(db)
@@ -221,9 +225,10 @@ def test_a_plugins_runs_are_checked_against_the_arms_their_batches_recorded(plug
     every = _recorded(plugin_store, "t-every")
     assert every["per_cycle"] == EVERY_ARM and MIRROR_ARMS[0] in every["arms"]  # type: ignore[operator]
     assert _recorded(plugin_store, "e-every") == every  # score_all_arms: every arm of the processes built
+    assert _recorded(plugin_store, "e-perfect") == {"per_cycle": 1, "arms": None}
     report = check_database(f"sqlite:///{plugin_store}")
     assert report.ok, report.violations
-    assert report.counts["trials"] == 4 and sorted(report.checked_sets) == ["m", "m-every"]
+    assert report.counts["trials"] == 5 and sorted(report.checked_sets) == ["m", "m-every"]
 
 
 def _trial(run: str, index: int) -> str:

@@ -87,7 +87,7 @@ class Selector:
     ``needs_truth`` (the trial computes the robot-free forecast for it), ``reads_profiles``
     (it is given a profile set), ``fixed`` (it stands for one process: a training run),
     ``learns_online`` (its choices depend on earlier trials' feedback, so a run's trials run
-    one after another in one process).
+    one after another in one process), ``scores_all_arms`` (asked to, its cycles score every arm).
     """
 
     name = ""
@@ -96,6 +96,9 @@ class Selector:
     fixed = False
     learns_online = False
     takes_params = False  # it reads SelectorContext.params (--param KEY=VALUE)
+    # Whether, asked to (score_all_arms), its cycles score every arm: Cycle.run and
+    # Cycle.hindsight_best do. A batch records from it what its trials score (experiments.scored).
+    scores_all_arms = True
 
     @classmethod
     def build(cls, context: SelectorContext) -> Selector:
@@ -193,6 +196,7 @@ class PerfectSelector(Selector):
 
     name = "perfect"
     needs_truth = True
+    scores_all_arms = False  # Cycle.perfect scores its own prediction only, score_all_arms or not
 
     def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
         return cycle.perfect()

@@ -9,7 +9,8 @@ A trial stores one sample per scored arm per cycle (trial.run_trial, trial.Cycle
   chain containing the shallower ones; with ``learning.from_all_arms`` every arm of every
   process the run built;
 - an evaluating run scores the one arm that acts (the selector's choice, made as the cycle
-  runs), or with ``score_all_arms`` every arm of every process the run built.
+  runs), or with ``score_all_arms`` every arm of every process the run built, unless its
+  selector makes its own prediction instead (``Selector.scores_all_arms`` false: perfect).
 """
 
 from __future__ import annotations
@@ -32,7 +33,10 @@ def scored_arms(plan: RunPlan, cfg: Config, processes: Mapping[str, Deliberative
     # plans batches never needs (tests/test_store_interface.py).
     from delibctl.store.records import ScoredArms
 
-    # As trial.run_trial decides: training learns every arm with learning.from_all_arms.
+    # As trial.run_trial decides: training learns every arm with learning.from_all_arms; a
+    # selector that makes its own prediction (perfect) scores only it, whatever is asked.
+    if not plan.selector_class.scores_all_arms:
+        return ScoredArms(1)
     if plan.score_all_arms or (plan.score_all_budgets and cfg.learning.from_all_arms):
         arms = all_arms(dict(processes))
     elif plan.score_all_budgets:
