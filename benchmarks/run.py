@@ -112,7 +112,7 @@ def stored_trials(db: Path) -> list[tuple[int, int, int]]:
 
 def bare_engine_seconds(trials: Iterable[tuple[int, int, int]], direct: bool = False) -> float:
     """Bare ``space.step`` of each trial's scene for the trial's number of steps (``direct``:
-    the engine's own step as the World calls it, simulator.engine_step, without pymunk's
+    the engine's own step as the World calls it, engine.engine_step, without pymunk's
     Python wrapper: the stricter baseline).
 
     The World of the trial's seed (goalie parked at its guard position) stepped ``steps`` times,
@@ -121,8 +121,9 @@ def bare_engine_seconds(trials: Iterable[tuple[int, int, int]], direct: bool = F
     """
     from delibctl import seeding
     from delibctl.config import DEFAULT
+    from delibctl.world.engine import engine_step
     from delibctl.world.layout import draw_scenario
-    from delibctl.world.simulator import World, engine_step
+    from delibctl.world.simulator import World
 
     w = DEFAULT.world
     dt = w.dt

@@ -601,12 +601,13 @@ def test_perfect_goalie_records_its_real_compute_time(processes):
 
 
 def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
-    """World steps with the engine's own call (simulator.engine_step): every step's ball and
+    """World steps with the engine's own call (engine.engine_step): every step's ball and
     goalie state and every collision event equal pymunk's Space.step's, scene for scene."""
     from delibctl import seeding
     from delibctl.config import DEFAULT
     from delibctl.world.layout import draw_scenario
-    from delibctl.world.simulator import World, engine_step
+    from delibctl.world.engine import engine_step
+    from delibctl.world.simulator import World
 
     w = DEFAULT.world
     for seed in range(12):
@@ -700,8 +701,8 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import build_processes
 from delibctl.trial import run_trial
-from delibctl.world import simulator
-assert (simulator._lib is None) == (sys.argv[1] == "without")
+from delibctl.world import engine
+assert (engine.lib is None) == (sys.argv[1] == "without")
 processes = build_processes(DEFAULT)
 results = [run_trial(DEFAULT, seeding.trial_seed(3, 0, k), FixedSelector("quantitative", 100.0), processes)
            for k in range(4)]

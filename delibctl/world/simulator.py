@@ -3,7 +3,8 @@
 What runs per physics step is only ``space.step``: rolling resistance and the goalie's
 acceleration limit are constraints solved inside the engine (pymunk's "top-down friction"
 pivot joints), trial ends are collision callbacks, and the sequencing layer acts at the coarser
-``control_period``. Nothing is recorded per step unless a trajectory is asked for.
+``control_period``. Nothing is recorded per step unless a trajectory is asked for. The engine is
+stepped, and the bodies read, through world/engine.py's faster calls (the same world, bit for bit).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 import pymunk
 
 from delibctl.config import WorldConfig
+from delibctl.world import engine
 from delibctl.world.layout import Scenario, goal_rect, guard_position
 
 Vec = tuple[float, float]
@@ -27,144 +29,6 @@ KIND = {WALL: "wall", PLAYER: "player", ROBOT: "robot", GOAL: "goal"}
 OBSTACLES = WALL | PLAYER | GOAL
 
 OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
-
-try:  # the engine's own functions, which pymunk's properties and Space.step call (see engine_step)
-    from pymunk._chipmunk import lib as _lib  # type: ignore[import-not-found]
-except ImportError:  # another pymunk: its Python API throughout
-    _lib = None
-
-# A body's position and velocity as the step loops read them, per control tick: the engine's
-# getter and the struct's two floats, without pymunk's property building a Vec2d (a third of
-# the cost; docs/performance.md). ``_handle(body)`` is what the functions take.
-if _lib is not None:
-    _position, _velocity, _set_velocity = _lib.cpBodyGetPosition, _lib.cpBodyGetVelocity, _lib.cpBodySetVelocity
-
-    def _handle(body: pymunk.Body) -> Any:
-        return body._body
-else:
-    def _position(body: Any) -> Any:
-        return body.position
-
-    def _velocity(body: Any) -> Any:
-        return body.velocity
-
-    def _set_velocity(body: Any, velocity: Vec) -> None:
-        body.velocity = velocity
-
-    def _handle(body: pymunk.Body) -> Any:
-        return body
-
-
-def engine_step(space: pymunk.Space) -> Callable[[float], None]:
-    """``space.step`` without pymunk's Python around the engine's own step, where that Python
-    has nothing to do; the same C call, so the same world, bit for bit.
-
-    pymunk's ``Space.step`` checks newly added bodies' masses, locks the space so that
-    callbacks defer adds and removes, calls ``cpSpaceStep``, then adds, removes and runs post-step
-    callbacks queued during the step: about two thirds of a step's time on this field (cProfile,
-    docs/performance.md). This world queues nothing (its callbacks only record events), so each
-    step here is the engine's call inside the same lock; any time something is queued (the
-    first step after bodies were added; anything a future callback queues) it is pymunk's full
-    step. Falls back to ``space.step`` entirely if this pymunk lacks the attributes relied on.
-    """
-    try:
-        from pymunk._chipmunk import lib
-
-        c_step, handle = lib.cpSpaceStep, space._space
-        queued = (space._bodies_to_check, space._add_later, space._remove_later, space._post_step_callbacks)
-        removed = space._removed_shapes
-        space._locked  # noqa: B018  (the lock this relies on)
-    except (ImportError, AttributeError):  # another pymunk: its own step, as ever
-        return space.step
-    checks, adds, removes, posts = queued
-    full = space.step
-
-    def step(dt: float) -> None:
-        if checks or adds or removes or posts or removed:
-            full(dt)
-            return
-        space._locked = True
-        try:
-            c_step(handle, dt)
-        finally:
-            space._locked = False
-        if adds or removes or posts or removed:  # queued by a callback during the step
-            _after_step(space)
-
-    return step
-
-
-def engine_steps(space: pymunk.Space, owner: Any, queued: list[bool]) -> Callable[[int, float, list[str]], int]:
-    """``run(n, dt, ended)``: up to ``n`` steps as :func:`engine_step` takes them, stopping after
-    the step at which ``ended`` (the world's list of trial ends) becomes non-empty; returns the
-    steps run. In one call because a Python call per step, and the lock set and cleared around
-    each, cost a third of the engine's own step: the lock is held across the steps instead.
-
-    Between steps only two lists are tested: ``ended``, and ``queued``, to which the world's
-    collision callbacks (the only Python that runs inside a step: see ``World._guarded``)
-    append when they leave an add, remove or post-step callback queued; the steps then pause
-    for pymunk's after-step work, as its own step would do it. Without the engine's call (another
-    pymunk) every step is pymunk's, and ``owner._substep`` gives the step's index in the call.
-    """
-    step = engine_step(space)
-    if step == space.step:  # another pymunk: its own step, one call each
-        def slow(n: int, dt: float, ended: list[str]) -> int:
-            for i in range(n):
-                owner._substep = i
-                step(dt)
-                if ended:
-                    return i + 1
-            return n
-
-        return slow
-    from pymunk._chipmunk import lib
-
-    c_step, handle = lib.cpSpaceStep, space._space
-    checks, adds, removes, posts = (space._bodies_to_check, space._add_later, space._remove_later,
-                                    space._post_step_callbacks)
-    removed = space._removed_shapes
-
-    def run(n: int, dt: float, ended: list[str]) -> int:
-        i = 0
-        while i < n:
-            if checks or adds or removes or posts or removed:  # pymunk's full step for this one
-                step(dt)
-                i += 1
-                queued.clear()  # what it queued, it has done
-            else:
-                space._locked = True
-                try:
-                    first = i + 1
-                    for i in range(first, n + 1):  # i: the steps done once this one is
-                        c_step(handle, dt)
-                        if ended or queued:
-                            break
-                finally:
-                    space._locked = False
-                if queued:  # a callback queued something during the last step
-                    queued.clear()
-                    _after_step(space)
-            if ended:
-                return i
-        return n
-
-    return run
-
-
-def _after_step(space: pymunk.Space) -> None:
-    """What pymunk's step does after the engine's (adds, removes, post-step callbacks)."""
-    space._removed_shapes.clear()
-    space.add(*space._add_later)
-    space._add_later.clear()
-    done = set()
-    while space._remove_later:
-        item, _ = space._remove_later.popitem()
-        if item not in done:
-            done.add(item)
-            space._remove(item)
-    for key in space._post_step_callbacks:
-        space._post_step_callbacks[key](space)
-    space._post_step_callbacks.clear()
 
 _FILTERS: dict[tuple[int, int], pymunk.ShapeFilter] = {}
 
@@ -272,12 +136,14 @@ class World:
         space.add(*self._adding)
         del self._adding
 
+        # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
+        queued = self._queued
         for kind in (WALL, PLAYER, ROBOT):
-            space.on_collision(BALL, kind, begin=self._guarded(self._on_begin),
-                               post_solve=self._guarded(self._on_post_solve))
-        space.on_collision(BALL, GOAL, begin=self._guarded(self._on_goal))
-        self._step = engine_step(space)
-        self._steps = engine_steps(space, self, self._queued)
+            space.on_collision(BALL, kind, begin=engine.guarded(space, queued, self._on_begin),
+                               post_solve=engine.guarded(space, queued, self._on_post_solve))
+        space.on_collision(BALL, GOAL, begin=engine.guarded(space, queued, self._on_goal))
+        self._step = engine.engine_step(space)
+        self._steps = engine.engine_steps(space, self, queued)
         self._event_step = self._step_counter()
 
     # -- construction -------------------------------------------------------------------
@@ -321,30 +187,17 @@ class World:
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
-    def _guarded(self, handler: Callable[[pymunk.Arbiter, pymunk.Space, Any], None]) -> Callable[..., None]:
-        """``handler``, telling the step loop when it leaves an add, remove or post-step
-        callback queued (engine_steps tests one list between steps instead of four queues)."""
-        space, queued = self.space, self._queued
-        queues = (space._add_later, space._remove_later, space._post_step_callbacks, space._removed_shapes)
-
-        def call(arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-            handler(arbiter, space, data)
-            if any(queues):
-                queued.append(True)
-
-        return call
-
     def _step_counter(self) -> Callable[[], int]:
         """The index (from the trial's start) of the step running now, as the callbacks see it.
 
-        The engine counts its steps (its timestamp, raised at the start of each), so the step
-        loop need not write the index down at every step; with another pymunk it is the
-        world's count plus the loop's ``_substep``."""
-        if _lib is None:
+        The engine's own count where it can be read (engine.step_index: the step loop need not
+        write the index down at every step); with another pymunk the world's count plus the
+        loop's ``_substep``."""
+        index = engine.step_index(self.space)
+        if index is None:
             return lambda: self.steps + self._substep
-        stamp, handle = _lib.cpSpaceGetTimestamp, self.space._space
-        first = stamp(handle) + 1  # the stamp during the first step
-        return lambda: stamp(handle) - first
+        return index
+
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         other = arbiter.shapes[1]
         n = arbiter.normal  # from the ball towards the obstacle
@@ -396,7 +249,7 @@ class World:
         ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick, for
         nearly half of a trial's ticks: so the end tests of :meth:`_finish_advance` are inline)."""
         run, dt, ended = self._steps, self.dt, self._ended
-        getp, getv, ball = _position, _velocity, _handle(self.ball)
+        getp, getv, ball = engine.position, engine.velocity, engine.handle(self.ball)
         stop, limit, sqrt = self.cfg.stop_speed, self.limit_steps, math.sqrt
         steps, outcome = self.steps, self.outcome
         while outcome is None:
@@ -444,7 +297,7 @@ class World:
         if self._ended:
             self.outcome = self._ended[0]
         else:
-            v = _velocity(_handle(self.ball))
+            v = engine.velocity(engine.handle(self.ball))
             if math.sqrt(v.x**2 + v.y**2) < self.cfg.stop_speed:  # Vec2d.length, inlined
                 self.outcome = "stopped"
             elif self.steps >= self.limit_steps:
@@ -465,8 +318,8 @@ class World:
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
         run, dt, ended = self._steps, self.dt, self._ended
-        getp, getv, setv = _position, _velocity, _set_velocity
-        ball, body, drive = _handle(self.ball), _handle(robot), _handle(self._drive)
+        getp, getv, setv = engine.position, engine.velocity, engine.set_velocity
+        ball, body, drive = engine.handle(self.ball), engine.handle(robot), engine.handle(self._drive)
         stop, limit = self.cfg.stop_speed, self.limit_steps
         sqrt = math.sqrt
         setpoint = self._drive_velocity
@@ -505,7 +358,7 @@ class World:
     # -- the goalie's interface ---------------------------------------------------------
     def mark(self, track: list[Vec]) -> None:
         """Append the ball's position now to ``track`` (what :meth:`advance_controlled` does per tick)."""
-        p = _position(_handle(self.ball))
+        p = engine.position(engine.handle(self.ball))
         track.append((p.x, p.y))
 
     def confirm(self, steps: int, run: Callable[[int], int] | None = None) -> str:
