@@ -41,6 +41,27 @@ def _filter(category: int, mask: int) -> pymunk.ShapeFilter:
     return f
 
 
+def squared_speed_bound(stop: float) -> float:
+    """The bound ``b`` with ``s < b`` exactly when ``math.sqrt(s) < stop``, for every squared
+    speed ``s`` (a float >= 0, inf or nan): the least float whose square root reaches ``stop``.
+
+    Exact, not approximate: the square root is correctly rounded, hence non-decreasing, so the
+    squares whose root is below ``stop`` are all the floats below one bound. ``stop * stop`` is
+    often one float off it (0.01 m/s: 1e-4 against 9.999999999999999e-05), so it is found by
+    stepping from there. It saves the end rule a ``sqrt`` call per control tick.
+    """
+    if not stop > 0.0:  # no speed's root is below it (nan or not positive): nothing is below 0.0
+        return 0.0
+    bound = stop * stop
+    if math.sqrt(bound) >= stop:
+        while bound > 0.0 and math.sqrt(below := math.nextafter(bound, 0.0)) >= stop:
+            bound = below
+    else:
+        while math.sqrt(bound) < stop:
+            bound = math.nextafter(bound, math.inf)
+    return bound
+
+
 @dataclass(frozen=True, slots=True)
 class Observation:
     """What the goalie perceives at one instant (exact state: the paper models no sensor noise)."""
@@ -145,6 +166,7 @@ class World:
         self._step = engine.engine_step(space)
         self._steps = engine.engine_steps(space, self, queued)
         self._event_step = self._step_counter()
+        self._end_of_trial = self._end_rule()
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -187,6 +209,33 @@ class World:
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
+    def _end_rule(self) -> Callable[[int], str | None]:
+        """The end-of-trial rule, the one place it is written: ``end(steps)`` is the trial's
+        outcome once ``steps`` of its steps have run, or None while it goes on.
+
+        A callback's end first (the goalie's touch, a goal: the first set, during the last step);
+        else the ball slower than ``stop_speed`` (``Vec2d.length < stop_speed``): stopped; else
+        ``limit_steps`` reached: timeout. Every stepping loop asks it after each run of steps
+        (each control tick in the tick loops). A closure over what it reads, built once per
+        World, and the speed compared squared (:func:`squared_speed_bound`: the same decision),
+        because the tick loops call it every tick: so asking it costs them what the tests
+        written into each loop did (docs/performance.md).
+        """
+        ended, velocity_of, ball = self._ended, engine.velocity, engine.handle(self.ball)
+        slow, limit = squared_speed_bound(self.cfg.stop_speed), self.limit_steps
+
+        def end(steps: int) -> str | None:
+            if ended:
+                return ended[0]
+            v = velocity_of(ball)
+            if v.x**2 + v.y**2 < slow:  # Vec2d.length's square (its very floats) below the bound
+                return "stopped"
+            if steps >= limit:
+                return "timeout"
+            return None
+
+        return end
+
     def _step_counter(self) -> Callable[[], int]:
         """The index (from the trial's start) of the step running now, as the callbacks see it.
 
@@ -247,10 +296,10 @@ class World:
         """Step until the trial ends, appending the ball's position after every ``tick_steps``
         steps (and after the last): what a loop of ``advance(tick_steps)`` and
         ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick, for
-        nearly half of a trial's ticks: so the end tests of :meth:`_finish_advance` are inline)."""
-        run, dt, ended = self._steps, self.dt, self._ended
-        getp, getv, ball = engine.position, engine.velocity, engine.handle(self.ball)
-        stop, limit, sqrt = self.cfg.stop_speed, self.limit_steps, math.sqrt
+        nearly half of a trial's ticks: so nothing but the step runs and the end rule per tick)."""
+        run, dt, ended, end = self._steps, self.dt, self._ended, self._end_of_trial
+        getp, ball = engine.position, engine.handle(self.ball)
+        limit = self.limit_steps
         steps, outcome = self.steps, self.outcome
         while outcome is None:
             n = tick_steps if steps + tick_steps <= limit else limit - steps
@@ -259,14 +308,7 @@ class World:
                 self.steps = steps  # (another pymunk's callbacks count from it)
             p = getp(ball)
             positions.append((p.x, p.y))
-            if ended:
-                outcome = ended[0]
-            else:
-                v = getv(ball)
-                if sqrt(v.x**2 + v.y**2) < stop:
-                    outcome = "stopped"
-                elif steps >= limit:
-                    outcome = "timeout"
+            outcome = end(steps)
         self.steps, self.outcome, self._substep = steps, outcome, 0
 
     def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
@@ -294,14 +336,7 @@ class World:
     def _finish_advance(self, ran: int) -> None:
         self._substep = 0
         self.steps += ran
-        if self._ended:
-            self.outcome = self._ended[0]
-        else:
-            v = engine.velocity(engine.handle(self.ball))
-            if math.sqrt(v.x**2 + v.y**2) < self.cfg.stop_speed:  # Vec2d.length, inlined
-                self.outcome = "stopped"
-            elif self.steps >= self.limit_steps:
-                self.outcome = "timeout"
+        self.outcome = self._end_of_trial(self.steps)
 
     def advance_controlled(
         self, n: int, tick_steps: int, control: Callable[[float, Vec, Vec, Vec], Vec], track: list[Vec]
@@ -317,15 +352,13 @@ class World:
         robot = self.robot
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
-        run, dt, ended = self._steps, self.dt, self._ended
+        run, dt, ended, end_of_trial = self._steps, self.dt, self._ended, self._end_of_trial
         getp, getv, setv = engine.position, engine.velocity, engine.set_velocity
         ball, body, drive = engine.handle(self.ball), engine.handle(robot), engine.handle(self._drive)
-        stop, limit = self.cfg.stop_speed, self.limit_steps
-        sqrt = math.sqrt
         setpoint = self._drive_velocity
         start = steps = self.steps
         end = steps + n
-        last = min(end, limit)  # no tick runs past the call's end or the trial's time limit
+        last = min(end, self.limit_steps)  # no tick runs past the call's end or the trial's time limit
         try:
             while steps < end:
                 p, r, u = getp(ball), getp(body), getv(body)
@@ -341,15 +374,9 @@ class World:
                     ran = run(k, dt, ended)
                 steps += ran
                 self.steps = steps
-                if ended:
-                    self.outcome = ended[0]
-                    break
-                v = getv(ball)
-                if sqrt(v.x**2 + v.y**2) < stop:
-                    self.outcome = "stopped"
-                    break
-                if steps >= limit:
-                    self.outcome = "timeout"
+                outcome = end_of_trial(steps)
+                if outcome is not None:
+                    self.outcome = outcome
                     break
         finally:
             self._drive_velocity = setpoint
