@@ -407,9 +407,10 @@ class World:
         end = self.steps + steps
         while self.outcome is None and self.steps < end:
             run(end - self.steps)
-        if self.outcome != "goal":
-            self.outcome = "intercepted"  # the ball stopped, or the window passed: it was stopped
-        return self.outcome
+        # Anything but a goal in the window (the ball stopped, or the window passed): it was stopped.
+        outcome = "goal" if self.outcome == "goal" else "intercepted"
+        self.outcome = outcome
+        return outcome
 
     def observe(self) -> Observation:
         bp, bv = self.ball.position, self.ball.velocity
