@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 import pickle
 import random
+from dataclasses import replace
+from functools import partial
 
 import numpy as np
 import pytest
@@ -23,7 +25,7 @@ from delibctl.sequencing import BRAKE_MARGIN, Sequencer
 from delibctl.trial import run_trial
 from delibctl.world.layout import draw_scenario
 from delibctl.world.scene import Hit, Scene
-from delibctl.world.simulator import KIND, OBSTACLES, Observation, World
+from delibctl.world.simulator import KIND, OBSTACLES, Observation, World, squared_speed_bound
 
 W = DEFAULT.world
 
@@ -281,6 +283,100 @@ def test_tracking_advance_equals_the_plain_loop():
         assert (fast.steps, fast.outcome, fast.events) == (slow.steps, slow.outcome, slow.events)
         outcomes.add(fast.outcome)
     assert len(outcomes) > 1  # the scenes end in more than one way
+
+
+def test_the_squared_speed_bound_decides_as_the_square_root():
+    """World's end rule compares the ball's squared speed with squared_speed_bound(stop_speed)
+    instead of its root with stop_speed: the same decision for every float, at the bound's
+    very ulps, for the config's stop speed and for awkward ones (subnormal, huge, inf, 0, < 0, nan)."""
+    rnd = random.Random(7)
+    for stop in (W.stop_speed, 0.1, 1 / 3, 2.0, 7.77, 1e-160, 5e-324, 1e300, math.inf, 0.0, -1.0, math.nan):
+        bound = squared_speed_bound(stop)
+        near = [bound]
+        for toward in (0.0, math.inf):
+            s = bound
+            for _ in range(300):
+                s = math.nextafter(s, toward)
+                near.append(s)
+        top = min(2.0 * stop, 1e154) if stop > 0.0 else 1.0  # (a float's ** 2 past 1.8e308 raises)
+        squares = []
+        for _ in range(2000):
+            speed, a = rnd.uniform(0.0, top), rnd.uniform(-math.pi, math.pi)
+            squares.append((speed * math.cos(a)) ** 2 + (speed * math.sin(a)) ** 2)
+        for s in [*near, *squares, 0.0, -0.0, 5e-324, math.inf, math.nan]:
+            assert (s < bound) == (math.sqrt(s) < stop), (stop, s, bound)
+    assert squared_speed_bound(W.stop_speed) != W.stop_speed**2  # why the bound is searched for
+
+
+def _plain_end(world: World, steps: int) -> str | None:
+    """The end-of-trial rule as it reads, on pymunk's own reads."""
+    if world._ended:
+        return world._ended[0]
+    if world.ball.velocity.length < world.cfg.stop_speed:
+        return "stopped"
+    if steps >= world.limit_steps:
+        return "timeout"
+    return None
+
+
+def _plain_trial(world: World, tick: int) -> tuple[list, int, str]:
+    """A trial stepped with pymunk's Space.step one call at a time, stopping at the step a
+    callback ends it and asking the plain rule after every ``tick`` steps: the ball's position
+    after each tick, the steps run and the outcome."""
+    steps, outcome, track = 0, None, []
+    while outcome is None:
+        for _ in range(min(tick, world.limit_steps - steps)):
+            world.space.step(world.dt)
+            steps += 1
+            if world._ended:
+                break
+        track.append(tuple(world.ball.position))
+        outcome = _plain_end(world, steps)
+    return track, steps, outcome
+
+
+def test_every_stepping_loop_ends_its_trials_where_the_plain_rule_does():
+    """advance, advance_recording, advance_controlled and advance_tracking share one end rule
+    (World._end_rule): each ends a trial at the step, and with the outcome, that pymunk's own
+    step and the rule written plainly give, robot-free and with the goalie parked on the ball's
+    way, at the default time limit and stop speed, at a time limit short enough (not a whole
+    number of ticks) to time out, and at a higher stop speed."""
+    tick = int(round(W.control_period / W.dt))
+    seen = set()
+    for cfg in (W, replace(W, time_limit=1.2345), replace(W, stop_speed=0.3)):
+        for seed in range(10):
+            scenario = draw_scenario(cfg, seed, seeding.rng(seed, 0))
+            (x, y), (vx, vy) = scenario.ball_position, scenario.ball_velocity
+            parked = (min(max(x + 0.2 * vx, 0.3), 3.7), min(max(y + 0.2 * vy, 0.3), 4.7))  # 0.2 s ahead
+            for robot in (False, True):
+                new = partial(World, cfg, scenario, with_robot=robot, robot_start=parked)
+                track, steps, outcome = _plain_trial(new(), tick)
+                seen.add(outcome)
+                ends = []
+                world = new()
+                while not world.done:
+                    world.advance(tick)
+                ends.append(("advance", world.steps, world.outcome, world.ball_state()[0]))
+                world = new()
+                rows: list = []
+                while not world.done:
+                    world.advance_recording(tick, rows)
+                ends.append(("advance_recording", world.steps, world.outcome, world.ball_state()[0]))
+                world = new()
+                if robot:
+                    ticks: list = []
+                    while not world.done:
+                        world.advance_controlled(200, tick, lambda t, r, b, v: (0.0, 0.0), ticks)
+                    assert ticks[1:] == track[:-1]  # the ball at each tick's start
+                    ends.append(("advance_controlled", world.steps, world.outcome, world.ball_state()[0]))
+                else:
+                    ticks = []
+                    world.advance_tracking(tick, ticks)
+                    assert ticks == track
+                    ends.append(("advance_tracking", world.steps, world.outcome, world.ball_state()[0]))
+                for loop, *end in ends:
+                    assert end == [steps, outcome, track[-1]], (loop, seed, robot, cfg.time_limit, cfg.stop_speed)
+    assert seen == {"intercepted", "goal", "stopped", "timeout"}  # every end the rule has
 
 
 def test_trial_results_survive_pickling(processes):
