@@ -209,33 +209,6 @@ class World:
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
-    def _end_rule(self) -> Callable[[int], str | None]:
-        """The end-of-trial rule, the one place it is written: ``end(steps)`` is the trial's
-        outcome once ``steps`` of its steps have run, or None while it goes on.
-
-        A callback's end first (the goalie's touch, a goal: the first set, during the last step);
-        else the ball slower than ``stop_speed`` (``Vec2d.length < stop_speed``): stopped; else
-        ``limit_steps`` reached: timeout. Every stepping loop asks it after each run of steps
-        (each control tick in the tick loops). A closure over what it reads, built once per
-        World, and the speed compared squared (:func:`squared_speed_bound`: the same decision),
-        because the tick loops call it every tick: so asking it costs them what the tests
-        written into each loop did (docs/performance.md).
-        """
-        ended, velocity_of, ball = self._ended, engine.velocity, engine.handle(self.ball)
-        slow, limit = squared_speed_bound(self.cfg.stop_speed), self.limit_steps
-
-        def end(steps: int) -> str | None:
-            if ended:
-                return ended[0]
-            v = velocity_of(ball)
-            if v.x**2 + v.y**2 < slow:  # Vec2d.length's square (its very floats) below the bound
-                return "stopped"
-            if steps >= limit:
-                return "timeout"
-            return None
-
-        return end
-
     def _step_counter(self) -> Callable[[], int]:
         """The index (from the trial's start) of the step running now, as the callbacks see it.
 
@@ -282,6 +255,34 @@ class World:
     @property
     def done(self) -> bool:
         return self.outcome is not None
+
+    def _end_rule(self) -> Callable[[int], str | None]:
+        """The end-of-trial rule, the one place it is written: ``end(steps)`` is the trial's
+        outcome once ``steps`` of its steps have run, or None while it goes on.
+
+        A callback's end first (the goalie's touch, a goal: the first set, during the last step);
+        else the ball slower than ``stop_speed`` (``Vec2d.length < stop_speed``): stopped; else
+        ``limit_steps`` reached: timeout. Every stepping loop asks it after each run of steps
+        (each control tick in the tick loops). A closure over what it reads, built once per
+        World (the world's stop speed and time limit are fixed at its construction), and the
+        speed compared squared (:func:`squared_speed_bound`: the same decision), because the
+        tick loops call it every tick: so asking it costs them what the tests written into each
+        loop did (docs/performance.md).
+        """
+        ended, velocity_of, ball = self._ended, engine.velocity, engine.handle(self.ball)
+        slow, limit = squared_speed_bound(self.cfg.stop_speed), self.limit_steps
+
+        def end(steps: int) -> str | None:
+            if ended:
+                return ended[0]
+            v = velocity_of(ball)
+            if v.x**2 + v.y**2 < slow:  # Vec2d.length's square (its very floats) below the bound
+                return "stopped"
+            if steps >= limit:
+                return "timeout"
+            return None
+
+        return end
 
     def advance(self, n: int) -> int:
         """Step up to ``n`` physics steps, stopping at the step the trial ends; returns steps run."""
@@ -334,6 +335,7 @@ class World:
         return ran
 
     def _finish_advance(self, ran: int) -> None:
+        """The end of :meth:`advance` and :meth:`advance_recording`: ``ran`` steps done, the rule asked."""
         self._substep = 0
         self.steps += ran
         self.outcome = self._end_of_trial(self.steps)
