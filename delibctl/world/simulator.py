@@ -3,7 +3,8 @@
 What runs per physics step is only ``space.step``: rolling resistance and the goalie's
 acceleration limit are constraints solved inside the engine (pymunk's "top-down friction"
 pivot joints), trial ends are collision callbacks, and the sequencing layer acts at the coarser
-``control_period``. Nothing is recorded per step unless a trajectory is asked for.
+``control_period``. Nothing is recorded per step unless a trajectory is asked for. The engine is
+stepped, and the bodies read, through world/engine.py's faster calls (the same world, bit for bit).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 import pymunk
 
 from delibctl.config import WorldConfig
+from delibctl.world import engine
 from delibctl.world.layout import Scenario, goal_rect, guard_position
 
 Vec = tuple[float, float]
@@ -28,144 +30,6 @@ OBSTACLES = WALL | PLAYER | GOAL
 
 OUTCOMES = ("intercepted", "goal", "stopped", "timeout")
 
-try:  # the engine's own functions, which pymunk's properties and Space.step call (see engine_step)
-    from pymunk._chipmunk import lib as _lib  # type: ignore[import-not-found]
-except ImportError:  # another pymunk: its Python API throughout
-    _lib = None
-
-# A body's position and velocity as the step loops read them, per control tick: the engine's
-# getter and the struct's two floats, without pymunk's property building a Vec2d (a third of
-# the cost; docs/performance.md). ``_handle(body)`` is what the functions take.
-if _lib is not None:
-    _position, _velocity, _set_velocity = _lib.cpBodyGetPosition, _lib.cpBodyGetVelocity, _lib.cpBodySetVelocity
-
-    def _handle(body: pymunk.Body) -> Any:
-        return body._body
-else:
-    def _position(body: Any) -> Any:
-        return body.position
-
-    def _velocity(body: Any) -> Any:
-        return body.velocity
-
-    def _set_velocity(body: Any, velocity: Vec) -> None:
-        body.velocity = velocity
-
-    def _handle(body: pymunk.Body) -> Any:
-        return body
-
-
-def engine_step(space: pymunk.Space) -> Callable[[float], None]:
-    """``space.step`` without pymunk's Python around the engine's own step, where that Python
-    has nothing to do; the same C call, so the same world, bit for bit.
-
-    pymunk's ``Space.step`` checks newly added bodies' masses, locks the space so that
-    callbacks defer adds and removes, calls ``cpSpaceStep``, then adds, removes and runs post-step
-    callbacks queued during the step: about two thirds of a step's time on this field (cProfile,
-    docs/performance.md). This world queues nothing (its callbacks only record events), so each
-    step here is the engine's call inside the same lock; any time something is queued (the
-    first step after bodies were added; anything a future callback queues) it is pymunk's full
-    step. Falls back to ``space.step`` entirely if this pymunk lacks the attributes relied on.
-    """
-    try:
-        from pymunk._chipmunk import lib
-
-        c_step, handle = lib.cpSpaceStep, space._space
-        queued = (space._bodies_to_check, space._add_later, space._remove_later, space._post_step_callbacks)
-        removed = space._removed_shapes
-        space._locked  # noqa: B018  (the lock this relies on)
-    except (ImportError, AttributeError):  # another pymunk: its own step, as ever
-        return space.step
-    checks, adds, removes, posts = queued
-    full = space.step
-
-    def step(dt: float) -> None:
-        if checks or adds or removes or posts or removed:
-            full(dt)
-            return
-        space._locked = True
-        try:
-            c_step(handle, dt)
-        finally:
-            space._locked = False
-        if adds or removes or posts or removed:  # queued by a callback during the step
-            _after_step(space)
-
-    return step
-
-
-def engine_steps(space: pymunk.Space, owner: Any, queued: list[bool]) -> Callable[[int, float, list[str]], int]:
-    """``run(n, dt, ended)``: up to ``n`` steps as :func:`engine_step` takes them, stopping after
-    the step at which ``ended`` (the world's list of trial ends) becomes non-empty; returns the
-    steps run. In one call because a Python call per step, and the lock set and cleared around
-    each, cost a third of the engine's own step: the lock is held across the steps instead.
-
-    Between steps only two lists are tested: ``ended``, and ``queued``, to which the world's
-    collision callbacks (the only Python that runs inside a step: see ``World._guarded``)
-    append when they leave an add, remove or post-step callback queued; the steps then pause
-    for pymunk's after-step work, as its own step would do it. Without the engine's call (another
-    pymunk) every step is pymunk's, and ``owner._substep`` gives the step's index in the call.
-    """
-    step = engine_step(space)
-    if step == space.step:  # another pymunk: its own step, one call each
-        def slow(n: int, dt: float, ended: list[str]) -> int:
-            for i in range(n):
-                owner._substep = i
-                step(dt)
-                if ended:
-                    return i + 1
-            return n
-
-        return slow
-    from pymunk._chipmunk import lib
-
-    c_step, handle = lib.cpSpaceStep, space._space
-    checks, adds, removes, posts = (space._bodies_to_check, space._add_later, space._remove_later,
-                                    space._post_step_callbacks)
-    removed = space._removed_shapes
-
-    def run(n: int, dt: float, ended: list[str]) -> int:
-        i = 0
-        while i < n:
-            if checks or adds or removes or posts or removed:  # pymunk's full step for this one
-                step(dt)
-                i += 1
-                queued.clear()  # what it queued, it has done
-            else:
-                space._locked = True
-                try:
-                    first = i + 1
-                    for i in range(first, n + 1):  # i: the steps done once this one is
-                        c_step(handle, dt)
-                        if ended or queued:
-                            break
-                finally:
-                    space._locked = False
-                if queued:  # a callback queued something during the last step
-                    queued.clear()
-                    _after_step(space)
-            if ended:
-                return i
-        return n
-
-    return run
-
-
-def _after_step(space: pymunk.Space) -> None:
-    """What pymunk's step does after the engine's (adds, removes, post-step callbacks)."""
-    space._removed_shapes.clear()
-    space.add(*space._add_later)
-    space._add_later.clear()
-    done = set()
-    while space._remove_later:
-        item, _ = space._remove_later.popitem()
-        if item not in done:
-            done.add(item)
-            space._remove(item)
-    for key in space._post_step_callbacks:
-        space._post_step_callbacks[key](space)
-    space._post_step_callbacks.clear()
-
 _FILTERS: dict[tuple[int, int], pymunk.ShapeFilter] = {}
 
 
@@ -175,6 +39,27 @@ def _filter(category: int, mask: int) -> pymunk.ShapeFilter:
     if f is None:
         f = _FILTERS[(category, mask)] = pymunk.ShapeFilter(categories=category, mask=mask)
     return f
+
+
+def squared_speed_bound(stop: float) -> float:
+    """The bound ``b`` with ``s < b`` exactly when ``math.sqrt(s) < stop``, for every squared
+    speed ``s`` (a float >= 0, inf or nan): the least float whose square root reaches ``stop``.
+
+    Exact, not approximate: the square root is correctly rounded, hence non-decreasing, so the
+    squares whose root is below ``stop`` are all the floats below one bound. ``stop * stop`` is
+    often one float off it (0.01 m/s: 1e-4 against 9.999999999999999e-05), so it is found by
+    stepping from there. It saves the end rule a ``sqrt`` call per control tick.
+    """
+    if not stop > 0.0:  # no speed's root is below it (nan or not positive): nothing is below 0.0
+        return 0.0
+    bound = stop * stop
+    if math.sqrt(bound) >= stop:
+        while bound > 0.0 and math.sqrt(below := math.nextafter(bound, 0.0)) >= stop:
+            bound = below
+    else:
+        while math.sqrt(bound) < stop:
+            bound = math.nextafter(bound, math.inf)
+    return bound
 
 
 @dataclass(frozen=True, slots=True)
@@ -272,13 +157,16 @@ class World:
         space.add(*self._adding)
         del self._adding
 
+        # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
+        queued = self._queued
         for kind in (WALL, PLAYER, ROBOT):
-            space.on_collision(BALL, kind, begin=self._guarded(self._on_begin),
-                               post_solve=self._guarded(self._on_post_solve))
-        space.on_collision(BALL, GOAL, begin=self._guarded(self._on_goal))
-        self._step = engine_step(space)
-        self._steps = engine_steps(space, self, self._queued)
+            space.on_collision(BALL, kind, begin=engine.guarded(space, queued, self._on_begin),
+                               post_solve=engine.guarded(space, queued, self._on_post_solve))
+        space.on_collision(BALL, GOAL, begin=engine.guarded(space, queued, self._on_goal))
+        self._step = engine.engine_step(space)
+        self._steps = engine.engine_steps(space, self, queued)
         self._event_step = self._step_counter()
+        self._end_of_trial = self._end_rule()
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -321,30 +209,17 @@ class World:
         self.robot, self._drive = robot, drive
 
     # -- callbacks ----------------------------------------------------------------------
-    def _guarded(self, handler: Callable[[pymunk.Arbiter, pymunk.Space, Any], None]) -> Callable[..., None]:
-        """``handler``, telling the step loop when it leaves an add, remove or post-step
-        callback queued (engine_steps tests one list between steps instead of four queues)."""
-        space, queued = self.space, self._queued
-        queues = (space._add_later, space._remove_later, space._post_step_callbacks, space._removed_shapes)
-
-        def call(arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-            handler(arbiter, space, data)
-            if any(queues):
-                queued.append(True)
-
-        return call
-
     def _step_counter(self) -> Callable[[], int]:
         """The index (from the trial's start) of the step running now, as the callbacks see it.
 
-        The engine counts its steps (its timestamp, raised at the start of each), so the step
-        loop need not write the index down at every step; with another pymunk it is the
-        world's count plus the loop's ``_substep``."""
-        if _lib is None:
+        The engine's own count where it can be read (engine.step_index: the step loop need not
+        write the index down at every step); with another pymunk the world's count plus the
+        loop's ``_substep``."""
+        index = engine.step_index(self.space)
+        if index is None:
             return lambda: self.steps + self._substep
-        stamp, handle = _lib.cpSpaceGetTimestamp, self.space._space
-        first = stamp(handle) + 1  # the stamp during the first step
-        return lambda: stamp(handle) - first
+        return index
+
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         other = arbiter.shapes[1]
         n = arbiter.normal  # from the ball towards the obstacle
@@ -381,6 +256,34 @@ class World:
     def done(self) -> bool:
         return self.outcome is not None
 
+    def _end_rule(self) -> Callable[[int], str | None]:
+        """The end-of-trial rule, the one place it is written: ``end(steps)`` is the trial's
+        outcome once ``steps`` of its steps have run, or None while it goes on.
+
+        A callback's end first (the goalie's touch, a goal: the first set, during the last step);
+        else the ball slower than ``stop_speed`` (``Vec2d.length < stop_speed``): stopped; else
+        ``limit_steps`` reached: timeout. Every stepping loop asks it after each run of steps
+        (each control tick in the tick loops). A closure over what it reads, built once per
+        World (the world's stop speed and time limit are fixed at its construction), and the
+        speed compared squared (:func:`squared_speed_bound`: the same decision), because the
+        tick loops call it every tick: so asking it costs them what the tests written into each
+        loop did (docs/performance.md).
+        """
+        ended, velocity_of, ball = self._ended, engine.velocity, engine.handle(self.ball)
+        slow, limit = squared_speed_bound(self.cfg.stop_speed), self.limit_steps
+
+        def end(steps: int) -> str | None:
+            if ended:
+                return ended[0]
+            v = velocity_of(ball)
+            if v.x**2 + v.y**2 < slow:  # Vec2d.length's square (its very floats) below the bound
+                return "stopped"
+            if steps >= limit:
+                return "timeout"
+            return None
+
+        return end
+
     def advance(self, n: int) -> int:
         """Step up to ``n`` physics steps, stopping at the step the trial ends; returns steps run."""
         if self.outcome is not None:
@@ -394,10 +297,10 @@ class World:
         """Step until the trial ends, appending the ball's position after every ``tick_steps``
         steps (and after the last): what a loop of ``advance(tick_steps)`` and
         ``ball_state()[0]`` does, in one call (the robot-free forecast runs it every tick, for
-        nearly half of a trial's ticks: so the end tests of :meth:`_finish_advance` are inline)."""
-        run, dt, ended = self._steps, self.dt, self._ended
-        getp, getv, ball = _position, _velocity, _handle(self.ball)
-        stop, limit, sqrt = self.cfg.stop_speed, self.limit_steps, math.sqrt
+        nearly half of a trial's ticks: so nothing but the step runs and the end rule per tick)."""
+        run, dt, ended, end = self._steps, self.dt, self._ended, self._end_of_trial
+        getp, ball = engine.position, engine.handle(self.ball)
+        limit = self.limit_steps
         steps, outcome = self.steps, self.outcome
         while outcome is None:
             n = tick_steps if steps + tick_steps <= limit else limit - steps
@@ -406,14 +309,7 @@ class World:
                 self.steps = steps  # (another pymunk's callbacks count from it)
             p = getp(ball)
             positions.append((p.x, p.y))
-            if ended:
-                outcome = ended[0]
-            else:
-                v = getv(ball)
-                if sqrt(v.x**2 + v.y**2) < stop:
-                    outcome = "stopped"
-                elif steps >= limit:
-                    outcome = "timeout"
+            outcome = end(steps)
         self.steps, self.outcome, self._substep = steps, outcome, 0
 
     def advance_recording(self, n: int, rows: list[tuple[float, ...]]) -> int:
@@ -439,16 +335,10 @@ class World:
         return ran
 
     def _finish_advance(self, ran: int) -> None:
+        """The end of :meth:`advance` and :meth:`advance_recording`: ``ran`` steps done, the rule asked."""
         self._substep = 0
         self.steps += ran
-        if self._ended:
-            self.outcome = self._ended[0]
-        else:
-            v = _velocity(_handle(self.ball))
-            if math.sqrt(v.x**2 + v.y**2) < self.cfg.stop_speed:  # Vec2d.length, inlined
-                self.outcome = "stopped"
-            elif self.steps >= self.limit_steps:
-                self.outcome = "timeout"
+        self.outcome = self._end_of_trial(self.steps)
 
     def advance_controlled(
         self, n: int, tick_steps: int, control: Callable[[float, Vec, Vec, Vec], Vec], track: list[Vec]
@@ -464,15 +354,13 @@ class World:
         robot = self.robot
         if self.outcome is not None or robot is None:
             return 0 if self.outcome is not None else self.advance(n)
-        run, dt, ended = self._steps, self.dt, self._ended
-        getp, getv, setv = _position, _velocity, _set_velocity
-        ball, body, drive = _handle(self.ball), _handle(robot), _handle(self._drive)
-        stop, limit = self.cfg.stop_speed, self.limit_steps
-        sqrt = math.sqrt
+        run, dt, ended, end_of_trial = self._steps, self.dt, self._ended, self._end_of_trial
+        getp, getv, setv = engine.position, engine.velocity, engine.set_velocity
+        ball, body, drive = engine.handle(self.ball), engine.handle(robot), engine.handle(self._drive)
         setpoint = self._drive_velocity
         start = steps = self.steps
         end = steps + n
-        last = min(end, limit)  # no tick runs past the call's end or the trial's time limit
+        last = min(end, self.limit_steps)  # no tick runs past the call's end or the trial's time limit
         try:
             while steps < end:
                 p, r, u = getp(ball), getp(body), getv(body)
@@ -488,15 +376,9 @@ class World:
                     ran = run(k, dt, ended)
                 steps += ran
                 self.steps = steps
-                if ended:
-                    self.outcome = ended[0]
-                    break
-                v = getv(ball)
-                if sqrt(v.x**2 + v.y**2) < stop:
-                    self.outcome = "stopped"
-                    break
-                if steps >= limit:
-                    self.outcome = "timeout"
+                outcome = end_of_trial(steps)
+                if outcome is not None:
+                    self.outcome = outcome
                     break
         finally:
             self._drive_velocity = setpoint
@@ -505,7 +387,7 @@ class World:
     # -- the goalie's interface ---------------------------------------------------------
     def mark(self, track: list[Vec]) -> None:
         """Append the ball's position now to ``track`` (what :meth:`advance_controlled` does per tick)."""
-        p = _position(_handle(self.ball))
+        p = engine.position(engine.handle(self.ball))
         track.append((p.x, p.y))
 
     def confirm(self, steps: int, run: Callable[[int], int] | None = None) -> str:
@@ -527,9 +409,10 @@ class World:
         end = self.steps + steps
         while self.outcome is None and self.steps < end:
             run(end - self.steps)
-        if self.outcome != "goal":
-            self.outcome = "intercepted"  # the ball stopped, or the window passed: it was stopped
-        return self.outcome
+        # Anything but a goal in the window (the ball stopped, or the window passed): it was stopped.
+        outcome = "goal" if self.outcome == "goal" else "intercepted"
+        self.outcome = outcome
+        return outcome
 
     def observe(self) -> Observation:
         bp, bv = self.ball.position, self.ball.velocity
