@@ -3,7 +3,8 @@
 A name maps to ``"module:attribute"`` (Gymnasium's ``register(id, entry_point=...)``), loaded
 only when asked for, so importing this module imports nothing heavy. The built-ins register
 here exactly as a third party does; a third party registers through the entry-point groups
-``delibctl.processes``, ``delibctl.selectors`` and ``delibctl.features`` of its own package::
+``delibctl.processes``, ``delibctl.selectors``, ``delibctl.features`` and
+``delibctl.study_kinds`` of its own package::
 
     [project.entry-points."delibctl.processes"]
     noisy = "my_pkg.noisy:NoisyProcess"
@@ -27,6 +28,7 @@ from typing import Any
 PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
 FEATURE_GROUP = "delibctl.features"
+STUDY_KIND_GROUP = "delibctl.study_kinds"
 
 
 class RegistryError(ValueError):
@@ -150,6 +152,18 @@ FEATURES = Registry("feature", FEATURE_GROUP, {
     "object": "delibctl.perception.features:ObjectCollision",
     "direction": "delibctl.perception.features:Direction",
     "arrival": "delibctl.perception.features:Arrival",
+})
+
+# What a row of the store's studies table can be that a user reports (its ``kind`` column); a
+# kind class is a delibctl.kinds.base.StudyKind, built with no arguments. A row of a kind not
+# registered here (a plugin's, uninstalled) is listed by nothing and reported by nothing.
+STUDY_KINDS = Registry("study kind", STUDY_KIND_GROUP, {
+    "study": "delibctl.kinds.reproduce:ReproduceStudy",
+    "group": "delibctl.kinds.reproduce:ReplicateGroup",
+    "train": "delibctl.kinds.batches:TrainBatch",
+    "evaluate": "delibctl.kinds.batches:EvaluateBatch",
+    "sweep": "delibctl.kinds.sweep:SweepKind",
+    "sensitivity": "delibctl.kinds.sensitivity:SensitivityKind",
 })
 
 # The coordinator's selection rules (section III); coordination.rules implements each.

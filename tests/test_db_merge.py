@@ -76,7 +76,8 @@ def sources(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 # What a source holds: a train batch, an evaluate batch and a quick study's batches (training,
 # validation, its seven selectors and the fixed arms that are not the paper's controls: every
 # budget of qualitative and quantitative but their largest).
-STUDIES = 2 + 2 + 7 + 2 * (DEFAULT.processes.max_chain - 1)
+# And the study's own row (revision 0008), which its batches name as their parent.
+STUDIES = 2 + 2 + 7 + 2 * (DEFAULT.processes.max_chain - 1) + 1
 
 
 def studies_of(db: Path) -> dict[str, tuple[list[str], set[str]]]:
@@ -126,7 +127,7 @@ def test_a_clash_is_refused_and_a_prefix_merges_a_working_store(sources, tmp_pat
     assert refused.exit_code != 0
     lines = refused.output.strip().splitlines()
     assert len(lines) == 1 and "already in the target with other content" in lines[0] and "--prefix" in lines[0]
-    assert "study 'study:exp1'" in lines[0]  # the first clash: the seeds' batch names differ, the study's do not
+    assert "study 'study'" in lines[0]  # the first clash: the study's own row (its seed differs), made before its batches
     assert fingerprint(results(target)) == before
 
     ok(cli(target, "db", "merge", str(src2), "--prefix", "B/"))
@@ -168,7 +169,7 @@ def test_two_sources_merged_into_one_store_keep_each_studys_rows(sources, tmp_pa
             want = study_rows(source, runs, sets)
             got = study_rows(merged, [prefix + r for r in runs], [prefix + s for s in sets])
             assert {t: [(r[0].removeprefix(prefix), *r[1:]) for r in rows] for t, rows in got.items()} == want, name
-            assert any(want.values())
+            assert any(want.values()) or not runs  # a study's own row holds no runs: its batches do
     report = check_database(f"sqlite:///{target}")
     assert report.ok, report.violations
 

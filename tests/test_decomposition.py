@@ -130,7 +130,7 @@ def test_decompose_stores_three_batches_per_member_paired_with_the_studys_scenes
             info = store.get_study(exp2_name(member, "quantitative"))
             control = Batch.from_dict(info.name, info.config)
             seeds = {(r[0], r[1]): r[2] for r in store.trial_rows(info.name)}
-            names = [n for _, n in store.studies_with_prefix(f"{member}:decomposition:")]
+            names = [i.name for i in store.list_studies(parent=member) if i.name.startswith(f"{member}:decomposition:")]
             assert sorted(names) == sorted(dc.batch_name(member, s) for s in dc.RERUN)
             for step in dc.RERUN:
                 name = dc.batch_name(member, step)

@@ -310,14 +310,17 @@ def _resumed(ctx: typer.Context, name: str, kind: str) -> tuple[Any, Any]:
     """The store and the stored batch to finish (made by the command ``kind``); resuming needs
     a store: never create one. A batch of a study is finished by ``reproduce --resume``."""
     from delibctl.experiments.batch import Batch
-    from delibctl.experiments.study import exp1_name, find_group
 
     store = open_store(ctx, write=False)
-    data = store.get_study(name).config
-    study = name.split(":")[0]
-    if find_group(store, study) is not None or (study != name and store.find_study(exp1_name(study)) is not None):
-        raise ValueError(f"{name!r} is part of the study {study!r}: `delibctl reproduce --name {study} --resume` finishes it")
-    batch = Batch.from_dict(name, data)
+    info = store.get_study(name)
+    if info.parent is not None:  # a part of something else: what made it finishes it
+        parent = store.get_study(info.parent)
+        owner = store.get_study(parent.parent) if parent.parent is not None else None
+        top = owner.name if owner is not None and owner.kind == "group" else parent.name
+        hint = (f"`delibctl reproduce --name {top} --resume` finishes it" if parent.kind in ("study", "group")
+                else f"the command that started the {parent.kind} finishes it with --resume")
+        raise ValueError(f"{name!r} is part of the {parent.kind} {parent.name!r}: {hint}")
+    batch = Batch.from_dict(name, info.config)
     if batch.kind != kind:
         article = "an" if batch.kind[0] in "aeiou" else "a"
         raise ValueError(f"{name!r} is {article} {batch.kind} batch: `delibctl {batch.kind} --resume {name}` finishes it")

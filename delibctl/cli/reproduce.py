@@ -84,9 +84,12 @@ def reproduce(
         study = name or f"{'quick' if quick else 'paper'}-s{cfg.experiment.seed}"
         store = open_store(ctx, write=not resume)  # resuming needs a store: never create one
         group = st.find_group(store, study)
-        single = store.find_study(st.exp1_name(study)) is not None
+        row = store.find_study(study)
+        single = row is not None and row.kind == "study"
         if (group is not None or single) and not resume:
             raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")
+        if row is not None and group is None and not single:
+            raise ValueError(f"{study!r} is the name of a {row.kind} already: choose another --name")
         if resume and group is None and not single:
             raise ValueError(f"no study named {study!r} to resume")
         if resume:  # the stored plan decides; an option that contradicts it is a mistake
@@ -107,6 +110,8 @@ def reproduce(
 
             build_report(store, study, report_dir, workers, executor, scheduler)
     if as_json:
+        from delibctl.kinds.reproduce import JSON_KEYS
+
         print_json({k: summary[k] for k in JSON_KEYS + ("physics_steps", "elapsed_s") if k in summary})
         return
     print_summary(summary)
@@ -145,7 +150,7 @@ def _interrupted_study(ctx: typer.Context, store: ExperienceStore, study: str, c
     def line() -> str:
         from delibctl.experiments import study as st
 
-        if st.find_group(store, study) is None and store.find_study(st.exp1_name(study)) is None:
+        if not st.is_recorded(store, study):
             return f"interrupted: nothing was saved (study {study!r} had not started); run the command again"
         saved, planned = st.trials_saved(store, study, cfg)
         report = ("--report", str(report_dir)) if report_dir is not None else ()
@@ -155,23 +160,12 @@ def _interrupted_study(ctx: typer.Context, store: ExperienceStore, study: str, c
     return line
 
 
-# What --json prints of a summary (``replicates`` only for a group).
-JSON_KEYS = ("study", "experiment2", "ceiling", "virtual_best", "comparisons", "claims", "replicates", "robustness", "decomposition",
-             "tuning_seeds_used", "legacy")
-
-
 def print_summary(summary: dict[str, Any]) -> None:
     from delibctl.cli.tables import show_table
-    from delibctl.report.build import CLAIM_COLUMNS, EXPERIMENT2_COLUMNS, claim_cells, experiment2_rows
+    from delibctl.kinds.reproduce import study_tables
 
-    tables = [(f"experiment 2 ({r['study']}, replicate {k})", r) for k, r in enumerate(summary.get("replicates", ()), 1)]
-    pooled = f"experiment 2 ({summary['study']}{', all replicates pooled' if 'replicates' in summary else ''})"
-    tables.append((pooled, summary))
-    for title, part in tables:
-        show_table(title, EXPERIMENT2_COLUMNS, experiment2_rows(part))
-    shown = [i for i, col in enumerate(CLAIM_COLUMNS) if col != "paper"]  # the report has the paper's side
-    show_table("the paper's claims" + (" (all replicates' paired runs pooled)" if "replicates" in summary else ""),
-               [CLAIM_COLUMNS[i] for i in shown], [[claim_cells(c)[i] for i in shown] for c in summary["claims"]])
+    for table in study_tables(summary):
+        show_table(*table)
 
 
 def report(
@@ -231,65 +225,36 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,
                   where: tuple[Optional[int], str, Optional[str]]) -> dict[str, Any]:
     """``where``: the figures' executor (workers, executor, scheduler), for a study's report."""
     from delibctl.experiments import subjects as sj
+    from delibctl.kinds.base import Where, kind_of
     from delibctl.report import subjects as rs
-    from delibctl.report.build import build_report
 
     if len(chosen) > 1:
         comparison = sj.compare(store, chosen)
         rs.build_comparison_report(comparison, out)
         return comparison
     subject = chosen[0]
-    if subject.kind == "sweep":
-        from delibctl.report.sweep import build_sweep_report
-
-        summary = sj.summary(store, subject)
-        build_sweep_report(summary, out)
-        return summary
-    if subject.kind == "sensitivity":
-        from delibctl.report.sensitivity import build_sensitivity_report
-
-        summary = sj.summary(store, subject)
-        build_sensitivity_report(summary, out)
-        return summary
-    if subject.kind in ("study", "group"):
-        return {"kind": subject.kind, **build_report(store, subject.name, out, *where)}
-    summary = sj.summary(store, subject)
-    if subject.kind == "evaluate":
-        rs.build_evaluate_report(store, summary, out)
-    else:
-        rs.build_train_report(summary, out)
-    return summary
+    kind = kind_of(subject.kind)
+    return kind.write_report(store, kind.summary(store, store.get_study(subject.name)), out, Where(*where))
 
 
 def _print_report(summary: dict[str, Any], as_json: bool) -> None:
     from delibctl.cli.tables import show_table
+    from delibctl.kinds.base import kind_of
     from delibctl.report import subjects as rs
-    from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows
 
-    kind = summary["kind"]
-    if as_json:
-        if kind in ("study", "group"):
-            print_json({k: summary[k] for k in ("kind", *JSON_KEYS) if k in summary})
+    if summary["kind"] != "comparison":
+        kind = kind_of(summary["kind"])
+        if as_json:
+            print_json(kind.json_view(summary))
         else:
-            print_json({k: v for k, v in summary.items() if k != "parts"})
+            for table in kind.tables(summary):
+                show_table(*table)
         return
-    if kind in ("study", "group"):
-        print_summary(summary)
-    elif kind == "evaluate":
-        show_table(f"evaluate batch {summary['study']}", EXPERIMENT2_COLUMNS, experiment2_rows(summary))
-    elif kind == "train":
-        show_table(f"train batch {summary['study']}", rs.TRAIN_COLUMNS, rs.train_rows(summary))
-    elif kind == "sweep":
-        from delibctl.report.sweep import SWEEP_COLUMNS, sweep_rows
-
-        show_table(f"sweep {summary['sweep']}", SWEEP_COLUMNS, sweep_rows(summary))
-    elif kind == "sensitivity":
-        from delibctl.report.sensitivity import SENSITIVITY_COLUMNS, sensitivity_rows
-
-        show_table(f"sensitivity {summary['sensitivity']}", SENSITIVITY_COLUMNS, sensitivity_rows(summary))
-    else:
-        show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
-        show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
+    if as_json:
+        print_json({k: v for k, v in summary.items() if k != "parts"})
+        return
+    show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
+    show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
 
 
 def register(app: typer.Typer) -> None:

@@ -81,17 +81,16 @@ def sweep(
             assert asked is not None
             plan = asked
             for point in plan.points:
-                if st.find_group(store, point.name) is not None or store.find_study(st.exp1_name(point.name)) is not None:
+                if store.find_study(point.name) is not None:
                     raise ValueError(f"study {point.name!r} exists: choose another sweep name")
-            store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed)
+            store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed, kind="sweep")
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sum(planned - saved for saved, planned in (_saved(store, p) for p in plan.points))
         with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), name, quiet=as_json) as bar:
             for point in plan.points:
                 group = st.find_group(store, point.name)
-                started = group is not None or store.find_study(st.exp1_name(point.name)) is not None
-                st.run_study(store, point.name, point.cfg, executor, group, resume=started,
-                             progress=lambda _total: contextlib.nullcontext(bar))
+                st.run_study(store, point.name, point.cfg, executor, group, resume=st.is_recorded(store, point.name),
+                             progress=lambda _total: contextlib.nullcontext(bar), parent=name)
         store.set_study_status(name, "completed")
         summary = sw.sweep_summary(store, plan)
     if as_json:

@@ -77,12 +77,12 @@ def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if len(x) < 2 or len(x) != len(y) or np.all(x - y == 0):
         return 1.0 if len(x) == len(y) and len(x) >= 2 else math.nan
-    with _quiet():
+    with quiet_warnings():
         return float(stats.ttest_rel(x, y).pvalue)
 
 
 @contextlib.contextmanager
-def _quiet() -> Iterator[None]:
+def quiet_warnings() -> Iterator[None]:
     """scipy warns of precision loss when the differences are nearly equal (a few runs of a
     quick study); its p-value is still the one to report, and a warning on stderr misleads."""
     with warnings.catch_warnings():
@@ -116,7 +116,7 @@ def one_sided_paired_test(
     if float(np.ptp(d)) == 0.0:
         side = d[0] > 0 if alternative == "greater" else d[0] < 0
         return 0.0 if side else 1.0
-    with _quiet():
+    with quiet_warnings():
         return float(stats.ttest_rel(x, y, alternative=alternative).pvalue)
 
 

@@ -59,6 +59,9 @@ class Batch:
     # Recorded by a delibctl from before issue 10's science (its config has no evaluation
     # section): its trials came from another trial loop, so it can be read but not resumed.
     legacy: bool = False
+    # The study row this batch is part of (a reproduce study, a sensitivity study, ...): recorded
+    # as its parent when the batch is made; None for a batch of one's own (train, evaluate).
+    parent: str | None = None
 
     def run_name(self, i: int) -> str:
         return self.name if len(self.plans) == 1 else f"{self.name}/{i + 1:02d}-{self.plans[i].selector}"
@@ -186,7 +189,8 @@ def run_batch(
 
     record = batch.to_dict(scored_per_plan(cfg, batch.plans, knowledge))
     if not resume:
-        store.create_study(name=batch.name, config={**record, "knowledge_digest": digest}, seed=cfg.experiment.seed)
+        store.create_study(name=batch.name, config={**record, "knowledge_digest": digest}, seed=cfg.experiment.seed,
+                           kind=batch.kind, parent=batch.parent)
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across

@@ -100,7 +100,7 @@ def step_batch(member: str, step: Step, control: Batch, runs: int | None = None)
     budget = step.budget_ms if step.budget_ms is not None else largest_budget(step.selector, cfg)
     plans = tuple(dataclasses.replace(p, selector=step.selector, budget_ms=budget)
                   for p in control.plans[:runs])
-    return Batch(batch_name(member, step), "evaluate", cfg, plans, None, False)
+    return Batch(batch_name(member, step), "evaluate", cfg, plans, None, False, parent=member)
 
 
 # ------------------------------------------------------------------------- through the store

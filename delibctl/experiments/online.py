@@ -39,7 +39,7 @@ def policy_batches(store: ExperienceStore, study: str, policies: tuple[str, ...]
         for policy in policies:
             plans = tuple(dataclasses.replace(p, selector=policy, params=params.get(policy, ()))
                           for p in coordinated.plans)
-            out.append(Batch(exp2_name(member, policy), "evaluate", member_cfg, plans, member, False))
+            out.append(Batch(exp2_name(member, policy), "evaluate", member_cfg, plans, member, False, parent=member))
     return out
 
 

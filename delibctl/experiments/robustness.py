@@ -2,8 +2,8 @@
 
 A *variant* of a study changes one setting: the time model (budget vs used), the evaluation
 measure, the selection tolerance (x0.5, x2) or the collision lookahead (x0.5, x2). Each variant
-is run as its own study (or group of replicates) named ``<study>~<variant>``, with the same
-study seed, so its replicates play the same scenes as the study's; its claims are tested the
+is run as its own study (or group of replicates) labelled ``<study>~<variant>``, recorded as a
+part of the study whose row names the variant (``"variant": key``), with the same study seed, so its replicates play the same scenes as the study's; its claims are tested the
 same way. The table says, per claim, the verdict under the study and under every variant
 recorded in the store. Pure except :func:`table`, which reads summaries through the store.
 """
@@ -55,11 +55,6 @@ def variant_name(study: str, variant: Variant) -> str:
     return f"{study}~{variant.key}"
 
 
-def is_variant(study: str) -> bool:
-    """Whether ``study`` is named as some study's variant."""
-    return any(study.endswith(f"~{v.key}") for v in VARIANTS)
-
-
 def variant_config(cfg: Config, variant: Variant, runs: int | None = None) -> Config:
     """The study's config with the variant's change, only the claims' selectors, ``runs`` if given."""
     changed = variant.change(cfg)
@@ -90,26 +85,19 @@ def _label(label: str, summary: dict[str, Any]) -> str:
 
 
 def table(store: ExperienceStore, study: str, summarise: Callable[[Any, str], dict[str, Any]], base: dict[str, Any]) -> dict[str, Any] | None:
-    """The robustness table of ``study`` from the variants recorded in the store (None: none are)."""
-
+    """The robustness table of ``study`` from the variants recorded in the store (None: none are):
+    its parts whose row says which variant they are, in the order of VARIANTS."""
+    recorded = {i.config.get("variant"): i for i in store.list_studies(parent=study) if i.kind in ("study", "group")}
     found: dict[str, dict[str, Any]] = {}
     for v in VARIANTS:
-        name = variant_name(study, v)
-        if completed(store, name):  # an interrupted variant is left out: `delibctl robustness` finishes it
-            found[v.label] = summarise(store, name)
+        info = recorded.get(v.key)
+        if info is not None and info.status == "completed":  # an interrupted variant is left out: `delibctl robustness` finishes it
+            found[v.label] = summarise(store, info.name)
     return robustness_table(base, found) if found else None
 
 
 def completed(store: ExperienceStore, name: str) -> bool:
-    """Whether the study or group ``name`` is recorded and finished (every batch of it)."""
-    from delibctl.experiments import study as st
-    from delibctl.experiments.batch import Batch
-
-    if st.find_group(store, name) is not None:
-        return bool(store.get_study(name).status == "completed")
-    info = store.find_study(st.exp1_name(name))
-    if info is None or info.status != "completed":
-        return False
-    selectors = st.evaluated(Batch.from_dict(info.name, info.config).cfg)
-    return all((s := store.find_study(st.exp2_name(name, sel))) is not None and s.status == "completed"
-               for sel in selectors)
+    """Whether the study or group ``name`` is recorded and finished (its row says so once every
+    batch of it is)."""
+    info = store.find_study(name)
+    return info is not None and info.status == "completed"

@@ -157,18 +157,14 @@ def level_batch(plan: Sensitivity, level: Level) -> Batch:
     rule = SelectionRule("tolerance", plan.cfg.learning.tolerance)
     plans = tuple(RunPlan("evaluate", SELECTOR, plan.seed, evaluate_stream(r), plan.trials, None, False, rule)
                   for r in range(plan.runs))
-    return Batch(level.batch, "evaluate", plan.cfg, plans, level.profile_set, False)
+    return Batch(level.batch, "evaluate", plan.cfg, plans, level.profile_set, False, parent=plan.name)
 
 
 def find_sensitivity(store: ExperienceStore, name: str) -> Sensitivity | None:
     info = store.find_study(name)
-    if info is None or not is_sensitivity(info.config):
+    if info is None or info.kind != "sensitivity":
         return None
     return Sensitivity.from_dict(name, info.config)
-
-
-def is_sensitivity(config: dict[str, Any]) -> bool:
-    return config.get("format") == SENSITIVITY_FORMAT
 
 
 # --------------------------------------------------------------------------- running
@@ -232,7 +228,7 @@ def run_sensitivity(
     from delibctl.experiments.batch import run_batch
 
     if store.find_study(plan.name) is None:
-        store.create_study(name=plan.name, config=plan.to_dict(), seed=plan.seed)
+        store.create_study(name=plan.name, config=plan.to_dict(), seed=plan.seed, kind="sensitivity")
     provenance = store.profile_provenance(plan.profiles)
     for level in _check_sets(store, plan, original):
         store.replace_profiles(level.profile_set, degraded(plan, level, original), provenance)
@@ -263,7 +259,7 @@ def sensitivity_summary(store: ExperienceStore, plan: Sensitivity) -> dict[str, 
     played the same scenes; a level not run yet is listed as not recorded."""
     from delibctl import __version__
     from delibctl.experiments.analysis import summarise
-    from delibctl.experiments.subjects import compare_rows
+    from delibctl.experiments.comparison import compare_rows
 
     rows = {lv.batch: _rows(store, lv.batch) for lv in plan.levels}
     base = rows[plan.baseline.batch]

@@ -19,7 +19,7 @@ import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 from delibctl import __version__, seeding
@@ -60,6 +60,9 @@ QUICK = {"train_trials": 12, "block_trials": 6, "validation_trials": 4, "runs": 
 # The selectors the paper compares (the oracle and perfect are this project's references).
 PAPER_SELECTORS = ("coordinated", *PROCESS_NAMES, "random")  # the paper's five (section V)
 GROUP_FORMAT = "delibctl-replicates/1"
+# A reproduce study's own row (issue 27): its batches name it as their parent. ``variant``, when
+# present, is the robustness variant it is of its parent (experiments/robustness.py).
+STUDY_FORMAT = "delibctl-study/1"
 
 # The paper's figures, for side-by-side comparison (section V).
 PAPER = {
@@ -115,20 +118,21 @@ def evaluated(cfg: Config) -> tuple[str, ...]:
 def batches(study: str, cfg: Config) -> list[Batch]:
     e = cfg.experiment
     train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESS_NAMES)
-    out = [Batch(exp1_name(study), "train", cfg, train, study, True)]
+    out = [Batch(exp1_name(study), "train", cfg, train, study, True, parent=study)]
     # Held-out trials of each process, every budget scored, never learnt from (Figure 10).
     held = tuple(RunPlan("train", p, e.seed, VALIDATION_STREAM, e.validation_trials) for p in PROCESS_NAMES)
-    out.append(Batch(validation_name(study), "validate", cfg, held, None, False))
+    out.append(Batch(validation_name(study), "validate", cfg, held, None, False, parent=study))
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     for selector in e.selectors:
         plans = tuple(RunPlan("evaluate", selector, e.seed, evaluate_stream(r), e.trials, None, False, rule) for r in range(e.runs))
-        out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans, study if selector_class(selector).reads_profiles else None, False))
+        out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans,
+                         study if selector_class(selector).reads_profiles else None, False, parent=study))
     if e.fixed_arms:
         for arm in fixed_arms(cfg):
             if arm.label not in e.selectors:
                 plans = tuple(RunPlan("evaluate", arm.process, e.seed, evaluate_stream(r), e.trials, arm.budget_ms)
                               for r in range(e.runs))
-                out.append(Batch(exp2_name(study, arm.label), "evaluate", cfg, plans, None, False))
+                out.append(Batch(exp2_name(study, arm.label), "evaluate", cfg, plans, None, False, parent=study))
     return out
 
 
@@ -169,39 +173,33 @@ def stored_config(store: ExperienceStore, study: str) -> Config | None:
     group = find_group(store, study)
     if group is not None:
         return group.cfg
-    info = store.find_study(exp1_name(study))
-    return None if info is None else Batch.from_dict(info.name, info.config).cfg
+    info = store.find_study(study)
+    return None if info is None or info.kind != "study" else stored_batch_config(info.config["config"])
 
 
 def replicate_name(group: str, k: int) -> str:
     return f"{group}-r{k}"
 
 
+def is_recorded(store: ExperienceStore, name: str) -> bool:
+    """Whether a study or group ``name`` is recorded (started, finished or not)."""
+    info = store.find_study(name)
+    return info is not None and info.kind in ("study", "group")
+
+
 def find_group(store: ExperienceStore, name: str) -> Group | None:
     """The group of replicates stored under ``name``, if that is what ``name`` is."""
     info = store.find_study(name)
-    if info is None or info.config.get("format") != GROUP_FORMAT:
+    if info is None or info.kind != "group":
         return None
     return Group.from_dict(name, info.config)
 
 
 def latest(store: ExperienceStore) -> str | None:
-    """The most recently started group, or study that is no group's member; None if neither.
-
-    A robustness variant (``<study>~<variant>``, experiments/robustness.py) belongs to its study
-    and is never the latest in its own right.
-    """
-    from delibctl.experiments.robustness import is_variant
-
-    groups = [(info.id, Group.from_dict(info.name, info.config)) for info in store.studies_of_format(GROUP_FORMAT)]
-    members = {m for _, g in groups for m, _ in g.members}
-    candidates = [(gid, g.name) for gid, g in groups if not is_variant(g.name)]
-    candidates += [(sid, name) for sid, name in store.studies_with_suffix(":exp1")
-                   if name.removesuffix(":exp1") not in members and not is_variant(name.removesuffix(":exp1"))]
-    if not candidates:
-        return None
-    sid, name = max(candidates)
-    return name.removesuffix(":exp1")
+    """The most recently started group, or study, that belongs to nothing else (a group's
+    member, a variant or a sweep's point is its parent's); None if there is none."""
+    rows = [i for i in store.list_studies(top=True) if i.kind in ("study", "group")]
+    return rows[-1].name if rows else None
 
 
 def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Config, list[BlockRMS], dict[str, list[TrialRow]]]:
@@ -219,12 +217,13 @@ def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Con
 
 
 def added_selectors(store: ExperienceStore, study: str, cfg: Config) -> list[str]:
-    """Selectors evaluated on the study's scenes after it was run (``delibctl policies``):
-    batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
-    head = exp2_name(study, "")
-    # Names only (one indexed query), not every study's config: a summary asks once per member.
-    known = evaluated(cfg)
-    return [name[len(head):] for _, name in store.studies_with_prefix(head) if name[len(head):] not in known]
+    """Selectors evaluated on the study's scenes after it was run (``delibctl policies``): its
+    evaluate batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
+    known, head = evaluated(cfg), exp2_name(study, "")
+    # The selector is the batch's label after the study's head: a decomposition step (also an
+    # evaluate batch of the study) is labelled otherwise and is the decomposition's.
+    return [i.name[len(head):] for i in store.list_studies(parent=study, kind="evaluate")
+            if i.name.startswith(head) and i.name[len(head):] not in known]
 
 
 def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS], cfg: Config) -> dict[str, Any]:
@@ -501,25 +500,37 @@ def run_study(
     *,
     resume: bool = False,
     progress: Callable[[int], Any] | None = None,
+    parent: str | None = None,
+    record: Mapping[str, Any] | None = None,
 ) -> int:
     """Run (or finish) the study ``study``, or every replicate of its group; the physics steps run.
 
-    ``group``: the stored group when resuming one. A new group (``experiment.replicates`` > 1)
-    is recorded before any of its members runs. ``progress(total)`` makes a context manager
-    with ``advance(intercepted)`` (the CLI's progress bar).
+    ``group``: the stored group when resuming one. The study's row (or the group's, then each
+    member's) is recorded before any of its batches runs, each batch as its part. ``parent``:
+    the row the study belongs to (a variant's base, a sweep, a seeds study), and ``record``
+    what that parent needs said of it in the study's row (a variant's key). ``progress(total)``
+    makes a context manager with ``advance(intercepted)`` (the CLI's progress bar).
     """
+    extra = dict(record or {})
     # What to run: the one study, or every replicate of a group (recorded before any of them).
     if cfg.experiment.replicates > 1 and group is None:
         group = Group.plan(study, cfg)
         for member, _ in group.members:
-            if store.find_study(exp1_name(member)) is not None:
+            if store.find_study(member) is not None:
                 raise ValueError(f"study {member!r} exists: choose another --name for this group")
-        store.create_study(name=study, config=group.to_dict(), seed=cfg.experiment.seed)
-    plans = [(member_cfg, batches(member, member_cfg)) for member, member_cfg in members(study, cfg, group)]
-    total = sum(p.trials for _, plan in plans for b in plan for p in b.plans)
+        store.create_study(name=study, config={**group.to_dict(), **extra}, seed=cfg.experiment.seed,
+                           kind="group", parent=parent)
+    plans = [(member, member_cfg, batches(member, member_cfg)) for member, member_cfg in members(study, cfg, group)]
+    for member, member_cfg, _ in plans:
+        if store.find_study(member) is None:
+            own = {} if group is not None else extra
+            store.create_study(name=member, config={"format": STUDY_FORMAT, "config": member_cfg.to_dict(), **own},
+                               seed=member_cfg.experiment.seed, kind="study",
+                               parent=study if group is not None else parent)
+    total = sum(p.trials for _, _, plan in plans for b in plan for p in b.plans)
     steps = 0
     with (progress(total) if progress is not None else contextlib.nullcontext()) as bar:
-        for member_cfg, plan in plans:
+        for member, member_cfg, plan in plans:
             for batch in plan:
                 again = resume and store.find_study(batch.name) is not None
                 out = run_batch(store, batch, executor, resume=again,
@@ -527,6 +538,7 @@ def run_study(
                                 block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
                                 early_checkpoints=member_cfg.experiment.early_checkpoints)
                 steps += out.physics_steps
+            store.set_study_status(member, "completed")
     if group is not None:
         store.set_study_status(study, "completed")
     return steps

@@ -1,7 +1,8 @@
 """What a report can be about: anything stored, and several of them side by side.
 
-A *subject* is a reproduce study, a group of replicate studies, or a batch of one's own
-(``train`` or ``evaluate``). ``summary`` computes what the report shows of one subject from the
+A *subject* is a row of the store of a registered study kind (registry.STUDY_KINDS: a
+reproduce study, a group of replicates, a sweep, a train or evaluate batch of one's own, ...)
+that is no other row's part. ``summary`` computes what the report shows of one subject from the
 store; ``compare`` puts several side by side: every (subject, selector) with its intervals, and
 tests between them, paired by run where the two ran the same scenes (the same trial seeds run
 for run), unpaired (Welch) where they did not.
@@ -19,96 +20,62 @@ import numpy as np
 
 from delibctl import __version__
 from delibctl.experiments import study as st
-from delibctl.experiments.analysis import (
-    RunKey,
-    TrialRow,
-    _quiet,
-    mean_interval,
-    paired_test,
-    reachability_ceiling,
-    summarise,
-)
-from delibctl.experiments.batch import FORMAT as BATCH_FORMAT
+from delibctl.experiments.analysis import TrialRow, reachability_ceiling, summarise
 from delibctl.experiments.batch import Batch
-from delibctl.experiments.sensitivity import find_sensitivity, is_sensitivity, sensitivity_summary
-from delibctl.experiments.sweep import find_sweep, is_sweep, sweep_summary
+from delibctl.experiments.comparison import compare_rows
+from delibctl.registry import STUDY_KINDS
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
-
-# What a subject can be; a batch of a study (``STUDY:exp1``...) is reported with its study.
-KINDS = ("study", "group", "train", "evaluate", "sweep", "sensitivity")
+    from delibctl.store.records import StudyInfo
 
 
 @dataclass(frozen=True, slots=True)
 class Subject:
     name: str
-    kind: str  # one of KINDS
+    kind: str  # a registered study kind (registry.STUDY_KINDS)
     order: int  # the store's order of creation (its study row id)
     created: str = ""
     status: str = ""
 
 
-def _part_of_study(store: ExperienceStore, name: str) -> str | None:
-    """The study a batch ``STUDY:...`` belongs to, if it does."""
-    head = name.split(":")[0]
-    if head != name and (store.find_study(st.exp1_name(head)) is not None or st.find_group(store, head) is not None):
-        return head
-    return None
+def kinds() -> tuple[str, ...]:
+    """What a subject can be: the registered study kinds."""
+    return STUDY_KINDS.names()
+
+
+def _subject(info: StudyInfo) -> Subject:
+    when = info.created_at.isoformat(timespec="seconds") if info.created_at else ""
+    return Subject(info.name, str(info.kind), info.id, when, info.status)
 
 
 def listing(store: ExperienceStore) -> list[Subject]:
-    """Every subject in the store, oldest first: groups, studies that are no group's member,
-    and train/evaluate batches of one's own."""
-    infos = store.list_studies()
-    groups = [i for i in infos if i.config.get("format") == st.GROUP_FORMAT]
-    members = {m for g in groups for m, _ in st.Group.from_dict(g.name, g.config).members}
-    names = {i.name for i in infos}
-    out: list[Subject] = []
-    for info in infos:
-        when = info.created_at.isoformat(timespec="seconds") if info.created_at else ""
-        if info.config.get("format") == st.GROUP_FORMAT:
-            out.append(Subject(info.name, "group", info.id, when, info.status))
-        elif is_sweep(info.config):
-            out.append(Subject(info.name, "sweep", info.id, when, info.status))
-        elif is_sensitivity(info.config):
-            out.append(Subject(info.name, "sensitivity", info.id, when, info.status))
-        elif info.name.endswith(":exp1"):
-            study = info.name.removesuffix(":exp1")
-            if study not in members:
-                out.append(Subject(study, "study", info.id, when, info.status))
-        elif ":" in info.name and info.name.split(":")[0] + ":exp1" in names:
-            continue  # a study's other batches
-        elif info.config.get("format") == BATCH_FORMAT and info.config.get("kind") in ("train", "evaluate"):
-            out.append(Subject(info.name, info.config["kind"], info.id, when, info.status))
-    return out
+    """Every subject in the store, oldest first: the rows of a registered kind that are no
+    other row's part (a study's batches, a group's members, a sweep's points, a study's
+    variants are reported with what they belong to)."""
+    known = set(kinds())
+    return [_subject(i) for i in store.list_studies(top=True) if i.kind in known]
 
 
 def resolve(store: ExperienceStore, name: str) -> Subject:
-    """The subject called ``name``; a clear error when there is none (or it is a study's part)."""
-    for subject in listing(store):
-        if subject.name == name:
-            return subject
-    study = _part_of_study(store, name)
-    if study is not None:
-        raise ValueError(f"{name!r} is part of the study {study!r}: report it with --study {study}")
+    """The subject called ``name``; a clear error when there is none (or it is a part that is
+    reported with what it belongs to, as a study's batches are)."""
+    info = store.find_study(name)
+    if info is not None and info.kind in kinds():
+        if info.parent is None or STUDY_KINDS.load(info.kind).reported_as_part:
+            return _subject(info)
+    if info is not None and info.parent is not None:
+        owner = store.get_study(info.parent)
+        raise ValueError(f"{name!r} is part of the {owner.kind} {owner.name!r}: report it with --study {owner.name}")
     known = [s.name for s in listing(store)]
     hint = f" (stored: {', '.join(known[-8:])}{', ...' if len(known) > 8 else ''})" if known else " (the store is empty)"
     raise ValueError(f"nothing named {name!r} to report in this store{hint}")
 
 
 def latest(store: ExperienceStore) -> Subject | None:
-    """The subject made most recently (a robustness variant counts as its study's, not its own)."""
-    from delibctl.experiments.robustness import is_variant
-
+    """The subject made most recently."""
     everything = listing(store)
-    points = {p["study"] for s in everything if s.kind == "sweep"
-              for p in store.get_study(s.name).config.get("points", [])}  # a sweep's point counts as the sweep
-    # and a sensitivity study's level batches count as the study
-    points |= {lv["batch"] for s in everything if s.kind == "sensitivity"
-               for lv in store.get_study(s.name).config.get("levels", [])}
-    subjects = [s for s in everything if not is_variant(s.name) and s.name not in points]
-    return max(subjects, key=lambda s: s.order) if subjects else None
+    return everything[-1] if everything else None
 
 
 # --------------------------------------------------------------------------- one subject
@@ -208,64 +175,9 @@ def train_summary(store: ExperienceStore, name: str) -> dict[str, Any]:
 
 
 def summary(store: ExperienceStore, subject: Subject) -> dict[str, Any]:
-    if subject.kind == "evaluate":
-        return evaluate_summary(store, subject.name)
-    if subject.kind == "train":
-        return train_summary(store, subject.name)
-    if subject.kind == "sweep":
-        sweep = find_sweep(store, subject.name)
-        assert sweep is not None
-        return sweep_summary(store, sweep)
-    if subject.kind == "sensitivity":
-        plan = find_sensitivity(store, subject.name)
-        assert plan is not None
-        return sensitivity_summary(store, plan)
-    return {"kind": subject.kind, **st.study_summary(store, subject.name)}
-
-
-# --------------------------------------------------------------------------- side by side
-
-def _scenes(rows: Sequence[TrialRow]) -> dict[RunKey, tuple[int, ...]]:
-    """Each run's trial seeds: two runs with the same seeds played the same scenes."""
-    out: dict[RunKey, list[tuple[int, int]]] = {}
-    for r in rows:
-        out.setdefault(r.run_key, []).append((r.trial_index, r.seed))
-    return {k: tuple(seed for _, seed in sorted(v)) for k, v in out.items()}
-
-
-def _welch(a: Sequence[float], b: Sequence[float]) -> float:
-    from scipy import stats
-
-    if len(a) < 2 or len(b) < 2:
-        return math.nan
-    if np.ptp(a) == 0 and np.ptp(b) == 0:
-        return 1.0 if a[0] == b[0] else 0.0
-    with _quiet():
-        return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-
-
-def compare_rows(a: Sequence[TrialRow], b: Sequence[TrialRow]) -> dict[str, Any]:
-    """Interceptions and reasoning time of ``a`` against ``b``: two-sided tests, paired over the
-    runs that played the same scenes when there are at least two, else Welch's unpaired test."""
-    sa, sb = summarise({"a": a, "b": b}).values()
-    scenes_a, scenes_b = _scenes(a), _scenes(b)
-    shared = sorted(k for k in set(scenes_a) & set(scenes_b) if scenes_a[k] == scenes_b[k])
-    out: dict[str, Any] = {"paired_runs": len(shared),
-                           "interceptions_diff_pct": sa.interceptions.mean - sb.interceptions.mean,
-                           "time_ratio": sa.reasoning_ms.mean / sb.reasoning_ms.mean if sb.reasoning_ms.mean else math.nan}
-    if len(shared) >= 2:
-        out["test"] = "paired t (same scenes)"
-        for key, per_a, per_b in (("interceptions_p", sa.per_run_interceptions, sb.per_run_interceptions),
-                                  ("time_p", sa.per_run_ms, sb.per_run_ms)):
-            out[key] = paired_test([per_a[k] for k in shared], [per_b[k] for k in shared])
-        diffs = [sa.per_run_interceptions[k] - sb.per_run_interceptions[k] for k in shared]
-        out["interceptions_diff_ci"] = mean_interval(diffs, bounds=(-100.0, 100.0)).as_dict()
-    else:
-        out["test"] = "Welch t (different scenes)"
-        out["interceptions_p"] = _welch(list(sa.per_run_interceptions.values()), list(sb.per_run_interceptions.values()))
-        out["time_p"] = _welch(list(sa.per_run_ms.values()), list(sb.per_run_ms.values()))
-        out["interceptions_diff_ci"] = None
-    return out
+    """What the report shows of ``subject``: its kind's summary."""
+    # Through the registry, not an import: the kinds are an outer layer (docs/architecture.md).
+    return STUDY_KINDS.load(subject.kind)().summary(store, store.get_study(subject.name))  # type: ignore[no-any-return]
 
 
 def compare(store: ExperienceStore, subjects: Sequence[Subject]) -> dict[str, Any]:

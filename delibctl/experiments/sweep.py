@@ -131,23 +131,19 @@ def _show(value: Any) -> str:
 
 def find_sweep(store: ExperienceStore, name: str) -> Sweep | None:
     info = store.find_study(name)
-    if info is None or info.config.get("format") != SWEEP_FORMAT:
+    if info is None or info.kind != "sweep":
         return None
     return Sweep.from_dict(name, info.config)
-
-
-def is_sweep(config: dict[str, Any]) -> bool:
-    return config.get("format") == SWEEP_FORMAT
 
 
 def sweep_summary(store: ExperienceStore, sweep: Sweep, selector: str = "coordinated") -> dict[str, Any]:
     """Per point: its overrides and the selector's interceptions and reasoning time (mean and
     CI over its runs), with the claims' verdicts; points not run yet are listed as missing."""
-    from delibctl.experiments.study import exp1_name, find_group, study_summary
+    from delibctl.experiments.study import is_recorded, study_summary
 
     rows = []
     for p in sweep.points:
-        ran = find_group(store, p.name) is not None or store.find_study(exp1_name(p.name)) is not None
+        ran = is_recorded(store, p.name)
         row: dict[str, Any] = {"study": p.name, "overrides": dict(p.overrides), "recorded": ran}
         if ran:
             s = study_summary(store, p.name, robustness=False)

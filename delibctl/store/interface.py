@@ -59,9 +59,12 @@ class ExperienceStore(Protocol):
 
     # ----------------------------------------------------------------- studies
 
-    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int) -> int:
-        """A new study (a named group of runs); returns its id. StoreError: the name is taken,
-        the config is not JSON, or the seed does not fit in 64 bits."""
+    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int, kind: str = "batch",
+                     parent: str | None = None) -> int:
+        """A new study row (a batch, a study, a group, ...); returns its id. ``kind``: what it
+        is (a registered study kind, or a batch's kind); ``parent``: the row it belongs to.
+        StoreError: the name is taken, the parent unknown, the config not JSON, or the seed
+        does not fit in 64 bits."""
 
     def find_study(self, name: str) -> StudyInfo | None:
         """The study of that name, or None."""
@@ -72,17 +75,10 @@ class ExperienceStore(Protocol):
     def set_study_status(self, name: str, status: str) -> None:
         """Set the study's status (no study of that name: nothing happens)."""
 
-    def list_studies(self) -> list[StudyInfo]:
-        """Every study, oldest first."""
-
-    def studies_with_suffix(self, suffix: str) -> list[tuple[int, str]]:
-        """(id, name) of every study whose name ends in ``suffix``, oldest first."""
-
-    def studies_with_prefix(self, prefix: str) -> list[tuple[int, str]]:
-        """(id, name) of every study whose name starts with ``prefix``, oldest first."""
-
-    def studies_of_format(self, fmt: str) -> list[StudyInfo]:
-        """Every study whose config says ``"format": fmt``, oldest first."""
+    def list_studies(self, *, kind: str | None = None, parent: str | None = None,
+                     top: bool = False) -> list[StudyInfo]:
+        """The study rows, oldest first: every one, or those of ``kind``, those whose recorded
+        parent is ``parent``, or (``top``) those that belong to no other row."""
 
     # ----------------------------------------------------------------- runs
 

@@ -28,7 +28,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from sqlalchemy import Table, func, insert, select
+from sqlalchemy import Table, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from delibctl.store.errors import StoreError
@@ -355,7 +355,7 @@ def _copy(t: Session, c: Content, knowledge: list[dict[str, Any]], studies: Sequ
     set_ids, copied_sets = _copy_sets(t, c, sets, rename)
     counts["profile_sets"] = len(set_ids)
     counts["profiles"] = sum(1 for p in c.profiles if p["set_id"] in set_ids)
-    study_ids = dict(zip((st["id"] for st in chosen), _copy_studies(t, chosen, rename)))
+    study_ids = dict(zip((st["id"] for st in chosen), _copy_studies(t, chosen, c.studies, rename)))
     counts["studies"] = len(study_ids)
     runs = [r for r in c.runs if r["study_id"] in study_ids]
     run_ids = dict(zip((r["id"] for r in runs), _copy_runs(t, runs, study_ids, rename)))
@@ -394,10 +394,18 @@ def _copy_sets(t: Session, c: Content, names: Sequence[str], rename: Rename) -> 
     return ids, rows
 
 
-def _copy_studies(t: Session, studies: list[dict[str, Any]], rename: Rename) -> list[int]:
-    return _insert(t, Study.__table__, [
-        {**{k: v for k, v in st.items() if k != "id"}, "name": rename.name(st["name"]),
+def _copy_studies(t: Session, studies: list[dict[str, Any]], every: list[dict[str, Any]], rename: Rename) -> list[int]:
+    """The rows, then their parents by name: a parent is copied beside its parts or is in the
+    target already (a study migrated to revision 0008 has its row after its batches' rows)."""
+    ids = _insert(t, Study.__table__, [
+        {**{k: v for k, v in st.items() if k != "id"}, "name": rename.name(st["name"]), "parent_id": None,
          "config_json": rename.study_config(st["name"], st["config_json"])} for st in studies])
+    name_of = {st["id"]: st["name"] for st in every}
+    for st, new in zip(studies, ids, strict=True):
+        if st.get("parent_id") in name_of:
+            parent = t.scalar(select(Study.id).where(Study.name == rename.name(name_of[st["parent_id"]])))
+            t.execute(update(Study).where(Study.id == new).values(parent_id=parent))
+    return ids
 
 
 def _copy_runs(t: Session, runs: list[dict[str, Any]], study_ids: dict[int, int], rename: Rename) -> list[int]:

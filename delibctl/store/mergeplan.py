@@ -29,6 +29,7 @@ from delibctl.store.errors import StoreError
 # a batch names its profile set, a replicate group its member studies.
 BATCH_FORMAT = "delibctl-batch/1"
 GROUP_FORMAT = "delibctl-replicates/1"
+STUDY_FORMAT = "delibctl-study/1"
 
 
 class MergeRefused(StoreError):
@@ -53,6 +54,8 @@ class Rename:
             return config_json
         data = _parse(study, config_json)
         fmt = data.get("format")
+        if fmt == STUDY_FORMAT:
+            return config_json  # a study's own row names nothing (its parent is a column)
         if fmt == BATCH_FORMAT:
             data["profile_set"] = self.optional(data.get("profile_set"))
         elif fmt == GROUP_FORMAT:

@@ -51,7 +51,10 @@ class Study(Base):
     """A named group of runs (issue 4): one configuration and seed, many runs."""
 
     __tablename__ = "studies"
-    __table_args__ = (CheckConstraint(_in("status", STUDY_STATUSES), name="status"),)
+    __table_args__ = (
+        CheckConstraint(_in("status", STUDY_STATUSES), name="status"),
+        Index("ix_studies_parent_id", "parent_id"),  # revision 0008: a study's parts are read by parent
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True)
@@ -60,6 +63,9 @@ class Study(Base):
     status: Mapped[str] = mapped_column(String(20))
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
+    # Revision 0008 (issue 27): what the row is (a registered study kind) and what it belongs to.
+    kind: Mapped[str | None] = mapped_column(String(40))
+    parent_id: Mapped[int | None] = mapped_column(ForeignKey("studies.id", name="fk_studies_parent_id"))
 
 
 class Run(Base):

@@ -10,7 +10,7 @@ import json
 from typing import Any
 
 from sqlalchemy import case, func, select, text, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreError
@@ -30,6 +30,16 @@ def _batch_run_ids(s: Session, study: str) -> list[int]:
     return list(s.scalars(select(Run.id).join(Study, Study.id == Run.study_id).where(Study.name == study)))
 
 
+_PARENT = aliased(Study)
+# A study row with its parent's name: what StudyInfo holds.
+_STUDY_INFO = select(Study.id, Study.name, Study.config_json, Study.seed, Study.status, Study.created_at, Study.kind,
+                     _PARENT.name).outerjoin(_PARENT, _PARENT.id == Study.parent_id)
+
+
+def _info(row: Any) -> StudyInfo:
+    return StudyInfo(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7])
+
+
 class StudyQueries:
     """Methods of the store for studies and reports (uses ``_read`` / ``_write`` sessions)."""
 
@@ -38,8 +48,8 @@ class StudyQueries:
 
     def find_study(self, name: str) -> StudyInfo | None:
         with self._read() as s:
-            row = s.scalar(select(Study).where(Study.name == name))
-            return None if row is None else StudyInfo(row.id, row.name, row.config_json, row.seed, row.status, row.created_at)
+            row = s.execute(_STUDY_INFO.where(Study.name == name)).first()
+            return None if row is None else _info(row)
 
     def get_study(self, name: str) -> StudyInfo:
         info = self.find_study(name)
@@ -51,37 +61,19 @@ class StudyQueries:
         with self._write() as s:
             s.execute(update(Study).where(Study.name == name).values(status=status))
 
-    def studies_with_suffix(self, suffix: str) -> list[tuple[int, str]]:
-        """(id, name) of every study whose name ends in ``suffix``, oldest first."""
+    def list_studies(self, *, kind: str | None = None, parent: str | None = None,
+                     top: bool = False) -> list[StudyInfo]:
+        """The store's study rows (batches, studies, groups, ...), oldest first: those of ``kind``,
+        those whose recorded parent is ``parent``, or with ``top`` those that belong to none."""
+        query = _STUDY_INFO
+        if kind is not None:
+            query = query.where(Study.kind == kind)
+        if parent is not None:
+            query = query.where(_PARENT.name == parent)
+        if top:
+            query = query.where(Study.parent_id.is_(None))
         with self._read() as s:
-            rows = s.execute(
-                select(Study.id, Study.name).where(Study.name.endswith(suffix, autoescape=True)).order_by(Study.id)
-            ).all()
-        return [(int(i), str(n)) for i, n in rows]
-
-    def studies_with_prefix(self, prefix: str) -> list[tuple[int, str]]:
-        """(id, name) of every study whose name starts with ``prefix``, oldest first."""
-        with self._read() as s:
-            rows = s.execute(
-                select(Study.id, Study.name).where(Study.name.startswith(prefix, autoescape=True)).order_by(Study.id)
-            ).all()
-        return [(int(i), str(n)) for i, n in rows]
-
-    def list_studies(self) -> list[StudyInfo]:
-        """Every study (batch, group) of the store, oldest first."""
-        with self._read() as s:
-            rows = s.scalars(select(Study).order_by(Study.id)).all()
-            return [StudyInfo(r.id, r.name, r.config_json, r.seed, r.status, r.created_at) for r in rows]
-
-    def studies_of_format(self, fmt: str) -> list[StudyInfo]:
-        """Every study whose config JSON says ``"format": fmt``, oldest first."""
-        with self._read() as s:
-            rows = s.scalars(
-                select(Study).where(Study.config_json.contains(json.dumps(fmt), autoescape=True)).order_by(Study.id)
-            ).all()
-            infos = [StudyInfo(r.id, r.name, r.config_json, r.seed, r.status, r.created_at) for r in rows]
-        # The text search only narrows; the parsed format decides.
-        return [i for i in infos if i.config.get("format") == fmt]
+            return [_info(r) for r in s.execute(query.order_by(Study.id))]
 
     def find_run(self, name: str) -> RunInfo | None:
         with self._read() as s:

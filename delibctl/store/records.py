@@ -71,6 +71,11 @@ class StudyInfo:
     seed: int
     status: str
     created_at: datetime
+    # What the row is (a registered study kind: "batch", "study", "group", "sweep", ...) and the
+    # row it belongs to (a study's batch, a group's member, a variant's base), as recorded when
+    # it was made (revision 0008): a name is only a label.
+    kind: str | None = None
+    parent: str | None = None
 
     @property
     def config(self) -> dict[str, Any]:

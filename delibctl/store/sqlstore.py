@@ -191,12 +191,19 @@ class Store(StudyQueries, ProfileSets):
 
     # ----------------------------------------------------------------- studies and runs
 
-    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int) -> int:
-        """A named group of runs (issue 4); duplicate names are refused."""
+    def create_study(self, *, name: str, config: Mapping[str, Any], seed: int, kind: str = "batch",
+                     parent: str | None = None) -> int:
+        """A named group of runs (issue 4); duplicate names are refused. ``kind`` is what it is
+        (a registered study kind), ``parent`` the study it belongs to (which must exist)."""
         config_json = _config_json(config)
         with self._write() as s:
             if s.scalar(select(Study.id).where(Study.name == name)) is not None:
                 raise StoreError(f"a study named {name!r} already exists")
+            parent_id = None
+            if parent is not None:
+                parent_id = s.scalar(select(Study.id).where(Study.name == parent))
+                if parent_id is None:
+                    raise StoreError(f"no study named {parent!r} for {name!r} to belong to")
             t = _now()
             study = Study(
                 name=name,
@@ -205,6 +212,8 @@ class Store(StudyQueries, ProfileSets):
                 status="running",
                 created_at=t,
                 updated_at=t,
+                kind=kind,
+                parent_id=parent_id,
             )
             s.add(study)
             s.flush()

@@ -1,0 +1,73 @@
+"""The interface every study kind implements (docs/architecture.md, "add a study kind")."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+
+if TYPE_CHECKING:
+    from delibctl.store.interface import ExperienceStore
+    from delibctl.store.records import StudyInfo
+
+
+class Table(NamedTuple):
+    """One terminal table of a summary: what ``report`` prints."""
+
+    title: str
+    columns: Sequence[str]
+    rows: Sequence[Sequence[str]]
+
+
+class Where(NamedTuple):
+    """Where a report's figures are drawn: ``make_executor``'s workers, executor and scheduler."""
+
+    workers: int | None = None
+    executor: str = "local"
+    scheduler: str | None = None
+
+
+class StudyKind:
+    """A kind of study row. ``name`` is what its rows record in the ``kind`` column; a kind's
+    parts (batches, members, points, levels) are the rows whose parent is its row.
+
+    Subclasses give :meth:`summary` (everything the report shows, computed from the store: a
+    dict with at least ``kind``, ``study`` and ``config``), :meth:`contents` (a few words for
+    ``studies list``), :meth:`write_report` (the report folder) and :meth:`tables` (what the
+    terminal shows); :meth:`json_view` and :meth:`members` have defaults.
+    """
+
+    name: ClassVar[str]
+    help: ClassVar[str] = ""  # one line, for `studies list --kind`'s help
+    # Whether a row of this kind that is another's part (a sweep's point, a variant of a study)
+    # can still be reported alone; a study's batches cannot (their study is reported).
+    reported_as_part: ClassVar[bool] = True
+
+    def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
+        return ""
+
+    def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
+        """Write ``out``'s report of ``summary``; returns what to print (the summary, or a
+        fuller one the report computed on the way)."""
+        raise NotImplementedError
+
+    def tables(self, summary: dict[str, Any]) -> list[Table]:
+        raise NotImplementedError
+
+    def json_view(self, summary: dict[str, Any]) -> dict[str, Any]:
+        """What ``report --json`` prints of the summary."""
+        return {k: v for k, v in summary.items() if k != "parts"}
+
+    def members(self, store: ExperienceStore, info: StudyInfo) -> list[StudyInfo]:
+        """The rows that are this row's parts, oldest first."""
+        return store.list_studies(parent=info.name)
+
+
+def kind_of(name: str) -> StudyKind:
+    """The registered kind ``name``, built (the registry's one-line error when unknown)."""
+    from delibctl.registry import STUDY_KINDS
+
+    return STUDY_KINDS.load(name)()  # type: ignore[no-any-return]
