@@ -164,6 +164,7 @@ STUDY_KINDS = Registry("study kind", STUDY_KIND_GROUP, {
     "evaluate": "delibctl.kinds.batches:EvaluateBatch",
     "sweep": "delibctl.kinds.sweep:SweepKind",
     "sensitivity": "delibctl.kinds.sensitivity:SensitivityKind",
+    "seeds": "delibctl.kinds.seeds:SeedsKind",
 })
 
 # The coordinator's selection rules (section III); coordination.rules implements each.

@@ -21,6 +21,7 @@ from delibctl.cli.simulate import simulate
 from delibctl.cli import robustness as robustness_cmd
 from delibctl.cli import ope as ope_cmd
 from delibctl.cli import policies as policies_cmd
+from delibctl.cli import seeds as seeds_cmd
 from delibctl.cli import sensitivity as sensitivity_cmd
 from delibctl.cli import sweep as sweep_cmd
 from delibctl.cli import tune as tune_cmd
@@ -78,6 +79,7 @@ sweep_cmd.register(app)
 policies_cmd.register(app)
 ope_cmd.register(app)
 sensitivity_cmd.register(app)
+seeds_cmd.register(app)
 
 try:  # reproduce and report arrive with the experiments issue
     from delibctl.cli.reproduce import register as _register_reproduce
