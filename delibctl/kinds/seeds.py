@@ -62,9 +62,9 @@ class SeedsKind(StudyKind):
 
         out.mkdir(parents=True, exist_ok=True)
         lines = [f"# delibctl seeds study `{summary['study']}`", "",
-                 f"The config of `{summary['of']}` re-run as a study of its own at each seed (report one with "
-                 "`delibctl report --study STUDY`). Each seed's single best fixed arm is chosen in hindsight on that "
-                 "seed's own runs, which favours it. Across seeds each seed is one paired value (its mean over runs).",
+                 (f"The config of `{summary['of']}` re-run as a study of its own at each seed (report one with "
+                  "`delibctl report --study STUDY`). Each seed's single best fixed arm is chosen in hindsight on that "
+                  "seed's own runs, which favours it. Across seeds each seed is one paired value (its mean over runs)."),
                  ""]
         lines += _md_table(SEEDS_COLUMNS, seeds_rows(summary)) + [""]
         lines += _md_table(ACROSS_COLUMNS, across_rows(summary)) + [""] + _config_md(summary["config"])
