@@ -5,7 +5,7 @@ a goalie picks, every 200 ms, one of three ball predictors and a time budget fro
 process profiles Q(class, process, budget).
 """
 
-__version__ = "0.1.0"
+from delibctl.version import __version__
 
 
 # The Python API (docs/api.md), loaded on first use so that `import delibctl` stays light.

@@ -17,7 +17,8 @@ from delibctl.config import DEFAULT
 from delibctl.experiments import decomposition as dc
 from delibctl.experiments.analysis import TrialRow
 from delibctl.experiments.batch import Batch
-from delibctl.experiments.study import exp2_name, study_summary
+from delibctl.experiments.study import exp2_name
+from delibctl.experiments.summary import study_summary
 from delibctl.registry import PROCESSES
 
 runner = CliRunner()

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from delibctl import __version__
+from delibctl.version import __version__
 from delibctl.cli import aslib as aslib_cmd
 from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd

@@ -32,7 +32,7 @@ def decompose(
     with user_errors() as on_interrupt:
         from delibctl.experiments import decomposition as dc
         from delibctl.experiments.executor import make_executor
-        from delibctl.experiments.study import study_summary
+        from delibctl.experiments.summary import study_summary
 
         with open_store(ctx, write=False) as store:  # a missing store is an error, not a new empty one
             dc.plan(store, study, runs)  # bad input is refused before anything is written

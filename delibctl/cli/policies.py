@@ -68,7 +68,7 @@ def policies(
 
         with make_executor(workers, executor, scheduler) as executor:
             run_batches(store, batches, executor, f"policies {study}", again, on_interrupt, quiet=as_json)
-        from delibctl.experiments.study import study_summary
+        from delibctl.experiments.summary import study_summary
 
         summary = study_summary(store, study, robustness=False)
     rows = _rows(summary, chosen)

@@ -69,6 +69,7 @@ def reproduce(
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
+        from delibctl.experiments.summary import study_summary
         from delibctl.experiments.executor import make_executor
 
         cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
@@ -102,7 +103,7 @@ def reproduce(
         with pool:
             steps = st.run_study(store, study, cfg, pool, group, resume=resume,
                                  progress=lambda total: Progress(total, study, quiet=as_json))
-        summary = st.study_summary(store, study)
+        summary = study_summary(store, study)
         summary["physics_steps"] = steps
         summary["elapsed_s"] = round(time.perf_counter() - started, 2)
         if report_dir is not None:

@@ -37,6 +37,7 @@ def robustness(
     _check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
+        from delibctl.experiments.summary import study_summary
         from delibctl.experiments.executor import make_executor
 
         with open_store(ctx, write=False):  # a missing store is an error, not a new empty one
@@ -71,7 +72,7 @@ def robustness(
                                  st.find_group(store, name), resume=started is not None,
                                  progress=lambda total, name=name: Progress(total, name, quiet=as_json),
                                  parent=study, record={"variant": v.key})
-            summary = st.study_summary(store, study)
+            summary = study_summary(store, study)
     table = summary["robustness"]
     if as_json:
         print_json(table)

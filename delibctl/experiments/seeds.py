@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from delibctl import __version__
+from delibctl.version import __version__
 from delibctl.config import Config
 from delibctl.experiments.analysis import beats_verdict, mean_interval, one_sided_paired_test
 from delibctl.experiments.batch import stored_config
@@ -120,7 +120,8 @@ def seeds_summary(store: ExperienceStore, plan: Seeds) -> dict[str, Any]:
     """Per seed: the coordinator's, random's and the single best fixed arm's interceptions and
     the claims' verdicts; across the seeds recorded: coordinated against random and against
     each seed's SBS, one-sided paired t over seeds."""
-    from delibctl.experiments.study import is_recorded, study_summary
+    from delibctl.experiments.study import is_recorded
+    from delibctl.experiments.summary import study_summary
 
     rows: list[dict[str, Any]] = []
     for seed in plan.seeds:

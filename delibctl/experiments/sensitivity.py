@@ -257,7 +257,7 @@ def sensitivity_summary(store: ExperienceStore, plan: Sensitivity) -> dict[str, 
     """Per axis and level: interceptions and modelled reasoning time per 100 trials (mean and
     t-based 95% CI over runs), and two-sided paired tests against level 0 over the runs that
     played the same scenes; a level not run yet is listed as not recorded."""
-    from delibctl import __version__
+    from delibctl.version import __version__
     from delibctl.experiments.analysis import summarise
     from delibctl.experiments.comparison import compare_rows
 

@@ -2,7 +2,7 @@
 
 A study named S keeps its profile set under the name S, its training batch as ``S:exp1`` and
 one evaluation batch per selector as ``S:exp2:<selector>``. Every selector's run r plays the
-same scenes (common random numbers), so differences are paired. :func:`study_summary` reads
+same scenes (common random numbers), so differences are paired. :func:`base_summary` reads
 only the store.
 
 A *group* of K replicates (``experiment.replicates`` > 1) is K such studies ``S-r1 .. S-rK``,
@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
-from delibctl import __version__, seeding
+from delibctl import seeding
+from delibctl.version import __version__
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation import PROCESS_NAMES
@@ -250,36 +251,9 @@ def _finite(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else v
 
 
-def study_summary(store: ExperienceStore, study: str, robustness: bool = True,
-                  decomposition: bool = True) -> dict[str, Any]:
-    """Everything the report shows, computed from the store: of one study, or of a group.
-
-    ``robustness``: also the table of the study's variants recorded in the store
-    (experiments/robustness.py), under the key ``robustness`` (None when there are none).
-    ``decomposition``: also where perfect prediction's lead over always-quantitative comes
-    from (experiments/decomposition.py), under the key ``decomposition`` (None when the store
-    has no finished decomposition of the study).
-    """
-    summary = _summary(store, study)
-    # Claims are meant for seeds the constants were not chosen on (docs/decisions.md, "tuning").
-    cfg = from_mapping(summary["config"])
-    seeds = [m["seed"] for m in summary["group"]["members"]] if "group" in summary else [cfg.experiment.seed]
-    summary["tuning_seeds_used"] = sorted(set(seeds) & set(cfg.tuning.seeds))
-    names = [m["study"] for m in summary["group"]["members"]] if "group" in summary else [study]
-    infos = [store.find_study(exp1_name(n)) for n in names]
-    summary["legacy"] = any(Batch.from_dict(i.name, i.config).legacy for i in infos if i is not None)
-    if robustness:
-        from delibctl.experiments import robustness as rb
-
-        summary["robustness"] = rb.table(store, study, _summary, summary)
-    if decomposition:
-        from delibctl.experiments import decomposition as dc
-
-        summary["decomposition"] = dc.table(store, study)
-    return summary
-
-
-def _summary(store: ExperienceStore, study: str) -> dict[str, Any]:
+def base_summary(store: ExperienceStore, study: str) -> dict[str, Any]:
+    """The study's (or group's) own tables and claims, from the store; experiments/summary.py
+    adds what other parts say of it (its variants, its decomposition)."""
     group = find_group(store, study)
     if group is None:
         cfg, rms, rows = _study_rows(store, study, 0)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from delibctl import __version__
+from delibctl.version import __version__
 from delibctl.experiments import study as st
 from delibctl.experiments.analysis import TrialRow, reachability_ceiling, summarise
 from delibctl.experiments.batch import Batch

@@ -139,7 +139,8 @@ def find_sweep(store: ExperienceStore, name: str) -> Sweep | None:
 def sweep_summary(store: ExperienceStore, sweep: Sweep, selector: str = "coordinated") -> dict[str, Any]:
     """Per point: its overrides and the selector's interceptions and reasoning time (mean and
     CI over its runs), with the claims' verdicts; points not run yet are listed as missing."""
-    from delibctl.experiments.study import is_recorded, study_summary
+    from delibctl.experiments.study import is_recorded
+    from delibctl.experiments.summary import study_summary
 
     rows = []
     for p in sweep.points:

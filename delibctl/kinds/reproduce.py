@@ -37,9 +37,9 @@ class ReproduceStudy(StudyKind):
     help = "a reproduce study"
 
     def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
-        from delibctl.experiments import study as st
+        from delibctl.experiments.summary import study_summary
 
-        return {"kind": self.name, **st.study_summary(store, info.name)}
+        return {"kind": self.name, **study_summary(store, info.name)}
 
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
         from delibctl.experiments.batch import stored_config

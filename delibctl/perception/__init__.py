@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from delibctl.config import PerceptionConfig, WorldConfig
 from delibctl.perception.features import Distance, Percept, ProblemFeature, Speed
-from delibctl.perception.layout import ClassLayout, ProblemClass, layout_of
+from delibctl.perception.layout import PAPER_FEATURES, PAPER_LAYOUT, ClassLayout, ProblemClass, layout_of
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation
 
@@ -18,10 +18,6 @@ __all__ = [
     "ProblemFeature", "class_label", "layout_of",
 ]
 
-# The paper's layout (Figure 9): distance, speed, wall, object, direction, at the default bins;
-# what a profile set recorded before layouts were recorded was learnt under.
-PAPER_FEATURES = ("distance", "speed", "wall", "object", "direction")
-PAPER_LAYOUT = layout_of(PerceptionConfig(features=PAPER_FEATURES), WorldConfig())
 FEATURES = PAPER_LAYOUT.names
 CLASS_COUNT = PAPER_LAYOUT.count
 DISTANCE = Distance.values

@@ -117,6 +117,12 @@ def layout_of(perception: PerceptionConfig, world: WorldConfig) -> ClassLayout:
     return layout
 
 
+# The paper's layout (Figure 9): distance, speed, wall, object, direction, at the default bins;
+# what a profile set recorded before layouts were recorded was learnt under.
+PAPER_FEATURES = ("distance", "speed", "wall", "object", "direction")
+PAPER_LAYOUT = layout_of(PerceptionConfig(features=PAPER_FEATURES), WorldConfig())
+
+
 class _Recorded(ProblemFeature):
     """A feature known only from a recorded layout (for naming a stored set's classes)."""
 
@@ -133,8 +139,6 @@ def recorded_layout(description: list[dict[str, Any]] | tuple[dict[str, Any], ..
     from delibctl.registry import FEATURES
 
     if description is None:
-        from delibctl.perception import PAPER_LAYOUT
-
         return PAPER_LAYOUT
 
     features = []

@@ -41,7 +41,8 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
     the figures (default: the cores), on ``executor`` (make_executor's). A group's figures show
     its replicates pooled."""
     from delibctl.experiments.executor import Pending, default_workers, make_executor
-    from delibctl.experiments.study import exp2_name, find_group, study_summary
+    from delibctl.experiments.study import exp2_name, find_group
+    from delibctl.experiments.summary import study_summary
 
     out.mkdir(parents=True, exist_ok=True)
     group = find_group(store, study)

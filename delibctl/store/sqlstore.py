@@ -21,7 +21,7 @@ from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-from delibctl import __version__
+from delibctl.version import __version__
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.store.bulk import insert_samples
 from delibctl.store.engine import (
