@@ -249,30 +249,11 @@ def url_of(db: DB) -> str:
     return f"sqlite:///{db}" if isinstance(db, Path) else db
 
 
-def _server_rows(url: str, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
-    """``sql`` (with ``?`` placeholders, as sqlite3 takes them) on a server database."""
-    from sqlalchemy import create_engine, text
-    from sqlalchemy.pool import NullPool
-
-    for k in range(len(params)):
-        sql = sql.replace("?", f":p{k}", 1)
-    engine = create_engine(url, poolclass=NullPool)  # no connection left open after the test
-    try:
-        with engine.connect() as conn:
-            return [tuple(r) for r in conn.execute(text(sql), {f"p{k}": v for k, v in enumerate(params)})]
-    finally:
-        engine.dispose()
-
-
 def rows(db: DB, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
-    """The rows of a query on either kind of store (sqlite3 for a file, as before)."""
-    if not isinstance(db, Path):
-        return _server_rows(db, sql, params)
-    con = sqlite3.connect(db)
-    try:
-        return con.execute(sql, tuple(params)).fetchall()
-    finally:
-        con.close()
+    """The rows of a query on either kind of store (support.rows: through SQLAlchemy)."""
+    from support import rows as read
+
+    return read(db, sql, params)
 
 
 def reset_server(url: str) -> None:
@@ -724,7 +705,8 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
 ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"},
                  "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
-                 "samples": {"propensity"}}
+                 "samples": {"propensity"},
+                 "studies": {"kind", "parent_id"}}  # revision 0008: filled by the upgrade
 
 
 def _columns(db: DB, table: str) -> list[str]:

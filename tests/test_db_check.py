@@ -10,27 +10,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from faultlib import at_revision, record, table_digest
+from support import cli, ok
 
 from delibctl.config import DEFAULT
-from faultlib import at_revision, record, table_digest
-from typer.testing import CliRunner
-
-from delibctl.cli.app import app
 from delibctl.deliberation import PROCESS_NAMES
 from delibctl.deliberation.base import DeliberativeProcess, Vec
 from delibctl.registry import PROCESSES
 from delibctl.store import head_revision, storage
 from delibctl.store.check import check_database
-
-runner = CliRunner()
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
-
-
-def ok(result) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 0, result.output
 
 
 def copy(src: Path, dst: Path) -> Path:

@@ -9,28 +9,16 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+from faultlib import at_revision
+from support import cli, ok
 
 from delibctl.config import DEFAULT
-from faultlib import at_revision
-from typer.testing import CliRunner
-
-from delibctl.cli.app import app
 from delibctl.store import merge as merge_mod
 from delibctl.store.check import check_database
 from delibctl.store.fingerprint import fingerprint, study_rows
 from delibctl.store.mergeplan import MergeRefused, SetFacts, StudyFacts, TargetFacts, plan_merge
 from delibctl.store.mergesource import open_source
 from delibctl.store.sqlstore import Store
-
-runner = CliRunner()
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
-
-
-def ok(result) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 0, result.output
 
 
 def results(db: Path) -> dict:

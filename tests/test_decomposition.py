@@ -10,9 +10,8 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from support import cli
 
-from delibctl.cli.app import app
 from delibctl.config import DEFAULT
 from delibctl.experiments import decomposition as dc
 from delibctl.experiments.analysis import TrialRow
@@ -21,13 +20,8 @@ from delibctl.experiments.study import exp2_name
 from delibctl.experiments.summary import study_summary
 from delibctl.registry import PROCESSES
 
-runner = CliRunner()
 GROUP = "g"  # a quick group of two replicates, each 2 runs x 2 trials
 MEMBERS = ("g-r1", "g-r2")
-
-
-def invoke(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
 
 
 def one_line(result) -> str:  # type: ignore[no-untyped-def]
@@ -58,11 +52,11 @@ def studies(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("decomposition")
     db = folder / "d.db"
     small = ("--quick", "--runs", "2", "--trials", "2", "--train-trials", "6", "--workers", "1", "--json")
-    done = invoke(db, "reproduce", "--name", GROUP, "--replicates", "2", *small)
+    done = cli(db, "reproduce", "--name", GROUP, "--replicates", "2", *small)
     assert done.exit_code == 0, done.output
     config = folder / "np.toml"
     config.write_text('[experiment]\nselectors = ["quantitative"]\nfixed_arms = false\n')
-    done = invoke(db, "reproduce", "--name", "np", "--config", str(config), *small)
+    done = cli(db, "reproduce", "--name", "np", "--config", str(config), *small)
     assert done.exit_code == 0, done.output
     return db
 
@@ -70,7 +64,7 @@ def studies(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def decomposed(studies: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     db = copy_of(studies, tmp_path_factory.mktemp("decomposed") / "d.db")
-    done = invoke(db, "decompose", "--study", GROUP, "--workers", "1", "--json")
+    done = cli(db, "decompose", "--study", GROUP, "--workers", "1", "--json")
     assert done.exit_code == 0, done.output
     return db, json.loads(done.stdout)
 
@@ -157,7 +151,7 @@ def test_decompose_stores_three_batches_per_member_paired_with_the_studys_scenes
 
 def test_decompose_again_runs_nothing_and_prints_the_table(decomposed):
     db, table = decomposed
-    again = invoke(db, "decompose", "--study", GROUP, "--workers", "1")
+    again = cli(db, "decompose", "--study", GROUP, "--workers", "1")
     assert again.exit_code == 0, again.output
     assert "decompose g:" not in again.stderr  # no progress: nothing left to run
     assert f"({table['runs']} paired runs)" in again.stdout
@@ -169,7 +163,7 @@ def test_decompose_again_runs_nothing_and_prints_the_table(decomposed):
 def test_the_report_has_the_section_and_its_waterfall(decomposed, tmp_path):
     db, _ = decomposed
     out = tmp_path / "rep"
-    done = invoke(db, "report", "--study", GROUP, "-o", str(out), "--workers", "1")
+    done = cli(db, "report", "--study", GROUP, "-o", str(out), "--workers", "1")
     assert done.exit_code == 0, done.output
     md = (out / "report.md").read_text()
     assert "## Where perfect prediction's lead comes from" in md and "| 4. perfect prediction |" in md
@@ -190,27 +184,27 @@ def test_an_interrupted_decomposition_is_left_out_and_finished_by_running_it_aga
         with pytest.raises(KeyboardInterrupt):
             run_batch(store, first, SerialExecutor(), on_trial=stop, commit_seconds=0.0)
         assert store.find_study(first.name) is not None and study_summary(store, GROUP)["decomposition"] is None
-    refused = invoke(db, "decompose", "--study", GROUP, "--runs", "2", "--workers", "1")
+    refused = cli(db, "decompose", "--study", GROUP, "--runs", "2", "--workers", "1")
     assert "was started with --runs 1" in one_line(refused)
-    done = invoke(db, "decompose", "--study", GROUP, "--workers", "1", "--json")  # --runs as it was started
+    done = cli(db, "decompose", "--study", GROUP, "--workers", "1", "--json")  # --runs as it was started
     assert done.exit_code == 0, done.output
     table = json.loads(done.stdout)
     assert table["runs"] == 2  # the first run of each replicate
     # Exactly what an uninterrupted decomposition of one run per replicate gives.
     other = copy_of(studies, tmp_path / "u.db")
-    straight = invoke(other, "decompose", "--study", GROUP, "--runs", "1", "--workers", "1", "--json")
+    straight = cli(other, "decompose", "--study", GROUP, "--runs", "1", "--workers", "1", "--json")
     assert straight.exit_code == 0 and json.loads(straight.stdout) == table
 
 
 def test_bad_input_is_one_line_and_writes_nothing(studies, tmp_path):
     db = copy_of(studies, tmp_path / "b.db")
     before = db.read_bytes()
-    assert "no study named 'nope'" in one_line(invoke(db, "decompose", "--study", "nope"))
-    line = one_line(invoke(db, "decompose", "--study", "np"))
+    assert "no study named 'nope'" in one_line(cli(db, "decompose", "--study", "nope"))
+    line = one_line(cli(db, "decompose", "--study", "np"))
     assert "evaluated no perfect" in line and "reproduce a study" in line
-    assert "at most 2 can be paired" in one_line(invoke(db, "decompose", "--study", GROUP, "--runs", "3"))
-    assert "--runs: must be in 1..1000000" in one_line(invoke(db, "decompose", "--study", GROUP, "--runs", "0"))
-    assert "no database at" in one_line(invoke(tmp_path / "none.db", "decompose", "--study", GROUP))
+    assert "at most 2 can be paired" in one_line(cli(db, "decompose", "--study", GROUP, "--runs", "3"))
+    assert "--runs: must be in 1..1000000" in one_line(cli(db, "decompose", "--study", GROUP, "--runs", "0"))
+    assert "no database at" in one_line(cli(tmp_path / "none.db", "decompose", "--study", GROUP))
     assert db.read_bytes() == before and not (tmp_path / "none.db").exists()
     with store_of(db) as store:
         assert study_summary(store, GROUP)["decomposition"] is None  # none recorded

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import cli
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -73,10 +74,6 @@ def test_a_target_choosing_an_arm_the_log_never_ran_is_refused() -> None:
     log = synthetic(5, 0)
     with pytest.raises(ValueError, match="qualitative at 40 ms, which the log never ran"):
         ope.target_matrix(log, always(("qualitative", 40.0)))
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
 
 
 @pytest.fixture(scope="module")

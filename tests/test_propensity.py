@@ -5,6 +5,7 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
+from support import rows, run_ok
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -12,20 +13,6 @@ from delibctl.config import DEFAULT
 from delibctl.store.check import check_database
 
 runner = CliRunner()
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    result = runner.invoke(app, ["--db", str(db), *args])
-    assert result.exit_code == 0, result.output
-    return result
-
-
-def rows(db: Path, sql: str) -> list[tuple]:
-    con = sqlite3.connect(db)
-    try:
-        return con.execute(sql).fetchall()
-    finally:
-        con.close()
 
 
 ACTED = ("SELECT t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.propensity FROM samples s "
@@ -37,10 +24,10 @@ TRIALS = ("SELECT t.trial_index, t.outcome, t.steps, t.modelled_ms, t.cycles FRO
 
 def test_scoring_every_arm_changes_nothing_the_goalie_did_and_adds_every_arm(tmp_path: Path) -> None:
     db = tmp_path / "s.db"
-    cli(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
-    cli(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "3", "--name", "plain",
+    run_ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
+    run_ok(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "3", "--name", "plain",
         "--workers", "1")
-    cli(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "3", "--name", "all",
+    run_ok(db, "evaluate", "--selector", "coordinated", "--profiles", "p", "--runs", "2", "--trials", "3", "--name", "all",
         "--score-all-arms", "--workers", "2")
     assert rows(db, TRIALS.format("all")) == rows(db, TRIALS.format("plain"))
     assert rows(db, ACTED.format("all")) == rows(db, ACTED.format("plain"))
@@ -54,12 +41,12 @@ def test_scoring_every_arm_changes_nothing_the_goalie_did_and_adds_every_arm(tmp
 
 def test_acting_samples_record_the_probability_of_their_arm(tmp_path: Path) -> None:
     db = tmp_path / "s.db"
-    cli(db, "evaluate", "--selector", "random", "--runs", "1", "--trials", "4", "--workers", "1")
+    run_ok(db, "evaluate", "--selector", "random", "--runs", "1", "--trials", "4", "--workers", "1")
     got = rows(db, "SELECT process, propensity, acted FROM samples")
     assert got and all(acted for _, _, acted in got)
     for process, p, _ in got:  # a process first, uniformly; then one of its budgets
         assert p == (1 / 3 if process == "binary" else 1 / (3 * DEFAULT.processes.max_chain))
-    cli(db, "train", "--process", "qualitative", "--trials", "1", "--profiles", "q", "--workers", "1")
+    run_ok(db, "train", "--process", "qualitative", "--trials", "1", "--profiles", "q", "--workers", "1")
     trained = rows(db, "SELECT acted, propensity FROM samples s JOIN trials t ON t.id = s.trial_id "
                        "JOIN runs r ON r.id = t.run_id WHERE r.kind = 'train'")
     assert {(a, p) for a, p in trained} == {(1, 1.0), (0, None)}  # shallower budgets scored, not chosen

@@ -8,25 +8,15 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from support import cli, ok
 
-from delibctl.cli.app import app
 from delibctl.config import DEFAULT
 from delibctl.coordination.provenance import Provenance, difference
 from delibctl.perception import PAPER_LAYOUT, layout_of
 
 DEFAULT_LAYOUT = layout_of(DEFAULT.perception, DEFAULT.world)  # what a set learnt under the defaults records
 
-runner = CliRunner()
 PAPER = Provenance.of(PAPER_LAYOUT.describe(), "k" * 64, 0.3)
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
-
-
-def ok(result) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 0, result.output
 
 
 def config(tmp_path: Path, name: str, text: str) -> str:

@@ -9,13 +9,11 @@ import math
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from support import cli, ok
 
-from delibctl.cli.app import app
 from delibctl.experiments.seeds import across_seeds, parse_seeds
 from delibctl.store import Store
 
-runner = CliRunner()
 TINY = """[experiment]
 train_trials = 4
 block_trials = 2
@@ -24,15 +22,6 @@ validation_trials = 2
 runs = 2
 trials = 2
 """
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
-
-
-def ok(out):  # type: ignore[no-untyped-def]
-    assert out.exit_code == 0, out.output
-    return out
 
 
 @pytest.fixture(scope="module")

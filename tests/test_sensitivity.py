@@ -10,40 +10,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from figure_checks import assert_nothing_clipped
 from PIL import Image
-from typer.testing import CliRunner
+from support import cli, rows, run_ok
 
-from delibctl.cli.app import app
 from delibctl.coordination.degrade import degrade, removed_count, with_missing, with_noise
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.experiments.sensitivity import SensitivityError, degraded, find_sensitivity, parse_levels
 from delibctl.seeding import degradation_rng
 from delibctl.store import open_store, resolve_url
 from delibctl.store.check import check_database
-from figure_checks import assert_nothing_clipped
 
-runner = CliRunner()
 NAME = "sensitivity-p-s1"
 ARGS = ("sensitivity", "--profiles", "p", "--noise", "0,0.5", "--missing", "0.5", "--runs", "2", "--trials", "2")
 LEVELS = ("baseline", "noise=0.5", "missing=0.5")
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
-
-
-def ok(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    result = cli(db, *args)
-    assert result.exit_code == 0, result.output
-    return result
-
-
-def rows(db: Path, sql: str) -> list[tuple]:
-    con = sqlite3.connect(db)
-    try:
-        return con.execute(sql).fetchall()
-    finally:
-        con.close()
 
 
 def table(n: int = 40, q: float = 0.3) -> ProfileTable:
@@ -116,8 +96,8 @@ def test_levels_are_parsed_and_bad_levels_are_named() -> None:
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     db = tmp_path_factory.mktemp("sensitivity") / "s.db"
-    ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
-    ok(db, *ARGS, "--workers", "1")
+    run_ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
+    run_ok(db, *ARGS, "--workers", "1")
     return db
 
 
@@ -147,7 +127,7 @@ def test_every_level_is_a_stored_set_and_an_evaluate_batch_on_the_same_scenes(st
 
 def test_the_report_draws_both_figures_and_the_table(store: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
-    ok(store, "report", "--study", NAME, "--out", str(out))
+    run_ok(store, "report", "--study", NAME, "--out", str(out))
     for figure in ("sensitivity_noise.png", "sensitivity_missing.png"):
         with Image.open(out / figure) as image:
             assert image.size == (640, 400)
@@ -165,21 +145,21 @@ def test_the_report_draws_both_figures_and_the_table(store: Path, tmp_path: Path
 
 
 def test_a_report_without_study_and_studies_list_show_the_study_not_its_levels(store: Path, tmp_path: Path) -> None:
-    shown = json.loads(ok(store, "report", "--out", str(tmp_path / "latest"), "--json").output)
+    shown = json.loads(run_ok(store, "report", "--out", str(tmp_path / "latest"), "--json").output)
     assert shown["kind"] == "sensitivity" and shown["study"] == NAME
-    listed = json.loads(ok(store, "studies", "list", "--kind", "sensitivity", "--json").output)
+    listed = json.loads(run_ok(store, "studies", "list", "--kind", "sensitivity", "--json").output)
     assert [s["name"] for s in listed] == [NAME] and "3 levels of 'p' x 2 runs x 2 trials" in listed[0]["contents"]
 
 
 def test_the_store_checks_ok(store: Path) -> None:
     assert check_database(resolve_url(str(store))).ok
-    assert ok(store, "db", "check").output.startswith("ok:")
+    assert run_ok(store, "db", "check").output.startswith("ok:")
 
 
 def test_resuming_a_finished_study_adds_nothing(store: Path) -> None:
     count = "SELECT (SELECT COUNT(*) FROM trials), (SELECT COUNT(*) FROM samples), (SELECT COUNT(*) FROM profile_sets)"
     before = rows(store, count)
-    ok(store, "sensitivity", "--profiles", "p", "--resume", "--json")
+    run_ok(store, "sensitivity", "--profiles", "p", "--resume", "--json")
     assert rows(store, count) == before
 
 
@@ -188,7 +168,7 @@ def test_resuming_after_the_set_changed_is_refused(store: Path, tmp_path: Path) 
     with sqlite3.connect(store) as con:  # the WAL into the file, so a file copy is the whole store
         con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     shutil.copy(store, copy)
-    ok(copy, "train", "--process", "binary", "--trials", "1", "--profiles", "p", "--name", "more", "--workers", "1")
+    run_ok(copy, "train", "--process", "binary", "--trials", "1", "--profiles", "p", "--name", "more", "--workers", "1")
     result = cli(copy, "sensitivity", "--profiles", "p", "--resume")
     assert result.exit_code == 2 and "changed since" in result.output
 
@@ -229,7 +209,7 @@ def test_an_interrupted_study_resumes_to_what_an_uninterrupted_one_records(store
     from delibctl.experiments.executor import make_executor
 
     db = tmp_path / "r.db"
-    ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
+    run_ok(db, "train", "--trials", "3", "--profiles", "p", "--workers", "1")
     seen = []
 
     def stop_after_five(_result: object) -> None:
@@ -244,7 +224,7 @@ def test_an_interrupted_study_resumes_to_what_an_uninterrupted_one_records(store
         with make_executor(1) as executor, pytest.raises(KeyboardInterrupt):
             sv.run_sensitivity(s, plan, original, executor, on_trial=stop_after_five)
         assert 0 < sv.trials_left(s, plan) < 12
-    ok(db, "sensitivity", "--profiles", "p", "--resume")
+    run_ok(db, "sensitivity", "--profiles", "p", "--resume")
     trials = ("SELECT s.name, r.run_index, t.trial_index, t.seed, t.outcome, t.modelled_ms FROM trials t "
               "JOIN runs r ON r.id = t.run_id JOIN studies s ON s.id = r.study_id WHERE s.name LIKE 'sensitivity%' "
               "ORDER BY s.name, r.run_index, t.trial_index")

@@ -7,15 +7,13 @@ import signal
 from pathlib import Path
 
 import pytest
+from faultlib import Proc, cli_env, run_cli
 from PIL import Image
-from typer.testing import CliRunner
+from support import cli
 
-from delibctl.cli.app import app
 from delibctl.config import DEFAULT
 from delibctl.experiments.sweep import SweepError, parse_grid, plan
-from faultlib import Proc, cli_env, run_cli
 
-runner = CliRunner()
 # A study small enough to sweep in a test: every part of it runs (training with a snapshot,
 # validation, every selector over two runs), just briefly.
 TINY = """[experiment]
@@ -27,10 +25,6 @@ runs = 2
 trials = 2
 """
 GRID = ["--grid", "learning.alpha=0.1,0.3", "--grid", "learning.tolerance=0.05,0.2"]
-
-
-def cli(db: Path, *args: str):  # type: ignore[no-untyped-def]
-    return runner.invoke(app, ["--db", str(db), *args])
 
 
 @pytest.fixture
