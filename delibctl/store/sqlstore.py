@@ -180,7 +180,8 @@ class Store(StudyQueries, ProfileSets):
             return _current_revision(conn)
 
     def sqlite_settings(self) -> dict[str, object]:
-        """The connection settings SQLite reports (journal mode, busy timeout, ...), for `db info`."""
+        """The connection settings SQLite reports (journal mode, busy timeout, ...): what a test or a
+        diagnosis reads to see the engine set them on every connection ({} on other databases)."""
         with self._errors(), self._engine.connect() as conn:
             if conn.dialect.name != "sqlite":
                 return {}
