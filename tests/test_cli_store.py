@@ -148,8 +148,9 @@ def test_evaluate_unknown_profile_set_in_existing_store(trained):
 
 
 def test_runs_list_filters_by_study_kind_and_status(tmp_path):
-    """--study takes a batch or a study (its STUDY:... batches, and not a name that merely
-    starts the same, nor LIKE wildcards); --kind and --status narrow it; bad values are one line."""
+    """--study takes a batch or a study (the rows recorded as its parts: a batch named as if it
+    were one, ``s_1:exp2:binary`` beside a train batch ``s_1``, is not; nor LIKE wildcards);
+    --kind and --status narrow it; bad values are one line."""
     db = str(tmp_path / "f.db")
     for args in (["train", "--process", "binary", "--trials", "2", "--profiles", "p", "--name", "s_1"],
                  ["evaluate", "--selector", "binary", "--runs", "2", "--trials", "2", "--name", "s_1:exp2:binary"],
@@ -162,7 +163,7 @@ def test_runs_list_filters_by_study_kind_and_status(tmp_path):
         assert result.exit_code == 0, result.output
         return [r["name"] for r in json.loads(result.output)]
 
-    assert names("--study", "s_1") == ["s_1", "s_1:exp2:binary/01-binary", "s_1:exp2:binary/02-binary"]
+    assert names("--study", "s_1") == ["s_1"]  # names are labels (issue 27): nothing made it s_1's part
     assert names("--study", "s_1:exp2:binary") == ["s_1:exp2:binary/01-binary", "s_1:exp2:binary/02-binary"]
     assert names("--study", "s_1", "--kind", "train") == ["s_1"]
     assert names("--kind", "evaluate", "--status", "completed") == [

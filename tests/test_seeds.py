@@ -55,6 +55,8 @@ def test_the_seeds_study_owns_its_members_and_lists_as_one_line(stores: tuple[Pa
     with Store.open(f"sqlite:///{main}", create=False) as store:
         assert [(i.name, i.kind) for i in store.list_studies(parent="held")] == [("held-s7", "study"), ("held-s8", "study")]
         assert {i.parent for i in store.list_studies(kind="train")} == {"base", "held-s7", "held-s8"}
+    runs = {r["name"].split(":")[0] for r in json.loads(ok(cli(main, "runs", "list", "--study", "held", "--json")).stdout)}
+    assert runs == {"held-s7", "held-s8"}  # its parts' parts: each member's batches, by parent, not by name
     refused = cli(main, "report", "--study", "held-s7:exp1")
     assert refused.exit_code != 0 and "is part of the study 'held-s7'" in refused.output
 

@@ -308,8 +308,8 @@ class Store(StudyQueries, ProfileSets):
         self, *, kind: str | None = None, study: str | None = None, status: str | None = None, parts: bool = False
     ) -> list[RunInfo]:
         """Every run, oldest first, with trial counts; optionally only those of one kind, one
-        status, or one batch (``study``; with ``parts``, also the batches ``<study>:...`` a
-        study made)."""
+        status, or one batch (``study``; with ``parts``, also those of every row recorded as
+        its part, and their parts: a study's batches, a group's members' batches)."""
         with self._read() as s:
             q = self._run_query()
             if kind is not None:
@@ -317,10 +317,7 @@ class Store(StudyQueries, ProfileSets):
             if status is not None:
                 q = q.where(Run.status == status)
             if study is not None:
-                mine = Study.name == study
-                if parts:
-                    mine = mine | Study.name.startswith(f"{study}:", autoescape=True)
-                q = q.where(mine)
+                q = q.where(Study.id.in_(_with_parts(s, study)) if parts else Study.name == study)
             return [_run_info(*row) for row in s.execute(q)]
 
     def check_no_other_learner(self, profile_set: str, batch: str) -> None:
@@ -545,3 +542,13 @@ class Store(StudyQueries, ProfileSets):
             ]
         )
         return np.array(rows, dtype=dtype)
+
+
+def _with_parts(s: Session, name: str) -> list[int]:
+    """The ids of the study row ``name`` and of every row below it by parent (revision 0008)."""
+    found = list(s.scalars(select(Study.id).where(Study.name == name)))
+    frontier = found
+    while frontier:  # a few levels at most: group -> study -> batch
+        frontier = list(s.scalars(select(Study.id).where(Study.parent_id.in_(frontier))))
+        found += frontier
+    return found
