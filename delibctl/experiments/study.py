@@ -219,12 +219,15 @@ def _study_rows(store: ExperienceStore, study: str, replicate: int) -> tuple[Con
 
 def added_selectors(store: ExperienceStore, study: str, cfg: Config) -> list[str]:
     """Selectors evaluated on the study's scenes after it was run (``delibctl policies``): its
-    evaluate batches ``STUDY:exp2:<selector>`` beyond the config's, in the order they were added."""
-    known, head = evaluated(cfg), exp2_name(study, "")
-    # The selector is the batch's label after the study's head: a decomposition step (also an
-    # evaluate batch of the study) is labelled otherwise and is the decomposition's.
-    return [i.name[len(head):] for i in store.list_studies(parent=study, kind="evaluate")
-            if i.name.startswith(head) and i.name[len(head):] not in known]
+    evaluate parts beyond the config's that are its experiment-2 batch of their selector (a
+    decomposition step is an evaluate part too, of a changed config), in the order they were added."""
+    known, out = evaluated(cfg), []
+    for info in store.list_studies(parent=study, kind="evaluate"):
+        # The plan's own record (no Batch built: a summary asks once per member).
+        selector = str(info.config.get("plans", [{}])[0].get("selector", ""))
+        if selector not in known and info.name == exp2_name(study, selector):
+            out.append(selector)
+    return out
 
 
 def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS], cfg: Config) -> dict[str, Any]:
