@@ -25,6 +25,8 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from delibctl.coordination import rules as _rules
+
 PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
 FEATURE_GROUP = "delibctl.features"
@@ -166,8 +168,9 @@ STUDY_KINDS = Registry("study kind", STUDY_KIND_GROUP, {
     "sensitivity": "delibctl.kinds.sensitivity:SensitivityKind",
 })
 
-# The coordinator's selection rules (section III); coordination.rules implements each.
-RULE_NAMES = ("tolerance", "best", "deadline", "quality")
+# The coordinator's selection rules (section III): the names of coordination.rules.RULES, the
+# one list of them (the module is small and imports nothing heavy).
+RULE_NAMES: tuple[str, ...] = tuple(_rules.RULES)
 
 
 def process_names() -> tuple[str, ...]:

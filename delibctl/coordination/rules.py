@@ -2,13 +2,21 @@
 
 Q is an expected error, so "best quality" is the least Q. Ties go to the cheaper budget, then
 to the process order given by the caller (binary, qualitative, quantitative).
+
+:data:`RULES` names the rules the coordinator applies (``SelectionRule.name``), each a function
+of the class's table and the rule's parameters; registry.RULE_NAMES is its keys. A new rule is
+one function and one entry there.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from delibctl.coordination.profiles import Arm
+
+if TYPE_CHECKING:  # selectors imports this module: the rule's parameters, for types only
+    from delibctl.coordination.selectors import SelectionRule
 
 Table = Mapping[Arm, float]  # arm -> Q (expected error, m)
 
@@ -39,3 +47,36 @@ def cheapest_near_best(table: Table, tolerance: float) -> Arm:
     arm whose Q is within ``tolerance`` metres of the class's best."""
     best = min(table.values())
     return min((a for a, q in table.items() if q <= best + tolerance + 1e-12), key=lambda a: (a[1], table[a], a[0]))
+
+
+def tolerance_rule(table: Table, rule: SelectionRule) -> Arm:
+    """"tolerance" (experiment 2): the cheapest arm within ``rule.tolerance`` of the best."""
+    return cheapest_near_best(table, rule.tolerance)
+
+
+def best_rule(table: Table, rule: SelectionRule) -> Arm:
+    """"best": the least Q whatever it costs."""
+    return best_quality(table)
+
+
+def deadline_rule(table: Table, rule: SelectionRule) -> Arm:
+    """"deadline": the best arm ready by ``rule.deadline_ms``; when nothing known is ready in
+    time, the cheapest arm known."""
+    arm = best_by_deadline(table, rule.deadline_ms)
+    return arm if arm is not None else min(table, key=lambda a: (a[1], table[a]))
+
+
+def quality_rule(table: Table, rule: SelectionRule) -> Arm:
+    """"quality": the fastest arm whose Q is at most ``rule.quality``; when no arm reaches it,
+    the best there is."""
+    arm = fastest_reaching(table, rule.quality)
+    return arm if arm is not None else best_quality(table)
+
+
+# The coordinator's rules by name, in the order the CLI lists them (the first is the default).
+RULES: dict[str, Callable[[Table, SelectionRule], Arm]] = {
+    "tolerance": tolerance_rule,
+    "best": best_rule,
+    "deadline": deadline_rule,
+    "quality": quality_rule,
+}

@@ -275,18 +275,7 @@ class Coordinator(Selector):
         table, source = self.table(problem_class)
         if not table:
             return Choice(*self.default, "default")
-        r = self.rule
-        arm: Arm | None
-        if r.name == "best":
-            arm = rules.best_quality(table)
-        elif r.name == "deadline":
-            arm = rules.best_by_deadline(table, r.deadline_ms)
-            if arm is None:  # nothing known is ready in time: the cheapest arm known
-                arm = min(table, key=lambda a: (a[1], table[a]))
-        elif r.name == "quality":
-            arm = rules.fastest_reaching(table, r.quality)
-            if arm is None:  # no arm reaches k: the best there is
-                arm = rules.best_quality(table)
-        else:
-            arm = rules.cheapest_near_best(table, r.tolerance)
+        # A name no rule has (only a hand-edited batch holds one) has always meant "tolerance".
+        apply = rules.RULES.get(self.rule.name, rules.tolerance_rule)
+        arm = apply(table, self.rule)
         return Choice(arm[0], arm[1], source[arm])
