@@ -185,7 +185,8 @@ def _run(store: ExperienceStore, batch: Any, workers: int | None) -> dict[str, A
     return summary
 
 
-def train(store: ExperienceStore, process: str, *, trials: int = 180, profiles: str = "default", seed: int = 1,
+def train(store: ExperienceStore, process: str, *, trials: int = DEFAULT.experiment.train_trials,
+          profiles: str = "default", seed: int = DEFAULT.experiment.seed,
           name: str | None = None, config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl train`` for one process (built-in or registered): learn into ``profiles``."""
     from delibctl.experiments.batch import Batch
@@ -200,7 +201,8 @@ def train(store: ExperienceStore, process: str, *, trials: int = 180, profiles: 
     return _run(store, Batch(name, "train", cfg, (plan,), profiles, True), workers)
 
 
-def evaluate(store: ExperienceStore, selector: str, *, runs: int = 20, trials: int = 100, seed: int = 1,
+def evaluate(store: ExperienceStore, selector: str, *, runs: int = DEFAULT.experiment.runs,
+             trials: int = DEFAULT.experiment.trials, seed: int = DEFAULT.experiment.seed,
              profiles: str | None = None, learn: bool = False, name: str | None = None,
              config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl evaluate`` for any selector (built-in or registered); ``report`` reads it."""

@@ -26,7 +26,7 @@ from delibctl.cli.common import (
     user_errors,
 )
 from delibctl.cli.store_access import command_line, open_store
-
+from delibctl.config import DEFAULT
 from delibctl.registry import RULE_NAMES as RULES
 from delibctl.registry import (
     PROCESSES,
@@ -38,6 +38,9 @@ from delibctl.registry import (
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
+
+# The options' defaults are the config's experiment settings (one home for each default).
+_PAPER = DEFAULT.experiment
 
 
 def _fixed(selector: str) -> bool:
@@ -95,9 +98,9 @@ def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overr
 def train(
     ctx: typer.Context,
     process: str = typer.Option("all", "--process", help=f"{PROCESS_CHOICES}, or all (the paper's three in turn, as experiment 1 does)."),
-    trials: int = typer.Option(180, "--trials", help="Trials per process (paper: 180)."),
+    trials: int = typer.Option(_PAPER.train_trials, "--trials", help="Trials per process (paper: 180)."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
-    seed: int = typer.Option(1, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
+    seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default: the config's learning.alpha)."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>-s<seed>)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name): only its missing trials run."),
@@ -154,9 +157,9 @@ def evaluate(
     ctx: typer.Context,
     selector: str = typer.Option("coordinated", "--selector", help=f"{SELECTOR_CHOICES}."),
     profiles: str = typer.Option("default", "--profiles", help="Profile set the coordinated selector reads."),
-    runs: int = typer.Option(20, "--runs", help="Runs (paper: 20)."),
-    trials: int = typer.Option(100, "--trials", help="Trials per run (paper: 100)."),
-    seed: int = typer.Option(1, "--seed", help="Study seed."),
+    runs: int = typer.Option(_PAPER.runs, "--runs", help="Runs (paper: 20)."),
+    trials: int = typer.Option(_PAPER.trials, "--trials", help="Trials per run (paper: 100)."),
+    seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Budget in ms for a fixed-process selector (default: its largest)."),
     rule: str = typer.Option("tolerance", "--rule", help="Coordinator rule: tolerance (cheapest within --tolerance of the best; experiment 2), best, deadline or quality."),
     tolerance: Optional[float] = typer.Option(None, "--tolerance", help="m of expected error an arm may be behind the best and still count as best (default: the config's learning.tolerance)."),

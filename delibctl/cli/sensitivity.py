@@ -10,11 +10,13 @@ import typer
 from delibctl.cli.common import Progress, config_difference, fail, given, load_config, print_json, refuse_changed, user_errors
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import command_line, open_store
+from delibctl.config import DEFAULT
 
 if TYPE_CHECKING:
     from delibctl.experiments.sensitivity import Sensitivity
     from delibctl.store.interface import ExperienceStore
 
+_PAPER = DEFAULT.experiment  # --runs, --trials and --seed default to the config's experiment settings
 DEFAULT_NOISE = "0,0.05,0.1,0.2"
 DEFAULT_MISSING = "0,0.25,0.5,0.75"
 
@@ -26,9 +28,9 @@ def sensitivity(
                               help="Standard deviations (m) of the Gaussian noise added to every Q (clipped at 0)."),
     missing: str = typer.Option(DEFAULT_MISSING, "--missing", metavar="F,...",
                                 help="Fractions (in [0, 1]) of the set's class entries removed at random."),
-    runs: int = typer.Option(20, "--runs", help="Runs per level (paper: 20)."),
-    trials: int = typer.Option(100, "--trials", help="Trials per run (paper: 100)."),
-    seed: int = typer.Option(1, "--seed", help="Seed of the scenes (the same at every level) and of the degradations."),
+    runs: int = typer.Option(_PAPER.runs, "--runs", help="Runs per level (paper: 20)."),
+    trials: int = typer.Option(_PAPER.trials, "--trials", help="Trials per run (paper: 100)."),
+    seed: int = typer.Option(_PAPER.seed, "--seed", help="Seed of the scenes (the same at every level) and of the degradations."),
     name: Optional[str] = typer.Option(None, "--name", help="The study's name (default: sensitivity-<profiles>-s<seed>)."),
     resume: bool = typer.Option(False, "--resume", help="Finish the sensitivity study of that name (nothing is redone)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings; learning.tolerance is the rule's)."),
