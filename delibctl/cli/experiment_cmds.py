@@ -248,8 +248,8 @@ def evaluate(
                          experiment={"seed": plan.seed})
         else:
             cfg = load_config(config, learning={"tolerance": tolerance}, experiment={"seed": seed})
-            if budget is not None:
-                build_processes(cfg)[selector].links_for(budget)
+            if budget is not None:  # refused before anything is written, by the check every run makes
+                PROCESSES.load(selector).budget_for(cfg.processes, budget, selector)
             sel_rule = SelectionRule(
                 rule, cfg.learning.tolerance,
                 float("inf") if deadline_ms is None else deadline_ms,

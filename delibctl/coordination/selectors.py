@@ -133,11 +133,11 @@ class FixedSelector(Selector):
         budgets = [t for d, t in context.arms if d == context.name]
         if not budgets:
             raise ValueError(f"process {context.name!r} is not among the processes in use")
-        budget = budgets[-1] if context.budget_ms is None else context.budget_ms
-        if not any(abs(b - budget) < 1e-6 for b in budgets):
-            raise ValueError(f"{context.name} has no {budget:g} ms budget (its budgets: "
-                             f"{', '.join(f'{b:g}' for b in budgets)} ms)")
-        return cls(context.name, budget)
+        if context.budget_ms is None:
+            return cls(context.name, budgets[-1])
+        from delibctl.deliberation.base import DeliberativeProcess  # the one budget check (imports the world)
+
+        return cls(context.name, DeliberativeProcess.offered_budget(context.name, context.budget_ms, budgets))
 
     def __init__(self, process: str, budget_ms: float) -> None:
         self.name = process

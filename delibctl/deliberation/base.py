@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -99,6 +99,25 @@ class DeliberativeProcess:
         return tuple(cls.cost(processes, n) for n in cls.links_of(processes))
 
     @classmethod
+    def budget_for(cls, processes: ProcessConfig, budget_ms: float, name: str | None = None) -> float:
+        """The budget (ms) of this class under ``processes`` that ``budget_ms`` names: what
+        ``evaluate --budget`` is checked by before anything runs, without building a process
+        (its knowledge is not needed to know its budgets). ``name``: the registered name the
+        message says (default: the class's)."""
+        return DeliberativeProcess.offered_budget(name or cls.name, budget_ms, cls.budgets_of(processes))
+
+    @staticmethod
+    def offered_budget(name: str, budget_ms: float, budgets: Sequence[float]) -> float:
+        """The one check of a budget: the offered budget (ms) within 1e-6 ms of ``budget_ms``,
+        else ValueError naming them. Every place a budget is given asks this: budget_for (the
+        CLI), a fixed selector (the arms in use) and links_for (a built process's budgets,
+        which its knowledge, not only the config, decides)."""
+        for b in budgets:
+            if abs(b - budget_ms) < 1e-6:
+                return b
+        raise ValueError(f"{name} has no {budget_ms:g} ms budget (its budgets: {', '.join(f'{b:g}' for b in budgets)} ms)")
+
+    @classmethod
     def elements_of(cls, processes: ProcessConfig) -> int:
         """Knowledge elements examined per collision under ``processes`` (a process whose
         knowledge size is a setting says so here)."""
@@ -125,13 +144,8 @@ class DeliberativeProcess:
         return n
 
     def _links_for(self, budget_ms: float) -> int:
-        for n, b in zip(self.links, self.budgets_ms):
-            if abs(b - budget_ms) < 1e-6:
-                return n
-        raise ValueError(
-            f"{self.name} has no {budget_ms:g} ms budget "
-            f"(its budgets: {', '.join(f'{b:g}' for b in self.budgets_ms)} ms)"
-        )
+        budgets = self.budgets_ms
+        return self.links[budgets.index(self.offered_budget(self.name, budget_ms, budgets))]
 
     def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
         raise NotImplementedError
