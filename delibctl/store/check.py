@@ -29,7 +29,7 @@ What is checked, in order (a failing step stops the ones that need it):
 7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it
    (``learn`` true, ``profile_set`` its name) are replayed in insertion order (``Sample.id``),
-   each with its run's alpha (from the run's config; else the set's; else the config default), starting from
+   each with its run's alpha (from the run's config, the config default where it has none), starting from
    the set's last *start marker*: ``profiles reset`` and ``profiles import`` leave one (with the
    imported entries and the highest sample id then stored), so only later samples count; a set
    never reset or imported starts empty. Two runs learning into one set at the same time lose
@@ -370,7 +370,13 @@ def _runs(s: Any, report: CheckReport) -> None:
             report.notes.append(f"run {name!r} is marked running (a live process, or one that died: see `runs list`)")
 
 
-def _alpha_of(config_json: str, set_alpha: float | None) -> float:
+def _alpha_of(config_json: str) -> float:
+    """The alpha a run learnt with, read from its config and nowhere else. The run's config (its
+    batch's, copied into each run) is what the learner was handed (experiments.runs passes
+    cfg.learning.alpha to every update), so it is the authority; the set's alpha is only a
+    record of it, used to refuse learning under another alpha, and is unknown for a set
+    imported without provenance. A config that does not say means the default, as a config
+    missing a setting does everywhere."""
     try:
         data = json.loads(config_json)
         cfg = data.get("config", data)
@@ -379,16 +385,14 @@ def _alpha_of(config_json: str, set_alpha: float | None) -> float:
             return float(value)
     except (ValueError, TypeError, KeyError, AttributeError):
         pass
-    if set_alpha is not None and math.isfinite(set_alpha):
-        return set_alpha
     from delibctl.config import LearningConfig
 
-    return LearningConfig().alpha  # the one default, where neither the run nor the set says
+    return LearningConfig().alpha  # the one default
 
 
 def _profiles(s: Any, report: CheckReport) -> None:
-    sets = s.execute(select(ProfileSet.id, ProfileSet.name, ProfileSet.alpha).order_by(ProfileSet.name)).all()
-    for set_id, name, set_alpha in sets:
+    sets = s.execute(select(ProfileSet.id, ProfileSet.name).order_by(ProfileSet.name)).all()
+    for set_id, name in sets:
         stored = {
             (c, d, t): (q, n)
             for c, d, t, q, n in s.execute(
@@ -416,7 +420,7 @@ def _profiles(s: Any, report: CheckReport) -> None:
         runs = dict(
             s.execute(select(Run.id, Run.config_json).where(Run.learn.is_(True), Run.profile_set == name)).all()
         )
-        alphas = {rid: _alpha_of(cfg, set_alpha) for rid, cfg in runs.items()}
+        alphas = {rid: _alpha_of(cfg) for rid, cfg in runs.items()}
         if runs:
             straddling = s.scalars(
                 select(Trial.run_id).join(Sample, Sample.trial_id == Trial.id)
