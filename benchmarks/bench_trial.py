@@ -32,7 +32,7 @@ from delibctl.deliberation.base import DeliberativeProcess
 from delibctl.perception import Preprocessor
 from delibctl.sequencing import Sequencer
 from delibctl.trial import run_trial
-from delibctl.world.layout import draw_scenario
+from delibctl.world.field import draw_scenario
 from delibctl.world.simulator import World
 
 

@@ -122,7 +122,7 @@ def bare_engine_seconds(trials: Iterable[tuple[int, int, int]], direct: bool = F
     from delibctl import seeding
     from delibctl.config import DEFAULT
     from delibctl.world.engine import engine_step
-    from delibctl.world.layout import draw_scenario
+    from delibctl.world.field import draw_scenario
     from delibctl.world.simulator import World
 
     w = DEFAULT.world

@@ -27,7 +27,7 @@ import numpy as np
 from delibctl.config import EvaluationConfig, WorldConfig
 from delibctl.deliberation.base import PredictedPath, meeting_box
 from delibctl.sequencing import BRAKE_MARGIN
-from delibctl.world.layout import contact_radius
+from delibctl.world.field import contact_radius
 
 Vec = tuple[float, float]
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
 from delibctl.deliberation.base import Deliberation, InterceptionPlan
-from delibctl.world.layout import contact_radius, goal_centre, goal_rect, goalie_box, guard_position
+from delibctl.world.field import contact_radius, goal_centre, goal_rect, goalie_box, guard_position
 
 Vec = tuple[float, float]
 

@@ -27,8 +27,8 @@ from delibctl.deliberation.base import Deliberation, DeliberativeProcess, plan_i
 from delibctl.perception import Preprocessor
 from delibctl.sequencing import Intent, PlanReport, Sequencer
 from delibctl.world import ceiling
+from delibctl.world.field import Scenario, draw_scenario
 from delibctl.world.forecast import Forecast, ForecastPath, forecast
-from delibctl.world.layout import Scenario, draw_scenario
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import CollisionEvent, Observation, World
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from matplotlib.legend import Legend
 from matplotlib.text import Text
 
-from delibctl.report.layout import overlaps
+from delibctl.report.labels import overlaps
 
 TOLERANCE = 0.5  # pixels: extents are floats, the canvas whole pixels
 

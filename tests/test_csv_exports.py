@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 from delibctl.cli.app import app
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store import Store
-from delibctl.coordination.export import COLUMNS, profiles_from_text, profiles_to_csv
+from delibctl.cli.profile_files import COLUMNS, profiles_from_text, profiles_to_csv
 
 runner = CliRunner()
 AWKWARD = ["semi;colon,comma", 'say "hi"', "it's", "Δ-ü 名前 🙂", "two  spaces", "tab\there", "line\nbreak", "#hash"]

@@ -26,7 +26,7 @@ from delibctl.deliberation.knowledge import Knowledge, acquire, mean_relative_er
 from delibctl.deliberation.quantitative import QuantitativeProcess
 from delibctl.perception import PAPER_LAYOUT
 from delibctl.trial import run_trial
-from delibctl.world.layout import Scenario, contact_radius, goal_centre, goal_rect, goalie_box
+from delibctl.world.field import Scenario, contact_radius, goal_centre, goal_rect, goalie_box
 from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World

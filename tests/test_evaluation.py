@@ -16,7 +16,7 @@ from delibctl import evaluation
 from delibctl.config import DEFAULT
 from delibctl.deliberation.base import Deliberation, InterceptionPlan, meeting_box
 from delibctl.sequencing import Intent, Sequencer
-from delibctl.world.layout import contact_radius, guard_position
+from delibctl.world.field import contact_radius, guard_position
 
 W = DEFAULT.world
 GUARD = guard_position(W)

@@ -23,7 +23,7 @@ from delibctl.deliberation.base import InterceptionPlan, meeting_box
 from delibctl.deliberation.qualitative import signs
 from delibctl.sequencing import BRAKE_MARGIN, Sequencer
 from delibctl.trial import run_trial
-from delibctl.world.layout import draw_scenario
+from delibctl.world.field import draw_scenario
 from delibctl.world.scene import Hit, Scene
 from delibctl.world.simulator import KIND, OBSTACLES, Observation, World, squared_speed_bound
 

@@ -20,7 +20,7 @@ from delibctl.perception import (
     ProblemClass,
     class_label,
 )
-from delibctl.world.layout import Scenario, place_players
+from delibctl.world.field import Scenario, place_players
 from delibctl.world.rolling import travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import Observation, World

@@ -24,7 +24,7 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.selectors import FixedSelector
 from delibctl.deliberation import build_processes
 from delibctl.perception import CLASS_COUNT, FEATURES, PAPER_LAYOUT, class_label
-from delibctl.report import layout
+from delibctl.report import labels
 from delibctl.report.figures import FIGSIZE, FIGURES, POINT_AREA, make_figure
 from delibctl.report.render import trial_animation, trial_figure
 from delibctl.trial import run_trial
@@ -201,8 +201,8 @@ def test_tradeoff_names_each_point_clear_of_every_other_name_and_point(experimen
     for sel, s in experiment2.items():
         px, py = ax.transData.transform((s["reasoning_ms_per_100"]["mean"], s["interceptions_pct"]["mean"]))
         point = (px - radius, py - radius, px + radius, py + radius)
-        assert all(not layout.overlaps(point, b) for b in names.values()), f"a name covers {sel}'s point"
-        assert layout.inside(names[sel], box(ax.bbox)), sel
+        assert all(not labels.overlaps(point, b) for b in names.values()), f"a name covers {sel}'s point"
+        assert labels.inside(names[sel], box(ax.bbox)), sel
     assert_nothing_clipped(fig)
 
 
@@ -216,7 +216,7 @@ def test_tradeoff_grows_its_axes_for_a_name_at_the_edge():
     names = {a.get_text(): text_box(a, renderer) for a in ax.texts if isinstance(a, Annotation)}
     assert set(names) == set(crowded)
     assert_disjoint(names)
-    assert all(layout.inside(b, box(ax.bbox)) for b in names.values())
+    assert all(labels.inside(b, box(ax.bbox)) for b in names.values())
 
 
 # -- the decomposition's waterfall ------------------------------------------------------------
@@ -273,19 +273,19 @@ def test_labels_are_placed_apart_inside_their_bounds_or_refused():
     anchors = [(50.0, 50.0)] * 4 + [(95.0, 50.0)]
     sizes = [(30.0, 10.0)] * 5
     hard = [(a[0] - 4, a[1] - 4, a[0] + 4, a[1] + 4) for a in anchors]
-    boxes = layout.place_labels(anchors, sizes, (0, 0, 100, 100), hard)
+    boxes = labels.place_labels(anchors, sizes, (0, 0, 100, 100), hard)
     assert boxes is not None
     for i, b in enumerate(boxes):
-        assert layout.inside(b, (0, 0, 100, 100))
-        assert not any(layout.overlaps(b, h) for h in hard)
-        assert not any(layout.overlaps(b, o) for o in boxes[i + 1:])
-    assert layout.place_labels(anchors, [(90.0, 60.0)] * 5, (0, 0, 100, 100), hard) is None
+        assert labels.inside(b, (0, 0, 100, 100))
+        assert not any(labels.overlaps(b, h) for h in hard)
+        assert not any(labels.overlaps(b, o) for o in boxes[i + 1:])
+    assert labels.place_labels(anchors, [(90.0, 60.0)] * 5, (0, 0, 100, 100), hard) is None
 
 
 def test_a_label_steps_off_an_error_bar_when_a_near_place_is_clear():
     bar = (0.0, 49.0, 100.0, 51.0)  # a horizontal bar through the point
-    (b,) = layout.place_labels([(50.0, 50.0)], [(20.0, 8.0)], (0, 0, 100, 100), soft=[bar])
-    assert not layout.overlaps(b, bar)
+    (b,) = labels.place_labels([(50.0, 50.0)], [(20.0, 8.0)], (0, 0, 100, 100), soft=[bar])
+    assert not labels.overlaps(b, bar)
 
 
 # -- the heatmap -----------------------------------------------------------------------------

@@ -20,7 +20,7 @@ from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, all_arms, execute, 
 from delibctl.trial import run_trial
 from delibctl.world import ceiling
 from delibctl.world.forecast import forecast
-from delibctl.world.layout import Scenario, draw_scenario, goalie_box, guard_position
+from delibctl.world.field import Scenario, draw_scenario, goalie_box, guard_position
 from delibctl.world.simulator import World
 
 BATCH = 150  # trials of the fixed batch (seed 2024, evaluation stream 1)

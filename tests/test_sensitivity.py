@@ -14,7 +14,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
-from delibctl.coordination.degrade import degrade, removed_count, with_missing, with_noise
+from delibctl.experiments.degrade import degrade, removed_count, with_missing, with_noise
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.experiments.sensitivity import SensitivityError, degraded, find_sensitivity, parse_levels
 from delibctl.seeding import degradation_rng

@@ -16,7 +16,7 @@ from delibctl.deliberation import build_processes
 from delibctl.deliberation.base import InterceptionPlan
 from delibctl.sequencing import BRAKE_MARGIN, Sequencer
 from delibctl.trial import run_trial
-from delibctl.world.layout import contact_radius, goal_rect, goalie_box, guard_position
+from delibctl.world.field import contact_radius, goal_rect, goalie_box, guard_position
 from delibctl.world.simulator import World
 
 CFG = DEFAULT

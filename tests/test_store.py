@@ -28,7 +28,7 @@ from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.coordination.provenance import Provenance
 from delibctl.deliberation.knowledge import Case, Knowledge
 from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
-from delibctl.coordination.export import (
+from delibctl.cli.profile_files import (
     csv_sidecar,
     name_from_sidecar,
     profiles_from_text,

@@ -31,7 +31,7 @@ from delibctl.deliberation import build_processes
 from delibctl.trial import TrialResult, run_trial
 from delibctl.world import ceiling
 from delibctl.world.forecast import Forecast, forecast
-from delibctl.world.layout import (
+from delibctl.world.field import (
     Scenario,
     contact_radius,
     draw_scenario,
@@ -605,7 +605,7 @@ def test_the_engines_step_without_pymunks_wrapper_is_pymunks_step_bit_for_bit():
     goalie state and every collision event equal pymunk's Space.step's, scene for scene."""
     from delibctl import seeding
     from delibctl.config import DEFAULT
-    from delibctl.world.layout import draw_scenario
+    from delibctl.world.field import draw_scenario
     from delibctl.world.engine import engine_step
     from delibctl.world.simulator import World
 
@@ -650,7 +650,7 @@ def test_what_a_collision_callback_queues_is_done_after_its_step_as_pymunks_step
     (each post-step callback notes the step it ran after)."""
     from delibctl import seeding
     from delibctl.config import DEFAULT
-    from delibctl.world.layout import draw_scenario
+    from delibctl.world.field import draw_scenario
     from delibctl.world.simulator import World
 
     w = DEFAULT.world

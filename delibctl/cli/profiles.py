@@ -98,7 +98,7 @@ def show(
 
 def sidecar_of(csv_file: Path) -> Path:
     """Where a CSV export's metadata (the set's name) is written: ``p.csv`` -> ``p.csv.json``."""
-    from delibctl.coordination.export import SIDECAR_SUFFIX
+    from delibctl.cli.profile_files import SIDECAR_SUFFIX
 
     return csv_file.with_name(csv_file.name + SIDECAR_SUFFIX)
 
@@ -117,7 +117,7 @@ def export(
     sidecar = sidecar_of(output) if fmt == "csv" and output is not None else None
     check_output_path(sidecar)
     with user_errors():
-        from delibctl.coordination.export import csv_sidecar, profiles_to_csv, profiles_to_json
+        from delibctl.cli.profile_files import csv_sidecar, profiles_to_csv, profiles_to_json
 
         store = open_store(ctx, write=False)
         table = store.load_profiles(name)
@@ -143,7 +143,7 @@ def _read_text(file: Path) -> str:
 def _sidecar_says(file: Path, text: str) -> tuple[str | None, Provenance]:
     """The set name and provenance in the CSV's sidecar (None and nothing recorded if it has
     no sidecar); a wrong sidecar is an error."""
-    from delibctl.coordination.export import name_from_sidecar, provenance_from_sidecar
+    from delibctl.cli.profile_files import name_from_sidecar, provenance_from_sidecar
     from delibctl.coordination.provenance import Provenance
 
     sidecar = sidecar_of(file)
@@ -182,7 +182,7 @@ def import_(
     if not file.exists():
         fail(f"{file}: no such file")
     with user_errors():
-        from delibctl.coordination.export import profiles_from_text, provenance_from_text
+        from delibctl.cli.profile_files import profiles_from_text, provenance_from_text
 
         text = _read_text(file)
         file_name, table = profiles_from_text(text)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from delibctl.config import ProcessConfig, WorldConfig
 from delibctl.deliberation.path import Chain, predict_chain
-from delibctl.world.layout import contact_radius, goal_centre, goalie_box
+from delibctl.world.field import contact_radius, goal_centre, goalie_box
 from delibctl.world.scene import Scene
 
 if TYPE_CHECKING:

@@ -20,7 +20,7 @@ import numpy as np
 
 from delibctl.config import KnowledgeConfig, ProcessConfig, WorldConfig
 from delibctl.seeding import knowledge_rng
-from delibctl.world.layout import Scenario, place_players
+from delibctl.world.field import Scenario, place_players
 from delibctl.world.simulator import World
 
 Vec = tuple[float, float]

@@ -1,7 +1,7 @@
 """Sensitivity to wrong or incomplete profiles (issue 14, item 4; the paper's future work).
 
 ``delibctl sensitivity --profiles P --noise 0,0.05 --missing 0,0.25`` degrades the learnt set
-P on two axes (coordination.degrade: Gaussian noise on every Q; a fraction of the class
+P on two axes (experiments.degrade: Gaussian noise on every Q; a fraction of the class
 entries removed) and evaluates the coordinator (the tolerance rule) on every degraded copy.
 Every level plays the same scenes (the same seed, runs and trials: common random numbers),
 so each level is paired run for run with level 0, which is the original set itself, always
@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from delibctl.config import Config, from_mapping
-from delibctl.coordination.degrade import AXES, degrade
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.experiments.degrade import AXES, degrade
 from delibctl.seeding import degradation_rng
 
 if TYPE_CHECKING:

@@ -19,7 +19,7 @@ import math
 from typing import Any, ClassVar
 
 from delibctl.config import PerceptionConfig, WorldConfig
-from delibctl.world.layout import goal_centre
+from delibctl.world.field import goal_centre
 from delibctl.world.rolling import time_to, travel
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import GOAL, PLAYER, WALL, Observation

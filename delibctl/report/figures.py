@@ -309,11 +309,11 @@ LABEL_SIZE = 8
 def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any) -> None:
     """Name each point beside it, each name clear of the others, of every point and (where
     there is room) of the error bars, and inside the axes: placed on the names' measured
-    sizes (delibctl.report.layout); where they do not fit, the axes grow and they are placed
+    sizes (delibctl.report.labels); where they do not fit, the axes grow and they are placed
     again. A name set away from its point gets a thin line to it."""
     import numpy as np
 
-    from delibctl.report import layout
+    from delibctl.report import labels
 
     fig = ax.get_figure()
     assert fig is not None
@@ -333,7 +333,7 @@ def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any)
         soft = [(lo[i, 0], at[i, 1] - 1, hi[i, 0], at[i, 1] + 1) for i in range(len(names))]
         soft += [(at[i, 0] - 1, lo[i, 1], at[i, 0] + 1, hi[i, 1]) for i in range(len(names))]
         x0, y0, x1, y1 = ax.bbox.extents
-        boxes = layout.place_labels([(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order],
+        boxes = labels.place_labels([(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order],
                                     (x0 + 2, y0 + 2, x1 - 2, y1 - 2), hard, soft)
         if boxes is not None:
             break

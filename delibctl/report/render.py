@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 from delibctl.config import WorldConfig
 from delibctl.trial import TrialResult
-from delibctl.world.layout import goal_rect
+from delibctl.world.field import goal_rect
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -37,10 +37,10 @@ from itertools import chain
 import numpy as np
 
 from delibctl.config import WorldConfig
-from delibctl.world.layout import contact_radius, goalie_box, guard_position
+from delibctl.world.field import contact_radius, goalie_box, guard_position
 
 Vec = tuple[float, float]
-Box = tuple[float, float, float, float]  # (x_lo, x_hi, y_lo, y_hi), as layout.goalie_box
+Box = tuple[float, float, float, float]  # (x_lo, x_hi, y_lo, y_hi), as field.goalie_box
 
 # Physics steps after a contact's last one in which the path may still bend: the ball's rolling
 # joint is warm-started with the impulse of the step before, which after a bounce points the old

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
-from delibctl.world.layout import Scenario
+from delibctl.world.field import Scenario
 from delibctl.world.simulator import World
 
 Vec = tuple[float, float]

@@ -18,7 +18,7 @@ import pymunk
 
 from delibctl.config import WorldConfig
 from delibctl.world import engine
-from delibctl.world.layout import Scenario, goal_rect, guard_position
+from delibctl.world.field import Scenario, goal_rect, guard_position
 
 Vec = tuple[float, float]
 
@@ -91,7 +91,7 @@ class CollisionEvent:
 class World:
     """One trial's physics: a ball, ten static players, walls, a goal area and the goalie.
 
-    >>> from delibctl.world.layout import Scenario
+    >>> from delibctl.world.field import Scenario
     >>> w = World(WorldConfig(), Scenario(0, (), (2.0, 4.3), (0.0, -7.0)))
     >>> w.advance(100) and w.observe().ball_position[1] < 4.3
     True

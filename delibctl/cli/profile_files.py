@@ -1,5 +1,8 @@
 """Profile sets as text: JSON or CSV, lossless and deterministic (pure functions, no I/O).
 
+The text of ``profiles export`` and ``profiles import`` (cli/profiles.py, their one user), kept
+beside them: it is a file format for the command line, not part of the coordinator.
+
 Floats are written as ``repr(float)``, the shortest text that reads back as the same double, so
 export -> import -> export is byte-identical. Rows are sorted by (class, process, budget) and
 nothing volatile (timestamps, row ids) is written, so two exports of one set diff cleanly.
