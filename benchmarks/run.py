@@ -647,7 +647,7 @@ def bench_persistence(folder: Path, trials: int, repeats: int) -> None:
     print(f"[store] persistence: run_batch into SQLite vs the same trials without a store, {trials} trials, "
           f"best of {repeats}", flush=True)
     warm_up()
-    plan = RunPlan("evaluate", "quantitative", 1, evaluate_stream(0), trials)
+    plan = RunPlan(kind="evaluate", selector="quantitative", seed=1, stream=evaluate_stream(0), trials=trials)
     best = {"with": float("inf"), "without": float("inf")}
     for rep in range(repeats):
         db = fresh_store(folder, "persist.db")

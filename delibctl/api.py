@@ -167,7 +167,8 @@ def run_trial(seed: int, selector: str = "quantitative", *, config: Config = DEF
     table = profiles if isinstance(profiles, ProfileTable) else ProfileTable(
         {(int(p["problem_class"]), p["process"], float(p["budget_ms"])): ProcessProfile(float(p["q"]), int(p["count"]))
          for p in (profiles or [])})
-    plan = RunPlan("evaluate", selector, 0, 0, 1, budget_ms, False, SelectionRule("tolerance", config.learning.tolerance))
+    plan = RunPlan(kind="evaluate", selector=selector, seed=0, stream=0, trials=1, budget_ms=budget_ms,
+                   learn=False, rule=SelectionRule("tolerance", config.learning.tolerance))
     processes = build_processes(config, names=plan_processes(plan))
     return _run_trial(config, seed, make_selector(plan, config, processes, table), processes,
                       record_trajectory=record_trajectory)
@@ -197,7 +198,7 @@ def train(store: ExperienceStore, process: str, *, trials: int = DEFAULT.experim
     name = name or f"train-{process}-s{seed}"
     if store.find_study(name) is not None:
         raise ValueError(f"a batch named {name!r} exists: pass another name")
-    plan = RunPlan("train", process, seed, TRAIN_STREAM, trials)
+    plan = RunPlan(kind="train", selector=process, seed=seed, stream=TRAIN_STREAM, trials=trials)
     return _run(store, Batch(name, "train", cfg, (plan,), profiles, True), workers)
 
 
@@ -221,5 +222,6 @@ def evaluate(store: ExperienceStore, selector: str, *, runs: int = DEFAULT.exper
     if store.find_study(name) is not None:
         raise ValueError(f"a batch named {name!r} exists: pass another name")
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
-    plans = tuple(RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, None, learn, rule) for r in range(runs))
+    plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r), trials=trials,
+                          budget_ms=None, learn=learn, rule=rule) for r in range(runs))
     return _run(store, Batch(name, "evaluate", cfg, plans, profiles, learn), workers)

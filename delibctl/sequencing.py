@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from delibctl.config import WorldConfig
 from delibctl.deliberation.base import Deliberation, InterceptionPlan
@@ -46,12 +47,19 @@ class Intent:
     start: float
 
 
+class _Pending(NamedTuple):
+    """A submitted plan waiting for its moment (None: the goalie is to shadow the ball then)."""
+
+    at: float  # s, when it takes effect
+    plan: InterceptionPlan | None
+
+
 class Sequencer:
     def __init__(self, cfg: WorldConfig) -> None:
         self.cfg = cfg
         self.guard = guard_position(cfg)
         self.plan: InterceptionPlan | None = None
-        self._pending: tuple[float, InterceptionPlan | None] | None = None
+        self._pending: _Pending | None = None
         self._adopted_at = 0.0
         self._reached_at: float | None = None
         self._gap = math.inf  # ball-to-target distance at the last tick (has the ball passed?)
@@ -77,7 +85,7 @@ class Sequencer:
         """
         if plan is None and not conclusive:
             return
-        self._pending = (effective_at, plan)
+        self._pending = _Pending(effective_at, plan)
 
     def intent(self, d: Deliberation, t: float, ball: Vec) -> Intent:
         """What :meth:`submit` would make of ``d`` (deliberated at ``t``, the ball at ``ball``).
@@ -91,11 +99,11 @@ class Sequencer:
         if d.plan is not None:
             return Intent(d.plan.target, delay)
         if not d.conclusive:
-            if self._pending is not None and self._pending[1] is not None:
-                return Intent(self._pending[1].target, max(0.0, self._pending[0] - t))
+            if self._pending is not None and self._pending.plan is not None:
+                return Intent(self._pending.plan.target, max(0.0, self._pending.at - t))
             if self._pending is None and self.plan is not None:
                 return Intent(self.plan.target, 0.0)
-            delay = 0.0 if self._pending is None else max(0.0, self._pending[0] - t)
+            delay = 0.0 if self._pending is None else max(0.0, self._pending.at - t)
         return Intent(self._clamp(self.shadow(ball)), delay)
 
     def held(self, ball: Vec) -> Vec:
@@ -147,9 +155,9 @@ class Sequencer:
         velocity as a whole, so a change on the other axis would take a share of the braking).
         """
         pending = self._pending
-        if pending is not None and t >= pending[0] - 1e-9:
+        if pending is not None and t >= pending.at - 1e-9:
             self._close()
-            self.plan = pending[1]
+            self.plan = pending.plan
             self._pending = None
             self._adopted_at, self._reached_at, self._gap = t, None, math.inf
         plan = self.plan

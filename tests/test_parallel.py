@@ -182,7 +182,7 @@ def test_grouped_commits_store_what_single_commits_store(tmp_path: Path) -> None
     from delibctl.store import Store
 
     cfg = DEFAULT.replace("experiment", block_trials=2)
-    plans = tuple(RunPlan("train", p, 9, TRAIN_STREAM, 5) for p in ("binary", "quantitative"))
+    plans = tuple(RunPlan(kind="train", selector=p, seed=9, stream=TRAIN_STREAM, trials=5) for p in ("binary", "quantitative"))
     dbs = []
     for seconds in (0.0, 3600.0):
         db = tmp_path / f"commit-{seconds:g}.db"
@@ -206,11 +206,11 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
 
     table = ProfileTable()
     for process in ("binary", "quantitative"):
-        train = RunPlan("train", process, 2, TRAIN_STREAM, 2)
+        train = RunPlan(kind="train", selector=process, seed=2, stream=TRAIN_STREAM, trials=2)
         for _ in execute(train, DEFAULT, table, range(2)):
             pass
     assert table.entries(), "training learnt nothing"
-    reads = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(r), 2) for r in range(2)]
+    reads = [RunPlan(kind="evaluate", selector="coordinated", seed=2, stream=evaluate_stream(r), trials=2) for r in range(2)]
 
     serial = [[without_wall_time(r) for _, r in execute(p, DEFAULT, table, range(2))] for p in reads]
     loads: list[int] = []
@@ -224,6 +224,7 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
         assert streams is not None and len(streams) == 2
         assert [[without_wall_time(r) for r in s] for s in streams] == serial
         assert loads == [1]  # the set is read once, for every run of the batch
-        learning = [RunPlan("evaluate", "coordinated", 2, evaluate_stream(0), 2, learn=True)]
+        learning = [RunPlan(kind="evaluate", selector="coordinated", seed=2, stream=evaluate_stream(0), trials=2,
+                            learn=True)]
         assert prefetch(DEFAULT, [(p, range(2)) for p in learning], pool, profiles) is None
         assert prefetch(DEFAULT, [(p, range(2)) for p in reads], pool, None) is None  # no set to read

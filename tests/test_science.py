@@ -32,7 +32,8 @@ def processes():
 
 
 def batch(selector: str, processes, n: int = BATCH, cfg=DEFAULT, profiles=None, budget_ms=None):
-    plan = RunPlan("evaluate", selector, 2024, 1, n, budget_ms, rule=SelectionRule("tolerance", cfg.learning.tolerance))
+    plan = RunPlan(kind="evaluate", selector=selector, seed=2024, stream=1, trials=n, budget_ms=budget_ms,
+                   rule=SelectionRule("tolerance", cfg.learning.tolerance))
     sel = make_selector(plan, cfg, processes, profiles if profiles is not None else ProfileTable())
     return [run_trial(cfg, plan.seed_of(i), sel, processes) for i in range(n)]
 
@@ -45,7 +46,7 @@ def trained():
     """The profiles experiment 1 learns from a fixed training batch under the default config."""
     profiles = ProfileTable()
     for process in PROCESS_NAMES:
-        plan = RunPlan("train", process, 2024, TRAIN_STREAM, TRAINING)
+        plan = RunPlan(kind="train", selector=process, seed=2024, stream=TRAIN_STREAM, trials=TRAINING)
         for _ in execute(plan, DEFAULT, profiles, range(TRAINING)):
             pass
     return profiles
@@ -271,7 +272,7 @@ def test_the_oracle_is_the_virtual_best_on_the_evaluation_measure(processes):
     """Each cycle the oracle's arm has the least error, on the measure, of every arm (the
     horizon measure, re-derived here from a robot-free world; the plan measure below)."""
     cfg = HORIZON
-    plan = RunPlan("evaluate", "oracle", 2024, 1, 6)
+    plan = RunPlan(kind="evaluate", selector="oracle", seed=2024, stream=1, trials=6)
     sel = make_selector(plan, cfg, processes, ProfileTable())
     checked = 0
     for i in range(6):
@@ -312,7 +313,7 @@ def test_an_inverted_oracle_is_caught(processes, monkeypatch):
 
     real = trial.evaluation.score
     monkeypatch.setattr(trial.evaluation, "score", lambda path, at, actual: -real(path, at, actual))
-    plan = RunPlan("evaluate", "oracle", 2024, 1, 3)
+    plan = RunPlan(kind="evaluate", selector="oracle", seed=2024, stream=1, trials=3)
     sel = make_selector(plan, HORIZON, processes, ProfileTable())
     runs = [run_trial(HORIZON, plan.seed_of(i), sel, processes) for i in range(3)]
     monkeypatch.setattr(trial.evaluation, "score", real)
@@ -324,7 +325,7 @@ def plan_oracle_violation(processes, n: int = 6) -> tuple[float, int]:
     much worse than the cycle's best arm the oracle's arm scored, at most, and the cycles seen.
     The trial scores every arm once its window has passed, on the same path and with the same
     plan in force the oracle judged by."""
-    plan = RunPlan("evaluate", "oracle", 2024, 1, n, score_all_arms=True)
+    plan = RunPlan(kind="evaluate", selector="oracle", seed=2024, stream=1, trials=n, score_all_arms=True)
     sel = make_selector(plan, PLAN, processes, ProfileTable())
     worst, cycles = 0.0, 0
     for i in range(n):
@@ -378,7 +379,7 @@ SHOOTERS = ["binary", "qualitative", "quantitative", "perfect"]
 
 
 def shoot(processes, selector: str):
-    sel = make_selector(RunPlan("evaluate", selector, 1, 1, 1), DEFAULT, processes, ProfileTable())
+    sel = make_selector(RunPlan(kind="evaluate", selector=selector, seed=1, stream=1, trials=1), DEFAULT, processes, ProfileTable())
     return run_trial(DEFAULT, 1, sel, processes, scenario=off_centre_shot())
 
 

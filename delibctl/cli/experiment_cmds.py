@@ -145,7 +145,7 @@ def train(
         else:
             cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
             chosen = PROCESSES.builtin_names() if process == "all" else (process,)
-            plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
+            plans = tuple(RunPlan(kind="train", selector=p, seed=seed, stream=TRAIN_STREAM, trials=trials) for p in chosen)
             store = open_store(ctx, write=True)
             batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
                           profiles, True)
@@ -256,7 +256,8 @@ def evaluate(
                 0.0 if quality is None else quality,
             )
             plans = tuple(
-                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms, params)
+                RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r), trials=trials,
+                        budget_ms=budget, learn=learn, rule=sel_rule, score_all_arms=score_all_arms, params=params)
                 for r in range(runs)
             )
             if _reads_profiles(selector) and not learn:

@@ -78,7 +78,8 @@ def simulate(
                 if why is not None:
                     raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
                 table = store.load_profiles(profiles)
-        plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
+        plan = RunPlan(kind="evaluate", selector=chosen_selector, seed=0, stream=0, trials=1, budget_ms=budget,
+                       learn=False, rule=SelectionRule("tolerance", cfg.learning.tolerance))
         processes = build_processes(cfg, names=plan_processes(plan))
         result = run_trial(cfg, seed, make_selector(plan, cfg, processes, table), processes,
                            record_trajectory=trajectory is not None or render is not None)

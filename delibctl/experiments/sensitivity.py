@@ -155,7 +155,8 @@ def level_batch(plan: Sensitivity, level: Level) -> Batch:
     from delibctl.experiments.runs import RunPlan, evaluate_stream
 
     rule = SelectionRule("tolerance", plan.cfg.learning.tolerance)
-    plans = tuple(RunPlan("evaluate", SELECTOR, plan.seed, evaluate_stream(r), plan.trials, None, False, rule)
+    plans = tuple(RunPlan(kind="evaluate", selector=SELECTOR, seed=plan.seed, stream=evaluate_stream(r),
+                          trials=plan.trials, budget_ms=None, learn=False, rule=rule)
                   for r in range(plan.runs))
     return Batch(level.batch, "evaluate", plan.cfg, plans, level.profile_set, False, parent=plan.name)
 

@@ -20,7 +20,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from delibctl import __version__, seeding
 from delibctl.config import Config, from_mapping
@@ -117,20 +117,23 @@ def evaluated(cfg: Config) -> tuple[str, ...]:
 
 def batches(study: str, cfg: Config) -> list[Batch]:
     e = cfg.experiment
-    train = tuple(RunPlan("train", p, e.seed, TRAIN_STREAM, e.train_trials) for p in PROCESS_NAMES)
+    train = tuple(RunPlan(kind="train", selector=p, seed=e.seed, stream=TRAIN_STREAM, trials=e.train_trials) for p in PROCESS_NAMES)
     out = [Batch(exp1_name(study), "train", cfg, train, study, True, parent=study)]
     # Held-out trials of each process, every budget scored, never learnt from (Figure 10).
-    held = tuple(RunPlan("train", p, e.seed, VALIDATION_STREAM, e.validation_trials) for p in PROCESS_NAMES)
+    held = tuple(RunPlan(kind="train", selector=p, seed=e.seed, stream=VALIDATION_STREAM,
+                         trials=e.validation_trials) for p in PROCESS_NAMES)
     out.append(Batch(validation_name(study), "validate", cfg, held, None, False, parent=study))
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     for selector in e.selectors:
-        plans = tuple(RunPlan("evaluate", selector, e.seed, evaluate_stream(r), e.trials, None, False, rule) for r in range(e.runs))
+        plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=e.seed, stream=evaluate_stream(r),
+                              trials=e.trials, budget_ms=None, learn=False, rule=rule) for r in range(e.runs))
         out.append(Batch(exp2_name(study, selector), "evaluate", cfg, plans,
                          study if selector_class(selector).reads_profiles else None, False, parent=study))
     if e.fixed_arms:
         for arm in fixed_arms(cfg):
             if arm.label not in e.selectors:
-                plans = tuple(RunPlan("evaluate", arm.process, e.seed, evaluate_stream(r), e.trials, arm.budget_ms)
+                plans = tuple(RunPlan(kind="evaluate", selector=arm.process, seed=e.seed,
+                                      stream=evaluate_stream(r), trials=e.trials, budget_ms=arm.budget_ms)
                               for r in range(e.runs))
                 out.append(Batch(exp2_name(study, arm.label), "evaluate", cfg, plans, None, False, parent=study))
     return out
@@ -140,18 +143,25 @@ def quick(cfg: Config) -> Config:
     return cfg.replace("experiment", **QUICK)
 
 
+class Member(NamedTuple):
+    """A replicate study of a group: its name and the seed it was trained and evaluated from."""
+
+    study: str
+    seed: int
+
+
 @dataclass(frozen=True, slots=True)
 class Group:
     """K replicate studies of one config, each seeded from the group's seed."""
 
     name: str
     cfg: Config  # the group's config; a member's differs only in its seed (and replicates = 1)
-    members: tuple[tuple[str, int], ...]  # (study name, study seed), replicate 1 first
+    members: tuple[Member, ...]  # replicate 1 first
 
     @staticmethod
     def plan(name: str, cfg: Config) -> "Group":
         e = cfg.experiment
-        return Group(name, cfg, tuple((replicate_name(name, k), seeding.replicate_seed(e.seed, k))
+        return Group(name, cfg, tuple(Member(replicate_name(name, k), seeding.replicate_seed(e.seed, k))
                                       for k in range(1, e.replicates + 1)))
 
     def member_config(self, seed: int) -> Config:
@@ -165,7 +175,7 @@ class Group:
     def from_dict(name: str, data: dict[str, Any]) -> "Group":
         if data.get("format") != GROUP_FORMAT:
             raise ValueError(f"{name}: not a group of replicate studies")
-        return Group(name, stored_batch_config(data["config"]), tuple((m["study"], int(m["seed"])) for m in data["members"]))
+        return Group(name, stored_batch_config(data["config"]), tuple(Member(m["study"], int(m["seed"])) for m in data["members"]))
 
 
 def stored_config(store: ExperienceStore, study: str) -> Config | None:

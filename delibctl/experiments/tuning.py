@@ -101,7 +101,8 @@ def tune(
                 if tk not in trained:
                     profiles = ProfileTable()
                     for process in PROCESS_NAMES:
-                        plan = RunPlan("train", process, seed, TRAIN_STREAM, train_trials)
+                        plan = RunPlan(kind="train", selector=process, seed=seed, stream=TRAIN_STREAM,
+                                       trials=train_trials)
                         for _, result in execute(plan, c, profiles, range(train_trials), executor):
                             on_trial(result.intercepted)
                     trained[tk] = profiles
@@ -109,7 +110,8 @@ def tune(
                 hits = total = 0
                 ms = 0.0
                 for r in range(runs):
-                    plan = RunPlan("evaluate", "coordinated", seed, evaluate_stream(r), trials, None, False, rule)
+                    plan = RunPlan(kind="evaluate", selector="coordinated", seed=seed, stream=evaluate_stream(r),
+                                   trials=trials, budget_ms=None, learn=False, rule=rule)
                     for _, result in execute(plan, c, trained[tk], range(trials), executor):
                         hits += result.intercepted
                         ms += result.modelled_ms

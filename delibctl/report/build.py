@@ -61,7 +61,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
             return pool.submit(figure_png, None, figure) if remote else pool.submit(draw_figure, out, figure)
 
         choices = _pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
-        example = members[0] if members else group.members[0][0]  # type: ignore[union-attr]
+        example = members[0] if members else group.members[0].study  # type: ignore[union-attr]
         tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
         extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
