@@ -9,13 +9,13 @@ recomputes exactly those (trial seeds derive from the run seed and the trial ind
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 import time
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from delibctl import testhooks
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.provenance import Provenance
@@ -34,15 +34,12 @@ FORMAT = "delibctl-batch/1"
 # Finished trials are committed together at most this often (seconds): a hard kill loses at
 # most the trials in progress and those finished in the last COMMIT_SECONDS.
 COMMIT_SECONDS = 0.25
-# With this set to 1, every committed trial is said on stderr as "saved run=<id> trial=<index>".
-REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
-# A test hook (tests/test_faults.py): with this set to N, the process stops once it has
-# committed N trials of the batch and waits there to be killed, so that a test's kill lands
-# mid-batch however fast the machine is (waiting for "saved" lines alone races the batch's
-# end). Each trial then commits on its own, so "after N" is exact. Unset: no effect.
-HOLD_AFTER_ENV = "DELIBCTL_TEST_HOLD_AFTER"
-# A held process nobody killed gives up after this long (a failed run), never lingers for good.
-HOLD_SECONDS = 600.0
+# The fault suite's hooks (saying each committed trial, holding after N) are delibctl.testhooks';
+# their names stay importable from here, where the tests have always found them.
+REPORT_SAVED_ENV = testhooks.REPORT_SAVED_ENV
+HOLD_AFTER_ENV = testhooks.HOLD_AFTER_ENV
+HOLD_SECONDS = testhooks.HOLD_SECONDS
+_hold_after = testhooks.hold_after
 # What a batch (and each of its runs) is: learning, held-out scoring (experiment 1's
 # validation), or evaluating a selector.
 BATCH_KINDS = ("train", "validate", "evaluate")
@@ -160,8 +157,8 @@ def run_batch(
     each of ``early_checkpoints`` trials and every ``block_trials`` (see :func:`is_checkpoint`).
     """
     started = time.perf_counter()
-    report_saved = os.environ.get(REPORT_SAVED_ENV) == "1"
-    hold_after = _hold_after()
+    report_saved = testhooks.report_saved()  # read once per batch, as the hold below
+    hold_after = testhooks.hold_after()
     if hold_after is not None:
         commit_seconds = 0.0
     committed = 0  # trials of the batch committed by this call (counted only for the hook)
@@ -312,28 +309,9 @@ def is_checkpoint(trials_done: int, block_trials: int, early: Collection[int]) -
     return trials_done % block_trials == 0 or trials_done in early
 
 
-def _hold_after() -> int | None:
-    """The test hook's N ($DELIBCTL_TEST_HOLD_AFTER), or None when it is unset."""
-    raw = os.environ.get(HOLD_AFTER_ENV, "").strip()
-    if not raw:
-        return None
-    try:
-        value = int(raw)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise ValueError(f"{HOLD_AFTER_ENV}: expected a number of trials >= 1, got {raw!r}")
-    return value
-
-
 def _hold(committed: int) -> None:
     """The test hook's stop: wait to be killed (and fail the run if nobody does)."""
-    print(f"held after {committed} committed trials ({HOLD_AFTER_ENV})", file=sys.stderr, flush=True)
-    until = time.monotonic() + HOLD_SECONDS
-    while time.monotonic() < until:
-        # In short sleeps: a signal that lands just before one starts is acted on at the next
-        # (CPython runs handlers between bytecodes), not after the whole hold.
-        time.sleep(0.1)
+    testhooks.hold(f"held after {committed} committed trials ({HOLD_AFTER_ENV})")
     raise RuntimeError(f"{HOLD_AFTER_ENV}: held {HOLD_SECONDS:g} s and was not killed")
 
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 import glob
 import os
 import sqlite3
-import sys
-import time
 from datetime import UTC, datetime
 from importlib.resources import files
 from pathlib import Path
@@ -21,6 +19,7 @@ from sqlalchemy import Connection
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 
+from delibctl import testhooks
 from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
     VERSION_TABLE,
@@ -175,20 +174,15 @@ def upgrade(url: str) -> Path | None:
         engine.dispose()
 
 
-# A test hook (tests/test_faults.py), like experiments/batch.py's DELIBCTL_TEST_HOLD_AFTER: set
-# to "backup" or "migrated", `db upgrade` stops there (its backup written; every migration run,
-# not yet committed) and waits to be signalled, so that a test's signal lands there however
-# fast the machine is. Unset: no effect.
-HOLD_UPGRADE_ENV = "DELIBCTL_TEST_HOLD_UPGRADE"
+# The fault suite's hold of `db upgrade` at "backup" or "migrated" is delibctl.testhooks'; its
+# name stays importable from the store (store.storage re-exports it), where the tests find it.
+HOLD_UPGRADE_ENV = testhooks.HOLD_UPGRADE_ENV
 
 
 def _test_hold(point: str) -> None:
-    if os.environ.get(HOLD_UPGRADE_ENV) != point:
+    if testhooks.hold_upgrade() != point:
         return
-    print(f"held at {point} ({HOLD_UPGRADE_ENV})", file=sys.stderr, flush=True)
-    until = time.monotonic() + 600.0
-    while time.monotonic() < until:
-        time.sleep(0.1)  # in short sleeps, as batch._hold does
+    testhooks.hold(f"held at {point} ({HOLD_UPGRADE_ENV})")
     raise StoreError(f"{HOLD_UPGRADE_ENV}: held 600 s and was not signalled")
 
 
