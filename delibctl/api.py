@@ -167,7 +167,8 @@ def run_trial(seed: int, selector: str = "quantitative", *, config: Config = DEF
     table = profiles if isinstance(profiles, ProfileTable) else ProfileTable(
         {(int(p["problem_class"]), p["process"], float(p["budget_ms"])): ProcessProfile(float(p["q"]), int(p["count"]))
          for p in (profiles or [])})
-    plan = RunPlan("evaluate", selector, 0, 0, 1, budget_ms, False, SelectionRule("tolerance", config.learning.tolerance))
+    plan = RunPlan(kind="evaluate", selector=selector, seed=0, stream=0, trials=1, budget_ms=budget_ms,
+                   learn=False, rule=SelectionRule("tolerance", config.learning.tolerance))
     processes = build_processes(config, names=plan_processes(plan))
     return _run_trial(config, seed, make_selector(plan, config, processes, table), processes,
                       record_trajectory=record_trajectory)
@@ -185,7 +186,8 @@ def _run(store: ExperienceStore, batch: Any, workers: int | None) -> dict[str, A
     return summary
 
 
-def train(store: ExperienceStore, process: str, *, trials: int = 180, profiles: str = "default", seed: int = 1,
+def train(store: ExperienceStore, process: str, *, trials: int = DEFAULT.experiment.train_trials,
+          profiles: str = "default", seed: int = DEFAULT.experiment.seed,
           name: str | None = None, config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl train`` for one process (built-in or registered): learn into ``profiles``."""
     from delibctl.experiments.batch import Batch
@@ -196,11 +198,12 @@ def train(store: ExperienceStore, process: str, *, trials: int = 180, profiles: 
     name = name or f"train-{process}-s{seed}"
     if store.find_study(name) is not None:
         raise ValueError(f"a batch named {name!r} exists: pass another name")
-    plan = RunPlan("train", process, seed, TRAIN_STREAM, trials)
+    plan = RunPlan(kind="train", selector=process, seed=seed, stream=TRAIN_STREAM, trials=trials)
     return _run(store, Batch(name, "train", cfg, (plan,), profiles, True), workers)
 
 
-def evaluate(store: ExperienceStore, selector: str, *, runs: int = 20, trials: int = 100, seed: int = 1,
+def evaluate(store: ExperienceStore, selector: str, *, runs: int = DEFAULT.experiment.runs,
+             trials: int = DEFAULT.experiment.trials, seed: int = DEFAULT.experiment.seed,
              profiles: str | None = None, learn: bool = False, name: str | None = None,
              config: Config = DEFAULT, workers: int | None = 1) -> dict[str, Any]:
     """``delibctl evaluate`` for any selector (built-in or registered); ``report`` reads it."""
@@ -219,5 +222,6 @@ def evaluate(store: ExperienceStore, selector: str, *, runs: int = 20, trials: i
     if store.find_study(name) is not None:
         raise ValueError(f"a batch named {name!r} exists: pass another name")
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
-    plans = tuple(RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, None, learn, rule) for r in range(runs))
+    plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r), trials=trials,
+                          budget_ms=None, learn=learn, rule=rule) for r in range(runs))
     return _run(store, Batch(name, "evaluate", cfg, plans, profiles, learn), workers)

@@ -14,7 +14,7 @@ from figure_checks import assert_nothing_clipped
 from PIL import Image
 from support import cli, rows, run_ok
 
-from delibctl.coordination.degrade import degrade, removed_count, with_missing, with_noise
+from delibctl.experiments.degrade import degrade, removed_count, with_missing, with_noise
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.experiments.sensitivity import SensitivityError, degraded, find_sensitivity, parse_levels
 from delibctl.seeding import degradation_rng
