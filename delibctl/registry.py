@@ -25,7 +25,6 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from delibctl.coordination import rules as _rules
 
 PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
@@ -169,9 +168,6 @@ STUDY_KINDS = Registry("study kind", STUDY_KIND_GROUP, {
     "seeds": "delibctl.kinds.seeds:SeedsKind",
 })
 
-# The coordinator's selection rules (section III): the names of coordination.rules.RULES, the
-# one list of them (the module is small and imports nothing heavy).
-RULE_NAMES: tuple[str, ...] = tuple(_rules.RULES)
 
 
 def process_names() -> tuple[str, ...]:

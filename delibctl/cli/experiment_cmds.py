@@ -27,7 +27,7 @@ from delibctl.cli.common import (
 )
 from delibctl.cli.store_access import command_line, open_store
 from delibctl.config import DEFAULT
-from delibctl.registry import RULE_NAMES as RULES
+from delibctl.coordination.rules import RULE_NAMES as RULES
 from delibctl.registry import (
     PROCESSES,
     fixed_selector_names,

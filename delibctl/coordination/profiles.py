@@ -10,10 +10,21 @@ unbiased start); later ones move it by Q <- Q + alpha (e - Q).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 Arm = tuple[str, float]  # (process, budget_ms)
+
+
+def offered_budget(name: str, budget_ms: float, budgets: Sequence[float]) -> float:
+    """The one check of a budget: the offered budget (ms) within 1e-6 ms of ``budget_ms``,
+    else ValueError naming them. Every place a budget is given asks this: the CLI (through
+    DeliberativeProcess.budget_for), a fixed selector (the arms in use) and a built process's
+    links_for (its budgets, which its knowledge, not only the config, decides)."""
+    for b in budgets:
+        if abs(b - budget_ms) < 1e-6:
+            return b
+    raise ValueError(f"{name} has no {budget_ms:g} ms budget (its budgets: {', '.join(f'{b:g}' for b in budgets)} ms)")
 Key = tuple[int, str, float]  # (problem class index, process, budget_ms)
 
 

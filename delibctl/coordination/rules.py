@@ -4,19 +4,28 @@ Q is an expected error, so "best quality" is the least Q. Ties go to the cheaper
 to the process order given by the caller (binary, qualitative, quantitative).
 
 :data:`RULES` names the rules the coordinator applies (``SelectionRule.name``), each a function
-of the class's table and the rule's parameters; registry.RULE_NAMES is its keys. A new rule is
-one function and one entry there.
+of the class's table and the rule's parameters (:class:`SelectionRule`); :data:`RULE_NAMES` is
+its keys, the one list of them. A new rule is one function and one entry there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
+from delibctl.config import LearningConfig
 from delibctl.coordination.profiles import Arm
 
-if TYPE_CHECKING:  # selectors imports this module: the rule's parameters, for types only
-    from delibctl.coordination.selectors import SelectionRule
+
+@dataclass(frozen=True, slots=True)
+class SelectionRule:
+    """Which section III rule the coordinator applies, with its parameter."""
+
+    name: str = "tolerance"
+    tolerance: float = LearningConfig().tolerance  # for "tolerance": the config's default (one home)
+    deadline_ms: float = float("inf")  # for "deadline"
+    quality: float = 0.0  # m of expected error, for "quality"
+
 
 Table = Mapping[Arm, float]  # arm -> Q (expected error, m)
 
@@ -80,3 +89,5 @@ RULES: dict[str, Callable[[Table, SelectionRule], Arm]] = {
     "deadline": deadline_rule,
     "quality": quality_rule,
 }
+
+RULE_NAMES: tuple[str, ...] = tuple(RULES)

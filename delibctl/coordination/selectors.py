@@ -17,8 +17,9 @@ import numpy as np
 
 from delibctl.config import LearningConfig
 from delibctl.coordination import rules
-from delibctl.coordination.profiles import Arm, ProfileTable
-from delibctl.registry import RULE_NAMES, selector_names
+from delibctl.coordination.profiles import Arm, ProfileTable, offered_budget
+from delibctl.coordination.rules import RULE_NAMES, SelectionRule
+from delibctl.registry import selector_names
 
 SELECTOR_NAMES = selector_names()  # as installed when imported; registry.selector_names() is current
 RULES = RULE_NAMES
@@ -37,16 +38,6 @@ class Choice:
     @property
     def arm(self) -> Arm:
         return (self.process, self.budget_ms)
-
-
-@dataclass(frozen=True, slots=True)
-class SelectionRule:
-    """Which section III rule the coordinator applies, with its parameter."""
-
-    name: str = "tolerance"
-    tolerance: float = LearningConfig().tolerance  # for "tolerance": the config's default (one home)
-    deadline_ms: float = float("inf")  # for "deadline"
-    quality: float = 0.0  # m of expected error, for "quality"
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,9 +126,7 @@ class FixedSelector(Selector):
             raise ValueError(f"process {context.name!r} is not among the processes in use")
         if context.budget_ms is None:
             return cls(context.name, budgets[-1])
-        from delibctl.deliberation.base import DeliberativeProcess  # the one budget check (imports the world)
-
-        return cls(context.name, DeliberativeProcess.offered_budget(context.name, context.budget_ms, budgets))
+        return cls(context.name, offered_budget(context.name, context.budget_ms, budgets))
 
     def __init__(self, process: str, budget_ms: float) -> None:
         self.name = process

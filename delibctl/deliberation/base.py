@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
 from delibctl.config import ProcessConfig, WorldConfig
+from delibctl.coordination.profiles import offered_budget
 from delibctl.deliberation.path import Chain, predict_chain
 from delibctl.world.field import contact_radius, goal_centre, goalie_box
 from delibctl.world.scene import Scene
@@ -104,18 +105,7 @@ class DeliberativeProcess:
         ``evaluate --budget`` is checked by before anything runs, without building a process
         (its knowledge is not needed to know its budgets). ``name``: the registered name the
         message says (default: the class's)."""
-        return DeliberativeProcess.offered_budget(name or cls.name, budget_ms, cls.budgets_of(processes))
-
-    @staticmethod
-    def offered_budget(name: str, budget_ms: float, budgets: Sequence[float]) -> float:
-        """The one check of a budget: the offered budget (ms) within 1e-6 ms of ``budget_ms``,
-        else ValueError naming them. Every place a budget is given asks this: budget_for (the
-        CLI), a fixed selector (the arms in use) and links_for (a built process's budgets,
-        which its knowledge, not only the config, decides)."""
-        for b in budgets:
-            if abs(b - budget_ms) < 1e-6:
-                return b
-        raise ValueError(f"{name} has no {budget_ms:g} ms budget (its budgets: {', '.join(f'{b:g}' for b in budgets)} ms)")
+        return offered_budget(name or cls.name, budget_ms, cls.budgets_of(processes))
 
     @classmethod
     def elements_of(cls, processes: ProcessConfig) -> int:
@@ -145,7 +135,7 @@ class DeliberativeProcess:
 
     def _links_for(self, budget_ms: float) -> int:
         budgets = self.budgets_ms
-        return self.links[budgets.index(self.offered_budget(self.name, budget_ms, budgets))]
+        return self.links[budgets.index(offered_budget(self.name, budget_ms, budgets))]
 
     def respond(self, velocity: Vec, normal: Vec, kind: str) -> Vec:
         raise NotImplementedError
