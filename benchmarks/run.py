@@ -200,7 +200,7 @@ STUDY_PROBE = r"""
 import json, os, resource, sys, time
 from typer.testing import CliRunner
 from delibctl.cli.app import app
-import delibctl.experiments.study, delibctl.store.storage, scipy.stats  # start-up: imports, not timed
+import delibctl.experiments.study, delibctl.store.sqlstore, scipy.stats  # start-up: imports, not timed
 
 def cpu(who):
     r = resource.getrusage(who)

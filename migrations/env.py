@@ -1,4 +1,4 @@
-"""Alembic environment for delibctl's schema (run programmatically by delibctl.store.storage).
+"""Alembic environment for delibctl's schema (run programmatically by delibctl.store.versions).
 
 The Store hands over an open connection in ``config.attributes["connection"]`` so the migration
 runs inside the Store's own transaction (BEGIN IMMEDIATE on SQLite, all or nothing). Without one

@@ -662,11 +662,11 @@ def at_revision(path: Path, revision: str) -> None:
     from alembic import command as alembic_command
     from sqlalchemy import create_engine
 
-    from delibctl.store import storage
+    from delibctl.store import versions
 
     engine = create_engine(url_of(path))
     with engine.begin() as conn:
-        cfg = storage._alembic_config()
+        cfg = versions.alembic_config()
         cfg.attributes["connection"] = conn
         alembic_command.upgrade(cfg, revision)
     engine.dispose()

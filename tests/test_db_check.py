@@ -19,7 +19,7 @@ from delibctl.cli.app import app
 from delibctl.deliberation import PROCESS_NAMES
 from delibctl.deliberation.base import DeliberativeProcess, Vec
 from delibctl.registry import PROCESSES
-from delibctl.store import head_revision, storage
+from delibctl.store import head_revision, versions
 from delibctl.store.check import check_database
 
 runner = CliRunner()
@@ -363,7 +363,7 @@ def test_check_reads_only(store: Path, tmp_path: Path) -> None:
 
 
 def _past_revisions() -> list[str]:
-    scripts = storage._scripts()
+    scripts = versions.alembic_scripts()
     head = scripts.get_current_head()
     return [r.revision for r in scripts.walk_revisions() if r.revision != head][::-1]
 

@@ -262,7 +262,7 @@ def test_comparison_pairs_runs_that_played_the_same_scenes(own: str, tmp_path) -
 
 def test_paired_difference_is_the_mean_of_run_differences(own: str) -> None:
     from delibctl.experiments import subjects as sj
-    from delibctl.store.storage import Store, resolve_url
+    from delibctl.store import Store, resolve_url
 
     with Store.open(resolve_url(own), create=False) as store:
         a, b = (sj.selector_rows(store, sj.resolve(store, n)) for n in ("evaluate-coordinated-s1", "evaluate-quantitative-s1"))
@@ -310,7 +310,7 @@ def test_simulate_runs_the_coordinated_selector_from_a_stored_set(own: str) -> N
     from delibctl.coordination.selectors import Coordinator, SelectionRule
     from delibctl.deliberation import build_processes
     from delibctl.experiments.runs import all_arms
-    from delibctl.store.storage import Store, resolve_url
+    from delibctl.store import Store, resolve_url
 
     with Store.open(resolve_url(own), create=False) as store:
         table = store.load_profiles("mine")
@@ -337,7 +337,7 @@ def test_batch_and_comparison_figures_keep_legends_off_the_data_and_nothing_clip
 
     from delibctl.experiments import subjects as sj
     from delibctl.report import subjects as rs
-    from delibctl.store.storage import Store, resolve_url
+    from delibctl.store import Store, resolve_url
 
     with Store.open(resolve_url(own), create=False) as store:
         names = ["evaluate-coordinated-s1", "evaluate-quantitative-s1", "evaluate-binary-s7", "train-all-s1"]

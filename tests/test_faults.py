@@ -51,7 +51,7 @@ from faultlib import (
 from delibctl.experiments.batch import HOLD_AFTER_ENV
 from delibctl.store import head_revision
 from delibctl.store.check import check_database
-from delibctl.store.storage import HOLD_UPGRADE_ENV
+from delibctl.store.versions import HOLD_UPGRADE_ENV
 
 SEED = int(os.environ.get("DELIBCTL_FAULT_SEED", "20240605"))
 

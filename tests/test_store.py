@@ -27,7 +27,8 @@ from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.coordination.provenance import Provenance
 from delibctl.deliberation.knowledge import Case, Knowledge
-from delibctl.store import Store, StoreError, head_revision, resolve_url, storage, upgrade
+from delibctl.store import Store, StoreError, head_revision, resolve_url, upgrade, versions
+from delibctl.store.engine import sqlite_path
 from delibctl.coordination.export import (
     csv_sidecar,
     name_from_sidecar,
@@ -168,7 +169,7 @@ def test_resolve_url(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
 def test_head_revision_constant_is_alembics_head() -> None:
     """Stores at head are recognised without alembic, by this constant: it must name the newest
     migration, or every store would be refused (or an old one taken for current)."""
-    assert storage.HEAD_REVISION == storage._scripts().get_current_head()
+    assert versions.HEAD_REVISION == versions.alembic_scripts().get_current_head()
 
 
 def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
@@ -330,7 +331,7 @@ def test_two_processes_writing_at_once_queue_instead_of_failing(store_url: str) 
         ]
         assert len(s.samples_for_runs([r.id for r in s.list_runs()])) == 80 * 20
         assert s.load_profiles("shared") == learnt_table(43)  # the last batch written, whole
-    path = storage.sqlite_path(store_url)
+    path = sqlite_path(store_url)
     if path is not None:
         con = sqlite3.connect(path)
         assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
@@ -499,7 +500,7 @@ def test_a_set_being_learnt_into_is_neither_reset_nor_imported_over(store: Store
 
 
 def test_a_missing_set_is_said_with_the_sets_there_are(store: Store) -> None:
-    from delibctl.store.storage import no_profile_set
+    from delibctl.store.rows import no_profile_set
 
     assert str(no_profile_set("nope", [])) == (
         "no profile set named 'nope' (this store has no profile sets yet; train one with `delibctl train --profiles nope`)")

@@ -18,7 +18,7 @@ from delibctl.coordination.provenance import Provenance
 from delibctl.store import StoreError, open_store, resolve_url
 from delibctl.store.interface import ExperienceStore
 from delibctl.store.models import ProfileSet
-from delibctl.store.rows import _ensure_set
+from delibctl.store.rows import ensure_set
 from delibctl.store.sqlstore import Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,7 +70,7 @@ def test_creating_a_set_another_writer_just_created_reads_theirs_and_makes_no_se
                 return type("Miss", (), {"first": lambda self: None})() if calls == 1 else result
 
             s.execute = first_read_misses  # type: ignore[method-assign]
-            assert _ensure_set(s, "s", None) == theirs
+            assert ensure_set(s, "s", None) == theirs
         assert [n for n, _, _ in store.profile_set_names()] == ["s"]
 
 
@@ -101,10 +101,10 @@ def test_the_store_modules_do_not_import_each_other_in_a_cycle() -> None:
 
     assert [m for m in sorted(graph) if reaches(m, m, {m})] == []
     # queries, profilesets, rows, learners, engine, versions and errors never import the SQL
-    # store or the re-exporting storage module.
+    # store.
     for name in ("errors", "records", "engine", "versions", "rows", "learners", "queries", "profilesets", "interface",
                  "merge"):
-        assert not graph[name] & {"storage", "sqlstore"}, name
+        assert "sqlstore" not in graph[name], name
 
 
 def test_callers_typed_against_the_interface_import_no_database_code() -> None:

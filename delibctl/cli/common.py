@@ -210,7 +210,7 @@ def user_errors() -> Iterator[OnInterrupt]:
     from delibctl.config import ConfigError
 
     try:
-        from delibctl.store.storage import StoreError
+        from delibctl.store.errors import StoreError
     except ImportError:  # pragma: no cover
         StoreError = ConfigError  # type: ignore[misc,assignment]
     import sqlite3

@@ -23,10 +23,11 @@ app = typer.Typer(
 def upgrade(ctx: typer.Context) -> None:
     """Bring the database to this version's schema (a backup copy is made first)."""
     with user_errors() as on_interrupt:
-        from delibctl.store.storage import resolve_url
-        from delibctl.store.storage import upgrade as do_upgrade
+        from delibctl.store.engine import resolve_url
+        from delibctl.store.versions import upgrade as do_upgrade
 
-        from delibctl.store.storage import sqlite_path, stored_revision
+        from delibctl.store.engine import sqlite_path
+        from delibctl.store.versions import stored_revision
         from sqlalchemy.engine import make_url
 
         url = resolve_url((ctx.find_root().obj or {}).get("db"))
@@ -49,7 +50,7 @@ def _interrupted_upgrade(ctx: typer.Context, url: str) -> str:
     """The line of a ``db upgrade`` a signal stopped: where the store is (the upgrade is one
     transaction: all of it or none)."""
     from delibctl.cli.store_access import command_line
-    from delibctl.store.storage import head_revision, stored_revision
+    from delibctl.store.versions import head_revision, stored_revision
 
     revision = stored_revision(url)
     if revision == head_revision():
@@ -67,7 +68,7 @@ def check(ctx: typer.Context, as_json: bool = typer.Option(False, "--json", help
     """
     with user_errors():
         from delibctl.store.check import check_database
-        from delibctl.store.storage import resolve_url
+        from delibctl.store.engine import resolve_url
 
         report = check_database(resolve_url((ctx.find_root().obj or {}).get("db")))
     if as_json:
@@ -128,7 +129,7 @@ def merge(
     with user_errors():
         from delibctl.cli.store_access import open_store
         from delibctl.store.mergesource import open_source
-        from delibctl.store.storage import resolve_url
+        from delibctl.store.engine import resolve_url
 
         target = resolve_url((ctx.find_root().obj or {}).get("db"))
         # The source first: a bad one is refused before the target is opened (or created).

@@ -35,7 +35,7 @@ def command_line(ctx: typer.Context, *args: str) -> str:
 
 def stale_after_s() -> float:
     """Seconds without a heartbeat after which a 'running' run is taken as dead ($DELIBCTL_STALE_S)."""
-    from delibctl.store.storage import STALE_AFTER_S
+    from delibctl.store.sqlstore import STALE_AFTER_S
 
     raw = os.environ.get(STALE_ENV, "").strip()
     if not raw:
@@ -55,7 +55,7 @@ def mark_stale_runs(store: ExperienceStore) -> list[str]:
     Best effort: a store that cannot be written now (read-only, or busy past the timeout) is
     shown as it is rather than not at all.
     """
-    from delibctl.store.storage import StoreError
+    from delibctl.store.errors import StoreError
 
     max_age = stale_after_s()
     try:

@@ -10,17 +10,11 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING
 
-from delibctl.store.storage import (
-    BUSY_TIMEOUT_MS,
-    RunInfo,
-    Store,
-    StoreError,
-    StudyInfo,
-    TrialRow,
-    head_revision,
-    resolve_url,
-    upgrade,
-)
+from delibctl.store.engine import BUSY_TIMEOUT_MS, resolve_url
+from delibctl.store.errors import StoreError
+from delibctl.store.records import RunInfo, StudyInfo, TrialRow
+from delibctl.store.sqlstore import Store
+from delibctl.store.versions import head_revision, upgrade
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore

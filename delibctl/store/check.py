@@ -2,7 +2,7 @@
 
 What is checked, in order (a failing step stops the ones that need it):
 
-1. **The file.** It is an SQLite file of whole pages (:func:`engine._check_sqlite_file`),
+1. **The file.** It is an SQLite file of whole pages (:func:`engine.check_sqlite_file`),
    ``PRAGMA integrity_check`` says ``ok`` and ``PRAGMA foreign_key_check`` finds no orphan row.
 2. **The schema** is this delibctl's head revision (an older one needs ``db upgrade`` first).
 3. **Numbers.** No NaN (stored as NULL) or infinity in any float column of trials, samples,
@@ -95,7 +95,7 @@ class CheckReport:
 
 def check_database(url: str) -> CheckReport:
     """Check the database at ``url``; a missing file or a directory is a StoreError (nothing to check)."""
-    from delibctl.store.engine import _check_sqlite_file, sqlite_path
+    from delibctl.store.engine import check_sqlite_file, sqlite_path
     from delibctl.store.errors import StoreError
     from delibctl.store.sqlstore import Store
 
@@ -107,7 +107,7 @@ def check_database(url: str) -> CheckReport:
         if not path.exists():
             raise StoreError(f"no database at {path} (nothing to check)")
         try:
-            _check_sqlite_file(path)
+            check_sqlite_file(path)
         except StoreError as exc:
             report.violations.append(str(exc))
             return report

@@ -56,7 +56,7 @@ def sqlite_path(url: str) -> Path | None:
     return Path(database)
 
 
-def _check_sqlite_file(path: Path) -> None:
+def check_sqlite_file(path: Path) -> None:
     """Refuse what SQLite would only notice later (or never): not SQLite at all, or cut short."""
     where = str(path)
     try:
@@ -131,7 +131,7 @@ def _ours_or_empty(cur: Any) -> bool:
     return not names or VERSION_TABLE in names
 
 
-def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
+def make_engine(url: str, busy_timeout_ms: int) -> Engine:
     memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
     u = make_url(url)
     if u.get_backend_name() == "postgresql":

@@ -77,7 +77,7 @@ def _after_failed(text: str) -> str:
     return text.rsplit(" failed: ", 1)[-1].removeprefix("FATAL: ").strip()
 
 
-def _translate(exc: sa_exc.DBAPIError, where: str) -> StoreError:
+def translate_error(exc: sa_exc.DBAPIError, where: str) -> StoreError:
     orig = exc.orig
     if type(orig).__module__.split(".")[0] == "psycopg":
         said = _translate_postgres(orig, where)

@@ -26,7 +26,7 @@ from sqlalchemy.orm import Session
 
 from delibctl.store.errors import StoreError
 from delibctl.store.models import ProfileSet, Run, Study
-from delibctl.store.rows import LAST_HEARD, _now, _stale_cutoff
+from delibctl.store.rows import LAST_HEARD, stale_cutoff, utc_now
 
 
 def _set_lock_key(name: str) -> int:
@@ -48,7 +48,7 @@ def live_learner(
     leaving out run ``run_id`` and the runs of ``batch``."""
     # Live: running, and heard from since the cutoff (the same test that marks runs stale).
     q = select(Run.name, LAST_HEARD).where(Run.profile_set == profile_set, Run.learn.is_(True),
-                                           Run.status == "running", LAST_HEARD >= _stale_cutoff(stale_after_s))
+                                           Run.status == "running", LAST_HEARD >= stale_cutoff(stale_after_s))
     if run_id is not None:
         q = q.where(Run.id != run_id)
     if batch is not None:
@@ -57,7 +57,7 @@ def live_learner(
     live = s.execute(q.order_by(Run.id).limit(1)).first()
     if live is None:
         return None
-    return live[0], max((_now() - live[1]).total_seconds(), 0.0)
+    return live[0], max((utc_now() - live[1]).total_seconds(), 0.0)
 
 
 def refuse_second_learner(

@@ -9,7 +9,7 @@ into the target in one write transaction: a failure anywhere leaves the target a
 Row ids differ between stores, and two of delibctl's invariants depend on them: a profile set's
 entries are the replay of its learners' samples in ``Sample.id`` order, and a start marker holds
 the highest sample id stored when the set started afresh (``trials_done = -1 - w``,
-rows._mark_start). So samples are inserted in the source's id order (and their new ids checked
+rows.mark_start). So samples are inserted in the source's id order (and their new ids checked
 to ascend), and every marker's watermark is translated to the new ids: the last copied sample at
 or below the source's watermark, or, when none is, the target's highest sample id before the
 merge (every sample the set's learners have is copied, and all of them come after it).
@@ -46,7 +46,7 @@ from delibctl.store.models import (
     Trial,
 )
 from delibctl.store.records import MergeReport
-from delibctl.store.rows import LAST_HEARD, _now, _stale_cutoff
+from delibctl.store.rows import stale_cutoff
 
 # The columns that make a row's content (what the digests cover): no ids, timestamps, wall
 # times or package versions, as in fingerprint.RESULT_QUERIES.
@@ -133,7 +133,7 @@ def _normalise_runs(runs: list[dict[str, Any]], s: Session, stale_after_s: float
     running = [r for r in runs if r["status"] == "running"]
     if not running:
         return
-    cutoff = _stale_cutoff(stale_after_s)
+    cutoff = stale_cutoff(stale_after_s)
     for r in running:
         heard = r["heartbeat_at"] or r["updated_at"]
         if heard >= cutoff:

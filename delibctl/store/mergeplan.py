@@ -66,7 +66,7 @@ class Rename:
             raise MergeRefused(
                 f"study {study!r} has a config format this delibctl cannot rename ({fmt!r}): merge without --prefix"
             )
-        return json.dumps(data, allow_nan=False)  # as the store writes configs (rows._config_json)
+        return json.dumps(data, allow_nan=False)  # as the store writes configs (rows.config_to_json)
 
     def run_config(self, run: str, config_json: str) -> str:
         """A run's config (its batch's ``to_dict``) with its profile set renamed."""

@@ -13,10 +13,10 @@ from contextlib import contextmanager
 
 from sqlalchemy.engine import make_url
 
-from delibctl.store.engine import _check_sqlite_file, sqlite_path
+from delibctl.store.engine import check_sqlite_file, sqlite_path
 from delibctl.store.errors import StoreError
 from delibctl.store.sqlstore import Store
-from delibctl.store.versions import _is_known, head_revision, stored_revision
+from delibctl.store.versions import head_revision, is_known_revision, stored_revision
 
 
 def read_only_url(url: str) -> str:
@@ -49,12 +49,12 @@ def open_source(url: str, target_url: str) -> Iterator[Store]:
             raise StoreError(f"source {where} is a directory, not a delibctl store")
         if not path.exists():
             raise StoreError(f"no store at {where} (nothing to merge)")
-        _check_sqlite_file(path)  # not SQLite, or cut short: said before SQLite opens it
+        check_sqlite_file(path)  # not SQLite, or cut short: said before SQLite opens it
     if _same_database(url, target_url):
         raise StoreError(f"the source {where} is the target store itself: nothing to merge")
     ro = read_only_url(url)
     revision = stored_revision(ro)
-    if revision is not None and revision != head_revision() and _is_known(revision):
+    if revision is not None and revision != head_revision() and is_known_revision(revision):
         quoted = str(path) if path is not None else where
         raise StoreError(
             f"the source {where} is at schema revision {revision}, this delibctl needs {head_revision()}: "

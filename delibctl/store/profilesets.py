@@ -17,7 +17,16 @@ from delibctl.deliberation.knowledge import Knowledge
 from delibctl.store.errors import StoreError
 from delibctl.store.learners import lock_set, refuse_while_learnt
 from delibctl.store.models import KnowledgeRow, Profile, ProfileSet, ProfileSnapshot, SnapshotEntry
-from delibctl.store.rows import _ensure_set_with, _int64, _provenance, _mark_start, _now, _profile_rows, _replace_entries, _set_id
+from delibctl.store.rows import (
+    ensure_set_with,
+    fit_int64,
+    mark_start,
+    profile_set_id,
+    profile_table_rows,
+    replace_entries,
+    stored_provenance,
+    utc_now,
+)
 
 
 class ProfileSets:
@@ -33,16 +42,16 @@ class ProfileSets:
         """The set's id, creating it (recording ``provenance``) if it does not exist yet;
         refused (StoreError) if the set was learnt under something this use cannot accept."""
         with self._write() as s:
-            return _ensure_set_with(s, name, provenance or Provenance(), learning=learning)
+            return ensure_set_with(s, name, provenance or Provenance(), learning=learning)
 
     def profile_provenance(self, name: str) -> Provenance:
         with self._read() as s:
             row = s.execute(
                 select(ProfileSet.layout_json, ProfileSet.knowledge_digest, ProfileSet.alpha).where(
-                    ProfileSet.id == _set_id(s, name)
+                    ProfileSet.id == profile_set_id(s, name)
                 )
             ).one()
-        return _provenance(*row)
+        return stored_provenance(*row)
 
     def profile_set_names(self) -> list[tuple[str, int, int]]:
         """(name, entries, samples learnt) of every profile set, by name."""
@@ -58,11 +67,11 @@ class ProfileSets:
     def require_profile_set(self, name: str) -> None:
         """Refuse (StoreError, naming the sets there are) a set this store does not have."""
         with self._read() as s:
-            _set_id(s, name)
+            profile_set_id(s, name)
 
     def load_profiles(self, name: str) -> ProfileTable:
         with self._read() as s:
-            set_id = _set_id(s, name)
+            set_id = profile_set_id(s, name)
             rows = s.execute(
                 select(
                     Profile.problem_class, Profile.process, Profile.budget_ms, Profile.q, Profile.count
@@ -73,47 +82,47 @@ class ProfileSets:
     def reset_profiles(self, name: str) -> None:
         """Forget what the set has learnt (entries and snapshots); runs and samples stay.
 
-        A start marker is left (see :func:`_mark_start`) so `db check` knows which samples the
+        A start marker is left (see :func:`mark_start`) so `db check` knows which samples the
         set's entries must be a replay of. Refused while a live run learns into the set."""
         with self._write() as s:
             set_id = lock_set(s, name)
             if set_id is None:
-                set_id = _set_id(s, name)  # raises, naming the sets there are
+                set_id = profile_set_id(s, name)  # raises, naming the sets there are
             refuse_while_learnt(s, name, self.stale_after_s, "reset")
             snaps = select(ProfileSnapshot.id).where(ProfileSnapshot.set_id == set_id)
             s.execute(delete(SnapshotEntry).where(SnapshotEntry.snapshot_id.in_(snaps)))
             s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.set_id == set_id))
             s.execute(delete(Profile).where(Profile.set_id == set_id))
-            s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=_now()))
-            _mark_start(s, set_id, "(reset)", [])
+            s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(updated_at=utc_now()))
+            mark_start(s, set_id, "(reset)", [])
 
     def replace_profiles(self, name: str, profiles: ProfileTable, provenance: Provenance | None = None) -> None:
         """Make the set's entries exactly ``profiles`` (creating the set if needed): import.
         Refused while a live run learns into the set."""
-        rows = _profile_rows(profiles)
+        rows = profile_table_rows(profiles)
         with self._write() as s:
             lock_set(s, name)
             refuse_while_learnt(s, name, self.stale_after_s, "import into")
-            set_id = _ensure_set_with(s, name, Provenance(), learning=False)
+            set_id = ensure_set_with(s, name, Provenance(), learning=False)
             # An import is what its file says it is: its provenance replaces the set's.
             p = provenance or Provenance()
             s.execute(update(ProfileSet).where(ProfileSet.id == set_id).values(
                 layout_json=p.layout_json(), knowledge_digest=p.knowledge, alpha=p.alpha))
-            _replace_entries(s, set_id, rows)
-            _mark_start(s, set_id, "(import)", rows)
+            replace_entries(s, set_id, rows)
+            mark_start(s, set_id, "(import)", rows)
 
     def snapshot_profiles(
         self, name: str, label: str, run_id: int | None, trials_done: int, profiles: ProfileTable
     ) -> int:
         """Keep a copy of the set as it stands after ``trials_done`` trials; returns its id."""
-        rows = _profile_rows(profiles)
+        rows = profile_table_rows(profiles)
         with self._write() as s:
             snap = ProfileSnapshot(
-                set_id=_set_id(s, name),
+                set_id=profile_set_id(s, name),
                 run_id=run_id,
                 label=label,
                 trials_done=trials_done,
-                created_at=_now(),
+                created_at=utc_now(),
             )
             s.add(snap)
             s.flush()
@@ -124,7 +133,7 @@ class ProfileSets:
     def load_snapshots(self, name: str) -> list[tuple[str, int, ProfileTable]]:
         """(label, trials_done, profiles) of every snapshot of the set, in the order taken."""
         with self._read() as s:
-            set_id = _set_id(s, name)
+            set_id = profile_set_id(s, name)
             snaps = list(
                 s.execute(
                     select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
@@ -156,8 +165,8 @@ class ProfileSets:
         exists = select(KnowledgeRow.id).where(KnowledgeRow.digest == digest)
         with self._write() as s:
             if s.scalar(exists) is None:
-                row = KnowledgeRow(seed=_int64(knowledge.seed, "knowledge seed"), digest=digest, json=text,
-                                   created_at=_now())
+                row = KnowledgeRow(seed=fit_int64(knowledge.seed, "knowledge seed"), digest=digest, json=text,
+                                   created_at=utc_now())
                 try:
                     # A savepoint: where writers are not serialised (PostgreSQL), another process
                     # may store the same knowledge between the check and the insert; its row is

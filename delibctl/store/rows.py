@@ -24,7 +24,7 @@ from delibctl.trial import TrialResult
 INT64 = (-(2**63), 2**63 - 1)
 
 
-def _now() -> datetime:
+def utc_now() -> datetime:
     return datetime.now(UTC).replace(tzinfo=None)  # stored naive, always UTC
 
 
@@ -33,10 +33,10 @@ def _now() -> datetime:
 LAST_HEARD = func.coalesce(Run.heartbeat_at, Run.updated_at)
 
 
-def _stale_cutoff(max_age_s: float) -> datetime:
+def stale_cutoff(max_age_s: float) -> datetime:
     """Runs last heard from before this are taken as dead."""
     try:
-        return _now() - timedelta(seconds=max_age_s)
+        return utc_now() - timedelta(seconds=max_age_s)
     except OverflowError:  # older than any datetime: nothing can be that stale
         return datetime.min
 
@@ -45,20 +45,20 @@ def _aware(t: datetime | None) -> datetime | None:
     return None if t is None else t.replace(tzinfo=UTC)
 
 
-def _int64(value: int, what: str) -> int:
+def fit_int64(value: int, what: str) -> int:
     if not INT64[0] <= value <= INT64[1]:
         raise StoreError(f"{what} {value} does not fit in a signed 64-bit integer")
     return value
 
 
-def _config_json(config: Mapping[str, Any]) -> str:
+def config_to_json(config: Mapping[str, Any]) -> str:
     try:
         return json.dumps(config, allow_nan=False)  # floats as repr: exact round trip
     except (TypeError, ValueError) as exc:
         raise StoreError(f"cannot store the configuration as JSON ({exc})") from None
 
 
-def _check_finite(index: int, r: TrialResult) -> None:
+def check_finite(index: int, r: TrialResult) -> None:
     """Refuse a trial with a NaN or infinite number (NaN would be stored as NULL, inf as inf).
 
     One sum first (any NaN or inf makes it non-finite), the field by field search only then.
@@ -76,11 +76,11 @@ def _check_finite(index: int, r: TrialResult) -> None:
             raise StoreError(f"trial {index}: {name} is {value!r}: refusing to store a NaN or infinite number")
 
 
-def _trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:
+def trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:
     return {
         "run_id": run_id,
         "trial_index": index,
-        "seed": _int64(r.seed, "trial seed"),
+        "seed": fit_int64(r.seed, "trial seed"),
         "outcome": r.outcome,
         "duration_s": r.duration_s,
         "steps": r.steps,
@@ -93,19 +93,19 @@ def _trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:
     }
 
 
-def _profile_rows(profiles: ProfileTable) -> list[dict[str, Any]]:
+def profile_table_rows(profiles: ProfileTable) -> list[dict[str, Any]]:
     rows = []
     for (c, d, t), p in profiles:
         # NaN would be stored as NULL and inf is no expected error: neither is a profile.
         if not math.isfinite(p.q) or p.count < 0:
             raise StoreError(f"cannot store profile ({c}, {d}, {t:g} ms): q={p.q!r}, count={p.count}")
         # (sqlite3 would raise a bare OverflowError beyond 64 bits; PostgreSQL's INTEGER is 32.)
-        count = _int64(p.count, f"the count of profile ({c}, {d}, {t:g} ms)")
+        count = fit_int64(p.count, f"the count of profile ({c}, {d}, {t:g} ms)")
         rows.append({"problem_class": c, "process": d, "budget_ms": t, "q": p.q, "count": count})
     return rows
 
 
-def _set_id(s: Session, name: str) -> int:
+def profile_set_id(s: Session, name: str) -> int:
     set_id = s.scalar(select(ProfileSet.id).where(ProfileSet.name == name))
     if set_id is None:
         raise no_profile_set(name, list(s.scalars(select(ProfileSet.name).order_by(ProfileSet.name))))
@@ -128,12 +128,12 @@ def no_profile_set(name: str, have: Sequence[str]) -> StoreError:
     )
 
 
-def _ensure_set(s: Session, name: str, alpha: float | None) -> int:
+def ensure_set(s: Session, name: str, alpha: float | None) -> int:
     """The set's id, creating it if missing; its ``updated_at`` (and an unknown alpha) set."""
-    return _ensure_set_with(s, name, Provenance(alpha=alpha), learning=alpha is not None)
+    return ensure_set_with(s, name, Provenance(alpha=alpha), learning=alpha is not None)
 
 
-def _ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: bool) -> int:
+def ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: bool) -> int:
     """The set's id, creating it (recording ``wanted``) if missing, else checking ``wanted``
     against what it records (StoreError naming the difference) and, when ``learning``,
     recording the fields it had not; its ``updated_at`` set.
@@ -146,7 +146,7 @@ def _ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: boo
         ProfileSet.name == name
     )
     row = s.execute(query).first()
-    t = _now()
+    t = utc_now()
     if row is None:
         ps = ProfileSet(name=name, alpha=wanted.alpha, layout_json=wanted.layout_json(),
                         knowledge_digest=wanted.knowledge, created_at=t, updated_at=t)
@@ -160,7 +160,7 @@ def _ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: boo
             if row is None:
                 raise
     set_id, layout_json, knowledge, alpha = row
-    stored = _provenance(layout_json, knowledge, alpha)
+    stored = stored_provenance(layout_json, knowledge, alpha)
     why = difference(stored, wanted, learning=learning)
     if why is not None:
         raise StoreError(
@@ -175,7 +175,7 @@ def _ensure_set_with(s: Session, name: str, wanted: Provenance, *, learning: boo
     return set_id
 
 
-def _provenance(layout_json: str | None, knowledge: str | None, alpha: float | None) -> Provenance:
+def stored_provenance(layout_json: str | None, knowledge: str | None, alpha: float | None) -> Provenance:
     try:
         layout = Provenance.parse_layout(layout_json)
     except ValueError:
@@ -183,7 +183,7 @@ def _provenance(layout_json: str | None, knowledge: str | None, alpha: float | N
     return Provenance(layout, knowledge, alpha)
 
 
-def _replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> None:
+def replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> None:
     # Delete-and-insert in the caller's transaction: the stored set equals the table exactly,
     # in any dialect, and at most 72 classes x 7 arms = 504 rows it costs next to nothing.
     s.execute(delete(Profile).where(Profile.set_id == set_id))
@@ -191,7 +191,7 @@ def _replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> Non
         s.execute(insert(Profile.__table__), [{"set_id": set_id, **r} for r in rows])
 
 
-def _mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]]) -> None:
+def mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]]) -> None:
     """Record that the set starts afresh here (a reset, or an import of ``rows``).
 
     A *start marker* is a snapshot with no run and a negative ``trials_done``: ``-1 - w``, where
@@ -201,14 +201,14 @@ def _mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]])
     and of the reports (they belong to no run).
     """
     watermark = s.scalar(select(func.max(Sample.id))) or 0
-    snap = ProfileSnapshot(set_id=set_id, run_id=None, label=label, trials_done=-1 - watermark, created_at=_now())
+    snap = ProfileSnapshot(set_id=set_id, run_id=None, label=label, trials_done=-1 - watermark, created_at=utc_now())
     s.add(snap)
     s.flush()
     if rows:
         s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
 
 
-def _run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
+def run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
     created = _aware(run.created_at)
     updated = _aware(run.updated_at)
     assert created is not None and updated is not None

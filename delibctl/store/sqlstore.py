@@ -28,12 +28,12 @@ from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
     VERSION_TABLE,
     WRITE,
-    _check_sqlite_file,
-    _make_engine,
+    check_sqlite_file,
     lock_schema,
+    make_engine,
     sqlite_path,
 )
-from delibctl.store.errors import StoreBusy, StoreError, _translate
+from delibctl.store.errors import StoreBusy, StoreError, translate_error
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
@@ -42,18 +42,18 @@ from delibctl.store.records import MergeReport, RunInfo, TrialRow
 from delibctl.store.rows import (
     INT64,
     LAST_HEARD,
-    _check_finite,
-    _config_json,
-    _ensure_set,
-    _int64,
-    _now,
-    _profile_rows,
-    _replace_entries,
-    _run_info,
-    _stale_cutoff,
-    _trial_row,
+    check_finite,
+    config_to_json,
+    ensure_set,
+    fit_int64,
+    profile_table_rows,
+    replace_entries,
+    run_info,
+    stale_cutoff,
+    trial_row,
+    utc_now,
 )
-from delibctl.store.versions import _current_revision, _migrate, _schema_problem, _table_names, head_revision
+from delibctl.store.versions import current_revision, head_revision, migrate, schema_problem, table_names
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -108,8 +108,8 @@ class Store(StudyQueries, ProfileSets):
                         f"cannot create a database at {path}: folder {path.parent} does not exist"
                     )
             else:
-                _check_sqlite_file(path)
-        store = cls(_make_engine(url, busy_timeout_ms), url, path)
+                check_sqlite_file(path)
+        store = cls(make_engine(url, busy_timeout_ms), url, path)
         try:
             # Two processes opening a new file at once: SQLite may refuse one at once, without
             # waiting (around the file's switch to WAL), so the wait is done here, within the
@@ -142,25 +142,25 @@ class Store(StudyQueries, ProfileSets):
         head = head_revision()
         with self._errors(), self._engine.connect() as conn:
             with conn.begin():
-                tables = _table_names(conn)
-                current = _current_revision(conn) if VERSION_TABLE in tables else None
+                tables = table_names(conn)
+                current = current_revision(conn) if VERSION_TABLE in tables else None
             if current == head:
                 return
             if VERSION_TABLE in tables or tables or not create:
-                raise _schema_problem(self._where, tables, current, head)
+                raise schema_problem(self._where, tables, current, head)
             # Fresh: build it by running every migration, so there is one way to make a schema.
             conn.execution_options(**{WRITE: True})
             with conn.begin():
                 lock_schema(conn)
-                if VERSION_TABLE not in _table_names(conn):  # nobody built it while we waited
-                    _migrate(conn, "head")
+                if VERSION_TABLE not in table_names(conn):  # nobody built it while we waited
+                    migrate(conn, "head")
 
     @contextmanager
     def _errors(self) -> Iterator[None]:
         try:
             yield
         except sa_exc.DBAPIError as exc:
-            raise _translate(exc, self._where) from None
+            raise translate_error(exc, self._where) from None
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
@@ -177,7 +177,7 @@ class Store(StudyQueries, ProfileSets):
     @property
     def revision(self) -> str | None:
         with self._errors(), self._engine.connect() as conn:
-            return _current_revision(conn)
+            return current_revision(conn)
 
     def sqlite_settings(self) -> dict[str, object]:
         """The connection settings SQLite reports (journal mode, busy timeout, ...), for `db info`."""
@@ -195,7 +195,7 @@ class Store(StudyQueries, ProfileSets):
                      parent: str | None = None) -> int:
         """A named group of runs (issue 4); duplicate names are refused. ``kind`` is what it is
         (a registered study kind), ``parent`` the study it belongs to (which must exist)."""
-        config_json = _config_json(config)
+        config_json = config_to_json(config)
         with self._write() as s:
             if s.scalar(select(Study.id).where(Study.name == name)) is not None:
                 raise StoreError(f"a study named {name!r} already exists")
@@ -204,11 +204,11 @@ class Store(StudyQueries, ProfileSets):
                 parent_id = s.scalar(select(Study.id).where(Study.name == parent))
                 if parent_id is None:
                     raise StoreError(f"no study named {parent!r} for {name!r} to belong to")
-            t = _now()
+            t = utc_now()
             study = Study(
                 name=name,
                 config_json=config_json,
-                seed=_int64(seed, "seed"),
+                seed=fit_int64(seed, "seed"),
                 status="running",
                 created_at=t,
                 updated_at=t,
@@ -237,7 +237,7 @@ class Store(StudyQueries, ProfileSets):
         """Record a new run (status 'running', heartbeat now) and return its id."""
         if not name:
             raise StoreError("a run needs a name")
-        config_json = _config_json(config)
+        config_json = config_to_json(config)
         with self._write() as s:
             if s.scalar(select(Run.id).where(Run.name == name)) is not None:
                 raise StoreError(f"a run named {name!r} already exists (choose another name)")
@@ -249,7 +249,7 @@ class Store(StudyQueries, ProfileSets):
             if learn and profile_set is not None:
                 lock_set(s, profile_set)  # first: see learners.py
                 refuse_second_learner(s, profile_set, self.stale_after_s)
-            t = _now()
+            t = utc_now()
             run = Run(
                 name=name,
                 study_id=study_id,
@@ -259,7 +259,7 @@ class Store(StudyQueries, ProfileSets):
                 profile_set=profile_set,
                 learn=learn,
                 config_json=config_json,
-                seed=_int64(seed, "seed"),
+                seed=fit_int64(seed, "seed"),
                 run_index=run_index,
                 trials_planned=trials_planned,
                 package_version=__version__,
@@ -301,7 +301,7 @@ class Store(StudyQueries, ProfileSets):
                     row = s.execute(q.where(Run.id == int(name_or_id))).first()
             if row is None:
                 raise StoreError(f"no run named {name_or_id!r} (see `delibctl runs list`)")
-            return _run_info(*row)
+            return run_info(*row)
 
     def list_runs(
         self, *, kind: str | None = None, study: str | None = None, status: str | None = None, parts: bool = False
@@ -320,7 +320,7 @@ class Store(StudyQueries, ProfileSets):
                 if parts:
                     mine = mine | Study.name.startswith(f"{study}:", autoescape=True)
                 q = q.where(mine)
-            return [_run_info(*row) for row in s.execute(q)]
+            return [run_info(*row) for row in s.execute(q)]
 
     def check_no_other_learner(self, profile_set: str, batch: str) -> None:
         """Refuse (StoreError) while a live run of another batch learns into ``profile_set``.
@@ -349,7 +349,7 @@ class Store(StudyQueries, ProfileSets):
                 if row is not None and row.learn and row.profile_set is not None:
                     lock_set(s, row.profile_set)
                     refuse_second_learner(s, row.profile_set, self.stale_after_s, run_id=run_id)
-            t = _now()
+            t = utc_now()
             done = s.execute(
                 update(Run).where(Run.id == run_id).values(status=status, updated_at=t, heartbeat_at=t)
             )
@@ -359,7 +359,7 @@ class Store(StudyQueries, ProfileSets):
     def heartbeat(self, run_id: int) -> None:
         """Say the run is alive (a crashed run's heartbeat goes stale, see :meth:`mark_stale_runs`)."""
         with self._write() as s:
-            done = s.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=_now()))
+            done = s.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=utc_now()))
             if done.rowcount == 0:  # type: ignore[attr-defined]
                 raise StoreError(f"no run with id {run_id}")
 
@@ -375,7 +375,7 @@ class Store(StudyQueries, ProfileSets):
         """
         if not (math.isfinite(max_age_s) and max_age_s >= 0):
             raise ValueError(f"stale-run age must be a finite number of seconds >= 0, got {max_age_s}")
-        stale = select(Run.name).where(Run.status == "running", LAST_HEARD < _stale_cutoff(max_age_s)).order_by(Run.id)
+        stale = select(Run.name).where(Run.status == "running", LAST_HEARD < stale_cutoff(max_age_s)).order_by(Run.id)
         # Look first without the write lock: listing runs while a batch writes should not queue
         # behind it (or need a writable file) when nothing is stale.
         with self._read() as s:
@@ -385,7 +385,7 @@ class Store(StudyQueries, ProfileSets):
             names = list(s.scalars(stale))
             if names:
                 s.execute(
-                    update(Run).where(Run.name.in_(names)).values(status="interrupted", updated_at=_now())
+                    update(Run).where(Run.name.in_(names)).values(status="interrupted", updated_at=utc_now())
                 )
             return names
 
@@ -415,8 +415,8 @@ class Store(StudyQueries, ProfileSets):
             twice = sorted({i for i in indices if indices.count(i) > 1})
             raise StoreError(f"trial index {', '.join(map(str, twice))} given twice in one batch")
         for i, r in batch:
-            _check_finite(i, r)
-        profile_rows = _profile_rows(profiles) if profiles is not None else None
+            check_finite(i, r)
+        profile_rows = profile_table_rows(profiles) if profiles is not None else None
         with self._write() as s:
             # Core statements on the session's connection: the ORM's per-statement work is most
             # of a batch's cost outside the rows themselves (docs/performance.md).
@@ -439,7 +439,7 @@ class Store(StudyQueries, ProfileSets):
                 trial_ids = list(
                     conn.scalars(
                         insert(Trial).returning(Trial.id, sort_by_parameter_order=True),
-                        [_trial_row(run_id, i, r) for i, r in batch],
+                        [trial_row(run_id, i, r) for i, r in batch],
                     )
                 )
                 samples = [
@@ -454,14 +454,14 @@ class Store(StudyQueries, ProfileSets):
                     insert_samples(conn, samples)
             if profile_rows is not None:
                 assert profile_set is not None
-                set_id = _ensure_set(s, profile_set, alpha)
-                _replace_entries(s, set_id, profile_rows)
+                set_id = ensure_set(s, profile_set, alpha)
+                replace_entries(s, set_id, profile_rows)
             # The heartbeat; a run marked stale (interrupted) while in fact alive is running again.
             alive = case((Run.status == "interrupted", "running"), else_=Run.status)
             conn.execute(
                 update(Run)
                 .where(Run.id == run_id)
-                .values(heartbeat_at=_now(), updated_at=_now(), status=alive)
+                .values(heartbeat_at=utc_now(), updated_at=utc_now(), status=alive)
             )
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:

@@ -25,12 +25,12 @@ from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
     VERSION_TABLE,
     WRITE,
-    _check_sqlite_file,
-    _make_engine,
+    check_sqlite_file,
     lock_schema,
+    make_engine,
     sqlite_path,
 )
-from delibctl.store.errors import StoreError, _translate
+from delibctl.store.errors import StoreError, translate_error
 
 if TYPE_CHECKING:
     from alembic.config import Config as AlembicConfig
@@ -56,7 +56,7 @@ def _migrations_dir() -> Path:
 HEAD_REVISION = "0008"
 
 
-def _alembic_config() -> AlembicConfig:
+def alembic_config() -> AlembicConfig:
     from alembic.config import Config as AlembicConfig
 
     cfg = AlembicConfig()
@@ -64,34 +64,34 @@ def _alembic_config() -> AlembicConfig:
     return cfg
 
 
-def _scripts() -> ScriptDirectory:
+def alembic_scripts() -> ScriptDirectory:
     from alembic.script import ScriptDirectory
 
-    return ScriptDirectory.from_config(_alembic_config())
+    return ScriptDirectory.from_config(alembic_config())
 
 
 def head_revision() -> str:
     return HEAD_REVISION
 
 
-def _is_known(revision: str) -> bool:
+def is_known_revision(revision: str) -> bool:
     from alembic.util.exc import CommandError
 
     try:
-        return _scripts().get_revision(revision) is not None
+        return alembic_scripts().get_revision(revision) is not None
     except CommandError:
         return False
 
 
-def _migrate(conn: Connection, target: str) -> None:
+def migrate(conn: Connection, target: str) -> None:
     from alembic import command
 
-    cfg = _alembic_config()
+    cfg = alembic_config()
     cfg.attributes["connection"] = conn
     command.upgrade(cfg, target)
 
 
-def _current_revision(conn: Connection) -> str | None:
+def current_revision(conn: Connection) -> str | None:
     """The revision recorded in the version table (alembic keeps one row per head; ours is linear)."""
     rows = [r[0] for r in conn.exec_driver_sql(f"SELECT version_num FROM {VERSION_TABLE}")]
     if len(rows) > 1:
@@ -99,7 +99,7 @@ def _current_revision(conn: Connection) -> str | None:
     return rows[0] if rows else None
 
 
-def _table_names(conn: Connection) -> set[str]:
+def table_names(conn: Connection) -> set[str]:
     if conn.dialect.name == "sqlite":
         rows = conn.exec_driver_sql("SELECT name FROM sqlite_master WHERE type = 'table'")
         return {r[0] for r in rows if not r[0].startswith("sqlite_")}
@@ -109,7 +109,7 @@ def _table_names(conn: Connection) -> set[str]:
 
 
 
-def _schema_problem(where: str, tables: set[str], current: str | None, head: str) -> StoreError:
+def schema_problem(where: str, tables: set[str], current: str | None, head: str) -> StoreError:
     """Why a database that is not at ``head`` cannot be used as it is."""
     if VERSION_TABLE not in tables:
         if tables:
@@ -119,7 +119,7 @@ def _schema_problem(where: str, tables: set[str], current: str | None, head: str
         )
     if current is None:
         return StoreError(f"{where} is not a delibctl database (no schema revision recorded)")
-    if _is_known(current):
+    if is_known_revision(current):
         return StoreError(
             f"database is at schema revision {current}, this delibctl needs {head}: run `delibctl db upgrade`"
         )
@@ -150,27 +150,27 @@ def upgrade(url: str) -> Path | None:
             raise StoreError(f"{path} is a directory, not a delibctl database")
         if not path.exists():
             raise StoreError(f"no database at {path} (nothing to upgrade)")
-        _check_sqlite_file(path)
+        check_sqlite_file(path)
     head = head_revision()
-    engine = _make_engine(url, BUSY_TIMEOUT_MS)
+    engine = make_engine(url, BUSY_TIMEOUT_MS)
     try:
         with engine.connect() as conn:
             conn.execution_options(**{WRITE: True})
             with conn.begin():
                 lock_schema(conn)  # two upgrades of one server database: the second waits, then finds head
-                tables = _table_names(conn)
-                current = _current_revision(conn) if VERSION_TABLE in tables else None
+                tables = table_names(conn)
+                current = current_revision(conn) if VERSION_TABLE in tables else None
                 if current == head:
                     return None
-                if current is None or not _is_known(current):
-                    raise _schema_problem(where, tables, current, head)
+                if current is None or not is_known_revision(current):
+                    raise schema_problem(where, tables, current, head)
                 backup = _backup(path, current, BUSY_TIMEOUT_MS) if path is not None else None
                 _test_hold("backup")
-                _migrate(conn, "head")
+                migrate(conn, "head")
                 _test_hold("migrated")
             return backup
     except sa_exc.DBAPIError as exc:
-        raise _translate(exc, where) from None
+        raise translate_error(exc, where) from None
     finally:
         engine.dispose()
 
@@ -197,12 +197,12 @@ def stored_revision(url: str) -> str | None:
     path = sqlite_path(url)
     if path is not None and not path.is_file():
         return None
-    engine = _make_engine(url, BUSY_TIMEOUT_MS)
+    engine = make_engine(url, BUSY_TIMEOUT_MS)
     try:
         with engine.connect() as conn:
-            return _current_revision(conn) if VERSION_TABLE in _table_names(conn) else None
+            return current_revision(conn) if VERSION_TABLE in table_names(conn) else None
     except sa_exc.DBAPIError as exc:
-        raise _translate(exc, str(path) if path is not None else make_url(url).render_as_string(hide_password=True)) from None
+        raise translate_error(exc, str(path) if path is not None else make_url(url).render_as_string(hide_password=True)) from None
     finally:
         engine.dispose()
 
