@@ -102,12 +102,11 @@ def _rows(summary: dict[str, Any], chosen: tuple[str, ...]) -> list[dict[str, An
 
 
 def _cells(r: dict[str, Any]) -> tuple[str, ...]:
-    from delibctl.report.subjects import _p, _pct
-    from delibctl.report.sweep import _ms
+    from delibctl.report.markdown import ms_cell, p_cell, pct_cell
 
-    vs = "-" if r["interceptions_diff_pct"] is None else f"{r['interceptions_diff_pct']:+.1f} (p {_p(r['interceptions_p'])})"
-    tv = "-" if r["time_ratio"] is None else f"{r['time_ratio']:.2f} (p {_p(r['time_p'])})"
-    return (r["selector"], str(r["runs"]), _pct(r["interceptions_pct"]), _ms(r["reasoning_ms_per_100"]), vs, tv)
+    vs = "-" if r["interceptions_diff_pct"] is None else f"{r['interceptions_diff_pct']:+.1f} (p {p_cell(r['interceptions_p'])})"
+    tv = "-" if r["time_ratio"] is None else f"{r['time_ratio']:.2f} (p {p_cell(r['time_p'])})"
+    return (r["selector"], str(r["runs"]), pct_cell(r["interceptions_pct"]), ms_cell(r["reasoning_ms_per_100"]), vs, tv)
 
 
 def register(app: typer.Typer) -> None:

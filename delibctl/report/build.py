@@ -19,6 +19,7 @@ from delibctl.report.figures import (
     figure_png,
     selector_order,
 )
+from delibctl.report.markdown import md_table
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -60,7 +61,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
         def draw(figure: tuple[str, Any]) -> Pending[Any]:
             return pool.submit(figure_png, None, figure) if remote else pool.submit(draw_figure, out, figure)
 
-        choices = _pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
+        choices = pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
         example = members[0] if members else group.members[0][0]  # type: ignore[union-attr]
         tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
@@ -85,7 +86,7 @@ def _written(out: Path, drawn: str | tuple[str, bytes]) -> str:
     return name
 
 
-def _pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tuple[int, str, float, int]], ClassLayout]:
+def pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tuple[int, str, float, int]], ClassLayout]:
     """How often each (class, process, budget) acted, summed over the batches that exist, and
     the class layout they were classified under (the first batch's; a study's share one)."""
     from delibctl.experiments.batch import Batch
@@ -246,14 +247,9 @@ def _decomposition_section(table: dict[str, Any], group: bool) -> list[str]:
              + ", with its Student-t 95% interval and two-sided paired t-test; every row is taken over those runs, "
              "so the increments add up to perfect minus quantitative (a --runs smaller than the study's makes the "
              "quantitative and perfect rows differ from the experiment-2 table's).", ""]
-    lines += _md_table(DECOMPOSITION_COLUMNS, decomposition_rows(table))
+    lines += md_table(DECOMPOSITION_COLUMNS, decomposition_rows(table))
     name, caption = DECOMPOSITION_FIGURE
     return lines + ["", f"![{caption}]({name})", ""]
-
-
-def _md_table(columns: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
-    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)] + [
-        "| " + " | ".join(c.replace("|", "/") for c in r) + " |" for r in rows]
 
 
 def _markdown(summary: dict[str, Any]) -> str:
@@ -292,10 +288,10 @@ def _markdown(summary: dict[str, Any]) -> str:
               ""]
     for k, part in enumerate(summary.get("replicates", ()), 1):
         lines += [f"### Replicate {k}: `{part['study']}` (seed {part['seed']})", ""]
-        lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
+        lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
     if group:
         lines += ["### All replicates pooled", ""]
-    lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     lines += ["", "## The paper's claims", "",
               "Each claim is a one-sided paired t-test over the runs (all replicates' runs pooled, for a group) at "
               f"5%, and only on {MIN_RUNS} paired runs or more: fewer say \"too few runs (n)\", untested (too "
@@ -304,11 +300,11 @@ def _markdown(summary: dict[str, Any]) -> str:
               "significantly worse; else holds when the estimate is on the claimed side, and is \"not rejected "
               "(n runs)\" when it falls short: no evidence against is not evidence for. Estimates are "
               "differences in points or ratios of means.", ""]
-    lines += _md_table(CLAIM_COLUMNS, [claim_cells(c) for c in summary["claims"]])
+    lines += md_table(CLAIM_COLUMNS, [claim_cells(c) for c in summary["claims"]])
     if group:
         for k, part in enumerate(summary["replicates"], 1):
             lines += ["", f"### Claims on replicate {k} alone (`{part['study']}`)", ""]
-            lines += _md_table(CLAIM_COLUMNS, [claim_cells(c) for c in part["claims"]])
+            lines += md_table(CLAIM_COLUMNS, [claim_cells(c) for c in part["claims"]])
     lines += ["", "Paper: coordinated 70% interceptions, not significantly better than always-quantitative, with "
               "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
               "put down to the robot's physical limits (here: the failures out of reach).", "",
@@ -321,7 +317,7 @@ def _markdown(summary: dict[str, Any]) -> str:
               "unit is not stated)." + (" A group's figure pools every replicate's validation samples." if group else ""),
               ""]
     columns = (("study",) if group else ()) + ("process", "budget ms", "trials", "RMS (m)", "floor (m)", "samples")
-    lines += _md_table(columns, [
+    lines += md_table(columns, [
         ((b["study"],) if group else ()) + (b["process"], f"{b['budget_ms']:g}", str(b["trials_done"]),
                                             f"{b['rms']:.4f}", f"{b['floor']:.4f}", str(b["samples"]))
         for b in summary["experiment1"]])
@@ -352,7 +348,7 @@ def _markdown(summary: dict[str, Any]) -> str:
                   "study seed, so its replicates play the same scenes; its claims are tested the same way. "
                   "Columns with fewer runs than this study have less power: a \"not significant\" there is weaker "
                   "evidence.", ""]
-        lines += _md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
+        lines += md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
         lines += [""]
     if summary.get("decomposition"):
         lines += _decomposition_section(summary["decomposition"], group)

@@ -88,7 +88,8 @@ def make_figure(name: str, data: Any) -> Figure:
     raise ValueError(f"no figure named {name!r}")
 
 
-def _figure(margins: tuple[float, float, float, float]) -> tuple[Figure, Axes]:
+def report_figure(margins: tuple[float, float, float, float]) -> tuple[Figure, Axes]:
+    """A figure of the report's size, its axes at ``margins`` (left, bottom, right, top)."""
     from delibctl.report.render import new_figure
 
     return new_figure(FIGSIZE, margins)
@@ -136,7 +137,7 @@ def first_checkpoint(summary: dict[str, Any]) -> int:
 
 
 def _fig10(summary: dict[str, Any]) -> Figure:
-    fig, ax = _figure(TITLE_AND_LEGEND)
+    fig, ax = report_figure(TITLE_AND_LEGEND)
     ax.set_title("Experiment 1: learnt Q vs held-out error", pad=34)
     ax.set_xlabel("training trials done (log scale)")
     ax.set_ylabel("RMS (m)")
@@ -191,7 +192,7 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
 
     selectors = _evaluated(summary)
     ceiling = summary.get("ceiling") if key == "interceptions_pct" and selectors else None
-    fig, ax = _figure(BARS if ceiling is None else BARS_AND_LEGEND)
+    fig, ax = report_figure(BARS if ceiling is None else BARS_AND_LEGEND)
     ax.set_ylabel(label)
     if not selectors:
         say_empty(ax, NO_SELECTOR)
@@ -239,7 +240,7 @@ def _waterfall(summary: dict[str, Any]) -> Figure:
     Whiskers: a level's 95% interval over runs, an increment's paired 95% interval at its end.
     Each bar's value is in its x label, where it never meets a whisker or a connector."""
     table = summary.get("decomposition")
-    fig, ax = _figure(WATERFALL)
+    fig, ax = report_figure(WATERFALL)
     ax.set_ylabel("interceptions (% of trials)")
     if not table or not table["runs"]:
         say_empty(ax, "no decomposition recorded yet:\nrun delibctl decompose --study NAME")
@@ -277,7 +278,7 @@ def _tradeoff(summary: dict[str, Any]) -> Figure:
     import numpy as np
     from matplotlib.ticker import FuncFormatter
 
-    fig, ax = _figure(PLAIN)
+    fig, ax = report_figure(PLAIN)
     ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
     ax.set_ylabel("interceptions (% of trials)")
     ax.set_title("interceptions vs reasoning time")
@@ -386,7 +387,7 @@ def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Fig
     title = "coordinator's choice per problem class"
     classes = sorted({c for c, *_ in choices})
     if not classes:
-        fig, ax = _figure(PLAIN)
+        fig, ax = report_figure(PLAIN)
         ax.set_title(title)
         say_empty(ax, "no coordinated cycle recorded yet:\nrun experiment 2's coordinated selector")
         return fig

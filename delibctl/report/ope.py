@@ -10,8 +10,10 @@ from pathlib import Path
 from typing import Any
 
 from delibctl.experiments.ope import ESTIMATORS
-from delibctl.report.build import _md_table
-from delibctl.report.subjects import _figures_md, _save, _write, fit
+from delibctl.report.figures import report_figure
+from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.markdown import figures_md, md_table
+from delibctl.report.subjects import fit
 
 MEASURE_LABELS = {"error_m": "prediction error per cycle (m)", "modelled_ms": "modelled reasoning ms per cycle",
                   "utility": "utility per cycle"}
@@ -49,9 +51,7 @@ def _points(result: dict[str, Any], measure: str) -> list[tuple[str, dict[str, f
 
 
 def ope_figure(result: dict[str, Any], measure: str) -> Any:
-    from delibctl.report.subjects import _figure
-
-    fig, ax = _figure((0.28, 0.14, 0.97, 0.88))
+    fig, ax = report_figure((0.28, 0.14, 0.97, 0.88))
     points = _points(result, measure)
     for k, (name, iv) in enumerate(points):
         if not math.isfinite(iv["mean"]):
@@ -70,7 +70,7 @@ def build_ope_report(result: dict[str, Any], out: Path) -> None:
     figures = {}
     for measure in ("error_m", "utility"):
         name = f"ope_{measure}.png"
-        _save(ope_figure(result, measure), out / name)
+        save_png(ope_figure(result, measure), out / name)
         figures[name] = f"{MEASURE_LABELS[measure]}: the off-policy estimates beside the on-policy run"
     lines = [f"# Off-policy evaluation of `{result['selector']}` from `{result['log']}`", "",
              f"The log was made by `{result['logged_by']}`: {result['cycles']} acting cycles in {result['trials']} "
@@ -82,6 +82,6 @@ def build_ope_report(result: dict[str, Any], out: Path) -> None:
              "on the same scenes, where its own choices change what the goalie then sees, so the two agree only as "
              "far as that shift is small. Where every arm was scored (full information), that row is the exact "
              "value the estimators estimate.", ""]
-    lines += _md_table(COLUMNS, rows(result))
-    lines += [""] + _figures_md(figures)
-    _write(out, result, "\n".join(lines), f"delibctl ope {result['selector']}")
+    lines += md_table(COLUMNS, rows(result))
+    lines += [""] + figures_md(figures)
+    write_report_folder(out, result, "\n".join(lines), f"delibctl ope {result['selector']}")

@@ -8,19 +8,15 @@ import math
 from pathlib import Path
 from typing import Any
 
-from delibctl.report.build import _md_table
-from delibctl.report.subjects import _config_md, _figures_md, _p, _pct, _save, _write, fit, verdict_of
+from delibctl.report.figures import report_figure
+from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.markdown import config_md, figures_md, md_table, ms_cell, p_cell, pct_cell
+from delibctl.report.subjects import fit, verdict_of
 
 SENSITIVITY_COLUMNS = ("degradation", "profile entries", "runs", "interceptions % (95% CI)",
                        "reasoning ms / 100 trials (95% CI)", "vs level 0: interceptions", "vs level 0: time")
 AXIS_TITLES = {"noise": "noise on every Q", "missing": "class entries removed"}
 AXIS_LABELS = {"noise": "noise on Q: standard deviation (m)", "missing": "class entries removed (fraction)"}
-
-
-def _ms(iv: dict[str, float] | None) -> str:
-    if iv is None or not math.isfinite(iv["mean"]):
-        return "-"
-    return f"{iv['mean']:,.0f} ({iv['low']:,.0f}-{iv['high']:,.0f})"
 
 
 def _test_cells(item: dict[str, Any]) -> tuple[str, str]:
@@ -32,8 +28,8 @@ def _test_cells(item: dict[str, Any]) -> tuple[str, str]:
     ci = t.get("interceptions_diff_ci")
     diff = f"{t['interceptions_diff_pct']:+.1f} pts" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")
     ratio = "-" if not math.isfinite(t["time_ratio"]) else f"{t['time_ratio']:.2f}x"
-    return (f"{diff}, p {_p(t['interceptions_p'])}: {verdict_of(t['interceptions_p'])}",
-            f"{ratio}, p {_p(t['time_p'])}: {verdict_of(t['time_p'])}")
+    return (f"{diff}, p {p_cell(t['interceptions_p'])}: {verdict_of(t['interceptions_p'])}",
+            f"{ratio}, p {p_cell(t['time_p'])}: {verdict_of(t['time_p'])}")
 
 
 def sensitivity_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -45,8 +41,8 @@ def sensitivity_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
             if not item["recorded"]:
                 rows.append((label, entries, "not run yet", "-", "-", "-", "-"))
                 continue
-            rows.append((label, entries, str(item["runs"]), _pct(item["interceptions_pct"]),
-                         _ms(item["reasoning_ms_per_100"]), *_test_cells(item)))
+            rows.append((label, entries, str(item["runs"]), pct_cell(item["interceptions_pct"]),
+                         ms_cell(item["reasoning_ms_per_100"]), *_test_cells(item)))
     return rows
 
 
@@ -58,9 +54,8 @@ def axis_figure(summary: dict[str, Any], axis: str) -> Any:
     """Two panels against the axis's levels: interceptions and reasoning time, mean and 95% CI
     over runs; a star marks a level that differs from level 0 (two-sided paired t, 5%)."""
     from delibctl.report.figures import say_empty
-    from delibctl.report.subjects import _figure
 
-    fig, left = _figure((0.1, 0.14, 0.45, 0.88))
+    fig, left = report_figure((0.1, 0.14, 0.45, 0.88))
     right = fig.add_axes((0.6, 0.14, 0.37, 0.74))
     items = [i for i in summary["axes"][axis] if i["recorded"]]
     for ax, (measure, label, p_key) in zip((left, right), MEASURES):
@@ -99,7 +94,7 @@ def build_sensitivity_report(summary: dict[str, Any], out: Path) -> None:
     figures = {}
     for axis in summary["axes"]:
         name = f"sensitivity_{axis}.png"
-        _save(axis_figure(summary, axis), out / name)
+        save_png(axis_figure(summary, axis), out / name)
         figures[name] = f"interceptions and reasoning time against {AXIS_LABELS[axis]}, 95% CI over runs"
     rule = summary["rule"]
     lines = [f"# delibctl sensitivity `{summary['sensitivity']}`", "",
@@ -112,10 +107,10 @@ def build_sensitivity_report(summary: dict[str, Any], out: Path) -> None:
              f"{summary['seed']}), so each is compared with level 0 by a two-sided paired t-test over runs at 5% "
              "(no direction was claimed in advance). Means over runs with t-based 95% intervals clipped to what "
              "can happen; each level is an evaluate batch of its own (`delibctl report --study BATCH`).", ""]
-    lines += _md_table(SENSITIVITY_COLUMNS, sensitivity_rows(summary))
+    lines += md_table(SENSITIVITY_COLUMNS, sensitivity_rows(summary))
     lines += ["", "## Levels", ""]
-    lines += _md_table(("degradation", "profile set", "evaluate batch"),
+    lines += md_table(("degradation", "profile set", "evaluate batch"),
                        [(f"{axis} {i['level']:g}", f"`{i['profile_set']}`", f"`{i['batch']}`")
                         for axis, items in summary["axes"].items() for i in items])
-    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines), f"delibctl sensitivity {summary['sensitivity']}")
+    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    write_report_folder(out, summary, "\n".join(lines), f"delibctl sensitivity {summary['sensitivity']}")

@@ -7,14 +7,14 @@ the same tables (``experiment2_rows``) and the same HTML page.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.build import EXPERIMENT2_COLUMNS, _md_table, experiment2_rows
-from delibctl.report.figures import DPI, FIGSIZE, draw_figure, say_empty
-from delibctl.report.page import markdown_html
+from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
+from delibctl.report.figures import draw_figure, report_figure, say_empty
+from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.markdown import config_md, figures_md, md_table, p_cell, pct_cell
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -23,16 +23,6 @@ if TYPE_CHECKING:
 LEGEND_RIGHT = (0.1, 0.13, 0.97, 0.9)
 BARS_LEGEND_RIGHT = (0.1, 0.25, 0.97, 0.9)
 MARKERS = "osD^vP*X"
-
-
-def _figure(margins: tuple[float, float, float, float]):  # type: ignore[no-untyped-def]
-    from delibctl.report.render import new_figure
-
-    return new_figure(FIGSIZE, margins)
-
-
-def _save(fig: Any, path: Path) -> None:
-    fig.savefig(path, format="png", dpi=DPI)
 
 
 def legend_beside(fig: Any, ax: Any, **kwargs: Any) -> None:
@@ -59,18 +49,6 @@ def fit(fig: Any, ax: Any, pad_px: float = 3.0) -> Any:
     return fig
 
 
-def _pct(iv: dict[str, float] | None) -> str:
-    if iv is None or not math.isfinite(iv["mean"]):
-        return "-"
-    return f"{iv['mean']:.1f} ({iv['low']:.1f}-{iv['high']:.1f})"
-
-
-def _p(p: float | None) -> str:
-    if p is None or not math.isfinite(p):
-        return "not tested"
-    return "< 0.001" if p < 0.001 else f"{p:.3g}"
-
-
 def verdict_of(p: float | None) -> str:
     """What a two-sided test at 5% says of a difference (no direction was claimed in advance)."""
     if p is None or not math.isfinite(p):
@@ -82,7 +60,7 @@ def verdict_of(p: float | None) -> str:
 
 def runs_figure(summary: dict[str, Any]) -> Any:
     """An evaluate batch: interceptions per run, with the mean and its 95% interval."""
-    fig, ax = _figure((0.12, 0.13, 0.97, 0.9))
+    fig, ax = report_figure((0.12, 0.13, 0.97, 0.9))
     runs = summary["per_run"]
     if not runs:
         say_empty(ax, "no trial recorded yet")
@@ -102,7 +80,7 @@ def runs_figure(summary: dict[str, Any]) -> Any:
 
 def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
     """Mean prediction error per arm through training; one line style per subject."""
-    fig, ax = _figure(LEGEND_RIGHT)
+    fig, ax = report_figure(LEGEND_RIGHT)
     styles = ("-", "--", ":", "-.")
     colours: dict[str, str] = {}
     drawn = 0
@@ -140,7 +118,7 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
     """Every selector's mean and 95% interval, one bar per subject side by side."""
     import numpy as np
 
-    fig, ax = _figure(BARS_LEGEND_RIGHT)
+    fig, ax = report_figure(BARS_LEGEND_RIGHT)
     rows, subjects, selectors = _plotted(comparison)
     if not rows:
         say_empty(ax, NO_EXPERIMENT2)
@@ -171,7 +149,7 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
     """Interceptions against reasoning time: colour is the selector, marker the subject."""
     from matplotlib.lines import Line2D
 
-    fig, ax = _figure(LEGEND_RIGHT)
+    fig, ax = report_figure(LEGEND_RIGHT)
     rows, subjects, selectors = _plotted(comparison)
     if not rows:
         say_empty(ax, NO_EXPERIMENT2)
@@ -201,7 +179,7 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
 
 def comparison_rms_figure(comparison: dict[str, Any]) -> Any:
     """Figure 10 of every study compared, overlaid: RMS pooled over budgets per process."""
-    fig, ax = _figure(LEGEND_RIGHT)
+    fig, ax = report_figure(LEGEND_RIGHT)
     styles = ("-", "--", ":", "-.")
     drawn = 0
     for k, (name, blocks) in enumerate(comparison["experiment1"].items()):
@@ -226,31 +204,12 @@ def comparison_rms_figure(comparison: dict[str, Any]) -> Any:
 
 # --------------------------------------------------------------------------- report folders
 
-def _write(out: Path, summary: dict[str, Any], md: str, title: str) -> None:
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
-    (out / "report.md").write_text(md, encoding="utf-8")
-    (out / "report.html").write_text(markdown_html(md, out, title), encoding="utf-8")
-
-
-def _figures_md(figures: dict[str, str]) -> list[str]:
-    lines = ["## Figures", ""]
-    for name, caption in figures.items():
-        lines += [f"![{caption}]({name})", ""]
-    return lines
-
-
-def _config_md(config: dict[str, Any]) -> list[str]:
-    return ["## Config", "", "```json", json.dumps(config, indent=2, sort_keys=True), "```", ""]
-
-
 def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: Path) -> None:
-    from delibctl.report.build import _pooled_choices
-
     figures = {"runs.png": f"interceptions per run of {summary['selector']}"}
-    _save(runs_figure(summary), out / "runs.png")
+    save_png(runs_figure(summary), out / "runs.png")
     if summary["selector"] == "coordinated":
         figures["choices_heatmap.png"] = "which arm the coordinator chose per problem class"
-        draw_figure(out, ("choices_heatmap.png", _pooled_choices(store, [summary["study"]])))
+        draw_figure(out, ("choices_heatmap.png", pooled_choices(store, [summary["study"]])))
     rule = summary.get("rule")
     lines = [f"# delibctl evaluate batch `{summary['study']}`", "",
              f"delibctl {summary['version']}. Selector `{summary['selector']}`, "
@@ -260,39 +219,39 @@ def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: 
                 if summary["profile_set"] else "")
              + (f" Rule `{rule['name']}` (tolerance {rule['tolerance']:g} m)." if rule else ""), "",
              "Means over runs with t-based 95% intervals clipped to what can happen.", ""]
-    lines += _md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     lines += ["", "## Runs", ""]
-    lines += _md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
-    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines), f"delibctl evaluate batch {summary['study']}")
+    lines += md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
+    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    write_report_folder(out, summary, "\n".join(lines), f"delibctl evaluate batch {summary['study']}")
 
 
 TRAIN_COLUMNS = ("process", "trials", "interceptions % (exact 95% CI)", "goals", "reasoning ms / 100 trials")
 
 
 def train_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
-    return [(t["process"], f"{t['trials']} of {t['planned']}", _pct(t["interceptions_pct"]), str(t["goals"]),
+    return [(t["process"], f"{t['trials']} of {t['planned']}", pct_cell(t["interceptions_pct"]), str(t["goals"]),
              "-" if not math.isfinite(t["reasoning_ms_per_100"]) else f"{t['reasoning_ms_per_100']:,.0f}")
             for t in summary["training"]]
 
 
 def build_train_report(summary: dict[str, Any], out: Path) -> None:
     figures = {"learning_curve.png": "each arm's mean prediction error through training"}
-    _save(learning_curve_figure({summary["study"]: summary["learning_curve"]}), out / "learning_curve.png")
+    save_png(learning_curve_figure({summary["study"]: summary["learning_curve"]}), out / "learning_curve.png")
     lines = [f"# delibctl train batch `{summary['study']}`", "",
              f"delibctl {summary['version']}. Learnt into profile set `{summary['profile_set']}` "
              f"(`delibctl profiles show {summary['profile_set']}`), study seed {summary['config']['experiment']['seed']}. "
              "A training run is one run per process, so its interval is over trials (exact binomial), not runs.", ""]
-    lines += _md_table(TRAIN_COLUMNS, train_rows(summary))
+    lines += md_table(TRAIN_COLUMNS, train_rows(summary))
     lines += ["", "## Learning curve", "",
               "Mean error of each arm's predictions (every budget is scored each cycle) in six equal stretches of "
               "training: the experience each Q is learnt from. Held-out scoring (Figure 10) needs the validation "
               "trials a reproduce study runs.", ""]
-    lines += _md_table(("process", "budget ms", "trials done", "mean error (m)", "samples"), [
+    lines += md_table(("process", "budget ms", "trials done", "mean error (m)", "samples"), [
         (c["process"], f"{c['budget_ms']:g}", str(c["trials_done"]), f"{c['mean_error_m']:.4f}", str(c["samples"]))
         for c in summary["learning_curve"]])
-    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines), f"delibctl train batch {summary['study']}")
+    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    write_report_folder(out, summary, "\n".join(lines), f"delibctl train batch {summary['study']}")
 
 
 COMPARISON_COLUMNS = ("subject: selector", *EXPERIMENT2_COLUMNS[1:])
@@ -315,8 +274,8 @@ def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
         ci = t.get("interceptions_diff_ci")
         diff = f"{t['interceptions_diff_pct']:+.1f}" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")
         ratio = "-" if not math.isfinite(t["time_ratio"]) else f"{t['time_ratio']:.2f}x"
-        out.append((f"{t['a']}: {t['a_selector']} vs {t['b']}: {t['b_selector']}", diff, _p(t["interceptions_p"]),
-                    ratio, _p(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs",
+        out.append((f"{t['a']}: {t['a_selector']} vs {t['b']}: {t['b_selector']}", diff, p_cell(t["interceptions_p"]),
+                    ratio, p_cell(t["time_p"]), f"{t['test']}, {t['paired_runs']} paired runs",
                     f"interceptions: {verdict_of(t['interceptions_p'])}; time: {verdict_of(t['time_p'])}"))
     return out
 
@@ -325,30 +284,30 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     figures = {"comparison_interceptions.png": "interceptions per selector, subjects side by side (95% CI)",
                "comparison_reasoning_time.png": "modelled reasoning time per 100 trials, subjects side by side (95% CI)",
                "comparison_tradeoff.png": "interceptions vs reasoning time, every subject's selectors"}
-    _save(comparison_bars_figure(comparison, "interceptions_pct", "interceptions (% of trials)"),
+    save_png(comparison_bars_figure(comparison, "interceptions_pct", "interceptions (% of trials)"),
           out / "comparison_interceptions.png")
-    _save(comparison_bars_figure(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials"),
+    save_png(comparison_bars_figure(comparison, "reasoning_ms_per_100", "reasoning ms / 100 trials"),
           out / "comparison_reasoning_time.png")
-    _save(comparison_tradeoff_figure(comparison), out / "comparison_tradeoff.png")
+    save_png(comparison_tradeoff_figure(comparison), out / "comparison_tradeoff.png")
     if comparison["experiment1"]:
         figures["comparison_rms.png"] = "experiment 1 (Figure 10) of the studies, overlaid"
-        _save(comparison_rms_figure(comparison), out / "comparison_rms.png")
+        save_png(comparison_rms_figure(comparison), out / "comparison_rms.png")
     if comparison["learning_curves"]:
         figures["learning_curve.png"] = "the train batches' learning curves, overlaid"
-        _save(learning_curve_figure(comparison["learning_curves"]), out / "learning_curve.png")
+        save_png(learning_curve_figure(comparison["learning_curves"]), out / "learning_curve.png")
     names = ", ".join(f"`{s['name']}` ({s['kind']}, seed {s['seed']})" for s in comparison["subjects"])
     lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
              "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
-    lines += _md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
+    lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
     lines += ["", "## Tests", "",
               "Each selector both subjects ran is compared with itself (two evaluate batches of different selectors "
               "with each other). Two-sided tests at 5% (no direction was claimed in advance): a paired t-test over "
               "the runs that played the same scenes (the same trial seeds), else Welch's unpaired t-test. The "
               "interval of the difference is given for paired runs.", ""]
-    lines += _md_table(TEST_COLUMNS, tests_rows(comparison))
+    lines += md_table(TEST_COLUMNS, tests_rows(comparison))
     trains = [p for p in comparison["parts"].values() if p["kind"] == "train"]
     if trains:
         lines += ["", "## Training", ""]
-        lines += _md_table(("subject", *TRAIN_COLUMNS), [(p["study"], *row) for p in trains for row in train_rows(p)])
-    lines += [""] + _figures_md(figures)
-    _write(out, comparison, "\n".join(lines), "delibctl comparison")
+        lines += md_table(("subject", *TRAIN_COLUMNS), [(p["study"], *row) for p in trains for row in train_rows(p)])
+    lines += [""] + figures_md(figures)
+    write_report_folder(out, comparison, "\n".join(lines), "delibctl comparison")

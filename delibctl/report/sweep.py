@@ -7,16 +7,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-from delibctl.report.build import _md_table
-from delibctl.report.subjects import MARKERS, _config_md, _figures_md, _pct, _save, _write, fit, legend_beside
+from delibctl.report.figures import report_figure
+from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.markdown import config_md, figures_md, md_table, ms_cell, pct_cell
+from delibctl.report.subjects import MARKERS, fit, legend_beside
 
 SWEEP_COLUMNS = ("point", "runs", "interceptions % (95% CI)", "reasoning ms / 100 trials (95% CI)", "claims holding")
-
-
-def _ms(iv: dict[str, float] | None) -> str:
-    if iv is None or not math.isfinite(iv["mean"]):
-        return "-"
-    return f"{iv['mean']:,.0f} ({iv['low']:,.0f}-{iv['high']:,.0f})"
 
 
 def sweep_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -27,8 +23,8 @@ def sweep_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
             continue
         verdicts = list(p.get("claims", {}).values())
         holding = f"{sum(v == 'holds' for v in verdicts)} of {len(verdicts)}"
-        rows.append((p["study"], str(p.get("runs", 0)), _pct(p.get("interceptions_pct")),
-                     _ms(p.get("reasoning_ms_per_100")), holding))
+        rows.append((p["study"], str(p.get("runs", 0)), pct_cell(p.get("interceptions_pct")),
+                     ms_cell(p.get("reasoning_ms_per_100")), holding))
     return rows
 
 
@@ -43,13 +39,12 @@ def _positions(values: list[Any]) -> tuple[list[float], list[str] | None]:
 def key_figure(summary: dict[str, Any], key: str, measure: str, label: str) -> Any:
     """``measure`` (mean and CI over runs) against the swept ``key``: one line per combination of
     the other keys' values, so an interaction shows as lines that are not parallel."""
-    from delibctl.report.subjects import _figure
 
     grid = dict((k, v) for k, v in summary["grid"])
     values = grid[key]
     xs, ticks = _positions(values)
     others = [k for k in grid if k != key]
-    fig, ax = _figure((0.12, 0.14, 0.97, 0.9))
+    fig, ax = report_figure((0.12, 0.14, 0.97, 0.9))
     lines: dict[tuple[Any, ...], list[tuple[float, dict[str, float]]]] = {}
     for p in summary["points"]:
         iv = p.get(measure)
@@ -94,7 +89,7 @@ def build_sweep_report(summary: dict[str, Any], out: Path) -> None:
     for key, _ in summary["grid"]:
         for measure, label, short in MEASURES:
             name = f"{short}_vs_{key.replace('.', '_')}.png"
-            _save(key_figure(summary, key, measure, label), out / name)
+            save_png(key_figure(summary, key, measure, label), out / name)
             figures[name] = f"{label} against {key}, 95% CI over runs"
     recorded = sum(p["recorded"] for p in summary["points"])
     grid = "; ".join(f"`{k}` = {', '.join(map(str, v))}" for k, v in summary["grid"])
@@ -103,6 +98,6 @@ def build_sweep_report(summary: dict[str, Any], out: Path) -> None:
              "a study of its own (report one with `delibctl report --study POINT`), all playing the same scenes. "
              f"The measures are the `{summary['selector']}` selector's, means over runs with t-based 95% intervals "
              "clipped to what can happen.", ""]
-    lines += _md_table(SWEEP_COLUMNS, sweep_rows(summary))
-    lines += [""] + _figures_md(figures) + _config_md(summary["config"])
-    _write(out, summary, "\n".join(lines), f"delibctl sweep {summary['sweep']}")
+    lines += md_table(SWEEP_COLUMNS, sweep_rows(summary))
+    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    write_report_folder(out, summary, "\n".join(lines), f"delibctl sweep {summary['sweep']}")
