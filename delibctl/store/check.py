@@ -56,7 +56,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sqlalchemy import case, func, select
-from sqlalchemy.engine import make_url
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
@@ -95,17 +94,14 @@ class CheckReport:
 
 def check_database(url: str) -> CheckReport:
     """Check the database at ``url``; a missing file or a directory is a StoreError (nothing to check)."""
-    from delibctl.store.engine import check_sqlite_file, sqlite_path
+    from delibctl.store.engine import check_sqlite_file, refuse_no_file, sqlite_path, where_of
     from delibctl.store.errors import StoreError
     from delibctl.store.sqlstore import Store
 
     path = sqlite_path(url)
-    report = CheckReport(str(path) if path is not None else make_url(url).render_as_string(hide_password=True))
+    report = CheckReport(where_of(url, path))
     if path is not None:
-        if path.is_dir():
-            raise StoreError(f"{path} is a directory, not a delibctl database")
-        if not path.exists():
-            raise StoreError(f"no database at {path} (nothing to check)")
+        refuse_no_file(path, "nothing to check")
         try:
             check_sqlite_file(path)
         except StoreError as exc:

@@ -80,6 +80,22 @@ def check_sqlite_file(path: Path) -> None:
         raise StoreError(f"{where} is not a delibctl database (truncated: {size} bytes)")
 
 
+def refuse_no_file(path: Path, why: str, *, role: str = "", noun: str = "database") -> None:
+    """Refuse a folder, or no file at all, where a store must already be: ``why`` says what
+    could not be done without it ("no database at PATH (nothing to check)"); ``role`` and
+    ``noun`` name the store as the command does ("source PATH is a directory, not a delibctl
+    store")."""
+    if path.is_dir():
+        raise StoreError(f"{role}{path} is a directory, not a delibctl {noun}")
+    if not path.exists():
+        raise StoreError(f"no {noun} at {path} ({why})")
+
+
+def where_of(url: str, path: Path | None) -> str:
+    """How messages name a database: its file, else its URL with any password hidden."""
+    return str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+
+
 
 def _postgres_connect_args(u: Any, busy_timeout_ms: int) -> dict[str, Any]:
     """libpq settings of a PostgreSQL connection, unless the URL sets them itself.

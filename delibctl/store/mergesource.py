@@ -13,7 +13,7 @@ from contextlib import contextmanager
 
 from sqlalchemy.engine import make_url
 
-from delibctl.store.engine import check_sqlite_file, sqlite_path
+from delibctl.store.engine import check_sqlite_file, refuse_no_file, sqlite_path, where_of
 from delibctl.store.errors import StoreError
 from delibctl.store.sqlstore import Store
 from delibctl.store.versions import head_revision, is_known_revision, stored_revision
@@ -43,12 +43,9 @@ def open_source(url: str, target_url: str) -> Iterator[Store]:
     """The source store, read-only; StoreError in one line for a source that cannot be merged
     (missing, not a delibctl store, at an older schema revision, or the target itself)."""
     path = sqlite_path(url)
-    where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+    where = where_of(url, path)
     if path is not None:
-        if path.is_dir():
-            raise StoreError(f"source {where} is a directory, not a delibctl store")
-        if not path.exists():
-            raise StoreError(f"no store at {where} (nothing to merge)")
+        refuse_no_file(path, "nothing to merge", role="source ", noun="store")
         check_sqlite_file(path)  # not SQLite, or cut short: said before SQLite opens it
     if _same_database(url, target_url):
         raise StoreError(f"the source {where} is the target store itself: nothing to merge")

@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING
 
 from sqlalchemy import Connection
 from sqlalchemy import exc as sa_exc
-from sqlalchemy.engine import make_url
 
 from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
@@ -28,7 +27,9 @@ from delibctl.store.engine import (
     check_sqlite_file,
     lock_schema,
     make_engine,
+    refuse_no_file,
     sqlite_path,
+    where_of,
 )
 from delibctl.store.errors import StoreError, translate_error
 
@@ -144,12 +145,9 @@ def upgrade(url: str) -> Path | None:
     delibctl is refused, and going back means restoring a backup.
     """
     path = sqlite_path(url)
-    where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+    where = where_of(url, path)
     if path is not None:
-        if path.is_dir():
-            raise StoreError(f"{path} is a directory, not a delibctl database")
-        if not path.exists():
-            raise StoreError(f"no database at {path} (nothing to upgrade)")
+        refuse_no_file(path, "nothing to upgrade")
         check_sqlite_file(path)
     head = head_revision()
     engine = make_engine(url, BUSY_TIMEOUT_MS)
@@ -202,7 +200,7 @@ def stored_revision(url: str) -> str | None:
         with engine.connect() as conn:
             return current_revision(conn) if VERSION_TABLE in table_names(conn) else None
     except sa_exc.DBAPIError as exc:
-        raise translate_error(exc, str(path) if path is not None else make_url(url).render_as_string(hide_password=True)) from None
+        raise translate_error(exc, where_of(url, path)) from None
     finally:
         engine.dispose()
 
