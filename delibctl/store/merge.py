@@ -81,17 +81,23 @@ def _rows(s: Session, query: Any) -> list[dict[str, Any]]:
 
 
 def _set_names(studies: Sequence[dict[str, Any]], runs: Sequence[dict[str, Any]]) -> set[str]:
+    return {r["profile_set"] for r in runs if r["profile_set"] is not None} | _config_strings(studies, "profile_set")
+
+
+def _config_strings(studies: Sequence[dict[str, Any]], key: str) -> set[str]:
+    """The string values of ``key`` in the studies' configs (a config that is not a JSON object,
+    or a value that is not a string, names nothing)."""
     import json
 
-    names = {r["profile_set"] for r in runs if r["profile_set"] is not None}
+    values = set()
     for st in studies:
         try:
-            value = json.loads(st["config_json"]).get("profile_set")
+            value = json.loads(st["config_json"]).get(key)
         except (ValueError, AttributeError):
             continue
         if isinstance(value, str):
-            names.add(value)
-    return names
+            values.add(value)
+    return values
 
 
 def read_content(s: Session, studies: Collection[str] | None) -> Content:
@@ -284,16 +290,7 @@ def _left_out(s: Session, c: Content) -> list[str]:
 
 def _knowledge(s: Session, c: Content) -> list[dict[str, Any]]:
     """The knowledge rows the source's batches name (``knowledge_digest``)."""
-    import json
-
-    digests = set()
-    for st in c.studies:
-        try:
-            value = json.loads(st["config_json"]).get("knowledge_digest")
-        except (ValueError, AttributeError):
-            continue
-        if isinstance(value, str):
-            digests.add(value)
+    digests = _config_strings(c.studies, "knowledge_digest")
     k = KnowledgeRow.__table__
     return _rows(s, select(k).where(k.c.digest.in_(sorted(digests))).order_by(k.c.id))
 

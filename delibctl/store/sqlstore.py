@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any, Self
 import numpy as np
 from sqlalchemy import Engine, case, func, insert, select, update
 from sqlalchemy import exc as sa_exc
-from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl import __version__
@@ -31,7 +30,9 @@ from delibctl.store.engine import (
     check_sqlite_file,
     lock_schema,
     make_engine,
+    refuse_no_file,
     sqlite_path,
+    where_of,
 )
 from delibctl.store.errors import StoreBusy, StoreError, translate_error
 from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
@@ -65,6 +66,22 @@ from delibctl.trial import TrialResult
 STALE_AFTER_S = 120.0
 
 
+def _id_named(s: Session, model: type[Run | Study], name: str) -> int | None:
+    """The id of the run or study called ``name``, None if there is none."""
+    return s.scalar(select(model.id).where(model.name == name))
+
+
+def _study_id(s: Session, name: str | None, missing: str) -> int | None:
+    """The id of the study a new row belongs to (None: no study), StoreError(``missing``) if
+    there is no study of that name."""
+    if name is None:
+        return None
+    study_id = _id_named(s, Study, name)
+    if study_id is None:
+        raise StoreError(missing)
+    return study_id
+
+
 class Store(StudyQueries, ProfileSets):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
 
@@ -82,7 +99,7 @@ class Store(StudyQueries, ProfileSets):
         self._sessions = sessionmaker(engine, expire_on_commit=False)
         self.url = url
         self.path = path
-        self._where = str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
+        self._where = where_of(url, path)
         self.stale_after_s = STALE_AFTER_S
 
     # ----------------------------------------------------------------- lifecycle
@@ -96,18 +113,13 @@ class Store(StudyQueries, ProfileSets):
         """
         path = sqlite_path(url)
         if path is not None:
-            if path.is_dir():
-                raise StoreError(f"{path} is a directory, not a delibctl database")
-            if not path.exists():
-                if not create:
-                    raise StoreError(
-                        f"no database at {path} (run a command that writes, e.g. `delibctl train`, first)"
-                    )
+            if create and not path.exists():
                 if not path.parent.is_dir():
                     raise StoreError(
                         f"cannot create a database at {path}: folder {path.parent} does not exist"
                     )
             else:
+                refuse_no_file(path, "run a command that writes, e.g. `delibctl train`, first")
                 check_sqlite_file(path)
         store = cls(make_engine(url, busy_timeout_ms), url, path)
         try:
@@ -197,13 +209,9 @@ class Store(StudyQueries, ProfileSets):
         (a registered study kind), ``parent`` the study it belongs to (which must exist)."""
         config_json = config_to_json(config)
         with self._write() as s:
-            if s.scalar(select(Study.id).where(Study.name == name)) is not None:
+            if _id_named(s, Study, name) is not None:
                 raise StoreError(f"a study named {name!r} already exists")
-            parent_id = None
-            if parent is not None:
-                parent_id = s.scalar(select(Study.id).where(Study.name == parent))
-                if parent_id is None:
-                    raise StoreError(f"no study named {parent!r} for {name!r} to belong to")
+            parent_id = _study_id(s, parent, f"no study named {parent!r} for {name!r} to belong to")
             t = utc_now()
             study = Study(
                 name=name,
@@ -239,13 +247,9 @@ class Store(StudyQueries, ProfileSets):
             raise StoreError("a run needs a name")
         config_json = config_to_json(config)
         with self._write() as s:
-            if s.scalar(select(Run.id).where(Run.name == name)) is not None:
+            if _id_named(s, Run, name) is not None:
                 raise StoreError(f"a run named {name!r} already exists (choose another name)")
-            study_id = None
-            if study is not None:
-                study_id = s.scalar(select(Study.id).where(Study.name == study))
-                if study_id is None:
-                    raise StoreError(f"no study named {study!r}")
+            study_id = _study_id(s, study, f"no study named {study!r}")
             if learn and profile_set is not None:
                 lock_set(s, profile_set)  # first: see learners.py
                 refuse_second_learner(s, profile_set, self.stale_after_s)
