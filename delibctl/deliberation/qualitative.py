@@ -14,8 +14,9 @@ import math
 import numpy as np
 
 from delibctl.config import ProcessConfig, WorldConfig
-from delibctl.deliberation.base import DeliberativeProcess, Vec
-from delibctl.deliberation.knowledge import Knowledge, as_arrays
+from delibctl.deliberation.base import Vec
+from delibctl.deliberation.casebase import CaseBaseProcess
+from delibctl.deliberation.knowledge import Knowledge
 
 
 def signs(v: np.ndarray, deadband: float) -> np.ndarray:
@@ -26,19 +27,17 @@ def signs(v: np.ndarray, deadband: float) -> np.ndarray:
     return s.astype(np.int8)
 
 
-class QualitativeProcess(DeliberativeProcess):
+class QualitativeProcess(CaseBaseProcess):
     name = "qualitative"
-    needs_knowledge = True
 
     @classmethod
     def elements_of(cls, processes: ProcessConfig) -> int:
         return processes.qualitative_elements
 
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
-        super().__init__(world, processes)
-        cases = knowledge.qualitative_cases
-        self.elements = len(cases)
-        v, n, r = as_arrays(cases)
+        super().__init__(world, processes, knowledge.qualitative_cases)
+
+    def index_cases(self, processes: ProcessConfig, v: np.ndarray, n: np.ndarray, r: np.ndarray) -> None:
         db = processes.sign_deadband
         self._keys = np.concatenate([signs(v, db), signs(n, db)], axis=1)
         self._outcomes = signs(r, db)

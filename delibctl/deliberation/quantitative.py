@@ -19,25 +19,24 @@ import math
 import numpy as np
 
 from delibctl.config import ProcessConfig, WorldConfig
-from delibctl.deliberation.base import DeliberativeProcess, Vec
-from delibctl.deliberation.knowledge import Knowledge, as_arrays
+from delibctl.deliberation.base import Vec
+from delibctl.deliberation.casebase import CaseBaseProcess
+from delibctl.deliberation.knowledge import Knowledge
 
 SPEED_SCALE = 8.0  # m/s: makes velocity and normal distances comparable when matching
 
 
-class QuantitativeProcess(DeliberativeProcess):
+class QuantitativeProcess(CaseBaseProcess):
     name = "quantitative"
-    needs_knowledge = True
 
     @classmethod
     def elements_of(cls, processes: ProcessConfig) -> int:
         return processes.quantitative_elements
 
     def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
-        super().__init__(world, processes)
-        cases = knowledge.quantitative_cases
-        self.elements = len(cases)
-        v, n, r = as_arrays(cases)
+        super().__init__(world, processes, knowledge.quantitative_cases)
+
+    def index_cases(self, processes: ProcessConfig, v: np.ndarray, n: np.ndarray, r: np.ndarray) -> None:
         features = np.concatenate([v / SPEED_SCALE, n], axis=1)
         # Feature columns (contiguous) and plain-float lists: the query below makes a handful
         # of numpy calls and no numpy scalars per collision.
