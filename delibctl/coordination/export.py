@@ -145,28 +145,27 @@ def profiles_from_text(text: str) -> tuple[str | None, ProfileTable]:
 # --------------------------------------------------------------------------- parsing
 
 
-def _int(value: Any, where: str, field: str) -> int:
+def _number(value: Any, where: str, field: str, parse: Any, types: Any, expected: str) -> Any:
+    """A CSV cell (text, read by ``parse``) or a JSON value, as one of ``types`` (never a bool)."""
     if isinstance(value, str):
         try:
-            value = int(value.strip())
+            value = parse(value.strip())
         except ValueError:
-            raise ValueError(f"{where}: {field}: expected a whole number, got {value!r}") from None
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"{where}: {field}: expected a whole number, got {value!r}")
-    if value < 0:
-        raise ValueError(f"{where}: {field}: must be >= 0, got {value}")
+            raise ValueError(f"{where}: {field}: expected {expected}, got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, types):
+        raise ValueError(f"{where}: {field}: expected {expected}, got {value!r}")
     return value
 
 
+def _int(value: Any, where: str, field: str) -> int:
+    value = _number(value, where, field, int, int, "a whole number")
+    if value < 0:
+        raise ValueError(f"{where}: {field}: must be >= 0, got {value}")
+    return int(value)
+
+
 def _float(value: Any, where: str, field: str) -> float:
-    if isinstance(value, str):
-        try:
-            value = float(value.strip())
-        except ValueError:
-            raise ValueError(f"{where}: {field}: expected a number, got {value!r}") from None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: {field}: expected a number, got {value!r}")
-    value = float(value)
+    value = float(_number(value, where, field, float, (int, float), "a number"))
     if not math.isfinite(value):
         raise ValueError(f"{where}: {field}: must be finite, got {value!r}")
     return value

@@ -38,6 +38,7 @@ import numpy as np
 
 from delibctl.coordination.profiles import Arm, ProfileTable
 from delibctl.coordination.selectors import Choice, Feedback, Selector, SelectorContext
+from delibctl.parsing import nonnegative_number
 
 
 class PolicyError(ValueError):
@@ -72,13 +73,9 @@ def _params(name: str, given: Mapping[str, str], defaults: Mapping[str, float]) 
     for key, raw in given.items():
         if key not in defaults:
             raise PolicyError(f"--param: {name} has no parameter {key!r} (its parameters: {', '.join(sorted(defaults))})")
-        try:
-            value = float(raw)
-        except ValueError:
-            raise PolicyError(f"--param: {key}={raw!r}: expected a number") from None
-        if not math.isfinite(value) or value < 0:
-            raise PolicyError(f"--param: {key} must be a finite number >= 0, got {raw}")
-        out[key] = value
+        out[key] = nonnegative_number(raw, not_a_number=f"--param: {key}={raw!r}: expected a number",
+                                      out_of_range=f"--param: {key} must be a finite number >= 0, got {raw}",
+                                      error=PolicyError)
     return out
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -28,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 from delibctl.config import Config, from_mapping
 from delibctl.coordination.degrade import AXES, degrade
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.parsing import nonnegative_number
 from delibctl.seeding import degradation_rng
 
 if TYPE_CHECKING:
@@ -118,12 +118,9 @@ def parse_levels(option: str, text: str, *, fraction: bool) -> tuple[float, ...]
         raise SensitivityError(f"{option}: expected comma-separated numbers (e.g. 0,0.05,0.1), got {text!r}")
     values = []
     for part in parts:
-        try:
-            value = float(part)
-        except ValueError:
-            raise SensitivityError(f"{option}: {part!r} is not a number") from None
-        if not math.isfinite(value) or value < 0:
-            raise SensitivityError(f"{option}: levels must be finite numbers >= 0, got {part}")
+        value = nonnegative_number(part, not_a_number=f"{option}: {part!r} is not a number",
+                                   out_of_range=f"{option}: levels must be finite numbers >= 0, got {part}",
+                                   error=SensitivityError)
         if fraction and value > 1:
             raise SensitivityError(f"{option}: a fraction of entries is in [0, 1], got {part}")
         values.append(value + 0.0)  # -0.0 is 0
