@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delibctl.coordination.profiles import Arm, ProfileTable
+from delibctl.experiments.analysis import Interval
 
 ESTIMATORS = ("IPW", "SNIPW", "DR")
 MEASURES = ("error_m", "modelled_ms", "utility")
@@ -142,16 +143,6 @@ def _estimates(w: np.ndarray, r: np.ndarray, pi: np.ndarray, q: np.ndarray, q_lo
     }
 
 
-@dataclass(frozen=True)
-class Estimate:
-    value: float
-    low: float
-    high: float
-
-    def as_dict(self) -> dict[str, float]:
-        return {"mean": self.value, "low": self.low, "high": self.high}
-
-
 def evaluate(log: Log, pi: np.ndarray, profiles: ProfileTable, lam: float, *, seed: int = 0,
              resamples: int = BOOTSTRAP) -> dict[str, object]:
     """Every estimator of every measure, with percentile-bootstrap 95% intervals over trials."""
@@ -172,14 +163,14 @@ def evaluate(log: Log, pi: np.ndarray, profiles: ProfileTable, lam: float, *, se
         q_logged = q[rows, log.arm]
         point = _estimates(w, r, pi, q, q_logged, rows)
         boot = [_estimates(w, r, pi, q, q_logged, idx) for idx in draws]
-        out[measure] = {name: Estimate(point[name], *_percentiles([b[name] for b in boot])).as_dict()
+        out[measure] = {name: Interval(point[name], *_percentiles([b[name] for b in boot])).as_dict()
                         for name in ESTIMATORS}
     if log.all_error is not None and log.all_ms is not None:
         full = {"error_m": log.all_error, "modelled_ms": log.all_ms, "utility": -(log.all_error + lam * log.all_ms)}
         for measure, values in full.items():
             per_cycle = np.sum(pi * values, axis=1)
             boot = [float(per_cycle[idx].mean()) for idx in draws]
-            out[measure]["full information"] = Estimate(float(per_cycle.mean()), *_percentiles(boot)).as_dict()  # type: ignore[index]
+            out[measure]["full information"] = Interval(float(per_cycle.mean()), *_percentiles(boot)).as_dict()  # type: ignore[index]
     ess = float(w.sum() ** 2 / np.sum(w * w)) if np.any(w > 0) else 0.0
     out["cycles"] = n
     out["trials"] = len(trials)
@@ -197,7 +188,7 @@ def on_policy(log: Log, lam: float, *, seed: int = 0, resamples: int = BOOTSTRAP
     draws = [np.concatenate([members[j] for j in rng.integers(len(trials), size=len(trials))])
              for _ in range(resamples)]
     values = {"error_m": log.error, "modelled_ms": log.modelled_ms, "utility": -(log.error + lam * log.modelled_ms)}
-    return {m: Estimate(float(v.mean()), *_percentiles([float(v[idx].mean()) for idx in draws])).as_dict()
+    return {m: Interval(float(v.mean()), *_percentiles([float(v[idx].mean()) for idx in draws])).as_dict()
             for m, v in values.items()}
 
 
