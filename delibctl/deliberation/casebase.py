@@ -1,5 +1,8 @@
 """What the qualitative and quantitative processes have in common: each examines a case base,
-the first of the acquired collision cases (Figure 7), and indexes them once when it is built."""
+the first of the acquired collision cases (Figure 7), and indexes them once when it is built.
+
+A case-base process named N finds its size in the setting ``processes.N_elements`` and its
+cases in ``Knowledge.N_cases`` (config.ProcessConfig and knowledge.Knowledge name both)."""
 
 from __future__ import annotations
 
@@ -7,17 +10,23 @@ import numpy as np
 
 from delibctl.config import ProcessConfig, WorldConfig
 from delibctl.deliberation.base import DeliberativeProcess
-from delibctl.deliberation.knowledge import Case, as_arrays
+from delibctl.deliberation.knowledge import Case, Knowledge, as_arrays
 
 
 class CaseBaseProcess(DeliberativeProcess):
-    """A process over ``cases``: its ``elements`` are as many as it is given, and
-    :meth:`index_cases` prepares them for its queries."""
+    """A process over its case base: its ``elements`` are as many cases as the knowledge holds
+    for it, and :meth:`index_cases` prepares them for its queries."""
 
     needs_knowledge = True
 
-    def __init__(self, world: WorldConfig, processes: ProcessConfig, cases: tuple[Case, ...]) -> None:
+    @classmethod
+    def elements_of(cls, processes: ProcessConfig) -> int:
+        elements: int = getattr(processes, f"{cls.name}_elements")
+        return elements
+
+    def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
         super().__init__(world, processes)
+        cases: tuple[Case, ...] = getattr(knowledge, f"{self.name}_cases")
         self.elements = len(cases)
         self.index_cases(processes, *as_arrays(cases))
 

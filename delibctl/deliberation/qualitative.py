@@ -13,10 +13,9 @@ import math
 
 import numpy as np
 
-from delibctl.config import ProcessConfig, WorldConfig
+from delibctl.config import ProcessConfig
 from delibctl.deliberation.base import Vec
 from delibctl.deliberation.casebase import CaseBaseProcess
-from delibctl.deliberation.knowledge import Knowledge
 
 
 def signs(v: np.ndarray, deadband: float) -> np.ndarray:
@@ -29,13 +28,6 @@ def signs(v: np.ndarray, deadband: float) -> np.ndarray:
 
 class QualitativeProcess(CaseBaseProcess):
     name = "qualitative"
-
-    @classmethod
-    def elements_of(cls, processes: ProcessConfig) -> int:
-        return processes.qualitative_elements
-
-    def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
-        super().__init__(world, processes, knowledge.qualitative_cases)
 
     def index_cases(self, processes: ProcessConfig, v: np.ndarray, n: np.ndarray, r: np.ndarray) -> None:
         db = processes.sign_deadband

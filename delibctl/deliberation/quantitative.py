@@ -18,23 +18,15 @@ import math
 
 import numpy as np
 
-from delibctl.config import ProcessConfig, WorldConfig
+from delibctl.config import ProcessConfig
 from delibctl.deliberation.base import Vec
 from delibctl.deliberation.casebase import CaseBaseProcess
-from delibctl.deliberation.knowledge import Knowledge
 
 SPEED_SCALE = 8.0  # m/s: makes velocity and normal distances comparable when matching
 
 
 class QuantitativeProcess(CaseBaseProcess):
     name = "quantitative"
-
-    @classmethod
-    def elements_of(cls, processes: ProcessConfig) -> int:
-        return processes.quantitative_elements
-
-    def __init__(self, world: WorldConfig, processes: ProcessConfig, knowledge: Knowledge) -> None:
-        super().__init__(world, processes, knowledge.quantitative_cases)
 
     def index_cases(self, processes: ProcessConfig, v: np.ndarray, n: np.ndarray, r: np.ndarray) -> None:
         features = np.concatenate([v / SPEED_SCALE, n], axis=1)
