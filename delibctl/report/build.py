@@ -19,7 +19,7 @@ from delibctl.report.figures import (
     figure_png,
     selector_order,
 )
-from delibctl.report.markdown import md_table
+from delibctl.report.markdown import config_md, figures_md, md_table
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -252,10 +252,8 @@ def _decomposition_section(table: dict[str, Any], group: bool) -> list[str]:
     return lines + ["", f"![{caption}]({name})", ""]
 
 
-def _markdown(summary: dict[str, Any]) -> str:
-    from delibctl.experiments.analysis import MIN_RUNS
-
-    group = "replicates" in summary
+def _intro(summary: dict[str, Any], group: bool) -> list[str]:
+    """The title, what the study is (a group: its replicates) and any warning about it."""
     lines = [f"# delibctl study `{summary['study']}`", "",
              f"delibctl {summary['version']}. This project's numbers, read from its experience store, beside the "
              "paper's (Ulam, section V).", ""]
@@ -274,32 +272,44 @@ def _markdown(summary: dict[str, Any]) -> str:
     if summary.get("tuning_seeds_used"):
         lines += [f"**Warning:** seed {', '.join(map(str, summary['tuning_seeds_used']))} is one of the config's tuning "
                   "seeds, on which its constants were chosen: the claims below are not tested on held-out seeds.", ""]
-    lines += ["## Experiment 2 (Figures 11 and 12)", "",
-              "Interceptions are the paper's measure (the ball touched the goalie and no goal followed). "
-              "Goal-bound interceptions count only the trials whose ball would have entered the goal with no "
-              "goalie (per run, over the runs that had any). Failures out of reach: the share of the trials "
-              "not intercepted that the reachability ceiling proves no admissible goalie motion could have "
-              "touched. The reachability ceiling row is an upper bound: the share of trials not proven out "
-              "of reach (no admissible goalie motion could have touched the others; a trial it counts is not "
-              "proven touchable, let alone interceptable), a property of the scenes, which every selector "
-              "shares. Intervals are Student-t 95% intervals over runs, clipped to what can happen (0-100%, "
-              "time >= 0). \"not recorded\": the stored trials do not carry that fact (stored before schema "
-              "revision 0004, or by a trial loop that did not compute it).",
-              ""]
+    return lines
+
+
+def _experiment2_section(summary: dict[str, Any], group: bool) -> list[str]:
+    """Experiment 2: each replicate's table, then the (pooled) study's."""
+    lines = ["## Experiment 2 (Figures 11 and 12)", "",
+             "Interceptions are the paper's measure (the ball touched the goalie and no goal followed). "
+             "Goal-bound interceptions count only the trials whose ball would have entered the goal with no "
+             "goalie (per run, over the runs that had any). Failures out of reach: the share of the trials "
+             "not intercepted that the reachability ceiling proves no admissible goalie motion could have "
+             "touched. The reachability ceiling row is an upper bound: the share of trials not proven out "
+             "of reach (no admissible goalie motion could have touched the others; a trial it counts is not "
+             "proven touchable, let alone interceptable), a property of the scenes, which every selector "
+             "shares. Intervals are Student-t 95% intervals over runs, clipped to what can happen (0-100%, "
+             "time >= 0). \"not recorded\": the stored trials do not carry that fact (stored before schema "
+             "revision 0004, or by a trial loop that did not compute it).",
+             ""]
     for k, part in enumerate(summary.get("replicates", ()), 1):
         lines += [f"### Replicate {k}: `{part['study']}` (seed {part['seed']})", ""]
         lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
     if group:
         lines += ["### All replicates pooled", ""]
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
-    lines += ["", "## The paper's claims", "",
-              "Each claim is a one-sided paired t-test over the runs (all replicates' runs pooled, for a group) at "
-              f"5%, and only on {MIN_RUNS} paired runs or more: fewer say \"too few runs (n)\", untested (too "
-              "little power to mean anything). *Beats*: holds if significant; otherwise \"higher, not "
-              "significant\" when the estimate points the claimed way, else \"fails\". *Not worse*: fails if "
-              "significantly worse; else holds when the estimate is on the claimed side, and is \"not rejected "
-              "(n runs)\" when it falls short: no evidence against is not evidence for. Estimates are "
-              "differences in points or ratios of means.", ""]
+    return lines
+
+
+def _claims_section(summary: dict[str, Any], group: bool) -> list[str]:
+    """The paper's claims as tested here (a group: also on each replicate alone), and the paper's numbers."""
+    from delibctl.experiments.analysis import MIN_RUNS
+
+    lines = ["", "## The paper's claims", "",
+             "Each claim is a one-sided paired t-test over the runs (all replicates' runs pooled, for a group) at "
+             f"5%, and only on {MIN_RUNS} paired runs or more: fewer say \"too few runs (n)\", untested (too "
+             "little power to mean anything). *Beats*: holds if significant; otherwise \"higher, not "
+             "significant\" when the estimate points the claimed way, else \"fails\". *Not worse*: fails if "
+             "significantly worse; else holds when the estimate is on the claimed side, and is \"not rejected "
+             "(n runs)\" when it falls short: no evidence against is not evidence for. Estimates are "
+             "differences in points or ratios of means.", ""]
     lines += md_table(CLAIM_COLUMNS, [claim_cells(c) for c in summary["claims"]])
     if group:
         for k, part in enumerate(summary["replicates"], 1):
@@ -307,54 +317,74 @@ def _markdown(summary: dict[str, Any]) -> str:
             lines += md_table(CLAIM_COLUMNS, [claim_cells(c) for c in part["claims"]])
     lines += ["", "Paper: coordinated 70% interceptions, not significantly better than always-quantitative, with "
               "about half its reasoning time; RMS converging to between one and two; ~20% of failures "
-              "put down to the robot's physical limits (here: the failures out of reach).", "",
-              "## Experiment 1 (Figure 10)", "",
-              "After 1, 3 and 10 training trials (`experiment.early_checkpoints`) and then every block of "
-              "training trials, the profile snapshot Q(C, d, t) is scored against the "
-              "errors of held-out validation trials of the same process (every budget scored, never learnt "
-              "from): RMS of (Q - e) over those samples. The floor is the RMS of the same errors about "
-              "their class means, which no per-class estimate can beat; errors are in metres (the paper's "
-              "unit is not stated)." + (" A group's figure pools every replicate's validation samples." if group else ""),
-              ""]
+              "put down to the robot's physical limits (here: the failures out of reach).", ""]
+    return lines
+
+
+def _experiment1_section(summary: dict[str, Any], group: bool) -> list[str]:
+    """Experiment 1: the RMS of each arm's profile at each checkpoint."""
+    lines = ["## Experiment 1 (Figure 10)", "",
+             "After 1, 3 and 10 training trials (`experiment.early_checkpoints`) and then every block of "
+             "training trials, the profile snapshot Q(C, d, t) is scored against the "
+             "errors of held-out validation trials of the same process (every budget scored, never learnt "
+             "from): RMS of (Q - e) over those samples. The floor is the RMS of the same errors about "
+             "their class means, which no per-class estimate can beat; errors are in metres (the paper's "
+             "unit is not stated)." + (" A group's figure pools every replicate's validation samples." if group else ""),
+             ""]
     columns = (("study",) if group else ()) + ("process", "budget ms", "trials", "RMS (m)", "floor (m)", "samples")
     lines += md_table(columns, [
         ((b["study"],) if group else ()) + (b["process"], f"{b['budget_ms']:g}", str(b["trials_done"]),
                                             f"{b['rms']:.4f}", f"{b['floor']:.4f}", str(b["samples"]))
         for b in summary["experiment1"]])
-    c = summary["config"]
-    lines += ["", "## Why these numbers differ from the paper's", "",
-              "- Some kicks cannot be reached at all (the reachability ceiling row), and the predictors' "
-              "knowledge is approximate (each collision is predicted from the nearest stored element's outcome, "
-              "as in the paper's Figure 7), so even the most accurate process misses what perfect prediction "
-              "catches.",
-              (f"- Predictions are scored on the mean error over the next {c['evaluation']['horizon_s']:g} s "
-               "(`evaluation.measure = \"horizon\"`), the stretch the interception plan is made from, not only "
-               "at the 200 ms cycle's end: at the cycle's end most arms predict the same straight leg, and "
-               "profiles learnt on it cannot tell a good plan from a bad one."
-               if c["evaluation"]["measure"] == "horizon" else
-               "- Predictions are scored at the 200 ms cycle's end (`evaluation.measure = \"cycle\"`), the "
-               "paper's literal measure."),
-              f"- The impending-collision features look {c['perception']['lookahead']:g} s ahead and the coordinator "
-              f"takes the cheapest arm within {c['learning']['tolerance']:g} m of the best. The defaults of both "
-              f"were chosen on the tuning seeds {', '.join(map(str, c.get('tuning', {}).get('seeds', [])))} "
-              "(docs/decisions.md has the table); a config or option that changes them says so itself.",
-              "- The oracle is the virtual best on the evaluation measure (least error in hindsight, on the measure "
-              "the coordinator optimises), not on interceptions. `perfect` is perfect prediction with our planner, "
-              "not a ceiling either: the reachability ceiling is the only one.", ""]
-    robust = summary.get("robustness")
-    if robust:
-        lines += ["## Robustness: which claims hold under other choices", "",
-                  "Each column changes one setting and re-runs the study (`delibctl robustness`), with the same "
-                  "study seed, so its replicates play the same scenes; its claims are tested the same way. "
-                  "Columns with fewer runs than this study have less power: a \"not significant\" there is weaker "
-                  "evidence.", ""]
-        lines += md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
-        lines += [""]
+    return lines
+
+
+def _differences_section(c: dict[str, Any]) -> list[str]:
+    """Why these numbers differ from the paper's, in the terms of the config ``c``."""
+    lines = ["", "## Why these numbers differ from the paper's", "",
+             "- Some kicks cannot be reached at all (the reachability ceiling row), and the predictors' "
+             "knowledge is approximate (each collision is predicted from the nearest stored element's outcome, "
+             "as in the paper's Figure 7), so even the most accurate process misses what perfect prediction "
+             "catches.",
+             (f"- Predictions are scored on the mean error over the next {c['evaluation']['horizon_s']:g} s "
+              "(`evaluation.measure = \"horizon\"`), the stretch the interception plan is made from, not only "
+              "at the 200 ms cycle's end: at the cycle's end most arms predict the same straight leg, and "
+              "profiles learnt on it cannot tell a good plan from a bad one."
+              if c["evaluation"]["measure"] == "horizon" else
+              "- Predictions are scored at the 200 ms cycle's end (`evaluation.measure = \"cycle\"`), the "
+              "paper's literal measure."),
+             f"- The impending-collision features look {c['perception']['lookahead']:g} s ahead and the coordinator "
+             f"takes the cheapest arm within {c['learning']['tolerance']:g} m of the best. The defaults of both "
+             f"were chosen on the tuning seeds {', '.join(map(str, c.get('tuning', {}).get('seeds', [])))} "
+             "(docs/decisions.md has the table); a config or option that changes them says so itself.",
+             "- The oracle is the virtual best on the evaluation measure (least error in hindsight, on the measure "
+             "the coordinator optimises), not on interceptions. `perfect` is perfect prediction with our planner, "
+             "not a ceiling either: the reachability ceiling is the only one.", ""]
+    return lines
+
+
+def _robustness_section(robust: dict[str, Any]) -> list[str]:
+    """Which claims hold under other choices (`delibctl robustness`)."""
+    lines = ["## Robustness: which claims hold under other choices", "",
+             "Each column changes one setting and re-runs the study (`delibctl robustness`), with the same "
+             "study seed, so its replicates play the same scenes; its claims are tested the same way. "
+             "Columns with fewer runs than this study have less power: a \"not significant\" there is weaker "
+             "evidence.", ""]
+    lines += md_table(("claim", *robust["columns"]), [(r["claim"], *r["verdicts"]) for r in robust["rows"]])
+    lines += [""]
+    return lines
+
+
+def _markdown(summary: dict[str, Any]) -> str:
+    group = "replicates" in summary
+    lines = _intro(summary, group)
+    lines += _experiment2_section(summary, group)
+    lines += _claims_section(summary, group)
+    lines += _experiment1_section(summary, group)
+    lines += _differences_section(summary["config"])
+    if summary.get("robustness"):
+        lines += _robustness_section(summary["robustness"])
     if summary.get("decomposition"):
         lines += _decomposition_section(summary["decomposition"], group)
-    lines += ["## Figures", ""]
-    for fname, caption in FIGURES.items():
-        lines.append(f"![{caption}]({fname})")
-        lines.append("")
-    lines += ["## Config", "", "```json", json.dumps(summary["config"], indent=2, sort_keys=True), "```", ""]
+    lines += figures_md(FIGURES) + config_md(summary["config"])
     return "\n".join(lines)
