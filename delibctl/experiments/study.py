@@ -321,6 +321,121 @@ def _vs(a: str, x: list[float], b: str, y: list[float], fmt: str = ".1f", unit: 
     return f"{a} {mean(x):{fmt}}{unit} vs {b} {mean(y):{fmt}}{unit}, {len(x)} paired run{'s' if len(x) != 1 else ''}"
 
 
+def _paired_interceptions(a: SelectorSummary, b: SelectorSummary) -> tuple[list[float], list[float]]:
+    return paired(a.per_run_interceptions, b.per_run_interceptions)
+
+
+def _control_claims(s: dict[str, SelectorSummary], c: SelectorSummary) -> list[dict[str, Any]]:
+    """Coordinated against the fixed controls: not worse than always-quantitative, better than
+    always-binary and than random selection."""
+    out: list[dict[str, Any]] = []
+    if "quantitative" in s:
+        q = s["quantitative"]
+        x, y = _paired_interceptions(c, q)
+        d = _mean_diff(x, y)
+        p = one_sided_paired_test(x, y, "less")
+        out.append(_claim("coordinated is not significantly worse than always-quantitative in interceptions",
+                          not_worse_verdict(p, d < 0, len(x)), p, d, "points",
+                          f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative"
+                          + _short(d < 0, p),
+                          "70% vs quantitative, difference not significant"))
+    for control, text in (("binary", "coordinated beats always-binary"), ("random", "coordinated beats random selection")):
+        if control in s:
+            x, y = _paired_interceptions(c, s[control])
+            d = _mean_diff(x, y)
+            p = one_sided_paired_test(x, y, "greater")
+            out.append(_claim(text, beats_verdict(p, d, len(x)), p, d, "points",
+                              f"{_vs('coordinated', x, control, y)}; tested: coordinated > {control}",
+                              "coordinated highest (Figure 11)"))
+    return out
+
+
+def _time_claim(c: SelectorSummary, q: SelectorSummary) -> dict[str, Any]:
+    """Coordinated's reasoning time against always-quantitative's (Figure 12)."""
+    x, y = paired(c.per_run_ms, q.per_run_ms)
+    ratio = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
+    p = one_sided_paired_test(x, y, "less", ratio=0.5)
+    # A "beats" claim in form (c below half of q); a ratio of exactly 0.5 points the claimed way.
+    verdict = beats_verdict(p, 1.0 if ratio <= 0.5 else -1.0, len(x),
+                            not_significant="at most 50%, not significant")
+    return _claim("coordinated's reasoning time is at most 50% of always-quantitative's", verdict, p, ratio, "ratio",
+                  f"{_vs('coordinated', x, 'quantitative', y, ',.0f', ' ms / 100 trials')}; "
+                  "tested: coordinated < 0.5 x quantitative", "almost half (Figure 12)")
+
+
+def _near_perfect_claim(c: SelectorSummary, perfect: SelectorSummary) -> dict[str, Any]:
+    """How close coordinated comes to perfect prediction (not a claim of the paper's)."""
+    x, y = _paired_interceptions(c, perfect)
+    share = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
+    p = one_sided_paired_test(x, y, "less", ratio=0.9)
+    return _claim("coordinated reaches at least 90% of perfect's interceptions",
+                  not_worse_verdict(p, share < 0.9, len(x)), p, share, "ratio",
+                  f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect"
+                  + _short(share < 0.9, p),
+                  "(not in the paper: how close to perfect prediction)")
+
+
+def _ceiling_claim(perfect: SelectorSummary, ceiling: Ceiling | None) -> dict[str, Any]:
+    """How close perfect prediction, with our planner, comes to the reachability ceiling."""
+    text = "perfect is within 5 points of the reachability ceiling"
+    paper = "(not in the paper: how much our planner leaves on the table)"
+    if ceiling is None:
+        return _claim(text, "not recorded (no reachability in the store)", None, None, "points",
+                      "the trials do not record whether the ball was proven out of reach", paper)
+    x, y = paired(perfect.per_run_interceptions, ceiling.per_run)
+    d = _mean_diff(x, y)
+    p = one_sided_paired_test(x, y, "less", margin=-5.0)
+    return _claim(text, not_worse_verdict(p, d < -5, len(x)), p, d, "points",
+                  f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points"
+                  + _short(d < -5, p), paper)
+
+
+def _ranking_claim(s: dict[str, SelectorSummary], c: SelectorSummary) -> dict[str, Any] | None:
+    """Whether coordinated ranks first among the paper's selectors (None: fewer than two ran)."""
+    ranked = sorted((n for n in PAPER_SELECTORS if n in s), key=lambda n: -s[n].interceptions.mean)
+    if len(ranked) < 2:
+        return None
+    text = "coordinated has the highest interceptions of the paper's selectors"
+    if ranked[0] != "coordinated":
+        best = ranked[0]
+        d = c.interceptions.mean - s[best].interceptions.mean
+        # A ranking on too few runs is no more evidence of failure than of success.
+        runs = len(paired(c.per_run_interceptions, s[best].per_run_interceptions)[0])
+        verdict = f"fails ({best} is higher)" if runs >= MIN_RUNS else too_few_runs(runs)
+        return _claim(text, verdict, None, d, "points",
+                      f"coordinated {c.interceptions.mean:.1f}%, {best} {s[best].interceptions.mean:.1f}%", "70%")
+    runner_up = ranked[1]
+    x, y = _paired_interceptions(c, s[runner_up])
+    d = _mean_diff(x, y)
+    p = one_sided_paired_test(x, y, "greater")
+    verdict = beats_verdict(p, d, len(x), not_significant="highest, not significant")
+    if verdict == "fails":
+        verdict = f"fails (tied with {runner_up})"
+    return _claim(text, verdict, p, d, "points",
+                  f"{_vs('coordinated', x, runner_up, y)} (the runner-up); tested: coordinated > {runner_up}",
+                  "70%")
+
+
+def _rms_claims(rms: list[BlockRMS]) -> list[dict[str, Any]]:
+    """Experiment 1: each process's RMS falls from its first block to its last."""
+    out: list[dict[str, Any]] = []
+    by_process: dict[str, dict[int, tuple[float, int]]] = {}
+    for b in rms:
+        if math.isfinite(b.rms):
+            acc = by_process.setdefault(b.process, {})
+            s2, n = acc.get(b.block, (0.0, 0))
+            acc[b.block] = (s2 + b.rms ** 2 * b.samples, n + b.samples)
+    for proc, blocks in sorted(by_process.items()):
+        if len(blocks) >= 2:
+            first, last = min(blocks), max(blocks)
+            r0 = math.sqrt(blocks[first][0] / blocks[first][1])
+            r1 = math.sqrt(blocks[last][0] / blocks[last][1])
+            out.append(_claim(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
+                              HOLDS if r1 < r0 else "fails", None, r1 - r0, "m", f"{r0:.3f} m -> {r1:.3f} m",
+                              "converges to between 1 and 2 (Figure 10)"))
+    return out
+
+
 def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: list[BlockRMS],
            vb: VirtualBest | None = None) -> list[dict[str, Any]]:
     """The paper's claims, each tested on this study's paired runs (all replicates' when pooled).
@@ -336,98 +451,20 @@ def claims(summary: dict[str, SelectorSummary], ceiling: Ceiling | None, rms: li
     out: list[dict[str, Any]] = []
     s = summary
     c = s.get("coordinated")
-
-    def interceptions(a: SelectorSummary, b: SelectorSummary) -> tuple[list[float], list[float]]:
-        return paired(a.per_run_interceptions, b.per_run_interceptions)
-
-    if c is not None and "quantitative" in s:
-        q = s["quantitative"]
-        x, y = interceptions(c, q)
-        d = _mean_diff(x, y)
-        p = one_sided_paired_test(x, y, "less")
-        out.append(_claim("coordinated is not significantly worse than always-quantitative in interceptions",
-                          not_worse_verdict(p, d < 0, len(x)), p, d, "points",
-                          f"{_vs('coordinated', x, 'quantitative', y)}; tested: coordinated < quantitative"
-                          + _short(d < 0, p),
-                          "70% vs quantitative, difference not significant"))
-    for control, text in (("binary", "coordinated beats always-binary"), ("random", "coordinated beats random selection")):
-        if c is not None and control in s:
-            x, y = interceptions(c, s[control])
-            d = _mean_diff(x, y)
-            p = one_sided_paired_test(x, y, "greater")
-            out.append(_claim(text, beats_verdict(p, d, len(x)), p, d, "points",
-                              f"{_vs('coordinated', x, control, y)}; tested: coordinated > {control}",
-                              "coordinated highest (Figure 11)"))
-    if c is not None and vb is not None:
-        out += _virtual_best_claims(c, vb)
-    if c is not None and "quantitative" in s:
-        x, y = paired(c.per_run_ms, s["quantitative"].per_run_ms)
-        ratio = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
-        p = one_sided_paired_test(x, y, "less", ratio=0.5)
-        # A "beats" claim in form (c below half of q); a ratio of exactly 0.5 points the claimed way.
-        verdict = beats_verdict(p, 1.0 if ratio <= 0.5 else -1.0, len(x),
-                                not_significant="at most 50%, not significant")
-        out.append(_claim("coordinated's reasoning time is at most 50% of always-quantitative's", verdict, p, ratio, "ratio",
-                          f"{_vs('coordinated', x, 'quantitative', y, ',.0f', ' ms / 100 trials')}; "
-                          "tested: coordinated < 0.5 x quantitative", "almost half (Figure 12)"))
-    if c is not None and "perfect" in s:
-        x, y = interceptions(c, s["perfect"])
-        share = sum(x) / sum(y) if x and sum(y) > 0 else math.nan
-        p = one_sided_paired_test(x, y, "less", ratio=0.9)
-        out.append(_claim("coordinated reaches at least 90% of perfect's interceptions",
-                          not_worse_verdict(p, share < 0.9, len(x)), p, share, "ratio",
-                          f"{_vs('coordinated', x, 'perfect', y)}; tested: coordinated < 0.9 x perfect"
-                          + _short(share < 0.9, p),
-                          "(not in the paper: how close to perfect prediction)"))
+    if c is not None:
+        out += _control_claims(s, c)
+        if vb is not None:
+            out += _virtual_best_claims(c, vb)
+        if "quantitative" in s:
+            out.append(_time_claim(c, s["quantitative"]))
+        if "perfect" in s:
+            out.append(_near_perfect_claim(c, s["perfect"]))
     if "perfect" in s:
-        text = "perfect is within 5 points of the reachability ceiling"
-        paper = "(not in the paper: how much our planner leaves on the table)"
-        if ceiling is None:
-            out.append(_claim(text, "not recorded (no reachability in the store)", None, None, "points",
-                              "the trials do not record whether the ball was proven out of reach", paper))
-        else:
-            x, y = paired(s["perfect"].per_run_interceptions, ceiling.per_run)
-            d = _mean_diff(x, y)
-            p = one_sided_paired_test(x, y, "less", margin=-5.0)
-            out.append(_claim(text, not_worse_verdict(p, d < -5, len(x)), p, d, "points",
-                              f"{_vs('perfect', x, 'ceiling', y)}; tested: perfect < ceiling - 5 points"
-                              + _short(d < -5, p), paper))
-    ranked = sorted((n for n in PAPER_SELECTORS if n in s), key=lambda n: -s[n].interceptions.mean)
-    if c is not None and len(ranked) >= 2:
-        text = "coordinated has the highest interceptions of the paper's selectors"
-        if ranked[0] != "coordinated":
-            best = ranked[0]
-            d = c.interceptions.mean - s[best].interceptions.mean
-            # A ranking on too few runs is no more evidence of failure than of success.
-            runs = len(paired(c.per_run_interceptions, s[best].per_run_interceptions)[0])
-            verdict = f"fails ({best} is higher)" if runs >= MIN_RUNS else too_few_runs(runs)
-            out.append(_claim(text, verdict, None, d, "points",
-                              f"coordinated {c.interceptions.mean:.1f}%, {best} {s[best].interceptions.mean:.1f}%", "70%"))
-        else:
-            runner_up = ranked[1]
-            x, y = interceptions(c, s[runner_up])
-            d = _mean_diff(x, y)
-            p = one_sided_paired_test(x, y, "greater")
-            verdict = beats_verdict(p, d, len(x), not_significant="highest, not significant")
-            if verdict == "fails":
-                verdict = f"fails (tied with {runner_up})"
-            out.append(_claim(text, verdict, p, d, "points",
-                              f"{_vs('coordinated', x, runner_up, y)} (the runner-up); tested: coordinated > {runner_up}",
-                              "70%"))
-    by_process: dict[str, dict[int, tuple[float, int]]] = {}
-    for b in rms:
-        if math.isfinite(b.rms):
-            acc = by_process.setdefault(b.process, {})
-            s2, n = acc.get(b.block, (0.0, 0))
-            acc[b.block] = (s2 + b.rms ** 2 * b.samples, n + b.samples)
-    for proc, blocks in sorted(by_process.items()):
-        if len(blocks) >= 2:
-            first, last = min(blocks), max(blocks)
-            r0 = math.sqrt(blocks[first][0] / blocks[first][1])
-            r1 = math.sqrt(blocks[last][0] / blocks[last][1])
-            out.append(_claim(f"experiment 1: the RMS of {proc}'s profiles falls from the first block to the last",
-                              HOLDS if r1 < r0 else "fails", None, r1 - r0, "m", f"{r0:.3f} m -> {r1:.3f} m",
-                              "converges to between 1 and 2 (Figure 10)"))
+        out.append(_ceiling_claim(s["perfect"], ceiling))
+    ranking = _ranking_claim(s, c) if c is not None else None
+    if ranking is not None:
+        out.append(ranking)
+    out += _rms_claims(rms)
     return out
 
 
