@@ -163,14 +163,14 @@ def _float(value: Any, file: str, column: str) -> float:
         raise ValueError(f"{file}: {column}: not a number: {value!r}") from None
 
 
-def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
-    """A scenario from the text of its files (keyed by file name, as REQUIRED_FILES)."""
-    description, measures, maximize, types, cutoff = parse_description(texts["description.txt"])
-    if "runtime" in types and cutoff is None:
-        raise ValueError("description.txt: a runtime scenario needs a numeric algorithm_cutoff_time (PAR10)")
+_RunTable = tuple[dict[str, int], dict[str, int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
+
+def _algorithm_runs(text: str, measures: tuple[str, ...]) -> _RunTable:
+    """algorithm_runs.arff: the instances and algorithms in order of first appearance (name ->
+    index), and per run its instance, algorithm, ``measures`` and whether its status is ok."""
     file = "algorithm_runs.arff"
-    names, _, rows = parse_arff(texts[file], file)
+    names, _, rows = parse_arff(text, file)
     i_inst, i_alg = _column(names, "instance_id", file), _column(names, "algorithm", file)
     i_status = _column(names, "runstatus", file)
     i_measures = []
@@ -198,9 +198,14 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
         if status is not None and str(status) not in RUN_STATUSES:
             raise ValueError(f"{file}: row {r + 1}: unknown runstatus {status!r} ({', '.join(RUN_STATUSES)})")
         run_ok[r] = status == "ok"
+    return instances, algorithms, run_instance, run_algorithm, run_values, run_ok
 
+
+def _feature_values(text: str, instances: dict[str, int]) -> tuple[tuple[str, ...], np.ndarray]:
+    """feature_values.arff: the feature names, and each instance's values (the mean over its
+    repetitions; NaN where none is known)."""
     file = "feature_values.arff"
-    names, _, rows = parse_arff(texts[file], file)
+    names, _, rows = parse_arff(text, file)
     i_inst = _column(names, "instance_id", file)
     i_rep = _find(names, "repetition")
     skip = {i_inst} if i_rep is None else {i_inst, i_rep}
@@ -218,9 +223,14 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
         counts[k, known] += 1
     with np.errstate(invalid="ignore", divide="ignore"):
         feature_values = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return features, feature_values
 
+
+def _folds(text: str, instances: dict[str, int]) -> dict[int, np.ndarray]:
+    """cv.arff: each repetition's fold of every instance, checked to cover them all in two
+    folds or more."""
     file = "cv.arff"
-    names, _, rows = parse_arff(texts[file], file)
+    names, _, rows = parse_arff(text, file)
     i_inst, i_fold = _column(names, "instance_id", file), _column(names, "fold", file)
     i_rep = _find(names, "repetition")
     folds: dict[int, np.ndarray] = {}
@@ -242,7 +252,18 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
             raise ValueError(f"{file}: repetition {rep}: instance {first!r} is in no fold")
         if len(np.unique(assigned)) < 2:
             raise ValueError(f"{file}: repetition {rep}: needs at least two folds")
+    return folds
 
+
+def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
+    """A scenario from the text of its files (keyed by file name, as REQUIRED_FILES)."""
+    description, measures, maximize, types, cutoff = parse_description(texts["description.txt"])
+    if "runtime" in types and cutoff is None:
+        raise ValueError("description.txt: a runtime scenario needs a numeric algorithm_cutoff_time (PAR10)")
+    instances, algorithms, run_instance, run_algorithm, run_values, run_ok = _algorithm_runs(
+        texts["algorithm_runs.arff"], measures)
+    features, feature_values = _feature_values(texts["feature_values.arff"], instances)
+    folds = _folds(texts["cv.arff"], instances)
     return Scenario(
         name=str(description.get("scenario_id") or name), description=description, measures=measures,
         maximize=maximize, performance_types=types, cutoff_time=cutoff,
