@@ -382,6 +382,69 @@ def _alpha_of(config_json: str, set_alpha: float | None) -> float:
     return LearningConfig().alpha  # the one default, where neither the run nor the set says
 
 
+def _set_start(s: Any, set_id: int) -> tuple[ProfileTable, int, str]:
+    """Where a set last started afresh: its latest reset or import marker, else empty. The
+    entries it started from, the highest sample id stored then, and what the start was."""
+    marker = s.execute(
+        select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
+        .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done < 0)
+        .order_by(ProfileSnapshot.id.desc()).limit(1)
+    ).first()
+    if marker is None:
+        return ProfileTable(), 0, "it was created"
+    base = ProfileTable({
+        (c, d, t): ProcessProfile(q, n)
+        for c, d, t, q, n in s.execute(
+            select(SnapshotEntry.problem_class, SnapshotEntry.process, SnapshotEntry.budget_ms,
+                   SnapshotEntry.q, SnapshotEntry.count).where(SnapshotEntry.snapshot_id == marker.id)
+        )
+    })
+    return base, -1 - marker.trials_done, f"its last {marker.label.strip('()')}"
+
+
+def _straddling_run(s: Any, runs: dict[int, str], watermark: int) -> int | None:
+    """A learning run with samples on both sides of the watermark (the set started afresh while
+    it learnt into it, so no replay can say what the set should hold), or None."""
+    if not runs:
+        return None
+    straddling = s.scalars(
+        select(Trial.run_id).join(Sample, Sample.trial_id == Trial.id)
+        .where(Trial.run_id.in_(list(runs)))
+        .group_by(Trial.run_id)
+        .having(func.min(Sample.id) <= watermark, func.max(Sample.id) > watermark)
+    ).all()
+    return straddling[0] if straddling else None
+
+
+def _replayed(s: Any, base: ProfileTable, runs: dict[int, str], alphas: dict[int, float], watermark: int) -> ProfileTable:
+    """``base`` with the learning runs' samples after the watermark learnt in id order, each at
+    its run's alpha. ValueError: a sample that cannot be learnt."""
+    replay = base.copy()
+    if runs:
+        q = (
+            select(Trial.run_id, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
+            .join(Trial, Trial.id == Sample.trial_id)
+            .where(Trial.run_id.in_(list(runs)), Sample.id > watermark)
+            .order_by(Sample.id)
+        )
+        for rid, c, d, t, e in s.execute(q):
+            replay.learn(c, d, t, e, alphas[rid])
+    return replay
+
+
+def _profile_mismatch(name: str, stored: dict[Any, Any], want: dict[Any, Any], origin: str) -> str | None:
+    """What differs between the stored entries and the replay's (the first of them), or None."""
+    wrong = sorted(k for k in set(stored) | set(want) if stored.get(k) != want.get(k))
+    if not wrong:
+        return None
+    c, d, t = wrong[0]
+    got, exp = stored.get(wrong[0]), want.get(wrong[0])
+    show = lambda v: "none" if v is None else f"Q {v[0]!r} after {v[1]} samples"
+    return (f"profile set {name!r}: {len(wrong)} entr{'y differs' if len(wrong) == 1 else 'ies differ'} from a replay of "
+            f"its runs' samples since {origin} (first: class {c} {d} {t:g} ms: stored {show(got)}, "
+            f"replay {show(exp)})")
+
+
 def _profiles(s: Any, report: CheckReport) -> None:
     sets = s.execute(select(ProfileSet.id, ProfileSet.name, ProfileSet.alpha).order_by(ProfileSet.name)).all()
     for set_id, name, set_alpha in sets:
@@ -392,65 +455,26 @@ def _profiles(s: Any, report: CheckReport) -> None:
                 .where(Profile.set_id == set_id)
             )
         }
-        # Where the set last started afresh: its latest reset or import marker, else empty.
-        base = ProfileTable()
-        watermark, origin = 0, "it was created"
-        marker = s.execute(
-            select(ProfileSnapshot.id, ProfileSnapshot.label, ProfileSnapshot.trials_done)
-            .where(ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done < 0)
-            .order_by(ProfileSnapshot.id.desc()).limit(1)
-        ).first()
-        if marker is not None:
-            watermark, origin = -1 - marker.trials_done, f"its last {marker.label.strip('()')}"
-            base = ProfileTable({
-                (c, d, t): ProcessProfile(q, n)
-                for c, d, t, q, n in s.execute(
-                    select(SnapshotEntry.problem_class, SnapshotEntry.process, SnapshotEntry.budget_ms,
-                           SnapshotEntry.q, SnapshotEntry.count).where(SnapshotEntry.snapshot_id == marker.id)
-                )
-            })
+        base, watermark, origin = _set_start(s, set_id)
         runs = dict(
             s.execute(select(Run.id, Run.config_json).where(Run.learn.is_(True), Run.profile_set == name)).all()
         )
         alphas = {rid: _alpha_of(cfg, set_alpha) for rid, cfg in runs.items()}
-        if runs:
-            straddling = s.scalars(
-                select(Trial.run_id).join(Sample, Sample.trial_id == Trial.id)
-                .where(Trial.run_id.in_(list(runs)))
-                .group_by(Trial.run_id)
-                .having(func.min(Sample.id) <= watermark, func.max(Sample.id) > watermark)
-            ).all()
-            if straddling:
-                report.skipped_sets.append(name)
-                report.notes.append(
-                    f"profile set {name!r} not checked: {origin} happened while run {straddling[0]} was learning into it"
-                )
-                continue
-        replay = base.copy()
+        straddling = _straddling_run(s, runs, watermark)
+        if straddling is not None:
+            report.skipped_sets.append(name)
+            report.notes.append(
+                f"profile set {name!r} not checked: {origin} happened while run {straddling} was learning into it"
+            )
+            continue
         try:
-            if runs:
-                q = (
-                    select(Trial.run_id, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
-                    .join(Trial, Trial.id == Sample.trial_id)
-                    .where(Trial.run_id.in_(list(runs)), Sample.id > watermark)
-                    .order_by(Sample.id)
-                )
-                for rid, c, d, t, e in s.execute(q):
-                    replay.learn(c, d, t, e, alphas[rid])
+            replay = _replayed(s, base, runs, alphas, watermark)
         except ValueError as exc:
             report.violations.append(f"profile set {name!r}: its samples cannot be replayed ({exc})")
             continue
-        want = {k: (p.q, p.count) for k, p in replay}
-        wrong = sorted(k for k in set(stored) | set(want) if stored.get(k) != want.get(k))
-        if wrong:
-            c, d, t = wrong[0]
-            got, exp = stored.get(wrong[0]), want.get(wrong[0])
-            show = lambda v: "none" if v is None else f"Q {v[0]!r} after {v[1]} samples"
-            report.violations.append(
-                f"profile set {name!r}: {len(wrong)} entr{'y differs' if len(wrong) == 1 else 'ies differ'} from a replay of "
-                f"its runs' samples since {origin} (first: class {c} {d} {t:g} ms: stored {show(got)}, "
-                f"replay {show(exp)})"
-            )
+        mismatch = _profile_mismatch(name, stored, {k: (p.q, p.count) for k, p in replay}, origin)
+        if mismatch is not None:
+            report.violations.append(mismatch)
         else:
             report.checked_sets.append(name)
     report.counts["profile_sets"] = len(sets)
