@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
-from sqlalchemy import Engine, case, func, insert, select, update
+from sqlalchemy import Connection, Engine, case, func, insert, select, update
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -64,6 +64,51 @@ from delibctl.trial import TrialResult
 # A 'running' run whose heartbeat is older than this is taken as dead (its process was
 # killed): shown as interrupted, and no longer holding its profile set ($DELIBCTL_STALE_S).
 STALE_AFTER_S = 120.0
+
+
+def _checked_indices(batch: Sequence[tuple[int, TrialResult]]) -> list[int]:
+    """The batch's trial indices, each given once, and its trials free of NaN and infinity
+    (StoreError otherwise: nothing is written)."""
+    indices = [i for i, _ in batch]
+    if len(set(indices)) != len(indices):
+        twice = sorted({i for i in indices if indices.count(i) > 1})
+        raise StoreError(f"trial index {', '.join(map(str, twice))} given twice in one batch")
+    for i, r in batch:
+        check_finite(i, r)
+    return indices
+
+
+def _insert_trials(conn: Connection, run_id: int, indices: list[int], batch: Sequence[tuple[int, TrialResult]]) -> None:
+    """The batch's trials and their samples as rows of run ``run_id``, refused if the run has
+    any of those trial indices already."""
+    stored = sorted(
+        conn.scalars(
+            select(Trial.trial_index).where(
+                Trial.run_id == run_id, Trial.trial_index.in_(indices)
+            )
+        )
+    )
+    if stored:
+        raise StoreError(
+            f"run {run_id} already has trial {', '.join(map(str, stored))} stored; "
+            "refusing to store it twice"
+        )
+    trial_ids = list(
+        conn.scalars(
+            insert(Trial).returning(Trial.id, sort_by_parameter_order=True),
+            [trial_row(run_id, i, r) for i, r in batch],
+        )
+    )
+    samples = [
+        (tid, x.cycle, x.problem_class, x.process, x.budget_ms, x.error, -x.error, x.modelled_ms,
+         x.wall_ms, x.exploration, x.acted, x.propensity)
+        for tid, (_, r) in zip(trial_ids, batch)
+        for x in r.samples
+    ]
+    if samples:
+        # Plain tuples (SAMPLE_COLUMNS' order) past SQLAlchemy's per-row dicts:
+        # executemany on SQLite, COPY on PostgreSQL (bulk.py).
+        insert_samples(conn, samples)
 
 
 def _id_named(s: Session, model: type[Run | Study], name: str) -> int | None:
@@ -414,12 +459,7 @@ class Store(StudyQueries, ProfileSets):
         """
         if profiles is not None and profile_set is None:
             raise ValueError("save_trials: profiles given without a profile_set name")
-        indices = [i for i, _ in batch]
-        if len(set(indices)) != len(indices):
-            twice = sorted({i for i in indices if indices.count(i) > 1})
-            raise StoreError(f"trial index {', '.join(map(str, twice))} given twice in one batch")
-        for i, r in batch:
-            check_finite(i, r)
+        indices = _checked_indices(batch)
         profile_rows = profile_table_rows(profiles) if profiles is not None else None
         with self._write() as s:
             # Core statements on the session's connection: the ORM's per-statement work is most
@@ -428,34 +468,7 @@ class Store(StudyQueries, ProfileSets):
             if conn.scalar(select(Run.id).where(Run.id == run_id)) is None:
                 raise StoreError(f"no run with id {run_id}")
             if indices:
-                stored = sorted(
-                    conn.scalars(
-                        select(Trial.trial_index).where(
-                            Trial.run_id == run_id, Trial.trial_index.in_(indices)
-                        )
-                    )
-                )
-                if stored:
-                    raise StoreError(
-                        f"run {run_id} already has trial {', '.join(map(str, stored))} stored; "
-                        "refusing to store it twice"
-                    )
-                trial_ids = list(
-                    conn.scalars(
-                        insert(Trial).returning(Trial.id, sort_by_parameter_order=True),
-                        [trial_row(run_id, i, r) for i, r in batch],
-                    )
-                )
-                samples = [
-                    (tid, x.cycle, x.problem_class, x.process, x.budget_ms, x.error, -x.error, x.modelled_ms,
-                     x.wall_ms, x.exploration, x.acted, x.propensity)
-                    for tid, (_, r) in zip(trial_ids, batch)
-                    for x in r.samples
-                ]
-                if samples:
-                    # Plain tuples (SAMPLE_COLUMNS' order) past SQLAlchemy's per-row dicts:
-                    # executemany on SQLite, COPY on PostgreSQL (bulk.py).
-                    insert_samples(conn, samples)
+                _insert_trials(conn, run_id, indices, batch)
             if profile_rows is not None:
                 assert profile_set is not None
                 set_id = ensure_set(s, profile_set, alpha)
