@@ -139,6 +139,60 @@ class BatchOutcome:
     elapsed_s: float = 0.0
 
 
+def _start_batch(store: ExperienceStore, batch: Batch, resume: bool) -> dict[str, Any]:
+    """What is checked and written before a batch's first run: no other learner of its set, its
+    knowledge, its profile set's provenance, and (unless resumed) its study row. Returns the
+    batch as recorded, which each of its runs' configs extends."""
+    if batch.learn and batch.profile_set is not None:
+        store.check_no_other_learner(batch.profile_set, batch.name)  # before anything is written
+    # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
+    # and name it in the batch so a reader can load it instead of acquiring it again.
+    cfg = batch.cfg
+    knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge)
+    if batch.profile_set is not None:
+        # Before anything else is written: a set learnt under another layout (or, to learn
+        # into, other knowledge or alpha) is refused here (coordination.provenance).
+        store.ensure_profile_set(batch.profile_set, provenance_of(cfg, knowledge.digest()), learning=batch.learn)
+    digest = store.save_knowledge(knowledge)
+    if resume:
+        stored = store.get_study(batch.name)  # an unknown name is a clear error
+        if batch.legacy or Batch.from_dict(batch.name, stored.config).legacy:
+            raise ValueError(
+                f"{batch.name}: recorded by a delibctl from before its science changed (issue 10); "
+                "its trials cannot be continued by this version: start a new batch"
+            )
+    # What each run's trials score per cycle, from the processes they build (a plugin's too):
+    # recorded in every stored plan, and each run says which plan it is, for `db check`.
+    record = batch.to_dict(scored_per_plan(cfg, batch.plans, knowledge))
+    if not resume:
+        store.create_study(name=batch.name, config={**record, "knowledge_digest": digest}, seed=cfg.experiment.seed,
+                           kind=batch.kind, parent=batch.parent)
+    return record
+
+
+def _open_run(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan,
+              record: dict[str, Any]) -> tuple[int, set[int] | None]:
+    """Run ``i`` of the batch, created if it is not stored yet, else marked running again: its
+    id and the trial indices it has done (None: it is completed, nothing to do)."""
+    from delibctl.store.records import PLAN_INDEX  # here: the store's package imports SQLAlchemy
+
+    name = batch.run_name(i)
+    run = store.find_run(name)
+    if run is None:
+        run_id = store.create_run(
+            name=name, kind=batch.kind, selector=plan.selector,
+            process=plan.selector if batch.kind == "train" else None,
+            profile_set=batch.profile_set, learn=batch.learn, config={**record, PLAN_INDEX: i},
+            seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
+        )
+        return run_id, set()
+    if run.status == "completed":
+        return run.id, None
+    done = store.done_trial_indices(run.id)
+    store.set_run_status(run.id, "running")
+    return run.id, done
+
+
 def run_batch(
     store: ExperienceStore,
     batch: Batch,
@@ -165,32 +219,7 @@ def run_batch(
     if hold_after is not None:
         commit_seconds = 0.0
     committed = 0  # trials of the batch committed by this call (counted only for the hook)
-    if batch.learn and batch.profile_set is not None:
-        store.check_no_other_learner(batch.profile_set, batch.name)  # before anything is written
-    # The predictors' knowledge is part of what a run used: keep it (deduplicated by digest),
-    # and name it in the batch so a reader can load it instead of acquiring it again.
-    cfg = batch.cfg
-    knowledge = acquire(cfg.world, cfg.processes, cfg.knowledge)
-    if batch.profile_set is not None:
-        # Before anything else is written: a set learnt under another layout (or, to learn
-        # into, other knowledge or alpha) is refused here (coordination.provenance).
-        store.ensure_profile_set(batch.profile_set, provenance_of(cfg, knowledge.digest()), learning=batch.learn)
-    digest = store.save_knowledge(knowledge)
-    if resume:
-        stored = store.get_study(batch.name)  # an unknown name is a clear error
-        if batch.legacy or Batch.from_dict(batch.name, stored.config).legacy:
-            raise ValueError(
-                f"{batch.name}: recorded by a delibctl from before its science changed (issue 10); "
-                "its trials cannot be continued by this version: start a new batch"
-            )
-    # What each run's trials score per cycle, from the processes they build (a plugin's too):
-    # recorded in every stored plan, and each run says which plan it is, for `db check`.
-    from delibctl.store.records import PLAN_INDEX  # here: the store's package imports SQLAlchemy
-
-    record = batch.to_dict(scored_per_plan(cfg, batch.plans, knowledge))
-    if not resume:
-        store.create_study(name=batch.name, config={**record, "knowledge_digest": digest}, seed=cfg.experiment.seed,
-                           kind=batch.kind, parent=batch.parent)
+    record = _start_batch(store, batch, resume)
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
@@ -204,23 +233,11 @@ def run_batch(
     try:
         for i, plan in enumerate(batch.plans):
             name = batch.run_name(i)
-            run = store.find_run(name)
-            if run is None:
-                run_id = store.create_run(
-                    name=name, kind=batch.kind, selector=plan.selector,
-                    process=plan.selector if batch.kind == "train" else None,
-                    profile_set=batch.profile_set, learn=batch.learn, config={**record, PLAN_INDEX: i},
-                    seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
-                )
-                done: set[int] = set()
-            else:
-                run_id = run.id
-                if run.status == "completed":
-                    outcome.run_ids.append(run_id)
-                    continue
-                done = store.done_trial_indices(run_id)
-                store.set_run_status(run_id, "running")
+            run_id, done_already = _open_run(store, batch, i, plan, record)
             outcome.run_ids.append(run_id)
+            if done_already is None:  # completed already
+                continue
+            done = done_already
             # A learning run reads the set at its start: it continues from what the last run left.
             if read_once is not None:
                 profiles = read_once
