@@ -57,8 +57,8 @@ class SeedsKind(StudyKind):
         return f"{info.config.get('study')!r} at {len(seeds)} seeds ({', '.join(map(str, seeds[:6]))}{', ...' if len(seeds) > 6 else ''})"
 
     def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
-        from delibctl.report.build import _md_table
-        from delibctl.report.subjects import _config_md, _write
+        from delibctl.report.files import write_report_folder
+        from delibctl.report.markdown import config_md, md_table
 
         out.mkdir(parents=True, exist_ok=True)
         lines = [f"# delibctl seeds study `{summary['study']}`", "",
@@ -66,9 +66,9 @@ class SeedsKind(StudyKind):
                   "`delibctl report --study STUDY`). Each seed's single best fixed arm is chosen in hindsight on that "
                   "seed's own runs, which favours it. Across seeds each seed is one paired value (its mean over runs)."),
                  ""]
-        lines += _md_table(SEEDS_COLUMNS, seeds_rows(summary)) + [""]
-        lines += _md_table(ACROSS_COLUMNS, across_rows(summary)) + [""] + _config_md(summary["config"])
-        _write(out, summary, "\n".join(lines), f"delibctl seeds {summary['study']}")
+        lines += md_table(SEEDS_COLUMNS, seeds_rows(summary)) + [""]
+        lines += md_table(ACROSS_COLUMNS, across_rows(summary)) + [""] + config_md(summary["config"])
+        write_report_folder(out, summary, "\n".join(lines), f"delibctl seeds {summary['study']}")
         return summary
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:

@@ -56,7 +56,7 @@ def sqlite_path(url: str) -> Path | None:
     return Path(database)
 
 
-def _check_sqlite_file(path: Path) -> None:
+def check_sqlite_file(path: Path) -> None:
     """Refuse what SQLite would only notice later (or never): not SQLite at all, or cut short."""
     where = str(path)
     try:
@@ -78,6 +78,22 @@ def _check_sqlite_file(path: Path) -> None:
     # With a live WAL the main file may legitimately lag; otherwise it holds every page whole.
     if not wal_busy and page_size and (size % page_size or (counter_valid and size < pages * page_size)):
         raise StoreError(f"{where} is not a delibctl database (truncated: {size} bytes)")
+
+
+def refuse_no_file(path: Path, why: str, *, role: str = "", noun: str = "database") -> None:
+    """Refuse a folder, or no file at all, where a store must already be: ``why`` says what
+    could not be done without it ("no database at PATH (nothing to check)"); ``role`` and
+    ``noun`` name the store as the command does ("source PATH is a directory, not a delibctl
+    store")."""
+    if path.is_dir():
+        raise StoreError(f"{role}{path} is a directory, not a delibctl {noun}")
+    if not path.exists():
+        raise StoreError(f"no {noun} at {path} ({why})")
+
+
+def where_of(url: str, path: Path | None) -> str:
+    """How messages name a database: its file, else its URL with any password hidden."""
+    return str(path) if path is not None else make_url(url).render_as_string(hide_password=True)
 
 
 
@@ -131,7 +147,7 @@ def _ours_or_empty(cur: Any) -> bool:
     return not names or VERSION_TABLE in names
 
 
-def _make_engine(url: str, busy_timeout_ms: int) -> Engine:
+def make_engine(url: str, busy_timeout_ms: int) -> Engine:
     memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
     u = make_url(url)
     if u.get_backend_name() == "postgresql":

@@ -9,7 +9,7 @@ into the target in one write transaction: a failure anywhere leaves the target a
 Row ids differ between stores, and two of delibctl's invariants depend on them: a profile set's
 entries are the replay of its learners' samples in ``Sample.id`` order, and a start marker holds
 the highest sample id stored when the set started afresh (``trials_done = -1 - w``,
-rows._mark_start). So samples are inserted in the source's id order (and their new ids checked
+rows.mark_start). So samples are inserted in the source's id order (and their new ids checked
 to ascend), and every marker's watermark is translated to the new ids: the last copied sample at
 or below the source's watermark, or, when none is, the target's highest sample id before the
 merge (every sample the set's learners have is copied, and all of them come after it).
@@ -46,7 +46,7 @@ from delibctl.store.models import (
     Trial,
 )
 from delibctl.store.records import MergeReport
-from delibctl.store.rows import LAST_HEARD, _now, _stale_cutoff
+from delibctl.store.rows import stale_cutoff
 
 # The columns that make a row's content (what the digests cover): no ids, timestamps, wall
 # times or package versions, as in fingerprint.RESULT_QUERIES.
@@ -81,17 +81,23 @@ def _rows(s: Session, query: Any) -> list[dict[str, Any]]:
 
 
 def _set_names(studies: Sequence[dict[str, Any]], runs: Sequence[dict[str, Any]]) -> set[str]:
+    return {r["profile_set"] for r in runs if r["profile_set"] is not None} | _config_strings(studies, "profile_set")
+
+
+def _config_strings(studies: Sequence[dict[str, Any]], key: str) -> set[str]:
+    """The string values of ``key`` in the studies' configs (a config that is not a JSON object,
+    or a value that is not a string, names nothing)."""
     import json
 
-    names = {r["profile_set"] for r in runs if r["profile_set"] is not None}
+    values = set()
     for st in studies:
         try:
-            value = json.loads(st["config_json"]).get("profile_set")
+            value = json.loads(st["config_json"]).get(key)
         except (ValueError, AttributeError):
             continue
         if isinstance(value, str):
-            names.add(value)
-    return names
+            values.add(value)
+    return values
 
 
 def read_content(s: Session, studies: Collection[str] | None) -> Content:
@@ -133,7 +139,7 @@ def _normalise_runs(runs: list[dict[str, Any]], s: Session, stale_after_s: float
     running = [r for r in runs if r["status"] == "running"]
     if not running:
         return
-    cutoff = _stale_cutoff(stale_after_s)
+    cutoff = stale_cutoff(stale_after_s)
     for r in running:
         heard = r["heartbeat_at"] or r["updated_at"]
         if heard >= cutoff:
@@ -284,16 +290,7 @@ def _left_out(s: Session, c: Content) -> list[str]:
 
 def _knowledge(s: Session, c: Content) -> list[dict[str, Any]]:
     """The knowledge rows the source's batches name (``knowledge_digest``)."""
-    import json
-
-    digests = set()
-    for st in c.studies:
-        try:
-            value = json.loads(st["config_json"]).get("knowledge_digest")
-        except (ValueError, AttributeError):
-            continue
-        if isinstance(value, str):
-            digests.add(value)
+    digests = _config_strings(c.studies, "knowledge_digest")
     k = KnowledgeRow.__table__
     return _rows(s, select(k).where(k.c.digest.in_(sorted(digests))).order_by(k.c.id))
 
