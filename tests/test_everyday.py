@@ -170,7 +170,7 @@ def test_tables_fit_the_width_and_never_cut_a_number_or_name(width: int, capsys)
 
 
 def test_progress_lines_say_elapsed_time_and_what_is_left() -> None:
-    from delibctl.cli.common import progress_times
+    from delibctl.cli.output import progress_times
 
     assert progress_times(10.0, 1, 5) == "elapsed 0:10, eta 0:40"
     assert progress_times(3725.0, 5, 10) == "elapsed 1:02:05, eta 1:02:05"

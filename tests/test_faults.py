@@ -240,7 +240,7 @@ def test_what_report_tune_and_robustness_say_when_interrupted(tmp_path: Path, re
     from typer.testing import CliRunner
 
     from delibctl.cli.app import app
-    from delibctl.cli.common import Interrupted
+    from delibctl.cli.signals import Interrupted
 
     def interrupt(signum: int) -> Callable[..., None]:
         def stop(*_args: object, **_kwargs: object) -> None:

@@ -224,7 +224,7 @@ def test_no_store_is_created_by_a_refused_command(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_study_resumes_to_what_an_uninterrupted_one_records(store: Path, tmp_path: Path) -> None:
-    from delibctl.cli.common import load_config
+    from delibctl.cli.config_access import load_config
     from delibctl.experiments import sensitivity as sv
     from delibctl.experiments.executor import make_executor
 

@@ -12,7 +12,7 @@ from delibctl.cli import aslib as aslib_cmd
 from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd
 from delibctl.cli import decompose as decompose_cmd
-from delibctl.cli.common import OneLineErrors, click_module
+from delibctl.cli.group import OneLineErrors, click_module
 from delibctl.cli import profiles as profiles_cmd
 from delibctl.cli import runs as runs_cmd
 from delibctl.cli import studies as studies_cmd
@@ -117,7 +117,7 @@ OneLineErrors.shared_parameters = (_db_parameter,)
 
 
 def main() -> None:
-    # Around the command (whose SIGINT and SIGTERM common.stop_signals turns into one line and
+    # Around the command (whose SIGINT and SIGTERM signals.stop_signals turns into one line and
     # 128 + N): a Ctrl-C while the command line is parsed or the process exits is moot and
     # passed over, and SIGTERM ends the process at once, as by default; neither prints a
     # traceback. A SIGINT ignored from the start (a script's background job) stays ignored.

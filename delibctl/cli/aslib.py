@@ -7,7 +7,9 @@ from typing import Optional
 
 import typer
 
-from delibctl.cli.common import check_number, fail, print_json, user_errors
+from delibctl.cli.checks import check_number
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
 
 app = typer.Typer(help="ASlib (algorithm selection library) scenarios: export a batch, evaluate the coordinator's rule on any scenario.",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from delibctl.cli.common import Progress
+from delibctl.cli.output import Progress
 
 if TYPE_CHECKING:
     from delibctl.experiments.batch import Batch

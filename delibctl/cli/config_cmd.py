@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from delibctl.cli.common import fail, load_config, user_errors
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import fail, user_errors
 
 app = typer.Typer(
     help="The study's settings as TOML: `delibctl config show > mine.toml`, edit, then `--config mine.toml`.",

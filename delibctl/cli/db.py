@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import typer
 
-from delibctl.cli.common import EXIT_FAILED, fail, print_json, user_errors
+from delibctl.cli.errors import EXIT_FAILED, fail, user_errors
+from delibctl.cli.output import print_json
 
 app = typer.Typer(
     help=(

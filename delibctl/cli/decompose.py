@@ -7,8 +7,9 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.batches import run_batches
-from delibctl.cli.common import fail, print_json, user_errors
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import command_line, open_store
 
 

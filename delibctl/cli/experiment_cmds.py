@@ -8,23 +8,19 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import (
-    PROCESS_CHOICES,
-    SELECTOR_CHOICES,
-    Progress,
+from delibctl.cli.checks import (
     check_executor,
     check_number,
-    config_difference,
     executor_option,
-    fail,
     given,
-    load_config,
-    print_json,
     refuse_changed,
     refuse_given,
     scheduler_option,
-    user_errors,
 )
+from delibctl.cli.config_access import config_difference, load_config
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 from delibctl.registry import RULE_NAMES as RULES

@@ -9,8 +9,10 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import check_number, fail, print_json, user_errors
+from delibctl.cli.checks import check_number
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_workers, parse_params
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
 
 

@@ -8,15 +8,10 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.batches import run_batches
-from delibctl.cli.common import (
-    check_executor,
-    executor_option,
-    fail,
-    print_json,
-    scheduler_option,
-    user_errors,
-)
+from delibctl.cli.checks import check_executor, executor_option, scheduler_option
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_workers, parse_params
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import command_line, open_store
 
 

@@ -7,7 +7,9 @@ from typing import TYPE_CHECKING, Optional
 
 import typer
 
-from delibctl.cli.common import check_number, check_output_path, fail, print_json, user_errors
+from delibctl.cli.checks import check_number, check_output_path
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
 
 if TYPE_CHECKING:

@@ -9,21 +9,12 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import (
-    Progress,
-    check_executor,
-    config_difference,
-    executor_option,
-    fail,
-    given,
-    load_config,
-    print_json,
-    refuse_changed,
-    scheduler_option,
-    settle_imports,
-    user_errors,
-)
+from delibctl.cli.checks import check_executor, executor_option, given, refuse_changed, scheduler_option
+from delibctl.cli.config_access import config_difference, load_config
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
+from delibctl.cli.heavy_imports import settle_imports
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:

@@ -6,8 +6,9 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, print_json, user_errors
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:

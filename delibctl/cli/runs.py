@@ -7,7 +7,8 @@ from typing import Optional
 
 import typer
 
-from delibctl.cli.common import fail, print_json, user_errors
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import print_json
 from delibctl.cli.store_access import mark_stale_runs, open_store
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)

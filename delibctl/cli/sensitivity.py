@@ -7,7 +7,10 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, config_difference, fail, given, load_config, print_json, refuse_changed, user_errors
+from delibctl.cli.checks import given, refuse_changed
+from delibctl.cli.config_access import config_difference, load_config
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import command_line, open_store
 

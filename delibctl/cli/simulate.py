@@ -11,7 +11,11 @@ import typer
 if TYPE_CHECKING:
     from delibctl.perception.layout import ClassLayout
 
-from delibctl.cli.common import PROCESS_CHOICES, SELECTOR_CHOICES, check_number, check_output_path, fail, given, load_config, print_json, user_errors
+from delibctl.cli.checks import check_number, check_output_path, given
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
+from delibctl.cli.output import print_json
 
 from delibctl.registry import fixed_selector_names, process_names, selector_class, selector_names
 

@@ -6,7 +6,8 @@ from typing import Optional
 
 import typer
 
-from delibctl.cli.common import fail, print_json, user_errors
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import print_json
 from delibctl.cli.runs import DEFAULT_LIMIT, hidden_note, newest
 from delibctl.cli.store_access import open_store
 from delibctl.registry import STUDY_KINDS, choices_help

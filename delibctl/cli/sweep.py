@@ -8,18 +8,11 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import (
-    Progress,
-    check_executor,
-    executor_option,
-    fail,
-    given,
-    load_config,
-    print_json,
-    scheduler_option,
-    user_errors,
-)
+from delibctl.cli.checks import check_executor, executor_option, given, scheduler_option
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_name, _check_workers
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:
@@ -112,7 +105,7 @@ def _saved(store: ExperienceStore, point: Any) -> tuple[int, int]:
 def _same_as_stored(ctx: typer.Context, stored: Sweep, asked: Sweep | None, cfg: Any) -> None:
     """``--resume``: what is given must be what the sweep was started with; a difference is
     refused, naming it (the stored plan is what is finished)."""
-    from delibctl.cli.common import config_difference
+    from delibctl.cli.config_access import config_difference
 
     if asked is not None and asked.grid != stored.grid:
         fail(f"--grid: sweep {stored.name!r} was started with "

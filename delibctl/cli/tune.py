@@ -7,8 +7,10 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, load_config, print_json, user_errors
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.output import Progress, print_json
 
 
 def _parse_param(text: str) -> tuple[str, list[Any]]:

@@ -73,7 +73,7 @@ class Executor:
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # Held while an executor's workers are started or stopped, so that no handler can raise
 # half-way through: the stop signals, and SIGALRM, with which the CLI raises again an interrupt
-# Python dropped (cli/common.py, stop_signals).
+# Python dropped (cli/signals.py, stop_signals).
 HELD_SIGNALS = (*STOP_SIGNALS, *((signal.SIGALRM,) if hasattr(signal, "SIGALRM") else ()))
 
 
