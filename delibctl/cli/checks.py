@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import typer
 
@@ -128,3 +128,20 @@ def check_number(name: str, value: float | None, *, low: float | None = None, hi
         fail(f"{name}: must be {'>' if low_open else '>='} {low:g}, got {value:g}")
     if high is not None and value > high:
         fail(f"{name}: must be <= {high:g}, got {value:g}")
+
+
+def check_name(option: str, name: Optional[str]) -> None:
+    """Names are free text (quotes, spaces, unicode, SQL are fine: they are bound, never spliced
+    into SQL) but one line of visible text: control characters and line breaks are refused."""
+    import unicodedata
+
+    if name is None:
+        return
+    if (not name.strip() or len(name) > 200
+            or any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name)):
+        fail(f"{option}: must be 1-200 printable characters, got {name!r}")
+
+
+def check_workers(workers: Optional[int]) -> None:
+    if workers is not None and not 1 <= workers <= 256:
+        fail(f"--workers: must be in 1..256, got {workers}")

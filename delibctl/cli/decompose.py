@@ -7,8 +7,8 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.batches import run_batches
+from delibctl.cli.checks import check_workers
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_workers
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import command_line, open_store
 
@@ -29,7 +29,7 @@ def decompose(
     batches; rerun to finish an interrupted decomposition. `delibctl report` shows it too."""
     if runs is not None and not 1 <= runs <= 1_000_000:
         fail(f"--runs: must be in 1..1000000, got {runs}")
-    _check_workers(workers)
+    check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import decomposition as dc
         from delibctl.experiments.executor import make_executor

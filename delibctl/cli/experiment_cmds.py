@@ -10,7 +10,9 @@ import typer
 
 from delibctl.cli.checks import (
     check_executor,
+    check_name,
     check_number,
+    check_workers,
     executor_option,
     given,
     refuse_changed,
@@ -48,23 +50,6 @@ _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: the 
 _EXECUTOR = executor_option()
 _SCHEDULER = scheduler_option()
 _JSON = typer.Option(False, "--json", help="Print a machine-readable summary instead of tables and progress.")
-
-
-def _check_name(option: str, name: Optional[str]) -> None:
-    """Names are free text (quotes, spaces, unicode, SQL are fine: they are bound, never spliced
-    into SQL) but one line of visible text: control characters and line breaks are refused."""
-    import unicodedata
-
-    if name is None:
-        return
-    if (not name.strip() or len(name) > 200
-            or any(unicodedata.category(ch) in ("Cc", "Zl", "Zp") for ch in name)):
-        fail(f"{option}: must be 1-200 printable characters, got {name!r}")
-
-
-def _check_workers(workers: Optional[int]) -> None:
-    if workers is not None and not 1 <= workers <= 256:
-        fail(f"--workers: must be in 1..256, got {workers}")
 
 
 def new_batch_name(store: ExperienceStore, name: str, command: str) -> str:
@@ -117,9 +102,9 @@ def train(
     if seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
     check_number("--alpha", alpha, low=0, high=1, low_open=True)
-    _check_name("--profiles", profiles)
-    _check_name("--name", name)
-    _check_workers(workers)
+    check_name("--profiles", profiles)
+    check_name("--name", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments.batch import Batch
@@ -211,9 +196,9 @@ def evaluate(
         refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
     if budget is not None and not _fixed(selector) and resume is None:  # resuming: the stored selector's
         fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
-    _check_name("--profiles", profiles)
-    _check_name("--name", name)
-    _check_workers(workers)
+    check_name("--profiles", profiles)
+    check_name("--name", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.coordination.selectors import SelectionRule

@@ -9,9 +9,9 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_number
+from delibctl.cli.checks import check_number, check_workers
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_workers, parse_params
+from delibctl.cli.experiment_cmds import parse_params
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
 
@@ -37,7 +37,7 @@ def ope(
         check_selector(selector, "--selector")
     params = parse_params(selector, param)
     check_number("--lambda", lam, low=0)
-    _check_workers(workers)
+    check_workers(workers)
     if out is not None and out.exists() and not out.is_dir():
         fail(f"--out: {out} exists and is not a directory")
     with user_errors():

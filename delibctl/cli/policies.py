@@ -8,9 +8,9 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.batches import run_batches
-from delibctl.cli.checks import check_executor, executor_option, scheduler_option
+from delibctl.cli.checks import check_executor, check_workers, executor_option, scheduler_option
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_workers, parse_params
+from delibctl.cli.experiment_cmds import parse_params
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import command_line, open_store
 
@@ -44,7 +44,7 @@ def policies(
             fail(f"--param: expected POLICY.KEY=VALUE for one of {', '.join(chosen)}, got {spec!r}")
         by_policy.setdefault(head, []).append(rest)
     params = {name: parse_params(name, specs) for name, specs in by_policy.items()}
-    _check_workers(workers)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
 

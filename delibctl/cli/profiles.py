@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Optional
 
 import typer
 
-from delibctl.cli.checks import check_number, check_output_path
+from delibctl.cli.checks import check_name, check_number, check_output_path
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
@@ -199,9 +199,7 @@ def import_(
         if target is None:
             missing = f" and has no sidecar {sidecar_of(file)}" if is_csv else ""
             raise ValueError(f"{file}: names no profile set{missing}: pass --name")
-        from delibctl.cli.experiment_cmds import _check_name
-
-        _check_name("--name" if name else f"{file}: name", target)
+        check_name("--name" if name else f"{file}: name", target)
         store = open_store(ctx, write=True)
         if target in {n for n, *_ in store.profile_set_names()} and not replace:
             raise ValueError(f"profile set {target!r} exists: pass --replace to overwrite it")

@@ -9,10 +9,17 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_executor, executor_option, given, refuse_changed, scheduler_option
+from delibctl.cli.checks import (
+    check_executor,
+    check_name,
+    check_workers,
+    executor_option,
+    given,
+    refuse_changed,
+    scheduler_option,
+)
 from delibctl.cli.config_access import config_difference, load_config
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.heavy_imports import settle_imports
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
@@ -55,8 +62,8 @@ def reproduce(
             fail(f"{option}: must be in 1..1000000, got {value}")
     if replicates is not None and not 1 <= replicates <= 1000:
         fail(f"--replicates: must be in 1..1000, got {replicates}")
-    _check_name("--name", name)
-    _check_workers(workers)
+    check_name("--name", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
@@ -184,7 +191,7 @@ def report(
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
         fail(f"--study: {repeated[0]!r} given more than once")
-    _check_workers(workers)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import subjects as sj

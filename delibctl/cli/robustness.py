@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
+from delibctl.cli.checks import check_workers
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_workers
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
@@ -35,7 +35,7 @@ def robustness(
             fail(f"--variant: unknown variant {key!r} (choose from {', '.join(keys)})")
     if runs is not None and not 1 <= runs <= 1_000_000:
         fail(f"--runs: must be in 1..1000000, got {runs}")
-    _check_workers(workers)
+    check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor

@@ -7,11 +7,10 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.checks import given, refuse_changed
+from delibctl.cli.checks import check_name, check_workers, given, refuse_changed
 from delibctl.cli.config_access import config_difference, load_config
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import Progress, print_json
-from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:
@@ -50,9 +49,9 @@ def sensitivity(
     """
     from delibctl.experiments import sensitivity as sv
 
-    _check_name("--profiles", profiles)
-    _check_name("--name", name)
-    _check_workers(workers)
+    check_name("--profiles", profiles)
+    check_name("--name", name)
+    check_workers(workers)
     for option, value in (("--runs", runs), ("--trials", trials)):
         if not 1 <= value <= 1_000_000:
             fail(f"{option}: must be in 1..1000000, got {value}")

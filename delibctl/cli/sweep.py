@@ -8,10 +8,16 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_executor, executor_option, given, scheduler_option
+from delibctl.cli.checks import (
+    check_executor,
+    check_name,
+    check_workers,
+    executor_option,
+    given,
+    scheduler_option,
+)
 from delibctl.cli.config_access import load_config
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_name, _check_workers
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
@@ -41,8 +47,8 @@ def sweep(
     Every point plays the same scenes (the same study seed), so the points differ by their
     settings alone; each is a study of its own, resumable as a whole with --resume.
     """
-    _check_name("NAME", name)
-    _check_workers(workers)
+    check_name("NAME", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     if seed is not None and seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")

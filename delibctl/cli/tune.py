@@ -7,9 +7,9 @@ from typing import Any, Optional
 
 import typer
 
+from delibctl.cli.checks import check_workers
 from delibctl.cli.config_access import load_config
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.experiment_cmds import _check_workers
 from delibctl.cli.output import Progress, print_json
 
 
@@ -75,7 +75,7 @@ def tune(
     for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
         if value is not None and not 1 <= value <= 1_000_000:
             fail(f"{option}: must be in 1..1000000, got {value}")
-    _check_workers(workers)
+    check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import tuning
         from delibctl.experiments.executor import make_executor
