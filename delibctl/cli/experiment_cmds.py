@@ -20,7 +20,7 @@ from delibctl.cli.checks import (
     scheduler_option,
 )
 from delibctl.cli.config_access import config_difference, load_config
-from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.errors import OnInterrupt, fail, user_errors
 from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
@@ -102,33 +102,36 @@ def train(
     if seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
     check_number("--alpha", alpha, low=0, high=1, low_open=True)
-    check_name("--profiles", profiles)
-    check_name("--name", name)
-    check_workers(workers)
-    scheduler = check_executor(ctx, executor, scheduler)
+    scheduler = _check_batch_options(ctx, profiles, name, workers, executor, scheduler)
+    learning = {"alpha": alpha}
     with user_errors() as on_interrupt:
-        from delibctl.experiments.batch import Batch
-        from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
-
         if resume is not None:
-            refuse_given(ctx, {"name": "not with --resume (the batch keeps its name)"})
-            store, batch = _resumed(ctx, resume, "train")
-            plan = batch.plans[0]
-            refuse_changed(ctx, f"batch {resume!r}", {
-                "process": "all" if len(batch.plans) > 1 else plan.selector, "trials": plan.trials,
-                "seed": plan.seed, "profiles": batch.profile_set, "alpha": batch.cfg.learning.alpha,
-            }, {"process": process, "trials": trials, "seed": seed, "profiles": profiles, "alpha": alpha})
-            _same_config(ctx, config, batch, learning={"alpha": alpha},
-                         experiment={"seed": plan.seed})
+            store, batch = _resume_batch(ctx, "train", resume, config, learning, _train_options, {
+                "process": process, "trials": trials, "seed": seed, "profiles": profiles, "alpha": alpha})
         else:
-            cfg = load_config(config, learning={"alpha": alpha}, experiment={"seed": seed})
-            chosen = PROCESSES.builtin_names() if process == "all" else (process,)
-            plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
-            store = open_store(ctx, write=True)
-            batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
-                          profiles, True)
-        on_interrupt.say = _interrupted_batch(ctx, store, batch)
-        _run(store, batch, (workers, executor, scheduler), as_json, resume is not None)
+            cfg = load_config(config, learning=learning, experiment={"seed": seed})
+            store, batch = _new_train_batch(ctx, cfg, process, trials, seed, profiles, name)
+        _run(ctx, store, batch, on_interrupt, (workers, executor, scheduler), as_json, resume is not None)
+
+
+def _train_options(ctx: typer.Context, batch: Any) -> dict[str, Any]:
+    """What a stored train batch was started with, as the values of train's options."""
+    plan = batch.plans[0]
+    return {"process": "all" if len(batch.plans) > 1 else plan.selector, "trials": plan.trials,
+            "seed": plan.seed, "profiles": batch.profile_set, "alpha": batch.cfg.learning.alpha}
+
+
+def _new_train_batch(ctx: typer.Context, cfg: Any, process: str, trials: int, seed: int, profiles: str,
+                     name: Optional[str]) -> tuple[ExperienceStore, Any]:
+    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
+
+    chosen = PROCESSES.builtin_names() if process == "all" else (process,)
+    plans = tuple(RunPlan("train", p, seed, TRAIN_STREAM, trials) for p in chosen)
+    store = open_store(ctx, write=True)
+    batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
+                  profiles, True)
+    return store, batch
 
 
 def evaluate(
@@ -161,6 +164,30 @@ def evaluate(
     controls and two references (oracle: the best arm in hindsight on the evaluation measure;
     perfect: the true path with our planner).
     """
+    # The options that say what is run: checked here, compared with a stored batch's by --resume.
+    asked: dict[str, Any] = {
+        "selector": selector, "runs": runs, "trials": trials, "seed": seed, "profiles": profiles,
+        "budget": budget, "rule": rule, "tolerance": tolerance, "deadline_ms": deadline_ms,
+        "quality": quality, "learn": learn, "score_all_arms": score_all_arms, "param": param,
+    }
+    params = _check_evaluate_options(ctx, resume is not None, **asked)
+    scheduler = _check_batch_options(ctx, profiles, name, workers, executor, scheduler)
+    learning = {"tolerance": tolerance}
+    with user_errors() as on_interrupt:
+        if resume is not None:
+            store, batch = _resume_batch(ctx, "evaluate", resume, config, learning, _evaluate_options, asked)
+        else:
+            cfg = load_config(config, learning=learning, experiment={"seed": seed})
+            store, batch = _new_evaluate_batch(ctx, cfg, params, name, **asked)
+        _run(ctx, store, batch, on_interrupt, (workers, executor, scheduler), as_json, resume is not None)
+
+
+def _check_evaluate_options(ctx: typer.Context, resuming: bool, *, selector: str, runs: int, trials: int, seed: int,
+                            budget: Optional[float], rule: str, tolerance: Optional[float],
+                            deadline_ms: Optional[float], quality: Optional[float], learn: bool,
+                            score_all_arms: bool, param: list[str], **_others: Any) -> tuple[tuple[str, str], ...]:
+    """evaluate's own checks, before any work, in the order they are said; the parsed --param.
+    ``_others``: evaluate's options these checks do not read (--profiles is checked with --name)."""
     if selector not in selector_names():
         fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
     if rule not in RULES:
@@ -178,7 +205,7 @@ def evaluate(
         fail("--rule deadline needs --deadline-ms")
     if rule == "quality" and quality is None:
         fail("--rule quality needs --quality")
-    if selector != "coordinated" and resume is None:  # the rule options are the coordinator's
+    if selector != "coordinated" and not resuming:  # the rule options are the coordinator's
         not_coordinated = "only for the coordinated selector"
         refuse_given(ctx, {"rule": not_coordinated, "tolerance": not_coordinated,
                            "deadline_ms": not_coordinated, "quality": not_coordinated})
@@ -187,64 +214,84 @@ def evaluate(
                                            "policy), or with --learn"})
     if learn and score_all_arms:
         fail("--score-all-arms: not with --learn (learning is from the arm that acted)")
-    params = parse_params(selector, param) if resume is None else ()
+    params = parse_params(selector, param) if not resuming else ()
     if rule != "deadline":
         refuse_given(ctx, {"deadline_ms": "only with --rule deadline"})
     if rule != "quality":
         refuse_given(ctx, {"quality": "only with --rule quality"})
     if rule != "tolerance":
         refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
-    if budget is not None and not _fixed(selector) and resume is None:  # resuming: the stored selector's
+    if budget is not None and not _fixed(selector) and not resuming:  # resuming: the stored selector's
         fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
+    return params
+
+
+def _evaluate_options(ctx: typer.Context, batch: Any) -> dict[str, Any]:
+    """What a stored evaluate batch was started with, as the values of evaluate's options."""
+    from delibctl.deliberation import build_processes
+
+    plan = batch.plans[0]
+    stored_budget = plan.budget_ms
+    if given(ctx, "budget") and stored_budget is None and _fixed(plan.selector):
+        stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
+    return {
+        "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
+        "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
+        "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
+        "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
+        "param": [f"{k}={v}" for k, v in plan.params],
+    }
+
+
+def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, str], ...], name: Optional[str], *,
+                        selector: str, runs: int, trials: int, seed: int, profiles: str, budget: Optional[float],
+                        rule: str, deadline_ms: Optional[float], quality: Optional[float], learn: bool,
+                        score_all_arms: bool, **_options: Any) -> tuple[ExperienceStore, Any]:
+    """``_options``: evaluate's other options (tolerance, param), which ``cfg`` and ``params`` carry."""
+    from delibctl.coordination.selectors import SelectionRule
+    from delibctl.deliberation import build_processes
+    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.runs import RunPlan, evaluate_stream
+
+    if budget is not None:
+        build_processes(cfg)[selector].links_for(budget)
+    sel_rule = SelectionRule(
+        rule, cfg.learning.tolerance,
+        float("inf") if deadline_ms is None else deadline_ms,
+        0.0 if quality is None else quality,
+    )
+    plans = tuple(
+        RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms, params)
+        for r in range(runs)
+    )
+    if _reads_profiles(selector) and not learn:
+        # Reading first: a missing store or set is an error that writes nothing.
+        open_store(ctx, write=False).require_profile_set(profiles)
+    store = open_store(ctx, write=True)
+    batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
+                  profiles if (_reads_profiles(selector) or learn) else None, learn)
+    return store, batch
+
+
+def _check_batch_options(ctx: typer.Context, profiles: str, name: Optional[str], workers: Optional[int],
+                         executor: str, scheduler: Optional[str]) -> Optional[str]:
+    """The checks train and evaluate make last, after their own; the scheduler address to use."""
     check_name("--profiles", profiles)
     check_name("--name", name)
     check_workers(workers)
-    scheduler = check_executor(ctx, executor, scheduler)
-    with user_errors() as on_interrupt:
-        from delibctl.coordination.selectors import SelectionRule
-        from delibctl.deliberation import build_processes
-        from delibctl.experiments.batch import Batch
-        from delibctl.experiments.runs import RunPlan, evaluate_stream
+    return check_executor(ctx, executor, scheduler)
 
-        if resume is not None:
-            refuse_given(ctx, {"name": "not with --resume (the batch keeps its name)"})
-            store, batch = _resumed(ctx, resume, "evaluate")
-            plan = batch.plans[0]
-            stored_budget = plan.budget_ms
-            if given(ctx, "budget") and stored_budget is None and _fixed(plan.selector):
-                stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
-            refuse_changed(ctx, f"batch {resume!r}", {
-                "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
-                "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
-                "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
-                "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
-                "param": [f"{k}={v}" for k, v in plan.params],
-            }, {"selector": selector, "runs": runs, "trials": trials, "seed": seed, "profiles": profiles,
-                "budget": budget, "rule": rule, "tolerance": tolerance, "deadline_ms": deadline_ms,
-                "quality": quality, "learn": learn, "score_all_arms": score_all_arms, "param": param})
-            _same_config(ctx, config, batch, learning={"tolerance": tolerance},
-                         experiment={"seed": plan.seed})
-        else:
-            cfg = load_config(config, learning={"tolerance": tolerance}, experiment={"seed": seed})
-            if budget is not None:
-                build_processes(cfg)[selector].links_for(budget)
-            sel_rule = SelectionRule(
-                rule, cfg.learning.tolerance,
-                float("inf") if deadline_ms is None else deadline_ms,
-                0.0 if quality is None else quality,
-            )
-            plans = tuple(
-                RunPlan("evaluate", selector, seed, evaluate_stream(r), trials, budget, learn, sel_rule, score_all_arms, params)
-                for r in range(runs)
-            )
-            if _reads_profiles(selector) and not learn:
-                # Reading first: a missing store or set is an error that writes nothing.
-                open_store(ctx, write=False).require_profile_set(profiles)
-            store = open_store(ctx, write=True)
-            batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
-                          profiles if (_reads_profiles(selector) or learn) else None, learn)
-        on_interrupt.say = _interrupted_batch(ctx, store, batch)
-        _run(store, batch, (workers, executor, scheduler), as_json, resume is not None)
+
+def _resume_batch(ctx: typer.Context, kind: str, resume: str, config: Optional[Path], learning: dict[str, Any],
+                  stored_options: Callable[[typer.Context, Any], dict[str, Any]],
+                  asked: dict[str, Any]) -> tuple[ExperienceStore, Any]:
+    """``--resume``: the store and the stored batch, once the options given (``asked``) agree
+    with what ``stored_options`` says it was started with, and --config with its config."""
+    refuse_given(ctx, {"name": "not with --resume (the batch keeps its name)"})
+    store, batch = _resumed(ctx, resume, kind)
+    refuse_changed(ctx, f"batch {resume!r}", stored_options(ctx, batch), asked)
+    _same_config(ctx, config, batch, learning=learning, experiment={"seed": batch.plans[0].seed})
+    return store, batch
 
 
 def parse_params(selector: str, given: list[str]) -> tuple[tuple[str, str], ...]:
@@ -308,12 +355,14 @@ def _resumed(ctx: typer.Context, name: str, kind: str) -> tuple[Any, Any]:
     return store, batch
 
 
-def _run(store: ExperienceStore, batch: Any, where: tuple[Optional[int], str, Optional[str]], as_json: bool,
-         resume: bool) -> None:
-    """Run the batch on the executor ``where`` says (workers, executor, scheduler: make_executor's)."""
+def _run(ctx: typer.Context, store: ExperienceStore, batch: Any, on_interrupt: OnInterrupt,
+         where: tuple[Optional[int], str, Optional[str]], as_json: bool, resume: bool) -> None:
+    """Run the batch on the executor ``where`` says (workers, executor, scheduler: make_executor's);
+    a signal says what of it is saved and how to resume it."""
     from delibctl.experiments.batch import run_batch
     from delibctl.experiments.executor import make_executor
 
+    on_interrupt.say = _interrupted_batch(ctx, store, batch)
     total = sum(p.trials for p in batch.plans)
     if resume:
         total -= sum(len(store.done_trial_indices(r.id)) for r in (store.find_run(batch.run_name(i)) for i in range(len(batch.plans))) if r)
