@@ -143,5 +143,16 @@ def check_name(option: str, name: Optional[str]) -> None:
 
 
 def check_workers(workers: Optional[int]) -> None:
-    if workers is not None and not 1 <= workers <= 256:
-        fail(f"--workers: must be in 1..256, got {workers}")
+    check_counts(("--workers", workers), high=256)
+
+
+def check_counts(*options: tuple[str, Optional[int]], high: int = 1_000_000) -> None:
+    """Each count given (option, value; None: not given) must be in 1..high; the first that is not is said."""
+    for option, value in options:
+        if value is not None and not 1 <= value <= high:
+            fail(f"{option}: must be in 1..{high}, got {value}")
+
+
+def check_seed(seed: Optional[int]) -> None:
+    if seed is not None and seed < 0:
+        fail(f"--seed: must be >= 0, got {seed}")

@@ -7,8 +7,8 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.batches import run_batches
-from delibctl.cli.checks import check_workers
-from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.checks import check_counts, check_workers
+from delibctl.cli.errors import user_errors
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import command_line, open_store
 
@@ -27,8 +27,7 @@ def decompose(
     collision law, + chains of 5 collisions, and the rest; each step paired run for run with
     the one before. The three steps in between are recorded as STUDY:decomposition:KEY
     batches; rerun to finish an interrupted decomposition. `delibctl report` shows it too."""
-    if runs is not None and not 1 <= runs <= 1_000_000:
-        fail(f"--runs: must be in 1..1000000, got {runs}")
+    check_counts(("--runs", runs))
     check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import decomposition as dc

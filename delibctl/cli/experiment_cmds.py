@@ -9,9 +9,11 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.checks import (
+    check_counts,
     check_executor,
     check_name,
     check_number,
+    check_seed,
     check_workers,
     executor_option,
     given,
@@ -97,10 +99,8 @@ def train(
     """
     if process != "all" and process not in process_names():
         fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())}, all)")
-    if not 1 <= trials <= 1_000_000:
-        fail(f"--trials: must be in 1..1000000, got {trials}")
-    if seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
+    check_counts(("--trials", trials))
+    check_seed(seed)
     check_number("--alpha", alpha, low=0, high=1, low_open=True)
     scheduler = _check_batch_options(ctx, profiles, name, workers, executor, scheduler)
     learning = {"alpha": alpha}
@@ -192,11 +192,8 @@ def _check_evaluate_options(ctx: typer.Context, resuming: bool, *, selector: str
         fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
     if rule not in RULES:
         fail(f"--rule: unknown rule {rule!r} (choose from {', '.join(RULES)})")
-    for option, value in (("--runs", runs), ("--trials", trials)):
-        if not 1 <= value <= 1_000_000:
-            fail(f"{option}: must be in 1..1000000, got {value}")
-    if seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
+    check_counts(("--runs", runs), ("--trials", trials))
+    check_seed(seed)
     check_number("--budget", budget, low=0, low_open=True)
     check_number("--tolerance", tolerance, low=0)
     check_number("--deadline-ms", deadline_ms, low=0)

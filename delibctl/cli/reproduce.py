@@ -10,8 +10,10 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.checks import (
+    check_counts,
     check_executor,
     check_name,
+    check_seed,
     check_workers,
     executor_option,
     given,
@@ -55,13 +57,9 @@ def reproduce(
     draws the figures. With --replicates K, K such studies are run from seeds derived from the
     study seed and the claims are tested on all their paired runs.
     """
-    if seed is not None and seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
-    for option, value in (("--runs", runs), ("--trials", trials), ("--train-trials", train_trials)):
-        if value is not None and not 1 <= value <= 1_000_000:
-            fail(f"{option}: must be in 1..1000000, got {value}")
-    if replicates is not None and not 1 <= replicates <= 1000:
-        fail(f"--replicates: must be in 1..1000, got {replicates}")
+    check_seed(seed)
+    check_counts(("--runs", runs), ("--trials", trials), ("--train-trials", train_trials))
+    check_counts(("--replicates", replicates), high=1000)
     check_name("--name", name)
     check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)

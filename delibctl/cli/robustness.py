@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_workers
+from delibctl.cli.checks import check_counts, check_workers
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
@@ -33,8 +33,7 @@ def robustness(
     for key in variant or ():
         if key not in keys:
             fail(f"--variant: unknown variant {key!r} (choose from {', '.join(keys)})")
-    if runs is not None and not 1 <= runs <= 1_000_000:
-        fail(f"--runs: must be in 1..1000000, got {runs}")
+    check_counts(("--runs", runs))
     check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st

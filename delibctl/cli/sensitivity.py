@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_name, check_workers, given, refuse_changed
+from delibctl.cli.checks import check_counts, check_name, check_seed, check_workers, given, refuse_changed
 from delibctl.cli.config_access import config_difference, load_config
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import Progress, print_json
@@ -52,11 +52,8 @@ def sensitivity(
     check_name("--profiles", profiles)
     check_name("--name", name)
     check_workers(workers)
-    for option, value in (("--runs", runs), ("--trials", trials)):
-        if not 1 <= value <= 1_000_000:
-            fail(f"{option}: must be in 1..1000000, got {value}")
-    if seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
+    check_counts(("--runs", runs), ("--trials", trials))
+    check_seed(seed)
     try:
         noise_levels = sv.parse_levels("--noise", noise, fraction=False)
         missing_levels = sv.parse_levels("--missing", missing, fraction=True)

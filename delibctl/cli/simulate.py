@@ -11,7 +11,7 @@ import typer
 if TYPE_CHECKING:
     from delibctl.perception.layout import ClassLayout
 
-from delibctl.cli.checks import check_number, check_output_path, given
+from delibctl.cli.checks import check_number, check_output_path, check_seed, given
 from delibctl.cli.config_access import load_config
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
@@ -40,8 +40,7 @@ def simulate(
     the arm by the evaluation measure (by default, how far the goalie doing what it planned
     misses the ball).
     """
-    if seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
+    check_seed(seed)
     if process not in process_names():
         fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
     if selector is not None and selector not in selector_names():

@@ -9,8 +9,10 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.checks import (
+    check_counts,
     check_executor,
     check_name,
+    check_seed,
     check_workers,
     executor_option,
     given,
@@ -50,10 +52,8 @@ def sweep(
     check_name("NAME", name)
     check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
-    if seed is not None and seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
-    if replicates is not None and not 1 <= replicates <= 1000:
-        fail(f"--replicates: must be in 1..1000, got {replicates}")
+    check_seed(seed)
+    check_counts(("--replicates", replicates), high=1000)
     if not grid and not resume:
         fail("--grid: give at least one KEY=V1,V2,... (e.g. --grid learning.alpha=0.1,0.3)")
     with user_errors() as on_interrupt:

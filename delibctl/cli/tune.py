@@ -7,9 +7,9 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_workers
+from delibctl.cli.checks import check_counts, check_workers
 from delibctl.cli.config_access import load_config
-from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.errors import user_errors
 from delibctl.cli.output import Progress, print_json
 
 
@@ -72,9 +72,7 @@ def tune(
     (an exact tie keeps the config's value). Nothing is written to the store. The seeds claims
     are reported on are never used.
     """
-    for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
-        if value is not None and not 1 <= value <= 1_000_000:
-            fail(f"{option}: must be in 1..1000000, got {value}")
+    check_counts(("--train-trials", train_trials), ("--runs", runs), ("--trials", trials))
     check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import tuning
