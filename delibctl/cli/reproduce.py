@@ -65,46 +65,28 @@ def reproduce(
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
-        from delibctl.experiments.executor import make_executor
 
-        cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
-                          learning={"alpha": alpha, "tolerance": tolerance})
-        if quick:
-            cfg = st.quick(cfg)
-        given = (("runs", runs), ("trials", trials), ("train_trials", train_trials))
-        overrides: dict[str, Any] = {k: v for k, v in given if v is not None}
-        if train_trials is not None:  # a shorter training keeps the early checkpoints it reaches
-            overrides["early_checkpoints"] = [k for k in cfg.experiment.early_checkpoints if k < train_trials]
-        if overrides:
-            cfg = cfg.replace("experiment", **overrides)
+        cfg = _asked_config(config, quick, seed=seed, replicates=replicates, alpha=alpha, tolerance=tolerance,
+                            runs=runs, trials=trials, train_trials=train_trials)
         study = name or f"{'quick' if quick else 'paper'}-s{cfg.experiment.seed}"
         store = open_store(ctx, write=not resume)  # resuming needs a store: never create one
-        group = st.find_group(store, study)
-        row = store.find_study(study)
-        single = row is not None and row.kind == "study"
-        if (group is not None or single) and not resume:
-            raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")
-        if row is not None and group is None and not single:
-            raise ValueError(f"{study!r} is the name of a {row.kind} already: choose another --name")
-        if resume and group is None and not single:
-            raise ValueError(f"no study named {study!r} to resume")
+        group = _stored_group(store, study, resume)
         if resume:  # the stored plan decides; an option that contradicts it is a mistake
             stored = st.stored_config(store, study) or cfg
             _same_as_stored(ctx, study, stored, cfg)
             cfg = stored
         on_interrupt.say = _interrupted_study(ctx, store, study, cfg, report_dir)
-        pool = make_executor(workers, executor, scheduler)
-        started = time.perf_counter()
-        with pool:
-            steps = st.run_study(store, study, cfg, pool, group, resume=resume,
-                                 progress=lambda total: Progress(total, study, quiet=as_json))
-        summary = st.study_summary(store, study)
-        summary["physics_steps"] = steps
-        summary["elapsed_s"] = round(time.perf_counter() - started, 2)
+        summary = _run_study(store, study, cfg, group, resume, (workers, executor, scheduler), as_json)
         if report_dir is not None:
             from delibctl.report.build import build_report
 
             build_report(store, study, report_dir, workers, executor, scheduler)
+    _say_recorded(summary, study, as_json)
+
+
+def _say_recorded(summary: dict[str, Any], study: str, as_json: bool) -> None:
+    """The recorded study's summary: as JSON, or its tables, a warning if its seed is a tuning
+    seed, and the command that draws its figures."""
     if as_json:
         from delibctl.kinds.reproduce import JSON_KEYS
 
@@ -115,6 +97,60 @@ def reproduce(
         typer.echo(f"warning: seed {', '.join(map(str, summary['tuning_seeds_used']))} is a tuning seed (tuning.seeds): "
                    "these claims are not tested on held-out seeds", err=True)
     typer.echo(f"study {study!r} recorded; `delibctl report --study {study}` writes the figures")
+
+
+def _asked_config(config: Optional[Path], quick: bool, *, seed: Optional[int], replicates: Optional[int],
+                  alpha: Optional[float], tolerance: Optional[float], runs: Optional[int], trials: Optional[int],
+                  train_trials: Optional[int]) -> Any:
+    """The config the options ask for: the file (or the paper's), --quick, then each override."""
+    from delibctl.experiments import study as st
+
+    cfg = load_config(config, experiment={"seed": seed, "replicates": replicates},
+                      learning={"alpha": alpha, "tolerance": tolerance})
+    if quick:
+        cfg = st.quick(cfg)
+    given = (("runs", runs), ("trials", trials), ("train_trials", train_trials))
+    overrides: dict[str, Any] = {k: v for k, v in given if v is not None}
+    if train_trials is not None:  # a shorter training keeps the early checkpoints it reaches
+        overrides["early_checkpoints"] = [k for k in cfg.experiment.early_checkpoints if k < train_trials]
+    if overrides:
+        cfg = cfg.replace("experiment", **overrides)
+    return cfg
+
+
+def _stored_group(store: ExperienceStore, study: str, resume: bool) -> Any:
+    """The group of replicates named ``study`` (None: none), once the name is free for a new
+    study or, with --resume, names a study to finish."""
+    from delibctl.experiments import study as st
+
+    group = st.find_group(store, study)
+    row = store.find_study(study)
+    single = row is not None and row.kind == "study"
+    if (group is not None or single) and not resume:
+        raise ValueError(f"study {study!r} exists: pass --resume to finish it, or --name for a new study")
+    if row is not None and group is None and not single:
+        raise ValueError(f"{study!r} is the name of a {row.kind} already: choose another --name")
+    if resume and group is None and not single:
+        raise ValueError(f"no study named {study!r} to resume")
+    return group
+
+
+def _run_study(store: ExperienceStore, study: str, cfg: Any, group: Any, resume: bool,
+               where: tuple[Optional[int], str, Optional[str]], as_json: bool) -> dict[str, Any]:
+    """Run (or finish) the study on the executor ``where`` says; its summary, with the physics
+    steps and the seconds it took."""
+    from delibctl.experiments import study as st
+    from delibctl.experiments.executor import make_executor
+
+    pool = make_executor(*where)
+    started = time.perf_counter()
+    with pool:
+        steps = st.run_study(store, study, cfg, pool, group, resume=resume,
+                             progress=lambda total: Progress(total, study, quiet=as_json))
+    summary = st.study_summary(store, study)
+    summary["physics_steps"] = steps
+    summary["elapsed_s"] = round(time.perf_counter() - started, 2)
+    return summary
 
 
 # reproduce's options and the settings they set (section, key).

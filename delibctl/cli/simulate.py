@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
 if TYPE_CHECKING:
+    from delibctl.config import Config
+    from delibctl.coordination.profiles import ProfileTable
     from delibctl.perception.layout import ClassLayout
 
 from delibctl.cli.checks import check_number, check_output_path, check_seed, given
@@ -41,6 +43,40 @@ def simulate(
     misses the ball).
     """
     check_seed(seed)
+    chosen_selector = _chosen_selector(ctx, process, selector, budget, profiles)
+    check_number("--budget", budget, low=0, low_open=True)
+    check_output_path(trajectory, (".csv",))
+    check_output_path(events, (".csv",))
+    check_output_path(render, (".png", ".gif"))
+    with user_errors():
+        cfg = load_config(config)
+        from delibctl.coordination.selectors import SelectionRule
+        from delibctl.deliberation import build_processes
+        from delibctl.experiments.runs import RunPlan, make_selector, plan_processes
+        from delibctl.trial import run_trial
+
+        table = _profile_table(ctx, cfg, profiles)
+        plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
+        processes = build_processes(cfg, names=plan_processes(plan))
+        result = run_trial(cfg, seed, make_selector(plan, cfg, processes, table), processes,
+                           record_trajectory=trajectory is not None or render is not None)
+    _write_csvs(result, cfg.world.dt, trajectory, events)
+    if render is not None:
+        from delibctl.report.render import render_gif, render_png
+
+        (render_gif if render.suffix.lower() == ".gif" else render_png)(cfg.world, result, render)
+    from delibctl.perception.layout import layout_of
+
+    layout = layout_of(cfg.perception, cfg.world)
+    if as_json:
+        print_json(trial_summary(result, layout))
+        return
+    _print_table(result, layout)
+
+
+def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], budget: Optional[float],
+                     profiles: Optional[str]) -> str:
+    """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles."""
     if process not in process_names():
         fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
     if selector is not None and selector not in selector_names():
@@ -55,36 +91,31 @@ def simulate(
         fail(f"--selector {chosen_selector} needs --profiles NAME (see `delibctl profiles list`)")
     if profiles is not None and not kind.reads_profiles:
         fail(f"--profiles: only for a selector that reads profiles (such as coordinated), not {chosen_selector}")
-    check_number("--budget", budget, low=0, low_open=True)
-    check_output_path(trajectory, (".csv",))
-    check_output_path(events, (".csv",))
-    check_output_path(render, (".png", ".gif"))
-    with user_errors():
-        cfg = load_config(config)
-        from delibctl.coordination.profiles import ProfileTable
-        from delibctl.coordination.selectors import SelectionRule
-        from delibctl.deliberation import build_processes
-        from delibctl.experiments.runs import RunPlan, make_selector, plan_processes
-        from delibctl.trial import run_trial
+    return chosen_selector
 
-        table = ProfileTable()
-        if profiles is not None:
-            from delibctl.cli.store_access import open_store
 
-            from delibctl.coordination.provenance import Provenance, difference
-            from delibctl.perception.layout import layout_of
+def _profile_table(ctx: typer.Context, cfg: Config, profiles: Optional[str]) -> ProfileTable:
+    """The profile set the selector reads (none: an empty table), refused if its provenance
+    does not match this config's class layout."""
+    from delibctl.coordination.profiles import ProfileTable
 
-            with open_store(ctx, write=False) as store:
-                store.require_profile_set(profiles)
-                here = Provenance.of(layout_of(cfg.perception, cfg.world).describe(), None, None)
-                why = difference(store.profile_provenance(profiles), here, learning=False)
-                if why is not None:
-                    raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
-                table = store.load_profiles(profiles)
-        plan = RunPlan("evaluate", chosen_selector, 0, 0, 1, budget, False, SelectionRule("tolerance", cfg.learning.tolerance))
-        processes = build_processes(cfg, names=plan_processes(plan))
-        result = run_trial(cfg, seed, make_selector(plan, cfg, processes, table), processes,
-                           record_trajectory=trajectory is not None or render is not None)
+    if profiles is None:
+        return ProfileTable()
+    from delibctl.cli.store_access import open_store
+    from delibctl.coordination.provenance import Provenance, difference
+    from delibctl.perception.layout import layout_of
+
+    with open_store(ctx, write=False) as store:
+        store.require_profile_set(profiles)
+        here = Provenance.of(layout_of(cfg.perception, cfg.world).describe(), None, None)
+        why = difference(store.profile_provenance(profiles), here, learning=False)
+        if why is not None:
+            raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
+        return store.load_profiles(profiles)
+
+
+def _write_csvs(result: Any, dt: float, trajectory: Optional[Path], events: Optional[Path]) -> None:
+    """--trajectory: every physics step; --events: every ball collision (at step x dt seconds)."""
     if trajectory is not None:
         with trajectory.open("w", newline="") as fh:
             out = csv.writer(fh)
@@ -95,18 +126,7 @@ def simulate(
             out = csv.writer(fh)
             out.writerow(["t", "hit", "normal_x", "normal_y", "vx_before", "vy_before", "vx_after", "vy_after"])
             for e in result.events:
-                out.writerow([repr(e.step * cfg.world.dt), e.kind, *map(repr, e.normal), *map(repr, e.velocity_before), *map(repr, e.velocity_after)])
-    if render is not None:
-        from delibctl.report.render import render_gif, render_png
-
-        (render_gif if render.suffix.lower() == ".gif" else render_png)(cfg.world, result, render)
-    from delibctl.perception.layout import layout_of
-
-    layout = layout_of(cfg.perception, cfg.world)
-    if as_json:
-        print_json(trial_summary(result, layout))
-        return
-    _print_table(result, layout)
+                out.writerow([repr(e.step * dt), e.kind, *map(repr, e.normal), *map(repr, e.velocity_before), *map(repr, e.velocity_after)])
 
 
 def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyped-def]

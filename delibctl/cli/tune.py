@@ -99,6 +99,12 @@ def tune(
                     "table": [{**e, "per_seed": {str(s): p for s, p in e["per_seed"].items()}} for e in table],
                     "chosen": chosen, "config": current})
         return
+    _print_tuning(table, chosen, current, seeds)
+
+
+def _print_tuning(table: list[dict[str, Any]], chosen: dict[str, Any], current: dict[str, Any],
+                  seeds: tuple[int, ...]) -> None:
+    """Each value tried on each tuning seed, the one chosen per setting, and what the config has."""
     from delibctl.cli.tables import show_table
 
     rows = []
