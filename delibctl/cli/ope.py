@@ -41,18 +41,12 @@ def ope(
     if out is not None and out.exists() and not out.is_dir():
         fail(f"--out: {out} exists and is not a directory")
     with user_errors():
-        from delibctl.coordination.policies import OnlinePolicy
         from delibctl.deliberation import build_processes
         from delibctl.experiments import ope as op
-        from delibctl.experiments.batch import Batch
-        from delibctl.experiments.runs import all_arms, make_selector, plan_processes
+        from delibctl.experiments.runs import make_selector, plan_processes
 
         store = open_store(ctx, write=False)
-        batch = Batch.from_dict(log, store.get_study(log).config)
-        if batch.kind != "evaluate":
-            raise ValueError(f"--log: {log!r} is a {batch.kind} batch; a log is an evaluate batch")
-        runs = store.list_runs(study=log)
-        data = op.log_from_samples(store.samples_for_runs([r.id for r in runs]))
+        batch, data = _read_log(store, log)
         cls = selector_class(selector)
         table_name = profiles or batch.profile_set
         if cls.reads_profiles and table_name is None:
@@ -66,11 +60,7 @@ def ope(
             pi = op.target_matrix(data, target.probabilities)
         except NotImplementedError as exc:
             raise ValueError(f"--selector: {exc} (it needs the true path or its history)") from None
-        arms = all_arms(processes)
-        budgets = [t for _, t in arms]
-        span = max(budgets) - min(budgets) if len(budgets) > 1 else 1.0
-        lam_used = lam if lam is not None else (
-            target.lam if isinstance(target, OnlinePolicy) else batch.cfg.learning.tolerance / span)
+        lam_used = _lambda(lam, target, processes, batch.cfg.learning.tolerance)
         result = op.evaluate(data, pi, table, lam_used)
         result.update(log=log, selector=selector, params=[f"{k}={v}" for k, v in params], profiles=table_name,
                       lambda_m_per_ms=lam_used, logged_by=batch.plans[0].selector)
@@ -82,6 +72,36 @@ def ope(
 
             out.mkdir(parents=True, exist_ok=True)
             build_ope_report(result, out)
+    _say(result, selector, out, as_json)
+
+
+def _read_log(store: Any, log: str) -> tuple[Any, Any]:
+    """The evaluate batch ``log`` and what its samples logged (see experiments.ope.log_from_samples)."""
+    from delibctl.experiments import ope as op
+    from delibctl.experiments.batch import Batch
+
+    batch = Batch.from_dict(log, store.get_study(log).config)
+    if batch.kind != "evaluate":
+        raise ValueError(f"--log: {log!r} is a {batch.kind} batch; a log is an evaluate batch")
+    runs = store.list_runs(study=log)
+    data = op.log_from_samples(store.samples_for_runs([r.id for r in runs]))
+    return batch, data
+
+
+def _lambda(lam: Optional[float], target: Any, processes: Any, tolerance: float) -> float:
+    """--lambda, else an online policy's own, else the tolerance over the range of the budgets."""
+    from delibctl.coordination.policies import OnlinePolicy
+    from delibctl.experiments.runs import all_arms
+
+    arms = all_arms(processes)
+    budgets = [t for _, t in arms]
+    span = max(budgets) - min(budgets) if len(budgets) > 1 else 1.0
+    return lam if lam is not None else (
+        target.lam if isinstance(target, OnlinePolicy) else tolerance / span)
+
+
+def _say(result: dict[str, Any], selector: str, out: Optional[Path], as_json: bool) -> None:
+    """The estimates (as JSON, or a table with a warning if few cycles chose as ``selector`` would)."""
     if as_json:
         print_json(result)
         return

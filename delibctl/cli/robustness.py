@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Optional
 
 import typer
@@ -50,17 +51,7 @@ def robustness(
             if cfg is None:
                 raise ValueError(f"no study named {study!r} in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
-
-            def interrupted(store: ExperienceStore = store, study: str = study, cfg: Any = cfg) -> str:
-                counts = [st.trials_saved(store, rb.variant_name(study, v),
-                                          st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
-                          for v in chosen]
-                again = ["robustness", "--study", study, *(a for v in variant or () for a in ("--variant", v)),
-                         *(("--runs", str(runs)) if runs is not None else ())]
-                return (f"interrupted: {sum(c[0] for c in counts)} of {sum(c[1] for c in counts)} trials of the variants "
-                        f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
-
-            on_interrupt.say = interrupted
+            on_interrupt.say = _interrupted(ctx, store, study, cfg, chosen, variant, runs)
             with make_executor(workers) as executor:
                 for v in chosen:
                     name = rb.variant_name(study, v)
@@ -80,6 +71,24 @@ def robustness(
 
     show_table(f"robustness of {study}'s claims", ("claim", *table["columns"]),
                [(row["claim"], *row["verdicts"]) for row in table["rows"]])
+
+
+def _interrupted(ctx: typer.Context, store: ExperienceStore, study: str, cfg: Any, chosen: list[Any],
+                 variant: Optional[list[str]], runs: Optional[int]) -> Callable[[], str]:
+    """The line of a ``robustness`` a signal stopped: the variants' trials saved, how to finish them."""
+    from delibctl.experiments import robustness as rb
+    from delibctl.experiments import study as st
+
+    def interrupted() -> str:
+        counts = [st.trials_saved(store, rb.variant_name(study, v),
+                                  st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
+                  for v in chosen]
+        again = ["robustness", "--study", study, *(a for v in variant or () for a in ("--variant", v)),
+                 *(("--runs", str(runs)) if runs is not None else ())]
+        return (f"interrupted: {sum(c[0] for c in counts)} of {sum(c[1] for c in counts)} trials of the variants "
+                f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
+
+    return interrupted
 
 
 def register(app: typer.Typer) -> None:

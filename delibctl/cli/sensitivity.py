@@ -64,23 +64,7 @@ def sensitivity(
         from delibctl.experiments.executor import make_executor
 
         cfg = load_config(config, experiment={"seed": seed})
-        reader = open_store(ctx, write=False) if resume else None
-        if resume:
-            assert reader is not None
-            plan = sv.find_sensitivity(reader, study)
-            if plan is None:
-                raise ValueError(f"no sensitivity study named {study!r} to resume")
-            _same_as_stored(ctx, plan, profiles, noise_levels, missing_levels, runs, trials, seed, cfg)
-            original = sv.check_can_resume(reader, plan)
-            store = reader
-        else:
-            # Reading first: an unknown set, a clash or a missing store writes nothing.
-            with open_store(ctx, write=False) as probe:
-                original = probe.load_profiles(profiles)
-                plan = sv.Sensitivity(study, profiles, cfg, runs, trials, noise_levels, missing_levels,
-                                      sv.table_digest(original))
-                sv.check_can_start(probe, plan, original)
-            store = open_store(ctx, write=True)
+        store, plan, original = _plan(ctx, study, resume, profiles, noise_levels, missing_levels, runs, trials, seed, cfg)
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sv.trials_left(store, plan)
         with make_executor(workers) as executor, Progress(max(left, 1), study, quiet=as_json) as bar:
@@ -95,6 +79,33 @@ def sensitivity(
     show_table(f"sensitivity {study}: {summary['selector']} on degraded copies of {profiles!r}",
                SENSITIVITY_COLUMNS, sensitivity_rows(summary))
     typer.echo(f"sensitivity study {study!r} recorded; `delibctl report --study {study}` draws it")
+
+
+def _plan(ctx: typer.Context, study: str, resume: bool, profiles: str, noise: tuple[float, ...],
+          missing: tuple[float, ...], runs: int, trials: int, seed: int,
+          cfg: Any) -> tuple[ExperienceStore, Sensitivity, Any]:
+    """The store, the plan (the stored one with --resume, else a new one) and the original
+    profile table, once the plan can be started or finished."""
+    from delibctl.experiments import sensitivity as sv
+
+    reader = open_store(ctx, write=False) if resume else None
+    if resume:
+        assert reader is not None
+        plan = sv.find_sensitivity(reader, study)
+        if plan is None:
+            raise ValueError(f"no sensitivity study named {study!r} to resume")
+        _same_as_stored(ctx, plan, profiles, noise, missing, runs, trials, seed, cfg)
+        original = sv.check_can_resume(reader, plan)
+        store = reader
+    else:
+        # Reading first: an unknown set, a clash or a missing store writes nothing.
+        with open_store(ctx, write=False) as probe:
+            original = probe.load_profiles(profiles)
+            plan = sv.Sensitivity(study, profiles, cfg, runs, trials, noise, missing,
+                                  sv.table_digest(original))
+            sv.check_can_start(probe, plan, original)
+        store = open_store(ctx, write=True)
+    return store, plan, original
 
 
 def _same_as_stored(ctx: typer.Context, plan: Sensitivity, profiles: str, noise: tuple[float, ...],

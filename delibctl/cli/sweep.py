@@ -66,23 +66,7 @@ def sweep(
             cfg = st.quick(cfg)
         asked = sw.plan(name, cfg, [sw.parse_grid(g) for g in grid]) if grid else None
         store = open_store(ctx, write=not resume)
-        stored = sw.find_sweep(store, name)
-        if stored is None and store.find_study(name) is not None:
-            raise ValueError(f"{name!r} is stored already and is not a sweep: choose another name")
-        if stored is not None and not resume:
-            raise ValueError(f"sweep {name!r} exists: pass --resume to finish it, or choose another name")
-        if resume and stored is None:
-            raise ValueError(f"no sweep named {name!r} to resume")
-        if stored is not None:
-            _same_as_stored(ctx, stored, asked, cfg)
-            plan = stored
-        else:
-            assert asked is not None
-            plan = asked
-            for point in plan.points:
-                if store.find_study(point.name) is not None:
-                    raise ValueError(f"study {point.name!r} exists: choose another sweep name")
-            store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed, kind="sweep")
+        plan = _plan(ctx, store, name, asked, cfg, resume)
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sum(planned - saved for saved, planned in (_saved(store, p) for p in plan.points))
         with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), name, quiet=as_json) as bar:
@@ -100,6 +84,31 @@ def sweep(
 
     show_table(f"sweep {name}: {summary['selector']} at every point", SWEEP_COLUMNS, sweep_rows(summary))
     typer.echo(f"sweep {name!r} recorded; `delibctl report --study {name}` draws it")
+
+
+def _plan(ctx: typer.Context, store: ExperienceStore, name: str, asked: Sweep | None, cfg: Any, resume: bool) -> Sweep:
+    """The sweep to run: with --resume the stored one (what is given must agree with it), else
+    the one asked for, recorded once no point's name is taken."""
+    from delibctl.experiments import sweep as sw
+
+    stored = sw.find_sweep(store, name)
+    if stored is None and store.find_study(name) is not None:
+        raise ValueError(f"{name!r} is stored already and is not a sweep: choose another name")
+    if stored is not None and not resume:
+        raise ValueError(f"sweep {name!r} exists: pass --resume to finish it, or choose another name")
+    if resume and stored is None:
+        raise ValueError(f"no sweep named {name!r} to resume")
+    if stored is not None:
+        _same_as_stored(ctx, stored, asked, cfg)
+        plan = stored
+    else:
+        assert asked is not None
+        plan = asked
+        for point in plan.points:
+            if store.find_study(point.name) is not None:
+                raise ValueError(f"study {point.name!r} exists: choose another sweep name")
+        store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed, kind="sweep")
+    return plan
 
 
 def _saved(store: ExperienceStore, point: Any) -> tuple[int, int]:
