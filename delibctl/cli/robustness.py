@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, print_json, user_errors
-from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.checks import check_counts, check_workers
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:
@@ -32,9 +34,8 @@ def robustness(
     for key in variant or ():
         if key not in keys:
             fail(f"--variant: unknown variant {key!r} (choose from {', '.join(keys)})")
-    if runs is not None and not 1 <= runs <= 1_000_000:
-        fail(f"--runs: must be in 1..1000000, got {runs}")
-    _check_workers(workers)
+    check_counts(("--runs", runs))
+    check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.summary import study_summary
@@ -51,17 +52,7 @@ def robustness(
             if cfg is None:
                 raise ValueError(f"no study named {study!r} in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
-
-            def interrupted(store: ExperienceStore = store, study: str = study, cfg: Any = cfg) -> str:
-                counts = [st.trials_saved(store, rb.variant_name(study, v),
-                                          st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
-                          for v in chosen]
-                again = ["robustness", "--study", study, *(a for v in variant or () for a in ("--variant", v)),
-                         *(("--runs", str(runs)) if runs is not None else ())]
-                return (f"interrupted: {sum(c[0] for c in counts)} of {sum(c[1] for c in counts)} trials of the variants "
-                        f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
-
-            on_interrupt.say = interrupted
+            on_interrupt.say = _interrupted(ctx, store, study, cfg, chosen, variant, runs)
             with make_executor(workers) as executor:
                 for v in chosen:
                     name = rb.variant_name(study, v)
@@ -81,6 +72,24 @@ def robustness(
 
     show_table(f"robustness of {study}'s claims", ("claim", *table["columns"]),
                [(row["claim"], *row["verdicts"]) for row in table["rows"]])
+
+
+def _interrupted(ctx: typer.Context, store: ExperienceStore, study: str, cfg: Any, chosen: list[Any],
+                 variant: Optional[list[str]], runs: Optional[int]) -> Callable[[], str]:
+    """The line of a ``robustness`` a signal stopped: the variants' trials saved, how to finish them."""
+    from delibctl.experiments import robustness as rb
+    from delibctl.experiments import study as st
+
+    def interrupted() -> str:
+        counts = [st.trials_saved(store, rb.variant_name(study, v),
+                                  st.stored_config(store, rb.variant_name(study, v)) or rb.variant_config(cfg, v, runs))
+                  for v in chosen]
+        again = ["robustness", "--study", study, *(a for v in variant or () for a in ("--variant", v)),
+                 *(("--runs", str(runs)) if runs is not None else ())]
+        return (f"interrupted: {sum(c[0] for c in counts)} of {sum(c[1] for c in counts)} trials of the variants "
+                f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
+
+    return interrupted
 
 
 def register(app: typer.Typer) -> None:

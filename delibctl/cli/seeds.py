@@ -6,8 +6,9 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, check_executor, executor_option, print_json, scheduler_option, user_errors
-from delibctl.cli.experiment_cmds import _check_name, _check_workers
+from delibctl.cli.checks import check_executor, check_name, check_workers, executor_option, scheduler_option
+from delibctl.cli.errors import user_errors
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 
@@ -29,8 +30,8 @@ def seeds(
     per seed the coordinator, random and that seed's best fixed arm; across the seeds, the
     coordinator against each, one-sided and paired over seeds.
     """
-    _check_name("NAME", name)
-    _check_workers(workers)
+    check_name("NAME", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import seeds as sd

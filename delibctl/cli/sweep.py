@@ -8,18 +8,19 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
-from delibctl.cli.common import (
-    Progress,
+from delibctl.cli.checks import (
+    check_counts,
     check_executor,
+    check_name,
+    check_seed,
+    check_workers,
     executor_option,
-    fail,
     given,
-    load_config,
-    print_json,
     scheduler_option,
-    user_errors,
 )
-from delibctl.cli.experiment_cmds import _check_name, _check_workers
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:
@@ -48,13 +49,11 @@ def sweep(
     Every point plays the same scenes (the same study seed), so the points differ by their
     settings alone; each is a study of its own, resumable as a whole with --resume.
     """
-    _check_name("NAME", name)
-    _check_workers(workers)
+    check_name("NAME", name)
+    check_workers(workers)
     scheduler = check_executor(ctx, executor, scheduler)
-    if seed is not None and seed < 0:
-        fail(f"--seed: must be >= 0, got {seed}")
-    if replicates is not None and not 1 <= replicates <= 1000:
-        fail(f"--replicates: must be in 1..1000, got {replicates}")
+    check_seed(seed)
+    check_counts(("--replicates", replicates), high=1000)
     if not grid and not resume:
         fail("--grid: give at least one KEY=V1,V2,... (e.g. --grid learning.alpha=0.1,0.3)")
     with user_errors() as on_interrupt:
@@ -67,23 +66,7 @@ def sweep(
             cfg = st.quick(cfg)
         asked = sw.plan(name, cfg, [sw.parse_grid(g) for g in grid]) if grid else None
         store = open_store(ctx, write=not resume)
-        stored = sw.find_sweep(store, name)
-        if stored is None and store.find_study(name) is not None:
-            raise ValueError(f"{name!r} is stored already and is not a sweep: choose another name")
-        if stored is not None and not resume:
-            raise ValueError(f"sweep {name!r} exists: pass --resume to finish it, or choose another name")
-        if resume and stored is None:
-            raise ValueError(f"no sweep named {name!r} to resume")
-        if stored is not None:
-            _same_as_stored(ctx, stored, asked, cfg)
-            plan = stored
-        else:
-            assert asked is not None
-            plan = asked
-            for point in plan.points:
-                if store.find_study(point.name) is not None:
-                    raise ValueError(f"study {point.name!r} exists: choose another sweep name")
-            store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed, kind="sweep")
+        plan = _plan(ctx, store, name, asked, cfg, resume)
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sum(planned - saved for saved, planned in (_saved(store, p) for p in plan.points))
         with make_executor(workers, executor, scheduler) as executor, Progress(max(left, 1), name, quiet=as_json) as bar:
@@ -103,6 +86,31 @@ def sweep(
     typer.echo(f"sweep {name!r} recorded; `delibctl report --study {name}` draws it")
 
 
+def _plan(ctx: typer.Context, store: ExperienceStore, name: str, asked: Sweep | None, cfg: Any, resume: bool) -> Sweep:
+    """The sweep to run: with --resume the stored one (what is given must agree with it), else
+    the one asked for, recorded once no point's name is taken."""
+    from delibctl.experiments import sweep as sw
+
+    stored = sw.find_sweep(store, name)
+    if stored is None and store.find_study(name) is not None:
+        raise ValueError(f"{name!r} is stored already and is not a sweep: choose another name")
+    if stored is not None and not resume:
+        raise ValueError(f"sweep {name!r} exists: pass --resume to finish it, or choose another name")
+    if resume and stored is None:
+        raise ValueError(f"no sweep named {name!r} to resume")
+    if stored is not None:
+        _same_as_stored(ctx, stored, asked, cfg)
+        plan = stored
+    else:
+        assert asked is not None
+        plan = asked
+        for point in plan.points:
+            if store.find_study(point.name) is not None:
+                raise ValueError(f"study {point.name!r} exists: choose another sweep name")
+        store.create_study(name=name, config=plan.to_dict(), seed=cfg.experiment.seed, kind="sweep")
+    return plan
+
+
 def _saved(store: ExperienceStore, point: Any) -> tuple[int, int]:
     from delibctl.experiments import study as st
 
@@ -112,7 +120,7 @@ def _saved(store: ExperienceStore, point: Any) -> tuple[int, int]:
 def _same_as_stored(ctx: typer.Context, stored: Sweep, asked: Sweep | None, cfg: Any) -> None:
     """``--resume``: what is given must be what the sweep was started with; a difference is
     refused, naming it (the stored plan is what is finished)."""
-    from delibctl.cli.common import config_difference
+    from delibctl.cli.config_access import config_difference
 
     if asked is not None and asked.grid != stored.grid:
         fail(f"--grid: sweep {stored.name!r} was started with "

@@ -7,8 +7,10 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.common import Progress, fail, load_config, print_json, user_errors
-from delibctl.cli.experiment_cmds import _check_workers
+from delibctl.cli.checks import check_counts, check_workers
+from delibctl.cli.config_access import load_config
+from delibctl.cli.errors import user_errors
+from delibctl.cli.output import Progress, print_json
 
 
 def _parse_param(text: str) -> tuple[str, list[Any]]:
@@ -70,10 +72,8 @@ def tune(
     (an exact tie keeps the config's value). Nothing is written to the store. The seeds claims
     are reported on are never used.
     """
-    for option, value in (("--train-trials", train_trials), ("--runs", runs), ("--trials", trials)):
-        if value is not None and not 1 <= value <= 1_000_000:
-            fail(f"{option}: must be in 1..1000000, got {value}")
-    _check_workers(workers)
+    check_counts(("--train-trials", train_trials), ("--runs", runs), ("--trials", trials))
+    check_workers(workers)
     with user_errors() as on_interrupt:
         from delibctl.experiments import tuning
         from delibctl.experiments.executor import make_executor
@@ -99,6 +99,12 @@ def tune(
                     "table": [{**e, "per_seed": {str(s): p for s, p in e["per_seed"].items()}} for e in table],
                     "chosen": chosen, "config": current})
         return
+    _print_tuning(table, chosen, current, seeds)
+
+
+def _print_tuning(table: list[dict[str, Any]], chosen: dict[str, Any], current: dict[str, Any],
+                  seeds: tuple[int, ...]) -> None:
+    """Each value tried on each tuning seed, the one chosen per setting, and what the config has."""
     from delibctl.cli.tables import show_table
 
     rows = []

@@ -173,7 +173,7 @@ def upgrade(url: str) -> Path | None:
 
 
 # The fault suite's hold of `db upgrade` at "backup" or "migrated" is delibctl.testhooks'; its
-# name stays importable from the store (store.storage re-exports it), where the tests find it.
+# name stays importable from here, where the tests find it.
 HOLD_UPGRADE_ENV = testhooks.HOLD_UPGRADE_ENV
 
 
