@@ -24,7 +24,7 @@ from delibctl.experiments.analysis import (
     summarise,
     virtual_best,
 )
-from delibctl.experiments.study import claims
+from delibctl.experiments.claims import claims
 
 
 def test_mean_interval_matches_scipy_t_interval():

@@ -35,36 +35,11 @@ def seeds(
     scheduler = check_executor(ctx, executor, scheduler)
     with user_errors() as on_interrupt:
         from delibctl.experiments import seeds as sd
-        from delibctl.experiments import study as st
         from delibctl.experiments.executor import make_executor
 
         asked = sd.parse_seeds(seed_list) if seed_list is not None else None
         store = open_store(ctx, write=not resume)
-        stored = sd.find_seeds(store, name)
-        if stored is None and store.find_study(name) is not None:
-            raise ValueError(f"{name!r} is stored already and is not a seeds study: choose another name")
-        if stored is not None and not resume:
-            raise ValueError(f"seeds study {name!r} exists: pass --resume to finish it, or choose another name")
-        if resume and stored is None:
-            raise ValueError(f"no seeds study named {name!r} to resume")
-        if stored is not None:
-            if study is not None and study != stored.study:
-                raise ValueError(f"--study: seeds study {name!r} was started with --study {stored.study}")
-            if asked is not None and asked != stored.seeds:
-                raise ValueError(f"--seeds: seeds study {name!r} was started with --seeds {','.join(map(str, stored.seeds))}")
-            plan = stored
-        else:
-            if study is None:
-                raise ValueError("--study: name the study (or group) to re-run (see `delibctl studies list`)")
-            if asked is None:
-                raise ValueError("--seeds: give the seeds to run at, e.g. --seeds 7,8,9 or --seeds 7-11")
-            cfg = st.stored_config(store, study)
-            if cfg is None:
-                raise ValueError(f"--study: no study or group named {study!r} in this store")
-            plan = sd.plan(name, study, cfg, asked)
-            for seed in plan.seeds:
-                if store.find_study(plan.member(seed)) is not None:
-                    raise ValueError(f"{plan.member(seed)!r} exists: choose another name for the seeds study")
+        plan = _plan(store, name, study, asked, resume)
         on_interrupt.say = _interrupted(ctx, store, plan)
         saved, planned = sd.trials_saved(store, plan)
         with make_executor(workers, executor, scheduler) as pool, \
@@ -84,6 +59,39 @@ def seeds(
         typer.echo(f"warning: seed {', '.join(map(str, used))} is a tuning seed (tuning.seeds): "
                    "these claims are not tested on held-out seeds", err=True)
     typer.echo(f"seeds study {name!r} recorded; `delibctl report --study {name}` writes its report")
+
+
+def _plan(store: Any, name: str, study: Optional[str], asked: Optional[tuple[int, ...]], resume: bool) -> Any:
+    """The seeds study to run: the stored one to finish (what is given must match it), or a new
+    one of ``study`` at the seeds ``asked``; a one-line error for anything else."""
+    from delibctl.experiments import seeds as sd
+    from delibctl.experiments import study as st
+
+    stored = sd.find_seeds(store, name)
+    if stored is None and store.find_study(name) is not None:
+        raise ValueError(f"{name!r} is stored already and is not a seeds study: choose another name")
+    if stored is not None and not resume:
+        raise ValueError(f"seeds study {name!r} exists: pass --resume to finish it, or choose another name")
+    if resume and stored is None:
+        raise ValueError(f"no seeds study named {name!r} to resume")
+    if stored is not None:
+        if study is not None and study != stored.study:
+            raise ValueError(f"--study: seeds study {name!r} was started with --study {stored.study}")
+        if asked is not None and asked != stored.seeds:
+            raise ValueError(f"--seeds: seeds study {name!r} was started with --seeds {','.join(map(str, stored.seeds))}")
+        return stored
+    if study is None:
+        raise ValueError("--study: name the study (or group) to re-run (see `delibctl studies list`)")
+    if asked is None:
+        raise ValueError("--seeds: give the seeds to run at, e.g. --seeds 7,8,9 or --seeds 7-11")
+    cfg = st.stored_config(store, study)
+    if cfg is None:
+        raise ValueError(f"--study: no study or group named {study!r} in this store")
+    plan = sd.plan(name, study, cfg, asked)
+    for seed in plan.seeds:
+        if store.find_study(plan.member(seed)) is not None:
+            raise ValueError(f"{plan.member(seed)!r} exists: choose another name for the seeds study")
+    return plan
 
 
 def _interrupted(ctx: typer.Context, store: Any, plan: Any) -> Any:
