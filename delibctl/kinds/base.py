@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
@@ -64,6 +65,43 @@ class StudyKind:
     def members(self, store: ExperienceStore, info: StudyInfo) -> list[StudyInfo]:
         """The rows that are this row's parts, oldest first."""
         return store.list_studies(parent=info.name)
+
+
+def load(target: str) -> Any:
+    """``"module:attr"``, imported when asked: a kind reaches the report only when it reports."""
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+class PlannedKind(StudyKind):
+    """A kind whose row's config is a plan, declared rather than written out: each part named
+    ``"module:attr"`` (imported when used).
+
+    ``plan``: the plan's class (``from_dict(name, config)``); ``summariser``: a function of
+    (store, plan) giving the summary; ``builder``: a function of (summary, out) writing the
+    report folder; ``columns`` and ``rows``: the terminal table's columns and its rows of a
+    summary; ``title``: the table's title, formatted with the summary's keys.
+    """
+
+    plan: ClassVar[str]
+    summariser: ClassVar[str]
+    builder: ClassVar[str]
+    columns: ClassVar[str]
+    rows: ClassVar[str]
+    title: ClassVar[str]
+
+    def read_plan(self, info: StudyInfo) -> Any:
+        return load(self.plan).from_dict(info.name, info.config)
+
+    def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
+        return load(self.summariser)(store, self.read_plan(info))  # type: ignore[no-any-return]
+
+    def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
+        load(self.builder)(summary, out)
+        return summary
+
+    def tables(self, summary: dict[str, Any]) -> list[Table]:
+        return [Table(self.title.format(**summary), load(self.columns), load(self.rows)(summary))]
 
 
 def kind_of(name: str) -> StudyKind:

@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.kinds.base import StudyKind, Table, Where
+from delibctl.kinds.base import PlannedKind, Table
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -43,34 +43,33 @@ def across_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
     return out
 
 
-class SeedsKind(StudyKind):
+def build_seeds_report(summary: dict[str, Any], out: Path) -> None:
+    from delibctl.report.files import write_report_folder
+    from delibctl.report.markdown import config_md, md_table
+
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [f"# delibctl seeds study `{summary['study']}`", "",
+             (f"The config of `{summary['of']}` re-run as a study of its own at each seed (report one with "
+              "`delibctl report --study STUDY`). Each seed's single best fixed arm is chosen in hindsight on that "
+              "seed's own runs, which favours it. Across seeds each seed is one paired value (its mean over runs)."),
+             ""]
+    lines += md_table(SEEDS_COLUMNS, seeds_rows(summary)) + [""]
+    lines += md_table(ACROSS_COLUMNS, across_rows(summary)) + [""] + config_md(summary["config"])
+    write_report_folder(out, summary, "\n".join(lines), f"delibctl seeds {summary['study']}")
+
+
+class SeedsKind(PlannedKind):
     name = "seeds"
     help = "a study re-run at a list of seeds"
-
-    def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
-        from delibctl.experiments.seeds import Seeds, seeds_summary
-
-        return seeds_summary(store, Seeds.from_dict(info.name, info.config))
+    plan = "delibctl.experiments.seeds:Seeds"
+    summariser = "delibctl.experiments.seeds:seeds_summary"
+    builder = "delibctl.kinds.seeds:build_seeds_report"
+    columns, rows = "delibctl.kinds.seeds:SEEDS_COLUMNS", "delibctl.kinds.seeds:seeds_rows"
+    title = "seeds study {study} (of {of})"
 
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
         seeds = info.config.get("seeds", [])
         return f"{info.config.get('study')!r} at {len(seeds)} seeds ({', '.join(map(str, seeds[:6]))}{', ...' if len(seeds) > 6 else ''})"
 
-    def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
-        from delibctl.report.files import write_report_folder
-        from delibctl.report.markdown import config_md, md_table
-
-        out.mkdir(parents=True, exist_ok=True)
-        lines = [f"# delibctl seeds study `{summary['study']}`", "",
-                 (f"The config of `{summary['of']}` re-run as a study of its own at each seed (report one with "
-                  "`delibctl report --study STUDY`). Each seed's single best fixed arm is chosen in hindsight on that "
-                  "seed's own runs, which favours it. Across seeds each seed is one paired value (its mean over runs)."),
-                 ""]
-        lines += md_table(SEEDS_COLUMNS, seeds_rows(summary)) + [""]
-        lines += md_table(ACROSS_COLUMNS, across_rows(summary)) + [""] + config_md(summary["config"])
-        write_report_folder(out, summary, "\n".join(lines), f"delibctl seeds {summary['study']}")
-        return summary
-
     def tables(self, summary: dict[str, Any]) -> list[Table]:
-        return [Table(f"seeds study {summary['study']} (of {summary['of']})", SEEDS_COLUMNS, seeds_rows(summary)),
-                Table("across seeds", ACROSS_COLUMNS, across_rows(summary))]
+        return [*super().tables(summary), Table("across seeds", ACROSS_COLUMNS, across_rows(summary))]

@@ -2,39 +2,26 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from delibctl.kinds.base import StudyKind, Table, Where
+from delibctl.kinds.base import PlannedKind
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
     from delibctl.store.records import StudyInfo
 
 
-class SensitivityKind(StudyKind):
+class SensitivityKind(PlannedKind):
     name = "sensitivity"
     help = "a sensitivity study"
-
-    def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
-        from delibctl.experiments.sensitivity import Sensitivity, sensitivity_summary
-
-        return sensitivity_summary(store, Sensitivity.from_dict(info.name, info.config))
+    plan = "delibctl.experiments.sensitivity:Sensitivity"
+    summariser = "delibctl.experiments.sensitivity:sensitivity_summary"
+    builder = "delibctl.report.sensitivity:build_sensitivity_report"
+    columns = "delibctl.report.sensitivity:SENSITIVITY_COLUMNS"
+    rows = "delibctl.report.sensitivity:sensitivity_rows"
+    title = "sensitivity {sensitivity}"
 
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
-        from delibctl.experiments.sensitivity import Sensitivity
-
-        plan = Sensitivity.from_dict(info.name, info.config)
+        plan = self.read_plan(info)
         return (f"{len(plan.levels)} levels of {plan.profiles!r} x {plan.runs} runs x {plan.trials} trials, "
                 f"seed {plan.seed}")
-
-    def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
-        from delibctl.report.sensitivity import build_sensitivity_report
-
-        build_sensitivity_report(summary, out)
-        return summary
-
-    def tables(self, summary: dict[str, Any]) -> list[Table]:
-        from delibctl.report.sensitivity import SENSITIVITY_COLUMNS, sensitivity_rows
-
-        return [Table(f"sensitivity {summary['sensitivity']}", SENSITIVITY_COLUMNS, sensitivity_rows(summary))]
