@@ -117,7 +117,12 @@ class DaskExecutor(Executor):
                     with dask.config.set(self.local_config):  # the nannies pass it to the workers
                         self._cluster = distributed.LocalCluster(
                             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address=None, silence_logs=logging.ERROR,
+                            dashboard_address=None,
+                            # CRITICAL, not ERROR: on an interrupt the workers can outlive the
+                            # scheduler by a heartbeat and log that at ERROR, a second line
+                            # after the interrupt's one; a task's own failure reaches us as
+                            # its exception, so nothing the user needs is hidden.
+                            silence_logs=logging.CRITICAL,
                         )
                     self._client = distributed.Client(self._cluster, set_as_default=False)
                 else:
