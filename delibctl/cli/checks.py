@@ -156,3 +156,15 @@ def check_counts(*options: tuple[str, Optional[int]], high: int = 1_000_000) -> 
 def check_seed(seed: Optional[int]) -> None:
     if seed is not None and seed < 0:
         fail(f"--seed: must be >= 0, got {seed}")
+
+
+def check_resumable(store: Any, name: str, what: str, stored: object | None, resume: bool) -> None:
+    """The one rule of a named plan a command starts or, with --resume, finishes (a sweep, a
+    seeds study): the name is its, new unless resumed, and stored when resumed."""
+    if stored is None and store.find_study(name) is not None:
+        raise ValueError(f"{name!r} is stored already and is not a {what}: choose another name")
+    if stored is not None and not resume:
+        raise ValueError(f"{what} {name!r} exists: pass --resume to finish it, or choose another name")
+    if resume and stored is None:
+        raise ValueError(f"no {what} named {name!r} to resume")
+

@@ -6,7 +6,14 @@ from typing import Any, Optional
 
 import typer
 
-from delibctl.cli.checks import check_executor, check_name, check_workers, executor_option, scheduler_option
+from delibctl.cli.checks import (
+    check_executor,
+    check_name,
+    check_resumable,
+    check_workers,
+    executor_option,
+    scheduler_option,
+)
 from delibctl.cli.errors import user_errors
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
@@ -68,12 +75,7 @@ def _plan(store: Any, name: str, study: Optional[str], asked: Optional[tuple[int
     from delibctl.experiments import study as st
 
     stored = sd.find_seeds(store, name)
-    if stored is None and store.find_study(name) is not None:
-        raise ValueError(f"{name!r} is stored already and is not a seeds study: choose another name")
-    if stored is not None and not resume:
-        raise ValueError(f"seeds study {name!r} exists: pass --resume to finish it, or choose another name")
-    if resume and stored is None:
-        raise ValueError(f"no seeds study named {name!r} to resume")
+    check_resumable(store, name, "seeds study", stored, resume)
     if stored is not None:
         if study is not None and study != stored.study:
             raise ValueError(f"--study: seeds study {name!r} was started with --study {stored.study}")

@@ -12,6 +12,7 @@ from delibctl.cli.checks import (
     check_counts,
     check_executor,
     check_name,
+    check_resumable,
     check_seed,
     check_workers,
     executor_option,
@@ -92,12 +93,7 @@ def _plan(ctx: typer.Context, store: ExperienceStore, name: str, asked: Sweep | 
     from delibctl.experiments import sweep as sw
 
     stored = sw.find_sweep(store, name)
-    if stored is None and store.find_study(name) is not None:
-        raise ValueError(f"{name!r} is stored already and is not a sweep: choose another name")
-    if stored is not None and not resume:
-        raise ValueError(f"sweep {name!r} exists: pass --resume to finish it, or choose another name")
-    if resume and stored is None:
-        raise ValueError(f"no sweep named {name!r} to resume")
+    check_resumable(store, name, "sweep", stored, resume)
     if stored is not None:
         _same_as_stored(ctx, stored, asked, cfg)
         plan = stored
