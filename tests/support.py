@@ -20,6 +20,17 @@ from delibctl.cli.app import app
 
 runner = CliRunner()
 
+# A study small enough to run in a test: every part of it runs (training with a snapshot,
+# validation, every selector over two runs), just briefly.
+TINY_STUDY = """[experiment]
+train_trials = 4
+block_trials = 2
+early_checkpoints = [1]
+validation_trials = 2
+runs = 2
+trials = 2
+"""
+
 
 def cli(db: Path | str, *args: str) -> Result:
     """``delibctl --db DB ARGS...`` in this process."""

@@ -9,19 +9,11 @@ import math
 from pathlib import Path
 
 import pytest
-from support import cli, ok
+from support import TINY_STUDY, cli, ok
 
 from delibctl.experiments.seeds import across_seeds, parse_seeds
 from delibctl.store import Store
 
-TINY = """[experiment]
-train_trials = 4
-block_trials = 2
-early_checkpoints = [1]
-validation_trials = 2
-runs = 2
-trials = 2
-"""
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +22,7 @@ def stores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     with the same config reproduced at seed 7 on its own."""
     root = tmp_path_factory.mktemp("seeds")
     config = root / "tiny.toml"
-    config.write_text(TINY, encoding="utf-8")
+    config.write_text(TINY_STUDY, encoding="utf-8")
     main, alone = root / "main.db", root / "alone.db"
     ok(cli(main, "reproduce", "--config", str(config), "--name", "base", "--workers", "1"))
     ok(cli(main, "seeds", "held", "--study", "base", "--seeds", "7,8", "--workers", "1"))

@@ -9,28 +9,18 @@ from pathlib import Path
 import pytest
 from faultlib import Proc, cli_env, run_cli
 from PIL import Image
-from support import cli
+from support import TINY_STUDY, cli
 
 from delibctl.config import DEFAULT
 from delibctl.experiments.sweep import SweepError, parse_grid, plan
 
-# A study small enough to sweep in a test: every part of it runs (training with a snapshot,
-# validation, every selector over two runs), just briefly.
-TINY = """[experiment]
-train_trials = 4
-block_trials = 2
-early_checkpoints = [1]
-validation_trials = 2
-runs = 2
-trials = 2
-"""
 GRID = ["--grid", "learning.alpha=0.1,0.3", "--grid", "learning.tolerance=0.05,0.2"]
 
 
 @pytest.fixture
 def tiny(tmp_path: Path) -> Path:
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY, encoding="utf-8")
+    path.write_text(TINY_STUDY, encoding="utf-8")
     return path
 
 
