@@ -257,17 +257,9 @@ def report(
 def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,
                   where: tuple[Optional[int], str, Optional[str]]) -> dict[str, Any]:
     """``where``: the figures' executor (workers, executor, scheduler), for a study's report."""
-    from delibctl.experiments import subjects as sj
-    from delibctl.kinds.base import Where, kind_of
-    from delibctl.report import subjects as rs
+    from delibctl.kinds.base import Where, write_report
 
-    if len(chosen) > 1:
-        comparison = sj.compare(store, chosen)
-        rs.build_comparison_report(comparison, out)
-        return comparison
-    subject = chosen[0]
-    kind = kind_of(subject.kind)
-    return kind.write_report(store, kind.summary(store, store.get_study(subject.name)), out, Where(*where))
+    return write_report(store, chosen, out, Where(*where))
 
 
 def _print_report(summary: dict[str, Any], as_json: bool) -> None:

@@ -45,7 +45,7 @@ def compare_rows(a: Sequence[TrialRow], b: Sequence[TrialRow]) -> dict[str, Any]
     sa, sb = summarise({"a": a, "b": b}).values()
     scenes_a, scenes_b = _scenes(a), _scenes(b)
     shared = sorted(k for k in set(scenes_a) & set(scenes_b) if scenes_a[k] == scenes_b[k])
-    out: dict[str, Any] = {"paired_runs": len(shared),
+    out: dict[str, Any] = {"paired_runs": len(shared), "alternative": "two-sided",
                            "interceptions_diff_pct": sa.interceptions.mean - sb.interceptions.mean,
                            "time_ratio": sa.reasoning_ms.mean / sb.reasoning_ms.mean if sb.reasoning_ms.mean else math.nan}
     if len(shared) >= 2:

@@ -35,7 +35,7 @@ class StudyKind:
     Subclasses give :meth:`summary` (everything the report shows, computed from the store: a
     dict with at least ``kind``, ``study`` and ``config``), :meth:`contents` (a few words for
     ``studies list``), :meth:`write_report` (the report folder) and :meth:`tables` (what the
-    terminal shows); :meth:`json_view` and :meth:`members` have defaults.
+    terminal shows); :meth:`records`, :meth:`json_view` and :meth:`members` have defaults.
     """
 
     name: ClassVar[str]
@@ -57,6 +57,13 @@ class StudyKind:
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         raise NotImplementedError
+
+    def records(self, summary: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+        """The summary's tables as records by name, numbers as numbers with each interval's
+        ``_low`` and ``_high`` (``api.summary``); by default the printed tables' cells."""
+        from delibctl.kinds.records import table_records
+
+        return table_records(self.name, self.tables(summary))
 
     def json_view(self, summary: dict[str, Any]) -> dict[str, Any]:
         """What ``report --json`` prints of the summary."""
@@ -109,3 +116,17 @@ def kind_of(name: str) -> StudyKind:
     from delibctl.registry import STUDY_KINDS
 
     return STUDY_KINDS.load(name)()  # type: ignore[no-any-return]
+
+
+def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path, where: Where = Where()) -> dict[str, Any]:
+    """``delibctl report``'s folder ``out`` of one subject (experiments/subjects.py's
+    ``Subject``: its kind's report) or of several side by side (the comparison); returns its
+    summary (the comparison's, for several)."""
+    from delibctl.experiments import subjects as sj
+
+    if len(subjects) > 1:
+        comparison = sj.compare(store, subjects)
+        load("delibctl.report.subjects:build_comparison_report")(comparison, out)
+        return comparison
+    kind = kind_of(subjects[0].kind)
+    return kind.write_report(store, kind.summary(store, store.get_study(subjects[0].name)), out, where)

@@ -50,6 +50,11 @@ class TrainBatch(BatchKind):
         load("delibctl.report.subjects:build_train_report")(summary, out)
         return summary
 
+    def records(self, summary: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+        from delibctl.kinds.records import train_records
+
+        return train_records(summary)
+
 
 class EvaluateBatch(BatchKind):
     """Experiment 2 on one's own: one selector's runs."""
@@ -67,3 +72,8 @@ class EvaluateBatch(BatchKind):
     def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
         load("delibctl.report.subjects:build_evaluate_report")(store, summary, out)
         return summary
+
+    def records(self, summary: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+        from delibctl.kinds.records import evaluate_records
+
+        return evaluate_records(summary)

@@ -55,6 +55,11 @@ class ReproduceStudy(StudyKind):
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         return study_tables(summary)
 
+    def records(self, summary: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+        from delibctl.kinds.records import study_records
+
+        return study_records(summary)
+
     def json_view(self, summary: dict[str, Any]) -> dict[str, Any]:
         return {k: summary[k] for k in ("kind", *JSON_KEYS) if k in summary}
 
