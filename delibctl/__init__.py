@@ -9,8 +9,9 @@ from delibctl.version import __version__
 
 
 # The Python API (docs/api.md), loaded on first use so that `import delibctl` stays light.
-_API = ("open_store", "load_config", "studies", "runs", "trials", "samples", "profiles", "run_trial", "train",
-        "evaluate", "register_process", "register_selector", "process_names", "selector_names")
+_API = ("open_store", "load_config", "studies", "runs", "trials", "samples", "profiles", "summary", "compare",
+        "report", "run_trial", "train", "evaluate", "register_process", "register_selector", "process_names",
+        "selector_names")
 
 
 def __getattr__(name: str) -> object:

@@ -14,10 +14,10 @@ from delibctl.cli.app import app
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def _block(heading: str) -> list[str]:
+def _block(heading: str, language: str = "bash") -> list[str]:
     text = README.read_text(encoding="utf-8")
     section = text.split(f"## {heading}\n", 1)[1]
-    block = re.search(r"```bash\n(.*?)```", section, re.S)
+    block = re.search(rf"```{language}\n(.*?)```", section, re.S)
     assert block is not None, f"no bash block under {heading!r}"
     return [line for line in block.group(1).splitlines() if line.strip() and not line.startswith("#")]
 
@@ -25,7 +25,7 @@ def _block(heading: str) -> list[str]:
 def test_your_own_loop_runs_in_order_on_a_fresh_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     runner = CliRunner()
-    env = {"DELIBCTL_DB": str(tmp_path / "fresh.db")}
+    env = {"DELIBCTL_DB": str(tmp_path / "delibctl.db")}  # the default store, as the README's Python opens it
     lines = _block("Your own loop")
     assert lines[0].startswith("delibctl train")
     for line in lines:
@@ -40,3 +40,10 @@ def test_your_own_loop_runs_in_order_on_a_fresh_store(tmp_path: Path, monkeypatc
         assert (tmp_path / made).stat().st_size > 0, made
     vs = (tmp_path / "report-vs" / "report.md").read_text(encoding="utf-8")
     assert "paired t (same scenes)" in vs  # both evaluations played seed 1's scenes
+    # The README's Python, on the store the loop made ("after the loop above").
+    pytest.importorskip("pandas", reason="the README's Python asks for DataFrames (the test extra installs pandas)")
+    namespace: dict[str, object] = {}
+    exec(compile("\n".join(_block("From Python, and your own predictors and selectors", "python")), "README", "exec"),  # noqa: S102
+         namespace)
+    (test,) = namespace["vs"].itertuples()  # type: ignore[attr-defined]
+    assert test.test == "paired t (same scenes)" and test.alternative == "two-sided"
