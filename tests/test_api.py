@@ -49,7 +49,9 @@ def report_json(db: Path, *names: str) -> dict[str, Any]:
 def test_dir_shows_the_api_and_nothing_it_is_made_of() -> None:
     public = [n for n in dir(api) if not n.startswith("_")]
     assert public == sorted(api.__all__)
-    assert not {"Any", "Path", "TYPE_CHECKING", "asdict", "Sequence", "annotations", "stored", "running"} & set(public)
+    made_of = {"Any", "Path", "TYPE_CHECKING", "asdict", "Sequence", "annotations",
+               "stored", "running", "answers"}
+    assert not made_of & set(public)
     for name in api.__all__:
         assert getattr(api, name) is not None, name
 
@@ -67,7 +69,8 @@ def test_signatures_and_help_are_compact() -> None:
 
 def test_evaluate_returns_its_result_table_with_intervals(stored: dict[str, Any]) -> None:
     result = stored[A]
-    assert (result.name, result.kind) == (A, "evaluate") and result["batch"] == A and result["runs"] is result.runs
+    assert (result.name, result.kind) == (A, "evaluate")
+    assert result["batch"] == A and result["runs"] is result.runs  # the keys of the dict it was
     (row,) = [r for r in result.table if r["row"] == "selector"]
     per_run = [100 * r["intercepted"] / r["trials"] for r in result.runs]
     assert row["selector"] == "coordinated" and row["runs"] == 2 and row["trials"] == 4
@@ -100,7 +103,8 @@ def test_summary_is_what_report_prints_of_a_study(stored: dict[str, Any]) -> Non
         assert got["reasoning_ms_per_100_high"] == s["reasoning_ms_per_100"]["high"]
     assert [r["row"] for r in rows if r["row"] != "selector"] == ["ceiling", "sbs", "vbs"]
     claims = api.summary(stored["store"], "tiny", "claims")
-    assert [(c["claim"], c["verdict"]) for c in claims] == [(c["claim"], c["verdict"]) for c in printed["claims"]]
+    assert [(c["claim"], c["verdict"]) for c in claims] == [(c["claim"], c["verdict"])
+                                                             for c in printed["claims"]]
 
 
 def test_summary_of_batches_and_as_a_frame(stored: dict[str, Any]) -> None:
@@ -127,8 +131,8 @@ def test_compare_is_what_report_tests(stored: dict[str, Any]) -> None:
     md = (Path(str(stored["db"]) + f"-cli-{A}-{B}") / "report.md").read_text(encoding="utf-8")
     assert f"interceptions: {test['interceptions_verdict']}; time: {test['time_verdict']}" in md
     side = api.compare(stored["store"], "tiny", B, table="selectors")
-    assert {(r["subject"], r["selector"]) for r in side if r["row"] == "selector"} >= {("tiny", "quantitative"),
-                                                                                       (B, "quantitative")}
+    pairs = {(r["subject"], r["selector"]) for r in side if r["row"] == "selector"}
+    assert {("tiny", "quantitative"), (B, "quantitative")} <= pairs
 
 
 def test_report_writes_what_the_command_writes(stored: dict[str, Any]) -> None:
@@ -137,7 +141,8 @@ def test_report_writes_what_the_command_writes(stored: dict[str, Any]) -> None:
     assert written == sorted(out.iterdir()) and out / "report.md" in written and out / "runs.png" in written
     by_cli = Path(str(stored["db"]) + f"-cli-{A}")
     report_json(stored["db"], A)
-    assert (out / "report.md").read_text(encoding="utf-8") == (by_cli / "report.md").read_text(encoding="utf-8")
+    mine, commands = ((d / "report.md").read_text(encoding="utf-8") for d in (out, by_cli))
+    assert mine == commands
     again = api.report(stored["store"], [A, B], stored["root"] / "api-comparison")
     assert stored["root"] / "api-comparison" / "comparison_interceptions.png" in again
 
@@ -172,7 +177,8 @@ def test_a_name_the_store_lacks_is_one_line(stored: dict[str, Any], call: Any) -
         call(stored["store"])
     message = str(caught.value)
     assert "\n" not in message and ("nope" in message or "tiny:exp1" in message)
-    assert caught.value.__cause__ is None and (caught.value.__context__ is None or caught.value.__suppress_context__)
+    error = caught.value
+    assert error.__cause__ is None and (error.__context__ is None or error.__suppress_context__)
     assert not [f for f in traceback.extract_tb(caught.value.__traceback__) if "sqlalchemy" in f.filename]
 
 

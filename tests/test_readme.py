@@ -41,9 +41,9 @@ def test_your_own_loop_runs_in_order_on_a_fresh_store(tmp_path: Path, monkeypatc
     vs = (tmp_path / "report-vs" / "report.md").read_text(encoding="utf-8")
     assert "paired t (same scenes)" in vs  # both evaluations played seed 1's scenes
     # The README's Python, on the store the loop made ("after the loop above").
-    pytest.importorskip("pandas", reason="the README's Python asks for DataFrames (the test extra installs pandas)")
+    pytest.importorskip("pandas", reason="the README's Python asks for DataFrames (the test extra has pandas)")
     namespace: dict[str, object] = {}
-    exec(compile("\n".join(_block("From Python, and your own predictors and selectors", "python")), "README", "exec"),  # noqa: S102
-         namespace)
+    python = "\n".join(_block("From Python, and your own predictors and selectors", "python"))
+    exec(compile(python, "README", "exec"), namespace)  # noqa: S102
     (test,) = namespace["vs"].itertuples()  # type: ignore[attr-defined]
     assert test.test == "paired t (same scenes)" and test.alternative == "two-sided"

@@ -32,10 +32,14 @@ from delibctl.api.stored import profiles, runs, samples, studies, trials
 from delibctl.config import DEFAULT, Config
 from delibctl.registry import process_names, selector_names
 
-__all__ = [
-    "DEFAULT", "Config", "load_config", "open_store", "studies", "runs", "trials", "samples", "profiles",
-    "summary", "compare", "report", "run_trial", "train", "evaluate", "BatchResult", "register_process",
-    "register_selector", "register_feature", "process_names", "selector_names", "feature_names", "StoreError",
+# In reading order: the store, what it holds, what report says, running things, plugging in.
+__all__ = [  # noqa: RUF022
+    "open_store", "load_config", "DEFAULT", "Config", "StoreError",
+    "studies", "runs", "trials", "samples", "profiles",
+    "summary", "compare", "report",
+    "run_trial", "train", "evaluate", "BatchResult",
+    "register_process", "register_selector", "register_feature",
+    "process_names", "selector_names", "feature_names",
 ]
 
 

@@ -64,9 +64,9 @@ def summary(store: ExperienceStore, name: str, table: str | None = None, *, as_f
     return as_table(records, as_frame, list(records[0]) if records else ())
 
 
-TEST_COLUMNS = ("a", "a_selector", "b", "b_selector", "test", "paired_runs", "alternative",
-                "interceptions_diff_pct", "interceptions_diff_low", "interceptions_diff_high", "interceptions_p",
-                "interceptions_verdict", "time_ratio", "time_p", "time_verdict")
+PAIR = ("a", "a_selector", "b", "b_selector", "test", "paired_runs", "alternative")
+TEST_COLUMNS = (*PAIR, "interceptions_diff_pct", "interceptions_diff_low", "interceptions_diff_high",
+                "interceptions_p", "interceptions_verdict", "time_ratio", "time_p", "time_verdict")
 
 
 def tests_records(comparison: dict[str, Any]) -> Records:
@@ -76,11 +76,11 @@ def tests_records(comparison: dict[str, Any]) -> Records:
     out = []
     for t in comparison["tests"]:
         ci = t.get("interceptions_diff_ci") or {}
-        out.append({**{k: t[k] for k in ("a", "a_selector", "b", "b_selector", "test", "paired_runs", "alternative")},
-                    "interceptions_diff_pct": t["interceptions_diff_pct"],
+        out.append({**{k: t[k] for k in PAIR}, "interceptions_diff_pct": t["interceptions_diff_pct"],
                     "interceptions_diff_low": ci.get("low"), "interceptions_diff_high": ci.get("high"),
-                    "interceptions_p": t["interceptions_p"], "interceptions_verdict": verdict_of(t["interceptions_p"]),
-                    "time_ratio": t["time_ratio"], "time_p": t["time_p"], "time_verdict": verdict_of(t["time_p"])})
+                    "interceptions_p": t["interceptions_p"],
+                    "interceptions_verdict": verdict_of(t["interceptions_p"]), "time_ratio": t["time_ratio"],
+                    "time_p": t["time_p"], "time_verdict": verdict_of(t["time_p"])})
     return out
 
 
@@ -92,12 +92,14 @@ def side_by_side(comparison: dict[str, Any]) -> Records:
     for part in comparison["subjects"]:
         mine = {r["selector"]: r for r in comparison["experiment2"] if r["subject"] == part["name"]}
         if mine:
-            rows = selector_records({"experiment2": mine, "ceiling": comparison["ceilings"].get(part["name"])})
+            ceiling = comparison["ceilings"].get(part["name"])
+            rows = selector_records({"experiment2": mine, "ceiling": ceiling})
             out += [{"subject": part["name"], **row} for row in rows]
     return out
 
 
-def compare(store: ExperienceStore, a: str, b: str, *more: str, table: str = "tests", as_frame: bool = False) -> Any:
+def compare(store: ExperienceStore, a: str, b: str, *more: str, table: str = "tests",
+            as_frame: bool = False) -> Any:
     """What ``delibctl report --study A --study B`` tests: each selector both ran against
     itself (two evaluate batches of different selectors against each other), two-sided at 5%,
     paired over the runs that played the same scenes, else Welch. ``table="tests"`` (the
@@ -111,7 +113,8 @@ def compare(store: ExperienceStore, a: str, b: str, *more: str, table: str = "te
         raise ValueError(f"compare has no table {table!r} (it has 'tests', 'selectors')")
     comparison = sj.compare(store, subjects(store, [a, b, *more]))
     records = tables[table](comparison)
-    return as_table(records, as_frame, TEST_COLUMNS if table == "tests" else (list(records[0]) if records else ()))
+    columns = TEST_COLUMNS if table == "tests" else (list(records[0]) if records else ())
+    return as_table(records, as_frame, columns)
 
 
 def report(store: ExperienceStore, name: str | Sequence[str], out: str | Path = "report", *,

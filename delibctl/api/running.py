@@ -25,7 +25,8 @@ def load_config(path: str | Path | None = None) -> Config:
 
 def open_store(url: str | Path = "delibctl.db", *, create: bool = False) -> ExperienceStore:
     """The experience store at a SQLite path or any SQLAlchemy URL (``create``: make it if missing)."""
-    from delibctl.store import open_store as open_url, resolve_url
+    from delibctl.store import open_store as open_url
+    from delibctl.store import resolve_url
 
     return open_url(resolve_url(str(url)), create=create)
 
@@ -51,8 +52,8 @@ def feature_names() -> tuple[str, ...]:
     return FEATURES.names()
 
 
-def run_trial(seed: int, selector: str = "quantitative", *, config: Config | None = None, profiles: Any = None,
-              budget_ms: float | None = None, record_trajectory: bool = False) -> Any:
+def run_trial(seed: int, selector: str = "quantitative", *, config: Config | None = None,
+              profiles: Any = None, budget_ms: float | None = None, record_trajectory: bool = False) -> Any:
     """One trial, nothing stored: the selector by name (``profiles``: a ProfileTable, or the
     records :func:`profiles` returns, for a selector that reads them; ``config``: the defaults
     unless given). Returns the TrialResult (outcome, cycles, samples, and with
@@ -110,7 +111,8 @@ def run_stored(store: ExperienceStore, batch: Any, workers: int | None) -> Batch
         run_batch(store, batch, executor,
                   block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None,
                   early_checkpoints=batch.cfg.experiment.early_checkpoints)
-    return BatchResult(batch.name, batch.kind, store.batch_summary(batch.name)["runs"], summary(store, batch.name))
+    runs = store.batch_summary(batch.name)["runs"]
+    return BatchResult(batch.name, batch.kind, runs, summary(store, batch.name))
 
 
 def new_name(store: ExperienceStore, name: str) -> str:

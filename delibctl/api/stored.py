@@ -84,7 +84,7 @@ def runs(store: ExperienceStore, batch: str | None = None, *, settings: Settings
         keys = list(dict.fromkeys(k for s in per_run for k in s))
         if settings == "differ":
             keys = [k for k in keys if len({repr(s.get(k)) for s in per_run}) > 1]
-        for row, s in zip(records, per_run):
+        for row, s in zip(records, per_run, strict=True):
             row.update({k: s.get(k) for k in keys})
     columns = [f.name for f in fields(RunInfo) if f.name != "config_json"]
     return as_table(records, as_frame, [*columns, *keys])
@@ -107,7 +107,7 @@ def trials(store: ExperienceStore, batch: str, *, as_frame: bool = False) -> Any
     by_id = run_ids(store, batch)
     records = []
     for t in store.trials_for_runs(by_id):
-        row = asdict(t) if hasattr(t, "__dataclass_fields__") else dict(t._asdict())
+        row = asdict(t)
         run = by_id[row.pop("run_id")]
         records.append({"run": run.name, "selector": run.selector, **row})
     return as_table(records, as_frame, TRIAL_COLUMNS)

@@ -118,7 +118,8 @@ def kind_of(name: str) -> StudyKind:
     return STUDY_KINDS.load(name)()  # type: ignore[no-any-return]
 
 
-def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path, where: Where = Where()) -> dict[str, Any]:
+def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path,
+                 where: Where | None = None) -> dict[str, Any]:
     """``delibctl report``'s folder ``out`` of one subject (experiments/subjects.py's
     ``Subject``: its kind's report) or of several side by side (the comparison); returns its
     summary (the comparison's, for several)."""
@@ -129,4 +130,5 @@ def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path, whe
         load("delibctl.report.subjects:build_comparison_report")(comparison, out)
         return comparison
     kind = kind_of(subjects[0].kind)
-    return kind.write_report(store, kind.summary(store, store.get_study(subjects[0].name)), out, where)
+    summary = kind.summary(store, store.get_study(subjects[0].name))
+    return kind.write_report(store, summary, out, where or Where())

@@ -5,20 +5,18 @@ three columns (``x``, ``x_low``, ``x_high``): what ``report`` prints, for a note
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from delibctl.kinds.base import Table
+from typing import Any
 
 Records = list[dict[str, Any]]
 
 # The measures of a selector's row, in the order the report's table shows them.
 SELECTOR_COLUMNS = ("row", "selector", "runs", "trials", "interceptions_pct", "interceptions_pct_low",
-                    "interceptions_pct_high", "goal_bound_interceptions_pct", "goal_bound_interceptions_pct_low",
-                    "goal_bound_interceptions_pct_high", "goal_bound_trials", "reasoning_ms_per_100",
-                    "reasoning_ms_per_100_low", "reasoning_ms_per_100_high", "goals_conceded", "goals_per_100",
-                    "goals_per_100_low", "goals_per_100_high", "failures", "out_of_reach_share_of_failures",
-                    "gap_closed")
+                    "interceptions_pct_high", "goal_bound_interceptions_pct",
+                    "goal_bound_interceptions_pct_low", "goal_bound_interceptions_pct_high",
+                    "goal_bound_trials", "reasoning_ms_per_100",
+                    "reasoning_ms_per_100_low", "reasoning_ms_per_100_high", "goals_conceded",
+                    "goals_per_100", "goals_per_100_low", "goals_per_100_high", "failures",
+                    "out_of_reach_share_of_failures", "gap_closed")
 
 
 def interval(name: str, iv: dict[str, float] | None) -> dict[str, float | None]:
@@ -48,16 +46,19 @@ def selector_records(part: dict[str, Any]) -> Records:
                         goal_bound_trials=s["goal_bound_trials"],
                         **interval("reasoning_ms_per_100", s["reasoning_ms_per_100"]),
                         goals_conceded=s["goals_conceded"], **interval("goals_per_100", s["goals_per_100"]),
-                        failures=s["failures"], out_of_reach_share_of_failures=s["out_of_reach_share_of_failures"]))
+                        failures=s["failures"],
+                        out_of_reach_share_of_failures=s["out_of_reach_share_of_failures"]))
     ceiling = part.get("ceiling")
     if ceiling is not None:
         out.append(_row(row="ceiling", selector="reachability ceiling (upper bound)", runs=ceiling["runs"],
                         **interval("interceptions_pct", ceiling["reachable_pct"])))
     vb = part.get("virtual_best")
     if vb is not None:
-        out.append(_row(row="sbs", selector=vb["sbs"], runs=vb["runs"], **interval("interceptions_pct", vb["sbs_pct"])))
+        out.append(_row(row="sbs", selector=vb["sbs"], runs=vb["runs"],
+                        **interval("interceptions_pct", vb["sbs_pct"])))
         out.append(_row(row="vbs", selector=f"virtual best of {len(vb['arms'])} fixed arms", runs=vb["runs"],
-                        gap_closed=vb.get("coordinated_gap_closed"), **interval("interceptions_pct", vb["vbs_pct"])))
+                        gap_closed=vb.get("coordinated_gap_closed"),
+                        **interval("interceptions_pct", vb["vbs_pct"])))
     return out
 
 
@@ -77,15 +78,19 @@ def evaluate_records(summary: dict[str, Any]) -> dict[str, Records]:
 def train_records(summary: dict[str, Any]) -> dict[str, Records]:
     """A train batch's tables: ``training`` (per process: trials, interceptions with the exact
     interval over trials, goals, reasoning time) and ``learning_curve``."""
-    training = [{k: v for k, v in t.items() if k != "interceptions_pct"} | interval("interceptions_pct", t["interceptions_pct"])
-                for t in summary["training"]]
+    training = [{k: v for k, v in t.items() if k != "interceptions_pct"}
+                | interval("interceptions_pct", t["interceptions_pct"]) for t in summary["training"]]
     return {"training": training, "learning_curve": [dict(c) for c in summary["learning_curve"]]}
 
 
-def table_records(name: str, tables: Sequence[Table]) -> dict[str, Records]:
+PrintedTable = tuple[str, Sequence[str], Sequence[Sequence[str]]]  # kinds.base.Table: title, columns, rows
+
+
+def table_records(name: str, tables: Sequence[PrintedTable]) -> dict[str, Records]:
     """Printed tables as they are, a record per row keyed by the columns (cells are text): for a
     kind with no records of its own. One table is called ``name``, several ``name1``, ``name2``..."""
     def key(i: int) -> str:
         return name if len(tables) == 1 else f"{name}{i + 1}"
 
-    return {key(i): [dict(zip(t.columns, row)) for row in t.rows] for i, t in enumerate(tables)}
+    return {key(i): [dict(zip(columns, row, strict=True)) for row in rows]
+            for i, (_title, columns, rows) in enumerate(tables)}
