@@ -95,3 +95,16 @@ def test_seed_lists_and_the_test_across_seeds() -> None:
     two = across_seeds("c beats b", c[:2], b[:2])
     assert two["verdict"] == "too few runs (2)" and two["seeds"] == 2
     assert math.isclose(across_seeds("c", c, b)["difference_pct"]["mean"], sum(c) / 5 - sum(b) / 5)
+
+
+def test_the_api_gives_a_seeds_study_s_printed_tables(stores: tuple[Path, Path]) -> None:
+    from delibctl import api
+
+    store = api.open_store(stores[0])
+    try:
+        per_seed = api.summary(store, "held")
+        across = api.summary(store, "held", "across seeds")
+    finally:
+        store.close()
+    assert [(r["seed"], r["study"]) for r in per_seed] == [("7", "held-s7"), ("8", "held-s8")]
+    assert across and all(r["verdict"] and r["seeds"] == "2" for r in across)

@@ -88,9 +88,7 @@ PrintedTable = tuple[str, Sequence[str], Sequence[Sequence[str]]]  # kinds.base.
 
 def table_records(name: str, tables: Sequence[PrintedTable]) -> dict[str, Records]:
     """Printed tables as they are, a record per row keyed by the columns (cells are text): for a
-    kind with no records of its own. One table is called ``name``, several ``name1``, ``name2``..."""
-    def key(i: int) -> str:
-        return name if len(tables) == 1 else f"{name}{i + 1}"
-
-    return {key(i): [dict(zip(columns, row, strict=True)) for row in rows]
-            for i, (_title, columns, rows) in enumerate(tables)}
+    kind with no records of its own. The first table is called ``name``, any others by their
+    titles (a seeds study's ``"across seeds"``)."""
+    return {name if i == 0 else title: [dict(zip(columns, row, strict=True)) for row in rows]
+            for i, (title, columns, rows) in enumerate(tables)}
