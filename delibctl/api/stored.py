@@ -50,9 +50,11 @@ def flat(mapping: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     return out
 
 
-def run_settings(config_json: str) -> dict[str, Any]:
+def run_settings(config_json: str, configs: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """A run's settings: its batch's config (``config.*``, every setting, those added since it
-    was stored at the value that reproduces it) and its own plan (``plan.*``)."""
+    was stored at the value that reproduces it) and its own plan (``plan.*``). ``configs``: the
+    flattened configs seen so far, by their JSON (a batch's runs share one; reading it is the
+    slow part)."""
     from delibctl.experiments.batch import stored_config
 
     doc = json.loads(config_json)
@@ -60,7 +62,11 @@ def run_settings(config_json: str) -> dict[str, Any]:
     plan = dict(plans[min(int(doc.get("plan_index", 0)), len(plans) - 1)])
     for known in ("kind", "selector", "seed", "trials", "learn"):  # already a run's own columns
         plan.pop(known, None)
-    return {**flat(stored_config(doc["config"]).to_dict(), "config."), **flat(plan, "plan.")}
+    configs = {} if configs is None else configs
+    key = json.dumps(doc["config"], sort_keys=True)
+    if key not in configs:
+        configs[key] = flat(stored_config(doc["config"]).to_dict(), "config.")
+    return {**configs[key], **flat(plan, "plan.")}
 
 
 def runs(store: ExperienceStore, batch: str | None = None, *, settings: SettingsColumns = "differ",
@@ -79,8 +85,8 @@ def runs(store: ExperienceStore, batch: str | None = None, *, settings: Settings
     records = [{k: v for k, v in asdict(r).items() if k != "config_json"} for r in found]
     keys: list[str] = []
     if settings != "none":
-        cache: dict[str, dict[str, Any]] = {}
-        per_run = [cache.setdefault(r.config_json, run_settings(r.config_json)) for r in found]
+        configs: dict[str, dict[str, Any]] = {}
+        per_run = [run_settings(r.config_json, configs) for r in found]
         keys = list(dict.fromkeys(k for s in per_run for k in s))
         if settings == "differ":
             keys = [k for k in keys if len({repr(s.get(k)) for s in per_run}) > 1]
