@@ -56,6 +56,11 @@ def test_dir_shows_the_api_and_nothing_it_is_made_of() -> None:
         assert getattr(api, name) is not None, name
 
 
+def test_every_name_of_the_api_is_on_its_page() -> None:
+    page = (Path(__file__).resolve().parents[1] / "docs" / "api.md").read_text(encoding="utf-8")
+    assert [n for n in api.__all__ if f"api.{n}" not in page] == []
+
+
 def test_signatures_and_help_are_compact() -> None:
     for name in api.__all__:
         thing = getattr(api, name)
