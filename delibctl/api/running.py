@@ -66,8 +66,8 @@ def run_trial(seed: int, selector: str = "quantitative", *, config: Config | Non
 
     config = config or DEFAULT
     table = profiles if isinstance(profiles, ProfileTable) else ProfileTable(
-        {(int(p["problem_class"]), p["process"], float(p["budget_ms"])): ProcessProfile(float(p["q"]), int(p["count"]))
-         for p in (profiles or [])})
+        {(int(p["problem_class"]), p["process"], float(p["budget_ms"])):
+         ProcessProfile(float(p["q"]), int(p["count"])) for p in (profiles or [])})
     plan = RunPlan(kind="evaluate", selector=selector, seed=0, stream=0, trials=1, budget_ms=budget_ms,
                    learn=False, rule=SelectionRule("tolerance", config.learning.tolerance))
     processes = build_processes(config, names=plan_processes(plan))
@@ -153,6 +153,6 @@ def evaluate(store: ExperienceStore, selector: str, *, runs: int = DEFAULT.exper
     cfg = (config or DEFAULT).replace("experiment", seed=seed)
     name = new_name(store, name or f"evaluate-{selector}-s{seed}")
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
-    plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r), trials=trials,
-                          budget_ms=None, learn=learn, rule=rule) for r in range(runs))
+    plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r),
+                          trials=trials, budget_ms=None, learn=learn, rule=rule) for r in range(runs))
     return run_stored(store, Batch(name, "evaluate", cfg, plans, profiles, learn), workers)

@@ -22,7 +22,8 @@ def as_table(records: Records, as_frame: bool, columns: Sequence[str]) -> Any:
     try:
         import pandas as pd
     except ImportError:
-        raise ImportError("as_frame=True needs pandas: pip install 'delibctl[pandas]' (or pass as_frame=False)") from None
+        needs = "as_frame=True needs pandas: pip install 'delibctl[pandas]' (or pass as_frame=False)"
+        raise ImportError(needs) from None
     return pd.DataFrame.from_records(records, columns=list(columns))
 
 
@@ -127,7 +128,8 @@ def samples(store: ExperienceStore, batch: str, *, acted_only: bool = False, as_
     marks the one the goalie acted on each cycle (training scores every budget)."""
     by_id = run_ids(store, batch)
     array = store.samples_for_runs(by_id, acted_only=acted_only)
-    records = [{"run": by_id[int(r["run_id"])].name, "trial_index": int(r["trial_index"]), "cycle": int(r["cycle"]),
+    records = [{"run": by_id[int(r["run_id"])].name, "trial_index": int(r["trial_index"]),
+                "cycle": int(r["cycle"]),
                 "problem_class": int(r["problem_class"]), "process": str(r["process"]),
                 "budget_ms": float(r["budget_ms"]), "error": float(r["error"]), "acted": bool(r["acted"])}
                for r in array]
