@@ -27,11 +27,12 @@ IMPLEMENTATIONS = {
 SCHEMES = ("sqlite", "postgresql+psycopg")  # what the message for an unknown one names
 
 
-def open_store(url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> ExperienceStore:
+def open_store(url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS,
+               read_only: bool = False) -> ExperienceStore:
     """The store at ``url`` (a SQLAlchemy URL; see :func:`resolve_url` for paths), opened by the
     implementation its scheme names. ``create``: a missing SQLite file is made at schema head.
     StoreError: an unknown scheme (in one line naming the ones supported), or any reason
-    :meth:`Store.open` gives."""
+    :meth:`Store.open` gives. ``read_only``: connections that refuse every write (``delibctl ui``)."""
     from sqlalchemy import exc as sa_exc
     from sqlalchemy.engine import make_url
 
@@ -47,7 +48,8 @@ def open_store(url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS
         )
     module, _, name = target.partition(":")
     implementation = getattr(import_module(module), name)
-    store: ExperienceStore = implementation.open(url, create=create, busy_timeout_ms=busy_timeout_ms)
+    opened = {"read_only": True} if read_only else {}  # asked only then: a store that cannot be read-only fails rather than write
+    store: ExperienceStore = implementation.open(url, create=create, busy_timeout_ms=busy_timeout_ms, **opened)
     return store
 
 

@@ -97,7 +97,7 @@ def where_of(url: str, path: Path | None) -> str:
 
 
 
-def _postgres_connect_args(u: Any, busy_timeout_ms: int) -> dict[str, Any]:
+def _postgres_connect_args(u: Any, busy_timeout_ms: int, read_only: bool = False) -> dict[str, Any]:
     """libpq settings of a PostgreSQL connection, unless the URL sets them itself.
 
     A host that drops packets would otherwise leave a command hanging at connect for ever, and
@@ -111,6 +111,9 @@ def _postgres_connect_args(u: Any, busy_timeout_ms: int) -> dict[str, Any]:
         # jit=off: delibctl's queries read a batch's rows through indexes; a plan costed over
         # a big store's averages switched JIT on and spent ~0.1 s compiling it (issue 15).
         args["options"] = f"-c lock_timeout={int(busy_timeout_ms)} -c jit=off"
+    if read_only:
+        # Every transaction of the session is read-only: the server refuses any write (delibctl ui).
+        args["options"] = f"{args.get('options', u.query.get('options', ''))} -c default_transaction_read_only=on".strip()
     return args
 
 
@@ -147,13 +150,27 @@ def _ours_or_empty(cur: Any) -> bool:
     return not names or VERSION_TABLE in names
 
 
-def make_engine(url: str, busy_timeout_ms: int) -> Engine:
-    memory = sqlite_path(url) is None  # also: a URL that does not parse is a StoreError
+def read_only_url(u: Any, path: Path) -> Any:
+    """The SQLite URL opening ``path`` read-only (a ``file:...?mode=ro`` URI): SQLite then
+    refuses every write, creates no file and never checkpoints into the database, while a
+    writer's commits (in its WAL) are still seen by each new transaction."""
+    from urllib.parse import quote
+
+    return u.set(database=f"file:{quote(str(path.resolve()))}", query={**u.query, "mode": "ro", "uri": "true"})
+
+
+def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> Engine:
+    """``read_only``: a connection that cannot write (SQLite: ``mode=ro``; PostgreSQL:
+    ``default_transaction_read_only``), for a viewer that must never change the store."""
+    path = sqlite_path(url)  # also: a URL that does not parse is a StoreError
+    memory = path is None
     u = make_url(url)
     if u.get_backend_name() == "postgresql":
-        return _create_engine(u, _postgres_connect_args(u, busy_timeout_ms))
+        return _create_engine(u, _postgres_connect_args(u, busy_timeout_ms, read_only))
     if u.get_backend_name() != "sqlite":
         return _create_engine(u)
+    if read_only and path is not None and "mode" not in u.query:
+        u = read_only_url(u, path)
     engine = _create_engine(u)
 
     @event.listens_for(engine, "connect")
@@ -164,8 +181,8 @@ def make_engine(url: str, busy_timeout_ms: int) -> Engine:
         try:
             cur.execute(f"PRAGMA busy_timeout = {int(busy_timeout_ms)}")  # first: the rest may wait
             cur.execute("PRAGMA foreign_keys = ON")
-            if (not memory and str(cur.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal"
-                    and _ours_or_empty(cur)):
+            if (not memory and not read_only
+                    and str(cur.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal" and _ours_or_empty(cur)):
                 # (Another program's SQLite file is left as it is: opening it only to refuse it
                 # must not rewrite its header.)
                 try:

@@ -150,12 +150,16 @@ class Store(StudyQueries, ProfileSets):
     # ----------------------------------------------------------------- lifecycle
 
     @classmethod
-    def open(cls, url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> Store:
+    def open(cls, url: str, *, create: bool, busy_timeout_ms: int = BUSY_TIMEOUT_MS,
+             read_only: bool = False) -> Store:
         """Open the database at ``url``, which must be at this delibctl's schema head.
 
         ``create``: the caller writes, so a missing SQLite file is created at head. Without it a
-        missing file is an error and nothing is created on disk.
+        missing file is an error and nothing is created on disk. ``read_only``: every
+        connection refuses writes (see :func:`~delibctl.store.engine.make_engine`); no
+        migration is run, and a store not at head is refused as without ``create``.
         """
+        create = create and not read_only
         path = sqlite_path(url)
         if path is not None:
             if create and not path.exists():
@@ -166,7 +170,7 @@ class Store(StudyQueries, ProfileSets):
             else:
                 refuse_no_file(path, "run a command that writes, e.g. `delibctl train`, first")
                 check_sqlite_file(path)
-        store = cls(make_engine(url, busy_timeout_ms), url, path)
+        store = cls(make_engine(url, busy_timeout_ms, read_only=read_only), url, path)
         try:
             # Two processes opening a new file at once: SQLite may refuse one at once, without
             # waiting (around the file's switch to WAL), so the wait is done here, within the
