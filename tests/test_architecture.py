@@ -20,7 +20,7 @@ LAYERS: dict[str, int] = {
     "experiments": 6,
     "report": 7,
     "kinds": 8,
-    "api": 9, "cli": 9, "__main__": 9,
+    "api": 9, "cli": 9, "ui": 9, "__main__": 9,
     "__init__": 10,  # the package's face: it hands the API's names on
 }
 

@@ -25,6 +25,7 @@ from delibctl.cli import seeds as seeds_cmd
 from delibctl.cli import sensitivity as sensitivity_cmd
 from delibctl.cli import sweep as sweep_cmd
 from delibctl.cli import tune as tune_cmd
+from delibctl.cli import ui as ui_cmd
 
 app = typer.Typer(
     name="delibctl",
@@ -80,6 +81,7 @@ policies_cmd.register(app)
 ope_cmd.register(app)
 sensitivity_cmd.register(app)
 seeds_cmd.register(app)
+ui_cmd.register(app)
 
 try:  # reproduce and report arrive with the experiments issue
     from delibctl.cli.reproduce import register as _register_reproduce
