@@ -1,0 +1,268 @@
+"""delibctl ui through Starlette's TestClient: every page renders from a tiny stored study, a
+hostile name is text, unknown paths and traversal are 404, a token is required off loopback,
+and requesting every page changes nothing in the store (its fingerprint, the file's bytes)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+from urllib.parse import quote
+
+import pytest
+
+pytest.importorskip("starlette", reason="delibctl ui's tests need its extra: pip install 'delibctl[ui]'")
+pytest.importorskip("httpx", reason="Starlette's TestClient needs httpx: pip install 'delibctl[test]'")
+
+import warnings  # noqa: E402
+
+with warnings.catch_warnings():  # Starlette 1.x prefers httpx2 for its TestClient; httpx still works
+    warnings.simplefilter("ignore")
+    from starlette.testclient import TestClient  # noqa: E402
+
+from support import TINY_STUDY, cli, ok, run_ok  # noqa: E402
+
+HOSTILE = "<script>alert(1)</script>"
+
+
+@pytest.fixture(scope="module")
+def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store with a tiny reproduce study, a coordinated evaluate batch with a hostile name
+    learning from its profiles, and a train batch; every connection closed (WAL checkpointed)."""
+    folder = tmp_path_factory.mktemp("ui")
+    db = folder / "ui.db"
+    (folder / "tiny.toml").write_text(TINY_STUDY)
+    run_ok(db, "reproduce", "--config", str(folder / "tiny.toml"), "--name", "tiny")
+    run_ok(db, "evaluate", "--selector", "coordinated", "--profiles", "tiny", "--runs", "2", "--trials", "2",
+           "--name", HOSTILE)
+    run_ok(db, "train", "--trials", "2", "--process", "binary", "--profiles", "mine", "--name", "t1")
+    return db
+
+
+def open_ro(db: Path | str) -> Any:
+    from delibctl.store import open_store, resolve_url
+
+    return open_store(resolve_url(str(db)), create=False, read_only=True)
+
+
+@pytest.fixture(scope="module")
+def client(stored: Path) -> Iterator[TestClient]:
+    from delibctl.ui.app import build_app
+
+    store = open_ro(stored)
+    with TestClient(build_app(store, hosts=("testserver",), title="ui.db"), raise_server_exceptions=True) as c:
+        yield c
+    store.close()
+
+
+def q(value: str) -> str:
+    return quote(value, safe="")
+
+
+def pages(db: Path) -> list[str]:
+    """Every page and picture a user can reach in this store."""
+    from delibctl.experiments.subjects import listing
+    from delibctl.ui import figures as uf
+
+    store = open_ro(db)
+    try:
+        names = [i.name for i in store.list_studies()]
+        subjects = [s.name for s in listing(store)]
+        runs = [r.id for r in store.list_runs()]
+        figures = [(s, f) for s in subjects for f in uf.figures_of(uf.summary_of(store, s))]
+        compared = uf.comparison_figures(uf.comparison_of(store, subjects[:2]))
+        sets = [n for n, _e, _s in store.profile_set_names()]
+    finally:
+        store.close()
+    a, b = q(subjects[0]), q(subjects[1])
+    return (["/", "/profiles", "/compare", f"/compare?a={a}&b={b}", "/api/progress", "/static/ui.css", "/static/ui.js"]
+            + [f"/study?name={q(n)}" for n in names] + [f"/api/progress?study={q(n)}" for n in names]
+            + [f"/run?id={r}" for r in runs] + [f"/figure.png?study={q(s)}&name={q(f)}" for s, f in figures]
+            + [f"/compare.png?a={a}&b={b}&name={q(f)}" for f in compared]
+            + [f"/profile?name={q(n)}" for n in sets] + [f"/profile.png?name={q(n)}" for n in sets])
+
+
+def test_every_page_renders_from_a_tiny_study(client: TestClient, stored: Path) -> None:
+    everything = pages(stored)
+    assert len([p for p in everything if p.startswith("/figure.png")]) >= 8  # the study's 5, the batches' 3
+    for path in everything:
+        r = client.get(path)
+        assert r.status_code == 200, (path, r.text[:300])
+        if ".png?" in path:
+            assert r.headers["content-type"] == "image/png" and r.content.startswith(b"\x89PNG"), path
+        elif "/api/" in path:
+            json.loads(r.text)
+        elif "/static/" not in path:
+            assert r.text.startswith("<!doctype html>"), path
+    study = client.get("/study?name=tiny").text
+    assert "the paper&#39;s claims" in study and "experiment 2 (tiny)" in study  # the report's tables
+    assert "tiny:exp2:coordinated" in study  # its parts, linked
+    index = client.get("/").text
+    for name in ("tiny", "t1", "completed", "study", "evaluate", "train"):
+        assert name in index
+
+
+def test_a_hostile_name_is_text_never_markup(client: TestClient) -> None:
+    escaped = "&lt;script&gt;alert(1)&lt;/script&gt;"
+    for path in ("/", f"/study?name={q(HOSTILE)}", f"/compare?a=tiny&b={q(HOSTILE)}", "/compare", "/run?id=" +
+                 str(client.get(f"/api/progress?study={q(HOSTILE)}").json()["runs"][0]["id"])):
+        page = client.get(path)
+        assert page.status_code == 200, path
+        assert HOSTILE not in page.text, path
+        assert escaped in page.text, path
+        # The only scripts a page loads are the server's own file.
+        assert re.findall(r"<script[^>]*>", page.text) == ['<script src="/static/ui.js" defer>'], path
+        assert "script-src 'self'" in page.headers["content-security-policy"]
+    assert client.get(f"/api/progress?study={q(HOSTILE)}").json()["study"] == HOSTILE
+
+
+@pytest.mark.parametrize("path", [
+    "/nope", "/static/nope.css", "/static/../../etc/passwd", "/static/..%2F..%2Fetc%2Fpasswd",
+    "/static/%2e%2e/%2e%2e/etc/passwd", "/static/%2e%2e%2f%2e%2e%2fetc%2fpasswd", "/static/..%5c..%5cetc%5cpasswd",
+    "/static//etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/study?name=..%2F..%2Fetc%2Fpasswd", "/study",
+    "/figure.png?study=tiny&name=..%2F..%2Fetc%2Fpasswd", "/figure.png?study=tiny&name=report.md",
+    "/run?id=999999", "/profile?name=nope", "/compare?a=tiny&b=nope", "/api/progress?study=nope",
+])
+def test_unknown_paths_and_traversal_are_404(client: TestClient, path: str) -> None:
+    r = client.get(path)
+    assert r.status_code == 404, (path, r.status_code)
+    assert "root:" not in r.text
+
+
+def test_only_get_is_served(client: TestClient) -> None:
+    for method in ("POST", "PUT", "DELETE", "PATCH"):
+        assert client.request(method, "/").status_code == 405
+    assert client.head("/").status_code == 200
+
+
+def test_progress_endpoint_counts_the_stored_trials(client: TestClient, stored: Path) -> None:
+    from delibctl.store import open_store, resolve_url
+
+    data = client.get(f"/api/progress?study={q(HOSTILE)}").json()
+    assert [r["done"] for r in data["runs"]] == [2, 2] and data["done"] == 4 and data["planned"] == 4
+    assert {r["status"] for r in data["runs"]} == {"completed"} and not any(r["stale"] for r in data["runs"])
+    everything = client.get("/api/progress").json()["rows"]
+    with open_store(resolve_url(str(stored)), create=False) as store:
+        study_trials = sum(r.trials_done for r in store.list_runs(study="tiny", parts=True))
+    assert everything["tiny"]["done"] == study_trials > 0
+    assert everything["t1"] == {"status": "completed", "done": 2, "planned": 2, "pct": 100.0,
+                                "statuses": {"completed": 1}}
+
+
+def _fingerprint(db: Path) -> str:
+    return ok(cli(db, "db", "fingerprint", "--json")).stdout
+
+
+def _file_state(db: Path) -> tuple[bytes, int]:
+    return db.read_bytes(), os.stat(db).st_mtime_ns
+
+
+def test_no_page_writes_to_the_store(stored: Path) -> None:
+    """The fingerprint and the file's bytes and mtime are the same after every page was asked for."""
+    from delibctl.ui.app import build_app
+
+    everything = pages(stored)
+    before, state = _fingerprint(stored), _file_state(stored)
+    store = open_ro(stored)
+    try:
+        with TestClient(build_app(store, hosts=("testserver",))) as c:
+            for path in everything:
+                assert c.get(path).status_code == 200, path
+    finally:
+        store.close()
+    assert _file_state(stored) == state
+    assert _fingerprint(stored) == before
+
+
+def test_the_read_only_store_refuses_writes_and_creates_nothing(stored: Path, tmp_path: Path) -> None:
+    from delibctl.store import StoreError, open_store, resolve_url
+
+    store = open_ro(stored)
+    try:
+        run = store.list_runs()[0]
+        with pytest.raises(StoreError, match="read-only"):
+            store.heartbeat(run.id)
+        with pytest.raises(StoreError, match="read-only"):
+            store.set_run_status(run.id, "failed")
+    finally:
+        store.close()
+    missing = tmp_path / "missing.db"
+    with pytest.raises(StoreError, match="no database at"):
+        open_store(resolve_url(str(missing)), create=True, read_only=True)
+    assert not missing.exists()
+    r = cli(missing, "ui", "--port", "0")
+    assert r.exit_code == 2 and r.output.strip().startswith("error: no database at") and len(r.output.strip().splitlines()) == 1
+    assert not missing.exists()
+
+
+def test_a_reader_sees_a_writers_commits(stored: Path, tmp_path: Path) -> None:
+    """WAL: the read-only connection, opened before the writer commits, sees its trials at once."""
+    import shutil
+
+    db = tmp_path / "copy.db"
+    shutil.copy(stored, db)
+    from delibctl.ui.app import build_app
+
+    store = open_ro(db)
+    try:
+        with TestClient(build_app(store, hosts=("testserver",))) as c:
+            assert c.get("/api/progress?study=t2").status_code == 404
+            run_ok(db, "train", "--trials", "2", "--process", "binary", "--profiles", "mine2", "--name", "t2")
+            assert c.get("/api/progress?study=t2").json()["done"] == 2
+    finally:
+        store.close()
+
+
+def test_off_loopback_a_token_is_required(stored: Path) -> None:
+    from delibctl.ui.app import build_app
+
+    store = open_ro(stored)
+    try:
+        with TestClient(build_app(store, token="s3cret", cookie="delibctl_ui_1")) as c:
+            assert c.get("/").status_code == 403
+            assert c.get("/api/progress").status_code == 403
+            assert c.get("/static/ui.css").status_code == 403
+            assert c.get("/?token=wrong").status_code == 403
+            assert c.get("/", headers={"cookie": "delibctl_ui_1=wrong"}).status_code == 403
+            first = c.get("/study?name=tiny&token=s3cret", follow_redirects=False)
+            assert first.status_code == 303 and first.headers["location"] == "/study?name=tiny"  # the token leaves the URL
+            assert "HttpOnly" in first.headers["set-cookie"] and "SameSite=Strict" in first.headers["set-cookie"]
+            assert c.get("/study?name=tiny").status_code == 200  # the cookie carries it from now on
+            assert c.get("/api/progress").status_code == 200
+    finally:
+        store.close()
+
+
+def test_on_loopback_other_host_names_are_refused(client: TestClient) -> None:
+    """A page elsewhere whose name is rebound to 127.0.0.1 sends its own Host: refused."""
+    assert client.get("/", headers={"host": "evil.example:8765"}).status_code == 400
+    assert client.get("/", headers={"host": "testserver"}).status_code == 200
+
+
+def test_binding_and_tokens() -> None:
+    from delibctl.ui.security import is_loopback
+    from delibctl.ui.serve import bind
+
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1") and is_loopback("127.0.0.2")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.2") and not is_loopback("myhost")
+    bound = bind("127.0.0.1", 0)
+    try:
+        assert bound.port > 0 and bound.sock.getsockname()[0] == "127.0.0.1"
+        assert bound.url(None) == f"http://127.0.0.1:{bound.port}/"
+        assert bound.url("abc") == f"http://127.0.0.1:{bound.port}/?token=abc"
+    finally:
+        bound.sock.close()
+
+
+def test_the_command_defaults_to_loopback_and_a_token_elsewhere() -> None:
+    from delibctl.cli.app import app
+    import typer
+
+    command = typer.main.get_command(app).commands["ui"]  # type: ignore[attr-defined]
+    options = {p.name: p for p in command.params}
+    assert options["host"].default == "127.0.0.1"
+    r = cli("/nonexistent/x.db", "ui", "--port", "70000")
+    assert r.exit_code == 2 and "--port" in r.output and "65535" in r.output
