@@ -16,6 +16,7 @@ def ui(
     ctx: typer.Context,
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; anything but loopback needs a token (one is made if --token is not given)."),
     port: int = typer.Option(DEFAULT_PORT, "--port", min=0, max=65535, help="Port to listen on; 0: a free one (the URL printed says which)."),
+    refresh: float = typer.Option(2.0, "--refresh", min=0.1, max=3600, help="Seconds between a page's progress updates."),
     token: Optional[str] = typer.Option(None, "--token", envvar="DELIBCTL_UI_TOKEN", help="The token every request must carry (default: none on loopback, a new random one elsewhere)."),
 ) -> None:
     """Browse the store in a web page, read-only: studies, batches and their runs as they progress,
@@ -51,7 +52,7 @@ def ui(
         typer.echo(f"delibctl ui: {where}, read-only, at {bound.url(token)}", color=False)
         typer.echo("(Ctrl-C stops it)", err=True)
         with store:
-            signum = serve(store, bound, token, where)
+            signum = serve(store, bound, token, where, refresh)
     if signum is not None:
         stopped(Interrupted(signum), "delibctl ui stopped")
 

@@ -27,15 +27,15 @@ if TYPE_CHECKING:
 
     from delibctl.store.interface import ExperienceStore
 
-STATIC_TYPES = {".css": "text/css; charset=utf-8", ".js": "text/javascript; charset=utf-8"}
+STATIC_TYPES = {".css": "text/css; charset=utf-8", ".js": "text/javascript; charset=utf-8", ".svg": "image/svg+xml"}
 POLL_MS = 2000  # how often a page asks for progress
 
 
-def _templates() -> Environment:
+def _templates(poll_ms: int) -> Environment:
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     env = Environment(loader=PackageLoader("delibctl.ui", "templates"), autoescape=True, undefined=StrictUndefined)
-    env.globals["poll_ms"] = POLL_MS
+    env.globals["poll_ms"] = poll_ms
     return env
 
 
@@ -56,9 +56,9 @@ def _arg(request: Request, name: str) -> str:
 class Pages:
     """The route handlers of one store."""
 
-    def __init__(self, store: ExperienceStore, title: str) -> None:
+    def __init__(self, store: ExperienceStore, title: str, poll_ms: int) -> None:
         self.store, self.title = store, title
-        self.env = _templates()
+        self.env = _templates(poll_ms)
         self.files = _static()
 
     def page(self, template: str, status: int = 200, **values: Any) -> HTMLResponse:
@@ -191,9 +191,9 @@ class Pages:
 
 
 def build_app(store: ExperienceStore, *, token: str | None = None, cookie: str = "delibctl_ui",
-              hosts: tuple[str, ...] | None = None, title: str = "") -> Any:
+              hosts: tuple[str, ...] | None = None, title: str = "", poll_ms: int = POLL_MS) -> Any:
     """The ASGI application over ``store`` (opened read-only by the caller), behind its Guard."""
-    p = Pages(store, title)
+    p = Pages(store, title, poll_ms)
     get = ["GET"]
     routes = [
         Route("/", p.index, methods=get), Route("/study", p.study, methods=get), Route("/run", p.run, methods=get),

@@ -73,14 +73,15 @@ def _server_class() -> Any:
     return Server
 
 
-def serve(store: ExperienceStore, bound: Bound, token: str | None, title: str) -> int | None:
+def serve(store: ExperienceStore, bound: Bound, token: str | None, title: str, refresh_s: float = 2.0) -> int | None:
     """Serve until a signal; returns the signal's number (None if the server stopped by itself)."""
     import uvicorn
 
     from delibctl.ui.app import build_app
 
     hosts = None if token is not None or not is_loopback(bound.host) else (*LOOPBACK_NAMES, bound.host)
-    app = build_app(store, token=token, cookie=f"delibctl_ui_{bound.port}", hosts=hosts, title=title)
+    app = build_app(store, token=token, cookie=f"delibctl_ui_{bound.port}", hosts=hosts, title=title,
+                    poll_ms=round(1000 * refresh_s))
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off",
                             timeout_graceful_shutdown=2)
     server = _server_class()(config)
