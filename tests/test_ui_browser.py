@@ -26,6 +26,8 @@ CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 DEADLINE_S = 60.0
+# Every image of the page has loaded (a figure is drawn when asked for: lazily, then in ~0.2 s).
+LOADED = "[...document.images].every(i => i.complete && i.naturalWidth > 0)"
 
 if not CHROMIUM.exists():
     pytest.skip(f"no chromium at {CHROMIUM} (apt-get install chromium; .ci/run does)", allow_module_level=True)
@@ -114,9 +116,8 @@ def test_studies_then_batch_then_run_by_clicking(page: Page, server: str, tmp_pa
     page.locator("#studies tr[data-row='tiny'] td.name a").click()
     page.wait_for_url(re.compile(r"/study\?name=tiny$"))
     assert "the paper's claims" in page.inner_text("main")
-    page.locator("img").first.scroll_into_view_if_needed()
-    wait_for(lambda: page.evaluate("[...document.images].every(i => i.complete && i.naturalWidth > 0)"),
-             "the study's figures to load")
+    page.locator("img").last.scroll_into_view_if_needed()
+    wait_for(lambda: page.evaluate(LOADED), "the study's figures to load")
     shot(page, tmp_path, "study.png")
     page.locator("a", has_text="tiny:exp2:coordinated").first.click()
     page.wait_for_url(re.compile(r"/study\?name=tiny%3Aexp2%3Acoordinated$"))
@@ -124,6 +125,11 @@ def test_studies_then_batch_then_run_by_clicking(page: Page, server: str, tmp_pa
     page.wait_for_url(re.compile(r"/run\?id=\d+$"))
     assert "selector       coordinated" in page.inner_text("pre.facts")
     shot(page, tmp_path, "run.png")
+    page.click("header nav >> text=profile sets")
+    page.locator("td.name a", has_text="tiny").click()
+    page.wait_for_url(re.compile(r"/profile\?name=tiny$"))
+    wait_for(lambda: page.evaluate(LOADED), "the profile set's heatmap to load")
+    shot(page, tmp_path, "profile.png")
 
 
 def test_a_comparison(page: Page, server: str, tmp_path: Path) -> None:
@@ -132,15 +138,17 @@ def test_a_comparison(page: Page, server: str, tmp_path: Path) -> None:
     page.click("form.compare button")
     page.wait_for_url(re.compile(r"/compare\?a=quant&b=tiny$"))
     assert "tests (two-sided, 5%)" in page.inner_text("main")
-    wait_for(lambda: page.evaluate("[...document.images].length >= 3 && [...document.images].every(i => i.complete && i.naturalWidth > 0)"),
-             "the comparison's figures to load")
+    assert page.locator("img").count() >= 3
+    wait_for(lambda: page.evaluate(LOADED), "the comparison's figures to load")
     shot(page, tmp_path, "compare.png")
 
 
 def test_a_running_batch_counts_up_without_a_reload(page: Page, server: str, store: Path, tmp_path: Path) -> None:
-    """A train writing in another process: the page, never reloaded, shows its count rise."""
-    trainer = delibctl("--db", str(store), "train", "--process", "binary", "--trials", "60", "--profiles", "live",
-                       "--name", "live", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    """A train writing in another process: the page, never reloaded, shows its count rise, and
+    its run turn interrupted when the trainer is stopped."""
+    planned = 400  # far more than the test waits for: it is stopped once the count has risen
+    trainer = delibctl("--db", str(store), "train", "--process", "binary", "--trials", str(planned), "--profiles",
+                       "live", "--name", "live", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         page.goto(server)
         # The batch appears once the trainer has recorded it; the studies page lists it on a reload.
@@ -153,12 +161,18 @@ def test_a_running_batch_counts_up_without_a_reload(page: Page, server: str, sto
             return int(page.inner_text("#total").split("/")[0])
 
         first = count()
-        wait_for(lambda: count() > first and count() < 60, "the count to rise while the batch runs", 120)
+        assert first < planned
+        wait_for(lambda: count() > first, "the count to rise while the batch runs", 120)
         assert page.locator("h1 .badge").inner_text() == "running"
+        assert page.locator("#runs .badge").inner_text() == "running"
+        wait_for(lambda: page.evaluate(LOADED), "the batch's figure to load")
         shot(page, tmp_path, "running.png")
-        wait_for(lambda: count() == 60, "the batch to finish", 180)
+        trainer.terminate()
+        assert trainer.wait(timeout=60) == 143, trainer.stderr.read() if trainer.stderr else ""
+        wait_for(lambda: page.locator("#runs .badge").inner_text() == "interrupted", "the run to show interrupted")
         assert page.evaluate("window.__loaded === true")  # the same page all along
-        shot(page, tmp_path, "finished.png")
+        shot(page, tmp_path, "interrupted.png")
     finally:
-        trainer.terminate() if trainer.poll() is None else None
+        if trainer.poll() is None:
+            trainer.kill()
         trainer.wait(timeout=60)

@@ -83,7 +83,7 @@ class Pages:
         report = self._report(name)
         others = [s.name for s in listing(self.store) if s.name != name]
         return self.page("study.html", row=views.row_of(self.store, info), parts=parts, runs=runs, report=report,
-                         others=others)
+                         others=others, loaded=views.now_text())
 
     def _report(self, name: str) -> views.Report:
         from delibctl.kinds.base import kind_of

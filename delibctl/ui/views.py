@@ -70,6 +70,10 @@ def _contents(store: ExperienceStore, info: StudyInfo) -> str:
         return ""
 
 
+def now_text() -> str:
+    return _when(datetime.now(timezone.utc))
+
+
 def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None = None) -> Row:
     runs = store.list_runs(study=info.name, parts=True) if runs is None else runs
     return Row(info.name, str(info.kind or "batch"), info.status, _when(info.created_at), _contents(store, info),
