@@ -33,11 +33,12 @@ def profile_heatmap(table: ProfileTable, layout: ClassLayout, title: str) -> Fig
     grid = np.full((len(classes), len(arms)), np.nan)
     for (c, d, t), p in entries:
         grid[classes.index(c), arms.index((d, t))] = p.q
-    left, bottom, right, top = HEATMAP_MARGINS_IN
-    width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
+    rows = [layout.short_label(c) if c < layout.count else f"class {c}" for c in classes]
+    _left, bottom, right, top = HEATMAP_MARGINS_IN
+    left = 0.5 + 0.06 * max(len(r) for r in rows)  # a 7-point monospaced character is 0.06 in wide
+    width, height = left + right + 0.55 * len(arms) + 0.5, max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
     fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
     im = ax.imshow(np.ma.masked_invalid(grid), aspect="auto", cmap="viridis_r", interpolation="nearest")
-    rows = [layout.short_label(c) if c < layout.count else f"class {c}" for c in classes]
     ax.set_yticks(range(len(classes)), rows, fontsize=7, family="monospace")
     ax.set_xticks(range(len(arms)), [f"{d} {t:g} ms" for d, t in arms], fontsize=7, rotation=60, ha="left",
                   rotation_mode="anchor")
@@ -49,6 +50,6 @@ def profile_heatmap(table: ProfileTable, layout: ClassLayout, title: str) -> Fig
     bar = fig.add_axes((left / width, 0.42 / height, 1 - (left + right) / width, 0.12 / height))
     fig.colorbar(im, cax=bar, orientation="horizontal")
     bar.tick_params(labelsize=7)
-    bar.set_xlabel(f"Q: expected error (m), lower is better; dot: the row's lowest ({'·'.join(layout.names)})",
-                   fontsize=8)
+    bar.set_xlabel("Q: expected error (m), lower is better; dot: each row's lowest", fontsize=8)
+    ax.set_ylabel(f"problem class ({'·'.join(layout.names)})", fontsize=8)
     return fig
