@@ -17,13 +17,13 @@ import pytest
 pytest.importorskip("starlette", reason="delibctl ui's tests need its extra: pip install 'delibctl[ui]'")
 pytest.importorskip("httpx", reason="Starlette's TestClient needs httpx: pip install 'delibctl[test]'")
 
-import warnings  # noqa: E402
+import warnings
 
 with warnings.catch_warnings():  # Starlette 1.x prefers httpx2 for its TestClient; httpx still works
     warnings.simplefilter("ignore")
-    from starlette.testclient import TestClient  # noqa: E402
+    from starlette.testclient import TestClient
 
-from support import TINY_STUDY, cli, ok, run_ok  # noqa: E402
+from support import TINY_STUDY, cli, ok, run_ok
 
 HOSTILE = "<script>alert(1)</script>"
 
@@ -258,8 +258,9 @@ def test_binding_and_tokens() -> None:
 
 
 def test_the_command_defaults_to_loopback_and_a_token_elsewhere() -> None:
-    from delibctl.cli.app import app
     import typer
+
+    from delibctl.cli.app import app
 
     command = typer.main.get_command(app).commands["ui"]  # type: ignore[attr-defined]
     options = {p.name: p for p in command.params}

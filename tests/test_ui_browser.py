@@ -19,7 +19,6 @@ from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
-
 from support import TINY_STUDY, run_ok
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -34,7 +33,7 @@ if not CHROMIUM.exists():
 pytest.importorskip("playwright.sync_api", reason="no playwright for Python (pip install 'delibctl[test]')")
 pytest.importorskip("starlette", reason="delibctl ui's extra is not installed (pip install 'delibctl[ui]')")
 
-from playwright.sync_api import Page, sync_playwright  # noqa: E402
+from playwright.sync_api import Page, sync_playwright
 
 
 def delibctl(*args: str, **kwargs: Any) -> subprocess.Popen[str]:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
 from delibctl.cli.errors import fail, user_errors
@@ -17,7 +15,7 @@ def ui(
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; anything but loopback needs a token (one is made if --token is not given)."),
     port: int = typer.Option(DEFAULT_PORT, "--port", min=0, max=65535, help="Port to listen on; 0: a free one (the URL printed says which)."),
     refresh: float = typer.Option(2.0, "--refresh", min=0.1, max=3600, help="Seconds between a page's progress updates."),
-    token: Optional[str] = typer.Option(None, "--token", envvar="DELIBCTL_UI_TOKEN", help="The token every request must carry (default: none on loopback, a new random one elsewhere)."),
+    token: str | None = typer.Option(None, "--token", envvar="DELIBCTL_UI_TOKEN", help="The token every request must carry (default: none on loopback, a new random one elsewhere)."),
 ) -> None:
     """Browse the store in a web page, read-only: studies, batches and their runs as they progress,
     the report's tables and figures, comparisons, profile sets. Ctrl-C stops it."""

@@ -66,13 +66,22 @@ def comparison_of(store: ExperienceStore, names: Sequence[str]) -> dict[str, Any
 
 # --------------------------------------------------------------------------- each kind's figures
 
+def drawn_by(function: Callable[..., Figure], *args: Any) -> Draw:
+    """A Draw calling ``function(summary, *args)`` (the store unused)."""
+
+    def draw(summary: dict[str, Any], _store: ExperienceStore) -> Figure:
+        return function(summary, *args)
+
+    return draw
+
+
 def _study(summary: dict[str, Any]) -> Figures:
+    from delibctl.experiments.study import exp2_name
     from delibctl.report.build import pooled_choices
     from delibctl.report.figures import DECOMPOSITION_FIGURE, FIGURES, make_figure
-    from delibctl.experiments.study import exp2_name
 
     members = [m["study"] for m in summary["group"]["members"]] if "group" in summary else [summary["study"]]
-    out: Figures = {name: (FIGURES[name], lambda s, _store, n=name: make_figure(n, s))
+    out: Figures = {name: (FIGURES[name], drawn_by(lambda s, n: make_figure(n, s), name))
                     for name in ("figure11_success.png", "figure12_reasoning_time.png", "tradeoff.png",
                                  "figure10_rms.png")}
     out["choices_heatmap.png"] = (FIGURES["choices_heatmap.png"], lambda _s, store: make_figure(
@@ -106,7 +115,7 @@ def _sweep(summary: dict[str, Any]) -> Figures:
     from delibctl.report.sweep import MEASURES, key_figure
 
     return {f"{short}_vs_{key.replace('.', '_')}.png": (
-        f"{label} against {key}, 95% CI over runs", lambda s, _store, k=key, m=measure, lab=label: key_figure(s, k, m, lab))
+        f"{label} against {key}, 95% CI over runs", drawn_by(key_figure, key, measure, label))
         for key, _ in summary["grid"] for measure, label, short in MEASURES}
 
 
@@ -114,7 +123,7 @@ def _sensitivity(summary: dict[str, Any]) -> Figures:
     from delibctl.report.sensitivity import AXIS_LABELS, axis_figure
 
     return {f"sensitivity_{axis}.png": (f"interceptions and reasoning time against {AXIS_LABELS[axis]}, 95% CI over runs",
-                                        lambda s, _store, a=axis: axis_figure(s, a)) for axis in summary["axes"]}
+                                        drawn_by(axis_figure, axis)) for axis in summary["axes"]}
 
 
 # A kind's figures, as its report draws them; a kind not named here (seeds, a plugin's) shows its tables.
@@ -125,7 +134,8 @@ BY_KIND: dict[str, Callable[[dict[str, Any]], Figures]] = {
 
 
 def figures_of(summary: dict[str, Any]) -> Figures:
-    return BY_KIND.get(summary["kind"], lambda _s: {})(summary)
+    kind = BY_KIND.get(summary["kind"])
+    return {} if kind is None else kind(summary)
 
 
 def comparison_figures(comparison: dict[str, Any]) -> Figures:

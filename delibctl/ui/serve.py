@@ -48,7 +48,7 @@ def bind(host: str, port: int) -> Bound:
 def _server_class() -> Any:
     import uvicorn
 
-    class Server(uvicorn.Server):  # type: ignore[misc]
+    class Server(uvicorn.Server):
         """uvicorn's server, whose signal handling ends serving and says which signal came
         (uvicorn's own raises the signal again once stopped, which would end the process
         without delibctl's one line)."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -53,7 +53,7 @@ class Row:
 
 
 def _when(t: datetime | None) -> str:
-    return "" if t is None else t.astimezone(timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    return "" if t is None else t.astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S")
 
 
 def _contents(store: ExperienceStore, info: StudyInfo) -> str:
@@ -71,7 +71,7 @@ def _contents(store: ExperienceStore, info: StudyInfo) -> str:
 
 
 def now_text() -> str:
-    return _when(datetime.now(timezone.utc))
+    return _when(datetime.now(UTC))
 
 
 def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None = None) -> Row:
@@ -105,7 +105,7 @@ def overview(store: ExperienceStore) -> list[tuple[Row, list[Row]]]:
 def run_dict(r: RunInfo, stale_after_s: float, now: datetime | None = None) -> dict[str, Any]:
     """A run for a page or the progress endpoint. ``stale``: 'running' with a heartbeat older
     than the store's threshold, which `runs list` would mark interrupted (the viewer only says so)."""
-    now = now or datetime.now(timezone.utc)
+    now = now or datetime.now(UTC)
     heard = r.heartbeat_at or r.updated_at
     stale = r.status == "running" and heard is not None and (now - heard).total_seconds() > stale_after_s
     return {"id": r.id, "name": r.name, "batch": r.study, "kind": r.kind, "selector": r.selector, "status": r.status,
