@@ -267,3 +267,23 @@ def test_the_command_defaults_to_loopback_and_a_token_elsewhere() -> None:
     assert options["host"].default == "127.0.0.1"
     r = cli("/nonexistent/x.db", "ui", "--port", "70000")
     assert r.exit_code == 2 and "--port" in r.output and "65535" in r.output
+
+
+def test_on_postgresql_the_view_is_read_only_too(postgres_url: str) -> None:
+    """default_transaction_read_only: the server refuses a write; the pages leave the fingerprint as it was."""
+    from delibctl.store import StoreError
+    from delibctl.ui.app import build_app
+
+    run_ok(postgres_url, "train", "--trials", "2", "--process", "binary", "--profiles", "pg", "--name", "pg")
+    before = ok(cli(postgres_url, "db", "fingerprint", "--json")).stdout
+    store = open_ro(postgres_url)
+    try:
+        with pytest.raises(StoreError, match="read-only transaction"):
+            store.heartbeat(store.list_runs()[0].id)
+        with TestClient(build_app(store, hosts=("testserver",))) as c:
+            for path in ("/", "/study?name=pg", "/figure.png?study=pg&name=learning_curve.png", "/profiles",
+                         "/profile?name=pg", "/profile.png?name=pg", "/api/progress?study=pg", "/run?id=1"):
+                assert c.get(path).status_code == 200, path
+    finally:
+        store.close()
+    assert ok(cli(postgres_url, "db", "fingerprint", "--json")).stdout == before
