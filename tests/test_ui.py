@@ -39,6 +39,12 @@ def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_ok(db, "evaluate", "--selector", "coordinated", "--profiles", "tiny", "--runs", "2", "--trials", "2",
            "--name", HOSTILE)
     run_ok(db, "train", "--trials", "2", "--process", "binary", "--profiles", "mine", "--name", "t1")
+    # Everything into the main file (sqlite3 itself, to checkpoint): its bytes are then the whole store.
+    import sqlite3
+
+    with sqlite3.connect(db) as conn:
+        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.close()
     return db
 
 
@@ -200,10 +206,13 @@ def test_the_read_only_store_refuses_writes_and_creates_nothing(stored: Path, tm
 
 def test_a_reader_sees_a_writers_commits(stored: Path, tmp_path: Path) -> None:
     """WAL: the read-only connection, opened before the writer commits, sees its trials at once."""
-    import shutil
+    import sqlite3
 
     db = tmp_path / "copy.db"
-    shutil.copy(stored, db)
+    source, copy = sqlite3.connect(f"file:{stored}?mode=ro", uri=True), sqlite3.connect(db)
+    source.backup(copy)  # through the WAL, whatever is in it
+    source.close()
+    copy.close()
     from delibctl.ui.app import build_app
 
     store = open_ro(db)
@@ -287,3 +296,37 @@ def test_on_postgresql_the_view_is_read_only_too(postgres_url: str) -> None:
     finally:
         store.close()
     assert ok(cli(postgres_url, "db", "fingerprint", "--json")).stdout == before
+
+
+def test_without_the_extra_one_line_names_it(stored: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "uvicorn", None)  # import uvicorn now fails, as when not installed
+    r = cli(stored, "ui", "--port", "0")
+    assert r.exit_code == 2
+    assert r.output == "error: delibctl ui needs its web stack (uvicorn is not installed): pip install 'delibctl[ui]'\n"
+
+
+@pytest.mark.parametrize("signame, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_ends_it_in_one_line(stored: Path, signame: str, code: int) -> None:
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "delibctl", "--db", str(stored), "ui", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        url = re.search(r"http://127\.0\.0\.1:\d+/", line)
+        assert url and "read-only" in line, line
+        with urllib.request.urlopen(url.group(0) + "api/progress", timeout=30) as r:  # it serves
+            assert json.loads(r.read())["rows"]["tiny"]["status"] == "completed"
+        proc.send_signal(getattr(signal, signame))
+        _out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "delibctl ui stopped", err
