@@ -330,3 +330,35 @@ def test_a_signal_ends_it_in_one_line(stored: Path, signame: str, code: int) -> 
             proc.kill()
     assert proc.returncode == code, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "delibctl ui stopped", err
+
+
+def test_off_loopback_the_command_makes_a_token_and_prints_it_once(stored: Path) -> None:
+    import http.cookiejar
+    import signal
+    import subprocess
+    import sys
+    import urllib.error
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "delibctl", "--db", str(stored), "ui", "--host", "0.0.0.0", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        found = re.search(r"http://0\.0\.0\.0:(\d+)/\?token=([\w-]{32,})$", line.strip())
+        assert found, line
+        port, token = found.groups()
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30)
+        assert refused.value.code == 403
+        browser = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+        with browser.open(f"http://127.0.0.1:{port}/?token={token}", timeout=30) as r:  # redirected, with the cookie
+            assert r.status == 200 and r.url == f"http://127.0.0.1:{port}/" and "Studies and batches" in r.read().decode()
+        with browser.open(f"http://127.0.0.1:{port}/api/progress", timeout=30) as r:
+            assert r.status == 200
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and token not in out + err  # printed once, in that first line only

@@ -12,10 +12,10 @@ EXTRA = "pip install 'delibctl[ui]'"
 
 def ui(
     ctx: typer.Context,
-    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; anything but loopback needs a token (one is made if --token is not given)."),
+    host: str = typer.Option("127.0.0.1", "--host", metavar="ADDRESS", help="Address to listen on; anything but loopback needs a token (one is made if --token is not given)."),
     port: int = typer.Option(DEFAULT_PORT, "--port", min=0, max=65535, help="Port to listen on; 0: a free one (the URL printed says which)."),
-    refresh: float = typer.Option(2.0, "--refresh", min=0.1, max=3600, help="Seconds between a page's progress updates."),
-    token: str | None = typer.Option(None, "--token", envvar="DELIBCTL_UI_TOKEN", help="The token every request must carry (default: none on loopback, a new random one elsewhere)."),
+    refresh: float = typer.Option(2.0, "--refresh", min=0.1, max=3600, metavar="SECONDS", help="Seconds between a page's progress updates."),
+    token: str | None = typer.Option(None, "--token", envvar="DELIBCTL_UI_TOKEN", metavar="TOKEN", help="The token every request must carry (default: none on loopback, a new random one elsewhere)."),
 ) -> None:
     """Browse the store in a web page, read-only: studies, batches and their runs as they progress,
     the report's tables and figures, comparisons, profile sets. Ctrl-C stops it."""
