@@ -362,3 +362,29 @@ def test_off_loopback_the_command_makes_a_token_and_prints_it_once(stored: Path)
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130 and token not in out + err  # printed once, in that first line only
+
+
+@pytest.mark.slow
+def test_every_kind_renders_sweeps_sensitivity_and_groups(tmp_path: Path) -> None:
+    """A sweep, a sensitivity study and a group of replicates: their pages, parts and figures (~1 min)."""
+    from delibctl.ui.app import build_app
+
+    db = tmp_path / "kinds.db"
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    run_ok(db, "reproduce", "--config", str(tmp_path / "tiny.toml"), "--name", "tiny")
+    run_ok(db, "sweep", "sw", "--grid", "learning.alpha=0.1,0.3", "--config", str(tmp_path / "tiny.toml"))
+    run_ok(db, "sensitivity", "--profiles", "tiny", "--noise", "0,0.1", "--missing", "0", "--runs", "2", "--trials", "2",
+           "--name", "sens")
+    run_ok(db, "reproduce", "--config", str(tmp_path / "tiny.toml"), "--replicates", "2", "--name", "grp")
+    everything = pages(db)
+    for name in ("sw", "sens", "grp"):
+        assert f"/study?name={name}" in everything
+        assert any(p.startswith(f"/figure.png?study={name}&") for p in everything), name
+    store = open_ro(db)
+    try:
+        with TestClient(build_app(store, hosts=("testserver",))) as c:
+            for path in everything:
+                assert c.get(path).status_code == 200, path
+            assert "sw@alpha=0.1" in c.get("/study?name=sw").text and "grp-r1" in c.get("/").text
+    finally:
+        store.close()
