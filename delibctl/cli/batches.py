@@ -25,10 +25,10 @@ def run_batches(store: ExperienceStore, batches: Sequence[Batch], executor: Any,
                 f"finish with: {again}")
 
     on_interrupt.say = said
-    left = sum(p - s for s, p in (trials_saved(store, b) for b in batches))
+    counts = [trials_saved(store, b) for b in batches]
     if not batches:
         return
-    with Progress(max(left, 1), label, quiet=quiet) as bar:
+    with Progress(max(sum(p for _, p in counts), 1), label, quiet=quiet, done=sum(s for s, _ in counts)) as bar:
         for batch in batches:
             run_batch(store, batch, executor, resume=store.find_study(batch.name) is not None,
                       on_trial=lambda r: bar.advance(r.intercepted))

@@ -363,10 +363,8 @@ def _run(ctx: typer.Context, store: ExperienceStore, batch: Any, on_interrupt: O
     from delibctl.experiments.executor import make_executor
 
     on_interrupt.say = _interrupted_batch(ctx, store, batch)
-    total = sum(p.trials for p in batch.plans)
-    if resume:
-        total -= sum(len(store.done_trial_indices(r.id)) for r in (store.find_run(batch.run_name(i)) for i in range(len(batch.plans))) if r)
-    with make_executor(*where) as executor, Progress(max(total, 1), batch.name, quiet=as_json) as progress:
+    saved, total = trials_saved(store, batch) if resume else (0, sum(p.trials for p in batch.plans))
+    with make_executor(*where) as executor, Progress(max(total, 1), batch.name, quiet=as_json, done=saved) as progress:
         outcome = run_batch(store, batch, executor, resume=resume,
                             on_trial=lambda r: progress.advance(r.intercepted),
                             block_trials=batch.cfg.experiment.block_trials if batch.kind == "train" else None,

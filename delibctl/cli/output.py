@@ -29,11 +29,14 @@ class Progress:
     # A plain line at least every this many seconds, and at every tenth of the work.
     PLAIN_EVERY_S = 30.0
 
-    def __init__(self, total: int, label: str, quiet: bool = False) -> None:
+    def __init__(self, total: int, label: str, quiet: bool = False, done: int = 0) -> None:
+        """``total`` trials, of which ``done`` are stored already (a resumed batch counts on
+        from them; the share intercepted and the time left are of this command's trials)."""
         import time
 
         self.total, self.label, self.quiet = total, label, quiet
-        self.done = self.success = 0
+        self.done = self.start = done
+        self.success = 0
         self._bar: Any = None
         self._task: Any = None
         self._tty = sys.stderr.isatty() and not quiet
@@ -58,13 +61,13 @@ class Progress:
                 TimeRemainingColumn(), transient=False,
             )
             self._bar.__enter__()
-            self._task = self._bar.add_task(self.label, total=self.total, success="-")
+            self._task = self._bar.add_task(self.label, total=self.total, completed=self.start, success="-")
         return self
 
     def advance(self, intercepted: bool) -> None:
         self.done += 1
         self.success += intercepted
-        share = f"{100 * self.success / self.done:.0f}%"
+        share = f"{100 * self.success / (self.done - self.start):.0f}%"
         if self._bar is not None:
             self._bar.update(self._task, advance=1, success=share)
             return
@@ -73,7 +76,7 @@ class Progress:
         if not self.quiet and due:
             self._said = now
             typer.echo(f"{self.label}: {self.done}/{self.total} trials, intercepted {share}, "
-                       f"{progress_times(now - self._started, self.done, self.total)}", err=True)
+                       f"{progress_times(now - self._started, self.done - self.start, self.total - self.start)}", err=True)
 
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:

@@ -147,7 +147,7 @@ def _run_study(store: ExperienceStore, study: str, cfg: Any, group: Any, resume:
     started = time.perf_counter()
     with pool:
         steps = st.run_study(store, study, cfg, pool, group, resume=resume,
-                             progress=lambda total: Progress(total, study, quiet=as_json))
+                             progress=lambda total, saved: Progress(total, study, quiet=as_json, done=saved))
     summary = study_summary(store, study)
     summary["physics_steps"] = steps
     summary["elapsed_s"] = round(time.perf_counter() - started, 2)

@@ -61,7 +61,7 @@ def robustness(
                     started = st.stored_config(store, name)  # an interrupted variant: finish it as started
                     st.run_study(store, name, started or rb.variant_config(cfg, v, runs), executor,
                                  st.find_group(store, name), resume=started is not None,
-                                 progress=lambda total, name=name: Progress(total, name, quiet=as_json),
+                                 progress=lambda total, saved, name=name: Progress(total, name, quiet=as_json, done=saved),
                                  parent=study, record={"variant": v.key})
             summary = study_summary(store, study)
     table = summary["robustness"]

@@ -50,7 +50,7 @@ def seeds(
         on_interrupt.say = _interrupted(ctx, store, plan)
         saved, planned = sd.trials_saved(store, plan)
         with make_executor(workers, executor, scheduler) as pool, \
-                Progress(max(planned - saved, 1), name, quiet=as_json) as bar:
+                Progress(max(planned, 1), name, quiet=as_json, done=saved) as bar:
             sd.run_seeds(store, plan, pool, bar)
         summary = sd.seeds_summary(store, plan)
     if as_json:

@@ -69,7 +69,8 @@ def sensitivity(
         store, plan, original = _plan(ctx, study, resume, profiles, noise_levels, missing_levels, runs, trials, seed, cfg)
         on_interrupt.say = _interrupted(ctx, store, plan)
         left = sv.trials_left(store, plan)
-        with make_executor(workers) as executor, Progress(max(left, 1), study, quiet=as_json) as bar:
+        planned = len(plan.levels) * plan.runs * plan.trials
+        with make_executor(workers) as executor, Progress(max(planned, 1), study, quiet=as_json, done=planned - left) as bar:
             sv.run_sensitivity(store, plan, original, executor, on_trial=lambda r: bar.advance(r.intercepted))
         summary = sv.sensitivity_summary(store, plan)
     if as_json:

@@ -306,7 +306,10 @@ def run_batch(
     except KeyboardInterrupt:
         # Said in the store at once (not left to the stale-run timeout), whatever the moment:
         # also between a run's creation and its first trial, or as it is being completed.
-        _best_effort(lambda: _mark_interrupted(store, batch))
+        _best_effort(lambda: mark_stopped(store, batch.name, "interrupted"))
+        raise
+    except BaseException:
+        _best_effort(lambda: mark_stopped(store, batch.name, "failed"))
         raise
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
@@ -352,10 +355,15 @@ def _best_effort(write: Callable[[], None]) -> None:
         pass
 
 
-def _mark_interrupted(store: ExperienceStore, batch: Batch) -> None:
-    """The batch's runs still 'running' become 'interrupted' (one process runs a batch)."""
-    for run in store.list_runs(study=batch.name, status="running"):
-        store.set_run_status(run.id, "interrupted")
+def mark_stopped(store: ExperienceStore, name: str, status: str) -> None:
+    """The runs of the row ``name`` (and of its parts) still 'running' become ``status``
+    ('interrupted' or 'failed': one process runs a batch), and so does the row if it is still
+    said to be running (stopped between two runs, it has no running run to say so)."""
+    for run in store.list_runs(study=name, status="running", parts=True):
+        store.set_run_status(run.id, status)
+    info = store.find_study(name)
+    if info is not None and info.status == "running":
+        store.set_study_status(name, status)
 
 
 def trials_saved(store: ExperienceStore, batch: Batch) -> tuple[int, int]:

@@ -96,7 +96,7 @@ def run_seeds(store: ExperienceStore, plan: Seeds, executor: Any, bar: Any | Non
     for seed in plan.seeds:
         member = plan.member(seed)
         steps += run_study(store, member, plan.member_config(seed), executor, resume=is_recorded(store, member),
-                           progress=(lambda _total: contextlib.nullcontext(bar)) if bar is not None else None,
+                           progress=(lambda _total, _saved: contextlib.nullcontext(bar)) if bar is not None else None,
                            parent=plan.name)
     store.set_study_status(plan.name, "completed")
     return steps

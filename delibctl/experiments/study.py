@@ -36,7 +36,7 @@ from delibctl.experiments.analysis import (
     summarise,
     virtual_best,
 )
-from delibctl.experiments.batch import Batch, run_batch
+from delibctl.experiments.batch import Batch, mark_stopped, run_batch
 from delibctl.experiments.claims import claims, finite_or_none
 from delibctl.experiments.batch import stored_config as stored_batch_config
 from delibctl.experiments.batch import trials_saved as batch_trials_saved
@@ -330,17 +330,23 @@ def run_study(
                                seed=member_cfg.experiment.seed, kind="study",
                                parent=study if group is not None else parent)
     total = sum(p.trials for _, _, plan in plans for b in plan for p in b.plans)
+    saved = sum(batch_trials_saved(store, b)[0] for _, _, plan in plans for b in plan)
     steps = 0
-    with (progress(total) if progress is not None else contextlib.nullcontext()) as bar:
-        for member, member_cfg, plan in plans:
-            for batch in plan:
-                again = resume and store.find_study(batch.name) is not None
-                out = run_batch(store, batch, executor, resume=again,
-                                on_trial=(lambda r: bar.advance(r.intercepted)) if bar is not None else (lambda r: None),
-                                block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
-                                early_checkpoints=member_cfg.experiment.early_checkpoints)
-                steps += out.physics_steps
-            store.set_study_status(member, "completed")
+    try:
+        with (progress(total, saved) if progress is not None else contextlib.nullcontext()) as bar:
+            for member, member_cfg, plan in plans:
+                for batch in plan:
+                    again = resume and store.find_study(batch.name) is not None
+                    out = run_batch(store, batch, executor, resume=again,
+                                    on_trial=(lambda r: bar.advance(r.intercepted)) if bar is not None else (lambda r: None),
+                                    block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
+                                    early_checkpoints=member_cfg.experiment.early_checkpoints)
+                    steps += out.physics_steps
+                store.set_study_status(member, "completed")
+    except BaseException as exc:  # between two batches too: the rows say so at once
+        with contextlib.suppress(Exception):
+            mark_stopped(store, study, "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed")
+        raise
     if group is not None:
         store.set_study_status(study, "completed")
     return steps

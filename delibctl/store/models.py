@@ -66,6 +66,11 @@ class Study(Base):
     # Revision 0008 (issue 27): what the row is (a registered study kind) and what it belongs to.
     kind: Mapped[str | None] = mapped_column(String(40))
     parent_id: Mapped[int | None] = mapped_column(ForeignKey("studies.id", name="fk_studies_parent_id"))
+    # Revision 0009 (issue 28): what a researcher wrote of it (tags as a JSON object, a note) and
+    # when it was archived (NULL: shown in the default lists).
+    tags_json: Mapped[str | None] = mapped_column(Text)
+    note: Mapped[str | None] = mapped_column(Text)
+    archived_at: Mapped[datetime | None] = mapped_column(DateTime)
 
 
 class Run(Base):
@@ -94,6 +99,9 @@ class Run(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime)  # revision 0002
+    # Revision 0009: where the run ran (source commit, library versions, host) as JSON; NULL:
+    # not recorded. Never part of `db fingerprint`, which must be equal across hosts and commits.
+    provenance_json: Mapped[str | None] = mapped_column(Text)
 
 
 class Trial(Base):

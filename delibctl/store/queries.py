@@ -14,8 +14,10 @@ from sqlalchemy.orm import Session, aliased
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreError
+from delibctl.store.rows import utc_now
+from delibctl.store.statuses import settle_parents
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
-from delibctl.store.records import RunInfo, StudyInfo
+from delibctl.store.records import RunInfo, StudyInfo, tags_from_json
 
 
 def _batch_run_ids(s: Session, study: str) -> list[int]:
@@ -33,11 +35,13 @@ def _batch_run_ids(s: Session, study: str) -> list[int]:
 _PARENT = aliased(Study)
 # A study row with its parent's name: what StudyInfo holds.
 _STUDY_INFO = select(Study.id, Study.name, Study.config_json, Study.seed, Study.status, Study.created_at, Study.kind,
-                     _PARENT.name).outerjoin(_PARENT, _PARENT.id == Study.parent_id)
+                     _PARENT.name, Study.tags_json, Study.note, Study.archived_at
+                     ).outerjoin(_PARENT, _PARENT.id == Study.parent_id)
 
 
 def _info(row: Any) -> StudyInfo:
-    return StudyInfo(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7])
+    return StudyInfo(row[0], row[1], row[2], row[3], row[4], row[5], kind=row[6], parent=row[7],
+                     tags=tags_from_json(row[8]), note=row[9], archived_at=row[10])
 
 
 class StudyQueries:
@@ -59,7 +63,10 @@ class StudyQueries:
 
     def set_study_status(self, name: str, status: str) -> None:
         with self._write() as s:
-            s.execute(update(Study).where(Study.name == name).values(status=status))
+            study_id = s.scalar(select(Study.id).where(Study.name == name))
+            if study_id is not None:
+                s.execute(update(Study).where(Study.id == study_id).values(status=status, updated_at=utc_now()))
+                settle_parents(s, study_id)
 
     def list_studies(self, *, kind: str | None = None, parent: str | None = None,
                      top: bool = False) -> list[StudyInfo]:

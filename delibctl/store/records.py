@@ -10,6 +10,7 @@ no implementation module.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
@@ -17,6 +18,44 @@ from typing import Any, ClassVar
 
 # A run's config (its batch's record) says which of the batch's ``plans`` the run is, by index.
 PLAN_INDEX = "plan_index"
+
+# What a run records of where it ran (revision 0009), in this order when shown.
+PROVENANCE_KEYS = ("commit", "dirty", "python", "pymunk", "numpy", "sqlalchemy", "host")
+
+_TAG_KEY = re.compile(r"[A-Za-z0-9_.:@+-]{1,60}")
+TAG_VALUE_MAX = 200
+
+
+def parse_tag(text: str) -> tuple[str, str | None]:
+    """``key=value`` or ``word`` as (key, value or None); ValueError for anything else (a key
+    is letters, digits and ``_ . : @ + -``, at most 60 of them; a value at most 200 characters)."""
+    key, sep, value = text.partition("=")
+    if not _TAG_KEY.fullmatch(key):
+        raise ValueError(f"tag {text!r}: a tag is key=value or a word, the key made of letters, digits and _.:@+-")
+    if sep and (not value or len(value) > TAG_VALUE_MAX or any(not c.isprintable() for c in value)):
+        raise ValueError(f"tag {text!r}: the value must be 1 to {TAG_VALUE_MAX} printable characters")
+    return key, (value if sep else None)
+
+
+def tag_label(key: str, value: str | None) -> str:
+    return key if value is None else f"{key}={value}"
+
+
+def tags_from_json(text: str | None) -> tuple[tuple[str, str | None], ...]:
+    """The stored tags (a JSON object) as sorted pairs; () for NULL or anything unreadable."""
+    if not text:
+        return ()
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return ()
+    if not isinstance(value, dict):
+        return ()
+    return tuple(sorted((str(k), None if v is None else str(v)) for k, v in value.items()))
+
+
+def tags_to_json(tags: Mapping[str, str | None]) -> str | None:
+    return json.dumps(dict(sorted(tags.items()))) if tags else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,11 +79,21 @@ class RunInfo:
     heartbeat_at: datetime | None
     trials_done: int
     interceptions: int
+    # Revision 0009: where the run ran (see :data:`PROVENANCE_KEYS`) as JSON; None: not recorded.
+    provenance_json: str | None = None
 
     @property
     def config(self) -> dict[str, Any]:
         value: dict[str, Any] = json.loads(self.config_json)
         return value
+
+    @property
+    def provenance(self) -> dict[str, Any] | None:
+        """What the run recorded of where it ran (None: stored before revision 0009)."""
+        if self.provenance_json is None:
+            return None
+        value = json.loads(self.provenance_json)
+        return value if isinstance(value, dict) else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,11 +125,26 @@ class StudyInfo:
     # it was made (revision 0008): a name is only a label.
     kind: str | None = None
     parent: str | None = None
+    # Revision 0009 (issue 28): what a researcher wrote of the row: tags (key, value) by key, a
+    # word tag's value None; a note; when it was archived (hidden from the default lists).
+    tags: tuple[tuple[str, str | None], ...] = ()
+    note: str | None = None
+    archived_at: datetime | None = None
 
     @property
     def config(self) -> dict[str, Any]:
         value: dict[str, Any] = json.loads(self.config_json)
         return value
+
+    @property
+    def tag_labels(self) -> list[str]:
+        """The tags as written: ``key=value`` or ``word``."""
+        return [tag_label(k, v) for k, v in self.tags]
+
+    def has_tag(self, query: str) -> bool:
+        """``key=value``: that tag; ``word``: a word tag or any tag of that key."""
+        key, value = parse_tag(query)
+        return any(k == key and (value is None or v == value) for k, v in self.tags)
 
 
 @dataclass

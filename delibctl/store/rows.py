@@ -232,4 +232,5 @@ def run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
         heartbeat_at=_aware(run.heartbeat_at),
         trials_done=int(done),
         interceptions=int(hits),
+        provenance_json=run.provenance_json,
     )

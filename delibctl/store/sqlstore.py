@@ -39,6 +39,7 @@ from delibctl.store.learners import lock_set, refuse_second_learner, refuse_whil
 from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
+from delibctl.store.statuses import orphaned_running, settle_runs
 from delibctl.store.records import MergeReport, RunInfo, TrialRow
 from delibctl.store.rows import (
     INT64,
@@ -287,11 +288,14 @@ class Store(StudyQueries, ProfileSets):
         run_index: int,
         trials_planned: int,
         study: str | None = None,
+        provenance: Mapping[str, Any] | None = None,
     ) -> int:
-        """Record a new run (status 'running', heartbeat now) and return its id."""
+        """Record a new run (status 'running', heartbeat now) and return its id; ``provenance``:
+        where it runs (records.PROVENANCE_KEYS), gathered by the caller."""
         if not name:
             raise StoreError("a run needs a name")
         config_json = config_to_json(config)
+        provenance_json = None if provenance is None else config_to_json(provenance)
         with self._write() as s:
             if _id_named(s, Run, name) is not None:
                 raise StoreError(f"a run named {name!r} already exists (choose another name)")
@@ -317,9 +321,11 @@ class Store(StudyQueries, ProfileSets):
                 created_at=t,
                 updated_at=t,
                 heartbeat_at=t,
+                provenance_json=provenance_json,
             )
             s.add(run)
             s.flush()
+            settle_runs(s, [run.id])  # its batch (and what the batch belongs to) is running
             return run.id
 
     def _run_query(self) -> Any:
@@ -402,6 +408,7 @@ class Store(StudyQueries, ProfileSets):
             )
             if done.rowcount == 0:  # type: ignore[attr-defined]
                 raise StoreError(f"no run with id {run_id}")
+            settle_runs(s, [run_id])
 
     def heartbeat(self, run_id: int) -> None:
         """Say the run is alive (a crashed run's heartbeat goes stale, see :meth:`mark_stale_runs`)."""
@@ -422,18 +429,26 @@ class Store(StudyQueries, ProfileSets):
         """
         if not (math.isfinite(max_age_s) and max_age_s >= 0):
             raise ValueError(f"stale-run age must be a finite number of seconds >= 0, got {max_age_s}")
-        stale = select(Run.name).where(Run.status == "running", LAST_HEARD < stale_cutoff(max_age_s)).order_by(Run.id)
+        cutoff = stale_cutoff(max_age_s)
+        stale = select(Run.name).where(Run.status == "running", LAST_HEARD < cutoff).order_by(Run.id)
+
+        def orphans(s: Session) -> list[int]:  # rows said running with nothing running in them
+            return [sid for sid, _, updated in orphaned_running(s) if updated < cutoff]
+
         # Look first without the write lock: listing runs while a batch writes should not queue
         # behind it (or need a writable file) when nothing is stale.
         with self._read() as s:
-            if s.scalar(stale.limit(1)) is None:
+            if s.scalar(stale.limit(1)) is None and not orphans(s):
                 return []
         with self._write() as s:
             names = list(s.scalars(stale))
             if names:
-                s.execute(
-                    update(Run).where(Run.name.in_(names)).values(status="interrupted", updated_at=utc_now())
-                )
+                ids = list(s.scalars(select(Run.id).where(Run.name.in_(names))))
+                s.execute(update(Run).where(Run.id.in_(ids)).values(status="interrupted", updated_at=utc_now()))
+                settle_runs(s, ids)
+            left = orphans(s)
+            if left:
+                s.execute(update(Study).where(Study.id.in_(left)).values(status="interrupted", updated_at=utc_now()))
             return names
 
     # ----------------------------------------------------------------- trials and samples
@@ -463,7 +478,8 @@ class Store(StudyQueries, ProfileSets):
             # Core statements on the session's connection: the ORM's per-statement work is most
             # of a batch's cost outside the rows themselves (docs/performance.md).
             conn = s.connection()
-            if conn.scalar(select(Run.id).where(Run.id == run_id)) is None:
+            was = conn.scalar(select(Run.status).where(Run.id == run_id))
+            if was is None:
                 raise StoreError(f"no run with id {run_id}")
             if indices:
                 _insert_trials(conn, run_id, indices, batch)
@@ -478,6 +494,8 @@ class Store(StudyQueries, ProfileSets):
                 .where(Run.id == run_id)
                 .values(heartbeat_at=utc_now(), updated_at=utc_now(), status=alive)
             )
+            if was == "interrupted":
+                settle_runs(s, [run_id])
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
