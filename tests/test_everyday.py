@@ -82,7 +82,8 @@ def _fingerprint(db: str) -> str:
 
 REFUSALS = [
     # (arguments, what the one-line error must say)
-    (["train", "--process", "binary", "--trials", "2"], "a batch named 'train-binary-s1' exists: pass --name"),
+    (["train", "--process", "binary", "--trials", "2", "--name", "train-binary-s1"],
+     "a batch named 'train-binary-s1' exists: pass --name"),
     (["train", "--resume", "train-binary-s1", "--trials", "5"],
      "--trials: batch 'train-binary-s1' was started with 2, not 5"),
     (["train", "--resume", "train-binary-s1", "--seed", "2"], "--seed: batch 'train-binary-s1' was started with 1, not 2"),

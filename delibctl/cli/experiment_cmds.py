@@ -57,16 +57,32 @@ _SCHEDULER = scheduler_option()
 _JSON = typer.Option(False, "--json", help="Print a machine-readable summary instead of tables and progress.")
 
 
-def new_batch_name(store: ExperienceStore, name: str, command: str) -> str:
-    """A new batch's name, refused if the store has one of that name (every command handles a
-    clash this way): finishing it is --resume, another batch is --name."""
+def new_batch_name(store: ExperienceStore, name: str, command: str, *, default: bool = False) -> str:
+    """A new batch's name. A name given (--name) is refused if the store has one of that name
+    (every command handles a clash this way): finishing it is --resume, another batch is
+    --name. A ``default`` name that is taken gets the first free suffix ``-2``, ``-3``, ...,
+    and the command says so."""
     info = store.find_study(name)
     if info is None:
         return name
     runs = store.list_runs(study=name)
     unfinished = any(r.status != "completed" for r in runs)
     hint = f"`delibctl {command} --resume {name}` finishes it, or " if unfinished else ""
-    raise ValueError(f"a batch named {name!r} exists: {hint}pass --name for a new one")
+    if not default:
+        raise ValueError(f"a batch named {name!r} exists: {hint}pass --name for a new one")
+    n = 2
+    while store.find_study(f"{name}-{n}") is not None:
+        n += 1
+    finish = f"; `delibctl {command} --resume {name}` finishes that one" if unfinished else ""
+    typer.echo(f"a batch named {name!r} exists: this one is {name}-{n} (--name chooses a name){finish}", err=True)
+    return f"{name}-{n}"
+
+
+def default_batch_name(command: str, what: str, seed: int, profiles: str | None) -> str:
+    """``train-all-s1``; with a profile set other than ``default``, its name too
+    (``train-all-big-s1``), so batches of two sets never collide."""
+    part = "" if profiles in (None, "default") else f"-{profiles}"
+    return f"{command}-{what}{part}-s{seed}"
 
 
 def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overrides: dict[str, Any]) -> None:
@@ -85,7 +101,7 @@ def train(
     profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default: the config's learning.alpha)."),
-    name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>-s<seed>)."),
+    name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>[-<profiles>]-s<seed>, the set named unless it is default; -2, -3, ... when taken)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name): only its missing trials run."),
     config: Optional[Path] = _CONFIG,
     workers: Optional[int] = _WORKERS,
@@ -132,7 +148,8 @@ def _new_train_batch(ctx: typer.Context, cfg: Any, process: str, trials: int, se
     chosen = PROCESSES.builtin_names() if process == "all" else (process,)
     plans = tuple(RunPlan(kind="train", selector=p, seed=seed, stream=TRAIN_STREAM, trials=trials) for p in chosen)
     store = open_store(ctx, write=True)
-    batch = Batch(new_batch_name(store, name or f"train-{process}-s{seed}", "train"), "train", cfg, plans,
+    batch_name = name or default_batch_name("train", process, seed, profiles)
+    batch = Batch(new_batch_name(store, batch_name, "train", default=name is None), "train", cfg, plans,
                   profiles, True)
     return store, batch
 
@@ -152,7 +169,7 @@ def evaluate(
     learn: bool = typer.Option(False, "--learn", help="Also learn into the profile set (default: profiles are only read)."),
     param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A parameter of an online policy (repeatable), e.g. --param epsilon=0.2 for epsilon-greedy; see docs/cli.md."),
     score_all_arms: bool = typer.Option(False, "--score-all-arms", help="Also score every other arm each cycle (not acting): the full information `aslib export` and `ope`'s direct method use."),
-    name: Optional[str] = typer.Option(None, "--name", help="Name of this evaluation batch (default: evaluate-<selector>-s<seed>)."),
+    name: Optional[str] = typer.Option(None, "--name", help="Name of this evaluation batch (default: evaluate-<selector>[-<profiles>]-s<seed>, -2, -3, ... when taken)."),
     resume: Optional[str] = typer.Option(None, "--resume", help="Finish an interrupted batch (by name)."),
     config: Optional[Path] = _CONFIG,
     workers: Optional[int] = _WORKERS,
@@ -268,8 +285,10 @@ def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, s
         # Reading first: a missing store or set is an error that writes nothing.
         open_store(ctx, write=False).require_profile_set(profiles)
     store = open_store(ctx, write=True)
-    batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
-                  profiles if (_reads_profiles(selector) or learn) else None, learn)
+    uses = profiles if (_reads_profiles(selector) or learn) else None
+    batch_name = name or default_batch_name("evaluate", selector, seed, uses)
+    batch = Batch(new_batch_name(store, batch_name, "evaluate", default=name is None), "evaluate", cfg, plans,
+                  uses, learn)
     return store, batch
 
 

@@ -171,6 +171,7 @@ def _open_run(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan,
               record: dict[str, Any]) -> tuple[int, set[int] | None]:
     """Run ``i`` of the batch, created if it is not stored yet, else marked running again: its
     id and the trial indices it has done (None: it is completed, nothing to do)."""
+    from delibctl.experiments.environment import run_environment
     from delibctl.store.records import PLAN_INDEX  # here: the store's package imports SQLAlchemy
 
     name = batch.run_name(i)
@@ -181,6 +182,7 @@ def _open_run(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan,
             process=plan.selector if batch.kind == "train" else None,
             profile_set=batch.profile_set, learn=batch.learn, config={**record, PLAN_INDEX: i},
             seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
+            provenance=run_environment(),
         )
         return run_id, set()
     if run.status == "completed":

@@ -73,12 +73,33 @@ class ExperienceStore(Protocol):
         """The study of that name; StoreError if there is none."""
 
     def set_study_status(self, name: str, status: str) -> None:
-        """Set the study's status (no study of that name: nothing happens)."""
+        """Set the study's status (no study of that name: nothing happens); the rows above it
+        follow (delibctl/store/statuses.py)."""
 
     def list_studies(self, *, kind: str | None = None, parent: str | None = None,
                      top: bool = False) -> list[StudyInfo]:
         """The study rows, oldest first: every one, or those of ``kind``, those whose recorded
         parent is ``parent``, or (``top``) those that belong to no other row."""
+
+    # ----------------------------------------------------------------- bookkeeping (issue 28)
+
+    def rename_study(self, name: str, new: str) -> None:
+        """Rename a row (not a part, no parts, no live run) and its runs. StoreError otherwise,
+        or when ``new`` is taken."""
+
+    def delete_studies(self, names: Sequence[str], *, with_profiles: bool = False) -> dict[str, list[str]]:
+        """Delete the rows with their parts and runs (not a part alone, no live run); the sets
+        their runs learnt into only ``with_profiles`` (refused without it, and refused while a
+        run not deleted learnt into one); returns the names deleted by table."""
+
+    def archive_study(self, name: str, archived: bool = True) -> None:
+        """Mark the row archived (hidden from the default lists) or not; not a part alone."""
+
+    def tag_study(self, name: str, add: Mapping[str, str | None] = {}, remove: Sequence[str] = ()) -> None:
+        """Set tags (key -> value, None: a word) and drop the keys ``remove`` (StoreError: not there)."""
+
+    def note_study(self, name: str, note: str | None) -> None:
+        """Set or (None) remove the row's note; StudyInfo.note reads it."""
 
     # ----------------------------------------------------------------- runs
 
@@ -96,10 +117,13 @@ class ExperienceStore(Protocol):
         run_index: int,
         trials_planned: int,
         study: str | None = None,
+        provenance: Mapping[str, Any] | None = None,
     ) -> int:
-        """A new run, status 'running', heartbeat now; returns its id. StoreError: an empty or
-        taken name, an unknown ``study``, or (``learn``) a live run already learning into
-        ``profile_set`` (checked atomically with the insert)."""
+        """A new run, status 'running', heartbeat now; returns its id. ``provenance``: where it
+        runs (records.PROVENANCE_KEYS; gathered by the caller, stored as given, read back as
+        RunInfo.provenance). StoreError: an empty or taken name, an unknown ``study``, or
+        (``learn``) a live run already learning into ``profile_set`` (checked atomically with
+        the insert). The run's batch, and what that belongs to, become 'running' (statuses.py)."""
 
     def get_run(self, name_or_id: str | int) -> RunInfo:
         """The run of that name, else (a number) of that id; StoreError if there is none."""
@@ -121,7 +145,9 @@ class ExperienceStore(Protocol):
         """Say the run is alive; StoreError if there is no such run."""
 
     def mark_stale_runs(self, max_age_s: float) -> list[str]:
-        """Running runs not heard from for ``max_age_s`` become 'interrupted'; returns their names."""
+        """Running runs not heard from for ``max_age_s`` become 'interrupted', their batches
+        and what those belong to follow, and so does a row said running with nothing running in
+        it and nothing heard of it for ``max_age_s``; returns the runs' names."""
 
     def done_trial_indices(self, run_id: int) -> set[int]:
         """The trial indices the run has stored."""

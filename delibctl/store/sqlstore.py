@@ -22,6 +22,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from delibctl.version import __version__
 from delibctl.coordination.profiles import ProfileTable
+from delibctl.store.bookkeeping import Bookkeeping
 from delibctl.store.bulk import insert_samples
 from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
@@ -128,13 +129,14 @@ def _study_id(s: Session, name: str | None, missing: str) -> int | None:
     return study_id
 
 
-class Store(StudyQueries, ProfileSets):
+class Store(StudyQueries, ProfileSets, Bookkeeping):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
 
     Implements :class:`delibctl.store.interface.ExperienceStore`. Study and report queries
     (``find_study``, ``batch_summary``, ...) come from :class:`delibctl.store.queries.StudyQueries`
-    and profile sets and knowledge from :class:`delibctl.store.profilesets.ProfileSets`, both
-    running on this class's sessions.
+    and profile sets and knowledge from :class:`delibctl.store.profilesets.ProfileSets`, and
+    renaming, deleting, archiving, tags and notes from :class:`delibctl.store.bookkeeping.Bookkeeping`,
+    all running on this class's sessions.
 
     One Store per process (and per thread): open a new one in each worker rather than sharing
     one across ``fork``.
