@@ -9,6 +9,7 @@ import typer
 
 from delibctl.version import __version__
 from delibctl.cli import aslib as aslib_cmd
+from delibctl.cli import bookkeeping as bookkeeping_cmd
 from delibctl.cli import config_cmd
 from delibctl.cli import db as db_cmd
 from delibctl.cli import decompose as decompose_cmd
@@ -69,6 +70,7 @@ app.command()(evaluate)
 app.add_typer(profiles_cmd.app, name="profiles")
 app.add_typer(runs_cmd.app, name="runs")
 app.add_typer(studies_cmd.app, name="studies")
+app.add_typer(bookkeeping_cmd.app, name="batches")
 app.add_typer(db_cmd.app, name="db")
 app.add_typer(config_cmd.app, name="config")
 app.add_typer(aslib_cmd.app, name="aslib")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
@@ -33,6 +33,46 @@ def hidden_note(hidden: int, what: str) -> None:
         typer.echo(f"{hidden} older {what} not shown (--limit 0 shows all)", err=True)
 
 
+def check_tags(tags: Optional[list[str]]) -> None:
+    """--tag values: key=value, a key or a word (one clear line otherwise)."""
+    from delibctl.store.records import parse_tag
+
+    for t in tags or ():
+        try:
+            parse_tag(t)
+        except ValueError as exc:
+            fail(f"--tag: {exc}")
+
+
+def shown_row(info: Any, tags: Optional[list[str]], show_all: bool, archived: bool) -> bool:
+    """Whether a listing shows the row (a StudyInfo, or a chain of them: a batch and the rows
+    above it, any of which may carry the tag; the top one says whether it is archived; an
+    empty chain, a run of no batch, has no tags and is not archived)."""
+    chain = info if isinstance(info, list) else [info]
+    hidden = bool(chain) and chain[-1].archived_at is not None
+    if (archived and not hidden) or (hidden and not (show_all or archived)):
+        return False
+    return all(any(i.has_tag(t) for i in chain) for t in tags or ())
+
+
+TAGS_WIDTH = 24
+
+
+def tags_cell(info: Any) -> str:
+    """A row's tags in one short cell ("-": none), cut with an ellipsis past TAGS_WIDTH."""
+    text = " ".join(info.tag_labels) or "-"
+    return text if len(text) <= TAGS_WIDTH else text[: TAGS_WIDTH - 1] + "…"
+
+
+def _chain(studies: dict[str, Any], name: Optional[str]) -> list[Any]:
+    """The row ``name`` and the rows above it, nearest first."""
+    out: list[Any] = []
+    while name is not None and name in studies and len(out) < 10:
+        out.append(studies[name])
+        name = studies[name].parent
+    return out
+
+
 @app.command("list")
 def list_runs(
     ctx: typer.Context,
@@ -40,6 +80,9 @@ def list_runs(
     kind: Optional[str] = typer.Option(None, "--kind", help="Only runs of this kind: train, validate or evaluate."),
     status: Optional[str] = typer.Option(None, "--status", help="Only runs with this status: running, completed, interrupted or failed."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N runs; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
+    tag: Optional[list[str]] = typer.Option(None, "--tag", help="Only runs whose batch (or what it belongs to) has this tag: key=value, a key or a word."),
+    show_all: bool = typer.Option(False, "--all", help="Runs of archived batches and studies too."),
+    archived: bool = typer.Option(False, "--archived", help="Only runs of archived batches and studies."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Runs, newest last; a run whose process died shows as interrupted.
@@ -57,12 +100,16 @@ def list_runs(
         fail(f"--status: unknown status {status!r} (choose from {', '.join(RUN_STATUSES)})")
     if limit is not None and limit < 0:
         fail(f"--limit: must be >= 0, got {limit}")
+    check_tags(tag)
     with user_errors():
         store = open_store(ctx, write=False)
         mark_stale_runs(store)  # a killed run shows as interrupted, not running forever
         runs = store.list_runs(kind=kind, study=study, status=status, parts=True)
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
             raise ValueError(f"no batch or study named {study!r} in this store")
+        studies = {i.name: i for i in store.list_studies()}
+    # A batch named with --study is shown even when archived.
+    runs = [r for r in runs if shown_row(_chain(studies, r.study), tag, show_all or study is not None, archived)]
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
     if as_json:
         print_json([_info(r) for r in shown])
@@ -74,7 +121,8 @@ def list_runs(
     for r in shown:
         batches.setdefault(r.study or "-", []).append(r)
     for batch, members in batches.items():
-        show_table(f"{members[0].kind} batch {batch}", ("id", "run", "status", "trials", "intercepted %"), [
+        tags = " ".join(t for i in _chain(studies, members[0].study) for t in i.tag_labels)
+        show_table(f"{members[0].kind} batch {batch}" + (f" · tags: {tags}" if tags else ""), ("id", "run", "status", "trials", "intercepted %"), [
             (str(r.id), r.name.removeprefix(f"{batch}/") or r.name, r.status, f"{r.trials_done}/{r.trials_planned}",
              f"{100 * r.interceptions / r.trials_done:.1f}" if r.trials_done else "-") for r in members])
     hidden_note(len(runs) - len(shown), "runs")
@@ -87,13 +135,32 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
         store = open_store(ctx, write=False)
         mark_stale_runs(store)
         info = store.get_run(run)
+        chain = _chain({i.name: i for i in store.list_studies()}, info.study)
     data = _info(info)
+    data.pop("provenance_json", None)
+    data["provenance"] = info.provenance
+    # What was written of its batch and of the rows it belongs to, nearest first.
+    data["tags"] = [t for i in chain for t in i.tag_labels]
+    data["notes"] = {i.name: i.note for i in chain if i.note}
     if dataclasses.is_dataclass(info):
         data["config"] = info.config  # type: ignore[attr-defined]
     if as_json:
         print_json(data)
         return
     typer.echo("\n".join(run_lines(data)))
+
+
+def provenance_lines(provenance: Optional[dict[str, Any]]) -> list[str]:
+    """Where the run ran: its source (commit, dirty or not), the library versions, the host."""
+    if provenance is None:
+        return ["  ran on         not recorded (stored before revision 0009)"]
+    p = {k: (v if v is not None else "?") for k, v in provenance.items()}
+    commit = provenance.get("commit")
+    source = "not a git checkout" if commit is None else f"{commit}" + (" (dirty)" if provenance.get("dirty") else "")
+    return [f"  source         {source}",
+            f"  libraries      python {p.get('python')}, pymunk {p.get('pymunk')}, numpy {p.get('numpy')}, "
+            f"sqlalchemy {p.get('sqlalchemy')}",
+            f"  host           {p.get('host')}"]
 
 
 def run_lines(data: dict) -> list[str]:  # type: ignore[type-arg]
@@ -114,6 +181,9 @@ def run_lines(data: dict) -> list[str]:  # type: ignore[type-arg]
         f"  started        {data.get('created_at')}",
         f"  last update    {data.get('updated_at')}",
         f"  delibctl       {data.get('package_version')}",
+        *provenance_lines(data.get("provenance")),
+        f"  tags           {' '.join(data.get('tags') or ()) or '-'}",
+        *(f"  note           {name}: {text}" for name, text in (data.get("notes") or {}).items()),
     ]
     config = data.get("config") or {}
     settings = config.get("config", config)  # a batch's config holds the settings under "config"
