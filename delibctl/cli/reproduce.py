@@ -267,7 +267,10 @@ def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,
         return comparison
     subject = chosen[0]
     kind = kind_of(subject.kind)
-    return kind.write_report(store, kind.summary(store, store.get_study(subject.name)), out, Where(*where))
+    from delibctl.report.markdown import written_of
+
+    info = store.get_study(subject.name)
+    return kind.write_report(store, {**kind.summary(store, info), "written": written_of(info)}, out, Where(*where))
 
 
 def _print_report(summary: dict[str, Any], as_json: bool) -> None:

@@ -19,7 +19,7 @@ from delibctl.report.figures import (
     figure_png,
     selector_order,
 )
-from delibctl.report.markdown import config_md, figures_md, md_table
+from delibctl.report.markdown import config_md, figures_md, md_table, written_md, written_of
 from delibctl.report.page import markdown_html
 
 if TYPE_CHECKING:
@@ -66,6 +66,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
         example = members[0] if members else group.members[0].study  # type: ignore[union-attr]
         tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = study_summary(store, study)
+        summary["written"] = written_of(store.find_study(study))
         extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
         tasks += [draw((name, summary)) for name in
                   ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png", *extra)]
@@ -257,7 +258,7 @@ def _intro(summary: dict[str, Any], group: bool) -> list[str]:
     """The title, what the study is (a group: its replicates) and any warning about it."""
     lines = [f"# delibctl study `{summary['study']}`", "",
              f"delibctl {summary['version']}. This project's numbers, read from its experience store, beside the "
-             "paper's (Ulam, section V).", ""]
+             "paper's (Ulam, section V).", "", *written_md(summary)]
     if group:
         members = ", ".join(f"`{m['study']}` (seed {m['seed']})" for m in summary["group"]["members"])
         lines += [f"A group of {len(summary['group']['members'])} replicate studies, each trained and evaluated "

@@ -46,3 +46,19 @@ def figures_md(figures: dict[str, str]) -> list[str]:
 def config_md(config: dict[str, Any]) -> list[str]:
     """The "Config" section: the config as indented JSON."""
     return ["## Config", "", "```json", json.dumps(config, indent=2, sort_keys=True), "```", ""]
+
+
+def written_of(info: Any) -> dict[str, Any]:
+    """What a researcher wrote of a batch or study (a StudyInfo): its tags and note, for a summary."""
+    return {"tags": list(info.tag_labels), "note": info.note} if info is not None else {"tags": [], "note": None}
+
+
+def written_md(summary: dict[str, Any]) -> list[str]:
+    """The header's line of tags and note (`delibctl batches tag / note`); none when there are none."""
+    written = summary.get("written") or {}
+    parts = []
+    if written.get("tags"):
+        parts.append("Tags: " + ", ".join(f"`{t}`" for t in written["tags"]) + ".")
+    if written.get("note"):
+        parts.append("Note: " + " ".join(str(written["note"]).split()))
+    return [" ".join(parts), ""] if parts else []

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
 from delibctl.report.figures import draw_figure, report_figure, say_empty
 from delibctl.report.files import save_png, write_report_folder
-from delibctl.report.markdown import config_md, figures_md, md_table, p_cell, pct_cell
+from delibctl.report.markdown import config_md, figures_md, md_table, p_cell, pct_cell, written_md
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -218,7 +218,7 @@ def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: 
              + (f" Profile set `{summary['profile_set']}`" + (" (learnt into)" if summary["learn"] else " (read only)") + "."
                 if summary["profile_set"] else "")
              + (f" Rule `{rule['name']}` (tolerance {rule['tolerance']:g} m)." if rule else ""), "",
-             "Means over runs with t-based 95% intervals clipped to what can happen.", ""]
+             "Means over runs with t-based 95% intervals clipped to what can happen.", "", *written_md(summary)]
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     lines += ["", "## Runs", ""]
     lines += md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
@@ -241,7 +241,8 @@ def build_train_report(summary: dict[str, Any], out: Path) -> None:
     lines = [f"# delibctl train batch `{summary['study']}`", "",
              f"delibctl {summary['version']}. Learnt into profile set `{summary['profile_set']}` "
              f"(`delibctl profiles show {summary['profile_set']}`), study seed {summary['config']['experiment']['seed']}. "
-             "A training run is one run per process, so its interval is over trials (exact binomial), not runs.", ""]
+             "A training run is one run per process, so its interval is over trials (exact binomial), not runs.", "",
+             *written_md(summary)]
     lines += md_table(TRAIN_COLUMNS, train_rows(summary))
     lines += ["", "## Learning curve", "",
               "Mean error of each arm's predictions (every budget is scored each cycle) in six equal stretches of "

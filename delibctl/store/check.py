@@ -25,7 +25,9 @@ What is checked, in order (a failing step stops the ones that need it):
    checked on trials that record a scene fact (goal-bound or reachable): ``touched`` is a plain
    flag whose default is False, so on a trial stored by a trial loop that computed none of these
    facts it says nothing.
-6. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials.
+6. **Runs.** Trial indices lie in ``0 .. trials_planned-1``; a completed run has all its trials;
+   a run marked running, and a batch or study marked running with no running run in it
+   (:func:`~delibctl.store.statuses.orphaned_running`), are noted (a live process, or one that died).
 7. **Profiles = replay of samples.** A profile set's entries are exactly (keys, Q bit for bit,
    counts) what the paper's rule gives when the samples of the runs that learn into it
    (``learn`` true, ``profile_set`` its name) are replayed in insertion order (``Sample.id``),
@@ -60,6 +62,7 @@ from sqlalchemy import case, func, select
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
 from delibctl.store.records import PLAN_INDEX, ScoredArms
+from delibctl.store.statuses import orphaned_running
 
 _MAX_DOUBLE = "1.7976931348623157e308"
 _FLOAT_COLUMNS = {
@@ -364,6 +367,9 @@ def _runs(s: Any, report: CheckReport) -> None:
             report.violations.append(f"run {name!r}: completed with {done} of its {planned} trials")
         if status == "running":
             report.notes.append(f"run {name!r} is marked running (a live process, or one that died: see `runs list`)")
+    for _, name, _ in orphaned_running(s):
+        report.notes.append(f"{name!r} is marked running with no running run in it (a process stopped between two "
+                            "runs, or a store from before revision 0009): `runs list` marks it interrupted once stale")
 
 
 def _alpha_of(config_json: str) -> float:
