@@ -378,7 +378,7 @@ def _run(ctx: typer.Context, store: ExperienceStore, batch: Any, on_interrupt: O
          where: tuple[Optional[int], str, Optional[str]], as_json: bool, resume: bool) -> None:
     """Run the batch on the executor ``where`` says (workers, executor, scheduler: make_executor's);
     a signal says what of it is saved and how to resume it."""
-    from delibctl.experiments.batch import run_batch
+    from delibctl.experiments.batch import run_batch, trials_saved
     from delibctl.experiments.executor import make_executor
 
     on_interrupt.say = _interrupted_batch(ctx, store, batch)
