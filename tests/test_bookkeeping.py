@@ -199,7 +199,7 @@ def test_batches_commands_each_leave_a_store_db_check_passes(tmp_path: Path, tra
                        (["tag", "mine", "=x"], "a tag is key=value or a word"),
                        (["untag", "mine", "absent"], "has no tag 'absent'")):
         result = cli(db, "batches", *args)
-        assert result.exit_code != 0 and f"error: " in result.output and said in result.output, result.output
+        assert result.exit_code != 0 and "error: " in result.output and said in result.output, result.output
     _check(db)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Optional
 
@@ -14,6 +15,11 @@ from delibctl.cli.store_access import command_line, open_store
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
+
+
+def _bar(total: int, saved: int, *, name: str, quiet: bool) -> Progress:
+    """A variant's progress bar, counting on from its ``saved`` trials."""
+    return Progress(total, name, quiet=quiet, done=saved)
 
 
 def robustness(
@@ -61,7 +67,7 @@ def robustness(
                     started = st.stored_config(store, name)  # an interrupted variant: finish it as started
                     st.run_study(store, name, started or rb.variant_config(cfg, v, runs), executor,
                                  st.find_group(store, name), resume=started is not None,
-                                 progress=lambda total, saved, name=name: Progress(total, name, quiet=as_json, done=saved),
+                                 progress=functools.partial(_bar, name=name, quiet=as_json),
                                  parent=study, record={"variant": v.key})
             summary = study_summary(store, study)
     table = summary["robustness"]

@@ -301,7 +301,7 @@ def run_study(
     group: "Group | None" = None,
     *,
     resume: bool = False,
-    progress: Callable[[int], Any] | None = None,
+    progress: Callable[[int, int], Any] | None = None,
     parent: str | None = None,
     record: Mapping[str, Any] | None = None,
 ) -> int:
@@ -310,7 +310,7 @@ def run_study(
     ``group``: the stored group when resuming one. The study's row (or the group's, then each
     member's) is recorded before any of its batches runs, each batch as its part. ``parent``:
     the row the study belongs to (a variant's base, a sweep, a seeds study), and ``record``
-    what that parent needs said of it in the study's row (a variant's key). ``progress(total)``
+    what that parent needs said of it in the study's row (a variant's key). ``progress(total, saved)``
     makes a context manager with ``advance(intercepted)`` (the CLI's progress bar).
     """
     extra = dict(record or {})

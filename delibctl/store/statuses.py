@@ -56,7 +56,7 @@ def settle_runs(s: Session, run_ids: Iterable[int]) -> None:
     if not ids:
         return
     now = utc_now()
-    for study_id in sorted(set(s.scalars(select(Run.study_id).where(Run.id.in_(ids))))):
+    for study_id in sorted({i for i in s.scalars(select(Run.study_id).where(Run.id.in_(ids))) if i is not None}):
         _settle(s, study_id, now)
 
 
@@ -68,7 +68,8 @@ def orphaned_running(s: Session) -> list[tuple[int, str, datetime]]:
     live = {sid for sid in s.scalars(select(Run.study_id).where(Run.status == "running")) if sid is not None}
     parent = {r.id: r.parent_id for r in rows}
     alive: set[int] = set()
-    for sid in live:  # a running run keeps its batch and every row above it alive
+    for start in live:  # a running run keeps its batch and every row above it alive
+        sid: int | None = start
         while sid is not None and sid not in alive:
             alive.add(sid)
             sid = parent.get(sid)
