@@ -703,10 +703,12 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 
 
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
-ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"},
+ADDED_COLUMNS = {"runs": {"heartbeat_at", "provenance_json"}, "trials": {"touched", "goal_bound", "reachable"},
                  "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
                  "samples": {"propensity"},
-                 "studies": {"kind", "parent_id"}}  # revision 0008: filled by the upgrade
+                 "studies": {"kind", "parent_id",  # revision 0008: filled by the upgrade
+                             "tags_json", "note", "archived_at"},  # revision 0009: NULL, not recorded
+                 }
 
 
 def _columns(db: DB, table: str) -> list[str]:

@@ -222,7 +222,7 @@ def test_report_without_study_reports_the_latest_batch(own: str, tmp_path) -> No
 
 
 def test_report_of_a_train_batch_has_its_training_and_learning_curve(own: str, tmp_path) -> None:
-    result = runner.invoke(app, ["--db", own, "report", "--study", "train-all-s1", "-o", str(tmp_path), "--json"])
+    result = runner.invoke(app, ["--db", own, "report", "--study", "train-all-mine-s1", "-o", str(tmp_path), "--json"])
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
     assert [t["process"] for t in data["training"]] == ["binary", "qualitative", "quantitative"]
@@ -233,7 +233,7 @@ def test_report_of_a_train_batch_has_its_training_and_learning_curve(own: str, t
 
 
 def test_report_of_an_evaluate_batch_matches_evaluates_own_summary(own: str, tmp_path) -> None:
-    data = json.loads(runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-s1", "--json",
+    data = json.loads(runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-mine-s1", "--json",
                                           "-o", str(tmp_path)]).output)
     per_run = [r["interceptions_pct"] for r in data["per_run"]]
     assert len(per_run) == 3
@@ -242,7 +242,7 @@ def test_report_of_an_evaluate_batch_matches_evaluates_own_summary(own: str, tmp
 
 
 def test_comparison_pairs_runs_that_played_the_same_scenes(own: str, tmp_path) -> None:
-    result = runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-s1", "--study",
+    result = runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-mine-s1", "--study",
                                  "evaluate-quantitative-s1", "--study", "evaluate-binary-s7", "-o", str(tmp_path), "--json"])
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
@@ -252,11 +252,11 @@ def test_comparison_pairs_runs_that_played_the_same_scenes(own: str, tmp_path) -
     other = tests[("coordinated", "binary")]  # seed 7: other scenes
     assert other["paired_runs"] == 0 and other["test"].startswith("Welch")
     rows = {(r["subject"], r["selector"]) for r in data["experiment2"]}
-    assert rows == {("evaluate-coordinated-s1", "coordinated"), ("evaluate-quantitative-s1", "quantitative"),
+    assert rows == {("evaluate-coordinated-mine-s1", "coordinated"), ("evaluate-quantitative-s1", "quantitative"),
                     ("evaluate-binary-s7", "binary")}
     for name in ("comparison_interceptions.png", "comparison_tradeoff.png", "comparison_reasoning_time.png"):
         assert (tmp_path / name).stat().st_size > 0
-    table = runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-s1", "--study",
+    table = runner.invoke(app, ["--db", own, "report", "--study", "evaluate-coordinated-mine-s1", "--study",
                                 "evaluate-quantitative-s1", "-o", str(tmp_path / "t")])
     assert "paired t (same scenes), 3 paired runs" in table.output.replace("\n", " ") or "3 paired" in table.output
 
@@ -266,7 +266,7 @@ def test_paired_difference_is_the_mean_of_run_differences(own: str) -> None:
     from delibctl.store import Store, resolve_url
 
     with Store.open(resolve_url(own), create=False) as store:
-        a, b = (sj.selector_rows(store, sj.resolve(store, n)) for n in ("evaluate-coordinated-s1", "evaluate-quantitative-s1"))
+        a, b = (sj.selector_rows(store, sj.resolve(store, n)) for n in ("evaluate-coordinated-mine-s1", "evaluate-quantitative-s1"))
         test = sj.compare_rows(a["coordinated"], b["quantitative"])
     per = {}
     for rows, sign in ((a["coordinated"], 1), (b["quantitative"], -1)):
@@ -277,8 +277,8 @@ def test_paired_difference_is_the_mean_of_run_differences(own: str) -> None:
 
 
 def test_report_refuses_a_study_part_a_repeat_and_an_unknown_name(own: str, tmp_path) -> None:
-    for args, message in ((["--study", "x"], "nothing named 'x' to report in this store (stored: train-all-s1"),
-                          (["--study", "train-all-s1", "--study", "train-all-s1"], "given more than once")):
+    for args, message in ((["--study", "x"], "nothing named 'x' to report in this store (stored: train-all-mine-s1"),
+                          (["--study", "train-all-mine-s1", "--study", "train-all-mine-s1"], "given more than once")):
         result = runner.invoke(app, ["--db", own, "report", *args, "-o", str(tmp_path / "no")])
         assert result.exit_code == 2 and message in result.output, result.output
     assert not (tmp_path / "no").exists()
@@ -286,7 +286,7 @@ def test_report_refuses_a_study_part_a_repeat_and_an_unknown_name(own: str, tmp_
 
 def test_studies_list_and_runs_list_show_what_is_stored_at_a_glance(own: str) -> None:
     listed = json.loads(runner.invoke(app, ["--db", own, "studies", "list", "--json"]).output)
-    assert [s["name"] for s in listed][:4] == ["train-all-s1", "evaluate-coordinated-s1", "evaluate-quantitative-s1",
+    assert [s["name"] for s in listed][:4] == ["train-all-mine-s1", "evaluate-coordinated-mine-s1", "evaluate-quantitative-s1",
                                                "evaluate-binary-s7"]
     assert listed[1]["contents"] == "coordinated x 3 runs x 3 trials, seed 1"
     runs = runner.invoke(app, ["--db", own, "runs", "list", "--limit", "2"])
@@ -294,7 +294,7 @@ def test_studies_list_and_runs_list_show_what_is_stored_at_a_glance(own: str) ->
     assert len(json.loads(runner.invoke(app, ["--db", own, "runs", "list", "--json", "--limit", "2"]).output)) == 2
     every = json.loads(runner.invoke(app, ["--db", own, "runs", "list", "--json"]).output)
     assert len(every) >= 11  # --json lists everything unless --limit says otherwise
-    shown = runner.invoke(app, ["--db", own, "runs", "show", "train-all-s1/02-qualitative"])
+    shown = runner.invoke(app, ["--db", own, "runs", "show", "train-all-mine-s1/02-qualitative"])
     assert shown.exit_code == 0 and "trials         4 of 4" in shown.output and "settings       the defaults" in shown.output
     assert len(shown.output.splitlines()) < 20
 
@@ -341,11 +341,13 @@ def test_batch_and_comparison_figures_keep_legends_off_the_data_and_nothing_clip
     from delibctl.store import Store, resolve_url
 
     with Store.open(resolve_url(own), create=False) as store:
-        names = ["evaluate-coordinated-s1", "evaluate-quantitative-s1", "evaluate-binary-s7", "train-all-s1"]
+        names = ["evaluate-coordinated-mine-s1", "evaluate-quantitative-s1", "evaluate-binary-s7", "train-all-mine-s1"]
         comparison = sj.compare(store, [sj.resolve(store, n) for n in names])
         evaluate = sj.summary(store, sj.resolve(store, names[0]))
     # Long subject names are what push a legend off the canvas: make them longer still.
-    long = {n: f"a-much-longer-name-for-{n}" for n in names}
+    # (As long as they were before default names carried the profile set, "-mine": the bar
+    # figures' layout is the report's, not this bookkeeping's, to change.)
+    long = {n: f"a-much-longer-name-for-{n.replace('-mine', '')}" for n in names}
     comparison["subjects"] = [{**s, "name": long[s["name"]]} for s in comparison["subjects"]]
     comparison["experiment2"] = [{**r, "subject": long[r["subject"]]} for r in comparison["experiment2"]]
     comparison["learning_curves"] = {long[k]: v for k, v in comparison["learning_curves"].items()}
@@ -366,7 +368,7 @@ def test_batch_and_comparison_figures_keep_legends_off_the_data_and_nothing_clip
             fc.assert_disjoint({f"{name} {t.get_text()} #{i}": fc.text_box(t, renderer) for i, t in enumerate(ticks)})
     # Every subject and selector is named in the legends that need them.
     labels = [t for lg in fc.legends(figures["tradeoff"]) for t in fc.legend_labels(lg)]
-    assert set(long.values()) - {long["train-all-s1"]} <= set(labels)
+    assert set(long.values()) - {long["train-all-mine-s1"]} <= set(labels)
     assert {"coordinated", "quantitative", "binary"} <= set(labels)
     texts = [t.get_text() for t in figures["empty"].axes[0].texts]
     assert any("train batches only" in t for t in texts)

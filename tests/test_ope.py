@@ -122,7 +122,7 @@ def test_the_ope_report_and_the_cli_do_not_import_each_other() -> None:
 
 
 def test_ope_refuses_what_it_cannot_estimate(logged: Path) -> None:
-    for args, said in ((["--log", "train-all-s1", "--selector", "coordinated"], "is a train batch"),
+    for args, said in ((["--log", "train-all-p-s1", "--selector", "coordinated"], "is a train batch"),
                        (["--log", "log", "--selector", "oracle", "--no-on-policy"], "does not say its choice probabilities"),
                        (["--log", "nope", "--selector", "coordinated"], "nope"),
                        (["--log", "log", "--selector", "binary", "--param", "c=1"], "--param: only for a selector")):

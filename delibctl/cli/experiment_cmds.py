@@ -78,13 +78,6 @@ def new_batch_name(store: ExperienceStore, name: str, command: str, *, default: 
     return f"{name}-{n}"
 
 
-def default_batch_name(command: str, what: str, seed: int, profiles: str | None) -> str:
-    """``train-all-s1``; with a profile set other than ``default``, its name too
-    (``train-all-big-s1``), so batches of two sets never collide."""
-    part = "" if profiles in (None, "default") else f"-{profiles}"
-    return f"{command}-{what}{part}-s{seed}"
-
-
 def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overrides: dict[str, Any]) -> None:
     """--config with --resume: refused unless it is the config the batch was started with."""
     if not given(ctx, "config"):
@@ -142,7 +135,7 @@ def _train_options(ctx: typer.Context, batch: Any) -> dict[str, Any]:
 
 def _new_train_batch(ctx: typer.Context, cfg: Any, process: str, trials: int, seed: int, profiles: str,
                      name: Optional[str]) -> tuple[ExperienceStore, Any]:
-    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.batch import Batch, default_batch_name
     from delibctl.experiments.runs import TRAIN_STREAM, RunPlan
 
     chosen = PROCESSES.builtin_names() if process == "all" else (process,)
@@ -266,7 +259,7 @@ def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, s
                         score_all_arms: bool, **_options: Any) -> tuple[ExperienceStore, Any]:
     """``_options``: evaluate's other options (tolerance, param), which ``cfg`` and ``params`` carry."""
     from delibctl.coordination.selectors import SelectionRule
-    from delibctl.experiments.batch import Batch
+    from delibctl.experiments.batch import Batch, default_batch_name
     from delibctl.experiments.runs import RunPlan, evaluate_stream
 
     if budget is not None:  # refused before anything is written, by the check every run makes

@@ -80,7 +80,7 @@ def list_runs(
     kind: Optional[str] = typer.Option(None, "--kind", help="Only runs of this kind: train, validate or evaluate."),
     status: Optional[str] = typer.Option(None, "--status", help="Only runs with this status: running, completed, interrupted or failed."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N runs; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
-    tag: Optional[list[str]] = typer.Option(None, "--tag", help="Only runs whose batch (or what it belongs to) has this tag: key=value, a key or a word."),
+    tag: Optional[list[str]] = typer.Option(None, "--tag", metavar="TAG", help="Only runs whose batch (or what it belongs to) has this tag: key=value, a key or a word."),
     show_all: bool = typer.Option(False, "--all", help="Runs of archived batches and studies too."),
     archived: bool = typer.Option(False, "--archived", help="Only runs of archived batches and studies."),
     as_json: bool = typer.Option(False, "--json"),

@@ -20,7 +20,7 @@ def list_studies(
     ctx: typer.Context,
     kind: Optional[str] = typer.Option(None, "--kind", help=f"Only this kind: {choices_help(STUDY_KINDS.names)}."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
-    tag: Optional[list[str]] = typer.Option(None, "--tag", help="Only those with this tag (key=value, a key or a word); give it again for all of several."),
+    tag: Optional[list[str]] = typer.Option(None, "--tag", metavar="TAG", help="Only those with this tag (key=value, a key or a word); give it again for all of several."),
     show_all: bool = typer.Option(False, "--all", help="Archived ones too (`delibctl batches archive`)."),
     archived: bool = typer.Option(False, "--archived", help="Only archived ones."),
     as_json: bool = typer.Option(False, "--json"),

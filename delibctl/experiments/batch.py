@@ -357,6 +357,13 @@ def _best_effort(write: Callable[[], None]) -> None:
         pass
 
 
+def default_batch_name(command: str, what: str, seed: int, profiles: str | None) -> str:
+    """A batch's default name: ``train-all-s1``; with a profile set other than ``default``, its
+    name too (``train-all-big-s1``), so batches of two sets never collide (issue 28)."""
+    part = "" if profiles in (None, "default") else f"-{profiles}"
+    return f"{command}-{what}{part}-s{seed}"
+
+
 def mark_stopped(store: ExperienceStore, name: str, status: str) -> None:
     """The runs of the row ``name`` (and of its parts) still 'running' become ``status``
     ('interrupted' or 'failed': one process runs a batch), and so does the row if it is still
