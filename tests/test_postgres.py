@@ -331,3 +331,22 @@ def test_two_writers_storing_the_same_knowledge_at_once_store_it_once(postgres_u
         assert b.save_knowledge(knowledge) == knowledge.digest()
         with a._read() as s:
             assert s.scalar(sa.select(sa.func.count()).select_from(KnowledgeRow)) == 1
+
+
+def test_bookkeeping_on_postgresql_keeps_db_check_passing(postgres_url: str) -> None:
+    """Revision 0009's columns and the batches commands in PostgreSQL's SQL (issue 28)."""
+    from support import cli, run_ok
+
+    run_ok(postgres_url, "train", "--process", "binary", "--trials", "1", "--workers", "1", "--profiles", "p", "--json")
+    run_ok(postgres_url, "batches", "tag", "train-binary-p-s1", "paper", "exp=1")
+    run_ok(postgres_url, "batches", "note", "train-binary-p-s1", "on a server")
+    run_ok(postgres_url, "batches", "rename", "train-binary-p-s1", "mine")
+    listed = json.loads(run_ok(postgres_url, "studies", "list", "--json", "--tag", "exp=1").stdout)
+    assert [(s["name"], s["status"], s["tags"], s["note"]) for s in listed] == [
+        ("mine", "completed", ["exp=1", "paper"], "on a server")]
+    assert json.loads(run_ok(postgres_url, "runs", "show", "mine", "--json").stdout)["provenance"]["host"]
+    assert check_database(postgres_url).ok
+    assert "pass --with-profiles" in cli(postgres_url, "batches", "delete", "mine", "--yes").output
+    run_ok(postgres_url, "batches", "delete", "mine", "--yes", "--with-profiles")
+    assert rows(postgres_url, "SELECT count(*) FROM runs") == [(0,)]  # type: ignore[arg-type]
+    assert check_database(postgres_url).ok
