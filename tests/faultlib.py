@@ -550,6 +550,9 @@ def check_after_signal(db: DB, proc: Proc, scenario: Scenario, stop: Stop, tally
     found = statuses(db)
     if sorted(found.values()).count("interrupted") != 1 or set(found.values()) - {"completed", "interrupted"}:
         problems.append(f"run statuses {found}: one interrupted, the others completed, expected")
+    still = sorted(name for name, status in rows(db, "SELECT name, status FROM studies") if status == "running")
+    if still:  # issue 28: a batch (or study) said running forever after its process stopped
+        problems.append(f"{', '.join(still)} still marked running after the signal")
     check_after_kill(db, proc, scenario, tally)
     m = LINE.match(proc.err_lines[-1]) if proc.err_lines else None
     stored = sum(len(v) for v in stored_trials(db).values())
