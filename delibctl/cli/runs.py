@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Any, Optional
 
 import typer
@@ -17,6 +18,9 @@ app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their sta
 def _info(run: object) -> dict:  # type: ignore[type-arg]
     data = dataclasses.asdict(run) if dataclasses.is_dataclass(run) else dict(vars(run))  # type: ignore[arg-type]
     data.pop("config_json", None)
+    if "provenance_json" in data:  # where the run ran, as the record it is (None: not recorded)
+        raw = data.pop("provenance_json")
+        data["provenance"] = None if raw is None else json.loads(raw)
     return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in data.items()}
 
 
@@ -137,8 +141,6 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
         info = store.get_run(run)
         chain = _chain({i.name: i for i in store.list_studies()}, info.study)
     data = _info(info)
-    data.pop("provenance_json", None)
-    data["provenance"] = info.provenance
     # What was written of its batch and of the rows it belongs to, nearest first.
     data["tags"] = [t for i in chain for t in i.tag_labels]
     data["notes"] = {i.name: i.note for i in chain if i.note}
