@@ -160,8 +160,8 @@ def provenance_lines(provenance: Optional[dict[str, Any]]) -> list[str]:
     commit = provenance.get("commit")
     source = "not a git checkout" if commit is None else f"{commit}" + (" (dirty)" if provenance.get("dirty") else "")
     return [f"  source         {source}",
-            f"  libraries      python {p.get('python')}, pymunk {p.get('pymunk')}, numpy {p.get('numpy')}, "
-            f"sqlalchemy {p.get('sqlalchemy')}",
+            (f"  libraries      python {p.get('python')}, pymunk {p.get('pymunk')}, numpy {p.get('numpy')}, "
+             f"sqlalchemy {p.get('sqlalchemy')}"),
             f"  host           {p.get('host')}"]
 
 
