@@ -550,6 +550,9 @@ def check_after_signal(db: DB, proc: Proc, scenario: Scenario, stop: Stop, tally
     found = statuses(db)
     if sorted(found.values()).count("interrupted") != 1 or set(found.values()) - {"completed", "interrupted"}:
         problems.append(f"run statuses {found}: one interrupted, the others completed, expected")
+    still = sorted(name for name, status in rows(db, "SELECT name, status FROM studies") if status == "running")
+    if still:  # issue 28: a batch (or study) said running forever after its process stopped
+        problems.append(f"{', '.join(still)} still marked running after the signal")
     check_after_kill(db, proc, scenario, tally)
     m = LINE.match(proc.err_lines[-1]) if proc.err_lines else None
     stored = sum(len(v) for v in stored_trials(db).values())
@@ -703,10 +706,12 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 
 
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
-ADDED_COLUMNS = {"runs": {"heartbeat_at"}, "trials": {"touched", "goal_bound", "reachable"},
+ADDED_COLUMNS = {"runs": {"heartbeat_at", "provenance_json"}, "trials": {"touched", "goal_bound", "reachable"},
                  "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
                  "samples": {"propensity"},
-                 "studies": {"kind", "parent_id"}}  # revision 0008: filled by the upgrade
+                 "studies": {"kind", "parent_id",  # revision 0008: filled by the upgrade
+                             "tags_json", "note", "archived_at"},  # revision 0009: NULL, not recorded
+                 }
 
 
 def _columns(db: DB, table: str) -> list[str]:

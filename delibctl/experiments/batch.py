@@ -171,6 +171,7 @@ def _open_run(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan,
               record: dict[str, Any]) -> tuple[int, set[int] | None]:
     """Run ``i`` of the batch, created if it is not stored yet, else marked running again: its
     id and the trial indices it has done (None: it is completed, nothing to do)."""
+    from delibctl.experiments.environment import run_environment
     from delibctl.store.records import PLAN_INDEX  # here: the store's package imports SQLAlchemy
 
     name = batch.run_name(i)
@@ -181,6 +182,7 @@ def _open_run(store: ExperienceStore, batch: Batch, i: int, plan: RunPlan,
             process=plan.selector if batch.kind == "train" else None,
             profile_set=batch.profile_set, learn=batch.learn, config={**record, PLAN_INDEX: i},
             seed=plan.seed, run_index=plan.stream, trials_planned=plan.trials, study=batch.name,
+            provenance=run_environment(),
         )
         return run_id, set()
     if run.status == "completed":
@@ -306,7 +308,10 @@ def run_batch(
     except KeyboardInterrupt:
         # Said in the store at once (not left to the stale-run timeout), whatever the moment:
         # also between a run's creation and its first trial, or as it is being completed.
-        _best_effort(lambda: _mark_interrupted(store, batch))
+        _best_effort(lambda: mark_stopped(store, batch.name, "interrupted"))
+        raise
+    except BaseException:
+        _best_effort(lambda: mark_stopped(store, batch.name, "failed"))
         raise
     store.set_study_status(batch.name, "completed")
     outcome.elapsed_s = time.perf_counter() - started
@@ -352,10 +357,22 @@ def _best_effort(write: Callable[[], None]) -> None:
         pass
 
 
-def _mark_interrupted(store: ExperienceStore, batch: Batch) -> None:
-    """The batch's runs still 'running' become 'interrupted' (one process runs a batch)."""
-    for run in store.list_runs(study=batch.name, status="running"):
-        store.set_run_status(run.id, "interrupted")
+def default_batch_name(command: str, what: str, seed: int, profiles: str | None) -> str:
+    """A batch's default name: ``train-all-s1``; with a profile set other than ``default``, its
+    name too (``train-all-big-s1``), so batches of two sets never collide (issue 28)."""
+    part = "" if profiles in (None, "default") else f"-{profiles}"
+    return f"{command}-{what}{part}-s{seed}"
+
+
+def mark_stopped(store: ExperienceStore, name: str, status: str) -> None:
+    """The runs of the row ``name`` (and of its parts) still 'running' become ``status``
+    ('interrupted' or 'failed': one process runs a batch), and so does the row if it is still
+    said to be running (stopped between two runs, it has no running run to say so)."""
+    for run in store.list_runs(study=name, status="running", parts=True):
+        store.set_run_status(run.id, status)
+    info = store.find_study(name)
+    if info is not None and info.status == "running":
+        store.set_study_status(name, status)
 
 
 def trials_saved(store: ExperienceStore, batch: Batch) -> tuple[int, int]:

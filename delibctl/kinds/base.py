@@ -129,6 +129,10 @@ def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path,
         comparison = sj.compare(store, subjects)
         load("delibctl.report.subjects:build_comparison_report")(comparison, out)
         return comparison
+    from delibctl.report.markdown import written_of
+
     kind = kind_of(subjects[0].kind)
-    summary = kind.summary(store, store.get_study(subjects[0].name))
+    info = store.get_study(subjects[0].name)
+    # The tags and note a researcher wrote head the report (``delibctl batches tag / note``).
+    summary = {**kind.summary(store, info), "written": written_of(info)}
     return kind.write_report(store, summary, out, where or Where())
