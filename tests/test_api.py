@@ -17,7 +17,7 @@ from support import TINY_STUDY, cli, ok
 
 from delibctl import api
 
-A, B = "evaluate-coordinated-s1", "evaluate-quantitative-s1"
+A, B = "evaluate-coordinated-mine-s1", "evaluate-quantitative-s1"
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def test_summary_of_batches_and_as_a_frame(stored: dict[str, Any]) -> None:
     store = stored["store"]
     runs = api.summary(store, A, "runs")
     assert [r["run"] for r in runs] == [1, 2]
-    curve = api.summary(store, "train-binary-s1", "learning_curve")
+    curve = api.summary(store, "train-binary-mine-s1", "learning_curve")
     assert curve and {c["process"] for c in curve} == {"binary"}
     pd = pytest.importorskip("pandas")
     frame = api.summary(store, "tiny", as_frame=True)
@@ -158,7 +158,7 @@ def test_runs_carry_the_settings_that_differ(stored: dict[str, Any]) -> None:
     store = stored["store"]
     everything = api.runs(store)
     alphas = {r["name"].split("/")[0]: r["config.learning.alpha"] for r in everything}
-    assert alphas["train-qualitative-s1"] == 0.2 and alphas[A] == 0.1
+    assert alphas["train-qualitative-faster-s1"] == 0.2 and alphas[A] == 0.1
     assert "config.world.dt" not in everything[0]  # the same in every run: not a column by default
     one = api.runs(store, A)
     assert not [k for k in one[0] if k.startswith("config.")]  # one batch: one config

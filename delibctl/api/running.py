@@ -115,7 +115,13 @@ def run_stored(store: ExperienceStore, batch: Any, workers: int | None) -> Batch
     return BatchResult(batch.name, batch.kind, runs, summary(store, batch.name))
 
 
-def new_name(store: ExperienceStore, name: str) -> str:
+def new_name(store: ExperienceStore, name: str | None, default: str) -> str:
+    """The name given (refused when taken), or the command's default name with the first free
+    numbered suffix when that is taken, as the commands name batches."""
+    from delibctl.experiments.batch import free_batch_name
+
+    if name is None:
+        return free_batch_name(store, default)
     if store.find_study(name) is not None:
         raise ValueError(f"a batch named {name!r} exists: pass another name")
     return name
@@ -130,7 +136,9 @@ def train(store: ExperienceStore, process: str, *, trials: int = DEFAULT.experim
 
     PROCESSES.check(process)
     cfg = (config or DEFAULT).replace("experiment", seed=seed)
-    name = new_name(store, name or f"train-{process}-s{seed}")
+    from delibctl.experiments.batch import default_batch_name
+
+    name = new_name(store, name, default_batch_name("train", process, seed, profiles))
     plan = RunPlan(kind="train", selector=process, seed=seed, stream=TRAIN_STREAM, trials=trials)
     return run_stored(store, Batch(name, "train", cfg, (plan,), profiles, True), workers)
 
@@ -151,7 +159,9 @@ def evaluate(store: ExperienceStore, selector: str, *, runs: int = DEFAULT.exper
             raise ValueError(f"selector {selector!r} reads a profile set: pass profiles=NAME")
         store.require_profile_set(profiles)
     cfg = (config or DEFAULT).replace("experiment", seed=seed)
-    name = new_name(store, name or f"evaluate-{selector}-s{seed}")
+    from delibctl.experiments.batch import default_batch_name
+
+    name = new_name(store, name, default_batch_name("evaluate", selector, seed, profiles))
     rule = SelectionRule("tolerance", cfg.learning.tolerance)
     plans = tuple(RunPlan(kind="evaluate", selector=selector, seed=seed, stream=evaluate_stream(r),
                           trials=trials, budget_ms=None, learn=learn, rule=rule) for r in range(runs))

@@ -70,12 +70,12 @@ def new_batch_name(store: ExperienceStore, name: str, command: str, *, default: 
     hint = f"`delibctl {command} --resume {name}` finishes it, or " if unfinished else ""
     if not default:
         raise ValueError(f"a batch named {name!r} exists: {hint}pass --name for a new one")
-    n = 2
-    while store.find_study(f"{name}-{n}") is not None:
-        n += 1
+    from delibctl.experiments.batch import free_batch_name
+
+    free = free_batch_name(store, name)
     finish = f"; `delibctl {command} --resume {name}` finishes that one" if unfinished else ""
-    typer.echo(f"a batch named {name!r} exists: this one is {name}-{n} (--name chooses a name){finish}", err=True)
-    return f"{name}-{n}"
+    typer.echo(f"a batch named {name!r} exists: this one is {free} (--name chooses a name){finish}", err=True)
+    return free
 
 
 def _same_config(ctx: typer.Context, config: Optional[Path], batch: Any, **overrides: dict[str, Any]) -> None:

@@ -364,6 +364,17 @@ def default_batch_name(command: str, what: str, seed: int, profiles: str | None)
     return f"{command}-{what}{part}-s{seed}"
 
 
+def free_batch_name(store: ExperienceStore, name: str) -> str:
+    """``name`` when the store has no row of that name, else the first free ``name-2``,
+    ``name-3``, ...: what a default name becomes when it is taken."""
+    if store.find_study(name) is None:
+        return name
+    n = 2
+    while store.find_study(f"{name}-{n}") is not None:
+        n += 1
+    return f"{name}-{n}"
+
+
 def mark_stopped(store: ExperienceStore, name: str, status: str) -> None:
     """The runs of the row ``name`` (and of its parts) still 'running' become ``status``
     ('interrupted' or 'failed': one process runs a batch), and so does the row if it is still
