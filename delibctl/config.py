@@ -456,11 +456,41 @@ def shipped_path() -> Path:
 def to_toml(cfg: Config, header: str = "") -> str:
     """The config as TOML that :func:`load` reads back as ``cfg`` exactly (``header``: comment
     lines put first). One ``[section]`` per part, every setting written out."""
+    return sections_toml(cfg.to_dict(), header)
+
+
+def sections_toml(sections: Mapping[str, Mapping[str, Any]], header: str = "") -> str:
+    """``{section: {key: value}}`` as TOML, one ``[section]`` each (an empty one is left out)."""
     parts = [header] if header else []
-    for name, values in cfg.to_dict().items():
-        lines = [f"[{_toml_key(name)}]"] + [f"{_toml_key(k)} = {toml_value(v)}" for k, v in values.items()]
-        parts.append("\n".join(lines) + "\n")
+    for name, values in sections.items():
+        if values:
+            lines = [f"[{_toml_key(name)}]"] + [f"{_toml_key(k)} = {toml_value(v)}" for k, v in values.items()]
+            parts.append("\n".join(lines) + "\n")
     return "\n".join(parts)
+
+
+def changed_settings(data: Mapping[str, Any], base: Config = DEFAULT) -> dict[str, dict[str, Any]]:
+    """The settings of a stored config (``Config.to_dict``'s shape) that differ from ``base``'s,
+    section by section; a setting ``base`` does not have (an older or newer delibctl's) counts
+    as changed. Tuples and lists compare alike, as JSON keeps only lists.
+
+    >>> changed_settings({"learning": {"alpha": 0.2, "tolerance": 0.05}})
+    {'learning': {'alpha': 0.2}}
+    """
+    defaults = base.to_dict()
+    out: dict[str, dict[str, Any]] = {}
+    for section, values in data.items():
+        if not isinstance(values, Mapping):
+            continue
+        known = defaults.get(section, {})
+        changed = {k: v for k, v in values.items() if k not in known or _plain(v) != _plain(known[k])}
+        if changed:
+            out[section] = changed
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return [_plain(v) for v in value] if isinstance(value, (list, tuple)) else value
 
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")

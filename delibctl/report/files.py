@@ -1,13 +1,29 @@
-"""Writing a report folder: its figures as PNGs, and summary.json, report.md and report.html."""
+"""Writing a report folder: its figures as PNGs, and summary.json, report.md and report.html,
+and a manifest of the files the report wrote, so that the next report into the same folder
+removes those of this one it does not write again (and never a file it did not write)."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from delibctl.report.figures import DPI
-from delibctl.report.page import markdown_html
+from delibctl.report.markdown import with_contents
+from delibctl.report.page import figure_files, markdown_html
+
+MANIFEST = "manifest.json"
+PAGES = ("summary.json", "report.md", "report.html")
+
+
+@dataclass(frozen=True, slots=True)
+class FolderChanges:
+    """What writing a report did to its folder besides writing: the previous report's files
+    it removed, and the files it left that no report wrote (the user's)."""
+
+    removed: tuple[str, ...]
+    left: tuple[str, ...]
 
 
 def save_png(fig: Any, path: Path) -> None:
@@ -15,8 +31,44 @@ def save_png(fig: Any, path: Path) -> None:
     fig.savefig(path, format="png", dpi=DPI)
 
 
-def write_report_folder(out: Path, summary: dict[str, Any], md: str, title: str) -> None:
-    """summary.json, report.md and report.html (the markdown as a page titled ``title``) into ``out``."""
+def write_report_folder(out: Path, summary: dict[str, Any], md: str, title: str) -> FolderChanges:
+    """summary.json, report.md and report.html (the markdown, with a table of contents, as a page
+    titled ``title``) into ``out``; then the manifest, and the previous report's leftovers removed."""
+    md = with_contents(md)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
     (out / "report.md").write_text(md, encoding="utf-8")
     (out / "report.html").write_text(markdown_html(md, out, title), encoding="utf-8")
+    return replace_manifest(out, [*figure_files(md), *PAGES])
+
+
+def written_before(out: Path) -> list[str]:
+    """The files the manifest in ``out`` says a report wrote (none if it has no readable one);
+    only plain names of files in ``out`` itself, whatever the manifest says."""
+    try:
+        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        names = data["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    if not isinstance(names, list):
+        return []
+    return [n for n in names if isinstance(n, str) and _plain_name(n)]
+
+
+def _plain_name(name: str) -> bool:
+    return name not in ("", ".", "..", MANIFEST) and "/" not in name and "\\" not in name and "\0" not in name
+
+
+def replace_manifest(out: Path, files: list[str]) -> FolderChanges:
+    """Record ``files`` as this report's, remove the regular files the previous manifest listed
+    that are not among them, and say what else the folder holds."""
+    current = list(dict.fromkeys(files))
+    removed = []
+    for name in written_before(out):
+        path = out / name
+        if name not in current and path.is_file() and not path.is_symlink():
+            path.unlink()
+            removed.append(name)
+    manifest = {"written_by": "delibctl report", "files": current}
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    left = sorted(p.name for p in out.iterdir() if p.name not in current and p.name != MANIFEST)
+    return FolderChanges(tuple(removed), tuple(left))

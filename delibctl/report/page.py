@@ -22,8 +22,13 @@ tbody tr:nth-child(even) { background: #f8f8f8; }
 code { background: #f2f2f2; padding: 0 0.2em; border-radius: 3px; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; }
 pre code { background: none; padding: 0; }
-img { max-width: 100%; height: auto; display: block; margin-top: 1em; }
-.caption { display: block; font-size: 0.9em; color: #555; margin: 0.3em 0 1.5em; }
+img { max-width: min(100%, 960px); height: auto; display: block; margin: 1em auto 0; }
+.caption { display: block; font-size: 0.9em; color: #555; margin: 0.3em auto 1.5em; max-width: 960px;
+           text-align: center; }
+blockquote { margin: 1em 0; padding: 0.4em 1.2em; border: 1px solid #8aa4c8; border-left-width: 6px;
+             border-radius: 4px; background: #f2f6fb; }
+blockquote table { background: #fff; }
+h2, h3 { scroll-margin-top: 0.5em; }
 """
 
 
@@ -35,9 +40,32 @@ def markdown_html(md: str, folder: Path, title: str) -> str:
 
     parser = MarkdownIt("commonmark", {"html": False}).enable("table")
     parser.add_render_rule("image", _figure)
-    body = parser.render(md, {"folder": folder})
+    parser.add_render_rule("heading_open", _heading)
+    body = parser.render(md, {"folder": folder, "headings": []})
     return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>\n"
             f"<style>{CSS}</style></head>\n<body>\n{body}</body></html>\n")
+
+
+def figure_files(md: str) -> list[str]:
+    """The files ``md``'s images show, in order (the figures a report embeds)."""
+    from markdown_it import MarkdownIt
+
+    out = []
+    for token in MarkdownIt("commonmark", {"html": False}).enable("table").parse(md):
+        for child in token.children or ():
+            if child.type == "image":
+                out.append(str(child.attrGet("src")))
+    return out
+
+
+def _heading(self: Any, tokens: Sequence[Any], idx: int, options: Any, env: dict[str, Any]) -> str:
+    """A heading with its anchor (markdown.anchors: the ids the table of contents links to)."""
+    from delibctl.report.markdown import anchors
+
+    inline = tokens[idx + 1]
+    env["headings"].append(inline.content if inline.type == "inline" else "")
+    tokens[idx].attrSet("id", anchors(env["headings"])[-1])
+    return str(self.renderToken(tokens, idx, options, env))
 
 
 def data_uri(path: Path) -> str:
