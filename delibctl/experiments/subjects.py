@@ -142,7 +142,11 @@ def _binomial(k: int, n: int) -> dict[str, float]:
 
 def learning_curve(samples: Sequence[tuple[int, int, str, float, float]], blocks: int = 6) -> list[dict[str, Any]]:
     """Mean prediction error per arm (process, budget) in each of ``blocks`` equal stretches of
-    training trials: how fast each arm's experience accrues, from a train batch's samples."""
+    training trials: how fast each arm's experience accrues, from a train batch's samples; with
+    the Student-t 95% interval of the stretch's per-trial mean errors (low_m, high_m; equal to
+    the mean when one trial)."""
+    from delibctl.experiments.analysis import mean_interval
+
     by_arm: dict[tuple[str, float], list[tuple[int, float]]] = {}
     for trial, _c, process, budget, error in samples:
         by_arm.setdefault((process, budget), []).append((trial, error))
@@ -151,10 +155,15 @@ def learning_curve(samples: Sequence[tuple[int, int, str, float, float]], blocks
         last = max(t for t, _ in values) + 1
         size = max(1, math.ceil(last / blocks))
         for start in range(0, last, size):
-            errors = [e for t, e in values if start <= t < start + size]
+            errors = [(t, e) for t, e in values if start <= t < start + size]
             if errors:
+                per_trial: dict[int, list[float]] = {}
+                for t, e in errors:
+                    per_trial.setdefault(t, []).append(e)
+                iv = mean_interval([float(np.mean(v)) for v in per_trial.values()], bounds=(0.0, math.inf))
                 out.append({"process": process, "budget_ms": budget, "trials_done": min(start + size, last),
-                            "mean_error_m": float(np.mean(errors)), "samples": len(errors)})
+                            "mean_error_m": float(np.mean([e for _, e in errors])), "samples": len(errors),
+                            "low_m": iv.low, "high_m": iv.high})
     return out
 
 

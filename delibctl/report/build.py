@@ -139,7 +139,8 @@ def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, Tri
         name = exp1_name(study)
     info = store.get_study(name)
     batch = Batch.from_dict(info.name, info.config)
-    runs = {r.id: r.run_index for r in store.list_runs(study=info.name)}
+    position = {batch.run_name(i): i for i in range(len(batch.plans))}
+    runs = {r.id: position[r.name] for r in store.list_runs(study=info.name) if r.name in position}
     chosen = example_pick(store.trials_for_runs(list(runs))) if runs else None
     k, index = (0, 0) if chosen is None else (runs[chosen.run_id], chosen.trial_index)
     plan = batch.plans[k]

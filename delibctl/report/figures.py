@@ -17,7 +17,15 @@ if TYPE_CHECKING:
     from delibctl.perception.layout import ClassLayout
 
 FIGSIZE = (6.4, 4.0)
-DPI = 100  # every figure is FIGSIZE * DPI = 640 x 400 pixels, but the heatmap, which grows with its rows
+DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
+
+# The coordinator stands apart in every bar chart; the fixed arms share a colour; the other selectors are grey.
+COORDINATOR, FIXED_ARM, OTHER_SELECTOR = "tab:orange", "tab:blue", "tab:grey"
+
+
+def selector_colour(name: str, arms: set[str] | frozenset[str] = frozenset()) -> str:
+    """A selector's colour in the study's bar charts and trade-off: the coordinator's own."""
+    return COORDINATOR if name == "coordinated" else FIXED_ARM if name in arms else OTHER_SELECTOR
 
 FIGURES = {
     "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint "
@@ -92,7 +100,7 @@ def report_figure(margins: tuple[float, float, float, float]) -> tuple[Figure, A
     """A figure of the report's size, its axes at ``margins`` (left, bottom, right, top)."""
     from delibctl.report.render import new_figure
 
-    return new_figure(FIGSIZE, margins)
+    return new_figure(FIGSIZE, margins, DPI)
 
 
 def say_empty(ax: Axes, why: str) -> None:
@@ -136,9 +144,12 @@ def first_checkpoint(summary: dict[str, Any]) -> int:
     return min([*e.get("early_checkpoints", ()), e["block_trials"]])
 
 
+FIG10 = (0.11, 0.12, 0.80, 0.83)  # a row of legend under the title; the floors' names right of the axes
+
+
 def _fig10(summary: dict[str, Any]) -> Figure:
-    fig, ax = report_figure(TITLE_AND_LEGEND)
-    ax.set_title("Experiment 1: learnt Q vs held-out error", pad=34)
+    fig, ax = report_figure(FIG10)
+    ax.set_title("Experiment 1: RMS of learnt Q against held-out error", fontsize=10, pad=22)
     ax.set_xlabel("training trials done (log scale)")
     ax.set_ylabel("RMS (m)")
     per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
@@ -154,35 +165,62 @@ def _fig10(summary: dict[str, Any]) -> Figure:
                       "(finish with delibctl reproduce --resume)")
         return fig
     handles = []
+    floors: list[tuple[str, str, float, float]] = []  # (process, colour, last x, last floor)
     for proc, blocks in sorted(per.items()):
         xs = sorted(blocks)
         rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
         floor = [math.sqrt(sum(f * f * n for _, f, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
-        line = ax.plot(xs, rms, marker="o", label=f"{proc}: RMS")[0]
+        line = ax.plot(xs, rms, marker="o", label=f"{proc}")[0]
         # A dash marks each checkpoint's floor, so a floor of one checkpoint is seen too.
-        dashed = ax.plot(xs, floor, ls="--", marker="_", ms=10, color=line.get_color(), alpha=0.7,
-                         label=f"{proc}: floor")[0]
-        handles += [line, dashed]
-    # A log axis: the early checkpoints (1, 3, 10 trials), where Q is still moving, get as much
-    # room as the blocks after them; ticks are the checkpoints themselves, thinned where close.
-    checkpoints = sorted({x for blocks in per.values() for x in blocks})
-    if checkpoints[0] > 0:
-        ax.set_xscale("log")
-        ticks = [checkpoints[-1]]  # the end of training keeps its label
-        for x in reversed(checkpoints[:-1]):
-            if math.log10(ticks[0] / x) >= 0.1:
-                ticks.insert(0, x)
-        ax.set_xticks(ticks, [str(t) for t in ticks])
-        ax.minorticks_off()
-        if len(checkpoints) == 1:  # one x: keep the points off the axes' edges
-            ax.set_xlim(checkpoints[0] / 2, checkpoints[0] * 2)
-    else:
-        ax.set_xlabel("training trials done")
-    # Above the axes, not on them: any corner of the plot may hold a curve. One column per
-    # process (the legend fills column by column), its RMS over its floor.
-    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(per), fontsize=8,
-              frameon=False, handlelength=2.5)
+        ax.plot(xs, floor, ls="--", marker="_", ms=10, color=line.get_color(), alpha=0.8, label=f"{proc}: floor")
+        handles.append(line)
+        floors.append((proc, line.get_color(), xs[-1], floor[-1]))
+    _log_checkpoints(ax, sorted({x for blocks in per.values() for x in blocks}))
+    _name_floors(ax, floors)
+    from matplotlib.lines import Line2D
+
+    handles.append(Line2D([], [], ls="--", color="dimgrey", label="its floor (dashed)"))
+    # Above the axes, under the title, in one row: any corner of the plot may hold a curve.
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=8,
+              frameon=False, handlelength=2.0, columnspacing=1.2, borderaxespad=0.2)
     return fig
+
+
+def _log_checkpoints(ax: Axes, checkpoints: list[int]) -> None:
+    """A log axis: the early checkpoints (1, 3, 10 trials), where Q is still moving, get as much
+    room as the blocks after them; ticks are the checkpoints themselves, thinned where close."""
+    if checkpoints[0] <= 0:
+        ax.set_xlabel("training trials done")
+        return
+    ax.set_xscale("log")
+    ticks = [checkpoints[-1]]  # the end of training keeps its label
+    for x in reversed(checkpoints[:-1]):
+        if math.log10(ticks[0] / x) >= 0.1:
+            ticks.insert(0, x)
+    ax.set_xticks(ticks, [str(t) for t in ticks])
+    ax.minorticks_off()
+    if len(checkpoints) == 1:  # one x: keep the points off the axes' edges
+        ax.set_xlim(checkpoints[0] / 2, checkpoints[0] * 2)
+
+
+FLOOR_LABEL_GAP_PX = 9.0 * DPI / 72  # a 7-point line of text, and a little air
+
+
+def _name_floors(ax: Axes, floors: list[tuple[str, str, float, float]]) -> None:
+    """Each process's floor named right of the axes, level with its line's end; floors that
+    (nearly) coincide get their names pushed apart, each with a thin line to its own level."""
+    ax.get_figure().canvas.draw()  # type: ignore[union-attr]  # the limits, and so the pixels, are final
+    at = sorted(((ax.transData.transform((x, f))[1], proc, colour, f) for proc, colour, x, f in floors))
+    placed: list[float] = []
+    for y, *_ in at:
+        placed.append(max(y, placed[-1] + FLOOR_LABEL_GAP_PX) if placed else y)
+    shift = max(0.0, placed[-1] - ax.bbox.y1) if placed else 0.0  # keep the top name within the axes' height
+    points = 72 / ax.get_figure().dpi  # type: ignore[union-attr]
+    for (y, proc, colour, f), want in zip(at, placed):
+        ax.annotate(f"{proc} floor {f:.3f}", xy=(1.0, f), xycoords=("axes fraction", "data"),
+                    xytext=(6, (want - shift - y) * points), textcoords="offset points", ha="left", va="center", fontsize=7,
+                    color=colour, gid="floor-label", annotation_clip=False,
+                    arrowprops={"arrowstyle": "-", "color": colour, "lw": 0.6, "shrinkA": 0, "shrinkB": 0})
 
 
 def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, float | None]) -> Figure:
@@ -198,7 +236,7 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
         say_empty(ax, NO_SELECTOR)
         return fig
     runs = max(s["runs"] for s in selectors.values())
-    ax.set_title(f"mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=10,
+    ax.set_title(f"{label}: mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=9,
                  pad=6 if ceiling is None else 20)
     names = list(selectors)
     means = [selectors[n][key]["mean"] for n in names]
@@ -206,9 +244,9 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     high = [selectors[n][key]["high"] - m for n, m in zip(names, means)]
     vb = summary.get("virtual_best") or {}
     arms = set(vb.get("arm_budgets", {}))
-    # The coordinator stands out; the fixed arms share a colour; the other selectors are grey.
-    colours = ["tab:orange" if n == "coordinated" else "tab:blue" if n in arms else "tab:grey" for n in names]
-    bars = ax.bar([arm_label(n, summary) for n in names], means, yerr=[low, high], capsize=4, color=colours)
+    colours = [selector_colour(n, arms) for n in names]
+    bars = ax.bar([arm_label(n, summary) for n in names], means, yerr=[low, high], capsize=4, color=colours,
+                  error_kw={"ecolor": "black", "elinewidth": 1})
     if vb.get("sbs") in names:
         bars[names.index(vb["sbs"])].set_hatch("//")  # the single best fixed arm
     if ceiling is not None:
@@ -220,6 +258,7 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
         ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, frameon=False, ncol=2)
     bottom, top = limits
     ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
+    _mark_low_bars(ax, bars, means, colours)
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
     if len(ax.get_xticks()) > 8:  # many selectors (online policies added): slanted further, each ending at its bar
         for label in ax.get_xticklabels():
@@ -227,6 +266,18 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     else:
         ax.tick_params(axis="x", labelrotation=30)
     return fig
+
+
+def _mark_low_bars(ax: Axes, bars: Any, means: list[float], colours: list[str]) -> None:
+    """A bar too low to see (perfect's 0 ms) gets a thick dash on the axis and its value above,
+    so that it reads as a measured zero, not a missing bar."""
+    top = ax.get_ylim()[1]
+    for bar, mean, colour in zip(bars, means, colours):
+        if mean < 0.005 * top:
+            x = bar.get_x() + bar.get_width() / 2
+            ax.plot([x], [0.0], marker="_", ms=14, mew=4, color=colour, clip_on=False, zorder=4, gid="low-bar")
+            ax.annotate(f"{mean:,.0f}", (x, 0.0), textcoords="offset points", xytext=(0, 5), ha="center",
+                        va="bottom", fontsize=8, gid="low-bar-value")
 
 
 # The waterfall's x labels: short enough to sit level under their bars (the value goes below).
@@ -373,6 +424,30 @@ def _columns(cells: list[str], widths: list[int]) -> str:
     return " ".join(c.ljust(w) for c, w in zip(cells, widths))  # one width: the labels are right-aligned
 
 
+# A share of 0 or 1 is what most cells hold: each gets its own colour, and the shares between
+# fall in four bins, so that "always" and "nearly always" are told apart at a glance.
+SHARE_BINS = (0.0, 1e-9, 0.25, 0.5, 0.75, 1 - 1e-9, 1.0 + 1e-9)
+SHARE_NAMES = ("0", "<25%", "25-50%", "50-75%", "75-99%", "100%")
+SHARE_COLOURS = ("#f4f4f4", "#c6dbef", "#6baed6", "#2171b5", "#08306b", "#e6550d")
+
+
+def share_colours() -> tuple[Any, Any]:
+    """The heatmap's discrete colour map and the norm that puts each share in its bin."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    return ListedColormap(list(SHARE_COLOURS)), BoundaryNorm(list(SHARE_BINS), len(SHARE_COLOURS))
+
+
+def _separate_groups(ax: Axes, rows: list[list[str]]) -> None:
+    """Lines between the rows where the first feature changes (thin: the second), so that a
+    long table of classes reads in blocks."""
+    for k in range(1, len(rows)):
+        if rows[k][0] != rows[k - 1][0]:
+            ax.axhline(k - 0.5, color="black", lw=1.2, gid="group-line")
+        elif len(rows[k]) > 1 and rows[k][1] != rows[k - 1][1] and len(rows) >= 20:
+            ax.axhline(k - 0.5, color="dimgrey", lw=0.4, gid="subgroup-line")
+
+
 def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Figure:
     """Rows: the problem classes the coordinator met, named by the features of the layout they
     were classified under; columns: the arms it could choose; each cell the share of the
@@ -405,8 +480,10 @@ def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Fig
     # Room for the label table: a 7-point monospaced character is 0.06 in wide; the axis title beside.
     left = max(left, 0.35 + 0.06 * (sum(widths) + len(widths) - 1))
     width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
-    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height))
-    im = ax.imshow(share, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
+    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height), DPI)
+    cmap, norm = share_colours()
+    im = ax.imshow(share, aspect="auto", cmap=cmap, norm=norm, interpolation="nearest")
+    _separate_groups(ax, rows)
     ax.set_yticks([])
     beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
     pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
@@ -420,15 +497,16 @@ def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Fig
     middle = 0.5 * (1 + (bottom - top) / height)  # of the axes, in figure heights
     fig.text(0.1 / width, middle, f"problem class ({len(classes)} of {layout.count} met)", rotation=90, ha="left",
              va="center", fontsize=8)
-    fig.text(1 - right / width + 40 / (width * fig.dpi), middle, "cycles", rotation=90, ha="left", va="center",
-             fontsize=8)  # 40 px right of the axes: past counts of up to 7 characters
+    fig.text(1 - right / width + 0.4 / width, middle, "cycles", rotation=90, ha="left", va="center",
+             fontsize=8)  # 0.4 in right of the axes: past counts of up to 7 characters
     ax.set_xticks(range(len(arms)), [f"{d} {t:g} ms" for d, t in arms], fontsize=7, rotation=60, ha="left",
                   rotation_mode="anchor")
     ax.xaxis.tick_top()
     ax.tick_params(length=0)
     ax.set_title(title, fontsize=10, pad=8)
     bar = fig.add_axes((left / width, 0.42 / height, 1 - (left + right) / width, 0.12 / height))
-    fig.colorbar(im, cax=bar, orientation="horizontal")
-    bar.tick_params(labelsize=7)
+    fig.colorbar(im, cax=bar, orientation="horizontal", ticks=[(a + b) / 2 for a, b in zip(SHARE_BINS, SHARE_BINS[1:])])
+    bar.set_xticklabels(SHARE_NAMES)
+    bar.tick_params(labelsize=7, length=0)
     bar.set_xlabel("share of the class's cycles", fontsize=8)
     return fig

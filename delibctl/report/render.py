@@ -23,7 +23,8 @@ TRIAL_FIGSIZE = (4.8, 6.0)  # inches at 100 dpi: the field is portrait (4 m x 5 
 BALL, GOALIE, PLAYERS, PREDICTIONS, GOAL_AREA = "tab:blue", "tab:green", "tab:red", "tab:purple", "gold"
 
 
-def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float, float]) -> tuple[Figure, Axes]:
+def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float, float],
+               dpi: float = 100) -> tuple[Figure, Axes]:
     """A figure and its one axes on a headless Agg canvas, without pyplot.
 
     ``margins`` are the axes' (left, bottom, right, top) as fractions of the figure. Fixed
@@ -33,7 +34,7 @@ def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float,
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize, dpi=100)
+    fig = Figure(figsize=figsize, dpi=dpi)
     FigureCanvasAgg(fig)
     left, bottom, right, top = margins
     fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
@@ -48,9 +49,13 @@ def trial_id(result: TrialResult) -> str:
 def _field(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
     from matplotlib.patches import Circle, Rectangle
 
-    # Landscape (the report): the legend beside the field; portrait: a legend row below it.
+    # Landscape (the report): the time's colour bar and the legend beside the field; portrait:
+    # the colour bar beside it, a legend row below it.
     wide = figsize[0] > figsize[1]
-    fig, ax = new_figure(figsize, (0.06, 0.07, 0.62, 0.94) if wide else (0.09, 0.15, 0.98, 0.95))
+    fig, ax = new_figure(figsize, (0.08, 0.11, 0.56, 0.93) if wide else (0.11, 0.17, 0.86, 0.95))
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
+    ax.tick_params(labelsize=7)
     ax.set_xlim(-0.1, cfg.field_width + 0.1)
     ax.set_ylim(-0.1, cfg.field_length + 0.1)
     ax.set_aspect("equal")
@@ -65,11 +70,12 @@ def _field(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, float]) 
 
 def _legend(ax: Axes, handles: list[Any], wide: bool) -> None:
     """Off the field, never on it: a player or the ball may be anywhere on it."""
-    if wide:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+    if wide:  # right of the colour bar: one compact column
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.32, 1.0), fontsize=7, frameon=False,
+                  handlelength=1.5, borderaxespad=0.0)
     else:
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.05), ncol=3, fontsize=7,
-                  frameon=False)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=3, fontsize=7,
+                  frameon=False, handlelength=1.5, columnspacing=1.0)
 
 
 def _fixed(cfg: WorldConfig, result: TrialResult) -> list[Any]:
@@ -83,25 +89,81 @@ def _fixed(cfg: WorldConfig, result: TrialResult) -> list[Any]:
     return out
 
 
+ARROW_EVERY_S = 0.5  # an arrowhead on the ball's path each half second of trial time
+
+
 def trial_figure(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, float] = TRIAL_FIGSIZE,
                  title: str | None = None) -> Figure:
-    """The whole trial on one picture; ``title`` names the trial (default :func:`trial_id`)."""
+    """The whole trial on one picture; ``title`` names the trial (default :func:`trial_id`).
+    The ball's path is coloured by time (the colour bar is in seconds) with an arrowhead every
+    :data:`ARROW_EVERY_S`; each cycle's prediction is a cross in the colour of the time it was made."""
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
 
     fig, ax = _field(cfg, result, figsize)
     rows = result.trajectory
-    (ball,) = ax.plot([r[1] for r in rows], [r[2] for r in rows], color=BALL, lw=1, label="ball")
+    end = max(rows[-1][0] if rows else 0.0, 1e-9)
+    norm = _time_norm(end)
+    _time_path(ax, rows, norm)
     (goalie,) = ax.plot([r[5] for r in rows], [r[6] for r in rows], color=GOALIE, lw=2, label="goalie")
     if rows:
         ax.add_patch(Circle((rows[-1][5], rows[-1][6]), cfg.robot_radius, color=GOALIE, alpha=0.4))
-    (predictions,) = ax.plot([c.predicted[0] for c in result.cycles], [c.predicted[1] for c in result.cycles],
-                             "x", color=PREDICTIONS, ms=5, label="predictions (cycle end)")
-    # From the axes' left edge, not centred on them: a run's name is long, and the legend
-    # beside a landscape field leaves the room on the right.
-    ax.set_title(f"{title or trial_id(result)}: {result.outcome}, {len(result.cycles)} cycles", fontsize=9,
+        ax.plot([rows[0][1]], [rows[0][2]], "o", mfc="white", mec="black", ms=6, zorder=4)
+    ax.scatter([c.predicted[0] for c in result.cycles], [c.predicted[1] for c in result.cycles], marker="x", s=22,
+               c=[c.t for c in result.cycles], cmap=TIME_CMAP, norm=norm, linewidths=1.2, zorder=4)
+    # From the axes' left edge, not centred on them: a run's name is long.
+    ax.set_title(f"{title or trial_id(result)}: {result.outcome}, {len(result.cycles)} cycles", fontsize=8,
                  loc="left")
-    _legend(ax, [*_fixed(cfg, result), ball, goalie, predictions], wide=figsize[0] > figsize[1])
+    ax.apply_aspect()  # the field's box, now that its aspect is kept: the colour bar goes beside it
+    box = ax.get_position()
+    bar = fig.add_axes((box.x1 + 0.02, box.y0, 0.025 * figsize[1] / figsize[0] * 1.6, box.height))
+    from matplotlib.cm import ScalarMappable
+
+    fig.colorbar(ScalarMappable(norm=norm, cmap=TIME_CMAP), cax=bar)
+    bar.set_ylabel("time since the kick (s)", fontsize=7)
+    bar.tick_params(labelsize=7)
+    ball = Line2D([], [], color=_time_colour(norm, end / 2), lw=1.5, marker=">", ms=5, label="ball (colour: time)")
+    kick = Line2D([], [], ls="", marker="o", mfc="white", mec="black", ms=6, label="kick")
+    predictions = Line2D([], [], ls="", marker="x", color="dimgrey", ms=5, label="predictions (cycle end)")
+    _legend(ax, [*_fixed(cfg, result), kick, ball, goalie, predictions], wide=figsize[0] > figsize[1])
     return fig
+
+
+TIME_CMAP = "viridis"
+
+
+def _time_norm(end: float) -> Any:
+    from matplotlib.colors import Normalize
+
+    return Normalize(0.0, end)
+
+
+def _time_colour(norm: Any, t: float) -> Any:
+    from matplotlib import colormaps
+
+    return colormaps[TIME_CMAP](norm(t))
+
+
+def _time_path(ax: Axes, rows: list[Any], norm: Any) -> None:
+    """The ball's path as segments coloured by their time, an arrowhead every ARROW_EVERY_S."""
+    import numpy as np
+    from matplotlib.collections import LineCollection
+
+    if len(rows) < 2:
+        return
+    xy = np.array([(r[1], r[2]) for r in rows])
+    t = np.array([r[0] for r in rows])
+    segments = np.stack([xy[:-1], xy[1:]], axis=1)
+    path = LineCollection(segments, cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
+    path.set_array(t[:-1])
+    ax.add_collection(path)
+    for at in np.arange(ARROW_EVERY_S, t[-1], ARROW_EVERY_S):
+        i = int(np.searchsorted(t, at))
+        j = min(i + 5, len(xy) - 1)  # the direction over the next few steps
+        if i < j and np.hypot(*(xy[j] - xy[i])) > 1e-6:
+            ax.annotate("", xy=xy[j], xytext=xy[i], gid="ball-arrow",
+                        arrowprops={"arrowstyle": "-|>", "color": _time_colour(norm, at), "lw": 1.2,
+                                    "mutation_scale": 11, "shrinkA": 0, "shrinkB": 0})
 
 
 def render_png(cfg: WorldConfig, result: TrialResult, path: Path, figsize: tuple[float, float] = TRIAL_FIGSIZE,
