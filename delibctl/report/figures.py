@@ -44,8 +44,8 @@ DECOMPOSITION_FIGURE = ("decomposition.png", ("Where perfect prediction's lead o
 
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
-BARS = (0.17, 0.27, 0.97, 0.91)  # rotated ticks ("quantitative (100 ms)"), tick labels up to 1,000,000 and a title
-BARS_AND_LEGEND = (0.17, 0.27, 0.97, 0.85)  # the same with a row of legend under the title
+# Rotated ticks ("quantitative (100 ms)"), tick labels up to 1,000,000, a title and two rows of legend under it.
+BARS = (0.17, 0.27, 0.98, 0.80)
 TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
 WATERFALL = (0.12, 0.15, 0.97, 0.91)  # two lines of level tick labels (a name, a value) and a title
 
@@ -230,14 +230,14 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
 
     selectors = _evaluated(summary)
     ceiling = summary.get("ceiling") if key == "interceptions_pct" and selectors else None
-    fig, ax = report_figure(BARS if ceiling is None else BARS_AND_LEGEND)
+    fig, ax = report_figure(BARS)
     ax.set_ylabel(label)
     if not selectors:
         say_empty(ax, NO_SELECTOR)
         return fig
     runs = max(s["runs"] for s in selectors.values())
     ax.set_title(f"{label}: mean and 95% interval over {runs} run{'s' if runs != 1 else ''}", fontsize=9,
-                 pad=6 if ceiling is None else 20)
+                 pad=30)
     names = list(selectors)
     means = [selectors[n][key]["mean"] for n in names]
     low = [m - selectors[n][key]["low"] for n, m in zip(names, means)]
@@ -254,11 +254,12 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
         ax.axhline(level, ls="--", color="tab:red", lw=1, label=f"reachability ceiling ({level:.0f}%)")
         if vb:
             level = vb["vbs_pct"]["mean"]
-            ax.axhline(level, ls=":", color="tab:blue", lw=1.2, label=f"virtual best of the fixed arms ({level:.0f}%)")
-        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, frameon=False, ncol=2)
+            ax.axhline(level, ls=":", color="tab:blue", lw=1.2, label=f"virtual best of the arms ({level:.0f}%)")
+
     bottom, top = limits
     ax.set_ylim(bottom, top if top is not None else max(ax.get_ylim()[1], 1.0))
     _mark_low_bars(ax, bars, means, colours)
+    _colour_key(ax, names, arms, hatched=vb.get("sbs") in names)
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
     if len(ax.get_xticks()) > 8:  # many selectors (online policies added): slanted further, each ending at its bar
         for label in ax.get_xticklabels():
@@ -266,6 +267,22 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     else:
         ax.tick_params(axis="x", labelrotation=30)
     return fig
+
+
+def _colour_key(ax: Axes, names: list[str], arms: set[str], hatched: bool) -> None:
+    """The legend above the bars: what each colour is (only those drawn), then any lines."""
+    from matplotlib.patches import Patch
+
+    kinds = {selector_colour(n, arms) for n in names}
+    key = [Patch(color=c, label=label) for c, label in ((COORDINATOR, "coordinator"), (OTHER_SELECTOR, "other selectors"),
+           (FIXED_ARM, "fixed arms" + (" (hatched: best)" if hatched else ""))) if c in kinds]
+    lines = [line for line in ax.lines if not line.get_label().startswith("_")]
+    fig = ax.get_figure()
+    assert fig is not None
+    # Centred on the canvas, not the axes: the axes leave room on the left for the tick labels.
+    ax.legend(handles=[*key, *lines], loc="lower center", bbox_to_anchor=(0.5, ax.get_position().y1),
+              bbox_transform=fig.transFigure, fontsize=8, frameon=False, ncol=3, columnspacing=1.0,
+              handlelength=1.6, borderaxespad=0.2)
 
 
 def _mark_low_bars(ax: Axes, bars: Any, means: list[float], colours: list[str]) -> None:
@@ -332,7 +349,7 @@ def _tradeoff(summary: dict[str, Any]) -> Figure:
     fig, ax = report_figure(PLAIN)
     ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
     ax.set_ylabel("interceptions (% of trials)")
-    ax.set_title("interceptions vs reasoning time")
+    ax.set_title("interceptions vs modelled reasoning time: means, 95% intervals over runs", fontsize=10)
     selectors = _evaluated(summary)
     if not selectors:
         say_empty(ax, NO_SELECTOR)
@@ -340,12 +357,17 @@ def _tradeoff(summary: dict[str, Any]) -> Figure:
     names = list(selectors)
     x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
     y = np.array([[s["interceptions_pct"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
-    colors = [f"C{i % 10}" for i in range(len(names))]
+    arms = set((summary.get("virtual_best") or {}).get("arm_budgets", {}))
+    colors = [selector_colour(n, arms) for n in names]  # the bar charts' colours: the coordinator apart
     # One errorbar call for every selector (its bars take a colour each), not one per selector:
-    # a call builds half a dozen artists, and drawing them was half this figure's time.
+    # a call builds half a dozen artists, and drawing them was half this figure's time. Light, so
+    # that the names and points over them read first.
     ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
-                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0)
-    ax.scatter(x[:, 0], y[:, 0], c=colors, s=POINT_AREA, zorder=3)
+                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0, alpha=0.35, lw=1)
+    ax.scatter(x[:, 0], y[:, 0], c=colors, s=POINT_AREA, zorder=3, edgecolors="black", linewidths=0.4)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(5))  # numbers like 1,400,000 need the room
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
     # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
     ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
@@ -385,8 +407,12 @@ def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any)
         soft = [(lo[i, 0], at[i, 1] - 1, hi[i, 0], at[i, 1] + 1) for i in range(len(names))]
         soft += [(at[i, 0] - 1, lo[i, 1], at[i, 0] + 1, hi[i, 1]) for i in range(len(names))]
         x0, y0, x1, y1 = ax.bbox.extents
-        boxes = labels.place_labels([(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order],
-                                    (x0 + 2, y0 + 2, x1 - 2, y1 - 2), hard, soft)
+        scale = fig.dpi / 100  # the placement's distances were set in pixels at 100 dpi
+        anchors, ordered, bounds = [(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order], (x0 + 2, y0 + 2, x1 - 2, y1 - 2)
+        boxes = labels.place_labels(anchors, ordered, bounds, hard, soft, gap=4 * scale, reach=80 * scale,
+                                    leader_from=10 * scale)
+        if boxes is None:  # heaped: a column of names beside the heap, each with a line to its point
+            boxes = labels.column_labels(anchors, ordered, bounds, hard, gap=3 * scale)
         if boxes is not None:
             break
         _widen(ax, 0.12)
@@ -398,11 +424,16 @@ def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any)
         px, py = at[i]
         # The nearest the box comes to its point: beyond a few pixels, a line says whose it is.
         gap = math.hypot(max(bx0 - px, 0, px - bx1), max(by0 - py, 0, py - by1))
-        arrow = {"arrowstyle": "-", "color": colors[i], "lw": 0.6, "shrinkA": 0, "shrinkB": radius * 72 / fig.dpi}
-        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset pixels",
+        arrow = {"arrowstyle": "-", "color": colors[i], "lw": 0.7, "shrinkA": 0, "shrinkB": radius * 72 / fig.dpi}
+        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset pixels", color=_text_colour(colors[i]),
                     xytext=((bx0 + bx1) / 2 - px, (by0 + by1) / 2 - py), ha="center", va="center",
-                    fontsize=LABEL_SIZE, zorder=4, arrowprops=arrow if gap > 10 else None,
+                    fontsize=LABEL_SIZE, zorder=4, arrowprops=arrow if gap > 10 * fig.dpi / 100 else None,
                     bbox={"boxstyle": "square,pad=0", "facecolor": "white", "edgecolor": "none", "alpha": 0.6})
+
+
+def _text_colour(colour: str) -> str:
+    """A point's name in its colour, darkened where that is too light to read (grey)."""
+    return "black" if colour == OTHER_SELECTOR else colour
 
 
 def _dot(color: str, label: str) -> Any:
