@@ -248,10 +248,14 @@ def report(
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise ValueError(f"--out: cannot create {out} ({exc.strerror})") from None
+            from delibctl.report.files import folder_note, written_before
+
+            before = written_before(out)
             summary = _write_report(store, chosen, out, (workers, executor, scheduler))
+            note = folder_note(out, before)
     _print_report(summary, as_json)
     if not as_json:
-        typer.echo(f"report written to {out}/report.md and {out}/report.html")
+        typer.echo(f"report written to {out}/report.md and {out}/report.html" + (f"; {note}" if note else ""))
 
 
 def _write_report(store: ExperienceStore, chosen: list[Any], out: Path,

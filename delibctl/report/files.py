@@ -70,5 +70,27 @@ def replace_manifest(out: Path, files: list[str]) -> FolderChanges:
             removed.append(name)
     manifest = {"written_by": "delibctl report", "files": current}
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    left = sorted(p.name for p in out.iterdir() if p.name not in current and p.name != MANIFEST)
-    return FolderChanges(tuple(removed), tuple(left))
+    return FolderChanges(tuple(removed), tuple(foreign_files(out)))
+
+
+def foreign_files(out: Path) -> list[str]:
+    """What ``out`` holds that its report's manifest does not list: files no report wrote there
+    (or one from before manifests), which a report never removes."""
+    mine = {*written_before(out), MANIFEST}
+    return sorted(p.name for p in out.iterdir() if p.name not in mine)
+
+
+def folder_note(out: Path, before: list[str]) -> str:
+    """One line on what writing a report did to ``out`` besides writing (``before``: the files
+    its manifest listed first), or "" when there is nothing to say."""
+    now = set(written_before(out))
+    removed = [n for n in before if n not in now and not (out / n).exists()]
+    left = foreign_files(out)
+    parts = []
+    if removed:
+        parts.append(f"removed {len(removed)} file{'s' * (len(removed) != 1)} of the previous report there "
+                     f"({', '.join(removed)})")
+    if left:
+        shown = ", ".join(left[:5]) + (f" and {len(left) - 5} more" if len(left) > 5 else "")
+        parts.append(f"left {len(left)} file{'s' * (len(left) != 1)} it did not write ({shown})")
+    return "; ".join(parts)

@@ -108,9 +108,10 @@ def build_sensitivity_report(summary: dict[str, Any], out: Path) -> None:
              "(no direction was claimed in advance). Means over runs with t-based 95% intervals clipped to what "
              "can happen; each level is an evaluate batch of its own (`delibctl report --study BATCH`).", ""]
     lines += md_table(SENSITIVITY_COLUMNS, sensitivity_rows(summary))
-    lines += ["", "## Levels", ""]
+    lines += [""] + figures_md(figures)
+    lines += ["## Levels", ""]
     lines += md_table(("degradation", "profile set", "evaluate batch"),
                        [(f"{axis} {i['level']:g}", f"`{i['profile_set']}`", f"`{i['batch']}`")
                         for axis, items in summary["axes"].items() for i in items])
-    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    lines += [""] + config_md(summary["config"])
     write_report_folder(out, summary, "\n".join(lines), f"delibctl sensitivity {summary['sensitivity']}")

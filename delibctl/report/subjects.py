@@ -14,15 +14,25 @@ from typing import TYPE_CHECKING, Any
 from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
 from delibctl.report.figures import draw_figure, report_figure, say_empty
 from delibctl.report.files import save_png, write_report_folder
-from delibctl.report.markdown import config_md, figures_md, md_table, p_cell, pct_cell
+from delibctl.report.markdown import config_md, figure_md, figures_md, md_table, p_cell, pct_cell
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
 # Room for a legend right of the axes: legends never sit on data.
 LEGEND_RIGHT = (0.1, 0.13, 0.97, 0.9)
-BARS_LEGEND_RIGHT = (0.1, 0.25, 0.97, 0.9)
+BARS_BELOW_TITLE = (0.12, 0.25, 0.97, 0.80)
 MARKERS = "osD^vP*X"
+
+
+LEGEND_BELOW_TITLE = (0.1, 0.13, 0.97, 0.70)
+
+
+def legend_above(ax: Any, ncol: int, **kwargs: Any) -> None:
+    """The legend between the title and the axes, in rows of ``ncol`` at a readable 8 points:
+    off the data, and taking no width from the plot."""
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=max(1, ncol), fontsize=8, frameon=False,
+              borderaxespad=0.2, columnspacing=1.2, handlelength=2.2, **kwargs)
 
 
 def legend_beside(fig: Any, ax: Any, **kwargs: Any) -> None:
@@ -66,7 +76,10 @@ def runs_figure(summary: dict[str, Any]) -> Any:
         say_empty(ax, "no trial recorded yet")
     else:
         iv = summary["experiment2"][summary["selector"]]["interceptions_pct"]
-        ax.bar([str(r["run"]) for r in runs], [r["interceptions_pct"] for r in runs], color="tab:blue")
+        from delibctl.report.figures import selector_colour
+
+        ax.bar([str(r["run"]) for r in runs], [r["interceptions_pct"] for r in runs],
+               color=selector_colour(summary["selector"], {summary["selector"]}))
         ax.axhline(iv["mean"], color="black", lw=1)
         ax.axhspan(iv["low"], iv["high"], color="grey", alpha=0.25, lw=0, zorder=0)
         ax.set_ylim(0, 100)
@@ -78,29 +91,47 @@ def runs_figure(summary: dict[str, Any]) -> Any:
     return fit(fig, ax)
 
 
+# The learning curve: colour is the process, line style the budget (shallowest solid).
+PROCESS_COLOURS = {"binary": "tab:blue", "qualitative": "tab:green", "quantitative": "tab:purple"}
+BUDGET_STYLES = ("-", "--", ":", "-.")
+
+
 def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
-    """Mean prediction error per arm through training; one line style per subject."""
-    fig, ax = report_figure(LEGEND_RIGHT)
-    styles = ("-", "--", ":", "-.")
-    colours: dict[str, str] = {}
-    drawn = 0
+    """Mean prediction error per arm through training: colour the process, line style its
+    budget (a comparison: marker the subject); a band of the 95% interval over the stretch's
+    trials for each process's first budget (the solid line: a band per arm hides them all)."""
+    from matplotlib.lines import Line2D
+
+    drawn: dict[str, list[Any]] = {}  # process -> its lines' legend handles
+    fig, ax = report_figure(LEGEND_BELOW_TITLE)
     for k, (name, curve) in enumerate(curves.items()):
         arms = sorted({(c["process"], c["budget_ms"]) for c in curve})
         for process, budget in arms:
             points = [c for c in curve if (c["process"], c["budget_ms"]) == (process, budget)]
-            colour = colours.setdefault(f"{process}{budget}", f"C{len(colours) % 10}")
-            label = f"{process} {budget:g} ms" + (f" ({name})" if len(curves) > 1 else "")
-            ax.plot([c["trials_done"] for c in points], [c["mean_error_m"] for c in points], marker="o", ms=3,
-                    ls=styles[k % len(styles)], color=colour, label=label)
-            drawn += 1
+            rank = [b for p, b in arms if p == process].index(budget)
+            colour = PROCESS_COLOURS.get(process, f"C{(len(PROCESS_COLOURS) + len(drawn)) % 10}")
+            xs = [c["trials_done"] for c in points]
+            (line,) = ax.plot(xs, [c["mean_error_m"] for c in points], marker=MARKERS[k % len(MARKERS)], ms=3,
+                              ls=BUDGET_STYLES[rank % len(BUDGET_STYLES)], color=colour, lw=1.4,
+                              label=f"{process} {budget:g} ms" + (f" ({name})" if len(curves) > 1 else ""))
+            drawn.setdefault(process, []).append(line)
+            if rank == 0 and all(c.get("low_m") is not None for c in points):
+                ax.fill_between(xs, [min(c["low_m"], c["mean_error_m"]) for c in points],
+                                [max(c["high_m"], c["mean_error_m"]) for c in points], color=colour, alpha=0.15,
+                                lw=0, gid="band")
+    rows = max((len(v) for v in drawn.values()), default=0)
     if not drawn:
         say_empty(ax, "no training sample recorded yet")
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("mean prediction error (m)")
         ax.set_ylim(bottom=0)
-        legend_beside(fig, ax)
-    ax.set_title("training: each arm's error as experience accrues", fontsize=9)
+        # One column per process (the legend fills column by column), its budgets down it.
+        blank = Line2D([], [], ls="", label=" ")
+        handles = [h for lines in drawn.values() for h in [*lines, *[blank] * (rows - len(lines))]]
+        ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(drawn), fontsize=8,
+                  frameon=False, borderaxespad=0.2, columnspacing=1.5, handlelength=2.6)
+    ax.set_title("training: each arm's mean error (band: 95% interval, solid lines)", fontsize=9, pad=8 + 12 * rows)
     return fit(fig, ax)
 
 
@@ -114,24 +145,40 @@ def _plotted(comparison: dict[str, Any]) -> tuple[list[dict[str, Any]], list[str
     return rows, subjects, list(dict.fromkeys(r["selector"] for r in rows))
 
 
+# The subjects' colours in a comparison: never the coordinator's orange, which marks its group.
+SUBJECT_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:cyan", "tab:olive", "tab:pink", "tab:grey")
+
+
 def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> Any:
-    """Every selector's mean and 95% interval, one bar per subject side by side."""
+    """Every selector's mean and 95% interval, one bar per subject that has it, each group
+    centred on its selector; the coordinator's group stands apart (orange edges and name)."""
     import numpy as np
 
-    fig, ax = report_figure(BARS_LEGEND_RIGHT)
+    from delibctl.report.figures import COORDINATOR
+
+    fig, ax = report_figure(BARS_BELOW_TITLE)
     rows, subjects, selectors = _plotted(comparison)
     if not rows:
         say_empty(ax, NO_EXPERIMENT2)
     else:
-        width = 0.8 / len(subjects)
+        got = {(r["subject"], r["selector"]): r[key] for r in rows}
+        width = 0.8 / max(sum((n, s) in got for n in subjects) for s in selectors)
         x = np.arange(len(selectors))
         for k, name in enumerate(subjects):
-            got = {r["selector"]: r[key] for r in rows if r["subject"] == name}
-            xs = [x[i] + (k - (len(subjects) - 1) / 2) * width for i, s in enumerate(selectors) if s in got]
-            ivs = [got[s] for s in selectors if s in got]
-            ax.bar(xs, [iv["mean"] for iv in ivs], width * 0.95, color=f"C{k % 10}", label=name,
+            xs, ivs, edges = [], [], []
+            for i, sel in enumerate(selectors):
+                if (name, sel) in got:
+                    here = [n for n in subjects if (n, sel) in got]  # only the bars that exist, centred
+                    xs.append(x[i] + (here.index(name) - (len(here) - 1) / 2) * width)
+                    ivs.append(got[(name, sel)])
+                    edges.append(COORDINATOR if sel == "coordinated" else "none")
+            ax.bar(xs, [iv["mean"] for iv in ivs], width * 0.95, color=SUBJECT_COLOURS[k % len(SUBJECT_COLOURS)],
+                   label=name, edgecolor=edges, linewidth=2.5,
                    yerr=[[iv["mean"] - iv["low"] for iv in ivs], [iv["high"] - iv["mean"] for iv in ivs]], capsize=2)
         ax.set_xticks(x, selectors, rotation=30, ha="right")
+        for tick in ax.get_xticklabels():
+            if tick.get_text() == "coordinated":
+                tick.set(color=COORDINATOR, fontweight="bold")
         ax.set_ylabel(label)
         if key == "interceptions_pct":
             ax.set_ylim(0, 100)
@@ -140,8 +187,11 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
             from matplotlib.ticker import FuncFormatter
 
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
-        legend_beside(fig, ax)
-    ax.set_title("mean and 95% interval over runs", fontsize=9)
+        from matplotlib.patches import Patch
+
+        legend_above(ax, ncol=min(3, len(subjects)),
+                     handles=[Patch(color=SUBJECT_COLOURS[k % len(SUBJECT_COLOURS)], label=n) for k, n in enumerate(subjects)])
+    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=22 + 12 * ((len(subjects) - 1) // 3))
     return fit(fig, ax)
 
 
@@ -222,7 +272,10 @@ def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: 
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
     lines += ["", "## Runs", ""]
     lines += md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
-    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    lines += [""] + figure_md("runs.png", figures["runs.png"])
+    if "choices_heatmap.png" in figures:
+        lines += ["## The coordinator's choices", ""] + figure_md("choices_heatmap.png", figures["choices_heatmap.png"])
+    lines += config_md(summary["config"])
     write_report_folder(out, summary, "\n".join(lines), f"delibctl evaluate batch {summary['study']}")
 
 
@@ -250,7 +303,7 @@ def build_train_report(summary: dict[str, Any], out: Path) -> None:
     lines += md_table(("process", "budget ms", "trials done", "mean error (m)", "samples"), [
         (c["process"], f"{c['budget_ms']:g}", str(c["trials_done"]), f"{c['mean_error_m']:.4f}", str(c["samples"]))
         for c in summary["learning_curve"]])
-    lines += [""] + figures_md(figures) + config_md(summary["config"])
+    lines += [""] + figures_md(figures) + config_md(summary["config"])  # the curve right after its table
     write_report_folder(out, summary, "\n".join(lines), f"delibctl train batch {summary['study']}")
 
 
@@ -298,8 +351,10 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     names = ", ".join(f"`{s['name']}` ({s['kind']}, seed {s['seed']})" for s in comparison["subjects"])
     lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
              "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
-    lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
-    lines += ["", "## Tests", "",
+    lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison)) + [""]
+    for name in ("comparison_interceptions.png", "comparison_reasoning_time.png", "comparison_tradeoff.png"):
+        lines += figure_md(name, figures[name])
+    lines += ["## Tests", "",
               "Each selector both subjects ran is compared with itself (two evaluate batches of different selectors "
               "with each other). Two-sided tests at 5% (no direction was claimed in advance): a paired t-test over "
               "the runs that played the same scenes (the same trial seeds), else Welch's unpaired t-test. The "
@@ -309,5 +364,9 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     if trains:
         lines += ["", "## Training", ""]
         lines += md_table(("subject", *TRAIN_COLUMNS), [(p["study"], *row) for p in trains for row in train_rows(p)])
-    lines += [""] + figures_md(figures)
+        lines += [""]
+    if "learning_curve.png" in figures:
+        lines += figure_md("learning_curve.png", figures["learning_curve.png"])
+    if "comparison_rms.png" in figures:
+        lines += ["## Experiment 1", ""] + figure_md("comparison_rms.png", figures["comparison_rms.png"])
     write_report_folder(out, comparison, "\n".join(lines), "delibctl comparison")
