@@ -160,21 +160,64 @@ def test_figure10_without_validation_trials_says_so_not_to_train_longer():
 # -- Figure 10 -------------------------------------------------------------------------------
 
 
+def floor_checkpoints(done: list[int], floors: tuple[float, float, float]) -> list[dict]:
+    rows = checkpoints(done)
+    for r in rows:
+        r["floor"] = floors[("binary", "qualitative", "quantitative").index(r["process"])]
+    return rows
+
+
 @pytest.mark.parametrize("done", [[1, 3, 10, 30, 60, 90, 120, 150, 180], [1]], ids=["full", "one checkpoint"])
-def test_figure10_legend_names_every_line_each_floor_dashed_in_its_process_colour(done):
-    fig = make_figure("figure10_rms.png", summary(experiment1=checkpoints(done)))
+@pytest.mark.parametrize("floors", [(0.48, 0.5, 0.52), (0.2812, 0.2350, 0.2350)], ids=["apart", "two coincide"])
+def test_figure10_names_each_floor_at_its_end_apart_from_the_others_in_its_process_colour(done, floors):
+    fig = make_figure("figure10_rms.png", summary(experiment1=floor_checkpoints(done, floors)))
+    renderer = extents(fig)
     ax = fig.axes[0]
     (legend,) = legends(fig)
-    assert sorted(legend_labels(legend)) == sorted(line.get_label() for line in ax.lines)
+    assert legend_labels(legend) == ["binary", "qualitative", "quantitative", "its floor (dashed)"]
+    assert all(t.get_fontsize() >= 9 for t in legend.get_texts())
     by_label = {line.get_label(): line for line in ax.lines}
-    for process in ("binary", "qualitative", "quantitative"):
-        rms, floor = by_label[f"{process}: RMS"], by_label[f"{process}: floor"]
-        assert floor.get_linestyle() == "--" and floor.get_color() == rms.get_color()
-        assert floor.get_marker() not in (None, "", "None")  # one checkpoint's floor is seen too
+    names = {t.get_text(): t for t in ax.texts if t.get_gid() == "floor-label"}
+    assert len(names) == 3
+    for process, floor in zip(("binary", "qualitative", "quantitative"), floors):
+        rms, dashed = by_label[process], by_label[f"{process}: floor"]
+        assert dashed.get_linestyle() == "--" and dashed.get_color() == rms.get_color()
+        assert dashed.get_marker() not in (None, "", "None")  # one checkpoint's floor is seen too
+        (name,) = [t for text, t in names.items() if text.startswith(f"{process} floor")]
+        assert name.get_color() == rms.get_color() and f"{floor:.3f}" in name.get_text()
+        assert text_box(name, renderer)[0] >= ax.bbox.x1  # right of the axes, at the lines' end
+    assert_disjoint({k: text_box(t, renderer) for k, t in names.items()})  # even where the floors coincide
+    assert not labels.overlaps(box(legend.get_window_extent(renderer)), box(ax.title.get_window_extent(renderer)))
+    assert_nothing_clipped(fig)
     assert_legends_off_the_data(fig)
 
 
-# -- Figure 11 -------------------------------------------------------------------------------
+# -- Figures 11 and 12 -----------------------------------------------------------------------
+
+
+def bar_colours(ax) -> dict[str, tuple]:
+    from matplotlib.colors import to_rgba
+
+    ticks = [t.get_text() for t in ax.get_xticklabels()]
+    bars = sorted((p for p in ax.patches if p.get_height() is not None), key=lambda p: p.get_x())
+    return {t: to_rgba(b.get_facecolor()) for t, b in zip(ticks, bars)}
+
+
+@pytest.mark.parametrize("name", ["figure11_success.png", "figure12_reasoning_time.png"])
+def test_figures_11_and_12_colour_the_coordinator_apart_and_name_their_metric(name):
+    fig = make_figure(name, summary())
+    ax = fig.axes[0]
+    colours = bar_colours(ax)
+    assert set(colours) == set(FULL)
+    assert all(colours["coordinated"] != c for n, c in colours.items() if n != "coordinated")
+    title = ax.get_title()
+    assert ("interceptions (% of trials)" if "11" in name else "reasoning ms per 100 trials") in title
+    assert "95% interval over 20 runs" in title
+    (legend,) = legends(fig)
+    assert legend_labels(legend)[:2] == ["coordinator", "other selectors"]
+    assert all(t.get_fontsize() >= 9 for t in legend.get_texts())
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
 
 
 def test_figure11_ceiling_is_a_legend_entry_off_the_bars():
@@ -182,8 +225,19 @@ def test_figure11_ceiling_is_a_legend_entry_off_the_bars():
     ax = fig.axes[0]
     (legend,) = legends(fig)
     named = [line.get_label() for line in ax.lines if not line.get_label().startswith("_")]
-    assert named == legend_labels(legend) == ["reachability ceiling (95%)"]
+    assert named == ["reachability ceiling (95%)"] and legend_labels(legend)[-1] == named[0]
     assert_legends_off_the_data(fig)
+
+
+def test_figure12_shows_perfects_zero_as_a_mark_and_its_value():
+    fig = make_figure("figure12_reasoning_time.png", summary())
+    ax = fig.axes[0]
+    marks = [line for line in ax.lines if line.get_gid() == "low-bar"]
+    values = [t for t in ax.texts if t.get_gid() == "low-bar-value"]
+    assert len(marks) == len(values) == 1  # perfect's 0 ms, and no other bar
+    perfect = list(FULL).index("perfect")
+    assert marks[0].get_xdata()[0] == pytest.approx(perfect) and values[0].get_text() == "0"
+    assert marks[0].get_color() == "tab:grey"
 
 
 # -- the trade-off ---------------------------------------------------------------------------
@@ -332,9 +386,52 @@ def test_the_example_trial_is_titled_by_its_run_and_index_and_its_legend_names_e
     assert ax.get_title(loc="left").startswith(title + ": ")
     assert str(trial[1].seed) not in ax.get_title(loc="left")
     (legend,) = legends(fig)
-    assert set(legend_labels(legend)) == {"goal area", "players", "ball", "goalie", "predictions (cycle end)"}
+    assert set(legend_labels(legend)) == {"goal area", "players", "kick", "ball (colour: time)", "goalie",
+                                          "predictions (cycle end)"}
+    width = legend.get_window_extent(extents(fig)).width
+    assert width < 0.3 * fig.bbox.width  # compact: not 40% of the canvas
     assert_nothing_clipped(fig)
     assert_legends_off_the_data(fig)
+
+
+@pytest.mark.parametrize("figsize", [FIGSIZE, None], ids=["report", "simulate"])
+def test_a_trial_shows_time_and_direction_and_its_axes_are_in_metres(trial, figsize):
+    from matplotlib.collections import LineCollection
+
+    world, result = trial
+    fig = trial_figure(world, result) if figsize is None else trial_figure(world, result, figsize)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    (path,) = [c for c in ax.collections if isinstance(c, LineCollection) and c.get_gid() == "ball-path"]
+    times = path.get_array()
+    assert len(times) == len(result.trajectory) - 1 and list(times) == sorted(times)  # coloured by time
+    (bar,) = [a for a in fig.axes if a is not ax]
+    assert bar.get_ylabel() == "time since the kick (s)"
+    assert bar.get_ylim() == pytest.approx((0.0, result.trajectory[-1][0]))
+    arrows = [t for t in ax.texts if t.get_gid() == "ball-arrow"]
+    assert len(arrows) >= int(result.trajectory[-1][0] / 0.5) - 1  # one each half second
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
+def trial_row(run_id: int, index: int, outcome: str, cycles: int):
+    from delibctl.store.records import TrialRow
+
+    return TrialRow(run_id, index, 1000 + index, outcome, 1.0, 1000, 0, 10.0 * cycles, cycles, None, None, None)
+
+
+def test_the_example_trial_is_the_first_intercepted_one_with_enough_cycles():
+    from delibctl.report.build import EXAMPLE_MIN_CYCLES, example_pick
+
+    rows = [trial_row(1, 0, "intercepted", 3), trial_row(1, 1, "goal", 30), trial_row(1, 2, "intercepted", 9),
+            trial_row(2, 0, "intercepted", 20)]
+    assert EXAMPLE_MIN_CYCLES >= 5
+    chosen = example_pick(rows, min_cycles=8)
+    assert (chosen.run_id, chosen.trial_index) == (1, 2) and chosen.cycles >= 8
+    short = [trial_row(1, 0, "intercepted", 3), trial_row(1, 1, "intercepted", 5), trial_row(1, 2, "goal", 30)]
+    assert example_pick(short, min_cycles=8).trial_index == 1  # else the longest intercepted
+    assert example_pick([trial_row(1, 0, "goal", 4), trial_row(1, 1, "stopped", 7)]).trial_index == 1
+    assert example_pick([]) is None
 
 
 def test_a_simulated_trial_is_named_by_its_seed_and_keeps_its_legend_off_the_field(trial):
@@ -377,3 +474,109 @@ def test_render_gif_writes_one_frame_per_25th_of_a_second(trial, tmp_path):
         first = gif.convert("RGB").tobytes()
         gif.seek(9)
         assert gif.convert("RGB").tobytes() != first  # the ball moved, the clock ticked
+
+
+def test_heatmap_colours_are_discrete_bins_and_a_long_table_has_lines_between_its_groups():
+    from matplotlib.colors import BoundaryNorm
+
+    from delibctl.report.figures import SHARE_NAMES
+
+    fig = make_figure("choices_heatmap.png", choices(range(CLASS_COUNT)))
+    ax = fig.axes[0]
+    (image,) = ax.images
+    assert isinstance(image.norm, BoundaryNorm) and image.cmap.N == len(SHARE_NAMES)
+    assert image.norm(0.0) != image.norm(0.1) and image.norm(1.0) != image.norm(0.9)  # 0 and 1 have their own
+    bar = fig.axes[1]
+    assert [t.get_text() for t in bar.get_xticklabels()] == list(SHARE_NAMES)
+    firsts = [class_label(c).split("·")[0] for c in range(CLASS_COUNT)]
+    changes = [k for k in range(1, CLASS_COUNT) if firsts[k] != firsts[k - 1]]
+    lines = sorted(line.get_ydata()[0] for line in ax.lines if line.get_gid() == "group-line")
+    assert lines == [k - 0.5 for k in changes]
+
+
+@pytest.mark.parametrize("spacing, n", [(8.0, 3), (12.0, 4)])
+def test_a_leader_line_crosses_no_other_name_and_no_other_line(spacing, n):
+    anchors = [(80.0 + spacing * i, 50.0 + spacing * j) for i in range(n) for j in range(n)]
+    hard = [(a[0] - 2, a[1] - 2, a[0] + 2, a[1] + 2) for a in anchors]
+    boxes = labels.place_labels(anchors, [(24.0, 6.0)] * len(anchors), (0, 0, 200, 120), hard)
+    assert boxes is not None
+    leaders = {i: (a, labels.nearest_point(b, a)) for i, (a, b) in enumerate(zip(anchors, boxes))
+               if math.dist(a, labels.nearest_point(b, a)) > 10}
+    assert leaders  # the grid is too tight for every name to sit by its point
+    for i, seg in leaders.items():
+        assert not any(labels.segment_hits_box(seg, b) for j, b in enumerate(boxes) if j != i)
+        assert not any(labels.segments_cross(seg, other) for j, other in leaders.items() if j != i)
+
+
+def test_a_heap_too_close_for_names_beside_it_gets_them_in_a_column_in_its_order():
+    anchors = [(20.0, 50.0 + k) for k in range(8)]
+    sizes = [(40.0, 8.0)] * 8
+    hard = [(a[0] - 3, a[1] - 3, a[0] + 3, a[1] + 3) for a in anchors]
+    boxes = labels.column_labels(anchors, sizes, (0, 0, 200, 100), hard)
+    assert boxes is not None
+    assert_disjoint({str(k): b for k, b in enumerate(boxes)})
+    assert all(b[0] > max(h[2] for h in hard) for b in boxes)
+    tops = [b[3] for b in boxes]
+    assert tops == sorted(tops)  # the highest point's name highest
+    assert labels.column_labels(anchors, [(40.0, 20.0)] * 8, (0, 0, 200, 100), hard) is None  # no room
+
+
+def comparison(subjects: dict[str, dict[str, tuple]]) -> dict:
+    rows = [{"subject": name, "selector": sel, "interceptions_pct": interval(*pct), "reasoning_ms_per_100": interval(*ms)}
+            for name, sels in subjects.items() for sel, (pct, ms) in sels.items()]
+    return {"experiment2": rows, "subjects": [{"name": n} for n in subjects]}
+
+
+def test_comparison_bars_centre_on_the_bars_that_exist_and_mark_the_coordinator():
+    from matplotlib.colors import to_rgba
+
+    from delibctl.report.figures import COORDINATOR
+    from delibctl.report.subjects import comparison_bars_figure
+
+    data = comparison({"a": {"coordinated": ((60, 55, 65), (4e4, 3e4, 5e4)), "quantitative": ((62, 57, 67), (1e5, 9e4, 1.1e5))},
+                       "b": {"coordinated": ((64, 59, 69), (4e4, 3e4, 5e4)), "random": ((66, 60, 70), (6e4, 5e4, 7e4))}})
+    fig = comparison_bars_figure(data, "interceptions_pct", "interceptions (% of trials)")
+    ax = fig.axes[0]
+    bars = [p for p in ax.patches]
+    ticks = {t.get_text(): x for t, x in zip(ax.get_xticklabels(), ax.get_xticks())}
+    by_tick: dict[str, list] = {}
+    for b in bars:
+        mid = b.get_x() + b.get_width() / 2
+        tick = min(ticks, key=lambda t: abs(ticks[t] - mid))
+        by_tick.setdefault(tick, []).append(b)
+    assert {t: len(v) for t, v in by_tick.items()} == {"coordinated": 2, "quantitative": 1, "random": 1}
+    for tick, group in by_tick.items():  # each group centred on its tick: no half-empty groups
+        mids = [b.get_x() + b.get_width() / 2 for b in group]
+        assert sum(mids) / len(mids) == pytest.approx(ticks[tick])
+    for b in by_tick["coordinated"]:
+        assert to_rgba(b.get_edgecolor()) == to_rgba(COORDINATOR)
+    assert all(to_rgba(b.get_edgecolor()) != to_rgba(COORDINATOR) for t in ("quantitative", "random") for b in by_tick[t])
+    assert all(to_rgba(b.get_facecolor()) != to_rgba(COORDINATOR) for b in bars)  # orange is the coordinator's alone
+    (legend,) = legends(fig)
+    assert legend_labels(legend) == ["a", "b"] and all(t.get_fontsize() >= 9 for t in legend.get_texts())
+    renderer = extents(fig)
+    assert legend.get_window_extent(renderer).y0 >= ax.bbox.y1 - 1  # above the axes, not beside them
+    assert "interceptions (% of trials)" in ax.get_title()
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
+def test_the_learning_curve_colours_a_process_styles_a_budget_and_bands_it():
+    from delibctl.report.subjects import learning_curve_figure
+
+    curve = [{"process": p, "budget_ms": b, "trials_done": n, "mean_error_m": 0.1 * (1 + k) / n ** 0.3,
+              "samples": 40, "low_m": 0.05, "high_m": 0.3}
+             for k, (p, b) in enumerate([("binary", 10.0), ("qualitative", 20.0), ("qualitative", 50.0),
+                                         ("quantitative", 40.0), ("quantitative", 130.0)]) for n in (5, 10, 15)]
+    fig = learning_curve_figure({"t": curve})
+    ax = fig.axes[0]
+    lines = {line.get_label(): line for line in ax.lines}
+    assert lines["qualitative 20 ms"].get_color() == lines["qualitative 50 ms"].get_color()
+    assert lines["qualitative 20 ms"].get_linestyle() != lines["qualitative 50 ms"].get_linestyle()
+    assert len({lines[f"{p}"].get_color() for p in ("binary 10 ms", "qualitative 20 ms", "quantitative 40 ms")}) == 3
+    bands = [c for c in ax.collections if c.get_gid() == "band"]
+    assert len(bands) == 3  # one per process (its first budget)
+    (legend,) = legends(fig)
+    assert all(t.get_fontsize() >= 9 for t in legend.get_texts())
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)

@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 FIGSIZE = (6.4, 4.0)
 DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
 
+LEGEND_SIZE = 9  # points: every legend of the report's figures
+
 # The coordinator stands apart in every bar chart; the fixed arms share a colour; the other selectors are grey.
 COORDINATOR, FIXED_ARM, OTHER_SELECTOR = "tab:orange", "tab:blue", "tab:grey"
 
@@ -45,7 +47,7 @@ DECOMPOSITION_FIGURE = ("decomposition.png", ("Where perfect prediction's lead o
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
 PLAIN = (0.12, 0.12, 0.97, 0.92)
 # Rotated ticks ("quantitative (100 ms)"), tick labels up to 1,000,000, a title and two rows of legend under it.
-BARS = (0.17, 0.27, 0.98, 0.80)
+BARS = (0.17, 0.27, 0.98, 0.76)
 TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
 WATERFALL = (0.12, 0.15, 0.97, 0.91)  # two lines of level tick labels (a name, a value) and a title
 
@@ -149,7 +151,7 @@ FIG10 = (0.11, 0.12, 0.80, 0.83)  # a row of legend under the title; the floors'
 
 def _fig10(summary: dict[str, Any]) -> Figure:
     fig, ax = report_figure(FIG10)
-    ax.set_title("Experiment 1: RMS of learnt Q against held-out error", fontsize=10, pad=22)
+    ax.set_title("Experiment 1: RMS of learnt Q against held-out error", fontsize=10, pad=24)
     ax.set_xlabel("training trials done (log scale)")
     ax.set_ylabel("RMS (m)")
     per: dict[str, dict[int, list[tuple[float, float, int]]]] = {}
@@ -181,7 +183,7 @@ def _fig10(summary: dict[str, Any]) -> Figure:
 
     handles.append(Line2D([], [], ls="--", color="dimgrey", label="its floor (dashed)"))
     # Above the axes, under the title, in one row: any corner of the plot may hold a curve.
-    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=8,
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=LEGEND_SIZE,
               frameon=False, handlelength=2.0, columnspacing=1.2, borderaxespad=0.2)
     return fig
 
@@ -279,10 +281,15 @@ def _colour_key(ax: Axes, names: list[str], arms: set[str], hatched: bool) -> No
     lines = [line for line in ax.lines if not line.get_label().startswith("_")]
     fig = ax.get_figure()
     assert fig is not None
+    entries = [*key, *lines]
+    ncol = 3 if len(entries) <= 3 else 2
     # Centred on the canvas, not the axes: the axes leave room on the left for the tick labels.
-    ax.legend(handles=[*key, *lines], loc="lower center", bbox_to_anchor=(0.5, ax.get_position().y1),
-              bbox_transform=fig.transFigure, fontsize=8, frameon=False, ncol=3, columnspacing=1.0,
+    ax.legend(handles=entries, loc="lower center", bbox_to_anchor=(0.5, ax.get_position().y1),
+              bbox_transform=fig.transFigure, fontsize=LEGEND_SIZE, frameon=False, ncol=ncol, columnspacing=1.2,
               handlelength=1.6, borderaxespad=0.2)
+    rows = -(-len(entries) // ncol)
+    ax.title.set(y=1.0)
+    ax.set_title(ax.get_title(), fontsize=9, pad=6 + 13 * rows)
 
 
 def _mark_low_bars(ax: Axes, bars: Any, means: list[float], colours: list[str]) -> None:

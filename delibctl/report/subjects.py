@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
-from delibctl.report.figures import draw_figure, report_figure, say_empty
+from delibctl.report.figures import LEGEND_SIZE, draw_figure, report_figure, say_empty
 from delibctl.report.files import save_png, write_report_folder
 from delibctl.report.markdown import config_md, figure_md, figures_md, md_table, p_cell, pct_cell
 
@@ -31,7 +31,7 @@ LEGEND_BELOW_TITLE = (0.1, 0.13, 0.97, 0.70)
 def legend_above(ax: Any, ncol: int, **kwargs: Any) -> None:
     """The legend between the title and the axes, in rows of ``ncol`` at a readable 8 points:
     off the data, and taking no width from the plot."""
-    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=max(1, ncol), fontsize=8, frameon=False,
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=max(1, ncol), fontsize=LEGEND_SIZE, frameon=False,
               borderaxespad=0.2, columnspacing=1.2, handlelength=2.2, **kwargs)
 
 
@@ -129,9 +129,9 @@ def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
         # One column per process (the legend fills column by column), its budgets down it.
         blank = Line2D([], [], ls="", label=" ")
         handles = [h for lines in drawn.values() for h in [*lines, *[blank] * (rows - len(lines))]]
-        ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(drawn), fontsize=8,
+        ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(drawn), fontsize=LEGEND_SIZE,
                   frameon=False, borderaxespad=0.2, columnspacing=1.5, handlelength=2.6)
-    ax.set_title("training: each arm's mean error (band: 95% interval, solid lines)", fontsize=9, pad=8 + 12 * rows)
+    ax.set_title("training: each arm's mean error (band: 95% interval, solid lines)", fontsize=9, pad=8 + 13 * rows)
     return fit(fig, ax)
 
 
@@ -191,7 +191,7 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
 
         legend_above(ax, ncol=min(3, len(subjects)),
                      handles=[Patch(color=SUBJECT_COLOURS[k % len(SUBJECT_COLOURS)], label=n) for k, n in enumerate(subjects)])
-    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=22 + 12 * ((len(subjects) - 1) // 3))
+    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=8 + 13 * (1 + (len(subjects) - 1) // 3))
     return fit(fig, ax)
 
 
