@@ -91,7 +91,7 @@ def test_report_writes_valid_pngs_of_the_expected_size(report):
         # The heatmap grows a row per problem class met, so that every class's name is legible.
         assert height == int(FIGSIZE[1] * DPI) or name == "choices_heatmap.png" and height > FIGSIZE[1] * DPI, name
     md = (out / "report.md").read_text()
-    assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
+    assert "| coordinated |" in md and "70%" in md and "```toml\n[experiment]\nseed = 5\n" in md
     assert "| reachability ceiling (upper bound) |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
@@ -148,6 +148,70 @@ def test_report_html_is_the_markdown_converted_with_every_figure_inside(report):
     assert "src='" not in text and 'src="data:' in text and "http" not in text.split("<body>")[0]
 
 
+class Blocks(HTMLParser):
+    """The page body's top-level blocks in order: (tag, its text, the img alts inside it)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.depth = 0
+        self.blocks: list[list] = []
+        self.ids: set[str] = set()
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if "id" in a:
+            self.ids.add(a["id"])
+        if tag == "a" and a.get("href", "").startswith("#"):
+            self.links.append(a["href"][1:])
+        if tag in ("html", "head", "body", "meta", "title", "style"):
+            return
+        if self.depth == 0:
+            self.blocks.append([tag, "", []])
+        if tag == "img":
+            self.blocks[-1][2].append(a["alt"])
+        elif tag not in ("br", "hr"):
+            self.depth += 1
+
+    def handle_endtag(self, tag):
+        if tag not in ("html", "head", "body", "meta", "title", "style", "img"):
+            self.depth -= 1
+
+    def handle_data(self, data):
+        if self.depth and self.blocks:
+            self.blocks[-1][1] += data
+
+
+def test_the_page_reads_headline_first_then_contents_and_each_figure_after_its_table(report):
+    page = Blocks()
+    page.feed((report / "report.html").read_text().split("<body>", 1)[1])
+    tags = [b[0] for b in page.blocks]
+    # The headline box (each selector's result, the claims counted) before any other table.
+    box = tags.index("blockquote")
+    assert box < tags.index("table") and tags.index("h1") < box
+    headline = page.blocks[box][1]
+    assert "coordinated" in headline and "interceptions % (95% CI)" in headline and "reasoning ms" in headline
+    summary = json.loads((report / "summary.json").read_text())
+    from delibctl.report.tables import claim_tally
+
+    tally = claim_tally(summary["claims"])
+    assert sum(tally.values()) == len(summary["claims"])
+    for count, word in zip(tally.values(), ("hold", "fail", "lack")):
+        assert f"{count} {word}" in headline
+    # The contents next, every link to a heading of the page.
+    contents = [b[1] for b in page.blocks].index("Contents")
+    assert box < contents < tags.index("table") and page.links and set(page.links) <= page.ids
+    # Each figure right after the table it illustrates (or after a figure that is).
+    tables = {"figure11_success.png": "goal-bound intercepted", "figure12_reasoning_time.png": "goal-bound intercepted",
+              "tradeoff.png": "goal-bound intercepted", "figure10_rms.png": "after 1"}
+    for name, header in tables.items():
+        k = next(i for i, b in enumerate(page.blocks) if FIGURES[name] in b[2])
+        while page.blocks[k - 1][2]:  # another figure of the same table
+            k -= 1
+        assert page.blocks[k - 1][0] == "table" and header in page.blocks[k - 1][1], name
+    assert "schema" not in (report / "report.md").read_text() and "revision 0004" not in (report / "report.md").read_text()
+
+
 def test_the_report_figures_of_a_real_study_draw_nothing_beyond_their_canvas(report):
     from figure_checks import assert_legends_off_the_data, assert_nothing_clipped
 
@@ -175,7 +239,7 @@ def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):
         result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out), "--workers", workers])
         assert result.exit_code == 0, result.output
         folders[workers] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
-    assert set(folders["1"]) == set(FIGURES) | {"report.md", "report.html", "summary.json"}
+    assert set(folders["1"]) == set(FIGURES) | {"report.md", "report.html", "summary.json", "manifest.json"}
     assert folders["1"] == folders["2"]
 
 
