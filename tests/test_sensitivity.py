@@ -20,6 +20,9 @@ from delibctl.experiments.sensitivity import SensitivityError, degraded, find_se
 from delibctl.seeding import degradation_rng
 from delibctl.store import open_store, resolve_url
 from delibctl.store.check import check_database
+from delibctl.report.figures import DPI, FIGSIZE
+
+REPORT_PIXELS = (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))  # every report figure's size
 
 NAME = "sensitivity-p-s1"
 ARGS = ("sensitivity", "--profiles", "p", "--noise", "0,0.5", "--missing", "0.5", "--runs", "2", "--trials", "2")
@@ -130,7 +133,7 @@ def test_the_report_draws_both_figures_and_the_table(store: Path, tmp_path: Path
     run_ok(store, "report", "--study", NAME, "--out", str(out))
     for figure in ("sensitivity_noise.png", "sensitivity_missing.png"):
         with Image.open(out / figure) as image:
-            assert image.size == (640, 400)
+            assert image.size == REPORT_PIXELS
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "| noise 0 (the set itself) |" in md and "| noise 0.5 |" in md
     assert "| missing 0.5 |" in md and "no significant difference" in md and "sensitivity_noise.png" in md

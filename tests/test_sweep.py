@@ -13,6 +13,9 @@ from support import TINY_STUDY, cli
 
 from delibctl.config import DEFAULT
 from delibctl.experiments.sweep import SweepError, parse_grid, plan
+from delibctl.report.figures import DPI, FIGSIZE
+
+REPORT_PIXELS = (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))  # every report figure's size
 
 GRID = ["--grid", "learning.alpha=0.1,0.3", "--grid", "learning.tolerance=0.05,0.2"]
 
@@ -73,7 +76,7 @@ def test_a_2x2_sweep_with_replicates_runs_every_point_and_reports_them(tmp_path:
     assert figures == ["reasoning_vs_learning_alpha.png", "reasoning_vs_learning_tolerance.png",
                        "success_vs_learning_alpha.png", "success_vs_learning_tolerance.png"]
     for name in figures:
-        assert Image.open(out / name).size == (640, 400)
+        assert Image.open(out / name).size == REPORT_PIXELS
     md = (out / "report.md").read_text(encoding="utf-8")
     assert md.count("| sw@") == 4
     # With nothing named, the report is of the newest subject: the sweep, not its last point.

@@ -14,8 +14,10 @@ from delibctl.report.tables import (
     CLAIM_COLUMNS,
     DECOMPOSITION_COLUMNS,
     EXPERIMENT2_COLUMNS,
+    EXAMPLE_MIN_CYCLES,
     claim_cells,
     decomposition_rows,
+    example_pick,
     experiment2_rows,
 )
 
@@ -23,7 +25,6 @@ if TYPE_CHECKING:
     from delibctl.config import WorldConfig
     from delibctl.perception.layout import ClassLayout
     from delibctl.store.interface import ExperienceStore
-    from delibctl.store.records import TrialRow
     from delibctl.trial import TrialResult
 
 # What drawing the figures imports (the report command loads them before it reads the store).
@@ -31,7 +32,7 @@ FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matpl
 
 # The figures are drawn in figures.py; their names, size and drawing are still read from here.
 # The tables are tables.py's; they are still read from here too.
-__all__ = ["CLAIM_COLUMNS", "DECOMPOSITION_COLUMNS", "DPI", "EXPERIMENT2_COLUMNS", "FIGSIZE", "FIGURES",
+__all__ = ["CLAIM_COLUMNS", "DECOMPOSITION_COLUMNS", "DPI", "EXAMPLE_MIN_CYCLES", "EXPERIMENT2_COLUMNS", "FIGSIZE", "FIGURES",
            "FIGURE_MODULES", "build_report", "claim_cells", "decomposition_rows", "draw_figure", "example_pick",
            "experiment2_rows"]
 
@@ -107,21 +108,6 @@ def pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tup
             for c, d, t, k in store.choice_counts(name):
                 total[(c, d, t)] = total.get((c, d, t), 0) + k
     return [(c, d, t, k) for (c, d, t), k in sorted(total.items())], layout or PAPER_LAYOUT
-
-
-# The example trial: the first intercepted one with this many cycles (a 3-cycle trial shows
-# little of how the coordinator acts), else the longest intercepted, else the longest.
-EXAMPLE_MIN_CYCLES = 8
-
-
-def example_pick(rows: list[TrialRow], min_cycles: int = EXAMPLE_MIN_CYCLES) -> TrialRow | None:
-    """The stored trial to show as the example (rows in (run, trial) order), or None if none."""
-    intercepted = [r for r in rows if r.outcome == "intercepted"]
-    for r in intercepted:
-        if r.cycles >= min_cycles:
-            return r
-    pool = intercepted or rows
-    return max(pool, key=lambda r: r.cycles) if pool else None  # max keeps the first of equals
 
 
 def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, TrialResult, str]:

@@ -167,7 +167,7 @@ def _fig10(summary: dict[str, Any]) -> Figure:
                       "(finish with delibctl reproduce --resume)")
         return fig
     handles = []
-    floors: list[tuple[str, str, float, float]] = []  # (process, colour, last x, last floor)
+    floors: list[tuple[str, Any, float, float]] = []  # (process, colour, last x, last floor)
     for proc, blocks in sorted(per.items()):
         xs = sorted(blocks)
         rms = [math.sqrt(sum(r * r * n for r, _, n in blocks[x]) / sum(n for *_, n in blocks[x])) for x in xs]
@@ -208,7 +208,7 @@ def _log_checkpoints(ax: Axes, checkpoints: list[int]) -> None:
 FLOOR_LABEL_GAP_PX = 9.0 * DPI / 72  # a 7-point line of text, and a little air
 
 
-def _name_floors(ax: Axes, floors: list[tuple[str, str, float, float]]) -> None:
+def _name_floors(ax: Axes, floors: list[tuple[str, Any, float, float]]) -> None:
     """Each process's floor named right of the axes, level with its line's end; floors that
     (nearly) coincide get their names pushed apart, each with a thin line to its own level."""
     ax.get_figure().canvas.draw()  # type: ignore[union-attr]  # the limits, and so the pixels, are final
@@ -264,8 +264,8 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     _colour_key(ax, names, arms, hatched=vb.get("sbs") in names)
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))  # 200,000 rather than 0.2 x 1e6
     if len(ax.get_xticks()) > 8:  # many selectors (online policies added): slanted further, each ending at its bar
-        for label in ax.get_xticklabels():
-            label.set(rotation=40, ha="right", rotation_mode="anchor", fontsize=8)
+        for tick in ax.get_xticklabels():
+            tick.set(rotation=40, ha="right", rotation_mode="anchor", fontsize=8)
     else:
         ax.tick_params(axis="x", labelrotation=30)
     return fig
@@ -278,7 +278,7 @@ def _colour_key(ax: Axes, names: list[str], arms: set[str], hatched: bool) -> No
     kinds = {selector_colour(n, arms) for n in names}
     key = [Patch(color=c, label=label) for c, label in ((COORDINATOR, "coordinator"), (OTHER_SELECTOR, "other selectors"),
            (FIXED_ARM, "fixed arms" + (" (hatched: best)" if hatched else ""))) if c in kinds]
-    lines = [line for line in ax.lines if not line.get_label().startswith("_")]
+    lines = [line for line in ax.lines if not str(line.get_label()).startswith("_")]
     fig = ax.get_figure()
     assert fig is not None
     entries = [*key, *lines]

@@ -4,7 +4,7 @@ predictions made each cycle (matplotlib, headless; imported only when a picture 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -144,7 +144,7 @@ def _time_colour(norm: Any, t: float) -> Any:
     return colormaps[TIME_CMAP](norm(t))
 
 
-def _time_path(ax: Axes, rows: list[Any], norm: Any) -> None:
+def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
     """The ball's path as segments coloured by their time, an arrowhead every ARROW_EVERY_S."""
     import numpy as np
     from matplotlib.collections import LineCollection
@@ -154,7 +154,7 @@ def _time_path(ax: Axes, rows: list[Any], norm: Any) -> None:
     xy = np.array([(r[1], r[2]) for r in rows])
     t = np.array([r[0] for r in rows])
     segments = np.stack([xy[:-1], xy[1:]], axis=1)
-    path = LineCollection(segments, cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
+    path = LineCollection([*segments], cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
     path.set_array(t[:-1])
     ax.add_collection(path)
     for at in np.arange(ARROW_EVERY_S, t[-1], ARROW_EVERY_S):

@@ -11,6 +11,7 @@ from delibctl.report.markdown import config_md, figure_md, md_table
 from delibctl.report.tables import (
     CLAIM_COLUMNS,
     DECOMPOSITION_COLUMNS,
+    EXAMPLE_MIN_CYCLES,
     EXPERIMENT2_COLUMNS,
     HEADLINE_COLUMNS,
     claim_cells,
@@ -200,8 +201,6 @@ def _headline(summary: dict[str, Any], group: bool) -> list[str]:
 
 def study_markdown(summary: dict[str, Any]) -> str:
     """report.md of a study or group: the headline, then each section with its figures."""
-    from delibctl.report.build import EXAMPLE_MIN_CYCLES
-
     group = "replicates" in summary
     lines = _intro(summary, group) + _headline(summary, group)
     lines += _experiment2_section(summary, group)

@@ -1,12 +1,15 @@
 """The tables a study's report and `reproduce` show: experiment 2 per selector, the claims,
-the decomposition, experiment 1 per arm and checkpoint, and the headline of them all.
-Values in, rows of text out."""
+the decomposition, experiment 1 per arm and checkpoint, the headline of them all, and which stored
+trial the report shows as its example. Values in, values out."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from delibctl.report.figures import arm_label, selector_order
+
+if TYPE_CHECKING:
+    from delibctl.store.records import TrialRow
 
 # The experiment-2 table and the claims table, as the report and `reproduce` show them.
 NOT_RECORDED = "not recorded"
@@ -119,7 +122,7 @@ HEADLINE_COLUMNS = ("selector", "interceptions % (95% CI)", "reasoning ms / 100 
 def headline_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
     """The selectors and the paper's controls (each process at its largest budget) with their
     interceptions and reasoning time; the shallower fixed arms are left to the full table."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for name in selector_order(part):
         s = part["experiment2"][name]
         if "@" in name or not s.get("runs", 1):
@@ -145,3 +148,18 @@ def experiment1_table(blocks: list[dict[str, Any]], group: bool) -> tuple[tuple[
         rows.append((*key, f"{last['floor']:.4f}", str(last["samples"]),
                      *(f"{at[n]['rms']:.4f}" if n in at else "-" for n in done)))
     return columns, rows
+
+
+# The example trial: the first intercepted one with this many cycles (a 3-cycle trial shows
+# little of how the coordinator acts), else the longest intercepted, else the longest.
+EXAMPLE_MIN_CYCLES = 8
+
+
+def example_pick(rows: list[TrialRow], min_cycles: int = EXAMPLE_MIN_CYCLES) -> TrialRow | None:
+    """The stored trial to show as the example (rows in (run, trial) order), or None if none."""
+    intercepted = [r for r in rows if r.outcome == "intercepted"]
+    for r in intercepted:
+        if r.cycles >= min_cycles:
+            return r
+    pool = intercepted or rows
+    return max(pool, key=lambda r: r.cycles) if pool else None  # max keeps the first of equals
