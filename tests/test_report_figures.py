@@ -479,7 +479,7 @@ def test_render_gif_writes_one_frame_per_25th_of_a_second(trial, tmp_path):
 def test_heatmap_colours_are_discrete_bins_and_a_long_table_has_lines_between_its_groups():
     from matplotlib.colors import BoundaryNorm
 
-    from delibctl.report.figures import SHARE_NAMES
+    from delibctl.report.heatmap import SHARE_NAMES
 
     fig = make_figure("choices_heatmap.png", choices(range(CLASS_COUNT)))
     ax = fig.axes[0]

@@ -13,8 +13,8 @@ from delibctl.report.files import write_report_folder
 from delibctl.report.tables import (
     CLAIM_COLUMNS,
     DECOMPOSITION_COLUMNS,
-    EXPERIMENT2_COLUMNS,
     EXAMPLE_MIN_CYCLES,
+    EXPERIMENT2_COLUMNS,
     claim_cells,
     decomposition_rows,
     example_pick,

@@ -10,24 +10,33 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from delibctl.report.canvas import (
+    COORDINATOR,
+    DPI,
+    FIGSIZE,
+    FIXED_ARM,
+    LEGEND_SIZE,
+    NO_SELECTOR,
+    OTHER_SELECTOR,
+    arm_label,
+    evaluated,
+    report_figure,
+    say_empty,
+    selector_colour,
+    selector_order,
+)
+from delibctl.report.heatmap import heatmap_figure
+from delibctl.report.tradeoff import POINT_AREA, tradeoff_figure
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from delibctl.perception.layout import ClassLayout
+# Read from here too: what the figures share (canvas.py) and the trade-off's point size.
+__all__ = ["COORDINATOR", "DECOMPOSITION_FIGURE", "DPI", "FIGSIZE", "FIGURES", "FIXED_ARM", "LEGEND_SIZE",
+           "NO_SELECTOR", "OTHER_SELECTOR", "POINT_AREA", "arm_label", "draw_figure", "figure_png", "make_figure",
+           "report_figure", "say_empty", "selector_colour", "selector_order"]
 
-FIGSIZE = (6.4, 4.0)
-DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
-
-LEGEND_SIZE = 9  # points: every legend of the report's figures
-
-# The coordinator stands apart in every bar chart; the fixed arms share a colour; the other selectors are grey.
-COORDINATOR, FIXED_ARM, OTHER_SELECTOR = "tab:orange", "tab:blue", "tab:grey"
-
-
-def selector_colour(name: str, arms: set[str] | frozenset[str] = frozenset()) -> str:
-    """A selector's colour in the study's bar charts and trade-off: the coordinator's own."""
-    return COORDINATOR if name == "coordinated" else FIXED_ARM if name in arms else OTHER_SELECTOR
 
 FIGURES = {
     "figure10_rms.png": "Figure 10: RMS between learnt Q and held-out error at each checkpoint "
@@ -43,18 +52,11 @@ FIGURES = {
 # Drawn only for a study whose summary has a decomposition (`delibctl decompose`), in its section.
 DECOMPOSITION_FIGURE = ("decomposition.png", ("Where perfect prediction's lead over always-quantitative comes from: "
                                               "each step's paired increment with its 95% interval"))
-
 # The axes' (left, bottom, right, top) in each figure: room for the labels each one has.
-PLAIN = (0.12, 0.12, 0.97, 0.92)
 # Rotated ticks ("quantitative (100 ms)"), tick labels up to 1,000,000, a title and two rows of legend under it.
 BARS = (0.17, 0.27, 0.98, 0.76)
 TITLE_AND_LEGEND = (0.12, 0.12, 0.97, 0.80)  # two rows of legend between the title and the axes
 WATERFALL = (0.12, 0.15, 0.97, 0.91)  # two lines of level tick labels (a name, a value) and a title
-
-# The heatmap: one row per problem class that occurred, tall enough for its 7-point label.
-HEATMAP_ROW_IN = 0.14
-HEATMAP_MARGINS_IN = (2.65, 0.8, 0.6, 1.25)  # left (class labels), bottom (colour bar), right (counts), top
-
 
 def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
@@ -85,9 +87,9 @@ def make_figure(name: str, data: Any) -> Figure:
     if name == "figure12_reasoning_time.png":
         return _bars(data, "reasoning_ms_per_100", "modelled reasoning ms per 100 trials", (0.0, None))
     if name == "tradeoff.png":
-        return _tradeoff(data)
+        return tradeoff_figure(data)
     if name == "choices_heatmap.png":
-        return _heatmap(data)
+        return heatmap_figure(data)
     if name == DECOMPOSITION_FIGURE[0]:
         return _waterfall(data)
     if name == "example_trial.png":
@@ -96,49 +98,6 @@ def make_figure(name: str, data: Any) -> Figure:
         world, result, *title = data
         return trial_figure(world, result, FIGSIZE, *title)  # the report's size; the field keeps its aspect
     raise ValueError(f"no figure named {name!r}")
-
-
-def report_figure(margins: tuple[float, float, float, float]) -> tuple[Figure, Axes]:
-    """A figure of the report's size, its axes at ``margins`` (left, bottom, right, top)."""
-    from delibctl.report.render import new_figure
-
-    return new_figure(FIGSIZE, margins, DPI)
-
-
-def say_empty(ax: Axes, why: str) -> None:
-    """An empty plot would look like a bug: the axes say, in their middle, what is missing."""
-    ax.set_xticks([])
-    ax.set_yticks([])
-    ax.text(0.5, 0.5, why, transform=ax.transAxes, ha="center", va="center", fontsize=10, color="dimgrey",
-            multialignment="center")
-
-
-def _evaluated(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """The experiment-2 selectors with at least one run (a batch just begun has none): the
-    selectors first, then the fixed arms in order of cost (selector_order)."""
-    e2 = summary["experiment2"]
-    return {n: e2[n] for n in selector_order(summary) if e2[n]["runs"]}
-
-
-def selector_order(part: dict[str, Any]) -> list[str]:
-    """A summary's experiment-2 selectors as tables and figures show them: the selectors in the
-    summary's order, then the fixed arms (issue 26) cheapest process first, shallowest first."""
-    arms = list((part.get("virtual_best") or {}).get("arm_budgets", {}))
-    e2 = part["experiment2"]
-    return [n for n in e2 if n not in arms] + [n for n in arms if n in e2]
-
-
-def arm_label(name: str, part: dict[str, Any]) -> str:
-    """A selector's name in a table or figure; a fixed arm named for its process (the paper's
-    controls, at their largest budget) says its budget."""
-    budgets = (part.get("virtual_best") or {}).get("arm_budgets", {})
-    if name in budgets and "@" not in name:
-        return f"{name} ({budgets[name][1]:g} ms)"
-    return name
-
-
-NO_SELECTOR = "no selector evaluated yet:\nfinish experiment 2 (delibctl reproduce --resume)"
-
 
 def first_checkpoint(summary: dict[str, Any]) -> int:
     """Training trials before Figure 10's first checkpoint (an early one, else the first block)."""
@@ -230,7 +189,7 @@ def _bars(summary: dict[str, Any], key: str, label: str, limits: tuple[float, fl
     the intervals are clipped to it already, so no bar or whisker is cut)."""
     from matplotlib.ticker import FuncFormatter
 
-    selectors = _evaluated(summary)
+    selectors = evaluated(summary)
     ceiling = summary.get("ceiling") if key == "interceptions_pct" and selectors else None
     fig, ax = report_figure(BARS)
     ax.set_ylabel(label)
@@ -346,205 +305,4 @@ def _waterfall(summary: dict[str, Any]) -> Figure:
     ax.set_xticks(xs, [b[0] for b in bars], fontsize=8)
     ax.set_ylim(0.0, 100.0)
     ax.set_xlim(-0.6, len(bars) - 0.4)
-    return fig
-
-
-def _tradeoff(summary: dict[str, Any]) -> Figure:
-    import numpy as np
-    from matplotlib.ticker import FuncFormatter
-
-    fig, ax = report_figure(PLAIN)
-    ax.set_xlabel("modelled reasoning time per 100 trials (ms)")
-    ax.set_ylabel("interceptions (% of trials)")
-    ax.set_title("interceptions vs modelled reasoning time: means, 95% intervals over runs", fontsize=10)
-    selectors = _evaluated(summary)
-    if not selectors:
-        say_empty(ax, NO_SELECTOR)
-        return fig
-    names = list(selectors)
-    x = np.array([[s["reasoning_ms_per_100"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
-    y = np.array([[s["interceptions_pct"][k] for k in ("mean", "low", "high")] for s in selectors.values()])
-    arms = set((summary.get("virtual_best") or {}).get("arm_budgets", {}))
-    colors = [selector_colour(n, arms) for n in names]  # the bar charts' colours: the coordinator apart
-    # One errorbar call for every selector (its bars take a colour each), not one per selector:
-    # a call builds half a dozen artists, and drawing them was half this figure's time. Light, so
-    # that the names and points over them read first.
-    ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
-                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0, alpha=0.35, lw=1)
-    ax.scatter(x[:, 0], y[:, 0], c=colors, s=POINT_AREA, zorder=3, edgecolors="black", linewidths=0.4)
-    from matplotlib.ticker import MaxNLocator
-
-    ax.xaxis.set_major_locator(MaxNLocator(5))  # numbers like 1,400,000 need the room
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
-    # The intervals are clipped to what can be; keep the axes there too (time >= 0, 0-100%).
-    ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
-    ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
-    _label_points(ax, names, colors, x, y)
-    return fig
-
-
-POINT_AREA = 36.0  # points², scatter's default: a disc 6 pt (8 px) across
-LABEL_SIZE = 8
-
-
-def _label_points(ax: Axes, names: list[str], colors: list[str], x: Any, y: Any) -> None:
-    """Name each point beside it, each name clear of the others, of every point and (where
-    there is room) of the error bars, and inside the axes: placed on the names' measured
-    sizes (delibctl.report.labels); where they do not fit, the axes grow and they are placed
-    again. A name set away from its point gets a thin line to it."""
-    import numpy as np
-
-    from delibctl.report import labels
-
-    fig = ax.get_figure()
-    assert fig is not None
-    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
-    sizes = []
-    for n in names:  # a text's size does not depend on where it is
-        probe = ax.text(0, 0, n, fontsize=LABEL_SIZE)
-        e = probe.get_window_extent(renderer)
-        sizes.append((e.width + 2, e.height))
-        probe.remove()
-    radius = math.sqrt(POINT_AREA) / 2 * fig.dpi / 72 + 1.5  # a point's disc, with an edge
-    order = sorted(range(len(names)), key=lambda i: (x[i, 0], -y[i, 0]))  # along the time axis
-    boxes = None
-    for _ in range(6):
-        at, lo, hi = (ax.transData.transform(np.column_stack([x[:, k], y[:, k]])) for k in range(3))
-        hard = [(px - radius, py - radius, px + radius, py + radius) for px, py in at]
-        soft = [(lo[i, 0], at[i, 1] - 1, hi[i, 0], at[i, 1] + 1) for i in range(len(names))]
-        soft += [(at[i, 0] - 1, lo[i, 1], at[i, 0] + 1, hi[i, 1]) for i in range(len(names))]
-        x0, y0, x1, y1 = ax.bbox.extents
-        scale = fig.dpi / 100  # the placement's distances were set in pixels at 100 dpi
-        anchors, ordered, bounds = [(at[i, 0], at[i, 1]) for i in order], [sizes[i] for i in order], (x0 + 2, y0 + 2, x1 - 2, y1 - 2)
-        boxes = labels.place_labels(anchors, ordered, bounds, hard, soft, gap=4 * scale, reach=80 * scale,
-                                    leader_from=10 * scale)
-        if boxes is None:  # heaped: a column of names beside the heap, each with a line to its point
-            boxes = labels.column_labels(anchors, ordered, bounds, hard, gap=3 * scale)
-        if boxes is not None:
-            break
-        _widen(ax, 0.12)
-    if boxes is None:  # no room even so: a legend names the colours instead
-        ax.legend(handles=[_dot(c, n) for c, n in zip(colors, names)], loc="upper left", bbox_to_anchor=(1.0, 1.0),
-                  fontsize=LABEL_SIZE)
-        return
-    for i, (bx0, by0, bx1, by1) in zip(order, boxes):
-        px, py = at[i]
-        # The nearest the box comes to its point: beyond a few pixels, a line says whose it is.
-        gap = math.hypot(max(bx0 - px, 0, px - bx1), max(by0 - py, 0, py - by1))
-        arrow = {"arrowstyle": "-", "color": colors[i], "lw": 0.7, "shrinkA": 0, "shrinkB": radius * 72 / fig.dpi}
-        ax.annotate(names[i], (x[i, 0], y[i, 0]), textcoords="offset pixels", color=_text_colour(colors[i]),
-                    xytext=((bx0 + bx1) / 2 - px, (by0 + by1) / 2 - py), ha="center", va="center",
-                    fontsize=LABEL_SIZE, zorder=4, arrowprops=arrow if gap > 10 * fig.dpi / 100 else None,
-                    bbox={"boxstyle": "square,pad=0", "facecolor": "white", "edgecolor": "none", "alpha": 0.6})
-
-
-def _text_colour(colour: str) -> str:
-    """A point's name in its colour, darkened where that is too light to read (grey)."""
-    return "black" if colour == OTHER_SELECTOR else colour
-
-
-def _dot(color: str, label: str) -> Any:
-    from matplotlib.lines import Line2D
-
-    return Line2D([], [], ls="", marker="o", color=color, label=label)
-
-
-def _widen(ax: Axes, share: float) -> None:
-    """Grow the axes' limits by ``share`` of their span on every side that can grow (time
-    stays >= 0, interceptions within 0-100%)."""
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    dx, dy = (x1 - x0) * share, (y1 - y0) * share
-    ax.set_xlim(max(x0 - dx, 0.0), x1 + dx)
-    ax.set_ylim(max(y0 - dy, 0.0), min(y1 + dy, 100.0))
-
-
-def _columns(cells: list[str], widths: list[int]) -> str:
-    return " ".join(c.ljust(w) for c, w in zip(cells, widths))  # one width: the labels are right-aligned
-
-
-# A share of 0 or 1 is what most cells hold: each gets its own colour, and the shares between
-# fall in four bins, so that "always" and "nearly always" are told apart at a glance.
-SHARE_BINS = (0.0, 1e-9, 0.25, 0.5, 0.75, 1 - 1e-9, 1.0 + 1e-9)
-SHARE_NAMES = ("0", "<25%", "25-50%", "50-75%", "75-99%", "100%")
-SHARE_COLOURS = ("#f4f4f4", "#c6dbef", "#6baed6", "#2171b5", "#08306b", "#e6550d")
-
-
-def share_colours() -> tuple[Any, Any]:
-    """The heatmap's discrete colour map and the norm that puts each share in its bin."""
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-
-    return ListedColormap(list(SHARE_COLOURS)), BoundaryNorm(list(SHARE_BINS), len(SHARE_COLOURS))
-
-
-def _separate_groups(ax: Axes, rows: list[list[str]]) -> None:
-    """Lines between the rows where the first feature changes (thin: the second), so that a
-    long table of classes reads in blocks."""
-    for k in range(1, len(rows)):
-        if rows[k][0] != rows[k - 1][0]:
-            ax.axhline(k - 0.5, color="black", lw=1.2, gid="group-line")
-        elif len(rows[k]) > 1 and rows[k][1] != rows[k - 1][1] and len(rows) >= 20:
-            ax.axhline(k - 0.5, color="dimgrey", lw=0.4, gid="subgroup-line")
-
-
-def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Figure:
-    """Rows: the problem classes the coordinator met, named by the features of the layout they
-    were classified under; columns: the arms it could choose; each cell the share of the
-    class's cycles on which that arm acted."""
-    import numpy as np
-    from matplotlib.transforms import blended_transform_factory
-
-    from delibctl.report.render import new_figure
-
-    choices, layout = data
-
-    title = "coordinator's choice per problem class"
-    classes = sorted({c for c, *_ in choices})
-    if not classes:
-        fig, ax = report_figure(PLAIN)
-        ax.set_title(title)
-        say_empty(ax, "no coordinated cycle recorded yet:\nrun experiment 2's coordinated selector")
-        return fig
-    arms = sorted({(d, t) for _, d, t, _ in choices}, key=lambda a: (a[1], a[0]))
-    grid = np.zeros((len(classes), len(arms)))
-    for c, d, t, n in choices:
-        grid[classes.index(c), arms.index((d, t))] += n
-    totals = grid.sum(axis=1)
-    share = grid / totals[:, None]
-    # The labels as a table: monospaced, each feature in its own column under its name. Texts
-    # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
-    rows = [layout.short_label(c).split("·") for c in classes]
-    widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(layout.names)]
-    left, bottom, right, top = HEATMAP_MARGINS_IN
-    # Room for the label table: a 7-point monospaced character is 0.06 in wide; the axis title beside.
-    left = max(left, 0.35 + 0.06 * (sum(widths) + len(widths) - 1))
-    width, height = FIGSIZE[0], max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))
-    fig, ax = new_figure((width, height), (left / width, bottom / height, 1 - right / width, 1 - top / height), DPI)
-    cmap, norm = share_colours()
-    im = ax.imshow(share, aspect="auto", cmap=cmap, norm=norm, interpolation="nearest")
-    _separate_groups(ax, rows)
-    ax.set_yticks([])
-    beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
-    pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
-    for k, (row, n) in enumerate(zip(rows, totals)):
-        ax.text(-pad, k, _columns(row, widths), transform=beside, ha="right", va="center", fontsize=7,
-                family="monospace", gid="class")
-        # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
-        ax.text(1 + pad, k, f"{int(n):,}", transform=beside, ha="left", va="center", fontsize=7, gid="cycles")
-    ax.text(-pad, 1, _columns(list(layout.names), widths), transform=ax.transAxes, ha="right", va="bottom",
-            fontsize=7, family="monospace", fontweight="bold", gid="features")
-    middle = 0.5 * (1 + (bottom - top) / height)  # of the axes, in figure heights
-    fig.text(0.1 / width, middle, f"problem class ({len(classes)} of {layout.count} met)", rotation=90, ha="left",
-             va="center", fontsize=8)
-    fig.text(1 - right / width + 0.4 / width, middle, "cycles", rotation=90, ha="left", va="center",
-             fontsize=8)  # 0.4 in right of the axes: past counts of up to 7 characters
-    ax.set_xticks(range(len(arms)), [f"{d} {t:g} ms" for d, t in arms], fontsize=7, rotation=60, ha="left",
-                  rotation_mode="anchor")
-    ax.xaxis.tick_top()
-    ax.tick_params(length=0)
-    ax.set_title(title, fontsize=10, pad=8)
-    bar = fig.add_axes((left / width, 0.42 / height, 1 - (left + right) / width, 0.12 / height))
-    fig.colorbar(im, cax=bar, orientation="horizontal", ticks=[(a + b) / 2 for a, b in zip(SHARE_BINS, SHARE_BINS[1:])])
-    bar.set_xticklabels(SHARE_NAMES)
-    bar.tick_params(labelsize=7, length=0)
-    bar.set_xlabel("share of the class's cycles", fontsize=8)
     return fig

@@ -213,9 +213,7 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
         handles = [Line2D([], [], ls="", marker="o", color=f"C{i % 10}", label=s) for i, s in enumerate(selectors)]
         handles += [Line2D([], [], ls="", marker=MARKERS[i % 8], color="grey", label=s) for i, s in enumerate(subjects)]
         legend_beside(fig, ax, handles=handles)
-        from matplotlib.ticker import FuncFormatter
-
-        from matplotlib.ticker import MaxNLocator
+        from matplotlib.ticker import FuncFormatter, MaxNLocator
 
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
         ax.xaxis.set_major_locator(MaxNLocator(4))  # numbers like 160,000 need the room

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.figures import arm_label, selector_order
+from delibctl.report.canvas import arm_label, selector_order
 
 if TYPE_CHECKING:
     from delibctl.store.records import TrialRow
