@@ -156,7 +156,7 @@ def _log_checkpoints(ax: Axes, checkpoints: list[int]) -> None:
     ax.set_xscale("log")
     ticks = [checkpoints[-1]]  # the end of training keeps its label
     for x in reversed(checkpoints[:-1]):
-        if math.log10(ticks[0] / x) >= 0.1:
+        if math.log10(ticks[0] / x) >= 0.15:  # 9-point labels at 960 px: 90 and 120 would touch
             ticks.insert(0, x)
     ax.set_xticks(ticks, [str(t) for t in ticks])
     ax.minorticks_off()

@@ -187,8 +187,8 @@ def _headline(summary: dict[str, Any], group: bool) -> list[str]:
     trials = max((s.get("trials", 0) for s in summary["experiment2"].values()), default=0)
     said = ", ".join(f"**{n}** {verb if n == 1 else plural}" for (verb, plural), n in
                      zip((("holds", "hold"), ("fails", "fail"), ("lacks evidence", "lack evidence")), tally.values()))
-    lines = [f"**At a glance**{' (all replicates pooled)' if group else ''}: {runs} run{'s' * (runs != 1)} "
-             f"({trials} trials) per selector; means with 95% intervals over runs.", ""]
+    lines = [(f"**At a glance**{' (all replicates pooled)' if group else ''}: {runs} run{'s' * (runs != 1)} "
+              f"({trials:,} trials in all) per selector; means with 95% intervals over runs."), ""]
     lines += md_table(HEADLINE_COLUMNS, headline_rows(summary))
     vb = summary.get("virtual_best")
     if vb is not None:
