@@ -196,32 +196,39 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
 
 
 def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
-    """Interceptions against reasoning time: colour is the selector, marker the subject."""
+    """Interceptions against reasoning time: colour is the selector (the coordinator orange, as
+    in every figure), marker the subject."""
     from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-    fig, ax = report_figure(LEGEND_RIGHT)
+    from delibctl.report.figures import COORDINATOR
+
+    fig, ax = report_figure(LEGEND_BELOW_TITLE)
     rows, subjects, selectors = _plotted(comparison)
+    others = [s for s in selectors if s != "coordinated"]
+    colour = {s: COORDINATOR if s == "coordinated" else SUBJECT_COLOURS[others.index(s) % len(SUBJECT_COLOURS)]
+              for s in selectors}
     if not rows:
         say_empty(ax, NO_EXPERIMENT2)
     else:
         for r in rows:
             x, y = r["reasoning_ms_per_100"], r["interceptions_pct"]
-            colour = f"C{selectors.index(r['selector']) % 10}"
+            c = colour[r["selector"]]
             ax.errorbar([x["mean"]], [y["mean"]], xerr=[[x["mean"] - x["low"]], [x["high"] - x["mean"]]],
                         yerr=[[y["mean"] - y["low"]], [y["high"] - y["mean"]]], fmt=MARKERS[subjects.index(r["subject"]) % 8],
-                        color=colour, ecolor=colour, elinewidth=0.8, ms=6)
-        handles = [Line2D([], [], ls="", marker="o", color=f"C{i % 10}", label=s) for i, s in enumerate(selectors)]
+                        color=c, ecolor=c, elinewidth=0.8, ms=7)
+        handles = [Line2D([], [], ls="", marker="o", color=colour[s], label=s) for s in selectors]
         handles += [Line2D([], [], ls="", marker=MARKERS[i % 8], color="grey", label=s) for i, s in enumerate(subjects)]
-        legend_beside(fig, ax, handles=handles)
-        from matplotlib.ticker import FuncFormatter, MaxNLocator
-
+        legend_above(ax, ncol=3, handles=handles)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
         ax.xaxis.set_major_locator(MaxNLocator(4))  # numbers like 160,000 need the room
         ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
         ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
         ax.set_xlabel("modelled reasoning ms per 100 trials")
         ax.set_ylabel("interceptions (% of trials)")
-    ax.set_title("interceptions vs reasoning time (95% intervals)", fontsize=9)
+    entries = len(selectors) + len(subjects)
+    ax.set_title("interceptions vs reasoning time (95% intervals; colour: selector, marker: subject)", fontsize=9,
+                 pad=8 + 13 * max(1, -(-entries // 3)))
     return fit(fig, ax)
 
 
