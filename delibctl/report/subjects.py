@@ -28,6 +28,15 @@ MARKERS = "osD^vP*X"
 LEGEND_BELOW_TITLE = (0.1, 0.13, 0.97, 0.70)
 
 
+LEGEND_CHARS = 75  # of a 9-point legend across the 6.4 in canvas, with a margin
+
+
+def legend_columns(labels: list[str], most: int = 3) -> int:
+    """How many columns a legend of ``labels`` above the axes can have and stay on the canvas."""
+    widest = max((len(t) for t in labels), default=1) + 6  # the handle and the space between columns
+    return max(1, min(most, len(labels), LEGEND_CHARS // widest))
+
+
 def legend_above(ax: Any, ncol: int, **kwargs: Any) -> None:
     """The legend between the title and the axes, in rows of ``ncol`` at a readable 8 points:
     off the data, and taking no width from the plot."""
@@ -129,7 +138,11 @@ def learning_curve_figure(curves: dict[str, list[dict[str, Any]]]) -> Any:
         # One column per process (the legend fills column by column), its budgets down it.
         blank = Line2D([], [], ls="", label=" ")
         handles = [h for lines in drawn.values() for h in [*lines, *[blank] * (rows - len(lines))]]
-        ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(drawn), fontsize=LEGEND_SIZE,
+        ncol = legend_columns([str(h.get_label()) for h in handles], most=len(drawn))
+        if ncol < len(drawn):  # long subject names: fewer columns, so no longer one per process
+            handles = [h for lines in drawn.values() for h in lines]
+            rows = -(-len(handles) // ncol)
+        ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=ncol, fontsize=LEGEND_SIZE,
                   frameon=False, borderaxespad=0.2, columnspacing=1.5, handlelength=2.6)
     ax.set_title("training: each arm's mean error (band: 95% interval, solid lines)", fontsize=9, pad=8 + 13 * rows)
     return fit(fig, ax)
@@ -189,9 +202,10 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
         from matplotlib.patches import Patch
 
-        legend_above(ax, ncol=min(3, len(subjects)),
+        legend_above(ax, ncol=legend_columns(subjects),
                      handles=[Patch(color=SUBJECT_COLOURS[k % len(SUBJECT_COLOURS)], label=n) for k, n in enumerate(subjects)])
-    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=8 + 13 * (1 + (len(subjects) - 1) // 3))
+    rows = -(-len(subjects) // legend_columns(subjects)) if subjects else 0
+    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=8 + 13 * rows)
     return fit(fig, ax)
 
 
@@ -219,16 +233,16 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
                         color=c, ecolor=c, elinewidth=0.8, ms=7)
         handles = [Line2D([], [], ls="", marker="o", color=colour[s], label=s) for s in selectors]
         handles += [Line2D([], [], ls="", marker=MARKERS[i % 8], color="grey", label=s) for i, s in enumerate(subjects)]
-        legend_above(ax, ncol=3, handles=handles)
+        legend_above(ax, ncol=legend_columns([*selectors, *subjects]), handles=handles)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
         ax.xaxis.set_major_locator(MaxNLocator(4))  # numbers like 160,000 need the room
         ax.set_xlim(left=max(ax.get_xlim()[0], 0.0))
         ax.set_ylim(max(ax.get_ylim()[0], 0.0), min(ax.get_ylim()[1], 100.0))
         ax.set_xlabel("modelled reasoning ms per 100 trials")
         ax.set_ylabel("interceptions (% of trials)")
-    entries = len(selectors) + len(subjects)
+    entries = [*selectors, *subjects]
     ax.set_title("interceptions vs reasoning time (95% intervals; colour: selector, marker: subject)", fontsize=9,
-                 pad=8 + 13 * max(1, -(-entries // 3)))
+                 pad=8 + 13 * max(1, -(-len(entries) // legend_columns(entries))))
     return fit(fig, ax)
 
 
