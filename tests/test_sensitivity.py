@@ -14,13 +14,13 @@ from figure_checks import assert_nothing_clipped
 from PIL import Image
 from support import cli, rows, run_ok
 
-from delibctl.experiments.degrade import degrade, removed_count, with_missing, with_noise
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.experiments.degrade import degrade, removed_count, with_missing, with_noise
 from delibctl.experiments.sensitivity import SensitivityError, degraded, find_sensitivity, parse_levels
+from delibctl.report.figures import DPI, FIGSIZE
 from delibctl.seeding import degradation_rng
 from delibctl.store import open_store, resolve_url
 from delibctl.store.check import check_database
-from delibctl.report.figures import DPI, FIGSIZE
 
 REPORT_PIXELS = (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))  # every report figure's size
 

@@ -204,8 +204,8 @@ def comparison_bars_figure(comparison: dict[str, Any], key: str, label: str) -> 
 
         legend_above(ax, ncol=legend_columns(subjects),
                      handles=[Patch(color=SUBJECT_COLOURS[k % len(SUBJECT_COLOURS)], label=n) for k, n in enumerate(subjects)])
-    rows = -(-len(subjects) // legend_columns(subjects)) if subjects else 0
-    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=8 + 13 * rows)
+    legend_rows = -(-len(subjects) // legend_columns(subjects)) if subjects else 0
+    ax.set_title(f"{label}: mean and 95% interval over runs", fontsize=9, pad=8 + 13 * legend_rows)
     return fit(fig, ax)
 
 
