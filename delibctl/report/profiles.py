@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from delibctl.report.figures import FIGSIZE, HEATMAP_MARGINS_IN, HEATMAP_ROW_IN, report_figure, say_empty
+from delibctl.report.canvas import FIGSIZE, report_figure, say_empty
+from delibctl.report.heatmap import HEATMAP_MARGINS_IN, HEATMAP_ROW_IN
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
