@@ -72,6 +72,63 @@ def test_same_seed_same_numbers_and_no_silent_mixing(study, tmp_path):
     assert resumed.returncode == 0 and json.loads(resumed.stdout)["experiment2"] == summary["experiment2"]
 
 
+def _default_sized(summary: dict) -> dict:
+    """The quick study's summary with the default study's widest numbers in every cell (1303
+    goal-bound trials of 2000, reasoning times in the hundred thousands)."""
+    big = json.loads(json.dumps(summary))
+    for s in big["experiment2"].values():
+        s.update(interceptions_pct={"mean": 59.5, "low": 58.6, "high": 60.4}, goal_bound_trials=1303,
+                 reasoning_ms_per_100={"mean": 199494.0, "low": 196392.0, "high": 202596.0},
+                 goals_conceded=2903, goals_per_100={"mean": 29.0, "low": 27.9, "high": 30.1})
+        s["goal_bound_interceptions_pct"] = {"mean": 58.0, "low": 56.7, "high": 59.3}
+        s["failures"], s["out_of_reach_share_of_failures"] = 810, 0.19
+    return big
+
+
+def _values_whole(tables: list, out: str) -> list[str]:
+    """The value cells (cli.tables.value_columns) of ``tables`` that no line of ``out`` holds whole."""
+    from delibctl.cli.tables import value_columns
+
+    lines = out.splitlines()
+    return [cell for t in tables for row in t.rows
+            for cell, value in zip(row, value_columns(t.columns, t.rows)) if value and cell
+            and not any(cell in line for line in lines)]
+
+
+@pytest.mark.parametrize("width", [120, 100, 80])
+def test_the_study_tables_at_120_columns_keep_every_value_on_one_line(study, width, capsys):
+    from delibctl.cli.tables import fits, show_table
+    from delibctl.kinds.base import Table
+    from delibctl.kinds.reproduce import study_tables
+    from delibctl.report.subjects import TEST_COLUMNS, tests_rows
+
+    _, summary = study
+    tables = study_tables(_default_sized(summary))
+    # A comparison's tests: two long subject names and a p beside each difference.
+    test = {"a": "evaluate-coordinated-s1", "b": "evaluate-quantitative-s1", "a_selector": "coordinated",
+            "b_selector": "quantitative", "interceptions_diff_pct": 2.02, "interceptions_p": 0.0004,
+            "interceptions_diff_ci": {"low": 0.51, "high": 3.53}, "time_ratio": 0.212, "time_p": 0.0001,
+            "test": "paired t (same scenes)", "paired_runs": 20}
+    tables.append(Table("tests (two-sided, 5%)", TEST_COLUMNS, tests_rows({"tests": [test]})))
+    for table in tables:
+        show_table(*table, width=width)
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= width, out
+    assert _values_whole(tables, out) == [], out
+    if width == 120:  # drawn as columns there, not as blocks
+        assert all(fits(t.columns, t.rows, 120) for t in tables)
+        assert "29.0 (2903)" in out and "of 1303" not in out and "of the 1,303 trials" in out
+
+
+def test_report_at_120_columns_prints_no_line_wider(study, tmp_path):
+    db, _ = study
+    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(tmp_path / "r")],
+                           env={"COLUMNS": "120"})
+    assert result.exit_code == 0, result.output
+    tables = [line for line in result.output.splitlines() if not line.startswith("report written to ")]
+    assert max(len(line) for line in tables) <= 120, result.output  # the folder's path is as long as it is
+
+
 @pytest.fixture(scope="module")
 def report(study, tmp_path_factory):
     db, _ = study

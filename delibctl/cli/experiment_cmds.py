@@ -391,10 +391,10 @@ def _run(ctx: typer.Context, store: ExperienceStore, batch: Any, on_interrupt: O
                  f"{100 * run['intercepted'] / max(run['trials'], 1):.1f}",
                  f"{100 * run['modelled_ms'] / max(run['trials'], 1):,.0f}") for run in summary["runs"]])
     if batch.kind == "evaluate":
-        from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows
+        from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, part_caption
 
         show_table(f"{batch.name}: mean and 95% interval over {len(summary['runs'])} runs", EXPERIMENT2_COLUMNS,
-                   experiment2_rows(measures))
+                   experiment2_rows(measures), part_caption(measures))
         typer.echo(f"`delibctl report --study {batch.name}` writes its figures; give --study twice to compare batches")
     if batch.profile_set and batch.learn:
         typer.echo(f"profiles learnt into set {batch.profile_set!r}: see `delibctl profiles show {batch.profile_set}`")

@@ -18,6 +18,7 @@ class Table(NamedTuple):
     title: str
     columns: Sequence[str]
     rows: Sequence[Sequence[str]]
+    caption: str | None = None  # what the table's words and counts mean, under it
 
 
 class Where(NamedTuple):

@@ -20,6 +20,7 @@ class BatchKind(StudyKind):
     summariser: ClassVar[str]
     columns: ClassVar[str]
     rows: ClassVar[str]
+    caption: ClassVar[str | None] = None  # a function of the summary: what the table's counts mean
 
     def batch(self, info: StudyInfo) -> Any:
         from delibctl.experiments.batch import Batch
@@ -30,7 +31,8 @@ class BatchKind(StudyKind):
         return load(self.summariser)(store, info.name)  # type: ignore[no-any-return]
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:
-        return [Table(f"{self.name} batch {summary['study']}", load(self.columns), load(self.rows)(summary))]
+        caption = load(self.caption)(summary) if self.caption else None
+        return [Table(f"{self.name} batch {summary['study']}", load(self.columns), load(self.rows)(summary), caption)]
 
 
 class TrainBatch(BatchKind):
@@ -58,6 +60,7 @@ class EvaluateBatch(BatchKind):
     help = "an evaluate batch"
     summariser = "delibctl.experiments.subjects:evaluate_summary"
     columns, rows = "delibctl.report.build:EXPERIMENT2_COLUMNS", "delibctl.report.build:experiment2_rows"
+    caption = "delibctl.report.build:part_caption"
 
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
         batch = self.batch(info)

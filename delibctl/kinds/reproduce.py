@@ -18,12 +18,19 @@ JSON_KEYS = ("study", "experiment2", "ceiling", "virtual_best", "comparisons", "
 
 def study_tables(summary: dict[str, Any]) -> list[Table]:
     """Experiment 2 (each replicate's, then pooled) and the claims: what ``reproduce`` prints."""
-    from delibctl.report.build import CLAIM_COLUMNS, EXPERIMENT2_COLUMNS, claim_cells, experiment2_rows
+    from delibctl.report.build import (
+        CLAIM_COLUMNS,
+        EXPERIMENT2_COLUMNS,
+        claim_cells,
+        experiment2_rows,
+        part_caption,
+    )
 
     parts = [(f"experiment 2 ({r['study']}, replicate {k})", r) for k, r in enumerate(summary.get("replicates", ()), 1)]
     pooled = f"experiment 2 ({summary['study']}{', all replicates pooled' if 'replicates' in summary else ''})"
     parts.append((pooled, summary))
-    out = [Table(title, EXPERIMENT2_COLUMNS, experiment2_rows(part)) for title, part in parts]
+    out = [Table(title, EXPERIMENT2_COLUMNS, experiment2_rows(part), part_caption(part))
+           for title, part in parts]
     shown = [i for i, col in enumerate(CLAIM_COLUMNS) if col != "paper"]  # the report has the paper's side
     out.append(Table("the paper's claims" + (" (all replicates' paired runs pooled)" if "replicates" in summary else ""),
                      [CLAIM_COLUMNS[i] for i in shown], [[claim_cells(c)[i] for i in shown] for c in summary["claims"]]))

@@ -136,12 +136,34 @@ def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, Tri
 
 # The experiment-2 table and the claims table, as the report and `reproduce` show them.
 EXPERIMENT2_COLUMNS = ("selector", "interceptions % (95% CI)", "goal-bound intercepted % (95% CI)",
-                       "reasoning ms / 100 trials (95% CI)", "goals (per 100 trials)", "failures out of reach")
+                       "reasoning ms / 100 trials (95% CI)", "goals per 100 trials (total)", "failures out of reach")
 CLAIM_COLUMNS = ("claim", "paper", "verdict", "estimate", "p", "evidence")
 
 
 def _interval(iv: dict[str, float], fmt: str = ".1f") -> str:
     return f"{iv['mean']:{fmt}} ({iv['low']:{fmt}}-{iv['high']:{fmt}})"
+
+
+def goal_bound_count(part: dict[str, Any]) -> int | None:
+    """The goal-bound trials every selector of ``part`` played (the same scenes: one number),
+    None when they differ or are not recorded (each row then says its own)."""
+    counts = {s["goal_bound_trials"] for s in part["experiment2"].values()}
+    return counts.pop() if len(counts) == 1 and None not in counts else None
+
+
+def experiment2_caption(counts: dict[str, int | None]) -> str:
+    """What EXPERIMENT2_COLUMNS' counts mean; ``counts``: each table's (or subject's) goal-bound
+    trials (goal_bound_count), by name ("" for a single table)."""
+    shown = [f"{n:,}" + (f" ({name})" if name else "") for name, n in counts.items() if n is not None]
+    of = f"of the {' / '.join(shown)} trials" if shown else "of N: of the trials"
+    return (f"goal-bound: {of} whose ball would have entered the goal with no goalie; goals: per 100 trials "
+            "(the total in brackets); failures out of reach: the share of the selector's N failures that no "
+            "goalie motion could have touched")
+
+
+def part_caption(part: dict[str, Any]) -> str:
+    """experiment2_caption of one table's part (a study, a replicate, an evaluate batch)."""
+    return experiment2_caption({"": goal_bound_count(part)})
 
 
 def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -150,6 +172,7 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
     rows: list[tuple[str, ...]] = []
     vb = part.get("virtual_best")
     arms = list((vb or {}).get("arm_budgets", {}))
+    shared = goal_bound_count(part)  # said once, in the caption
     # The selectors first, then the fixed arms in order of cost (with the yardsticks they make).
     order = selector_order(part)
     for name in order:
@@ -160,7 +183,7 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
         elif gb is None:
             gb_text = "no goal-bound trials"
         else:
-            gb_text = f"{_interval(gb)} of {s['goal_bound_trials']}"
+            gb_text = _interval(gb) + ("" if shared is not None else f" of {s['goal_bound_trials']}")
         share = s["out_of_reach_share_of_failures"]
         if s["failures"] == 0:
             share_text = "no failures"
@@ -170,10 +193,10 @@ def experiment2_rows(part: dict[str, Any]) -> list[tuple[str, ...]]:
             share_text = f"{100 * share:.0f}% of {s['failures']}"
         rows.append((arm_label(name, part), _interval(s["interceptions_pct"]), gb_text,
                      _interval(s["reasoning_ms_per_100"], ",.0f"),
-                     f"{s['goals_conceded']} ({s['goals_per_100']['mean']:.1f})", share_text))
+                     f"{s['goals_per_100']['mean']:.1f} ({s['goals_conceded']})", share_text))
     ceiling = part.get("ceiling")
-    row = ("reachability ceiling (upper bound)", "not recorded" if ceiling is None else
-           f"{_interval(ceiling['reachable_pct'])} not proven out of reach", "", "", "", "")
+    row = ("reachability ceiling (upper bound: trials not proven out of reach)",
+           "not recorded" if ceiling is None else _interval(ceiling["reachable_pct"]), "", "", "", "")
     names = [r[0] for r in rows]
     rows.insert(names.index("perfect") + 1 if "perfect" in names else len(order) - len(arms), row)
     if vb is not None:
@@ -296,7 +319,14 @@ def _experiment2_section(summary: dict[str, Any], group: bool) -> list[str]:
     if group:
         lines += ["### All replicates pooled", ""]
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
-    return lines
+    return lines + ["", experiment2_caption(experiment2_counts(summary)) + "."]
+
+
+def experiment2_counts(summary: dict[str, Any]) -> dict[str, int | None]:
+    """Each experiment-2 table's goal-bound trials (experiment2_caption): a study's, or each
+    replicate's and the pooled ones."""
+    parts = {p["study"]: goal_bound_count(p) for p in summary.get("replicates", ())}
+    return {**parts, ("pooled" if parts else ""): goal_bound_count(summary)}
 
 
 def _claims_section(summary: dict[str, Any], group: bool) -> list[str]:

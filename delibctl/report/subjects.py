@@ -11,7 +11,14 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
+from delibctl.report.build import (
+    EXPERIMENT2_COLUMNS,
+    experiment2_caption,
+    experiment2_rows,
+    goal_bound_count,
+    part_caption,
+    pooled_choices,
+)
 from delibctl.report.figures import draw_figure, report_figure, say_empty
 from delibctl.report.files import save_png, write_report_folder
 from delibctl.report.markdown import config_md, figures_md, md_table, p_cell, pct_cell
@@ -220,6 +227,7 @@ def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: 
              + (f" Rule `{rule['name']}` (tolerance {rule['tolerance']:g} m)." if rule else ""), "",
              "Means over runs with t-based 95% intervals clipped to what can happen.", ""]
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += ["", part_caption(summary) + "."]
     lines += ["", "## Runs", ""]
     lines += md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
     lines += [""] + figures_md(figures) + config_md(summary["config"])
@@ -268,6 +276,16 @@ def comparison_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     return rows
 
 
+def comparison_caption(comparison: dict[str, Any]) -> str:
+    """What the side-by-side table's counts mean, with each subject's goal-bound trials."""
+    counts = {}
+    for part in comparison["subjects"]:
+        mine = {r["selector"]: r for r in comparison["experiment2"] if r["subject"] == part["name"]}
+        if mine:
+            counts[part["name"]] = goal_bound_count({"experiment2": mine})
+    return experiment2_caption(counts)
+
+
 def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     out = []
     for t in comparison["tests"]:
@@ -299,6 +317,7 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
              "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
     lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
+    lines += ["", comparison_caption(comparison) + "."]
     lines += ["", "## Tests", "",
               "Each selector both subjects ran is compared with itself (two evaluate batches of different selectors "
               "with each other). Two-sided tests at 5% (no direction was claimed in advance): a paired t-test over "
