@@ -127,7 +127,7 @@ def profiles(store: ExperienceStore, name: str, *, as_frame: bool = False) -> An
 
     store.require_profile_set(name)
     layout = recorded_layout(store.profile_provenance(name).layout)  # the layout it was learnt under
-    records = [{"problem_class": c, "label": layout.short_label(c) if c < layout.count else "?", "process": d, "budget_ms": t, "q": p.q, "count": p.count}
+    records = [{"problem_class": c, "label": layout.label(c) if c < layout.count else "?", "process": d, "budget_ms": t, "q": p.q, "count": p.count}
                for (c, d, t), p in store.load_profiles(name)]
     return _frame(records, as_frame, PROFILE_COLUMNS)
 

@@ -77,10 +77,14 @@ def test_label_names_every_feature():
     assert DISTANCE == ("short", "medium", "far") and SPEED == ("slow", "medium", "fast")
 
 
-def test_class_label_names_every_feature_with_a_dash_for_no_collision():
-    assert class_label(PAPER_LAYOUT.index((2, 2, 1, 0, 1))) == "far·fast·wall·—·towards"
-    assert class_label(PAPER_LAYOUT.index((0, 0, 0, 1, 0))) == "short·slow·—·object·away"
+def test_class_label_is_one_spelling_of_every_feature_bin_in_order():
+    assert class_label(PAPER_LAYOUT.index((2, 2, 1, 0, 1))) == "far/fast/wall/no-object/towards"
+    assert class_label(PAPER_LAYOUT.index((0, 0, 0, 1, 0))) == "short/slow/no-wall/object/away"
     assert len({class_label(i) for i in range(CLASS_COUNT)}) == CLASS_COUNT
+    # The same words a --feature filter takes, so a label read in a table can be typed back.
+    for i in (0, 17, 71):
+        assert class_label(i).split("/") == list(PAPER_LAYOUT.values(i).values()) == list(PAPER_LAYOUT.label_parts(i))
+        assert PAPER_LAYOUT.problem_class(i).label == class_label(i)
 
 
 # -- the bins --------------------------------------------------------------------------------

@@ -297,7 +297,7 @@ def test_heatmap_rows_are_the_classes_met_named_by_their_features_and_legible(cl
     renderer = extents(fig)
     ax = fig.axes[0]
     rows = [t for t in ax.texts if t.get_gid() == "class"]
-    assert [t.get_text().split() for t in rows] == [class_label(c).split("·") for c in classes]
+    assert [t.get_text().split() for t in rows] == [class_label(c).split("/") for c in classes]
     assert all(t.get_fontsize() >= 7 for t in rows)
     # Each name beside its own row, level with it.
     for k, t in enumerate(rows):

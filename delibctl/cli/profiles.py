@@ -86,14 +86,13 @@ def show(
         print_json([{"problem_class": c, "label": lab, "process": d, "budget_ms": t, "q_error_m": q, "count": n}
                     for c, lab, d, t, q, n in rows])
         return
-    from delibctl.cli.tables import show_table
+    from delibctl.cli.tables import show_labelled
 
-    # The short label (far·fast·wall·—·towards) keeps the table within 80 columns; --json has both.
-    show_table(f"profile set {name}: Q = expected error (m, the evaluation measure), lower is better",
-               ("class", "features", "process", "budget ms", "Q error (m)", "samples"),
-               [(str(c), layout.short_label(c) if c < layout.count else "?", d, f"{t:g}", f"{q:.4f}", str(n))
-                for c, lab, d, t, q, n in rows],
-               caption=f"features: {'·'.join(layout.names)} (—: no impending collision)")
+    # A class's label beside it when the table fits, else listed under it; --json has both.
+    show_labelled(f"profile set {name}: Q = expected error (m, the evaluation measure), lower is better",
+                  ("class", "process", "budget ms", "Q error (m)", "samples"),
+                  [(str(c), d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows], 0,
+                  lambda c: layout.label(c) if c < layout.count else "?", caption=f"class: {'/'.join(layout.names)}")
     if not rows:
         typer.echo("no entries match", err=True)
 

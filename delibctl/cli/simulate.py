@@ -150,17 +150,12 @@ def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyp
 
 
 def _print_table(result, layout: ClassLayout) -> None:  # type: ignore[no-untyped-def]
-    from delibctl.cli.tables import fits, output_width, show_table
+    from delibctl.cli.tables import show_labelled
 
     columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
     rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
              f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
-    labelled = [[*r[:2], f"{r[2]} {layout.short_label(int(r[2]))}", *r[3:]] for r in rows]
-    wide = fits(columns, labelled, output_width())
-    show_table(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns,
-               labelled if wide else rows)
-    if not wide:  # the classes' labels below the table, where they do not squeeze it
-        seen = sorted({c.problem_class for c in result.cycles})
-        typer.echo("\n".join(["classes:", *(f"  {k:2d} {layout.label(k)}" for k in seen)]))
+    show_labelled(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns, rows, 2,
+                  layout.label, caption=f"class: {'/'.join(layout.names)}")
     typer.echo(f"outcome: {result.outcome}; cycles {len(result.cycles)}; "
                f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")

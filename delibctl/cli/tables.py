@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import typer
@@ -111,3 +111,17 @@ def show_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]]
     if caption:
         lines += textwrap.wrap(caption, width, break_long_words=False, break_on_hyphens=False)
     typer.echo("\n".join(lines), err=err)
+
+
+def show_labelled(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], column: int,
+                  label: Callable[[int], str], caption: str | None = None) -> None:
+    """A table whose ``column`` holds problem classes by index: each with its label beside it
+    (``12 far/fast/no-wall/object/towards``) when the table fits the width that way, else the
+    indices alone and, under the table, each class's label once."""
+    labelled = [[*r[:column], f"{r[column]} {label(int(r[column]))}", *r[column + 1:]] for r in rows]
+    width = output_width()
+    wide = fits(columns, labelled, width)
+    show_table(title, columns, labelled if wide else rows, caption, width=width)
+    if not wide and rows:
+        seen = sorted({int(r[column]) for r in rows})
+        typer.echo("\n".join(["classes:", *(f"  {k:3d} {label(k)}" for k in seen)]))

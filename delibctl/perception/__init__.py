@@ -25,13 +25,12 @@ SPEED = Speed.values
 
 
 def class_label(index: int, layout: ClassLayout = PAPER_LAYOUT) -> str:
-    """A class's short name for figures: its features in the layout's order, an absent
-    collision shown as a dash so that the impending ones stand out.
+    """A class's name: its bins in the layout's order (:meth:`ClassLayout.label`).
 
     >>> class_label(PAPER_LAYOUT.index((2, 2, 1, 0, 1)))
-    'far·fast·wall·—·towards'
+    'far/fast/wall/no-object/towards'
     """
-    return layout.short_label(index)
+    return layout.label(index)
 
 
 class Preprocessor:

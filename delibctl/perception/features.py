@@ -57,10 +57,7 @@ class Percept:
 class ProblemFeature:
     """A feature: its bins' names, and which bin a percept is in. Subclass and register."""
 
-    values: ClassVar[tuple[str, ...]]
-    # Each bin's name in a figure's class label (default: ``values``); a dash marks an absent
-    # collision so that the impending ones stand out.
-    short: ClassVar[tuple[str, ...] | None] = None
+    values: ClassVar[tuple[str, ...]]  # the bins' names: a class's label is made of them
 
     @classmethod
     def build(cls, perception: PerceptionConfig, world: WorldConfig) -> ProblemFeature:
@@ -138,7 +135,6 @@ class WallCollision(_Impending):
     """An impending collision with a wall."""
 
     values = ("no-wall", "wall")
-    short = ("—", "wall")
     kind = WALL
 
 
@@ -146,7 +142,6 @@ class ObjectCollision(_Impending):
     """An impending collision with an object (another player)."""
 
     values = ("no-object", "object")
-    short = ("—", "object")
     kind = PLAYER
 
 
@@ -157,7 +152,6 @@ class Arrival(ProblemFeature):
     collision on the way is the wall and object features' business."""
 
     values = ("soon", "later", "not-soon")
-    short = ("soon", "later", "—")
 
     def __init__(self, edges: tuple[float, float], box: tuple[float, float, float, float], decel: float) -> None:
         self.edges, self.box, self.decel = edges, box, decel

@@ -19,6 +19,8 @@ from delibctl.perception.features import ProblemFeature
 
 # More classes than this and a profile set could never be learnt: each needs its own samples.
 MAX_CLASSES = 100_000
+# Between a class label's bin names (ClassLayout.label).
+LABEL_SEPARATOR = "/"
 
 
 @dataclass(frozen=True)
@@ -55,18 +57,21 @@ class ClassLayout:
     def values(self, index: int) -> dict[str, str]:
         return {n: f.values[b] for n, f, b in zip(self.names, self.features, self.bins(index))}
 
-    def label(self, index: int) -> str:
-        """``far/fast/wall/no-object/towards``: every feature's bin, in the layout's order."""
-        return "/".join(self.values(index).values())
+    def label_parts(self, index: int) -> tuple[str, ...]:
+        """A class's bin names, in the layout's order: its label's parts (a figure's columns)."""
+        return tuple(f.values[b] for f, b in zip(self.features, self.bins(index)))
 
-    def short_label(self, index: int) -> str:
-        """A class's short name for figures, an absent collision shown as a dash.
+    def label(self, index: int) -> str:
+        """A class's name wherever a user reads one (tables, figures, JSON): every feature's bin
+        name, in the layout's order, joined by ``/``. The words are the bins' own, the ones
+        ``profiles show --feature NAME=VALUE`` takes and docs/decisions.md defines; plain ASCII
+        so it reads the same in any terminal, pipe, CSV or grep.
 
         >>> from delibctl.perception import PAPER_LAYOUT
-        >>> PAPER_LAYOUT.short_label(PAPER_LAYOUT.index((2, 2, 1, 0, 1)))
-        'far·fast·wall·—·towards'
+        >>> PAPER_LAYOUT.label(PAPER_LAYOUT.index((2, 2, 1, 0, 1)))
+        'far/fast/wall/no-object/towards'
         """
-        return "·".join((f.short or f.values)[b] for f, b in zip(self.features, self.bins(index)))
+        return LABEL_SEPARATOR.join(self.label_parts(index))
 
     def describe(self) -> list[dict[str, Any]]:
         """The layout as JSON values: per feature its name, bins and settings (provenance)."""
@@ -126,30 +131,14 @@ PAPER_LAYOUT = layout_of(PerceptionConfig(features=PAPER_FEATURES), WorldConfig(
 class _Recorded(ProblemFeature):
     """A feature known only from a recorded layout (for naming a stored set's classes)."""
 
-    def __init__(self, values: tuple[str, ...], short: tuple[str, ...] | None) -> None:
+    def __init__(self, values: tuple[str, ...]) -> None:
         self.values = values  # type: ignore[misc]  # per instance: each recorded feature has its own
-        self.short = short  # type: ignore[misc]
 
 
 def recorded_layout(description: list[dict[str, Any]] | tuple[dict[str, Any], ...] | None) -> ClassLayout:
     """A layout from its :meth:`ClassLayout.describe` (a profile set's provenance): enough to
-    name and count classes, not to measure them. Short labels come from the registered feature
-    of that name when its bins are the recorded ones. None (not recorded: a set imported from
-    a file without provenance) is the paper's layout, the only one delibctl had before."""
-    from delibctl.registry import FEATURES
-
+    name and count classes, not to measure them. None (not recorded: a set imported from a
+    file without provenance) is the paper's layout, the only one delibctl had before."""
     if description is None:
         return PAPER_LAYOUT
-
-    features = []
-    for f in description:
-        values, short = tuple(f["values"]), None
-        if f["name"] in FEATURES.builtin_names() or f["name"] in FEATURES:
-            try:
-                cls = FEATURES.load(f["name"])
-                if tuple(cls.values) == values:
-                    short = cls.short
-            except Exception:  # a plugin that no longer loads: its classes keep their long names
-                pass
-        features.append(_Recorded(values, short))
-    return ClassLayout(tuple(f["name"] for f in description), tuple(features))
+    return ClassLayout(tuple(f["name"] for f in description), tuple(_Recorded(tuple(f["values"])) for f in description))

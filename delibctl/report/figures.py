@@ -399,7 +399,7 @@ def _heatmap(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) -> Fig
     share = grid / totals[:, None]
     # The labels as a table: monospaced, each feature in its own column under its name. Texts
     # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
-    rows = [layout.short_label(c).split("·") for c in classes]
+    rows = [list(layout.label_parts(c)) for c in classes]
     widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(layout.names)]
     left, bottom, right, top = HEATMAP_MARGINS_IN
     # Room for the label table: a 7-point monospaced character is 0.06 in wide; the axis title beside.
