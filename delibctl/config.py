@@ -17,6 +17,8 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any, Mapping, get_type_hints
 
+from delibctl.parsing import closest, did_you_mean, unknown
+
 
 MAX_SEED = 2**63 - 1  # seeds are stored as signed 64-bit integers
 MAX_SETTING = 1e6  # no positive setting is sensible beyond this; larger values are typos or overflow
@@ -124,7 +126,7 @@ class PerceptionConfig:
 
         for name in self.features:
             if name not in FEATURES.builtin_names() and name not in FEATURES:
-                raise ConfigError(f"{where}.features: unknown feature {name!r} (choose from {', '.join(FEATURES.names())})")
+                raise ConfigError(f"{where}.features: {unknown('feature', name, FEATURES.names())}")
         _positive(self, where, exclude={"distance_edges", "speed_edges", "arrival_edges", "features"})
 
 
@@ -303,7 +305,7 @@ class ExperimentConfig:
         known = selector_names()
         for name in self.selectors:
             if name not in known:
-                raise ConfigError(f"{where}.selectors: unknown selector {name!r} (choose from {', '.join(known)})")
+                raise ConfigError(f"{where}.selectors: {unknown('selector', name, known)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -393,13 +395,25 @@ def _coerce(where: str, hint: Any, value: Any) -> Any:
     raise ConfigError(f"{where}: unsupported setting type")  # pragma: no cover
 
 
+def setting_hint(section: str, key: str) -> str:
+    """`` (did you mean learning.alpha?)`` for a mistyped ``section.key``: the nearest setting of
+    that section, else of any section (a setting put in the wrong table); else ``""``."""
+    settings = DEFAULT.to_dict()
+    near = closest(key, settings.get(section, {}))
+    if near is not None:
+        return f" (did you mean {section}.{near}?)"
+    elsewhere = {k: s for s, values in settings.items() for k in values}
+    near = closest(key, elsewhere)
+    return f" (did you mean {elsewhere[near]}.{near}?)" if near is not None else ""
+
+
 def from_mapping(data: Mapping[str, Any]) -> Config:
     """Build and validate a Config; unknown sections or keys are errors naming the key."""
     sections: dict[str, Any] = {}
     known = {f.name: f for f in fields(Config)}
     for name in data:
         if name not in known:
-            raise ConfigError(f"{name}: unknown section (known: {', '.join(known)})")
+            raise ConfigError(f"{name}: unknown section{did_you_mean(name, known)} (known: {', '.join(known)})")
     for name, f in known.items():
         cls = f.default_factory()  # type: ignore[misc]
         raw = data.get(name, {})
@@ -409,7 +423,7 @@ def from_mapping(data: Mapping[str, Any]) -> Config:
         values: dict[str, Any] = {}
         for key, value in raw.items():
             if key not in hints:
-                raise ConfigError(f"{name}.{key}: unknown setting")
+                raise ConfigError(f"{name}.{key}: unknown setting{setting_hint(name, key)}")
             values[key] = _coerce(f"{name}.{key}", hints[key], value)
         sections[name] = dataclasses.replace(cls, **values)
     return Config(**sections).validate()

@@ -25,6 +25,8 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from delibctl.parsing import unknown
+
 
 PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
@@ -94,7 +96,7 @@ class Registry:
     def load(self, name: str) -> Any:
         """The registered object (a class), importing its module on first use."""
         if name not in self:
-            raise RegistryError(f"unknown {self.kind} {name!r} (choose from {', '.join(self.names())})")
+            raise RegistryError(f"{unknown(self.kind, name, self.names())}")
         if name not in self._loaded:
             target = self._targets[name]
             self._loaded[name] = _resolve(target, f"{self.kind} {name!r}") if isinstance(target, str) else target
@@ -104,7 +106,7 @@ class Registry:
         """``name`` if registered; otherwise the one-line error every command gives."""
         if name not in self:
             where = f"{option}: " if option else ""
-            raise RegistryError(f"{where}unknown {self.kind} {name!r} (choose from {', '.join(self.names())})")
+            raise RegistryError(f"{where}{unknown(self.kind, name, self.names())}")
         return name
 
 
@@ -184,7 +186,7 @@ def selector_class(name: str) -> Any:
     if name in PROCESSES and name not in SELECTORS:
         return _resolve(FIXED, "selector 'fixed'")
     if name not in SELECTORS:
-        raise RegistryError(f"unknown selector {name!r} (choose from {', '.join(selector_names())})")
+        raise RegistryError(f"{unknown('selector', name, selector_names())}")
     return SELECTORS.load(name)
 
 
@@ -196,7 +198,7 @@ def fixed_selector_names() -> tuple[str, ...]:
 def check_selector(name: str, option: str | None = None) -> str:
     if name not in selector_names():
         where = f"{option}: " if option else ""
-        raise RegistryError(f"{where}unknown selector {name!r} (choose from {', '.join(selector_names())})")
+        raise RegistryError(f"{where}{unknown('selector', name, selector_names())}")
     return name
 
 

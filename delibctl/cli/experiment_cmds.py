@@ -29,6 +29,7 @@ from delibctl.cli.store_access import command_line, open_store
 
 from delibctl.config import DEFAULT
 from delibctl.coordination.rules import RULE_NAMES as RULES
+from delibctl.parsing import unknown
 from delibctl.registry import (
     PROCESSES,
     fixed_selector_names,
@@ -101,7 +102,7 @@ def train(
     every 30 (experiment.early_checkpoints, block_trials).
     """
     if process != "all" and process not in process_names():
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())}, all)")
+        fail(f"--process: {unknown('process', process, (*process_names(), 'all'))}")
     check_counts(("--trials", trials))
     check_seed(seed)
     check_number("--alpha", alpha, low=0, high=1, low_open=True)
@@ -192,9 +193,9 @@ def _check_evaluate_options(ctx: typer.Context, resuming: bool, *, selector: str
     """evaluate's own checks, before any work, in the order they are said; the parsed --param.
     ``_others``: evaluate's options these checks do not read (--profiles is checked with --name)."""
     if selector not in selector_names():
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
+        fail(f"--selector: {unknown('selector', selector, selector_names())}")
     if rule not in RULES:
-        fail(f"--rule: unknown rule {rule!r} (choose from {', '.join(RULES)})")
+        fail(f"--rule: {unknown('rule', rule, RULES)}")
     check_counts(("--runs", runs), ("--trials", trials))
     check_seed(seed)
     check_number("--budget", budget, low=0, low_open=True)

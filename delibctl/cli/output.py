@@ -14,6 +14,14 @@ def print_json(data: Any) -> None:
     typer.echo(json.dumps(data, indent=2, sort_keys=True, default=_jsonable))
 
 
+def say_none_listed(what: str, *filters: str | None) -> None:
+    """A list command that matched nothing says so in one line (on stderr: the table, or the
+    JSON list, stays empty), naming the filters given: ``no runs of kind train with status running``.
+    ``filters``: phrases such as ``"with status running"``, None for a filter not given."""
+    given = [f for f in filters if f]
+    typer.echo(f"no {what} " + (" ".join(given) if given else "in this store"), err=True)
+
+
 def _jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None

@@ -9,8 +9,9 @@ import typer
 
 from delibctl.cli.checks import check_name, check_number, check_output_path
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.output import print_json
+from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import open_store
+from delibctl.parsing import unknown
 
 if TYPE_CHECKING:
     from delibctl.coordination.provenance import Provenance
@@ -23,8 +24,12 @@ def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
     """List the profile sets with their entry and sample counts."""
     with user_errors():
         rows = open_store(ctx, write=False).profile_set_names()
+    if not rows:
+        say_none_listed("profile sets (`delibctl train --profiles NAME` learns one)")
     if as_json:
         print_json([{"name": n, "entries": e, "samples": s} for n, e, s in rows])
+        return
+    if not rows:
         return
     from delibctl.cli.tables import show_table
 
@@ -61,7 +66,7 @@ def show(
     from delibctl.registry import process_names
 
     if process is not None and process not in process_names():
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
+        fail(f"--process: {unknown('process', process, process_names())}")
     check_number("--budget", budget, low=0)
     with user_errors():
         store = open_store(ctx, write=False)

@@ -11,6 +11,7 @@ from delibctl.cli.checks import check_counts, check_workers
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import Progress, print_json
 from delibctl.cli.store_access import command_line, open_store
+from delibctl.parsing import unknown
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -33,7 +34,7 @@ def robustness(
     keys = [v.key for v in rb.VARIANTS]
     for key in variant or ():
         if key not in keys:
-            fail(f"--variant: unknown variant {key!r} (choose from {', '.join(keys)})")
+            fail(f"--variant: {unknown('variant', key, keys)}")
     check_counts(("--runs", runs))
     check_workers(workers)
     with user_errors() as on_interrupt:

@@ -8,8 +8,9 @@ from typing import Optional
 import typer
 
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.output import print_json
+from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
+from delibctl.parsing import unknown
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -52,9 +53,9 @@ def list_runs(
     from delibctl.store.models import RUN_STATUSES
 
     if kind is not None and kind not in BATCH_KINDS:
-        fail(f"--kind: unknown kind {kind!r} (choose from {', '.join(BATCH_KINDS)})")
+        fail(f"--kind: {unknown('kind', kind, BATCH_KINDS)}")
     if status is not None and status not in RUN_STATUSES:
-        fail(f"--status: unknown status {status!r} (choose from {', '.join(RUN_STATUSES)})")
+        fail(f"--status: {unknown('status', status, RUN_STATUSES)}")
     if limit is not None and limit < 0:
         fail(f"--limit: must be >= 0, got {limit}")
     with user_errors():
@@ -64,6 +65,8 @@ def list_runs(
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
             raise ValueError(f"no batch or study named {study!r} in this store")
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
+    if not runs:
+        say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}", status and f"with status {status}")
     if as_json:
         print_json([_info(r) for r in shown])
         return

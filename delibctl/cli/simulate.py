@@ -20,6 +20,7 @@ from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
 from delibctl.cli.output import print_json
 
 from delibctl.registry import fixed_selector_names, process_names, selector_class, selector_names
+from delibctl.parsing import unknown
 
 
 def simulate(
@@ -71,17 +72,18 @@ def simulate(
     layout = layout_of(cfg.perception, cfg.world)
     if as_json:
         print_json(trial_summary(result, layout))
-        return
-    _print_table(result, layout)
+    else:
+        _print_table(result, layout)
+    _say_written(result, trajectory, events, render, err=as_json)
 
 
 def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], budget: Optional[float],
                      profiles: Optional[str]) -> str:
     """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles."""
     if process not in process_names():
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
+        fail(f"--process: {unknown('process', process, process_names())}")
     if selector is not None and selector not in selector_names():
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
+        fail(f"--selector: {unknown('selector', selector, selector_names())}")
     if selector is not None and given(ctx, "process"):
         fail("--process: not with --selector (give the process as the selector)")
     chosen_selector = selector or process
@@ -128,6 +130,22 @@ def _write_csvs(result: Any, dt: float, trajectory: Optional[Path], events: Opti
             out.writerow(["t", "hit", "normal_x", "normal_y", "vx_before", "vy_before", "vx_after", "vy_after"])
             for e in result.events:
                 out.writerow([repr(e.step * dt), e.kind, *map(repr, e.normal), *map(repr, e.velocity_before), *map(repr, e.velocity_after)])
+
+
+def _say_written(result: Any, trajectory: Optional[Path], events: Optional[Path], render: Optional[Path],
+                 err: bool) -> None:
+    """One line per file written, saying what is in it (on stderr under --json: stdout is the JSON)."""
+    what = f"trial seed {result.seed}, {result.outcome} after {result.duration_s:.2f} s"
+    lines = []
+    if trajectory is not None:
+        lines.append(f"wrote {trajectory} ({len(result.trajectory)} physics steps of {what})")
+    if events is not None:
+        lines.append(f"wrote {events} ({len(result.events)} ball collisions of {what})")
+    if render is not None:
+        drawn = "animated" if render.suffix.lower() == ".gif" else "drawn"
+        lines.append(f"wrote {render} ({what}, {drawn}; {render.stat().st_size / 1024:,.0f} KB)")
+    for line in lines:
+        typer.echo(line, err=err)
 
 
 def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyped-def]

@@ -7,10 +7,11 @@ from typing import Optional
 import typer
 
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.output import print_json
+from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.runs import DEFAULT_LIMIT, hidden_note, newest
 from delibctl.cli.store_access import open_store
 from delibctl.registry import STUDY_KINDS, choices_help
+from delibctl.parsing import unknown
 
 app = typer.Typer(help="Studies, groups of replicates and one's own train/evaluate batches.", no_args_is_help=True)
 
@@ -27,7 +28,7 @@ def list_studies(
     from delibctl.kinds.base import kind_of
 
     if kind is not None and kind not in STUDY_KINDS:
-        fail(f"--kind: unknown kind {kind!r} (choose from {', '.join(STUDY_KINDS.names())})")
+        fail(f"--kind: {unknown('kind', kind, STUDY_KINDS.names())}")
     if limit is not None and limit < 0:
         fail(f"--limit: must be >= 0, got {limit}")
     with user_errors():
@@ -35,9 +36,13 @@ def list_studies(
             subjects = [s for s in listing(store) if kind is None or s.kind == kind]
             shown = newest(subjects, DEFAULT_LIMIT if limit is None and not as_json else limit)
             rows = [(s, kind_of(s.kind).contents(store, store.get_study(s.name))) for s in shown]
+    if not subjects:
+        say_none_listed("studies or batches", kind and f"of kind {kind}")
     if as_json:
         print_json([{"name": s.name, "kind": s.kind, "status": s.status, "created": s.created, "contents": c}
                     for s, c in rows])
+        return
+    if not rows:
         return
     from delibctl.cli.tables import show_table
 

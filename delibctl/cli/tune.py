@@ -17,7 +17,7 @@ def _parse_param(text: str) -> tuple[str, list[Any]]:
     """KEY=V1,V2,... with KEY a section.setting, or A+B for two settings tried together (each
     value then A_VALUE/B_VALUE); values typed like the setting's default (a list is written
     X:Y:..., such as bin edges LOW:HIGH or features distance:speed)."""
-    from delibctl.config import DEFAULT
+    from delibctl.config import DEFAULT, setting_hint
 
     key, sep, values = text.partition("=")
     if not sep or not values:
@@ -27,7 +27,7 @@ def _parse_param(text: str) -> tuple[str, list[Any]]:
     for k in keys:
         section, dot, name = k.partition(".")
         if not dot or not hasattr(DEFAULT, section) or name not in DEFAULT.to_dict().get(section, {}):
-            raise ValueError(f"--param {text!r}: unknown setting {k}")
+            raise ValueError(f"--param {text!r}: unknown setting {k}{setting_hint(section, name)}")
         defaults.append(getattr(getattr(DEFAULT, section), name))
     out: list[Any] = []
     for raw in values.split(","):

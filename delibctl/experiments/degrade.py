@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.parsing import unknown
 
 
 def removed_count(fraction: float, entries: int) -> int:
@@ -62,4 +63,4 @@ def degrade(table: ProfileTable, axis: str, level: float, rng: np.random.Generat
         return with_noise(table, level, rng)
     if axis == "missing":
         return with_missing(table, level, rng)
-    raise ValueError(f"unknown degradation {axis!r} (choose from {', '.join(AXES)})")
+    raise ValueError(f"{unknown('degradation', axis, AXES)}")

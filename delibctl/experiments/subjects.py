@@ -23,6 +23,7 @@ from delibctl.experiments import study as st
 from delibctl.experiments.analysis import TrialRow, reachability_ceiling, summarise
 from delibctl.experiments.batch import Batch
 from delibctl.experiments.comparison import compare_rows
+from delibctl.parsing import did_you_mean
 from delibctl.registry import STUDY_KINDS
 
 if TYPE_CHECKING:
@@ -69,7 +70,7 @@ def resolve(store: ExperienceStore, name: str) -> Subject:
         raise ValueError(f"{name!r} is part of the {owner.kind} {owner.name!r}: report it with --study {owner.name}")
     known = [s.name for s in listing(store)]
     hint = f" (stored: {', '.join(known[-8:])}{', ...' if len(known) > 8 else ''})" if known else " (the store is empty)"
-    raise ValueError(f"nothing named {name!r} to report in this store{hint}")
+    raise ValueError(f"nothing named {name!r} to report in this store{did_you_mean(name, known)}{hint}")
 
 
 def latest(store: ExperienceStore) -> Subject | None:

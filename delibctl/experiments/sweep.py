@@ -16,7 +16,7 @@ import tomllib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from delibctl.config import Config, ConfigError, from_mapping
+from delibctl.config import Config, ConfigError, from_mapping, setting_hint
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -102,7 +102,8 @@ def plan(name: str, base: Config, grid: list[tuple[str, tuple[Any, ...]]]) -> Sw
         for key, value in overrides:
             section, setting = key.split(".")
             if section not in data or setting not in data[section]:
-                raise SweepError(f"--grid: {key}: no such setting (see `delibctl config show`)")
+                raise SweepError(f"--grid: {key}: no such setting{setting_hint(section, setting)} "
+                                 "(see `delibctl config show`)")
             data[section][setting] = value
         try:
             cfg = from_mapping(data)

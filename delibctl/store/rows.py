@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 
 from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.provenance import Provenance, difference
+from delibctl.parsing import did_you_mean
 from delibctl.store.errors import StoreError
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry
 from delibctl.store.records import RunInfo
@@ -124,7 +125,8 @@ def no_profile_set(name: str, have: Sequence[str]) -> StoreError:
         shown.append(f"and {len(have) - _SETS_SHOWN} more (`delibctl profiles list`)")
     where = f"sets in this store: {', '.join(shown)}" if have else "this store has no profile sets yet"
     return StoreError(
-        f"no profile set named {name!r} ({where}; train one with `delibctl train --profiles {shlex.quote(name)}`)"
+        f"no profile set named {name!r}{did_you_mean(name, have)} "
+        f"({where}; train one with `delibctl train --profiles {shlex.quote(name)}`)"
     )
 
 
