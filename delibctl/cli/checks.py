@@ -40,16 +40,29 @@ def refuse_given(ctx: typer.Context, params: dict[str, str]) -> None:
             fail(f"{option_name(param)}: {why}")
 
 
+# The profile set `train` learns into, and `evaluate` and `simulate` read, when given no --profiles.
+DEFAULT_PROFILES = "default"
+
+
+def note_default_profiles(ctx: typer.Context) -> None:
+    """A command that reads DEFAULT_PROFILES because --profiles was left out says so, on stderr
+    (the same for `evaluate` and `simulate`: neither picks a set silently)."""
+    if not given(ctx, "profiles"):
+        typer.echo(f"using profile set {DEFAULT_PROFILES!r} (the set `delibctl train` learns into without "
+                   "--profiles); pass --profiles NAME to choose another", err=True)
+
+
 # --executor and --scheduler, on every command that takes --workers.
-EXECUTOR_HELP = ("Where the trials run: local (this machine's processes) or dask (a dask.distributed cluster: "
-                 "a LocalCluster of --workers processes, or the one at --scheduler). Results are identical.")
+EXECUTOR_HELP = ("Where {work}: local (this machine's processes) or dask (a dask.distributed cluster: "
+                 "a LocalCluster of --workers processes, or the one at --scheduler). {same} identical.")
 SCHEDULER_ENV = "DELIBCTL_SCHEDULER"
 SCHEDULER_HELP = ("With --executor dask: join the running dask scheduler at this address (tcp://HOST:PORT) "
                   "instead of starting a LocalCluster.")
 
 
-def executor_option() -> Any:
-    return typer.Option("local", "--executor", metavar="EXECUTOR", help=EXECUTOR_HELP)
+def executor_option(work: str = "the trials run", same: str = "Results are") -> Any:
+    """--executor, its help saying what it runs (``report``: where a study's figures are drawn)."""
+    return typer.Option("local", "--executor", metavar="EXECUTOR", help=EXECUTOR_HELP.format(work=work, same=same))
 
 
 def scheduler_option() -> Any:

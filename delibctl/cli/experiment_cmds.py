@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.checks import (
+    DEFAULT_PROFILES,
     check_counts,
     check_executor,
     check_name,
@@ -17,6 +18,7 @@ from delibctl.cli.checks import (
     check_workers,
     executor_option,
     given,
+    note_default_profiles,
     refuse_changed,
     refuse_given,
     scheduler_option,
@@ -83,7 +85,7 @@ def train(
     ctx: typer.Context,
     process: str = typer.Option("all", "--process", help=f"{PROCESS_CHOICES}, or all (the paper's three in turn, as experiment 1 does)."),
     trials: int = typer.Option(_PAPER.train_trials, "--trials", help="Trials per process (paper: 180)."),
-    profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
+    profiles: str = typer.Option(DEFAULT_PROFILES, "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default: the config's learning.alpha)."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>-s<seed>)."),
@@ -141,7 +143,7 @@ def _new_train_batch(ctx: typer.Context, cfg: Any, process: str, trials: int, se
 def evaluate(
     ctx: typer.Context,
     selector: str = typer.Option("coordinated", "--selector", help=f"{SELECTOR_CHOICES}."),
-    profiles: str = typer.Option("default", "--profiles", help="Profile set the coordinated selector reads."),
+    profiles: str = typer.Option(DEFAULT_PROFILES, "--profiles", help="Profile set the coordinated selector (or an online policy) reads, or --learn learns into; left out, the set `train` learns into by default (said on stderr)."),
     runs: int = typer.Option(_PAPER.runs, "--runs", help="Runs (paper: 20)."),
     trials: int = typer.Option(_PAPER.trials, "--trials", help="Trials per run (paper: 100)."),
     seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed."),
@@ -237,7 +239,7 @@ def _evaluate_options(ctx: typer.Context, batch: Any) -> dict[str, Any]:
         stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
     return {
         "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
-        "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
+        "profiles": batch.profile_set or DEFAULT_PROFILES, "budget": stored_budget, "rule": plan.rule.name,
         "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
         "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
         "param": [f"{k}={v}" for k, v in plan.params],
@@ -265,6 +267,8 @@ def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, s
                 budget_ms=budget, learn=learn, rule=sel_rule, score_all_arms=score_all_arms, params=params)
         for r in range(runs)
     )
+    if _reads_profiles(selector) or learn:
+        note_default_profiles(ctx)
     if _reads_profiles(selector) and not learn:
         # Reading first: a missing store or set is an error that writes nothing.
         open_store(ctx, write=False).require_profile_set(profiles)

@@ -210,7 +210,7 @@ def report(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing a study's figures (default: the number of cores)."),
-    executor: str = executor_option(),
+    executor: str = executor_option("a study's figures are drawn", "The figures are"),
     scheduler: Optional[str] = scheduler_option(),
 ) -> None:
     """Write figures (PNG), report.md and report.html of anything stored, or a comparison.

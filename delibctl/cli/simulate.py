@@ -13,7 +13,14 @@ if TYPE_CHECKING:
     from delibctl.coordination.profiles import ProfileTable
     from delibctl.perception.layout import ClassLayout
 
-from delibctl.cli.checks import check_number, check_output_path, check_seed, given
+from delibctl.cli.checks import (
+    DEFAULT_PROFILES,
+    check_number,
+    check_output_path,
+    check_seed,
+    given,
+    note_default_profiles,
+)
 from delibctl.cli.config_access import load_config
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
@@ -28,8 +35,8 @@ def simulate(
     seed: int = typer.Option(0, "--seed", help="Trial seed: the same seed replays the identical trial."),
     process: str = typer.Option("quantitative", "--process", help=f"Ball predictor: {PROCESS_CHOICES}."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Time budget in ms (binary 10; qualitative 20/30/40; quantitative 40/70/100). Default: the largest."),
-    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {SELECTOR_CHOICES} (coordinated needs --profiles; a process name is the same as --process)."),
-    profiles: Optional[str] = typer.Option(None, "--profiles", help="Profile set the coordinated selector reads (see `delibctl profiles list`)."),
+    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {SELECTOR_CHOICES} (coordinated reads --profiles; a process name is the same as --process)."),
+    profiles: Optional[str] = typer.Option(None, "--profiles", help=f"Profile set the coordinated selector reads (see `delibctl profiles list`); left out, {DEFAULT_PROFILES!r}, the set `train` learns into by default (said on stderr)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print the trial as JSON instead of a table."),
     trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every physics step to this CSV."),
@@ -44,7 +51,7 @@ def simulate(
     misses the ball).
     """
     check_seed(seed)
-    chosen_selector = _chosen_selector(ctx, process, selector, budget, profiles)
+    chosen_selector, profiles = _chosen_selector(ctx, process, selector, budget, profiles)
     check_number("--budget", budget, low=0, low_open=True)
     check_output_path(trajectory, (".csv",))
     check_output_path(events, (".csv",))
@@ -78,8 +85,9 @@ def simulate(
 
 
 def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], budget: Optional[float],
-                     profiles: Optional[str]) -> str:
-    """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles."""
+                     profiles: Optional[str]) -> tuple[str, Optional[str]]:
+    """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles;
+    and the profile set it reads (None: none)."""
     if process not in process_names():
         fail(f"--process: {unknown('process', process, process_names())}")
     if selector is not None and selector not in selector_names():
@@ -90,11 +98,12 @@ def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], 
     kind = selector_class(chosen_selector)
     if budget is not None and not kind.fixed:
         fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
-    if kind.reads_profiles and profiles is None:
-        fail(f"--selector {chosen_selector} needs --profiles NAME (see `delibctl profiles list`)")
     if profiles is not None and not kind.reads_profiles:
         fail(f"--profiles: only for a selector that reads profiles (such as coordinated), not {chosen_selector}")
-    return chosen_selector
+    if kind.reads_profiles and profiles is None:
+        note_default_profiles(ctx)
+        profiles = DEFAULT_PROFILES
+    return chosen_selector, profiles
 
 
 def _profile_table(ctx: typer.Context, cfg: Config, profiles: Optional[str]) -> ProfileTable:
