@@ -40,3 +40,16 @@ def test_your_own_loop_runs_in_order_on_a_fresh_store(tmp_path: Path, monkeypatc
         assert (tmp_path / made).stat().st_size > 0, made
     vs = (tmp_path / "report-vs" / "report.md").read_text(encoding="utf-8")
     assert "paired t (same scenes)" in vs  # both evaluations played seed 1's scenes
+
+
+def test_the_readme_runs_the_suite_ci_runs_and_its_quick_check_names_real_test_files() -> None:
+    text = README.read_text(encoding="utf-8")
+    blocks = re.findall(r"```bash\n(.*?)```", text.split("Install with the test extra", 1)[1], re.S)
+    suite, quick = blocks[0].strip(), blocks[1].strip()
+    ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
+    assert suite in ci.splitlines()  # the README's command is the one CI runs, verbatim
+    words = shlex.split(quick)
+    assert words[:4] == ["python", "-m", "pytest", "-q"]
+    files = words[4:]
+    assert files and all((README.parent / f).is_file() for f in files), files
+    assert "tests/test_architecture.py" in files  # the layers are the first thing to hold
