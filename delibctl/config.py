@@ -413,7 +413,8 @@ def from_mapping(data: Mapping[str, Any]) -> Config:
     known = {f.name: f for f in fields(Config)}
     for name in data:
         if name not in known:
-            raise ConfigError(f"{name}: unknown section{did_you_mean(name, known)} (known: {', '.join(known)})")
+            hint = did_you_mean(name, known)
+            raise ConfigError(f"{name}: unknown section{hint} (known: {', '.join(known)})")
     for name, f in known.items():
         cls = f.default_factory()  # type: ignore[misc]
         raw = data.get(name, {})

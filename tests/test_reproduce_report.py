@@ -149,7 +149,7 @@ def test_report_writes_valid_pngs_of_the_expected_size(report):
         assert height == int(FIGSIZE[1] * DPI) or name == "choices_heatmap.png" and height > FIGSIZE[1] * DPI, name
     md = (out / "report.md").read_text()
     assert "| coordinated |" in md and "70%" in md and '"seed": 5' in md
-    assert "| reachability ceiling (upper bound) |" in md and "physical-limit share" not in md
+    assert "| reachability ceiling (upper bound: trials not proven out of reach) |" in md and "physical-limit share" not in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
 

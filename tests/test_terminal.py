@@ -57,7 +57,8 @@ def test_a_list_that_matched_nothing_says_so_and_prints_no_table(plain) -> None:
                        (["profiles", "list"], "no profile sets")):
         result = ok(cli(plain, *args))
         assert result.stdout == "" and result.stderr.startswith(line), (args, result.output)
-    assert ok(cli(plain, "runs", "list", "--status", "running", "--json")).stdout.strip() == "[]"
+    as_json = ok(cli(plain, "runs", "list", "--status", "running", "--json"))
+    assert as_json.stdout.strip() == "[]" and as_json.stderr == ""  # JSON as before: the empty list says it
     assert "no runs" not in ok(cli(plain, "runs", "list")).output  # a list that matched says nothing of the kind
 
 

@@ -62,7 +62,8 @@ SCHEDULER_HELP = ("With --executor dask: join the running dask scheduler at this
 
 def executor_option(work: str = "the trials run", same: str = "Results are") -> Any:
     """--executor, its help saying what it runs (``report``: where a study's figures are drawn)."""
-    return typer.Option("local", "--executor", metavar="EXECUTOR", help=EXECUTOR_HELP.format(work=work, same=same))
+    return typer.Option("local", "--executor", metavar="EXECUTOR",
+                        help=EXECUTOR_HELP.format(work=work, same=same))
 
 
 def scheduler_option() -> Any:

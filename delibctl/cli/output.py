@@ -15,8 +15,8 @@ def print_json(data: Any) -> None:
 
 
 def say_none_listed(what: str, *filters: str | None) -> None:
-    """A list command that matched nothing says so in one line (on stderr: the table, or the
-    JSON list, stays empty), naming the filters given: ``no runs of kind train with status running``.
+    """A list command that matched nothing says so in one line on stderr, naming the filters
+    given: ``no runs of kind train with status running`` (not with --json, whose ``[]`` says it).
     ``filters``: phrases such as ``"with status running"``, None for a filter not given."""
     given = [f for f in filters if f]
     typer.echo(f"no {what} " + (" ".join(given) if given else "in this store"), err=True)

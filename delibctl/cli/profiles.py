@@ -24,7 +24,7 @@ def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
     """List the profile sets with their entry and sample counts."""
     with user_errors():
         rows = open_store(ctx, write=False).profile_set_names()
-    if not rows:
+    if not rows and not as_json:  # --json: the empty list says it
         say_none_listed("profile sets (`delibctl train --profiles NAME` learns one)")
     if as_json:
         print_json([{"name": n, "entries": e, "samples": s} for n, e, s in rows])
@@ -97,7 +97,8 @@ def show(
     show_labelled(f"profile set {name}: Q = expected error (m, the evaluation measure), lower is better",
                   ("class", "process", "budget ms", "Q error (m)", "samples"),
                   [(str(c), d, f"{t:g}", f"{q:.4f}", str(n)) for c, lab, d, t, q, n in rows], 0,
-                  lambda c: layout.label(c) if c < layout.count else "?", caption=f"class: {'/'.join(layout.names)}")
+                  lambda c: layout.label(c) if c < layout.count else "?",
+                  caption=f"class: {'/'.join(layout.names)}")
     if not rows:
         typer.echo("no entries match", err=True)
 

@@ -286,7 +286,8 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
     if as_json:
         print_json({k: v for k, v in summary.items() if k != "parts"})
         return
-    show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary), rs.comparison_caption(summary))
+    show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary),
+               rs.comparison_caption(summary))
     show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
 
 

@@ -65,8 +65,9 @@ def list_runs(
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
             raise ValueError(f"no batch or study named {study!r} in this store")
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
-    if not runs:
-        say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}", status and f"with status {status}")
+    if not runs and not as_json:  # --json: the empty list says it
+        say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}",
+                        status and f"with status {status}")
     if as_json:
         print_json([_info(r) for r in shown])
         return

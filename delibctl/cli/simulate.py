@@ -182,7 +182,7 @@ def _print_table(result, layout: ClassLayout) -> None:  # type: ignore[no-untype
     columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
     rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
              f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
-    show_labelled(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns, rows, 2,
-                  layout.label, caption=f"class: {'/'.join(layout.names)}")
+    title = f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s"
+    show_labelled(title, columns, rows, 2, layout.label, caption=f"class: {'/'.join(layout.names)}")
     typer.echo(f"outcome: {result.outcome}; cycles {len(result.cycles)}; "
                f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")

@@ -36,7 +36,7 @@ def list_studies(
             subjects = [s for s in listing(store) if kind is None or s.kind == kind]
             shown = newest(subjects, DEFAULT_LIMIT if limit is None and not as_json else limit)
             rows = [(s, kind_of(s.kind).contents(store, store.get_study(s.name))) for s in shown]
-    if not subjects:
+    if not subjects and not as_json:  # --json: the empty list says it
         say_none_listed("studies or batches", kind and f"of kind {kind}")
     if as_json:
         print_json([{"name": s.name, "kind": s.kind, "status": s.status, "created": s.created, "contents": c}

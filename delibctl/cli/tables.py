@@ -85,8 +85,8 @@ def _table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], ca
     return table
 
 
-def show_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]], caption: str | None = None, *,
-               err: bool = False, width: int | None = None) -> None:
+def show_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]], caption: str | None = None,
+               *, err: bool = False, width: int | None = None) -> None:
     """Print ``rows`` (strings, one per column) under ``title``, as columns or as blocks, and
     ``caption`` (what the table's words and counts mean) under it."""
     rows = [tuple(map(str, r)) for r in rows]
@@ -101,7 +101,8 @@ def show_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]]
     lines = [title, "-" * min(len(title), width)]
     label = min(max((len(c) for c in columns[1:]), default=0), width // 2)
     for row in rows:
-        lines += textwrap.wrap(row[0], width, break_long_words=False, break_on_hyphens=False) if row and row[0] else [""]
+        first = row[0] if row else ""
+        lines += textwrap.wrap(first, width, break_long_words=False, break_on_hyphens=False) or [""]
         for col, cell in zip(columns[1:], row[1:]):
             if cell:  # wrapped at spaces only: a number or a name is never split
                 head = f"  {col.ljust(label)}  "

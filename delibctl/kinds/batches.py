@@ -32,7 +32,8 @@ class BatchKind(StudyKind):
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         caption = load(self.caption)(summary) if self.caption else None
-        return [Table(f"{self.name} batch {summary['study']}", load(self.columns), load(self.rows)(summary), caption)]
+        title = f"{self.name} batch {summary['study']}"
+        return [Table(title, load(self.columns), load(self.rows)(summary), caption)]
 
 
 class TrainBatch(BatchKind):

@@ -141,4 +141,5 @@ def recorded_layout(description: list[dict[str, Any]] | tuple[dict[str, Any], ..
     file without provenance) is the paper's layout, the only one delibctl had before."""
     if description is None:
         return PAPER_LAYOUT
-    return ClassLayout(tuple(f["name"] for f in description), tuple(_Recorded(tuple(f["values"])) for f in description))
+    names = tuple(f["name"] for f in description)
+    return ClassLayout(names, tuple(_Recorded(tuple(f["values"])) for f in description))

@@ -136,7 +136,8 @@ def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, Tri
 
 # The experiment-2 table and the claims table, as the report and `reproduce` show them.
 EXPERIMENT2_COLUMNS = ("selector", "interceptions % (95% CI)", "goal-bound intercepted % (95% CI)",
-                       "reasoning ms / 100 trials (95% CI)", "goals per 100 trials (total)", "failures out of reach")
+                       "reasoning ms / 100 trials (95% CI)", "goals per 100 trials (total)",
+                       "failures out of reach")
 CLAIM_COLUMNS = ("claim", "paper", "verdict", "estimate", "p", "evidence")
 
 
