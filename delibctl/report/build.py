@@ -155,7 +155,10 @@ def goal_bound_count(part: dict[str, Any]) -> int | None:
 def experiment2_caption(counts: dict[str, int | None]) -> str:
     """What EXPERIMENT2_COLUMNS' counts mean; ``counts``: each table's (or subject's) goal-bound
     trials (goal_bound_count), by name ("" for a single table)."""
-    shown = [f"{n:,}" + (f" ({name})" if name else "") for name, n in counts.items() if n is not None]
+    known = {name: n for name, n in counts.items() if n is not None}
+    if len(set(known.values())) == 1:  # the same scenes' count: said once
+        known = {"": next(iter(known.values()))}
+    shown = [f"{n:,}" + (f" ({name})" if name else "") for name, n in known.items()]
     of = f"of the {' / '.join(shown)} trials" if shown else "of N: of the trials"
     return (f"goal-bound: {of} whose ball would have entered the goal with no goalie; goals: per 100 trials "
             "(the total in brackets); failures out of reach: the share of the selector's N failures that no "
