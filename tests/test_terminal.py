@@ -46,8 +46,9 @@ def test_a_mistyped_name_gets_the_one_it_is_near(plain, args, message) -> None:
 
 
 def test_a_mistyped_study_or_profile_set_gets_the_stored_one_it_is_near(plain) -> None:
-    result = cli(plain, "report", "--study", "evaluate-binary-s2")
-    assert result.exit_code == 2 and "(did you mean 'evaluate-binary-s1'?)" in result.output, result.output
+    for args in (["report", "--study", "evaluate-binary-s2"], ["runs", "list", "--study", "evaluate-binary-s2"]):
+        result = cli(plain, *args)
+        assert result.exit_code == 2 and "(did you mean 'evaluate-binary-s1'?)" in result.output, result.output
 
 
 def test_a_list_that_matched_nothing_says_so_and_prints_no_table(plain) -> None:
@@ -84,6 +85,8 @@ def test_evaluate_and_simulate_without_profiles_read_the_default_set_and_say_so(
     for args in (["evaluate", "--runs", "1", "--trials", "1", "--workers", "1"], ["simulate", "--selector", "coordinated"]):
         result = ok(cli(db, *args))
         assert said in result.stderr and said not in result.stdout, result.output
+    typo = cli(db, "simulate", "--selector", "coordinated", "--profiles", "defualt")
+    assert typo.exit_code == 2 and "no profile set named 'defualt' (did you mean 'default'?)" in typo.output, typo.output
     named = ok(cli(db, "evaluate", "--profiles", "default", "--runs", "1", "--trials", "1", "--name", "e2"))
     assert "using profile set" not in named.output
     fixed = ok(cli(db, "evaluate", "--selector", "binary", "--runs", "1", "--trials", "1", "--name", "e3"))

@@ -10,7 +10,7 @@ import typer
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
-from delibctl.parsing import unknown
+from delibctl.parsing import did_you_mean, unknown
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -63,7 +63,8 @@ def list_runs(
         mark_stale_runs(store)  # a killed run shows as interrupted, not running forever
         runs = store.list_runs(kind=kind, study=study, status=status, parts=True)
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
-            raise ValueError(f"no batch or study named {study!r} in this store")
+            hint = did_you_mean(study, [s.name for s in store.list_studies()])
+            raise ValueError(f"no batch or study named {study!r} in this store{hint}")
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
     if not runs and not as_json:  # --json: the empty list says it
         say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}",
