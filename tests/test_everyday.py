@@ -324,9 +324,8 @@ def test_simulate_runs_the_coordinated_selector_from_a_stored_set(own: str) -> N
                                 "mine", "--json"])
     strip = [{k: v for k, v in c.items() if k != "wall_ms"} for c in cycles]
     assert [{k: v for k, v in c.items() if k != "wall_ms"} for c in json.loads(again.output)["cycles"]] == strip
-    # Without --profiles, the set `train` learns into by default, said (as evaluate does): this store has none.
-    for args, message in ((["--selector", "coordinated"], "using profile set 'default' (the set `delibctl train`"),
-                          (["--selector", "coordinated"], "error: no profile set named 'default'"),
+    # Without --profiles, the set `train` learns into by default (as evaluate reads): this store has none.
+    for args, message in ((["--selector", "coordinated"], "error: no profile set named 'default'"),
                           (["--selector", "random", "--budget", "10"], "--budget: only for a fixed-process selector"),
                           (["--selector", "random", "--process", "binary"], "--process: not with --selector"),
                           (["--selector", "coordinated", "--profiles", "nope"], "no profile set named 'nope'")):

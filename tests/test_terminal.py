@@ -79,8 +79,8 @@ def test_simulate_says_what_it_wrote(tmp_path) -> None:
 def test_evaluate_and_simulate_without_profiles_read_the_default_set_and_say_so(tmp_path) -> None:
     db = tmp_path / "d.db"
     said = "using profile set 'default' (the set `delibctl train` learns into without --profiles)"
-    missing = cli(db, "simulate", "--selector", "coordinated")  # no store, no set: said, then refused
-    assert missing.exit_code == 2 and said in missing.stderr, missing.output
+    missing = cli(db, "simulate", "--selector", "coordinated")  # no store, no set: refused in one line
+    assert missing.exit_code == 2 and missing.output.count("\n") == 1 and "error: no database" in missing.output
     ok(cli(db, "train", "--process", "binary", "--trials", "1", "--workers", "1"))  # learns into 'default'
     for args in (["evaluate", "--runs", "1", "--trials", "1", "--workers", "1"], ["simulate", "--selector", "coordinated"]):
         result = ok(cli(db, *args))

@@ -267,14 +267,14 @@ def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, s
                 budget_ms=budget, learn=learn, rule=sel_rule, score_all_arms=score_all_arms, params=params)
         for r in range(runs)
     )
-    if _reads_profiles(selector) or learn:
-        note_default_profiles(ctx)
     if _reads_profiles(selector) and not learn:
         # Reading first: a missing store or set is an error that writes nothing.
         open_store(ctx, write=False).require_profile_set(profiles)
     store = open_store(ctx, write=True)
     batch = Batch(new_batch_name(store, name or f"evaluate-{selector}-s{seed}", "evaluate"), "evaluate", cfg, plans,
                   profiles if (_reads_profiles(selector) or learn) else None, learn)
+    if batch.profile_set is not None:  # once nothing is refused: a mistake stays one line
+        note_default_profiles(ctx)
     return store, batch
 
 

@@ -101,8 +101,7 @@ def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], 
     if profiles is not None and not kind.reads_profiles:
         fail(f"--profiles: only for a selector that reads profiles (such as coordinated), not {chosen_selector}")
     if kind.reads_profiles and profiles is None:
-        note_default_profiles(ctx)
-        profiles = DEFAULT_PROFILES
+        profiles = DEFAULT_PROFILES  # said once the set is found (a mistake stays one line)
     return chosen_selector, profiles
 
 
@@ -123,7 +122,9 @@ def _profile_table(ctx: typer.Context, cfg: Config, profiles: Optional[str]) -> 
         why = difference(store.profile_provenance(profiles), here, learning=False)
         if why is not None:
             raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
-        return store.load_profiles(profiles)
+        table = store.load_profiles(profiles)
+    note_default_profiles(ctx)
+    return table
 
 
 def _write_csvs(result: Any, dt: float, trajectory: Optional[Path], events: Optional[Path]) -> None:
