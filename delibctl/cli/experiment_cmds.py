@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from delibctl.cli.checks import (
+    DEFAULT_PROFILES,
     check_counts,
     check_executor,
     check_name,
@@ -17,6 +18,7 @@ from delibctl.cli.checks import (
     check_workers,
     executor_option,
     given,
+    note_default_profiles,
     refuse_changed,
     refuse_given,
     scheduler_option,
@@ -29,6 +31,7 @@ from delibctl.cli.store_access import command_line, open_store
 
 from delibctl.config import DEFAULT
 from delibctl.coordination.rules import RULE_NAMES as RULES
+from delibctl.parsing import unknown
 from delibctl.registry import (
     PROCESSES,
     fixed_selector_names,
@@ -91,7 +94,7 @@ def train(
     ctx: typer.Context,
     process: str = typer.Option("all", "--process", help=f"{PROCESS_CHOICES}, or all (the paper's three in turn, as experiment 1 does)."),
     trials: int = typer.Option(_PAPER.train_trials, "--trials", help="Trials per process (paper: 180)."),
-    profiles: str = typer.Option("default", "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
+    profiles: str = typer.Option(DEFAULT_PROFILES, "--profiles", help="Profile set to learn into; an existing set continues from its Q and counts."),
     seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed: every trial's scene derives from it and the trial index."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Learning rate of Q <- Q + alpha (error - Q), in (0, 1] (default: the config's learning.alpha)."),
     name: Optional[str] = typer.Option(None, "--name", help="Name of this training batch (default: train-<process>[-<profiles>]-s<seed>, the set named unless it is default; -2, -3, ... when taken)."),
@@ -110,7 +113,7 @@ def train(
     every 30 (experiment.early_checkpoints, block_trials).
     """
     if process != "all" and process not in process_names():
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())}, all)")
+        fail(f"--process: {unknown('process', process, (*process_names(), 'all'))}")
     check_counts(("--trials", trials))
     check_seed(seed)
     check_number("--alpha", alpha, low=0, high=1, low_open=True)
@@ -150,7 +153,7 @@ def _new_train_batch(ctx: typer.Context, cfg: Any, process: str, trials: int, se
 def evaluate(
     ctx: typer.Context,
     selector: str = typer.Option("coordinated", "--selector", help=f"{SELECTOR_CHOICES}."),
-    profiles: str = typer.Option("default", "--profiles", help="Profile set the coordinated selector reads."),
+    profiles: str = typer.Option(DEFAULT_PROFILES, "--profiles", help="Profile set the coordinated selector (or an online policy) reads, or --learn learns into; left out, the set `train` learns into by default (said on stderr)."),
     runs: int = typer.Option(_PAPER.runs, "--runs", help="Runs (paper: 20)."),
     trials: int = typer.Option(_PAPER.trials, "--trials", help="Trials per run (paper: 100)."),
     seed: int = typer.Option(_PAPER.seed, "--seed", help="Study seed."),
@@ -202,9 +205,9 @@ def _check_evaluate_options(ctx: typer.Context, resuming: bool, *, selector: str
     """evaluate's own checks, before any work, in the order they are said; the parsed --param.
     ``_others``: evaluate's options these checks do not read (--profiles is checked with --name)."""
     if selector not in selector_names():
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
+        fail(f"--selector: {unknown('selector', selector, selector_names())}")
     if rule not in RULES:
-        fail(f"--rule: unknown rule {rule!r} (choose from {', '.join(RULES)})")
+        fail(f"--rule: {unknown('rule', rule, RULES)}")
     check_counts(("--runs", runs), ("--trials", trials))
     check_seed(seed)
     check_number("--budget", budget, low=0, low_open=True)
@@ -246,7 +249,7 @@ def _evaluate_options(ctx: typer.Context, batch: Any) -> dict[str, Any]:
         stored_budget = max(build_processes(batch.cfg)[plan.selector].budgets_ms)  # None: the largest
     return {
         "selector": plan.selector, "runs": len(batch.plans), "trials": plan.trials, "seed": plan.seed,
-        "profiles": batch.profile_set or "default", "budget": stored_budget, "rule": plan.rule.name,
+        "profiles": batch.profile_set or DEFAULT_PROFILES, "budget": stored_budget, "rule": plan.rule.name,
         "tolerance": plan.rule.tolerance, "deadline_ms": plan.rule.deadline_ms,
         "quality": plan.rule.quality, "learn": plan.learn, "score_all_arms": plan.score_all_arms,
         "param": [f"{k}={v}" for k, v in plan.params],
@@ -282,6 +285,8 @@ def _new_evaluate_batch(ctx: typer.Context, cfg: Any, params: tuple[tuple[str, s
     batch_name = name or default_batch_name("evaluate", selector, seed, uses)
     batch = Batch(new_batch_name(store, batch_name, "evaluate", default=name is None), "evaluate", cfg, plans,
                   uses, learn)
+    if batch.profile_set is not None:  # once nothing is refused: a mistake stays one line
+        note_default_profiles(ctx)
     return store, batch
 
 
@@ -401,10 +406,10 @@ def _run(ctx: typer.Context, store: ExperienceStore, batch: Any, on_interrupt: O
                  f"{100 * run['intercepted'] / max(run['trials'], 1):.1f}",
                  f"{100 * run['modelled_ms'] / max(run['trials'], 1):,.0f}") for run in summary["runs"]])
     if batch.kind == "evaluate":
-        from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows
+        from delibctl.report.tables import EXPERIMENT2_COLUMNS, experiment2_rows, part_caption
 
         show_table(f"{batch.name}: mean and 95% interval over {len(summary['runs'])} runs", EXPERIMENT2_COLUMNS,
-                   experiment2_rows(measures))
+                   experiment2_rows(measures), part_caption(measures))
         typer.echo(f"`delibctl report --study {batch.name}` writes its figures; give --study twice to compare batches")
     if batch.profile_set and batch.learn:
         typer.echo(f"profiles learnt into set {batch.profile_set!r}: see `delibctl profiles show {batch.profile_set}`")

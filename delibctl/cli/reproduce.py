@@ -210,7 +210,7 @@ def report(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="Folder to write (created if needed)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of tables."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Processes drawing a study's figures (default: the number of cores)."),
-    executor: str = executor_option(),
+    executor: str = executor_option("a study's figures are drawn", "The figures are"),
     scheduler: Optional[str] = scheduler_option(),
 ) -> None:
     """Write figures (PNG), report.md and report.html of anything stored, or a comparison.
@@ -282,7 +282,8 @@ def _print_report(summary: dict[str, Any], as_json: bool) -> None:
     if as_json:
         print_json({k: v for k, v in summary.items() if k != "parts"})
         return
-    show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary))
+    show_table("side by side", rs.COMPARISON_COLUMNS, rs.comparison_rows(summary),
+               rs.comparison_caption(summary))
     show_table("tests (two-sided, 5%)", rs.TEST_COLUMNS, rs.tests_rows(summary))
 
 

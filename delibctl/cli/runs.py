@@ -9,8 +9,9 @@ from typing import Any, Optional
 import typer
 
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.output import print_json
+from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
+from delibctl.parsing import did_you_mean, unknown
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -99,9 +100,9 @@ def list_runs(
     from delibctl.store.models import RUN_STATUSES
 
     if kind is not None and kind not in BATCH_KINDS:
-        fail(f"--kind: unknown kind {kind!r} (choose from {', '.join(BATCH_KINDS)})")
+        fail(f"--kind: {unknown('kind', kind, BATCH_KINDS)}")
     if status is not None and status not in RUN_STATUSES:
-        fail(f"--status: unknown status {status!r} (choose from {', '.join(RUN_STATUSES)})")
+        fail(f"--status: {unknown('status', status, RUN_STATUSES)}")
     if limit is not None and limit < 0:
         fail(f"--limit: must be >= 0, got {limit}")
     check_tags(tag)
@@ -110,11 +111,15 @@ def list_runs(
         mark_stale_runs(store)  # a killed run shows as interrupted, not running forever
         runs = store.list_runs(kind=kind, study=study, status=status, parts=True)
         if study is not None and not runs and store.find_study(study) is None and not store.list_runs(study=study, parts=True):
-            raise ValueError(f"no batch or study named {study!r} in this store")
+            hint = did_you_mean(study, [s.name for s in store.list_studies()])
+            raise ValueError(f"no batch or study named {study!r} in this store{hint}")
         studies = {i.name: i for i in store.list_studies()}
     # A batch named with --study is shown even when archived.
     runs = [r for r in runs if shown_row(_chain(studies, r.study), tag, show_all or study is not None, archived)]
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
+    if not runs and not as_json:  # --json: the empty list says it
+        say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}",
+                        status and f"with status {status}")
     if as_json:
         print_json([_info(r) for r in shown])
         return

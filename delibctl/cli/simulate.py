@@ -13,13 +13,21 @@ if TYPE_CHECKING:
     from delibctl.coordination.profiles import ProfileTable
     from delibctl.perception.layout import ClassLayout
 
-from delibctl.cli.checks import check_number, check_output_path, check_seed, given
+from delibctl.cli.checks import (
+    DEFAULT_PROFILES,
+    check_number,
+    check_output_path,
+    check_seed,
+    given,
+    note_default_profiles,
+)
 from delibctl.cli.config_access import load_config
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.helptext import PROCESS_CHOICES, SELECTOR_CHOICES
 from delibctl.cli.output import print_json
 
 from delibctl.registry import fixed_selector_names, process_names, selector_class, selector_names
+from delibctl.parsing import unknown
 
 
 def simulate(
@@ -27,8 +35,8 @@ def simulate(
     seed: int = typer.Option(0, "--seed", help="Trial seed: the same seed replays the identical trial."),
     process: str = typer.Option("quantitative", "--process", help=f"Ball predictor: {PROCESS_CHOICES}."),
     budget: Optional[float] = typer.Option(None, "--budget", help="Time budget in ms (binary 10; qualitative 20/30/40; quantitative 40/70/100). Default: the largest."),
-    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {SELECTOR_CHOICES} (coordinated needs --profiles; a process name is the same as --process)."),
-    profiles: Optional[str] = typer.Option(None, "--profiles", help="Profile set the coordinated selector reads (see `delibctl profiles list`)."),
+    selector: Optional[str] = typer.Option(None, "--selector", help=f"Who chooses the predictor each cycle: {SELECTOR_CHOICES} (coordinated reads --profiles; a process name is the same as --process)."),
+    profiles: Optional[str] = typer.Option(None, "--profiles", help=f"Profile set the coordinated selector reads (see `delibctl profiles list`); left out, {DEFAULT_PROFILES!r}, the set `train` learns into by default (said on stderr)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML config (default: the paper's settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print the trial as JSON instead of a table."),
     trajectory: Optional[Path] = typer.Option(None, "--trajectory", help="Write every physics step to this CSV."),
@@ -43,7 +51,7 @@ def simulate(
     misses the ball).
     """
     check_seed(seed)
-    chosen_selector = _chosen_selector(ctx, process, selector, budget, profiles)
+    chosen_selector, profiles = _chosen_selector(ctx, process, selector, budget, profiles)
     check_number("--budget", budget, low=0, low_open=True)
     check_output_path(trajectory, (".csv",))
     check_output_path(events, (".csv",))
@@ -71,28 +79,30 @@ def simulate(
     layout = layout_of(cfg.perception, cfg.world)
     if as_json:
         print_json(trial_summary(result, layout))
-        return
-    _print_table(result, layout)
+    else:
+        _print_table(result, layout)
+    _say_written(result, trajectory, events, render, err=as_json)
 
 
 def _chosen_selector(ctx: typer.Context, process: str, selector: Optional[str], budget: Optional[float],
-                     profiles: Optional[str]) -> str:
-    """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles."""
+                     profiles: Optional[str]) -> tuple[str, Optional[str]]:
+    """Who chooses the predictor (--selector, else --process), checked with --budget and --profiles;
+    and the profile set it reads (None: none)."""
     if process not in process_names():
-        fail(f"--process: unknown process {process!r} (choose from {', '.join(process_names())})")
+        fail(f"--process: {unknown('process', process, process_names())}")
     if selector is not None and selector not in selector_names():
-        fail(f"--selector: unknown selector {selector!r} (choose from {', '.join(selector_names())})")
+        fail(f"--selector: {unknown('selector', selector, selector_names())}")
     if selector is not None and given(ctx, "process"):
         fail("--process: not with --selector (give the process as the selector)")
     chosen_selector = selector or process
     kind = selector_class(chosen_selector)
     if budget is not None and not kind.fixed:
         fail(f"--budget: only for a fixed-process selector ({', '.join(fixed_selector_names())})")
-    if kind.reads_profiles and profiles is None:
-        fail(f"--selector {chosen_selector} needs --profiles NAME (see `delibctl profiles list`)")
     if profiles is not None and not kind.reads_profiles:
         fail(f"--profiles: only for a selector that reads profiles (such as coordinated), not {chosen_selector}")
-    return chosen_selector
+    if kind.reads_profiles and profiles is None:
+        profiles = DEFAULT_PROFILES  # said once the set is found (a mistake stays one line)
+    return chosen_selector, profiles
 
 
 def _profile_table(ctx: typer.Context, cfg: Config, profiles: Optional[str]) -> ProfileTable:
@@ -112,7 +122,9 @@ def _profile_table(ctx: typer.Context, cfg: Config, profiles: Optional[str]) -> 
         why = difference(store.profile_provenance(profiles), here, learning=False)
         if why is not None:
             raise ValueError(f"--profiles: profile set {profiles!r} was {why}")
-        return store.load_profiles(profiles)
+        table = store.load_profiles(profiles)
+    note_default_profiles(ctx)
+    return table
 
 
 def _write_csvs(result: Any, dt: float, trajectory: Optional[Path], events: Optional[Path]) -> None:
@@ -128,6 +140,22 @@ def _write_csvs(result: Any, dt: float, trajectory: Optional[Path], events: Opti
             out.writerow(["t", "hit", "normal_x", "normal_y", "vx_before", "vy_before", "vx_after", "vy_after"])
             for e in result.events:
                 out.writerow([repr(e.step * dt), e.kind, *map(repr, e.normal), *map(repr, e.velocity_before), *map(repr, e.velocity_after)])
+
+
+def _say_written(result: Any, trajectory: Optional[Path], events: Optional[Path], render: Optional[Path],
+                 err: bool) -> None:
+    """One line per file written, saying what is in it (on stderr under --json: stdout is the JSON)."""
+    what = f"trial seed {result.seed}, {result.outcome} after {result.duration_s:.2f} s"
+    lines = []
+    if trajectory is not None:
+        lines.append(f"wrote {trajectory} ({len(result.trajectory)} physics steps of {what})")
+    if events is not None:
+        lines.append(f"wrote {events} ({len(result.events)} ball collisions of {what})")
+    if render is not None:
+        drawn = "animated" if render.suffix.lower() == ".gif" else "drawn"
+        lines.append(f"wrote {render} ({what}, {drawn}; {render.stat().st_size / 1024:,.0f} KB)")
+    for line in lines:
+        typer.echo(line, err=err)
 
 
 def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyped-def]
@@ -150,17 +178,12 @@ def trial_summary(result, layout: ClassLayout) -> dict:  # type: ignore[no-untyp
 
 
 def _print_table(result, layout: ClassLayout) -> None:  # type: ignore[no-untyped-def]
-    from delibctl.cli.tables import fits, output_width, show_table
+    from delibctl.cli.tables import show_labelled
 
     columns = ["cycle", "t (s)", "class", "process", "budget ms", "error (m)", "modelled ms", "wall ms", "plan"]
     rows = [[str(c.cycle), f"{c.t:.1f}", str(c.problem_class), c.process, f"{c.budget_ms:g}", f"{c.error:.3f}",
              f"{c.modelled_ms:g}", f"{c.wall_ms:.2f}", "yes" if c.planned else "-"] for c in result.cycles]
-    labelled = [[*r[:2], f"{r[2]} {layout.short_label(int(r[2]))}", *r[3:]] for r in rows]
-    wide = fits(columns, labelled, output_width())
-    show_table(f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s", columns,
-               labelled if wide else rows)
-    if not wide:  # the classes' labels below the table, where they do not squeeze it
-        seen = sorted({c.problem_class for c in result.cycles})
-        typer.echo("\n".join(["classes:", *(f"  {k:2d} {layout.label(k)}" for k in seen)]))
+    title = f"trial seed {result.seed}: {result.outcome} after {result.duration_s:.2f} s"
+    show_labelled(title, columns, rows, 2, layout.label, caption=f"class: {'/'.join(layout.names)}")
     typer.echo(f"outcome: {result.outcome}; cycles {len(result.cycles)}; "
                f"modelled reasoning {result.modelled_ms:g} ms; physics steps {result.steps}")

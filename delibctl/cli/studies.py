@@ -7,10 +7,11 @@ from typing import Optional
 import typer
 
 from delibctl.cli.errors import fail, user_errors
-from delibctl.cli.output import print_json
+from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.runs import DEFAULT_LIMIT, check_tags, hidden_note, newest, shown_row, tags_cell
 from delibctl.cli.store_access import mark_stale_runs, open_store
 from delibctl.registry import STUDY_KINDS, choices_help
+from delibctl.parsing import unknown
 
 app = typer.Typer(help="Studies, groups of replicates and one's own train/evaluate batches.", no_args_is_help=True)
 
@@ -30,7 +31,7 @@ def list_studies(
     from delibctl.kinds.base import kind_of
 
     if kind is not None and kind not in STUDY_KINDS:
-        fail(f"--kind: unknown kind {kind!r} (choose from {', '.join(STUDY_KINDS.names())})")
+        fail(f"--kind: {unknown('kind', kind, STUDY_KINDS.names())}")
     if limit is not None and limit < 0:
         fail(f"--limit: must be >= 0, got {limit}")
     check_tags(tag)
@@ -42,10 +43,14 @@ def list_studies(
                         and shown_row(infos[s.name], tag, show_all, archived)]
             shown = newest(subjects, DEFAULT_LIMIT if limit is None and not as_json else limit)
             rows = [(s, infos[s.name], kind_of(s.kind).contents(store, infos[s.name])) for s in shown]
+    if not subjects and not as_json:  # --json: the empty list says it
+        say_none_listed("studies or batches", kind and f"of kind {kind}")
     if as_json:
         print_json([{"name": s.name, "kind": s.kind, "status": s.status, "created": s.created, "contents": c,
                      "tags": i.tag_labels, "note": i.note, "archived": i.archived_at is not None}
                     for s, i, c in rows])
+        return
+    if not rows:
         return
     from delibctl.cli.tables import show_table
 

@@ -34,7 +34,7 @@ def profile_heatmap(table: ProfileTable, layout: ClassLayout, title: str) -> Fig
     grid = np.full((len(classes), len(arms)), np.nan)
     for (c, d, t), p in entries:
         grid[classes.index(c), arms.index((d, t))] = p.q
-    rows = [layout.short_label(c) if c < layout.count else f"class {c}" for c in classes]
+    rows = [layout.label(c) if c < layout.count else f"class {c}" for c in classes]
     _left, bottom, right, top = HEATMAP_MARGINS_IN
     left = 0.5 + 0.06 * max(len(r) for r in rows)  # a 7-point monospaced character is 0.06 in wide
     width, height = left + right + 0.55 * len(arms) + 0.5, max(FIGSIZE[1], bottom + top + HEATMAP_ROW_IN * len(classes))

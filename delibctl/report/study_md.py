@@ -18,6 +18,8 @@ from delibctl.report.tables import (
     claim_tally,
     decomposition_rows,
     experiment1_table,
+    experiment2_caption,
+    experiment2_counts,
     experiment2_rows,
     headline_rows,
 )
@@ -90,7 +92,8 @@ def _experiment2_section(summary: dict[str, Any], group: bool) -> list[str]:
         lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
     if group:
         lines += ["### All replicates pooled", ""]
-    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary)) + [""]
+    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += ["", experiment2_caption(experiment2_counts(summary)) + ".", ""]
     for name in ("figure11_success.png", "figure12_reasoning_time.png", "tradeoff.png"):
         lines += figure_md(name, FIGURES[name])
     return lines

@@ -11,9 +11,16 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.build import EXPERIMENT2_COLUMNS, experiment2_rows, pooled_choices
+from delibctl.report.build import pooled_choices
 from delibctl.report.figures import LEGEND_SIZE, draw_figure, report_figure, say_empty
 from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.tables import (
+    EXPERIMENT2_COLUMNS,
+    experiment2_caption,
+    experiment2_rows,
+    goal_bound_count,
+    part_caption,
+)
 from delibctl.report.markdown import config_md, figure_md, figures_md, md_table, p_cell, pct_cell, written_md
 
 if TYPE_CHECKING:
@@ -289,6 +296,7 @@ def build_evaluate_report(store: ExperienceStore, summary: dict[str, Any], out: 
              + (f" Rule `{rule['name']}` (tolerance {rule['tolerance']:g} m)." if rule else ""), "",
              "Means over runs with t-based 95% intervals clipped to what can happen.", "", *written_md(summary)]
     lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
+    lines += ["", part_caption(summary) + "."]
     lines += ["", "## Runs", ""]
     lines += md_table(("run", "interceptions %"), [(str(r["run"]), f"{r['interceptions_pct']:.1f}") for r in summary["per_run"]])
     lines += [""] + figure_md("runs.png", figures["runs.png"])
@@ -341,6 +349,16 @@ def comparison_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     return rows
 
 
+def comparison_caption(comparison: dict[str, Any]) -> str:
+    """What the side-by-side table's counts mean, with each subject's goal-bound trials."""
+    counts = {}
+    for part in comparison["subjects"]:
+        mine = {r["selector"]: r for r in comparison["experiment2"] if r["subject"] == part["name"]}
+        if mine:
+            counts[part["name"]] = goal_bound_count({"experiment2": mine})
+    return experiment2_caption(counts)
+
+
 def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
     out = []
     for t in comparison["tests"]:
@@ -371,7 +389,8 @@ def build_comparison_report(comparison: dict[str, Any], out: Path) -> None:
     names = ", ".join(f"`{s['name']}` ({s['kind']}, seed {s['seed']})" for s in comparison["subjects"])
     lines = ["# delibctl comparison", "", f"delibctl {comparison['version']}. Side by side: {names}.", "",
              "## Experiment 2", "", "Every selector of every subject: means over its runs with t-based 95% intervals.", ""]
-    lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison)) + [""]
+    lines += md_table(COMPARISON_COLUMNS, comparison_rows(comparison))
+    lines += ["", comparison_caption(comparison) + ".", ""]
     for name in ("comparison_interceptions.png", "comparison_reasoning_time.png", "comparison_tradeoff.png"):
         lines += figure_md(name, figures[name])
     lines += ["## Tests", "",
