@@ -125,6 +125,41 @@ def test_a_hostile_name_is_text_never_markup(client: TestClient) -> None:
     assert client.get(f"/api/progress?study={q(HOSTILE)}").json()["study"] == HOSTILE
 
 
+def test_tags_notes_and_archive_show_and_filter_as_studies_list_does(tmp_path: Path) -> None:
+    from delibctl.ui.app import build_app
+
+    db = tmp_path / "tags.db"
+    for name in ("kept", "other", "old"):
+        run_ok(db, "train", "--trials", "1", "--process", "binary", "--profiles", name, "--name", name)
+    run_ok(db, "batches", "tag", "kept", "paper", "exp=1")
+    run_ok(db, "batches", "note", "kept", HOSTILE + " first try")
+    run_ok(db, "batches", "archive", "old")
+    store = open_ro(db)
+    try:
+        with TestClient(build_app(store, hosts=("testserver",), title="tags.db")) as c:
+            index = c.get("/").text
+            assert 'href="/?tag=exp%3D1"' in index and ">paper</a>" in index  # chips link to the filter
+            assert 'data-row="other"' in index and 'data-row="old"' not in index  # archived: hidden
+            assert "1 archived not shown" in index
+            every = c.get("/?all=1").text
+            assert 'data-row="old"' in every and ">archived</span>" in every
+            only = c.get("/?tag=exp=1").text
+            assert 'data-row="kept"' in only and 'data-row="other"' not in only
+            assert "No row carries that tag" in c.get("/?tag=nothing").text
+            page = c.get("/study?name=kept").text
+            assert HOSTILE not in page and "&lt;script&gt;alert(1)&lt;/script&gt; first try" in page
+            assert ">exp=1</a>" in page
+            # The run page says where the run ran, as `runs show` does (issue 28's provenance).
+            import platform
+            import socket
+
+            (run,) = store.list_runs(study="kept")
+            shown = c.get(f"/run?id={run.id}").text
+            assert socket.gethostname() in shown and platform.python_version() in shown
+    finally:
+        store.close()
+
+
 @pytest.mark.parametrize("path", [
     "/nope", "/static/nope.css", "/static/../../etc/passwd", "/static/..%2F..%2Fetc%2Fpasswd",
     "/static/%2e%2e/%2e%2e/etc/passwd", "/static/%2e%2e%2f%2e%2e%2fetc%2fpasswd", "/static/..%5c..%5cetc%5cpasswd",

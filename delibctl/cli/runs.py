@@ -12,6 +12,7 @@ from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
 from delibctl.parsing import did_you_mean, unknown
+from delibctl.store.records import shown_row
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -47,17 +48,6 @@ def check_tags(tags: Optional[list[str]]) -> None:
             parse_tag(t)
         except ValueError as exc:
             fail(f"--tag: {exc}")
-
-
-def shown_row(info: Any, tags: Optional[list[str]], show_all: bool, archived: bool) -> bool:
-    """Whether a listing shows the row (a StudyInfo, or a chain of them: a batch and the rows
-    above it, any of which may carry the tag; the top one says whether it is archived; an
-    empty chain, a run of no batch, has no tags and is not archived)."""
-    chain = info if isinstance(info, list) else [info]
-    hidden = bool(chain) and chain[-1].archived_at is not None
-    if (archived and not hidden) or (hidden and not (show_all or archived)):
-        return False
-    return all(any(i.has_tag(t) for i in chain) for t in tags or ())
 
 
 TAGS_WIDTH = 24
@@ -143,24 +133,29 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
     with user_errors():
         store = open_store(ctx, write=False)
         mark_stale_runs(store)
-        info = store.get_run(run)
-        chain = _chain({i.name: i for i in store.list_studies()}, info.study)
-    data = _info(info)
-    # What was written of its batch and of the rows it belongs to, nearest first.
-    data["tags"] = [t for i in chain for t in i.tag_labels]
-    data["notes"] = {i.name: i.note for i in chain if i.note}
-    if dataclasses.is_dataclass(info):
-        data["config"] = info.config  # type: ignore[attr-defined]
+        data = run_facts(store, store.get_run(run))
     if as_json:
         print_json(data)
         return
     typer.echo("\n".join(run_lines(data)))
 
 
+def run_facts(store: Any, info: Any) -> dict[str, Any]:
+    """What `runs show` (and the web view's run page) says of a run: its record, where it ran,
+    what was written of its batch and of the rows that batch belongs to (nearest first), its config."""
+    chain = _chain({i.name: i for i in store.list_studies()}, info.study)
+    data = _info(info)
+    data["tags"] = [t for i in chain for t in i.tag_labels]
+    data["notes"] = {i.name: i.note for i in chain if i.note}
+    if dataclasses.is_dataclass(info):
+        data["config"] = info.config  # type: ignore[attr-defined]
+    return data
+
+
 def provenance_lines(provenance: Optional[dict[str, Any]]) -> list[str]:
     """Where the run ran: its source (commit, dirty or not), the library versions, the host."""
     if provenance is None:
-        return ["  ran on         not recorded (stored before revision 0009)"]
+        return ["  ran on         not recorded (stored by an older delibctl)"]
     p = {k: (v if v is not None else "?") for k, v in provenance.items()}
     commit = provenance.get("commit")
     source = "not a git checkout" if commit is None else f"{commit}" + (" (dirty)" if provenance.get("dirty") else "")

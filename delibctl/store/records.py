@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from typing import Any, ClassVar
@@ -200,3 +200,14 @@ class ScoredArms:
         ):
             raise ValueError(f"arms: not a list of [process, budget_ms]: {arms!r}")
         return ScoredArms(n, tuple((d, float(t)) for d, t in arms))
+
+
+def shown_row(info: Any, tags: Sequence[str] | None, show_all: bool, archived: bool) -> bool:
+    """Whether a listing shows the row (a StudyInfo, or a chain of them: a batch and the rows
+    above it, any of which may carry the tag; the top one says whether it is archived; an
+    empty chain, a run of no batch, has no tags and is not archived)."""
+    chain = info if isinstance(info, list) else [info]
+    hidden = bool(chain) and chain[-1].archived_at is not None
+    if (archived and not hidden) or (hidden and not (show_all or archived)):
+        return False
+    return all(any(i.has_tag(t) for i in chain) for t in tags or ())

@@ -68,8 +68,14 @@ class Pages:
     def index(self, request: Request) -> Response:
         from delibctl.experiments.subjects import listing
 
-        rows = views.overview(self.store)
-        return self.page("index.html", rows=rows, subjects=[s.name for s in listing(self.store)])
+        # As `studies list --tag T [--all]`: ?tag=T (repeatable) keeps the rows carrying it, ?all=1
+        # shows the archived ones too.
+        tags = [t for t in request.query_params.getlist("tag") if t]
+        show_all = request.query_params.get("all") == "1"
+        rows = views.overview(self.store, tags, show_all)
+        archived = 0 if show_all else sum(1 for i in self.store.list_studies(top=True) if i.archived_at is not None)
+        return self.page("index.html", rows=rows, subjects=[s.name for s in listing(self.store)], tags=tags,
+                         show_all=show_all, archived=archived)
 
     def study(self, request: Request) -> Response:
         from delibctl.experiments.subjects import listing
@@ -136,17 +142,15 @@ class Pages:
         return Response(uf.png(lambda: found[1](comparison, self.store)), media_type="image/png")
 
     def run(self, request: Request) -> Response:
-        from delibctl.cli.runs import run_lines
+        from delibctl.cli.runs import run_facts, run_lines
         from delibctl.store.errors import StoreError
 
         try:
             info = self.store.get_run(_arg(request, "id"))
         except StoreError as exc:
             raise HTTPException(404, str(exc)) from None
-        data = {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in dataclasses.asdict(info).items()
-                if k != "config_json"}
-        data["config"] = info.config
-        return self.page("run.html", run=views.run_dict(info, self.store.stale_after_s), lines=run_lines(data)[1:-1])
+        facts = run_facts(self.store, info)
+        return self.page("run.html", run=views.run_dict(info, self.store.stale_after_s), lines=run_lines(facts)[1:-1])
 
     def profiles(self, request: Request) -> Response:
         return self.page("profiles.html", sets=self.store.profile_set_names())

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -49,7 +50,10 @@ class Row:
     contents: str
     progress: Progress
     parent: str | None = None
-    # (Tags and notes on a row, when the store has them, belong here and in templates/macros.html.)
+    # What a researcher wrote of it (`delibctl batches tag / note / archive`).
+    tags: tuple[str, ...] = ()
+    note: str | None = None
+    archived: bool = False
 
 
 def _when(t: datetime | None) -> str:
@@ -77,11 +81,15 @@ def now_text() -> str:
 def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None = None) -> Row:
     runs = store.list_runs(study=info.name, parts=True) if runs is None else runs
     return Row(info.name, str(info.kind or "batch"), info.status, _when(info.created_at), _contents(store, info),
-               progress_of(runs), info.parent)
+               progress_of(runs), info.parent, tuple(info.tag_labels), info.note, info.archived_at is not None)
 
 
-def overview(store: ExperienceStore) -> list[tuple[Row, list[Row]]]:
-    """Every top-level row (what `studies list` shows), oldest first, with its parts."""
+def overview(store: ExperienceStore, tags: Sequence[str] = (), show_all: bool = True) -> list[tuple[Row, list[Row]]]:
+    """Every top-level row (what `studies list` shows), oldest first, with its parts; as
+    `studies list --tag T` filters (a row or one of its parts carries every tag) and, without
+    ``show_all``, not the archived ones."""
+    from delibctl.store.records import shown_row
+
     everything = store.list_runs()
     by_batch: dict[str, list[RunInfo]] = {}
     for r in everything:
@@ -98,8 +106,13 @@ def overview(store: ExperienceStore) -> list[tuple[Row, list[Row]]]:
             out += below(child.name)
         return out
 
+    def shown(top: StudyInfo) -> bool:
+        if not shown_row(top, (), show_all, False):
+            return False
+        return all(any(i.has_tag(t) for i in (top, *children.get(top.name, ()))) for t in tags)
+
     return [(row_of(store, i, below(i.name)), [row_of(store, c, below(c.name)) for c in children.get(i.name, ())])
-            for i in infos if i.parent is None]
+            for i in infos if i.parent is None and shown(i)]
 
 
 def run_dict(r: RunInfo, stale_after_s: float, now: datetime | None = None) -> dict[str, Any]:
