@@ -488,7 +488,7 @@ def test_heatmap_colours_are_discrete_bins_and_a_long_table_has_lines_between_it
     assert image.norm(0.0) != image.norm(0.1) and image.norm(1.0) != image.norm(0.9)  # 0 and 1 have their own
     bar = fig.axes[1]
     assert [t.get_text() for t in bar.get_xticklabels()] == list(SHARE_NAMES)
-    firsts = [class_label(c).split("·")[0] for c in range(CLASS_COUNT)]
+    firsts = [class_label(c).split("/")[0] for c in range(CLASS_COUNT)]
     changes = [k for k in range(1, CLASS_COUNT) if firsts[k] != firsts[k - 1]]
     lines = sorted(line.get_ydata()[0] for line in ax.lines if line.get_gid() == "group-line")
     assert lines == [k - 0.5 for k in changes]

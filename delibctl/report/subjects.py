@@ -26,8 +26,7 @@ from delibctl.report.markdown import config_md, figure_md, figures_md, md_table,
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
-# Room for a legend right of the axes: legends never sit on data.
-LEGEND_RIGHT = (0.1, 0.13, 0.97, 0.9)
+# Margins of the figures whose legend sits between the title and the axes: legends never sit on data.
 BARS_BELOW_TITLE = (0.12, 0.25, 0.97, 0.80)
 MARKERS = "osD^vP*X"
 
@@ -49,11 +48,6 @@ def legend_above(ax: Any, ncol: int, **kwargs: Any) -> None:
     off the data, and taking no width from the plot."""
     ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=max(1, ncol), fontsize=LEGEND_SIZE, frameon=False,
               borderaxespad=0.2, columnspacing=1.2, handlelength=2.2, **kwargs)
-
-
-def legend_beside(fig: Any, ax: Any, **kwargs: Any) -> None:
-    """The legend right of the axes, never on the data (``fit`` then makes room for it)."""
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False, borderaxespad=0.0, **kwargs)
 
 
 def fit(fig: Any, ax: Any, pad_px: float = 3.0) -> Any:
@@ -255,7 +249,7 @@ def comparison_tradeoff_figure(comparison: dict[str, Any]) -> Any:
 
 def comparison_rms_figure(comparison: dict[str, Any]) -> Any:
     """Figure 10 of every study compared, overlaid: RMS pooled over budgets per process."""
-    fig, ax = report_figure(LEGEND_RIGHT)
+    fig, ax = report_figure(LEGEND_BELOW_TITLE)
     styles = ("-", "--", ":", "-.")
     drawn = 0
     for k, (name, blocks) in enumerate(comparison["experiment1"].items()):
@@ -273,8 +267,11 @@ def comparison_rms_figure(comparison: dict[str, Any]) -> Any:
     else:
         ax.set_xlabel("training trials done")
         ax.set_ylabel("RMS of Q against held-out error (m)")
-        legend_beside(fig, ax)
-    ax.set_title("experiment 1 compared (Figure 10)", fontsize=9)
+    labels = [str(h.get_label()) for h in ax.get_lines()]
+    ncol = legend_columns(labels) if labels else 1
+    if labels:
+        legend_above(ax, ncol=ncol)
+    ax.set_title("experiment 1 compared (Figure 10)", fontsize=9, pad=8 + 13 * -(-len(labels) // ncol))
     return fit(fig, ax)
 
 

@@ -10,7 +10,7 @@ from typing import Any
 from delibctl.report.figures import report_figure
 from delibctl.report.files import save_png, write_report_folder
 from delibctl.report.markdown import config_md, figures_md, md_table, ms_cell, pct_cell
-from delibctl.report.subjects import MARKERS, fit, legend_beside
+from delibctl.report.subjects import MARKERS, fit, legend_above, legend_columns
 
 SWEEP_COLUMNS = ("point", "runs", "interceptions % (95% CI)", "reasoning ms / 100 trials (95% CI)", "claims holding")
 
@@ -74,9 +74,13 @@ def key_figure(summary: dict[str, Any], key: str, measure: str, label: str) -> A
         from matplotlib.ticker import FuncFormatter
 
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
-    ax.set_title(f"{summary['selector']}: {label} against {key}", fontsize=10)
+    rows = 0
     if others and lines:
-        legend_beside(fig, ax, title=", ".join(k.split(".")[1] for k in others), title_fontsize=7)
+        labels = [str(h.get_label()) for h in ax.get_legend_handles_labels()[0]]
+        ncol = legend_columns(labels)
+        rows = -(-len(labels) // ncol)
+        legend_above(ax, ncol=ncol)
+    ax.set_title(f"{summary['selector']}: {label} against {key}", fontsize=10, pad=8 + 13 * rows)
     return fit(fig, ax)
 
 
