@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from typing import Any, Optional
 
 import typer
@@ -12,18 +10,10 @@ from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
 from delibctl.parsing import did_you_mean, unknown
+from delibctl.report.run_facts import row_chain, run_facts, run_lines, run_record
 from delibctl.store.records import shown_row
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
-
-
-def _info(run: object) -> dict:  # type: ignore[type-arg]
-    data = dataclasses.asdict(run) if dataclasses.is_dataclass(run) else dict(vars(run))  # type: ignore[arg-type]
-    data.pop("config_json", None)
-    if "provenance_json" in data:  # where the run ran, as the record it is (None: not recorded)
-        raw = data.pop("provenance_json")
-        data["provenance"] = None if raw is None else json.loads(raw)
-    return {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in data.items()}
 
 
 DEFAULT_LIMIT = 30
@@ -57,15 +47,6 @@ def tags_cell(info: Any) -> str:
     """A row's tags in one short cell ("-": none), cut with an ellipsis past TAGS_WIDTH."""
     text = " ".join(info.tag_labels) or "-"
     return text if len(text) <= TAGS_WIDTH else text[: TAGS_WIDTH - 1] + "…"
-
-
-def _chain(studies: dict[str, Any], name: Optional[str]) -> list[Any]:
-    """The row ``name`` and the rows above it, nearest first."""
-    out: list[Any] = []
-    while name is not None and name in studies and len(out) < 10:
-        out.append(studies[name])
-        name = studies[name].parent
-    return out
 
 
 @app.command("list")
@@ -105,13 +86,13 @@ def list_runs(
             raise ValueError(f"no batch or study named {study!r} in this store{hint}")
         studies = {i.name: i for i in store.list_studies()}
     # A batch named with --study is shown even when archived.
-    runs = [r for r in runs if shown_row(_chain(studies, r.study), tag, show_all or study is not None, archived)]
+    runs = [r for r in runs if shown_row(row_chain(studies, r.study), tag, show_all or study is not None, archived)]
     shown = newest(runs, DEFAULT_LIMIT if limit is None and not as_json else limit)
     if not runs and not as_json:  # --json: the empty list says it
         say_none_listed("runs", study and f"in {study!r}", kind and f"of kind {kind}",
                         status and f"with status {status}")
     if as_json:
-        print_json([_info(r) for r in shown])
+        print_json([run_record(r) for r in shown])
         return
     from delibctl.cli.tables import show_table
 
@@ -120,7 +101,7 @@ def list_runs(
     for r in shown:
         batches.setdefault(r.study or "-", []).append(r)
     for batch, members in batches.items():
-        tags = " ".join(t for i in _chain(studies, members[0].study) for t in i.tag_labels)
+        tags = " ".join(t for i in row_chain(studies, members[0].study) for t in i.tag_labels)
         show_table(f"{members[0].kind} batch {batch}" + (f" · tags: {tags}" if tags else ""), ("id", "run", "status", "trials", "intercepted %"), [
             (str(r.id), r.name.removeprefix(f"{batch}/") or r.name, r.status, f"{r.trials_done}/{r.trials_planned}",
              f"{100 * r.interceptions / r.trials_done:.1f}" if r.trials_done else "-") for r in members])
@@ -138,61 +119,3 @@ def show(ctx: typer.Context, run: str = typer.Argument(..., help="Run name or id
         print_json(data)
         return
     typer.echo("\n".join(run_lines(data)))
-
-
-def run_facts(store: Any, info: Any) -> dict[str, Any]:
-    """What `runs show` (and the web view's run page) says of a run: its record, where it ran,
-    what was written of its batch and of the rows that batch belongs to (nearest first), its config."""
-    chain = _chain({i.name: i for i in store.list_studies()}, info.study)
-    data = _info(info)
-    data["tags"] = [t for i in chain for t in i.tag_labels]
-    data["notes"] = {i.name: i.note for i in chain if i.note}
-    if dataclasses.is_dataclass(info):
-        data["config"] = info.config  # type: ignore[attr-defined]
-    return data
-
-
-def provenance_lines(provenance: Optional[dict[str, Any]]) -> list[str]:
-    """Where the run ran: its source (commit, dirty or not), the library versions, the host."""
-    if provenance is None:
-        return ["  ran on         not recorded (stored by an older delibctl)"]
-    p = {k: (v if v is not None else "?") for k, v in provenance.items()}
-    commit = provenance.get("commit")
-    source = "not a git checkout" if commit is None else f"{commit}" + (" (dirty)" if provenance.get("dirty") else "")
-    return [f"  source         {source}",
-            (f"  libraries      python {p.get('python')}, pymunk {p.get('pymunk')}, numpy {p.get('numpy')}, "
-             f"sqlalchemy {p.get('sqlalchemy')}"),
-            f"  host           {p.get('host')}"]
-
-
-def run_lines(data: dict) -> list[str]:  # type: ignore[type-arg]
-    """A run as a reader wants it: one fact a line; of its config, what differs from the defaults."""
-    from delibctl.config import DEFAULT
-
-    done, planned = data.get("trials_done", 0), data.get("trials_planned", 0)
-    pct = f" ({100 * data.get('interceptions', 0) / done:.1f}% intercepted)" if done else ""
-    lines = [
-        f"run {data['name']} (id {data['id']})",
-        f"  batch          {data.get('study') or '-'}",
-        f"  kind           {data['kind']}",
-        f"  selector       {data['selector']}" + (f" (process {data['process']})" if data.get("process") else ""),
-        f"  status         {data['status']}",
-        f"  trials         {done} of {planned}{pct}",
-        f"  seed           {data['seed']} (stream {data['run_index']})",
-        f"  profile set    {data.get('profile_set') or '-'}" + (" (learns into it)" if data.get("learn") else ""),
-        f"  started        {data.get('created_at')}",
-        f"  last update    {data.get('updated_at')}",
-        f"  delibctl       {data.get('package_version')}",
-        *provenance_lines(data.get("provenance")),
-        f"  tags           {' '.join(data.get('tags') or ()) or '-'}",
-        *(f"  note           {name}: {text}" for name, text in (data.get("notes") or {}).items()),
-    ]
-    config = data.get("config") or {}
-    settings = config.get("config", config)  # a batch's config holds the settings under "config"
-    default = DEFAULT.to_dict()
-    changed = [f"{sec}.{key} = {value!r}" for sec, values in sorted(settings.items()) if isinstance(values, dict)
-               for key, value in sorted(values.items()) if default.get(sec, {}).get(key, value) != value]
-    lines.append("  settings       " + ("the defaults" if not changed else f"{len(changed)} differ from the defaults:"))
-    lines += [f"    {c}" for c in changed]
-    lines.append("  (everything: delibctl runs show --json)")
-    return lines

@@ -16,7 +16,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import delibctl
 
 GIT_TIMEOUT_S = 5.0
 _LIBRARIES = {"pymunk": "pymunk", "numpy": "numpy", "sqlalchemy": "SQLAlchemy"}
@@ -55,6 +54,6 @@ def _version(dist: str) -> str | None:
 @functools.cache
 def run_environment() -> dict[str, Any]:
     """What a run records of where it runs (store.records.PROVENANCE_KEYS)."""
-    commit, dirty = source_commit(Path(delibctl.__file__).resolve().parent)
+    commit, dirty = source_commit(Path(__file__).resolve().parents[1])  # the package folder, delibctl/
     return {"commit": commit, "dirty": dirty, "python": platform.python_version(),
             **{key: _version(dist) for key, dist in _LIBRARIES.items()}, "host": socket.gethostname()}

@@ -142,7 +142,7 @@ class Pages:
         return Response(uf.png(lambda: found[1](comparison, self.store)), media_type="image/png")
 
     def run(self, request: Request) -> Response:
-        from delibctl.cli.runs import run_facts, run_lines
+        from delibctl.report.run_facts import run_facts, run_lines
         from delibctl.store.errors import StoreError
 
         try:
