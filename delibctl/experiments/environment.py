@@ -16,7 +16,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-
 GIT_TIMEOUT_S = 5.0
 _LIBRARIES = {"pymunk": "pymunk", "numpy": "numpy", "sqlalchemy": "SQLAlchemy"}
 
