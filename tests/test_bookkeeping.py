@@ -229,3 +229,18 @@ def test_runs_stored_before_revision_0009_show_provenance_not_recorded(tmp_path:
     with Store.open(f"sqlite:///{db}", create=False) as s:
         info = s.get_study("old")
     assert (info.status, info.tags, info.note, info.archived_at) == ("interrupted", (), None, None)
+
+
+def test_the_commit_comes_from_the_checkout_or_from_what_pip_installed_from_a_repository(tmp_path: Path) -> None:
+    from delibctl.experiments.environment import source_commit, vcs_commit
+
+    # Run from this checkout (an editable install, as tests run): its HEAD, dirty or not.
+    here = Path(__file__).resolve().parents[1] / "delibctl"
+    commit, dirty = source_commit(here)
+    if (here.parent / ".git").exists():
+        assert commit is not None and len(commit) == 40 and dirty in (True, False)
+    # A folder in no checkout of delibctl records nothing rather than some other repository's commit.
+    assert source_commit(tmp_path) == (None, None)
+    # pip install git+URL@REV writes the commit it checked out (PEP 610); a folder install does not.
+    assert vcs_commit({"url": "https://example.org/d.git", "vcs_info": {"vcs": "git", "commit_id": "ab" * 20}}) == "ab" * 20
+    assert vcs_commit({"url": "file:///src/delibctl", "dir_info": {}}) is None

@@ -43,6 +43,25 @@ def source_commit(package_dir: Path) -> tuple[str | None, bool | None]:
     return commit, None if status is None else bool(status)
 
 
+def vcs_commit(direct_url: dict[str, Any]) -> str | None:
+    """The commit pip recorded for an install straight from a repository (``pip install
+    git+URL@REV``: PEP 610's ``direct_url.json``, ``vcs_info.commit_id``); None for any other
+    install (a wheel, a folder: what that folder's checkout held then is not recorded)."""
+    commit = (direct_url.get("vcs_info") or {}).get("commit_id")
+    return commit if isinstance(commit, str) and commit else None
+
+
+def installed_commit() -> str | None:
+    """vcs_commit of the installed delibctl's ``direct_url.json``, when pip wrote one."""
+    import json
+
+    try:
+        text = metadata.distribution("delibctl").read_text("direct_url.json")
+        return vcs_commit(json.loads(text)) if text else None
+    except (metadata.PackageNotFoundError, ValueError):
+        return None
+
+
 def _version(dist: str) -> str | None:
     try:
         return metadata.version(dist)
@@ -54,5 +73,8 @@ def _version(dist: str) -> str | None:
 def run_environment() -> dict[str, Any]:
     """What a run records of where it runs (store.records.PROVENANCE_KEYS)."""
     commit, dirty = source_commit(Path(__file__).resolve().parents[1])  # the package folder, delibctl/
+    if commit is None:  # not run from a checkout: the commit pip installed, if it installed one
+        commit = installed_commit()
+        dirty = False if commit is not None else None
     return {"commit": commit, "dirty": dirty, "python": platform.python_version(),
             **{key: _version(dist) for key, dist in _LIBRARIES.items()}, "host": socket.gethostname()}
