@@ -83,7 +83,7 @@ def train_records(summary: dict[str, Any]) -> dict[str, Records]:
     return {"training": training, "learning_curve": [dict(c) for c in summary["learning_curve"]]}
 
 
-PrintedTable = tuple[str, Sequence[str], Sequence[Sequence[str]]]  # kinds.base.Table: title, columns, rows
+PrintedTable = tuple[Any, ...]  # kinds.base.Table: title, columns, rows (and a caption)
 
 
 def table_records(name: str, tables: Sequence[PrintedTable]) -> dict[str, Records]:
@@ -91,4 +91,4 @@ def table_records(name: str, tables: Sequence[PrintedTable]) -> dict[str, Record
     kind with no records of its own. The first table is called ``name``, any others by their
     titles (a seeds study's ``"across seeds"``)."""
     return {name if i == 0 else title: [dict(zip(columns, row, strict=True)) for row in rows]
-            for i, (title, columns, rows) in enumerate(tables)}
+            for i, (title, columns, rows, *_caption) in enumerate(tables)}

@@ -87,13 +87,14 @@ def _experiment2_section(summary: dict[str, Any], group: bool) -> list[str]:
              "older delibctl, which did not yet store whether a ball was goal-bound or out of reach, or by a "
              "trial loop that does not compute it.",
              ""]
+    # What the tables' counts mean, said before them: each figure follows its table directly.
+    lines += [experiment2_caption(experiment2_counts(summary)) + ".", ""]
     for k, part in enumerate(summary.get("replicates", ()), 1):
         lines += [f"### Replicate {k}: `{part['study']}` (seed {part['seed']})", ""]
         lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(part)) + [""]
     if group:
         lines += ["### All replicates pooled", ""]
-    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary))
-    lines += ["", experiment2_caption(experiment2_counts(summary)) + ".", ""]
+    lines += md_table(EXPERIMENT2_COLUMNS, experiment2_rows(summary)) + [""]
     for name in ("figure11_success.png", "figure12_reasoning_time.png", "tradeoff.png"):
         lines += figure_md(name, FIGURES[name])
     return lines
