@@ -47,7 +47,10 @@ def provenance_lines(provenance: dict[str, Any] | None) -> list[str]:
         return ["  ran on         not recorded (stored by an older delibctl)"]
     p = {k: (v if v is not None else "?") for k, v in provenance.items()}
     commit = provenance.get("commit")
-    source = "not recorded (installed from a wheel or a folder, not run from a git checkout)" if commit is None else f"{commit}" + (" (dirty)" if provenance.get("dirty") else "")
+    if commit is None:
+        source = "not recorded (installed from a wheel or a folder, not run from a git checkout)"
+    else:
+        source = commit + (" (dirty)" if provenance.get("dirty") else "")
     return [f"  source         {source}",
             (f"  libraries      python {p.get('python')}, pymunk {p.get('pymunk')}, numpy {p.get('numpy')}, "
              f"sqlalchemy {p.get('sqlalchemy')}"),
