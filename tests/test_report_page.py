@@ -20,7 +20,7 @@ def test_markdown_becomes_lists_tables_code_and_embedded_figures(tmp_path):
     page = markdown_html(md, tmp_path, "study s<1>")
     assert '<h1 id="study-s1">study <code>s&lt;1&gt;</code></h1>' in page
     assert "<ul>\n<li>one <code>x</code></li>" in page
-    assert "<table>" in page and "<th>a</th>" in page and "<td>2</td>" in page
+    assert "<table>" in page and "<th>a</th>" in page and "<td class=\"value\">2</td>" in page
     assert '<pre><code class="language-json">{&quot;k&quot;: 1}' in page
     assert f'src="data:image/png;base64,{base64.b64encode(PIXEL).decode()}"' in page
     assert '<span class="caption">Figure 1: a caption</span>' in page
@@ -138,3 +138,14 @@ def test_a_manifest_never_deletes_beyond_its_folder_or_what_it_did_not_write(tmp
     assert set(changes.left) == {"mine.png", "sub"}
     (folder / MANIFEST).write_text("not json")
     assert write(folder, ["a.png"]).removed == ()  # an unreadable manifest removes nothing
+
+
+def test_short_cells_stay_on_one_line_and_long_text_wraps(tmp_path) -> None:
+    from delibctl.report.page import VALUE_CHARS, markdown_html
+
+    long = "coordinated 69.4% vs quantitative 59.0%, 20 paired runs"
+    md = f"| selector | reasoning ms | evidence |\n|---|---|---|\n| coordinated | 34,294 (33,009-35,579) | {long} |\n"
+    page = markdown_html(md, tmp_path, "t")
+    assert '<td class="value">34,294 (33,009-35,579)</td>' in page and '<td class="value">coordinated</td>' in page
+    assert f"<td>{long}</td>" in page and len(long) > VALUE_CHARS  # evidence wraps
+    assert "td.value { white-space: nowrap; }" in page

@@ -19,9 +19,10 @@ from typing import Any
 
 import typer
 
+from delibctl.report.page import VALUE_CHARS as VALUE_CELL  # report.html keeps the same cells whole
+
 NON_TTY_WIDTH = 80
-# A cell this long or shorter is a value, drawn on one line: "199,494 (196,392-202,596)" is 25.
-VALUE_CELL = 30
+# VALUE_CELL: a cell this long or shorter is a value, drawn on one line ("199,494 (196,392-202,596)" is 25).
 
 
 def output_width(err: bool = False) -> int:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import base64
 import html
 import mimetypes
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ body { font-family: system-ui, sans-serif; max-width: 72em; margin: 2em auto; pa
 table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
 th { background: #eee; }
+td.value { white-space: nowrap; }
 tbody tr:nth-child(even) { background: #f8f8f8; }
 code { background: #f2f2f2; padding: 0 0.2em; border-radius: 3px; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; }
@@ -41,9 +43,19 @@ def markdown_html(md: str, folder: Path, title: str) -> str:
     parser = MarkdownIt("commonmark", {"html": False}).enable("table")
     parser.add_render_rule("image", _figure)
     parser.add_render_rule("heading_open", _heading)
-    body = parser.render(md, {"folder": folder, "headings": []})
+    body = values_unwrapped(parser.render(md, {"folder": folder, "headings": []}))
     return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>\n"
             f"<style>{CSS}</style></head>\n<body>\n{body}</body></html>\n")
+
+
+# A cell this short is a value (a number with its interval, a verdict): never broken over two lines,
+# the terminal's rule too (cli/tables.py); longer text (claims, evidence) wraps at spaces.
+VALUE_CHARS = 30
+
+
+def values_unwrapped(body: str) -> str:
+    """``body`` with its short table cells marked ``value`` (the CSS keeps them on one line)."""
+    return re.sub(rf"<td>([^<]{{1,{VALUE_CHARS}}})</td>", r'<td class="value">\1</td>', body)
 
 
 def figure_files(md: str) -> list[str]:
