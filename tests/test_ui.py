@@ -423,3 +423,15 @@ def test_every_kind_renders_sweeps_sensitivity_and_groups(tmp_path: Path) -> Non
             assert "sw@alpha=0.1" in c.get("/study?name=sw").text and "grp-r1" in c.get("/").text
     finally:
         store.close()
+
+
+def test_each_kind_declares_figures_the_view_can_draw() -> None:
+    """The web view asks a summary's kind for its figures (StudyKind.figures): every declared
+    catalogue resolves to a function; the kinds that draw nothing say so by declaring none."""
+    from delibctl.kinds.base import kind_of, load
+    from delibctl.registry import STUDY_KINDS
+
+    declared = {name: kind_of(name).figures_of for name in STUDY_KINDS.names()}
+    assert {n for n, d in declared.items() if d} >= {"study", "group", "train", "evaluate", "sweep", "sensitivity"}
+    assert all(callable(load(d)) for d in declared.values() if d)
+    assert kind_of("seeds").figures({}) == {}

@@ -44,6 +44,9 @@ class StudyKind:
     # Whether a row of this kind that is another's part (a sweep's point, a variant of a study)
     # can still be reported alone; a study's batches cannot (their study is reported).
     reported_as_part: ClassVar[bool] = True
+    # The kind's figures as a catalogue (report/catalogue.py's Figures): "module:function" of a
+    # summary, imported when asked; None: the kind shows its tables only.
+    figures_of: ClassVar[str | None] = None
 
     def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
         raise NotImplementedError
@@ -58,6 +61,10 @@ class StudyKind:
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         raise NotImplementedError
+
+    def figures(self, summary: dict[str, Any]) -> dict[str, Any]:
+        """Each figure of ``summary`` by file name: (caption, draw(summary, store)); {} if none."""
+        return {} if self.figures_of is None else load(self.figures_of)(summary)  # type: ignore[no-any-return]
 
     def records(self, summary: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
         """The summary's tables as records by name, numbers as numbers with each interval's

@@ -42,6 +42,7 @@ class TrainBatch(BatchKind):
     name = "train"
     help = "a train batch"
     summariser = "delibctl.experiments.subjects:train_summary"
+    figures_of = "delibctl.report.catalogue:train_figures"
     columns, rows = "delibctl.report.subjects:TRAIN_COLUMNS", "delibctl.report.subjects:train_rows"
 
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
@@ -65,6 +66,7 @@ class EvaluateBatch(BatchKind):
     name = "evaluate"
     help = "an evaluate batch"
     summariser = "delibctl.experiments.subjects:evaluate_summary"
+    figures_of = "delibctl.report.catalogue:evaluate_figures"
     columns, rows = "delibctl.report.tables:EXPERIMENT2_COLUMNS", "delibctl.report.tables:experiment2_rows"
     caption = "delibctl.report.tables:part_caption"
 

@@ -42,6 +42,7 @@ class ReproduceStudy(StudyKind):
 
     name = "study"
     help = "a reproduce study"
+    figures_of = "delibctl.report.catalogue:study_figures"
 
     def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
         from delibctl.experiments.summary import study_summary

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 class SensitivityKind(PlannedKind):
     name = "sensitivity"
     help = "a sensitivity study"
+    figures_of = "delibctl.report.catalogue:sensitivity_figures"
     plan = "delibctl.experiments.sensitivity:Sensitivity"
     summariser = "delibctl.experiments.sensitivity:sensitivity_summary"
     builder = "delibctl.report.sensitivity:build_sensitivity_report"

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 class SweepKind(PlannedKind):
     name = "sweep"
     help = "a sweep over settings"
+    figures_of = "delibctl.report.catalogue:sweep_figures"
     plan = "delibctl.experiments.sweep:Sweep"
     summariser = "delibctl.experiments.sweep:sweep_summary"
     builder = "delibctl.report.sweep:build_sweep_report"
