@@ -98,3 +98,16 @@ def test_each_commands_executor_help_says_what_it_runs(tmp_path) -> None:
     train = ok(cli(tmp_path / "x.db", "train", "--help")).output
     assert "figures are drawn" in " ".join(report.split()) and "trials run" not in " ".join(report.split())
     assert "Where the trials run" in " ".join(train.split())
+
+
+def test_a_mistyped_study_for_robustness_decompose_or_resume_gets_the_stored_one(tmp_path) -> None:
+    from support import TINY_STUDY
+
+    db = tmp_path / "s.db"
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    ok(cli(db, "reproduce", "--config", str(tmp_path / "tiny.toml"), "--name", "paper-s1", "--workers", "1"))
+    for args in (["decompose", "--study", "paper-s2"], ["robustness", "--study", "paper-s2"],
+                 ["reproduce", "--resume", "--name", "paper-s2"]):
+        result = cli(db, *args)
+        assert result.exit_code == 2 and "(did you mean 'paper-s1'?)" in result.output, (args, result.output)
+        assert len(result.output.strip().splitlines()) == 1, result.output

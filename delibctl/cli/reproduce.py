@@ -131,7 +131,7 @@ def _stored_group(store: ExperienceStore, study: str, resume: bool) -> Any:
     if row is not None and group is None and not single:
         raise ValueError(f"{study!r} is the name of a {row.kind} already: choose another --name")
     if resume and group is None and not single:
-        raise ValueError(f"no study named {study!r} to resume")
+        raise st.no_study(store, study, " to resume")
     return group
 
 

@@ -57,7 +57,7 @@ def robustness(
                     raise ValueError("no study in this store: run `delibctl reproduce` first")
             cfg = st.stored_config(store, study)
             if cfg is None:
-                raise ValueError(f"no study named {study!r} in this store")
+                raise st.no_study(store, study, " in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
             on_interrupt.say = _interrupted(ctx, store, study, cfg, chosen, variant, runs)
             with make_executor(workers) as executor:

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from delibctl.config import Config
 from delibctl.experiments.analysis import PERCENT, RunKey, TrialRow, mean_interval, paired_test, summarise
 from delibctl.experiments.batch import Batch
-from delibctl.experiments.study import exp2_name, find_group, members, stored_config
+from delibctl.experiments.study import exp2_name, find_group, members, no_study, stored_config
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -134,7 +134,7 @@ def plan(store: ExperienceStore, study: str, runs: int | None = None) -> list[Ba
     """
     cfg = stored_config(store, study)
     if cfg is None:
-        raise ValueError(f"no study named {study!r} (see `delibctl studies list`)")
+        raise no_study(store, study, " (see `delibctl studies list`)")
     controls: list[tuple[str, Batch]] = []
     for member, _ in _member_names(store, study, cfg):
         controls.append((member, _own_batch(store, study, member, cfg, "quantitative")))

@@ -13,7 +13,7 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 from delibctl.experiments.batch import Batch
-from delibctl.experiments.study import exp2_name, find_group, members, stored_config
+from delibctl.experiments.study import exp2_name, find_group, members, no_study, stored_config
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -28,7 +28,7 @@ def policy_batches(store: ExperienceStore, study: str, policies: tuple[str, ...]
     experiment-2 plans with the policy as the selector."""
     cfg = stored_config(store, study)
     if cfg is None:
-        raise ValueError(f"no study named {study!r} (see `delibctl studies list`)")
+        raise no_study(store, study, " (see `delibctl studies list`)")
     out = []
     for member, member_cfg in members(study, cfg, find_group(store, study)):
         info = store.find_study(exp2_name(member, "coordinated"))

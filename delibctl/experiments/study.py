@@ -175,6 +175,15 @@ def stored_config(store: ExperienceStore, study: str) -> Config | None:
     return None if info is None or info.kind != "study" else stored_batch_config(info.config["config"])
 
 
+def no_study(store: ExperienceStore, study: str, tail: str = "") -> ValueError:
+    """The one-line error for a study (or group) name the store lacks, with the near miss among
+    those it has: ``no study named 'paper-s2' (did you mean 'paper-s1'?)``."""
+    from delibctl.parsing import did_you_mean
+
+    names = [i.name for i in store.list_studies() if i.kind in ("study", "group")]
+    return ValueError(f"no study named {study!r}{tail}{did_you_mean(study, names)}")
+
+
 def replicate_name(group: str, k: int) -> str:
     return f"{group}-r{k}"
 
