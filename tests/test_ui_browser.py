@@ -57,6 +57,8 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (folder / "tiny.toml").write_text(TINY_STUDY)
     run_ok(db, "reproduce", "--config", str(folder / "tiny.toml"), "--name", "tiny")
     run_ok(db, "evaluate", "--selector", "quantitative", "--runs", "2", "--trials", "2", "--name", "quant")
+    run_ok(db, "batches", "tag", "tiny", "paper", "seeds=1")
+    run_ok(db, "batches", "note", "tiny", "the tiny config: every part, briefly")
     return db
 
 
@@ -112,6 +114,12 @@ def test_studies_then_batch_then_run_by_clicking(page: Page, server: str, tmp_pa
     page.goto(server)
     assert page.locator("#studies tr[data-row='tiny'] .badge").inner_text() == "completed"
     shot(page, tmp_path, "studies.png")
+    # A tag is a link to the rows carrying it, as `studies list --tag` filters.
+    page.locator("#studies tr[data-row='tiny'] a.tag", has_text="seeds=1").click()
+    page.wait_for_url(re.compile(r"/\?tag=seeds%3D1$"))
+    assert page.locator("#studies tr[data-row='tiny']").count() == 1
+    assert page.locator("#studies tr[data-row='quant']").count() == 0
+    page.goto(server)
     page.locator("#studies tr[data-row='tiny'] td.name a").click()
     page.wait_for_url(re.compile(r"/study\?name=tiny$"))
     assert "the paper's claims" in page.inner_text("main")
