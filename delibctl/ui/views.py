@@ -5,9 +5,9 @@ or writes a heartbeat: a run whose heartbeat is old is *shown* as probably dead)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -78,13 +78,17 @@ def now_text() -> str:
     return _when(datetime.now(UTC))
 
 
-def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None = None) -> Row:
+def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None = None, *,
+           contents: bool = True) -> Row:
+    """``contents``: the kind's few words (a config read per row); the progress poll needs none."""
     runs = store.list_runs(study=info.name, parts=True) if runs is None else runs
-    return Row(info.name, str(info.kind or "batch"), info.status, _when(info.created_at), _contents(store, info),
+    words = _contents(store, info) if contents else ""
+    return Row(info.name, str(info.kind or "batch"), info.status, _when(info.created_at), words,
                progress_of(runs), info.parent, tuple(info.tag_labels), info.note, info.archived_at is not None)
 
 
-def overview(store: ExperienceStore, tags: Sequence[str] = (), show_all: bool = True) -> list[tuple[Row, list[Row]]]:
+def overview(store: ExperienceStore, tags: Sequence[str] = (), show_all: bool = True, *,
+             contents: bool = True) -> list[tuple[Row, list[Row]]]:
     """Every top-level row (what `studies list` shows), oldest first, with its parts; as
     `studies list --tag T` filters (a row or one of its parts carries every tag) and, without
     ``show_all``, not the archived ones."""
@@ -111,7 +115,8 @@ def overview(store: ExperienceStore, tags: Sequence[str] = (), show_all: bool = 
             return False
         return all(any(i.has_tag(t) for i in (top, *children.get(top.name, ()))) for t in tags)
 
-    return [(row_of(store, i, below(i.name)), [row_of(store, c, below(c.name)) for c in children.get(i.name, ())])
+    return [(row_of(store, i, below(i.name), contents=contents),
+             [row_of(store, c, below(c.name), contents=contents) for c in children.get(i.name, ())])
             for i in infos if i.parent is None and shown(i)]
 
 
@@ -132,12 +137,12 @@ def progress(store: ExperienceStore, study: str | None) -> dict[str, Any]:
     """The JSON the pages poll: every batch's totals, or one row's (and its parts') runs."""
     if study is None:
         return {"rows": {row.name: {"status": row.status, **row.progress.as_dict()}
-                         for top, parts in overview(store) for row in (top, *parts)}}
+                         for top, parts in overview(store, contents=False) for row in (top, *parts)}}
     info = store.find_study(study)
     if info is None:
         raise LookupError(f"no study or batch named {study!r}")
     runs = store.list_runs(study=study, parts=True)
-    parts = [row_of(store, c) for c in store.list_studies(parent=study)]
+    parts = [row_of(store, c, contents=False) for c in store.list_studies(parent=study)]
     return {"study": study, "status": info.status, **progress_of(runs).as_dict(),
             "runs": [run_dict(r, store.stale_after_s) for r in runs],
             "rows": {p.name: {"status": p.status, **p.progress.as_dict()} for p in parts}}
