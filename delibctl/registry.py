@@ -3,7 +3,7 @@
 A name maps to ``"module:attribute"`` (Gymnasium's ``register(id, entry_point=...)``), loaded
 only when asked for, so importing this module imports nothing heavy. The built-ins register
 here exactly as a third party does; a third party registers through the entry-point groups
-``delibctl.processes``, ``delibctl.selectors``, ``delibctl.features`` and
+``delibctl.processes``, ``delibctl.selectors``, ``delibctl.features``, ``delibctl.learners`` and
 ``delibctl.study_kinds`` of its own package::
 
     [project.entry-points."delibctl.processes"]
@@ -32,6 +32,7 @@ PROCESS_GROUP = "delibctl.processes"
 SELECTOR_GROUP = "delibctl.selectors"
 FEATURE_GROUP = "delibctl.features"
 STUDY_KIND_GROUP = "delibctl.study_kinds"
+LEARNER_GROUP = "delibctl.learners"
 
 
 class RegistryError(ValueError):
@@ -155,6 +156,18 @@ FEATURES = Registry("feature", FEATURE_GROUP, {
     "object": "delibctl.perception.features:ObjectCollision",
     "direction": "delibctl.perception.features:Direction",
     "arrival": "delibctl.perception.features:Arrival",
+})
+
+# The selection core's learners (delibctl.selection): features and past losses in, a model
+# that chooses an arm out. ``aslib evaluate --selector`` and the ``learnt`` coordinator build
+# them by name; a learner class is built with its hyperparameters as keywords.
+LEARNERS = Registry("learner", LEARNER_GROUP, {
+    "bins": "delibctl.selection.classes:BinsLearner",
+    "sbs": "delibctl.selection.classes:SingleBest",
+    "regression": "delibctl.selection.forests:Regression",
+    "pairwise": "delibctl.selection.forests:Pairwise",
+    "partition": "delibctl.selection.partition:Partition",
+    "auto": "delibctl.selection.crossval:Auto",
 })
 
 # What a row of the store's studies table can be that a user reports (its ``kind`` column); a

@@ -13,6 +13,7 @@ TRIALS = 0
 KNOWLEDGE = 1
 REPLICATES = 2
 SENSITIVITY = 3
+SELECTION = 4
 
 
 def trial_sequence(seed: int, run: int, trial: int) -> np.random.SeedSequence:
@@ -65,3 +66,10 @@ def degradation_rng(seed: int, axis: int, level: float) -> np.random.Generator:
         raise ValueError(f"a degradation level is a non-negative number, got {level}")
     bits = int.from_bytes(struct.pack(">d", float(level)), "big")
     return rng(seed, SENSITIVITY, axis, bits)
+
+
+def selection_seed(seed: int, *key: int) -> int:
+    """A 31-bit seed for one fit of the selection core (a learner's forests, its inner folds),
+    keyed by e.g. (repetition, fold): scikit-learn takes seeds below 2**32."""
+    seq = np.random.SeedSequence(seed, spawn_key=(SELECTION, *key))
+    return int(seq.generate_state(1, np.uint32)[0] >> np.uint32(1))

@@ -15,7 +15,8 @@ import yaml
 from typer.testing import CliRunner
 
 from delibctl.aslib.scenario import read_scenario
-from delibctl.aslib.select import Classes, Profiles, evaluate, loss_matrix, select
+from delibctl.aslib.select import evaluate, loss_matrix
+from delibctl.selection.classes import Classes, Profiles, select
 from delibctl.cli.app import app
 
 runner = CliRunner()

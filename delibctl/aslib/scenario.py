@@ -1,15 +1,15 @@
 """An ASlib scenario as numpy arrays: parsed from the files' text, read in one function.
 
-Only what ``aslib evaluate`` needs is parsed: description.txt, algorithm_runs.arff,
-feature_values.arff and cv.arff. feature_runstatus.arff and feature_costs.arff are not read
-(a failed feature step shows as missing values in feature_values.arff anyway; feature costs are
-not charged, see docs/aslib.md).
+Only what ``aslib evaluate`` needs is parsed: description.txt (with its feature steps),
+algorithm_runs.arff, feature_values.arff and cv.arff, and where the scenario has them
+feature_costs.arff (what computing each feature step cost per instance, charged to a selector)
+and feature_runstatus.arff (which steps solved the instance while computing features).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ REQUIRED_FILES = ("description.txt", "algorithm_runs.arff", "feature_values.arff
 PERFORMANCE_TYPES = ("runtime", "solution_quality")
 # The run statuses ASlib allows in algorithm_runs.arff; only "ok" is a successful run.
 RUN_STATUSES = ("ok", "timeout", "memout", "not_applicable", "crash", "other")
+OPTIONAL_FILES = ("feature_costs.arff", "feature_runstatus.arff")
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,16 @@ class Scenario:
     run_ok: np.ndarray
     # cv.arff: CV repetition -> fold of every instance (aligned with ``instances``)
     folds: dict[int, np.ndarray]
+    # Feature steps in description order, what each provides and requires, and the default
+    # steps (every step where the scenario names none). step_costs: (instances, steps), the
+    # mean cost over repetitions, NaN where unknown; None without feature_costs.arff.
+    # presolved: (instances, steps), the step solved the instance (feature_runstatus.arff).
+    feature_steps: tuple[str, ...] = ()
+    step_provides: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    step_requires: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    default_steps: tuple[str, ...] = ()
+    step_costs: np.ndarray | None = None
+    presolved: np.ndarray | None = None
 
     def measure_index(self, name: str | None) -> int:
         if name is None:
@@ -64,6 +75,13 @@ def read_scenario(directory: Path) -> Scenario:
             texts[name] = path.read_text(encoding="utf-8", errors="replace")
         except OSError as exc:
             raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
+    for name in OPTIONAL_FILES:
+        path = directory / name
+        if path.is_file():
+            try:
+                texts[name] = path.read_text(encoding="utf-8", errors="replace")
+            except OSError as exc:
+                raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
     return parse_scenario(texts, directory.name)
 
 
@@ -255,6 +273,81 @@ def _folds(text: str, instances: dict[str, int]) -> dict[int, np.ndarray]:
     return folds
 
 
+def _names(value: Any, where: str) -> tuple[str, ...]:
+    if value is None or value == "" or value == "?":
+        return ()
+    if isinstance(value, (list, tuple)):
+        return tuple(str(v) for v in value)
+    if isinstance(value, str):
+        return (value,)
+    raise ValueError(f"description.txt: {where}: expected a list of names")
+
+
+def parse_steps(description: dict[str, Any], features: tuple[str, ...]) -> tuple[
+        tuple[str, ...], dict[str, tuple[str, ...]], dict[str, tuple[str, ...]], tuple[str, ...]]:
+    """The feature steps (in order), what each provides and requires, and the default steps."""
+    raw = description.get("feature_steps") or {}
+    if not isinstance(raw, dict):
+        raise ValueError("description.txt: feature_steps: expected a mapping of step names")
+    steps = tuple(str(s) for s in raw)
+    provides: dict[str, tuple[str, ...]] = {}
+    requires: dict[str, tuple[str, ...]] = {}
+    for step, spec in raw.items():
+        if isinstance(spec, dict):
+            provides[str(step)] = _names(spec.get("provides"), f"feature_steps: {step}: provides")
+            requires[str(step)] = _names(spec.get("requires"), f"feature_steps: {step}: requires")
+        else:  # the older form: a step's list is what it provides
+            provides[str(step)] = _names(spec, f"feature_steps: {step}")
+            requires[str(step)] = ()
+    for step, needed in requires.items():
+        for other in needed:
+            if other not in provides:
+                raise ValueError(f"description.txt: feature step {step!r} requires unknown step {other!r}")
+    default = _names(description.get("default_steps"), "default_steps") or steps
+    for step in default:
+        if step not in provides:
+            raise ValueError(f"description.txt: default_steps: unknown feature step {step!r}")
+    return steps, provides, requires, default
+
+
+def _step_table(text: str, file: str, instances: dict[str, int], steps: tuple[str, ...],
+                cell: Any) -> np.ndarray:
+    """feature_costs.arff / feature_runstatus.arff as (instances, steps), repetitions merged by
+    ``cell`` (a function of the values of one instance x step)."""
+    names, _, rows = parse_arff(text, file)
+    i_inst = _column(names, "instance_id", file)
+    columns = []
+    for step in steps:
+        found = _find(names, step)
+        if found is None:
+            raise ValueError(f"{file}: no column for feature step {step!r}")
+        columns.append(found)
+    seen: dict[tuple[int, int], list[Any]] = {}
+    for row in rows:
+        k = instances.get(str(row[i_inst]))
+        if k is None:
+            continue
+        for j, c in enumerate(columns):
+            seen.setdefault((k, j), []).append(row[c])
+    return cell(seen, (len(instances), len(steps)))
+
+
+def _mean_costs(seen: dict[tuple[int, int], list[Any]], shape: tuple[int, int]) -> np.ndarray:
+    out = np.full(shape, np.nan)
+    for (k, j), values in seen.items():
+        known = [_float(v, "feature_costs.arff", "cost") for v in values if v is not None]
+        if known:
+            out[k, j] = float(np.mean(known))
+    return out
+
+
+def _presolved(seen: dict[tuple[int, int], list[Any]], shape: tuple[int, int]) -> np.ndarray:
+    out = np.zeros(shape, dtype=bool)
+    for (k, j), values in seen.items():
+        out[k, j] = any(v == "presolved" for v in values)
+    return out
+
+
 def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
     """A scenario from the text of its files (keyed by file name, as REQUIRED_FILES)."""
     description, measures, maximize, types, cutoff = parse_description(texts["description.txt"])
@@ -264,9 +357,17 @@ def parse_scenario(texts: dict[str, str], name: str) -> Scenario:
         texts["algorithm_runs.arff"], measures)
     features, feature_values = _feature_values(texts["feature_values.arff"], instances)
     folds = _folds(texts["cv.arff"], instances)
+    steps, provides, requires, default = parse_steps(description, features)
+    step_costs = presolved = None
+    if steps and "feature_costs.arff" in texts:
+        step_costs = _step_table(texts["feature_costs.arff"], "feature_costs.arff", instances, steps, _mean_costs)
+    if steps and "feature_runstatus.arff" in texts:
+        presolved = _step_table(texts["feature_runstatus.arff"], "feature_runstatus.arff", instances, steps, _presolved)
     return Scenario(
         name=str(description.get("scenario_id") or name), description=description, measures=measures,
         maximize=maximize, performance_types=types, cutoff_time=cutoff,
         instances=tuple(instances), algorithms=tuple(algorithms), features=features, feature_values=feature_values,
         run_instance=run_instance, run_algorithm=run_algorithm, run_values=run_values, run_ok=run_ok, folds=folds,
+        feature_steps=steps, step_provides=provides, step_requires=requires, default_steps=default,
+        step_costs=step_costs, presolved=presolved,
     )

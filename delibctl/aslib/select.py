@@ -1,10 +1,18 @@
-"""Algorithm selection on an ASlib scenario the way the coordinator selects a process.
+"""Algorithm selection on an ASlib scenario with the selection core's learners, scored fairly.
 
-An instance's features become a problem class as the preprocessor makes one: each numeric
-feature falls into one of K bins, and the class is the mixed-radix number of the bins. The
-"profiles" are the mean loss of every algorithm in every class over the training folds; the
-coordinator's rules then choose per test instance, with the coordinator's fallback to the
-algorithm's pooled mean (over all training instances) for a class the training folds never saw.
+What makes the score comparable with published selectors (Bischl et al. 2016, LLAMA):
+
+- the scenario's own folds (every repetition of cv.arff), the learner fitted on the training
+  folds only and scored on the held-out fold;
+- the feature costs charged: a selector first computes the features of the scenario's default
+  steps (and the steps they require), so its time on an instance is their cost plus the chosen
+  algorithm's runtime, PAR10 if that exceeds the cutoff; an instance a feature step solved
+  (feature_runstatus ``presolved``) costs the steps computed until then. The VBS and SBS
+  compute no features and are never charged;
+- the learners fit on the charged losses of the training instances (what their choices would
+  really have cost there), which uses nothing of the test fold;
+- hyperparameters and the learner itself chosen inside each training fold (``auto``);
+- repetitions with their own seeds (``selection_seed``), averaged, their spread reported.
 
 Everything is computed on a loss to minimise (the measure, negated where the scenario
 maximises it) and turned back into the measure's own sign when reported.
@@ -12,26 +20,29 @@ maximises it) and turned back into the measure's own sign when reported.
 
 from __future__ import annotations
 
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from delibctl.aslib.scenario import Scenario
+from delibctl.seeding import selection_seed
+from delibctl.selection.crossval import AutoModel
+from delibctl.selection.learner import Learner
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
-# A class needs this many training instances per class on average: at most
-# n_train / MIN_PER_CLASS classes, so that most classes learn from a few instances.
-MIN_PER_CLASS = 5
-SELECTORS = ("best", "tolerance", "sbs")
 
 
-def loss_matrix(sc: Scenario, measure: int) -> np.ndarray:
+def loss_matrix(sc: Scenario, measure: int, charge: np.ndarray | None = None) -> np.ndarray:
     """(instances, algorithms) loss of every algorithm on every instance, repetitions averaged.
 
-    runtime: PAR10 (a run not "ok", without a value, or over the cutoff costs 10 x cutoff).
-    solution_quality: the value; a run not "ok" or without a value gets the worst value any
-    ok run of the scenario reached (there is no cutoff to penalise against). An
-    instance x algorithm pair with no run at all is penalised the same way.
+    runtime: PAR10 (a run not "ok", without a value, or over the cutoff costs 10 x cutoff);
+    ``charge`` (seconds per instance, the feature cost) is added to each run's time before the
+    cutoff is applied. solution_quality: the value; a run not "ok" or without a value gets the
+    worst value any ok run of the scenario reached (there is no cutoff to penalise against),
+    and nothing is charged. An instance x algorithm pair with no run at all is penalised the
+    same way.
     """
     values = sc.run_values[:, measure].copy()
     good = sc.run_ok & np.isfinite(values)
@@ -39,6 +50,8 @@ def loss_matrix(sc: Scenario, measure: int) -> np.ndarray:
     if sc.performance_types[measure] == "runtime":
         assert sc.cutoff_time is not None  # parse_scenario requires it
         penalty = PAR_FACTOR * sc.cutoff_time
+        if charge is not None:
+            values = values + charge[sc.run_instance]
         good &= values <= sc.cutoff_time
     else:
         if not good.any():
@@ -52,124 +65,96 @@ def loss_matrix(sc: Scenario, measure: int) -> np.ndarray:
     return np.where(counts > 0, sums / np.maximum(counts, 1), penalty)
 
 
-def bin_edges(values: np.ndarray, k: int) -> np.ndarray:
-    """Inner edges of K equal-frequency bins of the known values (fewer where values tie)."""
-    known = values[np.isfinite(values)]
-    if known.size == 0:
-        return np.empty(0)
-    edges = np.unique(np.quantile(known, np.arange(1, k) / k))
-    return edges[edges > known.min()]  # a bin below the smallest value would stay empty
+def used_steps(sc: Scenario, steps: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The feature steps a selector computes: ``steps`` (default: the scenario's default steps)
+    and every step they require, in description order."""
+    wanted = list(sc.default_steps if steps is None else steps)
+    for step in wanted:
+        if step not in sc.step_provides:
+            raise ValueError(f"--steps: unknown feature step {step!r} (this scenario's: {', '.join(sc.feature_steps)})")
+    closed: set[str] = set()
+    while wanted:
+        step = wanted.pop()
+        if step not in closed:
+            closed.add(step)
+            wanted.extend(sc.step_requires.get(step, ()))
+    return tuple(s for s in sc.feature_steps if s in closed)
 
 
-def bins_of(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Each value's bin (0..len(edges)); a missing value gets a bin of its own after them."""
-    out = np.searchsorted(edges, np.nan_to_num(values), side="right")
-    return np.where(np.isfinite(values), out, len(edges) + 1)
+def feature_columns(sc: Scenario, steps: tuple[str, ...]) -> np.ndarray:
+    """The feature columns the steps provide (every column where the scenario lists no steps)."""
+    if not sc.feature_steps:
+        return np.arange(len(sc.features))
+    provided = {f for s in steps for f in sc.step_provides[s]}
+    return np.array([i for i, f in enumerate(sc.features) if f in provided], dtype=np.int64)
 
 
-@dataclass(frozen=True)
-class Classes:
-    """The features chosen for a training set and their bins: a class layout learnt from data.
+def feature_charge(sc: Scenario, steps: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Per instance, the feature cost a selector pays and whether a step solved it (presolved).
 
-    A feature's bins are its equal-frequency bins, plus a bin for "missing" where the training
-    instances had missing values. A test instance outside these (missing where no training
-    instance was) is in no class (-1): the selector falls back to the pooled profile."""
-
-    features: tuple[int, ...]
-    edges: tuple[np.ndarray, ...]
-    sizes: tuple[int, ...]
-
-    @property
-    def count(self) -> int:
-        return int(np.prod(self.sizes)) if self.sizes else 1
-
-    def classify(self, values: np.ndarray) -> np.ndarray:
-        index = np.zeros(len(values), dtype=np.int64)
-        outside = np.zeros(len(values), dtype=bool)
-        for f, edges, size in zip(self.features, self.edges, self.sizes):
-            b = bins_of(values[:, f], edges)
-            outside |= b >= size
-            index = index * size + np.minimum(b, size - 1)
-        return np.where(outside, -1, index)
-
-
-def one_feature_loss(bins: np.ndarray, loss: np.ndarray) -> float:
-    """Mean training loss of choosing, per bin, the algorithm best on that bin."""
-    total = 0.0
-    for b in np.unique(bins):
-        total += loss[bins == b].sum(axis=0).min()
-    return total / len(loss)
-
-
-def choose_classes(values: np.ndarray, loss: np.ndarray, k: int) -> Classes:
-    """The layout for training instances (``values``, ``loss``): K bins per feature, features
-    ranked by how well a one-feature selector does on the training instances (most
-    informative first; ties to the earlier feature), taken in that order while the number of
-    classes stays within n_train / MIN_PER_CLASS. Constant features are left out."""
-    cap = max(1, len(loss) // MIN_PER_CLASS)
-    ranked: list[tuple[float, int, np.ndarray, int]] = []
-    for f in range(values.shape[1]):
-        edges = bin_edges(values[:, f], k)
-        bins = bins_of(values[:, f], edges)
-        if len(np.unique(bins)) < 2:
-            continue
-        size = len(edges) + 2 if np.isnan(values[:, f]).any() else len(edges) + 1
-        ranked.append((one_feature_loss(bins, loss), f, edges, size))
-    ranked.sort(key=lambda r: (r[0], r[1]))
-    chosen: list[tuple[int, np.ndarray, int]] = []
-    count = 1
-    for _, f, edges, size in ranked:
-        if count * size <= cap:
-            chosen.append((f, edges, size))
-            count *= size
-    return Classes(tuple(f for f, _, _ in chosen), tuple(e for _, e, _ in chosen), tuple(n for _, _, n in chosen))
+    Steps are computed in description order; an instance one of them presolves costs the steps
+    up to that one. An unknown cost ('?') counts 0. Without feature_costs.arff nothing is charged."""
+    n = len(sc.instances)
+    idx = [sc.feature_steps.index(s) for s in steps]
+    if sc.step_costs is None or not steps:
+        cost = np.zeros(n)
+    else:
+        costs = np.nan_to_num(sc.step_costs[:, idx], nan=0.0)
+        cost = costs.sum(axis=1)
+    presolved = np.zeros(n, dtype=bool)
+    if sc.presolved is not None and steps:
+        solved = sc.presolved[:, idx]
+        presolved = solved.any(axis=1)
+        if sc.step_costs is not None:
+            first = np.argmax(solved, axis=1)  # the first presolving step in order
+            upto = np.cumsum(np.nan_to_num(sc.step_costs[:, idx], nan=0.0), axis=1)[np.arange(n), first]
+            cost = np.where(presolved, upto, cost)
+    return cost, presolved
 
 
 @dataclass(frozen=True)
-class Profiles:
-    """Mean training loss per (class, algorithm), and per algorithm over every class (pooled)."""
+class Setup:
+    """What a selector is scored on: its features, its charged losses, the uncharged ones."""
 
-    classes: Classes
-    means: np.ndarray  # (classes, algorithms); NaN where the class has no training instance
-    pooled: np.ndarray  # (algorithms,)
-
-    @staticmethod
-    def learn(classes: Classes, cls: np.ndarray, loss: np.ndarray) -> "Profiles":
-        sums = np.zeros((classes.count, loss.shape[1]))
-        np.add.at(sums, cls, loss)
-        n = np.bincount(cls, minlength=classes.count)[:, None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            means = np.where(n > 0, sums / np.maximum(n, 1), np.nan)
-        return Profiles(classes, means, loss.mean(axis=0))
-
-    def table(self, cls: np.ndarray) -> np.ndarray:
-        """Each instance's Q per algorithm: its class's, or the pooled one (unseen class)."""
-        own = self.means[np.maximum(cls, 0)]
-        unseen = (cls < 0)[:, None] | np.isnan(own)
-        return np.where(unseen, self.pooled[None, :], own)
+    features: np.ndarray  # (instances, used features)
+    loss: np.ndarray  # uncharged: the VBS, the SBS
+    charged: np.ndarray  # what a selector pays per instance x algorithm
+    steps: tuple[str, ...]
+    charges: bool  # whether anything is charged (a runtime measure and feature costs)
+    presolved: int
 
 
-def select(profiles: Profiles, cls: np.ndarray, rule: str, *, cost: np.ndarray | None = None,
-           tolerance: float = 0.0) -> np.ndarray:
-    """The algorithm chosen for each instance of classes ``cls``.
+def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
+          charge_costs: bool = True) -> Setup:
+    m = sc.measure_index(measure)
+    loss = loss_matrix(sc, m)
+    used = used_steps(sc, steps) if sc.feature_steps else ()
+    cols = feature_columns(sc, used)
+    if len(cols) == 0:
+        raise ValueError("the chosen feature steps provide no feature of feature_values.arff")
+    runtime = sc.performance_types[m] == "runtime"
+    charged, presolved_n = loss, 0
+    charges = runtime and charge_costs and sc.step_costs is not None
+    if runtime and charge_costs:
+        cost, presolved = feature_charge(sc, used)
+        charged = loss_matrix(sc, m, charge=cost)
+        assert sc.cutoff_time is not None
+        solved_by_features = np.where(cost <= sc.cutoff_time, cost, PAR_FACTOR * sc.cutoff_time)
+        charged = np.where(presolved[:, None], solved_by_features[:, None], charged)
+        presolved_n = int(presolved.sum())
+        charges = charges or presolved_n > 0
+    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n)
 
-    best: the lowest expected loss (the coordinator's ``best`` rule); ties to the better pooled
-    mean. tolerance: the paper's rule, the cheapest (lowest expected ``cost``, a second
-    measure learnt the same way) among the algorithms within ``tolerance`` of the best.
-    sbs: the algorithm with the best pooled mean, whatever the class.
-    """
-    q = profiles.table(cls)
-    if rule == "sbs":
-        return np.full(len(cls), int(np.argmin(profiles.pooled)))
-    if rule == "best":
-        order = np.lexsort((np.broadcast_to(profiles.pooled, q.shape), q), axis=1)  # q first, then pooled
-        return order[:, 0].astype(np.int64)
-    if rule == "tolerance":
-        if cost is None:
-            raise ValueError("--selector tolerance: needs a cost (a second performance measure)")
-        within = q <= q.min(axis=1, keepdims=True) + tolerance
-        return np.argmin(np.where(within, cost, np.inf), axis=1)
-    raise ValueError(f"--selector: unknown {rule!r} (choose from {', '.join(SELECTORS)})")
+
+def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> tuple[np.ndarray, np.ndarray, int, str | None]:
+    """One outer fold: fit on the training folds, choose on the test fold (a process-pool task)."""
+    learner, st, fold_of, fold, seed = args
+    test = fold_of == fold
+    model = learner.fit(st.features[~test], st.charged[~test], seed)
+    chosen = model.choose(st.features[test])
+    sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
+    picked = model.choice.chosen if isinstance(model, AutoModel) else None
+    return np.flatnonzero(test), chosen, sbs, picked
 
 
 @dataclass(frozen=True)
@@ -183,80 +168,90 @@ class Result:
     instances: int
     algorithms: int
     features: int
+    features_used: int
+    steps: tuple[str, ...]
+    costs_charged: bool
+    presolved: int
+    cv_repetitions: int
     repetitions: int
+    seed: int
     vbs: float
-    sbs: float  # the training folds' single best, scored on the test folds
-    sbs_overall: float  # the single best on every instance (what ASlib's pages list)
-    sbs_overall_name: str
-    selector: float
+    sbs: float  # the single best on every instance (what ASlib's pages list as the SBS)
+    sbs_name: str
+    sbs_folds: float  # the training folds' single best, scored on the test folds
     selector_name: str
-    classes: float  # mean number of classes of the folds' layouts
-    features_used: list[list[str]]  # per fold (first CV repetition), the features its classes use
+    selector: float  # mean over the repetitions
+    selector_runs: tuple[float, ...]  # one per repetition
+    chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
+
+    def _gap(self, sbs: float) -> float | None:
+        gap = sbs - self.vbs
+        return None if abs(gap) <= 1e-12 * max(1.0, abs(sbs)) else (sbs - self.selector) / gap
 
     @property
     def gap_closed(self) -> float | None:
-        """(SBS - selector) / (SBS - VBS); None when the SBS already is the VBS."""
-        gap = self.sbs - self.vbs
-        return None if abs(gap) <= 1e-12 * max(1.0, abs(self.sbs)) else (self.sbs - self.selector) / gap
+        """(SBS - selector) / (SBS - VBS) with the overall SBS, as the published figures are;
+        negative when the selector is worse than the SBS (never clipped); None when SBS = VBS."""
+        return self._gap(self.sbs)
+
+    @property
+    def gap_closed_folds(self) -> float | None:
+        """The same with the training folds' SBS (what a selector could know)."""
+        return self._gap(self.sbs_folds)
+
+    @property
+    def selector_sd(self) -> float | None:
+        return float(np.std(self.selector_runs, ddof=1)) if len(self.selector_runs) > 1 else None
 
     def as_dict(self) -> dict[str, object]:
         return {
             "scenario": self.scenario, "measure": self.measure, "maximize": self.maximize, "par10": self.par10,
             "instances": self.instances, "algorithms": self.algorithms, "features": self.features,
-            "cv_repetitions": self.repetitions, "vbs": self.vbs, "sbs": self.sbs, "sbs_overall": self.sbs_overall,
-            "sbs_overall_algorithm": self.sbs_overall_name, "selector": self.selector_name,
-            "selector_score": self.selector, "gap_closed": self.gap_closed, "mean_classes": self.classes,
-            "features_used": self.features_used,
+            "features_used": self.features_used, "feature_steps": list(self.steps),
+            "feature_costs_charged": self.costs_charged, "presolved_instances": self.presolved,
+            "cv_repetitions": self.cv_repetitions, "repetitions": self.repetitions, "seed": self.seed,
+            "vbs": self.vbs, "sbs": self.sbs, "sbs_algorithm": self.sbs_name, "sbs_folds": self.sbs_folds,
+            "selector": self.selector_name, "selector_score": self.selector,
+            "selector_scores": list(self.selector_runs), "selector_sd": self.selector_sd,
+            "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds, "auto_chose": self.chosen,
         }
 
 
-def evaluate(sc: Scenario, *, k: int = 3, rule: str = "best", measure: str | None = None,
-             cost_measure: str | None = None, tolerance: float = 0.0) -> Result:
-    """Cross-validate the selector on the scenario's folds (every CV repetition, averaged)."""
-    if k < 2:
-        raise ValueError(f"--bins: must be at least 2, got {k}")
-    if rule not in SELECTORS:
-        raise ValueError(f"--selector: unknown {rule!r} (choose from {', '.join(SELECTORS)})")
+def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
+             charge_costs: bool = True, repetitions: int = 1, seed: int = 1, jobs: int = 1) -> Result:
+    """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
+    ``repetitions`` fits with their own seeds (for a learner with randomness), averaged."""
+    if repetitions < 1:
+        raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)
-    loss = loss_matrix(sc, m)
-    cost = None
-    if rule == "tolerance":
-        c = sc.measure_index(cost_measure) if cost_measure is not None else (1 if len(sc.measures) > 1 else None)
-        if c is None or c == m:
-            raise ValueError("--selector tolerance: needs a second performance measure as the cost")
-        cost = loss_matrix(sc, c)
+    st = setup(sc, measure, steps, charge_costs)
     sign = -1.0 if sc.maximize[m] else 1.0
-    best_overall = int(np.argmin(loss.mean(axis=0)))
-    sbs_scores, sel_scores, class_counts = [], [], []
-    features_used: list[list[str]] = []
-    for rep in sorted(sc.folds):
-        fold_of = sc.folds[rep]
-        sbs_loss = np.empty(len(loss))
-        sel_loss = np.empty(len(loss))
-        for fold in np.unique(fold_of):
-            test, train = fold_of == fold, fold_of != fold
-            classes = choose_classes(sc.feature_values[train], loss[train], k)
-            profiles = Profiles.learn(classes, classes.classify(sc.feature_values[train]), loss[train])
-            test_cls = classes.classify(sc.feature_values[test])
-            fold_cost = None
-            if cost is not None:
-                cost_profiles = Profiles.learn(classes, classes.classify(sc.feature_values[train]), cost[train])
-                fold_cost = cost_profiles.table(test_cls)
-            chosen = select(profiles, test_cls, rule, cost=fold_cost, tolerance=tolerance)
-            rows = np.flatnonzero(test)
-            sel_loss[rows] = loss[rows, chosen]
-            sbs_loss[rows] = loss[rows, int(np.argmin(profiles.pooled))]
-            class_counts.append(classes.count)
-            if rep == min(sc.folds):
-                features_used.append([sc.features[f] for f in classes.features])
-        sbs_scores.append(sbs_loss.mean())
-        sel_scores.append(sel_loss.mean())
+    best_overall = int(np.argmin(st.loss.mean(axis=0)))
+    where = [(rep, cv, int(fold)) for rep in range(repetitions) for cv in sorted(sc.folds)
+             for fold in np.unique(sc.folds[cv])]
+    tasks = [(learner, st, sc.folds[cv], fold, selection_seed(seed, rep, cv, fold)) for rep, cv, fold in where]
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            done = list(pool.map(_fold_task, tasks))
+    else:
+        done = [_fold_task(t) for t in tasks]
+    per_rep: dict[int, list[float]] = {}
+    sbs_scores: list[float] = []
+    chosen: Counter[str] = Counter()
+    for (rep, _, _), (rows, picked, sbs, auto) in zip(where, done):
+        per_rep.setdefault(rep, []).append(float(st.charged[rows, picked].sum()))
+        if rep == 0:
+            sbs_scores.append(float(st.loss[rows, sbs].sum()))
+        if auto is not None:
+            chosen[auto] += 1
+    n_cv = len(sc.folds)
+    runs = tuple(sign * sum(v) / (len(st.loss) * n_cv) for _, v in sorted(per_rep.items()))
     return Result(
         scenario=sc.name, measure=sc.measures[m], maximize=sc.maximize[m],
         par10=sc.performance_types[m] == "runtime", instances=len(sc.instances), algorithms=len(sc.algorithms),
-        features=len(sc.features), repetitions=len(sc.folds),
-        vbs=sign * float(loss.min(axis=1).mean()), sbs=sign * float(np.mean(sbs_scores)),
-        sbs_overall=sign * float(loss[:, best_overall].mean()), sbs_overall_name=sc.algorithms[best_overall],
-        selector=sign * float(np.mean(sel_scores)), selector_name=rule, classes=float(np.mean(class_counts)),
-        features_used=features_used,
+        features=len(sc.features), features_used=st.features.shape[1], steps=st.steps, costs_charged=st.charges,
+        presolved=st.presolved, cv_repetitions=n_cv, repetitions=repetitions, seed=seed,
+        vbs=sign * float(st.loss.min(axis=1).mean()), sbs=sign * float(st.loss[:, best_overall].mean()),
+        sbs_name=sc.algorithms[best_overall], sbs_folds=sign * sum(sbs_scores) / (len(st.loss) * n_cv),
+        selector_name=learner.describe(), selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
     )

@@ -1,0 +1,116 @@
+"""What every learner of the selection core is: ``fit(features, loss, seed) -> Model``.
+
+``features`` is (instances, features), NaN where a value is missing; ``loss`` is (instances,
+arms), lower is better, NaN where the arm was not scored on the instance (the robot's training
+scores one arm per cycle; an ASlib scenario scores them all). A model's ``choose`` gives an arm
+index per row. Nothing here reads a file or keeps global state.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+class Model(ABC):
+    """A fitted selector."""
+
+    @abstractmethod
+    def choose(self, features: np.ndarray) -> np.ndarray:
+        """The chosen arm's index for every row of ``features``."""
+
+
+class Learner(ABC):
+    """A way to learn a selector. Subclass, give it a ``name`` and register it in LEARNERS.
+
+    ``grid`` lists the hyperparameter settings cross-validation may choose from (``auto``
+    and ``aslib evaluate --tune``); ``extra`` names the package extra the learner needs, so a
+    missing one is a one-line error naming it."""
+
+    name: ClassVar[str]
+    extra: ClassVar[str | None] = None
+    grid: ClassVar[tuple[dict[str, Any], ...]] = ({},)
+
+    def __init__(self, **params: Any) -> None:
+        self.params = params
+
+    @abstractmethod
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> Model:
+        """A model of these instances; ``seed`` fixes any randomness of the fit."""
+
+    def describe(self) -> str:
+        shown = ", ".join(f"{k}={v}" for k, v in sorted(self.params.items()))
+        return f"{self.name}({shown})" if shown else self.name
+
+
+@dataclass(frozen=True, slots=True)
+class Imputer:
+    """Missing feature values become the training median (0 where a feature was never known):
+    trees need a number, and the median moves no split far from where the known values are."""
+
+    fill: np.ndarray
+
+    @staticmethod
+    def learn(features: np.ndarray) -> "Imputer":
+        known = np.where(np.isfinite(features), features, np.nan)
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: fill 0
+                fill = np.nanmedian(known, axis=0) if len(known) else np.zeros(features.shape[1])
+        return Imputer(np.nan_to_num(fill))
+
+    def __call__(self, features: np.ndarray) -> np.ndarray:
+        return np.where(np.isfinite(features), features, self.fill[None, :])
+
+
+@dataclass(frozen=True, slots=True)
+class LossScale:
+    """What the regressions fit: log10(1 + loss - low) when the losses are runtimes spanning
+    orders of magnitude (as LLAMA and AutoFolio fit log runtime), the loss itself otherwise.
+    ``low`` shifts a loss that can be negative (a maximised quality, negated)."""
+
+    log: bool
+    low: float
+
+    @staticmethod
+    def learn(loss: np.ndarray, log: bool | None = None) -> "LossScale":
+        known = loss[np.isfinite(loss)]
+        low = float(known.min()) if known.size else 0.0
+        if log is None:  # runtimes: positive, and the largest 100x the median or more
+            log = bool(known.size) and low >= 0 and float(known.max()) > 100 * max(float(np.median(known)), 1e-9)
+        return LossScale(bool(log), min(low, 0.0))
+
+    def __call__(self, loss: np.ndarray) -> np.ndarray:
+        return np.log10(1.0 + loss - self.low) if self.log else loss
+
+
+def arm_means(loss: np.ndarray) -> np.ndarray:
+    """Each arm's mean loss over the instances it was scored on (+inf for an arm never scored)."""
+    scored = np.isfinite(loss)
+    sums = np.where(scored, loss, 0.0).sum(axis=0)
+    n = scored.sum(axis=0)
+    return np.where(n > 0, sums / np.maximum(n, 1), np.inf)
+
+
+def lowest(values: np.ndarray, tiebreak: np.ndarray) -> np.ndarray:
+    """Per row, the column with the lowest value; ties to the lower ``tiebreak`` (the pooled
+    mean), then to the earlier column."""
+    order = np.lexsort((np.broadcast_to(tiebreak, values.shape), values), axis=1)
+    return order[:, 0].astype(np.int64)
+
+
+def sklearn_missing(learner: str) -> str:
+    return (f"--selector {learner}: needs scikit-learn, which is not installed: "
+            "pip install 'delibctl[learn]'")
+
+
+def need_sklearn(learner: str) -> None:
+    try:
+        import sklearn  # noqa: F401
+    except ImportError:
+        raise ValueError(sklearn_missing(learner)) from None
