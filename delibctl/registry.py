@@ -165,7 +165,9 @@ LEARNERS = Registry("learner", LEARNER_GROUP, {
     "bins": "delibctl.selection.classes:BinsLearner",
     "sbs": "delibctl.selection.classes:SingleBest",
     "regression": "delibctl.selection.forests:Regression",
+    "classification": "delibctl.selection.forests:Classification",
     "pairwise": "delibctl.selection.forests:Pairwise",
+    "svm": "delibctl.selection.forests:SupportVectors",
     "partition": "delibctl.selection.partition:Partition",
     "auto": "delibctl.selection.crossval:Auto",
 })

@@ -9,15 +9,14 @@ from pathlib import Path
 import arff
 import numpy as np
 import pytest
-
-from delibctl.config import DEFAULT
 import yaml
 from typer.testing import CliRunner
 
 from delibctl.aslib.scenario import read_scenario
 from delibctl.aslib.select import evaluate, loss_matrix
-from delibctl.selection.classes import Classes, Profiles, select
 from delibctl.cli.app import app
+from delibctl.config import DEFAULT
+from delibctl.selection.classes import BinsLearner, Profiles, select
 
 runner = CliRunner()
 FILES = ("description.txt", "algorithm_runs.arff", "feature_values.arff", "feature_runstatus.arff",
@@ -122,14 +121,16 @@ def test_evaluate_reads_an_exported_scenario_back(exported: tuple[Path, Path]) -
     out = json.loads(ok("aslib", "evaluate", str(sc), "--json").stdout)
     assert out["instances"] == len(read_scenario(sc).instances) and out["algorithms"] == ARMS
     assert out["measure"] == "prediction_error" and out["maximize"] is False and out["par10"] is False
-    assert out["vbs"] <= out["sbs"] and out["vbs"] <= out["selector_score"] and out["vbs"] <= out["sbs_overall"]
+    (sel,) = out["selectors"]
+    assert out["vbs"] <= out["sbs"] and out["vbs"] <= sel["score"] and out["vbs"] <= out["sbs_folds"]
+    assert out["feature_costs_charged"] is False  # exported features cost nothing (and quality is not time)
     if out["sbs"] > out["vbs"]:
-        assert out["gap_closed"] == pytest.approx((out["sbs"] - out["selector_score"]) / (out["sbs"] - out["vbs"]))
+        assert sel["gap_closed"] == pytest.approx((out["sbs"] - sel["score"]) / (out["sbs"] - out["vbs"]))
     text = ok("aslib", "evaluate", str(sc)).stdout
-    for word in ("VBS", "SBS", "selector best", "gap closed"):
+    for word in ("VBS", "SBS", "selector bins", "gap closed"):
         assert word in text
     cheap = json.loads(ok("aslib", "evaluate", str(sc), "--json", "--measure", "modelled_time").stdout)
-    assert cheap["vbs"] == pytest.approx(10.0) and cheap["sbs_overall_algorithm"] == "binary@10ms"
+    assert cheap["vbs"] == pytest.approx(10.0) and cheap["sbs_algorithm"] == "binary@10ms"
 
 
 def test_export_refuses_what_is_not_a_full_information_batch(exported: tuple[Path, Path], tmp_path: Path) -> None:
@@ -199,11 +200,14 @@ def test_a_feature_that_decides_the_solver_closes_the_gap(tmp_path: Path) -> Non
     out = json.loads(ok("aslib", "evaluate", str(perfect_feature_scenario(tmp_path)), "--json").stdout)
     assert out["par10"] is True
     assert out["vbs"] == pytest.approx(1.5)  # half the instances in 1 s, half in 2 s
-    assert out["sbs"] == pytest.approx((1.0 + 100.0) / 2) and out["sbs_overall"] == pytest.approx(50.5)
-    assert out["gap_closed"] >= 0.9 and out["selector_score"] == pytest.approx(1.5)
-    assert all(used[0] == "f1" for used in out["features_used"])  # the informative feature ranks first
+    assert out["sbs_folds"] == pytest.approx((1.0 + 100.0) / 2) and out["sbs"] == pytest.approx(50.5)
+    (sel,) = out["selectors"]
+    assert sel["gap_closed"] >= 0.9 and sel["score"] == pytest.approx(1.5)
+    sc = read_scenario(tmp_path / "perfect")
+    model = BinsLearner().fit(sc.feature_values, loss_matrix(sc, 0), seed=1)
+    assert sc.features[model.classes.features[0]] == "f1"  # the informative feature ranks first
     sbs = json.loads(ok("aslib", "evaluate", str(tmp_path / "perfect"), "--json", "--selector", "sbs").stdout)
-    assert sbs["gap_closed"] == pytest.approx(0.0)
+    assert sbs["selectors"][0]["gap_closed"] == pytest.approx(0.0)
 
 
 def test_the_layout_of_published_scenarios_is_read(tmp_path: Path) -> None:
@@ -225,7 +229,8 @@ def test_the_layout_of_published_scenarios_is_read(tmp_path: Path) -> None:
     sc = read_scenario(directory)
     assert sc.features == ("F2", "f1") and np.isnan(sc.feature_values[0, 0]) and not np.isnan(sc.feature_values[1, 0])
     out = json.loads(ok("aslib", "evaluate", str(directory), "--json").stdout)
-    assert out["gap_closed"] >= 0.9
+    assert out["feature_steps"] == ["Pre"] and out["features_used"] == 1  # the default step alone
+    assert out["selectors"][0]["gap_closed"] >= 0.9
 
 
 def test_par10_with_timeouts_and_repetitions_is_exact(tmp_path: Path) -> None:
@@ -238,12 +243,13 @@ def test_par10_with_timeouts_and_repetitions_is_exact(tmp_path: Path) -> None:
     features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n@DATA\ni1,1,0\ni2,1,1\n"
     sc = read_scenario(write(tmp_path / "par10", RUNTIME, runs, features, CV_HEADER + "i1,1,1\ni2,1,2\n"))
     np.testing.assert_allclose(loss_matrix(sc, 0), [[4.0, 100.0], [100.0, 51.0]])
-    result = evaluate(sc)
+    result = evaluate(sc, BinsLearner())
     assert result.vbs == pytest.approx(27.5)
-    assert (result.sbs_overall_name, result.sbs_overall) == ("A", pytest.approx(52.0))
+    assert (result.sbs_name, result.sbs) == ("A", pytest.approx(52.0))
     # Each fold trains on the other instance alone, whose best is the wrong solver here.
-    assert result.sbs == pytest.approx(100.0) and result.selector == pytest.approx(100.0)
-    assert result.gap_closed == pytest.approx(0.0)
+    assert result.sbs_folds == pytest.approx(100.0) and result.selector == pytest.approx(100.0)
+    # Worse than the overall SBS: a negative gap, not clipped to 0.
+    assert result.gap_closed == pytest.approx((52.0 - 100.0) / (52.0 - 27.5)) and result.gap_closed_folds == pytest.approx(0.0)
 
 
 QUALITY = """scenario_id: QMAX
@@ -273,15 +279,15 @@ def test_a_maximised_quality_scenario_is_scored_the_right_way_up(tmp_path: Path)
     out = json.loads(ok("aslib", "evaluate", str(directory), "--json", "--bins", "2").stdout)
     assert out["maximize"] is True and out["par10"] is False
     assert out["vbs"] == pytest.approx(7.0)  # 9 on the first half, 5 on the second
-    assert out["sbs_overall"] == pytest.approx(5.0) and out["sbs_overall_algorithm"] == "P"  # tie: the first
-    assert out["selector_score"] <= out["vbs"] + 1e-12
-    assert out["gap_closed"] >= 0.9
+    assert out["sbs"] == pytest.approx(5.0) and out["sbs_algorithm"] == "P"  # tie: the first
+    (sel,) = out["selectors"]
+    assert sel["score"] <= out["vbs"] + 1e-12
+    assert sel["gap_closed"] >= 0.9
     assert "higher is better" in ok("aslib", "evaluate", str(directory)).stdout.replace("\n", " ")
 
 
 def test_tolerance_takes_the_cheapest_algorithm_close_enough_to_the_best() -> None:
-    classes = Classes((), (), ())
-    profiles = Profiles(classes, np.array([[0.30, 0.25, 0.20]]), np.array([0.30, 0.25, 0.20]))
+    profiles = Profiles(np.array([[0.30, 0.25, 0.20]]), np.array([0.30, 0.25, 0.20]))
     cost = np.array([[10.0, 40.0, 100.0]])
     cls = np.zeros(1, dtype=np.int64)
     assert select(profiles, cls, "best")[0] == 2
@@ -320,4 +326,7 @@ def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
     one_line_error(cli("aslib", "evaluate", str(good), "--measure", "memory"), "unknown performance measure")
     one_line_error(cli("aslib", "evaluate", str(good), "--bins", "1"), "--bins")
     one_line_error(cli("aslib", "evaluate", str(good), "--selector", "magic"), "--selector")
-    one_line_error(cli("aslib", "evaluate", str(good), "--selector", "tolerance"), "second performance measure")
+    one_line_error(cli("aslib", "evaluate", str(good), "--rule", "tolerance"), "second performance measure")
+    one_line_error(cli("aslib", "evaluate", str(good), "--rule", "cheapest"), "--rule")
+    one_line_error(cli("aslib", "evaluate", str(good), "--repetitions", "0"), "--repetitions")
+    one_line_error(cli("aslib", "evaluate", str(good), "--jobs", "0"), "--jobs")

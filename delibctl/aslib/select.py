@@ -122,11 +122,17 @@ class Setup:
     steps: tuple[str, ...]
     charges: bool  # whether anything is charged (a runtime measure and feature costs)
     presolved: int
+    cost: np.ndarray | None = None  # a second measure, for the paper's tolerance rule
 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
-          charge_costs: bool = True) -> Setup:
+          charge_costs: bool = True, cost_measure: str | None = None) -> Setup:
+    """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
+    the tolerance rule minimises (the scenario's second measure when it is not named)."""
     m = sc.measure_index(measure)
+    c = sc.measure_index(cost_measure) if cost_measure is not None else (1 if m == 0 and len(sc.measures) > 1 else None)
+    if c == m:
+        raise ValueError("--cost-measure: must differ from --measure")
     loss = loss_matrix(sc, m)
     used = used_steps(sc, steps) if sc.feature_steps else ()
     cols = feature_columns(sc, used)
@@ -143,14 +149,16 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
         charged = np.where(presolved[:, None], solved_by_features[:, None], charged)
         presolved_n = int(presolved.sum())
         charges = charges or presolved_n > 0
-    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n)
+    cost = None if c is None else loss_matrix(sc, c)
+    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, cost)
 
 
 def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> tuple[np.ndarray, np.ndarray, int, str | None]:
     """One outer fold: fit on the training folds, choose on the test fold (a process-pool task)."""
     learner, st, fold_of, fold, seed = args
     test = fold_of == fold
-    model = learner.fit(st.features[~test], st.charged[~test], seed)
+    paid = st.charged if learner.uses_features else st.loss
+    model = learner.fit(st.features[~test], paid[~test], seed, None if st.cost is None else st.cost[~test])
     chosen = model.choose(st.features[test])
     sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
     picked = model.choice.chosen if isinstance(model, AutoModel) else None
@@ -184,26 +192,29 @@ class Result:
     selector_runs: tuple[float, ...]  # one per repetition
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
 
-    def _gap(self, sbs: float) -> float | None:
+    def gap_of(self, score: float, sbs: float | None = None) -> float | None:
+        """(SBS - score) / (SBS - VBS), the overall SBS unless another is given; negative when
+        the score is worse than the SBS (never clipped); None when SBS = VBS."""
+        sbs = self.sbs if sbs is None else sbs
         gap = sbs - self.vbs
-        return None if abs(gap) <= 1e-12 * max(1.0, abs(sbs)) else (sbs - self.selector) / gap
+        return None if abs(gap) <= 1e-12 * max(1.0, abs(sbs)) else (sbs - score) / gap
 
     @property
     def gap_closed(self) -> float | None:
-        """(SBS - selector) / (SBS - VBS) with the overall SBS, as the published figures are;
-        negative when the selector is worse than the SBS (never clipped); None when SBS = VBS."""
-        return self._gap(self.sbs)
+        """The selector's gap closed against the overall SBS, as the published figures are."""
+        return self.gap_of(self.selector)
 
     @property
     def gap_closed_folds(self) -> float | None:
-        """The same with the training folds' SBS (what a selector could know)."""
-        return self._gap(self.sbs_folds)
+        """The same against the training folds' SBS (the single best a selector could know)."""
+        return self.gap_of(self.selector, self.sbs_folds)
 
     @property
     def selector_sd(self) -> float | None:
         return float(np.std(self.selector_runs, ddof=1)) if len(self.selector_runs) > 1 else None
 
-    def as_dict(self) -> dict[str, object]:
+    def facts(self) -> dict[str, object]:
+        """What the scenario and its baselines are (the same for every selector)."""
         return {
             "scenario": self.scenario, "measure": self.measure, "maximize": self.maximize, "par10": self.par10,
             "instances": self.instances, "algorithms": self.algorithms, "features": self.features,
@@ -211,20 +222,26 @@ class Result:
             "feature_costs_charged": self.costs_charged, "presolved_instances": self.presolved,
             "cv_repetitions": self.cv_repetitions, "repetitions": self.repetitions, "seed": self.seed,
             "vbs": self.vbs, "sbs": self.sbs, "sbs_algorithm": self.sbs_name, "sbs_folds": self.sbs_folds,
-            "selector": self.selector_name, "selector_score": self.selector,
-            "selector_scores": list(self.selector_runs), "selector_sd": self.selector_sd,
-            "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds, "auto_chose": self.chosen,
+        }
+
+    def scores(self) -> dict[str, object]:
+        """The selector's figures."""
+        return {
+            "selector": self.selector_name, "score": self.selector, "scores": list(self.selector_runs),
+            "sd": self.selector_sd, "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds,
+            "auto_chose": self.chosen,
         }
 
 
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
-             charge_costs: bool = True, repetitions: int = 1, seed: int = 1, jobs: int = 1) -> Result:
+             charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
+             jobs: int = 1) -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
     ``repetitions`` fits with their own seeds (for a learner with randomness), averaged."""
     if repetitions < 1:
         raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)
-    st = setup(sc, measure, steps, charge_costs)
+    st = setup(sc, measure, steps, charge_costs, cost_measure)
     sign = -1.0 if sc.maximize[m] else 1.0
     best_overall = int(np.argmin(st.loss.mean(axis=0)))
     where = [(rep, cv, int(fold)) for rep in range(repetitions) for cv in sorted(sc.folds)
@@ -238,8 +255,9 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
     per_rep: dict[int, list[float]] = {}
     sbs_scores: list[float] = []
     chosen: Counter[str] = Counter()
+    paid = st.charged if learner.uses_features else st.loss
     for (rep, _, _), (rows, picked, sbs, auto) in zip(where, done):
-        per_rep.setdefault(rep, []).append(float(st.charged[rows, picked].sum()))
+        per_rep.setdefault(rep, []).append(float(paid[rows, picked].sum()))
         if rep == 0:
             sbs_scores.append(float(st.loss[rows, sbs].sum()))
         if auto is not None:

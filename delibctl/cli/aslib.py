@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Any
 
 import typer
 
@@ -101,44 +101,103 @@ def _shown(value: float | None) -> str:
     return "-" if value is None else f"{value:.6g}"
 
 
+def _gap(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _learners(names: list[str], bins: int, rule: str, tolerance: float) -> list[Any]:
+    """The learners named by --selector, built with the options that apply to them."""
+    from delibctl.registry import LEARNERS
+    from delibctl.selection.learner import need_sklearn
+
+    learners = []
+    for name in names or ["bins"]:
+        cls = LEARNERS.load(LEARNERS.check(name, "--selector"))
+        if cls.extra == "learn":
+            need_sklearn(name)
+        params: dict[str, Any] = {}
+        if name == "bins":
+            params["bins"] = bins
+        if name in ("bins", "partition"):
+            params.update(rule=rule, tolerance=tolerance)
+        learners.append(cls(**params))
+    return learners
+
+
 @app.command()
 def evaluate(
     directory: Path = typer.Argument(..., metavar="DIR", help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
-    bins: int = typer.Option(3, "--bins", metavar="K", help="Equal-frequency bins per feature."),
-    selector: str = typer.Option("best", "--selector", help="best (lowest learnt mean per class, pooled fallback), tolerance (the paper's: cheapest within --tolerance of the best, the cost being the second measure) or sbs."),
-    measure: Optional[str] = typer.Option(None, "--measure", metavar="NAME", help="Performance measure (default: the scenario's first)."),
-    tolerance: float = typer.Option(0.1, "--tolerance", metavar="X", help="--selector tolerance: how far from the best (in the measure's units) still counts as good enough."),
-    as_json: bool = typer.Option(False, "--json"),
+    selector: list[str] = typer.Option([], "--selector", metavar="NAME", help="A learner of the selection core (repeat for several; default bins, the paper's class table): bins, sbs, regression, classification, pairwise, svm, partition, auto (chosen by cross-validation inside each training fold); see `delibctl aslib learners`."),
+    bins: int = typer.Option(3, "--bins", metavar="K", help="bins: equal-frequency bins per feature."),
+    rule: str = typer.Option("best", "--rule", help="bins and partition: the rule over each class's profile table: best, or tolerance (the paper's: the cheapest within --tolerance of the best, the cost being the second measure)."),
+    tolerance: float = typer.Option(0.1, "--tolerance", metavar="X", help="--rule tolerance: how far from the best (in the measure's units) still counts as good enough."),
+    measure: str | None = typer.Option(None, "--measure", metavar="NAME", help="Performance measure (default: the scenario's first)."),
+    steps: str | None = typer.Option(None, "--steps", metavar="A,B", help="Feature steps to compute and charge (default: the scenario's default_steps, with what they require)."),
+    no_feature_costs: bool = typer.Option(False, "--no-feature-costs", help="Do not charge feature costs (published selector figures charge them)."),
+    repetitions: int = typer.Option(1, "--repetitions", metavar="R", help="Fit every fold R times with their own seeds and average (the spread is reported)."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the learners' randomness and of auto's inner folds."),
+    jobs: int = typer.Option(1, "--jobs", metavar="N", help="Processes for the folds (the folds are independent)."),
+    as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:
-    """Cross-validate the coordinator's selection on an ASlib scenario's cv.arff folds: features
-    binned into problem classes, profiles learnt on the training folds; prints the single best
-    solver (SBS), the virtual best (VBS), the selector's score and the share of the SBS-VBS gap
-    it closes (runtime scenarios in PAR10)."""
+    """Cross-validate selectors on an ASlib scenario's cv.arff folds and score them fairly:
+    feature costs charged, presolved instances counted, learners fitted on the training folds
+    only. Prints the virtual best (VBS), the single best solver (SBS), each selector's score
+    and the share of the SBS-VBS gap it closes (runtime scenarios in PAR10)."""
     _need_extra()
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)
+    for option, value in (("--repetitions", repetitions), ("--jobs", jobs)):
+        if value < 1:
+            fail(f"{option}: must be at least 1, got {value}")
     with user_errors():
         from delibctl.aslib.scenario import read_scenario
         from delibctl.aslib.select import evaluate as cross_validate
 
-        result = cross_validate(read_scenario(directory), k=bins, rule=selector, measure=measure, tolerance=tolerance)
+        learners = _learners(selector, bins, rule, tolerance)
+        scenario = read_scenario(directory)
+        wanted = tuple(s.strip() for s in steps.split(",") if s.strip()) if steps is not None else None
+        results = [cross_validate(scenario, learner, measure=measure, steps=wanted, charge_costs=not no_feature_costs,
+                                  repetitions=repetitions, seed=seed, jobs=jobs) for learner in learners]
+    first = results[0]
     if as_json:
-        print_json(result.as_dict())
+        print_json({**first.facts(), "selectors": [r.scores() for r in results]})
         return
     from delibctl.cli.tables import show_table
 
-    unit = f"PAR10 {result.measure}" if result.par10 else result.measure
-    better = "higher" if result.maximize else "lower"
-    gap = result.gap_closed
+    unit = f"PAR10 {first.measure}" if first.par10 and "par10" not in first.measure.lower() else first.measure
+    better = "higher" if first.maximize else "lower"
     rows = [
-        ("VBS (per instance best, hindsight)", _shown(result.vbs)),
-        ("SBS (training folds' best)", _shown(result.sbs)),
-        (f"SBS overall ({result.sbs_overall_name})", _shown(result.sbs_overall)),
-        (f"selector {result.selector_name}", _shown(result.selector)),
-        ("gap closed (SBS-sel)/(SBS-VBS)", "-" if gap is None else f"{gap:.3f}"),
+        ("VBS (per instance best, hindsight)", _shown(first.vbs), "", "1"),
+        (f"SBS ({first.sbs_name}, best on all instances)", _shown(first.sbs), "", "0"),
+        ("SBS of the training folds", _shown(first.sbs_folds), "", _gap(first.gap_of(first.sbs_folds))),
     ]
-    show_table(f"{result.scenario}: mean {unit} per instance, test folds ({better} is better)",
-               ("", "score"), rows,
-               caption=f"{result.instances} instances, {result.algorithms} algorithms, {result.features} features; "
-                       f"{bins} bins, {result.classes:.1f} classes per fold on average, {result.repetitions} CV repetition(s)")
+    for r in results:
+        sd = "" if r.selector_sd is None else f"{r.selector_sd:.4g}"
+        rows.append((f"selector {r.selector_name}", _shown(r.selector), sd, _gap(r.gap_closed)))
+    charged = ("feature costs charged" if first.costs_charged else "no feature costs charged")
+    chose = "; ".join(f"auto chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
+                      for r in results if r.chosen)
+    show_table(f"{first.scenario}: mean {unit} per instance, test folds ({better} is better)",
+               ("", "score", "sd", "gap closed"), rows,
+               caption=f"{first.instances} instances, {first.algorithms} algorithms, {first.features_used} of "
+                       f"{first.features} features ({', '.join(first.steps) or 'all'}); {charged}"
+                       f"{f', {first.presolved} presolved' if first.presolved else ''}; {first.cv_repetitions} CV "
+                       f"repetition(s) x {first.repetitions} fit(s) (sd: over the fits), seed {first.seed}. Gap closed = "
+                       f"(SBS - selector) / (SBS - VBS), negative when worse than the SBS."
+                       + (f" {chose}." if chose else ""))
+
+
+@app.command()
+def learners() -> None:
+    """The selection core's learners: name, what it needs, and the settings auto tries."""
+    from delibctl.cli.tables import show_table
+    from delibctl.registry import LEARNERS
+
+    rows = []
+    for name in LEARNERS.names():
+        cls = LEARNERS.load(name)
+        doc = cls.summary or " ".join((cls.__doc__ or "").split())
+        grid = "; ".join(", ".join(f"{k}={v}" for k, v in g.items()) or "defaults" for g in cls.grid) if cls.in_auto else "-"
+        rows.append((name, doc, cls.extra or "-", grid))
+    show_table("learners (delibctl aslib evaluate --selector NAME)", ("name", "what it does", "extra", "auto tries"), rows)

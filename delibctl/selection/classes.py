@@ -104,7 +104,7 @@ class Profiles:
     pooled: np.ndarray  # (arms,)
 
     @staticmethod
-    def learn(count: int, cls: np.ndarray, loss: np.ndarray) -> "Profiles":
+    def learn(count: int, cls: np.ndarray, loss: np.ndarray) -> Profiles:
         scored = np.isfinite(loss)
         sums = np.zeros((count, loss.shape[1]))
         n = np.zeros((count, loss.shape[1]))
@@ -137,36 +137,69 @@ def select(profiles: Profiles, cls: np.ndarray, rule: str, *, cost: np.ndarray |
         return lowest(q, profiles.pooled)
     if rule == "tolerance":
         if cost is None:
-            raise ValueError("--selector tolerance: needs a cost (a second performance measure)")
+            raise ValueError("--rule tolerance: needs a cost (a second performance measure)")
         within = q <= q.min(axis=1, keepdims=True) + tolerance
         return np.argmin(np.where(within, cost, np.inf), axis=1)
     raise ValueError(f"rule: unknown {rule!r} (choose from {', '.join(RULES)})")
 
 
 @dataclass(frozen=True)
+class Rule:
+    """The paper's selection rule over a profile table: ``best``, or ``tolerance`` (the cheapest
+    arm, by a second table of cost, within ``tolerance`` of the best)."""
+
+    name: str = "best"
+    tolerance: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.name not in ("best", "tolerance"):
+            raise ValueError(f"--rule: unknown {self.name!r} (best or tolerance)")
+        if not self.tolerance >= 0:
+            raise ValueError(f"--tolerance: must be at least 0, got {self.tolerance}")
+
+    def costs(self, count: int, cls: np.ndarray, cost: np.ndarray | None) -> Profiles | None:
+        """The cost table the rule needs, learnt like the profiles (None for ``best``)."""
+        if self.name == "best":
+            return None
+        if cost is None:
+            raise ValueError("--rule tolerance: needs a cost (a second performance measure)")
+        return Profiles.learn(count, cls, cost)
+
+    def apply(self, profiles: Profiles, cls: np.ndarray, costs: Profiles | None) -> np.ndarray:
+        table = None if costs is None else costs.table(cls)
+        return select(profiles, cls, self.name, cost=table, tolerance=self.tolerance)
+
+
+@dataclass(frozen=True)
 class TableModel(Model):
     classes: Classes
     profiles: Profiles
+    rule: Rule
+    costs: Profiles | None
 
     def choose(self, features: np.ndarray) -> np.ndarray:
-        return select(self.profiles, self.classes.classify(features), "best")
+        return self.rule.apply(self.profiles, self.classes.classify(features), self.costs)
 
 
 class BinsLearner(Learner):
     """The coordinator's rule on binned features (``bins``: K per feature, default 3)."""
 
     name = "bins"
-    grid = ({"bins": 2}, {"bins": 3}, {"bins": 4})
+    summary = "the paper's class table over features binned K ways (default)"
+    grid = ({"bins": 3},)
 
-    def __init__(self, bins: int = 3, **params: Any) -> None:
+    def __init__(self, bins: int = 3, rule: str = "best", tolerance: float = 0.0, **params: Any) -> None:
         if bins < 2:
             raise ValueError(f"--bins: must be at least 2, got {bins}")
-        super().__init__(bins=bins, **params)
-        self.bins = bins
+        super().__init__(bins=bins, **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}), **params)
+        self.bins, self.rule = bins, Rule(rule, tolerance)
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> TableModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> TableModel:
         classes = choose_classes(features, loss, self.bins)
-        return TableModel(classes, Profiles.learn(classes.count, classes.classify(features), loss))
+        cls = classes.classify(features)
+        return TableModel(classes, Profiles.learn(classes.count, cls, loss), self.rule,
+                          self.rule.costs(classes.count, cls, cost))
 
 
 @dataclass(frozen=True)
@@ -181,6 +214,9 @@ class SingleBest(Learner):
     """The arm with the best mean training loss, whatever the instance (the SBS baseline)."""
 
     name = "sbs"
+    summary = "the single best arm on the training instances"
+    uses_features = False
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> ConstantModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> ConstantModel:
         return ConstantModel(int(np.argmin(arm_means(loss))))

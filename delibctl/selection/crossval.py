@@ -30,12 +30,12 @@ def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
 
 
 def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
-                   seed: int) -> np.ndarray:
+                   seed: int, cost: np.ndarray | None = None) -> np.ndarray:
     """Each instance's loss under a model fitted without its fold."""
     out = np.full(len(loss), np.nan)
     for fold in np.unique(folds):
         test = folds == fold
-        model = learner.fit(features[~test], loss[~test], seed)
+        model = learner.fit(features[~test], loss[~test], seed, None if cost is None else cost[~test])
         out[test] = held_out_loss(loss[test], model.choose(features[test]))
     return out
 
@@ -66,6 +66,8 @@ def candidates(exclude: tuple[str, ...] = ("auto",)) -> list[Learner]:
         if name in exclude:
             continue
         cls = LEARNERS.load(name)
+        if not cls.in_auto:
+            continue
         if cls.extra == "learn":
             try:
                 import sklearn  # noqa: F401
@@ -79,6 +81,7 @@ class Auto(Learner):
     """The learner, and setting, with the best inner cross-validation score."""
 
     name = "auto"
+    summary = "the learner chosen by cross-validation inside the training data"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, **params: Any) -> None:
         if inner < 2:
@@ -87,12 +90,13 @@ class Auto(Learner):
         self.inner = inner
         self.choices = choices
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> AutoModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> AutoModel:
         pool = list(self.choices) if self.choices is not None else candidates()
         folds = kfold(len(loss), min(self.inner, len(loss)), seed)
         scored: list[tuple[float, int, Learner]] = []
         for order, learner in enumerate(pool):
-            scored.append((float(np.nanmean(cross_validate(learner, features, loss, folds, seed))), order, learner))
+            scored.append((float(np.nanmean(cross_validate(learner, features, loss, folds, seed, cost))), order, learner))
         best = min(scored, key=lambda s: (s[0], s[1]))[2]  # ties to the earlier (simpler) candidate
         choice = Choice(best.describe(), tuple((learner.describe(), score) for score, _, learner in scored))
-        return AutoModel(best.fit(features, loss, seed), choice)
+        return AutoModel(best.fit(features, loss, seed, cost), choice)

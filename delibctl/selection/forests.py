@@ -19,6 +19,22 @@ import numpy as np
 
 from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
 
+FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomised trees (faster)
+
+
+def forest_class(kind: str, task: str) -> Any:
+    """scikit-learn's forest of ``kind`` for ``task`` (regression or classification)."""
+    from sklearn import ensemble
+
+    if kind not in FORESTS:
+        raise ValueError(f"forest: unknown {kind!r} ({', '.join(FORESTS)})")
+    prefix = "RandomForest" if kind == "random" else "ExtraTrees"
+    return getattr(ensemble, prefix + ("Regressor" if task == "regression" else "Classifier"))
+
+
+def _max_features(value: float | str) -> float | str:
+    return value if isinstance(value, str) else float(value)
+
 
 @dataclass(frozen=True)
 class RegressionModel(Model):
@@ -39,21 +55,27 @@ class RegressionModel(Model):
 
 
 class Regression(Learner):
-    """Per-arm random-forest regression of the (log) loss."""
+    """Per-arm random-forest regression of the (log) loss: by default extremely randomised
+    trees (Geurts et al. 2006) on sqrt(features) per split, one joint forest where every arm
+    was scored on every instance."""
 
     name = "regression"
+    summary = "random forest of every arm's (log) loss; the best prediction"
     extra = "learn"
-    grid = ({"max_features": 0.5}, {"max_features": 1.0})
+    grid = ({"forest": "extra", "max_features": "sqrt"}, {"forest": "extra", "max_features": 0.5},
+            {"forest": "random", "max_features": 0.5})
 
-    def __init__(self, trees: int = 100, max_features: float = 0.5, min_samples_leaf: int = 1,
-                 joint: bool = True, **params: Any) -> None:
-        super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, **params)
-        self.trees, self.max_features, self.min_samples_leaf = trees, max_features, min_samples_leaf
-        self.joint = joint
+    def __init__(self, trees: int = 100, max_features: float | str = "sqrt", min_samples_leaf: int = 1,
+                 joint: bool = True, forest: str = "extra", **params: Any) -> None:
+        super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
+                         **params)
+        self.trees, self.max_features, self.min_samples_leaf = trees, _max_features(max_features), min_samples_leaf
+        self.joint, self.forest = joint, forest
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> RegressionModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> RegressionModel:
         need_sklearn(self.name)
-        from sklearn.ensemble import RandomForestRegressor
+        RandomForestRegressor = forest_class(self.forest, "regression")
 
         imputer = Imputer.learn(features)
         x, scale = imputer(features), LossScale.learn(loss)
@@ -104,14 +126,16 @@ class Pairwise(Learner):
     """Pairwise cost-sensitive random-forest classification, each pair voting."""
 
     name = "pairwise"
+    summary = "a cost-sensitive forest per pair of arms; the pairs vote"
     extra = "learn"
-    grid = ({"max_features": 0.5},)
+    in_auto = False  # k(k-1)/2 forests per fit: too slow to cross-validate inside every fold
 
     def __init__(self, trees: int = 50, max_features: float = 0.5, **params: Any) -> None:
         super().__init__(trees=trees, max_features=max_features, **params)
         self.trees, self.max_features = trees, max_features
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> PairwiseModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> PairwiseModel:
         need_sklearn(self.name)
         from sklearn.ensemble import RandomForestClassifier
 
@@ -136,3 +160,106 @@ class Pairwise(Learner):
                 clf.fit(x[both][matters], label[matters], sample_weight=weight[matters])
                 pairs.append((i, j, clf, 0.0))
         return PairwiseModel(imputer, arms, tuple(pairs), arm_means(loss))
+
+
+@dataclass(frozen=True)
+class ClassificationModel(Model):
+    imputer: Imputer
+    forest: Any
+    arms: np.ndarray  # the forest's classes, as arm indices
+
+    def choose(self, features: np.ndarray) -> np.ndarray:
+        return self.arms[np.argmax(self.forest.predict_proba(self.imputer(features)), axis=1)]
+
+
+class Classification(Learner):
+    """A random forest classifies each instance to its best arm, each training instance
+    weighted by how much the choice matters there (worst minus best loss; LLAMA's
+    ``classif.randomForest`` with costs, as AutoFolio weights it)."""
+
+    name = "classification"
+    summary = "cost-sensitive random forest of the best arm"
+    extra = "learn"
+    grid = ({"forest": "extra", "trees": 100},)
+
+    def __init__(self, trees: int = 200, max_features: float | str = 0.5, weighted: bool = True,
+                 forest: str = "random", **params: Any) -> None:
+        super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest, **params)
+        self.trees, self.max_features, self.weighted = trees, _max_features(max_features), weighted
+        self.forest = forest
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> Model:
+        need_sklearn(self.name)
+        RandomForestClassifier = forest_class(self.forest, "classification")
+
+        from delibctl.selection.classes import ConstantModel
+
+        rows = np.isfinite(loss).all(axis=1)  # the best arm is known only where all were scored
+        if not rows.any():
+            raise ValueError("classification: needs instances on which every arm was scored")
+        imputer = Imputer.learn(features)
+        scale = LossScale.learn(loss)
+        target = scale(loss[rows])
+        best = lowest(target, arm_means(loss))
+        weight = target.max(axis=1) - target.min(axis=1) if self.weighted else np.ones(len(target))
+        if len(np.unique(best)) < 2 or not (weight > 0).any():
+            return ConstantModel(int(np.bincount(best).argmax()))
+        keep = weight > 0
+        forest = RandomForestClassifier(n_estimators=self.trees, max_features=self.max_features,
+                                        random_state=seed, n_jobs=1)
+        forest.fit(imputer(features[rows][keep]), best[keep], sample_weight=weight[keep])
+        return ClassificationModel(imputer, forest, forest.classes_.astype(np.int64))
+
+
+@dataclass(frozen=True)
+class KernelModel(Model):
+    imputer: Imputer
+    pipeline: Any
+    arms: np.ndarray
+
+    def choose(self, features: np.ndarray) -> np.ndarray:
+        return self.arms[self.pipeline.predict(self.imputer(features))]
+
+
+class SupportVectors(Learner):
+    """A cost-sensitive support-vector classifier (RBF kernel) of each instance's best arm, on
+    standardised features (signed log first: instance features span orders of magnitude);
+    LLAMA's ``classif.ksvm``, the best published model on three of the seven scenarios."""
+
+    name = "svm"
+    summary = "cost-sensitive RBF support-vector classifier of the best arm"
+    extra = "learn"
+    grid = ({"C": 1.0}, {"C": 10.0}, {"C": 100.0})
+
+    def __init__(self, C: float = 1.0, weighted: bool = True, **params: Any) -> None:
+        super().__init__(C=C, weighted=weighted, **params)
+        self.C, self.weighted = C, weighted
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> Model:
+        need_sklearn(self.name)
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import FunctionTransformer, StandardScaler
+        from sklearn.svm import SVC
+
+        from delibctl.selection.classes import ConstantModel
+
+        rows = np.isfinite(loss).all(axis=1)
+        if not rows.any():
+            raise ValueError("svm: needs instances on which every arm was scored")
+        imputer = Imputer.learn(features)
+        target = LossScale.learn(loss)(loss[rows])
+        best = lowest(target, arm_means(loss))
+        weight = target.max(axis=1) - target.min(axis=1) if self.weighted else np.ones(len(target))
+        keep = weight > 0
+        if len(np.unique(best[keep])) < 2:
+            return ConstantModel(int(np.bincount(best).argmax()))
+        arms, label = np.unique(best[keep], return_inverse=True)
+        pipeline = make_pipeline(FunctionTransformer(signed_log), StandardScaler(), SVC(C=self.C, gamma="scale", random_state=seed))
+        pipeline.fit(imputer(features[rows][keep]), label, svc__sample_weight=weight[keep] / weight[keep].mean())
+        return KernelModel(imputer, pipeline, arms.astype(np.int64))
+
+
+def signed_log(x: np.ndarray) -> np.ndarray:
+    return np.sign(x) * np.log1p(np.abs(x))

@@ -26,20 +26,25 @@ class Model(ABC):
 class Learner(ABC):
     """A way to learn a selector. Subclass, give it a ``name`` and register it in LEARNERS.
 
-    ``grid`` lists the hyperparameter settings cross-validation may choose from (``auto``
-    and ``aslib evaluate --tune``); ``extra`` names the package extra the learner needs, so a
+    ``grid`` lists the hyperparameter settings ``auto`` cross-validates (``in_auto`` says
+    whether it considers the learner at all); ``extra`` names the package extra the learner needs, so a
     missing one is a one-line error naming it."""
 
     name: ClassVar[str]
+    summary: ClassVar[str] = ""  # one line for `aslib learners`
     extra: ClassVar[str | None] = None
     grid: ClassVar[tuple[dict[str, Any], ...]] = ({},)
+    in_auto: ClassVar[bool] = True  # among ``auto``'s candidates
+    uses_features: ClassVar[bool] = True  # False: computes no features, so pays no feature cost
 
     def __init__(self, **params: Any) -> None:
         self.params = params
 
     @abstractmethod
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> Model:
-        """A model of these instances; ``seed`` fixes any randomness of the fit."""
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+        """A model of these instances; ``seed`` fixes any randomness of the fit. ``cost`` is a
+        second measure of every arm (the paper's reasoning time), used only by the paper's
+        ``tolerance`` rule: the cheapest arm within a tolerance of the best."""
 
     def describe(self) -> str:
         shown = ", ".join(f"{k}={v}" for k, v in sorted(self.params.items()))
@@ -54,7 +59,7 @@ class Imputer:
     fill: np.ndarray
 
     @staticmethod
-    def learn(features: np.ndarray) -> "Imputer":
+    def learn(features: np.ndarray) -> Imputer:
         known = np.where(np.isfinite(features), features, np.nan)
         with np.errstate(all="ignore"):
             import warnings
@@ -78,7 +83,7 @@ class LossScale:
     low: float
 
     @staticmethod
-    def learn(loss: np.ndarray, log: bool | None = None) -> "LossScale":
+    def learn(loss: np.ndarray, log: bool | None = None) -> LossScale:
         known = loss[np.isfinite(loss)]
         low = float(known.min()) if known.size else 0.0
         if log is None:  # runtimes: positive, and the largest 100x the median or more

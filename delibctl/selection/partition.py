@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from delibctl.selection.classes import Profiles, select
+from delibctl.selection.classes import Profiles, Rule
 from delibctl.selection.learner import Imputer, Learner, LossScale, Model, need_sklearn
 
 
@@ -26,6 +26,8 @@ class PartitionModel(Model):
     tree: Any
     leaf_of_node: np.ndarray  # tree node id -> class index (-1 for inner nodes)
     profiles: Profiles
+    rule: Rule
+    costs: Profiles | None
 
     @property
     def classes(self) -> int:
@@ -36,23 +38,27 @@ class PartitionModel(Model):
         return self.leaf_of_node[self.tree.apply(self.imputer(features))]
 
     def choose(self, features: np.ndarray) -> np.ndarray:
-        return select(self.profiles, self.classify(features), "best")
+        return self.rule.apply(self.profiles, self.classify(features), self.costs)
 
 
 class Partition(Learner):
     """A regression tree whose leaves are problem classes, each holding a profile table."""
 
     name = "partition"
+    summary = "a tree whose leaves are learnt classes, each with a profile table"
     extra = "learn"
-    grid = ({"min_samples_leaf": 5}, {"min_samples_leaf": 10}, {"min_samples_leaf": 20}, {"min_samples_leaf": 40})
+    grid = ({"min_samples_leaf": 10}, {"min_samples_leaf": 20})
 
-    def __init__(self, min_samples_leaf: int = 10, **params: Any) -> None:
+    def __init__(self, min_samples_leaf: int = 10, rule: str = "best", tolerance: float = 0.0,
+                 **params: Any) -> None:
         if min_samples_leaf < 1:
             raise ValueError(f"min_samples_leaf: must be at least 1, got {min_samples_leaf}")
-        super().__init__(min_samples_leaf=min_samples_leaf, **params)
-        self.min_samples_leaf = min_samples_leaf
+        super().__init__(min_samples_leaf=min_samples_leaf,
+                         **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}), **params)
+        self.min_samples_leaf, self.rule = min_samples_leaf, Rule(rule, tolerance)
 
-    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int) -> PartitionModel:
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> PartitionModel:
         need_sklearn(self.name)
         from sklearn.tree import DecisionTreeRegressor
 
@@ -70,4 +76,5 @@ class Partition(Learner):
         leaf_of_node = np.full(tree.tree_.node_count, -1, dtype=np.int64)
         leaf_of_node[leaves] = np.arange(len(leaves))
         cls = leaf_of_node[tree.apply(imputer(features))]
-        return PartitionModel(imputer, tree, leaf_of_node, Profiles.learn(len(leaves), cls, loss))
+        return PartitionModel(imputer, tree, leaf_of_node, Profiles.learn(len(leaves), cls, loss), self.rule,
+                              self.rule.costs(len(leaves), cls, cost))

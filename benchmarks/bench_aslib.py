@@ -1,0 +1,102 @@
+"""The selection core on public ASlib scenarios: the table of issue 29, measured in one run.
+
+    python benchmarks/bench_aslib.py ../shared/aslib                  # every scenario folder in it
+    python benchmarks/bench_aslib.py DIR --selectors bins,regression,auto --jobs 2 --json out.json
+    python benchmarks/bench_aslib.py DIR --only BNSL-2016 --selectors regression,auto   # the speed row
+
+For every scenario it cross-validates each selector on the scenario's own cv.arff folds (feature
+costs charged, as published selector figures are), and prints per selector the PAR10 (or the
+scenario's measure) and the gap closed, beside the VBS, the SBS and the best published LLAMA model
+(ASlib's LLAMA result pages for the seven scenarios of issue 29; "-" for any other scenario). "best delibctl" is ``auto``: the learner chosen inside each
+training fold by inner cross-validation, never by the test folds. Wall-clock seconds per
+selector and scenario are printed beside it (whole 10-fold evaluations on this host; not a test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+# Best published LLAMA model per scenario: gap closed (ASlib's LLAMA result pages; the shared
+# scenarios' README). Only used to print the comparison; nothing is tuned on it.
+PUBLISHED = {
+    "BNSL-2016": ("regr.lm", 0.866), "SAT11-HAND": ("classif.ksvm", 0.748),
+    "CSP-Minizinc-Time-2016": ("classif.ksvm", 0.640), "MAXSAT19-UCMS": ("classif.ksvm", 0.332),
+    "GLUHACK-2018": ("regr.randomForest", 0.444), "MIP-2016": ("classif.randomForest", 0.128),
+    "CPMP-2015": ("classif.randomForest", 0.262),
+}
+DEFAULT_SELECTORS = "bins,sbs,regression,classification,pairwise,svm,partition,auto"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("folder", type=Path, help="a folder of ASlib scenario folders (or one scenario)")
+    parser.add_argument("--selectors", default=DEFAULT_SELECTORS)
+    parser.add_argument("--only", default="", help="comma-separated scenario names")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--repetitions", type=int, default=1)
+    parser.add_argument("--json", type=Path, help="also write every figure here")
+    args = parser.parse_args()
+
+    from delibctl.aslib.scenario import read_scenario
+    from delibctl.aslib.select import evaluate
+    from delibctl.registry import LEARNERS
+
+    folders = [args.folder] if (args.folder / "description.txt").exists() else sorted(
+        p for p in args.folder.iterdir() if (p / "description.txt").exists())
+    only = {s for s in args.only.split(",") if s}
+    names = [s for s in args.selectors.split(",") if s]
+    rows: list[dict[str, object]] = []
+    for folder in folders:
+        if only and folder.name not in only:
+            continue
+        sc = read_scenario(folder)
+        entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
+        for name in names:
+            start = time.perf_counter()
+            result = evaluate(sc, LEARNERS.load(name)(), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs)
+            seconds = time.perf_counter() - start
+            entry.update(result.facts())
+            entry["selectors"][name] = {**result.scores(), "seconds": seconds}  # type: ignore[index]
+            print(f"{folder.name:24s} {name:15s} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
+                  f"{seconds:6.1f} s" + (f"  chose {result.chosen}" if result.chosen else ""), file=sys.stderr, flush=True)
+        rows.append(entry)
+    print(table(rows, names))
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2, default=float))
+    return 0
+
+
+def table(rows: list[dict[str, object]], names: list[str]) -> str:
+    """Markdown: per scenario VBS, SBS, each selector's gap closed (PAR10), LLAMA's best."""
+    head = ["scenario", "VBS", "SBS"] + [f"{n}: gap (score)" for n in names] + ["best LLAMA: gap", "auto ≥ LLAMA"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    gaps: dict[str, list[float]] = {n: [] for n in names}
+    published: list[float] = []
+    for r in rows:
+        sel = r["selectors"]  # type: ignore[index]
+        cells = [str(r["scenario"]), f"{r['vbs']:.3f}", f"{r['sbs']:.3f}"]
+        for n in names:
+            s = sel[n]  # type: ignore[index]
+            gaps[n].append(float(s["gap_closed"]))
+            cells.append(f"{s['gap_closed']:.3f} ({s['score']:.1f})")
+        model, best = PUBLISHED.get(str(r["scenario"]), ("-", float("nan")))
+        published.append(best)
+        cells.append(f"{best:.3f} ({model})")
+        auto = sel.get("auto") if isinstance(sel, dict) else None  # type: ignore[union-attr]
+        cells.append("-" if auto is None or best != best else ("yes" if auto["gap_closed"] >= best else "no"))
+        lines.append("| " + " | ".join(cells) + " |")
+    mean = ["**mean**", "", ""] + [f"**{sum(g) / len(g):.3f}**" if g else "" for g in gaps.values()]
+    known = [p for p in published if p == p]
+    mean += [f"**{sum(known) / len(known):.3f}**" if known else "", ""]
+    lines.append("| " + " | ".join(mean) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""The selection core's learners, scored on a real ASlib scenario (issue 29).
+
+CSP-Minizinc-Time-2016 is copied into tests/data/aslib with its citation: its VBS and SBS are
+ASlib's published figures; a learner never sees its test fold; a selector worse than the single
+best is reported with a negative gap; feature costs and presolved instances are charged exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from delibctl.aslib.scenario import read_scenario
+from delibctl.aslib.select import evaluate, setup
+from delibctl.cli.app import app
+from delibctl.registry import LEARNERS
+from delibctl.selection.classes import ConstantModel, SingleBest
+from delibctl.selection.crossval import Auto, kfold
+from delibctl.selection.learner import Learner, Model
+
+CSP = Path(__file__).parent / "data" / "aslib" / "CSP-Minizinc-Time-2016"
+runner = CliRunner()
+sklearn = pytest.importorskip("sklearn", reason="the learned selectors need scikit-learn (the 'learn' extra)")
+
+
+@pytest.fixture(scope="module")
+def csp():  # type: ignore[no-untyped-def]
+    return read_scenario(CSP)
+
+
+def test_the_published_vbs_and_sbs_of_csp_minizinc_are_reproduced(csp: Any) -> None:
+    result = evaluate(csp, SingleBest())
+    assert round(result.vbs, 3) == 2061.802 and round(result.sbs, 3) == 3372.451
+    assert result.sbs_name == "LCG-Glucose-UC-free"
+    assert result.costs_charged and result.steps == ("base",)
+    # The sbs learner computes no features, so it pays none: it is the training folds' SBS.
+    assert result.selector == pytest.approx(result.sbs_folds) and result.gap_closed < 0
+
+
+class Memoriser(Learner):
+    """Cheats if it can: for an instance whose features it was fitted on, the arm best there.
+    Counts the lookups that hit a row no other instance shares (``hits``)."""
+
+    name = "memoriser"
+    hits = 0
+
+    def __init__(self, unique: set[bytes]) -> None:
+        super().__init__()
+        self.unique = unique
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+        table = {row.tobytes(): int(np.argmin(l)) for row, l in zip(np.nan_to_num(features), loss)}
+        fallback, unique = int(np.argmin(loss.mean(axis=0))), self.unique
+
+        class Lookup(Model):
+            def choose(self, x: np.ndarray) -> np.ndarray:
+                keys = [r.tobytes() for r in np.nan_to_num(x)]
+                Memoriser.hits += sum(k in table and k in unique for k in keys)
+                return np.array([table.get(k, fallback) for k in keys], dtype=np.int64)
+
+        return Lookup()
+
+
+def test_a_learner_never_sees_the_instances_it_is_tested_on(csp: Any) -> None:
+    """The memoriser would find a test instance's own row if it leaked into its training set;
+    scored fairly it never does, in the outer folds or in auto's inner folds (rows shared by
+    several instances, such as those whose feature step crashed, do not count)."""
+    st = setup(csp, charge_costs=False)
+    keys = [r.tobytes() for r in np.nan_to_num(st.features)]
+    unique = {k for k in keys if keys.count(k) == 1}
+    assert len(unique) >= 85
+    Memoriser.hits = 0
+    evaluate(csp, Memoriser(unique), charge_costs=False)
+    evaluate(csp, Auto(inner=3, choices=(Memoriser(unique), SingleBest())), charge_costs=False)
+    assert Memoriser.hits == 0
+    # Handed the test instances, the memoriser finds every one and scores the VBS there.
+    everything = Memoriser(unique).fit(st.features, st.loss, 1)
+    chosen = everything.choose(st.features)
+    rows = np.array([k in unique for k in keys])
+    assert Memoriser.hits == len(unique)
+    np.testing.assert_allclose(st.loss[np.arange(len(keys)), chosen][rows], st.loss.min(axis=1)[rows])
+
+
+class Worst(Learner):
+    name = "worst"
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+        return ConstantModel(int(np.argmax(loss.mean(axis=0))))
+
+
+def test_a_selector_worse_than_the_sbs_has_a_negative_gap(csp: Any) -> None:
+    result = evaluate(csp, Worst())
+    assert result.gap_closed is not None and result.gap_closed < -1.0
+    assert result.gap_closed == pytest.approx((result.sbs - result.selector) / (result.sbs - result.vbs))
+    LEARNERS.register("worst", Worst)
+    try:
+        out = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "worst", "--json"]).stdout)
+    finally:
+        LEARNERS.unregister("worst")
+    assert out["selectors"][0]["gap_closed"] == pytest.approx(result.gap_closed)
+
+
+def test_feature_costs_are_charged_to_selectors_and_never_to_the_baselines(csp: Any) -> None:
+    st = setup(csp)
+    cost = np.nan_to_num(csp.step_costs[:, 0])
+    assert (st.charged >= st.loss - 1e-9).all()
+    solved = st.loss < 12000.0
+    fits = solved & (st.loss + cost[:, None] <= 1200.0)
+    np.testing.assert_allclose(st.charged[fits], (st.loss + cost[:, None])[fits])
+    assert (st.charged[solved & ~fits] == 12000.0).all()
+    charged, free = evaluate(csp, LEARNERS.load("bins")()), evaluate(csp, LEARNERS.load("bins")(), charge_costs=False)
+    assert (charged.vbs, charged.sbs) == (free.vbs, free.sbs)
+    assert charged.selector > free.selector and not free.costs_charged
+
+
+def test_every_learner_finds_the_feature_that_decides_the_solver(tmp_path: Path) -> None:
+    from tests.test_aslib import perfect_feature_scenario
+
+    sc = read_scenario(perfect_feature_scenario(tmp_path))
+    for name in LEARNERS.names():
+        if name in ("sbs", "auto"):  # auto: its own test below
+            continue
+        result = evaluate(sc, LEARNERS.load(name)())
+        assert result.gap_closed is not None and result.gap_closed >= 0.9, (name, result.gap_closed)
+
+
+def test_auto_chooses_inside_the_training_data_and_says_what(csp: Any) -> None:
+    a = evaluate(csp, Auto(inner=3, choices=(LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("svm")(C=10.0))),
+                 seed=3)
+    b = evaluate(csp, Auto(inner=3, choices=(LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("svm")(C=10.0))),
+                 seed=3)
+    assert a.selector == b.selector and sum(a.chosen.values()) == 10  # one choice per outer fold, reproducible
+    assert set(a.chosen) <= {"bins(bins=3)", "sbs", "svm(C=10.0, weighted=True)"}
+    folds = kfold(90, 3, 3)
+    assert sorted(np.bincount(folds)) == [30, 30, 30] and not np.array_equal(folds, kfold(90, 3, 4))
+
+
+def test_repetitions_have_their_own_seeds_and_jobs_change_nothing(csp: Any) -> None:
+    learner = LEARNERS.load("regression")(trees=20)
+    one = evaluate(csp, learner, repetitions=2, seed=5)
+    assert len(one.selector_runs) == 2 and one.selector == pytest.approx(np.mean(one.selector_runs))
+    two = evaluate(csp, learner, repetitions=2, seed=5, jobs=2)
+    assert one.selector_runs == two.selector_runs
+
+
+def test_presolved_instances_cost_the_steps_until_the_one_that_solved_them(tmp_path: Path) -> None:
+    from tests.test_aslib import perfect_feature_scenario
+
+    directory = perfect_feature_scenario(tmp_path)
+    desc = (directory / "description.txt").read_text() + (
+        "feature_steps:\n  Pre:\n    provides: [f1]\n  Basic:\n    provides: [f2]\n    requires: [Pre]\n")
+    (directory / "description.txt").write_text(desc.replace("f2]", "F2]") if False else desc)
+    head = "@RELATION C\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE Pre NUMERIC\n@ATTRIBUTE Basic NUMERIC\n@DATA\n"
+    (directory / "feature_costs.arff").write_text(head + "".join(f"i{i},1,0.25,0.5\n" for i in range(40)))
+    status = head.replace("Pre NUMERIC", "Pre {ok,presolved,crash}").replace("Basic NUMERIC", "Basic {ok,presolved,crash}")
+    (directory / "feature_runstatus.arff").write_text(
+        status + "".join(f"i{i},1,{'presolved' if i == 0 else 'ok'},ok\n" for i in range(40)))
+    sc = read_scenario(directory)
+    st = setup(sc, steps=("Basic",))  # Basic requires Pre: both computed and charged
+    assert st.steps == ("Pre", "Basic") and st.presolved == 1
+    assert (st.charged[0] == 0.25).all()  # solved by Pre: only its cost
+    np.testing.assert_allclose(st.charged[2], [1.0 + 0.75, 100.0])  # A solves i2 in 1 s, plus both steps
+    assert setup(sc, steps=("Pre",)).features.shape[1] == 1
+
+
+def test_a_missing_scikit_learn_is_one_line_naming_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "sklearn", None)
+    result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression"])
+    assert result.exit_code == 2
+    assert result.stderr.strip().count("\n") == 0 and "delibctl[learn]" in result.stderr
+    ok = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "bins", "--json"])  # needs nothing new
+    assert ok.exit_code == 0, ok.output
+
+
+def test_the_json_names_every_figure(csp: Any) -> None:
+    result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "bins", "--selector", "sbs",
+                                 "--repetitions", "2", "--seed", "7", "--json"])
+    out = json.loads(result.stdout)
+    for key in ("scenario", "vbs", "sbs", "sbs_algorithm", "sbs_folds", "feature_steps", "feature_costs_charged",
+                "presolved_instances", "cv_repetitions", "repetitions", "seed", "instances", "algorithms"):
+        assert key in out, key
+    assert out["seed"] == 7 and out["repetitions"] == 2
+    assert [s["selector"] for s in out["selectors"]] == ["bins(bins=3)", "sbs"]
+    for s in out["selectors"]:
+        assert set(s) >= {"score", "scores", "sd", "gap_closed", "gap_closed_folds", "auto_chose"}
