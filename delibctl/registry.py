@@ -165,6 +165,7 @@ LEARNERS = Registry("learner", LEARNER_GROUP, {
     "bins": "delibctl.selection.classes:BinsLearner",
     "sbs": "delibctl.selection.classes:SingleBest",
     "regression": "delibctl.selection.forests:Regression",
+    "linear": "delibctl.selection.forests:Linear",
     "classification": "delibctl.selection.forests:Classification",
     "pairwise": "delibctl.selection.forests:Pairwise",
     "svm": "delibctl.selection.forests:SupportVectors",

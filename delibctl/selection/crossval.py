@@ -83,12 +83,12 @@ class Auto(Learner):
     name = "auto"
     summary = "the learner chosen by cross-validation inside the training data"
 
-    def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, **params: Any) -> None:
+    def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 300,
+                 **params: Any) -> None:
         if inner < 2:
             raise ValueError(f"inner folds: must be at least 2, got {inner}")
         super().__init__(inner=inner, **params)
-        self.inner = inner
-        self.choices = choices
+        self.inner, self.choices, self.refit_trees = inner, choices, refit_trees
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> AutoModel:
@@ -99,4 +99,8 @@ class Auto(Learner):
             scored.append((float(np.nanmean(cross_validate(learner, features, loss, folds, seed, cost))), order, learner))
         best = min(scored, key=lambda s: (s[0], s[1]))[2]  # ties to the earlier (simpler) candidate
         choice = Choice(best.describe(), tuple((learner.describe(), score) for score, _, learner in scored))
+        # A forest is cross-validated at its own size and refitted larger: more trees lower its
+        # variance and change nothing else, and the inner folds stay affordable.
+        if "trees" in best.params and self.refit_trees > int(best.params["trees"]):
+            best = type(best)(**{**best.params, "trees": self.refit_trees})
         return AutoModel(best.fit(features, loss, seed, cost), choice)

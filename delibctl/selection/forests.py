@@ -68,7 +68,7 @@ class Regression(Learner):
     def __init__(self, trees: int = 100, max_features: float | str = "sqrt", min_samples_leaf: int = 1,
                  joint: bool = True, forest: str = "extra", **params: Any) -> None:
         super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
-                         **params)
+                         **({} if joint else {"joint": False}), **params)
         self.trees, self.max_features, self.min_samples_leaf = trees, _max_features(max_features), min_samples_leaf
         self.joint, self.forest = joint, forest
 
@@ -263,3 +263,51 @@ class SupportVectors(Learner):
 
 def signed_log(x: np.ndarray) -> np.ndarray:
     return np.sign(x) * np.log1p(np.abs(x))
+
+
+@dataclass(frozen=True)
+class LinearModel(Model):
+    imputer: Imputer
+    pipeline: Any
+    pooled: np.ndarray
+
+    def choose(self, features: np.ndarray) -> np.ndarray:
+        predicted = np.asarray(self.pipeline.predict(self.imputer(features))).reshape(len(features), -1)
+        return lowest(predicted, self.pooled)
+
+
+class Linear(Learner):
+    """Linear regression of every arm's loss, the best prediction chosen (LLAMA's ``regr.lm``,
+    the best published model on BNSL-2016): on the raw features and loss by default (ordinary
+    least squares, ``alpha`` 0), or ridge (``alpha`` > 0); ``log`` fits the log loss on
+    signed-log features instead. Features are standardised. Needs every arm scored on every
+    training instance."""
+
+    name = "linear"
+    summary = "linear (least-squares or ridge) regression of every arm's loss; the best prediction"
+    extra = "learn"
+    grid = ({"alpha": 0.0}, {"alpha": 10.0}, {"alpha": 10.0, "log": True})
+
+    def __init__(self, alpha: float = 0.0, log: bool = False, **params: Any) -> None:
+        if not alpha >= 0:
+            raise ValueError(f"alpha: must be at least 0, got {alpha}")
+        super().__init__(alpha=alpha, **({"log": True} if log else {}), **params)
+        self.alpha, self.log = alpha, log
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> Model:
+        need_sklearn(self.name)
+        from sklearn.linear_model import LinearRegression, Ridge
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import FunctionTransformer, StandardScaler
+
+        rows = np.isfinite(loss).all(axis=1)
+        if not rows.any():
+            raise ValueError("linear: needs instances on which every arm was scored")
+        imputer = Imputer.learn(features)
+        target = LossScale.learn(loss, log=self.log)(loss[rows])
+        steps: list[Any] = [FunctionTransformer(signed_log)] if self.log else []
+        regression = Ridge(alpha=self.alpha) if self.alpha > 0 else LinearRegression()
+        pipeline = make_pipeline(*steps, StandardScaler(), regression)
+        pipeline.fit(imputer(features[rows]), target)
+        return LinearModel(imputer, pipeline, arm_means(loss))
