@@ -104,7 +104,7 @@ def feature_charge(sc: Scenario, steps: tuple[str, ...]) -> tuple[np.ndarray, np
     presolved = np.zeros(n, dtype=bool)
     if sc.presolved is not None and steps:
         solved = sc.presolved[:, idx]
-        presolved = solved.any(axis=1)
+        presolved = np.asarray(solved.any(axis=1), dtype=bool)
         if sc.step_costs is not None:
             first = np.argmax(solved, axis=1)  # the first presolving step in order
             upto = np.cumsum(np.nan_to_num(sc.step_costs[:, idx], nan=0.0), axis=1)[np.arange(n), first]
@@ -149,8 +149,8 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
         charged = np.where(presolved[:, None], solved_by_features[:, None], charged)
         presolved_n = int(presolved.sum())
         charges = charges or presolved_n > 0
-    cost = None if c is None else loss_matrix(sc, c)
-    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, cost)
+    second = None if c is None else loss_matrix(sc, c)
+    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second)
 
 
 def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> tuple[np.ndarray, np.ndarray, int, str | None]:
