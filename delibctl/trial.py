@@ -51,6 +51,9 @@ class Sample:
     # The probability the selector chose this arm (acting samples); None for an arm scored
     # without acting (a shallower budget in training, every other arm with score_all_arms).
     propensity: float | None = None
+    # The percept's raw measurements behind the class (Preprocessor.measure, the layout's
+    # order; issue 29): one tuple shared by every sample of a cycle. None: not measured.
+    features: tuple[float, ...] | None = None
 
     @property
     def reward(self) -> float:
@@ -206,7 +209,7 @@ def run_trial(
         return evaluation.path_rows([actual(i * tick) for i in range(i0, i0 + int(available / tick + 1e-9) + 1)], tick)
 
     def score(item: _Pending, available: float) -> None:
-        k, obs, cls, choice, acting, scored, held, intents = item
+        k, obs, cls, choice, acting, scored, held, intents, feats = item
         if plan_measure:
             path = ball_path(obs.t, available)
             robot = (obs.robot_position, obs.robot_velocity)
@@ -219,7 +222,7 @@ def run_trial(
         for d, error in zip(scored, errors):
             acted = d is acting
             samples.append(Sample(k, cls, d.process, d.budget_ms, error, d.modelled_ms, d.wall_ms, choice.exploration, acted,
-                                  choice.propensity if acted else None))
+                                  choice.propensity if acted else None, feats))
             if learner is not None:
                 learner[0].learn(cls, d.process, d.budget_ms, error, learner[1])
             if acted:
@@ -237,16 +240,17 @@ def run_trial(
     k = 0
     while not world.done:
         obs = world.observe()
-        cls = pre.classify(obs).index
+        measured, feats = pre.measure(obs)
+        cls = measured.index
         choice, acting, scored = selector.deliberate(
-            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets, score_all_arms, seq))
+            Cycle(cfg, processes, scene, obs, cls, truth, choice_rng, score_all_budgets, score_all_arms, seq, feats))
         # What each scored arm would have made the goalie do, fixed now (before the acting arm
         # changes the plan in force): what the plan measure scores.
         intents = [seq.intent(d, obs.t, obs.ball_position) for d in scored] if plan_measure else []
         held = seq.held(obs.ball_position) if plan_measure else None
         seq.submit(acting.plan, obs.t + acting.modelled_ms / 1000.0, acting.conclusive)
         modelled_total += acting.modelled_ms
-        pending.append(_Pending(k, obs, cls, choice, acting, scored, held, intents))
+        pending.append(_Pending(k, obs, cls, choice, acting, scored, held, intents, feats))
 
         run(cycle_steps)
         if not world.done:
@@ -312,6 +316,7 @@ class _Pending(NamedTuple):
     scored: list[Deliberation]
     held: Vec | None  # the plan measure's: where the goalie was heading when they were made
     intents: list[Intent]  # the plan measure's: what each scored arm would make the goalie do
+    features: tuple[float, ...]  # the percept's raw measurements (Preprocessor.measure)
 
 
 @dataclass(slots=True)
@@ -329,6 +334,7 @@ class Cycle:
     score_all_budgets: bool
     score_all_arms: bool = False
     sequencer: Sequencer | None = None  # the plan measure's fallbacks (the plan in force)
+    features: tuple[float, ...] = ()  # the percept's raw measurements (a learnt coordinator's input)
 
     def run(self, choice: Choice) -> tuple[Choice, Deliberation, list[Deliberation]]:
         """The chosen process deliberates for the chosen budget (and, in training, every budget

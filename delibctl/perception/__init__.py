@@ -45,3 +45,11 @@ class Preprocessor:
     def classify(self, obs: Observation) -> ProblemClass:
         percept = Percept(obs, self.scene, self.world, self.cfg.lookahead)
         return ProblemClass(self.layout, tuple(f.measure(percept) for f in self.layout.features))
+
+    def measure(self, obs: Observation) -> tuple[ProblemClass, tuple[float, ...]]:
+        """The class and the raw measurements behind its bins (each feature's ``raw``, in the
+        layout's order): what the samples store and a learnt coordinator reads (issue 29)."""
+        percept = Percept(obs, self.scene, self.world, self.cfg.lookahead)
+        feats = self.layout.features
+        return (ProblemClass(self.layout, tuple(f.measure(percept) for f in feats)),
+                tuple(f.raw(percept) for f in feats))

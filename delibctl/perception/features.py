@@ -70,6 +70,11 @@ class ProblemFeature:
     def measure(self, percept: Percept) -> int:
         raise NotImplementedError
 
+    def raw(self, percept: Percept) -> float:
+        """The measurement behind the bin (issue 29: what a learner of the classes reads; the
+        samples store it): by default the bin's index, a built-in says its quantity."""
+        return float(self.measure(percept))
+
 
 def _bin(value: float, edges: tuple[float, ...]) -> int:
     return sum(1 for e in edges if value >= e)
@@ -91,8 +96,12 @@ class Distance(ProblemFeature):
         return {"edges_m": list(self.edges)}
 
     def measure(self, percept: Percept) -> int:
+        return _bin(self.raw(percept), self.edges)
+
+    def raw(self, percept: Percept) -> float:
+        """Ball to robot, m."""
         (bx, by), (rx, ry) = percept.obs.ball_position, percept.obs.robot_position
-        return _bin(math.hypot(bx - rx, by - ry), self.edges)
+        return math.hypot(bx - rx, by - ry)
 
 
 class Speed(ProblemFeature):
@@ -112,6 +121,10 @@ class Speed(ProblemFeature):
 
     def measure(self, percept: Percept) -> int:
         return _bin(percept.speed, self.edges)
+
+    def raw(self, percept: Percept) -> float:
+        """The ball's speed, m/s."""
+        return percept.speed
 
 
 class _Impending(ProblemFeature):
@@ -169,6 +182,10 @@ class Arrival(ProblemFeature):
         t = self.time(percept)
         return _bin(t, self.edges)
 
+    def raw(self, percept: Percept) -> float:
+        """Seconds until the ball comes within reach (inf: never)."""
+        return self.time(percept)
+
     def time(self, percept: Percept) -> float:
         """Seconds until the ball's straight path enters the goalie's meeting box (inf: never)."""
         (bx, by), (vx, vy) = percept.obs.ball_position, percept.obs.ball_velocity
@@ -209,3 +226,11 @@ class Direction(ProblemFeature):
         (bx, by), (vx, vy) = percept.obs.ball_position, percept.obs.ball_velocity
         gx, gy = self.goal
         return int(vx * (gx - bx) + vy * (gy - by) > 0)
+
+    def raw(self, percept: Percept) -> float:
+        """The cosine of the angle between the ball's velocity and its line to the goal mouth's
+        centre (> 0: towards, the bin's test; 0 for a ball at rest)."""
+        (bx, by), (vx, vy) = percept.obs.ball_position, percept.obs.ball_velocity
+        gx, gy = self.goal
+        norm = percept.speed * math.hypot(gx - bx, gy - by)
+        return (vx * (gx - bx) + vy * (gy - by)) / norm if norm > 0 else 0.0

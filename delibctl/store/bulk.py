@@ -19,12 +19,12 @@ from sqlalchemy import Connection
 from sqlalchemy import exc as sa_exc
 
 SAMPLE_COLUMNS = ("trial_id", "cycle", "problem_class", "process", "budget_ms", "error", "reward", "modelled_ms",
-                  "wall_ms", "exploration", "acted", "propensity")
+                  "wall_ms", "exploration", "acted", "propensity", "features_json")
 # The columns' PostgreSQL types (models.Sample): binary COPY needs each value in its column's
 # exact wire format (an int4 is 4 bytes), so psycopg is told them rather than guessing from
 # the Python type.
 _SAMPLE_PG_TYPES = ("int4", "int4", "int4", "varchar", "float8", "float8", "float8", "float8", "float8", "bool",
-                    "bool", "float8")
+                    "bool", "float8", "text")
 SAMPLE_COPY = f"COPY samples ({', '.join(SAMPLE_COLUMNS)}) FROM STDIN (FORMAT BINARY)"
 
 

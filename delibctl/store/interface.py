@@ -180,10 +180,12 @@ class ExperienceStore(Protocol):
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
         """The runs' trials in (run, trial index) order."""
 
-    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
+    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False,
+                         features: bool = False) -> np.ndarray:
         """The runs' samples as a numpy structured array in (run, trial, cycle) order: run_id,
         trial_index, cycle, problem_class, process, budget_ms, error, acted, modelled_ms,
-        propensity (NaN where not recorded)."""
+        propensity (NaN where not recorded); with ``features`` also ``features`` (objects: the
+        percept's raw features, a tuple of floats, None where not recorded: revision 0010)."""
 
     def batch_summary(self, study: str) -> dict[str, Any]:
         """Per run of the batch: trials, interceptions, goals and modelled time."""

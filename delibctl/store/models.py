@@ -154,6 +154,10 @@ class Sample(Base):
     # Revision 0006: the probability the selector chose this arm (acting samples; NULL for an
     # arm scored without acting, and for samples stored before the revision: not recorded).
     propensity: Mapped[float | None] = mapped_column(Double)
+    # Revision 0010 (issue 29): the percept's raw measurements behind the class, a JSON list in
+    # the run's perception.features order (inf as Infinity: the arrival feature's "never");
+    # NULL for samples stored before the revision: not recorded. Not among what db fingerprint digests.
+    features_json: Mapped[str | None] = mapped_column(Text)
 
 
 class ProfileSet(Base):

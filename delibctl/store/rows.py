@@ -6,7 +6,7 @@ import json
 import math
 import re
 import shlex
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -75,6 +75,37 @@ def check_finite(index: int, r: TrialResult) -> None:
     for name, value in fields:
         if not math.isfinite(value):
             raise StoreError(f"trial {index}: {name} is {value!r}: refusing to store a NaN or infinite number")
+
+
+def features_encoder() -> Callable[[tuple[float, ...] | None], str | None]:
+    """A sample's raw features as the text of its ``features_json`` (revision 0010): a JSON list
+    (inf as ``Infinity``, which Python's json reads back). The samples of one cycle share one
+    tuple, so the last one's text is kept and reused: one encoding per cycle, not per sample."""
+    last: list[Any] = [None, None]
+
+    def encode(features: tuple[float, ...] | None) -> str | None:
+        if features is None:
+            return None
+        if features is not last[0]:
+            last[0], last[1] = features, json.dumps(features)
+        return str(last[1])
+
+    return encode
+
+
+def features_decoder() -> Callable[[str | None], tuple[float, ...] | None]:
+    """``features_json`` back to a tuple of floats (None: not recorded); equal texts decode once."""
+    cache: dict[str, tuple[float, ...]] = {}
+
+    def decode(text: str | None) -> tuple[float, ...] | None:
+        if text is None:
+            return None
+        got = cache.get(text)
+        if got is None:
+            got = cache[text] = tuple(float(v) for v in json.loads(text))
+        return got
+
+    return decode
 
 
 def trial_row(run_id: int, index: int, r: TrialResult) -> dict[str, Any]:

@@ -48,6 +48,8 @@ from delibctl.store.rows import (
     check_finite,
     config_to_json,
     ensure_set,
+    features_decoder,
+    features_encoder,
     fit_int64,
     profile_table_rows,
     replace_entries,
@@ -101,9 +103,10 @@ def _insert_trials(conn: Connection, run_id: int, indices: list[int], batch: Seq
             [trial_row(run_id, i, r) for i, r in batch],
         )
     )
+    encode = features_encoder()
     samples = [
         (tid, x.cycle, x.problem_class, x.process, x.budget_ms, x.error, -x.error, x.modelled_ms,
-         x.wall_ms, x.exploration, x.acted, x.propensity)
+         x.wall_ms, x.exploration, x.acted, x.propensity, encode(x.features))
         for tid, (_, r) in zip(trial_ids, batch)
         for x in r.samples
     ]
@@ -537,11 +540,13 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             )
             return [TrialRow(*row) for row in rows]
 
-    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False) -> np.ndarray:
+    def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False,
+                         features: bool = False) -> np.ndarray:
         """The runs' samples as a numpy structured array, in (run, trial, cycle) order.
 
         Fields: run_id, trial_index, cycle, problem_class, process, budget_ms, error, acted,
-        modelled_ms, propensity (NaN where not recorded).
+        modelled_ms, propensity (NaN where not recorded); with ``features`` also ``features``
+        (objects: the percept's raw features as a tuple of floats, None where not recorded).
         """
         ids = list(run_ids)
         rows: list[tuple[Any, ...]] = []
@@ -558,6 +563,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
                     Sample.acted,
                     Sample.modelled_ms,
                     Sample.propensity,
+                    *((Sample.features_json,) if features else ()),
                 )
                 .join(Trial, Trial.id == Sample.trial_id)
                 .where(Trial.run_id.in_(ids))
@@ -566,7 +572,9 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             if acted_only:
                 q = q.where(Sample.acted.is_(True))
             with self._read() as s:
-                rows = [(*r[:9], math.nan if r[9] is None else r[9]) for r in s.execute(q)]
+                decode = features_decoder()
+                rows = [(*r[:9], math.nan if r[9] is None else r[9], *((decode(r[10]),) if features else ()))
+                        for r in s.execute(q)]
         width = max((len(r[4]) for r in rows), default=1)
         dtype = np.dtype(
             [
@@ -580,6 +588,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
                 ("acted", "?"),
                 ("modelled_ms", "f8"),
                 ("propensity", "f8"),
+                *((("features", "O"),) if features else ()),
             ]
         )
         return np.array(rows, dtype=dtype)
