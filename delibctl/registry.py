@@ -143,6 +143,8 @@ SELECTORS = Registry("selector", SELECTOR_GROUP, {
     "sliding-ucb": "delibctl.coordination.policies:SlidingUCB",
     "softmax": "delibctl.coordination.policies:Softmax",
     "thompson": "delibctl.coordination.policies:Thompson",
+    # Issue 29: the coordinator over classes learnt from the training samples' raw features.
+    "learnt": "delibctl.coordination.learnt:LearntCoordinator",
 })
 FIXED = "delibctl.coordination.selectors:FixedSelector"
 

@@ -69,6 +69,8 @@ class SelectorContext:
     learn: bool = False
     budget_ms: float | None = None
     params: tuple[tuple[str, str], ...] = ()  # --param KEY=VALUE, for a selector that takes_params
+    # What a selector that ``reads_samples`` was fitted to (its class's ``fit``), once per batch.
+    fitted: Any = None
 
 
 class Selector:
@@ -78,7 +80,9 @@ class Selector:
     ``needs_truth`` (the trial computes the robot-free forecast for it), ``reads_profiles``
     (it is given a profile set), ``fixed`` (it stands for one process: a training run),
     ``learns_online`` (its choices depend on earlier trials' feedback, so a run's trials run
-    one after another in one process), ``scores_all_arms`` (asked to, its cycles score every arm).
+    one after another in one process), ``scores_all_arms`` (asked to, its cycles score every arm),
+    ``reads_samples`` (its batch fits it once, by ``cls.fit(samples, context, classes=, seed=)``,
+    from the training samples of its profile set, and hands the result in ``context.fitted``).
     """
 
     name = ""
@@ -87,6 +91,7 @@ class Selector:
     fixed = False
     learns_online = False
     takes_params = False  # it reads SelectorContext.params (--param KEY=VALUE)
+    reads_samples = False
     # Whether, asked to (score_all_arms), its cycles score every arm: Cycle.run and
     # Cycle.hindsight_best do. A batch records from it what its trials score (experiments.scored).
     scores_all_arms = True

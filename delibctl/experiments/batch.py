@@ -22,6 +22,7 @@ from delibctl.coordination.provenance import Provenance
 from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
+from delibctl.experiments.learnt import fit_plans
 from delibctl.experiments.runs import RunPlan, execute, prefetch
 from delibctl.experiments.scored import scored_per_plan
 from delibctl.trial import TrialResult
@@ -67,7 +68,7 @@ class Batch:
         """The batch as stored. ``scored``: what each plan's trials score per cycle, recorded in
         its plan (run_batch gives it, from the processes it builds; ``db check`` reads it)."""
         plans = [
-            {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "rule"},
+            {**{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name not in ("rule", "fitted")},
              "rule": _rule_dict(p.rule)}
             for p in self.plans
         ]
@@ -88,7 +89,7 @@ class Batch:
             raise ValueError(f"{name}: not a batch this delibctl can resume")
         # Only the plan's own fields: what a stored plan records beside them (the arms its
         # trials score, ScoredArms) is a fact about its runs, not part of the plan.
-        fields = {f.name for f in dataclasses.fields(RunPlan)} - {"rule", "params"}
+        fields = {f.name for f in dataclasses.fields(RunPlan)} - {"rule", "params", "fitted"}
         plans = tuple(
             RunPlan(**{k: v for k, v in p.items() if k in fields}, rule=_rule_from(p["rule"]),
                     params=tuple((str(k), str(v)) for k, v in p.get("params", ())))
@@ -218,6 +219,9 @@ def run_batch(
     if hold_after is not None:
         commit_seconds = 0.0
     committed = 0  # trials of the batch committed by this call (counted only for the hook)
+    # Selectors fitted from stored samples (the learnt coordinator), before anything is written:
+    # a missing extra or training set is one line and writes nothing.
+    batch = dataclasses.replace(batch, plans=fit_plans(store, batch.plans, batch.profile_set, batch.cfg))
     record = _start_batch(store, batch, resume)
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})

@@ -46,6 +46,9 @@ class RunPlan:
     # evaluate --score-all-arms: every arm is scored every cycle (trial.run_trial)
     score_all_arms: bool = False
     params: tuple[tuple[str, str], ...] = ()  # evaluate --param KEY=VALUE (a policy's parameters)
+    # What a selector that reads_samples was fitted to (experiments.learnt, when its batch
+    # starts): travels with the plan to the workers; not stored (refitted from the store on resume).
+    fitted: Any = field(default=None, compare=False, repr=False)
 
     @property
     def score_all_budgets(self) -> bool:
@@ -87,7 +90,7 @@ def make_selector(
     """The plan's selector, built by its registered class from what it may use."""
     check_selector(plan.selector)
     context = SelectorContext(plan.selector, all_arms(processes), plan.rule, cfg.learning, profiles, plan.learn,
-                              plan.budget_ms, plan.params)
+                              plan.budget_ms, plan.params, plan.fitted)
     return plan.selector_class.build(context)
 
 
