@@ -708,7 +708,7 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
 ADDED_COLUMNS = {"runs": {"heartbeat_at", "provenance_json"}, "trials": {"touched", "goal_bound", "reachable"},
                  "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
-                 "samples": {"propensity"},
+                 "samples": {"propensity", "features_json"},  # revision 0010: NULL, not recorded
                  "studies": {"kind", "parent_id",  # revision 0008: filled by the upgrade
                              "tags_json", "note", "archived_at"},  # revision 0009: NULL, not recorded
                  }

@@ -18,7 +18,7 @@ from delibctl.cli.store_access import command_line, open_store
 def policies(
     ctx: typer.Context,
     study: str = typer.Option(..., "--study", metavar="NAME", help="A reproduce study or group of replicates (its profiles and scenes)."),
-    policy: list[str] = typer.Option([], "--policy", metavar="NAME", help="An online policy (repeatable; default: all of them)."),
+    policy: list[str] = typer.Option([], "--policy", metavar="NAME", help="An online policy, or `learnt` (the coordinator over classes learnt from the study's training samples; repeatable; default: every online policy)."),
     param: list[str] = typer.Option([], "--param", metavar="POLICY.KEY=VALUE", help="A policy's parameter, e.g. ucb1.c=0.05 (repeatable)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes (default: the number of cores)."),
     executor: str = executor_option(),
@@ -33,8 +33,10 @@ def policies(
 
     chosen = tuple(policy) or POLICIES
     for name in chosen:
-        if name not in selector_names() or not selector_class(name).learns_online:
-            fail(f"--policy: {name!r} is not an online policy (choose from {', '.join(POLICIES)})")
+        # An online policy, or a selector fitted from the study's training samples (issue 29).
+        if name not in selector_names() or not (selector_class(name).learns_online or selector_class(name).reads_samples):
+            fitted = [n for n in selector_names() if selector_class(n).reads_samples]
+            fail(f"--policy: {name!r} is not an online policy (choose from {', '.join((*POLICIES, *fitted))})")
     if len(set(chosen)) != len(chosen):
         fail("--policy: a policy is given twice")
     by_policy: dict[str, list[str]] = {}

@@ -63,7 +63,7 @@ class LearntClasses:
         while left[node] != -1:
             f = feature[node]
             x = features[f] if f < len(features) else math.nan
-            if x != x:  # NaN: not recorded
+            if math.isnan(x):  # not recorded
                 x = self.fill[f]
             elif x == math.inf:
                 x = NEVER
