@@ -4,7 +4,9 @@ Instance = one cycle of one trial (``run3-t12-c4``: run index in the batch, tria
 cycle); algorithm = one arm (``quantitative@100ms``); performance measures = the issue-7
 prediction error (m) and the modelled reasoning time (ms), both minimised, both
 solution_quality (neither is a runtime with a cutoff: a budget is spent in full, not timed out).
-Features = the problem class's bins (the only per-cycle features the store keeps).
+Features (``FEATURE_KINDS``): the problem class's bins (``distance``, ...), the percept's raw
+measurements behind them (``distance_raw``, ...: issue 29, stored since revision 0010; ``?``
+for a cycle stored before it, the arrival feature's "never" as :data:`NEVER_S` s), or both.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ FEATURE_STEP = "classify"
 RUN_STATUSES = ["ok", "timeout", "memout", "not_applicable", "crash", "other"]
 FEATURE_STATUSES = ["ok", "timeout", "memout", "presolved", "crash", "other", "unknown"]
 SCORE_ALL_ARMS_HINT = "rerun it with `delibctl evaluate ... --score-all-arms`"
+FEATURE_KINDS = ("bins", "raw", "both")
+NEVER_S = 1.0e6  # the arrival feature's inf (never in reach): a number every ASlib reader reads
+RAW_SUFFIX = "_raw"
 
 
 def arm_name(process: str, budget_ms: float) -> str:
@@ -90,11 +95,41 @@ def fold_of_groups(groups: Sequence[object], folds: int = FOLDS) -> dict[object,
     return {g: i % n + 1 for i, g in enumerate(distinct)}
 
 
+def _feature_rows(samples: np.ndarray, inverse: np.ndarray, cycles: int, layout: ClassLayout,
+                  kind: str) -> tuple[list[str], list[list[object]]]:
+    """The feature names and one row of values per cycle: bins, raw measurements, or both."""
+    if kind not in FEATURE_KINDS:
+        raise ValueError(f"--features: one of {', '.join(FEATURE_KINDS)}, got {kind!r}")
+    classes = np.empty(cycles, dtype=np.int64)
+    classes[inverse] = samples["problem_class"]
+    names: list[str] = []
+    columns: list[list[object]] = [[] for _ in range(cycles)]
+    if kind in ("both", "bins"):
+        names += list(layout.names)
+        for row, c in zip(columns, classes):
+            row.extend(int(b) for b in layout.bins(int(c)))
+    if kind in ("both", "raw"):
+        width = len(layout.names)
+        names += [f"{n}{RAW_SUFFIX}" for n in layout.names]
+        raw: list[object] = [None] * cycles
+        raw_field = samples["features"] if "features" in (samples.dtype.names or ()) else [None] * len(samples)
+        for i, f in zip(inverse, raw_field):
+            if f is not None:
+                raw[i] = f
+        for row, f in zip(columns, raw):
+            if isinstance(f, tuple) and len(f) == width:  # None ("?"): not recorded (before revision 0010)
+                row.extend(NEVER_S if v == np.inf else float(v) for v in f)
+            else:
+                row.extend([None] * width)
+    return names, columns
+
+
 def build(name: str, samples: np.ndarray, run_index: Mapping[int, int], seeds: Mapping[tuple[int, int], int],
-          layout: ClassLayout) -> Exported:
-    """The scenario's files from a batch's samples (``samples_for_runs``), its runs' indices in
-    the batch (run id -> index), each trial's seed ((run id, trial index) -> seed: cycles of one
-    scene share a fold) and the layout its classes are numbered in."""
+          layout: ClassLayout, features: str = "bins") -> Exported:
+    """The scenario's files from a batch's samples (``samples_for_runs``, with ``features=True``
+    for the raw ones), its runs' indices in the batch (run id -> index), each trial's seed
+    ((run id, trial index) -> seed: cycles of one scene share a fold), the layout its classes
+    are numbered in and which features to give (:data:`FEATURE_KINDS`)."""
     if len(samples) == 0:
         raise ValueError(f"{name}: the batch has no samples")
     arms = sorted({(str(p), float(b)) for p, b in zip(samples["process"], samples["budget_ms"])},
@@ -108,20 +143,17 @@ def build(name: str, samples: np.ndarray, run_index: Mapping[int, int], seeds: M
     if not np.isfinite(samples["error"]).all() or not np.isfinite(samples["modelled_ms"]).all():
         raise ValueError(f"{name}: a sample has no error or modelled time: it cannot be exported without '?'")
     ids = [f"run{run_index[int(r)]}-t{int(t)}-c{int(c)}" for r, t, c in cycles]
-    classes = np.empty(len(cycles), dtype=np.int64)
-    classes[inverse] = samples["problem_class"]
-    features = list(layout.names)
+    names, values = _feature_rows(samples, inverse, len(cycles), layout, features)
 
     arm_index = {a: i for i, a in enumerate(arms)}
     arm_of = np.array([arm_index[(str(p), float(b))] for p, b in zip(samples["process"], samples["budget_ms"])])
     # Rows instance by instance, the arms in one order: the file reads as a table.
     runs = [[ids[inverse[i]], 1, algorithms[arm_of[i]], float(samples["error"][i]), float(samples["modelled_ms"][i]), "ok"]
             for i in np.lexsort((arm_of, inverse))]
-    bins = [layout.bins(int(c)) for c in classes]
     groups = [seeds[(int(r), int(t))] for r, t, _ in cycles]
     fold = fold_of_groups(groups)
     files = {
-        "description.txt": description(name, algorithms, features),
+        "description.txt": description(name, algorithms, names),
         "algorithm_runs.arff": _arff(
             f"ALGORITHM_RUNS_{name}",
             [("instance_id", "STRING"), ("repetition", "NUMERIC"), ("algorithm", "STRING"),
@@ -129,8 +161,8 @@ def build(name: str, samples: np.ndarray, run_index: Mapping[int, int], seeds: M
             runs),
         "feature_values.arff": _arff(
             f"FEATURE_VALUES_{name}",
-            [("instance_id", "STRING"), ("repetition", "NUMERIC"), *((f, "NUMERIC") for f in features)],
-            [[i, 1, *map(int, b)] for i, b in zip(ids, bins)]),
+            [("instance_id", "STRING"), ("repetition", "NUMERIC"), *((f, "NUMERIC") for f in names)],
+            [[i, 1, *v] for i, v in zip(ids, values)]),
         "feature_runstatus.arff": _arff(
             f"FEATURE_RUNSTATUS_{name}",
             [("instance_id", "STRING"), ("repetition", "NUMERIC"), (FEATURE_STEP, FEATURE_STATUSES)],

@@ -27,7 +27,8 @@ def _need_extra() -> None:
         fail(EXTRA_HINT)
 
 
-def _readme(batch: str, study_seed: int, runs: int, trials: int, instances: int, algorithms: int, folds: int) -> str:
+def _readme(batch: str, study_seed: int, runs: int, trials: int, instances: int, algorithms: int, folds: int,
+            features: str) -> str:
     return f"""ASlib scenario exported by delibctl from evaluate batch {batch!r} (seed {study_seed}; {runs} runs of {trials} trials).
 
 A goalie robot (after Ulam, "The Coordination of Deliberative Reasoning in a Mobile Robot")
@@ -39,9 +40,11 @@ algorithms  {algorithms}: one per arm, named <process>@<budget>ms
 measures    prediction_error: the prediction's mean distance from the true ball path (m; minimised)
             modelled_time: the reasoning time the arm is modelled to take (ms; minimised)
             both solution_quality: an arm spends its budget, it does not time out
-features    the problem class's five bins as integers (0 = the first bin), one feature step
-            'classify' of cost 0 (the preprocessor is not charged to the reasoning budget);
-            the raw measurements behind the bins are not stored, so they are not exported
+features    {features}: the problem class's bins as integers (0 = the first bin) and/or the
+            raw measurements behind them (<feature>_raw: distance m, speed m/s, wall and object
+            0/1, direction the cosine towards the goal, arrival s with never = 1e6; '?' for a
+            cycle stored before revision 0010), one feature step 'classify' of cost 0 (the
+            preprocessor is not charged to the reasoning budget)
 cv.arff     {folds} folds; every cycle of one trial (one scene) is in the same fold, trials
             assigned round robin in batch order
 
@@ -55,11 +58,15 @@ def export(
     batch: str = typer.Argument(..., help="An evaluate batch run with --score-all-arms."),
     directory: Path = typer.Argument(..., metavar="DIR", help="Scenario directory to write (created if missing)."),
     replace: bool = typer.Option(False, "--replace", help="Overwrite the scenario files of an existing directory."),
+    features: str = typer.Option("bins", "--features", help="The ASlib features: bins (the problem class's; default), raw (the percept's measurements behind them: what a learned selector reads) or both."),
 ) -> None:
     """Write the batch as an ASlib scenario: instance = a cycle, algorithm = an arm, measures =
     prediction error (m) and modelled time (ms); see docs/aslib.md."""
     _need_extra()
-    from delibctl.aslib.export import SCORE_ALL_ARMS_HINT, build
+    from delibctl.aslib.export import FEATURE_KINDS, SCORE_ALL_ARMS_HINT, build
+
+    if features not in FEATURE_KINDS:
+        fail(f"--features: one of {', '.join(FEATURE_KINDS)}, got {features!r}")
 
     if directory.exists() and not directory.is_dir():
         fail(f"{directory}: not a directory")
@@ -83,13 +90,13 @@ def export(
         if not all(p.score_all_arms for p in plan.plans):
             raise ValueError(f"{batch}: was not scored on every arm: {SCORE_ALL_ARMS_HINT}")
         runs = store.list_runs(study=batch)
-        samples = store.samples_for_runs([r.id for r in runs])
+        samples = store.samples_for_runs([r.id for r in runs], features=features != "bins")
         index_to_id = {r.run_index: r.id for r in runs}
         seeds = {(index_to_id[ri], ti): seed for ri, ti, seed, *_ in store.trial_rows(batch)}
         layout = layout_of(plan.cfg.perception, plan.cfg.world)
-        draft = build(batch, samples, {r.id: r.run_index for r in runs}, seeds, layout)
+        draft = build(batch, samples, {r.id: r.run_index for r in runs}, seeds, layout, features)
         readme = _readme(batch, study.seed, len(runs), max((p.trials for p in plan.plans), default=0),
-                         draft.instances, draft.algorithms, draft.folds)
+                         draft.instances, draft.algorithms, draft.folds, features)
         directory.mkdir(exist_ok=True)
         for name, text in {**draft.files, "readme.txt": readme}.items():
             (directory / name).write_text(text, encoding="utf-8")
