@@ -115,8 +115,8 @@ def test_the_learnt_classes_choose_by_the_features_with_one_arm_scored_per_cycle
     # A feature not recorded (NaN) is the training median, not an error.
     assert coordinator.choose_for((math.nan, 3.0, 0.5)).arm in arms
     # The tree walked from its arrays classes every training row as scikit-learn's does.
-    from delibctl.selection.partition import Partition
     from delibctl.coordination.learnt import leaf_size
+    from delibctl.selection.partition import Partition
 
     model = Partition(min_samples_leaf=leaf_size(len(x), {}, 8)).fit(x, loss, 1)
     assert [fitted.classify(tuple(r)) for r in x] == list(model.classify(x))
@@ -126,9 +126,10 @@ def test_a_learnt_coordinator_runs_in_an_evaluate_batch_on_the_training_samples(
     db = tmp_path / "d.db"
     run_ok(db, "train", *FEW)
     run_ok(db, "evaluate", "--selector", "learnt", "--runs", "1", "--param", "classes=12", *FEW)
-    assert rows(db, "SELECT count(*) FROM trials t JOIN runs r ON r.id = t.run_id WHERE r.selector = 'learnt'") == [(3,)]
-    acting = rows(db, "SELECT count(*), count(features_json) FROM samples s JOIN trials t ON t.id = s.trial_id "
-                      "JOIN runs r ON r.id = t.run_id WHERE r.selector = 'learnt' AND s.acted")
+    learnt = "JOIN runs r ON r.id = t.run_id WHERE r.selector = 'learnt'"
+    assert rows(db, f"SELECT count(*) FROM trials t {learnt}") == [(3,)]
+    acting = rows(db, f"SELECT count(*), count(features_json) FROM samples s JOIN trials t ON t.id = s.trial_id "
+                      f"{learnt} AND s.acted")
     assert acting[0][0] > 0 and acting[0][0] == acting[0][1]
     bad = cli(db, "evaluate", "--selector", "learnt", "--param", "depth=3", *FEW)
     assert bad.exit_code == 2 and "has no parameter 'depth'" in bad.output
@@ -143,7 +144,8 @@ def test_without_scikit_learn_the_learnt_coordinator_is_one_line_naming_the_extr
     db = tmp_path / "d.db"
     run_ok(db, "train", "--process", "binary", *FEW)
     monkeypatch.setitem(sys.modules, "sklearn", None)  # import sklearn raises ImportError
-    result = cli(db, "evaluate", "--selector", "learnt", "--profiles", "default", "--runs", "1", "--name", "e", *FEW)
+    result = cli(db, "evaluate", "--selector", "learnt", "--profiles", "default", "--runs", "1", "--name", "e",
+                 *FEW)
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and "delibctl[learn]" in lines[0] and lines[0].startswith("error: "), lines

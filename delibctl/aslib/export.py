@@ -112,7 +112,8 @@ def _feature_rows(samples: np.ndarray, inverse: np.ndarray, cycles: int, layout:
         width = len(layout.names)
         names += [f"{n}{RAW_SUFFIX}" for n in layout.names]
         raw: list[object] = [None] * cycles
-        raw_field = samples["features"] if "features" in (samples.dtype.names or ()) else [None] * len(samples)
+        has = "features" in (samples.dtype.names or ())
+        raw_field = samples["features"] if has else [None] * len(samples)
         for i, f in zip(inverse, raw_field):
             if f is not None:
                 raw[i] = f

@@ -109,8 +109,8 @@ def leaf_size(rows: int, params: Mapping[str, str], classes: int) -> int:
     return max(1, math.ceil(rows / max(most, 1)))
 
 
-def fit_classes(samples: np.ndarray, arms: Sequence[Arm], rule: SelectionRule, *, classes: int, min_count: int,
-                params: Mapping[str, str], seed: int) -> LearntClasses:
+def fit_classes(samples: np.ndarray, arms: Sequence[Arm], rule: SelectionRule, *, classes: int,
+                min_count: int, params: Mapping[str, str], seed: int) -> LearntClasses:
     """The learnt partition of the training ``samples`` and each class's arm under ``rule``.
     ValueError (one line) without scikit-learn or without samples that have features."""
     from delibctl.selection.learner import need_sklearn

@@ -39,7 +39,8 @@ def fit_plans(store: ExperienceStore, plans: Sequence[RunPlan], profile_set: str
     if not wanted:
         return tuple(plans)
     if profile_set is None:
-        raise ValueError(f"--selector {wanted[0].selector}: needs a profile set whose training runs it learns from")
+        raise ValueError(f"--selector {wanted[0].selector}: needs a profile set whose training runs it "
+                         "learns from")
     samples = training_samples(store, profile_set)
     classes = layout_of(cfg.perception, cfg.world).count
     fitted: dict[tuple[Any, ...], Any] = {}
