@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "delibctl"
 # docs/architecture.md's table: the layer of each part (a module path, or a folder's prefix).
 LAYERS: dict[str, int] = {
     "seeding": 0, "registry": 0, "config": 0, "version": 0, "testhooks": 0, "parsing": 0,
-    "world": 1, "coordination": 1,
+    "world": 1, "coordination": 1, "selection": 1,
     "deliberation": 2,
     "perception": 3, "sequencing": 3,
     "evaluation": 4, "trial": 4, "aslib": 4,

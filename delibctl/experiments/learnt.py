@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +19,9 @@ from delibctl.config import Config
 from delibctl.coordination.selectors import SelectorContext
 from delibctl.experiments.runs import RunPlan, all_arms, built_processes, plan_processes
 from delibctl.perception import layout_of
-from delibctl.store.interface import ExperienceStore
+
+if TYPE_CHECKING:  # the interface only: no database code imported by a batch
+    from delibctl.store.interface import ExperienceStore
 
 
 def training_samples(store: ExperienceStore, profile_set: str) -> np.ndarray:
