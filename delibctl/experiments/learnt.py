@@ -19,6 +19,7 @@ from delibctl.config import Config
 from delibctl.coordination.selectors import SelectorContext
 from delibctl.experiments.runs import RunPlan, all_arms, built_processes, plan_processes
 from delibctl.perception import layout_of
+from delibctl.seeding import selection_seed
 
 if TYPE_CHECKING:  # the interface only: no database code imported by a batch
     from delibctl.store.interface import ExperienceStore
@@ -53,7 +54,9 @@ def fit_plans(store: ExperienceStore, plans: Sequence[RunPlan], profile_set: str
             if key not in fitted:
                 arms = all_arms(built_processes(cfg, plan_processes(plan)))
                 context = SelectorContext(plan.selector, arms, plan.rule, cfg.learning, params=plan.params)
-                fitted[key] = plan.selector_class.fit(samples, context, classes=classes, seed=plan.seed)
+                # The run's seed, through the one helper that makes a selection-core seed of it.
+                fitted[key] = plan.selector_class.fit(samples, context, classes=classes,
+                                                      seed=selection_seed(plan.seed))
             plan = dataclasses.replace(plan, fitted=fitted[key])
         out.append(plan)
     return tuple(out)
