@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from delibctl.coordination import rules
-from delibctl.coordination.profiles import Arm, ProfileTable
+from delibctl.coordination.profiles import Arm
 from delibctl.coordination.rules import SelectionRule
 from delibctl.coordination.selectors import Choice, Selector, SelectorContext
 
@@ -191,7 +191,7 @@ class LearntCoordinator(Selector):
             raise ValueError("--selector learnt: not fitted (its batch fits it from the training samples)")
         return cls(context.fitted)
 
-    def __init__(self, fitted: LearntClasses, profiles: ProfileTable | None = None) -> None:
+    def __init__(self, fitted: LearntClasses) -> None:
         self.fitted = fitted
         self._choices = [Choice(d, t, f"learnt-{s}") for (d, t), s in zip(fitted.choices, fitted.sources)]
 
