@@ -202,4 +202,5 @@ class LearntCoordinator(Selector):
         raise NotImplementedError("the learnt coordinator chooses from the percept's features, not its class")
 
     def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:
-        return cycle.run(self.choose_for(cycle.features))
+        done: tuple[Choice, Any, list[Any]] = cycle.run(self.choose_for(cycle.features))
+        return done

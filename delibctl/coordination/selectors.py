@@ -100,6 +100,13 @@ class Selector:
     def build(cls, context: SelectorContext) -> Selector:
         return cls()
 
+    @classmethod
+    def fit(cls, samples: np.ndarray, context: SelectorContext, *, classes: int, seed: int) -> Any:
+        """What a selector that ``reads_samples`` is built from (``context.fitted``), learnt from
+        training ``samples`` (``samples_for_runs(..., features=True)``); ``classes``: the class
+        layout's count."""
+        raise NotImplementedError(f"selector {cls.name!r} is not fitted from samples")
+
     def choose(self, problem_class: int, rng: np.random.Generator) -> Choice:
         raise NotImplementedError
 
