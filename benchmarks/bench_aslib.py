@@ -41,6 +41,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repetitions", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write every figure here")
+    parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 
     from delibctl.aslib.scenario import read_scenario
@@ -59,9 +60,10 @@ def main() -> int:
         entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
         for name in names:
             start = time.perf_counter()
-            result = evaluate(sc, LEARNERS.load(name)(), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs)
+            result = evaluate(sc, LEARNERS.load(name)(), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
+                              charge_costs=not args.no_feature_costs)
             seconds = time.perf_counter() - start
-            entry.update(result.facts())
+            entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
             entry["selectors"][name] = {**result.scores(), "seconds": seconds}  # type: ignore[index]
             print(f"{folder.name:24s} {name:15s} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
                   f"{seconds:6.1f} s" + (f"  chose {result.chosen}" if result.chosen else ""), file=sys.stderr, flush=True)
