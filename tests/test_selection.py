@@ -137,6 +137,10 @@ def test_auto_chooses_inside_the_training_data_and_says_what(csp: Any) -> None:
                  seed=3)
     assert a.selector == b.selector and sum(a.chosen.values()) == 10  # one choice per outer fold, reproducible
     assert set(a.chosen) <= {"bins(bins=3)", "sbs", "svm(C=10.0, weighted=True)"}
+    again = evaluate(csp, Auto(inner=3, repeats=2, choices=(LEARNERS.load("bins")(), SingleBest())), seed=3)
+    assert sum(again.chosen.values()) == 10 and again.selector_name == "auto(inner=3, repeats=2)"
+    with pytest.raises(ValueError, match="repeats"):
+        Auto(repeats=0)
     folds = kfold(90, 3, 3)
     assert sorted(np.bincount(folds)) == [30, 30, 30] and not np.array_equal(folds, kfold(90, 3, 4))
 
@@ -189,3 +193,18 @@ def test_the_json_names_every_figure(csp: Any) -> None:
     assert [s["selector"] for s in out["selectors"]] == ["bins(bins=3)", "sbs"]
     for s in out["selectors"]:
         assert set(s) >= {"score", "scores", "sd", "gap_closed", "gap_closed_folds", "auto_chose"}
+
+
+def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
+    result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", "--param", "trees=7",
+                                 "--param", "max_features=sqrt", "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["selectors"][0]["selector"] == (
+        "regression(forest=extra, max_features=sqrt, min_samples_leaf=1, trees=7)")
+    for bad, words in ((["--param", "tres=7"], ("did you mean 'trees'",)), (["--param", "trees=x"], ("expected a number",)),
+                       (["--param", "trees"], ("KEY=VALUE",)), (["--param", "joint=maybe"], ("true or false",))):
+        out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", *bad])
+        assert out.exit_code == 2 and out.stderr.count("\n") == 1, out.output
+        assert all(w in out.stderr for w in words), out.stderr
+    listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
+    assert listing.exit_code == 0 and "min_samples_leaf=10" in listing.stdout and "<class" not in listing.stdout

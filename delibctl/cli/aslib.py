@@ -112,22 +112,32 @@ def _gap(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
-def _learners(names: list[str], bins: int, rule: str, tolerance: float) -> list[Any]:
-    """The learners named by --selector, built with the options that apply to them."""
+def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: list[str]) -> list[Any]:
+    """The learners named by --selector, built with the options that apply to them and with
+    --param KEY=VALUE (for every selector named; one selector when a key is its alone)."""
     from delibctl.registry import LEARNERS
     from delibctl.selection.learner import need_sklearn
 
+    given: dict[str, str] = {}
+    for spec in param:
+        key, sep, value = spec.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--param: expected KEY=VALUE, got {spec!r}")
+        if key.strip() in given:
+            raise ValueError(f"--param: {key.strip()!r} given twice")
+        given[key.strip()] = value.strip()
     learners = []
     for name in names or ["bins"]:
         cls = LEARNERS.load(LEARNERS.check(name, "--selector"))
         if cls.extra == "learn":
             need_sklearn(name)
-        params: dict[str, Any] = {}
+        text = dict(given)
         if name == "bins":
-            params["bins"] = bins
+            text.setdefault("bins", str(bins))
         if name in ("bins", "partition"):
-            params.update(rule=rule, tolerance=tolerance)
-        learners.append(cls(**params))
+            text.setdefault("rule", rule)
+            text.setdefault("tolerance", str(tolerance))
+        learners.append(cls.from_params(text))
     return learners
 
 
@@ -144,6 +154,7 @@ def evaluate(
     repetitions: int = typer.Option(1, "--repetitions", metavar="R", help="Fit every fold R times with their own seeds and average (the spread is reported)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the learners' randomness and of auto's inner folds."),
     jobs: int = typer.Option(1, "--jobs", metavar="N", help="Processes for the folds (the folds are independent)."),
+    param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A learner's setting (repeatable; for every --selector given, so each must have it), e.g. --param trees=300, or --param repeats=3 for auto; `aslib learners` lists the settings."),
     as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:
     """Cross-validate selectors on an ASlib scenario's cv.arff folds and score them fairly:
@@ -161,7 +172,7 @@ def evaluate(
         from delibctl.aslib.scenario import read_scenario
         from delibctl.aslib.select import evaluate as cross_validate
 
-        learners = _learners(selector, bins, rule, tolerance)
+        learners = _learners(selector, bins, rule, tolerance, param)
         scenario = read_scenario(directory)
         wanted = tuple(s.strip() for s in steps.split(",") if s.strip()) if steps is not None else None
         results = [cross_validate(scenario, learner, measure=measure, steps=wanted, charge_costs=not no_feature_costs,
@@ -201,10 +212,15 @@ def learners() -> None:
     from delibctl.cli.tables import show_table
     from delibctl.registry import LEARNERS
 
+    import inspect
+
     rows = []
     for name in LEARNERS.names():
         cls = LEARNERS.load(name)
         doc = cls.summary or " ".join((cls.__doc__ or "").split())
         grid = "; ".join(", ".join(f"{k}={v}" for k, v in g.items()) or "defaults" for g in cls.grid) if cls.in_auto else "-"
-        rows.append((name, doc, cls.extra or "-", grid))
-    show_table("learners (delibctl aslib evaluate --selector NAME)", ("name", "what it does", "extra", "auto tries"), rows)
+        settings = ", ".join(f"{n}={p.default}" for n, p in inspect.signature(cls.__init__).parameters.items()
+                             if n not in ("self", "choices") and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+        rows.append((name, doc, settings or "-", cls.extra or "-", grid))
+    show_table("learners (delibctl aslib evaluate --selector NAME [--param KEY=VALUE])",
+               ("name", "what it does", "settings (--param)", "extra", "auto tries"), rows)

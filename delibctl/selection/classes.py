@@ -188,10 +188,10 @@ class BinsLearner(Learner):
     summary = "the paper's class table over features binned K ways (default)"
     grid = ({"bins": 3},)
 
-    def __init__(self, bins: int = 3, rule: str = "best", tolerance: float = 0.0, **params: Any) -> None:
+    def __init__(self, bins: int = 3, rule: str = "best", tolerance: float = 0.0) -> None:
         if bins < 2:
             raise ValueError(f"--bins: must be at least 2, got {bins}")
-        super().__init__(bins=bins, **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}), **params)
+        super().__init__(bins=bins, **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}))
         self.bins, self.rule = bins, Rule(rule, tolerance)
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,

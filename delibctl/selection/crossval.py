@@ -84,19 +84,23 @@ class Auto(Learner):
     summary = "the learner chosen by cross-validation inside the training data"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 300,
-                 **params: Any) -> None:
+                 repeats: int = 1) -> None:
         if inner < 2:
             raise ValueError(f"inner folds: must be at least 2, got {inner}")
-        super().__init__(inner=inner, **params)
-        self.inner, self.choices, self.refit_trees = inner, choices, refit_trees
+        if repeats < 1:
+            raise ValueError(f"inner repeats: must be at least 1, got {repeats}")
+        super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}))
+        self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> AutoModel:
         pool = list(self.choices) if self.choices is not None else candidates()
-        folds = kfold(len(loss), min(self.inner, len(loss)), seed)
+        # Each repeat splits the instances anew: the choice then rests less on one split.
+        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
         scored: list[tuple[float, int, Learner]] = []
         for order, learner in enumerate(pool):
-            scored.append((float(np.nanmean(cross_validate(learner, features, loss, folds, seed, cost))), order, learner))
+            held = [np.nanmean(cross_validate(learner, features, loss, f, seed + r, cost)) for r, f in enumerate(splits)]
+            scored.append((float(np.mean(held)), order, learner))
         best = min(scored, key=lambda s: (s[0], s[1]))[2]  # ties to the earlier (simpler) candidate
         choice = Choice(best.describe(), tuple((learner.describe(), score) for score, _, learner in scored))
         # A forest is cross-validated at its own size and refitted larger: more trees lower its

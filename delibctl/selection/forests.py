@@ -66,9 +66,9 @@ class Regression(Learner):
             {"forest": "random", "max_features": 0.5})
 
     def __init__(self, trees: int = 100, max_features: float | str = "sqrt", min_samples_leaf: int = 1,
-                 joint: bool = True, forest: str = "extra", **params: Any) -> None:
+                 joint: bool = True, forest: str = "extra") -> None:
         super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
-                         **({} if joint else {"joint": False}), **params)
+                         **({} if joint else {"joint": False}))
         self.trees, self.max_features, self.min_samples_leaf = trees, _max_features(max_features), min_samples_leaf
         self.joint, self.forest = joint, forest
 
@@ -130,8 +130,8 @@ class Pairwise(Learner):
     extra = "learn"
     in_auto = False  # k(k-1)/2 forests per fit: too slow to cross-validate inside every fold
 
-    def __init__(self, trees: int = 50, max_features: float = 0.5, **params: Any) -> None:
-        super().__init__(trees=trees, max_features=max_features, **params)
+    def __init__(self, trees: int = 50, max_features: float = 0.5) -> None:
+        super().__init__(trees=trees, max_features=max_features)
         self.trees, self.max_features = trees, max_features
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
@@ -183,8 +183,8 @@ class Classification(Learner):
     grid = ({"forest": "extra", "trees": 100},)
 
     def __init__(self, trees: int = 200, max_features: float | str = 0.5, weighted: bool = True,
-                 forest: str = "random", **params: Any) -> None:
-        super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest, **params)
+                 forest: str = "random") -> None:
+        super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest)
         self.trees, self.max_features, self.weighted = trees, _max_features(max_features), weighted
         self.forest = forest
 
@@ -232,8 +232,8 @@ class SupportVectors(Learner):
     extra = "learn"
     grid = ({"C": 1.0}, {"C": 10.0}, {"C": 100.0})
 
-    def __init__(self, C: float = 1.0, weighted: bool = True, **params: Any) -> None:
-        super().__init__(C=C, weighted=weighted, **params)
+    def __init__(self, C: float = 1.0, weighted: bool = True) -> None:
+        super().__init__(C=C, weighted=weighted)
         self.C, self.weighted = C, weighted
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
@@ -288,10 +288,10 @@ class Linear(Learner):
     extra = "learn"
     grid = ({"alpha": 0.0}, {"alpha": 10.0}, {"alpha": 10.0, "log": True})
 
-    def __init__(self, alpha: float = 0.0, log: bool = False, **params: Any) -> None:
+    def __init__(self, alpha: float = 0.0, log: bool = False) -> None:
         if not alpha >= 0:
             raise ValueError(f"alpha: must be at least 0, got {alpha}")
-        super().__init__(alpha=alpha, **({"log": True} if log else {}), **params)
+        super().__init__(alpha=alpha, **({"log": True} if log else {}))
         self.alpha, self.log = alpha, log
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,

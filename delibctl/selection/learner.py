@@ -46,9 +46,46 @@ class Learner(ABC):
         second measure of every arm (the paper's reasoning time), used only by the paper's
         ``tolerance`` rule: the cheapest arm within a tolerance of the best."""
 
+    @classmethod
+    def from_params(cls, given: dict[str, str]) -> "Learner":
+        """The learner built from ``KEY=VALUE`` text (``aslib evaluate --param``), each value
+        read as the type of the setting's default; an unknown key is a one-line error."""
+        import inspect
+
+        settings = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()
+                    if n != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+        settings.pop("choices", None)  # auto's candidates are learners, not text
+        built: dict[str, Any] = {}
+        for key, text in given.items():
+            if key not in settings:
+                from delibctl.parsing import unknown
+
+                raise ValueError(f"--param: {cls.name}: {unknown('setting', key, sorted(settings))}")
+            built[key] = _typed(text, settings[key], key)
+        return cls(**built)
+
     def describe(self) -> str:
         shown = ", ".join(f"{k}={v}" for k, v in sorted(self.params.items()))
         return f"{self.name}({shown})" if shown else self.name
+
+
+def _typed(text: str, default: Any, key: str) -> Any:
+    """``text`` as the type of ``default`` (bool, int, float; a str default, or a float that
+    does not parse where a name is also allowed, stays text)."""
+    if isinstance(default, bool):
+        if text.lower() in ("true", "1", "yes"):
+            return True
+        if text.lower() in ("false", "0", "no"):
+            return False
+        raise ValueError(f"--param {key}: expected true or false, got {text!r}")
+    if isinstance(default, (int, float)):
+        try:
+            return int(text) if isinstance(default, int) and text.lstrip("-").isdigit() else float(text)
+        except ValueError:
+            if isinstance(default, float) and text.isidentifier():
+                return text  # e.g. max_features=sqrt
+            raise ValueError(f"--param {key}: expected a number, got {text!r}") from None
+    return text
 
 
 @dataclass(frozen=True, slots=True)

@@ -49,12 +49,11 @@ class Partition(Learner):
     extra = "learn"
     grid = ({"min_samples_leaf": 10}, {"min_samples_leaf": 20})
 
-    def __init__(self, min_samples_leaf: int = 10, rule: str = "best", tolerance: float = 0.0,
-                 **params: Any) -> None:
+    def __init__(self, min_samples_leaf: int = 10, rule: str = "best", tolerance: float = 0.0) -> None:
         if min_samples_leaf < 1:
             raise ValueError(f"min_samples_leaf: must be at least 1, got {min_samples_leaf}")
         super().__init__(min_samples_leaf=min_samples_leaf,
-                         **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}), **params)
+                         **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}))
         self.min_samples_leaf, self.rule = min_samples_leaf, Rule(rule, tolerance)
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
