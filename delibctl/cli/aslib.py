@@ -114,7 +114,7 @@ def _gap(value: float | None) -> str:
 
 def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: list[str]) -> list[Any]:
     """The learners named by --selector, built with the options that apply to them and with
-    --param KEY=VALUE (for every selector named; one selector when a key is its alone)."""
+    every --param KEY=VALUE (each given to every selector named)."""
     from delibctl.registry import LEARNERS
     from delibctl.selection.learner import need_sklearn
 
@@ -177,10 +177,15 @@ def evaluate(
         wanted = tuple(s.strip() for s in steps.split(",") if s.strip()) if steps is not None else None
         results = [cross_validate(scenario, learner, measure=measure, steps=wanted, charge_costs=not no_feature_costs,
                                   repetitions=repetitions, seed=seed, jobs=jobs) for learner in learners]
-    first = results[0]
     if as_json:
-        print_json({**first.facts(), "selectors": [r.scores() for r in results]})
+        print_json({**results[0].facts(), "selectors": [r.scores() for r in results]})
         return
+    _show(results)
+
+
+def _show(results: list[Any]) -> None:
+    """The terminal table: the baselines, then one row per selector."""
+    first = results[0]
     from delibctl.cli.tables import show_table
 
     unit = f"PAR10 {first.measure}" if first.par10 and "par10" not in first.measure.lower() else first.measure
