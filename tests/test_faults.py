@@ -80,7 +80,9 @@ REPRODUCE = Scenario(
     "reproduce --quick",
     ["reproduce", "--quick", "--seed", "4", "--name", "fq", "--workers", "1", "--json"],
     ["reproduce", "--quick", "--seed", "4", "--name", "fq", "--resume", "--workers", "1", "--json"],
-    study="fq:exp1", profile_sets=("fq",), trials=118,
+    # 178: what the quick study commits in all, the count its interrupt line gives (the line
+    # counts the whole study since the study became one row with its parts, issue 27).
+    study="fq:exp1", profile_sets=("fq",), trials=178,
 )
 
 
