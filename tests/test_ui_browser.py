@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import sqlite3
 import subprocess
 import sys
 import time
@@ -176,7 +177,13 @@ def test_a_running_batch_counts_up_without_a_reload(page: Page, server: str, sto
         shot(page, tmp_path, "running.png")
         trainer.terminate()
         assert trainer.wait(timeout=60) == 143, trainer.stderr.read() if trainer.stderr else ""
-        wait_for(lambda: page.locator("#runs .badge").inner_text() == "interrupted", "the run to show interrupted")
+        try:
+            wait_for(lambda: page.locator("#runs .badge").inner_text() == "interrupted", "the run to show interrupted")
+        except AssertionError as exc:  # say whether the store or the page is behind
+            stored = sqlite3.connect(f"file:{store}?mode=ro", uri=True).execute(
+                "SELECT status FROM runs ORDER BY id DESC LIMIT 1").fetchone()
+            raise AssertionError(f"{exc}; the page shows {page.locator('#runs .badge').inner_text()!r}, "
+                                 f"the store's last run is {stored}") from None
         assert page.evaluate("window.__loaded === true")  # the same page all along
         shot(page, tmp_path, "interrupted.png")
     finally:

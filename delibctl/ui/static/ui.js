@@ -51,8 +51,12 @@
   }
 
   async function poll() {
+    // A request that never answers must not end the polling: it is given up after five polls'
+    // time and the next poll asks again.
+    const abort = new AbortController();
+    const timer = window.setTimeout(() => abort.abort(), every * 5);
     try {
-      const response = await fetch(url, { credentials: "same-origin", cache: "no-store" });
+      const response = await fetch(url, { credentials: "same-origin", cache: "no-store", signal: abort.signal });
       if (response.ok) {
         const data = await response.json();
         if (data.rows) rows(data);
@@ -61,6 +65,8 @@
       }
     } catch (e) {
       if (live) live.textContent = "not connected (the server stopped?)";
+    } finally {
+      window.clearTimeout(timer);
     }
     window.setTimeout(poll, every);
   }
