@@ -37,6 +37,19 @@ def test_mean_interval_matches_scipy_t_interval():
     assert iv.high - iv.mean == pytest.approx(2.446912 * np.std(x, ddof=1) / math.sqrt(7), rel=1e-5)
 
 
+def test_mean_interval_is_bit_for_bit_scipys_t_interval():
+    """The fast path must give scipy's exact floats (reports and their JSON stay the same)."""
+    rng = np.random.default_rng(30)
+    for n in (2, 3, 5, 20, 137):
+        for scale in (1e-3, 1.0, 40.0, 1e6):
+            x = list(rng.normal(50.0, scale, size=n))
+            for confidence in (0.9, 0.95, 0.99):
+                iv = mean_interval(x, confidence)
+                m = float(np.asarray(x).mean())
+                low, high = stats.t.interval(confidence, n - 1, loc=m, scale=stats.sem(x))
+                assert (iv.low, iv.high) == (float(low), float(high)), (n, scale, confidence)
+
+
 def test_constant_values_give_zero_width_interval():
     iv = mean_interval([3.0, 3.0, 3.0])
     assert iv.low == iv.mean == iv.high == 3.0

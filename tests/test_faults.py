@@ -260,7 +260,7 @@ def test_what_report_tune_and_robustness_say_when_interrupted(tmp_path: Path, re
     assert done.exit_code == 143 and done.stderr.splitlines() == [
         f"interrupted: the report in {out} is not finished; write it with: delibctl --db {db} report --study fq --out {out}"
     ], done.output
-    monkeypatch.setattr("delibctl.report.build.build_report", lambda *a: {})
+    monkeypatch.setattr("delibctl.report.build.build_report", lambda *a, **k: {})
     monkeypatch.setattr("delibctl.kinds.reproduce.study_tables", interrupt(INT))  # printing: after user_errors
     done = runner.invoke(app, ["--db", str(db), "report", "--study", "fq", "-o", str(out)])
     assert done.exit_code == 130 and done.stderr.splitlines() == ["interrupted"], done.output

@@ -59,13 +59,19 @@ def mean_interval(
     12.7); an end beyond ``bounds`` is moved to the bound, so an interval never claims an
     impossible value. The mean is never clipped (it lies within ``bounds`` if the values do).
     """
-    from scipy import stats
+    from scipy.special import stdtrit
 
     x = np.asarray(values, dtype=float)
     m = float(x.mean()) if len(x) else math.nan
-    if len(x) < 2 or float(x.std(ddof=1)) == 0.0:
+    sd = float(x.std(ddof=1)) if len(x) >= 2 else 0.0
+    if sd == 0.0:
         return Interval(m, m, m)
-    low, high = stats.t.interval(confidence, len(x) - 1, loc=m, scale=stats.sem(x))
+    # scipy.stats.t.interval(confidence, n - 1, loc=m, scale=stats.sem(x)), the same operations
+    # in the same order (so the same bits), without its argument checks: a report computes a
+    # few hundred of these, and those checks were most of their time.
+    sem = sd / len(x) ** 0.5
+    low = float(stdtrit(len(x) - 1, (1.0 - confidence) / 2)) * sem + m
+    high = float(stdtrit(len(x) - 1, (1.0 + confidence) / 2)) * sem + m
     lo, hi = bounds
     return Interval(m, float(min(max(low, lo), hi)), float(max(min(high, hi), lo)))
 

@@ -58,7 +58,8 @@ class ReproduceStudy(StudyKind):
     def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
         from delibctl.report.build import build_report
 
-        return {"kind": self.name, **build_report(store, summary["study"], out, *where)}
+        computed = {k: v for k, v in summary.items() if k not in ("kind", "written")}  # study_summary's own
+        return {"kind": self.name, **build_report(store, summary["study"], out, *where, summary=computed)}
 
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         return study_tables(summary)

@@ -39,10 +39,12 @@ __all__ = ["CLAIM_COLUMNS", "DECOMPOSITION_COLUMNS", "DPI", "EXAMPLE_MIN_CYCLES"
 
 
 def build_report(store: ExperienceStore, study: str, out: Path, workers: int | None = None,
-                 executor: str = "local", scheduler: str | None = None) -> dict[str, Any]:
+                 executor: str = "local", scheduler: str | None = None,
+                 summary: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write the report folder of a study or a group of replicates; ``workers`` processes draw
     the figures (default: the cores), on ``executor`` (make_executor's). A group's figures show
-    its replicates pooled."""
+    its replicates pooled. ``summary``: the study's :func:`study_summary`, when the caller has
+    just computed it from the same store (computing it again was a third of a report's work)."""
     from delibctl.experiments.executor import Pending, default_workers, make_executor
     from delibctl.experiments.study import exp2_name, find_group
     from delibctl.experiments.summary import study_summary
@@ -67,7 +69,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
         choices = pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
         example = members[0] if members else group.members[0].study  # type: ignore[union-attr]
         tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
-        summary = study_summary(store, study)
+        summary = dict(study_summary(store, study) if summary is None else summary)
         summary["written"] = written_of(store.find_study(study))
         extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
         tasks += [draw((name, summary)) for name in
