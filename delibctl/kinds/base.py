@@ -59,6 +59,15 @@ class StudyKind:
         fuller one the report computed on the way)."""
         raise NotImplementedError
 
+    def report(self, store: ExperienceStore, info: StudyInfo, out: Path, where: Where) -> dict[str, Any]:
+        """``delibctl report``'s folder of the row ``info``: its summary, headed by the tags and
+        note a researcher wrote (``delibctl batches tag / note``), written by
+        :meth:`write_report`; returns what to print. A kind whose report can overlap computing
+        the summary with drawing overrides it."""
+        from delibctl.report.markdown import written_of
+
+        return self.write_report(store, {**self.summary(store, info), "written": written_of(info)}, out, where)
+
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         raise NotImplementedError
 
@@ -137,10 +146,4 @@ def write_report(store: ExperienceStore, subjects: Sequence[Any], out: Path,
         comparison = sj.compare(store, subjects)
         load("delibctl.report.subjects:build_comparison_report")(comparison, out)
         return comparison
-    from delibctl.report.markdown import written_of
-
-    kind = kind_of(subjects[0].kind)
-    info = store.get_study(subjects[0].name)
-    # The tags and note a researcher wrote head the report (``delibctl batches tag / note``).
-    summary = {**kind.summary(store, info), "written": written_of(info)}
-    return kind.write_report(store, summary, out, where or Where())
+    return kind_of(subjects[0].kind).report(store, store.get_study(subjects[0].name), out, where or Where())

@@ -61,6 +61,13 @@ class ReproduceStudy(StudyKind):
         computed = {k: v for k, v in summary.items() if k not in ("kind", "written")}  # study_summary's own
         return {"kind": self.name, **build_report(store, summary["study"], out, *where, summary=computed)}
 
+    def report(self, store: ExperienceStore, info: StudyInfo, out: Path, where: Where) -> dict[str, Any]:
+        from delibctl.report.build import build_report
+
+        # build_report computes the summary itself, while its workers draw the two figures that
+        # need none (computed here first, it was a serial third of the report's time).
+        return {"kind": self.name, **build_report(store, info.name, out, *where)}
+
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         return study_tables(summary)
 
