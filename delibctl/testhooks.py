@@ -8,6 +8,9 @@ has any effect.
 
 * ``DELIBCTL_REPORT_SAVED=1``: a batch says each committed trial on stderr as
   ``saved run=<id> trial=<index>``, the suite's evidence of what was committed.
+* ``DELIBCTL_REPORT_RETRIED=1``: a store call that succeeded after a transient loss says so on
+  stderr as ``retried <call> after <n> losses in <s> s`` (store/retry.py), the suite's evidence
+  that a restart was met and survived, and how long it took.
 * ``DELIBCTL_TEST_HOLD_AFTER=N``: a batch stops once it has committed N trials and waits there
   to be killed, so that a test's kill lands mid-batch however fast the machine is (waiting for
   "saved" lines alone races the batch's end). Each trial then commits on its own, so "after
@@ -23,6 +26,7 @@ import sys
 import time
 
 REPORT_SAVED_ENV = "DELIBCTL_REPORT_SAVED"
+REPORT_RETRIED_ENV = "DELIBCTL_REPORT_RETRIED"
 HOLD_AFTER_ENV = "DELIBCTL_TEST_HOLD_AFTER"
 HOLD_UPGRADE_ENV = "DELIBCTL_TEST_HOLD_UPGRADE"
 # A held process nobody killed gives up after this long (a failed run), never lingers for good.
@@ -32,6 +36,12 @@ HOLD_SECONDS = 600.0
 def report_saved() -> bool:
     """Whether a batch says each trial it commits ($DELIBCTL_REPORT_SAVED = 1)."""
     return os.environ.get(REPORT_SAVED_ENV) == "1"
+
+
+def report_retried(call: str, losses: int, seconds: float) -> None:
+    """Say a call survived ``losses`` transient losses in ``seconds``, if $DELIBCTL_REPORT_RETRIED = 1."""
+    if os.environ.get(REPORT_RETRIED_ENV) == "1":
+        print(f"retried {call} after {losses} losses in {seconds:.2f} s", file=sys.stderr, flush=True)
 
 
 def hold_after() -> int | None:

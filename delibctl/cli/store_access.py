@@ -12,6 +12,7 @@ if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
 
 STALE_ENV = "DELIBCTL_STALE_S"
+RETRY_ENV = "DELIBCTL_RETRY_S"
 
 
 def open_store(ctx: typer.Context, *, write: bool) -> ExperienceStore:
@@ -20,8 +21,10 @@ def open_store(ctx: typer.Context, *, write: bool) -> ExperienceStore:
 
     db = (ctx.find_root().obj or {}).get("db")
     max_age = stale_after_s()  # a bad $DELIBCTL_STALE_S fails before anything is opened
+    retry = retry_s()
     store = open_url(resolve_url(db), create=write)
     store.stale_after_s = max_age  # how old a heartbeat may be before its run is taken as dead
+    store.retry_s = retry  # how long a lost connection or a busy database is retried (store/retry.py)
     return store
 
 
@@ -37,15 +40,26 @@ def stale_after_s() -> float:
     """Seconds without a heartbeat after which a 'running' run is taken as dead ($DELIBCTL_STALE_S)."""
     from delibctl.store.sqlstore import STALE_AFTER_S
 
-    raw = os.environ.get(STALE_ENV, "").strip()
+    return _seconds(STALE_ENV, STALE_AFTER_S)
+
+
+def retry_s() -> float:
+    """Seconds a store call retries a lost connection or a busy database ($DELIBCTL_RETRY_S; 0: off)."""
+    from delibctl.store.retry import RETRY_S
+
+    return _seconds(RETRY_ENV, RETRY_S)
+
+
+def _seconds(env: str, default: float) -> float:
+    raw = os.environ.get(env, "").strip()
     if not raw:
-        return STALE_AFTER_S
+        return default
     try:
         value = float(raw)
     except ValueError:
-        raise ValueError(f"{STALE_ENV}: expected a number of seconds, got {raw!r}") from None
+        raise ValueError(f"{env}: expected a number of seconds, got {raw!r}") from None
     if not math.isfinite(value) or value < 0:
-        raise ValueError(f"{STALE_ENV}: must be a finite number of seconds >= 0, got {raw!r}")
+        raise ValueError(f"{env}: must be a finite number of seconds >= 0, got {raw!r}")
     return value
 
 

@@ -305,7 +305,8 @@ def run_batch(
                 raise
             except BaseException:
                 _best_effort(lambda: commit(consistent))
-                store.set_run_status(run_id, "failed")
+                # Best effort too: a store lost past its retry time must not hide why the run stopped.
+                _best_effort(lambda: store.set_run_status(run_id, "failed"))
                 raise
             store.set_run_status(run_id, "completed")
             outcome.results[run_id] = results

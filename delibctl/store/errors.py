@@ -9,7 +9,12 @@ from sqlalchemy import exc as sa_exc
 
 
 class StoreError(Exception):
-    """A database problem, said in one line a user can act on."""
+    """A database problem, said in one line a user can act on.
+
+    ``commit_unknown``: raised by a write's COMMIT itself, whose answer never came (a lost
+    connection): the write may or may not be stored (store/retry.py resolves which)."""
+
+    commit_unknown = False
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(message.split()))
@@ -17,8 +22,13 @@ class StoreError(Exception):
 
 class StoreBusy(StoreError):
     """Another connection holds the lock for longer than the busy timeout (or SQLite refused
-    at once, without its busy handler: it does so around a new file's switch to WAL)."""
+    at once, without its busy handler: it does so around a new file's switch to WAL).
+    Transient: a long command retries it (store/retry.py)."""
 
+
+class StoreLost(StoreError):
+    """The server cannot be reached, or the connection to it was lost (a restart, a failover,
+    a network blip). Transient: a long command retries it once it has connected (store/retry.py)."""
 
 
 # PostgreSQL's SQLSTATEs (its errcodes appendix) that a user can act on, by what they mean.
@@ -51,13 +61,13 @@ def _translate_postgres(orig: BaseException, where: str) -> StoreError | None:
             or re.search(r'role "[^"]*" does not exist', text)):
         return StoreError(f"{_server(where)} refused the user or password in the URL ({_after_failed(text)})")
     if "connection refused" in low or "could not connect" in low or "timeout expired" in low:
-        return StoreError(f"cannot connect to {_server(where)}: is it running, on that host and port? ({_after_failed(text)})")
+        return StoreLost(f"cannot connect to {_server(where)}: is it running, on that host and port? ({_after_failed(text)})")
     if "could not translate host name" in low or "name or service not known" in low:
-        return StoreError(f"cannot connect to {_server(where)}: unknown host ({_after_failed(text)})")
+        return StoreLost(f"cannot connect to {_server(where)}: unknown host ({_after_failed(text)})")
     if low.startswith("connection failed"):  # libpq's words for any other failure to connect
-        return StoreError(f"cannot connect to {_server(where)} ({_after_failed(text)})")
+        return StoreLost(f"cannot connect to {_server(where)} ({_after_failed(text)})")
     if state in _PG_LOST or "server closed the connection" in low or "consuming input failed" in low:
-        return StoreError(f"lost the connection to {_server(where)} ({_after_failed(text)}); what was committed is kept: resume")
+        return StoreLost(f"lost the connection to {_server(where)} ({_after_failed(text)}); what was committed is kept: resume")
     if state == "42501":
         return StoreError(f"{where}: permission denied ({text}): grant the user access to delibctl's tables "
                           "(docs/scale-out.md, PostgreSQL)")

@@ -40,6 +40,7 @@ class ExperienceStore(Protocol):
     url: str
     path: Path | None  # the SQLite file, or None (memory, or a server database)
     stale_after_s: float  # seconds without a heartbeat after which a running run is dead
+    retry_s: float  # seconds a call retries a lost connection or a busy database (0: off; store/retry.py)
 
     # ----------------------------------------------------------------- lifecycle
 

@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Self
+from typing import Any, Self
 
 import numpy as np
 from sqlalchemy import Connection, Engine, case, func, insert, select, update
@@ -36,8 +36,10 @@ from delibctl.store.engine import (
     where_of,
 )
 from delibctl.store.errors import StoreBusy, StoreError, translate_error
-from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
-from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
+from delibctl.store.interface import ExperienceStore
+from delibctl.store.retry import Resolution, Resolver, Retry, retrying
+from delibctl.store.learners import live_learner, lock_set, refuse_second_learner, refuse_while_learnt
+from delibctl.store.models import RUN_STATUSES, ProfileSnapshot, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
 from delibctl.store.statuses import orphaned_running, settle_runs
@@ -59,9 +61,6 @@ from delibctl.store.rows import (
     utc_now,
 )
 from delibctl.store.versions import current_revision, head_revision, migrate, schema_problem, table_names
-
-if TYPE_CHECKING:
-    from delibctl.store.interface import ExperienceStore
 
 from delibctl.trial import TrialResult
 
@@ -116,6 +115,20 @@ def _insert_trials(conn: Connection, run_id: int, indices: list[int], batch: Seq
         insert_samples(conn, samples)
 
 
+def _still_the_learner(s: Session, run_id: int, profile_set: str, stale_after_s: float) -> None:
+    """After a loss, before a learning run writes its set again: had its heartbeat gone stale
+    while the database could not be reached, another learner may have been let in; then this
+    run stops, writing nothing (the set is the other's now). Locked as create_run locks, so
+    either this commit renews the heartbeat first, or it sees the other run (learners.py)."""
+    lock_set(s, profile_set)
+    other = live_learner(s, profile_set, stale_after_s, run_id)
+    if other is not None:
+        raise StoreError(
+            f"run {run_id} stops: while the database could not be reached, run {other[0]!r} started learning "
+            f"into profile set {profile_set!r} (this run's heartbeat had gone stale); its last trials are not "
+            "stored: resume it once that run is done")
+
+
 def _id_named(s: Session, model: type[Run | Study], name: str) -> int | None:
     """The id of the run or study called ``name``, None if there is none."""
     return s.scalar(select(model.id).where(model.name == name))
@@ -132,6 +145,49 @@ def _study_id(s: Session, name: str | None, missing: str) -> int | None:
     return study_id
 
 
+# Transient loss (store/retry.py): every call the interface names is retried, at its outermost
+# level. After a COMMIT without an answer, a write is redone only if redoing it writes nothing new
+# (these), or once its resolver (below) has found it not stored; any other is not retried then.
+_REDO_SAFE = frozenset({"set_study_status", "set_run_status", "heartbeat", "mark_stale_runs", "ensure_profile_set",
+                        "save_knowledge", "archive_study", "tag_study", "note_study"})
+_RETRIED = frozenset(n for n, v in vars(ExperienceStore).items()
+                     if callable(v) and not n.startswith("_") and n != "close")
+
+
+def _trials_stored(store: Store, run_id: int, batch: Sequence[tuple[int, TrialResult]], *_: Any) -> Resolution:
+    """save_trials is one transaction: all of its trials are stored, or none."""
+    have = store.done_trial_indices(run_id) & {i for i, _ in batch}
+    if have and len(have) != len({i for i, _ in batch}):  # cannot happen (one transaction); say so if it does
+        raise StoreError(f"run {run_id}: only trials {sorted(have)} of an unanswered commit are stored")
+    return bool(have), None
+
+
+def _named_stored(model: type[Run | Study]) -> Resolver:
+    """create_run / create_study refuse a name that exists: after an unanswered commit, a row
+    of that name is the one the commit wrote (its first attempt had found no such row)."""
+
+    def resolve(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
+        with store._read() as s:
+            found = _id_named(s, model, name)
+        return found is not None, found
+
+    return resolve
+
+
+def _snapshot_stored(store: Store, name: str, label: str, run_id: int | None, trials_done: int,
+                     *_: Any) -> Resolution:
+    with store._read() as s:
+        found = s.scalar(select(ProfileSnapshot.id).where(
+            ProfileSnapshot.label == label, ProfileSnapshot.trials_done == trials_done,
+            ProfileSnapshot.run_id.is_(None) if run_id is None else ProfileSnapshot.run_id == run_id))
+    return found is not None, found
+
+
+_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "create_run": _named_stored(Run),
+                                   "create_study": _named_stored(Study), "snapshot_profiles": _snapshot_stored}
+
+
+@retrying(_REDO_SAFE, _RESOLVERS, _RETRIED)
 class Store(StudyQueries, ProfileSets, Bookkeeping):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
 
@@ -152,6 +208,16 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         self.path = path
         self._where = where_of(url, path)
         self.stale_after_s = STALE_AFTER_S
+        self.retry = Retry()  # off until asked (the command line sets $DELIBCTL_RETRY_S)
+
+    @property
+    def retry_s(self) -> float:
+        """How long a call retries a transient loss, from the first (0: not at all; store/retry.py)."""
+        return self.retry.seconds
+
+    @retry_s.setter
+    def retry_s(self, seconds: float) -> None:
+        self.retry.seconds = seconds
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -193,6 +259,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         except BaseException:
             store.close()
             raise
+        store.retry.connected = True  # from now on a loss is transient (opening is not retried)
         return store
 
     def close(self) -> None:
@@ -231,10 +298,18 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
-        """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back."""
-        with self._errors(), self._sessions.begin() as session:
+        """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back.
+        A COMMIT that gets no answer is said with ``commit_unknown`` (see store/retry.py)."""
+        with self._errors(), self._sessions() as session:  # closing it rolls back what was not committed
+            session.begin()
             session.connection(execution_options={WRITE: True})
             yield session
+            try:
+                session.commit()
+            except sa_exc.DBAPIError as exc:
+                said = translate_error(exc, self._where)
+                said.commit_unknown = True
+                raise said from None
 
     @contextmanager
     def _read(self) -> Iterator[Session]:
@@ -490,6 +565,8 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             was = conn.scalar(select(Run.status).where(Run.id == run_id))
             if was is None:
                 raise StoreError(f"no run with id {run_id}")
+            if self.retry.reconnected and profile_set is not None and profile_rows is not None:
+                _still_the_learner(s, run_id, profile_set, self.stale_after_s)
             if indices:
                 _insert_trials(conn, run_id, indices, batch)
             if profile_rows is not None:
@@ -505,6 +582,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             )
             if was == "interrupted":
                 settle_runs(s, [run_id])
+        self.retry.reconnected = False
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
