@@ -227,6 +227,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("reproduce tolerance inf", "missing", ["reproduce", "--quick", "--tolerance", "inf"], "learning.tolerance", 2),
     ("run id beyond 64 bits", "good", ["runs", "show", "9" * 30], "no run named", 2),
     ("stale age not a number", "good", ["runs", "list"], "DELIBCTL_STALE_S: expected a number", 2),
+    ("retry time not a number", "good", ["runs", "list"], "DELIBCTL_RETRY_S: expected a number", 2),
     # names and choices
     ("unknown process", "missing", ["train", "--process", "psychic"], "unknown process 'psychic'", 2),
     ("unknown selector", "missing", ["evaluate", "--selector", "psychic"], "unknown selector 'psychic'", 2),
@@ -331,6 +332,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
      "cannot connect to the PostgreSQL server of postgresql+psycopg://u:***@127.0.0.1:1/x: is it running", 2),
 ]
 ENV = {"stale age not a number": {"DELIBCTL_STALE_S": "soon"},
+       "retry time not a number": {"DELIBCTL_RETRY_S": "soon"},
        "reset a set being learnt into": {"DELIBCTL_STALE_S": "3600"},
        "import over a set being learnt into": {"DELIBCTL_STALE_S": "3600"}}
 

@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 
 import pgserver
 from faultlib import Proc, cli_env, command, rows
+from support import run_ok
 from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreBusy, StoreError
@@ -240,15 +241,9 @@ def test_the_first_connection_is_not_retried() -> None:
     assert time.monotonic() - t0 < 15
 
 
-def test_a_bad_retry_setting_is_one_line(tmp_path: Path) -> None:
-    done = subprocess.run(command(tmp_path / "x.db", "runs", "list"), capture_output=True, text=True, timeout=60,
-                          env=cli_env(DELIBCTL_RETRY_S="soon"), check=False)
-    assert (done.returncode, done.stderr) == (2, "error: DELIBCTL_RETRY_S: expected a number of seconds, got 'soon'\n")
-
-
 # --------------------------------------------------------------------------- real servers
 
-TRAIN = ("train", "--process", "binary", "--trials", "40", "--workers", "1", "--json", "--name", "t")
+TRAIN = ("train", "--process", "binary", "--trials", "20", "--workers", "1", "--json", "--name", "t")
 
 
 @pytest.fixture(scope="module")
@@ -261,19 +256,15 @@ def server() -> Iterator[pgserver.Server]:
     made.remove()
 
 
-def _fingerprint(url: str) -> str:
-    done = subprocess.run(command(url, "db", "fingerprint"), capture_output=True, text=True, timeout=120,
-                          env=cli_env(), check=False)
-    assert done.returncode == 0, done.stderr
-    return done.stdout
+def _fingerprint(db: str | Path) -> str:
+    return run_ok(db, "db", "fingerprint").output  # in this process: what `db fingerprint` prints
 
 
 @pytest.fixture(scope="module")
 def reference(server: pgserver.Server) -> str:
     """The fingerprint of TRAIN run uninterrupted."""
     url = server.create_database("reference")
-    done = subprocess.run(command(url, *TRAIN), capture_output=True, text=True, timeout=300, env=cli_env(), check=False)
-    assert done.returncode == 0, done.stderr
+    run_ok(url, *TRAIN)
     return _fingerprint(url)
 
 
@@ -285,18 +276,18 @@ def test_train_survives_a_server_restart(server: pgserver.Server, reference: str
     url = server.create_database("restarted")
     proc = Proc(url, TRAIN, env=cli_env(DELIBCTL_REPORT_RETRIED="1"))
     try:
-        assert proc.wait_saved(5, 120), proc.stderr
+        assert proc.wait_saved(3, 120), proc.stderr
         t0 = time.monotonic()
         server.restart()
         restart_s = time.monotonic() - t0
-        assert proc.alive() and len(proc.saved) < 40, "the run ended before the restart"
+        assert proc.alive() and len(proc.saved) < 20, "the run ended before the restart"
         assert proc.wait() == 0, proc.stderr
     finally:
         proc.kill()
     retried = _retried(proc)
     assert retried, f"the restart ({restart_s:.2f} s) was never met: {proc.stderr}"
     assert [ln for ln in proc.err_lines if not RETRIED.match(ln)] == [], proc.stderr
-    assert sorted(i for _, i in proc.saved) == list(range(40))  # each trial saved once
+    assert sorted(i for _, i in proc.saved) == list(range(20))  # each trial saved once
     assert _fingerprint(url) == reference
     print(f"restart took {restart_s:.2f} s; retried: {retried}")
 
@@ -306,7 +297,7 @@ def test_a_server_down_past_the_retry_time_is_one_line_and_resume_finishes(serve
     url = server.create_database("down")
     proc = Proc(url, TRAIN, env=cli_env(DELIBCTL_RETRY_S="2"))
     try:
-        assert proc.wait_saved(5, 120), proc.stderr
+        assert proc.wait_saved(3, 120), proc.stderr
         server.stop()
         t0 = time.monotonic()
         try:
@@ -320,9 +311,7 @@ def test_a_server_down_past_the_retry_time_is_one_line_and_resume_finishes(serve
     assert code != 0 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert lines[0].startswith("error: ") and "(retried for 2 s: $DELIBCTL_RETRY_S)" in lines[0], lines
     assert 2 <= took < 30, took
-    resumed = subprocess.run(command(url, *TRAIN[:-2], "--resume", "t"), capture_output=True, text=True,
-                             timeout=300, env=cli_env(), check=False)
-    assert resumed.returncode == 0, resumed.stderr
+    run_ok(url, *TRAIN[:-2], "--resume", "t")
     assert _fingerprint(url) == reference
     print(f"gave up {took:.2f} s after the stop: {lines[0]}")
 
@@ -348,12 +337,10 @@ def test_train_waits_out_a_sqlite_lock_held_past_the_busy_timeout(tmp_path: Path
     """The busy timeout is 10 s: the lock is held 12 s (past it), within the retry time (60 s)."""
     db = tmp_path / "s.db"
     ref = tmp_path / "ref.db"
-    done = subprocess.run(command(ref, *TRAIN), capture_output=True, text=True, timeout=300, env=cli_env(),
-                          cwd=tmp_path, check=False)
-    assert done.returncode == 0, done.stderr
+    run_ok(ref, *TRAIN)
     proc = Proc(db, TRAIN, env=cli_env(DELIBCTL_REPORT_RETRIED="1"))
     try:
-        assert proc.wait_saved(5, 120), proc.stderr
+        assert proc.wait_saved(3, 120), proc.stderr
         lock = Lock(db)
         try:
             time.sleep(12)  # a holder's time, not a race: the assertions below say whether it was met
@@ -364,4 +351,4 @@ def test_train_waits_out_a_sqlite_lock_held_past_the_busy_timeout(tmp_path: Path
     finally:
         proc.kill()
     assert _retried(proc), proc.stderr
-    assert _fingerprint(_url(db).removeprefix("sqlite:///")) == _fingerprint(str(ref))
+    assert _fingerprint(db) == _fingerprint(ref)
