@@ -215,6 +215,29 @@ def test_a_second_learner_let_in_during_the_outage_stops_the_first(busy: tuple[S
     assert store.done_trial_indices(run) == set()
 
 
+def test_a_reset_during_the_outage_stops_the_run_rather_than_be_undone(busy: tuple[Store, Path]) -> None:
+    store, db = busy
+    run = _learning_run(store, "first")
+    store.save_trials(run, [(0, _trial(0))], "p", ProfileTable({(0, "binary", 50.0): ProcessProfile(1.0, 1)}), 0.1)
+    lock = Lock(db)
+    other = Store.open(_url(db), create=False)
+    other.stale_after_s = 0.0
+
+    def meanwhile() -> None:
+        lock.release()
+        time.sleep(0.01)  # the reset's timestamp after the run's last heartbeat, on any clock's resolution
+        other.reset_profiles("p")
+
+    _during_the_wait(store, meanwhile)
+    try:
+        with pytest.raises(StoreError, match=r"^run \d+ stops: while the database could not be reached, profile set "
+                                             r"'p' was reset"):
+            store.save_trials(run, [(1, _trial(1))], "p", ProfileTable({(0, "binary", 50.0): ProcessProfile(2.0, 2)}), 0.1)
+    finally:
+        other.close()
+    assert store.done_trial_indices(run) == {0} and store.load_profiles("p") == ProfileTable()
+
+
 def test_with_no_other_learner_the_reconnected_run_goes_on(busy: tuple[Store, Path]) -> None:
     store, db = busy
     run = _learning_run(store, "first")
