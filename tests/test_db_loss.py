@@ -353,6 +353,7 @@ def test_reproduce_quick_survives_a_server_restart(server: pgserver.Server) -> N
         proc.kill()
     assert _retried(proc), proc.stderr
     assert known in _fingerprint(url).splitlines()[-1]
+    print(f"reproduce --quick retried: {_retried(proc)}")
 
 
 @pytest.mark.slow
