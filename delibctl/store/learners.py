@@ -25,7 +25,7 @@ from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from delibctl.store.errors import StoreError
-from delibctl.store.models import ProfileSet, Run, Study
+from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Study
 from delibctl.store.rows import LAST_HEARD, stale_cutoff, utc_now
 
 
@@ -85,3 +85,26 @@ def refuse_while_learnt(s: Session, profile_set: str, stale_after_s: float, acti
         f"or if its process died, retry in {left:.0f} s, when it counts as stale "
         f"(no heartbeat for {stale_after_s:g} s, $DELIBCTL_STALE_S)"
     )
+
+
+def still_the_learner(s: Session, run_id: int, profile_set: str, stale_after_s: float) -> None:
+    """After a loss, before a learning run writes its set again: had its heartbeat gone stale
+    while the database could not be reached, another learner may have been let in; then this
+    run stops, writing nothing (the set is the other's now). Locked as create_run locks, so
+    either this commit renews the heartbeat first, or it sees the other run (learners.py)."""
+    set_id = lock_set(s, profile_set)
+    other = live_learner(s, profile_set, stale_after_s, run_id)
+    if other is not None:
+        raise StoreError(
+            f"run {run_id} stops: while the database could not be reached, run {other[0]!r} started learning "
+            f"into profile set {profile_set!r} (this run's heartbeat had gone stale); its last trials are not "
+            "stored: resume it once that run is done")
+    heard = s.scalar(select(LAST_HEARD).where(Run.id == run_id))
+    restarted = None if set_id is None or heard is None else s.scalar(select(ProfileSnapshot.label).where(
+        ProfileSnapshot.set_id == set_id, ProfileSnapshot.run_id.is_(None), ProfileSnapshot.trials_done < 0,
+        ProfileSnapshot.created_at > heard).limit(1))
+    if restarted is not None:  # a reset or an import (its start marker, rows.mark_start) meanwhile
+        raise StoreError(
+            f"run {run_id} stops: while the database could not be reached, profile set {profile_set!r} was "
+            f"{'reset' if restarted == '(reset)' else 'imported into'} (this run's heartbeat had gone stale); "
+            "storing its trials would undo that: resume it to learn from the set as it is now")

@@ -38,7 +38,7 @@ from delibctl.store.engine import (
 from delibctl.store.errors import StoreBusy, StoreError, translate_error
 from delibctl.store.interface import ExperienceStore
 from delibctl.store.retry import Resolution, Resolver, Retry, retrying
-from delibctl.store.learners import live_learner, lock_set, refuse_second_learner, refuse_while_learnt
+from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt, still_the_learner
 from delibctl.store.models import RUN_STATUSES, ProfileSnapshot, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
@@ -115,29 +115,6 @@ def _insert_trials(conn: Connection, run_id: int, indices: list[int], batch: Seq
         insert_samples(conn, samples)
 
 
-def _still_the_learner(s: Session, run_id: int, profile_set: str, stale_after_s: float) -> None:
-    """After a loss, before a learning run writes its set again: had its heartbeat gone stale
-    while the database could not be reached, another learner may have been let in; then this
-    run stops, writing nothing (the set is the other's now). Locked as create_run locks, so
-    either this commit renews the heartbeat first, or it sees the other run (learners.py)."""
-    set_id = lock_set(s, profile_set)
-    other = live_learner(s, profile_set, stale_after_s, run_id)
-    if other is not None:
-        raise StoreError(
-            f"run {run_id} stops: while the database could not be reached, run {other[0]!r} started learning "
-            f"into profile set {profile_set!r} (this run's heartbeat had gone stale); its last trials are not "
-            "stored: resume it once that run is done")
-    heard = s.scalar(select(LAST_HEARD).where(Run.id == run_id))
-    restarted = None if set_id is None or heard is None else s.scalar(select(ProfileSnapshot.label).where(
-        ProfileSnapshot.set_id == set_id, ProfileSnapshot.run_id.is_(None), ProfileSnapshot.trials_done < 0,
-        ProfileSnapshot.created_at > heard).limit(1))
-    if restarted is not None:  # a reset or an import (its start marker, rows.mark_start) meanwhile
-        raise StoreError(
-            f"run {run_id} stops: while the database could not be reached, profile set {profile_set!r} was "
-            f"{'reset' if restarted == '(reset)' else 'imported into'} (this run's heartbeat had gone stale); "
-            "storing its trials would undo that: resume it to learn from the set as it is now")
-
-
 def _id_named(s: Session, model: type[Run | Study], name: str) -> int | None:
     """The id of the run or study called ``name``, None if there is none."""
     return s.scalar(select(model.id).where(model.name == name))
@@ -171,16 +148,16 @@ def _trials_stored(store: Store, run_id: int, batch: Sequence[tuple[int, TrialRe
     return bool(have), None
 
 
-def _named_stored(model: type[Run | Study]) -> Resolver:
-    """create_run / create_study refuse a name that exists: after an unanswered commit, a row
-    of that name is the one the commit wrote (its first attempt had found no such row)."""
+def _run_stored(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
+    """create_run (and create_study) refuse a name that exists: after an unanswered commit, a
+    row of that name is the one the commit wrote (its first attempt had found no such row)."""
+    found = store.find_run(name)
+    return found is not None, None if found is None else found.id
 
-    def resolve(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
-        with store._read() as s:
-            found = _id_named(s, model, name)
-        return found is not None, found
 
-    return resolve
+def _study_stored(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
+    found = store.find_study(name)
+    return found is not None, None if found is None else found.id
 
 
 def _snapshot_stored(store: Store, name: str, label: str, run_id: int | None, trials_done: int,
@@ -192,8 +169,8 @@ def _snapshot_stored(store: Store, name: str, label: str, run_id: int | None, tr
     return found is not None, found
 
 
-_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "create_run": _named_stored(Run),
-                                   "create_study": _named_stored(Study), "snapshot_profiles": _snapshot_stored}
+_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "create_run": _run_stored,
+                                   "create_study": _study_stored, "snapshot_profiles": _snapshot_stored}
 
 
 @retrying(_REDO_SAFE, _RESOLVERS, _RETRIED)
@@ -575,7 +552,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             if was is None:
                 raise StoreError(f"no run with id {run_id}")
             if self.retry.reconnected and profile_set is not None and profile_rows is not None:
-                _still_the_learner(s, run_id, profile_set, self.stale_after_s)
+                still_the_learner(s, run_id, profile_set, self.stale_after_s)
             if indices:
                 _insert_trials(conn, run_id, indices, batch)
             if profile_rows is not None:
