@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Self
+from typing import Any, Self
 
 import numpy as np
 from sqlalchemy import Connection, Engine, case, func, insert, select, update
@@ -36,8 +36,10 @@ from delibctl.store.engine import (
     where_of,
 )
 from delibctl.store.errors import StoreBusy, StoreError, translate_error
-from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt
-from delibctl.store.models import RUN_STATUSES, Run, Sample, Study, Trial
+from delibctl.store.interface import ExperienceStore
+from delibctl.store.retry import Resolution, Resolver, Retry, retrying
+from delibctl.store.learners import lock_set, refuse_second_learner, refuse_while_learnt, still_the_learner
+from delibctl.store.models import RUN_STATUSES, ProfileSnapshot, Run, Sample, Study, Trial
 from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
 from delibctl.store.statuses import orphaned_running, settle_runs
@@ -59,9 +61,6 @@ from delibctl.store.rows import (
     utc_now,
 )
 from delibctl.store.versions import current_revision, head_revision, migrate, schema_problem, table_names
-
-if TYPE_CHECKING:
-    from delibctl.store.interface import ExperienceStore
 
 from delibctl.trial import TrialResult
 
@@ -132,6 +131,49 @@ def _study_id(s: Session, name: str | None, missing: str) -> int | None:
     return study_id
 
 
+# Transient loss (store/retry.py): every call the interface names is retried, at its outermost
+# level. After a COMMIT without an answer, a write is redone only if redoing it writes nothing new
+# (these), or once its resolver (below) has found it not stored; any other is not retried then.
+_REDO_SAFE = frozenset({"set_study_status", "set_run_status", "heartbeat", "mark_stale_runs", "ensure_profile_set",
+                        "save_knowledge", "archive_study", "tag_study", "note_study"})
+_RETRIED = frozenset(n for n, v in vars(ExperienceStore).items()
+                     if callable(v) and not n.startswith("_") and n != "close")
+
+
+def _trials_stored(store: Store, run_id: int, batch: Sequence[tuple[int, TrialResult]], *_: Any) -> Resolution:
+    """save_trials is one transaction: all of its trials are stored, or none."""
+    have = store.done_trial_indices(run_id) & {i for i, _ in batch}
+    if have and len(have) != len({i for i, _ in batch}):  # cannot happen (one transaction); say so if it does
+        raise StoreError(f"run {run_id}: only trials {sorted(have)} of an unanswered commit are stored")
+    return bool(have), None
+
+
+def _run_stored(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
+    """create_run (and create_study) refuse a name that exists: after an unanswered commit, a
+    row of that name is the one the commit wrote (its first attempt had found no such row)."""
+    found = store.find_run(name)
+    return found is not None, None if found is None else found.id
+
+
+def _study_stored(store: Store, *_: Any, name: str, **__: Any) -> Resolution:
+    found = store.find_study(name)
+    return found is not None, None if found is None else found.id
+
+
+def _snapshot_stored(store: Store, name: str, label: str, run_id: int | None, trials_done: int,
+                     *_: Any) -> Resolution:
+    with store._read() as s:
+        found = s.scalar(select(ProfileSnapshot.id).where(
+            ProfileSnapshot.label == label, ProfileSnapshot.trials_done == trials_done,
+            ProfileSnapshot.run_id.is_(None) if run_id is None else ProfileSnapshot.run_id == run_id))
+    return found is not None, found
+
+
+_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "create_run": _run_stored,
+                                   "create_study": _study_stored, "snapshot_profiles": _snapshot_stored}
+
+
+@retrying(_REDO_SAFE, _RESOLVERS, _RETRIED)
 class Store(StudyQueries, ProfileSets, Bookkeeping):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
 
@@ -152,6 +194,16 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         self.path = path
         self._where = where_of(url, path)
         self.stale_after_s = STALE_AFTER_S
+        self.retry = Retry()  # off until asked (the command line sets $DELIBCTL_RETRY_S)
+
+    @property
+    def retry_s(self) -> float:
+        """How long a call retries a transient loss, from the first (0: not at all; store/retry.py)."""
+        return self.retry.seconds
+
+    @retry_s.setter
+    def retry_s(self, seconds: float) -> None:
+        self.retry.seconds = seconds
 
     # ----------------------------------------------------------------- lifecycle
 
@@ -193,6 +245,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         except BaseException:
             store.close()
             raise
+        store.retry.connected = True  # from now on a loss is transient (opening is not retried)
         return store
 
     def close(self) -> None:
@@ -231,10 +284,18 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
-        """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back."""
-        with self._errors(), self._sessions.begin() as session:
+        """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back.
+        A COMMIT that gets no answer is said with ``commit_unknown`` (see store/retry.py)."""
+        with self._errors(), self._sessions() as session:  # closing it rolls back what was not committed
+            session.begin()
             session.connection(execution_options={WRITE: True})
             yield session
+            try:
+                session.commit()
+            except sa_exc.DBAPIError as exc:
+                said = translate_error(exc, self._where)
+                said.commit_unknown = True
+                raise said from None
 
     @contextmanager
     def _read(self) -> Iterator[Session]:
@@ -490,6 +551,8 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             was = conn.scalar(select(Run.status).where(Run.id == run_id))
             if was is None:
                 raise StoreError(f"no run with id {run_id}")
+            if self.retry.reconnected and profile_set is not None and profile_rows is not None:
+                still_the_learner(s, run_id, profile_set, self.stale_after_s)
             if indices:
                 _insert_trials(conn, run_id, indices, batch)
             if profile_rows is not None:
@@ -505,6 +568,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             )
             if was == "interrupted":
                 settle_runs(s, [run_id])
+        self.retry.reconnected = False
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
