@@ -28,7 +28,7 @@ from delibctl.perception import Preprocessor
 from delibctl.sequencing import Intent, PlanReport, Sequencer
 from delibctl.world import ceiling
 from delibctl.world.field import Scenario, draw_scenario
-from delibctl.world.forecast import Forecast, ForecastPath, forecast
+from delibctl.world.forecast import Forecast, ForecastPath, after_touch, forecast, touch_watch
 from delibctl.world.scene import Scene
 from delibctl.world.simulator import CollisionEvent, Observation, World
 
@@ -159,6 +159,7 @@ def run_trial(
         scenario = draw_scenario(w, seed, seeding.rng(seed, 0))
     choice_rng = seeding.rng(seed, 1)
     world = World(w, scenario)
+    world.watch = 0.0 if selector.needs_truth else touch_watch(w, scenario)  # (forecast.after_touch)
     scene = Scene(world.space, w.ball_radius)
     pre = Preprocessor(cfg.perception, w, scene)
     seq = Sequencer(w)
@@ -265,7 +266,7 @@ def run_trial(
     end_t = world.t
     touched = world.outcome == "intercepted"
     if plan_measure and touched and truth is None and pending:
-        truth = forecast(w, scenario)
+        truth = after_touch(w, scenario, world, track)
     for item in pending:
         horizon = truth.end_time if (plan_measure and truth is not None) else end_t
         score(item, min(wait, horizon - item.obs.t))
@@ -280,7 +281,7 @@ def run_trial(
     # A touched trial's ceiling is computed too, not assumed: db check holds the bound to it.
     # The path's contacts (where it may bend) and end time keep the ceiling tight.
     if touched or truth is not None:
-        truth = truth if truth is not None else forecast(w, scenario)
+        truth = truth if truth is not None else after_touch(w, scenario, world, track)
         goal_bound = truth.outcome == "goal"
         reachable = ceiling.reachable(truth.positions, truth.tick, w, truth.contacts, truth.end_time)
     else:

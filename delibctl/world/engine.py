@@ -95,8 +95,9 @@ else:
     handle, position, velocity, set_velocity = _the_body, _body_position, _body_velocity, _set_body_velocity
 
 
-def step_index(space: pymunk.Space) -> Callable[[], int] | None:
-    """``index()``: the index of the step running now, counting from the space's next step as 0.
+def step_index(space: pymunk.Space, done: int = 0) -> Callable[[], int] | None:
+    """``index()``: the index of the step running now, counting from the space's next step as
+    ``done`` (the steps a world has run: a copy of a space counts on from its original's).
 
     The engine counts its steps (its timestamp, raised at the start of each), so a step loop
     need not write the index down at every step for the collision callbacks to read. None
@@ -108,7 +109,7 @@ def step_index(space: pymunk.Space) -> Callable[[], int] | None:
         stamp, pointer = lib.cpSpaceGetTimestamp, space._space
     except AttributeError:
         return None
-    first = stamp(pointer) + 1  # the stamp during the next step
+    first = stamp(pointer) + 1 - done  # the stamp during the step numbered 0
     return lambda: stamp(pointer) - first  # type: ignore[no-any-return]
 
 

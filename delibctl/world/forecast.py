@@ -8,6 +8,7 @@ cycle.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -65,9 +66,43 @@ class ForecastPath:
 
 
 def forecast(cfg: WorldConfig, scenario: Scenario) -> Forecast:
-    sim = World(cfg, scenario, with_robot=False)
+    return _run(cfg, World(cfg, scenario, with_robot=False), [scenario.ball_position])
+
+
+def continued(cfg: WorldConfig, start: World, track: list[Vec]) -> Forecast | None:
+    """The forecast of ``start``'s scene, continued from ``start`` (a robot-free copy of the
+    trial's world taken at a control tick before the goalie's first touch, World.robot_free)
+    rather than run from the scene's start: the same Forecast, field for field, for the steps
+    after the copy only (tests/test_world.py). ``track``: the ball's position at every control
+    tick of the trial so far (the trial's path up to the touch is the robot-free one). None
+    where ``start`` is not at a tick of the forecast's own."""
     tick_steps = int(round(cfg.control_period / cfg.dt))
-    positions: list[Vec] = [scenario.ball_position]
-    sim.advance_tracking(tick_steps, positions)
+    ticks, off = divmod(start.steps, tick_steps)
+    if off or start.done or len(track) <= ticks:
+        return None
+    return _run(cfg, start, track[: ticks + 1])
+
+
+def _run(cfg: WorldConfig, sim: World, positions: list[Vec]) -> Forecast:
+    """Step the robot-free ``sim`` to its end, ``positions`` (the ball at every tick so far) extended."""
+    sim.advance_tracking(int(round(cfg.control_period / cfg.dt)), positions)
     return Forecast(cfg.control_period, tuple(positions), sim.outcome or "timeout", sim.t, sim.steps,
                     sim.event_count, sim.contacts)
+
+
+def touch_watch(w: WorldConfig, scenario: Scenario) -> float:
+    """The squared distance of the ball's and goalie's centres within which a control tick may
+    end in the goalie's first touch: their radii plus what both can cover in two ticks at most
+    (the ball's speed does not grow before the touch, the goalie's is capped) and 5 cm. Only
+    the cost depends on it: a touch in a tick begun farther apart re-runs the forecast whole."""
+    vx, vy = scenario.ball_velocity
+    reach = w.ball_radius + w.robot_radius + 0.05 + 2.0 * w.control_period * (math.hypot(vx, vy) + w.robot_max_speed)
+    return reach * reach
+
+
+def after_touch(w: WorldConfig, scenario: Scenario, world: World, track: list[Vec]) -> Forecast:
+    """The robot-free forecast of a touched trial: continued from the world's last copy before
+    the touch (World.before_touch), else run from the scene's start; the same either way."""
+    start = world.before_touch
+    truth = continued(w, start, track) if start is not None else None
+    return truth if truth is not None else forecast(w, scenario)

@@ -9,6 +9,7 @@ stepped, and the bodies read, through world/engine.py's faster calls (the same w
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -156,9 +157,12 @@ class World:
             self._add_robot(static, robot_start or guard_position(cfg))
         space.add(*self._adding)
         del self._adding
+        self._wire()
 
+    def _wire(self) -> None:
+        """The callbacks and step loops on ``self.space`` (a new world's, or a robot-free copy's)."""
+        space, queued = self.space, self._queued
         # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
-        queued = self._queued
         for kind in (WALL, PLAYER, ROBOT):
             space.on_collision(BALL, kind, begin=engine.guarded(space, queued, self._on_begin),
                                post_solve=engine.guarded(space, queued, self._on_post_solve))
@@ -167,6 +171,38 @@ class World:
         self._steps = engine.engine_steps(space, self, queued)
         self._event_step = self._step_counter()
         self._end_of_trial = self._end_rule()
+
+    def robot_free(self) -> World:
+        """This world as it is now, without the goalie: a copy of the space (bodies, shapes,
+        joints, the engine's cached contacts and their impulses, its step stamp) with the goalie's
+        body, shape, drive and joint removed, and this world's events and step count.
+
+        Before the goalie first touches the ball the ball's path does not depend on it, so the
+        copy goes on exactly as the robot-free run of the same scene from its start does, bit
+        for bit (tests/test_world.py holds every field of the forecast to it): how a touched
+        trial's forecast continues from the touch instead of re-running the trial (trial.py).
+        """
+        space, robot = self.space, self.robot
+        handlers, space._handlers = space._handlers, {}  # the callbacks are the world's: not copied
+        memo: dict[int, Any] = {}
+        try:
+            twin: pymunk.Space = copy.deepcopy(space, memo)
+        finally:
+            space._handlers = handlers
+        if robot is not None:
+            parts = (robot, *robot.shapes, self._drive, *robot.constraints)
+            twin.remove(*(memo[id(part)] for part in parts))
+        other = object.__new__(World)
+        other.cfg, other.scenario, other.dt = self.cfg, self.scenario, self.dt
+        other.steps, other.limit_steps, other.outcome = self.steps, self.limit_steps, None
+        other._ended, other._substep, other._queued = [], 0, []
+        other._events = [list(e) for e in self._events]
+        shapes = {id(shape): id(memo[id(shape)]) for shape in space.shapes if id(shape) in memo}
+        other._open = {shapes[k]: v for k, v in self._open.items() if k in shapes}
+        other.end_on_touch, other.robot = False, None
+        other.space, other.ball = twin, memo[id(self.ball)]
+        other._wire()
+        return other
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -215,7 +251,7 @@ class World:
         The engine's own count where it can be read (engine.step_index: the step loop need not
         write the index down at every step); with another pymunk the world's count plus the
         loop's ``_substep``."""
-        index = engine.step_index(self.space)
+        index = engine.step_index(self.space, self.steps)
         if index is None:
             return lambda: self.steps + self._substep
         return index
@@ -361,11 +397,14 @@ class World:
         start = steps = self.steps
         end = steps + n
         last = min(end, self.limit_steps)  # no tick runs past the call's end or the trial's time limit
+        near = self.watch if self.end_on_touch else 0.0
         try:
             while steps < end:
                 p, r, u = getp(ball), getp(body), getv(body)
                 bp = (p.x, p.y)
                 track.append(bp)
+                if near and (p.x - r.x) ** 2 + (p.y - r.y) ** 2 < near:  # a touch may come in this tick
+                    self.before_touch = self.robot_free()
                 velocity = control(steps * dt, (r.x, r.y), bp, (u.x, u.y))
                 if setpoint != velocity:
                     setv(drive, velocity)
@@ -430,6 +469,11 @@ class World:
             self._drive_velocity = velocity
 
     _drive_velocity: Vec = (0.0, 0.0)
+    # :meth:`advance_controlled` copies the world without the goalie (:meth:`robot_free`) at the
+    # start of every tick that begins with the ball's and goalie's centres closer than
+    # ``sqrt(watch)`` (0: never), before the goalie's first touch: ``before_touch``, the last.
+    watch: float = 0.0
+    before_touch: World | None = None
 
     def ball_state(self) -> tuple[Vec, Vec]:
         p, v = self.ball.position, self.ball.velocity
