@@ -247,3 +247,54 @@ def after_step(space: pymunk.Space) -> None:
     for key in space._post_step_callbacks:
         space._post_step_callbacks[key](space)
     space._post_step_callbacks.clear()
+
+
+class State:
+    """What :func:`restore` gives a space built the same way as the one :func:`capture` read: its
+    step stamp and last time step, one body's motion, and the engine's cached contacts (their
+    accumulated impulses, which warm-start the next step), each contact's shapes given by their
+    index in the space's shapes. What ``copy.deepcopy`` of a pymunk space keeps of these, taken
+    without copying the space (a deep copy costs a thousand steps)."""
+
+    __slots__ = ("stamp", "time_step", "motion", "contacts")
+
+    def __init__(self, stamp: int, time_step: float, motion: tuple[Any, ...], contacts: list[dict[str, Any]]) -> None:
+        self.stamp, self.time_step, self.motion, self.contacts = stamp, time_step, motion, contacts
+
+
+_MOTION = ("force", "angle", "position", "velocity", "angular_velocity", "torque")  # pymunk's pickled Body state
+
+
+def capture(space: pymunk.Space, body: pymunk.Body) -> State | None:
+    """``space``'s state and ``body``'s motion now (:class:`State`); None where this pymunk lacks
+    what it relies on (the library, ``Space._get_arbiters`` and ``pymunk.arbiter``'s own pickling
+    of a contact, which ``Space.copy`` uses): the caller then does without."""
+    try:
+        from pymunk.arbiter import _arbiter_to_dict  # pymunk's pickling of a cached contact
+
+        arbiters = space._get_arbiters()
+        stamp, time_step = lib.cpSpaceGetTimestamp(space._space), lib.cpSpaceGetCurrentTimeStep(space._space)
+    except (AttributeError, ImportError):
+        return None
+    index = {id(shape): i for i, shape in enumerate(space.shapes)}
+    contacts = []
+    for arbiter in arbiters:
+        d = _arbiter_to_dict(arbiter, space)
+        d["a"], d["b"] = index[id(d["a"])], index[id(d["b"])]
+        contacts.append(d)
+    return State(stamp, time_step, tuple(getattr(body, a) for a in _MOTION), contacts)
+
+
+def restore(space: pymunk.Space, body: pymunk.Body, state: State) -> None:
+    """Give ``space`` (built as the captured one was, not yet stepped) and ``body`` the
+    :class:`State`, as ``Space.__setstate__`` does for a copy."""
+    from pymunk.arbiter import _arbiter_from_dict
+
+    for a, value in zip(_MOTION, state.motion):
+        setattr(body, a, value)
+    shapes = list(space.shapes)
+    pointer = space._space
+    lib.cpSpaceSetTimestamp(pointer, state.stamp)
+    lib.cpSpaceSetCurrentTimeStep(pointer, state.time_step)
+    for d in state.contacts:
+        lib.cpSpaceAddCachedArbiter(pointer, _arbiter_from_dict({**d, "a": shapes[d["a"]], "b": shapes[d["b"]]}, space))

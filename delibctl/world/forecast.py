@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from delibctl.config import WorldConfig
 from delibctl.world.field import Scenario
-from delibctl.world.simulator import World
+from delibctl.world.simulator import Snapshot, World
 
 Vec = tuple[float, float]
 
@@ -69,18 +69,18 @@ def forecast(cfg: WorldConfig, scenario: Scenario) -> Forecast:
     return _run(cfg, World(cfg, scenario, with_robot=False), [scenario.ball_position])
 
 
-def continued(cfg: WorldConfig, start: World, track: list[Vec]) -> Forecast | None:
-    """The forecast of ``start``'s scene, continued from ``start`` (a robot-free copy of the
-    trial's world taken at a control tick before the goalie's first touch, World.robot_free)
-    rather than run from the scene's start: the same Forecast, field for field, for the steps
-    after the copy only (tests/test_world.py). ``track``: the ball's position at every control
-    tick of the trial so far (the trial's path up to the touch is the robot-free one). None
-    where ``start`` is not at a tick of the forecast's own."""
+def continued(cfg: WorldConfig, scenario: Scenario, start: Snapshot, track: list[Vec]) -> Forecast | None:
+    """The forecast of ``scenario``, continued from ``start`` (a snapshot of the trial's world
+    taken at a control tick before the goalie's first touch, World.snapshot) rather than run
+    from the scene's start: the same Forecast, field for field, for the steps after the
+    snapshot only (tests/test_world.py). ``track``: the ball's position at every control tick
+    of the trial so far (the trial's path up to the touch is the robot-free one). None where
+    ``start`` is not at a tick of the forecast's own."""
     tick_steps = int(round(cfg.control_period / cfg.dt))
     ticks, off = divmod(start.steps, tick_steps)
-    if off or start.done or len(track) <= ticks:
+    if off or len(track) <= ticks:
         return None
-    return _run(cfg, start, track[: ticks + 1])
+    return _run(cfg, World.robot_free(cfg, scenario, start), track[: ticks + 1])
 
 
 def _run(cfg: WorldConfig, sim: World, positions: list[Vec]) -> Forecast:
@@ -92,17 +92,17 @@ def _run(cfg: WorldConfig, sim: World, positions: list[Vec]) -> Forecast:
 
 def touch_watch(w: WorldConfig, scenario: Scenario) -> float:
     """The squared distance of the ball's and goalie's centres within which a control tick may
-    end in the goalie's first touch: their radii plus what both can cover in two ticks at most
-    (the ball's speed does not grow before the touch, the goalie's is capped) and 5 cm. Only
-    the cost depends on it: a touch in a tick begun farther apart re-runs the forecast whole."""
+    end in the goalie's first touch: their radii, what both can cover in one tick at most (the
+    ball's speed does not grow before the touch, the goalie's is capped) and 2 cm. Only the cost
+    depends on it: a touch in a tick begun farther apart re-runs the forecast whole."""
     vx, vy = scenario.ball_velocity
-    reach = w.ball_radius + w.robot_radius + 0.05 + 2.0 * w.control_period * (math.hypot(vx, vy) + w.robot_max_speed)
+    reach = w.ball_radius + w.robot_radius + 0.02 + w.control_period * (math.hypot(vx, vy) + w.robot_max_speed)
     return reach * reach
 
 
 def after_touch(w: WorldConfig, scenario: Scenario, world: World, track: list[Vec]) -> Forecast:
-    """The robot-free forecast of a touched trial: continued from the world's last copy before
-    the touch (World.before_touch), else run from the scene's start; the same either way."""
+    """The robot-free forecast of a touched trial: continued from the world's last snapshot
+    before the touch (World.before_touch), else run from the scene's start; the same either way."""
     start = world.before_touch
-    truth = continued(w, start, track) if start is not None else None
+    truth = continued(w, scenario, start, track) if start is not None else None
     return truth if truth is not None else forecast(w, scenario)

@@ -9,7 +9,6 @@ stepped, and the bodies read, through world/engine.py's faster calls (the same w
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -89,6 +88,16 @@ class CollisionEvent:
         return (CollisionEvent, (self.step, self.kind, self.normal, self.velocity_before, self.velocity_after))
 
 
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """A moment of a World, for :meth:`World.robot_free` to go on from without the goalie."""
+
+    steps: int
+    state: engine.State  # the engine's: step stamp, the ball's motion, cached contacts
+    events: tuple[tuple[Any, ...], ...]  # the world's collision events so far (World._events)
+    open: dict[int, int]  # the contacts under way: shape's index in the space -> event index
+
+
 class World:
     """One trial's physics: a ball, ten static players, walls, a goal area and the goalie.
 
@@ -157,11 +166,8 @@ class World:
             self._add_robot(static, robot_start or guard_position(cfg))
         space.add(*self._adding)
         del self._adding
-        self._wire()
 
-    def _wire(self) -> None:
-        """The callbacks and step loops on ``self.space`` (a new world's, or a robot-free copy's)."""
-        space, queued = self.space, self._queued
+        queued = self._queued
         # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
         for kind in (WALL, PLAYER, ROBOT):
             space.on_collision(BALL, kind, begin=engine.guarded(space, queued, self._on_begin),
@@ -172,37 +178,36 @@ class World:
         self._event_step = self._step_counter()
         self._end_of_trial = self._end_rule()
 
-    def robot_free(self) -> World:
-        """This world as it is now, without the goalie: a copy of the space (bodies, shapes,
-        joints, the engine's cached contacts and their impulses, its step stamp) with the goalie's
-        body, shape, drive and joint removed, and this world's events and step count.
+    def snapshot(self) -> Snapshot | None:
+        """What :meth:`robot_free` needs to go on from now without the goalie; None where this
+        pymunk offers no way to restore it (engine.capture)."""
+        state = engine.capture(self.space, self.ball)
+        if state is None:
+            return None
+        index = {id(shape): i for i, shape in enumerate(self.space.shapes)}
+        return Snapshot(self.steps, state, tuple(tuple(e) for e in self._events),
+                        {index[k]: v for k, v in self._open.items()})
 
-        Before the goalie first touches the ball the ball's path does not depend on it, so the
-        copy goes on exactly as the robot-free run of the same scene from its start does, bit
+    @classmethod
+    def robot_free(cls, cfg: WorldConfig, scenario: Scenario, snapshot: Snapshot) -> World:
+        """The robot-free world of ``scenario`` as it was at ``snapshot`` (of its trial's world):
+        the space built anew without the goalie, given the step stamp, the ball's motion and
+        the engine's cached contacts with their impulses (engine.restore), and the events and
+        step count so far.
+
+        Before the goalie first touches the ball the ball's path does not depend on it, so this
+        world goes on exactly as the robot-free run of the same scene from its start does, bit
         for bit (tests/test_world.py holds every field of the forecast to it): how a touched
         trial's forecast continues from the touch instead of re-running the trial (trial.py).
         """
-        space, robot = self.space, self.robot
-        handlers, space._handlers = space._handlers, {}  # the callbacks are the world's: not copied
-        memo: dict[int, Any] = {}
-        try:
-            twin: pymunk.Space = copy.deepcopy(space, memo)
-        finally:
-            space._handlers = handlers
-        if robot is not None:
-            parts = (robot, *robot.shapes, self._drive, *robot.constraints)
-            twin.remove(*(memo[id(part)] for part in parts))
-        other = object.__new__(World)
-        other.cfg, other.scenario, other.dt = self.cfg, self.scenario, self.dt
-        other.steps, other.limit_steps, other.outcome = self.steps, self.limit_steps, None
-        other._ended, other._substep, other._queued = [], 0, []
-        other._events = [list(e) for e in self._events]
-        shapes = {id(shape): id(memo[id(shape)]) for shape in space.shapes if id(shape) in memo}
-        other._open = {shapes[k]: v for k, v in self._open.items() if k in shapes}
-        other.end_on_touch, other.robot = False, None
-        other.space, other.ball = twin, memo[id(self.ball)]
-        other._wire()
-        return other
+        world = cls(cfg, scenario, with_robot=False, end_on_touch=False)
+        engine.restore(world.space, world.ball, snapshot.state)
+        world.steps = snapshot.steps
+        world._events = [list(e) for e in snapshot.events]
+        shapes = list(world.space.shapes)
+        world._open = {id(shapes[i]): v for i, v in snapshot.open.items()}
+        world._event_step = world._step_counter()  # counting on from the snapshot's step
+        return world
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -404,7 +409,7 @@ class World:
                 bp = (p.x, p.y)
                 track.append(bp)
                 if near and (p.x - r.x) ** 2 + (p.y - r.y) ** 2 < near:  # a touch may come in this tick
-                    self.before_touch = self.robot_free()
+                    self.before_touch = self.snapshot()
                 velocity = control(steps * dt, (r.x, r.y), bp, (u.x, u.y))
                 if setpoint != velocity:
                     setv(drive, velocity)
@@ -469,11 +474,11 @@ class World:
             self._drive_velocity = velocity
 
     _drive_velocity: Vec = (0.0, 0.0)
-    # :meth:`advance_controlled` copies the world without the goalie (:meth:`robot_free`) at the
+    # :meth:`advance_controlled` takes a :meth:`snapshot` (for :meth:`robot_free`) at the
     # start of every tick that begins with the ball's and goalie's centres closer than
     # ``sqrt(watch)`` (0: never), before the goalie's first touch: ``before_touch``, the last.
     watch: float = 0.0
-    before_touch: World | None = None
+    before_touch: Snapshot | None = None
 
     def ball_state(self) -> tuple[Vec, Vec]:
         p, v = self.ball.position, self.ball.velocity
