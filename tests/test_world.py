@@ -30,7 +30,8 @@ from delibctl.coordination.selectors import (
 from delibctl.deliberation import build_processes
 from delibctl.trial import TrialResult, run_trial
 from delibctl.world import ceiling
-from delibctl.world.forecast import Forecast, forecast
+from delibctl.world.forecast import Forecast, after_touch, forecast, touch_watch
+from delibctl.world.forecast import continued as forecast_continued
 from delibctl.world.field import (
     Scenario,
     contact_radius,
@@ -579,6 +580,101 @@ def test_robot_free_forecast_equals_the_trials_ball_path(processes, arms):
                     diverged += 1
     assert compared > 1000
     assert diverged > 0  # and after a touch the two do part
+
+
+def guard(gain: float):
+    """A goalie that keeps to the ball's x at up to 2 m/s: touches come often, at many angles."""
+    def control(t, robot, ball, velocity):
+        return (max(-2.0, min(2.0, gain * (ball[0] - robot[0]))), 0.0)
+    return control
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_touched_trials_forecast_continued_from_its_snapshot_is_the_whole_robot_free_run(seed):
+    """The forecast of a touched trial continued from the world's snapshot at the last control
+    tick before the touch (World.snapshot / robot_free) is the robot-free run of the scene from
+    its start, every field (positions, contacts, outcome, end, steps, collisions) bit for bit,
+    over many scenes and touches: the goalie's presence before the touch changes nothing."""
+    tick = round(W.control_period / W.dt)
+    continued = 0
+    for i in range(10):
+        trial_seed = seeding.trial_seed(seed, 5, i)
+        scenario = draw_scenario(W, trial_seed, seeding.rng(trial_seed, 0))
+        world = World(W, scenario)
+        world.watch = touch_watch(W, scenario)
+        track: list = []
+        world.advance_controlled(world.limit_steps, tick, guard(5.0 + i), track)
+        if world.outcome != "intercepted":
+            continue
+        snap = world.before_touch
+        assert snap is not None
+        touch = next(e.step for e in world.events if e.kind == "robot")
+        assert snap.steps % tick == 0 and touch - tick < snap.steps <= touch  # the touch's own tick
+        got = forecast_continued(W, scenario, snap, track)
+        assert got == forecast(W, scenario)
+        assert after_touch(W, scenario, world, track) == got
+        continued += 1
+    assert continued >= 1
+
+
+@pytest.mark.parametrize("seed", [12, 16])
+def test_a_robot_free_world_goes_on_from_a_snapshot_at_any_contact_free_tick_bit_for_bit(seed):
+    """From a snapshot at every control tick of a scene's robot-free run (none while the engine
+    holds a contact), the forecast continued is the whole run's. The two scenes are ones where
+    a continuation without the rolling joint's accumulated impulse parts from the run by a last
+    bit after a later collision (14 of 10,000 ticks of seeds 0-19): so the test fails if the
+    snapshot leaves out what warm-starts the engine's next step."""
+    scenario = draw_scenario(W, seed, seeding.rng(seed, 0))
+    whole = forecast(W, scenario)
+    world = World(W, scenario, with_robot=False)
+    track, taken, skipped = [scenario.ball_position], 0, 0
+    while not world.done:
+        world.advance(round(W.control_period / W.dt))
+        track.append(world.ball_state()[0])
+        snap = world.snapshot()
+        if world.done:
+            break
+        if snap is None:  # the ball in (or just out of) a contact
+            assert world.space._get_arbiters()
+            skipped += 1
+            continue
+        assert forecast_continued(W, scenario, snap, track) == whole
+        taken += 1
+    assert taken > 300 and skipped > 0
+
+
+def test_a_touched_trial_is_the_same_with_its_forecast_continued_or_re_run(processes, arms, monkeypatch):
+    """run_trial's touched trials (goal_bound, the ceiling, extra_steps, the plan measure's last
+    windows) come out the same with the forecast continued from the snapshot as re-run from the
+    scene's start (the way before: no snapshot taken, ``touch_watch`` 0)."""
+    from delibctl import trial
+
+    def timeless(r: TrialResult):
+        return (dataclasses.replace(r, samples=(), cycles=()),
+                [dataclasses.replace(x, wall_ms=0.0) for x in r.samples],
+                [dataclasses.replace(x, wall_ms=0.0) for x in r.cycles])
+
+    seeds = [seeding.trial_seed(41, 0, i) for i in range(8)]
+    chosen = [s for s in selectors(arms) if not s.needs_truth][:3]
+    now = [timeless(run_trial(CFG, seed, sel, processes)) for sel in chosen for seed in seeds]
+    monkeypatch.setattr(trial, "touch_watch", lambda w, scenario: 0.0)
+    before = [timeless(run_trial(CFG, seed, sel, processes)) for sel in chosen for seed in seeds]
+    assert sum(r[0].touched for r in now) >= 5
+    assert now == before
+
+
+def test_without_a_snapshot_before_the_touch_the_forecast_is_run_whole():
+    """A touch with no snapshot (none taken, or not at a tick): the forecast from the start."""
+    scenario = draw_scenario(W, 12, seeding.rng(12, 0))
+    world = World(W, scenario)
+    assert world.before_touch is None and world.watch == 0.0  # a World watches only if told to
+    track = [scenario.ball_position]
+    assert after_touch(W, scenario, world, track) == forecast(W, scenario)
+    snap = world.snapshot()
+    assert snap is not None
+    world.advance(3)
+    off_tick = world.snapshot()
+    assert off_tick is not None and forecast_continued(W, scenario, off_tick, track) is None
 
 
 def test_forecast_lookups():

@@ -30,6 +30,7 @@ library).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sized
 from typing import Any, Protocol
 
@@ -249,52 +250,96 @@ def after_step(space: pymunk.Space) -> None:
     space._post_step_callbacks.clear()
 
 
+
+
 class State:
-    """What :func:`restore` gives a space built the same way as the one :func:`capture` read: its
-    step stamp and last time step, one body's motion, and the engine's cached contacts (their
-    accumulated impulses, which warm-start the next step), each contact's shapes given by their
-    index in the space's shapes. What ``copy.deepcopy`` of a pymunk space keeps of these, taken
-    without copying the space (a deep copy costs a thousand steps)."""
+    """What :func:`restore` gives a space built the same way as the one :func:`capture` read, at
+    a moment when the engine holds no contact: its step stamp and last time step, one body's
+    motion (what pymunk's own pickling of a Body keeps) and the accumulated impulse of one pivot
+    joint on it (which warm-starts the joint's next step; pymunk's pickling drops it)."""
 
-    __slots__ = ("stamp", "time_step", "motion", "contacts")
+    __slots__ = ("stamp", "time_step", "motion", "impulse")
 
-    def __init__(self, stamp: int, time_step: float, motion: tuple[Any, ...], contacts: list[dict[str, Any]]) -> None:
-        self.stamp, self.time_step, self.motion, self.contacts = stamp, time_step, motion, contacts
+    def __init__(self, stamp: int, time_step: float, motion: tuple[Any, ...], impulse: Vec) -> None:
+        self.stamp, self.time_step, self.motion, self.impulse = stamp, time_step, motion, impulse
 
 
 _MOTION = ("force", "angle", "position", "velocity", "angular_velocity", "torque")  # pymunk's pickled Body state
 
 
-def capture(space: pymunk.Space, body: pymunk.Body) -> State | None:
-    """``space``'s state and ``body``'s motion now (:class:`State`); None where this pymunk lacks
-    what it relies on (the library, ``Space._get_arbiters`` and ``pymunk.arbiter``'s own pickling
-    of a contact, which ``Space.copy`` uses): the caller then does without."""
-    try:
-        from pymunk.arbiter import _arbiter_to_dict  # pymunk's pickling of a cached contact
-
-        arbiters = space._get_arbiters()
-        stamp, time_step = lib.cpSpaceGetTimestamp(space._space), lib.cpSpaceGetCurrentTimeStep(space._space)
-    except (AttributeError, ImportError):
+def _impulse_slot() -> int | None:
+    """Where a pivot joint's accumulated impulse (``jAcc``, a cpVect) lies in the engine's struct,
+    in doubles from its start: found, not assumed, on a probe joint (its anchors, then the
+    impulse 12 doubles on, as the engine lays out anchors, arms and mass matrix before it,
+    checked against the joint's ``impulse``, the vector's length). None if not found."""
+    if lib is None:
         return None
-    index = {id(shape): i for i, shape in enumerate(space.shapes)}
-    contacts = []
-    for arbiter in arbiters:
-        d = _arbiter_to_dict(arbiter, space)
-        d["a"], d["b"] = index[id(d["a"])], index[id(d["b"])]
-        contacts.append(d)
-    return State(stamp, time_step, tuple(getattr(body, a) for a in _MOTION), contacts)
+    try:
+        from pymunk._chipmunk import ffi  # type: ignore[import-not-found]
+
+        space = pymunk.Space()
+        body = pymunk.Body(1.0, math.inf)
+        body.velocity = (3.0, -4.0)
+        anchors = ((0.125, -0.375), (0.0625, 0.8125))
+        joint = pymunk.PivotJoint(space.static_body, body, *anchors)
+        joint.max_bias, joint.max_force = 0.0, 0.5
+        space.add(body, joint)
+        space.step(0.01)
+        words = ffi.cast("double *", joint._constraint)
+        want = [*anchors[0], *anchors[1]]
+        for i in range(64):
+            if [words[i + k] for k in range(4)] == want:
+                j = i + 12
+                x, y = words[j], words[j + 1]
+                return j if joint.impulse > 0 and math.hypot(x, y) == joint.impulse else None
+    except Exception:  # noqa: BLE001  (any surprise here: do without)
+        return None
+    return None
 
 
-def restore(space: pymunk.Space, body: pymunk.Body, state: State) -> None:
-    """Give ``space`` (built as the captured one was, not yet stepped) and ``body`` the
-    :class:`State`, as ``Space.__setstate__`` does for a copy."""
-    from pymunk.arbiter import _arbiter_from_dict
+_SLOT: list[int | None] = []
 
+
+def _words(joint: pymunk.Constraint) -> tuple[Any, int] | None:
+    if not _SLOT:
+        _SLOT.append(_impulse_slot())
+    slot = _SLOT[0]
+    if slot is None:
+        return None
+    from pymunk._chipmunk import ffi
+
+    return ffi.cast("double *", joint._constraint), slot
+
+
+def capture(space: pymunk.Space, body: pymunk.Body, joint: pymunk.PivotJoint) -> State | None:
+    """``space``'s state, ``body``'s motion and ``joint``'s accumulated impulse now
+    (:class:`State`), or None: while the engine caches a contact (a collision under way, or
+    ended less than its persistence ago), whose impulses warm-start the next steps and are not
+    carried over (pymunk's own ``Space.copy`` does not carry them exactly either: its copies
+    taken then part from the original within steps, docs/decisions.md), or where this pymunk
+    lacks what it relies on (the library, ``Space._get_arbiters``, the joint's impulse found
+    by :func:`_impulse_slot`). The caller then does without."""
+    try:
+        if space._get_arbiters():
+            return None
+        stamp, time_step = lib.cpSpaceGetTimestamp(space._space), lib.cpSpaceGetCurrentTimeStep(space._space)
+    except AttributeError:
+        return None
+    words = _words(joint)
+    if words is None:
+        return None
+    w, j = words
+    return State(stamp, time_step, tuple(getattr(body, a) for a in _MOTION), (w[j], w[j + 1]))
+
+
+def restore(space: pymunk.Space, body: pymunk.Body, joint: pymunk.PivotJoint, state: State) -> None:
+    """Give ``space`` (built as the captured one was, without its other moving bodies, not yet
+    stepped), ``body`` and ``joint`` the :class:`State`."""
     for a, value in zip(_MOTION, state.motion):
         setattr(body, a, value)
-    shapes = list(space.shapes)
-    pointer = space._space
-    lib.cpSpaceSetTimestamp(pointer, state.stamp)
-    lib.cpSpaceSetCurrentTimeStep(pointer, state.time_step)
-    for d in state.contacts:
-        lib.cpSpaceAddCachedArbiter(pointer, _arbiter_from_dict({**d, "a": shapes[d["a"]], "b": shapes[d["b"]]}, space))
+    lib.cpSpaceSetTimestamp(space._space, state.stamp)
+    lib.cpSpaceSetCurrentTimeStep(space._space, state.time_step)
+    words = _words(joint)
+    assert words is not None  # a State was captured, so the slot was found
+    w, j = words
+    w[j], w[j + 1] = state.impulse

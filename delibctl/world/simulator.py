@@ -93,7 +93,7 @@ class Snapshot:
     """A moment of a World, for :meth:`World.robot_free` to go on from without the goalie."""
 
     steps: int
-    state: engine.State  # the engine's: step stamp, the ball's motion, cached contacts
+    state: engine.State  # the engine's: step stamp, last time step, the ball's motion and rolling joint
     events: tuple[tuple[Any, ...], ...]  # the world's collision events so far (World._events)
     open: dict[int, int]  # the contacts under way: shape's index in the space -> event index
 
@@ -160,6 +160,7 @@ class World:
         rolling.max_bias = 0.0
         rolling.max_force = cfg.ball_mass * cfg.rolling_deceleration
         self._adding += (self.ball, ball_shape, rolling)
+        self._rolling = rolling
 
         self.robot: pymunk.Body | None = None
         if with_robot:
@@ -179,9 +180,10 @@ class World:
         self._end_of_trial = self._end_rule()
 
     def snapshot(self) -> Snapshot | None:
-        """What :meth:`robot_free` needs to go on from now without the goalie; None where this
-        pymunk offers no way to restore it (engine.capture)."""
-        state = engine.capture(self.space, self.ball)
+        """What :meth:`robot_free` needs to go on from now without the goalie; None while the
+        ball is in contact with anything (or just was: the engine caches the contact), or where
+        this pymunk offers no way to restore it (engine.capture)."""
+        state = engine.capture(self.space, self.ball, self._rolling)
         if state is None:
             return None
         index = {id(shape): i for i, shape in enumerate(self.space.shapes)}
@@ -191,9 +193,8 @@ class World:
     @classmethod
     def robot_free(cls, cfg: WorldConfig, scenario: Scenario, snapshot: Snapshot) -> World:
         """The robot-free world of ``scenario`` as it was at ``snapshot`` (of its trial's world):
-        the space built anew without the goalie, given the step stamp, the ball's motion and
-        the engine's cached contacts with their impulses (engine.restore), and the events and
-        step count so far.
+        the space built anew without the goalie, given the step stamp, the ball's motion and its
+        rolling joint's accumulated impulse (engine.restore), and the events and step count so far.
 
         Before the goalie first touches the ball the ball's path does not depend on it, so this
         world goes on exactly as the robot-free run of the same scene from its start does, bit
@@ -201,7 +202,7 @@ class World:
         trial's forecast continues from the touch instead of re-running the trial (trial.py).
         """
         world = cls(cfg, scenario, with_robot=False, end_on_touch=False)
-        engine.restore(world.space, world.ball, snapshot.state)
+        engine.restore(world.space, world.ball, world._rolling, snapshot.state)
         world.steps = snapshot.steps
         world._events = [list(e) for e in snapshot.events]
         shapes = list(world.space.shapes)
@@ -409,7 +410,7 @@ class World:
                 bp = (p.x, p.y)
                 track.append(bp)
                 if near and (p.x - r.x) ** 2 + (p.y - r.y) ** 2 < near:  # a touch may come in this tick
-                    self.before_touch = self.snapshot()
+                    self.before_touch = self.snapshot() or self.before_touch
                 velocity = control(steps * dt, (r.x, r.y), bp, (u.x, u.y))
                 if setpoint != velocity:
                     setv(drive, velocity)
@@ -476,7 +477,8 @@ class World:
     _drive_velocity: Vec = (0.0, 0.0)
     # :meth:`advance_controlled` takes a :meth:`snapshot` (for :meth:`robot_free`) at the
     # start of every tick that begins with the ball's and goalie's centres closer than
-    # ``sqrt(watch)`` (0: never), before the goalie's first touch: ``before_touch``, the last.
+    # ``sqrt(watch)`` (0: never), before the goalie's first touch: ``before_touch``, the last
+    # one taken (none while the ball is in contact).
     watch: float = 0.0
     before_touch: Snapshot | None = None
 
