@@ -94,7 +94,9 @@ class TrialResult:
     outcome: str
     duration_s: float
     steps: int  # physics steps of the trial itself
-    extra_steps: int  # physics steps of the robot-free forecast (oracle, perfect, touched trials), else 0
+    # The robot-free forecast's length in physics steps (oracle, perfect, touched trials), else 0: a touched
+    # trial's forecast runs only the steps after its snapshot (world/forecast.py after_touch), the same path.
+    extra_steps: int
     modelled_ms: float  # total modelled reasoning time of the arms that acted
     cycles: tuple[CycleRecord, ...]
     samples: tuple[Sample, ...]
