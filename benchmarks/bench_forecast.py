@@ -32,12 +32,12 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from delibctl import seeding, trial  # noqa: E402
-from delibctl.config import DEFAULT  # noqa: E402
-from delibctl.coordination.selectors import FixedSelector  # noqa: E402
-from delibctl.deliberation import build_processes  # noqa: E402
-from delibctl.trial import TrialResult, run_trial  # noqa: E402
-from delibctl.world.simulator import Snapshot, World  # noqa: E402
+from delibctl import seeding, trial
+from delibctl.config import DEFAULT
+from delibctl.coordination.selectors import FixedSelector
+from delibctl.deliberation import build_processes
+from delibctl.trial import TrialResult, run_trial
+from delibctl.world.simulator import Snapshot, World
 
 
 @contextmanager

@@ -258,7 +258,7 @@ class State:
     motion (what pymunk's own pickling of a Body keeps) and the accumulated impulse of one pivot
     joint on it (which warm-starts the joint's next step; pymunk's pickling drops it)."""
 
-    __slots__ = ("stamp", "time_step", "motion", "impulse")
+    __slots__ = ("impulse", "motion", "stamp", "time_step")
 
     def __init__(self, stamp: int, time_step: float, motion: tuple[Any, ...], impulse: Vec) -> None:
         self.stamp, self.time_step, self.motion, self.impulse = stamp, time_step, motion, impulse
