@@ -88,6 +88,16 @@ class CollisionEvent:
         return (CollisionEvent, (self.step, self.kind, self.normal, self.velocity_before, self.velocity_after))
 
 
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """A moment of a World, for :meth:`World.robot_free` to go on from without the goalie."""
+
+    steps: int
+    state: engine.State  # the engine's: step stamp, last time step, the ball's motion and rolling joint
+    events: tuple[tuple[Any, ...], ...]  # the world's collision events so far (World._events)
+    open: dict[int, int]  # the contacts under way: shape's index in the space -> event index
+
+
 class World:
     """One trial's physics: a ball, ten static players, walls, a goal area and the goalie.
 
@@ -150,6 +160,7 @@ class World:
         rolling.max_bias = 0.0
         rolling.max_force = cfg.ball_mass * cfg.rolling_deceleration
         self._adding += (self.ball, ball_shape, rolling)
+        self._rolling = rolling
 
         self.robot: pymunk.Body | None = None
         if with_robot:
@@ -157,8 +168,8 @@ class World:
         space.add(*self._adding)
         del self._adding
 
-        # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
         queued = self._queued
+        # Guarded: the many-step loop must hear of anything a callback leaves queued (engine.guarded).
         for kind in (WALL, PLAYER, ROBOT):
             space.on_collision(BALL, kind, begin=engine.guarded(space, queued, self._on_begin),
                                post_solve=engine.guarded(space, queued, self._on_post_solve))
@@ -167,6 +178,37 @@ class World:
         self._steps = engine.engine_steps(space, self, queued)
         self._event_step = self._step_counter()
         self._end_of_trial = self._end_rule()
+
+    def snapshot(self) -> Snapshot | None:
+        """What :meth:`robot_free` needs to go on from now without the goalie; None while the
+        ball is in contact with anything (or just was: the engine caches the contact), or where
+        this pymunk offers no way to restore it (engine.capture)."""
+        state = engine.capture(self.space, self.ball, self._rolling)
+        if state is None:
+            return None
+        index = {id(shape): i for i, shape in enumerate(self.space.shapes)}
+        return Snapshot(self.steps, state, tuple(tuple(e) for e in self._events),
+                        {index[k]: v for k, v in self._open.items()})
+
+    @classmethod
+    def robot_free(cls, cfg: WorldConfig, scenario: Scenario, snapshot: Snapshot) -> World:
+        """The robot-free world of ``scenario`` as it was at ``snapshot`` (of its trial's world):
+        the space built anew without the goalie, given the step stamp, the ball's motion and its
+        rolling joint's accumulated impulse (engine.restore), and the events and step count so far.
+
+        Before the goalie first touches the ball the ball's path does not depend on it, so this
+        world goes on exactly as the robot-free run of the same scene from its start does, bit
+        for bit (tests/test_world.py holds every field of the forecast to it): how a touched
+        trial's forecast continues from the touch instead of re-running the trial (trial.py).
+        """
+        world = cls(cfg, scenario, with_robot=False, end_on_touch=False)
+        engine.restore(world.space, world.ball, world._rolling, snapshot.state)
+        world.steps = snapshot.steps
+        world._events = [list(e) for e in snapshot.events]
+        shapes = list(world.space.shapes)
+        world._open = {id(shapes[i]): v for i, v in snapshot.open.items()}
+        world._event_step = world._step_counter()  # counting on from the snapshot's step
+        return world
 
     # -- construction -------------------------------------------------------------------
     def _material(self, shape: pymunk.Shape, category: int, mask: int) -> None:
@@ -215,7 +257,7 @@ class World:
         The engine's own count where it can be read (engine.step_index: the step loop need not
         write the index down at every step); with another pymunk the world's count plus the
         loop's ``_substep``."""
-        index = engine.step_index(self.space)
+        index = engine.step_index(self.space, self.steps)
         if index is None:
             return lambda: self.steps + self._substep
         return index
@@ -361,11 +403,14 @@ class World:
         start = steps = self.steps
         end = steps + n
         last = min(end, self.limit_steps)  # no tick runs past the call's end or the trial's time limit
+        near = self.watch if self.end_on_touch else 0.0
         try:
             while steps < end:
                 p, r, u = getp(ball), getp(body), getv(body)
                 bp = (p.x, p.y)
                 track.append(bp)
+                if near and (p.x - r.x) ** 2 + (p.y - r.y) ** 2 < near:  # a touch may come in this tick
+                    self.before_touch = self.snapshot() or self.before_touch
                 velocity = control(steps * dt, (r.x, r.y), bp, (u.x, u.y))
                 if setpoint != velocity:
                     setv(drive, velocity)
@@ -430,6 +475,12 @@ class World:
             self._drive_velocity = velocity
 
     _drive_velocity: Vec = (0.0, 0.0)
+    # :meth:`advance_controlled` takes a :meth:`snapshot` (for :meth:`robot_free`) at the
+    # start of every tick that begins with the ball's and goalie's centres closer than
+    # ``sqrt(watch)`` (0: never), before the goalie's first touch: ``before_touch``, the last
+    # one taken (none while the ball is in contact).
+    watch: float = 0.0
+    before_touch: Snapshot | None = None
 
     def ball_state(self) -> tuple[Vec, Vec]:
         p, v = self.ball.position, self.ball.velocity
