@@ -1,14 +1,15 @@
 """The selection core on public ASlib scenarios: the table of issue 29, measured in one run.
 
     python benchmarks/bench_aslib.py ../shared/aslib                  # every scenario folder in it
-    python benchmarks/bench_aslib.py DIR --selectors bins,regression,auto --jobs 2 --json out.json
-    python benchmarks/bench_aslib.py DIR --only BNSL-2016 --selectors regression,auto   # the speed row
+    python benchmarks/bench_aslib.py DIR --selectors bins,regression,ensemble --jobs 2 --json out.json
+    python benchmarks/bench_aslib.py DIR --only BNSL-2016 --selectors ensemble   # the speed row
 
 For every scenario it cross-validates each selector on the scenario's own cv.arff folds (feature
 costs charged, as published selector figures are), and prints per selector the PAR10 (or the
 scenario's measure) and the gap closed, beside the VBS, the SBS and the best published LLAMA model
-(ASlib's LLAMA result pages for the seven scenarios of issue 29; "-" for any other scenario). "best delibctl" is ``auto``: the learner chosen inside each
-training fold by inner cross-validation, never by the test folds. Wall-clock seconds per
+(ASlib's LLAMA result pages for the seven scenarios of issue 29; "-" for any other scenario). The
+last column compares delibctl's recommended learner, ``ensemble`` (the top learners of an inner
+cross-validation inside each training fold voting, never chosen by the test folds), with it. Wall-clock seconds per
 selector and scenario are printed beside it (whole 10-fold evaluations on this host; not a test).
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -29,7 +31,8 @@ PUBLISHED = {
     "GLUHACK-2018": ("regr.randomForest", 0.444), "MIP-2016": ("classif.randomForest", 0.128),
     "CPMP-2015": ("classif.randomForest", 0.262),
 }
-DEFAULT_SELECTORS = "bins,sbs,regression,classification,pairwise,svm,partition,auto"
+DEFAULT_SELECTORS = "bins,sbs,regression,linear,classification,pairwise,svm,partition,auto,ensemble"
+RECOMMENDED = "ensemble"
 
 
 def main() -> int:
@@ -76,7 +79,7 @@ def main() -> int:
 
 def table(rows: list[dict[str, object]], names: list[str]) -> str:
     """Markdown: per scenario VBS, SBS, each selector's gap closed (PAR10), LLAMA's best."""
-    head = ["scenario", "VBS", "SBS"] + [f"{n}: gap (score)" for n in names] + ["best LLAMA: gap", "auto ≥ LLAMA"]
+    head = ["scenario", "VBS", "SBS"] + [f"{n}: gap (score)" for n in names] + ["best LLAMA: gap", f"{RECOMMENDED} ≥ LLAMA"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     gaps: dict[str, list[float]] = {n: [] for n in names}
     published: list[float] = []
@@ -90,11 +93,11 @@ def table(rows: list[dict[str, object]], names: list[str]) -> str:
         model, best = PUBLISHED.get(str(r["scenario"]), ("-", float("nan")))
         published.append(best)
         cells.append(f"{best:.3f} ({model})")
-        auto = sel.get("auto") if isinstance(sel, dict) else None  # type: ignore[union-attr]
-        cells.append("-" if auto is None or best != best else ("yes" if auto["gap_closed"] >= best else "no"))
+        ours = sel.get(RECOMMENDED) if isinstance(sel, dict) else None  # type: ignore[union-attr]
+        cells.append("-" if ours is None or math.isnan(best) else ("yes" if ours["gap_closed"] >= best else "no"))
         lines.append("| " + " | ".join(cells) + " |")
     mean = ["**mean**", "", ""] + [f"**{sum(g) / len(g):.3f}**" if g else "" for g in gaps.values()]
-    known = [p for p in published if p == p]
+    known = [p for p in published if not math.isnan(p)]
     mean += [f"**{sum(known) / len(known):.3f}**" if known else "", ""]
     lines.append("| " + " | ".join(mean) + " |")
     return "\n".join(lines)

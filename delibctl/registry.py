@@ -173,6 +173,7 @@ LEARNERS = Registry("learner", LEARNER_GROUP, {
     "svm": "delibctl.selection.forests:SupportVectors",
     "partition": "delibctl.selection.partition:Partition",
     "auto": "delibctl.selection.crossval:Auto",
+    "ensemble": "delibctl.selection.ensemble:Ensemble",
 })
 
 # What a row of the store's studies table can be that a user reports (its ``kind`` column); a

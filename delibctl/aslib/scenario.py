@@ -68,21 +68,19 @@ def read_scenario(directory: Path) -> Scenario:
         raise ValueError(f"{directory}: no such directory" if not directory.exists() else f"{directory}: not a directory")
     texts: dict[str, str] = {}
     for name in REQUIRED_FILES:
-        path = directory / name
-        if not path.is_file():
-            raise ValueError(f"{path}: missing (an ASlib scenario needs {', '.join(REQUIRED_FILES)})")
-        try:
-            texts[name] = path.read_text(encoding="utf-8", errors="replace")
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
-    for name in OPTIONAL_FILES:
-        path = directory / name
-        if path.is_file():
-            try:
-                texts[name] = path.read_text(encoding="utf-8", errors="replace")
-            except OSError as exc:
-                raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
+        if not (directory / name).is_file():
+            raise ValueError(f"{directory / name}: missing (an ASlib scenario needs {', '.join(REQUIRED_FILES)})")
+    for name in REQUIRED_FILES + OPTIONAL_FILES:
+        if (directory / name).is_file():
+            texts[name] = _read(directory / name)
     return parse_scenario(texts, directory.name)
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
 
 
 def _yaml(text: str) -> dict[str, Any]:
@@ -184,6 +182,17 @@ def _float(value: Any, file: str, column: str) -> float:
 _RunTable = tuple[dict[str, int], dict[str, int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
+def _columns(names: list[str], wanted: tuple[str, ...], file: str, what: str, where: str = "") -> list[int]:
+    """The column of each of ``wanted``; a missing one is an error naming it."""
+    out = []
+    for w in wanted:
+        found = _find(names, w)
+        if found is None:
+            raise ValueError(f"{file}: no column for {what} {w!r}{where}")
+        out.append(found)
+    return out
+
+
 def _algorithm_runs(text: str, measures: tuple[str, ...]) -> _RunTable:
     """algorithm_runs.arff: the instances and algorithms in order of first appearance (name ->
     index), and per run its instance, algorithm, ``measures`` and whether its status is ok."""
@@ -191,12 +200,7 @@ def _algorithm_runs(text: str, measures: tuple[str, ...]) -> _RunTable:
     names, _, rows = parse_arff(text, file)
     i_inst, i_alg = _column(names, "instance_id", file), _column(names, "algorithm", file)
     i_status = _column(names, "runstatus", file)
-    i_measures = []
-    for m in measures:
-        found = _find(names, m)
-        if found is None:
-            raise ValueError(f"{file}: no column for performance measure {m!r} named in description.txt")
-        i_measures.append(found)
+    i_measures = _columns(names, measures, file, "performance measure", " named in description.txt")
     if not rows:
         raise ValueError(f"{file}: no algorithm runs")
     instances: dict[str, int] = {}
@@ -316,12 +320,7 @@ def _step_table(text: str, file: str, instances: dict[str, int], steps: tuple[st
     ``cell`` (a function of the values of one instance x step)."""
     names, _, rows = parse_arff(text, file)
     i_inst = _column(names, "instance_id", file)
-    columns = []
-    for step in steps:
-        found = _find(names, step)
-        if found is None:
-            raise ValueError(f"{file}: no column for feature step {step!r}")
-        columns.append(found)
+    columns = _columns(names, steps, file, "feature step")
     seen: dict[tuple[int, int], list[Any]] = {}
     for row in rows:
         k = instances.get(str(row[i_inst]))

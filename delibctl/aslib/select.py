@@ -96,18 +96,15 @@ def feature_charge(sc: Scenario, steps: tuple[str, ...]) -> tuple[np.ndarray, np
     up to that one. An unknown cost ('?') counts 0. Without feature_costs.arff nothing is charged."""
     n = len(sc.instances)
     idx = [sc.feature_steps.index(s) for s in steps]
-    if sc.step_costs is None or not steps:
-        cost = np.zeros(n)
-    else:
-        costs = np.nan_to_num(sc.step_costs[:, idx], nan=0.0)
-        cost = costs.sum(axis=1)
+    costs = np.nan_to_num(sc.step_costs[:, idx], nan=0.0) if sc.step_costs is not None and steps else None
+    cost = np.zeros(n) if costs is None else costs.sum(axis=1)
     presolved = np.zeros(n, dtype=bool)
     if sc.presolved is not None and steps:
         solved = sc.presolved[:, idx]
         presolved = np.asarray(solved.any(axis=1), dtype=bool)
-        if sc.step_costs is not None:
+        if costs is not None:
             first = np.argmax(solved, axis=1)  # the first presolving step in order
-            upto = np.cumsum(np.nan_to_num(sc.step_costs[:, idx], nan=0.0), axis=1)[np.arange(n), first]
+            upto = np.cumsum(costs, axis=1)[np.arange(n), first]
             cost = np.where(presolved, upto, cost)
     return cost, presolved
 

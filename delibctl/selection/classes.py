@@ -10,7 +10,6 @@ the training instances never showed. ``bins`` is that learner; ``sbs`` the singl
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 

@@ -9,7 +9,6 @@ was given to fit, so under an outer cross-validation the test fold plays no part
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -29,15 +28,21 @@ def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     return loss[np.arange(len(loss)), chosen]
 
 
-def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
-                   seed: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Each instance's loss under a model fitted without its fold."""
-    out = np.full(len(loss), np.nan)
+def held_out_choices(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
+                     seed: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Each instance's arm, chosen by a model fitted without its fold."""
+    out = np.zeros(len(loss), dtype=np.int64)
     for fold in np.unique(folds):
         test = folds == fold
         model = learner.fit(features[~test], loss[~test], seed, None if cost is None else cost[~test])
-        out[test] = held_out_loss(loss[test], model.choose(features[test]))
+        out[test] = model.choose(features[test])
     return out
+
+
+def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
+                   seed: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Each instance's loss under a model fitted without its fold."""
+    return held_out_loss(loss, held_out_choices(learner, features, loss, folds, seed, cost))
 
 
 @dataclass(frozen=True)
@@ -57,8 +62,8 @@ class AutoModel(Model):
         return self.model.choose(features)
 
 
-def candidates(exclude: tuple[str, ...] = ("auto",)) -> list[Learner]:
-    """Every registered learner (its extra installed) in every setting of its grid."""
+def candidates(exclude: tuple[str, ...] = ()) -> list[Learner]:
+    """Every registered learner (its extra installed, ``in_auto``) in every setting of its grid."""
     from delibctl.registry import LEARNERS
 
     out: list[Learner] = []
@@ -77,34 +82,76 @@ def candidates(exclude: tuple[str, ...] = ("auto",)) -> list[Learner]:
     return out
 
 
+def resized(learner: Learner, trees: int) -> Learner:
+    """The learner with ``trees`` trees where it is a forest (``trees`` in its settings) and
+    ``trees`` > 0; the learner itself otherwise."""
+    if trees <= 0 or "trees" not in learner.params or int(learner.params["trees"]) == trees:
+        return learner
+    return type(learner)(**{**learner.params, "trees": trees})
+
+
+@dataclass(frozen=True)
+class InnerScores:
+    """Every candidate's held-out choices on the inner folds: ``chosen`` (rows, candidates), an
+    arm per instance and repeat, and ``loss`` (rows, arms) the matching losses."""
+
+    pool: tuple[Learner, ...]
+    chosen: np.ndarray
+    loss: np.ndarray
+
+    def means(self) -> np.ndarray:
+        """Each candidate's mean held-out loss (+inf where none of its choices was scored)."""
+        means = [mean_loss(held_out_loss(self.loss, self.chosen[:, c])) for c in range(len(self.pool))]
+        return np.array(means)
+
+
+def mean_loss(held: np.ndarray) -> float:
+    """The mean of the scored losses (+inf when none was scored: never the better one)."""
+    scored = held[np.isfinite(held)]
+    return float(scored.mean()) if scored.size else float("inf")
+
+
 class Auto(Learner):
-    """The learner, and setting, with the best inner cross-validation score."""
+    """The learner, and setting, with the best inner cross-validation score.
+
+    Forests are cross-validated with ``inner_trees`` trees (0: as in their grid) and the chosen
+    one refitted with ``refit_trees`` (0: as in its grid): a forest's trees lower its variance
+    and change nothing else, so fewer make the inner folds cheaper and rank the candidates
+    nearly as a full forest would."""
 
     name = "auto"
     summary = "the learner chosen by cross-validation inside the training data"
+    in_auto = False  # not its own candidate
 
-    def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 300,
-                 repeats: int = 1) -> None:
+    def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
+                 repeats: int = 1, inner_trees: int = 25) -> None:
         if inner < 2:
             raise ValueError(f"inner folds: must be at least 2, got {inner}")
         if repeats < 1:
             raise ValueError(f"inner repeats: must be at least 1, got {repeats}")
         super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}))
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
+        self.inner_trees = inner_trees
+
+    def scored(self, features: np.ndarray, loss: np.ndarray, seed: int,
+               cost: np.ndarray | None = None) -> InnerScores:
+        """Every candidate's held-out choices, on ``repeats`` inner splits of these instances
+        (each split anew, so that a choice rests less on one split)."""
+        pool = tuple(self.choices) if self.choices is not None else tuple(candidates())
+        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
+        chosen = np.column_stack([
+            np.concatenate([held_out_choices(resized(c, self.inner_trees), features, loss, f, seed + r, cost)
+                            for r, f in enumerate(splits)]) for c in pool])
+        return InnerScores(pool, chosen, np.tile(loss, (self.repeats, 1)))
+
+    def refit(self, learner: Learner, features: np.ndarray, loss: np.ndarray, seed: int,
+              cost: np.ndarray | None) -> Model:
+        return resized(learner, self.refit_trees).fit(features, loss, seed, cost)
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> AutoModel:
-        pool = list(self.choices) if self.choices is not None else candidates()
-        # Each repeat splits the instances anew: the choice then rests less on one split.
-        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
-        scored: list[tuple[float, int, Learner]] = []
-        for order, learner in enumerate(pool):
-            held = [np.nanmean(cross_validate(learner, features, loss, f, seed + r, cost)) for r, f in enumerate(splits)]
-            scored.append((float(np.mean(held)), order, learner))
-        best = min(scored, key=lambda s: (s[0], s[1]))[2]  # ties to the earlier (simpler) candidate
-        choice = Choice(best.describe(), tuple((learner.describe(), score) for score, _, learner in scored))
-        # A forest is cross-validated at its own size and refitted larger: more trees lower its
-        # variance and change nothing else, and the inner folds stay affordable.
-        if "trees" in best.params and self.refit_trees > int(best.params["trees"]):
-            best = type(best)(**{**best.params, "trees": self.refit_trees})
-        return AutoModel(best.fit(features, loss, seed, cost), choice)
+        inner = self.scored(features, loss, seed, cost)
+        means = inner.means()
+        best = int(np.argmin(means))  # ties to the earlier (simpler) candidate
+        choice = Choice(inner.pool[best].describe(), tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means)))
+        return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from delibctl.selection.classes import ConstantModel
 from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
 
 FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomised trees (faster)
@@ -34,6 +35,31 @@ def forest_class(kind: str, task: str) -> Any:
 
 def _max_features(value: float | str) -> float | str:
     return value if isinstance(value, str) else float(value)
+
+
+@dataclass(frozen=True)
+class Complete:
+    """The training instances on which every arm was scored (what a classifier of the best arm
+    and the linear regression learn from): their imputer, rows and scaled loss."""
+
+    imputer: Imputer
+    rows: np.ndarray
+    target: np.ndarray
+
+    @staticmethod
+    def of(learner: str, features: np.ndarray, loss: np.ndarray, log: bool | None = None) -> Complete:
+        need_sklearn(learner)
+        rows = np.isfinite(loss).all(axis=1)
+        if not rows.any():
+            raise ValueError(f"{learner}: needs instances on which every arm was scored")
+        return Complete(Imputer.learn(features), rows, LossScale.learn(loss, log=log)(loss[rows]))
+
+    def best(self, loss: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Each row's best arm (ties to the better pooled mean) and how much choosing it matters
+        there (worst minus best scaled loss; 1 everywhere when not ``weighted``)."""
+        best = lowest(self.target, arm_means(loss))
+        spread = self.target.max(axis=1) - self.target.min(axis=1)
+        return best, spread if weighted else np.ones(len(self.target))
 
 
 @dataclass(frozen=True)
@@ -190,75 +216,68 @@ class Classification(Learner):
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> Model:
-        need_sklearn(self.name)
+        data = Complete.of(self.name, features, loss)
         RandomForestClassifier = forest_class(self.forest, "classification")
-
-        from delibctl.selection.classes import ConstantModel
-
-        rows = np.isfinite(loss).all(axis=1)  # the best arm is known only where all were scored
-        if not rows.any():
-            raise ValueError("classification: needs instances on which every arm was scored")
-        imputer = Imputer.learn(features)
-        scale = LossScale.learn(loss)
-        target = scale(loss[rows])
-        best = lowest(target, arm_means(loss))
-        weight = target.max(axis=1) - target.min(axis=1) if self.weighted else np.ones(len(target))
+        best, weight = data.best(loss, self.weighted)
         if len(np.unique(best)) < 2 or not (weight > 0).any():
             return ConstantModel(int(np.bincount(best).argmax()))
         keep = weight > 0
         forest = RandomForestClassifier(n_estimators=self.trees, max_features=self.max_features,
                                         random_state=seed, n_jobs=1)
-        forest.fit(imputer(features[rows][keep]), best[keep], sample_weight=weight[keep])
-        return ClassificationModel(imputer, forest, forest.classes_.astype(np.int64))
+        forest.fit(data.imputer(features[data.rows][keep]), best[keep], sample_weight=weight[keep])
+        return ClassificationModel(data.imputer, forest, forest.classes_.astype(np.int64))
 
 
 @dataclass(frozen=True)
 class KernelModel(Model):
     imputer: Imputer
-    pipeline: Any
+    scaler: Any  # signed log, then standardisation
+    svc: Any
     arms: np.ndarray
 
     def choose(self, features: np.ndarray) -> np.ndarray:
-        return self.arms[self.pipeline.predict(self.imputer(features))]
+        return self.arms[self.svc.predict(self.scaler.transform(self.imputer(features)))]
 
 
 class SupportVectors(Learner):
     """A cost-sensitive support-vector classifier (RBF kernel) of each instance's best arm, on
     standardised features (signed log first: instance features span orders of magnitude);
-    LLAMA's ``classif.ksvm``, the best published model on three of the seven scenarios."""
+    LLAMA's ``classif.ksvm``, the best published model on three of the seven scenarios.
+
+    ``gamma`` is the kernel width as a multiple of scikit-learn's ``scale`` heuristic,
+    1 / (features x variance), so one grid fits scenarios with 20 or 200 features; auto
+    cross-validates C x gamma, the usual RBF grid (Hsu, Chang & Lin's guide), around it."""
 
     name = "svm"
     summary = "cost-sensitive RBF support-vector classifier of the best arm"
     extra = "learn"
-    grid = ({"C": 1.0}, {"C": 10.0}, {"C": 100.0})
+    grid = tuple({"C": c, "gamma": g} for c in (1.0, 10.0, 100.0) for g in (0.3, 1.0, 3.0))
 
-    def __init__(self, C: float = 1.0, weighted: bool = True) -> None:
-        super().__init__(C=C, weighted=weighted)
-        self.C, self.weighted = C, weighted
+    def __init__(self, C: float = 1.0, gamma: float = 1.0, weighted: bool = True) -> None:
+        if not (C > 0 and gamma > 0):
+            raise ValueError(f"svm: C and gamma must be positive, got C={C}, gamma={gamma}")
+        super().__init__(C=C, weighted=weighted, **({} if gamma == 1.0 else {"gamma": gamma}))
+        self.C, self.gamma, self.weighted = C, gamma, weighted
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> Model:
-        need_sklearn(self.name)
+        data = Complete.of(self.name, features, loss)
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import FunctionTransformer, StandardScaler
         from sklearn.svm import SVC
 
-        from delibctl.selection.classes import ConstantModel
-
-        rows = np.isfinite(loss).all(axis=1)
-        if not rows.any():
-            raise ValueError("svm: needs instances on which every arm was scored")
-        imputer = Imputer.learn(features)
-        target = LossScale.learn(loss)(loss[rows])
-        best = lowest(target, arm_means(loss))
-        weight = target.max(axis=1) - target.min(axis=1) if self.weighted else np.ones(len(target))
+        best, weight = data.best(loss, self.weighted)
         keep = weight > 0
         if len(np.unique(best[keep])) < 2:
             return ConstantModel(int(np.bincount(best).argmax()))
         arms, label = np.unique(best[keep], return_inverse=True)
-        pipeline = make_pipeline(FunctionTransformer(signed_log), StandardScaler(), SVC(C=self.C, gamma="scale", random_state=seed))
-        pipeline.fit(imputer(features[rows][keep]), label, svc__sample_weight=weight[keep] / weight[keep].mean())
-        return KernelModel(imputer, pipeline, arms.astype(np.int64))
+        x = data.imputer(features[data.rows][keep])
+        scaler = make_pipeline(FunctionTransformer(signed_log), StandardScaler()).fit(x)
+        z = scaler.transform(x)
+        width = self.gamma / (z.shape[1] * float(z.var()) or 1.0)  # gamma=1: scikit-learn's "scale"
+        svc = SVC(C=self.C, gamma=width, random_state=seed)
+        svc.fit(z, label, sample_weight=weight[keep] / weight[keep].mean())
+        return KernelModel(data.imputer, scaler, svc, arms.astype(np.int64))
 
 
 def signed_log(x: np.ndarray) -> np.ndarray:
@@ -296,18 +315,13 @@ class Linear(Learner):
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> Model:
-        need_sklearn(self.name)
+        data = Complete.of(self.name, features, loss, log=self.log)
         from sklearn.linear_model import LinearRegression, Ridge
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import FunctionTransformer, StandardScaler
 
-        rows = np.isfinite(loss).all(axis=1)
-        if not rows.any():
-            raise ValueError("linear: needs instances on which every arm was scored")
-        imputer = Imputer.learn(features)
-        target = LossScale.learn(loss, log=self.log)(loss[rows])
         steps: list[Any] = [FunctionTransformer(signed_log)] if self.log else []
         regression = Ridge(alpha=self.alpha) if self.alpha > 0 else LinearRegression()
         pipeline = make_pipeline(*steps, StandardScaler(), regression)
-        pipeline.fit(imputer(features[rows]), target)
-        return LinearModel(imputer, pipeline, arm_means(loss))
+        pipeline.fit(data.imputer(features[data.rows]), data.target)
+        return LinearModel(data.imputer, pipeline, arm_means(loss))

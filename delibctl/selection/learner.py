@@ -47,7 +47,7 @@ class Learner(ABC):
         ``tolerance`` rule: the cheapest arm within a tolerance of the best."""
 
     @classmethod
-    def from_params(cls, given: dict[str, str]) -> "Learner":
+    def from_params(cls, given: dict[str, str]) -> Learner:
         """The learner built from ``KEY=VALUE`` text (``aslib evaluate --param``), each value
         read as the type of the setting's default; an unknown key is a one-line error."""
         import inspect
