@@ -21,7 +21,8 @@ from delibctl.aslib.select import evaluate, setup
 from delibctl.cli.app import app
 from delibctl.registry import LEARNERS
 from delibctl.selection.classes import ConstantModel, SingleBest
-from delibctl.selection.crossval import Auto, kfold
+from delibctl.selection.crossval import Auto, InnerScores, kfold, resized
+from delibctl.selection.ensemble import Ensemble, ranked_learners, select, vote
 from delibctl.selection.learner import Learner, Model
 
 CSP = Path(__file__).parent / "data" / "aslib" / "CSP-Minizinc-Time-2016"
@@ -78,6 +79,8 @@ def test_a_learner_never_sees_the_instances_it_is_tested_on(csp: Any) -> None:
     Memoriser.hits = 0
     evaluate(csp, Memoriser(unique), charge_costs=False)
     evaluate(csp, Auto(inner=3, choices=(Memoriser(unique), SingleBest())), charge_costs=False)
+    evaluate(csp, Ensemble(inner=3, choices=(Memoriser(unique), SingleBest(), LEARNERS.load("bins")())),
+             charge_costs=False)
     assert Memoriser.hits == 0
     # Handed the test instances, the memoriser finds every one and scores the VBS there.
     everything = Memoriser(unique).fit(st.features, st.loss, 1)
@@ -124,7 +127,7 @@ def test_every_learner_finds_the_feature_that_decides_the_solver(tmp_path: Path)
 
     sc = read_scenario(perfect_feature_scenario(tmp_path))
     for name in LEARNERS.names():
-        if name in ("sbs", "auto"):  # auto: its own test below
+        if name in ("sbs", "auto", "ensemble"):  # auto and ensemble: their own tests below
             continue
         result = evaluate(sc, LEARNERS.load(name)())
         assert result.gap_closed is not None and result.gap_closed >= 0.9, (name, result.gap_closed)
@@ -208,3 +211,65 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
         assert all(w in out.stderr for w in words), out.stderr
     listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
     assert listing.exit_code == 0 and "min_samples_leaf=10" in listing.stdout and "<class" not in listing.stdout
+
+
+def test_ensemble_votes_its_top_learners_and_chooses_how_many_inside_the_training_data(csp: Any) -> None:
+    """k is chosen on the inner folds' held-out choices: three learners each wrong on a
+    different third vote right everywhere (k = 3); one learner right everywhere stands alone."""
+    loss = np.tile([0.0, 1.0], (9, 1))  # arm 0 is best on every row
+    wrong = np.zeros((9, 3), dtype=np.int64)
+    for c in range(3):
+        wrong[3 * c:3 * c + 3, c] = 1
+    pool = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("svm")())
+    top, tried = select(InnerScores(pool, wrong, loss), size=5)
+    assert top == [0, 1, 2] and tried[-1] == 0.0 and min(tried[:2]) > 0
+    alone = np.column_stack([np.zeros(9, dtype=np.int64), wrong[:, 1], wrong[:, 2]])
+    assert select(InnerScores(pool, alone, loss), size=5)[0] == [0]
+    # One member per learner: a second setting of the same learner is not another voter.
+    twins = (LEARNERS.load("svm")(C=1.0), LEARNERS.load("svm")(C=10.0), SingleBest())
+    assert ranked_learners(InnerScores(twins, wrong, loss)) == [0, 2]
+    # A tie goes to the first (best-ranked) member's arm.
+    assert vote(np.array([[1, 0]]), np.ones(2), 2, np.zeros(2)).tolist() == [1]
+    # On the scenario: k = 1 is auto, fold by fold; the record names the voters.
+    pool3 = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("partition")())
+    one = evaluate(csp, Ensemble(inner=3, size=1, choices=pool3), seed=3)
+    auto = evaluate(csp, Auto(inner=3, choices=pool3), seed=3)
+    assert one.selector == auto.selector and sum(one.chosen.values()) == 10
+    st = setup(csp)
+    voted = Ensemble(inner=3, choices=pool3).fit(st.features, st.charged, 3)
+    assert set(voted.choice.chosen.split(" + ")) <= {"bins", "sbs", "partition"}
+    assert len(voted.choice.scores) == 3
+    with pytest.raises(ValueError, match="size"):
+        Ensemble(size=0)
+
+
+def test_auto_cross_validates_forests_smaller_and_the_svm_grid_is_c_by_gamma() -> None:
+    forest = LEARNERS.load("regression")(trees=100)
+    assert resized(forest, 25).params["trees"] == 25 and resized(forest, 0) is forest
+    svm = LEARNERS.load("svm")()
+    assert resized(svm, 25) is svm
+    grid = LEARNERS.load("svm").grid
+    assert {(g["C"], g["gamma"]) for g in grid} == {(c, g) for c in (1.0, 10.0, 100.0) for g in (0.3, 1.0, 3.0)}
+    listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
+    assert listing.exit_code == 0 and "ensemble" in listing.stdout
+
+
+def test_svm_gamma_one_is_scikit_learns_scale(csp: Any) -> None:
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import FunctionTransformer, StandardScaler
+    from sklearn.svm import SVC
+
+    from delibctl.selection.forests import signed_log
+    from delibctl.selection.learner import arm_means, lowest
+
+    st = setup(csp, charge_costs=False)
+    complete = np.isfinite(st.loss).all(axis=1)
+    x, y = np.nan_to_num(st.features[complete]), st.loss[complete]
+    model = LEARNERS.load("svm")(weighted=False).fit(x, y, 1)
+    best = lowest(np.log10(1 + y), arm_means(y))  # ties (all timed out) to the better pooled mean
+    arms, label = np.unique(best, return_inverse=True)
+    reference = make_pipeline(FunctionTransformer(signed_log), StandardScaler(), SVC(C=1.0, gamma="scale"))
+    reference.fit(x, label)
+    assert np.array_equal(model.choose(x), arms[reference.predict(x)])
+    narrow = LEARNERS.load("svm")(gamma=3.0, weighted=False).fit(x, y, 1)
+    assert not np.array_equal(narrow.choose(x), model.choose(x))  # the width is used

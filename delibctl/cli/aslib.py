@@ -144,7 +144,7 @@ def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: l
 @app.command()
 def evaluate(
     directory: Path = typer.Argument(..., metavar="DIR", help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
-    selector: list[str] = typer.Option([], "--selector", metavar="NAME", help="A learner of the selection core (repeat for several; default bins, the paper's class table): bins, sbs, regression, classification, pairwise, svm, partition, auto (chosen by cross-validation inside each training fold); see `delibctl aslib learners`."),
+    selector: list[str] = typer.Option([], "--selector", metavar="NAME", help="A learner of the selection core (repeat for several; default bins, the paper's class table): bins, sbs, regression, linear, classification, pairwise, svm, partition, auto (chosen by cross-validation inside each training fold), ensemble (the top learners of that cross-validation voting; recommended); see `delibctl aslib learners`."),
     bins: int = typer.Option(3, "--bins", metavar="K", help="bins: equal-frequency bins per feature."),
     rule: str = typer.Option("best", "--rule", help="bins and partition: the rule over each class's profile table: best, or tolerance (the paper's: the cheapest within --tolerance of the best, the cost being the second measure)."),
     tolerance: float = typer.Option(0.1, "--tolerance", metavar="X", help="--rule tolerance: how far from the best (in the measure's units) still counts as good enough."),
