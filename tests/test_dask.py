@@ -86,12 +86,15 @@ def dask_command(role: str) -> list[str]:
 class Cluster:
     """A ``dask scheduler`` and a ``dask worker`` of two processes (one thread each) on 127.0.0.1."""
 
-    def __init__(self, *worker_args: str, env: dict[str, str] | None = None) -> None:
-        port = free_port()
-        self.address = f"tcp://127.0.0.1:{port}"
+    def __init__(self, folder: Path, *worker_args: str, env: dict[str, str] | None = None) -> None:
+        # Port 0: the scheduler takes a free port itself and writes its address to a file, so a
+        # test running beside it (pytest -n) can never take the port between a probe and the bind.
+        where = folder / "scheduler.json"
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
-        self.procs = [subprocess.Popen([*dask_command("scheduler"), "--host", "127.0.0.1", "--port", str(port),
-                                        "--no-dashboard"], **quiet)]  # type: ignore[call-overload]
+        self.procs = [subprocess.Popen([*dask_command("scheduler"), "--host", "127.0.0.1", "--port", "0",
+                                        "--scheduler-file", str(where), "--no-dashboard"],
+                                       **quiet)]  # type: ignore[call-overload]
+        self.address = self._address(where)
         self.procs.append(subprocess.Popen(
             [*dask_command("worker"), self.address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
              "--no-dashboard", *worker_args], env=env, **quiet))  # type: ignore[call-overload]
@@ -99,6 +102,20 @@ class Cluster:
 
         with Client(self.address, timeout=60, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=60)
+
+    def _address(self, where: Path, deadline_s: float = 60.0) -> str:
+        """The scheduler's address, once it has written its file (or it has died: the test fails)."""
+        end = time.monotonic() + deadline_s
+        while time.monotonic() < end and self.procs[0].poll() is None:
+            try:
+                address = json.loads(where.read_text(encoding="utf-8"))["address"]
+            except (OSError, ValueError, KeyError):  # not written yet, or half written
+                time.sleep(0.05)
+                continue
+            assert isinstance(address, str) and address.startswith("tcp://127.0.0.1:"), address
+            return address
+        self.close()
+        raise AssertionError(f"the dask scheduler wrote no address to {where} (exit code {self.procs[0].poll()})")
 
     def close(self) -> None:
         for proc in reversed(self.procs):  # the workers first, then their scheduler
@@ -112,11 +129,11 @@ class Cluster:
 
 
 @pytest.fixture
-def cluster() -> Iterator[Callable[..., Cluster]]:
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Cluster]]:
     made: list[Cluster] = []
 
     def make(*worker_args: str, env: dict[str, str] | None = None) -> Cluster:
-        made.append(Cluster(*worker_args, env=env))
+        made.append(Cluster(tmp_path_factory.mktemp("cluster"), *worker_args, env=env))
         return made[-1]
 
     yield make
