@@ -5,13 +5,18 @@ user may run CREATE DATABASE from; ``.ci/run`` starts one and sets it). Each tes
 database of its own, created under a unique name and dropped afterwards, so tests never see
 each other's rows. Without the variable, or with the server unreachable, the PostgreSQL cases
 are skipped with a reason that names the variable: never passed silently.
+
+The suite runs in parallel (pytest-xdist, pyproject's addopts): a test's files go in its own
+tmp_path (or tmp_path_factory for a module's store), a server it starts listens on port 0, a
+PostgreSQL database is the fixtures' own (unique names), and the working folder and ``DELIBCTL_``
+variables are as the test found them when it ends (``nothing_left_behind`` checks).
 """
 
 from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +72,23 @@ def new_postgres_database() -> tuple[str, Any]:
         admin.dispose()
 
     return make_url(server).set(database=name).render_as_string(hide_password=False), drop
+
+
+def _ours(environ: Mapping[str, str]) -> dict[str, str]:
+    return {k: v for k, v in environ.items() if k.startswith("DELIBCTL_")}
+
+
+@pytest.fixture(autouse=True)
+def nothing_left_behind() -> Iterator[None]:
+    """The suite runs in parallel (pytest-xdist) and each worker runs many files one after
+    another in one process: a test that leaves the working folder or a ``DELIBCTL_`` variable
+    changed (use monkeypatch.chdir / setenv, or CliRunner's env=) errors here, before it can
+    change what a later test sees."""
+    cwd, env = os.getcwd(), _ours(os.environ)
+    yield
+    assert os.getcwd() == cwd, f"the test left the working folder at {os.getcwd()} (was {cwd})"
+    left = _ours(os.environ)
+    assert left == env, f"the test left DELIBCTL_ variables changed: {left} (was {env})"
 
 
 @pytest.fixture
