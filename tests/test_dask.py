@@ -9,6 +9,7 @@ ports, torn down by the fixtures.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -70,10 +71,13 @@ def local_fingerprint(tmp_path_factory: pytest.TempPathFactory) -> dict[str, obj
 # --------------------------------------------------------------------------- an external cluster
 
 
-def free_port() -> int:
+@contextlib.contextmanager
+def port_nobody_listens_on() -> Iterator[int]:
+    """A loopback port held bound (not listening) while in use: no process beside the test
+    (pytest -n) can take it, so a connection to it is refused."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        yield int(s.getsockname()[1])
 
 
 def dask_command(role: str) -> list[str]:
@@ -305,10 +309,11 @@ def test_bad_executor_options_are_one_line(tmp_path: Path, args: list[str], line
 
 
 def test_an_unreachable_scheduler_is_one_line_within_seconds(tmp_path: Path) -> None:
-    nobody = f"tcp://127.0.0.1:{free_port()}"  # nothing listens there
-    started = time.monotonic()
-    done = run_cli(tmp_path / "x.db", *TRAIN, "--executor", "dask", "--scheduler", nobody)
-    assert time.monotonic() - started < 30
+    with port_nobody_listens_on() as port:
+        nobody = f"tcp://127.0.0.1:{port}"
+        started = time.monotonic()
+        done = run_cli(tmp_path / "x.db", *TRAIN, "--executor", "dask", "--scheduler", nobody)
+        assert time.monotonic() - started < 30
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: --scheduler: cannot reach a dask scheduler at {nobody}")
