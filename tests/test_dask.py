@@ -9,6 +9,7 @@ ports, torn down by the fixtures.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -70,10 +71,13 @@ def local_fingerprint(tmp_path_factory: pytest.TempPathFactory) -> dict[str, obj
 # --------------------------------------------------------------------------- an external cluster
 
 
-def free_port() -> int:
+@contextlib.contextmanager
+def port_nobody_listens_on() -> Iterator[int]:
+    """A loopback port held bound (not listening) while in use: no process beside the test
+    (pytest -n) can take it, so a connection to it is refused."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        yield int(s.getsockname()[1])
 
 
 def dask_command(role: str) -> list[str]:
@@ -86,12 +90,15 @@ def dask_command(role: str) -> list[str]:
 class Cluster:
     """A ``dask scheduler`` and a ``dask worker`` of two processes (one thread each) on 127.0.0.1."""
 
-    def __init__(self, *worker_args: str, env: dict[str, str] | None = None) -> None:
-        port = free_port()
-        self.address = f"tcp://127.0.0.1:{port}"
+    def __init__(self, folder: Path, *worker_args: str, env: dict[str, str] | None = None) -> None:
+        # Port 0: the scheduler takes a free port itself and writes its address to a file, so a
+        # test running beside it (pytest -n) can never take the port between a probe and the bind.
+        where = folder / "scheduler.json"
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
-        self.procs = [subprocess.Popen([*dask_command("scheduler"), "--host", "127.0.0.1", "--port", str(port),
-                                        "--no-dashboard"], **quiet)]  # type: ignore[call-overload]
+        self.procs = [subprocess.Popen([*dask_command("scheduler"), "--host", "127.0.0.1", "--port", "0",
+                                        "--scheduler-file", str(where), "--no-dashboard"],
+                                       **quiet)]  # type: ignore[call-overload]
+        self.address = self._address(where)
         self.procs.append(subprocess.Popen(
             [*dask_command("worker"), self.address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
              "--no-dashboard", *worker_args], env=env, **quiet))  # type: ignore[call-overload]
@@ -99,6 +106,20 @@ class Cluster:
 
         with Client(self.address, timeout=60, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=60)
+
+    def _address(self, where: Path, deadline_s: float = 60.0) -> str:
+        """The scheduler's address, once it has written its file (or it has died: the test fails)."""
+        end = time.monotonic() + deadline_s
+        while time.monotonic() < end and self.procs[0].poll() is None:
+            try:
+                address = json.loads(where.read_text(encoding="utf-8"))["address"]
+            except (OSError, ValueError, KeyError):  # not written yet, or half written
+                time.sleep(0.05)
+                continue
+            assert isinstance(address, str) and address.startswith("tcp://127.0.0.1:"), address
+            return address
+        self.close()
+        raise AssertionError(f"the dask scheduler wrote no address to {where} (exit code {self.procs[0].poll()})")
 
     def close(self) -> None:
         for proc in reversed(self.procs):  # the workers first, then their scheduler
@@ -112,11 +133,11 @@ class Cluster:
 
 
 @pytest.fixture
-def cluster() -> Iterator[Callable[..., Cluster]]:
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Cluster]]:
     made: list[Cluster] = []
 
     def make(*worker_args: str, env: dict[str, str] | None = None) -> Cluster:
-        made.append(Cluster(*worker_args, env=env))
+        made.append(Cluster(tmp_path_factory.mktemp("cluster"), *worker_args, env=env))
         return made[-1]
 
     yield make
@@ -288,10 +309,11 @@ def test_bad_executor_options_are_one_line(tmp_path: Path, args: list[str], line
 
 
 def test_an_unreachable_scheduler_is_one_line_within_seconds(tmp_path: Path) -> None:
-    nobody = f"tcp://127.0.0.1:{free_port()}"  # nothing listens there
-    started = time.monotonic()
-    done = run_cli(tmp_path / "x.db", *TRAIN, "--executor", "dask", "--scheduler", nobody)
-    assert time.monotonic() - started < 30
+    with port_nobody_listens_on() as port:
+        nobody = f"tcp://127.0.0.1:{port}"
+        started = time.monotonic()
+        done = run_cli(tmp_path / "x.db", *TRAIN, "--executor", "dask", "--scheduler", nobody)
+        assert time.monotonic() - started < 30
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: --scheduler: cannot reach a dask scheduler at {nobody}")
