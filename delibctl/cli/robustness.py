@@ -69,7 +69,7 @@ def robustness(
                     st.run_study(store, name, started or rb.variant_config(cfg, v, runs), executor,
                                  st.find_group(store, name), resume=started is not None,
                                  progress=functools.partial(_bar, name=name, quiet=as_json),
-                                 parent=study, record={"variant": v.key})
+                                 parent=study, record={"variant": v.key}, reuse=rb.reuse_of(study, v))
             summary = study_summary(store, study)
     table = summary["robustness"]
     if as_json:

@@ -82,7 +82,10 @@ class Selector:
     ``learns_online`` (its choices depend on earlier trials' feedback, so a run's trials run
     one after another in one process), ``scores_all_arms`` (asked to, its cycles score every arm),
     ``reads_samples`` (its batch fits it once, by ``cls.fit(samples, context, classes=, seed=)``,
-    from the training samples of its profile set, and hands the result in ``context.fitted``).
+    from the training samples of its profile set, and hands the result in ``context.fitted``),
+    ``reads_rule`` (it may read ``context.rule``: a robustness variant of the rule's tolerance
+    re-runs it; one that does not is reused from the base study, experiments/reuse.py; a
+    plugin that does not say is assumed to read it).
     """
 
     name = ""
@@ -92,6 +95,7 @@ class Selector:
     learns_online = False
     takes_params = False  # it reads SelectorContext.params (--param KEY=VALUE)
     reads_samples = False
+    reads_rule = True
     # Whether, asked to (score_all_arms), its cycles score every arm: Cycle.run and
     # Cycle.hindsight_best do. A batch records from it what its trials score (experiments.scored).
     scores_all_arms = True
@@ -130,6 +134,7 @@ class FixedSelector(Selector):
     """Always one process (a registered process's name is a selector of this kind)."""
 
     fixed = True
+    reads_rule = False
 
     @classmethod
     def build(cls, context: SelectorContext) -> Selector:
@@ -153,6 +158,7 @@ class FixedSelector(Selector):
 
 class RandomSelector(Selector):
     name = "random"
+    reads_rule = False
 
     @classmethod
     def build(cls, context: SelectorContext) -> Selector:
@@ -180,6 +186,7 @@ class OracleSelector(Selector):
 
     name = "oracle"
     needs_truth = True
+    reads_rule = False
 
     @classmethod
     def build(cls, context: SelectorContext) -> Selector:
@@ -197,6 +204,7 @@ class PerfectSelector(Selector):
 
     name = "perfect"
     needs_truth = True
+    reads_rule = False
     scores_all_arms = False  # Cycle.perfect scores its own prediction only, score_all_arms or not
 
     def deliberate(self, cycle: Any) -> tuple[Choice, Any, list[Any]]:

@@ -9,9 +9,10 @@ recomputes exactly those (trial seeds derive from the run seed and the trial ind
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 import time
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +24,7 @@ from delibctl.coordination.selectors import SelectionRule
 from delibctl.deliberation.knowledge import acquire
 from delibctl.experiments.executor import Executor
 from delibctl.experiments.learnt import fit_plans
+from delibctl.experiments.reuse import copy_run
 from delibctl.experiments.runs import RunPlan, execute, prefetch
 from delibctl.experiments.scored import scored_per_plan
 from delibctl.trial import TrialResult
@@ -204,6 +206,8 @@ def run_batch(
     early_checkpoints: Collection[int] = (),
     commit_seconds: float = COMMIT_SECONDS,
     keep_results: bool = False,
+    reuse: Callable[[Batch, dict[str, Any]], Mapping[int, int]] | None = None,
+    on_copied: Callable[[bool], None] = lambda intercepted: None,
 ) -> BatchOutcome:
     """Run (or finish) every run of the batch, committing finished trials as they complete.
 
@@ -212,6 +216,8 @@ def run_batch(
     error commits every finished trial first. ``keep_results``: also return the TrialResults
     (kept in memory: only for small batches). A run that learns snapshots its profiles after
     each of ``early_checkpoints`` trials and every ``block_trials`` (see :func:`is_checkpoint`).
+    ``reuse(batch, record)``: plan index -> a stored run whose trials that plan's run copies
+    instead of simulating them (experiments/reuse.py; ``on_copied(intercepted)`` per trial copied).
     """
     started = time.perf_counter()
     report_saved = testhooks.report_saved()  # read once per batch, as the hold below
@@ -223,11 +229,12 @@ def run_batch(
     # a missing extra or training set is one line and writes nothing.
     batch = dataclasses.replace(batch, plans=fit_plans(store, batch.plans, batch.profile_set, batch.cfg))
     record = _start_batch(store, batch, resume)
+    sources = reuse(batch, record) if reuse is not None else {}
     profiles = ProfileTable()
     outcome = BatchOutcome([], {})
     # On a pool, the trials of every run go out as one stream, so the workers stay busy across
     # the runs' boundaries (None: run by run, e.g. a coordinator that learns as it goes).
-    todos = [_todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
+    todos = [[] if i in sources else _todo(store, batch, i, p) for i, p in enumerate(batch.plans)]
     # A batch that only reads its profile set reads it once, as it starts, for all its runs
     # (serial or on a pool alike: a writer elsewhere cannot give its runs different sets).
     read_once = store.load_profiles(batch.profile_set) if batch.profile_set is not None and not batch.learn else None
@@ -254,6 +261,13 @@ def run_batch(
             if (block and done and is_checkpoint(len(done), block, early_checkpoints)
                     and not store.has_snapshot(run_id, len(done))):
                 store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
+            if i in sources:  # the same run of another study: its trials copied, not simulated
+                copy_run(store, batch, i, run_id, sources[i], done, profiles,
+                         functools.partial(is_checkpoint, block_trials=block, early=early_checkpoints) if block else None,
+                         on_copied)
+                store.set_run_status(run_id, "completed")
+                outcome.results[run_id] = []
+                continue
             results: list[TrialResult] = []
             # Finished trials wait at most ``commit_seconds`` to be committed, together, in one
             # transaction with the profiles as they stand after the last of them (a transaction

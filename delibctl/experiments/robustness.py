@@ -10,11 +10,13 @@ recorded in the store. Pure except :func:`table`, which reads summaries through 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from delibctl.config import Config
+from delibctl.experiments.reuse import Reuse
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore
@@ -28,6 +30,10 @@ class Variant:
     key: str  # the name suffix: <study>~<key>
     label: str
     change: Callable[[Config], Config]
+    setting: str  # the one setting it changes, section.name
+    # Its change reaches only the selection rule: a run whose selector does not read the rule
+    # is the base study's own, copied rather than simulated again (experiments/reuse.py).
+    rule_only: bool = False
 
 
 def _scaled(section: str, name: str, factor: float) -> Callable[[Config], Config]:
@@ -42,13 +48,16 @@ def _set(section: str, name: str, value: Any) -> Callable[[Config], Config]:
 
 
 VARIANTS: tuple[Variant, ...] = (
-    Variant("time_model=used", "time model: used", _set("processes", "time_model", "used")),
-    Variant("measure=cycle", "measure: cycle end", _set("evaluation", "measure", "cycle")),
-    Variant("tolerance*0.5", "tolerance x0.5", _scaled("learning", "tolerance", 0.5)),
-    Variant("tolerance*2", "tolerance x2", _scaled("learning", "tolerance", 2.0)),
-    Variant("lookahead*0.5", "lookahead x0.5", _scaled("perception", "lookahead", 0.5)),
-    Variant("lookahead*2", "lookahead x2", _scaled("perception", "lookahead", 2.0)),
+    Variant("time_model=used", "time model: used", _set("processes", "time_model", "used"), "processes.time_model"),
+    Variant("measure=cycle", "measure: cycle end", _set("evaluation", "measure", "cycle"), "evaluation.measure"),
+    Variant("tolerance*0.5", "tolerance x0.5", _scaled("learning", "tolerance", 0.5), "learning.tolerance", True),
+    Variant("tolerance*2", "tolerance x2", _scaled("learning", "tolerance", 2.0), "learning.tolerance", True),
+    Variant("lookahead*0.5", "lookahead x0.5", _scaled("perception", "lookahead", 0.5), "perception.lookahead"),
+    Variant("lookahead*2", "lookahead x2", _scaled("perception", "lookahead", 2.0), "perception.lookahead"),
 )
+# Whether variants reuse the base study's runs they cannot change ($DELIBCTL_REUSE=0: simulate
+# every run again, as before issue 30; the guard test compares the two).
+REUSE_ENV = "DELIBCTL_REUSE"
 
 
 def variant_name(study: str, variant: Variant) -> str:
@@ -62,6 +71,13 @@ def variant_config(cfg: Config, variant: Variant, runs: int | None = None) -> Co
     if runs is not None:
         experiment["runs"] = runs
     return changed.replace("experiment", **experiment)
+
+
+def reuse_of(study: str, variant: Variant) -> Reuse | None:
+    """What the variant of ``study`` may take from it (None: nothing, or $DELIBCTL_REUSE=0)."""
+    if not variant.rule_only or os.environ.get(REUSE_ENV, "1") == "0":
+        return None
+    return Reuse(variant_name(study, variant), study, variant.setting, variant.rule_only)
 
 
 def verdicts(claims: list[dict[str, Any]]) -> dict[str, str]:

@@ -38,6 +38,7 @@ from delibctl.experiments.analysis import (
 )
 from delibctl.experiments.batch import Batch, mark_stopped, run_batch
 from delibctl.experiments.claims import claims, finite_or_none
+from delibctl.experiments.reuse import Reuse
 from delibctl.experiments.batch import stored_config as stored_batch_config
 from delibctl.experiments.batch import trials_saved as batch_trials_saved
 from delibctl.experiments.runs import TRAIN_STREAM, VALIDATION_STREAM, RunPlan, evaluate_stream
@@ -313,6 +314,7 @@ def run_study(
     progress: Callable[[int, int], Any] | None = None,
     parent: str | None = None,
     record: Mapping[str, Any] | None = None,
+    reuse: Reuse | None = None,
 ) -> int:
     """Run (or finish) the study ``study``, or every replicate of its group; the physics steps run.
 
@@ -320,7 +322,8 @@ def run_study(
     member's) is recorded before any of its batches runs, each batch as its part. ``parent``:
     the row the study belongs to (a variant's base, a sweep, a seeds study), and ``record``
     what that parent needs said of it in the study's row (a variant's key). ``progress(total, saved)``
-    makes a context manager with ``advance(intercepted)`` (the CLI's progress bar).
+    makes a context manager with ``advance(intercepted)`` (the CLI's progress bar). ``reuse``: the
+    study's runs another study has already run (a robustness variant's, experiments/reuse.py).
     """
     extra = dict(record or {})
     # What to run: the one study, or every replicate of a group (recorded before any of them).
@@ -348,6 +351,8 @@ def run_study(
                     again = resume and store.find_study(batch.name) is not None
                     out = run_batch(store, batch, executor, resume=again,
                                     on_trial=(lambda r: bar.advance(r.intercepted)) if bar is not None else (lambda r: None),
+                                    reuse=(lambda b, rec: reuse.sources(store, b, rec)) if reuse is not None else None,
+                                    on_copied=bar.advance if bar is not None else (lambda i: None),
                                     block_trials=member_cfg.experiment.block_trials if batch.kind == "train" else None,
                                     early_checkpoints=member_cfg.experiment.early_checkpoints)
                     steps += out.physics_steps

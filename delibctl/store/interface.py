@@ -178,6 +178,20 @@ class ExperienceStore(Protocol):
         nothing. StoreError: no such run, a trial index stored already or given twice, a NaN or
         infinite number. ValueError: ``profiles`` without ``profile_set``."""
 
+    def copy_trials(
+        self,
+        source_run_id: int,
+        run_id: int,
+        indices: Sequence[int],
+        profile_set: str | None,
+        profiles: ProfileTable | None,
+        alpha: float | None,
+    ) -> ProfileTable | None:
+        """Store trials ``indices`` of run ``source_run_id`` (with their samples) as trials of
+        ``run_id``, all or nothing; with ``profiles`` (the set before them) also the set as its
+        samples leave it, learnt at ``alpha`` (returned). StoreError: no such run, a trial the
+        source lacks or the target has already."""
+
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
         """The runs' trials in (run, trial index) order."""
 

@@ -169,7 +169,19 @@ def _snapshot_stored(store: Store, name: str, label: str, run_id: int | None, tr
     return found is not None, found
 
 
-_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "create_run": _run_stored,
+def _copied(store: Store, source_run_id: int, run_id: int, indices: Sequence[int], profile_set: str | None,
+            profiles: ProfileTable | None, *_: Any) -> Resolution:
+    """copy_trials is one transaction too: all of its trials are stored (and the profiles it
+    learnt are the set's), or none."""
+    have = store.done_trial_indices(run_id) & set(indices)
+    if have and len(have) != len(set(indices)):
+        raise StoreError(f"run {run_id}: only trials {sorted(have)} of an unanswered commit are stored")
+    if not have:
+        return False, None
+    return True, store.load_profiles(profile_set) if profiles is not None and profile_set is not None else None
+
+
+_RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "copy_trials": _copied, "create_run": _run_stored,
                                    "create_study": _study_stored, "snapshot_profiles": _snapshot_stored}
 
 
@@ -569,6 +581,41 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             if was == "interrupted":
                 settle_runs(s, [run_id])
         self.retry.reconnected = False
+
+    def copy_trials(
+        self,
+        source_run_id: int,
+        run_id: int,
+        indices: Sequence[int],
+        profile_set: str | None,
+        profiles: ProfileTable | None,
+        alpha: float | None,
+    ) -> ProfileTable | None:
+        """Store trials ``indices`` of another run, with their samples (every column, in order),
+        as trials of ``run_id``, all or nothing (delibctl/store/reuse.py). With ``profiles`` (the
+        set as it stands before them) the copied samples are learnt into a copy of it at
+        ``alpha``, in their stored order, and the result becomes ``profile_set``'s rows in the same
+        transaction and is returned: what save_trials stores after simulating those trials."""
+        from delibctl.store.reuse import copy_trials
+
+        if profiles is not None and (profile_set is None or alpha is None):
+            raise ValueError("copy_trials: profiles given without a profile_set name and alpha")
+        with self._write() as s:
+            conn = s.connection()
+            if conn.scalar(select(Run.status).where(Run.id == run_id)) is None:
+                raise StoreError(f"no run with id {run_id}")
+            if self.retry.reconnected and profile_set is not None and profiles is not None:
+                still_the_learner(s, run_id, profile_set, self.stale_after_s)
+            learnt = copy_trials(conn, source_run_id, run_id, indices)
+            table = None
+            if profiles is not None:
+                assert profile_set is not None and alpha is not None
+                table = profiles.copy()
+                table.learn_all(learnt, alpha)
+                replace_entries(s, ensure_set(s, profile_set, alpha), profile_table_rows(table))
+            conn.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=utc_now(), updated_at=utc_now()))
+        self.retry.reconnected = False
+        return table
 
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
