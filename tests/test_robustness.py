@@ -96,3 +96,79 @@ def test_a_batch_from_before_issue_10_is_read_but_not_resumed(tmp_path):
     report = runner.invoke(app, ["--db", db, "report", "--study", "old", "-o", str(tmp_path / "rep"), "--workers", "1"])
     assert report.exit_code == 0, report.output
     assert "from before its science changed" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def _simulated(monkeypatch):
+    """A counter of the trials run_batch simulates (not those it copies)."""
+    from delibctl.experiments import batch as batch_module
+
+    count = {"trials": 0}
+    execute = batch_module.execute
+
+    def counting(*args, **kwargs):
+        for item in execute(*args, **kwargs):
+            count["trials"] += 1
+            yield item
+
+    monkeypatch.setattr(batch_module, "execute", counting)
+    return count
+
+
+def _fingerprint(db):
+    out = runner.invoke(app, ["--db", db, "db", "fingerprint", "--json"])
+    assert out.exit_code == 0, out.output
+    return json.loads(out.stdout)
+
+
+def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_simulating_them_stores(
+        db, tmp_path, monkeypatch):
+    """The guard: the variant computed the old way (every run simulated, $DELIBCTL_REUSE=0) and
+    the new way (the base's runs whose selector reads no rule copied) give the same store."""
+    import shutil
+
+    from delibctl.experiments.study import stored_config
+
+    old, new = str(tmp_path / "old.db"), str(tmp_path / "new.db")
+    shutil.copy(db, old)
+    shutil.copy(db, new)
+    args = ["robustness", "--study", "quick-s1", "--variant", "tolerance*0.5", "--workers", "1", "--json"]
+    count = _simulated(monkeypatch)
+    monkeypatch.setenv(rb.REUSE_ENV, "0")
+    assert runner.invoke(app, ["--db", old, *args]).exit_code == 0
+    every = count["trials"]
+    monkeypatch.delenv(rb.REUSE_ENV)
+    count["trials"] = 0
+    assert runner.invoke(app, ["--db", new, *args]).exit_code == 0
+    from delibctl.store import Store
+
+    with Store.open(f"sqlite:///{new}", create=False) as store:
+        e = stored_config(store, "quick-s1~tolerance*0.5").experiment
+    # Only the coordinator reads the rule: its runs are simulated, every other run is copied.
+    assert count["trials"] == e.runs * e.trials < every
+    assert _fingerprint(new) == _fingerprint(old)
+    check = runner.invoke(app, ["--db", new, "db", "check"])
+    assert check.exit_code == 0 and "profile sets equal a replay" in check.output, check.output
+
+
+def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_variant_that_reaches_all(
+        db, tmp_path, monkeypatch):
+    """A base run stored by another version (or unfinished) is simulated again, not copied; and a
+    variant whose change reaches every run (the lookahead) copies nothing."""
+    import shutil
+    import sqlite3
+
+    path = str(tmp_path / "t.db")
+    shutil.copy(db, path)
+    con = sqlite3.connect(path)
+    con.execute("UPDATE runs SET package_version = '0.0.0' WHERE name = 'quick-s1:exp2:binary/01-binary'")
+    (binary_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:binary/01-binary'").fetchone()
+    con.commit()
+    con.close()
+    count = _simulated(monkeypatch)
+    base = ["--db", path, "robustness", "--study", "quick-s1", "--workers", "1", "--json"]
+    assert runner.invoke(app, [*base, "--variant", "tolerance*0.5"]).exit_code == 0
+    from delibctl.experiments.study import QUICK
+
+    assert count["trials"] == QUICK["runs"] * QUICK["trials"] + binary_trials  # the coordinator's and that run
+    assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "lookahead*2")) is None
+    assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "tolerance*2")) is not None

@@ -383,6 +383,39 @@ def test_save_trials_and_read_back(store: Store) -> None:
     assert store.profile_set_names() == [("default", len(table), 50)]
 
 
+def test_copy_trials_stores_another_runs_trials_as_saved_and_learns_their_samples(store: Store) -> None:
+    """What a robustness variant's reused run stores (experiments/reuse.py): the source run's
+    trials and samples, every column in their order, and the profiles a simulated save would."""
+    source = new_run(store, "src")
+    trials = [(i, dataclasses.replace(make_trial(10 + i, 3 + i), touched=i == 1, goal_bound=True, reachable=None))
+              for i in range(4)]
+    store.save_trials(source, trials, "set-src", ProfileTable(), 0.1)
+    start = learnt_table(20)
+    simulated, copied = new_run(store, "sim"), new_run(store, "copy")
+    expect = start.copy()
+    expect.learn_all([(x.problem_class, x.process, x.budget_ms, x.error) for _, t in trials[:3] for x in t.samples], 0.1)
+    store.save_trials(simulated, trials[:3], "set-sim", expect, 0.1)
+    got = store.copy_trials(source, copied, [2, 0, 1], "set-copy", start, 0.1)
+    assert got == expect == store.load_profiles("set-copy") and start == learnt_table(20)  # the table given is not changed
+
+    def rows(run: int) -> list[tuple[Any, ...]]:
+        return [(r.trial_index, r.seed, r.outcome, r.duration_s, r.steps, r.cycles, r.touched, r.goal_bound,
+                 r.reachable) for r in store.trials_for_runs([run])]
+
+    assert rows(copied) == rows(simulated) and len(rows(copied)) == 3
+    cols = ("trial_index", "cycle", "problem_class", "process", "budget_ms", "error", "acted", "modelled_ms")
+    assert [tuple(r[c] for c in cols) for r in store.samples_for_runs([copied])] == [
+        tuple(r[c] for c in cols) for r in store.samples_for_runs([simulated])]
+    with pytest.raises(StoreError) as exc:  # a trial it has: refused, nothing written
+        store.copy_trials(source, copied, [3, 1], "set-copy", got, 0.1)
+    assert "trial 1" in one_line(exc) and store.done_trial_indices(copied) == {0, 1, 2}
+    with pytest.raises(StoreError) as exc:  # one the source lacks
+        store.copy_trials(source, copied, [3, 9], None, None, None)
+    assert "no trial 9" in one_line(exc) and store.done_trial_indices(copied) == {0, 1, 2}
+    assert store.copy_trials(source, copied, [3], None, None, None) is None
+    assert store.done_trial_indices(copied) == {0, 1, 2, 3} and store.load_profiles("set-copy") == got
+
+
 def test_duplicate_trial_index_is_refused_with_nothing_written(store: Store) -> None:
     run = new_run(store)
     first = learnt_table(30)

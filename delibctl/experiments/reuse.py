@@ -24,8 +24,10 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.version import __version__
 
 if TYPE_CHECKING:
-    from delibctl.experiments.batch import Batch
     from delibctl.store.interface import ExperienceStore
+
+# experiments.batch.Batch: batch.py imports this module, so its type is not imported back.
+Batch = Any
 
 # What a variant's config differs in from its base's without changing a run it shares with it:
 # which selectors the study evaluates, and how many runs (robustness.variant_config).
