@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from faultlib import copy_db
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -123,14 +124,13 @@ def _fingerprint(db):
 def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_simulating_them_stores(
         db, tmp_path, monkeypatch):
     """The guard: the variant computed the old way (every run simulated, $DELIBCTL_REUSE=0) and
-    the new way (the base's runs whose selector reads no rule copied) give the same store."""
-    import shutil
-
+    the new way (the base's runs whose selector reads no rule copied; interrupted and finished)
+    give the same store."""
     from delibctl.experiments.study import stored_config
 
     old, new = str(tmp_path / "old.db"), str(tmp_path / "new.db")
-    shutil.copy(db, old)
-    shutil.copy(db, new)
+    copy_db(db, old)  # with its write-ahead log: the fixture's last writes may be there still
+    copy_db(db, new)
     args = ["robustness", "--study", "quick-s1", "--variant", "tolerance*0.5", "--workers", "1", "--json"]
     count = _simulated(monkeypatch)
     monkeypatch.setenv(rb.REUSE_ENV, "0")
@@ -138,6 +138,21 @@ def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_si
     every = count["trials"]
     monkeypatch.delenv(rb.REUSE_ENV)
     count["trials"] = 0
+    # Interrupted in its fifth copy (held-out scoring, after training's three runs and one more),
+    # then finished: it copies what is missing, once.
+    from delibctl.store import reuse as store_reuse
+
+    copy, calls = store_reuse.copy_trials, []
+
+    def copy_then_stop(*a, **k):
+        calls.append(a[3])
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return copy(*a, **k)
+
+    monkeypatch.setattr(store_reuse, "copy_trials", copy_then_stop)
+    assert runner.invoke(app, ["--db", new, *args]).exit_code == 130
+    monkeypatch.setattr(store_reuse, "copy_trials", copy)
     assert runner.invoke(app, ["--db", new, *args]).exit_code == 0
     from delibctl.store import Store
 
@@ -154,11 +169,10 @@ def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_varia
         db, tmp_path, monkeypatch):
     """A base run stored by another version (or unfinished) is simulated again, not copied; and a
     variant whose change reaches every run (the lookahead) copies nothing."""
-    import shutil
     import sqlite3
 
     path = str(tmp_path / "t.db")
-    shutil.copy(db, path)
+    copy_db(db, path)
     con = sqlite3.connect(path)
     con.execute("UPDATE runs SET package_version = '0.0.0' WHERE name = 'quick-s1:exp2:binary/01-binary'")
     (binary_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:binary/01-binary'").fetchone()
