@@ -48,10 +48,14 @@ def db(tmp_path_factory):
     return path
 
 
-def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path):
+def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path, monkeypatch):
     args = ["--db", db, "robustness", "--variant", "tolerance*2", "--runs", "1", "--workers", "1", "--json"]
+    count = _simulated(monkeypatch)
     first = runner.invoke(app, args)
     assert first.exit_code == 0, first.output
+    from delibctl.experiments.study import QUICK
+
+    assert count["trials"] == QUICK["trials"]  # the coordinator's one run; the rest is the study's, copied
     table = json.loads(first.stdout)
     assert table["columns"] == ["this study (2 runs)", "tolerance x2 (1 runs)"]
     assert all(len(r["verdicts"]) == 2 for r in table["rows"]) and len(table["rows"]) >= 7

@@ -63,8 +63,7 @@ class Reuse:
         for i, plan in enumerate(batch.plans):
             if plan.selector_class.reads_rule:
                 continue
-            twin_name = self.base_name(batch.run_name(i))
-            twin = store.find_run(twin_name) if twin_name is not None else None
+            twin = next((t for t in map(store.find_run, self._twin_names(batch, i)) if t is not None), None)
             if (twin is None or twin.status != "completed" or twin.package_version != __version__
                     or twin.trials_done != plan.trials or twin.trials_planned != plan.trials):
                 continue
@@ -72,6 +71,15 @@ class Reuse:
             if self.same_run(twin.config, json.loads(json.dumps({**record, PLAN_INDEX: i})), i):
                 out[i] = twin.id
         return out
+
+    def _twin_names(self, batch: Batch, i: int) -> list[str]:
+        """The names run ``i`` of the batch may have in the base: its own below the study, and,
+        as a batch of one run is named without its run's suffix, with or without it."""
+        base_batch = self.base_name(batch.name)
+        if base_batch is None:
+            return []
+        own = base_batch + batch.run_name(i)[len(batch.name):]
+        return [own, base_batch if own != base_batch else f"{base_batch}/{i + 1:02d}-{batch.plans[i].selector}"]
 
     def same_run(self, base: Mapping[str, Any], mine: Mapping[str, Any], index: int) -> bool:
         """Whether a base run's recorded config and the variant's run's (``index`` of its batch)
