@@ -171,7 +171,7 @@ def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_si
 
 def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_variant_that_reaches_all(
         db, tmp_path, monkeypatch):
-    """A base run stored by another version (or unfinished) is simulated again, not copied; and a
+    """A base run stored by another version or commit is simulated again, not copied; and a
     variant whose change reaches every run (the lookahead) copies nothing."""
     import sqlite3
 
@@ -179,7 +179,12 @@ def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_varia
     copy_db(db, path)
     con = sqlite3.connect(path)
     con.execute("UPDATE runs SET package_version = '0.0.0' WHERE name = 'quick-s1:exp2:binary/01-binary'")
+    # Another commit's run (its provenance says so): not this code's, simulated.
+    (prov,) = con.execute("SELECT provenance_json FROM runs WHERE name = 'quick-s1:exp2:random/02-random'").fetchone()
+    con.execute("UPDATE runs SET provenance_json = ? WHERE name = 'quick-s1:exp2:random/02-random'",
+                (json.dumps({**json.loads(prov), "commit": "0" * 40}),))
     (binary_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:binary/01-binary'").fetchone()
+    (random_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:random/02-random'").fetchone()
     con.commit()
     con.close()
     count = _simulated(monkeypatch)
@@ -187,6 +192,6 @@ def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_varia
     assert runner.invoke(app, [*base, "--variant", "tolerance*0.5"]).exit_code == 0
     from delibctl.experiments.study import QUICK
 
-    assert count["trials"] == QUICK["runs"] * QUICK["trials"] + binary_trials  # the coordinator's and that run
+    assert count["trials"] == QUICK["runs"] * QUICK["trials"] + binary_trials + random_trials  # and those two
     assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "lookahead*2")) is None
     assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "tolerance*2")) is not None

@@ -5,7 +5,8 @@ only the selection rule (``Variant.rule_only``: the tolerance). Under such a var
 selector does not read the rule (``Selector.reads_rule``: training, held-out scoring, the fixed,
 random, oracle and perfect selectors) computes exactly what the base study's same run computed,
 if that run is the same plan: same name below the study, completed, stored by this version of
-delibctl, the same trials, and the same recorded batch and plan but for the variant's setting,
+delibctl from the same commit on the same Python, pymunk and numpy (its recorded provenance), the
+same trials, and the same recorded batch and plan but for the variant's setting,
 the rule and which (and how many) selectors and runs the study has. Such a run is copied
 (``ExperienceStore.copy_trials``: every trial and sample, the profiles they teach, the
 snapshots at the same checkpoints) instead of simulated; any other run is simulated as before.
@@ -32,6 +33,9 @@ Batch = Any
 # What a variant's config differs in from its base's without changing a run it shares with it:
 # which selectors the study evaluates, and how many runs (robustness.variant_config).
 STUDY_SHAPE = ("experiment.selectors", "experiment.runs")
+# What of a run's provenance (store.records.PROVENANCE_KEYS) must equal this process's for
+# its trials to be taken as this code's: an unknown commit (None) matches only another unknown.
+CODE_KEYS = ("commit", "python", "pymunk", "numpy")
 # A copy commits at most this many trials per transaction (and at every checkpoint).
 CHUNK = 200
 
@@ -57,14 +61,17 @@ class Reuse:
         """Plan index -> the id of the base's run it reuses, for the batch's plans that can."""
         if not self.rule_only:
             return {}
+        from delibctl.experiments.environment import run_environment
         from delibctl.store.records import PLAN_INDEX
 
+        here = _code(run_environment())
         out: dict[int, int] = {}
         for i, plan in enumerate(batch.plans):
             if plan.selector_class.reads_rule:
                 continue
             twin = next((t for t in map(store.find_run, self._twin_names(batch, i)) if t is not None), None)
             if (twin is None or twin.status != "completed" or twin.package_version != __version__
+                    or twin.provenance_json is None or _code(json.loads(twin.provenance_json)) != here
                     or twin.trials_done != plan.trials or twin.trials_planned != plan.trials):
                 continue
             # As the store gives a run's config back (JSON: a tuple is a list).
@@ -95,6 +102,13 @@ class Reuse:
         if without(base["config"], ignored) != without(mine["config"], ignored):
             return False
         return _plan(base, index) == _plan(mine, index)
+
+
+def _code(provenance: Mapping[str, Any]) -> tuple[Any, ...]:
+    """What of a run's provenance says which code computed it: the source commit and the
+    versions of Python and of the libraries the simulation runs on (not the host, nor the
+    database driver; a working tree's uncommitted edits are not seen)."""
+    return tuple(provenance.get(k) for k in CODE_KEYS)
 
 
 def _plan(record: Mapping[str, Any], index: int) -> dict[str, Any]:
