@@ -74,6 +74,12 @@ def test_robustness_refuses_an_unknown_variant(db):
     assert result.exit_code == 2 and result.output.startswith("error: --variant: unknown variant")
 
 
+def test_robustness_refuses_a_reuse_switch_that_is_not_0_or_1(db, monkeypatch):
+    monkeypatch.setenv(rb.REUSE_ENV, "yes")
+    result = runner.invoke(app, ["--db", db, "robustness", "--variant", "tolerance*0.5"])
+    assert result.exit_code == 2 and result.output == "error: DELIBCTL_REUSE: expected 0 or 1, got 'yes'\n"
+
+
 def test_a_batch_from_before_issue_10_is_read_but_not_resumed(tmp_path):
     """Its trials came from another trial loop: continuing it would mix two sciences."""
     from delibctl.experiments.batch import Batch

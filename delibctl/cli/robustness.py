@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Optional
 
@@ -43,6 +44,7 @@ def robustness(
             fail(f"--variant: {unknown('variant', key, keys)}")
     check_counts(("--runs", runs))
     check_workers(workers)
+    reuse = _reuse_setting(rb.REUSE_ENV)
     with user_errors() as on_interrupt:
         from delibctl.experiments import study as st
         from delibctl.experiments.summary import study_summary
@@ -69,7 +71,8 @@ def robustness(
                     st.run_study(store, name, started or rb.variant_config(cfg, v, runs), executor,
                                  st.find_group(store, name), resume=started is not None,
                                  progress=functools.partial(_bar, name=name, quiet=as_json),
-                                 parent=study, record={"variant": v.key}, reuse=rb.reuse_of(study, v))
+                                 parent=study, record={"variant": v.key},
+                                 reuse=rb.reuse_of(study, v) if reuse else None)
             summary = study_summary(store, study)
     table = summary["robustness"]
     if as_json:
@@ -97,6 +100,14 @@ def _interrupted(ctx: typer.Context, store: ExperienceStore, study: str, cfg: An
                 f"of study {study!r} are saved; resume with: {command_line(ctx, *again)}")
 
     return interrupted
+
+
+def _reuse_setting(name: str) -> bool:
+    """$DELIBCTL_REUSE: 1 (the default) copies the runs a variant cannot change, 0 simulates them."""
+    value = os.environ.get(name, "1").strip()
+    if value not in ("0", "1"):
+        fail(f"{name}: expected 0 or 1, got {value!r}")
+    return value == "1"
 
 
 def register(app: typer.Typer) -> None:

@@ -10,7 +10,6 @@ recorded in the store. Pure except :func:`table`, which reads summaries through 
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -56,7 +55,7 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("lookahead*2", "lookahead x2", _scaled("perception", "lookahead", 2.0), "perception.lookahead"),
 )
 # Whether variants reuse the base study's runs they cannot change ($DELIBCTL_REUSE=0: simulate
-# every run again, as before issue 30; the guard test compares the two).
+# every run again, as before issue 30; the guard test compares the two). Read by the CLI.
 REUSE_ENV = "DELIBCTL_REUSE"
 
 
@@ -74,8 +73,8 @@ def variant_config(cfg: Config, variant: Variant, runs: int | None = None) -> Co
 
 
 def reuse_of(study: str, variant: Variant) -> Reuse | None:
-    """What the variant of ``study`` may take from it (None: nothing, or $DELIBCTL_REUSE=0)."""
-    if not variant.rule_only or os.environ.get(REUSE_ENV, "1") == "0":
+    """What the variant of ``study`` may take from it (None: nothing, its change reaches every run)."""
+    if not variant.rule_only:
         return None
     return Reuse(variant_name(study, variant), study, variant.setting, variant.rule_only)
 
