@@ -201,3 +201,30 @@ def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_varia
     assert count["trials"] == QUICK["runs"] * QUICK["trials"] + binary_trials + random_trials  # and those two
     assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "lookahead*2")) is None
     assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "tolerance*2")) is not None
+
+
+def test_what_a_variant_may_differ_in_from_its_base_run():
+    """Reuse.same_run: the variant's setting, the rule and the study's shape may differ; the
+    plan (seed, stream, trials), any other setting and the batch's kind may not."""
+    import doctest
+
+    from delibctl.experiments import reuse
+    from delibctl.experiments.study import batches, quick
+    from delibctl.store.records import PLAN_INDEX
+
+    assert doctest.testmod(reuse).attempted > 0 and doctest.testmod(reuse).failed == 0
+    r = rb.reuse_of("s", next(v for v in rb.VARIANTS if v.key == "tolerance*2"))
+    base_cfg = quick(DEFAULT)
+    variant_cfg = rb.variant_config(base_cfg, next(v for v in rb.VARIANTS if v.key == "tolerance*2"), runs=3)
+
+    def record(study, cfg, k, i=0):
+        b = next(x for x in batches(study, cfg) if x.name.endswith(k))
+        return json.loads(json.dumps({**b.to_dict(), PLAN_INDEX: i}))
+
+    base, mine = record("s", base_cfg, ":exp2:binary"), record("s~tolerance*2", variant_cfg, ":exp2:binary")
+    assert r.same_run(base, mine, 0) and r.same_run(record("s", base_cfg, ":exp1"), record("s~tolerance*2", variant_cfg, ":exp1"), 0)
+    assert not r.same_run(base, {**mine, PLAN_INDEX: 1}, 0)
+    other_seed = record("s~tolerance*2", variant_cfg.replace("experiment", seed=2), ":exp2:binary")
+    other_alpha = record("s~tolerance*2", variant_cfg.replace("learning", alpha=0.5), ":exp2:binary")
+    assert not r.same_run(base, other_seed, 0) and not r.same_run(base, other_alpha, 0)
+    assert not r.same_run(base, {**mine, "kind": "validate"}, 0)
