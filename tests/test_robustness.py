@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from faultlib import copy_db
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -47,10 +48,14 @@ def db(tmp_path_factory):
     return path
 
 
-def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path):
+def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path, monkeypatch):
     args = ["--db", db, "robustness", "--variant", "tolerance*2", "--runs", "1", "--workers", "1", "--json"]
+    count = _simulated(monkeypatch)
     first = runner.invoke(app, args)
     assert first.exit_code == 0, first.output
+    from delibctl.experiments.study import QUICK
+
+    assert count["trials"] == QUICK["trials"]  # the coordinator's one run; the rest is the study's, copied
     table = json.loads(first.stdout)
     assert table["columns"] == ["this study (2 runs)", "tolerance x2 (1 runs)"]
     assert all(len(r["verdicts"]) == 2 for r in table["rows"]) and len(table["rows"]) >= 7
@@ -67,6 +72,12 @@ def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path):
 def test_robustness_refuses_an_unknown_variant(db):
     result = runner.invoke(app, ["--db", db, "robustness", "--variant", "nope"])
     assert result.exit_code == 2 and result.output.startswith("error: --variant: unknown variant")
+
+
+def test_robustness_refuses_a_reuse_switch_that_is_not_0_or_1(db, monkeypatch):
+    monkeypatch.setenv(rb.REUSE_ENV, "yes")
+    result = runner.invoke(app, ["--db", db, "robustness", "--variant", "tolerance*0.5"])
+    assert result.exit_code == 2 and result.output == "error: DELIBCTL_REUSE: expected 0 or 1, got 'yes'\n"
 
 
 def test_a_batch_from_before_issue_10_is_read_but_not_resumed(tmp_path):
@@ -96,3 +107,124 @@ def test_a_batch_from_before_issue_10_is_read_but_not_resumed(tmp_path):
     report = runner.invoke(app, ["--db", db, "report", "--study", "old", "-o", str(tmp_path / "rep"), "--workers", "1"])
     assert report.exit_code == 0, report.output
     assert "from before its science changed" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def _simulated(monkeypatch):
+    """A counter of the trials run_batch simulates (not those it copies)."""
+    from delibctl.experiments import batch as batch_module
+
+    count = {"trials": 0}
+    execute = batch_module.execute
+
+    def counting(*args, **kwargs):
+        for item in execute(*args, **kwargs):
+            count["trials"] += 1
+            yield item
+
+    monkeypatch.setattr(batch_module, "execute", counting)
+    return count
+
+
+def _fingerprint(db):
+    out = runner.invoke(app, ["--db", db, "db", "fingerprint", "--json"])
+    assert out.exit_code == 0, out.output
+    return json.loads(out.stdout)
+
+
+def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_simulating_them_stores(
+        db, tmp_path, monkeypatch):
+    """The guard: the variant computed the old way (every run simulated, $DELIBCTL_REUSE=0) and
+    the new way (the base's runs whose selector reads no rule copied; interrupted and finished)
+    give the same store."""
+    from delibctl.experiments.study import stored_config
+
+    old, new = str(tmp_path / "old.db"), str(tmp_path / "new.db")
+    copy_db(db, old)  # with its write-ahead log: the fixture's last writes may be there still
+    copy_db(db, new)
+    args = ["robustness", "--study", "quick-s1", "--variant", "tolerance*0.5", "--workers", "1", "--json"]
+    count = _simulated(monkeypatch)
+    monkeypatch.setenv(rb.REUSE_ENV, "0")
+    assert runner.invoke(app, ["--db", old, *args]).exit_code == 0
+    every = count["trials"]
+    monkeypatch.delenv(rb.REUSE_ENV)
+    count["trials"] = 0
+    # Interrupted in its fifth copy (held-out scoring, after training's three runs and one more),
+    # then finished: it copies what is missing, once.
+    from delibctl.store import reuse as store_reuse
+
+    copy, calls = store_reuse.copy_trials, []
+
+    def copy_then_stop(*a, **k):
+        calls.append(a[3])
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return copy(*a, **k)
+
+    monkeypatch.setattr(store_reuse, "copy_trials", copy_then_stop)
+    assert runner.invoke(app, ["--db", new, *args]).exit_code == 130
+    monkeypatch.setattr(store_reuse, "copy_trials", copy)
+    assert runner.invoke(app, ["--db", new, *args]).exit_code == 0
+    from delibctl.store import Store
+
+    with Store.open(f"sqlite:///{new}", create=False) as store:
+        e = stored_config(store, "quick-s1~tolerance*0.5").experiment
+    # Only the coordinator reads the rule: its runs are simulated, every other run is copied.
+    assert count["trials"] == e.runs * e.trials < every
+    assert _fingerprint(new) == _fingerprint(old)
+    check = runner.invoke(app, ["--db", new, "db", "check"])
+    assert check.exit_code == 0 and "profile sets equal a replay" in check.output, check.output
+
+
+def test_a_variant_simulates_a_base_run_it_cannot_trust_and_every_run_of_a_variant_that_reaches_all(
+        db, tmp_path, monkeypatch):
+    """A base run stored by another version or commit is simulated again, not copied; and a
+    variant whose change reaches every run (the lookahead) copies nothing."""
+    import sqlite3
+
+    path = str(tmp_path / "t.db")
+    copy_db(db, path)
+    con = sqlite3.connect(path)
+    con.execute("UPDATE runs SET package_version = '0.0.0' WHERE name = 'quick-s1:exp2:binary/01-binary'")
+    # Another commit's run (its provenance says so): not this code's, simulated.
+    (prov,) = con.execute("SELECT provenance_json FROM runs WHERE name = 'quick-s1:exp2:random/02-random'").fetchone()
+    con.execute("UPDATE runs SET provenance_json = ? WHERE name = 'quick-s1:exp2:random/02-random'",
+                (json.dumps({**json.loads(prov), "commit": "0" * 40}),))
+    (binary_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:binary/01-binary'").fetchone()
+    (random_trials,) = con.execute("SELECT trials_planned FROM runs WHERE name = 'quick-s1:exp2:random/02-random'").fetchone()
+    con.commit()
+    con.close()
+    count = _simulated(monkeypatch)
+    base = ["--db", path, "robustness", "--study", "quick-s1", "--workers", "1", "--json"]
+    assert runner.invoke(app, [*base, "--variant", "tolerance*0.5"]).exit_code == 0
+    from delibctl.experiments.study import QUICK
+
+    assert count["trials"] == QUICK["runs"] * QUICK["trials"] + binary_trials + random_trials  # and those two
+    assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "lookahead*2")) is None
+    assert rb.reuse_of("quick-s1", next(v for v in rb.VARIANTS if v.key == "tolerance*2")) is not None
+
+
+def test_what_a_variant_may_differ_in_from_its_base_run():
+    """Reuse.same_run: the variant's setting, the rule and the study's shape may differ; the
+    plan (seed, stream, trials), any other setting and the batch's kind may not."""
+    import doctest
+
+    from delibctl.experiments import reuse
+    from delibctl.experiments.study import batches, quick
+    from delibctl.store.records import PLAN_INDEX
+
+    assert doctest.testmod(reuse).attempted > 0 and doctest.testmod(reuse).failed == 0
+    r = rb.reuse_of("s", next(v for v in rb.VARIANTS if v.key == "tolerance*2"))
+    base_cfg = quick(DEFAULT)
+    variant_cfg = rb.variant_config(base_cfg, next(v for v in rb.VARIANTS if v.key == "tolerance*2"), runs=3)
+
+    def record(study, cfg, k, i=0):
+        b = next(x for x in batches(study, cfg) if x.name.endswith(k))
+        return json.loads(json.dumps({**b.to_dict(), PLAN_INDEX: i}))
+
+    base, mine = record("s", base_cfg, ":exp2:binary"), record("s~tolerance*2", variant_cfg, ":exp2:binary")
+    assert r.same_run(base, mine, 0) and r.same_run(record("s", base_cfg, ":exp1"), record("s~tolerance*2", variant_cfg, ":exp1"), 0)
+    assert not r.same_run(base, {**mine, PLAN_INDEX: 1}, 0)
+    other_seed = record("s~tolerance*2", variant_cfg.replace("experiment", seed=2), ":exp2:binary")
+    other_alpha = record("s~tolerance*2", variant_cfg.replace("learning", alpha=0.5), ":exp2:binary")
+    assert not r.same_run(base, other_seed, 0) and not r.same_run(base, other_alpha, 0)
+    assert not r.same_run(base, {**mine, "kind": "validate"}, 0)
