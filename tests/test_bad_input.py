@@ -228,6 +228,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("run id beyond 64 bits", "good", ["runs", "show", "9" * 30], "no run named", 2),
     ("stale age not a number", "good", ["runs", "list"], "DELIBCTL_STALE_S: expected a number", 2),
     ("retry time not a number", "good", ["runs", "list"], "DELIBCTL_RETRY_S: expected a number", 2),
+    ("reuse switch not 0 or 1", "good", ["robustness", "--study", "s"], "DELIBCTL_REUSE: expected 0 or 1, got 'yes'", 2),
     # names and choices
     ("unknown process", "missing", ["train", "--process", "psychic"], "unknown process 'psychic'", 2),
     ("unknown selector", "missing", ["evaluate", "--selector", "psychic"], "unknown selector 'psychic'", 2),
@@ -333,6 +334,7 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
 ]
 ENV = {"stale age not a number": {"DELIBCTL_STALE_S": "soon"},
        "retry time not a number": {"DELIBCTL_RETRY_S": "soon"},
+       "reuse switch not 0 or 1": {"DELIBCTL_REUSE": "yes"},
        "reset a set being learnt into": {"DELIBCTL_STALE_S": "3600"},
        "import over a set being learnt into": {"DELIBCTL_STALE_S": "3600"}}
 
