@@ -54,6 +54,9 @@ def delete(
     sets = f" and profile set(s) {', '.join(gone['profile_sets'])}" if gone["profile_sets"] else ""
     typer.echo(f"deleted {len(gone['studies'])} batch/study row(s) ({', '.join(gone['studies'])}), "
                f"{len(gone['runs'])} run(s){sets}")
+    if gone.get("materialised"):
+        typer.echo(f"copied their trials into {len(gone['materialised'])} run(s) that read them: "
+                   + ", ".join(gone["materialised"]))
 
 
 def _archive(ctx: typer.Context, names: list[str], archived: bool) -> None:

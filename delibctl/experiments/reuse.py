@@ -7,9 +7,11 @@ random, oracle and perfect selectors) computes exactly what the base study's sam
 if that run is the same plan: same name below the study, completed, stored by this version of
 delibctl from the same commit on the same Python, pymunk and numpy (its recorded provenance), the
 same trials, and the same recorded batch and plan but for the variant's setting,
-the rule and which (and how many) selectors and runs the study has. Such a run is copied
-(``ExperienceStore.copy_trials``: every trial and sample, the profiles they teach, the
-snapshots at the same checkpoints) instead of simulated; any other run is simulated as before.
+the rule and which (and how many) selectors and runs the study has. Such a run reads the base
+run's stored trials (``ExperienceStore.reference_trials``, revision 0011: one row's update, the
+profiles they teach and the snapshots at the same checkpoints; a run resumed with some trials
+of its own has the rest copied, ``copy_trials``) instead of being simulated; any other run is
+simulated as before.
 A run equal to the base's by chance (a time model that happens to give the same choices) is
 never reused. Pure but for :func:`copy_run`, which writes through the store.
 """
@@ -38,6 +40,10 @@ STUDY_SHAPE = ("experiment.selectors", "experiment.runs")
 CODE_KEYS = ("commit", "python", "pymunk", "numpy")
 # A copy commits at most this many trials per transaction (and at every checkpoint).
 CHUNK = 200
+# A reused run with no trials of its own yet reads its source's rows (ExperienceStore.
+# reference_trials, one row's update) rather than storing copies; False: copied as before
+# issue 30's revision 0011 (the tests compare the two; nothing else sets it).
+REFERENCE = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +146,14 @@ def copy_run(store: ExperienceStore, batch: Batch, i: int, run_id: int, source_i
     plan = batch.plans[i]
     writes = batch.learn and batch.profile_set is not None
     outcomes = {t.trial_index: t.outcome == "intercepted" for t in store.trials_for_runs([source_id])}
+    if not done and REFERENCE:  # none of its own yet: read the source's rows (revision 0011)
+        marks = [(f"{batch.run_name(i)}@{n}", n) for n in range(1, plan.trials + 1)
+                 if checkpoint is not None and checkpoint(n)]
+        store.reference_trials(source_id, run_id, batch.profile_set if writes else None, profiles if writes else None,
+                               batch.cfg.learning.alpha if writes else None, marks)
+        for k in range(plan.trials):
+            on_copied(outcomes[k])
+        return
     todo = [k for k in range(plan.trials) if k not in done]
     chunk: list[int] = []
     count = len(done)

@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 from delibctl.store.errors import StoreError
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Study
 from delibctl.store.records import tags_from_json, tags_to_json
+from delibctl.store.reuse import materialise
 from delibctl.store.rows import LAST_HEARD, stale_cutoff, utc_now
 
 NOTE_MAX = 2000
@@ -100,7 +101,8 @@ class Bookkeeping:
     def delete_studies(self, names: Sequence[str], *, with_profiles: bool = False) -> dict[str, list[str]]:
         """Delete the rows, every row below them, their runs with their trials and samples, and
         (``with_profiles``) the profile sets their runs learnt into; returns what was deleted
-        ({"studies": ..., "runs": ..., "profile_sets": ...})."""
+        ({"studies": ..., "runs": ..., "profile_sets": ...}, and "materialised": the runs kept that
+        read a deleted run's trials, which now hold copies of them: store/reuse.py)."""
         with self._write() as s:
             ids: list[int] = []
             for name in dict.fromkeys(names):
@@ -126,6 +128,9 @@ class Bookkeeping:
                                  "delete its batch too, or keep the set")
             gone = {"studies": [str(n) for n in s.scalars(select(Study.name).where(Study.id.in_(ids)))],
                     "runs": sorted(r.name for r in runs), "profile_sets": sets}
+            # A run kept that reads a deleted run's trials gets them copied under it first (revision 0011).
+            kept = materialise(s.connection(), run_ids)
+            gone["materialised"] = sorted(s.scalars(select(Run.name).where(Run.id.in_(kept))))
             s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.run_id.in_(run_ids)))
             s.execute(delete(ProfileSet).where(ProfileSet.name.in_(sets)))  # entries, snapshots cascade
             s.execute(delete(Run).where(Run.id.in_(run_ids)))  # trials and samples cascade

@@ -62,6 +62,7 @@ from sqlalchemy import case, func, select
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Trial
 from delibctl.store.records import PLAN_INDEX, ScoredArms
+from delibctl.store.reuse import ROWS_OF, reading, reference_problems
 from delibctl.store.statuses import orphaned_running
 
 _MAX_DOUBLE = "1.7976931348623157e308"
@@ -355,11 +356,12 @@ def _runs(s: Any, report: CheckReport) -> None:
     rows = s.execute(
         select(Run.id, Run.name, Run.status, Run.trials_planned,
                func.count(Trial.id), func.min(Trial.trial_index), func.max(Trial.trial_index))
-        .outerjoin(Trial, Trial.run_id == Run.id)
+        .outerjoin(Trial, Trial.run_id == ROWS_OF)  # a run reading another's has its trials
         .group_by(Run.id)
         .order_by(Run.id)
     ).all()
     report.counts["runs"] = len(rows)
+    report.violations += reference_problems(s)
     for rid, name, status, planned, done, lo, hi in rows:
         if done and (lo < 0 or hi >= planned):
             report.violations.append(f"run {name!r}: trial index outside 0..{planned - 1} (have {lo}..{hi})")
@@ -418,9 +420,9 @@ def _straddling_run(s: Any, runs: dict[int, str], watermark: int) -> int | None:
     if not runs:
         return None
     straddling = s.scalars(
-        select(Trial.run_id).join(Sample, Sample.trial_id == Trial.id)
-        .where(Trial.run_id.in_(list(runs)))
-        .group_by(Trial.run_id)
+        select(Run.id).select_from(Trial).join(Sample, Sample.trial_id == Trial.id)
+        .join(Run, reading(s, list(runs)))  # a run reading another's samples learnt them
+        .group_by(Run.id)
         .having(func.min(Sample.id) <= watermark, func.max(Sample.id) > watermark)
     ).all()
     return straddling[0] if straddling else None
@@ -432,9 +434,11 @@ def _replayed(s: Any, base: ProfileTable, runs: dict[int, str], alphas: dict[int
     replay = base.copy()
     if runs:
         q = (
-            select(Trial.run_id, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
+            select(Run.id, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
+            .select_from(Sample)
             .join(Trial, Trial.id == Sample.trial_id)
-            .where(Trial.run_id.in_(list(runs)), Sample.id > watermark)
+            .join(Run, reading(s, list(runs)))
+            .where(Sample.id > watermark)
             .order_by(Sample.id)
         )
         for rid, c, d, t, e in s.execute(q):

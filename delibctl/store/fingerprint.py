@@ -21,11 +21,11 @@ from typing import Any
 # locale, e.g. ignoring case and punctuation), so both list the rows in one order.
 _QUERIES = {
     "trials": "SELECT r.name, t.trial_index, t.seed, t.outcome, t.duration_s, t.steps, t.extra_steps, t.modelled_ms, "
-              "t.cycles, t.touched, t.goal_bound, t.reachable FROM trials t JOIN runs r ON r.id = t.run_id "
+              "t.cycles, t.touched, t.goal_bound, t.reachable FROM trials t JOIN runs r ON t.run_id = {ROWS_OF} "
               "ORDER BY r.name{C}, t.trial_index",
     "samples": "SELECT r.name, t.trial_index, s.cycle, s.problem_class, s.process, s.budget_ms, s.error, s.reward, "
                "s.modelled_ms, s.exploration, s.acted FROM samples s JOIN trials t ON t.id = s.trial_id "
-               "JOIN runs r ON r.id = t.run_id ORDER BY r.name{C}, t.trial_index, s.id",
+               "JOIN runs r ON t.run_id = {ROWS_OF} ORDER BY r.name{C}, t.trial_index, s.id",
     "profiles": "SELECT ps.name, p.problem_class, p.process, p.budget_ms, p.q, p.count FROM profiles p "
                 "JOIN profile_sets ps ON ps.id = p.set_id ORDER BY ps.name{C}, p.problem_class, p.process{C}, p.budget_ms",
     "snapshots": "SELECT ps.label, ps.trials_done, e.problem_class, e.process, e.budget_ms, e.q, e.count "
@@ -35,10 +35,15 @@ _QUERIES = {
 }
 
 
+# The run whose trial rows run r reads (store/reuse.py ROWS_OF, revision 0011): a run reading
+# another's lists its source's rows under its own name, as the copies it replaces were listed.
+_ROWS_OF = "COALESCE(r.source_run_id, r.id)"
+
+
 def result_queries(dialect: str) -> dict[str, str]:
     """The result queries, by table, in the SQL of ``dialect`` (a SQLAlchemy dialect name)."""
     collate = ' COLLATE "C"' if dialect == "postgresql" else ""
-    return {name: sql.format(C=collate) for name, sql in _QUERIES.items()}
+    return {name: sql.format(C=collate, ROWS_OF=_ROWS_OF) for name, sql in _QUERIES.items()}
 
 
 RESULT_QUERIES = result_queries("sqlite")

@@ -192,6 +192,15 @@ class ExperienceStore(Protocol):
         samples leave it, learnt at ``alpha`` (returned). StoreError: no such run, a trial the
         source lacks or the target has already."""
 
+    def reference_trials(self, source_run_id: int, run_id: int, profile_set: str | None,
+                         profiles: ProfileTable | None, alpha: float | None,
+                         snapshots: Sequence[tuple[str, int]] = ()) -> ProfileTable | None:
+        """Make run ``run_id`` (no trials of its own) read every trial of the completed run
+        ``source_run_id`` rather than store copies (revision 0011); with ``profiles`` (the set
+        before the run) what copy_trials of all of them would learn, snapshots ``(label, trials
+        done)`` taken on the way, stored and returned. One transaction. StoreError: no such run,
+        a source not completed, a run with trials or a source of its own."""
+
     def trials_for_runs(self, run_ids: Iterable[int]) -> list[TrialRow]:
         """The runs' trials in (run, trial index) order."""
 

@@ -46,6 +46,7 @@ from delibctl.store.models import (
     Trial,
 )
 from delibctl.store.records import MergeReport
+from delibctl.store.reuse import materialised_rows
 from delibctl.store.rows import stale_cutoff
 
 # The columns that make a row's content (what the digests cover): no ids, timestamps, wall
@@ -117,6 +118,7 @@ def read_content(s: Session, studies: Collection[str] | None) -> Content:
     trials = _rows(s, of_studies(select(tr_t).join(run_t, run_t.c.id == tr_t.c.run_id)).order_by(tr_t.c.id))
     samples = _rows(s, of_studies(select(sa_t).join(tr_t, tr_t.c.id == sa_t.c.trial_id)
                                   .join(run_t, run_t.c.id == tr_t.c.run_id)).order_by(sa_t.c.id))
+    materialised_rows(s, runs, trials, samples)  # a run reading another's trials merges as copies of them
     names = sorted(_set_names(study_rows, runs))
     ps_t, snap_t = ProfileSet.__table__, ProfileSnapshot.__table__
     sets = _rows(s, select(ps_t).where(ps_t.c.name.in_(names)).order_by(ps_t.c.id))

@@ -79,6 +79,7 @@ class Run(Base):
         CheckConstraint(_in("status", RUN_STATUSES), name="status"),
         # Revision 0003: study queries (reports, summaries) start from a study's runs.
         Index("ix_runs_study_id", "study_id"),
+        Index("ix_runs_source_run_id", "source_run_id"),  # revision 0011: a source's readers
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -102,6 +103,9 @@ class Run(Base):
     # Revision 0009: where the run ran (source commit, library versions, host) as JSON; NULL:
     # not recorded. Never part of `db fingerprint`, which must be equal across hosts and commits.
     provenance_json: Mapped[str | None] = mapped_column(Text)
+    # Revision 0011 (issue 30): the run whose trial rows this run reads (a reused robustness run
+    # holds none of its own); NULL: its own. Read through store/reuse.py's ROWS_OF, never directly.
+    source_run_id: Mapped[int | None] = mapped_column(ForeignKey("runs.id", name="fk_runs_source_run_id"))
 
 
 class Trial(Base):

@@ -18,6 +18,7 @@ from delibctl.store.rows import utc_now
 from delibctl.store.statuses import settle_parents
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
 from delibctl.store.records import RunInfo, StudyInfo, tags_from_json
+from delibctl.store.reuse import reading
 
 
 def _batch_run_ids(s: Session, study: str) -> list[int]:
@@ -111,7 +112,7 @@ class StudyQueries:
                     func.coalesce(func.sum(Trial.modelled_ms), 0.0),
                     func.coalesce(func.sum(Trial.steps + Trial.extra_steps), 0),
                 )
-                .outerjoin(Trial, (Trial.run_id == Run.id) & Trial.run_id.in_(ids))
+                .outerjoin(Trial, reading(s, ids))  # a run reading another's trials counts them
                 .where(Run.id.in_(ids))
                 .group_by(Run.id)
                 .order_by(Run.id)
@@ -130,8 +131,8 @@ class StudyQueries:
             rows = s.execute(
                 select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
                        Trial.touched, Trial.goal_bound, Trial.reachable)
-                .join(Run, Run.id == Trial.run_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
+                .select_from(Trial)
+                .join(Run, reading(s, _batch_run_ids(s, study)))
                 .order_by(Run.run_index, Trial.trial_index)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -142,7 +143,7 @@ class StudyQueries:
             rows = s.execute(
                 select(Trial.trial_index, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
                 .join(Trial, Trial.id == Sample.trial_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
+                .join(Run, reading(s, _batch_run_ids(s, study)))
                 .order_by(Sample.id)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -169,7 +170,8 @@ class StudyQueries:
             rows = s.execute(
                 select(Sample.problem_class, Sample.process, Sample.budget_ms, func.count(Sample.id))
                 .join(Trial, Trial.id == Sample.trial_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)), Sample.acted.is_(True))
+                .join(Run, reading(s, _batch_run_ids(s, study)))
+                .where(Sample.acted.is_(True))
                 .group_by(Sample.problem_class, Sample.process, Sample.budget_ms)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]

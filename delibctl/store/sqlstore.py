@@ -44,6 +44,7 @@ from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
 from delibctl.store.statuses import orphaned_running, settle_runs
 from delibctl.store.records import MergeReport, RunInfo, TrialRow
+from delibctl.store.reuse import ROWS_OF, reading
 from delibctl.store.rows import (
     INT64,
     LAST_HEARD,
@@ -181,8 +182,22 @@ def _copied(store: Store, source_run_id: int, run_id: int, indices: Sequence[int
     return True, store.load_profiles(profile_set) if profiles is not None and profile_set is not None else None
 
 
+def _referenced(store: Store, source_run_id: int, run_id: int, profile_set: str | None, profiles: ProfileTable | None,
+                 *_: Any) -> Resolution:
+    """reference_trials is one row's update (and the set's rows, in the same transaction): the
+    run reads the source's rows (the source's source, one hop), or nothing was written."""
+    from delibctl.store.reuse import row_owners
+
+    with store._read() as s:
+        owners = row_owners(s, [source_run_id, run_id])
+    if run_id not in owners or owners[run_id] == run_id or owners[run_id] != owners.get(source_run_id):
+        return False, None
+    return True, store.load_profiles(profile_set) if profiles is not None and profile_set is not None else None
+
+
 _RESOLVERS: dict[str, Resolver] = {"save_trials": _trials_stored, "copy_trials": _copied, "create_run": _run_stored,
-                                   "create_study": _study_stored, "snapshot_profiles": _snapshot_stored}
+                                   "create_study": _study_stored, "snapshot_profiles": _snapshot_stored,
+                                   "reference_trials": _referenced}
 
 
 @retrying(_REDO_SAFE, _RESOLVERS, _RETRIED)
@@ -423,7 +438,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         return (
             select(Run, Study.name, func.coalesce(trials.c.done, 0), func.coalesce(trials.c.hits, 0))
             .outerjoin(Study, Study.id == Run.study_id)
-            .outerjoin(trials, trials.c.run_id == Run.id)
+            .outerjoin(trials, trials.c.run_id == ROWS_OF)  # a referencing run counts its source's
             .order_by(Run.id)
         )
 
@@ -501,7 +516,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
 
     def done_trial_indices(self, run_id: int) -> set[int]:
         with self._read() as s:
-            return set(s.scalars(select(Trial.trial_index).where(Trial.run_id == run_id)))
+            return set(s.scalars(select(Trial.trial_index).join(Run, reading(s, [run_id]))))
 
     def mark_stale_runs(self, max_age_s: float) -> list[str]:
         """Runs still 'running' whose heartbeat is older than ``max_age_s`` become 'interrupted'.
@@ -617,6 +632,30 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         self.retry.reconnected = False
         return table
 
+    def reference_trials(self, source_run_id: int, run_id: int, profile_set: str | None,
+                         profiles: ProfileTable | None, alpha: float | None,
+                         snapshots: Sequence[tuple[str, int]] = ()) -> ProfileTable | None:
+        """Make run ``run_id`` (no trials of its own yet) read every trial of the completed run
+        ``source_run_id`` instead of storing copies (revision 0011, store/reuse.py); with
+        ``profiles`` (the set before the run) its samples learnt into a copy at ``alpha``, a
+        snapshot ``(label, trials done)`` of each of ``snapshots`` taken on the way, and the result
+        stored as ``profile_set``'s rows and returned, one transaction: what copy_trials and
+        snapshot_profiles at those checkpoints store, in one row's update and the set's rows."""
+        from delibctl.store.reuse import reference_run
+
+        if profiles is not None and (profile_set is None or alpha is None):
+            raise ValueError("reference_trials: profiles given without a profile_set name and alpha")
+        with self._write() as s:
+            if s.scalar(select(Run.status).where(Run.id == run_id)) is None:
+                raise StoreError(f"no run with id {run_id}")
+            if self.retry.reconnected and profile_set is not None and profiles is not None:
+                still_the_learner(s, run_id, profile_set, self.stale_after_s)
+            learning = None if profiles is None else (profile_set, profiles, alpha)
+            table = reference_run(s, source_run_id, run_id, learning, snapshots)  # type: ignore[arg-type]
+            s.execute(update(Run).where(Run.id == run_id).values(heartbeat_at=utc_now(), updated_at=utc_now()))
+        self.retry.reconnected = False
+        return table
+
     def merge_from(self, source: ExperienceStore, *, prefix: str = "") -> MergeReport:
         """Copy ``source``'s studies into this store in one transaction (delibctl/store/merge.py)."""
         # Imported here, not at the top: only a merge needs its 500 lines (merge.py imports
@@ -632,7 +671,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         if not ids:
             return []
         cols = (
-            Trial.run_id,
+            Run.id,
             Trial.trial_index,
             Trial.seed,
             Trial.outcome,
@@ -647,7 +686,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         )
         with self._read() as s:
             rows = s.execute(
-                select(*cols).where(Trial.run_id.in_(ids)).order_by(Trial.run_id, Trial.trial_index)
+                select(*cols).select_from(Trial).join(Run, reading(s, ids)).order_by(Run.id, Trial.trial_index)
             )
             return [TrialRow(*row) for row in rows]
 
@@ -664,7 +703,7 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         if ids:
             q = (
                 select(
-                    Trial.run_id,
+                    Run.id,
                     Trial.trial_index,
                     Sample.cycle,
                     Sample.problem_class,
@@ -676,13 +715,14 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
                     Sample.propensity,
                     *((Sample.features_json,) if features else ()),
                 )
+                .select_from(Sample)
                 .join(Trial, Trial.id == Sample.trial_id)
-                .where(Trial.run_id.in_(ids))
-                .order_by(Trial.run_id, Trial.trial_index, Sample.cycle, Sample.id)
+                .order_by(Run.id, Trial.trial_index, Sample.cycle, Sample.id)
             )
             if acted_only:
                 q = q.where(Sample.acted.is_(True))
             with self._read() as s:
+                q = q.join(Run, reading(s, ids))
                 decode = features_decoder()
                 rows = [(*r[:9], math.nan if r[9] is None else r[9], *((decode(r[10]),) if features else ()))
                         for r in s.execute(q)]

@@ -53,7 +53,7 @@ def _migrations_dir() -> Path:
 # and compares it with this, so ordinary commands never import alembic (half a second of
 # start-up); alembic is loaded only to create, upgrade or explain a store not at head.
 # tests/test_store.py keeps it equal to alembic's own head.
-HEAD_REVISION = "0010"
+HEAD_REVISION = "0011"
 
 
 def alembic_config() -> AlembicConfig:
