@@ -706,7 +706,9 @@ def fill_revision_0001(path: Path, *, trials: int, cycles: int, seed: int = 7) -
 
 
 # Columns later revisions added (an upgrade fills them with NULL): left out of table_digest.
-ADDED_COLUMNS = {"runs": {"heartbeat_at", "provenance_json"}, "trials": {"touched", "goal_bound", "reachable"},
+ADDED_COLUMNS = {"runs": {"heartbeat_at", "provenance_json",
+                          "source_run_id"},  # revision 0011: NULL, the run's trials are its own
+                 "trials": {"touched", "goal_bound", "reachable"},
                  "profile_sets": {"layout_json", "knowledge_digest"},  # revision 0005: filled by the upgrade
                  "samples": {"propensity", "features_json"},  # revision 0010: NULL, not recorded
                  "studies": {"kind", "parent_id",  # revision 0008: filled by the upgrade

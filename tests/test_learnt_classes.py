@@ -74,7 +74,7 @@ def test_upgrading_a_revision_0009_store_leaves_its_samples_features_not_recorde
     upgrade(f"sqlite:///{db}")
     assert rows(db, "SELECT count(*), count(features_json) FROM samples") == [(counts["samples"], 0)]
     with Store.open(f"sqlite:///{db}", create=False) as s:
-        assert s.revision == "0010"
+        assert s.revision == "0011"
         old = s.samples_for_runs([r.id for r in s.list_runs()], features=True)
     assert len(old) == counts["samples"] and all(f is None for f in old["features"])
     run_ok(db, "db", "check")

@@ -148,22 +148,30 @@ def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_si
     every = count["trials"]
     monkeypatch.delenv(rb.REUSE_ENV)
     count["trials"] = 0
-    # Interrupted in its fifth copy (held-out scoring, after training's three runs and one more),
-    # then finished: it copies what is missing, once.
+    # Interrupted in its fifth reference (held-out scoring, after training's three runs and one
+    # more), then finished: it reuses what is missing, once, each run read from its base run.
     from delibctl.store import reuse as store_reuse
 
-    copy, calls = store_reuse.copy_trials, []
+    reference, calls = store_reuse.reference_run, []
 
-    def copy_then_stop(*a, **k):
-        calls.append(a[3])
+    def reference_then_stop(*a, **k):
+        calls.append(a[2])
         if len(calls) == 5:
             raise KeyboardInterrupt
-        return copy(*a, **k)
+        return reference(*a, **k)
 
-    monkeypatch.setattr(store_reuse, "copy_trials", copy_then_stop)
+    monkeypatch.setattr(store_reuse, "reference_run", reference_then_stop)
     assert runner.invoke(app, ["--db", new, *args]).exit_code == 130
-    monkeypatch.setattr(store_reuse, "copy_trials", copy)
+    monkeypatch.setattr(store_reuse, "reference_run", reference)
     assert runner.invoke(app, ["--db", new, *args]).exit_code == 0
+    import sqlite3
+
+    con = sqlite3.connect(new)
+    readers = con.execute("SELECT count(*) FROM runs WHERE source_run_id IS NOT NULL").fetchone()[0]
+    own = con.execute("SELECT count(*) FROM trials t JOIN runs r ON r.id = t.run_id "
+                      "WHERE r.source_run_id IS NOT NULL").fetchone()[0]
+    con.close()
+    assert readers > 4 and own == 0  # stored once: no referencing run holds a trial row
     from delibctl.store import Store
 
     with Store.open(f"sqlite:///{new}", create=False) as store:

@@ -189,7 +189,7 @@ def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
 
 def test_fresh_database_is_at_head(db: Path) -> None:
     with Store.open(url_of(db), create=True) as s:
-        assert s.revision == head_revision() == "0010"
+        assert s.revision == head_revision() == "0011"
     con = sqlite3.connect(db)
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     con.close()
@@ -805,7 +805,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
             Store.open(url_of(db), create=create)
         assert (
             one_line(exc)
-            == "database is at schema revision 0001, this delibctl needs 0010: run `delibctl db upgrade`"
+            == "database is at schema revision 0001, this delibctl needs 0011: run `delibctl db upgrade`"
         )
 
     backup = upgrade(url_of(db))
@@ -818,7 +818,7 @@ def test_upgrade_from_revision_0001_keeps_the_data(db: Path) -> None:
     con.close()
 
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0010"
+        assert s.revision == head_revision()
         info = s.get_run("old")
         assert (info.status, info.heartbeat_at, info.trials_done, info.interceptions) == (
             "completed",
@@ -856,7 +856,7 @@ def test_upgrade_from_revision_0003_keeps_trials_and_leaves_their_outcome_facts_
     backup = upgrade(url_of(db))
     assert backup is not None and re.fullmatch(r"d\.db\.bak-0003-\d{8}T\d{6}Z", backup.name)
     with Store.open(url_of(db), create=False) as s:
-        assert s.revision == "0010"
+        assert s.revision == head_revision()
         rows = s.trials_for_runs([s.get_run("old").id])
         assert [(r.trial_index, r.seed, r.outcome, r.touched, r.goal_bound, r.reachable) for r in rows] == [
             (0, 42, "intercepted", None, None, None), (1, 43, "goal", None, None, None)]
@@ -876,7 +876,7 @@ def test_newer_unknown_revision_is_refused(db: Path) -> None:
     con.execute("UPDATE delibctl_schema_version SET version_num = '0099'")
     con.commit()
     con.close()
-    message = "database schema revision 0099 is newer than this delibctl knows (head 0010): upgrade delibctl"
+    message = "database schema revision 0099 is newer than this delibctl knows (head 0011): upgrade delibctl"
     for attempt in (lambda: Store.open(url_of(db), create=False), lambda: upgrade(url_of(db))):
         with pytest.raises(StoreError) as exc:
             attempt()
