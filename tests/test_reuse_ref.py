@@ -99,21 +99,20 @@ def test_a_reference_is_refused_unless_the_source_is_complete_and_the_run_empty(
                     "run 'second': reads run 'half', running with 4 planned trials (a completed run of 4 only)"]
 
 
-def test_deleting_the_source_copies_its_rows_into_the_runs_that_read_them_first(tmp_path: Path) -> None:
-    with Store.open(url_of(tmp_path / "d.db"), create=True) as store:
-        store.create_study(name="base", config={}, seed=1)
-        store.create_study(name="other", config={}, seed=1)
-        source = _source(store, "src", "base")
-        reader = new_run(store, "reader", trials_planned=4, study="other", learn=False, profile_set=None)
-        store.reference_trials(source, reader, None, None, None)
-        before = _view(store, reader)
-        rows_before = [r[1:] for r in store.stored_results()["samples"] if r[0] == "reader"]
-        gone = store.delete_studies(["base"], with_profiles=True)
-        assert gone["materialised"] == ["reader"] and gone["runs"] == ["src"]
-        assert _view(store, reader) == before
-        assert [r[1:] for r in store.stored_results()["samples"] if r[0] == "reader"] == rows_before
-        assert execute(store, "SELECT source_run_id FROM runs WHERE id = :r", r=reader) == [(None,)]
-        assert execute(store, "SELECT count(*) FROM trials WHERE run_id = :r", r=reader) == [(4,)]
+def test_deleting_the_source_copies_its_rows_into_the_runs_that_read_them_first(store: Store) -> None:
+    store.create_study(name="base", config={}, seed=1)
+    store.create_study(name="other", config={}, seed=1)
+    source = _source(store, "src", "base")
+    reader = new_run(store, "reader", trials_planned=4, study="other", learn=False, profile_set=None)
+    store.reference_trials(source, reader, None, None, None)
+    before = _view(store, reader)
+    rows_before = [r[1:] for r in store.stored_results()["samples"] if r[0] == "reader"]
+    gone = store.delete_studies(["base"], with_profiles=True)
+    assert gone["materialised"] == ["reader"] and gone["runs"] == ["src"]
+    assert _view(store, reader) == before
+    assert [r[1:] for r in store.stored_results()["samples"] if r[0] == "reader"] == rows_before
+    assert execute(store, "SELECT source_run_id FROM runs WHERE id = :r", r=reader) == [(None,)]
+    assert execute(store, "SELECT count(*) FROM trials WHERE run_id = :r", r=reader) == [(4,)]
 
 
 # ----------------------------------------------------------------- a variant study, end to end
