@@ -222,7 +222,9 @@ def _schema(path: Path) -> dict[str, object]:
         out[table] = (
             con.execute(f"PRAGMA table_info('{table}')").fetchall(),
             indexes,
-            sorted(con.execute(f"PRAGMA foreign_key_list('{table}')").fetchall()),
+            # Without SQLite's numbering of a table's keys (the order they were declared in: a
+            # column added in place, as revision 0011's runs.source_run_id, declares its key last).
+            sorted(r[1:] for r in con.execute(f"PRAGMA foreign_key_list('{table}')").fetchall()),
             sorted(re.findall(r"CONSTRAINT (\w+)", sql)),
         )
     con.close()

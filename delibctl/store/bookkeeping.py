@@ -130,7 +130,8 @@ class Bookkeeping:
                     "runs": sorted(r.name for r in runs), "profile_sets": sets}
             # A run kept that reads a deleted run's trials gets them copied under it first (revision 0011).
             kept = materialise(s.connection(), run_ids)
-            gone["materialised"] = sorted(s.scalars(select(Run.name).where(Run.id.in_(kept))))
+            if kept:
+                gone["materialised"] = sorted(s.scalars(select(Run.name).where(Run.id.in_(kept))))
             s.execute(delete(ProfileSnapshot).where(ProfileSnapshot.run_id.in_(run_ids)))
             s.execute(delete(ProfileSet).where(ProfileSet.name.in_(sets)))  # entries, snapshots cascade
             s.execute(delete(Run).where(Run.id.in_(run_ids)))  # trials and samples cascade
