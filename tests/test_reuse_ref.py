@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from faultlib import at_revision, copy_db
 from support import cli, ok, rows
-from test_store import execute, make_trial, new_run, store, url_of  # noqa: F401 (store: the fixture, on each database)
+from test_store import execute, make_trial, new_run, url_of
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -20,6 +21,14 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.store import Store, StoreError, upgrade
 
 runner = CliRunner()
+
+
+@pytest.fixture
+def store(store_url: str) -> Iterator[Store]:
+    """A fresh store on each database delibctl supports (conftest.py: SQLite, PostgreSQL)."""
+    s = Store.open(store_url, create=True)
+    yield s
+    s.close()
 
 
 def _trials(n: int = 4) -> list[tuple[int, Any]]:
@@ -94,7 +103,7 @@ def test_a_reference_is_refused_unless_the_source_is_complete_and_the_run_empty(
     execute(store, "UPDATE runs SET source_run_id = :t WHERE id = :r", t=unfinished, r=second)
     execute(store, "UPDATE runs SET source_run_id = :s WHERE id = :r", s=source, r=unfinished)
     said = [v for v in check_database(store.url).violations if "reads" in v]
-    assert said == [f"run 'half': reads the trials of run 'src' but has 2 of its own",
+    assert said == ["run 'half': reads the trials of run 'src' but has 2 of its own",
                     "run 'second': reads run 'half', which reads another run's trials (one hop only)",
                     "run 'second': reads run 'half', running with 4 planned trials (a completed run of 4 only)"]
 
@@ -168,8 +177,8 @@ def test_the_variants_fingerprint_summary_and_runs_are_the_copying_paths(pair: t
     assert listed(referenced) == listed(copied)
     name = "quick-s1~tolerance*2:exp1/01-binary"
     shown = [json.loads(ok(cli(db, "runs", "show", name, "--json")).stdout) for db in (copied, referenced)]
-    assert [{k: v for k, v in s.items() if k not in skip} for s in shown][0] == \
-        [{k: v for k, v in s.items() if k not in skip} for s in shown][1]
+    first, second = ({k: v for k, v in s.items() if k not in skip} for s in shown)
+    assert first == second and first["trials_done"] == first["trials_planned"]
     for db in (copied, referenced):
         assert "profile sets equal a replay" in ok(cli(db, "db", "check")).stdout
 

@@ -17,7 +17,6 @@ from collections.abc import Collection, Sequence
 from typing import Any
 
 from sqlalchemy import ColumnElement, Connection, and_, func, insert, select, update
-
 from sqlalchemy.orm import Session
 
 from delibctl.coordination.profiles import ProfileTable
@@ -97,7 +96,7 @@ def reference_run(s: Session, source_run_id: int, run_id: int, learning: tuple[s
         return None
     name, profiles, alpha = learning
     set_id = ensure_set(s, name, alpha)
-    table, at = profiles.copy(), dict((done, label) for label, done in snapshots)
+    table, at = profiles.copy(), {done: label for label, done in snapshots}
     for done, (_, samples) in enumerate(source_samples(conn, owner), start=1):
         table.learn_all(samples, alpha)
         if done in at:
@@ -155,9 +154,9 @@ def materialised_rows(s: Session, runs: list[dict[str, Any]], trials: list[dict[
             trials.append({**r, "id": next_trial, "run_id": run["id"]})
             next_trial += 1
         of_trial: dict[int, list[dict[str, Any]]] = {}
-        for x in s.execute(select(sa_t).join(tr_t, tr_t.c.id == sa_t.c.trial_id).where(tr_t.c.run_id == source)
+        for m in s.execute(select(sa_t).join(tr_t, tr_t.c.id == sa_t.c.trial_id).where(tr_t.c.run_id == source)
                            .order_by(sa_t.c.id)).mappings():
-            of_trial.setdefault(x["trial_id"], []).append(dict(x))
+            of_trial.setdefault(m["trial_id"], []).append(dict(m))
         for old, new in renamed.items():
             for x in of_trial.get(old, []):
                 samples.append({**x, "id": next_sample, "trial_id": new})
@@ -171,7 +170,7 @@ def materialise(conn: Connection, leaving: Collection[int]) -> list[int]:
     readers: list[tuple[int, int]] = []
     for k in range(0, len(ids), 500):
         readers += [(r, src) for r, src in conn.execute(
-            select(Run.id, Run.source_run_id).where(Run.source_run_id.in_(ids[k:k + 500])))]
+            select(Run.id, Run.source_run_id).where(Run.source_run_id.in_(ids[k:k + 500]))) if src is not None]
     gone = set(ids)
     kept = sorted((r, src) for r, src in readers if r not in gone)
     for run_id, source in kept:
