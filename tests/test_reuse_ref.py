@@ -79,6 +79,32 @@ def test_a_reference_reads_what_a_copy_stores_in_one_row(store: Store) -> None:
     assert _RESOLVERS["reference_trials"](store, source, other, None, None) == (False, None)
 
 
+def test_an_unanswered_commit_of_a_reference_is_found_stored_and_not_redone(tmp_path: Path) -> None:
+    """The reference's COMMIT is done and its answer lost: redoing it would refuse (the run reads
+    another run already); the resolver finds it stored and returns the set as stored, once."""
+    from sqlalchemy import event
+    from sqlalchemy.orm import Session
+    from test_db_loss import UnansweredCommit
+
+    store = Store.open(url_of(tmp_path / "s.db"), create=True, busy_timeout_ms=50)
+    store.retry_s = 30
+    store.retry.sleep = lambda _s: None
+    hook = UnansweredCommit(times=0)
+    event.listen(Session, "after_commit", hook)
+    try:
+        source = _source(store)
+        run = new_run(store, "ref", trials_planned=4)
+        hook.left = 1
+        got = store.reference_trials(source, run, "set-ref", ProfileTable(), 0.1, [("ref@2", 2)])
+        assert hook.left == 0 and store.retry.losses == 1
+        assert got == store.load_profiles("set-ref") and len(got) > 0  # type: ignore[arg-type]
+        assert [(label, done) for label, done, _ in store.load_snapshots("set-ref")] == [("ref@2", 2)]
+        assert execute(store, "SELECT source_run_id FROM runs WHERE id = :r", r=run) == [(source,)]
+    finally:
+        event.remove(Session, "after_commit", hook)
+        store.close()
+
+
 def test_a_reference_is_refused_unless_the_source_is_complete_and_the_run_empty(store: Store) -> None:
     source = _source(store)
     unfinished = new_run(store, "half", trials_planned=4)
