@@ -79,6 +79,28 @@ def test_a_reference_reads_what_a_copy_stores_in_one_row(store: Store) -> None:
     assert _RESOLVERS["reference_trials"](store, source, other, None, None) == (False, None)
 
 
+def test_db_check_replays_a_set_through_its_references_and_a_reset_set_gets_copies(store: Store) -> None:
+    """`db check` replays a set from the samples after its last reset: a run that learns a
+    source's samples into a set reset since them stores copies (new ids after the marker)."""
+    from delibctl.config import DEFAULT
+    from delibctl.store.check import check_database
+
+    alpha = DEFAULT.learning.alpha  # what `db check` reads from the runs' config
+    source = _source(store)
+    store.ensure_profile_set("set-late")
+    store.reset_profiles("set-late")  # after the source's samples, before the run that learns them
+    fresh, after_reset = new_run(store, "fresh", trials_planned=4), new_run(store, "late", trials_planned=4)
+    a = store.reference_trials(source, fresh, "set-fresh", ProfileTable(), alpha)
+    b = store.reference_trials(source, after_reset, "set-late", ProfileTable(), alpha)
+    assert a == b and len(a) > 0  # type: ignore[arg-type]
+    assert execute(store, "SELECT name, source_run_id FROM runs WHERE id IN (:a, :b) ORDER BY id",
+                   a=fresh, b=after_reset) == [("fresh", source), ("late", None)]
+    assert execute(store, "SELECT count(*) FROM trials WHERE run_id = :r", r=after_reset) == [(4,)]
+    assert _view(store, after_reset) == _view(store, fresh)
+    report = check_database(store.url)
+    assert {"set-fresh", "set-late"} <= set(report.checked_sets), report.violations
+
+
 def test_an_unanswered_commit_of_a_reference_is_found_stored_and_not_redone(tmp_path: Path) -> None:
     """The reference's COMMIT is done and its answer lost: redoing it would refuse (the run reads
     another run already); the resolver finds it stored and returns the set as stored, once."""

@@ -48,11 +48,12 @@ def reading(conn: Any, run_ids: Collection[int]) -> ColumnElement[bool]:
     return and_(Trial.run_id == ROWS_OF, Run.id.in_(list(run_ids)), Trial.run_id.in_(owners))
 
 
-def reference(conn: Connection, source_run_id: int, run_id: int) -> int:
+def reference(conn: Connection, source_run_id: int, run_id: int, *, copy: bool = False) -> int:
     """Make run ``run_id`` read the trial rows of ``source_run_id`` (or of the run that one
-    reads: one hop). The id of the run it now reads. StoreError, nothing written: the run has
-    trials of its own or reads another run already, or the source is not completed with all its
-    planned trials stored."""
+    reads: one hop); with ``copy``, store copies of them under it instead (:func:`copy_trials`).
+    The id of the run whose rows it took. StoreError, nothing written: the run has trials of its
+    own or reads another run already, or the source is not completed with all its planned trials
+    stored."""
     owner = row_owners(conn, [source_run_id]).get(source_run_id)
     if owner is None:
         raise StoreError(f"no run with id {source_run_id} to read trials from")
@@ -65,8 +66,24 @@ def reference(conn: Connection, source_run_id: int, run_id: int) -> int:
         raise StoreError(f"run {run_id} reads the trials of another run already")
     if conn.scalar(select(func.count(Trial.id)).where(Trial.run_id == run_id)):
         raise StoreError(f"run {run_id} has trials of its own; refusing to read another run's")
-    conn.execute(update(Run).where(Run.id == run_id).values(source_run_id=owner))
+    if copy:
+        copy_trials(conn, owner, run_id, list(conn.scalars(select(Trial.trial_index).where(Trial.run_id == owner))))
+    else:
+        conn.execute(update(Run).where(Run.id == run_id).values(source_run_id=owner))
     return owner
+
+
+def _before_last_start(conn: Connection, set_id: int, source_run_id: int) -> bool:
+    """Whether the source's samples are stored before the set's last start afresh (a ``profiles
+    reset`` or import: its marker's watermark). `db check` replays a set from the samples after
+    it, so a run learning them into the set must store them anew, not read them."""
+    marker = conn.scalar(select(ProfileSnapshot.trials_done).where(
+        ProfileSnapshot.set_id == set_id, ProfileSnapshot.trials_done < 0).order_by(ProfileSnapshot.id.desc()).limit(1))
+    if marker is None:
+        return False
+    first = conn.scalar(select(func.min(Sample.id)).join(Trial, Trial.id == Sample.trial_id)
+                        .where(Trial.run_id == ROWS_OF, Run.id == source_run_id))
+    return first is not None and first <= -1 - marker
 
 
 def source_samples(conn: Connection, owner: int) -> list[tuple[int, list[tuple[int, str, float, float]]]]:
@@ -91,11 +108,13 @@ def reference_run(s: Session, source_run_id: int, run_id: int, learning: tuple[s
     copying the trials (at those checkpoints) and learning them stored. One transaction (the
     caller's)."""
     conn = s.connection()
-    owner = reference(conn, source_run_id, run_id)
     if learning is None:
+        reference(conn, source_run_id, run_id)
         return None
     name, profiles, alpha = learning
     set_id = ensure_set(s, name, alpha)
+    # Samples from before the set's last reset are copied (new ids after its marker), not read.
+    owner = reference(conn, source_run_id, run_id, copy=_before_last_start(conn, set_id, source_run_id))
     table, at = profiles.copy(), {done: label for label, done in snapshots}
     for done, (_, samples) in enumerate(source_samples(conn, owner), start=1):
         table.learn_all(samples, alpha)

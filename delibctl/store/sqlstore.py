@@ -184,13 +184,14 @@ def _copied(store: Store, source_run_id: int, run_id: int, indices: Sequence[int
 
 def _referenced(store: Store, source_run_id: int, run_id: int, profile_set: str | None, profiles: ProfileTable | None,
                  *_: Any) -> Resolution:
-    """reference_trials is one row's update (and the set's rows, in the same transaction): the
-    run reads the source's rows (the source's source, one hop), or nothing was written."""
+    """reference_trials is one transaction: the run reads the source's rows (the source's
+    source, one hop), or holds copies of them (a set reset since them), or nothing was written."""
     from delibctl.store.reuse import row_owners
 
     with store._read() as s:
         owners = row_owners(s, [source_run_id, run_id])
-    if run_id not in owners or owners[run_id] == run_id or owners[run_id] != owners.get(source_run_id):
+    referenced = run_id in owners and owners[run_id] != run_id and owners[run_id] == owners.get(source_run_id)
+    if not referenced and not store.done_trial_indices(run_id):
         return False, None
     return True, store.load_profiles(profile_set) if profiles is not None and profile_set is not None else None
 
