@@ -12,6 +12,10 @@ if TYPE_CHECKING:
 FIGSIZE = (6.4, 4.0)
 DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
 
+# zlib level 3 instead of Pillow's 6: the same pixels, files no larger (the figures are flat
+# colour), and a third less time encoding them, which was a fifth of a figure's drawing.
+PNG_OPTIONS = {"compress_level": 3}
+
 LEGEND_SIZE = 9  # points: every legend of the report's figures
 
 # The coordinator stands apart in every bar chart; the fixed arms share a colour; the other selectors are grey.

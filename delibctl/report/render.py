@@ -31,11 +31,12 @@ def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float,
     margins instead of ``tight_layout``: our figures have fixed sizes and labels, and measuring
     every text box to place them cost a third of each figure's drawing time.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from delibctl.report.agg import TextOnceCanvas
+
     fig = Figure(figsize=figsize, dpi=dpi)
-    FigureCanvasAgg(fig)
+    TextOnceCanvas(fig)
     left, bottom, right, top = margins
     fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
     return fig, fig.add_subplot()

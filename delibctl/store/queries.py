@@ -32,6 +32,10 @@ def _batch_run_ids(s: Session, study: str) -> list[int]:
     return list(s.scalars(select(Run.id).join(Study, Study.id == Run.study_id).where(Study.name == study)))
 
 
+def _flag(value: Any) -> bool | None:
+    return None if value is None else bool(value)
+
+
 _PARENT = aliased(Study)
 # A study row with its parent's name: what StudyInfo holds.
 _STUDY_INFO = select(Study.id, Study.name, Study.config_json, Study.seed, Study.status, Study.created_at, Study.kind,
@@ -125,16 +129,23 @@ class StudyQueries:
 
     def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float, bool | None, bool | None, bool | None]]:
         """(run index, trial index, seed, outcome, modelled ms, touched, goal bound, reachable) of
-        every trial of a batch; the last three are None for trials stored before revision 0004."""
+        every trial of a batch; the last three are None for trials stored before revision 0004.
+
+        Read as the driver's tuples (a report reads ~26,000 rows at the paper's size, and
+        SQLAlchemy's row processing was half of it); the ids are the store's own integers."""
         with self._read() as s:
-            rows = s.execute(
-                select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
-                       Trial.touched, Trial.goal_bound, Trial.reachable)
-                .join(Run, Run.id == Trial.run_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
-                .order_by(Run.run_index, Trial.trial_index)
-            ).all()
-        return [tuple(r) for r in rows]  # type: ignore[misc]
+            ids = _batch_run_ids(s, study)
+            if not ids:
+                return []
+            rows = s.connection().exec_driver_sql(
+                "SELECT runs.run_index, trials.trial_index, trials.seed, trials.outcome, trials.modelled_ms,"
+                " trials.touched, trials.goal_bound, trials.reachable"
+                " FROM trials JOIN runs ON runs.id = trials.run_id"
+                f" WHERE trials.run_id IN ({','.join(str(int(i)) for i in ids)})"
+                " ORDER BY runs.run_index, trials.trial_index"
+            ).fetchall()
+        # SQLite stores a boolean as 0 or 1: made bool (or left None) as the ORM's type did.
+        return [(r, t, seed, o, ms, _flag(a), _flag(b), _flag(c)) for r, t, seed, o, ms, a, b, c in rows]
 
     def train_samples(self, study: str) -> list[tuple[int, int, str, float, float]]:
         """(trial index, class, process, budget, error) of a training batch, in learning order."""
