@@ -410,16 +410,18 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             settle_runs(s, [run.id])  # its batch (and what the batch belongs to) is running
             return run.id
 
-    def _run_query(self) -> Any:
-        trials = (
-            select(
-                Trial.run_id.label("run_id"),
-                func.count(Trial.id).label("done"),
-                func.coalesce(func.sum(case((Trial.outcome == "intercepted", 1), else_=0)), 0).label("hits"),
-            )
-            .group_by(Trial.run_id)
-            .subquery()
+    def _run_query(self, run_ids: list[int] | None = None) -> Any:
+        """Runs with their trial counts; ``run_ids``: only these runs' trials are counted (the
+        others' counts are 0), so that listing one batch's runs does not count the whole store's
+        trials (0.3 s at 10^7 samples)."""
+        counts = select(
+            Trial.run_id.label("run_id"),
+            func.count(Trial.id).label("done"),
+            func.coalesce(func.sum(case((Trial.outcome == "intercepted", 1), else_=0)), 0).label("hits"),
         )
+        if run_ids is not None:
+            counts = counts.where(Trial.run_id.in_(run_ids))
+        trials = counts.group_by(Trial.run_id).subquery()
         return (
             select(Run, Study.name, func.coalesce(trials.c.done, 0), func.coalesce(trials.c.hits, 0))
             .outerjoin(Study, Study.id == Run.study_id)
@@ -448,13 +450,16 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         status, or one batch (``study``; with ``parts``, also those of every row recorded as
         its part, and their parts: a study's batches, a group's members' batches)."""
         with self._read() as s:
-            q = self._run_query()
+            if study is None:
+                q = self._run_query()
+            else:  # only the batch's trials are counted
+                where = Study.id.in_(_with_parts(s, study)) if parts else Study.name == study
+                ids = list(s.scalars(select(Run.id).join(Study, Study.id == Run.study_id).where(where)))
+                q = self._run_query(ids).where(where)
             if kind is not None:
                 q = q.where(Run.kind == kind)
             if status is not None:
                 q = q.where(Run.status == status)
-            if study is not None:
-                q = q.where(Study.id.in_(_with_parts(s, study)) if parts else Study.name == study)
             return [run_info(*row) for row in s.execute(q)]
 
     def check_no_other_learner(self, profile_set: str, batch: str) -> None:
