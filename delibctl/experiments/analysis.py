@@ -230,11 +230,13 @@ class VirtualBest:
                 "vbs_pct": self.vbs_pct.as_dict(), "runs": len(self.per_run_vbs)}
 
 
-def virtual_best(rows_by_selector: Mapping[str, Iterable[TrialRow]], arms: Sequence[str]) -> VirtualBest | None:
+def virtual_best(rows_by_selector: Mapping[str, Iterable[TrialRow]], arms: Sequence[str],
+                 summary: Mapping[str, SelectorSummary] | None = None) -> VirtualBest | None:
     """SBS and VBS over the ``arms`` (selector labels) that have rows; None with fewer than two.
 
     A run's VBS is taken over the trials every arm played in it (an unfinished arm's missing
-    trials are left out, not counted as misses)."""
+    trials are left out, not counted as misses). ``summary``: :func:`summarise` of the same
+    rows, when the caller has it (a selector's summary is of its own rows alone)."""
     present = [a for a in arms if a in rows_by_selector]
     rows = {a: list(rows_by_selector[a]) for a in present}
     present = [a for a in present if rows[a]]
@@ -246,7 +248,8 @@ def virtual_best(rows_by_selector: Mapping[str, Iterable[TrialRow]], arms: Seque
     for key in sorted(common):
         by_run[key[0]].append(any(hits[a][key] for a in present))
     per_run_vbs = {k: 100.0 * sum(v) / len(v) for k, v in sorted(by_run.items())}
-    summary = summarise({a: rows[a] for a in present})
+    if summary is None or not all(a in summary for a in present):
+        summary = summarise({a: rows[a] for a in present})
     sbs = max(present, key=lambda a: (summary[a].interceptions.mean, -present.index(a)))
     return VirtualBest(tuple(present), sbs, summary[sbs].interceptions,
                        mean_interval(list(per_run_vbs.values()), bounds=PERCENT),

@@ -241,7 +241,7 @@ def _tables(rows: dict[str, list[TrialRow]], rms: list[BlockRMS], cfg: Config) -
     summary = summarise(rows)
     ceiling = reachability_ceiling(rows)
     arms = fixed_arms(cfg)
-    vb = virtual_best(rows, [a.label for a in arms])
+    vb = virtual_best(rows, [a.label for a in arms], summary)
     vb_dict: dict[str, Any] | None = None
     if vb is not None:
         vb_dict = vb.as_dict()
