@@ -129,6 +129,24 @@ def test_no_figure_draws_anything_beyond_its_canvas_or_a_legend_on_its_data(tria
             assert_legends_off_the_data(fig)
 
 
+def test_laying_out_a_line_of_text_once_draws_every_figure_as_plain_agg_does(trial):
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from delibctl.report.agg import TextOnceCanvas
+
+    reused = {}
+    for name, data in every_figure(trial):
+        fig = make_figure(name, data)
+        assert isinstance(fig.canvas, TextOnceCanvas), name
+        fig.canvas.draw()
+        ours, reused[name] = np.asarray(fig.canvas.buffer_rgba()).copy(), fig.canvas.get_renderer().reused
+        FigureCanvasAgg(fig).draw()
+        assert np.array_equal(ours, np.asarray(fig.canvas.buffer_rgba())), name
+    # It did skip loading glyphs: for each of the heatmap's row labels and counts at least.
+    assert reused["choices_heatmap.png"] >= 2 * len(range(0, CLASS_COUNT, 2)), reused
+
+
 def test_figures_keep_the_reports_width_and_height_but_the_heatmap_grows(trial):
     for name, data in every_figure(trial):
         size = tuple(make_figure(name, data).get_size_inches())

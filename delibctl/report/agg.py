@@ -6,7 +6,7 @@ hints the same glyphs again into the same font object. The report's figures are 
 drawing. Here a line drawn right after it was measured, in the same font, size and hinting,
 with nothing else done to that font in between, is drawn from the glyphs the measuring left:
 the font's state is the one the second load would have made, so the pixels are the same
-(tests/test_reproduce_report.py compares them with plain Agg's).
+(tests/test_report_figures.py compares every report figure with plain Agg's).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ class TextOnceRenderer(RendererAgg):
     def __init__(self, width: float, height: float, dpi: float) -> None:
         super().__init__(width, height, dpi)
         self._measured: tuple[Any, ...] | None = None  # (font, text, size, dpi, flags) set last
+        self.reused = 0  # lines drawn from the glyphs their measuring loaded
 
     def _font_for(self, s: str, prop: Any) -> Any:
         """The font with ``s`` set, as Agg's ``_prepare_font`` and ``set_text`` leave it."""
@@ -55,6 +56,7 @@ class TextOnceRenderer(RendererAgg):
         wanted = (s, prop.get_size_in_points(), self.dpi, get_hinting_flag())
         if measured is not None and measured[1:] == wanted and measured[0] is _font_of(prop):
             font = measured[0]
+            self.reused += 1
         else:
             font = self._font_for(s, prop)
             self._measured = None
