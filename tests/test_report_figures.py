@@ -133,8 +133,10 @@ def test_laying_out_a_line_of_text_once_draws_every_figure_as_plain_agg_does(tri
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from delibctl.report.agg import TextOnceCanvas
+    from delibctl.report.agg import TextOnceCanvas, report_canvas
 
+    if report_canvas() is not TextOnceCanvas:
+        pytest.skip("plain Agg: this matplotlib is not the 3.10 whose draw_text TextOnceCanvas repeats")
     reused = {}
     for name, data in every_figure(trial):
         fig = make_figure(name, data)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from math import cos, radians, sin
 from typing import Any
 
+import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.font_manager import fontManager, get_font
 
@@ -80,3 +81,10 @@ class TextOnceCanvas(FigureCanvasAgg):
             self.renderer = TextOnceRenderer(w, h, self.figure.dpi)
             self._lastKey = key  # type: ignore[assignment]
         return self.renderer
+
+
+def report_canvas() -> type[FigureCanvasAgg]:
+    """The canvas the report's figures are drawn on: :class:`TextOnceCanvas` under matplotlib
+    3.10, whose ``draw_text`` it repeats; plain Agg under any other (pyproject allows 3.8-3.10,
+    and a user may install 3.11 over it), so a changed ``draw_text`` is never copied wrongly."""
+    return TextOnceCanvas if tuple(matplotlib.__version_info__[:2]) == (3, 10) else FigureCanvasAgg

@@ -33,10 +33,10 @@ def new_figure(figsize: tuple[float, float], margins: tuple[float, float, float,
     """
     from matplotlib.figure import Figure
 
-    from delibctl.report.agg import TextOnceCanvas
+    from delibctl.report.agg import report_canvas
 
     fig = Figure(figsize=figsize, dpi=dpi)
-    TextOnceCanvas(fig)
+    report_canvas()(fig)
     left, bottom, right, top = margins
     fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
     return fig, fig.add_subplot()
