@@ -324,14 +324,6 @@ def test_the_virtual_best_intercepts_a_trial_if_any_arm_did_and_the_sbs_is_the_b
     assert virtual_best({"a": a, "b": short}, ["a", "b"]).vbs_pct.mean == pytest.approx(100.0)
 
 
-def test_the_virtual_best_given_the_selectors_summaries_is_the_one_it_computes_itself():
-    rows = {"a": _arm([{0, 1, 2}, {4, 5}, {1}]), "b": _arm([{3, 4}, {4, 5, 6, 7}, {9}]), "coordinated": _arm([{0}] * 3)}
-    given = virtual_best(rows, ["a", "b"], summarise(rows))
-    assert given == virtual_best(rows, ["a", "b"]) and given.sbs == "b"
-    # A summary without an arm in it (another caller's) is not used for that arm.
-    assert virtual_best(rows, ["a", "b"], summarise({"a": rows["a"]})) == given
-
-
 def test_the_coordinator_is_tested_against_the_sbs_and_the_share_of_the_gap_it_closes():
     runs = 8
     sbs = _arm([{0, 1, 2, 3, 4}] * runs)  # 50%

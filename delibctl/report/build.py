@@ -8,7 +8,6 @@ import multiprocessing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from delibctl.report.example import Replay
 from delibctl.report.figures import DECOMPOSITION_FIGURE, DPI, FIGSIZE, FIGURES, draw_figure, figure_png
 from delibctl.report.files import write_report_folder
 from delibctl.report.markdown import written_of
@@ -24,8 +23,10 @@ from delibctl.report.tables import (
 )
 
 if TYPE_CHECKING:
+    from delibctl.config import WorldConfig
     from delibctl.perception.layout import ClassLayout
     from delibctl.store.interface import ExperienceStore
+    from delibctl.trial import TrialResult
 
 # What drawing the figures imports (the report command loads them before it reads the store).
 FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patches", "scipy.stats")
@@ -67,7 +68,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
 
         choices = pooled_choices(store, [exp2_name(m, "coordinated") for m in members])
         example = members[0] if members else group.members[0].study  # type: ignore[union-attr]
-        tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", example_replay(store, example)))]
+        tasks = [draw(("choices_heatmap.png", choices)), draw(("example_trial.png", _example_trial(store, example)))]
         summary = dict(study_summary(store, study) if summary is None else summary)
         summary["written"] = written_of(store.find_study(study))
         extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
@@ -113,12 +114,15 @@ def pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tup
     return [(c, d, t, k) for (c, d, t), k in sorted(total.items())], layout or PAPER_LAYOUT
 
 
-def example_replay(store: ExperienceStore, study: str) -> Replay:
-    """What replaying the stored coordinated trial :func:`example_pick` picks needs (its seed
-    and the stored profiles and knowledge); the title names it as the store does (its run, as
-    `delibctl runs show` takes it, and index). The replay is the figure worker's."""
+def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, TrialResult, str]:
+    """Replay the stored coordinated trial :func:`example_pick` picks from its seed and the
+    stored profiles; the title names it as the store does (its run, as `delibctl runs show`
+    takes it, and index)."""
+    from delibctl.deliberation import build_processes
     from delibctl.experiments.batch import Batch
+    from delibctl.experiments.runs import make_selector
     from delibctl.experiments.study import exp1_name, exp2_name
+    from delibctl.trial import run_trial
 
     name = exp2_name(study, "coordinated")
     if store.find_study(name) is None:
@@ -129,7 +133,11 @@ def example_replay(store: ExperienceStore, study: str) -> Replay:
     runs = {r.id: position[r.name] for r in store.list_runs(study=info.name) if r.name in position}
     chosen = example_pick(store.trials_for_runs(list(runs))) if runs else None
     k, index = (0, 0) if chosen is None else (runs[chosen.run_id], chosen.trial_index)
+    plan = batch.plans[k]
     digest = info.config.get("knowledge_digest")
     stored = store.load_knowledge(batch.cfg.knowledge.seed, digest=digest) if digest else None
-    return Replay(batch.cfg, batch.plans[k], index, stored, store.load_profiles(study),
-                  f"{batch.run_name(k)} · trial {index}")
+    processes = build_processes(batch.cfg, stored)  # None: acquire it again (older batches)
+    profiles = store.load_profiles(study)
+    selector = make_selector(plan, batch.cfg, processes, profiles)
+    result = run_trial(batch.cfg, plan.seed_of(index), selector, processes, record_trajectory=True)
+    return batch.cfg.world, result, f"{batch.run_name(k)} · trial {index}"

@@ -63,8 +63,7 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
 
     What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
-    and the class layout for the heatmap, (world config, trial result[, title]) for the example
-    trial, or the :class:`~delibctl.report.example.Replay` that makes them.
+    and the class layout for the heatmap, (world config, trial result[, title]) for the example trial.
     """
     name, data = figure
     make_figure(name, data).savefig(out / name, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
@@ -95,10 +94,9 @@ def make_figure(name: str, data: Any) -> Figure:
     if name == DECOMPOSITION_FIGURE[0]:
         return _waterfall(data)
     if name == "example_trial.png":
-        from delibctl.report.example import Replay
         from delibctl.report.render import trial_figure
 
-        world, result, *title = data.replay() if isinstance(data, Replay) else data
+        world, result, *title = data
         return trial_figure(world, result, FIGSIZE, *title)  # the report's size; the field keeps its aspect
     raise ValueError(f"no figure named {name!r}")
 
