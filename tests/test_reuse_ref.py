@@ -218,11 +218,14 @@ def test_the_variants_fingerprint_summary_and_runs_are_the_copying_paths(pair: t
     assert table_ref == table_copy  # the robustness table, from the variant's summary
     skip = {"id", "created_at", "updated_at", "heartbeat_at"}
 
-    def listed(db: Path) -> list[dict[str, Any]]:
+    def listed(db: Path, *only: str) -> list[dict[str, Any]]:
         return [{k: v for k, v in r.items() if k not in skip}
-                for r in json.loads(ok(cli(db, "runs", "list", "--json")).stdout)]
+                for r in json.loads(ok(cli(db, "runs", "list", *only, "--json")).stdout)]
 
     assert listed(referenced) == listed(copied)
+    # One batch's or one study's runs alone: their counts too (only their rows are counted).
+    for study in ("quick-s1~tolerance*2:exp1", "quick-s1~tolerance*2"):
+        assert listed(referenced, "--study", study) == listed(copied, "--study", study), study
     name = "quick-s1~tolerance*2:exp1/01-binary"
     shown = [json.loads(ok(cli(db, "runs", "show", name, "--json")).stdout) for db in (copied, referenced)]
     first, second = ({k: v for k, v in s.items() if k not in skip} for s in shown)

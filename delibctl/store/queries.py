@@ -6,7 +6,6 @@ Kept apart from the core storage so the schema's basic operations stay small; mi
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from sqlalchemy import case, func, select, text, update
@@ -14,11 +13,11 @@ from sqlalchemy.orm import Session, aliased
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreError
-from delibctl.store.rows import utc_now
-from delibctl.store.statuses import settle_parents
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
 from delibctl.store.records import RunInfo, StudyInfo, tags_from_json
 from delibctl.store.reuse import reading
+from delibctl.store.rows import utc_now
+from delibctl.store.statuses import settle_parents
 
 
 def _batch_run_ids(s: Session, study: str) -> list[int]:
@@ -126,9 +125,12 @@ class StudyQueries:
 
     def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float, bool | None, bool | None, bool | None]]:
         """(run index, trial index, seed, outcome, modelled ms, touched, goal bound, reachable) of
-        every trial of a batch; the last three are None for trials stored before revision 0004."""
+        every trial of a batch; the last three are None for trials stored before revision 0004.
+
+        Read as Core rows, not through the ORM (a report reads ~26,000 rows at the paper's size,
+        and the ORM's row processing was half of it)."""
         with self._read() as s:
-            rows = s.execute(
+            rows = s.connection().execute(  # Core rows: no ORM processing
                 select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
                        Trial.touched, Trial.goal_bound, Trial.reachable)
                 .select_from(Trial)
