@@ -273,3 +273,32 @@ def test_svm_gamma_one_is_scikit_learns_scale(csp: Any) -> None:
     assert np.array_equal(model.choose(x), arms[reference.predict(x)])
     narrow = LEARNERS.load("svm")(gamma=3.0, weighted=False).fit(x, y, 1)
     assert not np.array_equal(narrow.choose(x), model.choose(x))  # the width is used
+
+
+def test_auto_pick_1se_takes_the_earliest_candidate_within_one_standard_error(csp: Any) -> None:
+    """Hand-computed: 8 rows, arm 0 costs 0 and arm 1 costs 10 (row 7: the other way round, 4).
+    The last candidate is best (arm 0 everywhere: mean 0.5). The first is wrong on row 0 (+10)
+    and right on row 7 where the best is wrong (-4): its paired difference has mean 0.75 and standard error
+    1.41, so it is within one SE and is picked. The second is wrong on two rows (mean +2.5,
+    SE 1.64): outside."""
+    loss = np.tile([0.0, 10.0], (8, 1))
+    loss[7] = [4.0, 0.0]
+    best = np.zeros(8, dtype=np.int64)
+    near = best.copy()
+    near[0], near[7] = 1, 1
+    far = best.copy()
+    far[:2] = 1
+    pool = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("svm")())
+    assert InnerScores(pool, np.column_stack([near, far, best]), loss).within_one_se() == 0
+    assert InnerScores(pool, np.column_stack([far, near, best]), loss).within_one_se() == 1
+    assert InnerScores(pool, np.column_stack([far, far, best]), loss).within_one_se() == 2
+    # On the scenario: one choice per outer fold, named, and never worse inside than `best` allows.
+    pool3 = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("partition")())
+    picked = evaluate(csp, Auto(inner=3, choices=pool3, pick="1se"), seed=3)
+    assert sum(picked.chosen.values()) == 10 and picked.selector_name == "auto(inner=3, pick=1se)"
+    st = setup(csp)
+    model = Auto(inner=3, choices=pool3, pick="1se").fit(st.features, st.charged, 3)
+    inner = Auto(inner=3, choices=pool3).scored(st.features, st.charged, 3)
+    assert model.choice.chosen == pool3[inner.within_one_se()].describe()
+    with pytest.raises(ValueError, match="pick"):
+        Auto(pick="median")

@@ -104,11 +104,30 @@ class InnerScores:
         means = [mean_loss(held_out_loss(self.loss, self.chosen[:, c])) for c in range(len(self.pool))]
         return np.array(means)
 
+    def within_one_se(self) -> int:
+        """The earliest candidate (the simpler, in the registry's order) whose mean held-out loss
+        is within one standard error of the best's: the standard error of its paired difference
+        from the best, row by row (Breiman et al.'s one-standard-error rule, 1984). With a few
+        hundred training rows and a few timeouts deciding the best, a difference smaller than
+        that is the inner split's noise."""
+        means = self.means()
+        best = int(np.argmin(means))
+        mine = held_out_loss(self.loss, self.chosen[:, best])
+        for c in range(len(self.pool)):
+            diff = held_out_loss(self.loss, self.chosen[:, c]) - mine
+            diff = diff[np.isfinite(diff)]
+            if c == best or (diff.size > 1 and means[c] <= means[best] + diff.std(ddof=1) / np.sqrt(diff.size)):
+                return c
+        return best
+
 
 def mean_loss(held: np.ndarray) -> float:
     """The mean of the scored losses (+inf when none was scored: never the better one)."""
     scored = held[np.isfinite(held)]
     return float(scored.mean()) if scored.size else float("inf")
+
+
+PICKS = ("best", "1se")  # auto's pick: the lowest inner loss, or the one-standard-error rule
 
 
 class Auto(Learner):
@@ -117,19 +136,24 @@ class Auto(Learner):
     Forests are cross-validated with ``inner_trees`` trees (0: as in their grid) and the chosen
     one refitted with ``refit_trees`` (0: as in its grid): a forest's trees lower its variance
     and change nothing else, so fewer make the inner folds cheaper and rank the candidates
-    nearly as a full forest would."""
+    nearly as a full forest would. ``pick``: ``best`` (the lowest inner loss) or ``1se`` (the
+    earliest candidate within one standard error of it, ``InnerScores.within_one_se``)."""
 
     name = "auto"
     summary = "the learner chosen by cross-validation inside the training data"
     in_auto = False  # not its own candidate
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25) -> None:
+                 repeats: int = 1, inner_trees: int = 25, pick: str = "best") -> None:
+        if pick not in PICKS:
+            raise ValueError(f"pick: unknown {pick!r} ({', '.join(PICKS)})")
         if inner < 2:
             raise ValueError(f"inner folds: must be at least 2, got {inner}")
         if repeats < 1:
             raise ValueError(f"inner repeats: must be at least 1, got {repeats}")
-        super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}))
+        super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}),
+                         **({"pick": pick} if pick != "best" else {}))
+        self.pick = pick
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
         self.inner_trees = inner_trees
 
@@ -152,6 +176,7 @@ class Auto(Learner):
             cost: np.ndarray | None = None) -> AutoModel:
         inner = self.scored(features, loss, seed, cost)
         means = inner.means()
-        best = int(np.argmin(means))  # ties to the earlier (simpler) candidate
+        # ties to the earlier (simpler) candidate; or the earliest within one standard error
+        best = int(np.argmin(means)) if self.pick == "best" else inner.within_one_se()
         choice = Choice(inner.pool[best].describe(), tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means)))
         return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice)
