@@ -3,6 +3,7 @@
     python benchmarks/bench_aslib.py ../shared/aslib                  # every scenario folder in it
     python benchmarks/bench_aslib.py DIR --selectors bins,regression,ensemble --jobs 2 --json out.json
     python benchmarks/bench_aslib.py DIR --only BNSL-2016 --selectors ensemble   # the speed row
+    python benchmarks/bench_aslib.py DIR --selectors auto,auto:pick=1se          # a learner's settings
 
 For every scenario it cross-validates each selector on the scenario's own cv.arff folds (feature
 costs charged, as published selector figures are), and prints per selector the PAR10 (or the
@@ -63,7 +64,7 @@ def main() -> int:
         entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
         for name in names:
             start = time.perf_counter()
-            result = evaluate(sc, LEARNERS.load(name)(), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
+            result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
                               charge_costs=not args.no_feature_costs)
             seconds = time.perf_counter() - start
             entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
@@ -75,6 +76,14 @@ def main() -> int:
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2, default=float))
     return 0
+
+
+def built(learners: object, name: str) -> object:
+    """The learner a ``--selectors`` entry names: ``NAME`` or ``NAME:KEY=VALUE;KEY=VALUE``
+    (``auto:pick=1se``), the settings read as ``aslib evaluate --param`` reads them."""
+    base, _, settings = name.partition(":")
+    cls = learners.load(base)  # type: ignore[attr-defined]
+    return cls.from_params(dict(kv.split("=", 1) for kv in settings.split(";") if kv))
 
 
 def table(rows: list[dict[str, object]], names: list[str]) -> str:
