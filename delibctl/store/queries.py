@@ -6,7 +6,6 @@ Kept apart from the core storage so the schema's basic operations stay small; mi
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from sqlalchemy import case, func, select, text, update
@@ -14,10 +13,11 @@ from sqlalchemy.orm import Session, aliased
 
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreError
-from delibctl.store.rows import utc_now
-from delibctl.store.statuses import settle_parents
 from delibctl.store.models import ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, Study, Trial
 from delibctl.store.records import RunInfo, StudyInfo, tags_from_json
+from delibctl.store.reuse import reading
+from delibctl.store.rows import utc_now
+from delibctl.store.statuses import settle_parents
 
 
 def _batch_run_ids(s: Session, study: str) -> list[int]:
@@ -111,7 +111,7 @@ class StudyQueries:
                     func.coalesce(func.sum(Trial.modelled_ms), 0.0),
                     func.coalesce(func.sum(Trial.steps + Trial.extra_steps), 0),
                 )
-                .outerjoin(Trial, (Trial.run_id == Run.id) & Trial.run_id.in_(ids))
+                .outerjoin(Trial, reading(s, ids))  # a run reading another's trials counts them
                 .where(Run.id.in_(ids))
                 .group_by(Run.id)
                 .order_by(Run.id)
@@ -125,13 +125,16 @@ class StudyQueries:
 
     def trial_rows(self, study: str) -> list[tuple[int, int, int, str, float, bool | None, bool | None, bool | None]]:
         """(run index, trial index, seed, outcome, modelled ms, touched, goal bound, reachable) of
-        every trial of a batch; the last three are None for trials stored before revision 0004."""
+        every trial of a batch; the last three are None for trials stored before revision 0004.
+
+        Read as Core rows, not through the ORM (a report reads ~26,000 rows at the paper's size,
+        and the ORM's row processing was half of it)."""
         with self._read() as s:
-            rows = s.execute(
+            rows = s.connection().execute(  # Core rows: no ORM processing
                 select(Run.run_index, Trial.trial_index, Trial.seed, Trial.outcome, Trial.modelled_ms,
                        Trial.touched, Trial.goal_bound, Trial.reachable)
-                .join(Run, Run.id == Trial.run_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
+                .select_from(Trial)
+                .join(Run, reading(s, _batch_run_ids(s, study)))
                 .order_by(Run.run_index, Trial.trial_index)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -142,7 +145,7 @@ class StudyQueries:
             rows = s.execute(
                 select(Trial.trial_index, Sample.problem_class, Sample.process, Sample.budget_ms, Sample.error)
                 .join(Trial, Trial.id == Sample.trial_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)))
+                .join(Run, reading(s, _batch_run_ids(s, study)))
                 .order_by(Sample.id)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
@@ -169,7 +172,8 @@ class StudyQueries:
             rows = s.execute(
                 select(Sample.problem_class, Sample.process, Sample.budget_ms, func.count(Sample.id))
                 .join(Trial, Trial.id == Sample.trial_id)
-                .where(Trial.run_id.in_(_batch_run_ids(s, study)), Sample.acted.is_(True))
+                .join(Run, reading(s, _batch_run_ids(s, study)))
+                .where(Sample.acted.is_(True))
                 .group_by(Sample.problem_class, Sample.process, Sample.budget_ms)
             ).all()
         return [tuple(r) for r in rows]  # type: ignore[misc]
