@@ -122,12 +122,21 @@ def _as_from_a_terminal() -> None:
 class Proc:
     """A delibctl process whose stderr is read as it comes: the trials it says it saved, and when."""
 
-    def __init__(self, db: DB, args: Sequence[str], *, env: dict[str, str] | None = None) -> None:
+    def __init__(self, db: DB, args: Sequence[str], *, env: dict[str, str] | None = None, nice: int = 0) -> None:
+        """``nice``: the process's niceness, for one that only has to stay alive and at work
+        beside the test's other commands (a learner holding its set): it then takes the cores
+        the suite's other workers leave idle, not their share."""
         self.args = list(args)
         self.started = time.monotonic()
+
+        def start() -> None:
+            _as_from_a_terminal()
+            if nice:
+                os.nice(nice)
+
         self.popen = subprocess.Popen(
             command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env=env or cli_env(), cwd=_cwd(db), start_new_session=True, preexec_fn=_as_from_a_terminal,
+            env=env or cli_env(), cwd=_cwd(db), start_new_session=True, preexec_fn=start,
         )
         self.saved: list[tuple[int, int]] = []
         self.saved_at: list[float] = []

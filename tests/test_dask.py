@@ -153,13 +153,34 @@ def test_train_and_evaluate_on_a_local_cluster_store_what_the_pool_stores(
     assert run_batches(tmp_path / "dask.db", "--workers", "2", "--executor", "dask") == local_fingerprint
 
 
+def chunks_computed_by(address: str) -> int:
+    """How many of our chunks (tasks keyed KEY_PREFIX) the scheduler at ``address`` has seen
+    computed since it started: its task prefix's cumulative count of tasks that reached memory."""
+    from distributed import Client
+
+    def count(dask_scheduler: Any) -> int:
+        prefix = dask_scheduler.task_prefixes.get(KEY_PREFIX)
+        return 0 if prefix is None else int(prefix.state_counts["memory"])
+
+    with Client(address, timeout=60, set_as_default=False) as client:
+        return int(client.run_on_scheduler(count))
+
+
 def test_joining_a_running_scheduler_stores_what_the_pool_stores(
         tmp_path: Path, local_fingerprint: dict[str, object], cluster: Callable[..., Cluster]) -> None:
+    """The training joins the scheduler $DELIBCTL_SCHEDULER names, the evaluations the one
+    --scheduler names: each ran its chunks there (a command that quietly fell back to a cluster
+    of its own would store the same), and the store is the pool's."""
     external = cluster()
-    assert run_batches(tmp_path / "joined.db", "--executor", "dask", "--scheduler", external.address) == local_fingerprint
-    # $DELIBCTL_SCHEDULER is the same as --scheduler
-    env = cli_env(DELIBCTL_SCHEDULER=external.address)
-    assert run_batches(tmp_path / "env.db", "--executor", "dask", env=env) == local_fingerprint
+    db = tmp_path / "joined.db"
+    before = chunks_computed_by(external.address)
+    run_ok(db, *TRAIN, "--executor", "dask", env=cli_env(DELIBCTL_SCHEDULER=external.address))
+    trained = chunks_computed_by(external.address)
+    assert trained > before, "the training ran none of its chunks on the scheduler $DELIBCTL_SCHEDULER names"
+    for args in EVALUATES:
+        run_ok(db, *args, "--executor", "dask", "--scheduler", external.address)
+    assert chunks_computed_by(external.address) > trained, "the evaluations ran none of their chunks on --scheduler's"
+    assert fingerprint(db) == local_fingerprint
 
 
 def test_a_worker_killed_mid_task_is_survived_with_identical_results(

@@ -403,7 +403,7 @@ def test_a_profile_set_has_one_learner_at_a_time(db_target: DB) -> None:
     On PostgreSQL the processes are two machines' worth of writers to one server."""
     db = db_target
     first = Proc(db, ["train", "--process", "binary", "--trials", "100000", "--profiles", "shared", "--name", "a",
-                      "--workers", "1"])
+                      "--workers", "1"], nice=19)  # it need only be alive and learning beside the others
     try:
         assert first.wait_saved(1, 120), first.stderr
         before = table_digest(db)
@@ -584,9 +584,10 @@ def writers_and_readers(db: Path, make_writers: Callable[[int, float], list[list
                 lines = p.stderr.strip().splitlines()
                 if not (lines and lines[-1].startswith("error: database is busy") and "Traceback" not in p.stderr):
                     problems.append(f"writer {p.args}: exit {p.popen.returncode}: {p.stderr[-1500:]}")
+        print(f"round {round_}: scale {scale:.1f}, writers lasted {lasted:.2f} s after the first commit, "
+              f"slowest reader round {slowest:.2f} s, overlapped {dict(overlapped)}")
         if all(overlapped[i] for i in range(len(readers))):
             break
-        print(f"round {round_}: scale {scale:.1f}, writers lasted {lasted:.2f} s after the first commit, slowest reader round {slowest:.2f} s, overlapped {dict(overlapped)}")
         scale *= min(50.0, max(2.0, 1.5 * (slowest + 0.5) / lasted))
     for i, args in enumerate(readers):
         if not overlapped[i]:
@@ -662,9 +663,11 @@ def test_two_trains_write_one_file_while_report_and_profiles_read(tmp_path: Path
 
     readers = [["report", "--study", "fq", "-o", str(tmp_path / "rep")], ["profiles", "show", "wa0", "--json"],
                ["runs", "list", "--json"], ["db", "check"]]
-    # Scale 16: about 10 s of writing on a 2-core machine at the time of writing, longer than
-    # `report` takes beside it; a faster machine gets a second round sized from the first.
-    procs, problems = writers_and_readers(db, writers, readers, scale=16.0)
+    # Scale 10: the writers outlast a round of the four readers beside them by about half
+    # (measured 2026-12-24 on 2 cores: 44 s of writing at scale 16 against a reader round of
+    # 12-18 s, the readers and writers slowing alike on a loaded host); if the readers outlive
+    # the writers all the same, a second round follows, sized from the first.
+    procs, problems = writers_and_readers(db, writers, readers, scale=10.0)
     problems += check_writers(db, procs)
     record(concurrent_writers=len(procs), concurrent_writer_tests=1)
     assert not problems, "\n".join(problems)

@@ -432,9 +432,14 @@ def test_the_coordinator_beats_always_binary_on_a_fixed_batch(processes, trained
 
 
 @pytest.fixture(scope="module")
-def arm_interceptions(processes):
-    """Every fixed arm's interceptions on the fixed batch."""
-    return {arm: interceptions(batch(arm[0], processes, budget_ms=arm[1])) for arm in all_arms(processes)}
+def arm_interceptions(processes, results):
+    """Every fixed arm's interceptions on the fixed batch. A process at its largest budget is
+    the selector of that name unbudgeted (the same fixed choice, so the same trials): taken from
+    ``results`` where it is there, not played again."""
+    largest = {name: p.budgets_ms[-1] for name, p in processes.items()}
+    return {arm: interceptions(results[arm[0]] if arm[0] in results and arm[1] == largest[arm[0]]
+                               else batch(arm[0], processes, budget_ms=arm[1]))
+            for arm in all_arms(processes)}
 
 
 def spearman(x: list[float], y: list[float]) -> float:
