@@ -22,15 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from typer.testing import CliRunner
-
 from faultlib import Proc, cli_env, run_cli
+from typer.testing import CliRunner
 
 pytest.importorskip("distributed", reason="the dask extra (pip install 'delibctl[dask]') is not installed")
 
-from delibctl.cli.app import app  # noqa: E402
-from delibctl.experiments.batch import HOLD_AFTER_ENV  # noqa: E402
-from delibctl.experiments.dask_executor import (  # noqa: E402
+from delibctl.cli.app import app
+from delibctl.experiments.batch import HOLD_AFTER_ENV
+from delibctl.experiments.dask_executor import (
     EXTRA_MISSING,
     KEY_PREFIX,
     LOCAL_CONFIG,

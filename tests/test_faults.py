@@ -441,8 +441,8 @@ def test_a_set_being_learnt_into_is_not_reset_or_imported_over(tmp_path: Path) -
     would be undone by the learner's next commit (it writes the set as it learnt it): both are
     refused in one line that names the run, the set unchanged; once the learner is dead and
     stale, both go through."""
-    from delibctl.coordination.profiles import ProcessProfile, ProfileTable
     from delibctl.cli.profile_files import profiles_to_json
+    from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 
     db = tmp_path / "busy.db"
     other = tmp_path / "other.json"

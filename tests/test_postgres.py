@@ -25,9 +25,10 @@ from faultlib import Proc, at_revision, cli_env, rows, run_cli
 from sqlalchemy import create_engine
 from sqlalchemy.engine import make_url
 from sqlalchemy.pool import NullPool
+from support import cli
 
-from delibctl.coordination.provenance import Provenance
 from delibctl.config import DEFAULT
+from delibctl.coordination.provenance import Provenance
 from delibctl.store import Store, StoreError, head_revision, open_store
 from delibctl.store.check import check_database
 from delibctl.store.models import metadata
@@ -173,11 +174,19 @@ def test_server_problems_are_one_line_errors_naming_them(postgres_url: str) -> N
          "the PostgreSQL server of "),
     ]
     for url, start in cases:
-        for args in (["runs", "list"], ["train", "--trials", "1"], ["db", "check"], ["db", "upgrade"],
-                     ["db", "fingerprint"]):
-            done = _cli("--db", url, *args)
-            lines = done.stderr.strip().splitlines()
-            assert done.returncode != 0 and len(lines) == 1 and "Traceback" not in done.stderr, (args, done.stderr)
+        # The first command as its own process (the entry point's handling, as a user meets
+        # it); the others through the same command line in this process (support.cli: the
+        # same group and error handling, without a second's start-up each).
+        for k, args in enumerate((["runs", "list"], ["train", "--trials", "1"], ["db", "check"], ["db", "upgrade"],
+                                  ["db", "fingerprint"])):
+            if k == 0:
+                done = _cli("--db", url, *args)
+                code, err = done.returncode, done.stderr
+            else:
+                result = cli(url, *args)
+                code, err = result.exit_code, result.stderr
+            lines = err.strip().splitlines()
+            assert code != 0 and len(lines) == 1 and "Traceback" not in err, (args, err)
             assert lines[0].startswith("error: " + start), (args, lines)
             assert ":pw@" not in lines[0]  # a password is never printed
     assert "refused the user or password in the URL" in _cli("--db", cases[2][0], "runs", "list").stderr
@@ -236,7 +245,7 @@ def test_the_readmes_postgresql_commands_run_on_a_fresh_database(postgres_url: s
 
     text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
     section = text.split("## A shared store (PostgreSQL)\n", 1)[1]
-    block = re.search(r"```bash\n(.*?)```", section, re.S)
+    block = re.search(r"```bash\n(.*?)```", section, re.DOTALL)
     assert block is not None
     lines = block.group(1).splitlines()
     assert any(line.startswith("export DELIBCTL_DB=postgresql+psycopg://") for line in lines)

@@ -6,21 +6,19 @@ are what the claim says (an order), not a fit to today's counts.
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 from delibctl import evaluation, seeding
 from delibctl.config import DEFAULT, WorldConfig
 from delibctl.coordination.profiles import ProfileTable
-from delibctl.deliberation import build_processes
 from delibctl.coordination.selectors import SelectionRule
-from delibctl.deliberation import PROCESS_NAMES
+from delibctl.deliberation import PROCESS_NAMES, build_processes
 from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, all_arms, execute, make_selector
 from delibctl.trial import run_trial
 from delibctl.world import ceiling
-from delibctl.world.forecast import forecast
 from delibctl.world.field import Scenario, draw_scenario, goalie_box, guard_position
+from delibctl.world.forecast import forecast
 from delibctl.world.simulator import World
 
 BATCH = 150  # trials of the fixed batch (seed 2024, evaluation stream 1)
@@ -309,7 +307,7 @@ def worst_violation(cfg, result, processes) -> float:
 
 def test_an_inverted_oracle_is_caught(processes, monkeypatch):
     """The check above fails for an oracle that picks the worst arm instead of the best."""
-    import delibctl.trial as trial
+    from delibctl import trial
 
     real = trial.evaluation.score
     monkeypatch.setattr(trial.evaluation, "score", lambda path, at, actual: -real(path, at, actual))
@@ -347,7 +345,7 @@ def test_under_the_plan_measure_the_oracle_is_the_virtual_best_on_it(processes):
 
 def test_a_wrong_plan_oracle_is_caught(processes, monkeypatch):
     """The check above fails for an "oracle" that always takes the cheapest arm."""
-    import delibctl.trial as trial
+    from delibctl import trial
     from delibctl.coordination.selectors import Choice
 
     def cheapest(self):
@@ -394,8 +392,8 @@ def test_a_straight_shot_away_from_the_goalie_is_intercepted_by_its_plan(process
 def test_without_plans_the_same_shot_is_a_goal(processes, selector, monkeypatch):
     """Proof the test above tests planning: with every interception plan None (the processes'
     and perfect's), the sequencing layer's shadowing alone concedes the shot."""
-    import delibctl.deliberation.base as base
-    import delibctl.trial as trial
+    from delibctl import trial
+    from delibctl.deliberation import base
 
     monkeypatch.setattr(base, "plan_interception", lambda *args, **kwargs: None)
     monkeypatch.setattr(trial, "plan_interception", lambda *args, **kwargs: None)
