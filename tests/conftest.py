@@ -74,21 +74,6 @@ def new_postgres_database() -> tuple[str, Any]:
     return make_url(server).set(database=name).render_as_string(hide_password=False), drop
 
 
-WORKERS_PER_CORE = 2  # see pytest_xdist_auto_num_workers
-
-
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
-    """``-n auto`` (pyproject's addopts): two workers a core, not one. Much of the suite waits
-    rather than computes (a dask cluster starting, a PostgreSQL server stopped past the retry
-    time, a killed command's heartbeat going stale, a browser loading a page), and a second
-    worker on the core computes meanwhile; docs/performance.md has the measurement. ``-n N``
-    or ``$PYTEST_XDIST_AUTO_NUM_WORKERS`` still say exactly how many (None: xdist's own count)."""
-    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
-        return None
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return WORKERS_PER_CORE * cores
-
-
 def _ours(environ: Mapping[str, str]) -> dict[str, str]:
     return {k: v for k, v in environ.items() if k.startswith("DELIBCTL_")}
 
