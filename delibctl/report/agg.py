@@ -71,6 +71,7 @@ class TextOnceRenderer(RendererAgg):
         yd = d * cos(radians(angle))
         self._renderer.draw_text_image(font, round(x + xo + xd), round(y + yo + yd) + 1, angle, gc)
 
+
 class TextOnceCanvas(FigureCanvasAgg):
     """FigureCanvasAgg drawing with :class:`TextOnceRenderer`."""
 

@@ -16,6 +16,11 @@ DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width)
 # colour), and a third less time encoding them, which was a fifth of a figure's drawing.
 PNG_OPTIONS = {"compress_level": 3}
 
+
+def save_png(fig: Any, target: Any) -> None:
+    """A figure as a PNG at the report's resolution, to ``target`` (a path or a binary file)."""
+    fig.savefig(target, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
+
 LEGEND_SIZE = 9  # points: every legend of the report's figures
 
 # The coordinator stands apart in every bar chart; the fixed arms share a colour; the other selectors are grey.

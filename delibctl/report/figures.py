@@ -18,10 +18,10 @@ from delibctl.report.canvas import (
     LEGEND_SIZE,
     NO_SELECTOR,
     OTHER_SELECTOR,
-    PNG_OPTIONS,
     arm_label,
     evaluated,
     report_figure,
+    save_png,
     say_empty,
     selector_colour,
     selector_order,
@@ -35,8 +35,8 @@ if TYPE_CHECKING:
 
 # Read from here too: what the figures share (canvas.py) and the trade-off's point size.
 __all__ = ["COORDINATOR", "DECOMPOSITION_FIGURE", "DPI", "FIGSIZE", "FIGURES", "FIXED_ARM", "LEGEND_SIZE",
-           "NO_SELECTOR", "OTHER_SELECTOR", "PNG_OPTIONS", "POINT_AREA", "arm_label", "draw_figure", "figure_png",
-           "make_figure", "report_figure", "say_empty", "selector_colour", "selector_order"]
+           "NO_SELECTOR", "OTHER_SELECTOR", "POINT_AREA", "arm_label", "draw_figure", "figure_png", "make_figure",
+           "report_figure", "save_png", "say_empty", "selector_colour", "selector_order"]
 
 
 FIGURES = {
@@ -66,7 +66,7 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     and the class layout for the heatmap, (world config, trial result[, title]) for the example trial.
     """
     name, data = figure
-    make_figure(name, data).savefig(out / name, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
+    save_png(make_figure(name, data), out / name)
     return name
 
 
@@ -75,7 +75,7 @@ def figure_png(_: None, figure: tuple[str, Any]) -> tuple[str, bytes]:
     on a dask cluster the worker drawing it may be on another machine than the report folder."""
     name, data = figure
     buffer = io.BytesIO()
-    make_figure(name, data).savefig(buffer, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
+    save_png(make_figure(name, data), buffer)
     return name, buffer.getvalue()
 
 

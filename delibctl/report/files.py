@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from delibctl.report.figures import DPI, PNG_OPTIONS
 from delibctl.report.markdown import with_contents
 from delibctl.report.page import figure_files, markdown_html
 
@@ -24,11 +23,6 @@ class FolderChanges:
 
     removed: tuple[str, ...]
     left: tuple[str, ...]
-
-
-def save_png(fig: Any, path: Path) -> None:
-    """A figure as a PNG at the report's resolution."""
-    fig.savefig(path, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
 
 
 def write_report_folder(out: Path, summary: dict[str, Any], md: str, title: str) -> FolderChanges:

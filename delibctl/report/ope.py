@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from delibctl.experiments.ope import ESTIMATORS
+from delibctl.report.canvas import save_png
 from delibctl.report.figures import report_figure
-from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.files import write_report_folder
 from delibctl.report.markdown import figures_md, md_table
 from delibctl.report.subjects import fit
 

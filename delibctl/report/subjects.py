@@ -12,8 +12,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.report.build import pooled_choices
+from delibctl.report.canvas import save_png
 from delibctl.report.figures import LEGEND_SIZE, draw_figure, report_figure, say_empty
-from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.files import write_report_folder
+from delibctl.report.markdown import config_md, figure_md, figures_md, md_table, p_cell, pct_cell, written_md
 from delibctl.report.tables import (
     EXPERIMENT2_COLUMNS,
     experiment2_caption,
@@ -21,7 +23,6 @@ from delibctl.report.tables import (
     goal_bound_count,
     part_caption,
 )
-from delibctl.report.markdown import config_md, figure_md, figures_md, md_table, p_cell, pct_cell, written_md
 
 if TYPE_CHECKING:
     from delibctl.store.interface import ExperienceStore

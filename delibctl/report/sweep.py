@@ -7,8 +7,9 @@ import math
 from pathlib import Path
 from typing import Any
 
+from delibctl.report.canvas import save_png
 from delibctl.report.figures import report_figure
-from delibctl.report.files import save_png, write_report_folder
+from delibctl.report.files import write_report_folder
 from delibctl.report.markdown import config_md, figures_md, md_table, ms_cell, pct_cell
 from delibctl.report.subjects import MARKERS, fit, legend_above, legend_columns
 

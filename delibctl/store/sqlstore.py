@@ -44,7 +44,7 @@ from delibctl.store.profilesets import ProfileSets
 from delibctl.store.queries import StudyQueries
 from delibctl.store.statuses import orphaned_running, settle_runs
 from delibctl.store.records import MergeReport, RunInfo, TrialRow
-from delibctl.store.reuse import ROWS_OF, reading, row_owners
+from delibctl.store.reuse import ROWS_OF, reading, reference_run, row_owners
 from delibctl.store.rows import (
     INT64,
     LAST_HEARD,
@@ -186,8 +186,6 @@ def _referenced(store: Store, source_run_id: int, run_id: int, profile_set: str 
                  *_: Any) -> Resolution:
     """reference_trials is one transaction: the run reads the source's rows (the source's
     source, one hop), or holds copies of them (a set reset since them), or nothing was written."""
-    from delibctl.store.reuse import row_owners
-
     with store._read() as s:
         owners = row_owners(s, [source_run_id, run_id])
     referenced = run_id in owners and owners[run_id] != run_id and owners[run_id] == owners.get(source_run_id)
@@ -648,8 +646,6 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
         snapshot ``(label, trials done)`` of each of ``snapshots`` taken on the way, and the result
         stored as ``profile_set``'s rows and returned, one transaction: what copy_trials and
         snapshot_profiles at those checkpoints store, in one row's update and the set's rows."""
-        from delibctl.store.reuse import reference_run
-
         if profiles is not None and (profile_set is None or alpha is None):
             raise ValueError("reference_trials: profiles given without a profile_set name and alpha")
         with self._write() as s:
