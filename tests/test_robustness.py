@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from faultlib import copy_db
+from support import rows
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -59,6 +61,8 @@ def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path, mo
     table = json.loads(first.stdout)
     assert table["columns"] == ["this study (2 runs)", "tolerance x2 (1 runs)"]
     assert all(len(r["verdicts"]) == 2 for r in table["rows"]) and len(table["rows"]) >= 7
+    # The variant is a part of the study: the study read 'running' while it ran, and is completed again.
+    assert rows(Path(db), "select status from studies where name = 'quick-s1'") == [("completed",)]
     again = runner.invoke(app, args)  # recorded: not run again, same table
     assert again.exit_code == 0 and json.loads(again.stdout) == table
     listed = runner.invoke(app, ["--db", db, "runs", "list", "--json"])

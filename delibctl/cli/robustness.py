@@ -61,6 +61,7 @@ def robustness(
             if cfg is None:
                 raise st.no_study(store, study, " in this store")
             chosen = [v for v in rb.VARIANTS if not variant or v.key in variant]
+            saved, planned = st.trials_saved(store, study, cfg)
             on_interrupt.say = _interrupted(ctx, store, study, cfg, chosen, variant, runs)
             with make_executor(workers) as executor:
                 for v in chosen:
@@ -73,6 +74,7 @@ def robustness(
                                  progress=functools.partial(_bar, name=name, quiet=as_json),
                                  parent=study, record={"variant": v.key},
                                  reuse=rb.reuse_of(study, v) if reuse else None)
+            rb.settle_base(store, study, base_complete=saved == planned)
             summary = study_summary(store, study)
     table = summary["robustness"]
     if as_json:

@@ -116,3 +116,13 @@ def completed(store: ExperienceStore, name: str) -> bool:
     batch of it is)."""
     info = store.find_study(name)
     return info is not None and info.status == "completed"
+
+
+def settle_base(store: ExperienceStore, study: str, base_complete: bool) -> None:
+    """The variants are the study's parts, so the study's row reads 'running' (or 'interrupted')
+    while one runs (store/statuses.py) and, as a row whose parts all completed, keeps that. Once
+    every variant recorded is completed, the study is completed again if its own trials were
+    (``base_complete``): nothing of it is still to come."""
+    parts = store.list_studies(parent=study)
+    if base_complete and all(p.status == "completed" for p in parts):
+        store.set_study_status(study, "completed")
