@@ -216,7 +216,7 @@ def test_the_variants_fingerprint_summary_and_runs_are_the_copying_paths(pair: t
     copied, referenced, table_copy, table_ref = pair
     assert _fp(referenced) == _fp(copied)
     assert table_ref == table_copy  # the robustness table, from the variant's summary
-    skip = {"id", "created_at", "updated_at", "heartbeat_at"}
+    skip = {"id", "created_at", "updated_at", "heartbeat_at", "source_run_id", "reads_trials_of"}
 
     def listed(db: Path, *only: str) -> list[dict[str, Any]]:
         return [{k: v for k, v in r.items() if k not in skip}
@@ -230,6 +230,11 @@ def test_the_variants_fingerprint_summary_and_runs_are_the_copying_paths(pair: t
     shown = [json.loads(ok(cli(db, "runs", "show", name, "--json")).stdout) for db in (copied, referenced)]
     first, second = ({k: v for k, v in s.items() if k not in skip} for s in shown)
     assert first == second and first["trials_done"] == first["trials_planned"]
+    # ... except that the reader says whose rows it reads, and the copy reads its own.
+    source = "quick-s1:exp1/01-binary"
+    assert shown[1]["reads_trials_of"] == source and shown[1]["source_run_id"] is not None
+    assert "reads_trials_of" not in shown[0] and shown[0]["source_run_id"] is None
+    assert f"trials of      run {source} (id {shown[1]['source_run_id']})" in ok(cli(referenced, "runs", "show", name)).stdout
     for db in (copied, referenced):
         assert "profile sets equal a replay" in ok(cli(db, "db", "check")).stdout
 

@@ -38,6 +38,9 @@ def run_facts(store: Any, info: Any) -> dict[str, Any]:
     data["notes"] = {i.name: i.note for i in chain if i.note}
     if dataclasses.is_dataclass(info):
         data["config"] = info.config  # type: ignore[attr-defined]
+    source = getattr(info, "source_run_id", None)
+    if source is not None:  # its trials are another run's rows, stored once (store/reuse.py)
+        data["reads_trials_of"] = store.get_run(int(source)).name
     return data
 
 
@@ -70,6 +73,8 @@ def run_lines(data: dict) -> list[str]:  # type: ignore[type-arg]
         f"  selector       {data['selector']}" + (f" (process {data['process']})" if data.get("process") else ""),
         f"  status         {data['status']}",
         f"  trials         {done} of {planned}{pct}",
+        *([f"  trials of      run {data['reads_trials_of']} (id {data['source_run_id']}): stored once, read here"]
+          if data.get("reads_trials_of") else []),
         f"  seed           {data['seed']} (stream {data['run_index']})",
         f"  profile set    {data.get('profile_set') or '-'}" + (" (learns into it)" if data.get("learn") else ""),
         f"  started        {data.get('created_at')}",

@@ -81,6 +81,8 @@ class RunInfo:
     interceptions: int
     # Revision 0009: where the run ran (see :data:`PROVENANCE_KEYS`) as JSON; None: not recorded.
     provenance_json: str | None = None
+    # Revision 0011: the run whose trials this run reads as its own (stored once), or None.
+    source_run_id: int | None = None
 
     @property
     def config(self) -> dict[str, Any]:

@@ -266,4 +266,5 @@ def run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
         trials_done=int(done),
         interceptions=int(hits),
         provenance_json=run.provenance_json,
+        source_run_id=run.source_run_id,
     )
