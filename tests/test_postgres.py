@@ -25,7 +25,7 @@ from faultlib import Proc, at_revision, cli_env, rows, run_cli
 from sqlalchemy import create_engine
 from sqlalchemy.engine import make_url
 from sqlalchemy.pool import NullPool
-from support import cli
+from support import cli, ok
 
 from delibctl.config import DEFAULT
 from delibctl.coordination.provenance import Provenance
@@ -225,6 +225,24 @@ def test_the_same_work_on_sqlite_and_postgresql_has_equal_fingerprints(postgres_
         assert report.ok and report.checked_sets == ["p"], report.violations
     assert prints[0]["tables"]["samples"]["rows"] > 0
     assert prints[0] == prints[1]
+
+
+def test_a_robustness_variant_reads_the_base_runs_on_postgresql_as_on_sqlite(postgres_url: str, tmp_path: Path) -> None:
+    """A variant's reused runs are stored once and referenced (revision 0011) on a server too: the
+    same references, the same fingerprint, `db check` clean, the base study completed again."""
+    study = ["reproduce", "--quick", "--runs", "2", "--trials", "2", "--train-trials", "6", "--workers", "1", "--json"]
+    variant = ["robustness", "--variant", "tolerance*2", "--runs", "1", "--workers", "1", "--json"]
+    prints, tables, readers = [], [], []
+    for db in (tmp_path / "same.db", postgres_url):
+        ok(cli(db, *study))
+        tables.append(json.loads(ok(cli(db, *variant)).stdout))
+        prints.append(json.loads(ok(cli(db, "db", "fingerprint", "--json")).stdout))
+        readers.append(rows(db, "SELECT r.name, s.name FROM runs r JOIN runs s ON s.id = r.source_run_id ORDER BY r.name"))
+        assert rows(db, "SELECT status FROM studies WHERE name = 'quick-s1'") == [("completed",)]
+        report = check_database(postgres_url if isinstance(db, str) else f"sqlite:///{db}")
+        assert report.ok, report.violations
+    assert readers[0] and readers[0] == readers[1]
+    assert tables[0] == tables[1] and prints[0] == prints[1]
 
 
 def test_without_a_server_the_postgresql_tests_skip_naming_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
