@@ -44,6 +44,7 @@ from delibctl.store.models import (
     SnapshotEntry,
     Study,
     Trial,
+    table_of,
 )
 from delibctl.store.records import MergeReport
 from delibctl.store.reuse import materialised_rows
@@ -103,7 +104,7 @@ def _config_strings(studies: Sequence[dict[str, Any]], key: str) -> set[str]:
 
 def read_content(s: Session, studies: Collection[str] | None) -> Content:
     """Every study (``studies`` None) or those named, with what they refer to."""
-    st_t, run_t, tr_t, sa_t = Study.__table__, Run.__table__, Trial.__table__, Sample.__table__
+    st_t, run_t, tr_t, sa_t = table_of(Study), table_of(Run), table_of(Trial), table_of(Sample)
     q_st = select(st_t).order_by(st_t.c.id)
     if studies is not None:
         q_st = q_st.where(st_t.c.name.in_(list(studies)))
@@ -120,13 +121,13 @@ def read_content(s: Session, studies: Collection[str] | None) -> Content:
                                   .join(run_t, run_t.c.id == tr_t.c.run_id)).order_by(sa_t.c.id))
     materialised_rows(s, runs, trials, samples)  # a run reading another's trials merges as copies of them
     names = sorted(_set_names(study_rows, runs))
-    ps_t, snap_t = ProfileSet.__table__, ProfileSnapshot.__table__
+    ps_t, snap_t = table_of(ProfileSet), table_of(ProfileSnapshot)
     sets = _rows(s, select(ps_t).where(ps_t.c.name.in_(names)).order_by(ps_t.c.id))
     set_ids = [r["id"] for r in sets]
-    profiles = _rows(s, select(Profile.__table__).where(Profile.__table__.c.set_id.in_(set_ids))
-                     .order_by(Profile.__table__.c.id))
+    pr_t = table_of(Profile)
+    profiles = _rows(s, select(pr_t).where(pr_t.c.set_id.in_(set_ids)).order_by(pr_t.c.id))
     snapshots = _rows(s, select(snap_t).where(snap_t.c.set_id.in_(set_ids)).order_by(snap_t.c.id))
-    en_t = SnapshotEntry.__table__
+    en_t = table_of(SnapshotEntry)
     entries = _rows(s, select(en_t).join(snap_t, snap_t.c.id == en_t.c.snapshot_id)
                     .where(snap_t.c.set_id.in_(set_ids)).order_by(en_t.c.snapshot_id))
     return Content(study_rows, runs, trials, samples, sets, profiles, snapshots, entries)
@@ -271,7 +272,8 @@ def merge_into(target: SqlSide, source: SqlSide, prefix: str = "") -> MergeRepor
 def _left_out(s: Session, c: Content) -> list[str]:
     """What the merge does not copy because no study refers to it (said, never silent)."""
     out = []
-    loose = s.scalar(select(func.count()).select_from(Run.__table__).where(Run.__table__.c.study_id.is_(None))) or 0
+    run_t = table_of(Run)
+    loose = s.scalar(select(func.count()).select_from(run_t).where(run_t.c.study_id.is_(None))) or 0
     if loose:
         out.append(f"{loose} run(s) of no study")
     used = {r["name"] for r in c.sets}
@@ -293,7 +295,7 @@ def _left_out(s: Session, c: Content) -> list[str]:
 def _knowledge(s: Session, c: Content) -> list[dict[str, Any]]:
     """The knowledge rows the source's batches name (``knowledge_digest``)."""
     digests = _config_strings(c.studies, "knowledge_digest")
-    k = KnowledgeRow.__table__
+    k = table_of(KnowledgeRow)
     return _rows(s, select(k).where(k.c.digest.in_(sorted(digests))).order_by(k.c.id))
 
 
@@ -310,11 +312,12 @@ def _target_facts(t: Session, studies: Sequence[StudyFacts], sets: Sequence[SetF
                          .where(Run.name.in_(run_names[chunk:chunk + 500]))).all()
         owners.update({r: o for r, o in rows})
     names = [ps.name for ps in sets]
-    ps_t = ProfileSet.__table__
+    ps_t = table_of(ProfileSet)
     target_sets = Content([], [], [], [], _rows(t, select(ps_t).where(ps_t.c.name.in_(names))), [], [], [])
     ids = [r["id"] for r in target_sets.sets]
-    target_sets.profiles = _rows(t, select(Profile.__table__).where(Profile.__table__.c.set_id.in_(ids)))
-    snap_t, en_t = ProfileSnapshot.__table__, SnapshotEntry.__table__
+    pr_t = table_of(Profile)
+    target_sets.profiles = _rows(t, select(pr_t).where(pr_t.c.set_id.in_(ids)))
+    snap_t, en_t = table_of(ProfileSnapshot), table_of(SnapshotEntry)
     target_sets.snapshots = _rows(t, select(snap_t).where(snap_t.c.set_id.in_(ids)).order_by(snap_t.c.id))
     target_sets.entries = _rows(t, select(en_t).join(snap_t, snap_t.c.id == en_t.c.snapshot_id)
                                 .where(snap_t.c.set_id.in_(ids)))
@@ -360,7 +363,7 @@ def _copy(t: Session, c: Content, knowledge: list[dict[str, Any]], studies: Sequ
     run_ids = dict(zip((r["id"] for r in runs), _copy_runs(t, runs, study_ids, rename)))
     counts["runs"] = len(run_ids)
     trials = [x for x in c.trials if x["run_id"] in run_ids]
-    trial_ids = dict(zip((x["id"] for x in trials), _insert(t, Trial.__table__, [
+    trial_ids = dict(zip((x["id"] for x in trials), _insert(t, table_of(Trial), [
         {**{k: v for k, v in x.items() if k != "id"}, "run_id": run_ids[x["run_id"]]} for x in trials])))
     counts["trials"] = len(trial_ids)
     base = t.scalar(select(func.max(Sample.id))) or 0
@@ -374,7 +377,7 @@ def _copy(t: Session, c: Content, knowledge: list[dict[str, Any]], studies: Sequ
 
 
 def _copy_knowledge(t: Session, rows: list[dict[str, Any]]) -> int:
-    k = KnowledgeRow.__table__
+    k = table_of(KnowledgeRow)
     have = set(t.scalars(select(k.c.digest).where(k.c.digest.in_([r["digest"] for r in rows]))))
     new = [{key: v for key, v in r.items() if key != "id"} for r in rows if r["digest"] not in have]
     return len(_insert(t, k, new))  # content-addressed: a digest already here is the same knowledge
@@ -383,20 +386,20 @@ def _copy_knowledge(t: Session, rows: list[dict[str, Any]]) -> int:
 def _copy_sets(t: Session, c: Content, names: Sequence[str], rename: Rename) -> tuple[dict[int, int], list[dict[str, Any]]]:
     wanted = set(names)
     rows = [ps for ps in c.sets if rename.name(ps["name"]) in wanted]
-    new = _insert(t, ProfileSet.__table__, [
+    new = _insert(t, table_of(ProfileSet), [
         {**{k: v for k, v in ps.items() if k != "id"}, "name": rename.name(ps["name"])} for ps in rows])
     ids = dict(zip((ps["id"] for ps in rows), new))
     profiles = [{**{k: v for k, v in p.items() if k != "id"}, "set_id": ids[p["set_id"]]}
                 for p in c.profiles if p["set_id"] in ids]
     if profiles:
-        t.execute(insert(Profile.__table__), profiles)
+        t.execute(insert(table_of(Profile)), profiles)
     return ids, rows
 
 
 def _copy_studies(t: Session, studies: list[dict[str, Any]], every: list[dict[str, Any]], rename: Rename) -> list[int]:
     """The rows, then their parents by name: a parent is copied beside its parts or is in the
     target already (a study migrated to revision 0008 has its row after its batches' rows)."""
-    ids = _insert(t, Study.__table__, [
+    ids = _insert(t, table_of(Study), [
         {**{k: v for k, v in st.items() if k != "id"}, "name": rename.name(st["name"]), "parent_id": None,
          "config_json": rename.study_config(st["name"], st["config_json"])} for st in studies])
     name_of = {st["id"]: st["name"] for st in every}
@@ -408,14 +411,14 @@ def _copy_studies(t: Session, studies: list[dict[str, Any]], every: list[dict[st
 
 
 def _copy_runs(t: Session, runs: list[dict[str, Any]], study_ids: dict[int, int], rename: Rename) -> list[int]:
-    return _insert(t, Run.__table__, [
+    return _insert(t, table_of(Run), [
         {**{k: v for k, v in r.items() if k != "id"}, "name": rename.name(r["name"]),
          "study_id": study_ids[r["study_id"]], "profile_set": rename.optional(r["profile_set"]),
          "config_json": rename.run_config(r["name"], r["config_json"])} for r in runs])
 
 
 def _copy_samples(t: Session, samples: list[dict[str, Any]], trial_ids: dict[int, int]) -> list[int]:
-    return _insert(t, Sample.__table__, [
+    return _insert(t, table_of(Sample), [
         {**{k: v for k, v in x.items() if k != "id"}, "trial_id": trial_ids[x["trial_id"]]} for x in samples])
 
 
@@ -441,12 +444,12 @@ def _copy_snapshots(t: Session, c: Content, sets: list[dict[str, Any]], run_ids:
             "created_at": x["created_at"],
         })
     floor = t.scalar(select(func.max(ProfileSnapshot.id))) or 0
-    ids = _insert(t, ProfileSnapshot.__table__, rows)
+    ids = _insert(t, table_of(ProfileSnapshot), rows)
     _ascending(ids, floor, "snapshot")
     snap_ids = dict(zip((x["id"] for x in snaps), ids))
     entries = [{**e, "snapshot_id": snap_ids[e["snapshot_id"]]} for e in c.entries if e["snapshot_id"] in snap_ids]
     if entries:
-        t.execute(insert(SnapshotEntry.__table__), entries)
+        t.execute(insert(table_of(SnapshotEntry)), entries)
     return len(ids)
 
 

@@ -22,6 +22,7 @@ from sqlalchemy import (
     Integer,
     MetaData,
     String,
+    Table,
     Text,
     UniqueConstraint,
 )
@@ -230,3 +231,14 @@ class KnowledgeRow(Base):
 
 
 metadata = Base.metadata
+
+
+def table_of(model: type[Base]) -> Table:
+    """A mapped class's Table, for Core statements (``insert``, bulk ``executemany``).
+
+    SQLAlchemy types ``Model.__table__`` as a ``FromClause`` (a declarative class may map a join
+    or a select); every class here maps one Table, which this checks once.
+    """
+    table = model.__table__
+    assert isinstance(table, Table), f"{model.__name__} maps {type(table).__name__}, not a Table"
+    return table

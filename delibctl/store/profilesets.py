@@ -16,7 +16,7 @@ from delibctl.coordination.provenance import Provenance
 from delibctl.deliberation.knowledge import Knowledge
 from delibctl.store.errors import StoreError
 from delibctl.store.learners import lock_set, refuse_while_learnt
-from delibctl.store.models import KnowledgeRow, Profile, ProfileSet, ProfileSnapshot, SnapshotEntry
+from delibctl.store.models import KnowledgeRow, Profile, ProfileSet, ProfileSnapshot, SnapshotEntry, table_of
 from delibctl.store.rows import (
     ensure_set_with,
     fit_int64,
@@ -127,7 +127,7 @@ class ProfileSets:
             s.add(snap)
             s.flush()
             if rows:
-                s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
+                s.execute(insert(table_of(SnapshotEntry)), [{"snapshot_id": snap.id, **r} for r in rows])
             return snap.id
 
     def load_snapshots(self, name: str) -> list[tuple[str, int, ProfileTable]]:

@@ -18,7 +18,7 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.provenance import Provenance, difference
 from delibctl.parsing import did_you_mean
 from delibctl.store.errors import StoreError
-from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry
+from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, table_of
 from delibctl.store.records import RunInfo
 from delibctl.trial import TrialResult
 
@@ -221,7 +221,7 @@ def replace_entries(s: Session, set_id: int, rows: list[dict[str, Any]]) -> None
     # in any dialect, and at most 72 classes x 7 arms = 504 rows it costs next to nothing.
     s.execute(delete(Profile).where(Profile.set_id == set_id))
     if rows:
-        s.execute(insert(Profile.__table__), [{"set_id": set_id, **r} for r in rows])
+        s.execute(insert(table_of(Profile)), [{"set_id": set_id, **r} for r in rows])
 
 
 def mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]]) -> None:
@@ -238,7 +238,7 @@ def mark_start(s: Session, set_id: int, label: str, rows: list[dict[str, Any]]) 
     s.add(snap)
     s.flush()
     if rows:
-        s.execute(insert(SnapshotEntry.__table__), [{"snapshot_id": snap.id, **r} for r in rows])
+        s.execute(insert(table_of(SnapshotEntry)), [{"snapshot_id": snap.id, **r} for r in rows])
 
 
 def run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
