@@ -691,7 +691,10 @@ class Store(StudyQueries, ProfileSets, Bookkeeping):
             rows = s.execute(
                 select(*cols).select_from(Trial).join(Run, reading(s, ids)).order_by(Run.id, Trial.trial_index)
             )
-            return [TrialRow(*row) for row in rows]
+            # The 12 columns are TrialRow's fields in order. SQLAlchemy types a row of a select's first
+            # 10 columns (then *tuple[Any, ...]), and mypy miscounts a star-argument of such a variadic
+            # tuple (python/mypy#19692): a checker's false positive, not a missing argument.
+            return [TrialRow(*row) for row in rows]  # type: ignore[call-arg]
 
     def samples_for_runs(self, run_ids: Iterable[int], *, acted_only: bool = False,
                          features: bool = False) -> np.ndarray:
