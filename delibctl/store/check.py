@@ -220,7 +220,7 @@ def _scored_per_cycle(run_kind: str, process: str | None, config_json: str) -> i
     except ValueError:
         return None
     plans = data.get("plans") if isinstance(data, dict) else None
-    all_arms = bool(plans) and isinstance(plans[0], dict) and bool(plans[0].get("score_all_arms"))
+    all_arms = bool(plans and isinstance(plans[0], dict) and plans[0].get("score_all_arms"))
     if run_kind not in ("train", "validate") and not all_arms:
         return 1
     try:

@@ -89,7 +89,7 @@ def _after_failed(text: str) -> str:
 
 def translate_error(exc: sa_exc.DBAPIError, where: str) -> StoreError:
     orig = exc.orig
-    if type(orig).__module__.split(".")[0] == "psycopg":
+    if orig is not None and type(orig).__module__.split(".")[0] == "psycopg":
         said = _translate_postgres(orig, where)
         if said is not None:
             return said
