@@ -416,7 +416,9 @@ def from_mapping(data: Mapping[str, Any]) -> Config:
             hint = did_you_mean(name, known)
             raise ConfigError(f"{name}: unknown section{hint} (known: {', '.join(known)})")
     for name, f in known.items():
-        cls = f.default_factory()  # type: ignore[misc]
+        factory = f.default_factory
+        assert callable(factory), f"Config.{name}: a section is a field(default_factory=...)"
+        cls = factory()
         raw = data.get(name, {})
         if not isinstance(raw, Mapping):
             raise ConfigError(f"{name}: expected a table of settings")

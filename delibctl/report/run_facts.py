@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any
+from typing import Any, cast
 
 
 def run_record(run: object) -> dict[str, Any]:
@@ -37,7 +37,7 @@ def run_facts(store: Any, info: Any) -> dict[str, Any]:
     data["tags"] = [t for i in chain for t in i.tag_labels]
     data["notes"] = {i.name: i.note for i in chain if i.note}
     if dataclasses.is_dataclass(info):
-        data["config"] = info.config  # type: ignore[attr-defined]
+        data["config"] = cast(Any, info).config  # info is Any; is_dataclass narrowed it to DataclassInstance
     source = getattr(info, "source_run_id", None)
     if source is not None:  # its trials are another run's rows, stored once (store/reuse.py)
         data["reads_trials_of"] = store.get_run(int(source)).name
