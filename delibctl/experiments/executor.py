@@ -194,9 +194,9 @@ class PoolExecutor(Executor):
             pending.append(self._send(_call_chunk, (fn, token, payload, chunk)))
         while pending:
             results = pending.popleft().get()
-            chunk = next(todo, None)
-            if chunk is not None:
-                pending.append(self._send(_call_chunk, (fn, token, payload, chunk)))
+            following = next(todo, None)
+            if following is not None:
+                pending.append(self._send(_call_chunk, (fn, token, payload, following)))
             yield from results
 
     def submit(self, fn: Callable[[J, T], R], job: J, item: T) -> Pending[R]:

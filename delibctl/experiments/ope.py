@@ -158,19 +158,21 @@ def evaluate(log: Log, pi: np.ndarray, profiles: ProfileTable, lam: float, *, se
     rng = np.random.default_rng(seed)
     draws = [np.concatenate([members[j] for j in rng.integers(len(trials), size=len(trials))])
              for _ in range(resamples)]
-    out: dict[str, object] = {}
+    by_measure: dict[str, dict[str, object]] = {}
     for measure, (r, q) in rewards.items():
         q_logged = q[rows, log.arm]
         point = _estimates(w, r, pi, q, q_logged, rows)
         boot = [_estimates(w, r, pi, q, q_logged, idx) for idx in draws]
-        out[measure] = {name: Interval(point[name], *_percentiles([b[name] for b in boot])).as_dict()
-                        for name in ESTIMATORS}
+        by_measure[measure] = {name: Interval(point[name], *_percentiles([b[name] for b in boot])).as_dict()
+                               for name in ESTIMATORS}
     if log.all_error is not None and log.all_ms is not None:
         full = {"error_m": log.all_error, "modelled_ms": log.all_ms, "utility": -(log.all_error + lam * log.all_ms)}
         for measure, values in full.items():
             per_cycle = np.sum(pi * values, axis=1)
-            boot = [float(per_cycle[idx].mean()) for idx in draws]
-            out[measure]["full information"] = Interval(float(per_cycle.mean()), *_percentiles(boot)).as_dict()  # type: ignore[index]
+            means = [float(per_cycle[idx].mean()) for idx in draws]
+            interval = Interval(float(per_cycle.mean()), *_percentiles(means))
+            by_measure[measure]["full information"] = interval.as_dict()
+    out: dict[str, object] = dict(by_measure)
     ess = float(w.sum() ** 2 / np.sum(w * w)) if np.any(w > 0) else 0.0
     out["cycles"] = n
     out["trials"] = len(trials)
