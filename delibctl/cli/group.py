@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import typer
@@ -49,13 +50,18 @@ class OneLineErrors(typer.core.TyperGroup):
             expand_choices(command)
         return name, command, rest
 
-    def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True, windows_expand_args: bool = True,
+             **extra: Any) -> Any:
+        """TyperGroup.main's parameters, in its order (so no positional argument can also be
+        ``standalone_mode``); always run with ``standalone_mode=False``, its errors said here."""
         cx = click_module("exceptions")
+        extra["windows_expand_args"] = windows_expand_args
 
         if not standalone_mode:
-            return super().main(*args, standalone_mode=False, **kwargs)
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
-            code = super().main(*args, standalone_mode=False, **kwargs)
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except cx.NoArgsIsHelpError as exc:
             exc.show()  # no arguments: the help text, as usual
             sys.exit(exc.exit_code)
