@@ -260,7 +260,7 @@ def run_batch(
             # profiles loaded are the set as it stood after those trials).
             if (block and done and is_checkpoint(len(done), block, early_checkpoints)
                     and not store.has_snapshot(run_id, len(done))):
-                assert batch.profile_set is not None, "block is set only when the run writes to its set"
+                assert batch.profile_set is not None, "block is set only when writes (to a profile set)"
                 store.snapshot_profiles(batch.profile_set, f"{name}@{len(done)}", run_id, len(done), profiles)
             if i in sources:  # the same run of another study: its trials copied, not simulated
                 copy_run(store, batch, i, run_id, sources[i], done, profiles,
@@ -311,7 +311,7 @@ def run_batch(
                         results.append(result)
                     if block and is_checkpoint(count, block, early_checkpoints):
                         commit(profiles)  # a snapshot follows the trials it covers
-                        assert batch.profile_set is not None, "block is set only when the run writes to its set"
+                        assert batch.profile_set is not None, "block is set only when writes (to a profile set)"
                         store.snapshot_profiles(batch.profile_set, f"{name}@{count}", run_id, count, profiles)
                     elif time.perf_counter() - last_commit >= commit_seconds:
                         commit(profiles)
