@@ -21,7 +21,7 @@ def _num(v: float | None) -> str:
 
 
 def seeds_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
-    out = []
+    out: list[tuple[str, ...]] = []
     for r in summary["seeds"]:
         if r.get("coordinated_pct") is None:
             out.append((str(r["seed"]), r["study"], "not run yet" if not r["recorded"] else "unfinished", "-", "-", "-"))
@@ -34,7 +34,7 @@ def seeds_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
 
 
 def across_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
-    out = []
+    out: list[tuple[str, ...]] = []
     for a in summary["across"]:
         d = a["difference_pct"]
         diff = "-" if d is None else f"{d['mean']:+.2f} ({d['low']:+.2f} to {d['high']:+.2f})"

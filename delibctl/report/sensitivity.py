@@ -34,7 +34,7 @@ def _test_cells(item: dict[str, Any]) -> tuple[str, str]:
 
 
 def sensitivity_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for axis, items in summary["axes"].items():
         for item in items:
             label = f"{axis} {item['level']:g}" + (" (the set itself)" if item["level"] == 0 else "")

@@ -358,7 +358,7 @@ def comparison_caption(comparison: dict[str, Any]) -> str:
 
 
 def tests_rows(comparison: dict[str, Any]) -> list[tuple[str, ...]]:
-    out = []
+    out: list[tuple[str, ...]] = []
     for t in comparison["tests"]:
         ci = t.get("interceptions_diff_ci")
         diff = f"{t['interceptions_diff_pct']:+.1f}" + (f" ({ci['low']:+.1f} to {ci['high']:+.1f})" if ci else "")

@@ -17,7 +17,7 @@ SWEEP_COLUMNS = ("point", "runs", "interceptions % (95% CI)", "reasoning ms / 10
 
 
 def sweep_rows(summary: dict[str, Any]) -> list[tuple[str, ...]]:
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for p in summary["points"]:
         if not p["recorded"]:
             rows.append((p["study"], "not run yet", "-", "-", "-"))
