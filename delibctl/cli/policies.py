@@ -63,8 +63,8 @@ def policies(
         store = open_store(ctx, write=True)
         again = command_line(ctx, "policies", "--study", study, *(a for p in chosen for a in ("--policy", p)), *param)
 
-        with make_executor(workers, executor, scheduler) as executor:
-            run_batches(store, batches, executor, f"policies {study}", again, on_interrupt, quiet=as_json)
+        with make_executor(workers, executor, scheduler) as pool:
+            run_batches(store, batches, pool, f"policies {study}", again, on_interrupt, quiet=as_json)
         from delibctl.experiments.summary import study_summary
 
         summary = study_summary(store, study, robustness=False)

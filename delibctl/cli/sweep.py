@@ -70,11 +70,11 @@ def sweep(
         plan = _plan(ctx, store, name, asked, cfg, resume)
         on_interrupt.say = _interrupted(ctx, store, plan)
         counts = [_saved(store, p) for p in plan.points]
-        with make_executor(workers, executor, scheduler) as executor, \
+        with make_executor(workers, executor, scheduler) as pool, \
                 Progress(max(sum(p for _, p in counts), 1), name, quiet=as_json, done=sum(s for s, _ in counts)) as bar:
             for point in plan.points:
                 group = st.find_group(store, point.name)
-                st.run_study(store, point.name, point.cfg, executor, group, resume=st.is_recorded(store, point.name),
+                st.run_study(store, point.name, point.cfg, pool, group, resume=st.is_recorded(store, point.name),
                              progress=lambda _total, _saved: contextlib.nullcontext(bar), parent=name)
         store.set_study_status(name, "completed")
         summary = sw.sweep_summary(store, plan)
