@@ -185,8 +185,11 @@ def trial_animation(cfg: WorldConfig, result: TrialResult, fps: int = 25,
     rows = result.trajectory
     stride = max(1, round(1.0 / (fps * cfg.dt)))
     frames = rows[::stride] or rows
-    ball = ax.add_patch(Circle((0, 0), max(cfg.ball_radius, 0.04), color=BALL, zorder=3))
-    goalie = ax.add_patch(Circle((0, 0), cfg.robot_radius, color=GOALIE, zorder=3))
+    # Kept as Circles (add_patch returns its argument, typed as any Patch: no centre to move).
+    ball = Circle((0, 0), max(cfg.ball_radius, 0.04), color=BALL, zorder=3)
+    goalie = Circle((0, 0), cfg.robot_radius, color=GOALIE, zorder=3)
+    ax.add_patch(ball)
+    ax.add_patch(goalie)
     (trail,) = ax.plot([], [], color=BALL, lw=1, label="ball's path")
     (predicted,) = ax.plot([], [], "x", color=PREDICTIONS, ms=5, label="predictions (cycle end)")
     ax.set_title(f"{title or trial_id(result)}: {result.outcome}", fontsize=9, loc="left")

@@ -41,8 +41,11 @@ def tradeoff_figure(summary: dict[str, Any]) -> Figure:
     # One errorbar call for every selector (its bars take a colour each), not one per selector:
     # a call builds half a dozen artists, and drawing them was half this figure's time. Light, so
     # that the names and points over them read first.
+    # matplotlib's stub allows one ecolor; errorbar hands a list on to its LineCollections (a colour a bar).
     ax.errorbar(x[:, 0], y[:, 0], xerr=[x[:, 0] - x[:, 1], x[:, 2] - x[:, 0]],
-                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none", ecolor=colors, capsize=0, alpha=0.35, lw=1)
+                yerr=[y[:, 0] - y[:, 1], y[:, 2] - y[:, 0]], fmt="none",
+                ecolor=colors,  # type: ignore[arg-type]
+                capsize=0, alpha=0.35, lw=1)
     ax.scatter(x[:, 0], y[:, 0], c=colors, s=POINT_AREA, zorder=3, edgecolors="black", linewidths=0.4)
     from matplotlib.ticker import MaxNLocator
 
