@@ -154,9 +154,9 @@ def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_si
     count["trials"] = 0
     # Interrupted in its fifth reference (held-out scoring, after training's three runs and one
     # more), then finished: it reuses what is missing, once, each run read from its base run.
-    from delibctl.store import sqlstore  # where Store.reference_trials looks reference_run up
+    from delibctl.store import trials  # where Store.reference_trials looks reference_run up
 
-    reference, calls = sqlstore.reference_run, []
+    reference, calls = trials.reference_run, []
 
     def reference_then_stop(*a, **k):
         calls.append(a[2])
@@ -164,9 +164,9 @@ def test_a_tolerance_variant_copies_the_runs_it_cannot_change_and_stores_what_si
             raise KeyboardInterrupt
         return reference(*a, **k)
 
-    monkeypatch.setattr(sqlstore, "reference_run", reference_then_stop)
+    monkeypatch.setattr(trials, "reference_run", reference_then_stop)
     assert runner.invoke(app, ["--db", new, *args]).exit_code == 130
-    monkeypatch.setattr(sqlstore, "reference_run", reference)
+    monkeypatch.setattr(trials, "reference_run", reference)
     assert runner.invoke(app, ["--db", new, *args]).exit_code == 0
     import sqlite3
 

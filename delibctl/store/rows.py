@@ -18,7 +18,16 @@ from delibctl.coordination.profiles import ProfileTable
 from delibctl.coordination.provenance import Provenance, difference
 from delibctl.parsing import did_you_mean
 from delibctl.store.errors import StoreError
-from delibctl.store.models import Profile, ProfileSet, ProfileSnapshot, Run, Sample, SnapshotEntry, table_of
+from delibctl.store.models import (
+    Profile,
+    ProfileSet,
+    ProfileSnapshot,
+    Run,
+    Sample,
+    SnapshotEntry,
+    Study,
+    table_of,
+)
 from delibctl.store.records import RunInfo
 from delibctl.trial import TrialResult
 
@@ -268,3 +277,19 @@ def run_info(run: Run, study: str | None, done: int, hits: int) -> RunInfo:
         provenance_json=run.provenance_json,
         source_run_id=run.source_run_id,
     )
+
+
+def id_named(s: Session, model: type[Run | Study], name: str) -> int | None:
+    """The id of the run or study called ``name``, None if there is none."""
+    return s.scalar(select(model.id).where(model.name == name))
+
+
+def owning_study_id(s: Session, name: str | None, missing: str) -> int | None:
+    """The id of the study a new row belongs to (None: no study), StoreError(``missing``) if
+    there is no study of that name."""
+    if name is None:
+        return None
+    study_id = id_named(s, Study, name)
+    if study_id is None:
+        raise StoreError(missing)
+    return study_id
