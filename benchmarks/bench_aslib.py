@@ -10,8 +10,9 @@ costs charged, as published selector figures are), and prints per selector the P
 scenario's measure) and the gap closed, beside the VBS, the SBS and the best published LLAMA model
 (ASlib's LLAMA result pages for the seven scenarios of issue 29; "-" for any other scenario). The
 last column compares delibctl's recommended learner, ``ensemble`` (the top learners of an inner
-cross-validation inside each training fold voting, never chosen by the test folds), with it. Wall-clock seconds per
-selector and scenario are printed beside it (whole 10-fold evaluations on this host; not a test).
+cross-validation inside each training fold voting, never chosen by the test folds), with it. Wall-clock and
+CPU seconds (this process and its fold workers) per selector and scenario are printed beside it (whole 10-fold
+evaluations on this host; not a test).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -63,19 +65,26 @@ def main() -> int:
         sc = read_scenario(folder)
         entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
         for name in names:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), cpu_seconds()
             result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
                               charge_costs=not args.no_feature_costs)
-            seconds = time.perf_counter() - start
+            seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
             entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
-            entry["selectors"][name] = {**result.scores(), "seconds": seconds}  # type: ignore[index]
+            entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
             print(f"{folder.name:24s} {name:15s} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
-                  f"{seconds:6.1f} s" + (f"  chose {result.chosen}" if result.chosen else ""), file=sys.stderr, flush=True)
+                  f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else ""), file=sys.stderr, flush=True)
         rows.append(entry)
     print(table(rows, names))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2, default=float))
     return 0
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished children (``--jobs``' fold workers,
+    joined at the end of every evaluation)."""
+    own, done = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + done.ru_utime + done.ru_stime
 
 
 def built(learners: object, name: str) -> object:

@@ -170,10 +170,12 @@ LEARNERS = Registry("learner", LEARNER_GROUP, {
     "linear": "delibctl.selection.forests:Linear",
     "classification": "delibctl.selection.forests:Classification",
     "pairwise": "delibctl.selection.forests:Pairwise",
+    "pairregr": "delibctl.selection.pairregr:PairRegression",
     "svm": "delibctl.selection.forests:SupportVectors",
     "partition": "delibctl.selection.partition:Partition",
     "auto": "delibctl.selection.crossval:Auto",
     "ensemble": "delibctl.selection.ensemble:Ensemble",
+    "stack": "delibctl.selection.stack:Stack",
 })
 
 # What a row of the store's studies table can be that a user reports (its ``kind`` column); a

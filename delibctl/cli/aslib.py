@@ -9,6 +9,7 @@ import typer
 
 from delibctl.cli.checks import check_number
 from delibctl.cli.errors import fail, user_errors
+from delibctl.cli.helptext import LEARNER_CHOICES
 from delibctl.cli.output import print_json
 from delibctl.cli.store_access import open_store
 
@@ -144,7 +145,7 @@ def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: l
 @app.command()
 def evaluate(
     directory: Path = typer.Argument(..., metavar="DIR", help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
-    selector: list[str] = typer.Option([], "--selector", metavar="NAME", help="A learner of the selection core (repeat for several; default bins, the paper's class table): bins, sbs, regression, linear, classification, pairwise, svm, partition, auto (chosen by cross-validation inside each training fold), ensemble (the top learners of that cross-validation voting; recommended); see `delibctl aslib learners`."),
+    selector: list[str] = typer.Option([], "--selector", metavar="NAME", help=f"A learner of the selection core (repeat for several; default bins, the paper's class table): {LEARNER_CHOICES}; auto is the one chosen by cross-validation inside each training fold, ensemble (recommended) the top learners of that cross-validation voting; `delibctl aslib learners` says what each is."),
     bins: int = typer.Option(3, "--bins", metavar="K", help="bins: equal-frequency bins per feature."),
     rule: str = typer.Option("best", "--rule", help="bins and partition: the rule over each class's profile table: best, or tolerance (the paper's: the cheapest within --tolerance of the best, the cost being the second measure)."),
     tolerance: float = typer.Option(0.1, "--tolerance", metavar="X", help="--rule tolerance: how far from the best (in the measure's units) still counts as good enough."),

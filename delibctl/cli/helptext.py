@@ -8,19 +8,20 @@ from typing import Any
 import typer
 import typer.core
 
-# Help texts name the registered processes and selectors, plugins included. Finding the plugins
+# Help texts name the registered processes, selectors and learners, plugins included. Finding the plugins
 # reads every installed package's entry points (importlib.metadata: about a third of what
 # `delibctl --help` costs beyond typer), so an option's help holds one of these markers and the
 # root group writes the names in only for the command being run or asked for help
 # (OneLineErrors.resolve_command); `delibctl --help` and `--version` never look for plugins.
 PROCESS_CHOICES = "{registry_processes}"
 SELECTOR_CHOICES = "{registry_selectors}"
+LEARNER_CHOICES = "{registry_learners}"
 
 
 def _registry_names() -> dict[str, Callable[[], tuple[str, ...]]]:
-    from delibctl.registry import process_names, selector_names
+    from delibctl.registry import LEARNERS, process_names, selector_names
 
-    return {PROCESS_CHOICES: process_names, SELECTOR_CHOICES: selector_names}
+    return {PROCESS_CHOICES: process_names, SELECTOR_CHOICES: selector_names, LEARNER_CHOICES: LEARNERS.names}
 
 
 def expand_choices(command: Any) -> None:

@@ -8,6 +8,7 @@ was given to fit, so under an outer cross-validation the test fold plays no part
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,15 +29,32 @@ def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     return loss[np.arange(len(loss)), chosen]
 
 
-def held_out_choices(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
-                     seed: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Each instance's arm, chosen by a model fitted without its fold."""
-    out = np.zeros(len(loss), dtype=np.int64)
+Predict = Callable[[Model, np.ndarray], np.ndarray]
+
+
+def arms_chosen(model: Model, features: np.ndarray) -> np.ndarray:
+    return model.choose(features)
+
+
+def held_out(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray, seed: int,
+             cost: np.ndarray | None = None, predict: Predict = arms_chosen) -> np.ndarray:
+    """``predict(model, features)`` for each instance, by a model fitted without its fold (an
+    arm per row by default; any array with a row per instance)."""
+    out: np.ndarray | None = None
     for fold in np.unique(folds):
         test = folds == fold
         model = learner.fit(features[~test], loss[~test], seed, None if cost is None else cost[~test])
-        out[test] = model.choose(features[test])
-    return out
+        part = predict(model, features[test])
+        if out is None:
+            out = np.zeros((len(loss), *part.shape[1:]), dtype=part.dtype)
+        out[test] = part
+    return np.zeros(0, dtype=np.int64) if out is None else out
+
+
+def held_out_choices(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
+                     seed: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Each instance's arm, chosen by a model fitted without its fold."""
+    return held_out(learner, features, loss, folds, seed, cost).astype(np.int64)
 
 
 def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
@@ -63,7 +81,8 @@ class AutoModel(Model):
 
 
 def candidates(exclude: tuple[str, ...] = ()) -> list[Learner]:
-    """Every registered learner (its extra installed, ``in_auto``) in every setting of its grid."""
+    """Every registered learner (its extra installed, ``in_auto``) in every setting of its grid,
+    in the registry's order."""
     from delibctl.registry import LEARNERS
 
     out: list[Learner] = []
@@ -157,15 +176,24 @@ class Auto(Learner):
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
         self.inner_trees = inner_trees
 
+    def pool(self) -> tuple[Learner, ...]:
+        """The candidates: ``choices``, or every registered one (``candidates``)."""
+        return tuple(self.choices) if self.choices is not None else tuple(candidates())
+
+    def inner_held_out(self, pool: tuple[Learner, ...], features: np.ndarray, loss: np.ndarray, seed: int,
+                       cost: np.ndarray | None = None, predict: Predict = arms_chosen) -> list[np.ndarray]:
+        """Per candidate, ``predict`` of its models on the inner folds they were not fitted on,
+        the ``repeats`` inner splits of these instances one after the other (each split anew,
+        so that a choice rests less on one split). Forests with ``inner_trees`` trees."""
+        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
+        return [np.concatenate([held_out(resized(c, self.inner_trees), features, loss, f, seed + r, cost, predict)
+                                for r, f in enumerate(splits)]) for c in pool]
+
     def scored(self, features: np.ndarray, loss: np.ndarray, seed: int,
                cost: np.ndarray | None = None) -> InnerScores:
-        """Every candidate's held-out choices, on ``repeats`` inner splits of these instances
-        (each split anew, so that a choice rests less on one split)."""
-        pool = tuple(self.choices) if self.choices is not None else tuple(candidates())
-        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
-        chosen = np.column_stack([
-            np.concatenate([held_out_choices(resized(c, self.inner_trees), features, loss, f, seed + r, cost)
-                            for r, f in enumerate(splits)]) for c in pool])
+        """Every candidate's held-out choices on the inner folds (``inner_held_out``)."""
+        pool = self.pool()
+        chosen = np.column_stack(self.inner_held_out(pool, features, loss, seed, cost)).astype(np.int64)
         return InnerScores(pool, chosen, np.tile(loss, (self.repeats, 1)))
 
     def refit(self, learner: Learner, features: np.ndarray, loss: np.ndarray, seed: int,

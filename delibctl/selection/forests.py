@@ -18,7 +18,17 @@ from typing import Any
 import numpy as np
 
 from delibctl.selection.classes import ConstantModel
-from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
+from delibctl.selection.learner import (
+    Imputer,
+    Learner,
+    LossLearner,
+    LossScale,
+    Model,
+    PredictsLoss,
+    arm_means,
+    lowest,
+    need_sklearn,
+)
 
 FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomised trees (faster)
 
@@ -45,6 +55,7 @@ class Complete:
     imputer: Imputer
     rows: np.ndarray
     target: np.ndarray
+    scale: LossScale
 
     @staticmethod
     def of(learner: str, features: np.ndarray, loss: np.ndarray, log: bool | None = None) -> Complete:
@@ -52,7 +63,8 @@ class Complete:
         rows = np.isfinite(loss).all(axis=1)
         if not rows.any():
             raise ValueError(f"{learner}: needs instances on which every arm was scored")
-        return Complete(Imputer.learn(features), rows, LossScale.learn(loss, log=log)(loss[rows]))
+        scale = LossScale.learn(loss, log=log)
+        return Complete(Imputer.learn(features), rows, scale(loss[rows]), scale)
 
     def best(self, loss: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray]:
         """Each row's best arm (ties to the better pooled mean) and how much choosing it matters
@@ -63,10 +75,11 @@ class Complete:
 
 
 @dataclass(frozen=True)
-class RegressionModel(Model):
+class RegressionModel(PredictsLoss):
     imputer: Imputer
     forests: tuple[Any, ...]  # one joint forest, or one per arm (None: never scored, never chosen)
     pooled: np.ndarray
+    scale: LossScale
 
     def expected(self, features: np.ndarray) -> np.ndarray:
         """Predicted (scaled) loss of every arm per row; +inf for an arm never scored."""
@@ -80,7 +93,7 @@ class RegressionModel(Model):
         return lowest(self.expected(features), self.pooled)
 
 
-class Regression(Learner):
+class Regression(LossLearner):
     """Per-arm random-forest regression of the (log) loss: by default extremely randomised
     trees (Geurts et al. 2006) on sqrt(features) per split, one joint forest where every arm
     was scored on every instance."""
@@ -111,7 +124,7 @@ class Regression(Learner):
             # splits chosen for what separates the arms (faster, and better on small scenarios).
             forest = RandomForestRegressor(n_estimators=self.trees, max_features=self.max_features,
                                            min_samples_leaf=self.min_samples_leaf, random_state=seed, n_jobs=1)
-            return RegressionModel(imputer, (forest.fit(x, target),), arm_means(loss))
+            return RegressionModel(imputer, (forest.fit(x, target),), arm_means(loss), scale)
         forests: list[Any] = []
         for arm in range(loss.shape[1]):
             rows = np.isfinite(target[:, arm])
@@ -121,7 +134,7 @@ class Regression(Learner):
             forest = RandomForestRegressor(n_estimators=self.trees, max_features=self.max_features,
                                            min_samples_leaf=self.min_samples_leaf, random_state=seed + arm, n_jobs=1)
             forests.append(forest.fit(x[rows], target[rows, arm]))
-        return RegressionModel(imputer, tuple(forests), arm_means(loss))
+        return RegressionModel(imputer, tuple(forests), arm_means(loss), scale)
 
 
 @dataclass(frozen=True)
@@ -285,17 +298,20 @@ def signed_log(x: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class LinearModel(Model):
+class LinearModel(PredictsLoss):
     imputer: Imputer
     pipeline: Any
     pooled: np.ndarray
+    scale: LossScale
+
+    def expected(self, features: np.ndarray) -> np.ndarray:
+        return np.asarray(self.pipeline.predict(self.imputer(features))).reshape(len(features), -1)
 
     def choose(self, features: np.ndarray) -> np.ndarray:
-        predicted = np.asarray(self.pipeline.predict(self.imputer(features))).reshape(len(features), -1)
-        return lowest(predicted, self.pooled)
+        return lowest(self.expected(features), self.pooled)
 
 
-class Linear(Learner):
+class Linear(LossLearner):
     """Linear regression of every arm's loss, the best prediction chosen (LLAMA's ``regr.lm``,
     the best published model on BNSL-2016): on the raw features and loss by default (ordinary
     least squares, ``alpha`` 0), or ridge (``alpha`` > 0); ``log`` fits the log loss on
@@ -314,7 +330,7 @@ class Linear(Learner):
         self.alpha, self.log = alpha, log
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
-            cost: np.ndarray | None = None) -> Model:
+            cost: np.ndarray | None = None) -> LinearModel:
         data = Complete.of(self.name, features, loss, log=self.log)
         from sklearn.linear_model import LinearRegression, Ridge
         from sklearn.pipeline import make_pipeline
@@ -324,4 +340,4 @@ class Linear(Learner):
         regression = Ridge(alpha=self.alpha) if self.alpha > 0 else LinearRegression()
         pipeline = make_pipeline(*steps, StandardScaler(), regression)
         pipeline.fit(data.imputer(features[data.rows]), data.target)
-        return LinearModel(data.imputer, pipeline, arm_means(loss))
+        return LinearModel(data.imputer, pipeline, arm_means(loss), data.scale)

@@ -23,6 +23,21 @@ class Model(ABC):
         """The chosen arm's index for every row of ``features``."""
 
 
+class PredictsLoss(Model):
+    """A model that predicts every arm's loss (a regression), not only the best arm: what a
+    soft ensemble (``stack``) averages. ``expected`` is on the model's own ``scale``."""
+
+    scale: LossScale
+
+    @abstractmethod
+    def expected(self, features: np.ndarray) -> np.ndarray:
+        """The predicted scaled loss of every arm per row (+inf for an arm never scored)."""
+
+    def predicted_loss(self, features: np.ndarray) -> np.ndarray:
+        """The predicted loss of every arm per row, in the loss's own units."""
+        return self.scale.inverse(self.expected(features))
+
+
 class Learner(ABC):
     """A way to learn a selector. Subclass, give it a ``name`` and register it in LEARNERS.
 
@@ -67,6 +82,15 @@ class Learner(ABC):
     def describe(self) -> str:
         shown = ", ".join(f"{k}={v}" for k, v in sorted(self.params.items()))
         return f"{self.name}({shown})" if shown else self.name
+
+
+class LossLearner(Learner):
+    """A learner whose models predict every arm's loss (``PredictsLoss``)."""
+
+    @abstractmethod
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
+            cost: np.ndarray | None = None) -> PredictsLoss:
+        """A model predicting every arm's loss on these instances."""
 
 
 def _typed(text: str, default: Any, key: str) -> Any:
@@ -129,6 +153,15 @@ class LossScale:
 
     def __call__(self, loss: np.ndarray) -> np.ndarray:
         return np.log10(1.0 + loss - self.low) if self.log else loss
+
+    def inverse(self, scaled: np.ndarray) -> np.ndarray:
+        """The loss whose scaled value is ``scaled`` (inverse of ``__call__``)."""
+        return np.power(10.0, scaled) - 1.0 + self.low if self.log else scaled
+
+    def clipped(self, loss: np.ndarray) -> np.ndarray:
+        """``loss`` scaled, a prediction below ``low`` taken as ``low`` (a linear model can
+        predict a runtime below any seen, where the log is not defined)."""
+        return self(np.maximum(loss, self.low) if self.log else loss)
 
 
 def arm_means(loss: np.ndarray) -> np.ndarray:
