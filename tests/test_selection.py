@@ -127,7 +127,7 @@ def test_every_learner_finds_the_feature_that_decides_the_solver(tmp_path: Path)
 
     sc = read_scenario(perfect_feature_scenario(tmp_path))
     for name in LEARNERS.names():
-        if name in ("sbs", "auto", "ensemble"):  # auto and ensemble: their own tests below
+        if name in ("sbs", "auto", "ensemble", "stack"):  # the inner-CV learners: their own tests (stack's: test_aslib_learners)
             continue
         result = evaluate(sc, LEARNERS.load(name)())
         assert result.gap_closed is not None and result.gap_closed >= 0.9, (name, result.gap_closed)

@@ -11,6 +11,8 @@ scored) and returns a model that chooses an arm for new instances. Learners are 
 - :mod:`.forests`: per-arm regression and pairwise cost-sensitive classification (scikit-learn);
 - :mod:`.partition`: a learned partition, a tree whose leaves are problem classes holding the
   paper's profile table;
+- :mod:`.pairregr`: pairwise regression of every pair of arms' loss difference;
 - :mod:`.crossval`: folds, and ``auto``, which picks a learner by cross-validation inside the
-  training data only.
+  training data only; :mod:`.ensemble` lets the best of that cross-validation vote and
+  :mod:`.stack` averages (or stacks) the predicted losses of its regressors.
 """

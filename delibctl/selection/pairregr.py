@@ -1,10 +1,10 @@
 """``pairregr``: pairwise regression (LLAMA's ``regrPairs``; Kotthoff, "LLAMA", 2013).
 
 For every pair of arms (i, j) a forest regresses the difference of their scaled losses,
-t_i - t_j (``LossScale``: log10(1 + PAR10) on runtimes, as ``regression`` fits), on the
-instances where both were scored. An arm's score on an instance is the sum over its pairs of
-the predicted amount by which it beats the other, sum_j (t_j - t_i) predicted; the arm with
-the highest score is chosen (ties to the better pooled mean).
+t_i - t_j (``LossScale``, as ``regression`` fits: log10(1 + PAR10) on runtimes spanning orders
+of magnitude), on the instances where both were scored. An arm's score on an instance is the
+sum over its pairs of the predicted amount by which it beats the other, sum_j (t_j - t_i)
+predicted; the arm with the highest score is chosen (ties to the better pooled mean).
 
 Where every arm was scored on every training instance (every ASlib scenario), ``joint`` (the
 default) fits one multi-output forest instead. A multi-output regression tree's split

@@ -5,7 +5,8 @@ The candidates are ``auto``'s that predict every arm's loss (``LossLearner``: to
 ``auto`` and ``ensemble`` (``Auto.inner_held_out``: the same inner folds, seeds and forest
 sizes) gives every candidate's predictions on the inner rows its models were not fitted on.
 Each candidate's predictions are taken to the loss's own units and then to one common scale,
-the training loss's ``LossScale`` (log10(1 + PAR10) on runtimes), and combined:
+the training loss's ``LossScale`` (log10(1 + PAR10) on runtimes spanning orders of magnitude,
+the scale ``regression`` fits), and combined:
 
 - ``combine=mean`` (default): the candidates ranked by the inner held-out loss of their own
   choices, the top k averaged; k (1..``size``) is the one whose averaged predictions' choices
