@@ -126,3 +126,13 @@ def db_target(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path |
         yield url
     finally:
         drop()
+
+
+@pytest.fixture(scope="module")
+def csp() -> Any:
+    """The CSP-Minizinc-Time-2016 scenario, read once per module (its tests only read it)."""
+    from support import CSP_SCENARIO
+
+    from delibctl.aslib.scenario import read_scenario  # the aslib extra: only where a test asks
+
+    return read_scenario(CSP_SCENARIO)

@@ -20,6 +20,9 @@ from delibctl.cli.app import app
 
 runner = CliRunner()
 
+# The ASlib scenario the selection tests use, copied with its citation (tests/data/aslib/).
+CSP_SCENARIO = Path(__file__).parent / "data" / "aslib" / "CSP-Minizinc-Time-2016"
+
 # A study small enough to run in a test: every part of it runs (training with a snapshot,
 # validation, every selector over two runs), just briefly.
 TINY_STUDY = """[experiment]

@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import json
 from itertools import combinations
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from support import CSP_SCENARIO as CSP
 from typer.testing import CliRunner
 
-from delibctl.aslib.scenario import read_scenario
 from delibctl.aslib.select import evaluate, setup
 from delibctl.cli.app import app
 from delibctl.registry import LEARNERS
@@ -23,14 +22,9 @@ from delibctl.selection.learner import LossLearner, LossScale, PredictsLoss, arm
 from delibctl.selection.pairregr import PairRegression
 from delibctl.selection.stack import Stack, nnls_weights, top_k
 
-CSP = Path(__file__).parent / "data" / "aslib" / "CSP-Minizinc-Time-2016"
 runner = CliRunner()
 sklearn = pytest.importorskip("sklearn", reason="the learned selectors need scikit-learn (the 'learn' extra)")
 
-
-@pytest.fixture(scope="module")
-def csp():  # type: ignore[no-untyped-def]
-    return read_scenario(CSP)
 
 
 def small_pool() -> tuple[Any, ...]:

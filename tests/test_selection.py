@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support import CSP_SCENARIO as CSP
 from typer.testing import CliRunner
 
 from delibctl.aslib.scenario import read_scenario
@@ -25,14 +26,9 @@ from delibctl.selection.crossval import Auto, InnerScores, kfold, resized
 from delibctl.selection.ensemble import Ensemble, ranked_learners, select, vote
 from delibctl.selection.learner import Learner, Model
 
-CSP = Path(__file__).parent / "data" / "aslib" / "CSP-Minizinc-Time-2016"
 runner = CliRunner()
 sklearn = pytest.importorskip("sklearn", reason="the learned selectors need scikit-learn (the 'learn' extra)")
 
-
-@pytest.fixture(scope="module")
-def csp():  # type: ignore[no-untyped-def]
-    return read_scenario(CSP)
 
 
 def test_the_published_vbs_and_sbs_of_csp_minizinc_are_reproduced(csp: Any) -> None:
