@@ -21,6 +21,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import support
+
+support.build_commands_once()
 
 POSTGRES_ENV = "DELIBCTL_TEST_POSTGRES"
 BACKENDS = ("sqlite", "postgres")

@@ -52,6 +52,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cliserver
+
 REPO = Path(__file__).resolve().parents[1]
 DB = Path | str  # a SQLite file, or the URL of a server database
 SAVED = re.compile(r"^saved run=(\d+) trial=(\d+)$")
@@ -106,17 +108,8 @@ def _cwd(db: DB) -> Path | None:
 
 def run_cli(db: DB, *args: str, timeout: float = 600, env: dict[str, str] | None = None,
             cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(command(db, *args), capture_output=True, text=True, timeout=timeout,
-                          env=env or cli_env(), cwd=cwd or _cwd(db), check=False)
-
-
-def _as_from_a_terminal() -> None:
-    """In the child, before delibctl starts: SIGINT and SIGTERM at their defaults, as a command
-    typed at a terminal has them. A test run started in the background of a non-interactive
-    shell (a CI script's `cmd &`, nohup) inherits SIGINT ignored, which delibctl rightly keeps
-    ignored: the tests' SIGINT stops would then never land, and the test would hang."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    """The command as its own process (forked from the pre-imported server, tests/cliserver.py)."""
+    return cliserver.run(command(db, *args), timeout=timeout, env=env or cli_env(), cwd=cwd or _cwd(db))
 
 
 class Proc:
@@ -129,14 +122,13 @@ class Proc:
         self.args = list(args)
         self.started = time.monotonic()
 
-        def start() -> None:
-            _as_from_a_terminal()
-            if nice:
-                os.nice(nice)
-
-        self.popen = subprocess.Popen(
+        # terminal: SIGINT and SIGTERM at their defaults, as a command typed at a terminal has
+        # them. A test run started in the background of a non-interactive shell (a CI script's
+        # `cmd &`, nohup) inherits SIGINT ignored, which delibctl rightly keeps ignored: the
+        # tests' SIGINT stops would then never land, and the test would hang.
+        self.popen = cliserver.popen(
             command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env=env or cli_env(), cwd=_cwd(db), start_new_session=True, preexec_fn=start,
+            env=env or cli_env(), cwd=_cwd(db), new_session=True, nice=nice, terminal=True,
         )
         self.saved: list[tuple[int, int]] = []
         self.saved_at: list[float] = []

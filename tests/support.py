@@ -13,10 +13,43 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import typer
+import typer.testing
 from click.testing import Result
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
+
+
+def _structure(app: typer.Typer) -> tuple[Any, ...]:
+    """What typer builds a click command from that a test could change: the commands and groups."""
+    return (len(app.registered_commands), app.registered_callback is not None,
+            tuple(_structure(group.typer_instance) for group in app.registered_groups if group.typer_instance))
+
+
+def build_commands_once() -> None:
+    """Make typer's ``CliRunner.invoke`` build an app's click command once, not on every call.
+
+    typer rebuilds the whole command tree from the app's functions on each invoke (35 ms for
+    delibctl's, some 2,000 times a suite run: ~70 CPU-s). The tree is a function of the app's
+    registered commands and groups, so it is kept per app and rebuilt when those change (a test
+    registering a command). Click commands are reusable: every invoke makes its own context,
+    as the console script's one call does. Called once, by conftest.py."""
+    if getattr(typer.testing, "_delibctl_once", False):
+        return
+    build = typer.testing._get_command
+    built: dict[int, tuple[tuple[Any, ...], Any]] = {}
+
+    def command_of(app: typer.Typer) -> Any:
+        key = _structure(app)
+        hit = built.get(id(app))
+        if hit is None or hit[0] != key:
+            hit = built[id(app)] = (key, build(app))
+        return hit[1]
+
+    typer.testing._get_command = command_of  # type: ignore[attr-defined]
+    typer.testing._delibctl_once = True  # type: ignore[attr-defined]
+
 
 runner = CliRunner()
 

@@ -11,20 +11,20 @@ from __future__ import annotations
 
 import re
 import sqlite3
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from itertools import islice
 from pathlib import Path
 
+import cliserver
+import pgserver
 import pytest
+from faultlib import Proc, cli_env, command, rows
 from sqlalchemy import event
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session
-
-import pgserver
-from faultlib import Proc, cli_env, command, rows
 from support import run_ok
+
 from delibctl.config import DEFAULT
 from delibctl.coordination.profiles import ProcessProfile, ProfileTable
 from delibctl.store.errors import StoreBusy, StoreError
@@ -257,8 +257,7 @@ def test_the_first_connection_is_not_retried() -> None:
     with socket_free_port() as port:
         url = f"postgresql+psycopg://u@127.0.0.1:{port}/x"
         t0 = time.monotonic()
-        done = subprocess.run(command(url, "runs", "list"), capture_output=True, text=True, timeout=60,
-                              env=cli_env(DELIBCTL_RETRY_S="60"), check=False)
+        done = cliserver.run(command(url, "runs", "list"), timeout=60, env=cli_env(DELIBCTL_RETRY_S="60"))
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert done.stderr.startswith("error: cannot connect to the PostgreSQL server of ")
     assert time.monotonic() - t0 < 15

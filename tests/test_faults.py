@@ -19,6 +19,7 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
+import cliserver
 import pytest
 from faultlib import (
     DB,
@@ -99,6 +100,8 @@ class References:
     def start(self, scenario: Scenario) -> Callable[[], Path]:
         if scenario.label not in self.procs:
             db = self.root / f"ref-{len(self.procs)}.db"
+            # A fresh interpreter, not one forked by tests/cliserver.py: the runs compared with
+            # this reference then differ from it in hash seed too, as two users' commands would.
             popen = subprocess.Popen(command(db, *scenario.fresh), stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True, env=cli_env(), cwd=self.root)
             self.procs[scenario.label] = (db, popen)
@@ -568,8 +571,8 @@ def writers_and_readers(db: Path, make_writers: Callable[[int, float], list[list
         slowest = 0.0
         while any(p.alive() for p in procs):
             t0 = time.monotonic()
-            started = [(i, subprocess.Popen(command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                            text=True, env=cli_env(), cwd=db.parent)) for i, args in enumerate(readers)]
+            started = [(i, cliserver.popen(command(db, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                           text=True, env=cli_env(), cwd=db.parent)) for i, args in enumerate(readers)]
             for i, reader in started:
                 _, err = reader.communicate(timeout=120)
                 if reader.returncode != 0:

@@ -9,6 +9,7 @@ import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
+import cliserver
 import pytest
 from typer.testing import CliRunner
 
@@ -21,7 +22,7 @@ runner = CliRunner()
 
 def delibctl(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "delibctl", *args], capture_output=True, text=True, env=env, timeout=600)
+    return cliserver.run([sys.executable, "-m", "delibctl", *args], env=env, timeout=600)
 
 
 @pytest.fixture(scope="module")
