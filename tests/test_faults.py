@@ -666,11 +666,12 @@ def test_two_trains_write_one_file_while_report_and_profiles_read(tmp_path: Path
 
     readers = [["report", "--study", "fq", "-o", str(tmp_path / "rep")], ["profiles", "show", "wa0", "--json"],
                ["runs", "list", "--json"], ["db", "check"]]
-    # Scale 10: the writers outlast a round of the four readers beside them by about half
-    # (measured 2026-12-24 on 2 cores: 44 s of writing at scale 16 against a reader round of
-    # 12-18 s, the readers and writers slowing alike on a loaded host); if the readers outlive
-    # the writers all the same, a second round follows, sized from the first.
-    procs, problems = writers_and_readers(db, writers, readers, scale=10.0)
+    # Scale 5: the writers outlast a round of the four readers beside them by about half
+    # (measured 2026-12-24 on 2 cores, the readers forked by tests/cliserver.py: 16.8 s of
+    # writing at scale 10 against a reader round of 5.2 s, the readers and writers slowing alike
+    # on a loaded host); if the readers outlive the writers all the same, a second round
+    # follows, sized from the first.
+    procs, problems = writers_and_readers(db, writers, readers, scale=5.0)
     problems += check_writers(db, procs)
     record(concurrent_writers=len(procs), concurrent_writer_tests=1)
     assert not problems, "\n".join(problems)
