@@ -59,6 +59,7 @@ from typing import IO, Any, NoReturn
 FRESH_ENV = "DELIBCTL_TEST_FRESH_PROCESSES"
 REPO = Path(__file__).resolve().parents[1]
 PIPE, DEVNULL = subprocess.PIPE, subprocess.DEVNULL
+START_S = 120.0  # a fork and a few system calls; two minutes only on a host stalled outright
 
 # What the server imports before it forks: everything of delibctl's (its modules import nothing
 # at import time but modules), and what a command loads lazily on a fresh store. Not dask or
@@ -142,10 +143,10 @@ def serve(path: str) -> int:
             pid, status = os.waitpid(-1, os.WNOHANG)
             if pid == 0:
                 break
-            conn = waiting.pop(pid, None)
-            if conn is not None:
-                _send(conn, f"exit {os.waitstatus_to_exitcode(status)}\n")
-                conn.close()
+            done = waiting.pop(pid, None)
+            if done is not None:
+                _send(done, f"exit {os.waitstatus_to_exitcode(status)}\n")
+                done.close()
 
 
 def _send(conn: socket.socket, text: str) -> None:
@@ -340,7 +341,7 @@ class Child:
         try:
             self._conn.connect(_the_server().path)
             socket.send_fds(self._conn, [len(payload).to_bytes(4, "big") + payload], [fd0, fd1, fd2])
-            word, value = self._line(None).split()
+            word, value = self._line(START_S).split()  # TimeoutExpired if the server hangs: never a silent wait
             if word != "pid":  # it ended before it could run the command
                 raise RuntimeError(f"the command server's child ended ({value}) before it started {self.args[3:]}")
             self.pid = int(value)

@@ -15,8 +15,7 @@ from typing import Any
 
 import typer
 import typer.testing
-from click.testing import Result
-from typer.testing import CliRunner
+from typer.testing import CliRunner, Result
 
 from delibctl.cli.app import app
 
@@ -47,7 +46,7 @@ def build_commands_once() -> None:
             hit = built[id(app)] = (key, build(app))
         return hit[1]
 
-    typer.testing._get_command = command_of  # type: ignore[attr-defined]
+    typer.testing._get_command = command_of  # type: ignore[assignment]
     typer.testing._delibctl_once = True  # type: ignore[attr-defined]
 
 
