@@ -64,9 +64,11 @@ START_S = 120.0  # a fork and a few system calls; two minutes only on a host sta
 # What the server imports before it forks: everything of delibctl's (its modules import nothing
 # at import time but modules), and what a command loads lazily on a fresh store. Not dask or
 # distributed, whose configuration is read from the environment when they are imported.
+# The lazy ones were found in a profile of the suite's children (docs/performance.md, "Fourth pass").
 PRELOAD_LAZY = ("alembic.command", "alembic.config", "alembic.runtime.migration", "alembic.script",
                 "sqlalchemy.dialects.sqlite", "sqlalchemy.dialects.postgresql", "psycopg",
-                "rich.console", "rich.table", "rich.progress", "numpy.random")
+                "rich.console", "rich.table", "rich.progress", "numpy.random", "scipy.stats", "scipy.special",
+                "typer._adapters", "matplotlib.figure", "markdown_it")
 NOT_PRELOADED = ("delibctl.__main__",)
 
 
