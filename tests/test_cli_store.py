@@ -201,3 +201,20 @@ def test_db_fingerprint_matches_equal_stores_and_tells_different_ones(tmp_path):
     assert text.exit_code == 0 and prints[0]["sha256"] in text.output
     missing = run(str(tmp_path / "none.db"), "db", "fingerprint")
     assert missing.exit_code == 2 and missing.output.startswith("error: no database at")
+
+
+def test_a_command_closes_its_store_when_it_ends(tmp_path):
+    """Every command's store is closed as it ends (store_access.open_store), not when its engine
+    happens to be collected: SQLite then checkpoints and removes the WAL file at once."""
+    import gc
+
+    db = tmp_path / "s.db"
+    gc.disable()  # a collection would close a forgotten engine too, and hide the omission
+    try:
+        for args in (["train", "--process", "binary", "--trials", "1", "--workers", "1"], ["runs", "list"],
+                     ["profiles", "show", "default", "--json"], ["studies", "list"]):
+            result = runner.invoke(app, ["--db", str(db), *args])
+            assert result.exit_code == 0, result.output
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["s.db"], args
+    finally:
+        gc.enable()

@@ -25,6 +25,9 @@ def open_store(ctx: typer.Context, *, write: bool) -> ExperienceStore:
     store = open_url(resolve_url(db), create=write)
     store.stale_after_s = max_age  # how old a heartbeat may be before its run is taken as dead
     store.retry_s = retry  # how long a lost connection or a busy database is retried (store/retry.py)
+    # Closed when the command ends, whether or not it used ``with``: its connections go back and
+    # SQLite checkpoints and removes its WAL file then, not whenever the engine is collected.
+    ctx.call_on_close(store.close)
     return store
 
 
