@@ -47,6 +47,8 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repetitions", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write every figure here")
+    parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
+                        help="a pre-solver ahead of every selector, budgets up to F x cutoff (aslib evaluate --presolve --presolve-budget F)")
     parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 
@@ -67,12 +69,13 @@ def main() -> int:
         for name in names:
             start, cpu_start = time.perf_counter(), cpu_seconds()
             result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
-                              charge_costs=not args.no_feature_costs)
+                              charge_costs=not args.no_feature_costs, presolve=args.presolve)
             seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
             entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
             entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
             print(f"{folder.name:24s} {name:15s} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
-                  f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else ""), file=sys.stderr, flush=True)
+                  f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else "")
+                  + (f"  pre {result.presolvers} solved {result.solved_by_presolver:g}" if result.presolve else ""), file=sys.stderr, flush=True)
         rows.append(entry)
     print(table(rows, names))
     if args.json:

@@ -28,8 +28,10 @@ import numpy as np
 
 from delibctl.aslib.scenario import Scenario
 from delibctl.seeding import selection_seed
-from delibctl.selection.crossval import AutoModel
-from delibctl.selection.learner import Learner
+from delibctl.selection import presolve
+from delibctl.selection.crossval import AutoModel, held_out_choices, kfold
+from delibctl.selection.learner import Learner, Model
+from delibctl.selection.presolve import Presolver, budgets
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -111,7 +113,8 @@ def feature_charge(sc: Scenario, steps: tuple[str, ...]) -> tuple[np.ndarray, np
 
 @dataclass(frozen=True)
 class Setup:
-    """What a selector is scored on: its features, its charged losses, the uncharged ones."""
+    """What a selector is scored on: its features, its charged losses, the uncharged ones, and
+    with a pre-solver what every algorithm costs after each budget tried is spent."""
 
     features: np.ndarray  # (instances, used features)
     loss: np.ndarray  # uncharged: the VBS, the SBS
@@ -120,12 +123,34 @@ class Setup:
     charges: bool  # whether anything is charged (a runtime measure and feature costs)
     presolved: int
     cost: np.ndarray | None = None  # a second measure, for the paper's tolerance rule
+    budgets: tuple[float, ...] = ()  # pre-solving budgets tried (seconds); () without --presolve
+    after: tuple[np.ndarray, ...] = ()  # per budget: the budget, the features, the algorithm
+    after_plain: tuple[np.ndarray, ...] = ()  # per budget: the budget and the algorithm (no features)
+
+    def paid(self, uses_features: bool) -> np.ndarray:
+        return self.charged if uses_features else self.loss
+
+    def afters(self, uses_features: bool) -> tuple[np.ndarray, ...]:
+        return self.after if uses_features else self.after_plain
+
+
+def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, offset: float = 0.0) -> np.ndarray:
+    """Every algorithm's loss after ``offset`` seconds already spent (a pre-solver's budget) and
+    the features computed (``cost`` per instance): an instance a feature step solved costs the
+    time to that step, PAR10 for a run or a feature computation that ends beyond the cutoff."""
+    assert sc.cutoff_time is not None
+    charged = loss_matrix(sc, m, charge=cost + offset)
+    spent = cost + offset
+    solved_by_features = np.where(spent <= sc.cutoff_time, spent, PAR_FACTOR * sc.cutoff_time)
+    return np.where(presolved[:, None], solved_by_features[:, None], charged)
 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
-          charge_costs: bool = True, cost_measure: str | None = None) -> Setup:
+          charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0) -> Setup:
     """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
-    the tolerance rule minimises (the scenario's second measure when it is not named)."""
+    the tolerance rule minimises (the scenario's second measure when it is not named);
+    ``presolve`` > 0 (the largest budget as a fraction of the cutoff) adds what every algorithm
+    costs after each pre-solving budget (``presolve.budgets``)."""
     m = sc.measure_index(measure)
     c = sc.measure_index(cost_measure) if cost_measure is not None else (1 if m == 0 and len(sc.measures) > 1 else None)
     if c == m:
@@ -136,30 +161,76 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
     if len(cols) == 0:
         raise ValueError("the chosen feature steps provide no feature of feature_values.arff")
     runtime = sc.performance_types[m] == "runtime"
+    if presolve and not runtime:
+        raise ValueError(f"--presolve: needs a runtime measure with a cutoff ({sc.measures[m]} is "
+                         f"{sc.performance_types[m]})")
+    if presolve and not 0 < presolve < 1:
+        raise ValueError(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {presolve}")
+    n = len(sc.instances)
     charged, presolved_n = loss, 0
     charges = runtime and charge_costs and sc.step_costs is not None
+    cost, presolved = np.zeros(n), np.zeros(n, dtype=bool)
     if runtime and charge_costs:
         cost, presolved = feature_charge(sc, used)
-        charged = loss_matrix(sc, m, charge=cost)
-        assert sc.cutoff_time is not None
-        solved_by_features = np.where(cost <= sc.cutoff_time, cost, PAR_FACTOR * sc.cutoff_time)
-        charged = np.where(presolved[:, None], solved_by_features[:, None], charged)
+        charged = charged_loss(sc, m, cost, presolved)
         presolved_n = int(presolved.sum())
         charges = charges or presolved_n > 0
+    tried: tuple[float, ...] = ()
+    after: tuple[np.ndarray, ...] = ()
+    after_plain: tuple[np.ndarray, ...] = ()
+    if presolve:
+        assert sc.cutoff_time is not None
+        tried = budgets(sc.cutoff_time, presolve)
+        none = np.zeros(n, dtype=bool)
+        after = tuple(charged_loss(sc, m, cost, presolved, b) for b in tried)
+        after_plain = tuple(charged_loss(sc, m, np.zeros(n), none, b) for b in tried)
     second = None if c is None else loss_matrix(sc, c)
-    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second)
+    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second, tried, after, after_plain)
 
 
-def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> tuple[np.ndarray, np.ndarray, int, str | None]:
-    """One outer fold: fit on the training folds, choose on the test fold (a process-pool task)."""
+def train_held_out(learner: Learner, model: Model, features: np.ndarray, paid: np.ndarray, seed: int,
+                   cost: np.ndarray | None) -> np.ndarray:
+    """The learner's held-out arm on each training row: its own inner cross-validation's where it
+    ran one (``auto``, ``ensemble``, ``stack``), else a 5-fold cross-validation of it here."""
+    if isinstance(model, AutoModel) and model.held_out is not None:
+        return model.held_out
+    return held_out_choices(learner, features, paid, kfold(len(paid), min(5, len(paid)), seed), seed, cost)
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One outer fold's outcome: its test rows, what each costs, the arms chosen, the training
+    folds' single best, what ``auto`` chose, and the pre-solver (NONE without one)."""
+
+    rows: np.ndarray
+    paid: np.ndarray
+    chosen: np.ndarray
+    sbs: int
+    auto: str | None
+    pre: Presolver
+    by_pre: int  # test rows the pre-solver solved
+
+
+def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
+    """One outer fold: fit on the training folds, choose on the test fold (a process-pool task);
+    with pre-solving budgets, the pre-solver searched on the training rows' held-out choices."""
     learner, st, fold_of, fold, seed = args
     test = fold_of == fold
-    paid = st.charged if learner.uses_features else st.loss
-    model = learner.fit(st.features[~test], paid[~test], seed, None if st.cost is None else st.cost[~test])
+    paid = st.paid(learner.uses_features)
+    second = None if st.cost is None else st.cost[~test]
+    model = learner.fit(st.features[~test], paid[~test], seed, second)
     chosen = model.choose(st.features[test])
     sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
     picked = model.choice.chosen if isinstance(model, AutoModel) else None
-    return np.flatnonzero(test), chosen, sbs, picked
+    pre = presolve.NONE
+    if st.budgets:
+        afters = st.afters(learner.uses_features)
+        held = train_held_out(learner, model, st.features[~test], paid[~test], seed, second)
+        pre, _ = presolve.choose(st.loss[~test], tuple(a[~test] for a in afters), paid[~test], st.budgets, held)
+    after = paid if pre.algorithm is None else st.afters(learner.uses_features)[st.budgets.index(pre.budget)]
+    cost = presolve.schedule_loss(st.loss[test], after[test], paid[test], chosen, pre)
+    by_pre = 0 if pre.algorithm is None else int((st.loss[test, pre.algorithm] <= pre.budget).sum())
+    return Fold(np.flatnonzero(test), cost, chosen, sbs, picked, pre, by_pre)
 
 
 @dataclass(frozen=True)
@@ -188,6 +259,9 @@ class Result:
     selector: float  # mean over the repetitions
     selector_runs: tuple[float, ...]  # one per repetition
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
+    presolve: float = 0.0  # the largest pre-solving budget tried, a fraction of the cutoff; 0: none
+    presolvers: dict[str, int] = field(default_factory=dict)  # per outer fold fit: the pre-solver chosen
+    solved_by_presolver: float = 0.0  # test instances the pre-solvers solved, per CV repetition and fit
 
     def gap_of(self, score: float, sbs: float | None = None) -> float | None:
         """(SBS - score) / (SBS - VBS), the overall SBS unless another is given; negative when
@@ -226,19 +300,23 @@ class Result:
         return {
             "selector": self.selector_name, "score": self.selector, "scores": list(self.selector_runs),
             "sd": self.selector_sd, "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds,
-            "auto_chose": self.chosen,
+            "auto_chose": self.chosen, "presolve_budget": self.presolve or None,
+            "presolvers": self.presolvers if self.presolve else None,
+            "solved_by_presolver": self.solved_by_presolver if self.presolve else None,
         }
 
 
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
              charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
-             jobs: int = 1) -> Result:
+             jobs: int = 1, presolve: float = 0.0) -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
-    ``repetitions`` fits with their own seeds (for a learner with randomness), averaged."""
+    ``repetitions`` fits with their own seeds (for a learner with randomness), averaged.
+    ``presolve`` > 0: a pre-solver (or none) chosen per fold on the training rows, budgets up to
+    that fraction of the cutoff, scored as the OASC validator scores a schedule."""
     if repetitions < 1:
         raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)
-    st = setup(sc, measure, steps, charge_costs, cost_measure)
+    st = setup(sc, measure, steps, charge_costs, cost_measure, presolve)
     sign = -1.0 if sc.maximize[m] else 1.0
     best_overall = int(np.argmin(st.loss.mean(axis=0)))
     where = [(rep, cv, int(fold)) for rep in range(repetitions) for cv in sorted(sc.folds)
@@ -252,13 +330,16 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
     per_rep: dict[int, list[float]] = {}
     sbs_scores: list[float] = []
     chosen: Counter[str] = Counter()
-    paid = st.charged if learner.uses_features else st.loss
-    for (rep, _, _), (rows, picked, sbs, auto) in zip(where, done):
-        per_rep.setdefault(rep, []).append(float(paid[rows, picked].sum()))
+    presolvers: Counter[str] = Counter()
+    by_pre = 0
+    for (rep, _, _), f in zip(where, done):
+        per_rep.setdefault(rep, []).append(float(f.paid.sum()))
         if rep == 0:
-            sbs_scores.append(float(st.loss[rows, sbs].sum()))
-        if auto is not None:
-            chosen[auto] += 1
+            sbs_scores.append(float(st.loss[f.rows, f.sbs].sum()))
+        if f.auto is not None:
+            chosen[f.auto] += 1
+        presolvers[f.pre.name(sc.algorithms)] += 1
+        by_pre += f.by_pre
     n_cv = len(sc.folds)
     runs = tuple(sign * sum(v) / (len(st.loss) * n_cv) for _, v in sorted(per_rep.items()))
     return Result(
@@ -268,5 +349,8 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
         presolved=st.presolved, cv_repetitions=n_cv, repetitions=repetitions, seed=seed,
         vbs=sign * float(st.loss.min(axis=1).mean()), sbs=sign * float(st.loss[:, best_overall].mean()),
         sbs_name=sc.algorithms[best_overall], sbs_folds=sign * sum(sbs_scores) / (len(st.loss) * n_cv),
-        selector_name=learner.describe(), selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
+        selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff)" if presolve else ""),
+        selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
+        presolve=presolve, presolvers=dict(presolvers) if presolve else {},
+        solved_by_presolver=by_pre / (n_cv * repetitions),
     )

@@ -155,6 +155,8 @@ def evaluate(
     repetitions: int = typer.Option(1, "--repetitions", metavar="R", help="Fit every fold R times with their own seeds and average (the spread is reported)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the learners' randomness and of auto's inner folds."),
     jobs: int = typer.Option(1, "--jobs", metavar="N", help="Processes for the folds (the folds are independent)."),
+    presolve: bool = typer.Option(False, "--presolve", help="Put a pre-solver ahead of each selector (the OASC practice): per outer fold, the algorithm and budget (or none) that the training folds' held-out choices say pay best; scored as the OASC validator scores schedules. Runtime scenarios only."),
+    presolve_budget: float = typer.Option(0.1, "--presolve-budget", metavar="F", help="--presolve: the largest budget tried, as a fraction of the cutoff (7 budgets from 1% of it up)."),
     param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A learner's setting (repeatable; for every --selector given, so each must have it), e.g. --param trees=300, or --param repeats=3 for auto; `aslib learners` lists the settings."),
     as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:
@@ -166,6 +168,9 @@ def evaluate(
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)
+    check_number("--presolve-budget", presolve_budget, low=0)
+    if not 0 < presolve_budget < 1:
+        fail(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {presolve_budget:g}")
     for option, value in (("--repetitions", repetitions), ("--jobs", jobs)):
         if value < 1:
             fail(f"{option}: must be at least 1, got {value}")
@@ -177,7 +182,8 @@ def evaluate(
         scenario = read_scenario(directory)
         wanted = tuple(s.strip() for s in steps.split(",") if s.strip()) if steps is not None else None
         results = [cross_validate(scenario, learner, measure=measure, steps=wanted, charge_costs=not no_feature_costs,
-                                  repetitions=repetitions, seed=seed, jobs=jobs) for learner in learners]
+                                  repetitions=repetitions, seed=seed, jobs=jobs,
+                                  presolve=presolve_budget if presolve else 0.0) for learner in learners]
     if as_json:
         print_json({**results[0].facts(), "selectors": [r.scores() for r in results]})
         return
@@ -202,6 +208,8 @@ def _show(results: list[Any]) -> None:
     charged = ("feature costs charged" if first.costs_charged else "no feature costs charged")
     chose = "; ".join(f"auto chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
                       for r in results if r.chosen)
+    pre = "; ".join(f"pre-solvers per fold: {', '.join(f'{k} ({v})' for k, v in sorted(r.presolvers.items()))}, "
+                    f"{r.solved_by_presolver:g} test instances solved by them" for r in results if r.presolve)
     show_table(f"{first.scenario}: mean {unit} per instance, test folds ({better} is better)",
                ("", "score", "sd", "gap closed"), rows,
                caption=f"{first.instances} instances, {first.algorithms} algorithms, {first.features_used} of "
@@ -209,7 +217,7 @@ def _show(results: list[Any]) -> None:
                        f"{f', {first.presolved} presolved' if first.presolved else ''}; {first.cv_repetitions} CV "
                        f"repetition(s) x {first.repetitions} fit(s) (sd: over the fits), seed {first.seed}. Gap closed = "
                        f"(SBS - selector) / (SBS - VBS), negative when worse than the SBS."
-                       + (f" {chose}." if chose else ""))
+                       + (f" {chose}." if chose else "") + (f" {pre}." if pre else ""))
 
 
 @app.command()

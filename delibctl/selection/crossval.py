@@ -73,8 +73,13 @@ class Choice:
 
 @dataclass(frozen=True)
 class AutoModel(Model):
+    """The chosen model, what was chosen, and the chosen configuration's held-out arms on the
+    training rows it was chosen on (its inner cross-validation's, first split): what a
+    pre-solving schedule is searched against without a further cross-validation."""
+
     model: Model
     choice: Choice = field(repr=False)
+    held_out: np.ndarray | None = field(default=None, repr=False)
 
     def choose(self, features: np.ndarray) -> np.ndarray:
         return self.model.choose(features)
@@ -207,4 +212,5 @@ class Auto(Learner):
         # ties to the earlier (simpler) candidate; or the earliest within one standard error
         best = int(np.argmin(means)) if self.pick == "best" else inner.within_one_se()
         choice = Choice(inner.pool[best].describe(), tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means)))
-        return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice)
+        return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice,
+                         inner.chosen[:len(loss), best])

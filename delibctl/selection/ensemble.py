@@ -92,4 +92,6 @@ class Ensemble(Auto):
         members = tuple(self.refit(inner.pool[c], features, loss, seed, cost) for c in top)
         shown = " + ".join(inner.pool[c].name for c in top)
         scores = tuple((c.describe(), float(m)) for c, m in zip(inner.pool, inner.means()))
-        return AutoModel(VoteModel(members, np.ones(len(top)), loss.shape[1], arm_means(loss)), Choice(shown, scores))
+        held = vote(inner.chosen[:len(loss)][:, top], np.ones(len(top)), loss.shape[1], arm_means(inner.loss))
+        return AutoModel(VoteModel(members, np.ones(len(top)), loss.shape[1], arm_means(loss)), Choice(shown, scores),
+                         held)

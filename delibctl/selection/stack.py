@@ -137,4 +137,5 @@ class Stack(Auto):
                            for c in used)
         scores = tuple((c.describe(), float(m)) for c, m in zip(pool, own))
         model = StackModel(members, weights[used], scale, arm_means(loss))  # type: ignore[arg-type]
-        return AutoModel(model, Choice(shown, scores))
+        held = lowest(combined(list(predictions[:len(loss)].transpose(1, 0, 2)), weights), arm_means(inner_loss))
+        return AutoModel(model, Choice(shown, scores), held)

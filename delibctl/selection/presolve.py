@@ -1,0 +1,78 @@
+"""A pre-solving schedule: one algorithm run for a short budget before the features are computed.
+
+The OASC practice (Lindauer, van Rijn and Kotthoff, "The algorithm selection competitions 2015 and
+2017", AIJ 2019): a selector may put a *pre-solver* ahead of its choice. On an instance the
+pre-solver ``a0`` runs for ``budget`` seconds; if it solves the instance in that time, that is the
+instance's time, and no feature is computed. Otherwise the budget is spent, the features are
+computed and the selector's algorithm runs in the time left (from scratch, even when it is
+``a0``). Scored as the OASC validator scores a schedule: the time used is summed entry by entry,
+an instance is solved by the first entry that solves it within its budget and within the cutoff,
+and one that is not solved in the cutoff costs PAR10.
+
+What a selector pays after a spent budget (``after[b]``, instances x algorithms: the budget, the
+features and the algorithm, PAR10 beyond the cutoff) is the scenario's to compute; this module
+only searches and scores. The pre-solver and its budget are chosen on the training instances
+alone, against the selector's *held-out* choices there (a choice made by a model that did not
+see the instance), so that the search sees the selector's real mistakes on easy instances, which
+a pre-solver repairs, rather than a fitted model's near-perfect choices on its own training rows.
+Pure: arrays in, arrays out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# The budgets tried, as fractions of the largest (``--presolve-budget`` x the cutoff); fixed before
+# any scenario was scored with a pre-solver, a log-spaced grid of 7 like the grids of auto's learners.
+BUDGET_STEPS = (0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0)
+
+
+@dataclass(frozen=True)
+class Presolver:
+    """``algorithm`` (an index) run for ``budget`` seconds ahead of the selector; ``algorithm``
+    None: no pre-solver (the selector alone)."""
+
+    algorithm: int | None
+    budget: float
+
+    def name(self, algorithms: tuple[str, ...]) -> str:
+        return "none" if self.algorithm is None else f"{algorithms[self.algorithm]}@{self.budget:.4g}s"
+
+
+NONE = Presolver(None, 0.0)
+
+
+def budgets(cutoff: float, largest: float) -> tuple[float, ...]:
+    """The budgets tried, in seconds: ``BUDGET_STEPS`` of ``largest`` x ``cutoff``."""
+    return tuple(step * largest * cutoff for step in BUDGET_STEPS)
+
+
+def schedule_loss(loss: np.ndarray, after: np.ndarray, plain: np.ndarray, chosen: np.ndarray,
+                  pre: Presolver) -> np.ndarray:
+    """Per row, what the schedule costs: the pre-solver's time where it solves the row within its
+    budget, else ``after`` (the spent budget, the features, the chosen algorithm) of the chosen
+    arm. ``loss`` is the uncharged loss (a run's time, PAR10 where it failed); ``plain`` what the
+    chosen arm costs with no pre-solver, used when ``pre`` is NONE."""
+    rows = np.arange(len(chosen))
+    if pre.algorithm is None:
+        return plain[rows, chosen]
+    first = loss[:, pre.algorithm]
+    return np.where(first <= pre.budget, first, after[rows, chosen])
+
+
+def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, budget_s: tuple[float, ...],
+           chosen: np.ndarray) -> tuple[Presolver, float]:
+    """The pre-solver and budget with the lowest mean schedule loss over these rows, given the
+    selector's (held-out) choices ``chosen``, and that mean; NONE when none is lower than the
+    selector alone. Ties go to no pre-solver, then the smaller budget, then the earlier
+    algorithm: the least that does as well."""
+    best, best_mean = NONE, float(schedule_loss(loss, plain, plain, chosen, NONE).mean())
+    for budget, after in zip(budget_s, afters):
+        for a in range(loss.shape[1]):
+            pre = Presolver(a, budget)
+            mean = float(schedule_loss(loss, after, plain, chosen, pre).mean())
+            if mean < best_mean - 1e-9 * max(1.0, abs(best_mean)):
+                best, best_mean = pre, mean
+    return best, best_mean
