@@ -29,9 +29,9 @@ import numpy as np
 from delibctl.aslib.scenario import Scenario
 from delibctl.seeding import selection_seed
 from delibctl.selection import presolve
-from delibctl.selection.crossval import AutoModel, held_out_choices, kfold
-from delibctl.selection.learner import Learner, Model
-from delibctl.selection.presolve import Presolver, budgets
+from delibctl.selection.crossval import AutoModel
+from delibctl.selection.learner import Learner
+from delibctl.selection.presolve import Presolver, Schedules, budgets
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -188,15 +188,6 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
     return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second, tried, after, after_plain)
 
 
-def train_held_out(learner: Learner, model: Model, features: np.ndarray, paid: np.ndarray, seed: int,
-                   cost: np.ndarray | None) -> np.ndarray:
-    """The learner's held-out arm on each training row: its own inner cross-validation's where it
-    ran one (``auto``, ``ensemble``, ``stack``), else a 5-fold cross-validation of it here."""
-    if isinstance(model, AutoModel) and model.held_out is not None:
-        return model.held_out
-    return held_out_choices(learner, features, paid, kfold(len(paid), min(5, len(paid)), seed), seed, cost)
-
-
 @dataclass(frozen=True)
 class Fold:
     """One outer fold's outcome: its test rows, what each costs, the arms chosen, the training
@@ -218,15 +209,15 @@ def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
     test = fold_of == fold
     paid = st.paid(learner.uses_features)
     second = None if st.cost is None else st.cost[~test]
-    model = learner.fit(st.features[~test], paid[~test], seed, second)
+    pre = presolve.NONE
+    if st.budgets:
+        schedules = Schedules(st.loss[~test], tuple(a[~test] for a in st.afters(learner.uses_features)), st.budgets)
+        model, pre = learner.fit_scheduled(st.features[~test], paid[~test], seed, second, schedules)
+    else:
+        model = learner.fit(st.features[~test], paid[~test], seed, second)
     chosen = model.choose(st.features[test])
     sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
     picked = model.choice.chosen if isinstance(model, AutoModel) else None
-    pre = presolve.NONE
-    if st.budgets:
-        afters = st.afters(learner.uses_features)
-        held = train_held_out(learner, model, st.features[~test], paid[~test], seed, second)
-        pre, _ = presolve.choose(st.loss[~test], tuple(a[~test] for a in afters), paid[~test], st.budgets, held)
     after = paid if pre.algorithm is None else st.afters(learner.uses_features)[st.budgets.index(pre.budget)]
     cost = presolve.schedule_loss(st.loss[test], after[test], paid[test], chosen, pre)
     by_pre = 0 if pre.algorithm is None else int((st.loss[test, pre.algorithm] <= pre.budget).sum())

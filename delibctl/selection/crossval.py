@@ -15,6 +15,7 @@ import numpy as np
 
 from delibctl.seeding import rng
 from delibctl.selection.learner import Learner, Model
+from delibctl.selection.presolve import Presolver, Schedules
 
 
 def kfold(n: int, k: int, seed: int) -> np.ndarray:
@@ -214,3 +215,20 @@ class Auto(Learner):
         choice = Choice(inner.pool[best].describe(), tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means)))
         return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice,
                          inner.chosen[:len(loss), best])
+
+    def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
+                      schedules: Schedules) -> tuple[Model, Presolver]:
+        """The candidate and the pre-solver chosen together: every candidate's held-out choices
+        scored with the best pre-solver ahead of them (or none), the lowest taken. So a single
+        best after a pre-solver (a static schedule) competes with a selector alone. ``pick=1se``
+        keeps its own rule for the candidate, then searches the pre-solver for it."""
+        if self.pick != "best":
+            return super().fit_scheduled(features, loss, seed, cost, schedules)
+        inner = self.scored(features, loss, seed, cost)
+        tiled = schedules.tiled(self.repeats)
+        options = [tiled.best(inner.loss, inner.chosen[:, c]) for c in range(len(inner.pool))]
+        best = min(range(len(options)), key=lambda c: (options[c][1], c))
+        choice = Choice(inner.pool[best].describe(), tuple((c.describe(), m) for c, (_, m) in zip(inner.pool, options)))
+        model = AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice,
+                          inner.chosen[:len(loss), best])
+        return model, options[best][0]

@@ -21,6 +21,7 @@ import numpy as np
 
 from delibctl.selection.crossval import Auto, AutoModel, Choice, InnerScores, held_out_loss, mean_loss
 from delibctl.selection.learner import Learner, Model, arm_means, lowest
+from delibctl.selection.presolve import Presolver, Schedules
 
 
 def vote(choices: np.ndarray, weights: np.ndarray, arms: int, pooled: np.ndarray) -> np.ndarray:
@@ -34,9 +35,10 @@ def vote(choices: np.ndarray, weights: np.ndarray, arms: int, pooled: np.ndarray
     return lowest(-votes, pooled)
 
 
-def ranked_learners(inner: InnerScores) -> list[int]:
-    """The best setting of every learner (by name), best first (ties to the earlier candidate)."""
-    means = inner.means()
+def ranked_learners(inner: InnerScores, means: np.ndarray | None = None) -> list[int]:
+    """The best setting of every learner (by name), best first (ties to the earlier candidate),
+    by ``means`` (default: each candidate's mean held-out loss)."""
+    means = inner.means() if means is None else means
     seen: set[str] = set()
     out: list[int] = []
     for c in sorted(range(len(inner.pool)), key=lambda c: (means[c], c)):
@@ -85,13 +87,37 @@ class Ensemble(Auto):
         super().__init__(inner, choices, refit_trees, repeats, inner_trees)
         self.params["size"], self.size = size, size
 
+    def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
+                      schedules: Schedules) -> tuple[Model, Presolver]:
+        """The voters, k and the pre-solver chosen together on the same held-out choices: the
+        learners ranked by their best setting's loss with its best pre-solver ahead (or none),
+        and for every k the vote's loss with the vote's best pre-solver; the lowest (k, pre-solver)
+        taken, ties to the smaller k."""
+        inner = self.scored(features, loss, seed, cost)
+        tiled = schedules.tiled(self.repeats)
+        own = np.array([tiled.best(inner.loss, inner.chosen[:, c])[1] for c in range(len(inner.pool))])
+        ranked = ranked_learners(inner, own)[:self.size]
+        pooled = arm_means(inner.loss)
+        tried = []
+        for k in range(1, len(ranked) + 1):
+            picks = vote(inner.chosen[:, ranked[:k]], np.ones(k), inner.loss.shape[1], pooled)
+            tried.append((tiled.best(inner.loss, picks), picks))
+        k = min(range(len(tried)), key=lambda i: (tried[i][0][1], i)) + 1
+        (pre, _), picks = tried[k - 1]
+        return self._voting(inner, ranked[:k], features, loss, seed, cost, picks[:len(loss)], own), pre
+
+    def _voting(self, inner: InnerScores, top: list[int], features: np.ndarray, loss: np.ndarray, seed: int,
+                cost: np.ndarray | None, held: np.ndarray, means: np.ndarray) -> AutoModel:
+        """The top learners refitted on all the rows, voting; ``held`` their vote's held-out arms."""
+        members = tuple(self.refit(inner.pool[c], features, loss, seed, cost) for c in top)
+        shown = " + ".join(inner.pool[c].name for c in top)
+        scores = tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means))
+        return AutoModel(VoteModel(members, np.ones(len(top)), loss.shape[1], arm_means(loss)), Choice(shown, scores),
+                         held)
+
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> AutoModel:
         inner = self.scored(features, loss, seed, cost)
         top, _ = select(inner, self.size)
-        members = tuple(self.refit(inner.pool[c], features, loss, seed, cost) for c in top)
-        shown = " + ".join(inner.pool[c].name for c in top)
-        scores = tuple((c.describe(), float(m)) for c, m in zip(inner.pool, inner.means()))
         held = vote(inner.chosen[:len(loss)][:, top], np.ones(len(top)), loss.shape[1], arm_means(inner.loss))
-        return AutoModel(VoteModel(members, np.ones(len(top)), loss.shape[1], arm_means(loss)), Choice(shown, scores),
-                         held)
+        return self._voting(inner, top, features, loss, seed, cost, held, inner.means())

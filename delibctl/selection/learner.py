@@ -10,13 +10,19 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from delibctl.selection.presolve import Presolver, Schedules
+
 
 class Model(ABC):
-    """A fitted selector."""
+    """A fitted selector. ``held_out``: where the fit ran its own inner cross-validation, the
+    chosen configuration's held-out arm on each training row (None otherwise)."""
+
+    held_out: np.ndarray | None = None
 
     @abstractmethod
     def choose(self, features: np.ndarray) -> np.ndarray:
@@ -60,6 +66,21 @@ class Learner(ABC):
         """A model of these instances; ``seed`` fixes any randomness of the fit. ``cost`` is a
         second measure of every arm (the paper's reasoning time), used only by the paper's
         ``tolerance`` rule: the cheapest arm within a tolerance of the best."""
+
+    def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
+                      schedules: Schedules) -> tuple[Model, Presolver]:
+        """A model and the pre-solver to put ahead of it (``presolve.NONE``: none), both from these
+        instances alone. By default the model is fitted as ``fit`` fits it, and the pre-solver
+        is searched against its held-out arms on these rows: its own inner cross-validation's
+        (``Model.held_out``), else a 5-fold cross-validation of it here. A learner that chooses
+        among candidates (``auto``, ``ensemble``) overrides this to choose both at once."""
+        from delibctl.selection.crossval import held_out_choices, kfold
+
+        model = self.fit(features, loss, seed, cost)
+        held = model.held_out
+        if held is None:
+            held = held_out_choices(self, features, loss, kfold(len(loss), min(5, len(loss)), seed), seed, cost)
+        return model, schedules.best(loss, held)[0]
 
     @classmethod
     def from_params(cls, given: dict[str, str]) -> Learner:

@@ -76,3 +76,26 @@ def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, 
             if mean < best_mean - 1e-9 * max(1.0, abs(best_mean)):
                 best, best_mean = pre, mean
     return best, best_mean
+
+
+@dataclass(frozen=True)
+class Schedules:
+    """What the pre-solving search needs on a set of training rows: the uncharged loss (a
+    pre-solver's own time, PAR10 where it fails), what every algorithm costs after each budget
+    is spent (``afters``), and the budgets."""
+
+    loss: np.ndarray
+    afters: tuple[np.ndarray, ...]
+    budgets: tuple[float, ...]
+
+    def tiled(self, times: int) -> Schedules:
+        """The same rows ``times`` over (an inner cross-validation's repeated splits, one after
+        the other)."""
+        if times == 1:
+            return self
+        return Schedules(np.tile(self.loss, (times, 1)), tuple(np.tile(a, (times, 1)) for a in self.afters),
+                         self.budgets)
+
+    def best(self, plain: np.ndarray, chosen: np.ndarray) -> tuple[Presolver, float]:
+        """``choose`` on these rows: the best pre-solver ahead of ``chosen``, and its mean loss."""
+        return choose(self.loss, self.afters, plain, self.budgets, chosen)

@@ -1,0 +1,259 @@
+"""Pre-solving schedules (issue 29, item 2's option): one algorithm run for a short budget ahead
+of the selector, scored as the OASC validator scores schedules, chosen on the training folds only.
+
+The reference scorer below walks a schedule entry by entry from the scenario's raw runs, as the
+OASC 2017 validator does (Lindauer, van Rijn and Kotthoff, AIJ 2019; its validator is a modified
+version of AutoFolio's ``validate_runtime``): each entry adds the time it used, the first entry that
+solves the instance within its budget and the cutoff ends it, and an instance not solved within
+the cutoff costs PAR10. The code under test computes the same from loss matrices.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from support import CSP_SCENARIO as CSP
+from typer.testing import CliRunner
+
+from delibctl.aslib.scenario import Scenario, read_scenario
+from delibctl.aslib.select import Setup, _fold_task, evaluate, setup, used_steps
+from delibctl.cli.app import app
+from delibctl.selection import presolve
+from delibctl.selection.classes import ConstantModel, SingleBest
+from delibctl.selection.crossval import Auto, kfold
+from delibctl.selection.learner import Learner, Model
+from delibctl.selection.presolve import NONE, Presolver
+
+runner = CliRunner()
+
+
+def oasc_time(sc: Scenario, instance: int, schedule: list[Any]) -> float:
+    """The OASC validator's score of one instance's schedule: entries are (algorithm, budget)
+    pairs, the string "features" (the default steps, in description order), or an algorithm index
+    alone (the rest of the cutoff). From the raw runs: one run per instance and algorithm."""
+    cutoff = sc.cutoff_time
+    assert cutoff is not None
+    runs = {int(a): (float(v), bool(ok)) for i, a, v, ok in
+            zip(sc.run_instance, sc.run_algorithm, sc.run_values[:, 0], sc.run_ok) if i == instance}
+    used = 0.0
+    for entry in schedule:
+        if entry == "features":
+            solved = False
+            for step in used_steps(sc):
+                s = sc.feature_steps.index(step)
+                cost = sc.step_costs[instance, s] if sc.step_costs is not None else 0.0
+                used += 0.0 if math.isnan(cost) else float(cost)
+                if sc.presolved is not None and sc.presolved[instance, s]:
+                    solved = True
+                    break
+        else:
+            algorithm, budget = entry if isinstance(entry, tuple) else (entry, math.inf)
+            time, ok = runs[algorithm]
+            time = time if ok and np.isfinite(time) else 10 * cutoff  # a failed run: PAR10, as aslib_scenario reads it
+            used += min(time, budget)
+            solved = ok and time <= budget
+        if solved and used <= cutoff:
+            return used
+        if used >= cutoff:
+            return 10 * cutoff
+    return 10 * cutoff  # the schedule ended unsolved: a timeout
+
+
+def test_a_schedule_is_scored_as_the_oasc_validator_scores_it(csp: Any) -> None:
+    assert len(set(zip(csp.run_instance, csp.run_algorithm))) == len(csp.run_instance)  # one run per pair
+    st = setup(csp, presolve=0.1)
+    assert st.budgets == pytest.approx([1.2, 3.0, 6.0, 12.0, 30.0, 60.0, 120.0])  # up to a tenth of 1200 s
+    rng = np.random.default_rng(7)
+    chosen = rng.integers(0, len(csp.algorithms), size=len(csp.instances))
+    n = len(csp.instances)
+    for algorithm in (0, 5, 11):
+        for b, budget in enumerate(st.budgets):
+            pre = Presolver(algorithm, budget)
+            ours = presolve.schedule_loss(st.loss, st.after[b], st.charged, chosen, pre)
+            theirs = [oasc_time(csp, i, [(algorithm, budget), "features", int(chosen[i])]) for i in range(n)]
+            np.testing.assert_allclose(ours, theirs, rtol=1e-12, err_msg=pre.name(csp.algorithms))
+            # a selector that computes no features (the SBS): the pre-solver, then the algorithm
+            plain = presolve.schedule_loss(st.loss, st.after_plain[b], st.loss, chosen, pre)
+            theirs = [oasc_time(csp, i, [(algorithm, budget), int(chosen[i])]) for i in range(n)]
+            np.testing.assert_allclose(plain, theirs, rtol=1e-12)
+    # no pre-solver: the features, then the algorithm (the charged loss of the selector alone)
+    alone = presolve.schedule_loss(st.loss, st.charged, st.charged, chosen, NONE)
+    np.testing.assert_allclose(alone, [oasc_time(csp, i, ["features", int(chosen[i])]) for i in range(n)])
+
+
+def test_a_pre_solver_saves_the_features_restarts_its_algorithm_and_counts_a_spent_budget(tmp_path: Path) -> None:
+    """On the tiny scenario: A solves even instances in 1 s, B odd ones in 2 s; the features cost
+    0.25 + 0.5 s. A ahead for 1.25 s solves an even instance in 1 s (no feature cost); on an odd
+    one the budget is spent: 1.25 + 0.75 + 2 s with B, and with A again (restarted) a timeout."""
+    from tests.test_aslib import perfect_feature_scenario
+
+    directory = perfect_feature_scenario(tmp_path)
+    (directory / "description.txt").write_text((directory / "description.txt").read_text()
+                                               + "feature_steps:\n  Pre:\n    provides: [f1]\n  Basic:\n    provides: [f2]\n")
+    head = "@RELATION C\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE Pre NUMERIC\n@ATTRIBUTE Basic NUMERIC\n@DATA\n"
+    (directory / "feature_costs.arff").write_text(head + "".join(f"i{i},1,0.25,0.5\n" for i in range(40)))
+    sc = read_scenario(directory)
+    st = setup(sc, presolve=0.5)  # budgets 0.05 .. 5 s of the 10 s cutoff
+    b = 4
+    budget = st.budgets[b]
+    assert budget == pytest.approx(1.25)
+    pre = Presolver(0, budget)  # A
+    rows = np.array([2, 3])  # an even instance, an odd one
+    cost_b = presolve.schedule_loss(st.loss[rows], st.after[b][rows], st.charged[rows], np.array([1, 1]), pre)
+    assert cost_b == pytest.approx([1.0, 1.25 + 0.75 + 2.0])
+    cost_a = presolve.schedule_loss(st.loss[rows], st.after[b][rows], st.charged[rows], np.array([0, 0]), pre)
+    assert cost_a == pytest.approx([1.0, 100.0])  # A times out on odd instances: PAR10 of the 10 s cutoff
+
+
+def test_no_pre_solver_unless_it_pays_and_ties_go_to_the_least() -> None:
+    # two algorithms, four rows; the selector is right everywhere: nothing to repair
+    loss = np.array([[1.0, 5.0], [5.0, 1.0], [1.0, 5.0], [5.0, 1.0]])
+    plain = loss + 1.0  # 1 s of features
+    afters = (plain + 0.5, plain + 2.0)
+    right = np.array([0, 1, 0, 1])
+    assert presolve.choose(loss, afters, plain, (0.5, 2.0), right)[0] == NONE
+    # the selector is wrong on the first two rows: A for 2 s solves the first at 1 s, repairing it
+    wrong = np.array([1, 0, 0, 1])
+    pre, mean = presolve.choose(loss, afters, plain, (0.5, 2.0), wrong)
+    assert pre == Presolver(0, 2.0)
+    assert mean == pytest.approx(np.mean([1.0, 5.0 + 1 + 2, 1.0, 1.0 + 1 + 2]))
+    # two pre-solvers equally good: the smaller budget, then the earlier algorithm
+    same = (plain + 0.5, plain + 0.5)
+    assert presolve.choose(loss, same, plain, (1.0, 2.0), wrong)[0] == Presolver(0, 1.0)
+
+
+def test_the_pre_solver_is_chosen_on_the_training_folds_only(csp: Any) -> None:
+    """Whatever the test fold's runs say, the fold's pre-solver is the same; changing the
+    training folds' runs changes it (so the check can fail)."""
+    st = setup(csp, presolve=0.1)
+    fold_of = csp.folds[min(csp.folds)]
+    test = fold_of == 1
+    base = _fold_task((Fixed(), st, fold_of, 1, 3))
+
+    def altered(rows: np.ndarray, algorithm: int) -> Setup:
+        loss, after = st.loss.copy(), [a.copy() for a in st.after_plain]
+        loss[rows, algorithm] = 0.5  # solved in half a second
+        return Setup(st.features, loss, st.charged, st.steps, st.charges, st.presolved, st.cost, st.budgets,
+                     st.after, tuple(after))
+
+    other = (base.pre.algorithm or 0) + 1
+    assert _fold_task((Fixed(), altered(test, other), fold_of, 1, 3)).pre == base.pre
+    moved = _fold_task((Fixed(), altered(~test, other), fold_of, 1, 3)).pre
+    assert moved == Presolver(other, st.budgets[0])
+
+
+class Fixed(Learner):
+    """Always the first algorithm, computing no features: a selector the runs cannot move."""
+
+    name = "fixed"
+    uses_features = False
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+        return ConstantModel(0)
+
+
+def test_auto_searches_the_pre_solver_on_its_own_inner_held_out_choices(csp: Any) -> None:
+    """auto's model carries the chosen candidate's inner held-out arms on its training rows: for
+    the single best, the best of the other inner folds, row by row."""
+    st = setup(csp)
+    model = Auto(inner=3, choices=(SingleBest(),)).fit(st.features, st.charged, 4)
+    assert model.held_out is not None
+    folds = kfold(len(st.loss), 3, 4)
+    expected = np.empty(len(st.loss), dtype=np.int64)
+    for f in range(3):
+        expected[folds == f] = int(np.argmin(st.charged[folds != f].mean(axis=0)))
+    np.testing.assert_array_equal(model.held_out, expected)
+
+
+def test_presolve_on_the_command_line_names_what_it_chose(csp: Any) -> None:
+    out = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--selector", "bins",
+                                         "--presolve", "--json"]).stdout)
+    plain = evaluate(csp, SingleBest())
+    for s in out["selectors"]:
+        assert s["presolve_budget"] == 0.1 and sum(s["presolvers"].values()) == 10  # one per outer fold
+        assert 0 <= s["solved_by_presolver"] <= 100 and "after a pre-solver" in s["selector"]
+    sbs = out["selectors"][0]
+    assert sbs["score"] < plain.selector  # on CSP a pre-solver ahead of the single best pays
+    without = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--json"]).stdout)["selectors"][0]
+    assert without["presolvers"] is None and without["presolve_budget"] is None
+
+
+def test_bad_presolve_settings_are_one_line_errors(tmp_path: Path) -> None:
+    from tests.test_aslib import QUALITY, RUNS_HEADER, write
+
+    for budget in ("0", "1", "-0.1"):
+        result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--presolve", "--presolve-budget", budget])
+        assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0, result.output
+        assert "--presolve-budget" in result.stderr
+    runs = "".join(f"i{i},1,P,{i % 3}.0,ok\ni{i},1,Q,1.5,ok\n" for i in range(10))
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n@DATA\n"
+    directory = write(tmp_path / "q", QUALITY, RUNS_HEADER.replace("runtime NUMERIC", "quality NUMERIC") + runs,
+                      features + "".join(f"i{i},1,{i}\n" for i in range(10)),
+                      "@RELATION CV\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE fold NUMERIC\n@DATA\n"
+                      + "".join(f"i{i},1,{i % 5 + 1}\n" for i in range(10)))
+    result = runner.invoke(app, ["aslib", "evaluate", str(directory), "--presolve"])
+    assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0, result.output
+    assert "--presolve: needs a runtime measure" in result.stderr
+
+
+def test_ensemble_and_stack_carry_their_combinations_inner_held_out_arms(csp: Any) -> None:
+    """ensemble's held-out arms are its chosen vote over the members' inner held-out choices;
+    stack's the choices of its combined inner predictions: one arm per training row."""
+    from delibctl.registry import LEARNERS
+    from delibctl.selection.ensemble import Ensemble, select, vote
+    from delibctl.selection.learner import arm_means
+
+    st = setup(csp)
+    pool = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("classification")(trees=10))
+    ens = Ensemble(inner=3, choices=pool)
+    model = ens.fit(st.features, st.charged, 2)
+    inner = ens.scored(st.features, st.charged, 2)
+    top, _ = select(inner, ens.size)
+    np.testing.assert_array_equal(model.held_out, vote(inner.chosen[:, top], np.ones(len(top)), len(csp.algorithms),
+                                                       arm_means(st.charged)))
+    stack = LEARNERS.load("stack")(inner=3, choices=(LEARNERS.load("regression")(trees=10), LEARNERS.load("linear")()))
+    arms = stack.fit(st.features, st.charged, 2).held_out
+    assert arms is not None and arms.shape == (len(st.loss),) and set(arms) <= set(range(len(csp.algorithms)))
+
+
+class Const(Learner):
+    """Always the arm it is given: held-out choices the test can predict."""
+
+    name = "const"
+
+    def __init__(self, arm: int = 0) -> None:
+        super().__init__(arm=arm)
+        self.arm = arm
+
+    def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+        return ConstantModel(self.arm)
+
+
+def test_auto_and_ensemble_choose_the_candidate_and_the_pre_solver_together() -> None:
+    """Arm 0 takes 10 s but times out on a tenth of the rows, arm 1 takes 20 s everywhere, arm 2
+    solves exactly that tenth in 1 s. Alone, always-1 is better (20 s against 109); with arm 2
+    ahead for 1 s, always-0 is (about 11 s against 21): chosen together, auto takes always-0 and
+    the pre-solver, which the candidate chosen alone would not have."""
+    from delibctl.selection.ensemble import Ensemble
+
+    n, cutoff = 100, 100.0
+    hard = np.arange(n) % 10 == 0
+    loss = np.column_stack([np.where(hard, 10 * cutoff, 10.0), np.full(n, 20.0), np.where(hard, 1.0, 10 * cutoff)])
+    after = np.where(loss + 1.0 <= cutoff, loss + 1.0, 10 * cutoff)
+    schedules = presolve.Schedules(loss, (after,), (1.0,))
+    features = np.arange(n, dtype=float)[:, None]
+    auto = Auto(inner=2, choices=(Const(0), Const(1)))
+    assert auto.fit(features, loss, 1).choice.chosen == "const(arm=1)"  # alone
+    model, pre = auto.fit_scheduled(features, loss, 1, None, schedules)
+    assert model.choice.chosen == "const(arm=0)" and pre == Presolver(2, 1.0)  # type: ignore[attr-defined]
+    assert dict(model.choice.scores)["const(arm=0)"] == pytest.approx(0.1 * 1.0 + 0.9 * 11.0)  # type: ignore[attr-defined]
+    ens, pre = Ensemble(inner=2, choices=(Const(0), Const(1)), size=1).fit_scheduled(features, loss, 1, None, schedules)
+    assert ens.choose(features[:3]).tolist() == [0, 0, 0] and pre == Presolver(2, 1.0)
+    # a learner without its own search: fitted as fit fits it, the pre-solver searched for it
+    model, pre = Const(1).fit_scheduled(features, loss, 1, None, schedules)
+    assert pre == Presolver(2, 1.0)  # for always-1: 1 s on the hard tenth, 21 s elsewhere; 19 s against 20
