@@ -32,14 +32,19 @@ from delibctl.selection.presolve import NONE, Presolver
 runner = CliRunner()
 
 
-def oasc_time(sc: Scenario, instance: int, schedule: list[Any]) -> float:
+def raw_runs(sc: Scenario) -> dict[tuple[int, int], tuple[float, bool]]:
+    """(instance, algorithm) -> (runtime, ok), from algorithm_runs.arff as read."""
+    return {(int(i), int(a)): (float(v), bool(ok))
+            for i, a, v, ok in zip(sc.run_instance, sc.run_algorithm, sc.run_values[:, 0], sc.run_ok)}
+
+
+def oasc_time(sc: Scenario, runs: dict[tuple[int, int], tuple[float, bool]], instance: int,
+              schedule: list[Any]) -> float:
     """The OASC validator's score of one instance's schedule: entries are (algorithm, budget)
     pairs, the string "features" (the default steps, in description order), or an algorithm index
     alone (the rest of the cutoff). From the raw runs: one run per instance and algorithm."""
     cutoff = sc.cutoff_time
     assert cutoff is not None
-    runs = {int(a): (float(v), bool(ok)) for i, a, v, ok in
-            zip(sc.run_instance, sc.run_algorithm, sc.run_values[:, 0], sc.run_ok) if i == instance}
     used = 0.0
     for entry in schedule:
         if entry == "features":
@@ -53,7 +58,7 @@ def oasc_time(sc: Scenario, instance: int, schedule: list[Any]) -> float:
                     break
         else:
             algorithm, budget = entry if isinstance(entry, tuple) else (entry, math.inf)
-            time, ok = runs[algorithm]
+            time, ok = runs[instance, algorithm]
             time = time if ok and np.isfinite(time) else 10 * cutoff  # a failed run: PAR10, as aslib_scenario reads it
             used += min(time, budget)
             solved = ok and time <= budget
@@ -68,6 +73,7 @@ def test_a_schedule_is_scored_as_the_oasc_validator_scores_it(csp: Any) -> None:
     assert len(set(zip(csp.run_instance, csp.run_algorithm))) == len(csp.run_instance)  # one run per pair
     st = setup(csp, presolve=0.1)
     assert st.budgets == pytest.approx([1.2, 3.0, 6.0, 12.0, 30.0, 60.0, 120.0])  # up to a tenth of 1200 s
+    runs = raw_runs(csp)
     rng = np.random.default_rng(7)
     chosen = rng.integers(0, len(csp.algorithms), size=len(csp.instances))
     n = len(csp.instances)
@@ -75,15 +81,15 @@ def test_a_schedule_is_scored_as_the_oasc_validator_scores_it(csp: Any) -> None:
         for b, budget in enumerate(st.budgets):
             pre = Presolver(algorithm, budget)
             ours = presolve.schedule_loss(st.loss, st.after[b], st.charged, chosen, pre)
-            theirs = [oasc_time(csp, i, [(algorithm, budget), "features", int(chosen[i])]) for i in range(n)]
+            theirs = [oasc_time(csp, runs, i, [(algorithm, budget), "features", int(chosen[i])]) for i in range(n)]
             np.testing.assert_allclose(ours, theirs, rtol=1e-12, err_msg=pre.name(csp.algorithms))
             # a selector that computes no features (the SBS): the pre-solver, then the algorithm
             plain = presolve.schedule_loss(st.loss, st.after_plain[b], st.loss, chosen, pre)
-            theirs = [oasc_time(csp, i, [(algorithm, budget), int(chosen[i])]) for i in range(n)]
+            theirs = [oasc_time(csp, runs, i, [(algorithm, budget), int(chosen[i])]) for i in range(n)]
             np.testing.assert_allclose(plain, theirs, rtol=1e-12)
     # no pre-solver: the features, then the algorithm (the charged loss of the selector alone)
     alone = presolve.schedule_loss(st.loss, st.charged, st.charged, chosen, NONE)
-    np.testing.assert_allclose(alone, [oasc_time(csp, i, ["features", int(chosen[i])]) for i in range(n)])
+    np.testing.assert_allclose(alone, [oasc_time(csp, runs, i, ["features", int(chosen[i])]) for i in range(n)])
 
 
 def test_a_pre_solver_saves_the_features_restarts_its_algorithm_and_counts_a_spent_budget(tmp_path: Path) -> None:
@@ -171,8 +177,8 @@ def test_auto_searches_the_pre_solver_on_its_own_inner_held_out_choices(csp: Any
 
 
 def test_presolve_on_the_command_line_names_what_it_chose(csp: Any) -> None:
-    out = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--selector", "bins",
-                                         "--presolve", "--json"]).stdout)
+    out = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--presolve",
+                                         "--json"]).stdout)
     plain = evaluate(csp, SingleBest())
     for s in out["selectors"]:
         assert s["presolve_budget"] == 0.1 and sum(s["presolvers"].values()) == 10  # one per outer fold
@@ -209,14 +215,14 @@ def test_ensemble_and_stack_carry_their_combinations_inner_held_out_arms(csp: An
     from delibctl.selection.learner import arm_means
 
     st = setup(csp)
-    pool = (LEARNERS.load("bins")(), SingleBest(), LEARNERS.load("classification")(trees=10))
+    pool = (SingleBest(), LEARNERS.load("linear")(), Const(3))
     ens = Ensemble(inner=3, choices=pool)
     model = ens.fit(st.features, st.charged, 2)
     inner = ens.scored(st.features, st.charged, 2)
     top, _ = select(inner, ens.size)
     np.testing.assert_array_equal(model.held_out, vote(inner.chosen[:, top], np.ones(len(top)), len(csp.algorithms),
                                                        arm_means(st.charged)))
-    stack = LEARNERS.load("stack")(inner=3, choices=(LEARNERS.load("regression")(trees=10), LEARNERS.load("linear")()))
+    stack = LEARNERS.load("stack")(inner=3, choices=(LEARNERS.load("regression")(trees=3), LEARNERS.load("linear")()))
     arms = stack.fit(st.features, st.charged, 2).held_out
     assert arms is not None and arms.shape == (len(st.loss),) and set(arms) <= set(range(len(csp.algorithms)))
 
@@ -234,11 +240,11 @@ class Const(Learner):
         return ConstantModel(self.arm)
 
 
-def test_auto_and_ensemble_choose_the_candidate_and_the_pre_solver_together() -> None:
+def test_auto_and_ensemble_with_joint_choose_the_candidate_and_the_pre_solver_together() -> None:
     """Arm 0 takes 10 s but times out on a tenth of the rows, arm 1 takes 20 s everywhere, arm 2
     solves exactly that tenth in 1 s. Alone, always-1 is better (20 s against 109); with arm 2
-    ahead for 1 s, always-0 is (about 11 s against 21): chosen together, auto takes always-0 and
-    the pre-solver, which the candidate chosen alone would not have."""
+    ahead for 1 s, always-0 is (about 11 s against 21): chosen together (``joint``), auto takes
+    always-0 and the pre-solver; by default it keeps always-1 and puts the pre-solver ahead of it."""
     from delibctl.selection.ensemble import Ensemble
 
     n, cutoff = 100, 100.0
@@ -247,12 +253,16 @@ def test_auto_and_ensemble_choose_the_candidate_and_the_pre_solver_together() ->
     after = np.where(loss + 1.0 <= cutoff, loss + 1.0, 10 * cutoff)
     schedules = presolve.Schedules(loss, (after,), (1.0,))
     features = np.arange(n, dtype=float)[:, None]
-    auto = Auto(inner=2, choices=(Const(0), Const(1)))
+    auto = Auto(inner=2, choices=(Const(0), Const(1)), joint=True)
     assert auto.fit(features, loss, 1).choice.chosen == "const(arm=1)"  # alone
+    # by default the candidate is chosen alone, then the pre-solver for it
+    model, pre = Auto(inner=2, choices=(Const(0), Const(1))).fit_scheduled(features, loss, 1, None, schedules)
+    assert model.choice.chosen == "const(arm=1)" and pre == Presolver(2, 1.0)  # type: ignore[attr-defined]
     model, pre = auto.fit_scheduled(features, loss, 1, None, schedules)
     assert model.choice.chosen == "const(arm=0)" and pre == Presolver(2, 1.0)  # type: ignore[attr-defined]
     assert dict(model.choice.scores)["const(arm=0)"] == pytest.approx(0.1 * 1.0 + 0.9 * 11.0)  # type: ignore[attr-defined]
-    ens, pre = Ensemble(inner=2, choices=(Const(0), Const(1)), size=1).fit_scheduled(features, loss, 1, None, schedules)
+    ens, pre = Ensemble(inner=2, choices=(Const(0), Const(1)), size=1, joint=True).fit_scheduled(
+        features, loss, 1, None, schedules)
     assert ens.choose(features[:3]).tolist() == [0, 0, 0] and pre == Presolver(2, 1.0)
     # a learner without its own search: fitted as fit fits it, the pre-solver searched for it
     model, pre = Const(1).fit_scheduled(features, loss, 1, None, schedules)

@@ -169,7 +169,7 @@ class Auto(Learner):
     in_auto = False  # not its own candidate
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25, pick: str = "best") -> None:
+                 repeats: int = 1, inner_trees: int = 25, pick: str = "best", joint: bool = False) -> None:
         if pick not in PICKS:
             raise ValueError(f"pick: unknown {pick!r} ({', '.join(PICKS)})")
         if inner < 2:
@@ -177,8 +177,8 @@ class Auto(Learner):
         if repeats < 1:
             raise ValueError(f"inner repeats: must be at least 1, got {repeats}")
         super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}),
-                         **({"pick": pick} if pick != "best" else {}))
-        self.pick = pick
+                         **({"pick": pick} if pick != "best" else {}), **({"joint": True} if joint else {}))
+        self.pick, self.joint = pick, joint
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
         self.inner_trees = inner_trees
 
@@ -218,11 +218,12 @@ class Auto(Learner):
 
     def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
                       schedules: Schedules) -> tuple[Model, Presolver]:
-        """The candidate and the pre-solver chosen together: every candidate's held-out choices
-        scored with the best pre-solver ahead of them (or none), the lowest taken. So a single
-        best after a pre-solver (a static schedule) competes with a selector alone. ``pick=1se``
-        keeps its own rule for the candidate, then searches the pre-solver for it."""
-        if self.pick != "best":
+        """``joint``: the candidate and the pre-solver chosen together, every candidate's held-out
+        choices scored with the best pre-solver ahead of them (or none), the lowest taken; so a
+        single best after a pre-solver (a static schedule) competes with a selector alone.
+        Otherwise (the default), and with ``pick=1se``, the candidate is chosen as ``fit``
+        chooses it and the pre-solver searched for it (``Learner.fit_scheduled``)."""
+        if self.pick != "best" or not self.joint:
             return super().fit_scheduled(features, loss, seed, cost, schedules)
         inner = self.scored(features, loss, seed, cost)
         tiled = schedules.tiled(self.repeats)

@@ -81,18 +81,21 @@ class Ensemble(Auto):
     summary = "the top k learners of auto's inner cross-validation vote (k chosen there)"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25, size: int = 5) -> None:
+                 repeats: int = 1, inner_trees: int = 25, size: int = 5, joint: bool = False) -> None:
         if size < 1:
             raise ValueError(f"ensemble size: must be at least 1, got {size}")
-        super().__init__(inner, choices, refit_trees, repeats, inner_trees)
+        super().__init__(inner, choices, refit_trees, repeats, inner_trees, joint=joint)
         self.params["size"], self.size = size, size
 
     def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
                       schedules: Schedules) -> tuple[Model, Presolver]:
-        """The voters, k and the pre-solver chosen together on the same held-out choices: the
-        learners ranked by their best setting's loss with its best pre-solver ahead (or none),
-        and for every k the vote's loss with the vote's best pre-solver; the lowest (k, pre-solver)
-        taken, ties to the smaller k."""
+        """``joint``: the voters, k and the pre-solver chosen together on the same held-out
+        choices: the learners ranked by their best setting's loss with its best pre-solver ahead
+        (or none), and for every k the vote's loss with the vote's best pre-solver; the lowest
+        (k, pre-solver) taken, ties to the smaller k. Otherwise (the default) the vote is chosen
+        as ``fit`` chooses it and the pre-solver searched against its held-out arms."""
+        if not self.joint:
+            return Learner.fit_scheduled(self, features, loss, seed, cost, schedules)
         inner = self.scored(features, loss, seed, cost)
         tiled = schedules.tiled(self.repeats)
         own = np.array([tiled.best(inner.loss, inner.chosen[:, c])[1] for c in range(len(inner.pool))])
