@@ -94,6 +94,13 @@ def _python_path(env: Mapping[str, str]) -> list[str]:
     return [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
 
 
+def _remove_folder(path: str) -> None:
+    """The server's own temporary folder (the socket and its log), only if it is one."""
+    folder = os.path.dirname(path)
+    if os.path.basename(folder).startswith("delibctl-cmds-"):
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def serve(path: str) -> int:
     """Listen on the Unix socket ``path``; fork a command per connection; until stdin closes."""
     started_env = dict(os.environ)
@@ -119,7 +126,8 @@ def serve(path: str) -> int:
     while True:
         ready, _, _ = select.select([listener, sys.stdin, wake_r], [], [])
         if sys.stdin in ready and not os.read(sys.stdin.fileno(), 4096):
-            return 0  # the test process is gone
+            _remove_folder(path)  # the test process is gone; if it was killed, nobody else will
+            return 0
         if wake_r in ready:
             os.read(wake_r, 4096)
         if listener in ready:

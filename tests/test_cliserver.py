@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cliserver
@@ -73,3 +74,27 @@ def test_a_forked_command_is_a_process_of_its_own_that_signals_reach(tmp_path: P
                              env=cli_env(), cwd=tmp_path)
     killed.kill()
     assert killed.wait(60) == -signal.SIGKILL
+
+
+def test_a_killed_test_process_leaves_no_server_folder_behind(tmp_path: Path) -> None:
+    """The server removes its folder itself when its test process's pipe closes: after a test
+    process killed without its atexit handlers, nothing is left in the temporary folder."""
+    if os.environ.get(cliserver.FRESH_ENV) == "1":
+        pytest.skip(f"{cliserver.FRESH_ENV}=1: no command server is started")
+    script = (
+        "import os, sys, cliserver\n"
+        "done = cliserver.run([sys.executable, '-m', 'delibctl', '--version'], timeout=120)\n"
+        "assert done.returncode == 0, done.stderr\n"
+        "print(cliserver._server.folder, flush=True)\n"
+        "os._exit(0)  # as a kill would end it: no atexit, no stop()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    folder = Path(done.stdout.strip())
+    assert folder.name.startswith("delibctl-cmds-")
+    deadline = time.monotonic() + 60  # the server sees the end of its pipe and removes the folder
+    while folder.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not folder.exists(), sorted(p.name for p in folder.iterdir())
