@@ -17,8 +17,15 @@ from typer.testing import CliRunner
 from delibctl.aslib.select import evaluate, setup
 from delibctl.cli.app import app
 from delibctl.registry import LEARNERS
-from delibctl.selection.crossval import Auto, held_out_choices, kfold
-from delibctl.selection.learner import LossLearner, LossScale, PredictsLoss, arm_means
+from delibctl.selection.crossval import Auto
+from delibctl.selection.learner import (
+    LossLearner,
+    LossScale,
+    PredictsLoss,
+    arm_means,
+    held_out_choices,
+    kfold,
+)
 from delibctl.selection.pairregr import PairRegression
 from delibctl.selection.stack import Stack, nnls_weights, top_k
 

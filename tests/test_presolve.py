@@ -25,8 +25,8 @@ from delibctl.aslib.select import Setup, _fold_task, evaluate, setup, used_steps
 from delibctl.cli.app import app
 from delibctl.selection import presolve
 from delibctl.selection.classes import ConstantModel, SingleBest
-from delibctl.selection.crossval import Auto, kfold
-from delibctl.selection.learner import Learner, Model
+from delibctl.selection.crossval import Auto
+from delibctl.selection.learner import Learner, Model, kfold
 from delibctl.selection.presolve import NONE, Presolver
 
 runner = CliRunner()

@@ -22,9 +22,9 @@ from delibctl.aslib.select import evaluate, setup
 from delibctl.cli.app import app
 from delibctl.registry import LEARNERS
 from delibctl.selection.classes import ConstantModel, SingleBest
-from delibctl.selection.crossval import Auto, InnerScores, kfold, resized
+from delibctl.selection.crossval import Auto, InnerScores, resized
 from delibctl.selection.ensemble import Ensemble, ranked_learners, select, vote
-from delibctl.selection.learner import Learner, Model
+from delibctl.selection.learner import Learner, Model, kfold
 
 runner = CliRunner()
 sklearn = pytest.importorskip("sklearn", reason="the learned selectors need scikit-learn (the 'learn' extra)")

@@ -8,60 +8,12 @@ was given to fit, so under an outer cross-validation the test fold plays no part
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from delibctl.seeding import rng
-from delibctl.selection.learner import Learner, Model
+from delibctl.selection.learner import Learner, Model, Predict, arms_chosen, held_out, held_out_loss, kfold
 from delibctl.selection.presolve import Presolver, Schedules
-
-
-def kfold(n: int, k: int, seed: int) -> np.ndarray:
-    """A fold (0..k-1) for each of ``n`` instances: a seeded shuffle dealt round robin."""
-    folds = np.empty(n, dtype=np.int64)
-    folds[rng(seed, n, k).permutation(n)] = np.arange(n) % k
-    return folds
-
-
-def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
-    """The loss of the chosen arm per row (NaN where that arm was not scored)."""
-    return loss[np.arange(len(loss)), chosen]
-
-
-Predict = Callable[[Model, np.ndarray], np.ndarray]
-
-
-def arms_chosen(model: Model, features: np.ndarray) -> np.ndarray:
-    return model.choose(features)
-
-
-def held_out(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray, seed: int,
-             cost: np.ndarray | None = None, predict: Predict = arms_chosen) -> np.ndarray:
-    """``predict(model, features)`` for each instance, by a model fitted without its fold (an
-    arm per row by default; any array with a row per instance)."""
-    out: np.ndarray | None = None
-    for fold in np.unique(folds):
-        test = folds == fold
-        model = learner.fit(features[~test], loss[~test], seed, None if cost is None else cost[~test])
-        part = predict(model, features[test])
-        if out is None:
-            out = np.zeros((len(loss), *part.shape[1:]), dtype=part.dtype)
-        out[test] = part
-    return np.zeros(0, dtype=np.int64) if out is None else out
-
-
-def held_out_choices(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
-                     seed: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Each instance's arm, chosen by a model fitted without its fold."""
-    return held_out(learner, features, loss, folds, seed, cost).astype(np.int64)
-
-
-def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
-                   seed: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Each instance's loss under a model fitted without its fold."""
-    return held_out_loss(loss, held_out_choices(learner, features, loss, folds, seed, cost))
 
 
 @dataclass(frozen=True)

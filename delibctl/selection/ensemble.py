@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delibctl.selection.crossval import Auto, AutoModel, Choice, InnerScores, held_out_loss, mean_loss
-from delibctl.selection.learner import Learner, Model, arm_means, lowest
+from delibctl.selection.crossval import Auto, AutoModel, Choice, InnerScores, mean_loss
+from delibctl.selection.learner import Learner, Model, arm_means, held_out_loss, lowest
 from delibctl.selection.presolve import Presolver, Schedules
 
 

@@ -3,16 +3,21 @@
 ``features`` is (instances, features), NaN where a value is missing; ``loss`` is (instances,
 arms), lower is better, NaN where the arm was not scored on the instance (the robot's training
 scores one arm per cycle; an ASlib scenario scores them all). A model's ``choose`` gives an arm
-index per row. Nothing here reads a file or keeps global state.
+index per row. Also here, since every learner's default pre-solver search needs them: folds
+and held-out choices (a model's choices on the rows it was not fitted on). Nothing here reads a
+file or keeps global state.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+from delibctl.seeding import rng
 
 if TYPE_CHECKING:
     from delibctl.selection.presolve import Presolver, Schedules
@@ -74,8 +79,6 @@ class Learner(ABC):
         is searched against its held-out arms on these rows: its own inner cross-validation's
         (``Model.held_out``), else a 5-fold cross-validation of it here. A learner that chooses
         among candidates (``auto``, ``ensemble``) overrides this to choose both at once."""
-        from delibctl.selection.crossval import held_out_choices, kfold
-
         model = self.fit(features, loss, seed, cost)
         held = model.held_out
         if held is None:
@@ -210,3 +213,52 @@ def need_sklearn(learner: str) -> None:
         import sklearn  # noqa: F401
     except ImportError:
         raise ValueError(sklearn_missing(learner)) from None
+
+
+# ------------------------------------------------------------- folds and held-out choices
+
+
+def kfold(n: int, k: int, seed: int) -> np.ndarray:
+    """A fold (0..k-1) for each of ``n`` instances: a seeded shuffle dealt round robin."""
+    folds = np.empty(n, dtype=np.int64)
+    folds[rng(seed, n, k).permutation(n)] = np.arange(n) % k
+    return folds
+
+
+def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """The loss of the chosen arm per row (NaN where that arm was not scored)."""
+    return loss[np.arange(len(loss)), chosen]
+
+
+Predict = Callable[[Model, np.ndarray], np.ndarray]
+
+
+def arms_chosen(model: Model, features: np.ndarray) -> np.ndarray:
+    return model.choose(features)
+
+
+def held_out(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray, seed: int,
+             cost: np.ndarray | None = None, predict: Predict = arms_chosen) -> np.ndarray:
+    """``predict(model, features)`` for each instance, by a model fitted without its fold (an
+    arm per row by default; any array with a row per instance)."""
+    out: np.ndarray | None = None
+    for fold in np.unique(folds):
+        test = folds == fold
+        model = learner.fit(features[~test], loss[~test], seed, None if cost is None else cost[~test])
+        part = predict(model, features[test])
+        if out is None:
+            out = np.zeros((len(loss), *part.shape[1:]), dtype=part.dtype)
+        out[test] = part
+    return np.zeros(0, dtype=np.int64) if out is None else out
+
+
+def held_out_choices(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
+                     seed: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Each instance's arm, chosen by a model fitted without its fold."""
+    return held_out(learner, features, loss, folds, seed, cost).astype(np.int64)
+
+
+def cross_validate(learner: Learner, features: np.ndarray, loss: np.ndarray, folds: np.ndarray,
+                   seed: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Each instance's loss under a model fitted without its fold."""
+    return held_out_loss(loss, held_out_choices(learner, features, loss, folds, seed, cost))

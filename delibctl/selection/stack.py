@@ -29,8 +29,17 @@ from typing import Any
 
 import numpy as np
 
-from delibctl.selection.crossval import Auto, AutoModel, Choice, candidates, held_out_loss, mean_loss
-from delibctl.selection.learner import Learner, LossLearner, LossScale, Model, PredictsLoss, arm_means, lowest
+from delibctl.selection.crossval import Auto, AutoModel, Choice, candidates, mean_loss
+from delibctl.selection.learner import (
+    Learner,
+    LossLearner,
+    LossScale,
+    Model,
+    PredictsLoss,
+    arm_means,
+    held_out_loss,
+    lowest,
+)
 
 COMBINE = ("mean", "nnls")
 
