@@ -6,7 +6,8 @@ scored) and returns a model that chooses an arm for new instances. Learners are 
 :data:`delibctl.registry.LEARNERS`; ``aslib evaluate --selector NAME`` and the robot's
 ``learnt`` coordinator build them by name. Pure: arrays in, arrays out.
 
-- :mod:`.learner`: the ``Learner`` / ``Model`` interface, feature imputation, loss scaling;
+- :mod:`.learner`: the ``Learner`` / ``Model`` interface, feature imputation, loss scaling, folds
+  and held-out choices;
 - :mod:`.classes`: the paper's class table over binned features (``bins``) and the single best (``sbs``);
 - :mod:`.forests`: per-arm regression and pairwise cost-sensitive classification (scikit-learn);
 - :mod:`.partition`: a learned partition, a tree whose leaves are problem classes holding the
@@ -14,5 +15,7 @@ scored) and returns a model that chooses an arm for new instances. Learners are 
 - :mod:`.pairregr`: pairwise regression of every pair of arms' loss difference;
 - :mod:`.crossval`: folds, and ``auto``, which picks a learner by cross-validation inside the
   training data only; :mod:`.ensemble` lets the best of that cross-validation vote and
-  :mod:`.stack` averages (or stacks) the predicted losses of its regressors.
+  :mod:`.stack` averages (or stacks) the predicted losses of its regressors;
+- :mod:`.presolve`: a pre-solver run for a short budget ahead of a selector (the OASC practice),
+  searched on the training rows' held-out choices (``Learner.fit_scheduled``).
 """
