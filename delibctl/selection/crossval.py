@@ -1,4 +1,5 @@
-"""Cross-validation inside the training data: folds, and ``auto``, a learner that chooses.
+"""Cross-validation inside the training data: ``auto``, a learner that chooses (the folds and
+held-out choices it uses are :mod:`.learner`'s).
 
 ``auto`` splits its training instances into inner folds, scores every registered learner and
 every setting in its ``grid`` on them (mean loss of the arm each chose on the held-out inner
