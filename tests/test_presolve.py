@@ -94,8 +94,9 @@ def test_a_schedule_is_scored_as_the_oasc_validator_scores_it(csp: Any) -> None:
 
 def test_a_pre_solver_saves_the_features_restarts_its_algorithm_and_counts_a_spent_budget(tmp_path: Path) -> None:
     """On the tiny scenario: A solves even instances in 1 s, B odd ones in 2 s; the features cost
-    0.25 + 0.5 s. A ahead for 1.25 s solves an even instance in 1 s (no feature cost); on an odd
-    one the budget is spent: 1.25 + 0.75 + 2 s with B, and with A again (restarted) a timeout."""
+    0.25 + 0.5 s, and the first step solves i1. A ahead for 1.25 s solves an even instance in 1 s
+    (no feature cost); on an odd one the budget is spent: 1.25 + 0.75 + 2 s with B, with A again
+    (restarted) a timeout, and on i1 1.25 + 0.25 s. Every instance as the reference scores it."""
     from tests.test_aslib import perfect_feature_scenario
 
     directory = perfect_feature_scenario(tmp_path)
@@ -103,6 +104,9 @@ def test_a_pre_solver_saves_the_features_restarts_its_algorithm_and_counts_a_spe
                                                + "feature_steps:\n  Pre:\n    provides: [f1]\n  Basic:\n    provides: [f2]\n")
     head = "@RELATION C\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE Pre NUMERIC\n@ATTRIBUTE Basic NUMERIC\n@DATA\n"
     (directory / "feature_costs.arff").write_text(head + "".join(f"i{i},1,0.25,0.5\n" for i in range(40)))
+    status = head.replace("Pre NUMERIC", "Pre {ok,presolved}").replace("Basic NUMERIC", "Basic {ok,presolved}")
+    (directory / "feature_runstatus.arff").write_text(  # the first step solves i1
+        status + "".join(f"i{i},1,{'presolved' if i == 1 else 'ok'},ok\n" for i in range(40)))
     sc = read_scenario(directory)
     st = setup(sc, presolve=0.5)  # budgets 0.05 .. 5 s of the 10 s cutoff
     b = 4
@@ -114,6 +118,14 @@ def test_a_pre_solver_saves_the_features_restarts_its_algorithm_and_counts_a_spe
     assert cost_b == pytest.approx([1.0, 1.25 + 0.75 + 2.0])
     cost_a = presolve.schedule_loss(st.loss[rows], st.after[b][rows], st.charged[rows], np.array([0, 0]), pre)
     assert cost_a == pytest.approx([1.0, 100.0])  # A times out on odd instances: PAR10 of the 10 s cutoff
+    # i1, which the first feature step solves: the spent budget and that step, whatever is chosen
+    one = presolve.schedule_loss(st.loss[[1]], st.after[b][[1]], st.charged[[1]], np.array([0]), pre)
+    assert one == pytest.approx([1.25 + 0.25])
+    runs = raw_runs(sc)
+    for i in range(40):
+        for arm in (0, 1):
+            ours = presolve.schedule_loss(st.loss[[i]], st.after[b][[i]], st.charged[[i]], np.array([arm]), pre)
+            assert ours == pytest.approx([oasc_time(sc, runs, i, [(0, budget), "features", arm])]), (i, arm)
 
 
 def test_no_pre_solver_unless_it_pays_and_ties_go_to_the_least() -> None:
