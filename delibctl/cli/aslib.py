@@ -206,9 +206,10 @@ def _show(results: list[Any]) -> None:
         sd = "" if r.selector_sd is None else f"{r.selector_sd:.4g}"
         rows.append((f"selector {r.selector_name}", _shown(r.selector), sd, _gap(r.gap_closed)))
     charged = ("feature costs charged" if first.costs_charged else "no feature costs charged")
-    chose = "; ".join(f"auto chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
+    chose = "; ".join(f"{r.selector_name.split('(')[0]} chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
                       for r in results if r.chosen)
-    pre = "; ".join(f"pre-solvers per fold: {', '.join(f'{k} ({v})' for k, v in sorted(r.presolvers.items()))}, "
+    pre = "; ".join(f"{r.selector_name.split(' after a pre-solver')[0]}'s pre-solvers per fold: "
+                    f"{', '.join(f'{k} ({v})' for k, v in sorted(r.presolvers.items()))}, "
                     f"{r.solved_by_presolver:g} test instances solved by them" for r in results if r.presolve)
     show_table(f"{first.scenario}: mean {unit} per instance, test folds ({better} is better)",
                ("", "score", "sd", "gap closed"), rows,
