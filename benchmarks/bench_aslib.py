@@ -49,6 +49,7 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="also write every figure here")
     parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
                         help="a pre-solver ahead of every selector, budgets up to F x cutoff (aslib evaluate --presolve --presolve-budget F)")
+    parser.add_argument("--presolve-pick", default="best", choices=("best", "1se"), help="aslib evaluate --presolve-pick")
     parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 
@@ -69,7 +70,8 @@ def main() -> int:
         for name in names:
             start, cpu_start = time.perf_counter(), cpu_seconds()
             result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
-                              charge_costs=not args.no_feature_costs, presolve=args.presolve)
+                              charge_costs=not args.no_feature_costs, presolve=args.presolve,
+                              presolve_pick=args.presolve_pick)
             seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
             entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
             entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]

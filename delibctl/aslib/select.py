@@ -31,7 +31,7 @@ from delibctl.seeding import selection_seed
 from delibctl.selection import presolve
 from delibctl.selection.crossval import AutoModel
 from delibctl.selection.learner import Learner
-from delibctl.selection.presolve import Presolver, Schedules, budgets
+from delibctl.selection.presolve import PICKS, Presolver, Schedules, budgets
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -126,6 +126,7 @@ class Setup:
     budgets: tuple[float, ...] = ()  # pre-solving budgets tried (seconds); () without --presolve
     after: tuple[np.ndarray, ...] = ()  # per budget: the budget, the features, the algorithm
     after_plain: tuple[np.ndarray, ...] = ()  # per budget: the budget and the algorithm (no features)
+    presolve_pick: str = "best"  # presolve.choose's rule
 
     def paid(self, uses_features: bool) -> np.ndarray:
         return self.charged if uses_features else self.loss
@@ -146,7 +147,8 @@ def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, 
 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
-          charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0) -> Setup:
+          charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0,
+          presolve_pick: str = "best") -> Setup:
     """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
     the tolerance rule minimises (the scenario's second measure when it is not named);
     ``presolve`` > 0 (the largest budget as a fraction of the cutoff) adds what every algorithm
@@ -164,6 +166,8 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
     if presolve and not runtime:
         raise ValueError(f"--presolve: needs a runtime measure with a cutoff ({sc.measures[m]} is "
                          f"{sc.performance_types[m]})")
+    if presolve_pick not in PICKS:
+        raise ValueError(f"--presolve-pick: unknown {presolve_pick!r} ({', '.join(PICKS)})")
     if presolve and not 0 < presolve < 1:
         raise ValueError(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {presolve}")
     n = len(sc.instances)
@@ -185,7 +189,8 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
         after = tuple(charged_loss(sc, m, cost, presolved, b) for b in tried)
         after_plain = tuple(charged_loss(sc, m, np.zeros(n), none, b) for b in tried)
     second = None if c is None else loss_matrix(sc, c)
-    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second, tried, after, after_plain)
+    return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second, tried, after, after_plain,
+                 presolve_pick)
 
 
 @dataclass(frozen=True)
@@ -211,7 +216,8 @@ def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
     second = None if st.cost is None else st.cost[~test]
     pre = presolve.NONE
     if st.budgets:
-        schedules = Schedules(st.loss[~test], tuple(a[~test] for a in st.afters(learner.uses_features)), st.budgets)
+        schedules = Schedules(st.loss[~test], tuple(a[~test] for a in st.afters(learner.uses_features)), st.budgets,
+                              st.presolve_pick)
         model, pre = learner.fit_scheduled(st.features[~test], paid[~test], seed, second, schedules)
     else:
         model = learner.fit(st.features[~test], paid[~test], seed, second)
@@ -251,6 +257,7 @@ class Result:
     selector_runs: tuple[float, ...]  # one per repetition
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
     presolve: float = 0.0  # the largest pre-solving budget tried, a fraction of the cutoff; 0: none
+    presolve_pick: str = "best"
     presolvers: dict[str, int] = field(default_factory=dict)  # per outer fold fit: the pre-solver chosen
     solved_by_presolver: float = 0.0  # test instances the pre-solvers solved, per CV repetition and fit
 
@@ -292,6 +299,7 @@ class Result:
             "selector": self.selector_name, "score": self.selector, "scores": list(self.selector_runs),
             "sd": self.selector_sd, "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds,
             "auto_chose": self.chosen, "presolve_budget": self.presolve or None,
+            "presolve_pick": self.presolve_pick if self.presolve else None,
             "presolvers": self.presolvers if self.presolve else None,
             "solved_by_presolver": self.solved_by_presolver if self.presolve else None,
         }
@@ -299,7 +307,7 @@ class Result:
 
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
              charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
-             jobs: int = 1, presolve: float = 0.0) -> Result:
+             jobs: int = 1, presolve: float = 0.0, presolve_pick: str = "best") -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
     ``repetitions`` fits with their own seeds (for a learner with randomness), averaged.
     ``presolve`` > 0: a pre-solver (or none) chosen per fold on the training rows, budgets up to
@@ -307,7 +315,7 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
     if repetitions < 1:
         raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)
-    st = setup(sc, measure, steps, charge_costs, cost_measure, presolve)
+    st = setup(sc, measure, steps, charge_costs, cost_measure, presolve, presolve_pick)
     sign = -1.0 if sc.maximize[m] else 1.0
     best_overall = int(np.argmin(st.loss.mean(axis=0)))
     where = [(rep, cv, int(fold)) for rep in range(repetitions) for cv in sorted(sc.folds)
@@ -340,8 +348,10 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
         presolved=st.presolved, cv_repetitions=n_cv, repetitions=repetitions, seed=seed,
         vbs=sign * float(st.loss.min(axis=1).mean()), sbs=sign * float(st.loss[:, best_overall].mean()),
         sbs_name=sc.algorithms[best_overall], sbs_folds=sign * sum(sbs_scores) / (len(st.loss) * n_cv),
-        selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff)" if presolve else ""),
+        selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff"
+                                            + (f", pick={presolve_pick})" if presolve_pick != "best" else ")")
+                                            if presolve else ""),
         selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
-        presolve=presolve, presolvers=dict(presolvers) if presolve else {},
+        presolve=presolve, presolve_pick=presolve_pick, presolvers=dict(presolvers) if presolve else {},
         solved_by_presolver=by_pre / (n_cv * repetitions),
     )

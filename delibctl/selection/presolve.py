@@ -62,20 +62,35 @@ def schedule_loss(loss: np.ndarray, after: np.ndarray, plain: np.ndarray, chosen
     return np.where(first <= pre.budget, first, after[rows, chosen])
 
 
+PICKS = ("best", "1se")  # the lowest mean loss, or the least within one standard error of it
+
+
 def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, budget_s: tuple[float, ...],
-           chosen: np.ndarray) -> tuple[Presolver, float]:
+           chosen: np.ndarray, pick: str = "best") -> tuple[Presolver, float]:
     """The pre-solver and budget with the lowest mean schedule loss over these rows, given the
     selector's (held-out) choices ``chosen``, and that mean; NONE when none is lower than the
     selector alone. Ties go to no pre-solver, then the smaller budget, then the earlier
-    algorithm: the least that does as well."""
-    best, best_mean = NONE, float(schedule_loss(loss, plain, plain, chosen, NONE).mean())
-    for budget, after in zip(budget_s, afters):
-        for a in range(loss.shape[1]):
-            pre = Presolver(a, budget)
-            mean = float(schedule_loss(loss, after, plain, chosen, pre).mean())
-            if mean < best_mean - 1e-9 * max(1.0, abs(best_mean)):
-                best, best_mean = pre, mean
-    return best, best_mean
+    algorithm: the least that does as well. ``pick="1se"``: the least in that order whose mean
+    is within one standard error of the lowest's (the standard error of their paired per-row
+    difference; Breiman et al.'s one-standard-error rule, as ``auto --param pick=1se``), so a
+    pre-solver is put ahead only where its gain over doing less is clear of the rows' noise."""
+    if pick not in PICKS:
+        raise ValueError(f"--presolve-pick: unknown {pick!r} ({', '.join(PICKS)})")
+    options = [(NONE, plain)] + [(Presolver(a, b), after) for b, after in zip(budget_s, afters)
+                                 for a in range(loss.shape[1])]
+    rows = [schedule_loss(loss, after, plain, chosen, pre) for pre, after in options]
+    means = [float(r.mean()) for r in rows]
+    best = 0
+    for i, mean in enumerate(means):
+        if mean < means[best] - 1e-9 * max(1.0, abs(means[best])):
+            best = i
+    if pick == "1se" and len(chosen) > 1:
+        for i in range(best):
+            diff = rows[i] - rows[best]
+            if means[i] <= means[best] + float(diff.std(ddof=1)) / np.sqrt(len(diff)):
+                best = i
+                break
+    return options[best][0], means[best]
 
 
 @dataclass(frozen=True)
@@ -87,6 +102,7 @@ class Schedules:
     loss: np.ndarray
     afters: tuple[np.ndarray, ...]
     budgets: tuple[float, ...]
+    pick: str = "best"  # choose's rule
 
     def tiled(self, times: int) -> Schedules:
         """The same rows ``times`` over (an inner cross-validation's repeated splits, one after
@@ -94,8 +110,8 @@ class Schedules:
         if times == 1:
             return self
         return Schedules(np.tile(self.loss, (times, 1)), tuple(np.tile(a, (times, 1)) for a in self.afters),
-                         self.budgets)
+                         self.budgets, self.pick)
 
     def best(self, plain: np.ndarray, chosen: np.ndarray) -> tuple[Presolver, float]:
         """``choose`` on these rows: the best pre-solver ahead of ``chosen``, and its mean loss."""
-        return choose(self.loss, self.afters, plain, self.budgets, chosen)
+        return choose(self.loss, self.afters, plain, self.budgets, chosen, self.pick)
