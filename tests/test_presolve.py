@@ -279,3 +279,25 @@ def test_auto_and_ensemble_with_joint_choose_the_candidate_and_the_pre_solver_to
     # a learner without its own search: fitted as fit fits it, the pre-solver searched for it
     model, pre = Const(1).fit_scheduled(features, loss, 1, None, schedules)
     assert pre == Presolver(2, 1.0)  # for always-1: 1 s on the hard tenth, 21 s elsewhere; 19 s against 20
+
+
+def test_pick_1se_keeps_a_pre_solver_only_where_its_gain_is_clear() -> None:
+    """The selector always takes arm 1 (10 s). Arm 0 ahead for 0.1 s solves row 0 in 0.05 s and
+    costs 0.1 s more on the other 39: its mean (9.86 s) is lower than none's (10 s), so ``best``
+    takes it, but the gain (0.14 s) is within one standard error of the rows' paired differences
+    (0.24 s), so ``1se`` takes none. Where arm 0 solves every other row, both keep it."""
+    n = 40
+    chosen = np.ones(n, dtype=np.int64)
+    for solved, keep in ((np.arange(n) == 0, False), (np.arange(n) % 2 == 0, True)):
+        loss = np.column_stack([np.where(solved, 0.05, 1000.0), np.full(n, 10.0)])
+        plain = loss.copy()
+        after = plain + 0.1
+        best, _ = presolve.choose(loss, (after,), plain, (0.1,), chosen)
+        assert best == Presolver(0, 0.1)
+        one_se, mean = presolve.choose(loss, (after,), plain, (0.1,), chosen, "1se")
+        assert one_se == (Presolver(0, 0.1) if keep else NONE)
+        assert mean == pytest.approx(5.075 if keep else 10.0)
+    with pytest.raises(ValueError, match="--presolve-pick"):
+        presolve.choose(loss, (after,), plain, (0.1,), chosen, "median")
+    result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--presolve", "--presolve-pick", "median"])
+    assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0 and "--presolve-pick" in result.stderr
