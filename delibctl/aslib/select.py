@@ -31,7 +31,7 @@ from delibctl.seeding import selection_seed
 from delibctl.selection import presolve
 from delibctl.selection.crossval import AutoModel
 from delibctl.selection.learner import Learner
-from delibctl.selection.presolve import PICKS, Presolver, Schedules, budgets
+from delibctl.selection.presolve import DEFAULT_PICK, PICKS, Presolver, Schedules, budgets
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -126,7 +126,7 @@ class Setup:
     budgets: tuple[float, ...] = ()  # pre-solving budgets tried (seconds); () without --presolve
     after: tuple[np.ndarray, ...] = ()  # per budget: the budget, the features, the algorithm
     after_plain: tuple[np.ndarray, ...] = ()  # per budget: the budget and the algorithm (no features)
-    presolve_pick: str = "best"  # presolve.choose's rule
+    presolve_pick: str = DEFAULT_PICK  # presolve.choose's rule
 
     def paid(self, uses_features: bool) -> np.ndarray:
         return self.charged if uses_features else self.loss
@@ -148,7 +148,7 @@ def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
           charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0,
-          presolve_pick: str = "best") -> Setup:
+          presolve_pick: str = DEFAULT_PICK) -> Setup:
     """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
     the tolerance rule minimises (the scenario's second measure when it is not named);
     ``presolve`` > 0 (the largest budget as a fraction of the cutoff) adds what every algorithm
@@ -257,7 +257,7 @@ class Result:
     selector_runs: tuple[float, ...]  # one per repetition
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
     presolve: float = 0.0  # the largest pre-solving budget tried, a fraction of the cutoff; 0: none
-    presolve_pick: str = "best"
+    presolve_pick: str = DEFAULT_PICK
     presolvers: dict[str, int] = field(default_factory=dict)  # per outer fold fit: the pre-solver chosen
     solved_by_presolver: float = 0.0  # test instances the pre-solvers solved, per CV repetition and fit
 
@@ -307,7 +307,7 @@ class Result:
 
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
              charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
-             jobs: int = 1, presolve: float = 0.0, presolve_pick: str = "best") -> Result:
+             jobs: int = 1, presolve: float = 0.0, presolve_pick: str = DEFAULT_PICK) -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
     ``repetitions`` fits with their own seeds (for a learner with randomness), averaged.
     ``presolve`` > 0: a pre-solver (or none) chosen per fold on the training rows, budgets up to
@@ -349,7 +349,7 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
         vbs=sign * float(st.loss.min(axis=1).mean()), sbs=sign * float(st.loss[:, best_overall].mean()),
         sbs_name=sc.algorithms[best_overall], sbs_folds=sign * sum(sbs_scores) / (len(st.loss) * n_cv),
         selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff"
-                                            + (f", pick={presolve_pick})" if presolve_pick != "best" else ")")
+                                            + (f", pick={presolve_pick})" if presolve_pick != DEFAULT_PICK else ")")
                                             if presolve else ""),
         selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
         presolve=presolve, presolve_pick=presolve_pick, presolvers=dict(presolvers) if presolve else {},
