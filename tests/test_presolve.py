@@ -194,15 +194,15 @@ def test_presolve_on_the_command_line_names_what_it_chose(csp: Any) -> None:
     plain = evaluate(csp, SingleBest())
     for s in out["selectors"]:
         assert s["presolve_budget"] == 0.1 and sum(s["presolvers"].values()) == 10  # one per outer fold
-        assert s["presolve_pick"] == "1se"  # the default rule
+        assert s["presolve_pick"] == "best"  # the default rule
         assert 0 <= s["solved_by_presolver"] <= 100 and "after a pre-solver" in s["selector"]
     sbs = out["selectors"][0]
     assert sbs["score"] < plain.selector  # on CSP a pre-solver ahead of the single best pays
     without = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--json"]).stdout)["selectors"][0]
     assert without["presolvers"] is None and without["presolve_budget"] is None and without["presolve_pick"] is None
-    best = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--presolve",
-                                          "--presolve-pick", "best", "--json"]).stdout)["selectors"][0]
-    assert best["presolve_pick"] == "best" and best["selector"].endswith("pick=best)")
+    one_se = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--presolve",
+                                            "--presolve-pick", "1se", "--json"]).stdout)["selectors"][0]
+    assert one_se["presolve_pick"] == "1se" and one_se["selector"].endswith("pick=1se)")
 
 
 def test_bad_presolve_settings_are_one_line_errors(tmp_path: Path) -> None:

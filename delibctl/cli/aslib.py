@@ -157,7 +157,7 @@ def evaluate(
     jobs: int = typer.Option(1, "--jobs", metavar="N", help="Processes for the folds (the folds are independent)."),
     presolve: bool = typer.Option(False, "--presolve", help="Put a pre-solver ahead of each selector (the OASC practice): per outer fold, the algorithm and budget (or none) that the training folds' held-out choices say pay best; scored as the OASC validator scores schedules. Runtime scenarios only."),
     presolve_budget: float = typer.Option(0.1, "--presolve-budget", metavar="F", help="--presolve: the largest budget tried, as a fraction of the cutoff (7 budgets from 1% of it up)."),
-    presolve_pick: str = typer.Option("1se", "--presolve-pick", help="--presolve: 1se (the least pre-solver, none first, then the smaller budget, whose training loss is within one standard error of the lowest; the default) or best (the lowest)."),
+    presolve_pick: str = typer.Option("best", "--presolve-pick", help="--presolve: best (the pre-solver with the lowest training loss; the default) or 1se (the least, none first, then the smaller budget, within one standard error of it)."),
     param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A learner's setting (repeatable; for every --selector given, so each must have it), e.g. --param trees=300, or --param repeats=3 for auto; `aslib learners` lists the settings."),
     as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:

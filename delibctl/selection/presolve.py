@@ -63,9 +63,9 @@ def schedule_loss(loss: np.ndarray, after: np.ndarray, plain: np.ndarray, chosen
 
 
 PICKS = ("best", "1se")  # the lowest mean loss, or the least within one standard error of it
-# What --presolve uses unless told: 1se, adopted after the first measured run (docs/aslib.md, fifth
-# round): with ``best`` a pre-solver was put ahead on near-ties, a different one in most folds.
-DEFAULT_PICK = "1se"
+# What --presolve uses unless told: ``best``, the rule fixed before any run. ``1se`` was measured
+# after it (docs/aslib.md, fifth round): better for ensemble and auto, worse for three other learners.
+DEFAULT_PICK = "best"
 
 
 def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, budget_s: tuple[float, ...],
