@@ -305,3 +305,20 @@ def test_pick_1se_keeps_a_pre_solver_only_where_its_gain_is_clear() -> None:
         presolve.choose(loss, (after,), plain, (0.1,), chosen, "median")
     result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--presolve", "--presolve-pick", "median"])
     assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0 and "--presolve-pick" in result.stderr
+
+
+def test_presolve_with_repetitions_jobs_and_no_feature_costs(csp: Any) -> None:
+    """Two processes give what one gives; without feature costs, a pre-solver saves none, so the
+    schedule costs its budget where it fails and the selector's time is uncharged."""
+    from delibctl.registry import LEARNERS
+
+    learner = LEARNERS.load("regression")(trees=5)
+    one = evaluate(csp, learner, presolve=0.1, repetitions=2, seed=3)
+    two = evaluate(csp, learner, presolve=0.1, repetitions=2, seed=3, jobs=2)
+    assert one.selector_runs == two.selector_runs and one.presolvers == two.presolvers
+    assert sum(one.presolvers.values()) == 20  # 10 folds x 2 repetitions
+    free = setup(csp, charge_costs=False, presolve=0.1)
+    np.testing.assert_array_equal(free.charged, free.loss)
+    b = 2
+    expected = np.where(free.loss + free.budgets[b] <= 1200.0, free.loss + free.budgets[b], 12000.0)
+    np.testing.assert_allclose(free.after[b], expected)
