@@ -195,12 +195,11 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
 
 @dataclass(frozen=True)
 class Fold:
-    """One outer fold's outcome: its test rows, what each costs, the arms chosen, the training
-    folds' single best, what ``auto`` chose, and the pre-solver (NONE without one)."""
+    """One outer fold's outcome: its test rows, what each costs, the training folds' single
+    best, what ``auto`` chose, and the pre-solver (NONE without one)."""
 
     rows: np.ndarray
     paid: np.ndarray
-    chosen: np.ndarray
     sbs: int
     auto: str | None
     pre: Presolver
@@ -227,7 +226,7 @@ def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
     after = paid if pre.algorithm is None else st.afters(learner.uses_features)[st.budgets.index(pre.budget)]
     cost = presolve.schedule_loss(st.loss[test], after[test], paid[test], chosen, pre)
     by_pre = 0 if pre.algorithm is None else int((st.loss[test, pre.algorithm] <= pre.budget).sum())
-    return Fold(np.flatnonzero(test), cost, chosen, sbs, picked, pre, by_pre)
+    return Fold(np.flatnonzero(test), cost, sbs, picked, pre, by_pre)
 
 
 @dataclass(frozen=True)
