@@ -53,8 +53,9 @@ def schedule_loss(loss: np.ndarray, after: np.ndarray, plain: np.ndarray, chosen
                   pre: Presolver) -> np.ndarray:
     """Per row, what the schedule costs: the pre-solver's time where it solves the row within its
     budget, else ``after`` (the spent budget, the features, the chosen algorithm) of the chosen
-    arm. ``loss`` is the uncharged loss (a run's time, PAR10 where it failed); ``plain`` what the
-    chosen arm costs with no pre-solver, used when ``pre`` is NONE."""
+    arm. ``loss`` is the uncharged loss (a run's time, PAR10 where it failed; the mean of its
+    runs where it was run more than once, as the scenario's loss matrix averages them); ``plain``
+    what the chosen arm costs with no pre-solver, used when ``pre`` is NONE."""
     rows = np.arange(len(chosen))
     if pre.algorithm is None:
         return plain[rows, chosen]
