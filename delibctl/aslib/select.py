@@ -31,7 +31,7 @@ from delibctl.seeding import selection_seed
 from delibctl.selection import presolve
 from delibctl.selection.crossval import AutoModel
 from delibctl.selection.learner import Learner
-from delibctl.selection.presolve import DEFAULT_PICK, PICKS, Presolver, Schedules, budgets
+from delibctl.selection.presolve import DEFAULT_PICK, Presolver, Schedules, budgets, check_budget, check_pick
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -166,10 +166,9 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
     if presolve and not runtime:
         raise ValueError(f"--presolve: needs a runtime measure with a cutoff ({sc.measures[m]} is "
                          f"{sc.performance_types[m]})")
-    if presolve_pick not in PICKS:
-        raise ValueError(f"--presolve-pick: unknown {presolve_pick!r} ({', '.join(PICKS)})")
-    if presolve and not 0 < presolve < 1:
-        raise ValueError(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {presolve}")
+    check_pick(presolve_pick)
+    if presolve:
+        check_budget(presolve)
     n = len(sc.instances)
     charged, presolved_n = loss, 0
     charges = runtime and charge_costs and sc.step_costs is not None
@@ -252,6 +251,7 @@ class Result:
     sbs_name: str
     sbs_folds: float  # the training folds' single best, scored on the test folds
     selector_name: str
+    learner: str  # the learner's registered name (``selector_name`` describes its settings)
     selector: float  # mean over the repetitions
     selector_runs: tuple[float, ...]  # one per repetition
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
@@ -350,7 +350,7 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
         selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff"
                                             + (f", pick={presolve_pick})" if presolve_pick != DEFAULT_PICK else ")")
                                             if presolve else ""),
-        selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
+        learner=learner.name, selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
         presolve=presolve, presolve_pick=presolve_pick, presolvers=dict(presolvers) if presolve else {},
         solved_by_presolver=by_pre / (n_cv * repetitions),
     )

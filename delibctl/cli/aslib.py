@@ -169,15 +169,16 @@ def evaluate(
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)
-    check_number("--presolve-budget", presolve_budget, low=0)
-    if not 0 < presolve_budget < 1:
-        fail(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {presolve_budget:g}")
     for option, value in (("--repetitions", repetitions), ("--jobs", jobs)):
         if value < 1:
             fail(f"{option}: must be at least 1, got {value}")
     with user_errors():
         from delibctl.aslib.scenario import read_scenario
         from delibctl.aslib.select import evaluate as cross_validate
+        from delibctl.selection.presolve import check_budget, check_pick
+
+        check_budget(presolve_budget)  # given or not, before the scenario is read
+        check_pick(presolve_pick)
 
         learners = _learners(selector, bins, rule, tolerance, param)
         scenario = read_scenario(directory)
@@ -208,9 +209,9 @@ def _show(results: list[Any]) -> None:
         sd = "" if r.selector_sd is None else f"{r.selector_sd:.4g}"
         rows.append((f"selector {r.selector_name}", _shown(r.selector), sd, _gap(r.gap_closed)))
     charged = ("feature costs charged" if first.costs_charged else "no feature costs charged")
-    chose = "; ".join(f"{r.selector_name.split('(')[0]} chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
+    chose = "; ".join(f"{r.learner} chose {', '.join(f'{k} ({v})' for k, v in sorted(r.chosen.items()))}"
                       for r in results if r.chosen)
-    pre = "; ".join(f"{r.selector_name.split(' after a pre-solver')[0]}'s pre-solvers per fold: "
+    pre = "; ".join(f"{r.learner}'s pre-solvers per fold: "
                     f"{', '.join(f'{k} ({v})' for k, v in sorted(r.presolvers.items()))}, "
                     f"{r.solved_by_presolver:g} test instances solved by them" for r in results if r.presolve)
     show_table(f"{first.scenario}: mean {unit} per instance, test folds ({better} is better)",

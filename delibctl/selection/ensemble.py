@@ -95,7 +95,7 @@ class Ensemble(Auto):
         (k, pre-solver) taken, ties to the smaller k. Otherwise (the default) the vote is chosen
         as ``fit`` chooses it and the pre-solver searched against its held-out arms."""
         if not self.joint:
-            return Learner.fit_scheduled(self, features, loss, seed, cost, schedules)
+            return super().fit_scheduled(features, loss, seed, cost, schedules)  # auto's, which is Learner's
         inner = self.scored(features, loss, seed, cost)
         tiled = schedules.tiled(self.repeats)
         own = np.array([tiled.best(inner.loss, inner.chosen[:, c])[1] for c in range(len(inner.pool))])

@@ -44,6 +44,17 @@ class Presolver:
 NONE = Presolver(None, 0.0)
 
 
+def check_budget(largest: float) -> None:
+    """``--presolve-budget`` is a fraction of the cutoff, above 0 and below 1."""
+    if not 0 < largest < 1:  # also refuses NaN
+        raise ValueError(f"--presolve-budget: must be above 0 and below 1 (a fraction of the cutoff), got {largest:g}")
+
+
+def check_pick(pick: str) -> None:
+    if pick not in PICKS:
+        raise ValueError(f"--presolve-pick: unknown {pick!r} ({', '.join(PICKS)})")
+
+
 def budgets(cutoff: float, largest: float) -> tuple[float, ...]:
     """The budgets tried, in seconds: ``BUDGET_STEPS`` of ``largest`` x ``cutoff``."""
     return tuple(step * largest * cutoff for step in BUDGET_STEPS)
@@ -78,8 +89,7 @@ def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, 
     is within one standard error of the lowest's (the standard error of their paired per-row
     difference; Breiman et al.'s one-standard-error rule, as ``auto --param pick=1se``), so a
     pre-solver is put ahead only where its gain over doing less is clear of the rows' noise."""
-    if pick not in PICKS:
-        raise ValueError(f"--presolve-pick: unknown {pick!r} ({', '.join(PICKS)})")
+    check_pick(pick)
     options = [(NONE, plain)] + [(Presolver(a, b), after) for b, after in zip(budget_s, afters)
                                  for a in range(loss.shape[1])]
     rows = [schedule_loss(loss, after, plain, chosen, pre) for pre, after in options]
