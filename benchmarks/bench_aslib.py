@@ -4,6 +4,7 @@
     python benchmarks/bench_aslib.py DIR --selectors bins,regression,ensemble --jobs 2 --json out.json
     python benchmarks/bench_aslib.py DIR --only BNSL-2016 --selectors ensemble   # the speed row
     python benchmarks/bench_aslib.py DIR --selectors auto,auto:pick=1se          # a learner's settings
+    python benchmarks/bench_aslib.py DIR --selectors ensemble --presolve 0.1 --seeds 1-5   # five whole runs
 
 For every scenario it cross-validates each selector on the scenario's own cv.arff folds (feature
 costs charged, as published selector figures are), and prints per selector the PAR10 (or the
@@ -45,6 +46,9 @@ def main() -> int:
     parser.add_argument("--only", default="", help="comma-separated scenario names")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seeds", default="", metavar="LIST",
+                        help="whole runs at several seeds (1,2,3 or 1-5): the table's cells are the means over them, "
+                             "and the recommended learner's gap is tested against LLAMA's mean + 0.05 (one-sided, over the seeds)")
     parser.add_argument("--repetitions", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write every figure here")
     parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
@@ -61,28 +65,118 @@ def main() -> int:
         p for p in args.folder.iterdir() if (p / "description.txt").exists())
     only = {s for s in args.only.split(",") if s}
     names = [s for s in args.selectors.split(",") if s]
-    rows: list[dict[str, object]] = []
-    for folder in folders:
-        if only and folder.name not in only:
-            continue
-        sc = read_scenario(folder)
-        entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
-        for name in names:
-            start, cpu_start = time.perf_counter(), cpu_seconds()
-            result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=args.seed, jobs=args.jobs,
-                              charge_costs=not args.no_feature_costs, presolve=args.presolve,
-                              presolve_pick=args.presolve_pick)
-            seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
-            entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario})
-            entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
-            print(f"{folder.name:24s} {name:15s} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
-                  f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else "")
-                  + (f"  pre {result.presolvers} solved {result.solved_by_presolver:g}" if result.presolve else ""), file=sys.stderr, flush=True)
-        rows.append(entry)
-    print(table(rows, names))
+    seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
+    print(f"environment: {environment()}", file=sys.stderr, flush=True)
+    runs: dict[int, list[dict[str, object]]] = {}
+    for seed in seeds:
+        rows: list[dict[str, object]] = []
+        for folder in folders:
+            if only and folder.name not in only:
+                continue
+            sc = read_scenario(folder)
+            entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
+            for name in names:
+                start, cpu_start = time.perf_counter(), cpu_seconds()
+                result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=seed, jobs=args.jobs,
+                                  charge_costs=not args.no_feature_costs, presolve=args.presolve,
+                                  presolve_pick=args.presolve_pick)
+                seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
+                entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario,
+                              "environment": environment()})
+                entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
+                print(f"{folder.name:24s} {name:15s} seed {seed:<3d} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
+                      f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else "")
+                      + (f"  pre {result.presolvers} solved {result.solved_by_presolver:g}" if result.presolve else ""),
+                      file=sys.stderr, flush=True)
+            rows.append(entry)
+        runs[seed] = rows
+    if len(seeds) == 1:
+        print(table(runs[seeds[0]], names))
+    else:
+        print(table(mean_over_seeds(runs, names), names, f" (mean of {len(seeds)} seeds)"))
+        if RECOMMENDED in names:
+            print()
+            print(seeds_table(runs, RECOMMENDED))
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=2, default=float))
+        out: object = runs[seeds[0]] if len(seeds) == 1 else [{"seed": k, "scenarios": v} for k, v in runs.items()]
+        args.json.write_text(json.dumps(out, indent=2, default=float))
     return 0
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``1,2,3`` or ``1-5`` (or both: ``1-3,7``), in order, each once."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        low, dash, high = part.strip().partition("-")
+        try:
+            chunk = list(range(int(low), int(high) + 1)) if dash else [int(low)]
+        except ValueError:
+            raise SystemExit(f"--seeds: {part!r} is not a seed or a range A-B") from None
+        seeds += [s for s in chunk if s not in seeds]
+    if not seeds:
+        raise SystemExit("--seeds: no seed given")
+    return seeds
+
+
+def mean_over_seeds(runs: dict[int, list[dict[str, object]]], names: list[str]) -> list[dict[str, object]]:
+    """One row per scenario as one seed's, each selector's gap and score the mean over the seeds."""
+    first = next(iter(runs.values()))
+    rows = []
+    for k, row in enumerate(first):
+        merged = dict(row)
+        merged["selectors"] = {}
+        for n in names:
+            cells = [runs[s][k]["selectors"][n] for s in runs]  # type: ignore[index]
+            merged["selectors"][n] = {f: sum(float(c[f]) for c in cells) / len(cells)  # type: ignore[index]
+                                      for f in ("gap_closed", "score")}
+        rows.append(merged)
+    return rows
+
+
+def seeds_table(runs: dict[int, list[dict[str, object]]], name: str) -> str:
+    """``name``'s gap per scenario and seed, how many seeds reach LLAMA's best, each seed's mean,
+    and the one-sided test of the issue's target: the mean over the seven above LLAMA's + 0.05."""
+    from delibctl.experiments.analysis import mean_interval, one_sided_paired_test
+
+    seeds = list(runs)
+    scenarios = [str(r["scenario"]) for r in next(iter(runs.values()))]
+    gap = {(s, k): float(runs[s][k]["selectors"][name]["gap_closed"])  # type: ignore[index]
+           for s in seeds for k in range(len(scenarios))}
+    head = ["scenario", *(f"seed {s}" for s in seeds), "mean", "best LLAMA", "seeds at or above"]
+    lines = [f"{name} per seed", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for k, sc in enumerate(scenarios):
+        best = PUBLISHED.get(sc, ("-", float("nan")))[1]
+        vals = [gap[(s, k)] for s in seeds]
+        lines.append("| " + " | ".join([sc, *(f"{v:.3f}" for v in vals), f"{sum(vals) / len(vals):.3f}",
+                                         f"{best:.3f}", f"{sum(v >= best for v in vals)} of {len(vals)}"]) + " |")
+    means = [sum(gap[(s, k)] for k in range(len(scenarios))) / len(scenarios) for s in seeds]
+    reached = [sum(gap[(s, k)] >= PUBLISHED.get(sc, ("-", math.inf))[1] for k, sc in enumerate(scenarios)) for s in seeds]
+    lines.append("| " + " | ".join(["**mean**", *(f"{m:.4f}" for m in means), f"**{sum(means) / len(means):.4f}**", "", ""]) + " |")
+    lines.append("| " + " | ".join(["at or above LLAMA", *(f"{r} of {len(scenarios)}" for r in reached), "", "", ""]) + " |")
+    known = [PUBLISHED[sc][1] for sc in scenarios if sc in PUBLISHED]
+    if len(known) == len(scenarios):
+        target = sum(known) / len(known) + 0.05
+        ci = mean_interval(means)
+        p = one_sided_paired_test(means, [target] * len(means), "greater")
+        lines += ["", (f"mean over the seeds {ci.mean:.4f} (95% t interval {ci.low:.4f} to {ci.high:.4f}); "
+                      f"one-sided t-test that it exceeds LLAMA's mean + 0.05 = {target:.4f}: p = {p:.3f}")]
+    return "\n".join(lines)
+
+
+def environment() -> str:
+    """The libraries a learner's choices depend on, with their versions: the same code and seed
+    gave a scenario's gap 0.138 on one machine and install and 0.242 on another (docs/aslib.md, sixth
+    round), so a table is only reproducible beside the versions it was measured with."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = []
+    for name in ("delibctl", "numpy", "scipy", "scikit-learn"):
+        try:
+            found.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            found.append(f"{name} -")
+    return f"Python {platform.python_version()}, " + ", ".join(found)
 
 
 def cpu_seconds() -> float:
@@ -100,9 +194,10 @@ def built(learners: object, name: str) -> object:
     return cls.from_params(dict(kv.split("=", 1) for kv in settings.split(";") if kv))
 
 
-def table(rows: list[dict[str, object]], names: list[str]) -> str:
+def table(rows: list[dict[str, object]], names: list[str], over: str = "") -> str:
     """Markdown: per scenario VBS, SBS, each selector's gap closed (PAR10), LLAMA's best."""
-    head = ["scenario", "VBS", "SBS"] + [f"{n}: gap (score)" for n in names] + ["best LLAMA: gap", f"{RECOMMENDED} ≥ LLAMA"]
+    head = (["scenario", "VBS", "SBS"] + [f"{n}: gap (score){over}" for n in names]
+            + ["best LLAMA: gap", f"{RECOMMENDED} ≥ LLAMA"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     gaps: dict[str, list[float]] = {n: [] for n in names}
     published: list[float] = []

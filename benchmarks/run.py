@@ -34,7 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -946,10 +946,28 @@ def timed_command(args: list[str], imports: list[str]) -> dict[str, Any]:
     return data
 
 
-def bench_scale(folder: Path, samples: int, repeats: int, postgres: str | None) -> None:
+SPIN = "while True: pass"
+
+
+@contextlib.contextmanager
+def competing_load(n: int) -> Iterator[None]:
+    """``n`` CPU-bound processes beside the timed commands, at their priority: a busy host made
+    on purpose, the same every run, instead of waiting for the host's neighbours to be busy."""
+    spinners = [subprocess.Popen([sys.executable, "-c", SPIN]) for _ in range(n)]
+    try:
+        time.sleep(0.2 if n else 0.0)  # started and spinning before the first timed command
+        yield
+    finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
+
+
+def bench_scale(folder: Path, samples: int, repeats: int, postgres: str | None, load: int = 0) -> None:
     # These targets are absolute seconds on a shared host whose speed drifts: say how fast it
     # was, as bare space.step of a stored study's scenes (1.0 us per step when quiet).
     host_us: float | None = None
+    busy = f"; beside {load} CPU-bound processes (--load)" if load else ""
     for backend in ("sqlite", "postgres"):
         if backend == "postgres" and postgres is None:
             add("scale on PostgreSQL", "skipped", "-", None, "< 1 s", None,
@@ -983,18 +1001,19 @@ def bench_scale(folder: Path, samples: int, repeats: int, postgres: str | None) 
             # Start-up is every import the command makes, found by running it once on the small store.
             mods = modules_loaded_by(["--db", small, *args])
             best: dict[str, dict[str, float]] = {}
-            for which, path in (("big", db), ("small", small)):
-                best[which] = {"work": float("inf"), "imports": float("inf")}
-                for _ in range(repeats):
-                    data = timed_command(["--db", path, *args], mods)
-                    best[which] = {k: min(best[which][k], data[k]) for k in best[which]}
+            with competing_load(load):
+                for which, path in (("big", db), ("small", small)):
+                    best[which] = {"work": float("inf"), "imports": float("inf")}
+                    for _ in range(repeats):
+                        data = timed_command(["--db", path, *args], mods)
+                        best[which] = {k: min(best[which][k], data[k]) for k in best[which]}
             big, base = best["big"]["work"], best["small"]["work"]
             add(f"{label} at {counts['samples']:,} samples ({backend}): work beyond start-up", f"{big:.2f} s",
                 f"{base:.2f} s", big / base, "< 1 s", big < 1.0,
                 f"baseline: the same command on the store before it grew ({small_samples:,} samples); start-up "
                 f"(imports) {best['big']['imports']:.2f} s not counted; {counts['runs']} runs, "
                 f"{counts['trials']:,} trials, {size / 2**30:.2f} GiB, built in {built:.0f} s; "
-                f"host speed: {host_us:.2f} us per bare step")
+                f"host speed: {host_us:.2f} us per bare step{busy}")
 
 
 # --------------------------------------------------------------------------- 6. memory
@@ -1110,6 +1129,8 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
     ap.add_argument("--samples", type=int, default=None,
                     help="scale: samples in the grown store (default 10^7; 10^5 with --quick)")
+    ap.add_argument("--load", type=int, default=0, metavar="N",
+                    help="scale: time the commands beside N CPU-bound processes (a busy host on purpose; 2 on 2 cores)")
     ap.add_argument("--postgres", default=None, metavar="URL",
                     help="store, scale: also on this PostgreSQL server (a SQLAlchemy URL of a database the user "
                          "may run CREATE DATABASE from; default $DELIBCTL_TEST_POSTGRES)")
@@ -1148,7 +1169,7 @@ def main() -> None:
                               bench_store_rate_postgres(postgres, 100 if q else 400, reps(3, 2)),
                               bench_persistence(folder, 60 if q else 300, reps(3, 2))),
             "scale": lambda: bench_scale(folder, args.samples or (100_000 if q else 10_000_000), reps(3, 1),
-                                         postgres),
+                                         postgres, args.load),
             "memory": lambda: bench_memory(100 if q else 1000, 1000 if q else 10_000),
             "startup": lambda: bench_startup(reps(15, 7)),
             "policies": lambda: bench_policies(folder, 40 if q else 200, reps(3, 2)),
