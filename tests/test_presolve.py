@@ -322,3 +322,49 @@ def test_presolve_with_repetitions_jobs_and_no_feature_costs(csp: Any) -> None:
     b = 2
     expected = np.where(free.loss + free.budgets[b] <= 1200.0, free.loss + free.budgets[b], 12000.0)
     np.testing.assert_allclose(free.after[b], expected)
+
+
+def test_repeated_inner_splits_all_feed_the_pre_solver_search() -> None:
+    """With ``repeats=2`` a model's held-out arms are both splits' (2n rows), and the pre-solver
+    is chosen on both: a model whose held-out arms are arm 1 on the first split and arm 0 on the
+    second gets the pre-solver the two splits together call for, not the first split's alone.
+    Arm 0 takes 10 s but times out on a tenth of the rows, which arm 2 solves in 1 s; arm 1 takes
+    2 s everywhere. Ahead of always-1 the pre-solver saves 1 s on a tenth and costs 1 s on the rest
+    (2.8 s against 2: none); ahead of always-0 it saves 999 s on the tenth (10 s against 109)."""
+    n, cutoff = 100, 100.0
+    hard = np.arange(n) % 10 == 0
+    loss = np.column_stack([np.where(hard, 10 * cutoff, 10.0), np.full(n, 2.0), np.where(hard, 1.0, 10 * cutoff)])
+    after = np.where(loss + 1.0 <= cutoff, loss + 1.0, 10 * cutoff)
+    schedules = presolve.Schedules(loss, (after,), (1.0,))
+
+    class Held(Learner):
+        """Always arm 1, its held-out arms ``arms[r]`` on split r (``extra`` rows too many)."""
+
+        name = "held"
+        uses_features = False
+
+        def __init__(self, arms: tuple[int, ...] = (1,), extra: int = 0) -> None:
+            super().__init__(arms=arms, extra=extra)
+            self.arms, self.extra = arms, extra
+
+        def fit(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None = None) -> Model:
+            model = ConstantModel(1)
+            held = np.repeat(np.array(self.arms, dtype=np.int64), len(loss))
+            object.__setattr__(model, "held_out", np.concatenate([held, held[:self.extra]]))
+            return model
+
+    features = np.zeros((n, 1))
+    assert Held((1,)).fit_scheduled(features, loss, 1, None, schedules)[1] == NONE  # one split, always-1
+    assert Held((0,)).fit_scheduled(features, loss, 1, None, schedules)[1] == Presolver(2, 1.0)
+    # both splits together (always-1, then always-0): 6.4 s with it against 55.5 s without
+    assert Held((1, 0)).fit_scheduled(features, loss, 1, None, schedules)[1] == Presolver(2, 1.0)
+    with pytest.raises(ValueError, match="101 held-out arms for 100 rows"):
+        Held((1,), extra=1).fit_scheduled(features, loss, 1, None, schedules)
+    # auto and ensemble with repeats=2 carry both splits' arms
+    from delibctl.selection.ensemble import Ensemble
+
+    rows = np.arange(n, dtype=float)[:, None]
+    for learner in (Auto(inner=2, choices=(Const(0), Const(1)), repeats=2),
+                    Ensemble(inner=2, choices=(Const(0), Const(1)), repeats=2)):
+        held = learner.fit(rows, loss, 1).held_out
+        assert held is not None and held.shape == (2 * n,)

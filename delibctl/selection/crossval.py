@@ -28,8 +28,8 @@ class Choice:
 @dataclass(frozen=True)
 class AutoModel(Model):
     """The chosen model, what was chosen, and the chosen configuration's held-out arms on the
-    training rows it was chosen on (its inner cross-validation's, first split): what a
-    pre-solving schedule is searched against without a further cross-validation."""
+    training rows it was chosen on (its inner cross-validation's, every repeated split one after
+    the other): what a pre-solving schedule is searched against without a further cross-validation."""
 
     model: Model
     choice: Choice = field(repr=False)
@@ -166,8 +166,7 @@ class Auto(Learner):
         # ties to the earlier (simpler) candidate; or the earliest within one standard error
         best = int(np.argmin(means)) if self.pick == "best" else inner.within_one_se()
         choice = Choice(inner.pool[best].describe(), tuple((c.describe(), float(m)) for c, m in zip(inner.pool, means)))
-        return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice,
-                         inner.chosen[:len(loss), best])
+        return AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice, inner.chosen[:, best])
 
     def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
                       schedules: Schedules) -> tuple[Model, Presolver]:
@@ -183,6 +182,5 @@ class Auto(Learner):
         options = [tiled.best(inner.loss, inner.chosen[:, c]) for c in range(len(inner.pool))]
         best = min(range(len(options)), key=lambda c: (options[c][1], c))
         choice = Choice(inner.pool[best].describe(), tuple((c.describe(), m) for c, (_, m) in zip(inner.pool, options)))
-        model = AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice,
-                          inner.chosen[:len(loss), best])
+        model = AutoModel(self.refit(inner.pool[best], features, loss, seed, cost), choice, inner.chosen[:, best])
         return model, options[best][0]

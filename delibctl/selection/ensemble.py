@@ -107,7 +107,7 @@ class Ensemble(Auto):
             tried.append((tiled.best(inner.loss, picks), picks))
         k = min(range(len(tried)), key=lambda i: (tried[i][0][1], i)) + 1
         (pre, _), picks = tried[k - 1]
-        return self._voting(inner, ranked[:k], features, loss, seed, cost, picks[:len(loss)], own), pre
+        return self._voting(inner, ranked[:k], features, loss, seed, cost, picks, own), pre
 
     def _voting(self, inner: InnerScores, top: list[int], features: np.ndarray, loss: np.ndarray, seed: int,
                 cost: np.ndarray | None, held: np.ndarray, means: np.ndarray) -> AutoModel:
@@ -122,5 +122,5 @@ class Ensemble(Auto):
             cost: np.ndarray | None = None) -> AutoModel:
         inner = self.scored(features, loss, seed, cost)
         top, _ = select(inner, self.size)
-        held = vote(inner.chosen[:len(loss)][:, top], np.ones(len(top)), loss.shape[1], arm_means(inner.loss))
+        held = vote(inner.chosen[:, top], np.ones(len(top)), loss.shape[1], arm_means(inner.loss))
         return self._voting(inner, top, features, loss, seed, cost, held, inner.means())

@@ -25,7 +25,8 @@ if TYPE_CHECKING:
 
 class Model(ABC):
     """A fitted selector. ``held_out``: where the fit ran its own inner cross-validation, the
-    chosen configuration's held-out arm on each training row (None otherwise)."""
+    chosen configuration's held-out arm on each training row, every repeated split's one after
+    the other (so its length is a whole multiple of the rows; None otherwise)."""
 
     held_out: np.ndarray | None = None
 
@@ -83,7 +84,11 @@ class Learner(ABC):
         held = model.held_out
         if held is None:
             held = held_out_choices(self, features, loss, kfold(len(loss), min(5, len(loss)), seed), seed, cost)
-        return model, schedules.best(loss, held)[0]
+        # Every repeated inner split's arms: a pre-solver chosen on two splits rests less on one.
+        times, rest = divmod(len(held), len(loss))
+        if rest or not times:
+            raise ValueError(f"{self.name}: {len(held)} held-out arms for {len(loss)} rows")
+        return model, schedules.tiled(times).best(np.tile(loss, (times, 1)), held)[0]
 
     @classmethod
     def from_params(cls, given: dict[str, str]) -> Learner:

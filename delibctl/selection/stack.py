@@ -146,6 +146,6 @@ class Stack(Auto):
                            for c in used)
         scores = tuple((c.describe(), float(m)) for c, m in zip(pool, own))
         model = StackModel(members, weights[used], scale, arm_means(loss))  # type: ignore[arg-type]
-        # the combination's own inner held-out arms on the training rows (first split)
-        arms = lowest(combined(list(predictions[:len(loss)].transpose(1, 0, 2)), weights), arm_means(inner_loss))
+        # the combination's own inner held-out arms on the training rows (every split)
+        arms = lowest(combined(list(predictions.transpose(1, 0, 2)), weights), arm_means(inner_loss))
         return AutoModel(model, Choice(shown, scores), arms)
