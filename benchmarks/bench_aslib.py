@@ -67,13 +67,11 @@ def main() -> int:
     names = [s for s in args.selectors.split(",") if s]
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
     print(f"environment: {environment()}", file=sys.stderr, flush=True)
+    scenarios = [(folder, read_scenario(folder)) for folder in folders if not only or folder.name in only]
     runs: dict[int, list[dict[str, object]]] = {}
     for seed in seeds:
         rows: list[dict[str, object]] = []
-        for folder in folders:
-            if only and folder.name not in only:
-                continue
-            sc = read_scenario(folder)
+        for folder, sc in scenarios:
             entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
             for name in names:
                 start, cpu_start = time.perf_counter(), cpu_seconds()
@@ -94,9 +92,9 @@ def main() -> int:
         print(table(runs[seeds[0]], names))
     else:
         print(table(mean_over_seeds(runs, names), names, f" (mean of {len(seeds)} seeds)"))
-        if RECOMMENDED in names:
+        for name in names:
             print()
-            print(seeds_table(runs, RECOMMENDED))
+            print(seeds_table(runs, name))
     if args.json:
         out: object = runs[seeds[0]] if len(seeds) == 1 else [{"seed": k, "scenarios": v} for k, v in runs.items()]
         args.json.write_text(json.dumps(out, indent=2, default=float))
@@ -134,7 +132,7 @@ def mean_over_seeds(runs: dict[int, list[dict[str, object]]], names: list[str]) 
 
 
 def seeds_table(runs: dict[int, list[dict[str, object]]], name: str) -> str:
-    """``name``'s gap per scenario and seed, how many seeds reach LLAMA's best, each seed's mean,
+    """A selector's gap per scenario and seed, how many seeds reach LLAMA's best, each seed's mean,
     and the one-sided test of the issue's target: the mean over the seven above LLAMA's + 0.05."""
     from delibctl.experiments.analysis import mean_interval, one_sided_paired_test
 
