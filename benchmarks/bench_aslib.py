@@ -54,6 +54,7 @@ def main() -> int:
     parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
                         help="a pre-solver ahead of every selector, budgets up to F x cutoff (aslib evaluate --presolve --presolve-budget F)")
     parser.add_argument("--presolve-pick", default="best", choices=("best", "1se"), help="aslib evaluate --presolve-pick")
+    parser.add_argument("--presolvers", type=int, default=1, choices=(1, 2), help="aslib evaluate --presolvers")
     parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 
@@ -77,7 +78,7 @@ def main() -> int:
                 start, cpu_start = time.perf_counter(), cpu_seconds()
                 result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=seed, jobs=args.jobs,
                                   charge_costs=not args.no_feature_costs, presolve=args.presolve,
-                                  presolve_pick=args.presolve_pick)
+                                  presolve_pick=args.presolve_pick, presolve_entries=args.presolvers)
                 seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
                 entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario,
                               "environment": environment()})

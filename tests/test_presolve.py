@@ -368,3 +368,68 @@ def test_repeated_inner_splits_all_feed_the_pre_solver_search() -> None:
                     Ensemble(inner=2, choices=(Const(0), Const(1)), repeats=2)):
         held = learner.fit(rows, loss, 1).held_out
         assert held is not None and held.shape == (2 * n,)
+
+
+def test_a_two_entry_schedule_is_scored_as_the_oasc_validator_scores_it(csp: Any) -> None:
+    """Two pre-solvers one after the other (``--presolvers 2``), each pair of budgets within the
+    largest: the matrices agree with the reference scorer on every CSP instance, with and without
+    features; a pair's totals are among the times the setup charges after."""
+    st = setup(csp, presolve=0.1, presolve_entries=2)
+    spent = presolve.offsets(st.budgets, 2)
+    assert len(st.after) == len(st.after_plain) == len(spent) and spent[:len(st.budgets)] == st.budgets
+    assert all(a + b <= st.budgets[-1] * (1 + 1e-9) for a, b in presolve.pairs(st.budgets))
+    assert (st.budgets[5], st.budgets[5]) in presolve.pairs(st.budgets)  # 60 + 60 s, the largest
+    assert (st.budgets[5], st.budgets[6]) not in presolve.pairs(st.budgets)
+    runs = raw_runs(csp)
+    chosen = np.random.default_rng(8).integers(0, len(csp.algorithms), size=len(csp.instances))
+    n = len(csp.instances)
+    for (a1, a2), (i1, i2) in (((0, 5), (0, 5)), ((5, 11), (4, 4)), ((11, 0), (2, 1))):  # 1.2 + 60 s, 30 + 30, 6 + 3
+        b1, b2 = st.budgets[i1], st.budgets[i2]
+        pre = Presolver(a1, b1, ((a2, b2),))
+        assert pre.spent == b1 + b2 and pre.entries == ((a1, b1), (a2, b2))
+        k = spent.index(pre.spent)
+        ours = presolve.schedule_loss(st.loss, st.after[k], st.charged, chosen, pre)
+        theirs = [oasc_time(csp, runs, i, [(a1, b1), (a2, b2), "features", int(chosen[i])]) for i in range(n)]
+        np.testing.assert_allclose(ours, theirs, rtol=1e-12, err_msg=pre.name(csp.algorithms))
+        plain = presolve.schedule_loss(st.loss, st.after_plain[k], st.loss, chosen, pre)
+        theirs = [oasc_time(csp, runs, i, [(a1, b1), (a2, b2), int(chosen[i])]) for i in range(n)]
+        np.testing.assert_allclose(plain, theirs, rtol=1e-12)
+        solved = presolve.solved_by(st.loss, pre)
+        assert solved.tolist() == [bool(st.loss[i, a1] <= b1 or st.loss[i, a2] <= b2) for i in range(n)]
+
+
+def test_two_pre_solvers_are_chosen_only_where_the_second_pays() -> None:
+    """Arm 0 solves the first fifth of the rows in 1 s, arm 1 the next fifth in 1 s; the selector
+    takes arm 2 (50 s) everywhere. One pre-solver repairs a fifth; two (each for 1 s, within the
+    largest budget, 2 s) repair two fifths, so ``entries=2`` takes both, the smaller total first;
+    with the second fifth solved by nothing, a second pre-solver only costs time: one is kept."""
+    n = 50
+    part = np.arange(n) // 10
+    for second_pays in (True, False):
+        loss = np.column_stack([np.where(part == 0, 1.0, 1000.0), np.where((part == 1) & second_pays, 1.0, 1000.0),
+                                np.full(n, 50.0)])
+        plain = loss.copy()
+        budget_s = (1.0, 2.0)
+        afters = tuple(plain + t for t in presolve.offsets(budget_s, 2))
+        chosen = np.full(n, 2)
+        one, _ = presolve.choose(loss, afters[:2], plain, budget_s, chosen)
+        assert one == Presolver(0, 1.0)
+        two, mean = presolve.choose(loss, afters, plain, budget_s, chosen, entries=2)
+        if second_pays:
+            assert two == Presolver(0, 1.0, ((1, 1.0),)) and two.name(("A", "B", "C")) == "A@1s + B@1s"
+            assert mean == pytest.approx((10 * 1.0 + 10 * 2.0 + 30 * 52.0) / n)
+        else:
+            assert two == Presolver(0, 1.0)
+    with pytest.raises(ValueError, match="--presolvers: a schedule holds 1 or 2"):
+        presolve.offsets(budget_s, 3)
+
+
+def test_presolvers_on_the_command_line(csp: Any) -> None:
+    out = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--presolve",
+                                         "--presolvers", "2", "--json"]).stdout)["selectors"][0]
+    assert out["presolve_entries"] == 2 and "up to 2 pre-solvers" in out["selector"]
+    assert sum(out["presolvers"].values()) == 10 and any(" + " in name for name in out["presolvers"])
+    for bad in ("0", "3"):
+        result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--presolve", "--presolvers", bad])
+        assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0, result.output
+        assert "--presolvers: a schedule holds 1 or 2 pre-solvers" in result.stderr

@@ -31,7 +31,16 @@ from delibctl.seeding import selection_seed
 from delibctl.selection import presolve
 from delibctl.selection.crossval import AutoModel
 from delibctl.selection.learner import Learner
-from delibctl.selection.presolve import DEFAULT_PICK, Presolver, Schedules, budgets, check_budget, check_pick
+from delibctl.selection.presolve import (
+    DEFAULT_PICK,
+    Presolver,
+    Schedules,
+    budgets,
+    check_budget,
+    check_entries,
+    check_pick,
+    offsets,
+)
 
 PAR_FACTOR = 10.0  # PAR10: a failed or timed-out run costs ten times the cutoff
 
@@ -124,9 +133,11 @@ class Setup:
     presolved: int
     cost: np.ndarray | None = None  # a second measure, for the paper's tolerance rule
     budgets: tuple[float, ...] = ()  # pre-solving budgets tried (seconds); () without --presolve
-    after: tuple[np.ndarray, ...] = ()  # per budget: the budget, the features, the algorithm
-    after_plain: tuple[np.ndarray, ...] = ()  # per budget: the budget and the algorithm (no features)
+    # per time a schedule may have spent (presolve.offsets: the budgets, then two entries' totals):
+    after: tuple[np.ndarray, ...] = ()  # that time, the features, the algorithm
+    after_plain: tuple[np.ndarray, ...] = ()  # that time and the algorithm (no features)
     presolve_pick: str = DEFAULT_PICK  # presolve.choose's rule
+    presolve_entries: int = 1  # pre-solvers a schedule may hold
 
     def paid(self, uses_features: bool) -> np.ndarray:
         return self.charged if uses_features else self.loss
@@ -148,11 +159,12 @@ def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
           charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0,
-          presolve_pick: str = DEFAULT_PICK) -> Setup:
+          presolve_pick: str = DEFAULT_PICK, presolve_entries: int = 1) -> Setup:
     """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
     the tolerance rule minimises (the scenario's second measure when it is not named);
     ``presolve`` > 0 (the largest budget as a fraction of the cutoff) adds what every algorithm
-    costs after each pre-solving budget (``presolve.budgets``)."""
+    costs after each pre-solving budget (``presolve.budgets``), and with ``presolve_entries`` 2
+    after each two budgets' total (``presolve.offsets``)."""
     m = sc.measure_index(measure)
     c = sc.measure_index(cost_measure) if cost_measure is not None else (1 if m == 0 and len(sc.measures) > 1 else None)
     if c == m:
@@ -167,6 +179,7 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
         raise ValueError(f"--presolve: needs a runtime measure with a cutoff ({sc.measures[m]} is "
                          f"{sc.performance_types[m]})")
     check_pick(presolve_pick)
+    check_entries(presolve_entries)
     if presolve:
         check_budget(presolve)
     n = len(sc.instances)
@@ -185,11 +198,12 @@ def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | Non
         assert sc.cutoff_time is not None
         tried = budgets(sc.cutoff_time, presolve)
         none = np.zeros(n, dtype=bool)
-        after = tuple(charged_loss(sc, m, cost, presolved, b) for b in tried)
-        after_plain = tuple(charged_loss(sc, m, np.zeros(n), none, b) for b in tried)
+        spent = offsets(tried, presolve_entries)
+        after = tuple(charged_loss(sc, m, cost, presolved, b) for b in spent)
+        after_plain = tuple(charged_loss(sc, m, np.zeros(n), none, b) for b in spent)
     second = None if c is None else loss_matrix(sc, c)
     return Setup(sc.feature_values[:, cols], loss, charged, used, charges, presolved_n, second, tried, after, after_plain,
-                 presolve_pick)
+                 presolve_pick, presolve_entries)
 
 
 @dataclass(frozen=True)
@@ -215,16 +229,17 @@ def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
     pre = presolve.NONE
     if st.budgets:
         schedules = Schedules(st.loss[~test], tuple(a[~test] for a in st.afters(learner.uses_features)), st.budgets,
-                              st.presolve_pick)
+                              st.presolve_pick, st.presolve_entries)
         model, pre = learner.fit_scheduled(st.features[~test], paid[~test], seed, second, schedules)
     else:
         model = learner.fit(st.features[~test], paid[~test], seed, second)
     chosen = model.choose(st.features[test])
     sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
     picked = model.choice.chosen if isinstance(model, AutoModel) else None
-    after = paid if pre.algorithm is None else st.afters(learner.uses_features)[st.budgets.index(pre.budget)]
+    spent = offsets(st.budgets, st.presolve_entries) if st.budgets else ()
+    after = paid if pre.algorithm is None else st.afters(learner.uses_features)[spent.index(pre.spent)]
     cost = presolve.schedule_loss(st.loss[test], after[test], paid[test], chosen, pre)
-    by_pre = 0 if pre.algorithm is None else int((st.loss[test, pre.algorithm] <= pre.budget).sum())
+    by_pre = int(presolve.solved_by(st.loss[test], pre).sum())
     return Fold(np.flatnonzero(test), cost, sbs, picked, pre, by_pre)
 
 
@@ -257,6 +272,7 @@ class Result:
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
     presolve: float = 0.0  # the largest pre-solving budget tried, a fraction of the cutoff; 0: none
     presolve_pick: str = DEFAULT_PICK
+    presolve_entries: int = 1  # pre-solvers a schedule may hold
     presolvers: dict[str, int] = field(default_factory=dict)  # per outer fold fit: the pre-solver chosen
     solved_by_presolver: float = 0.0  # test instances the pre-solvers solved, per CV repetition and fit
 
@@ -299,6 +315,7 @@ class Result:
             "sd": self.selector_sd, "gap_closed": self.gap_closed, "gap_closed_folds": self.gap_closed_folds,
             "auto_chose": self.chosen, "presolve_budget": self.presolve or None,
             "presolve_pick": self.presolve_pick if self.presolve else None,
+            "presolve_entries": self.presolve_entries if self.presolve else None,
             "presolvers": self.presolvers if self.presolve else None,
             "solved_by_presolver": self.solved_by_presolver if self.presolve else None,
         }
@@ -306,15 +323,17 @@ class Result:
 
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
              charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
-             jobs: int = 1, presolve: float = 0.0, presolve_pick: str = DEFAULT_PICK) -> Result:
+             jobs: int = 1, presolve: float = 0.0, presolve_pick: str = DEFAULT_PICK,
+             presolve_entries: int = 1) -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
     ``repetitions`` fits with their own seeds (for a learner with randomness), averaged.
     ``presolve`` > 0: a pre-solver (or none) chosen per fold on the training rows, budgets up to
-    that fraction of the cutoff, scored as the OASC validator scores a schedule."""
+    that fraction of the cutoff, scored as the OASC validator scores a schedule; ``presolve_entries``
+    2: a schedule of up to two pre-solvers, together within that budget."""
     if repetitions < 1:
         raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)
-    st = setup(sc, measure, steps, charge_costs, cost_measure, presolve, presolve_pick)
+    st = setup(sc, measure, steps, charge_costs, cost_measure, presolve, presolve_pick, presolve_entries)
     sign = -1.0 if sc.maximize[m] else 1.0
     best_overall = int(np.argmin(st.loss.mean(axis=0)))
     where = [(rep, cv, int(fold)) for rep in range(repetitions) for cv in sorted(sc.folds)
@@ -347,10 +366,15 @@ def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, step
         presolved=st.presolved, cv_repetitions=n_cv, repetitions=repetitions, seed=seed,
         vbs=sign * float(st.loss.min(axis=1).mean()), sbs=sign * float(st.loss[:, best_overall].mean()),
         sbs_name=sc.algorithms[best_overall], sbs_folds=sign * sum(sbs_scores) / (len(st.loss) * n_cv),
-        selector_name=learner.describe() + (f" after a pre-solver (up to {presolve:g} x cutoff"
-                                            + (f", pick={presolve_pick})" if presolve_pick != DEFAULT_PICK else ")")
-                                            if presolve else ""),
+        selector_name=learner.describe() + (presolve_words(presolve, presolve_pick, presolve_entries) if presolve else ""),
         learner=learner.name, selector=float(np.mean(runs)), selector_runs=runs, chosen=dict(chosen),
-        presolve=presolve, presolve_pick=presolve_pick, presolvers=dict(presolvers) if presolve else {},
+        presolve=presolve, presolve_pick=presolve_pick, presolve_entries=presolve_entries,
+        presolvers=dict(presolvers) if presolve else {},
         solved_by_presolver=by_pre / (n_cv * repetitions),
     )
+
+
+def presolve_words(presolve: float, pick: str, entries: int) -> str:
+    """What a selector's name says of its schedule: " after a pre-solver (up to 0.1 x cutoff)"."""
+    what = "a pre-solver" if entries == 1 else f"up to {entries} pre-solvers"
+    return f" after {what} (up to {presolve:g} x cutoff" + (f", pick={pick})" if pick != DEFAULT_PICK else ")")

@@ -158,6 +158,7 @@ def evaluate(
     presolve: bool = typer.Option(False, "--presolve", help="Put a pre-solver ahead of each selector (the OASC practice): per outer fold, the algorithm and budget (or none) that the training folds' held-out choices say pay best; scored as the OASC validator scores schedules. Runtime scenarios only."),
     presolve_budget: float = typer.Option(0.1, "--presolve-budget", metavar="F", help="--presolve: the largest budget tried, as a fraction of the cutoff (7 budgets from 1% of it up)."),
     presolve_pick: str = typer.Option("best", "--presolve-pick", help="--presolve: best (the pre-solver with the lowest training loss; the default) or 1se (the least, none first, then the smaller budget, within one standard error of it)."),
+    presolvers: int = typer.Option(1, "--presolvers", metavar="N", help="--presolve: pre-solvers a schedule may hold, 1 (the default) or 2 (one after the other, their budgets from the same grid and together within the largest)."),
     param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A learner's setting (repeatable; for every --selector given, so each must have it), e.g. --param trees=300, or --param repeats=3 for auto; `aslib learners` lists the settings."),
     as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:
@@ -175,17 +176,19 @@ def evaluate(
     with user_errors():
         from delibctl.aslib.scenario import read_scenario
         from delibctl.aslib.select import evaluate as cross_validate
-        from delibctl.selection.presolve import check_budget, check_pick
+        from delibctl.selection.presolve import check_budget, check_entries, check_pick
 
         check_budget(presolve_budget)  # given or not, before the scenario is read
         check_pick(presolve_pick)
+        check_entries(presolvers)
 
         learners = _learners(selector, bins, rule, tolerance, param)
         scenario = read_scenario(directory)
         wanted = tuple(s.strip() for s in steps.split(",") if s.strip()) if steps is not None else None
         results = [cross_validate(scenario, learner, measure=measure, steps=wanted, charge_costs=not no_feature_costs,
                                   repetitions=repetitions, seed=seed, jobs=jobs,
-                                  presolve=presolve_budget if presolve else 0.0, presolve_pick=presolve_pick)
+                                  presolve=presolve_budget if presolve else 0.0, presolve_pick=presolve_pick,
+                                  presolve_entries=presolvers)
                    for learner in learners]
     if as_json:
         print_json({**results[0].facts(), "selectors": [r.scores() for r in results]})
