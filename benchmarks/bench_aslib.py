@@ -54,7 +54,7 @@ def main() -> int:
     parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
                         help="a pre-solver ahead of every selector, budgets up to F x cutoff (aslib evaluate --presolve --presolve-budget F)")
     parser.add_argument("--presolve-pick", default="best", choices=("best", "1se"), help="aslib evaluate --presolve-pick")
-    parser.add_argument("--presolvers", type=int, default=1, choices=(1, 2), help="aslib evaluate --presolvers")
+    parser.add_argument("--presolvers", type=int, default=2, choices=(1, 2), help="aslib evaluate --presolvers (default 2, as there)")
     parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 

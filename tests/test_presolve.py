@@ -157,7 +157,7 @@ def test_the_pre_solver_is_chosen_on_the_training_folds_only(csp: Any) -> None:
         loss, after = st.loss.copy(), [a.copy() for a in st.after_plain]
         loss[rows, algorithm] = 0.5  # solved in half a second
         return Setup(st.features, loss, st.charged, st.steps, st.charges, st.presolved, st.cost, st.budgets,
-                     st.after, tuple(after))
+                     st.after, tuple(after), st.presolve_pick, st.presolve_entries)
 
     other = (base.pre.algorithm or 0) + 1
     assert _fold_task((Fixed(), altered(test, other), fold_of, 1, 3)).pre == base.pre
@@ -195,7 +195,8 @@ def test_presolve_on_the_command_line_names_what_it_chose(csp: Any) -> None:
     for s in out["selectors"]:
         assert s["presolve_budget"] == 0.1 and sum(s["presolvers"].values()) == 10  # one per outer fold
         assert s["presolve_pick"] == "best"  # the default rule
-        assert 0 <= s["solved_by_presolver"] <= 100 and "after a pre-solver" in s["selector"]
+        assert 0 <= s["solved_by_presolver"] <= 100 and "after up to 2 pre-solvers" in s["selector"]
+        assert s["presolve_entries"] == 2  # the default schedule: up to two
     sbs = out["selectors"][0]
     assert sbs["score"] < plain.selector  # on CSP a pre-solver ahead of the single best pays
     without = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--json"]).stdout)["selectors"][0]
@@ -429,6 +430,10 @@ def test_presolvers_on_the_command_line(csp: Any) -> None:
                                          "--presolvers", "2", "--json"]).stdout)["selectors"][0]
     assert out["presolve_entries"] == 2 and "up to 2 pre-solvers" in out["selector"]
     assert sum(out["presolvers"].values()) == 10 and any(" + " in name for name in out["presolvers"])
+    one = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "sbs", "--presolve",
+                                         "--presolvers", "1", "--json"]).stdout)["selectors"][0]
+    assert one["presolve_entries"] == 1 and "after a pre-solver" in one["selector"]
+    assert not any(" + " in name for name in one["presolvers"])
     for bad in ("0", "3"):
         result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--presolve", "--presolvers", bad])
         assert result.exit_code == 2 and result.stderr.strip().count("\n") == 0, result.output

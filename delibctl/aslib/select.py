@@ -32,6 +32,7 @@ from delibctl.selection import presolve
 from delibctl.selection.crossval import AutoModel
 from delibctl.selection.learner import Learner
 from delibctl.selection.presolve import (
+    DEFAULT_ENTRIES,
     DEFAULT_PICK,
     Presolver,
     Schedules,
@@ -159,7 +160,7 @@ def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, 
 
 def setup(sc: Scenario, measure: str | None = None, steps: tuple[str, ...] | None = None,
           charge_costs: bool = True, cost_measure: str | None = None, presolve: float = 0.0,
-          presolve_pick: str = DEFAULT_PICK, presolve_entries: int = 1) -> Setup:
+          presolve_pick: str = DEFAULT_PICK, presolve_entries: int = DEFAULT_ENTRIES) -> Setup:
     """The matrices a selector is scored on; ``cost_measure`` adds a second measure as the cost
     the tolerance rule minimises (the scenario's second measure when it is not named);
     ``presolve`` > 0 (the largest budget as a fraction of the cutoff) adds what every algorithm
@@ -272,7 +273,7 @@ class Result:
     chosen: dict[str, int] = field(default_factory=dict)  # auto: how often each learner was chosen
     presolve: float = 0.0  # the largest pre-solving budget tried, a fraction of the cutoff; 0: none
     presolve_pick: str = DEFAULT_PICK
-    presolve_entries: int = 1  # pre-solvers a schedule may hold
+    presolve_entries: int = DEFAULT_ENTRIES  # pre-solvers a schedule may hold
     presolvers: dict[str, int] = field(default_factory=dict)  # per outer fold fit: the pre-solver chosen
     solved_by_presolver: float = 0.0  # test instances the pre-solvers solved, per CV repetition and fit
 
@@ -324,12 +325,12 @@ class Result:
 def evaluate(sc: Scenario, learner: Learner, *, measure: str | None = None, steps: tuple[str, ...] | None = None,
              charge_costs: bool = True, cost_measure: str | None = None, repetitions: int = 1, seed: int = 1,
              jobs: int = 1, presolve: float = 0.0, presolve_pick: str = DEFAULT_PICK,
-             presolve_entries: int = 1) -> Result:
+             presolve_entries: int = DEFAULT_ENTRIES) -> Result:
     """Cross-validate ``learner`` on the scenario's folds: every CV repetition of cv.arff, and
     ``repetitions`` fits with their own seeds (for a learner with randomness), averaged.
     ``presolve`` > 0: a pre-solver (or none) chosen per fold on the training rows, budgets up to
-    that fraction of the cutoff, scored as the OASC validator scores a schedule; ``presolve_entries``
-    2: a schedule of up to two pre-solvers, together within that budget."""
+    that fraction of the cutoff, scored as the OASC validator scores a schedule; ``presolve_entries``:
+    how many pre-solvers a schedule may hold (2, the default: together within that budget)."""
     if repetitions < 1:
         raise ValueError(f"--repetitions: must be at least 1, got {repetitions}")
     m = sc.measure_index(measure)

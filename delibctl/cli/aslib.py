@@ -155,10 +155,10 @@ def evaluate(
     repetitions: int = typer.Option(1, "--repetitions", metavar="R", help="Fit every fold R times with their own seeds and average (the spread is reported)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the learners' randomness and of auto's inner folds."),
     jobs: int = typer.Option(1, "--jobs", metavar="N", help="Processes for the folds (the folds are independent)."),
-    presolve: bool = typer.Option(False, "--presolve", help="Put a pre-solver ahead of each selector (the OASC practice): per outer fold, the algorithm and budget (or none) that the training folds' held-out choices say pay best; scored as the OASC validator scores schedules. Runtime scenarios only."),
+    presolve: bool = typer.Option(False, "--presolve", help="Put a pre-solving schedule ahead of each selector (the OASC practice): per outer fold, the algorithms and budgets (up to --presolvers of them, or none) that the training folds' held-out choices say pay best; scored as the OASC validator scores schedules. Runtime scenarios only."),
     presolve_budget: float = typer.Option(0.1, "--presolve-budget", metavar="F", help="--presolve: the largest budget tried, as a fraction of the cutoff (7 budgets from 1% of it up)."),
     presolve_pick: str = typer.Option("best", "--presolve-pick", help="--presolve: best (the pre-solver with the lowest training loss; the default) or 1se (the least, none first, then the smaller budget, within one standard error of it)."),
-    presolvers: int = typer.Option(1, "--presolvers", metavar="N", help="--presolve: pre-solvers a schedule may hold, 1 (the default) or 2 (one after the other, their budgets from the same grid and together within the largest)."),
+    presolvers: int = typer.Option(2, "--presolvers", metavar="N", help="--presolve: pre-solvers a schedule may hold, 1 or 2 (the default: one after the other, their budgets from the same grid and together within the largest)."),
     param: list[str] = typer.Option([], "--param", metavar="KEY=VALUE", help="A learner's setting (repeatable; for every --selector given, so each must have it), e.g. --param trees=300, or --param repeats=3 for auto; `aslib learners` lists the settings."),
     as_json: bool = typer.Option(False, "--json", help="Print every figure as JSON."),
 ) -> None:

@@ -77,6 +77,11 @@ def budgets(cutoff: float, largest: float) -> tuple[float, ...]:
 
 
 ENTRIES = (1, 2)  # pre-solvers a schedule may hold (--presolvers)
+# What --presolvers is unless told: 2, adopted by the rule committed before its run (docs/aslib.md,
+# sixth round: higher than one pre-solver at all five seeds, paired p < 0.001, BNSL as fast).
+# The search primitives below (offsets, choose, Schedules) default to one entry; the scenario's
+# setup and evaluate default to this.
+DEFAULT_ENTRIES = 2
 
 
 def check_entries(entries: int) -> None:
