@@ -47,11 +47,8 @@ class Presolver:
 
     @property
     def spent(self) -> float:
-        """The time every entry's budget adds up to, summed as ``offsets`` sums it."""
-        total = 0.0
-        for k, (_, b) in enumerate(self.entries):
-            total = b if k == 0 else total + b
-        return total
+        """The time every entry's budget adds up to (the same float as ``offsets``' a + b)."""
+        return float(sum(b for _, b in self.entries))
 
     def name(self, algorithms: tuple[str, ...]) -> str:
         return " + ".join(f"{algorithms[a]}@{b:.4g}s" for a, b in self.entries) or "none"
