@@ -146,6 +146,10 @@ class Setup:
     def afters(self, uses_features: bool) -> tuple[np.ndarray, ...]:
         return self.after if uses_features else self.after_plain
 
+    def after_for(self, uses_features: bool, pre: Presolver) -> np.ndarray:
+        """What every algorithm costs once ``pre``'s budgets are spent (the features too, if used)."""
+        return self.afters(uses_features)[offsets(self.budgets, self.presolve_entries).index(pre.spent)]
+
 
 def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, offset: float = 0.0) -> np.ndarray:
     """Every algorithm's loss after ``offset`` seconds already spent (a pre-solver's budget) and
@@ -237,8 +241,7 @@ def _fold_task(args: tuple[Learner, Setup, np.ndarray, int, int]) -> Fold:
     chosen = model.choose(st.features[test])
     sbs = int(np.argmin(st.loss[~test].mean(axis=0)))
     picked = model.choice.chosen if isinstance(model, AutoModel) else None
-    spent = offsets(st.budgets, st.presolve_entries) if st.budgets else ()
-    after = paid if pre.algorithm is None else st.afters(learner.uses_features)[spent.index(pre.spent)]
+    after = paid if pre.algorithm is None else st.after_for(learner.uses_features, pre)
     cost = presolve.schedule_loss(st.loss[test], after[test], paid[test], chosen, pre)
     by_pre = int(presolve.solved_by(st.loss[test], pre).sum())
     return Fold(np.flatnonzero(test), cost, sbs, picked, pre, by_pre)
