@@ -40,6 +40,8 @@ RECOMMENDED = "ensemble"
 
 
 def main() -> int:
+    from delibctl.selection.presolve import DEFAULT_ENTRIES, DEFAULT_PICK, ENTRIES, PICKS
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folder", type=Path, help="a folder of ASlib scenario folders (or one scenario)")
     parser.add_argument("--selectors", default=DEFAULT_SELECTORS)
@@ -53,8 +55,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="also write every figure here")
     parser.add_argument("--presolve", type=float, default=0.0, metavar="F",
                         help="a pre-solver ahead of every selector, budgets up to F x cutoff (aslib evaluate --presolve --presolve-budget F)")
-    parser.add_argument("--presolve-pick", default="best", choices=("best", "1se"), help="aslib evaluate --presolve-pick")
-    parser.add_argument("--presolvers", type=int, default=2, choices=(1, 2), help="aslib evaluate --presolvers (default 2, as there)")
+    parser.add_argument("--presolve-pick", default=DEFAULT_PICK, choices=PICKS, help="aslib evaluate --presolve-pick")
+    parser.add_argument("--presolvers", type=int, default=DEFAULT_ENTRIES, choices=ENTRIES, help="aslib evaluate --presolvers")
     parser.add_argument("--no-feature-costs", action="store_true", help="charge no feature costs (for comparison only)")
     args = parser.parse_args()
 
@@ -67,7 +69,8 @@ def main() -> int:
     only = {s for s in args.only.split(",") if s}
     names = [s for s in args.selectors.split(",") if s]
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
-    print(f"environment: {environment()}", file=sys.stderr, flush=True)
+    env = environment()  # once: the libraries do not change within a run
+    print(f"environment: {env}", file=sys.stderr, flush=True)
     scenarios = [(folder, read_scenario(folder)) for folder in folders if not only or folder.name in only]
     runs: dict[int, list[dict[str, object]]] = {}
     for seed in seeds:
@@ -81,7 +84,7 @@ def main() -> int:
                                   presolve_pick=args.presolve_pick, presolve_entries=args.presolvers)
                 seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
                 entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario,
-                              "environment": environment()})
+                              "environment": env})
                 entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
                 print(f"{folder.name:24s} {name:15s} seed {seed:<3d} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
                       f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else "")

@@ -196,7 +196,7 @@ def test_presolve_on_the_command_line_names_what_it_chose(csp: Any) -> None:
         assert s["presolve_budget"] == 0.1 and sum(s["presolvers"].values()) == 10  # one per outer fold
         assert s["presolve_pick"] == "best"  # the default rule
         assert 0 <= s["solved_by_presolver"] <= 100 and "after up to 2 pre-solvers" in s["selector"]
-        assert s["presolve_entries"] == 2  # the default schedule: up to two
+        assert s["presolve_entries"] == presolve.DEFAULT_ENTRIES == 2  # the CLI's default is the library's: up to two
     sbs = out["selectors"][0]
     assert sbs["score"] < plain.selector  # on CSP a pre-solver ahead of the single best pays
     without = json.loads(runner.invoke(app, ["aslib", "evaluate", str(CSP), "--json"]).stdout)["selectors"][0]

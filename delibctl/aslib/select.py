@@ -148,7 +148,7 @@ class Setup:
 
     def after_for(self, uses_features: bool, pre: Presolver) -> np.ndarray:
         """What every algorithm costs once ``pre``'s budgets are spent (the features too, if used)."""
-        return self.afters(uses_features)[offsets(self.budgets, self.presolve_entries).index(pre.spent)]
+        return presolve.afters_by_spent(self.afters(uses_features), self.budgets, self.presolve_entries)[pre.spent]
 
 
 def charged_loss(sc: Scenario, m: int, cost: np.ndarray, presolved: np.ndarray, offset: float = 0.0) -> np.ndarray:

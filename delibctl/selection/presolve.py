@@ -105,6 +105,12 @@ def offsets(budget_s: tuple[float, ...], entries: int = 1) -> tuple[float, ...]:
     return tuple(budget_s) + tuple(dict.fromkeys(t for t in extra if t not in budget_s))
 
 
+def afters_by_spent(afters: tuple[np.ndarray, ...], budget_s: tuple[float, ...], entries: int) -> dict[float, np.ndarray]:
+    """The ``after`` matrices (given for ``offsets(budget_s, entries)``) by the time spent before
+    them, as ``Presolver.spent`` names it."""
+    return dict(zip(offsets(budget_s, entries), afters))
+
+
 def schedule_loss(loss: np.ndarray, after: np.ndarray, plain: np.ndarray, chosen: np.ndarray,
                   pre: Presolver) -> np.ndarray:
     """Per row, what the schedule costs: the pre-solver's time where it solves the row within its
@@ -149,7 +155,7 @@ def choose(loss: np.ndarray, afters: tuple[np.ndarray, ...], plain: np.ndarray, 
     al.'s one-standard-error rule, as ``auto --param pick=1se``), so a pre-solver is put ahead
     only where its gain over doing less is clear of the rows' noise."""
     check_pick(pick)
-    after_of = dict(zip(offsets(budget_s, entries), afters))
+    after_of = afters_by_spent(afters, budget_s, entries)
 
     def after(p: Presolver) -> np.ndarray:
         return plain if p.algorithm is None else after_of[p.spent]
