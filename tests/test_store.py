@@ -944,3 +944,37 @@ def test_read_only_database_reads_but_refuses_writes(db: Path) -> None:
         with pytest.raises(StoreError) as exc:
             new_run(s, "t2")
         assert one_line(exc).startswith(f"{db} is read-only: cannot write to it")
+
+
+def test_a_write_abandoned_by_a_signal_does_not_lock_out_the_cleanup_write(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A signal can land as a write's block ends, before the write's own cleanup runs: its
+    transaction then stays open in a suspended generator the interrupt's traceback keeps alive,
+    holding SQLite's write lock. The interrupt's cleanup write (run_batch's finished trials and
+    run status) must still go through at once, not wait on its own process's lock (a `train`
+    outlived SIGTERM by a minute in CI this way). The landing is made deterministic here: the
+    write's context exit raises KeyboardInterrupt once, before it resumes the generator."""
+    import contextlib
+
+    store = Store.open(url_of(tmp_path / "s.db"), create=True, busy_timeout_ms=500)
+    original = contextlib._GeneratorContextManager.__exit__
+    landed: list[bool] = []
+
+    def signal_as_the_write_ends(self: Any, *exc: Any) -> Any:
+        if not landed and getattr(self.gen, "__name__", "") == "_write":
+            landed.append(True)
+            raise KeyboardInterrupt
+        return original(self, *exc)
+
+    monkeypatch.setattr(contextlib._GeneratorContextManager, "__exit__", signal_as_the_write_ends)
+    with pytest.raises(KeyboardInterrupt):
+        try:
+            store.create_study(name="abandoned", config={}, seed=0)
+        except KeyboardInterrupt:
+            store.create_study(name="cleanup", config={}, seed=0)  # the traceback alive, as in run_batch
+            raise
+    assert landed
+    monkeypatch.undo()
+    names = [s.name for s in store.list_studies()]
+    assert "cleanup" in names and "abandoned" not in names  # the abandoned write rolled back, not committed
+    store.close()

@@ -94,6 +94,7 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
     def __init__(self, engine: Engine, url: str, path: Path | None) -> None:
         self._engine = engine
         self._sessions = sessionmaker(engine, expire_on_commit=False)
+        self._writing: Session | None = None  # the write transaction open now (see _write)
         self.url = url
         self.path = path
         self._where = where_of(url, path)
@@ -189,17 +190,31 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
     @contextmanager
     def _write(self) -> Iterator[Session]:
         """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back.
-        A COMMIT that gets no answer is said with ``commit_unknown`` (see store/retry.py)."""
+        A COMMIT that gets no answer is said with ``commit_unknown`` (see store/retry.py).
+
+        A write left open is rolled back first: a signal that lands as a write's block ends,
+        before its cleanup runs, leaves this generator suspended with its transaction (and
+        SQLite's write lock) held by the interrupt's traceback, so the cleanup's own write (the
+        finished trials, the run's status) would wait on its own process's lock until the retry
+        time ran out (seen as a ``train`` that outlived SIGTERM by a minute)."""
+        abandoned, self._writing = self._writing, None
+        if abandoned is not None:
+            abandoned.close()  # rolls back and returns its connection
         with self._errors(), self._sessions() as session:  # closing it rolls back what was not committed
-            session.begin()
-            session.connection(execution_options={WRITE: True})
-            yield session
+            self._writing = session
             try:
-                session.commit()
-            except sa_exc.DBAPIError as exc:
-                said = translate_error(exc, self._where)
-                said.commit_unknown = True
-                raise said from None
+                session.begin()
+                session.connection(execution_options={WRITE: True})
+                yield session
+                try:
+                    session.commit()
+                except sa_exc.DBAPIError as exc:
+                    said = translate_error(exc, self._where)
+                    said.commit_unknown = True
+                    raise said from None
+            finally:
+                if self._writing is session:  # (a write abandoned and collected later clears nothing)
+                    self._writing = None
 
     @contextmanager
     def _read(self) -> Iterator[Session]:
