@@ -12,6 +12,7 @@ import struct
 import subprocess
 import sys
 import unicodedata
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,12 +24,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import create_engine, event, insert
 
-from delibctl.config import DEFAULT
-from delibctl.coordination.profiles import ProcessProfile, ProfileTable
-from delibctl.coordination.provenance import Provenance
-from delibctl.deliberation.knowledge import Case, Knowledge
-from delibctl.store import Store, StoreError, head_revision, resolve_url, upgrade, versions
-from delibctl.store.engine import sqlite_path
 from delibctl.cli.profile_files import (
     csv_sidecar,
     name_from_sidecar,
@@ -36,6 +31,12 @@ from delibctl.cli.profile_files import (
     profiles_to_csv,
     profiles_to_json,
 )
+from delibctl.config import DEFAULT
+from delibctl.coordination.profiles import ProcessProfile, ProfileTable
+from delibctl.coordination.provenance import Provenance
+from delibctl.deliberation.knowledge import Case, Knowledge
+from delibctl.store import Store, StoreError, head_revision, resolve_url, upgrade, versions
+from delibctl.store.engine import sqlite_path
 from delibctl.store.models import Trial, metadata
 from delibctl.trial import CycleRecord, Sample, TrialResult
 
@@ -978,3 +979,137 @@ def test_a_write_abandoned_by_a_signal_does_not_lock_out_the_cleanup_write(tmp_p
     names = [s.name for s in store.list_studies()]
     assert "cleanup" in names and "abandoned" not in names  # the abandoned write rolled back, not committed
     store.close()
+
+
+
+Frame = Any  # a running frame, as a trace function sees it
+
+
+def _where(frame: Frame) -> str:
+    """Where a frame is, and the calls below it (eight at most)."""
+    chain = []
+    while frame is not None and len(chain) < 8:
+        chain.append(f"{Path(frame.f_code.co_filename).name}:{frame.f_lineno} {frame.f_code.co_name}")
+        frame = frame.f_back
+    return " < ".join(chain)
+
+
+Landing = Callable[[int, Frame, str], bool]  # (entries so far, the frame, the SQL SQLite last began)
+
+
+def _signal_at(landing: Landing, landed: dict[str, Any]) -> Callable[..., Any]:
+    """A trace function raising KeyboardInterrupt, once, at the first Python function entry
+    ``landing`` chooses (from the entries so far, the frame, and ``landed["sql"]``, the statement
+    SQLite last began running, set by the caller): where CPython runs a pending signal's
+    handler (a function's or a resumed generator's start; our handler raises Interrupted, a
+    KeyboardInterrupt, there). ``landed``: the entries seen, and where it landed (None: not)."""
+    landed.update(calls=0, at=None, sql="")
+
+    def trace(frame: Frame, event: str, _arg: Any) -> None:
+        landed["calls"] += 1
+        if landed["at"] is None and landing(landed["calls"], frame, landed["sql"]):
+            landed["at"] = _where(frame)
+            raise KeyboardInterrupt
+        # function entries only, not their lines
+
+    return trace
+
+
+class _Commits:
+    """A trial commit interrupted by a signal at a chosen landing, then the interrupt's cleanup
+    as run_batch writes it (the finished trials, the run's status) with the traceback alive: it
+    must go through at once, not wait on its own process's SQLite lock."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.tmp_path = tmp_path
+        self.template = tmp_path / "template.db"
+        with Store.open(url_of(self.template), create=True) as s:
+            self.run = new_run(s)
+
+    def commit(self, store: Store, index: int) -> None:
+        store.save_trials(self.run, [(index, make_trial(index, 2))], "set-t1", learnt_table(6), 0.1)
+
+    def interrupt(self, landing: Landing, name: str = "s") -> str | None:
+        """Where the signal landed; None: the write ended first. (A raise in a weakref callback or
+        a __del__ Python drops, the write then ending as usual: a real signal is raised again
+        0.1 s later, see cli/signals.py.)"""
+        import shutil
+
+        db = self.tmp_path / f"{name}.db"
+        shutil.copy(self.template, db)  # a fresh store: what one landing leaked cannot mask another
+        landed: dict[str, Any] = {}
+        with Store.open(url_of(db), create=False, busy_timeout_ms=200) as store:
+            # (SQLite says each statement it begins running: a landing can be placed after one.
+            # Read from no frame's locals: a frame's f_locals would keep its objects alive.)
+            event.listen(store._engine, "checkout", lambda raw, *_: raw.set_trace_callback(
+                lambda sql: landed.__setitem__("sql", sql)))
+            self.commit(store, 0)  # a warm pool, as in a running batch
+            sys.settrace(_signal_at(landing, landed))
+            try:
+                self.commit(store, 1)
+            except BaseException:  # noqa: BLE001 - the interrupt, or what SQLAlchemy's cleanup raised over it
+                sys.settrace(None)
+                assert landed["at"], "an error not made by the signal"
+                try:
+                    self.commit(store, 2)
+                    store.set_run_status(self.run, "interrupted")
+                except StoreError as exc:
+                    pytest.fail(f"a signal at {landed['at']} locks out the cleanup: {exc}")
+                assert {0, 2} <= store.done_trial_indices(self.run), landed["at"]
+                assert store.get_run(self.run).status == "interrupted", landed["at"]
+            finally:
+                sys.settrace(None)
+        db.unlink()
+        return landed["at"]
+
+
+def _in(frame: Frame, name: str, caller: str, *above: str) -> bool:
+    """Whether ``frame`` runs function ``name``, called by ``caller``, under each of ``above``."""
+    if frame.f_code.co_name != name or frame.f_back is None or frame.f_back.f_code.co_name != caller:
+        return False
+    names, f = set(), frame.f_back.f_back
+    while f is not None:
+        names.add(f.f_code.co_name)
+        f = f.f_back
+    return set(above) <= names
+
+
+TRIAL_INSERT = "INSERT INTO trials"
+LANDINGS: dict[str, Landing] = {
+    # SQLAlchemy had marked the COMMIT done: the pool skipped its reset (engine.py's checkin
+    # rolls back).
+    "as the COMMIT begins": lambda _n, f, _sql: _in(f, "_connection_commit_impl", "_do_commit", "save_trials"),
+    # The INSERT ... RETURNING run on the cursor, as SQLAlchemy tells its listeners: the
+    # connection is invalidated and closed, but the statement alive in a frame keeps the lock
+    # (release_statements).
+    "as an INSERT has run": lambda _n, f, sql: (_in(f, "executemany", "_exec_single_context", "_insert_trials")
+                                               and sql.startswith(TRIAL_INSERT)),
+    # Its result made, its rows unread, in the traceback (release_statements).
+    "as an INSERT's result is made": lambda _n, f, sql: (_in(f, "__call__", "_execute_clauseelement",
+                                                             "_insert_trials") and sql.startswith(TRIAL_INSERT)),
+    # The session's state machine mid-change: its close refuses, the connection stays checked
+    # out in its transaction (end_abandoned_writes).
+    "between the flush and the COMMIT": lambda _n, f, _sql: _in(f, "__exit__", "commit", "_write"),
+}
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # a landing Python drops
+@pytest.mark.parametrize("landing", list(LANDINGS))
+def test_a_signal_landing_in_a_trial_commit_leaves_the_cleanup_writes_free(tmp_path: Path, landing: str) -> None:
+    """A SIGTERM lands in a store write; the cleanup run_batch then writes must go through at
+    once (a `train` outlived SIGTERM by a minute in CI: its cleanup waited on its own lock).
+    Each landing here was found by the full sweep below; it must be reached, or the test says
+    SQLAlchemy has changed under it."""
+    assert _Commits(tmp_path).interrupt(LANDINGS[landing]), f"the landing {landing!r} was not reached"
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # a landing Python drops
+def test_a_signal_landing_anywhere_in_a_trial_commit_leaves_the_cleanup_writes_free(tmp_path: Path) -> None:
+    """The same at every Python function entry of a trial commit, one by one (about 2,000 of
+    them; 1.5 min): how the landings above were found."""
+    commits = _Commits(tmp_path)
+    k = 1
+    while commits.interrupt(lambda n, _f, _sql, k=k: n == k, name=str(k)) is not None:  # until past the write's end
+        k += 1
+    assert k > 1000  # the write's whole machinery was swept (SQLAlchemy's included)

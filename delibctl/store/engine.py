@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import os
 import sqlite3
+import weakref
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy import exc as sa_exc
@@ -28,6 +29,10 @@ DEFAULT_URL = "sqlite:///./delibctl.db"
 VERSION_TABLE = "delibctl_schema_version"  # alembic's version table (migrations/env.py imports it)
 BUSY_TIMEOUT_MS = 10_000
 WRITE = "delibctl_write"  # connection execution option: begin with BEGIN IMMEDIATE
+# Each SQLite engine's connections checked out now that have begun a write since checkout, by
+# id: what end_abandoned_writes looks through. (Weakly by engine: a closed store's engine takes
+# its entry with it.)
+_WRITERS: weakref.WeakKeyDictionary[Engine, dict[int, sqlite3.Connection]] = weakref.WeakKeyDictionary()
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
@@ -195,9 +200,50 @@ def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> E
         finally:
             cur.close()
 
+    writers: dict[int, sqlite3.Connection] = {}
+    _WRITERS[engine] = writers
+
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Connection) -> None:
         immediate = conn.get_execution_options().get(WRITE, False)
+        raw = conn.connection.dbapi_connection
+        if immediate and raw is not None:
+            writers[id(raw)] = cast(sqlite3.Connection, raw)  # (marked before BEGIN: a signal may land just after it)
         conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
 
+    @event.listens_for(engine, "checkin")
+    def _on_checkin(dbapi_conn: Any, _record: Any) -> None:
+        # A signal landing as SQLAlchemy begins a COMMIT (before it runs) leaves its transaction
+        # marked as ended, so the pool skips its reset and would keep the connection, write lock
+        # and all, for the next checkout ("cannot start a transaction within a transaction").
+        if dbapi_conn is not None and dbapi_conn.in_transaction:  # (None: invalidated, closed)
+            dbapi_conn.rollback()
+        writers.pop(id(dbapi_conn), None)
+
+    @event.listens_for(engine, "close")
+    def _on_close(dbapi_conn: Any, _record: Any) -> None:
+        writers.pop(id(dbapi_conn), None)
+
     return engine
+
+
+def end_abandoned_writes(engine: Engine) -> int:
+    """Roll back every write transaction of ``engine``'s SQLite connections still open, for the
+    caller, about to begin a write, knows none of its own is: a signal landing inside a write's
+    machinery (SQLAlchemy's session, its pool) can leave a connection checked out in a
+    transaction that only the interrupt's traceback still reaches, holding SQLite's write lock
+    against the cleanup's own write (its finished trials, its run's status), which would wait
+    until the retry time ran out. Returns how many it ended (0 on other databases).
+
+    A connection is looked at only while it is checked out and only if it began a write since
+    (each session transaction checks one out), so a read open beside the caller is never cut.
+    Only for a store used by one thread, as ours are: a write of another thread would be cut."""
+    ended = 0
+    for raw in list(_WRITERS.get(engine, {}).values()):
+        try:
+            if raw.in_transaction:
+                raw.rollback()
+                ended += 1
+        except sqlite3.Error:  # closed or broken: nothing of it holds a lock any more
+            _WRITERS.get(engine, {}).pop(id(raw), None)
+    return ended

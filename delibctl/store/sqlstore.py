@@ -9,6 +9,7 @@ speaks (SQLite and PostgreSQL today). Every database problem leaves here as a on
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,6 +25,7 @@ from delibctl.store.engine import (
     VERSION_TABLE,
     WRITE,
     check_sqlite_file,
+    end_abandoned_writes,
     lock_schema,
     make_engine,
     refuse_no_file,
@@ -74,6 +76,22 @@ _RESOLVERS: dict[str, Resolver] = {**TRIAL_RESOLVERS, **RUN_RESOLVERS, "create_s
                                    "snapshot_profiles": _snapshot_stored}
 
 
+def release_statements(exc: BaseException) -> None:
+    """Drop the locals of the finished frames ``exc`` (and what it was raised over) passed
+    through: a statement a write left there (an INSERT ... RETURNING run, its rows not yet read,
+    when a signal landed or an error was raised) keeps SQLite's write lock after its transaction
+    is rolled back, even after SQLAlchemy has closed its connection, for as long as the exception
+    lives: across the interrupt's cleanup write (or a retry), which then waits on its own
+    process's lock (a `train` outlived SIGTERM in CI). The traceback itself, files and lines,
+    stays as it was for whoever prints it."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:  # (a context chain can loop)
+        seen.add(id(cause))
+        traceback.clear_frames(cause.__traceback__)  # (frames still running are left alone)
+        cause = cause.__context__
+
+
 @retrying(_REDO_SAFE, _RESOLVERS, _RETRIED)
 class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
     """Engine, sessions and transactions of one delibctl database. Use :meth:`open`.
@@ -94,7 +112,6 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
     def __init__(self, engine: Engine, url: str, path: Path | None) -> None:
         self._engine = engine
         self._sessions = sessionmaker(engine, expire_on_commit=False)
-        self._writing: Session | None = None  # the write transaction open now (see _write)
         self.url = url
         self.path = path
         self._where = where_of(url, path)
@@ -192,16 +209,15 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
         """One write transaction (BEGIN IMMEDIATE): committed if the block ends, else rolled back.
         A COMMIT that gets no answer is said with ``commit_unknown`` (see store/retry.py).
 
-        A write left open is rolled back first: a signal that lands as a write's block ends,
-        before its cleanup runs, leaves this generator suspended with its transaction (and
-        SQLite's write lock) held by the interrupt's traceback, so the cleanup's own write (the
-        finished trials, the run's status) would wait on its own process's lock until the retry
-        time ran out (seen as a ``train`` that outlived SIGTERM by a minute)."""
-        abandoned, self._writing = self._writing, None
-        if abandoned is not None:
-            abandoned.close()  # rolls back and returns its connection
+        A write a signal left open is rolled back first, and a write's block that raised has its
+        statements released before the rollback: each would hold SQLite's write lock, with the
+        interrupt's traceback alive, against the interrupt's own cleanup write (the finished
+        trials, the run's status), which then waited until the retry time ran out (a ``train``
+        outlived SIGTERM by a minute in CI; tests/test_store.py sweeps a signal over every
+        point of a trial commit). See :func:`~delibctl.store.engine.end_abandoned_writes` and
+        :func:`release_statements`."""
+        end_abandoned_writes(self._engine)
         with self._errors(), self._sessions() as session:  # closing it rolls back what was not committed
-            self._writing = session
             try:
                 session.begin()
                 session.connection(execution_options={WRITE: True})
@@ -212,9 +228,9 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
                     said = translate_error(exc, self._where)
                     said.commit_unknown = True
                     raise said from None
-            finally:
-                if self._writing is session:  # (a write abandoned and collected later clears nothing)
-                    self._writing = None
+            except BaseException as exc:
+                release_statements(exc)  # before the session's close rolls back
+                raise
 
     @contextmanager
     def _read(self) -> Iterator[Session]:
