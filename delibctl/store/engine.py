@@ -228,8 +228,8 @@ def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> E
 
 
 def end_abandoned_writes(engine: Engine) -> int:
-    """Roll back every write transaction of ``engine``'s SQLite connections still open, for the
-    caller, about to begin a write, knows none of its own is: a signal landing inside a write's
+    """Roll back every write transaction still open on ``engine``'s SQLite connections. Called as
+    a write begins, when no write of the caller's can be open: a signal landing inside a write's
     machinery (SQLAlchemy's session, its pool) can leave a connection checked out in a
     transaction that only the interrupt's traceback still reaches, holding SQLite's write lock
     against the cleanup's own write (its finished trials, its run's status), which would wait
