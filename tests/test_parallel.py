@@ -228,3 +228,38 @@ def test_a_batch_that_only_reads_profiles_goes_to_the_pool_as_one_stream() -> No
                             learn=True)]
         assert prefetch(DEFAULT, [(p, range(2)) for p in learning], pool, profiles) is None
         assert prefetch(DEFAULT, [(p, range(2)) for p in reads], pool, None) is None  # no set to read
+
+
+def test_closing_gives_up_on_a_result_whose_lock_a_signal_left_held(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A signal landing inside Event.wait's ``with`` (the Condition's lock taken, the block not
+    yet entered) leaves that result's lock held for ever: the pool's result thread then blocks
+    setting it, and a close that waited on the result would never return (a `train` outlived
+    SIGTERM so in a stress run). The close polls the results instead and, past its drain time,
+    stops the workers as for a lost task. The held lock is made deterministic here."""
+    import threading
+    import time
+
+    from delibctl.experiments import executor
+
+    monkeypatch.setattr(executor, "DRAIN_S", 0.5)
+    monkeypatch.setattr(executor, "GRACE_S", 0.5)
+    pool = PoolExecutor(2)
+    inner = pool._pool  # multiprocessing's pool: its workers, replacements included, in _pool
+    result = pool._send(time.sleep, 0.2)
+    held = result._event._cond  # as the interrupted wait left it
+    held.acquire()
+    try:
+        closing = threading.Thread(target=pool.close, daemon=True)
+        closing.start()
+        closing.join(10)
+        assert not closing.is_alive(), "the close waited on the held lock"
+        assert not result.ready()  # its result could not be set: given up on, not waited for
+        # No worker left (a replacement forked for a killed one would ignore SIGTERM, and
+        # Python's exit would wait for it for ever).
+        time.sleep(0.3)  # longer than the pool's worker thread takes to look again
+        assert [w.pid for w in inner._pool if w.is_alive()] == []
+    finally:
+        held.release()
+        for worker in inner._pool:  # (so that a failure here does not hang the test run's exit)
+            if worker.is_alive():
+                worker.kill()

@@ -17,6 +17,7 @@ import atexit
 import contextlib
 import itertools
 import multiprocessing as mp
+import multiprocessing.pool as mp_pool
 import os
 import pickle
 import signal
@@ -108,6 +109,7 @@ def _call_chunk(task: tuple[Callable[[Any, Any], Any], tuple[int, int], bytes, l
 
 DRAIN_S = 10.0
 GRACE_S = 5.0
+POLL_S = 0.005  # how often (2) looks at the tasks' results
 
 
 def _quiet_worker(closing: Any) -> None:
@@ -131,10 +133,19 @@ def _watchdog(pool: Any, closed: threading.Event) -> None:
 
 
 def _kill_workers(pool: Any) -> None:
-    for worker in list(pool._pool):  # the pool's workers (multiprocessing keeps them there)
-        if worker.exitcode is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(worker.pid, signal.SIGKILL)
+    # The pool's worker thread would fork a replacement for each worker killed, and a
+    # replacement ignores SIGTERM, so Python's exit (multiprocessing joins its children) would
+    # wait for it for ever: told to stop first, the thread forks none once its loop has seen it,
+    # and one forked just before is killed the second time round.
+    handler = pool._worker_handler
+    handler._state = mp_pool.TERMINATE
+    for _ in range(2):
+        for worker in list(pool._pool):  # the pool's workers (multiprocessing keeps them there)
+            if worker.exitcode is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(worker.pid, signal.SIGKILL)
+        if handler is not threading.current_thread():
+            handler.join(GRACE_S)  # its loop looks at the state every 0.1 s
 
 
 # The pool's. A task costs a message each way and the worker's gap between two tasks: 1.8-2.7 ms
@@ -210,9 +221,14 @@ class PoolExecutor(Executor):
         with signals_held():  # a signal now would leave the pool half stopped
             self._closing.value = 1  # (1)
             until = time.monotonic() + DRAIN_S
-            for result in list(self._unfinished):  # (2)
-                result.wait(max(0.0, until - time.monotonic()))
-            if not all(result.ready() for result in list(self._unfinished)):
+            unfinished = list(self._unfinished)
+            # (2), by polling the results' flags, never waiting on their events: a signal that
+            # landed as this thread took an event's lock (inside Event.wait's ``with``, after the
+            # acquire, before the block) left that lock held for ever, and a wait on it would
+            # never return (seen in a stress run: a `train` outlived SIGTERM).
+            while not all(result.ready() for result in unfinished) and time.monotonic() < until:
+                time.sleep(POLL_S)
+            if not all(result.ready() for result in unfinished):
                 # A worker killed from outside never returned its task, and may have taken the
                 # pool's locks with it: kill the others, give multiprocessing's terminate
                 # GRACE_S and otherwise leave the pool be (its threads are daemons).
