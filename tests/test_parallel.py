@@ -241,8 +241,7 @@ def test_closing_gives_up_on_a_result_whose_lock_a_signal_left_held(monkeypatch:
 
     from delibctl.experiments import executor
 
-    monkeypatch.setattr(executor, "DRAIN_S", 0.5)
-    monkeypatch.setattr(executor, "GRACE_S", 0.5)
+    monkeypatch.setattr(executor, "DRAIN_S", 0.5)  # (GRACE_S as it is: the kill waits for the pool's thread)
     pool = PoolExecutor(2)
     inner = pool._pool  # multiprocessing's pool: its workers, replacements included, in _pool
     result = pool._send(time.sleep, 0.2)
@@ -251,12 +250,13 @@ def test_closing_gives_up_on_a_result_whose_lock_a_signal_left_held(monkeypatch:
     try:
         closing = threading.Thread(target=pool.close, daemon=True)
         closing.start()
-        closing.join(10)
+        closing.join(30)
         assert not closing.is_alive(), "the close waited on the held lock"
         assert not result.ready()  # its result could not be set: given up on, not waited for
-        # No worker left (a replacement forked for a killed one would ignore SIGTERM, and
-        # Python's exit would wait for it for ever).
-        time.sleep(0.3)  # longer than the pool's worker thread takes to look again
+        # No worker left, and none to come (a replacement forked for a killed one would ignore
+        # SIGTERM, and Python's exit would wait for it for ever).
+        inner._worker_handler.join(10)
+        assert not inner._worker_handler.is_alive(), "the pool's thread goes on forking workers"
         assert [w.pid for w in inner._pool if w.is_alive()] == []
     finally:
         held.release()
