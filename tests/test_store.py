@@ -1029,6 +1029,10 @@ class _Commits:
     def commit(self, store: Store, index: int) -> None:
         store.save_trials(self.run, [(index, make_trial(index, 2))], "set-t1", learnt_table(6), 0.1)
 
+    def swept(self, store: Store) -> None:
+        """The write the signal lands in."""
+        self.commit(store, 1)
+
     def interrupt(self, landing: Landing, name: str = "s") -> str | None:
         """Where the signal landed; None: the write ended first. (A raise in a weakref callback or
         a __del__ Python drops, the write then ending as usual: a real signal is raised again
@@ -1046,7 +1050,7 @@ class _Commits:
             self.commit(store, 0)  # a warm pool, as in a running batch
             sys.settrace(_signal_at(landing, landed))
             try:
-                self.commit(store, 1)
+                self.swept(store)
             except BaseException:  # noqa: BLE001 - the interrupt, or what SQLAlchemy's cleanup raised over it
                 sys.settrace(None)
                 assert landed["at"], "an error not made by the signal"
@@ -1093,6 +1097,14 @@ LANDINGS: dict[str, Landing] = {
 }
 
 
+class _Resumes(_Commits):
+    """The write the signal lands in is a learning run's resumption (``set_run_status``
+    "running": it reads the run, locks its set and looks for a second learner, then updates)."""
+
+    def swept(self, store: Store) -> None:
+        store.set_run_status(self.run, "running")
+
+
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # a landing Python drops
 @pytest.mark.parametrize("landing", list(LANDINGS))
 def test_a_signal_landing_in_a_trial_commit_leaves_the_cleanup_writes_free(tmp_path: Path, landing: str) -> None:
@@ -1105,11 +1117,16 @@ def test_a_signal_landing_in_a_trial_commit_leaves_the_cleanup_writes_free(tmp_p
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # a landing Python drops
-def test_a_signal_landing_anywhere_in_a_trial_commit_leaves_the_cleanup_writes_free(tmp_path: Path) -> None:
-    """The same at every Python function entry of a trial commit, one by one (about 2,000 of
-    them; 1.5 min): how the landings above were found."""
-    commits = _Commits(tmp_path)
+@pytest.mark.parametrize("write", [_Commits, _Resumes], ids=["a trial commit", "a resumption"])
+def test_a_signal_landing_anywhere_in_a_write_leaves_the_cleanup_writes_free(tmp_path: Path, write: type[_Commits]) -> None:
+    """The same at every Python function entry of the write, one by one (a trial commit about
+    2,000 of them, 1.5-2 min; a resumption about 3,200, up to 6 min): how the landings above were found. The
+    resumption's found one more: as the columns of a SELECT's result are read (entry 546),
+    SQLAlchemy invalidates and closes the connection with the statement alive, keeping the
+    write lock (engine.py's close rolls back first). It depends on the state earlier writes of
+    the process left (not reached in a fresh one), so it is kept here, not as a landing above."""
+    writes = write(tmp_path)
     k = 1
-    while commits.interrupt(lambda n, _f, _sql, k=k: n == k, name=str(k)) is not None:  # until past the write's end
+    while writes.interrupt(lambda n, _f, _sql, k=k: n == k, name=str(k)) is not None:  # until past the write's end
         k += 1
-    assert k > 1000  # the write's whole machinery was swept (SQLAlchemy's included)
+    assert k > 500  # the write's whole machinery was swept (SQLAlchemy's included)

@@ -12,6 +12,7 @@ instead of one failing half-way through with a lock upgrade error.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sqlite3
 import weakref
@@ -222,6 +223,12 @@ def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> E
 
     @event.listens_for(engine, "close")
     def _on_close(dbapi_conn: Any, _record: Any) -> None:
+        # Just before SQLAlchemy closes it (as it does on invalidating it when a signal lands
+        # mid-statement): a connection closed in its write while a statement of it is still
+        # alive (in the interrupt's traceback) lingers, write lock and all, until that goes.
+        with contextlib.suppress(sqlite3.Error):  # (broken already: its close is all that is left)
+            if dbapi_conn.in_transaction:
+                dbapi_conn.rollback()
         writers.pop(id(dbapi_conn), None)
 
     return engine
