@@ -981,7 +981,6 @@ def test_a_write_abandoned_by_a_signal_does_not_lock_out_the_cleanup_write(tmp_p
     store.close()
 
 
-
 Frame = Any  # a running frame, as a trace function sees it
 
 

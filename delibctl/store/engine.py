@@ -217,8 +217,8 @@ def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> E
         # A signal landing as SQLAlchemy begins a COMMIT (before it runs) leaves its transaction
         # marked as ended, so the pool skips its reset and would keep the connection, write lock
         # and all, for the next checkout ("cannot start a transaction within a transaction").
-        if dbapi_conn is not None and dbapi_conn.in_transaction:  # (None: invalidated, closed)
-            dbapi_conn.rollback()
+        if dbapi_conn is not None:  # (None: invalidated, closed)
+            _end_open_write(dbapi_conn)
         writers.pop(id(dbapi_conn), None)
 
     @event.listens_for(engine, "close")
@@ -226,31 +226,30 @@ def make_engine(url: str, busy_timeout_ms: int, *, read_only: bool = False) -> E
         # Just before SQLAlchemy closes it (as it does on invalidating it when a signal lands
         # mid-statement): a connection closed in its write while a statement of it is still
         # alive (in the interrupt's traceback) lingers, write lock and all, until that goes.
-        with contextlib.suppress(sqlite3.Error):  # (broken already: its close is all that is left)
-            if dbapi_conn.in_transaction:
-                dbapi_conn.rollback()
+        _end_open_write(dbapi_conn)
         writers.pop(id(dbapi_conn), None)
 
     return engine
 
 
-def end_abandoned_writes(engine: Engine) -> int:
+def _end_open_write(raw: sqlite3.Connection) -> None:
+    """Roll back ``raw``'s transaction if one is open (a broken connection: nothing to do, its
+    close is all that is left)."""
+    with contextlib.suppress(sqlite3.Error):
+        if raw.in_transaction:
+            raw.rollback()
+
+
+def end_abandoned_writes(engine: Engine) -> None:
     """Roll back every write transaction still open on ``engine``'s SQLite connections. Called as
     a write begins, when no write of the caller's can be open: a signal landing inside a write's
     machinery (SQLAlchemy's session, its pool) can leave a connection checked out in a
     transaction that only the interrupt's traceback still reaches, holding SQLite's write lock
     against the cleanup's own write (its finished trials, its run's status), which would wait
-    until the retry time ran out. Returns how many it ended (0 on other databases).
+    until the retry time ran out. (Nothing on other databases.)
 
     A connection is looked at only while it is checked out and only if it began a write since
     (each session transaction checks one out), so a read open beside the caller is never cut.
     Only for a store used by one thread, as ours are: a write of another thread would be cut."""
-    ended = 0
     for raw in list(_WRITERS.get(engine, {}).values()):
-        try:
-            if raw.in_transaction:
-                raw.rollback()
-                ended += 1
-        except sqlite3.Error:  # closed or broken: nothing of it holds a lock any more
-            _WRITERS.get(engine, {}).pop(id(raw), None)
-    return ended
+        _end_open_write(raw)
