@@ -16,12 +16,14 @@ import typer.core
 PROCESS_CHOICES = "{registry_processes}"
 SELECTOR_CHOICES = "{registry_selectors}"
 LEARNER_CHOICES = "{registry_learners}"
+KIND_CHOICES = "{registry_kinds}"  # study kinds (registry.STUDY_KINDS)
 
 
 def _registry_names() -> dict[str, Callable[[], tuple[str, ...]]]:
-    from delibctl.registry import LEARNERS, process_names, selector_names
+    from delibctl.registry import LEARNERS, STUDY_KINDS, process_names, selector_names
 
-    return {PROCESS_CHOICES: process_names, SELECTOR_CHOICES: selector_names, LEARNER_CHOICES: LEARNERS.names}
+    return {PROCESS_CHOICES: process_names, SELECTOR_CHOICES: selector_names, LEARNER_CHOICES: LEARNERS.names,
+            KIND_CHOICES: STUDY_KINDS.names}
 
 
 def expand_choices(command: Any) -> None:

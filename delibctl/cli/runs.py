@@ -11,7 +11,6 @@ from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import mark_stale_runs, open_store
 from delibctl.parsing import did_you_mean, unknown
 from delibctl.report.run_facts import row_chain, run_facts, run_lines, run_record
-from delibctl.store.records import shown_row
 
 app = typer.Typer(help="Recorded runs (train, evaluate, reproduce) and their status.", no_args_is_help=True)
 
@@ -67,6 +66,7 @@ def list_runs(
     $DELIBCTL_STALE_S seconds (default 120) is marked interrupted first; `--resume` finishes it.
     `delibctl studies list` shows one line per study or batch instead.
     """
+    from delibctl.store.records import shown_row  # here: the store package loads SQLAlchemy, which --help must not
     from delibctl.experiments.batch import BATCH_KINDS
     from delibctl.store.models import RUN_STATUSES
 

@@ -8,9 +8,10 @@ import typer
 
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
-from delibctl.cli.runs import DEFAULT_LIMIT, check_tags, hidden_note, newest, shown_row, tags_cell
+from delibctl.cli.runs import DEFAULT_LIMIT, check_tags, hidden_note, newest, tags_cell
 from delibctl.cli.store_access import mark_stale_runs, open_store
-from delibctl.registry import STUDY_KINDS, choices_help
+from delibctl.cli.helptext import KIND_CHOICES
+from delibctl.registry import STUDY_KINDS
 from delibctl.parsing import unknown
 
 app = typer.Typer(help="Studies, groups of replicates and one's own train/evaluate batches.", no_args_is_help=True)
@@ -19,7 +20,7 @@ app = typer.Typer(help="Studies, groups of replicates and one's own train/evalua
 @app.command("list")
 def list_studies(
     ctx: typer.Context,
-    kind: Optional[str] = typer.Option(None, "--kind", help=f"Only this kind: {choices_help(STUDY_KINDS.names)}."),
+    kind: Optional[str] = typer.Option(None, "--kind", help=f"Only this kind: {KIND_CHOICES}."),
     limit: Optional[int] = typer.Option(None, "--limit", help=f"Show the newest N; 0: all (default {DEFAULT_LIMIT} in a table, all with --json)."),
     tag: Optional[list[str]] = typer.Option(None, "--tag", metavar="TAG", help="Only those with this tag (key=value, a key or a word); give it again for all of several."),
     show_all: bool = typer.Option(False, "--all", help="Archived ones too (`delibctl batches archive`)."),
@@ -29,6 +30,7 @@ def list_studies(
     """Everything `delibctl report --study NAME` can report, newest last (not archived ones: --all)."""
     from delibctl.experiments.subjects import listing
     from delibctl.kinds.base import kind_of
+    from delibctl.store.records import shown_row
 
     if kind is not None and kind not in STUDY_KINDS:
         fail(f"--kind: {unknown('kind', kind, STUDY_KINDS.names())}")
