@@ -69,7 +69,7 @@ def main() -> int:
     only = {s for s in args.only.split(",") if s}
     names = [s for s in args.selectors.split(",") if s]
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
-    env = environment()  # once: the libraries do not change within a run
+    env = environment()  # once: the libraries and the processor do not change within a run
     print(f"environment: {env}", file=sys.stderr, flush=True)
     scenarios = [(folder, read_scenario(folder)) for folder in folders if not only or folder.name in only]
     runs: dict[int, list[dict[str, object]]] = {}
@@ -166,9 +166,9 @@ def seeds_table(runs: dict[int, list[dict[str, object]]], name: str) -> str:
 
 
 def environment() -> str:
-    """The libraries a learner's choices depend on, with their versions: the same code and seed
-    gave a scenario's gap 0.138 on one machine and install and 0.242 on another (docs/aslib.md, sixth
-    round), so a table is only reproducible beside the versions it was measured with."""
+    """The libraries a learner's choices depend on, with their versions, and the processor they
+    ran on: the same code, seed and versions gave BNSL-2016 0.836 on one machine and 0.863 on
+    another (docs/aslib.md, seventh round), so a table is only reproducible beside both."""
     import platform
     from importlib.metadata import PackageNotFoundError, version
 
@@ -178,7 +178,43 @@ def environment() -> str:
             found.append(f"{name} {version(name)}")
         except PackageNotFoundError:
             found.append(f"{name} -")
-    return f"Python {platform.python_version()}, " + ", ".join(found)
+    return f"Python {platform.python_version()}, " + ", ".join(found) + f"; {processor()}"
+
+
+def processor() -> str:
+    """The CPU's model name and the instruction sets numpy's kernels use on it (its float64
+    log and exp have AVX-512 kernels of their own, and call the C library's without), and
+    OpenBLAS's kernel: where the same code and versions can round differently."""
+    model = platform_model()
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        simd = [f for f in ("AVX512F", "AVX512_SKX", "AVX2", "FMA3") if __cpu_features__.get(f)]
+        levels = [d for d in __cpu_dispatch__ if __cpu_features__.get(d)]
+        simd_text = f"numpy SIMD {'+'.join(simd) or 'baseline'} (dispatch {', '.join(levels) or 'none'})"
+    except ImportError:  # numpy's private module moved: say so rather than guess
+        simd_text = "numpy SIMD unknown"
+    blas = ""
+    try:
+        import threadpoolctl
+
+        blas = ", ".join(f"{i['internal_api']} {i.get('architecture') or ''}".strip()
+                         for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas")
+    except ImportError:
+        pass
+    return f"{model}, {simd_text}" + (f", {blas}" if blas else "")
+
+
+def platform_model() -> str:
+    """The processor's model name (Linux's /proc/cpuinfo; platform.processor() elsewhere)."""
+    import platform
+
+    try:
+        for line in open("/proc/cpuinfo", encoding="utf-8"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def cpu_seconds() -> float:
