@@ -1,6 +1,8 @@
 """train, evaluate, profiles and runs through the CLI, against a real SQLite store."""
 
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -43,6 +45,30 @@ def test_profiles_show_filters(trained):
     assert rows and all(e["process"] == "binary" and "/fast/" in e["label"] for e in rows)
     bad = run(db, "profiles", "show", "p", "--feature", "speed=warp")
     assert bad.exit_code == 2 and "speed is one of" in bad.output
+
+
+def test_profiles_show_without_a_name_shows_the_default_set_or_the_only_one_and_says_which(trained, tmp_path):
+    db, _ = trained
+    named = run(db, "profiles", "show", "p", "--json")
+    implied = run(db, "profiles", "show", "--json")
+    assert implied.exit_code == 0 and json.loads(implied.stdout) == json.loads(named.stdout)
+    assert "profile set 'p' (the store's only set)" in implied.stderr
+    # A copy of the store with a second set: which one is not guessed, the two are named.
+    copy = str(tmp_path / "two.db")
+    shutil.copy(db, copy)
+    exported = tmp_path / "p.json"
+    assert run(copy, "profiles", "export", "p", "-o", str(exported)).exit_code == 0
+    assert run(copy, "profiles", "import", str(exported), "--name", "q").exit_code == 0
+    before = Path(copy).read_bytes()
+    two = run(copy, "profiles", "show")
+    assert two.exit_code == 2 and two.stdout == ""
+    assert two.stderr.strip() == "error: name a profile set: this store has 'p', 'q' (`delibctl profiles list`)"
+    assert Path(copy).read_bytes() == before  # nothing written
+    # With a set named 'default' (what evaluate and simulate read without --profiles): that one.
+    assert run(copy, "profiles", "import", str(exported), "--name", "default").exit_code == 0
+    chosen = run(copy, "profiles", "show", "--json")
+    assert chosen.exit_code == 0 and json.loads(chosen.stdout) == json.loads(named.stdout)
+    assert "profile set 'default' (the set `delibctl train` learns into without --profiles)" in chosen.stderr
 
 
 def test_evaluate_reads_profiles_without_changing_them(trained):

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Optional
 
 import typer
 
-from delibctl.cli.checks import check_name, check_number, check_output_path
+from delibctl.cli.checks import DEFAULT_PROFILES, check_name, check_number, check_output_path
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import open_store
@@ -36,6 +36,20 @@ def list_sets(ctx: typer.Context, as_json: bool = typer.Option(False, "--json"))
     show_table("profile sets", ("name", "entries", "samples"), [(n, str(e), str(s)) for n, e, s in rows])
 
 
+def _implied_set(names: list[str]) -> str:
+    """The set `profiles show` shows when none is named: DEFAULT_PROFILES (what evaluate and
+    simulate read without --profiles) if there, else the only one; said on stderr. ValueError
+    (one line, naming them) when there is none or several."""
+    if DEFAULT_PROFILES in names or len(names) == 1:
+        chosen = DEFAULT_PROFILES if DEFAULT_PROFILES in names else names[0]
+        why = "the set `delibctl train` learns into without --profiles" if chosen == DEFAULT_PROFILES else "the store's only set"
+        typer.echo(f"profile set {chosen!r} ({why}); name one to choose another", err=True)
+        return chosen
+    if not names:
+        raise ValueError("no profile sets in this store: `delibctl train --profiles NAME` learns one")
+    raise ValueError(f"name a profile set: this store has {', '.join(repr(n) for n in names)} (`delibctl profiles list`)")
+
+
 def _parse_feature(spec: str, layout: ClassLayout) -> tuple[str, str]:
     """NAME=VALUE of one of the set's features (its layout's names and bins)."""
     if "=" not in spec:
@@ -52,7 +66,7 @@ def _parse_feature(spec: str, layout: ClassLayout) -> tuple[str, str]:
 @app.command()
 def show(
     ctx: typer.Context,
-    name: str = typer.Argument(..., help="Profile set."),
+    name: Optional[str] = typer.Argument(None, help="Profile set (default: 'default' if the store has it, else its only set)."),
     problem_class: Optional[int] = typer.Option(None, "--class", help="Only this problem class (0..71 in the paper's layout)."),
     feature: list[str] = typer.Option([], "--feature", help="Only classes with this feature value, e.g. speed=fast (repeatable)."),
     process: Optional[str] = typer.Option(None, "--process", help="Only this process."),
@@ -61,7 +75,9 @@ def show(
 ) -> None:
     """Show a profile set as a table: class, process, budget, Q (expected error, m), samples.
 
-    Classes are named by the layout the set was learnt under (its provenance)."""
+    Classes are named by the layout the set was learnt under (its provenance). Without NAME: the
+    set `train` learns into by default, or the store's only set (`reproduce` makes one), said on
+    stderr; with several and no 'default', name one (`delibctl profiles list`)."""
     from delibctl.perception.layout import recorded_layout
     from delibctl.registry import process_names
 
@@ -70,6 +86,8 @@ def show(
     check_number("--budget", budget, low=0)
     with user_errors():
         store = open_store(ctx, write=False)
+        if name is None:
+            name = _implied_set([n for n, _, _ in store.profile_set_names()])
         table = store.load_profiles(name)
         layout = recorded_layout(store.profile_provenance(name).layout)
     if problem_class is not None and not 0 <= problem_class < layout.count:
@@ -113,7 +131,7 @@ def sidecar_of(csv_file: Path) -> Path:
 @app.command()
 def export(
     ctx: typer.Context,
-    name: str = typer.Argument(..., help="Profile set."),
+    name: Optional[str] = typer.Argument(None, help="Profile set (default: 'default' if the store has it, else its only set)."),
     fmt: str = typer.Option("json", "--format", help="json, or csv: plain CSV (header, then rows); with -o F the set's name goes to F.json beside it."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="File to write (default: standard output; a CSV there carries no name: import it with --name)."),
 ) -> None:
@@ -127,6 +145,8 @@ def export(
         from delibctl.cli.profile_files import csv_sidecar, profiles_to_csv, profiles_to_json
 
         store = open_store(ctx, write=False)
+        if name is None:
+            name = _implied_set([n for n, _, _ in store.profile_set_names()])
         table = store.load_profiles(name)
         provenance = store.profile_provenance(name)
         text = profiles_to_json(name, table, provenance) if fmt == "json" else profiles_to_csv(table)
@@ -215,7 +235,7 @@ def import_(
 @app.command()
 def reset(
     ctx: typer.Context,
-    name: str = typer.Argument(..., help="Profile set."),
+    name: Optional[str] = typer.Argument(None, help="Profile set (default: 'default' if the store has it, else its only set)."),
     yes: bool = typer.Option(False, "--yes", help="Do not ask for confirmation."),
 ) -> None:
     """Forget a profile set's Q and counts (runs and samples stay in the store)."""
