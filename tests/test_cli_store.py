@@ -64,6 +64,11 @@ def test_profiles_show_without_a_name_shows_the_default_set_or_the_only_one_and_
     assert two.exit_code == 2 and two.stdout == ""
     assert two.stderr.strip() == "error: name a profile set: this store has 'p', 'q' (`delibctl profiles list`)"
     assert Path(copy).read_bytes() == before  # nothing written
+    # Forgetting what a set learnt is never implied: reset (and export) still need the name.
+    for command in ("reset", "export"):
+        refused = run(copy, "profiles", command)
+        assert refused.exit_code == 2 and "Missing argument 'NAME'" in refused.stderr, command
+    assert Path(copy).read_bytes() == before
     # With a set named 'default' (what evaluate and simulate read without --profiles): that one.
     assert run(copy, "profiles", "import", str(exported), "--name", "default").exit_code == 0
     chosen = run(copy, "profiles", "show", "--json")

@@ -131,7 +131,7 @@ def sidecar_of(csv_file: Path) -> Path:
 @app.command()
 def export(
     ctx: typer.Context,
-    name: Optional[str] = typer.Argument(None, help="Profile set (default: 'default' if the store has it, else its only set)."),
+    name: str = typer.Argument(..., help="Profile set."),
     fmt: str = typer.Option("json", "--format", help="json, or csv: plain CSV (header, then rows); with -o F the set's name goes to F.json beside it."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="File to write (default: standard output; a CSV there carries no name: import it with --name)."),
 ) -> None:
@@ -145,8 +145,6 @@ def export(
         from delibctl.cli.profile_files import csv_sidecar, profiles_to_csv, profiles_to_json
 
         store = open_store(ctx, write=False)
-        if name is None:
-            name = _implied_set([n for n, _, _ in store.profile_set_names()])
         table = store.load_profiles(name)
         provenance = store.profile_provenance(name)
         text = profiles_to_json(name, table, provenance) if fmt == "json" else profiles_to_csv(table)
@@ -235,7 +233,7 @@ def import_(
 @app.command()
 def reset(
     ctx: typer.Context,
-    name: Optional[str] = typer.Argument(None, help="Profile set (default: 'default' if the store has it, else its only set)."),
+    name: str = typer.Argument(..., help="Profile set."),
     yes: bool = typer.Option(False, "--yes", help="Do not ask for confirmation."),
 ) -> None:
     """Forget a profile set's Q and counts (runs and samples stay in the store)."""
