@@ -25,6 +25,7 @@ import os
 import resource
 import sys
 import time
+from typing import Any
 from pathlib import Path
 
 # Best published LLAMA model per scenario: gap closed (ASlib's LLAMA result pages; the shared
@@ -187,7 +188,7 @@ def processor() -> str:
     OpenBLAS's kernel: where the same code and versions can round differently."""
     model = platform_model()
     try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__  # type: ignore[import-not-found]
         simd = [f for f in ("AVX512F", "AVX512_SKX", "AVX2", "FMA3") if __cpu_features__.get(f)]
         levels = [d for d in __cpu_dispatch__ if __cpu_features__.get(d)]
         simd_text = f"numpy SIMD {'+'.join(simd) or 'baseline'} (dispatch {', '.join(levels) or 'none'})"
@@ -195,7 +196,7 @@ def processor() -> str:
         simd_text = "numpy SIMD unknown"
     blas = ""
     try:
-        import threadpoolctl
+        import threadpoolctl  # type: ignore[import-untyped]
 
         blas = ", ".join(f"{i['internal_api']} {i.get('architecture') or ''}".strip()
                          for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas")
@@ -224,11 +225,11 @@ def cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + done.ru_utime + done.ru_stime
 
 
-def built(learners: object, name: str) -> object:
+def built(learners: Any, name: str) -> Any:  # a registry, a Learner (benchmarks import no types)
     """The learner a ``--selectors`` entry names: ``NAME`` or ``NAME:KEY=VALUE;KEY=VALUE``
     (``auto:pick=1se``), the settings read as ``aslib evaluate --param`` reads them."""
     base, _, settings = name.partition(":")
-    cls = learners.load(base)  # type: ignore[attr-defined]
+    cls = learners.load(base)
     return cls.from_params(dict(kv.split("=", 1) for kv in settings.split(";") if kv))
 
 

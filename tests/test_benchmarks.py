@@ -58,3 +58,31 @@ def test_a_within_target_is_met_only_when_its_bound_is_within(bench: object) -> 
     assert not met and says.startswith("above")
     met, says = within(0.9, float("nan"), 1.10)
     assert not met and "no bound" in says
+
+
+ROUNDING_PY = RUN_PY.parent / "aslib_rounding.py"
+
+# In a fresh interpreter (the patch is process-wide): the nudged run's log10 and log1p.
+NUDGE_PROBE = r"""
+import importlib.util, json, sys
+import numpy as np
+spec = importlib.util.spec_from_file_location("aslib_rounding", sys.argv[1])
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+x = np.array([9.5, 1.0, 1234.5])
+before = (np.log10(x), np.log1p(x))
+module.nudge_logs()
+after = (np.log10(x), np.log1p(x))
+print(json.dumps([bool(np.array_equal(a, np.nextafter(b, np.inf))) for a, b in zip(after, before)]))
+"""
+
+
+def test_the_rounding_benchmark_moves_every_log_target_exactly_one_ulp_up() -> None:
+    """aslib_rounding.py's claim (docs/aslib.md, seventh round) is that its second run differs
+    from the first by one ulp of the learners' log targets and nothing else."""
+    import json
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", NUDGE_PROBE, str(ROUNDING_PY)], capture_output=True, text=True,
+                         check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == [True, True]
