@@ -1,7 +1,7 @@
 """train, evaluate, profiles and runs through the CLI, against a real SQLite store."""
 
 import json
-import shutil
+import sqlite3
 from pathlib import Path
 
 import pytest
@@ -55,7 +55,8 @@ def test_profiles_show_without_a_name_shows_the_default_set_or_the_only_one_and_
     assert "profile set 'p' (the store's only set)" in implied.stderr
     # A copy of the store with a second set: which one is not guessed, the two are named.
     copy = str(tmp_path / "two.db")
-    shutil.copy(db, copy)
+    with sqlite3.connect(db) as source, sqlite3.connect(copy) as target:
+        source.backup(target)  # the whole database, whatever its write-ahead log still holds
     exported = tmp_path / "p.json"
     assert run(copy, "profiles", "export", "p", "-o", str(exported)).exit_code == 0
     assert run(copy, "profiles", "import", str(exported), "--name", "q").exit_code == 0
