@@ -55,8 +55,10 @@ def test_profiles_show_without_a_name_shows_the_default_set_or_the_only_one_and_
     assert "profile set 'p' (the store's only set)" in implied.stderr
     # A copy of the store with a second set: which one is not guessed, the two are named.
     copy = str(tmp_path / "two.db")
-    with sqlite3.connect(db) as source, sqlite3.connect(copy) as target:
-        source.backup(target)  # the whole database, whatever its write-ahead log still holds
+    source, target = sqlite3.connect(db), sqlite3.connect(copy)
+    source.backup(target)  # the whole database, whatever its write-ahead log still holds
+    source.close()
+    target.close()
     exported = tmp_path / "p.json"
     assert run(copy, "profiles", "export", "p", "-o", str(exported)).exit_code == 0
     assert run(copy, "profiles", "import", str(exported), "--name", "q").exit_code == 0
