@@ -40,8 +40,10 @@ def nudge_logs() -> None:
     np.log10, np.log1p = up(log10), up(log1p)  # type: ignore[assignment]
 
 
-def gaps(folder: Path, names: list[str], selector: str, seed: int, presolve: float, jobs: int) -> dict[str, float]:
-    """Each scenario's gap closed with ``selector`` at ``seed``, in this process."""
+def gaps(folder: Path, names: list[str], selector: str, seeds: list[int], presolve: float,
+         jobs: int) -> dict[int, dict[str, float]]:
+    """Per seed, each scenario's gap closed with ``selector``, in this process (each scenario
+    read once for all the seeds, as bench_aslib reads them)."""
     sys.path.insert(0, str(HERE))
     from bench_aslib import built
 
@@ -49,11 +51,13 @@ def gaps(folder: Path, names: list[str], selector: str, seed: int, presolve: flo
     from delibctl.aslib.select import evaluate
     from delibctl.registry import LEARNERS
 
-    out = {}
-    for name in names:
-        result = evaluate(read_scenario(folder / name), built(LEARNERS, selector), seed=seed,
-                          jobs=jobs, presolve=presolve)
-        out[name] = float("nan") if result.gap_closed is None else float(result.gap_closed)  # None: SBS = VBS
+    scenarios = {name: read_scenario(folder / name) for name in names}
+    out: dict[int, dict[str, float]] = {}
+    for seed in seeds:
+        out[seed] = {}
+        for name, sc in scenarios.items():
+            result = evaluate(sc, built(LEARNERS, selector), seed=seed, jobs=jobs, presolve=presolve)
+            out[seed][name] = float("nan") if result.gap_closed is None else float(result.gap_closed)  # None: SBS = VBS
     return out
 
 
@@ -72,14 +76,14 @@ def main() -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s]
     if args.nudged:
         nudge_logs()
-        print(json.dumps({s: gaps(args.folder, names, args.selector, s, args.presolve, args.jobs) for s in seeds}))
+        print(json.dumps(gaps(args.folder, names, args.selector, seeds, args.presolve, args.jobs)))
         return 0
     child = subprocess.run([sys.executable, __file__, *sys.argv[1:], "--nudged"], capture_output=True, text=True,
                            check=False)
     if child.returncode != 0:
         raise SystemExit(f"the nudged run failed: {child.stderr.strip()[-500:]}")
     nudged = {int(k): v for k, v in json.loads(child.stdout.strip().splitlines()[-1]).items()}
-    plain = {s: gaps(args.folder, names, args.selector, s, args.presolve, args.jobs) for s in seeds}
+    plain = gaps(args.folder, names, args.selector, seeds, args.presolve, args.jobs)
     print(f"{args.selector}" + (f" --presolve {args.presolve:g}" if args.presolve else "") + ": gap closed, "
           "as it is and with the log targets one ulp up")
     print()

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import typer
+import typer.main
 import typer.testing
 from typer.testing import CliRunner, Result
 
@@ -24,6 +25,21 @@ def _structure(app: typer.Typer) -> tuple[Any, ...]:
     """What typer builds a click command from that a test could change: the commands and groups."""
     return (len(app.registered_commands), app.registered_callback is not None,
             tuple(_structure(group.typer_instance) for group in app.registered_groups if group.typer_instance))
+
+
+def command_paths(*, leaves_only: bool) -> list[tuple[str, ...]]:
+    """Every command of the CLI as the words a user types, e.g. ('profiles', 'show'), sorted;
+    with ``leaves_only`` False, the groups too (() is the root)."""
+    found: list[tuple[str, ...]] = []
+    stack: list[tuple[tuple[str, ...], Any]] = [((), typer.main.get_command(app))]
+    while stack:
+        path, command = stack.pop()
+        subs = getattr(command, "commands", None)
+        if subs:
+            stack.extend(((*path, name), sub) for name, sub in subs.items())
+        if not (subs and leaves_only):
+            found.append(path)
+    return sorted(found)
 
 
 def build_commands_once() -> None:

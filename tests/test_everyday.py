@@ -11,22 +11,9 @@ from typer.testing import CliRunner
 
 from delibctl.config import DEFAULT
 from delibctl.cli.app import app
+from support import command_paths
 
 runner = CliRunner()
-
-
-def _commands() -> list[tuple[str, ...]]:
-    """Every leaf command's path, e.g. ('profiles', 'show')."""
-    found: list[tuple[str, ...]] = []
-    stack: list[tuple[tuple[str, ...], object]] = [((), typer.main.get_command(app))]
-    while stack:
-        path, command = stack.pop()
-        subs = getattr(command, "commands", None)
-        if subs:
-            stack.extend(((*path, name), sub) for name, sub in subs.items())
-        else:
-            found.append(path)
-    return sorted(found)
 
 
 def test_db_works_before_or_after_the_subcommand(tmp_path) -> None:
@@ -47,7 +34,7 @@ def test_two_different_stores_on_one_line_are_refused(tmp_path) -> None:
     assert not (tmp_path / "a.db").exists() and not (tmp_path / "b.db").exists()
 
 
-@pytest.mark.parametrize("path", _commands(), ids=" ".join)
+@pytest.mark.parametrize("path", command_paths(leaves_only=True), ids=" ".join)
 def test_help_names_what_to_type_and_explains_every_option(path: tuple[str, ...]) -> None:
     result = runner.invoke(app, [*path, "--help"], terminal_width=200)
     assert result.exit_code == 0, result.output

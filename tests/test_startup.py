@@ -13,6 +13,8 @@ import json
 import subprocess
 import sys
 
+from support import command_paths
+
 HEAVY = ("numpy", "pymunk", "sqlalchemy", "alembic", "matplotlib", "scipy", "sklearn", "rich", "dask")
 
 # In a fresh interpreter: each command line's help through the CLI's own entry point, then the
@@ -37,29 +39,13 @@ def loaded_after(command_lines: list[list[str]], modules: tuple[str, ...]) -> li
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def every_command() -> list[list[str]]:
-    """Every command and group of the CLI, as the words a user types before ``--help``."""
-    import typer.main
-
-    from delibctl.cli.app import app
-
-    found: list[list[str]] = []
-    stack: list[tuple[list[str], object]] = [([], typer.main.get_command(app))]
-    while stack:
-        words, cmd = stack.pop()
-        found.append(words)
-        for name, sub in sorted(getattr(cmd, "commands", {}).items()):
-            stack.append(([*words, name], sub))
-    return found
-
-
 def test_help_and_version_load_no_heavy_module_and_look_for_no_plugin() -> None:
     assert loaded_after([["--help"]], (*HEAVY, "importlib.metadata")) == []
     assert loaded_after([["--version"]], (*HEAVY, "importlib.metadata")) == []
 
 
 def test_no_commands_help_loads_a_heavy_module() -> None:
-    commands = every_command()
-    assert len(commands) > 40 and ["train"] in commands and ["profiles", "show"] in commands
+    commands = command_paths(leaves_only=False)  # the groups' help too
+    assert len(commands) > 40 and ("train",) in commands and ("profiles", "show") in commands
     # (the plugin scan is allowed here: a command's help names the installed plugins)
     assert loaded_after([[*words, "--help"] for words in commands], HEAVY) == []

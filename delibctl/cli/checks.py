@@ -42,14 +42,15 @@ def refuse_given(ctx: typer.Context, params: dict[str, str]) -> None:
 
 # The profile set `train` learns into, and `evaluate` and `simulate` read, when given no --profiles.
 DEFAULT_PROFILES = "default"
+DEFAULT_PROFILES_IS = "the set `delibctl train` learns into without --profiles"  # how messages name it
 
 
 def note_default_profiles(ctx: typer.Context) -> None:
     """A command that reads DEFAULT_PROFILES because --profiles was left out says so, on stderr
     (the same for `evaluate` and `simulate`: neither picks a set silently)."""
     if not given(ctx, "profiles"):
-        typer.echo(f"using profile set {DEFAULT_PROFILES!r} (the set `delibctl train` learns into without "
-                   "--profiles); pass --profiles NAME to choose another", err=True)
+        typer.echo(f"using profile set {DEFAULT_PROFILES!r} ({DEFAULT_PROFILES_IS}); pass --profiles NAME to "
+                   "choose another", err=True)
 
 
 # --executor and --scheduler, on every command that takes --workers.

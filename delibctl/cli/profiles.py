@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Optional
 
 import typer
 
-from delibctl.cli.checks import DEFAULT_PROFILES, check_name, check_number, check_output_path
+from delibctl.cli.checks import DEFAULT_PROFILES, DEFAULT_PROFILES_IS, check_name, check_number, check_output_path
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.output import print_json, say_none_listed
 from delibctl.cli.store_access import open_store
@@ -42,7 +42,7 @@ def _implied_set(names: list[str]) -> str:
     (one line, naming them) when there is none or several."""
     if DEFAULT_PROFILES in names or len(names) == 1:
         chosen = DEFAULT_PROFILES if DEFAULT_PROFILES in names else names[0]
-        why = "the set `delibctl train` learns into without --profiles" if chosen == DEFAULT_PROFILES else "the store's only set"
+        why = DEFAULT_PROFILES_IS if chosen == DEFAULT_PROFILES else "the store's only set"
         typer.echo(f"profile set {chosen!r} ({why}); name one to choose another", err=True)
         return chosen
     if not names:
