@@ -377,3 +377,37 @@ def test_bookkeeping_on_postgresql_keeps_db_check_passing(postgres_url: str) -> 
     run_ok(postgres_url, "batches", "delete", "mine", "--yes", "--with-profiles")
     assert rows(postgres_url, "SELECT count(*) FROM runs") == [(0,)]  # type: ignore[arg-type]
     assert check_database(postgres_url).ok
+
+
+def test_psycopgs_warning_after_a_lost_pipeline_or_copy_never_reaches_stderr(postgres_url: str,
+                                                                             caplog: pytest.LogCaptureFixture) -> None:
+    """A connection lost inside an ``executemany`` (psycopg runs it in a pipeline) or a COPY:
+    psycopg, ending the block while its error leaves, logs ``error ignored terminating ...``,
+    which Python printed on stderr beside the store's one-line error (seen in CI: a `train` whose
+    server stopped said four lines). The store's filter drops it; here the backend is ended from
+    another connection while each block raises, so the warning is logged every time."""
+    import logging
+
+    import psycopg
+
+    import delibctl.store.engine  # noqa: F401  (installs the filter, as opening any store does)
+
+    conninfo = make_url(postgres_url).set(drivername="postgresql").render_as_string(hide_password=False)
+    caplog.set_level(logging.WARNING, logger="psycopg")
+    with psycopg.connect(conninfo, autocommit=True) as killer:
+        for block in ("pipeline", "copy"):
+            conn = psycopg.connect(conninfo)
+            pid = conn.info.backend_pid
+            with pytest.raises(RuntimeError):
+                if block == "pipeline":
+                    with conn.pipeline():
+                        conn.execute("SELECT 1")
+                        killer.execute("SELECT pg_terminate_backend(%s)", (pid,))
+                        raise RuntimeError("the block's own error")
+                else:
+                    with conn.cursor().copy("COPY (SELECT 1) TO STDOUT"):
+                        killer.execute("SELECT pg_terminate_backend(%s)", (pid,))
+                        raise RuntimeError("the block's own error")
+            conn.close()
+    warned = [r.getMessage() for r in caplog.records if r.name == "psycopg" and r.levelno >= logging.WARNING]
+    assert warned == []

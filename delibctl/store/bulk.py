@@ -10,9 +10,7 @@ as the INSERTs gave them. Both run in the caller's transaction, on its connectio
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
-from contextvars import ContextVar
 from typing import Any
 
 from sqlalchemy import Connection
@@ -43,28 +41,10 @@ def insert_samples(conn: Connection, rows: Sequence[tuple[Any, ...]]) -> None:
         conn.exec_driver_sql(sample_insert(conn.dialect.paramstyle), rows)
 
 
-# Inside one of our COPYs (this thread or task): see _QuietCopyEnd.
-_copying: ContextVar[bool] = ContextVar("delibctl_copying", default=False)
-
-
-class _QuietCopyEnd(logging.Filter):
-    """Drops psycopg's warning that it could not end a COPY that failed (the connection was
-    lost mid-COPY): the store raises the failure itself, as one line, and a second line on
-    stderr would break that. Only while one of this module's COPYs runs."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return not (_copying.get() and str(record.msg).startswith("error ignored terminating"))
-
-
-_PSYCOPG_LOG = logging.getLogger("psycopg")
-_PSYCOPG_LOG.addFilter(_QuietCopyEnd())
-
-
 def _copy_samples(conn: Connection, rows: Sequence[tuple[Any, ...]]) -> None:
     dbapi = conn.dialect.loaded_dbapi
     raw = conn.connection  # the pooled psycopg connection of this transaction
     cursor = raw.cursor()
-    token = _copying.set(True)
     try:
         with cursor.copy(SAMPLE_COPY) as copy:
             copy.set_types(_SAMPLE_PG_TYPES)
@@ -80,5 +60,4 @@ def _copy_samples(conn: Connection, rows: Sequence[tuple[Any, ...]]) -> None:
             SAMPLE_COPY, None, exc, dbapi.Error, connection_invalidated=lost, dialect=conn.dialect
         ) from exc
     finally:
-        _copying.reset(token)
         cursor.close()

@@ -13,6 +13,7 @@ instead of one failing half-way through with a lock upgrade error.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sqlite3
 import weakref
@@ -35,6 +36,19 @@ WRITE = "delibctl_write"  # connection execution option: begin with BEGIN IMMEDI
 # its entry with it.)
 _WRITERS: weakref.WeakKeyDictionary[Engine, dict[int, sqlite3.Connection]] = weakref.WeakKeyDictionary()
 _SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+class _QuietSecondaryError(logging.Filter):
+    """Drops psycopg's warning that it could not end a COPY or a pipeline (an ``executemany``)
+    whose block raised: it logs that only while the block's own error (a lost connection, say)
+    leaves it, and that error is what the store reports, as one line; the warning would be three
+    more on stderr (Python's last-resort handler prints it when no logging is configured)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("error ignored terminating")
+
+
+logging.getLogger("psycopg").addFilter(_QuietSecondaryError())
 
 
 def resolve_url(db: str | None) -> str:
