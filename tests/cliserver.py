@@ -26,6 +26,9 @@ the command starts it gets what a fresh interpreter would have:
   ``python -m delibctl``); its exit (``sys.exit``, an uncaught exception's traceback and exit 1,
   a signal) is the interpreter's own, with the command's ``atexit`` handlers.
 
+It also holds the default settings' collision knowledge already acquired (acquisition is
+deterministic, so a command gets the knowledge it would have acquired, only sooner).
+
 What it does not reproduce, and so where a test keeps a fresh interpreter: a test about start-up
 itself (what an import loads, the console script, the README's commands), an environment that
 takes effect at import (a plugin on ``$PYTHONPATH``, matplotlib's or dask's configuration), and
@@ -88,6 +91,16 @@ def _preload() -> None:
             importlib.import_module(name)
         except ImportError:  # an optional extra not installed: the command imports it itself, or fails as it would
             pass
+    # The default configuration's collision knowledge, as the first batch of a process acquires
+    # it (deterministic for its settings; about 0.3 CPU-s on a slow host, and some 100 of the
+    # suite's commands start a batch under those settings: 33 s of the suite's CPU in a profile,
+    # docs/performance.md "Issue 30, sixth session"). A forked command then finds it in
+    # acquire's cache, as a second batch in one process does; a command with other world,
+    # process or knowledge settings acquires its own.
+    from delibctl.config import DEFAULT
+    from delibctl.deliberation.knowledge import acquire
+
+    acquire(DEFAULT.world, DEFAULT.processes, DEFAULT.knowledge)
 
 
 def _python_path(env: Mapping[str, str]) -> list[str]:

@@ -446,6 +446,10 @@ def spearman(x: list[float], y: list[float]) -> float:
     return float(stats.spearmanr(x, y).statistic)
 
 
+# slow: six more batches of the fixed scenes (~30 CPU-s on a slow host, the default suite's
+# largest setup) for a claim known not to hold; run it with -m slow when the profile measure or
+# the learning changes, which is when it could start to hold.
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "an honest miss of issue 26 (docs/results.md): the default plan measure judges one decision with "
     "the plan in force around it, not what always choosing an arm does, and each process's Q is learnt "
