@@ -1055,13 +1055,24 @@ def bench_memory(small: int, large: int) -> None:
 
 
 def bench_startup(repeats: int) -> None:
-    print(f"[startup] delibctl --help vs python -c 'import typer', median of {repeats}, interleaved", flush=True)
+    print(f"[startup] delibctl --help vs python -c 'import typer', median of {repeats}, interleaved, "
+          "both from compiled bytecode", flush=True)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("TYPER_USE_RICH", None)
+    # Both sides with compiled bytecode, as an installed package has it: typer's .pyc files were
+    # written when it was installed, but delibctl here is imported from the source tree, and a
+    # host with PYTHONDONTWRITEBYTECODE set (some sandboxes and containers) never writes its
+    # .pyc, so every run compiled its ~35 CLI modules (~40 ms, a fifth of the ratio). The cache
+    # is a folder of the run's own (PYTHONPYCACHEPREFIX), filled by one untimed run of each.
+    pycache = tempfile.mkdtemp(prefix="delibctl-startup-pyc-")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = pycache
     cmds = {
         "help": [sys.executable, "-m", "delibctl", "--help"],
         "typer": [sys.executable, "-c", "import typer"],
     }
+    for cmd in cmds.values():
+        subprocess.run(cmd, stdout=subprocess.DEVNULL, env=env, cwd=ROOT, check=True)
     times: dict[str, list[float]] = {k: [] for k in cmds}
     for _ in range(repeats):
         for key, cmd in cmds.items():
@@ -1075,6 +1086,7 @@ def bench_startup(repeats: int) -> None:
     heavy = [m for m in ("numpy", "pymunk", "sqlalchemy", "alembic", "matplotlib", "scipy")
              if m in loaded_modules(["-m", "delibctl", "--help"], env)]
     add("heavy modules loaded by --help", ", ".join(heavy) or "none", "-", None, "none", not heavy)
+    shutil.rmtree(pycache, ignore_errors=True)
 
 
 def loaded_modules(args: list[str], env: dict[str, str]) -> set[str]:
