@@ -4,7 +4,9 @@ paper, report.md and report.html (figures embedded). Reads the store, never a ca
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,7 +25,10 @@ from delibctl.report.tables import (
 )
 
 if TYPE_CHECKING:
-    from delibctl.config import WorldConfig
+    from delibctl.config import Config, WorldConfig
+    from delibctl.coordination.profiles import ProfileTable
+    from delibctl.deliberation.knowledge import Knowledge
+    from delibctl.experiments.runs import RunPlan
     from delibctl.perception.layout import ClassLayout
     from delibctl.store.interface import ExperienceStore
     from delibctl.trial import TrialResult
@@ -114,15 +119,14 @@ def pooled_choices(store: ExperienceStore, batches: list[str]) -> tuple[list[tup
     return [(c, d, t, k) for (c, d, t), k in sorted(total.items())], layout or PAPER_LAYOUT
 
 
-def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, TrialResult, str]:
-    """Replay the stored coordinated trial :func:`example_pick` picks from its seed and the
-    stored profiles; the title names it as the store does (its run, as `delibctl runs show`
-    takes it, and index)."""
-    from delibctl.deliberation import build_processes
+def _example_trial(store: ExperienceStore, study: str) -> Callable[[], tuple[WorldConfig, TrialResult, str]]:
+    """The replay of the stored coordinated trial :func:`example_pick` picks, from its seed and
+    the stored profiles, as a function of nothing: what it needs is read from the store here,
+    and the trial is played (a whole one, recorded: a tenth of a second or more) by the worker
+    that draws it, while this process computes the summary. The title names the trial as the
+    store does (its run, as `delibctl runs show` takes it, and index)."""
     from delibctl.experiments.batch import Batch
-    from delibctl.experiments.runs import make_selector
     from delibctl.experiments.study import exp1_name, exp2_name
-    from delibctl.trial import run_trial
 
     name = exp2_name(study, "coordinated")
     if store.find_study(name) is None:
@@ -136,8 +140,20 @@ def _example_trial(store: ExperienceStore, study: str) -> tuple[WorldConfig, Tri
     plan = batch.plans[k]
     digest = info.config.get("knowledge_digest")
     stored = store.load_knowledge(batch.cfg.knowledge.seed, digest=digest) if digest else None
-    processes = build_processes(batch.cfg, stored)  # None: acquire it again (older batches)
     profiles = store.load_profiles(study)
-    selector = make_selector(plan, batch.cfg, processes, profiles)
-    result = run_trial(batch.cfg, plan.seed_of(index), selector, processes, record_trajectory=True)
-    return batch.cfg.world, result, f"{batch.run_name(k)} · trial {index}"
+    return functools.partial(replay_trial, batch.cfg, plan, index, stored, profiles, f"{batch.run_name(k)} · trial {index}")
+
+
+def replay_trial(cfg: Config, plan: RunPlan, index: int, knowledge: Knowledge | None, profiles: ProfileTable,
+                 title: str) -> tuple[WorldConfig, TrialResult, str]:
+    """Trial ``index`` of ``plan`` played again, its trajectory recorded, with the selector the
+    plan names reading ``profiles``: the example trial's figure data (world, result, title).
+    ``knowledge`` None: acquired again (batches stored before knowledge was)."""
+    from delibctl.deliberation import build_processes
+    from delibctl.experiments.runs import make_selector
+    from delibctl.trial import run_trial
+
+    processes = build_processes(cfg, knowledge)
+    selector = make_selector(plan, cfg, processes, profiles)
+    result = run_trial(cfg, plan.seed_of(index), selector, processes, record_trajectory=True)
+    return cfg.world, result, title

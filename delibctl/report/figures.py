@@ -63,10 +63,12 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     """Draw one figure into ``out``: (a key of FIGURES, what it shows); returns its file name.
 
     What it shows: the study summary for Figures 10-12 and the trade-off, the choice counts
-    and the class layout for the heatmap, (world config, trial result[, title]) for the example trial.
+    and the class layout for the heatmap, (world config, trial result[, title]) for the example trial;
+    or a function of nothing that computes it, called here (in the worker that draws it: the
+    example trial is played there, not in the process that hands the figures out).
     """
     name, data = figure
-    save_png(make_figure(name, data), out / name)
+    save_png(make_figure(name, data() if callable(data) else data), out / name)
     return name
 
 
@@ -75,7 +77,7 @@ def figure_png(_: None, figure: tuple[str, Any]) -> tuple[str, bytes]:
     on a dask cluster the worker drawing it may be on another machine than the report folder."""
     name, data = figure
     buffer = io.BytesIO()
-    save_png(make_figure(name, data), buffer)
+    save_png(make_figure(name, data() if callable(data) else data), buffer)
     return name, buffer.getvalue()
 
 
