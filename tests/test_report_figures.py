@@ -581,6 +581,24 @@ def test_comparison_bars_centre_on_the_bars_that_exist_and_mark_the_coordinator(
     assert_legends_off_the_data(fig)
 
 
+@pytest.mark.parametrize("subjects", [1, 2, 6])
+def test_a_comparisons_trade_off_takes_the_room_its_legend_leaves_and_keeps_everything_on_the_canvas(subjects):
+    """The top margin is made for a title over several rows of legend; with fewer rows the axes
+    grow into it (a band of white above the title was 14% of the figure), and with more, the
+    axes come down: the title's top is within a few pixels of the canvas's either way."""
+    from delibctl.report.subjects import comparison_tradeoff_figure
+
+    data = comparison({f"subject-{k}": {"coordinated": ((60, 55, 65), (4e4, 3e4, 5e4)),
+                                         "quantitative": ((62, 57, 67), (1e5, 9e4, 1.1e5))} for k in range(subjects)})
+    fig = comparison_tradeoff_figure(data)
+    (ax,) = fig.axes
+    renderer = extents(fig)
+    top = max(ax.title.get_window_extent(renderer).y1, *(lg.get_window_extent(renderer).y1 for lg in legends(fig)))
+    assert fig.bbox.height - 12 <= top <= fig.bbox.height, (top, fig.bbox.height)
+    assert_nothing_clipped(fig)
+    assert_legends_off_the_data(fig)
+
+
 def test_the_learning_curve_colours_a_process_styles_a_budget_and_bands_it():
     from delibctl.report.subjects import learning_curve_figure
 

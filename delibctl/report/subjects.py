@@ -51,17 +51,22 @@ def legend_above(ax: Any, ncol: int, **kwargs: Any) -> None:
               borderaxespad=0.2, columnspacing=1.2, handlelength=2.2, **kwargs)
 
 
-def fit(fig: Any, ax: Any, pad_px: float = 3.0) -> Any:
+def fit(fig: Any, ax: Any, pad_px: float = 3.0, top_pad_px: float = 10.0) -> Any:
     """Move the axes' edges in until everything drawn around them (tick labels, axis labels,
     title, a legend beside them) lies on the canvas: measured on the drawn figure, so long
-    subject names or large numbers are never cut. Returns ``fig``."""
+    subject names or large numbers are never cut. The only axes of a figure also grows up into
+    the room the top margin leaves spare, to ``top_pad_px`` below the edge (the margin is made
+    for a title over several rows of legend; with one row, it was a band of white); axes beside
+    others keep it, so that they stay aligned. Returns ``fig``."""
+    alone = len(fig.axes) == 1
     for _ in range(3):  # a legend anchored to the axes moves with them: settle in a few steps
         fig.canvas.draw()
         tight = ax.get_tightbbox(fig.canvas.get_renderer())
         w, h = fig.bbox.width, fig.bbox.height
+        top = tight.y1 - (h - top_pad_px) if alone else 0.0  # negative: room to spare above
         over = (max(0.0, pad_px - tight.x0), max(0.0, pad_px - tight.y0),
-                max(0.0, tight.x1 - (w - pad_px)), max(0.0, tight.y1 - (h - pad_px)))
-        if not any(over):
+                max(0.0, tight.x1 - (w - pad_px)), max(top, tight.y1 - (h - pad_px)))
+        if all(abs(o) < 1.0 for o in over):
             break
         pos = ax.get_position()
         x0, y0 = pos.x0 + over[0] / w, pos.y0 + over[1] / h
