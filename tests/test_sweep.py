@@ -20,10 +20,16 @@ REPORT_PIXELS = (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))  # every report f
 GRID = ["--grid", "learning.alpha=0.1,0.3", "--grid", "learning.tolerance=0.05,0.2"]
 
 
+# A sweep summarises the coordinator at each point: its points evaluate only the coordinator
+# (the tiny study's other 15 selectors were four fifths of a point's trials, and the reports of
+# a study with every selector are test_reproduce_report's).
+SWEEP_STUDY = TINY_STUDY.replace("[experiment]\n", '[experiment]\nselectors = ["coordinated"]\nfixed_arms = false\n')
+
+
 @pytest.fixture
 def tiny(tmp_path: Path) -> Path:
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY_STUDY, encoding="utf-8")
+    path.write_text(SWEEP_STUDY, encoding="utf-8")
     return path
 
 
