@@ -109,7 +109,8 @@ validation_trials = 2
 runs = 3
 trials = 3
 selectors = ["coordinated", "binary", "quantitative", "random", "qualitative"]
-"""
+fixed_arms = false
+"""  # the policies are compared with the coordinator; the nine fixed arms were half the study's trials
 
 
 def test_policies_run_on_a_studys_scenes_paired_and_identically_for_any_workers(tmp_path: Path) -> None:
