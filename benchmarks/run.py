@@ -1071,22 +1071,24 @@ def bench_startup(repeats: int) -> None:
         "help": [sys.executable, "-m", "delibctl", "--help"],
         "typer": [sys.executable, "-c", "import typer"],
     }
-    for cmd in cmds.values():
-        subprocess.run(cmd, stdout=subprocess.DEVNULL, env=env, cwd=ROOT, check=True)
-    times: dict[str, list[float]] = {k: [] for k in cmds}
-    for _ in range(repeats):
-        for key, cmd in cmds.items():
-            started = time.perf_counter()
+    try:
+        for cmd in cmds.values():
             subprocess.run(cmd, stdout=subprocess.DEVNULL, env=env, cwd=ROOT, check=True)
-            times[key].append(time.perf_counter() - started)
+        times: dict[str, list[float]] = {k: [] for k in cmds}
+        for _ in range(repeats):
+            for key, cmd in cmds.items():
+                started = time.perf_counter()
+                subprocess.run(cmd, stdout=subprocess.DEVNULL, env=env, cwd=ROOT, check=True)
+                times[key].append(time.perf_counter() - started)
+        loaded = loaded_modules(["-m", "delibctl", "--help"], env)
+    finally:
+        shutil.rmtree(pycache, ignore_errors=True)
     help_t, typer_t = statistics.median(times["help"]), statistics.median(times["typer"])
     ratio = help_t / typer_t
     add("delibctl --help / python -c 'import typer'", f"{help_t * 1000:.0f} ms", f"{typer_t * 1000:.0f} ms", ratio,
         "<= 2.0", ratio <= 2.0)
-    heavy = [m for m in ("numpy", "pymunk", "sqlalchemy", "alembic", "matplotlib", "scipy")
-             if m in loaded_modules(["-m", "delibctl", "--help"], env)]
+    heavy = [m for m in ("numpy", "pymunk", "sqlalchemy", "alembic", "matplotlib", "scipy") if m in loaded]
     add("heavy modules loaded by --help", ", ".join(heavy) or "none", "-", None, "none", not heavy)
-    shutil.rmtree(pycache, ignore_errors=True)
 
 
 def loaded_modules(args: list[str], env: dict[str, str]) -> set[str]:
