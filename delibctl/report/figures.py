@@ -67,18 +67,23 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
     or a function of nothing that computes it, called here (in the worker that draws it: the
     example trial is played there, not in the process that hands the figures out).
     """
-    name, data = figure
-    save_png(make_figure(name, data() if callable(data) else data), out / name)
+    name, _ = figure
+    save_png(_drawn(figure), out / name)
     return name
 
 
 def figure_png(_: None, figure: tuple[str, Any]) -> tuple[str, bytes]:
     """One figure as :func:`draw_figure` takes it, returned as PNG bytes for the caller to write:
     on a dask cluster the worker drawing it may be on another machine than the report folder."""
-    name, data = figure
     buffer = io.BytesIO()
-    save_png(make_figure(name, data() if callable(data) else data), buffer)
-    return name, buffer.getvalue()
+    save_png(_drawn(figure), buffer)
+    return figure[0], buffer.getvalue()
+
+
+def _drawn(figure: tuple[str, Any]) -> Figure:
+    """A figure task's figure: its data computed first where it is a function of nothing."""
+    name, data = figure
+    return make_figure(name, data() if callable(data) else data)
 
 
 def make_figure(name: str, data: Any) -> Figure:
