@@ -20,6 +20,7 @@ beside it is its negative, for readers who think of bandits as maximising.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -98,29 +99,106 @@ def plan_miss(
     tick over the window. A ball that never comes where a goalie in its box could touch it
     scores 0 for every arm: there was nothing to intercept, and no arm is to blame.
     """
+    return plan_misses(held, [intent], robot, path, w)[0]
+
+
+def plan_misses(
+    held: Vec, intents: Sequence[tuple[Vec, float]], robot: tuple[Vec, Vec], path: np.ndarray, w: WorldConfig
+) -> list[float]:
+    """:func:`plan_miss` of every arm scored on one cycle, equal to it bit for bit.
+
+    The arms of a cycle share their start: the goalie's observed state, the path, and the
+    target in force, which each arm's goalie heads for until its own plan takes effect (most
+    arms leave it unchanged). So the goalie heading for ``held`` is followed once, and each arm
+    whose target differs goes on from that run's state at its own switch tick; every number is
+    computed by the same operations in the same order as one arm alone, so the scores are the
+    same floats (tests/test_evaluation.py holds them to the one-arm loop this replaced). The plan
+    measure was a quarter of a training trial's time, one arm at a time.
+    """
     x_lo, x_hi, y_lo, y_hi = meeting_box(w)
-    ts, xs, ys = path[:, 0], path[:, 1], path[:, 2]
-    inside = np.flatnonzero((xs >= x_lo) & (xs <= x_hi) & (ys >= y_lo) & (ys <= y_hi))
+    xs_a, ys_a = path[:, 1], path[:, 2]
+    inside = np.flatnonzero((xs_a >= x_lo) & (xs_a <= x_hi) & (ys_a >= y_lo) & (ys_a <= y_hi))
     if not len(inside):
-        return 0.0
-    contact, vmax, amax = contact_radius(w), w.robot_max_speed, w.robot_max_acceleration
-    (px, py), (vx, vy) = robot
-    (tx, ty), start = intent
-    hx, hy = held
-    best = math.inf
+        return [0.0] * len(intents)
     last = int(inside[-1])  # after the ball's last visit to where it can be touched, nothing changes
-    tick_inside = set(inside.tolist())
-    for k in range(last + 1):
-        if k in tick_inside:
-            gap = math.hypot(px - xs[k], py - ys[k])
-            if gap < best:
-                best = gap
-                if best <= contact:
-                    return 0.0
-        if k < last:
-            gx, gy = (hx, hy) if ts[k] < start - 1e-9 else (tx, ty)
-            px, py, vx, vy = _drive(px, py, vx, vy, gx, gy, ts[k + 1] - ts[k], vmax, amax)
-    return best - contact
+    # Python floats: the same IEEE doubles as the array's, without numpy's per-element cost.
+    ts, xs, ys = (path[: last + 1, c].tolist() for c in range(3))
+    touchable = [False] * (last + 1)
+    for k in inside.tolist():
+        touchable[k] = True
+    run = _Run(ts, xs, ys, touchable, contact_radius(w), w.robot_max_speed, w.robot_max_acceleration)
+    # Each arm's switch tick: the first tick whose drive heads for its target (none: it never
+    # leaves the target in force within the window, and scores as the held run does).
+    switches: dict[int, list[int]] = {}
+    follows_held: list[int] = []
+    for a, ((tx, ty), start) in enumerate(intents):
+        k0 = bisect_left(ts, start - 1e-9)  # the first tick not before the start (ts increase)
+        if k0 >= last or (tx == held[0] and ty == held[1]):
+            follows_held.append(a)
+        else:
+            switches.setdefault(k0, []).append(a)
+    out = [0.0] * len(intents)
+    (px, py), (vx, vy) = robot
+    state, best, k = (px, py, vx, vy), math.inf, 0
+    for k0 in sorted(switches):
+        state, best = run.follow(state, held, k, k0, best)
+        if best <= run.contact:  # touched by tick k0 heading for ``held``: 0 for this arm and every later one
+            return out
+        k = k0
+        for a in switches[k0]:
+            out[a] = run.score(run.follow(state, intents[a][0], k0, last, best)[1])
+    if follows_held:
+        score = run.score(run.follow(state, held, k, last, best)[1])
+        for a in follows_held:
+            out[a] = score
+    return out
+
+
+class _Run:
+    """The goalie followed over one cycle's window: :func:`plan_misses`' loop."""
+
+    __slots__ = ("amax", "contact", "touchable", "ts", "vmax", "xs", "ys")
+
+    def __init__(self, ts: list[float], xs: list[float], ys: list[float], touchable: list[bool],
+                 contact: float, vmax: float, amax: float) -> None:
+        self.ts, self.xs, self.ys, self.touchable = ts, xs, ys, touchable
+        self.contact, self.vmax, self.amax = contact, vmax, amax
+
+    def score(self, best: float) -> float:
+        return 0.0 if best <= self.contact else best - self.contact
+
+    def follow(self, state: tuple[float, float, float, float], goal: Vec, k: int, k_end: int,
+               best: float) -> tuple[tuple[float, float, float, float], float]:
+        """From ``state`` at tick ``k`` heading for ``goal``: the least gap to the ball at ticks
+        k..k_end (with ``best``, the least before), and the state at tick ``k_end``; it stops
+        at the first gap within contact. A goalie at rest on its goal stays there exactly
+        (:func:`_drive` then returns its state unchanged), so from then on only gaps are taken."""
+        ts, xs, ys, touchable, contact = self.ts, self.xs, self.ys, self.touchable, self.contact
+        px, py, vx, vy = state
+        gx, gy = goal
+        hypot = math.hypot
+        for j in range(k, k_end + 1):
+            if touchable[j]:
+                gap = hypot(px - xs[j], py - ys[j])
+                if gap < best:
+                    best = gap
+                    if best <= contact:
+                        return (px, py, vx, vy), best
+            if j < k_end:
+                nx, ny, nvx, nvy = _drive(px, py, vx, vy, gx, gy, ts[j + 1] - ts[j], self.vmax, self.amax)
+                if vx == 0.0 and vy == 0.0 and nvx == 0.0 and nvy == 0.0 and nx == px and ny == py:
+                    # At rest on the goal (within _drive's 1e-4 m, whatever the tick's length):
+                    # it stays there, and the rest of the window is gaps only.
+                    for i in range(j + 1, k_end + 1):
+                        if touchable[i]:
+                            gap = hypot(px - xs[i], py - ys[i])
+                            if gap < best:
+                                best = gap
+                                if best <= contact:
+                                    break
+                    return (nx, ny, nvx, nvy), best
+                px, py, vx, vy = nx, ny, nvx, nvy
+        return (px, py, vx, vy), best
 
 
 def _drive(px: float, py: float, vx: float, vy: float, tx: float, ty: float, dt: float,

@@ -217,7 +217,7 @@ def run_trial(
             path = ball_path(obs.t, available)
             robot = (obs.robot_position, obs.robot_velocity)
             assert held is not None
-            errors = [evaluation.plan_miss(held, (i.target, i.start), robot, path, w) for i in intents]
+            errors = evaluation.plan_misses(held, [(i.target, i.start) for i in intents], robot, path, w)
         else:
             at = evaluation.offsets(cfg.evaluation, period, available)
             truth_at = [actual(obs.t + dt) for dt in at]  # once, for every prediction scored on this cycle
@@ -379,20 +379,20 @@ class Cycle:
             robot = (obs.robot_position, obs.robot_velocity)
             held = seq.held(obs.ball_position)
 
-            def measure(d: Deliberation) -> float:
-                i = seq.intent(d, obs.t, obs.ball_position)
-                return evaluation.plan_miss(held, (i.target, i.start), robot, path, cfg.world)
+            def measures(ds: list[Deliberation]) -> list[float]:
+                intents = [seq.intent(d, obs.t, obs.ball_position) for d in ds]
+                return evaluation.plan_misses(held, [(i.target, i.start) for i in intents], robot, path, cfg.world)
         else:
             at = evaluation.offsets(cfg.evaluation, cfg.processes.cycle_period, available)
             future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
 
-            def measure(d: Deliberation) -> float:
-                return evaluation.score(d.trajectory, at, future)
+            def measures(ds: list[Deliberation]) -> list[float]:
+                return [evaluation.score(d.trajectory, at, future) for d in ds]
         best: Deliberation | None = None
         best_key = (math.inf, math.inf)
         every = [d for proc in self.processes.values() for d in proc.deliberate_all(self.scene, obs).values()]
-        for d in every:
-            key = (round(measure(d), 9), d.modelled_ms)
+        for d, measure in zip(every, measures(every)):
+            key = (round(measure, 9), d.modelled_ms)
             if key < best_key:
                 best, best_key = d, key
         assert best is not None

@@ -100,3 +100,87 @@ def test_an_arm_is_scored_by_what_the_sequencing_layer_would_make_of_it():
 def test_path_rows_are_the_positions_a_tick_apart():
     rows = evaluation.path_rows([(1.0, 2.0), (1.5, 2.5)], 0.01)
     assert np.array_equal(rows, np.array([[0.0, 1.0, 2.0], [0.01, 1.5, 2.5]]))
+
+
+def plan_miss_one_arm_at_a_time(held, intent, robot, path, w):
+    """The plan measure as it was computed before it was batched (kept here as the reference):
+    one arm, every tick of the window, the goalie heading for ``held`` until the arm's start."""
+    x_lo, x_hi, y_lo, y_hi = meeting_box(w)
+    ts, xs, ys = path[:, 0], path[:, 1], path[:, 2]
+    inside = np.flatnonzero((xs >= x_lo) & (xs <= x_hi) & (ys >= y_lo) & (ys <= y_hi))
+    if not len(inside):
+        return 0.0
+    contact, vmax, amax = contact_radius(w), w.robot_max_speed, w.robot_max_acceleration
+    (px, py), (vx, vy) = robot
+    (tx, ty), start = intent
+    best = math.inf
+    last = int(inside[-1])
+    for k in range(last + 1):
+        if k in set(inside.tolist()):
+            gap = math.hypot(px - xs[k], py - ys[k])
+            if gap < best:
+                best = gap
+                if best <= contact:
+                    return 0.0
+        if k < last:
+            gx, gy = held if ts[k] < start - 1e-9 else (tx, ty)
+            px, py, vx, vy = evaluation._drive(px, py, vx, vy, gx, gy, ts[k + 1] - ts[k], vmax, amax)
+    return best - contact
+
+
+def cycles_of_a_trial():
+    """(held, intents, robot, path) of every cycle a default training trial scores: real arms,
+    with the target in force, plans that change it, late and early starts and touches."""
+    from delibctl import trial as trial_module
+    from delibctl.coordination.profiles import ProfileTable
+    from delibctl.deliberation import build_processes
+    from delibctl.experiments.runs import TRAIN_STREAM, RunPlan, make_selector
+
+    seen = []
+    batched = evaluation.plan_misses
+
+    def record(held, intents, robot, path, w):
+        seen.append((held, list(intents), robot, path))
+        return batched(held, intents, robot, path, w)
+
+    processes = build_processes(DEFAULT)
+    plan = RunPlan(kind="train", selector="quantitative", seed=7, stream=TRAIN_STREAM, trials=3)
+    evaluation.plan_misses = record
+    try:
+        for i in range(3):
+            trial_module.run_trial(DEFAULT, plan.seed_of(i), make_selector(plan, DEFAULT, processes, ProfileTable()),
+                                   processes, score_all_arms=True)
+    finally:
+        evaluation.plan_misses = batched
+    return seen
+
+
+def test_every_arm_of_a_cycle_scores_bit_for_bit_what_it_scores_alone():
+    """The batched measure shares the goalie's run towards the target in force between the
+    arms of a cycle; it must give every arm the very float the one-arm loop gives."""
+    cycles = cycles_of_a_trial()
+    assert len(cycles) > 20 and sum(len(c[1]) for c in cycles) > 200
+    scores = []
+    for held, intents, robot, path in cycles:
+        batch = evaluation.plan_misses(held, intents, robot, path, W)
+        alone = [plan_miss_one_arm_at_a_time(held, i, robot, path, W) for i in intents]
+        assert batch == alone
+        scores += batch
+    # The cycles cover what the sharing has to get right: arms that touch, arms that miss.
+    assert 0.0 in scores and any(s > 0.05 for s in scores)
+
+
+@pytest.mark.parametrize("robot", [AT_REST, ((GUARD[0] - 0.3, GUARD[1]), (0.8, 0.0))])
+def test_arms_switching_before_during_and_after_the_window_score_as_alone(robot):
+    """Starts at every point of the window, past it, targets equal to the one in force, and a
+    goalie that comes to rest on its target: each arm as the one-arm loop scores it."""
+    rng = np.random.default_rng(5)
+    x_lo, x_hi, y_lo, y_hi = meeting_box(W)
+    for path in (SHOT, straight((GUARD[0] - 0.7, 4.0), (0.4, -3.0)), straight((0.3, 4.5), (0.0, 0.5))):
+        for held in (GUARD, MEET, (GUARD[0] - 0.6, GUARD[1])):
+            intents = [(held, float(s)) for s in (0.0, 0.3, 5.0)]
+            intents += [((float(rng.uniform(x_lo, x_hi)), float(rng.uniform(y_lo, y_hi))), float(s))
+                        for s in rng.uniform(0.0, 2.5, size=12)]
+            intents += [(MEET, 0.0), (MEET, TICK * 7), (MEET, TICK * 7)]  # ties: two arms on one switch tick
+            batch = evaluation.plan_misses(held, intents, robot, path, W)
+            assert batch == [plan_miss_one_arm_at_a_time(held, i, robot, path, W) for i in intents]
