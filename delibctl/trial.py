@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import operator
 import time
+from bisect import bisect_left
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
@@ -208,8 +209,17 @@ def run_trial(
         goalie's touch ends the trial's)."""
         if truth is not None:
             return evaluation.path_rows(truth.window(t0, available), tick)
+        # actual(i * tick) for every tick of the window, without a call per tick: the track up
+        # to the first tick actual() answers with the ball's position now (the track's end, or
+        # a tick still to come; i * tick grows with i, so one search finds it), that after it.
         i0 = int(round(t0 / tick))
-        return evaluation.path_rows([actual(i * tick) for i in range(i0, i0 + int(available / tick + 1e-9) + 1)], tick)
+        i1 = i0 + int(available / tick + 1e-9) + 1
+        limit = min(i1, len(track))
+        cut = i0 + bisect_left(range(i0, limit), world.t - 1e-9, key=lambda i: i * tick) if i0 < limit else i0
+        points = track[i0:cut]
+        if cut < i1:
+            points += [world.ball_state()[0]] * (i1 - cut)
+        return evaluation.path_rows(points, tick)
 
     def score(item: _Pending, available: float) -> None:
         k, obs, cls, choice, acting, scored, held, intents, feats = item
@@ -380,8 +390,8 @@ class Cycle:
             held = seq.held(obs.ball_position)
 
             def measures(ds: list[Deliberation]) -> list[float]:
-                intents = [seq.intent(d, obs.t, obs.ball_position) for d in ds]
-                return evaluation.plan_misses(held, [(i.target, i.start) for i in intents], robot, path, cfg.world)
+                intents = [(i.target, i.start) for i in (seq.intent(d, obs.t, obs.ball_position) for d in ds)]
+                return evaluation.plan_misses(held, intents, robot, path, cfg.world)
         else:
             at = evaluation.offsets(cfg.evaluation, cfg.processes.cycle_period, available)
             future = lambda dt: truth.at(obs.t + dt)  # noqa: E731
