@@ -6,6 +6,7 @@ import dataclasses
 import itertools
 import math
 import multiprocessing
+import os
 import re
 import sqlite3
 import struct
@@ -171,6 +172,51 @@ def test_head_revision_constant_is_alembics_head() -> None:
     """Stores at head are recognised without alembic, by this constant: it must name the newest
     migration, or every store would be refused (or an old one taken for current)."""
     assert versions.HEAD_REVISION == versions.alembic_scripts().get_current_head()
+
+
+def test_a_fresh_sqlite_file_gets_exactly_the_schema_the_migrations_build(tmp_path: Path) -> None:
+    """A new SQLite store is built from the migrations' recorded result (store/fresh_sqlite.py),
+    not by running them: it must be the schema, and the rows, that running them leaves. After a
+    new migration, DELIBCTL_WRITE_SQLITE_HEAD=1 records the new result (and this then passes)."""
+    from delibctl.store import fresh_sqlite
+
+    migrated = create_engine(f"sqlite:///{tmp_path / 'migrated.db'}")
+    try:
+        with migrated.begin() as conn:
+            versions.migrate(conn, "head")
+        with migrated.connect() as conn:
+            by_migrations = fresh_sqlite.schema_of(conn)
+    finally:
+        migrated.dispose()
+    if os.environ.get("DELIBCTL_WRITE_SQLITE_HEAD") == "1":
+        target = Path(fresh_sqlite.__file__).with_name("sqlite_head.py")
+        target.write_text(fresh_sqlite.module_text(head_revision(), *by_migrations), encoding="utf-8")
+        pytest.skip(f"wrote {target}")
+    assert fresh_sqlite.available(head_revision()), "sqlite_head.py records another revision than the head"
+    with Store.open(url_of(tmp_path / "fresh.db"), create=True) as s:
+        assert s.revision == head_revision()
+    replayed = create_engine(f"sqlite:///{tmp_path / 'fresh.db'}")
+    try:
+        with replayed.connect() as conn:
+            by_replay = fresh_sqlite.schema_of(conn)
+    finally:
+        replayed.dispose()
+    assert by_replay == by_migrations
+    assert len(by_migrations[0]) > 10 and by_migrations[1]  # tables and indexes; the version row
+
+
+def test_a_new_sqlite_store_is_made_without_loading_alembic(tmp_path: Path) -> None:
+    """Creating a SQLite file needs no migration run, so no alembic (a fifth of a second of a
+    user's first command); a PostgreSQL database is still built by the migrations."""
+    code = (
+        "import sys\n"
+        "from delibctl.store import Store\n"
+        f"s = Store.open({url_of(tmp_path / 'new.db')!r}, create=True)\n"
+        "s.close()\n"
+        "print(any(m == 'alembic' or m.startswith('alembic.') for m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
 
 
 def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:

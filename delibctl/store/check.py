@@ -145,7 +145,10 @@ def _sqlite_checks(path: Any, report: CheckReport) -> bool:
     try:
         rows = [r[0] for r in con.execute("PRAGMA integrity_check(20)")]
         if rows != ["ok"]:
-            report.violations.extend(f"integrity_check: {r}" for r in rows)
+            # A row may hold several problems, one a line ("*** in database main ***" then the
+            # pages): each is a violation of its own, so every printed line says "error:".
+            report.violations.extend(f"integrity_check: {line}" for r in rows for line in str(r).splitlines()
+                                     if line.strip())
             return False
         orphans = Counter((t, parent) for t, _rowid, parent, _fk in con.execute("PRAGMA foreign_key_check"))
         for (table, parent), n in sorted(orphans.items()):

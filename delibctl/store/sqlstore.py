@@ -19,6 +19,7 @@ from sqlalchemy import Engine, select
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session, sessionmaker
 
+from delibctl.store import fresh_sqlite
 from delibctl.store.bookkeeping import Bookkeeping
 from delibctl.store.engine import (
     BUSY_TIMEOUT_MS,
@@ -190,12 +191,17 @@ class Store(RunRecords, TrialRecords, StudyQueries, ProfileSets, Bookkeeping):
                 return
             if VERSION_TABLE in tables or tables or not create:
                 raise schema_problem(self._where, tables, current, head)
-            # Fresh: build it by running every migration, so there is one way to make a schema.
+            # Fresh: the schema the migrations build. A SQLite file gets it replayed from their
+            # recorded result (store/fresh_sqlite.py: the same statements, without alembic);
+            # PostgreSQL runs them.
             conn.execution_options(**{WRITE: True})
             with conn.begin():
                 lock_schema(conn)
                 if VERSION_TABLE not in table_names(conn):  # nobody built it while we waited
-                    migrate(conn, "head")
+                    if conn.dialect.name == "sqlite" and fresh_sqlite.available(head):
+                        fresh_sqlite.build(conn)
+                    else:
+                        migrate(conn, "head")
 
     @contextmanager
     def _errors(self) -> Iterator[None]:

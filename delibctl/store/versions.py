@@ -1,6 +1,7 @@
 """Schema revisions (alembic's, kept in the table ``delibctl_schema_version``) and the upgrade.
 
-A fresh database is built by running the migrations (``upgrade head``); an older one is
+A fresh database is built by running the migrations (``upgrade head``; a fresh SQLite file gets
+their recorded result instead, store/fresh_sqlite.py); an older one is
 refused until :func:`upgrade` (``delibctl db upgrade``) has brought it forward, after a backup;
 a newer one is refused outright.
 """
