@@ -210,8 +210,9 @@ def run_trial(
         if truth is not None:
             return evaluation.path_rows(truth.window(t0, available), tick)
         # actual(i * tick) for every tick of the window, without a call per tick: the track up
-        # to the first tick actual() answers with the ball's position now (the track's end, or
-        # a tick still to come; i * tick grows with i, so one search finds it), that after it.
+        # to the first tick for which actual() gives the ball's position now (the track's end,
+        # or a tick still to come; i * tick grows with i, so one search finds it), and that
+        # position from there on.
         i0 = int(round(t0 / tick))
         i1 = i0 + int(available / tick + 1e-9) + 1
         limit = min(i1, len(track))
