@@ -379,6 +379,26 @@ def test_bookkeeping_on_postgresql_keeps_db_check_passing(postgres_url: str) -> 
     assert check_database(postgres_url).ok
 
 
+@pytest.mark.parametrize("message", [
+    "error ignored terminating %r: %s",  # a COPY's or a pipeline's end (psycopg/_copy.py, _pipeline.py)
+    "error ignored exiting %r: %s",  # a pipeline whose sync found the server gone (_pipeline_base.py)
+    "error ignored in rollback on %s: %s",  # a connection's block (connection.py)
+    "error ignored in rollback of %s: %s",  # a transaction's (transaction.py)
+])
+def test_every_secondary_warning_psycopg_logs_while_an_error_leaves_is_dropped(message: str) -> None:
+    """Which one psycopg logs depends on when it notices a lost server (the test below saw two):
+    each is dropped, and a warning of anything else still reaches the user."""
+    import logging
+
+    import delibctl.store.engine  # noqa: F401  (installs the filter)
+
+    log = logging.getLogger("psycopg")
+    record = log.makeRecord("psycopg", logging.WARNING, __file__, 1, message, ("<Pipeline>", "server closed"), None)
+    assert not all(f.filter(record) for f in log.filters)
+    other = log.makeRecord("psycopg", logging.WARNING, __file__, 1, "connection %s is slow", ("x",), None)
+    assert all(f.filter(other) for f in log.filters)
+
+
 def test_psycopgs_warning_after_a_lost_pipeline_or_copy_never_reaches_stderr(postgres_url: str,
                                                                              caplog: pytest.LogCaptureFixture) -> None:
     """A connection lost inside an ``executemany`` (psycopg runs it in a pipeline) or a COPY:

@@ -39,13 +39,16 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 class _QuietSecondaryError(logging.Filter):
-    """Drops psycopg's warning that it could not end a COPY or a pipeline (an ``executemany``)
-    whose block raised: it logs that only while the block's own error (a lost connection, say)
-    leaves it, and that error is what the store reports, as one line; the warning would be three
-    more on stderr (Python's last-resort handler prints it when no logging is configured)."""
+    """Drops psycopg's warnings that it could not end a COPY, a pipeline (an ``executemany``) or
+    a transaction whose block raised ("error ignored terminating ...", "... exiting ...", "... in
+    rollback ..."): it logs them only while the block's own error (a lost connection, say) leaves
+    it, and that error is what the store reports, as one line; a warning would be three more on
+    stderr (Python's last-resort handler prints it when no logging is configured). Which of them
+    psycopg logs depends on when it notices the loss (a pipeline whose server went away during
+    its sync says "exiting"; tests/test_postgres.py saw both)."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return not str(record.msg).startswith("error ignored terminating")
+        return not str(record.msg).startswith("error ignored ")
 
 
 logging.getLogger("psycopg").addFilter(_QuietSecondaryError())
