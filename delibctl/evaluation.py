@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from collections.abc import Callable, Sequence
+from itertools import chain
 
 import numpy as np
 
@@ -74,9 +75,11 @@ def mean_distance(path: PredictedPath, at: tuple[float, ...], truth: Sequence[Ve
 
 def path_rows(points: Sequence[Vec], tick: float) -> np.ndarray:
     """Rows (s after the first point, x, y) of ball positions ``tick`` s apart: :func:`plan_miss`'s path."""
-    rows = np.empty((len(points), 3))
-    rows[:, 0] = np.arange(len(points)) * tick
-    rows[:, 1:] = points
+    n = len(points)
+    rows = np.empty((n, 3))
+    rows[:, 0] = np.arange(n) * tick
+    # From a flat iterator: numpy's conversion of a list of pairs was twice as slow (35 us a window).
+    rows[:, 1:] = np.fromiter(chain.from_iterable(points), float, 2 * n).reshape(n, 2)
     return rows
 
 
