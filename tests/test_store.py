@@ -198,39 +198,36 @@ def test_a_fresh_sqlite_file_gets_exactly_the_schema_the_migrations_build(tmp_pa
     replayed = create_engine(f"sqlite:///{tmp_path / 'fresh.db'}")
     try:
         with replayed.connect() as conn:
-            by_replay = fresh_sqlite.schema_of(conn)
+            assert fresh_sqlite.schema_of(conn) == by_migrations
     finally:
         replayed.dispose()
-    assert by_replay == by_migrations
     assert len(by_migrations[0]) > 10 and by_migrations[1]  # tables and indexes; the version row
+
+
+def opening_loads_alembic(url: str, *, create: bool) -> bool:
+    """Whether opening the store at ``url`` in a fresh interpreter imports alembic."""
+    code = (
+        "import sys\n"
+        "from delibctl.store import Store\n"
+        f"s = Store.open({url!r}, create={create!r})\n"
+        "s.close()\n"
+        "print(any(m == 'alembic' or m.startswith('alembic.') for m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() in ("True", "False"), done.stdout
+    return done.stdout.strip() == "True"
 
 
 def test_a_new_sqlite_store_is_made_without_loading_alembic(tmp_path: Path) -> None:
     """Creating a SQLite file needs no migration run, so no alembic (a fifth of a second of a
     user's first command); a PostgreSQL database is still built by the migrations."""
-    code = (
-        "import sys\n"
-        "from delibctl.store import Store\n"
-        f"s = Store.open({url_of(tmp_path / 'new.db')!r}, create=True)\n"
-        "s.close()\n"
-        "print(any(m == 'alembic' or m.startswith('alembic.') for m in sys.modules))\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert done.stdout.strip() == "False"
+    assert not opening_loads_alembic(url_of(tmp_path / "new.db"), create=True)
 
 
 def test_opening_a_store_at_head_does_not_load_alembic(db: Path) -> None:
     with Store.open(url_of(db), create=True):
         pass
-    code = (
-        "import sys\n"
-        "from delibctl.store import Store\n"
-        f"s = Store.open({url_of(db)!r}, create=False)\n"
-        "s.close()\n"
-        "print(any(m == 'alembic' or m.startswith('alembic.') for m in sys.modules))\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert done.stdout.strip() == "False"
+    assert not opening_loads_alembic(url_of(db), create=False)
 
 
 
