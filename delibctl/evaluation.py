@@ -175,31 +175,23 @@ class _Run:
         """From ``state`` at tick ``k`` heading for ``goal``: the least gap to the ball at ticks
         k..k_end (with ``best``, the least before), and the state at tick ``k_end``; it stops
         at the first gap within contact. A goalie at rest on its goal stays there exactly
-        (:func:`_drive` then returns its state unchanged), so from then on only gaps are taken."""
+        (:func:`_drive` then returns its state unchanged, whatever the tick's length), so from
+        then on it is not driven and only gaps are taken."""
         ts, xs, ys, touchable, contact = self.ts, self.xs, self.ys, self.touchable, self.contact
         px, py, vx, vy = state
         gx, gy = goal
         hypot = math.hypot
+        moving = True
         for j in range(k, k_end + 1):
             if touchable[j]:
                 gap = hypot(px - xs[j], py - ys[j])
                 if gap < best:
                     best = gap
                     if best <= contact:
-                        return (px, py, vx, vy), best
-            if j < k_end:
+                        break
+            if moving and j < k_end:
                 nx, ny, nvx, nvy = _drive(px, py, vx, vy, gx, gy, ts[j + 1] - ts[j], self.vmax, self.amax)
-                if vx == 0.0 and vy == 0.0 and nvx == 0.0 and nvy == 0.0 and nx == px and ny == py:
-                    # At rest on the goal (within _drive's 1e-4 m, whatever the tick's length):
-                    # it stays there, and the rest of the window is gaps only.
-                    for i in range(j + 1, k_end + 1):
-                        if touchable[i]:
-                            gap = hypot(px - xs[i], py - ys[i])
-                            if gap < best:
-                                best = gap
-                                if best <= contact:
-                                    break
-                    return (nx, ny, nvx, nvy), best
+                moving = not (vx == 0.0 and vy == 0.0 and nvx == 0.0 and nvy == 0.0 and nx == px and ny == py)
                 px, py, vx, vy = nx, ny, nvx, nvy
         return (px, py, vx, vy), best
 

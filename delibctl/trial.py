@@ -216,7 +216,8 @@ def run_trial(
         i0 = int(round(t0 / tick))
         i1 = i0 + int(available / tick + 1e-9) + 1
         limit = min(i1, len(track))
-        cut = i0 + bisect_left(range(i0, limit), world.t - 1e-9, key=lambda i: i * tick) if i0 < limit else i0
+        # (an empty range, i0 >= limit, gives cut = i0: the whole window is the ball now)
+        cut = i0 + bisect_left(range(i0, limit), world.t - 1e-9, key=lambda i: i * tick)
         points = track[i0:cut]
         if cut < i1:
             points += [world.ball_state()[0]] * (i1 - cut)
