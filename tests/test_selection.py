@@ -205,6 +205,17 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
         out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", *bad])
         assert out.exit_code == 2 and out.stderr.count("\n") == 1, out.output
         assert all(w in out.stderr for w in words), out.stderr
+    # A fraction where the default is a rule's name (sqrt) reaches the forest as the number; it
+    # used to reach scikit-learn as the text '0.5', which it refused.
+    fraction = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", "--param", "trees=7",
+                                   "--param", "max_features=0.5", "--param", "scale=raw", "--json"])
+    assert fraction.exit_code == 0, fraction.output
+    assert json.loads(fraction.stdout)["selectors"][0]["selector"] == (
+        "regression(forest=extra, max_features=0.5, min_samples_leaf=1, scale=raw, trees=7)")
+    for bad, words in (("max_features=half", "fraction in (0, 1]"), ("max_features=1.5", "(0, 1]"),
+                       ("scale=loglog", "auto, log, raw")):
+        out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", "--param", bad])
+        assert out.exit_code == 2 and out.stderr.count("\n") == 1 and words in out.stderr, out.output
     listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
     assert listing.exit_code == 0 and "min_samples_leaf=10" in listing.stdout and "<class" not in listing.stdout
 

@@ -31,6 +31,10 @@ from delibctl.selection.learner import (
 )
 
 FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomised trees (faster)
+# What a regression forest fits: ``auto`` the log of a loss that spans orders of magnitude (as
+# AutoFolio fits log runtime), ``log`` always, ``raw`` the loss itself (LLAMA's regr.randomForest
+# fits PAR10 as it is: a leaf's mean is then the expected PAR10 the selector is scored on).
+SCALES: dict[str, bool | None] = {"auto": None, "log": True, "raw": False}
 
 
 def forest_class(kind: str, task: str) -> Any:
@@ -43,7 +47,21 @@ def forest_class(kind: str, task: str) -> Any:
     return getattr(ensemble, prefix + ("Regressor" if task == "regression" else "Classifier"))
 
 
-def _max_features(value: float | str) -> float | str:
+MAX_FEATURES_NAMES = ("sqrt", "log2")
+
+
+def max_features_of(value: float | str) -> float | str:
+    """A forest's features per split as scikit-learn takes it: a fraction in (0, 1] or a rule's
+    name. ``--param`` text arrives as text where the default is a name (``sqrt``), so a number
+    given as text is read as the number; anything else is a one-line error."""
+    if isinstance(value, str) and value not in MAX_FEATURES_NAMES:
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"max_features: expected a fraction in (0, 1] or one of "
+                             f"{', '.join(MAX_FEATURES_NAMES)}, got {value!r}") from None
+    if not isinstance(value, str) and not 0 < float(value) <= 1:
+        raise ValueError(f"max_features: must be in (0, 1], got {value}")
     return value if isinstance(value, str) else float(value)
 
 
@@ -105,11 +123,13 @@ class Regression(LossLearner):
             {"forest": "random", "max_features": 0.5})
 
     def __init__(self, trees: int = 100, max_features: float | str = "sqrt", min_samples_leaf: int = 1,
-                 joint: bool = True, forest: str = "extra") -> None:
+                 joint: bool = True, forest: str = "extra", scale: str = "auto") -> None:
+        if scale not in SCALES:
+            raise ValueError(f"scale: expected one of {', '.join(SCALES)}, got {scale!r}")
         super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
-                         **({} if joint else {"joint": False}))
-        self.trees, self.max_features, self.min_samples_leaf = trees, _max_features(max_features), min_samples_leaf
-        self.joint, self.forest = joint, forest
+                         **({} if joint else {"joint": False}), **({} if scale == "auto" else {"scale": scale}))
+        self.trees, self.max_features, self.min_samples_leaf = trees, max_features_of(max_features), min_samples_leaf
+        self.joint, self.forest, self.scale = joint, forest, scale
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> RegressionModel:
@@ -117,7 +137,7 @@ class Regression(LossLearner):
         RandomForestRegressor = forest_class(self.forest, "regression")
 
         imputer = Imputer.learn(features)
-        x, scale = imputer(features), LossScale.learn(loss)
+        x, scale = imputer(features), LossScale.learn(loss, log=SCALES[self.scale])
         target = scale(loss)
         if self.joint and np.isfinite(target).all():
             # Every arm scored on every instance: one forest predicts all arms at once, its
@@ -224,7 +244,7 @@ class Classification(Learner):
     def __init__(self, trees: int = 200, max_features: float | str = 0.5, weighted: bool = True,
                  forest: str = "random") -> None:
         super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest)
-        self.trees, self.max_features, self.weighted = trees, _max_features(max_features), weighted
+        self.trees, self.max_features, self.weighted = trees, max_features_of(max_features), weighted
         self.forest = forest
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from delibctl.selection.classes import ConstantModel
-from delibctl.selection.forests import FORESTS, forest_class
+from delibctl.selection.forests import FORESTS, forest_class, max_features_of
 from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
 
 
@@ -79,8 +79,7 @@ class PairRegression(Learner):
                  joint: bool = True, forest: str = "random") -> None:
         if trees < 1 or nodesize < 1:
             raise ValueError(f"pairregr: trees and nodesize must be at least 1, got trees={trees}, nodesize={nodesize}")
-        if isinstance(max_features, float) and not 0 < max_features <= 1:
-            raise ValueError(f"pairregr: max_features must be in (0, 1], got {max_features}")
+        max_features = max_features_of(max_features)
         if forest not in FORESTS:
             raise ValueError(f"forest: unknown {forest!r} ({', '.join(FORESTS)})")
         super().__init__(trees=trees, max_features=max_features, nodesize=nodesize, forest=forest,
