@@ -200,7 +200,7 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["selectors"][0]["selector"] == (
         "regression(forest=extra, max_features=sqrt, min_samples_leaf=1, trees=7)")
-    for bad, words in ((["--param", "tres=7"], ("did you mean 'trees'",)), (["--param", "trees=x"], ("expected a number",)),
+    for bad, words in ((["--param", "tres=7"], ("did you mean 'trees'",)), (["--param", "trees=x"], ("expected a whole number",)),
                        (["--param", "trees"], ("KEY=VALUE",)), (["--param", "joint=maybe"], ("true or false",))):
         out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", *bad])
         assert out.exit_code == 2 and out.stderr.count("\n") == 1, out.output
@@ -212,10 +212,30 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
     assert fraction.exit_code == 0, fraction.output
     assert json.loads(fraction.stdout)["selectors"][0]["selector"] == (
         "regression(forest=extra, max_features=0.5, min_samples_leaf=1, scale=raw, trees=7)")
-    for bad, words in (("max_features=half", "fraction in (0, 1]"), ("max_features=1.5", "(0, 1]"),
-                       ("scale=loglog", "auto, log, raw")):
-        out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "regression", "--param", bad])
-        assert out.exit_code == 2 and out.stderr.count("\n") == 1 and words in out.stderr, out.output
+    # Each caught before any fit, in one line naming the setting as --param names it (a sweep of
+    # every learner's settings found these reaching scikit-learn, a traceback, or, for C=inf, a
+    # solver that never finished).
+    for name, bad, words in (("regression", "max_features=half", "fraction in (0, 1]"),
+                             ("regression", "max_features=1.5", "(0, 1]"), ("regression", "scale=loglog", "auto, log, raw"),
+                             ("regression", "trees=1.5", "trees: expected a whole number"),
+                             ("regression", "min_samples_leaf=0", "min_samples_leaf: must be a whole number of at least 1"),
+                             ("classification", "trees=0", "trees: must be a whole number of at least 1"),
+                             ("classification", "forest=tall", "forest: unknown 'tall'"),
+                             ("pairwise", "max_features=2", "max_features: must be in (0, 1]"),
+                             ("pairwise", "max_features=x", "expected a number or one of sqrt, log2"),
+                             ("pairregr", "nodesize=1.5", "nodesize: expected a whole number"),
+                             ("linear", "alpha=x", "alpha: expected a number, got 'x'"),
+                             ("linear", "alpha=inf", "alpha: must be a finite number"),
+                             ("svm", "gamma=nan", "gamma: must be a finite number above 0")):
+        out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", name, "--param", bad])
+        assert out.exit_code == 2 and out.stderr.count("\n") == 1 and words in out.stderr, (bad, out.output)
+        assert "Traceback" not in out.output
+    # Checked on the learner, not through a fit: were it let through, the solver would not end.
+    with pytest.raises(ValueError, match="C: must be a finite number above 0"):
+        LEARNERS.load("svm").from_params({"C": "inf"})
+    sqrt = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "pairwise", "--param", "trees=3",
+                               "--param", "max_features=sqrt", "--json"])
+    assert sqrt.exit_code == 0, sqrt.output
     listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
     assert listing.exit_code == 0 and "min_samples_leaf=10" in listing.stdout and "<class" not in listing.stdout
 

@@ -12,8 +12,9 @@ scikit-learn is the optional extra ``learn``: imported only when a model is fitt
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -28,6 +29,8 @@ from delibctl.selection.learner import (
     arm_means,
     lowest,
     need_sklearn,
+    positive_finite,
+    whole_at_least,
 )
 
 FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomised trees (faster)
@@ -37,12 +40,18 @@ FORESTS = ("random", "extra")  # Breiman's random forest, or extremely randomise
 SCALES: dict[str, bool | None] = {"auto": None, "log": True, "raw": False}
 
 
+def forest_class_name(kind: str) -> str:
+    """``kind`` if it names a forest (FORESTS), else a one-line error listing them."""
+    if kind not in FORESTS:
+        raise ValueError(f"forest: unknown {kind!r} ({', '.join(FORESTS)})")
+    return kind
+
+
 def forest_class(kind: str, task: str) -> Any:
     """scikit-learn's forest of ``kind`` for ``task`` (regression or classification)."""
     from sklearn import ensemble
 
-    if kind not in FORESTS:
-        raise ValueError(f"forest: unknown {kind!r} ({', '.join(FORESTS)})")
+    forest_class_name(kind)
     prefix = "RandomForest" if kind == "random" else "ExtraTrees"
     return getattr(ensemble, prefix + ("Regressor" if task == "regression" else "Classifier"))
 
@@ -126,6 +135,8 @@ class Regression(LossLearner):
                  joint: bool = True, forest: str = "extra", scale: str = "auto") -> None:
         if scale not in SCALES:
             raise ValueError(f"scale: expected one of {', '.join(SCALES)}, got {scale!r}")
+        whole_at_least("trees", trees, 1), whole_at_least("min_samples_leaf", min_samples_leaf, 1)
+        forest_class_name(forest)
         super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
                          **({} if joint else {"joint": False}), **({} if scale == "auto" else {"scale": scale}))
         self.trees, self.max_features, self.min_samples_leaf = trees, max_features_of(max_features), min_samples_leaf
@@ -189,9 +200,11 @@ class Pairwise(Learner):
     extra = "learn"
     in_auto = False  # k(k-1)/2 forests per fit: too slow to cross-validate inside every fold
 
-    def __init__(self, trees: int = 50, max_features: float = 0.5) -> None:
-        super().__init__(trees=trees, max_features=max_features)
-        self.trees, self.max_features = trees, max_features
+    named_values: ClassVar[dict[str, tuple[str, ...]]] = {"max_features": MAX_FEATURES_NAMES}
+
+    def __init__(self, trees: int = 50, max_features: float | str = 0.5) -> None:
+        super().__init__(trees=whole_at_least("trees", trees, 1), max_features=max_features)
+        self.trees, self.max_features = trees, max_features_of(max_features)
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
             cost: np.ndarray | None = None) -> PairwiseModel:
@@ -241,8 +254,11 @@ class Classification(Learner):
     extra = "learn"
     grid = ({"forest": "extra", "trees": 100},)
 
+    named_values: ClassVar[dict[str, tuple[str, ...]]] = {"max_features": MAX_FEATURES_NAMES}
+
     def __init__(self, trees: int = 200, max_features: float | str = 0.5, weighted: bool = True,
                  forest: str = "random") -> None:
+        whole_at_least("trees", trees, 1), forest_class_name(forest)
         super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest)
         self.trees, self.max_features, self.weighted = trees, max_features_of(max_features), weighted
         self.forest = forest
@@ -287,8 +303,7 @@ class SupportVectors(Learner):
     grid = tuple({"C": c, "gamma": g} for c in (1.0, 10.0, 100.0) for g in (0.3, 1.0, 3.0))
 
     def __init__(self, C: float = 1.0, gamma: float = 1.0, weighted: bool = True) -> None:
-        if not (C > 0 and gamma > 0):
-            raise ValueError(f"svm: C and gamma must be positive, got C={C}, gamma={gamma}")
+        positive_finite("C", C), positive_finite("gamma", gamma)
         super().__init__(C=C, weighted=weighted, **({} if gamma == 1.0 else {"gamma": gamma}))
         self.C, self.gamma, self.weighted = C, gamma, weighted
 
@@ -344,8 +359,8 @@ class Linear(LossLearner):
     grid = ({"alpha": 0.0}, {"alpha": 10.0}, {"alpha": 10.0, "log": True})
 
     def __init__(self, alpha: float = 0.0, log: bool = False) -> None:
-        if not alpha >= 0:
-            raise ValueError(f"alpha: must be at least 0, got {alpha}")
+        if not (math.isfinite(alpha) and alpha >= 0):
+            raise ValueError(f"alpha: must be a finite number of at least 0, got {alpha}")
         super().__init__(alpha=alpha, **({"log": True} if log else {}))
         self.alpha, self.log = alpha, log
 

@@ -10,6 +10,7 @@ file or keeps global state.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -63,6 +64,8 @@ class Learner(ABC):
     grid: ClassVar[tuple[dict[str, Any], ...]] = ({},)
     in_auto: ClassVar[bool] = True  # among ``auto``'s candidates
     uses_features: ClassVar[bool] = True  # False: computes no features, so pays no feature cost
+    # Settings whose value may be a name instead of a number (max_features=sqrt).
+    named_values: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     def __init__(self, **params: Any) -> None:
         self.params = params
@@ -105,7 +108,7 @@ class Learner(ABC):
                 from delibctl.parsing import unknown
 
                 raise ValueError(f"--param: {cls.name}: {unknown('setting', key, sorted(settings))}")
-            built[key] = _typed(text, settings[key], key)
+            built[key] = _typed(text, settings[key], key, cls.named_values.get(key, ()))
         return cls(**built)
 
     def describe(self) -> str:
@@ -122,23 +125,45 @@ class LossLearner(Learner):
         """A model predicting every arm's loss on these instances."""
 
 
-def _typed(text: str, default: Any, key: str) -> Any:
-    """``text`` as the type of ``default`` (bool, int, float; a str default, or a float that
-    does not parse where a name is also allowed, stays text)."""
+def _typed(text: str, default: Any, key: str, names: tuple[str, ...] = ()) -> Any:
+    """``text`` as the type of ``default``: bool, a whole number for an int, a number for a
+    float (or one of ``names``, the setting's named values, e.g. max_features=sqrt); a str
+    default stays text."""
     if isinstance(default, bool):
         if text.lower() in ("true", "1", "yes"):
             return True
         if text.lower() in ("false", "0", "no"):
             return False
         raise ValueError(f"--param {key}: expected true or false, got {text!r}")
-    if isinstance(default, (int, float)):
+    if text in names:
+        return text
+    if isinstance(default, int):
         try:
-            return int(text) if isinstance(default, int) and text.lstrip("-").isdigit() else float(text)
+            return int(text)
         except ValueError:
-            if isinstance(default, float) and text.isidentifier():
-                return text  # e.g. max_features=sqrt
-            raise ValueError(f"--param {key}: expected a number, got {text!r}") from None
+            raise ValueError(f"--param {key}: expected a whole number, got {text!r}") from None
+    if isinstance(default, float):
+        try:
+            return float(text)
+        except ValueError:
+            also = f" or one of {', '.join(names)}" if names else ""
+            raise ValueError(f"--param {key}: expected a number{also}, got {text!r}") from None
     return text
+
+
+def whole_at_least(key: str, value: int, low: int) -> int:
+    """A count setting (trees, instances per leaf): a whole number of at least ``low``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{key}: must be a whole number of at least {low}, got {value!r}")
+    return value
+
+
+def positive_finite(key: str, value: float) -> float:
+    """A scale setting (a penalty, a kernel width): a finite number above 0 (an infinite C
+    would make the solver run without end)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{key}: must be a finite number above 0, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True, slots=True)

@@ -26,12 +26,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import combinations
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from delibctl.selection.classes import ConstantModel
-from delibctl.selection.forests import FORESTS, forest_class, max_features_of
+from delibctl.selection.forests import FORESTS, MAX_FEATURES_NAMES, forest_class, max_features_of
 from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
 
 
@@ -74,6 +74,8 @@ class PairRegression(Learner):
     summary = "a forest of every pair of arms' loss difference; the arm that beats the others by most"
     extra = "learn"
     in_auto = False  # not among auto's candidates: their pool (and its measured figures) stays as it is
+
+    named_values: ClassVar[dict[str, tuple[str, ...]]] = {"max_features": MAX_FEATURES_NAMES}
 
     def __init__(self, trees: int = 100, max_features: float | str = 0.333, nodesize: int = 5,
                  joint: bool = True, forest: str = "random") -> None:
