@@ -9,7 +9,7 @@ because Q does.
 
 Experiment 2 (Figures 11, 12): per selector and run, interceptions (the paper's measure),
 interceptions of the goal-bound trials, goals conceded and modelled reasoning time per 100
-trials, each with a t-based 95% interval over the runs (scipy.stats) clipped to what can happen;
+trials, each with a t-based 95% interval over the runs (scipy.special) clipped to what can happen;
 the share of failures the reachability ceiling proves were out of reach; and the ceiling itself
 (% of trials it does not prove out of reach: an upper bound on what any goalie could touch).
 Runs share their scenes across
@@ -19,11 +19,9 @@ store did not record (trials from before revision 0004) is None: "not recorded",
 
 from __future__ import annotations
 
-import contextlib
 import math
-import warnings
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,22 +76,12 @@ def mean_interval(
 
 def paired_test(a: Sequence[float], b: Sequence[float]) -> float:
     """Two-sided p-value of a paired t-test (nan when it is undefined)."""
-    from scipy import stats
+    from delibctl.experiments.significance import one_sample_t_test
 
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if len(x) < 2 or len(x) != len(y) or np.all(x - y == 0):
         return 1.0 if len(x) == len(y) and len(x) >= 2 else math.nan
-    with quiet_warnings():
-        return float(stats.ttest_rel(x, y).pvalue)
-
-
-@contextlib.contextmanager
-def quiet_warnings() -> Iterator[None]:
-    """scipy warns of precision loss when the differences are nearly equal (a few runs of a
-    quick study); its p-value is still the one to report, and a warning on stderr misleads."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        yield
+    return one_sample_t_test(x - y)
 
 
 def one_sided_paired_test(
@@ -108,7 +96,7 @@ def one_sided_paired_test(
     t statistic is undefined) are taken at face value: p = 0 if they lie strictly on the
     alternative's side, else 1.
     """
-    from scipy import stats
+    from delibctl.experiments.significance import one_sample_t_test
 
     if alternative not in ("greater", "less"):
         raise ValueError(f"alternative must be 'greater' or 'less', got {alternative!r}")
@@ -122,8 +110,7 @@ def one_sided_paired_test(
     if float(np.ptp(d)) == 0.0:
         side = d[0] > 0 if alternative == "greater" else d[0] < 0
         return 0.0 if side else 1.0
-    with quiet_warnings():
-        return float(stats.ttest_rel(x, y, alternative=alternative).pvalue)
+    return one_sample_t_test(x - y, alternative)
 
 
 def paired(a: PerRun, b: PerRun) -> tuple[list[float], list[float]]:

@@ -15,9 +15,9 @@ from delibctl.experiments.analysis import (
     TrialRow,
     mean_interval,
     paired_test,
-    quiet_warnings,
     summarise,
 )
+from delibctl.experiments.significance import welch_test
 
 
 def _scenes(rows: Sequence[TrialRow]) -> dict[RunKey, tuple[int, ...]]:
@@ -29,14 +29,11 @@ def _scenes(rows: Sequence[TrialRow]) -> dict[RunKey, tuple[int, ...]]:
 
 
 def _welch(a: Sequence[float], b: Sequence[float]) -> float:
-    from scipy import stats
-
     if len(a) < 2 or len(b) < 2:
         return math.nan
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         return 1.0 if a[0] == b[0] else 0.0
-    with quiet_warnings():
-        return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    return welch_test(a, b)
 
 
 def compare_rows(a: Sequence[TrialRow], b: Sequence[TrialRow]) -> dict[str, Any]:

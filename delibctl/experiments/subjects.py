@@ -133,12 +133,12 @@ def evaluate_summary(store: ExperienceStore, name: str) -> dict[str, Any]:
 def _binomial(k: int, n: int) -> dict[str, float]:
     """k of n as a % with its exact (Clopper-Pearson) 95% interval: a training run is one run,
     so its trials, not runs, are the sample."""
-    from scipy import stats
+    from delibctl.experiments.significance import clopper_pearson
 
     if n == 0:
         return {"mean": math.nan, "low": math.nan, "high": math.nan}
-    ci = stats.binomtest(k, n).proportion_ci(0.95, method="exact")
-    return {"mean": 100.0 * k / n, "low": 100.0 * ci.low, "high": 100.0 * ci.high}
+    low, high = clopper_pearson(k, n, 0.95)
+    return {"mean": 100.0 * k / n, "low": 100.0 * low, "high": 100.0 * high}
 
 
 def learning_curve(samples: Sequence[tuple[int, int, str, float, float]], blocks: int = 6) -> list[dict[str, Any]]:

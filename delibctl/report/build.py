@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from delibctl.trial import TrialResult
 
 # What drawing the figures imports (the report command loads them before it reads the store).
-FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patches", "scipy.stats")
+FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.patches", "scipy.special")
 
 # The figures are drawn in figures.py; their names, size and drawing are still read from here.
 # The tables are tables.py's; they are still read from here too.
