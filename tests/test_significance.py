@@ -2,6 +2,7 @@
 bit for bit, so a report and its JSON stay as they were) and the exact Clopper-Pearson interval;
 and computing a study's statistics no longer imports scipy.stats (about a second of start-up)."""
 
+import itertools
 import math
 import subprocess
 import sys
@@ -36,7 +37,7 @@ def test_the_one_sample_and_paired_t_test_are_bit_for_bit_scipys():
 
 def test_welch_is_bit_for_bit_scipys():
     pairs = list(_samples(30))
-    for x, y in zip(pairs, pairs[1:]):
+    for x, y in itertools.pairwise(pairs):
         assert welch_test(x, y) == float(stats.ttest_ind(x, y, equal_var=False).pvalue), (len(x), len(y))
     # Both without spread but different means: scipy's df is undefined (taken as 1), t infinite.
     assert welch_test([1.0, 1.0], [2.0, 2.0, 2.0]) == float(stats.ttest_ind([1.0, 1.0], [2.0, 2.0, 2.0],
@@ -84,6 +85,6 @@ def test_a_study_summary_and_its_report_do_not_import_scipy_stats() -> None:
         "import delibctl.report.build\n"
         "print('scipy.stats' in sys.modules)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
