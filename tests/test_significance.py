@@ -23,6 +23,7 @@ def _samples(seed: int):
         yield np.round(rng.normal(60.0, 10.0, size=n))  # percentages of few trials: ties
 
 
+@pytest.mark.filterwarnings("ignore:Precision loss occurred")
 def test_the_one_sample_and_paired_t_test_are_bit_for_bit_scipys():
     checked = 0
     for d in _samples(29):
@@ -35,6 +36,7 @@ def test_the_one_sample_and_paired_t_test_are_bit_for_bit_scipys():
     assert checked == 108
 
 
+@pytest.mark.filterwarnings("ignore:Precision loss occurred")  # scipy's, on a sample of nearly equal values
 def test_welch_is_bit_for_bit_scipys():
     pairs = list(_samples(30))
     for x, y in itertools.pairwise(pairs):
