@@ -330,3 +330,4 @@ def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
     one_line_error(cli("aslib", "evaluate", str(good), "--rule", "cheapest"), "--rule")
     one_line_error(cli("aslib", "evaluate", str(good), "--repetitions", "0"), "--repetitions")
     one_line_error(cli("aslib", "evaluate", str(good), "--jobs", "0"), "--jobs")
+    one_line_error(cli("aslib", "evaluate", str(good), "--seed", "-1"), "--seed: must be >= 0")  # numpy's words named no option

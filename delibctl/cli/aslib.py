@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from delibctl.cli.checks import check_number
+from delibctl.cli.checks import check_number, check_seed
 from delibctl.cli.errors import fail, user_errors
 from delibctl.cli.helptext import LEARNER_CHOICES
 from delibctl.cli.output import print_json
@@ -170,6 +170,7 @@ def evaluate(
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)
+    check_seed(seed)  # numpy's own refusal of a negative seed named no option
     for option, value in (("--repetitions", repetitions), ("--jobs", jobs)):
         if value < 1:
             fail(f"{option}: must be at least 1, got {value}")
