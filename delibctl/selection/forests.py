@@ -135,7 +135,8 @@ class Regression(LossLearner):
                  joint: bool = True, forest: str = "extra", scale: str = "auto") -> None:
         if scale not in SCALES:
             raise ValueError(f"scale: expected one of {', '.join(SCALES)}, got {scale!r}")
-        whole_at_least("trees", trees, 1), whole_at_least("min_samples_leaf", min_samples_leaf, 1)
+        whole_at_least("trees", trees, 1)
+        whole_at_least("min_samples_leaf", min_samples_leaf, 1)
         forest_class_name(forest)
         super().__init__(trees=trees, max_features=max_features, min_samples_leaf=min_samples_leaf, forest=forest,
                          **({} if joint else {"joint": False}), **({} if scale == "auto" else {"scale": scale}))
@@ -203,7 +204,8 @@ class Pairwise(Learner):
     named_values: ClassVar[dict[str, tuple[str, ...]]] = {"max_features": MAX_FEATURES_NAMES}
 
     def __init__(self, trees: int = 50, max_features: float | str = 0.5) -> None:
-        super().__init__(trees=whole_at_least("trees", trees, 1), max_features=max_features)
+        whole_at_least("trees", trees, 1)
+        super().__init__(trees=trees, max_features=max_features)
         self.trees, self.max_features = trees, max_features_of(max_features)
 
     def fit(self, features: np.ndarray, loss: np.ndarray, seed: int,
@@ -258,7 +260,8 @@ class Classification(Learner):
 
     def __init__(self, trees: int = 200, max_features: float | str = 0.5, weighted: bool = True,
                  forest: str = "random") -> None:
-        whole_at_least("trees", trees, 1), forest_class_name(forest)
+        whole_at_least("trees", trees, 1)
+        forest_class_name(forest)
         super().__init__(trees=trees, max_features=max_features, weighted=weighted, forest=forest)
         self.trees, self.max_features, self.weighted = trees, max_features_of(max_features), weighted
         self.forest = forest
@@ -303,7 +306,8 @@ class SupportVectors(Learner):
     grid = tuple({"C": c, "gamma": g} for c in (1.0, 10.0, 100.0) for g in (0.3, 1.0, 3.0))
 
     def __init__(self, C: float = 1.0, gamma: float = 1.0, weighted: bool = True) -> None:
-        positive_finite("C", C), positive_finite("gamma", gamma)
+        positive_finite("C", C)
+        positive_finite("gamma", gamma)
         super().__init__(C=C, weighted=weighted, **({} if gamma == 1.0 else {"gamma": gamma}))
         self.C, self.gamma, self.weighted = C, gamma, weighted
 
