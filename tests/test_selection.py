@@ -230,6 +230,14 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
         out = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", name, "--param", bad])
         assert out.exit_code == 2 and out.stderr.count("\n") == 1 and words in out.stderr, (bad, out.output)
         assert "Traceback" not in out.output
+    # A selector's name in a result says every setting that made it: auto's forests' inner and
+    # refit sizes too (they were left out, so inner_trees=100 printed as the default did).
+    for name in ("auto", "ensemble", "stack"):
+        assert "trees" not in LEARNERS.load(name).from_params({}).describe()
+        shown = LEARNERS.load(name).from_params({"inner_trees": "100", "refit_trees": "300"}).describe()
+        assert "inner_trees=100" in shown and "refit_trees=300" in shown, shown
+    with pytest.raises(ValueError, match="inner_trees: must be a whole number of at least 0"):
+        LEARNERS.load("ensemble").from_params({"inner_trees": "-1"})
     # Checked on the learner, not through a fit: were it let through, the solver would not end.
     with pytest.raises(ValueError, match="C: must be a finite number above 0"):
         LEARNERS.load("svm").from_params({"C": "inf"})

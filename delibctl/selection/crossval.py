@@ -13,7 +13,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from delibctl.selection.learner import Learner, Model, Predict, arms_chosen, held_out, held_out_loss, kfold
+from delibctl.selection.learner import (
+    Learner,
+    Model,
+    Predict,
+    arms_chosen,
+    held_out,
+    held_out_loss,
+    kfold,
+    whole_at_least,
+)
 from delibctl.selection.presolve import Presolver, Schedules
 
 
@@ -108,6 +117,11 @@ def mean_loss(held: np.ndarray) -> float:
 PICKS = ("best", "1se")  # auto's pick: the lowest inner loss, or the one-standard-error rule
 
 
+# Trees of a forest cross-validated inside the training data (refitted at its grid's size):
+# fewer than the refit's, for the speed target (docs/aslib.md, "Second round").
+INNER_TREES = 25
+
+
 class Auto(Learner):
     """The learner, and setting, with the best inner cross-validation score.
 
@@ -122,15 +136,20 @@ class Auto(Learner):
     in_auto = False  # not its own candidate
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25, pick: str = "best", joint: bool = False) -> None:
+                 repeats: int = 1, inner_trees: int = INNER_TREES, pick: str = "best", joint: bool = False) -> None:
         if pick not in PICKS:
             raise ValueError(f"pick: unknown {pick!r} ({', '.join(PICKS)})")
         if inner < 2:
             raise ValueError(f"inner folds: must be at least 2, got {inner}")
         if repeats < 1:
             raise ValueError(f"inner repeats: must be at least 1, got {repeats}")
+        whole_at_least("inner_trees", inner_trees, 0)
+        whole_at_least("refit_trees", refit_trees, 0)
+        # Every setting away from its default is named, so a result says what made it.
         super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}),
-                         **({"pick": pick} if pick != "best" else {}), **({"joint": True} if joint else {}))
+                         **({"pick": pick} if pick != "best" else {}), **({"joint": True} if joint else {}),
+                         **({"inner_trees": inner_trees} if inner_trees != INNER_TREES else {}),
+                         **({"refit_trees": refit_trees} if refit_trees else {}))
         self.pick, self.joint = pick, joint
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
         self.inner_trees = inner_trees

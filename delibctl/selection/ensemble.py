@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delibctl.selection.crossval import Auto, AutoModel, Choice, InnerScores, mean_loss
+from delibctl.selection.crossval import INNER_TREES, Auto, AutoModel, Choice, InnerScores, mean_loss
 from delibctl.selection.learner import Learner, Model, arm_means, held_out_loss, lowest
 from delibctl.selection.presolve import Presolver, Schedules
 
@@ -81,7 +81,7 @@ class Ensemble(Auto):
     summary = "the top k learners of auto's inner cross-validation vote (k chosen there)"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25, size: int = 5, joint: bool = False) -> None:
+                 repeats: int = 1, inner_trees: int = INNER_TREES, size: int = 5, joint: bool = False) -> None:
         if size < 1:
             raise ValueError(f"ensemble size: must be at least 1, got {size}")
         super().__init__(inner, choices, refit_trees, repeats, inner_trees, joint=joint)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from delibctl.selection.crossval import Auto, AutoModel, Choice, candidates, mean_loss
+from delibctl.selection.crossval import INNER_TREES, Auto, AutoModel, Choice, candidates, mean_loss
 from delibctl.selection.learner import (
     Learner,
     LossLearner,
@@ -109,7 +109,7 @@ class Stack(Auto):
     extra = "learn"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = 25, size: int = 6, combine: str = "mean") -> None:
+                 repeats: int = 1, inner_trees: int = INNER_TREES, size: int = 6, combine: str = "mean") -> None:
         if size < 1:
             raise ValueError(f"stack size: must be at least 1, got {size}")
         if combine not in COMBINE:
