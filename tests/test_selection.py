@@ -241,9 +241,9 @@ def test_param_sets_a_learners_setting_and_a_wrong_one_is_one_line() -> None:
     # Checked on the learner, not through a fit: were it let through, the solver would not end.
     with pytest.raises(ValueError, match="C: must be a finite number above 0"):
         LEARNERS.load("svm").from_params({"C": "inf"})
-    sqrt = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "pairwise", "--param", "trees=3",
-                               "--param", "max_features=sqrt", "--json"])
-    assert sqrt.exit_code == 0, sqrt.output
+    # A name where the default is a number (pairwise's 0.5) is taken as the name.
+    assert LEARNERS.load("pairwise").from_params({"max_features": "sqrt"}).max_features == "sqrt"
+    assert LEARNERS.load("pairregr").from_params({"max_features": "log2"}).max_features == "log2"
     listing = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
     assert listing.exit_code == 0 and "min_samples_leaf=10" in listing.stdout and "<class" not in listing.stdout
 
