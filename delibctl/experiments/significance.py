@@ -46,7 +46,7 @@ def one_sample_t_test(d: Sequence[float] | np.ndarray, alternative: str = "two-s
         raise ValueError(f"a t-test needs at least 2 values, got {len(x)}")
     n = len(x)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.divide(np.mean(x) - 0.0, np.sqrt(_variance(x) / n))
+        t = np.divide(np.mean(x) - 0.0, np.sqrt(_variance(x) / n))  # minus scipy's popmean, for its -0.0
     return math.nan if math.isnan(t) else t_pvalue(float(t), float(n - 1), alternative)
 
 

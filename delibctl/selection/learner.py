@@ -151,19 +151,17 @@ def _typed(text: str, default: Any, key: str, names: tuple[str, ...] = ()) -> An
     return text
 
 
-def whole_at_least(key: str, value: int, low: int) -> int:
-    """A count setting (trees, instances per leaf): a whole number of at least ``low``."""
+def whole_at_least(key: str, value: int, low: int) -> None:
+    """A count setting (trees, instances per leaf) must be a whole number of at least ``low``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ValueError(f"{key}: must be a whole number of at least {low}, got {value!r}")
-    return value
 
 
-def positive_finite(key: str, value: float) -> float:
-    """A scale setting (a penalty, a kernel width): a finite number above 0 (an infinite C
-    would make the solver run without end)."""
+def positive_finite(key: str, value: float) -> None:
+    """A scale setting (a penalty, a kernel width) must be a finite number above 0 (an
+    infinite C would make the solver run without end)."""
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ValueError(f"{key}: must be a finite number above 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True, slots=True)

@@ -31,8 +31,17 @@ from typing import Any, ClassVar
 import numpy as np
 
 from delibctl.selection.classes import ConstantModel
-from delibctl.selection.forests import FORESTS, MAX_FEATURES_NAMES, forest_class, max_features_of
-from delibctl.selection.learner import Imputer, Learner, LossScale, Model, arm_means, lowest, need_sklearn
+from delibctl.selection.forests import MAX_FEATURES_NAMES, forest_class, forest_class_name, max_features_of
+from delibctl.selection.learner import (
+    Imputer,
+    Learner,
+    LossScale,
+    Model,
+    arm_means,
+    lowest,
+    need_sklearn,
+    whole_at_least,
+)
 
 
 @dataclass(frozen=True)
@@ -79,11 +88,10 @@ class PairRegression(Learner):
 
     def __init__(self, trees: int = 100, max_features: float | str = 0.333, nodesize: int = 5,
                  joint: bool = True, forest: str = "random") -> None:
-        if trees < 1 or nodesize < 1:
-            raise ValueError(f"pairregr: trees and nodesize must be at least 1, got trees={trees}, nodesize={nodesize}")
+        whole_at_least("trees", trees, 1)
+        whole_at_least("nodesize", nodesize, 1)
         max_features = max_features_of(max_features)
-        if forest not in FORESTS:
-            raise ValueError(f"forest: unknown {forest!r} ({', '.join(FORESTS)})")
+        forest_class_name(forest)
         super().__init__(trees=trees, max_features=max_features, nodesize=nodesize, forest=forest,
                          **({} if joint else {"joint": False}))
         self.trees, self.max_features, self.nodesize = trees, max_features, nodesize

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from delibctl.selection.classes import Profiles, Rule
-from delibctl.selection.learner import Imputer, Learner, LossScale, Model, need_sklearn
+from delibctl.selection.learner import Imputer, Learner, LossScale, Model, need_sklearn, whole_at_least
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,7 @@ class Partition(Learner):
     grid = ({"min_samples_leaf": 10}, {"min_samples_leaf": 20})
 
     def __init__(self, min_samples_leaf: int = 10, rule: str = "best", tolerance: float = 0.0) -> None:
-        if min_samples_leaf < 1:
-            raise ValueError(f"min_samples_leaf: must be at least 1, got {min_samples_leaf}")
+        whole_at_least("min_samples_leaf", min_samples_leaf, 1)
         super().__init__(min_samples_leaf=min_samples_leaf,
                          **({} if rule == "best" else {"rule": rule, "tolerance": tolerance}))
         self.min_samples_leaf, self.rule = min_samples_leaf, Rule(rule, tolerance)
