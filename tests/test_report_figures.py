@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 from figure_checks import (
     assert_disjoint,
@@ -423,8 +424,16 @@ def test_a_trial_shows_time_and_direction_and_its_axes_are_in_metres(trial, figs
     ax = fig.axes[0]
     assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
     (path,) = [c for c in ax.collections if isinstance(c, LineCollection) and c.get_gid() == "ball-path"]
-    times = path.get_array()
-    assert len(times) == len(result.trajectory) - 1 and list(times) == sorted(times)  # coloured by time
+    # Coloured by time: the pieces are the whole path in order, each step (a segment) in the
+    # colour its own start time maps to, and the colours follow time.
+    pieces = [p.vertices for p in path.get_paths()]
+    ball = np.array([(r[1], r[2]) for r in result.trajectory])
+    assert np.array_equal(np.concatenate([pieces[0], *[p[1:] for p in pieces[1:]]]), ball)
+    steps = np.repeat(path.get_array(), [len(p) - 1 for p in pieces])
+    cmap, norm = path.get_cmap(), path.norm
+    times = np.array([r[0] for r in result.trajectory[:-1]])
+    assert np.array_equal(cmap(norm(steps), bytes=True), cmap(norm(times), bytes=True))
+    assert list(path.get_array()) == sorted(path.get_array()) and len(pieces) > 10
     (bar,) = [a for a in fig.axes if a is not ax]
     assert bar.get_ylabel() == "time since the kick (s)"
     assert bar.get_ylim() == pytest.approx((0.0, result.trajectory[-1][0]))

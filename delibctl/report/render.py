@@ -139,6 +139,13 @@ def _time_norm(end: float) -> Any:
     return Normalize(0.0, end)
 
 
+def _time_colours(norm: Any, t: Any) -> Any:
+    """The RGBA bytes each time in ``t`` is drawn in (the colour map's own lookup)."""
+    from matplotlib import colormaps
+
+    return colormaps[TIME_CMAP](norm(t), bytes=True)
+
+
 def _time_colour(norm: Any, t: float) -> Any:
     from matplotlib import colormaps
 
@@ -146,7 +153,8 @@ def _time_colour(norm: Any, t: float) -> Any:
 
 
 def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
-    """The ball's path as segments coloured by their time, an arrowhead every ARROW_EVERY_S."""
+    """The ball's path coloured by time, each step's segment in the colour of the time it
+    starts at, an arrowhead every ARROW_EVERY_S."""
     import numpy as np
     from matplotlib.collections import LineCollection
 
@@ -154,9 +162,15 @@ def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
         return
     xy = np.array([(r[1], r[2]) for r in rows])
     t = np.array([r[0] for r in rows])
-    segments = np.stack([xy[:-1], xy[1:]], axis=1)
-    path = LineCollection([*segments], cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
-    path.set_array(t[:-1])
+    # The colour map has a few hundred colours and a trial a few thousand steps: consecutive
+    # steps of one colour are one polyline, not a path each (building ~2,000 paths was most of
+    # the figure's time), and every step keeps the colour its own time maps to.
+    colour = _time_colours(norm, t[:-1])
+    starts = np.flatnonzero(np.r_[True, (colour[1:] != colour[:-1]).any(axis=1)])
+    ends = np.r_[starts[1:], len(colour)]
+    path = LineCollection([xy[a:b + 1] for a, b in zip(starts, ends)], cmap=TIME_CMAP, norm=norm, linewidths=1.5,
+                          gid="ball-path")
+    path.set_array(t[starts])
     ax.add_collection(path)
     for at in np.arange(ARROW_EVERY_S, t[-1], ARROW_EVERY_S):
         i = int(np.searchsorted(t, at))
