@@ -144,6 +144,7 @@ def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: l
 
 @app.command()
 def evaluate(
+    ctx: typer.Context,
     directory: Path = typer.Argument(..., metavar="DIR", help="An ASlib scenario directory (e.g. a checkout's aslib_data/SAT11-HAND)."),
     selector: list[str] = typer.Option([], "--selector", metavar="NAME", help=f"A learner of the selection core (repeat for several; default bins, the paper's class table): {LEARNER_CHOICES}; auto is the one chosen by cross-validation inside each training fold, ensemble (recommended) the top learners of that cross-validation voting; `delibctl aslib learners` says what each is."),
     bins: int = typer.Option(3, "--bins", metavar="K", help="bins: equal-frequency bins per feature."),
@@ -167,6 +168,7 @@ def evaluate(
     only. Prints the virtual best (VBS), the single best solver (SBS), each selector's score
     and the share of the SBS-VBS gap it closes (runtime scenarios in PAR10)."""
     _need_extra()
+    _refuse_inapplicable(ctx, selector or ["bins"], rule, presolve)
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)
@@ -195,6 +197,21 @@ def evaluate(
         print_json({**results[0].facts(), "selectors": [r.scores() for r in results]})
         return
     _show(results)
+
+
+def _refuse_inapplicable(ctx: typer.Context, selectors: list[str], rule: str, presolve: bool) -> None:
+    """An option that no selector named reads is refused rather than silently dropped: a run
+    would otherwise print figures the user believes were made with it."""
+    from delibctl.cli.checks import refuse_given
+
+    if not presolve:
+        refuse_given(ctx, {p: "only with --presolve" for p in ("presolve_budget", "presolve_pick", "presolvers")})
+    if "bins" not in selectors:
+        refuse_given(ctx, {"bins": "only for --selector bins (the --param of other learners sets theirs)"})
+    if not {"bins", "partition"} & set(selectors):
+        refuse_given(ctx, {p: "only for --selector bins or partition" for p in ("rule", "tolerance")})
+    elif rule != "tolerance":
+        refuse_given(ctx, {"tolerance": "only with --rule tolerance"})
 
 
 def _show(results: list[Any]) -> None:
