@@ -301,10 +301,16 @@ def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):
     assert folders["1"] == folders["2"]
 
 
-def latest_reported(db: str, out) -> str:
-    result = runner.invoke(app, ["--db", db, "report", "-o", str(out), "--json"])
-    assert result.exit_code == 0, result.output
-    return json.loads(result.stdout)["study"]
+def latest_reported(db: str) -> str:
+    """What `report` without --study reports: subjects.latest, which it calls
+    (tests/test_everyday.py runs that report; drawing it here twice more only cost time)."""
+    from delibctl.experiments.subjects import latest
+    from delibctl.store import open_store, resolve_url
+
+    with open_store(resolve_url(db), create=False) as store:
+        newest = latest(store)
+    assert newest is not None
+    return newest.name
 
 
 def test_replicates_run_independent_studies_pooled_and_resumable(tmp_path):
@@ -320,14 +326,14 @@ def test_replicates_run_independent_studies_pooled_and_resumable(tmp_path):
     # Pooled: every selector's runs of both replicates, and the claims tested on all of them.
     assert all(s["runs"] == 4 and s["trials"] == 8 for s in summary["experiment2"].values())
     assert any("4 paired runs" in c["evidence"] for c in summary["claims"])
-    assert latest_reported(db, tmp_path / "l1") == "quick-s5"  # the group, not its last member
+    assert latest_reported(db) == "quick-s5"  # the group, not its last member
     # A replicate is exactly the study of its derived seed.
     from delibctl import seeding
 
     alone = delibctl("--db", db, "reproduce", "--seed", str(seeding.replicate_seed(5, 2)), "--name", "alone", *small)
     assert alone.returncode == 0, alone.stderr
     assert json.loads(alone.stdout)["experiment2"] == second["experiment2"]
-    assert latest_reported(db, tmp_path / "l2") == "alone"
+    assert latest_reported(db) == "alone"
     again = delibctl(*args, "--replicates", "2")
     assert again.returncode == 2 and "exists: pass --resume" in again.stderr
     wrong = delibctl(*args, "--replicates", "3", "--resume")
