@@ -173,6 +173,7 @@ LEARNERS = Registry("learner", LEARNER_GROUP, {
     "pairregr": "delibctl.selection.pairregr:PairRegression",
     "svm": "delibctl.selection.forests:SupportVectors",
     "partition": "delibctl.selection.partition:Partition",
+    "knn": "delibctl.selection.neighbours:Neighbours",
     "auto": "delibctl.selection.crossval:Auto",
     "ensemble": "delibctl.selection.ensemble:Ensemble",
     "stack": "delibctl.selection.stack:Stack",

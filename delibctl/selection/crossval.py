@@ -69,6 +69,22 @@ def candidates(exclude: tuple[str, ...] = ()) -> list[Learner]:
     return out
 
 
+def also_named(text: str) -> tuple[str, ...]:
+    """``also``'s learners (comma-separated names): registered learners that are not among the
+    candidates already (``in_auto`` False) and are not themselves choosers of candidates."""
+    from delibctl.registry import LEARNERS
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    for name in names:
+        cls = LEARNERS.load(LEARNERS.check(name, "also"))
+        if cls.in_auto or issubclass(cls, Auto) or not cls.grid:
+            raise ValueError(f"also: {name!r} is not a learner auto leaves out (it is a candidate already, "
+                             "or it chooses among candidates)")
+    if len(set(names)) < len(names):
+        raise ValueError(f"also: a learner named twice in {text!r}")
+    return names
+
+
 def resized(learner: Learner, trees: int) -> Learner:
     """The learner with ``trees`` trees where it is a forest (``trees`` in its settings) and
     ``trees`` > 0; the learner itself otherwise."""
@@ -136,7 +152,8 @@ class Auto(Learner):
     in_auto = False  # not its own candidate
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = INNER_TREES, pick: str = "best", joint: bool = False) -> None:
+                 repeats: int = 1, inner_trees: int = INNER_TREES, pick: str = "best", joint: bool = False,
+                 also: str = "") -> None:
         if pick not in PICKS:
             raise ValueError(f"pick: unknown {pick!r} ({', '.join(PICKS)})")
         if inner < 2:
@@ -149,14 +166,22 @@ class Auto(Learner):
         super().__init__(inner=inner, **({"repeats": repeats} if repeats > 1 else {}),
                          **({"pick": pick} if pick != "best" else {}), **({"joint": True} if joint else {}),
                          **({"inner_trees": inner_trees} if inner_trees != INNER_TREES else {}),
-                         **({"refit_trees": refit_trees} if refit_trees else {}))
+                         **({"refit_trees": refit_trees} if refit_trees else {}),
+                         **({"also": also} if also else {}))
+        self.also = also_named(also)  # learners left out of the candidates, added (``also=knn``)
         self.pick, self.joint = pick, joint
         self.inner, self.choices, self.refit_trees, self.repeats = inner, choices, refit_trees, repeats
         self.inner_trees = inner_trees
 
     def pool(self) -> tuple[Learner, ...]:
-        """The candidates: ``choices``, or every registered one (``candidates``)."""
-        return tuple(self.choices) if self.choices is not None else tuple(candidates())
+        """The candidates: ``choices``, or every registered one (``candidates``) and then, in
+        every setting of its grid, each learner ``also`` names."""
+        if self.choices is not None:
+            return tuple(self.choices)
+        from delibctl.registry import LEARNERS
+
+        added = [cls(**params) for cls in map(LEARNERS.load, self.also) for params in cls.grid]
+        return (*candidates(), *added)
 
     def inner_held_out(self, pool: tuple[Learner, ...], features: np.ndarray, loss: np.ndarray, seed: int,
                        cost: np.ndarray | None = None, predict: Predict = arms_chosen) -> list[np.ndarray]:

@@ -81,10 +81,11 @@ class Ensemble(Auto):
     summary = "the top k learners of auto's inner cross-validation vote (k chosen there)"
 
     def __init__(self, inner: int = 5, choices: tuple[Learner, ...] | None = None, refit_trees: int = 0,
-                 repeats: int = 1, inner_trees: int = INNER_TREES, size: int = 5, joint: bool = False) -> None:
+                 repeats: int = 1, inner_trees: int = INNER_TREES, size: int = 5, joint: bool = False,
+                 also: str = "") -> None:
         if size < 1:
             raise ValueError(f"ensemble size: must be at least 1, got {size}")
-        super().__init__(inner, choices, refit_trees, repeats, inner_trees, joint=joint)
+        super().__init__(inner, choices, refit_trees, repeats, inner_trees, joint=joint, also=also)
         self.params["size"], self.size = size, size
 
     def fit_scheduled(self, features: np.ndarray, loss: np.ndarray, seed: int, cost: np.ndarray | None,
