@@ -97,3 +97,10 @@ def test_also_adds_a_left_out_learner_after_the_candidates_and_says_so() -> None
             Auto(also=text)
     result = runner.invoke(app, ["aslib", "evaluate", str(CSP), "--selector", "ensemble", "--param", "also=svm"])
     assert result.exit_code == 2 and result.stderr.count("\n") == 1 and "also: 'svm'" in result.stderr
+
+
+def test_the_learners_listing_says_how_knn_joins_the_candidates() -> None:
+    listed = runner.invoke(app, ["aslib", "learners"], env={"COLUMNS": "200"})
+    assert listed.exit_code == 0
+    (line,) = [row for row in listed.stdout.splitlines() if "also=knn" in row]
+    assert "k=5; k=10; k=20; k=40" in line

@@ -253,11 +253,15 @@ def learners() -> None:
 
     import inspect
 
+    from delibctl.selection.crossval import Auto
+
     rows = []
     for name in LEARNERS.names():
         cls = LEARNERS.load(name)
         doc = cls.summary or " ".join((cls.__doc__ or "").split())
-        grid = "; ".join(", ".join(f"{k}={v}" for k, v in g.items()) or "defaults" for g in cls.grid) if cls.in_auto else "-"
+        grid = "; ".join(", ".join(f"{k}={v}" for k, v in g.items()) or "defaults" for g in cls.grid)
+        if not cls.in_auto:  # a chooser of candidates is none; a learner left out is one with also=
+            grid = "-" if issubclass(cls, Auto) else f"only with auto's or ensemble's --param also={name}: {grid}"
         settings = ", ".join(f"{n}={p.default}" for n, p in inspect.signature(cls.__init__).parameters.items()
                              if n not in ("self", "choices") and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
         rows.append((name, doc, settings or "-", cls.extra or "-", grid))
