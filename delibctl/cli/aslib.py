@@ -248,11 +248,10 @@ def _show(results: list[Any]) -> None:
 @app.command()
 def learners() -> None:
     """The selection core's learners: name, what it needs, and the settings auto tries."""
-    from delibctl.cli.tables import show_table
-    from delibctl.registry import LEARNERS
-
     import inspect
 
+    from delibctl.cli.tables import show_table
+    from delibctl.registry import LEARNERS
     from delibctl.selection.crossval import Auto
 
     rows = []
