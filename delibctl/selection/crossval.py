@@ -77,7 +77,7 @@ def also_named(text: str) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     for name in names:
         cls = LEARNERS.load(LEARNERS.check(name, "also"))
-        if cls.in_auto or issubclass(cls, Auto) or not cls.grid:
+        if cls.in_auto or issubclass(cls, Auto):
             raise ValueError(f"also: {name!r} is not a learner auto leaves out (it is a candidate already, "
                              "or it chooses among candidates)")
     if len(set(names)) < len(names):
