@@ -114,8 +114,8 @@ def _gap(value: float | None) -> str:
 
 
 def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: list[str]) -> list[Any]:
-    """The learners named by --selector, built with the options that apply to them and with
-    every --param KEY=VALUE (each given to every selector named)."""
+    """The learners named by --selector (at least one), built with the options that apply to
+    them and with every --param KEY=VALUE (each given to every selector named)."""
     from delibctl.registry import LEARNERS
     from delibctl.selection.learner import need_sklearn
 
@@ -128,7 +128,7 @@ def _learners(names: list[str], bins: int, rule: str, tolerance: float, param: l
             raise ValueError(f"--param: {key.strip()!r} given twice")
         given[key.strip()] = value.strip()
     learners = []
-    for name in names or ["bins"]:
+    for name in names:
         cls = LEARNERS.load(LEARNERS.check(name, "--selector"))
         if cls.extra == "learn":
             need_sklearn(name)
@@ -168,7 +168,8 @@ def evaluate(
     only. Prints the virtual best (VBS), the single best solver (SBS), each selector's score
     and the share of the SBS-VBS gap it closes (runtime scenarios in PAR10)."""
     _need_extra()
-    _refuse_inapplicable(ctx, selector or ["bins"], rule, presolve)
+    selector = selector or ["bins"]  # the paper's class table when none is named
+    _refuse_inapplicable(ctx, selector, rule, presolve)
     if bins < 2:
         fail(f"--bins: must be at least 2, got {bins}")
     check_number("--tolerance", tolerance, low=0)

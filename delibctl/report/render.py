@@ -139,17 +139,12 @@ def _time_norm(end: float) -> Any:
     return Normalize(0.0, end)
 
 
-def _time_colours(norm: Any, t: Any) -> Any:
-    """The RGBA bytes each time in ``t`` is drawn in (the colour map's own lookup)."""
+def _time_colour(norm: Any, t: Any, as_bytes: bool = False) -> Any:
+    """The colour a time (or each of an array of times) is drawn in: the colour map's own
+    lookup, as RGBA floats or, ``as_bytes``, the bytes a pixel gets."""
     from matplotlib import colormaps
 
-    return colormaps[TIME_CMAP](norm(t), bytes=True)
-
-
-def _time_colour(norm: Any, t: float) -> Any:
-    from matplotlib import colormaps
-
-    return colormaps[TIME_CMAP](norm(t))
+    return colormaps[TIME_CMAP](norm(t), bytes=as_bytes)
 
 
 def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
@@ -165,11 +160,11 @@ def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
     # The colour map has a few hundred colours and a trial a few thousand steps: consecutive
     # steps of one colour are one polyline, not a path each (building ~2,000 paths was most of
     # the figure's time), and every step keeps the colour its own time maps to.
-    colour = _time_colours(norm, t[:-1])
+    colour = _time_colour(norm, t[:-1], as_bytes=True)
     starts = np.flatnonzero(np.r_[True, (colour[1:] != colour[:-1]).any(axis=1)])
     ends = np.r_[starts[1:], len(colour)]
-    path = LineCollection([xy[a:b + 1] for a, b in zip(starts, ends)], cmap=TIME_CMAP, norm=norm, linewidths=1.5,
-                          gid="ball-path")
+    pieces = [xy[a:b + 1] for a, b in zip(starts, ends)]
+    path = LineCollection(pieces, cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
     path.set_array(t[starts])
     ax.add_collection(path)
     for at in np.arange(ARROW_EVERY_S, t[-1], ARROW_EVERY_S):
