@@ -27,7 +27,7 @@ from delibctl.deliberation import build_processes
 from delibctl.perception import CLASS_COUNT, FEATURES, PAPER_LAYOUT, class_label
 from delibctl.report import labels
 from delibctl.report.figures import FIGSIZE, FIGURES, POINT_AREA, make_figure
-from delibctl.report.render import trial_animation, trial_figure
+from delibctl.report.render import new_figure, trial_animation, trial_figure
 from delibctl.trial import run_trial
 
 # -- hand-made summaries ---------------------------------------------------------------------
@@ -148,6 +148,63 @@ def test_laying_out_a_line_of_text_once_draws_every_figure_as_plain_agg_does(tri
         assert np.array_equal(ours, np.asarray(fig.canvas.buffer_rgba())), name
     # It did skip loading glyphs: for each of the heatmap's row labels and counts at least.
     assert reused["choices_heatmap.png"] >= 2 * len(range(0, CLASS_COUNT, 2)), reused
+
+
+@pytest.mark.parametrize("ha, va", [("left", "center"), ("right", "center"), ("right", "bottom")])
+def test_a_column_of_texts_draws_each_as_a_text_of_the_same_alignment_does(ha, va):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.transforms import blended_transform_factory
+
+    from delibctl.report.textcolumn import TextColumn
+
+    texts = ["short   slow   no-wall", "far     fast   wall   ", "1,234", "gypsy jig", "medium  medium object"]
+    drawn = []
+    for one_artist in (True, False):
+        fig, ax = new_figure((4, 3), (0.5, 0.1, 0.95, 0.9), 150)
+        ax.set_ylim(-1, len(texts))
+        beside = blended_transform_factory(ax.transAxes, ax.transData)
+        if one_artist:
+            ax.add_artist(TextColumn(texts, range(len(texts)), -0.02, beside, ha=ha, va=va,
+                                     fontproperties=FontProperties(family="monospace", size=7)))
+        else:
+            for k, t in enumerate(texts):
+                ax.text(-0.02, k, t, transform=beside, ha=ha, va=va, family="monospace", fontsize=7)
+        FigureCanvasAgg(fig).draw()
+        drawn.append(np.asarray(fig.canvas.buffer_rgba()).copy())
+    assert np.array_equal(*drawn)  # the same pixels as a Text per line
+    assert (drawn[0][..., 0] < 128).sum() > 500  # and there are glyphs in them
+
+
+def test_a_line_drawn_again_comes_from_its_kept_bitmap_with_plain_aggs_pixels():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from delibctl.report.agg import TextOnceCanvas, report_canvas
+
+    if report_canvas() is not TextOnceCanvas:
+        pytest.skip("plain Agg: this matplotlib is not the 3.10 whose draw_text TextOnceCanvas repeats")
+
+    def figure(words):
+        fig, ax = new_figure((4, 3), (0.1, 0.1, 0.95, 0.9), 150)
+        for k, w in enumerate(words):
+            ax.text(0.1 + 0.2 * (k % 4), 0.1 + 0.2 * (k // 4), w, fontsize=8, rotation=30 * (k % 3))
+        return fig
+
+    words = ["wall", "no-wall", "wall", "object", "wall", "no-wall", "12", "12"]
+    fig = figure(words)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    assert renderer.reused >= 4  # "wall" twice, "no-wall" and "12" once more: from their kept bitmaps
+    # A line measured, then another canvas drawing in the same font (whose glyphs it replaces),
+    # then the line drawn: drawn from its own glyphs, not the ones the font was left holding.
+    prop = fig.axes[0].texts[0].get_fontproperties()
+    renderer.get_text_width_height_descent("measured only", prop, False)
+    FigureCanvasAgg(figure(list(reversed(words)))).draw()
+    fig.axes[0].text(0.1, 0.9, "measured only", fontproperties=prop)
+    fig.canvas.draw()
+    ours = np.asarray(fig.canvas.buffer_rgba()).copy()
+    FigureCanvasAgg(fig).draw()
+    assert np.array_equal(ours, np.asarray(fig.canvas.buffer_rgba()))
 
 
 def test_figures_keep_the_reports_width_and_height_but_the_heatmap_grows(trial):
@@ -371,23 +428,25 @@ def test_heatmap_rows_are_the_classes_met_named_by_their_features_and_legible(cl
     fig = make_figure("choices_heatmap.png", choices(classes))
     renderer = extents(fig)
     ax = fig.axes[0]
-    rows = [t for t in ax.texts if t.get_gid() == "class"]
-    assert [t.get_text().split() for t in rows] == [class_label(c).split("/") for c in classes]
-    assert all(t.get_fontsize() >= 7 for t in rows)
+    (rows,) = [a for a in ax.artists if a.get_gid() == "class"]  # one TextColumn: a line per row
+    assert [t.split() for t in rows.texts] == [class_label(c).split("/") for c in classes]
+    assert rows.get_fontsize() >= 7
+    boxes = [b for _, b, _ in rows.layout(renderer)]
     # Each name beside its own row, level with it.
-    for k, t in enumerate(rows):
-        y0, y1 = text_box(t, renderer)[1::2]
+    for k, (_, y0, _, y1) in enumerate(boxes):
         row_lo, row_hi = sorted(ax.transData.transform([(0, k + 0.5), (0, k - 0.5)])[:, 1])
         assert row_lo <= (y0 + y1) / 2 <= row_hi and abs((y0 + y1) / 2 - (row_lo + row_hi) / 2) < 2
     (header,) = [t for t in ax.texts if t.get_gid() == "features"]
     assert header.get_text().split() == list(FEATURES)  # the columns are named
-    widths = {round(text_box(t, renderer)[2] - text_box(t, renderer)[0]) for t in [*rows, header]}
+    widths = {round(b[2] - b[0]) for b in [*boxes, text_box(header, renderer)]}
     assert len(widths) == 1  # one width: the features line up in columns under their names
-    cycles = [t.get_text() for t in ax.texts if t.get_gid() == "cycles"]
-    assert cycles == [f"{sum(n for c2, *_, n in choice_counts(classes) if c2 == c):,}" for c in classes]
+    (cycles,) = [a for a in ax.artists if a.get_gid() == "cycles"]
+    assert cycles.texts == [f"{sum(n for c2, *_, n in choice_counts(classes) if c2 == c):,}" for c in classes]
     every = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
     level = [t for t in every if t.get_rotation() == 0]  # a rotated text's box is not its glyphs'
-    assert_disjoint({f"{k}: {t.get_text()}": text_box(t, renderer) for k, t in enumerate(level)})
+    assert_disjoint({**{f"{k}: {t.get_text()}": text_box(t, renderer) for k, t in enumerate(level)},
+                     **{f"{column.get_gid()} {k}: {s}": b for column in (rows, cycles)
+                        for k, (s, b, _) in enumerate(column.layout(renderer))}})
     # The arms' slanted names: parallel lines further apart than a line of text is high.
     arms = [t for t in ax.get_xticklabels() if t.get_text()]
     if len(arms) > 1:

@@ -51,9 +51,11 @@ def heatmap_figure(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) 
     were classified under; columns: the arms it could choose; each cell the share of the
     class's cycles on which that arm acted."""
     import numpy as np
+    from matplotlib.font_manager import FontProperties
     from matplotlib.transforms import blended_transform_factory
 
     from delibctl.report.render import new_figure
+    from delibctl.report.textcolumn import TextColumn
 
     choices, layout = data
 
@@ -70,8 +72,10 @@ def heatmap_figure(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) 
         grid[classes.index(c), arms.index((d, t))] += n
     totals = grid.sum(axis=1)
     share = grid / totals[:, None]
-    # The labels as a table: monospaced, each feature in its own column under its name. Texts
-    # placed on the rows rather than tick labels: 72 rows of ticks on two axes took 0.3 s.
+    # The labels as a table: monospaced, each feature in its own column under its name. One
+    # line per row, drawn by one artist: a Text per label (and tick labels before them) were
+    # most of the figure's time. (A Text, or a cell, per word would not line up: Agg rounds each
+    # string's bitmap to its own pixels, a pixel or two apart for words with descenders.)
     rows = [list(layout.label_parts(c)) for c in classes]
     widths = [max(len(f), *(len(r[k]) for r in rows)) for k, f in enumerate(layout.names)]
     left, bottom, right, top = HEATMAP_MARGINS_IN
@@ -85,11 +89,12 @@ def heatmap_figure(data: tuple[list[tuple[int, str, float, int]], ClassLayout]) 
     ax.set_yticks([])
     beside = blended_transform_factory(ax.transAxes, ax.transData)  # x along the axes, y a row
     pad = 4 / (ax.get_position().width * width * fig.dpi)  # 4 px, in axes widths
-    for k, (row, n) in enumerate(zip(rows, totals)):
-        ax.text(-pad, k, _columns(row, widths), transform=beside, ha="right", va="center", fontsize=7,
-                family="monospace", gid="class")
-        # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
-        ax.text(1 + pad, k, f"{int(n):,}", transform=beside, ha="left", va="center", fontsize=7, gid="cycles")
+    ys = range(len(classes))
+    ax.add_artist(TextColumn([_columns(row, widths) for row in rows], ys, -pad, beside, ha="right",
+                             fontproperties=FontProperties(family="monospace", size=7), gid="class"))
+    # Each row's cycles beside it: a share of 1 over 2 cycles is weaker evidence than over 200.
+    ax.add_artist(TextColumn([f"{int(n):,}" for n in totals], ys, 1 + pad, beside, fontproperties=FontProperties(size=7),
+                             gid="cycles"))
     ax.text(-pad, 1, _columns(list(layout.names), widths), transform=ax.transAxes, ha="right", va="bottom",
             fontsize=7, family="monospace", fontweight="bold", gid="features")
     middle = 0.5 * (1 + (bottom - top) / height)  # of the axes, in figure heights
