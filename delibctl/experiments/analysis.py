@@ -23,6 +23,7 @@ import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -119,8 +120,11 @@ def paired(a: PerRun, b: PerRun) -> tuple[list[float], list[float]]:
     return [a[k] for k in keys], [b[k] for k in keys]
 
 
-@dataclass(frozen=True, slots=True)
-class TrialRow:
+class TrialRow(NamedTuple):
+    """One experiment-2 trial as a summary reads it. A named tuple, not a frozen dataclass as
+    the other value types: a report builds ~26,000 at the paper's size, and a frozen dataclass's
+    ``__init__`` (one ``object.__setattr__`` per field) took three times as long."""
+
     run_index: int
     trial_index: int
     seed: int
