@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from figure_checks import (
     assert_disjoint,
     assert_legends_off_the_data,
@@ -399,6 +401,37 @@ def test_the_waterfall_without_a_decomposition_says_how_to_make_one():
     fig = make_figure(DECOMPOSITION_FIGURE[0], {**summary(), "decomposition": None})
     assert any("delibctl decompose" in t.get_text() for t in fig.findobj(Text))
     assert_nothing_clipped(fig)
+
+
+def _crosses_by_sides(a, b):
+    """Two segments properly cross: each one's ends strictly on both sides of the other's line."""
+    def side(p, q, r):
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    (p1, p2), (q1, q2) = a, b
+    return side(q1, q2, p1) * side(q1, q2, p2) < 0 and side(p1, p2, q1) * side(p1, p2, q2) < 0
+
+
+def _hits_by_edges(seg, box):
+    """A segment meets a box's inside: an end strictly inside, or a proper crossing of an edge."""
+    if any(box[0] < x < box[2] and box[1] < y < box[3] for x, y in seg):
+        return True
+    c = ((box[0], box[1]), (box[2], box[1]), (box[2], box[3]), (box[0], box[3]))
+    return any(_crosses_by_sides(seg, (c[i], c[(i + 1) % 4])) for i in range(4))
+
+
+# Small integer coordinates, so that ends touching, collinear and shared edges come up often.
+_point = st.tuples(st.integers(0, 6), st.integers(0, 6))
+
+
+@settings(max_examples=400, deadline=None)
+@given(_point, _point, _point, _point)
+def test_the_label_geometry_agrees_with_the_side_tests_it_shortcuts(p1, p2, q1, q2):
+    """segments_cross and segment_hits_box skip far segments by their extents first; the answer
+    must be the plain side tests' in every case, touching and collinear ones included."""
+    assert labels.segments_cross((p1, p2), (q1, q2)) == _crosses_by_sides((p1, p2), (q1, q2))
+    box = (min(q1[0], q2[0]), min(q1[1], q2[1]), max(q1[0], q2[0]), max(q1[1], q2[1]))
+    assert labels.segment_hits_box((p1, p2), box) == _hits_by_edges((p1, p2), box)
 
 
 def test_labels_are_placed_apart_inside_their_bounds_or_refused():

@@ -104,20 +104,28 @@ def nearest_point(box: Box, p: Point) -> Point:
     return (min(max(p[0], box[0]), box[2]), min(max(p[1], box[1]), box[3]))
 
 
+def _side(p: Point, q: Point, r: Point) -> float:
+    return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+
 def segments_cross(a: tuple[Point, Point], b: tuple[Point, Point]) -> bool:
     """Whether two segments properly cross (touching at an end does not count)."""
-    def side(p: Point, q: Point, r: Point) -> float:
-        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
-
     (p1, p2), (q1, q2) = a, b
-    d1, d2 = side(q1, q2, p1), side(q1, q2, p2)
-    d3, d4 = side(p1, p2, q1), side(p1, p2, q2)
+    # Apart in x or y: no crossing (the trade-off asks this ~6,000 times a figure, mostly of far segments).
+    if max(p1[0], p2[0]) < min(q1[0], q2[0]) or max(q1[0], q2[0]) < min(p1[0], p2[0]) \
+            or max(p1[1], p2[1]) < min(q1[1], q2[1]) or max(q1[1], q2[1]) < min(p1[1], p2[1]):
+        return False
+    d1, d2 = _side(q1, q2, p1), _side(q1, q2, p2)
+    d3, d4 = _side(p1, p2, q1), _side(p1, p2, q2)
     return d1 * d2 < 0 and d3 * d4 < 0
 
 
 def segment_hits_box(seg: tuple[Point, Point], box: Box) -> bool:
     """Whether a segment passes through a box's inside (an end inside counts)."""
     (x0, y0), (x1, y1) = seg
+    # Wholly on one side of the box (touching it at most): neither inside it nor across an edge.
+    if max(x0, x1) <= box[0] or min(x0, x1) >= box[2] or max(y0, y1) <= box[1] or min(y0, y1) >= box[3]:
+        return False
     if any(box[0] < x < box[2] and box[1] < y < box[3] for x, y in seg):
         return True
     corners = ((box[0], box[1]), (box[2], box[1]), (box[2], box[3]), (box[0], box[3]))
