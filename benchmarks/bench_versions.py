@@ -93,14 +93,16 @@ print(json.dumps([m for m in sys.modules if m not in before]))
 """
 
 
-def build_venv(rev: str, folder: Path) -> Path:
-    """A virtual environment with revision ``rev`` of this repository installed (not editable)."""
+def build_venv(rev: str, folder: Path, extras: tuple[str, ...] = ()) -> Path:
+    """A virtual environment with revision ``rev`` of this repository installed (not editable),
+    with ``extras`` (e.g. ``postgres``, for a ``--report-db`` on PostgreSQL)."""
     src, venv = folder / f"src-{rev}", folder / f"venv-{rev}"
     src.mkdir(parents=True)
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(src)], check=True)
+    target = f"{src}[{','.join(extras)}]" if extras else str(src)
+    subprocess.run([str(venv / "bin" / "pip"), "install", "-q", target], check=True)
     return venv
 
 
@@ -179,8 +181,10 @@ def main() -> None:
     if "report" in wanted and args.report_db is None:
         ap.error("--only report needs --report-db")
     folder = Path(tempfile.mkdtemp(prefix="delibctl-versions-"))
-    venvs = {"before": args.venv_before or build_venv(args.before, folder),
-             "after": args.venv_after or build_venv(args.after, folder)}
+    # The wheel alone has no PostgreSQL driver: a report from a PostgreSQL store needs the extra.
+    extras = ("postgres",) if "report" in wanted and str(args.report_db).startswith("postgresql") else ()
+    venvs = {"before": args.venv_before or build_venv(args.before, folder, extras),
+             "after": args.venv_after or build_venv(args.after, folder, extras)}
     jobs: dict[str, Callable[[Path, str], tuple[dict[str, float], str]]] = {
         "replicates": lambda v, tag: replicates(v, folder, tag),
         "robustness": lambda v, tag: robustness(v, folder, tag, args.variant),
