@@ -362,6 +362,13 @@ def test_every_stepping_loop_ends_its_trials_where_the_plain_rule_does():
                 while not world.done:
                     world.advance_recording(tick, rows)
                 ends.append(("advance_recording", world.steps, world.outcome, world.ball_state()[0]))
+                # Its rows are the bodies' own state: the ball's at every tick's end as the plain
+                # loop saw it, and the last row both bodies' as pymunk gives them at the end.
+                assert len(rows) == world.steps
+                assert [r[1:3] for r in rows[tick - 1::tick]] == track[:len(rows) // tick]
+                assert rows[-1][1:5] == (*world.ball.position, *world.ball.velocity)
+                if robot:
+                    assert rows[-1][5:] == (*world.robot.position, *world.robot.velocity)
                 world = new()
                 if robot:
                     ticks: list = []

@@ -359,14 +359,17 @@ class World:
         if self.outcome is not None:
             return 0
         n = min(n, self.limit_steps - self.steps)
-        ball, robot = self.ball, self.robot
+        # The engine's getters, not pymunk's properties: a recorded trial reads four vectors a
+        # step (~7,700 steps for the report's example trial), and each property builds a Vec2d.
+        getp, getv, ball = engine.position, engine.velocity, engine.handle(self.ball)
+        robot = None if self.robot is None else engine.handle(self.robot)
         ran = n
         for i in range(n):
             self._substep = i
             self._step(self.dt)
-            bp, bv = ball.position, ball.velocity
+            bp, bv = getp(ball), getv(ball)
             if robot is not None:
-                rp, rv = robot.position, robot.velocity
+                rp, rv = getp(robot), getv(robot)
                 rows.append(((self.steps + i + 1) * self.dt, bp.x, bp.y, bv.x, bv.y, rp.x, rp.y, rv.x, rv.y))
             else:
                 rows.append(((self.steps + i + 1) * self.dt, bp.x, bp.y, bv.x, bv.y, math.nan, math.nan, 0.0, 0.0))
