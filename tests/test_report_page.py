@@ -37,6 +37,22 @@ def test_a_missing_figure_is_an_error_not_a_broken_picture(tmp_path):
         markdown_html("![gone](gone.png)\n", tmp_path, "t")
 
 
+def test_the_page_is_made_before_its_figures_exist_and_embeds_them_once_written(tmp_path):
+    from delibctl.report.page import markdown_page
+
+    md = "# s\n\n![one](a.png)\n\ntext with a NUL \0 of the user's\n\n![two](b.png)\n"
+    page = markdown_page(md, "t\0itle")  # no figure file yet: a report renders while they are drawn
+    assert page.figures == ("a.png", "b.png") and len(page.parts) == 3  # the user's NUL is no slot
+    (tmp_path / "a.png").write_bytes(PIXEL)
+    with pytest.raises(ValueError, match="b.png is missing"):
+        page.html(tmp_path)
+    (tmp_path / "b.png").write_bytes(PIXEL[::-1])
+    html = page.html(tmp_path)
+    assert html == markdown_html(md, tmp_path, "t\0itle")  # as the one-step page
+    uri = f"data:image/png;base64,{base64.b64encode(PIXEL).decode()}"
+    assert html.index(uri) < html.index(base64.b64encode(PIXEL[::-1]).decode()) and "\0figure" not in html
+
+
 def test_the_table_of_contents_links_every_section_to_its_heading(tmp_path):
     from html.parser import HTMLParser
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from delibctl.report.figures import DECOMPOSITION_FIGURE, DPI, FIGSIZE, FIGURES, draw_figure, figure_png
-from delibctl.report.files import write_report_folder
+from delibctl.report.files import report_pages, write_pages
 from delibctl.report.markdown import written_of
 from delibctl.report.tables import (
     CLAIM_COLUMNS,
@@ -53,6 +53,7 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
     from delibctl.experiments.executor import Pending, default_workers, make_executor
     from delibctl.experiments.study import exp2_name, find_group
     from delibctl.experiments.summary import study_summary
+    from delibctl.report.study_md import study_markdown
 
     out.mkdir(parents=True, exist_ok=True)
     group = find_group(store, study)
@@ -79,11 +80,12 @@ def build_report(store: ExperienceStore, study: str, out: Path, workers: int | N
         extra = [DECOMPOSITION_FIGURE[0]] if summary.get("decomposition") else []  # only with its section
         tasks += [draw((name, summary)) for name in
                   ("tradeoff.png", "figure10_rms.png", "figure11_success.png", "figure12_reasoning_time.png", *extra)]
+        # The pages while the workers draw (this process would only wait): only their writing,
+        # with the figures embedded, is left for after the last figure.
+        pages = report_pages(summary, study_markdown(summary), f"delibctl study {summary['study']}")
         drawn = {_written(out, task.result()) for task in tasks}
     assert drawn == {*FIGURES, *extra}, drawn
-    from delibctl.report.study_md import study_markdown
-
-    write_report_folder(out, summary, study_markdown(summary), f"delibctl study {summary['study']}")
+    write_pages(out, pages)
     return summary
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from delibctl.report.markdown import with_contents
-from delibctl.report.page import figure_files, markdown_html
+from delibctl.report.page import Page, markdown_page
 
 MANIFEST = "manifest.json"
 PAGES = ("summary.json", "report.md", "report.html")
@@ -25,14 +25,36 @@ class FolderChanges:
     left: tuple[str, ...]
 
 
+@dataclass(frozen=True, slots=True)
+class ReportPages:
+    """summary.json, report.md and report.html made but not written; report.html's figures are
+    read when it is written (:meth:`Page.html`), so the pages can be made while they are drawn."""
+
+    summary_json: str
+    md: str
+    page: Page
+
+
+def report_pages(summary: dict[str, Any], md: str, title: str) -> ReportPages:
+    """The pages of a report: ``summary``, ``md`` with a table of contents, and the page of that
+    markdown titled ``title``."""
+    md = with_contents(md)
+    return ReportPages(json.dumps(summary, indent=2, sort_keys=True, default=str), md, markdown_page(md, title))
+
+
+def write_pages(out: Path, pages: ReportPages) -> FolderChanges:
+    """summary.json, report.md and report.html (its figures, files in ``out``, embedded) into
+    ``out``; then the manifest, and the previous report's leftovers removed."""
+    (out / "summary.json").write_text(pages.summary_json, encoding="utf-8")
+    (out / "report.md").write_text(pages.md, encoding="utf-8")
+    (out / "report.html").write_text(pages.page.html(out), encoding="utf-8")
+    return replace_manifest(out, [*pages.page.figures, *PAGES])
+
+
 def write_report_folder(out: Path, summary: dict[str, Any], md: str, title: str) -> FolderChanges:
     """summary.json, report.md and report.html (the markdown, with a table of contents, as a page
     titled ``title``) into ``out``; then the manifest, and the previous report's leftovers removed."""
-    md = with_contents(md)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str), encoding="utf-8")
-    (out / "report.md").write_text(md, encoding="utf-8")
-    (out / "report.html").write_text(markdown_html(md, out, title), encoding="utf-8")
-    return replace_manifest(out, [*figure_files(md), *PAGES])
+    return write_pages(out, report_pages(summary, md, title))
 
 
 def written_before(out: Path) -> list[str]:

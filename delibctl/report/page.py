@@ -1,5 +1,9 @@
 """report.html: report.md converted by markdown-it-py (CommonMark with tables), its figures
 embedded as data URIs so that the page is one self-contained file.
+
+The page is made in two steps: :func:`markdown_page` renders the markdown with a slot for each
+figure, and :meth:`Page.html` fills the slots from the figure files. A report renders its page
+while its figures are still being drawn, and embeds them once they are written.
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ import html
 import mimetypes
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,18 +39,50 @@ h2, h3 { scroll-margin-top: 0.5em; }
 """
 
 
-def markdown_html(md: str, folder: Path, title: str) -> str:
-    """The page of ``md``, whose images are files in ``folder`` (read and embedded here; a
-    missing one is an error, not a broken picture). Raw HTML in ``md`` is shown as text:
-    study names and config values are the user's, never markup."""
+# Where a figure's data URI goes. markdown-it replaces every NUL of its input (CommonMark's rule
+# for insecure characters), so a NUL in the rendered body can only be a slot's.
+_SLOT = "\0figure\0"
+
+
+@dataclass(frozen=True, slots=True)
+class Page:
+    """A rendered report.html whose figures are still to be read: ``parts`` is the page's text
+    around its figures (one more part than ``figures``, the files its images show, in order)."""
+
+    parts: tuple[str, ...]
+    figures: tuple[str, ...]
+
+    def html(self, folder: Path) -> str:
+        """The page with each figure, a file in ``folder``, embedded (a missing one is an
+        error, not a broken picture)."""
+        out = [self.parts[0]]
+        for name, part in zip(self.figures, self.parts[1:]):
+            path = folder / name
+            if not path.is_file():
+                raise ValueError(f"report figure {path} is missing")
+            out += [data_uri(path), part]
+        return "".join(out)
+
+
+def markdown_page(md: str, title: str) -> Page:
+    """The page of ``md``, titled ``title``, its images left to fill (:meth:`Page.html`). Raw
+    HTML in ``md`` is shown as text: study names and config values are the user's, never markup."""
     from markdown_it import MarkdownIt
 
     parser = MarkdownIt("commonmark", {"html": False}).enable("table")
     parser.add_render_rule("image", _figure)
     parser.add_render_rule("heading_open", _heading)
-    body = values_unwrapped(parser.render(md, {"folder": folder, "headings": []}))
-    return (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>\n"
-            f"<style>{CSS}</style></head>\n<body>\n{body}</body></html>\n")
+    env: dict[str, Any] = {"headings": [], "figures": []}
+    parts = values_unwrapped(parser.render(md, env)).split(_SLOT)
+    parts[0] = (f"<!doctype html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>\n"
+                f"<style>{CSS}</style></head>\n<body>\n{parts[0]}")
+    parts[-1] += "</body></html>\n"
+    return Page(tuple(parts), tuple(env["figures"]))
+
+
+def markdown_html(md: str, folder: Path, title: str) -> str:
+    """The page of ``md`` (:func:`markdown_page`) with its images, files in ``folder``, embedded."""
+    return markdown_page(md, title).html(folder)
 
 
 # A cell this short is a value (a number with its interval, a verdict): never broken over two lines,
@@ -56,18 +93,6 @@ VALUE_CHARS = 30
 def values_unwrapped(body: str) -> str:
     """``body`` with its short table cells marked ``value`` (the CSS keeps them on one line)."""
     return re.sub(rf"<td>([^<]{{1,{VALUE_CHARS}}})</td>", r'<td class="value">\1</td>', body)
-
-
-def figure_files(md: str) -> list[str]:
-    """The files ``md``'s images show, in order (the figures a report embeds)."""
-    from markdown_it import MarkdownIt
-
-    out = []
-    for token in MarkdownIt("commonmark", {"html": False}).enable("table").parse(md):
-        for child in token.children or ():
-            if child.type == "image":
-                out.append(str(child.attrGet("src")))
-    return out
 
 
 def _heading(self: Any, tokens: Sequence[Any], idx: int, options: Any, env: dict[str, Any]) -> str:
@@ -86,11 +111,9 @@ def data_uri(path: Path) -> str:
 
 
 def _figure(self: Any, tokens: Sequence[Any], idx: int, options: Any, env: dict[str, Any]) -> str:
-    """An image as the picture itself (a data URI) with its alt text as a caption under it."""
+    """An image as the picture itself (a slot for its data URI) with its alt text as a caption under it."""
     token = tokens[idx]
-    path = env["folder"] / str(token.attrGet("src"))
-    if not path.is_file():
-        raise ValueError(f"report figure {path} is missing")
-    token.attrSet("src", data_uri(path))
+    env["figures"].append(str(token.attrGet("src")))
+    token.attrSet("src", _SLOT)
     caption = self.renderInlineAsText(token.children or [], options, env)
     return f"{self.image(tokens, idx, options, env)}<span class=\"caption\">{html.escape(caption)}</span>"
