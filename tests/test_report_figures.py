@@ -209,6 +209,44 @@ def test_a_line_drawn_again_comes_from_its_kept_bitmap_with_plain_aggs_pixels():
     assert np.array_equal(ours, np.asarray(fig.canvas.buffer_rgba()))
 
 
+def test_every_figure_saved_has_the_pixels_and_header_matplotlibs_own_png_has(trial):
+    import io
+
+    from PIL import Image
+
+    from delibctl.report.canvas import DPI, save_png
+
+    for name, data in every_figure(trial):
+        ours, theirs = io.BytesIO(), io.BytesIO()
+        fig = make_figure(name, data)
+        dpi = fig.dpi
+        save_png(fig, ours)
+        assert fig.dpi == dpi, name  # the figure's own resolution kept, as savefig keeps it
+        make_figure(name, data).savefig(theirs, format="png", dpi=DPI)
+        with Image.open(ours) as a, Image.open(theirs) as b:
+            assert (a.mode, a.size, a.info) == (b.mode, b.size, b.info), name
+            assert np.array_equal(np.asarray(a), np.asarray(b)), name
+
+
+def test_a_png_keeps_every_pixel_and_alpha_and_its_checksums_hold():
+    import io
+
+    from PIL import Image
+
+    from delibctl.report.png import png_bytes
+
+    rgba = np.random.default_rng(5).integers(0, 256, size=(37, 53, 4), dtype=np.uint8)  # alpha of every value
+    data = png_bytes(rgba, 72, {"Title": "noise"})
+    with Image.open(io.BytesIO(data)) as image:
+        image.verify()  # every chunk's CRC
+    with Image.open(io.BytesIO(data)) as image:
+        assert (image.mode, image.size, image.info["Title"]) == ("RGBA", (53, 37), "noise")
+        assert round(image.info["dpi"][0]) == 72
+        assert np.array_equal(np.asarray(image), rgba)
+    with pytest.raises(ValueError, match="height x width x 4"):
+        png_bytes(rgba[..., :3], 72)
+
+
 def test_figures_keep_the_reports_width_and_height_but_the_heatmap_grows(trial):
     for name, data in every_figure(trial):
         size = tuple(make_figure(name, data).get_size_inches())

@@ -3,6 +3,7 @@ order, an empty figure's message, and the canvas (matplotlib's Agg, no pyplot)."
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -12,14 +13,31 @@ if TYPE_CHECKING:
 FIGSIZE = (6.4, 4.0)
 DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
 
-# zlib level 3 instead of Pillow's 6: the same pixels, files no larger (the figures are flat
-# colour), and a third less time encoding them, which was a fifth of a figure's drawing.
-PNG_OPTIONS = {"compress_level": 3}
-
 
 def save_png(fig: Any, target: Any) -> None:
-    """A figure as a PNG at the report's resolution, to ``target`` (a path or a binary file)."""
-    fig.savefig(target, format="png", dpi=DPI, pil_kwargs=dict(PNG_OPTIONS))
+    """A figure as a PNG at the report's resolution, to ``target`` (a path or a binary file):
+    what ``fig.savefig(target, dpi=DPI)`` writes, the same pixels, from our own PNG writer
+    (png.py says why). The figure's own resolution is kept, as savefig keeps it."""
+    import matplotlib
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from delibctl.report.png import png_bytes
+
+    kept = fig.dpi
+    fig.dpi = DPI
+    try:
+        canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+        canvas.draw()
+        data = png_bytes(np.asarray(canvas.buffer_rgba()), DPI,
+                         {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"})
+    finally:
+        fig.dpi = kept
+    if hasattr(target, "write"):
+        target.write(data)
+    else:
+        Path(target).write_bytes(data)
+
 
 LEGEND_SIZE = 9  # points: every legend of the report's figures
 

@@ -76,9 +76,9 @@ def comparison_figures(comparison: dict[str, Any]) -> Figures:
 
 def png(draw: Callable[[], Figure]) -> bytes:
     """The figure ``draw()`` makes, as PNG bytes at the report's resolution."""
-    from delibctl.report.figures import DPI
+    from delibctl.report.canvas import save_png
 
     buffer = io.BytesIO()
     with _LOCK:
-        draw().savefig(buffer, format="png", dpi=DPI)
+        save_png(draw(), buffer)
     return buffer.getvalue()
