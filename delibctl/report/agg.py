@@ -32,18 +32,29 @@ class TextOnceRenderer(RendererAgg):
         # Per line key: its (width, height, descent) and, per antialiasing, (bitmap, x, y offset, descent).
         self._lines: dict[tuple[Any, ...], tuple[tuple[float, float, float], dict[bool, Any]]] = {}
         self.reused = 0  # lines drawn without loading their glyphs again
+        self._fonts: dict[int, tuple[Any, ...]] = {}  # per font properties (see _key), this drawing's
 
     def clear(self) -> None:
         """A new drawing begins: another renderer may have used the fonts since the last."""
         super().clear()
         self._measured = None
+        self._fonts = {}  # the fonts known and the settings may have changed since
 
     def _key(self, s: str, prop: Any) -> tuple[Any, ...]:
         """What FreeType's layout of ``s`` depends on: the font files (get_font keeps one font
         object per files and factors), size, resolution and hinting."""
-        rc = matplotlib.rcParams
-        return (s, tuple(fontManager._find_fonts_by_props(prop)), prop.get_size_in_points(), self.dpi,  # type: ignore[attr-defined]
-                get_hinting_flag(), rc["text.hinting_factor"], rc["text.kerning_factor"])
+        # The part of the key a line's font properties decide, looked up once per drawing: the
+        # heatmap asks for its 220 lines' keys twice each (measured, then drawn), in one font,
+        # and finding the font files took a tenth of its text's time. By the properties' hash,
+        # as matplotlib's own font lookup keeps them (equal properties hash equal).
+        h = hash(prop)
+        font = self._fonts.get(h)
+        if font is None:
+            rc = matplotlib.rcParams
+            font = self._fonts[h] = (tuple(fontManager._find_fonts_by_props(prop)),  # type: ignore[attr-defined]
+                                     prop.get_size_in_points(), self.dpi, get_hinting_flag(),
+                                     rc["text.hinting_factor"], rc["text.kerning_factor"])
+        return (s, *font)
 
     def _font_for(self, s: str, prop: Any, key: tuple[Any, ...]) -> Any:
         """The font with ``s`` set, as Agg's ``_prepare_font`` and ``set_text`` leave it."""
