@@ -60,12 +60,14 @@ def _field(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, float]) 
     ax.set_xlim(-0.1, cfg.field_width + 0.1)
     ax.set_ylim(-0.1, cfg.field_length + 0.1)
     ax.set_aspect("equal")
-    ax.add_patch(Rectangle((0, 0), cfg.field_width, cfg.field_length, fill=False, lw=2, color="black"))
+    # The limits are the field's, fixed above: add_artist, not add_patch, whose data limits
+    # (every Bezier segment's extrema of every circle) would change nothing drawn.
+    ax.add_artist(Rectangle((0, 0), cfg.field_width, cfg.field_length, fill=False, lw=2, color="black"))
     x0, y0, x1, y1 = goal_rect(cfg)
-    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=GOAL_AREA, alpha=0.5))
+    ax.add_artist(Rectangle((x0, y0), x1 - x0, y1 - y0, color=GOAL_AREA, alpha=0.5))
     if result.scenario is not None:
         for p in result.scenario.players:
-            ax.add_patch(Circle(p, cfg.player_radius, color=PLAYERS))
+            ax.add_artist(Circle(p, cfg.player_radius, color=PLAYERS))
     return fig, ax
 
 
@@ -108,7 +110,7 @@ def trial_figure(cfg: WorldConfig, result: TrialResult, figsize: tuple[float, fl
     _time_path(ax, rows, norm)
     (goalie,) = ax.plot([r[5] for r in rows], [r[6] for r in rows], color=GOALIE, lw=2, label="goalie")
     if rows:
-        ax.add_patch(Circle((rows[-1][5], rows[-1][6]), cfg.robot_radius, color=GOALIE, alpha=0.4))
+        ax.add_artist(Circle((rows[-1][5], rows[-1][6]), cfg.robot_radius, color=GOALIE, alpha=0.4))  # see _field
         ax.plot([rows[0][1]], [rows[0][2]], "o", mfc="white", mec="black", ms=6, zorder=4)
     ax.scatter([c.predicted[0] for c in result.cycles], [c.predicted[1] for c in result.cycles], marker="x", s=22,
                c=[c.t for c in result.cycles], cmap=TIME_CMAP, norm=norm, linewidths=1.2, zorder=4)
@@ -166,7 +168,7 @@ def _time_path(ax: Axes, rows: Sequence[Any], norm: Any) -> None:
     pieces = [xy[a:b + 1] for a, b in zip(starts, ends)]
     path = LineCollection(pieces, cmap=TIME_CMAP, norm=norm, linewidths=1.5, gid="ball-path")
     path.set_array(t[starts])
-    ax.add_collection(path)
+    ax.add_collection(path, autolim=False)  # the field's limits (see _field)
     for at in np.arange(ARROW_EVERY_S, t[-1], ARROW_EVERY_S):
         i = int(np.searchsorted(t, at))
         j = min(i + 5, len(xy) - 1)  # the direction over the next few steps
