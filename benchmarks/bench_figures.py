@@ -19,7 +19,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from bench_versions import build_venv
+from bench_versions import build_venv, extras_for
 
 # In the version's own environment: (name, least CPU seconds) of the summary and each figure.
 PER_FIGURE = r"""
@@ -74,9 +74,8 @@ def main() -> None:
     if args.repeats < 1 or args.rounds < 1:
         ap.error("--repeats and --rounds must be at least 1")
     folder = Path(tempfile.mkdtemp(prefix="delibctl-figures-"))
-    extras = ("postgres",) if args.db.startswith("postgresql") else ()
-    venvs = {"before": args.venv_before or build_venv(args.before, folder, extras),
-             "after": args.venv_after or build_venv(args.after, folder, extras)}
+    venvs = {"before": args.venv_before or build_venv(args.before, folder, extras_for(args.db)),
+             "after": args.venv_after or build_venv(args.after, folder, extras_for(args.db))}
     seen: dict[str, list[dict[str, float]]] = {"before": [], "after": []}
     for k in range(args.rounds):
         for which in (("before", "after") if k % 2 == 0 else ("after", "before")):

@@ -93,6 +93,11 @@ print(json.dumps([m for m in sys.modules if m not in before]))
 """
 
 
+def extras_for(db: str | None) -> tuple[str, ...]:
+    """The package extras a store needs: the wheel alone has no PostgreSQL driver."""
+    return ("postgres",) if str(db).startswith("postgresql") else ()
+
+
 def build_venv(rev: str, folder: Path, extras: tuple[str, ...] = ()) -> Path:
     """A virtual environment with revision ``rev`` of this repository installed (not editable),
     with ``extras`` (e.g. ``postgres``, for a ``--report-db`` on PostgreSQL)."""
@@ -181,8 +186,7 @@ def main() -> None:
     if "report" in wanted and args.report_db is None:
         ap.error("--only report needs --report-db")
     folder = Path(tempfile.mkdtemp(prefix="delibctl-versions-"))
-    # The wheel alone has no PostgreSQL driver: a report from a PostgreSQL store needs the extra.
-    extras = ("postgres",) if "report" in wanted and str(args.report_db).startswith("postgresql") else ()
+    extras = extras_for(args.report_db) if "report" in wanted else ()
     venvs = {"before": args.venv_before or build_venv(args.before, folder, extras),
              "after": args.venv_after or build_venv(args.after, folder, extras)}
     jobs: dict[str, Callable[[Path, str], tuple[dict[str, float], str]]] = {

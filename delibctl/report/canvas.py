@@ -17,19 +17,18 @@ DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width)
 def save_png(fig: Any, target: Any) -> None:
     """A figure as a PNG at the report's resolution, to ``target`` (a path or a binary file):
     what ``fig.savefig(target, dpi=DPI)`` writes, the same pixels, from our own PNG writer
-    (png.py says why). The figure's own resolution is kept, as savefig keeps it."""
+    (png.py says why). The figure's own resolution is kept, as savefig keeps it. The figure is
+    on an Agg canvas, as :func:`render.new_figure` makes every figure of ours."""
     import matplotlib
     import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from delibctl.report.png import png_bytes
 
     kept = fig.dpi
     fig.dpi = DPI
     try:
-        canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
-        canvas.draw()
-        data = png_bytes(np.asarray(canvas.buffer_rgba()), DPI,
+        fig.canvas.draw()
+        data = png_bytes(np.asarray(fig.canvas.buffer_rgba()), DPI,
                          {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"})
     finally:
         fig.dpi = kept
