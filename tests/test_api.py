@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from support import TINY_STUDY, cli, ok
+from shared_stores import shared_store
+from support import cli, ok
 
 from delibctl import api
 
@@ -25,9 +26,8 @@ def stored(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
     """A store with a tiny study, two train batches (alpha 0.1 and 0.2) and two evaluate
     batches on the same scenes, made through the API where it can."""
     root = tmp_path_factory.mktemp("api")
-    (root / "tiny.toml").write_text(TINY_STUDY, encoding="utf-8")
     db = root / "api.db"
-    ok(cli(db, "reproduce", "--config", str(root / "tiny.toml"), "--name", "tiny", "--workers", "1"))
+    shared_store(tmp_path_factory, "tiny", db)
     store = api.open_store(db)
     made = {"binary": api.train(store, "binary", trials=3, profiles="mine"),
             "other": api.train(store, "qualitative", trials=2, profiles="faster",

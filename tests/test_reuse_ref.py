@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 from faultlib import at_revision, copy_db
+from shared_stores import shared_store
 from support import cli, ok, rows
 from test_store import execute, make_trial, new_run, url_of
 from typer.testing import CliRunner
@@ -177,10 +178,7 @@ def test_deleting_the_source_copies_its_rows_into_the_runs_that_read_them_first(
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("ref") / "base.db"
-    result = runner.invoke(app, ["--db", str(path), "reproduce", "--quick", "--workers", "1", "--json"])
-    assert result.exit_code == 0, result.output
-    return path
+    return shared_store(tmp_path_factory, "quick", tmp_path_factory.mktemp("ref") / "base.db")
 
 
 def _variant(base: Path, path: Path, monkeypatch: pytest.MonkeyPatch, *, reference: bool) -> str:

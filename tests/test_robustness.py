@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from faultlib import copy_db
+from shared_stores import shared_store
 from support import rows
 from typer.testing import CliRunner
 
@@ -44,10 +45,7 @@ def test_the_table_puts_the_study_first_and_a_claim_missing_from_a_variant_as_a_
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("robust") / "r.db")
-    result = runner.invoke(app, ["--db", path, "reproduce", "--quick", "--workers", "1", "--json"])
-    assert result.exit_code == 0, result.output
-    return path
+    return str(shared_store(tmp_path_factory, "quick", tmp_path_factory.mktemp("robust") / "r.db"))
 
 
 def test_robustness_runs_a_variant_once_and_the_report_shows_it(db, tmp_path, monkeypatch):

@@ -23,6 +23,7 @@ with warnings.catch_warnings():  # Starlette 1.x prefers httpx2 for its TestClie
     warnings.simplefilter("ignore")
     from starlette.testclient import TestClient
 
+from shared_stores import shared_store
 from support import TINY_STUDY, cli, ok, run_ok
 
 HOSTILE = "<script>alert(1)</script>"
@@ -34,8 +35,7 @@ def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
     learning from its profiles, and a train batch; every connection closed (WAL checkpointed)."""
     folder = tmp_path_factory.mktemp("ui")
     db = folder / "ui.db"
-    (folder / "tiny.toml").write_text(TINY_STUDY)
-    run_ok(db, "reproduce", "--config", str(folder / "tiny.toml"), "--name", "tiny")
+    shared_store(tmp_path_factory, "tiny", db)
     run_ok(db, "evaluate", "--selector", "coordinated", "--profiles", "tiny", "--runs", "2", "--trials", "2",
            "--name", HOSTILE)
     run_ok(db, "train", "--trials", "2", "--process", "binary", "--profiles", "mine", "--name", "t1")

@@ -20,7 +20,8 @@ from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
-from support import TINY_STUDY, run_ok
+from shared_stores import shared_store
+from support import run_ok
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -55,8 +56,7 @@ def wait_for(condition: Any, what: str, deadline_s: float = DEADLINE_S) -> Any:
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("browser")
     db = folder / "ui.db"
-    (folder / "tiny.toml").write_text(TINY_STUDY)
-    run_ok(db, "reproduce", "--config", str(folder / "tiny.toml"), "--name", "tiny")
+    shared_store(tmp_path_factory, "tiny", db)
     run_ok(db, "evaluate", "--selector", "quantitative", "--runs", "2", "--trials", "2", "--name", "quant")
     run_ok(db, "batches", "tag", "tiny", "paper", "seeds=1")
     run_ok(db, "batches", "note", "tiny", "the tiny config: every part, briefly")
