@@ -12,8 +12,8 @@ import pytest
 from support import TINY_STUDY, cli, ok
 
 from delibctl.experiments.seeds import across_seeds, parse_seeds
+from delibctl.experiments.summary import study_summary
 from delibctl.store import Store
-
 
 
 @pytest.fixture(scope="module")
@@ -57,10 +57,13 @@ def test_the_summary_is_each_members_own_and_the_report_says_so(stores: tuple[Pa
     main, _ = stores
     summary = json.loads(ok(cli(main, "report", "--study", "held", "--json", "--out", str(tmp_path / "r"))).stdout)
     assert summary["kind"] == "seeds" and summary["of"] == "base"
-    for row in summary["seeds"]:
-        own = json.loads(ok(cli(main, "report", "--study", row["study"], "--json", "--out", str(tmp_path / row["study"]))).stdout)
-        assert row["coordinated_pct"] == own["experiment2"]["coordinated"]["interceptions_pct"]["mean"]
-        assert row["sbs"] == own["virtual_best"]["sbs"]
+    # Each member's own summary: what `report --study MEMBER --json` prints (build_report's),
+    # read without drawing the member's figures again.
+    with Store.open(f"sqlite:///{main}", create=False) as store:
+        for row in summary["seeds"]:
+            own = study_summary(store, row["study"])
+            assert row["coordinated_pct"] == own["experiment2"]["coordinated"]["interceptions_pct"]["mean"]
+            assert row["sbs"] == own["virtual_best"]["sbs"]
     assert [a["verdict"] for a in summary["across"]] == ["too few runs (2)", "too few runs (2)"]
     text = (tmp_path / "r" / "report.md").read_text(encoding="utf-8")
     assert "# delibctl seeds study `held`" in text and "| 7 | held-s7 |" in text
