@@ -121,22 +121,27 @@ def test_the_study_tables_at_120_columns_keep_every_value_on_one_line(study, wid
         assert "29.0 (2903)" in out and "of 1303" not in out and "of the 1,303 trials" in out
 
 
-def test_report_at_120_columns_prints_no_line_wider(study, tmp_path):
-    db, _ = study
-    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(tmp_path / "r")],
-                           env={"COLUMNS": "120"})
-    assert result.exit_code == 0, result.output
-    tables = [line for line in result.output.splitlines() if not line.startswith("report written to ")]
-    assert max(len(line) for line in tables) <= 120, result.output  # the folder's path is as long as it is
+def test_report_at_120_columns_prints_no_line_wider(drawn):
+    _, output = drawn
+    tables = [line for line in output.splitlines() if not line.startswith("report written to ")]
+    assert max(len(line) for line in tables) <= 120, output  # the folder's path is as long as it is
 
 
 @pytest.fixture(scope="module")
-def report(study, tmp_path_factory):
+def drawn(study, tmp_path_factory):
+    """The study's report, drawn once for the module: by two worker processes, at 120 columns
+    (the tests below read its folder, its printed tables, and compare it with a serial drawing)."""
     db, _ = study
     out = tmp_path_factory.mktemp("report") / "rep"
-    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out)])
+    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out), "--workers", "2"],
+                           env={"COLUMNS": "120"})
     assert result.exit_code == 0, result.output
-    return out
+    return out, result.output
+
+
+@pytest.fixture(scope="module")
+def report(drawn):
+    return drawn[0]
 
 
 def test_report_writes_valid_pngs_of_the_expected_size(report):
@@ -288,15 +293,15 @@ def test_report_on_unknown_study_is_one_line(study, tmp_path):
     assert result.exit_code == 2 and "nothing named 'nope' to report" in result.output
 
 
-def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, tmp_path):
-    """The figures are drawn in worker processes; the files must not depend on how many."""
+def test_report_drawn_in_parallel_is_byte_identical_to_serial(study, drawn, tmp_path):
+    """The figures are drawn in worker processes; the files must not depend on how many (nor on
+    the terminal's width: the module's drawing, by two workers, was at 120 columns)."""
     db, _ = study
-    folders = {}
-    for workers in ("1", "2"):
-        out = tmp_path / f"w{workers}"
-        result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out), "--workers", workers])
-        assert result.exit_code == 0, result.output
-        folders[workers] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    out = tmp_path / "w1"
+    result = runner.invoke(app, ["--db", db, "report", "--study", "quick-s5", "-o", str(out), "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    folders = {workers: {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+               for workers, folder in (("1", out), ("2", drawn[0]))}
     assert set(folders["1"]) == set(FIGURES) | {"report.md", "report.html", "summary.json", "manifest.json"}
     assert folders["1"] == folders["2"]
 
