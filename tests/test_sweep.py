@@ -85,9 +85,14 @@ def test_a_2x2_sweep_with_replicates_runs_every_point_and_reports_them(tmp_path:
         assert Image.open(out / name).size == REPORT_PIXELS
     md = (out / "report.md").read_text(encoding="utf-8")
     assert md.count("| sw@") == 4
-    # With nothing named, the report is of the newest subject: the sweep, not its last point.
-    newest = cli(db, "report", "--json", "--out", str(tmp_path / "newest"))
-    assert json.loads(newest.stdout)["kind"] == "sweep"
+    # With nothing named, the report is of the newest subject (subjects.latest, which `report`
+    # calls; tests/test_everyday.py runs that report): the sweep, not its last point.
+    from delibctl.experiments.subjects import latest
+    from delibctl.store import open_store, resolve_url
+
+    with open_store(resolve_url(str(db)), create=False) as store:
+        newest = latest(store)
+    assert newest is not None and (newest.name, newest.kind) == ("sw", "sweep")
 
 
 def test_refusals_name_the_problem_and_write_nothing(tmp_path: Path, tiny: Path) -> None:
