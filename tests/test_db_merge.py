@@ -42,7 +42,10 @@ def _source(root: Path, seed: int) -> Path:
     db = root / f"src{seed}.db"
     ok(cli(db, "train", "--trials", "2", "--seed", str(seed), "--workers", "1"))
     ok(cli(db, "evaluate", "--runs", "1", "--trials", "2", "--seed", str(seed), "--workers", "1"))
-    ok(cli(db, "reproduce", "--quick", "--seed", str(seed), "--name", "study", "--workers", "1"))
+    # A quick study at its smallest: every batch a study stores (what a merge must carry and
+    # rename), with fewer trials in each.
+    ok(cli(db, "reproduce", "--quick", "--runs", "2", "--trials", "2", "--train-trials", "6", "--seed", str(seed),
+           "--name", "study", "--workers", "1"))
     # The commands ran in this process: a store they left to the garbage collector would
     # checkpoint its WAL into the file whenever it is collected (during a later test, changing
     # the bytes that test holds unchanged). Collect them now and checkpoint, so the file is
