@@ -49,7 +49,12 @@ def _run_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def shared_store(tmp_path_factory: pytest.TempPathFactory, key: str, into: Path) -> Path:
     """A copy at ``into`` of the store ``KEYS[key]`` makes, built by the first process to ask."""
-    folder = _run_folder(tmp_path_factory) / "shared-stores" / key
+    return copy_built(_run_folder(tmp_path_factory) / "shared-stores" / key, KEYS[key], into)
+
+
+def copy_built(folder: Path, build: Callable[[Path], None], into: Path) -> Path:
+    """A copy at ``into`` of the store ``build`` makes in ``folder``, once for all the processes
+    that ask with this folder: the first builds it, the others wait for it."""
     folder.mkdir(parents=True, exist_ok=True)
     built = folder / "store.db"
     with (folder / "lock").open("w") as lock:
@@ -58,7 +63,7 @@ def shared_store(tmp_path_factory: pytest.TempPathFactory, key: str, into: Path)
         if not done.exists():
             for stale in folder.glob("store.db*"):  # a build that failed part-way
                 stale.unlink()
-            KEYS[key](built)
+            build(built)
             # The command ran in this process: a store it left to the garbage collector would
             # checkpoint its WAL into the file whenever collected, perhaps while another worker
             # copies it. Collect now and checkpoint, so the file is whole and never changes.
