@@ -214,13 +214,13 @@ def test_every_figure_saved_has_the_pixels_and_header_matplotlibs_own_png_has(tr
 
     from PIL import Image
 
-    from delibctl.report.canvas import DPI, save_png
+    from delibctl.report.canvas import DPI, png_data
 
     for name, data in every_figure(trial):
-        ours, theirs = io.BytesIO(), io.BytesIO()
+        theirs = io.BytesIO()
         fig = make_figure(name, data)
         dpi = fig.dpi
-        save_png(fig, ours)
+        ours = io.BytesIO(png_data(fig))
         assert fig.dpi == dpi, name  # the figure's own resolution kept, as savefig keeps it
         make_figure(name, data).savefig(theirs, format="png", dpi=DPI)
         with Image.open(ours) as a, Image.open(theirs) as b:

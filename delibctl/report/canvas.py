@@ -14,11 +14,11 @@ FIGSIZE = (6.4, 4.0)
 DPI = 150  # every figure is FIGSIZE * DPI = 960 x 600 pixels (the page's width), but the heatmap, which grows
 
 
-def save_png(fig: Any, target: Any) -> None:
-    """A figure as a PNG at the report's resolution, to ``target`` (a path or a binary file):
-    what ``fig.savefig(target, dpi=DPI)`` writes, the same pixels, from our own PNG writer
-    (png.py says why). The figure's own resolution is kept, as savefig keeps it. The figure is
-    on an Agg canvas, as :func:`render.new_figure` makes every figure of ours."""
+def png_data(fig: Any) -> bytes:
+    """A figure as PNG bytes at the report's resolution: what ``fig.savefig(f, dpi=DPI)`` writes,
+    the same pixels, from our own PNG writer (png.py says why). The figure's own resolution is
+    kept, as savefig keeps it. The figure is on an Agg canvas, as :func:`render.new_figure`
+    makes every figure of ours."""
     import matplotlib
     import numpy as np
 
@@ -28,14 +28,15 @@ def save_png(fig: Any, target: Any) -> None:
     fig.dpi = DPI
     try:
         fig.canvas.draw()
-        data = png_bytes(np.asarray(fig.canvas.buffer_rgba()), DPI,
+        return png_bytes(np.asarray(fig.canvas.buffer_rgba()), DPI,
                          {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"})
     finally:
         fig.dpi = kept
-    if hasattr(target, "write"):
-        target.write(data)
-    else:
-        Path(target).write_bytes(data)
+
+
+def save_png(fig: Any, path: Path) -> None:
+    """A figure as a PNG file at the report's resolution (:func:`png_data`)."""
+    Path(path).write_bytes(png_data(fig))
 
 
 LEGEND_SIZE = 9  # points: every legend of the report's figures

@@ -5,7 +5,6 @@ reads the store; a figure with too little data to show says so in its middle.
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +19,7 @@ from delibctl.report.canvas import (
     OTHER_SELECTOR,
     arm_label,
     evaluated,
+    png_data,
     report_figure,
     save_png,
     say_empty,
@@ -75,9 +75,7 @@ def draw_figure(out: Path, figure: tuple[str, Any]) -> str:
 def figure_png(_: None, figure: tuple[str, Any]) -> tuple[str, bytes]:
     """One figure as :func:`draw_figure` takes it, returned as PNG bytes for the caller to write:
     on a dask cluster the worker drawing it may be on another machine than the report folder."""
-    buffer = io.BytesIO()
-    save_png(_drawn(figure), buffer)
-    return figure[0], buffer.getvalue()
+    return figure[0], png_data(_drawn(figure))
 
 
 def _drawn(figure: tuple[str, Any]) -> Figure:

@@ -8,7 +8,6 @@ runs, read the store once.
 
 from __future__ import annotations
 
-import io
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
@@ -76,9 +75,7 @@ def comparison_figures(comparison: dict[str, Any]) -> Figures:
 
 def png(draw: Callable[[], Figure]) -> bytes:
     """The figure ``draw()`` makes, as PNG bytes at the report's resolution."""
-    from delibctl.report.canvas import save_png
+    from delibctl.report.canvas import png_data
 
-    buffer = io.BytesIO()
     with _LOCK:
-        save_png(draw(), buffer)
-    return buffer.getvalue()
+        return png_data(draw())
