@@ -111,6 +111,27 @@ def test_every_page_renders_from_a_tiny_study(client: TestClient, stored: Path) 
         assert name in index
 
 
+def test_a_train_whose_later_processes_have_no_run_yet_counts_every_planned_trial(tmp_path: Path) -> None:
+    """While `train --process all` runs its first process, the rows of its later ones do not
+    exist: the row's total is the batch's plan (3 x 2 trials), not the first run's 2."""
+    from delibctl.store import open_store
+    from delibctl.ui import views
+
+    db = tmp_path / "t.db"
+    run_ok(db, "train", "--process", "all", "--trials", "2", "--name", "all3", "--workers", "1")
+    with open_store(f"sqlite:///{db}", create=False) as store:
+        info = store.find_study("all3")
+        assert info is not None
+        runs = store.list_runs(study="all3")
+        assert [r.trials_planned for r in runs] == [2, 2, 2]
+        first = views.row_of(store, info, runs[:1]).progress
+        assert (first.done, first.planned) == (2, 6)
+        whole = views.row_of(store, info, runs).progress
+        assert (whole.done, whole.planned) == (6, 6)
+        polled = views.progress(store, "all3")
+        assert (polled["done"], polled["planned"]) == (6, 6)
+
+
 def test_a_hostile_name_is_text_never_markup(client: TestClient) -> None:
     escaped = "&lt;script&gt;alert(1)&lt;/script&gt;"
     for path in ("/", f"/study?name={q(HOSTILE)}", f"/compare?a=tiny&b={q(HOSTILE)}", "/compare", "/run?id=" +

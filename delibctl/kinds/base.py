@@ -54,6 +54,11 @@ class StudyKind:
     def contents(self, store: ExperienceStore, info: StudyInfo) -> str:
         return ""
 
+    def trials_planned(self, info: StudyInfo) -> int | None:
+        """The trials the row's plan holds in all, where its config says; None: only its runs
+        say, and a run not created yet (a later process of a running train) counts nothing."""
+        return None
+
     def write_report(self, store: ExperienceStore, summary: dict[str, Any], out: Path, where: Where) -> dict[str, Any]:
         """Write ``out``'s report of ``summary``; returns what to print (the summary, or a
         fuller one the report computed on the way)."""

@@ -30,6 +30,9 @@ class BatchKind(StudyKind):
     def summary(self, store: ExperienceStore, info: StudyInfo) -> dict[str, Any]:
         return load(self.summariser)(store, info.name)  # type: ignore[no-any-return]
 
+    def trials_planned(self, info: StudyInfo) -> int | None:
+        return sum(p.trials for p in self.batch(info).plans)
+
     def tables(self, summary: dict[str, Any]) -> list[Table]:
         caption = load(self.caption)(summary) if self.caption else None
         title = f"{self.name} batch {summary['study']}"

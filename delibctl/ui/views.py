@@ -32,11 +32,28 @@ class Progress:
         return {"done": self.done, "planned": self.planned, "pct": round(self.pct, 1), "statuses": self.statuses}
 
 
-def progress_of(runs: list[RunInfo]) -> Progress:
+def progress_of(runs: list[RunInfo], planned: int | None = None) -> Progress:
+    """``planned``: the trials the row's plan holds in all (its kind's ``trials_planned``), which
+    its runs created so far may not reach yet."""
     statuses: dict[str, int] = {}
     for r in runs:
         statuses[r.status] = statuses.get(r.status, 0) + 1
-    return Progress(sum(r.trials_done for r in runs), sum(r.trials_planned for r in runs), statuses)
+    in_runs = sum(r.trials_planned for r in runs)
+    return Progress(sum(r.trials_done for r in runs), max(in_runs, planned or 0), statuses)
+
+
+def _planned(info: StudyInfo) -> int | None:
+    """The row's kind's ``trials_planned`` (None for a kind not registered, or a config this
+    version cannot read: its runs' plans are shown)."""
+    from delibctl.kinds.base import kind_of
+    from delibctl.registry import STUDY_KINDS
+
+    if info.kind not in STUDY_KINDS:
+        return None
+    try:
+        return kind_of(str(info.kind)).trials_planned(info)
+    except (ValueError, KeyError, TypeError):
+        return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +101,8 @@ def row_of(store: ExperienceStore, info: StudyInfo, runs: list[RunInfo] | None =
     runs = store.list_runs(study=info.name, parts=True) if runs is None else runs
     words = _contents(store, info) if contents else ""
     return Row(info.name, str(info.kind or "batch"), info.status, _when(info.created_at), words,
-               progress_of(runs), info.parent, tuple(info.tag_labels), info.note, info.archived_at is not None)
+               progress_of(runs, _planned(info)), info.parent, tuple(info.tag_labels), info.note,
+               info.archived_at is not None)
 
 
 def overview(store: ExperienceStore, tags: Sequence[str] = (), show_all: bool = True, *,
@@ -143,7 +161,7 @@ def progress(store: ExperienceStore, study: str | None) -> dict[str, Any]:
         raise LookupError(f"no study or batch named {study!r}")
     runs = store.list_runs(study=study, parts=True)
     parts = [row_of(store, c, contents=False) for c in store.list_studies(parent=study)]
-    return {"study": study, "status": info.status, **progress_of(runs).as_dict(),
+    return {"study": study, "status": info.status, **progress_of(runs, _planned(info)).as_dict(),
             "runs": [run_dict(r, store.stale_after_s) for r in runs],
             "rows": {p.name: {"status": p.status, **p.progress.as_dict()} for p in parts}}
 
