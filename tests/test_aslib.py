@@ -296,6 +296,27 @@ def test_tolerance_takes_the_cheapest_algorithm_close_enough_to_the_best() -> No
     assert select(profiles, cls, "tolerance", cost=cost, tolerance=0.0)[0] == 2
 
 
+def test_a_training_fold_too_small_to_cross_validate_is_one_line_naming_it(tmp_path: Path) -> None:
+    """Three instances in two folds: the second trains on one instance, which an inner
+    cross-validation (``auto``, ``ensemble``, ``stack``, ``--presolve``) cannot split. Each says
+    so in one line naming itself, not the fitting library's words about an empty array; a
+    learner that does not cross-validate inside its fold still scores the scenario."""
+    pytest.importorskip("sklearn", reason="the learn extra (pip install 'delibctl[learn]') is not installed")
+    runs = RUNS_HEADER + "".join(f"{row}\n" for row in ("i0,1,A,1.0,ok", "i0,1,B,3.0,ok", "i1,1,A,4.0,ok",
+                                                      "i1,1,B,2.0,ok", "i2,1,A,10.0,timeout", "i2,1,B,5.0,ok"))
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n"
+    features += "@DATA\n"
+    directory = str(write(tmp_path / "three", RUNTIME, runs, features + "i0,1,0\ni1,1,1\ni2,1,2\n",
+                          CV_HEADER + "i0,1,1\ni1,1,2\ni2,1,2\n"))
+    for selector in ("auto", "ensemble", "stack"):
+        one_line_error(cli("aslib", "evaluate", directory, "--selector", selector),
+                       f"{selector}: cannot cross-validate inside a training set of 1 instance")
+    one_line_error(cli("aslib", "evaluate", directory, "--selector", "regression", "--presolve"),
+                   "regression: cannot cross-validate inside a training set of 1 instance")
+    out = json.loads(ok("aslib", "evaluate", directory, "--selector", "regression", "--json").stdout)
+    assert out["instances"] == 3 and out["selectors"][0]["score"] is not None
+
+
 def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
     good = perfect_feature_scenario(tmp_path)
     one_line_error(cli("aslib", "evaluate", str(tmp_path / "nothing")), "no such directory")

@@ -20,7 +20,7 @@ from delibctl.selection.learner import (
     arms_chosen,
     held_out,
     held_out_loss,
-    kfold,
+    inner_folds,
     whole_at_least,
 )
 from delibctl.selection.presolve import Presolver, Schedules
@@ -188,7 +188,8 @@ class Auto(Learner):
         """Per candidate, ``predict`` of its models on the inner folds they were not fitted on,
         the ``repeats`` inner splits of these instances one after the other (each split anew,
         so that a choice rests less on one split). Forests with ``inner_trees`` trees."""
-        splits = [kfold(len(loss), min(self.inner, len(loss)), seed + r) for r in range(self.repeats)]
+        splits = [inner_folds(len(loss), self.inner, seed + r, self.name)
+                  for r in range(self.repeats)]
         return [np.concatenate([held_out(resized(c, self.inner_trees), features, loss, f, seed + r, cost, predict)
                                 for r, f in enumerate(splits)]) for c in pool]
 

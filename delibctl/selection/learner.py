@@ -86,7 +86,8 @@ class Learner(ABC):
         model = self.fit(features, loss, seed, cost)
         held = model.held_out
         if held is None:
-            held = held_out_choices(self, features, loss, kfold(len(loss), min(5, len(loss)), seed), seed, cost)
+            folds = inner_folds(len(loss), 5, seed, self.name)
+            held = held_out_choices(self, features, loss, folds, seed, cost)
         # Every repeated inner split's arms: a pre-solver chosen on two splits rests less on one.
         times, rest = divmod(len(held), len(loss))
         if rest or not times:
@@ -251,6 +252,17 @@ def kfold(n: int, k: int, seed: int) -> np.ndarray:
     folds = np.empty(n, dtype=np.int64)
     folds[rng(seed, n, k).permutation(n)] = np.arange(n) % k
     return folds
+
+
+def inner_folds(n: int, k: int, seed: int, who: str) -> np.ndarray:
+    """:func:`kfold` of a training set's ``n`` instances into ``min(k, n)`` inner folds. One
+    instance cannot be split (its only fold would train on nothing): a one-line error naming
+    ``who`` asked, not the fitting library's complaint about an empty array."""
+    if n < 2:
+        instances = "1 instance" if n == 1 else f"{n} instances"
+        raise ValueError(f"{who}: cannot cross-validate inside a training set of {instances}"
+                         " (it needs at least 2; the scenario's folds leave too few)")
+    return kfold(n, min(k, n), seed)
 
 
 def held_out_loss(loss: np.ndarray, chosen: np.ndarray) -> np.ndarray:
