@@ -302,9 +302,10 @@ def test_a_training_fold_too_small_to_cross_validate_is_one_line_naming_it(tmp_p
     so in one line naming itself, not the fitting library's words about an empty array; a
     learner that does not cross-validate inside its fold still scores the scenario."""
     pytest.importorskip("sklearn", reason="the learn extra (pip install 'delibctl[learn]') is not installed")
-    runs = RUNS_HEADER + "".join(f"{row}\n" for row in ("i0,1,A,1.0,ok", "i0,1,B,3.0,ok", "i1,1,A,4.0,ok",
-                                                      "i1,1,B,2.0,ok", "i2,1,A,10.0,timeout", "i2,1,B,5.0,ok"))
-    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n@ATTRIBUTE x NUMERIC\n"
+    rows = ("i0,1,A,1.0,ok", "i0,1,B,3.0,ok", "i1,1,A,4.0,ok", "i1,1,B,2.0,ok", "i2,1,A,10.0,timeout", "i2,1,B,5.0,ok")
+    runs = RUNS_HEADER + "".join(f"{row}\n" for row in rows)
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n"
+    features += "@ATTRIBUTE x NUMERIC\n"
     features += "@DATA\n"
     directory = str(write(tmp_path / "three", RUNTIME, runs, features + "i0,1,0\ni1,1,1\ni2,1,2\n",
                           CV_HEADER + "i0,1,1\ni1,1,2\ni2,1,2\n"))
@@ -315,6 +316,33 @@ def test_a_training_fold_too_small_to_cross_validate_is_one_line_naming_it(tmp_p
                    "regression: cannot cross-validate inside a training set of 1 instance")
     out = json.loads(ok("aslib", "evaluate", directory, "--selector", "regression", "--json").stdout)
     assert out["instances"] == 3 and out["selectors"][0]["score"] is not None
+
+
+def test_a_scenario_of_one_algorithm_is_scored_without_warnings(tmp_path: Path) -> None:
+    """Nothing to select: each selector takes the one algorithm and scores the VBS (= the SBS);
+    the gap is undefined (null), not a division by zero; and no fitting library's warning is
+    printed (a forest fitted on a one-column target warned, once per fit)."""
+    pytest.importorskip("sklearn", reason="the learn extra (pip install 'delibctl[learn]') is not installed")
+    import warnings
+
+    runs = RUNS_HEADER + "".join(f"i{i},1,A,{1.0 + i},ok\n" for i in range(6))
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n"
+    features += "@ATTRIBUTE x NUMERIC\n"
+    features += "@DATA\n" + "".join(f"i{i},1,{i % 3}\n" for i in range(6))
+    directory = str(write(tmp_path / "one", RUNTIME, runs, features, CV_HEADER + "".join(f"i{i},1,{i % 3 + 1}\n"
+                                                                                         for i in range(6))))
+    # ensemble cross-validates every learner in auto's pool (bins, sbs, regression, linear,
+    # classification, svm, partition) on the way; pairregr and knn are outside that pool.
+    selectors = ("regression", "pairregr", "knn", "ensemble")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        out = json.loads(ok("aslib", "evaluate", directory, "--json", *(w for s in selectors for w in ("--selector", s)))
+                         .stdout)
+    assert [f"{w.category.__name__}: {w.message}" for w in seen] == []
+    assert out["vbs"] == pytest.approx(3.5) and out["sbs"] == pytest.approx(3.5)
+    assert len(out["selectors"]) == len(selectors)
+    for sel in out["selectors"]:
+        assert sel["score"] == pytest.approx(3.5) and sel["gap_closed"] is None, sel
 
 
 def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:

@@ -151,9 +151,10 @@ class Regression(LossLearner):
         imputer = Imputer.learn(features)
         x, scale = imputer(features), LossScale.learn(loss, log=SCALES[self.scale])
         target = scale(loss)
-        if self.joint and np.isfinite(target).all():
+        if self.joint and loss.shape[1] > 1 and np.isfinite(target).all():
             # Every arm scored on every instance: one forest predicts all arms at once, its
             # splits chosen for what separates the arms (faster, and better on small scenarios).
+            # (One arm: its own forest below, fitted on a vector, as scikit-learn asks.)
             forest = RandomForestRegressor(n_estimators=self.trees, max_features=self.max_features,
                                            min_samples_leaf=self.min_samples_leaf, random_state=seed, n_jobs=1)
             return RegressionModel(imputer, (forest.fit(x, target),), arm_means(loss), scale)
