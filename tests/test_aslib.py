@@ -302,7 +302,8 @@ def test_a_training_fold_too_small_to_cross_validate_is_one_line_naming_it(tmp_p
     so in one line naming itself, not the fitting library's words about an empty array; a
     learner that does not cross-validate inside its fold still scores the scenario."""
     pytest.importorskip("sklearn", reason="the learn extra (pip install 'delibctl[learn]') is not installed")
-    rows = ("i0,1,A,1.0,ok", "i0,1,B,3.0,ok", "i1,1,A,4.0,ok", "i1,1,B,2.0,ok", "i2,1,A,10.0,timeout", "i2,1,B,5.0,ok")
+    rows = ("i0,1,A,1.0,ok", "i0,1,B,3.0,ok", "i1,1,A,4.0,ok", "i1,1,B,2.0,ok", "i2,1,A,10.0,timeout",
+            "i2,1,B,5.0,ok")
     runs = RUNS_HEADER + "".join(f"{row}\n" for row in rows)
     features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n"
     features += "@ATTRIBUTE x NUMERIC\n"
