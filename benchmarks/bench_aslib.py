@@ -25,8 +25,9 @@ import os
 import resource
 import sys
 import time
-from typing import Any
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 # Best published LLAMA model per scenario: gap closed (ASlib's LLAMA result pages; the shared
 # scenarios' README). Only used to print the comparison; nothing is tuned on it.
@@ -72,7 +73,18 @@ def main() -> int:
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
     env = environment()  # once: the libraries and the processor do not change within a run
     print(f"environment: {env}", file=sys.stderr, flush=True)
-    scenarios = [(folder, read_scenario(folder)) for folder in folders if not only or folder.name in only]
+    # A folder of scenarios this project has not seen may hold one it cannot read, or one a
+    # selector or an option cannot score (--presolve on a quality measure): that scenario, or
+    # that cell, is named with the reason and the rest of the table is still measured.
+    scenarios, skipped = [], []
+    for folder in folders:
+        if only and folder.name not in only:
+            continue
+        try:
+            scenarios.append((folder, read_scenario(folder)))
+        except ValueError as exc:
+            skipped.append({"scenario": folder.name, "skipped": str(exc)})
+            print(f"{folder.name:24s} skipped: {exc}", file=sys.stderr, flush=True)
     runs: dict[int, list[dict[str, object]]] = {}
     for seed in seeds:
         rows: list[dict[str, object]] = []
@@ -80,17 +92,27 @@ def main() -> int:
             entry: dict[str, object] = {"scenario": folder.name, "selectors": {}}
             for name in names:
                 start, cpu_start = time.perf_counter(), cpu_seconds()
-                result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=seed, jobs=args.jobs,
-                                  charge_costs=not args.no_feature_costs, presolve=args.presolve,
-                                  presolve_pick=args.presolve_pick, presolve_entries=args.presolvers)
+                try:
+                    result = evaluate(sc, built(LEARNERS, name), repetitions=args.repetitions, seed=seed,
+                                      jobs=args.jobs, charge_costs=not args.no_feature_costs, presolve=args.presolve,
+                                      presolve_pick=args.presolve_pick, presolve_entries=args.presolvers)
+                except ValueError as exc:
+                    entry["selectors"][name] = {"error": str(exc)}  # type: ignore[index]
+                    print(f"{folder.name:24s} {name:15s} seed {seed:<3d} error: {exc}", file=sys.stderr, flush=True)
+                    continue
                 seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu_start
                 entry.update({**result.facts(), "scenario": folder.name, "scenario_id": result.scenario,
                               "environment": env})
                 entry["selectors"][name] = {**result.scores(), "seconds": seconds, "cpu_seconds": cpu}  # type: ignore[index]
-                print(f"{folder.name:24s} {name:15s} seed {seed:<3d} score {result.selector:10.1f}  gap {result.gap_closed:7.3f}  "
-                      f"{seconds:6.1f} s wall {cpu:6.1f} s CPU" + (f"  chose {result.chosen}" if result.chosen else "")
+                print(f"{folder.name:24s} {name:15s} seed {seed:<3d} score {result.selector:10.1f}  "
+                      f"gap {number(result.gap_closed, 7)}  {seconds:6.1f} s wall {cpu:6.1f} s CPU"
+                      + (f"  chose {result.chosen}" if result.chosen else "")
                       + (f"  pre {result.presolvers} solved {result.solved_by_presolver:g}" if result.presolve else ""),
                       file=sys.stderr, flush=True)
+            if "vbs" not in entry:  # no selector scored it: nothing of it to tabulate
+                skipped.append({"scenario": folder.name, "skipped": "no selector scored it",
+                                "selectors": entry["selectors"]})
+                continue
             rows.append(entry)
         runs[seed] = rows
     if len(seeds) == 1:
@@ -100,10 +122,30 @@ def main() -> int:
         for name in names:
             print()
             print(seeds_table(runs, name))
+    for row in skipped:
+        print(f"\n{row['scenario']}: not in the table: {row['skipped']}")
     if args.json:
         out: object = runs[seeds[0]] if len(seeds) == 1 else [{"seed": k, "scenarios": v} for k, v in runs.items()]
+        if skipped:  # a list of rows stays a list (what earlier runs' files hold) unless some were skipped
+            out = {"runs": out, "skipped": skipped}
         args.json.write_text(json.dumps(out, indent=2, default=float))
     return 0
+
+
+def number(value: object, width: int = 0, digits: int = 3) -> str:
+    """A figure, or "-" where there is none: a gap is undefined when the SBS is the VBS, and a
+    cell is missing where its selector could not score the scenario."""
+    return f"{value:{width}.{digits}f}" if isinstance(value, (int, float)) and not math.isnan(value) else f"{'-':>{width}}"
+
+
+def gap_of(cell: object) -> float | None:
+    value = cell.get("gap_closed") if isinstance(cell, dict) else None
+    return float(value) if isinstance(value, (int, float)) else None
+
+
+def mean_of(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return sum(known) / len(known) if known else None
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -130,8 +172,9 @@ def mean_over_seeds(runs: dict[int, list[dict[str, object]]], names: list[str]) 
         merged["selectors"] = {}
         for n in names:
             cells = [runs[s][k]["selectors"][n] for s in runs]  # type: ignore[index]
-            merged["selectors"][n] = {f: sum(float(c[f]) for c in cells) / len(cells)  # type: ignore[index]
-                                      for f in ("gap_closed", "score")}
+            merged["selectors"][n] = {  # type: ignore[index]
+                f: mean_of([float(c[f]) if isinstance(c.get(f), (int, float)) else None for c in cells])  # type: ignore[union-attr]
+                for f in ("gap_closed", "score")}
         rows.append(merged)
     return rows
 
@@ -143,21 +186,25 @@ def seeds_table(runs: dict[int, list[dict[str, object]]], name: str) -> str:
 
     seeds = list(runs)
     scenarios = [str(r["scenario"]) for r in next(iter(runs.values()))]
-    gap = {(s, k): float(runs[s][k]["selectors"][name]["gap_closed"])  # type: ignore[index]
+    gap = {(s, k): gap_of(runs[s][k]["selectors"].get(name))  # type: ignore[attr-defined]
            for s in seeds for k in range(len(scenarios))}
     head = ["scenario", *(f"seed {s}" for s in seeds), "mean", "best LLAMA", "seeds at or above"]
     lines = [f"{name} per seed", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for k, sc in enumerate(scenarios):
         best = PUBLISHED.get(sc, ("-", float("nan")))[1]
         vals = [gap[(s, k)] for s in seeds]
-        lines.append("| " + " | ".join([sc, *(f"{v:.3f}" for v in vals), f"{sum(vals) / len(vals):.3f}",
-                                         f"{best:.3f}", f"{sum(v >= best for v in vals)} of {len(vals)}"]) + " |")
-    means = [sum(gap[(s, k)] for k in range(len(scenarios))) / len(scenarios) for s in seeds]
-    reached = [sum(gap[(s, k)] >= PUBLISHED.get(sc, ("-", math.inf))[1] for k, sc in enumerate(scenarios)) for s in seeds]
-    lines.append("| " + " | ".join(["**mean**", *(f"{m:.4f}" for m in means), f"**{sum(means) / len(means):.4f}**", "", ""]) + " |")
+        reach = "-" if math.isnan(best) else f"{sum(v is not None and v >= best for v in vals)} of {len(vals)}"
+        lines.append("| " + " | ".join([sc, *(number(v) for v in vals), number(mean_of(vals)), number(best), reach])
+                     + " |")
+    seed_means = [mean_of([gap[(s, k)] for k in range(len(scenarios))]) for s in seeds]
+    means = [m for m in seed_means if m is not None]
+    reached = [sum((g := gap[(s, k)]) is not None and g >= PUBLISHED.get(sc, ("-", math.inf))[1]
+                   for k, sc in enumerate(scenarios)) for s in seeds]
+    lines.append("| " + " | ".join(["**mean**", *(number(m, digits=4) for m in seed_means),
+                                    f"**{number(mean_of(means), digits=4)}**", "", ""]) + " |")
     lines.append("| " + " | ".join(["at or above LLAMA", *(f"{r} of {len(scenarios)}" for r in reached), "", "", ""]) + " |")
     known = [PUBLISHED[sc][1] for sc in scenarios if sc in PUBLISHED]
-    if len(known) == len(scenarios):
+    if len(known) == len(scenarios) and len(means) == len(seeds) and all(v is not None for v in gap.values()):
         target = sum(known) / len(known) + 0.05
         ci = mean_interval(means)
         p = one_sided_paired_test(means, [target] * len(means), "greater")
@@ -245,13 +292,18 @@ def table(rows: list[dict[str, object]], names: list[str], over: str = "") -> st
         cells = [str(r["scenario"]), f"{r['vbs']:.3f}", f"{r['sbs']:.3f}"]
         for n in names:
             s = sel[n]  # type: ignore[index]
-            gaps[n].append(float(s["gap_closed"]))
-            cells.append(f"{s['gap_closed']:.3f} ({s['score']:.1f})")
+            if "error" in s:
+                cells.append("error (stderr and --json say why)")
+                continue
+            gap = gap_of(s)
+            if gap is not None:  # undefined where the SBS is the VBS: left out of the mean
+                gaps[n].append(gap)
+            cells.append(f"{number(gap)} ({number(s['score'], digits=1)})")
         model, best = PUBLISHED.get(str(r["scenario"]), ("-", float("nan")))
         published.append(best)
-        cells.append(f"{best:.3f} ({model})")
-        ours = sel.get(RECOMMENDED) if isinstance(sel, dict) else None  # type: ignore[union-attr]
-        cells.append("-" if ours is None or math.isnan(best) else ("yes" if ours["gap_closed"] >= best else "no"))
+        cells.append("-" if math.isnan(best) else f"{best:.3f} ({model})")
+        ours = gap_of(sel.get(RECOMMENDED)) if isinstance(sel, dict) else None  # type: ignore[union-attr]
+        cells.append("-" if ours is None or math.isnan(best) else ("yes" if ours >= best else "no"))
         lines.append("| " + " | ".join(cells) + " |")
     mean = ["**mean**", "", ""] + [f"**{sum(g) / len(g):.3f}**" if g else "" for g in gaps.values()]
     known = [p for p in published if not math.isnan(p)]

@@ -86,3 +86,49 @@ def test_the_rounding_benchmark_moves_every_log_target_exactly_one_ulp_up() -> N
     out = subprocess.run([sys.executable, "-c", NUDGE_PROBE, str(ROUNDING_PY)], capture_output=True, text=True,
                          check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == [True, True]
+
+
+def test_the_aslib_benchmark_tables_a_folder_it_has_not_seen(tmp_path: Path) -> None:
+    """benchmarks/bench_aslib.py may be pointed at a folder of published scenarios this project
+    has not seen: one it cannot read, or one no selector can score, is named with the reason and
+    the rest is still tabled; a gap that is undefined (one algorithm: the SBS is the VBS) is "-",
+    not a crash on formatting None."""
+    import json
+    import shutil
+    import subprocess
+
+    from support import CSP_SCENARIO
+    from test_aslib import CV_HEADER, RUNS_HEADER, RUNTIME, write
+
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    shutil.copytree(CSP_SCENARIO, folder / "CSP-Minizinc-Time-2016")
+    features = "@RELATION F\n@ATTRIBUTE instance_id STRING\n@ATTRIBUTE repetition NUMERIC\n"
+    features += "@ATTRIBUTE x NUMERIC\n@DATA\n"
+
+    def scenario(name: str, n: int, algorithms: str, folds: int) -> None:
+        runs = "".join(f"i{i},1,{a},{1.0 + i + k},ok\n" for i in range(n) for k, a in enumerate(algorithms))
+        values = features + "".join(f"i{i},1,{i}\n" for i in range(n))
+        write(folder / name, RUNTIME, RUNS_HEADER + runs, values,
+              CV_HEADER + "".join(f"i{i},1,{i % folds + 1}\n" for i in range(n)))
+
+    scenario("one-algorithm", 6, "A", 3)
+    scenario("folds-of-one", 3, "AB", 2)  # a training fold of one instance: --presolve cannot search it
+    (folder / "broken").mkdir()
+    (folder / "broken" / "description.txt").write_text("a: [b\n", encoding="utf-8")
+    out = tmp_path / "out.json"
+    bench_aslib = RUN_PY.with_name("bench_aslib.py")
+    done = subprocess.run([sys.executable, str(bench_aslib), str(folder), "--selectors", "bins,knn", "--presolve", "0.05",
+                           "--jobs", "1", "--json", str(out)], capture_output=True, text=True, check=False, timeout=600)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr[-3000:]
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in done.stdout.splitlines()
+            if line.startswith("| ")}
+    assert set(rows) == {"scenario", "CSP-Minizinc-Time-2016", "one-algorithm", "**mean**"}, rows
+    assert rows["CSP-Minizinc-Time-2016"][5] == "0.640 (classif.ksvm)"  # LLAMA's best beside it
+    assert rows["one-algorithm"][3].startswith("- (") and rows["one-algorithm"][4].startswith("- (")  # no gap
+    assert "broken: not in the table: " in done.stdout
+    assert "folds-of-one: not in the table: no selector" in done.stdout
+    assert "bins: cannot cross-validate inside a training set of 1 instance" in done.stderr
+    data = json.loads(out.read_text(encoding="utf-8"))
+    assert [r["scenario"] for r in data["skipped"]] == ["broken", "folds-of-one"]
+    assert [r["scenario"] for r in data["runs"]] == ["CSP-Minizinc-Time-2016", "one-algorithm"]
