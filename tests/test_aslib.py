@@ -381,6 +381,8 @@ def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
     one_line_error(cli("aslib", "evaluate", str(good), "--repetitions", "0"), "--repetitions")
     one_line_error(cli("aslib", "evaluate", str(good), "--jobs", "0"), "--jobs")
     one_line_error(cli("aslib", "evaluate", str(good), "--seed", "-1"), "--seed: must be >= 0")  # numpy's words named no option
+    one_line_error(cli("aslib", "evaluate", str(good), "--selector", "sbs", "--param", "trees=3"),
+                   "--param: sbs: unknown setting 'trees' (sbs has no settings)")  # not "(choose from )"
     # An option no selector named reads is refused, not dropped from a run that then looks made with it.
     for extra, why in ((["--presolve-budget", "0.2"], "--presolve-budget: only with --presolve"),
                        (["--presolvers", "1"], "--presolvers: only with --presolve"),

@@ -108,6 +108,8 @@ class Learner(ABC):
             if key not in settings:
                 from delibctl.parsing import unknown
 
+                if not settings:  # "choose from" nothing would read as a list left out
+                    raise ValueError(f"--param: {cls.name}: unknown setting {key!r} ({cls.name} has no settings)")
                 raise ValueError(f"--param: {cls.name}: {unknown('setting', key, sorted(settings))}")
             built[key] = _typed(text, settings[key], key, cls.named_values.get(key, ()))
         return cls(**built)
