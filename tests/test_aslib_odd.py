@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import random
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -133,7 +134,8 @@ def check(folder: Path, o: dict[str, Any], selectors: tuple[str, ...], extra: li
         assert done.exit_code == 2 and len(lines) == 1 and lines[0].startswith("error: "), (what, done.stderr)
         return
     out = json.loads(done.stdout)
-    assert [s["selector"].split("(")[0] for s in out["selectors"]] == list(selectors), what
+    # a selector's name, then its settings in brackets or what runs ahead of it ("sbs after a pre-solver ...")
+    assert [re.match(r"\w+", s["selector"]).group(0) for s in out["selectors"]] == list(selectors), what  # type: ignore[union-attr]
     worse = (lambda a, b: a < b) if out["maximize"] else (lambda a, b: a > b)  # is a worse than b
     for sel in out["selectors"]:
         assert sel["score"] is not None, (what, sel)
