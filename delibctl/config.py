@@ -90,6 +90,16 @@ class WorldConfig:
             raise ConfigError(f"{where}.dt: at most 0.002 s, or an 8 m/s ball can tunnel")
         if self.dt < 1e-5:
             raise ConfigError(f"{where}.dt: at least 1e-05 s (a trial would take forever), got {self.dt}")
+        # The meeting points tried grow as 1 / spacing: 1e-5 m made a trial 15x slower.
+        if self.plan_spacing < 0.001:
+            raise ConfigError(f"{where}.plan_spacing: at least 0.001 m (finer only multiplies the meeting "
+                              f"points tried: a trial would take forever), got {self.plan_spacing}")
+        # No ball is faster than it starts (rolling and bounces only slow it): a trial shorter
+        # than the fastest ball's way to the goal ends before any ball could arrive.
+        if self.time_limit < self.start_distance / self.speed_max:
+            raise ConfigError(f"{where}.time_limit: at least start_distance / speed_max = "
+                              f"{self.start_distance / self.speed_max:g} s (a shorter trial ends before the "
+                              f"fastest ball could reach the goal), got {self.time_limit}")
         if self.time_limit > 3600:
             raise ConfigError(f"{where}.time_limit: at most 3600 s of simulated time per trial, got {self.time_limit}")
         steps = self.control_period / self.dt

@@ -177,6 +177,8 @@ def _files(tmp: Path) -> None:
     (tmp / "type.toml").write_text('[world]\nplayers = "ten"\n')
     (tmp / "bool.toml").write_text("[learning]\nalpha = true\n")
     (tmp / "neg.toml").write_text("[experiment]\ntrials = -3\n")
+    (tmp / "fine.toml").write_text("[world]\nplan_spacing = 1e-12\n")  # ran forever before it was bounded
+    (tmp / "short.toml").write_text("[world]\ntime_limit = 1e-12\n")  # likewise: no collision ever seen
     (tmp / "table.toml").write_text("learning = 3\n")
     (tmp / "binary.toml").write_bytes(bytes(range(256)) * 4)
     (tmp / "prof.json").write_text('{"format": "delibctl-profiles/1", "name": "x", "rows": [[0, "binary", 10.0, NaN, 1]]}\n')
@@ -300,6 +302,10 @@ CASES: list[tuple[str, str, list[str], str, int]] = [
     ("config wrong type", "missing", ["train", "--config", "$TMP/type.toml"], "world.players: expected a whole number", 2),
     ("config bool for number", "missing", ["train", "--config", "$TMP/bool.toml"], "learning.alpha: expected a number", 2),
     ("config negative count", "missing", ["reproduce", "--config", "$TMP/neg.toml"], "experiment.trials: must be in", 2),
+    ("config meeting points too fine", "missing", ["train", "--config", "$TMP/fine.toml"],
+     "world.plan_spacing: at least 0.001 m", 2),
+    ("config trials too short for a ball", "missing", ["train", "--config", "$TMP/short.toml"],
+     "world.time_limit: at least start_distance / speed_max = 0.5 s", 2),
     ("config section not a table", "missing", ["train", "--config", "$TMP/table.toml"], "learning: expected a table", 2),
     ("config binary file", "missing", ["train", "--config", "$TMP/binary.toml"], "cannot read", 2),
     ("config is a directory", "missing", ["train", "--config", "$TMP"], "is a directory", 2),

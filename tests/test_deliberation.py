@@ -577,3 +577,16 @@ def test_goal_rect_matches_field():
     x0, y0, x1, y1 = goal_rect(W)
     assert (x1 - x0, y1 - y0) == pytest.approx((W.goal_width, W.goal_depth))
     assert (x0 + x1) / 2 == pytest.approx(W.field_width / 2) and y0 == 0.0
+
+
+def test_a_world_that_never_gives_a_collision_is_one_line_not_a_hang() -> None:
+    """Knowledge balls too slow to reach a wall or a player (a valid configuration): acquisition
+    gives up after BARREN_RUNS runs in a row that met nothing, naming why, instead of drawing
+    balls forever (the command hung before)."""
+    from delibctl.deliberation.knowledge import BARREN_RUNS
+
+    barren = KnowledgeConfig(seed=DEFAULT.knowledge.seed, speed_min=0.001, speed_max=0.001)
+    said = (f"knowledge: {BARREN_RUNS:,} ball runs in a row met no wall or player "
+            r"\(0 of the 300 collisions .* knowledge speeds 0.001-0.001 m/s\)")
+    with pytest.raises(ValueError, match=said):
+        acquire(DEFAULT.world, DEFAULT.processes, barren)

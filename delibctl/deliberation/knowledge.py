@@ -92,14 +92,26 @@ class Knowledge:
         return self.cases[: self.qualitative_elements]
 
 
+BARREN_RUNS = 1000  # the default world gives a collision in nearly every run
+
+
 @functools.lru_cache(maxsize=8)
 def acquire(world: WorldConfig, processes: ProcessConfig, knowledge: KnowledgeConfig) -> Knowledge:
-    """Observe collisions until both case bases can be filled (cached per configuration)."""
+    """Observe collisions until both case bases can be filled (cached per configuration); a
+    ValueError (one line) if ``BARREN_RUNS`` ball runs in a row meet nothing, which a valid but
+    barren world (a ball too slow to reach anything) would otherwise do forever."""
     need = max(processes.qualitative_elements, processes.quantitative_elements)
     rng = knowledge_rng(knowledge.seed)
     cases: list[Case] = []
     m = world.start_margin / 2
+    barren = 0  # ball runs in a row that met nothing: a world that never gives a collision is an error
     while len(cases) < need:
+        if barren >= BARREN_RUNS:
+            raise ValueError(f"knowledge: {BARREN_RUNS:,} ball runs in a row met no wall or player "
+                             f"({len(cases)} of the {need} collisions the case bases need seen): "
+                             f"the configured world gives the ball no time, speed or room to hit anything "
+                             f"(world.time_limit {world.time_limit:g} s, knowledge speeds {knowledge.speed_min:g}-"
+                             f"{knowledge.speed_max:g} m/s)")
         start = (
             float(rng.uniform(m, world.field_width - m)),
             float(rng.uniform(world.goal_depth + m, world.field_length - m)),
@@ -111,10 +123,12 @@ def acquire(world: WorldConfig, processes: ProcessConfig, knowledge: KnowledgeCo
         sim = World(world, scenario, with_robot=False)
         while not sim.done and sim.t < 4.0:
             sim.advance(500)
+        seen = len(cases)
         for e in sim.events:
             vb, n = e.velocity_before, e.normal
             if e.kind in ("wall", "player") and vb[0] * n[0] + vb[1] * n[1] < 0:
                 cases.append(Case(vb, n, e.velocity_after, e.kind))
+        barren = barren + 1 if len(cases) == seen else 0
     return Knowledge(
         tuple(cases[:need]), processes.qualitative_elements, processes.quantitative_elements, knowledge.seed
     )
