@@ -9,6 +9,8 @@ says why.
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -112,3 +114,20 @@ def rows(db: Path | str, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any
             return [tuple(r) for r in conn.execute(text(sql), {f"p{k}": v for k, v in enumerate(params)})]
     finally:
         engine.dispose()
+
+
+def any_toml_value(value: Any) -> str:
+    """``value`` as TOML text, whatever it is: NaN and the infinities too, which
+    ``delibctl.config.toml_value`` (the writer of valid configs) rightly refuses. For tests that
+    hand a command a bad or edge value through ``--config``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):  # a TOML basic string: JSON's escapes, plus DEL (TOML refuses it raw)
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(value, list):
+        return "[" + ", ".join(any_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {any_toml_value(v)}" for k, v in value.items()) + "}"
+    return str(value)

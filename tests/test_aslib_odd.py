@@ -25,6 +25,8 @@ from typer.testing import CliRunner
 
 pytest.importorskip("sklearn", reason="the learn extra (pip install 'delibctl[learn]') is not installed")
 
+from test_aslib import CV_HEADER, RUNS_HEADER  # the runs and folds files' layout
+
 from delibctl.cli.app import app
 
 runner = CliRunner()
@@ -65,13 +67,12 @@ def odd_scenario(root: Path, seed: int) -> tuple[Path, dict[str, Any]]:
             desc += ["  S2:", "    requires:", "      - S1", "    provides:", *(f"      - {f}" for f in feats[half:])]
         desc += ["default_steps:", *(f"  - {s}" for s in steps)]
     head = ["@ATTRIBUTE instance_id STRING", "@ATTRIBUTE repetition NUMERIC"]
-    runs = ["@RELATION R", *head, "@ATTRIBUTE algorithm STRING", f"@ATTRIBUTE {measure} NUMERIC",
-            "@ATTRIBUTE runstatus {ok, timeout, memout, not_applicable, crash, other}", "@DATA"]
+    runs = RUNS_HEADER.replace("runtime NUMERIC", f"{measure} NUMERIC").splitlines()  # test_aslib's layout
     values = ["@RELATION F", *head, *(f"@ATTRIBUTE {f} NUMERIC" for f in feats), "@DATA"]
     costs = ["@RELATION C", *head, *(f"@ATTRIBUTE {s} NUMERIC" for s in steps), "@DATA"]
     status = ["@RELATION S", *head, *(f"@ATTRIBUTE {s} {{ok, timeout, memout, presolved, crash, other, unknown}}"
                                       for s in steps), "@DATA"]
-    cv = ["@RELATION CV", *head, "@ATTRIBUTE fold NUMERIC", "@DATA"]
+    cv = CV_HEADER.splitlines()
     for i in range(o["n"]):
         x = [1.0 if (o["const"] and j == 0) else rng.uniform(-5, 5) for j in range(len(feats))]
         cells = ["?" if (o["missing_col"] and j == 0) or (o["missing_rows"] and i % 4 == 0) or rng.random() < 0.05

@@ -22,6 +22,7 @@ import pytest
 from faultlib import record
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support import any_toml_value
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -502,20 +503,6 @@ def test_numeric_options_refuse_in_one_line(tmp_path: Path, spec: tuple[list[str
     assert not (tmp_path / "no").exists()
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
-    if isinstance(value, str):  # a TOML basic string: JSON's escapes, plus DEL (TOML refuses it raw)
-        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    return str(value)
-
-
 SETTINGS = [(s.name, f.name) for s in fields(DEFAULT) for f in fields(getattr(DEFAULT, s.name))]
 _values = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
@@ -568,7 +555,7 @@ def test_config_files_through_the_cli(tmp_path: Path, setting: tuple[str, str], 
     """The same through `--config FILE`: one line naming the file and the key, nothing written."""
     section, key = setting
     config = tmp_path / "c.toml"
-    config.write_text(f"[{section}]\n{key} = {_toml_value(value)}\n")
+    config.write_text(f"[{section}]\n{key} = {any_toml_value(value)}\n")
     db = tmp_path / "none.db"
     result = invoke("--db", str(db), "evaluate", "--config", str(config), "--profiles", "p")
     record(bad_inputs=1)

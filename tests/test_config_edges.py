@@ -10,13 +10,13 @@ now has its own default-suite test (test_bad_input, test_deliberation). Slow: ~5
 from __future__ import annotations
 
 import dataclasses
-import json
 import signal
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from support import any_toml_value
 from typer.testing import CliRunner
 
 from delibctl.cli.app import app
@@ -24,18 +24,6 @@ from delibctl.config import DEFAULT
 
 runner = CliRunner()
 LONGEST_S = 120  # one trial of each process: seconds with any accepted value, never minutes
-
-
-def toml(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, float):
-        return "nan" if value != value else ("inf" if value == float("inf") else repr(value))
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml(v) for v in value) + "]"
-    return str(value)
 
 
 def edges(value: Any) -> list[Any]:
@@ -77,7 +65,7 @@ def _alarm(*_: object) -> None:
 def test_a_setting_at_its_edge_trains_or_is_one_line(tmp_path: Path, section: str, setting: str,
                                                      value: Any) -> None:
     config = tmp_path / "edge.toml"
-    config.write_text(f"[{section}]\n{setting} = {toml(value)}\n", encoding="utf-8")
+    config.write_text(f"[{section}]\n{setting} = {any_toml_value(value)}\n", encoding="utf-8")
     args = ["--db", str(tmp_path / "s.db"), "train", "--process", "all", "--trials", "1", "--workers", "1",
             "--config", str(config)]
     old = signal.signal(signal.SIGALRM, _alarm)
